@@ -1,0 +1,124 @@
+"""Input validation in one place.
+
+Every public entry point funnels its arguments through these helpers so that a
+bad value always produces the same kind of error: a :class:`ParameterError`
+whose message names the argument and repeats the offending value.  Nothing is
+clamped or coerced silently.
+"""
+
+from __future__ import annotations
+
+import math
+import numbers
+
+__all__ = [
+    "ParameterError",
+    "check_finite",
+    "check_positive",
+    "check_gamma",
+    "check_restitution",
+    "check_positive_int",
+    "check_nonnegative_int",
+    "check_nonnegative",
+    "check_choice",
+]
+
+
+class ParameterError(ValueError):
+    """A user-supplied argument is invalid.
+
+    Attributes
+    ----------
+    argument : str
+        Name of the offending argument, as the user spelled it.
+    value : object
+        The value that was rejected.
+    """
+
+    def __init__(self, argument: str, value: object, reason: str):
+        self.argument = argument
+        self.value = value
+        self.reason = reason
+        super().__init__(f"{argument}={value!r}: {reason}")
+
+
+def _as_real(name: str, value: object) -> float:
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        raise ParameterError(name, value, "must be a real number")
+    return float(value)
+
+
+def check_finite(name: str, value: object) -> float:
+    """Return ``value`` as a float, or raise if it is not a finite real number."""
+    x = _as_real(name, value)
+    if not math.isfinite(x):
+        raise ParameterError(name, value, "must be finite (got NaN or infinity)")
+    return x
+
+
+def check_positive(name: str, value: object) -> float:
+    """Finite and strictly positive."""
+    x = check_finite(name, value)
+    if not x > 0.0:
+        raise ParameterError(name, value, "must be > 0")
+    return x
+
+
+def check_nonnegative(name: str, value: object) -> float:
+    """Finite and >= 0."""
+    x = check_finite(name, value)
+    if not x >= 0.0:
+        raise ParameterError(name, value, "must be >= 0")
+    return x
+
+
+def check_gamma(name: str, value: object) -> float:
+    """Dimensionless acceleration amplitude Γ = 4π²f²A/g; must exceed 1.
+
+    For Γ ≤ 1 the plate's downward acceleration never reaches g, so a ball
+    resting on it never leaves: there are no flights and no impacts to compute.
+    """
+    x = check_finite(name, value)
+    if not x > 1.0:
+        raise ParameterError(
+            name,
+            value,
+            "must be > 1: for Γ ≤ 1 the plate's acceleration never reaches -g, "
+            "so the ball never leaves the plate and there is nothing to simulate",
+        )
+    return x
+
+
+def check_restitution(name: str, value: object) -> float:
+    """Coefficient of restitution of the grains, in [0, 1)."""
+    x = check_finite(name, value)
+    if not (0.0 <= x < 1.0):
+        raise ParameterError(
+            name, value, "must lie in [0, 1): the Haff cooling law (Eq. 7) needs 1 - e² > 0"
+        )
+    return x
+
+
+def check_positive_int(name: str, value: object) -> int:
+    """A strictly positive integer (bools are rejected)."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral):
+        raise ParameterError(name, value, "must be a positive integer")
+    if value <= 0:
+        raise ParameterError(name, value, "must be a positive integer (>= 1)")
+    return int(value)
+
+
+def check_nonnegative_int(name: str, value: object) -> int:
+    """An integer >= 0 (bools are rejected)."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral):
+        raise ParameterError(name, value, "must be a non-negative integer")
+    if value < 0:
+        raise ParameterError(name, value, "must be a non-negative integer (>= 0)")
+    return int(value)
+
+
+def check_choice(name: str, value: object, choices) -> str:
+    """One of a fixed set of strings."""
+    if value not in choices:
+        raise ParameterError(name, value, f"must be one of {sorted(choices)}")
+    return value

@@ -1,0 +1,83 @@
+"""The ``dynsys`` command line.
+
+Each subcommand lives in its own module under :mod:`dynsys.commands` and
+exposes ``NAME``, ``HELP``, ``add_arguments(parser)`` and ``run(args) -> int``.
+Bad input is reported as one line on stderr naming the argument and value,
+with exit status 2, never a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import json
+import sys
+
+from ._validate import ParameterError
+
+__all__ = ["main", "COMMANDS", "emit_json"]
+
+COMMANDS = ("simulate", "orbit", "cascade", "energy", "scene", "paper")
+
+
+def emit_json(obj) -> None:
+    """Print one JSON document (NaN/inf become null) to stdout."""
+
+    def clean(o):
+        if isinstance(o, float):
+            return o if o == o and o not in (float("inf"), float("-inf")) else None
+        if isinstance(o, dict):
+            return {k: clean(v) for k, v in o.items()}
+        if isinstance(o, (list, tuple)):
+            return [clean(v) for v in o]
+        return o
+
+    json.dump(clean(obj), sys.stdout, indent=2, allow_nan=False)
+    sys.stdout.write("\n")
+
+
+def _build_parser() -> argparse.ArgumentParser:
+    from . import __version__
+
+    p = argparse.ArgumentParser(
+        prog="dynsys",
+        description="Completely inelastic ball on a vibrating plate (Miao, Sui & Wei, PRE 63, 031304).",
+    )
+    p.add_argument("--version", action="version", version=f"dynsys {__version__}")
+    sub = p.add_subparsers(dest="command", metavar="COMMAND")
+    for name in COMMANDS:
+        try:
+            mod = importlib.import_module(f".commands.{name}", __package__)
+        except ModuleNotFoundError as exc:
+            if exc.name and exc.name.endswith(f"commands.{name}"):
+                continue
+            raise
+        sp = sub.add_parser(mod.NAME, help=mod.HELP, description=mod.HELP)
+        mod.add_arguments(sp)
+        sp.set_defaults(_run=mod.run)
+    return p
+
+
+
+
+def main(argv=None) -> int:
+    """Entry point of the ``dynsys`` console script; returns the exit status."""
+    parser = _build_parser()
+    args = parser.parse_args(argv)
+    if not getattr(args, "_run", None):
+        parser.print_help()
+        return 2
+    try:
+        return int(args._run(args) or 0)
+    except ParameterError as exc:
+        print(f"dynsys {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except BrokenPipeError:  # e.g. piped into `head`
+        return 0
+    except KeyboardInterrupt:
+        print(f"dynsys {args.command}: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

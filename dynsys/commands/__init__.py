@@ -1,0 +1,1 @@
+"""Subcommands of the ``dynsys`` command line, one module each (see :mod:`dynsys.cli`)."""

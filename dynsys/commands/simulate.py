@@ -1,0 +1,66 @@
+"""``dynsys simulate --gamma G [--impacts N] [--transient K] [--json]``: impact records."""
+
+from __future__ import annotations
+
+from .._validate import check_nonnegative_int, check_positive_int
+from ..engine import EngineOptions, simulate
+from ..params import Drive
+
+NAME = "simulate"
+HELP = "integrate the hybrid system at one Γ and print its impact records"
+
+
+def add_arguments(p) -> None:
+    p.add_argument("--gamma", type=float, required=True, help="dimensionless acceleration Γ = 4π²f²A/g (> 1)")
+    p.add_argument("--impacts", type=int, default=20, help="impacts to record (default 20)")
+    p.add_argument("--transient", type=int, default=0, help="impacts to discard first (default 0)")
+    p.add_argument("--frequency", type=float, default=None, help="driving frequency f, Hz (default 20)")
+    p.add_argument("--g", type=float, default=None, help="gravitational acceleration, m/s² (default 9.80665)")
+    p.add_argument("--engine", choices=["heyoka", "closed-form"], default="heyoka")
+    p.add_argument("--tol", type=float, default=None, help="heyoka tolerance (default 2.22e-16)")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+
+
+def _drive(args) -> Drive:
+    kw = {"gamma": args.gamma}
+    if args.frequency is not None:
+        kw["frequency_hz"] = args.frequency
+    if args.g is not None:
+        kw["g"] = args.g
+    return Drive(**kw)
+
+
+def run(args) -> int:
+    check_positive_int("--impacts", args.impacts)
+    check_nonnegative_int("--transient", args.transient)
+    drive = _drive(args)
+    opts = EngineOptions(tol=args.tol) if args.tol is not None else None
+    res = simulate(
+        drive.gamma, n_impacts=args.impacts, transient=args.transient, engine=args.engine, options=opts
+    )
+    rec = res.impacts
+    if args.json:
+        from ..cli import emit_json
+
+        emit_json(
+            {
+                "parameters": {**drive.to_dict(), "impacts": args.impacts, "transient": args.transient,
+                               "engine": res.engine, "tol": (opts or EngineOptions()).tol},
+                "status": res.status.value,
+                "message": res.message,
+                "units": {"time": "rad (phase ωt)", "phase": "rad", "velocities": "g/ω",
+                          "velocity_scale_m_s": drive.velocity_scale_m_s},
+                "impacts": rec.to_dict(),
+            }
+        )
+    else:
+        print(f"# Γ = {drive.gamma:g}, f = {drive.frequency_hz:g} Hz, g = {drive.g:g} m/s², "
+              f"A = {drive.amplitude_m * 1e3:.6g} mm; engine {res.engine}; status {res.status.value}")
+        if res.message:
+            print(f"# {res.message}")
+        print(f"# velocities in g/ω = {drive.velocity_scale_m_s * 100:.6g} cm/s; phases in rad")
+        print(f"{'#':>5} {'cycle':>7} {'phase':>18} {'V-':>12} {'u':>12} {'V- - u':>12} {'sticks':>6} {'stick dur':>10}")
+        for i in range(len(rec)):
+            print(f"{i:5d} {rec.cycle[i]:7d} {rec.phase[i]:18.15f} {rec.v_ball[i]:12.6f} {rec.v_plate[i]:12.6f} "
+                  f"{rec.v_rel[i]:12.6f} {'yes' if rec.stuck[i] else 'no':>6} {rec.stick_duration[i]:10.6f}")
+    return 0 if res.ok else 1

@@ -1,0 +1,705 @@
+"""Engines that run the hybrid system: heyoka (default) and closed form.
+
+Both engines implement the same contract,
+``run(gamma, *, n_impacts, transient=0, start=Start(), max_cycles=None, dense=0)``
+returning a :class:`~dynsys.records.RunResult`, and share the impact law
+(:func:`inelastic_impact`) and the bookkeeping, so they differ only in how a
+flight is followed to its landing:
+
+* :class:`HeyokaEngine` integrates the gap equations of :mod:`dynsys.model`
+  with heyoka's Taylor method and finds impacts, take-offs and window ends by
+  event detection.  One integrator is compiled per (tol, high_accuracy) per
+  process and reused for every Γ (Γ, tau_s, tau_e are runtime parameters).
+* :class:`ClosedFormEngine` evaluates the flight in closed form and solves for
+  the landing with the guaranteed bracketing of :func:`dynsys.flight.find_landing`.
+  It is the independent cross-check.
+
+Every run is bounded: by the number of impacts asked for and by a bound on
+plate cycles (:func:`default_max_cycles`), and the result says which bound
+ended it.  The integrator time is kept reduced to a few periods (Cody-Waite),
+so phases keep full precision over millions of impacts.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import threading
+from typing import Callable
+
+import numpy as np
+
+from . import model
+from ._validate import (
+    ParameterError,
+    check_gamma,
+    check_nonnegative_int,
+    check_positive,
+    check_positive_int,
+)
+from .flight import Flight, find_landing
+from .model import TWO_PI, Mode, reduce_phase
+from .records import ImpactRecords, RunResult, Start, Status, Trajectory
+
+__all__ = [
+    "DEFAULT_TOL",
+    "REDUCE_EVERY",
+    "MAX_STEPS_PER_CHUNK",
+    "EngineOptions",
+    "HeyokaEngine",
+    "ClosedFormEngine",
+    "inelastic_impact",
+    "default_max_cycles",
+    "get_engine",
+    "simulate",
+    "compile_count",
+]
+
+DEFAULT_TOL: float = 2.220446049250313e-16
+"""Default heyoka tolerance: double-precision machine epsilon (heyoka's own default)."""
+
+REDUCE_EVERY: float = 4.0 * TWO_PI
+"""After an impact past this integrator time (rad), the run pauses to reduce the
+time to [0, 2π); keeps ``sin(t)`` accurate to ~1e-15 rad at any cycle count."""
+
+MAX_STEPS_PER_CHUNK: int = 200_000
+"""Bound on Taylor steps in one propagate call (between two time reductions)."""
+
+_CYCLES_SAFETY = 4.0
+
+
+def default_max_cycles(gamma: float, n_impacts: int) -> float:
+    """Default bound on plate cycles for ``n_impacts`` impacts at Γ.
+
+    A flight cannot outlast the time its parabola needs to fall to the plate's
+    lowest point, at most ``2(Γ+1)`` rad from a departure at the plate's
+    velocity, and a stick lasts less than one cycle; the bound is
+    ``_CYCLES_SAFETY`` (4) times ``n_impacts * ((Γ+1)/π + 1)`` plus 10 cycles.
+    """
+    return _CYCLES_SAFETY * n_impacts * ((gamma + 1.0) / math.pi + 1.0) + 10.0
+
+
+# -----------------------------------------------------------------------------
+# impact law and bookkeeping (shared by both engines)
+# -----------------------------------------------------------------------------
+
+
+def inelastic_impact(phase: float, gamma: float, tau_s: float) -> Mode:
+    """Completely inelastic impact with a massive plate: what the ball does next.
+
+    The ball takes the plate's velocity (relative state reset to zero); it
+    leaves at once (:attr:`Mode.DEPART`, the paper's instantaneous collision) if
+    the plate accelerates downward faster than g, else it sticks
+    (:attr:`Mode.STUCK`).  Edge phases follow :func:`dynsys.model.departs_immediately`.
+    This is the one place the impact law lives; swap it to study other laws.
+    """
+    return Mode.DEPART if model.departs_immediately(phase, gamma, tau_s) else Mode.STUCK
+
+
+class _Log:
+    """Raw event log in (cycle offset, reduced time) pairs."""
+
+    __slots__ = ("imp_k", "imp_t", "imp_w", "imp_stuck", "dep_k", "dep_t", "dep_after")
+
+    def __init__(self):
+        self.imp_k, self.imp_t, self.imp_w, self.imp_stuck = [], [], [], []
+        # departures: dep_after[j] = index of the impact it follows (-1: initial)
+        self.dep_k, self.dep_t, self.dep_after = [], [], []
+
+    def build(self, gamma: float, transient: int) -> ImpactRecords:
+        n = len(self.imp_t)
+        if n == 0:
+            return ImpactRecords.empty()
+        k = np.empty(n, dtype=np.int64)
+        ph = np.empty(n)
+        for i in range(n):
+            kk, p = reduce_phase(self.imp_t[i])
+            k[i] = self.imp_k[i] + kk
+            ph[i] = p
+        time = k * TWO_PI + ph
+        u = gamma * np.cos(ph)
+        w = np.asarray(self.imp_w, dtype=float)
+        stuck = np.asarray(self.imp_stuck, dtype=bool)
+        to_time = np.full(n, np.nan)
+        to_phase = np.full(n, np.nan)
+        stick = np.full(n, np.nan)
+        dep_time_after = {}
+        for kd, td, j in zip(self.dep_k, self.dep_t, self.dep_after):
+            kk, p = reduce_phase(td)
+            dep_time_after[j] = (kd + kk, p)
+        for i in range(n):
+            d = dep_time_after.get(i)
+            if d is not None:
+                to_time[i] = d[0] * TWO_PI + d[1]
+                to_phase[i] = d[1]
+                stick[i] = 0.0 if not stuck[i] else (d[0] - k[i]) * TWO_PI + (d[1] - ph[i])
+        flight = np.full(n, np.nan)
+        for i in range(n):
+            d = dep_time_after.get(i - 1)
+            if d is not None:
+                flight[i] = (k[i] - d[0]) * TWO_PI + (ph[i] - d[1])
+        rec = ImpactRecords(
+            time=time,
+            cycle=k,
+            phase=ph,
+            v_ball=u + w,
+            v_plate=u,
+            v_rel=w,
+            stuck=stuck,
+            stick_duration=stick,
+            takeoff_time=to_time,
+            takeoff_phase=to_phase,
+            flight_duration=flight,
+        )
+        return rec[transient:]
+
+
+def _check_run_args(gamma, n_impacts, transient, start, max_cycles, dense):
+    gamma = check_gamma("gamma", gamma)
+    n_impacts = check_positive_int("n_impacts", n_impacts)
+    transient = check_nonnegative_int("transient", transient)
+    if start is None:
+        start = Start()
+    elif not isinstance(start, Start):
+        raise ParameterError("start", start, "must be a dynsys.Start")
+    if max_cycles is None:
+        max_cycles = default_max_cycles(gamma, n_impacts + transient)
+    else:
+        max_cycles = check_positive("max_cycles", max_cycles)
+    dense = check_nonnegative_int("dense", dense)
+    return gamma, n_impacts, transient, start, max_cycles, dense
+
+
+def _time_limit_message(max_cycles: float, n_done: int, n_target: int) -> str:
+    return (
+        f"bound reached: {max_cycles:g} plate cycles integrated with {n_done} of "
+        f"{n_target} impacts; raise max_cycles to continue"
+    )
+
+
+# -----------------------------------------------------------------------------
+# heyoka engine
+# -----------------------------------------------------------------------------
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class EngineOptions:
+    """Accuracy settings of the heyoka engine.
+
+    Parameters
+    ----------
+    tol : float, default :data:`DEFAULT_TOL` (2.22e-16)
+        heyoka's tolerance (mixed absolute/relative).  Must be in (0, 1).
+    high_accuracy : bool, default False
+        heyoka's ``high_accuracy`` mode (compensated summation; slower).
+    """
+
+    tol: float = DEFAULT_TOL
+    high_accuracy: bool = False
+
+    def __post_init__(self):
+        tol = check_positive("tol", self.tol)
+        if not tol < 1.0:
+            raise ParameterError("tol", self.tol, "must be < 1")
+        object.__setattr__(self, "tol", tol)
+        if not isinstance(self.high_accuracy, bool):
+            raise ParameterError("high_accuracy", self.high_accuracy, "must be True or False")
+
+
+class _Ctx:
+    """Mutable per-run state reached by the callbacks."""
+
+    __slots__ = ("log", "gamma", "tau_s", "pars", "state", "offset", "n", "n_target", "impact_law")
+
+
+class _ImpactCB:
+    def __init__(self):
+        self.ctx = None
+
+    def __call__(self, ta, d_sgn):
+        c = self.ctx
+        t = ta.time
+        st = c.state
+        log = c.log
+        log.imp_k.append(c.offset)
+        log.imp_t.append(t)
+        log.imp_w.append(float(st[1]))
+        st[0] = 0.0
+        st[1] = 0.0
+        p = c.pars
+        p[model.PAR_FLIGHT] = 0.0
+        if c.impact_law(t, c.gamma, c.tau_s) == Mode.DEPART:
+            p[model.PAR_DEPART] = 1.0
+            log.imp_stuck.append(False)
+            log.dep_k.append(c.offset)
+            log.dep_t.append(t)
+            log.dep_after.append(len(log.imp_t) - 1)
+        else:
+            p[model.PAR_STUCK] = 1.0
+            log.imp_stuck.append(True)
+        c.n += 1
+        return c.n < c.n_target and t < REDUCE_EVERY
+
+
+class _TakeoffCB:
+    def __init__(self):
+        self.ctx = None
+
+    def __call__(self, ta, d_sgn):
+        c = self.ctx
+        st = c.state
+        st[0] = 0.0
+        st[1] = 0.0
+        p = c.pars
+        p[model.PAR_STUCK] = 0.0
+        p[model.PAR_DEPART] = 1.0
+        log = c.log
+        log.dep_k.append(c.offset)
+        log.dep_t.append(ta.time)
+        log.dep_after.append(len(log.imp_t) - 1)
+        return True
+
+
+class _WindowEndCB:
+    def __init__(self):
+        self.ctx = None
+
+    def __call__(self, ta, d_sgn):
+        p = self.ctx.pars
+        p[model.PAR_DEPART] = 0.0
+        p[model.PAR_FLIGHT] = 1.0
+        return True
+
+
+_CACHE: dict = {}
+_CACHE_LOCK = threading.Lock()
+_COMPILES = [0]
+
+
+def compile_count() -> int:
+    """How many heyoka integrators this process has compiled (for tests/benchmarks)."""
+    return _COMPILES[0]
+
+
+def _compiled(opts: EngineOptions):
+    key = (opts.tol, opts.high_accuracy)
+    with _CACHE_LOCK:
+        hit = _CACHE.get(key)
+        if hit is not None:
+            return hit
+        import heyoka as hy
+
+        eq = model.build_equations()
+        neg = hy.event_direction.negative
+        # cooldown 0: every event masks itself by switching mode in its callback,
+        # so there is no root to re-detect; an automatic cooldown would hide the
+        # genuine second impact of a very short flight.
+        events = [
+            hy.t_event(eq["impact"], callback=_ImpactCB(), direction=neg, cooldown=0.0),
+            hy.t_event(eq["takeoff"], callback=_TakeoffCB(), cooldown=0.0),
+            hy.t_event(eq["window_end"], callback=_WindowEndCB(), cooldown=0.0),
+        ]
+        ta = hy.taylor_adaptive(
+            eq["sys"],
+            [0.0, 0.0],
+            pars=[2.0, 0.0, 0.0, 0.0, 0.0, 1.0],
+            t_events=events,
+            tol=opts.tol,
+            high_accuracy=opts.high_accuracy,
+        )
+        _COMPILES[0] += 1
+        ctx = _Ctx()
+        for ev in ta.t_events:
+            ev.callback.ctx = ctx
+        # views stay valid for the integrator's lifetime
+        ctx.state = ta.state
+        ctx.pars = ta.pars
+        hit = (ta, ctx, threading.Lock())
+        _CACHE[key] = hit
+        return hit
+
+
+class HeyokaEngine:
+    """The hybrid system integrated by heyoka (Taylor method with event detection).
+
+    Parameters
+    ----------
+    options : EngineOptions, optional
+        Tolerance and accuracy mode; default :class:`EngineOptions()`
+        (tol = :data:`DEFAULT_TOL`).
+
+    Notes
+    -----
+    The integrator is compiled on first use and cached per process for each
+    distinct ``options``; runs at different Γ reuse it (Γ is ``hy.par[0]``).
+    A run holds a lock on the shared integrator: use processes, not threads,
+    for parallel sweeps.
+    """
+
+    name = "heyoka"
+
+    def __init__(self, options: EngineOptions | None = None):
+        if options is None:
+            options = EngineOptions()
+        elif not isinstance(options, EngineOptions):
+            raise ParameterError("options", options, "must be a dynsys.EngineOptions")
+        self.options = options
+
+    def run(
+        self,
+        gamma: float,
+        *,
+        n_impacts: int,
+        transient: int = 0,
+        start: Start | None = None,
+        max_cycles: float | None = None,
+        dense: int = 0,
+        impact_law: Callable = inelastic_impact,
+    ) -> RunResult:
+        """Run until ``transient + n_impacts`` impacts or ``max_cycles`` cycles.
+
+        Parameters
+        ----------
+        gamma : float
+            Γ > 1 (dimensionless).
+        n_impacts : int
+            Impacts to record after the transient (>= 1).
+        transient : int, default 0
+            Impacts to run and discard first.
+        start : Start, optional
+            Initial condition; default: at rest on the plate at phase 0.
+        max_cycles : float, optional
+            Bound on plate cycles; default :func:`default_max_cycles`.
+        dense : int, default 0
+            Samples per plate cycle of a dense trajectory over the recorded part
+            (0: none; dense output is only computed when asked for).
+        impact_law : callable, default :func:`inelastic_impact`
+
+        Returns
+        -------
+        RunResult
+        """
+        gamma, n_impacts, transient, start, max_cycles, dense = _check_run_args(
+            gamma, n_impacts, transient, start, max_cycles, dense
+        )
+        import heyoka as hy
+
+        ta, ctx, lock = _compiled(self.options)
+        with lock:
+            return self._run(hy, ta, ctx, gamma, n_impacts, transient, start, max_cycles, dense, impact_law)
+
+    def _run(self, hy, ta, ctx, gamma, n_impacts, transient, start, max_cycles, dense, impact_law):
+        g, tau_s, tau_e = model.gamma_parameters(gamma)
+        log = _Log()
+        ctx.log, ctx.gamma, ctx.tau_s, ctx.impact_law = log, g, tau_s, impact_law
+        ctx.n = 0
+        pars, st = ctx.pars, ctx.state
+        pars[model.PAR_GAMMA], pars[model.PAR_TAU_S], pars[model.PAR_TAU_E] = g, tau_s, tau_e
+        k0, ph0 = reduce_phase(start.phase)
+        ctx.offset = k0
+        ta.time = ph0
+        total = n_impacts + transient
+
+        def set_mode(m):
+            pars[model.PAR_FLIGHT], pars[model.PAR_DEPART], pars[model.PAR_STUCK] = model.mode_parameters(m)
+
+        st[0] = 0.0
+        st[1] = 0.0
+        if start.on_plate:
+            if impact_law(ph0, g, tau_s) == Mode.DEPART:
+                set_mode(Mode.DEPART)
+                log.dep_k.append(k0)
+                log.dep_t.append(ph0)
+                log.dep_after.append(-1)
+            else:
+                set_mode(Mode.STUCK)
+        elif start.height == 0.0 and start.velocity < 0.0:
+            # hits the plate at the start instant: apply the impact law here,
+            # not through an event root at the start time
+            set_mode(Mode.FLIGHT)
+            st[1] = start.velocity
+            ctx.n_target = total
+            ta.t_events[0].callback(ta, 0)
+        else:
+            set_mode(Mode.FLIGHT)
+            st[0] = start.height
+            st[1] = start.velocity
+
+        status, message = Status.COMPLETED, ""
+        samples = []
+        phases = [(transient, False), (total, dense > 0)] if (dense and transient) else [(total, dense > 0)]
+        for target, want_dense in phases:
+            ctx.n_target = target
+            while ctx.n < target:
+                elapsed = ctx.offset - k0 + (ta.time - ph0) / TWO_PI
+                remaining = max_cycles - elapsed
+                if remaining <= 0.0:
+                    status = Status.TIME_LIMIT
+                    message = _time_limit_message(max_cycles, max(ctx.n - transient, 0), n_impacts)
+                    break
+                t_from = ta.time
+                t_bound = t_from + remaining * TWO_PI
+                # long flights are cut into chunks too, so that sin(t) is never
+                # evaluated at a large t (ulp(t) would become a phase error)
+                t_stop = min(t_bound, REDUCE_EVERY + TWO_PI)
+                res = ta.propagate_until(t_stop, max_steps=MAX_STEPS_PER_CHUNK, c_output=want_dense)
+                oc = res[0]
+                if want_dense and res[4] is not None:
+                    samples.append((ctx.offset, t_from, ta.time, res[4]))
+                if oc == hy.taylor_outcome.time_limit and t_stop == t_bound:
+                    status = Status.TIME_LIMIT
+                    message = _time_limit_message(max_cycles, max(ctx.n - transient, 0), n_impacts)
+                    break
+                if oc == hy.taylor_outcome.step_limit:
+                    status = Status.FAILED
+                    message = f"heyoka reached {MAX_STEPS_PER_CHUNK} steps without an impact (Γ={gamma!r})"
+                    break
+                if oc == hy.taylor_outcome.err_nf_state:
+                    status = Status.FAILED
+                    message = f"heyoka produced a non-finite state (Γ={gamma!r})"
+                    break
+                # stopped by the impact callback or at a chunk end: reduce the
+                # time (the equations are 2π-periodic in t) and go on
+                k, ph = reduce_phase(ta.time)
+                ctx.offset += k
+                ta.time = ph
+            if status != Status.COMPLETED:
+                break
+
+        cycles = ctx.offset - k0 + (ta.time - ph0) / TWO_PI
+        traj = _sample_dense(samples, g, dense) if dense else None
+        ctx.log = None
+        return RunResult(
+            status=status,
+            message=message,
+            gamma=gamma,
+            impacts=log.build(g, transient),
+            transient=transient,
+            trajectory=traj,
+            engine=self.name,
+            cycles=cycles,
+        )
+
+
+def _sample_dense(samples, gamma, per_cycle) -> Trajectory | None:
+    ts, hs, ws = [], [], []
+    dt = TWO_PI / per_cycle
+    for offset, t0, t1, co in samples:
+        base = offset * TWO_PI
+        # grid aligned to whole fractions of a cycle in absolute time
+        first = math.ceil((base + t0) / dt - 1e-12)
+        last = math.floor((base + t1) / dt + 1e-12)
+        if last < first:
+            continue
+        grid_abs = np.arange(first, last + 1) * dt
+        grid = grid_abs - base
+        grid = np.clip(grid, t0, t1)
+        vals = np.array([co(float(x)) for x in grid])
+        ts.append(grid_abs)
+        hs.append(vals[:, 0])
+        ws.append(vals[:, 1])
+    if not ts:
+        return None
+    t = np.concatenate(ts)
+    h = np.concatenate(hs)
+    w = np.concatenate(ws)
+    t, idx = np.unique(t, return_index=True)
+    h, w = h[idx], w[idx]
+    yp = gamma * np.sin(t)
+    vp = gamma * np.cos(t)
+    return Trajectory(time=t, ball_position=yp + h, ball_velocity=vp + w, plate_position=yp, plate_velocity=vp, gap=h)
+
+
+# -----------------------------------------------------------------------------
+# closed-form engine
+# -----------------------------------------------------------------------------
+
+
+class ClosedFormEngine:
+    """Closed-form flights with a guaranteed bracketed landing solve.
+
+    Independent of heyoka; used to cross-check it.  Same ``run`` contract as
+    :meth:`HeyokaEngine.run` (``dense`` samples the closed-form parabola).
+    """
+
+    name = "closed-form"
+
+    def run(
+        self,
+        gamma: float,
+        *,
+        n_impacts: int,
+        transient: int = 0,
+        start: Start | None = None,
+        max_cycles: float | None = None,
+        dense: int = 0,
+        impact_law: Callable = inelastic_impact,
+    ) -> RunResult:
+        """See :meth:`HeyokaEngine.run`."""
+        gamma, n_impacts, transient, start, max_cycles, dense = _check_run_args(
+            gamma, n_impacts, transient, start, max_cycles, dense
+        )
+        g, tau_s, _ = model.gamma_parameters(gamma)
+        log = _Log()
+        k0, ph0 = reduce_phase(start.phase)
+        t = ph0
+        offset = k0
+        total = n_impacts + transient
+        flights = []  # (offset, t_dep, Flight, duration) for dense sampling
+
+        def impact(t, w):
+            log.imp_k.append(offset)
+            log.imp_t.append(t)
+            log.imp_w.append(w)
+            m = impact_law(t, g, tau_s)
+            log.imp_stuck.append(m == Mode.STUCK)
+            return m
+
+        # pending departure state: (t_dep, h0, w0) or None if stuck
+        if start.on_plate:
+            if impact_law(t, g, tau_s) == Mode.DEPART:
+                log.dep_k.append(offset)
+                log.dep_t.append(t)
+                log.dep_after.append(-1)
+                pending = (t, 0.0, 0.0)
+            else:
+                pending = None
+        elif start.height == 0.0 and start.velocity < 0.0:
+            m = impact(t, start.velocity)
+            if m == Mode.DEPART:
+                log.dep_k.append(offset)
+                log.dep_t.append(t)
+                log.dep_after.append(0)
+                pending = (t, 0.0, 0.0)
+            else:
+                pending = None
+        else:
+            pending = (t, start.height, start.velocity)
+
+        status, message = Status.COMPLETED, ""
+        while len(log.imp_t) < total:
+            if pending is None:
+                k, t = model.next_takeoff_split(t, g, tau_s)
+                offset += k
+                log.dep_k.append(offset)
+                log.dep_t.append(t)
+                log.dep_after.append(len(log.imp_t) - 1)
+                pending = (t, 0.0, 0.0)
+            elapsed = offset - k0 + (t - ph0) / TWO_PI
+            if elapsed >= max_cycles:
+                status = Status.TIME_LIMIT
+                message = _time_limit_message(max_cycles, max(len(log.imp_t) - transient, 0), n_impacts)
+                break
+            t_dep, h0, w0 = pending
+            fl = Flight(g, t_dep, h0, w0)
+            land = find_landing(fl, tau_s)
+            if not land.ok:
+                status, message = Status.FAILED, land.message
+                break
+            t = t_dep + land.duration
+            if offset - k0 + (t - ph0) / TWO_PI > max_cycles:
+                status = Status.TIME_LIMIT
+                message = _time_limit_message(max_cycles, max(len(log.imp_t) - transient, 0), n_impacts)
+                break
+            if dense and len(log.imp_t) >= transient:
+                flights.append((offset, fl, land.duration))
+            m = impact(t, land.relative_velocity)
+            k, t = reduce_phase(t)
+            offset += k
+            if m == Mode.DEPART:
+                log.dep_k.append(offset)
+                log.dep_t.append(t)
+                log.dep_after.append(len(log.imp_t) - 1)
+                pending = (t, 0.0, 0.0)
+            else:
+                pending = None
+        traj = _sample_closed_form(flights, g, dense, log, transient) if dense else None
+        return RunResult(
+            status=status,
+            message=message,
+            gamma=gamma,
+            impacts=log.build(g, transient),
+            transient=transient,
+            trajectory=traj,
+            engine=self.name,
+            cycles=offset - k0 + (t - ph0) / TWO_PI,
+        )
+
+
+def _sample_closed_form(flights, gamma, per_cycle, log, transient) -> Trajectory | None:
+    """Dense samples of the closed-form flights (sticking parts: gap 0)."""
+    if not flights:
+        return None
+    dt = TWO_PI / per_cycle
+    t_begin = flights[0][0] * TWO_PI + flights[0][1].tau0
+    t_end = flights[-1][0] * TWO_PI + flights[-1][1].tau0 + flights[-1][2]
+    grid = np.arange(math.ceil(t_begin / dt), math.floor(t_end / dt) + 1) * dt
+    h = np.zeros_like(grid)
+    w = np.zeros_like(grid)
+    for offset, fl, dur in flights:
+        a = offset * TWO_PI + fl.tau0
+        sel = (grid >= a) & (grid <= a + dur)
+        for i in np.nonzero(sel)[0]:
+            s = grid[i] - a
+            h[i] = fl.gap(s)
+            w[i] = fl.gap_rate(s)
+    yp = gamma * np.sin(grid)
+    vp = gamma * np.cos(grid)
+    return Trajectory(time=grid, ball_position=yp + h, ball_velocity=vp + w, plate_position=yp, plate_velocity=vp, gap=h)
+
+
+# -----------------------------------------------------------------------------
+# convenience
+# -----------------------------------------------------------------------------
+
+_ENGINES = {"heyoka": HeyokaEngine, "closed-form": ClosedFormEngine}
+
+
+def get_engine(name: str = "heyoka", options: EngineOptions | None = None):
+    """An engine by name: ``"heyoka"`` (default) or ``"closed-form"``."""
+    if name not in _ENGINES:
+        raise ParameterError("engine", name, f"must be one of {sorted(_ENGINES)}")
+    if name == "heyoka":
+        return HeyokaEngine(options)
+    return ClosedFormEngine()
+
+
+def simulate(
+    gamma: float,
+    *,
+    n_impacts: int = 100,
+    transient: int = 0,
+    start: Start | None = None,
+    max_cycles: float | None = None,
+    dense: int = 0,
+    engine: str = "heyoka",
+    options: EngineOptions | None = None,
+) -> RunResult:
+    """Run the bouncing ball at Γ and return its impact records.
+
+    Parameters
+    ----------
+    gamma : float
+        Dimensionless acceleration Γ = 4π²f²A/g, > 1.
+    n_impacts : int, default 100
+        Impacts to record (after ``transient``).
+    transient : int, default 0
+        Impacts to discard first.
+    start : Start, optional
+        Initial condition (default: at rest on the plate at phase 0).
+    max_cycles : float, optional
+        Bound on plate cycles (default :func:`default_max_cycles`).
+    dense : int, default 0
+        Samples per cycle of a dense trajectory (0: none).
+    engine : {"heyoka", "closed-form"}
+    options : EngineOptions, optional
+        heyoka accuracy options.
+
+    Returns
+    -------
+    RunResult
+        Phases in rad, velocities in g/ω.
+    """
+    return get_engine(engine, options).run(
+        gamma, n_impacts=n_impacts, transient=transient, start=start, max_cycles=max_cycles, dense=dense
+    )

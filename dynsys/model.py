@@ -1,0 +1,290 @@
+"""The hybrid system: modes, the take-off window, and the heyoka expressions.
+
+Units: phase ``tau = ω t`` (rad), lengths g/ω², velocities g/ω, accelerations g.
+
+State
+-----
+The integrator works in *relative* coordinates, the gap ``h = y - Γ sin tau``
+between ball and plate and the relative velocity ``w = v - Γ cos tau``.  In
+flight ``h'' = Γ sin tau - 1`` (ball falls at -1, plate accelerates at
+``-Γ sin tau``).  Working with the gap instead of the ball height removes the
+cancellation ``y - Γ sin tau`` between two O(Γ) numbers at every impact, and
+the excess acceleration is written in the factored form
+
+    Γ sin tau - 1 = -2 Γ sin((tau - tau_s)/2) sin((tau - tau_e)/2)
+
+whose roots are exactly the take-off phase ``tau_s`` and the window end
+``tau_e`` (runtime parameters), so it keeps full relative accuracy as Γ → 1⁺.
+
+Modes
+-----
+``FLIGHT``  ballistic; the impact event ``h = 0`` (downward) is armed.
+``DEPART``  ballistic, just after leaving the plate, while the plate still
+            accelerates downward faster than g (``Γ sin tau > 1``).  The gap
+            cannot vanish here (``h'' > 0``), and at the departure instant it has
+            a double (instantaneous collision) or triple (take-off) root, so the
+            impact event is masked until the window-end event ``tau = tau_e``
+            switches to FLIGHT.  This is how dynsys deals with heyoka's
+            behaviour at degenerate roots at the start time: it never asks.
+``STUCK``   moving with the plate; ``h ≡ 0`` so the impact event would be
+            identically zero and is masked; the take-off event
+            ``Γ sin tau - 1 = 0`` (upward), Eq. (1), is armed.
+
+Every event equation is ``mask * f + (1 - mask)``: the constant 1 (never zero)
+where the event is disarmed, so no event equation is ever identically zero.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+
+__all__ = [
+    "Mode",
+    "PAR_GAMMA",
+    "PAR_TAU_S",
+    "PAR_TAU_E",
+    "PAR_FLIGHT",
+    "PAR_DEPART",
+    "PAR_STUCK",
+    "N_PARS",
+    "WINDOW_EDGE_TOL",
+    "TWO_PI",
+    "takeoff_phase",
+    "window_end_phase",
+    "excess_acceleration",
+    "plate_position",
+    "plate_velocity",
+    "plate_acceleration",
+    "in_takeoff_window",
+    "departs_immediately",
+    "next_takeoff",
+    "next_takeoff_split",
+    "reduce_phase",
+    "mode_parameters",
+    "gamma_parameters",
+    "build_equations",
+]
+
+TWO_PI = 2.0 * math.pi
+
+# Cody-Waite split of 2π: _C1 has 33 significant bits so k*_C1 is exact for
+# |k| < 2**20; the remainder carries the rest.  Used to reduce the integrator's
+# time to the plate phase without accumulating k * ulp(2π) per reduction.
+_C1 = float.fromhex("0x1.921fb544p+2")
+_C2 = float.fromhex("0x1.0b4611a626331p-32")  # 2π - _C1; the rest is 1.4e-26
+
+WINDOW_EDGE_TOL: float = 1e-13
+"""Phase tolerance (rad) at the edges of the take-off window.
+
+An impact within this distance of the take-off phase tau_s counts as landing
+*on* the take-off instant (the ball leaves at once); within this distance of the
+window end tau_e it counts as sticking.  Either choice changes the trajectory by
+at most this much in phase, and it keeps the next event of the new mode from
+coinciding with the start time, where root finding is ill-posed.
+"""
+
+
+class Mode(enum.IntEnum):
+    """Modes of the hybrid system (see module docstring)."""
+
+    FLIGHT = 0
+    DEPART = 1
+    STUCK = 2
+
+
+# runtime parameters of the compiled integrator (hy.par[...])
+PAR_GAMMA, PAR_TAU_S, PAR_TAU_E, PAR_FLIGHT, PAR_DEPART, PAR_STUCK = range(6)
+N_PARS = 6
+
+
+def takeoff_phase(gamma: float) -> float:
+    """Take-off phase tau_s in [0, π/2): the root of Γ sin tau_s = 1, Eq. (1).
+
+    Computed as ``atan2(1, sqrt((Γ-1)(Γ+1)))`` rather than ``arcsin(1/Γ)``:
+    the two are equal, but the former keeps full relative accuracy as Γ → 1⁺
+    (``1/Γ`` rounds before ``arcsin`` amplifies the rounding by 1/sqrt(Γ²-1)).
+
+    Parameters
+    ----------
+    gamma : float
+        Γ > 1 (dimensionless).
+
+    Returns
+    -------
+    float
+        Phase in rad.
+    """
+    return math.atan2(1.0, math.sqrt((gamma - 1.0) * (gamma + 1.0)))
+
+
+def window_end_phase(gamma: float) -> float:
+    """End of the take-off window tau_e = π - tau_s (rad).
+
+    On (tau_s, tau_e) the plate accelerates downward faster than g
+    (Γ sin tau > 1): a ball touching the plate leaves it at once.
+    """
+    return math.pi - takeoff_phase(gamma)
+
+
+def excess_acceleration(tau: float, gamma: float, tau_s: float | None = None) -> float:
+    """Relative acceleration of ball over plate in flight, Γ sin tau - 1 (units g).
+
+    Positive inside the take-off window.  Uses the factored form (module
+    docstring), accurate near both roots.
+    """
+    if tau_s is None:
+        tau_s = takeoff_phase(gamma)
+    tau_e = math.pi - tau_s
+    return -2.0 * gamma * math.sin(0.5 * (tau - tau_s)) * math.sin(0.5 * (tau - tau_e))
+
+
+def plate_position(tau, gamma):
+    """Plate height Γ sin tau (g/ω²); dimensionless form of A sin 2πft."""
+    import numpy as np
+
+    return gamma * np.sin(tau)
+
+
+def plate_velocity(tau, gamma):
+    """Plate velocity Γ cos tau (g/ω); dimensionless form of Eqs. (2), (5), (12)."""
+    import numpy as np
+
+    return gamma * np.cos(tau)
+
+
+def plate_acceleration(tau, gamma):
+    """Plate acceleration -Γ sin tau (g)."""
+    import numpy as np
+
+    return -gamma * np.sin(tau)
+
+
+def reduce_phase(tau: float) -> tuple[int, float]:
+    """Split tau into whole cycles k and a phase in [0, 2π): tau = 2πk + phase.
+
+    Cody-Waite reduction: the error does not grow with k (for |k| < 2**20).
+    """
+    k = math.floor(tau / TWO_PI)
+    r = (tau - k * _C1) - k * _C2
+    # rounding of tau/2π can leave r one period off near the boundaries
+    if r < 0.0:
+        k -= 1
+        r = (tau - k * _C1) - k * _C2
+    elif r >= TWO_PI:
+        k += 1
+        r = (tau - k * _C1) - k * _C2
+    return k, r
+
+
+def _wrapped_distance(a: float, b: float) -> float:
+    """Signed phase difference a - b wrapped to (-π, π]."""
+    d = math.fmod(a - b, TWO_PI)
+    if d > math.pi:
+        d -= TWO_PI
+    elif d <= -math.pi:
+        d += TWO_PI
+    return d
+
+
+def in_takeoff_window(phase: float, gamma: float) -> bool:
+    """True where Γ sin(phase) > 1 (strictly inside the take-off window)."""
+    return excess_acceleration(phase, gamma) > 0.0
+
+
+def departs_immediately(phase: float, gamma: float, tau_s: float | None = None) -> bool:
+    """Does a ball that meets the plate at this phase leave it at once?
+
+    The impact is completely inelastic, so the ball ends with the plate's
+    velocity; it stays in contact unless the plate accelerates downward faster
+    than g.  Inside the window (tau_s, tau_e) it leaves at once (the paper's
+    *instantaneous* collision); outside it sticks until the next take-off.
+    At tau_s itself it leaves (the excess acceleration is rising through zero);
+    at tau_e it sticks (falling through zero).  Phases within
+    :data:`WINDOW_EDGE_TOL` of an edge are given to that edge.
+    """
+    if tau_s is None:
+        tau_s = takeoff_phase(gamma)
+    tau_e = math.pi - tau_s
+    if abs(_wrapped_distance(phase, tau_s)) <= WINDOW_EDGE_TOL:
+        return True
+    if abs(_wrapped_distance(phase, tau_e)) <= WINDOW_EDGE_TOL:
+        return False
+    return excess_acceleration(phase, gamma, tau_s) > 0.0
+
+
+def next_takeoff(tau: float, gamma: float, tau_s: float | None = None) -> float:
+    """Absolute phase of the first take-off instant at or after ``tau`` (rad).
+
+    A phase within :data:`WINDOW_EDGE_TOL` *before* a take-off instant returns
+    that instant (stick for that sliver); never skips a whole cycle because of
+    rounding.
+    """
+    k, tau_s = next_takeoff_split(tau, gamma, tau_s)
+    return (k * _C1 + tau_s) + k * _C2
+
+
+def next_takeoff_split(tau: float, gamma: float, tau_s: float | None = None) -> tuple[int, float]:
+    """:func:`next_takeoff` as (whole cycles k, tau_s): the instant is 2πk + tau_s.
+
+    Returning tau_s itself (not a reduced sum) keeps the departure phase
+    bit-identical to the take-off phase.
+    """
+    if tau_s is None:
+        tau_s = takeoff_phase(gamma)
+    k, ph = reduce_phase(tau)
+    if ph - tau_s > WINDOW_EDGE_TOL:
+        k += 1
+    return k, tau_s
+
+
+def gamma_parameters(gamma: float) -> tuple[float, float, float]:
+    """(Γ, tau_s, tau_e) as loaded into the integrator's runtime parameters."""
+    tau_s = takeoff_phase(gamma)
+    return gamma, tau_s, math.pi - tau_s
+
+
+def mode_parameters(mode: Mode) -> tuple[float, float, float]:
+    """Mask values (flight, depart, stuck) for a mode."""
+    return (
+        1.0 if mode == Mode.FLIGHT else 0.0,
+        1.0 if mode == Mode.DEPART else 0.0,
+        1.0 if mode == Mode.STUCK else 0.0,
+    )
+
+
+def build_equations():
+    """The heyoka system and event equations.
+
+    Returns
+    -------
+    dict
+        ``sys`` (list of (var, rhs) pairs), ``vars`` (h, w), ``impact``,
+        ``takeoff`` and ``window_end`` event expressions.  The caller attaches
+        callbacks and directions (impact: downward; take-off and window end:
+        any, since the sign of sin((t - tau)/2) alternates between cycles).
+    """
+    import heyoka as hy
+
+    h, w = hy.make_vars("h", "w")
+    t = hy.time
+    gam = hy.par[PAR_GAMMA]
+    tau_s = hy.par[PAR_TAU_S]
+    tau_e = hy.par[PAR_TAU_E]
+    p_flight, p_depart, p_stuck = hy.par[PAR_FLIGHT], hy.par[PAR_DEPART], hy.par[PAR_STUCK]
+    excess = -2.0 * gam * hy.sin(0.5 * (t - tau_s)) * hy.sin(0.5 * (t - tau_e))
+    # In STUCK the ball moves with the plate: h and w stay at exactly zero.
+    sys = [(h, w), (w, (1.0 - p_stuck) * excess)]
+    # Take-off and window end use the single factor of the excess acceleration
+    # that vanishes there: sin((t - tau_s)/2) is zero exactly at the upward
+    # crossings of Γ sin t = 1 (Eq. (1)), sin((t - tau_e)/2) at the downward
+    # ones.  Unlike the full product, neither vanishes at the instant its mode
+    # is entered (a take-off is a root of the product): heyoka can miss a later
+    # root in a step whose start is itself a root of the event function.
+    return {
+        "sys": sys,
+        "vars": (h, w),
+        "impact": p_flight * h + (1.0 - p_flight),
+        "takeoff": p_stuck * hy.sin(0.5 * (t - tau_s)) + (1.0 - p_stuck),
+        "window_end": p_depart * hy.sin(0.5 * (t - tau_e)) + (1.0 - p_depart),
+    }
