@@ -1,0 +1,109 @@
+"""The paper's Cases I-IV, decided from a computed periodic orbit.
+
+Definitions (Miao, Sui & Wei, PRE 63, 031304; motion period T_p in plate
+periods T, collisions per period, and which collisions stick):
+
+=======  ======  ===========================  ==========
+case     T_p     collisions per period        pattern
+=======  ======  ===========================  ==========
+I        T       one, sticking                ``S``
+II       2T      two, one instantaneous       ``IS``
+III      2T      one, sticking                ``S``
+IV       4T      two, one instantaneous       ``IS``
+=======  ======  ===========================  ==========
+
+Patterns are one letter per collision (``S`` sticks, ``I`` instantaneous),
+rotated so that a sticking collision comes last (:class:`dynsys.returnmap.PeriodicOrbit`).
+Every other orbit, and every non-converged result, is ``"other"`` with its
+signature.  The classifier never looks at Γ: only at the orbit.  (The paper
+assigns cases by Γ ranges; ``docs/orbits.md`` lists where the dynamics differ.)
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+from ._validate import ParameterError
+
+__all__ = ["CASES", "CASE_DEFINITIONS", "Classification", "classify", "classify_gamma"]
+
+CASE_DEFINITIONS: dict[str, tuple[int, str]] = {
+    "I": (1, "S"),
+    "II": (2, "IS"),
+    "III": (2, "S"),
+    "IV": (4, "IS"),
+}
+"""Case -> (motion period in plate cycles, collision pattern)."""
+
+CASES: tuple[str, ...] = ("I", "II", "III", "IV", "other")
+"""All values of :attr:`Classification.case`."""
+
+_DESCRIPTIONS = {
+    "I": "period T, one sticking collision",
+    "II": "period 2T, two collisions, one instantaneous",
+    "III": "period 2T, one sticking collision",
+    "IV": "period 4T, two collisions, one instantaneous",
+}
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class Classification:
+    """Result of :func:`classify`.
+
+    Attributes
+    ----------
+    case : str
+        "I", "II", "III", "IV" or "other".
+    signature : str
+        The orbit's signature ``"<period>T:<pattern>"`` (e.g. ``"2T:IS"``), or
+        ``"not-converged"``.
+    reason : str
+        Why this case: the matching definition, or why none matches.
+    """
+
+    case: str
+    signature: str
+    reason: str
+
+    def __post_init__(self):
+        if self.case not in CASES:
+            raise ParameterError("case", self.case, f"must be one of {list(CASES)}")
+
+
+def classify(orbit) -> Classification:
+    """Classify a :class:`dynsys.returnmap.PeriodicOrbit` as Case I-IV or "other".
+
+    Parameters
+    ----------
+    orbit : PeriodicOrbit
+        A result of :func:`dynsys.returnmap.find_orbit` (or ``solve_orbit``).
+
+    Returns
+    -------
+    Classification
+    """
+    from .returnmap import PeriodicOrbit
+
+    if not isinstance(orbit, PeriodicOrbit):
+        raise ParameterError("orbit", orbit, "must be a dynsys.returnmap.PeriodicOrbit")
+    sig = orbit.signature
+    if not orbit.converged or orbit.period is None:
+        return Classification(case="other", signature=sig,
+                              reason=f"no periodic orbit: {orbit.message or orbit.status}")
+    for case, (period, pattern) in CASE_DEFINITIONS.items():
+        if orbit.period == period and orbit.pattern == pattern:
+            return Classification(case=case, signature=sig, reason=f"Case {case}: {_DESCRIPTIONS[case]}")
+    n_stick = orbit.pattern.count("S")
+    return Classification(
+        case="other",
+        signature=sig,
+        reason=(f"period {orbit.period}T with {len(orbit.pattern)} collision(s) per period, "
+                f"{n_stick} sticking: none of Cases I-IV"),
+    )
+
+
+def classify_gamma(gamma: float, **kw) -> Classification:
+    """``classify(find_orbit(gamma, **kw))``: keyword arguments go to :func:`dynsys.returnmap.find_orbit`."""
+    from .returnmap import find_orbit
+
+    return classify(find_orbit(gamma, **kw))

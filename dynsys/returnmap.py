@@ -1,0 +1,776 @@
+"""Return maps, periodic orbits and their Floquet multipliers.
+
+Units: phases in rad of plate phase (tau = ω t), times in rad, velocities in
+g/ω.  The plate is at ``Γ sin tau``; see ``docs/model.md`` and ``docs/orbits.md``.
+
+The impact map
+--------------
+A completely inelastic impact leaves the ball with the plate's velocity, so the
+state just after an impact is its phase ``φ`` alone.  :func:`impact_map` is one
+application of the map ``φ_i -> φ_{i+1}``:
+
+* if ``φ`` is inside the take-off window ``(tau_s, tau_e)`` (Γ sin φ > 1) the
+  ball leaves at once (the paper's *instantaneous* collision); otherwise it
+  sticks until the next take-off instant ``tau_s`` (Eq. (1));
+* it then flies (Eqs. (3)/(10)) until the next landing (Eqs. (4)/(11)).
+
+For an instantaneous departure with flight time Δ and landing relative velocity
+``w⁻ = V⁻ - u < 0`` (implicit differentiation of the gap ``h(Δ; φ) = 0``)::
+
+    dφ_{i+1}/dφ_i = Δ (1 - Γ sin φ_i) / (-w⁻)
+
+and after a sticking collision the derivative is 0: the take-off phase does not
+depend on where the ball stuck.  The full impact map acts on ``(φ, w⁻)``; the
+pre-impact velocity is destroyed by the inelastic impact, so its Jacobian per
+step is ``[[a, 0], [b, 0]]`` (``a`` the phase derivative above, ``b = dw⁻_{i+1}/dφ_i``)
+and the Floquet multipliers of a period are ``{0, ∏ a}``.  These are exactly the
+saltation-corrected multipliers of the hybrid flow: the saltation matrix of the
+inelastic reset ``(h, w) -> (0, 0)`` has rank 0 in ``w``, which is where the 0
+comes from.
+
+Periodic orbits
+---------------
+:func:`find_orbit` iterates the dynamics after a transient, finds candidate
+periods from the recurrence of the impact phases, refines each candidate by
+Newton's method on ``P^m(φ) - φ`` (``m`` impacts, ``n`` plate cycles) and accepts
+the shortest one that is attracting and that the iterates actually approach.
+:func:`solve_orbit` is the Newton solve alone, so unstable orbits can be found
+and followed in Γ (:func:`continue_orbit`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+
+from . import model
+from ._validate import (
+    ParameterError,
+    check_choice,
+    check_finite,
+    check_gamma,
+    check_nonnegative_int,
+    check_positive,
+    check_positive_int,
+)
+from .flight import Flight, find_landing
+from .model import TWO_PI, reduce_phase
+from .records import ImpactRecords, Start
+
+__all__ = [
+    "MAX_PERIOD",
+    "TRANSIENT",
+    "ORBIT_TOL",
+    "DETECT_TOL",
+    "NEWTON_MAX_ITER",
+    "MARGINAL_TOL",
+    "MapStep",
+    "impact_map",
+    "iterate_map",
+    "map_jacobian",
+    "PeriodicOrbit",
+    "OrbitStatus",
+    "find_orbit",
+    "solve_orbit",
+    "continue_orbit",
+    "flight_locked_orbit",
+    "flip_branch",
+]
+
+MAX_PERIOD: int = 32
+"""Default bound on the motion period searched by :func:`find_orbit`, plate cycles."""
+
+TRANSIENT: int = 3000
+"""Default number of impacts discarded by :func:`find_orbit` before detection.
+
+An attracting orbit with multiplier λ is approached like |λ|^k: 3000 impacts
+leave 1e-13 of the initial distance for |λ| = 0.99, and Newton finishes the job
+for slower approaches (see :func:`find_orbit`)."""
+
+ORBIT_TOL: float = 1e-11
+"""Default Newton tolerance on the return-map residual ``|P^m(φ) - φ|``, rad.
+
+The refinement continues to the rounding floor; the orbit is reported as
+converged when the final residual is at most this (typically it is ~1e-15)."""
+
+DETECT_TOL: float = 1e-3
+"""Recurrence tolerance (rad) for a *candidate* period: the last recorded impact
+phases repeat after m impacts to within this.  A candidate is only a guess for
+Newton; acceptance requires the refined orbit to be attracting and approached."""
+
+NEWTON_MAX_ITER: int = 60
+"""Bound on Newton iterations in :func:`solve_orbit`."""
+
+MARGINAL_TOL: float = 1e-6
+"""An orbit with ``| |λ| - 1 | <= MARGINAL_TOL`` is reported with status
+``"marginal"`` (at a bifurcation: convergence of the iterates is algebraic)."""
+
+_RECORD_EXTRA = 16
+_NEWTON_MAX_STEP = 0.5  # rad: damping of Newton steps (the map is 2π-periodic)
+
+
+class OrbitStatus:
+    """Values of :attr:`PeriodicOrbit.status`."""
+
+    CONVERGED = "converged"
+    """Attracting (or solved, for :func:`solve_orbit`) orbit with residual <= tol."""
+    MARGINAL = "marginal"
+    """Converged, but |λ| is within :data:`MARGINAL_TOL` of 1 (at a bifurcation)."""
+    NOT_CONVERGED = "not-converged"
+    """No attracting orbit of period <= bound was found (chaotic or longer period)."""
+    NEWTON_FAILED = "newton-failed"
+    """Newton did not reach the tolerance (or left the orbit's pattern / period)."""
+    RUN_FAILED = "run-failed"
+    """The underlying engine run did not complete (see message)."""
+
+
+# -----------------------------------------------------------------------------
+# the impact map
+# -----------------------------------------------------------------------------
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class MapStep:
+    """One application of the impact map (result of :func:`impact_map`).
+
+    Attributes
+    ----------
+    ok : bool
+        False if the landing solve or the engine run failed (see ``message``).
+    phase : float
+        Phase of the next impact, mod 2π, rad.
+    cycles : int
+        Whole plate cycles from the input impact to the next one: the next impact
+        is at absolute phase ``2π·cycles + phase`` when the input impact is at
+        its phase in [0, 2π).
+    relative_velocity : float
+        Landing relative velocity ``w⁻ = V⁻ - u`` of the next impact (<= 0), g/ω.
+    flight_time : float
+        Duration Δ of the flight that ends at the next impact, rad.
+    stuck : bool
+        True if the *input* collision sticks (the ball waits for the take-off
+        instant tau_s, Eq. (1)); False if it is instantaneous.
+    stick_time : float
+        Time spent stuck after the input collision, rad (0 if instantaneous).
+    departure_phase : float
+        Phase of the departure (mod 2π), rad: the input phase, or tau_s.
+    derivative : float
+        dφ_{i+1}/dφ_i = Δ (1 - Γ sin φ_i)/(-w⁻) (0 after sticking); ±inf at a
+        grazing landing (w⁻ = 0).
+    velocity_derivative : float
+        dw⁻_{i+1}/dφ_i, g/ω per rad (0 after sticking).
+    message : str
+    """
+
+    ok: bool
+    phase: float
+    cycles: int
+    relative_velocity: float
+    flight_time: float
+    stuck: bool
+    stick_time: float
+    departure_phase: float
+    derivative: float
+    velocity_derivative: float
+    message: str = ""
+
+
+def _derivatives(gamma: float, dep: float, delta: float, w: float) -> tuple[float, float]:
+    """(dφ'/dφ, dw⁻'/dφ) for an instantaneous departure at phase ``dep``."""
+    excess = model.excess_acceleration(dep, gamma)  # Γ sin φ - 1
+    if w == 0.0:
+        a = -math.copysign(math.inf, excess) if delta > 0 else math.nan
+        return a, math.nan
+    a = delta * (-excess) / (-w)
+    # w⁻(φ) = Γ cos φ - Δ - Γ cos(φ + Δ) with Δ = Δ(φ), dΔ/dφ = a - 1
+    land = dep + delta
+    b = -gamma * math.sin(dep) - (a - 1.0) + gamma * math.sin(land) * a
+    return a, b
+
+
+def _map_closed_form(phase: float, gamma: float, tau_s: float) -> MapStep:
+    k0 = 0
+    if model.departs_immediately(phase, gamma, tau_s):
+        dep, stuck, stick = phase, False, 0.0
+    else:
+        k0, dep = model.next_takeoff_split(phase, gamma, tau_s)
+        stuck = True
+        stick = (k0 * TWO_PI - phase) + dep
+    land = find_landing(Flight(gamma, dep), tau_s)
+    if not land.ok:
+        return MapStep(ok=False, phase=math.nan, cycles=0, relative_velocity=math.nan, flight_time=math.nan,
+                       stuck=stuck, stick_time=stick, departure_phase=dep, derivative=math.nan,
+                       velocity_derivative=math.nan, message=land.message)
+    k1, nxt = reduce_phase(dep + land.duration)
+    if stuck:
+        a, b = 0.0, 0.0
+    else:
+        a, b = _derivatives(gamma, dep, land.duration, land.relative_velocity)
+    return MapStep(ok=True, phase=nxt, cycles=k0 + k1, relative_velocity=land.relative_velocity,
+                   flight_time=land.duration, stuck=stuck, stick_time=stick, departure_phase=dep,
+                   derivative=a, velocity_derivative=b, message="grazing landing" if land.grazing else "")
+
+
+def _map_heyoka(phase: float, gamma: float, tau_s: float) -> MapStep:
+    from .engine import HeyokaEngine
+
+    # a ball arriving at the plate at `phase` (any negative relative velocity:
+    # the inelastic impact forgets it) -> the engine applies the impact law at
+    # the start and records the next impact
+    res = HeyokaEngine().run(gamma, n_impacts=2, start=Start(phase=phase, height=0.0, velocity=-1.0))
+    rec = res.impacts
+    if not res.ok or len(rec) < 2:
+        return MapStep(ok=False, phase=math.nan, cycles=0, relative_velocity=math.nan, flight_time=math.nan,
+                       stuck=bool(rec.stuck[0]) if len(rec) else False, stick_time=math.nan,
+                       departure_phase=math.nan, derivative=math.nan, velocity_derivative=math.nan,
+                       message=res.message or "heyoka run did not record the next impact")
+    stuck = bool(rec.stuck[0])
+    dep = float(rec.takeoff_phase[0])
+    delta = float(rec.flight_duration[1])
+    w = float(rec.v_rel[1])
+    a, b = (0.0, 0.0) if stuck else _derivatives(gamma, dep, delta, w)
+    return MapStep(ok=True, phase=float(rec.phase[1]), cycles=int(rec.cycle[1] - rec.cycle[0]),
+                   relative_velocity=w, flight_time=delta, stuck=stuck,
+                   stick_time=float(rec.stick_duration[0]), departure_phase=dep, derivative=a,
+                   velocity_derivative=b)
+
+
+_ENGINES = ("closed-form", "heyoka")
+
+
+def impact_map(phase: float, gamma: float, *, engine: str = "closed-form") -> MapStep:
+    """One application of the 1-D impact map (state after an inelastic impact = its phase).
+
+    The collision at ``phase`` is instantaneous if the phase is inside the
+    take-off window (Γ sin φ > 1), else the ball sticks until the next take-off
+    instant tau_s = arcsin(1/Γ) (Eq. (1)); the flight that follows is the
+    paper's Eq. (3)/(10), ending at the landing of Eq. (4)/(11).
+
+    Parameters
+    ----------
+    phase : float
+        Phase of the impact, rad (any real; reduced mod 2π).
+    gamma : float
+        Γ > 1 (dimensionless).
+    engine : {"closed-form", "heyoka"}, default "closed-form"
+        "closed-form": the closed-form flight with the guaranteed bracketed
+        landing solve of :func:`dynsys.flight.find_landing` (the flight solver of
+        :class:`dynsys.ClosedFormEngine`; exact to rounding, bounded by the
+        parabola's fall to -Γ).  "heyoka": one bounded two-impact run of
+        :class:`dynsys.HeyokaEngine` (default cycle bound).
+
+    Returns
+    -------
+    MapStep
+        Next phase (mod 2π, rad), cycles elapsed, landing relative velocity (g/ω),
+        flight time (rad), stuck flag and the derivatives.
+    """
+    gamma = check_gamma("gamma", gamma)
+    phase = check_finite("phase", phase)
+    engine = check_choice("engine", engine, _ENGINES)
+    _, phase = reduce_phase(phase)
+    tau_s = model.takeoff_phase(gamma)
+    if engine == "heyoka":
+        return _map_heyoka(phase, gamma, tau_s)
+    return _map_closed_form(phase, gamma, tau_s)
+
+
+def iterate_map(phase: float, gamma: float, n: int, *, engine: str = "closed-form") -> list[MapStep]:
+    """``n`` successive applications of :func:`impact_map` from ``phase`` (bounded by n).
+
+    Stops early (shorter list, last step ``ok=False``) if a step fails.
+    """
+    n = check_positive_int("n", n)
+    out = []
+    p = phase
+    for _ in range(n):
+        st = impact_map(p, gamma, engine=engine)
+        out.append(st)
+        if not st.ok:
+            break
+        p = st.phase
+    return out
+
+
+def map_jacobian(steps) -> np.ndarray:
+    """2×2 Jacobian of the full (phase, w⁻) impact map over a sequence of steps.
+
+    Each step contributes ``[[a, 0], [b, 0]]`` (a = dφ'/dφ, b = dw⁻'/dφ); the
+    product is returned (later steps on the left).  Its eigenvalues are the
+    Floquet multipliers ``{0, ∏ a}``.
+    """
+    J = np.eye(2)
+    for st in steps:
+        J = np.array([[st.derivative, 0.0], [st.velocity_derivative, 0.0]]) @ J
+    return J
+
+
+# -----------------------------------------------------------------------------
+# periodic orbits
+# -----------------------------------------------------------------------------
+
+
+def _wrap(d: float) -> float:
+    """Phase difference wrapped to (-π, π]."""
+    d = math.fmod(d, TWO_PI)
+    if d > math.pi:
+        d -= TWO_PI
+    elif d <= -math.pi:
+        d += TWO_PI
+    return d
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True, eq=False)
+class PeriodicOrbit:
+    """A periodic orbit of the impact map (or the honest statement that none was found).
+
+    Attributes
+    ----------
+    gamma : float
+        Γ (dimensionless).
+    converged : bool
+        True if a periodic orbit was found with residual <= tolerance (status
+        ``"converged"`` or ``"marginal"``).
+    status : str
+        One of :class:`OrbitStatus`.
+    message : str
+        Human-readable explanation (always set when not converged).
+    period : int or None
+        Motion period T_p in plate cycles T (None if not converged).
+    impacts : ImpactRecords
+        The collisions of exactly one period, time-ordered, times relative to the
+        first one's cycle (cycle 0), rotated so that a sticking collision, if any,
+        comes last.  ``flight_duration[0]`` is the flight from the last impact
+        (periodicity).  Phases rad, velocities g/ω.
+    pattern : str
+        One letter per collision, same order: ``S`` sticks, ``I`` instantaneous.
+    multipliers : numpy.ndarray of complex
+        Floquet multipliers of the full (phase, w⁻) impact map over one period:
+        ``[0, λ]`` with ``λ = ∏ dφ_{i+1}/dφ_i``.
+    residual : float
+        ``|P^m(φ_0) - φ_0|`` wrapped, rad, evaluated with the closed-form map.
+    engine : str
+        Engine of the detection run (closed-form for the Newton refinement).
+    """
+
+    gamma: float
+    converged: bool
+    status: str
+    message: str = ""
+    period: int | None = None
+    impacts: ImpactRecords = dataclasses.field(default_factory=ImpactRecords.empty)
+    pattern: str = ""
+    multipliers: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0, dtype=complex))
+    residual: float = math.nan
+    engine: str = "closed-form"
+
+    @property
+    def signature(self) -> str:
+        """``"<period>T:<pattern>"``, e.g. ``"2T:IS"``; ``"not-converged"`` otherwise."""
+        if not self.converged or self.period is None:
+            return "not-converged"
+        return f"{self.period}T:{self.pattern}"
+
+    @property
+    def impacts_per_period(self) -> int:
+        return len(self.impacts)
+
+    @property
+    def phases(self) -> np.ndarray:
+        """Impact phases of one period, rad mod 2π."""
+        return self.impacts.phase
+
+    @property
+    def multiplier(self) -> float:
+        """The nontrivial multiplier λ = ∏ a (NaN if not converged)."""
+        return float(self.multipliers[-1].real) if len(self.multipliers) else math.nan
+
+    @property
+    def stable(self) -> bool:
+        """|λ| < 1 (attracting)."""
+        return bool(len(self.multipliers)) and abs(self.multipliers[-1]) < 1.0
+
+
+def _canonical_rotation(pattern: str, phases) -> int:
+    """Start index of the canonical rotation of a cyclic orbit.
+
+    With sticking collisions: among rotations ending in S, the lexicographically
+    smallest pattern (ties: smallest first phase).  Without: the rotation that
+    starts at the smallest phase.  Makes signatures independent of where the
+    iteration happened to start.
+    """
+    m = len(pattern)
+    best, key = 0, None
+    for r in range(m):
+        rot = pattern[r:] + pattern[:r]
+        if "S" in pattern and rot[-1] != "S":
+            continue
+        k = (rot, phases[r])
+        if key is None or k < key:
+            best, key = r, k
+    return best
+
+
+def _build_orbit(gamma, phi0, steps, status, message, residual, engine) -> PeriodicOrbit:
+    """Assemble a PeriodicOrbit from the m steps starting at impact phase phi0."""
+    m = len(steps)
+    phases = [phi0] + [st.phase for st in steps[:-1]]
+    pattern = "".join("S" if st.stuck else "I" for st in steps)
+    r = _canonical_rotation(pattern, phases)
+    steps = steps[r:] + steps[:r]
+    phases = phases[r:] + phases[:r]
+    pattern = pattern[r:] + pattern[:r]
+    period = int(sum(st.cycles for st in steps))
+    # step i goes from impact i to impact i+1; impact i's landing data are in step i-1
+    cycle = np.zeros(m, dtype=np.int64)
+    for i in range(1, m):
+        cycle[i] = cycle[i - 1] + steps[i - 1].cycles
+    ph = np.asarray(phases, dtype=float)
+    time = cycle * TWO_PI + ph
+    w = np.array([steps[i - 1].relative_velocity for i in range(m)])
+    u = gamma * np.cos(ph)
+    stuck = np.array([st.stuck for st in steps], dtype=bool)
+    stick = np.array([st.stick_time for st in steps])
+    to_phase = np.array([st.departure_phase for st in steps])
+    to_time = time + stick
+    flight = np.array([steps[i - 1].flight_time for i in range(m)])
+    rec = ImpactRecords(time=time, cycle=cycle, phase=ph, v_ball=u + w, v_plate=u, v_rel=w, stuck=stuck,
+                        stick_duration=stick, takeoff_time=to_time, takeoff_phase=to_phase,
+                        flight_duration=flight)
+    J = map_jacobian(steps)
+    mult = np.linalg.eigvals(J).astype(complex)
+    mult = mult[np.argsort(np.abs(mult), kind="stable")]
+    lam = float(np.prod([st.derivative for st in steps])) + 0.0  # + 0.0: no -0 from 0·(negative)
+    # the eigen-solver returns 0 and the (1,1) entry; keep the exactly computed product
+    mult = np.array([0.0, lam], dtype=complex) if np.all(np.isfinite(mult)) else mult
+    if status == OrbitStatus.CONVERGED and abs(abs(lam) - 1.0) <= MARGINAL_TOL:
+        status = OrbitStatus.MARGINAL
+        message = (message + "; " if message else "") + (
+            f"|λ| = {abs(lam):.9f} is within {MARGINAL_TOL:g} of 1: at a bifurcation")
+    converged = status in (OrbitStatus.CONVERGED, OrbitStatus.MARGINAL)
+    return PeriodicOrbit(gamma=gamma, converged=converged, status=status, message=message,
+                         period=period, impacts=rec, pattern=pattern, multipliers=mult,
+                         residual=residual, engine=engine)
+
+
+def _steps_from(phi0, gamma, m):
+    steps = iterate_map(phi0, gamma, m)
+    if len(steps) < m or not steps[-1].ok:
+        return None
+    return steps
+
+
+def _newton(gamma, phi, m, tol):
+    """Newton on F(φ) = wrap(P^m(φ) - φ), to the rounding floor.
+
+    Returns (phi, steps, residual, iterations, message).  Always takes at least
+    one step (an orbit with a sticking collision is then exact: F' = -1 and the
+    step lands on P^m(φ)), and continues while the residual decreases, so the
+    returned residual is the smallest reached; bounded by NEWTON_MAX_ITER.
+    """
+    best = None  # (res, phi, steps)
+    for it in range(NEWTON_MAX_ITER):
+        steps = _steps_from(phi, gamma, m)
+        if steps is None:
+            if best is not None:
+                break
+            return phi, None, math.nan, it, "a map step failed during Newton"
+        res = abs(_wrap(steps[-1].phase - phi))
+        if best is not None and res >= best[0] and best[0] <= tol:
+            break  # rounding floor reached
+        if best is None or res < best[0]:
+            best = (res, phi, steps)
+        if res == 0.0:
+            break
+        r = _wrap(steps[-1].phase - phi)
+        lam = math.prod(st.derivative for st in steps)
+        denom = lam - 1.0
+        if not math.isfinite(denom) or denom == 0.0:
+            return best[1], best[2], best[0], it, f"Newton derivative λ-1 = {denom!r} unusable"
+        dphi = -r / denom
+        if abs(dphi) > _NEWTON_MAX_STEP:
+            dphi = math.copysign(_NEWTON_MAX_STEP, dphi)
+        _, new = reduce_phase(phi + dphi)
+        if new == phi:
+            break
+        phi = new
+    else:
+        if best[0] > tol:
+            return best[1], best[2], best[0], NEWTON_MAX_ITER, (
+                f"Newton bound of {NEWTON_MAX_ITER} iterations reached")
+    return best[1], best[2], best[0], it, ""
+
+
+def solve_orbit(gamma: float, phase_guess: float, period: int, n_impacts: int, *,
+                tol: float = ORBIT_TOL) -> PeriodicOrbit:
+    """Solve ``P^m(φ) = φ`` (m = ``n_impacts``, spanning ``period`` plate cycles) by Newton.
+
+    Finds stable and unstable orbits alike (no iteration of the dynamics), so
+    families can be followed through their bifurcations (:func:`continue_orbit`).
+    Newton steps are damped to at most 0.5 rad and bounded by
+    :data:`NEWTON_MAX_ITER`; the map is the closed-form one.
+
+    Parameters
+    ----------
+    gamma : float
+        Γ > 1.
+    phase_guess : float
+        Guess for the phase of one impact of the orbit, rad.
+    period : int
+        Motion period n, plate cycles (the orbit must span exactly n cycles).
+    n_impacts : int
+        Collisions per period m.
+    tol : float, default :data:`ORBIT_TOL` (1e-11)
+        Accepted residual |P^m(φ) - φ|, rad.
+
+    Returns
+    -------
+    PeriodicOrbit
+        ``converged`` with status "converged"/"marginal", or status
+        "newton-failed" with the reason (including a solution with the wrong
+        number of cycles or a shorter minimal period).
+    """
+    gamma = check_gamma("gamma", gamma)
+    phase_guess = check_finite("phase_guess", phase_guess)
+    period = check_positive_int("period", period)
+    n_impacts = check_positive_int("n_impacts", n_impacts)
+    tol = check_positive("tol", tol)
+    _, phi = reduce_phase(phase_guess)
+    phi, steps, res, it, msg = _newton(gamma, phi, n_impacts, tol)
+    if steps is None or msg or not res <= tol:
+        return PeriodicOrbit(gamma=gamma, converged=False, status=OrbitStatus.NEWTON_FAILED,
+                             message=msg or f"residual {res:.3g} rad > tol {tol:g}", residual=res)
+    cyc = sum(st.cycles for st in steps)
+    if cyc != period:
+        return PeriodicOrbit(gamma=gamma, converged=False, status=OrbitStatus.NEWTON_FAILED,
+                             message=f"Newton converged to an orbit of {n_impacts} impacts spanning {cyc} "
+                                     f"cycles, not {period}", residual=res)
+    mp = _minimal_period(phi, steps, tol)
+    if mp < n_impacts:
+        return PeriodicOrbit(gamma=gamma, converged=False, status=OrbitStatus.NEWTON_FAILED,
+                             message=f"Newton converged to an orbit of minimal period {mp} impacts "
+                                     f"(asked for {n_impacts})", residual=res)
+    return _build_orbit(gamma, phi, steps, OrbitStatus.CONVERGED, f"Newton: {it} iterations", res,
+                        "closed-form")
+
+
+def _minimal_period(phi0, steps, tol) -> int:
+    m = len(steps)
+    phases = [phi0] + [st.phase for st in steps[:-1]]
+    for d in range(1, m):
+        if m % d == 0 and all(abs(_wrap(phases[(i + d) % m] - phases[i])) <= 1e3 * max(tol, 1e-13)
+                              for i in range(m)):
+            return d
+    return m
+
+
+def _as_start(start) -> Start:
+    if start is None:
+        return Start()
+    if isinstance(start, Start):
+        return start
+    return Start(phase=check_finite("start", start))
+
+
+def find_orbit(gamma: float, *, max_period: int = MAX_PERIOD, transient: int = TRANSIENT,
+               tol: float = ORBIT_TOL, start=None, engine: str = "heyoka") -> PeriodicOrbit:
+    """The attracting periodic orbit reached from ``start``, or an honest "not converged".
+
+    Procedure (every loop bounded):
+
+    1. run the engine for ``transient`` impacts, then record
+       ``2·(max_period + 1) + 16`` more (each plate cycle holds at most one
+       departure, so a period of n cycles has at most n impacts);
+    2. for every m (impacts per period) whose last recorded phases recur after m
+       impacts to within :data:`DETECT_TOL` with a constant number n <= max_period
+       of cycles, in increasing m: refine by Newton (:func:`solve_orbit`) from the
+       last recorded impact;
+    3. accept the first candidate that (a) converges with residual <= ``tol``,
+       (b) has minimal period m, (c) is attracting, |λ| <= 1 + :data:`MARGINAL_TOL`,
+       and (d) is where the iterates go: the last recorded phases lie within
+       :data:`DETECT_TOL` of the orbit.
+
+    Near a bifurcation (|λ| -> 1) the iterates approach slowly; the Newton
+    refinement still returns the orbit to full precision as long as the iterates
+    are within DETECT_TOL, and status "marginal" flags |λ| within
+    :data:`MARGINAL_TOL` of 1.  If the iterates are still farther away than
+    DETECT_TOL after the transient, the result is "not converged" (raise
+    ``transient``).  A chaotic attractor or a period > ``max_period`` never
+    yields a short period: an unstable periodic orbit found by Newton in a
+    chaotic band is rejected by (c).
+
+    Parameters
+    ----------
+    gamma : float
+        Γ > 1.
+    max_period : int, default :data:`MAX_PERIOD` (32)
+        Largest motion period searched, plate cycles.
+    transient : int, default :data:`TRANSIENT` (3000)
+        Impacts discarded before detection.
+    tol : float, default :data:`ORBIT_TOL` (1e-11)
+        Residual accepted for the refined orbit, rad.
+    start : float or Start, optional
+        Initial phase (ball at rest on the plate) or a :class:`dynsys.Start`;
+        default at rest at phase 0.
+    engine : {"heyoka", "closed-form"}, default "heyoka"
+        Engine of the transient + detection run (the refinement uses the
+        closed-form map).
+
+    Returns
+    -------
+    PeriodicOrbit
+    """
+    from .engine import simulate
+
+    gamma = check_gamma("gamma", gamma)
+    max_period = check_positive_int("max_period", max_period)
+    transient = check_nonnegative_int("transient", transient)
+    tol = check_positive("tol", tol)
+    engine = check_choice("engine", engine, _ENGINES)
+    st = _as_start(start)
+    n_rec = 2 * (max_period + 1) + _RECORD_EXTRA
+    res = simulate(gamma, n_impacts=n_rec, transient=transient, start=st, engine=engine)
+    if not res.ok:
+        return PeriodicOrbit(gamma=gamma, converged=False, status=OrbitStatus.RUN_FAILED,
+                             message=f"engine run failed: {res.message}", engine=engine)
+    rec = res.impacts
+    ph = rec.phase
+    cyc = rec.cycle
+    N = len(ph)
+    rejected = []
+    for m in range(1, max_period + 1):
+        # compare the last block of phases with the block m impacts earlier
+        span = min(N - m, max(2 * m, 8))
+        if span <= 0:
+            break
+        i0 = N - m - span
+        d = max(abs(_wrap(ph[i + m] - ph[i])) for i in range(i0, N - m))
+        ncyc = {int(cyc[i + m] - cyc[i]) for i in range(i0, N - m)}
+        if d > DETECT_TOL or len(ncyc) != 1:
+            continue
+        n = ncyc.pop()
+        if n > max_period:
+            break
+        orb = solve_orbit(gamma, float(ph[-1]), n, m, tol=tol)
+        if not orb.converged:
+            rejected.append(f"m={m}: {orb.message}")
+            continue
+        lam = abs(orb.multipliers[-1])
+        if lam > 1.0 + MARGINAL_TOL:
+            rejected.append(f"{orb.signature} unstable (|λ| = {lam:.4g})")
+            continue
+        # (d) the iterates are at the orbit
+        dist = max(min(abs(_wrap(p - q)) for q in orb.phases) for p in ph[-m:])
+        if dist > DETECT_TOL:
+            rejected.append(f"{orb.signature}: iterates {dist:.2g} rad away")
+            continue
+        msg = f"attracting orbit after {transient} transient impacts; {orb.message}; iterates within {dist:.2g} rad"
+        return dataclasses.replace(orb, message=msg if orb.status == OrbitStatus.CONVERGED
+                                   else msg + "; " + orb.message.split("; ")[-1], engine=engine)
+    why = "; ".join(rejected[:4])
+    return PeriodicOrbit(gamma=gamma, converged=False, status=OrbitStatus.NOT_CONVERGED,
+                         message=f"not converged: chaotic or period > {max_period} plate cycles "
+                                 f"(after {transient} transient impacts)" + (f"; rejected: {why}" if why else ""),
+                         engine=engine)
+
+
+def continue_orbit(orbit: PeriodicOrbit, gammas, *, tol: float = ORBIT_TOL) -> list[PeriodicOrbit]:
+    """Follow an orbit family in Γ by natural-parameter continuation.
+
+    Each solve starts from the previous solution's first phase (same period and
+    number of impacts).  Stops at the first Γ where Newton fails or the
+    collision pattern changes (a sticking/instantaneous switch is a bifurcation
+    of the family); the list holds the orbits solved up to there.
+    """
+    if not isinstance(orbit, PeriodicOrbit) or not orbit.converged:
+        raise ParameterError("orbit", orbit, "must be a converged PeriodicOrbit")
+    out = []
+    prev = orbit
+    for g in gammas:
+        nxt = solve_orbit(g, float(prev.phases[0]), prev.period, prev.impacts_per_period, tol=tol)
+        if not nxt.converged or nxt.pattern != prev.pattern:
+            break
+        out.append(nxt)
+        prev = nxt
+    return out
+
+
+# -----------------------------------------------------------------------------
+# closed forms (test oracles; derivations in docs/orbits.md)
+# -----------------------------------------------------------------------------
+
+
+def flight_locked_orbit(gamma: float, n: int = 1) -> dict:
+    """Closed form of the flight-locked period-n orbit (one instantaneous impact per n cycles).
+
+    The flight lasts exactly 2πn: ``Γ cos φ* = nπ``, ``w⁻ = -2nπ`` and
+    ``λ = 1 - sqrt(Γ² - n²π²)``; it exists for Γ >= Γ_cn = sqrt(n²π² + 1).
+
+    Returns
+    -------
+    dict
+        ``phase`` (rad), ``relative_velocity`` (g/ω), ``multiplier``.
+    """
+    gamma = check_gamma("gamma", gamma)
+    n = check_positive_int("n", n)
+    c = n * math.pi
+    if gamma * gamma < c * c + 1.0:
+        raise ParameterError("gamma", gamma, f"the flight-locked period-{n} orbit needs Γ >= sqrt(n²π²+1)")
+    return {"phase": math.acos(c / gamma), "relative_velocity": -2.0 * c,
+            "multiplier": 1.0 - math.sqrt(gamma * gamma - c * c)}
+
+
+def flip_branch(delta: float) -> dict:
+    """Closed form (parametrised by δ) of the period-2 orbit born at the flip of the period-1 orbit.
+
+    Two instantaneous impacts at ``φ̄ ∓ δ/2`` with flights ``2π + δ`` and
+    ``2π - δ``.  The landing conditions are linear in ``c = Γ cos φ̄``,
+    ``s = Γ sin φ̄`` for fixed δ::
+
+        4π cos(δ/2) c + 2δ sin(δ/2) s = 4π² + δ²
+        (2δ cos(δ/2) - 4 sin(δ/2)) c + 4π sin(δ/2) s = 4πδ
+
+    so Γ = sqrt(c² + s²) and φ̄ = atan2(s, c).  As δ -> 0, c -> π, s -> 2 and
+    Γ -> sqrt(π² + 4), the flip point.  Valid while both landings stay inside the
+    take-off window and are first landings (checked by the tests with the map).
+
+    Parameters
+    ----------
+    delta : float
+        Half the difference of the two flight times, rad (δ != 0).
+
+    Returns
+    -------
+    dict
+        ``gamma``, ``phases`` (φ̄ - δ/2, φ̄ + δ/2; rad), ``flights`` (rad),
+        ``relative_velocities`` (g/ω), ``multiplier`` (λ of the 2-impact period).
+    """
+    delta = check_finite("delta", delta)
+    if delta == 0.0:
+        raise ParameterError("delta", delta, "must be != 0 (δ = 0 is the flip point itself)")
+    ch, sh = math.cos(0.5 * delta), math.sin(0.5 * delta)
+    a11, a12, b1 = 4 * math.pi * ch, 2 * delta * sh, 4 * math.pi ** 2 + delta ** 2
+    # 2δ cos(δ/2) - 4 sin(δ/2) = -4 (sin(δ/2) - (δ/2) cos(δ/2)) is O(δ³): use a series for small δ
+    x = 0.5 * delta
+    if abs(x) < 0.1:
+        # sin x - x cos x = x³/3 - x⁵/30 + x⁷/840 - x⁹/45360 + ...
+        x2 = x * x
+        smc = x * x2 * (1 / 3 - x2 * (1 / 30 - x2 * (1 / 840 - x2 / 45360)))
+    else:
+        smc = math.sin(x) - x * math.cos(x)
+    a21, a22, b2 = -4.0 * smc, 4 * math.pi * sh, 4 * math.pi * delta
+    det = a11 * a22 - a12 * a21
+    c = (b1 * a22 - a12 * b2) / det
+    s = (a11 * b2 - a21 * b1) / det
+    gamma = math.hypot(c, s)
+    phib = math.atan2(s, c)
+    p1, p2 = phib - 0.5 * delta, phib + 0.5 * delta
+    d1, d2 = TWO_PI + delta, TWO_PI - delta
+    w1 = gamma * math.cos(p1) - d1 - gamma * math.cos(p2)  # landing at p2 after flight d1
+    w2 = gamma * math.cos(p2) - d2 - gamma * math.cos(p1)
+    a1 = d1 * (1 - gamma * math.sin(p1)) / (-w1)
+    a2 = d2 * (1 - gamma * math.sin(p2)) / (-w2)
+    return {"gamma": gamma, "phases": (p1, p2), "flights": (d1, d2), "relative_velocities": (w2, w1),
+            "multiplier": a1 * a2}
