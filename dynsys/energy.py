@@ -1,0 +1,682 @@
+"""Energy given to the sphere at each collision, and the mean power input P.
+
+The paper (Miao, Sui & Wei, PRE 63, 031304) treats the granular layer as one
+completely inelastic "sphere" of N grains of mass m.  At each collision with
+the plate the sphere's velocity jumps from V⁻ to the plate velocity u, and an
+energy ΔE is handed to the grains as "internal energy" (their random motion).
+Everything here is **per grain**: the paper's Eqs. (6), (8) both carry the
+factor N m, so N cancels from v₀ and from E₀ = (m/2)⟨v²⟩ (Eq. 9), and its
+P is defined "for each grain".  So ΔE below is (m/2)(…) with m the mass of
+one grain.
+
+Two energy models (:data:`ENERGY_MODELS`):
+
+``"dissipated"`` (the default, :data:`DEFAULT_ENERGY_MODEL`)
+    ΔE = (m/2)(V⁻ − u)²: the kinetic energy lost in a completely inelastic
+    collision with a massive plate.  In the plate frame the ball arrives at
+    V⁻ − u and ends at rest, so this is frame independent and ≥ 0; it is the
+    energy that actually becomes internal energy.
+``"paper-eq6"``
+    ΔE = (m/2)(3u² − 4uV⁻ + V⁻²), Eq. (6)/(13) exactly as printed.
+    Algebraically (m/2)(u − V⁻)(3u − V⁻) = (m/2)(V⁻ − u)² + m u (u − V⁻):
+    the dissipated energy **plus the work m u (u − V⁻) the plate does on the
+    ball during the collision** (which goes into the ball's centre-of-mass
+    kinetic energy (m/2)(u² − V⁻²) + dissipation, not into internal energy).
+    It depends on the frame, is twice the dissipated energy on the
+    flight-locked orbit (V⁻ = −u), and is *negative* when 3u < V⁻ < u
+    (plate moving down, ball overtaking it by less than twice its speed).
+
+Units: inputs dimensionless (phases rad, velocities g/ω, durations rad of
+plate phase) as produced by the engine; outputs SI (J, W, s, m/s), converted
+through :class:`dynsys.params.Drive`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+
+from ._validate import ParameterError, check_choice, check_gamma, check_positive, check_positive_int
+from .model import TWO_PI
+from .params import PAPER_GRAINS, Drive, Grains, paper_drive
+
+__all__ = [
+    "ENERGY_MODELS",
+    "DEFAULT_ENERGY_MODEL",
+    "PERIOD_CLOSURE_TOL",
+    "energy_factor",
+    "collision_energy",
+    "plate_work",
+    "CollisionCycle",
+    "PowerInput",
+    "mean_power",
+    "RunPower",
+    "run_mean_power",
+    "cycle_from_run",
+    "FALLBACK_IMPACTS",
+    "EnergyReport",
+    "energy_report",
+]
+
+ENERGY_MODELS = ("dissipated", "paper-eq6")
+"""Names accepted by ``energy_model=``: see the module docstring."""
+
+DEFAULT_ENERGY_MODEL = "dissipated"
+"""Default energy model: the energy dissipated in the inelastic collision, (m/2)(V⁻ − u)²."""
+
+PERIOD_CLOSURE_TOL = 1e-9
+"""Tolerance (rad) on Σ intervals = 2π n when a cycle is built from records.
+
+The intervals come from differences of accurately reduced phases (errors of a
+few ulps of 2π n), so 1e-9 rad only catches records that are not one period."""
+
+
+def energy_factor(v_ball, v_plate, energy_model: str = DEFAULT_ENERGY_MODEL):
+    """Energy per collision per unit grain mass, in units of (g/ω)² (or of the inputs²).
+
+    Parameters
+    ----------
+    v_ball : float or array
+        Ball velocity just before impact V⁻ (Eq. (4)/(11)), any velocity unit.
+    v_plate : float or array
+        Plate velocity at impact u (Eq. (5)/(12)), same unit.
+    energy_model : {"dissipated", "paper-eq6"}, default :data:`DEFAULT_ENERGY_MODEL`
+
+    Returns
+    -------
+    float or ndarray
+        ``(V⁻ − u)²/2`` ("dissipated") or ``(3u² − 4uV⁻ + V⁻²)/2`` ("paper-eq6",
+        Eq. (6)/(13) without the factor m), in velocity unit².  Multiply by the
+        grain mass (kg) with velocities in m/s to get J.
+    """
+    check_choice("energy_model", energy_model, ENERGY_MODELS)
+    V = np.asarray(v_ball, dtype=float)
+    u = np.asarray(v_plate, dtype=float)
+    d = u - V  # >= 0 at an impact: the ball approaches the plate
+    if energy_model == "dissipated":
+        out = 0.5 * d * d
+    else:
+        # factored form of 3u² - 4uV + V²: no cancellation between O(u²) terms
+        # when the relative velocity is small (near the grazing point)
+        out = 0.5 * d * (3.0 * u - V)
+    return out if out.ndim else float(out)
+
+
+def collision_energy(v_ball_m_s, v_plate_m_s, *, m: float, energy_model: str = DEFAULT_ENERGY_MODEL):
+    """Energy ΔE given to one grain at a collision, J (Eq. (6)/(13) or dissipated).
+
+    Parameters
+    ----------
+    v_ball_m_s, v_plate_m_s : float or array
+        V⁻ and u, m/s.
+    m : float
+        Grain mass, kg.
+    energy_model : {"dissipated", "paper-eq6"}
+
+    Returns
+    -------
+    float or ndarray
+        ΔE, J.  "paper-eq6" can be negative (when 3u < V⁻ < u).
+    """
+    m = check_positive("m", m)
+    return m * energy_factor(v_ball_m_s, v_plate_m_s, energy_model)
+
+
+def plate_work(v_ball_m_s, v_plate_m_s, *, m: float):
+    """Work done by the plate on one grain during the collision, m u (u − V⁻), J.
+
+    The difference between Eq. (6) and the dissipated energy:
+    ΔE_eq6 = ΔE_dissipated + m u (u − V⁻).  It equals the change of the
+    ball's kinetic energy plus the dissipated energy (the plate is massive,
+    so its velocity does not change).  Velocities in m/s, m in kg.
+    """
+    m = check_positive("m", m)
+    V = np.asarray(v_ball_m_s, dtype=float)
+    u = np.asarray(v_plate_m_s, dtype=float)
+    out = m * u * (u - V)
+    return out if out.ndim else float(out)
+
+
+# ---------------------------------------------------------------------------
+# one period of a periodic motion, per collision
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class CollisionCycle:
+    """One period of a periodic motion, as plain per-collision data (dimensionless).
+
+    Build it with :meth:`from_arrays`, :meth:`from_impacts` or :meth:`from_orbit`
+    (which check that the intervals add up to the period).
+
+    Attributes
+    ----------
+    gamma : float
+        Γ (dimensionless).
+    period : int
+        Period of the motion in plate cycles n (T_p = n T).
+    phase : ndarray
+        Impact phases mod 2π, rad, in time order.
+    v_ball : ndarray
+        V⁻ per collision, g/ω.
+    v_plate : ndarray
+        u per collision, g/ω.
+    interval : ndarray
+        Time from each collision to the next one (cyclically; the last to the
+        first of the next period), rad of plate phase: the stick after the
+        collision plus the following flight.  Sums to 2π n.
+    stuck : ndarray of bool
+        True where the ball sticks after the collision.
+    """
+
+    gamma: float
+    period: int
+    phase: np.ndarray
+    v_ball: np.ndarray
+    v_plate: np.ndarray
+    interval: np.ndarray
+    stuck: np.ndarray
+
+    def __post_init__(self):
+        object.__setattr__(self, "gamma", check_gamma("gamma", self.gamma))
+        object.__setattr__(self, "period", check_positive_int("period", self.period))
+        arrs = {}
+        for name in ("phase", "v_ball", "v_plate", "interval"):
+            a = np.atleast_1d(np.asarray(getattr(self, name), dtype=float))
+            if a.ndim != 1 or not np.all(np.isfinite(a)):
+                raise ParameterError(name, getattr(self, name), "must be a 1-D array of finite numbers")
+            arrs[name] = a
+        stuck = np.atleast_1d(np.asarray(self.stuck, dtype=bool))
+        k = arrs["phase"].shape[0]
+        if k == 0:
+            raise ParameterError("phase", self.phase, "a cycle needs at least one collision")
+        for name, a in list(arrs.items()) + [("stuck", stuck)]:
+            if a.shape[0] != k:
+                raise ParameterError(name, getattr(self, name), f"must have {k} entries (one per collision)")
+        if np.any(arrs["interval"] <= 0.0):
+            raise ParameterError("interval", self.interval, "every interval between collisions must be > 0")
+        total = float(np.sum(arrs["interval"]))
+        if abs(total - TWO_PI * self.period) > PERIOD_CLOSURE_TOL * max(1, self.period):
+            raise ParameterError(
+                "interval",
+                self.interval,
+                f"intervals add up to {total!r} rad, not 2π·period = {TWO_PI * self.period!r} rad",
+            )
+        for name, a in arrs.items():
+            a.setflags(write=False)
+            object.__setattr__(self, name, a)
+        stuck.setflags(write=False)
+        object.__setattr__(self, "stuck", stuck)
+
+    @property
+    def n_collisions(self) -> int:
+        """Collisions per period."""
+        return int(self.phase.shape[0])
+
+    @property
+    def v_rel(self) -> np.ndarray:
+        """V⁻ − u per collision, g/ω (≤ 0)."""
+        return self.v_ball - self.v_plate
+
+    @classmethod
+    def from_arrays(cls, *, gamma, period, phase, v_ball, v_plate, flight, stick, stuck=None):
+        """Build from per-collision arrays.
+
+        Parameters
+        ----------
+        gamma : float
+        period : int
+            Motion period n, plate cycles.
+        phase, v_ball, v_plate : array
+            rad, g/ω, g/ω.
+        flight : array
+            Duration of the flight that *ends* at each collision, rad.
+        stick : array
+            Time stuck to the plate *after* each collision, rad (0 if it left at once).
+        stuck : array of bool, optional
+            Default: ``stick > 0``.
+        """
+        flight = np.atleast_1d(np.asarray(flight, dtype=float))
+        stick = np.atleast_1d(np.asarray(stick, dtype=float))
+        if flight.shape != stick.shape:
+            raise ParameterError("flight", flight, "flight and stick must have one entry per collision")
+        if stuck is None:
+            stuck = stick > 0.0
+        # the interval after collision k is its stick plus the flight that ends at k+1
+        interval = stick + np.roll(flight, -1)
+        return cls(gamma=gamma, period=period, phase=phase, v_ball=v_ball, v_plate=v_plate,
+                   interval=interval, stuck=stuck)
+
+    @classmethod
+    def from_impacts(cls, impacts, *, gamma: float, period: int):
+        """Build from :class:`dynsys.records.ImpactRecords` covering exactly one period.
+
+        Intervals are taken from the accurately reduced (cycle, phase) pairs,
+        the last one closing the period: ``t₁ + 2π n − t_K``.
+        """
+        period = check_positive_int("period", period)
+        k = len(impacts)
+        if k == 0:
+            raise ParameterError("impacts", impacts, "no impacts: cannot build a cycle")
+        cyc = np.asarray(impacts.cycle, dtype=np.int64)
+        ph = np.asarray(impacts.phase, dtype=float)
+        interval = np.empty(k)
+        interval[:-1] = (cyc[1:] - cyc[:-1]) * TWO_PI + (ph[1:] - ph[:-1])
+        interval[-1] = (cyc[0] + period - cyc[-1]) * TWO_PI + (ph[0] - ph[-1])
+        return cls(gamma=gamma, period=period, phase=ph, v_ball=impacts.v_ball, v_plate=impacts.v_plate,
+                   interval=interval, stuck=impacts.stuck)
+
+    @classmethod
+    def from_orbit(cls, orbit):
+        """Build from a converged ``dynsys.returnmap.PeriodicOrbit`` (one period of impacts)."""
+        if not getattr(orbit, "converged", False):
+            raise ParameterError("orbit", getattr(orbit, "message", orbit),
+                                 "the periodic orbit did not converge: no cycle to build")
+        return cls.from_impacts(orbit.impacts, gamma=orbit.gamma, period=int(orbit.period))
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class PowerInput:
+    """Energy input over one period of a periodic motion, per grain (SI).
+
+    Attributes
+    ----------
+    gamma : float
+    energy_model : str
+    period_s : float
+        Motion period T_p = n/f, s.
+    delta_E_J : ndarray
+        Energy given to one grain at each collision, J.
+    v_ball_m_s, v_plate_m_s : ndarray
+        V⁻ and u per collision, m/s.
+    total_J : float
+        Σ ΔE over the period, J.
+    power_W : float
+        Mean power input per grain P = Σ ΔE / T_p, W (the paper's P, Fig. 3(a)).
+    """
+
+    gamma: float
+    energy_model: str
+    period_s: float
+    delta_E_J: np.ndarray
+    v_ball_m_s: np.ndarray
+    v_plate_m_s: np.ndarray
+    total_J: float
+    power_W: float
+
+
+def mean_power(
+    cycle: CollisionCycle,
+    *,
+    drive: Drive | None = None,
+    grains: Grains = PAPER_GRAINS,
+    energy_model: str = DEFAULT_ENERGY_MODEL,
+) -> PowerInput:
+    """Mean power input per grain P for a periodic motion (Fig. 3(a)), W.
+
+    P = (1/T_p) Σ_k ΔE_k with T_p = n T the motion period and ΔE_k the energy
+    per grain of collision k (Eq. (6)/(13) or dissipated, see module docstring).
+
+    Parameters
+    ----------
+    cycle : CollisionCycle
+        One period of the motion (dimensionless).
+    drive : Drive, optional
+        Sets f and g (the SI scales); default :func:`dynsys.params.paper_drive` at
+        ``cycle.gamma`` (f = 20 Hz, g = 9.80665 m/s²).
+    grains : Grains, default :data:`dynsys.params.PAPER_GRAINS`
+        Only the grain mass m (kg) is used here.
+    energy_model : {"dissipated", "paper-eq6"}
+
+    Returns
+    -------
+    PowerInput
+    """
+    drive = _drive_for(cycle.gamma, drive)
+    check_choice("energy_model", energy_model, ENERGY_MODELS)
+    v_b = drive.velocity_to_si(cycle.v_ball)
+    v_p = drive.velocity_to_si(cycle.v_plate)
+    dE = np.atleast_1d(collision_energy(v_b, v_p, m=grains.m, energy_model=energy_model))
+    period_s = cycle.period * drive.period_s
+    total = float(math.fsum(dE))
+    return PowerInput(gamma=cycle.gamma, energy_model=energy_model, period_s=period_s, delta_E_J=dE,
+                      v_ball_m_s=np.atleast_1d(v_b), v_plate_m_s=np.atleast_1d(v_p), total_J=total,
+                      power_W=total / period_s)
+
+
+def _drive_for(gamma: float, drive: Drive | None) -> Drive:
+    if drive is None:
+        return paper_drive(gamma)
+    if not isinstance(drive, Drive):
+        raise ParameterError("drive", drive, "must be a dynsys.Drive")
+    if drive.gamma != gamma:
+        raise ParameterError("drive", drive, f"drive.gamma={drive.gamma!r} differs from the cycle's Γ={gamma!r}")
+    return drive
+
+
+# ---------------------------------------------------------------------------
+# long runs (no periodic orbit: chaos, slow transients)
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class RunPower:
+    """Time-averaged energy input along a recorded run (any motion, periodic or not).
+
+    Attributes
+    ----------
+    gamma : float
+    energy_model : str
+    n_collisions : int
+        Collisions counted.
+    duration_s : float
+        Time from the first recorded impact to the last, s.
+    total_J : float
+        Σ ΔE over the impacts after the first, J per grain.
+    power_W : float
+        total_J / duration_s, W per grain.
+    delta_E_J : ndarray
+        ΔE per recorded impact, J.
+    interval_s : ndarray
+        Time from each impact to the next, s (one fewer than impacts).
+    """
+
+    gamma: float
+    energy_model: str
+    n_collisions: int
+    duration_s: float
+    total_J: float
+    power_W: float
+    delta_E_J: np.ndarray
+    interval_s: np.ndarray
+
+
+def run_mean_power(
+    impacts,
+    *,
+    gamma: float,
+    drive: Drive | None = None,
+    grains: Grains = PAPER_GRAINS,
+    energy_model: str = DEFAULT_ENERGY_MODEL,
+) -> RunPower:
+    """Time-averaged power input per grain along a run, W.
+
+    P = Σ_{i=2..N} ΔE_i / (t_N − t_1): the energy of the impacts that end the
+    N − 1 recorded intervals, over their total duration.  For a periodic motion
+    sampled over whole periods this equals :func:`mean_power`; for chaotic
+    motion it is the ergodic average (converging like 1/√N).
+
+    Parameters
+    ----------
+    impacts : ImpactRecords
+        At least two impacts (time-ordered, as from :func:`dynsys.simulate`).
+    gamma : float
+    drive, grains, energy_model : see :func:`mean_power`.
+    """
+    gamma = check_gamma("gamma", gamma)
+    drive = _drive_for(gamma, drive)
+    if len(impacts) < 2:
+        raise ParameterError("impacts", len(impacts), "need at least two impacts to average over time")
+    v_b = drive.velocity_to_si(np.asarray(impacts.v_ball))
+    v_p = drive.velocity_to_si(np.asarray(impacts.v_plate))
+    dE = collision_energy(v_b, v_p, m=grains.m, energy_model=energy_model)
+    cyc = np.asarray(impacts.cycle, dtype=np.int64)
+    ph = np.asarray(impacts.phase, dtype=float)
+    d_tau = (cyc[1:] - cyc[:-1]) * TWO_PI + (ph[1:] - ph[:-1])
+    interval_s = drive.time_to_si(d_tau)
+    duration = float(math.fsum(interval_s))
+    total = float(math.fsum(dE[1:]))
+    return RunPower(gamma=gamma, energy_model=energy_model, n_collisions=len(impacts) - 1,
+                    duration_s=duration, total_J=total, power_W=total / duration,
+                    delta_E_J=np.asarray(dE), interval_s=interval_s)
+
+
+CYCLE_SEARCH_TOL = 1e-10
+"""Phase tolerance (rad) for :func:`cycle_from_run` to call a run periodic."""
+
+
+def cycle_from_run(impacts, *, gamma: float, max_collisions: int = 64, tol: float = CYCLE_SEARCH_TOL):
+    """The shortest period of a run that has settled on a periodic motion.
+
+    An independent alternative to the Newton solve of ``dynsys.returnmap``
+    (used in tests and as a fallback): looks for the smallest K such that the
+    last K impacts repeat the K before them (phases within ``tol`` rad, same
+    sticking pattern, whole number of cycles apart).
+
+    Parameters
+    ----------
+    impacts : ImpactRecords
+        A run after its transient; needs at least 2K impacts.
+    gamma : float
+    max_collisions : int, default 64
+        Largest K tried (the bound of the search).
+    tol : float, default :data:`CYCLE_SEARCH_TOL` (1e-10 rad)
+
+    Returns
+    -------
+    CollisionCycle or None
+        The last K impacts as a cycle (ending, if possible, with a sticking
+        collision), or None if no period ≤ ``max_collisions`` was found.
+    """
+    gamma = check_gamma("gamma", gamma)
+    max_collisions = check_positive_int("max_collisions", max_collisions)
+    n = len(impacts)
+    ph = np.asarray(impacts.phase)
+    st = np.asarray(impacts.stuck)
+    cyc = np.asarray(impacts.cycle)
+    for K in range(1, min(max_collisions, n // 2) + 1):
+        a, b = slice(n - 2 * K, n - K), slice(n - K, n)
+        d = np.abs(ph[b] - ph[a])
+        d = np.minimum(d, TWO_PI - d)
+        if np.all(d <= tol) and np.array_equal(st[a], st[b]):
+            period = int(cyc[n - 1] - cyc[n - 1 - K])
+            if period < 1:
+                continue
+            seg = impacts[n - K:n]
+            # rotate so that a sticking collision comes last (the paper's order)
+            if np.any(seg.stuck) and not seg.stuck[-1]:
+                last = int(np.nonzero(seg.stuck)[0][-1])
+                seg = impacts[n - 2 * K + last + 1:n - K + last + 1]
+            return CollisionCycle.from_impacts(seg, gamma=gamma, period=period)
+    return None
+
+
+# ---------------------------------------------------------------------------
+# everything at one Γ: orbit, case, P, E₀ (the API behind `dynsys energy`)
+
+FALLBACK_IMPACTS = 20000
+"""Impacts of the long run used for time averages when no periodic orbit is found.
+
+Chaotic averages converge like 1/√N: 2e4 impacts give P to ~1 % (≈ 0.3 s of run)."""
+
+FALLBACK_TRANSIENT = 1000
+"""Impacts discarded before the time average of a non-periodic run."""
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class EnergyReport:
+    """Energy input and temperature at one Γ (per grain, SI).
+
+    Attributes
+    ----------
+    gamma : float
+    method : str
+        ``"periodic-orbit"`` (one period of the attracting orbit from
+        ``dynsys.returnmap.find_orbit``) or ``"time-average"`` (no periodic orbit
+        found: averages over a long run, labelled as such everywhere).
+    message : str
+    case : str
+        Paper case "I"-"IV" or "other" (``dynsys.classify``).
+    signature : str
+        ``"<n>T:<pattern>"`` or ``"not-converged"``.
+    period : int or None
+        Motion period in plate cycles.
+    drive : Drive
+    grains : Grains
+    energy_model : str
+    haff_gamma : float
+    power : PowerInput or RunPower
+    power_W : float
+        Mean power input per grain P, W.
+    temperature_J : float
+        E₀ from the self-consistent thermal cycle (or the thermal history along
+        the run for ``"time-average"``), J per grain.
+    thermal : ThermalCycle or ThermalHistory
+    paper : PaperTemperature or None
+        E₀ from the paper's equation for the case (None for "time-average").
+    asymptotic_temperature_J : float
+        λ → 0 asymptote of E₀ (:func:`dynsys.thermal.asymptotic_temperature`), J
+        (NaN for "time-average").
+    cycle : CollisionCycle or None
+    """
+
+    gamma: float
+    method: str
+    message: str
+    case: str
+    signature: str
+    period: int | None
+    drive: Drive
+    grains: Grains
+    energy_model: str
+    haff_gamma: float
+    power: object
+    power_W: float
+    temperature_J: float
+    thermal: object
+    paper: object
+    asymptotic_temperature_J: float
+    cycle: CollisionCycle | None
+
+    @property
+    def periodic(self) -> bool:
+        return self.method == "periodic-orbit"
+
+    def collisions(self) -> list[dict]:
+        """Per collision of one period (empty for a time average): phase (rad), ΔE (J), v₀ (m/s), …"""
+        if not self.periodic:
+            return []
+        c, p, th = self.cycle, self.power, self.thermal
+        return [
+            {
+                "phase": float(c.phase[k]),
+                "delta_E_J": float(p.delta_E_J[k]),
+                "v0_m_s": float(th.v_plus_m_s[k]),
+                "v_before_m_s": float(th.v_minus_m_s[k]),
+                "v_ball_m_s": float(p.v_ball_m_s[k]),
+                "v_plate_m_s": float(p.v_plate_m_s[k]),
+                "sticks": bool(c.stuck[k]),
+                "interval_s": float(self.drive.time_to_si(c.interval[k])),
+            }
+            for k in range(c.n_collisions)
+        ]
+
+    def to_dict(self) -> dict:
+        """JSON-ready dictionary (keys carry their units)."""
+        d = {
+            "gamma": self.gamma,
+            "method": self.method,
+            "message": self.message,
+            "case": self.case,
+            "signature": self.signature,
+            "period": self.period,
+            "energy_model": self.energy_model,
+            "parameters": {
+                "f_hz": self.drive.frequency_hz,
+                "g_m_s2": self.drive.g,
+                "e": self.grains.e,
+                "lambda_m": self.grains.lam,
+                "m_kg": self.grains.m,
+                "haff_gamma": self.haff_gamma,
+                "amplitude_m": self.drive.amplitude_m,
+            },
+            "power_W": self.power_W,
+            "temperature_J": self.temperature_J,
+            "asymptotic_temperature_J": self.asymptotic_temperature_J,
+            "paper_temperature": None if self.paper is None else {
+                "equation": self.paper.equation, "applicable": self.paper.applicable,
+                "v0_m_s": self.paper.v0_m_s, "temperature_J": self.paper.temperature_J,
+                "message": self.paper.message},
+            "collisions": self.collisions(),
+            "units": {"gamma": "1", "phase": "rad (ωt mod 2π)", "period": "plate cycles T = 1/f",
+                      "power_W": "W per grain", "temperature_J": "J per grain", "delta_E_J": "J per grain",
+                      "v0_m_s": "m/s", "interval_s": "s"},
+        }
+        if not self.periodic:
+            d["time_average"] = {"n_collisions": self.power.n_collisions, "duration_s": self.power.duration_s}
+        return d
+
+
+def energy_report(
+    gamma: float,
+    *,
+    drive: Drive | None = None,
+    grains: Grains = PAPER_GRAINS,
+    energy_model: str = DEFAULT_ENERGY_MODEL,
+    haff_gamma: float | None = None,
+    orbit=None,
+    fallback_impacts: int = FALLBACK_IMPACTS,
+    **find_orbit_kw,
+) -> EnergyReport:
+    """P and E₀ at one Γ: find the attracting orbit, classify it, compute P and E₀ (per grain, SI).
+
+    Parameters
+    ----------
+    gamma : float
+        Γ > 1.
+    drive : Drive, optional
+        f and g; default the paper's (f = 20 Hz, g = 9.80665 m/s²).
+    grains : Grains, default :data:`dynsys.params.PAPER_GRAINS`
+    energy_model : {"dissipated", "paper-eq6"}, default :data:`DEFAULT_ENERGY_MODEL`
+    haff_gamma : float, default :data:`dynsys.thermal.HAFF_GAMMA` (1)
+    orbit : PeriodicOrbit, optional
+        Use this orbit instead of calling ``find_orbit``.
+    fallback_impacts : int, default :data:`FALLBACK_IMPACTS`
+        Length of the run averaged over when no periodic orbit is found.
+    **find_orbit_kw
+        Passed to :func:`dynsys.returnmap.find_orbit`.
+
+    Returns
+    -------
+    EnergyReport
+    """
+    from . import thermal
+    from .classify import classify
+    from .engine import simulate
+    from .returnmap import find_orbit
+
+    gamma = check_gamma("gamma", gamma)
+    drive = _drive_for(gamma, drive)
+    check_choice("energy_model", energy_model, ENERGY_MODELS)
+    haff_gamma = thermal.HAFF_GAMMA if haff_gamma is None else check_positive("haff_gamma", haff_gamma)
+    fallback_impacts = check_positive_int("fallback_impacts", fallback_impacts)
+    if orbit is None:
+        orbit = find_orbit(gamma, **find_orbit_kw)
+    elif getattr(orbit, "gamma", None) != gamma:
+        raise ParameterError("orbit", orbit, f"orbit.gamma differs from gamma={gamma!r}")
+    cls = classify(orbit)
+    common = dict(gamma=gamma, drive=drive, grains=grains, energy_model=energy_model, haff_gamma=haff_gamma)
+    if orbit.converged:
+        cyc = CollisionCycle.from_orbit(orbit)
+        pw = mean_power(cyc, drive=drive, grains=grains, energy_model=energy_model)
+        dt = drive.time_to_si(cyc.interval)
+        th = thermal.thermal_cycle(pw.delta_E_J, dt, grains=grains, haff_gamma=haff_gamma)
+        paper = thermal.paper_temperature(cls.case, delta_E_J=pw.delta_E_J, interval_s=dt, stuck=cyc.stuck,
+                                          plate_period_s=drive.period_s, grains=grains, haff_gamma=haff_gamma)
+        asym = thermal.asymptotic_temperature(pw.delta_E_J, pw.period_s, grains=grains, haff_gamma=haff_gamma)
+        msg = f"{orbit.message}; thermal cycle: {th.message}"
+        return EnergyReport(method="periodic-orbit", message=msg, case=cls.case, signature=cls.signature,
+                            period=int(orbit.period), power=pw, power_W=pw.power_W, temperature_J=th.temperature_J,
+                            thermal=th, paper=paper, asymptotic_temperature_J=asym, cycle=cyc, **common)
+    res = simulate(gamma, n_impacts=fallback_impacts, transient=FALLBACK_TRANSIENT)
+    if not res.ok or len(res.impacts) < 2:
+        raise RuntimeError(f"Γ={gamma!r}: no periodic orbit ({orbit.message}) and the long run failed: {res.message}")
+    rp = run_mean_power(res.impacts, gamma=gamma, drive=drive, grains=grains, energy_model=energy_model)
+    # impact i warms the sphere, which then cools for the interval to impact i+1
+    hist = thermal.thermal_history(rp.delta_E_J[:-1], rp.interval_s, grains=grains, haff_gamma=haff_gamma,
+                                   transient=10)
+    msg = (f"{orbit.message}; P and E₀ are time averages over {rp.n_collisions} collisions "
+           f"({rp.duration_s:.4g} s) after {FALLBACK_TRANSIENT} transient impacts")
+    return EnergyReport(method="time-average", message=msg, case=cls.case, signature=cls.signature, period=None,
+                        power=rp, power_W=rp.power_W, temperature_J=hist.temperature_J, thermal=hist, paper=None,
+                        asymptotic_temperature_J=math.nan, cycle=None, **common)
