@@ -1,0 +1,1030 @@
+"""Γ sweeps: many Γ lanes at once, on all cores, on any executor.
+
+Two methods compute the same impact sequence:
+
+``"lanes"`` (default)
+    A vectorised closed-form impact map.  After a completely inelastic impact the
+    state is the impact phase alone (``docs/model.md``), and every departure
+    happens inside the take-off window ``[tau_s, tau_e)`` with zero gap and zero
+    relative velocity.  So each flight starts on a *convex* piece of the gap
+    ``h(s)`` (``h'' = Γ sin(φ+s) - 1 > 0``) and then alternates concave /
+    convex pieces whose ends are known in closed form,
+    ``τ_e + 2πj - φ`` and ``τ_s + 2π(j+1) - φ``.  The landing (the first downward
+    zero of ``h``, the paper's Eq. (3)/(10)) is found piece by piece for all Γ
+    lanes at once with numpy:
+
+    * a concave piece ``[a, b]`` with ``h(a) > 0`` holds a landing iff
+      ``h(b) <= 0``; Newton started at ``b`` then converges monotonically
+      (the tangent of a concave function lies above it) and quadratically (the
+      root is simple: ``h' < 0`` there);
+    * a convex piece holds one iff ``h`` reaches 0 before its minimum; Newton
+      started at the piece's left end converges monotonically from the left if
+      it does, and proves it does not (an iterate with ``h' >= 0``, or beyond the
+      piece end) otherwise.
+
+    No step size is involved, so a near-grazing landing cannot be stepped over.
+    A lane whose Newton iteration does not settle within :data:`NEWTON_MAX_ITER`
+    (a landing within ~1e-8 of tangency) falls back to the guaranteed bracketing
+    solve of :func:`dynsys.flight.find_landing` for that one flight, and the
+    number of fallbacks is reported.  The gap is evaluated in the
+    cancellation-free form of :mod:`dynsys.flight`.
+``"engine"``
+    One :func:`dynsys.engine.simulate` run per Γ (heyoka, or the closed-form
+    engine), the reference the lanes are validated against.  Each worker
+    process compiles the heyoka integrator once and reuses it for all its Γ.
+
+Work is cut into chunks of :data:`DEFAULT_CHUNK_SIZE` Γ values whose layout
+depends only on the number of Γ values and ``chunk_size``, never on the
+executor, so the result is bit-for-bit the same on a local process pool, in
+this process, or on a ``dask.distributed`` cluster.  Any object with a
+``concurrent.futures``-style ``submit(fn, *args)`` returning futures with
+``.result()`` is accepted as executor (``ProcessPoolExecutor``,
+``dask.distributed.Client``, ...).
+
+Units: phases in rad (τ = ωt), velocities in g/ω; :class:`SweepResult` converts
+to SI with a :class:`dynsys.params.Drive`.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures as cf
+import dataclasses
+import io
+import json
+import math
+import os
+import sys
+import time as _time
+from typing import Any, Callable, Sequence
+
+import numpy as np
+
+from . import model
+from ._validate import ParameterError, check_choice, check_gamma, check_nonnegative_int, check_positive_int
+from .flight import Flight, find_landing
+from .model import TWO_PI, WINDOW_EDGE_TOL
+from .records import Start
+
+__all__ = [
+    "DEFAULT_IMPACTS",
+    "DEFAULT_TRANSIENT",
+    "DEFAULT_CHUNK_SIZE",
+    "NEWTON_MAX_ITER",
+    "METHODS",
+    "LaneState",
+    "LaneRecords",
+    "SweepResult",
+    "KERNELS",
+    "CFUNC_UNROLL",
+    "lane_map",
+    "run_lanes",
+    "sweep",
+    "load_sweep",
+    "gamma_grid",
+    "available_workers",
+]
+
+DEFAULT_IMPACTS: int = 500
+"""Impacts recorded per Γ by default (after the transient)."""
+
+DEFAULT_TRANSIENT: int = 500
+"""Impacts discarded per Γ by default before recording."""
+
+DEFAULT_CHUNK_SIZE: int = 256
+"""Γ values per chunk of work (one task of the executor).  Large enough that
+numpy's per-call overhead is amortised over the lanes, small enough to feed two
+cores with a few chunks for a 1000-value sweep."""
+
+NEWTON_MAX_ITER: int = 60
+"""Bound on Newton iterations per piece and lane.  Away from tangency Newton
+converges in <= 8 iterations; near a double root (grazing) it halves the error
+per step, so 60 iterations reach 1e-18 from an O(1) start.  Lanes that do not
+settle fall back to :func:`dynsys.flight.find_landing`."""
+
+_MAX_PIECES_SAFETY = 4
+"""Extra pieces beyond the bound from the longest possible flight."""
+
+METHODS = ("lanes", "engine")
+
+# Cody-Waite split of 2π (as in dynsys.model): k*_C1 is exact for |k| < 2**20
+_C1 = float.fromhex("0x1.921fb544p+2")
+_C2 = float.fromhex("0x1.0b4611a626331p-32")
+
+# (-1)^(k+1)/(2k+1)!, k = 1..13: series of s - sin s (as dynsys.flight)
+_S_COEFFS = tuple((-1.0) ** (k + 1) / math.factorial(2 * k + 1) for k in range(1, 14))
+_SERIES_LIMIT = 1.5
+
+
+# -----------------------------------------------------------------------------
+# vectorised closed forms
+# -----------------------------------------------------------------------------
+
+
+def _reduce(tau: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Vectorised :func:`dynsys.model.reduce_phase`: (k int64, phase in [0, 2π))."""
+    k = np.floor(tau / TWO_PI)
+    r = (tau - k * _C1) - k * _C2
+    k = np.where(r < 0.0, k - 1.0, np.where(r >= TWO_PI, k + 1.0, k))
+    r = (tau - k * _C1) - k * _C2
+    return k.astype(np.int64), r
+
+
+def _series_s(x: np.ndarray) -> np.ndarray:
+    """s - sin s by its Taylor series (for |s| < 1.5; no cancellation)."""
+    x2 = x * x
+    acc = np.zeros_like(x)
+    for c in reversed(_S_COEFFS):
+        acc = acc * x2 + c
+    return acc * x2 * x
+
+
+def _gap_terms(s: np.ndarray, sin_p: np.ndarray, cos_p: np.ndarray, a0: np.ndarray, g: np.ndarray):
+    """Gap h(s) and rate h'(s) of flights departing with h0 = w0 = 0.
+
+    ``h = a0 s²/2 + Γ sinφ C(s) + Γ cosφ S(s)``, ``h' = a0 s - Γ sinφ S(s) + Γ cosφ (1 - cos s)``
+    with ``S = s - sin s``, ``C = 1 - cos s - s²/2`` (dimensionless Eq. (3)/(10)); the
+    series is used for s < 1.5 so that short flights keep relative accuracy.
+    Units: g/ω² and g/ω.
+    """
+    half = 0.5 * s
+    sh = np.sin(half)
+    ch = np.cos(half)
+    S = s - 2.0 * sh * ch
+    C = 2.0 * sh * sh - 0.5 * s * s
+    small = s < _SERIES_LIMIT
+    if small.any():
+        xs = s[small]
+        Ss = _series_s(xs)
+        hs = 0.5 * xs
+        S[small] = Ss
+        C[small] = -2.0 * _series_s(hs) * (hs + np.sin(hs))
+    gs = g * sin_p
+    gc = g * cos_p
+    h = 0.5 * a0 * s * s + gs * C + gc * S
+    dh = a0 * s - gs * S + gc * 2.0 * sh * sh
+    return h, dh
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class LaneState:
+    """State of many lanes between impacts: each ball is departing the plate.
+
+    Attributes
+    ----------
+    gamma : ndarray
+        Γ of each lane (dimensionless).
+    phase : ndarray
+        Departure phase φ in [tau_s, tau_e), rad.
+    cycle : ndarray of int64
+        Plate cycle of the departure.
+    """
+
+    gamma: np.ndarray
+    phase: np.ndarray
+    cycle: np.ndarray
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class LaneStep:
+    """One impact of every lane (result of :func:`lane_map`).
+
+    Attributes
+    ----------
+    phase : ndarray
+        Impact phase mod 2π, rad.
+    cycle : ndarray of int64
+        Plate cycle of the impact.
+    v_rel : ndarray
+        Relative landing velocity V⁻ - u (<= 0), g/ω.
+    stuck : ndarray of bool
+        The ball sticks (else it leaves at once: instantaneous collision).
+    flight : ndarray
+        Duration of the flight that ended at this impact, rad.
+    next : LaneState
+        The departures that follow (take-off at tau_s after a stick).
+    fallbacks : int
+        Lanes solved by the scalar bracketing fallback.
+    failed : ndarray of bool
+        Lanes where no landing was found (reported, never expected).
+    """
+
+    phase: np.ndarray
+    cycle: np.ndarray
+    v_rel: np.ndarray
+    stuck: np.ndarray
+    flight: np.ndarray
+    next: LaneState
+    fallbacks: int
+    failed: np.ndarray
+
+
+# -- Newton on one piece, two interchangeable backends ------------------------
+
+
+class _NumpyKernels:
+    """The piece solvers in plain numpy (one numpy call per operation)."""
+
+    name = "numpy"
+
+    @staticmethod
+    def gap(s, sp, cp, a0, g):
+        return _gap_terms(s, sp, cp, a0, g)
+
+    @staticmethod
+    def concave(s, lo, sp, cp, a0, g):
+        """Newton from the right end of a concave piece (h(s) <= 0): (s, h'(s), converged)."""
+        h, dh = _gap_terms(s, sp, cp, a0, g)
+        conv = h == 0.0
+        for _ in range(NEWTON_MAX_ITER):
+            act = ~conv
+            if not act.any():
+                break
+            # h <= 0 and h' < 0: the step moves left, monotonically (concave)
+            step = h / np.where(dh < 0.0, dh, -1.0)
+            s_new = s - step
+            accept = act & (s_new < s) & (s_new > lo)
+            # a step that does not move left is at rounding level
+            conv = conv | (act & (~accept | (np.abs(step) <= _STEP_RTOL * s)))
+            s = np.where(accept, s_new, s)
+            h, dh = _gap_terms(s, sp, cp, a0, g)
+        return s, dh, conv
+
+    @staticmethod
+    def convex(s, hi, sp, cp, a0, g):
+        """Newton from the left end of a convex piece (h(s) > 0, h'(s) < 0).
+
+        Returns (s, h'(s), found, none): ``found`` a landing at s, ``none`` proof
+        that the piece holds no landing; neither: not settled.
+        """
+        h, dh = _gap_terms(s, sp, cp, a0, g)
+        found = np.zeros(s.shape, dtype=bool)
+        none = np.zeros(s.shape, dtype=bool)
+        for _ in range(NEWTON_MAX_ITER):
+            act = ~(found | none)
+            if not act.any():
+                break
+            # h' >= 0 with h > 0: the minimum is passed above zero
+            up = act & (dh >= 0.0) & (h > 0.0)
+            zero = act & (h <= 0.0)
+            none |= up
+            found |= zero
+            act = act & ~up & ~zero
+            step = h / np.where(dh < 0.0, dh, -1.0)
+            s_new = s - step
+            # the tangent (below a convex h) is still > 0 at the piece end
+            beyond = act & (s_new > hi)
+            none |= beyond
+            act = act & ~beyond
+            # h > 0 and h' < 0: the step moves right, monotonically (convex)
+            accept = act & (s_new > s)
+            found |= act & (~accept | (np.abs(step) <= _STEP_RTOL * s_new))
+            s = np.where(accept, s_new, s)
+            h, dh = _gap_terms(s, sp, cp, a0, g)
+        return s, dh, found, none
+
+
+_STEP_RTOL = 4e-16
+"""Relative Newton step (a few ulp) below which an iterate is converged."""
+
+CFUNC_UNROLL: int = 4
+"""Newton steps fused into one compiled heyoka function call."""
+
+
+def _hy_gap(hy, s, sp, cp, a0, g):
+    """:func:`_gap_terms` as heyoka expressions (``select`` for the series)."""
+
+    def series(x):
+        x2 = x * x
+        acc = hy.expression(_S_COEFFS[-1])
+        for c in reversed(_S_COEFFS[:-1]):
+            acc = acc * x2 + c
+        return acc * x2 * x
+
+    half = 0.5 * s
+    sh, ch = hy.sin(half), hy.cos(half)
+    small = hy.lt(s, _SERIES_LIMIT)
+    S = hy.select(small, series(s), s - 2.0 * sh * ch)
+    C = hy.select(small, -2.0 * series(half) * (half + sh), 2.0 * sh * sh - 0.5 * s * s)
+    h = 0.5 * a0 * s * s + g * sp * C + g * cp * S
+    dh = a0 * s - g * sp * S + g * cp * 2.0 * sh * sh
+    return h, dh
+
+
+class _CfuncKernels:
+    """The same piece solvers compiled with ``hy.cfunc`` over all lanes at once.
+
+    :data:`CFUNC_UNROLL` guarded Newton steps are fused into one compiled call
+    (flags are 0/1 expressions, the guards ``hy.select``), so Python runs once
+    per ``CFUNC_UNROLL`` steps instead of ~30 numpy calls per step.  Compiled
+    once per process on first use (~1 s).
+    """
+
+    name = "cfunc"
+
+    def __init__(self):
+        import heyoka as hy
+
+        s, lo, hi, sp, cp, a0, g, f1, f2 = hy.make_vars("s", "lo", "hi", "sp", "cp", "a0", "g", "f1", "f2")
+
+        def absx(x):
+            return hy.select(hy.lt(x, 0.0), -x, x)
+
+        h, dh = _hy_gap(hy, s, sp, cp, a0, g)
+        self._gap = hy.cfunc([h, dh], vars=[s, sp, cp, a0, g])
+
+        # concave: inputs s, lo, ..., conv (f1)
+        x, conv = s, f1
+        for _ in range(CFUNC_UNROLL):
+            h, dh = _hy_gap(hy, x, sp, cp, a0, g)
+            step = h / hy.select(hy.lt(dh, 0.0), dh, hy.expression(-1.0))
+            xn = x - step
+            acc = (1.0 - conv) * hy.lt(xn, x) * hy.gt(xn, lo)
+            small = hy.lte(absx(step), _STEP_RTOL * x)
+            conv = conv + (1.0 - conv) * (1.0 - acc * (1.0 - small))
+            x = hy.select(acc, xn, x)
+        _, dh = _hy_gap(hy, x, sp, cp, a0, g)
+        self._concave = hy.cfunc([x, dh, conv], vars=[s, lo, sp, cp, a0, g, f1])
+
+        # convex: inputs s, hi, ..., found (f1), none (f2)
+        x, found, none = s, f1, f2
+        for _ in range(CFUNC_UNROLL):
+            h, dh = _hy_gap(hy, x, sp, cp, a0, g)
+            act = (1.0 - found) * (1.0 - none)
+            up = act * hy.gte(dh, 0.0) * hy.gt(h, 0.0)
+            zero = act * hy.lte(h, 0.0)
+            none = none + up
+            found = found + zero
+            act = act * (1.0 - up) * (1.0 - zero)
+            step = h / hy.select(hy.lt(dh, 0.0), dh, hy.expression(-1.0))
+            xn = x - step
+            beyond = act * hy.gt(xn, hi)
+            none = none + beyond
+            act = act * (1.0 - beyond)
+            acc = act * hy.gt(xn, x)
+            small = hy.lte(absx(step), _STEP_RTOL * xn)
+            found = found + act * (1.0 - acc * (1.0 - small))
+            x = hy.select(acc, xn, x)
+        _, dh = _hy_gap(hy, x, sp, cp, a0, g)
+        self._convex = hy.cfunc([x, dh, found, none], vars=[s, hi, sp, cp, a0, g, f1, f2])
+
+    def gap(self, s, sp, cp, a0, g):
+        out = self._gap(np.stack([s, sp, cp, a0, g]))
+        return out[0], out[1]
+
+    def concave(self, s, lo, sp, cp, a0, g):
+        buf = np.stack([s, lo, sp, cp, a0, g, np.zeros_like(s)])
+        dh = None
+        for _ in range(-(-NEWTON_MAX_ITER // CFUNC_UNROLL)):
+            out = self._concave(buf)
+            buf[0], buf[6] = out[0], out[2]
+            dh = out[1]
+            if out[2].all():
+                break
+        return buf[0].copy(), dh, buf[6] != 0.0
+
+    def convex(self, s, hi, sp, cp, a0, g):
+        z = np.zeros_like(s)
+        buf = np.stack([s, hi, sp, cp, a0, g, z, z])
+        dh = None
+        for _ in range(-(-NEWTON_MAX_ITER // CFUNC_UNROLL)):
+            out = self._convex(buf)
+            buf[0], buf[6], buf[7] = out[0], out[2], out[3]
+            dh = out[1]
+            if ((out[2] != 0.0) | (out[3] != 0.0)).all():
+                break
+        return buf[0].copy(), dh, buf[6] != 0.0, buf[7] != 0.0
+
+
+KERNELS = ("cfunc", "numpy")
+_KERNEL_CACHE: dict = {}
+
+
+def _kernels(name: str):
+    """The piece solvers by name, built once per process."""
+    k = _KERNEL_CACHE.get(name)
+    if k is None:
+        k = _CfuncKernels() if name == "cfunc" else _NumpyKernels()
+        _KERNEL_CACHE[name] = k
+    return k
+
+
+def _landing(phi, g, tau_s, tau_e, kern):
+    """Flight times s (rad) and landing velocities (g/ω) of lanes departing at ``phi``."""
+    n = phi.shape[0]
+    sin_p = np.sin(phi)
+    cos_p = np.cos(phi)
+    a0 = -2.0 * g * np.sin(0.5 * (phi - tau_s)) * np.sin(0.5 * (phi - tau_e))
+    s_out = np.full(n, np.nan)
+    w_out = np.full(n, np.nan)
+    todo = np.arange(n)
+    # bound on pieces from the longest possible flight, Flight.max_duration()
+    v0 = g * cos_p
+    smax = v0 + np.sqrt(v0 * v0 + 2.0 * (g * sin_p + g))
+    n_pieces = int(np.ceil(np.max(smax) / math.pi)) + _MAX_PIECES_SAFETY if n else 0
+    fallback = np.zeros(n, dtype=bool)
+    for j in range(n_pieces):
+        if todo.size == 0:
+            break
+        # piece j+1: concave [tau_e + 2πq, tau_s + 2π(q+1)] for even j, convex
+        # [tau_s + 2π(q+1), tau_e + 2π(q+1)] for odd j (q = j // 2), minus φ;
+        # piece 0, [0, tau_e - φ], is convex from h = h' = 0 and holds no landing
+        q = j // 2
+        p_, g_, ts_, te_ = phi[todo], g[todo], tau_s[todo], tau_e[todo]
+        sp, cp, a_ = sin_p[todo], cos_p[todo], a0[todo]
+        if j % 2 == 0:
+            a = (te_ + q * TWO_PI) - p_
+            b = (ts_ + (q + 1) * TWO_PI) - p_
+            hb, _ = kern.gap(b, sp, cp, a_, g_)
+            hit = hb <= 0.0
+            if not hit.any():
+                continue
+            idx = np.nonzero(hit)[0]
+            s, dh, conv = kern.concave(b[idx], a[idx], sp[idx], cp[idx], a_[idx], g_[idx])
+            lanes = todo[idx]
+            s_out[lanes] = s
+            w_out[lanes] = np.minimum(dh, 0.0)
+            fallback[lanes[~conv]] = True
+            todo = todo[~hit]
+        else:
+            a = (ts_ + (q + 1) * TWO_PI) - p_
+            c = (te_ + (q + 1) * TWO_PI) - p_
+            _, dha = kern.gap(a, sp, cp, a_, g_)
+            cand = dha < 0.0
+            if not cand.any():
+                continue
+            idx = np.nonzero(cand)[0]
+            s, dh, found, none = kern.convex(a[idx], c[idx], sp[idx], cp[idx], a_[idx], g_[idx])
+            unresolved = ~(found | none)
+            land = found | unresolved
+            lanes = todo[idx]
+            s_out[lanes[land]] = s[land]
+            w_out[lanes[land]] = np.minimum(dh[land], 0.0)
+            fallback[lanes[unresolved]] = True
+            keep = np.ones(todo.size, dtype=bool)
+            keep[idx[land]] = False
+            todo = todo[keep]
+    failed = np.zeros(n, dtype=bool)
+    fallback[todo] = True
+    n_fb = 0
+    for i in np.nonzero(fallback)[0]:
+        land = find_landing(Flight(float(g[i]), float(phi[i])), float(tau_s[i]))
+        n_fb += 1
+        if land.ok:
+            s_out[i] = land.duration
+            w_out[i] = land.relative_velocity
+        else:
+            failed[i] = True
+    return s_out, w_out, n_fb, failed
+
+
+def _departs(phase, g, tau_s, tau_e):
+    """Vectorised :func:`dynsys.model.departs_immediately` (same edge rule)."""
+
+    def wrapped(d):
+        d = np.fmod(d, TWO_PI)
+        d = np.where(d > math.pi, d - TWO_PI, d)
+        return np.where(d <= -math.pi, d + TWO_PI, d)
+
+    near_s = np.abs(wrapped(phase - tau_s)) <= WINDOW_EDGE_TOL
+    near_e = np.abs(wrapped(phase - tau_e)) <= WINDOW_EDGE_TOL
+    inside = -2.0 * g * np.sin(0.5 * (phase - tau_s)) * np.sin(0.5 * (phase - tau_e)) > 0.0
+    return near_s | (~near_e & inside)
+
+
+def _takeoff_params(g):
+    tau_s = np.arctan2(1.0, np.sqrt((g - 1.0) * (g + 1.0)))
+    return tau_s, math.pi - tau_s
+
+
+def lane_map(state: LaneState, *, kernel: str = "cfunc") -> LaneStep:
+    """The impact map of :mod:`dynsys.engine`, applied to every lane at once.
+
+    Parameters
+    ----------
+    state : LaneState
+        Departures (phase in the take-off window, zero relative velocity).
+    kernel : {"cfunc", "numpy"}, default "cfunc"
+        Backend of the Newton solves: heyoka compiled functions or numpy.
+
+    Returns
+    -------
+    LaneStep
+        The next impact of each lane (Eqs. (3)-(5) / (10)-(12) in
+        dimensionless form) and the departure that follows it.
+    """
+    g = state.gamma
+    tau_s, tau_e = _takeoff_params(g)
+    kern = _kernels(check_choice("kernel", kernel, KERNELS))
+    s, w, n_fb, failed = _landing(state.phase, g, tau_s, tau_e, kern)
+    k, ph = _reduce(state.phase + s)
+    cyc = state.cycle + k
+    dep = _departs(ph, g, tau_s, tau_e)
+    # after a stick the ball leaves at the next take-off instant (next_takeoff_split)
+    nxt_cycle = np.where(dep, cyc, np.where(ph - tau_s > WINDOW_EDGE_TOL, cyc + 1, cyc))
+    nxt_phase = np.where(dep, ph, tau_s)
+    return LaneStep(
+        phase=ph,
+        cycle=cyc,
+        v_rel=w,
+        stuck=~dep,
+        flight=s,
+        next=LaneState(gamma=g, phase=nxt_phase, cycle=nxt_cycle),
+        fallbacks=n_fb,
+        failed=failed,
+    )
+
+
+def _initial_state(g: np.ndarray, start: Start):
+    """Departures of the first flight from ``start`` (at rest: stick until tau_s)."""
+    tau_s, tau_e = _takeoff_params(g)
+    k0, ph0 = model.reduce_phase(start.phase)
+    n = g.shape[0]
+    ph0a = np.full(n, ph0)
+    if not start.on_plate:
+        return None
+    dep = _departs(ph0a, g, tau_s, tau_e)
+    cyc = np.where(dep, k0, np.where(ph0 - tau_s > WINDOW_EDGE_TOL, k0 + 1, k0)).astype(np.int64)
+    return LaneState(gamma=g, phase=np.where(dep, ph0a, tau_s), cycle=cyc)
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class LaneRecords:
+    """Impacts of many Γ lanes, arrays of shape (n_gamma, n_impacts).
+
+    Attributes
+    ----------
+    gamma : ndarray, shape (n_gamma,)
+    phase : ndarray
+        Impact phase mod 2π, rad.
+    cycle : ndarray of int64
+        Plate cycle of each impact.
+    v_rel : ndarray
+        V⁻ - u, g/ω.
+    stuck : ndarray of bool
+    flight : ndarray
+        Duration of the flight ending at the impact, rad.
+    ok : ndarray of bool, shape (n_gamma,)
+        The lane produced all impacts.
+    fallbacks : int
+        Flights solved by the scalar bracketing fallback.
+    """
+
+    gamma: np.ndarray
+    phase: np.ndarray
+    cycle: np.ndarray
+    v_rel: np.ndarray
+    stuck: np.ndarray
+    flight: np.ndarray
+    ok: np.ndarray
+    fallbacks: int = 0
+
+
+def run_lanes(
+    gammas, *, n_impacts: int, transient: int = 0, start: Start | None = None, kernel: str = "cfunc"
+) -> LaneRecords:
+    """Iterate :func:`lane_map` for many Γ at once in this process.
+
+    Parameters
+    ----------
+    gammas : array_like
+        Γ values (> 1).
+    n_impacts : int
+        Impacts recorded per lane, after ``transient`` (bounds the loop).
+    transient : int, default 0
+    start : Start, optional
+        Initial condition (default at rest on the plate at phase 0, as
+        :func:`dynsys.engine.simulate`).  A start above the plate is flown to
+        its first landing with :func:`dynsys.flight.find_landing`.
+    kernel : {"cfunc", "numpy"}, default "cfunc"
+        See :func:`lane_map`.
+
+    Returns
+    -------
+    LaneRecords
+    """
+    g = np.asarray(gammas, dtype=float).reshape(-1)
+    for x in g:
+        check_gamma("gamma", float(x))
+    n_impacts = check_positive_int("n_impacts", n_impacts)
+    transient = check_nonnegative_int("transient", transient)
+    start = start if start is not None else Start()
+    n = g.shape[0]
+    shape = (n, n_impacts)
+    out_ph = np.empty(shape)
+    out_cy = np.empty(shape, dtype=np.int64)
+    out_w = np.empty(shape)
+    out_st = np.empty(shape, dtype=bool)
+    out_fl = np.empty(shape)
+    ok = np.ones(n, dtype=bool)
+    fallbacks = 0
+    state = _initial_state(g, start)
+    i0 = 0
+    if state is None:
+        # first flight from a height: scalar, then the lanes take over
+        step = _first_flight(g, start)
+        fallbacks += n
+        i0 = 1
+        if transient == 0:
+            _store(step, 0, out_ph, out_cy, out_w, out_st, out_fl)
+        state = step.next
+        ok &= ~step.failed
+    total = n_impacts + transient
+    for i in range(i0, total):  # bounded: one impact per lane per pass
+        step = lane_map(state, kernel=kernel)
+        fallbacks += step.fallbacks
+        ok &= ~step.failed
+        j = i - transient
+        if j >= 0:
+            _store(step, j, out_ph, out_cy, out_w, out_st, out_fl)
+        state = step.next
+        if step.failed.any():
+            # freeze failed lanes at a harmless take-off so the others go on
+            state = LaneState(
+                gamma=g,
+                phase=np.where(step.failed, _takeoff_params(g)[0], state.phase),
+                cycle=np.where(step.failed, 0, state.cycle),
+            )
+    return LaneRecords(gamma=g, phase=out_ph, cycle=out_cy, v_rel=out_w, stuck=out_st, flight=out_fl, ok=ok,
+                       fallbacks=fallbacks)
+
+
+def _store(step, j, ph, cy, w, st, fl):
+    ph[:, j] = step.phase
+    cy[:, j] = step.cycle
+    w[:, j] = step.v_rel
+    st[:, j] = step.stuck
+    fl[:, j] = step.flight
+
+
+def _first_flight(g, start: Start) -> LaneStep:
+    n = g.shape[0]
+    tau_s, tau_e = _takeoff_params(g)
+    k0, ph0 = model.reduce_phase(start.phase)
+    s = np.empty(n)
+    w = np.empty(n)
+    failed = np.zeros(n, dtype=bool)
+    for i in range(n):
+        if start.height == 0.0 and start.velocity < 0.0:
+            s[i], w[i] = 0.0, start.velocity
+            continue
+        land = find_landing(Flight(float(g[i]), ph0, start.height, start.velocity), float(tau_s[i]))
+        s[i], w[i], failed[i] = land.duration, land.relative_velocity, not land.ok
+    k, ph = _reduce(ph0 + s)
+    cyc = k0 + k
+    dep = _departs(ph, g, tau_s, tau_e)
+    nxt_cycle = np.where(dep, cyc, np.where(ph - tau_s > WINDOW_EDGE_TOL, cyc + 1, cyc))
+    return LaneStep(phase=ph, cycle=cyc, v_rel=w, stuck=~dep, flight=s,
+                    next=LaneState(gamma=g, phase=np.where(dep, ph, tau_s), cycle=nxt_cycle),
+                    fallbacks=n, failed=failed)
+
+
+# -----------------------------------------------------------------------------
+# per-Γ engine runs (reference method)
+# -----------------------------------------------------------------------------
+
+
+def _run_engine_chunk(gammas, n_impacts, transient, start, engine) -> LaneRecords:
+    from .engine import simulate
+
+    g = np.asarray(gammas, dtype=float)
+    n = g.shape[0]
+    shape = (n, n_impacts)
+    ph = np.full(shape, np.nan)
+    cy = np.zeros(shape, dtype=np.int64)
+    w = np.full(shape, np.nan)
+    st = np.zeros(shape, dtype=bool)
+    fl = np.full(shape, np.nan)
+    ok = np.zeros(n, dtype=bool)
+    for i, x in enumerate(g):
+        res = simulate(float(x), n_impacts=n_impacts, transient=transient, start=start, engine=engine)
+        r = res.impacts
+        m = len(r)
+        ph[i, :m], cy[i, :m], w[i, :m], st[i, :m], fl[i, :m] = r.phase, r.cycle, r.v_rel, r.stuck, r.flight_duration
+        ok[i] = res.ok and m == n_impacts
+    return LaneRecords(gamma=g, phase=ph, cycle=cy, v_rel=w, stuck=st, flight=fl, ok=ok)
+
+
+def _chunk_task(method, gammas, n_impacts, transient, start, engine, kernel="cfunc"):
+    """One unit of work (top level, so it pickles to worker processes)."""
+    t0 = _time.perf_counter()
+    if method == "lanes":
+        rec = run_lanes(gammas, n_impacts=n_impacts, transient=transient, start=start, kernel=kernel)
+    else:
+        rec = _run_engine_chunk(gammas, n_impacts, transient, start, engine)
+    return rec, _time.perf_counter() - t0
+
+
+# -----------------------------------------------------------------------------
+# the sweep
+# -----------------------------------------------------------------------------
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class SweepResult:
+    """Impacts of a Γ sweep.
+
+    Attributes
+    ----------
+    gamma : ndarray, shape (n_gamma,)
+    phase, v_rel, flight : ndarray, shape (n_gamma, n_impacts)
+        Impact phase (rad), relative landing velocity V⁻ - u (g/ω), duration of
+        the flight ending at the impact (rad).
+    cycle : ndarray of int64
+    stuck : ndarray of bool
+    ok : ndarray of bool, shape (n_gamma,)
+    method : str
+    n_impacts, transient : int
+    fallbacks : int
+        Flights the lanes method solved with the scalar bracketing fallback.
+    elapsed_s : float
+        Wall time of the sweep, s.
+    worker_s : float
+        Sum of the workers' compute times, s.
+    scene : str
+        Text of the scene that made the sweep ("" if none).
+    status : str
+        ``"completed"`` or ``"partial"`` (some lane did not finish).
+    message : str
+    """
+
+    gamma: np.ndarray
+    phase: np.ndarray
+    cycle: np.ndarray
+    v_rel: np.ndarray
+    stuck: np.ndarray
+    flight: np.ndarray
+    ok: np.ndarray
+    method: str
+    n_impacts: int
+    transient: int
+    fallbacks: int = 0
+    elapsed_s: float = 0.0
+    worker_s: float = 0.0
+    scene: str = ""
+    status: str = "completed"
+    message: str = ""
+
+    # -- derived quantities (dimensionless; g/ω) -------------------------------
+    @property
+    def v_plate(self) -> np.ndarray:
+        """Plate velocity u = Γ cos(phase) at each impact, g/ω (Eq. (5)/(12))."""
+        return self.gamma[:, None] * np.cos(self.phase)
+
+    @property
+    def v_ball(self) -> np.ndarray:
+        """Ball velocity before impact V⁻ = u + (V⁻ - u), g/ω (Eq. (4)/(11))."""
+        return self.v_plate + self.v_rel
+
+    @property
+    def rebound_velocity(self) -> np.ndarray:
+        """Velocity with which the ball leaves the plate after each impact, g/ω.
+
+        The plate velocity u for an instantaneous collision; the take-off
+        velocity ``V_s = sqrt(Γ² - 1)`` (Eq. (2)) after a sticking one.
+        """
+        vs = np.sqrt((self.gamma - 1.0) * (self.gamma + 1.0))[:, None]
+        return np.where(self.stuck, vs, self.v_plate)
+
+    def quantity(self, name: str) -> np.ndarray:
+        """A per-impact array by name: ``rebound_velocity``, ``impact_phase``,
+        ``impact_velocity`` (V⁻), ``relative_velocity`` (V⁻ - u) or ``plate_velocity``."""
+        check_choice("quantity", name, QUANTITIES)
+        return {
+            "rebound_velocity": lambda: self.rebound_velocity,
+            "impact_phase": lambda: self.phase,
+            "impact_velocity": lambda: self.v_ball,
+            "relative_velocity": lambda: self.v_rel,
+            "plate_velocity": lambda: self.v_plate,
+        }[name]()
+
+    def save(self, path) -> str:
+        """Write the sweep to ``path`` (.npz) with its scene text embedded; returns the path."""
+        meta = {
+            "method": self.method,
+            "n_impacts": self.n_impacts,
+            "transient": self.transient,
+            "fallbacks": self.fallbacks,
+            "elapsed_s": self.elapsed_s,
+            "worker_s": self.worker_s,
+            "status": self.status,
+            "message": self.message,
+            "format": _FORMAT,
+        }
+        path = os.fspath(path)
+        np.savez_compressed(
+            path,
+            gamma=self.gamma,
+            phase=self.phase,
+            cycle=self.cycle,
+            v_rel=self.v_rel,
+            stuck=self.stuck,
+            flight=self.flight,
+            ok=self.ok,
+            scene=np.array(self.scene),
+            meta=np.array(json.dumps(meta)),
+        )
+        return path if path.endswith(".npz") else path + ".npz"
+
+    def equal(self, other: "SweepResult") -> bool:
+        """Bit-for-bit equality of all arrays (NaN equal to NaN)."""
+        return all(
+            np.array_equal(getattr(self, f), getattr(other, f), equal_nan=f not in ("cycle", "stuck", "ok"))
+            for f in ("gamma", "phase", "cycle", "v_rel", "stuck", "flight", "ok")
+        )
+
+
+QUANTITIES = ("rebound_velocity", "impact_phase", "impact_velocity", "relative_velocity", "plate_velocity")
+_FORMAT = "dynsys-sweep-1"
+
+
+def load_sweep(path) -> SweepResult:
+    """Re-open a sweep written by :meth:`SweepResult.save` (scene text included)."""
+    with np.load(os.fspath(path), allow_pickle=False) as z:
+        meta = json.loads(str(z["meta"]))
+        if meta.get("format") != _FORMAT:
+            raise ParameterError("path", os.fspath(path), f"not a {_FORMAT} file")
+        return SweepResult(
+            gamma=z["gamma"],
+            phase=z["phase"],
+            cycle=z["cycle"],
+            v_rel=z["v_rel"],
+            stuck=z["stuck"],
+            flight=z["flight"],
+            ok=z["ok"],
+            scene=str(z["scene"]),
+            method=meta["method"],
+            n_impacts=meta["n_impacts"],
+            transient=meta["transient"],
+            fallbacks=meta["fallbacks"],
+            elapsed_s=meta["elapsed_s"],
+            worker_s=meta["worker_s"],
+            status=meta["status"],
+            message=meta["message"],
+        )
+
+
+def gamma_grid(lo: float, hi: float, n: int) -> np.ndarray:
+    """``n`` equally spaced Γ in [lo, hi] (validated: 1 < lo <= hi)."""
+    lo = check_gamma("gamma_min", lo)
+    hi = check_gamma("gamma_max", hi)
+    n = check_positive_int("resolution", n)
+    if hi < lo:
+        raise ParameterError("gamma_max", hi, f"must be >= gamma_min={lo!r}")
+    return np.linspace(lo, hi, n) if n > 1 else np.array([lo])
+
+
+def available_workers() -> int:
+    """Cores this process may use (``os.sched_getaffinity`` where available)."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # pragma: no cover - not on Linux
+        return max(1, os.cpu_count() or 1)
+
+
+def _want_progress(progress) -> bool:
+    if progress is None:
+        return sys.stderr.isatty()
+    return bool(progress)
+
+
+def sweep(
+    gammas: Sequence[float],
+    *,
+    n_impacts: int = DEFAULT_IMPACTS,
+    transient: int = DEFAULT_TRANSIENT,
+    start: Start | None = None,
+    method: str = "lanes",
+    engine: str = "heyoka",
+    kernel: str = "cfunc",
+    executor: Any = None,
+    workers: int | None = None,
+    chunk_size: int = DEFAULT_CHUNK_SIZE,
+    progress: bool | None = None,
+    scene: str = "",
+) -> SweepResult:
+    """Impacts at many Γ, in parallel.
+
+    Parameters
+    ----------
+    gammas : sequence of float
+        Γ values (> 1), dimensionless.
+    n_impacts : int, default :data:`DEFAULT_IMPACTS` (500)
+        Impacts recorded per Γ after the transient.
+    transient : int, default :data:`DEFAULT_TRANSIENT` (500)
+    start : Start, optional
+        Initial condition, the same for every Γ (default at rest at phase 0).
+    method : {"lanes", "engine"}, default "lanes"
+        Vectorised closed-form lanes, or one engine run per Γ (module docstring).
+    engine : {"heyoka", "closed-form"}, default "heyoka"
+        Engine of the ``"engine"`` method.
+    kernel : {"cfunc", "numpy"}, default "cfunc"
+        Newton backend of the ``"lanes"`` method (:func:`lane_map`).
+    executor : concurrent.futures-style executor, optional
+        Anything with ``submit(fn, *args)`` (``ProcessPoolExecutor``,
+        ``dask.distributed.Client``).  Default: a process pool of ``workers``
+        processes, or this process if ``workers == 1`` or there is one chunk.
+    workers : int, optional
+        Processes of the default pool (default: all cores available).
+    chunk_size : int, default :data:`DEFAULT_CHUNK_SIZE` (256)
+        Γ values per task.  The chunk layout alone fixes the arithmetic, so any
+        executor gives the same bits for the same ``chunk_size``.
+    progress : bool, optional
+        tqdm progress bar on stderr (default: only if stderr is a terminal).
+    scene : str
+        Scene text stored with the result (see :mod:`dynsys.scene`).
+
+    Returns
+    -------
+    SweepResult
+    """
+    g = np.asarray(gammas, dtype=float).reshape(-1)
+    if g.size == 0:
+        raise ParameterError("gammas", list(gammas), "must hold at least one Γ")
+    for x in g:
+        check_gamma("gamma", float(x))
+    n_impacts = check_positive_int("n_impacts", n_impacts)
+    transient = check_nonnegative_int("transient", transient)
+    method = check_choice("method", method, METHODS)
+    engine = check_choice("engine", engine, ("heyoka", "closed-form"))
+    kernel = check_choice("kernel", kernel, KERNELS)
+    chunk_size = check_positive_int("chunk_size", chunk_size)
+    if workers is not None:
+        workers = check_positive_int("workers", workers)
+    if start is None:
+        start = Start()
+    elif not isinstance(start, Start):
+        raise ParameterError("start", start, "must be a dynsys.Start")
+    chunks = [g[i : i + chunk_size] for i in range(0, g.size, chunk_size)]
+    args = [(method, c, n_impacts, transient, start, engine, kernel) for c in chunks]
+
+    t0 = _time.perf_counter()
+    own_pool = None
+    ex = executor
+    if ex is None:
+        nw = workers if workers is not None else available_workers()
+        nw = min(nw, len(chunks))
+        if nw > 1:
+            own_pool = cf.ProcessPoolExecutor(max_workers=nw)
+            ex = own_pool
+    results: list = [None] * len(chunks)
+    bar = None
+    if _want_progress(progress):
+        from tqdm.auto import tqdm
+
+        bar = tqdm(total=int(g.size), desc=f"sweep ({method})", unit="Γ", file=sys.stderr)
+    try:
+        if ex is None:
+            for i, a in enumerate(args):
+                results[i] = _chunk_task(*a)
+                if bar is not None:
+                    bar.update(len(chunks[i]))
+        else:
+            futs = [ex.submit(_chunk_task, *a) for a in args]
+            order = {id(f): i for i, f in enumerate(futs)}
+            if all(isinstance(f, cf.Future) for f in futs):
+                it = cf.as_completed(futs)
+            else:
+                it = _completed_any(futs)
+            for f in it:
+                i = order[id(f)]
+                results[i] = f.result()
+                if bar is not None:
+                    bar.update(len(chunks[i]))
+    finally:
+        if bar is not None:
+            bar.close()
+        if own_pool is not None:
+            own_pool.shutdown()
+    elapsed = _time.perf_counter() - t0
+    recs = [r[0] for r in results]
+    ok = np.concatenate([r.ok for r in recs])
+    status = "completed" if ok.all() else "partial"
+    message = "" if ok.all() else f"{int((~ok).sum())} of {ok.size} Γ values did not finish: see .ok"
+    return SweepResult(
+        gamma=g,
+        phase=np.concatenate([r.phase for r in recs]),
+        cycle=np.concatenate([r.cycle for r in recs]),
+        v_rel=np.concatenate([r.v_rel for r in recs]),
+        stuck=np.concatenate([r.stuck for r in recs]),
+        flight=np.concatenate([r.flight for r in recs]),
+        ok=ok,
+        method=method,
+        n_impacts=n_impacts,
+        transient=transient,
+        fallbacks=sum(r.fallbacks for r in recs),
+        elapsed_s=elapsed,
+        worker_s=sum(r[1] for r in results),
+        scene=scene,
+        status=status,
+        message=message,
+    )
+
+
+def _completed_any(futs):
+    """Futures of another library (dask): use its as_completed if it has one."""
+    try:
+        from distributed import as_completed  # type: ignore
+
+        return as_completed(futs)
+    except Exception:  # pragma: no cover - non-dask foreign futures
+        return iter(futs)
