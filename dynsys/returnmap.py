@@ -64,6 +64,8 @@ __all__ = [
     "TRANSIENT",
     "ORBIT_TOL",
     "DETECT_TOL",
+    "CANDIDATE_TOL",
+    "APPROACH_TOL",
     "NEWTON_MAX_ITER",
     "MARGINAL_TOL",
     "MapStep",
@@ -96,9 +98,8 @@ The refinement continues to the rounding floor; the orbit is reported as
 converged when the final residual is at most this (typically it is ~1e-15)."""
 
 DETECT_TOL: float = 1e-3
-"""Recurrence tolerance (rad) for a *candidate* period: the last recorded impact
-phases repeat after m impacts to within this.  A candidate is only a guess for
-Newton; acceptance requires the refined orbit to be attracting and approached."""
+"""Acceptance distance (rad): the last recorded impacts lie within this of the
+refined orbit (else the slower test with :data:`APPROACH_TOL` applies)."""
 
 NEWTON_MAX_ITER: int = 60
 """Bound on Newton iterations in :func:`solve_orbit`."""
@@ -106,6 +107,14 @@ NEWTON_MAX_ITER: int = 60
 MARGINAL_TOL: float = 1e-6
 """An orbit with ``| |λ| - 1 | <= MARGINAL_TOL`` is reported with status
 ``"marginal"`` (at a bifurcation: convergence of the iterates is algebraic)."""
+
+CANDIDATE_TOL: float = 0.05
+"""Recurrence tolerance (rad) for proposing a candidate period to Newton."""
+
+APPROACH_TOL: float = 0.1
+"""A stable orbit whose recorded iterates are farther than :data:`DETECT_TOL`
+is still accepted if all of them are within this distance (rad) and the
+distance shrinks over the record (slow approach near a bifurcation)."""
 
 _RECORD_EXTRA = 16
 _NEWTON_MAX_STEP = 0.5  # rad: damping of Newton steps (the map is 2π-periodic)
@@ -640,6 +649,7 @@ def find_orbit(gamma: float, *, max_period: int = MAX_PERIOD, transient: int = T
     cyc = rec.cycle
     N = len(ph)
     rejected = []
+    tried = set()
     for m in range(1, max_period + 1):
         # compare the last block of phases with the block m impacts earlier
         span = min(N - m, max(2 * m, 8))
@@ -648,27 +658,48 @@ def find_orbit(gamma: float, *, max_period: int = MAX_PERIOD, transient: int = T
         i0 = N - m - span
         d = max(abs(_wrap(ph[i + m] - ph[i])) for i in range(i0, N - m))
         ncyc = {int(cyc[i + m] - cyc[i]) for i in range(i0, N - m)}
-        if d > DETECT_TOL or len(ncyc) != 1:
+        if d > CANDIDATE_TOL or len(ncyc) != 1:
             continue
         n = ncyc.pop()
         if n > max_period:
             break
-        orb = solve_orbit(gamma, float(ph[-1]), n, m, tol=tol)
+        phi0 = float(ph[-1])
+        _, steps, resid, _, msg = _newton(gamma, phi0, m, tol)
+        if steps is None or msg or not resid <= tol:
+            rejected.append(f"m={m}: {msg or f'residual {resid:.2g}'}")
+            continue
+        # Newton may land on an orbit of shorter minimal period (e.g. a slowly
+        # approached period-1 orbit seen as period 2 near a flip): use that one
+        mp = _minimal_period(steps[-1].phase, steps, tol)
+        m_eff = mp
+        n_eff = sum(st.cycles for st in steps[:mp])
+        if (m_eff, n_eff) in tried:
+            continue
+        tried.add((m_eff, n_eff))
+        orb = solve_orbit(gamma, phi0, n_eff, m_eff, tol=tol)
         if not orb.converged:
-            rejected.append(f"m={m}: {orb.message}")
+            rejected.append(f"m={m_eff}: {orb.message}")
             continue
         lam = abs(orb.multipliers[-1])
         if lam > 1.0 + MARGINAL_TOL:
             rejected.append(f"{orb.signature} unstable (|λ| = {lam:.4g})")
             continue
-        # (d) the iterates are at the orbit
-        dist = max(min(abs(_wrap(p - q)) for q in orb.phases) for p in ph[-m:])
-        if dist > DETECT_TOL:
-            rejected.append(f"{orb.signature}: iterates {dist:.2g} rad away")
+        # (d) the iterates are at the orbit, or demonstrably approaching it
+        dist = np.array([min(abs(_wrap(p - q)) for q in orb.phases) for p in ph])
+        last = float(dist[-m_eff:].max())
+        first = float(dist[:m_eff].max())
+        if last <= DETECT_TOL:
+            note = f"iterates within {last:.2g} rad"
+        elif dist.max() <= APPROACH_TOL and last < first:
+            note = (f"iterates still {last:.2g} rad away but approaching (from {first:.2g} over {N} impacts; "
+                    f"slow convergence, |λ| = {lam:.6f})")
+        else:
+            rejected.append(f"{orb.signature}: iterates {last:.2g} rad away and not approaching")
             continue
-        msg = f"attracting orbit after {transient} transient impacts; {orb.message}; iterates within {dist:.2g} rad"
-        return dataclasses.replace(orb, message=msg if orb.status == OrbitStatus.CONVERGED
-                                   else msg + "; " + orb.message.split("; ")[-1], engine=engine)
+        msg = f"attracting orbit after {transient} transient impacts; {orb.message}; {note}"
+        if orb.status != OrbitStatus.CONVERGED:
+            msg += "; " + orb.message.split("; ")[-1]
+        return dataclasses.replace(orb, message=msg, engine=engine)
     why = "; ".join(rejected[:4])
     return PeriodicOrbit(gamma=gamma, converged=False, status=OrbitStatus.NOT_CONVERGED,
                          message=f"not converged: chaotic or period > {max_period} plate cycles "
