@@ -753,54 +753,63 @@ def flight_locked_orbit(gamma: float, n: int = 1) -> dict:
             "multiplier": 1.0 - math.sqrt(gamma * gamma - c * c)}
 
 
-def flip_branch(delta: float) -> dict:
-    """Closed form (parametrised by δ) of the period-2 orbit born at the flip of the period-1 orbit.
+def flip_branch(delta: float, n: int = 1) -> dict:
+    """Closed form (parametrised by δ) of the period-2n orbit born at the flip of the flight-locked period-n orbit.
 
-    Two instantaneous impacts at ``φ̄ ∓ δ/2`` with flights ``2π + δ`` and
-    ``2π - δ``.  The landing conditions are linear in ``c = Γ cos φ̄``,
+    Two instantaneous impacts at ``φ̄ ∓ δ/2`` with flights ``L + δ`` and
+    ``L - δ`` (``L = 2πn``).  Because ``sin(φ + L ± δ) = sin(φ ± δ)``, the two
+    landing conditions h = 0 (Eq. (3)/(10)) are linear in ``c = Γ cos φ̄`` and
     ``s = Γ sin φ̄`` for fixed δ::
 
-        4π cos(δ/2) c + 2δ sin(δ/2) s = 4π² + δ²
-        (2δ cos(δ/2) - 4 sin(δ/2)) c + 4π sin(δ/2) s = 4πδ
+        2L cos(δ/2) c + 2δ sin(δ/2) s = L² + δ²
+        (2δ cos(δ/2) - 4 sin(δ/2)) c + 2L sin(δ/2) s = 2Lδ
 
-    so Γ = sqrt(c² + s²) and φ̄ = atan2(s, c).  As δ -> 0, c -> π, s -> 2 and
-    Γ -> sqrt(π² + 4), the flip point.  Valid while both landings stay inside the
-    take-off window and are first landings (checked by the tests with the map).
+    so Γ = sqrt(c² + s²) and φ̄ = atan2(s, c).  As δ -> 0, c -> nπ, s -> 2 and
+    Γ -> sqrt(n²π² + 4), the flip point.  The multiplier is the product of the two
+    map derivatives Δ(1 - Γ sin φ)/(-w⁻).  Valid (as an orbit of the dynamics)
+    while both landings stay inside the take-off window and are first landings;
+    the lower landing reaches the take-off phase at the onset of sticking, where
+    the multiplier passes through 0.
 
     Parameters
     ----------
     delta : float
         Half the difference of the two flight times, rad (δ != 0).
+    n : int, default 1
+        Band: the parent orbit has one impact every n plate cycles.
 
     Returns
     -------
     dict
-        ``gamma``, ``phases`` (φ̄ - δ/2, φ̄ + δ/2; rad), ``flights`` (rad),
-        ``relative_velocities`` (g/ω), ``multiplier`` (λ of the 2-impact period).
+        ``gamma``, ``phases`` (φ̄ - δ/2, φ̄ + δ/2; rad), ``flights`` (L + δ from
+        the first, L - δ from the second; rad), ``relative_velocities`` (landing
+        w⁻ at the two impacts, same order as ``phases``; g/ω), ``multiplier``.
     """
     delta = check_finite("delta", delta)
+    n = check_positive_int("n", n)
     if delta == 0.0:
         raise ParameterError("delta", delta, "must be != 0 (δ = 0 is the flip point itself)")
+    L = TWO_PI * n
     ch, sh = math.cos(0.5 * delta), math.sin(0.5 * delta)
-    a11, a12, b1 = 4 * math.pi * ch, 2 * delta * sh, 4 * math.pi ** 2 + delta ** 2
-    # 2δ cos(δ/2) - 4 sin(δ/2) = -4 (sin(δ/2) - (δ/2) cos(δ/2)) is O(δ³): use a series for small δ
+    a11, a12, b1 = 2 * L * ch, 2 * delta * sh, L * L + delta * delta
+    # 2δ cos(δ/2) - 4 sin(δ/2) = -4 (sin x - x cos x), x = δ/2, is O(δ³): series for small δ
     x = 0.5 * delta
     if abs(x) < 0.1:
-        # sin x - x cos x = x³/3 - x⁵/30 + x⁷/840 - x⁹/45360 + ...
+        # sin x - x cos x = x³/3 - x⁵/30 + x⁷/840 - x⁹/45360 + x¹¹/3991680
         x2 = x * x
-        smc = x * x2 * (1 / 3 - x2 * (1 / 30 - x2 * (1 / 840 - x2 / 45360)))
+        smc = x * x2 * (1 / 3 - x2 * (1 / 30 - x2 * (1 / 840 - x2 * (1 / 45360 - x2 / 3991680))))
     else:
         smc = math.sin(x) - x * math.cos(x)
-    a21, a22, b2 = -4.0 * smc, 4 * math.pi * sh, 4 * math.pi * delta
+    a21, a22, b2 = -4.0 * smc, 2 * L * sh, 2 * L * delta
     det = a11 * a22 - a12 * a21
     c = (b1 * a22 - a12 * b2) / det
     s = (a11 * b2 - a21 * b1) / det
     gamma = math.hypot(c, s)
     phib = math.atan2(s, c)
     p1, p2 = phib - 0.5 * delta, phib + 0.5 * delta
-    d1, d2 = TWO_PI + delta, TWO_PI - delta
+    d1, d2 = L + delta, L - delta
     w1 = gamma * math.cos(p1) - d1 - gamma * math.cos(p2)  # landing at p2 after flight d1
-    w2 = gamma * math.cos(p2) - d2 - gamma * math.cos(p1)
+    w2 = gamma * math.cos(p2) - d2 - gamma * math.cos(p1)  # landing at p1 after flight d2
     a1 = d1 * (1 - gamma * math.sin(p1)) / (-w1)
     a2 = d2 * (1 - gamma * math.sin(p2)) / (-w2)
     return {"gamma": gamma, "phases": (p1, p2), "flights": (d1, d2), "relative_velocities": (w2, w1),
