@@ -1,0 +1,63 @@
+"""``dynsys energy --gamma G [--energy-model NAME] [--json]``: power input P and temperature E₀ at one Γ."""
+
+from __future__ import annotations
+
+from .._validate import check_choice
+from ..energy import DEFAULT_ENERGY_MODEL, ENERGY_MODELS, energy_report
+from ..params import PAPER_GRAINS, Drive
+from ..thermal import HAFF_GAMMA
+
+NAME = "energy"
+HELP = "mean power input P (W) and granular temperature E₀ (J) per grain at one Γ (paper Eqs. 6-16)"
+
+
+def add_arguments(p) -> None:
+    p.add_argument("--gamma", type=float, required=True, help="dimensionless acceleration Γ = 4π²f²A/g (> 1)")
+    p.add_argument("--energy-model", default=DEFAULT_ENERGY_MODEL, metavar="NAME",
+                   help=f"energy per collision: {' | '.join(ENERGY_MODELS)} (default {DEFAULT_ENERGY_MODEL}: "
+                        "(m/2)(V⁻-u)²; paper-eq6: Eq. (6) as printed)")
+    p.add_argument("--haff-gamma", type=float, default=HAFF_GAMMA,
+                   help=f"Haff constant γ of Eq. (7) (default {HAFF_GAMMA:g}, the value implied by Eq. (9))")
+    p.add_argument("--frequency", type=float, default=None, help="driving frequency f, Hz (default 20)")
+    p.add_argument("--g", type=float, default=None, help="gravitational acceleration, m/s² (default 9.80665)")
+    p.add_argument("--e", type=float, default=PAPER_GRAINS.e, help=f"restitution of the grains (default {PAPER_GRAINS.e})")
+    p.add_argument("--lam", type=float, default=PAPER_GRAINS.lam,
+                   help=f"mean grain separation λ, m (default {PAPER_GRAINS.lam:g})")
+    p.add_argument("--m", type=float, default=PAPER_GRAINS.m, help=f"grain mass, kg (default {PAPER_GRAINS.m:g})")
+    p.add_argument("--json", action="store_true", help="print one JSON object (keys carry units)")
+
+
+def run(args) -> int:
+    model = check_choice("--energy-model", args.energy_model, ENERGY_MODELS)
+    kw = {"gamma": args.gamma}
+    if args.frequency is not None:
+        kw["frequency_hz"] = args.frequency
+    if args.g is not None:
+        kw["g"] = args.g
+    drive = Drive(**kw)
+    grains = PAPER_GRAINS.replace(e=args.e, lam=args.lam, m=args.m)
+    rep = energy_report(drive.gamma, drive=drive, grains=grains, energy_model=model, haff_gamma=args.haff_gamma)
+    if args.json:
+        from ..cli import emit_json
+
+        emit_json(rep.to_dict())
+        return 0
+    case = f"Case {rep.case}" if rep.case != "other" else "no paper case (other)"
+    print(f"# Γ = {rep.gamma:g}, f = {drive.frequency_hz:g} Hz, g = {drive.g:g} m/s²; e = {grains.e:g}, "
+          f"λ = {grains.lam:g} m, m = {grains.m:g} kg, Haff γ = {rep.haff_gamma:g}; energy model {model}")
+    print(f"# orbit {rep.signature}: {case}; {rep.method}")
+    print(f"# {rep.message}")
+    print(f"mean power input P     = {rep.power_W:.10g} W per grain")
+    print(f"temperature E0         = {rep.temperature_J:.10g} J per grain (self-consistent thermal cycle)")
+    if rep.paper is not None and rep.paper.applicable:
+        print(f"temperature E0, paper  = {rep.paper.temperature_J:.10g} J per grain ({rep.paper.equation})")
+    elif rep.paper is not None:
+        print(f"# paper formula: {rep.paper.message}")
+    if rep.periodic:
+        print(f"λ→0 asymptote of E0    = {rep.asymptotic_temperature_J:.10g} J per grain")
+        print(f"{'#':>3} {'phase/rad':>12} {'sticks':>6} {'V-/(m/s)':>12} {'u/(m/s)':>12} {'dE/J':>14} "
+              f"{'v0/(m/s)':>12} {'interval/s':>12}")
+        for i, c in enumerate(rep.collisions()):
+            print(f"{i:3d} {c['phase']:12.9f} {'yes' if c['sticks'] else 'no':>6} {c['v_ball_m_s']:12.6f} "
+                  f"{c['v_plate_m_s']:12.6f} {c['delta_E_J']:14.6e} {c['v0_m_s']:12.6f} {c['interval_s']:12.6f}")
+    return 0
