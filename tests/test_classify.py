@@ -1,0 +1,110 @@
+"""Tests of dynsys.classify: Cases I-IV decided from the computed orbit.
+
+The case definitions are the paper's (period, collisions, sticking pattern);
+the expected cases at sample Γ come from the paper's text where it agrees with
+the dynamics, and from docs/orbits.md where it does not (Γc1 < Γ < flip: the
+paper says Case II, the orbit is 1T:I).
+"""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from dynsys import ParameterError, Start
+from dynsys.classify import CASE_DEFINITIONS, CASES, Classification, classify, classify_gamma
+from dynsys.model import TWO_PI
+from dynsys.returnmap import OrbitStatus, PeriodicOrbit, find_orbit
+
+
+def synthetic(period, pattern, converged=True):
+    return PeriodicOrbit(gamma=2.0, converged=converged,
+                         status=OrbitStatus.CONVERGED if converged else OrbitStatus.NOT_CONVERGED,
+                         message="" if converged else "not converged: test", period=period if converged else None,
+                         pattern=pattern)
+
+
+@pytest.mark.parametrize("period,pattern,case", [
+    (1, "S", "I"), (2, "IS", "II"), (2, "S", "III"), (4, "IS", "IV"),
+    (1, "I", "other"), (2, "II", "other"), (2, "I", "other"), (4, "II", "other"),
+    (4, "S", "other"), (3, "IS", "other"), (4, "IIS", "other"), (2, "SS", "other"), (1, "", "other"),
+])
+def test_definitions(period, pattern, case):
+    c = classify(synthetic(period, pattern))
+    assert c.case == case
+    assert c.signature == f"{period}T:{pattern}"
+    assert c.reason
+
+
+def test_case_table_matches_issue_text():
+    assert CASE_DEFINITIONS == {"I": (1, "S"), "II": (2, "IS"), "III": (2, "S"), "IV": (4, "IS")}
+    assert set(CASES) == {"I", "II", "III", "IV", "other"}
+
+
+def test_not_converged_is_other_with_reason():
+    c = classify(synthetic(None, "", converged=False))
+    assert c.case == "other" and c.signature == "not-converged" and "not converged" in c.reason
+
+
+def test_bad_input():
+    with pytest.raises(ParameterError, match="orbit"):
+        classify("2T:IS")
+    with pytest.raises(ParameterError, match="case"):
+        Classification(case="V", signature="x", reason="y")
+
+
+def gamma_c(n):
+    return math.sqrt((n * math.pi) ** 2 + 1)
+
+
+@pytest.mark.parametrize("gamma,case", [
+    # the paper's ranges where they agree with the dynamics
+    (2.0, "I"),            # 1 < Γ < Γc1
+    (4.2, "II"),           # Γc1 < Γ < 4.6 (but only above the onset of sticking, 3.857)
+    (5.5, "III"),          # 4.6 < Γ < Γc2
+    (7.0, "IV"),           # Γc2 < Γ < Γcert
+    # where they do not (docs/orbits.md): flight-locked 1T:I and its flip 2T:II
+    (3.5, "other"),
+    (3.8, "other"),
+    (6.45, "other"),       # Γc2 < Γ: 2T:I, not IV
+])
+def test_cases_from_dynamics(gamma, case):
+    assert classify_gamma(gamma).case == case
+
+
+def test_classifier_ignores_gamma():
+    # the same orbit object relabelled with another Γ keeps its case
+    import dataclasses
+    orb = find_orbit(4.2)
+    assert classify(dataclasses.replace(orb, gamma=2.0)).case == "II"
+
+
+@settings(max_examples=12, deadline=None)
+@given(gamma=st.floats(1.05, 7.15), phase=st.floats(0.0, TWO_PI), transient=st.integers(800, 4000),
+       height=st.floats(0.0, 2.0))
+def test_classification_independent_of_start_and_transient(gamma, phase, transient, height):
+    ref = find_orbit(gamma)
+    other = find_orbit(gamma, start=Start(phase=phase, height=height, velocity=0.5), transient=transient)
+    assert classify(other) == classify(ref)
+
+
+@settings(max_examples=12, deadline=None)
+@given(gamma=st.floats(1.05, 11.0), phase=st.floats(0.0, TWO_PI), k=st.integers(1, 50))
+def test_classification_invariant_under_whole_period_shifts(gamma, phase, k):
+    # a run started k plate cycles later is the same run shifted by k periods
+    a = find_orbit(gamma, start=phase)
+    b = find_orbit(gamma, start=phase + TWO_PI * k)
+    assert classify(a) == classify(b)
+    if a.converged:
+        assert a.pattern == b.pattern
+        # the equations are 2π-periodic and the engine reduces time exactly:
+        # the orbit is the same to rounding
+        assert max(abs(x - y) for x, y in zip(a.phases, b.phases)) < 1e-12
+        # shifting the recorded window by one motion period (m more transient
+        # impacts) gives the same, canonically rotated, orbit
+        m = a.impacts_per_period
+        c = find_orbit(gamma, start=phase, transient=3000 + m)
+        assert c.signature == a.signature and classify(c) == classify(a)
