@@ -68,6 +68,7 @@ __all__ = [
     "thermal_cycle",
     "asymptotic_temperature",
     "asymptotic_correction",
+    "weak_cooling_temperature",
     "ThermalHistory",
     "thermal_history",
     "PaperTemperature",
@@ -142,7 +143,8 @@ def v0_eq8(delta_E_J: float, cooling_time_s: float, *, grains: Grains = PAPER_GR
     float
         v₀, m/s.  With b = (1−e²)γτ/λ and c = 2ΔE/m the equation is
         x² b x (2 + b x)/(1 + b x)² = c, increasing in x ≥ 0, so the root is
-        unique; it is bracketed by [√c, max(√(4c/3), (2c/b)^{1/3})].
+        unique; it lies in [√c, max(√(4c/3), (2c/b)^{1/3})].  (Brent starts from
+        [0, upper]: at √c the residual is −c/(1+bx)², which can round to 0.)
     """
     dE = check_nonnegative("delta_E_J", delta_E_J)
     tau = check_positive("cooling_time_s", cooling_time_s)
@@ -150,7 +152,7 @@ def v0_eq8(delta_E_J: float, cooling_time_s: float, *, grains: Grains = PAPER_GR
     if c == 0.0:
         return 0.0
     b = cooling_rate(grains, haff_gamma) * tau
-    lo = math.sqrt(c)
+    lo = 0.0
     hi = max(math.sqrt(4.0 * c / 3.0), (2.0 * c / b) ** (1.0 / 3.0)) * (1.0 + 1e-12)
     return float(brentq(_eq8_residual, lo, hi, args=(b, c), xtol=1e-300, rtol=_RTOL, maxiter=FIXED_POINT_MAXITER))
 
@@ -395,6 +397,20 @@ def asymptotic_correction(interval_s, *, grains: Grains = PAPER_GRAINS, haff_gam
     kappa = (1.0 - grains.e**2) * check_positive("haff_gamma", haff_gamma)
     Tp = float(math.fsum(dt.tolist()))
     return -0.5 * grains.m / Tp * (grains.lam / kappa) ** 2 * math.fsum((1.0 / dt).tolist())
+
+
+def weak_cooling_temperature(power_W: float, *, grains: Grains = PAPER_GRAINS, haff_gamma: float = HAFF_GAMMA) -> float:
+    """λ → ∞ limit of :func:`thermal_cycle`: E₀ ≈ (m/2) (λ P / (m (1 − e²)γ))^{2/3}, J.
+
+    Valid for λ ≫ (1 − e²)γ v T_p (the sphere barely cools within a period):
+    v is then nearly constant, the energy balance per period is
+    Σ 2ΔE_k/m = 2 a v³ T_p (from dv²/dt = −2 a v³, a = (1 − e²)γ/λ), so
+    v = (λ P / (m (1 − e²)γ))^{1/3} with P = ΣΔE_k/T_p, and E₀ ≈ (m/2) v².
+    Only the mean power matters in this regime.  ``power_W``: P per grain, W.
+    """
+    P = check_nonnegative("power_W", power_W)
+    kappa = (1.0 - grains.e**2) * check_positive("haff_gamma", haff_gamma)
+    return 0.5 * grains.m * (grains.lam * P / (grains.m * kappa)) ** (2.0 / 3.0)
 
 
 # ---------------------------------------------------------------------------
