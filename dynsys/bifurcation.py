@@ -1,0 +1,1300 @@
+"""Bifurcation points along Γ, cascade tables and the orbit-family graph.
+
+Units: Γ dimensionless; phases and flight times in rad of plate phase
+(tau = ω t); relative velocities in g/ω.  See ``docs/cascade.md``.
+
+Why the orbit of the take-off phase decides everything
+------------------------------------------------------
+A completely inelastic impact leaves the ball with the plate's velocity, so
+the state after an impact is its phase alone (``docs/model.md``).  A collision
+outside the take-off window sticks, and the ball then leaves at the take-off
+phase tau_s = arcsin(1/Γ) (Eq. (1)) whatever its history.  Hence
+
+* every attracting orbit with a sticking collision is *the orbit of tau_s*
+  (the take-off flight, Eqs. (2)-(4), then the landings that follow, Eqs. (10)-(12))
+  closing on itself; it is superstable (multiplier 0);
+* a ball started at rest on the plate follows that same orbit, so the
+  *itinerary of tau_s* (its sequence of landings) is the motion reached from rest;
+* the itinerary changes, as Γ moves, only where one of its landings
+
+  - crosses an edge of the take-off window: the take-off phase tau_s
+    (a sticking landing becomes instantaneous: **loss of sticking**; the reverse:
+    **onset of sticking**) or the window end tau_e = π - tau_s (an instantaneous
+    landing becomes sticking: onset of sticking);
+  - has zero relative velocity (**grazing**): the take-off flight reaching the
+    plate exactly at tau_e (it then always arrives with the plate's velocity:
+    ball and plate are both at height 1 moving at -sqrt(Γ²-1)), or a flight
+    becoming tangent to the plate inside the window (a new landing appears);
+
+  or, for an orbit without sticking (never returning to tau_s), where its
+  multiplier passes through -1 (**period doubling**).
+
+Each of these is a smooth scalar function of Γ with a simple zero at the event
+(a wrapped phase difference, a minimum gap, or λ + 1), so the events are
+bracketed on a grid and then solved by ``scipy.optimize.brentq`` to
+:data:`ROOT_XTOL`: accurate to rounding, not to the grid.
+
+Closed forms (derivations in ``docs/cascade.md``) are provided as test oracles:
+:func:`loss_of_sticking_gamma`, :func:`period_doubling_gamma`,
+:func:`grazing_gamma`, :func:`onset_of_sticking_gamma` (period-2n branch,
+:func:`doubled_branch`), :func:`virtual_second_flip_gamma`, and
+:func:`closed_form_event` (the landing equations of any itinerary solved with
+mpmath at :data:`ORACLE_DPS` digits).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import time as _time
+
+from scipy.optimize import brentq
+
+from . import model
+from ._validate import ParameterError, check_finite, check_gamma, check_positive, check_positive_int
+from .flight import Flight, find_landing
+from .model import TWO_PI, departs_immediately, reduce_phase, takeoff_phase
+
+__all__ = [
+    "KINDS",
+    "ROOT_XTOL",
+    "GRID_STEP",
+    "ITINERARY_MAX_IMPACTS",
+    "INTERIOR_TRANSIENT",
+    "MAX_INTERIOR_IMPACTS",
+    "MAX_SIMPLE_IMPACTS",
+    "GRAZING_W_TOL",
+    "ORACLE_DPS",
+    "MAX_BAND",
+    "loss_of_sticking_gamma",
+    "period_doubling_gamma",
+    "grazing_gamma",
+    "doubled_branch",
+    "onset_of_sticking_gamma",
+    "virtual_second_flip_gamma",
+    "closed_form_event",
+    "band_range",
+    "Landing",
+    "Itinerary",
+    "itinerary",
+    "Probe",
+    "probe",
+    "BifurcationPoint",
+    "locate_transition",
+    "locate_loss_of_sticking",
+    "locate_period_doubling",
+    "locate_onset_of_sticking",
+    "locate_grazing",
+    "Family",
+    "CascadeTable",
+    "cascade",
+    "family_graph",
+    "graph_to_json",
+    "write_graphml",
+]
+
+KINDS = ("lift-off", "loss-of-sticking", "period-doubling", "onset-of-sticking", "grazing",
+         "saddle-node", "chaos-onset", "complex-boundary")
+"""Values of :attr:`BifurcationPoint.kind`.
+
+``lift-off`` is Γ = 1 (the ball first leaves the plate); ``chaos-onset`` is an
+*estimate* (grid resolution) of the first Γ of a region without a short
+attracting orbit and with positive Lyapunov exponent; ``saddle-node`` is the
+birth of an orbit without sticking together with an unstable partner (multiplier
++1; e.g. the period-3 window of band 2), located like the others;
+``complex-boundary`` is the edge of a simple family towards a complex region
+when the event there is none of the above (located by bisection on the
+signature only, to :data:`NARROW_TO`).  The others are located to :data:`ROOT_XTOL`.
+"""
+
+ROOT_XTOL: float = 1e-14
+"""Absolute tolerance on Γ of the final ``brentq`` solve (the event functions
+are computed to ~1e-15 with O(1) slopes, so this is the rounding floor)."""
+
+GRID_STEP: float = 5e-3
+"""Default Γ step of the bracketing scan in :func:`cascade`.  Families narrower
+than this can be missed; they then lie inside a reported complex region."""
+
+ITINERARY_MAX_IMPACTS: int = 64
+"""Bound on landings followed from tau_s when looking for the sticking one."""
+
+INTERIOR_TRANSIENT: int = 800
+"""Impacts iterated (after the itinerary) before looking for an attracting orbit
+without sticking.  Near a flip (|λ| = 1 - ε) the distance shrinks like (1-ε)^k:
+800 impacts bring ε = 0.01 (Γ about 0.005 from the flip) to 3e-4 < DETECT_TOL."""
+
+MAX_INTERIOR_IMPACTS: int = 16
+"""Largest number of impacts per period looked for in an orbit without sticking."""
+
+DETECT_TOL: float = 1e-3
+"""Recurrence tolerance (rad) for a candidate orbit without sticking; the
+candidate is then solved by Newton (:func:`dynsys.returnmap.solve_orbit`)."""
+
+LOOSE_MAX_IMPACTS: int = 4
+"""Orbits of at most this many impacts are also accepted by :func:`probe` when the
+iterates approach them slowly (|λ| near 1) but are within :data:`LOOSE_DETECT_TOL`."""
+
+LOOSE_DETECT_TOL: float = 0.2
+"""Distance (rad) within which slowly approached orbits are accepted (see above)."""
+
+MAX_SIMPLE_IMPACTS: int = 3
+"""A family is *simple* (gets its own node and located edges) if its orbit has at
+most this many collisions per period; longer windows are folded into complex regions."""
+
+GRAZING_W_TOL: float = 1e-6
+"""An edge crossing with |relative velocity| below this (g/ω) is a grazing."""
+
+JUMP_TOL: float = 1e-4
+"""A change of a flight time (rad) larger than this across a bracket narrower
+than :data:`NARROW_TO` is a jump (a landing appeared or disappeared), not motion."""
+
+NARROW_TO: float = 1e-9
+"""Width of Γ bracket reached by bisection on the signature before classification."""
+
+MAX_BISECTIONS: int = 60
+"""Bound on signature bisections per bracket."""
+
+ORACLE_DPS: int = 40
+"""Decimal digits of the mpmath solve in :func:`closed_form_event`."""
+
+MAX_BAND: int = 3
+"""Largest band for which :func:`cascade` is provided (Γ up to Γ*_3 ≈ 10.95)."""
+
+_NOT_CONVERGED = "not-converged"
+_RTOL = 8.9e-16  # brentq's smallest allowed relative tolerance (4 eps)
+
+
+# -----------------------------------------------------------------------------
+# closed forms
+# -----------------------------------------------------------------------------
+
+
+def loss_of_sticking_gamma(n: int) -> float:
+    """The paper's critical acceleration Γ_cn = sqrt((nπ)² + 1).
+
+    The take-off flight (Eqs. (1)-(3)) lasts exactly n periods:
+    ``h(2πn) = 2πn sqrt(Γ²-1) - 2π²n² = 0`` (``docs/model.md``).  Below, the
+    period-n orbit sticks; above, its collision is instantaneous.
+    """
+    n = check_positive_int("n", n)
+    return math.hypot(n * math.pi, 1.0)
+
+
+def period_doubling_gamma(n: int) -> float:
+    """Flip of the flight-locked period-n orbit: sqrt(n²π² + 4).
+
+    That orbit (one instantaneous impact every n cycles, ``Γ cos φ* = nπ``) has the
+    multiplier ``λ = 1 - sqrt(Γ² - n²π²)`` (``docs/model.md``), which is -1 here.
+    Not at Γ_cn as the paper states: at Γ_cn, λ = 0.
+    """
+    n = check_positive_int("n", n)
+    return math.sqrt((n * math.pi) ** 2 + 4.0)
+
+
+def grazing_gamma(k: int) -> float:
+    """Γ*_k: the take-off flight lands at the window end tau_e + 2πk.
+
+    Root of ``sqrt(Γ²-1) + arcsin(1/Γ) = (k + 1/2)π`` (the ball returns to the
+    take-off height 1 after 2 sqrt(Γ²-1), exactly at tau_e + 2πk), solved by brentq.
+    k = 1 is the paper's "4.6".  The left side increases with Γ, so the root is unique.
+    """
+    k = check_positive_int("k", k)
+    target = (k + 0.5) * math.pi
+
+    def f(g):
+        return math.sqrt((g - 1.0) * (g + 1.0)) + takeoff_phase(g) - target
+
+    hi = target + 2.0
+    return brentq(f, 1.0, hi, xtol=1e-15, rtol=_RTOL, maxiter=200)
+
+
+def doubled_branch(delta: float, n: int = 1) -> dict:
+    """Closed form of the period-2n orbit born at the flip of the flight-locked period-n orbit.
+
+    Two instantaneous impacts at ``φ̄ ∓ δ/2`` with flights ``2πn + δ`` and
+    ``2πn - δ``.  A flight of duration d from a departure at phase p lands when
+    ``Γ sin p (1 - cos d) + Γ cos p (d - sin d) = d²/2`` (Eq. (10) with the plate
+    velocity as initial velocity), which for fixed δ is linear in
+    ``c = Γ cos φ̄``, ``s = Γ sin φ̄``; with x = δ/2 (sum and difference of the two
+    landing conditions)::
+
+        4πn cos(x) c + 2δ sin(x) s = 4π²n² + δ²
+        (2δ cos x - 4 sin x) c + 4πn sin(x) s = 4πnδ
+
+    For n = 1 this is :func:`dynsys.returnmap.flip_branch`.  The multiplier of the
+    2-impact return is ``a1 a2``, ``a_i = d_i (1 - Γ sin p_i)/(-w_i)``.
+
+    Parameters
+    ----------
+    delta : float
+        Half the difference of the two flight times, rad (> 0: the phase
+        ``φ̄ - δ/2`` is the landing of the short flight).
+    n : int
+        Band.
+
+    Returns
+    -------
+    dict
+        ``gamma``, ``phases`` (low, high; rad), ``flights`` (rad),
+        ``relative_velocities`` (at the low and high phase; g/ω),
+        ``multiplier``, ``excess_low`` (Γ sin(φ̄ - δ/2) - 1: zero at the onset of sticking).
+    """
+    delta = check_finite("delta", delta)
+    n = check_positive_int("n", n)
+    if delta == 0.0:
+        raise ParameterError("delta", delta, "must be != 0 (δ = 0 is the flip point itself)")
+    x = 0.5 * delta
+    ch, sh = math.cos(x), math.sin(x)
+    if abs(x) < 0.1:
+        # sin x - x cos x = x³/3 - x⁵/30 + x⁷/840 - x⁹/45360: avoids cancellation at small δ
+        x2 = x * x
+        smc = x * x2 * (1 / 3 - x2 * (1 / 30 - x2 * (1 / 840 - x2 / 45360)))
+    else:
+        smc = math.sin(x) - x * ch
+    a11, a12, b1 = 4 * math.pi * n * ch, 2 * delta * sh, (2 * math.pi * n) ** 2 + delta ** 2
+    a21, a22, b2 = -4.0 * smc, 4 * math.pi * n * sh, 4 * math.pi * n * delta
+    det = a11 * a22 - a12 * a21
+    c = (b1 * a22 - a12 * b2) / det
+    s = (a11 * b2 - a21 * b1) / det
+    gamma = math.hypot(c, s)
+    phib = math.atan2(s, c)
+    p1, p2 = phib - x, phib + x
+    d1, d2 = TWO_PI * n + delta, TWO_PI * n - delta
+    # landing relative velocity: ball Γ cos p - d, plate Γ cos(p + d)
+    w_at_p2 = gamma * math.cos(p1) - d1 - gamma * math.cos(p2)
+    w_at_p1 = gamma * math.cos(p2) - d2 - gamma * math.cos(p1)
+    a1 = d1 * (1 - gamma * math.sin(p1)) / (-w_at_p2)
+    a2 = d2 * (1 - gamma * math.sin(p2)) / (-w_at_p1)
+    return {"gamma": gamma, "phases": (p1, p2), "flights": (d1, d2),
+            "relative_velocities": (w_at_p1, w_at_p2), "multiplier": a1 * a2,
+            "excess_low": s * ch - c * sh - 1.0}
+
+
+def _branch_root(fun, n: int, lo: float = 1e-3, hi: float = 2.5) -> float:
+    """Root in δ of fun(doubled_branch(δ, n)) (bracketed by a bounded scan, then brentq)."""
+    f = lambda d: fun(doubled_branch(d, n))  # noqa: E731
+    steps = 250
+    prev_d, prev_f = lo, f(lo)
+    for i in range(1, steps + 1):
+        d = lo + (hi - lo) * i / steps
+        fd = f(d)
+        if prev_f * fd <= 0.0:
+            return brentq(f, prev_d, d, xtol=1e-16, rtol=_RTOL, maxiter=200)
+        prev_d, prev_f = d, fd
+    raise RuntimeError(f"no root of the branch condition for δ in [{lo}, {hi}] (n = {n})")
+
+
+def onset_of_sticking_gamma(n: int) -> float:
+    """Γ where the period-2n orbit born at :func:`period_doubling_gamma` starts to stick.
+
+    Its lower impact phase φ̄ - δ/2 reaches the take-off phase tau_s
+    (``Γ sin(φ̄ - δ/2) = 1``): the landing leaves the take-off window at its start,
+    and from here on the ball sticks there.  A scalar root in δ of the closed-form
+    branch :func:`doubled_branch`, mapped to Γ.  At this point the branch's
+    multiplier is exactly 0 (``1 - Γ sin p1 = 0``): it never reaches -1 while
+    the orbit exists, so there is no second flip (see :func:`virtual_second_flip_gamma`).
+    """
+    n = check_positive_int("n", n)
+    d = _branch_root(lambda b: b["excess_low"], n)
+    return doubled_branch(d, n)["gamma"]
+
+
+def virtual_second_flip_gamma(n: int) -> float:
+    """Γ where the *continuation* of the period-2n branch would have multiplier -1.
+
+    It lies beyond :func:`onset_of_sticking_gamma`, where the branch's low phase
+    is outside the take-off window (the ball would stick there), so it is not a
+    bifurcation of the dynamics: the period-doubling cascade stops after one flip.
+    """
+    n = check_positive_int("n", n)
+    d = _branch_root(lambda b: b["multiplier"] + 1.0, n)
+    return doubled_branch(d, n)["gamma"]
+
+
+def band_range(band: int) -> tuple[float, float]:
+    """Γ interval of band n: from Γ*_{n-1} (1 for n = 1) to the grazing Γ*_n.
+
+    In band n the motion from rest starts as the period-n sticking orbit born at
+    Γ*_{n-1} (Γ = 1: lift-off, for n = 1) and ends at the grazing Γ*_n where the
+    period-(n+1) sticking orbit is born.
+    """
+    band = check_positive_int("band", band)
+    lo = 1.0 if band == 1 else grazing_gamma(band - 1)
+    return lo, grazing_gamma(band)
+
+
+def closed_form_event(kind: str, pattern: str, gamma_guess: float, *, cycles: int | None = None,
+                      dps: int = ORACLE_DPS, guess_flights=None, guess_tangency: float | None = None) -> float:
+    """Γ of an event of the tau_s itinerary from its landing equations, with mpmath.
+
+    The oracle for located points that have no closed form in elementary
+    functions.  Unknowns: Γ and the flight times s_1..s_m of the itinerary's
+    first m landings (``m = len(pattern)``), each satisfying the landing
+    equation ``Γ sin p (1 - cos s) + Γ cos p (s - sin s) = s²/2`` with
+    p_1 = tau_s and p_{i+1} = p_i + s_i (dimensionless Eq. (3)/(10)), plus one
+    event condition on the last landing:
+
+    * ``"edge-s"``: it is at the take-off phase, p_m + s_m = tau_s + 2π·cycles;
+    * ``"tangency"``: the flight from p_m touches the plate tangentially at s_m
+      (gap and its rate both zero; the new landing of a grazing inside the window).
+
+    Parameters
+    ----------
+    kind : {"edge-s", "tangency"}
+    pattern : str
+        Letters of the first m landings (all but possibly the last must be "I").
+    gamma_guess : float
+        Starting Γ (e.g. the located point).
+    cycles : int, optional
+        For "edge-s": whole periods from take-off to the event landing.
+    guess_flights : sequence of float, optional
+        Starting flight times (rad); default from :func:`itinerary` at ``gamma_guess``.
+    guess_tangency : float, optional
+        For "tangency": starting tangency time from p_m (rad).
+
+    Returns
+    -------
+    float
+        Γ to ``dps`` digits, as a float.
+    """
+    import mpmath as mp
+
+    if kind not in ("edge-s", "tangency"):
+        raise ParameterError("kind", kind, "must be 'edge-s' or 'tangency'")
+    m = len(pattern)
+    gamma_guess = check_gamma("gamma_guess", gamma_guess)
+    if guess_flights is None:
+        it = itinerary(gamma_guess)
+        guess_flights = [st.flight_time for st in it.landings[:m]]
+    mp.mp.dps = dps
+    n_fl = m if kind == "edge-s" else m
+    # unknowns: Γ, s_1..s_m (edge-s)  or  Γ, s_1..s_m, t (tangency; t from p_m... the
+    # last listed flight is the one from p_{m} whose tangency we seek)
+    guess = [mp.mpf(gamma_guess)] + [mp.mpf(x) for x in guess_flights[:n_fl]]
+    if kind == "tangency":
+        guess = guess[:m]  # Γ, s_1..s_{m-1}: the m-th flight is replaced by the tangency
+        guess.append(mp.mpf(guess_tangency))
+
+    def landing(G, p, s):
+        return G * mp.sin(p) * (1 - mp.cos(s)) + G * mp.cos(p) * (s - mp.sin(s)) - s * s / 2
+
+    def landing_rate(G, p, s):
+        return G * mp.sin(p) * mp.sin(s) + G * mp.cos(p) * (1 - mp.cos(s)) - s
+
+    def equations(*x):
+        G = x[0]
+        ts = mp.asin(1 / G)
+        p = ts
+        out = []
+        if kind == "edge-s":
+            for s in x[1:]:
+                out.append(landing(G, p, s))
+                p = p + s
+            out.append(p - ts - 2 * mp.pi * cycles)
+        else:
+            for s in x[1:-1]:
+                out.append(landing(G, p, s))
+                p = p + s
+            t = x[-1]
+            out.append(landing(G, p, t))
+            out.append(landing_rate(G, p, t))
+        return out
+
+    sol = mp.findroot(equations, guess, tol=mp.mpf(10) ** (-dps + 5), maxsteps=100)
+    return float(sol[0])
+
+
+# -----------------------------------------------------------------------------
+# the itinerary of tau_s
+# -----------------------------------------------------------------------------
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class Landing:
+    """One landing of an itinerary.
+
+    Attributes
+    ----------
+    departure : float
+        Departure phase of the flight that ends here, rad in [0, 2π).
+    flight_time : float
+        Its duration, rad.
+    time : float
+        Absolute landing time from the first take-off's cycle start, rad
+        (the take-off is at tau_s; accumulated with Cody-Waite reductions).
+    phase : float
+        Landing phase, rad in [0, 2π).
+    relative_velocity : float
+        V⁻ - u at landing, g/ω (<= 0).
+    stuck : bool
+        True if this collision sticks (phase outside the take-off window).
+    """
+
+    departure: float
+    flight_time: float
+    time: float
+    phase: float
+    relative_velocity: float
+    stuck: bool
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class Itinerary:
+    """The landings of the orbit of the take-off phase tau_s at one Γ.
+
+    Attributes
+    ----------
+    gamma : float
+    landings : tuple of Landing
+        Up to the first sticking one (inclusive) or the bound.
+    closed : bool
+        True if a landing sticks: the orbit returns to tau_s and is periodic
+        (superstable), with signature :attr:`signature`.
+    period : int or None
+        Motion period, plate cycles (None if not closed).
+    message : str
+    """
+
+    gamma: float
+    landings: tuple
+    closed: bool
+    period: int | None
+    message: str = ""
+
+    @property
+    def pattern(self) -> str:
+        return "".join("S" if x.stuck else "I" for x in self.landings)
+
+    @property
+    def signature(self) -> str:
+        """``"<period>T:<pattern>"`` as :attr:`dynsys.returnmap.PeriodicOrbit.signature` (closed only)."""
+        return f"{self.period}T:{self.pattern}" if self.closed else _NOT_CONVERGED
+
+
+def itinerary(gamma: float, max_impacts: int = ITINERARY_MAX_IMPACTS) -> Itinerary:
+    """Follow the ball from a take-off at tau_s (Eq. (1)) to its first sticking landing.
+
+    Uses the closed-form flight and guaranteed landing solve
+    :func:`dynsys.flight.find_landing`.  Bounded by ``max_impacts`` landings;
+    ``closed`` says whether a sticking landing was reached.
+
+    Parameters
+    ----------
+    gamma : float
+        Γ > 1.
+    max_impacts : int, default :data:`ITINERARY_MAX_IMPACTS` (64)
+
+    Returns
+    -------
+    Itinerary
+    """
+    gamma = check_gamma("gamma", gamma)
+    max_impacts = check_positive_int("max_impacts", max_impacts)
+    ts = takeoff_phase(gamma)
+    dep = ts
+    k_total = 0  # whole cycles of the current departure
+    out = []
+    for _ in range(max_impacts):
+        land = find_landing(Flight(gamma, dep), ts)
+        if not land.ok:
+            return Itinerary(gamma=gamma, landings=tuple(out), closed=False, period=None,
+                             message=f"landing solve failed: {land.message}")
+        k, ph = reduce_phase(dep + land.duration)
+        k_total += k
+        stuck = not departs_immediately(ph, gamma, ts)
+        out.append(Landing(departure=dep, flight_time=land.duration, time=k_total * TWO_PI + ph, phase=ph,
+                           relative_velocity=land.relative_velocity, stuck=stuck))
+        if stuck:
+            # next take-off: tau_s of this cycle if the landing is before it, else of the next
+            period = k_total + (0 if ph < ts else 1)
+            return Itinerary(gamma=gamma, landings=tuple(out), closed=True, period=period)
+        dep = ph
+    return Itinerary(gamma=gamma, landings=tuple(out), closed=False, period=None,
+                     message=f"no sticking landing within {max_impacts} landings (bound reached)")
+
+
+# -----------------------------------------------------------------------------
+# probing the attractor reached from rest
+# -----------------------------------------------------------------------------
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class Probe:
+    """The motion reached from rest at one Γ.
+
+    Attributes
+    ----------
+    gamma : float
+    signature : str
+        ``"<period>T:<pattern>"`` (the convention of
+        :attr:`dynsys.returnmap.PeriodicOrbit.signature`) or ``"not-converged"``.
+    sticking : bool
+        The orbit contains a sticking collision (it is the closed tau_s itinerary).
+    period, impacts : int or None
+        Motion period (plate cycles) and collisions per period.
+    multiplier : float
+        Nontrivial Floquet multiplier (0 for sticking orbits; NaN if not converged).
+    phase : float
+        One impact phase of the orbit (rad), a seed for continuation; NaN if none.
+    lyapunov : float
+        Mean log|dφ'/dφ| over the last iterates (per impact); NaN for sticking orbits.
+        Positive for a chaotic attractor.
+    itinerary : Itinerary
+    """
+
+    gamma: float
+    signature: str
+    sticking: bool
+    period: int | None
+    impacts: int | None
+    multiplier: float
+    phase: float
+    lyapunov: float
+    itinerary: Itinerary
+
+    @property
+    def simple(self) -> bool:
+        """Converged with at most :data:`MAX_SIMPLE_IMPACTS` collisions per period."""
+        return self.impacts is not None and self.impacts <= MAX_SIMPLE_IMPACTS
+
+
+def _wrap(d: float) -> float:
+    d = math.fmod(d, TWO_PI)
+    if d > math.pi:
+        d -= TWO_PI
+    elif d <= -math.pi:
+        d += TWO_PI
+    return d
+
+
+def probe(gamma: float) -> Probe:
+    """Signature of the attractor reached from rest at Γ (sticking or not).
+
+    1. :func:`itinerary` of tau_s: if it sticks, the orbit is that closed
+       itinerary (superstable, multiplier 0).
+    2. Otherwise iterate the impact map :data:`INTERIOR_TRANSIENT` more impacts,
+       look for a recurrence of m <= :data:`MAX_INTERIOR_IMPACTS` impacts within
+       :data:`DETECT_TOL`, and solve it by Newton
+       (:func:`dynsys.returnmap.solve_orbit`); accept an attracting one.
+       Else "not-converged", with the Lyapunov exponent of the iterates.
+    """
+    from .returnmap import impact_map, solve_orbit
+
+    gamma = check_gamma("gamma", gamma)
+    it = itinerary(gamma)
+    if it.closed:
+        return Probe(gamma=gamma, signature=it.signature, sticking=True, period=it.period,
+                     impacts=len(it.landings), multiplier=0.0, phase=it.landings[-1].phase,
+                     lyapunov=math.nan, itinerary=it)
+    phi = it.landings[-1].phase if it.landings else takeoff_phase(gamma)
+    phases, cyc, logs = [], [], []
+    c = 0
+    n_keep = 4 * MAX_INTERIOR_IMPACTS
+    for i in range(INTERIOR_TRANSIENT + n_keep):
+        st = impact_map(phi, gamma)
+        if not st.ok:
+            break
+        if st.stuck:
+            # joined the tau_s orbit later than the itinerary bound: a long sticking orbit
+            break
+        phi = st.phase
+        c += st.cycles
+        if i >= INTERIOR_TRANSIENT:
+            phases.append(phi)
+            cyc.append(c)
+            if st.derivative != 0.0 and math.isfinite(st.derivative):
+                logs.append(math.log(abs(st.derivative)))
+    lyap = sum(logs) / len(logs) if logs else math.nan
+    N = len(phases)
+    if N == n_keep:
+        for m in range(1, MAX_INTERIOR_IMPACTS + 1):
+            d = max(abs(_wrap(phases[i + m] - phases[i])) for i in range(N - m))
+            ncyc = {cyc[i + m] - cyc[i] for i in range(N - m)}
+            if d > DETECT_TOL or len(ncyc) != 1:
+                continue
+            orb = solve_orbit(gamma, phases[-1], ncyc.pop(), m)
+            if orb.converged and abs(orb.multiplier) <= 1.0 + 1e-9 and "S" not in orb.pattern:
+                return Probe(gamma=gamma, signature=orb.signature, sticking=False, period=orb.period,
+                             impacts=len(orb.pattern), multiplier=orb.multiplier,
+                             phase=float(orb.phases[0]), lyapunov=lyap, itinerary=it)
+        # slow approach (|λ| near 1, close to a flip or fold): accept an attracting
+        # short orbit solved from the last iterate if the iterates are closing in on it
+        for m in range(1, LOOSE_MAX_IMPACTS + 1):
+            ncyc = {cyc[i + m] - cyc[i] for i in range(N - m)}
+            if len(ncyc) != 1:
+                continue
+            orb = solve_orbit(gamma, phases[-1], ncyc.pop(), m)
+            if not (orb.converged and abs(orb.multiplier) < 1.0 and "S" not in orb.pattern):
+                continue
+            dist = lambda p: min(abs(_wrap(p - q)) for q in orb.phases)  # noqa: E731
+            d_end = max(dist(p) for p in phases[-m:])
+            d_start = max(dist(p) for p in phases[:m])
+            if d_end <= LOOSE_DETECT_TOL and d_end < d_start:
+                return Probe(gamma=gamma, signature=orb.signature, sticking=False, period=orb.period,
+                             impacts=len(orb.pattern), multiplier=orb.multiplier,
+                             phase=float(orb.phases[0]), lyapunov=lyap, itinerary=it)
+    return Probe(gamma=gamma, signature=_NOT_CONVERGED, sticking=False, period=None, impacts=None,
+                 multiplier=math.nan, phase=phi, lyapunov=lyap, itinerary=it)
+
+
+# -----------------------------------------------------------------------------
+# located points
+# -----------------------------------------------------------------------------
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class BifurcationPoint:
+    """A bifurcation of the motion reached from rest.
+
+    Attributes
+    ----------
+    gamma : float
+        Γ of the point (dimensionless).
+    kind : str
+        One of :data:`KINDS`.
+    before, after : str
+        Orbit signatures ``"<period>T:<pattern>"`` just below and above Γ
+        (``"rest"`` below lift-off; ``"not-converged"`` for no short attracting orbit).
+    located : bool
+        True if solved as a root of a smooth event function (to :data:`ROOT_XTOL`);
+        False for estimates (``chaos-onset``: grid resolution, see ``uncertainty``).
+    uncertainty : float
+        Bound on the error in Γ: the final bracket width for located points
+        (the grid step for estimates).
+    landing : int or None
+        Index (from the take-off) of the itinerary landing at which the event happens.
+    edge : str
+        ``"tau_s"``, ``"tau_e"``, ``"tangency"``, ``"multiplier"`` or "".
+    relative_velocity : float
+        Landing relative velocity at the event, g/ω (NaN if not applicable).
+    detail : str
+        What happens, in words.
+    """
+
+    gamma: float
+    kind: str
+    before: str
+    after: str
+    located: bool = True
+    uncertainty: float = 0.0
+    landing: int | None = None
+    edge: str = ""
+    relative_velocity: float = math.nan
+    detail: str = ""
+
+    def __post_init__(self):
+        if self.kind not in KINDS:
+            raise ParameterError("kind", self.kind, f"must be one of {list(KINDS)}")
+        object.__setattr__(self, "gamma", check_finite("gamma", self.gamma))
+
+    def to_dict(self) -> dict:
+        """JSON-ready dict (the CLI's point object)."""
+        return {"gamma": self.gamma, "kind": self.kind, "before": self.before, "after": self.after,
+                "located": self.located, "uncertainty": self.uncertainty, "landing": self.landing,
+                "edge": self.edge, "relative_velocity": self.relative_velocity, "detail": self.detail}
+
+
+class LocateError(RuntimeError):
+    """An event could not be bracketed or classified (message says why)."""
+
+
+def _brent(f, a, b):
+    fa, fb = f(a), f(b)
+    if fa == 0.0:
+        return a, 0.0
+    if fb == 0.0:
+        return b, 0.0
+    if fa * fb > 0.0:
+        raise LocateError(f"event function has the same sign at Γ = {a!r} ({fa:.3g}) and {b!r} ({fb:.3g})")
+    r = brentq(f, a, b, xtol=ROOT_XTOL, rtol=_RTOL, maxiter=200)
+    return r, ROOT_XTOL
+
+
+def _edge_function(j: int, edge: str, letters: str):
+    """f(Γ) = wrapped (phase of landing j - window edge); prefix letters must match."""
+
+    def f(g):
+        it = itinerary(g, max(j + 1, 1))
+        if len(it.landings) <= j or it.pattern[:j] != letters[:j]:
+            raise LocateError(f"itinerary at Γ = {g!r} changed before landing {j}")
+        ts = takeoff_phase(g)
+        e = ts if edge == "tau_s" else math.pi - ts
+        return _wrap(it.landings[j].phase - e)
+
+    return f
+
+
+def _min_gap_function(j: int, t_guess: float, letters: str):
+    """f(Γ) = local minimum of the gap of flight j near time t_guess (after its departure).
+
+    h'' > 0 only inside the take-off window, so a local minimum of h lies in one
+    window interval, where h' is increasing; its root there is unique.
+    """
+
+    def f(g):
+        it = itinerary(g, max(j, 1)) if j > 0 else None
+        if j > 0 and (len(it.landings) < j or it.pattern[:j] != letters[:j]):
+            raise LocateError(f"itinerary at Γ = {g!r} changed before flight {j}")
+        ts = takeoff_phase(g)
+        dep = ts if j == 0 else it.landings[j - 1].phase
+        fl = Flight(g, dep)
+        # the window interval [ts + 2πk, te + 2πk] containing dep + t_guess
+        k = math.floor((dep + t_guess - ts) / TWO_PI)
+        a = max(ts + TWO_PI * k - dep, 1e-12)
+        b = math.pi - ts + TWO_PI * k - dep
+        da, db = fl.gap_rate(a), fl.gap_rate(b)
+        if da >= 0.0:
+            s = a
+        elif db <= 0.0:
+            s = b
+        else:
+            s = brentq(fl.gap_rate, a, b, xtol=1e-15, rtol=_RTOL, maxiter=200)
+        return fl.gap(s)
+
+    return f
+
+
+def _narrow(a: float, b: float, sig: str, sig_fun, anchor: str = "left") -> tuple[float, float]:
+    """Bisect [a, b] down to :data:`NARROW_TO` (bounded by :data:`MAX_BISECTIONS`).
+
+    ``anchor="left"`` keeps ``signature(a) == sig`` (finds where the left family
+    ends), ``"right"`` keeps ``signature(b) == sig`` (where the right one starts):
+    with other windows inside the bracket the two ends differ.
+    """
+    for _ in range(MAX_BISECTIONS):
+        if b - a <= NARROW_TO:
+            break
+        mid = 0.5 * (a + b)
+        same = sig_fun(mid) == sig
+        if anchor == "left":
+            a, b = (mid, b) if same else (a, mid)
+        else:
+            a, b = (a, mid) if same else (mid, b)
+    return a, b
+
+
+def locate_transition(a: float, b: float, before: Probe | None = None, after: Probe | None = None,
+                      *, anchor: str = "left") -> BifurcationPoint:
+    """Locate the event between Γ = a and Γ = b where the motion from rest changes.
+
+    Procedure:
+
+    1. If the anchored side's orbit has no sticking (an orbit of the map's
+       interior), follow it towards the other side by Newton continuation
+       (:func:`dynsys.returnmap.solve_orbit`): a multiplier through -1 is a
+       **period doubling** (brentq on λ + 1); a multiplier reaching +1 where the
+       orbit ceases to exist is a **saddle-node** (brentq on the extremum of
+       P^m(φ) - φ, which touches zero there).
+    2. Otherwise bisect the bracket on the signature to :data:`NARROW_TO`
+       (keeping the anchored side's signature), compare the tau_s itineraries at
+       both ends and take the first landing that changes: its letter flips at a
+       window edge (brentq on the wrapped phase difference to tau_s or tau_e:
+       loss/onset of sticking, or grazing if its relative velocity vanishes) or
+       its flight time jumps (a tangency inside the window: brentq on the
+       flight's minimum gap: grazing).
+
+    Parameters
+    ----------
+    a, b : float
+        Bracket, a < b, with different signatures at a and b.
+    before, after : Probe, optional
+        Probes at a and b if already computed.
+    anchor : {"left", "right"}
+        The side whose family's boundary is wanted (matters when the bracket
+        holds several events, e.g. at the edge of a complex region).
+
+    Returns
+    -------
+    BifurcationPoint
+        Raises :class:`LocateError` if the change cannot be classified.
+    """
+    a = check_gamma("a", a)
+    b = check_gamma("b", b)
+    if not a < b:
+        raise ParameterError("b", b, f"must exceed a = {a!r}")
+    if anchor not in ("left", "right"):
+        raise ParameterError("anchor", anchor, "must be 'left' or 'right'")
+    pa = before if before is not None else probe(a)
+    pb = after if after is not None else probe(b)
+    own = pa if anchor == "left" else pb
+    other = pb if anchor == "left" else pa
+    if not own.sticking and own.period is not None:
+        pt = _locate_interior(own, other)
+        if pt is not None:
+            return pt
+    sig = lambda g: probe(g).signature  # noqa: E731
+    a2, b2 = _narrow(a, b, own.signature, sig, anchor)
+    before_sig = pa.signature if a2 == a else probe(a2).signature
+    after_sig = pb.signature if b2 == b else probe(b2).signature
+    ia, ib = itinerary(a2), itinerary(b2)
+    n = min(len(ia.landings), len(ib.landings))
+    for j in range(n):
+        la, lb = ia.landings[j], ib.landings[j]
+        if abs(la.flight_time - lb.flight_time) > JUMP_TOL:
+            # a landing appeared (b earlier) or disappeared (a earlier): tangency
+            t_guess = min(la.flight_time, lb.flight_time)
+            f = _min_gap_function(j, t_guess, ia.pattern)
+            g, unc = _brent(f, a2, b2)
+            appear = lb.flight_time < la.flight_time
+            return BifurcationPoint(
+                gamma=g, kind="grazing", before=before_sig, after=after_sig, uncertainty=unc,
+                landing=j, edge="tangency", relative_velocity=0.0,
+                detail=("flight %d (from the take-off) touches the plate tangentially %.6f rad after its "
+                        "departure, inside the take-off window: the landing there %s" %
+                        (j, t_guess, "appears (a new instantaneous collision)" if appear else "disappears")))
+        if la.stuck != lb.stuck:
+            ts = takeoff_phase(a2)
+            da = abs(_wrap(la.phase - ts))
+            de = abs(_wrap(la.phase - (math.pi - ts)))
+            edge = "tau_s" if da < de else "tau_e"
+            f = _edge_function(j, edge, ia.pattern)
+            g, unc = _brent(f, a2, b2)
+            w = itinerary(g, j + 1).landings[j].relative_velocity
+            where = "the take-off phase tau_s" if edge == "tau_s" else "the window end tau_e"
+            if abs(w) < GRAZING_W_TOL:
+                kind = "grazing"
+                detail = f"landing {j} reaches the plate at {where} with zero relative velocity"
+            elif la.stuck and not lb.stuck:
+                kind = "loss-of-sticking"
+                detail = (f"sticking landing {j} reaches {where}: its stick shrinks to zero and the "
+                          "collision becomes instantaneous")
+            else:
+                kind = "onset-of-sticking"
+                detail = (f"instantaneous landing {j} leaves the take-off window through {where} "
+                          f"(relative velocity {w:.6g} g/ω) and sticks")
+            return BifurcationPoint(gamma=g, kind=kind, before=before_sig, after=after_sig, uncertainty=unc,
+                                    landing=j, edge=edge, relative_velocity=w, detail=detail)
+    if before_sig != after_sig:
+        return BifurcationPoint(
+            gamma=0.5 * (a2 + b2), kind="complex-boundary", before=before_sig, after=after_sig,
+            uncertainty=b2 - a2,
+            detail=f"edge of the {own.signature} family towards a region without a simple orbit; no landing of "
+                   f"the first {n} changes discretely: located by bisection on the signature only")
+    raise LocateError(f"no change found between Γ = {a2!r} and {b2!r} ({before_sig} -> {after_sig})")
+
+
+def _orbit_at(gamma, seed_phase, period, impacts):
+    """Newton-solved orbit (multiplier, phases) or None if Newton fails."""
+    from .returnmap import solve_orbit
+
+    orb = solve_orbit(gamma, seed_phase, period, impacts)
+    if not orb.converged or "S" in orb.pattern:
+        return None
+    return orb
+
+
+def _section_phase(orb, gamma):
+    """The orbit phase farthest from both window edges (a safe Poincaré section)."""
+    ts = takeoff_phase(gamma)
+    te = math.pi - ts
+    return max((float(p) for p in orb.phases), key=lambda p: min(abs(_wrap(p - ts)), abs(_wrap(p - te))))
+
+
+def _composed(gamma, phi, m):
+    """(wrap(P^m(φ) - φ), λ(φ) = ∏ dφ'/dφ) of m impact-map steps from φ; None if a step sticks."""
+    from .returnmap import iterate_map
+
+    steps = iterate_map(phi, gamma, m)
+    if len(steps) < m or not all(st.ok for st in steps) or any(st.stuck for st in steps):
+        return None
+    return _wrap(steps[-1].phase - phi), math.prod(st.derivative for st in steps)
+
+
+def _locate_interior(own: Probe, other: Probe) -> BifurcationPoint | None:
+    """Follow own's orbit (no sticking) towards other.gamma: flip or fold, else None."""
+    n_steps = 16
+    g0, g1 = own.gamma, other.gamma
+    orb = _orbit_at(g0, own.phase, own.period, own.impacts)
+    if orb is None:
+        return None
+    prev_g, prev_orb = g0, orb
+    for i in range(1, n_steps + 1):
+        g = g0 + (g1 - g0) * i / n_steps
+        nxt = _orbit_at(g, float(prev_orb.phases[0]), own.period, own.impacts)
+        if nxt is None:
+            return _locate_fold(own, prev_g, prev_orb, g, other)
+        if (prev_orb.multiplier + 1.0) * (nxt.multiplier + 1.0) <= 0.0:
+            seed = [float(prev_orb.phases[0])]
+
+            def f(gg):
+                o = _orbit_at(gg, seed[0], own.period, own.impacts)
+                if o is None:
+                    raise LocateError(f"{own.signature} orbit lost at Γ = {gg!r} while locating its flip")
+                return o.multiplier + 1.0
+
+            r, unc = _brent(f, min(prev_g, g), max(prev_g, g))
+            lo_sig, hi_sig = (own.signature, other.signature) if g1 > g0 else (other.signature, own.signature)
+            return BifurcationPoint(
+                gamma=r, kind="period-doubling", before=lo_sig, after=hi_sig, uncertainty=unc, edge="multiplier",
+                detail=f"multiplier of the {own.signature} orbit passes through -1 (an orbit of twice the period "
+                       "is born)")
+        prev_g, prev_orb = g, nxt
+    return None
+
+
+def _locate_fold(own: Probe, g_in: float, orb, g_out: float, other: Probe) -> BifurcationPoint | None:
+    """Saddle-node between g_in (orbit exists) and g_out (Newton fails).
+
+    At fixed Γ, F(φ) = P^m(φ) - φ has the stable and the unstable orbit as
+    roots, with F' = λ - 1 of opposite signs; between them F has an extremum
+    (λ(φ) = 1) that moves through zero at the fold.  f(Γ) = F(φ_c(Γ)) with
+    φ_c the root of λ(φ) - 1 near the orbit is smooth and changes sign.
+    """
+    m = own.impacts
+    phi0 = _section_phase(orb, g_in)
+    width = 0.3
+
+    def phic(g):
+        def lam1(p):
+            r = _composed(g, p, m)
+            if r is None:
+                raise LocateError("the composed map sticks near the fold")
+            return r[1] - 1.0
+        # bounded scan for the sign change of λ - 1 nearest to phi0
+        k = 60
+        pts = [phi0 + width * (i - k / 2) / (k / 2) for i in range(k + 1)]
+        best = None
+        prev_p, prev_v = None, None
+        for p in pts:
+            try:
+                v = lam1(p)
+            except LocateError:
+                prev_p, prev_v = None, None
+                continue
+            if prev_v is not None and prev_v * v <= 0.0:
+                c = brentq(lam1, prev_p, p, xtol=1e-15, rtol=_RTOL, maxiter=200)
+                if best is None or abs(c - phi0) < abs(best - phi0):
+                    best = c
+            prev_p, prev_v = p, v
+        if best is None:
+            raise LocateError(f"no extremum of P^{m}(φ) - φ near φ = {phi0:.6f} at Γ = {g!r}")
+        return best
+
+    def f(g):
+        return _composed(g, phic(g), m)[0]
+
+    try:
+        r, unc = _brent(f, min(g_in, g_out), max(g_in, g_out))
+    except (LocateError, RuntimeError, ValueError):
+        return None
+    born_right = g_out < g_in  # the orbit exists above the fold
+    return BifurcationPoint(
+        gamma=r, kind="saddle-node", before=(other.signature if born_right else own.signature),
+        after=(own.signature if born_right else other.signature), uncertainty=unc, edge="multiplier",
+        detail=f"the {own.signature} orbit and an unstable partner {'are born' if born_right else 'merge and vanish'}"
+               " (multiplier +1; tangent bifurcation)")
+
+
+def _require_band(n):
+    n = check_positive_int("n", n)
+    return n
+
+
+def locate_loss_of_sticking(n: int) -> BifurcationPoint:
+    """Numerically locate the loss of sticking of the period-n sticking orbit (oracle: Γ_cn).
+
+    Brackets Γ between the band's start and the flip closed form is *not* used:
+    the bracket is [Γ*_{n-1}, Γ*_n] scanned by the itinerary of tau_s
+    (first landing: S -> I), then brentq on the wrapped phase difference.
+    """
+    n = _require_band(n)
+    return _locate_first(n, lambda p: p.signature == f"{n}T:S", lambda p: p.signature != f"{n}T:S")
+
+
+def locate_period_doubling(n: int) -> BifurcationPoint:
+    """Numerically locate the flip of the flight-locked period-n orbit (oracle: sqrt(n²π²+4))."""
+    n = _require_band(n)
+    return _locate_first(n, lambda p: p.signature == f"{n}T:I", lambda p: p.signature == f"{2 * n}T:II")
+
+
+def locate_onset_of_sticking(n: int) -> BifurcationPoint:
+    """Numerically locate the onset of sticking of the period-2n orbit (oracle: :func:`onset_of_sticking_gamma`)."""
+    n = _require_band(n)
+    return _locate_first(n, lambda p: p.signature == f"{2 * n}T:II", lambda p: p.signature == f"{2 * n}T:IS")
+
+
+def locate_grazing(k: int) -> BifurcationPoint:
+    """Numerically locate the grazing at the end of band k (oracle: :func:`grazing_gamma`)."""
+    k = _require_band(k)
+    lo, hi = band_range(k)
+    # bracket by the itinerary alone: the first landing goes from I (before tau_e) to S
+    target = f"{k + 1}T:S"
+    return _locate_first(k, lambda p: p.signature != target, lambda p: p.signature == target,
+                         lo=hi - 0.2, hi=min(hi + 0.2, grazing_gamma(k + 1) - 1e-3))
+
+
+def _locate_first(n, is_before, is_after, lo=None, hi=None, step=GRID_STEP * 4):
+    """Scan the band with a coarse step for the first before->after change; locate it."""
+    blo, bhi = band_range(n)
+    lo = blo + 1e-9 if lo is None else lo
+    hi = bhi if hi is None else hi
+    steps = int(math.ceil((hi - lo) / step))
+    prev = probe(lo)
+    for i in range(1, steps + 1):
+        g = lo + (hi - lo) * i / steps
+        cur = probe(g)
+        if is_before(prev) and is_after(cur):
+            return locate_transition(prev.gamma, cur.gamma, prev, cur)
+        prev = cur
+    raise LocateError(f"no such transition found in band {n} (Γ in [{lo}, {hi}])")
+
+
+# -----------------------------------------------------------------------------
+# cascades
+# -----------------------------------------------------------------------------
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class Family:
+    """A Γ interval on which the motion from rest keeps one signature.
+
+    Attributes
+    ----------
+    signature : str
+        Orbit signature, or ``"complex"`` for a region without a simple family
+        (chaotic bands and windows with more than :data:`MAX_SIMPLE_IMPACTS`
+        collisions per period).
+    gamma_lo, gamma_hi : float
+        The interval (located end points, or scan points for complex regions).
+    band : int
+    n_windows : int
+        For complex regions: number of distinct periodic signatures seen on the scan.
+    """
+
+    signature: str
+    gamma_lo: float
+    gamma_hi: float
+    band: int
+    n_windows: int = 0
+
+    @property
+    def key(self) -> str:
+        return f"{self.signature}@[{self.gamma_lo:.10f},{self.gamma_hi:.10f}]"
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class CascadeTable:
+    """The bifurcation cascade of one band (result of :func:`cascade`).
+
+    Attributes
+    ----------
+    band : int
+    gamma_range : (float, float)
+        Band interval (:func:`band_range`).
+    points : tuple of BifurcationPoint
+        In increasing Γ.
+    families : tuple of Family
+        The signature intervals between the points.
+    status : str
+        ``"ok"`` or ``"partial"`` (some transition could not be located; see message).
+    message : str
+    grid_step : float
+        Γ step of the bracketing scan.
+    elapsed_s : float
+        Wall time of the computation, s.
+    """
+
+    band: int
+    gamma_range: tuple
+    points: tuple
+    families: tuple
+    status: str = "ok"
+    message: str = ""
+    grid_step: float = GRID_STEP
+    elapsed_s: float = math.nan
+
+    def __iter__(self):
+        return iter(self.points)
+
+    def __len__(self):
+        return len(self.points)
+
+    def of_kind(self, kind: str) -> list:
+        return [p for p in self.points if p.kind == kind]
+
+    def to_dict(self) -> dict:
+        """``{"band", "points": [...], ...}`` as printed by ``dynsys cascade --json``."""
+        return {
+            "band": self.band,
+            "points": [p.to_dict() for p in self.points],
+            "gamma_range": list(self.gamma_range),
+            "families": [dataclasses.asdict(f) for f in self.families],
+            "status": self.status,
+            "message": self.message,
+            "grid_step": self.grid_step,
+            "elapsed_s": self.elapsed_s,
+            "units": {"gamma": "dimensionless Γ = 4π²f²A/g", "relative_velocity": "g/ω"},
+        }
+
+
+def cascade(band: int, *, grid_step: float = GRID_STEP) -> CascadeTable:
+    """The bifurcation cascade of the motion from rest in band n (Γ*_{n-1} < Γ <= Γ*_n).
+
+    1. Probe the attractor reached from rest (:func:`probe`) on a grid of step
+       ``grid_step`` over the band (plus a margin past Γ*_n).
+    2. Runs of equal *simple* signature (at most :data:`MAX_SIMPLE_IMPACTS`
+       collisions per period) become families; the others are merged into
+       complex regions.
+    3. Each change between neighbouring grid points that bounds a simple family
+       is located by :func:`locate_transition` (brentq, to :data:`ROOT_XTOL`).
+       A complex region gets a ``chaos-onset`` estimate at its first grid point
+       with positive Lyapunov exponent and no short attracting orbit.
+
+    Parameters
+    ----------
+    band : int
+        1 <= band <= :data:`MAX_BAND`.
+    grid_step : float, default :data:`GRID_STEP` (5e-3)
+
+    Returns
+    -------
+    CascadeTable
+    """
+    band = check_positive_int("band", band)
+    if band > MAX_BAND:
+        raise ParameterError("band", band, f"cascades are provided for bands 1..{MAX_BAND}")
+    grid_step = check_positive("grid_step", grid_step)
+    t0 = _time.perf_counter()
+    lo, hi = band_range(band)
+    g_lo = lo + 1e-9
+    g_hi = hi + min(0.05, 0.5 * (grazing_gamma(band + 1) - hi))
+    n = int(math.ceil((g_hi - g_lo) / grid_step))
+    probes = [probe(g_lo + (g_hi - g_lo) * i / n) for i in range(n + 1)]
+    # blocks: maximal runs of one simple signature ("family"), or of anything else ("complex")
+    blocks = []  # [kind, i0, i1, signature]
+    for i, p in enumerate(probes):
+        kind = "family" if p.simple else "complex"
+        key = p.signature if kind == "family" else "complex"
+        if blocks and blocks[-1][0] == kind and blocks[-1][3] == key:
+            blocks[-1][2] = i
+        else:
+            blocks.append([kind, i, i, key])
+    points, problems = [], []
+    if band == 1:
+        points.append(BifurcationPoint(gamma=1.0, kind="lift-off", before="rest", after=probes[0].signature,
+                                       detail="Γ sin tau = 1 first has a root (Eq. (1)): the ball starts to leave "
+                                              "the plate once per cycle"))
+    # located Γ of the lower and upper end of every block (None: not located)
+    ends = [[None, None] for _ in blocks]
+    ends[0][0] = lo
+
+    def locate(i, anchor):
+        pa, pb = probes[i], probes[i + 1]
+        try:
+            return locate_transition(pa.gamma, pb.gamma, pa, pb, anchor=anchor)
+        except (LocateError, RuntimeError, ValueError) as exc:
+            problems.append(f"Γ in [{pa.gamma:.6f}, {pb.gamma:.6f}] {pa.signature} -> {pb.signature}: {exc}")
+            return None
+
+    for k in range(len(blocks) - 1):
+        left, right = blocks[k], blocks[k + 1]
+        i = left[2]
+        if left[0] == "family":
+            # where the left family ends (for family|family this is the shared event)
+            pt = locate(i, "left")
+            if pt is not None:
+                points.append(pt)
+                ends[k][1] = pt.gamma
+                ends[k + 1][0] = pt.gamma
+        else:
+            # complex|family: where the right family starts
+            pt = locate(i, "right")
+            if pt is not None:
+                points.append(pt)
+                ends[k][1] = pt.gamma
+                ends[k + 1][0] = pt.gamma
+        if right[0] == "complex":
+            # chaos-onset estimate: first grid point without a short orbit and with λ_Lyap > 0
+            for j in range(right[1], right[2] + 1):
+                p = probes[j]
+                if p.signature == _NOT_CONVERGED and p.lyapunov > 0.0:
+                    points.append(BifurcationPoint(
+                        gamma=p.gamma, kind="chaos-onset", before=probes[j - 1].signature, after=_NOT_CONVERGED,
+                        located=False, uncertainty=probes[j].gamma - probes[j - 1].gamma,
+                        detail="estimate: first scan point without an attracting orbit of <= %d impacts and "
+                               "with Lyapunov exponent %.3g per impact (> 0)" % (MAX_INTERIOR_IMPACTS, p.lyapunov)))
+                    break
+    points = [p for p in points if p.gamma <= hi + 1e-9]
+    points.sort(key=lambda p: p.gamma)
+    families = []
+    for k, blk in enumerate(blocks):
+        e0 = ends[k][0] if ends[k][0] is not None else probes[blk[1]].gamma
+        e1 = ends[k][1] if ends[k][1] is not None else min(hi, probes[blk[2]].gamma)
+        e0, e1 = max(e0, lo), min(e1, hi)
+        if not e0 < e1:
+            continue
+        if blk[0] == "family":
+            families.append(Family(signature=blk[3], gamma_lo=e0, gamma_hi=e1, band=band))
+        else:
+            sigs = {probes[j].signature for j in range(blk[1], blk[2] + 1)} - {_NOT_CONVERGED}
+            families.append(Family(signature="complex", gamma_lo=e0, gamma_hi=e1, band=band, n_windows=len(sigs)))
+    status = "ok" if not problems else "partial"
+    return CascadeTable(band=band, gamma_range=(lo, hi), points=tuple(points), families=tuple(families),
+                        status=status, message="; ".join(problems), grid_step=grid_step,
+                        elapsed_s=_time.perf_counter() - t0)
+
+
+# -----------------------------------------------------------------------------
+# the orbit-family graph
+# -----------------------------------------------------------------------------
+
+
+def family_graph(tables):
+    """Directed graph of orbit families (nodes) and bifurcations (edges) along Γ.
+
+    Parameters
+    ----------
+    tables : iterable of CascadeTable
+        Usually ``[cascade(n) for n in (1, 2, 3)]``.
+
+    Returns
+    -------
+    networkx.DiGraph
+        Node id ``"<signature>@[lo,hi]"`` with attributes ``signature``,
+        ``gamma_lo``, ``gamma_hi``, ``band``, ``complex`` (bool), ``n_windows``;
+        an edge from the family below to the family above each located point
+        with attributes ``kind``, ``gamma``, ``detail``.  Families continuing
+        across a band boundary are merged.  A node ``"rest"`` precedes lift-off.
+    """
+    import networkx as nx
+
+    G = nx.DiGraph()
+    fams = []
+    for t in tables:
+        for f in t.families:
+            if fams and fams[-1].signature == f.signature and abs(fams[-1].gamma_hi - f.gamma_lo) < 1e-9:
+                prev = fams.pop()
+                f = Family(signature=f.signature, gamma_lo=prev.gamma_lo, gamma_hi=f.gamma_hi, band=prev.band,
+                           n_windows=f.n_windows)
+            fams.append(f)
+    pts = sorted((p for t in tables for p in t.points), key=lambda p: p.gamma)
+    G.add_node("rest", signature="rest", gamma_lo=0.0, gamma_hi=1.0, band=0, complex=False, n_windows=0)
+    for f in fams:
+        G.add_node(f.key, signature=f.signature, gamma_lo=f.gamma_lo, gamma_hi=f.gamma_hi, band=f.band,
+                   complex=f.signature == "complex", n_windows=f.n_windows)
+    nodes = ["rest"] + [f.key for f in fams]
+    los = [0.0] + [f.gamma_lo for f in fams]
+    for p in pts:
+        if not p.located:
+            continue
+        # the family that starts at this point, and the one before it
+        k = min(range(len(los)), key=lambda i: abs(los[i] - p.gamma))
+        if k == 0 or abs(los[k] - p.gamma) > 1e-9:
+            continue
+        G.add_edge(nodes[k - 1], nodes[k], kind=p.kind, gamma=p.gamma, detail=p.detail)
+    return G
+
+
+def graph_to_json(G) -> str:
+    """The family graph as node-link JSON (networkx.node_link_data)."""
+    import networkx as nx
+
+    return json.dumps(nx.node_link_data(G, edges="edges"), indent=2)
+
+
+def write_graphml(G, path) -> None:
+    """Write the family graph as GraphML (all attributes are str/float/int/bool)."""
+    import networkx as nx
+
+    nx.write_graphml(G, path)
