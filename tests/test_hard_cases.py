@@ -330,6 +330,51 @@ def test_impact_at_start(phase, velocity):
         assert err <= 1e-13  # Γ = 2.5 Case I: measured ~1e-14 (docs/accuracy.md)
 
 
+class TestStartBugs:
+    """Initial free flights that start on (or within ~1e-20 of) the plate.
+
+    Expected (closed-form engine, guaranteed bracketing): the first landing of the
+    parabola from the start.  Known engine bugs (reported with the fix): heyoka's
+    impact event has a root at the start time and the later root in the first
+    step is missed (the ball passes through the plate: a wrong first impact, or
+    TIME_LIMIT with 0 impacts); the closed-form landing solve raises from brentq
+    (200 iterations) for a root at ~1e-60.  Strict xfail: they start passing
+    when the engine is fixed.
+    """
+
+    CASES = [(0.0, 0.25), (0.0, 1e-3), (1e-30, 0.0)]
+
+    @pytest.mark.xfail(strict=True, reason="engine bug (reported): heyoka misses the first landing when the "
+                                           "initial gap is 0 (or ~1e-30) and the impact event has a root at t0")
+    @pytest.mark.parametrize("height,velocity", CASES)
+    def test_heyoka_first_landing(self, height, velocity):
+        st = Start(phase=0.0, height=height, velocity=velocity)
+        with time_bound():
+            h = simulate(1.5, n_impacts=5, start=st)
+            c = simulate(1.5, n_impacts=5, start=st, engine="closed-form")
+            assert h.ok and c.ok
+            # 1e-12: Case I at Γ = 1.5, engines agree to ~1e-15 elsewhere
+            np.testing.assert_allclose(h.impacts.time, c.impacts.time, rtol=0, atol=1e-12)
+
+    @pytest.mark.parametrize("height,velocity", CASES)
+    def test_closed_form_first_landing(self, height, velocity):
+        # the parabola h0 + w0 s - (1 - Γ sin 0)... from phase 0 at Γ = 1.5:
+        # h'' = -1 at s = 0, so the landing is at s = w0 + sqrt(w0² + 2 h0) (+O(s³))
+        st = Start(phase=0.0, height=height, velocity=velocity)
+        c = simulate(1.5, n_impacts=2, start=st, engine="closed-form")
+        assert c.ok
+        s = velocity + math.sqrt(velocity**2 + 2 * height)
+        # O(s³) from the plate's motion (Γ s³/6 over s² terms): relative Γ s/3
+        assert c.impacts.time[0] == pytest.approx(s, rel=max(1.5 * s, 1e-12), abs=1e-15)
+
+    @pytest.mark.xfail(strict=True, raises=RuntimeError,
+                       reason="engine bug (reported): flight.find_landing's brentq (maxiter=200, xtol=1e-300) "
+                              "raises for a landing at ~1e-60 rad (start height 1e-119)")
+    def test_closed_form_tiny_height(self):
+        c = simulate(1.5, n_impacts=2, start=Start(phase=0.0, height=1e-119, velocity=0.0), engine="closed-form")
+        assert c.ok and c.impacts.time[0] < 1e-50
+
+
 def test_start_on_takeoff_instant():
     """At rest exactly at tau_s: leaves at once (Eq. (1) is met), same as a take-off."""
     g = 2.5
