@@ -837,12 +837,17 @@ def locate_transition(a: float, b: float, before: Probe | None = None, after: Pr
             f = _min_gap_function(j, t_guess, ia.pattern)
             g, unc = _brent(f, a2, b2)
             appear = lb.flight_time < la.flight_time
+            ts = takeoff_phase(g)
+            dep = ts if j == 0 else itinerary(g, j).landings[j - 1].phase
+            at_end = abs(_wrap(dep + t_guess - (math.pi - ts))) < 1e-6
+            where = ("at the window end tau_e, where ball and plate then have the same height, velocity and "
+                     "acceleration" if at_end else "inside the take-off window")
             return BifurcationPoint(
                 gamma=g, kind="grazing", before=before_sig, after=after_sig, uncertainty=unc,
-                landing=j, edge="tangency", relative_velocity=0.0,
-                detail=("flight %d (from the take-off) touches the plate tangentially %.6f rad after its "
-                        "departure, inside the take-off window: the landing there %s" %
-                        (j, t_guess, "appears (a new instantaneous collision)" if appear else "disappears")))
+                landing=j, edge="tau_e" if at_end else "tangency", relative_velocity=0.0,
+                detail=("flight %d (from the take-off) touches the plate with zero relative velocity %.6f rad "
+                        "after its departure, %s: the landing there %s" %
+                        (j, t_guess, where, "appears (a new instantaneous collision)" if appear else "disappears")))
         if la.stuck != lb.stuck:
             ts = takeoff_phase(a2)
             da = abs(_wrap(la.phase - ts))

@@ -1,0 +1,37 @@
+"""``dynsys cascade --band N [--json]``: the located bifurcation points of band N."""
+
+from __future__ import annotations
+
+from .._validate import check_positive, check_positive_int
+from ..bifurcation import GRID_STEP, MAX_BAND, cascade
+
+NAME = "cascade"
+HELP = "bifurcation cascade of the motion from rest in band N (Γ*_{N-1} < Γ <= Γ*_N)"
+
+
+def add_arguments(p) -> None:
+    p.add_argument("--band", type=int, required=True, help=f"band number, 1..{MAX_BAND}")
+    p.add_argument("--grid-step", type=float, default=GRID_STEP,
+                   help=f"Γ step of the bracketing scan (default {GRID_STEP:g})")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+
+
+def run(args) -> int:
+    check_positive_int("--band", args.band)
+    check_positive("--grid-step", args.grid_step)
+    table = cascade(args.band, grid_step=args.grid_step)
+    if args.json:
+        from ..cli import emit_json
+
+        emit_json(table.to_dict())
+    else:
+        lo, hi = table.gamma_range
+        print(f"# band {table.band}: Γ in ({lo:.13f}, {hi:.13f}]; status {table.status}; "
+              f"scan step {table.grid_step:g}; {table.elapsed_s:.1f} s")
+        if table.message:
+            print(f"# {table.message}")
+        print(f"{'Γ':>18}  {'kind':<18} {'before':<16} {'after':<16} note")
+        for p in table.points:
+            g = f"{p.gamma:18.13f}" if p.located else f"{p.gamma:11.6f} (est.)"
+            print(f"{g}  {p.kind:<18} {p.before:<16} {p.after:<16} {p.detail}")
+    return 0 if table.status == "ok" else 1
