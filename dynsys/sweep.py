@@ -54,6 +54,7 @@ import json
 import math
 import os
 import sys
+import threading
 import time as _time
 from typing import Any, Callable, Sequence
 
@@ -82,6 +83,7 @@ __all__ = [
     "load_sweep",
     "gamma_grid",
     "available_workers",
+    "map_tasks",
 ]
 
 DEFAULT_IMPACTS: int = 500
@@ -399,13 +401,17 @@ KERNELS = ("cfunc", "numpy")
 _KERNEL_CACHE: dict = {}
 
 
+_KERNEL_LOCK = threading.Lock()
+
+
 def _kernels(name: str):
-    """The piece solvers by name, built once per process."""
-    k = _KERNEL_CACHE.get(name)
-    if k is None:
-        k = _CfuncKernels() if name == "cfunc" else _NumpyKernels()
-        _KERNEL_CACHE[name] = k
-    return k
+    """The piece solvers by name, built once per process (thread-safe)."""
+    with _KERNEL_LOCK:
+        k = _KERNEL_CACHE.get(name)
+        if k is None:
+            k = _CfuncKernels() if name == "cfunc" else _NumpyKernels()
+            _KERNEL_CACHE[name] = k
+        return k
 
 
 def _landing(phi, g, tau_s, tau_e, kern):
@@ -957,44 +963,13 @@ def sweep(
     chunks = [g[i : i + chunk_size] for i in range(0, g.size, chunk_size)]
     args = [(method, c, n_impacts, transient, start, engine, kernel) for c in chunks]
 
+    if (method == "lanes" and kernel == "cfunc") or (method == "engine" and engine == "heyoka"):
+        # import heyoka (~0.5 s) before a default process pool forks, so that
+        # workers inherit it instead of importing it each
+        import heyoka  # noqa: F401
     t0 = _time.perf_counter()
-    own_pool = None
-    ex = executor
-    if ex is None:
-        nw = workers if workers is not None else available_workers()
-        nw = min(nw, len(chunks))
-        if nw > 1:
-            own_pool = cf.ProcessPoolExecutor(max_workers=nw)
-            ex = own_pool
-    results: list = [None] * len(chunks)
-    bar = None
-    if _want_progress(progress):
-        from tqdm.auto import tqdm
-
-        bar = tqdm(total=int(g.size), desc=f"sweep ({method})", unit="Γ", file=sys.stderr)
-    try:
-        if ex is None:
-            for i, a in enumerate(args):
-                results[i] = _chunk_task(*a)
-                if bar is not None:
-                    bar.update(len(chunks[i]))
-        else:
-            futs = [ex.submit(_chunk_task, *a) for a in args]
-            order = {id(f): i for i, f in enumerate(futs)}
-            if all(isinstance(f, cf.Future) for f in futs):
-                it = cf.as_completed(futs)
-            else:
-                it = _completed_any(futs)
-            for f in it:
-                i = order[id(f)]
-                results[i] = f.result()
-                if bar is not None:
-                    bar.update(len(chunks[i]))
-    finally:
-        if bar is not None:
-            bar.close()
-        if own_pool is not None:
-            own_pool.shutdown()
+    results = map_tasks(_chunk_task, args, sizes=[len(c) for c in chunks], executor=executor, workers=workers,
+                        progress=progress, desc=f"sweep ({method})", unit="Γ")
     elapsed = _time.perf_counter() - t0
     recs = [r[0] for r in results]
     ok = np.concatenate([r.ok for r in recs])
@@ -1018,6 +993,74 @@ def sweep(
         status=status,
         message=message,
     )
+
+
+def map_tasks(
+    fn: Callable,
+    args: Sequence[tuple],
+    *,
+    sizes: Sequence[int] | None = None,
+    executor: Any = None,
+    workers: int | None = None,
+    progress: bool | None = None,
+    desc: str = "",
+    unit: str = "it",
+) -> list:
+    """``[fn(*a) for a in args]``, in parallel, results in the order of ``args``.
+
+    Parameters
+    ----------
+    fn : callable
+        A picklable (module-level) function.
+    args : sequence of tuples
+        Arguments of each task.
+    sizes : sequence of int, optional
+        Items per task, for the progress bar (default 1 each).
+    executor : concurrent.futures-style executor, optional
+        Anything with ``submit(fn, *args)`` returning futures with ``.result()``
+        (``ProcessPoolExecutor``, ``dask.distributed.Client``).  Default: a
+        process pool of ``workers`` processes (all cores), or this process for
+        one worker or one task.
+    workers : int, optional
+    progress : bool, optional
+        tqdm bar on stderr; default only when stderr is a terminal.
+    """
+    sizes = list(sizes) if sizes is not None else [1] * len(args)
+    own_pool = None
+    ex = executor
+    if ex is None:
+        nw = workers if workers is not None else available_workers()
+        nw = min(nw, len(args))
+        if nw > 1:
+            own_pool = cf.ProcessPoolExecutor(max_workers=nw)
+            ex = own_pool
+    results: list = [None] * len(args)
+    bar = None
+    if _want_progress(progress):
+        from tqdm.auto import tqdm
+
+        bar = tqdm(total=int(sum(sizes)), desc=desc, unit=unit, file=sys.stderr)
+    try:
+        if ex is None:
+            for i, a in enumerate(args):
+                results[i] = fn(*a)
+                if bar is not None:
+                    bar.update(sizes[i])
+        else:
+            futs = [ex.submit(fn, *a) for a in args]
+            order = {id(f): i for i, f in enumerate(futs)}
+            it = cf.as_completed(futs) if all(isinstance(f, cf.Future) for f in futs) else _completed_any(futs)
+            for f in it:
+                i = order[id(f)]
+                results[i] = f.result()
+                if bar is not None:
+                    bar.update(sizes[i])
+    finally:
+        if bar is not None:
+            bar.close()
+        if own_pool is not None:
+            own_pool.shutdown()
+    return results
 
 
 def _completed_any(futs):

@@ -1,0 +1,32 @@
+"""``dynsys paper [--out DIR]``: reproduce the paper's Figs. 1-3 and the Case I-IV table.
+
+Runs the embedded default scene ``dynsys/data/paper.toml`` (print it with
+``--show-scene``; copy and edit it for ``dynsys scene``).
+"""
+
+from __future__ import annotations
+
+from .scene import add_run_arguments, execute
+
+NAME = "paper"
+HELP = "reproduce Figs. 1-3 and the Case I-IV table of Miao, Sui & Wei (2001) into a folder"
+
+DEFAULT_OUT = "dynsys-paper-output"
+"""Output folder of ``dynsys paper`` when --out is not given."""
+
+
+def add_arguments(p) -> None:
+    p.add_argument("--out", default=DEFAULT_OUT, help=f"output folder (default ./{DEFAULT_OUT})")
+    p.add_argument("--show-scene", action="store_true", help="print the embedded scene (TOML) and exit")
+    add_run_arguments(p)
+
+
+def run(args) -> int:
+    from ..scene import DEFAULT_SCENE, default_scene_text, parse_scene
+
+    text = default_scene_text()
+    if args.show_scene:
+        print(text, end="")
+        return 0
+    scene = parse_scene(text, source=f"<embedded {DEFAULT_SCENE}>")
+    return execute(scene, args.out, args)

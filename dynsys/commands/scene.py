@@ -1,0 +1,62 @@
+"""``dynsys scene FILE.toml [--out DIR] [--workers N] [--no-progress] [--plan] [--json]``: run any scene."""
+
+from __future__ import annotations
+
+import os
+
+from .._validate import ParameterError, check_positive_int
+
+NAME = "scene"
+HELP = "run a scene file (TOML): compute only what its requested outputs need and write them"
+
+DEFAULT_OUT = "dynsys-scene-output"
+"""Output folder of ``dynsys scene`` when --out is not given."""
+
+
+def add_arguments(p) -> None:
+    p.add_argument("file", help="scene file (TOML); see docs/scenes.md")
+    p.add_argument("--out", default=None, help=f"output folder (default ./{DEFAULT_OUT})")
+    add_run_arguments(p)
+
+
+def add_run_arguments(p) -> None:
+    """Options shared with ``dynsys paper``."""
+    p.add_argument("--workers", type=int, default=None, help="worker processes (default: all cores)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bars (default: only on a terminal)")
+    p.add_argument("--plan", action="store_true", help="print the plan of computations and exit")
+    p.add_argument("--json", action="store_true", help="print one JSON object describing what was written")
+
+
+def execute(scene, out_dir: str, args) -> int:
+    """Plan and run ``scene``; print the plan (--plan), a JSON report (--json) or a summary."""
+    from ..scene import build_plan
+
+    if args.workers is not None:
+        check_positive_int("--workers", args.workers)
+    plan = build_plan(scene)
+    if args.plan:
+        for n in plan.computations():
+            print(" ", n[0], *n[1:])
+        print("outputs:", ", ".join(n[1] for n in plan.graph if n[0] == "out"))
+        return 0
+    if os.path.exists(out_dir) and not os.path.isdir(out_dir):
+        raise ParameterError("--out", out_dir, "exists and is not a folder")
+    rep = plan.run(out_dir, workers=args.workers, progress=False if args.no_progress else None)
+    if args.json:
+        from ..cli import emit_json
+
+        emit_json({"scene": scene.source, "title": scene.title, "out_dir": os.path.abspath(out_dir),
+                   "elapsed_s": rep.elapsed_s,
+                   "files": [{"path": os.path.abspath(p), "what": w} for p, w in rep.files],
+                   "counts": rep.counts, "work": rep.work, "notes": rep.notes})
+    else:
+        print(f"{scene.title}")
+        print(rep.summary())
+    return 0
+
+
+def run(args) -> int:
+    from ..scene import load_scene
+
+    scene = load_scene(args.file)
+    return execute(scene, args.out or DEFAULT_OUT, args)

@@ -1,0 +1,447 @@
+"""Figures (matplotlib, Agg backend): Figs. 1-3 of the paper and the orbit diagrams.
+
+Every function writes one PNG and returns its path.  Axes carry units: Γ is
+dimensionless, velocities in cm/s (or g/ω, or m/s), time in plate periods T,
+heights in mm, power in W per grain, temperature in J per grain.  Reference
+lines (Γc1, Γc2, period doubling, grazing) are computed from the closed forms of
+``docs/model.md``, never typed in.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from .model import TWO_PI  # noqa: E402
+from .params import Drive, critical_gamma  # noqa: E402
+
+__all__ = [
+    "DPI",
+    "CASE_COLORS",
+    "reference_gammas",
+    "fig1_bifurcation",
+    "fig2_trajectories",
+    "fig3_energy",
+    "stability",
+    "return_map",
+    "cascade",
+    "family_graph",
+]
+
+DPI: int = 200
+"""Resolution of the PNG files, dots per inch."""
+
+CASE_COLORS = {"I": "#1f77b4", "II": "#d62728", "III": "#2ca02c", "IV": "#9467bd", "other": "#7f7f7f"}
+"""Colour of each case in every figure."""
+
+_STYLE = {
+    "font.size": 10,
+    "axes.labelsize": 11,
+    "axes.titlesize": 11,
+    "legend.fontsize": 9,
+    "xtick.direction": "in",
+    "ytick.direction": "in",
+    "xtick.top": True,
+    "ytick.right": True,
+    "axes.linewidth": 0.8,
+    "savefig.bbox": "tight",
+    "savefig.pad_inches": 0.05,
+}
+
+
+def _grazing_gamma(k: int) -> float:
+    """Γ* of the grazing condition √(Γ²-1) + arcsin(1/Γ) = (k+½)π (docs/model.md)."""
+    from scipy.optimize import brentq
+
+    return brentq(lambda G: math.sqrt(G * G - 1.0) + math.asin(1.0 / G) - (k + 0.5) * math.pi,
+                  1.0 + 1e-12, 100.0, xtol=1e-15, rtol=8.9e-16)
+
+
+def reference_gammas(gmax: float = 11.0) -> list[tuple[float, str, str]]:
+    """Computed reference Γ values up to ``gmax``: (Γ, label, kind).
+
+    Γcn = √((nπ)²+1) (loss of sticking), √(n²π²+4) (period doubling of the
+    flight-locked orbit), and the grazing points Γ*ₖ.
+    """
+    out = []
+    for n in range(1, 6):
+        c = critical_gamma(n)
+        if c <= gmax:
+            out.append((c, f"$\\Gamma_{{c{n}}}$", "loss-of-sticking"))
+        pd = math.sqrt((n * math.pi) ** 2 + 4.0)
+        if pd <= gmax:
+            out.append((pd, f"PD$_{n}$", "period-doubling"))
+    for k in range(1, 5):
+        g = _grazing_gamma(k)
+        if g <= gmax:
+            out.append((g, f"$\\Gamma^*_{k}$", "grazing"))
+    return sorted(out)
+
+
+def _refs(ax, lo, hi, *, labels=True, y=1.0):
+    styles = {"loss-of-sticking": ("k", ":"), "period-doubling": ("#888888", "--"), "grazing": ("#cc6600", "-.")}
+    for g, lab, kind in reference_gammas(hi):
+        if lo <= g <= hi:
+            c, ls = styles[kind]
+            ax.axvline(g, color=c, ls=ls, lw=0.7, zorder=0)
+            if labels:
+                ax.text(g, y, lab, transform=ax.get_xaxis_transform(), ha="center", va="bottom",
+                        fontsize=8, color=c, clip_on=False)
+
+
+def _save(fig, path) -> str:
+    path = os.fspath(path)
+    d = os.path.dirname(path)
+    if d:
+        os.makedirs(d, exist_ok=True)
+    fig.savefig(path, dpi=DPI)
+    plt.close(fig)
+    return path
+
+
+_VEL_UNITS = {"cm/s": 100.0, "m/s": 1.0}
+
+
+def fig1_bifurcation(sw, path, *, quantity: str = "rebound_velocity", units: str = "cm/s", points: int = 0,
+                     drive: Drive | None = None, title: str | None = None) -> str:
+    """Fig. 1: bifurcation diagram of a per-impact quantity against Γ.
+
+    Parameters
+    ----------
+    sw : dynsys.sweep.SweepResult
+    path : str
+        PNG file.
+    quantity : str, default "rebound_velocity"
+        ``rebound_velocity`` (the velocity with which the ball leaves the plate:
+        u for an instantaneous collision, V_s = √(Γ²-1) g/ω, Eq. (2), after a
+        sticking one — the paper's Fig. 1), ``impact_phase`` (rad),
+        ``impact_velocity`` (V⁻, Eq. (4)) or ``relative_velocity`` (V⁻ - u).
+    units : {"cm/s", "m/s", "g/omega"}
+        Velocity unit of the left axis; the other scale is on the right axis.
+    points : int, default 0
+        Last impacts per Γ drawn (0: all recorded).
+    drive : Drive, optional
+        f and g of the SI conversion (default f = 20 Hz, g = 9.80665 m/s²).
+    """
+    drive = drive or Drive(gamma=2.0)
+    y = sw.quantity(quantity)
+    if points:
+        y = y[:, -points:]
+    G = np.broadcast_to(sw.gamma[:, None], y.shape)
+    ok = np.broadcast_to(sw.ok[:, None], y.shape)
+    with plt.rc_context(_STYLE):
+        fig, ax = plt.subplots(figsize=(7.0, 4.3))
+        is_phase = quantity == "impact_phase"
+        scale = 1.0
+        if not is_phase and units != "g/omega":
+            scale = drive.velocity_scale_m_s * _VEL_UNITS[units]
+        npts = int(ok.sum())
+        ms = 0.15 if npts > 2e5 else 0.4
+        ax.plot(G[ok], (y * scale)[ok], ",", color="k", ms=ms, alpha=0.6, rasterized=True)
+        ax.set_xlim(sw.gamma.min(), sw.gamma.max())
+        ax.set_xlabel(r"dimensionless acceleration $\Gamma = 4\pi^2 f^2 A/g$")
+        labels = {
+            "rebound_velocity": "rebound velocity",
+            "impact_velocity": r"pre-collision velocity $V^-$",
+            "relative_velocity": r"relative velocity $V^- - u$",
+        }
+        if is_phase:
+            ax.set_ylabel(r"impact phase $2\pi f t_c$ mod $2\pi$ (rad)")
+            ax.set_ylim(0, TWO_PI)
+            ax.set_yticks(np.arange(0, 2.01, 0.5) * math.pi)
+            ax.set_yticklabels(["0", r"$\pi/2$", r"$\pi$", r"$3\pi/2$", r"$2\pi$"])
+        else:
+            u = {"cm/s": "cm/s", "m/s": "m/s", "g/omega": r"$g/\omega$"}[units]
+            ax.set_ylabel(f"{labels[quantity]} ({u})")
+            sec = (drive.velocity_scale_m_s * 100.0) if units == "g/omega" else 1.0 / scale
+            ax2 = ax.secondary_yaxis("right", functions=(lambda v, s=sec: v * s, lambda v, s=sec: v / s))
+            ax2.set_ylabel("(cm/s)" if units == "g/omega" else r"($g/\omega$)")
+            ax.axhline(0.0, color="#bbbbbb", lw=0.5, zorder=0)
+        _refs(ax, sw.gamma.min(), sw.gamma.max())
+        if title is None:
+            title = (f"f = {drive.frequency_hz:g} Hz, g = {drive.g:g} m/s²; last {y.shape[1]} of "
+                     f"{sw.transient + sw.n_impacts} impacts per Γ, {sw.gamma.size} values of Γ")
+        ax.set_title(title, fontsize=8.5, pad=14)
+        return _save(fig, path)
+
+
+def fig2_trajectories(tr: dict, path, *, cycles: int = 4, drive_kw: dict | None = None) -> str:
+    """Fig. 2: heights of ball (dashed) and plate (solid) against time for Cases I-IV.
+
+    Parameters
+    ----------
+    tr : dict
+        case -> {"gamma", "run" (RunResult with a dense trajectory), "signature",
+        "cycles" (plate cycles to show), "period"}; Γ picked by the classifier.
+    path : str
+    cycles : int
+        Plate cycles shown when an entry has no ``cycles``.
+    drive_kw : dict, optional
+        ``frequency_hz``, ``g`` for the SI axes (height in mm, time in T).
+    """
+    drive_kw = drive_kw or {}
+    cases = list(tr)
+    n = len(cases)
+    ncol = 2 if n > 1 else 1
+    nrow = math.ceil(n / ncol)
+    with plt.rc_context(_STYLE):
+        fig, axes = plt.subplots(nrow, ncol, figsize=(7.0, 2.5 * nrow + 0.3), squeeze=False)
+        for ax, case in zip(axes.flat, cases):
+            e = tr[case]
+            run = e["run"]
+            traj = run.trajectory
+            drv = Drive(gamma=e["gamma"], **drive_kw)
+            show = e.get("cycles", cycles)
+            if traj is None or run.impacts is None or len(run.impacts) == 0:
+                ax.text(0.5, 0.5, "no trajectory", transform=ax.transAxes, ha="center")
+                continue
+            # start the window at the first departure after a sticking collision (or a
+            # cycle boundary), so every panel begins the same way
+            rec = run.impacts
+            t0 = rec.takeoff_time[0]
+            if rec.stuck.any():
+                t0 = rec.takeoff_time[np.argmax(rec.stuck)]
+            t0 = math.floor(t0 / TWO_PI) * TWO_PI
+            sel = (traj.time >= t0) & (traj.time <= t0 + show * TWO_PI)
+            t = (traj.time[sel] - t0) / TWO_PI
+            mm = drv.length_scale_m * 1e3
+            ax.plot(t, traj.plate_position[sel] * mm, "-", color="k", lw=1.0, label="plate")
+            ax.plot(t, traj.ball_position[sel] * mm, "--", color=CASE_COLORS.get(case, "C0"), lw=1.2,
+                    label="sphere")
+            imp = (rec.time >= t0) & (rec.time <= t0 + show * TWO_PI)
+            ti = (rec.time[imp] - t0) / TWO_PI
+            yi = e["gamma"] * np.sin(rec.time[imp]) * mm
+            ax.plot(ti[rec.stuck[imp]], yi[rec.stuck[imp]], "o", ms=3.5, mfc="none", mec="k", label="sticking collision")
+            ax.plot(ti[~rec.stuck[imp]], yi[~rec.stuck[imp]], "x", ms=4, color="k", label="instantaneous collision")
+            ax.set_xlim(0, show)
+            ax.set_title(f"({'abcd'[cases.index(case)] if cases.index(case) < 4 else ''}) Case {case}: "
+                         f"Γ = {e['gamma']:.4f}, orbit {e['signature']}", fontsize=9)
+            ax.set_xlabel(r"time $t$ ($T = 1/f$)")
+            ax.set_ylabel("height (mm)")
+        for ax in list(axes.flat)[n:]:
+            ax.set_visible(False)
+        h, l = axes.flat[0].get_legend_handles_labels()
+        fig.legend(h, l, loc="lower center", ncol=4, frameon=False, bbox_to_anchor=(0.5, -0.01))
+        f = drive_kw.get("frequency_hz", 20.0)
+        fig.suptitle(f"Trajectories of the sphere (dashed) and the plate (solid), f = {f:g} Hz; "
+                     "Γ of each case chosen by the classifier", fontsize=9)
+        fig.tight_layout(rect=(0, 0.05, 1, 0.97))
+        return _save(fig, path)
+
+
+def fig3_energy(rows: list[dict], path, *, energy_model: str = "dissipated") -> str:
+    """Fig. 3: (a) mean power input P per grain (W) and (b) temperature E₀ (J) against Γ.
+
+    ``rows``: dicts with ``gamma``, ``power_W``, ``temperature_J`` (self-consistent
+    thermal cycle, :mod:`dynsys.thermal`), ``paper_temperature_J`` (the paper's
+    Eq. (9)/(14)/(15)/(16) for the case, NaN where it does not apply),
+    ``method`` (periodic-orbit / time-average) and ``case``.
+    """
+    g = np.array([r["gamma"] for r in rows])
+    P = np.array([r["power_W"] for r in rows])
+    E = np.array([r["temperature_J"] for r in rows])
+    Ep = np.array([r["paper_temperature_J"] for r in rows])
+    avg = np.array([r["method"] != "periodic-orbit" for r in rows])
+    case = np.array([r["case"] for r in rows])
+    with plt.rc_context(_STYLE):
+        fig, (a1, a2) = plt.subplots(2, 1, figsize=(7.0, 6.0), sharex=True)
+        for ax, y, lab in ((a1, P, r"mean power input $P$ per grain (W)"),
+                           (a2, E, r"temperature $E_0$ per grain (J)")):
+            ax.plot(g, y, "-", color="k", lw=0.8, zorder=1)
+            for c in ("I", "II", "III", "IV", "other"):
+                m = (case == c) & ~avg
+                if m.any():
+                    ax.plot(g[m], y[m], "o", ms=2.2, color=CASE_COLORS[c], label=f"Case {c}" if c != "other" else "other periodic",
+                            zorder=2)
+            if avg.any():
+                ax.plot(g[avg], y[avg], "s", ms=2.2, mfc="none", mec="#555555", label="time average (no periodic orbit)",
+                        zorder=2)
+            ax.set_ylabel(lab)
+            ax.set_ylim(bottom=0)
+            _refs(ax, g.min(), g.max(), labels=ax is a1)
+        fin = np.isfinite(Ep)
+        if fin.any():
+            a2.plot(g[fin], Ep[fin], ".", ms=1.5, color="#cc6600", label="paper's Eq. (9)/(14)/(15)/(16)", zorder=3)
+        a1.legend(loc="upper left", ncol=2, frameon=False)
+        a2.legend(loc="upper left", ncol=2, frameon=False)
+        a1.text(0.99, 0.95, "(a)", transform=a1.transAxes, ha="right", va="top")
+        a2.text(0.99, 0.95, "(b)", transform=a2.transAxes, ha="right", va="top")
+        a2.set_xlabel(r"dimensionless acceleration $\Gamma$")
+        a2.set_xlim(g.min(), g.max())
+        a1.set_title(f"energy model: {energy_model}", fontsize=8.5, pad=14)
+        fig.tight_layout()
+        return _save(fig, path)
+
+
+def stability(rows: list[dict], path) -> str:
+    """Nontrivial Floquet multiplier λ of the attracting orbit against Γ (λ = ±1 dotted)."""
+    with plt.rc_context(_STYLE):
+        fig, ax = plt.subplots(figsize=(7.0, 3.6))
+        for c in ("I", "II", "III", "IV", "other"):
+            pts = [(r["gamma"], r["orbit"].multiplier) for r in rows if r["case"] == c and r["orbit"].converged]
+            if pts:
+                x, y = np.array(pts).T
+                ax.plot(x, y, "o", ms=2.2, color=CASE_COLORS[c], label=f"Case {c}" if c != "other" else "other")
+        g = [r["gamma"] for r in rows]
+        for v in (-1.0, 1.0):
+            ax.axhline(v, color="k", ls=":", lw=0.7)
+        ax.set_xlim(min(g), max(g))
+        ax.set_ylim(-1.3, 1.3)
+        _refs(ax, min(g), max(g))
+        ax.set_xlabel(r"$\Gamma$")
+        ax.set_ylabel(r"multiplier $\lambda = \prod\, d\varphi_{i+1}/d\varphi_i$")
+        ax.legend(loc="lower left", ncol=5, frameon=False)
+        return _save(fig, path)
+
+
+def return_map(rec, path) -> str:
+    """Return map φₙ₊₁ against φₙ (impact phases, rad) for each Γ of a :class:`~dynsys.sweep.LaneRecords`."""
+    k = rec.gamma.size
+    ncol = min(k, 3)
+    nrow = math.ceil(k / ncol)
+    with plt.rc_context(_STYLE):
+        fig, axes = plt.subplots(nrow, ncol, figsize=(2.6 * ncol + 0.4, 2.6 * nrow + 0.2), squeeze=False)
+        for i, ax in enumerate(axes.flat):
+            if i >= k:
+                ax.set_visible(False)
+                continue
+            ph = rec.phase[i]
+            st = rec.stuck[i]
+            ax.plot(ph[:-1][~st[:-1]], ph[1:][~st[:-1]], ".", ms=2, color="C3", label="after instantaneous")
+            ax.plot(ph[:-1][st[:-1]], ph[1:][st[:-1]], ".", ms=2, color="C0", label="after sticking")
+            ax.plot([0, TWO_PI], [0, TWO_PI], ":", color="#999999", lw=0.7)
+            ax.set_xlim(0, TWO_PI)
+            ax.set_ylim(0, TWO_PI)
+            ax.set_title(f"Γ = {rec.gamma[i]:.4g}", fontsize=9)
+            ax.set_xlabel(r"$\varphi_n$ (rad)")
+            ax.set_ylabel(r"$\varphi_{n+1}$ (rad)")
+            ax.set_aspect("equal")
+        axes.flat[0].legend(loc="upper left", fontsize=7, frameon=False)
+        fig.tight_layout()
+        return _save(fig, path)
+
+
+_KIND_STYLE = {
+    "lift-off": ("v", "#7f7f7f"),
+    "loss-of-sticking": ("o", "k"),
+    "period-doubling": ("s", "C3"),
+    "onset-of-sticking": ("^", "C0"),
+    "grazing": ("D", "#cc6600"),
+}
+
+
+def _families(t):
+    """(signature, Γ_lo, Γ_hi) of a cascade table (object or its JSON form)."""
+    fams = t.get("families", []) if isinstance(t, dict) else getattr(t, "families", ())
+    out = []
+    for f in fams:
+        if not isinstance(f, dict):
+            f = {"signature": f.signature, "gamma_lo": f.gamma_lo, "gamma_hi": f.gamma_hi}
+        out.append((str(f["signature"]), float(f["gamma_lo"]), float(f["gamma_hi"])))
+    return out
+
+
+def cascade(tables, path) -> str | None:
+    """The bifurcation cascade as a staircase: one row per orbit family, in Γ order.
+
+    Each family of the cascade tables (:func:`dynsys.bifurcation.cascade`) is a
+    bar over its Γ interval, labelled with its signature ``<period>T:<pattern>``;
+    each located bifurcation point is a marker (by kind) where one family hands
+    over to the next.  Γ is dimensionless.
+    """
+    from .scene import _cascade_points
+
+    tables = [t for t in tables if t is not None]
+    fams = [f for t in tables for f in _families(t)]
+    pts = sorted((p for t in tables for p in _cascade_points(t)), key=lambda p: p["gamma"])
+    if not fams and not pts:
+        return None
+    fams.sort(key=lambda f: f[1])
+    n = len(fams)
+    with plt.rc_context(_STYLE):
+        fig, ax = plt.subplots(figsize=(7.0, 1.0 + 0.27 * max(n, 4)))
+        for i, (sig, lo, hi) in enumerate(fams):
+            y = -i
+            col = "#bbbbbb" if sig == "complex" else "#335577"
+            ax.plot([lo, hi], [y, y], "-", color=col, lw=3.0, solid_capstyle="butt")
+            ax.text(hi + 0.04, y, sig if len(sig) <= 18 else sig[:16] + "…", va="center", fontsize=7)
+        seen = set()
+        for p in pts:
+            i = min(range(n), key=lambda k: abs(fams[k][1] - p["gamma"])) if n else 0
+            y = -i + 0.5 if n else 0
+            m, c = _KIND_STYLE.get(p["kind"], ("x", "C7"))
+            lab = p["kind"] if p["kind"] not in seen else None
+            seen.add(p["kind"])
+            ax.plot(p["gamma"], y, m, color=c, mfc="none" if m != "x" else c, ms=5, mew=1.1, label=lab)
+        ax.set_yticks([])
+        ax.set_xlabel(r"$\Gamma$")
+        hi = max([f[2] for f in fams] + [p["gamma"] for p in pts])
+        ax.set_xlim(min([1.0] + [f[1] for f in fams]) - 0.1, hi + 0.9)
+        ax.set_ylim(-n + 0.3, 1.2)
+        ax.grid(axis="x", color="#e5e5e5", lw=0.5)
+        ax.legend(loc="lower left", frameon=False, fontsize=8)
+        bands = ", ".join(str(t.get("band") if isinstance(t, dict) else getattr(t, "band", "?")) for t in tables)
+        ax.set_title(f"bifurcation cascade of the motion from rest, band(s) {bands}: orbit families "
+                     "(bars) and the points between them", fontsize=8.5)
+        return _save(fig, path)
+
+
+def family_graph(G, path, *, per_row: int = 5) -> str:
+    """Draw an orbit-family graph (networkx): nodes are families, edges bifurcations.
+
+    Nodes (``signature``, Γ interval ``gamma_lo``-``gamma_hi`` as produced by
+    :func:`dynsys.bifurcation.family_graph`) are laid out in Γ order, snaking over
+    rows of ``per_row`` nodes; edges carry the bifurcation kind and its Γ.
+    """
+    import networkx as nx
+
+    def lo_of(n):
+        a = G.nodes[n]
+        return float(a.get("gamma_lo", a.get("lo", 0.0)))
+
+    order = sorted(G.nodes, key=lo_of)
+    pos = {}
+    for i, n in enumerate(order):
+        r, c = divmod(i, per_row)
+        x = c if r % 2 == 0 else per_row - 1 - c
+        pos[n] = (float(x), -1.35 * r)
+    nrow = (len(order) - 1) // per_row + 1
+    with plt.rc_context(_STYLE):
+        fig, ax = plt.subplots(figsize=(8.0, 0.8 + 1.25 * nrow))
+        labels = {}
+        colors = []
+        for n in G.nodes:
+            a = G.nodes[n]
+            sig = str(a.get("signature", n))
+            if len(sig) > 14:
+                sig = sig[:13] + "…"
+            lo, hi = a.get("gamma_lo"), a.get("gamma_hi")
+            labels[n] = sig + (f"\n{float(lo):.4f}–{float(hi):.4f}" if lo is not None and hi is not None else "")
+            colors.append("#eeeeee" if a.get("complex") else "#e8f0fa")
+        nx.draw_networkx_nodes(G, pos, ax=ax, node_shape="s", node_size=1100, node_color=colors,
+                               edgecolors="#334466", linewidths=0.8)
+        nx.draw_networkx_labels(G, pos, labels=labels, ax=ax, font_size=6)
+        ecol = [_KIND_STYLE.get(a.get("kind"), ("", "C7"))[1] for _, _, a in G.edges(data=True)]
+        nx.draw_networkx_edges(G, pos, ax=ax, arrows=True, arrowsize=9, node_size=1100, node_shape="s",
+                               edge_color=ecol, width=1.1)
+        for u, v, a in G.edges(data=True):
+            (x0, y0), (x1, y1) = pos[u], pos[v]
+            txt = str(a.get("kind", ""))
+            if a.get("gamma") is not None:
+                txt += f"\nΓ = {float(a['gamma']):.5f}"
+            if abs(y0 - y1) < 1e-9:  # same row: label above the arrow
+                ax.text(0.5 * (x0 + x1), y0 + 0.16, txt, ha="center", va="bottom", fontsize=5.5)
+            else:  # row change: label beside the vertical arrow
+                ax.text(x0 + 0.08, 0.5 * (y0 + y1), txt, ha="left", va="center", fontsize=5.5)
+        ax.set_xlim(-0.6, per_row - 0.4)
+        ax.set_ylim(-1.35 * (nrow - 1) - 0.45, 0.55)
+        ax.set_axis_off()
+        ax.set_title("orbit families (node: signature and Γ interval) and the bifurcations between them "
+                     "(edges, in Γ order)", fontsize=8.5)
+        return _save(fig, path)

@@ -1,0 +1,1021 @@
+"""Scenes: a TOML file says what to compute; a planner runs only that.
+
+A scene declares the system (drive and grains), the Γ range and what the user
+wants to see (``[outputs.<kind>]`` tables).  :func:`load_scene` parses and
+validates it (every error is a :class:`~dynsys.ParameterError` naming the key
+and, where it can be found, the line and column in the file);
+:func:`build_plan` turns the requested outputs into a ``networkx`` DAG of
+computations, and :meth:`Plan.run` executes the nodes in topological order.
+Only nodes that some requested output depends on are in the graph, so a scene
+that asks for a bifurcation diagram runs one lane sweep and nothing else: no
+dense trajectories, no periodic-orbit solves (no multipliers), no thermal
+cycles.  Each run counts what it executed (:attr:`SceneReport.counts`).
+
+Format (every key optional except where noted; ``docs/scenes.md`` has the
+reference and examples)::
+
+    title = "..."
+    [system]      frequency_hz, g, e, lambda_m, m_kg, energy_model, haff_gamma
+    [gamma]       value = 4.2   or   min, max, resolution
+    [run]         impacts, transient, method ("lanes"|"engine"), chunk_size, workers
+    [outputs.bifurcation]    quantity, units, points, resolution, file  (Fig. 1)
+    [outputs.trajectories]   cases, cycles, samples_per_cycle, scan_resolution, file  (Fig. 2)
+    [outputs.classification] resolution, file                       (Case I-IV table)
+    [outputs.energy]         resolution, energy_model, file         (Fig. 3: P and E₀)
+    [outputs.stability]      resolution, file                       (multipliers vs Γ)
+    [outputs.return_map]     gammas, impacts, transient, file
+    [outputs.impacts]        gammas, impacts, transient, file       (impact records)
+    [outputs.cascade]        bands, file                            (bifurcation cascade table)
+    [outputs.family_graph]   bands, file                            (orbit-family graph)
+
+Units: Γ dimensionless, f in Hz, g in m/s², λ in m, m in kg; figures carry
+their units on the axes.
+"""
+
+from __future__ import annotations
+
+import collections
+import dataclasses
+import json
+import math
+import os
+import re
+import time as _time
+import tomllib
+from importlib import resources
+from typing import Any, Callable, Mapping
+
+import networkx as nx
+import numpy as np
+
+from ._validate import ParameterError
+from .params import PAPER_FREQUENCY_HZ, PAPER_GRAINS, STANDARD_GRAVITY, Drive, Grains
+
+__all__ = [
+    "OUTPUT_KINDS",
+    "DEFAULT_SCENE",
+    "Scene",
+    "Plan",
+    "SceneReport",
+    "load_scene",
+    "parse_scene",
+    "default_scene_text",
+    "build_plan",
+    "run_scene",
+]
+
+DEFAULT_SCENE = "paper.toml"
+"""Name of the embedded default scene (``dynsys/data/paper.toml``): Figs. 1-3 and the Case table."""
+
+TRAJECTORY_TRANSIENT: int = 2000
+"""Impacts discarded before the dense trajectories of Fig. 2 (the orbit found by
+:func:`dynsys.returnmap.find_orbit` after its own 3000-impact transient is reached
+well within this from rest at phase 0, except within ~1e-3 of a bifurcation,
+which the mid-interval choice of Γ avoids)."""
+
+# -----------------------------------------------------------------------------
+# schema
+# -----------------------------------------------------------------------------
+
+_NUM = (int, float)
+
+
+@dataclasses.dataclass(frozen=True)
+class _Key:
+    types: tuple
+    default: Any
+    check: Callable[[Any], str | None] | None = None  # returns a reason if invalid
+    doc: str = ""
+
+
+def _gt(x0):
+    return lambda v: None if v > x0 else f"must be > {x0}"
+
+
+def _ge(x0):
+    return lambda v: None if v >= x0 else f"must be >= {x0}"
+
+
+def _in(*choices):
+    return lambda v: None if v in choices else f"must be one of {list(choices)}"
+
+
+def _unit_interval(v):
+    return None if 0.0 <= v < 1.0 else "must lie in [0, 1)"
+
+
+def _gammas(v):
+    if not v:
+        return "must hold at least one Γ"
+    for x in v:
+        if isinstance(x, bool) or not isinstance(x, _NUM) or not math.isfinite(x) or not x > 1.0:
+            return f"every Γ must be a number > 1 (got {x!r})"
+    return None
+
+
+def _bands(v):
+    if not v:
+        return "must hold at least one band"
+    for x in v:
+        if isinstance(x, bool) or not isinstance(x, int) or x < 1:
+            return f"every band must be an integer >= 1 (got {x!r})"
+    return None
+
+
+def _cases(v):
+    allowed = ("I", "II", "III", "IV")
+    if not v:
+        return "must hold at least one case"
+    for x in v:
+        if x not in allowed:
+            return f"every case must be one of {list(allowed)} (got {x!r})"
+    return None
+
+
+_TOP = {"title": _Key((str,), "dynsys scene")}
+
+_SYSTEM = {
+    "frequency_hz": _Key(_NUM, PAPER_FREQUENCY_HZ, _gt(0), "driving frequency f, Hz"),
+    "g": _Key(_NUM, STANDARD_GRAVITY, _gt(0), "gravitational acceleration, m/s²"),
+    "e": _Key(_NUM, PAPER_GRAINS.e, _unit_interval, "restitution coefficient of the grains"),
+    "lambda_m": _Key(_NUM, PAPER_GRAINS.lam, _gt(0), "mean grain separation λ, m"),
+    "m_kg": _Key(_NUM, PAPER_GRAINS.m, _gt(0), "grain mass, kg"),
+    "energy_model": _Key((str,), "dissipated", _in("dissipated", "paper-eq6"), "energy per collision"),
+    "haff_gamma": _Key(_NUM, 1.0, _gt(0), "γ of the Haff cooling law Eq. (7)"),
+}
+
+_GAMMA = {
+    "value": _Key(_NUM, None, _gt(1), "a single Γ"),
+    "min": _Key(_NUM, None, _gt(1), "lowest Γ of the range"),
+    "max": _Key(_NUM, None, _gt(1), "highest Γ of the range"),
+    "resolution": _Key((int,), 400, _ge(1), "Γ values in the range"),
+}
+
+_RUN = {
+    "impacts": _Key((int,), 200, _ge(1), "impacts recorded per Γ in the sweep"),
+    "transient": _Key((int,), 1000, _ge(0), "impacts discarded per Γ first"),
+    "method": _Key((str,), "lanes", _in("lanes", "engine"), "sweep method"),
+    "chunk_size": _Key((int,), 256, _ge(1), "Γ values per task"),
+    "workers": _Key((int,), 0, _ge(0), "processes (0: all cores)"),
+}
+
+_OUTPUTS: dict[str, dict[str, _Key]] = {
+    "bifurcation": {
+        "quantity": _Key((str,), "rebound_velocity",
+                         _in("rebound_velocity", "impact_phase", "impact_velocity", "relative_velocity")),
+        "units": _Key((str,), "cm/s", _in("cm/s", "m/s", "g/omega")),
+        "points": _Key((int,), 0, _ge(0), "last impacts plotted per Γ (0: all recorded)"),
+        "resolution": _Key((int,), 0, _ge(0), "Γ values of the sweep (0: [gamma].resolution)"),
+        "file": _Key((str,), "fig1_bifurcation.png"),
+    },
+    "trajectories": {
+        "cases": _Key((list,), ["I", "II", "III", "IV"], _cases),
+        "cycles": _Key((int,), 4, _ge(1), "plate cycles shown"),
+        "samples_per_cycle": _Key((int,), 200, _ge(8)),
+        "scan_resolution": _Key((int,), 0, _ge(0), "Γ scan for the classifier (0: [gamma].resolution)"),
+        "file": _Key((str,), "fig2_trajectories.png"),
+    },
+    "classification": {
+        "resolution": _Key((int,), 0, _ge(0), "Γ values classified (0: [gamma].resolution)"),
+        "file": _Key((str,), "cases.md"),
+    },
+    "energy": {
+        "resolution": _Key((int,), 0, _ge(0)),
+        "energy_model": _Key((str,), "", _in("", "dissipated", "paper-eq6"), "('' : [system].energy_model)"),
+        "file": _Key((str,), "fig3_energy.png"),
+    },
+    "stability": {
+        "resolution": _Key((int,), 0, _ge(0)),
+        "file": _Key((str,), "stability.png"),
+    },
+    "return_map": {
+        "gammas": _Key((list,), [], None),
+        "impacts": _Key((int,), 400, _ge(2)),
+        "transient": _Key((int,), 200, _ge(0)),
+        "file": _Key((str,), "return_map.png"),
+    },
+    "impacts": {
+        "gammas": _Key((list,), [], None),
+        "impacts": _Key((int,), 20, _ge(1)),
+        "transient": _Key((int,), 0, _ge(0)),
+        "file": _Key((str,), "impacts.json"),
+    },
+    "cascade": {
+        "bands": _Key((list,), [1, 2], _bands),
+        "file": _Key((str,), "cascade.md"),
+    },
+    "family_graph": {
+        "bands": _Key((list,), [1, 2], _bands),
+        "file": _Key((str,), "family_graph.png"),
+    },
+}
+
+OUTPUT_KINDS: tuple[str, ...] = tuple(_OUTPUTS)
+"""Names of the ``[outputs.<kind>]`` tables a scene may request."""
+
+
+# -----------------------------------------------------------------------------
+# parsing and validation
+# -----------------------------------------------------------------------------
+
+
+def _locate(text: str, path: tuple[str, ...]) -> tuple[int, int] | None:
+    """Best-effort (line, column) of a key in TOML text (tomllib gives none).
+
+    Looks for ``key =`` inside the table ``[a.b]`` (or the top level), and for
+    the table header itself when ``path`` names a table.
+    """
+    if not text:
+        return None
+    lines = text.splitlines()
+    table: tuple[str, ...] = ()
+    header = re.compile(r"^\s*\[\s*([A-Za-z0-9_.\s\"-]+?)\s*\]\s*(#.*)?$")
+    for i, line in enumerate(lines):
+        m = header.match(line)
+        if m:
+            table = tuple(p.strip().strip('"') for p in m.group(1).split("."))
+            if table == path:
+                return i + 1, line.index("[") + 1
+            continue
+        if table == path[:-1]:
+            km = re.match(r"^(\s*)([A-Za-z0-9_\"-]+)\s*=", line)
+            if km and km.group(2).strip('"') == path[-1]:
+                return i + 1, len(km.group(1)) + 1
+    # dotted keys or inline tables: fall back to the first mention of the last key
+    for i, line in enumerate(lines):
+        m = re.search(r"(?<![A-Za-z0-9_])" + re.escape(path[-1]) + r"\s*=", line)
+        if m:
+            return i + 1, m.start() + 1
+    return None
+
+
+class _Checker:
+    def __init__(self, text: str, source: str):
+        self.text = text
+        self.source = source
+
+    def fail(self, path: tuple[str, ...], value, reason: str):
+        where = _locate(self.text, path)
+        pos = f" ({self.source}, line {where[0]}, column {where[1]})" if where else f" ({self.source})"
+        raise ParameterError(".".join(path), value, reason + pos)
+
+    def table(self, data, path, schema: Mapping[str, _Key]) -> dict:
+        if not isinstance(data, dict):
+            self.fail(path, data, "must be a table")
+        for k in data:
+            if k not in schema:
+                self.fail(path + (k,), data[k], f"unknown key; allowed: {sorted(schema)}")
+        out = {}
+        for k, spec in schema.items():
+            if k not in data:
+                out[k] = spec.default
+                continue
+            v = data[k]
+            ok = isinstance(v, spec.types) and not (isinstance(v, bool) and bool not in spec.types)
+            if not ok:
+                names = "/".join("number" if t in _NUM else t.__name__ for t in dict.fromkeys(
+                    float if t in _NUM else t for t in spec.types))
+                self.fail(path + (k,), v, f"must be of type {names}, not {type(v).__name__}")
+            if isinstance(v, float) and not math.isfinite(v):
+                self.fail(path + (k,), v, "must be finite")
+            if spec.check is not None:
+                reason = spec.check(v)
+                if reason:
+                    self.fail(path + (k,), v, reason)
+            out[k] = float(v) if (spec.types == _NUM) else v
+        return out
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class Scene:
+    """A validated scene.
+
+    Attributes
+    ----------
+    title : str
+    drive_kw : dict
+        ``frequency_hz`` (Hz) and ``g`` (m/s²) of the :class:`dynsys.Drive`.
+    grains : Grains
+    energy_model : str
+    haff_gamma : float
+    gamma : dict
+        ``min``, ``max`` (dimensionless) and ``resolution`` (a single ``value``
+        is min = max with resolution 1).
+    run : dict
+        Sweep settings: impacts, transient, method, chunk_size, workers.
+    outputs : dict
+        ``kind -> options`` for every requested output, defaults filled in.
+    text : str
+        The TOML source (stored with every saved result).
+    source : str
+        File name, or ``"<string>"``.
+    """
+
+    title: str
+    drive_kw: dict
+    grains: Grains
+    energy_model: str
+    haff_gamma: float
+    gamma: dict
+    run: dict
+    outputs: dict
+    text: str
+    source: str
+
+    def drive(self, gamma: float) -> Drive:
+        """The drive at Γ (f, g from ``[system]``)."""
+        return Drive(gamma=gamma, **self.drive_kw)
+
+    def grid(self, resolution: int = 0) -> np.ndarray:
+        """Γ values of the scene's range (``resolution`` 0: the scene's own)."""
+        from .sweep import gamma_grid
+
+        n = resolution or self.gamma["resolution"]
+        if self.gamma["min"] == self.gamma["max"]:
+            return np.array([self.gamma["min"]])
+        return gamma_grid(self.gamma["min"], self.gamma["max"], n)
+
+
+def parse_scene(text: str, source: str = "<string>") -> Scene:
+    """Parse and validate scene TOML text (see the module docstring for the format).
+
+    Raises
+    ------
+    ParameterError
+        Naming the key (``section.key``) and the line and column: tomllib's for a
+        syntax error, located in the text for unknown keys, wrong types and bad
+        values (Γ range reversed, Γ <= 1, ...).
+    """
+    if not isinstance(text, str):
+        raise ParameterError("scene", text, "must be TOML text (str)")
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        msg = str(exc)
+        m = re.search(r"line (\d+), column (\d+)", msg)
+        pos = f"line {m.group(1)}, column {m.group(2)}" if m else "position unknown"
+        raise ParameterError("scene", source, f"TOML syntax error: {msg} ({source}, {pos})") from None
+    ck = _Checker(text, source)
+    sections = {"title", "system", "gamma", "run", "outputs"}
+    for k in data:
+        if k not in sections:
+            ck.fail((k,), data[k], f"unknown key; allowed: {sorted(sections)}")
+    top = ck.table({k: data[k] for k in ("title",) if k in data}, (), _TOP)
+    system = ck.table(data.get("system", {}), ("system",), _SYSTEM)
+    gamma = ck.table(data.get("gamma", {}), ("gamma",), _GAMMA)
+    run = ck.table(data.get("run", {}), ("run",), _RUN)
+    if gamma["value"] is not None:
+        for k in ("min", "max"):
+            if k in data.get("gamma", {}):
+                ck.fail(("gamma", k), gamma[k], "give either gamma.value or gamma.min/max, not both")
+        g = {"min": gamma["value"], "max": gamma["value"], "resolution": 1}
+    else:
+        if gamma["min"] is None or gamma["max"] is None:
+            missing = "min" if gamma["min"] is None else "max"
+            ck.fail(("gamma", missing) if "gamma" in data else ("gamma",), None,
+                    "required: give gamma.value, or gamma.min and gamma.max")
+        if gamma["max"] < gamma["min"]:
+            ck.fail(("gamma", "max"), gamma["max"], f"Γ range reversed: must be >= gamma.min = {gamma['min']!r}")
+        g = {"min": gamma["min"], "max": gamma["max"], "resolution": gamma["resolution"]}
+    outs_raw = data.get("outputs", {})
+    if not isinstance(outs_raw, dict):
+        ck.fail(("outputs",), outs_raw, "must be a table of [outputs.<kind>] tables")
+    if not outs_raw:
+        ck.fail(("outputs",), None, f"the scene requests no output; add one of [outputs.<kind>], kind in {list(OUTPUT_KINDS)}")
+    outputs = {}
+    for kind, opts in outs_raw.items():
+        if kind not in _OUTPUTS:
+            ck.fail(("outputs", kind), opts, f"unknown output; allowed: {list(OUTPUT_KINDS)}")
+        o = ck.table(opts, ("outputs", kind), _OUTPUTS[kind])
+        if "gammas" in o:
+            if not o["gammas"]:
+                if g["min"] == g["max"]:
+                    o["gammas"] = [g["min"]]
+                else:
+                    ck.fail(("outputs", kind, "gammas"), o["gammas"], "required when [gamma] is a range")
+            reason = _gammas(o["gammas"])
+            if reason:
+                ck.fail(("outputs", kind, "gammas"), o["gammas"], reason)
+            o["gammas"] = [float(x) for x in o["gammas"]]
+        if os.path.basename(o["file"]) != o["file"] or not o["file"]:
+            ck.fail(("outputs", kind, "file"), o["file"], "must be a plain file name (written in the output folder)")
+        outputs[kind] = o
+    try:
+        grains = Grains(e=system["e"], lam=system["lambda_m"], m=system["m_kg"])
+    except ParameterError as exc:  # pragma: no cover - checked above
+        ck.fail(("system", exc.argument), exc.value, exc.reason)
+    return Scene(
+        title=top["title"],
+        drive_kw={"frequency_hz": system["frequency_hz"], "g": system["g"]},
+        grains=grains,
+        energy_model=system["energy_model"],
+        haff_gamma=system["haff_gamma"],
+        gamma=g,
+        run=run,
+        outputs=outputs,
+        text=text,
+        source=source,
+    )
+
+
+def load_scene(path) -> Scene:
+    """Read and validate a scene file (``.toml``)."""
+    path = os.fspath(path)
+    try:
+        with open(path, "rb") as f:
+            raw = f.read()
+    except OSError as exc:
+        raise ParameterError("scene", path, f"cannot read the file: {exc.strerror}") from None
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ParameterError("scene", path, f"not UTF-8 text (byte {exc.start})") from None
+    return parse_scene(text, source=path)
+
+
+def default_scene_text() -> str:
+    """TOML text of the embedded default scene (:data:`DEFAULT_SCENE`)."""
+    return resources.files("dynsys").joinpath("data", DEFAULT_SCENE).read_text(encoding="utf-8")
+
+
+# -----------------------------------------------------------------------------
+# computations (nodes of the plan)
+# -----------------------------------------------------------------------------
+
+
+class _Ctx:
+    """What node functions get: the scene, run options and a counter of work done."""
+
+    def __init__(self, scene: Scene, out_dir: str, executor, workers, progress):
+        self.scene = scene
+        self.out_dir = out_dir
+        self.executor = executor
+        self.workers = workers
+        self.progress = progress
+        self.work = collections.Counter()
+        self.files: list[tuple[str, str]] = []
+        self.notes: list[str] = []
+
+    def path(self, name: str) -> str:
+        return os.path.join(self.out_dir, name)
+
+    def wrote(self, path: str, what: str):
+        self.files.append((path, what))
+
+
+def _orbit_chunk(gammas, grains_kw, drive_kw, energy_model, haff_gamma, with_energy):
+    """Worker task: find_orbit + classify (+ energy_report) for some Γ."""
+    from .classify import classify
+    from .returnmap import find_orbit
+
+    out = []
+    for g in gammas:
+        o = find_orbit(float(g))
+        c = classify(o)
+        row = {"gamma": float(g), "orbit": o, "case": c.case, "signature": c.signature, "reason": c.reason}
+        out.append(row)
+    return out
+
+
+def _energy_chunk(rows, grains_kw, drive_kw, energy_model, haff_gamma):
+    """Worker task: P and E₀ per Γ from the orbits found (Fig. 3)."""
+    from .energy import energy_report
+
+    grains = Grains(**grains_kw)
+    out = []
+    for r in rows:
+        rep = energy_report(r["gamma"], orbit=r["orbit"], drive=Drive(gamma=r["gamma"], **drive_kw),
+                            grains=grains, energy_model=energy_model, haff_gamma=haff_gamma)
+        paper = rep.paper.temperature_J if (rep.paper is not None and rep.paper.applicable) else math.nan
+        out.append({"gamma": r["gamma"], "power_W": rep.power_W, "temperature_J": rep.temperature_J,
+                    "paper_temperature_J": paper, "method": rep.method, "case": rep.case})
+    return out
+
+
+def _workers(ctx):
+    return ctx.workers or (ctx.scene.run["workers"] or None)
+
+
+def _chunks(items, n):
+    return [items[i : i + n] for i in range(0, len(items), n)]
+
+
+def _node_sweep(ctx, deps, *, resolution, impacts, transient, method, chunk_size):
+    from .sweep import sweep
+
+    ctx.work["lane_sweeps" if method == "lanes" else "engine_sweeps"] += 1
+    res = sweep(ctx.scene.grid(resolution), n_impacts=impacts, transient=transient, method=method,
+                chunk_size=chunk_size, executor=ctx.executor, workers=_workers(ctx), progress=ctx.progress,
+                scene=ctx.scene.text)
+    ctx.work["impacts"] += int(res.gamma.size) * (impacts + transient)
+    return res
+
+
+def _node_orbits(ctx, deps, *, resolution):
+    from .sweep import map_tasks
+
+    grid = ctx.scene.grid(resolution)
+    ctx.work["orbit_solves"] += int(grid.size)  # each find_orbit computes the multipliers
+    sc = ctx.scene
+    chunks = _chunks(list(grid), max(1, math.ceil(grid.size / (4 * (_workers(ctx) or _ncores())))))
+    args = [(c, dataclasses.asdict(sc.grains), sc.drive_kw, sc.energy_model, sc.haff_gamma, False) for c in chunks]
+    res = map_tasks(_orbit_chunk, args, sizes=[len(c) for c in chunks], executor=ctx.executor,
+                    workers=_workers(ctx), progress=ctx.progress, desc="orbits", unit="Γ")
+    return [r for part in res for r in part]
+
+
+def _ncores():
+    from .sweep import available_workers
+
+    return available_workers()
+
+
+def _node_energy(ctx, deps, *, resolution, energy_model):
+    from .sweep import map_tasks
+
+    rows = deps[("orbits", resolution)]
+    sc = ctx.scene
+    model = energy_model or sc.energy_model
+    ctx.work["thermal_cycles"] += len(rows)
+    chunks = _chunks(rows, max(1, math.ceil(len(rows) / (4 * (_workers(ctx) or _ncores())))))
+    args = [(c, dataclasses.asdict(sc.grains), sc.drive_kw, model, sc.haff_gamma) for c in chunks]
+    res = map_tasks(_energy_chunk, args, sizes=[len(c) for c in chunks], executor=ctx.executor,
+                    workers=_workers(ctx), progress=ctx.progress, desc="energy", unit="Γ")
+    return {"model": model, "rows": [r for part in res for r in part]}
+
+
+def _node_case_picks(ctx, deps, *, resolution):
+    """For each case, the Γ in the middle of the longest run of scan points the classifier gives it."""
+    rows = deps[("orbits", resolution)]
+    picks = {}
+    for case in ("I", "II", "III", "IV"):
+        best, cur = (0, None, None), None
+        for i, r in enumerate(rows):
+            if r["case"] == case:
+                cur = (cur[0], i) if cur else (i, i)
+                if cur[1] - cur[0] + 1 > best[0]:
+                    best = (cur[1] - cur[0] + 1, cur[0], cur[1])
+            else:
+                cur = None
+        if best[1] is not None:
+            mid = (best[1] + best[2]) // 2
+            picks[case] = {"gamma": rows[mid]["gamma"], "run_length": best[0],
+                           "interval": (rows[best[1]]["gamma"], rows[best[2]]["gamma"]),
+                           "signature": rows[mid]["signature"]}
+    return picks
+
+
+def _node_trajectories(ctx, deps, *, resolution, cases, cycles, samples_per_cycle):
+    from .engine import simulate
+
+    picks = deps[("case_picks", resolution)]
+    out = {}
+    for case in cases:
+        p = picks.get(case)
+        if p is None:
+            ctx.notes.append(f"trajectories: the classifier labelled no scanned Γ as Case {case}")
+            continue
+        period = int(p["signature"].split("T")[0])
+        per_period = max(1, len(p["signature"].split(":")[1]))
+        # show two motion periods, at least `cycles` plate cycles; record one period more
+        shown = max(cycles, 2 * period)
+        n = math.ceil((shown + 2 * period) * per_period / period) + 2
+        res = simulate(p["gamma"], n_impacts=n, transient=TRAJECTORY_TRANSIENT, dense=samples_per_cycle)
+        ctx.work["dense_trajectories"] += 1
+        out[case] = {"gamma": p["gamma"], "run": res, "signature": p["signature"], "cycles": shown,
+                     "period": period, "interval": p["interval"]}
+    return out
+
+
+def _node_return_map(ctx, deps, *, gammas, impacts, transient):
+    from .sweep import run_lanes
+
+    ctx.work["lane_sweeps"] += 1
+    return run_lanes(np.asarray(gammas), n_impacts=impacts, transient=transient)
+
+
+def _node_impacts(ctx, deps, *, gammas, impacts, transient):
+    from .engine import simulate
+
+    out = []
+    for g in gammas:
+        out.append(simulate(g, n_impacts=impacts, transient=transient))
+        ctx.work["engine_runs"] += 1
+    return out
+
+
+def _bifurcation_module():
+    try:
+        from . import bifurcation
+    except ImportError as exc:
+        return None, f"dynsys.bifurcation is not available ({exc})"
+    return bifurcation, ""
+
+
+def _cascade_task(band):
+    """Worker task: one band's cascade table (dynsys.bifurcation.cascade)."""
+    from . import bifurcation
+
+    return bifurcation.cascade(int(band))
+
+
+def _node_cascades(ctx, deps, *, bands):
+    from .sweep import map_tasks
+
+    bif, why = _bifurcation_module()
+    if bif is None or not hasattr(bif, "cascade"):
+        ctx.notes.append(f"cascade: {why or 'dynsys.bifurcation has no cascade()'}")
+        return {b: None for b in bands}
+    ctx.work["cascades"] += len(bands)
+    res = map_tasks(_cascade_task, [(b,) for b in bands], executor=ctx.executor, workers=_workers(ctx),
+                    progress=ctx.progress, desc="cascades", unit="band")
+    return dict(zip(bands, res))
+
+
+def _node_family_graph(ctx, deps, *, bands):
+    bif, why = _bifurcation_module()
+    tables = deps[("cascades", bands)]
+    if bif is None or not hasattr(bif, "family_graph") or any(tables[b] is None for b in bands):
+        ctx.notes.append(f"family graph: {why or 'no cascade tables or no dynsys.bifurcation.family_graph()'}")
+        return None
+    ctx.work["family_graphs"] += 1
+    return bif.family_graph([tables[b] for b in bands])
+
+
+# -- output nodes --------------------------------------------------------------
+
+
+def _out_bifurcation(ctx, deps, *, key, opts):
+    from . import plot
+
+    sw = deps[key]
+    stem = os.path.splitext(opts["file"])[0]
+    p = plot.fig1_bifurcation(sw, ctx.path(opts["file"]), quantity=opts["quantity"], units=opts["units"],
+                              points=opts["points"], drive=ctx.scene.drive(2.0), title=None)
+    ctx.wrote(p, f"Fig. 1: {opts['quantity'].replace('_', ' ')} vs Γ")
+    npz = sw.save(ctx.path(stem + ".npz"))
+    ctx.wrote(npz, "sweep arrays with the scene text (dynsys.sweep.load_sweep)")
+
+
+def _out_trajectories(ctx, deps, *, key, opts):
+    from . import plot
+
+    tr = deps[key]
+    if not tr:
+        ctx.notes.append("trajectories: nothing to draw")
+        return
+    p = plot.fig2_trajectories(tr, ctx.path(opts["file"]), cycles=opts["cycles"], drive_kw=ctx.scene.drive_kw)
+    ctx.wrote(p, "Fig. 2: ball and plate trajectories, Cases " + ", ".join(tr))
+
+
+def _paper_ranges():
+    """The paper's Γ ranges of Cases I-IV, with its 4.6 computed (grazing, docs/model.md)."""
+    from scipy.optimize import brentq
+
+    from .params import critical_gamma
+
+    def graze(k):
+        return brentq(lambda G: math.sqrt(G * G - 1) + math.asin(1 / G) - (k + 0.5) * math.pi, 1.0 + 1e-12, 50.0,
+                      xtol=1e-15, rtol=8.9e-16)
+
+    c1, c2, c3 = critical_gamma(1), critical_gamma(2), critical_gamma(3)
+    g46 = graze(1)
+    return {
+        "I": (1.0, c1, "1 < Γ < Γc1"),
+        "II": (c1, g46, "Γc1 < Γ < 4.6"),
+        "III": (g46, c2, "4.6 < Γ < Γc2"),
+        "IV": (c2, c3, "Γc2 < Γ < Γcert < Γc3"),
+    }
+
+
+def _case_intervals(rows):
+    """Contiguous scan intervals per case: {case: [(Γ_first, Γ_last, n_points)]}."""
+    out = collections.defaultdict(list)
+    cur = None
+    for r in rows:
+        if cur and cur[0] == r["case"]:
+            cur[2] = r["gamma"]
+            cur[3] += 1
+        else:
+            if cur:
+                out[cur[0]].append(tuple(cur[1:]))
+            cur = [r["case"], r["gamma"], r["gamma"], 1]
+    if cur:
+        out[cur[0]].append(tuple(cur[1:]))
+    return out
+
+
+def _out_classification(ctx, deps, *, key, opts):
+    rows = deps[key]
+    ranges = _paper_ranges()
+    iv = _case_intervals(rows)
+    grid = np.array([r["gamma"] for r in rows])
+    dg = float(np.diff(grid).min()) if grid.size > 1 else 0.0
+    lines = [f"# Cases I–IV found by the classifier ({ctx.scene.title})", "",
+             f"Γ scan: {grid.size} values in [{grid[0]:.6g}, {grid[-1]:.6g}] (step {dg:.4g}); "
+             "each interval below is a run of consecutive scan points with that case "
+             "(edges uncertain by one step).", "",
+             "| case | definition | Γ intervals (classifier) | paper's range | paper's range, computed |",
+             "|---|---|---|---|---|"]
+    from .classify import CASE_DEFINITIONS
+
+    for case in ("I", "II", "III", "IV"):
+        per, pat = CASE_DEFINITIONS[case]
+        ints = "; ".join(f"[{a:.4f}, {b:.4f}] ({n} pts)" for a, b, n in iv.get(case, [])) or "none found"
+        lo, hi, txt = ranges[case]
+        lines.append(f"| {case} | {per}T, pattern {pat} | {ints} | {txt} | ({lo:.4f}, {hi:.4f}) |")
+    others = collections.Counter(r["signature"] for r in rows if r["case"] == "other")
+    lines += ["", "Other orbits (signature: scan points): " +
+              (", ".join(f"{s}: {n}" for s, n in sorted(others.items())) or "none"), ""]
+    path = ctx.path(opts["file"])
+    with open(path, "w", encoding="utf-8") as f:
+        f.write("\n".join(lines) + "\n")
+    ctx.wrote(path, "Case I–IV table (classifier vs the paper's Γ ranges)")
+    jpath = os.path.splitext(path)[0] + ".json"
+    with open(jpath, "w", encoding="utf-8") as f:
+        json.dump([{k: r[k] for k in ("gamma", "case", "signature", "reason")} for r in rows], f, indent=1)
+    ctx.wrote(jpath, "classification of every scanned Γ")
+
+
+def _out_energy(ctx, deps, *, key, opts):
+    from . import plot
+
+    e = deps[key]
+    p = plot.fig3_energy(e["rows"], ctx.path(opts["file"]), energy_model=e["model"])
+    ctx.wrote(p, f"Fig. 3: P and E₀ vs Γ ({e['model']} energy model)")
+    cpath = os.path.splitext(ctx.path(opts["file"]))[0] + ".csv"
+    with open(cpath, "w", encoding="utf-8") as f:
+        f.write("gamma,power_W,temperature_J,paper_temperature_J,method,case\n")
+        for r in e["rows"]:
+            f.write(f"{r['gamma']!r},{r['power_W']!r},{r['temperature_J']!r},{r['paper_temperature_J']!r},"
+                    f"{r['method']},{r['case']}\n")
+    ctx.wrote(cpath, "P (W/grain) and E₀ (J/grain) per Γ")
+
+
+def _out_stability(ctx, deps, *, key, opts):
+    from . import plot
+
+    p = plot.stability(deps[key], ctx.path(opts["file"]))
+    ctx.wrote(p, "nontrivial Floquet multiplier λ vs Γ")
+
+
+def _out_return_map(ctx, deps, *, key, opts):
+    from . import plot
+
+    p = plot.return_map(deps[key], ctx.path(opts["file"]))
+    ctx.wrote(p, "return map φₙ₊₁ vs φₙ")
+
+
+def _out_impacts(ctx, deps, *, key, opts):
+    runs = deps[key]
+    path = ctx.path(opts["file"])
+    doc = []
+    for r in runs:
+        d = ctx.scene.drive(r.gamma)
+        doc.append({"gamma": r.gamma, "status": r.status.value, "message": r.message,
+                    "velocity_scale_m_s": d.velocity_scale_m_s, "impacts": r.impacts.to_dict()})
+    with open(path, "w", encoding="utf-8") as f:
+        json.dump({"units": {"time": "rad (ωt)", "phase": "rad", "velocities": "g/ω"}, "runs": doc}, f, indent=1)
+    ctx.wrote(path, "impact records (JSON)")
+
+
+def _out_cascade(ctx, deps, *, key, opts):
+    got = deps[key]
+    tables = [(b, got[b]) for b in opts["bands"]]
+    lines = ["# Bifurcation cascade", "", "| band | Γ | kind | before | after |", "|---|---|---|---|---|"]
+    have = False
+    for b, t in tables:
+        for pt in _cascade_points(t):
+            have = True
+            lines.append(f"| {b} | {pt['gamma']:.12f} | {pt['kind']} | {pt['before']} | {pt['after']} |")
+    if not have:
+        lines.append("| – | – | cascade not available | – | – |")
+    path = ctx.path(opts["file"])
+    with open(path, "w", encoding="utf-8") as f:
+        f.write("\n".join(lines) + "\n")
+    ctx.wrote(path, "cascade table (dynsys.bifurcation)")
+    from . import plot
+
+    if have and hasattr(plot, "cascade"):
+        p = plot.cascade([t for _, t in tables], os.path.splitext(path)[0] + ".png")
+        if p:
+            ctx.wrote(p, "cascade figure")
+
+
+def _cascade_points(table) -> list[dict]:
+    """Points of a cascade table as dicts (accepts the JSON form or objects with attributes)."""
+    if table is None:
+        return []
+    if hasattr(table, "to_dict"):
+        table = table.to_dict()
+    pts = table.get("points", []) if isinstance(table, dict) else getattr(table, "points", table)
+    out = []
+    for p in pts:
+        if not isinstance(p, dict):
+            p = {k: getattr(p, k) for k in ("gamma", "kind", "before", "after")}
+        out.append(p)
+    return out
+
+
+def _out_family_graph(ctx, deps, *, key, opts):
+    from . import plot
+
+    G = deps[key]
+    if G is None:
+        return
+    p = plot.family_graph(G, ctx.path(opts["file"]))
+    ctx.wrote(p, "orbit-family graph (dynsys.bifurcation)")
+    gml = os.path.splitext(ctx.path(opts["file"]))[0] + ".graphml"
+    bif, _ = _bifurcation_module()
+    try:
+        bif.write_graphml(G, gml)
+        ctx.wrote(gml, "orbit-family graph (GraphML)")
+    except Exception as exc:  # pragma: no cover - depends on the bifurcation module
+        ctx.notes.append(f"family graph GraphML not written: {exc}")
+    if hasattr(bif, "graph_to_json"):
+        jp = os.path.splitext(gml)[0] + ".json"
+        with open(jp, "w", encoding="utf-8") as f:
+            f.write(bif.graph_to_json(G))
+        ctx.wrote(jp, "orbit-family graph (node-link JSON)")
+
+
+# -----------------------------------------------------------------------------
+# planner
+# -----------------------------------------------------------------------------
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class SceneReport:
+    """What :meth:`Plan.run` did.
+
+    Attributes
+    ----------
+    files : list of (path, description)
+    counts : dict
+        Node kind -> number of executions (``"sweep"``, ``"orbits"``, ...,
+        ``"out:<kind>"``).
+    work : dict
+        Work units: ``lane_sweeps``, ``impacts``, ``orbit_solves`` (each computes
+        Floquet multipliers), ``thermal_cycles``, ``dense_trajectories``,
+        ``engine_runs``, ``cascades``, ``family_graphs``.
+    timings : dict
+        Node -> wall time, s.
+    notes : list of str
+        Things that could not be produced and why.
+    elapsed_s : float
+    out_dir : str
+    """
+
+    files: list
+    counts: dict
+    work: dict
+    timings: dict
+    notes: list
+    elapsed_s: float
+    out_dir: str
+
+    def summary(self) -> str:
+        lines = [f"wrote {len(self.files)} files to {self.out_dir} in {self.elapsed_s:.1f} s:"]
+        for p, what in self.files:
+            lines.append(f"  {p}  —  {what}")
+        for n in self.notes:
+            lines.append(f"  note: {n}")
+        return "\n".join(lines)
+
+
+_COMPUTE = {
+    "sweep": _node_sweep,
+    "orbits": _node_orbits,
+    "energy": _node_energy,
+    "case_picks": _node_case_picks,
+    "trajectories": _node_trajectories,
+    "return_map": _node_return_map,
+    "impacts": _node_impacts,
+    "cascades": _node_cascades,
+    "family_graph": _node_family_graph,
+}
+
+_OUTPUT_FN = {
+    "bifurcation": _out_bifurcation,
+    "trajectories": _out_trajectories,
+    "classification": _out_classification,
+    "energy": _out_energy,
+    "stability": _out_stability,
+    "return_map": _out_return_map,
+    "impacts": _out_impacts,
+    "cascade": _out_cascade,
+    "family_graph": _out_family_graph,
+}
+
+
+class Plan:
+    """A DAG of computations for a scene (``networkx.DiGraph``).
+
+    Nodes are tuples: computations ``(kind, *params)`` with attributes
+    ``fn`` and ``kw``, and outputs ``("out", kind)``.  An edge ``a -> b`` means
+    b needs a's result.  Build with :func:`build_plan`; only nodes some output
+    needs are present, and equal computations requested by two outputs are one
+    node.
+    """
+
+    def __init__(self, scene: Scene):
+        self.scene = scene
+        self.graph = nx.DiGraph()
+
+    def _add(self, node, fn, kw, deps=()):
+        if node not in self.graph:
+            self.graph.add_node(node, fn=fn, kw=kw)
+        for d in deps:
+            self.graph.add_edge(d, node)
+        return node
+
+    def computations(self) -> list:
+        """Computation nodes in execution order."""
+        return [n for n in nx.topological_sort(self.graph) if n[0] != "out"]
+
+    def run(self, out_dir: str = ".", *, executor=None, workers: int | None = None,
+            progress: bool | None = None) -> SceneReport:
+        """Execute the plan in topological order, write the outputs into ``out_dir``.
+
+        Parameters
+        ----------
+        out_dir : str
+            Folder for the files (created).
+        executor : concurrent.futures-style executor, optional
+            Runs the parallel parts (sweeps, orbit scans); default a process pool.
+        workers : int, optional
+            Processes of the default pool (default ``[run].workers`` or all cores).
+        progress : bool, optional
+            Progress bars (default: only on a terminal).
+        """
+        os.makedirs(out_dir, exist_ok=True)
+        ctx = _Ctx(self.scene, out_dir, executor, workers, progress)
+        results: dict = {}
+        counts = collections.Counter()
+        timings = {}
+        t_all = _time.perf_counter()
+        for node in nx.topological_sort(self.graph):
+            a = self.graph.nodes[node]
+            deps = {d: results[d] for d in self.graph.predecessors(node)}
+            t0 = _time.perf_counter()
+            results[node] = a["fn"](ctx, deps, **a["kw"])
+            timings[node] = _time.perf_counter() - t0
+            counts["out:" + node[1] if node[0] == "out" else node[0]] += 1
+        return SceneReport(files=ctx.files, counts=dict(counts), work=dict(ctx.work), timings=timings,
+                           notes=ctx.notes, elapsed_s=_time.perf_counter() - t_all, out_dir=out_dir)
+
+
+def build_plan(scene: Scene) -> Plan:
+    """The minimal DAG of computations for the scene's requested outputs."""
+    plan = Plan(scene)
+    run = scene.run
+    res0 = scene.gamma["resolution"]
+
+    def orbits(resolution):
+        r = resolution or res0
+        return plan._add(("orbits", r), _node_orbits, {"resolution": r})
+
+    for kind, o in scene.outputs.items():
+        out = ("out", kind)
+        if kind == "bifurcation":
+            r = o["resolution"] or res0
+            dep = plan._add(("sweep", r, run["impacts"], run["transient"], run["method"]), _node_sweep,
+                            {"resolution": r, "impacts": run["impacts"], "transient": run["transient"],
+                             "method": run["method"], "chunk_size": run["chunk_size"]})
+        elif kind in ("classification", "stability"):
+            dep = orbits(o["resolution"])
+        elif kind == "energy":
+            r = o["resolution"] or res0
+            dep = plan._add(("energy", r, o["energy_model"]), _node_energy,
+                            {"resolution": r, "energy_model": o["energy_model"]}, [orbits(r)])
+        elif kind == "trajectories":
+            r = o["scan_resolution"] or res0
+            picks = plan._add(("case_picks", r), _node_case_picks, {"resolution": r}, [orbits(r)])
+            dep = plan._add(("trajectories", r, tuple(o["cases"]), o["cycles"], o["samples_per_cycle"]),
+                            _node_trajectories, {"resolution": r, "cases": tuple(o["cases"]),
+                                                 "cycles": o["cycles"], "samples_per_cycle": o["samples_per_cycle"]},
+                            [picks])
+        elif kind == "return_map":
+            dep = plan._add(("return_map", tuple(o["gammas"]), o["impacts"], o["transient"]), _node_return_map,
+                            {"gammas": tuple(o["gammas"]), "impacts": o["impacts"], "transient": o["transient"]})
+        elif kind == "impacts":
+            dep = plan._add(("impacts", tuple(o["gammas"]), o["impacts"], o["transient"]), _node_impacts,
+                            {"gammas": tuple(o["gammas"]), "impacts": o["impacts"], "transient": o["transient"]})
+        elif kind == "cascade":
+            bands = tuple(o["bands"])
+            dep = plan._add(("cascades", bands), _node_cascades, {"bands": bands})
+        elif kind == "family_graph":
+            bands = tuple(o["bands"])
+            c = plan._add(("cascades", bands), _node_cascades, {"bands": bands})
+            dep = plan._add(("family_graph", bands), _node_family_graph, {"bands": bands}, [c])
+        else:  # pragma: no cover - the schema admits no other kind
+            raise ParameterError("outputs", kind, "unknown output")
+        plan._add(out, _OUTPUT_FN[kind], {"key": dep, "opts": o}, [dep])
+    return plan
+
+
+def run_scene(scene: Scene | str, out_dir: str, **run_kw) -> SceneReport:
+    """Load (if a path), plan and run a scene; see :meth:`Plan.run`."""
+    if not isinstance(scene, Scene):
+        scene = load_scene(scene)
+    return build_plan(scene).run(out_dir, **run_kw)
