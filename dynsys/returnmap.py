@@ -116,6 +116,9 @@ APPROACH_TOL: float = 0.1
 is still accepted if all of them are within this distance (rad) and the
 distance shrinks over the record (slow approach near a bifurcation)."""
 
+CANDIDATE_NEWTON_ITER: int = 20
+"""Bound on Newton iterations for a candidate in :func:`find_orbit`."""
+
 _RECORD_EXTRA = 16
 _NEWTON_MAX_STEP = 0.5  # rad: damping of Newton steps (the map is 2π-periodic)
 
@@ -471,7 +474,7 @@ def _steps_from(phi0, gamma, m):
     return steps
 
 
-def _newton(gamma, phi, m, tol):
+def _newton(gamma, phi, m, tol, max_iter=None):
     """Newton on F(φ) = wrap(P^m(φ) - φ), to the rounding floor.
 
     Returns (phi, steps, residual, iterations, message).  Always takes at least
@@ -479,8 +482,10 @@ def _newton(gamma, phi, m, tol):
     step lands on P^m(φ)), and continues while the residual decreases, so the
     returned residual is the smallest reached; bounded by NEWTON_MAX_ITER.
     """
+    if max_iter is None:
+        max_iter = NEWTON_MAX_ITER
     best = None  # (res, phi, steps)
-    for it in range(NEWTON_MAX_ITER):
+    for it in range(max_iter):
         steps = _steps_from(phi, gamma, m)
         if steps is None:
             if best is not None:
@@ -507,8 +512,7 @@ def _newton(gamma, phi, m, tol):
         phi = new
     else:
         if best[0] > tol:
-            return best[1], best[2], best[0], NEWTON_MAX_ITER, (
-                f"Newton bound of {NEWTON_MAX_ITER} iterations reached")
+            return best[1], best[2], best[0], max_iter, f"Newton bound of {max_iter} iterations reached"
     return best[1], best[2], best[0], it, ""
 
 
@@ -650,6 +654,7 @@ def find_orbit(gamma: float, *, max_period: int = MAX_PERIOD, transient: int = T
     N = len(ph)
     rejected = []
     tried = set()
+    failed = {}  # m -> recurrence distance of candidates whose Newton failed
     for m in range(1, max_period + 1):
         # compare the last block of phases with the block m impacts earlier
         span = min(N - m, max(2 * m, 8))
@@ -660,13 +665,20 @@ def find_orbit(gamma: float, *, max_period: int = MAX_PERIOD, transient: int = T
         ncyc = {int(cyc[i + m] - cyc[i]) for i in range(i0, N - m)}
         if d > CANDIDATE_TOL or len(ncyc) != 1:
             continue
+        # a multiple of a failed candidate that recurs no better is the same
+        # ghost (e.g. the slow passage near a fold): do not chase it again
+        if any(m % f == 0 and d >= 0.5 * df for f, df in failed.items()):
+            continue
         n = ncyc.pop()
         if n > max_period:
             break
         phi0 = float(ph[-1])
-        _, steps, resid, _, msg = _newton(gamma, phi0, m, tol)
+        # candidates are close to their orbit: a Newton that needs more than
+        # CANDIDATE_NEWTON_ITER steps is chasing a ghost (e.g. near a fold)
+        _, steps, resid, _, msg = _newton(gamma, phi0, m, tol, CANDIDATE_NEWTON_ITER)
         if steps is None or msg or not resid <= tol:
             rejected.append(f"m={m}: {msg or f'residual {resid:.2g}'}")
+            failed[m] = d
             continue
         # Newton may land on an orbit of shorter minimal period (e.g. a slowly
         # approached period-1 orbit seen as period 2 near a flip): use that one

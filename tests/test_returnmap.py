@@ -310,3 +310,16 @@ def test_continue_orbit_follows_unstable_family():
     assert len(fam) == 11  # continues through the flip at 3.7242 as an unstable orbit
     for o in fam:
         assert o.multiplier == pytest.approx(flight_locked_orbit(o.gamma)["multiplier"], abs=1e-12)
+
+
+@pytest.mark.parametrize("gamma,u", [(2.5, 0.3), (3.5, 0.5), (4.4, 0.7), (6.5, 0.4), (9.9, 0.2)])
+def test_map_derivative_vs_heyoka_finite_differences(gamma, u):
+    # independent of the closed-form flight: FD of the heyoka map.  Event
+    # location noise ~1e-15 rad / h = 1e-10; truncation h² ~ 1e-10: tolerance 1e-6
+    phase = window_phase(gamma, u)
+    s0 = impact_map(phase, gamma)
+    h = 1e-5
+    sp, sm = impact_map(phase + h, gamma, engine="heyoka"), impact_map(phase - h, gamma, engine="heyoka")
+    assert not (s0.stuck or sp.stuck or sm.stuck)
+    fd = wrap(sp.phase - sm.phase) / (2 * h)
+    assert s0.derivative == pytest.approx(fd, rel=1e-6, abs=1e-6)
