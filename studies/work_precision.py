@@ -69,6 +69,9 @@ N_ERR = 20
 N_TIME_FAST = 3000
 """Impacts per Γ of the timing runs of the fast engines."""
 
+TIME_REPEATS = 3
+"""Timing runs of the fast engines are repeated; the minimum is reported."""
+
 N_ERR_SCIPY = N_ERR
 """Impacts per Γ compared with the reference for scipy (the same number)."""
 
@@ -209,10 +212,14 @@ def measure(name, label, fn, refs, time_n, param, n_err=N_ERR, n_fixed=N_FIXED, 
         t_err += time.perf_counter() - t0
         errs.append(errors(c, p, refs[g]).max())
     if time_n:
-        t0 = time.perf_counter()
-        for g in GAMMAS:
-            fn(g, time_n)
-        us = (time.perf_counter() - t0) / (time_n * len(GAMMAS)) * 1e6
+        # best of TIME_REPEATS: the machine is shared, the minimum is the least disturbed
+        best = math.inf
+        for _ in range(TIME_REPEATS):
+            t0 = time.perf_counter()
+            for g in GAMMAS:
+                fn(g, time_n)
+            best = min(best, time.perf_counter() - t0)
+        us = best / (time_n * len(GAMMAS)) * 1e6
     else:
         us = t_err / (n_err * len(GAMMAS)) * 1e6
     fixed = []
@@ -261,6 +268,7 @@ def cost_at(points, target):
 
 def main():
     t_start = time.perf_counter()
+    load_start = os.getloadavg()
     out_json = os.path.join(ROOT, "studies", "work_precision.json")
     fig_dir = os.path.join(ROOT, "docs", "figures")
     os.makedirs(fig_dir, exist_ok=True)
@@ -346,6 +354,8 @@ def main():
 
     result = {
         "machine": platform.platform(),
+        "load_average_start": load_start,
+        "load_average_end": os.getloadavg(),
         "python": sys.version.split()[0],
         "heyoka_cache": cache_state,
         "gammas": GAMMAS,

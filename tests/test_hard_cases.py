@@ -37,6 +37,7 @@ from _reference import reference_run  # noqa: E402
 import mpmath as mp  # noqa: E402
 
 from dynsys import Flight, Start, critical_gamma, simulate, takeoff_phase, window_end_phase  # noqa: E402
+from dynsys.accuracy import accuracy_preset, simulate_with_accuracy  # noqa: E402
 from dynsys.classify import classify  # noqa: E402
 from dynsys.returnmap import find_orbit  # noqa: E402
 
@@ -496,3 +497,30 @@ def test_long_period_window(gamma):
         else:
             for mm in range(1, 9):
                 assert _recurrence(ph, cy, mm)[0] > 1e-6
+
+
+# -----------------------------------------------------------------------------
+# accuracy presets deliver their documented errors
+# -----------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("preset,gamma,n,bound", [
+    # bounds: the documented (measured, docs/accuracy.md) maximum error ×~3
+    ("fast", 2.5, 10, 3e-10),
+    ("default", 2.5, 10, 1e-13),
+    ("default", 6.45, 10, 1e-13),
+    ("default", 100.0, 2, 3 * 4e-16 * 100.0**2),
+    ("reference", 6.45, 10, 1e-14),
+    ("reference", 100.0, 2, 3e-14),
+])
+def test_accuracy_presets(preset, gamma, n, bound):
+    """Each named preset reaches the impact-phase error its docstring states, against the reference."""
+    p = accuracy_preset(preset)
+    with time_bound():
+        res = simulate_with_accuracy(gamma, accuracy=preset, n_impacts=n)
+        assert res.ok and res.engine == p.engine
+        ref = reference_run(gamma, n)
+        with mp.workdps(50):
+            err = max(float(abs(mp.mpf(int(c)) * 2 * mp.pi + mp.mpf(float(ph)) - r.time))
+                      for c, ph, r in zip(res.impacts.cycle, res.impacts.phase, ref.impacts))
+        assert err <= bound
