@@ -99,45 +99,52 @@ def inelastic_impact(phase: float, gamma: float, tau_s: float) -> Mode:
 class _Log:
     """Raw event log in (cycle offset, reduced time) pairs."""
 
-    __slots__ = ("imp_k", "imp_t", "imp_w", "imp_stuck", "dep_k", "dep_t", "dep_after")
+    __slots__ = ("imp_k", "imp_t", "imp_tl", "imp_w", "imp_stuck", "dep_k", "dep_t", "dep_tl", "dep_after")
 
     def __init__(self):
-        self.imp_k, self.imp_t, self.imp_w, self.imp_stuck = [], [], [], []
+        # times are double-length (t, tl) in the frame of cycle offset k
+        self.imp_k, self.imp_t, self.imp_tl, self.imp_w, self.imp_stuck = [], [], [], [], []
         # departures: dep_after[j] = index of the impact it follows (-1: initial)
-        self.dep_k, self.dep_t, self.dep_after = [], [], []
+        self.dep_k, self.dep_t, self.dep_tl, self.dep_after = [], [], [], []
+
+    def impact(self, k, t, tl, w, stuck):
+        self.imp_k.append(k)
+        self.imp_t.append(t)
+        self.imp_tl.append(tl)
+        self.imp_w.append(w)
+        self.imp_stuck.append(stuck)
+
+    def departure(self, k, t, tl):
+        self.dep_k.append(k)
+        self.dep_t.append(t)
+        self.dep_tl.append(tl)
+        self.dep_after.append(len(self.imp_t) - 1)
 
     def build(self, gamma: float, transient: int) -> ImpactRecords:
         n = len(self.imp_t)
         if n == 0:
             return ImpactRecords.empty()
-        k = np.empty(n, dtype=np.int64)
-        ph = np.empty(n)
-        for i in range(n):
-            kk, p = reduce_phase(self.imp_t[i])
-            k[i] = self.imp_k[i] + kk
-            ph[i] = p
+        kk, ph = model.reduce_phase_array(self.imp_t, self.imp_tl)
+        k = np.asarray(self.imp_k, dtype=np.int64) + kk
         time = k * TWO_PI + ph
         u = gamma * np.cos(ph)
         w = np.asarray(self.imp_w, dtype=float)
         stuck = np.asarray(self.imp_stuck, dtype=bool)
-        to_time = np.full(n, np.nan)
-        to_phase = np.full(n, np.nan)
-        stick = np.full(n, np.nan)
-        dep_time_after = {}
-        for kd, td, j in zip(self.dep_k, self.dep_t, self.dep_after):
-            kk, p = reduce_phase(td)
-            dep_time_after[j] = (kd + kk, p)
-        for i in range(n):
-            d = dep_time_after.get(i)
-            if d is not None:
-                to_time[i] = d[0] * TWO_PI + d[1]
-                to_phase[i] = d[1]
-                stick[i] = 0.0 if not stuck[i] else (d[0] - k[i]) * TWO_PI + (d[1] - ph[i])
-        flight = np.full(n, np.nan)
-        for i in range(n):
-            d = dep_time_after.get(i - 1)
-            if d is not None:
-                flight[i] = (k[i] - d[0]) * TWO_PI + (ph[i] - d[1])
+        # departures, indexed by the impact they follow (-1: the initial one)
+        dk, dph = model.reduce_phase_array(self.dep_t, self.dep_tl)
+        dk = dk + np.asarray(self.dep_k, dtype=np.int64)
+        after = np.asarray(self.dep_after, dtype=np.int64)
+        dep_k = np.full(n + 1, -1, dtype=np.int64)  # slot 0 <-> impact -1
+        dep_ph = np.full(n + 1, np.nan)
+        have = np.zeros(n + 1, dtype=bool)
+        dep_k[after + 1] = dk
+        dep_ph[after + 1] = dph
+        have[after + 1] = True
+        nxt_k, nxt_ph, nxt_ok = dep_k[1:], dep_ph[1:], have[1:]
+        to_time = np.where(nxt_ok, nxt_k * TWO_PI + nxt_ph, np.nan)
+        stick = np.where(nxt_ok, np.where(stuck, (nxt_k - k) * TWO_PI + (nxt_ph - ph), 0.0), np.nan)
+        prv_k, prv_ph, prv_ok = dep_k[:-1], dep_ph[:-1], have[:-1]
+        flight = np.where(prv_ok, (k - prv_k) * TWO_PI + (ph - prv_ph), np.nan)
         rec = ImpactRecords(
             time=time,
             cycle=k,
@@ -148,7 +155,7 @@ class _Log:
             stuck=stuck,
             stick_duration=stick,
             takeoff_time=to_time,
-            takeoff_phase=to_phase,
+            takeoff_phase=np.where(nxt_ok, nxt_ph, np.nan),
             flight_duration=flight,
         )
         return rec[transient:]
@@ -218,25 +225,21 @@ class _ImpactCB:
 
     def __call__(self, ta, d_sgn):
         c = self.ctx
-        t = ta.time
+        t, tl = ta.dtime
         st = c.state
         log = c.log
-        log.imp_k.append(c.offset)
-        log.imp_t.append(t)
-        log.imp_w.append(float(st[1]))
+        w = float(st[1])
         st[0] = 0.0
         st[1] = 0.0
         p = c.pars
         p[model.PAR_FLIGHT] = 0.0
-        if c.impact_law(t, c.gamma, c.tau_s) == Mode.DEPART:
+        if c.impact_law(t + tl, c.gamma, c.tau_s) == Mode.DEPART:
             p[model.PAR_DEPART] = 1.0
-            log.imp_stuck.append(False)
-            log.dep_k.append(c.offset)
-            log.dep_t.append(t)
-            log.dep_after.append(len(log.imp_t) - 1)
+            log.impact(c.offset, t, tl, w, False)
+            log.departure(c.offset, t, tl)
         else:
             p[model.PAR_STUCK] = 1.0
-            log.imp_stuck.append(True)
+            log.impact(c.offset, t, tl, w, True)
         c.n += 1
         return c.n < c.n_target and t < REDUCE_EVERY
 
@@ -253,10 +256,8 @@ class _TakeoffCB:
         p = c.pars
         p[model.PAR_STUCK] = 0.0
         p[model.PAR_DEPART] = 1.0
-        log = c.log
-        log.dep_k.append(c.offset)
-        log.dep_t.append(ta.time)
-        log.dep_after.append(len(log.imp_t) - 1)
+        t, tl = ta.dtime
+        c.log.departure(c.offset, t, tl)
         return True
 
 
@@ -408,9 +409,7 @@ class HeyokaEngine:
         if start.on_plate:
             if impact_law(ph0, g, tau_s) == Mode.DEPART:
                 set_mode(Mode.DEPART)
-                log.dep_k.append(k0)
-                log.dep_t.append(ph0)
-                log.dep_after.append(-1)
+                log.departure(k0, ph0, 0.0)
             else:
                 set_mode(Mode.STUCK)
         elif start.height == 0.0 and start.velocity < 0.0:
@@ -460,9 +459,11 @@ class HeyokaEngine:
                     break
                 # stopped by the impact callback or at a chunk end: reduce the
                 # time (the equations are 2π-periodic in t) and go on
-                k, ph = reduce_phase(ta.time)
+                hi, lo = ta.dtime
+                k, ph = reduce_phase(hi)
+                s_ = ph + lo  # renormalise the double-length pair
+                ta.dtime = (s_, lo - (s_ - ph))
                 ctx.offset += k
-                ta.time = ph
             if status != Status.COMPLETED:
                 break
 
@@ -494,7 +495,9 @@ def _sample_dense(samples, gamma, per_cycle) -> Trajectory | None:
         grid_abs = np.arange(first, last + 1) * dt
         grid = grid_abs - base
         grid = np.clip(grid, t0, t1)
-        vals = np.array([co(float(x)) for x in grid])
+        # evaluate on the whole grid at once (a scalar call returns a view of a
+        # buffer that the next call overwrites)
+        vals = np.array(co(np.ascontiguousarray(grid, dtype=float)), copy=True).reshape(len(grid), -1)
         ts.append(grid_abs)
         hs.append(vals[:, 0])
         ws.append(vals[:, 1])
@@ -548,28 +551,21 @@ class ClosedFormEngine:
         flights = []  # (offset, t_dep, Flight, duration) for dense sampling
 
         def impact(t, w):
-            log.imp_k.append(offset)
-            log.imp_t.append(t)
-            log.imp_w.append(w)
             m = impact_law(t, g, tau_s)
-            log.imp_stuck.append(m == Mode.STUCK)
+            log.impact(offset, t, 0.0, w, m == Mode.STUCK)
             return m
 
         # pending departure state: (t_dep, h0, w0) or None if stuck
         if start.on_plate:
             if impact_law(t, g, tau_s) == Mode.DEPART:
-                log.dep_k.append(offset)
-                log.dep_t.append(t)
-                log.dep_after.append(-1)
+                log.departure(offset, t, 0.0)
                 pending = (t, 0.0, 0.0)
             else:
                 pending = None
         elif start.height == 0.0 and start.velocity < 0.0:
             m = impact(t, start.velocity)
             if m == Mode.DEPART:
-                log.dep_k.append(offset)
-                log.dep_t.append(t)
-                log.dep_after.append(0)
+                log.departure(offset, t, 0.0)
                 pending = (t, 0.0, 0.0)
             else:
                 pending = None
@@ -581,9 +577,7 @@ class ClosedFormEngine:
             if pending is None:
                 k, t = model.next_takeoff_split(t, g, tau_s)
                 offset += k
-                log.dep_k.append(offset)
-                log.dep_t.append(t)
-                log.dep_after.append(len(log.imp_t) - 1)
+                log.departure(offset, t, 0.0)
                 pending = (t, 0.0, 0.0)
             elapsed = offset - k0 + (t - ph0) / TWO_PI
             if elapsed >= max_cycles:
@@ -607,9 +601,7 @@ class ClosedFormEngine:
             k, t = reduce_phase(t)
             offset += k
             if m == Mode.DEPART:
-                log.dep_k.append(offset)
-                log.dep_t.append(t)
-                log.dep_after.append(len(log.imp_t) - 1)
+                log.departure(offset, t, 0.0)
                 pending = (t, 0.0, 0.0)
             else:
                 pending = None

@@ -61,6 +61,7 @@ __all__ = [
     "next_takeoff",
     "next_takeoff_split",
     "reduce_phase",
+    "reduce_phase_array",
     "mode_parameters",
     "gamma_parameters",
     "build_equations",
@@ -175,6 +176,27 @@ def reduce_phase(tau: float) -> tuple[int, float]:
         k += 1
         r = (tau - k * _C1) - k * _C2
     return k, r
+
+
+def reduce_phase_array(tau, tau_lo=None):
+    """Vectorised :func:`reduce_phase`: (k int64 array, phase array in [0, 2π)).
+
+    ``tau_lo`` is the low part of a double-length time (heyoka's ``dtime``); it is
+    added after the reduction, where it is no longer lost to rounding.
+    """
+    import numpy as np
+
+    tau = np.asarray(tau, dtype=float)
+    k = np.floor(tau / TWO_PI)
+    r = (tau - k * _C1) - k * _C2
+    if tau_lo is not None:
+        r = r + np.asarray(tau_lo, dtype=float)
+    for _ in range(2):
+        low = r < 0.0
+        high = r >= TWO_PI
+        k = np.where(low, k - 1.0, np.where(high, k + 1.0, k))
+        r = np.where(low, r + _C1 + _C2, np.where(high, (r - _C1) - _C2, r))
+    return k.astype(np.int64), r
 
 
 def _wrapped_distance(a: float, b: float) -> float:
