@@ -85,14 +85,20 @@ def reference_gammas(gmax: float = 11.0) -> list[tuple[float, str, str]]:
 
 
 def _refs(ax, lo, hi, *, labels=True, y=1.0):
+    """Vertical lines at the computed reference Γ (:func:`reference_gammas`), labelled on top."""
     styles = {"loss-of-sticking": ("k", ":"), "period-doubling": ("#888888", "--"), "grazing": ("#cc6600", "-.")}
+    span = hi - lo
+    last, level = -math.inf, 0
     for g, lab, kind in reference_gammas(hi):
         if lo <= g <= hi:
             c, ls = styles[kind]
             ax.axvline(g, color=c, ls=ls, lw=0.7, zorder=0)
             if labels:
-                ax.text(g, y, lab, transform=ax.get_xaxis_transform(), ha="center", va="bottom",
-                        fontsize=8, color=c, clip_on=False)
+                # labels closer than 5 % of the axis alternate between two heights
+                level = (1 - level) if g - last < 0.05 * span else 0
+                last = g
+                ax.text(g, y + 0.055 * level, lab, transform=ax.get_xaxis_transform(), ha="center",
+                        va="bottom", fontsize=8, color=c, clip_on=False)
 
 
 def _save(fig, path) -> str:
@@ -161,13 +167,13 @@ def fig1_bifurcation(sw, path, *, quantity: str = "rebound_velocity", units: str
             ax.set_ylabel(f"{labels[quantity]} ({u})")
             sec = (drive.velocity_scale_m_s * 100.0) if units == "g/omega" else 1.0 / scale
             ax2 = ax.secondary_yaxis("right", functions=(lambda v, s=sec: v * s, lambda v, s=sec: v / s))
-            ax2.set_ylabel("(cm/s)" if units == "g/omega" else r"($g/\omega$)")
+            ax2.set_ylabel(f"{labels[quantity]} " + ("(cm/s)" if units == "g/omega" else r"($g/\omega$)"))
             ax.axhline(0.0, color="#bbbbbb", lw=0.5, zorder=0)
         _refs(ax, sw.gamma.min(), sw.gamma.max())
         if title is None:
             title = (f"f = {drive.frequency_hz:g} Hz, g = {drive.g:g} m/s²; last {y.shape[1]} of "
                      f"{sw.transient + sw.n_impacts} impacts per Γ, {sw.gamma.size} values of Γ")
-        ax.set_title(title, fontsize=8.5, pad=14)
+        ax.set_title(title, fontsize=8.5, pad=22)
         return _save(fig, path)
 
 
@@ -249,33 +255,54 @@ def fig3_energy(rows: list[dict], path, *, energy_model: str = "dissipated") -> 
     Ep = np.array([r["paper_temperature_J"] for r in rows])
     avg = np.array([r["method"] != "periodic-orbit" for r in rows])
     case = np.array([r["case"] for r in rows])
+    def scale(y):
+        top = np.nanmax(y) if np.isfinite(y).any() and np.nanmax(y) > 0 else 1.0
+        e = int(math.floor(math.log10(top)))
+        return 10.0 ** e, e
+
+    sP, eP = scale(P)
+    sE, eE = scale(E)
     with plt.rc_context(_STYLE):
-        fig, (a1, a2) = plt.subplots(2, 1, figsize=(7.0, 6.0), sharex=True)
-        for ax, y, lab in ((a1, P, r"mean power input $P$ per grain (W)"),
-                           (a2, E, r"temperature $E_0$ per grain (J)")):
+        fig, (a1, a2) = plt.subplots(2, 1, figsize=(7.0, 6.4), sharex=True)
+        for ax, y, s_, lab in ((a1, P / sP, sP, rf"power input $P$ ($10^{{{eP}}}$ W/grain)"),
+                               (a2, E / sE, sE, rf"temperature $E_0$ ($10^{{{eE}}}$ J/grain)")):
             ax.plot(g, y, "-", color="k", lw=0.8, zorder=1)
             for c in ("I", "II", "III", "IV", "other"):
                 m = (case == c) & ~avg
                 if m.any():
-                    ax.plot(g[m], y[m], "o", ms=2.2, color=CASE_COLORS[c], label=f"Case {c}" if c != "other" else "other periodic",
-                            zorder=2)
+                    ax.plot(g[m], y[m], "o", ms=2.2, color=CASE_COLORS[c],
+                            label=f"Case {c}" if c != "other" else "other periodic orbit", zorder=2)
             if avg.any():
-                ax.plot(g[avg], y[avg], "s", ms=2.2, mfc="none", mec="#555555", label="time average (no periodic orbit)",
-                        zorder=2)
+                ax.plot(g[avg], y[avg], "s", ms=2.2, mfc="none", mec="#555555",
+                        label="time average (no periodic orbit)", zorder=2)
             ax.set_ylabel(lab)
-            ax.set_ylim(bottom=0)
+            top_all = np.nanmax(y) if ax is a1 else np.nanmax(np.concatenate([y, (Ep / sE)[np.isfinite(Ep)]]))
+            ax.set_ylim(0, top_all * 1.1)
             _refs(ax, g.min(), g.max(), labels=ax is a1)
+            # wells: local minima of the curve that fall below 5 % of its maximum (located, not typed in)
+            top = np.nanmax(y)
+            for i in range(1, len(y) - 1):
+                if y[i] <= y[i - 1] and y[i] <= y[i + 1] and y[i] < 0.05 * top:
+                    left = g[i] > 0.5 * (g.min() + g.max())
+                    ax.annotate(f"well (grid min.)\nΓ ≈ {g[i]:.3f}", (g[i], y[i]),
+                                xytext=(g[i] + (-0.15 if left else 0.15), 0.3 * top), ha="right" if left else "left",
+                                fontsize=7, arrowprops={"arrowstyle": "-", "lw": 0.5, "color": "#555555"})
         fin = np.isfinite(Ep)
         if fin.any():
-            a2.plot(g[fin], Ep[fin], ".", ms=1.5, color="#cc6600", label="paper's Eq. (9)/(14)/(15)/(16)", zorder=3)
-        a1.legend(loc="upper left", ncol=2, frameon=False)
-        a2.legend(loc="upper left", ncol=2, frameon=False)
+            a2.plot(g[fin], Ep[fin] / sE, "x", ms=2.5, mew=0.6, color="#cc6600",
+                    label="paper's Eq. (9)/(14)/(15)/(16)", zorder=3)
+        h1, l1 = a1.get_legend_handles_labels()
+        h2, l2 = a2.get_legend_handles_labels()
+        extra = [(h, l) for h, l in zip(h2, l2) if l not in l1]
+        hh = h1 + [h for h, _ in extra]
+        ll = l1 + [l for _, l in extra]
+        fig.legend(hh, ll, loc="lower center", ncol=4, frameon=False, fontsize=8, bbox_to_anchor=(0.5, 0.0))
         a1.text(0.99, 0.95, "(a)", transform=a1.transAxes, ha="right", va="top")
         a2.text(0.99, 0.95, "(b)", transform=a2.transAxes, ha="right", va="top")
         a2.set_xlabel(r"dimensionless acceleration $\Gamma$")
         a2.set_xlim(g.min(), g.max())
-        a1.set_title(f"energy model: {energy_model}", fontsize=8.5, pad=14)
-        fig.tight_layout()
+        a1.set_title(f"energy per collision: {energy_model}; {len(g)} values of Γ", fontsize=8.5, pad=22)
+        fig.tight_layout(rect=(0, 0.07, 1, 1))
         return _save(fig, path)
 
 
