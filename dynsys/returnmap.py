@@ -434,6 +434,16 @@ def _build_orbit(gamma, phi0, steps, status, message, residual, engine) -> Perio
     steps = steps[r:] + steps[:r]
     phases = phases[r:] + phases[:r]
     pattern = pattern[r:] + pattern[:r]
+    if r:
+        # re-run the chain from the rotated first impact so that the records
+        # are one consistent chain and the residual refers to impact 0
+        again = _steps_from(phases[0], gamma, m)
+        if again is not None and "".join("S" if st.stuck else "I" for st in again) == pattern:
+            res_again = abs(_wrap(again[-1].phase - phases[0]))
+            if res_again <= max(residual, 1e-15) * 4 or res_again <= 1e-14:
+                steps = again
+                phases = [phases[0]] + [st.phase for st in again[:-1]]
+                residual = res_again
     period = int(sum(st.cycles for st in steps))
     # step i goes from impact i to impact i+1; impact i's landing data are in step i-1
     cycle = np.zeros(m, dtype=np.int64)
@@ -708,6 +718,14 @@ def find_orbit(gamma: float, *, max_period: int = MAX_PERIOD, transient: int = T
         else:
             rejected.append(f"{orb.signature}: iterates {last:.2g} rad away and not approaching")
             continue
+        if orb.multiplier < -1.0 and 2 * n_eff <= max_period:
+            # just past a flip (|λ| - 1 <= MARGINAL_TOL): the attractor is the
+            # period-doubled orbit of width ~sqrt(Γ - Γ_flip), which the
+            # iterates cannot yet resolve from the marginal fixed point
+            doubled = _doubled_orbit(gamma, orb, n_eff, m_eff, tol)
+            if doubled is not None:
+                orb = doubled
+                note += "; the period-m orbit is marginally unstable (λ < -1): its period-doubled orbit is reported"
         msg = f"attracting orbit after {transient} transient impacts; {orb.message}; {note}"
         if orb.status != OrbitStatus.CONVERGED:
             msg += "; " + orb.message.split("; ")[-1]
@@ -717,6 +735,16 @@ def find_orbit(gamma: float, *, max_period: int = MAX_PERIOD, transient: int = T
                          message=f"not converged: chaotic or period > {max_period} plate cycles "
                                  f"(after {transient} transient impacts)" + (f"; rejected: {why}" if why else ""),
                          engine=engine)
+
+
+def _doubled_orbit(gamma, orb, n, m, tol):
+    """The stable period-2m orbit next to a marginally unstable (λ < -1) period-m orbit, or None."""
+    for off in (1e-4, 1e-3, 1e-2):
+        for sgn in (1.0, -1.0):
+            d = solve_orbit(gamma, float(orb.phases[0]) + sgn * off, 2 * n, 2 * m, tol=tol)
+            if d.converged and abs(d.multipliers[-1]) <= 1.0 + MARGINAL_TOL:
+                return d
+    return None
 
 
 def continue_orbit(orbit: PeriodicOrbit, gammas, *, tol: float = ORBIT_TOL) -> list[PeriodicOrbit]:

@@ -246,14 +246,21 @@ def test_unstable_orbit_is_not_reported_as_attractor():
     assert find_orbit(g).signature == "2T:II"
 
 
-@pytest.mark.parametrize("eps", [-1e-6, 1e-6])
+@pytest.mark.parametrize("eps", [-1e-6, -1e-9, 1e-9, 1e-6])
 def test_near_flip_is_robust(eps):
-    # |λ| = 1 - O(1e-6): the iterates approach slowly (algebraically at the
-    # flip); find_orbit must still report the right attractor
+    # |λ| = 1 - O(eps): the iterates approach slowly (algebraically at the
+    # flip); find_orbit must still report the right attractor.  At 1e-9 past
+    # the flip the 2T orbit is ~5e-5 rad wide and |λ| - 1 ~ 2e-9 < MARGINAL_TOL
     g = gamma_flip(1) + eps
     orb = find_orbit(g)
     assert orb.converged, orb.message
     assert orb.signature == ("1T:I" if eps < 0 else "2T:II")
+    if abs(eps) < 1e-8:
+        assert orb.status == OrbitStatus.MARGINAL
+    if eps > 0:
+        # the doubled orbit straddles the closed-form fixed point
+        p = flight_locked_orbit(g)["phase"]
+        assert orb.phases[0] < p < orb.phases[1]
 
 
 def test_near_grazing():
