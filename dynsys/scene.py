@@ -273,8 +273,7 @@ class _Checker:
             v = data[k]
             ok = isinstance(v, spec.types) and not (isinstance(v, bool) and bool not in spec.types)
             if not ok:
-                names = "/".join("number" if t in _NUM else t.__name__ for t in dict.fromkeys(
-                    float if t in _NUM else t for t in spec.types))
+                names = "number" if spec.types == _NUM else "/".join(t.__name__ for t in spec.types)
                 self.fail(path + (k,), v, f"must be of type {names}, not {type(v).__name__}")
             if isinstance(v, float) and not math.isfinite(v):
                 self.fail(path + (k,), v, "must be finite")
@@ -864,6 +863,8 @@ class SceneReport:
         Things that could not be produced and why.
     elapsed_s : float
     out_dir : str
+    results : dict
+        Node -> its result (sweeps, orbit rows, picks, ...), for use from Python.
     """
 
     files: list
@@ -873,6 +874,7 @@ class SceneReport:
     notes: list
     elapsed_s: float
     out_dir: str
+    results: dict = dataclasses.field(default_factory=dict, repr=False)
 
     def summary(self) -> str:
         lines = [f"wrote {len(self.files)} files to {self.out_dir} in {self.elapsed_s:.1f} s:"]
@@ -962,7 +964,8 @@ class Plan:
             timings[node] = _time.perf_counter() - t0
             counts["out:" + node[1] if node[0] == "out" else node[0]] += 1
         return SceneReport(files=ctx.files, counts=dict(counts), work=dict(ctx.work), timings=timings,
-                           notes=ctx.notes, elapsed_s=_time.perf_counter() - t_all, out_dir=out_dir)
+                           notes=ctx.notes, elapsed_s=_time.perf_counter() - t_all, out_dir=out_dir,
+                           results={n: r for n, r in results.items() if n[0] != "out"})
 
 
 def build_plan(scene: Scene) -> Plan:
