@@ -219,3 +219,18 @@ def test_cli_text_and_errors(capsys):
     assert "energy" in capsys.readouterr().err
     assert main(["energy", "--gamma", "0.5"]) == 2
     assert "gamma" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("n", [1, 2])
+def test_flight_locked_temperature_has_a_closed_asymptote(n):
+    # λ → 0 on the flight-locked band-n orbit: ΔE = (m/2)(2nπ g/ω)² once per nT, so
+    # E₀ → λ/((1−e²)nT)·√(mΔE/2) = λ m π (g/ω) / ((1−e²) T), the same for every n and Γ
+    G = _flight_locked_gammas(n, 3)[1]
+    grains = PAPER_GRAINS.replace(lam=1e-9)
+    drive = paper_drive(G)
+    closed = grains.lam * grains.m * math.pi * drive.velocity_scale_m_s / ((1 - grains.e**2) * drive.period_s)
+    r = energy_report(G, grains=grains)
+    assert r.signature == f"{n}T:I"
+    # next order is −λ/((1−e²) v₀ nT) ≈ −4e-7 relative (docs/energy.md); allow 1e-6
+    assert r.temperature_J == pytest.approx(closed, rel=1e-6)
+    assert r.asymptotic_temperature_J == pytest.approx(closed, rel=1e-13)  # only the orbit's rounding
