@@ -93,7 +93,11 @@ def inelastic_impact(phase: float, gamma: float, tau_s: float) -> Mode:
     (:attr:`Mode.STUCK`).  Edge phases follow :func:`dynsys.model.departs_immediately`.
     This is the one place the impact law lives; swap it to study other laws.
     """
-    return Mode.DEPART if model.departs_immediately(phase, gamma, tau_s) else Mode.STUCK
+    return _DEPART if _departs(phase, gamma, tau_s) else _STUCK
+
+
+_DEPART, _STUCK = Mode.DEPART, Mode.STUCK
+_departs = model.departs_immediately
 
 
 class _Log:
@@ -233,7 +237,7 @@ class _ImpactCB:
         st[1] = 0.0
         p = c.pars
         p[model.PAR_FLIGHT] = 0.0
-        if c.impact_law(t + tl, c.gamma, c.tau_s) == Mode.DEPART:
+        if c.impact_law(t + tl, c.gamma, c.tau_s) is Mode.DEPART:
             p[model.PAR_DEPART] = 1.0
             log.impact(c.offset, t, tl, w, False)
             log.departure(c.offset, t, tl)

@@ -227,12 +227,12 @@ def departs_immediately(phase: float, gamma: float, tau_s: float | None = None) 
     """
     if tau_s is None:
         tau_s = takeoff_phase(gamma)
-    tau_e = math.pi - tau_s
-    if abs(_wrapped_distance(phase, tau_s)) <= WINDOW_EDGE_TOL:
-        return True
-    if abs(_wrapped_distance(phase, tau_e)) <= WINDOW_EDGE_TOL:
-        return False
-    return excess_acceleration(phase, gamma, tau_s) > 0.0
+    # This runs in the impact callback of every impact: plain comparisons on the
+    # phase mod 2π (the window is (tau_s, tau_e) with 0 < tau_s < π/2 < tau_e < π).
+    ph = phase - TWO_PI * math.floor(phase / TWO_PI)
+    if ph <= tau_s + WINDOW_EDGE_TOL:
+        return ph >= tau_s - WINDOW_EDGE_TOL or ph >= TWO_PI + tau_s - WINDOW_EDGE_TOL
+    return ph < math.pi - tau_s - WINDOW_EDGE_TOL
 
 
 def next_takeoff(tau: float, gamma: float, tau_s: float | None = None) -> float:

@@ -1,0 +1,148 @@
+"""Single-Γ engine benchmark: µs per impact, heyoka vs scipy solve_ivp (same run).
+
+Usage::
+
+    python studies/bench/bench_engine.py [--impacts N] [--scipy-impacts M] [--out docs/performance.md]
+
+For each Γ of a fixed set (Cases I-IV and the flight-locked orbit) it runs
+
+* dynsys's heyoka engine at the default tolerance (eps = 2.2e-16) and at 1e-10,
+* dynsys's closed-form engine (scalar Python; the cross-check, not a fast path),
+* scipy ``solve_ivp`` (DOP853 at rtol 1e-10, atol 1e-12) on the same gap equations
+  with a terminal impact event and a restart loop (the baseline users know).
+
+The scipy loop uses the same impact law and the same departure handling (flight
+without the impact event until the window end, then with it); the stick is skipped
+analytically to the next take-off, which favours scipy (no integration while stuck).
+All timings in one process; heyoka's compile time is measured separately (the first
+run in a fresh process) and excluded from µs/impact, since the integrator is
+compiled once per process.  The on-disk cache ~/.cache/heyoka only stores
+LLVM's object code for identical IR, so the first-run figure is reported as
+"compile (this process)" and may be lower on a warm cache.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import platform
+import time
+
+import numpy as np
+from scipy.integrate import solve_ivp
+
+import dynsys
+from dynsys import EngineOptions, HeyokaEngine, ClosedFormEngine
+from dynsys.engine import compile_count, inelastic_impact
+from dynsys.model import Mode, TWO_PI, excess_acceleration, next_takeoff_split, takeoff_phase
+
+GAMMAS = (2.0, 3.5, 4.0, 4.7, 6.5, 7.0)
+
+
+def scipy_run(G, n_impacts, rtol=1e-10, atol=1e-12, method="DOP853"):
+    """Impact phases (mod 2π) from solve_ivp with events and a restart loop."""
+    tau_s = takeoff_phase(G)
+    tau_e = math.pi - tau_s
+
+    def rhs(t, y):
+        return (y[1], excess_acceleration(t, G, tau_s))
+
+    def impact(t, y):
+        return y[0]
+
+    impact.terminal = True
+    impact.direction = -1
+
+    # start at rest on the plate at phase 0: stuck until the first take-off
+    k, t = next_takeoff_split(0.0, G, tau_s)
+    t = k * TWO_PI + t
+    phases = []
+    nfev = 0
+    while len(phases) < n_impacts:
+        # DEPART: no impact possible until the window end of this cycle
+        k = math.floor((t - tau_e) / TWO_PI) + 1
+        t_we = k * TWO_PI + tau_e
+        y = np.zeros(2)
+        if t_we > t:
+            sol = solve_ivp(rhs, (t, t_we), y, method=method, rtol=rtol, atol=atol)
+            nfev += sol.nfev
+            y = sol.y[:, -1]
+            t = t_we
+        # FLIGHT until the impact event
+        while True:
+            sol = solve_ivp(rhs, (t, t + 50.0 + 4 * G), y, method=method, rtol=rtol, atol=atol, events=impact)
+            nfev += sol.nfev
+            if sol.t_events[0].size:
+                t = float(sol.t_events[0][0])
+                break
+            t, y = sol.t[-1], sol.y[:, -1]
+        ph = math.fmod(t, TWO_PI)
+        phases.append(ph)
+        if inelastic_impact(ph, G, tau_s) == Mode.STUCK:
+            k, ts = next_takeoff_split(t, G, tau_s)
+            t = k * TWO_PI + ts
+    return np.array(phases), nfev
+
+
+def wrapdiff(a, b):
+    d = np.mod(a - b, TWO_PI)
+    return np.minimum(d, TWO_PI - d)
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--impacts", type=int, default=20000, help="impacts per heyoka timing (default 20000)")
+    ap.add_argument("--scipy-impacts", type=int, default=200, help="impacts per scipy timing (default 200)")
+    ap.add_argument("--repeats", type=int, default=3, help="best of N (default 3)")
+    ap.add_argument("--out", default=None, help="write a markdown table here")
+    args = ap.parse_args(argv)
+
+    t0 = time.perf_counter()
+    HeyokaEngine().run(2.0, n_impacts=2)
+    compile_default = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    HeyokaEngine(EngineOptions(tol=1e-10)).run(2.0, n_impacts=2)
+    compile_1e10 = time.perf_counter() - t0
+
+    def best(fn):
+        out = []
+        for _ in range(args.repeats):
+            t0 = time.perf_counter()
+            r = fn()
+            out.append(time.perf_counter() - t0)
+        return min(out), r
+
+    rows = []
+    print(f"compile (this process): default {compile_default:.3f} s, tol=1e-10 {compile_1e10:.3f} s; "
+          f"integrators compiled: {compile_count()}")
+    hdr = f"{'Γ':>5} {'heyoka eps':>11} {'heyoka 1e-10':>13} {'closed-form':>12} {'scipy DOP853':>13} {'ratio':>8} {'ratio 1e-10':>11} {'max |Δφ|':>9}"
+    print(hdr + "   (µs per impact)")
+    for G in GAMMAS:
+        n, ns = args.impacts, args.scipy_impacts
+        th, rh = best(lambda: HeyokaEngine().run(G, n_impacts=n))
+        th10, _ = best(lambda: HeyokaEngine(EngineOptions(tol=1e-10)).run(G, n_impacts=n))
+        tc, _ = best(lambda: ClosedFormEngine().run(G, n_impacts=max(ns, 500)))
+        ts, (ph_s, nfev) = best(lambda: scipy_run(G, ns))
+        us_h = th / n * 1e6
+        us_h10 = th10 / n * 1e6
+        us_c = tc / max(ns, 500) * 1e6
+        us_s = ts / ns * 1e6
+        dphi = float(np.max(wrapdiff(rh.impacts.phase[:ns], ph_s)))
+        rows.append((G, us_h, us_h10, us_c, us_s, us_s / us_h, us_s / us_h10, dphi))
+        print(f"{G:5.2f} {us_h:11.2f} {us_h10:13.2f} {us_c:12.1f} {us_s:13.1f} {us_s / us_h:8.0f} {us_s / us_h10:11.0f} {dphi:9.1e}")
+    if args.out:
+        with open(args.out, "w") as fh:
+            fh.write("<!-- written by studies/bench/bench_engine.py -->\n")
+            fh.write(f"Machine: {platform.processor() or platform.machine()}, Python {platform.python_version()}, "
+                     f"heyoka {__import__('heyoka').__version__}, scipy {__import__('scipy').__version__}. "
+                     f"heyoka: {args.impacts} impacts per run; scipy: {args.scipy_impacts}; best of {args.repeats}. "
+                     f"Compile (first run in the process): {compile_default:.2f} s (eps), {compile_1e10:.2f} s (1e-10).\n\n")
+            fh.write("| Γ | heyoka tol=eps µs/impact | heyoka tol=1e-10 | closed-form | scipy DOP853 rtol=1e-10 | scipy / heyoka(eps) | scipy / heyoka(1e-10) | max phase diff heyoka–scipy (rad) |\n")
+            fh.write("|---|---|---|---|---|---|---|---|\n")
+            for r in rows:
+                fh.write(f"| {r[0]:.2f} | {r[1]:.2f} | {r[2]:.2f} | {r[3]:.1f} | {r[4]:.0f} | {r[5]:.0f}× | {r[6]:.0f}× | {r[7]:.1e} |\n")
+    return rows
+
+
+if __name__ == "__main__":
+    main()
