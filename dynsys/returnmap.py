@@ -70,6 +70,8 @@ __all__ = [
     "MARGINAL_TOL",
     "MapStep",
     "impact_map",
+    "TakeoffStep",
+    "takeoff_map",
     "iterate_map",
     "map_jacobian",
     "PeriodicOrbit",
@@ -287,6 +289,82 @@ def impact_map(phase: float, gamma: float, *, engine: str = "closed-form") -> Ma
     if engine == "heyoka":
         return _map_heyoka(phase, gamma, tau_s)
     return _map_closed_form(phase, gamma, tau_s)
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class TakeoffStep:
+    """One application of the take-off map (result of :func:`takeoff_map`).
+
+    Attributes
+    ----------
+    ok : bool
+    phase : float
+        Phase of the next departure, mod 2π, rad.
+    velocity : float
+        Ball (= plate) velocity at that departure, Γ cos(phase), g/ω (Eq. (2) at a
+        take-off instant; u of Eq. (5)/(12) after an instantaneous collision).
+    cycles : int
+        Whole plate cycles from this departure to the next.
+    landing : MapStep
+        The landing in between, as :func:`impact_map` reports the step *from*
+        it (its ``stuck`` says whether the landing sticks).
+    landing_phase : float
+        Phase of the landing, rad.
+    derivative : float
+        d(next departure phase)/d(departure phase): the impact-map derivative of
+        the flight if the landing is instantaneous, 0 if it sticks.
+    message : str
+    """
+
+    ok: bool
+    phase: float
+    velocity: float
+    cycles: int
+    landing: MapStep | None
+    landing_phase: float
+    derivative: float
+    message: str = ""
+
+
+def takeoff_map(phase: float, gamma: float, *, engine: str = "closed-form") -> TakeoffStep:
+    """The take-off map: departure (phase, velocity Γ cos phase) -> next departure.
+
+    The ball leaves the plate at ``phase`` (inside the take-off window, or at
+    tau_s) with the plate's velocity, flies (Eq. (3)/(10)), lands, and leaves
+    again either at once (landing inside the window) or at the next take-off
+    instant tau_s (Eq. (1)).  Same engines as :func:`impact_map`.
+
+    Parameters
+    ----------
+    phase : float
+        Departure phase, rad (reduced mod 2π); must be a departure phase, i.e.
+        inside the closed take-off window [tau_s, tau_e].
+    gamma : float
+        Γ > 1.
+
+    Returns
+    -------
+    TakeoffStep
+    """
+    gamma = check_gamma("gamma", gamma)
+    phase = check_finite("phase", phase)
+    _, phase = reduce_phase(phase)
+    tau_s = model.takeoff_phase(gamma)
+    if not model.departs_immediately(phase, gamma, tau_s):
+        raise ParameterError("phase", phase, "is not a departure phase: outside the take-off window "
+                                             f"[{tau_s!r}, {math.pi - tau_s!r}] the ball cannot leave")
+    fl = impact_map(phase, gamma, engine=engine)  # departs at once from `phase`
+    if not fl.ok:
+        return TakeoffStep(ok=False, phase=math.nan, velocity=math.nan, cycles=0, landing=None,
+                           landing_phase=math.nan, derivative=math.nan, message=fl.message)
+    nxt = impact_map(fl.phase, gamma, engine=engine)
+    k_stick = 0
+    if nxt.stuck:
+        k_stick, _ = model.next_takeoff_split(fl.phase, gamma, tau_s)
+    dep = nxt.departure_phase
+    return TakeoffStep(ok=nxt.ok, phase=dep, velocity=gamma * math.cos(dep), cycles=fl.cycles + k_stick,
+                       landing=nxt, landing_phase=fl.phase, derivative=0.0 if nxt.stuck else fl.derivative,
+                       message=nxt.message)
 
 
 def iterate_map(phase: float, gamma: float, n: int, *, engine: str = "closed-form") -> list[MapStep]:

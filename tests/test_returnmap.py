@@ -330,3 +330,22 @@ def test_map_derivative_vs_heyoka_finite_differences(gamma, u):
     assert not (s0.stuck or sp.stuck or sm.stuck)
     fd = wrap(sp.phase - sm.phase) / (2 * h)
     assert s0.derivative == pytest.approx(fd, rel=1e-6, abs=1e-6)
+
+
+def test_takeoff_map_consistent_with_impact_map_and_records():
+    from dynsys.returnmap import takeoff_map
+
+    # Case II orbit: departures at the I collision and at tau_s after the S one
+    orb = find_orbit(4.2)
+    rec = orb.impacts
+    tk = takeoff_map(float(rec.takeoff_phase[0]), 4.2)
+    assert tk.ok and tk.landing.stuck and tk.derivative == 0.0
+    assert tk.phase == takeoff_phase(4.2)
+    assert tk.velocity == pytest.approx(math.sqrt(4.2 ** 2 - 1), abs=1e-14)  # Eq. (2)
+    assert tk.landing_phase == pytest.approx(rec.phase[1], abs=1e-13)
+    # departure to departure spans the whole period here (one flight, one stick, one flight)
+    tk2 = takeoff_map(tk.phase, 4.2)
+    assert tk.cycles + tk2.cycles == orb.period
+    assert tk2.phase == pytest.approx(rec.takeoff_phase[0], abs=1e-13)
+    with pytest.raises(ParameterError, match="departure"):
+        takeoff_map(math.pi, 4.2)
