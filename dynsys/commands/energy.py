@@ -48,7 +48,8 @@ def run(args) -> int:
     print(f"# orbit {rep.signature}: {case}; {rep.method}")
     print(f"# {rep.message}")
     print(f"mean power input P     = {rep.power_W:.10g} W per grain")
-    print(f"temperature E0         = {rep.temperature_J:.10g} J per grain (self-consistent thermal cycle)")
+    how = "self-consistent thermal cycle" if rep.periodic else "time average of the thermal history along the run"
+    print(f"temperature E0         = {rep.temperature_J:.10g} J per grain ({how})")
     if rep.paper is not None and rep.paper.applicable:
         print(f"temperature E0, paper  = {rep.paper.temperature_J:.10g} J per grain ({rep.paper.equation})")
     elif rep.paper is not None:
