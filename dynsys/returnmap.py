@@ -682,25 +682,29 @@ def find_orbit(gamma: float, *, max_period: int = MAX_PERIOD, transient: int = T
     Procedure (every loop bounded):
 
     1. run the engine for ``transient`` impacts, then record
-       ``2·(max_period + 1) + 16`` more (each plate cycle holds at most one
+       ``2·(max_period + 1) + 16`` more (each take-off window holds at most one
        departure, so a period of n cycles has at most n impacts);
     2. for every m (impacts per period) whose last recorded phases recur after m
-       impacts to within :data:`DETECT_TOL` with a constant number n <= max_period
-       of cycles, in increasing m: refine by Newton (:func:`solve_orbit`) from the
-       last recorded impact;
-    3. accept the first candidate that (a) converges with residual <= ``tol``,
-       (b) has minimal period m, (c) is attracting, |λ| <= 1 + :data:`MARGINAL_TOL`,
-       and (d) is where the iterates go: the last recorded phases lie within
-       :data:`DETECT_TOL` of the orbit.
+       impacts to within :data:`CANDIDATE_TOL` with a constant number
+       n <= max_period of cycles, in increasing m: Newton on ``P^m(φ) - φ`` from
+       the last recorded impact (at most :data:`CANDIDATE_NEWTON_ITER`
+       iterations); a hit of shorter minimal period is reduced to it, and
+       multiples of a failed m that recur no better are skipped;
+    3. accept the first orbit that (a) has residual <= ``tol``, (b) is attracting,
+       |λ| <= 1 + :data:`MARGINAL_TOL`, and (c) is where the iterates go: the last
+       recorded impacts lie within :data:`DETECT_TOL` of it, or all recorded
+       impacts lie within :data:`APPROACH_TOL` and their distance shrinks.
 
-    Near a bifurcation (|λ| -> 1) the iterates approach slowly; the Newton
-    refinement still returns the orbit to full precision as long as the iterates
-    are within DETECT_TOL, and status "marginal" flags |λ| within
-    :data:`MARGINAL_TOL` of 1.  If the iterates are still farther away than
-    DETECT_TOL after the transient, the result is "not converged" (raise
-    ``transient``).  A chaotic attractor or a period > ``max_period`` never
-    yields a short period: an unstable periodic orbit found by Newton in a
-    chaotic band is rejected by (c).
+    Near a bifurcation (|λ| -> 1) the iterates approach slowly (algebraically at
+    the bifurcation itself); (c) still accepts the orbit, Newton returns it to
+    full precision, and status ``"marginal"`` flags |λ| within MARGINAL_TOL of 1.
+    Just past a flip the accepted orbit can be the marginally unstable parent
+    (λ slightly below -1): its period-doubled orbit is then solved for and
+    reported instead.  Chaotic motion, or a period > ``max_period`` (long-period
+    windows, intermittency below a fold), never yields a short period: an
+    unstable orbit found by Newton is rejected by (b), a ghost by (a) or (c);
+    the result is ``converged=False`` with status ``"not-converged"`` and a
+    message listing what was rejected.
 
     Parameters
     ----------
