@@ -108,3 +108,34 @@ def test_classification_invariant_under_whole_period_shifts(gamma, phase, k):
         m = a.impacts_per_period
         c = find_orbit(gamma, start=phase, transient=3000 + m)
         assert c.signature == a.signature and classify(c) == classify(a)
+
+
+def _closed_form_points():
+    """(Γ, orbit below, orbit above) at every closed-form bifurcation point of bands 1-3."""
+    from scipy.optimize import brentq
+
+    from dynsys.returnmap import flip_branch
+
+    pi = math.pi
+    pts = []
+    graz = lambda k: brentq(lambda g: math.sqrt(g * g - 1) + math.asin(1 / g) - (k + 0.5) * pi,  # noqa: E731
+                            1.5, 20, xtol=1e-15)
+    for n in (1, 2, 3):
+        gc, gf = math.sqrt((n * pi) ** 2 + 1), math.sqrt((n * pi) ** 2 + 4)
+        f = lambda d, n=n: (lambda c: c["gamma"] * math.sin(c["phases"][0]) - 1)(flip_branch(d, n))  # noqa: E731
+        d0 = brentq(f, 0.1, 0.7, xtol=1e-15)
+        go = flip_branch(d0, n)["gamma"]
+        pts += [(gc, f"{n}T:S", f"{n}T:I"), (gf, f"{n}T:I", f"{2 * n}T:II"), (go, f"{2 * n}T:II", f"{2 * n}T:IS")]
+    pts += [(graz(1), "2T:IS", "2T:S"), (graz(2), "3T:IS", "3T:S"), (graz(3), "4T:IS", "4T:S")]
+    return pts
+
+
+@pytest.mark.parametrize("gamma,below,above", _closed_form_points())
+def test_orbit_changes_exactly_at_closed_form_points(gamma, below, above):
+    # the attractor changes within 1e-7 of each closed-form point (loss of
+    # sticking Γcn, flip sqrt(n²π²+4), onset of sticking on the flip branch,
+    # grazing): the classifier's input comes from the dynamics, not from Γ
+    # ranges.  1e-7 is well outside the marginal zone of the flips (|λ|-1 ~ 2e-7
+    # < MARGINAL_TOL is still decided correctly, see test_near_flip_is_robust).
+    assert find_orbit(gamma - 1e-7).signature == below
+    assert find_orbit(gamma + 1e-7).signature == above
