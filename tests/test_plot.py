@@ -1,0 +1,95 @@
+"""Tests of dynsys.plot: reference lines computed right, figures written with units."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from dynsys import Flight, simulate, takeoff_phase
+from dynsys import plot
+from dynsys import sweep as sw
+from dynsys.model import TWO_PI
+
+
+def test_reference_gammas_are_the_model_events():
+    refs = {lab: g for g, lab, _ in plot.reference_gammas(8.0)}
+    # grazing Γ*_1: the take-off flight returns to the plate exactly at the window end
+    # tau_e + 2π with zero relative velocity (docs/model.md); checked with the
+    # closed-form flight of dynsys.flight (tolerances: the flight's gap and rate are
+    # O(10) sums evaluated in double, 1e-12 absolute)
+    g = refs["$\\Gamma^*_1$"]
+    ts = takeoff_phase(g)
+    fl = Flight(g, ts)
+    s = (math.pi - ts + TWO_PI) - ts
+    assert abs(fl.gap(s)) < 1e-12 and abs(fl.gap_rate(s)) < 1e-12
+    # the paper's Γc1 and Γc2 = sqrt((nπ)²+1): the take-off flight lasts n periods exactly
+    for n in (1, 2):
+        g = refs[f"$\\Gamma_{{c{n}}}$"]
+        assert abs(Flight(g, takeoff_phase(g)).gap(TWO_PI * n)) < 1e-12
+    # period doubling of the flight-locked orbit: the motion is period 1 just below,
+    # period 2 just above (engine runs; 1e-3 away so the flip's slow approach is done)
+    from dynsys.returnmap import find_orbit
+
+    g = refs["PD$_1$"]
+    assert find_orbit(g - 1e-3).period == 1 and find_orbit(g + 1e-3).period == 2
+
+
+@pytest.fixture
+def captured(monkeypatch):
+    """Keep the figure each plot function saves, to inspect its axes."""
+    figs = []
+    real = plot._save
+
+    def save(fig, path):
+        figs.append(fig)
+        return real(fig, path)
+
+    monkeypatch.setattr(plot, "_save", save)
+    return figs
+
+
+def _labels(fig):
+    out = []
+    for ax in fig.axes:
+        for a in [ax] + list(ax.child_axes):  # secondary axes are children
+            out += [a.get_xlabel(), a.get_ylabel()]
+    return " | ".join(out)
+
+
+def test_fig1_units_and_both_scales(tmp_path, captured):
+    res = sw.sweep(np.linspace(1.2, 7.8, 40), n_impacts=20, transient=100, workers=1, progress=False)
+    p = plot.fig1_bifurcation(res, tmp_path / "f1.png")
+    lab = _labels(captured[-1])
+    assert "(cm/s)" in lab and "g/\\omega" in lab and "\\Gamma" in lab
+    assert (tmp_path / "f1.png").stat().st_size > 20_000 and p.endswith("f1.png")
+    plot.fig1_bifurcation(res, tmp_path / "f1p.png", quantity="impact_phase")
+    assert "(rad)" in _labels(captured[-1])
+    # the plotted rebound velocities are the sweep's, converted with g/ω = 7.80 cm/s
+    line = captured[0].axes[0].lines[0]
+    y = np.asarray(line.get_ydata())
+    from dynsys import Drive
+
+    scale = Drive(gamma=2.0).velocity_scale_m_s * 100
+    assert np.allclose(np.sort(y), np.sort((res.rebound_velocity * scale).ravel()))
+
+
+def test_fig2_fig3_and_others_write_pngs(tmp_path, captured):
+    runs = {}
+    for case, g, sig in (("I", 2.0, "1T:S"), ("III", 5.5, "2T:S")):
+        r = simulate(g, n_impacts=6, transient=200, dense=100)
+        runs[case] = {"gamma": g, "run": r, "signature": sig, "cycles": 4, "period": 1}
+    plot.fig2_trajectories(runs, tmp_path / "f2.png")
+    lab = _labels(captured[-1])
+    assert "height (mm)" in lab and "T = 1/f" in lab
+    rows = [{"gamma": g, "power_W": 1e-7 * g, "temperature_J": 1e-12 * g, "paper_temperature_J": math.nan,
+             "method": "periodic-orbit", "case": "I"} for g in np.linspace(1.1, 3.0, 20)]
+    plot.fig3_energy(rows, tmp_path / "f3.png")
+    lab = _labels(captured[-1])
+    assert "W/grain" in lab and "J/grain" in lab
+    rec = sw.run_lanes([2.0, 7.5], n_impacts=50)
+    plot.return_map(rec, tmp_path / "rm.png")
+    assert "(rad)" in _labels(captured[-1])
+    for name in ("f2.png", "f3.png", "rm.png"):
+        assert (tmp_path / name).stat().st_size > 10_000
