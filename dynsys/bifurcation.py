@@ -725,11 +725,12 @@ def _edge_function(j: int, edge: str, letters: str):
     return f
 
 
-def _min_gap_function(j: int, t_guess: float, letters: str):
+def _min_gap_function(j: int, t_guess: float, letters: str, where: bool = False):
     """f(Γ) = local minimum of the gap of flight j near time t_guess (after its departure).
 
     h'' > 0 only inside the take-off window, so a local minimum of h lies in one
-    window interval, where h' is increasing; its root there is unique.
+    window interval, where h' is increasing; its root there is unique.  With
+    ``where=True`` the function returns (gap, time of the minimum, window-end time).
     """
 
     def f(g):
@@ -750,7 +751,7 @@ def _min_gap_function(j: int, t_guess: float, letters: str):
             s = b
         else:
             s = brentq(fl.gap_rate, a, b, xtol=1e-15, rtol=_RTOL, maxiter=200)
-        return fl.gap(s)
+        return (fl.gap(s), s, b) if where else fl.gap(s)
 
     return f
 
@@ -837,9 +838,9 @@ def locate_transition(a: float, b: float, before: Probe | None = None, after: Pr
             f = _min_gap_function(j, t_guess, ia.pattern)
             g, unc = _brent(f, a2, b2)
             appear = lb.flight_time < la.flight_time
-            ts = takeoff_phase(g)
-            dep = ts if j == 0 else itinerary(g, j).landings[j - 1].phase
-            at_end = abs(_wrap(dep + t_guess - (math.pi - ts))) < 1e-6
+            _, s_min, s_end = _min_gap_function(j, t_guess, ia.pattern, where=True)(g)
+            # the minimum sits at the window end (h' < 0 up to it): the tangency is at tau_e
+            at_end = abs(s_min - s_end) < 1e-9
             where = ("at the window end tau_e, where ball and plate then have the same height, velocity and "
                      "acceleration" if at_end else "inside the take-off window")
             return BifurcationPoint(
@@ -847,7 +848,10 @@ def locate_transition(a: float, b: float, before: Probe | None = None, after: Pr
                 landing=j, edge="tau_e" if at_end else "tangency", relative_velocity=0.0,
                 detail=("flight %d (from the take-off) touches the plate with zero relative velocity %.6f rad "
                         "after its departure, %s: the landing there %s" %
-                        (j, t_guess, where, "appears (a new instantaneous collision)" if appear else "disappears")))
+                        (j, t_guess, where,
+                         "appears (a new instantaneous collision)" if appear else
+                         ("disappears (with the short flight after it; the ball now passes the plate and "
+                          "lands later, in the sticking zone)" if at_end else "disappears"))))
         if la.stuck != lb.stuck:
             ts = takeoff_phase(a2)
             da = abs(_wrap(la.phase - ts))
@@ -1117,6 +1121,17 @@ class CascadeTable:
 
     def of_kind(self, kind: str) -> list:
         return [p for p in self.points if p.kind == kind]
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "CascadeTable":
+        """Inverse of :meth:`to_dict` (e.g. to rebuild tables saved as JSON)."""
+        fields = {f.name for f in dataclasses.fields(BifurcationPoint)}
+        pts = tuple(BifurcationPoint(**{k: (math.nan if (k == "relative_velocity" and v is None) else v)
+                                        for k, v in p.items() if k in fields}) for p in d["points"])
+        fams = tuple(Family(**f) for f in d["families"])
+        return cls(band=d["band"], gamma_range=tuple(d["gamma_range"]), points=pts, families=fams,
+                   status=d.get("status", "ok"), message=d.get("message", ""),
+                   grid_step=d.get("grid_step", GRID_STEP), elapsed_s=d.get("elapsed_s") or math.nan)
 
     def to_dict(self) -> dict:
         """``{"band", "points": [...], ...}`` as printed by ``dynsys cascade --json``."""
