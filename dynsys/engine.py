@@ -248,31 +248,24 @@ class _ImpactCB:
         return c.n < c.n_target and t < REDUCE_EVERY
 
 
-class _TakeoffCB:
+class _EdgeCB:
+    """Take-off (in STUCK, Eq. (1)) or window end (in DEPART): one shared event."""
+
     def __init__(self):
         self.ctx = None
 
     def __call__(self, ta, d_sgn):
         c = self.ctx
-        st = c.state
-        st[0] = 0.0
-        st[1] = 0.0
         p = c.pars
-        p[model.PAR_STUCK] = 0.0
-        p[model.PAR_DEPART] = 1.0
-        t, tl = ta.dtime
-        c.log.departure(c.offset, t, tl)
-        return True
-
-
-class _WindowEndCB:
-    def __init__(self):
-        self.ctx = None
-
-    def __call__(self, ta, d_sgn):
-        p = self.ctx.pars
-        p[model.PAR_DEPART] = 0.0
-        p[model.PAR_FLIGHT] = 1.0
+        if p[model.PAR_STUCK] == 1.0:
+            # take-off: the relative state is already exactly zero while stuck
+            p[model.PAR_STUCK] = 0.0
+            p[model.PAR_DEPART] = 1.0
+            t, tl = ta.dtime
+            c.log.departure(c.offset, t, tl)
+        else:
+            p[model.PAR_DEPART] = 0.0
+            p[model.PAR_FLIGHT] = 1.0
         return True
 
 
@@ -301,8 +294,7 @@ def _compiled(opts: EngineOptions):
         # genuine second impact of a very short flight.
         events = [
             hy.t_event(eq["impact"], callback=_ImpactCB(), direction=neg, cooldown=0.0),
-            hy.t_event(eq["takeoff"], callback=_TakeoffCB(), cooldown=0.0),
-            hy.t_event(eq["window_end"], callback=_WindowEndCB(), cooldown=0.0),
+            hy.t_event(eq["edge"], callback=_EdgeCB(), cooldown=0.0),
         ]
         ta = hy.taylor_adaptive(
             eq["sys"],

@@ -282,7 +282,8 @@ def build_equations():
     -------
     dict
         ``sys`` (list of (var, rhs) pairs), ``vars`` (h, w), ``impact``,
-        ``takeoff`` and ``window_end`` event expressions.  The caller attaches
+        ``takeoff`` and ``window_end`` event expressions, and ``edge``, the
+        take-off and window-end events merged into one (the engine uses it).  The caller attaches
         callbacks and directions (impact: downward; take-off and window end:
         any, since the sign of sin((t - tau)/2) alternates between cycles).
     """
@@ -303,10 +304,14 @@ def build_equations():
     # ones.  Unlike the full product, neither vanishes at the instant its mode
     # is entered (a take-off is a root of the product): heyoka can miss a later
     # root in a step whose start is itself a root of the event function.
+    #
+    # Take-off (STUCK) and window end (DEPART) are never armed together, so they
+    # share one event equation: one event polynomial less in every step.
     return {
         "sys": sys,
         "vars": (h, w),
         "impact": p_flight * h + (1.0 - p_flight),
         "takeoff": p_stuck * hy.sin(0.5 * (t - tau_s)) + (1.0 - p_stuck),
         "window_end": p_depart * hy.sin(0.5 * (t - tau_e)) + (1.0 - p_depart),
+        "edge": p_stuck * hy.sin(0.5 * (t - tau_s)) + p_depart * hy.sin(0.5 * (t - tau_e)) + p_flight,
     }
