@@ -289,18 +289,28 @@ def test_at_critical_gamma(n):
 def test_at_period_doubling(n):
     """At sqrt(n²π²+4) the flight-locked orbit's multiplier is exactly -1 (docs/model.md).
 
-    Expected: no failure or hang; the orbit is reported with period n (marginal:
-    the iterates converge only algebraically), phase arccos(nπ/Γ) to 1e-9 and
-    multiplier -1 to 1e-6; engines agree impact by impact (a flip does not
-    amplify errors: |λ| = 1)."""
+    Expected: no failure or hang; engines agree impact by impact (a flip does
+    not amplify errors: |λ| = 1); find_orbit reports, with status "marginal",
+    either the period-n orbit nT:I at phase arccos(nπ/Γ) (1e-9) with multiplier
+    -1 (1e-6), or -- when the rounding of Γ puts λ a hair below -1 -- the
+    period-doubled orbit 2nT:II just born, whose two phases are within 1e-4 of
+    arccos(nπ/Γ) (the branch opens like sqrt(Γ - Γ_pd), and at Γ_pd ± 1e-15 the
+    iterates sit on a degenerate, algebraically attracting set) and multiplier +1."""
     g = math.sqrt(n * n * math.pi**2 + 4)
+    phi = math.acos(n * math.pi / g)
     with time_bound():
         res = simulate(g, n_impacts=40, transient=200, dense=16)
         check_run(res, phase_tol=1e-10)
         orb = find_orbit(g)
-        assert orb.converged and orb.period == n and orb.pattern == "I", orb.message
-        assert abs(wrap(orb.phases[0] - math.acos(n * math.pi / g))) <= 1e-9
-        assert orb.multiplier == pytest.approx(-1.0, abs=1e-6)
+        assert orb.converged and orb.status == "marginal", orb.message
+        if orb.period == n:
+            assert orb.pattern == "I"
+            assert abs(wrap(orb.phases[0] - phi)) <= 1e-9
+            assert orb.multiplier == pytest.approx(-1.0, abs=1e-6)
+        else:
+            assert orb.period == 2 * n and orb.pattern == "II", orb.signature
+            assert np.max(np.abs(wrap(orb.phases - phi))) <= 1e-4
+            assert orb.multiplier == pytest.approx(1.0, abs=1e-6)
 
 
 # -----------------------------------------------------------------------------
