@@ -37,7 +37,22 @@ def main():
     ap.add_argument("--out", default=os.path.join(os.path.dirname(__file__), "..", "docs", "figures"))
     ap.add_argument("--plot", action="store_true")
     ap.add_argument("--plot-only", action="store_true", help="redraw the figure from orbit_scan.csv")
+    ap.add_argument("--multistart", default="", help="comma-separated Γ: check uniqueness of the attractor "
+                    "from 8 random starts (phase, height, velocity, transient) each, then exit")
     a = ap.parse_args()
+    if a.multistart:
+        from dynsys import Start
+
+        rng = np.random.default_rng(1)
+        for g in (float(x) for x in a.multistart.split(",")):
+            sigs = {}
+            for k in range(8):
+                st = (Start(phase=float(rng.uniform(0, 2 * math.pi)), height=float(rng.uniform(0, 3)),
+                            velocity=float(rng.uniform(-3, 3))) if k % 2 else float(rng.uniform(0, 2 * math.pi)))
+                o = find_orbit(g, start=st, transient=int(rng.integers(500, 4000)))
+                sigs[o.signature] = sigs.get(o.signature, 0) + 1
+            print(g, sigs, flush=True)
+        return
     if a.plot_only:
         with open(os.path.join(a.out, "orbit_scan.csv")) as f:
             r = csv.reader(f)

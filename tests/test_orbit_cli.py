@@ -62,6 +62,7 @@ def test_text_output(capsys):
     (["--gamma", "3", "--max-period", "0"], "--max-period"),
     (["--gamma", "3", "--transient", "-1"], "--transient"),
     (["--gamma", "3", "--tol", "0"], "--tol"),
+    (["--gamma", "3", "--start-phase", "inf"], "--start-phase"),
 ])
 def test_bad_input(capsys, argv, name):
     assert main(["orbit", *argv]) == 2

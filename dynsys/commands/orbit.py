@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import math
 
-from .._validate import check_nonnegative_int, check_positive, check_positive_int
+from .._validate import check_finite, check_nonnegative_int, check_positive, check_positive_int
 from ..classify import classify
 from ..params import Drive
 from ..returnmap import MAX_PERIOD, ORBIT_TOL, TRANSIENT, find_orbit
@@ -78,6 +78,7 @@ def run(args) -> int:
     check_positive_int("--max-period", args.max_period)
     check_nonnegative_int("--transient", args.transient)
     check_positive("--tol", args.tol)
+    check_finite("--start-phase", args.start_phase)
     kw = {"gamma": args.gamma}
     if args.frequency is not None:
         kw["frequency_hz"] = args.frequency
