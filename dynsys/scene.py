@@ -714,15 +714,19 @@ def _out_classification(ctx, deps, *, key, opts):
              f"Γ scan: {grid.size} values in [{grid[0]:.6g}, {grid[-1]:.6g}] (step {dg:.4g}); "
              "each interval below is a run of consecutive scan points with that case "
              "(edges uncertain by one step).", "",
-             "| case | definition | Γ intervals (classifier) | paper's range | paper's range, computed |",
-             "|---|---|---|---|---|"]
+             "| case | definition | Γ intervals (classifier) | paper's range | paper's range, computed | "
+             "other orbits found inside the paper's range |",
+             "|---|---|---|---|---|---|"]
     from .classify import CASE_DEFINITIONS
 
     for case in ("I", "II", "III", "IV"):
         per, pat = CASE_DEFINITIONS[case]
         ints = "; ".join(f"[{a:.4f}, {b:.4f}] ({n} pts)" for a, b, n in iv.get(case, [])) or "none found"
         lo, hi, txt = ranges[case]
-        lines.append(f"| {case} | {per}T, pattern {pat} | {ints} | {txt} | ({lo:.4f}, {hi:.4f}) |")
+        inside = collections.Counter(r["signature"] if r["case"] == "other" else f"Case {r['case']}"
+                                     for r in rows if lo < r["gamma"] < hi and r["case"] != case)
+        inside_txt = ", ".join(f"{k} ({n} pts)" for k, n in sorted(inside.items())) or "none"
+        lines.append(f"| {case} | {per}T, pattern {pat} | {ints} | {txt} | ({lo:.4f}, {hi:.4f}) | {inside_txt} |")
     others = collections.Counter(r["signature"] for r in rows if r["case"] == "other")
     lines += ["", "Other orbits (signature: scan points): " +
               (", ".join(f"{s}: {n}" for s, n in sorted(others.items())) or "none"), ""]

@@ -1,0 +1,205 @@
+"""Benchmark of Γ sweeps (issue 5 acceptance): lanes vs a plain loop vs scipy, same process.
+
+Sweep: :data:`N_GAMMA` Γ values in [:data:`G_LO`, :data:`G_HI`], :data:`N_IMPACTS`
+impacts recorded per Γ after :data:`N_TRANSIENT` discarded, with
+:func:`dynsys.sweep.sweep` (method ``"lanes"``, heyoka ``cfunc`` kernels, a fresh
+process pool on all cores: pool start-up, heyoka import and kernel compilation
+are all inside the measured wall time).  Printed:
+
+* µs per impact amortised (wall time / impacts), per recorded and per computed
+  impact (recorded + transient);
+* the speed-up over a plain loop of single-Γ :func:`dynsys.simulate` runs (heyoka
+  engine, one process), measured on every :data:`LOOP_STRIDE`-th Γ of the same
+  grid with the same impact counts;
+* the ratio to scipy ``solve_ivp`` (DOP853, rtol = atol = 1e-12, terminal impact
+  event, one call per flight, restart loop) on :data:`SCIPY_GAMMAS` x
+  :data:`SCIPY_IMPACTS` impacts;
+* the single-process cost of the two lane kernels (numpy vs cfunc), which is
+  where the compiled heyoka functions pay or not;
+* the validation: one lane step from each engine departure against the heyoka
+  engine's next impact, max |Δphase| over :data:`CHECK_GAMMAS` Γ values.
+
+Run: ``python studies/bench/bench_sweep.py [--quick] [--json FILE]``.  Timings on
+a shared machine vary; every ratio is measured in this one run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import sys
+import time
+
+import numpy as np
+
+import dynsys
+from dynsys import simulate, sweep
+from dynsys.model import TWO_PI, excess_acceleration, next_takeoff_split, reduce_phase, takeoff_phase
+
+N_GAMMA = 1000
+G_LO, G_HI = 1.05, 8.0
+N_IMPACTS = 500
+N_TRANSIENT = 500
+LOOP_STRIDE = 5
+SCIPY_GAMMAS = (1.5, 2.5, 4.2, 5.5, 6.8)
+SCIPY_IMPACTS = 60
+CHECK_GAMMAS = 100
+KERNEL_LANES = 500
+KERNEL_IMPACTS = 200
+
+
+def scipy_run(gamma: float, n_impacts: int, rtol: float = 1e-12):
+    """(cycle, phase) of ``n_impacts`` impacts from rest at phase 0 with ``solve_ivp``.
+
+    The same gap equations as the engines (``h' = w``, ``w' = Γ sin τ - 1`` in the
+    factored form of :func:`dynsys.model.excess_acceleration`), one ``solve_ivp`` call
+    per flight with a terminal downward event ``h = 0`` masked until the take-off
+    window ends, the same impact law, sticking handled by jumping to the next
+    take-off instant, time reduced mod 2π at every departure.
+    """
+    from scipy.integrate import solve_ivp
+
+    tau_s = takeoff_phase(gamma)
+    tau_e = math.pi - tau_s
+
+    def rhs(t, y):
+        return (y[1], excess_acceleration(t, gamma, tau_s))
+
+    cyc, ph_out = [], []
+    offset, t, stuck = 0, 0.0, not dynsys.model.departs_immediately(0.0, gamma, tau_s)
+    for _ in range(n_impacts):
+        if stuck:
+            k, t = next_takeoff_split(t, gamma, tau_s)
+            offset += k
+        t_win = tau_e + TWO_PI * math.floor((t - tau_e) / TWO_PI + 1.0)
+
+        def impact(tt, y, _te=t_win):
+            return y[0] if tt >= _te else 1.0
+
+        impact.terminal = True
+        impact.direction = -1
+        smax = dynsys.Flight(gamma, t).max_duration() * 1.01 + 1.0
+        sol = solve_ivp(rhs, (t, t + smax), [0.0, 0.0], method="DOP853", rtol=rtol, atol=rtol, events=impact)
+        if sol.status != 1 or not len(sol.t_events[0]):
+            raise RuntimeError(f"solve_ivp found no impact at Γ={gamma}: {sol.message}")
+        k, ph = reduce_phase(float(sol.t_events[0][0]))
+        offset += k
+        cyc.append(offset)
+        ph_out.append(ph)
+        t = ph
+        stuck = dynsys.inelastic_impact(ph, gamma, tau_s) == dynsys.Mode.STUCK
+    return np.array(cyc), np.array(ph_out)
+
+
+def one_step_check(gammas) -> float:
+    """Max |Δphase| (rad) of one lane step vs the heyoka engine's next impact."""
+    worst = 0.0
+    for g in gammas:
+        r = simulate(float(g), n_impacts=60, transient=200).impacts
+        dep = r.takeoff_phase[:-1]
+        st = sweep.LaneState(gamma=np.full(dep.size, g), phase=dep, cycle=np.zeros(dep.size, dtype=np.int64))
+        m = sweep.lane_map(st)
+        d = np.abs((m.phase - r.phase[1:] + math.pi) % TWO_PI - math.pi)
+        # near-tangent landings (|w⁻| < 0.05) have a root error ~eps/|w⁻| in any double
+        # method; they are checked against mpmath in tests/test_sweep.py
+        clean = np.abs(r.v_rel[1:]) >= 0.05
+        if clean.any():
+            worst = max(worst, float(d[clean].max()))
+    return worst
+
+
+def main(argv=None) -> dict:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="10x smaller sizes (smoke test)")
+    ap.add_argument("--workers", type=int, default=None, help="processes (default: all cores)")
+    ap.add_argument("--json", default=None, help="write the numbers to this JSON file")
+    args = ap.parse_args(argv)
+    n_gamma = N_GAMMA // 10 if args.quick else N_GAMMA
+    n_imp = N_IMPACTS // 10 if args.quick else N_IMPACTS
+    n_tr = N_TRANSIENT // 10 if args.quick else N_TRANSIENT
+    grid = np.linspace(G_LO, G_HI, n_gamma)
+    workers = args.workers or sweep.available_workers()
+    out = {"n_gamma": n_gamma, "n_impacts": n_imp, "transient": n_tr, "workers": workers,
+           "cpu_count": os.cpu_count(), "load_avg_before": os.getloadavg()[0]}
+    print(f"# sweep: {n_gamma} Γ in [{G_LO}, {G_HI}], {n_imp} impacts each after {n_tr} transient; "
+          f"{workers} worker processes; load average {out['load_avg_before']:.2f}", flush=True)
+
+    # 1. the lane sweep (everything inside the wall time)
+    t0 = time.perf_counter()
+    res = sweep.sweep(grid, n_impacts=n_imp, transient=n_tr, workers=workers, progress=False)
+    wall = time.perf_counter() - t0
+    rec_imp = n_gamma * n_imp
+    all_imp = n_gamma * (n_imp + n_tr)
+    out.update(sweep_wall_s=wall, us_per_recorded_impact=wall / rec_imp * 1e6,
+               us_per_computed_impact=wall / all_imp * 1e6, sweep_status=res.status, fallbacks=res.fallbacks,
+               worker_cpu_s=res.worker_s)
+    print(f"lanes sweep: {wall:.2f} s wall -> {out['us_per_recorded_impact']:.3f} µs per recorded impact, "
+          f"{out['us_per_computed_impact']:.3f} µs per computed impact (status {res.status}, "
+          f"{res.fallbacks} scalar fallbacks)", flush=True)
+
+    # 2. plain loop of single-Γ engine runs on a subsample of the same grid
+    sub = grid[::LOOP_STRIDE]
+    dynsys.engine._compiled(dynsys.EngineOptions())  # compile once, outside the loop (favours the loop)
+    t0 = time.perf_counter()
+    for g in sub:
+        simulate(float(g), n_impacts=n_imp, transient=n_tr)
+    loop = time.perf_counter() - t0
+    loop_us = loop / (sub.size * (n_imp + n_tr)) * 1e6
+    out.update(loop_gammas=int(sub.size), loop_us_per_impact=loop_us,
+               speedup_over_loop=loop_us / out["us_per_computed_impact"])
+    print(f"plain loop of simulate() on {sub.size} Γ: {loop_us:.2f} µs per impact -> lanes are "
+          f"{out['speedup_over_loop']:.1f}x faster", flush=True)
+
+    # 3. scipy solve_ivp on a subsample
+    t0 = time.perf_counter()
+    n_sc = 0
+    sc_err = 0.0
+    for g in SCIPY_GAMMAS:
+        cyc, ph = scipy_run(g, SCIPY_IMPACTS)
+        n_sc += len(ph)
+        ref = simulate(g, n_impacts=SCIPY_IMPACTS).impacts
+        sc_err = max(sc_err, float(np.max(np.abs((ph - ref.phase + math.pi) % TWO_PI - math.pi))))
+    sc = time.perf_counter() - t0
+    # subtract the reference runs' cost (heyoka, ~15 µs/impact) from scipy's time
+    t1 = time.perf_counter()
+    for g in SCIPY_GAMMAS:
+        simulate(g, n_impacts=SCIPY_IMPACTS)
+    sc -= time.perf_counter() - t1
+    sc_us = sc / n_sc * 1e6
+    out.update(scipy_us_per_impact=sc_us, scipy_ratio=sc_us / out["us_per_computed_impact"],
+               scipy_max_phase_diff=sc_err)
+    print(f"scipy solve_ivp DOP853 rtol=1e-12 on {len(SCIPY_GAMMAS)} Γ x {SCIPY_IMPACTS} impacts: "
+          f"{sc_us:.0f} µs per impact -> lanes are {out['scipy_ratio']:.0f}x faster "
+          f"(scipy vs heyoka: max |Δphase| {sc_err:.1e} rad)", flush=True)
+
+    # 4. kernels, one process
+    g = np.linspace(G_LO, G_HI, KERNEL_LANES)
+    for k in sweep.KERNELS:
+        sweep.run_lanes(g[:8], n_impacts=2, kernel=k)  # build/compile outside the timing
+        t0 = time.perf_counter()
+        sweep.run_lanes(g, n_impacts=KERNEL_IMPACTS // (10 if args.quick else 1), kernel=k)
+        us = (time.perf_counter() - t0) / (KERNEL_LANES * KERNEL_IMPACTS // (10 if args.quick else 1)) * 1e6
+        out[f"kernel_{k}_us_per_impact_1proc"] = us
+        print(f"kernel {k}: {us:.3f} µs per impact in one process ({KERNEL_LANES} lanes)", flush=True)
+
+    # 5. validation against the engine
+    chk = np.linspace(G_LO, G_HI, CHECK_GAMMAS // (10 if args.quick else 1))
+    out["max_one_step_phase_diff_rad"] = one_step_check(chk)
+    print(f"validation: one lane step vs heyoka engine, {chk.size} Γ: max |Δphase| = "
+          f"{out['max_one_step_phase_diff_rad']:.2e} rad", flush=True)
+    out["load_avg_after"] = os.getloadavg()[0]
+    target = 2.0
+    print(f"target <= {target} µs per impact amortised: "
+          f"{'met' if out['us_per_computed_impact'] <= target else 'NOT met'} "
+          f"({out['us_per_computed_impact']:.3f} per computed, {out['us_per_recorded_impact']:.3f} per recorded)")
+    if args.json:
+        with open(args.json, "w") as f:
+            json.dump(out, f, indent=1)
+    return out
+
+
+if __name__ == "__main__":
+    main()
+    sys.exit(0)
