@@ -737,9 +737,16 @@ def find_orbit(gamma: float, *, max_period: int = MAX_PERIOD, transient: int = T
     st = _as_start(start)
     n_rec = 2 * (max_period + 1) + _RECORD_EXTRA
     res = simulate(gamma, n_impacts=n_rec, transient=transient, start=st, engine=engine)
+    fallback = ""
+    if not res.ok and engine == "heyoka":
+        # heyoka can miss landings whose gap stays below its absolute tolerance
+        # (Γ -> 1⁺, flights ~1e-4 rad); the closed-form engine brackets every landing
+        fallback = f"heyoka run failed ({res.message}); detection run repeated with the closed-form engine; "
+        engine = "closed-form"
+        res = simulate(gamma, n_impacts=n_rec, transient=transient, start=st, engine=engine)
     if not res.ok:
         return PeriodicOrbit(gamma=gamma, converged=False, status=OrbitStatus.RUN_FAILED,
-                             message=f"engine run failed: {res.message}", engine=engine)
+                             message=f"{fallback}engine run failed: {res.message}", engine=engine)
     rec = res.impacts
     ph = rec.phase
     cyc = rec.cycle
@@ -808,13 +815,13 @@ def find_orbit(gamma: float, *, max_period: int = MAX_PERIOD, transient: int = T
             if doubled is not None:
                 orb = doubled
                 note += "; the period-m orbit is marginally unstable (λ < -1): its period-doubled orbit is reported"
-        msg = f"attracting orbit after {transient} transient impacts; {orb.message}; {note}"
+        msg = f"{fallback}attracting orbit after {transient} transient impacts; {orb.message}; {note}"
         if orb.status != OrbitStatus.CONVERGED:
             msg += "; " + orb.message.split("; ")[-1]
         return dataclasses.replace(orb, message=msg, engine=engine)
     why = "; ".join(rejected[:4])
     return PeriodicOrbit(gamma=gamma, converged=False, status=OrbitStatus.NOT_CONVERGED,
-                         message=f"not converged: chaotic or period > {max_period} plate cycles "
+                         message=f"{fallback}not converged: chaotic or period > {max_period} plate cycles "
                                  f"(after {transient} transient impacts)" + (f"; rejected: {why}" if why else ""),
                          engine=engine)
 

@@ -349,3 +349,15 @@ def test_takeoff_map_consistent_with_impact_map_and_records():
     assert tk2.phase == pytest.approx(rec.takeoff_phase[0], abs=1e-13)
     with pytest.raises(ParameterError, match="departure"):
         takeoff_map(math.pi, 4.2)
+
+
+@pytest.mark.parametrize("eps", [1e-6, 1e-9])
+def test_gamma_near_one(eps):
+    # Γ -> 1⁺: flights of ~sqrt(eps) rad; heyoka may miss landings whose gap is
+    # below its absolute tolerance, find_orbit then falls back to the closed form
+    g = 1 + eps
+    orb = find_orbit(g, transient=300)
+    assert orb.converged and orb.signature == "1T:S", orb.message
+    # the ball takes off at tau_s -> π/2 and lands just after it: phase -> π/2
+    assert abs(orb.phases[0] - PI / 2) < 10 * math.sqrt(eps)
+    assert orb.residual == 0.0
