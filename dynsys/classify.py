@@ -90,15 +90,19 @@ def classify(orbit) -> Classification:
     if not orbit.converged or orbit.period is None:
         return Classification(case="other", signature=sig,
                               reason=f"no periodic orbit: {orbit.message or orbit.status}")
+    # an orbit from solve_orbit may be unstable: still classified (the case is a
+    # property of the orbit), but the reason says it is not an attractor
+    note = "" if orbit.stable or len(orbit.multipliers) == 0 else (
+        f" (unstable: |λ| = {abs(orbit.multipliers[-1]):.6g}, not an attractor)")
     for case, (period, pattern) in CASE_DEFINITIONS.items():
         if orbit.period == period and orbit.pattern == pattern:
-            return Classification(case=case, signature=sig, reason=f"Case {case}: {_DESCRIPTIONS[case]}")
+            return Classification(case=case, signature=sig, reason=f"Case {case}: {_DESCRIPTIONS[case]}{note}")
     n_stick = orbit.pattern.count("S")
     return Classification(
         case="other",
         signature=sig,
         reason=(f"period {orbit.period}T with {len(orbit.pattern)} collision(s) per period, "
-                f"{n_stick} sticking: none of Cases I-IV"),
+                f"{n_stick} sticking: none of Cases I-IV{note}"),
     )
 
 

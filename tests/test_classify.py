@@ -139,3 +139,11 @@ def test_orbit_changes_exactly_at_closed_form_points(gamma, below, above):
     # < MARGINAL_TOL is still decided correctly, see test_near_flip_is_robust).
     assert find_orbit(gamma - 1e-7).signature == below
     assert find_orbit(gamma + 1e-7).signature == above
+
+
+def test_unstable_orbit_reason():
+    from dynsys.returnmap import flight_locked_orbit, solve_orbit
+
+    orb = solve_orbit(4.0, flight_locked_orbit(4.0)["phase"], 1, 1)  # past the flip: λ < -1
+    c = classify(orb)
+    assert c.case == "other" and c.signature == "1T:I" and "unstable" in c.reason
