@@ -840,7 +840,8 @@ def locate_transition(a: float, b: float, before: Probe | None = None, after: Pr
             appear = lb.flight_time < la.flight_time
             _, s_min, s_end = _min_gap_function(j, t_guess, ia.pattern, where=True)(g)
             # the minimum sits at the window end (h' < 0 up to it): the tangency is at tau_e
-            at_end = abs(s_min - s_end) < 1e-9
+            # (near the triple root h' ≈ c (s - s_e)², so the minimum is found only to ~sqrt(eps))
+            at_end = abs(s_min - s_end) < 1e-6
             where = ("at the window end tau_e, where ball and plate then have the same height, velocity and "
                      "acceleration" if at_end else "inside the take-off window")
             return BifurcationPoint(
