@@ -285,10 +285,43 @@ class _NumpyKernels:
         return s, dh, found, none
 
 
+    def concave_piece(self, a, b, sp, cp, a0, g):
+        """Landing on the concave piece [a, b] (h(a) > 0): (hit, s, h'(s), converged)."""
+        hb, dhb = _gap_terms(b, sp, cp, a0, g)
+        hit = hb <= 0.0
+        idx = np.nonzero(hit)[0]
+        s0 = b[idx]
+        s, dh, conv = self.concave(s0, a[idx], sp[idx], cp[idx], a0[idx], g[idx])
+        return hit, idx, s, dh, conv
+
+    def convex_piece(self, a, c, sp, cp, a0, g):
+        """Landing on the convex piece [a, c] (h(a) > 0): (lanes tried, s, h'(s), found, none)."""
+        ha, dha = _gap_terms(a, sp, cp, a0, g)
+        hc, dhc = _gap_terms(c, sp, cp, a0, g)
+        cand = ~_convex_excluded(a, c, ha, dha, hc, dhc)
+        idx = np.nonzero(cand)[0]
+        s, dh, found, none = self.convex(a[idx], c[idx], sp[idx], cp[idx], a0[idx], g[idx])
+        return idx, s, dh, found, none
+
+
+def _convex_excluded(a, c, ha, dha, hc, dhc):
+    """Lanes whose convex piece [a, c] provably holds no landing (h(a) > 0).
+
+    h'(a) >= 0: h increases.  h'(c) <= 0: h decreases throughout, a landing iff
+    h(c) <= 0.  Otherwise the two end tangents, which lie below the convex h,
+    meet at a value L <= min h: L > 0 excludes a landing.
+    """
+    dec = dha < 0.0
+    den = np.where(dec & (dhc > 0.0), dha - dhc, -1.0)
+    xstar = (hc - ha + dha * a - dhc * c) / den
+    low = ha + dha * (xstar - a)
+    return ~dec | ((dhc <= 0.0) & (hc > 0.0)) | ((dhc > 0.0) & (low > 0.0))
+
+
 _STEP_RTOL = 4e-16
 """Relative Newton step (a few ulp) below which an iterate is converged."""
 
-CFUNC_UNROLL: int = 4
+CFUNC_UNROLL: int = 6
 """Newton steps fused into one compiled heyoka function call."""
 
 
@@ -369,6 +402,58 @@ class _CfuncKernels:
         _, dh = _hy_gap(hy, x, sp, cp, a0, g)
         self._convex = hy.cfunc([x, dh, found, none], vars=[s, hi, sp, cp, a0, g, f1, f2])
 
+        def concave_steps(x, conv, lo):
+            for _ in range(CFUNC_UNROLL):
+                h, dh = _hy_gap(hy, x, sp, cp, a0, g)
+                step = h / hy.select(hy.lt(dh, 0.0), dh, hy.expression(-1.0))
+                xn = x - step
+                acc = (1.0 - conv) * hy.lt(xn, x) * hy.gt(xn, lo)
+                small = hy.lte(absx(step), _STEP_RTOL * x)
+                conv = conv + (1.0 - conv) * (1.0 - acc * (1.0 - small))
+                x = hy.select(acc, xn, x)
+            return x, conv
+
+        def convex_steps(x, found, none, hi_):
+            for _ in range(CFUNC_UNROLL):
+                h, dh = _hy_gap(hy, x, sp, cp, a0, g)
+                act = (1.0 - found) * (1.0 - none)
+                up = act * hy.gte(dh, 0.0) * hy.gt(h, 0.0)
+                zero = act * hy.lte(h, 0.0)
+                none = none + up
+                found = found + zero
+                act = act * (1.0 - up) * (1.0 - zero)
+                step = h / hy.select(hy.lt(dh, 0.0), dh, hy.expression(-1.0))
+                xn = x - step
+                beyond = act * hy.gt(xn, hi_)
+                none = none + beyond
+                act = act * (1.0 - beyond)
+                acc = act * hy.gt(xn, x)
+                small = hy.lte(absx(step), _STEP_RTOL * xn)
+                found = found + act * (1.0 - acc * (1.0 - small))
+                x = hy.select(acc, xn, x)
+            return x, found, none
+
+        one, zero_ = hy.expression(1.0), hy.expression(0.0)
+        # concave piece [lo, hi] from scratch: end test, then Newton from hi (monotone)
+        hb, _ = _hy_gap(hy, hi, sp, cp, a0, g)
+        hit = hy.lte(hb, 0.0)
+        x0 = hi
+        x, conv = concave_steps(x0, 1.0 - hit, lo)
+        _, dh = _hy_gap(hy, x, sp, cp, a0, g)
+        self._concave_piece = hy.cfunc([hit, x, dh, conv], vars=[lo, hi, sp, cp, a0, g])
+        # convex piece [lo, hi] from scratch: exclusion test, Newton from lo
+        ha, dha = _hy_gap(hy, lo, sp, cp, a0, g)
+        hc, dhc = _hy_gap(hy, hi, sp, cp, a0, g)
+        dec = hy.lt(dha, 0.0)
+        both = dec * hy.gt(dhc, 0.0)
+        den = hy.select(both, dha - dhc, hy.expression(-1.0))
+        xstar = (hc - ha + dha * lo - dhc * hi) / den
+        low = ha + dha * (xstar - lo)
+        excl = (1.0 - dec) + dec * hy.lte(dhc, 0.0) * hy.gt(hc, 0.0) + both * hy.gt(low, 0.0)
+        x, found, none = convex_steps(lo, zero_ + 0.0 * lo, excl, hi)
+        _, dh = _hy_gap(hy, x, sp, cp, a0, g)
+        self._convex_piece = hy.cfunc([excl, x, dh, found, none], vars=[lo, hi, sp, cp, a0, g])
+
     def gap(self, s, sp, cp, a0, g):
         out = self._gap(np.stack([s, sp, cp, a0, g]))
         return out[0], out[1]
@@ -396,6 +481,31 @@ class _CfuncKernels:
                 break
         return buf[0].copy(), dh, buf[6] != 0.0, buf[7] != 0.0
 
+
+    def concave_piece(self, a, b, sp, cp, a0, g):
+        out = self._concave_piece(np.stack([a, b, sp, cp, a0, g]))
+        hit = out[0] != 0.0
+        idx = np.nonzero(hit)[0]
+        s, dh, conv = out[1][idx], out[2][idx], out[3][idx] != 0.0
+        left = np.nonzero(~conv)[0]
+        if left.size:
+            # the few lanes Newton has not settled yet: continue on them only
+            j = idx[left]
+            s2, dh2, c2 = self.concave(s[left], a[j], sp[j], cp[j], a0[j], g[j])
+            s[left], dh[left], conv[left] = s2, dh2, c2
+        return hit, idx, s, dh, conv
+
+    def convex_piece(self, a, c, sp, cp, a0, g):
+        out = self._convex_piece(np.stack([a, c, sp, cp, a0, g]))
+        idx = np.nonzero(out[0] == 0.0)[0]
+        s, dh = out[1][idx], out[2][idx]
+        found, none = out[3][idx] != 0.0, out[4][idx] != 0.0
+        left = np.nonzero(~(found | none))[0]
+        if left.size:
+            j = idx[left]
+            s2, dh2, f2, n2 = self.convex(s[left], c[j], sp[j], cp[j], a0[j], g[j])
+            s[left], dh[left], found[left], none[left] = s2, dh2, f2, n2
+        return idx, s, dh, found, none
 
 KERNELS = ("cfunc", "numpy")
 _KERNEL_CACHE: dict = {}
@@ -440,12 +550,9 @@ def _landing(phi, g, tau_s, tau_e, kern):
         if j % 2 == 0:
             a = (te_ + q * TWO_PI) - p_
             b = (ts_ + (q + 1) * TWO_PI) - p_
-            hb, _ = kern.gap(b, sp, cp, a_, g_)
-            hit = hb <= 0.0
-            if not hit.any():
+            hit, idx, s, dh, conv = kern.concave_piece(a, b, sp, cp, a_, g_)
+            if idx.size == 0:
                 continue
-            idx = np.nonzero(hit)[0]
-            s, dh, conv = kern.concave(b[idx], a[idx], sp[idx], cp[idx], a_[idx], g_[idx])
             lanes = todo[idx]
             s_out[lanes] = s
             w_out[lanes] = np.minimum(dh, 0.0)
@@ -454,12 +561,9 @@ def _landing(phi, g, tau_s, tau_e, kern):
         else:
             a = (ts_ + (q + 1) * TWO_PI) - p_
             c = (te_ + (q + 1) * TWO_PI) - p_
-            _, dha = kern.gap(a, sp, cp, a_, g_)
-            cand = dha < 0.0
-            if not cand.any():
+            idx, s, dh, found, none = kern.convex_piece(a, c, sp, cp, a_, g_)
+            if idx.size == 0:
                 continue
-            idx = np.nonzero(cand)[0]
-            s, dh, found, none = kern.convex(a[idx], c[idx], sp[idx], cp[idx], a_[idx], g_[idx])
             unresolved = ~(found | none)
             land = found | unresolved
             lanes = todo[idx]
