@@ -817,11 +817,12 @@ def _run_engine_chunk(gammas, n_impacts, transient, start, engine) -> LaneRecord
 def _chunk_task(method, gammas, n_impacts, transient, start, engine, kernel="cfunc"):
     """One unit of work (top level, so it pickles to worker processes)."""
     t0 = _time.perf_counter()
+    c0 = _time.process_time()
     if method == "lanes":
         rec = run_lanes(gammas, n_impacts=n_impacts, transient=transient, start=start, kernel=kernel)
     else:
         rec = _run_engine_chunk(gammas, n_impacts, transient, start, engine)
-    return rec, _time.perf_counter() - t0
+    return rec, _time.perf_counter() - t0, _time.process_time() - c0
 
 
 # -----------------------------------------------------------------------------
@@ -849,7 +850,10 @@ class SweepResult:
     elapsed_s : float
         Wall time of the sweep, s.
     worker_s : float
-        Sum of the workers' compute times, s.
+        Sum of the workers' wall times on their tasks, s.
+    worker_cpu_s : float
+        Sum of the workers' CPU times on their tasks, s (less than ``worker_s``
+        when the machine is shared).
     scene : str
         Text of the scene that made the sweep ("" if none).
     status : str
@@ -870,6 +874,7 @@ class SweepResult:
     fallbacks: int = 0
     elapsed_s: float = 0.0
     worker_s: float = 0.0
+    worker_cpu_s: float = 0.0
     scene: str = ""
     status: str = "completed"
     message: str = ""
@@ -916,6 +921,7 @@ class SweepResult:
             "fallbacks": self.fallbacks,
             "elapsed_s": self.elapsed_s,
             "worker_s": self.worker_s,
+            "worker_cpu_s": self.worker_cpu_s,
             "status": self.status,
             "message": self.message,
             "format": _FORMAT,
@@ -968,6 +974,7 @@ def load_sweep(path) -> SweepResult:
             fallbacks=meta["fallbacks"],
             elapsed_s=meta["elapsed_s"],
             worker_s=meta["worker_s"],
+            worker_cpu_s=meta.get("worker_cpu_s", 0.0),
             status=meta["status"],
             message=meta["message"],
         )
@@ -1067,13 +1074,19 @@ def sweep(
     chunks = [g[i : i + chunk_size] for i in range(0, g.size, chunk_size)]
     args = [(method, c, n_impacts, transient, start, engine, kernel) for c in chunks]
 
-    if (method == "lanes" and kernel == "cfunc") or (method == "engine" and engine == "heyoka"):
-        # import heyoka (~0.5 s) before a default process pool forks, so that
-        # workers inherit it instead of importing it each
-        import heyoka  # noqa: F401
+    warm = None
+    if method == "lanes":
+        # compile the lane kernels (~1 s with the heyoka import) once, before a
+        # default (fork) pool starts: the workers inherit them instead of each
+        # compiling its own (checked bit for bit in tests/test_sweep.py)
+        def warm():
+            _kernels(kernel)
+    elif engine == "heyoka":
+        def warm():
+            import heyoka  # noqa: F401  (import once, inherited by the workers)
     t0 = _time.perf_counter()
     results = map_tasks(_chunk_task, args, sizes=[len(c) for c in chunks], executor=executor, workers=workers,
-                        progress=progress, desc=f"sweep ({method})", unit="Γ")
+                        progress=progress, desc=f"sweep ({method})", unit="Γ", warm=warm)
     elapsed = _time.perf_counter() - t0
     recs = [r[0] for r in results]
     ok = np.concatenate([r.ok for r in recs])
@@ -1093,6 +1106,7 @@ def sweep(
         fallbacks=sum(r.fallbacks for r in recs),
         elapsed_s=elapsed,
         worker_s=sum(r[1] for r in results),
+        worker_cpu_s=sum(r[2] for r in results),
         scene=scene,
         status=status,
         message=message,
@@ -1109,6 +1123,7 @@ def map_tasks(
     progress: bool | None = None,
     desc: str = "",
     unit: str = "it",
+    warm: Callable | None = None,
 ) -> list:
     """``[fn(*a) for a in args]``, in parallel, results in the order of ``args``.
 
@@ -1128,6 +1143,9 @@ def map_tasks(
     workers : int, optional
     progress : bool, optional
         tqdm bar on stderr; default only when stderr is a terminal.
+    warm : callable, optional
+        Called in this process before the default pool forks its workers (e.g.
+        to compile kernels once, which the forked workers then inherit).
     """
     sizes = list(sizes) if sizes is not None else [1] * len(args)
     own_pool = None
@@ -1136,6 +1154,10 @@ def map_tasks(
         nw = workers if workers is not None else available_workers()
         nw = min(nw, len(args))
         if nw > 1:
+            import multiprocessing
+
+            if warm is not None and multiprocessing.get_start_method(allow_none=False) == "fork":
+                warm()
             own_pool = cf.ProcessPoolExecutor(max_workers=nw)
             ex = own_pool
     results: list = [None] * len(args)

@@ -134,23 +134,34 @@ def main(argv=None) -> dict:
     all_imp = n_gamma * (n_imp + n_tr)
     out.update(sweep_wall_s=wall, us_per_recorded_impact=wall / rec_imp * 1e6,
                us_per_computed_impact=wall / all_imp * 1e6, sweep_status=res.status, fallbacks=res.fallbacks,
-               worker_cpu_s=res.worker_s)
+               worker_wall_s=res.worker_s, worker_cpu_s=res.worker_cpu_s,
+               cpu_us_per_impact=res.worker_cpu_s / all_imp * 1e6,
+               cpu_share=res.worker_cpu_s / max(res.worker_s, 1e-9))
     print(f"lanes sweep: {wall:.2f} s wall -> {out['us_per_recorded_impact']:.3f} µs per recorded impact, "
           f"{out['us_per_computed_impact']:.3f} µs per computed impact (status {res.status}, "
           f"{res.fallbacks} scalar fallbacks)", flush=True)
+    print(f"  workers: {res.worker_cpu_s:.2f} s CPU in {res.worker_s:.2f} s of task wall time "
+          f"({out['cpu_share']:.0%} of a core each: the machine is shared); CPU cost "
+          f"{out['cpu_us_per_impact']:.3f} µs per impact -> {out['cpu_us_per_impact'] / workers:.3f} µs amortised "
+          f"on {workers} idle cores", flush=True)
 
     # 2. plain loop of single-Γ engine runs on a subsample of the same grid
     sub = grid[::LOOP_STRIDE]
     dynsys.engine._compiled(dynsys.EngineOptions())  # compile once, outside the loop (favours the loop)
     t0 = time.perf_counter()
+    c0 = time.process_time()
     for g in sub:
         simulate(float(g), n_impacts=n_imp, transient=n_tr)
     loop = time.perf_counter() - t0
+    loop_cpu = time.process_time() - c0
     loop_us = loop / (sub.size * (n_imp + n_tr)) * 1e6
-    out.update(loop_gammas=int(sub.size), loop_us_per_impact=loop_us,
-               speedup_over_loop=loop_us / out["us_per_computed_impact"])
-    print(f"plain loop of simulate() on {sub.size} Γ: {loop_us:.2f} µs per impact -> lanes are "
-          f"{out['speedup_over_loop']:.1f}x faster", flush=True)
+    loop_cpu_us = loop_cpu / (sub.size * (n_imp + n_tr)) * 1e6
+    out.update(loop_gammas=int(sub.size), loop_us_per_impact=loop_us, loop_cpu_us_per_impact=loop_cpu_us,
+               speedup_over_loop=loop_us / out["us_per_computed_impact"],
+               cpu_speedup_over_loop=loop_cpu_us / out["cpu_us_per_impact"])
+    print(f"plain loop of simulate() on {sub.size} Γ (one process): {loop_us:.2f} µs per impact wall "
+          f"({loop_cpu_us:.2f} CPU) -> the lane sweep is {out['speedup_over_loop']:.1f}x faster in wall time, "
+          f"{out['cpu_speedup_over_loop']:.1f}x in CPU per impact", flush=True)
 
     # 3. scipy solve_ivp on a subsample
     t0 = time.perf_counter()
