@@ -67,6 +67,15 @@ MAX_STEPS_PER_CHUNK: int = 200_000
 
 _CYCLES_SAFETY = 4.0
 
+NEAR_ONE_GAMMA: float = 1e-6
+"""Below Γ - 1 = NEAR_ONE_GAMMA, flights are integrated with steps of at most four
+take-off-window widths (see :meth:`HeyokaEngine.run`)."""
+
+START_CONTACT_TOL: float = 1e-12
+"""A start whose height above the plate is at most this times ``gap_scale(Γ)``
+(g/ω²) has its first flight solved in closed form: its landing, if any, comes
+within ~1e-6 rad, closer to the start than heyoka's event detection resolves."""
+
 
 def default_max_cycles(gamma: float, n_impacts: int) -> float:
     """Default bound on plate cycles for ``n_impacts`` impacts at Γ.
@@ -220,7 +229,7 @@ class EngineOptions:
 class _Ctx:
     """Mutable per-run state reached by the callbacks."""
 
-    __slots__ = ("log", "gamma", "tau_s", "pars", "state", "offset", "n", "n_target", "impact_law")
+    __slots__ = ("log", "gamma", "tau_s", "scale", "fine_dt", "pars", "state", "offset", "n", "n_target", "impact_law")
 
 
 class _ImpactCB:
@@ -232,7 +241,7 @@ class _ImpactCB:
         t, tl = ta.dtime
         st = c.state
         log = c.log
-        w = float(st[1])
+        w = float(st[1]) * c.scale
         st[0] = 0.0
         st[1] = 0.0
         p = c.pars
@@ -245,7 +254,7 @@ class _ImpactCB:
             p[model.PAR_STUCK] = 1.0
             log.impact(c.offset, t, tl, w, True)
         c.n += 1
-        return c.n < c.n_target and t < REDUCE_EVERY
+        return c.n < c.n_target and t < REDUCE_EVERY and not c.fine_dt
 
 
 class _EdgeCB:
@@ -263,6 +272,8 @@ class _EdgeCB:
             p[model.PAR_DEPART] = 1.0
             t, tl = ta.dtime
             c.log.departure(c.offset, t, tl)
+            if c.fine_dt:
+                return False  # the outer loop switches to short steps for the flight
         else:
             p[model.PAR_DEPART] = 0.0
             p[model.PAR_FLIGHT] = 1.0
@@ -299,7 +310,7 @@ def _compiled(opts: EngineOptions):
         ta = hy.taylor_adaptive(
             eq["sys"],
             [0.0, 0.0],
-            pars=[2.0, 0.0, 0.0, 0.0, 0.0, 1.0],
+            pars=[2.0, 0.0, 0.0, 0.0, 0.0, 1.0, 1.0],
             t_events=events,
             tol=opts.tol,
             high_accuracy=opts.high_accuracy,
@@ -388,10 +399,18 @@ class HeyokaEngine:
     def _run(self, hy, ta, ctx, gamma, n_impacts, transient, start, max_cycles, dense, impact_law):
         g, tau_s, tau_e = model.gamma_parameters(gamma)
         log = _Log()
-        ctx.log, ctx.gamma, ctx.tau_s, ctx.impact_law = log, g, tau_s, impact_law
+        sigma = model.gap_scale(g)
+        ctx.log, ctx.gamma, ctx.tau_s, ctx.impact_law, ctx.scale = log, g, tau_s, impact_law, sigma
         ctx.n = 0
         pars, st = ctx.pars, ctx.state
         pars[model.PAR_GAMMA], pars[model.PAR_TAU_S], pars[model.PAR_TAU_E] = g, tau_s, tau_e
+        pars[model.PAR_INV_SCALE] = 1.0 / sigma
+        # Γ → 1⁺: flights last ~ the window width (1e-5 rad at Γ-1 = 1e-11) while a
+        # Taylor step is ~1 rad, and heyoka's polynomial root finder fails on event
+        # polynomials spanning that many orders of magnitude.  Below
+        # NEAR_ONE_GAMMA the steps of each flight are bounded by 4 window widths
+        # (sticks keep long steps: the run pauses at every take-off and impact).
+        ctx.fine_dt = 4.0 * (tau_e - tau_s) if g - 1.0 < NEAR_ONE_GAMMA else 0.0
         k0, ph0 = reduce_phase(start.phase)
         ctx.offset = k0
         ta.time = ph0
@@ -412,13 +431,33 @@ class HeyokaEngine:
             # hits the plate at the start instant: apply the impact law here,
             # not through an event root at the start time
             set_mode(Mode.FLIGHT)
-            st[1] = start.velocity
+            st[1] = start.velocity / sigma
+            ctx.n_target = total
+            ta.t_events[0].callback(ta, 0)
+        elif start.height == 0.0:
+            # leaves the plate upwards: the gap has a root at the start, where
+            # heyoka's root finding is ill-posed (a later root in the same step
+            # can be missed).  The gap stays >= w s/2 > 0 for s <= w/(Γ+1)
+            # (|h''| <= Γ+1), so fly that long with the impact event disarmed.
+            set_mode(Mode.DEPART)
+            st[1] = start.velocity / sigma
+            ctx.n_target = total
+            ta.propagate_until(ph0 + start.velocity / (g + 1.0))
+            if pars[model.PAR_DEPART] == 1.0:
+                set_mode(Mode.FLIGHT)
+        elif start.height <= START_CONTACT_TOL * sigma:
+            # a landing within ~1e-6 rad of the start: below what event detection
+            # resolves reliably; take this first flight in closed form
+            land = find_landing(Flight(g, ph0, start.height, start.velocity), tau_s)
+            set_mode(Mode.FLIGHT)
+            ta.time = ph0 + land.duration
+            st[1] = min(land.relative_velocity, 0.0) / sigma
             ctx.n_target = total
             ta.t_events[0].callback(ta, 0)
         else:
             set_mode(Mode.FLIGHT)
-            st[0] = start.height
-            st[1] = start.velocity
+            st[0] = start.height / sigma
+            st[1] = start.velocity / sigma
 
         status, message = Status.COMPLETED, ""
         samples = []
@@ -437,7 +476,10 @@ class HeyokaEngine:
                 # long flights are cut into chunks too, so that sin(t) is never
                 # evaluated at a large t (ulp(t) would become a phase error)
                 t_stop = min(t_bound, REDUCE_EVERY + TWO_PI)
-                res = ta.propagate_until(t_stop, max_steps=MAX_STEPS_PER_CHUNK, c_output=want_dense)
+                kw = {}
+                if ctx.fine_dt and pars[model.PAR_STUCK] != 1.0:
+                    kw["max_delta_t"] = ctx.fine_dt
+                res = ta.propagate_until(t_stop, max_steps=MAX_STEPS_PER_CHUNK, c_output=want_dense, **kw)
                 oc = res[0]
                 if want_dense and res[4] is not None:
                     samples.append((ctx.offset, t_from, ta.time, res[4]))
@@ -464,7 +506,7 @@ class HeyokaEngine:
                 break
 
         cycles = ctx.offset - k0 + (ta.time - ph0) / TWO_PI
-        traj = _sample_dense(samples, g, dense) if dense else None
+        traj = _sample_dense(samples, g, dense, sigma) if dense else None
         ctx.log = None
         return RunResult(
             status=status,
@@ -478,7 +520,7 @@ class HeyokaEngine:
         )
 
 
-def _sample_dense(samples, gamma, per_cycle) -> Trajectory | None:
+def _sample_dense(samples, gamma, per_cycle, sigma=1.0) -> Trajectory | None:
     ts, hs, ws = [], [], []
     dt = TWO_PI / per_cycle
     for offset, t0, t1, co in samples:
@@ -495,8 +537,8 @@ def _sample_dense(samples, gamma, per_cycle) -> Trajectory | None:
         # buffer that the next call overwrites)
         vals = np.array(co(np.ascontiguousarray(grid, dtype=float)), copy=True).reshape(len(grid), -1)
         ts.append(grid_abs)
-        hs.append(vals[:, 0])
-        ws.append(vals[:, 1])
+        hs.append(vals[:, 0] * sigma)
+        ws.append(vals[:, 1] * sigma)
     if not ts:
         return None
     t = np.concatenate(ts)

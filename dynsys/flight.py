@@ -165,11 +165,31 @@ def _breakpoints(fl: Flight, smax: float, tau_s: float) -> list[float]:
 
 
 def _root(f, a, b, fa, fb):
+    """Root of f in [a, b] given a sign change; Brent, then bisection if Brent stalls.
+
+    Bisection on doubles terminates (at most ~2100 halvings reach adjacent
+    doubles), so this always returns; Brent is only the fast path.
+    """
     if fa == 0.0:
         return a
     if fb == 0.0:
         return b
-    return brentq(f, a, b, xtol=1e-300, rtol=8.9e-16, maxiter=200)
+    try:
+        return brentq(f, a, b, xtol=1e-300, rtol=8.9e-16, maxiter=500)
+    except RuntimeError:
+        pass
+    for _ in range(2200):
+        m = 0.5 * (a + b)
+        if m <= a or m >= b:
+            break
+        fm = f(m)
+        if fm == 0.0:
+            return m
+        if (fm < 0.0) == (fa < 0.0):
+            a, fa = m, fm
+        else:
+            b = m
+    return b
 
 
 def find_landing(fl: Flight, tau_s: float | None = None) -> Landing:

@@ -47,7 +47,9 @@ __all__ = [
     "PAR_FLIGHT",
     "PAR_DEPART",
     "PAR_STUCK",
+    "PAR_INV_SCALE",
     "N_PARS",
+    "gap_scale",
     "WINDOW_EDGE_TOL",
     "TWO_PI",
     "takeoff_phase",
@@ -95,8 +97,8 @@ class Mode(enum.IntEnum):
 
 
 # runtime parameters of the compiled integrator (hy.par[...])
-PAR_GAMMA, PAR_TAU_S, PAR_TAU_E, PAR_FLIGHT, PAR_DEPART, PAR_STUCK = range(6)
-N_PARS = 6
+PAR_GAMMA, PAR_TAU_S, PAR_TAU_E, PAR_FLIGHT, PAR_DEPART, PAR_STUCK, PAR_INV_SCALE = range(7)
+N_PARS = 7
 
 
 def takeoff_phase(gamma: float) -> float:
@@ -260,6 +262,18 @@ def next_takeoff_split(tau: float, gamma: float, tau_s: float | None = None) -> 
     return k, tau_s
 
 
+def gap_scale(gamma: float) -> float:
+    """Scale σ (g/ω²) of the integrator's gap variable: min(1, (Γ-1)²).
+
+    As Γ → 1⁺ the take-off window shrinks to width ~2√(2(Γ-1)) and the excess
+    acceleration to Γ-1, so flights have gaps ~(Γ-1)²: 1e-24 g/ω² at Γ = 1+1e-12,
+    far below any absolute tolerance.  The integrator therefore carries h/σ and
+    w/σ, which are O(1) for every Γ; for Γ ≥ 2, σ = 1 and nothing changes.
+    """
+    d = gamma - 1.0
+    return min(1.0, d * d)
+
+
 def gamma_parameters(gamma: float) -> tuple[float, float, float]:
     """(Γ, tau_s, tau_e) as loaded into the integrator's runtime parameters."""
     tau_s = takeoff_phase(gamma)
@@ -295,9 +309,11 @@ def build_equations():
     tau_s = hy.par[PAR_TAU_S]
     tau_e = hy.par[PAR_TAU_E]
     p_flight, p_depart, p_stuck = hy.par[PAR_FLIGHT], hy.par[PAR_DEPART], hy.par[PAR_STUCK]
+    inv_scale = hy.par[PAR_INV_SCALE]
     excess = -2.0 * gam * hy.sin(0.5 * (t - tau_s)) * hy.sin(0.5 * (t - tau_e))
+    # h, w here are the gap and relative velocity divided by gap_scale(Γ).
     # In STUCK the ball moves with the plate: h and w stay at exactly zero.
-    sys = [(h, w), (w, (1.0 - p_stuck) * excess)]
+    sys = [(h, w), (w, (1.0 - p_stuck) * inv_scale * excess)]
     # Take-off and window end use the single factor of the excess acceleration
     # that vanishes there: sin((t - tau_s)/2) is zero exactly at the upward
     # crossings of Γ sin t = 1 (Eq. (1)), sin((t - tau_e)/2) at the downward
