@@ -93,21 +93,38 @@ def scipy_run(gamma: float, n_impacts: int, rtol: float = 1e-12):
     return np.array(cyc), np.array(ph_out)
 
 
-def one_step_check(gammas) -> float:
-    """Max |Δphase| (rad) of one lane step vs the heyoka engine's next impact."""
-    worst = 0.0
+def one_step_check(gammas) -> dict:
+    """One lane step from each engine departure vs both engines' next impact.
+
+    Returns max |Δphase| (rad) against the heyoka and the closed-form engine, and for
+    every departure where the lanes and heyoka differ by more than 1e-12 rad, the
+    errors of both against the 50-digit mpmath reference of ``tests/_reference.py``
+    (if importable).
+    """
+    ref = None
+    try:
+        sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..", "tests"))
+        import _reference as ref  # noqa: F811
+    except ImportError:  # pragma: no cover - tests folder not present
+        pass
+    out = {"vs_heyoka": 0.0, "vs_closed_form": 0.0, "disputes": []}
     for g in gammas:
-        r = simulate(float(g), n_impacts=60, transient=200).impacts
-        dep = r.takeoff_phase[:-1]
-        st = sweep.LaneState(gamma=np.full(dep.size, g), phase=dep, cycle=np.zeros(dep.size, dtype=np.int64))
-        m = sweep.lane_map(st)
-        d = np.abs((m.phase - r.phase[1:] + math.pi) % TWO_PI - math.pi)
-        # near-tangent landings (|w⁻| < 0.05) have a root error ~eps/|w⁻| in any double
-        # method; they are checked against mpmath in tests/test_sweep.py
-        clean = np.abs(r.v_rel[1:]) >= 0.05
-        if clean.any():
-            worst = max(worst, float(d[clean].max()))
-    return worst
+        for eng, key in (("heyoka", "vs_heyoka"), ("closed-form", "vs_closed_form")):
+            r = simulate(float(g), n_impacts=60, transient=200, engine=eng).impacts
+            dep = r.takeoff_phase[:-1]
+            st = sweep.LaneState(gamma=np.full(dep.size, g), phase=dep, cycle=np.zeros(dep.size, dtype=np.int64))
+            m = sweep.lane_map(st)
+            d = np.abs((m.phase - r.phase[1:] + math.pi) % TWO_PI - math.pi)
+            out[key] = max(out[key], float(d.max()))
+            if eng == "heyoka" and ref is not None:
+                dep_cycle = np.rint((r.takeoff_time[:-1] - r.takeoff_phase[:-1]) / TWO_PI).astype(np.int64)
+                for i in np.nonzero(d > 1e-12)[0][:3]:
+                    t = ref.reference_run(float(g), 1, phase=float(dep[i])).impacts[0].time
+                    out["disputes"].append({
+                        "gamma": float(g), "v_rel": float(r.v_rel[i + 1]),
+                        "lanes_err": ref.wrapped_error(int(m.cycle[i]), float(m.phase[i]), t),
+                        "heyoka_err": ref.wrapped_error(int(r.cycle[i + 1] - dep_cycle[i]), float(r.phase[i + 1]), t)})
+    return out
 
 
 def main(argv=None) -> dict:
@@ -197,9 +214,15 @@ def main(argv=None) -> dict:
 
     # 5. validation against the engine
     chk = np.linspace(G_LO, G_HI, CHECK_GAMMAS // (10 if args.quick else 1))
-    out["max_one_step_phase_diff_rad"] = one_step_check(chk)
-    print(f"validation: one lane step vs heyoka engine, {chk.size} Γ: max |Δphase| = "
-          f"{out['max_one_step_phase_diff_rad']:.2e} rad", flush=True)
+    chk_out = one_step_check(chk)
+    out.update(one_step_vs_heyoka_rad=chk_out["vs_heyoka"], one_step_vs_closed_form_rad=chk_out["vs_closed_form"],
+               disputes=chk_out["disputes"])
+    print(f"validation, one lane step from each engine departure, {chk.size} Γ x 59 departures: max |Δphase| "
+          f"{chk_out['vs_heyoka']:.2e} rad vs the heyoka engine, {chk_out['vs_closed_form']:.2e} rad vs the "
+          f"closed-form engine", flush=True)
+    for dsp in chk_out["disputes"]:
+        print(f"  lanes vs heyoka > 1e-12 at Γ={dsp['gamma']:.6f} (|w⁻|={abs(dsp['v_rel']):.3f}): error against "
+              f"mpmath: lanes {dsp['lanes_err']:.1e}, heyoka {dsp['heyoka_err']:.1e} rad")
     out["load_avg_after"] = os.getloadavg()[0]
     target = 2.0
     print(f"target <= {target} µs per impact amortised: "
