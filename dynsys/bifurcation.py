@@ -368,12 +368,13 @@ def closed_form_event(kind: str, pattern: str, gamma_guess: float, *, cycles: in
         it = itinerary(gamma_guess)
         guess_flights = [st.flight_time for st in it.landings[:m]]
     mp.mp.dps = dps
-    n_fl = m if kind == "edge-s" else m
-    # unknowns: Γ, s_1..s_m (edge-s)  or  Γ, s_1..s_m, t (tangency; t from p_m... the
-    # last listed flight is the one from p_{m} whose tangency we seek)
-    guess = [mp.mpf(gamma_guess)] + [mp.mpf(x) for x in guess_flights[:n_fl]]
+    # unknowns: edge-s: Γ, s_1..s_m;  tangency: Γ, s_1..s_{m-1}, t (the m-th flight is
+    # the one that touches the plate, at time t after its departure)
+    guess = [mp.mpf(gamma_guess)] + [mp.mpf(x) for x in guess_flights[:m]]
     if kind == "tangency":
-        guess = guess[:m]  # Γ, s_1..s_{m-1}: the m-th flight is replaced by the tangency
+        if guess_tangency is None:
+            raise ParameterError("guess_tangency", guess_tangency, "is required for kind='tangency'")
+        guess = guess[:m]
         guess.append(mp.mpf(guess_tangency))
 
     def landing(G, p, s):
@@ -1004,9 +1005,10 @@ def _require_band(n):
 def locate_loss_of_sticking(n: int) -> BifurcationPoint:
     """Numerically locate the loss of sticking of the period-n sticking orbit (oracle: Γ_cn).
 
-    Brackets Γ between the band's start and the flip closed form is *not* used:
-    the bracket is [Γ*_{n-1}, Γ*_n] scanned by the itinerary of tau_s
-    (first landing: S -> I), then brentq on the wrapped phase difference.
+    No closed form is used: band n is scanned with :func:`probe` (step
+    4·:data:`GRID_STEP`) for the first change away from nT:S, and the change is
+    solved by :func:`locate_transition` (brentq on the wrapped phase difference
+    between the take-off flight's landing and tau_s).
     """
     n = _require_band(n)
     return _locate_first(n, lambda p: p.signature == f"{n}T:S", lambda p: p.signature != f"{n}T:S")
