@@ -16,6 +16,9 @@ are all inside the measured wall time).  Printed:
   :data:`SCIPY_IMPACTS` impacts;
 * the single-process cost of the two lane kernels (numpy vs cfunc), which is
   where the compiled heyoka functions pay or not;
+* the cost per event of heyoka's event handling with a Python callback, scalar
+  and batch mode (:func:`callback_floor`): the floor of any sweep built on the
+  heyoka integrator's events (batch mode, ensemble propagation);
 * the validation: one lane step from each engine departure against the heyoka
   engine's next impact, max |Δphase| over :data:`CHECK_GAMMAS` Γ values.
 
@@ -127,6 +130,52 @@ def one_step_check(gammas) -> dict:
     return out
 
 
+def callback_floor(span: float = 3000.0) -> dict:
+    """µs per event of heyoka event handling with a Python callback, scalar and batch(4).
+
+    A toy with the same gap equation and a downward ``h = 0`` event whose Python
+    callback relaunches the ball (relative velocity set to 1 g/ω, so events keep
+    coming).  Any heyoka approach that handles impacts in callbacks (the engine,
+    batch mode, ensemble propagation, whose threads share the GIL for callbacks)
+    pays at least this per impact; it is the floor the lanes have to beat.
+    """
+    import heyoka as hy
+
+    h, w = hy.make_vars("h", "w")
+    eqs = [(h, w), (w, hy.par[0] * hy.sin(hy.time) - 1.0)]
+    n = [0]
+
+    def cb(ta, d_sgn):
+        n[0] += 1
+        ta.state[1] = 1.0  # relaunch: short flights, many events
+        return True
+
+    ta = hy.taylor_adaptive(eqs, [0.1, 2.0], pars=[3.0],
+                            t_events=[hy.t_event(h, callback=cb, direction=hy.event_direction.negative)])
+    ta.propagate_until(10.0)
+    n[0] = 0
+    t0 = time.perf_counter()
+    ta.propagate_until(10.0 + span)
+    scalar = (time.perf_counter() - t0) / max(n[0], 1) * 1e6
+    nb = [0]
+
+    def cbb(ta, d_sgn, idx):
+        nb[0] += 1
+        ta.state[1, idx] = 1.0
+        return True
+
+    B = 4
+    tb = hy.taylor_adaptive_batch(eqs, np.array([[0.1] * B, [2.0] * B]), pars=np.array([[3.0, 3.1, 3.2, 3.3]]),
+                                  t_events=[hy.t_event_batch(h, callback=cbb, direction=hy.event_direction.negative)])
+    tb.propagate_until(10.0)
+    nb[0] = 0
+    t0 = time.perf_counter()
+    tb.propagate_until(10.0 + span)
+    batch = (time.perf_counter() - t0) / max(nb[0], 1) * 1e6
+    return {"scalar_us_per_event": scalar, "scalar_events": n[0], "batch4_us_per_event": batch,
+            "batch4_events": nb[0]}
+
+
 def main(argv=None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="10x smaller sizes (smoke test)")
@@ -211,6 +260,13 @@ def main(argv=None) -> dict:
         us = (time.perf_counter() - t0) / (KERNEL_LANES * KERNEL_IMPACTS // (10 if args.quick else 1)) * 1e6
         out[f"kernel_{k}_us_per_impact_1proc"] = us
         print(f"kernel {k}: {us:.3f} µs per impact in one process ({KERNEL_LANES} lanes)", flush=True)
+
+    # 4b. the floor of callback-based heyoka approaches
+    fl = callback_floor()
+    out.update(callback_floor=fl)
+    print(f"heyoka events with a Python callback (toy, relaunch): {fl['scalar_us_per_event']:.2f} µs per event "
+          f"scalar, {fl['batch4_us_per_event']:.2f} µs per event in batch mode (4 lanes) -> floor of any "
+          "callback-based heyoka sweep (engine, batch, ensemble)", flush=True)
 
     # 5. validation against the engine
     chk = np.linspace(G_LO, G_HI, CHECK_GAMMAS // (10 if args.quick else 1))
