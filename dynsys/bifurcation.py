@@ -51,7 +51,6 @@ import time as _time
 
 from scipy.optimize import brentq
 
-from . import model
 from ._validate import ParameterError, check_finite, check_gamma, check_positive, check_positive_int
 from .flight import Flight, find_landing
 from .model import TWO_PI, departs_immediately, reduce_phase, takeoff_phase
