@@ -48,6 +48,19 @@ from .returnmap import (
     solve_orbit,
     takeoff_map,
 )
+from .bifurcation import (
+    BifurcationPoint,
+    CascadeTable,
+    Family,
+    cascade,
+    family_graph,
+    grazing_gamma,
+    itinerary,
+    locate_transition,
+    loss_of_sticking_gamma,
+    onset_of_sticking_gamma,
+    period_doubling_gamma,
+)
 from .classify import CASE_DEFINITIONS, CASES, Classification, classify, classify_gamma
 from .energy import (
     DEFAULT_ENERGY_MODEL,
@@ -119,6 +132,18 @@ __all__ = [
     "iterate_map",
     "solve_orbit",
     "takeoff_map",
+    # bifurcations
+    "BifurcationPoint",
+    "CascadeTable",
+    "Family",
+    "cascade",
+    "family_graph",
+    "grazing_gamma",
+    "itinerary",
+    "locate_transition",
+    "loss_of_sticking_gamma",
+    "onset_of_sticking_gamma",
+    "period_doubling_gamma",
     # classification
     "CASE_DEFINITIONS",
     "CASES",
