@@ -462,8 +462,8 @@ class _Ctx:
         self.files.append((path, what))
 
 
-def _orbit_chunk(gammas, grains_kw, drive_kw, energy_model, haff_gamma, with_energy):
-    """Worker task: find_orbit + classify (+ energy_report) for some Γ."""
+def _orbit_chunk(gammas):
+    """Worker task: find_orbit + classify for some Γ (the orbit carries its multipliers)."""
     from .classify import classify
     from .returnmap import find_orbit
 
@@ -515,9 +515,8 @@ def _node_orbits(ctx, deps, *, resolution):
 
     grid = ctx.scene.grid(resolution)
     ctx.work["orbit_solves"] += int(grid.size)  # each find_orbit computes the multipliers
-    sc = ctx.scene
     chunks = _chunks(list(grid), max(1, math.ceil(grid.size / (4 * (_workers(ctx) or _ncores())))))
-    args = [(c, dataclasses.asdict(sc.grains), sc.drive_kw, sc.energy_model, sc.haff_gamma, False) for c in chunks]
+    args = [(c,) for c in chunks]
     res = map_tasks(_orbit_chunk, args, sizes=[len(c) for c in chunks], executor=ctx.executor,
                     workers=_workers(ctx), progress=ctx.progress, desc="orbits", unit="Γ")
     return [r for part in res for r in part]

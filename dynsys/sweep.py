@@ -49,7 +49,6 @@ from __future__ import annotations
 
 import concurrent.futures as cf
 import dataclasses
-import io
 import json
 import math
 import os
