@@ -232,8 +232,13 @@ def fig2_trajectories(tr: dict, path, *, cycles: int = 4, drive_kw: dict | None 
             ax.set_ylabel("height (mm)")
         for ax in list(axes.flat)[n:]:
             ax.set_visible(False)
-        h, l = axes.flat[0].get_legend_handles_labels()
-        fig.legend(h, l, loc="lower center", ncol=4, frameon=False, bbox_to_anchor=(0.5, -0.01))
+        from matplotlib.lines import Line2D
+
+        handles = [Line2D([], [], color="k", lw=1.0, ls="-"), Line2D([], [], color="0.35", lw=1.2, ls="--"),
+                   Line2D([], [], ls="", marker="o", ms=3.5, mfc="none", mec="k"),
+                   Line2D([], [], ls="", marker="x", ms=4, color="k")]
+        fig.legend(handles, ["plate", "sphere", "sticking collision", "instantaneous collision"],
+                   loc="lower center", ncol=4, frameon=False, bbox_to_anchor=(0.5, -0.01))
         f = drive_kw.get("frequency_hz", 20.0)
         fig.suptitle(f"Trajectories of the sphere (dashed) and the plate (solid), f = {f:g} Hz; "
                      "Γ of each case chosen by the classifier", fontsize=9)
@@ -316,14 +321,22 @@ def stability(rows: list[dict], path) -> str:
                 x, y = np.array(pts).T
                 ax.plot(x, y, "o", ms=2.2, color=CASE_COLORS[c], label=f"Case {c}" if c != "other" else "other")
         g = [r["gamma"] for r in rows]
+        # closed form of the flight-locked period-n orbit (docs/model.md):
+        # λ = 1 - sqrt(Γ² - n²π²) from Γcn (λ = 0) to the flip sqrt(n²π² + 4) (λ = -1)
+        for n in range(1, 4):
+            lo, hi = critical_gamma(n), math.sqrt((n * math.pi) ** 2 + 4.0)
+            if lo < max(g):
+                x = np.linspace(lo, min(hi, max(g)), 100)
+                ax.plot(x, 1.0 - np.sqrt(x * x - (n * math.pi) ** 2), "-", color="k", lw=0.7,
+                        label=r"$1-\sqrt{\Gamma^2-n^2\pi^2}$ (flight-locked)" if n == 1 else None, zorder=3)
         for v in (-1.0, 1.0):
             ax.axhline(v, color="k", ls=":", lw=0.7)
         ax.set_xlim(min(g), max(g))
-        ax.set_ylim(-1.3, 1.3)
+        ax.set_ylim(-1.3, 1.55)
         _refs(ax, min(g), max(g))
         ax.set_xlabel(r"$\Gamma$")
         ax.set_ylabel(r"multiplier $\lambda = \prod\, d\varphi_{i+1}/d\varphi_i$")
-        ax.legend(loc="lower left", ncol=5, frameon=False)
+        ax.legend(loc="upper center", ncol=3, frameon=False, fontsize=8)
         return _save(fig, path)
 
 
