@@ -226,8 +226,10 @@ def fig2_trajectories(tr: dict, path, *, cycles: int = 4, drive_kw: dict | None 
             ax.plot(ti[rec.stuck[imp]], yi[rec.stuck[imp]], "o", ms=3.5, mfc="none", mec="k", label="sticking collision")
             ax.plot(ti[~rec.stuck[imp]], yi[~rec.stuck[imp]], "x", ms=4, color="k", label="instantaneous collision")
             ax.set_xlim(0, show)
-            ax.set_title(f"({'abcd'[cases.index(case)] if cases.index(case) < 4 else ''}) Case {case}: "
-                         f"Γ = {e['gamma']:.4f}, orbit {e['signature']}", fontsize=9)
+            i = cases.index(case)
+            tag = f"({'abcdefgh'[i]}) " if i < 8 else ""
+            ax.set_title(tag + e.get("label", f"Case {case}: Γ = {e['gamma']:.4f}, orbit {e['signature']}"),
+                         fontsize=9)
             ax.set_xlabel(r"time $t$ ($T = 1/f$)")
             ax.set_ylabel("height (mm)")
         for ax in list(axes.flat)[n:]:
@@ -240,8 +242,8 @@ def fig2_trajectories(tr: dict, path, *, cycles: int = 4, drive_kw: dict | None 
         fig.legend(handles, ["plate", "sphere", "sticking collision", "instantaneous collision"],
                    loc="lower center", ncol=4, frameon=False, bbox_to_anchor=(0.5, -0.01))
         f = drive_kw.get("frequency_hz", 20.0)
-        fig.suptitle(f"Trajectories of the sphere (dashed) and the plate (solid), f = {f:g} Hz; "
-                     "Γ of each case chosen by the classifier", fontsize=9)
+        how = "" if any("label" in tr[c] for c in cases) else "; Γ of each case chosen by the classifier"
+        fig.suptitle(f"Trajectories of the sphere (dashed) and the plate (solid), f = {f:g} Hz{how}", fontsize=9)
         fig.tight_layout(rect=(0, 0.05, 1, 0.97))
         return _save(fig, path)
 

@@ -19,7 +19,7 @@ reference and examples)::
     [gamma]       value = 4.2   or   min, max, resolution
     [run]         impacts, transient, method ("lanes"|"engine"), chunk_size, workers
     [outputs.bifurcation]    quantity, units, points, resolution, file  (Fig. 1)
-    [outputs.trajectories]   cases, cycles, samples_per_cycle, scan_resolution, file  (Fig. 2)
+    [outputs.trajectories]   cases, cycles, samples_per_cycle, scan_resolution, gammas, file  (Fig. 2)
     [outputs.classification] resolution, file                       (Case I-IV table)
     [outputs.energy]         resolution, energy_model, file         (Fig. 3: P and E₀)
     [outputs.stability]      resolution, file                       (multipliers vs Γ)
@@ -173,6 +173,7 @@ _OUTPUTS: dict[str, dict[str, _Key]] = {
         "cycles": _Key((int,), 4, _ge(1), "plate cycles shown"),
         "samples_per_cycle": _Key((int,), 200, _ge(8)),
         "scan_resolution": _Key((int,), 0, _ge(0), "Γ scan for the classifier (0: [gamma].resolution)"),
+        "gammas": _Key((list,), [], None, "draw these Γ instead of one per case (each classified)"),
         "file": _Key((str,), "fig2_trajectories.png"),
     },
     "classification": {
@@ -386,7 +387,7 @@ def parse_scene(text: str, source: str = "<string>") -> Scene:
         if kind not in _OUTPUTS:
             ck.fail(("outputs", kind), opts, f"unknown output; allowed: {list(OUTPUT_KINDS)}")
         o = ck.table(opts, ("outputs", kind), _OUTPUTS[kind])
-        if "gammas" in o:
+        if "gammas" in o and not (kind == "trajectories" and not o["gammas"]):
             if not o["gammas"]:
                 if g["min"] == g["max"]:
                     o["gammas"] = [g["min"]]
@@ -585,6 +586,29 @@ def _node_trajectories(ctx, deps, *, resolution, cases, cycles, samples_per_cycl
     return out
 
 
+def _node_trajectories_at(ctx, deps, *, gammas, cycles, samples_per_cycle):
+    """Dense trajectories at given Γ, each labelled with its orbit and case."""
+    from .classify import classify
+    from .engine import simulate
+    from .returnmap import find_orbit
+
+    out = {}
+    for g in gammas:
+        o = find_orbit(g)
+        ctx.work["orbit_solves"] += 1
+        c = classify(o)
+        period = o.period or 1
+        per_period = max(1, len(o.pattern))
+        shown = max(cycles, 2 * period) if o.converged else cycles
+        n = math.ceil((shown + 2 * period) * per_period / period) + 2 if o.converged else 4 * shown + 4
+        res = simulate(g, n_impacts=n, transient=TRAJECTORY_TRANSIENT, dense=samples_per_cycle)
+        ctx.work["dense_trajectories"] += 1
+        out[f"Γ={g:g}"] = {"gamma": g, "run": res, "signature": c.signature, "cycles": shown, "period": period,
+                           "label": f"Γ = {g:.4f}: " + (f"Case {c.case}" if c.case != "other" else "other") +
+                                    f", orbit {c.signature}"}
+    return out
+
+
 def _node_return_map(ctx, deps, *, gammas, impacts, transient):
     from .sweep import run_lanes
 
@@ -663,7 +687,8 @@ def _out_trajectories(ctx, deps, *, key, opts):
         ctx.notes.append("trajectories: nothing to draw")
         return
     p = plot.fig2_trajectories(tr, ctx.path(opts["file"]), cycles=opts["cycles"], drive_kw=ctx.scene.drive_kw)
-    ctx.wrote(p, "Fig. 2: ball and plate trajectories, Cases " + ", ".join(tr))
+    what = ", ".join(tr) if opts["gammas"] else "Cases " + ", ".join(tr)
+    ctx.wrote(p, "Fig. 2: ball and plate trajectories, " + what)
 
 
 def _paper_ranges():
@@ -894,6 +919,7 @@ _COMPUTE = {
     "energy": _node_energy,
     "case_picks": _node_case_picks,
     "trajectories": _node_trajectories,
+    "trajectories_at": _node_trajectories_at,
     "return_map": _node_return_map,
     "impacts": _node_impacts,
     "cascades": _node_cascades,
@@ -994,6 +1020,10 @@ def build_plan(scene: Scene) -> Plan:
             r = o["resolution"] or res0
             dep = plan._add(("energy", r, o["energy_model"]), _node_energy,
                             {"resolution": r, "energy_model": o["energy_model"]}, [orbits(r)])
+        elif kind == "trajectories" and o["gammas"]:
+            gs = tuple(o["gammas"])
+            dep = plan._add(("trajectories_at", gs, o["cycles"], o["samples_per_cycle"]), _node_trajectories_at,
+                            {"gammas": gs, "cycles": o["cycles"], "samples_per_cycle": o["samples_per_cycle"]})
         elif kind == "trajectories":
             r = o["scan_resolution"] or res0
             picks = plan._add(("case_picks", r), _node_case_picks, {"resolution": r}, [orbits(r)])

@@ -238,3 +238,15 @@ impacts = 50
     assert doc["runs"][0]["gamma"] == 4.2 and len(doc["runs"][0]["impacts"]["phase"]) == 5
     assert rep.counts == {"impacts": 1, "return_map": 1, "out:impacts": 1, "out:return_map": 1}
     assert "wrote 2 files" in rep.summary()
+
+
+def test_trajectories_at_given_gammas(tmp_path, monkeypatch):
+    # with `gammas`, Fig. 2 draws those Γ (each classified for its label): no scan
+    spy = _Spy(monkeypatch)
+    text = "[gamma]\nmin = 2.0\nmax = 8.0\n[outputs.trajectories]\ngammas = [2.5, 5.0]\n"
+    plan = sc.build_plan(sc.parse_scene(text))
+    assert [n[0] for n in plan.computations()] == ["trajectories_at"]
+    rep = plan.run(str(tmp_path), workers=1, progress=False)
+    assert spy.calls["find_orbit"] == 2 and spy.calls["dense_runs"] == 2
+    labels = [e["label"] for e in rep.results[plan.computations()[0]].values()]
+    assert labels[0].startswith("Γ = 2.5000: Case I") and labels[1].startswith("Γ = 5.0000: Case III")
