@@ -466,11 +466,13 @@ def family_graph(G, path, *, per_row: int = 5) -> str:
             lo, hi = a.get("gamma_lo"), a.get("gamma_hi")
             labels[n] = sig + (f"\n{float(lo):.4f}–{float(hi):.4f}" if lo is not None and hi is not None else "")
             colors.append("#eeeeee" if a.get("complex") else "#e8f0fa")
-        nx.draw_networkx_nodes(G, pos, ax=ax, node_shape="s", node_size=1500, node_color=colors,
-                               edgecolors="#334466", linewidths=0.8)
-        nx.draw_networkx_labels(G, pos, labels=labels, ax=ax, font_size=6)
+        # boxes sized to their text: labels with a bbox instead of fixed-size node markers
+        for n, col in zip(G.nodes, colors):
+            x, y = pos[n]
+            ax.text(x, y, labels[n], ha="center", va="center", fontsize=6.5, zorder=3,
+                    bbox={"boxstyle": "round,pad=0.4", "fc": col, "ec": "#334466", "lw": 0.8})
         ecol = [_KIND_STYLE.get(a.get("kind"), ("", "C7"))[1] for _, _, a in G.edges(data=True)]
-        nx.draw_networkx_edges(G, pos, ax=ax, arrows=True, arrowsize=9, node_size=1500, node_shape="s",
+        nx.draw_networkx_edges(G, pos, ax=ax, arrows=True, arrowsize=9, node_size=2600, node_shape="s",
                                edge_color=ecol, width=1.1)
         for u, v, a in G.edges(data=True):
             (x0, y0), (x1, y1) = pos[u], pos[v]
