@@ -17,7 +17,7 @@ from dynsys.params import critical_gamma
 # docs/model.md (near-tangent second landing), and in the band-2 windows.
 GRAZE = 4.6033388487517
 HARD = [1.0005, 1.05, 1.7, 2.9, critical_gamma(1) - 1e-6, critical_gamma(1) + 1e-6, 3.5, 3.724, 4.2,
-        GRAZE - 1e-4, GRAZE + 1e-4, 5.3, 6.36, 6.8, 7.25, 7.5, 7.9, 8.0]
+        GRAZE - 1e-4, GRAZE + 1e-4, 5.3, 6.36, 6.8, 7.25, 7.5, 7.9, 8.0, 15.0, 25.0]
 
 
 def _one_step_error(gamma, engine, kernel, n=120):
@@ -65,6 +65,20 @@ def test_near_grazing_against_mpmath(kernel):
             rr = ref.reference_run(g, 1, phase=float(phi))
             err = ref.wrapped_error(int(m.cycle[i]), float(m.phase[i]), rr.impacts[0].time)
             assert err <= 1e-12, (g, i, err, float(m.v_rel[i]))
+
+
+def test_scalar_fallback_gives_the_same_impacts(monkeypatch):
+    # With the Newton bound cut to 2 iterations most flights go to the bracketing
+    # fallback (dynsys.flight.find_landing); the impacts are the same to rounding
+    # (1e-12 rad: two independent root solvers of the same gap function).
+    g = np.linspace(1.1, 7.9, 30)
+    ref = sw.run_lanes(g, n_impacts=15, kernel="numpy")
+    assert ref.fallbacks == 0
+    monkeypatch.setattr(sw, "NEWTON_MAX_ITER", 2)
+    fb = sw.run_lanes(g, n_impacts=15, kernel="numpy")
+    assert fb.fallbacks > 0 and fb.ok.all()
+    assert np.abs(fb.phase - ref.phase).max() <= 1e-12
+    assert np.array_equal(fb.stuck, ref.stuck)
 
 
 def test_kernels_agree():
