@@ -61,6 +61,8 @@ from .bifurcation import (
     onset_of_sticking_gamma,
     period_doubling_gamma,
 )
+from .sweep import LaneState, SweepResult, lane_map, load_sweep, run_lanes, sweep
+from .scene import Plan, Scene, SceneReport, build_plan, default_scene_text, load_scene, parse_scene, run_scene
 from .classify import CASE_DEFINITIONS, CASES, Classification, classify, classify_gamma
 from .energy import (
     DEFAULT_ENERGY_MODEL,
@@ -144,6 +146,21 @@ __all__ = [
     "loss_of_sticking_gamma",
     "onset_of_sticking_gamma",
     "period_doubling_gamma",
+    # sweeps and scenes
+    "LaneState",
+    "SweepResult",
+    "lane_map",
+    "load_sweep",
+    "run_lanes",
+    "sweep",
+    "Plan",
+    "Scene",
+    "SceneReport",
+    "build_plan",
+    "default_scene_text",
+    "load_scene",
+    "parse_scene",
+    "run_scene",
     # classification
     "CASE_DEFINITIONS",
     "CASES",

@@ -32,7 +32,7 @@ def emit_json(obj) -> None:
             return [clean(v) for v in o]
         return o
 
-    json.dump(clean(obj), sys.stdout, indent=2, allow_nan=False)
+    json.dump(clean(obj), sys.stdout, indent=2, allow_nan=False, ensure_ascii=False)
     sys.stdout.write("\n")
 
 
