@@ -16,8 +16,8 @@ and records the orbit's status, signature and Case.  Outcomes:
 * **other**: a periodic orbit that is none of Cases I-IV (its signature is in
   the histogram).
 
-Run: ``python studies/fuzz.py [--n 10000] [--workers 2] [--seed 20260212]``.
-Writes ``studies/fuzz.json`` and ``docs/fuzz.md``.
+Run: ``python studies/fuzz.py [--n 10000] [--workers 2] [--seed 20260212] [--json out.json]``
+(~20 min on 2 cores).  Writes ``docs/fuzz.md`` (and the per-Γ results to ``--json``).
 """
 
 from __future__ import annotations
@@ -269,7 +269,8 @@ def main(argv=None):
     ap.add_argument("--workers", type=int, default=DEFAULT_WORKERS)
     ap.add_argument("--seed", type=int, default=DEFAULT_SEED)
     ap.add_argument("--timeout", type=float, default=TASK_TIMEOUT)
-    ap.add_argument("--no-write", action="store_true", help="do not write docs/fuzz.md and studies/fuzz.json")
+    ap.add_argument("--no-write", action="store_true", help="do not write docs/fuzz.md")
+    ap.add_argument("--json", default=None, help="also write every result to this JSON file (~1.5 MB for 10 000)")
     args = ap.parse_args(argv)
     gammas = sample_gammas(args.n, args.seed)
     print(f"fuzz: {args.n} Γ in (1, {GAMMA_MAX:g}], seed {args.seed}, {args.workers} workers, "
@@ -279,9 +280,10 @@ def main(argv=None):
     wall = time.perf_counter() - t0
     summary = summarize(results, wall, args)
     print(json.dumps({k: summary[k] for k in ("crashes", "hangs", "completed", "status", "cases")}, indent=1))
-    if not args.no_write:
-        with open(os.path.join(ROOT, "studies", "fuzz.json"), "w") as f:
+    if args.json:
+        with open(args.json, "w") as f:
             json.dump({"summary": summary, "results": results}, f)
+    if not args.no_write:
         write_markdown(summary, os.path.join(ROOT, "docs", "fuzz.md"))
     return 0 if summary["crashes"] == 0 and summary["hangs"] == 0 else 1
 
