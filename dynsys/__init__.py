@@ -61,9 +61,11 @@ from .bifurcation import (
     onset_of_sticking_gamma,
     period_doubling_gamma,
 )
-from .sweep import LaneState, SweepResult, lane_map, load_sweep, run_lanes, sweep
+# `sweep` and `classify` stay module names (dynsys.sweep.sweep, dynsys.classify.classify):
+# re-exporting the functions under the same names would shadow the submodules.
+from .sweep import LaneState, SweepResult, lane_map, load_sweep, run_lanes
 from .scene import Plan, Scene, SceneReport, build_plan, default_scene_text, load_scene, parse_scene, run_scene
-from .classify import CASE_DEFINITIONS, CASES, Classification, classify, classify_gamma
+from .classify import CASE_DEFINITIONS, CASES, Classification, classify_gamma
 from .energy import (
     DEFAULT_ENERGY_MODEL,
     ENERGY_MODELS,
@@ -152,7 +154,6 @@ __all__ = [
     "lane_map",
     "load_sweep",
     "run_lanes",
-    "sweep",
     "Plan",
     "Scene",
     "SceneReport",
@@ -165,7 +166,6 @@ __all__ = [
     "CASE_DEFINITIONS",
     "CASES",
     "Classification",
-    "classify",
     "classify_gamma",
     # energy and temperature
     "DEFAULT_ENERGY_MODEL",
