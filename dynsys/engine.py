@@ -229,10 +229,18 @@ class EngineOptions:
 class _Ctx:
     """Mutable per-run state reached by the callbacks."""
 
-    __slots__ = ("log", "gamma", "tau_s", "scale", "fine_dt", "pars", "state", "offset", "n", "n_target", "impact_law")
+    __slots__ = (
+        "log", "gamma", "tau_s", "scale", "fine_dt", "pars", "state", "offset", "n", "n_target", "impact_law", "mode",
+    )
 
 
 class _ImpactCB:
+    """Impact (FLIGHT): record, apply the impact law, switch to DEPART or STUCK.
+
+    Runs once per impact, so it is written for speed: appends are inlined and
+    the default impact law is called directly.
+    """
+
     def __init__(self):
         self.ctx = None
 
@@ -241,18 +249,32 @@ class _ImpactCB:
         t, tl = ta.dtime
         st = c.state
         log = c.log
-        w = float(st[1]) * c.scale
+        k = c.offset
+        log.imp_k.append(k)
+        log.imp_t.append(t)
+        log.imp_tl.append(tl)
+        log.imp_w.append(float(st[1]) * c.scale)
         st[0] = 0.0
         st[1] = 0.0
         p = c.pars
-        p[model.PAR_FLIGHT] = 0.0
-        if c.impact_law(t + tl, c.gamma, c.tau_s) is Mode.DEPART:
-            p[model.PAR_DEPART] = 1.0
-            log.impact(c.offset, t, tl, w, False)
-            log.departure(c.offset, t, tl)
+        p[_P_FLIGHT] = 0.0
+        law = c.impact_law
+        if law is None:
+            depart = _departs(t + tl, c.gamma, c.tau_s)
         else:
-            p[model.PAR_STUCK] = 1.0
-            log.impact(c.offset, t, tl, w, True)
+            depart = law(t + tl, c.gamma, c.tau_s) is Mode.DEPART
+        if depart:
+            p[_P_DEPART] = 1.0
+            c.mode = _M_DEPART
+            log.imp_stuck.append(False)
+            log.dep_k.append(k)
+            log.dep_t.append(t)
+            log.dep_tl.append(tl)
+            log.dep_after.append(len(log.imp_t) - 1)
+        else:
+            p[_P_STUCK] = 1.0
+            c.mode = _M_STUCK
+            log.imp_stuck.append(True)
         c.n += 1
         return c.n < c.n_target and t < REDUCE_EVERY and not c.fine_dt
 
@@ -266,18 +288,24 @@ class _EdgeCB:
     def __call__(self, ta, d_sgn):
         c = self.ctx
         p = c.pars
-        if p[model.PAR_STUCK] == 1.0:
+        if c.mode == _M_STUCK:
             # take-off: the relative state is already exactly zero while stuck
-            p[model.PAR_STUCK] = 0.0
-            p[model.PAR_DEPART] = 1.0
+            p[_P_STUCK] = 0.0
+            p[_P_DEPART] = 1.0
+            c.mode = _M_DEPART
             t, tl = ta.dtime
             c.log.departure(c.offset, t, tl)
             if c.fine_dt:
                 return False  # the outer loop switches to short steps for the flight
         else:
-            p[model.PAR_DEPART] = 0.0
-            p[model.PAR_FLIGHT] = 1.0
+            p[_P_DEPART] = 0.0
+            p[_P_FLIGHT] = 1.0
+            c.mode = _M_FLIGHT
         return True
+
+
+_P_FLIGHT, _P_DEPART, _P_STUCK = model.PAR_FLIGHT, model.PAR_DEPART, model.PAR_STUCK
+_M_FLIGHT, _M_DEPART, _M_STUCK = int(Mode.FLIGHT), int(Mode.DEPART), int(Mode.STUCK)
 
 
 _CACHE: dict = {}
@@ -400,7 +428,9 @@ class HeyokaEngine:
         g, tau_s, tau_e = model.gamma_parameters(gamma)
         log = _Log()
         sigma = model.gap_scale(g)
-        ctx.log, ctx.gamma, ctx.tau_s, ctx.impact_law, ctx.scale = log, g, tau_s, impact_law, sigma
+        # None selects the inlined default law in the impact callback
+        law = None if impact_law is inelastic_impact else impact_law
+        ctx.log, ctx.gamma, ctx.tau_s, ctx.impact_law, ctx.scale = log, g, tau_s, law, sigma
         ctx.n = 0
         pars, st = ctx.pars, ctx.state
         pars[model.PAR_GAMMA], pars[model.PAR_TAU_S], pars[model.PAR_TAU_E] = g, tau_s, tau_e
@@ -418,6 +448,7 @@ class HeyokaEngine:
 
         def set_mode(m):
             pars[model.PAR_FLIGHT], pars[model.PAR_DEPART], pars[model.PAR_STUCK] = model.mode_parameters(m)
+            ctx.mode = int(m)
 
         st[0] = 0.0
         st[1] = 0.0
@@ -443,7 +474,7 @@ class HeyokaEngine:
             st[1] = start.velocity / sigma
             ctx.n_target = total
             ta.propagate_until(ph0 + start.velocity / (g + 1.0))
-            if pars[model.PAR_DEPART] == 1.0:
+            if ctx.mode == Mode.DEPART:
                 set_mode(Mode.FLIGHT)
         elif start.height <= START_CONTACT_TOL * sigma:
             # a landing within ~1e-6 rad of the start: below what event detection
@@ -477,7 +508,7 @@ class HeyokaEngine:
                 # evaluated at a large t (ulp(t) would become a phase error)
                 t_stop = min(t_bound, REDUCE_EVERY + TWO_PI)
                 kw = {}
-                if ctx.fine_dt and pars[model.PAR_STUCK] != 1.0:
+                if ctx.fine_dt and ctx.mode != Mode.STUCK:
                     kw["max_delta_t"] = ctx.fine_dt
                 res = ta.propagate_until(t_stop, max_steps=MAX_STEPS_PER_CHUNK, c_output=want_dense, **kw)
                 oc = res[0]
