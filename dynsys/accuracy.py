@@ -5,14 +5,16 @@ here are *measured* by ``studies/work_precision.py`` against a 50-digit mpmath
 reference (docs/accuracy.md has the figure, the tables and the method); they
 are documentation of the numerics, not constants of the model.
 
-=============  ============================  ================================  =====================
-preset         engine / options              max impact-phase error (rad)      cost per impact
-=============  ============================  ================================  =====================
-``"fast"``     heyoka, tol = 1e-8            ~1e-10 (Γ ≤ 8)                    ≈ default (-0…25 %)
-``"default"``  heyoka, tol = 2.2e-16         ~5e-14 (Γ ≤ 8); ≈ 4e-16·Γ²        1×  (~12-25 µs)
-                                             beyond (4e-12 at Γ = 100)
-``"reference"`` closed-form engine           ≤ 3e-15 (Γ ≤ 8); ~1e-14 at Γ=100  ~5-10× default
-=============  ============================  ================================  =====================
+=============  ============================  =================================  ======================
+preset         engine / options              max impact-phase error (rad)       cost per impact
+=============  ============================  =================================  ======================
+``"fast"``     heyoka, tol = 1e-8            5e-11 (Γ ≤ 6.5)                    ≈ default (≤ 10 % less)
+``"default"``  heyoka, tol = 2.2e-16         5e-14 (Γ ≤ 6.5); 1.6e-13 at Γ = 8;  1× (~10 µs at Γ ≤ 8,
+                                             ≈ 2εΓ² beyond (4e-12 at Γ = 100)   ~200 µs at Γ = 100)
+``"reference"`` closed-form engine           3e-15 (Γ ≤ 6.5); 1e-14 at Γ = 100  ~6× default
+=============  ============================  =================================  ======================
+
+(ε = 2.2e-16; measured on a quiet 2-core machine, studies/work_precision.py.)
 
 Why so little spread in cost: heyoka's time per impact is dominated by the
 fixed work of each event (callbacks, restarts), not by the Taylor steps, so a
@@ -21,8 +23,8 @@ looser tolerance saves little; and a tighter one (tol < 2.2e-16, or
 the rounding of the gap, a state of size ~Γ², accumulated over the ~Γ steps of
 a long flight and divided by the landing speed ~2Γ (docs/accuracy.md).  The
 closed-form engine evaluates the gap once, in closed form, at the landing, so
-its error grows only ~Γ; choose ``"reference"`` when phases must be right to
-1e-13 at Γ ≳ 16, or to cross-check.
+its error stays ~1e-14 up to Γ = 100; choose ``"reference"`` when phases must
+be right to 1e-13 at Γ ≳ 16, or to cross-check.
 
 Errors are per impact on attracting orbits; on chaotic orbits any method's
 error grows with the Lyapunov exponent (a property of the problem, not of the
@@ -75,13 +77,14 @@ FAST_TOL: float = 1e-8
 PRESETS: dict[str, AccuracyPreset] = {
     "fast": AccuracyPreset(
         name="fast", engine="heyoka", options=EngineOptions(tol=FAST_TOL),
-        phase_error="~1e-10 for Γ ≤ 8", cost="0-25 % cheaper than default"),
+        phase_error="5e-11 for Γ ≤ 6.5", cost="≤ 10 % cheaper than default"),
     "default": AccuracyPreset(
         name="default", engine="heyoka", options=EngineOptions(tol=DEFAULT_TOL),
-        phase_error="~5e-14 for Γ ≤ 8; ≈ 4e-16·Γ² beyond (4e-12 at Γ = 100)", cost="1 (12-25 µs per impact)"),
+        phase_error="5e-14 for Γ ≤ 6.5; 1.6e-13 at Γ = 8; ≈ 2εΓ² beyond (4e-12 at Γ = 100)",
+        cost="1 (~10 µs per impact at Γ ≤ 8; ~200 µs at Γ = 100)"),
     "reference": AccuracyPreset(
         name="reference", engine="closed-form", options=None,
-        phase_error="≤ 3e-15 for Γ ≤ 8; ~1e-14 at Γ = 100", cost="~5-10× default"),
+        phase_error="3e-15 for Γ ≤ 6.5; 1e-14 at Γ = 100", cost="~6× default"),
 }
 """The presets, by name (see the module docstring for the measured figures)."""
 

@@ -28,7 +28,8 @@ on a separate longer run for the fast engines (heyoka, closed form) and on the
 error runs themselves for scipy.  heyoka compile time (one integrator per
 (tol, high_accuracy) per process) is measured separately and excluded.
 
-Run: ``python studies/work_precision.py`` (~10 min on this machine).  Writes
+Run: ``python studies/work_precision.py`` (~2 min on a quiet machine; ``--replot``
+redraws the figures from the JSON of the last run).  Writes
 ``docs/figures/work_precision.png``, ``docs/figures/work_precision_gamma.png``,
 ``studies/work_precision.json`` and prints the tables used in docs/accuracy.md.
 """
@@ -409,8 +410,12 @@ def plot(points, scaling, fig_dir):
         ax.loglog(x, y, st, color=col, label=m, ms=8 if st == "*" else 5)
         if m == "heyoka":
             for p in pts:
-                ax.annotate(f"{p['param']['tol']:.0e}", (p["max_error"], p["us_per_impact"]), fontsize=7,
-                            xytext=(3, 3), textcoords="offset points", color=col)
+                tol = p["param"]["tol"]
+                if tol < 1e-12 and tol != dynsys.DEFAULT_TOL:
+                    continue  # 1e-14, 1e-16 sit on top of the default: label only that one
+                text = "default (2.2e-16)" if tol == dynsys.DEFAULT_TOL else f"tol {tol:.0e}"
+                ax.annotate(text, (p["max_error"], p["us_per_impact"]), fontsize=7, rotation=45,
+                            xytext=(2, 4), textcoords="offset points", color=col)
     for t in TARGETS:
         ax.axvline(t, color="0.8", lw=0.8, zorder=0)
     ax.set_xlabel("max |impact time error| vs mpmath reference (rad)")
@@ -429,7 +434,7 @@ def plot(points, scaling, fig_dir):
                      ("scipy DOP853 rtol=1e-12", "^-")):
         ax.loglog(g, [max(r[name], 1e-17) for r in scaling], st, label=name)
     gg = np.array(g)
-    ax.loglog(gg, 1e-16 * gg**2 / 4, "k:", label="∝ Γ² (guide)")
+    ax.loglog(gg, 2 * dynsys.DEFAULT_TOL * gg**2, "k:", label="2εΓ², ε = 2.2e-16 (guide)")
     ax.set_xlabel("Γ")
     ax.set_ylabel("error of the first take-off flight's landing (rad)")
     ax.legend(fontsize=8)
@@ -440,4 +445,10 @@ def plot(points, scaling, fig_dir):
 
 
 if __name__ == "__main__":
-    main()
+    if "--replot" in sys.argv:
+        # redraw the figures from the last run's JSON (no measurement)
+        with open(os.path.join(ROOT, "studies", "work_precision.json")) as f:
+            d = json.load(f)
+        plot(d["points"], d["gamma_dependence"], os.path.join(ROOT, "docs", "figures"))
+    else:
+        main()

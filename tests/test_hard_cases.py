@@ -516,7 +516,7 @@ def test_long_period_window(gamma):
 
 @pytest.mark.parametrize("preset,gamma,n,bound", [
     # bounds: the documented (measured, docs/accuracy.md) maximum error ×~3
-    ("fast", 2.5, 10, 3e-10),
+    ("fast", 2.5, 10, 2e-10),
     ("default", 2.5, 10, 1e-13),
     ("default", 6.45, 10, 1e-13),
     ("default", 100.0, 2, 3 * 4e-16 * 100.0**2),
