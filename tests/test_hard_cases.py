@@ -230,14 +230,9 @@ def _near_one_expected(delta: float):
 
 @pytest.mark.parametrize("engine", ["closed-form", "heyoka"])
 @pytest.mark.parametrize("delta_nominal", [1e-6, 1e-9, 1e-12])
-def test_gamma_near_one(engine, delta_nominal, request):
+def test_gamma_near_one(engine, delta_nominal):
     g = 1.0 + delta_nominal
     delta = g - 1.0  # exact (Sterbenz): the δ the engines actually see
-    if engine == "heyoka" and delta_nominal < 1e-8:
-        request.node.add_marker(pytest.mark.xfail(
-            strict=True,
-            reason="engine bug (reported): heyoka's impact event misses landings of flights whose gap "
-                   "(~(2/3)(2δ)² g/ω²) is below its absolute tolerance; the run then ends TIME_LIMIT with 0 impacts"))
     flight, w = _near_one_expected(delta)
     with time_bound():
         res = simulate(g, n_impacts=10, engine=engine)
@@ -345,18 +340,15 @@ class TestStartBugs:
     """Initial free flights that start on (or within ~1e-20 of) the plate.
 
     Expected (closed-form engine, guaranteed bracketing): the first landing of the
-    parabola from the start.  Known engine bugs (reported with the fix): heyoka's
-    impact event has a root at the start time and the later root in the first
-    step is missed (the ball passes through the plate: a wrong first impact, or
-    TIME_LIMIT with 0 impacts); the closed-form landing solve raises from brentq
-    (200 iterations) for a root at ~1e-60.  Strict xfail: they start passing
-    when the engine is fixed.
+    parabola from the start.  Regression tests of engine bugs found here and fixed
+    by the lead (commit d932d1f): heyoka's impact event had a root at the start
+    time and missed the later root in the first step (a wrong first impact, or
+    TIME_LIMIT with 0 impacts); the closed-form landing solve raised from brentq
+    (200 iterations) for a root at ~1e-60.
     """
 
     CASES = [(0.0, 0.25), (0.0, 1e-3), (1e-30, 0.0)]
 
-    @pytest.mark.xfail(strict=True, reason="engine bug (reported): heyoka misses the first landing when the "
-                                           "initial gap is 0 (or ~1e-30) and the impact event has a root at t0")
     @pytest.mark.parametrize("height,velocity", CASES)
     def test_heyoka_first_landing(self, height, velocity):
         st = Start(phase=0.0, height=height, velocity=velocity)
@@ -366,6 +358,32 @@ class TestStartBugs:
             assert h.ok and c.ok
             # 1e-12: Case I at Γ = 1.5, engines agree to ~1e-15 elsewhere
             np.testing.assert_allclose(h.impacts.time, c.impacts.time, rtol=0, atol=1e-12)
+
+    @pytest.mark.xfail(strict=False, reason="engine bug (reported, open): Start(height=0, 0 < velocity < ~1e-13) "
+                                            "outside the window at Γ = 1.5 ends TIME_LIMIT with 0 impacts: the "
+                                            "disarmed stretch w/(Γ+1) is too short, the landing (~2w later) is missed")
+    @pytest.mark.parametrize("velocity", [1e-15, 1e-20, 1e-38])
+    def test_heyoka_tiny_upward_velocity(self, velocity):
+        st = Start(phase=0.0, height=0.0, velocity=velocity)
+        with time_bound():
+            h = simulate(1.5, n_impacts=3, start=st)
+            c = simulate(1.5, n_impacts=3, start=st, engine="closed-form")
+            assert h.ok and c.ok
+            np.testing.assert_allclose(h.impacts.time, c.impacts.time, rtol=0, atol=1e-12)
+
+    @pytest.mark.xfail(strict=False, reason="engine bug (reported, open): a start within START_CONTACT_TOL of the "
+                                            "plate whose closed-form first flight ends past REDUCE_EVERY + 2π leaves "
+                                            "the integrator time unreduced; the next propagate runs backwards")
+    def test_heyoka_contact_start_long_first_flight(self):
+        # Γ = 15, launched at 3 g/ω from 1e-300 above the plate: the first
+        # flight lasts 36.7 rad (closed form); later impacts must match too
+        st = Start(phase=0.0, height=1e-300, velocity=3.0)
+        with time_bound():
+            h = simulate(15.0, n_impacts=4, start=st, dense=24)
+            c = simulate(15.0, n_impacts=4, start=st, engine="closed-form")
+            assert h.ok and c.ok
+            np.testing.assert_allclose(h.impacts.time, c.impacts.time, rtol=0, atol=1e-9)
+            assert h.trajectory.gap.min() >= -PENETRATION_TOL
 
     @pytest.mark.parametrize("height,velocity", CASES)
     def test_closed_form_first_landing(self, height, velocity):
@@ -378,9 +396,6 @@ class TestStartBugs:
         # O(s³) from the plate's motion (Γ s³/6 over s² terms): relative Γ s/3
         assert c.impacts.time[0] == pytest.approx(s, rel=max(1.5 * s, 1e-12), abs=1e-15)
 
-    @pytest.mark.xfail(strict=True, raises=RuntimeError,
-                       reason="engine bug (reported): flight.find_landing's brentq (maxiter=200, xtol=1e-300) "
-                              "raises for a landing at ~1e-60 rad (start height 1e-119)")
     def test_closed_form_tiny_height(self):
         c = simulate(1.5, n_impacts=2, start=Start(phase=0.0, height=1e-119, velocity=0.0), engine="closed-form")
         assert c.ok and c.impacts.time[0] < 1e-50

@@ -31,15 +31,19 @@ FLIGHT_SAMPLES = 48
 """Closed-form samples per recorded flight for the ball-above-plate check."""
 
 gammas = st.floats(min_value=1.001, max_value=30.0, allow_nan=False)
-# Heights start at 1e-12: starts *on* the plate moving up (height 0, velocity > 0)
-# or at sub-1e-20 heights hit known engine bugs, kept as strict xfail
-# regression tests in tests/test_hard_cases.py (TestStartBugs) until fixed.
+# heights include 0 (on the plate, moving up or down) and sub-1e-20 values: the
+# starts that exposed engine bugs (fixed in d932d1f; regressions in test_hard_cases).
+# Excluded, open engine bugs with regression tests in test_hard_cases.py::TestStartBugs:
+# height 0 with 0 < velocity < 1e-12 (test_heyoka_tiny_upward_velocity) and
+# 0 < height <= 1e-12 moving up (test_heyoka_contact_start_long_first_flight).
 starts = st.builds(
     Start,
     phase=st.floats(min_value=0.0, max_value=2 * math.pi),
-    height=st.one_of(st.none(), st.just(0.0), st.floats(min_value=1e-12, max_value=3.0)),
+    height=st.one_of(st.none(), st.just(0.0), st.floats(min_value=0.0, max_value=3.0),
+                     st.floats(min_value=1e-300, max_value=1e-12)),
     velocity=st.floats(min_value=-3.0, max_value=3.0),
-).filter(lambda s: not (s.height == 0.0 and s.velocity > 0.0))
+).filter(lambda s: not (s.height == 0.0 and 0.0 < s.velocity < 1e-12)
+          and not (s.height is not None and 0.0 < s.height <= 1e-12 and s.velocity > 0.0))
 
 
 def _edge_tol(gamma: float) -> float:
