@@ -173,7 +173,7 @@ def _git_head() -> str:
         return "unknown"
 
 
-def summarize(results, wall, args) -> dict:
+def summarize(results, wall, args, commit="unknown") -> dict:
     outcome = collections.Counter(r["outcome"] for r in results)
     ok = [r for r in results if r["outcome"] == "ok"]
     status = collections.Counter(r["status"] for r in ok)
@@ -188,7 +188,7 @@ def summarize(results, wall, args) -> dict:
         "timeout_s": args.timeout,
         "wall_s": wall,
         "machine": platform.platform(),
-        "dynsys_commit": _git_head(),
+        "dynsys_commit": commit,
         "crashes": outcome.get("crash", 0),
         "hangs": outcome.get("hang", 0),
         "completed": len(ok),
@@ -275,10 +275,11 @@ def main(argv=None):
     gammas = sample_gammas(args.n, args.seed)
     print(f"fuzz: {args.n} Γ in (1, {GAMMA_MAX:g}], seed {args.seed}, {args.workers} workers, "
           f"timeout {args.timeout:g} s", flush=True)
+    commit = _git_head()  # the workers import dynsys now: record the code they run
     t0 = time.perf_counter()
     results = run(gammas, args.workers, args.timeout)
     wall = time.perf_counter() - t0
-    summary = summarize(results, wall, args)
+    summary = summarize(results, wall, args, commit)
     print(json.dumps({k: summary[k] for k in ("crashes", "hangs", "completed", "status", "cases")}, indent=1))
     if args.json:
         with open(args.json, "w") as f:
