@@ -71,6 +71,9 @@ NEAR_ONE_GAMMA: float = 1e-6
 """Below Γ - 1 = NEAR_ONE_GAMMA, flights are integrated with steps of at most four
 take-off-window widths (see :meth:`HeyokaEngine.run`)."""
 
+SHORT_FIRST_FLIGHT: float = 1e-6
+"""A first flight from contact shorter than this (rad) is solved in closed form."""
+
 START_CONTACT_TOL: float = 1e-12
 """A start whose height above the plate is at most this times ``gap_scale(Γ)``
 (g/ω²) has its first flight solved in closed form: its landing, if any, comes
@@ -465,26 +468,31 @@ class HeyokaEngine:
             st[1] = start.velocity / sigma
             ctx.n_target = total
             ta.t_events[0].callback(ta, 0)
-        elif start.height == 0.0:
-            # leaves the plate upwards: the gap has a root at the start, where
-            # heyoka's root finding is ill-posed (a later root in the same step
-            # can be missed).  The gap stays >= w s/2 > 0 for s <= w/(Γ+1)
-            # (|h''| <= Γ+1), so fly that long with the impact event disarmed.
-            set_mode(Mode.DEPART)
-            st[1] = start.velocity / sigma
-            ctx.n_target = total
-            ta.propagate_until(ph0 + start.velocity / (g + 1.0))
-            if ctx.mode == Mode.DEPART:
-                set_mode(Mode.FLIGHT)
         elif start.height <= START_CONTACT_TOL * sigma:
-            # a landing within ~1e-6 rad of the start: below what event detection
-            # resolves reliably; take this first flight in closed form
-            land = find_landing(Flight(g, ph0, start.height, start.velocity), tau_s)
-            set_mode(Mode.FLIGHT)
-            ta.time = ph0 + land.duration
-            st[1] = min(land.relative_velocity, 0.0) / sigma
-            ctx.n_target = total
-            ta.t_events[0].callback(ta, 0)
+            # In contact, or nearly, and not moving into the plate.  The gap has
+            # a root at (or next to) the start, where heyoka's root finding is
+            # ill-posed: a later root in the same step can be missed.
+            fl = Flight(g, ph0, start.height, start.velocity)
+            land = find_landing(fl, tau_s)
+            if start.height == 0.0 and land.duration > SHORT_FIRST_FLIGHT:
+                # leaves upwards: the gap stays >= w s/2 > 0 for s <= w/(Γ+1)
+                # (|h''| <= Γ+1), so fly that long with the impact event disarmed
+                set_mode(Mode.DEPART)
+                st[1] = start.velocity / sigma
+                ctx.n_target = total
+                ta.propagate_until(ph0 + start.velocity / (g + 1.0))
+                if ctx.mode == Mode.DEPART:
+                    set_mode(Mode.FLIGHT)
+            else:
+                # a landing closer to the start than event detection resolves
+                # (or a start 1e-300 above the plate): this flight in closed form
+                set_mode(Mode.FLIGHT)
+                k, ph = reduce_phase(ph0 + land.duration)
+                ctx.offset += k
+                ta.time = ph
+                st[1] = min(land.relative_velocity, 0.0) / sigma
+                ctx.n_target = total
+                ta.t_events[0].callback(ta, 0)
         else:
             set_mode(Mode.FLIGHT)
             st[0] = start.height / sigma
