@@ -17,7 +17,7 @@ and records the orbit's status, signature and Case.  Outcomes:
   the histogram).
 
 Run: ``python studies/fuzz.py [--n 10000] [--workers 2] [--seed 20260212] [--json out.json]``
-(~20 min on 2 cores).  Writes ``docs/fuzz.md`` (and the per-Γ results to ``--json``).
+(~10 min on 2 cores).  Writes ``docs/fuzz.md`` (and the per-Γ results to ``--json``).
 """
 
 from __future__ import annotations
