@@ -341,10 +341,12 @@ class TestStartBugs:
 
     Expected (closed-form engine, guaranteed bracketing): the first landing of the
     parabola from the start.  Regression tests of engine bugs found here and fixed
-    by the lead (commit d932d1f): heyoka's impact event had a root at the start
-    time and missed the later root in the first step (a wrong first impact, or
-    TIME_LIMIT with 0 impacts); the closed-form landing solve raised from brentq
-    (200 iterations) for a root at ~1e-60.
+    by the lead (commits d932d1f, 39b0ef2): heyoka's impact event had a root at
+    the start time and missed the later root in the first step (a wrong first
+    impact, or TIME_LIMIT with 0 impacts), also for tiny upward velocities; the
+    closed-form landing solve raised from brentq (200 iterations) for a root at
+    ~1e-60; after a closed-form first flight the integrator time was left
+    unreduced (the next propagate ran backwards: wrong later impacts).
     """
 
     CASES = [(0.0, 0.25), (0.0, 1e-3), (1e-30, 0.0)]
@@ -359,9 +361,6 @@ class TestStartBugs:
             # 1e-12: Case I at Γ = 1.5, engines agree to ~1e-15 elsewhere
             np.testing.assert_allclose(h.impacts.time, c.impacts.time, rtol=0, atol=1e-12)
 
-    @pytest.mark.xfail(strict=False, reason="engine bug (reported, open): Start(height=0, 0 < velocity < ~1e-13) "
-                                            "outside the window at Γ = 1.5 ends TIME_LIMIT with 0 impacts: the "
-                                            "disarmed stretch w/(Γ+1) is too short, the landing (~2w later) is missed")
     @pytest.mark.parametrize("velocity", [1e-15, 1e-20, 1e-38])
     def test_heyoka_tiny_upward_velocity(self, velocity):
         st = Start(phase=0.0, height=0.0, velocity=velocity)
@@ -371,9 +370,6 @@ class TestStartBugs:
             assert h.ok and c.ok
             np.testing.assert_allclose(h.impacts.time, c.impacts.time, rtol=0, atol=1e-12)
 
-    @pytest.mark.xfail(strict=False, reason="engine bug (reported, open): a start within START_CONTACT_TOL of the "
-                                            "plate whose closed-form first flight ends past REDUCE_EVERY + 2π leaves "
-                                            "the integrator time unreduced; the next propagate runs backwards")
     def test_heyoka_contact_start_long_first_flight(self):
         # Γ = 15, launched at 3 g/ω from 1e-300 above the plate: the first
         # flight lasts 36.7 rad (closed form); later impacts must match too
@@ -384,6 +380,32 @@ class TestStartBugs:
             assert h.ok and c.ok
             np.testing.assert_allclose(h.impacts.time, c.impacts.time, rtol=0, atol=1e-9)
             assert h.trajectory.gap.min() >= -PENETRATION_TOL
+
+    @pytest.mark.xfail(strict=False, reason="engine bug (reported, open): Start(height=0, 0 < velocity < ~1e-13) "
+                                            "inside the take-off window: after the disarmed stretch the mode is set to "
+                                            "FLIGHT although Γ sin φ > 1; the landing after τ_e is missed")
+    @pytest.mark.parametrize("gamma,phase,velocity", [(8.0, 3.0, 1e-16), (1.25, 2.0, 1e-30), (8.0, 3.0, 1e-150)])
+    def test_heyoka_tiny_upward_velocity_in_window(self, gamma, phase, velocity):
+        # inside the window the ball leaves like an instantaneous departure:
+        # the landing is that of a departure at rest at this phase (closed form)
+        st = Start(phase=phase, height=0.0, velocity=velocity)
+        with time_bound():
+            h = simulate(gamma, n_impacts=3, start=st)
+            c = simulate(gamma, n_impacts=3, start=Start(phase=phase), engine="closed-form")
+            assert h.ok and c.ok, h.message
+            np.testing.assert_allclose(h.impacts.time, c.impacts.time, rtol=0, atol=1e-9)
+
+    @pytest.mark.xfail(strict=False, reason="engine bug (reported, open): for an upward start velocity w <= ~1e-160 "
+                                            "the closed-form gap w s - (1 - Γ sin φ) s²/2 underflows (s² ~ 1e-400), "
+                                            "find_landing finds no landing: closed form FAILED, heyoka TIME_LIMIT")
+    @pytest.mark.parametrize("engine", ["heyoka", "closed-form"])
+    @pytest.mark.parametrize("velocity", [1e-200, 1e-300])
+    def test_underflowing_upward_velocity(self, engine, velocity):
+        # expected: landing after s = 2w/(1 - Γ sin 0) = 2w at phase 0 (h'' = -1),
+        # with v_rel = -w (relative corrections O(s))
+        r = simulate(1.5, n_impacts=3, start=Start(phase=0.0, height=0.0, velocity=velocity), engine=engine)
+        assert r.ok, r.message
+        assert r.impacts.time[0] == pytest.approx(2 * velocity, rel=1e-9)
 
     @pytest.mark.parametrize("height,velocity", CASES)
     def test_closed_form_first_landing(self, height, velocity):
