@@ -475,14 +475,18 @@ class HeyokaEngine:
             fl = Flight(g, ph0, start.height, start.velocity)
             land = find_landing(fl, tau_s)
             if start.height == 0.0 and land.duration > SHORT_FIRST_FLIGHT:
-                # leaves upwards: the gap stays >= w s/2 > 0 for s <= w/(Γ+1)
-                # (|h''| <= Γ+1), so fly that long with the impact event disarmed
+                # leaves upwards.  Inside the window h'' > 0 until tau_e: DEPART
+                # as after an instantaneous collision.  Outside it the gap stays
+                # >= w s/2 > 0 for s <= w/(Γ+1) (|h''| <= Γ+1): fly that long with
+                # the impact event disarmed, then arm it unless the window has
+                # begun (then the window end arms it).
                 set_mode(Mode.DEPART)
                 st[1] = start.velocity / sigma
                 ctx.n_target = total
-                ta.propagate_until(ph0 + start.velocity / (g + 1.0))
-                if ctx.mode == Mode.DEPART:
-                    set_mode(Mode.FLIGHT)
+                if not model.in_takeoff_window(ph0, g):
+                    ta.propagate_until(ph0 + start.velocity / (g + 1.0))
+                    if ctx.mode == Mode.DEPART and not model.in_takeoff_window(ta.time, g):
+                        set_mode(Mode.FLIGHT)
             else:
                 # a landing closer to the start than event detection resolves
                 # (or a start 1e-300 above the plate): this flight in closed form

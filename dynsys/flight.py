@@ -33,6 +33,7 @@ from .model import TWO_PI, WINDOW_EDGE_TOL, excess_acceleration
 __all__ = ["s_minus_sin", "one_minus_cos_minus_half_sq", "Flight", "Landing", "find_landing"]
 
 _SERIES_LIMIT = 1.5
+_TINY_W = 1e-100  # g/ω; below it a flight from contact is solved to leading order
 # (-1)^(k+1) / (2k+1)!, k = 1..13, for s - sin s
 _S_COEFFS = tuple((-1.0) ** (k + 1) / math.factorial(2 * k + 1) for k in range(1, 14))
 
@@ -211,6 +212,11 @@ def find_landing(fl: Flight, tau_s: float | None = None) -> Landing:
 
     if tau_s is None:
         tau_s = takeoff_phase(fl.gamma)
+    a0 = excess_acceleration(fl.tau0, fl.gamma, tau_s)
+    if fl.h0 == 0.0 and 0.0 < fl.w0 < _TINY_W and a0 < 0.0:
+        # from contact with a vanishing upward velocity: w0 s + a0 s²/2 = 0 to
+        # relative O(s); the general path would underflow s² (w0 < 1e-160)
+        return Landing(True, 2.0 * fl.w0 / -a0, -fl.w0, False, "vanishing upward velocity: leading-order landing")
     smax = fl.max_duration()
     pts = [0.0] + _breakpoints(fl, smax, tau_s) + [smax]
     # split at the roots of h' so that h is monotone on every piece

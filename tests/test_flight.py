@@ -40,7 +40,8 @@ def test_gap_matches_the_papers_landing_equation(G, t0, h0, w0, s):
     """Flight.gap is Eq. (3)/(10) 'left minus right'; error bounded by the terms' size."""
     got = Flight(G, t0, h0, w0).gap(s)
     ref = _mp_gap(G, t0, h0, w0, s)
-    scale = h0 + abs(w0) * s + s * s + G * (s + 2) + 1
+    # the size of the formula's terms: a0 s²/2 with |a0| <= Γ + 1 dominates long flights
+    scale = h0 + abs(w0) * s + 0.5 * (G + 1) * s * s + G * (s + 2) + 1
     assert abs(got - float(ref)) <= 2e-15 * scale
 
 
