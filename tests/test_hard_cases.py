@@ -341,12 +341,13 @@ class TestStartBugs:
 
     Expected (closed-form engine, guaranteed bracketing): the first landing of the
     parabola from the start.  Regression tests of engine bugs found here and fixed
-    by the lead (commits d932d1f, 39b0ef2): heyoka's impact event had a root at
-    the start time and missed the later root in the first step (a wrong first
-    impact, or TIME_LIMIT with 0 impacts), also for tiny upward velocities; the
-    closed-form landing solve raised from brentq (200 iterations) for a root at
-    ~1e-60; after a closed-form first flight the integrator time was left
-    unreduced (the next propagate ran backwards: wrong later impacts).
+    by the lead: heyoka's impact event had a root at the start time and missed
+    the later root in the first step (a wrong first impact, or TIME_LIMIT with 0
+    impacts), also for tiny upward velocities, inside and outside the take-off
+    window; the closed-form landing solve raised from brentq (200 iterations) for
+    a root at ~1e-60, and found no landing for upward velocities below ~1e-160
+    (s² underflowed); after a closed-form first flight the integrator time was
+    left unreduced (the next propagate ran backwards: wrong later impacts).
     """
 
     CASES = [(0.0, 0.25), (0.0, 1e-3), (1e-30, 0.0)]
@@ -381,9 +382,6 @@ class TestStartBugs:
             np.testing.assert_allclose(h.impacts.time, c.impacts.time, rtol=0, atol=1e-9)
             assert h.trajectory.gap.min() >= -PENETRATION_TOL
 
-    @pytest.mark.xfail(strict=False, reason="engine bug (reported, open): Start(height=0, 0 < velocity < ~1e-13) "
-                                            "inside the take-off window: after the disarmed stretch the mode is set to "
-                                            "FLIGHT although Γ sin φ > 1; the landing after τ_e is missed")
     @pytest.mark.parametrize("gamma,phase,velocity", [(8.0, 3.0, 1e-16), (1.25, 2.0, 1e-30), (8.0, 3.0, 1e-150)])
     def test_heyoka_tiny_upward_velocity_in_window(self, gamma, phase, velocity):
         # inside the window the ball leaves like an instantaneous departure:
@@ -395,9 +393,6 @@ class TestStartBugs:
             assert h.ok and c.ok, h.message
             np.testing.assert_allclose(h.impacts.time, c.impacts.time, rtol=0, atol=1e-9)
 
-    @pytest.mark.xfail(strict=False, reason="engine bug (reported, open): for an upward start velocity w <= ~1e-160 "
-                                            "the closed-form gap w s - (1 - Γ sin φ) s²/2 underflows (s² ~ 1e-400), "
-                                            "find_landing finds no landing: closed form FAILED, heyoka TIME_LIMIT")
     @pytest.mark.parametrize("engine", ["heyoka", "closed-form"])
     @pytest.mark.parametrize("velocity", [1e-200, 1e-300])
     def test_underflowing_upward_velocity(self, engine, velocity):
