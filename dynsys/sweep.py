@@ -366,41 +366,6 @@ class _CfuncKernels:
         h, dh = _hy_gap(hy, s, sp, cp, a0, g)
         self._gap = hy.cfunc([h, dh], vars=[s, sp, cp, a0, g])
 
-        # concave: inputs s, lo, ..., conv (f1)
-        x, conv = s, f1
-        for _ in range(CFUNC_UNROLL):
-            h, dh = _hy_gap(hy, x, sp, cp, a0, g)
-            step = h / hy.select(hy.lt(dh, 0.0), dh, hy.expression(-1.0))
-            xn = x - step
-            acc = (1.0 - conv) * hy.lt(xn, x) * hy.gt(xn, lo)
-            small = hy.lte(absx(step), _STEP_RTOL * x)
-            conv = conv + (1.0 - conv) * (1.0 - acc * (1.0 - small))
-            x = hy.select(acc, xn, x)
-        _, dh = _hy_gap(hy, x, sp, cp, a0, g)
-        self._concave = hy.cfunc([x, dh, conv], vars=[s, lo, sp, cp, a0, g, f1])
-
-        # convex: inputs s, hi, ..., found (f1), none (f2)
-        x, found, none = s, f1, f2
-        for _ in range(CFUNC_UNROLL):
-            h, dh = _hy_gap(hy, x, sp, cp, a0, g)
-            act = (1.0 - found) * (1.0 - none)
-            up = act * hy.gte(dh, 0.0) * hy.gt(h, 0.0)
-            zero = act * hy.lte(h, 0.0)
-            none = none + up
-            found = found + zero
-            act = act * (1.0 - up) * (1.0 - zero)
-            step = h / hy.select(hy.lt(dh, 0.0), dh, hy.expression(-1.0))
-            xn = x - step
-            beyond = act * hy.gt(xn, hi)
-            none = none + beyond
-            act = act * (1.0 - beyond)
-            acc = act * hy.gt(xn, x)
-            small = hy.lte(absx(step), _STEP_RTOL * xn)
-            found = found + act * (1.0 - acc * (1.0 - small))
-            x = hy.select(acc, xn, x)
-        _, dh = _hy_gap(hy, x, sp, cp, a0, g)
-        self._convex = hy.cfunc([x, dh, found, none], vars=[s, hi, sp, cp, a0, g, f1, f2])
-
         def concave_steps(x, conv, lo):
             for _ in range(CFUNC_UNROLL):
                 h, dh = _hy_gap(hy, x, sp, cp, a0, g)
@@ -431,6 +396,16 @@ class _CfuncKernels:
                 found = found + act * (1.0 - acc * (1.0 - small))
                 x = hy.select(acc, xn, x)
             return x, found, none
+
+        # concave: inputs s, lo, ..., conv (f1)
+        x, conv = concave_steps(s, f1, lo)
+        _, dh = _hy_gap(hy, x, sp, cp, a0, g)
+        self._concave = hy.cfunc([x, dh, conv], vars=[s, lo, sp, cp, a0, g, f1])
+
+        # convex: inputs s, hi, ..., found (f1), none (f2)
+        x, found, none = convex_steps(s, f1, f2, hi)
+        _, dh = _hy_gap(hy, x, sp, cp, a0, g)
+        self._convex = hy.cfunc([x, dh, found, none], vars=[s, hi, sp, cp, a0, g, f1, f2])
 
         one, zero_ = hy.expression(1.0), hy.expression(0.0)
         # concave piece [lo, hi] from scratch: end test, then Newton from hi (monotone)
