@@ -407,7 +407,7 @@ class _CfuncKernels:
         _, dh = _hy_gap(hy, x, sp, cp, a0, g)
         self._convex = hy.cfunc([x, dh, found, none], vars=[s, hi, sp, cp, a0, g, f1, f2])
 
-        one, zero_ = hy.expression(1.0), hy.expression(0.0)
+        zero_ = hy.expression(0.0)
         # concave piece [lo, hi] from scratch: end test, then Newton from hi (monotone)
         hb, _ = _hy_gap(hy, hi, sp, cp, a0, g)
         hit = hy.lte(hb, 0.0)

@@ -33,7 +33,6 @@ This is deliberately slow (~ms per impact); use it for a few hundred impacts.
 from __future__ import annotations
 
 import dataclasses
-import math
 
 import mpmath as mp
 

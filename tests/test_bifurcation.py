@@ -11,7 +11,6 @@ never use these oracles.
 from __future__ import annotations
 
 import json
-import math
 import subprocess
 import sys
 import time

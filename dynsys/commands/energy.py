@@ -4,8 +4,10 @@ from __future__ import annotations
 
 from .._validate import check_choice
 from ..energy import DEFAULT_ENERGY_MODEL, ENERGY_MODELS, energy_report
-from ..params import PAPER_GRAINS, Drive
+from ..params import PAPER_GRAINS
 from ..thermal import HAFF_GAMMA
+
+from . import drive_from_args
 
 NAME = "energy"
 HELP = "mean power input P (W) and granular temperature E₀ (J) per grain at one Γ (paper Eqs. 6-16)"
@@ -29,12 +31,7 @@ def add_arguments(p) -> None:
 
 def run(args) -> int:
     model = check_choice("--energy-model", args.energy_model, ENERGY_MODELS)
-    kw = {"gamma": args.gamma}
-    if args.frequency is not None:
-        kw["frequency_hz"] = args.frequency
-    if args.g is not None:
-        kw["g"] = args.g
-    drive = Drive(**kw)
+    drive = drive_from_args(args)
     grains = PAPER_GRAINS.replace(e=args.e, lam=args.lam, m=args.m)
     rep = energy_report(drive.gamma, drive=drive, grains=grains, energy_model=model, haff_gamma=args.haff_gamma)
     if args.json:

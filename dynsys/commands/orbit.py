@@ -18,6 +18,8 @@ from ..classify import classify
 from ..params import Drive
 from ..returnmap import MAX_PERIOD, ORBIT_TOL, TRANSIENT, find_orbit
 
+from . import drive_from_args
+
 NAME = "orbit"
 HELP = "find the attracting periodic orbit at one Γ, its Floquet multipliers and its case (I-IV or other)"
 
@@ -79,12 +81,7 @@ def run(args) -> int:
     check_nonnegative_int("--transient", args.transient)
     check_positive("--tol", args.tol)
     check_finite("--start-phase", args.start_phase)
-    kw = {"gamma": args.gamma}
-    if args.frequency is not None:
-        kw["frequency_hz"] = args.frequency
-    if args.g is not None:
-        kw["g"] = args.g
-    drive = Drive(**kw)
+    drive = drive_from_args(args)
     orbit = find_orbit(drive.gamma, max_period=args.max_period, transient=args.transient, tol=args.tol,
                        start=args.start_phase, engine=args.engine)
     d = orbit_to_dict(orbit, drive)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from .._validate import check_nonnegative_int, check_positive_int
 from ..engine import EngineOptions, simulate
-from ..params import Drive
+from . import drive_from_args
 
 NAME = "simulate"
 HELP = "integrate the hybrid system at one Γ and print its impact records"
@@ -21,19 +21,10 @@ def add_arguments(p) -> None:
     p.add_argument("--json", action="store_true", help="print one JSON object")
 
 
-def _drive(args) -> Drive:
-    kw = {"gamma": args.gamma}
-    if args.frequency is not None:
-        kw["frequency_hz"] = args.frequency
-    if args.g is not None:
-        kw["g"] = args.g
-    return Drive(**kw)
-
-
 def run(args) -> int:
     check_positive_int("--impacts", args.impacts)
     check_nonnegative_int("--transient", args.transient)
-    drive = _drive(args)
+    drive = drive_from_args(args)
     opts = EngineOptions(tol=args.tol) if args.tol is not None else None
     res = simulate(
         drive.gamma, n_impacts=args.impacts, transient=args.transient, engine=args.engine, options=opts

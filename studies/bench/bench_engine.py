@@ -31,7 +31,6 @@ import time
 import numpy as np
 from scipy.integrate import solve_ivp
 
-import dynsys
 from dynsys import EngineOptions, HeyokaEngine, ClosedFormEngine
 from dynsys.engine import compile_count, inelastic_impact
 from dynsys.model import Mode, TWO_PI, excess_acceleration, next_takeoff_split, takeoff_phase
