@@ -49,11 +49,10 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, os.path.join(ROOT, "tests"))
 
 import mpmath as mp  # noqa: E402
-from scipy.integrate import solve_ivp  # noqa: E402
 
 import dynsys  # noqa: E402
-from dynsys import ClosedFormEngine, EngineOptions, Flight, HeyokaEngine, inelastic_impact  # noqa: E402
-from dynsys.model import TWO_PI, excess_acceleration, next_takeoff_split, reduce_phase, takeoff_phase  # noqa: E402
+from dynsys import ClosedFormEngine, EngineOptions, HeyokaEngine  # noqa: E402
+from dynsys.baseline import ScipyFailure, scipy_impacts  # noqa: E402
 
 from _reference import reference_run  # noqa: E402
 
@@ -99,53 +98,9 @@ TARGETS = (1e-6, 1e-10, 1e-13)
 # -----------------------------------------------------------------------------
 
 
-class ScipyFailure(RuntimeError):
-    pass
-
-
 def scipy_run(gamma: float, n_impacts: int, method: str, rtol: float, atol: float | None = None):
-    """Impact (cycle, phase) arrays from ``solve_ivp`` with an impact event and restarts.
-
-    Starts at rest on the plate at phase 0 (as the dynsys default ``Start()``).
-    Every flight is one ``solve_ivp`` call, bounded by the flight's closed-form
-    maximum duration (:meth:`dynsys.Flight.max_duration`).
-    """
-    if atol is None:
-        atol = rtol
-    tau_s = takeoff_phase(gamma)
-    tau_e = math.pi - tau_s
-
-    def rhs(t, y):
-        return (y[1], excess_acceleration(t, gamma, tau_s))
-
-    cycles, phases = [], []
-    offset, t = 0, 0.0
-    # at rest at phase 0: outside the window for every Γ (sin 0 = 0), so stuck
-    stuck = not dynsys.model.departs_immediately(0.0, gamma, tau_s)
-    for _ in range(n_impacts):
-        if stuck:
-            k, t = next_takeoff_split(t, gamma, tau_s)
-            offset += k
-        # the window end after this departure: the impact event is masked until then
-        t_end_window = tau_e + TWO_PI * math.floor((t - tau_e) / TWO_PI + 1.0)
-
-        def impact(tt, y, _te=t_end_window):
-            return y[0] if tt >= _te else 1.0
-
-        impact.terminal = True
-        impact.direction = -1
-        smax = Flight(gamma, t).max_duration() * 1.01 + 1.0
-        sol = solve_ivp(rhs, (t, t + smax), [0.0, 0.0], method=method, rtol=rtol, atol=atol, events=impact)
-        if sol.status != 1 or len(sol.t_events[0]) == 0:
-            raise ScipyFailure(f"{method} rtol={rtol:g}: no impact found at Γ={gamma}: {sol.message}")
-        t_imp = float(sol.t_events[0][0])
-        k, ph = reduce_phase(t_imp)
-        offset += k
-        cycles.append(offset)
-        phases.append(ph)
-        t = ph
-        stuck = inelastic_impact(ph, gamma, tau_s) == dynsys.Mode.STUCK
-    return np.array(cycles), np.array(phases)
+    """Impact (cycle, phase) arrays from the shared scipy baseline (:mod:`dynsys.baseline`)."""
+    return scipy_impacts(gamma, n_impacts, method=method, rtol=rtol, atol=atol)
 
 
 # -----------------------------------------------------------------------------

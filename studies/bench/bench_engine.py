@@ -9,11 +9,8 @@ For each Γ of a fixed set (Cases I-IV and the flight-locked orbit) it runs
 * dynsys's heyoka engine at the default tolerance (eps = 2.2e-16) and at 1e-10,
 * dynsys's closed-form engine (scalar Python; the cross-check, not a fast path),
 * scipy ``solve_ivp`` (DOP853 at rtol 1e-10, atol 1e-12) on the same gap equations
-  with a terminal impact event and a restart loop (the baseline users know).
-
-The scipy loop uses the same impact law and the same departure handling (flight
-without the impact event until the window end, then with it); the stick is skipped
-analytically to the next take-off, which favours scipy (no integration while stuck).
+  with a terminal impact event and a restart loop (the baseline users know), as
+  implemented once for all studies in :mod:`dynsys.baseline`.
 All timings in one process; heyoka's compile time is measured separately (the first
 run in a fresh process) and excluded from µs/impact, since the integrator is
 compiled once per process.  The on-disk cache ~/.cache/heyoka only stores
@@ -24,63 +21,22 @@ LLVM's object code for identical IR, so the first-run figure is reported as
 from __future__ import annotations
 
 import argparse
-import math
 import platform
 import time
 
 import numpy as np
-from scipy.integrate import solve_ivp
 
 from dynsys import EngineOptions, HeyokaEngine, ClosedFormEngine
-from dynsys.engine import compile_count, inelastic_impact
-from dynsys.model import Mode, TWO_PI, excess_acceleration, next_takeoff_split, takeoff_phase
+from dynsys.baseline import scipy_impacts
+from dynsys.engine import compile_count
+from dynsys.model import TWO_PI
 
 GAMMAS = (2.0, 3.5, 4.0, 4.7, 6.5, 7.0)
 
 
 def scipy_run(G, n_impacts, rtol=1e-10, atol=1e-12, method="DOP853"):
-    """Impact phases (mod 2π) from solve_ivp with events and a restart loop."""
-    tau_s = takeoff_phase(G)
-    tau_e = math.pi - tau_s
-
-    def rhs(t, y):
-        return (y[1], excess_acceleration(t, G, tau_s))
-
-    def impact(t, y):
-        return y[0]
-
-    impact.terminal = True
-    impact.direction = -1
-
-    # start at rest on the plate at phase 0: stuck until the first take-off
-    k, t = next_takeoff_split(0.0, G, tau_s)
-    t = k * TWO_PI + t
-    phases = []
-    nfev = 0
-    while len(phases) < n_impacts:
-        # DEPART: no impact possible until the window end of this cycle
-        k = math.floor((t - tau_e) / TWO_PI) + 1
-        t_we = k * TWO_PI + tau_e
-        y = np.zeros(2)
-        if t_we > t:
-            sol = solve_ivp(rhs, (t, t_we), y, method=method, rtol=rtol, atol=atol)
-            nfev += sol.nfev
-            y = sol.y[:, -1]
-            t = t_we
-        # FLIGHT until the impact event
-        while True:
-            sol = solve_ivp(rhs, (t, t + 50.0 + 4 * G), y, method=method, rtol=rtol, atol=atol, events=impact)
-            nfev += sol.nfev
-            if sol.t_events[0].size:
-                t = float(sol.t_events[0][0])
-                break
-            t, y = sol.t[-1], sol.y[:, -1]
-        ph = math.fmod(t, TWO_PI)
-        phases.append(ph)
-        if inelastic_impact(ph, G, tau_s) == Mode.STUCK:
-            k, ts = next_takeoff_split(t, G, tau_s)
-            t = k * TWO_PI + ts
-    return np.array(phases), nfev
+    """Impact phases (mod 2π) from the shared scipy baseline (:mod:`dynsys.baseline`)."""
+    return scipy_impacts(G, n_impacts, method=method, rtol=rtol, atol=atol)[1]
 
 
 def wrapdiff(a, b):
@@ -121,7 +77,7 @@ def main(argv=None):
         th, rh = best(lambda: HeyokaEngine().run(G, n_impacts=n))
         th10, _ = best(lambda: HeyokaEngine(EngineOptions(tol=1e-10)).run(G, n_impacts=n))
         tc, _ = best(lambda: ClosedFormEngine().run(G, n_impacts=max(ns, 500)))
-        ts, (ph_s, nfev) = best(lambda: scipy_run(G, ns))
+        ts, ph_s = best(lambda: scipy_run(G, ns))
         us_h = th / n * 1e6
         us_h10 = th10 / n * 1e6
         us_c = tc / max(ns, 500) * 1e6

@@ -38,8 +38,9 @@ import time
 import numpy as np
 
 import dynsys
+from dynsys.baseline import scipy_impacts
 from dynsys import simulate, sweep
-from dynsys.model import TWO_PI, excess_acceleration, next_takeoff_split, reduce_phase, takeoff_phase
+from dynsys.model import TWO_PI
 
 N_GAMMA = 1000
 G_LO, G_HI = 1.05, 8.0
@@ -54,46 +55,9 @@ KERNEL_IMPACTS = 200
 
 
 def scipy_run(gamma: float, n_impacts: int, rtol: float = 1e-12):
-    """(cycle, phase) of ``n_impacts`` impacts from rest at phase 0 with ``solve_ivp``.
-
-    The same gap equations as the engines (``h' = w``, ``w' = Γ sin τ - 1`` in the
-    factored form of :func:`dynsys.model.excess_acceleration`), one ``solve_ivp`` call
-    per flight with a terminal downward event ``h = 0`` masked until the take-off
-    window ends, the same impact law, sticking handled by jumping to the next
-    take-off instant, time reduced mod 2π at every departure.
-    """
-    from scipy.integrate import solve_ivp
-
-    tau_s = takeoff_phase(gamma)
-    tau_e = math.pi - tau_s
-
-    def rhs(t, y):
-        return (y[1], excess_acceleration(t, gamma, tau_s))
-
-    cyc, ph_out = [], []
-    offset, t, stuck = 0, 0.0, not dynsys.model.departs_immediately(0.0, gamma, tau_s)
-    for _ in range(n_impacts):
-        if stuck:
-            k, t = next_takeoff_split(t, gamma, tau_s)
-            offset += k
-        t_win = tau_e + TWO_PI * math.floor((t - tau_e) / TWO_PI + 1.0)
-
-        def impact(tt, y, _te=t_win):
-            return y[0] if tt >= _te else 1.0
-
-        impact.terminal = True
-        impact.direction = -1
-        smax = dynsys.Flight(gamma, t).max_duration() * 1.01 + 1.0
-        sol = solve_ivp(rhs, (t, t + smax), [0.0, 0.0], method="DOP853", rtol=rtol, atol=rtol, events=impact)
-        if sol.status != 1 or not len(sol.t_events[0]):
-            raise RuntimeError(f"solve_ivp found no impact at Γ={gamma}: {sol.message}")
-        k, ph = reduce_phase(float(sol.t_events[0][0]))
-        offset += k
-        cyc.append(offset)
-        ph_out.append(ph)
-        t = ph
-        stuck = dynsys.inelastic_impact(ph, gamma, tau_s) == dynsys.Mode.STUCK
-    return np.array(cyc), np.array(ph_out)
+    """(cycle, phase) of ``n_impacts`` impacts from rest with the shared scipy baseline
+    (:func:`dynsys.baseline.scipy_impacts`, DOP853)."""
+    return scipy_impacts(gamma, n_impacts, method="DOP853", rtol=rtol, atol=rtol)
 
 
 def one_step_check(gammas) -> dict:
