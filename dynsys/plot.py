@@ -397,11 +397,10 @@ def cascade(tables, path) -> str | None:
     each located bifurcation point is a marker (by kind) where one family hands
     over to the next.  Γ is dimensionless.
     """
-    from .scene import _cascade_points
 
     tables = [t for t in tables if t is not None]
     fams = [f for t in tables for f in _families(t)]
-    pts = sorted((p for t in tables for p in _cascade_points(t)), key=lambda p: p["gamma"])
+    pts = sorted((p for t in tables for p in cascade_points(t)), key=lambda p: p["gamma"])
     if not fams and not pts:
         return None
     fams.sort(key=lambda f: f[1])
@@ -489,3 +488,18 @@ def family_graph(G, path, *, per_row: int = 5) -> str:
         ax.set_title("orbit families (node: signature and Γ interval) and the bifurcations between them "
                      "(edges, in Γ order)", fontsize=8.5)
         return _save(fig, path)
+
+
+def cascade_points(table) -> list[dict]:
+    """Points of a cascade table as dicts (accepts the JSON form or objects with attributes)."""
+    if table is None:
+        return []
+    if hasattr(table, "to_dict"):
+        table = table.to_dict()
+    pts = table.get("points", []) if isinstance(table, dict) else getattr(table, "points", table)
+    out = []
+    for p in pts:
+        if not isinstance(p, dict):
+            p = {k: getattr(p, k) for k in ("gamma", "kind", "before", "after")}
+        out.append(p)
+    return out

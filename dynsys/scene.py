@@ -807,12 +807,14 @@ def _out_impacts(ctx, deps, *, key, opts):
 
 
 def _out_cascade(ctx, deps, *, key, opts):
+    from .plot import cascade_points
+
     got = deps[key]
     tables = [(b, got[b]) for b in opts["bands"]]
     lines = ["# Bifurcation cascade", "", "| band | Γ | kind | before | after |", "|---|---|---|---|---|"]
     have = False
     for b, t in tables:
-        for pt in _cascade_points(t):
+        for pt in cascade_points(t):
             have = True
             lines.append(f"| {b} | {pt['gamma']:.12f} | {pt['kind']} | {pt['before']} | {pt['after']} |")
     if not have:
@@ -827,21 +829,6 @@ def _out_cascade(ctx, deps, *, key, opts):
         p = plot.cascade([t for _, t in tables], os.path.splitext(path)[0] + ".png")
         if p:
             ctx.wrote(p, "cascade figure")
-
-
-def _cascade_points(table) -> list[dict]:
-    """Points of a cascade table as dicts (accepts the JSON form or objects with attributes)."""
-    if table is None:
-        return []
-    if hasattr(table, "to_dict"):
-        table = table.to_dict()
-    pts = table.get("points", []) if isinstance(table, dict) else getattr(table, "points", table)
-    out = []
-    for p in pts:
-        if not isinstance(p, dict):
-            p = {k: getattr(p, k) for k in ("gamma", "kind", "before", "after")}
-        out.append(p)
-    return out
 
 
 def _out_family_graph(ctx, deps, *, key, opts):
