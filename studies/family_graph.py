@@ -10,7 +10,6 @@ the tables cached by studies/cascade.py if present.
 from __future__ import annotations
 
 import argparse
-import json
 import os
 
 import matplotlib
@@ -19,24 +18,15 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import networkx as nx  # noqa: E402
 
-from dynsys.bifurcation import CascadeTable, cascade, family_graph, graph_to_json, write_graphml  # noqa: E402
+from dynsys.bifurcation import family_graph, graph_to_json, write_graphml  # noqa: E402
+
+from cascade import tables  # noqa: E402  (studies/cascade.py: the same cached cascade tables)
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 FIG = os.path.join(HERE, "..", "docs", "figures")
 EDGE_COLORS = {"lift-off": "0.5", "loss-of-sticking": "tab:blue", "period-doubling": "tab:red",
                "onset-of-sticking": "tab:green", "grazing": "tab:purple", "saddle-node": "tab:orange",
                "complex-boundary": "tab:brown"}
-
-
-def tables(cache):
-    if cache and os.path.exists(cache):
-        with open(cache) as fh:
-            return [CascadeTable.from_dict(d) for d in json.load(fh)]
-    out = [cascade(n) for n in (1, 2, 3)]
-    if cache:
-        with open(cache, "w") as fh:
-            json.dump([t.to_dict() for t in out], fh)
-    return out
 
 
 def main():

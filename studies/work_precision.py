@@ -134,8 +134,8 @@ def local_takeoff_error(gamma: float, run_fn, ref) -> float:
 # -----------------------------------------------------------------------------
 
 
-def heyoka_fn(opts):
-    eng = HeyokaEngine(opts)
+def engine_fn(eng):
+    """(gamma, n) -> (cycles, phases) of a dynsys engine from rest; raises if the run fails."""
 
     def run(gamma, n):
         r = eng.run(gamma, n_impacts=n)
@@ -144,18 +144,14 @@ def heyoka_fn(opts):
         return r.impacts.cycle, r.impacts.phase
 
     return run
+
+
+def heyoka_fn(opts):
+    return engine_fn(HeyokaEngine(opts))
 
 
 def closed_form_fn():
-    eng = ClosedFormEngine()
-
-    def run(gamma, n):
-        r = eng.run(gamma, n_impacts=n)
-        if not r.ok:
-            raise RuntimeError(r.message)
-        return r.impacts.cycle, r.impacts.phase
-
-    return run
+    return engine_fn(ClosedFormEngine())
 
 
 def measure(name, label, fn, refs, time_n, param, n_err=N_ERR, n_fixed=N_FIXED, fixed_max_us=math.inf):
