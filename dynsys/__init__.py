@@ -8,8 +8,8 @@ Units: SI at the edges (:mod:`dynsys.params`, energy and temperature outputs);
 inside, phase tau = ω t (rad), lengths g/ω², velocities g/ω.
 """
 
-from ._validate import ParameterError
-from .engine import (
+from dynsys._validate import ParameterError
+from dynsys.engines.engine import (
     DEFAULT_TOL,
     ClosedFormEngine,
     EngineOptions,
@@ -19,9 +19,9 @@ from .engine import (
     inelastic_impact,
     simulate,
 )
-from .flight import Flight, find_landing
-from .model import Mode, takeoff_phase, window_end_phase
-from .params import (
+from dynsys.model.flight import Flight, find_landing
+from dynsys.model.hybrid import Mode, takeoff_phase, window_end_phase
+from dynsys.config.params import (
     PAPER_FREQUENCY_HZ,
     PAPER_GRAINS,
     STANDARD_GRAVITY,
@@ -30,8 +30,8 @@ from .params import (
     critical_gamma,
     paper_drive,
 )
-from .records import ImpactRecords, RunResult, Start, Status, Trajectory
-from .returnmap import (
+from dynsys.model.records import ImpactRecords, RunResult, Start, Status, Trajectory
+from dynsys.orbits.returnmap import (
     MAX_PERIOD,
     ORBIT_TOL,
     TRANSIENT,
@@ -48,7 +48,7 @@ from .returnmap import (
     solve_orbit,
     takeoff_map,
 )
-from .bifurcation import (
+from dynsys.orbits.bifurcation import (
     BifurcationPoint,
     CascadeTable,
     Family,
@@ -63,10 +63,10 @@ from .bifurcation import (
 )
 # `sweep` and `classify` stay module names (dynsys.sweep.sweep, dynsys.classify.classify):
 # re-exporting the functions under the same names would shadow the submodules.
-from .sweep import LaneState, SweepResult, lane_map, load_sweep, run_lanes
-from .scene import Plan, Scene, SceneReport, build_plan, default_scene_text, load_scene, parse_scene, run_scene
-from .classify import CASE_DEFINITIONS, CASES, Classification, classify_gamma
-from .energy import (
+from dynsys.explore.sweeps import LaneState, SweepResult, lane_map, load_sweep, run_lanes
+from dynsys.explore.scenes import Plan, Scene, SceneReport, build_plan, default_scene_text, load_scene, parse_scene, run_scene
+from dynsys.orbits.classification import CASE_DEFINITIONS, CASES, Classification, classify_gamma
+from dynsys.physics.energy import (
     DEFAULT_ENERGY_MODEL,
     ENERGY_MODELS,
     CollisionCycle,
@@ -76,7 +76,7 @@ from .energy import (
     mean_power,
     run_mean_power,
 )
-from .thermal import (
+from dynsys.physics.thermal import (
     HAFF_GAMMA,
     ThermalCycle,
     asymptotic_temperature,

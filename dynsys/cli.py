@@ -13,7 +13,7 @@ import importlib
 import json
 import sys
 
-from ._validate import ParameterError
+from dynsys._validate import ParameterError
 
 __all__ = ["main", "COMMANDS", "emit_json"]
 
@@ -37,7 +37,7 @@ def emit_json(obj) -> None:
 
 
 def _build_parser() -> argparse.ArgumentParser:
-    from . import __version__
+    from dynsys import __version__
 
     p = argparse.ArgumentParser(
         prog="dynsys",

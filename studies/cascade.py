@@ -3,7 +3,7 @@
 Writes docs/figures/cascade.png (Γ from 1 to Γ*_3: impact phases and relative
 impact velocities) and docs/figures/cascade_band2.png (zoom on band 2's
 complex part), and prints the cascade tables as Markdown.  Uses only the
-public API (dynsys.bifurcation, dynsys.returnmap).
+public API (dynsys.orbits.bifurcation, dynsys.orbits.returnmap).
 
     python studies/cascade.py [--points N] [--cache FILE]
 """
@@ -22,8 +22,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from dynsys.bifurcation import CascadeTable, band_range, cascade, itinerary  # noqa: E402
-from dynsys.returnmap import iterate_map  # noqa: E402
+from dynsys.orbits.bifurcation import CascadeTable, band_range, cascade, itinerary  # noqa: E402
+from dynsys.orbits.returnmap import iterate_map  # noqa: E402
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 FIG = os.path.join(HERE, "..", "docs", "figures")

@@ -1,7 +1,7 @@
 """The orbit-family graph of bands 1-3: nodes are families, edges bifurcations.
 
 Writes docs/figures/family_graph.png, family_graph.json (node-link) and
-family_graph.graphml.  Uses only the public API (dynsys.bifurcation).  Reuses
+family_graph.graphml.  Uses only the public API (dynsys.orbits.bifurcation).  Reuses
 the tables cached by studies/cascade.py if present.
 
     python studies/family_graph.py [--cache FILE]
@@ -18,7 +18,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import networkx as nx  # noqa: E402
 
-from dynsys.bifurcation import family_graph, graph_to_json, write_graphml  # noqa: E402
+from dynsys.orbits.bifurcation import family_graph, graph_to_json, write_graphml  # noqa: E402
 
 from cascade import tables  # noqa: E402  (studies/cascade.py: the same cached cascade tables)
 

@@ -7,9 +7,9 @@ Uses only the public API.  Runtime ≈ 1 min on one core.
     python studies/fig3.py [--quick]
 
 What is computed (nothing is hard-coded from the paper):
-* for each Γ the attracting orbit (dynsys.returnmap.find_orbit from rest at phase 0),
-  its case (dynsys.classify) and, per grain, P (W) and E₀ (J) from
-  dynsys.energy.energy_report; where no periodic orbit is found the point is a
+* for each Γ the attracting orbit (dynsys.orbits.returnmap.find_orbit from rest at phase 0),
+  its case (dynsys.orbits.classification) and, per grain, P (W) and E₀ (J) from
+  dynsys.physics.energy.energy_report; where no periodic orbit is found the point is a
   time average over a long run, drawn with a different marker;
 * the wells: the minimum of the computed P(Γ) (bounded Brent on the curve, each
   evaluation a fresh orbit), compared with the root of the grazing condition
@@ -31,8 +31,8 @@ import numpy as np
 from scipy.optimize import brentq, minimize_scalar
 
 from dynsys import PAPER_GRAINS, critical_gamma, paper_drive
-from dynsys.energy import ENERGY_MODELS, energy_report
-from dynsys.returnmap import find_orbit
+from dynsys.physics.energy import ENERGY_MODELS, energy_report
+from dynsys.orbits.returnmap import find_orbit
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 FIG = ROOT / "docs" / "figures"

@@ -1,7 +1,7 @@
 """Fuzz study: random Γ in (1, 50], every run time-bounded; crashes, hangs, unclassified orbits.
 
 For each Γ (seeded, uniform on (1, 50]) a worker process runs the public
-pipeline ``dynsys.returnmap.find_orbit(Γ)`` + ``dynsys.classify.classify`` with
+pipeline ``dynsys.orbits.returnmap.find_orbit(Γ)`` + ``dynsys.orbits.classification.classify`` with
 the defaults (heyoka engine, transient 3000 impacts, periods up to 32 cycles),
 and records the orbit's status, signature and Case.  Outcomes:
 
@@ -53,8 +53,8 @@ def sample_gammas(n: int, seed: int) -> np.ndarray:
 
 
 def _task(gamma: float) -> dict:
-    from dynsys.classify import classify
-    from dynsys.returnmap import find_orbit
+    from dynsys.orbits.classification import classify
+    from dynsys.orbits.returnmap import find_orbit
 
     t0 = time.perf_counter()
     orb = find_orbit(gamma)

@@ -17,8 +17,8 @@ import time
 
 import numpy as np
 
-from dynsys.classify import classify
-from dynsys.returnmap import find_orbit
+from dynsys.orbits.classification import classify
+from dynsys.orbits.returnmap import find_orbit
 
 
 def label(g):

@@ -15,9 +15,9 @@ import shutil
 import sys
 import tempfile
 
-from dynsys import plot
-from dynsys.scene import default_scene_text, parse_scene, run_scene
-from dynsys.sweep import load_sweep
+from dynsys.explore import plot
+from dynsys.explore.scenes import default_scene_text, parse_scene, run_scene
+from dynsys.explore.sweeps import load_sweep
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 FIG_DIR = os.path.join(HERE, "..", "docs", "figures")

@@ -23,8 +23,8 @@ import sys
 import numpy as np
 
 from dynsys import PAPER_GRAINS, paper_drive
-from dynsys.energy import energy_report
-from dynsys.thermal import asymptotic_correction, asymptotic_temperature, thermal_cycle, weak_cooling_temperature
+from dynsys.physics.energy import energy_report
+from dynsys.physics.thermal import asymptotic_correction, asymptotic_temperature, thermal_cycle, weak_cooling_temperature
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 FIG = ROOT / "docs" / "figures"

@@ -10,12 +10,12 @@ no shared numerical code with dynsys).  Methods:
 * scipy ``solve_ivp`` (RK45, DOP853, Radau, LSODA) at ``rtol`` 1e-3 … 1e-12
   (``atol = rtol``), written here as a faithful baseline: the same gap
   formulation ``h' = w, w' = Γ sin τ - 1`` in the factored form of
-  :func:`dynsys.model.excess_acceleration`, one ``solve_ivp`` call per flight
+  :func:`dynsys.model.hybrid.excess_acceleration`, one ``solve_ivp`` call per flight
   with a terminal, downward impact event ``h = 0`` that is masked (constant 1)
   until the take-off window ends, exactly as the heyoka engine masks it by
   mode; the same impact law (:func:`dynsys.inelastic_impact`); the time reduced
   mod 2π at every departure; sticking handled by jumping to the next take-off
-  instant (:func:`dynsys.model.next_takeoff_split`; heyoka finds it by an event,
+  instant (:func:`dynsys.model.hybrid.next_takeoff_split`; heyoka finds it by an event,
   which costs it one cheap step).
 
 Error measure: for each Γ in :data:`GAMMAS` (stable orbits, so the error is
@@ -52,7 +52,7 @@ import mpmath as mp  # noqa: E402
 
 import dynsys  # noqa: E402
 from dynsys import ClosedFormEngine, EngineOptions, HeyokaEngine  # noqa: E402
-from dynsys.baseline import ScipyFailure, scipy_impacts  # noqa: E402
+from dynsys.engines.baseline import ScipyFailure, scipy_impacts  # noqa: E402
 
 from _reference import reference_run  # noqa: E402
 
@@ -99,7 +99,7 @@ TARGETS = (1e-6, 1e-10, 1e-13)
 
 
 def scipy_run(gamma: float, n_impacts: int, method: str, rtol: float, atol: float | None = None):
-    """Impact (cycle, phase) arrays from the shared scipy baseline (:mod:`dynsys.baseline`)."""
+    """Impact (cycle, phase) arrays from the shared scipy baseline (:mod:`dynsys.engines.baseline`)."""
     return scipy_impacts(gamma, n_impacts, method=method, rtol=rtol, atol=atol)
 
 
@@ -243,14 +243,14 @@ def main():
     print("heyoka", flush=True)
     hey_opts = [EngineOptions(tol=t) for t in HEYOKA_TOLS] + [EngineOptions(high_accuracy=True)]
     for opts in hey_opts:
-        c0 = dynsys.engine.compile_count()
+        c0 = dynsys.engines.engine.compile_count()
         t0 = time.perf_counter()
         HeyokaEngine(opts).run(2.0, n_impacts=1)
         dt = time.perf_counter() - t0
         label = f"tol={opts.tol:.1e}" + (" high_acc" if opts.high_accuracy else "")
         if opts.tol == dynsys.DEFAULT_TOL:
             label += " (default)"
-        compile_times[label] = {"seconds": dt, "compiled": dynsys.engine.compile_count() - c0}
+        compile_times[label] = {"seconds": dt, "compiled": dynsys.engines.engine.compile_count() - c0}
         name = "heyoka high_accuracy" if opts.high_accuracy else "heyoka"
         points.append(measure(name, "heyoka " + label, heyoka_fn(opts), refs, N_TIME_FAST,
                               {"tol": opts.tol, "high_accuracy": opts.high_accuracy}))

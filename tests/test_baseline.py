@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 
 from dynsys import ClosedFormEngine, ParameterError
-from dynsys.baseline import scipy_impacts
-from dynsys.model import TWO_PI
+from dynsys.engines.baseline import scipy_impacts
+from dynsys.model.hybrid import TWO_PI
 
 
 @pytest.mark.parametrize("G", [2.0, 4.0, 5.0])

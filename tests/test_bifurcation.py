@@ -4,7 +4,7 @@ Every located point of bands 1 and 2 is compared with an independent oracle:
 an elementary closed form (Γ_cn, the flip sqrt(n²π²+4), the grazing equation,
 the period-2n branch of :func:`doubled_branch`) or the landing equations of its
 itinerary solved with mpmath at 40 digits.  The located points come from
-brentq on event functions built on :func:`dynsys.flight.find_landing` and
+brentq on event functions built on :func:`dynsys.model.flight.find_landing` and
 never use these oracles.
 """
 
@@ -18,8 +18,8 @@ import time
 import mpmath as mp
 import pytest
 
-from dynsys import bifurcation as bf
-from dynsys.returnmap import flip_branch, solve_orbit
+from dynsys.orbits import bifurcation as bf
+from dynsys.orbits.returnmap import flip_branch, solve_orbit
 
 # Acceptance tolerance of issue 3.  The located points are brentq roots to 1e-14
 # of functions computed to ~1e-15 with O(1) slopes, so 1e-9 leaves 5 orders of margin.

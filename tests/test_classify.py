@@ -1,4 +1,4 @@
-"""Tests of dynsys.classify: Cases I-IV decided from the computed orbit.
+"""Tests of dynsys.orbits.classification: Cases I-IV decided from the computed orbit.
 
 The case definitions are the paper's (period, collisions, sticking pattern);
 the expected cases at sample Γ come from the paper's text where it agrees with
@@ -15,9 +15,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from dynsys import ParameterError, Start
-from dynsys.classify import CASE_DEFINITIONS, CASES, Classification, classify, classify_gamma
-from dynsys.model import TWO_PI
-from dynsys.returnmap import OrbitStatus, PeriodicOrbit, find_orbit
+from dynsys.orbits.classification import CASE_DEFINITIONS, CASES, Classification, classify, classify_gamma
+from dynsys.model.hybrid import TWO_PI
+from dynsys.orbits.returnmap import OrbitStatus, PeriodicOrbit, find_orbit
 
 
 def synthetic(period, pattern, converged=True):
@@ -114,7 +114,7 @@ def _closed_form_points():
     """(Γ, orbit below, orbit above) at every closed-form bifurcation point of bands 1-3."""
     from scipy.optimize import brentq
 
-    from dynsys.returnmap import flip_branch
+    from dynsys.orbits.returnmap import flip_branch
 
     pi = math.pi
     pts = []
@@ -142,7 +142,7 @@ def test_orbit_changes_exactly_at_closed_form_points(gamma, below, above):
 
 
 def test_unstable_orbit_reason():
-    from dynsys.returnmap import flight_locked_orbit, solve_orbit
+    from dynsys.orbits.returnmap import flight_locked_orbit, solve_orbit
 
     orb = solve_orbit(4.0, flight_locked_orbit(4.0)["phase"], 1, 1)  # past the flip: λ < -1
     c = classify(orb)

@@ -18,7 +18,7 @@ from scipy.optimize import brentq
 
 from dynsys import PAPER_GRAINS, ParameterError, paper_drive, simulate
 from dynsys.cli import main
-from dynsys.energy import (
+from dynsys.physics.energy import (
     ENERGY_MODELS,
     CollisionCycle,
     collision_energy,
@@ -29,8 +29,8 @@ from dynsys.energy import (
     plate_work,
     run_mean_power,
 )
-from dynsys.params import critical_gamma
-from dynsys.returnmap import find_orbit, flight_locked_orbit
+from dynsys.config.params import critical_gamma
+from dynsys.orbits.returnmap import find_orbit, flight_locked_orbit
 
 M = PAPER_GRAINS.m
 vel = st.floats(min_value=-50.0, max_value=50.0, allow_nan=False)

@@ -14,9 +14,9 @@ import pytest
 
 import dynsys
 from dynsys import ClosedFormEngine, HeyokaEngine, ParameterError, Start, Status
-from dynsys.engine import compile_count
-from dynsys.flight import Flight, find_landing
-from dynsys.model import TWO_PI, reduce_phase, takeoff_phase
+from dynsys.engines.engine import compile_count
+from dynsys.model.flight import Flight, find_landing
+from dynsys.model.hybrid import TWO_PI, reduce_phase, takeoff_phase
 
 HEY = HeyokaEngine()
 CF = ClosedFormEngine()
@@ -56,7 +56,7 @@ def test_takeoff_phase_is_arcsin_one_over_gamma(G):
     the integrator's time frame, which the engine keeps below REDUCE_EVERY + 2π: a few
     ulp of that time is the resolution of any event.
     """
-    from dynsys.engine import REDUCE_EVERY
+    from dynsys.engines.engine import REDUCE_EVERY
 
     ulp_frame = np.spacing(REDUCE_EVERY + TWO_PI)
     res = HEY.run(G, n_impacts=20, transient=5)

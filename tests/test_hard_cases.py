@@ -37,9 +37,9 @@ from _reference import reference_run  # noqa: E402
 import mpmath as mp  # noqa: E402
 
 from dynsys import Flight, Start, critical_gamma, simulate, takeoff_phase, window_end_phase  # noqa: E402
-from dynsys.accuracy import accuracy_preset, simulate_with_accuracy  # noqa: E402
-from dynsys.classify import classify  # noqa: E402
-from dynsys.returnmap import find_orbit  # noqa: E402
+from dynsys.engines.accuracy import accuracy_preset, simulate_with_accuracy  # noqa: E402
+from dynsys.orbits.classification import classify  # noqa: E402
+from dynsys.orbits.returnmap import find_orbit  # noqa: E402
 
 PENETRATION_TOL = 1e-12
 """Allowed penetration of the plate, g/ω² (the issue's bound)."""

@@ -9,7 +9,7 @@ import pytest
 
 from dynsys.cli import main
 from dynsys.commands.orbit import _multiplier_json
-from dynsys.returnmap import flight_locked_orbit
+from dynsys.orbits.returnmap import flight_locked_orbit
 
 REQUIRED = {"gamma", "converged", "period", "impacts_per_period", "pattern", "case", "phases",
             "relative_velocities", "multipliers"}

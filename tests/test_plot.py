@@ -1,4 +1,4 @@
-"""Tests of dynsys.plot: reference lines computed right, figures written with units."""
+"""Tests of dynsys.explore.plot: reference lines computed right, figures written with units."""
 
 from __future__ import annotations
 
@@ -8,16 +8,16 @@ import numpy as np
 import pytest
 
 from dynsys import Flight, simulate, takeoff_phase
-from dynsys import plot
-from dynsys import sweep as sw
-from dynsys.model import TWO_PI
+from dynsys.explore import plot
+from dynsys.explore import sweeps as sw
+from dynsys.model.hybrid import TWO_PI
 
 
 def test_reference_gammas_are_the_model_events():
     refs = {lab: g for g, lab, _ in plot.reference_gammas(8.0)}
     # grazing Γ*_1: the take-off flight returns to the plate exactly at the window end
     # tau_e + 2π with zero relative velocity (docs/model.md); checked with the
-    # closed-form flight of dynsys.flight (tolerances: the flight's gap and rate are
+    # closed-form flight of dynsys.model.flight (tolerances: the flight's gap and rate are
     # O(10) sums evaluated in double, 1e-12 absolute)
     g = refs["$\\Gamma^*_1$"]
     ts = takeoff_phase(g)
@@ -30,7 +30,7 @@ def test_reference_gammas_are_the_model_events():
         assert abs(Flight(g, takeoff_phase(g)).gap(TWO_PI * n)) < 1e-12
     # period doubling of the flight-locked orbit: the motion is period 1 just below,
     # period 2 just above (engine runs; 1e-3 away so the flip's slow approach is done)
-    from dynsys.returnmap import find_orbit
+    from dynsys.orbits.returnmap import find_orbit
 
     g = refs["PD$_1$"]
     assert find_orbit(g - 1e-3).period == 1 and find_orbit(g + 1e-3).period == 2

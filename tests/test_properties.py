@@ -19,10 +19,10 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from dynsys import Flight, Start, simulate, takeoff_phase
-from dynsys.classify import classify
-from dynsys.energy import energy_factor, plate_work
-from dynsys.model import WINDOW_EDGE_TOL, excess_acceleration
-from dynsys.returnmap import find_orbit
+from dynsys.orbits.classification import classify
+from dynsys.physics.energy import energy_factor, plate_work
+from dynsys.model.hybrid import WINDOW_EDGE_TOL, excess_acceleration
+from dynsys.orbits.returnmap import find_orbit
 
 PENETRATION_TOL = 1e-12
 """Allowed penetration of the plate, g/ω² (the issue's bound)."""
@@ -104,7 +104,7 @@ def test_collision_energy_bookkeeping(gamma, start):
     * dissipated (1/2)(V⁻ - u)² = plate work u(u - V⁻) - ΔKE with
       ΔKE = u²/2 - V⁻²/2 (a massive plate keeps its velocity);
     * Eq. (6) as printed, (3u² - 4uV⁻ + V⁻²)/2 = dissipated + plate work;
-    * dynsys.energy agrees with these.
+    * dynsys.physics.energy agrees with these.
     """
     res = simulate(gamma, n_impacts=15, start=start)
     assert res.ok, res.message

@@ -1,4 +1,4 @@
-"""Tests of dynsys.returnmap: the impact map, periodic orbits, multipliers.
+"""Tests of dynsys.orbits.returnmap: the impact map, periodic orbits, multipliers.
 
 Oracles: the heyoka engine vs the closed-form map (independent flight solvers),
 central finite differences of the map, the closed forms of the flight-locked
@@ -18,8 +18,8 @@ from hypothesis import strategies as st
 from scipy.optimize import brentq
 
 from dynsys import ClosedFormEngine, ParameterError, Start
-from dynsys.model import TWO_PI, departs_immediately, takeoff_phase
-from dynsys.returnmap import (
+from dynsys.model.hybrid import TWO_PI, departs_immediately, takeoff_phase
+from dynsys.orbits.returnmap import (
     OrbitStatus,
     continue_orbit,
     find_orbit,
@@ -333,7 +333,7 @@ def test_map_derivative_vs_heyoka_finite_differences(gamma, u):
 
 
 def test_takeoff_map_consistent_with_impact_map_and_records():
-    from dynsys.returnmap import takeoff_map
+    from dynsys.orbits.returnmap import takeoff_map
 
     # Case II orbit: departures at the I collision and at tau_s after the S one
     orb = find_orbit(4.2)

@@ -1,4 +1,4 @@
-"""Tests of dynsys.scene: validation errors with positions, the planner's minimality."""
+"""Tests of dynsys.explore.scenes: validation errors with positions, the planner's minimality."""
 
 from __future__ import annotations
 
@@ -8,13 +8,13 @@ import os
 import numpy as np
 import pytest
 
-import dynsys.energy
-import dynsys.engine
-import dynsys.returnmap
-import dynsys.sweep
-import dynsys.thermal
+import dynsys.physics.energy
+import dynsys.engines.engine
+import dynsys.orbits.returnmap
+import dynsys.explore.sweeps
+import dynsys.physics.thermal
 from dynsys import ParameterError
-from dynsys import scene as sc
+from dynsys.explore import scenes as sc
 from dynsys.cli import main
 
 
@@ -124,11 +124,11 @@ class _Spy:
 
     def __init__(self, monkeypatch):
         self.calls = {}
-        for mod, name in [(dynsys.returnmap, "find_orbit"), (dynsys.energy, "energy_report"),
-                          (dynsys.thermal, "thermal_cycle"), (dynsys.engine, "simulate"),
-                          (dynsys.sweep, "sweep"), (dynsys.sweep, "run_lanes")]:
+        for mod, name in [(dynsys.orbits.returnmap, "find_orbit"), (dynsys.physics.energy, "energy_report"),
+                          (dynsys.physics.thermal, "thermal_cycle"), (dynsys.engines.engine, "simulate"),
+                          (dynsys.explore.sweeps, "sweep"), (dynsys.explore.sweeps, "run_lanes")]:
             self._wrap(monkeypatch, mod, name)
-        real_run = dynsys.engine.HeyokaEngine.run
+        real_run = dynsys.engines.engine.HeyokaEngine.run
         spy = self
 
         def run(self_, *a, **kw):
@@ -136,7 +136,7 @@ class _Spy:
             spy.calls[key] = spy.calls.get(key, 0) + 1
             return real_run(self_, *a, **kw)
 
-        monkeypatch.setattr(dynsys.engine.HeyokaEngine, "run", run)
+        monkeypatch.setattr(dynsys.engines.engine.HeyokaEngine, "run", run)
 
     def _wrap(self, monkeypatch, mod, name):
         real = getattr(mod, name)
@@ -172,7 +172,7 @@ def test_bifurcation_scene_runs_only_the_sweep(tmp_path, monkeypatch):
     assert rep.work["impacts"] == 12 * 70
     files = {os.path.basename(p) for p, _ in rep.files}
     assert files == {"fig1_bifurcation.png", "fig1_bifurcation.npz"}
-    back = dynsys.sweep.load_sweep(tmp_path / "fig1_bifurcation.npz")
+    back = dynsys.explore.sweeps.load_sweep(tmp_path / "fig1_bifurcation.npz")
     assert back.scene == BIF_ONLY and back.gamma.size == 12
 
 
@@ -203,7 +203,7 @@ resolution = 6
 def test_trajectories_pick_gamma_by_classifier(tmp_path, monkeypatch):
     # Fig. 2's Γ per case comes from the classifier scan; re-classifying the picked
     # Γ independently must give the same case.  One dense run per case, nothing else.
-    from dynsys.classify import classify_gamma
+    from dynsys.orbits.classification import classify_gamma
 
     spy = _Spy(monkeypatch)
     text = """[gamma]

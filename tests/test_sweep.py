@@ -1,4 +1,4 @@
-"""Tests of dynsys.sweep: the vectorised lanes against the engines, executors, files."""
+"""Tests of dynsys.explore.sweeps: the vectorised lanes against the engines, executors, files."""
 
 from __future__ import annotations
 
@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from dynsys import ParameterError, Start, simulate
-from dynsys import sweep as sw
-from dynsys.params import critical_gamma
+from dynsys.explore import sweeps as sw
+from dynsys.config.params import critical_gamma
 
 # Γ values across [1.05, 8] plus hard spots: Γ -> 1⁺ (short flights, tiny window),
 # just around Γc1 and the first flip, next to the grazing point Γ* = 4.6033... of
@@ -69,7 +69,7 @@ def test_near_grazing_against_mpmath(kernel):
 
 def test_scalar_fallback_gives_the_same_impacts(monkeypatch):
     # With the Newton bound cut to 2 iterations most flights go to the bracketing
-    # fallback (dynsys.flight.find_landing); the impacts are the same to rounding
+    # fallback (dynsys.model.flight.find_landing); the impacts are the same to rounding
     # (1e-12 rad: two independent root solvers of the same gap function).
     g = np.linspace(1.1, 7.9, 30)
     ref = sw.run_lanes(g, n_impacts=15, kernel="numpy")

@@ -16,7 +16,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from dynsys import PAPER_GRAINS, Grains, ParameterError
-from dynsys.thermal import (
+from dynsys.physics.thermal import (
     asymptotic_correction,
     asymptotic_temperature,
     cooling_rate,

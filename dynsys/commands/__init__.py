@@ -7,7 +7,7 @@ def drive_from_args(args):
     Options left unset keep the Drive defaults (20 Hz, 9.80665 m/s²); validation
     (and its error naming the argument) is the Drive's own.
     """
-    from ..params import Drive
+    from dynsys.config.params import Drive
 
     kw = {"gamma": args.gamma}
     if getattr(args, "frequency", None) is not None:

@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
-from .._validate import check_positive, check_positive_int
-from ..bifurcation import GRID_STEP, MAX_BAND, cascade
+from dynsys._validate import check_positive, check_positive_int
+from dynsys.orbits.bifurcation import GRID_STEP, MAX_BAND, cascade
 
 NAME = "cascade"
 HELP = "bifurcation cascade of the motion from rest in band N (Γ*_{N-1} < Γ <= Γ*_N)"
@@ -21,7 +21,7 @@ def run(args) -> int:
     check_positive("--grid-step", args.grid_step)
     table = cascade(args.band, grid_step=args.grid_step)
     if args.json:
-        from ..cli import emit_json
+        from dynsys.cli import emit_json
 
         emit_json(table.to_dict())
     else:

@@ -2,10 +2,10 @@
 
 from __future__ import annotations
 
-from .._validate import check_choice
-from ..energy import DEFAULT_ENERGY_MODEL, ENERGY_MODELS, energy_report
-from ..params import PAPER_GRAINS
-from ..thermal import HAFF_GAMMA
+from dynsys._validate import check_choice
+from dynsys.physics.energy import DEFAULT_ENERGY_MODEL, ENERGY_MODELS, energy_report
+from dynsys.config.params import PAPER_GRAINS
+from dynsys.physics.thermal import HAFF_GAMMA
 
 from . import drive_from_args
 
@@ -35,7 +35,7 @@ def run(args) -> int:
     grains = PAPER_GRAINS.replace(e=args.e, lam=args.lam, m=args.m)
     rep = energy_report(drive.gamma, drive=drive, grains=grains, energy_model=model, haff_gamma=args.haff_gamma)
     if args.json:
-        from ..cli import emit_json
+        from dynsys.cli import emit_json
 
         emit_json(rep.to_dict())
         return 0

@@ -13,10 +13,10 @@ from __future__ import annotations
 
 import math
 
-from .._validate import check_finite, check_nonnegative_int, check_positive, check_positive_int
-from ..classify import classify
-from ..params import Drive
-from ..returnmap import MAX_PERIOD, ORBIT_TOL, TRANSIENT, find_orbit
+from dynsys._validate import check_finite, check_nonnegative_int, check_positive, check_positive_int
+from dynsys.orbits.classification import classify
+from dynsys.config.params import Drive
+from dynsys.orbits.returnmap import MAX_PERIOD, ORBIT_TOL, TRANSIENT, find_orbit
 
 from . import drive_from_args
 
@@ -48,7 +48,7 @@ def _multiplier_json(z: complex):
 
 
 def orbit_to_dict(orbit, drive: Drive | None = None) -> dict:
-    """The JSON object of ``dynsys orbit`` for a :class:`~dynsys.returnmap.PeriodicOrbit`."""
+    """The JSON object of ``dynsys orbit`` for a :class:`~dynsys.orbits.returnmap.PeriodicOrbit`."""
     cls = classify(orbit)
     rec = orbit.impacts
     units = {"phases": "rad (plate phase ωt mod 2π)", "relative_velocities": "g/ω",
@@ -88,7 +88,7 @@ def run(args) -> int:
     d["parameters"] = {**drive.to_dict(), "max_period": args.max_period, "transient": args.transient,
                        "start_phase": args.start_phase, "tol": args.tol, "engine": args.engine}
     if args.json:
-        from ..cli import emit_json
+        from dynsys.cli import emit_json
 
         emit_json(d)
         return 0 if orbit.converged else 1

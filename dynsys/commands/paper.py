@@ -22,7 +22,7 @@ def add_arguments(p) -> None:
 
 
 def run(args) -> int:
-    from ..scene import DEFAULT_SCENE, default_scene_text, parse_scene
+    from dynsys.explore.scenes import DEFAULT_SCENE, default_scene_text, parse_scene
 
     text = default_scene_text()
     if args.show_scene:

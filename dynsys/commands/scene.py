@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import os
 
-from .._validate import ParameterError, check_positive_int
+from dynsys._validate import ParameterError, check_positive_int
 
 NAME = "scene"
 HELP = "run a scene file (TOML): compute only what its requested outputs need and write them"
@@ -29,7 +29,7 @@ def add_run_arguments(p) -> None:
 
 def execute(scene, out_dir: str, args) -> int:
     """Plan and run ``scene``; print the plan (--plan), a JSON report (--json) or a summary."""
-    from ..scene import build_plan
+    from dynsys.explore.scenes import build_plan
 
     if args.workers is not None:
         check_positive_int("--workers", args.workers)
@@ -43,7 +43,7 @@ def execute(scene, out_dir: str, args) -> int:
         raise ParameterError("--out", out_dir, "exists and is not a folder")
     rep = plan.run(out_dir, workers=args.workers, progress=False if args.no_progress else None)
     if args.json:
-        from ..cli import emit_json
+        from dynsys.cli import emit_json
 
         emit_json({"scene": scene.source, "title": scene.title, "out_dir": os.path.abspath(out_dir),
                    "elapsed_s": rep.elapsed_s,
@@ -56,7 +56,7 @@ def execute(scene, out_dir: str, args) -> int:
 
 
 def run(args) -> int:
-    from ..scene import load_scene
+    from dynsys.explore.scenes import load_scene
 
     scene = load_scene(args.file)
     return execute(scene, args.out or DEFAULT_OUT, args)

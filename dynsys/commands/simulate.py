@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
-from .._validate import check_nonnegative_int, check_positive_int
-from ..engine import EngineOptions, simulate
+from dynsys._validate import check_nonnegative_int, check_positive_int
+from dynsys.engines.engine import EngineOptions, simulate
 from . import drive_from_args
 
 NAME = "simulate"
@@ -31,7 +31,7 @@ def run(args) -> int:
     )
     rec = res.impacts
     if args.json:
-        from ..cli import emit_json
+        from dynsys.cli import emit_json
 
         emit_json(
             {

@@ -10,7 +10,7 @@ For each Γ of a fixed set (Cases I-IV and the flight-locked orbit) it runs
 * dynsys's closed-form engine (scalar Python; the cross-check, not a fast path),
 * scipy ``solve_ivp`` (DOP853 at rtol 1e-10, atol 1e-12) on the same gap equations
   with a terminal impact event and a restart loop (the baseline users know), as
-  implemented once for all studies in :mod:`dynsys.baseline`.
+  implemented once for all studies in :mod:`dynsys.engines.baseline`.
 All timings in one process; heyoka's compile time is measured separately (the first
 run in a fresh process) and excluded from µs/impact, since the integrator is
 compiled once per process.  The on-disk cache ~/.cache/heyoka only stores
@@ -27,15 +27,15 @@ import time
 import numpy as np
 
 from dynsys import EngineOptions, HeyokaEngine, ClosedFormEngine
-from dynsys.baseline import scipy_impacts
-from dynsys.engine import compile_count
-from dynsys.model import TWO_PI
+from dynsys.engines.baseline import scipy_impacts
+from dynsys.engines.engine import compile_count
+from dynsys.model.hybrid import TWO_PI
 
 GAMMAS = (2.0, 3.5, 4.0, 4.7, 6.5, 7.0)
 
 
 def scipy_run(G, n_impacts, rtol=1e-10, atol=1e-12, method="DOP853"):
-    """Impact phases (mod 2π) from the shared scipy baseline (:mod:`dynsys.baseline`)."""
+    """Impact phases (mod 2π) from the shared scipy baseline (:mod:`dynsys.engines.baseline`)."""
     return scipy_impacts(G, n_impacts, method=method, rtol=rtol, atol=atol)[1]
 
 

@@ -2,7 +2,7 @@
 
 Sweep: :data:`N_GAMMA` Γ values in [:data:`G_LO`, :data:`G_HI`], :data:`N_IMPACTS`
 impacts recorded per Γ after :data:`N_TRANSIENT` discarded, with
-:func:`dynsys.sweep.sweep` (method ``"lanes"``, heyoka ``cfunc`` kernels, a fresh
+:func:`dynsys.explore.sweeps.sweep` (method ``"lanes"``, heyoka ``cfunc`` kernels, a fresh
 process pool on all cores: pool start-up, heyoka import and kernel compilation
 are all inside the measured wall time).  Printed:
 
@@ -38,9 +38,10 @@ import time
 import numpy as np
 
 import dynsys
-from dynsys.baseline import scipy_impacts
-from dynsys import simulate, sweep
-from dynsys.model import TWO_PI
+from dynsys.engines.baseline import scipy_impacts
+from dynsys import simulate
+from dynsys.explore import sweeps as sweep
+from dynsys.model.hybrid import TWO_PI
 
 N_GAMMA = 1000
 G_LO, G_HI = 1.05, 8.0
@@ -56,7 +57,7 @@ KERNEL_IMPACTS = 200
 
 def scipy_run(gamma: float, n_impacts: int, rtol: float = 1e-12):
     """(cycle, phase) of ``n_impacts`` impacts from rest with the shared scipy baseline
-    (:func:`dynsys.baseline.scipy_impacts`, DOP853)."""
+    (:func:`dynsys.engines.baseline.scipy_impacts`, DOP853)."""
     return scipy_impacts(gamma, n_impacts, method="DOP853", rtol=rtol, atol=rtol)
 
 
@@ -177,7 +178,7 @@ def main(argv=None) -> dict:
 
     # 2. plain loop of single-Γ engine runs on a subsample of the same grid
     sub = grid[::LOOP_STRIDE]
-    dynsys.engine._compiled(dynsys.EngineOptions())  # compile once, outside the loop (favours the loop)
+    dynsys.engines.engine._compiled(dynsys.EngineOptions())  # compile once, outside the loop (favours the loop)
     t0 = time.perf_counter()
     c0 = time.process_time()
     for g in sub:

@@ -45,8 +45,8 @@ import math
 
 import numpy as np
 
-from . import model
-from ._validate import (
+from dynsys.model import hybrid as model
+from dynsys._validate import (
     ParameterError,
     check_choice,
     check_finite,
@@ -55,9 +55,9 @@ from ._validate import (
     check_positive,
     check_positive_int,
 )
-from .flight import Flight, find_landing
-from .model import TWO_PI, reduce_phase
-from .records import ImpactRecords, Start
+from dynsys.model.flight import Flight, find_landing
+from dynsys.model.hybrid import TWO_PI, reduce_phase
+from dynsys.model.records import ImpactRecords, Start
 
 __all__ = [
     "MAX_PERIOD",
@@ -228,7 +228,7 @@ def _map_closed_form(phase: float, gamma: float, tau_s: float) -> MapStep:
 
 
 def _map_heyoka(phase: float, gamma: float, tau_s: float) -> MapStep:
-    from .engine import HeyokaEngine
+    from dynsys.engines.engine import HeyokaEngine
 
     # a ball arriving at the plate at `phase` (any negative relative velocity:
     # the inelastic impact forgets it) -> the engine applies the impact law at
@@ -270,7 +270,7 @@ def impact_map(phase: float, gamma: float, *, engine: str = "closed-form") -> Ma
         Γ > 1 (dimensionless).
     engine : {"closed-form", "heyoka"}, default "closed-form"
         "closed-form": the closed-form flight with the guaranteed bracketed
-        landing solve of :func:`dynsys.flight.find_landing` (the flight solver of
+        landing solve of :func:`dynsys.model.flight.find_landing` (the flight solver of
         :class:`dynsys.ClosedFormEngine`; exact to rounding, bounded by the
         parabola's fall to -Γ).  "heyoka": one bounded two-impact run of
         :class:`dynsys.HeyokaEngine` (default cycle bound).
@@ -727,7 +727,7 @@ def find_orbit(gamma: float, *, max_period: int = MAX_PERIOD, transient: int = T
     -------
     PeriodicOrbit
     """
-    from .engine import simulate
+    from dynsys.engines.engine import simulate
 
     gamma = check_gamma("gamma", gamma)
     max_period = check_positive_int("max_period", max_period)

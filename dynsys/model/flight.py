@@ -28,7 +28,7 @@ import math
 
 from scipy.optimize import brentq
 
-from .model import TWO_PI, WINDOW_EDGE_TOL, excess_acceleration
+from dynsys.model.hybrid import TWO_PI, WINDOW_EDGE_TOL, excess_acceleration
 
 __all__ = ["s_minus_sin", "one_minus_cos_minus_half_sq", "Flight", "Landing", "find_landing"]
 
@@ -208,7 +208,7 @@ def find_landing(fl: Flight, tau_s: float | None = None) -> Landing:
     Landing
         ``duration`` in rad, ``relative_velocity`` in g/ω.
     """
-    from .model import takeoff_phase
+    from dynsys.model.hybrid import takeoff_phase
 
     if tau_s is None:
         tau_s = takeoff_phase(fl.gamma)

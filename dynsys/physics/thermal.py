@@ -18,7 +18,7 @@ The Haff constant γ
 Per grain
     Eqs. (6) and (8) both carry N m (N grains of mass m), so N cancels: v₀ is
     the speed of one grain and (m/2)(v₀² − v²) equals the energy per grain
-    ΔE (J) of :mod:`dynsys.energy`.  E₀ is per grain, J.
+    ΔE (J) of :mod:`dynsys.physics.energy`.  E₀ is per grain, J.
 
 Reading of Eq. (8) ("v²(T)")
     v(T) is the speed at the end of the cooling that precedes the next warming.
@@ -50,8 +50,8 @@ import math
 import numpy as np
 from scipy.optimize import brentq
 
-from ._validate import ParameterError, check_choice, check_nonnegative, check_nonnegative_int, check_positive
-from .params import PAPER_GRAINS, Grains
+from dynsys._validate import ParameterError, check_choice, check_nonnegative, check_nonnegative_int, check_positive
+from dynsys.config.params import PAPER_GRAINS, Grains
 
 __all__ = [
     "HAFF_GAMMA",

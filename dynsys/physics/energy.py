@@ -28,7 +28,7 @@ Two energy models (:data:`ENERGY_MODELS`):
 
 Units: inputs dimensionless (phases rad, velocities g/ω, durations rad of
 plate phase) as produced by the engine; outputs SI (J, W, s, m/s), converted
-through :class:`dynsys.params.Drive`.
+through :class:`dynsys.config.params.Drive`.
 """
 
 from __future__ import annotations
@@ -38,9 +38,9 @@ import math
 
 import numpy as np
 
-from ._validate import ParameterError, check_choice, check_gamma, check_positive, check_positive_int
-from .model import TWO_PI
-from .params import PAPER_GRAINS, Drive, Grains, paper_drive
+from dynsys._validate import ParameterError, check_choice, check_gamma, check_positive, check_positive_int
+from dynsys.model.hybrid import TWO_PI
+from dynsys.config.params import PAPER_GRAINS, Drive, Grains, paper_drive
 
 __all__ = [
     "ENERGY_MODELS",
@@ -250,7 +250,7 @@ class CollisionCycle:
 
     @classmethod
     def from_impacts(cls, impacts, *, gamma: float, period: int):
-        """Build from :class:`dynsys.records.ImpactRecords` covering exactly one period.
+        """Build from :class:`dynsys.model.records.ImpactRecords` covering exactly one period.
 
         Intervals are taken from the accurately reduced (cycle, phase) pairs,
         the last one closing the period: ``t₁ + 2π n − t_K``.
@@ -269,7 +269,7 @@ class CollisionCycle:
 
     @classmethod
     def from_orbit(cls, orbit):
-        """Build from a converged ``dynsys.returnmap.PeriodicOrbit`` (one period of impacts)."""
+        """Build from a converged ``dynsys.orbits.returnmap.PeriodicOrbit`` (one period of impacts)."""
         if not getattr(orbit, "converged", False):
             raise ParameterError("orbit", getattr(orbit, "message", orbit),
                                  "the periodic orbit did not converge: no cycle to build")
@@ -323,9 +323,9 @@ def mean_power(
     cycle : CollisionCycle
         One period of the motion (dimensionless).
     drive : Drive, optional
-        Sets f and g (the SI scales); default :func:`dynsys.params.paper_drive` at
+        Sets f and g (the SI scales); default :func:`dynsys.config.params.paper_drive` at
         ``cycle.gamma`` (f = 20 Hz, g = 9.80665 m/s²).
-    grains : Grains, default :data:`dynsys.params.PAPER_GRAINS`
+    grains : Grains, default :data:`dynsys.config.params.PAPER_GRAINS`
         Only the grain mass m (kg) is used here.
     energy_model : {"dissipated", "paper-eq6"}
 
@@ -438,7 +438,7 @@ CYCLE_SEARCH_TOL = 1e-10
 def cycle_from_run(impacts, *, gamma: float, max_collisions: int = 64, tol: float = CYCLE_SEARCH_TOL):
     """The shortest period of a run that has settled on a periodic motion.
 
-    An independent alternative to the Newton solve of ``dynsys.returnmap``
+    An independent alternative to the Newton solve of ``dynsys.orbits.returnmap``
     (used in tests and as a fallback): looks for the smallest K such that the
     last K impacts repeat the K before them (phases within ``tol`` rad, same
     sticking pattern, whole number of cycles apart).
@@ -502,11 +502,11 @@ class EnergyReport:
     gamma : float
     method : str
         ``"periodic-orbit"`` (one period of the attracting orbit from
-        ``dynsys.returnmap.find_orbit``) or ``"time-average"`` (no periodic orbit
+        ``dynsys.orbits.returnmap.find_orbit``) or ``"time-average"`` (no periodic orbit
         found: averages over a long run, labelled as such everywhere).
     message : str
     case : str
-        Paper case "I"-"IV" or "other" (``dynsys.classify``).
+        Paper case "I"-"IV" or "other" (``dynsys.orbits.classification``).
     signature : str
         ``"<n>T:<pattern>"`` or ``"not-converged"``.
     period : int or None
@@ -525,7 +525,7 @@ class EnergyReport:
     paper : PaperTemperature or None
         E₀ from the paper's equation for the case (None for "time-average").
     asymptotic_temperature_J : float
-        λ → 0 asymptote of E₀ (:func:`dynsys.thermal.asymptotic_temperature`), J
+        λ → 0 asymptote of E₀ (:func:`dynsys.physics.thermal.asymptotic_temperature`), J
         (NaN for "time-average").
     cycle : CollisionCycle or None
     """
@@ -626,24 +626,24 @@ def energy_report(
         Γ > 1.
     drive : Drive, optional
         f and g; default the paper's (f = 20 Hz, g = 9.80665 m/s²).
-    grains : Grains, default :data:`dynsys.params.PAPER_GRAINS`
+    grains : Grains, default :data:`dynsys.config.params.PAPER_GRAINS`
     energy_model : {"dissipated", "paper-eq6"}, default :data:`DEFAULT_ENERGY_MODEL`
-    haff_gamma : float, default :data:`dynsys.thermal.HAFF_GAMMA` (1)
+    haff_gamma : float, default :data:`dynsys.physics.thermal.HAFF_GAMMA` (1)
     orbit : PeriodicOrbit, optional
         Use this orbit instead of calling ``find_orbit``.
     fallback_impacts : int, default :data:`FALLBACK_IMPACTS`
         Length of the run averaged over when no periodic orbit is found.
     **find_orbit_kw
-        Passed to :func:`dynsys.returnmap.find_orbit`.
+        Passed to :func:`dynsys.orbits.returnmap.find_orbit`.
 
     Returns
     -------
     EnergyReport
     """
-    from . import thermal
-    from .classify import classify
-    from .engine import simulate
-    from .returnmap import find_orbit
+    from dynsys.physics import thermal
+    from dynsys.orbits.classification import classify
+    from dynsys.engines.engine import simulate
+    from dynsys.orbits.returnmap import find_orbit
 
     gamma = check_gamma("gamma", gamma)
     drive = _drive_for(gamma, drive)

@@ -51,9 +51,9 @@ import time as _time
 
 from scipy.optimize import brentq
 
-from ._validate import ParameterError, check_finite, check_gamma, check_positive, check_positive_int
-from .flight import Flight, find_landing
-from .model import TWO_PI, departs_immediately, reduce_phase, takeoff_phase
+from dynsys._validate import ParameterError, check_finite, check_gamma, check_positive, check_positive_int
+from dynsys.model.flight import Flight, find_landing
+from dynsys.model.hybrid import TWO_PI, departs_immediately, reduce_phase, takeoff_phase
 
 __all__ = [
     "KINDS",
@@ -128,7 +128,7 @@ MAX_INTERIOR_IMPACTS: int = 16
 
 DETECT_TOL: float = 1e-3
 """Recurrence tolerance (rad) for a candidate orbit without sticking; the
-candidate is then solved by Newton (:func:`dynsys.returnmap.solve_orbit`)."""
+candidate is then solved by Newton (:func:`dynsys.orbits.returnmap.solve_orbit`)."""
 
 LOOSE_MAX_IMPACTS: int = 4
 """Orbits of at most this many impacts are also accepted by :func:`probe` when the
@@ -221,7 +221,7 @@ def doubled_branch(delta: float, n: int = 1) -> dict:
         4πn cos(x) c + 2δ sin(x) s = 4π²n² + δ²
         (2δ cos x - 4 sin x) c + 4πn sin(x) s = 4πnδ
 
-    For n = 1 this is :func:`dynsys.returnmap.flip_branch`.  The multiplier of the
+    For n = 1 this is :func:`dynsys.orbits.returnmap.flip_branch`.  The multiplier of the
     2-impact return is ``a1 a2``, ``a_i = d_i (1 - Γ sin p_i)/(-w_i)``.
 
     Parameters
@@ -468,7 +468,7 @@ class Itinerary:
 
     @property
     def signature(self) -> str:
-        """``"<period>T:<pattern>"`` as :attr:`dynsys.returnmap.PeriodicOrbit.signature` (closed only)."""
+        """``"<period>T:<pattern>"`` as :attr:`dynsys.orbits.returnmap.PeriodicOrbit.signature` (closed only)."""
         return f"{self.period}T:{self.pattern}" if self.closed else _NOT_CONVERGED
 
 
@@ -476,7 +476,7 @@ def itinerary(gamma: float, max_impacts: int = ITINERARY_MAX_IMPACTS) -> Itinera
     """Follow the ball from a take-off at tau_s (Eq. (1)) to its first sticking landing.
 
     Uses the closed-form flight and guaranteed landing solve
-    :func:`dynsys.flight.find_landing`.  Bounded by ``max_impacts`` landings;
+    :func:`dynsys.model.flight.find_landing`.  Bounded by ``max_impacts`` landings;
     ``closed`` says whether a sticking landing was reached.
 
     Parameters
@@ -528,7 +528,7 @@ class Probe:
     gamma : float
     signature : str
         ``"<period>T:<pattern>"`` (the convention of
-        :attr:`dynsys.returnmap.PeriodicOrbit.signature`) or ``"not-converged"``.
+        :attr:`dynsys.orbits.returnmap.PeriodicOrbit.signature`) or ``"not-converged"``.
     sticking : bool
         The orbit contains a sticking collision (it is the closed tau_s itinerary).
     period, impacts : int or None
@@ -576,10 +576,10 @@ def probe(gamma: float) -> Probe:
     2. Otherwise iterate the impact map :data:`INTERIOR_TRANSIENT` more impacts,
        look for a recurrence of m <= :data:`MAX_INTERIOR_IMPACTS` impacts within
        :data:`DETECT_TOL`, and solve it by Newton
-       (:func:`dynsys.returnmap.solve_orbit`); accept an attracting one.
+       (:func:`dynsys.orbits.returnmap.solve_orbit`); accept an attracting one.
        Else "not-converged", with the Lyapunov exponent of the iterates.
     """
-    from .returnmap import impact_map, solve_orbit
+    from dynsys.orbits.returnmap import impact_map, solve_orbit
 
     gamma = check_gamma("gamma", gamma)
     it = itinerary(gamma)
@@ -783,7 +783,7 @@ def locate_transition(a: float, b: float, before: Probe | None = None, after: Pr
 
     1. If the anchored side's orbit has no sticking (an orbit of the map's
        interior), follow it towards the other side by Newton continuation
-       (:func:`dynsys.returnmap.solve_orbit`): a multiplier through -1 is a
+       (:func:`dynsys.orbits.returnmap.solve_orbit`): a multiplier through -1 is a
        **period doubling** (brentq on λ + 1); a multiplier reaching +1 where the
        orbit ceases to exist is a **saddle-node** (brentq on the extremum of
        P^m(φ) - φ, which touches zero there).
@@ -886,7 +886,7 @@ def locate_transition(a: float, b: float, before: Probe | None = None, after: Pr
 
 def _orbit_at(gamma, seed_phase, period, impacts):
     """Newton-solved orbit (multiplier, phases) or None if Newton fails."""
-    from .returnmap import solve_orbit
+    from dynsys.orbits.returnmap import solve_orbit
 
     orb = solve_orbit(gamma, seed_phase, period, impacts)
     if not orb.converged or "S" in orb.pattern:
@@ -903,7 +903,7 @@ def _section_phase(orb, gamma):
 
 def _composed(gamma, phi, m):
     """(wrap(P^m(φ) - φ), λ(φ) = ∏ dφ'/dφ) of m impact-map steps from φ; None if a step sticks."""
-    from .returnmap import iterate_map
+    from dynsys.orbits.returnmap import iterate_map
 
     steps = iterate_map(phi, gamma, m)
     if len(steps) < m or not all(st.ok for st in steps) or any(st.stuck for st in steps):

@@ -13,7 +13,7 @@ IV       4T      two, one instantaneous       ``IS``
 =======  ======  ===========================  ==========
 
 Patterns are one letter per collision (``S`` sticks, ``I`` instantaneous),
-rotated so that a sticking collision comes last (:class:`dynsys.returnmap.PeriodicOrbit`).
+rotated so that a sticking collision comes last (:class:`dynsys.orbits.returnmap.PeriodicOrbit`).
 Every other orbit, and every non-converged result, is ``"other"`` with its
 signature.  The classifier never looks at Γ: only at the orbit.  (The paper
 assigns cases by Γ ranges; ``docs/orbits.md`` lists where the dynamics differ.)
@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import dataclasses
 
-from ._validate import ParameterError
+from dynsys._validate import ParameterError
 
 __all__ = ["CASES", "CASE_DEFINITIONS", "Classification", "classify", "classify_gamma"]
 
@@ -71,21 +71,21 @@ class Classification:
 
 
 def classify(orbit) -> Classification:
-    """Classify a :class:`dynsys.returnmap.PeriodicOrbit` as Case I-IV or "other".
+    """Classify a :class:`dynsys.orbits.returnmap.PeriodicOrbit` as Case I-IV or "other".
 
     Parameters
     ----------
     orbit : PeriodicOrbit
-        A result of :func:`dynsys.returnmap.find_orbit` (or ``solve_orbit``).
+        A result of :func:`dynsys.orbits.returnmap.find_orbit` (or ``solve_orbit``).
 
     Returns
     -------
     Classification
     """
-    from .returnmap import PeriodicOrbit
+    from dynsys.orbits.returnmap import PeriodicOrbit
 
     if not isinstance(orbit, PeriodicOrbit):
-        raise ParameterError("orbit", orbit, "must be a dynsys.returnmap.PeriodicOrbit")
+        raise ParameterError("orbit", orbit, "must be a dynsys.orbits.returnmap.PeriodicOrbit")
     sig = orbit.signature
     if not orbit.converged or orbit.period is None:
         return Classification(case="other", signature=sig,
@@ -107,7 +107,7 @@ def classify(orbit) -> Classification:
 
 
 def classify_gamma(gamma: float, **kw) -> Classification:
-    """``classify(find_orbit(gamma, **kw))``: keyword arguments go to :func:`dynsys.returnmap.find_orbit`."""
-    from .returnmap import find_orbit
+    """``classify(find_orbit(gamma, **kw))``: keyword arguments go to :func:`dynsys.orbits.returnmap.find_orbit`."""
+    from dynsys.orbits.returnmap import find_orbit
 
     return classify(find_orbit(gamma, **kw))

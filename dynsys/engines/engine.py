@@ -2,16 +2,16 @@
 
 Both engines implement the same contract,
 ``run(gamma, *, n_impacts, transient=0, start=Start(), max_cycles=None, dense=0)``
-returning a :class:`~dynsys.records.RunResult`, and share the impact law
+returning a :class:`~dynsys.model.records.RunResult`, and share the impact law
 (:func:`inelastic_impact`) and the bookkeeping, so they differ only in how a
 flight is followed to its landing:
 
-* :class:`HeyokaEngine` integrates the gap equations of :mod:`dynsys.model`
+* :class:`HeyokaEngine` integrates the gap equations of :mod:`dynsys.model.hybrid`
   with heyoka's Taylor method and finds impacts, take-offs and window ends by
   event detection.  One integrator is compiled per (tol, high_accuracy) per
   process and reused for every Γ (Γ, tau_s, tau_e are runtime parameters).
 * :class:`ClosedFormEngine` evaluates the flight in closed form and solves for
-  the landing with the guaranteed bracketing of :func:`dynsys.flight.find_landing`.
+  the landing with the guaranteed bracketing of :func:`dynsys.model.flight.find_landing`.
   It is the independent cross-check.
 
 Every run is bounded: by the number of impacts asked for and by a bound on
@@ -29,17 +29,17 @@ from typing import Callable
 
 import numpy as np
 
-from . import model
-from ._validate import (
+from dynsys.model import hybrid as model
+from dynsys._validate import (
     ParameterError,
     check_gamma,
     check_nonnegative_int,
     check_positive,
     check_positive_int,
 )
-from .flight import Flight, find_landing
-from .model import TWO_PI, Mode, reduce_phase
-from .records import ImpactRecords, RunResult, Start, Status, Trajectory
+from dynsys.model.flight import Flight, find_landing
+from dynsys.model.hybrid import TWO_PI, Mode, reduce_phase
+from dynsys.model.records import ImpactRecords, RunResult, Start, Status, Trajectory
 
 __all__ = [
     "DEFAULT_TOL",
@@ -102,7 +102,7 @@ def inelastic_impact(phase: float, gamma: float, tau_s: float) -> Mode:
     The ball takes the plate's velocity (relative state reset to zero); it
     leaves at once (:attr:`Mode.DEPART`, the paper's instantaneous collision) if
     the plate accelerates downward faster than g, else it sticks
-    (:attr:`Mode.STUCK`).  Edge phases follow :func:`dynsys.model.departs_immediately`.
+    (:attr:`Mode.STUCK`).  Edge phases follow :func:`dynsys.model.hybrid.departs_immediately`.
     This is the one place the impact law lives; swap it to study other laws.
     """
     return _DEPART if _departs(phase, gamma, tau_s) else _STUCK

@@ -48,8 +48,8 @@ from typing import Any, Callable, Mapping
 import networkx as nx
 import numpy as np
 
-from ._validate import ParameterError
-from .params import PAPER_FREQUENCY_HZ, PAPER_GRAINS, STANDARD_GRAVITY, Drive, Grains
+from dynsys._validate import ParameterError
+from dynsys.config.params import PAPER_FREQUENCY_HZ, PAPER_GRAINS, STANDARD_GRAVITY, Drive, Grains
 
 __all__ = [
     "OUTPUT_KINDS",
@@ -69,7 +69,7 @@ DEFAULT_SCENE = "paper.toml"
 
 TRAJECTORY_TRANSIENT: int = 2000
 """Impacts discarded before the dense trajectories of Fig. 2 (the orbit found by
-:func:`dynsys.returnmap.find_orbit` after its own 3000-impact transient is reached
+:func:`dynsys.orbits.returnmap.find_orbit` after its own 3000-impact transient is reached
 well within this from rest at phase 0, except within ~1e-3 of a bifurcation,
 which the mid-interval choice of Γ avoids)."""
 
@@ -328,7 +328,7 @@ class Scene:
 
     def grid(self, resolution: int = 0) -> np.ndarray:
         """Γ values of the scene's range (``resolution`` 0: the scene's own)."""
-        from .sweep import gamma_grid
+        from dynsys.explore.sweeps import gamma_grid
 
         n = resolution or self.gamma["resolution"]
         if self.gamma["min"] == self.gamma["max"]:
@@ -465,8 +465,8 @@ class _Ctx:
 
 def _orbit_chunk(gammas):
     """Worker task: find_orbit + classify for some Γ (the orbit carries its multipliers)."""
-    from .classify import classify
-    from .returnmap import find_orbit
+    from dynsys.orbits.classification import classify
+    from dynsys.orbits.returnmap import find_orbit
 
     out = []
     for g in gammas:
@@ -479,7 +479,7 @@ def _orbit_chunk(gammas):
 
 def _energy_chunk(rows, grains_kw, drive_kw, energy_model, haff_gamma):
     """Worker task: P and E₀ per Γ from the orbits found (Fig. 3)."""
-    from .energy import energy_report
+    from dynsys.physics.energy import energy_report
 
     grains = Grains(**grains_kw)
     out = []
@@ -501,7 +501,7 @@ def _chunks(items, n):
 
 
 def _node_sweep(ctx, deps, *, resolution, impacts, transient, method, chunk_size):
-    from .sweep import sweep
+    from dynsys.explore.sweeps import sweep
 
     ctx.work["lane_sweeps" if method == "lanes" else "engine_sweeps"] += 1
     res = sweep(ctx.scene.grid(resolution), n_impacts=impacts, transient=transient, method=method,
@@ -512,7 +512,7 @@ def _node_sweep(ctx, deps, *, resolution, impacts, transient, method, chunk_size
 
 
 def _node_orbits(ctx, deps, *, resolution):
-    from .sweep import map_tasks
+    from dynsys.explore.sweeps import map_tasks
 
     grid = ctx.scene.grid(resolution)
     ctx.work["orbit_solves"] += int(grid.size)  # each find_orbit computes the multipliers
@@ -524,13 +524,13 @@ def _node_orbits(ctx, deps, *, resolution):
 
 
 def _ncores():
-    from .sweep import available_workers
+    from dynsys.explore.sweeps import available_workers
 
     return available_workers()
 
 
 def _node_energy(ctx, deps, *, resolution, energy_model):
-    from .sweep import map_tasks
+    from dynsys.explore.sweeps import map_tasks
 
     rows = deps[("orbits", resolution)]
     sc = ctx.scene
@@ -565,7 +565,7 @@ def _node_case_picks(ctx, deps, *, resolution):
 
 
 def _node_trajectories(ctx, deps, *, resolution, cases, cycles, samples_per_cycle):
-    from .engine import simulate
+    from dynsys.engines.engine import simulate
 
     picks = deps[("case_picks", resolution)]
     out = {}
@@ -588,9 +588,9 @@ def _node_trajectories(ctx, deps, *, resolution, cases, cycles, samples_per_cycl
 
 def _node_trajectories_at(ctx, deps, *, gammas, cycles, samples_per_cycle):
     """Dense trajectories at given Γ, each labelled with its orbit and case."""
-    from .classify import classify
-    from .engine import simulate
-    from .returnmap import find_orbit
+    from dynsys.orbits.classification import classify
+    from dynsys.engines.engine import simulate
+    from dynsys.orbits.returnmap import find_orbit
 
     out = {}
     for g in gammas:
@@ -610,14 +610,14 @@ def _node_trajectories_at(ctx, deps, *, gammas, cycles, samples_per_cycle):
 
 
 def _node_return_map(ctx, deps, *, gammas, impacts, transient):
-    from .sweep import run_lanes
+    from dynsys.explore.sweeps import run_lanes
 
     ctx.work["lane_sweeps"] += 1
     return run_lanes(np.asarray(gammas), n_impacts=impacts, transient=transient)
 
 
 def _node_impacts(ctx, deps, *, gammas, impacts, transient):
-    from .engine import simulate
+    from dynsys.engines.engine import simulate
 
     out = []
     for g in gammas:
@@ -628,25 +628,25 @@ def _node_impacts(ctx, deps, *, gammas, impacts, transient):
 
 def _bifurcation_module():
     try:
-        from . import bifurcation
+        from dynsys.orbits import bifurcation
     except ImportError as exc:
-        return None, f"dynsys.bifurcation is not available ({exc})"
+        return None, f"dynsys.orbits.bifurcation is not available ({exc})"
     return bifurcation, ""
 
 
 def _cascade_task(band):
-    """Worker task: one band's cascade table (dynsys.bifurcation.cascade)."""
-    from . import bifurcation
+    """Worker task: one band's cascade table (dynsys.orbits.bifurcation.cascade)."""
+    from dynsys.orbits import bifurcation
 
     return bifurcation.cascade(int(band))
 
 
 def _node_cascades(ctx, deps, *, bands):
-    from .sweep import map_tasks
+    from dynsys.explore.sweeps import map_tasks
 
     bif, why = _bifurcation_module()
     if bif is None or not hasattr(bif, "cascade"):
-        ctx.notes.append(f"cascade: {why or 'dynsys.bifurcation has no cascade()'}")
+        ctx.notes.append(f"cascade: {why or 'dynsys.orbits.bifurcation has no cascade()'}")
         return {b: None for b in bands}
     ctx.work["cascades"] += len(bands)
     res = map_tasks(_cascade_task, [(b,) for b in bands], executor=ctx.executor, workers=_workers(ctx),
@@ -658,7 +658,7 @@ def _node_family_graph(ctx, deps, *, bands):
     bif, why = _bifurcation_module()
     tables = deps[("cascades", bands)]
     if bif is None or not hasattr(bif, "family_graph") or any(tables[b] is None for b in bands):
-        ctx.notes.append(f"family graph: {why or 'no cascade tables or no dynsys.bifurcation.family_graph()'}")
+        ctx.notes.append(f"family graph: {why or 'no cascade tables or no dynsys.orbits.bifurcation.family_graph()'}")
         return None
     ctx.work["family_graphs"] += 1
     return bif.family_graph([tables[b] for b in bands])
@@ -668,7 +668,7 @@ def _node_family_graph(ctx, deps, *, bands):
 
 
 def _out_bifurcation(ctx, deps, *, key, opts):
-    from . import plot
+    from dynsys.explore import plot
 
     sw = deps[key]
     stem = os.path.splitext(opts["file"])[0]
@@ -676,11 +676,11 @@ def _out_bifurcation(ctx, deps, *, key, opts):
                               points=opts["points"], drive=ctx.scene.drive(2.0), title=None)
     ctx.wrote(p, f"Fig. 1: {opts['quantity'].replace('_', ' ')} vs Γ")
     npz = sw.save(ctx.path(stem + ".npz"))
-    ctx.wrote(npz, "sweep arrays with the scene text (dynsys.sweep.load_sweep)")
+    ctx.wrote(npz, "sweep arrays with the scene text (dynsys.explore.sweeps.load_sweep)")
 
 
 def _out_trajectories(ctx, deps, *, key, opts):
-    from . import plot
+    from dynsys.explore import plot
 
     tr = deps[key]
     if not tr:
@@ -695,7 +695,7 @@ def _paper_ranges():
     """The paper's Γ ranges of Cases I-IV, with its 4.6 computed (grazing, docs/model.md)."""
     from scipy.optimize import brentq
 
-    from .params import critical_gamma
+    from dynsys.config.params import critical_gamma
 
     def graze(k):
         return brentq(lambda G: math.sqrt(G * G - 1) + math.asin(1 / G) - (k + 0.5) * math.pi, 1.0 + 1e-12, 50.0,
@@ -741,7 +741,7 @@ def _out_classification(ctx, deps, *, key, opts):
              "| case | definition | Γ intervals (classifier) | paper's range | paper's range, computed | "
              "other orbits found inside the paper's range |",
              "|---|---|---|---|---|---|"]
-    from .classify import CASE_DEFINITIONS
+    from dynsys.orbits.classification import CASE_DEFINITIONS
 
     for case in ("I", "II", "III", "IV"):
         per, pat = CASE_DEFINITIONS[case]
@@ -765,7 +765,7 @@ def _out_classification(ctx, deps, *, key, opts):
 
 
 def _out_energy(ctx, deps, *, key, opts):
-    from . import plot
+    from dynsys.explore import plot
 
     e = deps[key]
     p = plot.fig3_energy(e["rows"], ctx.path(opts["file"]), energy_model=e["model"])
@@ -780,14 +780,14 @@ def _out_energy(ctx, deps, *, key, opts):
 
 
 def _out_stability(ctx, deps, *, key, opts):
-    from . import plot
+    from dynsys.explore import plot
 
     p = plot.stability(deps[key], ctx.path(opts["file"]))
     ctx.wrote(p, "nontrivial Floquet multiplier λ vs Γ")
 
 
 def _out_return_map(ctx, deps, *, key, opts):
-    from . import plot
+    from dynsys.explore import plot
 
     p = plot.return_map(deps[key], ctx.path(opts["file"]))
     ctx.wrote(p, "return map φₙ₊₁ vs φₙ")
@@ -807,7 +807,7 @@ def _out_impacts(ctx, deps, *, key, opts):
 
 
 def _out_cascade(ctx, deps, *, key, opts):
-    from .plot import cascade_points
+    from dynsys.explore.plot import cascade_points
 
     got = deps[key]
     tables = [(b, got[b]) for b in opts["bands"]]
@@ -822,8 +822,8 @@ def _out_cascade(ctx, deps, *, key, opts):
     path = ctx.path(opts["file"])
     with open(path, "w", encoding="utf-8") as f:
         f.write("\n".join(lines) + "\n")
-    ctx.wrote(path, "cascade table (dynsys.bifurcation)")
-    from . import plot
+    ctx.wrote(path, "cascade table (dynsys.orbits.bifurcation)")
+    from dynsys.explore import plot
 
     if have and hasattr(plot, "cascade"):
         p = plot.cascade([t for _, t in tables], os.path.splitext(path)[0] + ".png")
@@ -832,13 +832,13 @@ def _out_cascade(ctx, deps, *, key, opts):
 
 
 def _out_family_graph(ctx, deps, *, key, opts):
-    from . import plot
+    from dynsys.explore import plot
 
     G = deps[key]
     if G is None:
         return
     p = plot.family_graph(G, ctx.path(opts["file"]))
-    ctx.wrote(p, "orbit-family graph (dynsys.bifurcation)")
+    ctx.wrote(p, "orbit-family graph (dynsys.orbits.bifurcation)")
     gml = os.path.splitext(ctx.path(opts["file"]))[0] + ".graphml"
     bif, _ = _bifurcation_module()
     try:

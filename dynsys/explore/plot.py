@@ -18,8 +18,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from .model import TWO_PI  # noqa: E402
-from .params import Drive, critical_gamma  # noqa: E402
+from dynsys.model.hybrid import TWO_PI  # noqa: E402
+from dynsys.config.params import Drive, critical_gamma  # noqa: E402
 
 __all__ = [
     "DPI",
@@ -120,7 +120,7 @@ def fig1_bifurcation(sw, path, *, quantity: str = "rebound_velocity", units: str
 
     Parameters
     ----------
-    sw : dynsys.sweep.SweepResult
+    sw : dynsys.explore.sweeps.SweepResult
     path : str
         PNG file.
     quantity : str, default "rebound_velocity"
@@ -252,7 +252,7 @@ def fig3_energy(rows: list[dict], path, *, energy_model: str = "dissipated") -> 
     """Fig. 3: (a) mean power input P per grain (W) and (b) temperature E₀ (J) against Γ.
 
     ``rows``: dicts with ``gamma``, ``power_W``, ``temperature_J`` (self-consistent
-    thermal cycle, :mod:`dynsys.thermal`), ``paper_temperature_J`` (the paper's
+    thermal cycle, :mod:`dynsys.physics.thermal`), ``paper_temperature_J`` (the paper's
     Eq. (9)/(14)/(15)/(16) for the case, NaN where it does not apply),
     ``method`` (periodic-orbit / time-average) and ``case``.
     """
@@ -343,7 +343,7 @@ def stability(rows: list[dict], path) -> str:
 
 
 def return_map(rec, path) -> str:
-    """Return map φₙ₊₁ against φₙ (impact phases, rad) for each Γ of a :class:`~dynsys.sweep.LaneRecords`."""
+    """Return map φₙ₊₁ against φₙ (impact phases, rad) for each Γ of a :class:`~dynsys.explore.sweeps.LaneRecords`."""
     k = rec.gamma.size
     ncol = min(k, 3)
     nrow = math.ceil(k / ncol)
@@ -392,7 +392,7 @@ def _families(t):
 def cascade(tables, path) -> str | None:
     """The bifurcation cascade as a staircase: one row per orbit family, in Γ order.
 
-    Each family of the cascade tables (:func:`dynsys.bifurcation.cascade`) is a
+    Each family of the cascade tables (:func:`dynsys.orbits.bifurcation.cascade`) is a
     bar over its Γ interval, labelled with its signature ``<period>T:<pattern>``;
     each located bifurcation point is a marker (by kind) where one family hands
     over to the next.  Γ is dimensionless.
@@ -437,7 +437,7 @@ def family_graph(G, path, *, per_row: int = 5) -> str:
     """Draw an orbit-family graph (networkx): nodes are families, edges bifurcations.
 
     Nodes (``signature``, Γ interval ``gamma_lo``-``gamma_hi`` as produced by
-    :func:`dynsys.bifurcation.family_graph`) are laid out in Γ order, snaking over
+    :func:`dynsys.orbits.bifurcation.family_graph`) are laid out in Γ order, snaking over
     rows of ``per_row`` nodes; edges carry the bifurcation kind and its Γ.
     """
     import networkx as nx

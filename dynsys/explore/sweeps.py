@@ -25,11 +25,11 @@ Two methods compute the same impact sequence:
     No step size is involved, so a near-grazing landing cannot be stepped over.
     A lane whose Newton iteration does not settle within :data:`NEWTON_MAX_ITER`
     (a landing within ~1e-8 of tangency) falls back to the guaranteed bracketing
-    solve of :func:`dynsys.flight.find_landing` for that one flight, and the
+    solve of :func:`dynsys.model.flight.find_landing` for that one flight, and the
     number of fallbacks is reported.  The gap is evaluated in the
-    cancellation-free form of :mod:`dynsys.flight`.
+    cancellation-free form of :mod:`dynsys.model.flight`.
 ``"engine"``
-    One :func:`dynsys.engine.simulate` run per Γ (heyoka, or the closed-form
+    One :func:`dynsys.engines.engine.simulate` run per Γ (heyoka, or the closed-form
     engine), the reference the lanes are validated against.  Each worker
     process compiles the heyoka integrator once and reuses it for all its Γ.
 
@@ -42,7 +42,7 @@ this process, or on a ``dask.distributed`` cluster.  Any object with a
 ``dask.distributed.Client``, ...).
 
 Units: phases in rad (τ = ωt), velocities in g/ω; :class:`SweepResult` converts
-to SI with a :class:`dynsys.params.Drive`.
+to SI with a :class:`dynsys.config.params.Drive`.
 """
 
 from __future__ import annotations
@@ -59,11 +59,11 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
-from . import model
-from ._validate import ParameterError, check_choice, check_gamma, check_nonnegative_int, check_positive_int
-from .flight import Flight, find_landing
-from .model import TWO_PI, WINDOW_EDGE_TOL
-from .records import Start
+from dynsys.model import hybrid as model
+from dynsys._validate import ParameterError, check_choice, check_gamma, check_nonnegative_int, check_positive_int
+from dynsys.model.flight import Flight, find_landing
+from dynsys.model.hybrid import TWO_PI, WINDOW_EDGE_TOL
+from dynsys.model.records import Start
 
 __all__ = [
     "DEFAULT_IMPACTS",
@@ -100,18 +100,18 @@ NEWTON_MAX_ITER: int = 60
 """Bound on Newton iterations per piece and lane.  Away from tangency Newton
 converges in <= 8 iterations; near a double root (grazing) it halves the error
 per step, so 60 iterations reach 1e-18 from an O(1) start.  Lanes that do not
-settle fall back to :func:`dynsys.flight.find_landing`."""
+settle fall back to :func:`dynsys.model.flight.find_landing`."""
 
 _MAX_PIECES_SAFETY = 4
 """Extra pieces beyond the bound from the longest possible flight."""
 
 METHODS = ("lanes", "engine")
 
-# Cody-Waite split of 2π (as in dynsys.model): k*_C1 is exact for |k| < 2**20
+# Cody-Waite split of 2π (as in dynsys.model.hybrid): k*_C1 is exact for |k| < 2**20
 _C1 = float.fromhex("0x1.921fb544p+2")
 _C2 = float.fromhex("0x1.0b4611a626331p-32")
 
-# (-1)^(k+1)/(2k+1)!, k = 1..13: series of s - sin s (as dynsys.flight)
+# (-1)^(k+1)/(2k+1)!, k = 1..13: series of s - sin s (as dynsys.model.flight)
 _S_COEFFS = tuple((-1.0) ** (k + 1) / math.factorial(2 * k + 1) for k in range(1, 14))
 _SERIES_LIMIT = 1.5
 
@@ -122,7 +122,7 @@ _SERIES_LIMIT = 1.5
 
 
 def _reduce(tau: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Vectorised :func:`dynsys.model.reduce_phase`: (k int64, phase in [0, 2π))."""
+    """Vectorised :func:`dynsys.model.hybrid.reduce_phase`: (k int64, phase in [0, 2π))."""
     k = np.floor(tau / TWO_PI)
     r = (tau - k * _C1) - k * _C2
     k = np.where(r < 0.0, k - 1.0, np.where(r >= TWO_PI, k + 1.0, k))
@@ -562,7 +562,7 @@ def _landing(phi, g, tau_s, tau_e, kern):
 
 
 def _departs(phase, g, tau_s, tau_e):
-    """Vectorised :func:`dynsys.model.departs_immediately` (same edge rule)."""
+    """Vectorised :func:`dynsys.model.hybrid.departs_immediately` (same edge rule)."""
 
     def wrapped(d):
         d = np.fmod(d, TWO_PI)
@@ -581,7 +581,7 @@ def _takeoff_params(g):
 
 
 def lane_map(state: LaneState, *, kernel: str = "cfunc") -> LaneStep:
-    """The impact map of :mod:`dynsys.engine`, applied to every lane at once.
+    """The impact map of :mod:`dynsys.engines.engine`, applied to every lane at once.
 
     Parameters
     ----------
@@ -677,8 +677,8 @@ def run_lanes(
     transient : int, default 0
     start : Start, optional
         Initial condition (default at rest on the plate at phase 0, as
-        :func:`dynsys.engine.simulate`).  A start above the plate is flown to
-        its first landing with :func:`dynsys.flight.find_landing`.
+        :func:`dynsys.engines.engine.simulate`).  A start above the plate is flown to
+        its first landing with :func:`dynsys.model.flight.find_landing`.
     kernel : {"cfunc", "numpy"}, default "cfunc"
         See :func:`lane_map`.
 
@@ -768,7 +768,7 @@ def _first_flight(g, start: Start) -> LaneStep:
 
 
 def _run_engine_chunk(gammas, n_impacts, transient, start, engine) -> LaneRecords:
-    from .engine import simulate
+    from dynsys.engines.engine import simulate
 
     g = np.asarray(gammas, dtype=float)
     n = g.shape[0]
@@ -1022,7 +1022,7 @@ def sweep(
     progress : bool, optional
         tqdm progress bar on stderr (default: only if stderr is a terminal).
     scene : str
-        Scene text stored with the result (see :mod:`dynsys.scene`).
+        Scene text stored with the result (see :mod:`dynsys.explore.scenes`).
 
     Returns
     -------

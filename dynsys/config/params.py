@@ -20,7 +20,7 @@ from __future__ import annotations
 import dataclasses
 import math
 
-from ._validate import check_gamma, check_positive, check_restitution
+from dynsys._validate import check_gamma, check_positive, check_restitution
 
 __all__ = [
     "STANDARD_GRAVITY",
@@ -187,7 +187,7 @@ def critical_gamma(n: int) -> float:
     the paper states it without derivation.)
     """
     if isinstance(n, bool) or int(n) != n or n < 1:
-        from ._validate import ParameterError
+        from dynsys._validate import ParameterError
 
         raise ParameterError("n", n, "must be a positive integer")
     return math.hypot(n * math.pi, 1.0)

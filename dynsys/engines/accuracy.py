@@ -35,9 +35,9 @@ from __future__ import annotations
 
 import dataclasses
 
-from ._validate import ParameterError
-from .engine import DEFAULT_TOL, EngineOptions, simulate
-from .records import RunResult
+from dynsys._validate import ParameterError
+from dynsys.engines.engine import DEFAULT_TOL, EngineOptions, simulate
+from dynsys.model.records import RunResult
 
 __all__ = ["AccuracyPreset", "PRESETS", "DEFAULT_ACCURACY", "accuracy_preset", "simulate_with_accuracy"]
 

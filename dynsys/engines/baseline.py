@@ -4,10 +4,10 @@ Benchmarks and the work-precision study measure dynsys against this one
 implementation, so that "scipy" means the same thing everywhere.  It integrates
 the same gap equations as :class:`dynsys.HeyokaEngine` (``h' = w``,
 ``w' = Γ sin τ - 1`` in the factored form of
-:func:`dynsys.model.excess_acceleration`), one ``solve_ivp`` call per flight with
+:func:`dynsys.model.hybrid.excess_acceleration`), one ``solve_ivp`` call per flight with
 a terminal downward event ``h = 0`` that is masked (the constant 1) until the
 take-off window ends, exactly as the engine masks it by mode; the same impact
-law (:func:`dynsys.engine.inelastic_impact`); the time reduced mod 2π at every
+law (:func:`dynsys.engines.engine.inelastic_impact`); the time reduced mod 2π at every
 departure.  A stuck ball jumps to the next take-off instant analytically (the
 engine finds it by an event), which favours scipy slightly.  Each flight is
 bounded by the closed-form maximum flight time, and a flight without an impact
@@ -22,10 +22,10 @@ import math
 
 import numpy as np
 
-from ._validate import check_gamma, check_positive, check_positive_int
-from .engine import inelastic_impact
-from .flight import Flight
-from .model import TWO_PI, Mode, departs_immediately, excess_acceleration, next_takeoff_split, reduce_phase, takeoff_phase
+from dynsys._validate import check_gamma, check_positive, check_positive_int
+from dynsys.engines.engine import inelastic_impact
+from dynsys.model.flight import Flight
+from dynsys.model.hybrid import TWO_PI, Mode, departs_immediately, excess_acceleration, next_takeoff_split, reduce_phase, takeoff_phase
 
 __all__ = ["ScipyFailure", "scipy_impacts", "SCIPY_DEFAULT_METHOD"]
 

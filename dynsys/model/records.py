@@ -1,7 +1,7 @@
 """Result objects of a run: impact records, trajectories, status.
 
 Units: phases and times in rad of plate phase (tau = ω t), velocities in g/ω,
-lengths in g/ω².  Convert with :class:`dynsys.params.Drive`.
+lengths in g/ω².  Convert with :class:`dynsys.config.params.Drive`.
 """
 
 from __future__ import annotations
@@ -45,7 +45,7 @@ class Start:
     velocity: float = 0.0
 
     def __post_init__(self):
-        from ._validate import ParameterError, check_finite, check_nonnegative
+        from dynsys._validate import ParameterError, check_finite, check_nonnegative
 
         object.__setattr__(self, "phase", check_finite("phase", self.phase))
         if self.height is not None:

@@ -1,0 +1,1 @@
+"""Configuration records: the drive and the grains (SI <-> dimensionless)."""

@@ -1,0 +1,1 @@
+"""Engines that run the hybrid system, the scipy baseline and accuracy presets."""

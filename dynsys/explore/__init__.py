@@ -1,0 +1,1 @@
+"""Sweeps, scenes, figures: the exploration front end."""

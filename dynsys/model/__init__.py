@@ -1,0 +1,1 @@
+"""The hybrid system: modes, take-off window, closed-form flight, result records."""

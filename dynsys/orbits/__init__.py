@@ -1,0 +1,1 @@
+"""Return maps, periodic orbits, classification, bifurcations and cascades."""

@@ -1,0 +1,1 @@
+"""Energy input and granular temperature for computed orbits."""
