@@ -57,6 +57,7 @@ from dynsys._validate import (
 )
 from dynsys.model.flight import Flight, find_landing
 from dynsys.model.hybrid import TWO_PI, reduce_phase
+from dynsys.engines.protocol import MapStep
 from dynsys.model.records import ImpactRecords, Start
 
 __all__ = [
@@ -143,52 +144,6 @@ class OrbitStatus:
 # -----------------------------------------------------------------------------
 # the impact map
 # -----------------------------------------------------------------------------
-
-
-@dataclasses.dataclass(frozen=True, kw_only=True)
-class MapStep:
-    """One application of the impact map (result of :func:`impact_map`).
-
-    Attributes
-    ----------
-    ok : bool
-        False if the landing solve or the engine run failed (see ``message``).
-    phase : float
-        Phase of the next impact, mod 2π, rad.
-    cycles : int
-        Whole plate cycles from the input impact to the next one: the next impact
-        is at absolute phase ``2π·cycles + phase`` when the input impact is at
-        its phase in [0, 2π).
-    relative_velocity : float
-        Landing relative velocity ``w⁻ = V⁻ - u`` of the next impact (<= 0), g/ω.
-    flight_time : float
-        Duration Δ of the flight that ends at the next impact, rad.
-    stuck : bool
-        True if the *input* collision sticks (the ball waits for the take-off
-        instant tau_s, Eq. (1)); False if it is instantaneous.
-    stick_time : float
-        Time spent stuck after the input collision, rad (0 if instantaneous).
-    departure_phase : float
-        Phase of the departure (mod 2π), rad: the input phase, or tau_s.
-    derivative : float
-        dφ_{i+1}/dφ_i = Δ (1 - Γ sin φ_i)/(-w⁻) (0 after sticking); ±inf at a
-        grazing landing (w⁻ = 0).
-    velocity_derivative : float
-        dw⁻_{i+1}/dφ_i, g/ω per rad (0 after sticking).
-    message : str
-    """
-
-    ok: bool
-    phase: float
-    cycles: int
-    relative_velocity: float
-    flight_time: float
-    stuck: bool
-    stick_time: float
-    departure_phase: float
-    derivative: float
-    velocity_derivative: float
-    message: str = ""
 
 
 def _derivatives(gamma: float, dep: float, delta: float, w: float) -> tuple[float, float]:
