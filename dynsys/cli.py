@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import json
+import os
 import sys
 
 from dynsys._validate import ParameterError
@@ -62,6 +63,10 @@ def _build_parser() -> argparse.ArgumentParser:
 
 def main(argv=None) -> int:
     """Entry point of the ``dynsys`` console script; returns the exit status."""
+    # the command line only writes files: a non-interactive matplotlib backend
+    # (inherited by worker processes) unless the user chose one; the library
+    # itself never selects a backend (dynsys.explore.plot uses no pyplot)
+    os.environ.setdefault("MPLBACKEND", "Agg")
     parser = _build_parser()
     args = parser.parse_args(argv)
     if not getattr(args, "_run", None):

@@ -17,12 +17,13 @@ from hypothesis import strategies as st
 from dynsys import ParameterError, Start
 from dynsys.orbits.classification import CASE_DEFINITIONS, CASES, Classification, classify, classify_gamma
 from dynsys.model.hybrid import TWO_PI
-from dynsys.orbits.returnmap import OrbitStatus, PeriodicOrbit, find_orbit
+from dynsys.model.records import Status
+from dynsys.orbits.returnmap import PeriodicOrbit, find_orbit
 
 
 def synthetic(period, pattern, converged=True):
     return PeriodicOrbit(gamma=2.0, converged=converged,
-                         status=OrbitStatus.CONVERGED if converged else OrbitStatus.NOT_CONVERGED,
+                         status=Status.CONVERGED if converged else Status.NOT_CONVERGED,
                          message="" if converged else "not converged: test", period=period if converged else None,
                          pattern=pattern)
 
@@ -147,3 +148,14 @@ def test_unstable_orbit_reason():
     orb = solve_orbit(4.0, flight_locked_orbit(4.0)["phase"], 1, 1)  # past the flip: λ < -1
     c = classify(orb)
     assert c.case == "other" and c.signature == "1T:I" and "unstable" in c.reason
+
+
+@pytest.mark.parametrize("gamma", [2.0, 3.5, 4.2, 5.5, 7.0, 7.44])
+def test_orbit_carries_its_classification(gamma):
+    # orbit.case / orbit.classification are classify(orbit), computed once
+    orb = find_orbit(gamma)
+    c = classify(orb)
+    assert orb.classification == c and orb.case == c.case
+    assert orb.classification is orb.classification
+    assert orb.to_dict()["case"] == c.case and orb.to_dict()["reason"] == c.reason
+    assert c.to_dict() == {"case": c.case, "signature": c.signature, "reason": c.reason}

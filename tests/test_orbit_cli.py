@@ -5,11 +5,11 @@ from __future__ import annotations
 import json
 import math
 
+import numpy as np
 import pytest
 
 from dynsys.cli import main
-from dynsys.commands.orbit import _multiplier_json
-from dynsys.orbits.returnmap import flight_locked_orbit
+from dynsys.orbits.returnmap import PeriodicOrbit, find_orbit, flight_locked_orbit
 
 REQUIRED = {"gamma", "converged", "period", "impacts_per_period", "pattern", "case", "phases",
             "relative_velocities", "multipliers"}
@@ -70,6 +70,22 @@ def test_bad_input(capsys, argv, name):
     assert name in err and err.count("\n") == 1
 
 
-def test_multiplier_json():
-    assert _multiplier_json(complex(-0.5, 0.0)) == -0.5
-    assert _multiplier_json(complex(0.3, 0.4)) == [0.3, 0.4]
+def test_multipliers_real_when_real_and_pairs_when_complex():
+    # exactly real eigenvalues (zero imaginary part) are stored and written as floats
+    real = PeriodicOrbit(gamma=2.0, converged=True, status="converged", multipliers=np.array([0j, -0.5 + 0j]))
+    assert real.multipliers.dtype == float and real.to_dict()["multipliers"] == [0.0, -0.5]
+    # a complex pair (a 2-D map's focus) stays complex, one [re, im] pair each
+    cplx = PeriodicOrbit(gamma=2.0, converged=True, status="converged",
+                         multipliers=np.array([0.3 + 0.4j, 0.3 - 0.4j]))
+    assert cplx.multipliers.dtype == complex
+    assert cplx.to_dict()["multipliers"] == [[0.3, 0.4], [0.3, -0.4]]
+
+
+def test_cli_json_is_the_orbit_to_dict(capsys):
+    # the command adds only its parameters to PeriodicOrbit.to_dict()
+    rc, d = run_json(capsys, "--gamma", "4.0")
+    assert rc == 0
+    ref = json.loads(json.dumps(find_orbit(4.0).to_dict()))
+    assert set(d) - set(ref) == {"parameters"}
+    for k in ("phases", "relative_velocities", "multipliers", "case", "signature", "status", "reason"):
+        assert d[k] == ref[k], k

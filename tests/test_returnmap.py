@@ -209,7 +209,7 @@ def test_find_orbit_residual_and_multipliers_vs_finite_differences(gamma):
     orb = find_orbit(gamma)
     assert orb.converged, orb.message
     assert orb.residual <= 1e-12
-    assert orb.multipliers.dtype == complex and orb.multipliers[0] == 0
+    assert orb.multipliers.dtype == float and orb.multipliers[0] == 0
     phi = float(orb.phases[0])
     m = orb.impacts_per_period
     # finite difference of the m-fold map P^m on the orbit

@@ -11,11 +11,7 @@ mod 2π), ``relative_velocities`` (V⁻ - u, g/ω), ``multipliers`` (floats, or
 
 from __future__ import annotations
 
-import math
-
 from dynsys._validate import check_finite, check_nonnegative_int, check_positive, check_positive_int
-from dynsys.orbits.classification import classify
-from dynsys.config.params import Drive
 from dynsys.orbits.returnmap import MAX_PERIOD, ORBIT_TOL, TRANSIENT, find_orbit
 
 from . import drive_from_args
@@ -40,42 +36,6 @@ def add_arguments(p) -> None:
     p.add_argument("--json", action="store_true", help="print one JSON object")
 
 
-def _multiplier_json(z: complex):
-    # a float when real to rounding, else an [re, im] pair
-    if abs(z.imag) <= 1e-14 * max(1.0, abs(z)):
-        return float(z.real) + 0.0
-    return [float(z.real), float(z.imag)]
-
-
-def orbit_to_dict(orbit, drive: Drive | None = None) -> dict:
-    """The JSON object of ``dynsys orbit`` for a :class:`~dynsys.orbits.returnmap.PeriodicOrbit`."""
-    cls = classify(orbit)
-    rec = orbit.impacts
-    units = {"phases": "rad (plate phase ωt mod 2π)", "relative_velocities": "g/ω",
-             "flight_times": "rad", "residual": "rad", "period": "plate cycles T"}
-    if drive is not None:
-        units["velocity_scale_m_s"] = drive.velocity_scale_m_s
-        units["time_scale_s"] = 1.0 / drive.omega
-    return {
-        "gamma": orbit.gamma,
-        "converged": bool(orbit.converged),
-        "period": orbit.period if orbit.converged else None,
-        "impacts_per_period": len(rec) if orbit.converged else None,
-        "pattern": orbit.pattern if orbit.converged else None,
-        "case": cls.case,
-        "phases": rec.phase.tolist(),
-        "relative_velocities": rec.v_rel.tolist(),
-        "multipliers": [_multiplier_json(complex(z)) for z in orbit.multipliers],
-        "signature": orbit.signature,
-        "residual": orbit.residual if math.isfinite(orbit.residual) else None,
-        "status": orbit.status,
-        "message": orbit.message,
-        "reason": cls.reason,
-        "flight_times": rec.flight_duration.tolist(),
-        "units": units,
-    }
-
-
 def run(args) -> int:
     check_positive_int("--max-period", args.max_period)
     check_nonnegative_int("--transient", args.transient)
@@ -84,7 +44,7 @@ def run(args) -> int:
     drive = drive_from_args(args)
     orbit = find_orbit(drive.gamma, max_period=args.max_period, transient=args.transient, tol=args.tol,
                        start=args.start_phase, engine=args.engine)
-    d = orbit_to_dict(orbit, drive)
+    d = orbit.to_dict(drive)
     d["parameters"] = {**drive.to_dict(), "max_period": args.max_period, "transient": args.transient,
                        "start_phase": args.start_phase, "tol": args.tol, "engine": args.engine}
     if args.json:
@@ -95,8 +55,7 @@ def run(args) -> int:
     print(f"# Γ = {drive.gamma:g}: {orbit.signature}, case {d['case']} ({d['reason']})")
     print(f"# status {orbit.status}: {orbit.message}")
     if orbit.converged:
-        mult = ", ".join(f"{z.real:.12g}" if abs(z.imag) < 1e-14 else f"{z.real:.12g}{z.imag:+.12g}j"
-                         for z in orbit.multipliers)
+        mult = ", ".join(f"{z:.12g}" for z in orbit.multipliers)
         print(f"# period {orbit.period} T, {len(orbit.impacts)} collision(s); multipliers [{mult}]; "
               f"residual {orbit.residual:.3g} rad")
         v = drive.velocity_scale_m_s * 100

@@ -35,9 +35,7 @@ def execute(scene, out_dir: str, args) -> int:
         check_positive_int("--workers", args.workers)
     plan = build_plan(scene)
     if args.plan:
-        for n in plan.computations():
-            print(" ", n[0], *n[1:])
-        print("outputs:", ", ".join(n[1] for n in plan.graph if n[0] == "out"))
+        print(format_plan(plan))
         return 0
     if os.path.exists(out_dir) and not os.path.isdir(out_dir):
         raise ParameterError("--out", out_dir, "exists and is not a folder")
@@ -53,6 +51,23 @@ def execute(scene, out_dir: str, args) -> int:
         print(f"{scene.title}")
         print(rep.summary())
     return 0
+
+
+def format_plan(plan) -> str:
+    """The plan as labelled rows: one computation per line with its parameters
+    (``name=value``) and the outputs that need it, then the outputs."""
+    comps = plan.computations()
+    width = max((len(n[0]) for n in comps), default=0)
+    rows = [f"plan: {len(comps)} computation(s), in execution order"]
+    for n in comps:
+        kw = plan.graph.nodes[n]["kw"]
+        params = " ".join(f"{k}={list(v) if isinstance(v, tuple) else repr(v) if isinstance(v, str) else v}"
+                          for k, v in kw.items())
+        needed = sorted({m[1] for m in plan.graph.successors(n) if m[0] == "out"}
+                        | {m[0] for m in plan.graph.successors(n) if m[0] != "out"})
+        rows.append(f"  {n[0]:<{width}}  {params}" + (f"  -> {', '.join(needed)}" if needed else ""))
+    rows.append("outputs: " + ", ".join(n[1] for n in plan.graph if n[0] == "out"))
+    return "\n".join(rows)
 
 
 def run(args) -> int:

@@ -16,7 +16,9 @@ def add_arguments(p) -> None:
     p.add_argument("--transient", type=int, default=0, help="impacts to discard first (default 0)")
     p.add_argument("--frequency", type=float, default=None, help="driving frequency f, Hz (default 20)")
     p.add_argument("--g", type=float, default=None, help="gravitational acceleration, m/s² (default 9.80665)")
-    p.add_argument("--engine", choices=["heyoka", "closed-form"], default="heyoka")
+    p.add_argument("--engine", choices=["heyoka", "closed-form"], default="heyoka",
+                   help="heyoka: the hybrid ODE integrated with event detection; closed-form: the exact "
+                        "parabolic flights with a bracketed landing solve (default heyoka)")
     p.add_argument("--tol", type=float, default=None, help="heyoka tolerance (default 2.22e-16)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
 
@@ -33,15 +35,16 @@ def run(args) -> int:
     if args.json:
         from dynsys.cli import emit_json
 
+        d = res.to_dict()
         emit_json(
             {
                 "parameters": {**drive.to_dict(), "impacts": args.impacts, "transient": args.transient,
                                "engine": res.engine, "tol": (opts or EngineOptions()).tol},
-                "status": res.status.value,
-                "message": res.message,
+                "status": d["status"],
+                "message": d["message"],
                 "units": {"time": "rad (phase ωt)", "phase": "rad", "velocities": "g/ω",
                           "velocity_scale_m_s": drive.velocity_scale_m_s},
-                "impacts": rec.to_dict(),
+                "impacts": d["impacts"],
             }
         )
     else:

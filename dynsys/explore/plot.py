@@ -1,6 +1,10 @@
-"""Figures (matplotlib, Agg backend): Figs. 1-3 of the paper and the orbit diagrams.
+"""Figures (matplotlib): Figs. 1-3 of the paper and the orbit diagrams.
 
-Every function writes one PNG and returns its path.  Axes carry units: Γ is
+Every function writes one PNG and returns its path.  The figures are made as
+:class:`matplotlib.figure.Figure` objects without pyplot, so importing or calling
+this module never selects or switches the matplotlib backend (``plt.show()`` in
+a notebook keeps working) and opens no window; the ``dynsys`` command line
+chooses a non-interactive backend itself.  Axes carry units: Γ is
 dimensionless, velocities in cm/s (or g/ω, or m/s), time in plate periods T,
 heights in mm, power in W per grain, temperature in J per grain.  Reference
 lines (Γc1, Γc2, period doubling, grazing) are computed from the closed forms of
@@ -13,13 +17,11 @@ import math
 import os
 
 import matplotlib
+import numpy as np
+from matplotlib.figure import Figure
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-
-from dynsys.model.hybrid import TWO_PI  # noqa: E402
-from dynsys.config.params import Drive, critical_gamma  # noqa: E402
+from dynsys.model.hybrid import TWO_PI
+from dynsys.config.params import Drive, critical_gamma
 
 __all__ = [
     "DPI",
@@ -107,7 +109,6 @@ def _save(fig, path) -> str:
     if d:
         os.makedirs(d, exist_ok=True)
     fig.savefig(path, dpi=DPI)
-    plt.close(fig)
     return path
 
 
@@ -141,8 +142,9 @@ def fig1_bifurcation(sw, path, *, quantity: str = "rebound_velocity", units: str
         y = y[:, -points:]
     G = np.broadcast_to(sw.gamma[:, None], y.shape)
     ok = np.broadcast_to(sw.ok[:, None], y.shape)
-    with plt.rc_context(_STYLE):
-        fig, ax = plt.subplots(figsize=(7.0, 4.3))
+    with matplotlib.rc_context(_STYLE):
+        fig = Figure(figsize=(7.0, 4.3))
+        ax = fig.subplots()
         is_phase = quantity == "impact_phase"
         scale = 1.0
         if not is_phase and units != "g/omega":
@@ -196,8 +198,9 @@ def fig2_trajectories(tr: dict, path, *, cycles: int = 4, drive_kw: dict | None 
     n = len(cases)
     ncol = 2 if n > 1 else 1
     nrow = math.ceil(n / ncol)
-    with plt.rc_context(_STYLE):
-        fig, axes = plt.subplots(nrow, ncol, figsize=(7.0, 2.5 * nrow + 0.3), squeeze=False)
+    with matplotlib.rc_context(_STYLE):
+        fig = Figure(figsize=(7.0, 2.5 * nrow + 0.3))
+        axes = fig.subplots(nrow, ncol, squeeze=False)
         for ax, case in zip(axes.flat, cases):
             e = tr[case]
             run = e["run"]
@@ -269,8 +272,9 @@ def fig3_energy(rows: list[dict], path, *, energy_model: str = "dissipated") -> 
 
     sP, eP = scale(P)
     sE, eE = scale(E)
-    with plt.rc_context(_STYLE):
-        fig, (a1, a2) = plt.subplots(2, 1, figsize=(7.0, 6.4), sharex=True)
+    with matplotlib.rc_context(_STYLE):
+        fig = Figure(figsize=(7.0, 6.4))
+        (a1, a2) = fig.subplots(2, 1, sharex=True)
         for ax, y, s_, lab in ((a1, P / sP, sP, rf"power input $P$ ($10^{{{eP}}}$ W/grain)"),
                                (a2, E / sE, sE, rf"temperature $E_0$ ($10^{{{eE}}}$ J/grain)")):
             ax.plot(g, y, "-", color="k", lw=0.8, zorder=1)
@@ -315,8 +319,9 @@ def fig3_energy(rows: list[dict], path, *, energy_model: str = "dissipated") -> 
 
 def stability(rows: list[dict], path) -> str:
     """Nontrivial Floquet multiplier λ of the attracting orbit against Γ (λ = ±1 dotted)."""
-    with plt.rc_context(_STYLE):
-        fig, ax = plt.subplots(figsize=(7.0, 3.6))
+    with matplotlib.rc_context(_STYLE):
+        fig = Figure(figsize=(7.0, 3.6))
+        ax = fig.subplots()
         for c in ("I", "II", "III", "IV", "other"):
             pts = [(r["gamma"], r["orbit"].multiplier) for r in rows if r["case"] == c and r["orbit"].converged]
             if pts:
@@ -347,8 +352,9 @@ def return_map(rec, path) -> str:
     k = rec.gamma.size
     ncol = min(k, 3)
     nrow = math.ceil(k / ncol)
-    with plt.rc_context(_STYLE):
-        fig, axes = plt.subplots(nrow, ncol, figsize=(2.6 * ncol + 0.4, 2.6 * nrow + 0.2), squeeze=False)
+    with matplotlib.rc_context(_STYLE):
+        fig = Figure(figsize=(2.6 * ncol + 0.4, 2.6 * nrow + 0.2))
+        axes = fig.subplots(nrow, ncol, squeeze=False)
         for i, ax in enumerate(axes.flat):
             if i >= k:
                 ax.set_visible(False)
@@ -405,8 +411,9 @@ def cascade(tables, path) -> str | None:
         return None
     fams.sort(key=lambda f: f[1])
     n = len(fams)
-    with plt.rc_context(_STYLE):
-        fig, ax = plt.subplots(figsize=(7.0, 1.0 + 0.27 * max(n, 4)))
+    with matplotlib.rc_context(_STYLE):
+        fig = Figure(figsize=(7.0, 1.0 + 0.27 * max(n, 4)))
+        ax = fig.subplots()
         for i, (sig, lo, hi) in enumerate(fams):
             y = -i
             col = "#bbbbbb" if sig == "complex" else "#335577"
@@ -453,8 +460,9 @@ def family_graph(G, path, *, per_row: int = 5) -> str:
         x = c if r % 2 == 0 else per_row - 1 - c
         pos[n] = (float(x), -1.35 * r)
     nrow = (len(order) - 1) // per_row + 1
-    with plt.rc_context(_STYLE):
-        fig, ax = plt.subplots(figsize=(8.0, 0.8 + 1.25 * nrow))
+    with matplotlib.rc_context(_STYLE):
+        fig = Figure(figsize=(8.0, 0.8 + 1.25 * nrow))
+        ax = fig.subplots()
         labels = {}
         colors = []
         for n in G.nodes:

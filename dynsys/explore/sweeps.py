@@ -63,7 +63,7 @@ from dynsys.model import hybrid as model
 from dynsys._validate import ParameterError, check_choice, check_gamma, check_nonnegative_int, check_positive_int
 from dynsys.model.flight import Flight, find_landing
 from dynsys.model.hybrid import TWO_PI, WINDOW_EDGE_TOL
-from dynsys.model.records import Start
+from dynsys.model.records import Start, Status, summarize_array
 
 __all__ = [
     "DEFAULT_IMPACTS",
@@ -830,8 +830,8 @@ class SweepResult:
         when the machine is shared).
     scene : str
         Text of the scene that made the sweep ("" if none).
-    status : str
-        ``"completed"`` or ``"partial"`` (some lane did not finish).
+    status : Status
+        ``Status.COMPLETED`` or ``Status.PARTIAL`` (some lane did not finish).
     message : str
     """
 
@@ -850,8 +850,25 @@ class SweepResult:
     worker_s: float = 0.0
     worker_cpu_s: float = 0.0
     scene: str = ""
-    status: str = "completed"
+    status: Status = Status.COMPLETED
     message: str = ""
+
+    def __post_init__(self):
+        object.__setattr__(self, "status", Status(self.status))  # a saved file stores the string value
+
+    def __repr__(self) -> str:
+        return (f"SweepResult({self.gamma.size} Γ in [{self.gamma.min():.6g}, {self.gamma.max():.6g}] × "
+                f"{self.n_impacts} impacts, status={self.status!s}, method={self.method!r}, "
+                f"phase {summarize_array(self.phase)}, ok {summarize_array(self.ok)}, elapsed {self.elapsed_s:.3g} s)"
+                if self.gamma.size else f"SweepResult(0 Γ, status={self.status!s})")
+
+    def to_dict(self) -> dict:
+        """JSON-ready summary (no per-impact arrays: :meth:`save` writes those): Γ grid,
+        sizes, status (string value), message, method, counts and timings (s)."""
+        return {"gamma": self.gamma.tolist(), "n_gamma": int(self.gamma.size), "n_impacts": self.n_impacts,
+                "transient": self.transient, "method": self.method, "status": self.status.value,
+                "message": self.message, "lanes_ok": int(np.count_nonzero(self.ok)), "fallbacks": self.fallbacks,
+                "elapsed_s": self.elapsed_s, "worker_s": self.worker_s, "worker_cpu_s": self.worker_cpu_s}
 
     # -- derived quantities (dimensionless; g/ω) -------------------------------
     @property
@@ -1064,7 +1081,7 @@ def sweep(
     elapsed = _time.perf_counter() - t0
     recs = [r[0] for r in results]
     ok = np.concatenate([r.ok for r in recs])
-    status = "completed" if ok.all() else "partial"
+    status = Status.COMPLETED if ok.all() else Status.PARTIAL
     message = "" if ok.all() else f"{int((~ok).sum())} of {ok.size} Γ values did not finish: see .ok"
     return SweepResult(
         gamma=g,

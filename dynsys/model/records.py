@@ -11,18 +11,122 @@ import enum
 
 import numpy as np
 
-__all__ = ["Status", "Start", "ImpactRecords", "Trajectory", "RunResult"]
+__all__ = ["Status", "Start", "ImpactRecords", "Trajectory", "RunResult", "json_ready", "summarize_array"]
 
 
-class Status(str, enum.Enum):
-    """How a run ended."""
+# -----------------------------------------------------------------------------
+# shared helpers of every result's to_dict() and repr
+# -----------------------------------------------------------------------------
 
-    COMPLETED = "completed"
-    """All requested impacts were recorded."""
-    TIME_LIMIT = "time_limit"
-    """The bound on plate cycles was reached first."""
-    FAILED = "failed"
-    """The integrator or the landing solve failed; see the message."""
+
+def json_ready(value):
+    """``value`` with numpy arrays/scalars, enums, tuples and dataclasses made plain.
+
+    Arrays become (nested) lists, numpy scalars Python numbers, :class:`Status`
+    its string value, dataclasses ``dict`` (through their own ``to_dict`` when
+    they have one).  Floats stay floats (NaN included: the CLI's ``emit_json``
+    writes NaN as null).  Complex numbers become ``[re, im]``.
+    """
+    if isinstance(value, enum.Enum):
+        return value.value
+    if isinstance(value, np.ndarray):
+        if np.iscomplexobj(value):
+            return [json_ready(complex(z)) for z in value.ravel()]
+        return value.tolist()
+    if isinstance(value, np.generic):
+        return json_ready(value.item())
+    if isinstance(value, complex):
+        return [value.real, value.imag]
+    if isinstance(value, dict):
+        return {str(k): json_ready(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [json_ready(v) for v in value]
+    if dataclasses.is_dataclass(value) and not isinstance(value, type):
+        if hasattr(value, "to_dict"):
+            return value.to_dict()
+        return {f.name: json_ready(getattr(value, f.name)) for f in dataclasses.fields(value)}
+    return value
+
+
+def summarize_array(a, n: int = 3) -> str:
+    """A short text for an array in a repr: dtype, shape and a few numbers.
+
+    1-D arrays show their first ``n`` and last value; larger arrays their range
+    (NaN counted); boolean arrays how many are True.  Never every element.
+    """
+    a = np.asarray(a)
+    head = f"{a.dtype}{list(a.shape)}"
+    if a.size == 0:
+        return head
+    if a.dtype == bool:
+        return f"{head} {int(a.sum())} True"
+    if a.ndim == 1 and a.size <= n + 1:
+        return head + " [" + ", ".join(_num(x) for x in a) + "]"
+    if a.ndim == 1:
+        return head + " [" + ", ".join(_num(x) for x in a[:n]) + f", …, {_num(a[-1])}]"
+    if np.iscomplexobj(a) or not np.issubdtype(a.dtype, np.number):
+        return head
+    finite = a[np.isfinite(a)] if np.issubdtype(a.dtype, np.floating) else a.ravel()
+    text = head + (f" in [{_num(finite.min())}, {_num(finite.max())}]" if finite.size else " all NaN")
+    if finite.size != a.size:
+        text += f", {a.size - finite.size} NaN"
+    return text
+
+
+def _num(x) -> str:
+    if isinstance(x, (complex, np.complexfloating)):
+        return f"{complex(x):.4g}"
+    if isinstance(x, (np.integer, int, np.bool_, bool)):
+        return str(int(x))
+    return f"{float(x):.6g}"
+
+
+class Status(enum.StrEnum):
+    """How a computation ended: one vocabulary for runs, periodic orbits and sweeps.
+
+    A ``str`` enum: members compare equal to their values (``Status.CONVERGED ==
+    "converged"``), format as their values and serialise to JSON as them, so
+    saved files and string comparisons keep working.  Each member carries a
+    one-line explanation in ``.message``.
+
+    ============== =============== ==========================================
+    member         value           used by
+    ============== =============== ==========================================
+    COMPLETED      "completed"     :class:`RunResult`, sweeps
+    TIME_LIMIT     "time_limit"    :class:`RunResult`
+    FAILED         "failed"        :class:`RunResult`
+    CONVERGED      "converged"     periodic orbits
+    MARGINAL       "marginal"      periodic orbits
+    NOT_CONVERGED  "not-converged" periodic orbits
+    NEWTON_FAILED  "newton-failed" periodic orbits
+    RUN_FAILED     "run-failed"    periodic orbits
+    PARTIAL        "partial"       sweeps
+    ============== =============== ==========================================
+    """
+
+    def __new__(cls, value: str, message: str):
+        obj = str.__new__(cls, value)
+        obj._value_ = value
+        obj.message = message
+        return obj
+
+    # runs (dynsys.engines)
+    COMPLETED = "completed", "all requested impacts (or lanes) were computed"
+    TIME_LIMIT = "time_limit", "the bound on plate cycles was reached first"
+    FAILED = "failed", "the integrator or the landing solve failed; see the result's message"
+    # periodic orbits (dynsys.orbits.returnmap)
+    CONVERGED = "converged", "periodic orbit found with residual <= tolerance (attracting, or solved)"
+    MARGINAL = "marginal", "converged, but |λ| is within MARGINAL_TOL of 1 (at a bifurcation)"
+    NOT_CONVERGED = "not-converged", "no attracting orbit of period <= the bound was found"
+    NEWTON_FAILED = "newton-failed", "Newton did not reach the tolerance (or left the orbit's pattern / period)"
+    RUN_FAILED = "run-failed", "the underlying engine run did not complete; see the result's message"
+    # sweeps (dynsys.explore.sweeps)
+    PARTIAL = "partial", "some lane of the sweep did not finish; see the result's message"
+
+    @property
+    def ok(self) -> bool:
+        """True for the statuses of a usable result (completed, converged, marginal)."""
+        return self in (Status.COMPLETED, Status.CONVERGED, Status.MARGINAL)
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
@@ -141,8 +245,16 @@ class ImpactRecords:
         return _FIELDS
 
     def to_dict(self) -> dict:
-        """Plain lists (JSON-ready)."""
+        """One plain list per field (JSON-ready), keys as :meth:`fields`."""
         return {f: getattr(self, f).tolist() for f in _FIELDS}
+
+    def __repr__(self) -> str:
+        n = len(self)
+        if n == 0:
+            return "ImpactRecords(0 impacts)"
+        return (f"ImpactRecords({n} impact{'s' if n != 1 else ''}, cycles {int(self.cycle[0])}..{int(self.cycle[-1])}, "
+                f"{int(np.count_nonzero(self.stuck))} stuck; phase {summarize_array(self.phase)} rad; "
+                f"v_rel {summarize_array(self.v_rel)} g/ω)")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -169,6 +281,10 @@ class Trajectory:
     plate_velocity: np.ndarray
     gap: np.ndarray
 
+    def __repr__(self) -> str:
+        return (f"Trajectory({len(self.time)} samples, time {summarize_array(self.time)} rad, "
+                f"gap {summarize_array(self.gap)} g/ω²)")
+
 
 @dataclasses.dataclass(frozen=True)
 class RunResult:
@@ -177,6 +293,7 @@ class RunResult:
     Attributes
     ----------
     status : Status
+        ``COMPLETED``, ``TIME_LIMIT`` or ``FAILED``.
     message : str
         Human-readable explanation (always set when status is not COMPLETED).
     gamma : float
@@ -204,4 +321,26 @@ class RunResult:
 
     @property
     def ok(self) -> bool:
+        """True if the run completed (:attr:`Status.COMPLETED`)."""
         return self.status == Status.COMPLETED
+
+    def to_dict(self) -> dict:
+        """JSON-ready dict: status (string value), message, gamma, engine, cycles,
+        transient, ``impacts`` (:meth:`ImpactRecords.to_dict`) and ``trajectory``
+        (one list per field, or None).  Units as in the attributes."""
+        return {
+            "status": self.status.value if isinstance(self.status, Status) else str(self.status),
+            "message": self.message,
+            "gamma": self.gamma,
+            "engine": self.engine,
+            "cycles": self.cycles,
+            "transient": self.transient,
+            "impacts": self.impacts.to_dict(),
+            "trajectory": None if self.trajectory is None else json_ready(dataclasses.asdict(self.trajectory)),
+        }
+
+    def __repr__(self) -> str:
+        traj = "" if self.trajectory is None else f", trajectory={len(self.trajectory.time)} samples"
+        msg = f", message={self.message!r}" if self.message else ""
+        return (f"RunResult(status={self.status!s}, gamma={self.gamma!r}, engine={self.engine!r}, "
+                f"cycles={self.cycles:.6g}, transient={self.transient}, impacts={self.impacts!r}{traj}{msg})")

@@ -14,6 +14,8 @@ IV       4T      two, one instantaneous       ``IS``
 
 Patterns are one letter per collision (``S`` sticks, ``I`` instantaneous),
 rotated so that a sticking collision comes last (:class:`dynsys.orbits.returnmap.PeriodicOrbit`).
+A computed orbit carries its classification: ``orbit.classification`` (computed
+once by :func:`classify`) and ``orbit.case``.
 Every other orbit, and every non-converged result, is ``"other"`` with its
 signature.  The classifier never looks at Γ: only at the orbit.  (The paper
 assigns cases by Γ ranges; ``docs/orbits.md`` lists where the dynamics differ.)
@@ -68,6 +70,10 @@ class Classification:
     def __post_init__(self):
         if self.case not in CASES:
             raise ParameterError("case", self.case, f"must be one of {list(CASES)}")
+
+    def to_dict(self) -> dict:
+        """``{"case", "signature", "reason"}`` (JSON-ready)."""
+        return {"case": self.case, "signature": self.signature, "reason": self.reason}
 
 
 def classify(orbit) -> Classification:

@@ -41,6 +41,7 @@ and followed in Γ (:func:`continue_orbit`).
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 
 import numpy as np
@@ -58,7 +59,7 @@ from dynsys._validate import (
 from dynsys.model.flight import Flight, find_landing
 from dynsys.model.hybrid import TWO_PI, reduce_phase
 from dynsys.engines.protocol import MapStep
-from dynsys.model.records import ImpactRecords, Start
+from dynsys.model.records import ImpactRecords, Start, Status, json_ready
 
 __all__ = [
     "MAX_PERIOD",
@@ -76,7 +77,6 @@ __all__ = [
     "iterate_map",
     "map_jacobian",
     "PeriodicOrbit",
-    "OrbitStatus",
     "find_orbit",
     "solve_orbit",
     "continue_orbit",
@@ -126,19 +126,9 @@ _RECORD_EXTRA = 16
 _NEWTON_MAX_STEP = 0.5  # rad: damping of Newton steps (the map is 2π-periodic)
 
 
-class OrbitStatus:
-    """Values of :attr:`PeriodicOrbit.status`."""
-
-    CONVERGED = "converged"
-    """Attracting (or solved, for :func:`solve_orbit`) orbit with residual <= tol."""
-    MARGINAL = "marginal"
-    """Converged, but |λ| is within :data:`MARGINAL_TOL` of 1 (at a bifurcation)."""
-    NOT_CONVERGED = "not-converged"
-    """No attracting orbit of period <= bound was found (chaotic or longer period)."""
-    NEWTON_FAILED = "newton-failed"
-    """Newton did not reach the tolerance (or left the orbit's pattern / period)."""
-    RUN_FAILED = "run-failed"
-    """The underlying engine run did not complete (see message)."""
+OrbitStatus = Status
+"""Deprecated alias of :class:`dynsys.model.records.Status` (the one status vocabulary of runs,
+orbits and sweeps); kept so that older code keeps working, not part of the public API."""
 
 
 # -----------------------------------------------------------------------------
@@ -378,8 +368,9 @@ class PeriodicOrbit:
     converged : bool
         True if a periodic orbit was found with residual <= tolerance (status
         ``"converged"`` or ``"marginal"``).
-    status : str
-        One of :class:`OrbitStatus`.
+    status : Status
+        ``CONVERGED``, ``MARGINAL``, ``NOT_CONVERGED``, ``NEWTON_FAILED`` or
+        ``RUN_FAILED`` (a string value is converted to the member).
     message : str
         Human-readable explanation (always set when not converged).
     period : int or None
@@ -391,25 +382,36 @@ class PeriodicOrbit:
         (periodicity).  Phases rad, velocities g/ω.
     pattern : str
         One letter per collision, same order: ``S`` sticks, ``I`` instantaneous.
-    multipliers : numpy.ndarray of complex
-        Floquet multipliers of the full (phase, w⁻) impact map over one period:
-        ``[0, λ]`` with ``λ = ∏ dφ_{i+1}/dφ_i``.
+    multipliers : numpy.ndarray
+        Floquet multipliers of the full (phase, w⁻) impact map over one period,
+        in increasing modulus: ``[0, λ]`` with ``λ = ∏ dφ_{i+1}/dφ_i``.  Real
+        (float64) when every multiplier is real, complex otherwise.
     residual : float
         ``|P^m(φ_0) - φ_0|`` wrapped, rad, evaluated with the closed-form map.
     engine : str
-        Engine of the detection run (closed-form for the Newton refinement).
+        Engine that produced the orbit's numbers.
     """
 
     gamma: float
     converged: bool
-    status: str
+    status: Status
     message: str = ""
     period: int | None = None
     impacts: ImpactRecords = dataclasses.field(default_factory=ImpactRecords.empty)
     pattern: str = ""
-    multipliers: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0, dtype=complex))
+    multipliers: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0))
     residual: float = math.nan
     engine: str = "closed-form"
+
+    def __post_init__(self):
+        try:
+            object.__setattr__(self, "status", Status(self.status))
+        except ValueError:
+            raise ParameterError("status", self.status, f"must be one of {[s.value for s in Status]}") from None
+        mult = np.asarray(self.multipliers)
+        if np.iscomplexobj(mult) and not np.any(mult.imag):
+            mult = np.ascontiguousarray(mult.real)  # real multipliers are reported as reals
+        object.__setattr__(self, "multipliers", mult)
 
     @property
     def signature(self) -> str:
@@ -420,6 +422,7 @@ class PeriodicOrbit:
 
     @property
     def impacts_per_period(self) -> int:
+        """Number of collisions in one period."""
         return len(self.impacts)
 
     @property
@@ -436,6 +439,66 @@ class PeriodicOrbit:
     def stable(self) -> bool:
         """|λ| < 1 (attracting)."""
         return bool(len(self.multipliers)) and abs(self.multipliers[-1]) < 1.0
+
+    @functools.cached_property
+    def classification(self):
+        """The paper's case of this orbit (:func:`dynsys.orbits.classification.classify`), computed once.
+
+        Returns
+        -------
+        dynsys.orbits.classification.Classification
+        """
+        from dynsys.orbits.classification import classify
+
+        return classify(self)
+
+    @property
+    def case(self) -> str:
+        """``"I"``-``"IV"`` or ``"other"``: ``self.classification.case``."""
+        return self.classification.case
+
+    def to_dict(self, drive=None) -> dict:
+        """JSON-ready dict: the object printed by ``dynsys orbit --json``.
+
+        Keys: ``gamma``, ``converged``, ``period`` (plate cycles, or None),
+        ``impacts_per_period``, ``pattern``, ``case``, ``phases`` (rad mod 2π),
+        ``relative_velocities`` (V⁻ - u, g/ω), ``multipliers`` (floats, or
+        ``[re, im]`` pairs when complex), ``signature``, ``residual`` (rad, or
+        None), ``status`` (string value), ``message``, ``reason`` (of the
+        classification), ``flight_times`` (rad) and ``units``.
+
+        Parameters
+        ----------
+        drive : dynsys.config.params.Drive, optional
+            Adds the SI scales (``velocity_scale_m_s``, ``time_scale_s``) to ``units``.
+        """
+        cls = self.classification
+        rec = self.impacts
+        units = {"phases": "rad (plate phase ωt mod 2π)", "relative_velocities": "g/ω",
+                 "flight_times": "rad", "residual": "rad", "period": "plate cycles T"}
+        if drive is not None:
+            units["velocity_scale_m_s"] = drive.velocity_scale_m_s
+            units["time_scale_s"] = 1.0 / drive.omega
+        return {
+            "gamma": self.gamma,
+            "converged": bool(self.converged),
+            "period": self.period if self.converged else None,
+            "impacts_per_period": len(rec) if self.converged else None,
+            "pattern": self.pattern if self.converged else None,
+            "case": cls.case,
+            "phases": rec.phase.tolist(),
+            "relative_velocities": rec.v_rel.tolist(),
+            # a float per real multiplier (+ 0.0: no -0), an [re, im] pair per complex one
+            "multipliers": [float(z.real) + 0.0 if not z.imag else json_ready(complex(z))
+                            for z in self.multipliers.astype(complex)],
+            "signature": self.signature,
+            "residual": self.residual if math.isfinite(self.residual) else None,
+            "status": self.status.value,
+            "message": self.message,
+            "reason": cls.reason,
+            "flight_times": rec.flight_duration.tolist(),
+            "units": units,
+        }
 
 
 def _canonical_rotation(pattern: str, phases) -> int:
