@@ -19,7 +19,7 @@ import mpmath as mp
 import pytest
 
 from dynsys.orbits import bifurcation as bf
-from dynsys.orbits.returnmap import flip_branch, solve_orbit
+from dynsys.orbits.returnmap import solve_orbit
 
 # Acceptance tolerance of issue 3.  The located points are brentq roots to 1e-14
 # of functions computed to ~1e-15 with O(1) slopes, so 1e-9 leaves 5 orders of margin.
@@ -156,15 +156,6 @@ def test_no_second_flip_no_feigenbaum_ratio():
             b = bf.doubled_branch(d, n)
             if b["gamma"] < g_on:
                 assert 0.0 < b["multiplier"] < 1.0
-
-
-def test_doubled_branch_matches_flip_branch():
-    """Two independent implementations of the n = 1 period-2 branch agree (rounding level)."""
-    for d in (1e-3, 0.1, 0.6, 1.2):
-        a, b = bf.doubled_branch(d, 1), flip_branch(d)
-        assert abs(a["gamma"] - b["gamma"]) < 1e-13
-        assert abs(a["multiplier"] - b["multiplier"]) < 1e-11
-        assert all(abs(x - y) < 1e-13 for x, y in zip(a["phases"], b["phases"]))
 
 
 def test_onset_branch_vs_mpmath_itinerary():

@@ -149,9 +149,21 @@ class TestGrazing:
 
     GSTAR = grazing_gamma(1)
 
-    def test_grazing_closed_form_matches_paper(self):
-        # the paper's "4.6"; our closed form gives 4.60334 (docs/model.md)
-        assert abs(self.GSTAR - 4.6) < 0.01
+    def test_grazing_gamma_is_where_the_reference_dynamics_graze(self):
+        # the package's Γ* (closed form solved by brentq) against the dynamics of the
+        # independent mpmath engine: from rest, the take-off flight lands inside the
+        # window just below Γ* (instantaneous, |w| small: a near-tangency), and past
+        # tau_e just above (it sticks).  ±1e-10: far outside the rounding of Γ*
+        # (~1e-15), close enough that the landing is within 10 (6δ/Γ)^(1/3) ≈ 5e-3 rad of
+        # tau_e (triple contact at Γ*) with |w| ~ δ^(2/3) (measured 1.1e-3 rad, 2.5e-6 g/ω).
+        te = window_end_phase(self.GSTAR)
+        below = reference_run(self.GSTAR - 1e-10, 1).impacts[0]
+        above = reference_run(self.GSTAR + 1e-10, 1).impacts[0]
+        assert not below.stuck and above.stuck
+        assert 0 < te - below.phase < 5e-3 and 0 < above.phase - te < 5e-3
+        assert abs(float(below.v_rel)) < 1e-5
+        # and the paper's "Γ ≈ 4.6" (two significant digits: ±0.05)
+        assert abs(self.GSTAR - 4.6) < 0.05
 
     @pytest.mark.parametrize("offset,signature,case", [(-1e-12, "2T:IS", "II"), (+1e-12, "2T:S", "III")])
     def test_near_grazing(self, offset, signature, case):

@@ -83,8 +83,17 @@ def test_paper_defaults():
 
 
 def test_critical_gamma_matches_its_definition():
+    """Γ_cn is where the take-off flight (from tau_s = asin(1/Γ), leaving with the
+    plate's velocity) lands exactly n periods later (docs/model.md).  Reference:
+    the root in Γ of the mpmath reference gap h(2πn) (tests/_reference.py, 50
+    digits), not the formula; 1 ulp: critical_gamma is one correctly rounded hypot."""
+    import mpmath as mp
+    from _reference import reference_gap
+
     for n in (1, 2, 3):
-        assert critical_gamma(n) == pytest.approx(math.sqrt((n * math.pi) ** 2 + 1), rel=2e-16)
+        with mp.workdps(50):
+            exact = mp.findroot(lambda G: reference_gap(G, mp.asin(1 / G), 2 * mp.pi * n), 1 + 3.2 * n)
+            assert abs(mp.mpf(critical_gamma(n)) - exact) <= math.ulp(critical_gamma(n))
     with pytest.raises(ParameterError):
         critical_gamma(0)
 
@@ -92,12 +101,15 @@ def test_critical_gamma_matches_its_definition():
 def test_default_g_reproduces_the_papers_well_velocity():
     """The paper: at Γ ≈ 4.6 ball and plate move at -35.035 cm/s (f = 20 Hz).
 
-    The well is the grazing point sqrt(Γ²-1) + arcsin(1/Γ) = 3π/2 (docs/model.md), where the
-    velocity is -sqrt(Γ²-1) g/ω.  With g = 9.80665 m/s² this is -35.066 cm/s; the paper
+    That is the grazing landing at the end of band 1 (docs/model.md): the package's
+    Γ* (:func:`dynsys.orbits.bifurcation.grazing_gamma`), the plate velocity at
+    that landing from a closed-form engine run just below Γ*, and the Drive's
+    velocity scale g/ω.  With g = 9.80665 m/s² this is -35.066 cm/s; the paper
     rounds Γ* to 4.6 and does not state g, so agreement to 0.1 % is what can be asked.
     """
-    from scipy.optimize import brentq
+    from dynsys.orbits.bifurcation import grazing_gamma
 
-    gs = brentq(lambda G: math.sqrt(G * G - 1) + math.asin(1 / G) - 1.5 * math.pi, 4, 5, xtol=1e-14)
-    v = -math.sqrt(gs * gs - 1) * Drive(gamma=gs).velocity_scale_m_s * 100
+    gs = grazing_gamma(1) - 1e-9
+    rec = dynsys.simulate(gs, n_impacts=1, engine="closed-form").impacts
+    v = float(rec.v_plate[0]) * Drive(gamma=gs).velocity_scale_m_s * 100
     assert v == pytest.approx(-35.035, rel=1e-3)

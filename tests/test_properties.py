@@ -118,18 +118,28 @@ def test_collision_energy_bookkeeping(gamma, start):
         u_dep = gamma * math.cos(rec.takeoff_phase[i - 1])
         v_free = u_dep - rec.flight_duration[i]
         assert abs(rec.v_ball[i] - v_free) <= 1e-11 * scale * (1 + rec.flight_duration[i])
-    V = rec.v_ball
-    d_kin = 0.5 * u**2 - 0.5 * V**2
+    if len(rec) < 2:
+        return
+    # from here on only quantities computed in this test enter the reference
+    # values: V⁻ from free fall after the recorded departure, u = Γ cos φ
+    u = u[1:]
+    V = np.array([gamma * math.cos(rec.takeoff_phase[i - 1]) - rec.flight_duration[i] for i in range(1, len(rec))])
+    # first principles per unit mass: the massive plate gives the impulse u - V⁻
+    # and does the work u(u - V⁻); the ball's kinetic energy changes by
+    # u²/2 - V⁻²/2; the collision dissipates the difference
     work = u * (u - V)
-    dissipated = 0.5 * (V - u) ** 2
-    np.testing.assert_allclose(dissipated, work - d_kin, rtol=0, atol=1e-12 * scale**2)
+    dissipated = work - (0.5 * u**2 - 0.5 * V**2)
+    eq6 = 0.5 * (3 * u**2 - 4 * u * V + V**2)  # Eq. (6) as printed
+    # the engine's relative velocity carries that dissipation: (1/2) w² (w = V⁻ - u);
+    # 1e-10·Γ²·(1 + flight): V⁻ is free fall over flights up to ~2Γ, phase errors ~1e-12
     assert np.all(rec.v_rel <= 0.0)
-    np.testing.assert_allclose(0.5 * rec.v_rel**2, dissipated, rtol=1e-9, atol=1e-12 * scale**2)
-    eq6 = 0.5 * (3 * u**2 - 4 * u * V + V**2)
-    np.testing.assert_allclose(eq6, dissipated + work, rtol=0, atol=1e-11 * scale**2)
-    np.testing.assert_allclose(energy_factor(V, u), dissipated, rtol=1e-12, atol=1e-14 * scale**2)
-    np.testing.assert_allclose(energy_factor(V, u, "paper-eq6"), eq6, rtol=0, atol=1e-11 * scale**2)
-    np.testing.assert_allclose(plate_work(V, u, m=1.0), work, rtol=1e-12, atol=1e-14 * scale**2)
+    flight = rec.flight_duration[1:]
+    np.testing.assert_array_less(np.abs(0.5 * rec.v_rel[1:] ** 2 - dissipated), 1e-10 * scale**2 * (1 + flight))
+    # the package's energy functions evaluated on the independent V⁻, u: they are
+    # closed forms of the same quantities, so only rounding of O(Γ²) numbers separates them
+    np.testing.assert_allclose(energy_factor(V, u), dissipated, rtol=1e-12, atol=1e-13 * scale**2)
+    np.testing.assert_allclose(energy_factor(V, u, "paper-eq6"), eq6, rtol=1e-12, atol=1e-13 * scale**2)
+    np.testing.assert_allclose(plate_work(V, u, m=1.0), work, rtol=1e-12, atol=1e-13 * scale**2)
 
 
 @settings(max_examples=10)

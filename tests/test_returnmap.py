@@ -230,11 +230,23 @@ def test_find_orbit_residual_and_multipliers_vs_finite_differences(gamma):
         assert abs(orb.multiplier) <= 1.0 + 1e-6
 
 
-def test_find_orbit_engines_agree():
-    for g in (2.0, 3.5, 4.2, 5.0, 6.8):
-        a, b = find_orbit(g), find_orbit(g, engine="closed-form", transient=1000)
-        assert a.signature == b.signature
-        np.testing.assert_allclose(a.phases, b.phases, atol=1e-12)
+@pytest.mark.parametrize("g", [2.0, 3.5, 4.2, 5.0, 6.8])
+def test_find_orbit_is_an_orbit_of_the_reference_dynamics(g):
+    # independent check of the orbit (whatever engine and solver produced it): the
+    # mpmath reference engine, started with an impact at the orbit's first phase,
+    # visits the orbit's phases with its stick pattern and returns after `period`
+    # cycles.  1e-12 rad: the orbit's doubles (residual ~1e-15) moved by at most a
+    # period of map derivatives (|λ| <= 1 here, single steps < 1e2).
+    from _reference import reference_run, wrapped_error
+
+    for orb in (find_orbit(g), find_orbit(g, engine="closed-form", transient=1000)):
+        m = orb.impacts_per_period
+        ref = reference_run(g, m + 1, phase=float(orb.phases[0]), height=0.0, velocity=-1.0)
+        assert ref.ok, ref.message
+        assert [r.stuck for r in ref.impacts[:m]] == [c == "S" for c in orb.pattern]
+        for i in range(m):
+            assert wrapped_error(int(orb.impacts.cycle[i]), float(orb.phases[i]), ref.impacts[i].time) <= 1e-12
+        assert wrapped_error(orb.period, float(orb.phases[0]), ref.impacts[m].time) <= 1e-12
 
 
 def test_unstable_orbit_is_not_reported_as_attractor():
