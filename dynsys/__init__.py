@@ -91,7 +91,7 @@ from dynsys.physics.thermal import (
     weak_cooling_temperature,
 )
 
-__version__ = "0.1.0"
+from dynsys._version import __version__  # noqa: E402  (one place: dynsys/_version.py)
 
 __all__ = [
     "ParameterError",

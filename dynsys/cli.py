@@ -38,7 +38,7 @@ def emit_json(obj) -> None:
 
 
 def _build_parser() -> argparse.ArgumentParser:
-    from dynsys import __version__
+    from dynsys._version import __version__
 
     p = argparse.ArgumentParser(
         prog="dynsys",

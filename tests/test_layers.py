@@ -1,0 +1,134 @@
+"""The package's layers: a lower layer never imports a higher one (issue 9 acceptance, issue 10).
+
+Every module under ``dynsys/`` is parsed (``ast``) and every import in it is
+checked, including imports inside functions (the lazy imports that keep start-up
+fast are still dependencies) and relative imports.  Layer order, lowest first::
+
+    _validate, _io, _version < config < model < step < engines < orbits < physics < explore < cli, commands, __main__
+
+``dynsys/__init__.py`` is the top (the public API re-exports from every layer)
+and is exempt; no other module may import it (``import dynsys`` or
+``from dynsys import name`` where name is not a subpackage).  A module in no
+layer fails the test too, so that a new module is placed deliberately.
+"""
+
+from __future__ import annotations
+
+import ast
+import pathlib
+import sys
+
+import pytest
+
+PACKAGE = pathlib.Path(__file__).resolve().parent.parent / "dynsys"
+
+LAYERS: tuple[tuple[str, ...], ...] = (
+    ("_validate", "_io", "_version"),
+    ("config",),
+    ("model",),
+    ("step",),
+    ("engines",),
+    ("orbits",),
+    ("physics",),
+    ("explore",),
+    ("cli", "commands", "__main__"),
+)
+"""First component of the module path below ``dynsys`` -> layer (index = rank)."""
+
+RANK = {name: i for i, names in enumerate(LAYERS) for name in names}
+TOP = len(LAYERS)  # dynsys/__init__.py
+
+
+def module_name(path: pathlib.Path) -> str:
+    rel = path.relative_to(PACKAGE.parent).with_suffix("")
+    parts = list(rel.parts)
+    if parts[-1] == "__init__":
+        parts.pop()
+    return ".".join(parts)
+
+
+def rank_of(module: str) -> int | None:
+    """Layer of a ``dynsys...`` module name (TOP for the package itself, None if unassigned)."""
+    parts = module.split(".")
+    if parts[0] != "dynsys":
+        raise ValueError(module)
+    if len(parts) == 1:
+        return TOP
+    return RANK.get(parts[1])
+
+
+def is_package(path: pathlib.Path) -> bool:
+    return path.name == "__init__.py"
+
+
+def imports_of(path: pathlib.Path) -> list[tuple[int, str]]:
+    """(line, absolute module name) of every ``dynsys`` import in the file, at any depth."""
+    name = module_name(path)
+    package = name if is_package(path) else name.rpartition(".")[0]
+    out = []
+    for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"), filename=str(path))):
+        if isinstance(node, ast.Import):
+            out += [(node.lineno, a.name) for a in node.names if a.name.split(".")[0] == "dynsys"]
+        elif isinstance(node, ast.ImportFrom):
+            if node.level:
+                base = package.split(".")
+                base = base[: len(base) - (node.level - 1)]
+                mod = ".".join(base + ([node.module] if node.module else []))
+            else:
+                mod = node.module or ""
+            if mod.split(".")[0] != "dynsys":
+                continue
+            for a in node.names:
+                # `from dynsys.x import y` imports the submodule dynsys.x.y when there is one
+                sub = f"{mod}.{a.name}"
+                out.append((node.lineno, sub if _exists(sub) else mod))
+    return out
+
+
+def _exists(module: str) -> bool:
+    p = PACKAGE.parent.joinpath(*module.split("."))
+    return p.with_suffix(".py").is_file() or (p / "__init__.py").is_file()
+
+
+MODULES = sorted(p for p in PACKAGE.rglob("*.py") if "__pycache__" not in p.parts)
+
+
+def test_every_module_has_a_layer():
+    unassigned = [module_name(p) for p in MODULES if p != PACKAGE / "__init__.py" and rank_of(module_name(p)) is None]
+    assert not unassigned, f"modules in no layer (add them to LAYERS in {__file__}): {unassigned}"
+
+
+@pytest.mark.parametrize("path", [p for p in MODULES if p != PACKAGE / "__init__.py"],
+                         ids=lambda p: module_name(p))
+def test_no_upward_import(path):
+    me = module_name(path)
+    mine = rank_of(me)
+    if mine is None:
+        pytest.skip("no layer (reported by test_every_module_has_a_layer)")
+    bad = []
+    for line, mod in imports_of(path):
+        r = rank_of(mod)
+        if r is None:
+            bad.append(f"line {line}: {mod} (in no layer)")
+        elif r > mine:
+            what = "the top-level package" if r == TOP else f"layer {'/'.join(LAYERS[r])}"
+            bad.append(f"line {line}: {mod} ({what})")
+    assert not bad, f"{me} (layer {'/'.join(LAYERS[mine])}) imports a higher layer: " + "; ".join(bad)
+
+
+def test_the_checker_sees_lazy_and_relative_imports(tmp_path, monkeypatch):
+    # the parser must find imports inside functions and resolve relative ones,
+    # or the test above could pass while checking nothing
+    pkg = tmp_path / "dynsys"
+    (pkg / "model").mkdir(parents=True)
+    (pkg / "explore").mkdir()
+    (pkg / "__init__.py").write_text("")
+    (pkg / "model" / "__init__.py").write_text("")
+    (pkg / "explore" / "__init__.py").write_text("")
+    (pkg / "explore" / "plot.py").write_text("")
+    src = pkg / "model" / "m.py"
+    src.write_text("def f():\n    from ..explore import plot\n    import dynsys\n    from dynsys import model\n")
+    monkeypatch.setattr(sys.modules[__name__], "PACKAGE", pkg)
+    found = imports_of(src)
+    assert found == [(2, "dynsys.explore.plot"), (3, "dynsys"), (4, "dynsys.model")]
+    assert [rank_of(m) for _, m in found] == [RANK["explore"], TOP, RANK["model"]]
