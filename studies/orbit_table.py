@@ -21,6 +21,16 @@ from dynsys.orbits.classification import classify
 from dynsys.orbits.returnmap import find_orbit
 
 
+PATTERN_KEY = (
+    "Signature `<period>T:<pattern>`: the motion period in plate periods T, then one letter per "
+    "collision of one period, `S` = the ball sticks to the plate after the collision, `I` = "
+    "instantaneous (it leaves at once), rotated so that a sticking collision comes last. Case: the "
+    "paper's Case I–IV (`dynsys.orbits.classification`), else \"other\". Rows are Γ intervals "
+    "between located changes (studies/orbit_table.py)."
+)
+"""The key printed above the table (the letters are defined where the table uses them)."""
+
+
 def label(g):
     o = find_orbit(float(g))
     return o.signature, classify(o).case, o
@@ -100,6 +110,7 @@ def main():
                     break  # a third orbit in between: leave the bracket as is
                 it += 1
         edges.append((lo, hi))
+    print(PATTERN_KEY + "\n")
     print("| Γ from | Γ to | signature | case | period |")
     print("|---|---|---|---|---|")
     for k, iv in enumerate(intervals):

@@ -188,3 +188,38 @@ def test_period_2n_branch_is_an_orbit_of_the_reference_dynamics(n, delta):
         assert err(t1 - t0, mp.mpf(b["flights"][0])) <= 1e-12
         assert err(t2 - t1, mp.mpf(b["flights"][1])) <= 1e-12
         assert err(t2 - t0, 4 * PI * n) <= 1e-12
+
+
+# the documented band-2 chain between 4T:III and 5T:IIIS (docs/cascade.md, italic rows):
+# each located value with the orbit on either side of it, 1e-8 away (far outside the
+# 1e-14 location error, inside the 2.7e-6-wide 5T:IIII window)
+BAND2_CHAIN = [
+    (7.220102905088, "4T:IIS", "4T:III"),
+    (7.220355255578, "4T:III", "8T:IIIIII"),
+    (7.220439469429, "8T:IIIIII", "8T:IIIIIS"),
+    (7.259350506430, "5T:IIII", "5T:IIIS"),
+]
+
+
+@pytest.mark.parametrize("gamma,below,above", BAND2_CHAIN)
+def test_band2_chain_after_4T_III(gamma, below, above):
+    from dynsys.orbits.returnmap import find_orbit
+
+    assert find_orbit(gamma - 1e-8).signature == below
+    assert find_orbit(gamma + 1e-8).signature == above
+
+
+def test_band2_4T_III_flips_and_5T_IIII_is_born_in_a_saddle_node():
+    # the kinds in the table, from the multiplier's law near each point (δ = distance in Γ):
+    # a flip has λ + 1 ∝ δ (×100 for δ ×100), a saddle-node 1 - λ ∝ √δ (×10 for δ ×100);
+    # 5 %: the next order of each expansion at these δ
+    from dynsys.orbits.returnmap import find_orbit
+
+    g_flip, g_sn = 7.220355255578, 7.259347835618
+    near, far = (find_orbit(g_flip - d) for d in (1e-8, 1e-6))
+    assert near.signature == far.signature == "4T:III" and -1.0 < near.multiplier < far.multiplier < 0.0
+    assert (far.multiplier + 1.0) / (near.multiplier + 1.0) == pytest.approx(100.0, rel=0.05)
+    near, far = (find_orbit(g_sn + d) for d in (1e-10, 1e-8))
+    assert near.signature == far.signature == "5T:IIII" and 0.0 < far.multiplier < near.multiplier < 1.0
+    assert (1.0 - far.multiplier) / (1.0 - near.multiplier) == pytest.approx(10.0, rel=0.05)
+    assert find_orbit(g_sn - 1e-8).signature != "5T:IIII"
