@@ -5,14 +5,14 @@ here are *measured* by ``studies/work_precision.py`` against a 50-digit mpmath
 reference (docs/accuracy.md has the figure, the tables and the method); they
 are documentation of the numerics, not constants of the model.
 
-=============  ============================  =================================  ======================
-preset         engine / options              max impact-phase error (rad)       cost per impact
-=============  ============================  =================================  ======================
-``"fast"``     heyoka, tol = 1e-8            5e-11 (Γ ≤ 6.5)                    ≈ default (≤ 10 % less)
-``"default"``  heyoka, tol = 2.2e-16         5e-14 (Γ ≤ 6.5); 1.6e-13 at Γ = 8;  1× (~10 µs at Γ ≤ 8,
-                                             ≈ 2εΓ² beyond (4e-12 at Γ = 100)   ~200 µs at Γ = 100)
-``"reference"`` closed-form engine           3e-15 (Γ ≤ 6.5); 1e-14 at Γ = 100  ~6× default
-=============  ============================  =================================  ======================
+===============  ============================  ====================================  =======================
+preset           engine / options              max impact-phase error (rad)          cost per impact
+===============  ============================  ====================================  =======================
+``"fast"``       heyoka, tol = 1e-8            5e-11 (Γ ≤ 6.5)                       ≈ default (≤ 10 % less)
+``"default"``    heyoka, tol = 2.2e-16         5e-14 (Γ ≤ 6.5); 1.6e-13 at Γ = 8;    1× (~10 µs at Γ ≤ 8,
+                                               ≈ 2εΓ² beyond (4e-12 at Γ = 100)      ~200 µs at Γ = 100)
+``"reference"``  closed-form engine            3e-15 (Γ ≤ 6.5); 1e-14 at Γ = 100     ~6× default
+===============  ============================  ====================================  =======================
 
 (ε = 2.2e-16; measured on a quiet 2-core machine, studies/work_precision.py.)
 

@@ -18,17 +18,20 @@ whose roots are exactly the take-off phase ``tau_s`` and the window end
 
 Modes
 -----
-``FLIGHT``  ballistic; the impact event ``h = 0`` (downward) is armed.
-``DEPART``  ballistic, just after leaving the plate, while the plate still
-            accelerates downward faster than g (``Γ sin tau > 1``).  The gap
-            cannot vanish here (``h'' > 0``), and at the departure instant it has
-            a double (instantaneous collision) or triple (take-off) root, so the
-            impact event is masked until the window-end event ``tau = tau_e``
-            switches to FLIGHT.  This is how dynsys deals with heyoka's
-            behaviour at degenerate roots at the start time: it never asks.
-``STUCK``   moving with the plate; ``h ≡ 0`` so the impact event would be
-            identically zero and is masked; the take-off event
-            ``Γ sin tau - 1 = 0`` (upward), Eq. (1), is armed.
+``FLIGHT``
+    ballistic; the impact event ``h = 0`` (downward) is armed.
+``DEPART``
+    ballistic, just after leaving the plate, while the plate still
+    accelerates downward faster than g (``Γ sin tau > 1``).  The gap
+    cannot vanish here (``h'' > 0``), and at the departure instant it has
+    a double (instantaneous collision) or triple (take-off) root, so the
+    impact event is masked until the window-end event ``tau = tau_e``
+    switches to FLIGHT.  This is how dynsys deals with heyoka's
+    behaviour at degenerate roots at the start time: it never asks.
+``STUCK``
+    moving with the plate; ``h ≡ 0`` so the impact event would be
+    identically zero and is masked; the take-off event
+    ``Γ sin tau - 1 = 0`` (upward), Eq. (1), is armed.
 
 Every event equation is ``mask * f + (1 - mask)``: the constant 1 (never zero)
 where the event is disarmed, so no event equation is ever identically zero.

@@ -237,11 +237,13 @@ class ImpactRecords:
 
     @classmethod
     def empty(cls) -> "ImpactRecords":
+        """Records of no impact (every array of length 0, dtypes as documented)."""
         f = np.zeros(0)
         return cls(f, np.zeros(0, dtype=np.int64), f, f, f, f, np.zeros(0, dtype=bool), f, f, f, f)
 
     @classmethod
     def fields(cls) -> tuple[str, ...]:
+        """Names of the per-impact arrays, in order (the keys of :meth:`to_dict`)."""
         return _FIELDS
 
     def to_dict(self) -> dict:

@@ -411,7 +411,8 @@ def run_mean_power(
     impacts : ImpactRecords
         At least two impacts (time-ordered, as from :func:`dynsys.simulate`).
     gamma : float
-    drive, grains, energy_model : see :func:`mean_power`.
+    drive, grains, energy_model
+        As in :func:`mean_power`.
     """
     gamma = check_gamma("gamma", gamma)
     drive = _drive_for(gamma, drive)
