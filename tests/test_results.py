@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from dynsys.engines.engine import simulate
-from dynsys.model.records import ImpactRecords, RunResult, Status, json_ready, summarize_array
+from dynsys.model.records import ImpactRecords, Status, json_ready, summarize_array
 from dynsys.orbits.returnmap import PeriodicOrbit, find_orbit
 
 
