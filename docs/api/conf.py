@@ -240,7 +240,15 @@ def write_pages() -> None:
         old.unlink()
     mods = public_modules()
     for m in mods:
-        importlib.import_module(m)  # fail the build on a module that does not import
+        try:
+            importlib.import_module(m)
+        except ModuleNotFoundError as exc:
+            if (exc.name or "").split(".")[0] == "dynsys":
+                raise  # a broken package import fails the build
+            # a module of an optional extra whose dependency is not installed here
+            (gen / f"{m}.rst").write_text(_title(f"``{m}``") + f"\nNot documented in this build: it needs the "
+                                          f"optional package ``{exc.name}``, which is not installed.\n")
+            continue
         (gen / f"{m}.rst").write_text(_title(f"``{m}``") + f"\n.. automodule:: {m}\n")
     toc = "\n".join(f"   generated/{m}" for m in mods)
     (gen / "modules.inc").write_text(f".. toctree::\n   :maxdepth: 1\n\n{toc}\n")
