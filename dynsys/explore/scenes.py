@@ -728,12 +728,46 @@ def _case_intervals(rows):
     return out
 
 
-def _out_classification(ctx, deps, *, key, opts):
-    rows = deps[key]
+def case_table(rows) -> dict:
+    """The Case I-IV table: the classifier's Γ intervals beside the paper's ranges.
+
+    Parameters
+    ----------
+    rows : list of dict
+        Classified scan points (``gamma``, ``case``, ``signature``), in increasing Γ.
+
+    Returns
+    -------
+    dict
+        ``grid`` (the scanned Γ), ``step`` (smallest Γ step), ``cases`` (one dict
+        per case I-IV: ``case``, ``period``, ``pattern``, ``intervals`` [(Γ_first,
+        Γ_last, n_points)], ``paper`` (the paper's range in words), ``paper_lo``,
+        ``paper_hi`` (that range computed), ``inside`` {orbit: n_points} of other
+        orbits found inside it) and ``others`` {signature: n_points} of scan
+        points no case describes.  Used by the markdown table and the HTML report.
+    """
+    from dynsys.orbits.classification import CASE_DEFINITIONS
+
     ranges = _paper_ranges()
     iv = _case_intervals(rows)
     grid = np.array([r["gamma"] for r in rows])
-    dg = float(np.diff(grid).min()) if grid.size > 1 else 0.0
+    cases = []
+    for case in ("I", "II", "III", "IV"):
+        per, pat = CASE_DEFINITIONS[case]
+        lo, hi, txt = ranges[case]
+        inside = collections.Counter(r["signature"] if r["case"] == "other" else f"Case {r['case']}"
+                                     for r in rows if lo < r["gamma"] < hi and r["case"] != case)
+        cases.append({"case": case, "period": per, "pattern": pat, "intervals": list(iv.get(case, [])),
+                      "paper": txt, "paper_lo": lo, "paper_hi": hi, "inside": dict(sorted(inside.items()))})
+    others = collections.Counter(r["signature"] for r in rows if r["case"] == "other")
+    return {"grid": grid, "step": float(np.diff(grid).min()) if grid.size > 1 else 0.0, "cases": cases,
+            "others": dict(sorted(others.items()))}
+
+
+def _out_classification(ctx, deps, *, key, opts):
+    rows = deps[key]
+    tab = case_table(rows)
+    grid, dg = tab["grid"], tab["step"]
     lines = [f"# Cases I–IV found by the classifier ({ctx.scene.title})", "",
              f"Γ scan: {grid.size} values in [{grid[0]:.6g}, {grid[-1]:.6g}] (step {dg:.4g}); "
              "each interval below is a run of consecutive scan points with that case "
@@ -741,19 +775,13 @@ def _out_classification(ctx, deps, *, key, opts):
              "| case | definition | Γ intervals (classifier) | paper's range | paper's range, computed | "
              "other orbits found inside the paper's range |",
              "|---|---|---|---|---|---|"]
-    from dynsys.orbits.classification import CASE_DEFINITIONS
-
-    for case in ("I", "II", "III", "IV"):
-        per, pat = CASE_DEFINITIONS[case]
-        ints = "; ".join(f"[{a:.4f}, {b:.4f}] ({n} pts)" for a, b, n in iv.get(case, [])) or "none found"
-        lo, hi, txt = ranges[case]
-        inside = collections.Counter(r["signature"] if r["case"] == "other" else f"Case {r['case']}"
-                                     for r in rows if lo < r["gamma"] < hi and r["case"] != case)
-        inside_txt = ", ".join(f"{k} ({n} pts)" for k, n in sorted(inside.items())) or "none"
-        lines.append(f"| {case} | {per}T, pattern {pat} | {ints} | {txt} | ({lo:.4f}, {hi:.4f}) | {inside_txt} |")
-    others = collections.Counter(r["signature"] for r in rows if r["case"] == "other")
+    for c in tab["cases"]:
+        ints = "; ".join(f"[{a:.4f}, {b:.4f}] ({n} pts)" for a, b, n in c["intervals"]) or "none found"
+        inside_txt = ", ".join(f"{k} ({n} pts)" for k, n in c["inside"].items()) or "none"
+        lines.append(f"| {c['case']} | {c['period']}T, pattern {c['pattern']} | {ints} | {c['paper']} | "
+                     f"({c['paper_lo']:.4f}, {c['paper_hi']:.4f}) | {inside_txt} |")
     lines += ["", "Other orbits (signature: scan points): " +
-              (", ".join(f"{s}: {n}" for s, n in sorted(others.items())) or "none"), ""]
+              (", ".join(f"{s}: {n}" for s, n in tab["others"].items()) or "none"), ""]
     path = ctx.path(opts["file"])
     with open(path, "w", encoding="utf-8") as f:
         f.write("\n".join(lines) + "\n")
@@ -880,6 +908,9 @@ class SceneReport:
     out_dir : str
     results : dict
         Node -> its result (sweeps, orbit rows, picks, ...), for use from Python.
+    report : str
+        Path of the HTML report of the run (:mod:`dynsys.explore.report`; "" if
+        none was written).
     """
 
     files: list
@@ -890,11 +921,14 @@ class SceneReport:
     elapsed_s: float
     out_dir: str
     results: dict = dataclasses.field(default_factory=dict, repr=False)
+    report: str = ""
 
     def summary(self) -> str:
         lines = [f"wrote {len(self.files)} files to {self.out_dir} in {self.elapsed_s:.1f} s:"]
         for p, what in self.files:
             lines.append(f"  {p}  —  {what}")
+        if self.report:
+            lines.append(f"  {self.report}  —  HTML report of this run (one file, open in a browser)")
         for n in self.notes:
             lines.append(f"  note: {n}")
         return "\n".join(lines)
@@ -952,7 +986,7 @@ class Plan:
         return [n for n in nx.topological_sort(self.graph) if n[0] != "out"]
 
     def run(self, out_dir: str = ".", *, executor=None, workers: int | None = None,
-            progress: bool | None = None) -> SceneReport:
+            progress: bool | None = None, report: bool = True) -> SceneReport:
         """Execute the plan in topological order, write the outputs into ``out_dir``.
 
         Parameters
@@ -965,6 +999,8 @@ class Plan:
             Processes of the default pool (default ``[run].workers`` or all cores).
         progress : bool, optional
             Progress bars (default: only on a terminal).
+        report : bool, default True
+            Also write ``out_dir/report.html`` (:mod:`dynsys.explore.report`).
         """
         os.makedirs(out_dir, exist_ok=True)
         ctx = _Ctx(self.scene, out_dir, executor, workers, progress)
@@ -979,9 +1015,15 @@ class Plan:
             results[node] = a["fn"](ctx, deps, **a["kw"])
             timings[node] = _time.perf_counter() - t0
             counts["out:" + node[1] if node[0] == "out" else node[0]] += 1
-        return SceneReport(files=ctx.files, counts=dict(counts), work=dict(ctx.work), timings=timings,
-                           notes=ctx.notes, elapsed_s=_time.perf_counter() - t_all, out_dir=out_dir,
-                           results={n: r for n, r in results.items() if n[0] != "out"})
+        rep = SceneReport(files=ctx.files, counts=dict(counts), work=dict(ctx.work), timings=timings,
+                          notes=ctx.notes, elapsed_s=_time.perf_counter() - t_all, out_dir=out_dir,
+                          results={n: r for n, r in results.items() if n[0] != "out"})
+        if report:  # the HTML report of everything above (explore/report.py)
+            from dynsys.explore.report import REPORT_FILE, report_data, write_report
+
+            path = write_report(report_data(self, rep), os.path.join(out_dir, REPORT_FILE))
+            rep = dataclasses.replace(rep, report=path)
+        return rep
 
 
 def build_plan(scene: Scene) -> Plan:
