@@ -46,10 +46,12 @@ def execute(scene, out_dir: str, args) -> int:
         from dynsys.cli import emit_json
 
         emit_json({"scene": scene.source, "title": scene.title, "out_dir": os.path.abspath(out_dir),
-                   "elapsed_s": rep.elapsed_s,
+                   "elapsed_s": rep.elapsed_s, "report": os.path.abspath(rep.report) if rep.report else None,
                    "files": [{"path": os.path.abspath(p), "what": w} for p, w in rep.files],
                    "counts": rep.counts, "work": rep.work, "notes": rep.notes})
     else:
+        if rep.report:  # first line: the one file to open
+            print(f"report: {os.path.abspath(rep.report)}")
         print(f"{scene.title}")
         print(rep.summary())
     return 0

@@ -35,8 +35,8 @@ __all__ = ["REPORT_FILE", "report_data", "render_report", "write_report"]
 REPORT_FILE = "report.html"
 """Name of the report in the output folder."""
 
-TOC_MIN_SECTIONS = 4
-"""A table of contents is shown from this many sections on."""
+TOC_MIN_OUTPUTS = 3
+"""A table of contents is shown when the scene requests at least this many outputs."""
 
 _VERSIONS = ("dynsys", "heyoka", "numpy", "scipy", "networkx", "matplotlib")
 
@@ -111,8 +111,9 @@ def _preset_of(engine: str) -> str:
 
     for name, p in PRESETS.items():
         if p.engine == engine and (p.options is None or p.options.tol == DEFAULT_TOL):
-            return name
-    return "custom"
+            tol = f", tol = {p.options.tol:g}" if p.options is not None else ""
+            return f"preset “{name}” ({engine}{tol})"
+    return f"{engine}, custom options"
 
 
 def _engine_of(kind: str, result) -> tuple[str, str]:
@@ -297,7 +298,7 @@ def _files_of(files, name):
 
 
 def _sweep_table(sw) -> dict:
-    return {"caption": "the sweep", "head": ["Γ values", "Γ range", "impacts recorded per Γ", "transient", "method",
+    return {"caption": "the sweep", "cards": True, "head": ["Γ values", "Γ range", "impacts recorded per Γ", "transient", "method",
                                              "bracketing fallbacks", "status", "wall time", "worker CPU time"],
             "rows": [[str(sw.gamma.size), f"{sw.gamma.min():.6g} … {sw.gamma.max():.6g}", str(sw.n_impacts),
                       str(sw.transient), str(sw.method), str(sw.fallbacks),
@@ -316,7 +317,7 @@ def _case_table_html(tab) -> dict:
     note = (f"Γ scan: {g.size} values in [{g[0]:.6g}, {g[-1]:.6g}] (step {tab['step']:.4g}); an interval is a run "
             "of consecutive scan points with that case (edges uncertain by one step). Other orbits: " +
             (", ".join(f"{s} ({n} pts)" for s, n in tab["others"].items()) or "none") + ".")
-    return {"caption": "the classifier's Γ intervals beside the paper's ranges", "id": "case-table",
+    return {"caption": "the classifier's Γ intervals beside the paper's ranges", "id": "case-table", "cards": True,
             "head": ["case", "definition", "Γ intervals (classifier)", "paper's range", "paper's range, computed",
                      "other orbits inside the paper's range"], "rows": rows, "note": note}
 
@@ -411,6 +412,13 @@ ul.files { padding-left: 1.25rem; }
   h1 { font-size: 1.3rem; }
   table { font-size: 0.8rem; }
   th, td { padding: 0.25rem 0.35rem; }
+  table.cards, table.cards tbody, table.cards tr, table.cards td { display: block; }
+  table.cards thead { display: none; }
+  table.cards tr { border: 1px solid var(--line); border-radius: 6px; margin: 0 0 0.6rem; padding: 0.3rem 0.5rem; }
+  table.cards td { border: none; padding: 0.1rem 0; text-align: left; white-space: normal; background: none; }
+  table.cards td::before { content: attr(data-label) ": "; font-weight: 600; color: var(--muted); }
+  table.cards tbody tr:nth-child(even) td { background: none; }
+  table.cards td.num::before { font-family: system-ui, -apple-system, "Segoe UI", Roboto, "DejaVu Sans", sans-serif; }
   /* figures at ~1.4 times the phone's width (their text legible), panned sideways */
   figure img { width: 36rem; max-width: none; }
   .phone-only { display: inline; }
@@ -430,6 +438,9 @@ ul.files { padding-left: 1.25rem; }
 """
 
 
+_NUM_CLASS = ' class="num"'
+
+
 def _e(x) -> str:
     return html.escape(str(x), quote=True)
 
@@ -440,10 +451,13 @@ def _table(t: dict) -> str:
     # the caption stays outside the scrolling box, so a phone shows all of it
     if t.get("caption"):
         out.append(f'<p class="tcap">{_e(t["caption"])}</p>')
-    out.append('<div class="scroll"><table' + (f' id="{_e(t["id"])}"' if t.get("id") else "") + ">")
-    out.append("<thead><tr>" + "".join(f'<th scope="col">{_e(h)}</th>' for h in t["head"]) + "</tr></thead><tbody>")
+    # "cards": on a phone each row becomes a block of "header: value" lines (CSS below)
+    attrs = (f' id="{_e(t["id"])}"' if t.get("id") else "") + (' class="cards"' if t.get("cards") else "")
+    out.append(f'<div class="scroll"><table{attrs}>')
+    head = t["head"]
+    out.append("<thead><tr>" + "".join(f'<th scope="col">{_e(h)}</th>' for h in head) + "</tr></thead><tbody>")
     for r in t["rows"]:
-        out.append("<tr>" + "".join(f'<td class="num">{_e(c)}</td>' if i in num else f"<td>{_e(c)}</td>"
+        out.append("<tr>" + "".join(f'<td{_NUM_CLASS if i in num else ""} data-label="{_e(head[i])}">{_e(c)}</td>'
                                     for i, c in enumerate(r)) + "</tr>")
     out.append("</tbody></table></div>")
     if t.get("note"):
@@ -493,7 +507,7 @@ def render_report(data: dict) -> str:
             f"{data['elapsed_s']:.1f} s · folder <code>{_e(data['out_dir'])}</code></p></header>"]
     if data["notes"]:
         body.append('<p class="note"><strong>Notes:</strong> ' + " ".join(_e(n) + "." for n in data["notes"]) + "</p>")
-    if len(toc_items) >= TOC_MIN_SECTIONS:
+    if len(secs) >= TOC_MIN_OUTPUTS:
         body.append('<nav class="toc" aria-label="contents"><strong>Contents</strong><ol>' +
                     "".join(f'<li><a href="#{_e(i)}">{_e(t)}</a></li>' for i, t in toc_items) + "</ol></nav>")
     for s in secs:
@@ -512,7 +526,7 @@ def render_report(data: dict) -> str:
     body.append("<h3>Parameters</h3>" + _table({
         "caption": "SI values and the model's dimensionless units (phase ωt in rad, lengths g/ω², velocities g/ω)",
         "head": ["quantity", "symbol", "SI", "dimensionless"], "rows": [list(r) for r in data["parameters"]],
-        "numeric": set()}))
+        "cards": True}))
     body.append("<h3>Run settings</h3>" + _table({"head": ["[run] key", "value"],
                                                   "rows": [[k, x] for k, x in data["run"].items()]}))
     if data["work"]:
@@ -522,13 +536,13 @@ def render_report(data: dict) -> str:
     body.append("</section>")
     body.append('<section id="computations"><h2>Computations and wall times</h2>' + _table({
         "caption": "every node of the plan, in the order it ran (wall time under the machine's load at the time)",
-        "head": ["node", "what", "engine", "accuracy", "wall time (s)"],
+        "head": ["node", "what", "engine", "accuracy", "wall time (s)"], "cards": True,
         "rows": [[c["node"], c["what"], c["engine"], c["accuracy"], f"{c['wall_s']:.3f}"]
                  for c in data["computations"]], "numeric": {4}}) + "</section>")
     sk = data["skipped"]
     body.append('<section id="skipped"><h2>What the planner skipped</h2>'
                 '<p>The planner runs only what a requested output needs. Not run:</p>' +
-                (_table({"head": ["computation", "what it computes", "would run for the output"],
+                (_table({"head": ["computation", "what it computes", "would run for the output"], "cards": True,
                          "rows": [[s["node"], s["what"], s["needed_by"]] for s in sk]}) if sk else
                  "<p>nothing: every kind of computation was needed.</p>") +
                 "<p>Outputs not requested: " + (_e(", ".join(data["not_requested"])) or "none") + ".</p>" +
