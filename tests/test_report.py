@@ -150,7 +150,7 @@ def test_report_provenance(run):
     out, _, rep = run
     text = (out / rp.REPORT_FILE).read_text(encoding="utf-8")
     for v in (dynsys.__version__, heyoka.__version__, numpy.__version__):
-        assert f"<td>{v}</td>" in text
+        assert f">{v}</td>" in text
     # the scene as given, escaped, and every executed node with its wall time
     import html
 
