@@ -922,6 +922,15 @@ class SweepResult:
             for f in ("gamma", "phase", "cycle", "v_rel", "stuck", "flight", "ok")
         )
 
+    def to_xarray(self, *, quantities=()):
+        """This sweep as a labelled ``xarray.Dataset`` (coordinates Γ and impact index, units as attributes).
+
+        See :func:`dynsys.explore.labelled.sweep_to_xarray`; needs ``pip install dynsys[data]``.
+        """
+        from dynsys.explore.labelled import sweep_to_xarray
+
+        return sweep_to_xarray(self, quantities=quantities)
+
 
 QUANTITIES = ("rebound_velocity", "impact_phase", "impact_velocity", "relative_velocity", "plate_velocity")
 _FORMAT = "dynsys-sweep-1"
