@@ -65,6 +65,7 @@ from dynsys.orbits.bifurcation import (
 # re-exporting the functions under the same names would shadow the submodules.
 from dynsys.explore.sweeps import LaneState, SweepResult, lane_map, load_sweep, run_lanes
 from dynsys.explore.scenes import Plan, Scene, SceneReport, build_plan, default_scene_text, load_scene, parse_scene, run_scene
+from dynsys.explore.labelled import load  # reopen npz / netCDF / Zarr results as xarray (extra `data`)
 from dynsys.orbits.classification import CASE_DEFINITIONS, CASES, Classification, classify_gamma
 from dynsys.physics.energy import (
     DEFAULT_ENERGY_MODEL,
@@ -162,6 +163,7 @@ __all__ = [
     "load_scene",
     "parse_scene",
     "run_scene",
+    "load",
     # classification
     "CASE_DEFINITIONS",
     "CASES",

@@ -67,7 +67,7 @@ VARIABLE_ATTRS: dict[str, dict[str, str]] = {
 """``long_name`` and ``units`` of every variable a sweep dataset may hold."""
 
 COORD_ATTRS: dict[str, dict[str, str]] = {
-    "gamma": {"long_name": "dimensionless acceleration Γ = Aω²/g", "units": "1"},
+    "gamma": {"long_name": "acceleration Γ = Aω²/g", "units": "1"},  # short: xarray wraps labels at 30 characters
     "impact": {"long_name": "index of the recorded impact (after the transient)", "units": "1"},
 }
 """Attributes of the coordinates of a sweep dataset."""
