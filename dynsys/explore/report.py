@@ -111,7 +111,7 @@ def _preset_of(engine: str) -> str:
 
     for name, p in PRESETS.items():
         if p.engine == engine and (p.options is None or p.options.tol == DEFAULT_TOL):
-            tol = f", tol = {p.options.tol:g}" if p.options is not None else ""
+            tol = f", tol = {p.options.tol:.3g}" if p.options is not None else ""
             return f"preset “{name}” ({engine}{tol})"
     return f"{engine}, custom options"
 
@@ -125,8 +125,13 @@ def _engine_of(kind: str, result) -> tuple[str, str]:
         engines = {"heyoka"}  # the sweep's engine method runs dynsys.simulate's default engine
     elif kind == "orbits" and result:
         engines = {str(r["orbit"].engine) for r in result if getattr(r["orbit"], "engine", "")}
-    elif kind in ("energy",):
-        return "from the orbits found (closed-form thermal cycle)", "—"
+    elif kind == "energy" and result:
+        import collections
+
+        n = collections.Counter(r["method"] for r in result["rows"])
+        # "periodic-orbit": one period of the orbit found; "time-average": a long heyoka run (physics/energy.py)
+        eng = ", ".join(f"{m} ({k} Γ)" for m, k in sorted(n.items()))
+        return eng, (_preset_of("heyoka") if n.get("time-average") else "from the orbits above")
     elif kind in ("trajectories", "trajectories_at") and result:
         engines = {str(v["run"].engine) for v in result.values()}
     elif kind == "impacts" and result:
@@ -147,7 +152,7 @@ def _engine_of(kind: str, result) -> tuple[str, str]:
 def _node_label(node) -> str:
     if node[0] == "out":
         return f"write output “{node[1]}”"
-    params = ", ".join(str(p) for p in node[1:])
+    params = ", ".join(repr(p) if isinstance(p, (str, tuple)) else str(p) for p in node[1:])
     return f"{node[0]}({params})"
 
 
@@ -165,11 +170,11 @@ def _parameters(scene) -> list[tuple[str, str, str, str]]:
         ("angular frequency", "ω = 2πf", f"{d_lo.omega:.6g} rad/s", "1 (time unit 1/ω)"),
         ("plate period", "T = 1/f", f"{d_lo.period_s:.6g} s", "2π rad of phase ωt"),
         ("gravity", "g", f"{d_lo.g:.6g} m/s²", "1"),
-        ("length unit", "g/ω²", f"{L:.6g} m", "1"),
+        ("length unit", "g/ω²", f"{L:.6g} m ({L * 1e3:.4g} mm)", "1"),
         ("velocity unit", "g/ω", f"{V:.6g} m/s", "1"),
         ("time unit", "1/ω", f"{T:.6g} s", "1"),
         ("dimensionless acceleration", "Γ = Aω²/g", "—", rng(g_lo, g_hi, lambda x: f"{x:.6g}")),
-        ("plate amplitude", "A = Γ g/ω²", rng(d_lo.amplitude_m, d_hi.amplitude_m, lambda x: f"{x:.6g} m"),
+        ("plate amplitude", "A = Γ g/ω²", rng(d_lo.amplitude_m, d_hi.amplitude_m, lambda x: f"{x * 1e3:.4g} mm"),
          rng(g_lo, g_hi, lambda x: f"{x:.6g}")),
         ("Γ values of the range", "[gamma].resolution", "—", str(scene.gamma["resolution"])),
         ("restitution of the grains", "e", f"{gr.e:.6g}", f"{gr.e:.6g}"),
@@ -241,7 +246,7 @@ def report_data(plan, rep) -> dict:
             tables.append(_case_table_html(case_table(res)))
         elif kind == "stability" and res:
             n_conv = sum(bool(r["orbit"].converged) for r in res)
-            tables.append({"caption": "orbit solves", "head": ["Γ scanned", "orbits converged", "other"],
+            tables.append({"caption": "orbit solves", "head": ["Γ scanned", "orbits converged", "not converged"],
                            "rows": [[str(len(res)), str(n_conv), str(len(res) - n_conv)]]})
         elif kind == "trajectories" and res:
             tables.append({"caption": "Γ drawn", "head": ["label", "Γ", "orbit", "cycles shown"],
@@ -406,6 +411,9 @@ tbody tr:nth-child(even) td { background: #fbfcfd; }
 pre { background: var(--bg-alt); border: 1px solid var(--line); border-radius: 6px; padding: 0.75rem;
       overflow-x: auto; font-size: 0.85rem; line-height: 1.4; }
 ul.files { padding-left: 1.25rem; }
+@media (min-width: 40.01rem) {
+  figure img { width: auto; max-height: 92vh; }  /* a tall figure (Fig. 3) fits the screen */
+}
 @media (max-width: 40rem) {
   body { font-size: 15px; }
   main { padding: 0.75rem 0.6rem 2rem; }
@@ -538,7 +546,9 @@ def render_report(data: dict) -> str:
         "caption": "every node of the plan, in the order it ran (wall time under the machine's load at the time)",
         "head": ["node", "what", "engine", "accuracy", "wall time (s)"], "cards": True,
         "rows": [[c["node"], c["what"], c["engine"], c["accuracy"], f"{c['wall_s']:.3f}"]
-                 for c in data["computations"]], "numeric": {4}}) + "</section>")
+                 for c in data["computations"]], "numeric": {4}}) +
+                f'<p class="note">Sum of the nodes: {sum(c["wall_s"] for c in data["computations"]):.1f} s; '
+                f'the whole run: {data["elapsed_s"]:.1f} s.</p></section>')
     sk = data["skipped"]
     body.append('<section id="skipped"><h2>What the planner skipped</h2>'
                 '<p>The planner runs only what a requested output needs. Not run:</p>' +
