@@ -171,12 +171,22 @@ def test_report_provenance(run):
     assert row[2] == f"{lam:.6g} m" and float(row[3]) == pytest.approx(lam / d.length_scale_m, rel=1e-5)
 
 
+SVG_SCENE = '[gamma]\nvalue = 4.2\n[outputs.return_map]\nimpacts = 20\ntransient = 10\nfile = "rm.svg"\n'
+
+
 def test_no_toc_for_a_single_output(tmp_path):
-    text = "[gamma]\nvalue = 4.2\n[outputs.return_map]\nimpacts = 20\ntransient = 10\n"
-    rep = sc.run_scene(sc.parse_scene(text), str(tmp_path), workers=1, progress=False)
+    rep = sc.run_scene(sc.parse_scene(SVG_SCENE), str(tmp_path), workers=1, progress=False)
     page = (tmp_path / rp.REPORT_FILE).read_text(encoding="utf-8")
-    assert '<nav class="toc"' not in page and 'src="data:image/png;base64,' in page
+    assert '<nav class="toc"' not in page and page.count('src="data:image/svg+xml;base64,') == 1
     assert rep.report and "sweep" in page  # a skipped kind is listed
+
+
+def test_svg_figure_decodes(tmp_path):
+    exe = _chromium_or_skip()
+    sc.run_scene(sc.parse_scene(SVG_SCENE), str(tmp_path), workers=1, progress=False)
+    with Browser(exe) as b:
+        page = b.load(str(tmp_path / rp.REPORT_FILE), **DESKTOP)
+    assert _problems(page) == [] and len(page["images"]) == 1
 
 
 def test_report_can_be_turned_off(tmp_path):

@@ -97,6 +97,10 @@ def _versions() -> dict:
     return out
 
 
+_IMAGE_TYPES = {".png": "image/png", ".svg": "image/svg+xml"}
+"""Figure files embedded as data URIs (a PDF figure is linked, not embedded)."""
+
+
 def _png_size(data: bytes) -> tuple[int, int] | None:
     """(width, height) in pixels from a PNG's IHDR chunk, None if not a PNG."""
     if len(data) >= 24 and data[:8] == b"\x89PNG\r\n\x1a\n" and data[12:16] == b"IHDR":
@@ -192,10 +196,12 @@ def _figures_of(files, stem: str) -> tuple[list, list]:
         base = os.path.basename(path)
         if os.path.splitext(base)[0] != stem:
             continue
-        if base.lower().endswith(".png") and os.path.isfile(path):
+        ext = os.path.splitext(base)[1].lower()
+        if ext in _IMAGE_TYPES and os.path.isfile(path):
             with open(path, "rb") as f:
                 data = f.read()
-            figs.append({"file": base, "what": what, "png": data, "size": _png_size(data)})
+            figs.append({"file": base, "what": what, "data": data, "mime": _IMAGE_TYPES[ext],
+                         "size": _png_size(data)})
         else:
             other.append({"file": base, "what": what,
                           "bytes": os.path.getsize(path) if os.path.exists(path) else None})
@@ -224,7 +230,7 @@ def report_data(plan, rep) -> dict:
         requested output: ``kind``, ``title``, ``figures`` with their PNG bytes,
         ``files``, ``tables``), ``versions``, ``scene_text``, ``scene_source``,
         ``parameters``, ``run``, ``computations`` (node, what, engine, accuracy,
-        wall time in s), ``skipped``, ``not_requested``, ``notes``, ``work``.
+        wall time in s), ``skipped``, ``not_requested``, ``notes``, ``failures``, ``work``.
     """
     from dynsys.explore.plot import cascade_points
     from dynsys.explore.scenes import OUTPUT_KINDS, case_table
@@ -293,6 +299,7 @@ def report_data(plan, rep) -> dict:
         "skipped": skipped,
         "not_requested": [k for k in OUTPUT_KINDS if k not in scene.outputs],
         "notes": list(rep.notes),
+        "failures": list(getattr(rep, "failures", ()) or ()),  # computations that raised (the run went on)
         "work": dict(rep.work),
     }
 
@@ -474,7 +481,7 @@ def _table(t: dict) -> str:
 
 
 def _figure(f: dict) -> str:
-    uri = "data:image/png;base64," + base64.b64encode(f["png"]).decode("ascii")
+    uri = f"data:{f['mime']};base64," + base64.b64encode(f["data"]).decode("ascii")
     size = ""
     if f.get("size"):
         w, h = f["size"]
@@ -513,6 +520,9 @@ def render_report(data: dict) -> str:
             f'<p class="meta">dynsys {_e(data["versions"].get("dynsys", "?"))} · generated {_e(data["generated"])} · '
             f"{len(secs)} requested output{'s' if len(secs) != 1 else ''} · total wall time "
             f"{data['elapsed_s']:.1f} s · folder <code>{_e(data['out_dir'])}</code></p></header>"]
+    if data.get("failures"):
+        body.append('<p class="note"><strong>Failed computations</strong> (their outputs are missing): ' +
+                    " ".join(_e(n) + "." for n in data["failures"]) + "</p>")
     if data["notes"]:
         body.append('<p class="note"><strong>Notes:</strong> ' + " ".join(_e(n) + "." for n in data["notes"]) + "</p>")
     if len(secs) >= TOC_MIN_OUTPUTS:
