@@ -148,8 +148,9 @@ def test_zarr_store_protocol_and_resume(small, tmp_path):
     assert int(c2["start"]) == 20 and np.array_equal(_bits(c2["phase"]), _bits(small.phase[20:30]))
     with pytest.raises(ParameterError, match="not a complete chunk"):
         again.read_chunk(1)
-    for a in _chunk_args(again, g, cs, n, tr, ids=sorted({0, 1, 2, 3} - done)):
-        _store_chunk(*a)
+    # the rest on a local process pool: each worker process writes its own chunk
+    pids = map_tasks(_store_chunk, _chunk_args(again, g, cs, n, tr, ids=sorted({0, 1, 2, 3} - done)), workers=2)
+    assert os.getpid() not in pids
     again.close(status="completed", message="")
     back = lb.sweep_from_xarray(lb.load(store.path))
     _same_bits(small, back)
@@ -262,3 +263,22 @@ def test_cascade_to_xarray(tmp_path):
     back = lb.load(nc)
     assert back["before"].values.tolist() == ["1T:S", "1T:I"] and back["located"].dtype == bool
     back.close()
+
+
+@pytest.mark.skipif("store" not in inspect.signature(sweep).parameters,
+                    reason="sweep(store=, resume=) comes with the resumable sweeps (reliability branch)")
+def test_sweep_resumes_a_zarr_store(small, tmp_path):
+    """sweep(store=ZarrStore) then resume after chunks were lost: equal to the in-memory sweep bit for bit."""
+    path = tmp_path / "r.zarr"
+    kw = dict(n_impacts=small.n_impacts, transient=small.transient, chunk_size=10, workers=1, scene=small.scene)
+    _same_bits(small, sweep(small.gamma, store=ZarrStore(path), **kw))
+    # "interrupted": chunks 1 and 3 never finished (flag cleared, data garbage)
+    import zarr
+
+    grp = zarr.open_group(str(path), mode="r+")
+    for c in (1, 3):
+        grp["chunk_done"][c] = False
+        grp["phase"][10 * c : 10 * c + 10] = -1.0
+    assert ZarrStore(path).completed() == {0, 2}
+    _same_bits(small, sweep(small.gamma, store=ZarrStore(path), resume=True, **kw))
+    _same_bits(small, lb.sweep_from_xarray(lb.load(path)))
