@@ -1,7 +1,9 @@
 """``dynsys paper [--out DIR]``: reproduce the paper's Figs. 1-3 and the Case I-IV table.
 
 Runs the embedded default scene ``dynsys/data/paper.toml`` (print it with
-``--show-scene``; copy and edit it for ``dynsys scene``).
+``--show-scene``; copy and edit it for ``dynsys scene``).  Besides the figures
+and tables it writes ``DIR/report.html``, one self-contained page with all of
+them and their provenance (``docs/report.md``); the first line printed names it.
 """
 
 from __future__ import annotations

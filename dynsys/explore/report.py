@@ -367,7 +367,7 @@ def _cascade_table_html(got: dict, bands, cascade_points) -> dict:
             (" ".join(status) if status else "All bands complete."))
     return {"caption": "located bifurcation points", "id": "cascade-table",
             "head": ["band", "Γ (located)", "kind", "before", "after", "Γ (closed form)", "located − closed form"],
-            "rows": rows, "note": note, "numeric": {1, 5, 6}}
+            "rows": rows, "note": note, "numeric": {1, 5, 6}, "nowrap": {2, 3, 4}}
 
 
 def _family_table_html(G) -> dict:
@@ -381,7 +381,7 @@ def _family_table_html(G) -> dict:
             for u, v, a in sorted(G.edges(data=True), key=lambda e: float(e[2].get("gamma", 0.0)))]
     return {"caption": f"edges of the graph ({G.number_of_nodes()} families, {G.number_of_edges()} bifurcations)",
             "head": ["from family (Γ interval)", "to family (Γ interval)", "bifurcation", "Γ"], "rows": rows,
-            "numeric": {3}}
+            "numeric": {3}, "nowrap": {2}}
 
 
 # -----------------------------------------------------------------------------
@@ -412,6 +412,7 @@ table { border-collapse: collapse; font-size: 0.9rem; }
 p.tcap { margin: 0.75rem 0 0.25rem; }
 th, td { border: 1px solid var(--line); padding: 0.3rem 0.5rem; text-align: left; vertical-align: top; }
 th { background: var(--bg-alt); font-weight: 600; }
+td.nowrap { white-space: nowrap; }
 td.num { font-variant-numeric: tabular-nums; font-family: ui-monospace, "DejaVu Sans Mono", monospace;
          white-space: nowrap; text-align: right; }
 tbody tr:nth-child(even) td { background: #fbfcfd; }
@@ -454,6 +455,7 @@ ul.files { padding-left: 1.25rem; }
 
 
 _NUM_CLASS = ' class="num"'
+_NOWRAP = ' class="nowrap"'
 
 
 def _e(x) -> str:
@@ -462,6 +464,7 @@ def _e(x) -> str:
 
 def _table(t: dict) -> str:
     num = t.get("numeric", set())
+    nowrap = t.get("nowrap", set())  # columns of words that must not break at their hyphens
     out = []
     # the caption stays outside the scrolling box, so a phone shows all of it
     if t.get("caption"):
@@ -472,8 +475,8 @@ def _table(t: dict) -> str:
     head = t["head"]
     out.append("<thead><tr>" + "".join(f'<th scope="col">{_e(h)}</th>' for h in head) + "</tr></thead><tbody>")
     for r in t["rows"]:
-        out.append("<tr>" + "".join(f'<td{_NUM_CLASS if i in num else ""} data-label="{_e(head[i])}">{_e(c)}</td>'
-                                    for i, c in enumerate(r)) + "</tr>")
+        out.append("<tr>" + "".join(f'<td{_NUM_CLASS if i in num else (_NOWRAP if i in nowrap else "")} '
+                                    f'data-label="{_e(head[i])}">{_e(c)}</td>' for i, c in enumerate(r)) + "</tr>")
     out.append("</tbody></table></div>")
     if t.get("note"):
         out.append(f'<p class="note">{_e(t["note"])}</p>')
