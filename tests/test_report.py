@@ -284,3 +284,12 @@ def test_checks_can_fail(run, tmp_path):
     assert "error: console: tampered" in problems
     assert "request left the file: http://127.0.0.1:9/x.png" in problems
     assert problems.count("image not decoded") == 2
+
+
+def test_paper_command_names_the_report_first(tmp_path, monkeypatch, capsys):
+    # `dynsys paper` runs the embedded scene; a small stand-in keeps this fast (same code path)
+    monkeypatch.setattr(sc, "default_scene_text", lambda: SVG_SCENE)
+    out = tmp_path / "paper"
+    assert main(["paper", "--out", str(out), "--workers", "1", "--no-progress"]) == 0
+    first = capsys.readouterr().out.splitlines()[0]
+    assert first == f"report: {os.path.abspath(out / rp.REPORT_FILE)}" and (out / rp.REPORT_FILE).is_file()
