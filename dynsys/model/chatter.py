@@ -1,0 +1,269 @@
+"""Chattering: the accumulation of impacts of a ball with restitution r > 0.
+
+Units: phase tau = ω t (rad), velocities g/ω, accelerations g (dimensionless,
+see :mod:`dynsys.model.hybrid`).  Impact law (Luck & Mehta, PRE 48, 3988
+(1993)): ``w⁺ = -r w⁻`` for the relative velocity ``w = v - Γ cos tau``.
+
+The rule
+--------
+After an impact at phase φ where the plate pulls away slower than gravity,
+``a(φ) = Γ sin φ - 1 < 0`` (outside the take-off window of Eq. (1)), a ball
+that rebounds with a small ``w⁺ = w_0`` makes short hops.  For a *constant*
+relative acceleration ``a < 0`` a hop from contact with upward velocity ``w``
+lasts ``2 w/|a|`` and lands with ``-w``; the rebound is ``r w``.  The hops
+form a geometric sequence that accumulates after
+
+    T₀ = Σ_k 2 r^k w_0 / |a| = 2 w_0 / (|a| (1 - r))                (C1)
+
+at which point the ball is at rest on the plate (sticking, as in the paper's
+r = 0 model) until the next take-off instant tau_s + 2πk.
+
+The bound
+---------
+The relative acceleration is not constant: ``a(tau) = Γ sin tau - 1`` varies.
+Let ``[a_lo, a_hi]`` (both < 0) bound it on an interval [φ, φ + L] and
+``ρ = a_lo/a_hi >= 1``.  For one hop from contact with upward velocity w the
+gap is ``h(s) = w s + ∫₀ˢ (s-u) a(u) du``, so ``w s + a_lo s²/2 <= h(s) <=
+w s + a_hi s²/2``: the hop lasts between ``2w/|a_lo|`` and ``2w/|a_hi|``, and
+its landing speed ``|w'| = ∫₀^{s*} |a| - w`` lies in ``[w (2/ρ - 1), w (2ρ - 1)]``.
+The rebound ratio per hop is therefore in ``[q_lo, q_hi] = [r(2/ρ - 1), r(2ρ - 1)]``
+and, if ``q_hi < 1``,
+
+    T_lo = 2 w_0 / (|a_lo| (1 - q_lo)) <= T <= 2 w_0 / (|a_hi| (1 - q_hi)) = T_hi    (C2)
+
+rigorously, provided the whole sequence stays in [φ, φ + L], i.e. ``T_hi <= L``.
+:func:`chatter_jump` evaluates (C1) and (C2) with ``L = T_hi`` found by a
+short fixed-point iteration; it accepts the jump only if (C2) holds and
+``max(T_hi - T₀, T₀ - T_lo) <= tol``.  Since ``ρ - 1 = O(Γ T/|a|)``, the bound
+shrinks like ``w_0²``: a few exact hops always bring it below ``tol``.
+
+The error bound concerns only the recorded accumulation instant: the ball then
+sticks until tau_s, which the bound guarantees is later than the accumulation
+(``a < 0`` on the whole interval), so the motion after the chatter is exact.
+
+Bounds on loops
+---------------
+:data:`MAX_CHATTER_IMPACTS` bounds the exact hops computed in one chatter
+sequence; :func:`follow_hops` reports ``"bound"`` when it is reached (the
+caller's result must say so).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+from dynsys._validate import ParameterError
+from dynsys.model.hybrid import excess_acceleration
+
+__all__ = [
+    "CHATTER_TOL",
+    "MAX_CHATTER_IMPACTS",
+    "ChatterJump",
+    "HopSequence",
+    "accumulation_time",
+    "acceleration_range",
+    "chatter_jump",
+    "follow_hops",
+]
+
+CHATTER_TOL: float = 1e-12
+"""Largest accepted bound (rad) on the error of the accumulation instant (C2)."""
+
+MAX_CHATTER_IMPACTS: int = 100_000
+"""Bound on the exact hops computed in one chatter sequence (r = 0.99 needs ~3000)."""
+
+_FIXED_POINT_ITER = 8  # iterations of L -> T_hi(L); converges in 2-3 when the bound is tight
+
+
+def accumulation_time(w_plus: float, a: float, r: float) -> float:
+    """Rule (C1): time (rad) for hops from upward velocity ``w_plus`` (g/ω) to accumulate.
+
+    Parameters
+    ----------
+    w_plus : float
+        Upward relative velocity after the impact, g/ω (> 0).
+    a : float
+        Relative acceleration Γ sin φ - 1 at the impact, g (< 0).
+    r : float
+        Restitution, in [0, 1).
+    """
+    return 2.0 * w_plus / (-a * (1.0 - r))
+
+
+def acceleration_range(t0: float, length: float, gamma: float) -> tuple[float, float]:
+    """(min, max) of ``a(tau) = Γ sin tau - 1`` (g) over ``[t0, t0 + length]`` (rad), exactly.
+
+    The extremes are at the ends or at the interior extrema of sin (π/2 + kπ).
+    """
+    t1 = t0 + length
+    vals = [math.sin(t0), math.sin(t1)]
+    k = math.ceil((t0 - 0.5 * math.pi) / math.pi)
+    while 0.5 * math.pi + k * math.pi <= t1:
+        vals.append(1.0 if k % 2 == 0 else -1.0)
+        k += 1
+        if len(vals) > 4:  # an interval longer than π contains both ±1 already
+            break
+    return gamma * min(vals) - 1.0, gamma * max(vals) - 1.0
+
+
+@dataclasses.dataclass(frozen=True, slots=True)
+class ChatterJump:
+    """An accepted jump to the accumulation point (:func:`chatter_jump`).
+
+    Attributes
+    ----------
+    duration : float
+        T₀ of (C1), rad after the impact.
+    error_bound : float
+        ``max(T_hi - T₀, T₀ - T_lo)`` of (C2), rad.
+    lower, upper : float
+        T_lo and T_hi of (C2), rad.
+    """
+
+    duration: float
+    error_bound: float
+    lower: float
+    upper: float
+
+
+def chatter_jump(phase: float, w_plus: float, gamma: float, r: float, *,
+                 tol: float = CHATTER_TOL) -> ChatterJump | None:
+    """The jump to the accumulation point, if (C2) proves it within ``tol``; else None.
+
+    Parameters
+    ----------
+    phase : float
+        Impact phase φ, rad (any real; only sin enters).
+    w_plus : float
+        Rebound relative velocity ``-r w⁻ > 0``, g/ω.
+    gamma : float
+        Γ (dimensionless).
+    r : float
+        Restitution in (0, 1).
+    tol : float
+        Largest accepted error bound, rad.
+
+    Returns
+    -------
+    ChatterJump or None
+        None when a(φ) >= 0, the bound (C2) does not close (``q_hi >= 1``, or the
+        interval needed reaches ``a >= 0``), or it is wider than ``tol``.
+    """
+    a = excess_acceleration(phase, gamma)
+    if not (a < 0.0) or not (w_plus > 0.0) or not (0.0 < r < 1.0):
+        return None
+    t0 = accumulation_time(w_plus, a, r)
+    length = t0
+    for _ in range(_FIXED_POINT_ITER):
+        a_lo, a_hi = acceleration_range(phase, length, gamma)
+        if not (a_hi < 0.0):
+            return None
+        rho = a_lo / a_hi
+        q_hi = r * (2.0 * rho - 1.0)
+        if q_hi >= 1.0:
+            return None
+        upper = 2.0 * w_plus / (-a_hi * (1.0 - q_hi))
+        if upper <= length:
+            q_lo = r * (2.0 / rho - 1.0)
+            lower = 2.0 * w_plus / (-a_lo * (1.0 - q_lo)) if q_lo > -1.0 else 0.0
+            err = max(upper - t0, t0 - lower)
+            return ChatterJump(t0, err, lower, upper) if err <= tol else None
+        length = upper * (1.0 + 1e-12)
+    return None
+
+
+@dataclasses.dataclass(frozen=True)
+class HopSequence:
+    """Result of :func:`follow_hops`.
+
+    Attributes
+    ----------
+    outcome : str
+        ``"chatter"`` (the hops accumulate before the next take-off instant and the
+        jump was accepted), ``"left"`` (a hop reached the next take-off instant: no
+        chatter), ``"bound"`` (:data:`MAX_CHATTER_IMPACTS` exact hops without either),
+        or ``"failed"`` (a landing solve failed; see ``message``).
+    phases : tuple of float
+        Absolute phases (rad) of the exact landings computed, in order.
+    velocities : tuple of float
+        Their landing relative velocities w⁻ (g/ω, <= 0).
+    durations : tuple of float
+        Their flight times (rad).
+    accumulation_phase : float
+        Absolute phase of the accumulation point (rad), NaN unless ``"chatter"``.
+    error_bound : float
+        Bound (C2) on the error of ``accumulation_phase`` (rad).
+    message : str
+    """
+
+    outcome: str
+    phases: tuple
+    velocities: tuple
+    durations: tuple
+    accumulation_phase: float = math.nan
+    error_bound: float = math.nan
+    message: str = ""
+
+    @property
+    def impacts(self) -> int:
+        """Exact hops computed (the chatter itself has infinitely many)."""
+        return len(self.phases)
+
+
+def follow_hops(hop, phase: float, w_minus: float, gamma: float, r: float, takeoff: float, *,
+                tol: float = CHATTER_TOL, max_impacts: int = MAX_CHATTER_IMPACTS) -> HopSequence:
+    """Follow the hops after an impact outside the take-off window until they chatter or leave.
+
+    Parameters
+    ----------
+    hop : callable
+        ``hop(tau0, w0) -> (ok, duration, w_landing, message)``: the engine's exact
+        flight from contact at absolute phase ``tau0`` (rad) with upward relative
+        velocity ``w0`` (g/ω).  This is how every engine can use the rule.
+    phase : float
+        Absolute phase of the impact, rad (with a(phase) < 0).
+    w_minus : float
+        Its landing relative velocity, g/ω (< 0).
+    gamma, r : float
+        Γ and the restitution.
+    takeoff : float
+        Absolute phase of the next take-off instant after ``phase`` (rad): a hop
+        that lands at or after it has left the sticking interval.
+    tol : float
+        Error bound accepted for the jump, rad.
+    max_impacts : int
+        Bound on exact hops.
+
+    Returns
+    -------
+    HopSequence
+    """
+    if max_impacts < 1:
+        raise ParameterError("max_impacts", max_impacts, "must be >= 1")
+    phases, vels, durs = [], [], []
+    t, w = phase, w_minus
+    for _ in range(max_impacts):
+        w_plus = -r * w
+        jump = chatter_jump(t, w_plus, gamma, r, tol=tol)
+        if jump is not None:
+            acc = t + jump.duration
+            if acc < takeoff:
+                return HopSequence("chatter", tuple(phases), tuple(vels), tuple(durs), acc, jump.error_bound)
+        ok, dur, w_new, msg = hop(t, w_plus)
+        if not ok:
+            return HopSequence("failed", tuple(phases), tuple(vels), tuple(durs), message=msg)
+        t, w = t + dur, w_new
+        phases.append(t)
+        vels.append(w)
+        durs.append(dur)
+        if t >= takeoff:
+            return HopSequence("left", tuple(phases), tuple(vels), tuple(durs))
+        if w == 0.0:
+            # a grazing landing outside the window: the ball is at rest on the plate
+            return HopSequence("chatter", tuple(phases), tuple(vels), tuple(durs), t, 0.0,
+                               "grazing landing outside the window: at rest on the plate")
+    return HopSequence("bound", tuple(phases), tuple(vels), tuple(durs),
+                       message=f"chatter bound of {max_impacts} exact hops reached at phase {t:.17g} rad "
+                               f"(|w| = {abs(w):.3g} g/ω)")
+
