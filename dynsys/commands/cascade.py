@@ -10,13 +10,24 @@ HELP = "bifurcation cascade of the motion from rest in band N (Γ*_{N-1} < Γ <=
 
 
 def add_arguments(p) -> None:
-    p.add_argument("--band", type=int, required=True, help=f"band number, 1..{MAX_BAND}")
+    p.add_argument("--band", type=int, default=None, help=f"band number, 1..{MAX_BAND}")
     p.add_argument("--grid-step", type=float, default=GRID_STEP,
                    help=f"Γ step of the bracketing scan (default {GRID_STEP:g})")
+    p.add_argument("--restitution", type=float, default=0.0,
+                   help="ball-plate restitution r in (0, 1): the period-1 orbit's period-doubling cascade "
+                        "(dynsys.orbits.restitution; --band is for r = 0)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
 
 
 def run(args) -> int:
+    if getattr(args, "restitution", 0.0) != 0.0:
+        from dynsys.commands._restitution import run_cascade_command
+
+        return run_cascade_command(args)
+    if args.band is None:
+        from dynsys._validate import ParameterError
+
+        raise ParameterError("--band", None, "is required (or give --restitution R > 0)")
     check_positive_int("--band", args.band)
     check_positive("--grid-step", args.grid_step)
     table = cascade(args.band, grid_step=args.grid_step)

@@ -37,6 +37,8 @@ def add_arguments(p) -> None:
                    help="engine of the transient run (default heyoka; refinement is closed-form)")
     p.add_argument("--frequency", type=float, default=None, help="driving frequency f, Hz (default 20; sets SI scales)")
     p.add_argument("--g", type=float, default=None, help="gravitational acceleration, m/s² (default 9.80665)")
+    p.add_argument("--restitution", type=float, default=0.0,
+                   help="ball-plate restitution r in [0, 1) (default 0: the paper); r > 0 uses dynsys.orbits.restitution")
     p.add_argument("--json", action="store_true", help="print one JSON object")
 
 
@@ -82,6 +84,10 @@ def run(args) -> int:
     check_positive("--tol", args.tol)
     check_finite("--start-phase", args.start_phase)
     drive = drive_from_args(args)
+    if getattr(args, "restitution", 0.0) != 0.0:
+        from dynsys.commands._restitution import run_orbit_command
+
+        return run_orbit_command(args, drive)
     orbit = find_orbit(drive.gamma, max_period=args.max_period, transient=args.transient, tol=args.tol,
                        start=args.start_phase, engine=args.engine)
     d = orbit_to_dict(orbit, drive)

@@ -1,0 +1,60 @@
+"""The r > 0 branch of ``dynsys orbit`` and ``dynsys cascade`` (``--restitution R``).
+
+Not a command of its own: :mod:`dynsys.commands.orbit` and
+:mod:`dynsys.commands.cascade` dispatch here when R > 0.  JSON keys of the
+orbit are those of r = 0 (see :func:`dynsys.orbits.restitution.orbit_to_dict`);
+the cascade gives ``points`` (``gamma``, ``kind``, ``before``, ``after`` in
+plate cycles, ``uncertainty``) and ``delta`` (Feigenbaum estimates).
+"""
+
+from __future__ import annotations
+
+from dynsys.orbits.restitution import cascade_r, find_orbit_r, orbit_to_dict
+
+
+def run_orbit_command(args, drive) -> int:
+    """``dynsys orbit --gamma G --restitution R`` (R > 0)."""
+    from dynsys.model.records import Start
+
+    orbit = find_orbit_r(drive.gamma, args.restitution, max_period=args.max_period, transient=args.transient,
+                         start=Start(phase=args.start_phase))
+    d = orbit_to_dict(orbit)
+    d["units"]["velocity_scale_m_s"] = drive.velocity_scale_m_s
+    d["units"]["time_scale_s"] = 1.0 / drive.omega
+    d["parameters"] = {**drive.to_dict(), "restitution": args.restitution, "max_period": args.max_period,
+                       "transient": args.transient, "start_phase": args.start_phase, "engine": "closed-form"}
+    if args.json:
+        from dynsys.cli import emit_json
+
+        emit_json(d)
+        return 0 if orbit.converged else 1
+    print(f"# Γ = {drive.gamma:g}, r = {args.restitution:g}: {orbit.signature}")
+    print(f"# status {orbit.status}: {orbit.message}")
+    if orbit.converged:
+        mult = ", ".join(f"{z.real:.12g}" if abs(z.imag) < 1e-14 else f"{z.real:.12g}{z.imag:+.12g}j"
+                         for z in orbit.multipliers)
+        print(f"# period {orbit.period} T, {len(orbit.pattern)} step(s); multipliers [{mult}]; "
+              f"residual {orbit.residual:.3g}")
+        print(f"{'#':>3} {'cycle':>5} {'phase':>18} {'w-':>14} {'flight':>12} kind")
+        for i, k in enumerate(orbit.pattern):
+            print(f"{i:3d} {orbit.cycles[i]:5d} {orbit.phases[i]:18.15f} {orbit.relative_velocities[i]:14.10f} "
+                  f"{orbit.flight_times[i]:12.9f} {k}")
+    return 0 if orbit.converged else 1
+
+
+def run_cascade_command(args) -> int:
+    """``dynsys cascade --restitution R`` (R > 0): the period-1 orbit's cascade to period 64."""
+    table = cascade_r(args.restitution)
+    if args.json:
+        from dynsys.cli import emit_json
+
+        emit_json(table.to_dict())
+    else:
+        print(f"# r = {table.restitution:g}: status {table.status}; {table.elapsed_s:.1f} s")
+        if table.message:
+            print(f"# {table.message}")
+        print(f"{'Γ':>18}  {'kind':<16} {'before':>6} {'after':>6}  uncertainty")
+        for p in table.points:
+            print(f"{p.gamma:18.14f}  {p.kind:<16} {str(p.before):>6} {str(p.after):>6}  {p.uncertainty:.1e}")
+        print("# Feigenbaum δ estimates: " + ", ".join(f"{d:.6f}" for d in table.delta))
+    return 0 if table.status == "ok" else 1

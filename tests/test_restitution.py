@@ -1,0 +1,334 @@
+"""The ball with restitution r > 0: map and Jacobian, chattering, orbits, closed forms, cascade, Lyapunov.
+
+References: the mpmath engine of tests/_reference.py extended in
+tests/_restitution_reference.py (independent landing solve, 50 digits), the
+closed forms derived in docs/restitution.md, the r = 0 impact map of
+dynsys.orbits.returnmap (independent code), and Feigenbaum's constant.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+
+import mpmath as mp
+import numpy as np
+import pytest
+
+from dynsys._validate import ParameterError
+from dynsys.model.chatter import CHATTER_TOL, accumulation_time, acceleration_range, chatter_jump
+from dynsys.model.flight import Flight
+from dynsys.model.hybrid import TWO_PI, takeoff_phase
+from dynsys.model.records import Start, Status
+from dynsys.orbits import restitution as R
+from dynsys.orbits.returnmap import impact_map
+from tests._restitution_reference import ref_hops_accumulation, ref_jacobian, ref_step
+
+FEIGENBAUM_DELTA = 4.669201609102990  # Feigenbaum's constant (OEIS A006890)
+
+
+# --- the map and its exact Jacobian -------------------------------------------------------------
+
+STEP_CASES = [  # (Γ, r, φ, w⁻): instantaneous (I) steps in and outside the take-off window
+    (2.5, 0.5, 1.0, -2.0),
+    (1.6, 0.5, 0.8, -4.2),
+    (3.7, 0.3, 2.5, -1.0),
+    (4.2, 0.9, 0.3, -0.5),
+    (1.1, 0.8, 5.9, -1.7),
+]
+
+
+@pytest.mark.parametrize("gamma,r,phi,w", STEP_CASES)
+def test_step_and_jacobian_match_mpmath(gamma, r, phi, w):
+    s = R.restitution_step(phi, w, gamma, r)
+    assert s.ok and s.kind == "I"
+    t_ref, w_ref = ref_step(gamma, r, phi, w)
+    # next impact: the double landing solve is accurate to a few ulps of the phase
+    assert abs(s.step.cycles * TWO_PI + s.step.phase - float(t_ref)) < 1e-12
+    assert abs(s.step.relative_velocity - float(w_ref)) < 1e-12
+    # Jacobian: central differences in 50 digits with h = 1e-18 (error ~1e-36); the
+    # double formulas lose at most the conditioning of the landing (~1e-13 relative)
+    Jr = np.array([[float(x) for x in row] for row in ref_jacobian(gamma, r, phi, w)])
+    J = s.step.jacobian
+    assert np.max(np.abs(J - Jr)) <= 1e-11 * max(1.0, np.max(np.abs(Jr)))
+
+
+@pytest.mark.parametrize("gamma,r,phi,w", STEP_CASES)
+def test_determinant_is_r2_velocity_ratio(gamma, r, phi, w):
+    # Liouville on the section h = 0 (docs/restitution.md): det J = r² w⁻_i / w⁻_{i+1}
+    s = R.restitution_step(phi, w, gamma, r)
+    assert np.linalg.det(s.step.jacobian) == pytest.approx(r * r * w / s.step.relative_velocity, rel=1e-12)
+
+
+def test_r0_step_is_the_paper_map():
+    # r = 0: the rebound vanishes, the step is the paper's map (independent code in returnmap)
+    for gamma in (1.8, 2.9, 3.9, 4.5, 7.0):
+        for phi in (0.3, 1.2, 2.0, 4.0):
+            a = R.restitution_step(phi, -1.0, gamma, 0.0)
+            b = impact_map(phi, gamma)
+            assert a.step.phase == pytest.approx(b.phase, abs=1e-13)
+            assert a.step.relative_velocity == pytest.approx(b.relative_velocity, abs=1e-12)
+            assert a.step.stuck == b.stuck
+
+
+def test_bad_restitution():
+    with pytest.raises(ParameterError, match="restitution"):
+        R.restitution_step(1.0, -1.0, 2.0, 1.0)
+    with pytest.raises(ParameterError, match="restitution"):
+        R.run_restitution(2.0, -0.1, 10)
+
+
+# --- chattering -----------------------------------------------------------------------------------
+
+
+def test_chatter_rule_constant_acceleration():
+    # a constant a: hops 2w r^k/|a|, sum 2w/(|a|(1-r)) (rule C1)
+    assert accumulation_time(0.1, -0.5, 0.5) == pytest.approx(2 * 0.1 / 0.5 / 0.5, rel=1e-15)
+
+
+def test_acceleration_range_is_exact():
+    g = 2.0
+    lo, hi = acceleration_range(1.0, 2.0, g)
+    xs = np.linspace(1.0, 3.0, 200001)
+    assert lo == pytest.approx(np.min(g * np.sin(xs) - 1), abs=1e-9)
+    assert hi == pytest.approx(np.max(g * np.sin(xs) - 1), abs=1e-9)
+
+
+@pytest.mark.parametrize("gamma,r,phi,w_plus", [(2.0, 0.5, 4.0, 2e-7), (3.0, 0.8, 3.5, 1e-9), (1.5, 0.3, 5.0, 1e-6)])
+def test_chatter_jump_bound_holds_against_exact_hops(gamma, r, phi, w_plus):
+    jump = chatter_jump(phi, w_plus, gamma, r, tol=1e-6)
+    assert jump is not None
+    acc = ref_hops_accumulation(gamma, r, phi, w_plus)
+    err = abs(float(acc - mp.mpf(phi)) - jump.duration)
+    # the rigorous bound (C2) covers the exact accumulation (plus double rounding of T0)
+    assert err <= jump.error_bound + 1e-15 * jump.duration
+    assert jump.lower - 1e-15 <= float(acc - mp.mpf(phi)) <= jump.upper + 1e-15
+
+
+def test_chatter_at_moderate_gamma():
+    # hard case: Γ = 2, r = 0.5 chatters; every chatter bounded and counted, take-off at tau_s
+    run = R.run_restitution(2.0, 0.5, 300)
+    assert run.status == Status.COMPLETED and run.bound_reached == ""
+    assert len(run.chatters) >= 3
+    ts = takeoff_phase(2.0)
+    for c in run.chatters:
+        assert 0 < c["hops"] < 1000
+        assert c["error_bound"] <= CHATTER_TOL
+        assert c["accumulation_phase"] < c["takeoff_phase"]
+        assert math.remainder(c["takeoff_phase"] - ts, TWO_PI) == pytest.approx(0.0, abs=1e-12)
+    # hops inside a chatter decay (geometrically, ratio ~ r)
+    i = run.chatters[0]["index"]
+    v = np.abs(run.v_rel[i:i + run.chatters[0]["hops"] + 1])
+    ratios = v[1:] / v[:-1]
+    assert np.all(ratios[2:] < 0.6) and np.all(ratios[2:] > 0.4)
+
+
+def test_chattering_orbit_says_so():
+    orb = R.find_orbit_r(2.0, 0.5)
+    assert orb.converged and "C" in orb.pattern and "chatter" in orb.message
+    # after a chatter the map forgets the input: both multipliers vanish
+    assert np.all(np.abs(orb.multipliers) < 1e-12)
+
+
+def test_chatter_bound_is_reported():
+    run = R.run_restitution(2.0, 0.5, 300, max_chatter=3)
+    assert run.status == Status.FAILED and run.bound_reached == "chatter"
+    assert "chatter bound" in run.message
+
+
+def test_r099_bounded():
+    # hard case: r = 0.99 (slow decay; thousands of hops per chatter if any); bounded, honest
+    run = R.run_restitution(2.0, 0.99, 2000)
+    assert run.status in (Status.COMPLETED, Status.FAILED)
+    assert len(run) == 2000 or run.bound_reached == "chatter"
+    assert all(c["hops"] <= R.MAX_CHATTER_IMPACTS for c in run.chatters)
+
+
+def test_r_tiny_is_the_paper_model():
+    # hard case: r = 1e-12; every sticking of the paper is a chatter with no exact hop
+    g = 3.9
+    a = R.run_restitution(g, 1e-12, 40)
+    b = R.run_restitution(g, 0.0, 40)
+    assert a.status == Status.COMPLETED
+    assert np.max(np.abs(a.time - b.time)) < 1e-9
+    assert set(a.kind) <= {"I", "C"} and a.kind.replace("C", "S") == b.kind
+
+
+def test_r_to_zero_first_order():
+    # the r > 0 run converges to the r = 0 model with order 1 (w⁺ = r|w⁻| shifts each flight by O(r))
+    g, n = 4.3, 12
+    ref = R.run_restitution(g, 0.0, n)
+    errs = []
+    rs = [1e-3, 1e-4, 1e-5, 1e-6]
+    for r in rs:
+        run = R.run_restitution(g, r, 4 * n)
+        keep = np.array([k != "c" for k in run.kind])  # exact hops inside chatters have no r = 0 counterpart
+        kinds = "".join(k for k in run.kind if k != "c")[:n]
+        assert kinds.replace("C", "S") == ref.kind
+        errs.append(np.max(np.abs(run.time[keep][:n] - ref.time)))
+    slopes = np.diff(np.log(errs)) / np.diff(np.log(rs))
+    assert np.all(np.abs(slopes - 1.0) < 0.05), slopes
+
+
+def test_r0_run_matches_paper_map():
+    # r = 0 through the restitution code = the paper's map iterated (independent implementation)
+    g = 4.3
+    run = R.run_restitution(g, 0.0, 20)
+    ph = run.phase[0]
+    for i in range(1, 20):
+        s = impact_map(ph, g)
+        assert s.phase == pytest.approx(run.phase[i], abs=1e-11)
+        ph = s.phase
+
+
+def test_grazing_with_restitution():
+    # hard case: a flight that touches the plate tangentially inside the window
+    # (w⁻ = 0 there, so w⁺ = 0 and the ball goes on along the same parabola)
+    g, r = 3.0, 0.5
+    phi_l = 1.2  # Γ sin φ - 1 > 0: tangency from above is possible only in the window
+    assert g * math.sin(phi_l) > 1
+    t0 = phi_l - 0.5
+    fl = Flight(g, phi_l)  # the tangent flight through (φ_l, h=0, w=0), evaluated backwards
+    h0, w0 = fl.gap(t0 - phi_l), fl.gap_rate(t0 - phi_l)
+    assert h0 > 0
+    run = R.run_restitution(g, r, 5, start=Start(phase=t0, height=h0, velocity=w0))
+    assert run.status == Status.COMPLETED
+    # the next real impact (after the graze, if it was detected) is that of the flight from φ_l with w0 = 0
+    t_ref, _ = ref_step(g, 0.0, phi_l, -1.0)  # r = 0: departure from contact at φ_l
+    times = run.time
+    j = 1 if abs(times[0] - phi_l) < 1e-6 else 0
+    assert abs(times[j] - float(t_ref)) < 1e-7  # a double root: sqrt(eps) resolution of the graze
+
+
+# --- orbits and closed forms ----------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("r,n,gamma", [(0.5, 1, 1.3), (0.5, 2, 2.5), (0.8, 1, 1.06), (0.2, 3, 6.5)])
+def test_period_n_orbit_closed_form(r, n, gamma):
+    cf = R.period_n_orbit(gamma, r, n)
+    assert cf["exists"] and cf["genuine"]
+    orb = R.solve_orbit_r(gamma, r, cf["phase"] + 0.01, cf["w_minus"] * 1.01, 1)
+    assert orb.converged and orb.period == n
+    assert orb.phases[0] == pytest.approx(cf["phase"], abs=1e-12)
+    assert orb.relative_velocities[0] == pytest.approx(cf["w_minus"], abs=1e-12)
+    assert np.trace(orb.jacobian) == pytest.approx(cf["trace"], abs=1e-11)
+    assert np.linalg.det(orb.jacobian) == pytest.approx(r * r, abs=1e-12)
+
+
+@pytest.mark.parametrize("r,n", [(0.5, 1), (0.5, 2), (0.8, 1), (0.3, 1), (0.1, 2)])
+def test_flight_is_genuine_at_the_flip(r, n):
+    # the ball stays above the plate during the whole flight of 2πn (dense check of the gap)
+    g = R.flip_gamma(r, n)
+    cf = R.period_n_orbit(g, r, n)
+    s = np.linspace(1e-6, TWO_PI * n - 1e-6, 200001)
+    phi = cf["phase"]
+    h = n * math.pi * s - s * s / 2 + g * np.sin(phi) - g * np.sin(phi + s)
+    assert np.min(h) > 0 and cf["genuine"]
+
+
+@pytest.mark.parametrize("r,n", [(0.5, 1), (0.3, 1), (0.8, 1), (0.5, 2), (0.2, 2)])
+def test_flip_located_matches_closed_form(r, n):
+    casc = R.cascade_r(r, n=n, max_period=2 * n)
+    flips = [p for p in casc.points if p.kind == "period-doubling"]
+    assert flips and flips[0].before == n and flips[0].after == 2 * n
+    assert abs(flips[0].gamma - R.flip_gamma(r, n)) <= 1e-10
+    assert flips[0].uncertainty <= 1e-9
+
+
+def test_r0_flip_is_papers():
+    # r -> 0: Γ_pd -> sqrt((nπ)² + 4), the paper's period doubling (Eq. of docs/orbits.md)
+    from dynsys.orbits.bifurcation import period_doubling_gamma
+
+    for n in (1, 2, 3):
+        assert R.flip_gamma(0.0, n) == pytest.approx(period_doubling_gamma(n), abs=1e-12)
+
+
+@pytest.mark.parametrize("r,n", [(0.5, 1), (0.4, 1), (0.5, 2)])
+def test_saddle_node_from_the_multipliers(r, n):
+    # the numerically computed 1 - tr + det (multiplier +1 at the fold) vanishes at Γ_sn:
+    # its square is linear in Γ² on the stable branch, so extrapolate from computed orbits
+    gsn = R.saddle_node_gamma(r, n)
+    g2, f2 = [], []
+    for dg in (1e-4, 2e-4, 3e-4):
+        g = gsn + dg
+        cf = R.period_n_orbit(g, r, n)
+        orb = R.solve_orbit_r(g, r, cf["phase"], cf["w_minus"], 1)
+        assert orb.converged
+        J = orb.jacobian
+        g2.append(g * g)
+        f2.append((1 - np.trace(J) + np.linalg.det(J)) ** 2)
+    p = np.polyfit(g2, f2, 1)
+    root = math.sqrt(-p[1] / p[0])
+    assert abs(root - gsn) <= 1e-10
+    # and at the fold itself the orbit is the closed form with φ = 0
+    cf = R.period_n_orbit(gsn, r, n)
+    assert cf["phase"] == pytest.approx(0.0, abs=1e-7)
+
+
+def test_cascade_to_period_64_and_feigenbaum():
+    casc = R.cascade_r(0.5)
+    assert casc.status == "ok"
+    flips = [p for p in casc.points if p.kind == "period-doubling"]
+    assert [p.after for p in flips] == [2, 4, 8, 16, 32, 64]
+    assert all(p.uncertainty <= 1e-9 for p in flips)
+    # each located flip: the doubled orbit's multiplier -1 (checked with the orbit itself)
+    assert all(b.gamma > a.gamma for a, b in zip(flips, flips[1:]))
+    # δ estimates converge to Feigenbaum's δ; the last one (from periods 8-64) to ~1e-2
+    assert abs(casc.delta[-1] - FEIGENBAUM_DELTA) < 0.02
+    assert abs(casc.delta[-1] - FEIGENBAUM_DELTA) < abs(casc.delta[0] - FEIGENBAUM_DELTA)
+
+
+def test_flip_multiplier_is_minus_one():
+    casc = R.cascade_r(0.5, max_period=8)
+    flips = [p for p in casc.points if p.kind == "period-doubling"]
+    p = flips[-1]
+    orb = R.solve_orbit_r(p.gamma, 0.5, p.phase, p.w_minus, p.before)
+    assert orb.converged
+    assert np.min(np.abs(orb.multipliers + 1.0)) < 1e-8
+
+
+# --- Lyapunov exponents ---------------------------------------------------------------------------
+
+
+def test_lyapunov_sum_on_chaotic_attractor():
+    # on the chaotic band past the cascade (no chattering there): λ1 > 0 and
+    # λ1 + λ2 equals the telescoped sum 2 ln r + ln|w0/wN|/N exactly (QR vs det formula)
+    r = 0.5
+    L = R.lyapunov_exponents(1.71, r, 3000, start=Start(phase=0.04, height=0.0, velocity=-4.478))
+    assert L.pattern_counts["C"] == 0
+    assert L.exponents[0] > 0.05
+    assert sum(L.exponents) == pytest.approx(L.telescoped_sum, abs=1e-12)
+    # on an attractor w stays bounded away from 0, so the sum -> 2 ln r per impact
+    assert abs(sum(L.exponents) - 2 * math.log(r)) < 10.0 / L.n_steps
+
+
+# --- command line ---------------------------------------------------------------------------------
+
+
+def _cli(*args):
+    out = subprocess.run([sys.executable, "-m", "dynsys.cli", *args], capture_output=True, text=True, timeout=600)
+    return out.returncode, out.stdout, out.stderr
+
+
+def test_cli_orbit_restitution():
+    rc, out, err = _cli("orbit", "--gamma", "1.4", "--restitution", "0.5", "--json")
+    assert rc == 0, err
+    d = json.loads(out)
+    for k in ("period", "impacts_per_period", "pattern", "phases", "relative_velocities", "multipliers"):
+        assert k in d
+    assert d["period"] == 1 and d["pattern"] == "C" and len(d["multipliers"]) == 2
+    rc, out, err = _cli("orbit", "--gamma", "2.0", "--restitution", "0.5", "--json")
+    d = json.loads(out)
+    assert "C" in d["pattern"] and "chatter" in d["message"]
+
+
+def test_cli_cascade_restitution():
+    rc, out, err = _cli("cascade", "--restitution", "0.5", "--json")
+    assert rc == 0, err
+    d = json.loads(out)
+    pd = [p for p in d["points"] if p["kind"] == "period-doubling"]
+    assert [p["after"] for p in pd] == [2, 4, 8, 16, 32, 64]
+    assert all(p["uncertainty"] <= 1e-9 for p in pd)
+    assert len(d["delta"]) == 4
