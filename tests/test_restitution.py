@@ -250,6 +250,7 @@ def test_saddle_node_from_the_multipliers(r, n):
     # the numerically computed 1 - tr + det (multiplier +1 at the fold) vanishes at Γ_sn:
     # its square is linear in Γ² on the stable branch, so extrapolate from computed orbits
     gsn = R.saddle_node_gamma(r, n)
+    assert R.period_n_orbit(gsn * (1 + 1e-12), r, n)["genuine"]  # born as a genuine flight at these r
     g2, f2 = [], []
     for dg in (1e-4, 2e-4, 3e-4):
         g = gsn + dg
@@ -332,3 +333,21 @@ def test_cli_cascade_restitution():
     assert [p["after"] for p in pd] == [2, 4, 8, 16, 32, 64]
     assert all(p["uncertainty"] <= 1e-9 for p in pd)
     assert len(d["delta"]) == 4
+
+
+def test_small_r_cascade_ends_in_chattering():
+    # r -> 0: the flip tends to the paper's sqrt(π²+4); the doubled orbit no longer doubles
+    # again but starts to chatter (the r > 0 form of the paper's onset of sticking)
+    from dynsys.orbits.bifurcation import period_doubling_gamma
+
+    casc = R.cascade_r(0.001)
+    kinds = [p.kind for p in casc.points]
+    assert kinds == ["grazing", "period-doubling", "onset-of-sticking"]
+    flip = casc.points[1]
+    assert abs(flip.gamma - R.flip_gamma(0.001)) < 1e-10
+    assert abs(flip.gamma - period_doubling_gamma(1)) < 1e-2  # O(r) from the paper's flip
+    end = casc.points[2]
+    assert end.before == 2 and "C" in end.detail and end.uncertainty < 1e-9
+    # at the grazing point the orbit of the closed form becomes a genuine flight
+    g = casc.points[0].gamma
+    assert R.period_n_orbit(g + 1e-9, 0.001)["genuine"] and not R.period_n_orbit(g - 1e-9, 0.001)["genuine"]

@@ -70,6 +70,7 @@ __all__ = [
     "cascade_r",
     "Lyapunov",
     "lyapunov_exponents",
+    "attractor_diagram",
     "orbit_to_dict",
 ]
 
@@ -80,12 +81,12 @@ KIND_LETTERS = {"I": "rebounds (or leaves with the plate) and flies", "C": "chat
 NEWTON_MAX_ITER: int = 40
 """Bound on Newton iterations for a periodic orbit."""
 ORBIT_TOL: float = 1e-12
-"""Residual tolerance of a periodic orbit (rad for the phase, g/ω for the velocity)."""
+"""Residual tolerance of a periodic orbit (rad for the phase; g/ω, relative above 1 g/ω, for the velocity)."""
 ROOT_XTOL: float = 1e-13
 """Bracket width (in Γ) at which a flip is located."""
 MAX_CASCADE_LEVEL: int = 8
 """Bound on period doublings followed by :func:`cascade_r` (period 2^8)."""
-MAX_SCAN_STEPS: int = 400
+MAX_SCAN_STEPS: int = 2000
 """Bound on the Γ steps of one bracketing scan in :func:`cascade_r`."""
 
 
@@ -207,6 +208,8 @@ def restitution_step(phase: float, w_minus: float, gamma: float, r: float, *, ta
     -------
     RestitutionStep
     """
+    if not (0.0 <= r < 1.0):  # the cheap form of Effects' rule (hot path)
+        _check_r(r)
     if tau_s is None:
         tau_s = takeoff_phase(gamma)
     _, ph = reduce_phase(phase)
@@ -426,7 +429,7 @@ class RestitutionOrbit:
     jacobian : numpy.ndarray
         The monodromy matrix ∏ J_i (2×2).
     residual : float
-        max(|Δφ| wrapped (rad), |Δw| (g/ω)) of one period.
+        max(|Δφ| wrapped (rad), |Δw|/max(1, |w|)) of one period (w in g/ω).
     """
 
     gamma: float
@@ -518,7 +521,7 @@ def solve_orbit_r(gamma: float, restitution: float, phase: float, w_minus: float
             return RestitutionOrbit(gamma, r, False, OrbitStatus.NEWTON_FAILED,
                                     f"Newton left the pattern {pattern0} (now {pattern})")
         F = np.array([_wrap(p_end - x[0]), w_end - x[1]])
-        res = float(np.max(np.abs(F)))
+        res = max(abs(F[0]), abs(F[1]) / max(1.0, abs(x[1])))  # rad; relative for |w| > 1 g/ω
         if res <= tol or it == max_iter:
             break
         A = J - np.eye(2)
@@ -533,6 +536,16 @@ def solve_orbit_r(gamma: float, restitution: float, phase: float, w_minus: float
     if res > tol:
         return RestitutionOrbit(gamma, r, False, OrbitStatus.NEWTON_FAILED,
                                 f"residual {res:.3g} > tol {tol:g} after {max_iter} Newton iterations", residual=res)
+    pattern = "".join(s.kind for s in steps)
+    last = max(pattern.rfind("C"), pattern.rfind("S"))
+    if 0 <= last < m - 1:
+        # canonical rotation (as for r = 0): the sticking step (C or S) last
+        st = steps[last].step
+        x = np.array([st.phase, st.relative_velocity])
+        ok, steps, J, p_end, w_end, msg = _compose(gamma, r, x[0], x[1], m, tau_s)
+        if not ok:
+            return RestitutionOrbit(gamma, r, False, OrbitStatus.NEWTON_FAILED, f"step failed: {msg}")
+        res = max(abs(_wrap(p_end - x[0])), abs(w_end - x[1]) / max(1.0, abs(x[1])))
     return _orbit_record(gamma, r, x, steps, J, res)
 
 
@@ -679,14 +692,19 @@ class CascadePoint:
     gamma : float
         Γ of the point.
     kind : str
-        ``"saddle-node"`` or ``"period-doubling"`` (the vocabulary of
-        :data:`dynsys.orbits.bifurcation.KINDS`).
+        ``"saddle-node"``, ``"grazing"`` (the orbit becomes a genuine flight: at small
+        r the fold's orbit would pass through the plate), ``"period-doubling"``, or
+        the end of the cascade: ``"onset-of-sticking"`` (an impact of the orbit starts
+        to chatter) or ``"complex-boundary"`` (another change of pattern); the
+        vocabulary of :data:`dynsys.orbits.bifurcation.KINDS`.
     before, after : int or None
         Period (plate cycles) of the attracting orbit just below / above Γ.
     uncertainty : float
         Width of the final sign-change bracket of det(J + I), in Γ.
     phase, w_minus : float
         A point of the orbit at Γ (rad, g/ω).
+    detail : str
+        What happens, in words (for the end of a branch).
     """
 
     gamma: float
@@ -696,6 +714,7 @@ class CascadePoint:
     uncertainty: float
     phase: float = math.nan
     w_minus: float = math.nan
+    detail: str = ""
 
     def __post_init__(self):
         for f in ("gamma", "uncertainty", "phase", "w_minus"):
@@ -723,22 +742,43 @@ class RestitutionCascade:
                 "units": {"gamma": "dimensionless Γ = 4π²f²A/g", "phase": "rad", "w_minus": "g/ω"}}
 
 
-def _flip_bracket(gamma_a, r, orb, m, step, max_steps=MAX_SCAN_STEPS):
+class _BranchEnd(RuntimeError):
+    """The continued orbit ends (pattern change, e.g. a chatter begins) before it flips."""
+
+    def __init__(self, gamma, orbit, width, why):
+        super().__init__(f"the {len(orbit.pattern)}-step orbit ends at Γ = {gamma:.15g}: {why}")
+        self.gamma, self.orbit, self.width, self.why = gamma, orbit, width, why
+
+
+def _collapsed(orb, m) -> bool:
+    """True if an orbit of m steps (m even) is the m/2-step orbit run twice (continuation fell back)."""
+    if m % 2 or m < 2 or not orb.converged:
+        return False
+    h = m // 2
+    return math.hypot(_wrap(orb.phases[0] - orb.phases[h]),
+                      orb.relative_velocities[0] - orb.relative_velocities[h]) < 1e-7
+
+
+def _flip_bracket(gamma_a, r, orb, m, step, gamma_max, max_steps=MAX_SCAN_STEPS):
     """Scan Γ upward from ``gamma_a`` (orbit ``orb`` of m steps, det(J+I) > 0) to a sign change."""
     ga, oa = gamma_a, orb
-    h = step
+    h, h_max = step, 8.0 * step  # bounded growth: continuation with small steps stays on the branch
     for _ in range(max_steps):
-        gb = ga + h
+        if ga >= gamma_max:
+            raise RuntimeError(f"no flip of the {m}-step orbit for Γ in [{gamma_a:.15g}, {gamma_max:.6g}]: "
+                               "the cascade ends here")
+        gb = min(ga + h, gamma_max)
         ob = solve_orbit_r(gb, r, oa.phases[0], oa.relative_velocities[0], m)
-        if not ob.converged or ob.pattern != oa.pattern:
+        if not ob.converged or ob.pattern != oa.pattern or _collapsed(ob, m):
             h *= 0.5
             if h < 1e-14:
-                raise RuntimeError(f"orbit of {m} steps lost near Γ = {ga:.15g}: {ob.message}")
+                raise _BranchEnd(ga, oa, 2 * h, ob.message if not ob.converged else
+                                 f"the pattern changes from {oa.pattern} to {ob.pattern}")
             continue
         if ob.flip_function <= 0.0:
             return ga, oa, gb, ob
         ga, oa = gb, ob
-        h *= 1.5
+        h = min(1.5 * h, h_max)
     raise RuntimeError(f"no flip of the {m}-step orbit within {max_steps} scan steps from Γ = {gamma_a:.15g}")
 
 
@@ -808,19 +848,51 @@ def cascade_r(restitution: float, *, max_period: int = 64, n: int = 1) -> Restit
     check_positive_int("max_period", max_period)
     points = []
     g_sn = saddle_node_gamma(r, n)
-    if g_sn > 1.0:
-        points.append(CascadePoint(g_sn, "saddle-node", None, n, 0.0, 0.0, -(n * math.pi + _flight_locked_c(r, n))))
-    g = max(g_sn, 1.0) + 1e-3
+    g0 = max(g_sn, 1.0) * (1.0 + 1e-12)
+
+    def genuine(g):
+        return period_n_orbit(g, r, n)["genuine"]
+
+    if genuine(g0):
+        if g_sn > 1.0:
+            points.append(CascadePoint(g_sn, "saddle-node", None, n, 0.0, 0.0,
+                                       -(n * math.pi + _flight_locked_c(r, n))))
+        g = g0 + 1e-3
+    else:
+        # near the fold at small r the rebound w⁺ = nπ - Γ cos φ is small and the ball
+        # lands early: the orbit becomes a genuine flight only at a grazing (tangency)
+        # of the flight with the plate, located here by bisection on the landing solve
+        lo, hi = g0, None
+        for k in range(1, MAX_SCAN_STEPS + 1):
+            gk = g0 + 0.01 * k
+            if genuine(gk):
+                hi = gk
+                break
+            lo = gk
+        if hi is None:
+            return RestitutionCascade(r, (), (), "partial", f"the period-{n} orbit is no genuine flight up to "
+                                      f"Γ = {lo:.6g}", time.perf_counter() - t0)
+        while hi - lo > ROOT_XTOL:
+            mid = 0.5 * (lo + hi)
+            if genuine(mid):
+                hi = mid
+            else:
+                lo = mid
+        cf = period_n_orbit(hi, r, n)
+        points.append(CascadePoint(hi, "grazing", None, n, hi - lo, cf["phase"], cf["w_minus"]))
+        g = hi + 1e-3
     cf = period_n_orbit(g, r, n)
     orb = solve_orbit_r(g, r, cf["phase"], cf["w_minus"], 1)
     if not orb.converged:
         return RestitutionCascade(r, tuple(points), (), "partial", f"period-{n} orbit not found: {orb.message}",
                                   time.perf_counter() - t0)
     m, step, status, message = 1, 0.01, "ok", ""
+    g_first = g
     flips = []
     try:
         while orb.period < max_period and len(flips) < MAX_CASCADE_LEVEL:
-            ga, oa, gb, ob = _flip_bracket(g, r, orb, m, step)
+            reach = 3.0 if not flips else 20.0 * (flips[-1] - (flips[-2] if len(flips) > 1 else g_first))
+            ga, oa, gb, ob = _flip_bracket(g, r, orb, m, step, g + reach)
             gf, of, width = _locate_flip(ga, oa, gb, ob, r, m)
             flips.append(gf)
             gap = gf - flips[-2] if len(flips) > 1 else gf - g
@@ -837,6 +909,13 @@ def cascade_r(restitution: float, *, max_period: int = 64, n: int = 1) -> Restit
                                        of.relative_velocities[0]))
             orb, g, m = new, g_new, 2 * m
             step = gap / 4.0 / 20.0
+    except _BranchEnd as end:
+        # the cascade ends: the orbit changes its pattern (at small r a chatter begins,
+        # the r > 0 form of the paper's onset of sticking); located by step halving
+        kind = "onset-of-sticking" if "C" in end.why else "complex-boundary"
+        points.append(CascadePoint(end.gamma, kind, end.orbit.period, None, end.width, end.orbit.phases[0],
+                                   end.orbit.relative_velocities[0], end.why))
+        status, message = ("ok" if orb.period >= max_period else "partial"), str(end)
     except RuntimeError as exc:
         status, message = "partial", str(exc)
     deltas = tuple((flips[i] - flips[i - 1]) / (flips[i + 1] - flips[i]) for i in range(1, len(flips) - 1))
@@ -917,6 +996,52 @@ def lyapunov_exponents(gamma: float, restitution: float, n_steps: int, *, transi
     lvr = math.log(abs(w0 / w)) if w != 0.0 else math.inf
     tel = 2.0 * math.log(r) + lvr / n_steps if r > 0 else -math.inf
     return Lyapunov(lam, n_steps, lvr, tel, counts)
+
+
+# -----------------------------------------------------------------------------
+# bifurcation diagrams (attractor along a parameter path)
+# -----------------------------------------------------------------------------
+
+
+def attractor_diagram(params, gamma_r, start, *, transient: int = 300, keep: int = 120) -> list:
+    """The attractor along a path in (Γ, r), by continuation: ``[(param, w⁻ array, kinds)]``.
+
+    Parameters
+    ----------
+    params : sequence of float
+        The path parameter (Γ or r), in order.
+    gamma_r : callable
+        ``param -> (Γ, r)``.
+    start : (float, float)
+        Impact phase (rad) and w⁻ (g/ω) at the first parameter; each next
+        parameter starts from the previous final state (restarted from ``start``
+        if a step failed).
+    transient, keep : int
+        Steps dropped, then kept, per parameter.
+
+    Returns
+    -------
+    list of (float, numpy.ndarray, str)
+        Kept landing velocities (g/ω) and step letters (``C`` marks chattering).
+    """
+    check_positive_int("keep", keep)
+    out = []
+    ph, w = start
+    for p in params:
+        gamma, r = gamma_r(p)
+        tau_s = takeoff_phase(gamma)
+        ws, ks = [], []
+        for i in range(transient + keep):
+            s = restitution_step(ph, w, gamma, r, tau_s=tau_s)
+            if not s.ok:
+                ph, w = start
+                break
+            ph, w = s.step.phase, s.step.relative_velocity
+            if i >= transient:
+                ws.append(w)
+                ks.append(s.kind)
+        out.append((float(p), np.array(ws), "".join(ks)))
+    return out
 
 
 # -----------------------------------------------------------------------------

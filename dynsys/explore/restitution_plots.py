@@ -1,0 +1,86 @@
+"""Figures of the ball with restitution r > 0 (used by the restitution scene and studies).
+
+* :func:`gamma_diagram`: attractor over Γ at fixed r, the located flips marked;
+* :func:`r_diagram`: attractor over r at fixed Γ;
+* :func:`collapse`: the located flips Γ_k(r) of the period-1 cascade against r,
+  with the closed form Γ_pd(r) and the paper's r = 0 flip sqrt(π² + 4).
+
+Inputs come from :mod:`dynsys.orbits.restitution` (``attractor_diagram``,
+``cascade_r``).  Velocities in g/ω, Γ dimensionless.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["gamma_diagram", "r_diagram", "collapse"]
+
+
+def _scatter(ax, data, xlabel):
+    for p, ws, ks in data:
+        if len(ws) == 0:
+            continue
+        c = np.array([k == "C" for k in ks])
+        ax.plot(np.full(np.count_nonzero(~c), p), ws[~c], ",", color="k", alpha=0.6)
+        if c.any():
+            ax.plot(np.full(np.count_nonzero(c), p), ws[c], ".", ms=1, color="tab:red")
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel("landing relative velocity w⁻ (g/ω)")
+
+
+def _save(fig, path):
+    import matplotlib.pyplot as plt
+
+    fig.tight_layout()
+    fig.savefig(path, dpi=150)
+    plt.close(fig)
+    return str(path)
+
+
+def gamma_diagram(data, cascade, path) -> str:
+    """Attractor over Γ (``attractor_diagram`` output) at r = ``cascade.restitution``."""
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(8, 5))
+    _scatter(ax, data, "Γ")
+    for p in cascade.points:
+        if p.kind == "period-doubling":
+            ax.axvline(p.gamma, color="tab:blue", lw=0.5, alpha=0.5)
+    ax.set_title(f"r = {cascade.restitution:g}: period doubling of the period-1 orbit into chaos "
+                 "(blue: located flips; red: chattering)", fontsize=10)
+    return _save(fig, path)
+
+
+def r_diagram(data, gamma, path) -> str:
+    """Attractor over r at fixed Γ."""
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(8, 5))
+    _scatter(ax, data, "restitution r")
+    ax.set_title(f"Γ = {gamma:g}: attractor against r (red: chattering steps)")
+    return _save(fig, path)
+
+
+def collapse(rows, path, max_levels: int = 6) -> str:
+    """Flips Γ_k(r) against r; ``rows`` = [(r, [Γ_1, Γ_2, ...])]."""
+    import matplotlib.pyplot as plt
+
+    from dynsys.orbits.bifurcation import onset_of_sticking_gamma, period_doubling_gamma
+    from dynsys.orbits.restitution import flip_gamma
+
+    fig, ax = plt.subplots(figsize=(8, 5))
+    for k in range(max_levels):
+        xs = [r for r, f in rows if len(f) > k]
+        ys = [f[k] for r, f in rows if len(f) > k]
+        ax.plot(xs, ys, "o-", ms=3, label=f"flip {2 ** k}→{2 ** (k + 1)}")
+    rmax = max(r for r, _ in rows)
+    rr = np.concatenate([[0.0], np.geomspace(1e-4, rmax, 200)])
+    ax.plot(rr, [flip_gamma(x) for x in rr], "k:", lw=0.8, label="closed form Γ_pd(r)")
+    ax.plot([0.0], [period_doubling_gamma(1)], "k*", ms=12, label="r = 0: the paper's flip √(π²+4)")
+    ax.plot([0.0], [onset_of_sticking_gamma(1)], "kx", ms=10, label="r = 0: onset of sticking of 2T:II")
+    ax.set_xscale("symlog", linthresh=1e-3)
+    ax.set_xlabel("restitution r (symlog)")
+    ax.set_ylabel("Γ")
+    ax.set_title("cascade of the period-1 orbit as r → 0")
+    ax.legend(fontsize=8)
+    return _save(fig, path)
