@@ -351,3 +351,65 @@ def test_small_r_cascade_ends_in_chattering():
     # at the grazing point the orbit of the closed form becomes a genuine flight
     g = casc.points[0].gamma
     assert R.period_n_orbit(g + 1e-9, 0.001)["genuine"] and not R.period_n_orbit(g - 1e-9, 0.001)["genuine"]
+
+
+# --- scene ----------------------------------------------------------------------------------------
+
+
+def test_restitution_scene_small(tmp_path):
+    from dynsys.explore.scenes import build_plan, parse_scene
+
+    text = """
+title = "restitution smoke"
+[effects]
+restitution = 0.5
+[gamma]
+min = 1.5
+max = 1.72
+resolution = 12
+[outputs.restitution_gamma]
+transient = 50
+keep = 20
+[outputs.restitution_r]
+gamma = 1.6
+resolution = 6
+transient = 20
+keep = 10
+[outputs.restitution_collapse]
+restitutions = [0.5, 0.1]
+"""
+    scene = parse_scene(text)
+    assert scene.effects.restitution == 0.5 and scene.effects.drag is None
+    rep = build_plan(scene).run(str(tmp_path), progress=False)
+    names = sorted(p.split("/")[-1] for p, _ in rep.files)
+    assert names == ["restitution_collapse.json", "restitution_collapse.png", "restitution_gamma.png",
+                     "restitution_gamma_cascade.json", "restitution_r.png"]
+    tab = json.loads((tmp_path / "restitution_gamma_cascade.json").read_text())
+    assert [p["after"] for p in tab["0.5"]["points"] if p["kind"] == "period-doubling"] == [2, 4, 8, 16, 32, 64]
+    # the cascade nodes are shared: r = 0.5 once for the Γ diagram, the collapse table separately
+    assert rep.counts["restitution_cascades"] == 2
+
+
+def test_restitution_scene_validation():
+    from dynsys.explore.scenes import parse_scene
+
+    base = '[gamma]\nmin = 1.5\nmax = 1.7\n[outputs.restitution_gamma]\n'
+    with pytest.raises(ParameterError, match="restitution > 0"):
+        parse_scene(base)
+    with pytest.raises(ParameterError, match="effects.restitution"):
+        parse_scene("[effects]\nrestitution = 1.2\n" + base)
+    with pytest.raises(ParameterError, match="effects.drag"):
+        parse_scene('[effects]\nrestitution = 0.5\ndrag = {law = "cubic", coefficient = 1.0}\n' + base)
+    s = parse_scene('[effects]\nrestitution = 0.5\ndrag = {law = "linear", coefficient = 0.1}\n' + base)
+    assert s.effects.drag.law == "linear"
+
+
+def test_embedded_restitution_scene_parses():
+    from importlib import resources
+
+    from dynsys.explore.scenes import build_plan, parse_scene
+
+    text = resources.files("dynsys").joinpath("data", "restitution.toml").read_text(encoding="utf-8")
+    scene = parse_scene(text, source="restitution.toml")
+    kinds = {n[1] for n in build_plan(scene).graph if n[0] == "out"}
+    assert kinds == {"restitution_gamma", "restitution_r", "restitution_collapse"}

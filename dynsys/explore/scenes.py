@@ -18,6 +18,7 @@ reference and examples)::
     [system]      frequency_hz, g, e, lambda_m, m_kg, energy_model, haff_gamma
     [gamma]       value = 4.2   or   min, max, resolution
     [run]         impacts, transient, method ("lanes"|"engine"), chunk_size, workers
+    [effects]     restitution (r in [0, 1)), drag = {law, coefficient}   (docs/restitution.md)
     [outputs.bifurcation]    quantity, units, points, resolution, file  (Fig. 1)
     [outputs.trajectories]   cases, cycles, samples_per_cycle, scan_resolution, gammas, file  (Fig. 2)
     [outputs.classification] resolution, file                       (Case I-IV table)
@@ -27,6 +28,9 @@ reference and examples)::
     [outputs.impacts]        gammas, impacts, transient, file       (impact records)
     [outputs.cascade]        bands, file                            (bifurcation cascade table)
     [outputs.family_graph]   bands, file                            (orbit-family graph)
+    [outputs.restitution_gamma]    resolution, transient, keep, file  (attractor over Γ at [effects].restitution)
+    [outputs.restitution_r]        gamma, r_min, r_max, resolution, transient, keep, file  (over r at fixed Γ)
+    [outputs.restitution_collapse] restitutions, file                 (cascade flips against r)
 
 Units: Γ dimensionless, f in Hz, g in m/s², λ in m, m in kg; figures carry
 their units on the axes.
@@ -49,6 +53,7 @@ import networkx as nx
 import numpy as np
 
 from dynsys._validate import ParameterError
+from dynsys.config.effects import Drag, Effects
 from dynsys.config.params import PAPER_FREQUENCY_HZ, PAPER_GRAINS, STANDARD_GRAVITY, Drive, Grains
 
 __all__ = [
@@ -159,6 +164,21 @@ _RUN = {
     "workers": _Key((int,), 0, _ge(0), "processes (0: all cores)"),
 }
 
+_EFFECTS = {
+    "restitution": _Key(_NUM, 0.0, _unit_interval, "ball-plate restitution r (0: the paper)"),
+    "drag": _Key((dict,), None, None, "air drag {law = 'linear'|'quadratic', coefficient = ...} (none: vacuum)"),
+}
+
+
+def _restitutions(v):
+    if not v:
+        return "must hold at least one restitution"
+    for x in v:
+        if isinstance(x, bool) or not isinstance(x, _NUM) or not (0.0 < x < 1.0):
+            return f"every restitution must be a number in (0, 1) (got {x!r})"
+    return None
+
+
 _OUTPUTS: dict[str, dict[str, _Key]] = {
     "bifurcation": {
         "quantity": _Key((str,), "rebound_velocity",
@@ -208,6 +228,25 @@ _OUTPUTS: dict[str, dict[str, _Key]] = {
     "family_graph": {
         "bands": _Key((list,), [1, 2], _bands),
         "file": _Key((str,), "family_graph.png"),
+    },
+    "restitution_gamma": {
+        "resolution": _Key((int,), 0, _ge(0), "Γ values (0: [gamma].resolution)"),
+        "transient": _Key((int,), 300, _ge(0), "map steps dropped per Γ"),
+        "keep": _Key((int,), 120, _ge(1), "map steps plotted per Γ"),
+        "file": _Key((str,), "restitution_gamma.png"),
+    },
+    "restitution_r": {
+        "gamma": _Key(_NUM, 1.6, _gt(1), "Γ of the diagram"),
+        "r_min": _Key(_NUM, 0.2, _unit_interval),
+        "r_max": _Key(_NUM, 0.9, _unit_interval),
+        "resolution": _Key((int,), 300, _ge(2), "r values"),
+        "transient": _Key((int,), 200, _ge(0)),
+        "keep": _Key((int,), 80, _ge(1)),
+        "file": _Key((str,), "restitution_r.png"),
+    },
+    "restitution_collapse": {
+        "restitutions": _Key((list,), [0.5, 0.2, 0.1, 0.05, 0.02, 0.01, 0.005, 0.002, 0.001], _restitutions),
+        "file": _Key((str,), "restitution_collapse.png"),
     },
 }
 
@@ -309,6 +348,8 @@ class Scene:
         The TOML source (stored with every saved result).
     source : str
         File name, or ``"<string>"``.
+    effects : Effects
+        ``[effects]``: restitution and drag (default: the paper's model).
     """
 
     title: str
@@ -321,6 +362,7 @@ class Scene:
     outputs: dict
     text: str
     source: str
+    effects: Effects = dataclasses.field(default_factory=Effects)
 
     def drive(self, gamma: float) -> Drive:
         """The drive at Γ (f, g from ``[system]``)."""
@@ -356,7 +398,7 @@ def parse_scene(text: str, source: str = "<string>") -> Scene:
         pos = f"line {m.group(1)}, column {m.group(2)}" if m else "position unknown"
         raise ParameterError("scene", source, f"TOML syntax error: {msg} ({source}, {pos})") from None
     ck = _Checker(text, source)
-    sections = {"title", "system", "gamma", "run", "outputs"}
+    sections = {"title", "system", "gamma", "run", "outputs", "effects"}
     for k in data:
         if k not in sections:
             ck.fail((k,), data[k], f"unknown key; allowed: {sorted(sections)}")
@@ -364,6 +406,14 @@ def parse_scene(text: str, source: str = "<string>") -> Scene:
     system = ck.table(data.get("system", {}), ("system",), _SYSTEM)
     gamma = ck.table(data.get("gamma", {}), ("gamma",), _GAMMA)
     run = ck.table(data.get("run", {}), ("run",), _RUN)
+    eff = ck.table(data.get("effects", {}), ("effects",), _EFFECTS)
+    try:
+        drag = None if eff["drag"] is None else Drag(**eff["drag"])
+        effects = Effects(restitution=eff["restitution"], drag=drag)
+    except TypeError as exc:
+        ck.fail(("effects", "drag"), eff["drag"], f"must be {{law = ..., coefficient = ...}} ({exc})")
+    except ParameterError as exc:
+        ck.fail(("effects", "drag" if exc.argument.startswith("drag") else exc.argument), exc.value, exc.reason)
     if gamma["value"] is not None:
         for k in ("min", "max"):
             if k in data.get("gamma", {}):
@@ -399,6 +449,10 @@ def parse_scene(text: str, source: str = "<string>") -> Scene:
             o["gammas"] = [float(x) for x in o["gammas"]]
         if os.path.basename(o["file"]) != o["file"] or not o["file"]:
             ck.fail(("outputs", kind, "file"), o["file"], "must be a plain file name (written in the output folder)")
+        if kind in ("restitution_gamma",) and effects.restitution == 0.0:
+            ck.fail(("outputs", kind), opts, "needs [effects] restitution > 0")
+        if kind == "restitution_r" and not o["r_min"] < o["r_max"]:
+            ck.fail(("outputs", kind, "r_max"), o["r_max"], f"must be > r_min = {o['r_min']!r}")
         outputs[kind] = o
     try:
         grains = Grains(e=system["e"], lam=system["lambda_m"], m=system["m_kg"])
@@ -415,6 +469,7 @@ def parse_scene(text: str, source: str = "<string>") -> Scene:
         outputs=outputs,
         text=text,
         source=source,
+        effects=effects,
     )
 
 
@@ -664,6 +719,26 @@ def _node_family_graph(ctx, deps, *, bands):
     return bif.family_graph([tables[b] for b in bands])
 
 
+def _node_restitution_cascades(ctx, deps, *, restitutions):
+    """The period-1 cascade (dynsys.orbits.restitution.cascade_r) at each r."""
+    from dynsys.orbits.restitution import cascade_r
+
+    ctx.work["cascades"] += len(restitutions)
+    return {r: cascade_r(r) for r in restitutions}
+
+
+def _node_restitution_diagram(ctx, deps, *, path, gamma, r, lo, hi, resolution, transient, keep):
+    """Attractor along Γ (``path="gamma"``, at r) or along r (``path="r"``, at Γ), by continuation."""
+    from dynsys.orbits.restitution import attractor_diagram, diagram_start
+
+    ctx.work["restitution_diagrams"] += 1
+    if path == "gamma":
+        params = np.linspace(lo, hi, resolution)
+        return attractor_diagram(params, lambda g: (g, r), diagram_start(lo, r), transient=transient, keep=keep)
+    params = np.linspace(hi, lo, resolution)  # from large r, where the period-1 orbit lives, downwards
+    return attractor_diagram(params, lambda x: (gamma, x), diagram_start(gamma, hi), transient=transient, keep=keep)
+
+
 # -- output nodes --------------------------------------------------------------
 
 
@@ -853,6 +928,40 @@ def _out_family_graph(ctx, deps, *, key, opts):
         ctx.wrote(jp, "orbit-family graph (node-link JSON)")
 
 
+def _write_restitution_tables(ctx, cascades, name):
+    path = ctx.path(name)
+    with open(path, "w", encoding="utf-8") as f:
+        json.dump({str(r): c.to_dict() for r, c in cascades.items()}, f, indent=1)
+    ctx.wrote(path, "period-1 cascade tables with restitution (points, Feigenbaum δ estimates)")
+
+
+def _out_restitution_gamma(ctx, deps, *, key, opts):
+    from dynsys.explore import restitution_plots
+
+    diagram, cascades = deps[key[0]], deps[key[1]]
+    (casc,) = cascades.values()
+    p = restitution_plots.gamma_diagram(diagram, casc, ctx.path(opts["file"]))
+    ctx.wrote(p, f"attractor over Γ at r = {casc.restitution:g} (cascade into chaos)")
+    _write_restitution_tables(ctx, cascades, os.path.splitext(opts["file"])[0] + "_cascade.json")
+
+
+def _out_restitution_r(ctx, deps, *, key, opts):
+    from dynsys.explore import restitution_plots
+
+    p = restitution_plots.r_diagram(deps[key], opts["gamma"], ctx.path(opts["file"]))
+    ctx.wrote(p, f"attractor over r at Γ = {opts['gamma']:g}")
+
+
+def _out_restitution_collapse(ctx, deps, *, key, opts):
+    from dynsys.explore import restitution_plots
+
+    cascades = deps[key]
+    rows = [(r, [p.gamma for p in c.points if p.kind == "period-doubling"]) for r, c in cascades.items()]
+    p = restitution_plots.collapse(rows, ctx.path(opts["file"]))
+    ctx.wrote(p, "period-1 cascade against r, and the paper's r = 0 flip")
+    _write_restitution_tables(ctx, cascades, os.path.splitext(opts["file"])[0] + ".json")
+
+
 # -----------------------------------------------------------------------------
 # planner
 # -----------------------------------------------------------------------------
@@ -911,6 +1020,8 @@ _COMPUTE = {
     "impacts": _node_impacts,
     "cascades": _node_cascades,
     "family_graph": _node_family_graph,
+    "restitution_cascades": _node_restitution_cascades,
+    "restitution_diagram": _node_restitution_diagram,
 }
 
 _OUTPUT_FN = {
@@ -923,6 +1034,9 @@ _OUTPUT_FN = {
     "impacts": _out_impacts,
     "cascade": _out_cascade,
     "family_graph": _out_family_graph,
+    "restitution_gamma": _out_restitution_gamma,
+    "restitution_r": _out_restitution_r,
+    "restitution_collapse": _out_restitution_collapse,
 }
 
 
@@ -1031,6 +1145,22 @@ def build_plan(scene: Scene) -> Plan:
             bands = tuple(o["bands"])
             c = plan._add(("cascades", bands), _node_cascades, {"bands": bands})
             dep = plan._add(("family_graph", bands), _node_family_graph, {"bands": bands}, [c])
+        elif kind == "restitution_gamma":
+            r = scene.effects.restitution
+            res = o["resolution"] or res0
+            kw = {"path": "gamma", "gamma": None, "r": r, "lo": scene.gamma["min"], "hi": scene.gamma["max"],
+                  "resolution": res, "transient": o["transient"], "keep": o["keep"]}
+            d = plan._add(("restitution_diagram", *kw.values()), _node_restitution_diagram, kw)
+            c = plan._add(("restitution_cascades", (r,)), _node_restitution_cascades, {"restitutions": (r,)})
+            plan._add(out, _OUTPUT_FN[kind], {"key": (d, c), "opts": o}, [d, c])
+            continue
+        elif kind == "restitution_r":
+            kw = {"path": "r", "gamma": o["gamma"], "r": None, "lo": o["r_min"], "hi": o["r_max"],
+                  "resolution": o["resolution"], "transient": o["transient"], "keep": o["keep"]}
+            dep = plan._add(("restitution_diagram", *kw.values()), _node_restitution_diagram, kw)
+        elif kind == "restitution_collapse":
+            rs = tuple(float(x) for x in o["restitutions"])
+            dep = plan._add(("restitution_cascades", rs), _node_restitution_cascades, {"restitutions": rs})
         else:  # pragma: no cover - the schema admits no other kind
             raise ParameterError("outputs", kind, "unknown output")
         plan._add(out, _OUTPUT_FN[kind], {"key": dep, "opts": o}, [dep])

@@ -71,6 +71,7 @@ __all__ = [
     "Lyapunov",
     "lyapunov_exponents",
     "attractor_diagram",
+    "diagram_start",
     "orbit_to_dict",
 ]
 
@@ -1001,6 +1002,22 @@ def lyapunov_exponents(gamma: float, restitution: float, n_steps: int, *, transi
 # -----------------------------------------------------------------------------
 # bifurcation diagrams (attractor along a parameter path)
 # -----------------------------------------------------------------------------
+
+
+def diagram_start(gamma: float, r: float) -> tuple[float, float]:
+    """A start (phase rad, w⁻ g/ω) for :func:`attractor_diagram` at (Γ, r).
+
+    The closed-form orbit with one impact per cycle if it exists there as a genuine
+    flight (the cascade's branch), else the first impact of the ball released at
+    rest at phase 0.
+    """
+    cf = period_n_orbit(gamma, r, 1)
+    if cf["exists"] and cf["genuine"]:
+        return cf["phase"], cf["w_minus"]
+    ok, _, ph, w, msg = _first_impact(gamma, Start(), takeoff_phase(gamma))
+    if not ok:
+        raise RuntimeError(msg)
+    return ph, w
 
 
 def attractor_diagram(params, gamma_r, start, *, transient: int = 300, keep: int = 120) -> list:
