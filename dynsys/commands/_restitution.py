@@ -2,14 +2,38 @@
 
 Not a command of its own: :mod:`dynsys.commands.orbit` and
 :mod:`dynsys.commands.cascade` dispatch here when R > 0.  JSON keys of the
-orbit are those of r = 0 (see :func:`dynsys.orbits.restitution.orbit_to_dict`);
+orbit are those of r = 0 (see :func:`orbit_to_dict`);
 the cascade gives ``points`` (``gamma``, ``kind``, ``before``, ``after`` in
 plate cycles, ``uncertainty``) and ``delta`` (Feigenbaum estimates).
 """
 
 from __future__ import annotations
 
-from dynsys.orbits.restitution import cascade_r, find_orbit_r, orbit_to_dict
+import math
+
+from dynsys.commands.orbit import _multiplier_json
+from dynsys.orbits.restitution import cascade_r, find_orbit_r
+
+
+def orbit_to_dict(orbit) -> dict:
+    """The JSON object of ``dynsys orbit --restitution R`` (the keys of r = 0, plus ``restitution``, ``chatters``)."""
+    conv = orbit.converged
+    reason = ("Cases I-IV are defined for the paper's r = 0 ball" if conv
+              else f"no periodic orbit: {orbit.message or orbit.status}")
+    return {
+        "gamma": orbit.gamma, "restitution": orbit.restitution, "converged": bool(conv),
+        "period": orbit.period if conv else None,
+        "impacts_per_period": len(orbit.pattern) if conv else None,
+        "pattern": orbit.pattern if conv else None, "case": "other", "chatters": orbit.chatters,
+        "phases": orbit.phases.tolist(), "relative_velocities": orbit.relative_velocities.tolist(),
+        "multipliers": [_multiplier_json(complex(z)) for z in orbit.multipliers],
+        "signature": orbit.signature,
+        "residual": orbit.residual if math.isfinite(orbit.residual) else None,
+        "status": orbit.status, "message": orbit.message, "reason": reason,
+        "flight_times": orbit.flight_times.tolist(),
+        "units": {"phases": "rad (plate phase ωt mod 2π)", "relative_velocities": "g/ω", "flight_times": "rad",
+                  "residual": "rad (velocity part relative above 1 g/ω)", "period": "plate cycles T"},
+    }
 
 
 def run_orbit_command(args, drive) -> int:
@@ -31,10 +55,8 @@ def run_orbit_command(args, drive) -> int:
     print(f"# Γ = {drive.gamma:g}, r = {args.restitution:g}: {orbit.signature}")
     print(f"# status {orbit.status}: {orbit.message}")
     if orbit.converged:
-        mult = ", ".join(f"{z.real:.12g}" if abs(z.imag) < 1e-14 else f"{z.real:.12g}{z.imag:+.12g}j"
-                         for z in orbit.multipliers)
-        print(f"# period {orbit.period} T, {len(orbit.pattern)} step(s); multipliers [{mult}]; "
-              f"residual {orbit.residual:.3g}")
+        print(f"# period {orbit.period} T, {len(orbit.pattern)} step(s); multipliers {d['multipliers']} "
+              f"(a float, or [re, im]); residual {orbit.residual:.3g}")
         print(f"{'#':>3} {'cycle':>5} {'phase':>18} {'w-':>14} {'flight':>12} kind")
         for i, k in enumerate(orbit.pattern):
             print(f"{i:3d} {orbit.cycles[i]:5d} {orbit.phases[i]:18.15f} {orbit.relative_velocities[i]:14.10f} "

@@ -72,7 +72,6 @@ __all__ = [
     "lyapunov_exponents",
     "attractor_diagram",
     "diagram_start",
-    "orbit_to_dict",
 ]
 
 KIND_LETTERS = {"I": "rebounds (or leaves with the plate) and flies", "C": "chatters, sticks, takes off at tau_s",
@@ -254,6 +253,19 @@ def _first_impact(gamma: float, start: Start, tau_s: float):
         return False, 0, math.nan, math.nan, msg
     k1, ph = reduce_phase(dep + dur)
     return True, kd + k1, ph, w1, ""
+
+
+def _settle(gamma: float, r: float, start: Start, transient: int, tau_s: float):
+    """(ok, phase, w⁻, message) after ``transient`` map steps from the first impact of ``start``."""
+    ok, _, ph, w, msg = _first_impact(gamma, start, tau_s)
+    if not ok:
+        return False, ph, w, msg
+    for _ in range(transient):
+        s = restitution_step(ph, w, gamma, r, tau_s=tau_s)
+        if not s.ok:
+            return False, ph, w, s.step.message
+        ph, w = s.step.phase, s.step.relative_velocity
+    return True, ph, w, ""
 
 
 # -----------------------------------------------------------------------------
@@ -592,14 +604,9 @@ def find_orbit_r(gamma: float, restitution: float, *, max_period: int = 64, tran
     check_positive_int("max_period", max_period)
     start = Start() if start is None else start
     tau_s = takeoff_phase(gamma)
-    ok, _, ph, w, msg = _first_impact(gamma, start, tau_s)
+    ok, ph, w, msg = _settle(gamma, r, start, transient, tau_s)
     if not ok:
         return RestitutionOrbit(gamma, r, False, OrbitStatus.RUN_FAILED, msg)
-    for _ in range(transient):
-        s = restitution_step(ph, w, gamma, r, tau_s=tau_s)
-        if not s.ok:
-            return RestitutionOrbit(gamma, r, False, OrbitStatus.RUN_FAILED, s.step.message)
-        ph, w = s.step.phase, s.step.relative_velocity
     x0 = (ph, w)
     cyc = 0
     for m in range(1, 4 * max_period + 1):
@@ -971,14 +978,9 @@ def lyapunov_exponents(gamma: float, restitution: float, n_steps: int, *, transi
     check_positive_int("n_steps", n_steps)
     start = Start() if start is None else start
     tau_s = takeoff_phase(gamma)
-    ok, _, ph, w, msg = _first_impact(gamma, start, tau_s)
+    ok, ph, w, msg = _settle(gamma, r, start, transient, tau_s)
     if not ok:
         raise RuntimeError(msg)
-    for _ in range(transient):
-        s = restitution_step(ph, w, gamma, r, tau_s=tau_s)
-        if not s.ok:
-            raise RuntimeError(s.step.message)
-        ph, w = s.step.phase, s.step.relative_velocity
     w0 = w
     Q = np.eye(2)
     sums = np.zeros(2)
@@ -1059,43 +1061,3 @@ def attractor_diagram(params, gamma_r, start, *, transient: int = 300, keep: int
                 ks.append(s.kind)
         out.append((float(p), np.array(ws), "".join(ks)))
     return out
-
-
-# -----------------------------------------------------------------------------
-# JSON (``dynsys orbit --restitution R``)
-# -----------------------------------------------------------------------------
-
-
-def _multiplier_json(z: complex):
-    if abs(z.imag) <= 1e-14 * max(1.0, abs(z)):
-        return float(z.real) + 0.0
-    return [float(z.real), float(z.imag)]
-
-
-def orbit_to_dict(orbit: RestitutionOrbit) -> dict:
-    """The JSON object of ``dynsys orbit --restitution R`` (same keys as for r = 0)."""
-    conv = orbit.converged
-    reason = ("Cases I-IV are defined for the paper's r = 0 ball" if conv
-              else f"no periodic orbit: {orbit.message or orbit.status}")
-    return {
-        "gamma": orbit.gamma,
-        "restitution": orbit.restitution,
-        "converged": bool(conv),
-        "period": orbit.period if conv else None,
-        "impacts_per_period": len(orbit.pattern) if conv else None,
-        "pattern": orbit.pattern if conv else None,
-        "case": "other",
-        "chatters": orbit.chatters,
-        "phases": orbit.phases.tolist(),
-        "relative_velocities": orbit.relative_velocities.tolist(),
-        "multipliers": [_multiplier_json(complex(z)) for z in orbit.multipliers],
-        "signature": orbit.signature,
-        "residual": orbit.residual if math.isfinite(orbit.residual) else None,
-        "status": orbit.status,
-        "message": orbit.message,
-        "reason": reason,
-        "flight_times": orbit.flight_times.tolist(),
-        "units": {"phases": "rad (plate phase ωt mod 2π)", "relative_velocities": "g/ω",
-                  "flight_times": "rad", "residual": "rad / g/ω", "period": "plate cycles T"},
-    }
-
