@@ -7,8 +7,8 @@
    paper's r = 0 flip sqrt(π² + 4).
 
 The embedded scene ``dynsys/data/restitution.toml`` makes the same figures with
-``dynsys scene --embedded restitution`` (see docs/restitution.md); this script
-also writes their numbers to ``restitution_figures.json``.
+``dynsys scene dynsys/data/restitution.toml --out DIR`` (docs/restitution.md);
+this script also writes their numbers to ``restitution_figures.json``.
 
 Usage: ``python studies/restitution_figures.py [--out docs/figures] [--quick]``.
 """
@@ -22,7 +22,7 @@ import time
 
 import numpy as np
 
-R_LIST = (0.6, 0.5, 0.4, 0.3, 0.2, 0.1, 0.05, 0.02, 0.01, 0.005, 0.002, 0.001)
+R_LIST = (0.6, 0.5, 0.4, 0.3, 0.2, 0.1, 0.05, 0.02, 0.01, 0.005, 0.002, 0.001, 3e-4, 1e-4, 1e-5, 1e-6, 1e-8)
 
 
 def main(argv=None) -> int:
@@ -60,12 +60,9 @@ def main(argv=None) -> int:
     data = attractor_diagram(rs, lambda rr: (g, rr), (cf["phase"], cf["w_minus"]), transient=200, keep=80)
     rp.r_diagram(data, g, out / "restitution_r.png")
 
-    rows = []
-    for rr in (R_LIST[1::4] if args.quick else R_LIST):
-        c = cascade_r(rr)
-        rows.append((rr, [p.gamma for p in c.points if p.kind == "period-doubling"], c.status, list(c.delta)))
-    rp.collapse([(a, b) for a, b, _, _ in rows], out / "restitution_collapse.png")
-    summary["collapse"] = [{"r": a, "flips": b, "status": s, "delta": d} for a, b, s, d in rows]
+    cascades = {rr: cascade_r(rr) for rr in (R_LIST[1::4] if args.quick else R_LIST)}
+    rp.collapse(cascades, out / "restitution_collapse.png")
+    summary["collapse"] = [c.to_dict() for c in cascades.values()]
     summary["elapsed_s"] = time.perf_counter() - t0
     (out / "restitution_figures.json").write_text(json.dumps(summary, indent=1))
     print(json.dumps(summary, indent=1))

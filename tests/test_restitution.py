@@ -413,3 +413,26 @@ def test_embedded_restitution_scene_parses():
     scene = parse_scene(text, source="restitution.toml")
     kinds = {n[1] for n in build_plan(scene).graph if n[0] == "out"}
     assert kinds == {"restitution_gamma", "restitution_r", "restitution_collapse"}
+
+
+def test_cascade_limit_r_to_zero():
+    # as r -> 0 the r > 0 period-1 family tends to the paper's band 1 (docs/restitution.md):
+    # birth -> loss of sticking, flip -> sqrt(π²+4) (order r), end (a chatter begins) ->
+    # onset of sticking (order r^(1/2), measured: the error drops 10x per 100x in r)
+    from dynsys.orbits.bifurcation import loss_of_sticking_gamma, onset_of_sticking_gamma, period_doubling_gamma
+
+    ends, births = [], []
+    rs = [1e-4, 1e-6, 1e-8]
+    for r in rs:
+        casc = R.cascade_r(r)
+        k = {p.kind: p.gamma for p in casc.points}
+        assert set(k) == {"grazing", "period-doubling", "onset-of-sticking"}
+        assert abs(k["period-doubling"] - R.flip_gamma(r)) < 1e-10
+        # Γ_pd(r) = Γ_pd(0) (1 - 2r + O(r²)) from the closed form
+        assert abs(k["period-doubling"] - period_doubling_gamma(1)) < 2.01 * period_doubling_gamma(1) * r
+        ends.append(k["onset-of-sticking"] - onset_of_sticking_gamma(1))
+        births.append(loss_of_sticking_gamma(1) - k["grazing"])
+    assert all(e > 0 for e in ends) and all(b > 0 for b in births)
+    slopes = np.diff(np.log(ends)) / np.diff(np.log(rs))
+    assert np.all(np.abs(slopes - 0.5) < 0.05), slopes
+    assert births[-1] < 1e-3

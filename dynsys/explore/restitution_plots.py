@@ -61,26 +61,43 @@ def r_diagram(data, gamma, path) -> str:
     return _save(fig, path)
 
 
-def collapse(rows, path, max_levels: int = 6) -> str:
-    """Flips Γ_k(r) against r; ``rows`` = [(r, [Γ_1, Γ_2, ...])]."""
+def collapse(cascades, path, max_levels: int = 6) -> str:
+    """The period-1 cascade against r: birth, flips Γ_k(r) and end, with the paper's r = 0 points.
+
+    ``cascades`` maps r -> :class:`dynsys.orbits.restitution.RestitutionCascade`.
+    As r -> 0 the birth (a saddle-node, or a grazing where the orbit becomes a
+    genuine flight) tends to the paper's loss of sticking, the first flip to
+    sqrt(π² + 4), and the end of the cascade (an impact starts to chatter) to the
+    paper's onset of sticking; the further flips disappear.
+    """
     import matplotlib.pyplot as plt
 
-    from dynsys.orbits.bifurcation import onset_of_sticking_gamma, period_doubling_gamma
+    from dynsys.orbits.bifurcation import loss_of_sticking_gamma, onset_of_sticking_gamma, period_doubling_gamma
     from dynsys.orbits.restitution import flip_gamma
 
-    fig, ax = plt.subplots(figsize=(8, 5))
+    rs = sorted(cascades)
+    fig, ax = plt.subplots(figsize=(8, 5.5))
     for k in range(max_levels):
-        xs = [r for r, f in rows if len(f) > k]
-        ys = [f[k] for r, f in rows if len(f) > k]
+        xs, ys = [], []
+        for r in rs:
+            f = [p.gamma for p in cascades[r].points if p.kind == "period-doubling"]
+            if len(f) > k:
+                xs.append(r)
+                ys.append(f[k])
         ax.plot(xs, ys, "o-", ms=3, label=f"flip {2 ** k}→{2 ** (k + 1)}")
-    rmax = max(r for r, _ in rows)
-    rr = np.concatenate([[0.0], np.geomspace(1e-4, rmax, 200)])
+    for kinds, mk, lab in ((("saddle-node", "grazing"), "v", "birth (saddle-node or grazing)"),
+                           (("onset-of-sticking", "complex-boundary"), "^", "end: an impact starts to chatter")):
+        pts = [(r, p.gamma) for r in rs for p in cascades[r].points if p.kind in kinds]
+        if pts:
+            ax.plot(*zip(*pts), mk + "--", color="0.4", ms=4, lw=0.7, label=lab)
+    rr = np.concatenate([[0.0], np.geomspace(min(rs), max(rs), 200)])
     ax.plot(rr, [flip_gamma(x) for x in rr], "k:", lw=0.8, label="closed form Γ_pd(r)")
     ax.plot([0.0], [period_doubling_gamma(1)], "k*", ms=12, label="r = 0: the paper's flip √(π²+4)")
-    ax.plot([0.0], [onset_of_sticking_gamma(1)], "kx", ms=10, label="r = 0: onset of sticking of 2T:II")
-    ax.set_xscale("symlog", linthresh=1e-3)
+    ax.plot([0.0], [onset_of_sticking_gamma(1)], "kx", ms=10, label="r = 0: onset of sticking (2T)")
+    ax.plot([0.0], [loss_of_sticking_gamma(1)], "k+", ms=12, label="r = 0: loss of sticking (1T)")
+    ax.set_xscale("symlog", linthresh=min(rs))
     ax.set_xlabel("restitution r (symlog)")
     ax.set_ylabel("Γ")
-    ax.set_title("cascade of the period-1 orbit as r → 0")
-    ax.legend(fontsize=8)
+    ax.set_title("the period-1 cascade with restitution, and its r → 0 limit")
+    ax.legend(fontsize=7)
     return _save(fig, path)

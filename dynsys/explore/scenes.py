@@ -245,7 +245,7 @@ _OUTPUTS: dict[str, dict[str, _Key]] = {
         "file": _Key((str,), "restitution_r.png"),
     },
     "restitution_collapse": {
-        "restitutions": _Key((list,), [0.5, 0.2, 0.1, 0.05, 0.02, 0.01, 0.005, 0.002, 0.001], _restitutions),
+        "restitutions": _Key((list,), [0.5, 0.2, 0.1, 0.05, 0.02, 0.01, 0.001, 1e-4, 1e-6], _restitutions),
         "file": _Key((str,), "restitution_collapse.png"),
     },
 }
@@ -956,8 +956,7 @@ def _out_restitution_collapse(ctx, deps, *, key, opts):
     from dynsys.explore import restitution_plots
 
     cascades = deps[key]
-    rows = [(r, [p.gamma for p in c.points if p.kind == "period-doubling"]) for r, c in cascades.items()]
-    p = restitution_plots.collapse(rows, ctx.path(opts["file"]))
+    p = restitution_plots.collapse(cascades, ctx.path(opts["file"]))
     ctx.wrote(p, "period-1 cascade against r, and the paper's r = 0 flip")
     _write_restitution_tables(ctx, cascades, os.path.splitext(opts["file"])[0] + ".json")
 
