@@ -144,6 +144,14 @@ def test_r099_bounded():
     assert run.status in (Status.COMPLETED, Status.FAILED)
     assert len(run) == 2000 or run.bound_reached == "chatter"
     assert all(c["hops"] <= R.MAX_CHATTER_IMPACTS for c in run.chatters)
+    # a slow chatter: small rebound outside the window decays by 1% per hop
+    run = R.run_restitution(2.0, 0.99, 3000, start=Start(phase=4.0, height=0.0, velocity=-0.01))
+    assert run.status == Status.COMPLETED
+    c = run.chatters[0]
+    assert 500 < c["hops"] < 5000 and c["error_bound"] <= CHATTER_TOL
+    # rule C1 from the start (a ≈ Γ sin 4 - 1) is right to O(T²); the accumulation precedes tau_s
+    t0 = 4.0 + accumulation_time(0.99 * 0.01, 2.0 * math.sin(4.0) - 1.0, 0.99)
+    assert abs(c["accumulation_phase"] - t0) < 0.2 and c["accumulation_phase"] < c["takeoff_phase"]
 
 
 def test_r_tiny_is_the_paper_model():
@@ -436,3 +444,9 @@ def test_cascade_limit_r_to_zero():
     slopes = np.diff(np.log(ends)) / np.diff(np.log(rs))
     assert np.all(np.abs(slopes - 0.5) < 0.05), slopes
     assert births[-1] < 1e-3
+
+
+def test_cli_bad_restitution():
+    for cmd in (["orbit", "--gamma", "2"], ["cascade"]):
+        rc, out, err = _cli(*cmd, "--restitution", "1.2")
+        assert rc != 0 and "--restitution" in err and "1.2" in err

@@ -36,10 +36,22 @@ def orbit_to_dict(orbit) -> dict:
     }
 
 
+def _restitution_flag(value) -> float:
+    """``--restitution`` validated by the one rule of :class:`dynsys.config.effects.Effects`, named as the flag."""
+    from dynsys._validate import ParameterError
+    from dynsys.config.effects import Effects
+
+    try:
+        return Effects(restitution=value).restitution
+    except ParameterError as exc:
+        raise ParameterError("--restitution", value, exc.reason) from None
+
+
 def run_orbit_command(args, drive) -> int:
     """``dynsys orbit --gamma G --restitution R`` (R > 0)."""
     from dynsys.model.records import Start
 
+    _restitution_flag(args.restitution)
     orbit = find_orbit_r(drive.gamma, args.restitution, max_period=args.max_period, transient=args.transient,
                          start=Start(phase=args.start_phase))
     d = orbit_to_dict(orbit)
@@ -66,6 +78,7 @@ def run_orbit_command(args, drive) -> int:
 
 def run_cascade_command(args) -> int:
     """``dynsys cascade --restitution R`` (R > 0): the period-1 orbit's cascade to period 64."""
+    _restitution_flag(args.restitution)
     table = cascade_r(args.restitution)
     if args.json:
         from dynsys.cli import emit_json
