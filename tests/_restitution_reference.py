@@ -59,3 +59,31 @@ def ref_hops_accumulation(gamma, r, phase, w_plus, w_stop="1e-25", max_hops: int
             s, w1 = land
             t, w0 = t + s, -r * w1
         raise RuntimeError("hops did not accumulate")
+
+
+def ref_orbit_multipliers(gamma, r, phase, w_minus, m: int, dps: int = DEFAULT_DPS, iters: int = 8):
+    """Newton in mpmath on the m-step reference map from (phase, w⁻); returns (phase, w⁻, eigenvalues).
+
+    The Jacobian is the product of :func:`ref_jacobian` (central differences in
+    ``dps`` digits); the periodicity condition is in absolute phase modulo 2π.
+    """
+    with mp.workdps(dps):
+        two_pi = 2 * mp.pi
+        x = mp.matrix([mp.mpf(phase), mp.mpf(w_minus)])
+        for _ in range(iters):
+            J = mp.eye(2)
+            p, w = x[0], x[1]
+            for _ in range(m):
+                Ji = mp.matrix(ref_jacobian(gamma, r, p, w, dps=dps))
+                J = Ji * J
+                t, w = ref_step(gamma, r, p, w, dps)
+                p = t
+            dphi = p - x[0]
+            dphi -= two_pi * mp.nint(dphi / two_pi)
+            F = mp.matrix([dphi, w - x[1]])
+            dx = mp.lu_solve(J - mp.eye(2), -F)
+            x = x + dx
+            if mp.norm(dx) < mp.mpf(10) ** (-(dps - 15)):
+                break
+        ev = mp.eig(J)[0]
+        return x[0], x[1], ev

@@ -450,3 +450,15 @@ def test_cli_bad_restitution():
     for cmd in (["orbit", "--gamma", "2"], ["cascade"]):
         rc, out, err = _cli(*cmd, "--restitution", "1.2")
         assert rc != 0 and "--restitution" in err and "1.2" in err
+
+
+def test_second_flip_against_mpmath():
+    # the located flip 2 -> 4 (r = 0.5) checked with the independent 50-digit map: the period-2
+    # orbit there has a multiplier -1 (Γ is located to 1e-13, |dλ/dΓ| ~ 10: |λ + 1| ~ 1e-12)
+    from tests._restitution_reference import ref_orbit_multipliers
+
+    casc = R.cascade_r(0.5, max_period=4)
+    p = [q for q in casc.points if q.kind == "period-doubling"][1]
+    assert (p.before, p.after) == (2, 4)
+    _, _, ev = ref_orbit_multipliers(p.gamma, 0.5, p.phase, p.w_minus, 2)
+    assert min(abs(complex(z) + 1.0) for z in ev) < 1e-9
