@@ -3,7 +3,8 @@
 Baseline (same process): :func:`dynsys.orbits.returnmap.impact_map` (the
 paper's r = 0 closed-form map).  Measured:
 
-* ``I`` steps of the r > 0 map on the chaotic band (Γ = 1.71, r = 0.5: no chatter);
+* ``I`` steps of the r > 0 map on the chaotic band (Γ = 1.71, r = 0.5: no chatter),
+  against the r = 0 map at the same Γ;
 * a run with chattering (Γ = 2, r = 0.5): cost per recorded impact (exact hops
   included) and per chatter;
 * r = 0.99 (long chatter sequences, if any).
@@ -19,12 +20,17 @@ import os
 import time
 
 
-def _best(fn, repeat=3):
-    best = float("inf")
+def _interleaved(fns, repeat=5):
+    """Best time per unit of each function, the functions run in turn ``repeat`` times.
+
+    Interleaving spreads the load of the shared machine over all of them alike.
+    """
+    best = [float("inf")] * len(fns)
     for _ in range(repeat):
-        t = time.perf_counter()
-        n = fn()
-        best = min(best, (time.perf_counter() - t) / n)
+        for i, fn in enumerate(fns):
+            t = time.perf_counter()
+            n = fn()
+            best[i] = min(best[i], (time.perf_counter() - t) / n)
     return best
 
 
@@ -37,9 +43,9 @@ def main() -> int:
     n = 2000
 
     def base():
-        ph = 0.3
+        ph = 0.04
         for _ in range(n):
-            ph = impact_map(ph, 4.3).phase  # r = 0, chaotic-free band; one landing solve per step
+            ph = impact_map(ph, 1.71).phase  # r = 0 at the same Γ: one landing solve per step
         return n
 
     def steps_r():
@@ -58,10 +64,7 @@ def main() -> int:
         run = run_restitution(2.0, 0.99, n, start=Start(phase=0.0))
         return len(run)
 
-    t_base = _best(base)
-    t_r = _best(steps_r)
-    t_ch = _best(chatter_run)
-    t_99 = _best(r099, repeat=1)
+    t_base, t_r, t_ch, t_99 = _interleaved([base, steps_r, chatter_run, r099], repeat=3)
     out = {
         "baseline_r0_impact_map_us": t_base * 1e6,
         "ratio_r05_I_step": t_r / t_base,
