@@ -462,3 +462,23 @@ def test_second_flip_against_mpmath():
     assert (p.before, p.after) == (2, 4)
     _, _, ev = ref_orbit_multipliers(p.gamma, 0.5, p.phase, p.w_minus, 2)
     assert min(abs(complex(z) + 1.0) for z in ev) < 1e-9
+
+
+def test_run_matches_mpmath_through_a_chatter():
+    # Γ = 2, r = 0.5 from rest: the impacts up to the first chatter follow the 50-digit map;
+    # after the chatter the ball takes off at tau_s and the next landing is the reference
+    # flight from tau_s with w0 = 0 (r = 0 in ref_step)
+    g, r = 2.0, 0.5
+    run = R.run_restitution(g, r, 60)
+    c = run.chatters[0]
+    i0 = c["index"]
+    t, w = mp.mpf(run.time[0]), mp.mpf(run.v_rel[0])
+    for i in range(1, i0 + c["hops"] + 1):  # ordinary impacts, then the chatter's exact hops
+        t, w = ref_step(g, r, t, w)
+        assert abs(float(t) - run.time[i]) < 1e-10
+        # relative: the hops' velocities shrink geometrically (double landing solves: ~1e-16 per step)
+        assert abs(float(w) - run.v_rel[i]) < 1e-9 * abs(float(w)) + 1e-13
+    j = i0 + c["hops"] + 1  # first impact after the chatter's exact hops
+    assert run.kind[j - 1] == "c" and run.kind[j] != "c"
+    t_land, _ = ref_step(g, 0.0, c["takeoff_phase"], -1.0)
+    assert abs(float(t_land) - run.time[j]) < 1e-10
