@@ -19,7 +19,7 @@ from dynsys.engines.engine import (
     inelastic_impact,
     simulate,
 )
-from dynsys.model.flight import Flight, find_landing
+from dynsys.step.flight import Flight, find_landing
 from dynsys.model.hybrid import Mode, takeoff_phase, window_end_phase
 from dynsys.config.params import (
     PAPER_FREQUENCY_HZ,

@@ -1,7 +1,7 @@
 """High-precision reference engine (mpmath) for tests and studies.
 
 An implementation of the completely inelastic bouncing ball that shares no
-numerical code with :mod:`dynsys.engines.engine` or :mod:`dynsys.model.flight`: every
+numerical code with :mod:`dynsys.engines.engine` or :mod:`dynsys.step.flight`: every
 quantity is an ``mpmath.mpf`` at :data:`DEFAULT_DPS` (50) significant digits,
 the input Γ (a binary double) is taken exactly, and no phase reduction is ever
 needed because 50 digits leave ~45 digits of phase at 10⁵ cycles.

@@ -4,7 +4,7 @@ Every located point of bands 1 and 2 is compared with an independent oracle:
 an elementary closed form (Γ_cn, the flip sqrt(n²π²+4), the grazing equation,
 the period-2n branch of :func:`doubled_branch`) or the landing equations of its
 itinerary solved with mpmath at 40 digits.  The located points come from
-brentq on event functions built on :func:`dynsys.model.flight.find_landing` and
+brentq on event functions built on :func:`dynsys.step.flight.find_landing` and
 never use these oracles.
 """
 

@@ -15,7 +15,7 @@ import pytest
 import dynsys
 from dynsys import ClosedFormEngine, HeyokaEngine, ParameterError, Start, Status
 from dynsys.engines.engine import compile_count
-from dynsys.model.flight import Flight, find_landing
+from dynsys.step.flight import Flight, find_landing
 from dynsys.model.hybrid import TWO_PI, reduce_phase, takeoff_phase
 
 HEY = HeyokaEngine()

@@ -7,7 +7,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from dynsys.model.flight import Flight, find_landing, one_minus_cos_minus_half_sq, s_minus_sin
+from dynsys.step.flight import Flight, find_landing, one_minus_cos_minus_half_sq, s_minus_sin
 from dynsys.model.hybrid import takeoff_phase
 
 mp.mp.dps = 40

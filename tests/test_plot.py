@@ -17,7 +17,7 @@ def test_reference_gammas_are_the_model_events():
     refs = {lab: g for g, lab, _ in plot.reference_gammas(8.0)}
     # grazing Γ*_1: the take-off flight returns to the plate exactly at the window end
     # tau_e + 2π with zero relative velocity (docs/model.md); checked with the
-    # closed-form flight of dynsys.model.flight (tolerances: the flight's gap and rate are
+    # closed-form flight of dynsys.step.flight (tolerances: the flight's gap and rate are
     # O(10) sums evaluated in double, 1e-12 absolute)
     g = refs["$\\Gamma^*_1$"]
     ts = takeoff_phase(g)

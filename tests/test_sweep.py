@@ -69,7 +69,7 @@ def test_near_grazing_against_mpmath(kernel):
 
 def test_scalar_fallback_gives_the_same_impacts(monkeypatch):
     # With the Newton bound cut to 2 iterations most flights go to the bracketing
-    # fallback (dynsys.model.flight.find_landing); the impacts are the same to rounding
+    # fallback (dynsys.step.flight.find_landing); the impacts are the same to rounding
     # (1e-12 rad: two independent root solvers of the same gap function).
     g = np.linspace(1.1, 7.9, 30)
     ref = sw.run_lanes(g, n_impacts=15, kernel="numpy")

@@ -11,7 +11,7 @@ preset         engine / options              max impact-phase error (rad)       
 ``"fast"``     heyoka, tol = 1e-8            5e-11 (Γ ≤ 6.5)                    ≈ default (≤ 10 % less)
 ``"default"``  heyoka, tol = 2.2e-16         5e-14 (Γ ≤ 6.5); 1.6e-13 at Γ = 8;  1× (~10 µs at Γ ≤ 8,
                                              ≈ 2εΓ² beyond (4e-12 at Γ = 100)   ~200 µs at Γ = 100)
-``"reference"`` closed-form engine           3e-15 (Γ ≤ 6.5); 1e-14 at Γ = 100  ~6× default
+``"reference"`` kernel (closed form)         3e-15 (Γ ≤ 6.5); 1e-14 at Γ = 100  ~6× default
 =============  ============================  =================================  ======================
 
 (ε = 2.2e-16; measured on a quiet 2-core machine, studies/work_precision.py.)
@@ -49,9 +49,9 @@ class AccuracyPreset:
     Attributes
     ----------
     name : str
-    engine : {"heyoka", "closed-form"}
+    engine : {"heyoka", "kernel"}
     options : EngineOptions or None
-        heyoka options (None for the closed-form engine).
+        heyoka options (None for the kernel).
     phase_error : str
         Measured maximum impact-phase error (rad), as documented.
     cost : str
@@ -65,8 +65,8 @@ class AccuracyPreset:
     cost: str
 
     def __post_init__(self):
-        if self.engine not in ("heyoka", "closed-form"):
-            raise ParameterError("engine", self.engine, "must be 'heyoka' or 'closed-form'")
+        if self.engine not in ("heyoka", "kernel", "closed-form"):
+            raise ParameterError("engine", self.engine, "must be 'heyoka' or 'kernel'")
         if self.engine == "heyoka" and not isinstance(self.options, EngineOptions):
             raise ParameterError("options", self.options, "a heyoka preset needs EngineOptions")
 
@@ -83,7 +83,7 @@ PRESETS: dict[str, AccuracyPreset] = {
         phase_error="5e-14 for Γ ≤ 6.5; 1.6e-13 at Γ = 8; ≈ 2εΓ² beyond (4e-12 at Γ = 100)",
         cost="1 (~10 µs per impact at Γ ≤ 8; ~200 µs at Γ = 100)"),
     "reference": AccuracyPreset(
-        name="reference", engine="closed-form", options=None,
+        name="reference", engine="kernel", options=None,
         phase_error="3e-15 for Γ ≤ 6.5; 1e-14 at Γ = 100", cost="~6× default"),
 }
 """The presets, by name (see the module docstring for the measured figures)."""

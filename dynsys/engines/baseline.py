@@ -24,7 +24,7 @@ import numpy as np
 
 from dynsys._validate import check_gamma, check_positive, check_positive_int
 from dynsys.engines.engine import inelastic_impact
-from dynsys.model.flight import Flight
+from dynsys.step.flight import Flight
 from dynsys.model.hybrid import TWO_PI, Mode, departs_immediately, excess_acceleration, next_takeoff_split, reduce_phase, takeoff_phase
 
 __all__ = ["ScipyFailure", "scipy_impacts", "SCIPY_DEFAULT_METHOD"]

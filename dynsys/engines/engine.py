@@ -11,7 +11,7 @@ flight is followed to its landing:
   event detection.  One integrator is compiled per (tol, high_accuracy) per
   process and reused for every Γ (Γ, tau_s, tau_e are runtime parameters).
 * :class:`ClosedFormEngine` evaluates the flight in closed form and solves for
-  the landing with the guaranteed bracketing of :func:`dynsys.model.flight.find_landing`.
+  the landing with the guaranteed bracketing of :func:`dynsys.step.flight.find_landing`.
   It is the independent cross-check.
 
 Every run is bounded: by the number of impacts asked for and by a bound on
@@ -37,7 +37,9 @@ from dynsys._validate import (
     check_positive,
     check_positive_int,
 )
-from dynsys.model.flight import Flight, find_landing
+from dynsys.step.flight import Flight, find_landing
+from dynsys.step.impact import INELASTIC
+from dynsys.engines.runlog import _Log, _check_run_args, _time_limit_message, default_max_cycles  # noqa: F401
 from dynsys.model.hybrid import TWO_PI, Mode, reduce_phase
 from dynsys.model.records import ImpactRecords, RunResult, Start, Status, Trajectory
 
@@ -65,7 +67,6 @@ time to [0, 2π); keeps ``sin(t)`` accurate to ~1e-15 rad at any cycle count."""
 MAX_STEPS_PER_CHUNK: int = 200_000
 """Bound on Taylor steps in one propagate call (between two time reductions)."""
 
-_CYCLES_SAFETY = 4.0
 
 NEAR_ONE_GAMMA: float = 1e-6
 """Below Γ - 1 = NEAR_ONE_GAMMA, flights are integrated with steps of at most four
@@ -80,124 +81,17 @@ START_CONTACT_TOL: float = 1e-12
 within ~1e-6 rad, closer to the start than heyoka's event detection resolves."""
 
 
-def default_max_cycles(gamma: float, n_impacts: int) -> float:
-    """Default bound on plate cycles for ``n_impacts`` impacts at Γ.
-
-    A flight cannot outlast the time its parabola needs to fall to the plate's
-    lowest point, at most ``2(Γ+1)`` rad from a departure at the plate's
-    velocity, and a stick lasts less than one cycle; the bound is
-    ``_CYCLES_SAFETY`` (4) times ``n_impacts * ((Γ+1)/π + 1)`` plus 10 cycles.
-    """
-    return _CYCLES_SAFETY * n_impacts * ((gamma + 1.0) / math.pi + 1.0) + 10.0
-
-
 # -----------------------------------------------------------------------------
 # impact law and bookkeeping (shared by both engines)
 # -----------------------------------------------------------------------------
 
 
-def inelastic_impact(phase: float, gamma: float, tau_s: float) -> Mode:
-    """Completely inelastic impact with a massive plate: what the ball does next.
-
-    The ball takes the plate's velocity (relative state reset to zero); it
-    leaves at once (:attr:`Mode.DEPART`, the paper's instantaneous collision) if
-    the plate accelerates downward faster than g, else it sticks
-    (:attr:`Mode.STUCK`).  Edge phases follow :func:`dynsys.model.hybrid.departs_immediately`.
-    This is the one place the impact law lives; swap it to study other laws.
-    """
-    return _DEPART if _departs(phase, gamma, tau_s) else _STUCK
-
+inelastic_impact = INELASTIC
+"""The paper's completely inelastic impact (:data:`dynsys.step.impact.INELASTIC`):
+callable as ``law(phase, Γ, tau_s) -> Mode`` by the engines' impact callbacks."""
 
 _DEPART, _STUCK = Mode.DEPART, Mode.STUCK
 _departs = model.departs_immediately
-
-
-class _Log:
-    """Raw event log in (cycle offset, reduced time) pairs."""
-
-    __slots__ = ("imp_k", "imp_t", "imp_tl", "imp_w", "imp_stuck", "dep_k", "dep_t", "dep_tl", "dep_after")
-
-    def __init__(self):
-        # times are double-length (t, tl) in the frame of cycle offset k
-        self.imp_k, self.imp_t, self.imp_tl, self.imp_w, self.imp_stuck = [], [], [], [], []
-        # departures: dep_after[j] = index of the impact it follows (-1: initial)
-        self.dep_k, self.dep_t, self.dep_tl, self.dep_after = [], [], [], []
-
-    def impact(self, k, t, tl, w, stuck):
-        self.imp_k.append(k)
-        self.imp_t.append(t)
-        self.imp_tl.append(tl)
-        self.imp_w.append(w)
-        self.imp_stuck.append(stuck)
-
-    def departure(self, k, t, tl):
-        self.dep_k.append(k)
-        self.dep_t.append(t)
-        self.dep_tl.append(tl)
-        self.dep_after.append(len(self.imp_t) - 1)
-
-    def build(self, gamma: float, transient: int) -> ImpactRecords:
-        n = len(self.imp_t)
-        if n == 0:
-            return ImpactRecords.empty()
-        kk, ph = model.reduce_phase_array(self.imp_t, self.imp_tl)
-        k = np.asarray(self.imp_k, dtype=np.int64) + kk
-        time = k * TWO_PI + ph
-        u = gamma * np.cos(ph)
-        w = np.asarray(self.imp_w, dtype=float)
-        stuck = np.asarray(self.imp_stuck, dtype=bool)
-        # departures, indexed by the impact they follow (-1: the initial one)
-        dk, dph = model.reduce_phase_array(self.dep_t, self.dep_tl)
-        dk = dk + np.asarray(self.dep_k, dtype=np.int64)
-        after = np.asarray(self.dep_after, dtype=np.int64)
-        dep_k = np.full(n + 1, -1, dtype=np.int64)  # slot 0 <-> impact -1
-        dep_ph = np.full(n + 1, np.nan)
-        have = np.zeros(n + 1, dtype=bool)
-        dep_k[after + 1] = dk
-        dep_ph[after + 1] = dph
-        have[after + 1] = True
-        nxt_k, nxt_ph, nxt_ok = dep_k[1:], dep_ph[1:], have[1:]
-        to_time = np.where(nxt_ok, nxt_k * TWO_PI + nxt_ph, np.nan)
-        stick = np.where(nxt_ok, np.where(stuck, (nxt_k - k) * TWO_PI + (nxt_ph - ph), 0.0), np.nan)
-        prv_k, prv_ph, prv_ok = dep_k[:-1], dep_ph[:-1], have[:-1]
-        flight = np.where(prv_ok, (k - prv_k) * TWO_PI + (ph - prv_ph), np.nan)
-        rec = ImpactRecords(
-            time=time,
-            cycle=k,
-            phase=ph,
-            v_ball=u + w,
-            v_plate=u,
-            v_rel=w,
-            stuck=stuck,
-            stick_duration=stick,
-            takeoff_time=to_time,
-            takeoff_phase=np.where(nxt_ok, nxt_ph, np.nan),
-            flight_duration=flight,
-        )
-        return rec[transient:]
-
-
-def _check_run_args(gamma, n_impacts, transient, start, max_cycles, dense):
-    gamma = check_gamma("gamma", gamma)
-    n_impacts = check_positive_int("n_impacts", n_impacts)
-    transient = check_nonnegative_int("transient", transient)
-    if start is None:
-        start = Start()
-    elif not isinstance(start, Start):
-        raise ParameterError("start", start, "must be a dynsys.Start")
-    if max_cycles is None:
-        max_cycles = default_max_cycles(gamma, n_impacts + transient)
-    else:
-        max_cycles = check_positive("max_cycles", max_cycles)
-    dense = check_nonnegative_int("dense", dense)
-    return gamma, n_impacts, transient, start, max_cycles, dense
-
-
-def _time_limit_message(max_cycles: float, n_done: int, n_target: int) -> str:
-    return (
-        f"bound reached: {max_cycles:g} plate cycles integrated with {n_done} of "
-        f"{n_target} impacts; raise max_cycles to continue"
-    )
 
 
 # -----------------------------------------------------------------------------
@@ -427,6 +321,15 @@ class HeyokaEngine:
         with lock:
             return self._run(hy, ta, ctx, gamma, n_impacts, transient, start, max_cycles, dense, impact_law)
 
+    def map_step(self, phase: float, gamma: float, *, relative_velocity: float = -1.0):
+        """One impact-map step on the heyoka flow (a two-impact run; see
+        :func:`dynsys.engines.runlog.map_step_from_run`).  Interim until the
+        variational-equation derivative lands (docs/engine-heyoka.md)."""
+        from dynsys.engines.runlog import map_step_from_run
+
+        _, phase = reduce_phase(phase)
+        return map_step_from_run(self, phase, gamma, relative_velocity)
+
     def _run(self, hy, ta, ctx, gamma, n_impacts, transient, start, max_cycles, dense, impact_law):
         g, tau_s, tau_e = model.gamma_parameters(gamma)
         log = _Log()
@@ -595,146 +498,25 @@ def _sample_dense(samples, gamma, per_cycle, sigma=1.0) -> Trajectory | None:
 
 
 # -----------------------------------------------------------------------------
-# closed-form engine
-# -----------------------------------------------------------------------------
-
-
-class ClosedFormEngine:
-    """Closed-form flights with a guaranteed bracketed landing solve.
-
-    Independent of heyoka; used to cross-check it.  Same ``run`` contract as
-    :meth:`HeyokaEngine.run` (``dense`` samples the closed-form parabola).
-    """
-
-    name = "closed-form"
-
-    def run(
-        self,
-        gamma: float,
-        *,
-        n_impacts: int,
-        transient: int = 0,
-        start: Start | None = None,
-        max_cycles: float | None = None,
-        dense: int = 0,
-        impact_law: Callable = inelastic_impact,
-    ) -> RunResult:
-        """See :meth:`HeyokaEngine.run`."""
-        gamma, n_impacts, transient, start, max_cycles, dense = _check_run_args(
-            gamma, n_impacts, transient, start, max_cycles, dense
-        )
-        g, tau_s, _ = model.gamma_parameters(gamma)
-        log = _Log()
-        k0, ph0 = reduce_phase(start.phase)
-        t = ph0
-        offset = k0
-        total = n_impacts + transient
-        flights = []  # (offset, t_dep, Flight, duration) for dense sampling
-
-        def impact(t, w):
-            m = impact_law(t, g, tau_s)
-            log.impact(offset, t, 0.0, w, m == Mode.STUCK)
-            return m
-
-        # pending departure state: (t_dep, h0, w0) or None if stuck
-        if start.on_plate:
-            if impact_law(t, g, tau_s) == Mode.DEPART:
-                log.departure(offset, t, 0.0)
-                pending = (t, 0.0, 0.0)
-            else:
-                pending = None
-        elif start.height == 0.0 and start.velocity < 0.0:
-            m = impact(t, start.velocity)
-            if m == Mode.DEPART:
-                log.departure(offset, t, 0.0)
-                pending = (t, 0.0, 0.0)
-            else:
-                pending = None
-        else:
-            pending = (t, start.height, start.velocity)
-
-        status, message = Status.COMPLETED, ""
-        while len(log.imp_t) < total:
-            if pending is None:
-                k, t = model.next_takeoff_split(t, g, tau_s)
-                offset += k
-                log.departure(offset, t, 0.0)
-                pending = (t, 0.0, 0.0)
-            elapsed = offset - k0 + (t - ph0) / TWO_PI
-            if elapsed >= max_cycles:
-                status = Status.TIME_LIMIT
-                message = _time_limit_message(max_cycles, max(len(log.imp_t) - transient, 0), n_impacts)
-                break
-            t_dep, h0, w0 = pending
-            fl = Flight(g, t_dep, h0, w0)
-            land = find_landing(fl, tau_s)
-            if not land.ok:
-                status, message = Status.FAILED, land.message
-                break
-            t = t_dep + land.duration
-            if offset - k0 + (t - ph0) / TWO_PI > max_cycles:
-                status = Status.TIME_LIMIT
-                message = _time_limit_message(max_cycles, max(len(log.imp_t) - transient, 0), n_impacts)
-                break
-            if dense and len(log.imp_t) >= transient:
-                flights.append((offset, fl, land.duration))
-            m = impact(t, land.relative_velocity)
-            k, t = reduce_phase(t)
-            offset += k
-            if m == Mode.DEPART:
-                log.departure(offset, t, 0.0)
-                pending = (t, 0.0, 0.0)
-            else:
-                pending = None
-        traj = _sample_closed_form(flights, g, dense, log, transient) if dense else None
-        return RunResult(
-            status=status,
-            message=message,
-            gamma=gamma,
-            impacts=log.build(g, transient),
-            transient=transient,
-            trajectory=traj,
-            engine=self.name,
-            cycles=offset - k0 + (t - ph0) / TWO_PI,
-        )
-
-
-def _sample_closed_form(flights, gamma, per_cycle, log, transient) -> Trajectory | None:
-    """Dense samples of the closed-form flights (sticking parts: gap 0)."""
-    if not flights:
-        return None
-    dt = TWO_PI / per_cycle
-    t_begin = flights[0][0] * TWO_PI + flights[0][1].tau0
-    t_end = flights[-1][0] * TWO_PI + flights[-1][1].tau0 + flights[-1][2]
-    grid = np.arange(math.ceil(t_begin / dt), math.floor(t_end / dt) + 1) * dt
-    h = np.zeros_like(grid)
-    w = np.zeros_like(grid)
-    for offset, fl, dur in flights:
-        a = offset * TWO_PI + fl.tau0
-        sel = (grid >= a) & (grid <= a + dur)
-        for i in np.nonzero(sel)[0]:
-            s = grid[i] - a
-            h[i] = fl.gap(s)
-            w[i] = fl.gap_rate(s)
-    yp = gamma * np.sin(grid)
-    vp = gamma * np.cos(grid)
-    return Trajectory(time=grid, ball_position=yp + h, ball_velocity=vp + w, plate_position=yp, plate_velocity=vp, gap=h)
-
-
-# -----------------------------------------------------------------------------
 # convenience
 # -----------------------------------------------------------------------------
 
-_ENGINES = {"heyoka": HeyokaEngine, "closed-form": ClosedFormEngine}
-
-
 def get_engine(name: str = "heyoka", options: EngineOptions | None = None):
-    """An engine by name: ``"heyoka"`` (default) or ``"closed-form"``."""
-    if name not in _ENGINES:
-        raise ParameterError("engine", name, f"must be one of {sorted(_ENGINES)}")
+    """An engine by registry name (:data:`dynsys.engines.protocol.ENGINES`); ``options`` for heyoka."""
+    from dynsys.engines.protocol import get_engine as _get
+
     if name == "heyoka":
         return HeyokaEngine(options)
-    return ClosedFormEngine()
+    return _get(name)
+
+
+def __getattr__(name):
+    # the closed-form engine is the kernel (issue 9); imported lazily (no import cycle)
+    if name == "ClosedFormEngine":
+        from dynsys.engines.kernel import KernelEngine
+
+        return KernelEngine
+    raise AttributeError(name)
 
 
 def simulate(
@@ -745,7 +527,7 @@ def simulate(
     start: Start | None = None,
     max_cycles: float | None = None,
     dense: int = 0,
-    engine: str = "heyoka",
+    engine: str | None = None,
     options: EngineOptions | None = None,
 ) -> RunResult:
     """Run the bouncing ball at Γ and return its impact records.
@@ -764,7 +546,9 @@ def simulate(
         Bound on plate cycles (default :func:`default_max_cycles`).
     dense : int, default 0
         Samples per cycle of a dense trajectory (0: none).
-    engine : {"heyoka", "closed-form"}
+    engine : {"kernel", "heyoka"} or an Engine, optional
+        Default :func:`dynsys.engines.protocol.default_engine_name` (the kernel for
+        the paper's model).  ``"closed-form"`` is the kernel's former name.
     options : EngineOptions, optional
         heyoka accuracy options.
 
@@ -773,6 +557,9 @@ def simulate(
     RunResult
         Phases in rad, velocities in g/ω.
     """
-    return get_engine(engine, options).run(
+    from dynsys.engines.protocol import resolve_engine
+
+    eng = HeyokaEngine(options) if engine == "heyoka" else resolve_engine(engine)
+    return eng.run(
         gamma, n_impacts=n_impacts, transient=transient, start=start, max_cycles=max_cycles, dense=dense
     )

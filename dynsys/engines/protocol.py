@@ -26,79 +26,9 @@ import math
 from typing import Protocol, runtime_checkable
 
 from dynsys._validate import ParameterError
+from dynsys.step.kernel import MapStep, failed_step
 
-__all__ = ["MapStep", "Engine", "ENGINES", "get_engine", "default_engine_name", "engine_names"]
-
-
-@dataclasses.dataclass(frozen=True, kw_only=True)
-class MapStep:
-    """One application of the impact map (result of :func:`impact_map`).
-
-    Attributes
-    ----------
-    ok : bool
-        False if the landing solve or the engine run failed (see ``message``).
-    phase : float
-        Phase of the next impact, mod 2π, rad.
-    cycles : int
-        Whole plate cycles from the input impact to the next one: the next impact
-        is at absolute phase ``2π·cycles + phase`` when the input impact is at
-        its phase in [0, 2π).
-    relative_velocity : float
-        Landing relative velocity ``w⁻ = V⁻ - u`` of the next impact (<= 0), g/ω.
-    flight_time : float
-        Duration Δ of the flight that ends at the next impact, rad.
-    stuck : bool
-        True if the *input* collision sticks (the ball waits for the take-off
-        instant tau_s, Eq. (1)); False if it is instantaneous.
-    stick_time : float
-        Time spent stuck after the input collision, rad (0 if instantaneous).
-    departure_phase : float
-        Phase of the departure (mod 2π), rad: the input phase, or tau_s.
-    derivative : float
-        dφ_{i+1}/dφ_i = Δ (1 - Γ sin φ_i)/(-w⁻) (0 after sticking); ±inf at a
-        grazing landing (w⁻ = 0).
-    velocity_derivative : float
-        dw⁻_{i+1}/dφ_i, g/ω per rad (0 after sticking).
-    derivative_w, velocity_derivative_w : float
-        dφ_{i+1}/dw⁻_i (rad per g/ω) and dw⁻_{i+1}/dw⁻_i: zero for the completely
-        inelastic impact (it forgets w⁻); nonzero with restitution r > 0.
-    message : str
-    """
-
-    ok: bool
-    phase: float
-    cycles: int
-    relative_velocity: float
-    flight_time: float
-    stuck: bool
-    stick_time: float
-    departure_phase: float
-    derivative: float
-    velocity_derivative: float
-    derivative_w: float = 0.0
-    velocity_derivative_w: float = 0.0
-    message: str = ""
-
-    @property
-    def jacobian(self):
-        """2x2 Jacobian of (φ, w⁻) -> (φ', w⁻') (rows: φ', w⁻'; columns: φ, w⁻).
-
-        For the completely inelastic impact the pre-impact velocity is destroyed,
-        so the second column is zero and the multipliers are {0, derivative}.
-        """
-        import numpy as np
-
-        return np.array([[self.derivative, self.derivative_w], [self.velocity_derivative, self.velocity_derivative_w]])
-
-
-def failed_step(message: str, *, stuck: bool = False, stick_time: float = math.nan,
-                departure_phase: float = math.nan) -> MapStep:
-    """A :class:`MapStep` with ``ok=False`` and NaN numbers (one place for the failure shape)."""
-    nan = math.nan
-    return MapStep(ok=False, phase=nan, cycles=0, relative_velocity=nan, flight_time=nan, stuck=stuck,
-                   stick_time=stick_time, departure_phase=departure_phase, derivative=nan,
-                   velocity_derivative=nan, message=message)
+__all__ = ["MapStep", "failed_step", "Engine", "ENGINES", "get_engine", "resolve_engine", "default_engine_name", "engine_names"]
 
 
 @runtime_checkable
@@ -124,10 +54,17 @@ class Engine(Protocol):
 
 
 ENGINES: dict[str, str] = {
+    "kernel": "dynsys.engines.kernel:KernelEngine",
     "heyoka": "dynsys.engines.engine:HeyokaEngine",
-    "closed-form": "dynsys.engines.engine:ClosedFormEngine",
+    "closed-form": "dynsys.engines.kernel:KernelEngine",
 }
-"""Engine name -> ``"module:Class"`` (imported on first use)."""
+"""Engine name -> ``"module:Class"`` (imported on first use).
+
+Roles: ``"kernel"`` is the closed-form step (:mod:`dynsys.step`), exact for the
+paper's model and the default; ``"heyoka"`` integrates the hybrid ODE with event
+detection (the independent check, and the engine for effects without a closed
+form, such as drag).  ``"closed-form"`` is the kernel's former name (same class;
+results say ``"kernel"``)."""
 
 
 def engine_names() -> tuple[str, ...]:
@@ -142,20 +79,38 @@ def _engine_class(name: str):
     return getattr(importlib.import_module(mod), cls)
 
 
-def get_engine(name: str = "heyoka", **options) -> Engine:
+def get_engine(name: str = "kernel", **options) -> Engine:
     """An engine by registry name, built with ``options`` (engine-specific keywords)."""
     return _engine_class(name)(**options)
+
+
+_INSTANCES: dict = {}
+
+
+def resolve_engine(engine=None, effects=None) -> Engine:
+    """An Engine from a registry name, an Engine instance, or None (the default for ``effects``).
+
+    Named engines are built once per process and reused (they hold no run state).
+    """
+    if engine is None:
+        engine = default_engine_name(effects)
+    if isinstance(engine, str):
+        hit = _INSTANCES.get(engine)
+        if hit is None:
+            hit = _INSTANCES[engine] = get_engine(engine)
+        return hit
+    if hasattr(engine, "run") and hasattr(engine, "map_step") and hasattr(engine, "name"):
+        return engine
+    raise ParameterError("engine", engine, f"must be an engine name {sorted(ENGINES)} or an Engine instance")
 
 
 def default_engine_name(effects=None) -> str:
     """The cheapest registered engine that is exact for ``effects`` (default: the paper's model).
 
-    A closed-form engine is exact where the flight has a closed form (no drag);
-    heyoka integrates everything else.
+    The kernel is exact where the flight has a closed form (no drag); heyoka
+    integrates everything else.
     """
     drag = getattr(effects, "drag", None)
-    if drag is None and "kernel" in ENGINES:
-        return "kernel"
     if drag is None:
-        return "closed-form"
+        return "kernel"
     return "heyoka"

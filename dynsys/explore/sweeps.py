@@ -25,9 +25,9 @@ Two methods compute the same impact sequence:
     No step size is involved, so a near-grazing landing cannot be stepped over.
     A lane whose Newton iteration does not settle within :data:`NEWTON_MAX_ITER`
     (a landing within ~1e-8 of tangency) falls back to the guaranteed bracketing
-    solve of :func:`dynsys.model.flight.find_landing` for that one flight, and the
+    solve of :func:`dynsys.step.flight.find_landing` for that one flight, and the
     number of fallbacks is reported.  The gap is evaluated in the
-    cancellation-free form of :mod:`dynsys.model.flight`.
+    cancellation-free form of :mod:`dynsys.step.flight`.
 ``"engine"``
     One :func:`dynsys.engines.engine.simulate` run per Γ (heyoka, or the closed-form
     engine), the reference the lanes are validated against.  Each worker
@@ -61,7 +61,7 @@ import numpy as np
 
 from dynsys.model import hybrid as model
 from dynsys._validate import ParameterError, check_choice, check_gamma, check_nonnegative_int, check_positive_int
-from dynsys.model.flight import Flight, find_landing
+from dynsys.step.flight import Flight, find_landing
 from dynsys.model.hybrid import TWO_PI, WINDOW_EDGE_TOL
 from dynsys.model.records import Start
 
@@ -100,7 +100,7 @@ NEWTON_MAX_ITER: int = 60
 """Bound on Newton iterations per piece and lane.  Away from tangency Newton
 converges in <= 8 iterations; near a double root (grazing) it halves the error
 per step, so 60 iterations reach 1e-18 from an O(1) start.  Lanes that do not
-settle fall back to :func:`dynsys.model.flight.find_landing`."""
+settle fall back to :func:`dynsys.step.flight.find_landing`."""
 
 _MAX_PIECES_SAFETY = 4
 """Extra pieces beyond the bound from the longest possible flight."""
@@ -111,7 +111,7 @@ METHODS = ("lanes", "engine")
 _C1 = float.fromhex("0x1.921fb544p+2")
 _C2 = float.fromhex("0x1.0b4611a626331p-32")
 
-# (-1)^(k+1)/(2k+1)!, k = 1..13: series of s - sin s (as dynsys.model.flight)
+# (-1)^(k+1)/(2k+1)!, k = 1..13: series of s - sin s (as dynsys.step.flight)
 _S_COEFFS = tuple((-1.0) ** (k + 1) / math.factorial(2 * k + 1) for k in range(1, 14))
 _SERIES_LIMIT = 1.5
 
@@ -678,7 +678,7 @@ def run_lanes(
     start : Start, optional
         Initial condition (default at rest on the plate at phase 0, as
         :func:`dynsys.engines.engine.simulate`).  A start above the plate is flown to
-        its first landing with :func:`dynsys.model.flight.find_landing`.
+        its first landing with :func:`dynsys.step.flight.find_landing`.
     kernel : {"cfunc", "numpy"}, default "cfunc"
         See :func:`lane_map`.
 

@@ -64,6 +64,7 @@ __all__ = [
     "next_takeoff_split",
     "reduce_phase",
     "reduce_phase_array",
+    "wrap_phase",
     "mode_parameters",
     "gamma_parameters",
     "build_equations",
@@ -201,9 +202,9 @@ def reduce_phase_array(tau, tau_lo=None):
     return k.astype(np.int64), r
 
 
-def _wrapped_distance(a: float, b: float) -> float:
-    """Signed phase difference a - b wrapped to (-π, π]."""
-    d = math.fmod(a - b, TWO_PI)
+def wrap_phase(d: float) -> float:
+    """A phase difference wrapped to (-π, π] (rad)."""
+    d = math.fmod(d, TWO_PI)
     if d > math.pi:
         d -= TWO_PI
     elif d <= -math.pi:

@@ -49,11 +49,42 @@ import json
 import math
 import time as _time
 
-from scipy.optimize import brentq
-
 from dynsys._validate import ParameterError, check_finite, check_gamma, check_positive, check_positive_int
-from dynsys.model.flight import Flight, find_landing
-from dynsys.model.hybrid import TWO_PI, departs_immediately, reduce_phase, takeoff_phase
+from dynsys.model.hybrid import TWO_PI, takeoff_phase, wrap_phase as _wrap
+from dynsys.step.flight import Flight
+from dynsys.step.impact import impact_law_for
+
+
+def brentq(*args, **kw):
+    """scipy's brentq, imported on first use (``import dynsys`` stays fast)."""
+    from scipy.optimize import brentq as _brentq
+
+    return _brentq(*args, **kw)
+
+
+class _Maps:
+    """The engine, impact law and map step every function of a locate/cascade call uses."""
+
+    __slots__ = ("engine", "law", "f", "name")
+
+    def __init__(self, engine=None, impact_law=None):
+        from dynsys.orbits.returnmap import mapper
+
+        self.engine, self.f = mapper(engine, impact_law)
+        self.law = impact_law_for(impact_law)
+        self.name = self.engine.name
+
+    def itinerary(self, gamma, max_impacts=None):
+        return _itinerary(self.f, self.law, gamma, ITINERARY_MAX_IMPACTS if max_impacts is None else max_impacts)
+
+    def solve(self, gamma, seed, period, impacts):
+        from dynsys.orbits.returnmap import ORBIT_TOL, _solve
+
+        return _solve(self.f, self.name, gamma, seed, period, impacts, ORBIT_TOL)
+
+
+def _maps(ctx, engine=None, impact_law=None):
+    return ctx if ctx is not None else _Maps(engine, impact_law)
 
 __all__ = [
     "KINDS",
@@ -209,65 +240,15 @@ def grazing_gamma(k: int) -> float:
 
 
 def doubled_branch(delta: float, n: int = 1) -> dict:
-    """Closed form of the period-2n orbit born at the flip of the flight-locked period-n orbit.
+    """The period-2n orbit born at the flip of the flight-locked period-n orbit, in closed form.
 
-    Two instantaneous impacts at ``φ̄ ∓ δ/2`` with flights ``2πn + δ`` and
-    ``2πn - δ``.  A flight of duration d from a departure at phase p lands when
-    ``Γ sin p (1 - cos d) + Γ cos p (d - sin d) = d²/2`` (Eq. (10) with the plate
-    velocity as initial velocity), which for fixed δ is linear in
-    ``c = Γ cos φ̄``, ``s = Γ sin φ̄``; with x = δ/2 (sum and difference of the two
-    landing conditions)::
-
-        4πn cos(x) c + 2δ sin(x) s = 4π²n² + δ²
-        (2δ cos x - 4 sin x) c + 4πn sin(x) s = 4πnδ
-
-    For n = 1 this is :func:`dynsys.orbits.returnmap.flip_branch`.  The multiplier of the
-    2-impact return is ``a1 a2``, ``a_i = d_i (1 - Γ sin p_i)/(-w_i)``.
-
-    Parameters
-    ----------
-    delta : float
-        Half the difference of the two flight times, rad (> 0: the phase
-        ``φ̄ - δ/2`` is the landing of the short flight).
-    n : int
-        Band.
-
-    Returns
-    -------
-    dict
-        ``gamma``, ``phases`` (low, high; rad), ``flights`` (rad),
-        ``relative_velocities`` (at the low and high phase; g/ω),
-        ``multiplier``, ``excess_low`` (Γ sin(φ̄ - δ/2) - 1: zero at the onset of sticking).
+    The linear system and its solution are :func:`dynsys.orbits.returnmap.flip_branch`
+    (one place); this name is kept for the cascade's closed forms.  ``excess_low``
+    (Γ sin(φ̄ - δ/2) - 1) vanishes at the onset of sticking.
     """
-    delta = check_finite("delta", delta)
-    n = check_positive_int("n", n)
-    if delta == 0.0:
-        raise ParameterError("delta", delta, "must be != 0 (δ = 0 is the flip point itself)")
-    x = 0.5 * delta
-    ch, sh = math.cos(x), math.sin(x)
-    if abs(x) < 0.1:
-        # sin x - x cos x = x³/3 - x⁵/30 + x⁷/840 - x⁹/45360: avoids cancellation at small δ
-        x2 = x * x
-        smc = x * x2 * (1 / 3 - x2 * (1 / 30 - x2 * (1 / 840 - x2 / 45360)))
-    else:
-        smc = math.sin(x) - x * ch
-    a11, a12, b1 = 4 * math.pi * n * ch, 2 * delta * sh, (2 * math.pi * n) ** 2 + delta ** 2
-    a21, a22, b2 = -4.0 * smc, 4 * math.pi * n * sh, 4 * math.pi * n * delta
-    det = a11 * a22 - a12 * a21
-    c = (b1 * a22 - a12 * b2) / det
-    s = (a11 * b2 - a21 * b1) / det
-    gamma = math.hypot(c, s)
-    phib = math.atan2(s, c)
-    p1, p2 = phib - x, phib + x
-    d1, d2 = TWO_PI * n + delta, TWO_PI * n - delta
-    # landing relative velocity: ball Γ cos p - d, plate Γ cos(p + d)
-    w_at_p2 = gamma * math.cos(p1) - d1 - gamma * math.cos(p2)
-    w_at_p1 = gamma * math.cos(p2) - d2 - gamma * math.cos(p1)
-    a1 = d1 * (1 - gamma * math.sin(p1)) / (-w_at_p2)
-    a2 = d2 * (1 - gamma * math.sin(p2)) / (-w_at_p1)
-    return {"gamma": gamma, "phases": (p1, p2), "flights": (d1, d2),
-            "relative_velocities": (w_at_p1, w_at_p2), "multiplier": a1 * a2,
-            "excess_low": s * ch - c * sh - 1.0}
+    from dynsys.orbits.returnmap import flip_branch
+
+    return flip_branch(delta, n)
 
 
 def _branch_root(fun, n: int, lo: float = 1e-3, hi: float = 2.5) -> float:
@@ -366,43 +347,44 @@ def closed_form_event(kind: str, pattern: str, gamma_guess: float, *, cycles: in
     if guess_flights is None:
         it = itinerary(gamma_guess)
         guess_flights = [st.flight_time for st in it.landings[:m]]
-    mp.mp.dps = dps
-    # unknowns: edge-s: Γ, s_1..s_m;  tangency: Γ, s_1..s_{m-1}, t (the m-th flight is
-    # the one that touches the plate, at time t after its departure)
-    guess = [mp.mpf(gamma_guess)] + [mp.mpf(x) for x in guess_flights[:m]]
-    if kind == "tangency":
-        if guess_tangency is None:
-            raise ParameterError("guess_tangency", guess_tangency, "is required for kind='tangency'")
-        guess = guess[:m]
-        guess.append(mp.mpf(guess_tangency))
+    # a local precision: the caller's global mp.mp.dps is left alone
+    with mp.workdps(dps):
+        # unknowns: edge-s: Γ, s_1..s_m;  tangency: Γ, s_1..s_{m-1}, t (the m-th flight is
+        # the one that touches the plate, at time t after its departure)
+        guess = [mp.mpf(gamma_guess)] + [mp.mpf(x) for x in guess_flights[:m]]
+        if kind == "tangency":
+            if guess_tangency is None:
+                raise ParameterError("guess_tangency", guess_tangency, "is required for kind='tangency'")
+            guess = guess[:m]
+            guess.append(mp.mpf(guess_tangency))
 
-    def landing(G, p, s):
-        return G * mp.sin(p) * (1 - mp.cos(s)) + G * mp.cos(p) * (s - mp.sin(s)) - s * s / 2
+        def landing(G, p, s):
+            return G * mp.sin(p) * (1 - mp.cos(s)) + G * mp.cos(p) * (s - mp.sin(s)) - s * s / 2
 
-    def landing_rate(G, p, s):
-        return G * mp.sin(p) * mp.sin(s) + G * mp.cos(p) * (1 - mp.cos(s)) - s
+        def landing_rate(G, p, s):
+            return G * mp.sin(p) * mp.sin(s) + G * mp.cos(p) * (1 - mp.cos(s)) - s
 
-    def equations(*x):
-        G = x[0]
-        ts = mp.asin(1 / G)
-        p = ts
-        out = []
-        if kind == "edge-s":
-            for s in x[1:]:
-                out.append(landing(G, p, s))
-                p = p + s
-            out.append(p - ts - 2 * mp.pi * cycles)
-        else:
-            for s in x[1:-1]:
-                out.append(landing(G, p, s))
-                p = p + s
-            t = x[-1]
-            out.append(landing(G, p, t))
-            out.append(landing_rate(G, p, t))
-        return out
+        def equations(*x):
+            G = x[0]
+            ts = mp.asin(1 / G)
+            p = ts
+            out = []
+            if kind == "edge-s":
+                for s in x[1:]:
+                    out.append(landing(G, p, s))
+                    p = p + s
+                out.append(p - ts - 2 * mp.pi * cycles)
+            else:
+                for s in x[1:-1]:
+                    out.append(landing(G, p, s))
+                    p = p + s
+                t = x[-1]
+                out.append(landing(G, p, t))
+                out.append(landing_rate(G, p, t))
+            return out
 
-    sol = mp.findroot(equations, guess, tol=mp.mpf(10) ** (-dps + 5), maxsteps=100)
-    return float(sol[0])
+        sol = mp.findroot(equations, guess, tol=mp.mpf(10) ** (-dps + 5), maxsteps=100)
+        return float(sol[0])
 
 
 # -----------------------------------------------------------------------------
@@ -472,44 +454,52 @@ class Itinerary:
         return f"{self.period}T:{self.pattern}" if self.closed else _NOT_CONVERGED
 
 
-def itinerary(gamma: float, max_impacts: int = ITINERARY_MAX_IMPACTS) -> Itinerary:
+def itinerary(gamma: float, max_impacts: int = ITINERARY_MAX_IMPACTS, *, engine=None,
+              impact_law=None) -> Itinerary:
     """Follow the ball from a take-off at tau_s (Eq. (1)) to its first sticking landing.
 
-    Uses the closed-form flight and guaranteed landing solve
-    :func:`dynsys.model.flight.find_landing`.  Bounded by ``max_impacts`` landings;
-    ``closed`` says whether a sticking landing was reached.
+    Each landing is one step of ``engine``'s impact map (default: the kernel,
+    the closed-form step of :mod:`dynsys.step`) from the previous one (a departure
+    at tau_s departs at once).  Bounded by ``max_impacts`` landings; ``closed``
+    says whether a sticking landing was reached.
 
     Parameters
     ----------
     gamma : float
         Γ > 1.
     max_impacts : int, default :data:`ITINERARY_MAX_IMPACTS` (64)
+    engine, impact_law : see :func:`dynsys.orbits.returnmap.impact_map`
 
     Returns
     -------
     Itinerary
     """
+    from dynsys.orbits.returnmap import mapper
+
     gamma = check_gamma("gamma", gamma)
     max_impacts = check_positive_int("max_impacts", max_impacts)
+    return _itinerary(mapper(engine, impact_law)[1], impact_law_for(impact_law), gamma, max_impacts)
+
+
+def _itinerary(f, law, gamma, max_impacts):
     ts = takeoff_phase(gamma)
-    dep = ts
+    ph = ts
     k_total = 0  # whole cycles of the current departure
     out = []
     for _ in range(max_impacts):
-        land = find_landing(Flight(gamma, dep), ts)
-        if not land.ok:
+        st = f(ph, gamma)
+        if not st.ok:
             return Itinerary(gamma=gamma, landings=tuple(out), closed=False, period=None,
-                             message=f"landing solve failed: {land.message}")
-        k, ph = reduce_phase(dep + land.duration)
-        k_total += k
-        stuck = not departs_immediately(ph, gamma, ts)
-        out.append(Landing(departure=dep, flight_time=land.duration, time=k_total * TWO_PI + ph, phase=ph,
-                           relative_velocity=land.relative_velocity, stuck=stuck))
+                             message=f"landing solve failed: {st.message}")
+        k_total += st.cycles
+        ph = st.phase
+        stuck = not law.departs(ph, gamma, ts)
+        out.append(Landing(departure=st.departure_phase, flight_time=st.flight_time, time=k_total * TWO_PI + ph,
+                           phase=ph, relative_velocity=st.relative_velocity, stuck=stuck))
         if stuck:
             # next take-off: tau_s of this cycle if the landing is before it, else of the next
             period = k_total + (0 if ph < ts else 1)
             return Itinerary(gamma=gamma, landings=tuple(out), closed=True, period=period)
-        dep = ph
     return Itinerary(gamma=gamma, landings=tuple(out), closed=False, period=None,
                      message=f"no sticking landing within {max_impacts} landings (bound reached)")
 
@@ -559,16 +549,7 @@ class Probe:
         return self.impacts is not None and self.impacts <= MAX_SIMPLE_IMPACTS
 
 
-def _wrap(d: float) -> float:
-    d = math.fmod(d, TWO_PI)
-    if d > math.pi:
-        d -= TWO_PI
-    elif d <= -math.pi:
-        d += TWO_PI
-    return d
-
-
-def probe(gamma: float) -> Probe:
+def probe(gamma: float, *, engine=None, impact_law=None, _ctx=None) -> Probe:
     """Signature of the attractor reached from rest at Γ (sticking or not).
 
     1. :func:`itinerary` of tau_s: if it sticks, the orbit is that closed
@@ -578,42 +559,57 @@ def probe(gamma: float) -> Probe:
        :data:`DETECT_TOL`, and solve it by Newton
        (:func:`dynsys.orbits.returnmap.solve_orbit`); accept an attracting one.
        Else "not-converged", with the Lyapunov exponent of the iterates.
-    """
-    from dynsys.orbits.returnmap import impact_map, solve_orbit
+       The iteration stops early once the last ``4·MAX_INTERIOR_IMPACTS``
+       iterates are periodic to :data:`SETTLED_TOL` (further iterates would
+       repeat them to rounding).
 
+    ``engine`` and ``impact_law`` as in :func:`dynsys.orbits.returnmap.impact_map`.
+    """
     gamma = check_gamma("gamma", gamma)
-    it = itinerary(gamma)
+    ctx = _maps(_ctx, engine, impact_law)
+    it = ctx.itinerary(gamma)
     if it.closed:
         return Probe(gamma=gamma, signature=it.signature, sticking=True, period=it.period,
                      impacts=len(it.landings), multiplier=0.0, phase=it.landings[-1].phase,
                      lyapunov=math.nan, itinerary=it)
     phi = it.landings[-1].phase if it.landings else takeoff_phase(gamma)
+    f = ctx.f
     phases, cyc, logs = [], [], []
     c = 0
     n_keep = 4 * MAX_INTERIOR_IMPACTS
-    for i in range(INTERIOR_TRANSIENT + n_keep):
-        st = impact_map(phi, gamma)
-        if not st.ok:
-            break
-        if st.stuck:
-            # joined the tau_s orbit later than the itinerary bound: a long sticking orbit
+    total = INTERIOR_TRANSIENT + n_keep
+    settled = False
+    for i in range(total):
+        st = f(phi, gamma)
+        if not st.ok or st.stuck:
+            # failed, or joined the tau_s orbit later than the itinerary bound (a long
+            # sticking orbit): only iterates past the transient count (as recorded)
+            keep = max(i - INTERIOR_TRANSIENT, 0)
+            del phases[:len(phases) - keep], cyc[:len(cyc) - keep], logs[:len(logs) - keep]
             break
         phi = st.phase
         c += st.cycles
-        if i >= INTERIOR_TRANSIENT:
-            phases.append(phi)
-            cyc.append(c)
-            if st.derivative != 0.0 and math.isfinite(st.derivative):
-                logs.append(math.log(abs(st.derivative)))
+        phases.append(phi)
+        cyc.append(c)
+        d = st.derivative
+        logs.append(math.log(abs(d)) if d != 0.0 and math.isfinite(d) else None)
+        if len(phases) > n_keep:
+            del phases[0], cyc[0], logs[0]
+        if i + 1 < total and (i + 1) % n_keep == 0 and _periodic(phases, cyc):
+            settled = True
+            break
+    else:
+        settled = True
+    logs = [x for x in logs if x is not None]
     lyap = sum(logs) / len(logs) if logs else math.nan
     N = len(phases)
-    if N == n_keep:
+    if N == n_keep and settled:
         for m in range(1, MAX_INTERIOR_IMPACTS + 1):
             d = max(abs(_wrap(phases[i + m] - phases[i])) for i in range(N - m))
             ncyc = {cyc[i + m] - cyc[i] for i in range(N - m)}
             if d > DETECT_TOL or len(ncyc) != 1:
                 continue
-            orb = solve_orbit(gamma, phases[-1], ncyc.pop(), m)
+            orb = ctx.solve(gamma, phases[-1], ncyc.pop(), m)
             if orb.converged and abs(orb.multiplier) <= 1.0 + 1e-9 and "S" not in orb.pattern:
                 return Probe(gamma=gamma, signature=orb.signature, sticking=False, period=orb.period,
                              impacts=len(orb.pattern), multiplier=orb.multiplier,
@@ -624,7 +620,7 @@ def probe(gamma: float) -> Probe:
             ncyc = {cyc[i + m] - cyc[i] for i in range(N - m)}
             if len(ncyc) != 1:
                 continue
-            orb = solve_orbit(gamma, phases[-1], ncyc.pop(), m)
+            orb = ctx.solve(gamma, phases[-1], ncyc.pop(), m)
             if not (orb.converged and abs(orb.multiplier) < 1.0 and "S" not in orb.pattern):
                 continue
             dist = lambda p: min(abs(_wrap(p - q)) for q in orb.phases)  # noqa: E731
@@ -636,6 +632,20 @@ def probe(gamma: float) -> Probe:
                              phase=float(orb.phases[0]), lyapunov=lyap, itinerary=it)
     return Probe(gamma=gamma, signature=_NOT_CONVERGED, sticking=False, period=None, impacts=None,
                  multiplier=math.nan, phase=phi, lyapunov=lyap, itinerary=it)
+
+
+SETTLED_TOL: float = 1e-13
+"""Recurrence (rad) below which :func:`probe`'s iterates count as periodic to rounding."""
+
+
+def _periodic(phases, cyc) -> bool:
+    """The iterates repeat with some m <= MAX_INTERIOR_IMPACTS to SETTLED_TOL, with constant cycles."""
+    N = len(phases)
+    for m in range(1, MAX_INTERIOR_IMPACTS + 1):
+        if all(abs(_wrap(phases[i + m] - phases[i])) <= SETTLED_TOL for i in range(N - m)) and \
+                len({cyc[i + m] - cyc[i] for i in range(N - m)}) == 1:
+            return True
+    return False
 
 
 # -----------------------------------------------------------------------------
@@ -711,11 +721,11 @@ def _brent(f, a, b):
     return r, ROOT_XTOL
 
 
-def _edge_function(j: int, edge: str, letters: str):
+def _edge_function(ctx, j: int, edge: str, letters: str):
     """f(Γ) = wrapped (phase of landing j - window edge); prefix letters must match."""
 
     def f(g):
-        it = itinerary(g, max(j + 1, 1))
+        it = ctx.itinerary(g, max(j + 1, 1))
         if len(it.landings) <= j or it.pattern[:j] != letters[:j]:
             raise LocateError(f"itinerary at Γ = {g!r} changed before landing {j}")
         ts = takeoff_phase(g)
@@ -725,7 +735,7 @@ def _edge_function(j: int, edge: str, letters: str):
     return f
 
 
-def _min_gap_function(j: int, t_guess: float, letters: str, where: bool = False):
+def _min_gap_function(ctx, j: int, t_guess: float, letters: str, where: bool = False):
     """f(Γ) = local minimum of the gap of flight j near time t_guess (after its departure).
 
     h'' > 0 only inside the take-off window, so a local minimum of h lies in one
@@ -734,7 +744,7 @@ def _min_gap_function(j: int, t_guess: float, letters: str, where: bool = False)
     """
 
     def f(g):
-        it = itinerary(g, max(j, 1)) if j > 0 else None
+        it = ctx.itinerary(g, max(j, 1)) if j > 0 else None
         if j > 0 and (len(it.landings) < j or it.pattern[:j] != letters[:j]):
             raise LocateError(f"itinerary at Γ = {g!r} changed before flight {j}")
         ts = takeoff_phase(g)
@@ -776,7 +786,7 @@ def _narrow(a: float, b: float, sig: str, sig_fun, anchor: str = "left") -> tupl
 
 
 def locate_transition(a: float, b: float, before: Probe | None = None, after: Probe | None = None,
-                      *, anchor: str = "left") -> BifurcationPoint:
+                      *, anchor: str = "left", engine=None, impact_law=None, _ctx=None) -> BifurcationPoint:
     """Locate the event between Γ = a and Γ = b where the motion from rest changes.
 
     Procedure:
@@ -804,6 +814,10 @@ def locate_transition(a: float, b: float, before: Probe | None = None, after: Pr
     anchor : {"left", "right"}
         The side whose family's boundary is wanted (matters when the bracket
         holds several events, e.g. at the edge of a complex region).
+    engine, impact_law : see :func:`dynsys.orbits.returnmap.impact_map`
+        Every map step, itinerary and orbit solve of the location is the
+        engine's (the minimum-gap function of a tangency is the closed-form gap
+        from the engine's departure phase).
 
     Returns
     -------
@@ -816,29 +830,30 @@ def locate_transition(a: float, b: float, before: Probe | None = None, after: Pr
         raise ParameterError("b", b, f"must exceed a = {a!r}")
     if anchor not in ("left", "right"):
         raise ParameterError("anchor", anchor, "must be 'left' or 'right'")
-    pa = before if before is not None else probe(a)
-    pb = after if after is not None else probe(b)
+    ctx = _maps(_ctx, engine, impact_law)
+    pa = before if before is not None else probe(a, _ctx=ctx)
+    pb = after if after is not None else probe(b, _ctx=ctx)
     own = pa if anchor == "left" else pb
     other = pb if anchor == "left" else pa
     if not own.sticking and own.period is not None:
-        pt = _locate_interior(own, other)
+        pt = _locate_interior(ctx, own, other)
         if pt is not None:
             return pt
-    sig = lambda g: probe(g).signature  # noqa: E731
+    sig = lambda g: probe(g, _ctx=ctx).signature  # noqa: E731
     a2, b2 = _narrow(a, b, own.signature, sig, anchor)
-    before_sig = pa.signature if a2 == a else probe(a2).signature
-    after_sig = pb.signature if b2 == b else probe(b2).signature
-    ia, ib = itinerary(a2), itinerary(b2)
+    before_sig = pa.signature if a2 == a else probe(a2, _ctx=ctx).signature
+    after_sig = pb.signature if b2 == b else probe(b2, _ctx=ctx).signature
+    ia, ib = ctx.itinerary(a2), ctx.itinerary(b2)
     n = min(len(ia.landings), len(ib.landings))
     for j in range(n):
         la, lb = ia.landings[j], ib.landings[j]
         if abs(la.flight_time - lb.flight_time) > JUMP_TOL:
             # a landing appeared (b earlier) or disappeared (a earlier): tangency
             t_guess = min(la.flight_time, lb.flight_time)
-            f = _min_gap_function(j, t_guess, ia.pattern)
+            f = _min_gap_function(ctx, j, t_guess, ia.pattern)
             g, unc = _brent(f, a2, b2)
             appear = lb.flight_time < la.flight_time
-            _, s_min, s_end = _min_gap_function(j, t_guess, ia.pattern, where=True)(g)
+            _, s_min, s_end = _min_gap_function(ctx, j, t_guess, ia.pattern, where=True)(g)
             # the minimum sits at the window end (h' < 0 up to it): the tangency is at tau_e
             # (near the triple root h' ≈ c (s - s_e)², so the minimum is found only to ~sqrt(eps))
             at_end = abs(s_min - s_end) < 1e-6
@@ -858,9 +873,9 @@ def locate_transition(a: float, b: float, before: Probe | None = None, after: Pr
             da = abs(_wrap(la.phase - ts))
             de = abs(_wrap(la.phase - (math.pi - ts)))
             edge = "tau_s" if da < de else "tau_e"
-            f = _edge_function(j, edge, ia.pattern)
+            f = _edge_function(ctx, j, edge, ia.pattern)
             g, unc = _brent(f, a2, b2)
-            w = itinerary(g, j + 1).landings[j].relative_velocity
+            w = ctx.itinerary(g, j + 1).landings[j].relative_velocity
             where = "the take-off phase tau_s" if edge == "tau_s" else "the window end tau_e"
             if abs(w) < GRAZING_W_TOL:
                 kind = "grazing"
@@ -884,11 +899,9 @@ def locate_transition(a: float, b: float, before: Probe | None = None, after: Pr
     raise LocateError(f"no change found between Γ = {a2!r} and {b2!r} ({before_sig} -> {after_sig})")
 
 
-def _orbit_at(gamma, seed_phase, period, impacts):
+def _orbit_at(ctx, gamma, seed_phase, period, impacts):
     """Newton-solved orbit (multiplier, phases) or None if Newton fails."""
-    from dynsys.orbits.returnmap import solve_orbit
-
-    orb = solve_orbit(gamma, seed_phase, period, impacts)
+    orb = ctx.solve(gamma, seed_phase, period, impacts)
     if not orb.converged or "S" in orb.pattern:
         return None
     return orb
@@ -901,34 +914,35 @@ def _section_phase(orb, gamma):
     return max((float(p) for p in orb.phases), key=lambda p: min(abs(_wrap(p - ts)), abs(_wrap(p - te))))
 
 
-def _composed(gamma, phi, m):
+def _composed(ctx, gamma, phi, m):
     """(wrap(P^m(φ) - φ), λ(φ) = ∏ dφ'/dφ) of m impact-map steps from φ; None if a step sticks."""
-    from dynsys.orbits.returnmap import iterate_map
+    from dynsys.model.hybrid import reduce_phase
+    from dynsys.orbits.returnmap import _iterate
 
-    steps = iterate_map(phi, gamma, m)
+    steps = _iterate(ctx.f, reduce_phase(phi)[1], gamma, m)
     if len(steps) < m or not all(st.ok for st in steps) or any(st.stuck for st in steps):
         return None
     return _wrap(steps[-1].phase - phi), math.prod(st.derivative for st in steps)
 
 
-def _locate_interior(own: Probe, other: Probe) -> BifurcationPoint | None:
+def _locate_interior(ctx, own: Probe, other: Probe) -> BifurcationPoint | None:
     """Follow own's orbit (no sticking) towards other.gamma: flip or fold, else None."""
     n_steps = 16
     g0, g1 = own.gamma, other.gamma
-    orb = _orbit_at(g0, own.phase, own.period, own.impacts)
+    orb = _orbit_at(ctx, g0, own.phase, own.period, own.impacts)
     if orb is None:
         return None
     prev_g, prev_orb = g0, orb
     for i in range(1, n_steps + 1):
         g = g0 + (g1 - g0) * i / n_steps
-        nxt = _orbit_at(g, float(prev_orb.phases[0]), own.period, own.impacts)
+        nxt = _orbit_at(ctx, g, float(prev_orb.phases[0]), own.period, own.impacts)
         if nxt is None:
-            return _locate_fold(own, prev_g, prev_orb, g, other)
+            return _locate_fold(ctx, own, prev_g, prev_orb, g, other)
         if (prev_orb.multiplier + 1.0) * (nxt.multiplier + 1.0) <= 0.0:
             seed = [float(prev_orb.phases[0])]
 
             def f(gg):
-                o = _orbit_at(gg, seed[0], own.period, own.impacts)
+                o = _orbit_at(ctx, gg, seed[0], own.period, own.impacts)
                 if o is None:
                     raise LocateError(f"{own.signature} orbit lost at Γ = {gg!r} while locating its flip")
                 return o.multiplier + 1.0
@@ -943,7 +957,7 @@ def _locate_interior(own: Probe, other: Probe) -> BifurcationPoint | None:
     return None
 
 
-def _locate_fold(own: Probe, g_in: float, orb, g_out: float, other: Probe) -> BifurcationPoint | None:
+def _locate_fold(ctx, own: Probe, g_in: float, orb, g_out: float, other: Probe) -> BifurcationPoint | None:
     """Saddle-node between g_in (orbit exists) and g_out (Newton fails).
 
     At fixed Γ, F(φ) = P^m(φ) - φ has the stable and the unstable orbit as
@@ -957,7 +971,7 @@ def _locate_fold(own: Probe, g_in: float, orb, g_out: float, other: Probe) -> Bi
 
     def phic(g):
         def lam1(p):
-            r = _composed(g, p, m)
+            r = _composed(ctx, g, p, m)
             if r is None:
                 raise LocateError("the composed map sticks near the fold")
             return r[1] - 1.0
@@ -982,7 +996,7 @@ def _locate_fold(own: Probe, g_in: float, orb, g_out: float, other: Probe) -> Bi
         return best
 
     def f(g):
-        return _composed(g, phic(g), m)[0]
+        return _composed(ctx, g, phic(g), m)[0]
 
     try:
         r, unc = _brent(f, min(g_in, g_out), max(g_in, g_out))
@@ -1001,7 +1015,7 @@ def _require_band(n):
     return n
 
 
-def locate_loss_of_sticking(n: int) -> BifurcationPoint:
+def locate_loss_of_sticking(n: int, *, engine=None, impact_law=None) -> BifurcationPoint:
     """Numerically locate the loss of sticking of the period-n sticking orbit (oracle: Γ_cn).
 
     No closed form is used: band n is scanned with :func:`probe` (step
@@ -1010,43 +1024,46 @@ def locate_loss_of_sticking(n: int) -> BifurcationPoint:
     between the take-off flight's landing and tau_s).
     """
     n = _require_band(n)
-    return _locate_first(n, lambda p: p.signature == f"{n}T:S", lambda p: p.signature != f"{n}T:S")
+    return _locate_first(_Maps(engine, impact_law), n, lambda p: p.signature == f"{n}T:S",
+                         lambda p: p.signature != f"{n}T:S")
 
 
-def locate_period_doubling(n: int) -> BifurcationPoint:
+def locate_period_doubling(n: int, *, engine=None, impact_law=None) -> BifurcationPoint:
     """Numerically locate the flip of the flight-locked period-n orbit (oracle: sqrt(n²π²+4))."""
     n = _require_band(n)
-    return _locate_first(n, lambda p: p.signature == f"{n}T:I", lambda p: p.signature == f"{2 * n}T:II")
+    return _locate_first(_Maps(engine, impact_law), n, lambda p: p.signature == f"{n}T:I",
+                         lambda p: p.signature == f"{2 * n}T:II")
 
 
-def locate_onset_of_sticking(n: int) -> BifurcationPoint:
+def locate_onset_of_sticking(n: int, *, engine=None, impact_law=None) -> BifurcationPoint:
     """Numerically locate the onset of sticking of the period-2n orbit (oracle: :func:`onset_of_sticking_gamma`)."""
     n = _require_band(n)
-    return _locate_first(n, lambda p: p.signature == f"{2 * n}T:II", lambda p: p.signature == f"{2 * n}T:IS")
+    return _locate_first(_Maps(engine, impact_law), n, lambda p: p.signature == f"{2 * n}T:II",
+                         lambda p: p.signature == f"{2 * n}T:IS")
 
 
-def locate_grazing(k: int) -> BifurcationPoint:
+def locate_grazing(k: int, *, engine=None, impact_law=None) -> BifurcationPoint:
     """Numerically locate the grazing at the end of band k (oracle: :func:`grazing_gamma`)."""
     k = _require_band(k)
     lo, hi = band_range(k)
     # bracket by the itinerary alone: the first landing goes from I (before tau_e) to S
     target = f"{k + 1}T:S"
-    return _locate_first(k, lambda p: p.signature != target, lambda p: p.signature == target,
+    return _locate_first(_Maps(engine, impact_law), k, lambda p: p.signature != target, lambda p: p.signature == target,
                          lo=hi - 0.2, hi=min(hi + 0.2, grazing_gamma(k + 1) - 1e-3))
 
 
-def _locate_first(n, is_before, is_after, lo=None, hi=None, step=GRID_STEP * 4):
+def _locate_first(ctx, n, is_before, is_after, lo=None, hi=None, step=GRID_STEP * 4):
     """Scan the band with a coarse step for the first before->after change; locate it."""
     blo, bhi = band_range(n)
     lo = blo + 1e-9 if lo is None else lo
     hi = bhi if hi is None else hi
     steps = int(math.ceil((hi - lo) / step))
-    prev = probe(lo)
+    prev = probe(lo, _ctx=ctx)
     for i in range(1, steps + 1):
         g = lo + (hi - lo) * i / steps
-        cur = probe(g)
+        cur = probe(g, _ctx=ctx)
         if is_before(prev) and is_after(cur):
-            return locate_transition(prev.gamma, cur.gamma, prev, cur)
+            return locate_transition(prev.gamma, cur.gamma, prev, cur, _ctx=ctx)
         prev = cur
     raise LocateError(f"no such transition found in band {n} (Γ in [{lo}, {hi}])")
 
@@ -1104,6 +1121,8 @@ class CascadeTable:
         Γ step of the bracketing scan.
     elapsed_s : float
         Wall time of the computation, s.
+    engine : str
+        The engine whose map steps and orbit solves produced the points.
     """
 
     band: int
@@ -1114,6 +1133,7 @@ class CascadeTable:
     message: str = ""
     grid_step: float = GRID_STEP
     elapsed_s: float = math.nan
+    engine: str = "kernel"
 
     def __iter__(self):
         return iter(self.points)
@@ -1133,7 +1153,8 @@ class CascadeTable:
         fams = tuple(Family(**f) for f in d["families"])
         return cls(band=d["band"], gamma_range=tuple(d["gamma_range"]), points=pts, families=fams,
                    status=d.get("status", "ok"), message=d.get("message", ""),
-                   grid_step=d.get("grid_step", GRID_STEP), elapsed_s=d.get("elapsed_s") or math.nan)
+                   grid_step=d.get("grid_step", GRID_STEP), elapsed_s=d.get("elapsed_s") or math.nan,
+                   engine=d.get("engine", "kernel"))
 
     def to_dict(self) -> dict:
         """``{"band", "points": [...], ...}`` as printed by ``dynsys cascade --json``."""
@@ -1146,11 +1167,12 @@ class CascadeTable:
             "message": self.message,
             "grid_step": self.grid_step,
             "elapsed_s": self.elapsed_s,
+            "engine": self.engine,
             "units": {"gamma": "dimensionless Γ = 4π²f²A/g", "relative_velocity": "g/ω"},
         }
 
 
-def cascade(band: int, *, grid_step: float = GRID_STEP) -> CascadeTable:
+def cascade(band: int, *, grid_step: float = GRID_STEP, engine=None, impact_law=None) -> CascadeTable:
     """The bifurcation cascade of the motion from rest in band n (Γ*_{n-1} < Γ <= Γ*_n).
 
     1. Probe the attractor reached from rest (:func:`probe`) on a grid of step
@@ -1168,6 +1190,8 @@ def cascade(band: int, *, grid_step: float = GRID_STEP) -> CascadeTable:
     band : int
         1 <= band <= :data:`MAX_BAND`.
     grid_step : float, default :data:`GRID_STEP` (5e-3)
+    engine, impact_law : see :func:`dynsys.orbits.returnmap.impact_map`
+        The table records the engine.
 
     Returns
     -------
@@ -1182,7 +1206,8 @@ def cascade(band: int, *, grid_step: float = GRID_STEP) -> CascadeTable:
     g_lo = lo + 1e-9
     g_hi = hi + min(0.05, 0.5 * (grazing_gamma(band + 1) - hi))
     n = int(math.ceil((g_hi - g_lo) / grid_step))
-    probes = [probe(g_lo + (g_hi - g_lo) * i / n) for i in range(n + 1)]
+    ctx = _Maps(engine, impact_law)
+    probes = [probe(g_lo + (g_hi - g_lo) * i / n, _ctx=ctx) for i in range(n + 1)]
     # blocks: maximal runs of one simple signature ("family"), or of anything else ("complex")
     blocks = []  # [kind, i0, i1, signature]
     for i, p in enumerate(probes):
@@ -1204,7 +1229,7 @@ def cascade(band: int, *, grid_step: float = GRID_STEP) -> CascadeTable:
     def locate(i, anchor):
         pa, pb = probes[i], probes[i + 1]
         try:
-            return locate_transition(pa.gamma, pb.gamma, pa, pb, anchor=anchor)
+            return locate_transition(pa.gamma, pb.gamma, pa, pb, anchor=anchor, _ctx=ctx)
         except (LocateError, RuntimeError, ValueError) as exc:
             problems.append(f"Γ in [{pa.gamma:.6f}, {pb.gamma:.6f}] {pa.signature} -> {pb.signature}: {exc}")
             return None
@@ -1237,6 +1262,9 @@ def cascade(band: int, *, grid_step: float = GRID_STEP) -> CascadeTable:
                         detail="estimate: first scan point without an attracting orbit of <= %d impacts and "
                                "with Lyapunov exponent %.3g per impact (> 0)" % (MAX_INTERIOR_IMPACTS, p.lyapunov)))
                     break
+    # points located past the band end (in the margin scanned to bracket the
+    # grazing at Γ*_n) belong to the next band: dropped, and the message says so
+    beyond = [p for p in points if p.gamma > hi + 1e-9]
     points = [p for p in points if p.gamma <= hi + 1e-9]
     points.sort(key=lambda p: p.gamma)
     families = []
@@ -1252,9 +1280,13 @@ def cascade(band: int, *, grid_step: float = GRID_STEP) -> CascadeTable:
             sigs = {probes[j].signature for j in range(blk[1], blk[2] + 1)} - {_NOT_CONVERGED}
             families.append(Family(signature="complex", gamma_lo=e0, gamma_hi=e1, band=band, n_windows=len(sigs)))
     status = "ok" if not problems else "partial"
+    notes = list(problems)
+    if beyond:
+        notes.append("located beyond the band end Γ*_%d = %.12g (left to band %d): %s" % (
+            band, hi, band + 1, ", ".join(f"{p.kind} at Γ = {p.gamma:.12g}" for p in beyond)))
     return CascadeTable(band=band, gamma_range=(lo, hi), points=tuple(points), families=tuple(families),
-                        status=status, message="; ".join(problems), grid_step=grid_step,
-                        elapsed_s=_time.perf_counter() - t0)
+                        status=status, message="; ".join(notes), grid_step=grid_step,
+                        elapsed_s=_time.perf_counter() - t0, engine=ctx.name)
 
 
 # -----------------------------------------------------------------------------

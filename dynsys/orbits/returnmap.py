@@ -55,13 +55,14 @@ from dynsys._validate import (
     check_positive,
     check_positive_int,
 )
-from dynsys.model.flight import Flight, find_landing
-from dynsys.model.hybrid import TWO_PI, reduce_phase
-from dynsys.engines.protocol import MapStep
+from dynsys.model.hybrid import TWO_PI, reduce_phase, wrap_phase as _wrap
+from dynsys.engines.protocol import MapStep, resolve_engine
 from dynsys.model.records import ImpactRecords, Start
+from dynsys.step.impact import impact_law_for
 
 __all__ = [
     "MAX_PERIOD",
+    "MAX_PERIOD_LIMIT",
     "TRANSIENT",
     "ORBIT_TOL",
     "DETECT_TOL",
@@ -85,7 +86,12 @@ __all__ = [
 ]
 
 MAX_PERIOD: int = 32
-"""Default bound on the motion period searched by :func:`find_orbit`, plate cycles."""
+"""Default first bound on the motion period searched by :func:`find_orbit`, plate cycles."""
+
+MAX_PERIOD_LIMIT: int = 128
+"""Largest period bound :func:`find_orbit` reaches by doubling its first bound
+(:data:`MAX_PERIOD`) when no orbit is found within it, plate cycles (e.g. the 61T
+orbit at Γ = 101 needs 64)."""
 
 TRANSIENT: int = 3000
 """Default number of impacts discarded by :func:`find_orbit` before detection.
@@ -146,70 +152,27 @@ class OrbitStatus:
 # -----------------------------------------------------------------------------
 
 
-def _derivatives(gamma: float, dep: float, delta: float, w: float) -> tuple[float, float]:
-    """(dφ'/dφ, dw⁻'/dφ) for an instantaneous departure at phase ``dep``."""
-    excess = model.excess_acceleration(dep, gamma)  # Γ sin φ - 1
-    if w == 0.0:
-        a = -math.copysign(math.inf, excess) if delta > 0 else math.nan
-        return a, math.nan
-    a = delta * (-excess) / (-w)
-    # w⁻(φ) = Γ cos φ - Δ - Γ cos(φ + Δ) with Δ = Δ(φ), dΔ/dφ = a - 1
-    land = dep + delta
-    b = -gamma * math.sin(dep) - (a - 1.0) + gamma * math.sin(land) * a
-    return a, b
+def mapper(engine=None, impact_law=None):
+    """(engine, f) with ``f(phase, Γ) -> MapStep`` one step of ``engine``'s impact map.
+
+    ``engine`` is a registry name or an Engine (default: the kernel for the paper's
+    model); ``impact_law`` an :class:`dynsys.step.impact.ImpactLaw` (default: the
+    engine's own, the paper's inelastic impact).  Every map, solver and locator
+    of the orbit layer takes its steps through this, and only through
+    ``engine.map_step``.
+    """
+    eng = resolve_engine(engine)
+    if impact_law is None:
+        return eng, eng.map_step
+    law = impact_law_for(impact_law)
+
+    def f(phase, gamma):
+        return eng.map_step(phase, gamma, impact_law=law)
+
+    return eng, f
 
 
-def _map_closed_form(phase: float, gamma: float, tau_s: float) -> MapStep:
-    k0 = 0
-    if model.departs_immediately(phase, gamma, tau_s):
-        dep, stuck, stick = phase, False, 0.0
-    else:
-        k0, dep = model.next_takeoff_split(phase, gamma, tau_s)
-        stuck = True
-        stick = (k0 * TWO_PI - phase) + dep
-    land = find_landing(Flight(gamma, dep), tau_s)
-    if not land.ok:
-        return MapStep(ok=False, phase=math.nan, cycles=0, relative_velocity=math.nan, flight_time=math.nan,
-                       stuck=stuck, stick_time=stick, departure_phase=dep, derivative=math.nan,
-                       velocity_derivative=math.nan, message=land.message)
-    k1, nxt = reduce_phase(dep + land.duration)
-    if stuck:
-        a, b = 0.0, 0.0
-    else:
-        a, b = _derivatives(gamma, dep, land.duration, land.relative_velocity)
-    return MapStep(ok=True, phase=nxt, cycles=k0 + k1, relative_velocity=land.relative_velocity,
-                   flight_time=land.duration, stuck=stuck, stick_time=stick, departure_phase=dep,
-                   derivative=a, velocity_derivative=b, message="grazing landing" if land.grazing else "")
-
-
-def _map_heyoka(phase: float, gamma: float, tau_s: float) -> MapStep:
-    from dynsys.engines.engine import HeyokaEngine
-
-    # a ball arriving at the plate at `phase` (any negative relative velocity:
-    # the inelastic impact forgets it) -> the engine applies the impact law at
-    # the start and records the next impact
-    res = HeyokaEngine().run(gamma, n_impacts=2, start=Start(phase=phase, height=0.0, velocity=-1.0))
-    rec = res.impacts
-    if not res.ok or len(rec) < 2:
-        return MapStep(ok=False, phase=math.nan, cycles=0, relative_velocity=math.nan, flight_time=math.nan,
-                       stuck=bool(rec.stuck[0]) if len(rec) else False, stick_time=math.nan,
-                       departure_phase=math.nan, derivative=math.nan, velocity_derivative=math.nan,
-                       message=res.message or "heyoka run did not record the next impact")
-    stuck = bool(rec.stuck[0])
-    dep = float(rec.takeoff_phase[0])
-    delta = float(rec.flight_duration[1])
-    w = float(rec.v_rel[1])
-    a, b = (0.0, 0.0) if stuck else _derivatives(gamma, dep, delta, w)
-    return MapStep(ok=True, phase=float(rec.phase[1]), cycles=int(rec.cycle[1] - rec.cycle[0]),
-                   relative_velocity=w, flight_time=delta, stuck=stuck,
-                   stick_time=float(rec.stick_duration[0]), departure_phase=dep, derivative=a,
-                   velocity_derivative=b)
-
-
-_ENGINES = ("closed-form", "heyoka")
-
-
-def impact_map(phase: float, gamma: float, *, engine: str = "closed-form") -> MapStep:
+def impact_map(phase: float, gamma: float, *, engine=None, impact_law=None) -> MapStep:
     """One application of the 1-D impact map (state after an inelastic impact = its phase).
 
     The collision at ``phase`` is instantaneous if the phase is inside the
@@ -223,12 +186,12 @@ def impact_map(phase: float, gamma: float, *, engine: str = "closed-form") -> Ma
         Phase of the impact, rad (any real; reduced mod 2π).
     gamma : float
         Γ > 1 (dimensionless).
-    engine : {"closed-form", "heyoka"}, default "closed-form"
-        "closed-form": the closed-form flight with the guaranteed bracketed
-        landing solve of :func:`dynsys.model.flight.find_landing` (the flight solver of
-        :class:`dynsys.ClosedFormEngine`; exact to rounding, bounded by the
-        parabola's fall to -Γ).  "heyoka": one bounded two-impact run of
-        :class:`dynsys.HeyokaEngine` (default cycle bound).
+    engine : str or Engine, optional
+        ``"kernel"`` (default for the paper's model): the closed-form step of
+        :mod:`dynsys.step` (exact to rounding).  ``"heyoka"``: the step on the
+        heyoka flow.  Any :class:`dynsys.engines.protocol.Engine`.
+    impact_law : ImpactLaw, optional
+        Default: the paper's completely inelastic impact.
 
     Returns
     -------
@@ -238,12 +201,8 @@ def impact_map(phase: float, gamma: float, *, engine: str = "closed-form") -> Ma
     """
     gamma = check_gamma("gamma", gamma)
     phase = check_finite("phase", phase)
-    engine = check_choice("engine", engine, _ENGINES)
     _, phase = reduce_phase(phase)
-    tau_s = model.takeoff_phase(gamma)
-    if engine == "heyoka":
-        return _map_heyoka(phase, gamma, tau_s)
-    return _map_closed_form(phase, gamma, tau_s)
+    return mapper(engine, impact_law)[1](phase, gamma)
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
@@ -281,7 +240,7 @@ class TakeoffStep:
     message: str = ""
 
 
-def takeoff_map(phase: float, gamma: float, *, engine: str = "closed-form") -> TakeoffStep:
+def takeoff_map(phase: float, gamma: float, *, engine=None, impact_law=None) -> TakeoffStep:
     """The take-off map: departure (phase, velocity Γ cos phase) -> next departure.
 
     The ball leaves the plate at ``phase`` (inside the take-off window, or at
@@ -308,11 +267,12 @@ def takeoff_map(phase: float, gamma: float, *, engine: str = "closed-form") -> T
     if not model.departs_immediately(phase, gamma, tau_s):
         raise ParameterError("phase", phase, "is not a departure phase: outside the take-off window "
                                              f"[{tau_s!r}, {math.pi - tau_s!r}] the ball cannot leave")
-    fl = impact_map(phase, gamma, engine=engine)  # departs at once from `phase`
+    _, f = mapper(engine, impact_law)
+    fl = f(phase, gamma)  # departs at once from `phase`
     if not fl.ok:
         return TakeoffStep(ok=False, phase=math.nan, velocity=math.nan, cycles=0, landing=None,
                            landing_phase=math.nan, derivative=math.nan, message=fl.message)
-    nxt = impact_map(fl.phase, gamma, engine=engine)
+    nxt = f(fl.phase, gamma)
     k_stick = 0
     if nxt.stuck:
         k_stick, _ = model.next_takeoff_split(fl.phase, gamma, tau_s)
@@ -322,16 +282,21 @@ def takeoff_map(phase: float, gamma: float, *, engine: str = "closed-form") -> T
                        message=nxt.message)
 
 
-def iterate_map(phase: float, gamma: float, n: int, *, engine: str = "closed-form") -> list[MapStep]:
+def iterate_map(phase: float, gamma: float, n: int, *, engine=None, impact_law=None) -> list[MapStep]:
     """``n`` successive applications of :func:`impact_map` from ``phase`` (bounded by n).
 
     Stops early (shorter list, last step ``ok=False``) if a step fails.
     """
     n = check_positive_int("n", n)
+    gamma = check_gamma("gamma", gamma)
+    _, p = reduce_phase(check_finite("phase", phase))
+    return _iterate(mapper(engine, impact_law)[1], p, gamma, n)
+
+
+def _iterate(f, p, gamma, n):
     out = []
-    p = phase
     for _ in range(n):
-        st = impact_map(p, gamma, engine=engine)
+        st = f(p, gamma)
         out.append(st)
         if not st.ok:
             break
@@ -355,16 +320,6 @@ def map_jacobian(steps) -> np.ndarray:
 # -----------------------------------------------------------------------------
 # periodic orbits
 # -----------------------------------------------------------------------------
-
-
-def _wrap(d: float) -> float:
-    """Phase difference wrapped to (-π, π]."""
-    d = math.fmod(d, TWO_PI)
-    if d > math.pi:
-        d -= TWO_PI
-    elif d <= -math.pi:
-        d += TWO_PI
-    return d
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True, eq=False)
@@ -395,9 +350,9 @@ class PeriodicOrbit:
         Floquet multipliers of the full (phase, w⁻) impact map over one period:
         ``[0, λ]`` with ``λ = ∏ dφ_{i+1}/dφ_i``.
     residual : float
-        ``|P^m(φ_0) - φ_0|`` wrapped, rad, evaluated with the closed-form map.
+        ``|P^m(φ_0) - φ_0|`` wrapped, rad, evaluated with the engine's map.
     engine : str
-        Engine of the detection run (closed-form for the Newton refinement).
+        The engine whose run and map steps produced every number of the orbit.
     """
 
     gamma: float
@@ -458,7 +413,7 @@ def _canonical_rotation(pattern: str, phases) -> int:
     return best
 
 
-def _build_orbit(gamma, phi0, steps, status, message, residual, engine) -> PeriodicOrbit:
+def _build_orbit(gamma, phi0, steps, status, message, residual, engine, f) -> PeriodicOrbit:
     """Assemble a PeriodicOrbit from the m steps starting at impact phase phi0."""
     m = len(steps)
     phases = [phi0] + [st.phase for st in steps[:-1]]
@@ -470,7 +425,7 @@ def _build_orbit(gamma, phi0, steps, status, message, residual, engine) -> Perio
     if r:
         # re-run the chain from the rotated first impact so that the records
         # are one consistent chain and the residual refers to impact 0
-        again = _steps_from(phases[0], gamma, m)
+        again = _steps_from(f, phases[0], gamma, m)
         if again is not None and "".join("S" if st.stuck else "I" for st in again) == pattern:
             res_again = abs(_wrap(again[-1].phase - phases[0]))
             if res_again <= max(residual, 1e-15) * 4 or res_again <= 1e-14:
@@ -510,14 +465,14 @@ def _build_orbit(gamma, phi0, steps, status, message, residual, engine) -> Perio
                          residual=residual, engine=engine)
 
 
-def _steps_from(phi0, gamma, m):
-    steps = iterate_map(phi0, gamma, m)
+def _steps_from(f, phi0, gamma, m):
+    steps = _iterate(f, phi0, gamma, m)
     if len(steps) < m or not steps[-1].ok:
         return None
     return steps
 
 
-def _newton(gamma, phi, m, tol, max_iter=None):
+def _newton(f, gamma, phi, m, tol, max_iter=None):
     """Newton on F(φ) = wrap(P^m(φ) - φ), to the rounding floor.
 
     Returns (phi, steps, residual, iterations, message).  Always takes at least
@@ -529,7 +484,7 @@ def _newton(gamma, phi, m, tol, max_iter=None):
         max_iter = NEWTON_MAX_ITER
     best = None  # (res, phi, steps)
     for it in range(max_iter):
-        steps = _steps_from(phi, gamma, m)
+        steps = _steps_from(f, phi, gamma, m)
         if steps is None:
             if best is not None:
                 break
@@ -560,13 +515,14 @@ def _newton(gamma, phi, m, tol, max_iter=None):
 
 
 def solve_orbit(gamma: float, phase_guess: float, period: int, n_impacts: int, *,
-                tol: float = ORBIT_TOL) -> PeriodicOrbit:
+                tol: float = ORBIT_TOL, engine=None, impact_law=None) -> PeriodicOrbit:
     """Solve ``P^m(φ) = φ`` (m = ``n_impacts``, spanning ``period`` plate cycles) by Newton.
 
     Finds stable and unstable orbits alike (no iteration of the dynamics), so
     families can be followed through their bifurcations (:func:`continue_orbit`).
     Newton steps are damped to at most 0.5 rad and bounded by
-    :data:`NEWTON_MAX_ITER`; the map is the closed-form one.
+    :data:`NEWTON_MAX_ITER`; the map is ``engine``'s (:func:`impact_map`), and the
+    orbit records that engine.
 
     Parameters
     ----------
@@ -580,6 +536,7 @@ def solve_orbit(gamma: float, phase_guess: float, period: int, n_impacts: int, *
         Collisions per period m.
     tol : float, default :data:`ORBIT_TOL` (1e-11)
         Accepted residual |P^m(φ) - φ|, rad.
+    engine, impact_law : see :func:`impact_map`
 
     Returns
     -------
@@ -593,23 +550,27 @@ def solve_orbit(gamma: float, phase_guess: float, period: int, n_impacts: int, *
     period = check_positive_int("period", period)
     n_impacts = check_positive_int("n_impacts", n_impacts)
     tol = check_positive("tol", tol)
+    eng, f = mapper(engine, impact_law)
+    return _solve(f, eng.name, gamma, phase_guess, period, n_impacts, tol)
+
+
+def _solve(f, name, gamma, phase_guess, period, n_impacts, tol, max_iter=None):
     _, phi = reduce_phase(phase_guess)
-    phi, steps, res, it, msg = _newton(gamma, phi, n_impacts, tol)
+    phi, steps, res, it, msg = _newton(f, gamma, phi, n_impacts, tol, max_iter)
     if steps is None or msg or not res <= tol:
         return PeriodicOrbit(gamma=gamma, converged=False, status=OrbitStatus.NEWTON_FAILED,
-                             message=msg or f"residual {res:.3g} rad > tol {tol:g}", residual=res)
+                             message=msg or f"residual {res:.3g} rad > tol {tol:g}", residual=res, engine=name)
     cyc = sum(st.cycles for st in steps)
     if cyc != period:
         return PeriodicOrbit(gamma=gamma, converged=False, status=OrbitStatus.NEWTON_FAILED,
                              message=f"Newton converged to an orbit of {n_impacts} impacts spanning {cyc} "
-                                     f"cycles, not {period}", residual=res)
+                                     f"cycles, not {period}", residual=res, engine=name)
     mp = _minimal_period(phi, steps, tol)
     if mp < n_impacts:
         return PeriodicOrbit(gamma=gamma, converged=False, status=OrbitStatus.NEWTON_FAILED,
                              message=f"Newton converged to an orbit of minimal period {mp} impacts "
-                                     f"(asked for {n_impacts})", residual=res)
-    return _build_orbit(gamma, phi, steps, OrbitStatus.CONVERGED, f"Newton: {it} iterations", res,
-                        "closed-form")
+                                     f"(asked for {n_impacts})", residual=res, engine=name)
+    return _build_orbit(gamma, phi, steps, OrbitStatus.CONVERGED, f"Newton: {it} iterations", res, name, f)
 
 
 def _minimal_period(phi0, steps, tol) -> int:
@@ -630,13 +591,16 @@ def _as_start(start) -> Start:
     return Start(phase=check_finite("start", start))
 
 
-def find_orbit(gamma: float, *, max_period: int = MAX_PERIOD, transient: int = TRANSIENT,
-               tol: float = ORBIT_TOL, start=None, engine: str = "heyoka") -> PeriodicOrbit:
+def find_orbit(gamma: float, *, max_period: int | None = None, transient: int = TRANSIENT,
+               tol: float = ORBIT_TOL, start=None, engine=None, impact_law=None,
+               period_limit: int | None = None) -> PeriodicOrbit:
     """The attracting periodic orbit reached from ``start``, or an honest "not converged".
 
     Procedure (every loop bounded):
 
-    1. run the engine for ``transient`` impacts, then record
+    1. run the engine for ``transient`` impacts (or only :data:`SETTLE_TRANSIENT`
+       if the recorded motion is then already periodic to :data:`SETTLED_TOL`:
+       the longer transient could change nothing), then record
        ``2·(max_period + 1) + 16`` more (each take-off window holds at most one
        departure, so a period of n cycles has at most n impacts);
     2. for every m (impacts per period) whose last recorded phases recur after m
@@ -661,12 +625,21 @@ def find_orbit(gamma: float, *, max_period: int = MAX_PERIOD, transient: int = T
     the result is ``converged=False`` with status ``"not-converged"`` and a
     message listing what was rejected.
 
+    4. if nothing was accepted, the period bound is doubled (fresh run with a
+       longer record) up to ``period_limit``; the message says which bound ended
+       the search.
+
     Parameters
     ----------
     gamma : float
         Γ > 1.
-    max_period : int, default :data:`MAX_PERIOD` (32)
-        Largest motion period searched, plate cycles.
+    max_period : int, optional
+        First bound on the motion period searched, plate cycles; default
+        :data:`MAX_PERIOD` (32).
+    period_limit : int, optional
+        Largest bound reached by doubling ``max_period``; default
+        :data:`MAX_PERIOD_LIMIT` (128) when ``max_period`` is not given, else
+        ``max_period`` itself (an explicit bound is kept: no doubling).
     transient : int, default :data:`TRANSIENT` (3000)
         Impacts discarded before detection.
     tol : float, default :data:`ORBIT_TOL` (1e-11)
@@ -674,31 +647,84 @@ def find_orbit(gamma: float, *, max_period: int = MAX_PERIOD, transient: int = T
     start : float or Start, optional
         Initial phase (ball at rest on the plate) or a :class:`dynsys.Start`;
         default at rest at phase 0.
-    engine : {"heyoka", "closed-form"}, default "heyoka"
-        Engine of the transient + detection run (the refinement uses the
-        closed-form map).
+    engine : str or Engine, optional
+        Engine of the transient run *and* of the Newton refinement and
+        multipliers (default: the kernel for the paper's model); the orbit records it.
+    impact_law : ImpactLaw, optional
+        Default: the paper's completely inelastic impact.
 
     Returns
     -------
     PeriodicOrbit
     """
-    from dynsys.engines.engine import simulate
-
     gamma = check_gamma("gamma", gamma)
-    max_period = check_positive_int("max_period", max_period)
+    if period_limit is None:
+        period_limit = MAX_PERIOD_LIMIT if max_period is None else max_period
+    max_period = MAX_PERIOD if max_period is None else check_positive_int("max_period", max_period)
+    period_limit = max(check_positive_int("period_limit", period_limit), max_period)
     transient = check_nonnegative_int("transient", transient)
     tol = check_positive("tol", tol)
-    engine = check_choice("engine", engine, _ENGINES)
     st = _as_start(start)
+    eng, f = mapper(engine, impact_law)
+    law = None if impact_law is None else impact_law_for(impact_law)
+    cap = max_period
+    while True:  # bounded: the cap doubles up to period_limit
+        orb = _find_within(eng, f, law, gamma, cap, transient, tol, st)
+        if orb.converged or orb.status == OrbitStatus.RUN_FAILED:
+            if cap > max_period:
+                orb = dataclasses.replace(orb, message=orb.message + f"; found after raising the period bound "
+                                                                     f"from {max_period} to {cap} plate cycles")
+            return orb
+        if cap >= period_limit:
+            bound = ("period_limit" if period_limit > max_period else "max_period")
+            return dataclasses.replace(orb, message=orb.message + f"; the search ended at its bound {bound} = "
+                                                                 f"{period_limit} plate cycles")
+        cap = min(2 * cap, period_limit)
+
+
+SETTLE_TRANSIENT: int = 200
+"""First transient tried by :func:`find_orbit` (impacts): if the motion recorded
+after it is periodic to :data:`SETTLED_TOL`, the full transient is not run."""
+
+SETTLED_TOL: float = 1e-13
+"""Recurrence (rad) below which recorded impacts count as periodic to rounding."""
+
+
+def _run(eng, law, gamma, n, transient, st):
+    kw = {} if law is None else {"impact_law": law}
+    return eng.run(gamma, n_impacts=n, transient=transient, start=st, **kw)
+
+
+def _settled(ph, max_period) -> bool:
+    N = len(ph)
+    for m in range(1, min(max_period, N // 2) + 1):
+        if max(abs(_wrap(ph[i + m] - ph[i])) for i in range(N - m)) <= SETTLED_TOL:
+            return True
+    return False
+
+
+def _find_within(eng, f, law, gamma, max_period, transient, tol, st) -> PeriodicOrbit:
+    """Steps 1-3 of :func:`find_orbit` with one period bound."""
+    engine = eng.name
     n_rec = 2 * (max_period + 1) + _RECORD_EXTRA
-    res = simulate(gamma, n_impacts=n_rec, transient=transient, start=st, engine=engine)
+    res = None
+    if transient > SETTLE_TRANSIENT:
+        res = _run(eng, law, gamma, n_rec, SETTLE_TRANSIENT, st)
+        if res.ok and _settled(res.impacts.phase, max_period):
+            transient = SETTLE_TRANSIENT
+        else:
+            res = None
+    if res is None:
+        res = _run(eng, law, gamma, n_rec, transient, st)
     fallback = ""
     if not res.ok and engine == "heyoka":
         # heyoka can miss landings whose gap stays below its absolute tolerance
-        # (Γ -> 1⁺, flights ~1e-4 rad); the closed-form engine brackets every landing
-        fallback = f"heyoka run failed ({res.message}); detection run repeated with the closed-form engine; "
-        engine = "closed-form"
-        res = simulate(gamma, n_impacts=n_rec, transient=transient, start=st, engine=engine)
+        # (Γ -> 1⁺, flights ~1e-4 rad); the kernel brackets every landing.  The
+        # whole search is then the kernel's, and the result says so.
+        fallback = f"heyoka run failed ({res.message}); the search was repeated with the kernel engine; "
+        eng, f = mapper("kernel", law)
+        engine = eng.name
+        res = _run(eng, law, gamma, n_rec, transient, st)
     if not res.ok:
         return PeriodicOrbit(gamma=gamma, converged=False, status=OrbitStatus.RUN_FAILED,
                              message=f"{fallback}engine run failed: {res.message}", engine=engine)
@@ -729,7 +755,7 @@ def find_orbit(gamma: float, *, max_period: int = MAX_PERIOD, transient: int = T
         phi0 = float(ph[-1])
         # candidates are close to their orbit: a Newton that needs more than
         # CANDIDATE_NEWTON_ITER steps is chasing a ghost (e.g. near a fold)
-        _, steps, resid, _, msg = _newton(gamma, phi0, m, tol, CANDIDATE_NEWTON_ITER)
+        _, steps, resid, _, msg = _newton(f, gamma, phi0, m, tol, CANDIDATE_NEWTON_ITER)
         if steps is None or msg or not resid <= tol:
             rejected.append(f"m={m}: {msg or f'residual {resid:.2g}'}")
             failed[m] = d
@@ -742,7 +768,7 @@ def find_orbit(gamma: float, *, max_period: int = MAX_PERIOD, transient: int = T
         if (m_eff, n_eff) in tried:
             continue
         tried.add((m_eff, n_eff))
-        orb = solve_orbit(gamma, phi0, n_eff, m_eff, tol=tol)
+        orb = _solve(f, engine, gamma, phi0, n_eff, m_eff, tol)
         if not orb.converged:
             rejected.append(f"m={m_eff}: {orb.message}")
             continue
@@ -766,7 +792,7 @@ def find_orbit(gamma: float, *, max_period: int = MAX_PERIOD, transient: int = T
             # just past a flip (|λ| - 1 <= MARGINAL_TOL): the attractor is the
             # period-doubled orbit of width ~sqrt(Γ - Γ_flip), which the
             # iterates cannot yet resolve from the marginal fixed point
-            doubled = _doubled_orbit(gamma, orb, n_eff, m_eff, tol)
+            doubled = _doubled_orbit(f, engine, gamma, orb, n_eff, m_eff, tol)
             if doubled is not None:
                 orb = doubled
                 note += "; the period-m orbit is marginally unstable (λ < -1): its period-doubled orbit is reported"
@@ -781,17 +807,18 @@ def find_orbit(gamma: float, *, max_period: int = MAX_PERIOD, transient: int = T
                          engine=engine)
 
 
-def _doubled_orbit(gamma, orb, n, m, tol):
+def _doubled_orbit(f, engine, gamma, orb, n, m, tol):
     """The stable period-2m orbit next to a marginally unstable (λ < -1) period-m orbit, or None."""
     for off in (1e-4, 1e-3, 1e-2):
         for sgn in (1.0, -1.0):
-            d = solve_orbit(gamma, float(orb.phases[0]) + sgn * off, 2 * n, 2 * m, tol=tol)
+            d = _solve(f, engine, gamma, float(orb.phases[0]) + sgn * off, 2 * n, 2 * m, tol)
             if d.converged and abs(d.multipliers[-1]) <= 1.0 + MARGINAL_TOL:
                 return d
     return None
 
 
-def continue_orbit(orbit: PeriodicOrbit, gammas, *, tol: float = ORBIT_TOL) -> list[PeriodicOrbit]:
+def continue_orbit(orbit: PeriodicOrbit, gammas, *, tol: float = ORBIT_TOL, engine=None,
+                   impact_law=None) -> list[PeriodicOrbit]:
     """Follow an orbit family in Γ by natural-parameter continuation.
 
     Each solve starts from the previous solution's first phase (same period and
@@ -804,7 +831,8 @@ def continue_orbit(orbit: PeriodicOrbit, gammas, *, tol: float = ORBIT_TOL) -> l
     out = []
     prev = orbit
     for g in gammas:
-        nxt = solve_orbit(g, float(prev.phases[0]), prev.period, prev.impacts_per_period, tol=tol)
+        nxt = solve_orbit(g, float(prev.phases[0]), prev.period, prev.impacts_per_period, tol=tol,
+                          engine=engine if engine is not None else orbit.engine, impact_law=impact_law)
         if not nxt.converged or nxt.pattern != prev.pattern:
             break
         out.append(nxt)
@@ -867,7 +895,8 @@ def flip_branch(delta: float, n: int = 1) -> dict:
     dict
         ``gamma``, ``phases`` (φ̄ - δ/2, φ̄ + δ/2; rad), ``flights`` (L + δ from
         the first, L - δ from the second; rad), ``relative_velocities`` (landing
-        w⁻ at the two impacts, same order as ``phases``; g/ω), ``multiplier``.
+        w⁻ at the two impacts, same order as ``phases``; g/ω), ``multiplier``,
+        ``excess_low`` (Γ sin(φ̄ - δ/2) - 1: zero at the onset of sticking).
     """
     delta = check_finite("delta", delta)
     n = check_positive_int("n", n)
@@ -897,4 +926,4 @@ def flip_branch(delta: float, n: int = 1) -> dict:
     a1 = d1 * (1 - gamma * math.sin(p1)) / (-w1)
     a2 = d2 * (1 - gamma * math.sin(p2)) / (-w2)
     return {"gamma": gamma, "phases": (p1, p2), "flights": (d1, d2), "relative_velocities": (w2, w1),
-            "multiplier": a1 * a2}
+            "multiplier": a1 * a2, "excess_low": s * ch - c * sh - 1.0}

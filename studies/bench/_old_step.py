@@ -1,27 +1,10 @@
-"""Closed-form free flight and a guaranteed landing solve.
+"""The OLD pure-Python step (before issue 9), frozen for the benchmark's baseline only.
 
-This is the paper's Eqs. (3)-(4) and (10)-(11) in dimensionless form, written
-for the gap ``h(s) = y_ball - y_plate`` a time ``s`` (rad) after a departure at
-phase ``tau0`` with gap ``h0`` (g/ω²) and relative velocity ``w0`` (g/ω):
-
-    h(s) = h0 + w0 s + a0 s²/2 + Γ sin(tau0) C(s) + Γ cos(tau0) S(s)
-
-with ``a0 = Γ sin tau0 - 1``, ``S(s) = s - sin s`` and
-``C(s) = 1 - cos s - s²/2``.  Both S and C are evaluated without cancellation
-(series for small s, and ``C(s) = -2 S(s/2) (s/2 + sin(s/2))``), so the gap of a
-short flight keeps its relative accuracy.
-
-The landing is the first ``s > 0`` where h crosses zero downward.  Because
-``h'' = Γ sin(tau0 + s) - 1`` vanishes only at the known phases tau_s + 2πk and
-tau_e + 2πk, h' is monotone between them, so it has at most one root there
-(found by bracketing); this splits [0, s_max] into pieces on which h itself is
-monotone, and the first piece on which h goes from > 0 to <= 0 holds the landing.
-No scan with a step size is involved, so a near-tangent (grazing) landing cannot
-be stepped over.  ``s_max`` is when the ball's parabola reaches the plate's
-lowest point -Γ, which bounds every flight.
+A verbatim copy of ``dynsys/model/flight.py``'s landing solve (brentq per piece,
+breakpoints per plate cycle) and ``returnmap._map_closed_form`` as they were at
+commit d4e84b0, so ``bench_step.py`` can time the old step, the kernel and heyoka
+in one process.  Not part of the package; nothing imports it but the benchmark.
 """
-
-from __future__ import annotations
 
 import dataclasses
 import math
@@ -253,3 +236,18 @@ def find_landing(fl: Flight, tau_s: float | None = None) -> Landing:
             return Landing(True, s, min(d, 0.0), grazing, "")
         ha = hb
     return Landing(False, smax, 0.0, False, "no landing found before the parabola passed -Γ")
+
+
+def old_map(phase, gamma, tau_s):
+    """returnmap._map_closed_form as of d4e84b0: (next phase, cycles, w⁻, stuck)."""
+    from dynsys.model.hybrid import departs_immediately, next_takeoff_split, reduce_phase
+
+    k0 = 0
+    if departs_immediately(phase, gamma, tau_s):
+        dep, stuck = phase, False
+    else:
+        k0, dep = next_takeoff_split(phase, gamma, tau_s)
+        stuck = True
+    land = find_landing(Flight(gamma, dep), tau_s)
+    k1, nxt = reduce_phase(dep + land.duration)
+    return nxt, k0 + k1, land.relative_velocity, stuck
