@@ -69,12 +69,14 @@ def test_near_grazing_against_mpmath(kernel):
 
 def test_scalar_fallback_gives_the_same_impacts(monkeypatch):
     # With the Newton bound cut to 2 iterations most flights go to the bracketing
-    # fallback (dynsys.step.flight.find_landing); the impacts are the same to rounding
+    # fallback (dynsys.step.flight.land); the impacts are the same to rounding
     # (1e-12 rad: two independent root solvers of the same gap function).
     g = np.linspace(1.1, 7.9, 30)
     ref = sw.run_lanes(g, n_impacts=15, kernel="numpy")
     assert ref.fallbacks == 0
-    monkeypatch.setattr(sw, "NEWTON_MAX_ITER", 2)
+    import dynsys.step.lanes as lanes
+
+    monkeypatch.setattr(lanes, "NEWTON_MAX_ITER", 2)
     fb = sw.run_lanes(g, n_impacts=15, kernel="numpy")
     assert fb.fallbacks > 0 and fb.ok.all()
     assert np.abs(fb.phase - ref.phase).max() <= 1e-12

@@ -32,16 +32,13 @@ import numpy as np
 from dynsys.model import hybrid as model
 from dynsys._validate import (
     ParameterError,
-    check_gamma,
-    check_nonnegative_int,
     check_positive,
-    check_positive_int,
 )
 from dynsys.step.flight import Flight, find_landing
 from dynsys.step.impact import INELASTIC
 from dynsys.engines.runlog import _Log, _check_run_args, _time_limit_message, default_max_cycles  # noqa: F401
 from dynsys.model.hybrid import TWO_PI, Mode, reduce_phase
-from dynsys.model.records import ImpactRecords, RunResult, Start, Status, Trajectory
+from dynsys.model.records import RunResult, Start, Status, Trajectory
 
 __all__ = [
     "DEFAULT_TOL",

@@ -20,9 +20,7 @@ Units: phases in rad (plate phase ωt), velocities in g/ω.
 
 from __future__ import annotations
 
-import dataclasses
 import importlib
-import math
 from typing import Protocol, runtime_checkable
 
 from dynsys._validate import ParameterError

@@ -61,8 +61,19 @@ import numpy as np
 
 from dynsys.model import hybrid as model
 from dynsys._validate import ParameterError, check_choice, check_gamma, check_nonnegative_int, check_positive_int
-from dynsys.step.flight import Flight, find_landing
-from dynsys.model.hybrid import TWO_PI, WINDOW_EDGE_TOL
+from dynsys.model.hybrid import TWO_PI
+from dynsys.step.lanes import (  # noqa: F401  (the lane step lives in dynsys.step; re-exported here)
+    CFUNC_UNROLL,
+    KERNELS,
+    LaneState,
+    LaneStep,
+    first_flight as _first_flight,
+    initial_state as _initial_state,
+    kernels as _kernels,
+    lane_map,
+    takeoff_params as _takeoff_params,
+)
+from dynsys.step.limits import NEWTON_MAX_ITER  # noqa: F401
 from dynsys.model.records import Start
 
 __all__ = [
@@ -96,540 +107,7 @@ DEFAULT_CHUNK_SIZE: int = 256
 numpy's per-call overhead is amortised over the lanes, small enough to feed two
 cores with a few chunks for a 1000-value sweep."""
 
-NEWTON_MAX_ITER: int = 60
-"""Bound on Newton iterations per piece and lane.  Away from tangency Newton
-converges in <= 8 iterations; near a double root (grazing) it halves the error
-per step, so 60 iterations reach 1e-18 from an O(1) start.  Lanes that do not
-settle fall back to :func:`dynsys.step.flight.find_landing`."""
-
-_MAX_PIECES_SAFETY = 4
-"""Extra pieces beyond the bound from the longest possible flight."""
-
 METHODS = ("lanes", "engine")
-
-# Cody-Waite split of 2π (as in dynsys.model.hybrid): k*_C1 is exact for |k| < 2**20
-_C1 = float.fromhex("0x1.921fb544p+2")
-_C2 = float.fromhex("0x1.0b4611a626331p-32")
-
-# (-1)^(k+1)/(2k+1)!, k = 1..13: series of s - sin s (as dynsys.step.flight)
-_S_COEFFS = tuple((-1.0) ** (k + 1) / math.factorial(2 * k + 1) for k in range(1, 14))
-_SERIES_LIMIT = 1.5
-
-
-# -----------------------------------------------------------------------------
-# vectorised closed forms
-# -----------------------------------------------------------------------------
-
-
-def _reduce(tau: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Vectorised :func:`dynsys.model.hybrid.reduce_phase`: (k int64, phase in [0, 2π))."""
-    k = np.floor(tau / TWO_PI)
-    r = (tau - k * _C1) - k * _C2
-    k = np.where(r < 0.0, k - 1.0, np.where(r >= TWO_PI, k + 1.0, k))
-    r = (tau - k * _C1) - k * _C2
-    return k.astype(np.int64), r
-
-
-def _series_s(x: np.ndarray) -> np.ndarray:
-    """s - sin s by its Taylor series (for |s| < 1.5; no cancellation)."""
-    x2 = x * x
-    acc = np.zeros_like(x)
-    for c in reversed(_S_COEFFS):
-        acc = acc * x2 + c
-    return acc * x2 * x
-
-
-def _gap_terms(s: np.ndarray, sin_p: np.ndarray, cos_p: np.ndarray, a0: np.ndarray, g: np.ndarray):
-    """Gap h(s) and rate h'(s) of flights departing with h0 = w0 = 0.
-
-    ``h = a0 s²/2 + Γ sinφ C(s) + Γ cosφ S(s)``, ``h' = a0 s - Γ sinφ S(s) + Γ cosφ (1 - cos s)``
-    with ``S = s - sin s``, ``C = 1 - cos s - s²/2`` (dimensionless Eq. (3)/(10)); the
-    series is used for s < 1.5 so that short flights keep relative accuracy.
-    Units: g/ω² and g/ω.
-    """
-    half = 0.5 * s
-    sh = np.sin(half)
-    ch = np.cos(half)
-    S = s - 2.0 * sh * ch
-    C = 2.0 * sh * sh - 0.5 * s * s
-    small = s < _SERIES_LIMIT
-    if small.any():
-        xs = s[small]
-        Ss = _series_s(xs)
-        hs = 0.5 * xs
-        S[small] = Ss
-        C[small] = -2.0 * _series_s(hs) * (hs + np.sin(hs))
-    gs = g * sin_p
-    gc = g * cos_p
-    h = 0.5 * a0 * s * s + gs * C + gc * S
-    dh = a0 * s - gs * S + gc * 2.0 * sh * sh
-    return h, dh
-
-
-@dataclasses.dataclass(frozen=True, kw_only=True)
-class LaneState:
-    """State of many lanes between impacts: each ball is departing the plate.
-
-    Attributes
-    ----------
-    gamma : ndarray
-        Γ of each lane (dimensionless).
-    phase : ndarray
-        Departure phase φ in [tau_s, tau_e), rad.
-    cycle : ndarray of int64
-        Plate cycle of the departure.
-    """
-
-    gamma: np.ndarray
-    phase: np.ndarray
-    cycle: np.ndarray
-
-
-@dataclasses.dataclass(frozen=True, kw_only=True)
-class LaneStep:
-    """One impact of every lane (result of :func:`lane_map`).
-
-    Attributes
-    ----------
-    phase : ndarray
-        Impact phase mod 2π, rad.
-    cycle : ndarray of int64
-        Plate cycle of the impact.
-    v_rel : ndarray
-        Relative landing velocity V⁻ - u (<= 0), g/ω.
-    stuck : ndarray of bool
-        The ball sticks (else it leaves at once: instantaneous collision).
-    flight : ndarray
-        Duration of the flight that ended at this impact, rad.
-    next : LaneState
-        The departures that follow (take-off at tau_s after a stick).
-    fallbacks : int
-        Lanes solved by the scalar bracketing fallback.
-    failed : ndarray of bool
-        Lanes where no landing was found (reported, never expected).
-    """
-
-    phase: np.ndarray
-    cycle: np.ndarray
-    v_rel: np.ndarray
-    stuck: np.ndarray
-    flight: np.ndarray
-    next: LaneState
-    fallbacks: int
-    failed: np.ndarray
-
-
-# -- Newton on one piece, two interchangeable backends ------------------------
-
-
-class _NumpyKernels:
-    """The piece solvers in plain numpy (one numpy call per operation)."""
-
-    name = "numpy"
-
-    @staticmethod
-    def gap(s, sp, cp, a0, g):
-        return _gap_terms(s, sp, cp, a0, g)
-
-    @staticmethod
-    def concave(s, lo, sp, cp, a0, g):
-        """Newton from the right end of a concave piece (h(s) <= 0): (s, h'(s), converged)."""
-        h, dh = _gap_terms(s, sp, cp, a0, g)
-        conv = h == 0.0
-        for _ in range(NEWTON_MAX_ITER):
-            act = ~conv
-            if not act.any():
-                break
-            # h <= 0 and h' < 0: the step moves left, monotonically (concave)
-            step = h / np.where(dh < 0.0, dh, -1.0)
-            s_new = s - step
-            accept = act & (s_new < s) & (s_new > lo)
-            # a step that does not move left is at rounding level
-            conv = conv | (act & (~accept | (np.abs(step) <= _STEP_RTOL * s)))
-            s = np.where(accept, s_new, s)
-            h, dh = _gap_terms(s, sp, cp, a0, g)
-        return s, dh, conv
-
-    @staticmethod
-    def convex(s, hi, sp, cp, a0, g):
-        """Newton from the left end of a convex piece (h(s) > 0, h'(s) < 0).
-
-        Returns (s, h'(s), found, none): ``found`` a landing at s, ``none`` proof
-        that the piece holds no landing; neither: not settled.
-        """
-        h, dh = _gap_terms(s, sp, cp, a0, g)
-        found = np.zeros(s.shape, dtype=bool)
-        none = np.zeros(s.shape, dtype=bool)
-        for _ in range(NEWTON_MAX_ITER):
-            act = ~(found | none)
-            if not act.any():
-                break
-            # h' >= 0 with h > 0: the minimum is passed above zero
-            up = act & (dh >= 0.0) & (h > 0.0)
-            zero = act & (h <= 0.0)
-            none |= up
-            found |= zero
-            act = act & ~up & ~zero
-            step = h / np.where(dh < 0.0, dh, -1.0)
-            s_new = s - step
-            # the tangent (below a convex h) is still > 0 at the piece end
-            beyond = act & (s_new > hi)
-            none |= beyond
-            act = act & ~beyond
-            # h > 0 and h' < 0: the step moves right, monotonically (convex)
-            accept = act & (s_new > s)
-            found |= act & (~accept | (np.abs(step) <= _STEP_RTOL * s_new))
-            s = np.where(accept, s_new, s)
-            h, dh = _gap_terms(s, sp, cp, a0, g)
-        return s, dh, found, none
-
-
-    def concave_piece(self, a, b, sp, cp, a0, g):
-        """Landing on the concave piece [a, b] (h(a) > 0): (hit, s, h'(s), converged)."""
-        hb, dhb = _gap_terms(b, sp, cp, a0, g)
-        hit = hb <= 0.0
-        idx = np.nonzero(hit)[0]
-        s0 = b[idx]
-        s, dh, conv = self.concave(s0, a[idx], sp[idx], cp[idx], a0[idx], g[idx])
-        return hit, idx, s, dh, conv
-
-    def convex_piece(self, a, c, sp, cp, a0, g):
-        """Landing on the convex piece [a, c] (h(a) > 0): (lanes tried, s, h'(s), found, none)."""
-        ha, dha = _gap_terms(a, sp, cp, a0, g)
-        hc, dhc = _gap_terms(c, sp, cp, a0, g)
-        cand = ~_convex_excluded(a, c, ha, dha, hc, dhc)
-        idx = np.nonzero(cand)[0]
-        s, dh, found, none = self.convex(a[idx], c[idx], sp[idx], cp[idx], a0[idx], g[idx])
-        return idx, s, dh, found, none
-
-
-def _convex_excluded(a, c, ha, dha, hc, dhc):
-    """Lanes whose convex piece [a, c] provably holds no landing (h(a) > 0).
-
-    h'(a) >= 0: h increases.  h'(c) <= 0: h decreases throughout, a landing iff
-    h(c) <= 0.  Otherwise the two end tangents, which lie below the convex h,
-    meet at a value L <= min h: L > 0 excludes a landing.
-    """
-    dec = dha < 0.0
-    den = np.where(dec & (dhc > 0.0), dha - dhc, -1.0)
-    xstar = (hc - ha + dha * a - dhc * c) / den
-    low = ha + dha * (xstar - a)
-    return ~dec | ((dhc <= 0.0) & (hc > 0.0)) | ((dhc > 0.0) & (low > 0.0))
-
-
-_STEP_RTOL = 4e-16
-"""Relative Newton step (a few ulp) below which an iterate is converged."""
-
-CFUNC_UNROLL: int = 6
-"""Newton steps fused into one compiled heyoka function call."""
-
-
-def _hy_gap(hy, s, sp, cp, a0, g):
-    """:func:`_gap_terms` as heyoka expressions (``select`` for the series)."""
-
-    def series(x):
-        x2 = x * x
-        acc = hy.expression(_S_COEFFS[-1])
-        for c in reversed(_S_COEFFS[:-1]):
-            acc = acc * x2 + c
-        return acc * x2 * x
-
-    half = 0.5 * s
-    sh, ch = hy.sin(half), hy.cos(half)
-    small = hy.lt(s, _SERIES_LIMIT)
-    S = hy.select(small, series(s), s - 2.0 * sh * ch)
-    C = hy.select(small, -2.0 * series(half) * (half + sh), 2.0 * sh * sh - 0.5 * s * s)
-    h = 0.5 * a0 * s * s + g * sp * C + g * cp * S
-    dh = a0 * s - g * sp * S + g * cp * 2.0 * sh * sh
-    return h, dh
-
-
-class _CfuncKernels:
-    """The same piece solvers compiled with ``hy.cfunc`` over all lanes at once.
-
-    :data:`CFUNC_UNROLL` guarded Newton steps are fused into one compiled call
-    (flags are 0/1 expressions, the guards ``hy.select``), so Python runs once
-    per ``CFUNC_UNROLL`` steps instead of ~30 numpy calls per step.  Compiled
-    once per process on first use (~1 s).
-    """
-
-    name = "cfunc"
-
-    def __init__(self):
-        import heyoka as hy
-
-        s, lo, hi, sp, cp, a0, g, f1, f2 = hy.make_vars("s", "lo", "hi", "sp", "cp", "a0", "g", "f1", "f2")
-
-        def absx(x):
-            return hy.select(hy.lt(x, 0.0), -x, x)
-
-        h, dh = _hy_gap(hy, s, sp, cp, a0, g)
-        self._gap = hy.cfunc([h, dh], vars=[s, sp, cp, a0, g])
-
-        def concave_steps(x, conv, lo):
-            for _ in range(CFUNC_UNROLL):
-                h, dh = _hy_gap(hy, x, sp, cp, a0, g)
-                step = h / hy.select(hy.lt(dh, 0.0), dh, hy.expression(-1.0))
-                xn = x - step
-                acc = (1.0 - conv) * hy.lt(xn, x) * hy.gt(xn, lo)
-                small = hy.lte(absx(step), _STEP_RTOL * x)
-                conv = conv + (1.0 - conv) * (1.0 - acc * (1.0 - small))
-                x = hy.select(acc, xn, x)
-            return x, conv
-
-        def convex_steps(x, found, none, hi_):
-            for _ in range(CFUNC_UNROLL):
-                h, dh = _hy_gap(hy, x, sp, cp, a0, g)
-                act = (1.0 - found) * (1.0 - none)
-                up = act * hy.gte(dh, 0.0) * hy.gt(h, 0.0)
-                zero = act * hy.lte(h, 0.0)
-                none = none + up
-                found = found + zero
-                act = act * (1.0 - up) * (1.0 - zero)
-                step = h / hy.select(hy.lt(dh, 0.0), dh, hy.expression(-1.0))
-                xn = x - step
-                beyond = act * hy.gt(xn, hi_)
-                none = none + beyond
-                act = act * (1.0 - beyond)
-                acc = act * hy.gt(xn, x)
-                small = hy.lte(absx(step), _STEP_RTOL * xn)
-                found = found + act * (1.0 - acc * (1.0 - small))
-                x = hy.select(acc, xn, x)
-            return x, found, none
-
-        # concave: inputs s, lo, ..., conv (f1)
-        x, conv = concave_steps(s, f1, lo)
-        _, dh = _hy_gap(hy, x, sp, cp, a0, g)
-        self._concave = hy.cfunc([x, dh, conv], vars=[s, lo, sp, cp, a0, g, f1])
-
-        # convex: inputs s, hi, ..., found (f1), none (f2)
-        x, found, none = convex_steps(s, f1, f2, hi)
-        _, dh = _hy_gap(hy, x, sp, cp, a0, g)
-        self._convex = hy.cfunc([x, dh, found, none], vars=[s, hi, sp, cp, a0, g, f1, f2])
-
-        zero_ = hy.expression(0.0)
-        # concave piece [lo, hi] from scratch: end test, then Newton from hi (monotone)
-        hb, _ = _hy_gap(hy, hi, sp, cp, a0, g)
-        hit = hy.lte(hb, 0.0)
-        x0 = hi
-        x, conv = concave_steps(x0, 1.0 - hit, lo)
-        _, dh = _hy_gap(hy, x, sp, cp, a0, g)
-        self._concave_piece = hy.cfunc([hit, x, dh, conv], vars=[lo, hi, sp, cp, a0, g])
-        # convex piece [lo, hi] from scratch: exclusion test, Newton from lo
-        ha, dha = _hy_gap(hy, lo, sp, cp, a0, g)
-        hc, dhc = _hy_gap(hy, hi, sp, cp, a0, g)
-        dec = hy.lt(dha, 0.0)
-        both = dec * hy.gt(dhc, 0.0)
-        den = hy.select(both, dha - dhc, hy.expression(-1.0))
-        xstar = (hc - ha + dha * lo - dhc * hi) / den
-        low = ha + dha * (xstar - lo)
-        excl = (1.0 - dec) + dec * hy.lte(dhc, 0.0) * hy.gt(hc, 0.0) + both * hy.gt(low, 0.0)
-        x, found, none = convex_steps(lo, zero_ + 0.0 * lo, excl, hi)
-        _, dh = _hy_gap(hy, x, sp, cp, a0, g)
-        self._convex_piece = hy.cfunc([excl, x, dh, found, none], vars=[lo, hi, sp, cp, a0, g])
-
-    def gap(self, s, sp, cp, a0, g):
-        out = self._gap(np.stack([s, sp, cp, a0, g]))
-        return out[0], out[1]
-
-    def concave(self, s, lo, sp, cp, a0, g):
-        buf = np.stack([s, lo, sp, cp, a0, g, np.zeros_like(s)])
-        dh = None
-        for _ in range(-(-NEWTON_MAX_ITER // CFUNC_UNROLL)):
-            out = self._concave(buf)
-            buf[0], buf[6] = out[0], out[2]
-            dh = out[1]
-            if out[2].all():
-                break
-        return buf[0].copy(), dh, buf[6] != 0.0
-
-    def convex(self, s, hi, sp, cp, a0, g):
-        z = np.zeros_like(s)
-        buf = np.stack([s, hi, sp, cp, a0, g, z, z])
-        dh = None
-        for _ in range(-(-NEWTON_MAX_ITER // CFUNC_UNROLL)):
-            out = self._convex(buf)
-            buf[0], buf[6], buf[7] = out[0], out[2], out[3]
-            dh = out[1]
-            if ((out[2] != 0.0) | (out[3] != 0.0)).all():
-                break
-        return buf[0].copy(), dh, buf[6] != 0.0, buf[7] != 0.0
-
-
-    def concave_piece(self, a, b, sp, cp, a0, g):
-        out = self._concave_piece(np.stack([a, b, sp, cp, a0, g]))
-        hit = out[0] != 0.0
-        idx = np.nonzero(hit)[0]
-        s, dh, conv = out[1][idx], out[2][idx], out[3][idx] != 0.0
-        left = np.nonzero(~conv)[0]
-        if left.size:
-            # the few lanes Newton has not settled yet: continue on them only
-            j = idx[left]
-            s2, dh2, c2 = self.concave(s[left], a[j], sp[j], cp[j], a0[j], g[j])
-            s[left], dh[left], conv[left] = s2, dh2, c2
-        return hit, idx, s, dh, conv
-
-    def convex_piece(self, a, c, sp, cp, a0, g):
-        out = self._convex_piece(np.stack([a, c, sp, cp, a0, g]))
-        idx = np.nonzero(out[0] == 0.0)[0]
-        s, dh = out[1][idx], out[2][idx]
-        found, none = out[3][idx] != 0.0, out[4][idx] != 0.0
-        left = np.nonzero(~(found | none))[0]
-        if left.size:
-            j = idx[left]
-            s2, dh2, f2, n2 = self.convex(s[left], c[j], sp[j], cp[j], a0[j], g[j])
-            s[left], dh[left], found[left], none[left] = s2, dh2, f2, n2
-        return idx, s, dh, found, none
-
-KERNELS = ("cfunc", "numpy")
-_KERNEL_CACHE: dict = {}
-
-
-_KERNEL_LOCK = threading.Lock()
-
-
-def _kernels(name: str):
-    """The piece solvers by name, built once per process (thread-safe)."""
-    with _KERNEL_LOCK:
-        k = _KERNEL_CACHE.get(name)
-        if k is None:
-            k = _CfuncKernels() if name == "cfunc" else _NumpyKernels()
-            _KERNEL_CACHE[name] = k
-        return k
-
-
-def _landing(phi, g, tau_s, tau_e, kern):
-    """Flight times s (rad) and landing velocities (g/ω) of lanes departing at ``phi``."""
-    n = phi.shape[0]
-    sin_p = np.sin(phi)
-    cos_p = np.cos(phi)
-    a0 = -2.0 * g * np.sin(0.5 * (phi - tau_s)) * np.sin(0.5 * (phi - tau_e))
-    s_out = np.full(n, np.nan)
-    w_out = np.full(n, np.nan)
-    todo = np.arange(n)
-    # bound on pieces from the longest possible flight, Flight.max_duration()
-    v0 = g * cos_p
-    smax = v0 + np.sqrt(v0 * v0 + 2.0 * (g * sin_p + g))
-    n_pieces = int(np.ceil(np.max(smax) / math.pi)) + _MAX_PIECES_SAFETY if n else 0
-    fallback = np.zeros(n, dtype=bool)
-    for j in range(n_pieces):
-        if todo.size == 0:
-            break
-        # piece j+1: concave [tau_e + 2πq, tau_s + 2π(q+1)] for even j, convex
-        # [tau_s + 2π(q+1), tau_e + 2π(q+1)] for odd j (q = j // 2), minus φ;
-        # piece 0, [0, tau_e - φ], is convex from h = h' = 0 and holds no landing
-        q = j // 2
-        p_, g_, ts_, te_ = phi[todo], g[todo], tau_s[todo], tau_e[todo]
-        sp, cp, a_ = sin_p[todo], cos_p[todo], a0[todo]
-        if j % 2 == 0:
-            a = (te_ + q * TWO_PI) - p_
-            b = (ts_ + (q + 1) * TWO_PI) - p_
-            hit, idx, s, dh, conv = kern.concave_piece(a, b, sp, cp, a_, g_)
-            if idx.size == 0:
-                continue
-            lanes = todo[idx]
-            s_out[lanes] = s
-            w_out[lanes] = np.minimum(dh, 0.0)
-            fallback[lanes[~conv]] = True
-            todo = todo[~hit]
-        else:
-            a = (ts_ + (q + 1) * TWO_PI) - p_
-            c = (te_ + (q + 1) * TWO_PI) - p_
-            idx, s, dh, found, none = kern.convex_piece(a, c, sp, cp, a_, g_)
-            if idx.size == 0:
-                continue
-            unresolved = ~(found | none)
-            land = found | unresolved
-            lanes = todo[idx]
-            s_out[lanes[land]] = s[land]
-            w_out[lanes[land]] = np.minimum(dh[land], 0.0)
-            fallback[lanes[unresolved]] = True
-            keep = np.ones(todo.size, dtype=bool)
-            keep[idx[land]] = False
-            todo = todo[keep]
-    failed = np.zeros(n, dtype=bool)
-    fallback[todo] = True
-    n_fb = 0
-    for i in np.nonzero(fallback)[0]:
-        land = find_landing(Flight(float(g[i]), float(phi[i])), float(tau_s[i]))
-        n_fb += 1
-        if land.ok:
-            s_out[i] = land.duration
-            w_out[i] = land.relative_velocity
-        else:
-            failed[i] = True
-    return s_out, w_out, n_fb, failed
-
-
-def _departs(phase, g, tau_s, tau_e):
-    """Vectorised :func:`dynsys.model.hybrid.departs_immediately` (same edge rule)."""
-
-    def wrapped(d):
-        d = np.fmod(d, TWO_PI)
-        d = np.where(d > math.pi, d - TWO_PI, d)
-        return np.where(d <= -math.pi, d + TWO_PI, d)
-
-    near_s = np.abs(wrapped(phase - tau_s)) <= WINDOW_EDGE_TOL
-    near_e = np.abs(wrapped(phase - tau_e)) <= WINDOW_EDGE_TOL
-    inside = -2.0 * g * np.sin(0.5 * (phase - tau_s)) * np.sin(0.5 * (phase - tau_e)) > 0.0
-    return near_s | (~near_e & inside)
-
-
-def _takeoff_params(g):
-    tau_s = np.arctan2(1.0, np.sqrt((g - 1.0) * (g + 1.0)))
-    return tau_s, math.pi - tau_s
-
-
-def lane_map(state: LaneState, *, kernel: str = "cfunc") -> LaneStep:
-    """The impact map of :mod:`dynsys.engines.engine`, applied to every lane at once.
-
-    Parameters
-    ----------
-    state : LaneState
-        Departures (phase in the take-off window, zero relative velocity).
-    kernel : {"cfunc", "numpy"}, default "cfunc"
-        Backend of the Newton solves: heyoka compiled functions or numpy.
-
-    Returns
-    -------
-    LaneStep
-        The next impact of each lane (Eqs. (3)-(5) / (10)-(12) in
-        dimensionless form) and the departure that follows it.
-    """
-    g = state.gamma
-    tau_s, tau_e = _takeoff_params(g)
-    kern = _kernels(check_choice("kernel", kernel, KERNELS))
-    s, w, n_fb, failed = _landing(state.phase, g, tau_s, tau_e, kern)
-    k, ph = _reduce(state.phase + s)
-    cyc = state.cycle + k
-    dep = _departs(ph, g, tau_s, tau_e)
-    # after a stick the ball leaves at the next take-off instant (next_takeoff_split)
-    nxt_cycle = np.where(dep, cyc, np.where(ph - tau_s > WINDOW_EDGE_TOL, cyc + 1, cyc))
-    nxt_phase = np.where(dep, ph, tau_s)
-    return LaneStep(
-        phase=ph,
-        cycle=cyc,
-        v_rel=w,
-        stuck=~dep,
-        flight=s,
-        next=LaneState(gamma=g, phase=nxt_phase, cycle=nxt_cycle),
-        fallbacks=n_fb,
-        failed=failed,
-    )
-
-
-def _initial_state(g: np.ndarray, start: Start):
-    """Departures of the first flight from ``start`` (at rest: stick until tau_s)."""
-    tau_s, tau_e = _takeoff_params(g)
-    k0, ph0 = model.reduce_phase(start.phase)
-    n = g.shape[0]
-    ph0a = np.full(n, ph0)
-    if not start.on_plate:
-        return None
-    dep = _departs(ph0a, g, tau_s, tau_e)
-    cyc = np.where(dep, k0, np.where(ph0 - tau_s > WINDOW_EDGE_TOL, k0 + 1, k0)).astype(np.int64)
-    return LaneState(gamma=g, phase=np.where(dep, ph0a, tau_s), cycle=cyc)
-
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
 class LaneRecords:
@@ -738,28 +216,6 @@ def _store(step, j, ph, cy, w, st, fl):
     w[:, j] = step.v_rel
     st[:, j] = step.stuck
     fl[:, j] = step.flight
-
-
-def _first_flight(g, start: Start) -> LaneStep:
-    n = g.shape[0]
-    tau_s, tau_e = _takeoff_params(g)
-    k0, ph0 = model.reduce_phase(start.phase)
-    s = np.empty(n)
-    w = np.empty(n)
-    failed = np.zeros(n, dtype=bool)
-    for i in range(n):
-        if start.height == 0.0 and start.velocity < 0.0:
-            s[i], w[i] = 0.0, start.velocity
-            continue
-        land = find_landing(Flight(float(g[i]), ph0, start.height, start.velocity), float(tau_s[i]))
-        s[i], w[i], failed[i] = land.duration, land.relative_velocity, not land.ok
-    k, ph = _reduce(ph0 + s)
-    cyc = k0 + k
-    dep = _departs(ph, g, tau_s, tau_e)
-    nxt_cycle = np.where(dep, cyc, np.where(ph - tau_s > WINDOW_EDGE_TOL, cyc + 1, cyc))
-    return LaneStep(phase=ph, cycle=cyc, v_rel=w, stuck=~dep, flight=s,
-                    next=LaneState(gamma=g, phase=np.where(dep, ph, tau_s), cycle=nxt_cycle),
-                    fallbacks=n, failed=failed)
 
 
 # -----------------------------------------------------------------------------
@@ -985,7 +441,7 @@ def sweep(
     transient: int = DEFAULT_TRANSIENT,
     start: Start | None = None,
     method: str = "lanes",
-    engine: str = "heyoka",
+    engine: str | None = None,
     kernel: str = "cfunc",
     executor: Any = None,
     workers: int | None = None,
@@ -1006,8 +462,8 @@ def sweep(
         Initial condition, the same for every Γ (default at rest at phase 0).
     method : {"lanes", "engine"}, default "lanes"
         Vectorised closed-form lanes, or one engine run per Γ (module docstring).
-    engine : {"heyoka", "closed-form"}, default "heyoka"
-        Engine of the ``"engine"`` method.
+    engine : {"kernel", "heyoka"}, optional
+        Engine of the ``"engine"`` method (default: :func:`dynsys.engines.protocol.default_engine_name`).
     kernel : {"cfunc", "numpy"}, default "cfunc"
         Newton backend of the ``"lanes"`` method (:func:`lane_map`).
     executor : concurrent.futures-style executor, optional
@@ -1036,7 +492,11 @@ def sweep(
     n_impacts = check_positive_int("n_impacts", n_impacts)
     transient = check_nonnegative_int("transient", transient)
     method = check_choice("method", method, METHODS)
-    engine = check_choice("engine", engine, ("heyoka", "closed-form"))
+    if engine is None:
+        from dynsys.engines.protocol import default_engine_name
+
+        engine = default_engine_name()
+    engine = check_choice("engine", engine, ("kernel", "heyoka", "closed-form"))
     kernel = check_choice("kernel", kernel, KERNELS)
     chunk_size = check_positive_int("chunk_size", chunk_size)
     if workers is not None:

@@ -48,7 +48,6 @@ import numpy as np
 from dynsys.model import hybrid as model
 from dynsys._validate import (
     ParameterError,
-    check_choice,
     check_finite,
     check_gamma,
     check_nonnegative_int,
