@@ -13,13 +13,16 @@ def add_arguments(p) -> None:
     p.add_argument("--band", type=int, required=True, help=f"band number, 1..{MAX_BAND}")
     p.add_argument("--grid-step", type=float, default=GRID_STEP,
                    help=f"Γ step of the bracketing scan (default {GRID_STEP:g})")
+    p.add_argument("--engine", choices=["kernel", "heyoka"], default="kernel",
+                   help="engine of every map step and orbit solve (default kernel: the closed-form step; "
+                        "heyoka: the integrated flow, much slower)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
 
 
 def run(args) -> int:
     check_positive_int("--band", args.band)
     check_positive("--grid-step", args.grid_step)
-    table = cascade(args.band, grid_step=args.grid_step)
+    table = cascade(args.band, grid_step=args.grid_step, engine=args.engine)
     if args.json:
         from dynsys.cli import emit_json
 
@@ -27,7 +30,7 @@ def run(args) -> int:
     else:
         lo, hi = table.gamma_range
         print(f"# band {table.band}: Γ in ({lo:.13f}, {hi:.13f}]; status {table.status}; "
-              f"scan step {table.grid_step:g}; {table.elapsed_s:.1f} s")
+              f"scan step {table.grid_step:g}; engine {table.engine}; {table.elapsed_s:.1f} s")
         if table.message:
             print(f"# {table.message}")
         print(f"{'Γ':>18}  {'kind':<18} {'before':<16} {'after':<16} note")

@@ -6,7 +6,7 @@ a sticking collision last), ``case`` ("I".."IV" or "other"), ``phases`` (rad
 mod 2π), ``relative_velocities`` (V⁻ - u, g/ω), ``multipliers`` (floats, or
 [re, im] pairs when complex), plus ``signature``, ``residual`` (rad),
 ``status``, ``message``, ``reason`` (of the classification), ``flight_times``
-(rad), ``parameters`` and ``units``.
+(rad), ``engine`` (the engine whose numbers these are), ``parameters`` and ``units``.
 """
 
 from __future__ import annotations
@@ -16,7 +16,7 @@ import math
 from dynsys._validate import check_finite, check_nonnegative_int, check_positive, check_positive_int
 from dynsys.orbits.classification import classify
 from dynsys.config.params import Drive
-from dynsys.orbits.returnmap import MAX_PERIOD, ORBIT_TOL, TRANSIENT, find_orbit
+from dynsys.orbits.returnmap import MAX_PERIOD, MAX_PERIOD_LIMIT, ORBIT_TOL, TRANSIENT, find_orbit
 
 from . import drive_from_args
 
@@ -26,15 +26,17 @@ HELP = "find the attracting periodic orbit at one Γ, its Floquet multipliers an
 
 def add_arguments(p) -> None:
     p.add_argument("--gamma", type=float, required=True, help="dimensionless acceleration Γ = 4π²f²A/g (> 1)")
-    p.add_argument("--max-period", type=int, default=MAX_PERIOD,
-                   help=f"largest motion period searched, plate cycles (default {MAX_PERIOD})")
+    p.add_argument("--max-period", type=int, default=None,
+                   help=f"largest motion period searched, plate cycles (default {MAX_PERIOD}, doubled up to "
+                        f"{MAX_PERIOD_LIMIT} while no orbit is found; an explicit value is kept)")
     p.add_argument("--transient", type=int, default=TRANSIENT,
                    help=f"impacts discarded before detection (default {TRANSIENT})")
     p.add_argument("--start-phase", type=float, default=0.0,
                    help="phase at which the ball starts at rest on the plate, rad (default 0)")
     p.add_argument("--tol", type=float, default=ORBIT_TOL, help=f"orbit residual tolerance, rad (default {ORBIT_TOL:g})")
-    p.add_argument("--engine", choices=["heyoka", "closed-form"], default="heyoka",
-                   help="engine of the transient run (default heyoka; refinement is closed-form)")
+    p.add_argument("--engine", choices=["kernel", "heyoka"], default="kernel",
+                   help="engine of the whole search: transient run, Newton refinement and multipliers "
+                        "(default kernel: the closed-form step; heyoka: the integrated flow)")
     p.add_argument("--frequency", type=float, default=None, help="driving frequency f, Hz (default 20; sets SI scales)")
     p.add_argument("--g", type=float, default=None, help="gravitational acceleration, m/s² (default 9.80665)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
@@ -72,12 +74,14 @@ def orbit_to_dict(orbit, drive: Drive | None = None) -> dict:
         "message": orbit.message,
         "reason": cls.reason,
         "flight_times": rec.flight_duration.tolist(),
+        "engine": orbit.engine,
         "units": units,
     }
 
 
 def run(args) -> int:
-    check_positive_int("--max-period", args.max_period)
+    if args.max_period is not None:
+        check_positive_int("--max-period", args.max_period)
     check_nonnegative_int("--transient", args.transient)
     check_positive("--tol", args.tol)
     check_finite("--start-phase", args.start_phase)
@@ -85,7 +89,7 @@ def run(args) -> int:
     orbit = find_orbit(drive.gamma, max_period=args.max_period, transient=args.transient, tol=args.tol,
                        start=args.start_phase, engine=args.engine)
     d = orbit_to_dict(orbit, drive)
-    d["parameters"] = {**drive.to_dict(), "max_period": args.max_period, "transient": args.transient,
+    d["parameters"] = {**drive.to_dict(), "max_period": args.max_period or MAX_PERIOD, "transient": args.transient,
                        "start_phase": args.start_phase, "tol": args.tol, "engine": args.engine}
     if args.json:
         from dynsys.cli import emit_json

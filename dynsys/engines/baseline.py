@@ -23,9 +23,9 @@ import math
 import numpy as np
 
 from dynsys._validate import check_gamma, check_positive, check_positive_int
-from dynsys.engines.engine import inelastic_impact
 from dynsys.step.flight import Flight
-from dynsys.model.hybrid import TWO_PI, Mode, departs_immediately, excess_acceleration, next_takeoff_split, reduce_phase, takeoff_phase
+from dynsys.model.hybrid import TWO_PI, excess_acceleration, next_takeoff_split, reduce_phase, takeoff_phase
+from dynsys.step.impact import impact_law_for
 
 __all__ = ["ScipyFailure", "scipy_impacts", "SCIPY_DEFAULT_METHOD"]
 
@@ -44,6 +44,7 @@ def scipy_impacts(
     method: str = SCIPY_DEFAULT_METHOD,
     rtol: float = 1e-10,
     atol: float | None = None,
+    impact_law=None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Impacts from rest at phase 0 (as ``dynsys.Start()``) with ``solve_ivp``.
 
@@ -58,6 +59,8 @@ def scipy_impacts(
     rtol : float, default 1e-10
     atol : float, optional
         Defaults to ``rtol``.
+    impact_law : ImpactLaw, optional
+        The impact law (default: the paper's inelastic impact; r = 0 only here).
 
     Returns
     -------
@@ -80,7 +83,10 @@ def scipy_impacts(
 
     cycles, phases = [], []
     offset, t = 0, 0.0
-    stuck = not departs_immediately(0.0, gamma, tau_s)
+    law = impact_law_for(impact_law)
+    if law.restitution:
+        raise ValueError("the scipy baseline integrates the completely inelastic ball (r = 0) only")
+    stuck = not law.departs(0.0, gamma, tau_s)
     for _ in range(n_impacts):
         if stuck:
             k, t = next_takeoff_split(t, gamma, tau_s)
@@ -102,5 +108,5 @@ def scipy_impacts(
         cycles.append(offset)
         phases.append(ph)
         t = ph
-        stuck = inelastic_impact(ph, gamma, tau_s) == Mode.STUCK
+        stuck = not law.departs(ph, gamma, tau_s)
     return np.array(cycles, dtype=np.int64), np.array(phases)

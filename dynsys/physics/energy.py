@@ -414,6 +414,10 @@ def run_mean_power(
     drive, grains, energy_model : see :func:`mean_power`.
     """
     gamma = check_gamma("gamma", gamma)
+    if frequency_hz is not None:
+        if drive is not None:
+            raise ParameterError("frequency_hz", frequency_hz, "give either drive or frequency_hz, not both")
+        drive = Drive(gamma=gamma, frequency_hz=frequency_hz)
     drive = _drive_for(gamma, drive)
     if len(impacts) < 2:
         raise ParameterError("impacts", len(impacts), "need at least two impacts to average over time")
@@ -616,6 +620,9 @@ def energy_report(
     haff_gamma: float | None = None,
     orbit=None,
     fallback_impacts: int = FALLBACK_IMPACTS,
+    frequency_hz: float | None = None,
+    engine=None,
+    impact_law=None,
     **find_orbit_kw,
 ) -> EnergyReport:
     """P and E₀ at one Γ: find the attracting orbit, classify it, compute P and E₀ (per grain, SI).
@@ -633,6 +640,13 @@ def energy_report(
         Use this orbit instead of calling ``find_orbit``.
     fallback_impacts : int, default :data:`FALLBACK_IMPACTS`
         Length of the run averaged over when no periodic orbit is found.
+    frequency_hz : float, optional
+        Drive frequency f (Hz), a shorthand for ``drive=Drive(gamma=gamma,
+        frequency_hz=f)``; not together with ``drive``.
+    engine, impact_law : optional
+        Engine and impact law of the orbit search and of the fallback run
+        (:func:`dynsys.orbits.returnmap.find_orbit`; default the kernel and the
+        paper's inelastic impact).
     **find_orbit_kw
         Passed to :func:`dynsys.orbits.returnmap.find_orbit`.
 
@@ -642,16 +656,19 @@ def energy_report(
     """
     from dynsys.physics import thermal
     from dynsys.orbits.classification import classify
-    from dynsys.engines.engine import simulate
     from dynsys.orbits.returnmap import find_orbit
 
     gamma = check_gamma("gamma", gamma)
+    if frequency_hz is not None:
+        if drive is not None:
+            raise ParameterError("frequency_hz", frequency_hz, "give either drive or frequency_hz, not both")
+        drive = Drive(gamma=gamma, frequency_hz=frequency_hz)
     drive = _drive_for(gamma, drive)
     check_choice("energy_model", energy_model, ENERGY_MODELS)
     haff_gamma = thermal.HAFF_GAMMA if haff_gamma is None else check_positive("haff_gamma", haff_gamma)
     fallback_impacts = check_positive_int("fallback_impacts", fallback_impacts)
     if orbit is None:
-        orbit = find_orbit(gamma, **find_orbit_kw)
+        orbit = find_orbit(gamma, engine=engine, impact_law=impact_law, **find_orbit_kw)
     elif getattr(orbit, "gamma", None) != gamma:
         raise ParameterError("orbit", orbit, f"orbit.gamma differs from gamma={gamma!r}")
     cls = classify(orbit)
@@ -668,7 +685,11 @@ def energy_report(
         return EnergyReport(method="periodic-orbit", message=msg, case=cls.case, signature=cls.signature,
                             period=int(orbit.period), power=pw, power_W=pw.power_W, temperature_J=th.temperature_J,
                             thermal=th, paper=paper, asymptotic_temperature_J=asym, cycle=cyc, **common)
-    res = simulate(gamma, n_impacts=fallback_impacts, transient=FALLBACK_TRANSIENT)
+    from dynsys.engines.protocol import resolve_engine
+
+    kw = {} if impact_law is None else {"impact_law": impact_law}
+    eng = resolve_engine(engine if engine is not None else orbit.engine)
+    res = eng.run(gamma, n_impacts=fallback_impacts, transient=FALLBACK_TRANSIENT, **kw)
     if not res.ok or len(res.impacts) < 2:
         raise RuntimeError(f"Γ={gamma!r}: no periodic orbit ({orbit.message}) and the long run failed: {res.message}")
     rp = run_mean_power(res.impacts, gamma=gamma, drive=drive, grains=grains, energy_model=energy_model)
