@@ -414,10 +414,6 @@ def run_mean_power(
     drive, grains, energy_model : see :func:`mean_power`.
     """
     gamma = check_gamma("gamma", gamma)
-    if frequency_hz is not None:
-        if drive is not None:
-            raise ParameterError("frequency_hz", frequency_hz, "give either drive or frequency_hz, not both")
-        drive = Drive(gamma=gamma, frequency_hz=frequency_hz)
     drive = _drive_for(gamma, drive)
     if len(impacts) < 2:
         raise ParameterError("impacts", len(impacts), "need at least two impacts to average over time")
