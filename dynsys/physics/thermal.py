@@ -48,10 +48,18 @@ import dataclasses
 import math
 
 import numpy as np
-from scipy.optimize import brentq
+
 
 from dynsys._validate import ParameterError, check_choice, check_nonnegative, check_nonnegative_int, check_positive
 from dynsys.config.params import PAPER_GRAINS, Grains
+
+
+def brentq(*args, **kw):
+    """scipy's brentq, imported on first use (``import dynsys`` and the CLI stay fast)."""
+    from scipy.optimize import brentq as _brentq
+
+    return _brentq(*args, **kw)
+
 
 __all__ = [
     "HAFF_GAMMA",
