@@ -681,7 +681,7 @@ def find_orbit(gamma: float, *, max_period: int | None = None, transient: int = 
         cap = min(2 * cap, period_limit)
 
 
-SETTLE_TRANSIENT: int = 200
+SETTLE_TRANSIENT: int = 64
 """First transient tried by :func:`find_orbit` (impacts): if the motion recorded
 after it is periodic to :data:`SETTLED_TOL`, the full transient is not run."""
 

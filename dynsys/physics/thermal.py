@@ -49,7 +49,6 @@ import math
 
 import numpy as np
 
-
 from dynsys._validate import ParameterError, check_choice, check_nonnegative, check_nonnegative_int, check_positive
 from dynsys.config.params import PAPER_GRAINS, Grains
 
