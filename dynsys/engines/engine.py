@@ -524,7 +524,7 @@ def simulate(
     start: Start | None = None,
     max_cycles: float | None = None,
     dense: int = 0,
-    engine: str | None = None,
+    engine="heyoka",
     options: EngineOptions | None = None,
 ) -> RunResult:
     """Run the bouncing ball at Γ and return its impact records.
@@ -543,9 +543,10 @@ def simulate(
         Bound on plate cycles (default :func:`default_max_cycles`).
     dense : int, default 0
         Samples per cycle of a dense trajectory (0: none).
-    engine : {"kernel", "heyoka"} or an Engine, optional
-        Default :func:`dynsys.engines.protocol.default_engine_name` (the kernel for
-        the paper's model).  ``"closed-form"`` is the kernel's former name.
+    engine : {"heyoka", "kernel"} or an Engine, default "heyoka"
+        ``simulate`` integrates the flow with heyoka unless told otherwise (the
+        analysis layer, maps, orbits and cascades, defaults to the kernel);
+        ``"kernel"`` is the closed-form step (``"closed-form"``: its former name).
     options : EngineOptions, optional
         heyoka accuracy options.
 

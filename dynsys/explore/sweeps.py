@@ -441,7 +441,7 @@ def sweep(
     transient: int = DEFAULT_TRANSIENT,
     start: Start | None = None,
     method: str = "lanes",
-    engine: str | None = None,
+    engine: str = "heyoka",
     kernel: str = "cfunc",
     executor: Any = None,
     workers: int | None = None,
@@ -462,8 +462,8 @@ def sweep(
         Initial condition, the same for every Γ (default at rest at phase 0).
     method : {"lanes", "engine"}, default "lanes"
         Vectorised closed-form lanes, or one engine run per Γ (module docstring).
-    engine : {"kernel", "heyoka"}, optional
-        Engine of the ``"engine"`` method (default: :func:`dynsys.engines.protocol.default_engine_name`).
+    engine : {"heyoka", "kernel"}, default "heyoka"
+        Engine of the ``"engine"`` method (as :func:`dynsys.engines.engine.simulate`).
     kernel : {"cfunc", "numpy"}, default "cfunc"
         Newton backend of the ``"lanes"`` method (:func:`lane_map`).
     executor : concurrent.futures-style executor, optional
@@ -492,10 +492,6 @@ def sweep(
     n_impacts = check_positive_int("n_impacts", n_impacts)
     transient = check_nonnegative_int("transient", transient)
     method = check_choice("method", method, METHODS)
-    if engine is None:
-        from dynsys.engines.protocol import default_engine_name
-
-        engine = default_engine_name()
     engine = check_choice("engine", engine, ("kernel", "heyoka", "closed-form"))
     kernel = check_choice("kernel", kernel, KERNELS)
     chunk_size = check_positive_int("chunk_size", chunk_size)
