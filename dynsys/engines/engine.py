@@ -1,18 +1,17 @@
-"""Engines that run the hybrid system: heyoka (default) and closed form.
-
-Both engines implement the same contract,
-``run(gamma, *, n_impacts, transient=0, start=Start(), max_cycles=None, dense=0)``
-returning a :class:`~dynsys.model.records.RunResult`, and share the impact law
-(:func:`inelastic_impact`) and the bookkeeping, so they differ only in how a
-flight is followed to its landing:
+"""The heyoka engine, ``simulate()`` and the engine options.
 
 * :class:`HeyokaEngine` integrates the gap equations of :mod:`dynsys.model.hybrid`
   with heyoka's Taylor method and finds impacts, take-offs and window ends by
   event detection.  One integrator is compiled per (tol, high_accuracy) per
   process and reused for every Γ (Γ, tau_s, tau_e are runtime parameters).
-* :class:`ClosedFormEngine` evaluates the flight in closed form and solves for
-  the landing with the guaranteed bracketing of :func:`dynsys.step.flight.find_landing`.
-  It is the independent cross-check.
+* The closed-form engine is the kernel, :class:`dynsys.engines.kernel.KernelEngine`
+  (``ClosedFormEngine`` is its former name, resolved lazily from here).
+
+Both implement the :class:`dynsys.engines.protocol.Engine` interface
+(``run(gamma, *, n_impacts, transient=0, start=Start(), max_cycles=None, dense=0)``
+returning a :class:`~dynsys.model.records.RunResult`, and ``map_step``), share the
+impact law object (:data:`inelastic_impact`, :mod:`dynsys.step.impact`) and the run
+bookkeeping (:mod:`dynsys.engines.runlog`).
 
 Every run is bounded: by the number of impacts asked for and by a bound on
 plate cycles (:func:`default_max_cycles`), and the result says which bound

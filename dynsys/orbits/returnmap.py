@@ -263,7 +263,7 @@ def takeoff_map(phase: float, gamma: float, *, engine=None, impact_law=None) -> 
     phase = check_finite("phase", phase)
     _, phase = reduce_phase(phase)
     tau_s = model.takeoff_phase(gamma)
-    if not model.departs_immediately(phase, gamma, tau_s):
+    if not impact_law_for(impact_law).departs(phase, gamma, tau_s):
         raise ParameterError("phase", phase, "is not a departure phase: outside the take-off window "
                                              f"[{tau_s!r}, {math.pi - tau_s!r}] the ball cannot leave")
     _, f = mapper(engine, impact_law)
