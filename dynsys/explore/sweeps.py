@@ -171,7 +171,8 @@ def run_lanes(
     transient = check_nonnegative_int("transient", transient)
     start = start if start is not None else Start()
     n = g.shape[0]
-    shape = (n, n_impacts)
+    # filled one impact (a row) at a time, contiguous; returned as (n_gamma, n_impacts)
+    shape = (n_impacts, n)
     out_ph = np.empty(shape)
     out_cy = np.empty(shape, dtype=np.int64)
     out_w = np.empty(shape)
@@ -206,16 +207,17 @@ def run_lanes(
                 phase=np.where(step.failed, _takeoff_params(g)[0], state.phase),
                 cycle=np.where(step.failed, 0, state.cycle),
             )
-    return LaneRecords(gamma=g, phase=out_ph, cycle=out_cy, v_rel=out_w, stuck=out_st, flight=out_fl, ok=ok,
-                       fallbacks=fallbacks)
+    t = np.ascontiguousarray
+    return LaneRecords(gamma=g, phase=t(out_ph.T), cycle=t(out_cy.T), v_rel=t(out_w.T), stuck=t(out_st.T),
+                       flight=t(out_fl.T), ok=ok, fallbacks=fallbacks)
 
 
 def _store(step, j, ph, cy, w, st, fl):
-    ph[:, j] = step.phase
-    cy[:, j] = step.cycle
-    w[:, j] = step.v_rel
-    st[:, j] = step.stuck
-    fl[:, j] = step.flight
+    ph[j] = step.phase
+    cy[j] = step.cycle
+    w[j] = step.v_rel
+    st[j] = step.stuck
+    fl[j] = step.flight
 
 
 # -----------------------------------------------------------------------------

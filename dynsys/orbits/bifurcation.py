@@ -560,11 +560,13 @@ def probe(gamma: float, *, engine=None, impact_law=None, _ctx=None) -> Probe:
        (:func:`dynsys.orbits.returnmap.solve_orbit`); accept an attracting one.
        Else "not-converged", with the Lyapunov exponent of the iterates.
        The iteration stops early once the last ``4·MAX_INTERIOR_IMPACTS``
-       iterates are periodic to :data:`SETTLED_TOL` (further iterates would
+       iterates are periodic to :data:`dynsys.orbits.returnmap.SETTLED_TOL` (further iterates would
        repeat them to rounding).
 
     ``engine`` and ``impact_law`` as in :func:`dynsys.orbits.returnmap.impact_map`.
     """
+    from dynsys.orbits.returnmap import periodic_to_rounding
+
     gamma = check_gamma("gamma", gamma)
     ctx = _maps(_ctx, engine, impact_law)
     it = ctx.itinerary(gamma)
@@ -595,7 +597,7 @@ def probe(gamma: float, *, engine=None, impact_law=None, _ctx=None) -> Probe:
         logs.append(math.log(abs(d)) if d != 0.0 and math.isfinite(d) else None)
         if len(phases) > n_keep:
             del phases[0], cyc[0], logs[0]
-        if i + 1 < total and (i + 1) % n_keep == 0 and _periodic(phases, cyc):
+        if i + 1 < total and (i + 1) % n_keep == 0 and periodic_to_rounding(phases, cyc, MAX_INTERIOR_IMPACTS):
             settled = True
             break
     else:
@@ -632,20 +634,6 @@ def probe(gamma: float, *, engine=None, impact_law=None, _ctx=None) -> Probe:
                              phase=float(orb.phases[0]), lyapunov=lyap, itinerary=it)
     return Probe(gamma=gamma, signature=_NOT_CONVERGED, sticking=False, period=None, impacts=None,
                  multiplier=math.nan, phase=phi, lyapunov=lyap, itinerary=it)
-
-
-SETTLED_TOL: float = 1e-13
-"""Recurrence (rad) below which :func:`probe`'s iterates count as periodic to rounding."""
-
-
-def _periodic(phases, cyc) -> bool:
-    """The iterates repeat with some m <= MAX_INTERIOR_IMPACTS to SETTLED_TOL, with constant cycles."""
-    N = len(phases)
-    for m in range(1, MAX_INTERIOR_IMPACTS + 1):
-        if all(abs(_wrap(phases[i + m] - phases[i])) <= SETTLED_TOL for i in range(N - m)) and \
-                len({cyc[i + m] - cyc[i] for i in range(N - m)}) == 1:
-            return True
-    return False
 
 
 # -----------------------------------------------------------------------------

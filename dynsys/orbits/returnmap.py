@@ -694,10 +694,17 @@ def _run(eng, law, gamma, n, transient, st):
     return eng.run(gamma, n_impacts=n, transient=transient, start=st, **kw)
 
 
-def _settled(ph, max_period) -> bool:
-    N = len(ph)
-    for m in range(1, min(max_period, N // 2) + 1):
-        if max(abs(_wrap(ph[i + m] - ph[i])) for i in range(N - m)) <= SETTLED_TOL:
+def periodic_to_rounding(phases, cycles, max_impacts: int) -> bool:
+    """Do the recorded impacts repeat after some m <= ``max_impacts`` impacts to :data:`SETTLED_TOL`?
+
+    ``cycles`` (the impacts' plate cycles) must then also advance by a constant
+    number per m impacts.  Used to cut transients short: a state periodic to
+    rounding is where a longer transient would end as well.
+    """
+    N = len(phases)
+    for m in range(1, min(max_impacts, N // 2) + 1):
+        if all(abs(_wrap(phases[i + m] - phases[i])) <= SETTLED_TOL for i in range(N - m)) and \
+                len({int(cycles[i + m] - cycles[i]) for i in range(N - m)}) == 1:
             return True
     return False
 
@@ -709,7 +716,7 @@ def _find_within(eng, f, law, gamma, max_period, transient, tol, st) -> Periodic
     res = None
     if transient > SETTLE_TRANSIENT:
         res = _run(eng, law, gamma, n_rec, SETTLE_TRANSIENT, st)
-        if res.ok and _settled(res.impacts.phase, max_period):
+        if res.ok and periodic_to_rounding(res.impacts.phase, res.impacts.cycle, max_period):
             transient = SETTLE_TRANSIENT
         else:
             res = None
