@@ -197,6 +197,8 @@ def reduce_phase_array(tau, tau_lo=None):
     for _ in range(2):
         low = r < 0.0
         high = r >= TWO_PI
+        if not (low.any() or high.any()):
+            break  # the usual case: nothing to correct
         k = np.where(low, k - 1.0, np.where(high, k + 1.0, k))
         r = np.where(low, r + _C1 + _C2, np.where(high, (r - _C1) - _C2, r))
     return k.astype(np.int64), r
