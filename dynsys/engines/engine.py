@@ -317,14 +317,14 @@ class HeyokaEngine:
         with lock:
             return self._run(hy, ta, ctx, gamma, n_impacts, transient, start, max_cycles, dense, impact_law)
 
-    def map_step(self, phase: float, gamma: float, *, relative_velocity: float = -1.0):
+    def map_step(self, phase: float, gamma: float, *, relative_velocity: float = -1.0, impact_law=None):
         """One impact-map step on the heyoka flow (a two-impact run; see
         :func:`dynsys.engines.runlog.map_step_from_run`).  Interim until the
         variational-equation derivative lands (docs/engine-heyoka.md)."""
         from dynsys.engines.runlog import map_step_from_run
 
         _, phase = reduce_phase(phase)
-        return map_step_from_run(self, phase, gamma, relative_velocity)
+        return map_step_from_run(self, phase, gamma, relative_velocity, impact_law)
 
     def _run(self, hy, ta, ctx, gamma, n_impacts, transient, start, max_cycles, dense, impact_law):
         g, tau_s, tau_e = model.gamma_parameters(gamma)

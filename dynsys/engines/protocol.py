@@ -46,8 +46,12 @@ class Engine(Protocol):
         """Impacts from ``start`` (:class:`dynsys.model.records.Start`): a :class:`RunResult`."""
         ...
 
-    def map_step(self, phase: float, gamma: float, *, relative_velocity: float = -1.0) -> MapStep:
-        """One impact-map step from an impact at ``phase`` (rad) with landing velocity w⁻ (g/ω)."""
+    def map_step(self, phase: float, gamma: float, *, relative_velocity: float = -1.0,
+                 impact_law=None) -> MapStep:
+        """One impact-map step from an impact at ``phase`` (rad) with landing velocity w⁻ (g/ω).
+
+        ``impact_law`` (a :class:`dynsys.step.impact.ImpactLaw`) overrides the engine's own.
+        """
         ...
 
 

@@ -131,7 +131,7 @@ def _time_limit_message(max_cycles: float, n_done: int, n_target: int) -> str:
 
 
 
-def map_step_from_run(engine, phase: float, gamma: float, relative_velocity: float = -1.0):
+def map_step_from_run(engine, phase: float, gamma: float, relative_velocity: float = -1.0, impact_law=None):
     """One impact-map step made from a two-impact ``engine.run`` (for engines without their own).
 
     The ball arrives at the plate at ``phase`` with ``relative_velocity`` (< 0);
@@ -142,7 +142,8 @@ def map_step_from_run(engine, phase: float, gamma: float, relative_velocity: flo
     """
     from dynsys.step.kernel import MapStep, derivatives, failed_step
 
-    res = engine.run(gamma, n_impacts=2, start=Start(phase=phase, height=0.0, velocity=relative_velocity))
+    kw = {} if impact_law is None else {"impact_law": impact_law}
+    res = engine.run(gamma, n_impacts=2, start=Start(phase=phase, height=0.0, velocity=relative_velocity), **kw)
     rec = res.impacts
     if not res.ok or len(rec) < 2:
         return failed_step(res.message or f"{engine.name} run did not record the next impact",
