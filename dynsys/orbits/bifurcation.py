@@ -90,6 +90,8 @@ __all__ = [
     "KINDS",
     "ROOT_XTOL",
     "GRID_STEP",
+    "GRID_STEP_MAX",
+    "MAX_GRID_POINTS",
     "ITINERARY_MAX_IMPACTS",
     "INTERIOR_TRANSIENT",
     "MAX_INTERIOR_IMPACTS",
@@ -145,6 +147,14 @@ are computed to ~1e-15 with O(1) slopes, so this is the rounding floor)."""
 GRID_STEP: float = 5e-3
 """Default Γ step of the bracketing scan in :func:`cascade`.  Families narrower
 than this can be missed; they then lie inside a reported complex region."""
+
+GRID_STEP_MAX: float = GRID_STEP
+"""Coarsest scan step validated against the default scan in every band: with 0.01 band 3
+loses 2 of its 20 points, with 0.02 band 2 loses one (measured).  A coarser
+``grid_step`` is computed but its table says ``status="partial"`` and why."""
+
+MAX_GRID_POINTS: int = 200_000
+"""Bound on the probes of one cascade scan (~1 ms each): a finer ``grid_step`` is refused."""
 
 ITINERARY_MAX_IMPACTS: int = 64
 """Bound on landings followed from tau_s when looking for the sticking one."""
@@ -1193,7 +1203,11 @@ def cascade(band: int, *, grid_step: float = GRID_STEP, engine=None, impact_law=
     lo, hi = band_range(band)
     g_lo = lo + 1e-9
     g_hi = hi + min(0.05, 0.5 * (grazing_gamma(band + 1) - hi))
-    n = int(math.ceil((g_hi - g_lo) / grid_step))
+    n = math.ceil((g_hi - g_lo) / grid_step)
+    if n > MAX_GRID_POINTS:
+        raise ParameterError("grid_step", grid_step, f"needs {n:.3g} probes of band {band}, more than "
+                                                     f"MAX_GRID_POINTS = {MAX_GRID_POINTS}")
+    n = int(n)
     ctx = _Maps(engine, impact_law)
     probes = [probe(g_lo + (g_hi - g_lo) * i / n, _ctx=ctx) for i in range(n + 1)]
     # blocks: maximal runs of one simple signature ("family"), or of anything else ("complex")
@@ -1267,8 +1281,11 @@ def cascade(band: int, *, grid_step: float = GRID_STEP, engine=None, impact_law=
         else:
             sigs = {probes[j].signature for j in range(blk[1], blk[2] + 1)} - {_NOT_CONVERGED}
             families.append(Family(signature="complex", gamma_lo=e0, gamma_hi=e1, band=band, n_windows=len(sigs)))
-    status = "ok" if not problems else "partial"
     notes = list(problems)
+    if grid_step > GRID_STEP_MAX:
+        notes.append(f"grid_step {grid_step:g} is coarser than GRID_STEP_MAX = {GRID_STEP_MAX:g}: families "
+                     "narrower than the step can be missing (status partial)")
+    status = "ok" if not notes else "partial"
     if beyond:
         notes.append("located beyond the band end Γ*_%d = %.12g (left to band %d): %s" % (
             band, hi, band + 1, ", ".join(f"{p.kind} at Γ = {p.gamma:.12g}" for p in beyond)))
