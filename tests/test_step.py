@@ -176,3 +176,21 @@ def test_start_from_height_runs_on_the_kernel():
     s = res.impacts.time[0] - 0.4
     assert abs(float(_mp_gap(4.0, 0.4, 2.0, 1.5, s))) <= 1e-13
     assert all(_mp_gap(4.0, 0.4, 2.0, 1.5, s * j / 400) > 0 for j in range(1, 400))
+
+
+def test_cascade_grid_bounds():
+    coarse = bif.cascade(1, grid_step=0.5)
+    assert coarse.status == "partial" and "GRID_STEP_MAX" in coarse.message
+    with pytest.raises(ParameterError, match="MAX_GRID_POINTS"):
+        bif.cascade(1, grid_step=1e-300)
+
+
+@pytest.mark.parametrize("engine", ["kernel", "heyoka"])
+def test_orbit_cli_names_its_engine(engine):
+    import subprocess
+    import sys
+
+    out = subprocess.run([sys.executable, "-m", "dynsys.cli", "orbit", "--gamma", "4", "--json", "--engine", engine],
+                         capture_output=True, text=True, check=True).stdout
+    d = json.loads(out)
+    assert d["engine"] == engine and d["signature"] == "2T:IS"
