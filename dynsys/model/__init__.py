@@ -1,1 +1,1 @@
-"""The hybrid system: modes, take-off window, closed-form flight, result records."""
+"""The hybrid system: modes, take-off window, phase reduction, heyoka expressions, result records."""

@@ -55,7 +55,7 @@ from dynsys._validate import (
     check_positive_int,
 )
 from dynsys.model.hybrid import TWO_PI, reduce_phase, wrap_phase as _wrap
-from dynsys.engines.protocol import MapStep, resolve_engine
+from dynsys.engines.protocol import MapStep, default_engine_name, resolve_engine
 from dynsys.model.records import ImpactRecords, Start
 from dynsys.step.impact import impact_law_for
 
@@ -723,12 +723,14 @@ def _find_within(eng, f, law, gamma, max_period, transient, tol, st) -> Periodic
     if res is None:
         res = _run(eng, law, gamma, n_rec, transient, st)
     fallback = ""
-    if not res.ok and engine == "heyoka":
-        # heyoka can miss landings whose gap stays below its absolute tolerance
-        # (Γ -> 1⁺, flights ~1e-4 rad); the kernel brackets every landing.  The
-        # whole search is then the kernel's, and the result says so.
-        fallback = f"heyoka run failed ({res.message}); the search was repeated with the kernel engine; "
-        eng, f = mapper("kernel", law)
+    fallback_name = default_engine_name()
+    if not res.ok and engine != fallback_name:
+        # an integrating engine can miss landings whose gap stays below its absolute
+        # tolerance (heyoka at Γ -> 1⁺, flights ~1e-4 rad); the default (closed-form)
+        # engine brackets every landing.  The whole search is then that engine's,
+        # and the result says so.
+        fallback = f"{engine} run failed ({res.message}); the search was repeated with the {fallback_name} engine; "
+        eng, f = mapper(fallback_name, law)
         engine = eng.name
         res = _run(eng, law, gamma, n_rec, transient, st)
     if not res.ok:
