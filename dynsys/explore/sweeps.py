@@ -73,7 +73,7 @@ from dynsys.step.lanes import (  # noqa: F401  (the lane step lives in dynsys.st
     lane_map,
     takeoff_params as _takeoff_params,
 )
-from dynsys.step.limits import NEWTON_MAX_ITER  # noqa: F401
+from dynsys.step.limits import NEWTON_MAX_ITER, check_kernel_gamma  # noqa: F401
 from dynsys.model.records import Start
 
 __all__ = [
@@ -166,7 +166,7 @@ def run_lanes(
     """
     g = np.asarray(gammas, dtype=float).reshape(-1)
     for x in g:
-        check_gamma("gamma", float(x))
+        check_kernel_gamma("gamma", float(x))
     n_impacts = check_positive_int("n_impacts", n_impacts)
     transient = check_nonnegative_int("transient", transient)
     start = start if start is not None else Start()
@@ -490,7 +490,7 @@ def sweep(
     if g.size == 0:
         raise ParameterError("gammas", list(gammas), "must hold at least one Γ")
     for x in g:
-        check_gamma("gamma", float(x))
+        check_kernel_gamma("gamma", float(x))
     n_impacts = check_positive_int("n_impacts", n_impacts)
     transient = check_nonnegative_int("transient", transient)
     method = check_choice("method", method, METHODS)

@@ -31,11 +31,15 @@ from dynsys.step.flight import NEWTON_STEP_RTOL, gap_and_rate_array, gap_and_rat
 from dynsys.step.impact import INELASTIC, impact_law_for
 from dynsys.step.limits import NEWTON_MAX_ITER
 
-__all__ = ["LaneState", "LaneStep", "KERNELS", "CFUNC_UNROLL", "kernels", "lane_map", "initial_state",
+__all__ = ["LaneState", "LaneStep", "KERNELS", "CFUNC_UNROLL", "LANE_MAX_CYCLES", "kernels", "lane_map", "initial_state",
            "first_flight", "takeoff_params"]
 
 _MAX_PIECES_SAFETY = 4
 """Extra pieces beyond the bound from the longest possible flight."""
+
+LANE_MAX_CYCLES: float = 8.0
+"""Flights that can last longer than this many plate cycles (Γ ≳ 24) are solved by the
+scalar landing solve, O(1) per flight, instead of walking every piece in the lanes."""
 
 
 def _gap(s, gs, gc, a0):
@@ -366,12 +370,15 @@ def _landing(phi, g, tau_s, tau_e, kern):
     a0 = -2.0 * g * np.sin(0.5 * (phi - tau_s)) * np.sin(0.5 * (phi - tau_e))
     s_out = np.full(n, np.nan)
     w_out = np.full(n, np.nan)
-    todo = np.arange(n)
-    # bound on pieces from the longest possible flight, Flight.max_duration()
+    # bound on pieces from the longest possible flight, Flight.max_duration(); flights
+    # that could outlast LANE_MAX_CYCLES plate cycles (large Γ) go to the scalar solve,
+    # which examines only the stretches where the ball is inside the plate's band
     v0 = gcos
     smax = v0 + np.sqrt(v0 * v0 + 2.0 * (gsin + g))
-    n_pieces = int(np.ceil(np.max(smax) / math.pi)) + _MAX_PIECES_SAFETY if n else 0
-    fallback = np.zeros(n, dtype=bool)
+    long_ = smax > LANE_MAX_CYCLES * TWO_PI
+    fallback = long_.copy()
+    todo = np.nonzero(~long_)[0]
+    n_pieces = int(np.ceil(np.max(smax[todo]) / math.pi)) + _MAX_PIECES_SAFETY if todo.size else 0
     for j in range(n_pieces):
         if todo.size == 0:
             break
