@@ -490,7 +490,7 @@ def sweep(
     if g.size == 0:
         raise ParameterError("gammas", list(gammas), "must hold at least one Γ")
     for x in g:
-        check_kernel_gamma("gamma", float(x))
+        check_gamma("gamma", float(x))
     n_impacts = check_positive_int("n_impacts", n_impacts)
     transient = check_nonnegative_int("transient", transient)
     method = check_choice("method", method, METHODS)
