@@ -33,7 +33,7 @@ def _mp_gap(G, t0, h0, w0, s):
     return (G * mp.sin(t0) + h0) + (G * mp.cos(t0) + w0) * s - s * s / 2 - G * mp.sin(t0 + s)
 
 
-@pytest.mark.parametrize("band", [1, 2])
+@pytest.mark.parametrize("band", [1, 2, 3])
 def test_cascade_points_are_those_of_the_old_code(band):
     """Same kinds, signatures and Γ (≤ 1e-12) as the pre-issue-9 code (fixture written by it)."""
     old = json.load(open(FIXTURE))[str(band)]
