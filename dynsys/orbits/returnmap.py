@@ -597,9 +597,9 @@ def find_orbit(gamma: float, *, max_period: int | None = None, transient: int = 
 
     Procedure (every loop bounded):
 
-    1. run the engine for ``transient`` impacts (or only :data:`SETTLE_TRANSIENT`
-       if the recorded motion is then already periodic to :data:`SETTLED_TOL`:
-       the longer transient could change nothing), then record
+    1. run the engine for ``transient`` impacts (or only one of the shorter
+       :data:`SETTLE_TRANSIENTS` if the recorded motion is then already periodic
+       to :data:`SETTLED_TOL`: the longer transient could change nothing), then record
        ``2·(max_period + 1) + 16`` more (each take-off window holds at most one
        departure, so a period of n cycles has at most n impacts);
     2. for every m (impacts per period) whose last recorded phases recur after m
@@ -681,9 +681,10 @@ def find_orbit(gamma: float, *, max_period: int | None = None, transient: int = 
         cap = min(2 * cap, period_limit)
 
 
-SETTLE_TRANSIENT: int = 64
-"""First transient tried by :func:`find_orbit` (impacts): if the motion recorded
-after it is periodic to :data:`SETTLED_TOL`, the full transient is not run."""
+SETTLE_TRANSIENTS: tuple[int, ...] = (64, 512)
+"""Shorter transients tried first by :func:`find_orbit` (impacts): if the motion
+recorded after one is periodic to :data:`SETTLED_TOL`, the full transient is not
+run (|λ| = 0.9 settles to 1e-13 within ~300 impacts, a sticking orbit at once)."""
 
 SETTLED_TOL: float = 1e-13
 """Recurrence (rad) below which recorded impacts count as periodic to rounding."""
@@ -714,12 +715,15 @@ def _find_within(eng, f, law, gamma, max_period, transient, tol, st) -> Periodic
     engine = eng.name
     n_rec = 2 * (max_period + 1) + _RECORD_EXTRA
     res = None
-    if transient > SETTLE_TRANSIENT:
-        res = _run(eng, law, gamma, n_rec, SETTLE_TRANSIENT, st)
-        if res.ok and periodic_to_rounding(res.impacts.phase, res.impacts.cycle, max_period):
-            transient = SETTLE_TRANSIENT
-        else:
-            res = None
+    for short in SETTLE_TRANSIENTS:
+        if short >= transient:
+            break
+        r = _run(eng, law, gamma, n_rec, short, st)
+        if not r.ok:
+            break
+        if periodic_to_rounding(r.impacts.phase, r.impacts.cycle, max_period):
+            res, transient = r, short
+            break
     if res is None:
         res = _run(eng, law, gamma, n_rec, transient, st)
     fallback = ""
