@@ -12,8 +12,9 @@ Printed (every ratio is measured in this run; the machine load is printed with i
   ``elapsed_s`` is the old wall time on this machine at load ~1);
 * ``find_orbit`` median and max over 60 Γ in (1.05, 12);
 * the lanes: µs per computed impact for 1000 Γ × 1000 impacts (500 transient +
-  500 recorded) with :func:`dynsys.explore.sweeps.sweep` on 2 workers (pool
-  start-up and kernel compilation included);
+  500 recorded) with :func:`dynsys.explore.sweeps.sweep` on 2 workers, pool
+  start-up included: the first sweep of the process (kernel compilation included)
+  and a second, warm one;
 * start-up: ``python -c "import dynsys"`` and ``dynsys orbit --gamma 4 --json``
   wall time (fresh processes; best of 3);
 * with ``--paper``: ``dynsys paper`` wall time from a cold process.
@@ -161,8 +162,10 @@ def main(argv=None):
     print(f"find_orbit over 60 Γ in (1.05, 12): median {med * 1e3:.1f} ms, max {mx * 1e3:.0f} ms")
     n = 200 if a.quick else 1000
     us, st = bench_lanes(n, n)
-    res["lanes_us_per_computed_impact"] = us
-    print(f"lanes: {n} Γ x {n} impacts on 2 workers: {us:.3f} µs per computed impact (status {st})")
+    us_warm, _ = bench_lanes(n, n)
+    res["lanes_us_per_computed_impact"] = {"first": us, "warm": us_warm}
+    print(f"lanes: {n} Γ x {n} impacts on 2 workers: {us:.3f} µs per computed impact for the first sweep of "
+          f"the process (heyoka import and kernel compilation included), {us_warm:.3f} µs warm (status {st})")
     t_imp = wall_of([sys.executable, "-c", "import dynsys"])
     t_orb = wall_of([sys.executable, "-m", "dynsys.cli", "orbit", "--gamma", "4", "--json"])
     res["start_s"] = {"import": t_imp, "orbit_cli": t_orb}
