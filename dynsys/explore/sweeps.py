@@ -142,7 +142,8 @@ class LaneRecords:
 
 
 def run_lanes(
-    gammas, *, n_impacts: int, transient: int = 0, start: Start | None = None, kernel: str = "cfunc"
+    gammas, *, n_impacts: int, transient: int = 0, start: Start | None = None, kernel: str = "cfunc",
+    impact_law=None,
 ) -> LaneRecords:
     """Iterate :func:`lane_map` for many Γ at once in this process.
 
@@ -159,6 +160,8 @@ def run_lanes(
         its first landing with :func:`dynsys.step.flight.find_landing`.
     kernel : {"cfunc", "numpy"}, default "cfunc"
         See :func:`lane_map`.
+    impact_law : ImpactLaw, optional
+        See :func:`lane_map` (the lanes serve r = 0).
 
     Returns
     -------
@@ -193,7 +196,7 @@ def run_lanes(
         ok &= ~step.failed
     total = n_impacts + transient
     for i in range(i0, total):  # bounded: one impact per lane per pass
-        step = lane_map(state, kernel=kernel)
+        step = lane_map(state, kernel=kernel, impact_law=impact_law)
         fallbacks += step.fallbacks
         ok &= ~step.failed
         j = i - transient
