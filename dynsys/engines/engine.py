@@ -311,6 +311,10 @@ class HeyokaEngine:
         gamma, n_impacts, transient, start, max_cycles, dense = _check_run_args(
             gamma, n_impacts, transient, start, max_cycles, dense
         )
+        if getattr(impact_law, "restitution", 0.0):
+            # the callbacks here apply w⁺ = 0 only: refuse rather than silently drop r
+            raise ParameterError("impact_law", impact_law, "this heyoka engine integrates the completely inelastic "
+                                                           "impact (r = 0) only; use engine='kernel' for r > 0")
         import heyoka as hy
 
         ta, ctx, lock = _compiled(self.options)
