@@ -19,7 +19,7 @@ import pytest
 
 from dynsys._validate import ParameterError
 from dynsys.model.chatter import CHATTER_TOL, accumulation_time, acceleration_range, chatter_jump
-from dynsys.model.flight import Flight
+from dynsys.step.flight import Flight
 from dynsys.model.hybrid import TWO_PI, takeoff_phase
 from dynsys.model.records import Start, Status
 from dynsys.orbits import restitution as R

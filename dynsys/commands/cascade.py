@@ -16,6 +16,9 @@ def add_arguments(p) -> None:
     p.add_argument("--restitution", type=float, default=0.0,
                    help="ball-plate restitution r in (0, 1): the period-1 orbit's period-doubling cascade "
                         "(dynsys.orbits.restitution; --band is for r = 0)")
+    p.add_argument("--engine", choices=["kernel", "heyoka"], default="kernel",
+                   help="engine of every map step and orbit solve (default kernel: the closed-form step; "
+                        "heyoka: the integrated flow, much slower)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
 
 
@@ -30,7 +33,7 @@ def run(args) -> int:
         raise ParameterError("--band", None, "is required (or give --restitution R > 0)")
     check_positive_int("--band", args.band)
     check_positive("--grid-step", args.grid_step)
-    table = cascade(args.band, grid_step=args.grid_step)
+    table = cascade(args.band, grid_step=args.grid_step, engine=args.engine)
     if args.json:
         from dynsys.cli import emit_json
 
@@ -38,7 +41,7 @@ def run(args) -> int:
     else:
         lo, hi = table.gamma_range
         print(f"# band {table.band}: Γ in ({lo:.13f}, {hi:.13f}]; status {table.status}; "
-              f"scan step {table.grid_step:g}; {table.elapsed_s:.1f} s")
+              f"scan step {table.grid_step:g}; engine {table.engine}; {table.elapsed_s:.1f} s")
         if table.message:
             print(f"# {table.message}")
         print(f"{'Γ':>18}  {'kind':<18} {'before':<16} {'after':<16} note")

@@ -67,6 +67,7 @@ __all__ = [
     "next_takeoff_split",
     "reduce_phase",
     "reduce_phase_array",
+    "wrap_phase",
     "mode_parameters",
     "gamma_parameters",
     "build_equations",
@@ -199,14 +200,16 @@ def reduce_phase_array(tau, tau_lo=None):
     for _ in range(2):
         low = r < 0.0
         high = r >= TWO_PI
+        if not (low.any() or high.any()):
+            break  # the usual case: nothing to correct
         k = np.where(low, k - 1.0, np.where(high, k + 1.0, k))
         r = np.where(low, r + _C1 + _C2, np.where(high, (r - _C1) - _C2, r))
     return k.astype(np.int64), r
 
 
-def _wrapped_distance(a: float, b: float) -> float:
-    """Signed phase difference a - b wrapped to (-π, π]."""
-    d = math.fmod(a - b, TWO_PI)
+def wrap_phase(d: float) -> float:
+    """A phase difference wrapped to (-π, π] (rad)."""
+    d = math.fmod(d, TWO_PI)
     if d > math.pi:
         d -= TWO_PI
     elif d <= -math.pi:

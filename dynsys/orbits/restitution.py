@@ -30,7 +30,7 @@ the landing condition ``h(Δ; φ, w0) = 0`` gives
 and ``det J = r² w⁻_i / w⁻_{i+1}`` (Lyapunov sum 2 ln r per impact).  ``C`` and
 ``S`` steps end at tau_s whatever the input: their Jacobian is zero.
 
-The flight itself is the closed-form :class:`dynsys.model.flight.Flight`; all
+The flight itself is the closed-form :class:`dynsys.step.flight.Flight`; all
 calls go through :func:`_fly` (one adapter, so the engine behind it can change).
 """
 
@@ -47,7 +47,7 @@ from dynsys._validate import ParameterError, check_finite, check_positive_int
 from dynsys.config.effects import Effects
 from dynsys.engines.protocol import MapStep, failed_step
 from dynsys.model.chatter import CHATTER_TOL, MAX_CHATTER_IMPACTS, HopSequence, follow_hops
-from dynsys.model.flight import Flight, find_landing
+from dynsys.step.flight import Flight, find_landing
 from dynsys.model.hybrid import (TWO_PI, departs_immediately, excess_acceleration, next_takeoff_split,
                                  reduce_phase, takeoff_phase)
 from dynsys.model.records import Start, Status
