@@ -11,7 +11,8 @@ from __future__ import annotations
 
 import math
 
-from dynsys.commands.orbit import _multiplier_json
+from dynsys.model.records import multiplier_json
+from dynsys.orbits.returnmap import MAX_PERIOD
 from dynsys.orbits.restitution import cascade_r, find_orbit_r
 
 
@@ -26,7 +27,7 @@ def orbit_to_dict(orbit) -> dict:
         "impacts_per_period": len(orbit.pattern) if conv else None,
         "pattern": orbit.pattern if conv else None, "case": "other", "chatters": orbit.chatters,
         "phases": orbit.phases.tolist(), "relative_velocities": orbit.relative_velocities.tolist(),
-        "multipliers": [_multiplier_json(complex(z)) for z in orbit.multipliers],
+        "multipliers": [multiplier_json(z) for z in orbit.multipliers],
         "signature": orbit.signature,
         "residual": orbit.residual if math.isfinite(orbit.residual) else None,
         "status": orbit.status, "message": orbit.message, "reason": reason,
@@ -52,12 +53,12 @@ def run_orbit_command(args, drive) -> int:
     from dynsys.model.records import Start
 
     _restitution_flag(args.restitution)
-    orbit = find_orbit_r(drive.gamma, args.restitution, max_period=args.max_period, transient=args.transient,
+    orbit = find_orbit_r(drive.gamma, args.restitution, max_period=args.max_period or MAX_PERIOD, transient=args.transient,
                          start=Start(phase=args.start_phase))
     d = orbit_to_dict(orbit)
     d["units"]["velocity_scale_m_s"] = drive.velocity_scale_m_s
     d["units"]["time_scale_s"] = 1.0 / drive.omega
-    d["parameters"] = {**drive.to_dict(), "restitution": args.restitution, "max_period": args.max_period,
+    d["parameters"] = {**drive.to_dict(), "restitution": args.restitution, "max_period": args.max_period or MAX_PERIOD,
                        "transient": args.transient, "start_phase": args.start_phase, "engine": "closed-form"}
     if args.json:
         from dynsys.cli import emit_json

@@ -19,6 +19,18 @@ __all__ = ["Status", "Start", "ImpactRecords", "Trajectory", "RunResult", "json_
 # -----------------------------------------------------------------------------
 
 
+def multiplier_json(z) -> float | list:
+    """A Floquet multiplier for JSON: a float when real to rounding, else ``[re, im]``.
+
+    "Real to rounding" is ``|Im z| <= 1e-14 max(1, |z|)``: the imaginary part an
+    eigenvalue solver leaves on a real eigenvalue of a well-conditioned 2x2 matrix.
+    """
+    z = complex(z)
+    if abs(z.imag) <= 1e-14 * max(1.0, abs(z)):
+        return float(z.real) + 0.0
+    return [float(z.real), float(z.imag)]
+
+
 def json_ready(value):
     """``value`` with numpy arrays/scalars, enums, tuples and dataclasses made plain.
 
