@@ -124,7 +124,7 @@ class Engine(Protocol):
 
 
 ENGINES: dict[str, str] = {
-    "heyoka": "dynsys.engines.engine:HeyokaEngine",
+    "heyoka": "dynsys.engines.heyoka:HeyokaEngine",
     "closed-form": "dynsys.engines.engine:ClosedFormEngine",
 }
 """Engine name -> ``"module:Class"`` (imported on first use)."""

@@ -289,45 +289,84 @@ def mode_parameters(mode: Mode) -> tuple[float, float, float]:
     )
 
 
-def build_equations():
-    """The heyoka system and event equations.
+def build_equations(effects=None):
+    """The heyoka system and its impact event, built from the effects selected.
+
+    Only the pieces ``effects`` selects are built: without drag the system is
+    the paper's vacuum flight and no drag term or drag parameter is created
+    (so none is compiled).
+
+    Parameters
+    ----------
+    effects : dynsys.config.effects.Effects, optional
+        Default: the paper's model (no drag).  Restitution does not change the
+        flow (it acts at impacts only), so it does not enter the equations.
 
     Returns
     -------
     dict
-        ``sys`` (list of (var, rhs) pairs), ``vars`` (h, w), ``impact``,
-        ``takeoff`` and ``window_end`` event expressions, and ``edge``, the
-        take-off and window-end events merged into one (the engine uses it).  The caller attaches
-        callbacks and directions (impact: downward; take-off and window end:
-        any, since the sign of sin((t - tau)/2) alternates between cycles).
+        ``sys`` (list of (var, rhs) pairs for the scaled gap h/σ and relative
+        velocity w/σ, σ = :func:`gap_scale`), ``vars`` (h, w), ``impact`` (the
+        impact event, armed by ``hy.par[PAR_FLIGHT]``, downward crossings),
+        ``apex`` (quadratic drag only: the ball's absolute velocity
+        v = σ w + Γ cos tau, whose downward zero flips the drag's sign; else
+        None), ``drag`` (the law or None), ``par_drag`` / ``par_drag_sign``
+        (indices of the dimensionless coefficient β or κ and of sign(v), or
+        None) and ``n_pars`` (length of the parameter vector).
+
+    Notes
+    -----
+    In flight, dimensionless (Eq. (3) with drag added):
+
+    * vacuum: ``h'' = Γ sin tau - 1``;
+    * linear (Stokes) drag: ``h'' = Γ sin tau - 1 - β v``;
+    * quadratic drag: ``h'' = Γ sin tau - 1 - κ |v| v``, written ``-κ s v²``
+      with s = sign(v) a runtime parameter (v decreases monotonically in
+      flight, so s flips at most once, at the apex event).
+
+    ``Γ sin tau - 1`` is written in the factored form of the module docstring;
+    tau_s and tau_e there are the vacuum window edges whatever the drag (they
+    only factor the plate term; the drag-modified window is
+    :func:`dynsys.model.drag.takeoff_window`).
     """
     import heyoka as hy
 
+    drag = None if effects is None else effects.drag
+    law = None if drag is None else drag.law
     h, w = hy.make_vars("h", "w")
     t = hy.time
     gam = hy.par[PAR_GAMMA]
     tau_s = hy.par[PAR_TAU_S]
     tau_e = hy.par[PAR_TAU_E]
-    p_flight, p_depart, p_stuck = hy.par[PAR_FLIGHT], hy.par[PAR_DEPART], hy.par[PAR_STUCK]
+    p_flight = hy.par[PAR_FLIGHT]
     inv_scale = hy.par[PAR_INV_SCALE]
     excess = -2.0 * gam * hy.sin(0.5 * (t - tau_s)) * hy.sin(0.5 * (t - tau_e))
     # h, w here are the gap and relative velocity divided by gap_scale(Γ).
-    # In STUCK the ball moves with the plate: h and w stay at exactly zero.
-    sys = [(h, w), (w, (1.0 - p_stuck) * inv_scale * excess)]
-    # Take-off and window end use the single factor of the excess acceleration
-    # that vanishes there: sin((t - tau_s)/2) is zero exactly at the upward
-    # crossings of Γ sin t = 1 (Eq. (1)), sin((t - tau_e)/2) at the downward
-    # ones.  Unlike the full product, neither vanishes at the instant its mode
-    # is entered (a take-off is a root of the product): heyoka can miss a later
-    # root in a step whose start is itself a root of the event function.
-    #
-    # Take-off (STUCK) and window end (DEPART) are never armed together, so they
-    # share one event equation: one event polynomial less in every step.
+    accel = inv_scale * excess
+    n_pars, par_drag, par_sign, apex = N_PARS, None, None, None
+    if law is not None:
+        par_drag = n_pars
+        n_pars += 1
+        coef = hy.par[par_drag]
+        # ball velocity / σ: v/σ = w + Γ cos(t)/σ
+        v_scaled = w + inv_scale * gam * hy.cos(t)
+        if law == "linear":
+            accel = accel - coef * v_scaled
+        else:
+            par_sign = n_pars
+            n_pars += 1
+            sign = hy.par[par_sign]
+            # -κ |v| v / σ = -κ s σ (v/σ)²
+            accel = accel - coef * sign * v_scaled * v_scaled / inv_scale
+            apex = v_scaled
+    sys = [(h, w), (w, accel)]
     return {
         "sys": sys,
         "vars": (h, w),
         "impact": p_flight * h + (1.0 - p_flight),
-        "takeoff": p_stuck * hy.sin(0.5 * (t - tau_s)) + (1.0 - p_stuck),
-        "window_end": p_depart * hy.sin(0.5 * (t - tau_e)) + (1.0 - p_depart),
-        "edge": p_stuck * hy.sin(0.5 * (t - tau_s)) + p_depart * hy.sin(0.5 * (t - tau_e)) + p_flight,
+        "apex": apex,
+        "drag": law,
+        "par_drag": par_drag,
+        "par_drag_sign": par_sign,
+        "n_pars": n_pars,
     }

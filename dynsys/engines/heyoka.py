@@ -1,0 +1,708 @@
+"""The heyoka engine: the hybrid system integrated by heyoka's Taylor method.
+
+Event scheme (``docs/engine-heyoka.md``)
+----------------------------------------
+Only flights are integrated.  A flight starts at a departure with the ball on
+the plate (gap h = 0, relative velocity w = 0) and ends at the impact event
+``h = 0`` (downward), a *terminal* event without a callback: ``propagate_until``
+returns at the landing, and Python applies the impact law.  What follows an
+impact is known without integrating:
+
+* inside the take-off window the collision is instantaneous and the next
+  flight departs at once;
+* otherwise the ball sticks until the next take-off instant 2πk + tau_s
+  (Eq. (1)), in closed form (:func:`dynsys.model.hybrid.next_takeoff_split`):
+  sticking is never integrated.
+
+So a flight costs one ``propagate_until`` round trip.  The impact event is
+armed from the departure instant, where the gap has a double root (triple
+after a stick).  heyoka does not report that root (its direction is not
+downward), but it can miss a *second* root in a step whose start is a root;
+every step is therefore bounded by :data:`MAX_STEP` and the event is armed at
+once only when the landing cannot come within the first step: a flight from a
+departure at phase φ lasts at least 2(tau_e - φ) (h'' > 0 until tau_e), so the
+event is armed at once if tau_e - φ >= :data:`ARM_AT_ONCE`.  Later departures
+(and Γ → 1, where the whole window is shorter) fly masked to tau_e first (a
+second round trip), where h > 0 and h' > 0 make the start of the next step
+regular.
+
+Compile once: one integrator per (tol, high_accuracy, drag law) per process,
+reused for every Γ and coefficient (Γ, tau_s, tau_e, 1/σ and the drag
+coefficient are ``hy.par`` runtime parameters); a second, variational one
+(``hy.var_ode_sys``, derivatives with respect to the initial state and time)
+serves :meth:`HeyokaEngine.map_step`.
+
+Units: phase tau = ωt (rad), lengths g/ω², velocities g/ω.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import threading
+from typing import Callable
+
+import numpy as np
+
+from dynsys._validate import ParameterError, check_finite, check_gamma, check_positive
+from dynsys.config.effects import Effects
+from dynsys.engines import engine as _common
+from dynsys.engines.protocol import MapStep, failed_step
+from dynsys.model import hybrid as model
+from dynsys.model.drag import takeoff_window
+from dynsys.model.flight import Flight, find_landing
+from dynsys.model.hybrid import TWO_PI, WINDOW_EDGE_TOL, Mode, reduce_phase
+from dynsys.model.records import RunResult, Start, Status, Trajectory
+
+__all__ = [
+    "DEFAULT_TOL",
+    "MAX_STEP",
+    "ARM_AT_ONCE",
+    "EngineOptions",
+    "HeyokaEngine",
+    "compile_count",
+    "compiled_system",
+]
+
+DEFAULT_TOL: float = 2.220446049250313e-16
+"""Default heyoka tolerance: double-precision machine epsilon (heyoka's own default)."""
+
+REDUCE_EVERY: float = 4.0 * TWO_PI
+"""A flight still going at integrator time REDUCE_EVERY + 2π (rad) pauses so the time
+can be reduced to [0, 2π) (keeps ``sin(t)`` accurate to ~1e-15 rad); departures
+are reduced every time."""
+
+MAX_STEPS_PER_CHUNK: int = 200_000
+"""Bound on Taylor steps in one propagate call."""
+
+MAX_STEP: float = 1.1
+"""Bound on every Taylor step, rad.  heyoka's own steps for this system are
+0.8-1.04 rad at tol = eps (0.5-0.7 at 1e-10), so the bound costs little; it
+makes the first step after a departure provably shorter than the flight when
+the impact event is armed at once (see :data:`ARM_AT_ONCE`)."""
+
+ARM_AT_ONCE: float = 0.625 * MAX_STEP
+"""A departure at phase φ arms the impact event at once when tau_e - φ >= this
+(rad): the flight then lasts >= 2(tau_e - φ) >= 1.25 MAX_STEP, beyond the first
+step (measured: flight / (tau_e - φ) >= 2.000 for Γ in [1.001, 100])."""
+
+NEAR_ONE_GAMMA: float = 1e-6
+"""Below Γ - 1 = NEAR_ONE_GAMMA, flights are integrated with steps of at most four
+take-off-window widths (heyoka's polynomial root finder fails on event
+polynomials spanning the many orders of magnitude between a 1e-5 rad flight
+and a 1 rad step)."""
+
+SHORT_FIRST_FLIGHT: float = 1e-6
+"""A first flight from contact shorter than this (rad) is solved in closed form."""
+
+START_CONTACT_TOL: float = 1e-12
+"""A start whose height above the plate is at most this times ``gap_scale(Γ)``
+(g/ω²) has its first flight solved in closed form (vacuum only): its landing,
+if any, comes closer to the start than event detection resolves."""
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class EngineOptions:
+    """Accuracy settings of the heyoka engine.
+
+    Parameters
+    ----------
+    tol : float, default :data:`DEFAULT_TOL` (2.22e-16)
+        heyoka's tolerance (mixed absolute/relative).  Must be in (0, 1).
+    high_accuracy : bool, default False
+        heyoka's ``high_accuracy`` mode (compensated summation; slower).
+    """
+
+    tol: float = DEFAULT_TOL
+    high_accuracy: bool = False
+
+    def __post_init__(self):
+        tol = check_positive("tol", self.tol)
+        if not tol < 1.0:
+            raise ParameterError("tol", self.tol, "must be < 1")
+        object.__setattr__(self, "tol", tol)
+        if not isinstance(self.high_accuracy, bool):
+            raise ParameterError("high_accuracy", self.high_accuracy, "must be True or False")
+
+
+# -----------------------------------------------------------------------------
+# compiled integrators (once per process per structure)
+# -----------------------------------------------------------------------------
+
+_CACHE: dict = {}
+_CACHE_LOCK = threading.Lock()
+_COMPILES = [0]
+
+
+def compile_count() -> int:
+    """How many heyoka integrators this process has compiled (for tests/benchmarks)."""
+    return _COMPILES[0]
+
+
+class _Compiled:
+    __slots__ = ("ta", "eq", "lock", "rhs", "oc_impact", "oc_apex", "oc_time", "oc_steps", "oc_nf")
+
+
+def _structure(effects: Effects):
+    """The part of the effects that changes the compiled system (coefficients do not)."""
+    return None if effects.drag is None else effects.drag.law
+
+
+def _compiled(opts: EngineOptions, effects: Effects | None = None, variational: bool = False) -> _Compiled:
+    """The integrator for (options, effects structure), compiled on first use."""
+    effects = Effects() if effects is None else effects
+    key = (opts.tol, opts.high_accuracy, _structure(effects), variational)
+    with _CACHE_LOCK:
+        hit = _CACHE.get(key)
+        if hit is not None:
+            return hit
+        import heyoka as hy
+
+        eq = model.build_equations(effects)
+        neg = hy.event_direction.negative
+        # cooldown 0 on the impact: a run never restarts at a landing (the state is
+        # reset to contact, where the event has no downward root), and an automatic
+        # cooldown would hide the genuine second impact of a very short flight.
+        events = [hy.t_event(eq["impact"], direction=neg, cooldown=0.0)]
+        if eq["apex"] is not None:
+            events.append(hy.t_event(eq["apex"], direction=neg))
+        pars = [2.0, 0.0, 0.0, 1.0, 0.0, 0.0, 1.0] + [0.0] * (eq["n_pars"] - model.N_PARS)
+        sys = eq["sys"]
+        if variational:
+            sys = hy.var_ode_sys(sys, hy.var_args.vars | hy.var_args.time, order=1)
+        ta = hy.taylor_adaptive(sys, [0.0] * (6 if variational else 2) + ([0.0, 0.0] if variational else []),
+                                pars=pars, t_events=events, tol=opts.tol, high_accuracy=opts.high_accuracy)
+        _COMPILES[0] += 1
+        c = _Compiled()
+        c.ta, c.eq, c.lock = ta, eq, threading.Lock()
+        h, w = eq["vars"]
+        c.rhs = hy.cfunc([eq["sys"][0][1], eq["sys"][1][1]], [h, w]) if variational else None
+        c.oc_impact = hy.taylor_outcome(-1)  # terminal event 0 stopped the integration (-i-1)
+        c.oc_apex = hy.taylor_outcome(-2)
+        c.oc_time = hy.taylor_outcome.time_limit
+        c.oc_steps = hy.taylor_outcome.step_limit
+        c.oc_nf = hy.taylor_outcome.err_nf_state
+        _CACHE[key] = c
+        return c
+
+
+def compiled_system(options: EngineOptions | None = None, effects: Effects | None = None):
+    """The compiled integrator's right-hand side, as heyoka holds it (for inspection and tests).
+
+    Returns the list of (variable, expression) pairs of the integrator that
+    :class:`HeyokaEngine` with these options and effects runs, and its number
+    of runtime parameters: ``(sys, n_pars)``.
+    """
+    c = _compiled(options or EngineOptions(), effects)
+    return c.ta.sys, len(c.ta.pars)
+
+
+# -----------------------------------------------------------------------------
+# the engine
+# -----------------------------------------------------------------------------
+
+
+class HeyokaEngine:
+    """The hybrid system integrated by heyoka (Taylor method with event detection).
+
+    Parameters
+    ----------
+    options : EngineOptions, optional
+        Tolerance and accuracy mode; default :class:`EngineOptions()`
+        (tol = :data:`DEFAULT_TOL`).
+    effects : Effects, optional
+        The model's effects (default: the paper's, no drag).  Drag is
+        compiled into the system; its coefficient is made dimensionless with
+        ``frequency_hz`` and ``g``.  Restitution r > 0 is not implemented in
+        this engine (see ``docs/engine-heyoka.md``).
+    frequency_hz, g : float
+        Drive frequency (Hz) and gravity (m/s²) for the drag coefficient's
+        conversion (defaults: the paper's 20 Hz and standard gravity).
+
+    Notes
+    -----
+    The integrator is compiled on first use and cached per process for each
+    distinct (options, drag law); runs at different Γ reuse it (Γ is
+    ``hy.par[0]``).  A run holds a lock on the shared integrator: use
+    processes, not threads, for parallel sweeps.
+    """
+
+    name = "heyoka"
+
+    def __init__(self, options: EngineOptions | None = None, *, effects: Effects | None = None,
+                 frequency_hz: float | None = None, g: float | None = None):
+        from dynsys.config.params import PAPER_FREQUENCY_HZ, STANDARD_GRAVITY
+
+        if options is None:
+            options = EngineOptions()
+        elif not isinstance(options, EngineOptions):
+            raise ParameterError("options", options, "must be a dynsys.EngineOptions")
+        if effects is None:
+            effects = Effects()
+        elif not isinstance(effects, Effects):
+            raise ParameterError("effects", effects, "must be a dynsys.config.effects.Effects")
+        if effects.restitution != 0.0:
+            raise ParameterError(
+                "effects.restitution", effects.restitution,
+                "restitution r > 0 is not implemented in the heyoka engine yet (r = 0 only)",
+            )
+        self.options = options
+        self.effects = effects
+        self.frequency_hz = check_positive("frequency_hz", PAPER_FREQUENCY_HZ if frequency_hz is None else frequency_hz)
+        self.g = check_positive("g", STANDARD_GRAVITY if g is None else g)
+        d = effects.drag
+        self.drag_law = None if d is None else d.law
+        self.drag_coefficient = 0.0 if d is None else d.dimensionless(frequency_hz=self.frequency_hz, g=self.g)
+        """Dimensionless drag coefficient β = b/ω or κ = k g/ω² (0 without drag)."""
+
+    def __repr__(self):
+        return f"HeyokaEngine(options={self.options!r}, effects={self.effects!r})"
+
+    # -- setup shared by run and map_step --------------------------------------
+
+    def _load(self, c: _Compiled, gamma: float):
+        """Load Γ's runtime parameters; return (sigma, window start, window end)."""
+        g, tau_s, tau_e = model.gamma_parameters(gamma)
+        sigma = model.gap_scale(g)
+        p = c.ta.pars
+        p[model.PAR_GAMMA], p[model.PAR_TAU_S], p[model.PAR_TAU_E] = g, tau_s, tau_e
+        p[model.PAR_INV_SCALE] = 1.0 / sigma
+        p[model.PAR_FLIGHT] = 1.0
+        if c.eq["par_drag"] is not None:
+            p[c.eq["par_drag"]] = self.drag_coefficient
+        ws, we = takeoff_window(g, self.drag_law, self.drag_coefficient)
+        return sigma, ws, we
+
+    # -- runs --------------------------------------------------------------------
+
+    def run(
+        self,
+        gamma: float,
+        *,
+        n_impacts: int,
+        transient: int = 0,
+        start: Start | None = None,
+        max_cycles: float | None = None,
+        dense: int = 0,
+        impact_law: Callable = _common.inelastic_impact,
+    ) -> RunResult:
+        """Run until ``transient + n_impacts`` impacts or ``max_cycles`` cycles.
+
+        Parameters
+        ----------
+        gamma : float
+            Γ > 1 (dimensionless).
+        n_impacts : int
+            Impacts to record after the transient (>= 1).
+        transient : int, default 0
+            Impacts to run and discard first.
+        start : Start, optional
+            Initial condition; default: at rest on the plate at phase 0.
+        max_cycles : float, optional
+            Bound on plate cycles; default :func:`dynsys.engines.engine.default_max_cycles`.
+        dense : int, default 0
+            Samples per plate cycle of a dense trajectory over the recorded part
+            (0: none).  Sticking intervals are sampled with gap 0.
+        impact_law : callable, default :func:`dynsys.engines.engine.inelastic_impact`
+            ``law(phase, gamma, tau_s) -> Mode``; the default is inlined (and,
+            with drag, uses the drag-modified window).
+
+        Returns
+        -------
+        RunResult
+        """
+        gamma, n_impacts, transient, start, max_cycles, dense = _common._check_run_args(
+            gamma, n_impacts, transient, start, max_cycles, dense
+        )
+        c = _compiled(self.options, self.effects)
+        with c.lock:
+            return self._run(c, gamma, n_impacts, transient, start, max_cycles, dense, impact_law)
+
+    def _run(self, c, gamma, n_impacts, transient, start, max_cycles, dense, impact_law):
+        ta = c.ta
+        st, pars = ta.state, ta.pars
+        sigma, ws, we = self._load(c, gamma)
+        g = gamma
+        tau_s_vac = model.takeoff_phase(g)
+        law = None if impact_law is _common.inelastic_impact else impact_law
+        quad = c.eq["par_drag_sign"]
+        log = _common._Log()
+        imp_k, imp_t, imp_tl, imp_w, imp_stuck = log.imp_k, log.imp_t, log.imp_tl, log.imp_w, log.imp_stuck
+        dep_k, dep_t, dep_tl, dep_after = log.dep_k, log.dep_t, log.dep_tl, log.dep_after
+        fine = 4.0 * (we - ws) if g - 1.0 < NEAR_ONE_GAMMA else 0.0
+        max_dt = min(MAX_STEP, fine) if fine else MAX_STEP
+        arm_at_once = ARM_AT_ONCE if not fine else math.inf
+        edge_lo, edge_hi = ws + WINDOW_EDGE_TOL, we - WINDOW_EDGE_TOL
+        ws_lo = ws - WINDOW_EDGE_TOL
+        ws_hi_wrap = TWO_PI + ws_lo
+        total = n_impacts + transient
+        k0, ph0 = reduce_phase(start.phase)
+        oc_impact, oc_apex, oc_time, oc_steps, oc_nf = c.oc_impact, c.oc_apex, c.oc_time, c.oc_steps, c.oc_nf
+        propagate = ta.propagate_until
+        drag_v = self.drag_coefficient
+
+        def departs(ph):
+            # the inelastic impact law on the phase mod 2π (see
+            # dynsys.model.hybrid.departs_immediately; with drag on its window)
+            if law is not None:
+                return law(ph, g, tau_s_vac) is Mode.DEPART
+            ph = ph - TWO_PI * math.floor(ph / TWO_PI)
+            if ph <= edge_lo:
+                return ph >= ws_lo or ph >= TWO_PI + ws_lo
+            return ph < edge_hi
+
+        samples = []
+        status, message = Status.COMPLETED, ""
+        want_dense = dense > 0 and transient == 0
+        offset = k0
+        n = 0
+
+        def impact(t, tl, w):
+            """Record an impact at frame time (t, tl), apply the law; return the
+            departure (cycles to add, (hi, lo) reduced time) or None (run over, stuck)."""
+            imp_k.append(offset)
+            imp_t.append(t)
+            imp_tl.append(tl)
+            imp_w.append(w)
+            if departs(t + tl):
+                imp_stuck.append(False)
+                k, ph = reduce_phase(t)
+                hi = ph + tl  # renormalise the double-length pair
+                dep = (hi, tl - (hi - ph))
+            else:
+                imp_stuck.append(True)
+                if n + 1 >= total:
+                    return None  # the run ends stuck: no take-off recorded
+                k, hi = self._takeoff(t + tl, ws)
+                dep = (hi, 0.0)
+            dep_k.append(offset + k)
+            dep_t.append(dep[0])
+            dep_tl.append(dep[1])
+            dep_after.append(len(imp_t) - 1)
+            return k, dep
+
+        def takeoff_from_rest(ph):
+            k, hi = (0, ph) if departs(ph) else self._takeoff(ph, ws)
+            dep_k.append(offset + k)
+            dep_t.append(hi)
+            dep_tl.append(0.0)
+            dep_after.append(-1)
+            return k, (hi, 0.0)
+
+        # ---- the first flight ------------------------------------------------
+        st[0] = 0.0
+        st[1] = 0.0
+        pars[model.PAR_FLIGHT] = 1.0
+        ta.dtime = (ph0, 0.0)
+        departure = None  # (hi, lo): a departure from contact is pending
+        if start.on_plate:
+            k, departure = takeoff_from_rest(ph0)
+            offset += k
+        elif start.height == 0.0 and start.velocity < 0.0:
+            # hits the plate at the start instant: the impact law here, not an event root
+            nxt = impact(ph0, 0.0, start.velocity)
+            n = 1
+            if nxt is not None:
+                offset += nxt[0]
+                departure = nxt[1]
+        elif start.height <= START_CONTACT_TOL * sigma and self.drag_law is None:
+            fl = Flight(g, ph0, start.height, start.velocity)
+            land = find_landing(fl, tau_s_vac)
+            if start.height == 0.0 and land.duration > SHORT_FIRST_FLIGHT:
+                # leaves upwards: the gap stays >= w s/2 > 0 for s <= w/(Γ+1)
+                # (|h''| <= Γ+1); fly that long disarmed, and on to the window end if
+                # the window has begun by then (h'' > 0 there)
+                st[1] = start.velocity / sigma
+                t_arm = ph0 + start.velocity / (g + 1.0)
+                _, ph_arm = reduce_phase(t_arm)
+                if departs(ph_arm):
+                    t_arm += _window_rest(ph_arm, we)
+                pars[model.PAR_FLIGHT] = 0.0
+                res = propagate(t_arm, max_delta_t=max_dt, c_output=want_dense)
+                pars[model.PAR_FLIGHT] = 1.0
+                if want_dense and res[4] is not None:
+                    samples.append((offset, ph0, ta.time, res[4]))
+            else:
+                # a landing closer to the start than event detection resolves:
+                # this flight in closed form
+                k, ph = reduce_phase(ph0 + land.duration)
+                offset += k
+                ta.dtime = (ph, 0.0)
+                nxt = impact(ph, 0.0, min(land.relative_velocity, 0.0))
+                n = 1
+                if nxt is not None:
+                    offset += nxt[0]
+                    departure = nxt[1]
+        else:
+            st[0] = start.height / sigma
+            st[1] = start.velocity / sigma
+        if quad is not None and departure is None:
+            pars[quad] = 1.0 if start.velocity + g * math.cos(ph0) > 0.0 else -1.0
+
+        # ---- flights: one propagate per flight ------------------------------
+        phases = [(transient, False), (total, True)] if (dense and transient) else [(total, dense > 0)]
+        t_lim = REDUCE_EVERY + TWO_PI
+        p_flight = model.PAR_FLIGHT
+        for target, want_dense in phases:
+            while n < target:
+                if departure is not None:
+                    # a flight from contact: state (0, 0) at the departure time
+                    t_now = departure[0]
+                    ta.dtime = departure
+                    st[0] = 0.0
+                    st[1] = 0.0
+                    departure = None
+                    if quad is not None:
+                        pars[quad] = 1.0 if math.cos(t_now) > 0.0 else -1.0
+                        ta.reset_cooldowns()
+                    if 0.0 < we - t_now < arm_at_once:
+                        # a late departure: fly disarmed to the window end (h'' > 0
+                        # until then, no landing), where the gap is regular
+                        elapsed = offset - k0 + (t_now - ph0) / TWO_PI
+                        t_end = min(we, t_now + (max_cycles - elapsed) * TWO_PI)
+                        pars[p_flight] = 0.0
+                        res = propagate(t_end, 0, max_dt, None, False, want_dense)
+                        pars[p_flight] = 1.0
+                        if want_dense and res[4] is not None:
+                            samples.append((offset, t_now, ta.time, res[4]))
+                        if res[0] != oc_time:
+                            status, message = _failure(res[0], c, gamma)
+                            break
+                        t_now = ta.time
+                else:
+                    t_now = ta.time
+                remaining = max_cycles - (offset - k0 + (t_now - ph0) / TWO_PI)
+                if remaining <= 0.0:
+                    status = Status.TIME_LIMIT
+                    break
+                t_bound = t_now + remaining * TWO_PI
+                t_stop = t_bound if t_bound < t_lim else t_lim
+                res = propagate(t_stop, MAX_STEPS_PER_CHUNK, max_dt, None, False, want_dense)
+                oc = res[0]
+                if want_dense and res[4] is not None:
+                    samples.append((offset, t_now, ta.time, res[4]))
+                if oc == oc_impact:
+                    # the impact law, inlined (see `impact` for the general path)
+                    t, tl = ta.dtime
+                    w = st[1] * sigma
+                    n += 1
+                    if law is None:
+                        imp_k.append(offset)
+                        imp_t.append(t)
+                        imp_tl.append(tl)
+                        imp_w.append(w)
+                        ph = t - TWO_PI * math.floor(t / TWO_PI) + tl
+                        if (ph >= ws_lo if ph <= edge_lo else ph < edge_hi) or ph >= ws_hi_wrap:
+                            imp_stuck.append(False)
+                            k, ph = reduce_phase(t)
+                            hi = ph + tl
+                            departure = (hi, tl - (hi - ph))
+                        else:
+                            imp_stuck.append(True)
+                            if n >= total:
+                                continue
+                            k, hi = self._takeoff(t + tl, ws)
+                            departure = (hi, 0.0)
+                        offset += k
+                        dep_k.append(offset)
+                        dep_t.append(departure[0])
+                        dep_tl.append(departure[1])
+                        dep_after.append(len(imp_t) - 1)
+                        continue
+                    n -= 1
+                    nxt = impact(t, tl, float(w))
+                    n += 1
+                    if nxt is not None:
+                        offset += nxt[0]
+                        departure = nxt[1]
+                    continue
+                if oc == oc_apex:
+                    pars[quad] = -1.0  # the ball's velocity changed sign: drag now points up
+                    continue
+                if oc == oc_time:
+                    if t_stop == t_bound:
+                        status = Status.TIME_LIMIT
+                        break
+                    # a long flight: reduce the time and go on (2π-periodic equations)
+                    offset += _set_reduced_time(ta, *ta.dtime)
+                    continue
+                status, message = _failure(oc, c, gamma)
+                break
+            if status != Status.COMPLETED:
+                break
+        if status == Status.TIME_LIMIT:
+            message = _common._time_limit_message(max_cycles, max(n - transient, 0), n_impacts)
+        if departure is not None:
+            t_end = departure[0]
+        else:
+            t_end = ta.time
+        cycles = offset - k0 + (t_end - ph0) / TWO_PI
+        traj = _sample_dense(samples, g, dense, sigma) if dense else None
+        return RunResult(
+            status=status,
+            message=message,
+            gamma=gamma,
+            impacts=log.build(g, transient),
+            transient=transient,
+            trajectory=traj,
+            engine=self.name,
+            cycles=cycles,
+        )
+
+    @staticmethod
+    def _takeoff(t: float, ws: float) -> tuple[int, float]:
+        """Next take-off at or after time t: (whole cycles, ws) (closed form, Eq. (1);
+        see :func:`dynsys.model.hybrid.next_takeoff_split`, here on the window with drag)."""
+        k, ph = reduce_phase(t)
+        if ph - ws > WINDOW_EDGE_TOL:
+            k += 1
+        return k, ws
+
+    # -- one map step with its derivative -----------------------------------------
+
+    def map_step(self, phase: float, gamma: float, *, relative_velocity: float = -1.0) -> MapStep:
+        """One impact-map step from an impact at ``phase``, with its derivative.
+
+        The ball meets the plate at ``phase`` (rad) with landing velocity
+        ``relative_velocity`` (g/ω; the completely inelastic impact forgets it).
+        It departs at once inside the take-off window, else at the next
+        take-off instant (closed form), and heyoka's variational integrator
+        (``hy.var_ode_sys`` with respect to the initial state and the initial
+        time) follows the flight to the impact event.  The derivative is
+
+            dφ'/dφ = dt_L/dt0 = -(∂h/∂t0)/(∂h/∂t)  at the landing t_L,
+            dw⁻'/dφ = ∂w/∂t0 + ẇ(t_L) dt_L/dt0,
+
+        the saltation of the impact event (its time moves with the initial
+        time); after a stick the take-off phase does not depend on the impact
+        phase (saltation at take-off: zero), so both derivatives are 0.  In
+        vacuum this equals the closed form Δ (1 - Γ sin φ)/(-w⁻)
+        (``docs/engine-heyoka.md``).
+
+        Returns
+        -------
+        MapStep
+            Phase of the next impact mod 2π (rad), cycles, its landing relative
+            velocity (g/ω), flight time and stick time (rad), stuck flag and
+            departure phase, and the derivatives (``derivative`` rad/rad,
+            ``velocity_derivative`` g/ω per rad; the w⁻ column is 0 for r = 0).
+        """
+        gamma = check_gamma("gamma", gamma)
+        phase = check_finite("phase", phase)
+        check_finite("relative_velocity", relative_velocity)
+        _, phase = reduce_phase(phase)
+        c = _compiled(self.options, self.effects, variational=True)
+        with c.lock:
+            return self._map_step(c, phase, gamma)
+
+    def _map_step(self, c, phase, gamma):
+        ta = c.ta
+        st, pars = ta.state, ta.pars
+        sigma, ws, we = self._load(c, gamma)
+        g = gamma
+        fine = 4.0 * (we - ws) if g - 1.0 < NEAR_ONE_GAMMA else 0.0
+        max_dt = min(MAX_STEP, fine) if fine else MAX_STEP
+        ph = phase - TWO_PI * math.floor(phase / TWO_PI)
+        if ws - WINDOW_EDGE_TOL <= ph < we - WINDOW_EDGE_TOL or ph >= TWO_PI + ws - WINDOW_EDGE_TOL:
+            k0, dep, stuck, stick = 0, phase, False, 0.0
+        else:
+            k0, dep = self._takeoff(phase, ws)
+            stuck = True
+            stick = (k0 * TWO_PI - phase) + dep
+        # contact at t0 = dep; variational state: ∂x/∂x0 = I, ∂x/∂t0 = -f(x0, t0)
+        quad = c.eq["par_drag_sign"]
+        if quad is not None:
+            pars[quad] = 1.0 if math.cos(dep) > 0.0 else -1.0
+        ta.dtime = (dep, 0.0)
+        f0 = c.rhs(np.zeros(2), pars=pars, time=dep)
+        st[:] = (0.0, 0.0, 1.0, 0.0, -float(f0[0]), 0.0, 1.0, -float(f0[1]))
+        ta.reset_cooldowns()
+        t_bound = dep + 2.0 * (g + 1.0) + TWO_PI + 10.0  # beyond any flight (parabola reaches -Γ)
+        rest = we - dep
+        if 0.0 < rest < (ARM_AT_ONCE if not fine else math.inf):
+            pars[model.PAR_FLIGHT] = 0.0
+            res = ta.propagate_until(we, max_delta_t=max_dt)
+            pars[model.PAR_FLIGHT] = 1.0
+            if res[0] != c.oc_time:
+                return failed_step(_failure(res[0], c, g)[1], stuck=stuck, stick_time=stick, departure_phase=dep)
+        while True:  # bounded: at most one apex event, then the impact or the bound
+            res = ta.propagate_until(t_bound, max_delta_t=max_dt, max_steps=MAX_STEPS_PER_CHUNK)
+            if res[0] == c.oc_apex:
+                pars[quad] = -1.0
+                continue
+            break
+        if res[0] != c.oc_impact:
+            msg = "no landing before the flight bound" if res[0] == c.oc_time else _failure(res[0], c, g)[1]
+            return failed_step(msg, stuck=stuck, stick_time=stick, departure_phase=dep)
+        t, tl = ta.dtime
+        w_s = float(st[1])
+        delta = (t - dep) + tl
+        k1, nxt = reduce_phase(t)
+        nxt += tl
+        if nxt >= TWO_PI:
+            k1, nxt = k1 + 1, nxt - TWO_PI
+        elif nxt < 0.0:
+            k1, nxt = k1 - 1, nxt + TWO_PI
+        w = w_s * sigma
+        if stuck:
+            a = b = 0.0
+        else:
+            h_t0, w_t0 = float(st[4]), float(st[7])
+            if w_s == 0.0:
+                a, b = -math.copysign(math.inf, h_t0), math.nan
+            else:
+                a = -h_t0 / w_s  # dt_L/dt0: saltation of the impact event
+                f1 = c.rhs(np.array([0.0, w_s]), pars=pars, time=t + tl)
+                b = (w_t0 + float(f1[1]) * a) * sigma
+        return MapStep(ok=True, phase=nxt, cycles=k0 + k1, relative_velocity=w, flight_time=delta, stuck=stuck,
+                       stick_time=stick, departure_phase=dep, derivative=a, velocity_derivative=b,
+                       message="grazing landing" if w_s == 0.0 else "")
+
+
+def _window_rest(ph: float, we: float) -> float:
+    """Time (rad) from phase ph (mod 2π, inside the window) to the window end."""
+    return we - ph if ph <= we else we + TWO_PI - ph
+
+
+def _set_reduced_time(ta, hi: float, lo: float) -> int:
+    """Reduce the integrator's double-length time to [0, 2π); return the whole cycles removed."""
+    if 0.0 <= hi < TWO_PI:
+        return 0
+    k, ph = reduce_phase(hi)
+    s = ph + lo  # renormalise the double-length pair
+    ta.dtime = (s, lo - (s - ph))
+    return k
+
+
+def _failure(oc, c, gamma) -> tuple[Status, str]:
+    if oc == c.oc_steps:
+        return Status.FAILED, f"heyoka reached {MAX_STEPS_PER_CHUNK} steps without an impact (Γ={gamma!r})"
+    if oc == c.oc_nf:
+        return Status.FAILED, f"heyoka produced a non-finite state (Γ={gamma!r})"
+    return Status.FAILED, f"heyoka stopped with {oc!r} (Γ={gamma!r})"
+
+
+def _sample_dense(samples, gamma, per_cycle, sigma) -> Trajectory | None:
+    """Dense samples on a grid of ``per_cycle`` points per cycle; stuck intervals have gap 0."""
+    if not samples:
+        return None
+    dt = TWO_PI / per_cycle
+    a0 = samples[0][0] * TWO_PI + samples[0][1]
+    a1 = samples[-1][0] * TWO_PI + samples[-1][2]
+    first = math.ceil(a0 / dt - 1e-12)
+    last = math.floor(a1 / dt + 1e-12)
+    t = np.arange(first, last + 1) * dt
+    h = np.zeros_like(t)
+    w = np.zeros_like(t)
+    for offset, t0, t1, co in samples:
+        base = offset * TWO_PI
+        sel = (t >= base + t0 - 1e-12) & (t <= base + t1 + 1e-12)
+        if not sel.any():
+            continue
+        grid = np.clip(t[sel] - base, t0, t1)
+        vals = np.array(co(np.ascontiguousarray(grid, dtype=float)), copy=True).reshape(len(grid), -1)
+        h[sel] = vals[:, 0] * sigma
+        w[sel] = vals[:, 1] * sigma
+    yp = gamma * np.sin(t)
+    vp = gamma * np.cos(t)
+    return Trajectory(time=t, ball_position=yp + h, ball_velocity=vp + w, plate_position=yp, plate_velocity=vp, gap=h)
