@@ -61,6 +61,7 @@ __all__ = [
     "EngineOptions",
     "HeyokaEngine",
     "compile_count",
+    "round_trips",
     "compiled_system",
 ]
 
@@ -134,13 +135,24 @@ _CACHE_LOCK = threading.Lock()
 _COMPILES = [0]
 
 
+_TRIPS = [0]
+
+
 def compile_count() -> int:
     """How many heyoka integrators this process has compiled (for tests/benchmarks)."""
     return _COMPILES[0]
 
 
+def round_trips() -> int:
+    """How many ``propagate_until`` calls (Python round trips) :meth:`HeyokaEngine.run`
+    has made in this process (for tests/benchmarks: at most one per flight except
+    late departures, see the module docstring)."""
+    return _TRIPS[0]
+
+
 class _Compiled:
-    __slots__ = ("ta", "eq", "lock", "rhs", "oc_impact", "oc_apex", "oc_time", "oc_steps", "oc_nf")
+    __slots__ = ("ta", "eq", "lock", "rhs", "x_in", "f_out", "loaded", "oc_impact", "oc_apex", "oc_time",
+                 "oc_steps", "oc_nf")
 
 
 def _structure(effects: Effects):
@@ -177,6 +189,8 @@ def _compiled(opts: EngineOptions, effects: Effects | None = None, variational: 
         c.ta, c.eq, c.lock = ta, eq, threading.Lock()
         h, w = eq["vars"]
         c.rhs = hy.cfunc([eq["sys"][0][1], eq["sys"][1][1]], [h, w]) if variational else None
+        c.x_in, c.f_out = np.zeros(2), np.zeros(2)
+        c.loaded = None
         c.oc_impact = hy.taylor_outcome(-1)  # terminal event 0 stopped the integration (-i-1)
         c.oc_apex = hy.taylor_outcome(-2)
         c.oc_time = hy.taylor_outcome.time_limit
@@ -262,6 +276,10 @@ class HeyokaEngine:
 
     def _load(self, c: _Compiled, gamma: float):
         """Load Γ's runtime parameters; return (sigma, window start, window end)."""
+        key = (gamma, self.drag_coefficient)
+        if c.loaded is not None and c.loaded[0] == key:
+            c.ta.pars[model.PAR_FLIGHT] = 1.0
+            return c.loaded[1]
         g, tau_s, tau_e = model.gamma_parameters(gamma)
         sigma = model.gap_scale(g)
         p = c.ta.pars
@@ -271,6 +289,7 @@ class HeyokaEngine:
         if c.eq["par_drag"] is not None:
             p[c.eq["par_drag"]] = self.drag_coefficient
         ws, we = takeoff_window(g, self.drag_law, self.drag_coefficient)
+        c.loaded = (key, (sigma, ws, we))
         return sigma, ws, we
 
     # -- runs --------------------------------------------------------------------
@@ -442,6 +461,7 @@ class HeyokaEngine:
         # ---- flights: one propagate per flight ------------------------------
         phases = [(transient, False), (total, True)] if (dense and transient) else [(total, dense > 0)]
         t_lim = REDUCE_EVERY + TWO_PI
+        trips = 0
         p_flight = model.PAR_FLIGHT
         for target, want_dense in phases:
             while n < target:
@@ -461,6 +481,7 @@ class HeyokaEngine:
                         elapsed = offset - k0 + (t_now - ph0) / TWO_PI
                         t_end = min(we, t_now + (max_cycles - elapsed) * TWO_PI)
                         pars[p_flight] = 0.0
+                        trips += 1
                         res = propagate(t_end, 0, max_dt, None, False, want_dense)
                         pars[p_flight] = 1.0
                         if want_dense and res[4] is not None:
@@ -477,6 +498,7 @@ class HeyokaEngine:
                     break
                 t_bound = t_now + remaining * TWO_PI
                 t_stop = t_bound if t_bound < t_lim else t_lim
+                trips += 1
                 res = propagate(t_stop, MAX_STEPS_PER_CHUNK, max_dt, None, False, want_dense)
                 oc = res[0]
                 if want_dense and res[4] is not None:
@@ -530,6 +552,7 @@ class HeyokaEngine:
                 break
             if status != Status.COMPLETED:
                 break
+        _TRIPS[0] += trips
         if status == Status.TIME_LIMIT:
             message = _common._time_limit_message(max_cycles, max(n - transient, 0), n_impacts)
         if departure is not None:
@@ -614,9 +637,12 @@ class HeyokaEngine:
         if quad is not None:
             pars[quad] = 1.0 if math.cos(dep) > 0.0 else -1.0
         ta.dtime = (dep, 0.0)
-        f0 = c.rhs(np.zeros(2), pars=pars, time=dep)
-        st[:] = (0.0, 0.0, 1.0, 0.0, -float(f0[0]), 0.0, 1.0, -float(f0[1]))
-        ta.reset_cooldowns()
+        x, f = c.x_in, c.f_out
+        x[0] = x[1] = 0.0
+        c.rhs(x, pars=pars, time=dep, outputs=f)
+        st[:] = (0.0, 0.0, 1.0, 0.0, -f[0], 0.0, 1.0, -f[1])
+        if quad is not None:
+            ta.reset_cooldowns()  # the apex event's cooldown from the previous flight
         t_bound = dep + 2.0 * (g + 1.0) + TWO_PI + 10.0  # beyond any flight (parabola reaches -Γ)
         rest = we - dep
         if 0.0 < rest < (ARM_AT_ONCE if not fine else math.inf):
@@ -652,8 +678,9 @@ class HeyokaEngine:
                 a, b = -math.copysign(math.inf, h_t0), math.nan
             else:
                 a = -h_t0 / w_s  # dt_L/dt0: saltation of the impact event
-                f1 = c.rhs(np.array([0.0, w_s]), pars=pars, time=t + tl)
-                b = (w_t0 + float(f1[1]) * a) * sigma
+                x[1] = w_s
+                c.rhs(x, pars=pars, time=t + tl, outputs=f)
+                b = (w_t0 + f[1] * a) * sigma
         return MapStep(ok=True, phase=nxt, cycles=k0 + k1, relative_velocity=w, flight_time=delta, stuck=stuck,
                        stick_time=stick, departure_phase=dep, derivative=a, velocity_derivative=b,
                        message="grazing landing" if w_s == 0.0 else "")

@@ -1,0 +1,288 @@
+"""The heyoka engine: round trips per flight, the variational map step, effects and drag.
+
+References are closed forms (the 1-D map derivative of docs/model.md, the
+linear-drag flight of dynsys.model.drag, the drag take-off condition solved by
+bisection here) or the closed-form engine.  Tolerances say why.
+"""
+
+import math
+
+import numpy as np
+import pytest
+
+from dynsys import ClosedFormEngine, HeyokaEngine, ParameterError, Start, simulate
+from dynsys.config.effects import Drag, Effects
+from dynsys.engines import heyoka as hey
+from dynsys.engines.protocol import get_engine
+from dynsys.model.drag import linear_drag_gap, linear_drag_landing, takeoff_window
+from dynsys.model.hybrid import TWO_PI, excess_acceleration, takeoff_phase
+
+HEY = HeyokaEngine()
+BAND1 = (2.0, 3.5, 4.0)
+BAND2 = (4.7, 6.5, 7.0)
+
+
+def wrap(d):
+    d = np.mod(np.asarray(d), TWO_PI)
+    return np.minimum(d, TWO_PI - d)
+
+
+# -- layout --------------------------------------------------------------------
+
+
+def test_registry_names_the_moved_engine():
+    assert type(get_engine("heyoka")) is HeyokaEngine
+    assert HeyokaEngine.__module__ == "dynsys.engines.heyoka"
+
+
+# -- one round trip per flight ------------------------------------------------
+
+
+@pytest.mark.parametrize("G", BAND1 + BAND2)
+def test_one_propagate_per_flight(G):
+    """Band-1/band-2 orbits: every flight costs one propagate_until (issue 9).
+
+    Their departures are all early in the window (tau_e - φ >= ARM_AT_ONCE), so
+    no flight needs the window-end leg; a stick is skipped in closed form.  The
+    only extra trips allowed are time reductions of flights longer than
+    REDUCE_EVERY (none at these Γ).
+    """
+    n = 400
+    before = hey.round_trips()
+    res = HEY.run(G, n_impacts=n, transient=100)
+    assert res.ok
+    assert hey.round_trips() - before <= n + 100
+
+
+def test_runs_agree_with_the_closed_form_engine():
+    """Impact phases equal the closed-form engine's to a few ulp per impact (stable orbits)."""
+    for G in BAND1 + BAND2 + (1.05, 9.0):
+        a = HEY.run(G, n_impacts=300)
+        b = ClosedFormEngine().run(G, n_impacts=300)
+        assert len(a.impacts) == len(b.impacts) == 300
+        assert np.max(wrap(a.impacts.phase - b.impacts.phase)) < 1e-12
+        assert np.array_equal(a.impacts.stuck, b.impacts.stuck)
+        assert a.cycles == pytest.approx(b.cycles, abs=1e-12)
+
+
+def test_late_departure_flies_to_the_window_end():
+    """A departure after tau_e - ARM_AT_ONCE: its short flight is found (no missed landing)."""
+    G = 4.0
+    tau_s = takeoff_phase(G)
+    tau_e = math.pi - tau_s
+    for rest in (0.6, 0.3, 1e-3, 1e-6):
+        phase = tau_e - rest
+        res = HEY.run(G, n_impacts=2, start=Start(phase=phase, height=0.0, velocity=-1.0))
+        ref = ClosedFormEngine().run(G, n_impacts=2, start=Start(phase=phase, height=0.0, velocity=-1.0))
+        assert res.ok
+        # short flights: the landing to ~ulp of the times involved
+        assert abs(res.impacts.time[1] - ref.impacts.time[1]) < 1e-12
+
+
+# -- the variational map step ------------------------------------------------------
+
+
+def _closed_form_derivatives(G, phase, delta, w):
+    """dφ'/dφ = Δ(1 - Γ sin φ)/(-w⁻) and dw⁻'/dφ (docs/model.md; w⁻(φ) = Γcosφ - Δ - Γcos(φ+Δ))."""
+    a = delta * (-excess_acceleration(phase, G)) / (-w)
+    b = -G * math.sin(phase) - (a - 1.0) + G * math.sin(phase + delta) * a
+    return a, b
+
+
+@pytest.mark.parametrize("G", BAND1 + BAND2)
+def test_map_step_derivative_is_the_closed_form(G):
+    """heyoka's variational derivative equals the closed form to ~1e-12 (relative to 1 + |value|).
+
+    The closed form is evaluated at heyoka's own Δ and w⁻, so the comparison
+    isolates the derivative (variational equations + impact saltation).  The
+    error of either is a few ulp times the condition of the flight (Δ up to
+    ~4π, |Γ| <= 7): 1e-12 leaves two orders of margin.  Sticking steps have
+    derivative exactly 0 (saltation at take-off).
+    """
+    tau_s = takeoff_phase(G)
+    n_stuck = n_inst = 0
+    for phase in np.linspace(0.0, TWO_PI, 41)[:-1]:
+        m = HEY.map_step(phase, G)
+        assert m.ok
+        if m.stuck:
+            n_stuck += 1
+            assert m.derivative == 0.0 and m.velocity_derivative == 0.0
+            assert m.departure_phase == tau_s
+            continue
+        n_inst += 1
+        a, b = _closed_form_derivatives(G, phase, m.flight_time, m.relative_velocity)
+        assert abs(m.derivative - a) <= 1e-12 * (1.0 + abs(a))
+        assert abs(m.velocity_derivative - b) <= 1e-12 * (1.0 + abs(b))
+    assert n_stuck and n_inst
+
+
+@pytest.mark.parametrize("G", BAND1 + BAND2 + (1.05,))
+def test_map_step_equals_the_closed_form_map(G):
+    """Next phase, cycles, w⁻ and flags equal the closed-form flight's (find_landing) to 1e-12."""
+    from dynsys.model.flight import Flight, find_landing
+    from dynsys.model.hybrid import departs_immediately, next_takeoff_split, reduce_phase
+
+    tau_s = takeoff_phase(G)
+    for phase in np.linspace(0.0, TWO_PI, 29)[:-1]:
+        m = HEY.map_step(phase, G)
+        if departs_immediately(phase, G, tau_s):
+            k0, dep = 0, phase
+        else:
+            k0, dep = next_takeoff_split(phase, G, tau_s)
+        land = find_landing(Flight(G, dep), tau_s)
+        k1, nxt = reduce_phase(dep + land.duration)
+        assert m.cycles == k0 + k1
+        assert wrap(m.phase - nxt) < 1e-12
+        assert abs(m.relative_velocity - land.relative_velocity) < 1e-12 * (1 + abs(land.relative_velocity))
+        assert abs(m.flight_time - land.duration) < 1e-12 * (1 + land.duration)
+
+
+def test_map_step_derivative_predicts_a_perturbed_step():
+    """Independent check of the derivative's meaning: φ'(φ+ε) - φ'(φ) ≈ a ε, error O(ε²)."""
+    G, phase = 4.0, 0.9
+    m = HEY.map_step(phase, G)
+    for eps in (1e-4, 1e-5):
+        mp = HEY.map_step(phase + eps, G)
+        mm = HEY.map_step(phase - eps, G)
+        central = ((mp.phase - mm.phase + math.pi) % TWO_PI - math.pi) / (2 * eps)
+        assert abs(central - m.derivative) < 50 * eps * eps + 1e-9
+
+
+def test_map_step_compiles_once():
+    HEY.map_step(1.0, 4.0)
+    before = hey.compile_count()
+    for G in (2.0, 4.0, 7.0):
+        HEY.map_step(0.5, G)
+    assert hey.compile_count() == before
+
+
+# -- effects: the system built from what is selected ---------------------------------
+
+
+def test_no_drag_term_without_drag():
+    """The paper's model compiles no drag parameter and no drag term (issue 11 item 1)."""
+    sys, n_pars = hey.compiled_system(effects=Effects())
+    text = " ".join(str(rhs) for _, rhs in sys)
+    assert n_pars == 7
+    assert "p7" not in text and "cos" not in text  # the drag term carries Γ cos t (ball velocity)
+    sys_l, n_l = hey.compiled_system(effects=Effects(drag=Drag(law="linear", coefficient=1.0)))
+    assert n_l == 8 and "p7" in " ".join(str(r) for _, r in sys_l)
+    sys_q, n_q = hey.compiled_system(effects=Effects(drag=Drag(law="quadratic", coefficient=1.0)))
+    assert n_q == 9 and "p8" in " ".join(str(r) for _, r in sys_q)
+
+
+def test_drag_coefficients_share_one_integrator():
+    """Compiled per effects *structure*: a new coefficient does not recompile."""
+    HeyokaEngine(effects=Effects(drag=Drag(law="linear", coefficient=0.5))).run(4.0, n_impacts=2)
+    before = hey.compile_count()
+    for b in (0.1, 1.0, 3.0):
+        HeyokaEngine(effects=Effects(drag=Drag(law="linear", coefficient=b))).run(4.0, n_impacts=2)
+    assert hey.compile_count() == before
+
+
+def test_restitution_is_refused_with_a_clear_error():
+    with pytest.raises(ParameterError, match="restitution"):
+        HeyokaEngine(effects=Effects(restitution=0.5))
+
+
+def test_simulate_takes_effects():
+    eff = Effects(drag=Drag(law="linear", coefficient=1.0))
+    res = simulate(4.0, n_impacts=5, effects=eff)
+    assert res.ok and res.engine == "heyoka"
+    with pytest.raises(ParameterError):
+        simulate(4.0, n_impacts=5, effects=eff, engine="closed-form")
+
+
+# -- drag ------------------------------------------------------------------------
+
+
+def _beta(b_per_s, f_hz=20.0):
+    return b_per_s / (2 * math.pi * f_hz)
+
+
+def _bisect_root(f, a, b):
+    fa = f(a)
+    for _ in range(200):
+        m = 0.5 * (a + b)
+        if m in (a, b):
+            break
+        if (f(m) > 0) == (fa > 0):
+            a, fa = m, f(m)
+        else:
+            b = m
+    return 0.5 * (a + b)
+
+
+@pytest.mark.parametrize("law, coef", [("linear", 0.05), ("linear", 0.5), ("quadratic", 0.01)])
+def test_drag_takeoff_window_solves_the_contact_condition(law, coef):
+    """tau_s, tau_e are the roots of Γ sin τ - 1 - D(Γ cos τ) (Eq. (1) with drag), found here by bisection."""
+    G = 4.0
+
+    def E(t):
+        u = G * math.cos(t)
+        return G * math.sin(t) - 1 - (coef * u if law == "linear" else coef * abs(u) * u)
+
+    ts, te = takeoff_window(G, law, coef)
+    assert abs(ts - _bisect_root(E, 0.0, math.pi / 2)) < 1e-14
+    assert abs(te - _bisect_root(E, math.pi / 2, 1.5 * math.pi)) < 1e-14
+
+
+@pytest.mark.parametrize("G, b", [(2.0, 0.8), (4.0, 0.8), (4.0, 8.0), (7.0, 0.8)])
+def test_linear_drag_landing_matches_the_closed_form(G, b):
+    """Every flight of a linear-drag run lands where the exponential flight does, to <= 1e-12 rad.
+
+    The closed form (dynsys.model.drag.linear_drag_gap) is solved independently
+    (grid + bisection + Newton) from each recorded departure.
+    """
+    eff = Effects(drag=Drag(law="linear", coefficient=b))
+    eng = HeyokaEngine(effects=eff)
+    beta = eng.drag_coefficient
+    assert beta == pytest.approx(_beta(b))
+    res = eng.run(G, n_impacts=30, transient=5)
+    assert res.ok
+    rec = res.impacts
+    worst = 0.0
+    for i in range(1, len(rec)):
+        dep = rec.takeoff_phase[i - 1]
+        s_ref = linear_drag_landing(G, dep, beta)
+        worst = max(worst, abs(rec.flight_duration[i] - s_ref))
+        # and the landing velocity of the closed form
+        _, w_ref = linear_drag_gap(s_ref, G, dep, beta)
+        assert abs(rec.v_rel[i] - w_ref) < 1e-11 * (1 + abs(w_ref))
+    assert worst < 1e-12
+    # stuck impacts take off at the drag window's tau_s
+    ts, _ = takeoff_window(G, "linear", beta)
+    stuck = rec.stuck & ~np.isnan(rec.takeoff_phase)
+    if stuck.any():
+        assert np.max(np.abs(rec.takeoff_phase[stuck] - ts)) < 1e-15
+
+
+@pytest.mark.parametrize("law", ["linear", "quadratic"])
+def test_drag_to_zero_converges_to_the_paper_model_at_rate_one(law):
+    """|φ'(c) - φ'(0)| ∝ c as the drag coefficient c → 0 (first order in c).
+
+    One map step from a fixed impact (Γ = 4, band 1); successive ratios of the
+    deviation for c/10 steps must be 10 to within 5 % (second-order terms are
+    c² ~ 1e-6 relative at the largest c).
+    """
+    G, phase = 4.0, 0.8
+    ref = HEY.map_step(phase, G)
+    devs = []
+    for c in (1e-1, 1e-2, 1e-3):
+        eng = HeyokaEngine(effects=Effects(drag=Drag(law=law, coefficient=c if law == "linear" else c * 100)))
+        m = eng.map_step(phase, G)
+        devs.append(abs((m.phase - ref.phase + math.pi) % TWO_PI - math.pi))
+    r1, r2 = devs[0] / devs[1], devs[1] / devs[2]
+    assert 9.5 < r1 < 10.5 and 9.5 < r2 < 10.5
+
+
+def test_drag_map_step_derivative_matches_perturbation():
+    """With drag (no closed form for the derivative) the variational derivative predicts a perturbed step."""
+    eng = HeyokaEngine(effects=Effects(drag=Drag(law="quadratic", coefficient=1.0)))
+    G, phase, eps = 4.0, 0.9, 1e-5
+    m = eng.map_step(phase, G)
+    mp, mm = eng.map_step(phase + eps, G), eng.map_step(phase - eps, G)
+    central = ((mp.phase - mm.phase + math.pi) % TWO_PI - math.pi) / (2 * eps)
+    assert abs(central - m.derivative) < 1e-7 * (1 + abs(m.derivative))
+    cw = (mp.relative_velocity - mm.relative_velocity) / (2 * eps)
+    assert abs(cw - m.velocity_derivative) < 1e-7 * (1 + abs(m.velocity_derivative))
