@@ -164,7 +164,7 @@ def test_no_drag_term_without_drag():
     sys, n_pars = hey.compiled_system(effects=Effects())
     text = " ".join(str(rhs) for _, rhs in sys)
     assert n_pars == 7
-    assert "p7" not in text and "cos" not in text  # the drag term carries Γ cos t (ball velocity)
+    assert "p7" not in text  # the drag coefficient would be par[7]
     sys_l, n_l = hey.compiled_system(effects=Effects(drag=Drag(law="linear", coefficient=1.0)))
     assert n_l == 8 and "p7" in " ".join(str(r) for _, r in sys_l)
     sys_q, n_q = hey.compiled_system(effects=Effects(drag=Drag(law="quadratic", coefficient=1.0)))

@@ -160,17 +160,19 @@ def _structure(effects: Effects):
     return None if effects.drag is None else effects.drag.law
 
 
-def _compiled(opts: EngineOptions, effects: Effects | None = None, variational: bool = False) -> _Compiled:
-    """The integrator for (options, effects structure), compiled on first use."""
+def _compiled(opts: EngineOptions, effects: Effects | None = None, variational: bool = False,
+              factored: bool = False) -> _Compiled:
+    """The integrator for (options, effects structure, form of the excess acceleration),
+    compiled on first use."""
     effects = Effects() if effects is None else effects
-    key = (opts.tol, opts.high_accuracy, _structure(effects), variational)
+    key = (opts.tol, opts.high_accuracy, _structure(effects), variational, factored)
     with _CACHE_LOCK:
         hit = _CACHE.get(key)
         if hit is not None:
             return hit
         import heyoka as hy
 
-        eq = model.build_equations(effects)
+        eq = model.build_equations(effects, factored=factored)
         neg = hy.event_direction.negative
         # cooldown 0 on the impact: a run never restarts at a landing (the state is
         # reset to contact, where the event has no downward root), and an automatic
@@ -200,14 +202,18 @@ def _compiled(opts: EngineOptions, effects: Effects | None = None, variational: 
         return c
 
 
-def compiled_system(options: EngineOptions | None = None, effects: Effects | None = None):
+def _factored(gamma: float) -> bool:
+    return gamma - 1.0 < model.NEAR_ONE_FORM
+
+
+def compiled_system(options: EngineOptions | None = None, effects: Effects | None = None, gamma: float = 4.0):
     """The compiled integrator's right-hand side, as heyoka holds it (for inspection and tests).
 
     Returns the list of (variable, expression) pairs of the integrator that
-    :class:`HeyokaEngine` with these options and effects runs, and its number
-    of runtime parameters: ``(sys, n_pars)``.
+    :class:`HeyokaEngine` with these options and effects runs at ``gamma``, and
+    its number of runtime parameters: ``(sys, n_pars)``.
     """
-    c = _compiled(options or EngineOptions(), effects)
+    c = _compiled(options or EngineOptions(), effects, factored=_factored(gamma))
     return c.ta.sys, len(c.ta.pars)
 
 
@@ -286,6 +292,11 @@ class HeyokaEngine:
         p[model.PAR_GAMMA], p[model.PAR_TAU_S], p[model.PAR_TAU_E] = g, tau_s, tau_e
         p[model.PAR_INV_SCALE] = 1.0 / sigma
         p[model.PAR_FLIGHT] = 1.0
+        if not c.eq["factored"]:
+            # Γ sin tau_s = 1 and Γ cos tau_s = sqrt(Γ² - 1) of the shifted form
+            # (tau_s = atan2(1, sqrt(Γ² - 1)), so these are its exact coefficients)
+            p[c.eq["par_a"]] = 1.0
+            p[c.eq["par_b"]] = math.sqrt((g - 1.0) * (g + 1.0))
         if c.eq["par_drag"] is not None:
             p[c.eq["par_drag"]] = self.drag_coefficient
         ws, we = takeoff_window(g, self.drag_law, self.drag_coefficient)
@@ -333,7 +344,7 @@ class HeyokaEngine:
         gamma, n_impacts, transient, start, max_cycles, dense = _common._check_run_args(
             gamma, n_impacts, transient, start, max_cycles, dense
         )
-        c = _compiled(self.options, self.effects)
+        c = _compiled(self.options, self.effects, factored=_factored(gamma))
         with c.lock:
             return self._run(c, gamma, n_impacts, transient, start, max_cycles, dense, impact_law)
 
@@ -614,7 +625,7 @@ class HeyokaEngine:
         phase = check_finite("phase", phase)
         check_finite("relative_velocity", relative_velocity)
         _, phase = reduce_phase(phase)
-        c = _compiled(self.options, self.effects, variational=True)
+        c = _compiled(self.options, self.effects, variational=True, factored=_factored(gamma))
         with c.lock:
             return self._map_step(c, phase, gamma)
 

@@ -289,7 +289,13 @@ def mode_parameters(mode: Mode) -> tuple[float, float, float]:
     )
 
 
-def build_equations(effects=None):
+NEAR_ONE_FORM: float = 0.5
+"""Below Γ - 1 = NEAR_ONE_FORM the flight equations use the factored excess
+acceleration (module docstring), else the one-trigonometric shifted form of
+:func:`build_equations` (half the Taylor work per step)."""
+
+
+def build_equations(effects=None, *, factored: bool = False):
     """The heyoka system and its impact event, built from the effects selected.
 
     Only the pieces ``effects`` selects are built: without drag the system is
@@ -301,6 +307,15 @@ def build_equations(effects=None):
     effects : dynsys.config.effects.Effects, optional
         Default: the paper's model (no drag).  Restitution does not change the
         flow (it acts at impacts only), so it does not enter the equations.
+    factored : bool, default False
+        The form of ``Γ sin tau - 1``.  True: the factored form
+        ``-2Γ sin((tau - tau_s)/2) sin((tau - tau_e)/2)`` (module docstring; full
+        relative accuracy as Γ → 1⁺, two sine series per step).  False: the
+        shifted form ``Γ cos tau_s sin u - Γ sin tau_s (1 - cos u)``, u = tau - tau_s,
+        with ``Γ sin tau_s`` and ``Γ cos tau_s`` runtime parameters (indices
+        ``par_a``, ``par_b``): one sine/cosine pair per step, exactly zero at the
+        take-off instant tau = tau_s, absolute error ~Γ ulp (use it for
+        Γ - 1 >= :data:`NEAR_ONE_FORM`).
 
     Returns
     -------
@@ -312,7 +327,9 @@ def build_equations(effects=None):
         v = σ w + Γ cos tau, whose downward zero flips the drag's sign; else
         None), ``drag`` (the law or None), ``par_drag`` / ``par_drag_sign``
         (indices of the dimensionless coefficient β or κ and of sign(v), or
-        None) and ``n_pars`` (length of the parameter vector).
+        None), ``par_a`` / ``par_b`` (indices of Γ sin tau_s and Γ cos tau_s, the
+        shifted form's coefficients; they reuse the slots of the retired
+        DEPART/STUCK masks) and ``n_pars`` (length of the parameter vector).
 
     Notes
     -----
@@ -340,7 +357,12 @@ def build_equations(effects=None):
     tau_e = hy.par[PAR_TAU_E]
     p_flight = hy.par[PAR_FLIGHT]
     inv_scale = hy.par[PAR_INV_SCALE]
-    excess = -2.0 * gam * hy.sin(0.5 * (t - tau_s)) * hy.sin(0.5 * (t - tau_e))
+    par_a, par_b = PAR_DEPART, PAR_STUCK
+    if factored:
+        excess = -2.0 * gam * hy.sin(0.5 * (t - tau_s)) * hy.sin(0.5 * (t - tau_e))
+    else:
+        u = t - tau_s
+        excess = hy.par[par_b] * hy.sin(u) + hy.par[par_a] * (hy.cos(u) - 1.0)
     # h, w here are the gap and relative velocity divided by gap_scale(Γ).
     accel = inv_scale * excess
     n_pars, par_drag, par_sign, apex = N_PARS, None, None, None
@@ -368,5 +390,8 @@ def build_equations(effects=None):
         "drag": law,
         "par_drag": par_drag,
         "par_drag_sign": par_sign,
+        "par_a": par_a,
+        "par_b": par_b,
+        "factored": factored,
         "n_pars": n_pars,
     }

@@ -3,6 +3,7 @@
 Usage::
 
     python studies/bench/bench_engine.py [--impacts N] [--scipy-impacts M] [--out docs/performance.md]
+                                         [--json out.json]
 
 For each Γ of a fixed set (Cases I-IV and the flight-locked orbit) it runs
 
@@ -11,6 +12,11 @@ For each Γ of a fixed set (Cases I-IV and the flight-locked orbit) it runs
 * scipy ``solve_ivp`` (DOP853 at rtol 1e-10, atol 1e-12) on the same gap equations
   with a terminal impact event and a restart loop (the baseline users know), as
   implemented once for all studies in :mod:`dynsys.engines.baseline`.
+It also times, on heyoka: Python round trips per flight (``round_trips``),
+``HeyokaEngine.map_step`` (the variational step), and drag's cost per impact
+(linear and quadratic drag at the paper's grains, ``docs/drag.md``) as a ratio
+to the drag-free run at the same Γ.
+
 All timings in one process; heyoka's compile time is measured separately (the first
 run in a fresh process) and excluded from µs/impact, since the integrator is
 compiled once per process.  The on-disk cache ~/.cache/heyoka only stores
@@ -21,15 +27,22 @@ LLVM's object code for identical IR, so the first-run figure is reported as
 from __future__ import annotations
 
 import argparse
+import json
+import os
 import platform
 import time
 
 import numpy as np
 
 from dynsys import EngineOptions, HeyokaEngine, ClosedFormEngine
+from dynsys.config.effects import Drag, Effects
 from dynsys.engines.baseline import scipy_impacts
-from dynsys.engines.engine import compile_count
+from dynsys.engines.heyoka import compile_count, round_trips
 from dynsys.model.hybrid import TWO_PI
+
+# paper-grain drag coefficients (derivation in docs/drag.md / studies/drag.py)
+DRAG_LINEAR_PER_S = 0.777
+DRAG_QUADRATIC_PER_M = 0.41
 
 GAMMAS = (2.0, 3.5, 4.0, 4.7, 6.5, 7.0)
 
@@ -50,7 +63,9 @@ def main(argv=None):
     ap.add_argument("--scipy-impacts", type=int, default=200, help="impacts per scipy timing (default 200)")
     ap.add_argument("--repeats", type=int, default=3, help="best of N (default 3)")
     ap.add_argument("--out", default=None, help="write a markdown table here")
+    ap.add_argument("--json", default=None, help="write the numbers as JSON here")
     args = ap.parse_args(argv)
+    load_before = os.getloadavg()
 
     t0 = time.perf_counter()
     HeyokaEngine().run(2.0, n_impacts=2)
@@ -67,14 +82,33 @@ def main(argv=None):
             out.append(time.perf_counter() - t0)
         return min(out), r
 
+    # variational integrator (map_step) and the drag integrators: compiled here, timed apart
+    t0 = time.perf_counter()
+    HeyokaEngine().map_step(1.0, 4.0)
+    compile_var = time.perf_counter() - t0
+    drag_engines = {
+        "linear": HeyokaEngine(effects=Effects(drag=Drag(law="linear", coefficient=DRAG_LINEAR_PER_S))),
+        "quadratic": HeyokaEngine(effects=Effects(drag=Drag(law="quadratic", coefficient=DRAG_QUADRATIC_PER_M))),
+    }
+    compile_drag = {}
+    for law, eng in drag_engines.items():
+        t0 = time.perf_counter()
+        eng.run(2.0, n_impacts=2)
+        compile_drag[law] = time.perf_counter() - t0
+    print(f"compile (this process): map_step variational {compile_var:.3f} s, drag linear "
+          f"{compile_drag['linear']:.3f} s, quadratic {compile_drag['quadratic']:.3f} s")
+
     rows = []
     print(f"compile (this process): default {compile_default:.3f} s, tol=1e-10 {compile_1e10:.3f} s; "
           f"integrators compiled: {compile_count()}")
-    hdr = f"{'Γ':>5} {'heyoka eps':>11} {'heyoka 1e-10':>13} {'closed-form':>12} {'scipy DOP853':>13} {'ratio':>8} {'ratio 1e-10':>11} {'max |Δφ|':>9}"
-    print(hdr + "   (µs per impact)")
+    hdr = (f"{'Γ':>5} {'heyoka eps':>11} {'heyoka 1e-10':>13} {'closed-form':>12} {'scipy DOP853':>13} {'ratio':>8} "
+           f"{'ratio 1e-10':>11} {'max |Δφ|':>9} {'trips':>6} {'map µs':>8} {'lin/0':>7} {'quad/0':>7}")
+    print(hdr + "   (µs per impact; trips = propagate calls per flight; lin/0, quad/0 = drag cost ratio)")
     for G in GAMMAS:
         n, ns = args.impacts, args.scipy_impacts
+        trips0 = round_trips()
         th, rh = best(lambda: HeyokaEngine().run(G, n_impacts=n))
+        trips = (round_trips() - trips0) / (args.repeats * n)
         th10, _ = best(lambda: HeyokaEngine(EngineOptions(tol=1e-10)).run(G, n_impacts=n))
         tc, _ = best(lambda: ClosedFormEngine().run(G, n_impacts=max(ns, 500)))
         ts, ph_s = best(lambda: scipy_run(G, ns))
@@ -83,8 +117,19 @@ def main(argv=None):
         us_c = tc / max(ns, 500) * 1e6
         us_s = ts / ns * 1e6
         dphi = float(np.max(wrapdiff(rh.impacts.phase[:ns], ph_s)))
-        rows.append((G, us_h, us_h10, us_c, us_s, us_s / us_h, us_s / us_h10, dphi))
-        print(f"{G:5.2f} {us_h:11.2f} {us_h10:13.2f} {us_c:12.1f} {us_s:13.1f} {us_s / us_h:8.0f} {us_s / us_h10:11.0f} {dphi:9.1e}")
+        nm = 2000
+        tm, _ = best(lambda: [HeyokaEngine().map_step(0.1 + 6.0 * i / nm, G) for i in range(nm)])
+        us_map = tm / nm * 1e6
+        drag_us = {}
+        for law, eng in drag_engines.items():
+            td, _ = best(lambda: eng.run(G, n_impacts=n))
+            drag_us[law] = td / n * 1e6
+        rows.append((G, us_h, us_h10, us_c, us_s, us_s / us_h, us_s / us_h10, dphi, trips, us_map,
+                     drag_us["linear"], drag_us["quadratic"]))
+        print(f"{G:5.2f} {us_h:11.2f} {us_h10:13.2f} {us_c:12.1f} {us_s:13.1f} {us_s / us_h:8.0f} {us_s / us_h10:11.0f} "
+              f"{dphi:9.1e} {trips:6.3f} {us_map:8.1f} {drag_us['linear'] / us_h:7.2f} {drag_us['quadratic'] / us_h:7.2f}")
+    load_after = os.getloadavg()
+    print(f"load average before {load_before[0]:.2f}, after {load_after[0]:.2f} ({os.cpu_count()} cores)")
     if args.out:
         with open(args.out, "w") as fh:
             fh.write("<!-- written by studies/bench/bench_engine.py -->\n")
@@ -92,10 +137,19 @@ def main(argv=None):
                      f"heyoka {__import__('heyoka').__version__}, scipy {__import__('scipy').__version__}. "
                      f"heyoka: {args.impacts} impacts per run; scipy: {args.scipy_impacts}; best of {args.repeats}. "
                      f"Compile (first run in the process): {compile_default:.2f} s (eps), {compile_1e10:.2f} s (1e-10).\n\n")
-            fh.write("| Γ | heyoka tol=eps µs/impact | heyoka tol=1e-10 | closed-form | scipy DOP853 rtol=1e-10 | scipy / heyoka(eps) | scipy / heyoka(1e-10) | max phase diff heyoka–scipy (rad) |\n")
-            fh.write("|---|---|---|---|---|---|---|---|\n")
+            fh.write(f"Load average {load_before[0]:.2f} before, {load_after[0]:.2f} after ({os.cpu_count()} cores).\n\n")
+            fh.write("| Γ | heyoka tol=eps µs/impact | heyoka tol=1e-10 | closed-form | scipy DOP853 rtol=1e-10 | scipy / heyoka(eps) | scipy / heyoka(1e-10) | max phase diff heyoka–scipy (rad) | propagate calls per flight | map_step µs | linear drag / vacuum | quadratic drag / vacuum |\n")
+            fh.write("|---|---|---|---|---|---|---|---|---|---|---|---|\n")
             for r in rows:
-                fh.write(f"| {r[0]:.2f} | {r[1]:.2f} | {r[2]:.2f} | {r[3]:.1f} | {r[4]:.0f} | {r[5]:.0f}× | {r[6]:.0f}× | {r[7]:.1e} |\n")
+                fh.write(f"| {r[0]:.2f} | {r[1]:.2f} | {r[2]:.2f} | {r[3]:.1f} | {r[4]:.0f} | {r[5]:.0f}× | {r[6]:.0f}× | {r[7]:.1e} | {r[8]:.3f} | {r[9]:.1f} | {r[10] / r[1]:.2f} | {r[11] / r[1]:.2f} |\n")
+    if args.json:
+        keys = ("gamma", "us_heyoka_eps", "us_heyoka_1e10", "us_closed_form", "us_scipy_dop853", "ratio_eps",
+                "ratio_1e10", "max_dphi", "trips_per_flight", "us_map_step", "us_drag_linear", "us_drag_quadratic")
+        with open(args.json, "w") as fh:
+            json.dump({"compile_s": {"eps": compile_default, "1e-10": compile_1e10, "variational": compile_var,
+                                     **{f"drag_{k}": v for k, v in compile_drag.items()}},
+                       "load_average": [load_before[0], load_after[0]], "cpus": os.cpu_count(),
+                       "rows": [dict(zip(keys, r)) for r in rows]}, fh, indent=1)
     return rows
 
 
