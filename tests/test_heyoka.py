@@ -286,3 +286,23 @@ def test_drag_map_step_derivative_matches_perturbation():
     assert abs(central - m.derivative) < 1e-7 * (1 + abs(m.derivative))
     cw = (mp.relative_velocity - mm.relative_velocity) / (2 * eps)
     assert abs(cw - m.velocity_derivative) < 1e-7 * (1 + abs(m.velocity_derivative))
+
+
+@pytest.mark.parametrize("G", [3.5, 4.0, 4.5])
+def test_newton_on_heyoka_map_finds_the_period_one_orbit(G):
+    """Newton with heyoka's variational derivative converges to the closed-form orbit.
+
+    The period-1 orbit (flight 2π, instantaneous collisions) has cos φ* = π/Γ and
+    multiplier 1 - sqrt(Γ² - π²) (docs/orbits.md); both to <= 1e-12.
+    """
+    phi = math.acos(math.pi / G) + 0.05
+    for _ in range(30):  # bounded Newton
+        m = HEY.map_step(phi, G)
+        g = (m.phase + TWO_PI * (m.cycles - 1) - phi + math.pi) % TWO_PI - math.pi
+        step = g / (m.derivative - 1.0)
+        phi -= step
+        if abs(step) < 1e-15:
+            break
+    assert abs(phi - math.acos(math.pi / G)) < 1e-12
+    m = HEY.map_step(phi, G)
+    assert abs(m.derivative - (1.0 - math.sqrt(G * G - math.pi**2))) < 1e-12
