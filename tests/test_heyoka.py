@@ -306,3 +306,19 @@ def test_newton_on_heyoka_map_finds_the_period_one_orbit(G):
     assert abs(phi - math.acos(math.pi / G)) < 1e-12
     m = HEY.map_step(phi, G)
     assert abs(m.derivative - (1.0 - math.sqrt(G * G - math.pi**2))) < 1e-12
+
+
+@pytest.mark.parametrize("b", [6.28, 250.0])
+@pytest.mark.parametrize("G", [1.6, 4.0])
+def test_linear_drag_landing_from_every_departure_in_the_window(G, b):
+    """Departures across the whole drag window (early: armed at once; late: masked to
+    tau_e) land where the exponential flight does, to 1e-12 rad, even for strong drag
+    (β up to 2), where the arm-at-once bound measured in vacuum is most stretched."""
+    eng = HeyokaEngine(effects=Effects(drag=Drag(law="linear", coefficient=b)))
+    beta = eng.drag_coefficient
+    ws, we = takeoff_window(G, "linear", beta)
+    for u in np.linspace(0.0, 1.0, 25)[:-1]:
+        ph = ws + u * (we - ws)
+        m = eng.map_step(ph, G)
+        assert m.ok and not m.stuck
+        assert abs(m.flight_time - linear_drag_landing(G, ph, beta, n_grid=20000)) < 1e-12

@@ -354,7 +354,12 @@ class HeyokaEngine:
         sigma, ws, we = self._load(c, gamma)
         g = gamma
         tau_s_vac = model.takeoff_phase(g)
-        law = None if impact_law is _common.inelastic_impact else impact_law
+        # the paper's law (or an impact-law object with r = 0) is inlined below
+        r = getattr(impact_law, "restitution", None)
+        if r not in (None, 0.0):
+            raise ParameterError("impact_law", impact_law,
+                                 "restitution r > 0 is not implemented in the heyoka engine yet (r = 0 only)")
+        law = None if (impact_law is _common.inelastic_impact or r == 0.0) else impact_law
         quad = c.eq["par_drag_sign"]
         log = _common._Log()
         imp_k, imp_t, imp_tl, imp_w, imp_stuck = log.imp_k, log.imp_t, log.imp_tl, log.imp_w, log.imp_stuck
@@ -594,7 +599,7 @@ class HeyokaEngine:
 
     # -- one map step with its derivative -----------------------------------------
 
-    def map_step(self, phase: float, gamma: float, *, relative_velocity: float = -1.0) -> MapStep:
+    def map_step(self, phase: float, gamma: float, *, relative_velocity: float = -1.0, impact_law=None) -> MapStep:
         """One impact-map step from an impact at ``phase``, with its derivative.
 
         The ball meets the plate at ``phase`` (rad) with landing velocity
@@ -613,6 +618,10 @@ class HeyokaEngine:
         vacuum this equals the closed form Δ (1 - Γ sin φ)/(-w⁻)
         (``docs/engine-heyoka.md``).
 
+        impact_law : optional
+            An impact law object with ``restitution`` 0 (the paper's inelastic
+            impact, the default); r > 0 raises ParameterError.
+
         Returns
         -------
         MapStep
@@ -624,6 +633,10 @@ class HeyokaEngine:
         gamma = check_gamma("gamma", gamma)
         phase = check_finite("phase", phase)
         check_finite("relative_velocity", relative_velocity)
+        r = getattr(impact_law, "restitution", 0.0)
+        if r != 0.0:
+            raise ParameterError("impact_law", impact_law,
+                                 "restitution r > 0 is not implemented in the heyoka engine yet (r = 0 only)")
         _, phase = reduce_phase(phase)
         c = _compiled(self.options, self.effects, variational=True, factored=_factored(gamma))
         with c.lock:
