@@ -322,3 +322,16 @@ def test_linear_drag_landing_from_every_departure_in_the_window(G, b):
         m = eng.map_step(ph, G)
         assert m.ok and not m.stuck
         assert abs(m.flight_time - linear_drag_landing(G, ph, beta, n_grid=20000)) < 1e-12
+
+
+def test_window_rule_is_the_paper_impact_law_in_vacuum():
+    """departs_in_window on the vacuum window is departs_immediately (edges within WINDOW_EDGE_TOL included)."""
+    from dynsys.model.hybrid import WINDOW_EDGE_TOL, departs_immediately
+
+    rng = np.random.default_rng(3)
+    for G in (1.0 + 1e-9, 1.5, 4.0, 9.0):
+        ts = takeoff_phase(G)
+        te = math.pi - ts
+        edges = [e + d for e in (ts, te, ts + TWO_PI) for d in (-2e-13, -WINDOW_EDGE_TOL, 0.0, WINDOW_EDGE_TOL, 2e-13)]
+        for ph in list(rng.uniform(-10, 10, 300)) + edges:
+            assert hey.departs_in_window(ph, ts, te) == departs_immediately(ph, G, ts)

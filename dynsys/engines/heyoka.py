@@ -63,6 +63,7 @@ __all__ = [
     "compile_count",
     "round_trips",
     "compiled_system",
+    "departs_in_window",
 ]
 
 DEFAULT_TOL: float = 2.220446049250313e-16
@@ -374,17 +375,11 @@ class HeyokaEngine:
         k0, ph0 = reduce_phase(start.phase)
         oc_impact, oc_apex, oc_time, oc_steps, oc_nf = c.oc_impact, c.oc_apex, c.oc_time, c.oc_steps, c.oc_nf
         propagate = ta.propagate_until
-        drag_v = self.drag_coefficient
 
         def departs(ph):
-            # the inelastic impact law on the phase mod 2π (see
-            # dynsys.model.hybrid.departs_immediately; with drag on its window)
             if law is not None:
                 return law(ph, g, tau_s_vac) is Mode.DEPART
-            ph = ph - TWO_PI * math.floor(ph / TWO_PI)
-            if ph <= edge_lo:
-                return ph >= ws_lo or ph >= TWO_PI + ws_lo
-            return ph < edge_hi
+            return departs_in_window(ph, ws, we)
 
         samples = []
         status, message = Status.COMPLETED, ""
@@ -408,7 +403,7 @@ class HeyokaEngine:
                 imp_stuck.append(True)
                 if n + 1 >= total:
                     return None  # the run ends stuck: no take-off recorded
-                k, hi = self._takeoff(t + tl, ws)
+                k, hi = self._takeoff(t + tl, g, ws)
                 dep = (hi, 0.0)
             dep_k.append(offset + k)
             dep_t.append(dep[0])
@@ -417,7 +412,7 @@ class HeyokaEngine:
             return k, dep
 
         def takeoff_from_rest(ph):
-            k, hi = (0, ph) if departs(ph) else self._takeoff(ph, ws)
+            k, hi = (0, ph) if departs(ph) else self._takeoff(ph, g, ws)
             dep_k.append(offset + k)
             dep_t.append(hi)
             dep_tl.append(0.0)
@@ -529,6 +524,7 @@ class HeyokaEngine:
                         imp_t.append(t)
                         imp_tl.append(tl)
                         imp_w.append(w)
+                        # departs_in_window(t + tl, ws, we), inlined (the hot path)
                         ph = t - TWO_PI * math.floor(t / TWO_PI) + tl
                         if (ph >= ws_lo if ph <= edge_lo else ph < edge_hi) or ph >= ws_hi_wrap:
                             imp_stuck.append(False)
@@ -539,7 +535,7 @@ class HeyokaEngine:
                             imp_stuck.append(True)
                             if n >= total:
                                 continue
-                            k, hi = self._takeoff(t + tl, ws)
+                            k, hi = self._takeoff(t + tl, g, ws)
                             departure = (hi, 0.0)
                         offset += k
                         dep_k.append(offset)
@@ -589,13 +585,11 @@ class HeyokaEngine:
         )
 
     @staticmethod
-    def _takeoff(t: float, ws: float) -> tuple[int, float]:
-        """Next take-off at or after time t: (whole cycles, ws) (closed form, Eq. (1);
-        see :func:`dynsys.model.hybrid.next_takeoff_split`, here on the window with drag)."""
-        k, ph = reduce_phase(t)
-        if ph - ws > WINDOW_EDGE_TOL:
-            k += 1
-        return k, ws
+    def _takeoff(t: float, gamma: float, ws: float) -> tuple[int, float]:
+        """Next take-off at or after time t: (whole cycles, ws), Eq. (1) in closed form
+        (:func:`dynsys.model.hybrid.next_takeoff_split` on the window start ws, which
+        is tau_s in vacuum and the drag-modified take-off phase with drag)."""
+        return model.next_takeoff_split(t, gamma, ws)
 
     # -- one map step with its derivative -----------------------------------------
 
@@ -649,11 +643,10 @@ class HeyokaEngine:
         g = gamma
         fine = 4.0 * (we - ws) if g - 1.0 < NEAR_ONE_GAMMA else 0.0
         max_dt = min(MAX_STEP, fine) if fine else MAX_STEP
-        ph = phase - TWO_PI * math.floor(phase / TWO_PI)
-        if ws - WINDOW_EDGE_TOL <= ph < we - WINDOW_EDGE_TOL or ph >= TWO_PI + ws - WINDOW_EDGE_TOL:
+        if departs_in_window(phase, ws, we):
             k0, dep, stuck, stick = 0, phase, False, 0.0
         else:
-            k0, dep = self._takeoff(phase, ws)
+            k0, dep = self._takeoff(phase, g, ws)
             stuck = True
             stick = (k0 * TWO_PI - phase) + dep
         # contact at t0 = dep; variational state: ∂x/∂x0 = I, ∂x/∂t0 = -f(x0, t0)
@@ -708,6 +701,20 @@ class HeyokaEngine:
         return MapStep(ok=True, phase=nxt, cycles=k0 + k1, relative_velocity=w, flight_time=delta, stuck=stuck,
                        stick_time=stick, departure_phase=dep, derivative=a, velocity_derivative=b,
                        message="grazing landing" if w_s == 0.0 else "")
+
+
+def departs_in_window(phase: float, ws: float, we: float) -> bool:
+    """The inelastic impact law on a take-off window (ws, we) (rad): does a ball meeting
+    the plate at ``phase`` leave at once?
+
+    :func:`dynsys.model.hybrid.departs_immediately` generalised to a window that is
+    not symmetric about π/2 (drag): inside (ws, we) yes; within
+    :data:`~dynsys.model.hybrid.WINDOW_EDGE_TOL` of ws it leaves, of we it sticks.
+    """
+    ph = phase - TWO_PI * math.floor(phase / TWO_PI)
+    if ph <= ws + WINDOW_EDGE_TOL:
+        return ph >= ws - WINDOW_EDGE_TOL or ph >= TWO_PI + ws - WINDOW_EDGE_TOL
+    return ph < we - WINDOW_EDGE_TOL
 
 
 def _window_rest(ph: float, we: float) -> float:
