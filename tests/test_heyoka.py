@@ -119,7 +119,10 @@ def test_map_step_derivative_is_the_closed_form(G):
 @pytest.mark.parametrize("G", BAND1 + BAND2 + (1.05,))
 def test_map_step_equals_the_closed_form_map(G):
     """Next phase, cycles, w⁻ and flags equal the closed-form flight's (find_landing) to 1e-12."""
-    from dynsys.model.flight import Flight, find_landing
+    try:
+        from dynsys.step.flight import Flight, find_landing
+    except ImportError:  # before the step package lands
+        from dynsys.model.flight import Flight, find_landing
     from dynsys.model.hybrid import departs_immediately, next_takeoff_split, reduce_phase
 
     tau_s = takeoff_phase(G)

@@ -50,7 +50,10 @@ from dynsys.engines import engine as _common
 from dynsys.engines.protocol import MapStep, failed_step
 from dynsys.model import hybrid as model
 from dynsys.model.drag import takeoff_window
-from dynsys.model.flight import Flight, find_landing
+try:  # the closed-form flight moves to dynsys.step (issue 9, step helper's branch)
+    from dynsys.step.flight import Flight, find_landing
+except ImportError:  # pragma: no cover - before that merge
+    from dynsys.model.flight import Flight, find_landing
 from dynsys.model.hybrid import TWO_PI, WINDOW_EDGE_TOL, Mode, reduce_phase
 from dynsys.model.records import RunResult, Start, Status, Trajectory
 
