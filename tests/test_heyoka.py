@@ -338,3 +338,14 @@ def test_window_rule_is_the_paper_impact_law_in_vacuum():
         edges = [e + d for e in (ts, te, ts + TWO_PI) for d in (-2e-13, -WINDOW_EDGE_TOL, 0.0, WINDOW_EDGE_TOL, 2e-13)]
         for ph in list(rng.uniform(-10, 10, 300)) + edges:
             assert hey.departs_in_window(ph, ts, te) == departs_immediately(ph, G, ts)
+
+
+@pytest.mark.parametrize("G", [2.0, 4.0, 4.7])
+def test_dense_output_covers_sticks_with_gap_zero(G):
+    """Dense samples: the same uniform grid as the closed-form engine, sticks sampled at
+    gap 0 (they are not integrated), flights equal to the closed-form gap to 1e-12 g/ω²."""
+    a = HEY.run(G, n_impacts=20, transient=5, dense=64).trajectory
+    b = ClosedFormEngine().run(G, n_impacts=20, transient=5, dense=64).trajectory
+    assert np.array_equal(a.time, b.time)
+    assert np.max(np.abs(a.gap - b.gap)) < 1e-12
+    assert np.max(np.abs(a.ball_velocity - b.ball_velocity)) < 1e-12
