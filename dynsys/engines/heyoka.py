@@ -77,6 +77,14 @@ REDUCE_EVERY: float = 4.0 * TWO_PI
 can be reduced to [0, 2π) (keeps ``sin(t)`` accurate to ~1e-15 rad); departures
 are reduced every time."""
 
+REDUCE_AT: float = 2.0 * TWO_PI
+"""An instantaneous collision at integrator time >= this (rad) reduces the time to
+[0, 2π) before the next flight (earlier ones depart at the landing time itself,
+saving a time reset); with REDUCE_EVERY the time stays below ~6π in every
+flight of band-1/band-2 orbits."""
+
+_HERE = object()  # departure marker: at the current integrator time (no reset)
+
 MAX_STEPS_PER_CHUNK: int = 200_000
 """Bound on Taylor steps in one propagate call."""
 
@@ -476,24 +484,30 @@ class HeyokaEngine:
         phases = [(transient, False), (total, True)] if (dense and transient) else [(total, dense > 0)]
         t_lim = REDUCE_EVERY + TWO_PI
         trips = 0
+        t_here = 0.0
         p_flight = model.PAR_FLIGHT
         for target, want_dense in phases:
             while n < target:
                 if departure is not None:
                     # a flight from contact: state (0, 0) at the departure time
-                    t_now = departure[0]
-                    ta.dtime = departure
+                    if departure is _HERE:
+                        # an instantaneous collision at the current (unreduced) time
+                        t_now = t_here
+                        ph_now = t_now - TWO_PI * math.floor(t_now / TWO_PI)
+                    else:
+                        t_now = ph_now = departure[0]
+                        ta.dtime = departure
                     st[0] = 0.0
                     st[1] = 0.0
                     departure = None
                     if quad is not None:
                         pars[quad] = 1.0 if math.cos(t_now) > 0.0 else -1.0
                         ta.reset_cooldowns()
-                    if 0.0 < we - t_now < arm_at_once:
+                    if 0.0 < we - ph_now < arm_at_once:
                         # a late departure: fly disarmed to the window end (h'' > 0
                         # until then, no landing), where the gap is regular
                         elapsed = offset - k0 + (t_now - ph0) / TWO_PI
-                        t_end = min(we, t_now + (max_cycles - elapsed) * TWO_PI)
+                        t_end = min(t_now + (we - ph_now), t_now + (max_cycles - elapsed) * TWO_PI)
                         pars[p_flight] = 0.0
                         trips += 1
                         res = propagate(t_end, 0, max_dt, None, False, want_dense)
@@ -531,20 +545,29 @@ class HeyokaEngine:
                         ph = t - TWO_PI * math.floor(t / TWO_PI) + tl
                         if (ph >= ws_lo if ph <= edge_lo else ph < edge_hi) or ph >= ws_hi_wrap:
                             imp_stuck.append(False)
-                            k, ph = reduce_phase(t)
-                            hi = ph + tl
-                            departure = (hi, tl - (hi - ph))
-                        else:
-                            imp_stuck.append(True)
-                            if n >= total:
-                                continue
-                            k, hi = self._takeoff(t + tl, g, ws)
-                            departure = (hi, 0.0)
+                            dep_k.append(offset)
+                            dep_t.append(t)
+                            dep_tl.append(tl)
+                            dep_after.append(n - 1)
+                            if t < REDUCE_AT:
+                                # depart at the landing time itself: no time change
+                                departure, t_here = _HERE, t
+                            else:
+                                k, ph = reduce_phase(t)
+                                hi = ph + tl
+                                departure = (hi, tl - (hi - ph))
+                                offset += k
+                            continue
+                        imp_stuck.append(True)
+                        if n >= total:
+                            continue
+                        k, hi = self._takeoff(t + tl, g, ws)
+                        departure = (hi, 0.0)
                         offset += k
                         dep_k.append(offset)
-                        dep_t.append(departure[0])
-                        dep_tl.append(departure[1])
-                        dep_after.append(len(imp_t) - 1)
+                        dep_t.append(hi)
+                        dep_tl.append(0.0)
+                        dep_after.append(n - 1)
                         continue
                     n -= 1
                     nxt = impact(t, tl, float(w))
@@ -570,7 +593,9 @@ class HeyokaEngine:
         _TRIPS[0] += trips
         if status == Status.TIME_LIMIT:
             message = _common._time_limit_message(max_cycles, max(n - transient, 0), n_impacts)
-        if departure is not None:
+        if departure is _HERE:
+            t_end = t_here
+        elif departure is not None:
             t_end = departure[0]
         else:
             t_end = ta.time
