@@ -67,6 +67,7 @@ __all__ = [
     "mode_parameters",
     "gamma_parameters",
     "build_equations",
+    "NEAR_ONE_FORM",
 ]
 
 TWO_PI = 2.0 * math.pi
