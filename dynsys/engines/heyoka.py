@@ -461,8 +461,11 @@ class HeyokaEngine:
                 pars[model.PAR_FLIGHT] = 0.0
                 res = propagate(t_arm, max_delta_t=max_dt, c_output=want_dense)
                 pars[model.PAR_FLIGHT] = 1.0
+                _TRIPS[0] += 1
                 if want_dense and res[4] is not None:
                     samples.append((offset, ph0, ta.time, res[4]))
+                if res[0] != oc_time:
+                    status, message = _failure(res[0], c, gamma)
             else:
                 # a landing closer to the start than event detection resolves:
                 # this flight in closed form
@@ -487,6 +490,8 @@ class HeyokaEngine:
         t_here = 0.0
         p_flight = model.PAR_FLIGHT
         for target, want_dense in phases:
+            if status != Status.COMPLETED:
+                break
             while n < target:
                 if departure is not None:
                     # a flight from contact: state (0, 0) at the departure time
@@ -535,46 +540,45 @@ class HeyokaEngine:
                     # the impact law, inlined (see `impact` for the general path)
                     t, tl = ta.dtime
                     w = st[1] * sigma
-                    n += 1
-                    if law is None:
-                        imp_k.append(offset)
-                        imp_t.append(t)
-                        imp_tl.append(tl)
-                        imp_w.append(w)
-                        # departs_in_window(t + tl, ws, we), inlined (the hot path)
-                        ph = t - TWO_PI * math.floor(t / TWO_PI) + tl
-                        if (ph >= ws_lo if ph <= edge_lo else ph < edge_hi) or ph >= ws_hi_wrap:
-                            imp_stuck.append(False)
-                            dep_k.append(offset)
-                            dep_t.append(t)
-                            dep_tl.append(tl)
-                            dep_after.append(n - 1)
-                            if t < REDUCE_AT:
-                                # depart at the landing time itself: no time change
-                                departure, t_here = _HERE, t
-                            else:
-                                k, ph = reduce_phase(t)
-                                hi = ph + tl
-                                departure = (hi, tl - (hi - ph))
-                                offset += k
-                            continue
-                        imp_stuck.append(True)
-                        if n >= total:
-                            continue
-                        k, hi = self._takeoff(t + tl, g, ws)
-                        departure = (hi, 0.0)
-                        offset += k
-                        dep_k.append(offset)
-                        dep_t.append(hi)
-                        dep_tl.append(0.0)
-                        dep_after.append(n - 1)
+                    if law is not None:
+                        nxt = impact(t, tl, float(w))
+                        n += 1
+                        if nxt is not None:
+                            offset += nxt[0]
+                            departure = nxt[1]
                         continue
-                    n -= 1
-                    nxt = impact(t, tl, float(w))
                     n += 1
-                    if nxt is not None:
-                        offset += nxt[0]
-                        departure = nxt[1]
+                    imp_k.append(offset)
+                    imp_t.append(t)
+                    imp_tl.append(tl)
+                    imp_w.append(w)
+                    # departs_in_window(t + tl, ws, we), inlined (the hot path)
+                    ph = t - TWO_PI * math.floor(t / TWO_PI) + tl
+                    if (ph >= ws_lo if ph <= edge_lo else ph < edge_hi) or ph >= ws_hi_wrap:
+                        imp_stuck.append(False)
+                        dep_k.append(offset)
+                        dep_t.append(t)
+                        dep_tl.append(tl)
+                        dep_after.append(n - 1)
+                        if t < REDUCE_AT:
+                            # depart at the landing time itself: no time change
+                            departure, t_here = _HERE, t
+                        else:
+                            k, ph = reduce_phase(t)
+                            hi = ph + tl
+                            departure = (hi, tl - (hi - ph))
+                            offset += k
+                        continue
+                    imp_stuck.append(True)
+                    if n >= total:
+                        continue
+                    k, hi = self._takeoff(t + tl, g, ws)
+                    departure = (hi, 0.0)
+                    offset += k
+                    dep_k.append(offset)
+                    dep_t.append(hi)
+                    dep_tl.append(0.0)
+                    dep_after.append(n - 1)
                     continue
                 if oc == oc_apex:
                     pars[quad] = -1.0  # the ball's velocity changed sign: drag now points up
