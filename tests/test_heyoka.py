@@ -349,3 +349,18 @@ def test_dense_output_covers_sticks_with_gap_zero(G):
     assert np.array_equal(a.time, b.time)
     assert np.max(np.abs(a.gap - b.gap)) < 1e-12
     assert np.max(np.abs(a.ball_velocity - b.ball_velocity)) < 1e-12
+
+
+def test_a_custom_impact_law_takes_the_general_path_with_the_same_result():
+    """A law passed as a plain callable (the general, non-inlined path) gives the inlined
+    default's impacts (to the ulp of the frame time: the general path reduces every departure)."""
+    from dynsys.model.hybrid import Mode, departs_immediately
+
+    def law(ph, g, ts):
+        return Mode.DEPART if departs_immediately(ph, g, ts) else Mode.STUCK
+
+    for G in (2.0, 4.0, 7.0):
+        a = HEY.run(G, n_impacts=200, impact_law=law)
+        b = HEY.run(G, n_impacts=200)
+        assert np.array_equal(a.impacts.stuck, b.impacts.stuck)
+        assert np.max(np.abs(a.impacts.time - b.impacts.time)) < 1e-12
