@@ -75,7 +75,7 @@ DEFAULT_TOL: float = 2.220446049250313e-16
 REDUCE_EVERY: float = 4.0 * TWO_PI
 """A flight still going at integrator time REDUCE_EVERY + 2π (rad) pauses so the time
 can be reduced to [0, 2π) (keeps ``sin(t)`` accurate to ~1e-15 rad); departures
-are reduced every time."""
+after a stick start at tau_s, others are reduced from :data:`REDUCE_AT` on."""
 
 REDUCE_AT: float = 2.0 * TWO_PI
 """An instantaneous collision at integrator time >= this (rad) reduces the time to
