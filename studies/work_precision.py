@@ -243,14 +243,14 @@ def main():
     print("heyoka", flush=True)
     hey_opts = [EngineOptions(tol=t) for t in HEYOKA_TOLS] + [EngineOptions(high_accuracy=True)]
     for opts in hey_opts:
-        c0 = dynsys.engines.engine.compile_count()
+        c0 = dynsys.engines.heyoka.compile_count()
         t0 = time.perf_counter()
         HeyokaEngine(opts).run(2.0, n_impacts=1)
         dt = time.perf_counter() - t0
         label = f"tol={opts.tol:.1e}" + (" high_acc" if opts.high_accuracy else "")
         if opts.tol == dynsys.DEFAULT_TOL:
             label += " (default)"
-        compile_times[label] = {"seconds": dt, "compiled": dynsys.engines.engine.compile_count() - c0}
+        compile_times[label] = {"seconds": dt, "compiled": dynsys.engines.heyoka.compile_count() - c0}
         name = "heyoka high_accuracy" if opts.high_accuracy else "heyoka"
         points.append(measure(name, "heyoka " + label, heyoka_fn(opts), refs, N_TIME_FAST,
                               {"tol": opts.tol, "high_accuracy": opts.high_accuracy}))

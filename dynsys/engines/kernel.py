@@ -18,7 +18,7 @@ import math
 
 import numpy as np
 
-from dynsys.engines.engine import _check_run_args, _Log, _time_limit_message
+from dynsys.engines.runlog import _check_run_args, _Log, _time_limit_message
 from dynsys.model import hybrid as model
 from dynsys.model.hybrid import TWO_PI, reduce_phase
 from dynsys.model.records import RunResult, Start, Status, Trajectory

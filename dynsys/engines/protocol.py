@@ -57,7 +57,7 @@ class Engine(Protocol):
 
 ENGINES: dict[str, str] = {
     "kernel": "dynsys.engines.kernel:KernelEngine",
-    "heyoka": "dynsys.engines.engine:HeyokaEngine",
+    "heyoka": "dynsys.engines.heyoka:HeyokaEngine",
     "closed-form": "dynsys.engines.kernel:KernelEngine",
 }
 """Engine name -> ``"module:Class"`` (imported on first use).
@@ -89,17 +89,42 @@ def get_engine(name: str = "kernel", **options) -> Engine:
 _INSTANCES: dict = {}
 
 
+def engine_for(name: str, *, options=None, effects=None) -> Engine:
+    """A new engine by registry name, configured for ``effects`` (and heyoka ``options``).
+
+    Only heyoka integrates effects without a closed form: asking another engine
+    for drag, or for options, is an error naming the argument (never ignored).
+    """
+    cls = _engine_class(name)
+    kw = {}
+    if effects is not None and not effects.is_paper:
+        if name != "heyoka" and effects.drag is not None:
+            raise ParameterError("effects", effects, f"engine {name!r} has no drag: use engine='heyoka'")
+        if name == "heyoka":
+            kw["effects"] = effects
+        elif effects.restitution > 0.0:
+            raise ParameterError("effects", effects,
+                                 f"engine {name!r} runs r = 0 only; r > 0 orbits and runs are in dynsys.orbits.restitution")
+    if options is not None:
+        if name != "heyoka":
+            raise ParameterError("options", options, f"engine {name!r} takes no options")
+        return cls(options, **kw)
+    return cls(**kw)
+
+
 def resolve_engine(engine=None, effects=None) -> Engine:
     """An Engine from a registry name, an Engine instance, or None (the default for ``effects``).
 
-    Named engines are built once per process and reused (they hold no run state).
+    Named engines are built once per process per ``effects`` and reused (they hold
+    no run state).
     """
     if engine is None:
         engine = default_engine_name(effects)
     if isinstance(engine, str):
-        hit = _INSTANCES.get(engine)
+        key = (engine, None if effects is None or effects.is_paper else effects)
+        hit = _INSTANCES.get(key)
         if hit is None:
-            hit = _INSTANCES[engine] = get_engine(engine)
+            hit = _INSTANCES[key] = engine_for(engine, effects=key[1])
         return hit
     if hasattr(engine, "run") and hasattr(engine, "map_step") and hasattr(engine, "name"):
         return engine

@@ -111,7 +111,7 @@ def _png_size(data: bytes) -> tuple[int, int] | None:
 def _preset_of(engine: str) -> str:
     """Name of the accuracy preset the scene's runs used (scenes pass no engine options)."""
     from dynsys.engines.accuracy import PRESETS
-    from dynsys.engines.engine import DEFAULT_TOL
+    from dynsys.engines.heyoka import DEFAULT_TOL
 
     for name, p in PRESETS.items():
         if p.engine == engine and (p.options is None or p.options.tol == DEFAULT_TOL):

@@ -57,7 +57,7 @@ from dynsys._validate import (
 )
 from dynsys.model.hybrid import TWO_PI, reduce_phase, wrap_phase as _wrap
 from dynsys.engines.protocol import MapStep, default_engine_name, resolve_engine
-from dynsys.model.records import ImpactRecords, Start, Status, json_ready
+from dynsys.model.records import ImpactRecords, Start, Status, multiplier_json
 from dynsys.step.impact import impact_law_for
 
 __all__ = [
@@ -442,15 +442,14 @@ class PeriodicOrbit:
             "case": cls.case,
             "phases": rec.phase.tolist(),
             "relative_velocities": rec.v_rel.tolist(),
-            # a float per real multiplier (+ 0.0: no -0), an [re, im] pair per complex one
-            "multipliers": [float(z.real) + 0.0 if not z.imag else json_ready(complex(z))
-                            for z in self.multipliers.astype(complex)],
+            "multipliers": [multiplier_json(z) for z in self.multipliers],
             "signature": self.signature,
             "residual": self.residual if math.isfinite(self.residual) else None,
             "status": self.status.value,
             "message": self.message,
             "reason": cls.reason,
             "flight_times": rec.flight_duration.tolist(),
+            "engine": self.engine,
             "units": units,
         }
 

@@ -178,7 +178,7 @@ def main(argv=None) -> dict:
 
     # 2. plain loop of single-Γ engine runs on a subsample of the same grid
     sub = grid[::LOOP_STRIDE]
-    dynsys.engines.engine._compiled(dynsys.EngineOptions())  # compile once, outside the loop (favours the loop)
+    dynsys.engines.heyoka._compiled(dynsys.EngineOptions())  # compile once, outside the loop (favours the loop)
     t0 = time.perf_counter()
     c0 = time.process_time()
     for g in sub:
