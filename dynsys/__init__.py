@@ -1,11 +1,27 @@
-"""dynsys: a completely inelastic ball on a sinusoidally vibrating plate.
+"""dynsys: a ball on a sinusoidally vibrating plate, as a hybrid dynamical system.
 
-The model of Miao, Sui & Wei, Phys. Rev. E 63, 031304 (2001), as a hybrid ODE
-integrated by heyoka, with return maps, bifurcations, the paper's Cases I-IV,
-energy input and granular temperature.
+The core is the completely inelastic ball of Miao, Sui & Wei, Phys. Rev. E 63,
+031304 (2001); restitution (with chattering) and air drag are effects a model
+can select (:class:`Effects`).  One obvious entry point per job:
 
-Units: SI at the edges (:mod:`dynsys.params`, energy and temperature outputs);
-inside, phase tau = ω t (rad), lengths g/ω², velocities g/ω.
+=====================  ===============================================================
+:func:`simulate`       impacts from a start (heyoka by default; ``engine="kernel"``)
+:func:`find_orbit`     the attracting periodic orbit, its multipliers and Case I–IV
+:func:`classify`       Case I–IV or "other" for an orbit (``orbit.case`` is the same)
+:func:`cascade`        located bifurcation points of a band (or the r > 0 cascade)
+:func:`energy_report`  power input P (W) and granular temperature E₀ (J), Eqs. (6)–(16)
+:func:`sweep`          impacts at many Γ, in parallel (:func:`gamma_grid` makes Γ grids)
+:func:`run_scene`      a TOML scene: only what its outputs need, plus ``report.html``
+:func:`load`           reopen saved results (npz, netCDF, Zarr) as labelled data
+:func:`get_engine`     an engine by name (``"kernel"``, ``"heyoka"``)
+=====================  ===============================================================
+
+Figures live in :mod:`dynsys.plot`; everything else stays importable from the
+layer subpackages (``dynsys.config``, ``model``, ``step``, ``engines``,
+``orbits``, ``physics``, ``explore``), documented in the API reference.
+
+Units: SI at the edges (:class:`Drive`, :class:`Grains`, energy and temperature
+outputs); inside, phase τ = ωt (rad), lengths g/ω², velocities g/ω.
 """
 from __future__ import annotations
 
@@ -16,208 +32,63 @@ from dynsys._version import __version__  # noqa: E402  (one place: dynsys/_versi
 # Every public name is imported from its module on first use (module-level
 # __getattr__, PEP 562): ``import dynsys`` loads no numpy, scipy, heyoka,
 # networkx or matplotlib, and a command pays only for what it uses.
-_LAZY: dict[str, tuple[str, str]] = {
-    'ParameterError': ('dynsys._validate', 'ParameterError'),
-    'load': ('dynsys.explore.labelled', 'load'),
-    'DEFAULT_TOL': ('dynsys.engines.engine', 'DEFAULT_TOL'),
-    'ClosedFormEngine': ('dynsys.engines.engine', 'ClosedFormEngine'),
-    'EngineOptions': ('dynsys.engines.engine', 'EngineOptions'),
-    'HeyokaEngine': ('dynsys.engines.engine', 'HeyokaEngine'),
-    'default_max_cycles': ('dynsys.engines.engine', 'default_max_cycles'),
-    'get_engine': ('dynsys.engines.engine', 'get_engine'),
-    'inelastic_impact': ('dynsys.engines.engine', 'inelastic_impact'),
-    'simulate': ('dynsys.engines.engine', 'simulate'),
-    'Flight': ('dynsys.step.flight', 'Flight'),
-    'find_landing': ('dynsys.step.flight', 'find_landing'),
-    'Mode': ('dynsys.model.hybrid', 'Mode'),
-    'takeoff_phase': ('dynsys.model.hybrid', 'takeoff_phase'),
-    'window_end_phase': ('dynsys.model.hybrid', 'window_end_phase'),
-    'PAPER_FREQUENCY_HZ': ('dynsys.config.params', 'PAPER_FREQUENCY_HZ'),
-    'PAPER_GRAINS': ('dynsys.config.params', 'PAPER_GRAINS'),
-    'STANDARD_GRAVITY': ('dynsys.config.params', 'STANDARD_GRAVITY'),
-    'Drive': ('dynsys.config.params', 'Drive'),
-    'Grains': ('dynsys.config.params', 'Grains'),
-    'critical_gamma': ('dynsys.config.params', 'critical_gamma'),
-    'paper_drive': ('dynsys.config.params', 'paper_drive'),
-    'ImpactRecords': ('dynsys.model.records', 'ImpactRecords'),
-    'RunResult': ('dynsys.model.records', 'RunResult'),
-    'Start': ('dynsys.model.records', 'Start'),
-    'Status': ('dynsys.model.records', 'Status'),
-    'Trajectory': ('dynsys.model.records', 'Trajectory'),
-    'MAX_PERIOD': ('dynsys.orbits.returnmap', 'MAX_PERIOD'),
-    'ORBIT_TOL': ('dynsys.orbits.returnmap', 'ORBIT_TOL'),
-    'TRANSIENT': ('dynsys.orbits.returnmap', 'TRANSIENT'),
-    'MapStep': ('dynsys.orbits.returnmap', 'MapStep'),
-    'OrbitStatus': ('dynsys.orbits.returnmap', 'OrbitStatus'),
-    'PeriodicOrbit': ('dynsys.orbits.returnmap', 'PeriodicOrbit'),
-    'TakeoffStep': ('dynsys.orbits.returnmap', 'TakeoffStep'),
-    'continue_orbit': ('dynsys.orbits.returnmap', 'continue_orbit'),
-    'find_orbit': ('dynsys.orbits.returnmap', 'find_orbit'),
-    'flight_locked_orbit': ('dynsys.orbits.returnmap', 'flight_locked_orbit'),
-    'flip_branch': ('dynsys.orbits.returnmap', 'flip_branch'),
-    'impact_map': ('dynsys.orbits.returnmap', 'impact_map'),
-    'iterate_map': ('dynsys.orbits.returnmap', 'iterate_map'),
-    'solve_orbit': ('dynsys.orbits.returnmap', 'solve_orbit'),
-    'takeoff_map': ('dynsys.orbits.returnmap', 'takeoff_map'),
-    'BifurcationPoint': ('dynsys.orbits.bifurcation', 'BifurcationPoint'),
-    'CascadeTable': ('dynsys.orbits.bifurcation', 'CascadeTable'),
-    'Family': ('dynsys.orbits.bifurcation', 'Family'),
-    'cascade': ('dynsys.orbits.bifurcation', 'cascade'),
-    'family_graph': ('dynsys.orbits.bifurcation', 'family_graph'),
-    'grazing_gamma': ('dynsys.orbits.bifurcation', 'grazing_gamma'),
-    'itinerary': ('dynsys.orbits.bifurcation', 'itinerary'),
-    'locate_transition': ('dynsys.orbits.bifurcation', 'locate_transition'),
-    'loss_of_sticking_gamma': ('dynsys.orbits.bifurcation', 'loss_of_sticking_gamma'),
-    'onset_of_sticking_gamma': ('dynsys.orbits.bifurcation', 'onset_of_sticking_gamma'),
-    'period_doubling_gamma': ('dynsys.orbits.bifurcation', 'period_doubling_gamma'),
-    'LaneState': ('dynsys.explore.sweeps', 'LaneState'),
-    'SweepResult': ('dynsys.explore.sweeps', 'SweepResult'),
-    'lane_map': ('dynsys.explore.sweeps', 'lane_map'),
-    'load_sweep': ('dynsys.explore.sweeps', 'load_sweep'),
-    'run_lanes': ('dynsys.explore.sweeps', 'run_lanes'),
-    'Plan': ('dynsys.explore.scenes', 'Plan'),
-    'Scene': ('dynsys.explore.scenes', 'Scene'),
-    'SceneReport': ('dynsys.explore.scenes', 'SceneReport'),
-    'build_plan': ('dynsys.explore.scenes', 'build_plan'),
-    'default_scene_text': ('dynsys.explore.scenes', 'default_scene_text'),
-    'load_scene': ('dynsys.explore.scenes', 'load_scene'),
-    'parse_scene': ('dynsys.explore.scenes', 'parse_scene'),
-    'run_scene': ('dynsys.explore.scenes', 'run_scene'),
-    'CASE_DEFINITIONS': ('dynsys.orbits.classification', 'CASE_DEFINITIONS'),
-    'CASES': ('dynsys.orbits.classification', 'CASES'),
-    'Classification': ('dynsys.orbits.classification', 'Classification'),
-    'classify_gamma': ('dynsys.orbits.classification', 'classify_gamma'),
-    'DEFAULT_ENERGY_MODEL': ('dynsys.physics.energy', 'DEFAULT_ENERGY_MODEL'),
-    'ENERGY_MODELS': ('dynsys.physics.energy', 'ENERGY_MODELS'),
-    'CollisionCycle': ('dynsys.physics.energy', 'CollisionCycle'),
-    'EnergyReport': ('dynsys.physics.energy', 'EnergyReport'),
-    'collision_energy': ('dynsys.physics.energy', 'collision_energy'),
-    'energy_report': ('dynsys.physics.energy', 'energy_report'),
-    'mean_power': ('dynsys.physics.energy', 'mean_power'),
-    'run_mean_power': ('dynsys.physics.energy', 'run_mean_power'),
-    'HAFF_GAMMA': ('dynsys.physics.thermal', 'HAFF_GAMMA'),
-    'ThermalCycle': ('dynsys.physics.thermal', 'ThermalCycle'),
-    'asymptotic_temperature': ('dynsys.physics.thermal', 'asymptotic_temperature'),
-    'e0_eq9': ('dynsys.physics.thermal', 'e0_eq9'),
-    'e0_eq14': ('dynsys.physics.thermal', 'e0_eq14'),
-    'e0_eq15': ('dynsys.physics.thermal', 'e0_eq15'),
-    'e0_eq16': ('dynsys.physics.thermal', 'e0_eq16'),
-    'paper_temperature': ('dynsys.physics.thermal', 'paper_temperature'),
-    'thermal_cycle': ('dynsys.physics.thermal', 'thermal_cycle'),
-    'thermal_history': ('dynsys.physics.thermal', 'thermal_history'),
-    'v0_eq8': ('dynsys.physics.thermal', 'v0_eq8'),
-    'weak_cooling_temperature': ('dynsys.physics.thermal', 'weak_cooling_temperature'),
+_PUBLIC: dict[str, tuple[str, str]] = {
+    # entry points
+    "simulate": ("dynsys.engines.engine", "simulate"),
+    "find_orbit": ("dynsys.orbits.returnmap", "find_orbit"),
+    "classify": ("dynsys.orbits.classification", "classify"),
+    "cascade": ("dynsys.orbits.bifurcation", "cascade"),
+    "energy_report": ("dynsys.physics.energy", "energy_report"),
+    "sweep": ("dynsys.explore.sweeps", "sweep"),
+    "gamma_grid": ("dynsys.explore.sweeps", "gamma_grid"),
+    "run_scene": ("dynsys.explore.scenes", "run_scene"),
+    "load": ("dynsys.explore.labelled", "load"),
+    "get_engine": ("dynsys.engines.engine", "get_engine"),
+    # configuration records
+    "Drive": ("dynsys.config.params", "Drive"),
+    "Grains": ("dynsys.config.params", "Grains"),
+    "Effects": ("dynsys.config.effects", "Effects"),
+    "Drag": ("dynsys.config.effects", "Drag"),
+    "Start": ("dynsys.model.records", "Start"),
+    "EngineOptions": ("dynsys.engines.heyoka", "EngineOptions"),
+    # results and their one status vocabulary
+    "Status": ("dynsys.model.records", "Status"),
+    "RunResult": ("dynsys.model.records", "RunResult"),
+    "ImpactRecords": ("dynsys.model.records", "ImpactRecords"),
+    "PeriodicOrbit": ("dynsys.orbits.returnmap", "PeriodicOrbit"),
+    "Classification": ("dynsys.orbits.classification", "Classification"),
+    "CascadeTable": ("dynsys.orbits.bifurcation", "CascadeTable"),
+    "BifurcationPoint": ("dynsys.orbits.bifurcation", "BifurcationPoint"),
+    "EnergyReport": ("dynsys.physics.energy", "EnergyReport"),
+    "SweepResult": ("dynsys.explore.sweeps", "SweepResult"),
+    "SceneReport": ("dynsys.explore.scenes", "SceneReport"),
+    "ParameterError": ("dynsys._validate", "ParameterError"),
+    # closed forms of the dynamics (docs/cascade.md)
+    "loss_of_sticking_gamma": ("dynsys.orbits.bifurcation", "loss_of_sticking_gamma"),
+    "period_doubling_gamma": ("dynsys.orbits.bifurcation", "period_doubling_gamma"),
+    "onset_of_sticking_gamma": ("dynsys.orbits.bifurcation", "onset_of_sticking_gamma"),
+    "grazing_gamma": ("dynsys.orbits.bifurcation", "grazing_gamma"),
+    # named defaults
+    "STANDARD_GRAVITY": ("dynsys.config.params", "STANDARD_GRAVITY"),
+    "PAPER_FREQUENCY_HZ": ("dynsys.config.params", "PAPER_FREQUENCY_HZ"),
+    "PAPER_GRAINS": ("dynsys.config.params", "PAPER_GRAINS"),
 }
 
-__all__ = [
-    "ParameterError",
-    "DEFAULT_TOL",
-    "ClosedFormEngine",
-    "EngineOptions",
-    "HeyokaEngine",
-    "default_max_cycles",
-    "get_engine",
-    "inelastic_impact",
-    "simulate",
-    "Flight",
-    "find_landing",
-    "Mode",
-    "takeoff_phase",
-    "window_end_phase",
-    "PAPER_FREQUENCY_HZ",
-    "PAPER_GRAINS",
-    "STANDARD_GRAVITY",
-    "Drive",
-    "Grains",
-    "critical_gamma",
-    "paper_drive",
-    "ImpactRecords",
-    "RunResult",
-    "Start",
-    "Status",
-    "Trajectory",
-    # return maps and periodic orbits
-    "MAX_PERIOD",
-    "ORBIT_TOL",
-    "TRANSIENT",
-    "MapStep",
-    "OrbitStatus",
-    "PeriodicOrbit",
-    "TakeoffStep",
-    "continue_orbit",
-    "find_orbit",
-    "flight_locked_orbit",
-    "flip_branch",
-    "impact_map",
-    "iterate_map",
-    "solve_orbit",
-    "takeoff_map",
-    # bifurcations
-    "BifurcationPoint",
-    "CascadeTable",
-    "Family",
-    "cascade",
-    "family_graph",
-    "grazing_gamma",
-    "itinerary",
-    "locate_transition",
-    "loss_of_sticking_gamma",
-    "onset_of_sticking_gamma",
-    "period_doubling_gamma",
-    # sweeps and scenes
-    "LaneState",
-    "SweepResult",
-    "lane_map",
-    "load_sweep",
-    "run_lanes",
-    "Plan",
-    "Scene",
-    "SceneReport",
-    "build_plan",
-    "default_scene_text",
-    "load_scene",
-    "parse_scene",
-    "run_scene",
-    "load",
-    # classification
-    "CASE_DEFINITIONS",
-    "CASES",
-    "Classification",
-    "classify_gamma",
-    # energy and temperature
-    "DEFAULT_ENERGY_MODEL",
-    "ENERGY_MODELS",
-    "CollisionCycle",
-    "EnergyReport",
-    "collision_energy",
-    "energy_report",
-    "mean_power",
-    "run_mean_power",
-    "HAFF_GAMMA",
-    "ThermalCycle",
-    "asymptotic_temperature",
-    "e0_eq9",
-    "e0_eq14",
-    "e0_eq15",
-    "e0_eq16",
-    "paper_temperature",
-    "thermal_cycle",
-    "thermal_history",
-    "v0_eq8",
-    "weak_cooling_temperature",
-]
+__all__ = [*_PUBLIC, "__version__"]
 
+_SUBPACKAGES = ("config", "model", "step", "engines", "orbits", "physics", "explore", "plot", "cli", "commands")
 
 
 def __getattr__(name: str):
-    try:
-        mod, attr = _LAZY[name]
-    except KeyError:
-        raise AttributeError(f"module 'dynsys' has no attribute {name!r}") from None
-    value = getattr(importlib.import_module(mod), attr)
-    globals()[name] = value  # cache: the next access is a plain attribute
-    return value
+    if name in _PUBLIC:
+        mod, attr = _PUBLIC[name]
+        value = getattr(importlib.import_module(mod), attr)
+        globals()[name] = value  # cache: the next access is a plain attribute
+        return value
+    if name in _SUBPACKAGES:
+        return importlib.import_module(f"dynsys.{name}")
+    raise AttributeError(f"module 'dynsys' has no attribute {name!r}")
 
 
 def __dir__():
-    return sorted(set(globals()) | set(_LAZY))
+    return sorted(set(globals()) | set(_PUBLIC) | set(_SUBPACKAGES))

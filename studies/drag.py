@@ -43,7 +43,7 @@ import time
 
 import numpy as np
 
-from dynsys import HeyokaEngine
+from dynsys.engines.heyoka import HeyokaEngine
 from dynsys.config.effects import Drag, Effects
 from dynsys.config.params import PAPER_FREQUENCY_HZ, PAPER_GRAINS, STANDARD_GRAVITY
 from dynsys.model.hybrid import TWO_PI

@@ -30,7 +30,8 @@ import time
 import numpy as np
 from scipy.optimize import brentq, minimize_scalar
 
-from dynsys import PAPER_GRAINS, critical_gamma, paper_drive
+from dynsys import PAPER_GRAINS
+from dynsys.config.params import critical_gamma, paper_drive
 from dynsys.physics.energy import ENERGY_MODELS, energy_report
 from dynsys.orbits.returnmap import find_orbit
 

@@ -22,7 +22,8 @@ import sys
 
 import numpy as np
 
-from dynsys import PAPER_GRAINS, paper_drive
+from dynsys import PAPER_GRAINS
+from dynsys.config.params import paper_drive
 from dynsys.physics.energy import energy_report
 from dynsys.physics.thermal import asymptotic_correction, asymptotic_temperature, thermal_cycle, weak_cooling_temperature
 

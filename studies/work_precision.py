@@ -4,16 +4,16 @@ Every method runs the same orbits in the same process and is compared, impact
 by impact, with the mpmath reference of ``tests/_reference.py`` (50 digits,
 no shared numerical code with dynsys).  Methods:
 
-* heyoka (:class:`dynsys.HeyokaEngine`) at ``tol`` 1e-4 … 1e-16, the default
+* heyoka (:class:`dynsys.engines.heyoka.HeyokaEngine`) at ``tol`` 1e-4 … 1e-16, the default
   (2.2e-16) and ``high_accuracy=True`` (via :class:`dynsys.EngineOptions`);
-* the closed-form engine (:class:`dynsys.ClosedFormEngine`);
+* the closed-form engine (:class:`dynsys.engines.kernel.KernelEngine`);
 * scipy ``solve_ivp`` (RK45, DOP853, Radau, LSODA) at ``rtol`` 1e-3 … 1e-12
   (``atol = rtol``), written here as a faithful baseline: the same gap
   formulation ``h' = w, w' = Γ sin τ - 1`` in the factored form of
   :func:`dynsys.model.hybrid.excess_acceleration`, one ``solve_ivp`` call per flight
   with a terminal, downward impact event ``h = 0`` that is masked (constant 1)
   until the take-off window ends, exactly as the heyoka engine masks it by
-  mode; the same impact law (:func:`dynsys.inelastic_impact`); the time reduced
+  mode; the same impact law (:data:`dynsys.step.impact.INELASTIC`); the time reduced
   mod 2π at every departure; sticking handled by jumping to the next take-off
   instant (:func:`dynsys.model.hybrid.next_takeoff_split`; heyoka finds it by an event,
   which costs it one cheap step).
@@ -51,7 +51,9 @@ sys.path.insert(0, os.path.join(ROOT, "tests"))
 import mpmath as mp  # noqa: E402
 
 import dynsys  # noqa: E402
-from dynsys import ClosedFormEngine, EngineOptions, HeyokaEngine  # noqa: E402
+from dynsys import EngineOptions  # noqa: E402
+from dynsys.engines.kernel import KernelEngine as ClosedFormEngine  # noqa: E402
+from dynsys.engines.heyoka import DEFAULT_TOL, HeyokaEngine  # noqa: E402
 from dynsys.engines.baseline import ScipyFailure, scipy_impacts  # noqa: E402
 
 from _reference import reference_run  # noqa: E402
@@ -87,7 +89,7 @@ SCIPY_FIXED_MAX_US = 30_000.0
 FIXED_CASES = ((3.5, 1), (6.45, 2))
 """(Γ, n) of the flight-locked orbits used for the derived quantity."""
 
-HEYOKA_TOLS = (1e-4, 1e-6, 1e-8, 1e-10, 1e-12, 1e-14, 1e-16, dynsys.DEFAULT_TOL)
+HEYOKA_TOLS = (1e-4, 1e-6, 1e-8, 1e-10, 1e-12, 1e-14, 1e-16, DEFAULT_TOL)
 SCIPY_METHODS = ("RK45", "DOP853", "Radau", "LSODA")
 SCIPY_RTOLS = (1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-9, 1e-10, 1e-11, 1e-12)
 TARGETS = (1e-6, 1e-10, 1e-13)
@@ -248,7 +250,7 @@ def main():
         HeyokaEngine(opts).run(2.0, n_impacts=1)
         dt = time.perf_counter() - t0
         label = f"tol={opts.tol:.1e}" + (" high_acc" if opts.high_accuracy else "")
-        if opts.tol == dynsys.DEFAULT_TOL:
+        if opts.tol == DEFAULT_TOL:
             label += " (default)"
         compile_times[label] = {"seconds": dt, "compiled": dynsys.engines.heyoka.compile_count() - c0}
         name = "heyoka high_accuracy" if opts.high_accuracy else "heyoka"
@@ -362,9 +364,9 @@ def plot(points, scaling, fig_dir):
         if m == "heyoka":
             for p in pts:
                 tol = p["param"]["tol"]
-                if tol < 1e-12 and tol != dynsys.DEFAULT_TOL:
+                if tol < 1e-12 and tol != DEFAULT_TOL:
                     continue  # 1e-14, 1e-16 sit on top of the default: label only that one
-                text = "default (2.2e-16)" if tol == dynsys.DEFAULT_TOL else f"tol {tol:.0e}"
+                text = "default (2.2e-16)" if tol == DEFAULT_TOL else f"tol {tol:.0e}"
                 ax.annotate(text, (p["max_error"], p["us_per_impact"]), fontsize=7, rotation=45,
                             xytext=(2, 4), textcoords="offset points", color=col)
     for t in TARGETS:
@@ -385,7 +387,7 @@ def plot(points, scaling, fig_dir):
                      ("scipy DOP853 rtol=1e-12", "^-")):
         ax.loglog(g, [max(r[name], 1e-17) for r in scaling], st, label=name)
     gg = np.array(g)
-    ax.loglog(gg, 2 * dynsys.DEFAULT_TOL * gg**2, "k:", label="2εΓ², ε = 2.2e-16 (guide)")
+    ax.loglog(gg, 2 * DEFAULT_TOL * gg**2, "k:", label="2εΓ², ε = 2.2e-16 (guide)")
     ax.set_xlabel("Γ")
     ax.set_ylabel("error of the first take-off flight's landing (rad)")
     ax.legend(fontsize=8)

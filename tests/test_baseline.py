@@ -3,7 +3,8 @@
 import numpy as np
 import pytest
 
-from dynsys import ClosedFormEngine, ParameterError
+from dynsys import ParameterError
+from dynsys.engines.kernel import KernelEngine as ClosedFormEngine
 from dynsys.engines.baseline import scipy_impacts
 from dynsys.model.hybrid import TWO_PI
 

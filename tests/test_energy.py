@@ -16,7 +16,8 @@ from hypothesis import given
 from hypothesis import strategies as st
 from scipy.optimize import brentq
 
-from dynsys import PAPER_GRAINS, ParameterError, paper_drive, simulate
+from dynsys import PAPER_GRAINS, ParameterError, simulate
+from dynsys.config.params import paper_drive
 from dynsys.cli import main
 from dynsys.physics.energy import (
     ENERGY_MODELS,

@@ -13,7 +13,9 @@ import numpy as np
 import pytest
 
 import dynsys
-from dynsys import ClosedFormEngine, HeyokaEngine, ParameterError, Start, Status
+from dynsys import ParameterError, Start, Status
+from dynsys.engines.kernel import KernelEngine as ClosedFormEngine
+from dynsys.engines.heyoka import HeyokaEngine
 from dynsys.engines.heyoka import compile_count
 from dynsys.step.flight import Flight, find_landing
 from dynsys.model.hybrid import TWO_PI, reduce_phase, takeoff_phase
@@ -112,7 +114,7 @@ def test_impact_exactly_on_a_takeoff_instant():
     Expected: the ball leaves at once (no whole cycle lost to rounding), one impact per
     cycle, landing phase = tau_s, stick duration ~0, relative velocity -2π.
     """
-    G = dynsys.critical_gamma(1)
+    G = dynsys.loss_of_sticking_gamma(1)
     tau_s = takeoff_phase(G)
     for eng in (HEY, CF):
         res = eng.run(G, n_impacts=50, transient=5)

@@ -36,7 +36,10 @@ from _reference import reference_run  # noqa: E402
 
 import mpmath as mp  # noqa: E402
 
-from dynsys import Flight, Start, critical_gamma, simulate, takeoff_phase, window_end_phase  # noqa: E402
+from dynsys import Start, simulate  # noqa: E402
+from dynsys.step.flight import Flight  # noqa: E402
+from dynsys.config.params import critical_gamma  # noqa: E402
+from dynsys.model.hybrid import takeoff_phase, window_end_phase  # noqa: E402
 from dynsys.engines.accuracy import accuracy_preset, simulate_with_accuracy  # noqa: E402
 from dynsys.orbits.classification import classify  # noqa: E402
 from dynsys.orbits.returnmap import find_orbit  # noqa: E402

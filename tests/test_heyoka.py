@@ -10,7 +10,9 @@ import math
 import numpy as np
 import pytest
 
-from dynsys import ClosedFormEngine, HeyokaEngine, ParameterError, Start, simulate
+from dynsys import ParameterError, Start, simulate
+from dynsys.engines.kernel import KernelEngine as ClosedFormEngine
+from dynsys.engines.heyoka import HeyokaEngine
 from dynsys.config.effects import Drag, Effects
 from dynsys.engines import heyoka as hey
 from dynsys.engines.protocol import get_engine

@@ -30,7 +30,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("engines",),
     ("orbits",),
     ("physics",),
-    ("explore",),
+    ("explore", "plot"),  # dynsys/plot.py is the public name of explore/plot.py
     ("cli", "commands", "__main__"),
 )
 """First component of the module path below ``dynsys`` -> layer (index = rank)."""

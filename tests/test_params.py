@@ -5,7 +5,8 @@ import math
 import pytest
 
 import dynsys
-from dynsys import Drive, Grains, ParameterError, critical_gamma
+from dynsys import Drive, Grains, ParameterError
+from dynsys.config.params import critical_gamma
 
 
 @pytest.mark.parametrize(
@@ -79,7 +80,7 @@ def test_amplitude_and_scales_from_definitions():
 def test_paper_defaults():
     g = dynsys.PAPER_GRAINS
     assert (g.e, g.lam, g.m) == (0.95, 1e-6, 9e-8)
-    assert dynsys.paper_drive(3.0).frequency_hz == 20.0
+    assert dynsys.Drive(gamma=3.0).frequency_hz == 20.0
 
 
 def test_critical_gamma_matches_its_definition():

@@ -7,7 +7,9 @@ import math
 import numpy as np
 import pytest
 
-from dynsys import Flight, simulate, takeoff_phase
+from dynsys import simulate
+from dynsys.step.flight import Flight
+from dynsys.model.hybrid import takeoff_phase
 from dynsys.explore import plot
 from dynsys.explore import sweeps as sw
 from dynsys.model.hybrid import TWO_PI

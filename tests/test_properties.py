@@ -2,7 +2,7 @@
 
 Each property is a law of the model (docs/model.md), checked on heyoka runs
 against quantities computed independently of the engine's bookkeeping: the
-closed-form gap of :class:`dynsys.Flight`, free fall at acceleration -1 (units of g),
+closed-form gap of :class:`dynsys.step.flight.Flight`, free fall at acceleration -1 (units of g),
 the plate velocity Γ cos φ (Eq. (5)/(12)) and the take-off condition Eq. (1).
 Example counts are modest (conftest profile "default": 25; the file runs in
 ~20 s); ``HYPOTHESIS_PROFILE=thorough`` searches longer.
@@ -18,7 +18,9 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from dynsys import Flight, Start, simulate, takeoff_phase
+from dynsys import Start, simulate
+from dynsys.step.flight import Flight
+from dynsys.model.hybrid import takeoff_phase
 from dynsys.orbits.classification import classify
 from dynsys.physics.energy import energy_factor, plate_work
 from dynsys.model.hybrid import WINDOW_EDGE_TOL, excess_acceleration

@@ -17,7 +17,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.optimize import brentq
 
-from dynsys import ClosedFormEngine, ParameterError, Start
+from dynsys import ParameterError, Start
+from dynsys.engines.kernel import KernelEngine as ClosedFormEngine
 from dynsys.model.hybrid import TWO_PI, departs_immediately, takeoff_phase
 from dynsys.orbits.returnmap import (
     OrbitStatus,

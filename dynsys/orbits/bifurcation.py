@@ -217,8 +217,9 @@ def loss_of_sticking_gamma(n: int) -> float:
     ``h(2πn) = 2πn sqrt(Γ²-1) - 2π²n² = 0`` (``docs/model.md``).  Below, the
     period-n orbit sticks; above, its collision is instantaneous.
     """
-    n = check_positive_int("n", n)
-    return math.hypot(n * math.pi, 1.0)
+    from dynsys.config.params import critical_gamma
+
+    return critical_gamma(check_positive_int("n", n))
 
 
 def period_doubling_gamma(n: int) -> float:
@@ -1170,7 +1171,8 @@ class CascadeTable:
         }
 
 
-def cascade(band: int, *, grid_step: float = GRID_STEP, engine=None, impact_law=None) -> CascadeTable:
+def cascade(band: int | None = None, *, grid_step: float = GRID_STEP, engine=None, impact_law=None,
+            effects=None) -> CascadeTable:
     """The bifurcation cascade of the motion from rest in band n (Γ*_{n-1} < Γ <= Γ*_n).
 
     1. Probe the attractor reached from rest (:func:`probe`) on a grid of step
@@ -1190,11 +1192,30 @@ def cascade(band: int, *, grid_step: float = GRID_STEP, engine=None, impact_law=
     grid_step : float, default :data:`GRID_STEP` (5e-3)
     engine, impact_law : see :func:`dynsys.orbits.returnmap.impact_map`
         The table records the engine.
+    effects : Effects, optional
+        The model's effects (default: the paper's).  With restitution r > 0 the
+        cascade is that of the orbit with one impact per ``band`` cycles (default
+        1) up to period 64, with Feigenbaum δ estimates:
+        :func:`dynsys.orbits.restitution.cascade_r`.  Drag has no closed form:
+        the engine is heyoka built with the drag term.
 
     Returns
     -------
     CascadeTable
+        (:class:`dynsys.orbits.restitution.RestitutionCascade` for r > 0.)
     """
+    if effects is not None and not effects.is_paper:
+        if effects.restitution > 0.0:
+            if effects.drag is not None:
+                raise ParameterError("effects", effects, "restitution and drag together have no engine yet")
+            from dynsys.orbits.restitution import cascade_r
+
+            return cascade_r(effects.restitution, n=1 if band is None else check_positive_int("band", band))
+        from dynsys.engines.protocol import resolve_engine
+
+        engine = resolve_engine("heyoka" if engine is None else engine, effects)
+    if band is None:
+        raise ParameterError("band", band, "is required for the r = 0 cascade (1..%d)" % MAX_BAND)
     band = check_positive_int("band", band)
     if band > MAX_BAND:
         raise ParameterError("band", band, f"cascades are provided for bands 1..{MAX_BAND}")

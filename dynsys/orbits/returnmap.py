@@ -84,6 +84,9 @@ __all__ = [
     "flip_branch",
 ]
 
+MAX_PERIOD_R: int = 64
+"""Default period bound of the r > 0 search (:func:`dynsys.orbits.restitution.find_orbit_r`)."""
+
 MAX_PERIOD: int = 32
 """Default first bound on the motion period searched by :func:`find_orbit`, plate cycles."""
 
@@ -654,7 +657,7 @@ def _as_start(start) -> Start:
 
 def find_orbit(gamma: float, *, max_period: int | None = None, transient: int = TRANSIENT,
                tol: float = ORBIT_TOL, start=None, engine=None, impact_law=None,
-               period_limit: int | None = None) -> PeriodicOrbit:
+               period_limit: int | None = None, effects=None) -> PeriodicOrbit:
     """The attracting periodic orbit reached from ``start``, or an honest "not converged".
 
     Procedure (every loop bounded):
@@ -713,12 +716,29 @@ def find_orbit(gamma: float, *, max_period: int | None = None, transient: int = 
         multipliers (default: the kernel for the paper's model); the orbit records it.
     impact_law : ImpactLaw, optional
         Default: the paper's completely inelastic impact.
+    effects : Effects, optional
+        The model's effects (default: the paper's).  Restitution r > 0 makes the
+        map 2-D: the search is :func:`dynsys.orbits.restitution.find_orbit_r`
+        (its result carries both multipliers and marks chattering).  Drag has no
+        closed form: the engine is heyoka built with the drag term.
 
     Returns
     -------
     PeriodicOrbit
+        (:class:`dynsys.orbits.restitution.RestitutionOrbit` for r > 0.)
     """
     gamma = check_gamma("gamma", gamma)
+    if effects is not None and not effects.is_paper:
+        if effects.restitution > 0.0:
+            if effects.drag is not None:
+                raise ParameterError("effects", effects, "restitution and drag together have no engine yet "
+                                                         "(docs/restitution.md, docs/drag.md)")
+            from dynsys.orbits.restitution import find_orbit_r
+
+            kw = {} if transient == TRANSIENT else {"transient": transient}
+            return find_orbit_r(gamma, effects.restitution, max_period=max_period or MAX_PERIOD_R, start=start,
+                                tol=tol, **kw)
+        engine = resolve_engine("heyoka" if engine is None else engine, effects)
     if period_limit is None:
         period_limit = MAX_PERIOD_LIMIT if max_period is None else max_period
     max_period = MAX_PERIOD if max_period is None else check_positive_int("max_period", max_period)

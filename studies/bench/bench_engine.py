@@ -34,7 +34,9 @@ import time
 
 import numpy as np
 
-from dynsys import EngineOptions, HeyokaEngine, ClosedFormEngine
+from dynsys import EngineOptions
+from dynsys.engines.heyoka import HeyokaEngine
+from dynsys.engines.kernel import KernelEngine as ClosedFormEngine
 from dynsys.config.effects import Drag, Effects
 from dynsys.engines.baseline import scipy_impacts
 from dynsys.engines.heyoka import compile_count, round_trips
