@@ -46,9 +46,10 @@ from scipy.optimize import brentq
 from dynsys._validate import ParameterError, check_finite, check_positive_int
 from dynsys.config.effects import Effects
 from dynsys.engines.protocol import MapStep, failed_step
+from dynsys.step.kernel import derivatives
 from dynsys.model.chatter import CHATTER_TOL, MAX_CHATTER_IMPACTS, HopSequence, follow_hops
 from dynsys.step.flight import Flight, find_landing
-from dynsys.model.hybrid import (TWO_PI, departs_immediately, excess_acceleration, next_takeoff_split,
+from dynsys.model.hybrid import (TWO_PI, departs_immediately, next_takeoff_split,
                                  reduce_phase, takeoff_phase)
 from dynsys.model.records import Start, Status
 from dynsys.orbits.returnmap import OrbitStatus
@@ -117,17 +118,16 @@ def _fly(gamma: float, tau0: float, w0: float, tau_s: float, h0: float = 0.0):
 
 
 def _jacobian(gamma: float, r: float, dep: float, w0: float, delta: float, w1: float):
-    """(∂φ'/∂φ, ∂φ'/∂w⁻, ∂w'/∂φ, ∂w'/∂w⁻) of an instantaneous step (module docstring)."""
+    """(∂φ'/∂φ, ∂φ'/∂w⁻, ∂w'/∂φ, ∂w'/∂w⁻) of an instantaneous step (module docstring).
+
+    The formulas are the one step's (:func:`dynsys.step.kernel.derivatives`); only
+    the grazing convention (w⁻' = 0: the landing time is not differentiable) is set here.
+    """
     if w1 == 0.0:
         inf = math.inf
         return inf, inf, math.nan, math.nan
-    a0 = excess_acceleration(dep, gamma)
-    a1 = excess_acceleration(dep + delta, gamma)
-    dphi = (w0 + a0 * delta) / w1
-    dphi_w = r * delta / w1
-    dw = gamma * (math.sin(dep + delta) - math.sin(dep)) + a1 * (dphi - 1.0)
-    dw_w = -r * (1.0 - a1 * delta / w1)
-    return dphi, dphi_w, dw, dw_w
+    a, b, aw, bw = derivatives(gamma, dep, delta, w1, w0, r)
+    return a, aw, b, bw
 
 
 @dataclasses.dataclass(frozen=True)
