@@ -59,7 +59,10 @@ def run_orbit_command(args, drive) -> int:
     d["units"]["velocity_scale_m_s"] = drive.velocity_scale_m_s
     d["units"]["time_scale_s"] = 1.0 / drive.omega
     d["parameters"] = {**drive.to_dict(), "restitution": args.restitution, "max_period": args.max_period or MAX_PERIOD,
-                       "transient": args.transient, "start_phase": args.start_phase, "engine": "closed-form"}
+                       "transient": args.transient, "start_phase": args.start_phase, "engine": "kernel"}
+    # the r > 0 map steps the kernel's closed-form flight (dynsys.step.flight) with the chatter rule
+    d["engine"] = "kernel"
+    d["effects"] = {"restitution": args.restitution, "drag": None}
     if args.json:
         from dynsys.cli import emit_json
 
@@ -84,7 +87,10 @@ def run_cascade_command(args) -> int:
     if args.json:
         from dynsys.cli import emit_json
 
-        emit_json(table.to_dict())
+        d = table.to_dict()
+        d["engine"] = "kernel"
+        d["effects"] = {"restitution": args.restitution, "drag": None}
+        emit_json(d)
     else:
         print(f"# r = {table.restitution:g}: status {table.status}; {table.elapsed_s:.1f} s")
         if table.message:
