@@ -2,7 +2,7 @@
 
 Benchmarks and the work-precision study measure dynsys against this one
 implementation, so that "scipy" means the same thing everywhere.  It integrates
-the same gap equations as :class:`dynsys.HeyokaEngine` (``h' = w``,
+the same gap equations as :class:`dynsys.engines.heyoka.HeyokaEngine` (``h' = w``,
 ``w' = Γ sin τ - 1`` in the factored form of
 :func:`dynsys.model.hybrid.excess_acceleration`), one ``solve_ivp`` call per flight with
 a terminal downward event ``h = 0`` that is masked (the constant 1) until the

@@ -87,7 +87,7 @@ def simulate(
         Bound on plate cycles (default :func:`default_max_cycles`).
     dense : int, default 0
         Samples per cycle of a dense trajectory (0: none).
-    engine : {"heyoka", "kernel"} or an Engine, default "heyoka"
+    engine : {"heyoka", "kernel"} or Engine, default "heyoka"
         ``simulate`` integrates the flow with heyoka unless told otherwise (the
         analysis layer, maps, orbits and cascades, defaults to the kernel);
         ``"kernel"`` is the closed-form step (``"closed-form"``: its former name).

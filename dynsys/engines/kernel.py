@@ -55,7 +55,7 @@ class KernelEngine:
 
     def run(self, gamma: float, *, n_impacts: int, transient: int = 0, start: Start | None = None,
             max_cycles: float | None = None, dense: int = 0, impact_law=None) -> RunResult:
-        """Impacts from ``start`` (same contract as :meth:`dynsys.engines.engine.HeyokaEngine.run`).
+        """Impacts from ``start`` (same contract as :meth:`dynsys.engines.heyoka.HeyokaEngine.run`).
 
         ``dense`` samples the closed-form parabola (per plate cycle); sticks have gap 0.
         """

@@ -1,7 +1,7 @@
 """Run bookkeeping shared by every engine: argument checks, the cycle bound, the event log.
 
 An engine records impacts and departures as (cycle offset, reduced time) pairs
-in a :class:`_Log`; :meth:`_Log.build` turns them into
+in a ``_Log``; ``_Log.build`` turns them into
 :class:`~dynsys.model.records.ImpactRecords` (phases reduced with Cody-Waite, so
 they keep full precision over millions of impacts).
 """

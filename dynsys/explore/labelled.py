@@ -284,7 +284,7 @@ def load(path, **open_kw) -> "xarray.Dataset":
 
     Parameters
     ----------
-    path : str or path
+    path : str or os.PathLike
         * a Zarr store (a folder with ``zarr.json`` or ``.zgroup``, e.g. written
           by :class:`dynsys.explore.zarr_store.ZarrStore`): opened **lazily**
           with ``xarray.open_zarr`` (dask arrays; nothing is read until used);

@@ -14,7 +14,7 @@ every computation, and what the planner skipped.
 Two steps, so that the writing can be made atomic elsewhere:
 :func:`report_data` collects everything into a plain dict (numbers, strings,
 the figures' bytes), :func:`write_report` renders and writes it.  Every piece
-of text is escaped with :func:`html.escape`.  ``docs/report.md`` describes the
+of text is escaped with ``html.escape``.  ``docs/report.md`` describes the
 page.
 """
 

@@ -11,19 +11,19 @@ workers.
 Layout (Zarr format 3, readable as an ``xarray.Dataset`` by
 :func:`dynsys.load`, lazily):
 
-==================  =================  ===========================================
-array               dimensions         meaning
-==================  =================  ===========================================
-``gamma``           (gamma,)           Γ (written at :meth:`ZarrStore.open`)
-``impact``          (impact,)          index of the recorded impact
-``phase`` ...       (gamma, impact)    the chunk arrays of :mod:`dynsys.explore.store`
-``ok``              (gamma,)           the lane finished
-``chunk_done``      (chunk,)           the chunk is complete (written last)
-``chunk_fallbacks`` (chunk,)           bracketing fallbacks of the chunk
-==================  =================  ===========================================
+===================  =================  ===========================================
+array                dimensions         meaning
+===================  =================  ===========================================
+``gamma``            (gamma,)           Γ (written at :meth:`ZarrStore.open`)
+``impact``           (impact,)          index of the recorded impact
+``phase`` ...        (gamma, impact)    the chunk arrays of :mod:`dynsys.explore.store`
+``ok``               (gamma,)           the lane finished
+``chunk_done``       (chunk,)           the chunk is complete (written last)
+``chunk_fallbacks``  (chunk,)           bracketing fallbacks of the chunk
+===================  =================  ===========================================
 
 Group attributes: ``format`` (:data:`dynsys.explore.labelled.SWEEP_FORMAT`),
-``store_format`` (:data:`STORE_FORMAT`), ``meta`` (JSON of everything a resume
+``store_format``  (:data:`STORE_FORMAT`), ``meta`` (JSON of everything a resume
 must match), ``chunk_size``, the sweep settings (method, n_impacts, transient,
 scene), ``status`` and ``message``.  Variables carry ``long_name`` and ``units``.
 
@@ -68,7 +68,7 @@ class ZarrStore:
 
     Parameters
     ----------
-    path : str or path
+    path : str or os.PathLike
         Folder of the Zarr store (created by :meth:`open`; conventionally ``*.zarr``).
     """
 

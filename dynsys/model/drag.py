@@ -132,7 +132,7 @@ def linear_drag_gap(s: float, gamma: float, tau0: float, beta: float, h0: float 
     y0 = Γ sin tau0 + h0, v0 = Γ cos tau0 + w0.  Written with
     ``E1(x) = (1 - e^{-x})/x`` and ``E2(x) = (x - 1 + e^{-x})/x²`` (x = βs), both
     evaluated without cancellation, so β → 0 recovers the parabola
-    ``y0 + v0 s - s²/2`` of :class:`dynsys.model.flight.Flight` smoothly.
+    ``y0 + v0 s - s²/2`` of :class:`dynsys.step.flight.Flight` smoothly.
 
     Returns
     -------

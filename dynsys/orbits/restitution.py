@@ -11,12 +11,12 @@ The map
 The state just before an impact is (φ_i, w⁻_i); one step of the map gives
 (φ_{i+1}, w⁻_{i+1}).  A step is one of (its letter in orbit patterns):
 
-``I``  the ball rebounds with ``w⁺ = -r w⁻`` (or leaves with the plate inside the
-       take-off window, Γ sin φ > 1) and flies to the next impact;
-``C``  the impact is outside the window and its hops chatter: they accumulate
-       (rule and bound in :mod:`dynsys.model.chatter`) before the next take-off
-       instant tau_s; the ball sticks, takes off at tau_s (Eq. (1)) and flies;
-``S``  it sticks at once (w⁺ = 0 outside the window: r = 0, or a grazing landing).
+* ``I``: the ball rebounds with ``w⁺ = -r w⁻`` (or leaves with the plate inside the
+  take-off window, Γ sin φ > 1) and flies to the next impact;
+* ``C``: the impact is outside the window and its hops chatter: they accumulate
+  (rule and bound in :mod:`dynsys.model.chatter`) before the next take-off
+  instant tau_s; the ball sticks, takes off at tau_s (Eq. (1)) and flies;
+* ``S``: it sticks at once (w⁺ = 0 outside the window: r = 0, or a grazing landing).
 
 The exact Jacobian of an ``I`` step (derivation in docs/restitution.md): with
 the departure ``w0 = -r w⁻``, flight time Δ, landing velocity ``w' = w⁻_{i+1}``,
@@ -31,7 +31,7 @@ and ``det J = r² w⁻_i / w⁻_{i+1}`` (Lyapunov sum 2 ln r per impact).  ``C``
 ``S`` steps end at tau_s whatever the input: their Jacobian is zero.
 
 The flight itself is the closed-form :class:`dynsys.step.flight.Flight`; all
-calls go through :func:`_fly` (one adapter, so the engine behind it can change).
+calls go through one adapter, ``_fly`` (one adapter, so the engine behind it can change).
 """
 
 from __future__ import annotations

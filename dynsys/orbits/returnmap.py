@@ -600,7 +600,8 @@ def solve_orbit(gamma: float, phase_guess: float, period: int, n_impacts: int, *
         Collisions per period m.
     tol : float, default :data:`ORBIT_TOL` (1e-11)
         Accepted residual |P^m(φ) - φ|, rad.
-    engine, impact_law : see :func:`impact_map`
+    engine, impact_law
+        See :func:`impact_map`.
 
     Returns
     -------

@@ -12,7 +12,7 @@ with ``a0 = Γ sin tau0 - 1`` (factored form, :func:`dynsys.model.hybrid.excess_
 Forms
 -----
 The formulas are written ONCE, as plain arithmetic on their arguments
-(:func:`_short_flight`, :func:`_long_flight`, :func:`series_s`), so the same code
+(``_short_flight``, ``_long_flight``, :func:`series_s`), so the same code
 evaluates Python floats, numpy arrays and heyoka expressions.  Only the choice
 between the two branches differs by form: an ``if`` (:func:`gap_and_rate`),
 a mask (:func:`gap_and_rate_array`), ``hy.select`` (:func:`gap_and_rate_expr`).
@@ -34,7 +34,7 @@ h(a) > 0 a landing exists iff h(b) <= 0, and Newton from b decreases
 monotonically onto it; on a convex piece Newton from a (h'(a) < 0) increases
 monotonically onto the first root, or proves there is none (the tangent, which
 lies below h, stays positive to the piece end, or h' turns positive above
-zero).  A piece that Newton does not settle within :data:`NEWTON_MAX_ITER`
+zero).  A piece that Newton does not settle within :data:`dynsys.step.limits.NEWTON_MAX_ITER`
 (near tangency) falls back to bisection on a guaranteed bracket.  No scan with
 a step size is involved, so a near-tangent (grazing) landing cannot be stepped
 over.
