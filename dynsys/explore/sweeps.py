@@ -48,7 +48,9 @@ to SI with a :class:`dynsys.config.params.Drive`.
 from __future__ import annotations
 
 import concurrent.futures as cf
+import contextlib
 import dataclasses
+import hashlib
 import json
 import math
 import os
@@ -64,6 +66,10 @@ from dynsys._validate import ParameterError, check_choice, check_gamma, check_no
 from dynsys.model.flight import Flight, find_landing
 from dynsys.model.hybrid import TWO_PI, WINDOW_EDGE_TOL
 from dynsys.model.records import Start
+from dynsys._interrupt import interrupted, register_children, unregister_children, worker_init
+from dynsys._io import atomic_path
+from dynsys._limits import check_engine_gamma, check_memory
+from dynsys.explore.store import CHUNK_ARRAYS, ChunkStore
 
 __all__ = [
     "DEFAULT_IMPACTS",
@@ -83,6 +89,8 @@ __all__ = [
     "gamma_grid",
     "available_workers",
     "map_tasks",
+    "NpzChunkStore",
+    "sweep_memory",
 ]
 
 DEFAULT_IMPACTS: int = 500
@@ -427,6 +435,12 @@ class _CfuncKernels:
         x, found, none = convex_steps(lo, zero_ + 0.0 * lo, excl, hi)
         _, dh = _hy_gap(hy, x, sp, cp, a0, g)
         self._convex_piece = hy.cfunc([excl, x, dh, found, none], vars=[lo, hi, sp, cp, a0, g])
+        # a compiled function evaluates full SIMD batches with vector math and the
+        # remainder with scalar libm, whose sin/cos may differ in the last bit: pad
+        # every call to whole batches so that a lane's bits never depend on how
+        # many other lanes share its chunk (result independent of chunk_size)
+        for name in ("_gap", "_concave", "_convex", "_concave_piece", "_convex_piece"):
+            setattr(self, name, _whole_batches(getattr(self, name), _SIMD_PAD))
 
     def gap(self, s, sp, cp, a0, g):
         out = self._gap(np.stack([s, sp, cp, a0, g]))
@@ -480,6 +494,24 @@ class _CfuncKernels:
             s2, dh2, f2, n2 = self.convex(s[left], c[j], sp[j], cp[j], a0[j], g[j])
             s[left], dh[left], found[left], none[left] = s2, dh2, f2, n2
         return idx, s, dh, found, none
+
+_SIMD_PAD = 8
+"""Columns of a compiled-function call are padded to a multiple of this (a multiple
+of every SIMD width of doubles up to AVX-512)."""
+
+
+def _whole_batches(f, width):
+    """``f(buf)`` with ``buf``'s columns padded (by repeating the last) to a multiple of ``width``."""
+
+    def call(buf):
+        n = buf.shape[1]
+        m = -(-n // width) * width
+        if m == n:
+            return f(buf)
+        return f(np.concatenate([buf, np.repeat(buf[:, -1:], m - n, axis=1)], axis=1))[:, :n]
+
+    return call
+
 
 KERNELS = ("cfunc", "numpy")
 _KERNEL_CACHE: dict = {}
@@ -901,19 +933,23 @@ class SweepResult:
             "format": _FORMAT,
         }
         path = os.fspath(path)
-        np.savez_compressed(
-            path,
-            gamma=self.gamma,
-            phase=self.phase,
-            cycle=self.cycle,
-            v_rel=self.v_rel,
-            stuck=self.stuck,
-            flight=self.flight,
-            ok=self.ok,
-            scene=np.array(self.scene),
-            meta=np.array(json.dumps(meta)),
-        )
-        return path if path.endswith(".npz") else path + ".npz"
+        if not path.endswith(".npz"):
+            path += ".npz"
+        # written under a temporary name and renamed when complete (dynsys._io)
+        with atomic_path(path) as tmp:
+            np.savez_compressed(
+                tmp,
+                gamma=self.gamma,
+                phase=self.phase,
+                cycle=self.cycle,
+                v_rel=self.v_rel,
+                stuck=self.stuck,
+                flight=self.flight,
+                ok=self.ok,
+                scene=np.array(self.scene),
+                meta=np.array(json.dumps(meta)),
+            )
+        return path
 
     def equal(self, other: "SweepResult") -> bool:
         """Bit-for-bit equality of all arrays (NaN equal to NaN)."""
@@ -929,8 +965,15 @@ _FORMAT = "dynsys-sweep-1"
 
 def load_sweep(path) -> SweepResult:
     """Re-open a sweep written by :meth:`SweepResult.save` (scene text included)."""
-    with np.load(os.fspath(path), allow_pickle=False) as z:
-        meta = json.loads(str(z["meta"]))
+    try:
+        z = np.load(os.fspath(path), allow_pickle=False)
+    except (OSError, ValueError, EOFError) as exc:
+        raise ParameterError("path", os.fspath(path), f"cannot read the sweep file: {exc}") from None
+    with z:
+        try:
+            meta = json.loads(str(z["meta"]))
+        except (KeyError, ValueError, OSError, EOFError) as exc:
+            raise ParameterError("path", os.fspath(path), f"not a complete {_FORMAT} file ({exc})") from None
         if meta.get("format") != _FORMAT:
             raise ParameterError("path", os.fspath(path), f"not a {_FORMAT} file")
         return SweepResult(
@@ -978,6 +1021,145 @@ def _want_progress(progress) -> bool:
     return bool(progress)
 
 
+# -----------------------------------------------------------------------------
+# chunk stores (the ChunkStore interface is dynsys.explore.store)
+# -----------------------------------------------------------------------------
+
+_CHUNK_FORMAT = "dynsys-chunks-1"
+
+_CHUNK_DTYPES = {"phase": np.float64, "cycle": np.int64, "v_rel": np.float64, "stuck": np.bool_,
+                 "flight": np.float64, "ok": np.bool_}
+
+
+def sweep_memory(n_gamma: int, n_impacts: int) -> int:
+    """Bytes of the arrays of a sweep result: n_gamma × (n_impacts × per-impact itemsizes + ok + Γ)."""
+    per_impact = sum(np.dtype(_CHUNK_DTYPES[k]).itemsize for k in CHUNK_ARRAYS if k != "ok")
+    return int(n_gamma) * (int(n_impacts) * per_impact + np.dtype(np.bool_).itemsize + 8)
+
+
+class NpzChunkStore:
+    """A :class:`~dynsys.explore.store.ChunkStore` in a folder: one ``.npz`` per chunk.
+
+    Layout of ``path/``: ``manifest.json`` (format, Γ count and SHA-256 of the
+    Γ bytes, ``n_impacts``, ``chunk_size``, ``meta``, ``status``, ``message``),
+    ``gamma.npy`` (the exact Γ), and ``chunk-NNNNNN.npz`` for every finished
+    chunk (its arrays, ``start`` and ``fallbacks``).  Every file is written to a
+    temporary name and renamed when complete (:mod:`dynsys._io`), so a chunk
+    file that exists is complete and an interrupt loses at most the chunks in
+    flight.  The store only holds a path, so it pickles to worker processes
+    and dask workers (which then need the folder: local, or a shared file
+    system); each chunk is its own file, so writers never contend.
+    """
+
+    def __init__(self, path):
+        self.path = os.fspath(path)
+
+    def __repr__(self):
+        return f"NpzChunkStore({self.path!r})"
+
+    def _chunk_path(self, chunk_id: int) -> str:
+        return os.path.join(self.path, f"chunk-{int(chunk_id):06d}.npz")
+
+    def _manifest(self) -> dict | None:
+        mp = os.path.join(self.path, "manifest.json")
+        if not os.path.exists(mp):
+            return None
+        try:
+            with open(mp, encoding="utf-8") as f:
+                return json.load(f)
+        except (OSError, ValueError) as exc:
+            raise ParameterError("store", self.path, f"unreadable manifest.json ({exc})") from None
+
+    def _write_manifest(self, man: dict) -> None:
+        from dynsys._io import atomic_write_text
+
+        atomic_write_text(os.path.join(self.path, "manifest.json"), json.dumps(man, indent=1, sort_keys=True))
+
+    def completed(self) -> set[int]:
+        """Ids of the chunk files present (each complete: written atomically)."""
+        out = set()
+        if os.path.isdir(self.path):
+            for name in os.listdir(self.path):
+                if name.startswith("chunk-") and name.endswith(".npz"):
+                    with contextlib.suppress(ValueError):
+                        out.add(int(name[6:-4]))
+        return out
+
+    def open(self, *, gammas, n_impacts, chunk_size, meta, resume):
+        g = np.ascontiguousarray(gammas, dtype=np.float64)
+        digest = hashlib.sha256(g.tobytes()).hexdigest()
+        want = {"format": _CHUNK_FORMAT, "n_gamma": int(g.size), "gamma_sha256": digest,
+                "n_impacts": int(n_impacts), "chunk_size": int(chunk_size), "meta": meta}
+        man = self._manifest()
+        if man is not None:
+            done = self.completed()
+            if not resume:
+                raise ParameterError(
+                    "store", self.path,
+                    f"holds a sweep already (status {man.get('status')}, {len(done)} of "
+                    f"{-(-man.get('n_gamma', 0) // max(1, man.get('chunk_size', 1)))} chunks): "
+                    "resume it (resume=True, --resume) or remove the folder; it is never overwritten")
+            for k, v in want.items():
+                if man.get(k) != v:
+                    if k == "meta":
+                        diff = sorted(x for x in set(v) | set(man.get(k) or {})
+                                      if (man.get(k) or {}).get(x) != v.get(x))
+                        k = f"meta ({', '.join(diff)})"
+                    raise ParameterError("store", self.path,
+                                         f"cannot resume: the stored sweep differs in {k}; remove the folder "
+                                         "to start again")
+            man["status"], man["message"] = "running", ""
+            self._write_manifest(man)
+            return done
+        if os.path.isdir(self.path) and os.listdir(self.path):
+            raise ParameterError("store", self.path, "exists, is not empty and holds no sweep manifest")
+        from dynsys._io import check_writable_folder
+
+        check_writable_folder("store", self.path)
+        with atomic_path(os.path.join(self.path, "gamma.npy")) as tmp:
+            np.save(tmp, g)
+        self._write_manifest({**want, "status": "running", "message": ""})
+        return set()
+
+    def write_chunk(self, chunk_id, start, arrays):
+        extra = {k: np.asarray(arrays[k]) for k in arrays if k not in CHUNK_ARRAYS}
+        with atomic_path(self._chunk_path(chunk_id)) as tmp:
+            np.savez(tmp, start=np.int64(start), **{k: np.asarray(arrays[k]) for k in CHUNK_ARRAYS}, **extra)
+
+    def read_chunk(self, chunk_id):
+        try:
+            with np.load(self._chunk_path(chunk_id), allow_pickle=False) as z:
+                return {k: z[k] for k in z.files}
+        except (OSError, ValueError, EOFError) as exc:
+            raise ParameterError("store", self.path, f"chunk {chunk_id} unreadable ({exc}); remove it") from None
+
+    def close(self, *, status, message):
+        man = self._manifest() or {}
+        man["status"], man["message"] = status, message
+        self._write_manifest(man)
+        return self.path
+
+
+def _as_store(store) -> ChunkStore | None:
+    if store is None:
+        return None
+    if isinstance(store, (str, os.PathLike)):
+        return NpzChunkStore(store)
+    if not isinstance(store, ChunkStore):
+        raise ParameterError("store", store, "must be a folder path or a dynsys.explore.store.ChunkStore")
+    return store
+
+
+def _stored_chunk_task(store, chunk_id, start, method, gammas, n_impacts, transient, start_, engine, kernel):
+    """Worker task: one chunk (:func:`_chunk_task`), written to the store by the worker itself."""
+    rec, wall, cpu = _chunk_task(method, gammas, n_impacts, transient, start_, engine, kernel)
+    if store is not None:
+        store.write_chunk(chunk_id, start, {"phase": rec.phase, "cycle": rec.cycle, "v_rel": rec.v_rel,
+                                            "stuck": rec.stuck, "flight": rec.flight, "ok": rec.ok,
+                                            "fallbacks": np.int64(rec.fallbacks)})
+    return rec, wall, cpu
+
+
 def sweep(
     gammas: Sequence[float],
     *,
@@ -992,8 +1174,10 @@ def sweep(
     chunk_size: int = DEFAULT_CHUNK_SIZE,
     progress: bool | None = None,
     scene: str = "",
+    store: Any = None,
+    resume: bool = False,
 ) -> SweepResult:
-    """Impacts at many Γ, in parallel.
+    """Impacts at many Γ, in parallel; resumable with a chunk store.
 
     Parameters
     ----------
@@ -1017,16 +1201,35 @@ def sweep(
     workers : int, optional
         Processes of the default pool (default: all cores available).
     chunk_size : int, default :data:`DEFAULT_CHUNK_SIZE` (256)
-        Γ values per task.  The chunk layout alone fixes the arithmetic, so any
-        executor gives the same bits for the same ``chunk_size``.
+        Γ values per task.  Each lane's arithmetic is independent of the
+        others, so the result is the same to the last bit for every
+        ``chunk_size`` and executor (``tests/test_reliability.py``).
     progress : bool, optional
         tqdm progress bar on stderr (default: only if stderr is a terminal).
     scene : str
         Scene text stored with the result (see :mod:`dynsys.explore.scenes`).
+    store : str, path or ChunkStore, optional
+        Where each finished chunk is written as it completes (a path: an
+        :class:`NpzChunkStore` folder).  The workers write their own chunks.
+    resume : bool, default False
+        Continue the sweep in ``store``: chunks already there are read back, not
+        recomputed (the store must hold the same Γ, impacts and settings).
+        Without it an existing store is an error, never overwritten.
 
     Returns
     -------
     SweepResult
+        Bit-for-bit the same with or without a store, interrupted and resumed or not.
+
+    Raises
+    ------
+    ParameterError
+        Bad arguments; a Γ the method cannot serve (:mod:`dynsys._limits`); a
+        result that does not fit in memory; a store that does not match.
+    Interrupted
+        On SIGINT/SIGTERM (a :class:`KeyboardInterrupt`): queued chunks are
+        cancelled, the workers stopped; its ``notes`` say how many chunks the
+        store holds and how to resume.
     """
     g = np.asarray(gammas, dtype=float).reshape(-1)
     if g.size == 0:
@@ -1045,8 +1248,50 @@ def sweep(
         start = Start()
     elif not isinstance(start, Start):
         raise ParameterError("start", start, "must be a dynsys.Start")
-    chunks = [g[i : i + chunk_size] for i in range(0, g.size, chunk_size)]
-    args = [(method, c, n_impacts, transient, start, engine, kernel) for c in chunks]
+    check_engine_gamma("gammas", float(g.max()), "lanes" if method == "lanes" else engine,
+                       n_impacts + transient, impacts_argument="n_impacts + transient")
+    need = sweep_memory(g.size, n_impacts)
+    check_memory("gammas", f"{g.size} values", need,
+                 f"{g.size} Γ × {n_impacts} impacts × {need // max(1, g.size * n_impacts)} B per impact")
+    store = _as_store(store)
+    bounds = [(i, min(i + chunk_size, g.size)) for i in range(0, g.size, chunk_size)]
+    meta = {"method": method, "n_impacts": n_impacts, "transient": transient,
+            "start": json.loads(json.dumps(dataclasses.asdict(start), default=str)),
+            "engine": engine if method == "engine" else "", "kernel": kernel if method == "lanes" else "",
+            "scene": scene}
+    done = store.open(gammas=g, n_impacts=n_impacts, chunk_size=chunk_size, meta=meta, resume=bool(resume)) \
+        if store is not None else set()
+    done = {c for c in done if 0 <= c < len(bounds)}
+
+    shape = (g.size, n_impacts)
+    out = {"phase": np.empty(shape), "cycle": np.empty(shape, dtype=np.int64), "v_rel": np.empty(shape),
+           "stuck": np.empty(shape, dtype=bool), "flight": np.empty(shape), "ok": np.empty(g.size, dtype=bool)}
+    fallbacks = [0]
+    unknown_fb = [0]
+    for cid in sorted(done):
+        a, b = bounds[cid]
+        arr = store.read_chunk(cid)
+        if int(arr.get("start", a)) != a or arr["phase"].shape != (b - a, n_impacts):
+            raise ParameterError("store", getattr(store, "path", store), f"chunk {cid} does not match the sweep")
+        for k in CHUNK_ARRAYS:
+            out[k][a:b] = arr[k]
+        if "fallbacks" in arr:
+            fallbacks[0] += int(arr["fallbacks"])
+        else:
+            unknown_fb[0] += 1
+    todo = [cid for cid in range(len(bounds)) if cid not in done]
+    args = [(store, cid, bounds[cid][0], method, g[bounds[cid][0]:bounds[cid][1]], n_impacts, transient, start,
+             engine, kernel) for cid in todo]
+    times = [0.0, 0.0]
+
+    def collect(i, res):
+        rec, wall, cpu = res
+        a, b = bounds[todo[i]]
+        for k in CHUNK_ARRAYS:
+            out[k][a:b] = getattr(rec, k)
+        fallbacks[0] += rec.fallbacks
+        times[0] += wall
+        times[1] += cpu
 
     warm = None
     if method == "lanes":
@@ -1059,32 +1304,65 @@ def sweep(
         def warm():
             import heyoka  # noqa: F401  (import once, inherited by the workers)
     t0 = _time.perf_counter()
-    results = map_tasks(_chunk_task, args, sizes=[len(c) for c in chunks], executor=executor, workers=workers,
-                        progress=progress, desc=f"sweep ({method})", unit="Γ", warm=warm)
+    try:
+        map_tasks(_stored_chunk_task, args, sizes=[bounds[c][1] - bounds[c][0] for c in todo], executor=executor,
+                  workers=workers, progress=progress, desc=f"sweep ({method})", unit="Γ", warm=warm,
+                  on_result=collect)
+    except KeyboardInterrupt as exc:
+        if store is None:
+            note = "sweep interrupted: nothing kept (pass store= to make a sweep resumable)"
+        else:
+            n_done = len(store.completed()) if hasattr(store, "completed") else None
+            held = f"{n_done} of {len(bounds)} chunks" if n_done is not None else "the finished chunks"
+            note = f"sweep interrupted: {held} kept in {getattr(store, 'path', store)}; resume with resume=True"
+        if store is not None:
+            with contextlib.suppress(Exception):
+                store.close(status="interrupted", message=note)
+        raise interrupted(exc, note) from None
+    except BaseException as exc:
+        if store is not None:
+            with contextlib.suppress(Exception):
+                store.close(status="failed", message=f"{type(exc).__name__}: {exc}")
+        raise
     elapsed = _time.perf_counter() - t0
-    recs = [r[0] for r in results]
-    ok = np.concatenate([r.ok for r in recs])
+    ok = out["ok"]
     status = "completed" if ok.all() else "partial"
     message = "" if ok.all() else f"{int((~ok).sum())} of {ok.size} Γ values did not finish: see .ok"
+    if done:
+        message = (message + "; " if message else "") + f"resumed: {len(done)} of {len(bounds)} chunks read back"
+        if unknown_fb[0]:
+            message += f" ({unknown_fb[0]} without a fallback count)"
+    if store is not None:
+        store.close(status=status, message=message)
     return SweepResult(
-        gamma=g,
-        phase=np.concatenate([r.phase for r in recs]),
-        cycle=np.concatenate([r.cycle for r in recs]),
-        v_rel=np.concatenate([r.v_rel for r in recs]),
-        stuck=np.concatenate([r.stuck for r in recs]),
-        flight=np.concatenate([r.flight for r in recs]),
-        ok=ok,
-        method=method,
-        n_impacts=n_impacts,
-        transient=transient,
-        fallbacks=sum(r.fallbacks for r in recs),
-        elapsed_s=elapsed,
-        worker_s=sum(r[1] for r in results),
-        worker_cpu_s=sum(r[2] for r in results),
-        scene=scene,
-        status=status,
-        message=message,
+        gamma=g, phase=out["phase"], cycle=out["cycle"], v_rel=out["v_rel"], stuck=out["stuck"],
+        flight=out["flight"], ok=ok, method=method, n_impacts=n_impacts, transient=transient,
+        fallbacks=fallbacks[0], elapsed_s=elapsed, worker_s=times[0], worker_cpu_s=times[1],
+        scene=scene, status=status, message=message,
     )
+
+
+STOP_TIMEOUT_S: float = 2.0
+"""Seconds a worker gets to end after SIGTERM before it is killed (interrupts)."""
+
+
+def _stop_pool(pool: cf.ProcessPoolExecutor) -> None:
+    """Cancel the queue of ``pool`` and stop its workers now (SIGTERM, then SIGKILL)."""
+    procs = list(getattr(pool, "_processes", {}).values())
+    pool.shutdown(wait=False, cancel_futures=True)
+    for p in procs:
+        with contextlib.suppress(Exception):
+            p.terminate()
+    deadline = _time.monotonic() + STOP_TIMEOUT_S
+    for p in procs:
+        with contextlib.suppress(Exception):
+            p.join(max(0.0, deadline - _time.monotonic()))
+    for p in procs:
+        with contextlib.suppress(Exception):
+            if p.is_alive():
+                p.kill()
+                p.join(1.0)
+    unregister_children(p.pid for p in procs)
 
 
 def map_tasks(
@@ -1098,6 +1376,7 @@ def map_tasks(
     desc: str = "",
     unit: str = "it",
     warm: Callable | None = None,
+    on_result: Callable[[int, Any], None] | None = None,
 ) -> list:
     """``[fn(*a) for a in args]``, in parallel, results in the order of ``args``.
 
@@ -1120,6 +1399,19 @@ def map_tasks(
     warm : callable, optional
         Called in this process before the default pool forks its workers (e.g.
         to compile kernels once, which the forked workers then inherit).
+    on_result : callable, optional
+        ``on_result(i, result)`` as each task finishes (in completion order); the
+        results are then not kept (the list returned holds None), so a caller
+        can place them and free the memory at once.
+
+    Raises
+    ------
+    Interrupted
+        On SIGINT/SIGTERM: queued tasks are cancelled (dask futures too), the
+        default pool's workers are terminated (SIGTERM, SIGKILL after
+        :data:`STOP_TIMEOUT_S`); ``notes`` say how many tasks had finished.
+        The workers of the default pool ignore SIGINT and die with this process
+        (:func:`dynsys._interrupt.worker_init`).
     """
     sizes = list(sizes) if sizes is not None else [1] * len(args)
     own_pool = None
@@ -1132,10 +1424,23 @@ def map_tasks(
 
             if warm is not None and multiprocessing.get_start_method(allow_none=False) == "fork":
                 warm()
-            own_pool = cf.ProcessPoolExecutor(max_workers=nw)
+            own_pool = cf.ProcessPoolExecutor(max_workers=nw, initializer=worker_init)
             ex = own_pool
     results: list = [None] * len(args)
+    n_done = 0
     bar = None
+    futs: list = []
+
+    def take(i, r):
+        nonlocal n_done
+        n_done += 1
+        if on_result is not None:
+            on_result(i, r)
+        else:
+            results[i] = r
+        if bar is not None:
+            bar.update(sizes[i])
+
     if _want_progress(progress):
         from tqdm.auto import tqdm
 
@@ -1143,22 +1448,39 @@ def map_tasks(
     try:
         if ex is None:
             for i, a in enumerate(args):
-                results[i] = fn(*a)
-                if bar is not None:
-                    bar.update(sizes[i])
+                take(i, fn(*a))
         else:
             futs = [ex.submit(fn, *a) for a in args]
+            if own_pool is not None:
+                register_children(p.pid for p in getattr(own_pool, "_processes", {}).values())
             order = {id(f): i for i, f in enumerate(futs)}
             it = cf.as_completed(futs) if all(isinstance(f, cf.Future) for f in futs) else _completed_any(futs)
             for f in it:
-                i = order[id(f)]
-                results[i] = f.result()
-                if bar is not None:
-                    bar.update(sizes[i])
+                take(order[id(f)], f.result())
+    except KeyboardInterrupt as exc:
+        for f in futs:
+            with contextlib.suppress(Exception):
+                f.cancel()
+        if executor is not None and hasattr(executor, "cancel") and futs:
+            with contextlib.suppress(Exception):
+                executor.cancel(futs)  # dask.distributed.Client: cancel queued and running tasks
+        if own_pool is not None:
+            _stop_pool(own_pool)
+            own_pool = None
+        raise interrupted(exc, f"{desc or 'tasks'}: {n_done} of {len(args)} tasks finished") from None
+    except BaseException:
+        for f in futs:
+            with contextlib.suppress(Exception):
+                f.cancel()
+        if own_pool is not None:
+            _stop_pool(own_pool)
+            own_pool = None
+        raise
     finally:
         if bar is not None:
             bar.close()
         if own_pool is not None:
+            unregister_children(p.pid for p in getattr(own_pool, "_processes", {}).values())
             own_pool.shutdown()
     return results
 
