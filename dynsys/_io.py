@@ -79,20 +79,23 @@ def _fsync_dir(folder: str) -> None:
 
 
 @contextlib.contextmanager
-def atomic_path(final):
+def atomic_path(final, *, missing_ok: bool = False):
     """Context manager yielding a temporary path; renamed to ``final`` on success.
 
     The caller writes the complete file to the yielded path (by any means:
     ``savefig``, ``np.savez``, ``networkx.write_graphml``).  On leaving the block
     without an exception the file is fsynced and renamed over ``final``
     (``os.replace``, atomic on POSIX); on an exception (an interrupt included)
-    the temporary is removed and ``final`` is untouched.
+    the temporary is removed and ``final`` is untouched.  A writer that
+    produced no file is an error, unless ``missing_ok`` (then nothing happens).
     """
     final = os.fspath(final)
     tmp = temp_name(final)
     try:
         yield tmp
         if not os.path.exists(tmp):
+            if missing_ok:
+                return
             raise OSError(errno.ENOENT, "the writer produced no file", tmp)
         with open(tmp, "rb") as f:
             os.fsync(f.fileno())

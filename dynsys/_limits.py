@@ -16,9 +16,11 @@ the limit and why:
 * *Engines that step through a flight* (heyoka integrates the ODE through every
   plate cycle of a flight; the closed-form engine, until its landing solve no
   longer walks the cycles, ``model/flight.py``; the lane sweep, piece by piece)
-  do work proportional to the plate cycles flown.  A run needs at most
-  ``impacts · (s_max/2π + 1)`` cycles; above :data:`MAX_STEPPED_CYCLES` of the
-  engine it is refused with the estimate.
+  do work proportional to the plate cycles flown: up to ``s_max/2π + 1`` per
+  flight.  A flight longer than :data:`MAX_CYCLES_PER_FLIGHT` of the engine
+  (about 1 s) is refused, which fixes the engine's largest Γ (:func:`max_gamma`);
+  a computation whose impact count is implicit (an orbit search) is also held to
+  :data:`MAX_STEPPED_CYCLES` in total (about 10 s).
 
 **Memory.**  Results live in memory (impact records, sweep arrays, the points of
 a figure).  :func:`check_memory` compares the bytes a run needs, computed by its
@@ -39,6 +41,8 @@ from dynsys._validate import ParameterError
 __all__ = [
     "PHASE_RESOLUTION",
     "MAX_STEPPED_CYCLES",
+    "MAX_CYCLES_PER_FLIGHT",
+    "max_gamma",
     "MEMORY_FRACTION",
     "max_flight_duration",
     "max_gamma_rounding",
@@ -48,6 +52,7 @@ __all__ = [
     "memory_limit",
     "check_memory",
     "format_bytes",
+    "check_phase",
 ]
 
 PHASE_RESOLUTION: float = 1e-3
@@ -56,16 +61,22 @@ longest flight must not exceed it.  1e-3 rad is 0.06°, below the resolution of 
 figure or orbit test of dynsys (orbits are matched to 1e-9 rad only for Γ < 1e6,
 where ``ulp(s_max) < 3e-10``)."""
 
-MAX_STEPPED_CYCLES: dict = {
+MAX_CYCLES_PER_FLIGHT: dict = {
     # measured on the shared 2-core machine (docs/limits.md): heyoka ~5 µs per plate
-    # cycle of flight, the closed-form cycle walk ~40 µs, the lanes ~2 µs per lane-cycle
-    "heyoka": 1.5e6,
-    "closed-form": 2.5e5,
-    "lanes": 5.0e6,
+    # cycle of flight, the closed-form cycle walk ~40 µs, the lanes a few µs per lane
+    "heyoka": 2.0e5,
+    "closed-form": 2.5e4,
+    "lanes": 2.0e5,
 }
-"""Largest number of plate cycles an engine is asked to step through in one run
-(about 10 s of work each on the reference machine, ``docs/limits.md``).  ``None``
-means the engine's cost does not grow with the cycles of a flight."""
+"""Largest number of plate cycles one flight may last for an engine that steps
+through them (about 1 s per impact on the reference machine, ``docs/limits.md``);
+this fixes the largest Γ the engine serves (:func:`max_gamma`).  ``None``: the
+engine's cost does not grow with the length of a flight."""
+
+MAX_STEPPED_CYCLES: dict = {"heyoka": 1.5e6, "closed-form": 2.5e5, "lanes": 5.0e6}
+"""Largest number of plate cycles a computation whose impact count the user did not
+choose (an orbit search's 3000-impact transient, the energy fallback run, a scene's
+orbit scan per Γ) may step through: about 10 s each on the reference machine."""
 
 MEMORY_FRACTION: float = 0.8
 """Share of the kernel's available memory a run may plan to use."""
@@ -92,7 +103,7 @@ def cycles_needed(gamma: float, impacts: int) -> float:
     return impacts * (max_flight_duration(gamma) / (2.0 * math.pi) + 1.0)
 
 
-def check_engine_gamma(argument: str, gamma: float, engine: str, impacts: int, *,
+def check_engine_gamma(argument: str, gamma: float, engine: str, impacts: int | None = None, *,
                        impacts_argument: str = "n_impacts") -> float:
     """Refuse a Γ the engine cannot serve (see the module docstring); return Γ.
 
@@ -103,9 +114,14 @@ def check_engine_gamma(argument: str, gamma: float, engine: str, impacts: int, *
     gamma : float
         Γ (> 1), dimensionless.  For a range, the largest.
     engine : str
-        ``"heyoka"``, ``"closed-form"`` or ``"lanes"`` (key of :data:`MAX_STEPPED_CYCLES`).
-    impacts : int
-        Flights the run computes (transient included).
+        ``"heyoka"``, ``"closed-form"`` or ``"lanes"`` (key of the bounds).
+    impacts : int, optional
+        Flights a run computes *by default* (an orbit search's transient): their
+        total cycles are held to :data:`MAX_STEPPED_CYCLES`.  Omitted when the
+        user chose the number of impacts (the time is then the impacts asked for
+        times a per-flight cost that :data:`MAX_CYCLES_PER_FLIGHT` bounds).
+    impacts_argument : str
+        The argument that sets ``impacts``, for the message.
     """
     gmax = max_gamma_rounding()
     if gamma > gmax:
@@ -114,18 +130,48 @@ def check_engine_gamma(argument: str, gamma: float, engine: str, impacts: int, *
             f"too large for double precision: a flight lasts up to 2(Γ+1) = {max_flight_duration(gamma):.3g} rad, "
             f"whose rounding ulp = {math.ulp(max_flight_duration(gamma)):.3g} rad exceeds the phase resolution "
             f"{PHASE_RESOLUTION:g} rad; every engine serves Γ <= {gmax:.6g}")
+    per_flight = cycles_needed(gamma, 1)
+    cap = MAX_CYCLES_PER_FLIGHT.get(engine)
+    if cap is not None and per_flight > cap:
+        raise ParameterError(
+            argument, gamma,
+            f"the {engine} engine steps through every plate cycle of a flight: a flight at this Γ lasts up to "
+            f"{per_flight:.3g} cycles (2(Γ+1)/2π), above its bound {cap:.3g} per flight "
+            f"(dynsys._limits.MAX_CYCLES_PER_FLIGHT, ~1 s per impact); it serves Γ <= {max_gamma(engine):.6g}")
     bound = MAX_STEPPED_CYCLES.get(engine)
-    if bound is not None:
+    if impacts is not None and bound is not None:
         need = cycles_needed(gamma, impacts)
         if need > bound:
-            g_ok = (bound / impacts - 1.0) * math.pi - 1.0
+            n_ok = int(bound // per_flight)
             raise ParameterError(
                 argument, gamma,
-                f"the {engine} engine steps through every plate cycle of a flight (~Γ/π per flight): "
-                f"{impacts} impacts need up to {need:.3g} cycles, above its bound {bound:.3g} "
-                f"(dynsys._limits.MAX_STEPPED_CYCLES, ~10 s); with {impacts} impacts it serves Γ <= {g_ok:.4g}; "
-                f"ask for fewer impacts ({impacts_argument}) or another engine")
+                f"the {engine} engine steps through every plate cycle of a flight (~Γ/π per flight): the "
+                f"{impacts} impacts of this computation need up to {need:.3g} cycles, above its bound {bound:.3g} "
+                f"(dynsys._limits.MAX_STEPPED_CYCLES, ~10 s); at this Γ it serves {n_ok} impacts "
+                f"({impacts_argument}), or use another engine")
     return gamma
+
+
+def max_gamma(engine: str) -> float:
+    """Largest Γ the engine serves: rounding bound, and its cycles-per-flight bound."""
+    g = max_gamma_rounding()
+    cap = MAX_CYCLES_PER_FLIGHT.get(engine)
+    if cap is not None:
+        g = min(g, (cap - 1.0) * math.pi - 1.0)  # cycles_needed(Γ, 1) = (Γ + 1)/π + 1
+    return g
+
+
+def check_phase(argument: str, value: object) -> float:
+    """A phase (rad) whose double still resolves the phase mod 2π to :data:`PHASE_RESOLUTION`."""
+    from dynsys._validate import check_finite
+
+    x = check_finite(argument, value)
+    if math.ulp(x) > PHASE_RESOLUTION:
+        bound = 2.0 ** (math.floor(math.log2(PHASE_RESOLUTION)) + 53)
+        raise ParameterError(argument, value,
+                             f"|phase| too large: its rounding ulp = {math.ulp(x):.3g} rad exceeds the phase resolution "
+                             f"{PHASE_RESOLUTION:g} rad, so the phase mod 2π is unknown; |phase| must be < {bound:.6g}")
+    return x
 
 
 def available_memory() -> int | None:

@@ -54,7 +54,7 @@ def _build_parser() -> argparse.ArgumentParser:
             raise
         sp = sub.add_parser(mod.NAME, help=mod.HELP, description=mod.HELP)
         mod.add_arguments(sp)
-        sp.set_defaults(_run=mod.run)
+        sp.set_defaults(_run=mod.run, _flags=getattr(mod, "FLAGS", {}))
     return p
 
 
@@ -67,16 +67,33 @@ def main(argv=None) -> int:
     if not getattr(args, "_run", None):
         parser.print_help()
         return 2
+    from dynsys._interrupt import Interrupted, handle_signals
+
     try:
-        return int(args._run(args) or 0)
+        with handle_signals():  # SIGTERM like Ctrl-C; a second signal exits at once
+            return int(args._run(args) or 0)
     except ParameterError as exc:
-        print(f"dynsys {args.command}: error: {exc}", file=sys.stderr)
+        print(f"dynsys {args.command}: error: {_flag_message(exc, args)}", file=sys.stderr)
         return 2
     except BrokenPipeError:  # e.g. piped into `head`
         return 0
-    except KeyboardInterrupt:
-        print(f"dynsys {args.command}: interrupted", file=sys.stderr)
-        return 130
+    except KeyboardInterrupt as exc:
+        code = exc.exit_code if isinstance(exc, Interrupted) else 130
+        name = exc.args[0] if isinstance(exc, Interrupted) and exc.args else "SIGINT"
+        print(f"dynsys {args.command}: interrupted ({name}); workers stopped", file=sys.stderr)
+        for note in getattr(exc, "notes", []):
+            print(f"dynsys {args.command}: {note}", file=sys.stderr)
+        sys.stderr.flush()
+        return code
+
+
+def _flag_message(exc: ParameterError, args) -> str:
+    """The error with the Python parameter replaced by the command's flag (``frequency_hz`` -> ``--frequency``)."""
+    flags = getattr(args, "_flags", {}) or {}
+    flag = flags.get(exc.argument)
+    if flag is None:
+        return str(exc)
+    return f"{flag}={exc.value!r}: {exc.reason}"
 
 
 if __name__ == "__main__":  # pragma: no cover

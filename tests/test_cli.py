@@ -36,8 +36,8 @@ def test_simulate_json_includes_parameters_and_records(capsys):
         (["simulate", "--gamma", "0.3"], "never leaves"),
         (["simulate", "--gamma", "nan"], "gamma=nan"),
         (["simulate", "--gamma", "3", "--impacts", "0"], "--impacts=0"),
-        (["simulate", "--gamma", "3", "--frequency", "-20"], "frequency_hz=-20.0"),
-        (["simulate", "--gamma", "3", "--g", "0"], "g=0.0"),
+        (["simulate", "--gamma", "3", "--frequency", "-20"], "--frequency=-20.0"),  # the flag, not the parameter
+        (["simulate", "--gamma", "3", "--g", "0"], "--g=0.0"),
     ],
 )
 def test_bad_input_is_one_clear_line(args, needle):

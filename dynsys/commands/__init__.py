@@ -1,6 +1,10 @@
 """Subcommands of the ``dynsys`` command line, one module each (see :mod:`dynsys.cli`)."""
 
 
+DRIVE_FLAGS = {"gamma": "--gamma", "frequency_hz": "--frequency", "g": "--g"}
+"""Python parameter -> command-line flag, for errors raised by :class:`dynsys.Drive` (see dynsys.cli)."""
+
+
 def drive_from_args(args):
     """The :class:`dynsys.Drive` of a command's ``--gamma``, ``--frequency`` and ``--g``.
 

@@ -2,16 +2,23 @@
 
 from __future__ import annotations
 
-from dynsys._validate import check_choice
+import math
+import sys
+
+from dynsys._limits import check_engine_gamma
+from dynsys._validate import ParameterError, check_choice
 from dynsys.physics.energy import DEFAULT_ENERGY_MODEL, ENERGY_MODELS, energy_report
 from dynsys.config.params import PAPER_GRAINS
 from dynsys.physics.thermal import HAFF_GAMMA
 
-from . import drive_from_args
+from . import DRIVE_FLAGS, drive_from_args
 
 NAME = "energy"
 HELP = "mean power input P (W) and granular temperature E₀ (J) per grain at one Γ (paper Eqs. 6-16)"
 
+
+FLAGS = {**DRIVE_FLAGS, "e": "--e", "lam": "--lam", "m": "--m", "haff_gamma": "--haff-gamma", "energy_model": "--energy-model"}
+"""Python parameter -> flag, for error messages (dynsys.cli)."""
 
 def add_arguments(p) -> None:
     p.add_argument("--gamma", type=float, required=True, help="dimensionless acceleration Γ = 4π²f²A/g (> 1)")
@@ -33,12 +40,20 @@ def run(args) -> int:
     model = check_choice("--energy-model", args.energy_model, ENERGY_MODELS)
     drive = drive_from_args(args)
     grains = PAPER_GRAINS.replace(e=args.e, lam=args.lam, m=args.m)
+    _check_thermal_scale(grains, args.haff_gamma)
+    from dynsys.orbits.returnmap import MAX_PERIOD, TRANSIENT
+    from dynsys.physics.energy import FALLBACK_IMPACTS, FALLBACK_TRANSIENT
+
+    # worst case: the orbit search, then (no periodic orbit) the time-average run
+    check_engine_gamma("--gamma", drive.gamma, "heyoka",
+                       TRANSIENT + 2 * (MAX_PERIOD + 1) + 8 + FALLBACK_IMPACTS + FALLBACK_TRANSIENT,
+                       impacts_argument="the orbit search and time-average run")
     rep = energy_report(drive.gamma, drive=drive, grains=grains, energy_model=model, haff_gamma=args.haff_gamma)
     if args.json:
         from dynsys.cli import emit_json
 
         emit_json(rep.to_dict())
-        return 0
+        return _status(rep)
     case = f"Case {rep.case}" if rep.case != "other" else "no paper case (other)"
     print(f"# Γ = {rep.gamma:g}, f = {drive.frequency_hz:g} Hz, g = {drive.g:g} m/s²; e = {grains.e:g}, "
           f"λ = {grains.lam:g} m, m = {grains.m:g} kg, Haff γ = {rep.haff_gamma:g}; energy model {model}")
@@ -58,4 +73,32 @@ def run(args) -> int:
         for i, c in enumerate(rep.collisions()):
             print(f"{i:3d} {c['phase']:12.9f} {'yes' if c['sticks'] else 'no':>6} {c['v_ball_m_s']:12.6f} "
                   f"{c['v_plate_m_s']:12.6f} {c['delta_E_J']:14.6e} {c['v0_m_s']:12.6f} {c['interval_s']:12.6f}")
-    return 0
+    return _status(rep)
+
+
+def _status(rep) -> int:
+    """0 if P and E₀ are finite numbers, else 1 (the message says why)."""
+    if math.isfinite(rep.power_W) and math.isfinite(rep.temperature_J):
+        return 0
+    print("dynsys energy: failed: P or E0 is not a finite number (see the message above)", file=sys.stderr)
+    return 1
+
+
+def _check_thermal_scale(grains, haff_gamma) -> None:
+    """Refuse a λ whose thermal balance overflows a double.
+
+    The time-averaged energy of the Haff cycle carries the factor ``(λ/a)²`` with the
+    cooling coefficient ``a = (1-e²)γ/λ`` (``dynsys.physics.thermal``), i.e.
+    ``λ⁴/((1-e²)γ)²`` m⁴; it must stay below sqrt(largest double) so that its
+    products with speeds and times do not overflow.
+    """
+    from dynsys.physics.thermal import cooling_rate
+
+    a = cooling_rate(grains, haff_gamma)
+    limit = math.sqrt(sys.float_info.max)
+    ratio = grains.lam / a if a > 0 else math.inf
+    if not (ratio * ratio < limit):
+        lam_max = (limit * ((1.0 - grains.e ** 2) * haff_gamma) ** 2) ** 0.25
+        raise ParameterError("--lam", grains.lam,
+                             f"the thermal balance's scale (λ/a)² with a = (1-e²)γ/λ = {a:.3g} 1/m overflows a "
+                             f"double; with e = {grains.e:g} and γ = {haff_gamma:g} λ must be < {lam_max:.3g} m")

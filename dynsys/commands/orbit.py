@@ -13,16 +13,20 @@ from __future__ import annotations
 
 import math
 
-from dynsys._validate import check_finite, check_nonnegative_int, check_positive, check_positive_int
+from dynsys._limits import check_engine_gamma, check_phase
+from dynsys._validate import check_nonnegative_int, check_positive, check_positive_int
 from dynsys.orbits.classification import classify
 from dynsys.config.params import Drive
 from dynsys.orbits.returnmap import MAX_PERIOD, ORBIT_TOL, TRANSIENT, find_orbit
 
-from . import drive_from_args
+from . import DRIVE_FLAGS, drive_from_args
 
 NAME = "orbit"
 HELP = "find the attracting periodic orbit at one Γ, its Floquet multipliers and its case (I-IV or other)"
 
+
+FLAGS = {**DRIVE_FLAGS, "max_period": "--max-period", "transient": "--transient", "tol": "--tol", "start": "--start-phase"}
+"""Python parameter -> flag, for error messages (dynsys.cli)."""
 
 def add_arguments(p) -> None:
     p.add_argument("--gamma", type=float, required=True, help="dimensionless acceleration Γ = 4π²f²A/g (> 1)")
@@ -80,8 +84,11 @@ def run(args) -> int:
     check_positive_int("--max-period", args.max_period)
     check_nonnegative_int("--transient", args.transient)
     check_positive("--tol", args.tol)
-    check_finite("--start-phase", args.start_phase)
+    check_phase("--start-phase", args.start_phase)
     drive = drive_from_args(args)
+    # the detection run: transient + 2(max_period + 1) + a few impacts (find_orbit)
+    check_engine_gamma("--gamma", drive.gamma, args.engine, args.transient + 2 * (args.max_period + 1) + 8,
+                       impacts_argument="--transient")
     orbit = find_orbit(drive.gamma, max_period=args.max_period, transient=args.transient, tol=args.tol,
                        start=args.start_phase, engine=args.engine)
     d = orbit_to_dict(orbit, drive)

@@ -25,6 +25,8 @@ def add_run_arguments(p) -> None:
     p.add_argument("--no-progress", action="store_true", help="no progress bars (default: only on a terminal)")
     p.add_argument("--plan", action="store_true", help="print the plan of computations and exit")
     p.add_argument("--json", action="store_true", help="print one JSON object describing what was written")
+    p.add_argument("--resume", action="store_true",
+                   help="continue the sweeps an interrupted run left in the output folder (same scene)")
 
 
 def execute(scene, out_dir: str, args) -> int:
@@ -41,18 +43,22 @@ def execute(scene, out_dir: str, args) -> int:
         return 0
     if os.path.exists(out_dir) and not os.path.isdir(out_dir):
         raise ParameterError("--out", out_dir, "exists and is not a folder")
-    rep = plan.run(out_dir, workers=args.workers, progress=False if args.no_progress else None)
+    # limits, writable folder and its lock are checked inside run(), before any computation
+    rep = plan.run(out_dir, workers=args.workers, progress=False if args.no_progress else None,
+                   resume=bool(getattr(args, "resume", False)), out_argument="--out")
     if args.json:
         from dynsys.cli import emit_json
 
         emit_json({"scene": scene.source, "title": scene.title, "out_dir": os.path.abspath(out_dir),
                    "elapsed_s": rep.elapsed_s,
-                   "files": [{"path": os.path.abspath(p), "what": w} for p, w in rep.files],
-                   "counts": rep.counts, "work": rep.work, "notes": rep.notes})
+                   "files": [{"path": os.path.abspath(p), "what": w, "replaced": p in rep.replaced}
+                             for p, w in rep.files],
+                   "counts": rep.counts, "work": rep.work, "notes": rep.notes, "failures": rep.failures,
+                   "status": "ok" if rep.ok else "failed"})
     else:
         print(f"{scene.title}")
         print(rep.summary())
-    return 0
+    return 0 if rep.ok else 1
 
 
 def run(args) -> int:

@@ -2,13 +2,23 @@
 
 from __future__ import annotations
 
+from dynsys._limits import check_engine_gamma, check_memory
 from dynsys._validate import check_nonnegative_int, check_positive_int
 from dynsys.engines.engine import EngineOptions, simulate
-from . import drive_from_args
+from . import DRIVE_FLAGS, drive_from_args
+
+RECORD_BYTES_PER_IMPACT = 200
+"""Bytes the engines hold per recorded impact while running: the Python lists the run
+appends to (one float or int object and one list slot per field, ~32 B, for the ~5
+fields of an impact) and the arrays of :class:`dynsys.model.records.ImpactRecords`
+they become (8 B per field); measured in ``studies/bench/bench_memory.py``."""
 
 NAME = "simulate"
 HELP = "integrate the hybrid system at one Γ and print its impact records"
 
+
+FLAGS = {**DRIVE_FLAGS, "n_impacts": "--impacts", "transient": "--transient", "tol": "--tol"}
+"""Python parameter -> flag, for error messages (dynsys.cli)."""
 
 def add_arguments(p) -> None:
     p.add_argument("--gamma", type=float, required=True, help="dimensionless acceleration Γ = 4π²f²A/g (> 1)")
@@ -25,6 +35,10 @@ def run(args) -> int:
     check_positive_int("--impacts", args.impacts)
     check_nonnegative_int("--transient", args.transient)
     drive = drive_from_args(args)
+    need = args.impacts * RECORD_BYTES_PER_IMPACT * (3 if args.json else 1)
+    check_memory("--impacts", args.impacts, need,
+                 f"{RECORD_BYTES_PER_IMPACT} B per impact record" + (", JSON text x2" if args.json else ""))
+    check_engine_gamma("--gamma", drive.gamma, args.engine)  # per flight: the impacts are the user's choice
     opts = EngineOptions(tol=args.tol) if args.tol is not None else None
     res = simulate(
         drive.gamma, n_impacts=args.impacts, transient=args.transient, engine=args.engine, options=opts

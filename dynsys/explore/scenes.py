@@ -35,6 +35,7 @@ their units on the axes.
 from __future__ import annotations
 
 import collections
+import contextlib
 import dataclasses
 import json
 import math
@@ -213,6 +214,31 @@ _OUTPUTS: dict[str, dict[str, _Key]] = {
 
 OUTPUT_KINDS: tuple[str, ...] = tuple(_OUTPUTS)
 """Names of the ``[outputs.<kind>]`` tables a scene may request."""
+
+_FIGURE = (".png", ".svg", ".pdf")
+_SUFFIXES: dict[str, tuple[str, ...]] = {
+    "bifurcation": _FIGURE, "trajectories": _FIGURE, "energy": _FIGURE, "stability": _FIGURE,
+    "return_map": _FIGURE, "family_graph": _FIGURE,
+    "classification": (".md",), "cascade": (".md",), "impacts": (".json",),
+}
+"""File suffixes each output kind can write (checked at validation, before any compute)."""
+
+_DERIVED: dict[str, tuple[str, ...]] = {
+    "bifurcation": (".npz",), "classification": (".json",), "energy": (".csv",),
+    "cascade": (".png",), "family_graph": (".graphml", ".json"),
+}
+"""Files written beside an output's ``file``: same stem, these suffixes."""
+
+REPORT_NAME = "report.html"
+"""The scene report written beside the outputs (dynsys.explore.report)."""
+
+_RESERVED_NAMES = frozenset({REPORT_NAME})
+
+
+def output_files(kind: str, file: str) -> list[str]:
+    """Every file name an output of ``kind`` with ``file`` writes (the file, then its companions)."""
+    stem = os.path.splitext(file)[0]
+    return [file] + [stem + suf for suf in _DERIVED.get(kind, ())]
 
 
 # -----------------------------------------------------------------------------
@@ -397,9 +423,24 @@ def parse_scene(text: str, source: str = "<string>") -> Scene:
             if reason:
                 ck.fail(("outputs", kind, "gammas"), o["gammas"], reason)
             o["gammas"] = [float(x) for x in o["gammas"]]
-        if os.path.basename(o["file"]) != o["file"] or not o["file"]:
+        if os.path.basename(o["file"]) != o["file"] or not o["file"] or o["file"] in (".", ".."):
             ck.fail(("outputs", kind, "file"), o["file"], "must be a plain file name (written in the output folder)")
+        suffix = os.path.splitext(o["file"])[1].lower()
+        if suffix not in _SUFFIXES[kind]:
+            ck.fail(("outputs", kind, "file"), o["file"],
+                    f"unsupported suffix {suffix or '(none)'!r} for a {kind} output; use one of {list(_SUFFIXES[kind])}")
+        if o["file"].startswith(".") or o["file"] in _RESERVED_NAMES:
+            ck.fail(("outputs", kind, "file"), o["file"],
+                    f"reserved name (hidden files and {sorted(_RESERVED_NAMES)} belong to the run)")
         outputs[kind] = o
+    owner: dict[str, str] = {}
+    for kind, o in outputs.items():
+        for name in output_files(kind, o["file"]):
+            key = name.casefold()  # case-insensitive file systems collide too
+            if key in owner:
+                ck.fail(("outputs", kind, "file"), o["file"],
+                        f"writes {name!r}, which outputs.{owner[key]} writes too; give one of them another file")
+            owner[key] = kind
     try:
         grains = Grains(e=system["e"], lam=system["lambda_m"], m=system["m_kg"])
     except ParameterError as exc:  # pragma: no cover - checked above
@@ -456,11 +497,42 @@ class _Ctx:
         self.files: list[tuple[str, str]] = []
         self.notes: list[str] = []
 
+        self.replaced: list[str] = []
+        self.failures: list[str] = []
+        self.resume = False
+
     def path(self, name: str) -> str:
         return os.path.join(self.out_dir, name)
 
     def wrote(self, path: str, what: str):
         self.files.append((path, what))
+
+    def save(self, name: str, what: str, writer: Callable[[str], Any]) -> str | None:
+        """Write ``name`` atomically: ``writer(tmp_path)`` writes the whole file, which is then renamed.
+
+        Returns the final path, or None if the writer wrote nothing (e.g. an
+        empty figure).  A file that existed before is listed in ``replaced``.
+        """
+        from dynsys._io import atomic_path
+
+        final = self.path(name)
+        existed = os.path.exists(final)
+        with atomic_path(final, missing_ok=True) as tmp:
+            writer(tmp)
+            made = os.path.exists(tmp)
+        if not made:
+            return None
+        if existed:
+            self.replaced.append(final)
+        self.wrote(final, what)
+        return final
+
+    def save_text(self, name: str, what: str, text: str) -> str:
+        def w(tmp):
+            with open(tmp, "w", encoding="utf-8") as f:
+                f.write(text)
+
+        return self.save(name, what, w)
 
 
 def _orbit_chunk(gammas):
@@ -504,11 +576,41 @@ def _node_sweep(ctx, deps, *, resolution, impacts, transient, method, chunk_size
     from dynsys.explore.sweeps import sweep
 
     ctx.work["lane_sweeps" if method == "lanes" else "engine_sweeps"] += 1
+    store = _store_path(ctx, ("sweep", resolution, impacts, transient, method))
+    fresh = not os.path.exists(os.path.join(store, "manifest.json"))
+    if not fresh and not ctx.resume:
+        raise ParameterError("--resume", False,
+                             f"an interrupted run left sweep chunks in {store}: run again with --resume "
+                             "(API: resume=True) to continue it, or remove that folder to start again")
     res = sweep(ctx.scene.grid(resolution), n_impacts=impacts, transient=transient, method=method,
                 chunk_size=chunk_size, executor=ctx.executor, workers=_workers(ctx), progress=ctx.progress,
-                scene=ctx.scene.text)
+                scene=ctx.scene.text, store=store, resume=ctx.resume)
+    if not fresh:
+        ctx.notes.append(f"sweep resumed from {store}: {res.message}")
+    if res.status != "completed":
+        ctx.failures.append(f"sweep Γ resolution {resolution}: {res.status}: {res.message}")
     ctx.work["impacts"] += int(res.gamma.size) * (impacts + transient)
     return res
+
+
+CHUNKS_DIR = ".dynsys-chunks"
+"""Folder (inside the output folder) of the chunk stores of a scene's sweeps while they run."""
+
+
+def _store_path(ctx, node) -> str:
+    return os.path.join(ctx.out_dir, CHUNKS_DIR, "-".join(str(x) for x in node))
+
+
+def _drop_store(ctx, node) -> None:
+    """Remove a sweep's chunk store once its result is saved (the .npz then holds it all)."""
+    import shutil
+
+    if node[0] != "sweep":
+        return
+    path = _store_path(ctx, node)
+    shutil.rmtree(path, ignore_errors=True)
+    with contextlib.suppress(OSError):
+        os.rmdir(os.path.dirname(path))  # only if empty
 
 
 def _node_orbits(ctx, deps, *, resolution):
@@ -672,11 +774,11 @@ def _out_bifurcation(ctx, deps, *, key, opts):
 
     sw = deps[key]
     stem = os.path.splitext(opts["file"])[0]
-    p = plot.fig1_bifurcation(sw, ctx.path(opts["file"]), quantity=opts["quantity"], units=opts["units"],
-                              points=opts["points"], drive=ctx.scene.drive(2.0), title=None)
-    ctx.wrote(p, f"Fig. 1: {opts['quantity'].replace('_', ' ')} vs Γ")
-    npz = sw.save(ctx.path(stem + ".npz"))
-    ctx.wrote(npz, "sweep arrays with the scene text (dynsys.explore.sweeps.load_sweep)")
+    ctx.save(opts["file"], f"Fig. 1: {opts['quantity'].replace('_', ' ')} vs Γ",
+             lambda tmp: plot.fig1_bifurcation(sw, tmp, quantity=opts["quantity"], units=opts["units"],
+                                               points=opts["points"], drive=ctx.scene.drive(2.0), title=None))
+    ctx.save(stem + ".npz", "sweep arrays with the scene text (dynsys.explore.sweeps.load_sweep)", sw.save)
+    _drop_store(ctx, key)
 
 
 def _out_trajectories(ctx, deps, *, key, opts):
@@ -686,9 +788,9 @@ def _out_trajectories(ctx, deps, *, key, opts):
     if not tr:
         ctx.notes.append("trajectories: nothing to draw")
         return
-    p = plot.fig2_trajectories(tr, ctx.path(opts["file"]), cycles=opts["cycles"], drive_kw=ctx.scene.drive_kw)
     what = ", ".join(tr) if opts["gammas"] else "Cases " + ", ".join(tr)
-    ctx.wrote(p, "Fig. 2: ball and plate trajectories, " + what)
+    ctx.save(opts["file"], "Fig. 2: ball and plate trajectories, " + what,
+             lambda tmp: plot.fig2_trajectories(tr, tmp, cycles=opts["cycles"], drive_kw=ctx.scene.drive_kw))
 
 
 def _paper_ranges():
@@ -754,56 +856,48 @@ def _out_classification(ctx, deps, *, key, opts):
     others = collections.Counter(r["signature"] for r in rows if r["case"] == "other")
     lines += ["", "Other orbits (signature: scan points): " +
               (", ".join(f"{s}: {n}" for s, n in sorted(others.items())) or "none"), ""]
-    path = ctx.path(opts["file"])
-    with open(path, "w", encoding="utf-8") as f:
-        f.write("\n".join(lines) + "\n")
-    ctx.wrote(path, "Case I–IV table (classifier vs the paper's Γ ranges)")
-    jpath = os.path.splitext(path)[0] + ".json"
-    with open(jpath, "w", encoding="utf-8") as f:
-        json.dump([{k: r[k] for k in ("gamma", "case", "signature", "reason")} for r in rows], f, indent=1)
-    ctx.wrote(jpath, "classification of every scanned Γ")
+    ctx.save_text(opts["file"], "Case I–IV table (classifier vs the paper's Γ ranges)", "\n".join(lines) + "\n")
+    ctx.save_text(os.path.splitext(opts["file"])[0] + ".json", "classification of every scanned Γ",
+                  json.dumps([{k: r[k] for k in ("gamma", "case", "signature", "reason")} for r in rows], indent=1))
 
 
 def _out_energy(ctx, deps, *, key, opts):
     from dynsys.explore import plot
 
     e = deps[key]
-    p = plot.fig3_energy(e["rows"], ctx.path(opts["file"]), energy_model=e["model"])
-    ctx.wrote(p, f"Fig. 3: P and E₀ vs Γ ({e['model']} energy model)")
-    cpath = os.path.splitext(ctx.path(opts["file"]))[0] + ".csv"
-    with open(cpath, "w", encoding="utf-8") as f:
-        f.write("gamma,power_W,temperature_J,paper_temperature_J,method,case\n")
-        for r in e["rows"]:
-            f.write(f"{r['gamma']!r},{r['power_W']!r},{r['temperature_J']!r},{r['paper_temperature_J']!r},"
-                    f"{r['method']},{r['case']}\n")
-    ctx.wrote(cpath, "P (W/grain) and E₀ (J/grain) per Γ")
+    ctx.save(opts["file"], f"Fig. 3: P and E₀ vs Γ ({e['model']} energy model)",
+             lambda tmp: plot.fig3_energy(e["rows"], tmp, energy_model=e["model"]))
+    csv = ["gamma,power_W,temperature_J,paper_temperature_J,method,case"]
+    csv += [f"{r['gamma']!r},{r['power_W']!r},{r['temperature_J']!r},{r['paper_temperature_J']!r},"
+            f"{r['method']},{r['case']}" for r in e["rows"]]
+    ctx.save_text(os.path.splitext(opts["file"])[0] + ".csv", "P (W/grain) and E₀ (J/grain) per Γ",
+                  "\n".join(csv) + "\n")
 
 
 def _out_stability(ctx, deps, *, key, opts):
     from dynsys.explore import plot
 
-    p = plot.stability(deps[key], ctx.path(opts["file"]))
-    ctx.wrote(p, "nontrivial Floquet multiplier λ vs Γ")
+    ctx.save(opts["file"], "nontrivial Floquet multiplier λ vs Γ", lambda tmp: plot.stability(deps[key], tmp))
 
 
 def _out_return_map(ctx, deps, *, key, opts):
     from dynsys.explore import plot
 
-    p = plot.return_map(deps[key], ctx.path(opts["file"]))
-    ctx.wrote(p, "return map φₙ₊₁ vs φₙ")
+    ctx.save(opts["file"], "return map φₙ₊₁ vs φₙ", lambda tmp: plot.return_map(deps[key], tmp))
 
 
 def _out_impacts(ctx, deps, *, key, opts):
     runs = deps[key]
-    path = ctx.path(opts["file"])
     doc = []
     for r in runs:
         d = ctx.scene.drive(r.gamma)
         doc.append({"gamma": r.gamma, "status": r.status.value, "message": r.message,
                     "velocity_scale_m_s": d.velocity_scale_m_s, "impacts": r.impacts.to_dict()})
-    with open(path, "w", encoding="utf-8") as f:
-        json.dump({"units": {"time": "rad (ωt)", "phase": "rad", "velocities": "g/ω"}, "runs": doc}, f, indent=1)
-    ctx.wrote(path, "impact records (JSON)")
+        if not r.ok:
+            ctx.failures.append(f"impacts at Γ = {r.gamma!r}: {r.status.value}: {r.message}")
+    ctx.save_text(opts["file"], "impact records (JSON)",
+                  json.dumps({"units": {"time": "rad (ωt)", "phase": "rad", "velocities": "g/ω"}, "runs": doc},
+                             indent=1))
 
 
 def _out_cascade(ctx, deps, *, key, opts):
@@ -819,16 +913,12 @@ def _out_cascade(ctx, deps, *, key, opts):
             lines.append(f"| {b} | {pt['gamma']:.12f} | {pt['kind']} | {pt['before']} | {pt['after']} |")
     if not have:
         lines.append("| – | – | cascade not available | – | – |")
-    path = ctx.path(opts["file"])
-    with open(path, "w", encoding="utf-8") as f:
-        f.write("\n".join(lines) + "\n")
-    ctx.wrote(path, "cascade table (dynsys.orbits.bifurcation)")
+    ctx.save_text(opts["file"], "cascade table (dynsys.orbits.bifurcation)", "\n".join(lines) + "\n")
     from dynsys.explore import plot
 
     if have and hasattr(plot, "cascade"):
-        p = plot.cascade([t for _, t in tables], os.path.splitext(path)[0] + ".png")
-        if p:
-            ctx.wrote(p, "cascade figure")
+        ctx.save(os.path.splitext(opts["file"])[0] + ".png", "cascade figure",
+                 lambda tmp: plot.cascade([t for _, t in tables], tmp))
 
 
 def _out_family_graph(ctx, deps, *, key, opts):
@@ -837,20 +927,15 @@ def _out_family_graph(ctx, deps, *, key, opts):
     G = deps[key]
     if G is None:
         return
-    p = plot.family_graph(G, ctx.path(opts["file"]))
-    ctx.wrote(p, "orbit-family graph (dynsys.orbits.bifurcation)")
-    gml = os.path.splitext(ctx.path(opts["file"]))[0] + ".graphml"
+    ctx.save(opts["file"], "orbit-family graph (dynsys.orbits.bifurcation)", lambda tmp: plot.family_graph(G, tmp))
+    stem = os.path.splitext(opts["file"])[0]
     bif, _ = _bifurcation_module()
     try:
-        bif.write_graphml(G, gml)
-        ctx.wrote(gml, "orbit-family graph (GraphML)")
+        ctx.save(stem + ".graphml", "orbit-family graph (GraphML)", lambda tmp: bif.write_graphml(G, tmp))
     except Exception as exc:  # pragma: no cover - depends on the bifurcation module
         ctx.notes.append(f"family graph GraphML not written: {exc}")
     if hasattr(bif, "graph_to_json"):
-        jp = os.path.splitext(gml)[0] + ".json"
-        with open(jp, "w", encoding="utf-8") as f:
-            f.write(bif.graph_to_json(G))
-        ctx.wrote(jp, "orbit-family graph (node-link JSON)")
+        ctx.save_text(stem + ".json", "orbit-family graph (node-link JSON)", bif.graph_to_json(G))
 
 
 # -----------------------------------------------------------------------------
@@ -890,13 +975,22 @@ class SceneReport:
     elapsed_s: float
     out_dir: str
     results: dict = dataclasses.field(default_factory=dict, repr=False)
+    replaced: list = dataclasses.field(default_factory=list)
+    failures: list = dataclasses.field(default_factory=list)
+
+    @property
+    def ok(self) -> bool:
+        """Every computation succeeded and every output was written."""
+        return not self.failures
 
     def summary(self) -> str:
         lines = [f"wrote {len(self.files)} files to {self.out_dir} in {self.elapsed_s:.1f} s:"]
         for p, what in self.files:
-            lines.append(f"  {p}  —  {what}")
+            lines.append(f"  {p}  —  {what}" + ("  (replaced the previous file)" if p in self.replaced else ""))
         for n in self.notes:
             lines.append(f"  note: {n}")
+        for n in self.failures:
+            lines.append(f"  FAILED: {n}")
         return "\n".join(lines)
 
 
@@ -952,8 +1046,15 @@ class Plan:
         return [n for n in nx.topological_sort(self.graph) if n[0] != "out"]
 
     def run(self, out_dir: str = ".", *, executor=None, workers: int | None = None,
-            progress: bool | None = None) -> SceneReport:
+            progress: bool | None = None, resume: bool = False, out_argument: str = "out_dir") -> SceneReport:
         """Execute the plan in topological order, write the outputs into ``out_dir``.
+
+        Before any computation the plan's memory and Γ limits are checked
+        (:meth:`check_limits`), the folder is created and proved writable, and a
+        lock is taken on it (:class:`dynsys._io.FolderLock`: a second run into the
+        same folder is refused).  Policy for an existing folder: files this run
+        writes replace their previous versions atomically (listed in
+        :attr:`SceneReport.replaced`); other files are left alone.
 
         Parameters
         ----------
@@ -965,23 +1066,147 @@ class Plan:
             Processes of the default pool (default ``[run].workers`` or all cores).
         progress : bool, optional
             Progress bars (default: only on a terminal).
+        resume : bool, default False
+            Continue sweeps an interrupted run left in ``out_dir`` (their finished
+            chunks are read back; the result equals an uninterrupted run bit for bit).
+        out_argument : str
+            Name of ``out_dir`` in error messages (``--out`` from the command line).
+
+        Raises
+        ------
+        ParameterError
+            Limits exceeded, folder not writable or locked by another run.
+        dynsys._interrupt.Interrupted
+            On SIGINT/SIGTERM; its notes list what was finished and written.
         """
-        os.makedirs(out_dir, exist_ok=True)
+        from dynsys._interrupt import interrupted
+        from dynsys._io import FolderLock, check_writable_folder, is_temp_name
+
+        self.check_limits()
+        check_writable_folder(out_argument, out_dir)
         ctx = _Ctx(self.scene, out_dir, executor, workers, progress)
+        ctx.resume = bool(resume)
         results: dict = {}
         counts = collections.Counter()
         timings = {}
         t_all = _time.perf_counter()
-        for node in nx.topological_sort(self.graph):
-            a = self.graph.nodes[node]
-            deps = {d: results[d] for d in self.graph.predecessors(node)}
-            t0 = _time.perf_counter()
-            results[node] = a["fn"](ctx, deps, **a["kw"])
-            timings[node] = _time.perf_counter() - t0
-            counts["out:" + node[1] if node[0] == "out" else node[0]] += 1
+        with FolderLock(out_argument, out_dir, what=f"scene {self.scene.source}") as lock:
+            if lock.stale:
+                ctx.notes.append(f"took over a stale lock of pid {lock.stale.get('pid')} (no longer running)")
+            for name in os.listdir(out_dir):
+                if is_temp_name(name):  # left by a killed run (the lock says none is running)
+                    with contextlib.suppress(OSError):
+                        os.remove(os.path.join(out_dir, name))
+            failed: set = set()
+            node = None
+            try:
+                for node in nx.topological_sort(self.graph):
+                    a = self.graph.nodes[node]
+                    preds = list(self.graph.predecessors(node))
+                    if any(d in failed for d in preds):
+                        failed.add(node)
+                        continue
+                    deps = {d: results[d] for d in preds}
+                    t0 = _time.perf_counter()
+                    try:
+                        results[node] = a["fn"](ctx, deps, **a["kw"])
+                    except ParameterError:
+                        raise
+                    except Exception as exc:  # one failed computation does not stop the independent ones
+                        failed.add(node)
+                        ctx.failures.append(f"{_node_name(node)}: {type(exc).__name__}: {exc}")
+                        continue
+                    timings[node] = _time.perf_counter() - t0
+                    counts["out:" + node[1] if node[0] == "out" else node[0]] += 1
+            except KeyboardInterrupt as exc:
+                done = [_node_name(n) for n in results]
+                note = (f"scene interrupted during {_node_name(node)}; finished: {', '.join(done) or 'nothing'}; "
+                        f"files written: {', '.join(os.path.basename(p) for p, _ in ctx.files) or 'none'}")
+                if any(n[0] == "sweep" for n in self.graph if n not in results):
+                    note += "; finished sweep chunks are kept: run again with --resume (resume=True) to continue"
+                raise interrupted(exc, note) from None
         return SceneReport(files=ctx.files, counts=dict(counts), work=dict(ctx.work), timings=timings,
                            notes=ctx.notes, elapsed_s=_time.perf_counter() - t_all, out_dir=out_dir,
-                           results={n: r for n, r in results.items() if n[0] != "out"})
+                           results={n: r for n, r in results.items() if n[0] != "out"},
+                           replaced=ctx.replaced, failures=ctx.failures)
+
+    def memory_estimate(self) -> dict:
+        """Bytes each computation of the plan will hold at its peak: ``{node name: bytes}``.
+
+        A sweep holds its arrays (:func:`dynsys.explore.sweeps.sweep_memory`); its
+        figure computes the plotted quantity over every recorded impact (three
+        float64 temporaries: cos, Γ cos, the selection) and hands matplotlib x
+        and y of every plotted point (float64, copied twice on the way to the
+        Agg path: :data:`FIG_BYTES_PER_POINT`).  Orbit scans hold the Γ grid
+        and one row per Γ (:data:`ORBIT_ROW_BYTES`).  ``studies/bench/bench_memory.py``
+        compares these with measured peaks.
+        """
+        from dynsys.explore.sweeps import sweep_memory
+
+        out = {}
+        for node in self.graph:
+            kw = self.graph.nodes[node]["kw"]
+            if node[0] == "sweep":
+                n, m = int(kw["resolution"]), int(kw["impacts"])
+                pts = m
+                for o in self.graph.successors(node):
+                    if o == ("out", "bifurcation"):
+                        pts = self.scene.outputs["bifurcation"]["points"] or m
+                out[_node_name(node)] = sweep_memory(n, m) + n * m * 3 * 8 + n * min(pts, m) * FIG_BYTES_PER_POINT
+            elif node[0] == "orbits":
+                out[_node_name(node)] = int(kw["resolution"]) * (8 + ORBIT_ROW_BYTES)
+        return out
+
+    def check_limits(self) -> None:
+        """Refuse, before computing, a plan that cannot fit in memory or asks an engine for a Γ it cannot serve."""
+        from dynsys._limits import check_engine_gamma, check_memory, format_bytes
+        from dynsys.orbits.returnmap import MAX_PERIOD, TRANSIENT
+        from dynsys.physics.energy import FALLBACK_IMPACTS, FALLBACK_TRANSIENT
+
+        sc = self.scene
+        est = self.memory_estimate()
+        if est:
+            total = sum(est.values())
+            big = max(est, key=est.get)
+            res = self.graph.nodes[next(n for n in self.graph if _node_name(n) == big)]["kw"].get("resolution")
+            check_memory("gamma.resolution" if res == sc.gamma["resolution"] else "resolution", res, total,
+                         f"largest part: {big}, {format_bytes(est[big])}")
+        gmax = sc.gamma["max"]
+        orbit_impacts = TRANSIENT + 2 * (MAX_PERIOD + 1) + 8
+        for node in self.graph:
+            kw = self.graph.nodes[node]["kw"]
+            if node[0] == "sweep":
+                check_engine_gamma("gamma.max", gmax, "lanes" if kw["method"] == "lanes" else "heyoka")
+            elif node[0] == "orbits":
+                check_engine_gamma("gamma.max", gmax, "heyoka", orbit_impacts,
+                                   impacts_argument="the orbit search's transient")
+            elif node[0] == "energy":
+                check_engine_gamma("gamma.max", gmax, "heyoka", orbit_impacts + FALLBACK_IMPACTS + FALLBACK_TRANSIENT,
+                                   impacts_argument="the energy fallback run")
+            elif node[0] in ("impacts", "return_map"):
+                for g in kw["gammas"]:
+                    check_engine_gamma(f"outputs.{node[0]}.gammas", g, "lanes" if node[0] == "return_map" else "heyoka")
+            elif node[0] == "trajectories_at":
+                for g in kw["gammas"]:
+                    check_engine_gamma("outputs.trajectories.gammas", g, "heyoka", orbit_impacts + TRAJECTORY_TRANSIENT,
+                                       impacts_argument="the orbit search and trajectory transient")
+
+
+FIG_BYTES_PER_POINT = 6 * 8
+"""Bytes matplotlib holds per point of a bifurcation figure: x and y (float64), the
+masked copies and the Agg path (see :meth:`Plan.memory_estimate`)."""
+
+ORBIT_ROW_BYTES = 8000
+"""Bytes of one row of an orbit scan (the PeriodicOrbit with its few impact records and
+multipliers, its classification): measured in ``studies/bench/bench_memory.py``."""
+
+
+def _node_name(node) -> str:
+    if node is None:
+        return "start"
+    if node[0] == "out":
+        return f"output {node[1]}"
+    return node[0] + ("(" + ", ".join(str(x) for x in node[1:]) + ")" if len(node) > 1 else "")
 
 
 def build_plan(scene: Scene) -> Plan:
@@ -1038,7 +1263,8 @@ def build_plan(scene: Scene) -> Plan:
 
 
 def run_scene(scene: Scene | str, out_dir: str, **run_kw) -> SceneReport:
-    """Load (if a path), plan and run a scene; see :meth:`Plan.run`."""
+    """Load (if a path), plan and run a scene; see :meth:`Plan.run` (``resume=True`` continues
+    an interrupted run's sweeps)."""
     if not isinstance(scene, Scene):
         scene = load_scene(scene)
     return build_plan(scene).run(out_dir, **run_kw)

@@ -1248,8 +1248,7 @@ def sweep(
         start = Start()
     elif not isinstance(start, Start):
         raise ParameterError("start", start, "must be a dynsys.Start")
-    check_engine_gamma("gammas", float(g.max()), "lanes" if method == "lanes" else engine,
-                       n_impacts + transient, impacts_argument="n_impacts + transient")
+    check_engine_gamma("gammas", float(g.max()), "lanes" if method == "lanes" else engine)
     need = sweep_memory(g.size, n_impacts)
     check_memory("gammas", f"{g.size} values", need,
                  f"{g.size} Γ × {n_impacts} impacts × {need // max(1, g.size * n_impacts)} B per impact")

@@ -47,6 +47,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+import sys
 import time as _time
 
 from scipy.optimize import brentq
@@ -188,6 +189,8 @@ def period_doubling_gamma(n: int) -> float:
     Not at Γ_cn as the paper states: at Γ_cn, λ = 0.
     """
     n = check_positive_int("n", n)
+    if n > int(math.sqrt(sys.float_info.max) / math.pi):  # (nπ)² would overflow a double
+        raise ParameterError("n", n, f"too large: (nπ)² overflows a double (n <= {int(math.sqrt(sys.float_info.max) / math.pi):.3g})")
     return math.sqrt((n * math.pi) ** 2 + 4.0)
 
 
