@@ -91,11 +91,11 @@ def max_gamma_rounding() -> float:
     """Largest Γ whose longest flight still resolves the impact phase to :data:`PHASE_RESOLUTION`.
 
     ``ulp(x) = 2^(floor(log2 x) - 52)``; the bound is the largest power of two
-    ``x`` with ``ulp(x) <= PHASE_RESOLUTION``, times 2 (all of the binade), mapped
-    back through ``s_max = 2(Γ + 1)``.
+    ``x = 2^e`` with ``ulp(x) <= PHASE_RESOLUTION``; ``s_max`` must stay below
+    ``2^(e+1)`` (the whole binade), so ``Γ + 1 < 2^e``.
     """
     e = math.floor(math.log2(PHASE_RESOLUTION)) + 52  # ulp(2^e) = 2^(e - 52) <= PHASE_RESOLUTION
-    return 0.5 * 2.0 ** (e + 1) - 1.0
+    return math.nextafter(2.0 ** e, 0.0) - 1.0
 
 
 def cycles_needed(gamma: float, impacts: int) -> float:

@@ -5,6 +5,9 @@ from __future__ import annotations
 from dynsys._validate import check_positive, check_positive_int
 from dynsys.orbits.bifurcation import GRID_STEP, MAX_BAND, cascade
 
+FLAGS = {"band": "--band", "grid_step": "--grid-step"}
+"""Python parameter -> flag, for error messages (dynsys.cli)."""
+
 NAME = "cascade"
 HELP = "bifurcation cascade of the motion from rest in band N (Γ*_{N-1} < Γ <= Γ*_N)"
 

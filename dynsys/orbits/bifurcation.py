@@ -1153,6 +1153,15 @@ class CascadeTable:
         }
 
 
+CASCADE_MIN_POINTS: int = 4
+"""Scan points the grid must put inside the narrowest interval between the band's
+closed-form events (its ends Γ*_{n-1}, Γ*_n, the loss of sticking Γ_cn and the flip
+sqrt(n²π²+4)); a coarser grid cannot resolve the band and is refused."""
+
+CASCADE_MAX_PROBES: int = 20000
+"""Bound on the scan points of one cascade (~30 probes/s here: ~10 min)."""
+
+
 def cascade(band: int, *, grid_step: float = GRID_STEP) -> CascadeTable:
     """The bifurcation cascade of the motion from rest in band n (Γ*_{n-1} < Γ <= Γ*_n).
 
@@ -1180,8 +1189,18 @@ def cascade(band: int, *, grid_step: float = GRID_STEP) -> CascadeTable:
     if band > MAX_BAND:
         raise ParameterError("band", band, f"cascades are provided for bands 1..{MAX_BAND}")
     grid_step = check_positive("grid_step", grid_step)
-    t0 = _time.perf_counter()
     lo, hi = band_range(band)
+    events = sorted({lo, hi} | {x for x in (loss_of_sticking_gamma(band), period_doubling_gamma(band)) if lo < x < hi})
+    finest = min(b - a for a, b in zip(events, events[1:]))
+    if grid_step > finest / CASCADE_MIN_POINTS:
+        raise ParameterError("grid_step", grid_step, f"too coarse to resolve band {band}: its closed-form events "
+                             f"{', '.join(f'{x:.4f}' for x in events)} lie {finest:.4f} apart, and the scan needs "
+                             f"{CASCADE_MIN_POINTS} points between them: grid_step <= {finest / CASCADE_MIN_POINTS:.4g}")
+    if (hi - lo) / grid_step > CASCADE_MAX_PROBES:
+        raise ParameterError("grid_step", grid_step, f"too fine: {(hi - lo) / grid_step:.3g} scan points over band "
+                             f"{band}, above CASCADE_MAX_PROBES = {CASCADE_MAX_PROBES}: grid_step >= "
+                             f"{(hi - lo) / CASCADE_MAX_PROBES:.3g}")
+    t0 = _time.perf_counter()
     g_lo = lo + 1e-9
     g_hi = hi + min(0.05, 0.5 * (grazing_gamma(band + 1) - hi))
     n = int(math.ceil((g_hi - g_lo) / grid_step))
