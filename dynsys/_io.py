@@ -41,6 +41,7 @@ __all__ = [
     "check_writable_folder",
     "temp_name",
     "is_temp_name",
+    "remove_temporaries",
 ]
 
 LOCK_NAME = ".dynsys.lock"
@@ -56,13 +57,28 @@ def temp_name(final: str) -> str:
     (matplotlib's ``savefig``, ``np.savez`` appending ``.npz``) write the final format.
     """
     folder, base = os.path.split(os.fspath(final))
-    suffix = os.path.splitext(base)[1]
-    return os.path.join(folder, f"{_TMP_PREFIX}{os.getpid()}-{_time.monotonic_ns()}-{base}{suffix}")
+    return os.path.join(folder, f"{_TMP_PREFIX}{os.getpid()}-{_time.monotonic_ns()}-{base}")
 
 
 def is_temp_name(name: str) -> bool:
     """Whether a file name is one of :func:`temp_name`'s (left over only by a killed process)."""
     return os.path.basename(name).startswith(_TMP_PREFIX)
+
+
+def remove_temporaries(folder) -> list[str]:
+    """Remove the temporaries killed writers left in ``folder``; return their names.
+
+    Call only while no other process writes into ``folder`` (its lock held, or
+    its writers stopped).
+    """
+    gone = []
+    with contextlib.suppress(OSError):
+        for name in os.listdir(folder):
+            if is_temp_name(name):
+                with contextlib.suppress(OSError):
+                    os.remove(os.path.join(folder, name))
+                    gone.append(name)
+    return gone
 
 
 def _fsync_dir(folder: str) -> None:

@@ -84,6 +84,12 @@ def main(argv=None) -> int:
         for note in getattr(exc, "notes", []):
             print(f"dynsys {args.command}: {note}", file=sys.stderr)
         sys.stderr.flush()
+        # a further signal while the interpreter shuts down exits at once, with the same status
+        import os
+        import signal
+
+        for s in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(s, lambda *_: os._exit(code))
         return code
 
 

@@ -300,13 +300,19 @@ def _interrupt(proc, out, signals, gap=0.3):
     return dt, err, kids
 
 
-def _no_partial_files(folder):
+def _no_partial_files(folder, temporaries=False):
+    """Every file under its final name is complete; no temporary is left unless ``temporaries``."""
     for root, _, files in os.walk(folder):
         for f in files:
-            assert not f.startswith(".dynsys-tmp-"), f
+            if f.startswith(".dynsys-tmp-"):
+                assert temporaries, f
+                continue
             if f.endswith(".npz"):
                 with np.load(os.path.join(root, f)) as z:
                     z.files  # a complete zip
+            if f.endswith(".json"):
+                with open(os.path.join(root, f)) as fh:
+                    json.load(fh)
 
 
 @pytest.mark.slow
@@ -343,6 +349,12 @@ def test_second_sigint_exits_at_once(tmp_path):
     assert proc.returncode == 130
     assert dt < EXIT_WITHIN_S
     assert not _alive(kids)
+    # "at once" may cut a write short: its temporary stays (the final name is intact) and the
+    # next run removes it
+    _no_partial_files(out, temporaries=True)
+    p = cli("scene", str(_scene(tmp_path)), "--out", str(out), "--no-progress", "--workers", "2", "--resume",
+            timeout=600)
+    assert p.returncode == 0, p.stderr[-3000:]
     _no_partial_files(out)
 
 

@@ -7,11 +7,12 @@ from dynsys._validate import check_nonnegative_int, check_positive_int
 from dynsys.engines.engine import EngineOptions, simulate
 from . import DRIVE_FLAGS, drive_from_args
 
-RECORD_BYTES_PER_IMPACT = 200
+RECORD_BYTES_PER_IMPACT = 400
 """Bytes the engines hold per recorded impact while running: the Python lists the run
-appends to (one float or int object and one list slot per field, ~32 B, for the ~5
-fields of an impact) and the arrays of :class:`dynsys.model.records.ImpactRecords`
-they become (8 B per field); measured in ``studies/bench/bench_memory.py``."""
+appends to (a float or int object and a list slot, ~32 B, per field of an impact)
+and the arrays of :class:`dynsys.model.records.ImpactRecords` they become (8 B per
+field).  Measured: 387 B per impact (``studies/bench/bench_memory.py``, heyoka,
+3e5 impacts; the slope between 3e4 and 3e5)."""
 
 NAME = "simulate"
 HELP = "integrate the hybrid system at one Γ and print its impact records"

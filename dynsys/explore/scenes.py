@@ -1080,7 +1080,7 @@ class Plan:
             On SIGINT/SIGTERM; its notes list what was finished and written.
         """
         from dynsys._interrupt import interrupted
-        from dynsys._io import FolderLock, check_writable_folder, is_temp_name
+        from dynsys._io import FolderLock, check_writable_folder, remove_temporaries
 
         self.check_limits()
         check_writable_folder(out_argument, out_dir)
@@ -1093,10 +1093,7 @@ class Plan:
         with FolderLock(out_argument, out_dir, what=f"scene {self.scene.source}") as lock:
             if lock.stale:
                 ctx.notes.append(f"took over a stale lock of pid {lock.stale.get('pid')} (no longer running)")
-            for name in os.listdir(out_dir):
-                if is_temp_name(name):  # left by a killed run (the lock says none is running)
-                    with contextlib.suppress(OSError):
-                        os.remove(os.path.join(out_dir, name))
+            remove_temporaries(out_dir)  # left by a killed run (the lock says none is running)
             failed: set = set()
             node = None
             try:
@@ -1196,9 +1193,10 @@ FIG_BYTES_PER_POINT = 6 * 8
 """Bytes matplotlib holds per point of a bifurcation figure: x and y (float64), the
 masked copies and the Agg path (see :meth:`Plan.memory_estimate`)."""
 
-ORBIT_ROW_BYTES = 8000
-"""Bytes of one row of an orbit scan (the PeriodicOrbit with its few impact records and
-multipliers, its classification): measured in ``studies/bench/bench_memory.py``."""
+ORBIT_ROW_BYTES = 70_000
+"""Bytes of one row of an orbit scan (the PeriodicOrbit with its impact records,
+multipliers and messages, its classification): 67 kB held per row, measured with
+``tracemalloc`` over 60 rows across Γ in [1.2, 7.8] (``docs/limits.md``)."""
 
 
 def _node_name(node) -> str:

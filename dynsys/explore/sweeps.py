@@ -1092,6 +1092,9 @@ class NpzChunkStore:
                 "n_impacts": int(n_impacts), "chunk_size": int(chunk_size), "meta": meta}
         man = self._manifest()
         if man is not None:
+            from dynsys._io import remove_temporaries
+
+            remove_temporaries(self.path)  # a killed run's half-written chunks (no writer runs yet)
             done = self.completed()
             if not resume:
                 raise ParameterError(
@@ -1311,6 +1314,10 @@ def sweep(
         if store is None:
             note = "sweep interrupted: nothing kept (pass store= to make a sweep resumable)"
         else:
+            if isinstance(store, NpzChunkStore):  # the workers are stopped: drop what they were writing
+                from dynsys._io import remove_temporaries
+
+                remove_temporaries(store.path)
             n_done = len(store.completed()) if hasattr(store, "completed") else None
             held = f"{n_done} of {len(bounds)} chunks" if n_done is not None else "the finished chunks"
             note = f"sweep interrupted: {held} kept in {getattr(store, 'path', store)}; resume with resume=True"
