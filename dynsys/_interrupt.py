@@ -90,7 +90,11 @@ def _handler(signum, frame):
 
 @contextlib.contextmanager
 def handle_signals():
-    """SIGINT and SIGTERM raise :class:`Interrupted` in the main thread; a second one exits at once."""
+    """SIGINT and SIGTERM raise :class:`Interrupted` in the main thread; a second one exits at once.
+
+    The previous handlers come back when the block ends normally; after an
+    interrupt the exiting handler stays installed for the rest of the process.
+    """
     if threading.current_thread() is not threading.main_thread():  # pragma: no cover - signals need the main thread
         yield
         return
@@ -101,8 +105,11 @@ def handle_signals():
     try:
         yield
     finally:
-        for s, h in old.items():
-            signal.signal(s, h)
+        if _STATE["first"] is None:
+            for s, h in old.items():
+                signal.signal(s, h)
+        # after an interrupt the hard-exit handler stays: a further signal while the
+        # caller reports and the interpreter shuts down exits at once, same status
 
 
 def worker_init() -> None:

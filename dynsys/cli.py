@@ -9,6 +9,7 @@ with exit status 2, never a traceback.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
 import json
 import sys
@@ -83,14 +84,15 @@ def main(argv=None) -> int:
         print(f"dynsys {args.command}: interrupted ({name}); workers stopped", file=sys.stderr)
         for note in getattr(exc, "notes", []):
             print(f"dynsys {args.command}: {note}", file=sys.stderr)
-        sys.stderr.flush()
-        # a further signal while the interpreter shuts down exits at once, with the same status
         import os
-        import signal
 
-        for s in (signal.SIGINT, signal.SIGTERM):
-            signal.signal(s, lambda *_: os._exit(code))
-        return code
+        # exit now: the work is stopped and reported, and interpreter finalization
+        # (joining executor threads, resetting signal handlers) would let a further
+        # Ctrl-C end the process by the signal instead of with this status
+        with contextlib.suppress(Exception):
+            sys.stdout.flush()
+            sys.stderr.flush()
+        os._exit(code)
 
 
 def _flag_message(exc: ParameterError, args) -> str:

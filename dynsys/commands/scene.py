@@ -26,7 +26,7 @@ def add_run_arguments(p) -> None:
     p.add_argument("--plan", action="store_true", help="print the plan of computations and exit")
     p.add_argument("--json", action="store_true", help="print one JSON object describing what was written")
     p.add_argument("--resume", action="store_true",
-                   help="continue the sweeps an interrupted run left in the output folder (same scene)")
+                   help="continue the sweeps an interrupted run left in the output folder (docs/limits.md)")
 
 
 def execute(scene, out_dir: str, args) -> int:

@@ -22,6 +22,17 @@ name        shape                  dtype     meaning (units)
 ==========  =====================  ========  ====================================
 
 Dimensions for labelled (xarray) views: ``("gamma", "impact")`` and ``("gamma",)``.
+
+Besides these, :func:`~dynsys.explore.sweeps.sweep` passes the 0-d int64 array
+``fallbacks`` (flights of the chunk solved by the scalar fallback); a store
+should keep it and return it from :meth:`ChunkStore.read_chunk` (a resumed
+sweep whose store does not counts those chunks' fallbacks as unknown and says so).
+
+Contract used by :func:`~dynsys.explore.sweeps.sweep`: the store object is
+pickled to the worker processes (or dask workers), and each worker calls
+:meth:`ChunkStore.write_chunk` for its own chunk, so ``write_chunk`` must be safe
+to call from several processes at once for different chunks; :meth:`ChunkStore.open`
+and :meth:`ChunkStore.close` run in the calling process only.
 """
 
 from __future__ import annotations
@@ -43,8 +54,9 @@ class ChunkStore(Protocol):
     def open(self, *, gammas: np.ndarray, n_impacts: int, chunk_size: int, meta: dict, resume: bool) -> set[int]:
         """Prepare the store for a sweep; return the ids of chunks already complete.
 
-        ``meta`` holds everything that must match for a resume (method, n_impacts,
-        transient, start, effects, engine, the scene text).  With ``resume=False``
+        ``meta`` holds everything that must match for a resume (method,
+        n_impacts, transient, start, engine, kernel; not the scene text, which
+        does not change the bits).  With ``resume=False``
         an existing store is an error (never overwritten by surprise); with
         ``resume=True`` a store whose ``gammas`` or ``meta`` differ is an error.
         """

@@ -1259,8 +1259,7 @@ def sweep(
     bounds = [(i, min(i + chunk_size, g.size)) for i in range(0, g.size, chunk_size)]
     meta = {"method": method, "n_impacts": n_impacts, "transient": transient,
             "start": json.loads(json.dumps(dataclasses.asdict(start), default=str)),
-            "engine": engine if method == "engine" else "", "kernel": kernel if method == "lanes" else "",
-            "scene": scene}
+            "engine": engine if method == "engine" else "", "kernel": kernel if method == "lanes" else ""}
     done = store.open(gammas=g, n_impacts=n_impacts, chunk_size=chunk_size, meta=meta, resume=bool(resume)) \
         if store is not None else set()
     done = {c for c in done if 0 <= c < len(bounds)}
