@@ -438,3 +438,58 @@ def test_existing_folder_files_are_replaced_and_listed(tmp_path):
 def test_interrupted_is_a_keyboard_interrupt_with_shell_codes():
     assert issubclass(Interrupted, KeyboardInterrupt)
     assert Interrupted(signal.SIGINT).exit_code == 130 and Interrupted(signal.SIGTERM).exit_code == 143
+
+
+def test_dask_tasks_write_their_own_chunks_and_resume(tmp_path):
+    distributed = pytest.importorskip("distributed")
+    ref = sw.sweep(G, n_impacts=20, transient=40, chunk_size=8, workers=1, progress=False)
+    st = tmp_path / "dask-chunks"
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  dashboard_address=None) as cluster, distributed.Client(cluster) as client:
+        full = sw.sweep(G, n_impacts=20, transient=40, chunk_size=8, executor=client, progress=False, store=st)
+        assert full.equal(ref) and len(list(st.glob("chunk-*.npz"))) == 8
+        os.remove(st / "chunk-000005.npz")
+        back = sw.sweep(G, n_impacts=20, transient=40, chunk_size=8, executor=client, progress=False, store=st,
+                        resume=True)
+    assert back.equal(ref) and "7 of 8 chunks read back" in back.message
+
+
+@pytest.mark.slow
+def test_sigint_stops_a_dask_sweep(tmp_path):
+    pytest.importorskip("distributed")
+    st = tmp_path / "st"
+    script = textwrap.dedent(f"""
+        import sys, numpy as np, distributed
+        from dynsys.explore.sweeps import sweep
+        from dynsys._interrupt import Interrupted
+        if __name__ == "__main__":
+            code = 0
+            with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                          dashboard_address=None) as c, distributed.Client(c) as cl:
+                try:
+                    sweep(np.linspace(1.2, 7.8, 4000), n_impacts=20, transient=1500, chunk_size=32, executor=cl,
+                          progress=False, store={str(st)!r})
+                except Interrupted as exc:
+                    print("|".join(exc.notes), flush=True)
+                    code = 130
+            sys.exit(code)
+    """)
+    (tmp_path / "run.py").write_text(script)
+    proc = subprocess.Popen([sys.executable, str(tmp_path / "run.py")], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, env=ENV)
+    _wait_for(lambda: st.exists() and any(f.name.startswith("chunk-") for f in st.iterdir()), 180, "a chunk")
+    kids = _descendants(proc.pid)
+    t0 = time.monotonic()
+    proc.send_signal(signal.SIGINT)
+    outp, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err[-3000:]
+    assert time.monotonic() - t0 < EXIT_WITHIN_S + 5.0  # + closing the cluster
+    time.sleep(0.5)
+    assert not _alive(kids)
+    assert "chunks kept in" in outp
+    # a dask task running when the cluster closed may leave its temporary; the next open removes it
+    _no_partial_files(st, temporaries=True)
+    back = sw.sweep(np.linspace(1.2, 7.8, 4000), n_impacts=20, transient=1500, chunk_size=32, workers=2,
+                    progress=False, store=st, resume=True)
+    _no_partial_files(st)
+    assert back.status == "completed"
