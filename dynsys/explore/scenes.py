@@ -1097,7 +1097,9 @@ class Plan:
             failed: set = set()
             node = None
             try:
-                for node in nx.topological_sort(self.graph):
+                # an output is written as soon as its computations are done, so that an
+                # interrupt keeps every file whose inputs were finished
+                for node in nx.lexicographical_topological_sort(self.graph, key=_outputs_first):
                     a = self.graph.nodes[node]
                     preds = list(self.graph.predecessors(node))
                     if any(d in failed for d in preds):
@@ -1197,6 +1199,11 @@ ORBIT_ROW_BYTES = 70_000
 """Bytes of one row of an orbit scan (the PeriodicOrbit with its impact records,
 multipliers and messages, its classification): 67 kB held per row, measured with
 ``tracemalloc`` over 60 rows across Γ in [1.2, 7.8] (``docs/limits.md``)."""
+
+
+def _outputs_first(node) -> str:
+    """Sort key among nodes ready to run: outputs first, then computations (stable by name)."""
+    return ("0" if node[0] == "out" else "1") + repr(node)
 
 
 def _node_name(node) -> str:
