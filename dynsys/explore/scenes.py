@@ -1121,7 +1121,7 @@ class Plan:
                 done = [_node_name(n) for n in results]
                 note = (f"scene interrupted during {_node_name(node)}; finished: {', '.join(done) or 'nothing'}; "
                         f"files written: {', '.join(os.path.basename(p) for p, _ in ctx.files) or 'none'}")
-                if any(n[0] == "sweep" for n in self.graph if n not in results):
+                if any(n[0] == "sweep" and os.path.isdir(_store_path(ctx, n)) for n in self.graph if n not in results):
                     note += "; finished sweep chunks are kept: run again with --resume (resume=True) to continue"
                 raise interrupted(exc, note) from None
         return SceneReport(files=ctx.files, counts=dict(counts), work=dict(ctx.work), timings=timings,
