@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import os
 
-from dynsys._validate import ParameterError, check_positive_int
+from dynsys._validate import check_positive_int
 
 NAME = "scene"
 HELP = "run a scene file (TOML): compute only what its requested outputs need and write them"
@@ -41,9 +41,7 @@ def execute(scene, out_dir: str, args) -> int:
             print(" ", n[0], *n[1:])
         print("outputs:", ", ".join(n[1] for n in plan.graph if n[0] == "out"))
         return 0
-    if os.path.exists(out_dir) and not os.path.isdir(out_dir):
-        raise ParameterError("--out", out_dir, "exists and is not a folder")
-    # limits, writable folder and its lock are checked inside run(), before any computation
+    # limits, a writable folder and its lock are checked inside run(), before any computation
     rep = plan.run(out_dir, workers=args.workers, progress=False if args.no_progress else None,
                    resume=bool(getattr(args, "resume", False)), out_argument="--out")
     if args.json:
