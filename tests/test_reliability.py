@@ -358,6 +358,27 @@ def test_second_sigint_exits_at_once(tmp_path):
     _no_partial_files(out)
 
 
+def test_sigterm_to_an_api_sweep_leaves_no_worker(tmp_path):
+    """No handler installed (plain Python): SIGTERM kills the parent; its pool workers die with it
+    (PR_SET_PDEATHSIG) and the chunk files already written are complete."""
+    script = textwrap.dedent(f"""
+        import numpy as np
+        from dynsys.explore.sweeps import sweep
+        sweep(np.linspace(1.2, 7.8, 4000), n_impacts=20, transient=1500, chunk_size=32, workers=2,
+              progress=False, store={str(tmp_path / 'st')!r})
+    """)
+    proc = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True, env=ENV)
+    st = tmp_path / "st"
+    _wait_for(lambda: st.exists() and any(f.name.startswith("chunk-") for f in st.iterdir()), 180, "a chunk")
+    kids = _descendants(proc.pid)
+    proc.send_signal(signal.SIGTERM)
+    proc.communicate(timeout=60)
+    assert proc.returncode == -signal.SIGTERM
+    _wait_for(lambda: not _alive(kids), EXIT_WITHIN_S, "the workers to die with their parent")
+    _no_partial_files(st, temporaries=True)
+
+
 def test_sigint_stops_an_api_sweep(tmp_path):
     script = textwrap.dedent(f"""
         import sys, numpy as np
