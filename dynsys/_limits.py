@@ -73,7 +73,7 @@ through them (about 1 s per impact on the reference machine, ``docs/limits.md``)
 this fixes the largest Γ the engine serves (:func:`max_gamma`).  ``None``: the
 engine's cost does not grow with the length of a flight."""
 
-MAX_STEPPED_CYCLES: dict = {"heyoka": 1.5e6, "closed-form": 2.5e5, "lanes": 5.0e6}
+MAX_STEPPED_CYCLES: dict = {"heyoka": 1.5e6, "closed-form": 2.5e5}
 """Largest number of plate cycles a computation whose impact count the user did not
 choose (an orbit search's 3000-impact transient, the energy fallback run, a scene's
 orbit scan per Γ) may step through: about 10 s each on the reference machine."""

@@ -68,6 +68,15 @@ def test_atomic_write_interrupted_keeps_the_previous_file(tmp_path):
     assert np.load(z)["a"].tolist() == [0, 1, 2]
 
 
+def test_truncated_sweep_file_is_a_one_line_error(tmp_path):
+    res = sw.sweep([2.0, 3.0], n_impacts=5, transient=0, workers=1, progress=False)
+    p = res.save(tmp_path / "s.npz")
+    data = open(p, "rb").read()
+    open(p, "wb").write(data[: len(data) // 2])
+    with pytest.raises(ParameterError, match="^path="):
+        sw.load_sweep(p)
+
+
 def test_folder_lock_refuses_a_second_run_and_takes_over_a_stale_lock(tmp_path):
     with FolderLock("--out", tmp_path, what="first"):
         with pytest.raises(FolderBusy, match="another dynsys run .*first"):

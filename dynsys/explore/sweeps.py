@@ -964,37 +964,42 @@ _FORMAT = "dynsys-sweep-1"
 
 
 def load_sweep(path) -> SweepResult:
-    """Re-open a sweep written by :meth:`SweepResult.save` (scene text included)."""
+    """Re-open a sweep written by :meth:`SweepResult.save` (scene text included).
+
+    A missing, truncated or foreign file is a :class:`ParameterError` naming ``path``.
+    """
+    import zipfile
+
+    p = os.fspath(path)
     try:
-        z = np.load(os.fspath(path), allow_pickle=False)
-    except (OSError, ValueError, EOFError) as exc:
-        raise ParameterError("path", os.fspath(path), f"cannot read the sweep file: {exc}") from None
-    with z:
-        try:
+        with np.load(p, allow_pickle=False) as z:
             meta = json.loads(str(z["meta"]))
-        except (KeyError, ValueError, OSError, EOFError) as exc:
-            raise ParameterError("path", os.fspath(path), f"not a complete {_FORMAT} file ({exc})") from None
-        if meta.get("format") != _FORMAT:
-            raise ParameterError("path", os.fspath(path), f"not a {_FORMAT} file")
-        return SweepResult(
-            gamma=z["gamma"],
-            phase=z["phase"],
-            cycle=z["cycle"],
-            v_rel=z["v_rel"],
-            stuck=z["stuck"],
-            flight=z["flight"],
-            ok=z["ok"],
-            scene=str(z["scene"]),
-            method=meta["method"],
-            n_impacts=meta["n_impacts"],
-            transient=meta["transient"],
-            fallbacks=meta["fallbacks"],
-            elapsed_s=meta["elapsed_s"],
-            worker_s=meta["worker_s"],
-            worker_cpu_s=meta.get("worker_cpu_s", 0.0),
-            status=meta["status"],
-            message=meta["message"],
-        )
+            if meta.get("format") != _FORMAT:
+                raise ParameterError("path", p, f"not a {_FORMAT} file")
+            return SweepResult(
+                gamma=z["gamma"],
+                phase=z["phase"],
+                cycle=z["cycle"],
+                v_rel=z["v_rel"],
+                stuck=z["stuck"],
+                flight=z["flight"],
+                ok=z["ok"],
+                scene=str(z["scene"]),
+                method=meta["method"],
+                n_impacts=meta["n_impacts"],
+                transient=meta["transient"],
+                fallbacks=meta["fallbacks"],
+                elapsed_s=meta["elapsed_s"],
+                worker_s=meta["worker_s"],
+                worker_cpu_s=meta.get("worker_cpu_s", 0.0),
+                status=meta["status"],
+                message=meta["message"],
+            )
+    except ParameterError:
+        raise
+    except (OSError, ValueError, EOFError, KeyError, zipfile.BadZipFile) as exc:
+        raise ParameterError("path", p, f"cannot read a complete {_FORMAT} file: {type(exc).__name__}: {exc}") \
+            from None
 
 
 def gamma_grid(lo: float, hi: float, n: int) -> np.ndarray:
@@ -1130,10 +1135,12 @@ class NpzChunkStore:
             np.savez(tmp, start=np.int64(start), **{k: np.asarray(arrays[k]) for k in CHUNK_ARRAYS}, **extra)
 
     def read_chunk(self, chunk_id):
+        import zipfile
+
         try:
             with np.load(self._chunk_path(chunk_id), allow_pickle=False) as z:
                 return {k: z[k] for k in z.files}
-        except (OSError, ValueError, EOFError) as exc:
+        except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:
             raise ParameterError("store", self.path, f"chunk {chunk_id} unreadable ({exc}); remove it") from None
 
     def close(self, *, status, message):
