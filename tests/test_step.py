@@ -179,7 +179,7 @@ def test_start_from_height_runs_on_the_kernel():
 
 
 def test_cascade_grid_bounds():
-    coarse = bif.cascade(1, grid_step=0.5)
+    coarse = bif.cascade(1, grid_step=0.05)  # coarser than GRID_STEP_MAX, fine enough not to be refused
     assert coarse.status == "partial" and "GRID_STEP_MAX" in coarse.message
     with pytest.raises(ParameterError, match="MAX_GRID_POINTS"):
         bif.cascade(1, grid_step=1e-300)

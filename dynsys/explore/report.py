@@ -585,7 +585,6 @@ def render_report(data: dict) -> str:
 def write_report(report_data: dict, path) -> str:
     """Render the report (:func:`render_report`) and write it to ``path``; returns the path."""
     text = render_report(report_data)
-    path = os.fspath(path)
-    with open(path, "w", encoding="utf-8") as f:
-        f.write(text)
-    return path
+    from dynsys._io import atomic_write_text
+
+    return atomic_write_text(os.fspath(path), text)

@@ -47,6 +47,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+import sys
 import time as _time
 
 from dynsys._validate import ParameterError, check_finite, check_gamma, check_positive, check_positive_int
@@ -230,6 +231,8 @@ def period_doubling_gamma(n: int) -> float:
     Not at Γ_cn as the paper states: at Γ_cn, λ = 0.
     """
     n = check_positive_int("n", n)
+    if n > int(math.sqrt(sys.float_info.max) / math.pi):  # (nπ)² would overflow a double
+        raise ParameterError("n", n, f"too large: (nπ)² overflows a double (n <= {int(math.sqrt(sys.float_info.max) / math.pi):.3g})")
     return math.sqrt((n * math.pi) ** 2 + 4.0)
 
 
@@ -1171,6 +1174,11 @@ class CascadeTable:
         }
 
 
+CASCADE_MIN_POINTS: int = 4
+"""Scan points the grid must put inside the narrowest interval between the band's
+closed-form events (its ends Γ*_{n-1}, Γ*_n, the loss of sticking Γ_cn and the flip
+sqrt(n²π²+4)); a coarser grid cannot resolve the band and is refused."""
+
 def cascade(band: int | None = None, *, grid_step: float = GRID_STEP, engine=None, impact_law=None,
             effects=None) -> CascadeTable:
     """The bifurcation cascade of the motion from rest in band n (Γ*_{n-1} < Γ <= Γ*_n).
@@ -1220,13 +1228,19 @@ def cascade(band: int | None = None, *, grid_step: float = GRID_STEP, engine=Non
     if band > MAX_BAND:
         raise ParameterError("band", band, f"cascades are provided for bands 1..{MAX_BAND}")
     grid_step = check_positive("grid_step", grid_step)
-    t0 = _time.perf_counter()
     lo, hi = band_range(band)
+    events = sorted({lo, hi} | {x for x in (loss_of_sticking_gamma(band), period_doubling_gamma(band)) if lo < x < hi})
+    finest = min(b - a for a, b in zip(events, events[1:]))
+    if grid_step > finest / CASCADE_MIN_POINTS:
+        raise ParameterError("grid_step", grid_step, f"too coarse to resolve band {band}: its closed-form events "
+                             f"{', '.join(f'{x:.4f}' for x in events)} lie {finest:.4f} apart, and the scan needs "
+                             f"{CASCADE_MIN_POINTS} points between them: grid_step <= {finest / CASCADE_MIN_POINTS:.4g}")
+    t0 = _time.perf_counter()
     g_lo = lo + 1e-9
     g_hi = hi + min(0.05, 0.5 * (grazing_gamma(band + 1) - hi))
     n = math.ceil((g_hi - g_lo) / grid_step)
     if n > MAX_GRID_POINTS:
-        raise ParameterError("grid_step", grid_step, f"needs {n:.3g} probes of band {band}, more than "
+        raise ParameterError("grid_step", grid_step, f"too fine: needs {n:.3g} probes of band {band}, more than "
                                                      f"MAX_GRID_POINTS = {MAX_GRID_POINTS}")
     n = int(n)
     ctx = _Maps(engine, impact_law)

@@ -208,6 +208,24 @@ CFUNC_UNROLL: int = 6
 """Newton steps fused into one compiled heyoka function call."""
 
 
+_SIMD_PAD = 8
+"""Columns of a compiled-function call are padded to a multiple of this (a multiple
+of every SIMD width of doubles up to AVX-512)."""
+
+
+def _whole_batches(f, width):
+    """``f(buf)`` with ``buf``'s columns padded (by repeating the last) to a multiple of ``width``."""
+
+    def call(buf):
+        n = buf.shape[1]
+        m = -(-n // width) * width
+        if m == n:
+            return f(buf)
+        return f(np.concatenate([buf, np.repeat(buf[:, -1:], m - n, axis=1)], axis=1))[:, :n]
+
+    return call
+
+
 class _CfuncKernels:
     """The same piece solvers compiled with ``hy.cfunc`` over all lanes at once.
 
@@ -291,6 +309,12 @@ class _CfuncKernels:
         x, found, none = convex_steps(lo, zero_ + 0.0 * lo, excl, hi)
         _, dh = _hy_gap(hy, x, gs, gc, a0)
         self._convex_piece = hy.cfunc([excl, x, dh, found, none], vars=[lo, hi, gs, gc, a0])
+        # a compiled function evaluates full SIMD batches with vector math and the
+        # remainder with scalar libm, whose sin/cos may differ in the last bit: pad
+        # every call to whole batches so that a lane's bits never depend on how
+        # many other lanes share its chunk (result independent of chunk_size)
+        for name in ("_gap", "_concave", "_convex", "_concave_piece", "_convex_piece"):
+            setattr(self, name, _whole_batches(getattr(self, name), _SIMD_PAD))
 
     def gap(self, s, gs, gc, a0):
         out = self._gap(np.stack([s, gs, gc, a0]))

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 
+from dynsys._limits import max_gamma_rounding
 from dynsys._validate import ParameterError, check_gamma
 
 __all__ = [
@@ -19,15 +20,16 @@ __all__ = [
     "check_kernel_gamma",
 ]
 
-KERNEL_MAX_GAMMA: float = 1e12
-"""Largest Γ the closed-form step accepts.
+KERNEL_MAX_GAMMA: float = max_gamma_rounding()
+"""Largest Γ the closed-form step accepts: :func:`dynsys._limits.max_gamma_rounding`
+(2⁴² − 1 ≈ 4.4e12), the one bound every engine shares.
 
 A flight from the plate lasts up to ~2(Γ+1) rad and its gap is a sum of terms of
 size ~Γ·s ~ 2Γ², so the landing time carries an absolute rounding error of
-~ulp(2Γ²)/|w⁻| ~ ulp(Γ) rad: 1.2e-4 rad of plate phase at Γ = 1e12, 0.03 rad at
-1e15 and more than a whole cycle beyond 2**53 ≈ 9e15, where the landing phase
-mod 2π is noise.  1e12 keeps the landing phase good to ~1e-4 rad; Γ² (in the
-parabola's fall time) would overflow at ~1.3e154."""
+~ulp(2Γ²)/|w⁻| ~ ulp(Γ) rad; the bound keeps ulp of the longest flight below the
+phase resolution :data:`dynsys._limits.PHASE_RESOLUTION` (1e-3 rad).  Beyond
+2**53 ≈ 9e15 the landing phase mod 2π would be noise, and Γ² (in the parabola's
+fall time) would overflow at ~1.3e154."""
 
 NEWTON_MAX_ITER: int = 60
 """Bound on monotone Newton iterations per convex or concave piece.  Away from
@@ -52,7 +54,7 @@ def check_kernel_gamma(name: str, gamma) -> float:
     if g > KERNEL_MAX_GAMMA:
         raise ParameterError(
             name, gamma,
-            f"must be <= KERNEL_MAX_GAMMA = {KERNEL_MAX_GAMMA:g} for the closed-form step: flights last ~2Γ rad and "
+            f"must be <= KERNEL_MAX_GAMMA = {KERNEL_MAX_GAMMA:.6g} for the closed-form step: flights last ~2Γ rad and "
             f"the landing phase carries a rounding error ~ulp(Γ) rad ({math.ulp(g):.3g} rad here), so the phase "
             "mod 2π would be meaningless",
         )
