@@ -95,6 +95,11 @@ LAYERS = ["config", "model", "step", "engines", "orbits", "physics", "explore", 
 """Subpackages (and ``cli``) in layer order, lowest first (``tests/test_layers.py``)."""
 
 
+DOCUMENTED_PRIVATE = {"dynsys._limits", "dynsys._io", "dynsys._interrupt"}
+"""Private modules whose contents are part of the documented contract (docs/limits.md):
+the limits every entry point enforces, atomic writes and the folder lock, interrupts."""
+
+
 def public_modules() -> list[str]:
     """Every module and subpackage whose path has no private component, plus the private
     modules that define a name of ``dynsys.__all__`` (e.g. ``ParameterError``)."""
@@ -108,7 +113,7 @@ def public_modules() -> list[str]:
         name = ".".join(parts)
         if len(parts) < 2 or "__pycache__" in parts or parts[-1] == "__main__":
             continue
-        if any(x.startswith("_") for x in parts) and name not in defining:
+        if any(x.startswith("_") for x in parts) and name not in defining and name not in DOCUMENTED_PRIVATE:
             continue
         out.append(name)
     rank = {name: i for i, name in enumerate(LAYERS)}

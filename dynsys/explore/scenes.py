@@ -1202,7 +1202,7 @@ class Plan:
         lock is taken on it (:class:`dynsys._io.FolderLock`: a second run into the
         same folder is refused).  Policy for an existing folder: files this run
         writes replace their previous versions atomically (listed in
-        :attr:`SceneReport.replaced`); other files are left alone.
+        ``SceneReport.replaced``); other files are left alone.
 
         Parameters
         ----------

@@ -23,7 +23,7 @@ Two methods compute the same impact sequence:
       piece end) otherwise.
 
     No step size is involved, so a near-grazing landing cannot be stepped over.
-    A lane whose Newton iteration does not settle within :data:`NEWTON_MAX_ITER`
+    A lane whose Newton iteration does not settle within :data:`dynsys.step.limits.NEWTON_MAX_ITER`
     (a landing within ~1e-8 of tangency) falls back to the guaranteed bracketing
     solve of :func:`dynsys.step.flight.find_landing` for that one flight, and the
     number of fallbacks is reported.  The gap is evaluated in the
@@ -677,7 +677,7 @@ def sweep(
         tqdm progress bar on stderr (default: only if stderr is a terminal).
     scene : str
         Scene text stored with the result (see :mod:`dynsys.explore.scenes`).
-    store : str, path or ChunkStore, optional
+    store : str, os.PathLike or ChunkStore, optional
         Where each finished chunk is written as it completes (a path: an
         :class:`NpzChunkStore` folder).  The workers write their own chunks.
     resume : bool, default False
@@ -695,7 +695,7 @@ def sweep(
     ParameterError
         Bad arguments; a Γ the method cannot serve (:mod:`dynsys._limits`); a
         result that does not fit in memory; a store that does not match.
-    Interrupted
+    dynsys._interrupt.Interrupted
         On SIGINT/SIGTERM (a :class:`KeyboardInterrupt`): queued chunks are
         cancelled, the workers stopped; its ``notes`` say how many chunks the
         store holds and how to resume.
@@ -877,7 +877,7 @@ def map_tasks(
 
     Raises
     ------
-    Interrupted
+    dynsys._interrupt.Interrupted
         On SIGINT/SIGTERM: queued tasks are cancelled (dask futures too), the
         default pool's workers are terminated (SIGTERM, SIGKILL after
         :data:`STOP_TIMEOUT_S`); ``notes`` say how many tasks had finished.

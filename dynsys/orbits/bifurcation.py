@@ -482,7 +482,8 @@ def itinerary(gamma: float, max_impacts: int = ITINERARY_MAX_IMPACTS, *, engine=
     gamma : float
         Γ > 1.
     max_impacts : int, default :data:`ITINERARY_MAX_IMPACTS` (64)
-    engine, impact_law : see :func:`dynsys.orbits.returnmap.impact_map`
+    engine, impact_law
+        See :func:`dynsys.orbits.returnmap.impact_map`.
 
     Returns
     -------
@@ -816,7 +817,8 @@ def locate_transition(a: float, b: float, before: Probe | None = None, after: Pr
     anchor : {"left", "right"}
         The side whose family's boundary is wanted (matters when the bracket
         holds several events, e.g. at the edge of a complex region).
-    engine, impact_law : see :func:`dynsys.orbits.returnmap.impact_map`
+    engine, impact_law
+        See :func:`dynsys.orbits.returnmap.impact_map`.
         Every map step, itinerary and orbit solve of the location is the
         engine's (the minimum-gap function of a tangency is the closed-form gap
         from the engine's departure phase).
@@ -1198,7 +1200,8 @@ def cascade(band: int | None = None, *, grid_step: float = GRID_STEP, engine=Non
     band : int
         1 <= band <= :data:`MAX_BAND`.
     grid_step : float, default :data:`GRID_STEP` (5e-3)
-    engine, impact_law : see :func:`dynsys.orbits.returnmap.impact_map`
+    engine, impact_law
+        See :func:`dynsys.orbits.returnmap.impact_map`.
         The table records the engine.
     effects : Effects, optional
         The model's effects (default: the paper's).  With restitution r > 0 the
