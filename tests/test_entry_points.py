@@ -53,7 +53,7 @@ def test_simulate_engine_has_help(capsys):
     with pytest.raises(SystemExit):
         main(["simulate", "--help"])
     text = " ".join(capsys.readouterr().out.split())
-    assert "--engine {heyoka,closed-form} heyoka:" in text and "closed-form:" in text
+    assert "--engine {heyoka,kernel,closed-form} heyoka:" in text and "kernel:" in text
 
 
 def test_scene_plan_prints_labelled_rows(capsys):
@@ -63,8 +63,10 @@ def test_scene_plan_prints_labelled_rows(capsys):
     out = capsys.readouterr().out.splitlines()
     plan = build_plan(parse_scene(default_scene_text()))
     comps = plan.computations()
-    assert out[0].startswith(f"plan: {len(comps)} computation")
-    rows = out[1:1 + len(comps)]
+    # the model line names the effects and the engine the planner picks for them (issue 11)
+    assert out[0].startswith("model: restitution r = 0, no drag") and "engine: kernel" in out[0]
+    assert out[1].startswith(f"plan: {len(comps)} computation")
+    rows = out[2:2 + len(comps)]
     for row, node in zip(rows, comps):
         # name, then name=value for every parameter: no bare tuples
         assert row.split()[0] == node[0]

@@ -408,8 +408,9 @@ def test_restitution_scene_validation():
         parse_scene("[effects]\nrestitution = 1.2\n" + base)
     with pytest.raises(ParameterError, match="effects.drag"):
         parse_scene('[effects]\nrestitution = 0.5\ndrag = {law = "cubic", coefficient = 1.0}\n' + base)
-    s = parse_scene('[effects]\nrestitution = 0.5\ndrag = {law = "linear", coefficient = 0.1}\n' + base)
-    assert s.effects.drag.law == "linear"
+    # a well-formed drag is parsed, and refused by an output that would ignore it (never run without it)
+    with pytest.raises(ParameterError, match="cannot honour \\[effects\\] drag"):
+        parse_scene('[effects]\nrestitution = 0.5\ndrag = {law = "linear", coefficient = 0.1}\n' + base)
 
 
 def test_embedded_restitution_scene_parses():

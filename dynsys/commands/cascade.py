@@ -5,6 +5,8 @@ from __future__ import annotations
 from dynsys._validate import check_positive, check_positive_int
 from dynsys.orbits.bifurcation import GRID_STEP, MAX_BAND, cascade
 
+from . import DRAG_HELP, drag_engine, effects_from_args
+
 FLAGS = {"band": "--band", "grid_step": "--grid-step"}
 """Python parameter -> flag, for error messages (dynsys.cli)."""
 
@@ -19,28 +21,46 @@ def add_arguments(p) -> None:
     p.add_argument("--restitution", type=float, default=0.0,
                    help="ball-plate restitution r in (0, 1): the period-1 orbit's period-doubling cascade "
                         "(dynsys.orbits.restitution; --band is for r = 0)")
-    p.add_argument("--engine", choices=["kernel", "heyoka"], default="kernel",
-                   help="engine of every map step and orbit solve (default kernel: the closed-form step; "
+    p.add_argument("--engine", choices=["kernel", "heyoka"], default=None,
+                   help="engine of every map step and orbit solve (default: the model picks, kernel for the paper's model, heyoka with --drag; kernel: the closed-form step; "
                         "heyoka: the integrated flow, much slower)")
+    p.add_argument("--drag", default=None, metavar="LAW:COEFF", help=DRAG_HELP + "; the scan runs on heyoka")
+    p.add_argument("--frequency", type=float, default=None, help="driving frequency f, Hz (default 20; converts --drag)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
 
 
 def run(args) -> int:
-    if getattr(args, "restitution", 0.0) != 0.0:
+    effects = effects_from_args(args)
+    if effects.restitution > 0.0:
+        if effects.drag is not None:
+            from dynsys._validate import ParameterError
+
+            raise ParameterError("--drag", args.drag, "with --restitution > 0 has no engine yet (docs/drag.md)")
         from dynsys.commands._restitution import run_cascade_command
 
         return run_cascade_command(args)
+    engine = args.engine
+    if effects.drag is not None:
+        from dynsys._validate import ParameterError
+        from dynsys.config.params import Drive
+
+        if engine not in (None, "heyoka"):
+            raise ParameterError("--engine", engine, "has no drag (no closed form): use --engine heyoka")
+        kw = {} if args.frequency is None else {"frequency_hz": args.frequency}
+        engine = drag_engine(effects, Drive(gamma=2.0, **kw))  # Γ unused: only f and g convert the drag
     if args.band is None:
         from dynsys._validate import ParameterError
 
         raise ParameterError("--band", None, "is required (or give --restitution R > 0)")
     check_positive_int("--band", args.band)
     check_positive("--grid-step", args.grid_step)
-    table = cascade(args.band, grid_step=args.grid_step, engine=args.engine)
+    table = cascade(args.band, grid_step=args.grid_step, engine=engine)
     if args.json:
         from dynsys.cli import emit_json
 
-        emit_json(table.to_dict())
+        d = table.to_dict()
+        d["effects"] = effects.to_dict()
+        emit_json(d)
     else:
         lo, hi = table.gamma_range
         print(f"# band {table.band}: Γ in ({lo:.13f}, {hi:.13f}]; status {table.status}; "

@@ -15,7 +15,7 @@ from dynsys._limits import check_engine_gamma, check_phase
 from dynsys._validate import check_nonnegative_int, check_positive, check_positive_int
 from dynsys.orbits.returnmap import MAX_PERIOD, MAX_PERIOD_LIMIT, ORBIT_TOL, TRANSIENT, find_orbit
 
-from . import DRIVE_FLAGS, drive_from_args
+from . import DRAG_HELP, DRIVE_FLAGS, drag_engine, drive_from_args, effects_from_args
 
 NAME = "orbit"
 HELP = "find the attracting periodic orbit at one Γ, its Floquet multipliers and its case (I-IV or other)"
@@ -34,13 +34,14 @@ def add_arguments(p) -> None:
     p.add_argument("--start-phase", type=float, default=0.0,
                    help="phase at which the ball starts at rest on the plate, rad (default 0)")
     p.add_argument("--tol", type=float, default=ORBIT_TOL, help=f"orbit residual tolerance, rad (default {ORBIT_TOL:g})")
-    p.add_argument("--engine", choices=["kernel", "heyoka"], default="kernel",
+    p.add_argument("--engine", choices=["kernel", "heyoka"], default=None,
                    help="engine of the whole search: transient run, Newton refinement and multipliers "
-                        "(default kernel: the closed-form step; heyoka: the integrated flow)")
+                        "(default: the model picks, kernel for the paper's model, heyoka with --drag; kernel: the closed-form step; heyoka: the integrated flow)")
     p.add_argument("--frequency", type=float, default=None, help="driving frequency f, Hz (default 20; sets SI scales)")
     p.add_argument("--g", type=float, default=None, help="gravitational acceleration, m/s² (default 9.80665)")
     p.add_argument("--restitution", type=float, default=0.0,
                    help="ball-plate restitution r in [0, 1) (default 0: the paper); r > 0 uses dynsys.orbits.restitution")
+    p.add_argument("--drag", default=None, metavar="LAW:COEFF", help=DRAG_HELP)
     p.add_argument("--json", action="store_true", help="print one JSON object")
 
 
@@ -51,18 +52,34 @@ def run(args) -> int:
     check_positive("--tol", args.tol)
     check_phase("--start-phase", args.start_phase)
     drive = drive_from_args(args)
-    if getattr(args, "restitution", 0.0) != 0.0:
+    effects = effects_from_args(args)
+    if effects.restitution > 0.0:
+        if effects.drag is not None:
+            from dynsys._validate import ParameterError
+
+            raise ParameterError("--drag", args.drag, "with --restitution > 0 has no engine yet (docs/drag.md)")
         from dynsys.commands._restitution import run_orbit_command
 
         return run_orbit_command(args, drive)
+    engine = args.engine
+    if effects.drag is not None:
+        if engine not in (None, "heyoka"):
+            from dynsys._validate import ParameterError
+
+            raise ParameterError("--engine", engine, "has no drag (no closed form): use --engine heyoka")
+        engine = drag_engine(effects, drive)
     # the detection run: transient + 2(max_period + 1) + a few impacts (find_orbit)
-    check_engine_gamma("--gamma", drive.gamma, args.engine, args.transient + 2 * ((args.max_period or MAX_PERIOD_LIMIT) + 1) + 8,
+    from dynsys.engines.protocol import default_engine_name
+
+    engine_name = args.engine or default_engine_name(effects)
+    check_engine_gamma("--gamma", drive.gamma, engine_name, args.transient + 2 * ((args.max_period or MAX_PERIOD_LIMIT) + 1) + 8,
                        impacts_argument="--transient")
     orbit = find_orbit(drive.gamma, max_period=args.max_period, transient=args.transient, tol=args.tol,
-                       start=args.start_phase, engine=args.engine)
+                       start=args.start_phase, engine=engine, effects=None if effects.is_paper else effects)
     d = orbit.to_dict(drive)
     d["parameters"] = {**drive.to_dict(), "max_period": args.max_period or MAX_PERIOD, "transient": args.transient,
-                       "start_phase": args.start_phase, "tol": args.tol, "engine": args.engine}
+                       "start_phase": args.start_phase, "tol": args.tol, "engine": orbit.engine,
+                       "effects": effects.to_dict()}
     if args.json:
         from dynsys.cli import emit_json
 

@@ -64,7 +64,14 @@ def format_plan(plan) -> str:
     (``name=value``) and the outputs that need it, then the outputs."""
     comps = plan.computations()
     width = max((len(n[0]) for n in comps), default=0)
-    rows = [f"plan: {len(comps)} computation(s), in execution order"]
+    from dynsys.engines.protocol import default_engine_name
+
+    eff = plan.scene.effects
+    drag = "no drag" if eff.drag is None else f"{eff.drag.law} drag {eff.drag.coefficient:g} (SI)"
+    rows = [f"model: restitution r = {eff.restitution:g}, {drag} (effects selected: "
+            f"{', '.join(eff.selected) or 'none, the paper’s model'}); engine: {default_engine_name(eff)} "
+            f"(the cheapest exact for these effects; sweeps use the compiled lanes of the same step)",
+            f"plan: {len(comps)} computation(s), in execution order"]
     for n in comps:
         kw = plan.graph.nodes[n]["kw"]
         params = " ".join(f"{k}={list(v) if isinstance(v, tuple) else repr(v) if isinstance(v, str) else v}"

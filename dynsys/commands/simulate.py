@@ -5,7 +5,7 @@ from __future__ import annotations
 from dynsys._limits import check_engine_gamma, check_memory
 from dynsys._validate import check_nonnegative_int, check_positive_int
 from dynsys.engines.engine import EngineOptions, simulate
-from . import DRIVE_FLAGS, drive_from_args
+from . import DRAG_HELP, DRIVE_FLAGS, drag_engine, drive_from_args, effects_from_args
 
 RECORD_BYTES_PER_IMPACT = 400
 """Bytes the engines hold per recorded impact while running: the Python lists the run
@@ -27,10 +27,12 @@ def add_arguments(p) -> None:
     p.add_argument("--transient", type=int, default=0, help="impacts to discard first (default 0)")
     p.add_argument("--frequency", type=float, default=None, help="driving frequency f, Hz (default 20)")
     p.add_argument("--g", type=float, default=None, help="gravitational acceleration, m/s² (default 9.80665)")
-    p.add_argument("--engine", choices=["heyoka", "closed-form"], default="heyoka",
-                   help="heyoka: the hybrid ODE integrated with event detection; closed-form: the exact "
-                        "parabolic flights with a bracketed landing solve (default heyoka)")
+    p.add_argument("--engine", choices=["heyoka", "kernel", "closed-form"], default="heyoka",
+                   help="heyoka: the hybrid ODE integrated with event detection; kernel: the closed-form "
+                        "impact step (exact parabolic flights, bracketed landing solve; 'closed-form' is its "
+                        "former name) (default heyoka)")
     p.add_argument("--tol", type=float, default=None, help="heyoka tolerance (default 2.22e-16)")
+    p.add_argument("--drag", default=None, metavar="LAW:COEFF", help=DRAG_HELP)
     p.add_argument("--json", action="store_true", help="print one JSON object")
 
 
@@ -43,9 +45,17 @@ def run(args) -> int:
                  f"{RECORD_BYTES_PER_IMPACT} B per impact record" + (", JSON text x2" if args.json else ""))
     check_engine_gamma("--gamma", drive.gamma, args.engine)  # per flight: the impacts are the user's choice
     opts = EngineOptions(tol=args.tol) if args.tol is not None else None
-    res = simulate(
-        drive.gamma, n_impacts=args.impacts, transient=args.transient, engine=args.engine, options=opts
-    )
+    effects = effects_from_args(args)
+    if effects.drag is not None:
+        if args.engine != "heyoka":
+            from dynsys._validate import ParameterError
+
+            raise ParameterError("--engine", args.engine, "has no drag (no closed form): use --engine heyoka")
+        engine = drag_engine(effects, drive, opts)
+        opts = None
+    else:
+        engine = args.engine
+    res = simulate(drive.gamma, n_impacts=args.impacts, transient=args.transient, engine=engine, options=opts)
     rec = res.impacts
     if args.json:
         from dynsys.cli import emit_json
@@ -54,7 +64,8 @@ def run(args) -> int:
         emit_json(
             {
                 "parameters": {**drive.to_dict(), "impacts": args.impacts, "transient": args.transient,
-                               "engine": res.engine, "tol": (opts or EngineOptions()).tol},
+                               "engine": res.engine, "tol": (opts or EngineOptions()).tol if args.tol is None else args.tol,
+                               "effects": effects.to_dict()},
                 "status": d["status"],
                 "message": d["message"],
                 "units": {"time": "rad (phase ωt)", "phase": "rad", "velocities": "g/ω",

@@ -254,6 +254,14 @@ _OUTPUTS: dict[str, dict[str, _Key]] = {
 OUTPUT_KINDS: tuple[str, ...] = tuple(_OUTPUTS)
 """Names of the ``[outputs.<kind>]`` tables a scene may request."""
 
+_EFFECTS_SUPPORTED: dict[str, frozenset] = {
+    "restitution_gamma": frozenset({"restitution"}),
+    "restitution_r": frozenset({"restitution"}),
+    "restitution_collapse": frozenset({"restitution"}),
+}
+"""Effects (:attr:`dynsys.Effects.selected`) each output kind computes with; the other
+kinds compute the paper's model and are refused when ``[effects]`` selects more."""
+
 _FIGURE = (".png", ".svg", ".pdf")
 _SUFFIXES: dict[str, tuple[str, ...]] = {
     "bifurcation": _FIGURE, "trajectories": _FIGURE, "energy": _FIGURE, "stability": _FIGURE,
@@ -489,6 +497,14 @@ def parse_scene(text: str, source: str = "<string>") -> Scene:
             ck.fail(("outputs", kind, "file"), o["file"],
                     f"reserved name (hidden files and {sorted(_RESERVED_NAMES)} belong to the run)")
         outputs[kind] = o
+    for kind in outputs:
+        # nothing a scene does not ask for is computed, and nothing it asks for is ignored:
+        # an output that cannot honour a selected effect is refused, not run without it
+        extra = sorted(set(effects.selected) - _EFFECTS_SUPPORTED.get(kind, frozenset()))
+        if extra:
+            ck.fail(("outputs", kind), kind, f"computes the paper's model (r = 0, no drag) and cannot honour "
+                    f"[effects] {', '.join(extra)}; remove the effect or the output (the effects' own outputs: "
+                    f"{sorted(k for k, v in _EFFECTS_SUPPORTED.items() if v)})")
     owner: dict[str, str] = {}
     for kind, o in outputs.items():
         for name in output_files(kind, o["file"]):
