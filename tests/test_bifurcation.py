@@ -110,7 +110,7 @@ def _oracle(p):
 
 def test_band1_sequence(band1):
     """Band 1 in order: lift-off, loss of sticking, ONE flip, onset of sticking, grazing."""
-    assert band1.status == "ok", band1.message
+    assert band1.status == "completed", band1.message
     assert [p.kind for p in band1.points] == ["lift-off", "loss-of-sticking", "period-doubling",
                                               "onset-of-sticking", "grazing"]
     assert [(p.before, p.after) for p in band1.points][1:] == [

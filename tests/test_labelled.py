@@ -245,7 +245,7 @@ def test_cascade_to_xarray(tmp_path):
                                            period_doubling_gamma)
 
     c1, pd = loss_of_sticking_gamma(1), period_doubling_gamma(1)
-    t = CascadeTable(band=1, gamma_range=(1.0, 4.6), status="ok", points=(
+    t = CascadeTable(band=1, gamma_range=(1.0, 4.6), status="completed", points=(
         BifurcationPoint(gamma=pd, kind="period-doubling", before="1T:I", after="2T:II", edge="multiplier"),
         BifurcationPoint(gamma=c1, kind="loss-of-sticking", before="1T:S", after="1T:I", landing=1, edge="tau_s"),
     ), families=(Family(signature="1T:S", gamma_lo=1.0, gamma_hi=c1, band=1),

@@ -278,7 +278,7 @@ def test_saddle_node_from_the_multipliers(r, n):
 
 def test_cascade_to_period_64_and_feigenbaum():
     casc = R.cascade_r(0.5)
-    assert casc.status == "ok"
+    assert casc.status == "completed"
     flips = [p for p in casc.points if p.kind == "period-doubling"]
     assert [p.after for p in flips] == [2, 4, 8, 16, 32, 64]
     assert all(p.uncertainty <= 1e-9 for p in flips)

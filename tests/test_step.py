@@ -38,7 +38,7 @@ def test_cascade_points_are_those_of_the_old_code(band):
     """Same kinds, signatures and Γ (≤ 1e-12) as the pre-issue-9 code (fixture written by it)."""
     old = json.load(open(FIXTURE))[str(band)]
     tab = bif.cascade(band)
-    assert tab.status == old["status"] == "ok" and tab.engine == "kernel"
+    assert tab.status == "completed" and old["status"] == "ok" and tab.engine == "kernel"
     assert [p.kind for p in tab.points] == [p["kind"] for p in old["points"]]
     assert [(p.before, p.after) for p in tab.points] == [(p["before"], p["after"]) for p in old["points"]]
     # 1e-12: the acceptance bound; the two landing solvers differ by rounding only

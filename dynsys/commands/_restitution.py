@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import math
 
-from dynsys.model.records import multiplier_json
+from dynsys.model.records import Status, multiplier_json
 from dynsys.orbits.returnmap import MAX_PERIOD
 from dynsys.orbits.restitution import cascade_r, find_orbit_r
 
@@ -99,4 +99,4 @@ def run_cascade_command(args) -> int:
         for p in table.points:
             print(f"{p.gamma:18.14f}  {p.kind:<16} {str(p.before):>6} {str(p.after):>6}  {p.uncertainty:.1e}")
         print("# Feigenbaum δ estimates: " + ", ".join(f"{d:.6f}" for d in table.delta))
-    return 0 if table.status == "ok" else 1
+    return 0 if table.status == Status.COMPLETED else 1

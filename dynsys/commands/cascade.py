@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dynsys._validate import check_positive, check_positive_int
+from dynsys.model.records import Status
 from dynsys.orbits.bifurcation import GRID_STEP, MAX_BAND, cascade
 
 from . import DRAG_HELP, drag_engine, effects_from_args
@@ -71,4 +72,4 @@ def run(args) -> int:
         for p in table.points:
             g = f"{p.gamma:18.13f}" if p.located else f"{p.gamma:11.6f} (est.)"
             print(f"{g}  {p.kind:<18} {p.before:<16} {p.after:<16} {p.detail}")
-    return 0 if table.status == "ok" else 1
+    return 0 if table.status == Status.COMPLETED else 1

@@ -52,6 +52,7 @@ import time as _time
 
 from dynsys._validate import ParameterError, check_finite, check_gamma, check_positive, check_positive_int
 from dynsys.model.hybrid import TWO_PI, takeoff_phase, wrap_phase as _wrap
+from dynsys.model.records import Status
 from dynsys.step.flight import Flight
 from dynsys.step.impact import impact_law_for
 
@@ -152,7 +153,7 @@ than this can be missed; they then lie inside a reported complex region."""
 GRID_STEP_MAX: float = GRID_STEP
 """Coarsest scan step validated against the default scan in every band: with 0.01 band 3
 loses 2 of its 20 points, with 0.02 band 2 loses one (measured).  A coarser
-``grid_step`` is computed but its table says ``status="partial"`` and why."""
+``grid_step`` is computed but its table says ``status=Status.PARTIAL`` and why."""
 
 MAX_GRID_POINTS: int = 200_000
 """Bound on the probes of one cascade scan (~1 ms each): a finer ``grid_step`` is refused."""
@@ -1105,6 +1106,9 @@ class Family:
         return f"{self.signature}@[{self.gamma_lo:.10f},{self.gamma_hi:.10f}]"
 
 
+_LEGACY_STATUS = {"ok": Status.COMPLETED, "partial": Status.PARTIAL}  # tables written before one Status
+
+
 @dataclasses.dataclass(frozen=True, kw_only=True)
 class CascadeTable:
     """The bifurcation cascade of one band (result of :func:`cascade`).
@@ -1119,7 +1123,7 @@ class CascadeTable:
     families : tuple of Family
         The signature intervals between the points.
     status : str
-        ``"ok"`` or ``"partial"`` (some transition could not be located; see message).
+        ``Status.COMPLETED`` or ``Status.PARTIAL`` (some transition could not be located; see message).
     message : str
     grid_step : float
         Γ step of the bracketing scan.
@@ -1133,7 +1137,7 @@ class CascadeTable:
     gamma_range: tuple
     points: tuple
     families: tuple
-    status: str = "ok"
+    status: Status = Status.COMPLETED
     message: str = ""
     grid_step: float = GRID_STEP
     elapsed_s: float = math.nan
@@ -1156,7 +1160,7 @@ class CascadeTable:
                                         for k, v in p.items() if k in fields}) for p in d["points"])
         fams = tuple(Family(**f) for f in d["families"])
         return cls(band=d["band"], gamma_range=tuple(d["gamma_range"]), points=pts, families=fams,
-                   status=d.get("status", "ok"), message=d.get("message", ""),
+                   status=_LEGACY_STATUS.get(d.get("status"), d.get("status", Status.COMPLETED)), message=d.get("message", ""),
                    grid_step=d.get("grid_step", GRID_STEP), elapsed_s=d.get("elapsed_s") or math.nan,
                    engine=d.get("engine", "kernel"))
 
@@ -1323,7 +1327,7 @@ def cascade(band: int | None = None, *, grid_step: float = GRID_STEP, engine=Non
     if grid_step > GRID_STEP_MAX:
         notes.append(f"grid_step {grid_step:g} is coarser than GRID_STEP_MAX = {GRID_STEP_MAX:g}: families "
                      "narrower than the step can be missing (status partial)")
-    status = "ok" if not notes else "partial"
+    status = Status.COMPLETED if not notes else Status.PARTIAL
     if beyond:
         notes.append("located beyond the band end Γ*_%d = %.12g (left to band %d): %s" % (
             band, hi, band + 1, ", ".join(f"{p.kind} at Γ = {p.gamma:.12g}" for p in beyond)))

@@ -52,7 +52,6 @@ from dynsys.step.flight import Flight, find_landing
 from dynsys.model.hybrid import (TWO_PI, departs_immediately, next_takeoff_split,
                                  reduce_phase, takeoff_phase)
 from dynsys.model.records import Start, Status
-from dynsys.orbits.returnmap import OrbitStatus
 
 __all__ = [
     "KIND_LETTERS",
@@ -426,7 +425,7 @@ class RestitutionOrbit:
     gamma, restitution : float
     converged : bool
     status : str
-        One of :class:`dynsys.orbits.returnmap.OrbitStatus`.
+        One of :class:`dynsys.model.records.Status`.
     message : str
     period : int or None
         Plate cycles per period.
@@ -448,7 +447,7 @@ class RestitutionOrbit:
     gamma: float
     restitution: float
     converged: bool
-    status: str
+    status: Status
     message: str = ""
     period: int | None = None
     pattern: str = ""
@@ -526,12 +525,12 @@ def solve_orbit_r(gamma: float, restitution: float, phase: float, w_minus: float
     for it in range(max_iter + 1):
         ok, steps, J, p_end, w_end, msg = _compose(gamma, r, x[0], x[1], m, tau_s)
         if not ok:
-            return RestitutionOrbit(gamma, r, False, OrbitStatus.NEWTON_FAILED, f"step failed: {msg}")
+            return RestitutionOrbit(gamma, r, False, Status.NEWTON_FAILED, f"step failed: {msg}")
         pattern = "".join(s.kind for s in steps)
         if pattern0 is None:
             pattern0 = pattern
         elif keep_pattern and pattern != pattern0:
-            return RestitutionOrbit(gamma, r, False, OrbitStatus.NEWTON_FAILED,
+            return RestitutionOrbit(gamma, r, False, Status.NEWTON_FAILED,
                                     f"Newton left the pattern {pattern0} (now {pattern})")
         F = np.array([_wrap(p_end - x[0]), w_end - x[1]])
         res = max(abs(F[0]), abs(F[1]) / max(1.0, abs(x[1])))  # rad; relative for |w| > 1 g/ω
@@ -541,13 +540,13 @@ def solve_orbit_r(gamma: float, restitution: float, phase: float, w_minus: float
         try:
             dx = np.linalg.solve(A, -F)
         except np.linalg.LinAlgError:
-            return RestitutionOrbit(gamma, r, False, OrbitStatus.NEWTON_FAILED, "J - I is singular (multiplier 1)")
+            return RestitutionOrbit(gamma, r, False, Status.NEWTON_FAILED, "J - I is singular (multiplier 1)")
         scale = max(1.0, abs(dx[0]) / 0.5, abs(dx[1]) / (0.5 * max(abs(x[1]), 1e-3)))
         x = x + dx / scale
         x[0] = reduce_phase(x[0])[1]
         x[1] = min(x[1], 0.0)
     if res > tol:
-        return RestitutionOrbit(gamma, r, False, OrbitStatus.NEWTON_FAILED,
+        return RestitutionOrbit(gamma, r, False, Status.NEWTON_FAILED,
                                 f"residual {res:.3g} > tol {tol:g} after {max_iter} Newton iterations", residual=res)
     pattern = "".join(s.kind for s in steps)
     last = max(pattern.rfind("C"), pattern.rfind("S"))
@@ -557,7 +556,7 @@ def solve_orbit_r(gamma: float, restitution: float, phase: float, w_minus: float
         x = np.array([st.phase, st.relative_velocity])
         ok, steps, J, p_end, w_end, msg = _compose(gamma, r, x[0], x[1], m, tau_s)
         if not ok:
-            return RestitutionOrbit(gamma, r, False, OrbitStatus.NEWTON_FAILED, f"step failed: {msg}")
+            return RestitutionOrbit(gamma, r, False, Status.NEWTON_FAILED, f"step failed: {msg}")
         res = max(abs(_wrap(p_end - x[0])), abs(w_end - x[1]) / max(1.0, abs(x[1])))
     return _orbit_record(gamma, r, x, steps, J, res)
 
@@ -574,14 +573,14 @@ def _orbit_record(gamma, r, x, steps, J, res):
     mult = np.linalg.eigvals(J).astype(complex)
     mult = mult[np.argsort(-np.abs(mult), kind="stable")]
     pattern = "".join(s.kind for s in steps)
-    status = OrbitStatus.CONVERGED
+    status = Status.CONVERGED
     msg = ""
     if "C" in pattern:
         n_hops = [s.hops.impacts for s in steps if s.hops is not None]
         msg = (f"chatters: {pattern.count('C')} chatter(s) per period (infinitely many impacts accumulate; "
                f"{n_hops} exact hops computed before the jump), then sticks until tau_s")
     elif abs(abs(mult[0]) - 1.0) < 1e-6:
-        status = OrbitStatus.MARGINAL
+        status = Status.MARGINAL
         msg = f"|λ| = {abs(mult[0]):.9g} is 1 to 1e-6: at a bifurcation"
     return RestitutionOrbit(gamma, r, True, status, msg, period, pattern, np.array(phases), np.array(vels),
                             np.array(flights), np.array(cyc, dtype=np.int64), mult, J, res)
@@ -606,13 +605,13 @@ def find_orbit_r(gamma: float, restitution: float, *, max_period: int = 64, tran
     tau_s = takeoff_phase(gamma)
     ok, ph, w, msg = _settle(gamma, r, start, transient, tau_s)
     if not ok:
-        return RestitutionOrbit(gamma, r, False, OrbitStatus.RUN_FAILED, msg)
+        return RestitutionOrbit(gamma, r, False, Status.RUN_FAILED, msg)
     x0 = (ph, w)
     cyc = 0
     for m in range(1, 4 * max_period + 1):
         s = restitution_step(ph, w, gamma, r, tau_s=tau_s)
         if not s.ok:
-            return RestitutionOrbit(gamma, r, False, OrbitStatus.RUN_FAILED, s.step.message)
+            return RestitutionOrbit(gamma, r, False, Status.RUN_FAILED, s.step.message)
         ph, w = s.step.phase, s.step.relative_velocity
         cyc += s.step.cycles
         if cyc > max_period:
@@ -621,8 +620,8 @@ def find_orbit_r(gamma: float, restitution: float, *, max_period: int = 64, tran
             orb = solve_orbit_r(gamma, r, x0[0], x0[1], m, tol=tol)
             if orb.converged:
                 return orb
-            return dataclasses.replace(orb, status=OrbitStatus.NEWTON_FAILED)
-    return RestitutionOrbit(gamma, r, False, OrbitStatus.NOT_CONVERGED,
+            return dataclasses.replace(orb, status=Status.NEWTON_FAILED)
+    return RestitutionOrbit(gamma, r, False, Status.NOT_CONVERGED,
                             f"no periodic orbit of period <= {max_period} T after {transient} transient steps "
                             "(chaotic, or a longer period)")
 
@@ -745,7 +744,7 @@ class RestitutionCascade:
 
     def to_dict(self) -> dict:
         return {"restitution": self.restitution, "points": [p.to_dict() for p in self.points],
-                "delta": list(self.delta), "status": self.status, "message": self.message,
+                "delta": list(self.delta), "status": str(self.status), "message": self.message,
                 "elapsed_s": self.elapsed_s,
                 "units": {"gamma": "dimensionless Γ = 4π²f²A/g", "phase": "rad", "w_minus": "g/ω"}}
 
@@ -878,7 +877,7 @@ def cascade_r(restitution: float, *, max_period: int = 64, n: int = 1) -> Restit
                 break
             lo = gk
         if hi is None:
-            return RestitutionCascade(r, (), (), "partial", f"the period-{n} orbit is no genuine flight up to "
+            return RestitutionCascade(r, (), (), Status.PARTIAL, f"the period-{n} orbit is no genuine flight up to "
                                       f"Γ = {lo:.6g}", time.perf_counter() - t0)
         while hi - lo > ROOT_XTOL:
             mid = 0.5 * (lo + hi)
@@ -892,9 +891,9 @@ def cascade_r(restitution: float, *, max_period: int = 64, n: int = 1) -> Restit
     cf = period_n_orbit(g, r, n)
     orb = solve_orbit_r(g, r, cf["phase"], cf["w_minus"], 1)
     if not orb.converged:
-        return RestitutionCascade(r, tuple(points), (), "partial", f"period-{n} orbit not found: {orb.message}",
+        return RestitutionCascade(r, tuple(points), (), Status.PARTIAL, f"period-{n} orbit not found: {orb.message}",
                                   time.perf_counter() - t0)
-    m, step, status, message = 1, 0.01, "ok", ""
+    m, step, status, message = 1, 0.01, Status.COMPLETED, ""
     g_first = g
     flips = []
     try:
@@ -911,7 +910,7 @@ def cascade_r(restitution: float, *, max_period: int = 64, n: int = 1) -> Restit
             if new is None:
                 points.append(CascadePoint(gf, "period-doubling", of.period, None, width, of.phases[0],
                                            of.relative_velocities[0]))
-                status, message = "partial", f"doubled orbit not found after the flip at Γ = {gf:.15g}"
+                status, message = Status.PARTIAL, f"doubled orbit not found after the flip at Γ = {gf:.15g}"
                 break
             points.append(CascadePoint(gf, "period-doubling", of.period, new.period, width, of.phases[0],
                                        of.relative_velocities[0]))
@@ -923,9 +922,9 @@ def cascade_r(restitution: float, *, max_period: int = 64, n: int = 1) -> Restit
         kind = "onset-of-sticking" if "C" in end.why else "complex-boundary"
         points.append(CascadePoint(end.gamma, kind, end.orbit.period, None, end.width, end.orbit.phases[0],
                                    end.orbit.relative_velocities[0], end.why))
-        status, message = ("ok" if orb.period >= max_period else "partial"), str(end)
+        status, message = (Status.COMPLETED if orb.period >= max_period else Status.PARTIAL), str(end)
     except RuntimeError as exc:
-        status, message = "partial", str(exc)
+        status, message = Status.PARTIAL, str(exc)
     deltas = tuple((flips[i] - flips[i - 1]) / (flips[i + 1] - flips[i]) for i in range(1, len(flips) - 1))
     return RestitutionCascade(r, tuple(points), deltas, status, message, time.perf_counter() - t0)
 
