@@ -53,7 +53,9 @@ from dynsys.model.drag import takeoff_window
 from dynsys.step.flight import Flight, find_landing
 from dynsys.model.hybrid import TWO_PI, WINDOW_EDGE_TOL, Mode, reduce_phase
 from dynsys.model.records import RunResult, Start, Status, Trajectory
-from dynsys.step.impact import INELASTIC
+from dynsys.model.chatter import CHATTER_TOL, MAX_CHATTER_IMPACTS, follow_hops
+from dynsys.model.drag import contact_acceleration_range
+from dynsys.step.impact import INELASTIC, ImpactLaw, impact_law_for
 
 __all__ = [
     "DEFAULT_TOL",
@@ -271,11 +273,6 @@ class HeyokaEngine:
             effects = Effects()
         elif not isinstance(effects, Effects):
             raise ParameterError("effects", effects, "must be a dynsys.config.effects.Effects")
-        if effects.restitution != 0.0:
-            raise ParameterError(
-                "effects.restitution", effects.restitution,
-                "restitution r > 0 is not implemented in the heyoka engine yet (r = 0 only)",
-            )
         self.options = options
         self.effects = effects
         self.frequency_hz = check_positive("frequency_hz", PAPER_FREQUENCY_HZ if frequency_hz is None else frequency_hz)
@@ -284,6 +281,8 @@ class HeyokaEngine:
         self.drag_law = None if d is None else d.law
         self.drag_coefficient = 0.0 if d is None else d.dimensionless(frequency_hz=self.frequency_hz, g=self.g)
         """Dimensionless drag coefficient β = b/ω or κ = k g/ω² (0 without drag)."""
+        self.impact_law = impact_law_for(effects)
+        """The impact law of ``effects`` (:class:`dynsys.step.impact.ImpactLaw`, w⁺ = -r w⁻)."""
 
     def __repr__(self):
         return f"HeyokaEngine(options={self.options!r}, effects={self.effects!r})"
@@ -355,6 +354,12 @@ class HeyokaEngine:
             gamma, n_impacts, transient, start, max_cycles, dense
         )
         c = _compiled(self.options, self.effects, factored=_factored(gamma))
+        law = self.impact_law if impact_law is INELASTIC else impact_law
+        if getattr(law, "restitution", 0.0) > 0.0:
+            if dense:
+                raise ParameterError("dense", dense, "dense output is not implemented for restitution r > 0 (use dense=0)")
+            with c.lock:
+                return self._run_bouncing(c, gamma, n_impacts, transient, start, max_cycles, law)
         with c.lock:
             return self._run(c, gamma, n_impacts, transient, start, max_cycles, dense, impact_law)
 
@@ -614,6 +619,247 @@ class HeyokaEngine:
             cycles=cycles,
         )
 
+    # -- restitution r > 0 ----------------------------------------------------------
+
+    def _hop(self, c, sigma, g, we, t0, w0, t_bound, max_dt, arm_at_once):
+        """One flight from contact at frame time t0 (rad, 0 <= t0 < ~4π) with relative
+        velocity w0 >= 0 (g/ω), integrated by heyoka to the impact event.
+
+        Returns ``(code, landing, w_landing, cycles, trips, message)``: code 0 (landed),
+        1 (t_bound reached: the cycle bound) or 2 (failed); ``landing`` the (hi, lo)
+        landing time in the frame reduced by ``cycles`` whole cycles.
+
+        The gap has a root at the departure.  With w0 > 0 (a rebound) the event is
+        disarmed for s_arm = w0/(2A), A >= |h''| on the leg (Γ + 1 plus the drag at
+        |v| <= Γ + w0): there ``h >= w0 s_arm - A s_arm²/2 > 0`` and ``h' >= w0/2 > 0``,
+        so the armed integration starts at a regular point, and the landing
+        (after >= 2 w0/A) is not skipped.  With w0 = 0 (a take-off) the module's
+        rule for late departures applies.
+        """
+        ta = c.ta
+        st, pars = ta.state, ta.pars
+        ta.dtime = (t0, 0.0)
+        st[0] = 0.0
+        st[1] = w0 / sigma
+        quad = c.eq["par_drag_sign"]
+        if quad is not None:
+            pars[quad] = 1.0 if w0 + g * math.cos(t0) > 0.0 else -1.0
+        ta.reset_cooldowns()
+        trips = 0
+        t_arm = None
+        if w0 > 0.0:
+            v = g + w0
+            drag = 0.0 if self.drag_law is None else self.drag_coefficient * (v if self.drag_law == "linear" else v * v)
+            t_arm = t0 + w0 / (2.0 * (g + 1.0 + drag))
+        else:
+            ph = t0 - TWO_PI * math.floor(t0 / TWO_PI)
+            if 0.0 < we - ph < arm_at_once:
+                t_arm = t0 + (we - ph)
+        if t_arm is not None:
+            pars[model.PAR_FLIGHT] = 0.0
+            res = ta.propagate_until(min(t_arm, t_bound), max_delta_t=max_dt)
+            pars[model.PAR_FLIGHT] = 1.0
+            trips += 1
+            if res[0] != c.oc_time:
+                return 2, None, 0.0, 0, trips, _failure(res[0], c, g)[1]
+            if t_arm >= t_bound:
+                return 1, None, 0.0, 0, trips, ""
+        code, land, w1, cycles, n, msg = _to_impact(c, sigma, g, t0, t_bound, max_dt)
+        return code, land, w1, cycles, trips + n, msg
+
+    def _run_bouncing(self, c, gamma, n_impacts, transient, start, max_cycles, law: ImpactLaw,
+                      tol: float = CHATTER_TOL, max_chatter: int = MAX_CHATTER_IMPACTS) -> RunResult:
+        """A run with restitution r > 0 (``docs/engine-heyoka.md``).
+
+        Every flight, including each exact hop of a chatter, is a heyoka flight
+        (:meth:`_hop`).  At an impact the law gives ``w⁺ = law.rebound(w⁻)``.  Inside
+        the take-off window the ball flies off with w⁺; outside it the hops are
+        followed by :func:`dynsys.model.chatter.follow_hops` (the one chatter rule,
+        with this engine's flights and, with drag, the drag's acceleration bounds):
+        they leave (every hop an ordinary impact) or chatter (jump to the
+        accumulation point, stick, take off at the window start ws) or reach the
+        bound (FAILED, ``bound_reached="chatter"``).  Impacts are counted as in
+        :func:`dynsys.orbits.restitution.run_restitution`: every exact hop is one.
+        """
+        sigma, ws, we = self._load(c, gamma)
+        g = gamma
+        r = law.restitution
+        fine = 4.0 * (we - ws) if g - 1.0 < NEAR_ONE_GAMMA else 0.0
+        max_dt = min(MAX_STEP, fine) if fine else MAX_STEP
+        arm_at_once = ARM_AT_ONCE if not fine else math.inf
+        total = n_impacts + transient
+        k0, ph0 = reduce_phase(start.phase)
+        t_end_abs = ph0 + max_cycles * TWO_PI  # the cycle bound, absolute (frame of cycle k0)
+        log = _common._Log()
+        kinds: list[str] = []
+        chatters: list[dict] = []
+        status, message, bound = Status.COMPLETED, "", ""
+        trips = [0]
+        law_d, coef = self.drag_law, self.drag_coefficient
+
+        def accel(t0, length, w_max):
+            return contact_acceleration_range(t0, length, w_max, g, law_d, coef)
+
+        accel = None if law_d is None else accel
+
+        def fly(k, t0, w0):
+            """Flight from (cycle k, frame time t0): (code, k, t_landing, w⁻, msg)."""
+            code, land, w1, kk, n_trips, msg = self._hop(c, sigma, g, we, t0, w0,
+                                                          t_end_abs - (k - k0) * TWO_PI, max_dt, arm_at_once)
+            trips[0] += n_trips
+            if code != 0:
+                return code, k, math.nan, math.nan, msg
+            kr, ph = reduce_phase(land[0])
+            return 0, k + kk + kr, ph + land[1], min(w1, 0.0), ""
+
+        def hops_from(kc):
+            def hop(t, w0):
+                # a chatter hop from frame time t of cycle kc
+                code, kk, t1, w1, msg = fly(kc, t, w0)
+                if code != 0:
+                    return False, math.nan, math.nan, msg or "cycle bound reached inside a chatter"
+                return True, (kk - kc) * TWO_PI + t1 - t, w1, ""
+            return hop
+
+        def takeoff(k, ph):
+            kt, ts = self._takeoff(ph, g, ws)
+            return k + kt, ts
+
+        # ---- the first impact -------------------------------------------------
+        pending = None  # (cycle, phase in [0, 2π), w⁻): an impact to apply the law to
+        if start.on_plate:
+            if departs_in_window(ph0, ws, we):
+                kd, td = k0, ph0
+            else:
+                kd, td = takeoff(k0, ph0)
+            log.departure(kd, td, 0.0)
+            code, kk, t1, w1, msg = fly(kd, td, 0.0)
+        elif start.height == 0.0 and start.velocity < 0.0:
+            code, kk, t1, w1, msg = 0, k0, ph0, start.velocity, ""
+        else:
+            # a flying start: integrated from its state (a root at the start only if h = 0,
+            # w > 0, which the hop's disarmed leg handles)
+            if start.height == 0.0:
+                log.departure(k0, ph0, 0.0)
+                code, kk, t1, w1, msg = fly(k0, ph0, start.velocity)
+            else:
+                log.departure(k0, ph0, 0.0)
+                code, land, w1, kc, n_trips, msg = self._hop_from(c, sigma, g, ph0, start, t_end_abs, max_dt)
+                trips[0] += n_trips
+                if code == 0:
+                    kr, p = reduce_phase(land[0])
+                    kk, t1, w1 = k0 + kc + kr, p + land[1], min(w1, 0.0)
+        if code == 0:
+            kr, p = reduce_phase(t1)
+            pending = (kk + kr, p, w1)
+        elif code == 1:
+            status, bound = Status.TIME_LIMIT, "cycles"
+        else:
+            status, message = Status.FAILED, msg
+
+        def record(k, t, w, letter, stuck=False):
+            log.impact(k, t, 0.0, w, stuck)
+            kinds.append(letter)
+
+        # ---- impacts ------------------------------------------------------------
+        while pending is not None and len(kinds) < total:
+            k, ph, w = pending
+            pending = None
+            w_plus = law.rebound(w)
+            if departs_in_window(ph, ws, we):
+                record(k, ph, w, "I")
+                log.departure(k, ph, 0.0)
+                code, kk, t1, w1, msg = fly(k, ph, w_plus)
+            elif w_plus > 0.0:
+                kt, ts = takeoff(k, ph)
+                seq = follow_hops(hops_from(k), ph, w, g, r, (kt - k) * TWO_PI + ts, tol=tol, max_impacts=max_chatter,
+                                  acceleration=accel)
+                if seq.outcome == "left":
+                    # every hop of a sequence that leaves is an ordinary impact
+                    record(k, ph, w, "I")
+                    log.departure(k, ph, 0.0)
+                    for p, v in zip(seq.phases[:-1], seq.velocities[:-1]):
+                        kk, pp = reduce_phase(p)
+                        record(k + kk, pp, v, "I")
+                        log.departure(k + kk, pp, 0.0)
+                    kk, pp = reduce_phase(seq.phases[-1])
+                    pending = (k + kk, pp, seq.velocities[-1])
+                    continue
+                if seq.outcome != "chatter":
+                    record(k, ph, w, "C")
+                    for p, v in zip(seq.phases, seq.velocities):
+                        kk, pp = reduce_phase(p)
+                        record(k + kk, pp, v, "c")
+                    status, message = Status.FAILED, seq.message
+                    if seq.outcome == "bound":
+                        bound = "chatter"
+                    elif "cycle bound" in seq.message:
+                        status, bound, message = Status.TIME_LIMIT, "cycles", ""
+                    break
+                record(k, ph, w, "C", stuck=not seq.phases)
+                chatters.append({"index": len(kinds) - 1, "hops": seq.impacts,
+                                 "accumulation_phase": k * TWO_PI + seq.accumulation_phase,
+                                 "error_bound": seq.error_bound, "takeoff_phase": kt * TWO_PI + ts})
+                if seq.phases:
+                    log.departure(k, ph, 0.0)
+                for j, (p, v) in enumerate(zip(seq.phases, seq.velocities)):
+                    kk, pp = reduce_phase(p)
+                    last = j == len(seq.phases) - 1
+                    record(k + kk, pp, v, "c", stuck=last)
+                    if not last:
+                        log.departure(k + kk, pp, 0.0)
+                if len(kinds) >= total:
+                    break
+                log.departure(kt, ts, 0.0)
+                code, kk, t1, w1, msg = fly(kt, ts, 0.0)
+            else:
+                record(k, ph, w, "S", stuck=True)
+                if len(kinds) >= total:
+                    break
+                kt, ts = takeoff(k, ph)
+                log.departure(kt, ts, 0.0)
+                code, kk, t1, w1, msg = fly(kt, ts, 0.0)
+            if code == 0:
+                kr, p = reduce_phase(t1)
+                pending = (kk + kr, p, w1)
+            elif code == 1:
+                status, bound = Status.TIME_LIMIT, "cycles"
+            else:
+                status, message = Status.FAILED, msg
+        _TRIPS[0] += trips[0]
+        n_rec = min(len(kinds), total)
+        if status == Status.TIME_LIMIT:
+            message = _common._time_limit_message(max_cycles, max(n_rec - transient, 0), n_impacts)
+        if len(kinds) > total:
+            # a sequence recorded past the target: keep exactly `total` impacts
+            _truncate_log(log, total)
+        if pending is not None:
+            t_last = pending[0] * TWO_PI + pending[1]
+        elif log.imp_t:
+            t_last = log.imp_k[-1] * TWO_PI + log.imp_t[-1]
+        else:
+            t_last = k0 * TWO_PI + ph0
+        cycles = (t_last - (k0 * TWO_PI + ph0)) / TWO_PI
+        kept = tuple(dict(ch, index=ch["index"] - transient) for ch in chatters
+                     if transient <= ch["index"] < total)
+        return RunResult(status=status, message=message, gamma=gamma, impacts=log.build(g, transient),
+                         transient=transient, engine=self.name, cycles=cycles, chatters=kept,
+                         bound_reached=bound)
+
+    def _hop_from(self, c, sigma, g, ph0, start, t_end_abs, max_dt):
+        """The first flight of a start above the plate (h > 0): integrated from its state."""
+        ta = c.ta
+        st, pars = ta.state, ta.pars
+        ta.dtime = (ph0, 0.0)
+        st[0] = start.height / sigma
+        st[1] = start.velocity / sigma
+        quad = c.eq["par_drag_sign"]
+        if quad is not None:
+            pars[quad] = 1.0 if start.velocity + g * math.cos(ph0) > 0.0 else -1.0
+        ta.reset_cooldowns()
+        pars[model.PAR_FLIGHT] = 1.0
+        return _to_impact(c, sigma, g, ph0, t_end_abs, max_dt)
+
     @staticmethod
     def _takeoff(t: float, gamma: float, ws: float) -> tuple[int, float]:
         """Next take-off at or after time t: (whole cycles, ws), Eq. (1) in closed form
@@ -745,6 +991,48 @@ def departs_in_window(phase: float, ws: float, we: float) -> bool:
     if ph <= ws + WINDOW_EDGE_TOL:
         return ph >= ws - WINDOW_EDGE_TOL or ph >= TWO_PI + ws - WINDOW_EDGE_TOL
     return ph < we - WINDOW_EDGE_TOL
+
+
+def _to_impact(c, sigma, g, t0, t_bound, max_dt):
+    """Propagate an armed flight (started at frame time t0) to the impact event or t_bound.
+
+    Returns ``(code, landing, w_landing, cycles, trips, message)`` as
+    :meth:`HeyokaEngine._hop`.  Bounded: each pass ends at the impact, at t_bound,
+    at a failure, at the (single) apex flip of quadratic drag, or reduces the time
+    by >= 4 cycles of the finite distance to t_bound.
+    """
+    ta = c.ta
+    st, pars = ta.state, ta.pars
+    quad = c.eq["par_drag_sign"]
+    cycles, trips = 0, 0
+    t_lim = REDUCE_EVERY + TWO_PI
+    for _ in range(int(max(t_bound - t0, 0.0) / REDUCE_EVERY) + 4):
+        t_stop = min(t_bound - cycles * TWO_PI, t_lim)
+        res = ta.propagate_until(t_stop, max_delta_t=max_dt, max_steps=MAX_STEPS_PER_CHUNK)
+        trips += 1
+        oc = res[0]
+        if oc == c.oc_impact:
+            return 0, ta.dtime, float(st[1]) * sigma, cycles, trips, ""
+        if oc == c.oc_apex:
+            pars[quad] = -1.0
+            continue
+        if oc == c.oc_time:
+            if t_stop != t_lim:
+                return 1, None, 0.0, cycles, trips, ""
+            cycles += _set_reduced_time(ta, *ta.dtime)
+            continue
+        return 2, None, 0.0, cycles, trips, _failure(oc, c, g)[1]
+    return 2, None, 0.0, cycles, trips, "flight loop bound reached"
+
+
+def _truncate_log(log, n: int) -> None:
+    """Keep the first n impacts of a run log (and the departures that follow them)."""
+    for name in ("imp_k", "imp_t", "imp_tl", "imp_w", "imp_stuck"):
+        del getattr(log, name)[n:]
+    keep = [j for j, a in enumerate(log.dep_after) if a < n]
+    for name in ("dep_k", "dep_t", "dep_tl", "dep_after"):
+        lst = getattr(log, name)
+        lst[:] = [lst[j] for j in keep]
 
 
 def _window_rest(ph: float, we: float) -> float:

@@ -128,7 +128,7 @@ class ChatterJump:
 
 
 def chatter_jump(phase: float, w_plus: float, gamma: float, r: float, *,
-                 tol: float = CHATTER_TOL) -> ChatterJump | None:
+                 tol: float = CHATTER_TOL, acceleration=None) -> ChatterJump | None:
     """The jump to the accumulation point, if (C2) proves it within ``tol``; else None.
 
     Parameters
@@ -143,6 +143,16 @@ def chatter_jump(phase: float, w_plus: float, gamma: float, r: float, *,
         Restitution in (0, 1).
     tol : float
         Largest accepted error bound, rad.
+    acceleration : callable, optional
+        ``acceleration(t0, length, w_max) -> (a_lo, a_hi)``: bounds (g) on the
+        relative acceleration over ``[t0, t0 + length]`` (rad) for relative
+        velocities in ``[-w_max, w_max]`` (g/ω).  Default: the vacuum
+        :func:`acceleration_range` (no velocity dependence).  An engine with a
+        velocity-dependent force (drag, :func:`dynsys.model.drag.contact_acceleration_range`)
+        passes its own; the rule and the bound (C2) are unchanged, with
+        ``w_max = w_plus / r``, which bounds every relative velocity of the sequence
+        (a rebound never exceeds ``w_plus`` once ``q_hi < 1``, a landing never
+        exceeds ``w_plus / r``).
 
     Returns
     -------
@@ -150,13 +160,20 @@ def chatter_jump(phase: float, w_plus: float, gamma: float, r: float, *,
         None when a(φ) >= 0, the bound (C2) does not close (``q_hi >= 1``, or the
         interval needed reaches ``a >= 0``), or it is wider than ``tol``.
     """
-    a = excess_acceleration(phase, gamma)
+    if acceleration is None:
+        a = excess_acceleration(phase, gamma)
+    else:
+        a = acceleration(phase, 0.0, 0.0)[0]
     if not (a < 0.0) or not (w_plus > 0.0) or not (0.0 < r < 1.0):
         return None
     t0 = accumulation_time(w_plus, a, r)
     length = t0
+    w_max = w_plus / r
     for _ in range(_FIXED_POINT_ITER):
-        a_lo, a_hi = acceleration_range(phase, length, gamma)
+        if acceleration is None:
+            a_lo, a_hi = acceleration_range(phase, length, gamma)
+        else:
+            a_lo, a_hi = acceleration(phase, length, w_max)
         if not (a_hi < 0.0):
             return None
         rho = a_lo / a_hi
@@ -212,7 +229,8 @@ class HopSequence:
 
 
 def follow_hops(hop, phase: float, w_minus: float, gamma: float, r: float, takeoff: float, *,
-                tol: float = CHATTER_TOL, max_impacts: int = MAX_CHATTER_IMPACTS) -> HopSequence:
+                tol: float = CHATTER_TOL, max_impacts: int = MAX_CHATTER_IMPACTS,
+                acceleration=None) -> HopSequence:
     """Follow the hops after an impact outside the take-off window until they chatter or leave.
 
     Parameters
@@ -234,6 +252,9 @@ def follow_hops(hop, phase: float, w_minus: float, gamma: float, r: float, takeo
         Error bound accepted for the jump, rad.
     max_impacts : int
         Bound on exact hops.
+    acceleration : callable, optional
+        Bounds on the relative acceleration, as in :func:`chatter_jump` (default:
+        vacuum).
 
     Returns
     -------
@@ -245,7 +266,7 @@ def follow_hops(hop, phase: float, w_minus: float, gamma: float, r: float, takeo
     t, w = phase, w_minus
     for _ in range(max_impacts):
         w_plus = -r * w
-        jump = chatter_jump(t, w_plus, gamma, r, tol=tol)
+        jump = chatter_jump(t, w_plus, gamma, r, tol=tol, acceleration=acceleration)
         if jump is not None:
             acc = t + jump.duration
             if acc < takeoff:

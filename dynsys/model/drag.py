@@ -34,6 +34,7 @@ from dynsys._validate import ParameterError
 
 __all__ = [
     "contact_excess",
+    "contact_acceleration_range",
     "takeoff_window",
     "linear_drag_gap",
     "linear_drag_landing",
@@ -50,6 +51,41 @@ def contact_excess(tau: float, gamma: float, law: str | None, coef: float) -> fl
     if law == "linear":
         return e - coef * u
     return e - coef * abs(u) * u
+
+
+def contact_acceleration_range(t0: float, length: float, w_max: float, gamma: float, law: str | None,
+                               coef: float) -> tuple[float, float]:
+    """Bounds (g) on the relative acceleration of a ball near the plate, for the chatter rule.
+
+    In flight the relative acceleration is ``Γ sin tau - 1 - D(Γ cos tau + w)``
+    (the ball's velocity is v = Γ cos tau + w).  This returns (lo, hi) with
+    lo <= it <= hi for every tau in ``[t0, t0 + length]`` (rad) and every relative
+    velocity w in ``[-w_max, w_max]`` (g/ω): the form
+    :func:`dynsys.model.chatter.chatter_jump` takes as ``acceleration``.  With
+    ``length = w_max = 0`` both are :func:`contact_excess` at t0.
+
+    * vacuum: :func:`dynsys.model.chatter.acceleration_range` (exact);
+    * linear: ``Γ sin tau - βΓ cos tau = Γ sqrt(1+β²) sin(tau - atan β)`` has an exact
+      range, and ``-β w`` adds ``±β w_max``;
+    * quadratic: the ranges of ``Γ sin tau`` and of ``-κ|v|v`` (increasing in v, over
+      v in [Γ min cos - w_max, Γ max cos + w_max]) are added: a rigorous, slightly
+      wider bound.
+    """
+    from dynsys.model.chatter import acceleration_range
+
+    if law is None or coef == 0.0:
+        return acceleration_range(t0, length, gamma)
+    if length == 0.0 and w_max == 0.0:
+        e = contact_excess(t0, gamma, law, coef)
+        return e, e
+    if law == "linear":
+        lo, hi = acceleration_range(t0 - math.atan(coef), length, gamma * math.hypot(1.0, coef))
+        return lo - coef * w_max, hi + coef * w_max
+    s_lo, s_hi = acceleration_range(t0, length, gamma)
+    # range of cos over the interval: cos(t) = sin(t + π/2)
+    c_lo, c_hi = acceleration_range(t0 + 0.5 * math.pi, length, gamma)
+    v_lo, v_hi = c_lo + 1.0 - w_max, c_hi + 1.0 + w_max
+    return s_lo - coef * abs(v_hi) * v_hi, s_hi - coef * abs(v_lo) * v_lo
 
 
 def _bisect(f, a: float, b: float, n: int = 200) -> float:

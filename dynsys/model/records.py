@@ -322,6 +322,14 @@ class RunResult:
         Which engine produced the run ("heyoka" or "closed-form").
     cycles : float
         Plate cycles integrated.
+    chatters : tuple of dict
+        Restitution r > 0 only (else empty): one dict per chatter among the
+        recorded impacts, as :class:`dynsys.orbits.restitution.RestitutionRun`'s
+        ``chatters`` (``index``, ``hops``, ``accumulation_phase`` and
+        ``takeoff_phase`` absolute in rad, ``error_bound`` rad).
+    bound_reached : str
+        ``""``, or which bound ended the run: ``"chatter"`` (exact hops per chatter,
+        :data:`dynsys.model.chatter.MAX_CHATTER_IMPACTS`) or ``"cycles"`` (``max_cycles``).
     """
 
     status: Status
@@ -332,6 +340,8 @@ class RunResult:
     trajectory: Trajectory | None = None
     engine: str = ""
     cycles: float = 0.0
+    chatters: tuple = ()
+    bound_reached: str = ""
 
     @property
     def ok(self) -> bool:
@@ -349,6 +359,8 @@ class RunResult:
             "engine": self.engine,
             "cycles": self.cycles,
             "transient": self.transient,
+            "chatters": json_ready(list(self.chatters)),
+            "bound_reached": self.bound_reached,
             "impacts": self.impacts.to_dict(),
             "trajectory": None if self.trajectory is None else json_ready(dataclasses.asdict(self.trajectory)),
         }
