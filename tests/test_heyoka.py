@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from dynsys import ParameterError, Start, simulate
+from dynsys.model.records import Status
 from dynsys.engines.kernel import KernelEngine as ClosedFormEngine
 from dynsys.engines.heyoka import HeyokaEngine
 from dynsys.config.effects import Drag, Effects
@@ -185,9 +186,13 @@ def test_drag_coefficients_share_one_integrator():
     assert hey.compile_count() == before
 
 
-def test_restitution_is_refused_with_a_clear_error():
+def test_restitution_map_step_is_refused_with_a_clear_error():
+    """r > 0 runs are integrated (below); the variational map step is r = 0 only."""
+    eng = HeyokaEngine(effects=Effects(restitution=0.5))
     with pytest.raises(ParameterError, match="restitution"):
-        HeyokaEngine(effects=Effects(restitution=0.5))
+        eng.map_step(1.0, 2.0, impact_law=eng.impact_law)
+    with pytest.raises(ParameterError, match="dense"):
+        eng.run(2.0, n_impacts=3, dense=8)
 
 
 def test_simulate_takes_effects():
@@ -366,3 +371,177 @@ def test_a_custom_impact_law_takes_the_general_path_with_the_same_result():
         b = HEY.run(G, n_impacts=200)
         assert np.array_equal(a.impacts.stuck, b.impacts.stuck)
         assert np.max(np.abs(a.impacts.time - b.impacts.time)) < 1e-12
+
+
+# -- restitution r > 0 (issue 11): every flight and hop a heyoka flight, the one chatter rule ----------
+
+
+def _r_engine(r, drag=None, **kw):
+    return HeyokaEngine(effects=Effects(restitution=r, drag=drag), **kw)
+
+
+def _assert_chatters_agree(a, b):
+    """Same chatters (index, exact hops, take-off); accumulation phases within the rule's bound.
+
+    The two sides' accumulation phases are each within their error bound (C2) of
+    the true one, so they differ by at most the sum of the bounds (plus the
+    1e-12 rad of the exact hops that precede them).
+    """
+    assert len(a.chatters) == len(b.chatters)
+    for ca, cb in zip(a.chatters, b.chatters):
+        assert ca["index"] == cb["index"] and ca["hops"] == cb["hops"]
+        assert ca["error_bound"] <= 1e-12
+        assert abs(ca["accumulation_phase"] - cb["accumulation_phase"]) <= ca["error_bound"] + cb["error_bound"] + 1e-12
+        assert ca["takeoff_phase"] == pytest.approx(cb["takeoff_phase"], abs=1e-12)
+
+
+@pytest.mark.parametrize("G", [1.4, 2.0])
+def test_restitution_runs_agree_with_the_kernel_impact_by_impact(G):
+    """r = 0.5 from rest: heyoka's impacts (exact hops included) equal run_restitution's to
+    <= 1e-12 rad, over chattering and non-chattering stretches (Γ = 1.4 and 2 chatter
+    every few impacts; both attract, so rounding differences do not grow)."""
+    from dynsys.orbits.restitution import run_restitution
+
+    a = _r_engine(0.5).run(G, n_impacts=300)
+    b = run_restitution(G, 0.5, 300)
+    assert a.ok and b.status == Status.COMPLETED and a.bound_reached == ""
+    assert len(a.impacts) == len(b) == 300
+    assert np.max(np.abs(a.impacts.time - b.time)) <= 1e-12
+    assert np.max(np.abs(a.impacts.v_rel - b.v_rel)) <= 1e-12
+    assert len(a.chatters) >= 5  # the runs do chatter (else the test would not test the rule)
+    _assert_chatters_agree(a, b)
+    # the impact ending a chatter sticks, and its take-off is the chatter's
+    for ch in a.chatters:
+        j = ch["index"] + ch["hops"]
+        if j < 300:
+            assert a.impacts.stuck[j]
+            assert a.impacts.takeoff_time[j] == pytest.approx(ch["takeoff_phase"], abs=1e-12)
+
+
+@pytest.mark.parametrize("G", [1.4, 2.0])
+def test_restitution_099_chatter_is_bounded_and_agrees_hop_by_hop(G):
+    """r = 0.99, a slow impact outside the window: ~1400-1500 exact hops, then the jump
+    (bound <= 1e-12 rad), the stick and the take-off; every hop equals the kernel's to
+    <= 1e-12 rad, through the take-off and the flight after it (the motion is chaotic
+    afterwards, so later impacts are compared one step at a time, below)."""
+    from dynsys.orbits.restitution import run_restitution
+
+    s = Start(phase=4.0, height=0.0, velocity=-0.01)
+    b = run_restitution(G, 0.99, 2000, start=s)
+    a = _r_engine(0.99).run(G, n_impacts=2000, start=s)
+    assert a.ok and len(a.chatters) >= 1
+    first = a.chatters[0]
+    assert first["index"] == 0 and first["hops"] > 1000
+    j = first["hops"] + 2  # the chatter's hops, the flight from the take-off, the next one
+    assert np.max(np.abs(a.impacts.time[:j] - b.time[:j])) <= 1e-12
+    ca, cb = a.chatters[0], b.chatters[0]
+    assert ca["hops"] == cb["hops"] and ca["error_bound"] <= 1e-12
+    assert abs(ca["accumulation_phase"] - cb["accumulation_phase"]) <= ca["error_bound"] + cb["error_bound"] + 1e-12
+
+
+def test_restitution_099_one_step_agreement_in_the_chaotic_regime():
+    """Γ = 2, r = 0.99 is chaotic (rounding grows ~10x per impact), so the runs are compared
+    one map step at a time: heyoka started at each of the kernel's impacts lands at the
+    kernel's next impact; flights last up to ~30 rad, whose rounding (~1e-14 rad per
+    Taylor step) stays below 1e-12 rad."""
+    from dynsys.orbits.restitution import run_restitution
+
+    G, r = 2.0, 0.99
+    b = run_restitution(G, r, 81, max_cycles=1e5)
+    eng = _r_engine(r)
+    for i in range(80):
+        a = eng.run(G, n_impacts=2, start=Start(phase=float(b.phase[i]), height=0.0, velocity=float(b.v_rel[i])),
+                    max_cycles=1e4)
+        assert a.ok
+        da = a.impacts.time[1] - a.impacts.time[0]
+        db = b.time[i + 1] - b.time[i]
+        assert abs(da - db) <= 1e-12
+        assert a.impacts.v_rel[1] == pytest.approx(b.v_rel[i + 1], abs=1e-12)
+
+
+def test_restitution_tiny_r_converges_to_the_paper_model_at_rate_one():
+    """r -> 0: the runs approach the r = 0 model's (the kernel's) linearly in r.
+
+    At Γ = 1.4, 2 the impacts that chatter jump at once (C1 gives an accumulation
+    O(r) after the impact, bound O(r²)), so the impacts coincide; at Γ = 3.5 (a
+    band-1 orbit with instantaneous collisions) the rebound r|w⁻| shifts each
+    landing by O(r): the error falls 100x per 100x in r."""
+    ref = {G: ClosedFormEngine().run(G, n_impacts=300) for G in (1.4, 2.0, 3.5)}
+    for G in (1.4, 2.0):
+        a = _r_engine(1e-12).run(G, n_impacts=300)
+        assert a.ok
+        assert np.max(np.abs(a.impacts.time - ref[G].impacts.time)) <= 1e-12
+        assert np.array_equal(a.impacts.stuck, ref[G].impacts.stuck)
+    errs = []
+    for r in (1e-8, 1e-10, 1e-12):
+        a = _r_engine(r).run(3.5, n_impacts=300)
+        errs.append(np.max(np.abs(a.impacts.time - ref[3.5].impacts.time)))
+    assert errs[2] <= 1e-10
+    for e0, e1 in zip(errs, errs[1:]):
+        assert 50.0 < e0 / e1 < 200.0
+
+
+def test_restitution_chatter_bound_is_reached_honestly():
+    """A chatter needing more than max_chatter exact hops ends the run FAILED, says why."""
+    s = Start(phase=4.0, height=0.0, velocity=-0.01)
+    a = _r_engine(0.99, max_chatter=50).run(1.4, n_impacts=2000, start=s)
+    assert a.status == Status.FAILED and a.bound_reached == "chatter"
+    assert "50 exact hops" in a.message
+    assert len(a.impacts) == 51  # the impact and the 50 hops computed
+
+
+def test_restitution_cycle_bound_is_reached_honestly():
+    a = _r_engine(0.5).run(2.0, n_impacts=10_000, max_cycles=20.0)
+    assert a.status == Status.TIME_LIMIT and a.bound_reached == "cycles"
+    assert a.cycles <= 20.0 and "20" in a.message
+
+
+@pytest.mark.parametrize("law", ["linear", "quadratic"])
+def test_restitution_with_drag_converges_to_the_drag_free_run(law):
+    """Restitution + drag (no closed form): as the coefficient -> 0 the run converges to
+    the drag-free r > 0 run at rate one (error ∝ coefficient, 10x per decade), with the
+    same chatters, every one jumped with bound <= 1e-12 rad."""
+    G, r = 1.4, 0.5
+    free = _r_engine(r).run(G, n_impacts=60)
+    errs = []
+    for cf in (1e-3, 1e-4, 1e-5):
+        a = _r_engine(r, Drag(law=law, coefficient=cf)).run(G, n_impacts=60)
+        assert a.ok and len(a.chatters) == len(free.chatters) >= 3
+        assert all(ch["error_bound"] <= 1e-12 for ch in a.chatters)
+        assert a.engine == "heyoka"
+        errs.append(np.max(np.abs(a.impacts.time[:40] - free.impacts.time[:40])))
+    for e0, e1 in zip(errs, errs[1:]):
+        assert 8.0 < e0 / e1 < 12.5
+
+
+def test_drag_acceleration_bounds_hold():
+    """contact_acceleration_range (the chatter rule's bound with drag) brackets the relative
+    acceleration Γ sin τ - 1 - D(Γ cos τ + w) sampled over the interval and velocities."""
+    from dynsys.model.drag import contact_acceleration_range
+
+    G = 2.0
+    for law, cf in (("linear", 0.05), ("quadratic", 0.05)):
+        for t0, L, wm in ((4.0, 0.3, 0.01), (1.0, 2.5, 0.2), (5.9, 0.8, 0.0)):
+            lo, hi = contact_acceleration_range(t0, L, wm, G, law, cf)
+            t, w = np.meshgrid(np.linspace(t0, t0 + L, 801), np.linspace(-wm, wm, 21))
+            v = G * np.cos(t) + w
+            d = cf * v if law == "linear" else cf * np.abs(v) * v
+            a = G * np.sin(t) - 1.0 - d
+            assert lo <= a.min() + 1e-15 and a.max() <= hi + 1e-15
+            # the linear law's range is exact: the samples come within the grid's resolution
+            if law == "linear":
+                assert a.min() - lo < 1e-4 and hi - a.max() < 1e-4
+
+
+def test_engine_choice_for_restitution_and_drag():
+    """The model picks the engine: the kernel's r > 0 map where a closed form is exact,
+    heyoka where none is (restitution + drag)."""
+    from dynsys.engines.protocol import default_engine_name, engine_for
+
+    assert default_engine_name(Effects(restitution=0.5)) == "kernel"
+    both = Effects(restitution=0.5, drag=Drag(law="linear", coefficient=0.1))
+    assert default_engine_name(both) == "heyoka"
+    eng = engine_for(default_engine_name(both), effects=both)
+    assert isinstance(eng, HeyokaEngine) and eng.impact_law.restitution == 0.5
+    res = simulate(2.0, n_impacts=50, effects=both)
+    assert res.ok and res.engine == "heyoka" and len(res.chatters) >= 1

@@ -44,7 +44,7 @@ from typing import Callable
 
 import numpy as np
 
-from dynsys._validate import ParameterError, check_finite, check_gamma, check_positive
+from dynsys._validate import ParameterError, check_finite, check_gamma, check_positive, check_positive_int
 from dynsys.config.effects import Effects
 from dynsys.engines import runlog as _common
 from dynsys.engines.protocol import MapStep, failed_step
@@ -245,11 +245,16 @@ class HeyokaEngine:
     effects : Effects, optional
         The model's effects (default: the paper's, no drag).  Drag is
         compiled into the system; its coefficient is made dimensionless with
-        ``frequency_hz`` and ``g``.  Restitution r > 0 is not implemented in
-        this engine (see ``docs/engine-heyoka.md``).
+        ``frequency_hz`` and ``g``.  Restitution r > 0: :meth:`run` integrates
+        every flight and hop, chattering by :mod:`dynsys.model.chatter` (see
+        ``docs/engine-heyoka.md``); :meth:`map_step` is r = 0 only.
     frequency_hz, g : float
         Drive frequency (Hz) and gravity (m/s²) for the drag coefficient's
         conversion (defaults: the paper's 20 Hz and standard gravity).
+    max_chatter : int, default :data:`dynsys.model.chatter.MAX_CHATTER_IMPACTS`
+        Bound on the exact hops of one chatter (r > 0).
+    chatter_tol : float, default :data:`dynsys.model.chatter.CHATTER_TOL`
+        Largest accepted error bound (rad) of the jump to the accumulation point.
 
     Notes
     -----
@@ -262,7 +267,8 @@ class HeyokaEngine:
     name = "heyoka"
 
     def __init__(self, options: EngineOptions | None = None, *, effects: Effects | None = None,
-                 frequency_hz: float | None = None, g: float | None = None):
+                 frequency_hz: float | None = None, g: float | None = None,
+                 max_chatter: int = MAX_CHATTER_IMPACTS, chatter_tol: float = CHATTER_TOL):
         from dynsys.config.params import PAPER_FREQUENCY_HZ, STANDARD_GRAVITY
 
         if options is None:
@@ -281,6 +287,11 @@ class HeyokaEngine:
         self.drag_law = None if d is None else d.law
         self.drag_coefficient = 0.0 if d is None else d.dimensionless(frequency_hz=self.frequency_hz, g=self.g)
         """Dimensionless drag coefficient β = b/ω or κ = k g/ω² (0 without drag)."""
+        self.max_chatter = check_positive_int("max_chatter", max_chatter)
+        """Bound on the exact hops of one chatter (r > 0); reaching it ends the run FAILED
+        with ``bound_reached="chatter"``."""
+        self.chatter_tol = check_positive("chatter_tol", chatter_tol)
+        """Largest accepted error bound (rad) of a jump to the accumulation point (C2)."""
         self.impact_law = impact_law_for(effects)
         """The impact law of ``effects`` (:class:`dynsys.step.impact.ImpactLaw`, w⁺ = -r w⁻)."""
 
@@ -342,13 +353,20 @@ class HeyokaEngine:
         dense : int, default 0
             Samples per plate cycle of a dense trajectory over the recorded part
             (0: none).  Sticking intervals are sampled with gap 0.
-        impact_law : callable, default :func:`dynsys.engines.engine.inelastic_impact`
-            ``law(phase, gamma, tau_s) -> Mode``; the default is inlined (and,
-            with drag, uses the drag-modified window).
+        impact_law : callable, default the engine's (``effects.restitution``)
+            An :class:`dynsys.step.impact.ImpactLaw` (r > 0: the bouncing run
+            below), or ``law(phase, gamma, tau_s) -> Mode`` for r = 0; the paper's
+            law is inlined (and, with drag, uses the drag-modified window).
 
         Returns
         -------
         RunResult
+            With r > 0 every exact hop is an impact (counted as in
+            :func:`dynsys.orbits.restitution.run_restitution`), ``chatters`` lists
+            the jumps to accumulation points with their error bounds, and a
+            chatter that reaches ``max_chatter`` hops ends the run FAILED with
+            ``bound_reached="chatter"``; ``max_cycles`` gives TIME_LIMIT with
+            ``bound_reached="cycles"``.  ``dense`` is refused for r > 0.
         """
         gamma, n_impacts, transient, start, max_cycles, dense = _common._check_run_args(
             gamma, n_impacts, transient, start, max_cycles, dense
@@ -371,9 +389,8 @@ class HeyokaEngine:
         tau_s_vac = model.takeoff_phase(g)
         # the paper's law (or an impact-law object with r = 0) is inlined below
         r = getattr(impact_law, "restitution", None)
-        if r not in (None, 0.0):
-            raise ParameterError("impact_law", impact_law,
-                                 "restitution r > 0 is not implemented in the heyoka engine yet (r = 0 only)")
+        if r not in (None, 0.0):  # run() routes r > 0 to _run_bouncing
+            raise ParameterError("impact_law", impact_law, "r > 0 is run by HeyokaEngine._run_bouncing")
         law = None if (impact_law is INELASTIC or r == 0.0) else impact_law
         quad = c.eq["par_drag_sign"]
         log = _common._Log()
@@ -667,8 +684,7 @@ class HeyokaEngine:
         code, land, w1, cycles, n, msg = _to_impact(c, sigma, g, t0, t_bound, max_dt)
         return code, land, w1, cycles, trips + n, msg
 
-    def _run_bouncing(self, c, gamma, n_impacts, transient, start, max_cycles, law: ImpactLaw,
-                      tol: float = CHATTER_TOL, max_chatter: int = MAX_CHATTER_IMPACTS) -> RunResult:
+    def _run_bouncing(self, c, gamma, n_impacts, transient, start, max_cycles, law: ImpactLaw) -> RunResult:
         """A run with restitution r > 0 (``docs/engine-heyoka.md``).
 
         Every flight, including each exact hop of a chatter, is a heyoka flight
@@ -684,6 +700,7 @@ class HeyokaEngine:
         sigma, ws, we = self._load(c, gamma)
         g = gamma
         r = law.restitution
+        tol, max_chatter = self.chatter_tol, self.max_chatter
         fine = 4.0 * (we - ws) if g - 1.0 < NEAR_ONE_GAMMA else 0.0
         max_dt = min(MAX_STEP, fine) if fine else MAX_STEP
         arm_at_once = ARM_AT_ONCE if not fine else math.inf
