@@ -545,3 +545,32 @@ def test_engine_choice_for_restitution_and_drag():
     assert isinstance(eng, HeyokaEngine) and eng.impact_law.restitution == 0.5
     res = simulate(2.0, n_impacts=50, effects=both)
     assert res.ok and res.engine == "heyoka" and len(res.chatters) >= 1
+
+
+@pytest.mark.parametrize("r", [0.0, 0.5])
+def test_quadratic_drag_apex_inside_the_disarmed_leg(r):
+    """Γ = 1.2: a take-off late in the window but before π/2 flies disarmed to tau_e, and the
+    ball's apex (v = 0, where quadratic drag flips sign: heyoka's apex event) falls inside
+    that leg.  The run and the map step go through it (they used to stop with the apex
+    outcome); the landing equals scipy's DOP853 at rtol 1e-12 to 1e-9 rad (scipy's error)."""
+    from scipy.integrate import solve_ivp
+
+    G, ph, kq = 1.2, 1.5, 0.41
+    eng = HeyokaEngine(effects=Effects(restitution=r, drag=Drag(law="quadratic", coefficient=kq)))
+    res = eng.run(G, n_impacts=3, start=Start(phase=ph))
+    assert res.ok, res.message
+    kappa = eng.drag_coefficient
+
+    def f(t, y):  # absolute ball height y and velocity v
+        return [y[1], -1.0 - kappa * abs(y[1]) * y[1]]
+
+    def gap(t, y):
+        return y[0] - G * math.sin(t)
+
+    gap.terminal, gap.direction = True, -1
+    sol = solve_ivp(f, (ph, ph + 20.0), [G * math.sin(ph), G * math.cos(ph)], method="DOP853", rtol=1e-12,
+                    atol=1e-14, events=gap, first_step=1e-3)
+    t_land = sol.t_events[0][-1] if sol.t_events[0][0] - ph < 1e-6 else sol.t_events[0][0]
+    assert res.impacts.time[0] == pytest.approx(t_land, abs=1e-9)
+    step = HeyokaEngine(effects=Effects(drag=Drag(law="quadratic", coefficient=kq))).map_step(ph, G)
+    assert step.ok and step.phase == pytest.approx(t_land % TWO_PI, abs=1e-9)

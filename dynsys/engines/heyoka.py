@@ -534,11 +534,16 @@ class HeyokaEngine:
                         elapsed = offset - k0 + (t_now - ph0) / TWO_PI
                         t_end = min(t_now + (we - ph_now), t_now + (max_cycles - elapsed) * TWO_PI)
                         pars[p_flight] = 0.0
-                        trips += 1
-                        res = propagate(t_end, 0, max_dt, None, False, want_dense)
+                        for _ in range(2):  # bounded: quadratic drag's apex flip, then the leg's end
+                            trips += 1
+                            t_leg = ta.time
+                            res = propagate(t_end, 0, max_dt, None, False, want_dense)
+                            if want_dense and res[4] is not None:
+                                samples.append((offset, t_leg, ta.time, res[4]))
+                            if res[0] != oc_apex:
+                                break
+                            pars[quad] = -1.0
                         pars[p_flight] = 1.0
-                        if want_dense and res[4] is not None:
-                            samples.append((offset, t_now, ta.time, res[4]))
                         if res[0] != oc_time:
                             status, message = _failure(res[0], c, gamma)
                             break
@@ -674,9 +679,13 @@ class HeyokaEngine:
                 t_arm = t0 + (we - ph)
         if t_arm is not None:
             pars[model.PAR_FLIGHT] = 0.0
-            res = ta.propagate_until(min(t_arm, t_bound), max_delta_t=max_dt)
+            for _ in range(2):  # bounded: quadratic drag's apex flip (once per flight), then the leg's end
+                res = ta.propagate_until(min(t_arm, t_bound), max_delta_t=max_dt)
+                trips += 1
+                if res[0] != c.oc_apex:
+                    break
+                pars[quad] = -1.0
             pars[model.PAR_FLIGHT] = 1.0
-            trips += 1
             if res[0] != c.oc_time:
                 return 2, None, 0.0, 0, trips, _failure(res[0], c, g)[1]
             if t_arm >= t_bound:
@@ -957,7 +966,11 @@ class HeyokaEngine:
         rest = we - dep
         if 0.0 < rest < (ARM_AT_ONCE if not fine else math.inf):
             pars[model.PAR_FLIGHT] = 0.0
-            res = ta.propagate_until(we, max_delta_t=max_dt)
+            for _ in range(2):  # bounded: quadratic drag's apex flip, then the leg's end
+                res = ta.propagate_until(we, max_delta_t=max_dt)
+                if res[0] != c.oc_apex:
+                    break
+                pars[quad] = -1.0
             pars[model.PAR_FLIGHT] = 1.0
             if res[0] != c.oc_time:
                 return failed_step(_failure(res[0], c, g)[1], stuck=stuck, stick_time=stick, departure_phase=dep)

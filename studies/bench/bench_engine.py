@@ -17,6 +17,13 @@ It also times, on heyoka: Python round trips per flight (``round_trips``),
 (linear and quadratic drag at the paper's grains, ``docs/drag.md``) as a ratio
 to the drag-free run at the same Γ.
 
+``--restitution`` (or ``--only-restitution``) adds the cost per impact with
+restitution r > 0 (issue 11): the kernel path
+(:func:`dynsys.orbits.restitution.run_restitution`, closed-form flights) against
+heyoka (:class:`HeyokaEngine` with ``Effects(restitution=r)``, every flight and
+hop integrated), both counting the exact hops of chatters as impacts, and heyoka
+with restitution + drag (no closed form) as a ratio to heyoka drag-free.
+
 All timings in one process; heyoka's compile time is measured separately (the first
 run in a fresh process) and excluded from µs/impact, since the integrator is
 compiled once per process.  The on-disk cache ~/.cache/heyoka only stores
@@ -59,6 +66,66 @@ def wrapdiff(a, b):
     return np.minimum(d, TWO_PI - d)
 
 
+RESTITUTION_CASES = ((1.4, 0.5), (2.0, 0.5), (3.5, 0.5), (2.0, 0.9), (2.0, 0.99))
+"""(Γ, r) of the r > 0 rows: chattering every few impacts (1.4, 2.0 at r = 0.5), a
+non-chattering attractor (3.5), long chaotic flights (r = 0.9, 0.99)."""
+
+
+def bench_restitution(n_impacts: int, repeats: int):
+    """Rows (Γ, r, µs kernel, µs heyoka, heyoka/kernel, µs linear drag, µs quadratic drag,
+    trips per impact, chatters, hops per chatter) for :data:`RESTITUTION_CASES`."""
+    from dynsys.orbits.restitution import run_restitution
+
+    def best(fn):
+        out = []
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            r = fn()
+            out.append(time.perf_counter() - t0)
+        return min(out), r
+
+    rows = []
+    for G, r in RESTITUTION_CASES:
+        mc = 1e7  # long chaotic flights at r -> 1: the bound is not what ends these runs
+        eng = HeyokaEngine(effects=Effects(restitution=r))
+        eng.run(G, n_impacts=2)  # compiled already (same integrator as r = 0); warm the caches
+        tk, rk = best(lambda: run_restitution(G, r, n_impacts, max_cycles=mc))
+        trips0 = round_trips()
+        th, rh = best(lambda: eng.run(G, n_impacts=n_impacts, max_cycles=mc))
+        trips = (round_trips() - trips0) / (repeats * n_impacts)
+        drag = {}
+        for law, coef in (("linear", DRAG_LINEAR_PER_S), ("quadratic", DRAG_QUADRATIC_PER_M)):
+            e = HeyokaEngine(effects=Effects(restitution=r, drag=Drag(law=law, coefficient=coef)))
+            e.run(G, n_impacts=2)
+            td, rd = best(lambda: e.run(G, n_impacts=n_impacts, max_cycles=mc))
+            drag[law] = (td / len(rd.impacts) * 1e6, rd.status.value)
+        n_ch = len(rh.chatters)
+        hops = float(np.mean([c["hops"] for c in rh.chatters])) if n_ch else 0.0
+        nk, nh = len(rk), len(rh.impacts)
+        m = min(nk, nh, 50)
+        dt50 = float(np.max(np.abs(rh.impacts.time[:m] - rk.time[:m])))
+        rows.append((G, r, tk / nk * 1e6, th / nh * 1e6, (th / nh) / (tk / nk), drag["linear"][0],
+                     drag["quadratic"][0], trips, n_ch, hops, dt50, rh.status.value, drag["linear"][1],
+                     drag["quadratic"][1]))
+    return rows
+
+
+def print_restitution(rows, fh=None):
+    hdr = (f"{'Γ':>4} {'r':>5} {'kernel µs':>10} {'heyoka µs':>10} {'hey/kern':>9} {'lin µs':>8} {'lin/0':>6} "
+           f"{'quad µs':>8} {'quad/0':>6} {'trips':>6} {'chatters':>8} {'hops':>6} {'|Δt| 50':>8}")
+    print(hdr + "   (µs per impact, exact hops counted; lin/0, quad/0: drag cost / heyoka drag-free)")
+    for x in rows:
+        print(f"{x[0]:4.1f} {x[1]:5.2f} {x[2]:10.2f} {x[3]:10.2f} {x[4]:9.2f} {x[5]:8.2f} {x[5] / x[3]:6.2f} "
+              f"{x[6]:8.2f} {x[6] / x[3]:6.2f} {x[7]:6.2f} {x[8]:8d} {x[9]:6.1f} {x[10]:8.1e}"
+              + ("" if x[11] == x[12] == x[13] == "completed" else f"  status {x[11]}/{x[12]}/{x[13]}"))
+    if fh is not None:
+        fh.write("| Γ | r | kernel (run_restitution) µs/impact | heyoka µs/impact | heyoka / kernel | heyoka + linear drag µs | linear / drag-free | heyoka + quadratic drag µs | quadratic / drag-free | propagate calls per impact | chatters | exact hops per chatter | max \|Δt\| first 50 impacts (rad) |\n")
+        fh.write("|---|---|---|---|---|---|---|---|---|---|---|---|---|\n")
+        for x in rows:
+            fh.write(f"| {x[0]:.1f} | {x[1]:.2f} | {x[2]:.2f} | {x[3]:.2f} | {x[4]:.2f} | {x[5]:.2f} | {x[5] / x[3]:.2f} | "
+                     f"{x[6]:.2f} | {x[6] / x[3]:.2f} | {x[7]:.2f} | {x[8]} | {x[9]:.1f} | {x[10]:.1e} |\n")
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--impacts", type=int, default=20000, help="impacts per heyoka timing (default 20000)")
@@ -66,8 +133,30 @@ def main(argv=None):
     ap.add_argument("--repeats", type=int, default=3, help="best of N (default 3)")
     ap.add_argument("--out", default=None, help="write a markdown table here")
     ap.add_argument("--json", default=None, help="write the numbers as JSON here")
+    ap.add_argument("--restitution", action="store_true", help="add the r > 0 rows (kernel vs heyoka, drag)")
+    ap.add_argument("--only-restitution", action="store_true", help="only the r > 0 rows")
+    ap.add_argument("--r-impacts", type=int, default=3000, help="impacts per r > 0 timing (default 3000)")
     args = ap.parse_args(argv)
     load_before = os.getloadavg()
+    if args.only_restitution:
+        HeyokaEngine().run(2.0, n_impacts=2)  # compile outside the timings
+        rows = bench_restitution(args.r_impacts, args.repeats)
+        load_after = os.getloadavg()
+        print_restitution(rows)
+        load = f"load average before {load_before[0]:.2f}, after {load_after[0]:.2f} ({os.cpu_count()} cores)"
+        print(load)
+        if args.out:
+            with open(args.out, "w") as fh:
+                fh.write("<!-- written by studies/bench/bench_engine.py --only-restitution -->\n")
+                fh.write(f"Machine: {platform.processor() or platform.machine()}, Python {platform.python_version()}, "
+                         f"heyoka {__import__('heyoka').__version__}; {args.r_impacts} impacts per run, best of "
+                         f"{args.repeats}; {load}.\n\n")
+                print_restitution(rows, fh)
+        if args.json:
+            with open(args.json, "w") as fh:
+                json.dump({"load_average": [load_before[0], load_after[0]], "cpus": os.cpu_count(),
+                           "restitution_rows": rows}, fh, indent=1)
+        return rows
 
     t0 = time.perf_counter()
     HeyokaEngine().run(2.0, n_impacts=2)
@@ -130,6 +219,9 @@ def main(argv=None):
                      drag_us["linear"], drag_us["quadratic"]))
         print(f"{G:5.2f} {us_h:11.2f} {us_h10:13.2f} {us_c:12.1f} {us_s:13.1f} {us_s / us_h:8.0f} {us_s / us_h10:11.0f} "
               f"{dphi:9.1e} {trips:6.3f} {us_map:8.1f} {drag_us['linear'] / us_h:7.2f} {drag_us['quadratic'] / us_h:7.2f}")
+    r_rows = bench_restitution(args.r_impacts, args.repeats) if args.restitution else []
+    if r_rows:
+        print_restitution(r_rows)
     load_after = os.getloadavg()
     print(f"load average before {load_before[0]:.2f}, after {load_after[0]:.2f} ({os.cpu_count()} cores)")
     if args.out:
@@ -144,6 +236,9 @@ def main(argv=None):
             fh.write("|---|---|---|---|---|---|---|---|---|---|---|---|\n")
             for r in rows:
                 fh.write(f"| {r[0]:.2f} | {r[1]:.2f} | {r[2]:.2f} | {r[3]:.1f} | {r[4]:.0f} | {r[5]:.0f}× | {r[6]:.0f}× | {r[7]:.1e} | {r[8]:.3f} | {r[9]:.1f} | {r[10] / r[1]:.2f} | {r[11] / r[1]:.2f} |\n")
+            if r_rows:
+                fh.write("\n")
+                print_restitution(r_rows, fh)
     if args.json:
         keys = ("gamma", "us_heyoka_eps", "us_heyoka_1e10", "us_closed_form", "us_scipy_dop853", "ratio_eps",
                 "ratio_1e10", "max_dphi", "trips_per_flight", "us_map_step", "us_drag_linear", "us_drag_quadratic")
