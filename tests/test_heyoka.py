@@ -442,21 +442,22 @@ def test_restitution_099_chatter_is_bounded_and_agrees_hop_by_hop(G):
 def test_restitution_099_one_step_agreement_in_the_chaotic_regime():
     """Γ = 2, r = 0.99 is chaotic (rounding grows ~10x per impact), so the runs are compared
     one map step at a time: heyoka started at each of the kernel's impacts lands at the
-    kernel's next impact; flights last up to ~30 rad, whose rounding (~1e-14 rad per
-    Taylor step) stays below 1e-12 rad."""
+    kernel's next impact to 1e-12 rad per plate cycle of flight: flights here last up to
+    ~170 rad (27 cycles, |w⁻| up to 75 g/ω), and both sides' rounding grows with the
+    flight (measured worst 1.7e-13 rad per cycle, 2.1e-12 rad on a 152 rad flight)."""
     from dynsys.orbits.restitution import run_restitution
 
     G, r = 2.0, 0.99
-    b = run_restitution(G, r, 81, max_cycles=1e5)
+    b = run_restitution(G, r, 201, max_cycles=1e5)
     eng = _r_engine(r)
-    for i in range(80):
+    for i in range(200):
         a = eng.run(G, n_impacts=2, start=Start(phase=float(b.phase[i]), height=0.0, velocity=float(b.v_rel[i])),
                     max_cycles=1e4)
         assert a.ok
         da = a.impacts.time[1] - a.impacts.time[0]
         db = b.time[i + 1] - b.time[i]
-        assert abs(da - db) <= 1e-12
-        assert a.impacts.v_rel[1] == pytest.approx(b.v_rel[i + 1], abs=1e-12)
+        assert abs(da - db) <= 1e-12 * max(1.0, db / TWO_PI)
+        assert abs(a.impacts.v_rel[1] - b.v_rel[i + 1]) <= 1e-12 * max(1.0, abs(b.v_rel[i + 1]))
 
 
 def test_restitution_tiny_r_converges_to_the_paper_model_at_rate_one():

@@ -92,8 +92,9 @@ _INSTANCES: dict = {}
 def engine_for(name: str, *, options=None, effects=None) -> Engine:
     """A new engine by registry name, configured for ``effects`` (and heyoka ``options``).
 
-    Only heyoka integrates effects without a closed form: asking another engine
-    for drag, or for options, is an error naming the argument (never ignored).
+    Only heyoka integrates effects without a closed form (drag, and restitution
+    with drag): asking another engine for drag, or for options, is an error
+    naming the argument (never ignored).
     """
     cls = _engine_class(name)
     kw = {}
@@ -134,8 +135,10 @@ def resolve_engine(engine=None, effects=None) -> Engine:
 def default_engine_name(effects=None) -> str:
     """The cheapest registered engine that is exact for ``effects`` (default: the paper's model).
 
-    The kernel is exact where the flight has a closed form (no drag); heyoka
-    integrates everything else.
+    The kernel is exact where the flight has a closed form (no drag: r = 0 here,
+    r > 0 in :mod:`dynsys.orbits.restitution`'s 2-D map on the kernel's flight);
+    heyoka integrates everything else: drag, with or without restitution (its
+    r > 0 runs chatter by the same rule, :mod:`dynsys.model.chatter`).
     """
     drag = getattr(effects, "drag", None)
     if drag is None:

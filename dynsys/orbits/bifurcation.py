@@ -1207,7 +1207,9 @@ def cascade(band: int | None = None, *, grid_step: float = GRID_STEP, engine=Non
     if effects is not None and not effects.is_paper:
         if effects.restitution > 0.0:
             if effects.drag is not None:
-                raise ParameterError("effects", effects, "restitution and drag together have no engine yet")
+                raise ParameterError("effects", effects, "the cascade with restitution and drag together is not "
+                                                         "implemented (no 2-D map with drag); runs are: "
+                                                         "HeyokaEngine(effects=...).run (docs/engine-heyoka.md)")
             from dynsys.orbits.restitution import cascade_r
 
             return cascade_r(effects.restitution, n=1 if band is None else check_positive_int("band", band))

@@ -732,8 +732,9 @@ def find_orbit(gamma: float, *, max_period: int | None = None, transient: int = 
     if effects is not None and not effects.is_paper:
         if effects.restitution > 0.0:
             if effects.drag is not None:
-                raise ParameterError("effects", effects, "restitution and drag together have no engine yet "
-                                                         "(docs/restitution.md, docs/drag.md)")
+                raise ParameterError("effects", effects, "periodic orbits with restitution and drag together are not "
+                                                         "implemented (no 2-D map with drag); runs are: "
+                                                         "HeyokaEngine(effects=...).run (docs/engine-heyoka.md)")
             from dynsys.orbits.restitution import find_orbit_r
 
             kw = {} if transient == TRANSIENT else {"transient": transient}
