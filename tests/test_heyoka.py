@@ -494,7 +494,7 @@ def test_restitution_chatter_bound_is_reached_honestly():
 def test_restitution_cycle_bound_is_reached_honestly():
     a = _r_engine(0.5).run(2.0, n_impacts=10_000, max_cycles=20.0)
     assert a.status == Status.TIME_LIMIT and a.bound_reached == "cycles"
-    assert a.cycles <= 20.0 and "20" in a.message
+    assert a.cycles == 20.0 and "20" in a.message and len(a.impacts) < 10_000
 
 
 @pytest.mark.parametrize("law", ["linear", "quadratic"])

@@ -353,8 +353,9 @@ class HeyokaEngine:
         dense : int, default 0
             Samples per plate cycle of a dense trajectory over the recorded part
             (0: none).  Sticking intervals are sampled with gap 0.
-        impact_law : callable, default the engine's (``effects.restitution``)
-            An :class:`dynsys.step.impact.ImpactLaw` (r > 0: the bouncing run
+        impact_law : ImpactLaw or callable, optional
+            Default: the engine's, from ``effects.restitution``.  An
+            :class:`dynsys.step.impact.ImpactLaw` (r > 0: the bouncing run
             below), or ``law(phase, gamma, tau_s) -> Mode`` for r = 0; the paper's
             law is inlined (and, with drag, uses the drag-modified window).
 
@@ -752,7 +753,7 @@ class HeyokaEngine:
             return k + kt, ts
 
         # ---- the first impact -------------------------------------------------
-        pending = None  # (cycle, phase in [0, 2π), w⁻): an impact to apply the law to
+        # pending: (cycle, phase in [0, 2π), w⁻), an impact to apply the law to
         if start.on_plate:
             if departs_in_window(ph0, ws, we):
                 kd, td = k0, ph0
@@ -772,16 +773,11 @@ class HeyokaEngine:
                 log.departure(k0, ph0, 0.0)
                 code, land, w1, kc, n_trips, msg = self._hop_from(c, sigma, g, ph0, start, t_end_abs, max_dt)
                 trips[0] += n_trips
+                kk, t1 = k0, math.nan
                 if code == 0:
                     kr, p = reduce_phase(land[0])
                     kk, t1, w1 = k0 + kc + kr, p + land[1], min(w1, 0.0)
-        if code == 0:
-            kr, p = reduce_phase(t1)
-            pending = (kk + kr, p, w1)
-        elif code == 1:
-            status, bound = Status.TIME_LIMIT, "cycles"
-        else:
-            status, message = Status.FAILED, msg
+        pending, status, bound, message = _landed(code, kk, t1, w1, msg, status, bound, message)
 
         def record(k, t, w, letter, stuck=False):
             log.impact(k, t, 0.0, w, stuck)
@@ -845,13 +841,7 @@ class HeyokaEngine:
                 kt, ts = takeoff(k, ph)
                 log.departure(kt, ts, 0.0)
                 code, kk, t1, w1, msg = fly(kt, ts, 0.0)
-            if code == 0:
-                kr, p = reduce_phase(t1)
-                pending = (kk + kr, p, w1)
-            elif code == 1:
-                status, bound = Status.TIME_LIMIT, "cycles"
-            else:
-                status, message = Status.FAILED, msg
+            pending, status, bound, message = _landed(code, kk, t1, w1, msg, status, bound, message)
         _TRIPS[0] += trips[0]
         n_rec = min(len(kinds), total)
         if status == Status.TIME_LIMIT:
@@ -865,7 +855,8 @@ class HeyokaEngine:
             t_last = log.imp_k[-1] * TWO_PI + log.imp_t[-1]
         else:
             t_last = k0 * TWO_PI + ph0
-        cycles = (t_last - (k0 * TWO_PI + ph0)) / TWO_PI
+        # a run ended by the cycle bound integrated up to it
+        cycles = max_cycles if bound == "cycles" else (t_last - (k0 * TWO_PI + ph0)) / TWO_PI
         kept = tuple(dict(ch, index=ch["index"] - transient) for ch in chatters
                      if transient <= ch["index"] < total)
         return RunResult(status=status, message=message, gamma=gamma, impacts=log.build(g, transient),
@@ -1053,6 +1044,16 @@ def _to_impact(c, sigma, g, t0, t_bound, max_dt):
             continue
         return 2, None, 0.0, cycles, trips, _failure(oc, c, g)[1]
     return 2, None, 0.0, cycles, trips, "flight loop bound reached"
+
+
+def _landed(code, k, t, w, msg, status, bound, message):
+    """A flight's outcome in a bouncing run: (pending impact or None, status, bound, message)."""
+    if code == 0:
+        kr, p = reduce_phase(t)
+        return (k + kr, p, w), status, bound, message
+    if code == 1:
+        return None, Status.TIME_LIMIT, "cycles", message
+    return None, Status.FAILED, bound, msg
 
 
 def _truncate_log(log, n: int) -> None:
