@@ -186,11 +186,9 @@ def test_drag_coefficients_share_one_integrator():
     assert hey.compile_count() == before
 
 
-def test_restitution_map_step_is_refused_with_a_clear_error():
-    """r > 0 runs are integrated (below); the variational map step is r = 0 only."""
+def test_restitution_dense_output_is_refused_with_a_clear_error():
+    """r > 0 runs are integrated (below), without dense output."""
     eng = HeyokaEngine(effects=Effects(restitution=0.5))
-    with pytest.raises(ParameterError, match="restitution"):
-        eng.map_step(1.0, 2.0, impact_law=eng.impact_law)
     with pytest.raises(ParameterError, match="dense"):
         eng.run(2.0, n_impacts=3, dense=8)
 
@@ -575,3 +573,102 @@ def test_quadratic_drag_apex_inside_the_disarmed_leg(r):
     assert res.impacts.time[0] == pytest.approx(t_land, abs=1e-9)
     step = HeyokaEngine(effects=Effects(drag=Drag(law="quadratic", coefficient=kq))).map_step(ph, G)
     assert step.ok and step.phase == pytest.approx(t_land % TWO_PI, abs=1e-9)
+
+
+
+# -- the r > 0 2-D map on heyoka: map_step with the variational 2×2 Jacobian ----------------------
+
+
+@pytest.mark.parametrize("G,r", [(1.4, 0.5), (2.0, 0.5), (3.5, 0.5), (2.0, 0.9), (1.2, 0.7)])
+def test_restitution_map_step_is_the_closed_form_step(G, r):
+    """heyoka's r > 0 map step (variational flight; hops and chatter by the one rule) equals
+    restitution_step (closed-form flight, closed-form Jacobian of dynsys.step.kernel) at
+    every impact of a 200-impact run: same letter, cycles, stick; phase and w⁻ to
+    1e-12 (relative above 1 g/ω), all four derivatives to 1e-12 relative (measured
+    worst 5e-14)."""
+    from dynsys.orbits.restitution import restitution_step, run_restitution
+
+    eng = _r_engine(r)
+    b = run_restitution(G, r, 200, max_cycles=1e5)
+    seen = set()
+    for ph, w in zip(b.phase, b.v_rel):
+        ks = restitution_step(ph, w, G, r)
+        hs = eng.map_step(ph, G, relative_velocity=w)
+        assert hs.ok and ks.ok
+        k = ks.step
+        seen.add(ks.kind)
+        assert hs.stuck == k.stuck and hs.cycles == k.cycles
+        assert (hs.message == "chatter") == (ks.kind == "C")
+        assert abs(wrap(hs.phase - k.phase)) <= 1e-12
+        assert abs(hs.relative_velocity - k.relative_velocity) <= 1e-12 * max(1.0, abs(k.relative_velocity))
+        if ks.kind == "C":
+            assert hs.stick_time == pytest.approx(k.stick_time, abs=1e-12)
+        for x, y in ((hs.derivative, k.derivative), (hs.derivative_w, k.derivative_w),
+                     (hs.velocity_derivative, k.velocity_derivative),
+                     (hs.velocity_derivative_w, k.velocity_derivative_w)):
+            assert abs(x - y) <= 1e-12 * max(1.0, abs(y))
+    assert seen & {"I", "C"}
+
+
+def test_heyoka_2d_map_finds_the_closed_form_period_one_orbit():
+    """Newton on heyoka's 2-D map (solve_orbit_r with engine=heyoka) from a perturbed guess
+    finds the closed-form orbit with one impact per cycle (Γ cos φ = π(1-r)/(1+r)) to
+    1e-12, with the closed-form trace 1 + r² - Γ sin φ (1+r)² and det r² of its Jacobian."""
+    from dynsys.orbits.restitution import period_n_orbit, solve_orbit_r
+
+    for G, r in ((1.3, 0.5), (1.9, 0.3)):
+        cf = period_n_orbit(G, r, 1)
+        assert cf["genuine"]
+        o = solve_orbit_r(G, r, cf["phase"] + 0.01, cf["w_minus"] * 1.01, 1, engine=_r_engine(r))
+        assert o.converged and o.signature == "1T:I" and o.engine == "heyoka"
+        assert o.phases[0] == pytest.approx(cf["phase"], abs=1e-12)
+        assert o.relative_velocities[0] == pytest.approx(cf["w_minus"], abs=1e-12)
+        assert np.trace(o.jacobian) == pytest.approx(cf["trace"], abs=1e-12)
+        assert np.linalg.det(o.jacobian) == pytest.approx(cf["det"], abs=1e-12)
+
+
+def test_linear_drag_step_jacobian_obeys_liouville():
+    """With linear drag the flow contracts phase volume by e^{-βΔ} (divergence -β), so an
+    instantaneous step's Jacobian has det J = r² (w⁻_i / w⁻_{i+1}) e^{-βΔ} exactly (the
+    vacuum relation of docs/restitution.md times the contraction; derivation in
+    docs/engine-heyoka.md).  Checked to 1e-12 relative along a run, and on the period-1
+    orbit (w⁻ equal: det = r² e^{-2πβ})."""
+    from dynsys.orbits.restitution import period_n_orbit, solve_orbit_r
+
+    G, r = 2.0, 0.5
+    for b in (0.777, 8.0):
+        eng = _r_engine(r, Drag(law="linear", coefficient=b))
+        beta = eng.drag_coefficient
+        run = eng.run(G, n_impacts=120)
+        n_i = 0
+        for ph, w in zip(run.impacts.phase, run.impacts.v_rel):
+            st = eng.map_step(ph, G, relative_velocity=w)
+            assert st.ok
+            if st.stuck:
+                continue
+            n_i += 1
+            det = np.linalg.det(st.jacobian)
+            ref = r * r * (w / st.relative_velocity) * math.exp(-beta * st.flight_time)
+            assert det == pytest.approx(ref, rel=1e-12)
+        assert n_i >= 30
+        cf = period_n_orbit(1.3, r, 1)
+        o = solve_orbit_r(1.3, r, cf["phase"], cf["w_minus"], 1, engine=eng)
+        assert o.converged
+        assert np.linalg.det(o.jacobian) == pytest.approx(r * r * math.exp(-beta * TWO_PI), rel=1e-12)
+
+
+def test_find_orbit_with_restitution_and_drag_runs_on_heyoka_and_converges_to_drag_free():
+    """find_orbit(effects=restitution + drag) is routed to the 2-D map on heyoka; as the drag
+    coefficient falls 100x, the orbit's phases approach the drag-free (kernel) orbit's
+    100x (rate one), with the same pattern."""
+    from dynsys.orbits.returnmap import find_orbit
+
+    G, r = 2.0, 0.5
+    free = find_orbit(G, effects=Effects(restitution=r))
+    assert free.converged and free.engine == "kernel"
+    errs = []
+    for b in (1e-3, 1e-5):
+        o = find_orbit(G, effects=Effects(restitution=r, drag=Drag(law="linear", coefficient=b)))
+        assert o.converged and o.engine == "heyoka" and o.signature == free.signature
+        errs.append(np.max(np.abs(o.phases - free.phases)))
+    assert 50.0 < errs[0] / errs[1] < 200.0

@@ -905,9 +905,21 @@ class HeyokaEngine:
         vacuum this equals the closed form Δ (1 - Γ sin φ)/(-w⁻)
         (``docs/engine-heyoka.md``).
 
-        impact_law : optional
-            An impact law object with ``restitution`` 0 (the paper's inelastic
-            impact, the default); r > 0 raises ParameterError.
+        impact_law : ImpactLaw, optional
+            Default: the engine's (``effects.restitution``).  With r > 0 the
+            rebound is ``w⁺ = law.rebound(w⁻)`` and the step is one of the 2-D
+            map's (letters of :mod:`dynsys.orbits.restitution`): ``I`` (flies
+            off with w⁺ inside the window, or its hops leave), ``C`` (the hops
+            chatter: :func:`dynsys.model.chatter.follow_hops` on heyoka's
+            flights, then stick and take off at ws), ``S`` (w⁺ = 0 outside the
+            window).  The w⁻ column of the Jacobian comes from the variational
+            state ∂x/∂w₀ with w₀ = -r w⁻:
+
+                dφ'/dw⁻ = r (∂h/∂w₀)/w⁻',   dw⁻'/dw⁻ = -r (∂w/∂w₀ - ẇ(t_L) (∂h/∂w₀)/w⁻'),
+
+            (vacuum: ∂h/∂w₀ = Δ, ∂w/∂w₀ = 1, the closed form of
+            :func:`dynsys.step.kernel.derivatives`); after a stick it is 0.
+            A chatter that reaches ``max_chatter`` hops gives ``ok=False``.
 
         Returns
         -------
@@ -915,50 +927,102 @@ class HeyokaEngine:
             Phase of the next impact mod 2π (rad), cycles, its landing relative
             velocity (g/ω), flight time and stick time (rad), stuck flag and
             departure phase, and the derivatives (``derivative`` rad/rad,
-            ``velocity_derivative`` g/ω per rad; the w⁻ column is 0 for r = 0).
+            ``velocity_derivative`` g/ω per rad; the w⁻ column
+            ``derivative_w``, ``velocity_derivative_w`` is 0 for r = 0).
+            ``message`` is ``"chatter"`` for a C step (stuck after the hops).
         """
         gamma = check_gamma("gamma", gamma)
         phase = check_finite("phase", phase)
-        check_finite("relative_velocity", relative_velocity)
-        r = getattr(impact_law, "restitution", 0.0)
-        if r != 0.0:
-            raise ParameterError("impact_law", impact_law,
-                                 "restitution r > 0 is not implemented in the heyoka engine yet (r = 0 only)")
+        w_minus = check_finite("relative_velocity", relative_velocity)
+        law = self.impact_law if impact_law is None else impact_law_for(impact_law)
+        r = law.restitution
         _, phase = reduce_phase(phase)
         c = _compiled(self.options, self.effects, variational=True, factored=_factored(gamma))
-        with c.lock:
-            return self._map_step(c, phase, gamma)
+        if r == 0.0:
+            with c.lock:
+                return self._map_step(c, phase, gamma)
+        w_plus = law.rebound(min(w_minus, 0.0))
+        sigma, ws, we = self._load(c, gamma)
+        if departs_in_window(phase, ws, we) or not w_plus > 0.0:
+            with c.lock:
+                return self._map_step(c, phase, gamma, w_plus, r)
+        # outside the window with a rebound: the hops, on the plain integrator
+        cp = _compiled(self.options, self.effects, factored=_factored(gamma))
+        with cp.lock:
+            sigma_p, _, _ = self._load(cp, gamma)
+            fine = 4.0 * (we - ws) if gamma - 1.0 < NEAR_ONE_GAMMA else 0.0
+            max_dt = min(MAX_STEP, fine) if fine else MAX_STEP
+            arm = ARM_AT_ONCE if not fine else math.inf
+            kt, ts = self._takeoff(phase, gamma, ws)
 
-    def _map_step(self, c, phase, gamma):
+            def hop(t, w0):
+                t_bound = t + 2.0 * (gamma + 1.0 + w0) + TWO_PI + 10.0  # beyond any flight (as _map_step)
+                code, land, w1, kk, _, msg = self._hop(cp, sigma_p, gamma, we, t, w0, t_bound, max_dt, arm)
+                if code != 0:
+                    return False, math.nan, math.nan, msg or "no landing before the flight bound"
+                return True, kk * TWO_PI + land[0] + land[1] - t, min(w1, 0.0), ""
+
+            accel = None
+            if self.drag_law is not None:
+                def accel(t0, length, w_max):
+                    return contact_acceleration_range(t0, length, w_max, gamma, self.drag_law, self.drag_coefficient)
+
+            seq = follow_hops(hop, phase, w_minus, gamma, r, kt * TWO_PI + ts, tol=self.chatter_tol,
+                              max_impacts=self.max_chatter, acceleration=accel)
+        if seq.outcome == "left":
+            with c.lock:
+                return self._map_step(c, phase, gamma, w_plus, r, depart=True)
+        if seq.outcome != "chatter":
+            return failed_step(seq.message, stuck=False)
+        with c.lock:
+            st = self._map_step(c, phase, gamma, 0.0, r, depart=False)
+        if st.ok:
+            st = dataclasses.replace(st, stick_time=kt * TWO_PI + ts - seq.accumulation_phase, message="chatter")
+        return st
+
+    def _map_step(self, c, phase, gamma, w0=0.0, r=0.0, depart=None):
+        """The variational flight of one map step: from ``phase`` with rebound w0 (g/ω) if the
+        ball departs (``depart``; default: the window rule), else from the next take-off."""
         ta = c.ta
         st, pars = ta.state, ta.pars
         sigma, ws, we = self._load(c, gamma)
         g = gamma
         fine = 4.0 * (we - ws) if g - 1.0 < NEAR_ONE_GAMMA else 0.0
         max_dt = min(MAX_STEP, fine) if fine else MAX_STEP
-        if departs_in_window(phase, ws, we):
+        if depart is None:
+            depart = departs_in_window(phase, ws, we)
+        if depart:
             k0, dep, stuck, stick = 0, phase, False, 0.0
         else:
             k0, dep = self._takeoff(phase, g, ws)
             stuck = True
             stick = (k0 * TWO_PI - phase) + dep
-        # contact at t0 = dep; variational state: ∂x/∂x0 = I, ∂x/∂t0 = -f(x0, t0)
+            w0 = 0.0
+        # contact at t0 = dep with w0; variational state: ∂x/∂x0 = I, ∂x/∂t0 = -f(x0, t0)
+        w0_s = w0 / sigma
         quad = c.eq["par_drag_sign"]
         if quad is not None:
-            pars[quad] = 1.0 if math.cos(dep) > 0.0 else -1.0
+            pars[quad] = 1.0 if w0 + g * math.cos(dep) > 0.0 else -1.0
         ta.dtime = (dep, 0.0)
         x, f = c.x_in, c.f_out
-        x[0] = x[1] = 0.0
+        x[0], x[1] = 0.0, w0_s
         c.rhs(x, pars=pars, time=dep, outputs=f)
-        st[:] = (0.0, 0.0, 1.0, 0.0, -f[0], 0.0, 1.0, -f[1])
-        if quad is not None:
-            ta.reset_cooldowns()  # the apex event's cooldown from the previous flight
-        t_bound = dep + 2.0 * (g + 1.0) + TWO_PI + 10.0  # beyond any flight (parabola reaches -Γ)
+        st[:] = (0.0, w0_s, 1.0, 0.0, -f[0], 0.0, 1.0, -f[1])
+        ta.reset_cooldowns()  # the apex event's cooldown from the previous flight
+        # beyond any flight: the parabola from w0 reaches the plate's lowest point -Γ
+        t_bound = dep + 2.0 * (g + 1.0 + w0) + TWO_PI + 10.0
         rest = we - dep
-        if 0.0 < rest < (ARM_AT_ONCE if not fine else math.inf):
+        t_arm = None
+        if w0 > 0.0:
+            v = g + w0  # the rebound's disarmed leg (see _hop)
+            drag = 0.0 if self.drag_law is None else self.drag_coefficient * (v if self.drag_law == "linear" else v * v)
+            t_arm = dep + w0 / (2.0 * (g + 1.0 + drag))
+        elif 0.0 < rest < (ARM_AT_ONCE if not fine else math.inf):
+            t_arm = we
+        if t_arm is not None:
             pars[model.PAR_FLIGHT] = 0.0
             for _ in range(2):  # bounded: quadratic drag's apex flip, then the leg's end
-                res = ta.propagate_until(we, max_delta_t=max_dt)
+                res = ta.propagate_until(t_arm, max_delta_t=max_dt)
                 if res[0] != c.oc_apex:
                     break
                 pars[quad] = -1.0
@@ -984,19 +1048,28 @@ class HeyokaEngine:
         elif nxt < 0.0:
             k1, nxt = k1 - 1, nxt + TWO_PI
         w = w_s * sigma
+        aw = bw = 0.0
         if stuck:
             a = b = 0.0
         else:
             h_t0, w_t0 = float(st[4]), float(st[7])
             if w_s == 0.0:
                 a, b = -math.copysign(math.inf, h_t0), math.nan
+                if r:
+                    aw, bw = math.inf, math.nan
             else:
                 a = -h_t0 / w_s  # dt_L/dt0: saltation of the impact event
-                x[1] = w_s
+                x[0], x[1] = 0.0, w_s
                 c.rhs(x, pars=pars, time=t + tl, outputs=f)
                 b = (w_t0 + f[1] * a) * sigma
+                if r:
+                    # w0 = -r w⁻: the w0 column of the variational state, chained
+                    h_w0, w_w0 = float(st[3]), float(st[6])
+                    aw = r * h_w0 / w_s / sigma
+                    bw = -r * (w_w0 - f[1] * h_w0 / w_s)
         return MapStep(ok=True, phase=nxt, cycles=k0 + k1, relative_velocity=w, flight_time=delta, stuck=stuck,
                        stick_time=stick, departure_phase=dep, derivative=a, velocity_derivative=b,
+                       derivative_w=aw, velocity_derivative_w=bw,
                        message="grazing landing" if w_s == 0.0 else "")
 
 

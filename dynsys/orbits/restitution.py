@@ -234,8 +234,31 @@ def restitution_step(phase: float, w_minus: float, gamma: float, r: float, *, ta
     return _instant(gamma, r, ph, 0.0, tau_s, k_dep=k, kind="S", stick=(k * TWO_PI - ph) + ts, dep=ts)
 
 
-def _first_impact(gamma: float, start: Start, tau_s: float):
+def _engine_step(engine, phase: float, w_minus: float, gamma: float) -> RestitutionStep:
+    """One step of the map on an engine's ``map_step`` (its impact law, its flights: e.g.
+    heyoka with restitution and drag, where no closed form exists).  The letter is read
+    from the step: not stuck ``I``, stuck after a chatter (message ``"chatter"``) ``C``,
+    else ``S``."""
+    st = engine.map_step(phase, gamma, relative_velocity=w_minus)
+    kind = "I" if not st.stuck else ("C" if st.message == "chatter" else "S")
+    return RestitutionStep(st, kind, None)
+
+
+def _step(gamma, r, ph, w, tau_s, tol=CHATTER_TOL, engine=None) -> RestitutionStep:
+    """The map step: the closed-form :func:`restitution_step`, or ``engine``'s."""
+    if engine is None:
+        return restitution_step(ph, w, gamma, r, tau_s=tau_s, tol=tol)
+    return _engine_step(engine, ph, w, gamma)
+
+
+def _first_impact(gamma: float, start: Start, tau_s: float, engine=None):
     """(ok, cycle, phase, w⁻, message) of the first impact from ``start`` (rad, g/ω)."""
+    if engine is not None:
+        res = engine.run(gamma, n_impacts=1, start=start)
+        if not res.ok or len(res.impacts) == 0:
+            return False, 0, math.nan, math.nan, res.message or f"{engine.name} run recorded no impact"
+        rec = res.impacts
+        return True, int(rec.cycle[0]), float(rec.phase[0]), float(rec.v_rel[0]), ""
     k0, p0 = reduce_phase(start.phase)
     if start.height is not None and start.height == 0.0 and start.velocity < 0.0:
         return True, k0, p0, start.velocity, ""
@@ -255,13 +278,13 @@ def _first_impact(gamma: float, start: Start, tau_s: float):
     return True, kd + k1, ph, w1, ""
 
 
-def _settle(gamma: float, r: float, start: Start, transient: int, tau_s: float):
+def _settle(gamma: float, r: float, start: Start, transient: int, tau_s: float, engine=None):
     """(ok, phase, w⁻, message) after ``transient`` map steps from the first impact of ``start``."""
-    ok, _, ph, w, msg = _first_impact(gamma, start, tau_s)
+    ok, _, ph, w, msg = _first_impact(gamma, start, tau_s, engine)
     if not ok:
         return False, ph, w, msg
     for _ in range(transient):
-        s = restitution_step(ph, w, gamma, r, tau_s=tau_s)
+        s = _step(gamma, r, ph, w, tau_s, engine=engine)
         if not s.ok:
             return False, ph, w, s.step.message
         ph, w = s.step.phase, s.step.relative_velocity
@@ -443,6 +466,9 @@ class RestitutionOrbit:
         The monodromy matrix ∏ J_i (2×2).
     residual : float
         max(|Δφ| wrapped (rad), |Δw|/max(1, |w|)) of one period (w in g/ω).
+    engine : str
+        Whose steps these are: ``"kernel"`` (the closed-form flight) or the engine
+        passed to :func:`find_orbit_r` (e.g. ``"heyoka"`` with drag).
     """
 
     gamma: float
@@ -459,6 +485,7 @@ class RestitutionOrbit:
     multipliers: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0, complex))
     jacobian: np.ndarray = dataclasses.field(default_factory=lambda: np.full((2, 2), np.nan))
     residual: float = math.nan
+    engine: str = "kernel"
 
     @property
     def signature(self) -> str:
@@ -480,12 +507,12 @@ class RestitutionOrbit:
         return 1.0 + j[0, 0] + j[1, 1] + (j[0, 0] * j[1, 1] - j[0, 1] * j[1, 0])
 
 
-def _compose(gamma, r, phi, w, m, tau_s, tol=CHATTER_TOL):
+def _compose(gamma, r, phi, w, m, tau_s, tol=CHATTER_TOL, engine=None):
     """m steps from (phi, w): (ok, steps, J, phase_abs, w_end, message)."""
     steps, J = [], np.eye(2)
     p, k, ww = phi, 0, w
     for _ in range(m):
-        s = restitution_step(p, ww, gamma, r, tau_s=tau_s, tol=tol)
+        s = _step(gamma, r, p, ww, tau_s, tol, engine)
         if not s.ok:
             return False, steps, J, math.nan, math.nan, s.step.message
         steps.append(s)
@@ -496,7 +523,8 @@ def _compose(gamma, r, phi, w, m, tau_s, tol=CHATTER_TOL):
 
 
 def solve_orbit_r(gamma: float, restitution: float, phase: float, w_minus: float, m: int, *,
-                  tol: float = ORBIT_TOL, max_iter: int = NEWTON_MAX_ITER, keep_pattern: bool = True) -> RestitutionOrbit:
+                  tol: float = ORBIT_TOL, max_iter: int = NEWTON_MAX_ITER, keep_pattern: bool = True,
+                  engine=None) -> RestitutionOrbit:
     """Periodic orbit of m steps near (phase, w⁻) by Newton's method with the exact 2×2 Jacobian.
 
     Parameters
@@ -513,6 +541,9 @@ def solve_orbit_r(gamma: float, restitution: float, phase: float, w_minus: float
         Bound on Newton iterations (the status says when it is reached).
     keep_pattern : bool
         Fail if an iterate changes the pattern of the first one.
+    engine : Engine, optional
+        Take the steps and their Jacobians from ``engine.map_step`` (its impact law
+        must be r = ``restitution``; e.g. heyoka with drag) instead of the closed form.
 
     Returns
     -------
@@ -524,7 +555,7 @@ def solve_orbit_r(gamma: float, restitution: float, phase: float, w_minus: float
     x = np.array([reduce_phase(phase)[1], float(w_minus)])
     pattern0 = None
     for it in range(max_iter + 1):
-        ok, steps, J, p_end, w_end, msg = _compose(gamma, r, x[0], x[1], m, tau_s)
+        ok, steps, J, p_end, w_end, msg = _compose(gamma, r, x[0], x[1], m, tau_s, engine=engine)
         if not ok:
             return RestitutionOrbit(gamma, r, False, OrbitStatus.NEWTON_FAILED, f"step failed: {msg}")
         pattern = "".join(s.kind for s in steps)
@@ -555,11 +586,12 @@ def solve_orbit_r(gamma: float, restitution: float, phase: float, w_minus: float
         # canonical rotation (as for r = 0): the sticking step (C or S) last
         st = steps[last].step
         x = np.array([st.phase, st.relative_velocity])
-        ok, steps, J, p_end, w_end, msg = _compose(gamma, r, x[0], x[1], m, tau_s)
+        ok, steps, J, p_end, w_end, msg = _compose(gamma, r, x[0], x[1], m, tau_s, engine=engine)
         if not ok:
             return RestitutionOrbit(gamma, r, False, OrbitStatus.NEWTON_FAILED, f"step failed: {msg}")
         res = max(abs(_wrap(p_end - x[0])), abs(w_end - x[1]) / max(1.0, abs(x[1])))
-    return _orbit_record(gamma, r, x, steps, J, res)
+    orb = _orbit_record(gamma, r, x, steps, J, res)
+    return orb if engine is None else dataclasses.replace(orb, engine=engine.name)
 
 
 def _orbit_record(gamma, r, x, steps, J, res):
@@ -588,12 +620,17 @@ def _orbit_record(gamma, r, x, steps, J, res):
 
 
 def find_orbit_r(gamma: float, restitution: float, *, max_period: int = 64, transient: int = 2000,
-                 start: Start | None = None, tol: float = ORBIT_TOL) -> RestitutionOrbit:
+                 start: Start | None = None, tol: float = ORBIT_TOL, engine=None) -> RestitutionOrbit:
     """The attracting periodic orbit reached from ``start`` (default: rest at phase 0).
 
     Runs ``transient`` steps of the map, looks for the smallest number of steps m
     (period <= ``max_period`` plate cycles) after which the state repeats to 1e-7,
     and refines the orbit with :func:`solve_orbit_r`.
+
+    ``engine`` (optional): take the first impact, the steps and their Jacobians
+    from that engine (``engine.run``, ``engine.map_step``; its impact law must be
+    r = ``restitution``), e.g. :class:`dynsys.engines.heyoka.HeyokaEngine` with
+    restitution and drag, which has no closed form.
 
     Returns
     -------
@@ -604,13 +641,13 @@ def find_orbit_r(gamma: float, restitution: float, *, max_period: int = 64, tran
     check_positive_int("max_period", max_period)
     start = Start() if start is None else start
     tau_s = takeoff_phase(gamma)
-    ok, ph, w, msg = _settle(gamma, r, start, transient, tau_s)
+    ok, ph, w, msg = _settle(gamma, r, start, transient, tau_s, engine)
     if not ok:
         return RestitutionOrbit(gamma, r, False, OrbitStatus.RUN_FAILED, msg)
     x0 = (ph, w)
     cyc = 0
     for m in range(1, 4 * max_period + 1):
-        s = restitution_step(ph, w, gamma, r, tau_s=tau_s)
+        s = _step(gamma, r, ph, w, tau_s, engine=engine)
         if not s.ok:
             return RestitutionOrbit(gamma, r, False, OrbitStatus.RUN_FAILED, s.step.message)
         ph, w = s.step.phase, s.step.relative_velocity
@@ -618,7 +655,7 @@ def find_orbit_r(gamma: float, restitution: float, *, max_period: int = 64, tran
         if cyc > max_period:
             break
         if abs(_wrap(ph - x0[0])) < 1e-7 and abs(w - x0[1]) < 1e-7 * max(1.0, abs(w)):
-            orb = solve_orbit_r(gamma, r, x0[0], x0[1], m, tol=tol)
+            orb = solve_orbit_r(gamma, r, x0[0], x0[1], m, tol=tol, engine=engine)
             if orb.converged:
                 return orb
             return dataclasses.replace(orb, status=OrbitStatus.NEWTON_FAILED)

@@ -720,8 +720,9 @@ def find_orbit(gamma: float, *, max_period: int | None = None, transient: int = 
     effects : Effects, optional
         The model's effects (default: the paper's).  Restitution r > 0 makes the
         map 2-D: the search is :func:`dynsys.orbits.restitution.find_orbit_r`
-        (its result carries both multipliers and marks chattering).  Drag has no
-        closed form: the engine is heyoka built with the drag term.
+        (its result carries both multipliers and marks chattering); with drag as
+        well its steps and Jacobians are heyoka's (``HeyokaEngine.map_step``).
+        Drag has no closed form: the engine is heyoka built with the drag term.
 
     Returns
     -------
@@ -731,13 +732,15 @@ def find_orbit(gamma: float, *, max_period: int | None = None, transient: int = 
     gamma = check_gamma("gamma", gamma)
     if effects is not None and not effects.is_paper:
         if effects.restitution > 0.0:
-            if effects.drag is not None:
-                raise ParameterError("effects", effects, "periodic orbits with restitution and drag together are not "
-                                                         "implemented (no 2-D map with drag); runs are: "
-                                                         "HeyokaEngine(effects=...).run (docs/engine-heyoka.md)")
             from dynsys.orbits.restitution import find_orbit_r
 
             kw = {} if transient == TRANSIENT else {"transient": transient}
+            if effects.drag is not None:
+                # no closed form: the 2-D map's steps and Jacobians are heyoka's (map_step, r > 0)
+                eng = resolve_engine("heyoka" if engine is None else engine, effects)
+                orb = find_orbit_r(gamma, effects.restitution, max_period=max_period or MAX_PERIOD_R,
+                                   start=_as_start(start), tol=tol, engine=eng, **kw)
+                return dataclasses.replace(orb, engine=eng.name)
             return find_orbit_r(gamma, effects.restitution, max_period=max_period or MAX_PERIOD_R, start=start,
                                 tol=tol, **kw)
         engine = resolve_engine("heyoka" if engine is None else engine, effects)
