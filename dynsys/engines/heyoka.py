@@ -26,6 +26,13 @@ event is armed at once if tau_e - φ >= :data:`ARM_AT_ONCE`.  Later departures
 second round trip), where h > 0 and h' > 0 make the start of the next step
 regular.
 
+Restitution r > 0 (``docs/engine-heyoka.md``): the impact law's rebound
+``w⁺ = -r w⁻`` starts the next flight from contact with w⁺ > 0; the impact event
+is disarmed for ``w⁺/(2A)`` (A >= |h''|), after which the gap is regular.
+Outside the take-off window the hops are followed by the one chatter rule
+(:func:`dynsys.model.chatter.follow_hops`) with this engine's flights; with drag
+its bound uses :func:`dynsys.model.drag.contact_acceleration_range`.
+
 Compile once: one integrator per (tol, high_accuracy, drag law) per process,
 reused for every Γ and coefficient (Γ, tau_s, tau_e, 1/σ and the drag
 coefficient are ``hy.par`` runtime parameters); a second, variational one
@@ -247,7 +254,8 @@ class HeyokaEngine:
         compiled into the system; its coefficient is made dimensionless with
         ``frequency_hz`` and ``g``.  Restitution r > 0: :meth:`run` integrates
         every flight and hop, chattering by :mod:`dynsys.model.chatter` (see
-        ``docs/engine-heyoka.md``); :meth:`map_step` is r = 0 only.
+        ``docs/engine-heyoka.md``); :meth:`map_step` is the 2-D map
+        step with its 2×2 variational Jacobian.
     frequency_hz, g : float
         Drive frequency (Hz) and gravity (m/s²) for the drag coefficient's
         conversion (defaults: the paper's 20 Hz and standard gravity).

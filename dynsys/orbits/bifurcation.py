@@ -1208,8 +1208,8 @@ def cascade(band: int | None = None, *, grid_step: float = GRID_STEP, engine=Non
         if effects.restitution > 0.0:
             if effects.drag is not None:
                 raise ParameterError("effects", effects, "the cascade with restitution and drag together is not "
-                                                         "implemented (no 2-D map with drag); runs are: "
-                                                         "HeyokaEngine(effects=...).run (docs/engine-heyoka.md)")
+                                                         "implemented; its runs (HeyokaEngine(effects=...).run) and "
+                                                         "orbits (find_orbit(effects=...)) are (docs/engine-heyoka.md)")
             from dynsys.orbits.restitution import cascade_r
 
             return cascade_r(effects.restitution, n=1 if band is None else check_positive_int("band", band))
