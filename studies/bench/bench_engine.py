@@ -73,7 +73,8 @@ non-chattering attractor (3.5), long chaotic flights (r = 0.9, 0.99)."""
 
 def bench_restitution(n_impacts: int, repeats: int):
     """Rows (Γ, r, µs kernel, µs heyoka, heyoka/kernel, µs linear drag, µs quadratic drag,
-    trips per impact, chatters, hops per chatter) for :data:`RESTITUTION_CASES`."""
+    trips per impact, chatters, hops per chatter, |Δt| over 50 impacts, the three statuses,
+    µs per map step: restitution_step, heyoka map_step) for :data:`RESTITUTION_CASES`."""
     from dynsys.orbits.restitution import run_restitution
 
     def best(fn):
@@ -99,6 +100,14 @@ def bench_restitution(n_impacts: int, repeats: int):
             e.run(G, n_impacts=2)
             td, rd = best(lambda: e.run(G, n_impacts=n_impacts, max_cycles=mc))
             drag[law] = (td / len(rd.impacts) * 1e6, rd.status.value)
+        # one step of the 2-D map with its Jacobian, from the same impacts: restitution_step
+        # (closed form) vs HeyokaEngine.map_step (variational integrator)
+        from dynsys.orbits.restitution import restitution_step
+
+        pts = list(zip(rk.phase[:300], rk.v_rel[:300]))
+        tks, _ = best(lambda: [restitution_step(p, w, G, r) for p, w in pts])
+        ths, _ = best(lambda: [eng.map_step(p, G, relative_velocity=w) for p, w in pts])
+        map_us = (tks / len(pts) * 1e6, ths / len(pts) * 1e6)
         n_ch = len(rh.chatters)
         hops = float(np.mean([c["hops"] for c in rh.chatters])) if n_ch else 0.0
         nk, nh = len(rk), len(rh.impacts)
@@ -106,24 +115,25 @@ def bench_restitution(n_impacts: int, repeats: int):
         dt50 = float(np.max(np.abs(rh.impacts.time[:m] - rk.time[:m])))
         rows.append((G, r, tk / nk * 1e6, th / nh * 1e6, (th / nh) / (tk / nk), drag["linear"][0],
                      drag["quadratic"][0], trips, n_ch, hops, dt50, rh.status.value, drag["linear"][1],
-                     drag["quadratic"][1]))
+                     drag["quadratic"][1], map_us[0], map_us[1]))
     return rows
 
 
 def print_restitution(rows, fh=None):
     hdr = (f"{'Γ':>4} {'r':>5} {'kernel µs':>10} {'heyoka µs':>10} {'hey/kern':>9} {'lin µs':>8} {'lin/0':>6} "
-           f"{'quad µs':>8} {'quad/0':>6} {'trips':>6} {'chatters':>8} {'hops':>6} {'|Δt| 50':>8}")
+           f"{'quad µs':>8} {'quad/0':>6} {'trips':>6} {'chatters':>8} {'hops':>6} {'|Δt| 50':>8} {'map k':>7} {'map h':>7}")
     print(hdr + "   (µs per impact, exact hops counted; lin/0, quad/0: drag cost / heyoka drag-free)")
     for x in rows:
         print(f"{x[0]:4.1f} {x[1]:5.2f} {x[2]:10.2f} {x[3]:10.2f} {x[4]:9.2f} {x[5]:8.2f} {x[5] / x[3]:6.2f} "
-              f"{x[6]:8.2f} {x[6] / x[3]:6.2f} {x[7]:6.2f} {x[8]:8d} {x[9]:6.1f} {x[10]:8.1e}"
+              f"{x[6]:8.2f} {x[6] / x[3]:6.2f} {x[7]:6.2f} {x[8]:8d} {x[9]:6.1f} {x[10]:8.1e} {x[14]:7.1f} {x[15]:7.1f}"
               + ("" if x[11] == x[12] == x[13] == "completed" else f"  status {x[11]}/{x[12]}/{x[13]}"))
     if fh is not None:
-        fh.write("| Γ | r | kernel (run_restitution) µs/impact | heyoka µs/impact | heyoka / kernel | heyoka + linear drag µs | linear / drag-free | heyoka + quadratic drag µs | quadratic / drag-free | propagate calls per impact | chatters | exact hops per chatter | max \|Δt\| first 50 impacts (rad) |\n")
-        fh.write("|---|---|---|---|---|---|---|---|---|---|---|---|---|\n")
+        fh.write("| Γ | r | kernel (run_restitution) µs/impact | heyoka µs/impact | heyoka / kernel | heyoka + linear drag µs | linear / drag-free | heyoka + quadratic drag µs | quadratic / drag-free | propagate calls per impact | chatters | exact hops per chatter | max \|Δt\| first 50 impacts (rad) | map step µs (a C step includes its hops): restitution_step | map step µs: heyoka map_step |\n")
+        fh.write("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n")
         for x in rows:
             fh.write(f"| {x[0]:.1f} | {x[1]:.2f} | {x[2]:.2f} | {x[3]:.2f} | {x[4]:.2f} | {x[5]:.2f} | {x[5] / x[3]:.2f} | "
-                     f"{x[6]:.2f} | {x[6] / x[3]:.2f} | {x[7]:.2f} | {x[8]} | {x[9]:.1f} | {x[10]:.1e} |\n")
+                     f"{x[6]:.2f} | {x[6] / x[3]:.2f} | {x[7]:.2f} | {x[8]} | {x[9]:.1f} | {x[10]:.1e} | "
+                     f"{x[14]:.1f} | {x[15]:.1f} |\n")
 
 
 def main(argv=None):
