@@ -672,3 +672,21 @@ def test_find_orbit_with_restitution_and_drag_runs_on_heyoka_and_converges_to_dr
         assert o.converged and o.engine == "heyoka" and o.signature == free.signature
         errs.append(np.max(np.abs(o.phases - free.phases)))
     assert 50.0 < errs[0] / errs[1] < 200.0
+
+
+def test_restitution_grazing_inside_the_window():
+    """Hard case: a flight tangent to the plate inside the window (w⁻ = 0 there: w⁺ = 0 and
+    the ball goes on along the same parabola).  heyoka does not report the double root
+    (its gap does not change sign), so its first impact is the next genuine one, that of
+    the flight from contact at the tangency (closed-form kernel run, r = 0 from rest
+    there); 1e-7 rad is the √ε resolution of a double root in the start state."""
+    from dynsys.step.flight import Flight
+
+    G, r, phi_l = 3.0, 0.5, 1.2
+    fl = Flight(G, phi_l)
+    t0 = phi_l - 0.5
+    start = Start(phase=t0, height=fl.gap(t0 - phi_l), velocity=fl.gap_rate(t0 - phi_l))
+    a = _r_engine(r).run(G, n_impacts=5, start=start)
+    ref = ClosedFormEngine().run(G, n_impacts=1, start=Start(phase=phi_l))
+    assert a.ok and len(a.impacts) == 5
+    assert abs(a.impacts.time[0] - ref.impacts.time[0]) < 1e-7

@@ -702,6 +702,18 @@ class HeyokaEngine:
         code, land, w1, cycles, n, msg = _to_impact(c, sigma, g, t0, t_bound, max_dt)
         return code, land, w1, cycles, trips + n, msg
 
+    def _chatter_acceleration(self, gamma: float):
+        """The chatter rule's acceleration bounds for this engine's flight: None in vacuum
+        (the rule's own), else :func:`dynsys.model.drag.contact_acceleration_range` with the drag."""
+        if self.drag_law is None:
+            return None
+        law, coef = self.drag_law, self.drag_coefficient
+
+        def accel(t0, length, w_max):
+            return contact_acceleration_range(t0, length, w_max, gamma, law, coef)
+
+        return accel
+
     def _run_bouncing(self, c, gamma, n_impacts, transient, start, max_cycles, law: ImpactLaw) -> RunResult:
         """A run with restitution r > 0 (``docs/engine-heyoka.md``).
 
@@ -730,12 +742,7 @@ class HeyokaEngine:
         chatters: list[dict] = []
         status, message, bound = Status.COMPLETED, "", ""
         trips = [0]
-        law_d, coef = self.drag_law, self.drag_coefficient
-
-        def accel(t0, length, w_max):
-            return contact_acceleration_range(t0, length, w_max, g, law_d, coef)
-
-        accel = None if law_d is None else accel
+        accel = self._chatter_acceleration(g)
 
         def fly(k, t0, w0):
             """Flight from (cycle k, frame time t0): (code, k, t_landing, w⁻, msg)."""
@@ -970,13 +977,8 @@ class HeyokaEngine:
                     return False, math.nan, math.nan, msg or "no landing before the flight bound"
                 return True, kk * TWO_PI + land[0] + land[1] - t, min(w1, 0.0), ""
 
-            accel = None
-            if self.drag_law is not None:
-                def accel(t0, length, w_max):
-                    return contact_acceleration_range(t0, length, w_max, gamma, self.drag_law, self.drag_coefficient)
-
             seq = follow_hops(hop, phase, w_minus, gamma, r, kt * TWO_PI + ts, tol=self.chatter_tol,
-                              max_impacts=self.max_chatter, acceleration=accel)
+                              max_impacts=self.max_chatter, acceleration=self._chatter_acceleration(gamma))
         if seq.outcome == "left":
             with c.lock:
                 return self._map_step(c, phase, gamma, w_plus, r, depart=True)
