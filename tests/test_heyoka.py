@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from dynsys import ParameterError, Start, simulate
+from dynsys.model.records import Status
 from dynsys.engines.kernel import KernelEngine as ClosedFormEngine
 from dynsys.engines.heyoka import HeyokaEngine
 from dynsys.config.effects import Drag, Effects
@@ -185,9 +186,11 @@ def test_drag_coefficients_share_one_integrator():
     assert hey.compile_count() == before
 
 
-def test_restitution_is_refused_with_a_clear_error():
-    with pytest.raises(ParameterError, match="restitution"):
-        HeyokaEngine(effects=Effects(restitution=0.5))
+def test_restitution_dense_output_is_refused_with_a_clear_error():
+    """r > 0 runs are integrated (below), without dense output."""
+    eng = HeyokaEngine(effects=Effects(restitution=0.5))
+    with pytest.raises(ParameterError, match="dense"):
+        eng.run(2.0, n_impacts=3, dense=8)
 
 
 def test_simulate_takes_effects():
@@ -366,3 +369,324 @@ def test_a_custom_impact_law_takes_the_general_path_with_the_same_result():
         b = HEY.run(G, n_impacts=200)
         assert np.array_equal(a.impacts.stuck, b.impacts.stuck)
         assert np.max(np.abs(a.impacts.time - b.impacts.time)) < 1e-12
+
+
+# -- restitution r > 0 (issue 11): every flight and hop a heyoka flight, the one chatter rule ----------
+
+
+def _r_engine(r, drag=None, **kw):
+    return HeyokaEngine(effects=Effects(restitution=r, drag=drag), **kw)
+
+
+def _assert_chatters_agree(a, b):
+    """Same chatters (index, exact hops, take-off); accumulation phases within the rule's bound.
+
+    The two sides' accumulation phases are each within their error bound (C2) of
+    the true one, so they differ by at most the sum of the bounds (plus the
+    1e-12 rad of the exact hops that precede them).
+    """
+    assert len(a.chatters) == len(b.chatters)
+    for ca, cb in zip(a.chatters, b.chatters):
+        assert ca["index"] == cb["index"] and ca["hops"] == cb["hops"]
+        assert ca["error_bound"] <= 1e-12
+        assert abs(ca["accumulation_phase"] - cb["accumulation_phase"]) <= ca["error_bound"] + cb["error_bound"] + 1e-12
+        assert ca["takeoff_phase"] == pytest.approx(cb["takeoff_phase"], abs=1e-12)
+
+
+@pytest.mark.parametrize("G", [1.4, 2.0])
+def test_restitution_runs_agree_with_the_kernel_impact_by_impact(G):
+    """r = 0.5 from rest: heyoka's impacts (exact hops included) equal run_restitution's to
+    <= 1e-12 rad, over chattering and non-chattering stretches (Γ = 1.4 and 2 chatter
+    every few impacts; both attract, so rounding differences do not grow)."""
+    from dynsys.orbits.restitution import run_restitution
+
+    a = _r_engine(0.5).run(G, n_impacts=300)
+    b = run_restitution(G, 0.5, 300)
+    assert a.ok and b.status == Status.COMPLETED and a.bound_reached == ""
+    assert len(a.impacts) == len(b) == 300
+    assert np.max(np.abs(a.impacts.time - b.time)) <= 1e-12
+    assert np.max(np.abs(a.impacts.v_rel - b.v_rel)) <= 1e-12
+    assert len(a.chatters) >= 5  # the runs do chatter (else the test would not test the rule)
+    _assert_chatters_agree(a, b)
+    # the impact ending a chatter sticks, and its take-off is the chatter's
+    for ch in a.chatters:
+        j = ch["index"] + ch["hops"]
+        if j < 300:
+            assert a.impacts.stuck[j]
+            assert a.impacts.takeoff_time[j] == pytest.approx(ch["takeoff_phase"], abs=1e-12)
+
+
+@pytest.mark.parametrize("G", [1.4, 2.0])
+def test_restitution_099_chatter_is_bounded_and_agrees_hop_by_hop(G):
+    """r = 0.99, a slow impact outside the window: ~1400-1500 exact hops, then the jump
+    (bound <= 1e-12 rad), the stick and the take-off; every hop equals the kernel's to
+    <= 1e-12 rad, through the take-off and the flight after it (the motion is chaotic
+    afterwards, so later impacts are compared one step at a time, below)."""
+    from dynsys.orbits.restitution import run_restitution
+
+    s = Start(phase=4.0, height=0.0, velocity=-0.01)
+    b = run_restitution(G, 0.99, 2000, start=s)
+    a = _r_engine(0.99).run(G, n_impacts=2000, start=s)
+    assert a.ok and len(a.chatters) >= 1
+    first = a.chatters[0]
+    assert first["index"] == 0 and first["hops"] > 1000
+    j = first["hops"] + 2  # the chatter's hops, the flight from the take-off, the next one
+    assert np.max(np.abs(a.impacts.time[:j] - b.time[:j])) <= 1e-12
+    ca, cb = a.chatters[0], b.chatters[0]
+    assert ca["hops"] == cb["hops"] and ca["error_bound"] <= 1e-12
+    assert abs(ca["accumulation_phase"] - cb["accumulation_phase"]) <= ca["error_bound"] + cb["error_bound"] + 1e-12
+
+
+def test_restitution_099_one_step_agreement_in_the_chaotic_regime():
+    """Γ = 2, r = 0.99 is chaotic (rounding grows ~10x per impact), so the runs are compared
+    one map step at a time: heyoka started at each of the kernel's impacts lands at the
+    kernel's next impact to 1e-12 rad per plate cycle of flight: flights here last up to
+    ~170 rad (27 cycles, |w⁻| up to 75 g/ω), and both sides' rounding grows with the
+    flight (measured worst 1.7e-13 rad per cycle, 2.1e-12 rad on a 152 rad flight)."""
+    from dynsys.orbits.restitution import run_restitution
+
+    G, r = 2.0, 0.99
+    b = run_restitution(G, r, 201, max_cycles=1e5)
+    eng = _r_engine(r)
+    for i in range(200):
+        a = eng.run(G, n_impacts=2, start=Start(phase=float(b.phase[i]), height=0.0, velocity=float(b.v_rel[i])),
+                    max_cycles=1e4)
+        assert a.ok
+        da = a.impacts.time[1] - a.impacts.time[0]
+        db = b.time[i + 1] - b.time[i]
+        assert abs(da - db) <= 1e-12 * max(1.0, db / TWO_PI)
+        assert abs(a.impacts.v_rel[1] - b.v_rel[i + 1]) <= 1e-12 * max(1.0, abs(b.v_rel[i + 1]))
+
+
+def test_restitution_tiny_r_converges_to_the_paper_model_at_rate_one():
+    """r -> 0: the runs approach the r = 0 model's (the kernel's) linearly in r.
+
+    At Γ = 1.4, 2 the impacts that chatter jump at once (C1 gives an accumulation
+    O(r) after the impact, bound O(r²)), so the impacts coincide; at Γ = 3.5 (a
+    band-1 orbit with instantaneous collisions) the rebound r|w⁻| shifts each
+    landing by O(r): the error falls 100x per 100x in r."""
+    ref = {G: ClosedFormEngine().run(G, n_impacts=300) for G in (1.4, 2.0, 3.5)}
+    for G in (1.4, 2.0):
+        a = _r_engine(1e-12).run(G, n_impacts=300)
+        assert a.ok
+        assert np.max(np.abs(a.impacts.time - ref[G].impacts.time)) <= 1e-12
+        assert np.array_equal(a.impacts.stuck, ref[G].impacts.stuck)
+    errs = []
+    for r in (1e-8, 1e-10, 1e-12):
+        a = _r_engine(r).run(3.5, n_impacts=300)
+        errs.append(np.max(np.abs(a.impacts.time - ref[3.5].impacts.time)))
+    assert errs[2] <= 1e-10
+    for e0, e1 in zip(errs, errs[1:]):
+        assert 50.0 < e0 / e1 < 200.0
+
+
+def test_restitution_chatter_bound_is_reached_honestly():
+    """A chatter needing more than max_chatter exact hops ends the run FAILED, says why."""
+    s = Start(phase=4.0, height=0.0, velocity=-0.01)
+    a = _r_engine(0.99, max_chatter=50).run(1.4, n_impacts=2000, start=s)
+    assert a.status == Status.FAILED and a.bound_reached == "chatter"
+    assert "50 exact hops" in a.message
+    assert len(a.impacts) == 51  # the impact and the 50 hops computed
+
+
+def test_restitution_cycle_bound_is_reached_honestly():
+    a = _r_engine(0.5).run(2.0, n_impacts=10_000, max_cycles=20.0)
+    assert a.status == Status.TIME_LIMIT and a.bound_reached == "cycles"
+    assert a.cycles == 20.0 and "20" in a.message and len(a.impacts) < 10_000
+
+
+@pytest.mark.parametrize("law", ["linear", "quadratic"])
+def test_restitution_with_drag_converges_to_the_drag_free_run(law):
+    """Restitution + drag (no closed form): as the coefficient -> 0 the run converges to
+    the drag-free r > 0 run at rate one (error ∝ coefficient, 10x per decade), with the
+    same chatters, every one jumped with bound <= 1e-12 rad."""
+    G, r = 1.4, 0.5
+    free = _r_engine(r).run(G, n_impacts=60)
+    errs = []
+    for cf in (1e-3, 1e-4, 1e-5):
+        a = _r_engine(r, Drag(law=law, coefficient=cf)).run(G, n_impacts=60)
+        assert a.ok and len(a.chatters) == len(free.chatters) >= 3
+        assert all(ch["error_bound"] <= 1e-12 for ch in a.chatters)
+        assert a.engine == "heyoka"
+        errs.append(np.max(np.abs(a.impacts.time[:40] - free.impacts.time[:40])))
+    for e0, e1 in zip(errs, errs[1:]):
+        assert 8.0 < e0 / e1 < 12.5
+
+
+def test_drag_acceleration_bounds_hold():
+    """contact_acceleration_range (the chatter rule's bound with drag) brackets the relative
+    acceleration Γ sin τ - 1 - D(Γ cos τ + w) sampled over the interval and velocities."""
+    from dynsys.model.drag import contact_acceleration_range
+
+    G = 2.0
+    for law, cf in (("linear", 0.05), ("quadratic", 0.05)):
+        for t0, L, wm in ((4.0, 0.3, 0.01), (1.0, 2.5, 0.2), (5.9, 0.8, 0.0)):
+            lo, hi = contact_acceleration_range(t0, L, wm, G, law, cf)
+            t, w = np.meshgrid(np.linspace(t0, t0 + L, 801), np.linspace(-wm, wm, 21))
+            v = G * np.cos(t) + w
+            d = cf * v if law == "linear" else cf * np.abs(v) * v
+            a = G * np.sin(t) - 1.0 - d
+            assert lo <= a.min() + 1e-15 and a.max() <= hi + 1e-15
+            # the linear law's range is exact: the samples come within the grid's resolution
+            if law == "linear":
+                assert a.min() - lo < 1e-4 and hi - a.max() < 1e-4
+
+
+def test_engine_choice_for_restitution_and_drag():
+    """The model picks the engine: the kernel's r > 0 map where a closed form is exact,
+    heyoka where none is (restitution + drag)."""
+    from dynsys.engines.protocol import default_engine_name, engine_for
+
+    assert default_engine_name(Effects(restitution=0.5)) == "kernel"
+    both = Effects(restitution=0.5, drag=Drag(law="linear", coefficient=0.1))
+    assert default_engine_name(both) == "heyoka"
+    eng = engine_for(default_engine_name(both), effects=both)
+    assert isinstance(eng, HeyokaEngine) and eng.impact_law.restitution == 0.5
+    res = simulate(2.0, n_impacts=50, effects=both)
+    assert res.ok and res.engine == "heyoka" and len(res.chatters) >= 1
+
+
+@pytest.mark.parametrize("r", [0.0, 0.5])
+def test_quadratic_drag_apex_inside_the_disarmed_leg(r):
+    """Γ = 1.2: a take-off late in the window but before π/2 flies disarmed to tau_e, and the
+    ball's apex (v = 0, where quadratic drag flips sign: heyoka's apex event) falls inside
+    that leg.  The run and the map step go through it (they used to stop with the apex
+    outcome); the landing equals scipy's DOP853 at rtol 1e-12 to 1e-9 rad (scipy's error)."""
+    from scipy.integrate import solve_ivp
+
+    G, ph, kq = 1.2, 1.5, 0.41
+    eng = HeyokaEngine(effects=Effects(restitution=r, drag=Drag(law="quadratic", coefficient=kq)))
+    res = eng.run(G, n_impacts=3, start=Start(phase=ph))
+    assert res.ok, res.message
+    kappa = eng.drag_coefficient
+
+    def f(t, y):  # absolute ball height y and velocity v
+        return [y[1], -1.0 - kappa * abs(y[1]) * y[1]]
+
+    def gap(t, y):
+        return y[0] - G * math.sin(t)
+
+    gap.terminal, gap.direction = True, -1
+    sol = solve_ivp(f, (ph, ph + 20.0), [G * math.sin(ph), G * math.cos(ph)], method="DOP853", rtol=1e-12,
+                    atol=1e-14, events=gap, first_step=1e-3)
+    t_land = sol.t_events[0][-1] if sol.t_events[0][0] - ph < 1e-6 else sol.t_events[0][0]
+    assert res.impacts.time[0] == pytest.approx(t_land, abs=1e-9)
+    step = HeyokaEngine(effects=Effects(drag=Drag(law="quadratic", coefficient=kq))).map_step(ph, G)
+    assert step.ok and step.phase == pytest.approx(t_land % TWO_PI, abs=1e-9)
+
+
+
+# -- the r > 0 2-D map on heyoka: map_step with the variational 2×2 Jacobian ----------------------
+
+
+@pytest.mark.parametrize("G,r", [(1.4, 0.5), (2.0, 0.5), (3.5, 0.5), (2.0, 0.9), (1.2, 0.7)])
+def test_restitution_map_step_is_the_closed_form_step(G, r):
+    """heyoka's r > 0 map step (variational flight; hops and chatter by the one rule) equals
+    restitution_step (closed-form flight, closed-form Jacobian of dynsys.step.kernel) at
+    every impact of a 200-impact run: same letter, cycles, stick; phase and w⁻ to
+    1e-12 (relative above 1 g/ω), all four derivatives to 1e-12 relative (measured
+    worst 5e-14)."""
+    from dynsys.orbits.restitution import restitution_step, run_restitution
+
+    eng = _r_engine(r)
+    b = run_restitution(G, r, 200, max_cycles=1e5)
+    seen = set()
+    for ph, w in zip(b.phase, b.v_rel):
+        ks = restitution_step(ph, w, G, r)
+        hs = eng.map_step(ph, G, relative_velocity=w)
+        assert hs.ok and ks.ok
+        k = ks.step
+        seen.add(ks.kind)
+        assert hs.stuck == k.stuck and hs.cycles == k.cycles
+        assert (hs.message == "chatter") == (ks.kind == "C")
+        assert abs(wrap(hs.phase - k.phase)) <= 1e-12
+        assert abs(hs.relative_velocity - k.relative_velocity) <= 1e-12 * max(1.0, abs(k.relative_velocity))
+        if ks.kind == "C":
+            assert hs.stick_time == pytest.approx(k.stick_time, abs=1e-12)
+        for x, y in ((hs.derivative, k.derivative), (hs.derivative_w, k.derivative_w),
+                     (hs.velocity_derivative, k.velocity_derivative),
+                     (hs.velocity_derivative_w, k.velocity_derivative_w)):
+            assert abs(x - y) <= 1e-12 * max(1.0, abs(y))
+    assert seen & {"I", "C"}
+
+
+def test_heyoka_2d_map_finds_the_closed_form_period_one_orbit():
+    """Newton on heyoka's 2-D map (solve_orbit_r with engine=heyoka) from a perturbed guess
+    finds the closed-form orbit with one impact per cycle (Γ cos φ = π(1-r)/(1+r)) to
+    1e-12, with the closed-form trace 1 + r² - Γ sin φ (1+r)² and det r² of its Jacobian."""
+    from dynsys.orbits.restitution import period_n_orbit, solve_orbit_r
+
+    for G, r in ((1.3, 0.5), (1.9, 0.3)):
+        cf = period_n_orbit(G, r, 1)
+        assert cf["genuine"]
+        o = solve_orbit_r(G, r, cf["phase"] + 0.01, cf["w_minus"] * 1.01, 1, engine=_r_engine(r))
+        assert o.converged and o.signature == "1T:I" and o.engine == "heyoka"
+        assert o.phases[0] == pytest.approx(cf["phase"], abs=1e-12)
+        assert o.relative_velocities[0] == pytest.approx(cf["w_minus"], abs=1e-12)
+        assert np.trace(o.jacobian) == pytest.approx(cf["trace"], abs=1e-12)
+        assert np.linalg.det(o.jacobian) == pytest.approx(cf["det"], abs=1e-12)
+
+
+def test_linear_drag_step_jacobian_obeys_liouville():
+    """With linear drag the flow contracts phase volume by e^{-βΔ} (divergence -β), so an
+    instantaneous step's Jacobian has det J = r² (w⁻_i / w⁻_{i+1}) e^{-βΔ} exactly (the
+    vacuum relation of docs/restitution.md times the contraction; derivation in
+    docs/engine-heyoka.md).  Checked to 1e-12 relative along a run, and on the period-1
+    orbit (w⁻ equal: det = r² e^{-2πβ})."""
+    from dynsys.orbits.restitution import period_n_orbit, solve_orbit_r
+
+    G, r = 2.0, 0.5
+    for b in (0.777, 8.0):
+        eng = _r_engine(r, Drag(law="linear", coefficient=b))
+        beta = eng.drag_coefficient
+        run = eng.run(G, n_impacts=120)
+        n_i = 0
+        for ph, w in zip(run.impacts.phase, run.impacts.v_rel):
+            st = eng.map_step(ph, G, relative_velocity=w)
+            assert st.ok
+            if st.stuck:
+                continue
+            n_i += 1
+            det = np.linalg.det(st.jacobian)
+            ref = r * r * (w / st.relative_velocity) * math.exp(-beta * st.flight_time)
+            assert det == pytest.approx(ref, rel=1e-12)
+        assert n_i >= 30
+        cf = period_n_orbit(1.3, r, 1)
+        o = solve_orbit_r(1.3, r, cf["phase"], cf["w_minus"], 1, engine=eng)
+        assert o.converged
+        assert np.linalg.det(o.jacobian) == pytest.approx(r * r * math.exp(-beta * TWO_PI), rel=1e-12)
+
+
+def test_find_orbit_with_restitution_and_drag_runs_on_heyoka_and_converges_to_drag_free():
+    """find_orbit(effects=restitution + drag) is routed to the 2-D map on heyoka; as the drag
+    coefficient falls 100x, the orbit's phases approach the drag-free (kernel) orbit's
+    100x (rate one), with the same pattern."""
+    from dynsys.orbits.returnmap import find_orbit
+
+    G, r = 2.0, 0.5
+    free = find_orbit(G, effects=Effects(restitution=r))
+    assert free.converged and free.engine == "kernel"
+    errs = []
+    for b in (1e-3, 1e-5):
+        o = find_orbit(G, effects=Effects(restitution=r, drag=Drag(law="linear", coefficient=b)))
+        assert o.converged and o.engine == "heyoka" and o.signature == free.signature
+        errs.append(np.max(np.abs(o.phases - free.phases)))
+    assert 50.0 < errs[0] / errs[1] < 200.0
+
+
+def test_restitution_grazing_inside_the_window():
+    """Hard case: a flight tangent to the plate inside the window (w⁻ = 0 there: w⁺ = 0 and
+    the ball goes on along the same parabola).  heyoka does not report the double root
+    (its gap does not change sign), so its first impact is the next genuine one, that of
+    the flight from contact at the tangency (closed-form kernel run, r = 0 from rest
+    there); 1e-7 rad is the √ε resolution of a double root in the start state."""
+    from dynsys.step.flight import Flight
+
+    G, r, phi_l = 3.0, 0.5, 1.2
+    fl = Flight(G, phi_l)
+    t0 = phi_l - 0.5
+    start = Start(phase=t0, height=fl.gap(t0 - phi_l), velocity=fl.gap_rate(t0 - phi_l))
+    a = _r_engine(r).run(G, n_impacts=5, start=start)
+    ref = ClosedFormEngine().run(G, n_impacts=1, start=Start(phase=phi_l))
+    assert a.ok and len(a.impacts) == 5
+    assert abs(a.impacts.time[0] - ref.impacts.time[0]) < 1e-7

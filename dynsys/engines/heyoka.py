@@ -26,6 +26,13 @@ event is armed at once if tau_e - φ >= :data:`ARM_AT_ONCE`.  Later departures
 second round trip), where h > 0 and h' > 0 make the start of the next step
 regular.
 
+Restitution r > 0 (``docs/engine-heyoka.md``): the impact law's rebound
+``w⁺ = -r w⁻`` starts the next flight from contact with w⁺ > 0; the impact event
+is disarmed for ``w⁺/(2A)`` (A >= |h''|), after which the gap is regular.
+Outside the take-off window the hops are followed by the one chatter rule
+(:func:`dynsys.model.chatter.follow_hops`) with this engine's flights; with drag
+its bound uses :func:`dynsys.model.drag.contact_acceleration_range`.
+
 Compile once: one integrator per (tol, high_accuracy, drag law) per process,
 reused for every Γ and coefficient (Γ, tau_s, tau_e, 1/σ and the drag
 coefficient are ``hy.par`` runtime parameters); a second, variational one
@@ -44,7 +51,7 @@ from typing import Callable
 
 import numpy as np
 
-from dynsys._validate import ParameterError, check_finite, check_gamma, check_positive
+from dynsys._validate import ParameterError, check_finite, check_gamma, check_positive, check_positive_int
 from dynsys.config.effects import Effects
 from dynsys.engines import runlog as _common
 from dynsys.engines.protocol import MapStep, failed_step
@@ -53,7 +60,9 @@ from dynsys.model.drag import takeoff_window
 from dynsys.step.flight import Flight, find_landing
 from dynsys.model.hybrid import TWO_PI, WINDOW_EDGE_TOL, Mode, reduce_phase
 from dynsys.model.records import RunResult, Start, Status, Trajectory
-from dynsys.step.impact import INELASTIC
+from dynsys.model.chatter import CHATTER_TOL, MAX_CHATTER_IMPACTS, follow_hops
+from dynsys.model.drag import contact_acceleration_range
+from dynsys.step.impact import INELASTIC, ImpactLaw, impact_law_for
 
 __all__ = [
     "DEFAULT_TOL",
@@ -243,11 +252,17 @@ class HeyokaEngine:
     effects : Effects, optional
         The model's effects (default: the paper's, no drag).  Drag is
         compiled into the system; its coefficient is made dimensionless with
-        ``frequency_hz`` and ``g``.  Restitution r > 0 is not implemented in
-        this engine (see ``docs/engine-heyoka.md``).
+        ``frequency_hz`` and ``g``.  Restitution r > 0: :meth:`run` integrates
+        every flight and hop, chattering by :mod:`dynsys.model.chatter` (see
+        ``docs/engine-heyoka.md``); :meth:`map_step` is the 2-D map
+        step with its 2×2 variational Jacobian.
     frequency_hz, g : float
         Drive frequency (Hz) and gravity (m/s²) for the drag coefficient's
         conversion (defaults: the paper's 20 Hz and standard gravity).
+    max_chatter : int, default :data:`dynsys.model.chatter.MAX_CHATTER_IMPACTS`
+        Bound on the exact hops of one chatter (r > 0).
+    chatter_tol : float, default :data:`dynsys.model.chatter.CHATTER_TOL`
+        Largest accepted error bound (rad) of the jump to the accumulation point.
 
     Notes
     -----
@@ -260,7 +275,8 @@ class HeyokaEngine:
     name = "heyoka"
 
     def __init__(self, options: EngineOptions | None = None, *, effects: Effects | None = None,
-                 frequency_hz: float | None = None, g: float | None = None):
+                 frequency_hz: float | None = None, g: float | None = None,
+                 max_chatter: int = MAX_CHATTER_IMPACTS, chatter_tol: float = CHATTER_TOL):
         from dynsys.config.params import PAPER_FREQUENCY_HZ, STANDARD_GRAVITY
 
         if options is None:
@@ -271,11 +287,6 @@ class HeyokaEngine:
             effects = Effects()
         elif not isinstance(effects, Effects):
             raise ParameterError("effects", effects, "must be a dynsys.config.effects.Effects")
-        if effects.restitution != 0.0:
-            raise ParameterError(
-                "effects.restitution", effects.restitution,
-                "restitution r > 0 is not implemented in the heyoka engine yet (r = 0 only)",
-            )
         self.options = options
         self.effects = effects
         self.frequency_hz = check_positive("frequency_hz", PAPER_FREQUENCY_HZ if frequency_hz is None else frequency_hz)
@@ -284,6 +295,13 @@ class HeyokaEngine:
         self.drag_law = None if d is None else d.law
         self.drag_coefficient = 0.0 if d is None else d.dimensionless(frequency_hz=self.frequency_hz, g=self.g)
         """Dimensionless drag coefficient β = b/ω or κ = k g/ω² (0 without drag)."""
+        self.max_chatter = check_positive_int("max_chatter", max_chatter)
+        """Bound on the exact hops of one chatter (r > 0); reaching it ends the run FAILED
+        with ``bound_reached="chatter"``."""
+        self.chatter_tol = check_positive("chatter_tol", chatter_tol)
+        """Largest accepted error bound (rad) of a jump to the accumulation point (C2)."""
+        self.impact_law = impact_law_for(effects)
+        """The impact law of ``effects`` (:class:`dynsys.step.impact.ImpactLaw`, w⁺ = -r w⁻)."""
 
     def __repr__(self):
         return f"HeyokaEngine(options={self.options!r}, effects={self.effects!r})"
@@ -343,18 +361,32 @@ class HeyokaEngine:
         dense : int, default 0
             Samples per plate cycle of a dense trajectory over the recorded part
             (0: none).  Sticking intervals are sampled with gap 0.
-        impact_law : callable, default :func:`dynsys.engines.engine.inelastic_impact`
-            ``law(phase, gamma, tau_s) -> Mode``; the default is inlined (and,
-            with drag, uses the drag-modified window).
+        impact_law : ImpactLaw or callable, optional
+            Default: the engine's, from ``effects.restitution``.  An
+            :class:`dynsys.step.impact.ImpactLaw` (r > 0: the bouncing run
+            below), or ``law(phase, gamma, tau_s) -> Mode`` for r = 0; the paper's
+            law is inlined (and, with drag, uses the drag-modified window).
 
         Returns
         -------
         RunResult
+            With r > 0 every exact hop is an impact (counted as in
+            :func:`dynsys.orbits.restitution.run_restitution`), ``chatters`` lists
+            the jumps to accumulation points with their error bounds, and a
+            chatter that reaches ``max_chatter`` hops ends the run FAILED with
+            ``bound_reached="chatter"``; ``max_cycles`` gives TIME_LIMIT with
+            ``bound_reached="cycles"``.  ``dense`` is refused for r > 0.
         """
         gamma, n_impacts, transient, start, max_cycles, dense = _common._check_run_args(
             gamma, n_impacts, transient, start, max_cycles, dense
         )
         c = _compiled(self.options, self.effects, factored=_factored(gamma))
+        law = self.impact_law if impact_law is INELASTIC else impact_law
+        if getattr(law, "restitution", 0.0) > 0.0:
+            if dense:
+                raise ParameterError("dense", dense, "dense output is not implemented for restitution r > 0 (use dense=0)")
+            with c.lock:
+                return self._run_bouncing(c, gamma, n_impacts, transient, start, max_cycles, law)
         with c.lock:
             return self._run(c, gamma, n_impacts, transient, start, max_cycles, dense, impact_law)
 
@@ -366,9 +398,8 @@ class HeyokaEngine:
         tau_s_vac = model.takeoff_phase(g)
         # the paper's law (or an impact-law object with r = 0) is inlined below
         r = getattr(impact_law, "restitution", None)
-        if r not in (None, 0.0):
-            raise ParameterError("impact_law", impact_law,
-                                 "restitution r > 0 is not implemented in the heyoka engine yet (r = 0 only)")
+        if r not in (None, 0.0):  # run() routes r > 0 to _run_bouncing
+            raise ParameterError("impact_law", impact_law, "r > 0 is run by HeyokaEngine._run_bouncing")
         law = None if (impact_law is INELASTIC or r == 0.0) else impact_law
         quad = c.eq["par_drag_sign"]
         log = _common._Log()
@@ -512,11 +543,16 @@ class HeyokaEngine:
                         elapsed = offset - k0 + (t_now - ph0) / TWO_PI
                         t_end = min(t_now + (we - ph_now), t_now + (max_cycles - elapsed) * TWO_PI)
                         pars[p_flight] = 0.0
-                        trips += 1
-                        res = propagate(t_end, 0, max_dt, None, False, want_dense)
+                        for _ in range(2):  # bounded: quadratic drag's apex flip, then the leg's end
+                            trips += 1
+                            t_leg = ta.time
+                            res = propagate(t_end, 0, max_dt, None, False, want_dense)
+                            if want_dense and res[4] is not None:
+                                samples.append((offset, t_leg, ta.time, res[4]))
+                            if res[0] != oc_apex:
+                                break
+                            pars[quad] = -1.0
                         pars[p_flight] = 1.0
-                        if want_dense and res[4] is not None:
-                            samples.append((offset, t_now, ta.time, res[4]))
                         if res[0] != oc_time:
                             status, message = _failure(res[0], c, gamma)
                             break
@@ -614,6 +650,248 @@ class HeyokaEngine:
             cycles=cycles,
         )
 
+    # -- restitution r > 0 ----------------------------------------------------------
+
+    def _hop(self, c, sigma, g, we, t0, w0, t_bound, max_dt, arm_at_once):
+        """One flight from contact at frame time t0 (rad, 0 <= t0 < ~4π) with relative
+        velocity w0 >= 0 (g/ω), integrated by heyoka to the impact event.
+
+        Returns ``(code, landing, w_landing, cycles, trips, message)``: code 0 (landed),
+        1 (t_bound reached: the cycle bound) or 2 (failed); ``landing`` the (hi, lo)
+        landing time in the frame reduced by ``cycles`` whole cycles.
+
+        The gap has a root at the departure.  With w0 > 0 (a rebound) the event is
+        disarmed for s_arm = w0/(2A), A >= |h''| on the leg (Γ + 1 plus the drag at
+        |v| <= Γ + w0): there ``h >= w0 s_arm - A s_arm²/2 > 0`` and ``h' >= w0/2 > 0``,
+        so the armed integration starts at a regular point, and the landing
+        (after >= 2 w0/A) is not skipped.  With w0 = 0 (a take-off) the module's
+        rule for late departures applies.
+        """
+        ta = c.ta
+        st, pars = ta.state, ta.pars
+        ta.dtime = (t0, 0.0)
+        st[0] = 0.0
+        st[1] = w0 / sigma
+        quad = c.eq["par_drag_sign"]
+        if quad is not None:
+            pars[quad] = 1.0 if w0 + g * math.cos(t0) > 0.0 else -1.0
+        ta.reset_cooldowns()
+        trips = 0
+        t_arm = None
+        if w0 > 0.0:
+            v = g + w0
+            drag = 0.0 if self.drag_law is None else self.drag_coefficient * (v if self.drag_law == "linear" else v * v)
+            t_arm = t0 + w0 / (2.0 * (g + 1.0 + drag))
+        else:
+            ph = t0 - TWO_PI * math.floor(t0 / TWO_PI)
+            if 0.0 < we - ph < arm_at_once:
+                t_arm = t0 + (we - ph)
+        if t_arm is not None:
+            pars[model.PAR_FLIGHT] = 0.0
+            for _ in range(2):  # bounded: quadratic drag's apex flip (once per flight), then the leg's end
+                res = ta.propagate_until(min(t_arm, t_bound), max_delta_t=max_dt)
+                trips += 1
+                if res[0] != c.oc_apex:
+                    break
+                pars[quad] = -1.0
+            pars[model.PAR_FLIGHT] = 1.0
+            if res[0] != c.oc_time:
+                return 2, None, 0.0, 0, trips, _failure(res[0], c, g)[1]
+            if t_arm >= t_bound:
+                return 1, None, 0.0, 0, trips, ""
+        code, land, w1, cycles, n, msg = _to_impact(c, sigma, g, t0, t_bound, max_dt)
+        return code, land, w1, cycles, trips + n, msg
+
+    def _chatter_acceleration(self, gamma: float):
+        """The chatter rule's acceleration bounds for this engine's flight: None in vacuum
+        (the rule's own), else :func:`dynsys.model.drag.contact_acceleration_range` with the drag."""
+        if self.drag_law is None:
+            return None
+        law, coef = self.drag_law, self.drag_coefficient
+
+        def accel(t0, length, w_max):
+            return contact_acceleration_range(t0, length, w_max, gamma, law, coef)
+
+        return accel
+
+    def _run_bouncing(self, c, gamma, n_impacts, transient, start, max_cycles, law: ImpactLaw) -> RunResult:
+        """A run with restitution r > 0 (``docs/engine-heyoka.md``).
+
+        Every flight, including each exact hop of a chatter, is a heyoka flight
+        (:meth:`_hop`).  At an impact the law gives ``w⁺ = law.rebound(w⁻)``.  Inside
+        the take-off window the ball flies off with w⁺; outside it the hops are
+        followed by :func:`dynsys.model.chatter.follow_hops` (the one chatter rule,
+        with this engine's flights and, with drag, the drag's acceleration bounds):
+        they leave (every hop an ordinary impact) or chatter (jump to the
+        accumulation point, stick, take off at the window start ws) or reach the
+        bound (FAILED, ``bound_reached="chatter"``).  Impacts are counted as in
+        :func:`dynsys.orbits.restitution.run_restitution`: every exact hop is one.
+        """
+        sigma, ws, we = self._load(c, gamma)
+        g = gamma
+        r = law.restitution
+        tol, max_chatter = self.chatter_tol, self.max_chatter
+        fine = 4.0 * (we - ws) if g - 1.0 < NEAR_ONE_GAMMA else 0.0
+        max_dt = min(MAX_STEP, fine) if fine else MAX_STEP
+        arm_at_once = ARM_AT_ONCE if not fine else math.inf
+        total = n_impacts + transient
+        k0, ph0 = reduce_phase(start.phase)
+        t_end_abs = ph0 + max_cycles * TWO_PI  # the cycle bound, absolute (frame of cycle k0)
+        log = _common._Log()
+        kinds: list[str] = []
+        chatters: list[dict] = []
+        status, message, bound = Status.COMPLETED, "", ""
+        trips = [0]
+        accel = self._chatter_acceleration(g)
+
+        def fly(k, t0, w0):
+            """Flight from (cycle k, frame time t0): (code, k, t_landing, w⁻, msg)."""
+            code, land, w1, kk, n_trips, msg = self._hop(c, sigma, g, we, t0, w0,
+                                                          t_end_abs - (k - k0) * TWO_PI, max_dt, arm_at_once)
+            trips[0] += n_trips
+            if code != 0:
+                return code, k, math.nan, math.nan, msg
+            kr, ph = reduce_phase(land[0])
+            return 0, k + kk + kr, ph + land[1], min(w1, 0.0), ""
+
+        def hops_from(kc):
+            def hop(t, w0):
+                # a chatter hop from frame time t of cycle kc
+                code, kk, t1, w1, msg = fly(kc, t, w0)
+                if code != 0:
+                    return False, math.nan, math.nan, msg or "cycle bound reached inside a chatter"
+                return True, (kk - kc) * TWO_PI + t1 - t, w1, ""
+            return hop
+
+        def takeoff(k, ph):
+            kt, ts = self._takeoff(ph, g, ws)
+            return k + kt, ts
+
+        # ---- the first impact -------------------------------------------------
+        # pending: (cycle, phase in [0, 2π), w⁻), an impact to apply the law to
+        if start.on_plate:
+            if departs_in_window(ph0, ws, we):
+                kd, td = k0, ph0
+            else:
+                kd, td = takeoff(k0, ph0)
+            log.departure(kd, td, 0.0)
+            code, kk, t1, w1, msg = fly(kd, td, 0.0)
+        elif start.height == 0.0 and start.velocity < 0.0:
+            code, kk, t1, w1, msg = 0, k0, ph0, start.velocity, ""
+        else:
+            # a flying start: integrated from its state (a root at the start only if h = 0,
+            # w > 0, which the hop's disarmed leg handles)
+            if start.height == 0.0:
+                log.departure(k0, ph0, 0.0)
+                code, kk, t1, w1, msg = fly(k0, ph0, start.velocity)
+            else:
+                log.departure(k0, ph0, 0.0)
+                code, land, w1, kc, n_trips, msg = self._hop_from(c, sigma, g, ph0, start, t_end_abs, max_dt)
+                trips[0] += n_trips
+                kk, t1 = k0, math.nan
+                if code == 0:
+                    kr, p = reduce_phase(land[0])
+                    kk, t1, w1 = k0 + kc + kr, p + land[1], min(w1, 0.0)
+        pending, status, bound, message = _landed(code, kk, t1, w1, msg, status, bound, message)
+
+        def record(k, t, w, letter, stuck=False):
+            log.impact(k, t, 0.0, w, stuck)
+            kinds.append(letter)
+
+        # ---- impacts ------------------------------------------------------------
+        while pending is not None and len(kinds) < total:
+            k, ph, w = pending
+            pending = None
+            w_plus = law.rebound(w)
+            if departs_in_window(ph, ws, we):
+                record(k, ph, w, "I")
+                log.departure(k, ph, 0.0)
+                code, kk, t1, w1, msg = fly(k, ph, w_plus)
+            elif w_plus > 0.0:
+                kt, ts = takeoff(k, ph)
+                seq = follow_hops(hops_from(k), ph, w, g, r, (kt - k) * TWO_PI + ts, tol=tol, max_impacts=max_chatter,
+                                  acceleration=accel)
+                if seq.outcome == "left":
+                    # every hop of a sequence that leaves is an ordinary impact
+                    record(k, ph, w, "I")
+                    log.departure(k, ph, 0.0)
+                    for p, v in zip(seq.phases[:-1], seq.velocities[:-1]):
+                        kk, pp = reduce_phase(p)
+                        record(k + kk, pp, v, "I")
+                        log.departure(k + kk, pp, 0.0)
+                    kk, pp = reduce_phase(seq.phases[-1])
+                    pending = (k + kk, pp, seq.velocities[-1])
+                    continue
+                if seq.outcome != "chatter":
+                    record(k, ph, w, "C")
+                    for p, v in zip(seq.phases, seq.velocities):
+                        kk, pp = reduce_phase(p)
+                        record(k + kk, pp, v, "c")
+                    status, message = Status.FAILED, seq.message
+                    if seq.outcome == "bound":
+                        bound = "chatter"
+                    elif "cycle bound" in seq.message:
+                        status, bound, message = Status.TIME_LIMIT, "cycles", ""
+                    break
+                record(k, ph, w, "C", stuck=not seq.phases)
+                chatters.append({"index": len(kinds) - 1, "hops": seq.impacts,
+                                 "accumulation_phase": k * TWO_PI + seq.accumulation_phase,
+                                 "error_bound": seq.error_bound, "takeoff_phase": kt * TWO_PI + ts})
+                if seq.phases:
+                    log.departure(k, ph, 0.0)
+                for j, (p, v) in enumerate(zip(seq.phases, seq.velocities)):
+                    kk, pp = reduce_phase(p)
+                    last = j == len(seq.phases) - 1
+                    record(k + kk, pp, v, "c", stuck=last)
+                    if not last:
+                        log.departure(k + kk, pp, 0.0)
+                if len(kinds) >= total:
+                    break
+                log.departure(kt, ts, 0.0)
+                code, kk, t1, w1, msg = fly(kt, ts, 0.0)
+            else:
+                record(k, ph, w, "S", stuck=True)
+                if len(kinds) >= total:
+                    break
+                kt, ts = takeoff(k, ph)
+                log.departure(kt, ts, 0.0)
+                code, kk, t1, w1, msg = fly(kt, ts, 0.0)
+            pending, status, bound, message = _landed(code, kk, t1, w1, msg, status, bound, message)
+        _TRIPS[0] += trips[0]
+        n_rec = min(len(kinds), total)
+        if status == Status.TIME_LIMIT:
+            message = _common._time_limit_message(max_cycles, max(n_rec - transient, 0), n_impacts)
+        if len(kinds) > total:
+            # a sequence recorded past the target: keep exactly `total` impacts
+            _truncate_log(log, total)
+        if pending is not None:
+            t_last = pending[0] * TWO_PI + pending[1]
+        elif log.imp_t:
+            t_last = log.imp_k[-1] * TWO_PI + log.imp_t[-1]
+        else:
+            t_last = k0 * TWO_PI + ph0
+        # a run ended by the cycle bound integrated up to it
+        cycles = max_cycles if bound == "cycles" else (t_last - (k0 * TWO_PI + ph0)) / TWO_PI
+        kept = tuple(dict(ch, index=ch["index"] - transient) for ch in chatters
+                     if transient <= ch["index"] < total)
+        return RunResult(status=status, message=message, gamma=gamma, impacts=log.build(g, transient),
+                         transient=transient, engine=self.name, cycles=cycles, chatters=kept,
+                         bound_reached=bound)
+
+    def _hop_from(self, c, sigma, g, ph0, start, t_end_abs, max_dt):
+        """The first flight of a start above the plate (h > 0): integrated from its state."""
+        ta = c.ta
+        st, pars = ta.state, ta.pars
+        ta.dtime = (ph0, 0.0)
+        st[0] = start.height / sigma
+        st[1] = start.velocity / sigma
+        quad = c.eq["par_drag_sign"]
+        if quad is not None:
+            pars[quad] = 1.0 if start.velocity + g * math.cos(ph0) > 0.0 else -1.0
+        ta.reset_cooldowns()
+        pars[model.PAR_FLIGHT] = 1.0
+        return _to_impact(c, sigma, g, ph0, t_end_abs, max_dt)
+
     @staticmethod
     def _takeoff(t: float, gamma: float, ws: float) -> tuple[int, float]:
         """Next take-off at or after time t: (whole cycles, ws), Eq. (1) in closed form
@@ -642,9 +920,21 @@ class HeyokaEngine:
         vacuum this equals the closed form Δ (1 - Γ sin φ)/(-w⁻)
         (``docs/engine-heyoka.md``).
 
-        impact_law : optional
-            An impact law object with ``restitution`` 0 (the paper's inelastic
-            impact, the default); r > 0 raises ParameterError.
+        impact_law : ImpactLaw, optional
+            Default: the engine's (``effects.restitution``).  With r > 0 the
+            rebound is ``w⁺ = law.rebound(w⁻)`` and the step is one of the 2-D
+            map's (letters of :mod:`dynsys.orbits.restitution`): ``I`` (flies
+            off with w⁺ inside the window, or its hops leave), ``C`` (the hops
+            chatter: :func:`dynsys.model.chatter.follow_hops` on heyoka's
+            flights, then stick and take off at ws), ``S`` (w⁺ = 0 outside the
+            window).  The w⁻ column of the Jacobian comes from the variational
+            state ∂x/∂w₀ with w₀ = -r w⁻:
+
+                dφ'/dw⁻ = r (∂h/∂w₀)/w⁻',   dw⁻'/dw⁻ = -r (∂w/∂w₀ - ẇ(t_L) (∂h/∂w₀)/w⁻'),
+
+            (vacuum: ∂h/∂w₀ = Δ, ∂w/∂w₀ = 1, the closed form of
+            :func:`dynsys.step.kernel.derivatives`); after a stick it is 0.
+            A chatter that reaches ``max_chatter`` hops gives ``ok=False``.
 
         Returns
         -------
@@ -652,49 +942,100 @@ class HeyokaEngine:
             Phase of the next impact mod 2π (rad), cycles, its landing relative
             velocity (g/ω), flight time and stick time (rad), stuck flag and
             departure phase, and the derivatives (``derivative`` rad/rad,
-            ``velocity_derivative`` g/ω per rad; the w⁻ column is 0 for r = 0).
+            ``velocity_derivative`` g/ω per rad; the w⁻ column
+            ``derivative_w``, ``velocity_derivative_w`` is 0 for r = 0).
+            ``message`` is ``"chatter"`` for a C step (stuck after the hops).
         """
         gamma = check_gamma("gamma", gamma)
         phase = check_finite("phase", phase)
-        check_finite("relative_velocity", relative_velocity)
-        r = getattr(impact_law, "restitution", 0.0)
-        if r != 0.0:
-            raise ParameterError("impact_law", impact_law,
-                                 "restitution r > 0 is not implemented in the heyoka engine yet (r = 0 only)")
+        w_minus = check_finite("relative_velocity", relative_velocity)
+        law = self.impact_law if impact_law is None else impact_law_for(impact_law)
+        r = law.restitution
         _, phase = reduce_phase(phase)
         c = _compiled(self.options, self.effects, variational=True, factored=_factored(gamma))
-        with c.lock:
-            return self._map_step(c, phase, gamma)
+        if r == 0.0:
+            with c.lock:
+                return self._map_step(c, phase, gamma)
+        w_plus = law.rebound(min(w_minus, 0.0))
+        sigma, ws, we = self._load(c, gamma)
+        if departs_in_window(phase, ws, we) or not w_plus > 0.0:
+            with c.lock:
+                return self._map_step(c, phase, gamma, w_plus, r)
+        # outside the window with a rebound: the hops, on the plain integrator
+        cp = _compiled(self.options, self.effects, factored=_factored(gamma))
+        with cp.lock:
+            sigma_p, _, _ = self._load(cp, gamma)
+            fine = 4.0 * (we - ws) if gamma - 1.0 < NEAR_ONE_GAMMA else 0.0
+            max_dt = min(MAX_STEP, fine) if fine else MAX_STEP
+            arm = ARM_AT_ONCE if not fine else math.inf
+            kt, ts = self._takeoff(phase, gamma, ws)
 
-    def _map_step(self, c, phase, gamma):
+            def hop(t, w0):
+                t_bound = t + 2.0 * (gamma + 1.0 + w0) + TWO_PI + 10.0  # beyond any flight (as _map_step)
+                code, land, w1, kk, _, msg = self._hop(cp, sigma_p, gamma, we, t, w0, t_bound, max_dt, arm)
+                if code != 0:
+                    return False, math.nan, math.nan, msg or "no landing before the flight bound"
+                return True, kk * TWO_PI + land[0] + land[1] - t, min(w1, 0.0), ""
+
+            seq = follow_hops(hop, phase, w_minus, gamma, r, kt * TWO_PI + ts, tol=self.chatter_tol,
+                              max_impacts=self.max_chatter, acceleration=self._chatter_acceleration(gamma))
+        if seq.outcome == "left":
+            with c.lock:
+                return self._map_step(c, phase, gamma, w_plus, r, depart=True)
+        if seq.outcome != "chatter":
+            return failed_step(seq.message, stuck=False)
+        with c.lock:
+            st = self._map_step(c, phase, gamma, 0.0, r, depart=False)
+        if st.ok:
+            st = dataclasses.replace(st, stick_time=kt * TWO_PI + ts - seq.accumulation_phase, message="chatter")
+        return st
+
+    def _map_step(self, c, phase, gamma, w0=0.0, r=0.0, depart=None):
+        """The variational flight of one map step: from ``phase`` with rebound w0 (g/ω) if the
+        ball departs (``depart``; default: the window rule), else from the next take-off."""
         ta = c.ta
         st, pars = ta.state, ta.pars
         sigma, ws, we = self._load(c, gamma)
         g = gamma
         fine = 4.0 * (we - ws) if g - 1.0 < NEAR_ONE_GAMMA else 0.0
         max_dt = min(MAX_STEP, fine) if fine else MAX_STEP
-        if departs_in_window(phase, ws, we):
+        if depart is None:
+            depart = departs_in_window(phase, ws, we)
+        if depart:
             k0, dep, stuck, stick = 0, phase, False, 0.0
         else:
             k0, dep = self._takeoff(phase, g, ws)
             stuck = True
             stick = (k0 * TWO_PI - phase) + dep
-        # contact at t0 = dep; variational state: ∂x/∂x0 = I, ∂x/∂t0 = -f(x0, t0)
+            w0 = 0.0
+        # contact at t0 = dep with w0; variational state: ∂x/∂x0 = I, ∂x/∂t0 = -f(x0, t0)
+        w0_s = w0 / sigma
         quad = c.eq["par_drag_sign"]
         if quad is not None:
-            pars[quad] = 1.0 if math.cos(dep) > 0.0 else -1.0
+            pars[quad] = 1.0 if w0 + g * math.cos(dep) > 0.0 else -1.0
         ta.dtime = (dep, 0.0)
         x, f = c.x_in, c.f_out
-        x[0] = x[1] = 0.0
+        x[0], x[1] = 0.0, w0_s
         c.rhs(x, pars=pars, time=dep, outputs=f)
-        st[:] = (0.0, 0.0, 1.0, 0.0, -f[0], 0.0, 1.0, -f[1])
-        if quad is not None:
-            ta.reset_cooldowns()  # the apex event's cooldown from the previous flight
-        t_bound = dep + 2.0 * (g + 1.0) + TWO_PI + 10.0  # beyond any flight (parabola reaches -Γ)
+        st[:] = (0.0, w0_s, 1.0, 0.0, -f[0], 0.0, 1.0, -f[1])
+        ta.reset_cooldowns()  # the apex event's cooldown from the previous flight
+        # beyond any flight: the parabola from w0 reaches the plate's lowest point -Γ
+        t_bound = dep + 2.0 * (g + 1.0 + w0) + TWO_PI + 10.0
         rest = we - dep
-        if 0.0 < rest < (ARM_AT_ONCE if not fine else math.inf):
+        t_arm = None
+        if w0 > 0.0:
+            v = g + w0  # the rebound's disarmed leg (see _hop)
+            drag = 0.0 if self.drag_law is None else self.drag_coefficient * (v if self.drag_law == "linear" else v * v)
+            t_arm = dep + w0 / (2.0 * (g + 1.0 + drag))
+        elif 0.0 < rest < (ARM_AT_ONCE if not fine else math.inf):
+            t_arm = we
+        if t_arm is not None:
             pars[model.PAR_FLIGHT] = 0.0
-            res = ta.propagate_until(we, max_delta_t=max_dt)
+            for _ in range(2):  # bounded: quadratic drag's apex flip, then the leg's end
+                res = ta.propagate_until(t_arm, max_delta_t=max_dt)
+                if res[0] != c.oc_apex:
+                    break
+                pars[quad] = -1.0
             pars[model.PAR_FLIGHT] = 1.0
             if res[0] != c.oc_time:
                 return failed_step(_failure(res[0], c, g)[1], stuck=stuck, stick_time=stick, departure_phase=dep)
@@ -717,19 +1058,28 @@ class HeyokaEngine:
         elif nxt < 0.0:
             k1, nxt = k1 - 1, nxt + TWO_PI
         w = w_s * sigma
+        aw = bw = 0.0
         if stuck:
             a = b = 0.0
         else:
             h_t0, w_t0 = float(st[4]), float(st[7])
             if w_s == 0.0:
                 a, b = -math.copysign(math.inf, h_t0), math.nan
+                if r:
+                    aw, bw = math.inf, math.nan
             else:
                 a = -h_t0 / w_s  # dt_L/dt0: saltation of the impact event
-                x[1] = w_s
+                x[0], x[1] = 0.0, w_s
                 c.rhs(x, pars=pars, time=t + tl, outputs=f)
                 b = (w_t0 + f[1] * a) * sigma
+                if r:
+                    # w0 = -r w⁻: the w0 column of the variational state, chained
+                    h_w0, w_w0 = float(st[3]), float(st[6])
+                    aw = r * h_w0 / w_s / sigma
+                    bw = -r * (w_w0 - f[1] * h_w0 / w_s)
         return MapStep(ok=True, phase=nxt, cycles=k0 + k1, relative_velocity=w, flight_time=delta, stuck=stuck,
                        stick_time=stick, departure_phase=dep, derivative=a, velocity_derivative=b,
+                       derivative_w=aw, velocity_derivative_w=bw,
                        message="grazing landing" if w_s == 0.0 else "")
 
 
@@ -745,6 +1095,58 @@ def departs_in_window(phase: float, ws: float, we: float) -> bool:
     if ph <= ws + WINDOW_EDGE_TOL:
         return ph >= ws - WINDOW_EDGE_TOL or ph >= TWO_PI + ws - WINDOW_EDGE_TOL
     return ph < we - WINDOW_EDGE_TOL
+
+
+def _to_impact(c, sigma, g, t0, t_bound, max_dt):
+    """Propagate an armed flight (started at frame time t0) to the impact event or t_bound.
+
+    Returns ``(code, landing, w_landing, cycles, trips, message)`` as
+    :meth:`HeyokaEngine._hop`.  Bounded: each pass ends at the impact, at t_bound,
+    at a failure, at the (single) apex flip of quadratic drag, or reduces the time
+    by >= 4 cycles of the finite distance to t_bound.
+    """
+    ta = c.ta
+    st, pars = ta.state, ta.pars
+    quad = c.eq["par_drag_sign"]
+    cycles, trips = 0, 0
+    t_lim = REDUCE_EVERY + TWO_PI
+    for _ in range(int(max(t_bound - t0, 0.0) / REDUCE_EVERY) + 4):
+        t_stop = min(t_bound - cycles * TWO_PI, t_lim)
+        res = ta.propagate_until(t_stop, max_delta_t=max_dt, max_steps=MAX_STEPS_PER_CHUNK)
+        trips += 1
+        oc = res[0]
+        if oc == c.oc_impact:
+            return 0, ta.dtime, float(st[1]) * sigma, cycles, trips, ""
+        if oc == c.oc_apex:
+            pars[quad] = -1.0
+            continue
+        if oc == c.oc_time:
+            if t_stop != t_lim:
+                return 1, None, 0.0, cycles, trips, ""
+            cycles += _set_reduced_time(ta, *ta.dtime)
+            continue
+        return 2, None, 0.0, cycles, trips, _failure(oc, c, g)[1]
+    return 2, None, 0.0, cycles, trips, "flight loop bound reached"
+
+
+def _landed(code, k, t, w, msg, status, bound, message):
+    """A flight's outcome in a bouncing run: (pending impact or None, status, bound, message)."""
+    if code == 0:
+        kr, p = reduce_phase(t)
+        return (k + kr, p, w), status, bound, message
+    if code == 1:
+        return None, Status.TIME_LIMIT, "cycles", message
+    return None, Status.FAILED, bound, msg
+
+
+def _truncate_log(log, n: int) -> None:
+    """Keep the first n impacts of a run log (and the departures that follow them)."""
+    for name in ("imp_k", "imp_t", "imp_tl", "imp_w", "imp_stuck"):
+        del getattr(log, name)[n:]
+    keep = [j for j, a in enumerate(log.dep_after) if a < n]
+    for name in ("dep_k", "dep_t", "dep_tl", "dep_after"):
+        lst = getattr(log, name)
+        lst[:] = [lst[j] for j in keep]
 
 
 def _window_rest(ph: float, we: float) -> float:
