@@ -67,6 +67,12 @@ __all__ = [
     "Landing",
     "find_landing",
     "land",
+    "land_core",
+    "LANDED",
+    "LANDED_AT_START",
+    "LANDED_LEADING_ORDER",
+    "NO_LANDING",
+    "LAND_MESSAGES",
 ]
 
 SERIES_LIMIT: float = 1.5
@@ -76,8 +82,8 @@ NEWTON_STEP_RTOL: float = 4e-16
 """Relative Newton step (a few ulp) below which an iterate is converged."""
 
 _TINY_W = 1e-100  # g/ω; below it a flight from contact is solved to leading order
-# (-1)^(k+1) / (2k+1)!, k = 1..13, for s - sin s
-_S_COEFFS = tuple((-1.0) ** (k + 1) / math.factorial(2 * k + 1) for k in range(1, 14))
+# (-1)^(k+1) / (2k+1)!, k = 13..1 (highest first: Horner order), for s - sin s
+_S_COEFFS = tuple((-1.0) ** (k + 1) / math.factorial(2 * k + 1) for k in range(13, 0, -1))
 _PI = math.pi
 _sin, _cos, _sqrt, _floor = math.sin, math.cos, math.sqrt, math.floor
 _CYCLE_CAP = TWO_PI * (1.0 + 1e-12) + 1e-9  # one plate cycle, with room for rounding
@@ -94,8 +100,8 @@ def series_s(x):
     Works on floats, numpy arrays and heyoka expressions alike (only ``*`` and ``+``).
     """
     x2 = x * x
-    acc = x2 * _S_COEFFS[-1] + _S_COEFFS[-2]
-    for c in reversed(_S_COEFFS[:-2]):
+    acc = x2 * _S_COEFFS[0] + _S_COEFFS[1]
+    for c in _S_COEFFS[2:]:
         acc = acc * x2 + c
     return acc * x2 * x
 
@@ -340,59 +346,80 @@ def _concave(a, b, hb, dhb, h0, w0, a0, gs, gc):
 
 
 def _convex(a, c, ha, dha, h0, w0, a0, gs, gc):
-    """First landing on a convex piece [a, c] with h(a) > 0, h'(a) < 0, or None.
+    """First landing on a convex piece [a, c] with h(a) > 0, h'(a) < 0: (found, s, h'(s)).
 
     Newton from a increases monotonically (the tangent lies below h): it reaches
-    the first root, or proves none (tangent positive at c, or h' >= 0 above zero).
+    the first root, or proves none (tangent positive at c, or h' >= 0 above
+    zero), then ``found`` is False.
     """
     x, h, dh = a, ha, dha
     for _ in range(NEWTON_MAX_ITER):
         if h <= 0.0:
-            return x, dh
+            return True, x, dh
         if dh >= 0.0:
-            return None  # the minimum is passed above zero
+            return False, x, dh  # the minimum is passed above zero
         step = h / dh
         xn = x - step
         if xn > c:
-            return None  # the tangent, below h, is still > 0 at the piece end
+            return False, x, dh  # the tangent, below h, is still > 0 at the piece end
         if not xn > x:
-            return x, dh
+            return True, x, dh
         x = xn
         h, dh = gap_and_rate(x, h0, w0, a0, gs, gc)
         if abs(step) <= NEWTON_STEP_RTOL * x:
-            return x, dh
+            return True, x, dh
     # not settled (near a double root): bracket the minimum (h' increases on the piece)
     hc, dhc = gap_and_rate(c, h0, w0, a0, gs, gc)
     if dhc <= 0.0:
         if hc > 0.0:
-            return None
+            return False, c, dhc
         end = c
     else:
         end = _bisect(1, x, c, h0, w0, a0, gs, gc)
         if gap_and_rate(end, h0, w0, a0, gs, gc)[0] > 0.0:
-            return None
+            return False, end, 0.0
     x = _bisect(0, x, end, h0, w0, a0, gs, gc)
-    return x, gap_and_rate(x, h0, w0, a0, gs, gc)[1]
+    return True, x, gap_and_rate(x, h0, w0, a0, gs, gc)[1]
 
 
 def _stretches(g, y0, v0, smax):
-    """The (at most two) time stretches of a flight in which it can land (ball inside [-Γ, Γ])."""
+    """The (at most two) time stretches of a flight in which it can land (ball inside [-Γ, Γ]).
+
+    Always two ``(lo, hi)`` pairs (a fixed shape, so that the compiled form of
+    :func:`land_core` types it); an absent stretch is ``(0, 0)``, which the
+    solve skips (it ends before anything is left to examine).
+    """
     if y0 > g:
         # starts above the band: first back at height Γ on the way down
         s2 = v0 + _sqrt(v0 * v0 + 2.0 * (y0 - g))
-        return ((s2 * (1.0 - 1e-12) - 1e-9, min(s2 + _CYCLE_CAP, smax)),)
+        return (s2 * (1.0 - 1e-12) - 1e-9, min(s2 + _CYCLE_CAP, smax)), (0.0, 0.0)
     disc = v0 * v0 - 2.0 * (g - y0)
     if v0 > 0.0 and disc > 0.0:
         r = _sqrt(disc)
         s1 = 2.0 * (g - y0) / (v0 + r)  # up through the band top (stable form)
         s2 = v0 + r  # back down through it
         e1 = min(s1 * (1.0 + 1e-12) + 1e-9, _CYCLE_CAP)
-        return ((0.0, e1), (s2 * (1.0 - 1e-12) - 1e-9, min(s2 + _CYCLE_CAP, smax)))
-    return ((0.0, min(_CYCLE_CAP, smax)),)
+        return (0.0, e1), (s2 * (1.0 - 1e-12) - 1e-9, min(s2 + _CYCLE_CAP, smax))
+    return (0.0, min(_CYCLE_CAP, smax)), (0.0, 0.0)
+
+
+LANDED: int = 0
+"""Outcome code of :func:`land_core`: a landing after a flight."""
+LANDED_AT_START: int = 1
+"""Outcome code: the gap closes at the start time (an impact now)."""
+LANDED_LEADING_ORDER: int = 2
+"""Outcome code: a flight from contact with a vanishing upward velocity, solved to leading order."""
+NO_LANDING: int = 3
+"""Outcome code: no sign change found (cannot happen for a valid flight; reported)."""
+LAND_MESSAGES = ("", "impact at the start time", "vanishing upward velocity: leading-order landing",
+                 "no landing found before the parabola passed -Γ")
+"""The message of each outcome code of :func:`land_core`."""
 
 
 def land(g: float, tau0: float, h0: float, w0: float, tau_s: float):
     """The landing solve: ``(ok, duration, relative_velocity, grazing, message)``.
+
+    :func:`land_core` with its outcome code turned into ``ok`` and a message.
 
     Parameters
     ----------
@@ -410,6 +437,21 @@ def land(g: float, tau0: float, h0: float, w0: float, tau_s: float):
     tuple
         As the fields of :class:`Landing` (duration in rad, velocity in g/ω).
     """
+    code, s, w, grazing = land_core(g, tau0, h0, w0, tau_s)
+    return code != NO_LANDING, s, w, grazing, LAND_MESSAGES[code]
+
+
+def land_core(g: float, tau0: float, h0: float, w0: float, tau_s: float):
+    """The landing solve as pure arithmetic: ``(code, duration, relative_velocity, grazing)``.
+
+    The one definition of the solve (module docstring).  It uses only float
+    arithmetic, ``math`` functions and the scalar gap :func:`gap_and_rate`, so the
+    same source also runs compiled (:mod:`dynsys.step.compiled` jits it
+    unchanged).  ``code`` is :data:`LANDED`, :data:`LANDED_AT_START`,
+    :data:`LANDED_LEADING_ORDER` or :data:`NO_LANDING` (its message:
+    ``LAND_MESSAGES[code]``); the arguments and the other fields are those of
+    :func:`land` (rad, g/ω², g/ω).
+    """
     tau_e = _PI - tau_s
     gs = g * _sin(tau0)
     gc = g * _cos(tau0)
@@ -417,7 +459,7 @@ def land(g: float, tau0: float, h0: float, w0: float, tau_s: float):
     if h0 == 0.0 and 0.0 < w0 < _TINY_W and a0 < 0.0:
         # from contact with a vanishing upward velocity: w0 s + a0 s²/2 = 0 to
         # relative O(s); the general path would underflow s² (w0 < 1e-160)
-        return True, 2.0 * w0 / -a0, -w0, False, "vanishing upward velocity: leading-order landing"
+        return LANDED_LEADING_ORDER, 2.0 * w0 / -a0, -w0, False
     y0 = gs + h0
     v0 = gc + w0
     d_s, d_e = tau_s - tau0, tau_e - tau0
@@ -427,14 +469,14 @@ def land(g: float, tau0: float, h0: float, w0: float, tau_s: float):
         # immediately; with w0 = 0 the sign of h'' on the first piece decides
         # (covers the double/triple roots at departure).
         if w0 < 0.0:
-            return True, 0.0, w0, False, "impact at the start time"
+            return LANDED_AT_START, 0.0, w0, False
         if w0 == 0.0:
             t_s = (d_s + (k := _first_k(WINDOW_EDGE_TOL, d_s)) * _C1) + k * _C2
             t_e = (d_e + (k := _first_k(WINDOW_EDGE_TOL, d_e)) * _C1) + k * _C2
             if t_s < t_e and gap_and_rate(min(t_s, smax), h0, w0, a0, gs, gc)[0] < 0.0:
-                return True, 0.0, 0.0, False, "impact at the start time"
+                return LANDED_AT_START, 0.0, 0.0, False
     last = 0.0  # pieces before `last` are done
-    for lo, hi in _stretches(g, y0, v0, smax):
+    for lo, hi in _stretches(g, y0, v0, smax):  # two, the second possibly empty
         if hi <= last:
             continue
         if lo <= 0.0:
@@ -458,9 +500,9 @@ def land(g: float, tau0: float, h0: float, w0: float, tau_s: float):
                 ke += 1
                 b = min(t_e, smax)
                 if dha < 0.0 and ha > 0.0:
-                    r = _convex(a, b, ha, dha, h0, w0, a0, gs, gc)
-                    if r is not None:
-                        return True, r[0], min(r[1], 0.0), r[1] >= 0.0, ""
+                    found, s, d = _convex(a, b, ha, dha, h0, w0, a0, gs, gc)
+                    if found:
+                        return LANDED, s, min(d, 0.0), d >= 0.0
                 hb, dhb = gap_and_rate(b, h0, w0, a0, gs, gc)
             else:
                 # concave piece [a, t_s]: a landing iff h(t_s) <= 0
@@ -469,12 +511,12 @@ def land(g: float, tau0: float, h0: float, w0: float, tau_s: float):
                 hb, dhb = gap_and_rate(b, h0, w0, a0, gs, gc)
                 if hb <= 0.0:
                     s, d = _concave(a, b, hb, dhb, h0, w0, a0, gs, gc)
-                    return True, s, min(d, 0.0), d >= 0.0, ""
+                    return LANDED, s, min(d, 0.0), d >= 0.0
             a, ha, dha = b, hb, dhb
             if b >= smax:
                 break
         last = a
-    return False, smax, 0.0, False, "no landing found before the parabola passed -Γ"
+    return NO_LANDING, smax, 0.0, False
 
 
 def _prev_break(lo, d_s, d_e):
