@@ -64,6 +64,8 @@ from dynsys.step.lanes import (  # noqa: F401  (the lane step lives in dynsys.st
     CFUNC_UNROLL,
     KERNELS,
     LaneState,
+    check_kernel,
+    check_lane_law,
     LaneStep,
     first_flight as _first_flight,
     initial_state as _initial_state,
@@ -132,7 +134,10 @@ class LaneRecords:
     ok : ndarray of bool, shape (n_gamma,)
         The lane produced all impacts.
     fallbacks : int
-        Flights solved by the scalar bracketing fallback.
+        Flights the vectorised kernels handed to the scalar solve (0 with ``"numba"``,
+        which runs the scalar solve for every flight).
+    kernel : str
+        The lane kernel that ran (:data:`KERNELS`; "" for engine runs).
     """
 
     gamma: np.ndarray
@@ -143,10 +148,11 @@ class LaneRecords:
     flight: np.ndarray
     ok: np.ndarray
     fallbacks: int = 0
+    kernel: str = ""
 
 
 def run_lanes(
-    gammas, *, n_impacts: int, transient: int = 0, start: Start | None = None, kernel: str = "cfunc",
+    gammas, *, n_impacts: int, transient: int = 0, start: Start | None = None, kernel: str | None = None,
     impact_law=None,
 ) -> LaneRecords:
     """Iterate :func:`lane_map` for many Γ at once in this process.
@@ -162,8 +168,10 @@ def run_lanes(
         Initial condition (default at rest on the plate at phase 0, as
         :func:`dynsys.engines.engine.simulate`).  A start above the plate is flown to
         its first landing with :func:`dynsys.step.flight.find_landing`.
-    kernel : {"cfunc", "numpy"}, default "cfunc"
-        See :func:`lane_map`.
+    kernel : {"numba", "cfunc", "numpy"}, optional
+        See :func:`lane_map` (default ``"numba"`` if importable, else ``"cfunc"``).
+        ``"numba"`` runs each lane's whole impact sequence in compiled code
+        (:func:`dynsys.step.compiled.lane_loop`).
     impact_law : ImpactLaw, optional
         See :func:`lane_map` (the lanes serve r = 0).
 
@@ -177,6 +185,13 @@ def run_lanes(
     n_impacts = check_positive_int("n_impacts", n_impacts)
     transient = check_nonnegative_int("transient", transient)
     start = start if start is not None else Start()
+    kernel = check_kernel(kernel)
+    if kernel == "numba":
+        from dynsys.step.compiled import run_lanes_compiled
+
+        check_lane_law(impact_law)
+        ph, cy, w, st, fl, ok, _ = run_lanes_compiled(g, n_impacts=n_impacts, transient=transient, start=start)
+        return LaneRecords(gamma=g, phase=ph, cycle=cy, v_rel=w, stuck=st, flight=fl, ok=ok, kernel=kernel)
     n = g.shape[0]
     # filled one impact (a row) at a time, contiguous; returned as (n_gamma, n_impacts)
     shape = (n_impacts, n)
@@ -216,7 +231,7 @@ def run_lanes(
             )
     t = np.ascontiguousarray
     return LaneRecords(gamma=g, phase=t(out_ph.T), cycle=t(out_cy.T), v_rel=t(out_w.T), stuck=t(out_st.T),
-                       flight=t(out_fl.T), ok=ok, fallbacks=fallbacks)
+                       flight=t(out_fl.T), ok=ok, fallbacks=fallbacks, kernel=kernel)
 
 
 def _store(step, j, ph, cy, w, st, fl):
@@ -295,6 +310,8 @@ class SweepResult:
         when the machine is shared).
     scene : str
         Text of the scene that made the sweep ("" if none).
+    kernel : str
+        Lane kernel that ran (``"numba"``, ``"cfunc"``, ``"numpy"``; "" for the engine method).
     status : Status
         ``Status.COMPLETED`` or ``Status.PARTIAL`` (some lane did not finish).
     message : str
@@ -315,6 +332,7 @@ class SweepResult:
     worker_s: float = 0.0
     worker_cpu_s: float = 0.0
     scene: str = ""
+    kernel: str = ""
     status: Status = Status.COMPLETED
     message: str = ""
 
@@ -331,7 +349,7 @@ class SweepResult:
         """JSON-ready summary (no per-impact arrays: :meth:`save` writes those): Γ grid,
         sizes, status (string value), message, method, counts and timings (s)."""
         return {"gamma": self.gamma.tolist(), "n_gamma": int(self.gamma.size), "n_impacts": self.n_impacts,
-                "transient": self.transient, "method": self.method, "status": self.status.value,
+                "transient": self.transient, "method": self.method, "kernel": self.kernel, "status": self.status.value,
                 "message": self.message, "lanes_ok": int(np.count_nonzero(self.ok)), "fallbacks": self.fallbacks,
                 "elapsed_s": self.elapsed_s, "worker_s": self.worker_s, "worker_cpu_s": self.worker_cpu_s}
 
@@ -372,6 +390,7 @@ class SweepResult:
         """Write the sweep to ``path`` (.npz) with its scene text embedded; returns the path."""
         meta = {
             "method": self.method,
+            "kernel": self.kernel,
             "n_impacts": self.n_impacts,
             "transient": self.transient,
             "fallbacks": self.fallbacks,
@@ -445,6 +464,7 @@ def load_sweep(path) -> SweepResult:
                 ok=z["ok"],
                 scene=str(z["scene"]),
                 method=meta["method"],
+                kernel=meta.get("kernel", ""),
                 n_impacts=meta["n_impacts"],
                 transient=meta["transient"],
                 fallbacks=meta["fallbacks"],
@@ -637,7 +657,7 @@ def sweep(
     start: Start | None = None,
     method: str = "lanes",
     engine: str = "heyoka",
-    kernel: str = "cfunc",
+    kernel: str | None = None,
     executor: Any = None,
     workers: int | None = None,
     chunk_size: int = DEFAULT_CHUNK_SIZE,
@@ -661,8 +681,9 @@ def sweep(
         Vectorised closed-form lanes, or one engine run per Γ (module docstring).
     engine : {"heyoka", "kernel"}, default "heyoka"
         Engine of the ``"engine"`` method (as :func:`dynsys.engines.engine.simulate`).
-    kernel : {"cfunc", "numpy"}, default "cfunc"
-        Newton backend of the ``"lanes"`` method (:func:`lane_map`).
+    kernel : {"numba", "cfunc", "numpy"}, optional
+        Kernel of the ``"lanes"`` method (:func:`run_lanes`; default ``"numba"`` if
+        importable, else ``"cfunc"``); the result's ``kernel`` says which ran.
     executor : concurrent.futures-style executor, optional
         Anything with ``submit(fn, *args)`` (``ProcessPoolExecutor``,
         ``dask.distributed.Client``).  Default: a process pool of ``workers``
@@ -709,7 +730,7 @@ def sweep(
     transient = check_nonnegative_int("transient", transient)
     method = check_choice("method", method, METHODS)
     engine = check_choice("engine", engine, ("kernel", "heyoka", "closed-form"))
-    kernel = check_choice("kernel", kernel, KERNELS)
+    kernel = check_kernel(kernel)
     chunk_size = check_positive_int("chunk_size", chunk_size)
     if workers is not None:
         workers = check_positive_int("workers", workers)
@@ -809,7 +830,7 @@ def sweep(
         gamma=g, phase=out["phase"], cycle=out["cycle"], v_rel=out["v_rel"], stuck=out["stuck"],
         flight=out["flight"], ok=ok, method=method, n_impacts=n_impacts, transient=transient,
         fallbacks=fallbacks[0], elapsed_s=elapsed, worker_s=times[0], worker_cpu_s=times[1],
-        scene=scene, status=status, message=message,
+        scene=scene, kernel=kernel if method == "lanes" else "", status=status, message=message,
     )
 
 

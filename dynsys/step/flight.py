@@ -471,8 +471,9 @@ def land_core(g: float, tau0: float, h0: float, w0: float, tau_s: float):
         if w0 < 0.0:
             return LANDED_AT_START, 0.0, w0, False
         if w0 == 0.0:
-            t_s = (d_s + (k := _first_k(WINDOW_EDGE_TOL, d_s)) * _C1) + k * _C2
-            t_e = (d_e + (k := _first_k(WINDOW_EDGE_TOL, d_e)) * _C1) + k * _C2
+            ks, ke = _first_k(WINDOW_EDGE_TOL, d_s), _first_k(WINDOW_EDGE_TOL, d_e)
+            t_s = (d_s + ks * _C1) + ks * _C2
+            t_e = (d_e + ke * _C1) + ke * _C2
             if t_s < t_e and gap_and_rate(min(t_s, smax), h0, w0, a0, gs, gc)[0] < 0.0:
                 return LANDED_AT_START, 0.0, 0.0, False
     last = 0.0  # pieces before `last` are done

@@ -11,8 +11,12 @@ at its end; Newton from the end) and convex ``[tau_s, tau_e] + 2π(q+1) - φ``
 do not settle fall back to the scalar :func:`dynsys.step.flight.land`.
 
 Two interchangeable backends run the Newton iterations: ``"cfunc"`` (heyoka
-compiled functions, :data:`CFUNC_UNROLL` fused steps per call; the default)
-and ``"numpy"``.  Units: phases rad, velocities g/ω.
+compiled functions, :data:`CFUNC_UNROLL` fused steps per call) and ``"numpy"``.
+A third kernel, ``"numba"`` (the default when numba is importable,
+:func:`default_kernel`), runs no vectorised pieces at all: it is the scalar
+landing solve :func:`dynsys.step.flight.land_core` compiled with numba, lane
+after lane (:mod:`dynsys.step.compiled`; whole runs keep each lane in compiled
+code for all its impacts).  Units: phases rad, velocities g/ω.
 """
 
 from __future__ import annotations
@@ -31,8 +35,8 @@ from dynsys.step.flight import NEWTON_STEP_RTOL, gap_and_rate_array, gap_and_rat
 from dynsys.step.impact import INELASTIC, impact_law_for
 from dynsys.step.limits import NEWTON_MAX_ITER
 
-__all__ = ["LaneState", "LaneStep", "KERNELS", "CFUNC_UNROLL", "LANE_MAX_CYCLES", "kernels", "lane_map", "initial_state",
-           "first_flight", "takeoff_params"]
+__all__ = ["LaneState", "LaneStep", "KERNELS", "CFUNC_UNROLL", "LANE_MAX_CYCLES", "kernels", "default_kernel",
+           "check_kernel", "check_lane_law", "lane_map", "initial_state", "first_flight", "takeoff_params"]
 
 _MAX_PIECES_SAFETY = 4
 """Extra pieces beyond the bound from the longest possible flight."""
@@ -369,25 +373,68 @@ class _CfuncKernels:
             s[left], dh[left], found[left], none[left] = s2, dh2, f2, n2
         return idx, s, dh, found, none
 
-KERNELS = ("cfunc", "numpy")
+class _NumbaKernels:
+    """The scalar landing solve :func:`dynsys.step.flight.land_core` compiled with numba, one lane after another.
+
+    Not a piece solver: each lane's landing is the scalar solve itself
+    (:mod:`dynsys.step.compiled`), so no lane is handed to a fallback.  Whole
+    runs (:func:`dynsys.explore.sweeps.run_lanes`) use the compiled lane loop
+    instead of :func:`lane_map`.
+    """
+
+    name = "numba"
+
+    def __init__(self):
+        from dynsys.step import compiled
+
+        self.costs = compiled.compile_kernel()
+        self.landings = compiled.landings
+
+
+KERNELS = ("numba", "cfunc", "numpy")
+"""Lane kernels: ``"numba"`` (the scalar step compiled, whole lanes in machine code;
+needs numba), ``"cfunc"`` (vectorised, heyoka compiled Newton steps), ``"numpy"``."""
 _KERNEL_CACHE: dict = {}
 
 
 _KERNEL_LOCK = threading.Lock()
 
 
+def default_kernel() -> str:
+    """``"numba"`` when numba is importable, else ``"cfunc"``."""
+    from dynsys.step import compiled
+
+    return "numba" if compiled.available() else "cfunc"
+
+
+def check_kernel(kernel) -> str:
+    """The kernel name (None: :func:`default_kernel`), validated; ParameterError if unknown or unavailable."""
+    if kernel is None:
+        return default_kernel()
+    kernel = check_choice("kernel", kernel, KERNELS)
+    if kernel == "numba":
+        from dynsys.step import compiled
+
+        if not compiled.available():
+            raise ParameterError("kernel", kernel, "needs numba (pip install 'dynsys[fast]'); use 'cfunc'")
+    return kernel
+
+
 def kernels(name: str):
-    """The piece solvers by name, built once per process (thread-safe)."""
+    """The lane kernel by name, built (compiled) once per process (thread-safe)."""
     with _KERNEL_LOCK:
         k = _KERNEL_CACHE.get(name)
         if k is None:
-            k = _CfuncKernels() if name == "cfunc" else _NumpyKernels()
+            k = {"numba": _NumbaKernels, "cfunc": _CfuncKernels, "numpy": _NumpyKernels}[name]()
             _KERNEL_CACHE[name] = k
         return k
 
 
 def _landing(phi, g, tau_s, tau_e, kern):
     """Flight times s (rad) and landing velocities (g/ω) of lanes departing at ``phi``."""
+    if kern.name == "numba":
+        s_out, w_out, failed = kern.landings(g, phi, tau_s)
+        return s_out, w_out, 0, failed
     n = phi.shape[0]
     gsin = g * np.sin(phi)
     gcos = g * np.cos(phi)
@@ -452,20 +499,30 @@ def _landing(phi, g, tau_s, tau_e, kern):
     return s_out, w_out, n_fb, failed
 
 
+def check_lane_law(impact_law):
+    """The :class:`ImpactLaw` of ``impact_law``; ParameterError unless r = 0 (all the lanes serve)."""
+    law = impact_law_for(impact_law)
+    if law.restitution:
+        raise ParameterError("impact_law", law, "lanes serve the completely inelastic impact (r = 0) only")
+    return law
+
+
 def takeoff_params(g):
     tau_s = np.arctan2(1.0, np.sqrt((g - 1.0) * (g + 1.0)))
     return tau_s, math.pi - tau_s
 
 
-def lane_map(state: LaneState, *, kernel: str = "cfunc", impact_law=None) -> LaneStep:
+def lane_map(state: LaneState, *, kernel: str | None = None, impact_law=None) -> LaneStep:
     """The impact map of :mod:`dynsys.step.kernel`, applied to every lane at once.
 
     Parameters
     ----------
     state : LaneState
         Departures (phase in the take-off window, zero relative velocity).
-    kernel : {"cfunc", "numpy"}, default "cfunc"
-        Backend of the Newton solves: heyoka compiled functions or numpy.
+    kernel : {"numba", "cfunc", "numpy"}, optional
+        Backend of the landing solves (:data:`KERNELS`; default :func:`default_kernel`):
+        the scalar solve compiled with numba, or the vectorised Newton pieces as heyoka
+        compiled functions or numpy.
     impact_law : ImpactLaw, optional
         Default: the paper's inelastic impact (lanes serve r = 0: every departure
         is from rest on the plate).
@@ -478,10 +535,8 @@ def lane_map(state: LaneState, *, kernel: str = "cfunc", impact_law=None) -> Lan
     """
     g = state.gamma
     tau_s, tau_e = takeoff_params(g)
-    kern = kernels(check_choice("kernel", kernel, KERNELS))
-    law = impact_law_for(impact_law)
-    if law.restitution:
-        raise ParameterError("impact_law", law, "lanes serve the completely inelastic impact (r = 0) only")
+    kern = kernels(check_kernel(kernel))
+    law = check_lane_law(impact_law)
     s, w, n_fb, failed = _landing(state.phase, g, tau_s, tau_e, kern)
     k, ph = reduce_phase_array(state.phase + s)
     cyc = state.cycle + k

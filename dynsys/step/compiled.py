@@ -1,0 +1,273 @@
+"""The lanes compiled with numba: each Γ lane runs all its impacts in machine code.
+
+The vectorised lanes of :mod:`dynsys.step.lanes` advance every lane by one impact
+per pass and pay numpy's bookkeeping (masks, gathers, scatters) per impact.
+Here the loop runs the other way round: for one lane after another, the whole
+impact sequence is computed inside one compiled function, with no Python or
+numpy call per impact.
+
+One definition, compiled
+------------------------
+Nothing of the step is written again here.  :func:`jit` compiles the *existing*
+scalar source with ``numba.njit``: the landing solve
+:func:`dynsys.step.flight.land_core` (with the gap :func:`~dynsys.step.flight.gap_and_rate`,
+the monotone Newton pieces and the bracket fallback it calls), the phase
+reduction :func:`dynsys.model.hybrid.reduce_phase`, the impact law's edge rule
+:func:`dynsys.model.hybrid.departs_immediately` and the take-off
+:func:`dynsys.model.hybrid.next_takeoff_split`.  It clones each function with its
+module globals rebound to the compiled clones of the functions it calls (found
+from its code object, recursively), so the Python functions themselves stay
+plain Python.  The only new code is the loop :func:`lane_loop`: the bookkeeping of
+:class:`dynsys.engines.kernel.KernelEngine` (impact, stick or depart, take-off)
+for one lane after another.  Compiled with ``fastmath`` off (no contraction
+into FMA, no reassociation) and calling the same libm ``sin``/``cos``/``atan2``,
+the compiled step gives the bits of the kernel engine's scalar step
+(``tests/test_lanes_compiled.py`` checks it bit for bit).
+
+Cost: the first use in a process compiles (a few s) or loads numba's on-disk
+cache (``cache=True``, next to the sources in ``__pycache__``; ~0.1 s) after
+importing numba (~0.3 s); :func:`compile_kernel` returns those times.
+
+Requires the optional dependency numba (``pip install dynsys[fast]``); without it
+:func:`available` is False and the lanes use the ``hy.cfunc`` kernel.
+Units: phases rad, velocities g/ω, gaps g/ω².
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import math
+import threading
+import time
+import types
+
+import numpy as np
+
+from dynsys.model.hybrid import departs_immediately, next_takeoff_split, reduce_phase, takeoff_phase
+from dynsys.step.flight import NO_LANDING, land_core
+
+__all__ = ["available", "jit", "compile_kernel", "lane_loop", "land_lanes", "run_lanes_compiled", "landings"]
+
+_LOCK = threading.Lock()
+_JITTED: dict = {}
+_KERNEL: dict = {}
+
+
+def available() -> bool:
+    """Is numba importable (the ``"numba"`` lane kernel usable)?"""
+    return importlib.util.find_spec("numba") is not None
+
+
+def _callees(fn):
+    """The dynsys functions that ``fn`` calls through its module globals."""
+    out = {}
+    for name in fn.__code__.co_names:
+        v = fn.__globals__.get(name)
+        if isinstance(v, types.FunctionType) and (v.__module__ or "").startswith("dynsys"):
+            out[name] = v
+    return out
+
+
+def jit(fn):
+    """``numba.njit(fn)`` of the same source, with the dynsys functions it calls compiled too.
+
+    ``fn`` is cloned (same code object, a copy of its module globals in which
+    every dynsys function it calls is replaced by its compiled clone), so ``fn``
+    itself is left untouched.  Compiled once per process (``cache=True``:
+    numba's on-disk cache; ``nogil=True``).
+    """
+    import numba
+
+    with _LOCK:
+        return _jit_locked(fn, numba)
+
+
+def _jit_locked(fn, numba):
+    d = _JITTED.get(fn)
+    if d is not None:
+        return d
+    ns = dict(fn.__globals__)
+    clone = types.FunctionType(fn.__code__, ns, fn.__name__, fn.__defaults__, fn.__closure__)
+    clone.__qualname__ = fn.__qualname__
+    clone.__module__ = fn.__module__
+    clone.__doc__ = fn.__doc__
+    d = numba.njit(cache=True, nogil=True)(clone)
+    _JITTED[fn] = d  # before the callees: recursion terminates on cycles
+    for name, callee in _callees(fn).items():
+        ns[name] = _jit_locked(callee, numba)
+    return d
+
+
+def lane_loop(gamma, ph0, k0, height, velocity, on_plate, transient, out_ph, out_cy, out_w, out_st, out_fl, ok):
+    """All impacts of every lane, one lane after another (compiled by :func:`jit`).
+
+    The bookkeeping of :meth:`dynsys.engines.kernel.KernelEngine.run` for the
+    impact law ``w⁺ = 0`` (the lanes serve r = 0): fly
+    (:func:`~dynsys.step.land_core`), reduce the impact time to (cycle,
+    phase) (:func:`~dynsys.model.hybrid.reduce_phase`), depart at once or stick
+    until the next take-off (:func:`~dynsys.model.hybrid.departs_immediately`,
+    :func:`~dynsys.model.hybrid.next_takeoff_split`).
+
+    Parameters
+    ----------
+    gamma : ndarray, shape (n,)
+        Γ of each lane.
+    ph0 : float
+        Start phase reduced to [0, 2π), rad; ``k0`` (int) its whole cycles.
+    height, velocity : float
+        Start gap (g/ω²) and relative velocity (g/ω); ignored if ``on_plate``.
+    on_plate : bool
+        The ball starts at rest on the plate (it departs at once or sticks).
+    transient : int
+        Impacts computed and not recorded, per lane.
+    out_ph, out_cy, out_w, out_st, out_fl : ndarray, shape (n, n_impacts)
+        Filled: impact phase mod 2π (rad), cycle, landing relative velocity
+        (g/ω), stuck, duration of the flight ending at the impact (rad).
+    ok : ndarray of bool, shape (n,)
+        Set False where a landing solve failed; that lane's remaining records
+        are NaN (cycle 0, not stuck).
+
+    Returns
+    -------
+    int
+        Impacts computed (the loop bound: ``n * (transient + n_impacts)``).
+    """
+    n, n_rec = out_ph.shape
+    total = transient + n_rec
+    done = 0
+    for i in range(n):
+        g = gamma[i]
+        ts = takeoff_phase(g)
+        t, cyc, h0, w0 = ph0, k0, height, velocity
+        if on_plate:
+            h0, w0 = 0.0, 0.0
+            if not departs_immediately(t, g, ts):
+                k, t = next_takeoff_split(t, g, ts)
+                cyc += k
+        ok[i] = True
+        for j in range(total):  # bounded: one impact per pass
+            code, s, w, _grazing = land_core(g, t, h0, w0, ts)
+            if code == NO_LANDING:
+                ok[i] = False
+                for m in range(max(j - transient, 0), n_rec):
+                    out_ph[i, m] = math.nan
+                    out_cy[i, m] = 0
+                    out_w[i, m] = math.nan
+                    out_st[i, m] = False
+                    out_fl[i, m] = math.nan
+                break
+            done += 1
+            t_imp = t + s
+            k, ph = reduce_phase(t_imp)
+            cyc += k
+            # the impact law (w⁺ = 0), on the unreduced impact time as the engine
+            dep = departs_immediately(t_imp, g, ts)
+            m = j - transient
+            if m >= 0:
+                out_ph[i, m] = ph
+                out_cy[i, m] = cyc
+                out_w[i, m] = w
+                out_st[i, m] = not dep
+                out_fl[i, m] = s
+            h0, w0 = 0.0, 0.0
+            if dep:
+                t = ph
+            else:
+                k, t = next_takeoff_split(ph, g, ts)
+                cyc += k
+    return done
+
+
+def land_lanes(gamma, phase, tau_s, s_out, w_out, failed):
+    """One landing per lane from rest on the plate at ``phase`` (compiled by :func:`jit`).
+
+    The one-step form used by :func:`dynsys.step.lanes.lane_map`: ``s_out`` the
+    flight time (rad), ``w_out`` the landing relative velocity (g/ω) of
+    :func:`~dynsys.step.flight.land_core`; ``failed`` where it found none.
+    Returns the number of failures.
+    """
+    n_failed = 0
+    for i in range(gamma.shape[0]):
+        code, s, w, _grazing = land_core(gamma[i], phase[i], 0.0, 0.0, tau_s[i])
+        s_out[i] = s
+        w_out[i] = w
+        failed[i] = code == NO_LANDING
+        if code == NO_LANDING:
+            s_out[i] = math.nan
+            w_out[i] = math.nan
+            n_failed += 1
+    return n_failed
+
+
+def compile_kernel() -> dict:
+    """Build the compiled lane loop once per process; returns its costs (s).
+
+    ``{"import_s": numba import, "compile_s": compile or cache load of the loop
+    and the step it calls, "cached": whether it was already built}``.
+    """
+    with _LOCK:
+        if "loop" in _KERNEL:
+            return {"import_s": 0.0, "compile_s": 0.0, "cached": True}
+    t0 = time.perf_counter()
+    import numba  # noqa: F401  (timed apart from the compilation)
+
+    t1 = time.perf_counter()
+    loop, one_step = jit(lane_loop), jit(land_lanes)
+    # first calls on a tiny problem: numba compiles (or loads from its cache) now
+    one = np.ones((1, 1))
+    loop(np.array([2.0]), 0.0, 0, 0.0, 0.0, True, 1, one, np.zeros((1, 1), dtype=np.int64), one.copy(),
+         np.zeros((1, 1), dtype=np.bool_), one.copy(), np.ones(1, dtype=np.bool_))
+    one_step(np.array([2.0]), np.array([0.6]), np.array([0.5]), np.empty(1), np.empty(1), np.zeros(1, dtype=np.bool_))
+    t2 = time.perf_counter()
+    with _LOCK:
+        _KERNEL["loop"], _KERNEL["land"] = loop, one_step
+    return {"import_s": t1 - t0, "compile_s": t2 - t1, "cached": False}
+
+
+def landings(gamma: np.ndarray, phase: np.ndarray, tau_s: np.ndarray):
+    """Flight times (rad), landing velocities (g/ω) and failures of lanes departing from rest at ``phase``."""
+    compile_kernel()
+    n = gamma.shape[0]
+    s, w, failed = np.empty(n), np.empty(n), np.zeros(n, dtype=np.bool_)
+    f64 = np.float64
+    _KERNEL["land"](np.ascontiguousarray(gamma, dtype=f64), np.ascontiguousarray(phase, dtype=f64),
+                    np.ascontiguousarray(tau_s, dtype=f64), s, w, failed)
+    return s, w, failed
+
+
+def run_lanes_compiled(gamma: np.ndarray, *, n_impacts: int, transient: int, start):
+    """Impacts of every lane with the compiled loop: arrays of shape (n, n_impacts).
+
+    Parameters
+    ----------
+    gamma : ndarray, shape (n,)
+        Γ values, already validated (1 < Γ <= KERNEL_MAX_GAMMA).
+    n_impacts, transient : int
+        Validated counts.
+    start : Start
+        Initial condition, the same for every lane.
+
+    Returns
+    -------
+    tuple
+        ``(phase, cycle, v_rel, stuck, flight, ok, computed)``: phase mod 2π
+        (rad), cycle (int64), landing relative velocity (g/ω), stuck (bool),
+        flight duration (rad), ``ok`` per lane, impacts computed.
+    """
+    compile_kernel()
+    loop = _KERNEL["loop"]
+    n = gamma.shape[0]
+    shape = (n, n_impacts)
+    ph = np.empty(shape)
+    cy = np.empty(shape, dtype=np.int64)
+    w = np.empty(shape)
+    st = np.empty(shape, dtype=np.bool_)
+    fl = np.empty(shape)
+    ok = np.ones(n, dtype=np.bool_)
+    k0, ph0 = reduce_phase(start.phase)
+    on_plate = bool(start.on_plate)
+    height = 0.0 if on_plate else float(start.height)
+    velocity = 0.0 if on_plate else float(start.velocity)
+    done = loop(np.ascontiguousarray(gamma, dtype=np.float64), float(ph0), int(k0), height, velocity, on_plate,
+                int(transient), ph, cy, w, st, fl, ok)
+    return ph, cy, w, st, fl, ok, int(done)
