@@ -35,7 +35,9 @@ Units: phases rad, velocities g/ω, gaps g/ω².
 
 from __future__ import annotations
 
+import hashlib
 import importlib.util
+import marshal
 import math
 import threading
 import time
@@ -68,13 +70,60 @@ def _callees(fn):
     return out
 
 
+def _fingerprint(fn) -> str:
+    """SHA-256 of the code of ``fn`` and of every dynsys function it calls (transitively),
+    with the constants they read from their module globals.
+
+    numba's cache checks only the source file of the function it caches, but a
+    compiled function carries its callees' code, and module constants are frozen
+    into it: the fingerprint, added to the cache key, makes an edit of any callee
+    (or of a constant such as ``NEWTON_MAX_ITER``) a cache miss.
+    """
+    h = hashlib.sha256()
+    seen: set = set()
+    todo = [fn]
+    while todo:
+        f = todo.pop()
+        if f in seen:
+            continue
+        seen.add(f)
+        h.update(f"{f.__module__}.{f.__qualname__}".encode())
+        h.update(marshal.dumps(f.__code__))
+        for name in f.__code__.co_names:
+            v = f.__globals__.get(name)
+            if isinstance(v, (bool, int, float, str, tuple)):
+                h.update(repr((name, v)).encode())
+        todo.extend(_callees(f).values())
+    return h.hexdigest()
+
+
+def _source_cache(numba):
+    """numba's FunctionCache with :func:`_fingerprint` in its index key (None if numba's internals moved)."""
+    try:
+        from numba.core.caching import FunctionCache
+    except ImportError:  # pragma: no cover - numba internals renamed
+        return None
+
+    class _SourceCache(FunctionCache):
+        def __init__(self, py_func, fingerprint):
+            super().__init__(py_func)
+            self._fingerprint = fingerprint
+
+        def _index_key(self, sig, codegen):
+            return super()._index_key(sig, codegen) + (self._fingerprint,)
+
+    return _SourceCache
+
+
 def jit(fn):
     """``numba.njit(fn)`` of the same source, with the dynsys functions it calls compiled too.
 
     ``fn`` is cloned (same code object, a copy of its module globals in which
     every dynsys function it calls is replaced by its compiled clone), so ``fn``
-    itself is left untouched.  Compiled once per process (``cache=True``:
-    numba's on-disk cache; ``nogil=True``).
+    itself is left untouched.  Compiled once per process (``nogil=True``), with
+    numba's on-disk cache keyed also by :func:`_fingerprint` of the whole call
+    graph (without a usable cache class: no disk cache).  Module constants are
+    frozen at compile time (numba's rule for globals).
     """
     import numba
 
@@ -91,7 +140,10 @@ def _jit_locked(fn, numba):
     clone.__qualname__ = fn.__qualname__
     clone.__module__ = fn.__module__
     clone.__doc__ = fn.__doc__
-    d = numba.njit(cache=True, nogil=True)(clone)
+    d = numba.njit(nogil=True)(clone)
+    cache = _source_cache(numba)
+    if cache is not None:
+        d._cache = cache(clone, _fingerprint(fn))  # Dispatcher.enable_caching with the fingerprint
     _JITTED[fn] = d  # before the callees: recursion terminates on cycles
     for name, callee in _callees(fn).items():
         ns[name] = _jit_locked(callee, numba)
