@@ -20,7 +20,15 @@ are all inside the measured wall time).  Printed:
   and batch mode (:func:`callback_floor`): the floor of any sweep built on the
   heyoka integrator's events (batch mode, ensemble propagation);
 * the validation: one lane step from each engine departure against the heyoka
-  engine's next impact, max |Δphase| over :data:`CHECK_GAMMAS` Γ values.
+  engine's next impact, max |Δphase| over :data:`CHECK_GAMMAS` Γ values;
+* issue 9's lane target (:func:`lanes_target`): the same sweep with the ``cfunc``
+  and the ``numba`` kernel (:mod:`dynsys.step.compiled`), both compiled beforehand,
+  :data:`TARGET_REPEATS` runs each alternating, µs per computed impact (500
+  transient + 500 recorded per Γ), their ratio, the load (``uptime``) around each
+  run, and numba's import / compile / cache-load times measured in fresh processes.
+
+Section 1 (the issue-5 baseline) runs the ``cfunc`` kernel, as before the numba
+kernel existed, so its numbers stay comparable with the earlier runs.
 
 Run: ``python studies/bench/bench_sweep.py [--quick] [--json FILE]``.  Timings on
 a shared machine vary; every ratio is measured in this one run.
@@ -38,6 +46,7 @@ import time
 import numpy as np
 
 import dynsys
+import dynsys.engines.heyoka  # noqa: F401  (section 2 compiles its integrator outside the loop)
 from dynsys.engines.baseline import scipy_impacts
 from dynsys import simulate
 from dynsys.explore import sweeps as sweep
@@ -53,6 +62,8 @@ SCIPY_IMPACTS = 60
 CHECK_GAMMAS = 100
 KERNEL_LANES = 500
 KERNEL_IMPACTS = 200
+TARGET_REPEATS = 3
+TARGET_US = 0.5  # issue 9: µs per computed impact on 2 cores, 1000 Γ x 1000 impacts
 
 
 def scipy_run(gamma: float, n_impacts: int, rtol: float = 1e-12):
@@ -61,7 +72,7 @@ def scipy_run(gamma: float, n_impacts: int, rtol: float = 1e-12):
     return scipy_impacts(gamma, n_impacts, method="DOP853", rtol=rtol, atol=rtol)
 
 
-def one_step_check(gammas) -> dict:
+def one_step_check(gammas, kernel: str = "cfunc") -> dict:
     """One lane step from each engine departure vs both engines' next impact.
 
     Returns max |Δphase| (rad) against the heyoka and the closed-form engine, and for
@@ -81,7 +92,7 @@ def one_step_check(gammas) -> dict:
             r = simulate(float(g), n_impacts=60, transient=200, engine=eng).impacts
             dep = r.takeoff_phase[:-1]
             st = sweep.LaneState(gamma=np.full(dep.size, g), phase=dep, cycle=np.zeros(dep.size, dtype=np.int64))
-            m = sweep.lane_map(st)
+            m = sweep.lane_map(st, kernel=kernel)
             d = np.abs((m.phase - r.phase[1:] + math.pi) % TWO_PI - math.pi)
             out[key] = max(out[key], float(d.max()))
             if eng == "heyoka" and ref is not None:
@@ -141,11 +152,82 @@ def callback_floor(span: float = 3000.0) -> dict:
             "batch4_events": nb[0]}
 
 
+def _uptime() -> str:
+    """The load line of ``uptime`` (the machine is shared: say how busy it was)."""
+    import subprocess
+
+    try:
+        return subprocess.run(["uptime"], capture_output=True, text=True, timeout=10).stdout.strip()
+    except (OSError, subprocess.SubprocessError):  # pragma: no cover - no uptime binary
+        return "load average %.2f, %.2f, %.2f" % os.getloadavg()
+
+
+def numba_compile_times() -> dict:
+    """numba import and kernel build times (s) in fresh processes: cold (empty cache dir) and warm (cache filled)."""
+    import subprocess
+    import tempfile
+
+    code = ("import json, time; t = time.perf_counter(); from dynsys.step import compiled; "
+            "c = compiled.compile_kernel(); c['total_s'] = time.perf_counter() - t; print(json.dumps(c))")
+    out = {}
+    with tempfile.TemporaryDirectory() as d:
+        env = dict(os.environ, NUMBA_CACHE_DIR=d)
+        for key in ("cold", "warm"):
+            r = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=600)
+            out[key] = json.loads(r.stdout.strip().splitlines()[-1]) if r.returncode == 0 else {"error": r.stderr[-500:]}
+    return out
+
+
+def lanes_target(grid, n_imp: int, n_tr: int, workers: int, repeats: int = TARGET_REPEATS) -> dict:
+    """µs per computed impact of the lane sweep with the cfunc and numba kernels (same process, alternating).
+
+    Both kernels are built before the timing (their costs are reported apart);
+    each timed sweep still starts its process pool (fork) inside the wall time.
+    """
+    from dynsys.step import compiled
+
+    kernels = ["cfunc"] + (["numba"] if compiled.available() else [])
+    build = {}
+    for k in kernels:
+        t0 = time.perf_counter()
+        sweep.run_lanes(grid[:4], n_impacts=2, kernel=k)
+        build[k] = time.perf_counter() - t0
+    n_all = grid.size * (n_imp + n_tr)
+    runs = {k: [] for k in kernels}
+    loads = [_uptime()]
+    ref = None
+    for r in range(repeats):
+        for k in (kernels if r % 2 == 0 else kernels[::-1]):
+            before = os.getloadavg()[0]
+            t0 = time.perf_counter()
+            res = sweep.sweep(grid, n_impacts=n_imp, transient=n_tr, workers=workers, kernel=k, progress=False)
+            wall = time.perf_counter() - t0
+            assert res.kernel == k and res.ok.all()
+            if k == "numba":
+                ref = res if ref is None else ref
+                assert res.equal(ref)  # every repeat gives the same bits
+            runs[k].append({"wall_s": wall, "us_per_computed_impact": wall / n_all * 1e6,
+                            "cpu_us_per_impact": res.worker_cpu_s / n_all * 1e6,
+                            "load_before": before, "load_after": os.getloadavg()[0]})
+    loads.append(_uptime())
+    out = {"kernels": kernels, "build_s_in_process": build, "runs": runs, "uptime": loads,
+           "n_gamma": int(grid.size), "impacts_per_gamma": n_imp + n_tr, "transient": n_tr, "workers": workers}
+    for k in kernels:
+        us = sorted(x["us_per_computed_impact"] for x in runs[k])
+        out[f"{k}_us_best"], out[f"{k}_us_median"] = us[0], us[len(us) // 2]
+    if "numba" in kernels:
+        out["ratio_cfunc_over_numba_median"] = out["cfunc_us_median"] / out["numba_us_median"]
+        out["ratio_per_repeat"] = [c["wall_s"] / n["wall_s"] for c, n in zip(runs["cfunc"], runs["numba"])]
+        out["numba_compile"] = numba_compile_times()
+    return out
+
+
 def main(argv=None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="10x smaller sizes (smoke test)")
     ap.add_argument("--workers", type=int, default=None, help="processes (default: all cores)")
     ap.add_argument("--json", default=None, help="write the numbers to this JSON file")
+    ap.add_argument("--target-only", action="store_true", help="only issue 9's lane target (section 6)")
     args = ap.parse_args(argv)
     n_gamma = N_GAMMA // 10 if args.quick else N_GAMMA
     n_imp = N_IMPACTS // 10 if args.quick else N_IMPACTS
@@ -156,10 +238,16 @@ def main(argv=None) -> dict:
            "cpu_count": os.cpu_count(), "load_avg_before": os.getloadavg()[0]}
     print(f"# sweep: {n_gamma} Γ in [{G_LO}, {G_HI}], {n_imp} impacts each after {n_tr} transient; "
           f"{workers} worker processes; load average {out['load_avg_before']:.2f}", flush=True)
+    if args.target_only:
+        _print_target(out, lanes_target(grid, n_imp, n_tr, workers))
+        if args.json:
+            with open(args.json, "w") as f:
+                json.dump(out, f, indent=1)
+        return out
 
     # 1. the lane sweep (everything inside the wall time)
     t0 = time.perf_counter()
-    res = sweep.sweep(grid, n_impacts=n_imp, transient=n_tr, workers=workers, progress=False)
+    res = sweep.sweep(grid, n_impacts=n_imp, transient=n_tr, workers=workers, kernel="cfunc", progress=False)
     wall = time.perf_counter() - t0
     rec_imp = n_gamma * n_imp
     all_imp = n_gamma * (n_imp + n_tr)
@@ -168,7 +256,7 @@ def main(argv=None) -> dict:
                worker_wall_s=res.worker_s, worker_cpu_s=res.worker_cpu_s,
                cpu_us_per_impact=res.worker_cpu_s / all_imp * 1e6,
                cpu_share=res.worker_cpu_s / max(res.worker_s, 1e-9))
-    print(f"lanes sweep: {wall:.2f} s wall -> {out['us_per_recorded_impact']:.3f} µs per recorded impact, "
+    print(f"lanes sweep (cfunc kernel, compiled inside the wall time): {wall:.2f} s wall -> {out['us_per_recorded_impact']:.3f} µs per recorded impact, "
           f"{out['us_per_computed_impact']:.3f} µs per computed impact (status {res.status}, "
           f"{res.fallbacks} scalar fallbacks)", flush=True)
     print(f"  workers: {res.worker_cpu_s:.2f} s CPU in {res.worker_s:.2f} s of task wall time "
@@ -235,15 +323,21 @@ def main(argv=None) -> dict:
 
     # 5. validation against the engine
     chk = np.linspace(G_LO, G_HI, CHECK_GAMMAS // (10 if args.quick else 1))
-    chk_out = one_step_check(chk)
-    out.update(one_step_vs_heyoka_rad=chk_out["vs_heyoka"], one_step_vs_closed_form_rad=chk_out["vs_closed_form"],
-               disputes=chk_out["disputes"])
-    print(f"validation, one lane step from each engine departure, {chk.size} Γ x 59 departures: max |Δphase| "
-          f"{chk_out['vs_heyoka']:.2e} rad vs the heyoka engine, {chk_out['vs_closed_form']:.2e} rad vs the "
-          f"closed-form engine", flush=True)
-    for dsp in chk_out["disputes"]:
-        print(f"  lanes vs heyoka > 1e-12 at Γ={dsp['gamma']:.6f} (|w⁻|={abs(dsp['v_rel']):.3f}): error against "
-              f"mpmath: lanes {dsp['lanes_err']:.1e}, heyoka {dsp['heyoka_err']:.1e} rad")
+    from dynsys.step import compiled
+
+    for kern in ("cfunc",) + (("numba",) if compiled.available() else ()):
+        chk_out = one_step_check(chk, kern)
+        sfx = "" if kern == "cfunc" else f"_{kern}"  # the cfunc keys keep their names (the baseline)
+        out.update({f"one_step_vs_heyoka_rad{sfx}": chk_out["vs_heyoka"],
+                    f"one_step_vs_closed_form_rad{sfx}": chk_out["vs_closed_form"], f"disputes{sfx}": chk_out["disputes"]})
+        print(f"validation ({kern} kernel), one lane step from each engine departure, {chk.size} Γ x 59 departures: "
+              f"max |Δphase| {chk_out['vs_heyoka']:.2e} rad vs the heyoka engine, {chk_out['vs_closed_form']:.2e} rad "
+              "vs the closed-form engine", flush=True)
+        for dsp in chk_out["disputes"]:
+            print(f"  lanes vs heyoka > 1e-12 at Γ={dsp['gamma']:.6f} (|w⁻|={abs(dsp['v_rel']):.3f}): error against "
+                  f"mpmath: lanes {dsp['lanes_err']:.1e}, heyoka {dsp['heyoka_err']:.1e} rad")
+    # 6. issue 9: the compiled lanes
+    _print_target(out, lanes_target(grid, n_imp, n_tr, workers))
     out["load_avg_after"] = os.getloadavg()[0]
     target = 2.0
     print(f"target <= {target} µs per impact amortised: "
@@ -253,6 +347,36 @@ def main(argv=None) -> dict:
         with open(args.json, "w") as f:
             json.dump(out, f, indent=1)
     return out
+
+
+def _print_target(out: dict, tg: dict) -> None:
+    out["lanes_target"] = tg
+    n = tg["impacts_per_gamma"]
+    print(f"issue 9 lane target: {tg['n_gamma']} Γ x {n} impacts ({tg['transient']} transient + "
+          f"{n - tg['transient']} recorded), {tg['workers']} workers, kernels built beforehand "
+          f"({', '.join(f'{k} {v:.2f} s' for k, v in tg['build_s_in_process'].items())} in this process)", flush=True)
+    for k in tg["kernels"]:
+        for r in tg["runs"][k]:
+            print(f"  {k:5s}: {r['wall_s']:.3f} s wall -> {r['us_per_computed_impact']:.3f} µs per computed impact "
+                  f"(worker CPU {r['cpu_us_per_impact']:.3f} µs/impact; load {r['load_before']:.2f} -> "
+                  f"{r['load_after']:.2f})", flush=True)
+    print(f"  uptime before: {tg['uptime'][0]}\n  uptime after:  {tg['uptime'][1]}")
+    if "numba" in tg["kernels"]:
+        c = tg["numba_compile"]
+        print(f"  median: cfunc {tg['cfunc_us_median']:.3f}, numba {tg['numba_us_median']:.3f} µs per computed impact "
+              f"-> numba {tg['ratio_cfunc_over_numba_median']:.1f}x faster (per repeat: "
+              f"{', '.join(f'{x:.1f}' for x in tg['ratio_per_repeat'])}); target <= {TARGET_US} µs: "
+              f"{'met' if tg['numba_us_median'] <= TARGET_US else 'NOT met'} (best {tg['numba_us_best']:.3f})")
+        for key in ("cold", "warm"):
+            v = c[key]
+            if "error" in v:
+                print(f"  numba build, {key} cache: failed: {v['error']}")
+            else:
+                print(f"  numba build in a fresh process, {key} cache: import {v['import_s']:.2f} s, "
+                      f"{'compile' if key == 'cold' else 'cache load'} {v['compile_s']:.2f} s, "
+                      f"total with dynsys import {v['total_s']:.2f} s")
+    else:
+        print("  numba not installed: only the cfunc kernel measured")
 
 
 if __name__ == "__main__":
