@@ -98,7 +98,7 @@ def _fingerprint(fn) -> str:
 
 
 def _source_cache(numba):
-    """numba's FunctionCache with :func:`_fingerprint` in its index key (None if numba's internals moved)."""
+    """numba's FunctionCache with ``_fingerprint`` in its index key (None if numba's internals moved)."""
     try:
         from numba.core.caching import FunctionCache
     except ImportError:  # pragma: no cover - numba internals renamed
@@ -121,7 +121,7 @@ def jit(fn):
     ``fn`` is cloned (same code object, a copy of its module globals in which
     every dynsys function it calls is replaced by its compiled clone), so ``fn``
     itself is left untouched.  Compiled once per process (``nogil=True``), with
-    numba's on-disk cache keyed also by :func:`_fingerprint` of the whole call
+    numba's on-disk cache keyed also by ``_fingerprint`` of the whole call
     graph (without a usable cache class: no disk cache).  Module constants are
     frozen at compile time (numba's rule for globals).
     """
@@ -155,7 +155,7 @@ def lane_loop(gamma, ph0, k0, height, velocity, on_plate, transient, out_ph, out
 
     The bookkeeping of :meth:`dynsys.engines.kernel.KernelEngine.run` for the
     impact law ``w⁺ = 0`` (the lanes serve r = 0): fly
-    (:func:`~dynsys.step.land_core`), reduce the impact time to (cycle,
+    (:func:`~dynsys.step.flight.land_core`), reduce the impact time to (cycle,
     phase) (:func:`~dynsys.model.hybrid.reduce_phase`), depart at once or stick
     until the next take-off (:func:`~dynsys.model.hybrid.departs_immediately`,
     :func:`~dynsys.model.hybrid.next_takeoff_split`).
