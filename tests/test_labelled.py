@@ -105,7 +105,7 @@ def _store_chunk(store, chunk_id, start, gammas, n_impacts, transient):
     """Worker task: compute one chunk and write it to the store from the worker (returns its pid)."""
     from dynsys.explore.sweeps import _chunk_task
 
-    rec, _, _ = _chunk_task("lanes", gammas, n_impacts, transient, Start(), "heyoka", "cfunc")
+    rec, _, _ = _chunk_task("lanes", gammas, n_impacts, transient, Start(), "heyoka", None)  # default kernel, as sweep()
     store.write_chunk(chunk_id, start, {**{k: getattr(rec, k) for k in CHUNK_ARRAYS}, "fallbacks": rec.fallbacks})
     return os.getpid()
 
