@@ -53,11 +53,25 @@ __all__ = ["available", "jit", "compile_kernel", "lane_loop", "land_lanes", "run
 _LOCK = threading.Lock()
 _JITTED: dict = {}
 _KERNEL: dict = {}
+_AVAILABLE: dict = {}
 
 
 def available() -> bool:
-    """Is numba importable (the ``"numba"`` lane kernel usable)?"""
-    return importlib.util.find_spec("numba") is not None
+    """Is numba importable (the ``"numba"`` lane kernel usable)?
+
+    Tries the import (once per process, ~0.2 s): an installed numba that cannot
+    load, e.g. one older than the installed numpy, counts as absent.
+    """
+    ok = _AVAILABLE.get("numba")
+    if ok is None:
+        try:
+            ok = importlib.util.find_spec("numba") is not None
+            if ok:
+                import numba  # noqa: F401
+        except Exception:  # noqa: BLE001 - any failure to load means: use the cfunc kernel
+            ok = False
+        _AVAILABLE["numba"] = ok
+    return ok
 
 
 def _callees(fn):
