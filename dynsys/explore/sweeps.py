@@ -268,7 +268,7 @@ def _run_engine_chunk(gammas, n_impacts, transient, start, engine) -> LaneRecord
     return LaneRecords(gamma=g, phase=ph, cycle=cy, v_rel=w, stuck=st, flight=fl, ok=ok)
 
 
-def _chunk_task(method, gammas, n_impacts, transient, start, engine, kernel="cfunc"):
+def _chunk_task(method, gammas, n_impacts, transient, start, engine, kernel=None):
     """One unit of work (top level, so it pickles to worker processes)."""
     t0 = _time.perf_counter()
     c0 = _time.process_time()
