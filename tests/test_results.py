@@ -117,3 +117,22 @@ def test_summarize_array():
     assert summarize_array(np.arange(10.0)) == "float64[10] [0, 1, 2, …, 9]"
     assert summarize_array(np.array([[1.0, np.nan], [3.0, 4.0]])) == "float64[2, 2] in [1, 4], 1 NaN"
     assert summarize_array(np.array([True, False, True])) == "bool[3] 2 True"
+
+
+def test_progress_policy_terminal_notebook_or_forced(monkeypatch):
+    """Long calls draw a bar when a terminal or a notebook kernel watches, never otherwise (issue 10)."""
+    import io
+    import sys
+
+    from dynsys._progress import progress_bar, want_progress
+    from dynsys.orbits.bifurcation import cascade
+
+    monkeypatch.setattr(sys, "stderr", io.StringIO())
+    monkeypatch.delitem(sys.modules, "ipykernel", raising=False)
+    assert not want_progress(None) and want_progress(True) and not want_progress(False)
+    monkeypatch.setitem(sys.modules, "ipykernel", object())
+    assert want_progress(None)
+    assert progress_bar(False, total=3, desc="x", unit="Γ") is None
+    tab = cascade(1, progress=True)  # the bar goes to stderr and reaches the end of the scan
+    assert "cascade band 1 (kernel)" in sys.stderr.getvalue() and "100%" in sys.stderr.getvalue()
+    assert tab.status == "completed"

@@ -55,7 +55,8 @@ def effects_from_args(args):
 
 
 def drag_engine(effects, drive, options=None):
-    """The heyoka engine built for ``effects`` at the drive's frequency and g (drag is in SI)."""
+    """The heyoka engine built for ``effects`` (drag, restitution) at the drive's frequency and g
+    (a drag coefficient is in SI and is made dimensionless with them)."""
     from dynsys.engines.heyoka import HeyokaEngine
 
     return HeyokaEngine(options, effects=effects, frequency_hz=drive.frequency_hz, g=drive.g)

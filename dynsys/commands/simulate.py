@@ -32,6 +32,9 @@ def add_arguments(p) -> None:
                         "impact step (exact parabolic flights, bracketed landing solve; 'closed-form' is its "
                         "former name) (default heyoka)")
     p.add_argument("--tol", type=float, default=None, help="heyoka tolerance (default 2.22e-16)")
+    p.add_argument("--restitution", type=float, default=0.0,
+                   help="ball-plate restitution r in [0, 1) (default 0: the paper); r > 0 runs on heyoka, "
+                        "chatters jump to their accumulation point (docs/restitution.md)")
     p.add_argument("--drag", default=None, metavar="LAW:COEFF", help=DRAG_HELP)
     p.add_argument("--json", action="store_true", help="print one JSON object")
 
@@ -46,11 +49,12 @@ def run(args) -> int:
     check_engine_gamma("--gamma", drive.gamma, args.engine)  # per flight: the impacts are the user's choice
     opts = EngineOptions(tol=args.tol) if args.tol is not None else None
     effects = effects_from_args(args)
-    if effects.drag is not None:
+    if not effects.is_paper:
         if args.engine != "heyoka":
             from dynsys._validate import ParameterError
 
-            raise ParameterError("--engine", args.engine, "has no drag (no closed form): use --engine heyoka")
+            raise ParameterError("--engine", args.engine, "runs the paper's model only (r = 0, no drag): "
+                                                          "use --engine heyoka for --restitution/--drag")
         engine = drag_engine(effects, drive, opts)
         opts = None
     else:

@@ -53,7 +53,6 @@ import dataclasses
 import hashlib
 import json
 import os
-import sys
 import time as _time
 from typing import Any, Callable, Sequence
 
@@ -75,6 +74,7 @@ from dynsys.step.lanes import (  # noqa: F401  (the lane step lives in dynsys.st
 )
 from dynsys.step.limits import NEWTON_MAX_ITER, check_kernel_gamma  # noqa: F401
 from dynsys.model.records import Start, Status, summarize_array
+from dynsys._progress import progress_bar
 from dynsys._interrupt import interrupted, register_children, unregister_children, worker_init
 from dynsys._io import atomic_path
 from dynsys._limits import check_engine_gamma, check_memory
@@ -497,12 +497,6 @@ def available_workers() -> int:
         return max(1, len(os.sched_getaffinity(0)))
     except AttributeError:  # pragma: no cover - not on Linux
         return max(1, os.cpu_count() or 1)
-
-
-def _want_progress(progress) -> bool:
-    if progress is None:
-        return sys.stderr.isatty()
-    return bool(progress)
 
 
 # -----------------------------------------------------------------------------
@@ -933,10 +927,7 @@ def map_tasks(
         if bar is not None:
             bar.update(sizes[i])
 
-    if _want_progress(progress):
-        from tqdm.auto import tqdm
-
-        bar = tqdm(total=int(sum(sizes)), desc=desc, unit=unit, file=sys.stderr)
+    bar = progress_bar(progress, total=int(sum(sizes)), desc=desc, unit=unit)
     try:
         if ex is None:
             for i, a in enumerate(args):

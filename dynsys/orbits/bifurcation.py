@@ -1186,7 +1186,7 @@ closed-form events (its ends Γ*_{n-1}, Γ*_n, the loss of sticking Γ_cn and th
 sqrt(n²π²+4)); a coarser grid cannot resolve the band and is refused."""
 
 def cascade(band: int | None = None, *, grid_step: float = GRID_STEP, engine=None, impact_law=None,
-            effects=None) -> CascadeTable:
+            effects=None, progress: bool | None = None) -> CascadeTable:
     """The bifurcation cascade of the motion from rest in band n (Γ*_{n-1} < Γ <= Γ*_n).
 
     1. Probe the attractor reached from rest (:func:`probe`) on a grid of step
@@ -1207,6 +1207,9 @@ def cascade(band: int | None = None, *, grid_step: float = GRID_STEP, engine=Non
     engine, impact_law
         See :func:`dynsys.orbits.returnmap.impact_map`.
         The table records the engine.
+    progress : bool, optional
+        Progress bar over the scan (default: when a terminal or a notebook is watching;
+        the scan is ~1 s on the kernel, ~15 s on heyoka).
     effects : Effects, optional
         The model's effects (default: the paper's).  With restitution r > 0 the
         cascade is that of the orbit with one impact per ``band`` cycles (default
@@ -1253,7 +1256,18 @@ def cascade(band: int | None = None, *, grid_step: float = GRID_STEP, engine=Non
                                                      f"MAX_GRID_POINTS = {MAX_GRID_POINTS}")
     n = int(n)
     ctx = _Maps(engine, impact_law)
-    probes = [probe(g_lo + (g_hi - g_lo) * i / n, _ctx=ctx) for i in range(n + 1)]
+    from dynsys._progress import progress_bar
+
+    bar = progress_bar(progress, total=n + 1, desc=f"cascade band {band} ({ctx.name})", unit="Γ")
+    probes = []
+    try:
+        for i in range(n + 1):
+            probes.append(probe(g_lo + (g_hi - g_lo) * i / n, _ctx=ctx))
+            if bar is not None:
+                bar.update(1)
+    finally:
+        if bar is not None:
+            bar.close()
     # blocks: maximal runs of one simple signature ("family"), or of anything else ("complex")
     blocks = []  # [kind, i0, i1, signature]
     for i, p in enumerate(probes):
