@@ -52,17 +52,26 @@ def _mp_v0(dE, tau, g: Grains, haff_gamma=1.0):
 
 
 def _mp_cycle(dEs, dts, g: Grains, iters=400):
-    # the fixed point by plain iteration in 40 digits (a contraction: slope < 1)
+    # the fixed point in 40 digits: plain iteration (a contraction: slope < 1) for a start,
+    # then the secant method on cycle(v) - v.  Iteration alone is not enough: with weak
+    # cooling (e -> 1, small ΔE) the slope tends to 1 and 400 steps leave ~1e-10
     m, lam, k = mp.mpf(g.m), mp.mpf(g.lam), 1 - mp.mpf(g.e) ** 2
     c = [2 * mp.mpf(x) / m for x in dEs]
     dts = [mp.mpf(x) for x in dts]
-    v = mp.sqrt(c[0])
-    for _ in range(iters):
+
+    def cycle(v):
         vp = []
         for j in range(len(c)):
             v = mp.sqrt(v * v + c[j])
             vp.append(v)
             v = v * lam / (k * v * dts[j] + lam)
+        return v, vp
+
+    v = mp.sqrt(c[0])
+    for _ in range(iters):
+        v = cycle(v)[0]
+    v = mp.findroot(lambda x: cycle(x)[0] - x, v)
+    vp = cycle(v)[1]
     integral = sum(x * x * lam * d / (k * x * d + lam) for x, d in zip(vp, dts))
     return m / 2 * integral / sum(dts), vp
 
