@@ -535,12 +535,12 @@ def test_drag_acceleration_bounds_hold():
 def test_engine_choice_for_restitution_and_drag():
     """The model picks the engine: the kernel's r > 0 map where a closed form is exact,
     heyoka where none is (restitution + drag)."""
-    from dynsys.engines.protocol import default_engine_name, engine_for
+    from dynsys.engines.protocol import default_engine_name
 
     assert default_engine_name(Effects(restitution=0.5)) == "kernel"
     both = Effects(restitution=0.5, drag=Drag(law="linear", coefficient=0.1))
     assert default_engine_name(both) == "heyoka"
-    eng = engine_for(default_engine_name(both), effects=both)
+    eng = get_engine(default_engine_name(both), effects=both)
     assert isinstance(eng, HeyokaEngine) and eng.impact_law.restitution == 0.5
     res = simulate(2.0, n_impacts=50, effects=both)
     assert res.ok and res.engine == "heyoka" and len(res.chatters) >= 1

@@ -18,6 +18,7 @@ cycles (:func:`default_max_cycles`), and the result says which bound ended it.
 
 from __future__ import annotations
 
+from dynsys.engines.protocol import get_engine  # noqa: F401  (re-exported: the one way to build an engine)
 from dynsys.engines.runlog import default_max_cycles  # noqa: F401  (re-exported)
 from dynsys.model.records import RunResult, Start
 from dynsys.step.impact import INELASTIC
@@ -45,18 +46,6 @@ def __getattr__(name):
         mod = importlib.import_module(_MOVED[name])
         return getattr(mod, "KernelEngine" if name == "ClosedFormEngine" else name)
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-
-
-def get_engine(name: str = "heyoka", options=None, *, effects=None):
-    """An engine by registry name (:data:`dynsys.engines.protocol.ENGINES`).
-
-    ``options`` (:class:`dynsys.engines.heyoka.EngineOptions`) and ``effects``
-    (:class:`dynsys.config.effects.Effects`) configure the heyoka engine; the
-    kernel serves the paper's model only.
-    """
-    from dynsys.engines.protocol import engine_for
-
-    return engine_for(name, options=options, effects=effects)
 
 
 def simulate(

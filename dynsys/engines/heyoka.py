@@ -413,7 +413,7 @@ class HeyokaEngine:
         ws_hi_wrap = TWO_PI + ws_lo
         total = n_impacts + transient
         k0, ph0 = reduce_phase(start.phase)
-        oc_impact, oc_apex, oc_time, oc_steps, oc_nf = c.oc_impact, c.oc_apex, c.oc_time, c.oc_steps, c.oc_nf
+        oc_impact, oc_apex, oc_time = c.oc_impact, c.oc_apex, c.oc_time
         propagate = ta.propagate_until
 
         def departs(ph):

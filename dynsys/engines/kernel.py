@@ -42,7 +42,7 @@ class KernelEngine:
 
     name = "kernel"
 
-    def __init__(self, impact_law=None, **_ignored):
+    def __init__(self, impact_law=None):
         self.impact_law = impact_law_for(impact_law)
 
     def map_step(self, phase: float, gamma: float, *, relative_velocity: float = -1.0, impact_law=None) -> MapStep:

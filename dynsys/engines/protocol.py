@@ -81,15 +81,10 @@ def _engine_class(name: str):
     return getattr(importlib.import_module(mod), cls)
 
 
-def get_engine(name: str = "kernel", **options) -> Engine:
-    """An engine by registry name, built with ``options`` (engine-specific keywords)."""
-    return _engine_class(name)(**options)
-
-
 _INSTANCES: dict = {}
 
 
-def engine_for(name: str, *, options=None, effects=None) -> Engine:
+def get_engine(name: str = "heyoka", options=None, *, effects=None) -> Engine:
     """A new engine by registry name, configured for ``effects`` (and heyoka ``options``).
 
     Only heyoka integrates effects without a closed form (drag, and restitution
@@ -125,7 +120,7 @@ def resolve_engine(engine=None, effects=None) -> Engine:
         key = (engine, None if effects is None or effects.is_paper else effects)
         hit = _INSTANCES.get(key)
         if hit is None:
-            hit = _INSTANCES[key] = engine_for(engine, effects=key[1])
+            hit = _INSTANCES[key] = get_engine(engine, effects=key[1])
         return hit
     if hasattr(engine, "run") and hasattr(engine, "map_step") and hasattr(engine, "name"):
         return engine
