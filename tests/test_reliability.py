@@ -291,8 +291,8 @@ def _alive(procs):
     return out
 
 
-def _start_scene(tmp_path, out, *extra):
-    return subprocess.Popen([*DYNSYS, "scene", str(_scene(tmp_path)), "--out", str(out),
+def _start_scene(tmp_path, out, *extra, resolution=6000):
+    return subprocess.Popen([*DYNSYS, "scene", str(_scene(tmp_path, resolution)), "--out", str(out),
                              "--workers", "2", "--no-progress", *extra],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=ENV)
 
@@ -426,7 +426,9 @@ def test_sigint_stops_an_api_sweep(tmp_path):
 
 def test_two_runs_into_one_folder_one_is_refused(tmp_path):
     out = tmp_path / "out"
-    a = _start_scene(tmp_path, out)
+    # 60 000 Γ take ~25 s on 2 cores: A must still hold the lock after B's whole start-up and refusal,
+    # even on a fast machine (at 6 000 Γ, ~6 s, a CI run once saw A finish first and exit 0).
+    a = _start_scene(tmp_path, out, resolution=60000)
     try:
         _wait_for(lambda: (out / LOCK_NAME).exists(), 120, "the lock")
         other = tmp_path / "other.toml"
