@@ -90,8 +90,6 @@ REDUCE_AT: float = 2.0 * TWO_PI
 saving a time reset); with REDUCE_EVERY the time stays below ~6π in every
 flight of band-1/band-2 orbits."""
 
-_HERE = object()  # departure marker: at the current integrator time (no reset)
-
 MAX_STEPS_PER_CHUNK: int = 200_000
 """Bound on Taylor steps in one propagate call."""
 
@@ -171,7 +169,7 @@ def round_trips() -> int:
 
 class _Compiled:
     __slots__ = ("ta", "eq", "lock", "rhs", "x_in", "f_out", "loaded", "oc_impact", "oc_apex", "oc_time",
-                 "oc_steps", "oc_nf")
+                 "oc_steps", "oc_nf", "osc")
 
 
 def _structure(effects: Effects):
@@ -191,7 +189,10 @@ def _compiled(opts: EngineOptions, effects: Effects | None = None, variational: 
             return hit
         import heyoka as hy
 
-        eq = model.build_equations(effects, factored=factored)
+        # the run integrator carries sin/cos of the phase as state (the oscillator
+        # form: no sine series per step); the variational one keeps time explicit,
+        # so its derivative with respect to the initial time is heyoka's own
+        eq = model.build_equations(effects, factored=factored, oscillator=not variational)
         neg = hy.event_direction.negative
         # cooldown 0 on the impact: a run never restarts at a landing (the state is
         # reset to contact, where the event has no downward root), and an automatic
@@ -203,11 +204,13 @@ def _compiled(opts: EngineOptions, effects: Effects | None = None, variational: 
         sys = eq["sys"]
         if variational:
             sys = hy.var_ode_sys(sys, hy.var_args.vars | hy.var_args.time, order=1)
-        ta = hy.taylor_adaptive(sys, [0.0] * (6 if variational else 2) + ([0.0, 0.0] if variational else []),
+        n_state = 8 if variational else len(sys)
+        ta = hy.taylor_adaptive(sys, [0.0] * n_state,
                                 pars=pars, t_events=events, tol=opts.tol, high_accuracy=opts.high_accuracy)
         _COMPILES[0] += 1
         c = _Compiled()
         c.ta, c.eq, c.lock = ta, eq, threading.Lock()
+        c.osc = eq["oscillator"]
         h, w = eq["vars"]
         c.rhs = hy.cfunc([eq["sys"][0][1], eq["sys"][1][1]], [h, w]) if variational else None
         c.x_in, c.f_out = np.zeros(2), np.zeros(2)
@@ -463,7 +466,7 @@ class HeyokaEngine:
         st[0] = 0.0
         st[1] = 0.0
         pars[model.PAR_FLIGHT] = 1.0
-        ta.dtime = (ph0, 0.0)
+        _set_clock(c, ph0)
         departure = None  # (hi, lo): a departure from contact is pending
         if start.on_plate:
             k, departure = takeoff_from_rest(ph0)
@@ -500,7 +503,7 @@ class HeyokaEngine:
                 # this flight in closed form
                 k, ph = reduce_phase(ph0 + land.duration)
                 offset += k
-                ta.dtime = (ph, 0.0)
+                _set_clock(c, ph)
                 nxt = impact(ph, 0.0, min(land.relative_velocity, 0.0))
                 n = 1
                 if nxt is not None:
@@ -513,106 +516,143 @@ class HeyokaEngine:
             pars[quad] = 1.0 if start.velocity + g * math.cos(ph0) > 0.0 else -1.0
 
         # ---- flights: one propagate per flight ------------------------------
+        # The loop is the hot path of every heyoka run: a flight is one propagate
+        # call, and what follows an impact is applied at once (the state reset to
+        # contact, the time reduced if needed, a stick's take-off in closed form),
+        # so the next pass goes straight back into heyoka.  The cycle bound is a
+        # frame time, t_bound, moved only when the frame's cycle offset changes.
         phases = [(transient, False), (total, True)] if (dense and transient) else [(total, dense > 0)]
         t_lim = REDUCE_EVERY + TWO_PI
         trips = 0
-        t_here = 0.0
         p_flight = model.PAR_FLIGHT
+        two_pi_cycles = max_cycles * TWO_PI
+        t_bound = ph0 + two_pi_cycles - (offset - k0) * TWO_PI
+
+        def late_leg(t_now, ph_now, want_dense):
+            """Fly disarmed from a late departure to the window end (h'' > 0 until
+            then: no landing), where the gap is regular; returns (trips, status, message)."""
+            t_end = min(t_now + (we - ph_now), t_bound)
+            pars[p_flight] = 0.0
+            legs = 0
+            for _ in range(2):  # bounded: quadratic drag's apex flip, then the leg's end
+                legs += 1
+                t_leg = ta.time
+                res = propagate(t_end, 0, max_dt, None, False, want_dense)
+                if want_dense and res[4] is not None:
+                    samples.append((offset, t_leg, ta.time, res[4]))
+                if res[0] != oc_apex:
+                    break
+                pars[quad] = -1.0
+            pars[p_flight] = 1.0
+            if res[0] != oc_time:
+                return legs, *_failure(res[0], c, gamma)
+            if t_end >= t_bound:
+                return legs, Status.TIME_LIMIT, ""
+            return legs, Status.COMPLETED, ""
+
+        def start_flight(t_now, ph_now, want_dense):
+            """Set up a flight from contact at frame time t_now (phase ph_now); returns
+            (trips, status, message) of the disarmed leg a late departure needs."""
+            st[0] = 0.0
+            st[1] = 0.0
+            if quad is not None:
+                pars[quad] = 1.0 if math.cos(t_now) > 0.0 else -1.0
+                ta.reset_cooldowns()
+            if t_now >= t_bound:
+                return 0, Status.TIME_LIMIT, ""
+            if 0.0 < we - ph_now < arm_at_once:
+                return late_leg(t_now, ph_now, want_dense)
+            return 0, Status.COMPLETED, ""
+
+        takeoff_split = model.next_takeoff_split  # Eq. (1) in closed form (see _takeoff)
+        osc, tau_par, sin, cos, floor = c.osc, float(pars[model.PAR_TAU_S]), math.sin, math.cos, math.floor
+        scaled = sigma != 1.0  # sigma = 1 for Γ >= 2: no numpy product per impact
+        if status != Status.COMPLETED:
+            pass
+        elif departure is not None:
+            _set_clock(c, *departure)
+            legs, status, message = start_flight(departure[0], departure[0], phases[0][1])
+            trips += legs
+        elif ta.time >= t_bound:
+            status = Status.TIME_LIMIT
         for target, want_dense in phases:
             if status != Status.COMPLETED:
                 break
             while n < target:
-                if departure is not None:
-                    # a flight from contact: state (0, 0) at the departure time
-                    if departure is _HERE:
-                        # an instantaneous collision at the current (unreduced) time
-                        t_now = t_here
-                        ph_now = t_now - TWO_PI * math.floor(t_now / TWO_PI)
-                    else:
-                        t_now = ph_now = departure[0]
-                        ta.dtime = departure
-                    st[0] = 0.0
-                    st[1] = 0.0
-                    departure = None
-                    if quad is not None:
-                        pars[quad] = 1.0 if math.cos(t_now) > 0.0 else -1.0
-                        ta.reset_cooldowns()
-                    if 0.0 < we - ph_now < arm_at_once:
-                        # a late departure: fly disarmed to the window end (h'' > 0
-                        # until then, no landing), where the gap is regular
-                        elapsed = offset - k0 + (t_now - ph0) / TWO_PI
-                        t_end = min(t_now + (we - ph_now), t_now + (max_cycles - elapsed) * TWO_PI)
-                        pars[p_flight] = 0.0
-                        for _ in range(2):  # bounded: quadratic drag's apex flip, then the leg's end
-                            trips += 1
-                            t_leg = ta.time
-                            res = propagate(t_end, 0, max_dt, None, False, want_dense)
-                            if want_dense and res[4] is not None:
-                                samples.append((offset, t_leg, ta.time, res[4]))
-                            if res[0] != oc_apex:
-                                break
-                            pars[quad] = -1.0
-                        pars[p_flight] = 1.0
-                        if res[0] != oc_time:
-                            status, message = _failure(res[0], c, gamma)
-                            break
-                        t_now = ta.time
-                else:
-                    t_now = ta.time
-                remaining = max_cycles - (offset - k0 + (t_now - ph0) / TWO_PI)
-                if remaining <= 0.0:
-                    status = Status.TIME_LIMIT
-                    break
-                t_bound = t_now + remaining * TWO_PI
                 t_stop = t_bound if t_bound < t_lim else t_lim
+                if want_dense:
+                    t_now = ta.time
                 trips += 1
                 res = propagate(t_stop, MAX_STEPS_PER_CHUNK, max_dt, None, False, want_dense)
                 oc = res[0]
                 if want_dense and res[4] is not None:
                     samples.append((offset, t_now, ta.time, res[4]))
                 if oc == oc_impact:
-                    # the impact law, inlined (see `impact` for the general path)
                     t, tl = ta.dtime
-                    w = st[1] * sigma
-                    if law is not None:
-                        nxt = impact(t, tl, float(w))
-                        n += 1
-                        if nxt is not None:
-                            offset += nxt[0]
-                            departure = nxt[1]
-                        continue
+                    w = st[1] * sigma if scaled else st[1]
                     n += 1
                     imp_k.append(offset)
                     imp_t.append(t)
                     imp_tl.append(tl)
                     imp_w.append(w)
-                    # departs_in_window(t + tl, ws, we), inlined (the hot path)
-                    ph = t - TWO_PI * math.floor(t / TWO_PI) + tl
-                    if (ph >= ws_lo if ph <= edge_lo else ph < edge_hi) or ph >= ws_hi_wrap:
+                    ph = t - TWO_PI * floor(t / TWO_PI) + tl
+                    if law is None:
+                        # departs_in_window(t + tl, ws, we), inlined (the hot path)
+                        leaves = (ph >= ws_lo if ph <= edge_lo else ph < edge_hi) or ph >= ws_hi_wrap
+                    else:
+                        leaves = departs(ph)
+                    if leaves:
+                        # an instantaneous collision: the next flight departs at the
+                        # landing (the log infers this departure from the impact)
                         imp_stuck.append(False)
-                        dep_k.append(offset)
-                        dep_t.append(t)
-                        dep_tl.append(tl)
-                        dep_after.append(n - 1)
-                        if t < REDUCE_AT:
-                            # depart at the landing time itself: no time change
-                            departure, t_here = _HERE, t
-                        else:
+                        if t >= REDUCE_AT:
                             k, ph = reduce_phase(t)
-                            hi = ph + tl
-                            departure = (hi, tl - (hi - ph))
+                            hi = ph + tl  # renormalise the double-length pair
+                            ta.dtime = (hi, tl - (hi - ph))
+                            if osc:  # the oscillator restarts from the reduced time
+                                u = (ph - tau_par) + tl
+                                st[2] = sin(u)
+                                st[3] = cos(u)
                             offset += k
+                            t_bound -= k * TWO_PI
+                            t = hi
+                            if t >= t_bound:  # the shifted bound can round below the time
+                                status = Status.TIME_LIMIT
+                                break
+                        st[0] = 0.0
+                        st[1] = 0.0
+                        if quad is not None or 0.0 < we - ph < arm_at_once:
+                            legs, status, message = start_flight(t, ph, want_dense)
+                            trips += legs
+                            if status != Status.COMPLETED:
+                                break
                         continue
                     imp_stuck.append(True)
                     if n >= total:
-                        continue
-                    k, hi = self._takeoff(t + tl, g, ws)
-                    departure = (hi, 0.0)
+                        continue  # the run ends stuck: no take-off recorded
+                    k, hi = takeoff_split(t + tl, g, ws)
                     offset += k
+                    t_bound -= k * TWO_PI
+                    ta.time = hi  # (hi, 0.0)
+                    if osc:
+                        u = hi - tau_par
+                        if u == 0.0:  # the vacuum take-off phase tau_s itself
+                            st[2] = 0.0
+                            st[3] = 1.0
+                        else:
+                            st[2] = sin(u)
+                            st[3] = cos(u)
                     dep_k.append(offset)
                     dep_t.append(hi)
                     dep_tl.append(0.0)
                     dep_after.append(n - 1)
+                    st[0] = 0.0
+                    st[1] = 0.0
+                    if quad is not None or hi >= t_bound or 0.0 < we - hi < arm_at_once:
+                        legs, status, message = start_flight(hi, hi, want_dense)
+                        trips += legs
+                        if status != Status.COMPLETED:
+                            break
                     continue
                 if oc == oc_apex:
                     pars[quad] = -1.0  # the ball's velocity changed sign: drag now points up
@@ -622,7 +662,12 @@ class HeyokaEngine:
                         status = Status.TIME_LIMIT
                         break
                     # a long flight: reduce the time and go on (2π-periodic equations)
-                    offset += _set_reduced_time(ta, *ta.dtime)
+                    k = _set_reduced_time(c, *ta.dtime)
+                    offset += k
+                    t_bound -= k * TWO_PI
+                    if ta.time >= t_bound:
+                        status = Status.TIME_LIMIT
+                        break
                     continue
                 status, message = _failure(oc, c, gamma)
                 break
@@ -631,13 +676,7 @@ class HeyokaEngine:
         _TRIPS[0] += trips
         if status == Status.TIME_LIMIT:
             message = _common._time_limit_message(max_cycles, max(n - transient, 0), n_impacts)
-        if departure is _HERE:
-            t_end = t_here
-        elif departure is not None:
-            t_end = departure[0]
-        else:
-            t_end = ta.time
-        cycles = offset - k0 + (t_end - ph0) / TWO_PI
+        cycles = offset - k0 + (ta.time - ph0) / TWO_PI
         traj = _sample_dense(samples, g, dense, sigma) if dense else None
         return RunResult(
             status=status,
@@ -669,7 +708,7 @@ class HeyokaEngine:
         """
         ta = c.ta
         st, pars = ta.state, ta.pars
-        ta.dtime = (t0, 0.0)
+        _set_clock(c, t0)
         st[0] = 0.0
         st[1] = w0 / sigma
         quad = c.eq["par_drag_sign"]
@@ -882,7 +921,7 @@ class HeyokaEngine:
         """The first flight of a start above the plate (h > 0): integrated from its state."""
         ta = c.ta
         st, pars = ta.state, ta.pars
-        ta.dtime = (ph0, 0.0)
+        _set_clock(c, ph0)
         st[0] = start.height / sigma
         st[1] = start.velocity / sigma
         quad = c.eq["par_drag_sign"]
@@ -1123,7 +1162,7 @@ def _to_impact(c, sigma, g, t0, t_bound, max_dt):
         if oc == c.oc_time:
             if t_stop != t_lim:
                 return 1, None, 0.0, cycles, trips, ""
-            cycles += _set_reduced_time(ta, *ta.dtime)
+            cycles += _set_reduced_time(c, *ta.dtime)
             continue
         return 2, None, 0.0, cycles, trips, _failure(oc, c, g)[1]
     return 2, None, 0.0, cycles, trips, "flight loop bound reached"
@@ -1154,13 +1193,26 @@ def _window_rest(ph: float, we: float) -> float:
     return we - ph if ph <= we else we + TWO_PI - ph
 
 
-def _set_reduced_time(ta, hi: float, lo: float) -> int:
-    """Reduce the integrator's double-length time to [0, 2π); return the whole cycles removed."""
+def _set_clock(c: _Compiled, hi: float, lo: float = 0.0) -> None:
+    """Set the run integrator's double-length time (hi, lo) (rad) and, in the
+    oscillator form, its S = sin(tau - tau_s), C = cos(tau - tau_s) to match."""
+    ta = c.ta
+    ta.dtime = (hi, lo)
+    if c.osc:
+        u = (hi - ta.pars[model.PAR_TAU_S]) + lo
+        st = ta.state
+        st[2] = math.sin(u)
+        st[3] = math.cos(u)
+
+
+def _set_reduced_time(c: _Compiled, hi: float, lo: float) -> int:
+    """Reduce the integrator's double-length time to [0, 2π) (resetting the
+    oscillator from it); return the whole cycles removed."""
     if 0.0 <= hi < TWO_PI:
         return 0
     k, ph = reduce_phase(hi)
     s = ph + lo  # renormalise the double-length pair
-    ta.dtime = (s, lo - (s - ph))
+    _set_clock(c, s, lo - (s - ph))
     return k
 
 

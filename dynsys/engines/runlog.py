@@ -49,7 +49,8 @@ class _Log:
     def __init__(self):
         # times are double-length (t, tl) in the frame of cycle offset k
         self.imp_k, self.imp_t, self.imp_tl, self.imp_w, self.imp_stuck = [], [], [], [], []
-        # departures: dep_after[j] = index of the impact it follows (-1: initial)
+        # departures: dep_after[j] = index of the impact it follows (-1: initial);
+        # an impact that is not stuck departs at once and needs no entry
         self.dep_k, self.dep_t, self.dep_tl, self.dep_after = [], [], [], []
 
     def impact(self, k, t, tl, w, stuck):
@@ -82,6 +83,12 @@ class _Log:
         dep_k = np.full(n + 1, -1, dtype=np.int64)  # slot 0 <-> impact -1
         dep_ph = np.full(n + 1, np.nan)
         have = np.zeros(n + 1, dtype=bool)
+        # an impact that is not stuck departs at once: its departure is the impact
+        # itself, so engines need not log it (explicit departures below override)
+        free = np.flatnonzero(~stuck) + 1
+        dep_k[free] = k[free - 1]
+        dep_ph[free] = ph[free - 1]
+        have[free] = True
         dep_k[after + 1] = dk
         dep_ph[after + 1] = dph
         have[after + 1] = True

@@ -302,7 +302,7 @@ acceleration (module docstring), else the one-trigonometric shifted form of
 :func:`build_equations` (half the Taylor work per step)."""
 
 
-def build_equations(effects=None, *, factored: bool = False):
+def build_equations(effects=None, *, factored: bool = False, oscillator: bool = False):
     """The heyoka system and its impact event, built from the effects selected.
 
     Only the pieces ``effects`` selects are built: without drag the system is
@@ -323,12 +323,22 @@ def build_equations(effects=None, *, factored: bool = False):
         ``par_a``, ``par_b``): one sine/cosine pair per step, exactly zero at the
         take-off instant tau = tau_s, absolute error ~Γ ulp (use it for
         Γ - 1 >= :data:`NEAR_ONE_FORM`).
+    oscillator : bool, default False
+        With the shifted form only: carry ``S = sin u`` and ``C = cos u``
+        (u = tau - tau_s) as two more state variables (S' = C, C' = -S), so
+        the system is linear with constant coefficients and time does not
+        appear in it: a Taylor step needs no sine/cosine recurrences, whose
+        cost grows with the square of the order (``docs/performance.md``).
+        Whoever sets the time sets S and C with it (``S = sin(tau - tau_s)``,
+        ``C = cos(tau - tau_s)``); integrated for a few cycles from such a
+        reset they stay within ~1e-15 of the exact values.
 
     Returns
     -------
     dict
         ``sys`` (list of (var, rhs) pairs for the scaled gap h/σ and relative
-        velocity w/σ, σ = :func:`gap_scale`), ``vars`` (h, w), ``impact`` (the
+        velocity w/σ, σ = :func:`gap_scale`), ``vars`` (h, w), ``oscillator`` (True if S, C
+        are state variables 3 and 4), ``impact`` (the
         impact event, armed by ``hy.par[PAR_FLIGHT]``, downward crossings),
         ``apex`` (quadratic drag only: the ball's absolute velocity
         v = σ w + Γ cos tau, whose downward zero flips the drag's sign; else
@@ -365,11 +375,23 @@ def build_equations(effects=None, *, factored: bool = False):
     p_flight = hy.par[PAR_FLIGHT]
     inv_scale = hy.par[PAR_INV_SCALE]
     par_a, par_b = PAR_DEPART, PAR_STUCK
+    oscillator = bool(oscillator) and not factored
+    a_, b_ = hy.par[par_a], hy.par[par_b]
+
+    def plate_terms(sin_u, cos_u):
+        """(Γ sin tau - 1, Γ cos tau) from sin u, cos u, u = tau - tau_s: one definition
+        for the time-explicit and the oscillator form."""
+        return b_ * sin_u + a_ * (cos_u - 1.0), b_ * cos_u - a_ * sin_u
+
     if factored:
         excess = -2.0 * gam * hy.sin(0.5 * (t - tau_s)) * hy.sin(0.5 * (t - tau_e))
+        plate_v = gam * hy.cos(t)
+    elif oscillator:
+        S, C = hy.make_vars("S", "C")
+        excess, plate_v = plate_terms(S, C)
     else:
         u = t - tau_s
-        excess = hy.par[par_b] * hy.sin(u) + hy.par[par_a] * (hy.cos(u) - 1.0)
+        excess, plate_v = plate_terms(hy.sin(u), hy.cos(u))
     # h, w here are the gap and relative velocity divided by gap_scale(Γ).
     accel = inv_scale * excess
     n_pars, par_drag, par_sign, apex = N_PARS, None, None, None
@@ -378,7 +400,7 @@ def build_equations(effects=None, *, factored: bool = False):
         n_pars += 1
         coef = hy.par[par_drag]
         # ball velocity / σ: v/σ = w + Γ cos(t)/σ
-        v_scaled = w + inv_scale * gam * hy.cos(t)
+        v_scaled = w + inv_scale * plate_v
         if law == "linear":
             accel = accel - coef * v_scaled
         else:
@@ -389,9 +411,12 @@ def build_equations(effects=None, *, factored: bool = False):
             accel = accel - coef * sign * v_scaled * v_scaled / inv_scale
             apex = v_scaled
     sys = [(h, w), (w, accel)]
+    if oscillator:
+        sys += [(S, C), (C, -S)]
     return {
         "sys": sys,
         "vars": (h, w),
+        "oscillator": oscillator,
         "impact": p_flight * h + (1.0 - p_flight),
         "apex": apex,
         "drag": law,
