@@ -575,14 +575,14 @@ class HeyokaEngine:
             trips += legs
         elif ta.time >= t_bound:
             status = Status.TIME_LIMIT
+        n_before = n  # each impact found below ended one propagate call
+        t_stop = t_bound if t_bound < t_lim else t_lim
         for target, want_dense in phases:
             if status != Status.COMPLETED:
                 break
             while n < target:
-                t_stop = t_bound if t_bound < t_lim else t_lim
                 if want_dense:
                     t_now = ta.time
-                trips += 1
                 res = propagate(t_stop, MAX_STEPS_PER_CHUNK, max_dt, None, False, want_dense)
                 oc = res[0]
                 if want_dense and res[4] is not None:
@@ -615,6 +615,7 @@ class HeyokaEngine:
                                 st[3] = cos(u)
                             offset += k
                             t_bound -= k * TWO_PI
+                            t_stop = t_bound if t_bound < t_lim else t_lim
                             t = hi
                             if t >= t_bound:  # the shifted bound can round below the time
                                 status = Status.TIME_LIMIT
@@ -633,6 +634,7 @@ class HeyokaEngine:
                     k, hi = takeoff_split(t + tl, g, ws)
                     offset += k
                     t_bound -= k * TWO_PI
+                    t_stop = t_bound if t_bound < t_lim else t_lim
                     ta.time = hi  # (hi, 0.0)
                     if osc:
                         u = hi - tau_par
@@ -654,6 +656,7 @@ class HeyokaEngine:
                         if status != Status.COMPLETED:
                             break
                     continue
+                trips += 1  # a propagate that ended without an impact
                 if oc == oc_apex:
                     pars[quad] = -1.0  # the ball's velocity changed sign: drag now points up
                     continue
@@ -665,6 +668,7 @@ class HeyokaEngine:
                     k = _set_reduced_time(c, *ta.dtime)
                     offset += k
                     t_bound -= k * TWO_PI
+                    t_stop = t_bound if t_bound < t_lim else t_lim
                     if ta.time >= t_bound:
                         status = Status.TIME_LIMIT
                         break
@@ -673,7 +677,7 @@ class HeyokaEngine:
                 break
             if status != Status.COMPLETED:
                 break
-        _TRIPS[0] += trips
+        _TRIPS[0] += trips + (n - n_before)
         if status == Status.TIME_LIMIT:
             message = _common._time_limit_message(max_cycles, max(n - transient, 0), n_impacts)
         cycles = offset - k0 + (ta.time - ph0) / TWO_PI
