@@ -189,10 +189,9 @@ def _compiled(opts: EngineOptions, effects: Effects | None = None, variational: 
             return hit
         import heyoka as hy
 
-        # the run integrator carries sin/cos of the phase as state (the oscillator
-        # form: no sine series per step); the variational one keeps time explicit,
-        # so its derivative with respect to the initial time is heyoka's own
-        eq = model.build_equations(effects, factored=factored, oscillator=not variational)
+        # both integrators carry sin/cos of the phase as state (the oscillator form:
+        # no sine series per step, and no rounding of a growing time argument)
+        eq = model.build_equations(effects, factored=factored, oscillator=True)
         neg = hy.event_direction.negative
         # cooldown 0 on the impact: a run never restarts at a landing (the state is
         # reset to contact, where the event has no downward root), and an automatic
@@ -202,18 +201,25 @@ def _compiled(opts: EngineOptions, effects: Effects | None = None, variational: 
             events.append(hy.t_event(eq["apex"], direction=neg))
         pars = [2.0, 0.0, 0.0, 1.0, 0.0, 0.0, 1.0] + [0.0] * (eq["n_pars"] - model.N_PARS)
         sys = eq["sys"]
-        if variational:
+        if variational and eq["oscillator"]:
+            # derivatives with respect to h0 and w0 only: the system is autonomous, and
+            # the initial time's column is a combination of these two (see _map_step)
+            sys = hy.var_ode_sys(sys, list(eq["vars"]), order=1)
+            n_state = 12
+        elif variational:
             sys = hy.var_ode_sys(sys, hy.var_args.vars | hy.var_args.time, order=1)
-        n_state = 8 if variational else len(sys)
+            n_state = 8
+        else:
+            n_state = len(sys)
         ta = hy.taylor_adaptive(sys, [0.0] * n_state,
                                 pars=pars, t_events=events, tol=opts.tol, high_accuracy=opts.high_accuracy)
         _COMPILES[0] += 1
         c = _Compiled()
         c.ta, c.eq, c.lock = ta, eq, threading.Lock()
         c.osc = eq["oscillator"]
-        h, w = eq["vars"]
-        c.rhs = hy.cfunc([eq["sys"][0][1], eq["sys"][1][1]], [h, w]) if variational else None
-        c.x_in, c.f_out = np.zeros(2), np.zeros(2)
+        rhs_vars = [v for v, _ in eq["sys"]]  # (h, w) or (h, w, S, C)
+        c.rhs = hy.cfunc([eq["sys"][0][1], eq["sys"][1][1]], rhs_vars) if variational else None
+        c.x_in, c.f_out = np.zeros(len(rhs_vars)), np.zeros(2)
         c.loaded = None
         c.oc_impact = hy.taylor_outcome(-1)  # terminal event 0 stopped the integration (-i-1)
         c.oc_apex = hy.taylor_outcome(-2)
@@ -1059,8 +1065,18 @@ class HeyokaEngine:
         ta.dtime = (dep, 0.0)
         x, f = c.x_in, c.f_out
         x[0], x[1] = 0.0, w0_s
-        c.rhs(x, pars=pars, time=dep, outputs=f)
-        st[:] = (0.0, w0_s, 1.0, 0.0, -f[0], 0.0, 1.0, -f[1])
+        if c.osc:
+            u = dep - pars[model.PAR_TAU_S]
+            x[2], x[3] = math.sin(u), math.cos(u)
+            c.rhs(x, pars=pars, time=dep, outputs=f)
+            # ∂/∂h0 and ∂/∂w0 columns; moving t0 with (h0, w0) fixed moves the
+            # oscillator along its own flow, so ∂x/∂t0 = Φ (x0'(t0) - F(x0)) =
+            # Φ (-w0, -a0, 0, 0): -w0 times the h0 column minus a0 times the w0 column
+            st[:] = (0.0, w0_s, x[2], x[3], 1.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0)
+        else:
+            c.rhs(x, pars=pars, time=dep, outputs=f)
+            st[:] = (0.0, w0_s, 1.0, 0.0, -f[0], 0.0, 1.0, -f[1])
+        f0_dep, f1_dep = float(f[0]), float(f[1])
         ta.reset_cooldowns()  # the apex event's cooldown from the previous flight
         # beyond any flight: the parabola from w0 reaches the plate's lowest point -Γ
         t_bound = dep + 2.0 * (g + 1.0 + w0) + TWO_PI + 10.0
@@ -1105,7 +1121,14 @@ class HeyokaEngine:
         if stuck:
             a = b = 0.0
         else:
-            h_t0, w_t0 = float(st[4]), float(st[7])
+            if c.osc:
+                h_h0, h_w0, w_h0, w_w0 = float(st[4]), float(st[5]), float(st[6]), float(st[7])
+                h_t0 = -f0_dep * h_h0 - f1_dep * h_w0
+                w_t0 = -f0_dep * w_h0 - f1_dep * w_w0
+                x[2], x[3] = st[2], st[3]
+            else:
+                h_t0, w_t0 = float(st[4]), float(st[7])
+                h_w0, w_w0 = float(st[3]), float(st[6])
             if w_s == 0.0:
                 a, b = -math.copysign(math.inf, h_t0), math.nan
                 if r:
@@ -1117,7 +1140,6 @@ class HeyokaEngine:
                 b = (w_t0 + f[1] * a) * sigma
                 if r:
                     # w0 = -r w⁻: the w0 column of the variational state, chained
-                    h_w0, w_w0 = float(st[3]), float(st[6])
                     aw = r * h_w0 / w_s / sigma
                     bw = -r * (w_w0 - f[1] * h_w0 / w_s)
         return MapStep(ok=True, phase=nxt, cycles=k0 + k1, relative_velocity=w, flight_time=delta, stuck=stuck,
