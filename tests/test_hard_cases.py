@@ -563,11 +563,11 @@ def test_long_period_window(gamma):
 
 @pytest.mark.parametrize("preset,gamma,n,bound", [
     # bounds: the documented (measured, docs/accuracy.md) maximum error ×~3
-    ("fast", 2.5, 10, 2e-10),
-    ("default", 2.5, 10, 1e-13),
-    ("default", 6.45, 10, 1e-13),
-    ("default", 100.0, 2, 3 * 4e-16 * 100.0**2),
-    ("reference", 6.45, 10, 1e-14),
+    ("fast", 2.5, 10, 7e-10),
+    ("default", 2.5, 10, 6e-15),
+    ("default", 6.45, 10, 6e-15),
+    ("default", 100.0, 2, 3e-13),
+    ("reference", 6.45, 10, 6e-15),
     ("reference", 100.0, 2, 3e-14),
 ])
 def test_accuracy_presets(preset, gamma, n, bound):

@@ -116,7 +116,7 @@ def test_swapping_the_impact_law_changes_every_layer():
     assert "S" in bif.probe(g, impact_law=law).signature
 
 
-@pytest.mark.parametrize("gamma", [2.0, 3.5, 4.0, 6.45])
+@pytest.mark.parametrize("gamma", [2.0, 3.5, 4.0, 6.45, 7.2083, 8.4958, 10.2125, 11.0708])
 def test_kernel_and_heyoka_orbits_agree_and_are_labelled(gamma):
     """The two engines' searches are independent (run, Newton and multipliers each their own)."""
     k = find_orbit(gamma)
@@ -126,6 +126,39 @@ def test_kernel_and_heyoka_orbits_agree_and_are_labelled(gamma):
     # 1e-12 rad: issue 9's acceptance; event location and the closed form agree to ~1e-14
     assert np.max(np.abs(np.asarray(k.phases) - np.asarray(h.phases))) <= 1e-12
     assert h.multiplier == pytest.approx(k.multiplier, abs=1e-9)
+
+
+def _conditioning(orbit, gamma):
+    """Largest product of |dφ'/dφ| over a run of instantaneous impacts of the period
+    (studies/orbit_agreement.py): how much a landing's rounding grows before a stick resets it."""
+    eng = get_engine("kernel")
+    prod, best = 1.0, 1.0
+    for p in list(orbit.phases) * 2:
+        st = eng.map_step(float(p), gamma)
+        prod = 1.0 if st.stuck else prod * abs(st.derivative)
+        best = max(best, prod)
+    return best
+
+
+def test_ill_conditioned_orbit_both_engines_within_rounding_of_mpmath():
+    """10T:IIIIS at Γ = 10.6417: four instantaneous impacts in a row multiply a landing's
+    error by ~300 before the stick resets it, so two double-precision engines need not
+    agree to 1e-12 here (measured 1.4e-12).  Each is checked against the 50-digit
+    reference instead: within conditioning × 4e-15 rad, 4e-15 being a few ulp of a
+    landing (both engines' first landings are within 2.4e-15 of mpmath)."""
+    from _reference import reference_run
+
+    g = 10.6417
+    k = find_orbit(g)
+    h = find_orbit(g, engine="heyoka")
+    assert k.signature == h.signature == "10T:IIIIS"
+    cond = _conditioning(k, g)
+    assert 100.0 < cond < 1000.0  # the reason this orbit is tested apart
+    ref = reference_run(g, 5, phase=takeoff_phase(g))
+    ref_ph = [float(mp.fmod(x.time, 2 * mp.pi)) for x in ref.impacts]
+    for o in (k, h):
+        err = max(min(abs(p - r) for r in ref_ph) for p in o.phases)
+        assert err <= cond * 4e-15, (o.engine, err, cond)
 
 
 def test_registry_and_default_engine():

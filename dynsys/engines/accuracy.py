@@ -8,23 +8,24 @@ are documentation of the numerics, not constants of the model.
 ===============  ============================  ====================================  =======================
 preset           engine / options              max impact-phase error (rad)          cost per impact
 ===============  ============================  ====================================  =======================
-``"fast"``       heyoka, tol = 1e-8            5e-11 (Γ ≤ 6.5)                       ≈ default (≤ 10 % less)
-``"default"``    heyoka, tol = 2.2e-16         5e-14 (Γ ≤ 6.5); 1.6e-13 at Γ = 8;    1× (~10 µs at Γ ≤ 8,
-                                               ≈ 2εΓ² beyond (4e-12 at Γ = 100)      ~200 µs at Γ = 100)
-``"reference"``  kernel (closed form)          3e-15 (Γ ≤ 6.5); 1e-14 at Γ = 100     ~6× default (pre-kernel)
+``"fast"``       heyoka, tol = 1e-8            2.3e-10 (Γ ≤ 6.5)                     ≈ default
+``"default"``    heyoka, tol = 2.2e-16         1.7e-15 (Γ ≤ 6.5); 4.6e-15 at Γ = 8;  1× (~6 µs at Γ ≤ 4,
+                                               9e-14 at Γ = 100                      ~90 µs at Γ = 100)
+``"reference"``  kernel (closed form)          1.7e-15 (Γ ≤ 6.5); 8e-15 at Γ = 100   ~1.7× default
 ===============  ============================  ====================================  =======================
 
-(ε = 2.2e-16; measured on a quiet 2-core machine, studies/work_precision.py.)
+(Measured on a quiet 2-core machine, studies/work_precision.py, 15 Dec 2026.)
 
 Why so little spread in cost: heyoka's time per impact is dominated by the
-fixed work of each event (callbacks, restarts), not by the Taylor steps, so a
-looser tolerance saves little; and a tighter one (tol < 2.2e-16, or
-``high_accuracy=True``) buys nothing measurable, because the remaining error is
-the rounding of the gap, a state of size ~Γ², accumulated over the ~Γ steps of
-a long flight and divided by the landing speed ~2Γ (docs/accuracy.md).  The
-closed-form engine evaluates the gap once, in closed form, at the landing, so
-its error stays ~1e-14 up to Γ = 100; choose ``"reference"`` when phases must
-be right to 1e-13 at Γ ≳ 16, or to cross-check.
+fixed price of one propagate call per flight, the event detection of each step
+and the Python bookkeeping of the impact, not by the number of Taylor steps, so
+a looser tolerance saves nothing; and a tighter one (tol < 2.2e-16, or
+``high_accuracy=True``) buys nothing measurable.  A loose tolerance also
+integrates the plate's sin/cos (state variables of the oscillator form) to that
+tolerance, hence ``"fast"``'s 2.3e-10.  The closed-form engine evaluates the gap
+once, in closed form, at the landing, so its error stays ~1e-14 up to Γ = 100;
+choose ``"reference"`` when phases must be right to 1e-14 at Γ ≳ 64, or to
+cross-check.
 
 Errors are per impact on attracting orbits; on chaotic orbits any method's
 error grows with the Lyapunov exponent (a property of the problem, not of the
@@ -77,14 +78,14 @@ FAST_TOL: float = 1e-8
 PRESETS: dict[str, AccuracyPreset] = {
     "fast": AccuracyPreset(
         name="fast", engine="heyoka", options=EngineOptions(tol=FAST_TOL),
-        phase_error="5e-11 for Γ ≤ 6.5", cost="≤ 10 % cheaper than default"),
+        phase_error="2.3e-10 for Γ ≤ 6.5", cost="about the default's"),
     "default": AccuracyPreset(
         name="default", engine="heyoka", options=EngineOptions(tol=DEFAULT_TOL),
-        phase_error="5e-14 for Γ ≤ 6.5; 1.6e-13 at Γ = 8; ≈ 2εΓ² beyond (4e-12 at Γ = 100)",
-        cost="1 (~10 µs per impact at Γ ≤ 8; ~200 µs at Γ = 100)"),
+        phase_error="1.7e-15 for Γ ≤ 6.5; 4.6e-15 at Γ = 8; 9e-14 at Γ = 100",
+        cost="1 (~6 µs per impact at Γ ≤ 4; ~90 µs at Γ = 100)"),
     "reference": AccuracyPreset(
         name="reference", engine="kernel", options=None,
-        phase_error="3e-15 for Γ ≤ 6.5; 1e-14 at Γ = 100", cost="~6× default"),
+        phase_error="1.7e-15 for Γ ≤ 6.5; 8e-15 at Γ = 100", cost="~1.7× default"),
 }
 """The presets, by name (see the module docstring for the measured figures)."""
 
