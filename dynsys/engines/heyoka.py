@@ -589,10 +589,12 @@ class HeyokaEngine:
             while n < target:
                 if want_dense:
                     t_now = ta.time
-                res = propagate(t_stop, MAX_STEPS_PER_CHUNK, max_dt, None, False, want_dense)
+                    res = propagate(t_stop, MAX_STEPS_PER_CHUNK, max_dt, None, False, True)
+                    if res[4] is not None:
+                        samples.append((offset, t_now, ta.time, res[4]))
+                else:  # three arguments: pybind11 converts fewer (~50 ns a call)
+                    res = propagate(t_stop, MAX_STEPS_PER_CHUNK, max_dt)
                 oc = res[0]
-                if want_dense and res[4] is not None:
-                    samples.append((offset, t_now, ta.time, res[4]))
                 if oc == oc_impact:
                     t, tl = ta.dtime
                     w = st[1] * sigma if scaled else st[1]
