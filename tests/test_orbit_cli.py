@@ -89,3 +89,19 @@ def test_cli_json_is_the_orbit_to_dict(capsys):
     assert set(d) - set(ref) == {"parameters"}
     for k in ("phases", "relative_velocities", "multipliers", "case", "signature", "status", "reason"):
         assert d[k] == ref[k], k
+
+
+def test_cascade_band_1_on_heyoka_locates_the_closed_forms(capsys):
+    """Issue 9: ``dynsys cascade --band 1 --engine heyoka --json`` runs the whole analysis on
+    heyoka's flow (variational map steps) and names it; every located point against its
+    closed form (docs/orbits.md).  1e-9 is the issue's bound; measured <= 8.9e-16."""
+    from dynsys import grazing_gamma, loss_of_sticking_gamma, onset_of_sticking_gamma, period_doubling_gamma
+
+    rc = main(["cascade", "--band", "1", "--engine", "heyoka", "--json"])
+    d = json.loads(capsys.readouterr().out)
+    assert rc == 0 and d["engine"] == "heyoka" and d["status"] == "completed"
+    got = {p["kind"]: p["gamma"] for p in d["points"]}
+    closed = {"loss-of-sticking": loss_of_sticking_gamma(1), "period-doubling": period_doubling_gamma(1),
+              "onset-of-sticking": onset_of_sticking_gamma(1), "grazing": grazing_gamma(1)}
+    for kind, g in closed.items():
+        assert abs(got[kind] - g) <= 1e-9, (kind, got[kind], g)
