@@ -570,7 +570,6 @@ class HeyokaEngine:
                 return late_leg(t_now, ph_now, want_dense)
             return 0, Status.COMPLETED, ""
 
-        takeoff_split = model.next_takeoff_split  # Eq. (1) in closed form (see _takeoff)
         osc, tau_par, sin, cos, floor = c.osc, float(pars[model.PAR_TAU_S]), math.sin, math.cos, math.floor
         scaled = sigma != 1.0  # sigma = 1 for Γ >= 2: no numpy product per impact
         if status != Status.COMPLETED:
@@ -603,7 +602,8 @@ class HeyokaEngine:
                     imp_t.append(t)
                     imp_tl.append(tl)
                     imp_w.append(w)
-                    ph = t - TWO_PI * floor(t / TWO_PI) + tl
+                    kt = floor(t / TWO_PI)
+                    ph = t - TWO_PI * kt + tl
                     if law is None:
                         # departs_in_window(t + tl, ws, we), inlined (the hot path)
                         leaves = (ph >= ws_lo if ph <= edge_lo else ph < edge_hi) or ph >= ws_hi_wrap
@@ -639,7 +639,15 @@ class HeyokaEngine:
                     imp_stuck.append(True)
                     if n >= total:
                         continue  # the run ends stuck: no take-off recorded
-                    k, hi = takeoff_split(t + tl, g, ws)
+                    if law is None:
+                        # Eq. (1): the next take-off at 2πk + ws, next_takeoff_split's rule
+                        # on the phase reduced above (the window rule leaves every impact
+                        # within WINDOW_EDGE_TOL of ws, so this reduction's rounding
+                        # cannot change k)
+                        k = kt + 1 if ph > ws else kt
+                        hi = ws
+                    else:
+                        k, hi = self._takeoff(t + tl, g, ws)
                     offset += k
                     t_bound -= k * TWO_PI
                     t_stop = t_bound if t_bound < t_lim else t_lim

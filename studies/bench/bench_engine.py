@@ -35,6 +35,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import platform
 import time
@@ -138,9 +139,9 @@ def print_restitution(rows, fh=None):
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--impacts", type=int, default=20000, help="impacts per heyoka timing (default 20000)")
+    ap.add_argument("--impacts", type=int, default=10000, help="impacts per heyoka timing (default 10000)")
     ap.add_argument("--scipy-impacts", type=int, default=200, help="impacts per scipy timing (default 200)")
-    ap.add_argument("--repeats", type=int, default=3, help="best of N (default 3)")
+    ap.add_argument("--repeats", type=int, default=7, help="best of N (default 7)")
     ap.add_argument("--out", default=None, help="write a markdown table here")
     ap.add_argument("--json", default=None, help="write the numbers as JSON here")
     ap.add_argument("--restitution", action="store_true", help="add the r > 0 rows (kernel vs heyoka, drag)")
@@ -183,6 +184,17 @@ def main(argv=None):
             out.append(time.perf_counter() - t0)
         return min(out), r
 
+    def interleaved_best(fns):
+        """(best time, last result) of each callable, the callables run in turn in every repeat."""
+        out = [[math.inf, None] for _ in fns]
+        for _ in range(args.repeats):
+            for slot, fn in zip(out, fns):
+                t0 = time.perf_counter()
+                r = fn()
+                slot[0] = min(slot[0], time.perf_counter() - t0)
+                slot[1] = r
+        return [tuple(x) for x in out]
+
     # variational integrator (map_step) and the drag integrators: compiled here, timed apart
     t0 = time.perf_counter()
     HeyokaEngine().map_step(1.0, 4.0)
@@ -208,11 +220,16 @@ def main(argv=None):
     for G in GAMMAS:
         n, ns = args.impacts, args.scipy_impacts
         trips0 = round_trips()
-        th, rh = best(lambda: HeyokaEngine().run(G, n_impacts=n))
-        trips = (round_trips() - trips0) / (args.repeats * n)
-        th10, _ = best(lambda: HeyokaEngine(EngineOptions(tol=1e-10)).run(G, n_impacts=n))
-        tc, _ = best(lambda: ClosedFormEngine().run(G, n_impacts=max(ns, 500)))
-        ts, ph_s = best(lambda: scipy_run(G, ns))
+        rh = HeyokaEngine().run(G, n_impacts=n)
+        trips = (round_trips() - trips0) / n
+        # the ratios' two sides are timed in turn within each repeat (a slow spell of
+        # a shared machine then hits both), best of the repeats for each
+        (th, _), (th10, _), (tc, _), (ts, ph_s) = interleaved_best([
+            lambda: HeyokaEngine().run(G, n_impacts=n),
+            lambda: HeyokaEngine(EngineOptions(tol=1e-10)).run(G, n_impacts=n),
+            lambda: ClosedFormEngine().run(G, n_impacts=max(ns, 500)),
+            lambda: scipy_run(G, ns),
+        ])
         us_h = th / n * 1e6
         us_h10 = th10 / n * 1e6
         us_c = tc / max(ns, 500) * 1e6
