@@ -185,7 +185,7 @@ def main(argv=None):
         return min(out), r
 
     def interleaved_best(fns):
-        """(best time, last result) of each callable, the callables run in turn in every repeat."""
+        """(best time, last result) of each callable; the callables run in turn in every repeat."""
         out = [[math.inf, None] for _ in fns]
         for _ in range(args.repeats):
             for slot, fn in zip(out, fns):
@@ -217,19 +217,22 @@ def main(argv=None):
     hdr = (f"{'Γ':>5} {'heyoka eps':>11} {'heyoka 1e-10':>13} {'closed-form':>12} {'scipy DOP853':>13} {'ratio':>8} "
            f"{'ratio 1e-10':>11} {'max |Δφ|':>9} {'trips':>6} {'map µs':>8} {'lin/0':>7} {'quad/0':>7}")
     print(hdr + "   (µs per impact; trips = propagate calls per flight; lin/0, quad/0 = drag cost ratio)")
+    n, ns = args.impacts, args.scipy_impacts
+    # Every repeat times every method at every Γ in turn (a slow spell of a shared
+    # machine, seconds long, then spoils one repeat of everything instead of all
+    # repeats of one Γ); each figure is the best of the repeats.
+    timed = []
     for G in GAMMAS:
-        n, ns = args.impacts, args.scipy_impacts
+        timed += [lambda G=G: HeyokaEngine().run(G, n_impacts=n),
+                  lambda G=G: HeyokaEngine(EngineOptions(tol=1e-10)).run(G, n_impacts=n),
+                  lambda G=G: ClosedFormEngine().run(G, n_impacts=max(ns, 500)),
+                  lambda G=G: scipy_run(G, ns)]
+    results = interleaved_best(timed)
+    for i, G in enumerate(GAMMAS):
         trips0 = round_trips()
         rh = HeyokaEngine().run(G, n_impacts=n)
         trips = (round_trips() - trips0) / n
-        # the ratios' two sides are timed in turn within each repeat (a slow spell of
-        # a shared machine then hits both), best of the repeats for each
-        (th, _), (th10, _), (tc, _), (ts, ph_s) = interleaved_best([
-            lambda: HeyokaEngine().run(G, n_impacts=n),
-            lambda: HeyokaEngine(EngineOptions(tol=1e-10)).run(G, n_impacts=n),
-            lambda: ClosedFormEngine().run(G, n_impacts=max(ns, 500)),
-            lambda: scipy_run(G, ns),
-        ])
+        (th, _), (th10, _), (tc, _), (ts, ph_s) = results[4 * i:4 * i + 4]
         us_h = th / n * 1e6
         us_h10 = th10 / n * 1e6
         us_c = tc / max(ns, 500) * 1e6
