@@ -594,7 +594,7 @@ class HeyokaEngine:
                 else:  # three arguments: pybind11 converts fewer (~50 ns a call)
                     res = propagate(t_stop, MAX_STEPS_PER_CHUNK, max_dt)
                 oc = res[0]
-                if oc == oc_impact:
+                if oc.value == -1:  # the impact event (index 0) stopped it: oc == oc_impact, cheaper
                     t, tl = ta.dtime
                     w = st[1] * sigma if scaled else st[1]
                     n += 1
