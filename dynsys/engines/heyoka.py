@@ -422,7 +422,7 @@ class HeyokaEngine:
         ws_hi_wrap = TWO_PI + ws_lo
         total = n_impacts + transient
         k0, ph0 = reduce_phase(start.phase)
-        oc_impact, oc_apex, oc_time = c.oc_impact, c.oc_apex, c.oc_time
+        oc_apex, oc_time = c.oc_apex, c.oc_time
         propagate = ta.propagate_until
 
         def departs(ph):
@@ -572,14 +572,13 @@ class HeyokaEngine:
 
         osc, tau_par, sin, cos, floor = c.osc, float(pars[model.PAR_TAU_S]), math.sin, math.cos, math.floor
         scaled = sigma != 1.0  # sigma = 1 for Γ >= 2: no numpy product per impact
-        if status != Status.COMPLETED:
-            pass
-        elif departure is not None:
-            _set_clock(c, *departure)
-            legs, status, message = start_flight(departure[0], departure[0], phases[0][1])
-            trips += legs
-        elif ta.time >= t_bound:
-            status = Status.TIME_LIMIT
+        if status == Status.COMPLETED:  # the first flight's set-up did not fail
+            if departure is not None:
+                _set_clock(c, *departure)
+                legs, status, message = start_flight(departure[0], departure[0], phases[0][1])
+                trips += legs
+            elif ta.time >= t_bound:
+                status = Status.TIME_LIMIT
         n_before = n  # each impact found below ended one propagate call
         t_stop = t_bound if t_bound < t_lim else t_lim
         for target, want_dense in phases:
