@@ -29,7 +29,8 @@ import numpy as np
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, os.path.join(ROOT, "tests"))
 
-from dynsys import find_orbit, get_engine  # noqa: E402
+from dynsys import find_orbit  # noqa: E402
+from dynsys.orbits.returnmap import orbit_conditioning  # noqa: E402
 from dynsys.model.hybrid import TWO_PI, takeoff_phase  # noqa: E402
 
 from _reference import reference_run, wrapped_error  # noqa: E402
@@ -49,18 +50,6 @@ def reference_errors(orbit, gamma):
     return err
 
 
-def conditioning(orbit, gamma):
-    """Largest product of |dφ'/dφ| (kernel map step) over consecutive impacts of the period
-    since the last stick (a stick's take-off phase does not depend on the landing)."""
-    eng = get_engine("kernel")
-    prod, best = 1.0, 1.0
-    for p in list(orbit.phases) * 2:  # twice round: a run of instantaneous impacts may wrap
-        st = eng.map_step(float(p), gamma)
-        prod = 1.0 if st.stuck else prod * abs(st.derivative)
-        best = max(best, prod)
-    return best
-
-
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--n", type=int, default=25)
@@ -77,7 +66,7 @@ def main(argv=None):
             rows.append((g, k.signature, None, None, None, None, k.engine, h.engine))
             continue
         d = float(np.max(np.abs(np.asarray(k.phases) - np.asarray(h.phases))))
-        cond = conditioning(k, g)
+        cond = orbit_conditioning(k)
         if "S" in k.pattern:
             ek, eh = reference_errors(k, g), reference_errors(h, g)
         else:

@@ -19,7 +19,7 @@ from dynsys import ParameterError, Start
 from dynsys.engines.protocol import ENGINES, default_engine_name, get_engine, resolve_engine
 from dynsys.model.hybrid import takeoff_phase
 from dynsys.orbits import bifurcation as bif
-from dynsys.orbits.returnmap import find_orbit, impact_map, iterate_map, solve_orbit
+from dynsys.orbits.returnmap import find_orbit, impact_map, iterate_map, orbit_conditioning, solve_orbit
 from dynsys.step.flight import gap_and_rate, gap_and_rate_array, land
 from dynsys.step.impact import INELASTIC, ImpactLaw
 from dynsys.step.kernel import step
@@ -128,18 +128,6 @@ def test_kernel_and_heyoka_orbits_agree_and_are_labelled(gamma):
     assert h.multiplier == pytest.approx(k.multiplier, abs=1e-9)
 
 
-def _conditioning(orbit, gamma):
-    """Largest product of |dφ'/dφ| over a run of instantaneous impacts of the period
-    (studies/orbit_agreement.py): how much a landing's rounding grows before a stick resets it."""
-    eng = get_engine("kernel")
-    prod, best = 1.0, 1.0
-    for p in list(orbit.phases) * 2:
-        st = eng.map_step(float(p), gamma)
-        prod = 1.0 if st.stuck else prod * abs(st.derivative)
-        best = max(best, prod)
-    return best
-
-
 def test_ill_conditioned_orbit_both_engines_within_rounding_of_mpmath():
     """10T:IIIIS at Γ = 10.6417: four instantaneous impacts in a row multiply a landing's
     error by ~300 before the stick resets it, so two double-precision engines need not
@@ -152,7 +140,7 @@ def test_ill_conditioned_orbit_both_engines_within_rounding_of_mpmath():
     k = find_orbit(g)
     h = find_orbit(g, engine="heyoka")
     assert k.signature == h.signature == "10T:IIIIS"
-    cond = _conditioning(k, g)
+    cond = orbit_conditioning(k)
     assert 100.0 < cond < 1000.0  # the reason this orbit is tested apart
     ref = reference_run(g, 5, phase=takeoff_phase(g))
     ref_ph = [float(mp.fmod(x.time, 2 * mp.pi)) for x in ref.impacts]

@@ -531,8 +531,7 @@ class HeyokaEngine:
         t_lim = REDUCE_EVERY + TWO_PI
         trips = 0
         p_flight = model.PAR_FLIGHT
-        two_pi_cycles = max_cycles * TWO_PI
-        t_bound = ph0 + two_pi_cycles - (offset - k0) * TWO_PI
+        t_bound = ph0 + max_cycles * TWO_PI - (offset - k0) * TWO_PI
 
         def late_leg(t_now, ph_now, want_dense):
             """Fly disarmed from a late departure to the window end (h'' > 0 until

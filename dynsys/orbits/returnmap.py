@@ -61,6 +61,7 @@ from dynsys.model.records import ImpactRecords, Start, Status, multiplier_json
 from dynsys.step.impact import impact_law_for
 
 __all__ = [
+    "orbit_conditioning",
     "MAX_PERIOD",
     "MAX_PERIOD_LIMIT",
     "TRANSIENT",
@@ -942,6 +943,25 @@ def continue_orbit(orbit: PeriodicOrbit, gammas, *, tol: float = ORBIT_TOL, engi
 # -----------------------------------------------------------------------------
 # closed forms (test oracles; derivations in docs/orbits.md)
 # -----------------------------------------------------------------------------
+
+
+def orbit_conditioning(orbit: PeriodicOrbit, *, engine=None) -> float:
+    """How much a landing's error can grow within one period of ``orbit`` (dimensionless).
+
+    The largest product of |dφ'/dφ| (:func:`impact_map` derivatives, rad/rad) over
+    consecutive impacts of the period since the last stick; a stick resets it (the
+    take-off phase tau_s does not depend on the landing).  Two double-precision
+    engines can agree on the orbit's phases only to about this times a few ulp of a
+    landing time (``docs/orbits.md``, ``studies/orbit_agreement.py``).  1 for an orbit
+    whose every impact sticks.
+    """
+    prod, best = 1.0, 1.0
+    # twice round: a run of instantaneous impacts may wrap past the period's end
+    for p in list(orbit.phases) * 2:
+        st = impact_map(float(p), orbit.gamma, engine=engine)
+        prod = 1.0 if st.stuck else prod * abs(st.derivative)
+        best = max(best, prod)
+    return best
 
 
 def flight_locked_orbit(gamma: float, n: int = 1) -> dict:
