@@ -378,6 +378,13 @@ def _r_engine(r, drag=None, **kw):
     return HeyokaEngine(effects=Effects(restitution=r, drag=drag), **kw)
 
 
+def _kernel_run(G, r, n, **kw):
+    """The kernel engine's run with restitution r (the closed-form flights and the same chatter rule)."""
+    from dynsys.config.effects import Effects
+
+    return ClosedFormEngine(effects=Effects(restitution=r)).run(G, n_impacts=n, **kw)
+
+
 def _assert_chatters_agree(a, b):
     """Same chatters (index, exact hops, take-off); accumulation phases within the rule's bound.
 
@@ -395,17 +402,16 @@ def _assert_chatters_agree(a, b):
 
 @pytest.mark.parametrize("G", [1.4, 2.0])
 def test_restitution_runs_agree_with_the_kernel_impact_by_impact(G):
-    """r = 0.5 from rest: heyoka's impacts (exact hops included) equal run_restitution's to
+    """r = 0.5 from rest: heyoka's impacts (exact hops included) equal the kernel engine's to
     <= 1e-12 rad, over chattering and non-chattering stretches (Γ = 1.4 and 2 chatter
     every few impacts; both attract, so rounding differences do not grow)."""
-    from dynsys.orbits.restitution import run_restitution
-
     a = _r_engine(0.5).run(G, n_impacts=300)
-    b = run_restitution(G, 0.5, 300)
+    b = _kernel_run(G, 0.5, 300)
     assert a.ok and b.status == Status.COMPLETED and a.bound_reached == ""
-    assert len(a.impacts) == len(b) == 300
-    assert np.max(np.abs(a.impacts.time - b.time)) <= 1e-12
-    assert np.max(np.abs(a.impacts.v_rel - b.v_rel)) <= 1e-12
+    assert len(a.impacts) == len(b.impacts) == 300
+    assert np.max(np.abs(a.impacts.time - b.impacts.time)) <= 1e-12
+    assert np.max(np.abs(a.impacts.v_rel - b.impacts.v_rel)) <= 1e-12
+    assert a.impacts.letters == b.impacts.letters and "c" in a.impacts.letters
     assert len(a.chatters) >= 5  # the runs do chatter (else the test would not test the rule)
     _assert_chatters_agree(a, b)
     # the impact ending a chatter sticks, and its take-off is the chatter's
@@ -422,16 +428,14 @@ def test_restitution_099_chatter_is_bounded_and_agrees_hop_by_hop(G):
     (bound <= 1e-12 rad), the stick and the take-off; every hop equals the kernel's to
     <= 1e-12 rad, through the take-off and the flight after it (the motion is chaotic
     afterwards, so later impacts are compared one step at a time, below)."""
-    from dynsys.orbits.restitution import run_restitution
-
     s = Start(phase=4.0, height=0.0, velocity=-0.01)
-    b = run_restitution(G, 0.99, 2000, start=s)
+    b = _kernel_run(G, 0.99, 2000, start=s)
     a = _r_engine(0.99).run(G, n_impacts=2000, start=s)
     assert a.ok and len(a.chatters) >= 1
     first = a.chatters[0]
     assert first["index"] == 0 and first["hops"] > 1000
     j = first["hops"] + 2  # the chatter's hops, the flight from the take-off, the next one
-    assert np.max(np.abs(a.impacts.time[:j] - b.time[:j])) <= 1e-12
+    assert np.max(np.abs(a.impacts.time[:j] - b.impacts.time[:j])) <= 1e-12
     ca, cb = a.chatters[0], b.chatters[0]
     assert ca["hops"] == cb["hops"] and ca["error_bound"] <= 1e-12
     assert abs(ca["accumulation_phase"] - cb["accumulation_phase"]) <= ca["error_bound"] + cb["error_bound"] + 1e-12
@@ -443,10 +447,8 @@ def test_restitution_099_one_step_agreement_in_the_chaotic_regime():
     kernel's next impact to 1e-12 rad per plate cycle of flight: flights here last up to
     ~170 rad (27 cycles, |w⁻| up to 75 g/ω), and both sides' rounding grows with the
     flight (measured worst 1.7e-13 rad per cycle, 2.1e-12 rad on a 152 rad flight)."""
-    from dynsys.orbits.restitution import run_restitution
-
     G, r = 2.0, 0.99
-    b = run_restitution(G, r, 201, max_cycles=1e5)
+    b = _kernel_run(G, r, 201, max_cycles=1e5).impacts
     eng = _r_engine(r)
     for i in range(200):
         a = eng.run(G, n_impacts=2, start=Start(phase=float(b.phase[i]), height=0.0, velocity=float(b.v_rel[i])),
@@ -582,44 +584,46 @@ def test_quadratic_drag_apex_inside_the_disarmed_leg(r):
 @pytest.mark.parametrize("G,r", [(1.4, 0.5), (2.0, 0.5), (3.5, 0.5), (2.0, 0.9), (1.2, 0.7)])
 def test_restitution_map_step_is_the_closed_form_step(G, r):
     """heyoka's r > 0 map step (variational flight; hops and chatter by the one rule) equals
-    restitution_step (closed-form flight, closed-form Jacobian of dynsys.step.kernel) at
-    every impact of a 200-impact run: same letter, cycles, stick; phase and w⁻ to
-    1e-12 (relative above 1 g/ω), all four derivatives to 1e-12 relative (measured
-    worst 5e-14)."""
-    from dynsys.orbits.restitution import restitution_step, run_restitution
+    the kernel's (closed-form flight, closed-form Jacobian of dynsys.step.kernel) at
+    every impact of a 200-impact run: same letter, cycles, stick and hops; phase and w⁻
+    to 1e-12 (relative above 1 g/ω), the four Jacobian entries and the two r-derivatives
+    to 1e-12 relative (measured worst 5e-14)."""
+    from dynsys.config.effects import Effects
 
     eng = _r_engine(r)
-    b = run_restitution(G, r, 200, max_cycles=1e5)
+    kern = ClosedFormEngine(effects=Effects(restitution=r))
+    b = kern.run(G, n_impacts=200, max_cycles=1e5).impacts
     seen = set()
-    for ph, w in zip(b.phase, b.v_rel):
-        ks = restitution_step(ph, w, G, r)
+    for ph, w, kind in zip(b.phase, b.v_rel, b.letters):
+        if kind == "c":
+            continue  # an exact hop inside a chatter: not a state of the map
+        k = kern.map_step(ph, G, relative_velocity=w)
         hs = eng.map_step(ph, G, relative_velocity=w)
-        assert hs.ok and ks.ok
-        k = ks.step
-        seen.add(ks.kind)
-        assert hs.stuck == k.stuck and hs.cycles == k.cycles
-        assert (hs.message == "chatter") == (ks.kind == "C")
+        assert hs.ok and k.ok
+        seen.add(k.kind)
+        assert hs.kind == k.kind and hs.stuck == k.stuck and hs.cycles == k.cycles and hs.hops == k.hops
         assert abs(wrap(hs.phase - k.phase)) <= 1e-12
         assert abs(hs.relative_velocity - k.relative_velocity) <= 1e-12 * max(1.0, abs(k.relative_velocity))
-        if ks.kind == "C":
-            assert hs.stick_time == pytest.approx(k.stick_time, abs=1e-12)
+        assert hs.stick_time == pytest.approx(k.stick_time, abs=1e-12)
         for x, y in ((hs.derivative, k.derivative), (hs.derivative_w, k.derivative_w),
                      (hs.velocity_derivative, k.velocity_derivative),
-                     (hs.velocity_derivative_w, k.velocity_derivative_w)):
+                     (hs.velocity_derivative_w, k.velocity_derivative_w),
+                     (hs.derivative_r, k.derivative_r), (hs.velocity_derivative_r, k.velocity_derivative_r)):
             assert abs(x - y) <= 1e-12 * max(1.0, abs(y))
     assert seen & {"I", "C"}
 
 
 def test_heyoka_2d_map_finds_the_closed_form_period_one_orbit():
-    """Newton on heyoka's 2-D map (solve_orbit_r with engine=heyoka) from a perturbed guess
+    """Newton on heyoka's 2-D map (solve_orbit with engine=heyoka) from a perturbed guess
     finds the closed-form orbit with one impact per cycle (Γ cos φ = π(1-r)/(1+r)) to
     1e-12, with the closed-form trace 1 + r² - Γ sin φ (1+r)² and det r² of its Jacobian."""
-    from dynsys.orbits.restitution import period_n_orbit, solve_orbit_r
+    from dynsys.orbits.closed_forms import period_n_orbit
+    from dynsys.orbits.returnmap import solve_orbit
 
     for G, r in ((1.3, 0.5), (1.9, 0.3)):
         cf = period_n_orbit(G, r, 1)
         assert cf["genuine"]
-        o = solve_orbit_r(G, r, cf["phase"] + 0.01, cf["w_minus"] * 1.01, 1, engine=_r_engine(r))
+        o = solve_orbit(G, cf["phase"] + 0.01, 1, 1, relative_velocity=cf["w_minus"] * 1.01, engine=_r_engine(r))
         assert o.converged and o.signature == "1T:I" and o.engine == "heyoka"
         assert o.phases[0] == pytest.approx(cf["phase"], abs=1e-12)
         assert o.relative_velocities[0] == pytest.approx(cf["w_minus"], abs=1e-12)
@@ -633,7 +637,8 @@ def test_linear_drag_step_jacobian_obeys_liouville():
     vacuum relation of docs/restitution.md times the contraction; derivation in
     docs/engine-heyoka.md).  Checked to 1e-12 relative along a run, and on the period-1
     orbit (w⁻ equal: det = r² e^{-2πβ})."""
-    from dynsys.orbits.restitution import period_n_orbit, solve_orbit_r
+    from dynsys.orbits.closed_forms import period_n_orbit
+    from dynsys.orbits.returnmap import solve_orbit
 
     G, r = 2.0, 0.5
     for b in (0.777, 8.0):
@@ -652,7 +657,7 @@ def test_linear_drag_step_jacobian_obeys_liouville():
             assert det == pytest.approx(ref, rel=1e-12)
         assert n_i >= 30
         cf = period_n_orbit(1.3, r, 1)
-        o = solve_orbit_r(1.3, r, cf["phase"], cf["w_minus"], 1, engine=eng)
+        o = solve_orbit(1.3, cf["phase"], 1, 1, relative_velocity=cf["w_minus"], engine=eng)
         assert o.converged
         assert np.linalg.det(o.jacobian) == pytest.approx(r * r * math.exp(-beta * TWO_PI), rel=1e-12)
 

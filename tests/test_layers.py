@@ -23,7 +23,7 @@ import pytest
 PACKAGE = pathlib.Path(__file__).resolve().parent.parent / "dynsys"
 
 LAYERS: tuple[tuple[str, ...], ...] = (
-    ("_validate", "_io", "_version", "_limits", "_interrupt", "_progress"),
+    ("_validate", "_io", "_version", "_limits", "_interrupt", "_progress", "_forms"),
     ("config",),
     ("model",),
     ("step",),

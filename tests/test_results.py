@@ -61,7 +61,9 @@ def test_run_to_dict_holds_the_records():
     assert d["status"] == "completed" and d["gamma"] == 4.0 and d["engine"] == run.engine
     assert set(d["impacts"]) == set(ImpactRecords.fields())
     for f in ImpactRecords.fields():
-        np.testing.assert_array_equal(np.asarray(d["impacts"][f]), getattr(run.impacts, f))
+        want = list(run.impacts.letters) if f == "kind" else getattr(run.impacts, f)
+        np.testing.assert_array_equal(np.asarray(d["impacts"][f]), want)
+    assert "".join(d["impacts"]["kind"]) == "".join("S" if s else "I" for s in run.impacts.stuck)
     assert d["trajectory"] is None
 
 

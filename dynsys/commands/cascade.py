@@ -1,4 +1,10 @@
-"""``dynsys cascade --band N [--json]``: the located bifurcation points of band N."""
+"""``dynsys cascade [--band N] [--restitution R] [--json]``: located bifurcation points.
+
+r = 0 (the paper's ball): the points of band N of the motion from rest.  r > 0:
+the period-doubling cascade of the orbit with one impact per N cycles, by
+continuation and branch switching, with Feigenbaum δ estimates.  One table
+schema for both (:meth:`dynsys.orbits.bifurcation.CascadeTable.to_dict`).
+"""
 
 from __future__ import annotations
 
@@ -12,16 +18,19 @@ FLAGS = {"band": "--band", "grid_step": "--grid-step"}
 """Python parameter -> flag, for error messages (dynsys.cli)."""
 
 NAME = "cascade"
-HELP = "bifurcation cascade of the motion from rest in band N (Γ*_{N-1} < Γ <= Γ*_N)"
+HELP = ("bifurcation cascade: band N of the motion from rest (r = 0, Γ*_{N-1} < Γ <= Γ*_N), or with --restitution R "
+        "the period-doubling cascade of the period-N orbit (default N = 1)")
 
 
 def add_arguments(p) -> None:
-    p.add_argument("--band", type=int, default=None, help=f"band number, 1..{MAX_BAND}")
+    p.add_argument("--band", type=int, default=1,
+                   help=f"band number, 1..{MAX_BAND} for r = 0; with --restitution: cycles per impact of the "
+                        "first orbit (default 1)")
     p.add_argument("--grid-step", type=float, default=GRID_STEP,
                    help=f"Γ step of the bracketing scan (default {GRID_STEP:g})")
     p.add_argument("--restitution", type=float, default=0.0,
-                   help="ball-plate restitution r in (0, 1): the period-1 orbit's period-doubling cascade "
-                        "(dynsys.orbits.restitution; --band is for r = 0)")
+                   help="ball-plate restitution r in [0, 1) (default 0); r > 0: the period-doubling cascade of the "
+                        "period-N orbit by continuation, to period 64")
     p.add_argument("--engine", choices=["kernel", "heyoka"], default=None,
                    help="engine of every map step and orbit solve (default: the model picks, kernel for the paper's model, heyoka with --drag; kernel: the closed-form step; "
                         "heyoka: the integrated flow, much slower)")
@@ -32,14 +41,6 @@ def add_arguments(p) -> None:
 
 def run(args) -> int:
     effects = effects_from_args(args)
-    if effects.restitution > 0.0:
-        if effects.drag is not None:
-            from dynsys._validate import ParameterError
-
-            raise ParameterError("--drag", args.drag, "with --restitution > 0 has no engine yet (docs/drag.md)")
-        from dynsys.commands._restitution import run_cascade_command
-
-        return run_cascade_command(args)
     engine = args.engine
     if effects.drag is not None:
         from dynsys._validate import ParameterError
@@ -49,13 +50,9 @@ def run(args) -> int:
             raise ParameterError("--engine", engine, "has no drag (no closed form): use --engine heyoka")
         kw = {} if args.frequency is None else {"frequency_hz": args.frequency}
         engine = drag_engine(effects, Drive(gamma=2.0, **kw))  # Γ unused: only f and g convert the drag
-    if args.band is None:
-        from dynsys._validate import ParameterError
-
-        raise ParameterError("--band", None, "is required (or give --restitution R > 0)")
     check_positive_int("--band", args.band)
     check_positive("--grid-step", args.grid_step)
-    table = cascade(args.band, grid_step=args.grid_step, engine=engine)
+    table = cascade(args.band, grid_step=args.grid_step, engine=engine, effects=None if effects.is_paper else effects)
     if args.json:
         from dynsys.cli import emit_json
 
@@ -64,12 +61,18 @@ def run(args) -> int:
         emit_json(d)
     else:
         lo, hi = table.gamma_range
+        eff = "" if effects.is_paper else f"; effects {effects.to_dict()}"
         print(f"# band {table.band}: Γ in ({lo:.13f}, {hi:.13f}]; status {table.status}; "
-              f"scan step {table.grid_step:g}; engine {table.engine}; {table.elapsed_s:.1f} s")
+              f"scan step {table.grid_step:g}; engine {table.engine}{eff}; {table.elapsed_s:.1f} s")
         if table.message:
             print(f"# {table.message}")
         print(f"{'Γ':>18}  {'kind':<18} {'before':<16} {'after':<16} note")
         for p in table.points:
             g = f"{p.gamma:18.13f}" if p.located else f"{p.gamma:11.6f} (est.)"
             print(f"{g}  {p.kind:<18} {p.before:<16} {p.after:<16} {p.detail}")
+        for b in table.branches:
+            print(f"# branch {b.signature}: Γ in [{b.range[0]:.10f}, {b.range[1]:.10f}], {len(b)} points, end {b.end}")
+        if table.delta:
+            print("# Feigenbaum δ estimates: " + ", ".join(
+                f"{d['delta']:.6f} (flips {', '.join(f'{x:.10f}' for x in d['flips'])})" for d in table.delta))
     return 0 if table.status == Status.COMPLETED else 1

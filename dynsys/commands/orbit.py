@@ -1,12 +1,14 @@
 """``dynsys orbit --gamma G [--json]``: the attracting periodic orbit at Γ and its case.
 
-JSON keys: ``gamma``, ``converged`` (bool), ``period`` (plate cycles, int or
-null), ``impacts_per_period``, ``pattern`` (``S`` sticks, ``I`` instantaneous;
-a sticking collision last), ``case`` ("I".."IV" or "other"), ``phases`` (rad
-mod 2π), ``relative_velocities`` (V⁻ - u, g/ω), ``multipliers`` (floats, or
-[re, im] pairs when complex), plus ``signature``, ``residual`` (rad),
-``status``, ``message``, ``reason`` (of the classification), ``flight_times``
-(rad), ``engine`` (the engine whose numbers these are), ``parameters`` and ``units``.
+One JSON schema for every effect set (:meth:`dynsys.orbits.returnmap.PeriodicOrbit.to_dict`):
+``gamma``, ``converged`` (bool), ``period`` (plate cycles, int or null),
+``impacts_per_period``, ``pattern`` (``S`` sticks, ``I`` instantaneous, ``C``
+chatters; a step that ends at rest last), ``case`` ("I".."IV" or "other"),
+``reason``, ``phases`` (rad mod 2π), ``relative_velocities`` (V⁻ - u, g/ω),
+``flight_times`` (rad), ``multipliers`` (floats, or [re, im] pairs when
+complex), ``spectral_radius``, ``stable``, ``signature``, ``residual``,
+``newton_iterations``, ``hops``, ``status``, ``message``, ``engine`` (the engine
+whose numbers these are), ``effects``, ``parameters`` and ``units``.
 """
 
 from __future__ import annotations
@@ -40,7 +42,7 @@ def add_arguments(p) -> None:
     p.add_argument("--frequency", type=float, default=None, help="driving frequency f, Hz (default 20; sets SI scales)")
     p.add_argument("--g", type=float, default=None, help="gravitational acceleration, m/s² (default 9.80665)")
     p.add_argument("--restitution", type=float, default=0.0,
-                   help="ball-plate restitution r in [0, 1) (default 0: the paper); r > 0 uses dynsys.orbits.restitution")
+                   help="ball-plate restitution r in [0, 1) (default 0: the paper); r > 0 rebounds, chatters show as C")
     p.add_argument("--drag", default=None, metavar="LAW:COEFF", help=DRAG_HELP)
     p.add_argument("--json", action="store_true", help="print one JSON object")
 
@@ -53,14 +55,6 @@ def run(args) -> int:
     check_phase("--start-phase", args.start_phase)
     drive = drive_from_args(args)
     effects = effects_from_args(args)
-    if effects.restitution > 0.0:
-        if effects.drag is not None:
-            from dynsys._validate import ParameterError
-
-            raise ParameterError("--drag", args.drag, "with --restitution > 0 has no engine yet (docs/drag.md)")
-        from dynsys.commands._restitution import run_orbit_command
-
-        return run_orbit_command(args, drive)
     engine = args.engine
     if effects.drag is not None:
         if engine not in (None, "heyoka"):
@@ -94,8 +88,8 @@ def run(args) -> int:
         v = drive.velocity_scale_m_s * 100
         print(f"# velocities in g/ω = {v:.6g} cm/s; phases in rad")
         rec = orbit.impacts
-        print(f"{'#':>3} {'cycle':>5} {'phase':>18} {'V- - u':>14} {'(cm/s)':>10} {'flight':>12} {'sticks':>6}")
+        print(f"{'#':>3} {'cycle':>5} {'phase':>18} {'V- - u':>14} {'(cm/s)':>10} {'flight':>12} {'kind':>4}")
         for i in range(len(rec)):
             print(f"{i:3d} {rec.cycle[i]:5d} {rec.phase[i]:18.15f} {rec.v_rel[i]:14.10f} {rec.v_rel[i] * v:10.4f} "
-                  f"{rec.flight_duration[i]:12.9f} {'yes' if rec.stuck[i] else 'no':>6}")
+                  f"{rec.flight_duration[i]:12.9f} {orbit.pattern[i]:>4}")
     return 0 if orbit.converged else 1

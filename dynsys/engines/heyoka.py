@@ -380,17 +380,17 @@ class HeyokaEngine:
         -------
         RunResult
             With r > 0 every exact hop is an impact (counted as in
-            :func:`dynsys.orbits.restitution.run_restitution`), ``chatters`` lists
+            :meth:`dynsys.engines.kernel.KernelEngine.run`), ``chatters`` lists
             the jumps to accumulation points with their error bounds, and a
             chatter that reaches ``max_chatter`` hops ends the run FAILED with
             ``bound_reached="chatter"``; ``max_cycles`` gives TIME_LIMIT with
             ``bound_reached="cycles"``.  ``dense`` is refused for r > 0.
         """
+        law = self.impact_law if impact_law is INELASTIC else impact_law
         gamma, n_impacts, transient, start, max_cycles, dense = _common._check_run_args(
-            gamma, n_impacts, transient, start, max_cycles, dense
+            gamma, n_impacts, transient, start, max_cycles, dense, getattr(law, "restitution", 0.0)
         )
         c = _compiled(self.options, self.effects, factored=_factored(gamma))
-        law = self.impact_law if impact_law is INELASTIC else impact_law
         if getattr(law, "restitution", 0.0) > 0.0:
             if dense:
                 raise ParameterError("dense", dense, "dense output is not implemented for restitution r > 0 (use dense=0)")
@@ -409,7 +409,10 @@ class HeyokaEngine:
         r = getattr(impact_law, "restitution", None)
         if r not in (None, 0.0):  # run() routes r > 0 to _run_bouncing
             raise ParameterError("impact_law", impact_law, "r > 0 is run by HeyokaEngine._run_bouncing")
-        law = None if (impact_law is INELASTIC or r == 0.0) else impact_law
+        # a custom window rule (an ImpactLaw subclass, or a legacy mode function) is consulted
+        # at every impact; the paper's own is inlined (with drag, on the drag's window)
+        custom = getattr(impact_law, "custom", None)
+        law = None if (impact_law is INELASTIC or (r == 0.0 and custom is False)) else impact_law
         quad = c.eq["par_drag_sign"]
         log = _common._Log()
         imp_k, imp_t, imp_tl, imp_w, imp_stuck = log.imp_k, log.imp_t, log.imp_tl, log.imp_w, log.imp_stuck
@@ -782,7 +785,7 @@ class HeyokaEngine:
         they leave (every hop an ordinary impact) or chatter (jump to the
         accumulation point, stick, take off at the window start ws) or reach the
         bound (FAILED, ``bound_reached="chatter"``).  Impacts are counted as in
-        :func:`dynsys.orbits.restitution.run_restitution`: every exact hop is one.
+        :meth:`dynsys.engines.kernel.KernelEngine.run`: every exact hop is one.
         """
         sigma, ws, we = self._load(c, gamma)
         g = gamma
@@ -931,7 +934,7 @@ class HeyokaEngine:
         cycles = max_cycles if bound == "cycles" else (t_last - (k0 * TWO_PI + ph0)) / TWO_PI
         kept = tuple(dict(ch, index=ch["index"] - transient) for ch in chatters
                      if transient <= ch["index"] < total)
-        return RunResult(status=status, message=message, gamma=gamma, impacts=log.build(g, transient),
+        return RunResult(status=status, message=message, gamma=gamma, impacts=log.build(g, transient, kinds),
                          transient=transient, engine=self.name, cycles=cycles, chatters=kept,
                          bound_reached=bound)
 
@@ -956,9 +959,82 @@ class HeyokaEngine:
         is tau_s in vacuum and the drag-modified take-off phase with drag)."""
         return model.next_takeoff_split(t, gamma, ws)
 
+    # -- the model's geometry -------------------------------------------------------
+
+    def takeoff_window(self, gamma: float) -> tuple[float, float]:
+        """The take-off window (ws, we) at Γ (rad): vacuum (tau_s, π - tau_s), with drag its own
+        (:func:`dynsys.model.drag.takeoff_window`)."""
+        gamma = check_gamma("gamma", gamma)
+        return takeoff_window(gamma, self.drag_law, self.drag_coefficient)
+
+    def flight_minimum(self, departure: float, gamma: float, w0: float, s_lo: float, s_hi: float):
+        """The local minimum of the gap of a flight, from heyoka's own flow (dense output).
+
+        The flight leaves the plate at ``departure`` (rad) with relative velocity w0
+        (g/ω) and is integrated with the impact event disarmed up to ``s_hi`` rad;
+        the gap's rate h' is then solved for zero in [s_lo, s_hi] on heyoka's
+        continuous output (brentq).  Returns ``(h_min g/ω², s_min rad)`` as
+        :meth:`dynsys.engines.kernel.KernelEngine.flight_minimum`.
+        """
+        from scipy.optimize import brentq
+
+        gamma = check_gamma("gamma", gamma)
+        c = _compiled(self.options, self.effects, factored=_factored(gamma))
+        with c.lock:
+            sigma, ws, we = self._load(c, gamma)
+            ta = c.ta
+            st, pars = ta.state, ta.pars
+            _, dep = reduce_phase(float(departure))
+            _set_clock(c, dep)
+            st[0], st[1] = 0.0, float(w0) / sigma
+            quad = c.eq["par_drag_sign"]
+            if quad is not None:
+                pars[quad] = 1.0 if w0 + gamma * math.cos(dep) > 0.0 else -1.0
+            ta.reset_cooldowns()
+            pars[model.PAR_FLIGHT] = 0.0
+            pieces = []
+            try:
+                for _ in range(3):  # bounded: at most one apex flip of quadratic drag
+                    res = ta.propagate_until(dep + s_hi, max_delta_t=MAX_STEP, c_output=True)
+                    if res[4] is not None:
+                        pieces.append(res[4])
+                    if res[0] != c.oc_apex:
+                        break
+                    pars[quad] = -1.0
+            finally:
+                pars[model.PAR_FLIGHT] = 1.0
+            if res[0] != c.oc_time:
+                raise RuntimeError(f"heyoka flight for the gap minimum stopped: {_failure(res[0], c, gamma)[1]}")
+
+        def state(s):
+            t = dep + s
+            for co in pieces:
+                lo, hi = co.bounds
+                if min(lo, hi) - 1e-12 <= t <= max(lo, hi) + 1e-12:
+                    return np.array(co(t), copy=True)
+            return np.array(pieces[-1](t), copy=True)
+
+        def rate(s):
+            return float(state(s)[1]) * sigma
+
+        da, db = rate(s_lo), rate(s_hi)
+        if da >= 0.0:
+            s = s_lo
+        elif db <= 0.0:
+            s = s_hi
+        else:
+            s = brentq(rate, s_lo, s_hi, xtol=1e-15, rtol=8.9e-16, maxiter=200)
+        return float(state(s)[0]) * sigma, s
+
     # -- one map step with its derivative -----------------------------------------
 
-    def map_step(self, phase: float, gamma: float, *, relative_velocity: float = -1.0, impact_law=None) -> MapStep:
+    def with_effects(self, effects: Effects) -> "HeyokaEngine":
+        """The same engine (options, frequency, g, chatter bounds) built for other ``effects``."""
+        return HeyokaEngine(self.options, effects=effects, frequency_hz=self.frequency_hz, g=self.g,
+                            max_chatter=self.max_chatter, chatter_tol=self.chatter_tol)
+
+    def map_step(self, phase: float, gamma: float, *, relative_velocity: float | None = None,
+                 impact_law=None) -> MapStep:
         """One impact-map step from an impact at ``phase``, with its derivative.
 
         The ball meets the plate at ``phase`` (rad) with landing velocity
@@ -980,7 +1056,7 @@ class HeyokaEngine:
         impact_law : ImpactLaw, optional
             Default: the engine's (``effects.restitution``).  With r > 0 the
             rebound is ``w⁺ = law.rebound(w⁻)`` and the step is one of the 2-D
-            map's (letters of :mod:`dynsys.orbits.restitution`): ``I`` (flies
+            map's (letters of :mod:`dynsys.step.kernel`): ``I`` (flies
             off with w⁺ inside the window, or its hops leave), ``C`` (the hops
             chatter: :func:`dynsys.model.chatter.follow_hops` on heyoka's
             flights, then stick and take off at ws), ``S`` (w⁺ = 0 outside the
@@ -1003,21 +1079,26 @@ class HeyokaEngine:
             ``derivative_w``, ``velocity_derivative_w`` is 0 for r = 0).
             ``message`` is ``"chatter"`` for a C step (stuck after the hops).
         """
+        from dynsys.engines.kernel import check_relative_velocity
+
         gamma = check_gamma("gamma", gamma)
         phase = check_finite("phase", phase)
-        w_minus = check_finite("relative_velocity", relative_velocity)
         law = self.impact_law if impact_law is None else impact_law_for(impact_law)
         r = law.restitution
+        w_minus = check_relative_velocity(relative_velocity, r)
         _, phase = reduce_phase(phase)
         c = _compiled(self.options, self.effects, variational=True, factored=_factored(gamma))
         if r == 0.0:
             with c.lock:
-                return self._map_step(c, phase, gamma)
+                depart = None
+                if law.custom:
+                    depart = bool(law.departs(phase, gamma, self._load(c, gamma)[1]))
+                return self._map_step(c, phase, gamma, w_minus=w_minus, depart=depart)
         w_plus = law.rebound(min(w_minus, 0.0))
         sigma, ws, we = self._load(c, gamma)
         if departs_in_window(phase, ws, we) or not w_plus > 0.0:
             with c.lock:
-                return self._map_step(c, phase, gamma, w_plus, r)
+                return self._map_step(c, phase, gamma, w_plus, r, w_minus=w_minus)
         # outside the window with a rebound: the hops, on the plain integrator
         cp = _compiled(self.options, self.effects, factored=_factored(gamma))
         with cp.lock:
@@ -1038,16 +1119,18 @@ class HeyokaEngine:
                               max_impacts=self.max_chatter, acceleration=self._chatter_acceleration(gamma))
         if seq.outcome == "left":
             with c.lock:
-                return self._map_step(c, phase, gamma, w_plus, r, depart=True)
+                return self._map_step(c, phase, gamma, w_plus, r, depart=True, w_minus=w_minus)
         if seq.outcome != "chatter":
-            return failed_step(seq.message, stuck=False)
+            return failed_step(seq.message, stuck=False, kind="C")
         with c.lock:
             st = self._map_step(c, phase, gamma, 0.0, r, depart=False)
         if st.ok:
-            st = dataclasses.replace(st, stick_time=kt * TWO_PI + ts - seq.accumulation_phase, message="chatter")
+            # a C step: from the impact to the take-off (the chatter and the rest after it)
+            st = dataclasses.replace(st, kind="C", hops=seq.impacts, accumulation_time=seq.accumulation_phase - phase,
+                                     accumulation_error=seq.error_bound, message="chatter")
         return st
 
-    def _map_step(self, c, phase, gamma, w0=0.0, r=0.0, depart=None):
+    def _map_step(self, c, phase, gamma, w0=0.0, r=0.0, depart=None, w_minus=-1.0):
         """The variational flight of one map step: from ``phase`` with rebound w0 (g/ω) if the
         ball departs (``depart``; default: the window rule), else from the next take-off."""
         ta = c.ta
@@ -1125,7 +1208,7 @@ class HeyokaEngine:
         elif nxt < 0.0:
             k1, nxt = k1 - 1, nxt + TWO_PI
         w = w_s * sigma
-        aw = bw = 0.0
+        aw = bw = ar = br = 0.0
         if stuck:
             a = b = 0.0
         else:
@@ -1146,13 +1229,17 @@ class HeyokaEngine:
                 x[0], x[1] = 0.0, w_s
                 c.rhs(x, pars=pars, time=t + tl, outputs=f)
                 b = (w_t0 + f[1] * a) * sigma
+                # w0 = -r w⁻: the w0 column of the variational state, chained (and ∂/∂r = -w⁻ ∂/∂w0)
+                phi_w0 = -h_w0 / w_s / sigma
+                w_w0_tot = w_w0 - f[1] * h_w0 / w_s
                 if r:
-                    # w0 = -r w⁻: the w0 column of the variational state, chained
-                    aw = r * h_w0 / w_s / sigma
-                    bw = -r * (w_w0 - f[1] * h_w0 / w_s)
+                    aw = -r * phi_w0
+                    bw = -r * w_w0_tot
+                ar, br = -w_minus * phi_w0, -w_minus * w_w0_tot
         return MapStep(ok=True, phase=nxt, cycles=k0 + k1, relative_velocity=w, flight_time=delta, stuck=stuck,
                        stick_time=stick, departure_phase=dep, derivative=a, velocity_derivative=b,
-                       derivative_w=aw, velocity_derivative_w=bw,
+                       derivative_w=aw, velocity_derivative_w=bw, derivative_r=ar, velocity_derivative_r=br,
+                       kind="S" if stuck else "I", grazing=w_s == 0.0,
                        message="grazing landing" if w_s == 0.0 else "")
 
 

@@ -24,9 +24,10 @@ import importlib
 from typing import Protocol, runtime_checkable
 
 from dynsys._validate import ParameterError
-from dynsys.step.kernel import MapStep, failed_step
+from dynsys.step.kernel import MapStep, MapSteps, failed_step, steps_record
 
-__all__ = ["MapStep", "failed_step", "Engine", "ENGINES", "get_engine", "resolve_engine", "default_engine_name", "engine_names"]
+__all__ = ["MapStep", "MapSteps", "failed_step", "Engine", "ENGINES", "get_engine", "resolve_engine",
+           "default_engine_name", "engine_names", "map_steps", "check_engine_effects"]
 
 
 @runtime_checkable
@@ -37,22 +38,48 @@ class Engine(Protocol):
     ----------
     name : str
         Registry name, recorded in every result the engine's numbers go into.
+    effects : Effects
+        The effects the engine's model was built from (restitution, drag).
     """
 
     name: str
+    effects: object
 
     def run(self, gamma: float, *, n_impacts: int, transient: int = 0, start=None,
             max_cycles: float | None = None, dense: int = 0):
         """Impacts from ``start`` (:class:`dynsys.model.records.Start`): a :class:`RunResult`."""
         ...
 
-    def map_step(self, phase: float, gamma: float, *, relative_velocity: float = -1.0,
+    def map_step(self, phase: float, gamma: float, *, relative_velocity: float | None = None,
                  impact_law=None) -> MapStep:
-        """One impact-map step from an impact at ``phase`` (rad) with landing velocity w⁻ (g/ω).
+        """One impact-map step from the impact (``phase`` rad, w⁻ = ``relative_velocity`` g/ω).
 
-        ``impact_law`` (a :class:`dynsys.step.impact.ImpactLaw`) overrides the engine's own.
+        The map's state is (φ, w⁻) for every effect set; the paper's r = 0 map
+        forgets w⁻ (it may be omitted then).  ``impact_law`` (a
+        :class:`dynsys.step.impact.ImpactLaw`) overrides the engine's own.
         """
         ...
+
+
+def map_steps(engine, phase: float, gamma: float, m: int, *, relative_velocity: float | None = None,
+              jacobians: bool = True) -> MapSteps:
+    """``m`` composed map steps of ``engine`` from (phase, w⁻) (:class:`dynsys.step.kernel.MapSteps`).
+
+    The engine's own ``map_steps`` when it has one (the kernel's compiled
+    composition), else its ``map_step`` applied m times and composed here.
+    """
+    own = getattr(engine, "map_steps", None)
+    if own is not None:
+        return own(phase, gamma, m, relative_velocity=relative_velocity, jacobians=jacobians)
+    steps = []
+    p, w = phase, relative_velocity
+    for _ in range(m):
+        st = engine.map_step(p, gamma, relative_velocity=w)
+        steps.append(st)
+        if not st.ok:
+            break
+        p, w = st.phase, st.relative_velocity
+    return steps_record(steps, engine=engine.name)
 
 
 ENGINES: dict[str, str] = {
@@ -85,22 +112,18 @@ _INSTANCES: dict = {}
 
 
 def get_engine(name: str = "heyoka", options=None, *, effects=None) -> Engine:
-    """A new engine by registry name, configured for ``effects`` (and heyoka ``options``).
+    """A new engine by registry name, built for ``effects`` (and heyoka ``options``).
 
-    Only heyoka integrates effects without a closed form (drag, and restitution
-    with drag): asking another engine for drag, or for options, is an error
-    naming the argument (never ignored).
+    The kernel serves every effect with a closed-form flight (restitution, with
+    chattering); only heyoka integrates drag.  Asking another engine for drag, or
+    for options, is an error naming the argument (never ignored).
     """
     cls = _engine_class(name)
     kw = {}
     if effects is not None and not effects.is_paper:
         if name != "heyoka" and effects.drag is not None:
             raise ParameterError("effects", effects, f"engine {name!r} has no drag: use engine='heyoka'")
-        if name == "heyoka":
-            kw["effects"] = effects
-        elif effects.restitution > 0.0:
-            raise ParameterError("effects", effects,
-                                 f"engine {name!r} runs r = 0 only; r > 0 orbits and runs are in dynsys.orbits.restitution")
+        kw["effects"] = effects
     if options is not None:
         if name != "heyoka":
             raise ParameterError("options", options, f"engine {name!r} takes no options")
@@ -108,11 +131,29 @@ def get_engine(name: str = "heyoka", options=None, *, effects=None) -> Engine:
     return cls(**kw)
 
 
+def check_engine_effects(engine, effects) -> None:
+    """Refuse an engine instance whose model differs from the call's ``effects`` (both named)."""
+    from dynsys.config.effects import Effects
+
+    want = Effects() if effects is None else effects
+    have = getattr(engine, "effects", None)
+    if have is None:
+        if not want.is_paper:
+            raise ParameterError("engine", engine, f"has no effects attribute, and the call asks for {want!r}: "
+                                                   "an engine must say which model it integrates")
+        return
+    if have != want:
+        raise ParameterError("engine", engine, f"was built with {have!r} but the call asks for {want!r}: build "
+                                               "the engine with the same effects, or pass its name")
+
+
 def resolve_engine(engine=None, effects=None) -> Engine:
     """An Engine from a registry name, an Engine instance, or None (the default for ``effects``).
 
     Named engines are built once per process per ``effects`` and reused (they hold
-    no run state).
+    no run state).  An instance must have been built with the same ``effects``
+    (:func:`check_engine_effects`); with ``effects=None`` an instance is taken
+    with its own.
     """
     if engine is None:
         engine = default_engine_name(effects)
@@ -123,6 +164,8 @@ def resolve_engine(engine=None, effects=None) -> Engine:
             hit = _INSTANCES[key] = get_engine(engine, effects=key[1])
         return hit
     if hasattr(engine, "run") and hasattr(engine, "map_step") and hasattr(engine, "name"):
+        if effects is not None:
+            check_engine_effects(engine, effects)
         return engine
     raise ParameterError("engine", engine, f"must be an engine name {sorted(ENGINES)} or an Engine instance")
 
@@ -130,10 +173,10 @@ def resolve_engine(engine=None, effects=None) -> Engine:
 def default_engine_name(effects=None) -> str:
     """The cheapest registered engine that is exact for ``effects`` (default: the paper's model).
 
-    The kernel is exact where the flight has a closed form (no drag: r = 0 here,
-    r > 0 in :mod:`dynsys.orbits.restitution`'s 2-D map on the kernel's flight);
-    heyoka integrates everything else: drag, with or without restitution (its
-    r > 0 runs chatter by the same rule, :mod:`dynsys.model.chatter`).
+    The kernel is exact where the flight has a closed form (no drag; any
+    restitution, with the chatter rule of :mod:`dynsys.model.chatter`); heyoka
+    integrates everything else: drag, with or without restitution (its r > 0 runs
+    chatter by the same rule).
     """
     drag = getattr(effects, "drag", None)
     if drag is None:

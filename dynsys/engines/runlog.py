@@ -28,15 +28,17 @@ __all__ = ["default_max_cycles"]
 _CYCLES_SAFETY = 4.0
 
 
-def default_max_cycles(gamma: float, n_impacts: int) -> float:
-    """Default bound on plate cycles for ``n_impacts`` impacts at Γ.
+def default_max_cycles(gamma: float, n_impacts: int, restitution: float = 0.0) -> float:
+    """Default bound on plate cycles for ``n_impacts`` impacts at Γ (restitution r).
 
     A flight cannot outlast the time its parabola needs to fall to the plate's
     lowest point, at most ``2(Γ+1)`` rad from a departure at the plate's
-    velocity, and a stick lasts less than one cycle; the bound is
-    ``_CYCLES_SAFETY`` (4) times ``n_impacts * ((Γ+1)/π + 1)`` plus 10 cycles.
+    velocity, and a stick lasts less than one cycle.  A rebound leaves faster:
+    ``v⁺ = u + r|w⁻|``, and the velocities a rebounding ball reaches stay below
+    ``Γ(1+r)/(1-r)``, so flights scale with ``1/(1-r)``.  The bound is
+    ``_CYCLES_SAFETY`` (4) times ``n_impacts * ((Γ+1)/(π(1-r)) + 1)`` plus 10 cycles.
     """
-    return _CYCLES_SAFETY * n_impacts * ((gamma + 1.0) / math.pi + 1.0) + 10.0
+    return _CYCLES_SAFETY * n_impacts * ((gamma + 1.0) / (math.pi * (1.0 - restitution)) + 1.0) + 10.0
 
 
 
@@ -66,7 +68,8 @@ class _Log:
         self.dep_tl.append(tl)
         self.dep_after.append(len(self.imp_t) - 1)
 
-    def build(self, gamma: float, transient: int) -> ImpactRecords:
+    def build(self, gamma: float, transient: int, kinds=None) -> ImpactRecords:
+        """The records (after ``transient`` impacts); ``kinds``: letters per impact (``"ISCc"``), else from stuck."""
         n = len(self.imp_t)
         if n == 0:
             return ImpactRecords.empty()
@@ -109,11 +112,12 @@ class _Log:
             takeoff_time=to_time,
             takeoff_phase=np.where(nxt_ok, nxt_ph, np.nan),
             flight_duration=flight,
+            kind=None if kinds is None else np.array(["ISCc".index(c) for c in kinds[:n]], dtype=np.uint8),
         )
         return rec[transient:]
 
 
-def _check_run_args(gamma, n_impacts, transient, start, max_cycles, dense):
+def _check_run_args(gamma, n_impacts, transient, start, max_cycles, dense, restitution=0.0):
     gamma = check_gamma("gamma", gamma)
     n_impacts = check_positive_int("n_impacts", n_impacts)
     transient = check_nonnegative_int("transient", transient)
@@ -122,7 +126,7 @@ def _check_run_args(gamma, n_impacts, transient, start, max_cycles, dense):
     elif not isinstance(start, Start):
         raise ParameterError("start", start, "must be a dynsys.Start")
     if max_cycles is None:
-        max_cycles = default_max_cycles(gamma, n_impacts + transient)
+        max_cycles = default_max_cycles(gamma, n_impacts + transient, restitution)
     else:
         max_cycles = check_positive("max_cycles", max_cycles)
     dense = check_nonnegative_int("dense", dense)

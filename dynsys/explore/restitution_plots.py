@@ -5,8 +5,8 @@
 * :func:`collapse`: the located flips Γ_k(r) of the period-1 cascade against r,
   with the closed form Γ_pd(r) and the paper's r = 0 flip sqrt(π² + 4).
 
-Inputs come from :mod:`dynsys.orbits.restitution` (``attractor_diagram``,
-``cascade_r``).  Velocities in g/ω, Γ dimensionless.
+Inputs come from :func:`dynsys.orbits.diagrams.attractor_diagram` and
+:func:`dynsys.cascade` with restitution.  Velocities in g/ω, Γ dimensionless.
 """
 
 from __future__ import annotations
@@ -46,7 +46,7 @@ def gamma_diagram(data, cascade, path) -> str:
     for p in cascade.points:
         if p.kind == "period-doubling":
             ax.axvline(p.gamma, color="tab:blue", lw=0.5, alpha=0.5)
-    ax.set_title(f"r = {cascade.restitution:g}: period doubling of the period-1 orbit into chaos "
+    ax.set_title(f"r = {cascade.effects.restitution:g}: period doubling of the period-1 orbit into chaos "
                  "(blue: located flips; red: chattering)", fontsize=10)
     return _save(fig, path)
 
@@ -64,7 +64,7 @@ def r_diagram(data, gamma, path) -> str:
 def collapse(cascades, path, max_levels: int = 6) -> str:
     """The period-1 cascade against r: birth, flips Γ_k(r) and end, with the paper's r = 0 points.
 
-    ``cascades`` maps r -> :class:`dynsys.orbits.restitution.RestitutionCascade`.
+    ``cascades`` maps r -> :class:`dynsys.CascadeTable` (r > 0).
     As r -> 0 the birth (a saddle-node, or a grazing where the orbit becomes a
     genuine flight) tends to the paper's loss of sticking, the first flip to
     sqrt(π² + 4), and the end of the cascade (an impact starts to chatter) to the
@@ -73,7 +73,7 @@ def collapse(cascades, path, max_levels: int = 6) -> str:
     import matplotlib.pyplot as plt
 
     from dynsys.orbits.bifurcation import loss_of_sticking_gamma, onset_of_sticking_gamma, period_doubling_gamma
-    from dynsys.orbits.restitution import flip_gamma
+    from dynsys.orbits.closed_forms import flip_gamma
 
     rs = sorted(cascades)
     fig, ax = plt.subplots(figsize=(8, 5.5))
@@ -86,7 +86,8 @@ def collapse(cascades, path, max_levels: int = 6) -> str:
                 ys.append(f[k])
         ax.plot(xs, ys, "o-", ms=3, label=f"flip {2 ** k}→{2 ** (k + 1)}")
     for kinds, mk, lab in ((("saddle-node", "grazing"), "v", "birth (saddle-node or grazing)"),
-                           (("onset-of-sticking", "complex-boundary"), "^", "end: an impact starts to chatter")):
+                           (("onset-of-sticking", "chatter-onset", "complex-boundary"), "^",
+                            "end: an impact starts to chatter")):
         pts = [(r, p.gamma) for r in rs for p in cascades[r].points if p.kind in kinds]
         if pts:
             ax.plot(*zip(*pts), mk + "--", color="0.4", ms=4, lw=0.7, label=lab)

@@ -840,16 +840,17 @@ def _node_family_graph(ctx, deps, *, bands):
 
 
 def _node_restitution_cascades(ctx, deps, *, restitutions):
-    """The period-1 cascade (dynsys.orbits.restitution.cascade_r) at each r."""
-    from dynsys.orbits.restitution import cascade_r
+    """The period-1 cascade (dynsys.cascade with restitution: continuation and switching) at each r."""
+    from dynsys.config.effects import Effects
+    from dynsys.orbits.bifurcation import cascade
 
     ctx.work["cascades"] += len(restitutions)
-    return {r: cascade_r(r) for r in restitutions}
+    return {r: cascade(effects=Effects(restitution=r)) for r in restitutions}
 
 
 def _node_restitution_diagram(ctx, deps, *, path, gamma, r, lo, hi, resolution, transient, keep):
     """Attractor along Γ (``path="gamma"``, at r) or along r (``path="r"``, at Γ), by continuation."""
-    from dynsys.orbits.restitution import attractor_diagram, diagram_start
+    from dynsys.orbits.diagrams import attractor_diagram, diagram_start
 
     ctx.work["restitution_diagrams"] += 1
     if path == "gamma":
@@ -1069,7 +1070,7 @@ def _out_restitution_gamma(ctx, deps, *, key, opts):
 
     diagram, cascades = deps[key[0]], deps[key[1]]
     (casc,) = cascades.values()
-    ctx.save(opts["file"], f"attractor over Γ at r = {casc.restitution:g} (cascade into chaos)",
+    ctx.save(opts["file"], f"attractor over Γ at r = {casc.effects.restitution:g} (cascade into chaos)",
              lambda tmp: restitution_plots.gamma_diagram(diagram, casc, tmp))
     _write_restitution_tables(ctx, cascades, os.path.splitext(opts["file"])[0] + "_cascade.json")
 

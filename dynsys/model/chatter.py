@@ -53,6 +53,7 @@ from __future__ import annotations
 import dataclasses
 import math
 
+from dynsys._forms import rebind
 from dynsys._validate import ParameterError
 from dynsys.model.hybrid import excess_acceleration
 
@@ -65,6 +66,16 @@ __all__ = [
     "acceleration_range",
     "chatter_jump",
     "follow_hops",
+    "hops_core",
+    "jump_core",
+    "hop",
+    "contact_acceleration",
+    "vacuum_acceleration",
+    "bound_message",
+    "HOPS_CHATTER",
+    "HOPS_LEFT",
+    "HOPS_BOUND",
+    "HOPS_FAILED",
 ]
 
 CHATTER_TOL: float = 1e-12
@@ -95,16 +106,87 @@ def acceleration_range(t0: float, length: float, gamma: float) -> tuple[float, f
     """(min, max) of ``a(tau) = Γ sin tau - 1`` (g) over ``[t0, t0 + length]`` (rad), exactly.
 
     The extremes are at the ends or at the interior extrema of sin (π/2 + kπ).
+    Plain float arithmetic with a bounded loop (no containers), so the compiled
+    step (:mod:`dynsys.step.compiled`) runs the same source.
     """
     t1 = t0 + length
-    vals = [math.sin(t0), math.sin(t1)]
+    s0, s1 = math.sin(t0), math.sin(t1)
+    lo, hi = min(s0, s1), max(s0, s1)
     k = math.ceil((t0 - 0.5 * math.pi) / math.pi)
-    while 0.5 * math.pi + k * math.pi <= t1:
-        vals.append(1.0 if k % 2 == 0 else -1.0)
-        k += 1
-        if len(vals) > 4:  # an interval longer than π contains both ±1 already
+    for _ in range(3):  # an interval longer than π already contains both ±1
+        if 0.5 * math.pi + k * math.pi > t1:
             break
-    return gamma * min(vals) - 1.0, gamma * max(vals) - 1.0
+        if k % 2 == 0:
+            hi = 1.0
+        else:
+            lo = -1.0
+        k += 1
+    return gamma * lo - 1.0, gamma * hi - 1.0
+
+
+def vacuum_acceleration(t0: float, length: float, w_max: float, gamma: float) -> tuple[float, float]:
+    """The ``acceleration`` bound of the vacuum model: :func:`acceleration_range` (no velocity dependence).
+
+    The signature every bound passed to :func:`jump_core` shares:
+    ``(t0 rad, length rad, w_max g/ω, Γ) -> (a_lo, a_hi)`` in g; at ``length = 0``
+    both are the acceleration at ``t0``, here in the factored form
+    :func:`~dynsys.model.hybrid.excess_acceleration` (exact next to the window edges).
+    """
+    if length == 0.0:
+        a = excess_acceleration(t0, gamma)
+        return a, a
+    return acceleration_range(t0, length, gamma)
+
+
+def hop(t0: float, w0: float, gamma: float, tau_s: float):
+    """The exact flight of one hop: ``(ok, duration rad, landing w⁻ g/ω)`` from contact at phase t0.
+
+    A name, not an implementation: the model layer has no flight.  Each engine
+    rebinds it (``dynsys._forms.rebind``) to its own flight — the kernel's
+    closed form (:func:`dynsys.step.kernel.kernel_hop`), heyoka's integrated one —
+    so :func:`hops_core` is the one loop of the rule for all of them.
+    """
+    raise NotImplementedError("hops_core needs an engine's flight: rebind 'hop' (dynsys._forms.rebind)")
+
+
+contact_acceleration = vacuum_acceleration
+"""The bound :func:`jump_core` uses: the vacuum's; an engine with drag rebinds the name
+(:func:`dynsys.model.drag.contact_acceleration_range`)."""
+
+
+def jump_core(phase: float, w_plus: float, gamma: float, r: float, tol: float):
+    """The rule (C1) with its bound (C2) as plain arithmetic: ``(accepted, T0, error, T_lo, T_hi)``.
+
+    The one definition of the jump test (module docstring); :func:`chatter_jump`
+    wraps it.  The global ``contact_acceleration(t0, length, w_max, gamma) ->
+    (a_lo, a_hi)`` bounds the relative acceleration (g) on ``[t0, t0 + length]``
+    (rad) for relative velocities up to ``w_max`` (g/ω) (at length 0: the
+    acceleration at the impact); the vacuum's by default, rebound with drag.
+    Times in rad after the impact at ``phase``.
+    """
+    nan = math.nan
+    a = contact_acceleration(phase, 0.0, 0.0, gamma)[0]
+    if not (a < 0.0) or not (w_plus > 0.0) or not (0.0 < r < 1.0):
+        return False, nan, nan, nan, nan
+    t0 = accumulation_time(w_plus, a, r)
+    length = t0
+    w_max = w_plus / r
+    for _ in range(_FIXED_POINT_ITER):
+        a_lo, a_hi = contact_acceleration(phase, length, w_max, gamma)
+        if not (a_hi < 0.0):
+            return False, nan, nan, nan, nan
+        rho = a_lo / a_hi
+        q_hi = r * (2.0 * rho - 1.0)
+        if q_hi >= 1.0:
+            return False, nan, nan, nan, nan
+        upper = 2.0 * w_plus / (-a_hi * (1.0 - q_hi))
+        if upper <= length:
+            q_lo = r * (2.0 / rho - 1.0)
+            lower = 2.0 * w_plus / (-a_lo * (1.0 - q_lo)) if q_lo > -1.0 else 0.0
+            err = max(upper - t0, t0 - lower)
+            return err <= tol, t0, err, lower, upper
+        length = upper * (1.0 + 1e-12)
+    return False, nan, nan, nan, nan
 
 
 @dataclasses.dataclass(frozen=True, slots=True)
@@ -160,34 +242,9 @@ def chatter_jump(phase: float, w_plus: float, gamma: float, r: float, *,
         None when a(φ) >= 0, the bound (C2) does not close (``q_hi >= 1``, or the
         interval needed reaches ``a >= 0``), or it is wider than ``tol``.
     """
-    if acceleration is None:
-        a = excess_acceleration(phase, gamma)
-    else:
-        a = acceleration(phase, 0.0, 0.0)[0]
-    if not (a < 0.0) or not (w_plus > 0.0) or not (0.0 < r < 1.0):
-        return None
-    t0 = accumulation_time(w_plus, a, r)
-    length = t0
-    w_max = w_plus / r
-    for _ in range(_FIXED_POINT_ITER):
-        if acceleration is None:
-            a_lo, a_hi = acceleration_range(phase, length, gamma)
-        else:
-            a_lo, a_hi = acceleration(phase, length, w_max)
-        if not (a_hi < 0.0):
-            return None
-        rho = a_lo / a_hi
-        q_hi = r * (2.0 * rho - 1.0)
-        if q_hi >= 1.0:
-            return None
-        upper = 2.0 * w_plus / (-a_hi * (1.0 - q_hi))
-        if upper <= length:
-            q_lo = r * (2.0 / rho - 1.0)
-            lower = 2.0 * w_plus / (-a_lo * (1.0 - q_lo)) if q_lo > -1.0 else 0.0
-            err = max(upper - t0, t0 - lower)
-            return ChatterJump(t0, err, lower, upper) if err <= tol else None
-        length = upper * (1.0 + 1e-12)
-    return None
+    core = jump_core if acceleration is None else rebind(jump_core, contact_acceleration=_bound(acceleration))
+    ok, t0, err, lower, upper = core(phase, w_plus, gamma, r, tol)
+    return ChatterJump(t0, err, lower, upper) if ok else None
 
 
 @dataclasses.dataclass(frozen=True)
@@ -262,29 +319,98 @@ def follow_hops(hop, phase: float, w_minus: float, gamma: float, r: float, takeo
     """
     if max_impacts < 1:
         raise ParameterError("max_impacts", max_impacts, "must be >= 1")
-    phases, vels, durs = [], [], []
+    note = [""]
+
+    def hop_core(t, w0, _gamma, _tau_s):
+        ok, dur, w_new, msg = hop(t, w0)
+        note[0] = msg
+        return ok, dur, w_new
+
+    import numpy as np
+
+    rec_t, rec_w = np.empty(max_impacts), np.empty(max_impacts)
+    over = {"hop": hop_core}
+    if acceleration is not None:
+        over["contact_acceleration"] = _bound(acceleration)
+    out, n, t, w, acc, err, _, _ = rebind(hops_core, **over)(phase, w_minus, gamma, 0.0, r, takeoff, tol,
+                                                               max_impacts, rec_t, rec_w, 0)
+    phases = tuple(rec_t[:n].tolist())
+    vels = tuple(rec_w[:n].tolist())
+    durs = tuple(np.diff(np.concatenate(([phase], rec_t[:n]))).tolist())
+    if out == HOPS_CHATTER:
+        msg = "" if err != 0.0 else "grazing landing outside the window: at rest on the plate"
+        return HopSequence("chatter", phases, vels, durs, acc, err, msg)
+    if out == HOPS_LEFT:
+        return HopSequence("left", phases, vels, durs)
+    if out == HOPS_FAILED:
+        return HopSequence("failed", phases, vels, durs, message=note[0])
+    return HopSequence("bound", phases, vels, durs, message=bound_message(max_impacts, t, w))
+
+
+def bound_message(max_impacts: int, t: float, w: float) -> str:
+    """The message of a chatter that reached its bound of exact hops."""
+    return (f"chatter bound of {max_impacts} exact hops reached at phase {t:.17g} rad "
+            f"(|w| = {abs(w):.3g} g/ω)")
+
+
+def _bound(acceleration):
+    """``contact_acceleration`` for :func:`chatter_jump`'s ``acceleration(t0, length, w_max)``."""
+    return lambda t0, length, w_max, _gamma: acceleration(t0, length, w_max)
+
+
+HOPS_CHATTER: int = 0
+"""Outcome code of :func:`hops_core`: the hops accumulate before the take-off instant (the jump is accepted)."""
+HOPS_LEFT: int = 1
+"""Outcome code: a hop reached the take-off instant (no chatter; every hop an ordinary impact)."""
+HOPS_BOUND: int = 2
+"""Outcome code: the bound of exact hops was reached first."""
+HOPS_FAILED: int = 3
+"""Outcome code: a flight (the engine's ``hop``) failed."""
+
+
+def hops_core(phase, w_minus, gamma, tau_s, r, takeoff, tol, max_impacts, rec_t, rec_w, base):
+    """The hops after an impact outside the window, as plain arithmetic (the one loop of the rule).
+
+    The global ``hop(t0, w0, gamma, tau_s) -> (ok, duration, w_landing)`` is the
+    engine's flight from contact at absolute phase t0 (rad) with upward relative
+    velocity w0 (g/ω) (rebound per engine, :func:`hop`); :func:`jump_core` tests
+    the jump at every impact.  Landing ``j`` (0-based) is
+    written to ``rec_t[base + j]``, ``rec_w[base + j]`` (absolute phase rad, w⁻ g/ω)
+    where that index is inside the arrays (so a caller records as much as it keeps).
+
+    Returns
+    -------
+    tuple
+        ``(outcome, n, t, w, accumulation_phase, error_bound, first_duration, first_w)``:
+        :data:`HOPS_CHATTER` / :data:`HOPS_LEFT` / :data:`HOPS_BOUND` /
+        :data:`HOPS_FAILED`, the exact hops computed, the last impact (phase rad,
+        w⁻ g/ω), the accumulation phase and its bound (C2) (rad; NaN unless
+        chatter), and the first hop's flight time (rad) and landing velocity.
+    """
+    nan = math.nan
     t, w = phase, w_minus
-    for _ in range(max_impacts):
+    first_d, first_w = nan, nan
+    n_rec = rec_t.shape[0]
+    for n in range(max_impacts):
         w_plus = -r * w
-        jump = chatter_jump(t, w_plus, gamma, r, tol=tol, acceleration=acceleration)
-        if jump is not None:
-            acc = t + jump.duration
+        ok, dur, err, _, _ = jump_core(t, w_plus, gamma, r, tol)
+        if ok:
+            acc = t + dur
             if acc < takeoff:
-                return HopSequence("chatter", tuple(phases), tuple(vels), tuple(durs), acc, jump.error_bound)
-        ok, dur, w_new, msg = hop(t, w_plus)
+                return HOPS_CHATTER, n, t, w, acc, err, first_d, first_w
+        ok, dur, w_new = hop(t, w_plus, gamma, tau_s)
         if not ok:
-            return HopSequence("failed", tuple(phases), tuple(vels), tuple(durs), message=msg)
+            return HOPS_FAILED, n, t, w, nan, nan, first_d, first_w
         t, w = t + dur, w_new
-        phases.append(t)
-        vels.append(w)
-        durs.append(dur)
+        if n == 0:
+            first_d, first_w = dur, w_new
+        j = base + n
+        if 0 <= j < n_rec:
+            rec_t[j] = t
+            rec_w[j] = w
         if t >= takeoff:
-            return HopSequence("left", tuple(phases), tuple(vels), tuple(durs))
+            return HOPS_LEFT, n + 1, t, w, nan, nan, first_d, first_w
         if w == 0.0:
             # a grazing landing outside the window: the ball is at rest on the plate
-            return HopSequence("chatter", tuple(phases), tuple(vels), tuple(durs), t, 0.0,
-                               "grazing landing outside the window: at rest on the plate")
-    return HopSequence("bound", tuple(phases), tuple(vels), tuple(durs),
-                       message=f"chatter bound of {max_impacts} exact hops reached at phase {t:.17g} rad "
-                               f"(|w| = {abs(w):.3g} g/ω)")
-
+            return HOPS_CHATTER, n + 1, t, w, t, 0.0, first_d, first_w
+    return HOPS_BOUND, max_impacts, t, w, nan, nan, first_d, first_w

@@ -192,7 +192,13 @@ _FIELDS = (
     "takeoff_time",
     "takeoff_phase",
     "flight_duration",
+    "kind",
 )
+
+KIND_LETTERS: str = "ISCc"
+"""Letters of the impact kind codes of :attr:`ImpactRecords.kind` (0 ``I`` instantaneous or a
+rebound that flies off, 1 ``S`` sticks at once, 2 ``C`` the first impact of a chatter, 3 ``c`` an
+exact hop inside a chatter); the codes of :data:`dynsys.step.kernel.KIND_I` etc."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -227,6 +233,10 @@ class ImpactRecords:
     flight_duration : float64
         Length of the flight that ended at this impact, rad (NaN for the first
         impact if the run did not start with a departure).
+    kind : uint8
+        What the impact is (:data:`KIND_LETTERS`): 0 ``I``, 1 ``S``, 2 ``C`` (a chatter
+        begins: with r > 0 its hops accumulate before tau_s), 3 ``c`` (an exact hop of
+        a chatter).  Derived from ``stuck`` (``S`` / ``I``) when not given.
     """
 
     time: np.ndarray
@@ -240,6 +250,18 @@ class ImpactRecords:
     takeoff_time: np.ndarray
     takeoff_phase: np.ndarray
     flight_duration: np.ndarray
+    kind: np.ndarray | None = None
+
+    def __post_init__(self):
+        if self.kind is None:
+            object.__setattr__(self, "kind", np.asarray(self.stuck, dtype=np.uint8))
+        else:
+            object.__setattr__(self, "kind", np.asarray(self.kind, dtype=np.uint8))
+
+    @property
+    def letters(self) -> str:
+        """The kinds as letters (``"ISCc"``), one per impact."""
+        return "".join(KIND_LETTERS[int(k)] for k in self.kind)
 
     def __len__(self) -> int:
         return int(self.time.shape[0])
@@ -251,7 +273,8 @@ class ImpactRecords:
     def empty(cls) -> "ImpactRecords":
         """Records of no impact (every array of length 0, dtypes as documented)."""
         f = np.zeros(0)
-        return cls(f, np.zeros(0, dtype=np.int64), f, f, f, f, np.zeros(0, dtype=bool), f, f, f, f)
+        return cls(f, np.zeros(0, dtype=np.int64), f, f, f, f, np.zeros(0, dtype=bool), f, f, f, f,
+                   np.zeros(0, dtype=np.uint8))
 
     @classmethod
     def fields(cls) -> tuple[str, ...]:
@@ -259,8 +282,10 @@ class ImpactRecords:
         return _FIELDS
 
     def to_dict(self) -> dict:
-        """One plain list per field (JSON-ready), keys as :meth:`fields`."""
-        return {f: getattr(self, f).tolist() for f in _FIELDS}
+        """One plain list per field (JSON-ready), keys as :meth:`fields`; ``kind`` as letters."""
+        d = {f: getattr(self, f).tolist() for f in _FIELDS}
+        d["kind"] = list(self.letters)
+        return d
 
     def __repr__(self) -> str:
         n = len(self)
@@ -324,8 +349,7 @@ class RunResult:
         Plate cycles integrated.
     chatters : tuple of dict
         Restitution r > 0 only (else empty): one dict per chatter among the
-        recorded impacts, as :class:`dynsys.orbits.restitution.RestitutionRun`'s
-        ``chatters`` (``index``, ``hops``, ``accumulation_phase`` and
+        recorded impacts (``index``, ``hops``, ``accumulation_phase`` and
         ``takeoff_phase`` absolute in rad, ``error_bound`` rad).
     bound_reached : str
         ``""``, or which bound ended the run: ``"chatter"`` (exact hops per chatter,

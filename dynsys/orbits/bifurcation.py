@@ -50,11 +50,13 @@ import math
 import sys
 import time as _time
 
+import numpy as np
+
 from dynsys._validate import ParameterError, check_finite, check_gamma, check_positive, check_positive_int
-from dynsys.model.hybrid import TWO_PI, takeoff_phase, wrap_phase as _wrap
+from dynsys.model.hybrid import TWO_PI, wrap_phase as _wrap
 from dynsys.model.records import Status
-from dynsys.step.flight import Flight
-from dynsys.step.impact import impact_law_for
+from dynsys.orbits.closed_forms import (band_range, doubled_branch, grazing_gamma, loss_of_sticking_gamma,  # noqa: F401
+                                        onset_of_sticking_gamma, period_doubling_gamma, virtual_second_flip_gamma)
 
 
 def brentq(*args, **kw):
@@ -65,28 +67,39 @@ def brentq(*args, **kw):
 
 
 class _Maps:
-    """The engine, impact law and map step every function of a locate/cascade call uses."""
+    """The model's map on one engine (:class:`dynsys.orbits.returnmap.Map`) and what every
+    function of a locate/cascade call asks of it: itineraries, orbit solves, the window
+    and flight minima — all the engine's own (its flow, its take-off window)."""
 
-    __slots__ = ("engine", "law", "f", "name")
+    __slots__ = ("map", "name", "law")
 
-    def __init__(self, engine=None, impact_law=None):
+    def __init__(self, engine=None, impact_law=None, effects=None):
         from dynsys.orbits.returnmap import mapper
 
-        self.engine, self.f = mapper(engine, impact_law)
-        self.law = impact_law_for(impact_law)
-        self.name = self.engine.name
+        self.map = mapper(engine, impact_law, effects)
+        self.name = self.map.name
+        self.law = self.map.law
+
+    def window(self, gamma):
+        return self.map.takeoff_window(gamma)
 
     def itinerary(self, gamma, max_impacts=None):
-        return _itinerary(self.f, self.law, gamma, ITINERARY_MAX_IMPACTS if max_impacts is None else max_impacts)
+        return _itinerary(self, gamma, ITINERARY_MAX_IMPACTS if max_impacts is None else max_impacts)
 
     def solve(self, gamma, seed, period, impacts):
         from dynsys.orbits.returnmap import ORBIT_TOL, _solve
 
-        return _solve(self.f, self.name, gamma, seed, period, impacts, ORBIT_TOL)
+        return _solve(self.map, gamma, (seed, -1.0), period, impacts, ORBIT_TOL)
+
+    def steps(self, phase, gamma, m, jacobians=False):
+        return self.map.steps(phase, None, gamma, m, jacobians=jacobians)
+
+    def flight_minimum(self, departure, gamma, s_lo, s_hi):
+        return self.map.engine.flight_minimum(departure, gamma, 0.0, s_lo, s_hi)
 
 
-def _maps(ctx, engine=None, impact_law=None):
-    return ctx if ctx is not None else _Maps(engine, impact_law)
+def _maps(ctx, engine=None, impact_law=None, effects=None):
+    return ctx if ctx is not None else _Maps(engine, impact_law, effects)
 
 __all__ = [
     "KINDS",
@@ -129,7 +142,7 @@ __all__ = [
 ]
 
 KINDS = ("lift-off", "loss-of-sticking", "period-doubling", "onset-of-sticking", "grazing",
-         "saddle-node", "chaos-onset", "complex-boundary")
+         "saddle-node", "chaos-onset", "complex-boundary", "chatter-onset", "chatter-end", "neimark-sacker")
 """Values of :attr:`BifurcationPoint.kind`.
 
 ``lift-off`` is Γ = 1 (the ball first leaves the plate); ``chaos-onset`` is an
@@ -208,115 +221,8 @@ _RTOL = 8.9e-16  # brentq's smallest allowed relative tolerance (4 eps)
 
 
 # -----------------------------------------------------------------------------
-# closed forms
+# closed forms (one place: dynsys.orbits.closed_forms; named here as before)
 # -----------------------------------------------------------------------------
-
-
-def loss_of_sticking_gamma(n: int) -> float:
-    """The paper's critical acceleration Γ_cn = sqrt((nπ)² + 1).
-
-    The take-off flight (Eqs. (1)-(3)) lasts exactly n periods:
-    ``h(2πn) = 2πn sqrt(Γ²-1) - 2π²n² = 0`` (``docs/model.md``).  Below, the
-    period-n orbit sticks; above, its collision is instantaneous.
-    """
-    from dynsys.config.params import critical_gamma
-
-    return critical_gamma(check_positive_int("n", n))
-
-
-def period_doubling_gamma(n: int) -> float:
-    """Flip of the flight-locked period-n orbit: sqrt(n²π² + 4).
-
-    That orbit (one instantaneous impact every n cycles, ``Γ cos φ* = nπ``) has the
-    multiplier ``λ = 1 - sqrt(Γ² - n²π²)`` (``docs/model.md``), which is -1 here.
-    Not at Γ_cn as the paper states: at Γ_cn, λ = 0.
-    """
-    n = check_positive_int("n", n)
-    if n > int(math.sqrt(sys.float_info.max) / math.pi):  # (nπ)² would overflow a double
-        raise ParameterError("n", n, f"too large: (nπ)² overflows a double (n <= {int(math.sqrt(sys.float_info.max) / math.pi):.3g})")
-    return math.sqrt((n * math.pi) ** 2 + 4.0)
-
-
-def grazing_gamma(k: int) -> float:
-    """Γ*_k: the take-off flight lands at the window end tau_e + 2πk.
-
-    Root of ``sqrt(Γ²-1) + arcsin(1/Γ) = (k + 1/2)π`` (the ball returns to the
-    take-off height 1 after 2 sqrt(Γ²-1), exactly at tau_e + 2πk), solved by brentq.
-    k = 1 is the paper's "4.6".  The left side increases with Γ, so the root is unique.
-    """
-    k = check_positive_int("k", k)
-    target = (k + 0.5) * math.pi
-
-    def f(g):
-        return math.sqrt((g - 1.0) * (g + 1.0)) + takeoff_phase(g) - target
-
-    hi = target + 2.0
-    return brentq(f, 1.0, hi, xtol=1e-15, rtol=_RTOL, maxiter=200)
-
-
-def doubled_branch(delta: float, n: int = 1) -> dict:
-    """The period-2n orbit born at the flip of the flight-locked period-n orbit, in closed form.
-
-    The linear system and its solution are :func:`dynsys.orbits.returnmap.flip_branch`
-    (one place); this name is kept for the cascade's closed forms.  ``excess_low``
-    (Γ sin(φ̄ - δ/2) - 1) vanishes at the onset of sticking.
-    """
-    from dynsys.orbits.returnmap import flip_branch
-
-    return flip_branch(delta, n)
-
-
-def _branch_root(fun, n: int, lo: float = 1e-3, hi: float = 2.5) -> float:
-    """Root in δ of fun(doubled_branch(δ, n)) (bracketed by a bounded scan, then brentq)."""
-    f = lambda d: fun(doubled_branch(d, n))  # noqa: E731
-    steps = 250
-    prev_d, prev_f = lo, f(lo)
-    for i in range(1, steps + 1):
-        d = lo + (hi - lo) * i / steps
-        fd = f(d)
-        if prev_f * fd <= 0.0:
-            return brentq(f, prev_d, d, xtol=1e-16, rtol=_RTOL, maxiter=200)
-        prev_d, prev_f = d, fd
-    raise RuntimeError(f"no root of the branch condition for δ in [{lo}, {hi}] (n = {n})")
-
-
-def onset_of_sticking_gamma(n: int) -> float:
-    """Γ where the period-2n orbit born at :func:`period_doubling_gamma` starts to stick.
-
-    Its lower impact phase φ̄ - δ/2 reaches the take-off phase tau_s
-    (``Γ sin(φ̄ - δ/2) = 1``): the landing leaves the take-off window at its start,
-    and from here on the ball sticks there.  A scalar root in δ of the closed-form
-    branch :func:`doubled_branch`, mapped to Γ.  At this point the branch's
-    multiplier is exactly 0 (``1 - Γ sin p1 = 0``): it never reaches -1 while
-    the orbit exists, so there is no second flip (see :func:`virtual_second_flip_gamma`).
-    """
-    n = check_positive_int("n", n)
-    d = _branch_root(lambda b: b["excess_low"], n)
-    return doubled_branch(d, n)["gamma"]
-
-
-def virtual_second_flip_gamma(n: int) -> float:
-    """Γ where the *continuation* of the period-2n branch would have multiplier -1.
-
-    It lies beyond :func:`onset_of_sticking_gamma`, where the branch's low phase
-    is outside the take-off window (the ball would stick there), so it is not a
-    bifurcation of the dynamics: the period-doubling cascade stops after one flip.
-    """
-    n = check_positive_int("n", n)
-    d = _branch_root(lambda b: b["multiplier"] + 1.0, n)
-    return doubled_branch(d, n)["gamma"]
-
-
-def band_range(band: int) -> tuple[float, float]:
-    """Γ interval of band n: from Γ*_{n-1} (1 for n = 1) to the grazing Γ*_n.
-
-    In band n the motion from rest starts as the period-n sticking orbit born at
-    Γ*_{n-1} (Γ = 1: lift-off, for n = 1) and ends at the grazing Γ*_n where the
-    period-(n+1) sticking orbit is born.
-    """
-    band = check_positive_int("band", band)
-    lo = 1.0 if band == 1 else grazing_gamma(band - 1)
-    return lo, grazing_gamma(band)
 
 
 def closed_form_event(kind: str, pattern: str, gamma_guess: float, *, cycles: int | None = None,
@@ -470,54 +376,62 @@ class Itinerary:
 
 
 def itinerary(gamma: float, max_impacts: int = ITINERARY_MAX_IMPACTS, *, engine=None,
-              impact_law=None) -> Itinerary:
-    """Follow the ball from a take-off at tau_s (Eq. (1)) to its first sticking landing.
+              impact_law=None, effects=None) -> Itinerary:
+    """Follow the ball from a take-off at the window start (tau_s, Eq. (1)) to its first sticking landing.
 
-    Each landing is one step of ``engine``'s impact map (default: the kernel,
-    the closed-form step of :mod:`dynsys.step`) from the previous one (a departure
-    at tau_s departs at once).  Bounded by ``max_impacts`` landings; ``closed``
-    says whether a sticking landing was reached.
+    Each landing is one step of ``engine``'s impact map (default: the kernel, the
+    closed-form step of :mod:`dynsys.step`); a landing sticks when the engine's
+    step from it is ``S`` (its window: the drag's with drag).  Bounded by
+    ``max_impacts`` landings; ``closed`` says whether a sticking landing was reached.
+    The completely inelastic ball only (the itinerary of tau_s is the r = 0
+    cascade's object; with r > 0 the ball rebounds).
 
     Parameters
     ----------
     gamma : float
         Γ > 1.
     max_impacts : int, default :data:`ITINERARY_MAX_IMPACTS` (64)
-    engine, impact_law
+    engine, impact_law, effects
         See :func:`dynsys.orbits.returnmap.impact_map`.
 
     Returns
     -------
     Itinerary
     """
-    from dynsys.orbits.returnmap import mapper
-
     gamma = check_gamma("gamma", gamma)
     max_impacts = check_positive_int("max_impacts", max_impacts)
-    return _itinerary(mapper(engine, impact_law)[1], impact_law_for(impact_law), gamma, max_impacts)
+    return _itinerary(_Maps(engine, impact_law, effects), gamma, max_impacts)
 
 
-def _itinerary(f, law, gamma, max_impacts):
-    ts = takeoff_phase(gamma)
-    ph = ts
-    k_total = 0  # whole cycles of the current departure
-    out = []
-    for _ in range(max_impacts):
-        st = f(ph, gamma)
-        if not st.ok:
+_ITINERARY_FIRST = 4  # landings tried first (most itineraries close within them)
+
+
+def _itinerary(ctx, gamma, max_impacts):
+    ws, _ = ctx.window(gamma)
+    n = min(_ITINERARY_FIRST, max_impacts)
+    while True:  # bounded: n grows to max_impacts
+        ms = ctx.steps(ws, gamma, n + 1)
+        # step 0 is the take-off flight; step j + 1 starts at landing j (its kind: does landing j stick?)
+        k_total = 0
+        out = []
+        for j in range(min(ms.n, n)):
+            k_total += int(ms.cycles[j])
+            ph = float(ms.phase[j])
+            stuck = j + 1 < ms.n and ms.kind[j + 1] != "I"
+            out.append(Landing(departure=float(ms.departure_phase[j]), flight_time=float(ms.flight_time[j]),
+                               time=k_total * TWO_PI + ph, phase=ph, relative_velocity=float(ms.relative_velocity[j]),
+                               stuck=stuck))
+            if stuck:
+                # the next take-off: the landing's time plus the stick (at ws of some cycle)
+                period = int(round((k_total * TWO_PI + ph + float(ms.stick_time[j + 1]) - ws) / TWO_PI))
+                return Itinerary(gamma=gamma, landings=tuple(out), closed=True, period=period)
+        if not ms.ok and ms.n <= n:
             return Itinerary(gamma=gamma, landings=tuple(out), closed=False, period=None,
-                             message=f"landing solve failed: {st.message}")
-        k_total += st.cycles
-        ph = st.phase
-        stuck = not law.departs(ph, gamma, ts)
-        out.append(Landing(departure=st.departure_phase, flight_time=st.flight_time, time=k_total * TWO_PI + ph,
-                           phase=ph, relative_velocity=st.relative_velocity, stuck=stuck))
-        if stuck:
-            # next take-off: tau_s of this cycle if the landing is before it, else of the next
-            period = k_total + (0 if ph < ts else 1)
-            return Itinerary(gamma=gamma, landings=tuple(out), closed=True, period=period)
-    return Itinerary(gamma=gamma, landings=tuple(out), closed=False, period=None,
-                     message=f"no sticking landing within {max_impacts} landings (bound reached)")
+                             message=f"landing solve failed: {ms.message}")
+        if n >= max_impacts:
+            return Itinerary(gamma=gamma, landings=tuple(out), closed=False, period=None,
+                             message=f"no sticking landing within {max_impacts} landings (bound reached)")
+        n = max_impacts
 
 
 # -----------------------------------------------------------------------------
@@ -565,7 +479,7 @@ class Probe:
         return self.impacts is not None and self.impacts <= MAX_SIMPLE_IMPACTS
 
 
-def probe(gamma: float, *, engine=None, impact_law=None, _ctx=None) -> Probe:
+def probe(gamma: float, *, engine=None, impact_law=None, effects=None, _ctx=None) -> Probe:
     """Signature of the attractor reached from rest at Γ (sticking or not).
 
     1. :func:`itinerary` of tau_s: if it sticks, the orbit is that closed
@@ -575,49 +489,37 @@ def probe(gamma: float, *, engine=None, impact_law=None, _ctx=None) -> Probe:
        :data:`DETECT_TOL`, and solve it by Newton
        (:func:`dynsys.orbits.returnmap.solve_orbit`); accept an attracting one.
        Else "not-converged", with the Lyapunov exponent of the iterates.
-       The iteration stops early once the last ``4·MAX_INTERIOR_IMPACTS``
-       iterates are periodic to :data:`dynsys.orbits.returnmap.SETTLED_TOL` (further iterates would
-       repeat them to rounding).
+       The iterates are one composed call of the engine's map (compiled on the
+       kernel); the last ``4·MAX_INTERIOR_IMPACTS`` are examined.
 
-    ``engine`` and ``impact_law`` as in :func:`dynsys.orbits.returnmap.impact_map`.
+    ``engine``, ``impact_law`` and ``effects`` as in :func:`dynsys.orbits.returnmap.impact_map`.
     """
-    from dynsys.orbits.returnmap import periodic_to_rounding
+    import numpy as np
 
     gamma = check_gamma("gamma", gamma)
-    ctx = _maps(_ctx, engine, impact_law)
+    ctx = _maps(_ctx, engine, impact_law, effects)
     it = ctx.itinerary(gamma)
     if it.closed:
         return Probe(gamma=gamma, signature=it.signature, sticking=True, period=it.period,
                      impacts=len(it.landings), multiplier=0.0, phase=it.landings[-1].phase,
                      lyapunov=math.nan, itinerary=it)
-    phi = it.landings[-1].phase if it.landings else takeoff_phase(gamma)
-    f = ctx.f
-    phases, cyc, logs = [], [], []
-    c = 0
+    phi = it.landings[-1].phase if it.landings else ctx.window(gamma)[0]
     n_keep = 4 * MAX_INTERIOR_IMPACTS
     total = INTERIOR_TRANSIENT + n_keep
-    settled = False
-    for i in range(total):
-        st = f(phi, gamma)
-        if not st.ok or st.stuck:
-            # failed, or joined the tau_s orbit later than the itinerary bound (a long
-            # sticking orbit): only iterates past the transient count (as recorded)
-            keep = max(i - INTERIOR_TRANSIENT, 0)
-            del phases[:len(phases) - keep], cyc[:len(cyc) - keep], logs[:len(logs) - keep]
-            break
-        phi = st.phase
-        c += st.cycles
-        phases.append(phi)
-        cyc.append(c)
-        d = st.derivative
-        logs.append(math.log(abs(d)) if d != 0.0 and math.isfinite(d) else None)
-        if len(phases) > n_keep:
-            del phases[0], cyc[0], logs[0]
-        if i + 1 < total and (i + 1) % n_keep == 0 and periodic_to_rounding(phases, cyc, MAX_INTERIOR_IMPACTS):
-            settled = True
-            break
-    else:
-        settled = True
+    ms = ctx.steps(phi, gamma, total, jacobians=True)
+    kinds = ms.kind
+    cut = kinds.find("S")
+    n_ok = ms.n if cut < 0 else cut
+    # failed, or joined the tau_s orbit later than the itinerary bound (a long sticking
+    # orbit): only iterates past the transient count (as recorded)
+    keep0 = min(INTERIOR_TRANSIENT, n_ok)
+    phases = [float(x) for x in ms.phase[keep0:n_ok]]
+    cyc = [int(x) for x in np.cumsum(ms.cycles[:n_ok])[keep0:n_ok]] if n_ok else []
+    ders = ms.jacobians[keep0:n_ok, 0, 0] if n_ok else []
+    logs = [math.log(abs(d)) if d != 0.0 and math.isfinite(d) else None for d in ders]
+    if phases:
+        phi = phases[-1]
+    settled = n_ok == total
     logs = [x for x in logs if x is not None]
     lyap = sum(logs) / len(logs) if logs else math.nan
     N = len(phases)
@@ -684,6 +586,10 @@ class BifurcationPoint:
         Landing relative velocity at the event, g/ω (NaN if not applicable).
     detail : str
         What happens, in words.
+    phase : float
+        An impact phase of the orbit at the event, rad (NaN if not recorded).
+    branch : int or None
+        Index into the table's ``branches`` of the branch the point was found on.
     """
 
     gamma: float
@@ -696,6 +602,8 @@ class BifurcationPoint:
     edge: str = ""
     relative_velocity: float = math.nan
     detail: str = ""
+    phase: float = math.nan
+    branch: int | None = None
 
     def __post_init__(self):
         if self.kind not in KINDS:
@@ -706,7 +614,12 @@ class BifurcationPoint:
         """JSON-ready dict (the CLI's point object)."""
         return {"gamma": self.gamma, "kind": self.kind, "before": self.before, "after": self.after,
                 "located": self.located, "uncertainty": self.uncertainty, "landing": self.landing,
-                "edge": self.edge, "relative_velocity": self.relative_velocity, "detail": self.detail}
+                "edge": self.edge, "relative_velocity": self.relative_velocity, "detail": self.detail,
+                "phase": self.phase, "branch": self.branch}
+
+    def __repr__(self) -> str:
+        return (f"BifurcationPoint({self.kind} at Γ = {self.gamma!r} ± {self.uncertainty:.2g}, "
+                f"{self.before} -> {self.after})")
 
 
 class LocateError(RuntimeError):
@@ -732,9 +645,8 @@ def _edge_function(ctx, j: int, edge: str, letters: str):
         it = ctx.itinerary(g, max(j + 1, 1))
         if len(it.landings) <= j or it.pattern[:j] != letters[:j]:
             raise LocateError(f"itinerary at Γ = {g!r} changed before landing {j}")
-        ts = takeoff_phase(g)
-        e = ts if edge == "tau_s" else math.pi - ts
-        return _wrap(it.landings[j].phase - e)
+        ws, we = ctx.window(g)  # the engine's window (the drag's with drag)
+        return _wrap(it.landings[j].phase - (ws if edge == "tau_s" else we))
 
     return f
 
@@ -743,7 +655,9 @@ def _min_gap_function(ctx, j: int, t_guess: float, letters: str, where: bool = F
     """f(Γ) = local minimum of the gap of flight j near time t_guess (after its departure).
 
     h'' > 0 only inside the take-off window, so a local minimum of h lies in one
-    window interval, where h' is increasing; its root there is unique.  With
+    window interval, where h' is increasing; its root there is unique.  The
+    minimum is the engine's (:meth:`flight_minimum`: heyoka's flow on heyoka,
+    the closed-form gap on the kernel), in the engine's window.  With
     ``where=True`` the function returns (gap, time of the minimum, window-end time).
     """
 
@@ -751,21 +665,14 @@ def _min_gap_function(ctx, j: int, t_guess: float, letters: str, where: bool = F
         it = ctx.itinerary(g, max(j, 1)) if j > 0 else None
         if j > 0 and (len(it.landings) < j or it.pattern[:j] != letters[:j]):
             raise LocateError(f"itinerary at Γ = {g!r} changed before flight {j}")
-        ts = takeoff_phase(g)
-        dep = ts if j == 0 else it.landings[j - 1].phase
-        fl = Flight(g, dep)
-        # the window interval [ts + 2πk, te + 2πk] containing dep + t_guess
-        k = math.floor((dep + t_guess - ts) / TWO_PI)
-        a = max(ts + TWO_PI * k - dep, 1e-12)
-        b = math.pi - ts + TWO_PI * k - dep
-        da, db = fl.gap_rate(a), fl.gap_rate(b)
-        if da >= 0.0:
-            s = a
-        elif db <= 0.0:
-            s = b
-        else:
-            s = brentq(fl.gap_rate, a, b, xtol=1e-15, rtol=_RTOL, maxiter=200)
-        return (fl.gap(s), s, b) if where else fl.gap(s)
+        ws, we = ctx.window(g)
+        dep = ws if j == 0 else it.landings[j - 1].phase
+        # the window interval [ws + 2πk, we + 2πk] containing dep + t_guess
+        k = math.floor((dep + t_guess - ws) / TWO_PI)
+        a = max(ws + TWO_PI * k - dep, 1e-12)
+        b = we + TWO_PI * k - dep
+        h, s = ctx.flight_minimum(dep, g, a, b)
+        return (h, s, b) if where else h
 
     return f
 
@@ -874,9 +781,9 @@ def locate_transition(a: float, b: float, before: Probe | None = None, after: Pr
                          ("disappears (with the short flight after it; the ball now passes the plate and "
                           "lands later, in the sticking zone)" if at_end else "disappears"))))
         if la.stuck != lb.stuck:
-            ts = takeoff_phase(a2)
-            da = abs(_wrap(la.phase - ts))
-            de = abs(_wrap(la.phase - (math.pi - ts)))
+            ws, we = ctx.window(a2)
+            da = abs(_wrap(la.phase - ws))
+            de = abs(_wrap(la.phase - we))
             edge = "tau_s" if da < de else "tau_e"
             f = _edge_function(ctx, j, edge, ia.pattern)
             g, unc = _brent(f, a2, b2)
@@ -912,22 +819,20 @@ def _orbit_at(ctx, gamma, seed_phase, period, impacts):
     return orb
 
 
-def _section_phase(orb, gamma):
+def _section_phase(ctx, orb, gamma):
     """The orbit phase farthest from both window edges (a safe Poincaré section)."""
-    ts = takeoff_phase(gamma)
-    te = math.pi - ts
+    ts, te = ctx.window(gamma)
     return max((float(p) for p in orb.phases), key=lambda p: min(abs(_wrap(p - ts)), abs(_wrap(p - te))))
 
 
 def _composed(ctx, gamma, phi, m):
     """(wrap(P^m(φ) - φ), λ(φ) = ∏ dφ'/dφ) of m impact-map steps from φ; None if a step sticks."""
     from dynsys.model.hybrid import reduce_phase
-    from dynsys.orbits.returnmap import _iterate
 
-    steps = _iterate(ctx.f, reduce_phase(phi)[1], gamma, m)
-    if len(steps) < m or not all(st.ok for st in steps) or any(st.stuck for st in steps):
+    ms = ctx.steps(reduce_phase(phi)[1], gamma, m)
+    if not ms.ok or "S" in ms.kind:
         return None
-    return _wrap(steps[-1].phase - phi), math.prod(st.derivative for st in steps)
+    return _wrap(float(ms.phase[-1]) - phi), float(ms.monodromy[0, 0])
 
 
 def _locate_interior(ctx, own: Probe, other: Probe) -> BifurcationPoint | None:
@@ -971,7 +876,7 @@ def _locate_fold(ctx, own: Probe, g_in: float, orb, g_out: float, other: Probe) 
     φ_c the root of λ(φ) - 1 near the orbit is smooth and changes sign.
     """
     m = own.impacts
-    phi0 = _section_phase(orb, g_in)
+    phi0 = _section_phase(ctx, orb, g_in)
     width = 0.3
 
     def phic(g):
@@ -1020,7 +925,7 @@ def _require_band(n):
     return n
 
 
-def locate_loss_of_sticking(n: int, *, engine=None, impact_law=None) -> BifurcationPoint:
+def locate_loss_of_sticking(n: int, *, engine=None, impact_law=None, effects=None) -> BifurcationPoint:
     """Numerically locate the loss of sticking of the period-n sticking orbit (oracle: Γ_cn).
 
     No closed form is used: band n is scanned with :func:`probe` (step
@@ -1029,31 +934,31 @@ def locate_loss_of_sticking(n: int, *, engine=None, impact_law=None) -> Bifurcat
     between the take-off flight's landing and tau_s).
     """
     n = _require_band(n)
-    return _locate_first(_Maps(engine, impact_law), n, lambda p: p.signature == f"{n}T:S",
+    return _locate_first(_Maps(engine, impact_law, effects), n, lambda p: p.signature == f"{n}T:S",
                          lambda p: p.signature != f"{n}T:S")
 
 
-def locate_period_doubling(n: int, *, engine=None, impact_law=None) -> BifurcationPoint:
+def locate_period_doubling(n: int, *, engine=None, impact_law=None, effects=None) -> BifurcationPoint:
     """Numerically locate the flip of the flight-locked period-n orbit (oracle: sqrt(n²π²+4))."""
     n = _require_band(n)
-    return _locate_first(_Maps(engine, impact_law), n, lambda p: p.signature == f"{n}T:I",
+    return _locate_first(_Maps(engine, impact_law, effects), n, lambda p: p.signature == f"{n}T:I",
                          lambda p: p.signature == f"{2 * n}T:II")
 
 
-def locate_onset_of_sticking(n: int, *, engine=None, impact_law=None) -> BifurcationPoint:
+def locate_onset_of_sticking(n: int, *, engine=None, impact_law=None, effects=None) -> BifurcationPoint:
     """Numerically locate the onset of sticking of the period-2n orbit (oracle: :func:`onset_of_sticking_gamma`)."""
     n = _require_band(n)
-    return _locate_first(_Maps(engine, impact_law), n, lambda p: p.signature == f"{2 * n}T:II",
+    return _locate_first(_Maps(engine, impact_law, effects), n, lambda p: p.signature == f"{2 * n}T:II",
                          lambda p: p.signature == f"{2 * n}T:IS")
 
 
-def locate_grazing(k: int, *, engine=None, impact_law=None) -> BifurcationPoint:
+def locate_grazing(k: int, *, engine=None, impact_law=None, effects=None) -> BifurcationPoint:
     """Numerically locate the grazing at the end of band k (oracle: :func:`grazing_gamma`)."""
     k = _require_band(k)
     lo, hi = band_range(k)
     # bracket by the itinerary alone: the first landing goes from I (before tau_e) to S
     target = f"{k + 1}T:S"
-    return _locate_first(_Maps(engine, impact_law), k, lambda p: p.signature != target, lambda p: p.signature == target,
+    return _locate_first(_Maps(engine, impact_law, effects), k, lambda p: p.signature != target, lambda p: p.signature == target,
                          lo=hi - 0.2, hi=min(hi + 0.2, grazing_gamma(k + 1) - 1e-3))
 
 
@@ -1131,6 +1036,14 @@ class CascadeTable:
         Wall time of the computation, s.
     engine : str
         The engine whose map steps and orbit solves produced the points.
+    effects : Effects
+        The model (restitution, drag).
+    branches : tuple of Branch
+        The branches followed by continuation (:mod:`dynsys.orbits.continuation`), each
+        with how it ended; the points found on one name it (``point.branch``).
+    delta : tuple of dict
+        Feigenbaum estimates δ_k = (Γ_k - Γ_{k-1})/(Γ_{k+1} - Γ_k), each with the
+        three located flips it is made of (``{"delta", "flips", "periods"}``).
     """
 
     band: int
@@ -1142,6 +1055,27 @@ class CascadeTable:
     grid_step: float = GRID_STEP
     elapsed_s: float = math.nan
     engine: str = "kernel"
+    effects: object = None
+    branches: tuple = ()
+    delta: tuple = ()
+
+    def __post_init__(self):
+        from dynsys.config.effects import Effects
+
+        if self.effects is None:
+            object.__setattr__(self, "effects", Effects())
+        object.__setattr__(self, "status", Status(self.status))
+
+    @property
+    def deltas(self) -> tuple:
+        """The δ estimates alone (floats)."""
+        return tuple(d["delta"] for d in self.delta)
+
+    def __repr__(self) -> str:
+        pts = ", ".join(f"{p.kind}@{p.gamma:.10g}" for p in self.points)
+        eff = "" if self.effects.is_paper else f", effects={', '.join(self.effects.selected)}"
+        return (f"CascadeTable(band {self.band}{eff}, {len(self.points)} points [{pts}], "
+                f"{len(self.branches)} branches, status={self.status!s}, engine={self.engine!r})")
 
     def __iter__(self):
         return iter(self.points)
@@ -1159,10 +1093,16 @@ class CascadeTable:
         pts = tuple(BifurcationPoint(**{k: (math.nan if (k == "relative_velocity" and v is None) else v)
                                         for k, v in p.items() if k in fields}) for p in d["points"])
         fams = tuple(Family(**f) for f in d["families"])
+        from dynsys.config.effects import Drag, Effects
+
+        e = d.get("effects") or {}
+        drag = e.get("drag")
+        eff = Effects(restitution=e.get("restitution", 0.0), drag=None if drag is None else Drag(**drag))
         return cls(band=d["band"], gamma_range=tuple(d["gamma_range"]), points=pts, families=fams,
                    status=_LEGACY_STATUS.get(d.get("status"), d.get("status", Status.COMPLETED)), message=d.get("message", ""),
-                   grid_step=d.get("grid_step", GRID_STEP), elapsed_s=d.get("elapsed_s") or math.nan,
-                   engine=d.get("engine", "kernel"))
+                   grid_step=d.get("grid_step", GRID_STEP) if d.get("grid_step") is not None else math.nan,
+                   elapsed_s=d.get("elapsed_s") or math.nan, engine=d.get("engine", "kernel"), effects=eff,
+                   delta=tuple(d.get("delta", ())))
 
     def to_dict(self) -> dict:
         """``{"band", "points": [...], ...}`` as printed by ``dynsys cascade --json``."""
@@ -1176,8 +1116,20 @@ class CascadeTable:
             "grid_step": self.grid_step,
             "elapsed_s": self.elapsed_s,
             "engine": self.engine,
-            "units": {"gamma": "dimensionless Γ = 4π²f²A/g", "relative_velocity": "g/ω"},
+            "effects": self.effects.to_dict(),
+            "branches": [_branch_summary(b) for b in self.branches],
+            "delta": list(self.delta),
+            "units": {"gamma": "dimensionless Γ = 4π²f²A/g", "relative_velocity": "g/ω", "phase": "rad"},
         }
+
+
+def _branch_summary(b) -> dict:
+    """A followed branch in a cascade table's JSON: what it was, where it went, how it ended."""
+    lo, hi = b.range
+    return {"signature": b.signature, "parameter": b.parameter, "range": [lo, hi], "points": len(b),
+            "special_points": [{"kind": sp.kind, "parameter": sp.parameter, "precision": sp.precision}
+                               for sp in b.special_points],
+            "end": b.end, "status": b.status.value, "message": b.message}
 
 
 CASCADE_MIN_POINTS: int = 4
@@ -1186,7 +1138,7 @@ closed-form events (its ends Γ*_{n-1}, Γ*_n, the loss of sticking Γ_cn and th
 sqrt(n²π²+4)); a coarser grid cannot resolve the band and is refused."""
 
 def cascade(band: int | None = None, *, grid_step: float = GRID_STEP, engine=None, impact_law=None,
-            effects=None, progress: bool | None = None) -> CascadeTable:
+            effects=None, progress: bool | None = None, max_period: int = 64) -> CascadeTable:
     """The bifurcation cascade of the motion from rest in band n (Γ*_{n-1} < Γ <= Γ*_n).
 
     1. Probe the attractor reached from rest (:func:`probe`) on a grid of step
@@ -1214,26 +1166,22 @@ def cascade(band: int | None = None, *, grid_step: float = GRID_STEP, engine=Non
         The model's effects (default: the paper's).  With restitution r > 0 the
         cascade is that of the orbit with one impact per ``band`` cycles (default
         1) up to period 64, with Feigenbaum δ estimates:
-        :func:`dynsys.orbits.restitution.cascade_r`.  Drag has no closed form:
+        :func:`restitution_cascade` (continuation and branch switching).  Drag has no closed form:
         the engine is heyoka built with the drag term.
 
     Returns
     -------
     CascadeTable
-        (:class:`dynsys.orbits.restitution.RestitutionCascade` for r > 0.)
+        One table for every effect set (r > 0: ``branches`` and ``delta`` are filled).
     """
-    if effects is not None and not effects.is_paper:
-        if effects.restitution > 0.0:
-            if effects.drag is not None:
-                raise ParameterError("effects", effects, "the cascade with restitution and drag together is not "
-                                                         "implemented; its runs (HeyokaEngine(effects=...).run) and "
-                                                         "orbits (find_orbit(effects=...)) are (docs/engine-heyoka.md)")
-            from dynsys.orbits.restitution import cascade_r
+    if impact_law is not None and getattr(impact_law, "restitution", 0.0) > 0.0:
+        from dynsys.config.effects import Effects
 
-            return cascade_r(effects.restitution, n=1 if band is None else check_positive_int("band", band))
-        from dynsys.engines.protocol import resolve_engine
-
-        engine = resolve_engine("heyoka" if engine is None else engine, effects)
+        effects = Effects(restitution=impact_law.restitution, drag=None if effects is None else effects.drag)
+        impact_law = None
+    if effects is not None and effects.restitution > 0.0:
+        return restitution_cascade(effects, n=1 if band is None else check_positive_int("band", band),
+                                   engine=engine, max_period=max_period)
     if band is None:
         raise ParameterError("band", band, "is required for the r = 0 cascade (1..%d)" % MAX_BAND)
     band = check_positive_int("band", band)
@@ -1255,7 +1203,7 @@ def cascade(band: int | None = None, *, grid_step: float = GRID_STEP, engine=Non
         raise ParameterError("grid_step", grid_step, f"too fine: needs {n:.3g} probes of band {band}, more than "
                                                      f"MAX_GRID_POINTS = {MAX_GRID_POINTS}")
     n = int(n)
-    ctx = _Maps(engine, impact_law)
+    ctx = _Maps(engine, impact_law, effects)
     from dynsys._progress import progress_bar
 
     bar = progress_bar(progress, total=n + 1, desc=f"cascade band {band} ({ctx.name})", unit="Γ")
@@ -1350,6 +1298,155 @@ def cascade(band: int | None = None, *, grid_step: float = GRID_STEP, engine=Non
     return CascadeTable(band=band, gamma_range=(lo, hi), points=tuple(points), families=tuple(families),
                         status=status, message="; ".join(notes), grid_step=grid_step,
                         elapsed_s=_time.perf_counter() - t0, engine=ctx.name)
+
+
+# -----------------------------------------------------------------------------
+# the r > 0 cascade: continuation and branch switching
+# -----------------------------------------------------------------------------
+
+CASCADE_MAX_LEVEL: int = 8
+"""Bound on period doublings followed by the r > 0 cascade (period 2^8 n)."""
+
+_SP_KIND = {"fold": "saddle-node", "flip": "period-doubling", "neimark-sacker": "neimark-sacker",
+            "loss-of-sticking": "loss-of-sticking", "onset-of-sticking": "onset-of-sticking", "grazing": "grazing",
+            "chatter-onset": "chatter-onset", "chatter-end": "chatter-end", "pattern-change": "complex-boundary"}
+
+
+def _seed_orbit(mp, n, r):
+    """The period-n bouncing orbit (one impact per n cycles) at some Γ, by Newton.
+
+    The closed form (:func:`dynsys.orbits.closed_forms.period_n_orbit`) gives only the
+    Newton guess and the Γ interval to try (between its fold and flip); the orbit is
+    the map's.  Returns (Γ, orbit) or None.
+    """
+    from dynsys.orbits.closed_forms import flip_gamma, period_n_orbit, saddle_node_gamma
+    from dynsys.orbits.returnmap import ORBIT_TOL, _solve
+
+    g_sn, g_pd = max(saddle_node_gamma(r, n), 1.0), flip_gamma(r, n)
+    for frac in (0.5, 0.7, 0.3, 0.85, 0.15, 0.95):
+        g = g_sn + frac * (g_pd - g_sn)
+        cf = period_n_orbit(g, r, n)
+        if not cf["exists"]:
+            continue
+        orb = _solve(mp, g, (cf["phase"], cf["w_minus"]), n, 1, ORBIT_TOL)
+        if orb.converged and orb.pattern == "I" and orb.period == n:
+            return g, orb
+    return None
+
+
+def _point_from(sp, br, before, after, index):
+    kind = _SP_KIND.get(sp.kind, "complex-boundary")
+    return BifurcationPoint(gamma=sp.parameter, kind=kind, before=before, after=after, located=sp.located,
+                            uncertainty=max(sp.precision, 0.0), edge="multiplier" if kind in (
+                                "saddle-node", "period-doubling", "neimark-sacker") else "",
+                            detail=sp.detail, phase=float(sp.state[0]), relative_velocity=float(sp.state[1]),
+                            branch=index)
+
+
+def restitution_cascade(effects, n: int = 1, *, engine=None, max_period: int = 64,
+                        max_seconds: float | None = None) -> CascadeTable:
+    """The period-doubling cascade of the orbit with one impact per n cycles, r > 0, by continuation.
+
+    1. the period-n bouncing orbit is solved by Newton (from its closed form, a guess only);
+    2. its branch is continued down in Γ (pseudo-arclength,
+       :func:`dynsys.orbits.continuation.continue_orbit`) to its fold — the
+       saddle-node where it is born with an unstable partner — or to the nonsmooth
+       event that ends it (at small r a grazing), and up to its flip;
+    3. at each flip the period-doubled orbit is found (branch switching,
+       :func:`dynsys.orbits.continuation.switch_at_flip`) and its branch continued
+       up to its own flip, until the flip that creates ``max_period``·n or a branch
+       ends otherwise (at small r a chatter begins: the r > 0 form of the paper's
+       onset of sticking).
+
+    Every point is located on a branch (fold and flip by brentq on det(M ∓ I)
+    along the arclength), never taken from a closed form.
+
+    Returns
+    -------
+    CascadeTable
+        ``points`` (saddle-node or the branch's lower end, then the flips, then how
+        the last branch ended), ``branches`` (each followed branch and how it ended),
+        ``delta`` (δ estimates with their flips).
+    """
+    from dynsys.orbits.continuation import ContinuationParameters, continue_orbit, switch_at_flip
+    from dynsys.orbits.returnmap import mapper
+
+    t0 = _time.perf_counter()
+    r = effects.restitution
+    max_period = check_positive_int("max_period", max_period)
+    deadline = None if max_seconds is None else _time.monotonic() + check_positive("max_seconds", max_seconds)
+    mp = mapper(engine, None, effects)
+    seed = _seed_orbit(mp, n, r)
+    table = dict(band=n, engine=mp.name, effects=mp.effects, grid_step=math.nan)
+    if seed is None:
+        return CascadeTable(gamma_range=(math.nan, math.nan), points=(), families=(), status=Status.PARTIAL,
+                            message=f"the period-{n} bouncing orbit was not found by Newton", elapsed_s=
+                            _time.perf_counter() - t0, **table)
+    g0, orb = seed
+    from dynsys.orbits.closed_forms import flip_gamma
+
+    span = flip_gamma(r, n) - max(1.0, g0 * 0.5)
+    lo, hi = 1.0 + 1e-9, g0 + 3.0 * max(span, 0.5)
+    settings = ContinuationParameters(ds=min(1e-3, 0.01 * span), ds_max=max(0.02 * span, 1e-6))
+    left = lambda: None if deadline is None else max(deadline - _time.monotonic(), 1e-3)  # noqa: E731
+    down = continue_orbit(orb, "gamma", (lo, g0), direction="down", settings=settings, stop_at=("fold",),
+                          max_seconds=left())
+    branches = [down]
+    points = []
+    sig = orb.signature
+    low = [sp for sp in down.special_points if sp.kind != "range-end"]
+    if low:
+        sp = low[0]
+        points.append(_point_from(sp, down, "none" if sp.kind == "fold" else "other", sig, 0))
+    up = continue_orbit(orb, "gamma", (g0, hi), direction="up", settings=settings, stop_at=("flip",),
+                        max_seconds=left())
+    branches.append(up)
+    flips, periods = [], []
+    status, message = Status.COMPLETED, ""
+    cur, period = up, n
+    for level in range(CASCADE_MAX_LEVEL + 1):  # bounded: one flip per level
+        fl = cur.of_kind("flip")
+        if not fl:
+            ends = [sp for sp in cur.special_points if sp.kind not in ("range-end",)]
+            if ends:
+                sp = ends[-1]
+                points.append(_point_from(sp, cur, cur.signature, "other", len(branches) - 1))
+            status = Status.COMPLETED if period >= max_period * n else Status.PARTIAL
+            message = (f"the {cur.signature} branch ends without a flip: {cur.message}" if status == Status.PARTIAL
+                       else "")
+            break
+        sp = fl[0]
+        flips.append(sp.parameter)
+        periods.append(period)
+        sw = switch_at_flip(cur, sp) if period * 2 <= max_period * n * 2 else None
+        new_sig = sw[0].signature if sw is not None else f"{2 * period}T"
+        points.append(_point_from(sp, cur, cur.signature, new_sig, len(branches) - 1))
+        if period * 2 >= max_period * n:
+            break
+        if sw is None:
+            status, message = Status.PARTIAL, f"the doubled orbit was not found after the flip at Γ = {sp.parameter!r}"
+            break
+        o2, g2 = sw
+        gap = sp.parameter - (flips[-2] if len(flips) > 1 else g0)
+        st2 = ContinuationParameters(ds=max(gap / 200.0, 1e-10), ds_min=1e-13, ds_max=max(gap / 8.0, 1e-9))
+        cur = continue_orbit(o2, "gamma", (g2, g2 + 20.0 * abs(gap) + 1e-6), direction="up", settings=st2,
+                             stop_at=("flip",), max_seconds=left())
+        branches.append(cur)
+        period *= 2
+        if cur.status == Status.TIME_LIMIT:
+            status, message = Status.TIME_LIMIT, "the wall-clock budget ran out"
+            break
+    deltas = tuple({"delta": (flips[i] - flips[i - 1]) / (flips[i + 1] - flips[i]),
+                    "flips": (flips[i - 1], flips[i], flips[i + 1]),
+                    "periods": (periods[i - 1], periods[i], periods[i + 1])}
+                   for i in range(1, len(flips) - 1))
+    points.sort(key=lambda p: p.gamma)
+    fams = tuple(Family(signature=b.signature, gamma_lo=float(b.values[b.stable].min()),
+                        gamma_hi=float(b.values[b.stable].max()), band=n)
+                 for b in branches if np.any(b.stable))
+    rng = (points[0].gamma, points[-1].gamma) if points else (math.nan, math.nan)
+    return CascadeTable(gamma_range=rng, points=tuple(points), families=fams, status=status, message=message,
+                        elapsed_s=_time.perf_counter() - t0, branches=tuple(branches), delta=deltas, **table)
 
 
 # -----------------------------------------------------------------------------

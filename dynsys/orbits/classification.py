@@ -19,6 +19,12 @@ once by :func:`classify`) and ``orbit.case``.
 Every other orbit, and every non-converged result, is ``"other"`` with its
 signature.  The classifier never looks at Γ: only at the orbit.  (The paper
 assigns cases by Γ ranges; ``docs/orbits.md`` lists where the dynamics differ.)
+
+The cases are orbits of the paper's completely inelastic ball (r = 0); drag
+changes the flight, not the definitions, so a drag orbit is classified the same
+way.  An orbit with restitution r > 0 is ``"other"``: its reason names the case
+its pattern would be if every chatter (``C``, hops that accumulate and end at
+rest) counted as a sticking collision, when there is one.
 """
 
 from __future__ import annotations
@@ -77,7 +83,7 @@ class Classification:
 
 
 def classify(orbit) -> Classification:
-    """Classify a :class:`dynsys.orbits.returnmap.PeriodicOrbit` as Case I-IV or "other".
+    """Classify a :class:`dynsys.orbits.returnmap.PeriodicOrbit` (any effects) as Case I-IV or "other".
 
     Parameters
     ----------
@@ -91,7 +97,7 @@ def classify(orbit) -> Classification:
     from dynsys.orbits.returnmap import PeriodicOrbit
 
     if not isinstance(orbit, PeriodicOrbit):
-        raise ParameterError("orbit", orbit, "must be a dynsys.orbits.returnmap.PeriodicOrbit")
+        raise ParameterError("orbit", f"<{type(orbit).__name__}>", "must be a dynsys.PeriodicOrbit")
     sig = orbit.signature
     if not orbit.converged or orbit.period is None:
         return Classification(case="other", signature=sig,
@@ -99,7 +105,16 @@ def classify(orbit) -> Classification:
     # an orbit from solve_orbit may be unstable: still classified (the case is a
     # property of the orbit), but the reason says it is not an attractor
     note = "" if orbit.stable or len(orbit.multipliers) == 0 else (
-        f" (unstable: |λ| = {abs(orbit.multipliers[-1]):.6g}, not an attractor)")
+        f" (unstable: |λ| = {orbit.spectral_radius:.6g}, not an attractor)")
+    r = orbit.effects.restitution
+    if r > 0.0:
+        as_sticking = orbit.pattern.replace("C", "S")
+        analogue = [c for c, (p, pat) in CASE_DEFINITIONS.items() if orbit.period == p and as_sticking == pat]
+        like = (f"; with each chatter counted as a sticking collision its pattern is Case {analogue[0]}'s"
+                if analogue and "C" in orbit.pattern else "")
+        return Classification(case="other", signature=sig,
+                              reason=f"Cases I-IV are orbits of the completely inelastic ball (r = 0); this orbit "
+                                     f"has restitution r = {r:g}{like}{note}")
     for case, (period, pattern) in CASE_DEFINITIONS.items():
         if orbit.period == period and orbit.pattern == pattern:
             return Classification(case=case, signature=sig, reason=f"Case {case}: {_DESCRIPTIONS[case]}{note}")

@@ -1,41 +1,34 @@
-"""Return maps, periodic orbits and their Floquet multipliers.
+"""The impact map over any engine, its periodic orbits and their Floquet multipliers.
 
 Units: phases in rad of plate phase (tau = ω t), times in rad, velocities in
 g/ω.  The plate is at ``Γ sin tau``; see ``docs/model.md`` and ``docs/orbits.md``.
 
-The impact map
---------------
-A completely inelastic impact leaves the ball with the plate's velocity, so the
-state just after an impact is its phase ``φ`` alone.  :func:`impact_map` is one
-application of the map ``φ_i -> φ_{i+1}``:
-
-* if ``φ`` is inside the take-off window ``(tau_s, tau_e)`` (Γ sin φ > 1) the
-  ball leaves at once (the paper's *instantaneous* collision); otherwise it
-  sticks until the next take-off instant ``tau_s`` (Eq. (1));
-* it then flies (Eqs. (3)/(10)) until the next landing (Eqs. (4)/(11)).
-
-For an instantaneous departure with flight time Δ and landing relative velocity
-``w⁻ = V⁻ - u < 0`` (implicit differentiation of the gap ``h(Δ; φ) = 0``)::
-
-    dφ_{i+1}/dφ_i = Δ (1 - Γ sin φ_i) / (-w⁻)
-
-and after a sticking collision the derivative is 0: the take-off phase does not
-depend on where the ball stuck.  The full impact map acts on ``(φ, w⁻)``; the
-pre-impact velocity is destroyed by the inelastic impact, so its Jacobian per
-step is ``[[a, 0], [b, 0]]`` (``a`` the phase derivative above, ``b = dw⁻_{i+1}/dφ_i``)
-and the Floquet multipliers of a period are ``{0, ∏ a}``.  These are exactly the
-saltation-corrected multipliers of the hybrid flow: the saltation matrix of the
-inelastic reset ``(h, w) -> (0, 0)`` has rank 0 in ``w``, which is where the 0
-comes from.
+One map for every effect
+------------------------
+The state is the impact itself, ``x = (φ, w⁻)``: its phase and landing relative
+velocity.  One step of the map (``engine.map_step``, :class:`MapStep`) applies the
+impact law ``w⁺ = -r w⁻``, the take-off window rule and, with r > 0, the chatter
+rule, then flies to the next impact; the letters of a step are ``I``
+(instantaneous, or a rebound that flies off), ``S`` (sticks at once) and ``C``
+(its hops accumulate, then it sticks).  The paper's completely inelastic ball
+(r = 0) is the same map on the subspace ``w⁺ = 0``: the next impact does not
+depend on w⁻, the Jacobian of a step is ``[[a, 0], [b, 0]]`` with
+``a = dφ'/dφ = Δ (1 - Γ sin φ)/(-w⁻')``, and the multipliers of a period are
+``{0, ∏ a}`` — exactly the saltation-corrected multipliers of the hybrid flow
+(the inelastic reset has rank 0 in w).  With r > 0 both multipliers are
+nontrivial (``det = r^2m ∏ w⁻_i/w⁻_{i+1}``); a step that sticks (``S``, ``C``)
+forgets its input, so any orbit through one is superstable.  Drag changes the
+flight and the window, not the map's shape: its steps are heyoka's.
 
 Periodic orbits
 ---------------
-:func:`find_orbit` iterates the dynamics after a transient, finds candidate
-periods from the recurrence of the impact phases, refines each candidate by
-Newton's method on ``P^m(φ) - φ`` (``m`` impacts, ``n`` plate cycles) and accepts
-the shortest one that is attracting and that the iterates actually approach.
-:func:`solve_orbit` is the Newton solve alone, so unstable orbits can be found
-and followed in Γ (:func:`continue_orbit`).
+:func:`find_orbit` runs the engine from a start, finds candidate periods from the
+recurrence of the impacts, refines each by Newton's method on
+``P^m(x) - x`` (2×2, the composed Jacobian of the engine's ``map_steps``) and accepts
+the shortest one that is attracting and that the iterates approach: an orbit
+*found from one start* (the message says so; other starts can reach other
+attractors).  :func:`solve_orbit` is the Newton solve alone, for unstable
+orbits and for continuation (:mod:`dynsys.orbits.continuation`).
 """
 
 from __future__ import annotations
@@ -46,7 +39,6 @@ import math
 
 import numpy as np
 
-from dynsys.model import hybrid as model
 from dynsys._validate import (
     ParameterError,
     check_finite,
@@ -55,10 +47,12 @@ from dynsys._validate import (
     check_positive,
     check_positive_int,
 )
+from dynsys.config.effects import Effects
+from dynsys.engines.protocol import MapStep, MapSteps, default_engine_name, map_steps, resolve_engine
 from dynsys.model.hybrid import TWO_PI, reduce_phase, wrap_phase as _wrap
-from dynsys.engines.protocol import MapStep, default_engine_name, resolve_engine
-from dynsys.model.records import ImpactRecords, Start, Status, multiplier_json
-from dynsys.step.impact import impact_law_for
+from dynsys.model.records import ImpactRecords, Start, Status, multiplier_json, summarize_array
+from dynsys.orbits.closed_forms import flight_locked_orbit, flip_branch  # noqa: F401  (re-exported oracles)
+from dynsys.step.impact import ImpactLaw, impact_law_for
 
 __all__ = [
     "orbit_conditioning",
@@ -72,6 +66,9 @@ __all__ = [
     "NEWTON_MAX_ITER",
     "MARGINAL_TOL",
     "MapStep",
+    "MapSteps",
+    "Map",
+    "mapper",
     "impact_map",
     "TakeoffStep",
     "takeoff_map",
@@ -80,13 +77,12 @@ __all__ = [
     "PeriodicOrbit",
     "find_orbit",
     "solve_orbit",
-    "continue_orbit",
+    "follow_orbit",
+    "multipliers_of",
+    "period_of",
     "flight_locked_orbit",
     "flip_branch",
 ]
-
-MAX_PERIOD_R: int = 64
-"""Default period bound of the r > 0 search (:func:`dynsys.orbits.restitution.find_orbit_r`)."""
 
 MAX_PERIOD: int = 32
 """Default first bound on the motion period searched by :func:`find_orbit`, plate cycles."""
@@ -104,7 +100,8 @@ leave 1e-13 of the initial distance for |λ| = 0.99, and Newton finishes the job
 for slower approaches (see :func:`find_orbit`)."""
 
 ORBIT_TOL: float = 1e-11
-"""Default Newton tolerance on the return-map residual ``|P^m(φ) - φ|``, rad.
+"""Default Newton tolerance on the return-map residual, rad (phase) and, with r > 0, g/ω
+(velocity, relative above 1 g/ω): ``max(|wrap(φ_m - φ)|, |w_m - w|/max(1, |w|))``.
 
 The refinement continues to the rounding floor; the orbit is reported as
 converged when the final residual is at most this (typically it is ~1e-15)."""
@@ -117,11 +114,11 @@ NEWTON_MAX_ITER: int = 60
 """Bound on Newton iterations in :func:`solve_orbit`."""
 
 MARGINAL_TOL: float = 1e-6
-"""An orbit with ``| |λ| - 1 | <= MARGINAL_TOL`` is reported with status
-``"marginal"`` (at a bifurcation: convergence of the iterates is algebraic)."""
+"""An orbit whose largest multiplier has ``| |μ| - 1 | <= MARGINAL_TOL`` is reported with
+status ``"marginal"`` (at a bifurcation: convergence of the iterates is algebraic)."""
 
 CANDIDATE_TOL: float = 0.05
-"""Recurrence tolerance (rad) for proposing a candidate period to Newton."""
+"""Recurrence tolerance (rad; g/ω relative for w⁻) for proposing a candidate period to Newton."""
 
 APPROACH_TOL: float = 0.1
 """A stable orbit whose recorded iterates are farther than :data:`DETECT_TOL`
@@ -131,47 +128,123 @@ distance shrinks over the record (slow approach near a bifurcation)."""
 CANDIDATE_NEWTON_ITER: int = 20
 """Bound on Newton iterations for a candidate in :func:`find_orbit`."""
 
+SETTLE_TRANSIENTS: tuple[int, ...] = (64, 512)
+"""Shorter transients tried first by :func:`find_orbit` (impacts): if the motion
+recorded after one is periodic to :data:`SETTLED_TOL`, the full transient is not
+run (|λ| = 0.9 settles to 1e-13 within ~300 impacts, a sticking orbit at once)."""
+
+SETTLED_TOL: float = 1e-13
+"""Recurrence (rad) below which recorded impacts count as periodic to rounding."""
+
 _RECORD_EXTRA = 16
 _NEWTON_MAX_STEP = 0.5  # rad: damping of Newton steps (the map is 2π-periodic)
 
-
 OrbitStatus = Status
-"""Deprecated alias of :class:`dynsys.model.records.Status` (the one status vocabulary of runs,
-orbits and sweeps); kept so that older code keeps working, not part of the public API."""
+"""Deprecated alias of :class:`dynsys.model.records.Status`; not part of the public API."""
 
 
 # -----------------------------------------------------------------------------
-# the impact map
+# the map over an engine
 # -----------------------------------------------------------------------------
 
 
-def mapper(engine=None, impact_law=None):
-    """(engine, f) with ``f(phase, Γ) -> MapStep`` one step of ``engine``'s impact map.
+class Map:
+    """The impact map of one model on one engine: what every orbit-layer function steps with.
 
-    ``engine`` is a registry name or an Engine (default: the kernel for the paper's
-    model); ``impact_law`` an :class:`dynsys.step.impact.ImpactLaw` (default: the
-    engine's own, the paper's inelastic impact).  Every map, solver and locator
-    of the orbit layer takes its steps through this, and only through
-    ``engine.map_step``.
+    Built by :func:`mapper` from an engine (name or instance), an impact law and
+    the effects; ``engine`` is built for the effects (an instance built for other
+    effects is refused), and every step, composition and run goes through it.
+
+    Attributes
+    ----------
+    engine : Engine
+    law : ImpactLaw
+        The impact law (restitution r of ``effects``; a custom ``departs`` is passed on).
+    effects : Effects
+        The model: restitution (from the law) and drag (from the engine).
+    name : str
+        The engine's name (recorded in every result).
     """
-    eng = resolve_engine(engine)
-    if impact_law is None:
-        return eng, eng.map_step
-    law = impact_law_for(impact_law)
 
-    def f(phase, gamma):
-        return eng.map_step(phase, gamma, impact_law=law)
+    __slots__ = ("engine", "law", "effects", "name", "_kw")
 
-    return eng, f
+    def __init__(self, engine=None, impact_law=None, effects=None):
+        law = None if impact_law is None else impact_law_for(impact_law)
+        if effects is not None and not isinstance(effects, Effects):
+            raise ParameterError("effects", effects, "must be a dynsys.Effects")
+        if law is not None and law.restitution != 0.0:
+            if effects is not None and effects.restitution not in (0.0, law.restitution):
+                raise ParameterError("impact_law", impact_law, f"has restitution {law.restitution!r} but effects "
+                                                               f"{effects!r} have {effects.restitution!r}")
+            effects = dataclasses.replace(effects or Effects(), restitution=law.restitution)
+        if effects is None and not isinstance(engine, (str, type(None))):
+            effects = getattr(engine, "effects", None)
+        self.effects = effects if effects is not None else Effects()
+        self.engine = resolve_engine(engine, self.effects)
+        own = getattr(self.engine, "impact_law", None)
+        self.law = law if law is not None else (own if own is not None else impact_law_for(self.effects))
+        self.name = self.engine.name
+        # pass the law only when it is not the engine's own (a custom window rule, or an r the
+        # engine was not built with): the engine's own law is its fastest path
+        same = own is not None and type(own) is type(self.law) and own == self.law
+        self._kw = {} if (law is None or same) else {"impact_law": self.law}
+
+    @property
+    def restitution(self) -> float:
+        return self.law.restitution
+
+    def step(self, phase: float, w: float, gamma: float) -> MapStep:
+        """One step from the impact (phase rad, w⁻ g/ω)."""
+        return self.engine.map_step(phase, gamma, relative_velocity=w, **self._kw)
+
+    def steps(self, phase: float, w: float, gamma: float, m: int, jacobians: bool = True) -> MapSteps:
+        """``m`` composed steps from (phase, w⁻) (:class:`MapSteps`)."""
+        if self._kw:
+            return _steps_via(self, phase, w, gamma, m, jacobians)
+        return map_steps(self.engine, phase, gamma, m, relative_velocity=w, jacobians=jacobians)
+
+    def run(self, gamma: float, n: int, transient: int, start: Start):
+        """The engine's run with this law (:meth:`Engine.run`)."""
+        return self.engine.run(gamma, n_impacts=n, transient=transient, start=start, **self._kw)
+
+    def takeoff_window(self, gamma: float) -> tuple[float, float]:
+        """The take-off window (ws, we) of this engine's model at Γ (rad): vacuum (tau_s, π - tau_s), or drag's."""
+        own = getattr(self.engine, "takeoff_window", None)
+        if own is not None:
+            return own(gamma)
+        from dynsys.model.hybrid import takeoff_phase
+
+        ts = takeoff_phase(gamma)
+        return ts, math.pi - ts
 
 
-def impact_map(phase: float, gamma: float, *, engine=None, impact_law=None) -> MapStep:
-    """One application of the 1-D impact map (state after an inelastic impact = its phase).
+def _steps_via(mp: Map, phase, w, gamma, m, jacobians):
+    own = getattr(mp.engine, "map_steps", None)
+    if own is not None:
+        return own(phase, gamma, m, relative_velocity=w, jacobians=jacobians, **mp._kw)
+    from dynsys.step.kernel import steps_record
 
-    The collision at ``phase`` is instantaneous if the phase is inside the
-    take-off window (Γ sin φ > 1), else the ball sticks until the next take-off
-    instant tau_s = arcsin(1/Γ) (Eq. (1)); the flight that follows is the
-    paper's Eq. (3)/(10), ending at the landing of Eq. (4)/(11).
+    out = []
+    p, ww = phase, w
+    for _ in range(m):
+        st = mp.step(p, ww, gamma)
+        out.append(st)
+        if not st.ok:
+            break
+        p, ww = st.phase, st.relative_velocity
+    return steps_record(out, engine=mp.name)
+
+
+def mapper(engine=None, impact_law=None, effects=None) -> Map:
+    """The :class:`Map` of ``effects`` on ``engine`` with ``impact_law`` (defaults: the paper's model, kernel)."""
+    if isinstance(engine, Map):
+        return engine
+    return Map(engine, impact_law, effects)
+
+
+def impact_map(phase: float, gamma: float, *, relative_velocity: float | None = None, engine=None,
+               impact_law=None, effects=None) -> MapStep:
+    """One application of the impact map from the impact (``phase``, w⁻ = ``relative_velocity``).
 
     Parameters
     ----------
@@ -179,28 +252,39 @@ def impact_map(phase: float, gamma: float, *, engine=None, impact_law=None) -> M
         Phase of the impact, rad (any real; reduced mod 2π).
     gamma : float
         Γ > 1 (dimensionless).
+    relative_velocity : float, optional
+        Landing velocity w⁻ <= 0 (g/ω); required with restitution r > 0.
     engine : str or Engine, optional
-        ``"kernel"`` (default for the paper's model): the closed-form step of
-        :mod:`dynsys.step` (exact to rounding).  ``"heyoka"``: the step on the
-        heyoka flow.  Any :class:`dynsys.engines.protocol.Engine`.
+        Default: the cheapest exact engine for ``effects`` (the kernel without drag).
     impact_law : ImpactLaw, optional
-        Default: the paper's completely inelastic impact.
+        Default: the engine's (the paper's completely inelastic impact).
+    effects : Effects, optional
+        The model's effects (default: the paper's).
 
     Returns
     -------
     MapStep
-        Next phase (mod 2π, rad), cycles elapsed, landing relative velocity (g/ω),
-        flight time (rad), stuck flag and the derivatives.
+        Next impact (phase mod 2π rad, cycles, w⁻ g/ω), flight time (rad), kind
+        (I, S, C) and the derivatives.
     """
     gamma = check_gamma("gamma", gamma)
     phase = check_finite("phase", phase)
     _, phase = reduce_phase(phase)
-    return mapper(engine, impact_law)[1](phase, gamma)
+    mp = mapper(engine, impact_law, effects)
+    return mp.step(phase, _w_of(relative_velocity, mp), gamma)
+
+
+def _w_of(relative_velocity, mp: Map):
+    if relative_velocity is None and mp.restitution == 0.0:
+        return None
+    from dynsys.engines.kernel import check_relative_velocity
+
+    return check_relative_velocity(relative_velocity, mp.restitution)
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
 class TakeoffStep:
-    """One application of the take-off map (result of :func:`takeoff_map`).
+    """One application of the take-off map (result of :func:`takeoff_map`), r = 0.
 
     Attributes
     ----------
@@ -213,8 +297,7 @@ class TakeoffStep:
     cycles : int
         Whole plate cycles from this departure to the next.
     landing : MapStep
-        The landing in between, as :func:`impact_map` reports the step *from*
-        it (its ``stuck`` says whether the landing sticks).
+        The landing in between, as :func:`impact_map` reports the step *from* it.
     landing_phase : float
         Phase of the landing, rad.
     derivative : float
@@ -234,80 +317,88 @@ class TakeoffStep:
 
 
 def takeoff_map(phase: float, gamma: float, *, engine=None, impact_law=None) -> TakeoffStep:
-    """The take-off map: departure (phase, velocity Γ cos phase) -> next departure.
+    """The take-off map of the completely inelastic ball: departure (phase, Γ cos phase) -> next departure.
 
     The ball leaves the plate at ``phase`` (inside the take-off window, or at
     tau_s) with the plate's velocity, flies (Eq. (3)/(10)), lands, and leaves
     again either at once (landing inside the window) or at the next take-off
-    instant tau_s (Eq. (1)).  Same engines as :func:`impact_map`.
-
-    Parameters
-    ----------
-    phase : float
-        Departure phase, rad (reduced mod 2π); must be a departure phase, i.e.
-        inside the closed take-off window [tau_s, tau_e].
-    gamma : float
-        Γ > 1.
-
-    Returns
-    -------
-    TakeoffStep
+    instant tau_s (Eq. (1)).  r = 0 only: with a rebound the departure velocity
+    is not the plate's, and the impact map (:func:`impact_map`) is the map.
     """
     gamma = check_gamma("gamma", gamma)
     phase = check_finite("phase", phase)
     _, phase = reduce_phase(phase)
-    tau_s = model.takeoff_phase(gamma)
-    if not impact_law_for(impact_law).departs(phase, gamma, tau_s):
+    mp = mapper(engine, impact_law)
+    if mp.restitution != 0.0:
+        raise ParameterError("impact_law", impact_law, "the take-off map is the r = 0 map: use impact_map")
+    ws, we = mp.takeoff_window(gamma)
+    if not mp.law.departs(phase, gamma, ws):
         raise ParameterError("phase", phase, "is not a departure phase: outside the take-off window "
-                                             f"[{tau_s!r}, {math.pi - tau_s!r}] the ball cannot leave")
-    _, f = mapper(engine, impact_law)
-    fl = f(phase, gamma)  # departs at once from `phase`
+                                             f"[{ws!r}, {we!r}] the ball cannot leave")
+    fl = mp.step(phase, None, gamma)  # departs at once from `phase`
     if not fl.ok:
         return TakeoffStep(ok=False, phase=math.nan, velocity=math.nan, cycles=0, landing=None,
                            landing_phase=math.nan, derivative=math.nan, message=fl.message)
-    nxt = f(fl.phase, gamma)
+    nxt = mp.step(fl.phase, fl.relative_velocity, gamma)
     k_stick = 0
     if nxt.stuck:
-        k_stick, _ = model.next_takeoff_split(fl.phase, gamma, tau_s)
+        k_stick = int(round((fl.phase + nxt.stick_time - nxt.departure_phase) / TWO_PI))
     dep = nxt.departure_phase
     return TakeoffStep(ok=nxt.ok, phase=dep, velocity=gamma * math.cos(dep), cycles=fl.cycles + k_stick,
                        landing=nxt, landing_phase=fl.phase, derivative=0.0 if nxt.stuck else fl.derivative,
                        message=nxt.message)
 
 
-def iterate_map(phase: float, gamma: float, n: int, *, engine=None, impact_law=None) -> list[MapStep]:
-    """``n`` successive applications of :func:`impact_map` from ``phase`` (bounded by n).
+def iterate_map(phase: float, gamma: float, n: int, *, relative_velocity: float | None = None, engine=None,
+                impact_law=None, effects=None) -> list[MapStep]:
+    """``n`` successive applications of :func:`impact_map` from (phase, w⁻) (bounded by n).
 
     Stops early (shorter list, last step ``ok=False``) if a step fails.
     """
     n = check_positive_int("n", n)
     gamma = check_gamma("gamma", gamma)
     _, p = reduce_phase(check_finite("phase", phase))
-    return _iterate(mapper(engine, impact_law)[1], p, gamma, n)
-
-
-def _iterate(f, p, gamma, n):
+    mp = mapper(engine, impact_law, effects)
+    w = _w_of(relative_velocity, mp)
     out = []
     for _ in range(n):
-        st = f(p, gamma)
+        st = mp.step(p, w, gamma)
         out.append(st)
         if not st.ok:
             break
-        p = st.phase
+        p, w = st.phase, st.relative_velocity
     return out
 
 
 def map_jacobian(steps) -> np.ndarray:
-    """2×2 Jacobian of the full (phase, w⁻) impact map over a sequence of steps.
-
-    Each step contributes ``[[a, 0], [b, 0]]`` (a = dφ'/dφ, b = dw⁻'/dφ); the
-    product is returned (later steps on the left).  Its eigenvalues are the
-    Floquet multipliers ``{0, ∏ a}``.
-    """
+    """2×2 Jacobian of the (phase, w⁻) impact map over a sequence of steps (later steps on the left)."""
     J = np.eye(2)
     for st in steps:
-        J = np.array([[st.derivative, 0.0], [st.velocity_derivative, 0.0]]) @ J
+        J = st.jacobian @ J
     return J
+
+
+def multipliers_of(M) -> np.ndarray:
+    """Eigenvalues of a real 2×2 matrix, in increasing modulus, computed stably.
+
+    For r = 0 (second column zero) this gives ``[0, M00]`` exactly; complex pairs
+    come out as a complex array.
+    """
+    a, b, c, d = float(M[0][0]), float(M[0][1]), float(M[1][0]), float(M[1][1])
+    if not all(math.isfinite(x) for x in (a, b, c, d)):
+        return np.array([math.nan, math.nan])
+    if b == 0.0 or c == 0.0:
+        return np.array(sorted((a + 0.0, d + 0.0), key=abs))  # triangular: the diagonal, exactly
+    half = 0.5 * (a + d)
+    det = a * d - b * c
+    disc = (0.5 * (a - d)) ** 2 + b * c  # = half² - det without its cancellation
+    if disc >= 0.0:
+        root = math.sqrt(disc)
+        mu1 = half + math.copysign(root, half)
+        mu2 = det / mu1 if mu1 != 0.0 else half - math.copysign(root, half)
+        return np.array(sorted((mu1 + 0.0, mu2 + 0.0), key=abs))
+    im = math.sqrt(-disc)
+    return np.array([complex(half, -im), complex(half, im)])
 
 
 # -----------------------------------------------------------------------------
@@ -319,35 +410,48 @@ def map_jacobian(steps) -> np.ndarray:
 class PeriodicOrbit:
     """A periodic orbit of the impact map (or the honest statement that none was found).
 
+    One record for every effect set: the paper's completely inelastic ball, with
+    restitution (chattering steps show as ``C``) and with drag.
+
     Attributes
     ----------
     gamma : float
         Γ (dimensionless).
     converged : bool
         True if a periodic orbit was found with residual <= tolerance (status
-        ``"converged"`` or ``"marginal"``).
+        ``CONVERGED`` or ``MARGINAL``).
     status : Status
-        ``CONVERGED``, ``MARGINAL``, ``NOT_CONVERGED``, ``NEWTON_FAILED`` or
-        ``RUN_FAILED`` (a string value is converted to the member).
+        ``CONVERGED``, ``MARGINAL``, ``NOT_CONVERGED``, ``NEWTON_FAILED`` or ``RUN_FAILED``.
     message : str
-        Human-readable explanation (always set when not converged).
+        What was done and found (always set when not converged); an orbit from
+        :func:`find_orbit` says it is the attractor reached from its start.
     period : int or None
         Motion period T_p in plate cycles T (None if not converged).
     impacts : ImpactRecords
-        The collisions of exactly one period, time-ordered, times relative to the
-        first one's cycle (cycle 0), rotated so that a sticking collision, if any,
-        comes last.  ``flight_duration[0]`` is the flight from the last impact
-        (periodicity).  Phases rad, velocities g/ω.
+        The impacts of exactly one period (the map's states; a chatter is one
+        ``C`` impact), time-ordered from cycle 0, rotated so that a step that
+        ends at rest (``S``/``C``), if any, comes last.  ``flight_duration[0]``
+        is the flight from the last impact (periodicity).  Phases rad, velocities g/ω.
     pattern : str
-        One letter per collision, same order: ``S`` sticks, ``I`` instantaneous.
+        One letter per step: ``I``, ``S``, ``C``.
     multipliers : numpy.ndarray
-        Floquet multipliers of the full (phase, w⁻) impact map over one period,
-        in increasing modulus: ``[0, λ]`` with ``λ = ∏ dφ_{i+1}/dφ_i``.  Real
-        (float64) when every multiplier is real, complex otherwise.
+        Floquet multipliers of the (φ, w⁻) map over one period, in increasing
+        modulus: ``[0, λ]`` for r = 0; two nontrivial ones for r > 0 (complex
+        when a focus).  Real (float64) when both are real.
+    jacobian : numpy.ndarray
+        The monodromy matrix M = J_m ··· J_1 (2×2).
+    gamma_derivative : numpy.ndarray
+        ∂P^m/∂Γ at the orbit (rad, g/ω): the parameter column for continuation
+        (NaN where the engine has no Γ-derivative).
     residual : float
-        ``|P^m(φ_0) - φ_0|`` wrapped, rad, evaluated with the engine's map.
+        ``max(|wrap(φ_m - φ_0)|, |w_m - w_0|/max(1, |w_0|))`` of the engine's map, rad.
+    newton_iterations : int
     engine : str
         The engine whose run and map steps produced every number of the orbit.
+    effects : Effects
+        The model the orbit belongs to.
+    hops : numpy.ndarray of int
+        Exact hops computed at each ``C`` step (0 elsewhere).
     """
 
     gamma: float
@@ -358,8 +462,13 @@ class PeriodicOrbit:
     impacts: ImpactRecords = dataclasses.field(default_factory=ImpactRecords.empty)
     pattern: str = ""
     multipliers: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0))
+    jacobian: np.ndarray = dataclasses.field(default_factory=lambda: np.full((2, 2), np.nan))
+    gamma_derivative: np.ndarray = dataclasses.field(default_factory=lambda: np.full(2, np.nan))
     residual: float = math.nan
-    engine: str = "closed-form"
+    newton_iterations: int = 0
+    engine: str = "kernel"
+    effects: Effects = dataclasses.field(default_factory=Effects)
+    hops: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0, dtype=np.int64))
 
     def __post_init__(self):
         try:
@@ -370,6 +479,10 @@ class PeriodicOrbit:
         if np.iscomplexobj(mult) and not np.any(mult.imag):
             mult = np.ascontiguousarray(mult.real)  # real multipliers are reported as reals
         object.__setattr__(self, "multipliers", mult)
+        if self.effects is None:
+            object.__setattr__(self, "effects", Effects())
+
+    # -- what the orbit is ----------------------------------------------------------
 
     @property
     def signature(self) -> str:
@@ -380,7 +493,7 @@ class PeriodicOrbit:
 
     @property
     def impacts_per_period(self) -> int:
-        """Number of collisions in one period."""
+        """Number of map steps (collisions, a chatter counted once) in one period."""
         return len(self.impacts)
 
     @property
@@ -389,23 +502,54 @@ class PeriodicOrbit:
         return self.impacts.phase
 
     @property
+    def relative_velocities(self) -> np.ndarray:
+        """Landing relative velocities w⁻ of one period, g/ω."""
+        return self.impacts.v_rel
+
+    @property
+    def state(self) -> tuple[float, float]:
+        """The first impact as a map state ``(phase rad, w⁻ g/ω)``."""
+        return float(self.impacts.phase[0]), float(self.impacts.v_rel[0])
+
+    @property
+    def restitution(self) -> float:
+        return self.effects.restitution
+
+    @property
     def multiplier(self) -> float:
-        """The nontrivial multiplier λ = ∏ a (NaN if not converged)."""
+        """The dominant multiplier's real part (λ = ∏ a for r = 0; NaN if not converged)."""
         return float(self.multipliers[-1].real) if len(self.multipliers) else math.nan
 
     @property
+    def spectral_radius(self) -> float:
+        """Largest |μ| of the multipliers (NaN if none)."""
+        return float(np.max(np.abs(self.multipliers))) if len(self.multipliers) else math.nan
+
+    @property
     def stable(self) -> bool:
-        """|λ| < 1 (attracting)."""
-        return bool(len(self.multipliers)) and abs(self.multipliers[-1]) < 1.0
+        """All |μ| < 1 (attracting)."""
+        return bool(len(self.multipliers)) and self.spectral_radius < 1.0
+
+    @property
+    def chatters(self) -> bool:
+        """A step of the orbit is a chatter (r > 0: the hops accumulate)."""
+        return "C" in self.pattern
+
+    @property
+    def flip_function(self) -> float:
+        """det(M + I) = 1 + tr M + det M: zero at a flip (a multiplier -1)."""
+        M = self.jacobian
+        return 1.0 + M[0, 0] + M[1, 1] + (M[0, 0] * M[1, 1] - M[0, 1] * M[1, 0])
+
+    @property
+    def fold_function(self) -> float:
+        """det(M - I) = 1 - tr M + det M: zero at a fold (a multiplier +1)."""
+        M = self.jacobian
+        return 1.0 - M[0, 0] - M[1, 1] + (M[0, 0] * M[1, 1] - M[0, 1] * M[1, 0])
 
     @functools.cached_property
     def classification(self):
-        """The paper's case of this orbit (:func:`dynsys.orbits.classification.classify`), computed once.
-
-        Returns
-        -------
-        dynsys.orbits.classification.Classification
-        """
+        """The paper's case of this orbit (:func:`dynsys.orbits.classification.classify`), computed once."""
         from dynsys.orbits.classification import classify
 
         return classify(self)
@@ -416,14 +560,15 @@ class PeriodicOrbit:
         return self.classification.case
 
     def to_dict(self, drive=None) -> dict:
-        """JSON-ready dict: the object printed by ``dynsys orbit --json``.
+        """JSON-ready dict: the object printed by ``dynsys orbit --json`` (one schema for every effect set).
 
         Keys: ``gamma``, ``converged``, ``period`` (plate cycles, or None),
-        ``impacts_per_period``, ``pattern``, ``case``, ``phases`` (rad mod 2π),
-        ``relative_velocities`` (V⁻ - u, g/ω), ``multipliers`` (floats, or
-        ``[re, im]`` pairs when complex), ``signature``, ``residual`` (rad, or
-        None), ``status`` (string value), ``message``, ``reason`` (of the
-        classification), ``flight_times`` (rad) and ``units``.
+        ``impacts_per_period``, ``pattern``, ``case``, ``reason`` (of the
+        classification), ``phases`` (rad mod 2π), ``relative_velocities`` (w⁻,
+        g/ω), ``flight_times`` (rad), ``multipliers`` (floats, or ``[re, im]``
+        pairs), ``spectral_radius``, ``stable``, ``signature``, ``residual``
+        (rad, or None), ``newton_iterations``, ``hops`` (exact hops of each
+        chatter), ``status``, ``message``, ``engine``, ``effects`` and ``units``.
 
         Parameters
         ----------
@@ -437,40 +582,57 @@ class PeriodicOrbit:
         if drive is not None:
             units["velocity_scale_m_s"] = drive.velocity_scale_m_s
             units["time_scale_s"] = 1.0 / drive.omega
+        ok = self.converged
         return {
             "gamma": self.gamma,
-            "converged": bool(self.converged),
-            "period": self.period if self.converged else None,
-            "impacts_per_period": len(rec) if self.converged else None,
-            "pattern": self.pattern if self.converged else None,
+            "converged": bool(ok),
+            "period": self.period if ok else None,
+            "impacts_per_period": len(rec) if ok else None,
+            "pattern": self.pattern if ok else None,
             "case": cls.case,
+            "reason": cls.reason,
             "phases": rec.phase.tolist(),
             "relative_velocities": rec.v_rel.tolist(),
+            "flight_times": rec.flight_duration.tolist(),
             "multipliers": [multiplier_json(z) for z in self.multipliers],
+            "spectral_radius": self.spectral_radius if ok else None,
+            "stable": bool(self.stable) if ok else None,
             "signature": self.signature,
             "residual": self.residual if math.isfinite(self.residual) else None,
+            "newton_iterations": int(self.newton_iterations),
+            "hops": [int(h) for h in self.hops],
             "status": self.status.value,
             "message": self.message,
-            "reason": cls.reason,
-            "flight_times": rec.flight_duration.tolist(),
             "engine": self.engine,
+            "effects": self.effects.to_dict(),
             "units": units,
         }
+
+    def __repr__(self) -> str:
+        eff = "" if self.effects.is_paper else f", effects={', '.join(self.effects.selected)}"
+        if not self.converged:
+            return (f"PeriodicOrbit({self.status}, gamma={self.gamma!r}, engine={self.engine!r}{eff}: "
+                    f"{self.message[:120]})")
+        mult = ", ".join(f"{complex(z):.6g}" if np.iscomplexobj(self.multipliers) else f"{float(z):.6g}"
+                         for z in self.multipliers)
+        return (f"PeriodicOrbit({self.signature}, gamma={self.gamma!r}, engine={self.engine!r}{eff}, "
+                f"multipliers=[{mult}], phases {summarize_array(self.phases)} rad, status={self.status!s})")
 
 
 def _canonical_rotation(pattern: str, phases) -> int:
     """Start index of the canonical rotation of a cyclic orbit.
 
-    With sticking collisions: among rotations ending in S, the lexicographically
-    smallest pattern (ties: smallest first phase).  Without: the rotation that
-    starts at the smallest phase.  Makes signatures independent of where the
-    iteration happened to start.
+    With steps that end at rest (``S``, ``C``): among rotations ending in one, the
+    lexicographically smallest pattern (ties: smallest first phase).  Without:
+    the rotation that starts at the smallest phase.  Makes signatures independent
+    of where the iteration happened to start.
     """
     m = len(pattern)
+    rests = "S" in pattern or "C" in pattern
     best, key = 0, None
     for r in range(m):
         rot = pattern[r:] + pattern[:r]
-        if "S" in pattern and rot[-1] != "S":
+        if rests and rot[-1] not in "SC":
             continue
         k = (rot, phases[r])
         if key is None or k < key:
@@ -478,101 +640,124 @@ def _canonical_rotation(pattern: str, phases) -> int:
     return best
 
 
-def _build_orbit(gamma, phi0, steps, status, message, residual, engine, f) -> PeriodicOrbit:
-    """Assemble a PeriodicOrbit from the m steps starting at impact phase phi0."""
-    m = len(steps)
-    phases = [phi0] + [st.phase for st in steps[:-1]]
-    pattern = "".join("S" if st.stuck else "I" for st in steps)
+def _residual(x0, end, r2: bool = True) -> float:
+    """The orbit residual: the phase's (rad), and with r > 0 the velocity's (g/ω, relative above 1 g/ω).
+
+    For r = 0 the map forgets w⁻, so w⁻ is a function of the phase and not an
+    unknown: the residual is the phase's alone.
+    """
+    dphi = abs(_wrap(end[0] - x0[0]))
+    return max(dphi, abs(end[1] - x0[1]) / max(1.0, abs(x0[1]))) if r2 else dphi
+
+
+def _build_orbit(mp: Map, gamma, x0, ms: MapSteps, status, message, residual, iterations) -> PeriodicOrbit:
+    """Assemble a PeriodicOrbit from the m composed steps starting at the impact x0 = (φ, w⁻)."""
+    m = ms.n
+    phases = [x0[0]] + list(ms.phase[:-1])
+    pattern = ms.kind
     r = _canonical_rotation(pattern, phases)
-    steps = steps[r:] + steps[:r]
-    phases = phases[r:] + phases[:r]
-    pattern = pattern[r:] + pattern[:r]
     if r:
-        # re-run the chain from the rotated first impact so that the records
-        # are one consistent chain and the residual refers to impact 0
-        again = _steps_from(f, phases[0], gamma, m)
-        if again is not None and "".join("S" if st.stuck else "I" for st in again) == pattern:
-            res_again = abs(_wrap(again[-1].phase - phases[0]))
+        # re-run the chain from the rotated first impact so that the records are
+        # one consistent chain and the residual refers to impact 0
+        x_r = (float(ms.phase[r - 1]), float(ms.relative_velocity[r - 1]))
+        again = mp.steps(x_r[0], x_r[1], gamma, m)
+        if again.ok and again.kind == pattern[r:] + pattern[:r]:
+            res_again = _residual(x_r, again.end, mp.restitution > 0.0)
             if res_again <= max(residual, 1e-15) * 4 or res_again <= 1e-14:
-                steps = again
-                phases = [phases[0]] + [st.phase for st in again[:-1]]
-                residual = res_again
-    period = int(sum(st.cycles for st in steps))
-    # step i goes from impact i to impact i+1; impact i's landing data are in step i-1
-    cycle = np.zeros(m, dtype=np.int64)
-    for i in range(1, m):
-        cycle[i] = cycle[i - 1] + steps[i - 1].cycles
-    ph = np.asarray(phases, dtype=float)
+                x0, ms, residual = x_r, again, res_again
+    period = period_of(x0[0], ms)
+    if mp.restitution == 0.0:
+        # the map forgets w⁻: impact 0's landing velocity is the one the chain closes with
+        x0 = (x0[0], float(ms.relative_velocity[-1]))
+    ph = np.concatenate(([x0[0]], ms.phase[:-1]))
+    w = np.concatenate(([x0[1]], ms.relative_velocity[:-1]))
+    cycle = np.concatenate(([0], np.cumsum(ms.cycles[:-1]))).astype(np.int64)
     time = cycle * TWO_PI + ph
-    w = np.array([steps[i - 1].relative_velocity for i in range(m)])
     u = gamma * np.cos(ph)
-    stuck = np.array([st.stuck for st in steps], dtype=bool)
-    stick = np.array([st.stick_time for st in steps])
-    to_phase = np.array([st.departure_phase for st in steps])
-    to_time = time + stick
-    flight = np.array([steps[i - 1].flight_time for i in range(m)])
+    kinds = np.array(["ISCc".index(c) for c in ms.kind], dtype=np.uint8)
+    stuck = np.array([c in "SC" for c in ms.kind], dtype=bool)
+    stick = np.asarray(ms.stick_time, dtype=float)
+    flight = np.concatenate(([ms.flight_time[-1]], ms.flight_time[:-1]))
     rec = ImpactRecords(time=time, cycle=cycle, phase=ph, v_ball=u + w, v_plate=u, v_rel=w, stuck=stuck,
-                        stick_duration=stick, takeoff_time=to_time, takeoff_phase=to_phase,
-                        flight_duration=flight)
-    J = map_jacobian(steps)
-    mult = np.linalg.eigvals(J).astype(complex)
-    mult = mult[np.argsort(np.abs(mult), kind="stable")]
-    lam = float(np.prod([st.derivative for st in steps])) + 0.0  # + 0.0: no -0 from 0·(negative)
-    # the eigen-solver returns 0 and the (1,1) entry; keep the exactly computed product
-    mult = np.array([0.0, lam], dtype=complex) if np.all(np.isfinite(mult)) else mult
-    if status == OrbitStatus.CONVERGED and abs(abs(lam) - 1.0) <= MARGINAL_TOL:
-        status = OrbitStatus.MARGINAL
+                        stick_duration=stick, takeoff_time=time + stick, takeoff_phase=np.asarray(ms.departure_phase),
+                        flight_duration=flight, kind=kinds)
+    M = np.asarray(ms.monodromy, dtype=float)
+    mult = multipliers_of(M)
+    rho = float(np.max(np.abs(mult))) if np.all(np.isfinite(np.abs(mult))) else math.nan
+    if status == Status.CONVERGED and "C" not in ms.kind and "S" not in ms.kind and abs(rho - 1.0) <= MARGINAL_TOL:
+        status = Status.MARGINAL
         message = (message + "; " if message else "") + (
-            f"|λ| = {abs(lam):.9f} is within {MARGINAL_TOL:g} of 1: at a bifurcation")
-    converged = status in (OrbitStatus.CONVERGED, OrbitStatus.MARGINAL)
-    return PeriodicOrbit(gamma=gamma, converged=converged, status=status, message=message,
-                         period=period, impacts=rec, pattern=pattern, multipliers=mult,
-                         residual=residual, engine=engine)
+            f"|μ| = {rho:.9f} is within {MARGINAL_TOL:g} of 1: at a bifurcation")
+    if "C" in ms.kind:
+        note = (f"chatters: {ms.kind.count('C')} chatter(s) per period (infinitely many impacts accumulate; "
+                f"{[int(h) for h in ms.hops if h]} exact hops computed before the jump), then sticks until tau_s")
+        message = note + ("; " + message if message else "")
+    converged = status in (Status.CONVERGED, Status.MARGINAL)
+    return PeriodicOrbit(gamma=gamma, converged=converged, status=status, message=message, period=period,
+                         impacts=rec, pattern=ms.kind, multipliers=mult, jacobian=M,
+                         gamma_derivative=np.asarray(ms.gamma_derivative, dtype=float), residual=residual,
+                         newton_iterations=iterations, engine=mp.name, effects=mp.effects,
+                         hops=np.asarray(ms.hops, dtype=np.int64))
 
 
-def _steps_from(f, phi0, gamma, m):
-    steps = _iterate(f, phi0, gamma, m)
-    if len(steps) < m or not steps[-1].ok:
-        return None
-    return steps
+def _failed(mp: Map, gamma, status, message, residual=math.nan, iterations=0) -> PeriodicOrbit:
+    return PeriodicOrbit(gamma=gamma, converged=False, status=status, message=message, residual=residual,
+                         newton_iterations=iterations, engine=mp.name, effects=mp.effects)
 
 
-def _newton(f, gamma, phi, m, tol, max_iter=None):
-    """Newton on F(φ) = wrap(P^m(φ) - φ), to the rounding floor.
+def _newton(mp: Map, gamma, x, m, tol, max_iter=None, keep_pattern=False):
+    """Newton on F(x) = P^m(x) - x (phase wrapped), to the rounding floor.
 
-    Returns (phi, steps, residual, iterations, message).  Always takes at least
-    one step (an orbit with a sticking collision is then exact: F' = -1 and the
-    step lands on P^m(φ)), and continues while the residual decreases, so the
-    returned residual is the smallest reached; bounded by NEWTON_MAX_ITER.
+    Returns ``(x, steps, residual, iterations, message)``.  Always takes at least
+    one step (an orbit through a step that ends at rest is then exact: M = 0, the
+    step lands on P^m(x)), and continues while the residual decreases, so the
+    returned residual is the smallest reached; bounded by ``max_iter``.
     """
     if max_iter is None:
         max_iter = NEWTON_MAX_ITER
-    best = None  # (res, phi, steps)
+    best = None  # (res, x, steps)
+    pattern0 = None
+    r0 = mp.restitution
     for it in range(max_iter):
-        steps = _steps_from(f, phi, gamma, m)
-        if steps is None:
+        ms = mp.steps(x[0], x[1], gamma, m)
+        if not ms.ok:
             if best is not None:
                 break
-            return phi, None, math.nan, it, "a map step failed during Newton"
-        res = abs(_wrap(steps[-1].phase - phi))
+            return x, None, math.nan, it, f"a map step failed during Newton: {ms.message}"
+        if pattern0 is None:
+            pattern0 = ms.kind
+        elif keep_pattern and ms.kind != pattern0:
+            return x, None, math.nan, it, f"Newton left the pattern {pattern0} (now {ms.kind})"
+        end = ms.end
+        res = _residual(x, end, r0 > 0.0)
         if best is not None and res >= best[0] and best[0] <= tol:
             break  # rounding floor reached
         if best is None or res < best[0]:
-            best = (res, phi, steps)
+            best = (res, x, ms)
         if res == 0.0:
             break
-        r = _wrap(steps[-1].phase - phi)
-        lam = math.prod(st.derivative for st in steps)
-        denom = lam - 1.0
-        if not math.isfinite(denom) or denom == 0.0:
-            return best[1], best[2], best[0], it, f"Newton derivative λ-1 = {denom!r} unusable"
-        dphi = -r / denom
-        if abs(dphi) > _NEWTON_MAX_STEP:
-            dphi = math.copysign(_NEWTON_MAX_STEP, dphi)
-        _, new = reduce_phase(phi + dphi)
-        if new == phi:
+        F0, F1 = _wrap(end[0] - x[0]), end[1] - x[1]
+        M = ms.monodromy
+        a, b, c, d = M[0, 0] - 1.0, M[0, 1], M[1, 0], M[1, 1] - 1.0
+        if r0 == 0.0:
+            # the w⁻ component follows the phase: a 1-D Newton on the phase (a = λ - 1)
+            if not math.isfinite(a) or a == 0.0:
+                return best[1], best[2], best[0], it, f"Newton derivative λ-1 = {a!r} unusable"
+            dphi = -F0 / a
+            dw = 0.0
+        else:
+            det = a * d - b * c
+            if not math.isfinite(det) or det == 0.0:
+                return best[1], best[2], best[0], it, "M - I is singular (a multiplier 1)"
+            dphi = -(d * F0 - b * F1) / det
+            dw = -(-c * F0 + a * F1) / det
+        scale = max(1.0, abs(dphi) / _NEWTON_MAX_STEP, abs(dw) / (0.5 * max(abs(x[1]), 1e-3)) if r0 else 1.0)
+        _, p_new = reduce_phase(x[0] + dphi / scale)
+        w_new = min(x[1] + dw / scale, 0.0) if r0 else end[1]
+        new = (p_new, w_new)
+        if new == x:
             break
-        phi = new
+        x = new
     else:
         if best[0] > tol:
             return best[1], best[2], best[0], max_iter, f"Newton bound of {max_iter} iterations reached"
@@ -580,14 +765,15 @@ def _newton(f, gamma, phi, m, tol, max_iter=None):
 
 
 def solve_orbit(gamma: float, phase_guess: float, period: int, n_impacts: int, *,
-                tol: float = ORBIT_TOL, engine=None, impact_law=None) -> PeriodicOrbit:
-    """Solve ``P^m(φ) = φ`` (m = ``n_impacts``, spanning ``period`` plate cycles) by Newton.
+                relative_velocity: float | None = None, tol: float = ORBIT_TOL, engine=None, impact_law=None,
+                effects=None, keep_pattern: bool = False, max_iter: int = NEWTON_MAX_ITER) -> PeriodicOrbit:
+    """Solve ``P^m(x) = x`` (m = ``n_impacts`` steps, spanning ``period`` plate cycles) by Newton.
 
     Finds stable and unstable orbits alike (no iteration of the dynamics), so
-    families can be followed through their bifurcations (:func:`continue_orbit`).
-    Newton steps are damped to at most 0.5 rad and bounded by
-    :data:`NEWTON_MAX_ITER`; the map is ``engine``'s (:func:`impact_map`), and the
-    orbit records that engine.
+    families can be followed through their bifurcations
+    (:mod:`dynsys.orbits.continuation`).  The Jacobian is the composed 2×2
+    derivative of the engine's map (for r = 0 a 1-D Newton on the phase); steps
+    are damped to at most 0.5 rad and bounded by ``max_iter``.
 
     Parameters
     ----------
@@ -598,11 +784,16 @@ def solve_orbit(gamma: float, phase_guess: float, period: int, n_impacts: int, *
     period : int
         Motion period n, plate cycles (the orbit must span exactly n cycles).
     n_impacts : int
-        Collisions per period m.
+        Map steps per period m.
+    relative_velocity : float, optional
+        Guess for that impact's w⁻ (g/ω); required with r > 0.
     tol : float, default :data:`ORBIT_TOL` (1e-11)
-        Accepted residual |P^m(φ) - φ|, rad.
-    engine, impact_law
+        Accepted residual (rad; g/ω).
+    engine, impact_law, effects
         See :func:`impact_map`.
+    keep_pattern : bool
+        Fail if an iterate changes the step pattern of the first one.
+    max_iter : int
 
     Returns
     -------
@@ -616,34 +807,45 @@ def solve_orbit(gamma: float, phase_guess: float, period: int, n_impacts: int, *
     period = check_positive_int("period", period)
     n_impacts = check_positive_int("n_impacts", n_impacts)
     tol = check_positive("tol", tol)
-    eng, f = mapper(engine, impact_law)
-    return _solve(f, eng.name, gamma, phase_guess, period, n_impacts, tol)
+    max_iter = check_positive_int("max_iter", max_iter)
+    mp = mapper(engine, impact_law, effects)
+    w = _w_of(relative_velocity, mp)
+    return _solve(mp, gamma, (phase_guess, -1.0 if w is None else w), period, n_impacts, tol, max_iter,
+                  keep_pattern)
 
 
-def _solve(f, name, gamma, phase_guess, period, n_impacts, tol, max_iter=None):
-    _, phi = reduce_phase(phase_guess)
-    phi, steps, res, it, msg = _newton(f, gamma, phi, n_impacts, tol, max_iter)
-    if steps is None or msg or not res <= tol:
-        return PeriodicOrbit(gamma=gamma, converged=False, status=OrbitStatus.NEWTON_FAILED,
-                             message=msg or f"residual {res:.3g} rad > tol {tol:g}", residual=res, engine=name)
-    cyc = sum(st.cycles for st in steps)
-    if cyc != period:
-        return PeriodicOrbit(gamma=gamma, converged=False, status=OrbitStatus.NEWTON_FAILED,
-                             message=f"Newton converged to an orbit of {n_impacts} impacts spanning {cyc} "
-                                     f"cycles, not {period}", residual=res, engine=name)
-    mp = _minimal_period(phi, steps, tol)
-    if mp < n_impacts:
-        return PeriodicOrbit(gamma=gamma, converged=False, status=OrbitStatus.NEWTON_FAILED,
-                             message=f"Newton converged to an orbit of minimal period {mp} impacts "
-                                     f"(asked for {n_impacts})", residual=res, engine=name)
-    return _build_orbit(gamma, phi, steps, OrbitStatus.CONVERGED, f"Newton: {it} iterations", res, name, f)
+def _solve(mp: Map, gamma, x, period, n_impacts, tol, max_iter=None, keep_pattern=False) -> PeriodicOrbit:
+    _, p = reduce_phase(x[0])
+    x = (p, x[1])
+    x, ms, res, it, msg = _newton(mp, gamma, x, n_impacts, tol, max_iter, keep_pattern)
+    if ms is None or msg or not res <= tol:
+        return _failed(mp, gamma, Status.NEWTON_FAILED, msg or f"residual {res:.3g} > tol {tol:g}", res, it)
+    if period_of(x[0], ms) != period:
+        return _failed(mp, gamma, Status.NEWTON_FAILED, f"Newton converged to an orbit of {n_impacts} impacts "
+                                                        f"spanning {period_of(x[0], ms)} cycles, not {period}", res, it)
+    mper = _minimal_period(x, ms, tol, mp.restitution > 0.0)
+    if mper < n_impacts:
+        return _failed(mp, gamma, Status.NEWTON_FAILED, f"Newton converged to an orbit of minimal period {mper} "
+                                                        f"impacts (asked for {n_impacts})", res, it)
+    return _build_orbit(mp, gamma, x, ms, Status.CONVERGED, f"Newton: {it} iterations", res, it)
 
 
-def _minimal_period(phi0, steps, tol) -> int:
-    m = len(steps)
-    phases = [phi0] + [st.phase for st in steps[:-1]]
+def period_of(phase0: float, ms: MapSteps) -> int:
+    """Plate cycles the steps ``ms`` from an impact at ``phase0`` advance, counted through the 0/2π
+    cut: ``round(total_cycles + (φ_end - φ_0)/2π)`` (an orbit whose phase sits at the cut has
+    steps of ±1 cycle with the same motion)."""
+    return int(round(ms.total_cycles + (float(ms.phase[-1]) - phase0) / TWO_PI))
+
+
+def _minimal_period(x0, ms: MapSteps, tol, r2: bool = True) -> int:
+    """The smallest d dividing m after which the states repeat (phases; with r > 0 also w⁻)."""
+    m = ms.n
+    phases = [x0[0]] + list(ms.phase[:-1])
+    vels = [ms.relative_velocity[-1] if not r2 else x0[1]] + list(ms.relative_velocity[:-1])
+    eps = 1e3 * max(tol, 1e-13)
     for d in range(1, m):
-        if m % d == 0 and all(abs(_wrap(phases[(i + d) % m] - phases[i])) <= 1e3 * max(tol, 1e-13)
+        if m % d == 0 and all(abs(_wrap(phases[(i + d) % m] - phases[i])) <= eps and
+                              (not r2 or abs(vels[(i + d) % m] - vels[i]) <= eps * max(1.0, abs(vels[i])))
                               for i in range(m)):
             return d
     return m
@@ -657,6 +859,24 @@ def _as_start(start) -> Start:
     return Start(phase=check_finite("start", start))
 
 
+def periodic_to_rounding(phases, cycles, max_impacts: int, vels=None) -> bool:
+    """Do the recorded impacts repeat after some m <= ``max_impacts`` impacts to :data:`SETTLED_TOL`?
+
+    ``cycles`` (the impacts' plate cycles) must then also advance by a constant
+    number per m impacts; ``vels`` (w⁻), when given, must repeat too.  Used to cut
+    transients short: a state periodic to rounding is where a longer transient
+    would end as well.
+    """
+    N = len(phases)
+    for m in range(1, min(max_impacts, N // 2) + 1):
+        if all(abs(_wrap(phases[i + m] - phases[i])) <= SETTLED_TOL for i in range(N - m)) and \
+                len({int(cycles[i + m] - cycles[i]) for i in range(N - m)}) == 1 and \
+                (vels is None or all(abs(vels[i + m] - vels[i]) <= SETTLED_TOL * max(1.0, abs(vels[i]))
+                                     for i in range(N - m))):
+            return True
+    return False
+
+
 def find_orbit(gamma: float, *, max_period: int | None = None, transient: int = TRANSIENT,
                tol: float = ORBIT_TOL, start=None, engine=None, impact_law=None,
                period_limit: int | None = None, effects=None) -> PeriodicOrbit:
@@ -666,34 +886,31 @@ def find_orbit(gamma: float, *, max_period: int | None = None, transient: int = 
 
     1. run the engine for ``transient`` impacts (or only one of the shorter
        :data:`SETTLE_TRANSIENTS` if the recorded motion is then already periodic
-       to :data:`SETTLED_TOL`: the longer transient could change nothing), then record
-       ``2·(max_period + 1) + 16`` more (each take-off window holds at most one
-       departure, so a period of n cycles has at most n impacts);
-    2. for every m (impacts per period) whose last recorded phases recur after m
-       impacts to within :data:`CANDIDATE_TOL` with a constant number
-       n <= max_period of cycles, in increasing m: Newton on ``P^m(φ) - φ`` from
-       the last recorded impact (at most :data:`CANDIDATE_NEWTON_ITER`
-       iterations); a hit of shorter minimal period is reduced to it, and
-       multiples of a failed m that recur no better are skipped;
+       to :data:`SETTLED_TOL`), then record ``2·(max_period + 1) + 16`` more map
+       states (impacts; the exact hops inside a chatter are not map states);
+    2. for every m (steps per period) whose last recorded states recur after m
+       steps to within :data:`CANDIDATE_TOL` with a constant number n <=
+       max_period of cycles, in increasing m: Newton on ``P^m(x) - x`` from the
+       last recorded state (at most :data:`CANDIDATE_NEWTON_ITER` iterations); a
+       hit of shorter minimal period is reduced to it, and multiples of a failed
+       m that recur no better are skipped;
     3. accept the first orbit that (a) has residual <= ``tol``, (b) is attracting,
-       |λ| <= 1 + :data:`MARGINAL_TOL`, and (c) is where the iterates go: the last
-       recorded impacts lie within :data:`DETECT_TOL` of it, or all recorded
-       impacts lie within :data:`APPROACH_TOL` and their distance shrinks.
-
-    Near a bifurcation (|λ| -> 1) the iterates approach slowly (algebraically at
-    the bifurcation itself); (c) still accepts the orbit, Newton returns it to
-    full precision, and status ``"marginal"`` flags |λ| within MARGINAL_TOL of 1.
-    Just past a flip the accepted orbit can be the marginally unstable parent
-    (λ slightly below -1): its period-doubled orbit is then solved for and
-    reported instead.  Chaotic motion, or a period > ``max_period`` (long-period
-    windows, intermittency below a fold), never yields a short period: an
-    unstable orbit found by Newton is rejected by (b), a ghost by (a) or (c);
-    the result is ``converged=False`` with status ``"not-converged"`` and a
-    message listing what was rejected.
-
+       spectral radius <= 1 + :data:`MARGINAL_TOL`, and (c) is where the iterates
+       go: the last recorded impacts lie within :data:`DETECT_TOL` of it, or all
+       lie within :data:`APPROACH_TOL` and their distance shrinks;
     4. if nothing was accepted, the period bound is doubled (fresh run with a
        longer record) up to ``period_limit``; the message says which bound ended
        the search.
+
+    Near a bifurcation the iterates approach slowly; (c) still accepts the orbit,
+    Newton returns it to full precision, and status ``"marginal"`` flags a
+    multiplier within MARGINAL_TOL of the unit circle.  Just past a flip the
+    accepted orbit can be the marginally unstable parent: its period-doubled orbit
+    is then solved for and reported instead.  Chaotic motion or a longer period
+    gives ``converged=False`` with status ``"not-converged"`` and a message listing
+    what was rejected.  The answer is the attractor reached from ``start``: other
+    starts can reach others (the message says so; ``dynsys.attractors`` makes
+    the census).
 
     Parameters
     ----------
@@ -705,46 +922,29 @@ def find_orbit(gamma: float, *, max_period: int | None = None, transient: int = 
     period_limit : int, optional
         Largest bound reached by doubling ``max_period``; default
         :data:`MAX_PERIOD_LIMIT` (128) when ``max_period`` is not given, else
-        ``max_period`` itself (an explicit bound is kept: no doubling).
+        ``max_period`` itself.
     transient : int, default :data:`TRANSIENT` (3000)
         Impacts discarded before detection.
     tol : float, default :data:`ORBIT_TOL` (1e-11)
-        Residual accepted for the refined orbit, rad.
+        Residual accepted for the refined orbit (rad; g/ω).
     start : float or Start, optional
         Initial phase (ball at rest on the plate) or a :class:`dynsys.Start`;
         default at rest at phase 0.
     engine : str or Engine, optional
         Engine of the transient run *and* of the Newton refinement and
-        multipliers (default: the kernel for the paper's model); the orbit records it.
+        multipliers (default: the kernel unless the model has drag); the orbit records it.
     impact_law : ImpactLaw, optional
-        Default: the paper's completely inelastic impact.
+        Default: the engine's; ``ImpactLaw(r)`` is the same model as ``Effects(restitution=r)``.
     effects : Effects, optional
         The model's effects (default: the paper's).  Restitution r > 0 makes the
-        map 2-D: the search is :func:`dynsys.orbits.restitution.find_orbit_r`
-        (its result carries both multipliers and marks chattering); with drag as
-        well its steps and Jacobians are heyoka's (``HeyokaEngine.map_step``).
-        Drag has no closed form: the engine is heyoka built with the drag term.
+        map 2-D (both multipliers nontrivial, chattering steps ``C``); drag has no
+        closed form: the engine is heyoka built with the drag term.
 
     Returns
     -------
     PeriodicOrbit
-        (:class:`dynsys.orbits.restitution.RestitutionOrbit` for r > 0.)
     """
     gamma = check_gamma("gamma", gamma)
-    if effects is not None and not effects.is_paper:
-        if effects.restitution > 0.0:
-            from dynsys.orbits.restitution import find_orbit_r
-
-            kw = {} if transient == TRANSIENT else {"transient": transient}
-            if effects.drag is not None:
-                # no closed form: the 2-D map's steps and Jacobians are heyoka's (map_step, r > 0)
-                eng = resolve_engine("heyoka" if engine is None else engine, effects)
-                orb = find_orbit_r(gamma, effects.restitution, max_period=max_period or MAX_PERIOD_R,
-                                   start=_as_start(start), tol=tol, engine=eng, **kw)
-                return dataclasses.replace(orb, engine=eng.name)
-            return find_orbit_r(gamma, effects.restitution, max_period=max_period or MAX_PERIOD_R, start=start,
-                                tol=tol, **kw)
-        engine = resolve_engine("heyoka" if engine is None else engine, effects)
     if period_limit is None:
         period_limit = MAX_PERIOD_LIMIT if max_period is None else max_period
     max_period = MAX_PERIOD if max_period is None else check_positive_int("max_period", max_period)
@@ -752,12 +952,11 @@ def find_orbit(gamma: float, *, max_period: int | None = None, transient: int = 
     transient = check_nonnegative_int("transient", transient)
     tol = check_positive("tol", tol)
     st = _as_start(start)
-    eng, f = mapper(engine, impact_law)
-    law = None if impact_law is None else impact_law_for(impact_law)
+    mp = mapper(engine, impact_law, effects)
     cap = max_period
     while True:  # bounded: the cap doubles up to period_limit
-        orb = _find_within(eng, f, law, gamma, cap, transient, tol, st)
-        if orb.converged or orb.status == OrbitStatus.RUN_FAILED:
+        orb = _find_within(mp, gamma, cap, transient, tol, st)
+        if orb.converged or orb.status == Status.RUN_FAILED:
             if cap > max_period:
                 orb = dataclasses.replace(orb, message=orb.message + f"; found after raising the period bound "
                                                                      f"from {max_period} to {cap} plate cycles")
@@ -769,114 +968,100 @@ def find_orbit(gamma: float, *, max_period: int | None = None, transient: int = 
         cap = min(2 * cap, period_limit)
 
 
-SETTLE_TRANSIENTS: tuple[int, ...] = (64, 512)
-"""Shorter transients tried first by :func:`find_orbit` (impacts): if the motion
-recorded after one is periodic to :data:`SETTLED_TOL`, the full transient is not
-run (|λ| = 0.9 settles to 1e-13 within ~300 impacts, a sticking orbit at once)."""
-
-SETTLED_TOL: float = 1e-13
-"""Recurrence (rad) below which recorded impacts count as periodic to rounding."""
+def _last_state(res):
+    """The last recorded impact of a run as a map state (phase rad, w⁻ g/ω)."""
+    rec = res.impacts
+    return float(rec.phase[-1]), float(rec.v_rel[-1])
 
 
-def _run(eng, law, gamma, n, transient, st):
-    kw = {} if law is None else {"impact_law": law}
-    return eng.run(gamma, n_impacts=n, transient=transient, start=st, **kw)
+def _start_note(st: Start) -> str:
+    if st.on_plate:
+        return f"from rest on the plate at phase {st.phase:g} rad"
+    return f"from the start (phase {st.phase:g} rad, gap {st.height:g} g/ω², velocity {st.velocity:g} g/ω)"
 
 
-def periodic_to_rounding(phases, cycles, max_impacts: int) -> bool:
-    """Do the recorded impacts repeat after some m <= ``max_impacts`` impacts to :data:`SETTLED_TOL`?
-
-    ``cycles`` (the impacts' plate cycles) must then also advance by a constant
-    number per m impacts.  Used to cut transients short: a state periodic to
-    rounding is where a longer transient would end as well.
-    """
-    N = len(phases)
-    for m in range(1, min(max_impacts, N // 2) + 1):
-        if all(abs(_wrap(phases[i + m] - phases[i])) <= SETTLED_TOL for i in range(N - m)) and \
-                len({int(cycles[i + m] - cycles[i]) for i in range(N - m)}) == 1:
-            return True
-    return False
+def _record(mp: Map, gamma, transient, st, n_rec):
+    """(run, MapSteps of n_rec map states after ``transient`` impacts of the run from ``st``)."""
+    res = mp.run(gamma, 1, transient, st)
+    if not res.ok or len(res.impacts) == 0:
+        return res, None
+    x = _last_state(res)
+    return res, mp.steps(x[0], x[1], gamma, n_rec, jacobians=False)
 
 
-def _find_within(eng, f, law, gamma, max_period, transient, tol, st) -> PeriodicOrbit:
+def _find_within(mp: Map, gamma, max_period, transient, tol, st) -> PeriodicOrbit:
     """Steps 1-3 of :func:`find_orbit` with one period bound."""
-    engine = eng.name
     n_rec = 2 * (max_period + 1) + _RECORD_EXTRA
-    res = None
+    r2 = mp.restitution > 0.0
+    res = ms = None
     for short in SETTLE_TRANSIENTS:
         if short >= transient:
             break
-        r = _run(eng, law, gamma, n_rec, short, st)
-        if not r.ok:
+        res_s, ms_s = _record(mp, gamma, short, st, n_rec)
+        if ms_s is None or not ms_s.ok:
             break
-        if periodic_to_rounding(r.impacts.phase, r.impacts.cycle, max_period):
-            res, transient = r, short
+        if periodic_to_rounding(ms_s.phase, np.cumsum(ms_s.cycles), max_period,
+                                ms_s.relative_velocity if r2 else None):
+            res, ms, transient = res_s, ms_s, short
             break
-    if res is None:
-        res = _run(eng, law, gamma, n_rec, transient, st)
+    if ms is None:
+        res, ms = _record(mp, gamma, transient, st, n_rec)
     fallback = ""
-    fallback_name = default_engine_name()
-    if not res.ok and engine != fallback_name:
+    fallback_name = default_engine_name(mp.effects)
+    failed_run = ms is None or not ms.ok
+    if failed_run and mp.name != fallback_name:
         # an integrating engine can miss landings whose gap stays below its absolute
         # tolerance (heyoka at Γ -> 1⁺, flights ~1e-4 rad); the default (closed-form)
-        # engine brackets every landing.  The whole search is then that engine's,
-        # and the result says so.
-        fallback = f"{engine} run failed ({res.message}); the search was repeated with the {fallback_name} engine; "
-        eng, f = mapper(fallback_name, law)
-        engine = eng.name
-        res = _run(eng, law, gamma, n_rec, transient, st)
-    if not res.ok:
-        return PeriodicOrbit(gamma=gamma, converged=False, status=OrbitStatus.RUN_FAILED,
-                             message=f"{fallback}engine run failed: {res.message}", engine=engine)
-    rec = res.impacts
-    ph = rec.phase
-    cyc = rec.cycle
+        # engine brackets every landing.  The whole search is then that engine's.
+        why = res.message if ms is None else ms.message
+        fallback = f"{mp.name} run failed ({why}); the search was repeated with the {fallback_name} engine; "
+        mp = mapper(fallback_name, mp.law if mp._kw else None, mp.effects)
+        res, ms = _record(mp, gamma, transient, st, n_rec)
+    if ms is None or not ms.ok:
+        why = res.message if ms is None else ms.message
+        return _failed(mp, gamma, Status.RUN_FAILED, f"{fallback}engine run failed: {why}")
+    ph, ww, cyc = ms.phase, ms.relative_velocity, np.cumsum(ms.cycles)
     N = len(ph)
     rejected = []
     tried = set()
     failed = {}  # m -> recurrence distance of candidates whose Newton failed
     for m in range(1, max_period + 1):
-        # compare the last block of phases with the block m impacts earlier
         span = min(N - m, max(2 * m, 8))
         if span <= 0:
             break
         i0 = N - m - span
         d = max(abs(_wrap(ph[i + m] - ph[i])) for i in range(i0, N - m))
+        if r2:
+            d = max(d, max(abs(ww[i + m] - ww[i]) / max(1.0, abs(ww[i])) for i in range(i0, N - m)))
         ncyc = {int(cyc[i + m] - cyc[i]) for i in range(i0, N - m)}
         if d > CANDIDATE_TOL or len(ncyc) != 1:
             continue
-        # a multiple of a failed candidate that recurs no better is the same
-        # ghost (e.g. the slow passage near a fold): do not chase it again
+        # a multiple of a failed candidate that recurs no better is the same ghost
         if any(m % f == 0 and d >= 0.5 * df for f, df in failed.items()):
             continue
         n = ncyc.pop()
         if n > max_period:
             break
-        phi0 = float(ph[-1])
-        # candidates are close to their orbit: a Newton that needs more than
-        # CANDIDATE_NEWTON_ITER steps is chasing a ghost (e.g. near a fold)
-        _, steps, resid, _, msg = _newton(f, gamma, phi0, m, tol, CANDIDATE_NEWTON_ITER)
-        if steps is None or msg or not resid <= tol:
+        x0 = (float(ph[-1]), float(ww[-1]))
+        x, ms, resid, _, msg = _newton(mp, gamma, x0, m, tol, CANDIDATE_NEWTON_ITER)
+        if ms is None or msg or not resid <= tol:
             rejected.append(f"m={m}: {msg or f'residual {resid:.2g}'}")
             failed[m] = d
             continue
-        # Newton may land on an orbit of shorter minimal period (e.g. a slowly
-        # approached period-1 orbit seen as period 2 near a flip): use that one
-        mp = _minimal_period(steps[-1].phase, steps, tol)
-        m_eff = mp
-        n_eff = sum(st.cycles for st in steps[:mp])
+        # Newton may land on an orbit of shorter minimal period: use that one
+        m_eff = _minimal_period(x, ms, tol, r2)
+        n_eff = int(sum(ms.cycles[:m_eff]))
         if (m_eff, n_eff) in tried:
             continue
         tried.add((m_eff, n_eff))
-        orb = _solve(f, engine, gamma, phi0, n_eff, m_eff, tol)
+        orb = _solve(mp, gamma, x0, n_eff, m_eff, tol)
         if not orb.converged:
             rejected.append(f"m={m_eff}: {orb.message}")
             continue
-        lam = abs(orb.multipliers[-1])
-        if lam > 1.0 + MARGINAL_TOL:
-            rejected.append(f"{orb.signature} unstable (|λ| = {lam:.4g})")
+        rho = orb.spectral_radius
+        if rho > 1.0 + MARGINAL_TOL:
+            rejected.append(f"{orb.signature} unstable (spectral radius {rho:.4g})")
             continue
-        # (d) the iterates are at the orbit, or demonstrably approaching it
         dist = np.array([min(abs(_wrap(p - q)) for q in orb.phases) for p in ph])
         last = float(dist[-m_eff:].max())
         first = float(dist[:m_eff].max())
@@ -884,55 +1069,52 @@ def _find_within(eng, f, law, gamma, max_period, transient, tol, st) -> Periodic
             note = f"iterates within {last:.2g} rad"
         elif dist.max() <= APPROACH_TOL and last < first:
             note = (f"iterates still {last:.2g} rad away but approaching (from {first:.2g} over {N} impacts; "
-                    f"slow convergence, |λ| = {lam:.6f})")
+                    f"slow convergence, spectral radius {rho:.6f})")
         else:
             rejected.append(f"{orb.signature}: iterates {last:.2g} rad away and not approaching")
             continue
         if orb.multiplier < -1.0 and 2 * n_eff <= max_period:
-            # just past a flip (|λ| - 1 <= MARGINAL_TOL): the attractor is the
-            # period-doubled orbit of width ~sqrt(Γ - Γ_flip), which the
-            # iterates cannot yet resolve from the marginal fixed point
-            doubled = _doubled_orbit(f, engine, gamma, orb, n_eff, m_eff, tol)
+            doubled = _doubled_orbit(mp, gamma, orb, n_eff, m_eff, tol)
             if doubled is not None:
                 orb = doubled
-                note += "; the period-m orbit is marginally unstable (λ < -1): its period-doubled orbit is reported"
-        msg = f"{fallback}attracting orbit after {transient} transient impacts; {orb.message}; {note}"
-        if orb.status != OrbitStatus.CONVERGED:
-            msg += "; " + orb.message.split("; ")[-1]
-        return dataclasses.replace(orb, message=msg, engine=engine)
+                note += "; the period-m orbit is marginally unstable (μ < -1): its period-doubled orbit is reported"
+        msg = (f"{fallback}attracting orbit reached {_start_note(st)} after {transient} transient impacts "
+               f"(other starts can reach other attractors); {orb.message}; {note}")
+        return dataclasses.replace(orb, message=msg)
     why = "; ".join(rejected[:4])
-    return PeriodicOrbit(gamma=gamma, converged=False, status=OrbitStatus.NOT_CONVERGED,
-                         message=f"{fallback}not converged: chaotic or period > {max_period} plate cycles "
-                                 f"(after {transient} transient impacts)" + (f"; rejected: {why}" if why else ""),
-                         engine=engine)
+    return _failed(mp, gamma, Status.NOT_CONVERGED,
+                   f"{fallback}not converged {_start_note(st)}: chaotic or period > {max_period} plate cycles "
+                   f"(after {transient} transient impacts)" + (f"; rejected: {why}" if why else ""))
 
 
-def _doubled_orbit(f, engine, gamma, orb, n, m, tol):
-    """The stable period-2m orbit next to a marginally unstable (λ < -1) period-m orbit, or None."""
+def _doubled_orbit(mp: Map, gamma, orb, n, m, tol):
+    """The stable period-2m orbit next to a marginally unstable (μ < -1) period-m orbit, or None."""
+    x = orb.state
     for off in (1e-4, 1e-3, 1e-2):
         for sgn in (1.0, -1.0):
-            d = _solve(f, engine, gamma, float(orb.phases[0]) + sgn * off, 2 * n, 2 * m, tol)
-            if d.converged and abs(d.multipliers[-1]) <= 1.0 + MARGINAL_TOL:
+            d = _solve(mp, gamma, (x[0] + sgn * off, x[1]), 2 * n, 2 * m, tol)
+            if d.converged and d.spectral_radius <= 1.0 + MARGINAL_TOL:
                 return d
     return None
 
 
-def continue_orbit(orbit: PeriodicOrbit, gammas, *, tol: float = ORBIT_TOL, engine=None,
-                   impact_law=None) -> list[PeriodicOrbit]:
-    """Follow an orbit family in Γ by natural-parameter continuation.
+def follow_orbit(orbit: PeriodicOrbit, gammas, *, tol: float = ORBIT_TOL, engine=None,
+                 impact_law=None) -> list[PeriodicOrbit]:
+    """Follow an orbit family in Γ by natural-parameter continuation (no folds: see
+    :func:`dynsys.orbits.continuation.continue_orbit` for pseudo-arclength branches).
 
-    Each solve starts from the previous solution's first phase (same period and
-    number of impacts).  Stops at the first Γ where Newton fails or the
-    collision pattern changes (a sticking/instantaneous switch is a bifurcation
-    of the family); the list holds the orbits solved up to there.
+    Each solve starts from the previous solution's first impact (same period and
+    number of steps).  Stops at the first Γ where Newton fails or the step
+    pattern changes; the list holds the orbits solved up to there.
     """
     if not isinstance(orbit, PeriodicOrbit) or not orbit.converged:
         raise ParameterError("orbit", orbit, "must be a converged PeriodicOrbit")
+    mp = mapper(engine if engine is not None else orbit.engine, impact_law, orbit.effects)
     out = []
     prev = orbit
     for g in gammas:
-        nxt = solve_orbit(g, float(prev.phases[0]), prev.period, prev.impacts_per_period, tol=tol,
-                          engine=engine if engine is not None else orbit.engine, impact_law=impact_law)
+        g = check_gamma("gammas", g)
+        nxt = _solve(mp, g, prev.state, prev.period, prev.impacts_per_period, tol)
         if not nxt.converged or nxt.pattern != prev.pattern:
             break
         out.append(nxt)
@@ -940,109 +1122,26 @@ def continue_orbit(orbit: PeriodicOrbit, gammas, *, tol: float = ORBIT_TOL, engi
     return out
 
 
-# -----------------------------------------------------------------------------
-# closed forms (test oracles; derivations in docs/orbits.md)
-# -----------------------------------------------------------------------------
+continue_orbit = follow_orbit  # the name before pseudo-arclength continuation (dynsys.continue_orbit)
 
 
 def orbit_conditioning(orbit: PeriodicOrbit, *, engine=None) -> float:
     """How much a landing's error can grow within one period of ``orbit`` (dimensionless).
 
-    The largest product of |dφ'/dφ| (:func:`impact_map` derivatives, rad/rad) over
-    consecutive impacts of the period since the last stick; a stick resets it (the
-    take-off phase tau_s does not depend on the landing).  Two double-precision
-    engines can agree on the orbit's phases only to about this times a few ulp of a
-    landing time (``docs/orbits.md``, ``studies/orbit_agreement.py``).  1 for an orbit
-    whose every impact sticks.
+    The largest product of |dφ'/dφ| (rad/rad) over consecutive steps of the period
+    since the last step that ends at rest (it resets the product: the take-off
+    phase tau_s does not depend on the landing).  Two double-precision engines can
+    agree on the orbit's phases only to about this times a few ulp of a landing
+    time (``docs/orbits.md``).  1 for an orbit whose every step sticks.
     """
+    mp = mapper(engine if engine is not None else orbit.engine, None, orbit.effects)
     prod, best = 1.0, 1.0
     # twice round: a run of instantaneous impacts may wrap past the period's end
-    for p in list(orbit.phases) * 2:
-        st = impact_map(float(p), orbit.gamma, engine=engine)
+    for p, w in list(zip(orbit.phases, orbit.relative_velocities)) * 2:
+        st = mp.step(float(p), float(w), orbit.gamma)
         prod = 1.0 if st.stuck else prod * abs(st.derivative)
         best = max(best, prod)
     return best
 
 
-def flight_locked_orbit(gamma: float, n: int = 1) -> dict:
-    """Closed form of the flight-locked period-n orbit (one instantaneous impact per n cycles).
-
-    The flight lasts exactly 2πn: ``Γ cos φ* = nπ``, ``w⁻ = -2nπ`` and
-    ``λ = 1 - sqrt(Γ² - n²π²)``; it exists for Γ >= Γ_cn = sqrt(n²π² + 1).
-
-    Returns
-    -------
-    dict
-        ``phase`` (rad), ``relative_velocity`` (g/ω), ``multiplier``.
-    """
-    gamma = check_gamma("gamma", gamma)
-    n = check_positive_int("n", n)
-    c = n * math.pi
-    if gamma * gamma < c * c + 1.0:
-        raise ParameterError("gamma", gamma, f"the flight-locked period-{n} orbit needs Γ >= sqrt(n²π²+1)")
-    return {"phase": math.acos(c / gamma), "relative_velocity": -2.0 * c,
-            "multiplier": 1.0 - math.sqrt(gamma * gamma - c * c)}
-
-
-def flip_branch(delta: float, n: int = 1) -> dict:
-    """Closed form (parametrised by δ) of the period-2n orbit born at the flip of the flight-locked period-n orbit.
-
-    Two instantaneous impacts at ``φ̄ ∓ δ/2`` with flights ``L + δ`` and
-    ``L - δ`` (``L = 2πn``).  Because ``sin(φ + L ± δ) = sin(φ ± δ)``, the two
-    landing conditions h = 0 (Eq. (3)/(10)) are linear in ``c = Γ cos φ̄`` and
-    ``s = Γ sin φ̄`` for fixed δ::
-
-        2L cos(δ/2) c + 2δ sin(δ/2) s = L² + δ²
-        (2δ cos(δ/2) - 4 sin(δ/2)) c + 2L sin(δ/2) s = 2Lδ
-
-    so Γ = sqrt(c² + s²) and φ̄ = atan2(s, c).  As δ -> 0, c -> nπ, s -> 2 and
-    Γ -> sqrt(n²π² + 4), the flip point.  The multiplier is the product of the two
-    map derivatives Δ(1 - Γ sin φ)/(-w⁻).  Valid (as an orbit of the dynamics)
-    while both landings stay inside the take-off window and are first landings;
-    the lower landing reaches the take-off phase at the onset of sticking, where
-    the multiplier passes through 0.
-
-    Parameters
-    ----------
-    delta : float
-        Half the difference of the two flight times, rad (δ != 0).
-    n : int, default 1
-        Band: the parent orbit has one impact every n plate cycles.
-
-    Returns
-    -------
-    dict
-        ``gamma``, ``phases`` (φ̄ - δ/2, φ̄ + δ/2; rad), ``flights`` (L + δ from
-        the first, L - δ from the second; rad), ``relative_velocities`` (landing
-        w⁻ at the two impacts, same order as ``phases``; g/ω), ``multiplier``,
-        ``excess_low`` (Γ sin(φ̄ - δ/2) - 1: zero at the onset of sticking).
-    """
-    delta = check_finite("delta", delta)
-    n = check_positive_int("n", n)
-    if delta == 0.0:
-        raise ParameterError("delta", delta, "must be != 0 (δ = 0 is the flip point itself)")
-    L = TWO_PI * n
-    ch, sh = math.cos(0.5 * delta), math.sin(0.5 * delta)
-    a11, a12, b1 = 2 * L * ch, 2 * delta * sh, L * L + delta * delta
-    # 2δ cos(δ/2) - 4 sin(δ/2) = -4 (sin x - x cos x), x = δ/2, is O(δ³): series for small δ
-    x = 0.5 * delta
-    if abs(x) < 0.1:
-        # sin x - x cos x = x³/3 - x⁵/30 + x⁷/840 - x⁹/45360 + x¹¹/3991680
-        x2 = x * x
-        smc = x * x2 * (1 / 3 - x2 * (1 / 30 - x2 * (1 / 840 - x2 * (1 / 45360 - x2 / 3991680))))
-    else:
-        smc = math.sin(x) - x * math.cos(x)
-    a21, a22, b2 = -4.0 * smc, 2 * L * sh, 2 * L * delta
-    det = a11 * a22 - a12 * a21
-    c = (b1 * a22 - a12 * b2) / det
-    s = (a11 * b2 - a21 * b1) / det
-    gamma = math.hypot(c, s)
-    phib = math.atan2(s, c)
-    p1, p2 = phib - 0.5 * delta, phib + 0.5 * delta
-    d1, d2 = L + delta, L - delta
-    w1 = gamma * math.cos(p1) - d1 - gamma * math.cos(p2)  # landing at p2 after flight d1
-    w2 = gamma * math.cos(p2) - d2 - gamma * math.cos(p1)  # landing at p1 after flight d2
-    a1 = d1 * (1 - gamma * math.sin(p1)) / (-w1)
-    a2 = d2 * (1 - gamma * math.sin(p2)) / (-w2)
-    return {"gamma": gamma, "phases": (p1, p2), "flights": (d1, d2), "relative_velocities": (w2, w1),
-            "multiplier": a1 * a2, "excess_low": s * ch - c * sh - 1.0}
+_ = ImpactLaw  # the type of impact_law arguments (documented above)

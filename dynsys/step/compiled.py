@@ -47,8 +47,11 @@ import numpy as np
 
 from dynsys.model.hybrid import departs_immediately, next_takeoff_split, reduce_phase, takeoff_phase
 from dynsys.step.flight import NO_LANDING, land_core
+from dynsys.step.kernel import compose_core, lanes_core, run_core, step_core
 
-__all__ = ["available", "jit", "compile_kernel", "lane_loop", "land_lanes", "run_lanes_compiled", "landings"]
+__all__ = ["available", "jit", "compile_kernel", "lane_loop", "land_lanes", "run_lanes_compiled", "landings",
+           "ENTRY_POINTS", "outputs_compose", "outputs_run", "JIT_ENV",
+           "JIT_WORK_THRESHOLD", "jit_policy", "kernels", "compile_entries"]
 
 _LOCK = threading.Lock()
 _JITTED: dict = {}
@@ -263,6 +266,138 @@ def land_lanes(gamma, phase, tau_s, s_out, w_out, failed):
             w_out[i] = math.nan
             n_failed += 1
     return n_failed
+
+
+# -----------------------------------------------------------------------------
+# the analysis step's entry points (one definition: dynsys.step.kernel's cores)
+# -----------------------------------------------------------------------------
+
+
+ENTRY_POINTS: tuple = (step_core, compose_core, run_core, lanes_core)
+"""The functions :func:`kernels` serves compiled (or as Python, the same source): the cores of
+:mod:`dynsys.step.kernel` with the paper's window rule."""
+
+JIT_ENV: str = "DYNSYS_JIT"
+"""Environment variable choosing when the analysis step runs compiled: ``"auto"``
+(default), ``"always"`` or ``"never"``."""
+
+JIT_WORK_THRESHOLD: int = 20_000
+"""Map steps after which ``"auto"`` switches a process to the compiled step.
+
+Starting numba in a fresh process costs ~0.3 s (import) plus ~0.45 s (its first
+cached function loads the compiler's registries; measured on the 2-core machine,
+``docs/performance.md``); the Python step costs ~13 µs.  Below ~20 000 steps
+(~0.25 s of Python) a job finishes sooner uncompiled, so ``"auto"`` compiles when a
+job announces at least this much work, or once the process has done this much
+on the Python path, or when the compiled step is already loaded.  The numbers do
+not depend on the choice: the compiled step is the same source with the same
+floating-point operations (fastmath off), bit for bit
+(``tests/test_compiled_step.py``)."""
+
+_PY_WORK = [0]
+
+
+class _Kernels:
+    """The entry points in one form: ``compiled`` True (numba) or False (the Python source)."""
+
+    __slots__ = ("compiled", "map_step", "compose", "run", "lanes")
+
+    def __init__(self, compiled, fns):
+        self.compiled = compiled
+        self.map_step, self.compose, self.run, self.lanes = fns
+
+
+_PYTHON = _Kernels(False, ENTRY_POINTS)
+
+
+def jit_policy() -> str:
+    """The value of :data:`JIT_ENV` (``"auto"`` when unset); a bad value is an error naming it."""
+    import os
+
+    from dynsys._validate import ParameterError
+
+    v = os.environ.get(JIT_ENV, "auto").strip().lower() or "auto"
+    if v not in ("auto", "always", "never"):
+        raise ParameterError(JIT_ENV, v, "must be 'auto', 'always' or 'never'")
+    return v
+
+
+def kernels(work: int = 0) -> _Kernels:
+    """The analysis step's entry points, compiled or Python (:data:`JIT_WORK_THRESHOLD`).
+
+    Parameters
+    ----------
+    work : int
+        Map steps the caller is about to take (an estimate): a large job compiles
+        (or loads numba's cache) now.
+
+    Returns
+    -------
+    object
+        ``.map_step``, ``.compose``, ``.run``, ``.lanes`` (:data:`ENTRY_POINTS`)
+        and ``.compiled``.
+    """
+    hit = _KERNEL.get("entries")
+    if hit is not None:
+        return hit
+    policy = jit_policy()
+    if policy == "never" or not available():
+        _PY_WORK[0] += work
+        return _PYTHON
+    if policy == "auto" and work < JIT_WORK_THRESHOLD and _PY_WORK[0] < JIT_WORK_THRESHOLD:
+        _PY_WORK[0] += max(work, 1)
+        return _PYTHON
+    compile_entries()
+    return _KERNEL["entries"]
+
+
+def compile_entries() -> dict:
+    """Compile (or load from numba's cache) the analysis entry points once per process; their costs (s)."""
+    with _LOCK:
+        if "entries" in _KERNEL:
+            return {"import_s": 0.0, "compile_s": 0.0, "cached": True}
+    t0 = time.perf_counter()
+    import numba  # noqa: F401  (timed apart from the compilation)
+
+    t1 = time.perf_counter()
+    fns = tuple(jit(f) for f in ENTRY_POINTS)
+    _warm(fns)
+    t2 = time.perf_counter()
+    with _LOCK:
+        _KERNEL["entries"] = _Kernels(True, fns)
+    _COSTS.update(import_s=t1 - t0, compile_s=t2 - t1)
+    return {"import_s": t1 - t0, "compile_s": t2 - t1, "cached": False}
+
+
+_COSTS: dict = {}
+
+
+def _warm(fns):
+    """First calls on tiny problems: numba compiles (or loads from its cache) every entry now."""
+    map_step, compose, run, lanes = fns
+    e = np.empty(0)
+    ts = takeoff_phase(2.0)
+    map_step(0.5, -1.0, 2.0, ts, 0.5, 1e-12, 10, e)
+    o = outputs_compose(1)
+    compose(0.5, -1.0, 2.0, ts, 0.5, 1e-12, 10, 1, e, *o)
+    r = outputs_run((1,))
+    run(2.0, ts, 0.5, 1e-12, 10, 0.0, 0, 0.0, 0.0, True, False, 0, 10.0, *r)
+    r2 = outputs_run((1, 1))
+    lanes(np.array([2.0]), 0.5, 1e-12, 10, 0.0, 0, 0.0, 0.0, True, False, 0, 10.0, *r2,
+          np.zeros(1, dtype=np.int64), np.zeros(1, dtype=np.int64), np.zeros(1))
+
+
+def outputs_compose(m: int, jacobian: bool = True):
+    """The output arrays of :func:`dynsys.step.kernel.compose_core` for m steps."""
+    return (np.empty(m), np.empty(m), np.empty(m, dtype=np.int64), np.empty(m), np.empty(m, dtype=np.int64),
+            np.empty(m, dtype=np.int64), np.empty(m), np.empty(m), np.empty(m, dtype=np.bool_),
+            np.empty((m if jacobian else 0, 8)))
+
+
+def outputs_run(shape):
+    """The output arrays of :func:`dynsys.step.kernel.run_core` (shape (n,)) or lanes_core (shape (lanes, n))."""
+    return (np.empty(shape), np.empty(shape, dtype=np.int64), np.empty(shape), np.empty(shape, dtype=np.int64),
+            np.empty(shape), np.empty(shape), np.empty(shape), np.empty(shape + (4,)))
 
 
 def compile_kernel() -> dict:

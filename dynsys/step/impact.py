@@ -12,7 +12,9 @@ Every layer receives the law (engines, maps, itineraries, locators, sweeps,
 energy) through this one object, so swapping it changes all of them.  The
 default :data:`INELASTIC` is the paper's.  With r > 0 the ball bounces
 (``w⁺ > 0``); the chattering sequence that follows, and its end in a stick, is
-handled where restitution is studied (``dynsys.orbits.restitution``).
+handled by the chatter rule of :mod:`dynsys.model.chatter`, inside every engine's step.
+A subclass may replace the window rule (:meth:`ImpactLaw.departs`); every engine
+then consults it (the kernel on its Python form).
 """
 
 from __future__ import annotations
@@ -71,8 +73,13 @@ class ImpactLaw:
         return near_s | (~near_e & inside)
 
     def __call__(self, phase: float, gamma: float, tau_s: float) -> Mode:
-        """The mode after an impact with w⁺ = 0 (the engines' callback form)."""
-        return Mode.DEPART if departs_immediately(phase, gamma, tau_s) else Mode.STUCK
+        """The mode after an impact with w⁺ = 0 (the engines' callback form; this law's :meth:`departs`)."""
+        return Mode.DEPART if self.departs(phase, gamma, tau_s) else Mode.STUCK
+
+    @property
+    def custom(self) -> bool:
+        """Does this law replace the paper's window rule with its own :meth:`departs`?"""
+        return type(self).departs is not ImpactLaw.departs
 
 
 INELASTIC = ImpactLaw()

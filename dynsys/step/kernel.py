@@ -1,21 +1,51 @@
-"""One impact-map step with its derivative (the scalar form of the step).
+"""One impact-map step with its derivatives: the one map for every closed-form effect.
 
-The state just after an impact is its phase φ and, with restitution, the landing
-velocity w⁻ it bounced from.  :func:`step` applies the impact law
-(:class:`dynsys.step.impact.ImpactLaw`), then the flight
-(:func:`dynsys.step.flight.land`), and returns the next impact.
+The state is the impact itself, ``x = (φ, w⁻)``: the phase (rad) at which the ball
+meets the plate and its landing relative velocity ``w⁻ = V⁻ - u`` (g/ω, <= 0).
+:func:`step_core` applies the impact law ``w⁺ = -r w⁻`` and the take-off window
+rule (:func:`dynsys.model.hybrid.departs_immediately`), the chatter rule
+(:mod:`dynsys.model.chatter`) and the closed-form flight
+(:func:`dynsys.step.flight.land_core`), and returns the next impact.  A step is
+one of (its letter in orbit patterns):
 
-Derivatives (implicit differentiation of the landing condition h(Δ; φ, w0) = 0,
-Eq. (3)/(10); w0 = w⁺ = -r w⁻ is the departure's relative velocity, w⁻' the
-next landing's, Δ the flight time)::
+* ``I`` — the ball leaves at ``φ`` with ``w0 = w⁺`` (inside the take-off window,
+  Γ sin φ > 1: the paper's *instantaneous* collision; or, for r > 0, a rebound whose
+  hops do not accumulate before the next take-off instant);
+* ``S`` — it sticks at once (``w⁺ = 0`` outside the window: r = 0, the paper's
+  sticking collision) and leaves at the next take-off instant tau_s, Eq. (1);
+* ``C`` — r > 0, outside the window: its hops accumulate before tau_s (a Zeno
+  sequence; the jump to the accumulation point is rigorous to
+  :data:`dynsys.model.chatter.CHATTER_TOL`), then it sticks and leaves at tau_s.
 
-    a = dφ'/dφ   = (w0 + Δ (Γ sin φ - 1)) / w⁻'       (= Δ (1 - Γ sin φ)/(-w⁻') for w0 = 0)
-    dw⁻'/dφ      = -Γ sin φ - (a - 1) + Γ sin φ' a
-    dφ'/dw⁻      = r Δ / w⁻'
-    dw⁻'/dw⁻     = -r (1 - (Γ sin φ' - 1) Δ / w⁻')
+The paper's completely inelastic map (r = 0) is the same map on the subspace
+where ``w⁺ = 0``: nothing depends on w⁻ there, so its second Jacobian column is 0.
 
-All four are 0 after a stick: the take-off phase tau_s does not depend on where
-the ball stuck.  Units: phases rad, velocities g/ω.
+Derivatives
+-----------
+Implicit differentiation of the landing condition ``h(Δ; φ0, w0, Γ) = 0``
+(Eqs. (3)/(10), gap form of :mod:`dynsys.step.flight`) for a flight from departure
+phase φ0 with relative velocity w0, flight time Δ, landing velocity w' (< 0),
+``a0 = Γ sin φ0 - 1`` and ``a1 = Γ sin(φ0 + Δ) - 1``::
+
+    ∂φ'/∂φ0 = (w0 + Δ a0)/w'                 ∂φ'/∂w0 = -Δ/w'
+    ∂φ'/∂Γ  = -(sin φ0 (1 - cos Δ) + cos φ0 (Δ - sin Δ))/w'
+    ∂w'/∂φ0 = Γ(sin φ' - sin φ0) + a1 (∂φ'/∂φ0 - 1)
+    ∂w'/∂w0 = 1 + a1 ∂φ'/∂w0                 ∂w'/∂Γ  = cos φ0 - cos φ' + a1 ∂φ'/∂Γ
+
+For an ``I`` step φ0 = φ and w0 = -r w⁻, so the Jacobian of (φ, w⁻) -> (φ', w⁻') is
+``[[∂φ'/∂φ0, -r ∂φ'/∂w0], [∂w'/∂φ0, -r ∂w'/∂w0]]`` (``det = r² w⁻/w⁻'``: Liouville on
+the section h = 0), and the derivative with respect to r is ``-w⁻ (∂φ'/∂w0,
+∂w'/∂w0)``.  ``S`` and ``C`` steps leave at tau_s whatever the input: their
+Jacobian is zero; their Γ-derivative follows tau_s(Γ) = arcsin(1/Γ)
+(``d tau_s/dΓ = -1/(Γ sqrt(Γ²-1))``, and ∂φ'/∂φ0 = 0 there since a0 = 0 = w0).
+Units: phases and times rad, velocities g/ω; derivatives in those units.
+
+Forms
+-----
+:func:`step_core`, :func:`compose_core` and :func:`run_core` are plain float
+arithmetic with bounded loops, so the same source runs as Python and compiled
+(:mod:`dynsys.step.compiled` jits it unchanged with numba); :func:`step` wraps
+the core into a :class:`MapStep`.
 """
 
 from __future__ import annotations
@@ -23,46 +53,107 @@ from __future__ import annotations
 import dataclasses
 import math
 
-from dynsys.model.hybrid import TWO_PI, excess_acceleration, next_takeoff_split, reduce_phase
-from dynsys.step.flight import land
+from dynsys._forms import rebind
+from dynsys.model.chatter import CHATTER_TOL, HOPS_BOUND, HOPS_CHATTER, HOPS_LEFT, MAX_CHATTER_IMPACTS, hops_core
+from dynsys.model.hybrid import TWO_PI, excess_acceleration, next_takeoff_split, reduce_phase, takeoff_phase
+from dynsys.model.hybrid import departs_immediately as departs
+from dynsys.step.flight import LANDED, NO_LANDING, land_core, s_minus_sin
 from dynsys.step.impact import INELASTIC
 
-__all__ = ["MapStep", "failed_step", "step", "step_raw", "derivatives"]
+__all__ = [
+    "KIND_I",
+    "KIND_S",
+    "KIND_C",
+    "KIND_HOP",
+    "KIND_LETTERS",
+    "STEP_OK",
+    "STEP_NO_LANDING",
+    "STEP_CHATTER_BOUND",
+    "STEP_HOP_FAILED",
+    "STEP_MESSAGES",
+    "MapStep",
+    "MapSteps",
+    "map_steps_record",
+    "steps_record",
+    "failed_step",
+    "flight_derivatives",
+    "step_core",
+    "compose_core",
+    "run_core",
+    "lanes_core",
+    "kernel_hops",
+    "kernel_hop",
+    "step",
+    "derivatives",
+    "pattern_of",
+]
+
+KIND_I: int = 0
+"""Step kind ``I``: leaves at the impact phase (instantaneous, or a rebound that does not chatter)."""
+KIND_S: int = 1
+"""Step kind ``S``: sticks at once (w⁺ = 0 outside the take-off window), leaves at tau_s."""
+KIND_C: int = 2
+"""Step kind ``C``: the rebound's hops accumulate (chatter), then it sticks and leaves at tau_s."""
+KIND_HOP: int = 3
+"""Impact kind in run records only: an exact hop inside a chatter (letter ``c``)."""
+KIND_LETTERS: str = "ISCc"
+"""Letter of each kind code (orbit patterns use I, S, C; run records also c)."""
+
+STEP_OK: int = 0
+"""Outcome code of :func:`step_core`: the step is computed."""
+STEP_NO_LANDING: int = 1
+"""Outcome code: the landing solve found no landing (never expected; reported)."""
+STEP_CHATTER_BOUND: int = 2
+"""Outcome code: a chatter reached its bound of exact hops."""
+STEP_HOP_FAILED: int = 3
+"""Outcome code: a hop's flight failed."""
+STEP_MESSAGES: tuple[str, ...] = ("", "no landing found before the parabola passed -Γ",
+                                  "chatter bound of exact hops reached", "a hop's landing solve failed")
+"""The message of each outcome code."""
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
 class MapStep:
-    """One application of the impact map (result of :func:`impact_map`).
+    """One application of the impact map ``(φ, w⁻) -> (φ', w⁻')`` (every engine's ``map_step``).
 
     Attributes
     ----------
     ok : bool
-        False if the landing solve or the engine run failed (see ``message``).
+        False if the landing solve, a chatter or the engine run failed (``message``).
     phase : float
         Phase of the next impact, mod 2π, rad.
     cycles : int
-        Whole plate cycles from the input impact to the next one: the next impact
-        is at absolute phase ``2π·cycles + phase`` when the input impact is at
-        its phase in [0, 2π).
+        Whole plate cycles from the input impact to the next one (the next impact is
+        at absolute phase ``2π·cycles + phase`` when the input is at its phase in [0, 2π)).
     relative_velocity : float
-        Landing relative velocity ``w⁻ = V⁻ - u`` of the next impact (<= 0), g/ω.
+        Landing relative velocity ``w⁻' = V⁻ - u`` of the next impact (<= 0), g/ω.
     flight_time : float
         Duration Δ of the flight that ends at the next impact, rad.
+    kind : str
+        ``"I"``, ``"S"`` or ``"C"`` (module docstring).
     stuck : bool
-        True if the *input* collision sticks (the ball waits for the take-off
-        instant tau_s, Eq. (1)); False if it is instantaneous.
+        The input collision ends at rest on the plate (``S`` or ``C``).
     stick_time : float
-        Time spent stuck after the input collision, rad (0 if instantaneous).
+        Time from the input impact to the departure that follows, rad: 0 for ``I``;
+        for ``C`` it includes the chatter (``accumulation_time``) and the rest after it.
     departure_phase : float
         Phase of the departure (mod 2π), rad: the input phase, or tau_s.
-    derivative : float
-        dφ_{i+1}/dφ_i = Δ (1 - Γ sin φ_i)/(-w⁻) (0 after sticking); ±inf at a
-        grazing landing (w⁻ = 0).
-    velocity_derivative : float
-        dw⁻_{i+1}/dφ_i, g/ω per rad (0 after sticking).
-    derivative_w, velocity_derivative_w : float
-        dφ_{i+1}/dw⁻_i (rad per g/ω) and dw⁻_{i+1}/dw⁻_i: zero for the completely
-        inelastic impact (it forgets w⁻); nonzero with restitution r > 0.
+    derivative, derivative_w : float
+        ∂φ'/∂φ (rad/rad) and ∂φ'/∂w⁻ (rad per g/ω).
+    velocity_derivative, velocity_derivative_w : float
+        ∂w⁻'/∂φ (g/ω per rad) and ∂w⁻'/∂w⁻.
+    derivative_gamma, velocity_derivative_gamma : float
+        ∂φ'/∂Γ (rad) and ∂w⁻'/∂Γ (g/ω) at fixed (φ, w⁻).
+    derivative_r, velocity_derivative_r : float
+        ∂φ'/∂r (rad) and ∂w⁻'/∂r (g/ω) at fixed (φ, w⁻) (nonzero only for ``I``).
+    hops : int
+        Exact hops computed before a chatter's jump (0 unless ``C``).
+    accumulation_time : float
+        Time from the input impact to the accumulation point, rad (NaN unless ``C``).
+    accumulation_error : float
+        Rigorous bound (C2) on it, rad (NaN unless ``C``).
+    grazing : bool
+        The next landing is tangential (w⁻' = 0 to rounding, or at a minimum of the gap).
     message : str
     """
 
@@ -78,82 +169,636 @@ class MapStep:
     velocity_derivative: float
     derivative_w: float = 0.0
     velocity_derivative_w: float = 0.0
+    derivative_gamma: float = math.nan
+    velocity_derivative_gamma: float = math.nan
+    derivative_r: float = 0.0
+    velocity_derivative_r: float = 0.0
+    kind: str = ""
+    hops: int = 0
+    accumulation_time: float = math.nan
+    accumulation_error: float = math.nan
+    grazing: bool = False
     message: str = ""
+
+    def __post_init__(self):
+        if not self.kind:
+            object.__setattr__(self, "kind", "S" if self.stuck else "I")
 
     @property
     def jacobian(self):
-        """2x2 Jacobian of (φ, w⁻) -> (φ', w⁻') (rows: φ', w⁻'; columns: φ, w⁻).
-
-        For the completely inelastic impact the pre-impact velocity is destroyed,
-        so the second column is zero and the multipliers are {0, derivative}.
-        """
+        """2x2 Jacobian of (φ, w⁻) -> (φ', w⁻') (rows φ', w⁻'; columns φ, w⁻)."""
         import numpy as np
 
         return np.array([[self.derivative, self.derivative_w], [self.velocity_derivative, self.velocity_derivative_w]])
 
+    @property
+    def state(self) -> tuple[float, float]:
+        """The next impact as a map state ``(phase rad, w⁻ g/ω)``."""
+        return (self.phase, self.relative_velocity)
+
+    def __repr__(self) -> str:
+        if not self.ok:
+            return f"MapStep(failed: {self.message})"
+        extra = f", {self.hops} hops" if self.kind == "C" else ""
+        return (f"MapStep({self.kind}{extra} -> phase {self.phase:.12g} rad (+{self.cycles} cycles), "
+                f"w⁻ {self.relative_velocity:.12g} g/ω, dφ'/dφ {self.derivative:.6g})")
+
 
 def failed_step(message: str, *, stuck: bool = False, stick_time: float = math.nan,
-                departure_phase: float = math.nan) -> MapStep:
+                departure_phase: float = math.nan, kind: str = "") -> MapStep:
     """A :class:`MapStep` with ``ok=False`` and NaN numbers (one place for the failure shape)."""
     nan = math.nan
     return MapStep(ok=False, phase=nan, cycles=0, relative_velocity=nan, flight_time=nan, stuck=stuck,
                    stick_time=stick_time, departure_phase=departure_phase, derivative=nan,
-                   velocity_derivative=nan, message=message)
+                   velocity_derivative=nan, kind=kind, message=message)
 
 
+# -----------------------------------------------------------------------------
+# the core (plain arithmetic: runs as Python and compiled)
+# -----------------------------------------------------------------------------
 
-def derivatives(gamma: float, dep: float, delta: float, w: float, w0: float = 0.0, r: float = 0.0):
-    """(dφ'/dφ, dw⁻'/dφ, dφ'/dw⁻, dw⁻'/dw⁻) of a flight from ``dep`` (w0 = w⁺) landing with ``w`` after ``delta``."""
-    excess = excess_acceleration(dep, gamma)  # Γ sin φ - 1
-    if w == 0.0:
-        a = -math.copysign(math.inf, excess) if delta > 0 else math.nan
-        return a, math.nan, (math.nan if r else 0.0), (math.nan if r else 0.0)
-    a = (w0 + delta * excess) / w
-    # w⁻(φ) = w0 + Γ cos φ - Δ - Γ cos(φ + Δ) with Δ = Δ(φ), dΔ/dφ = a - 1
+
+def flight_derivatives(gamma, dep, w0, delta, w1):
+    """Derivatives of one flight's landing (module docstring), plain arithmetic.
+
+    Returns ``(φ'_φ0, φ'_w0, φ'_Γ, w'_φ0, w'_w0, w'_Γ)`` for a flight from phase
+    ``dep`` (rad) with relative velocity ``w0`` (g/ω), landing after ``delta`` (rad)
+    with ``w1`` (g/ω).  A grazing landing (w1 = 0) is not differentiable: ±inf and NaN.
+    """
+    a0 = excess_acceleration(dep, gamma)
+    if w1 == 0.0:
+        inf = -math.copysign(math.inf, w0 + delta * a0) if delta > 0.0 else math.nan
+        return inf, math.inf, math.inf, math.nan, math.nan, math.nan
     land_ph = dep + delta
-    b = -gamma * math.sin(dep) - (a - 1.0) + gamma * math.sin(land_ph) * a
-    if r == 0.0:
-        return a, b, 0.0, 0.0
-    return a, b, r * delta / w, -r * (1.0 - excess_acceleration(land_ph, gamma) * delta / w)
+    a = (w0 + delta * a0) / w1
+    sin_d, cos_d = math.sin(dep), math.cos(dep)
+    half = math.sin(0.5 * delta)
+    h_gamma = sin_d * 2.0 * half * half + cos_d * s_minus_sin(delta)  # ∂h/∂Γ, cancellation-free
+    a_w0 = -delta / w1
+    a_gamma = -h_gamma / w1
+    a1 = excess_acceleration(land_ph, gamma)
+    b = -gamma * sin_d - (a - 1.0) + gamma * math.sin(land_ph) * a
+    b_w0 = 1.0 + a1 * a_w0
+    b_gamma = cos_d - math.cos(land_ph) + a1 * a_gamma
+    return a, a_w0, a_gamma, b, b_w0, b_gamma
 
 
-def step_raw(phase: float, gamma: float, tau_s: float, law=INELASTIC, w_minus: float = -1.0):
-    """The step without its derivative, as a tuple (the hot loop of probes and itineraries).
+def kernel_hop(t, w0, gamma, tau_s):
+    """One exact hop of the closed-form flight from contact at absolute phase t (rad): (ok, Δ, w⁻')."""
+    _, ph = reduce_phase(t)
+    code, s, w, _grazing = land_core(gamma, ph, 0.0, w0, tau_s)
+    return code != NO_LANDING, s, min(w, 0.0)
+
+
+kernel_hops = rebind(hops_core, hop=kernel_hop)
+"""The chatter rule's hops on the closed-form flight (:func:`~dynsys.model.chatter.hops_core` with
+``hop`` = :func:`kernel_hop`)."""
+
+
+def step_core(phase, w_minus, gamma, tau_s, r, tol, max_hops, scratch):
+    """One step of the impact map as plain arithmetic (the one definition; module docstring).
+
+    The take-off window rule is the global ``departs(phase, gamma, tau_s) -> bool``
+    (:func:`~dynsys.model.hybrid.departs_immediately`; a custom
+    :class:`~dynsys.step.impact.ImpactLaw` rebinds it, ``dynsys._forms.rebind``).
+
+    Parameters
+    ----------
+    phase : float
+        Impact phase φ in [0, 2π), rad.
+    w_minus : float
+        Landing relative velocity w⁻ (g/ω); used only with r > 0.
+    gamma, tau_s : float
+        Γ and its take-off phase (rad).
+    r : float
+        Restitution in [0, 1).
+    tol : float
+        Chatter error bound accepted, rad.
+    max_hops : int
+        Bound on exact hops of one chatter.
+    scratch : ndarray
+        A float array of shape (0,): the hops are not recorded here (an argument,
+        not a module constant, so that the compiled form may write to it).
 
     Returns
     -------
     tuple
-        ``(ok, phase', cycles, w⁻', flight_time, stuck, stick_time, departure_phase, w0, message)``;
-        ``phase`` must be reduced to [0, 2π).
+        ``(code, kind, phase', cycles, w⁻', Δ, stick_time, departure_phase,
+        J00, J01, J10, J11, G0, G1, R0, R1, hops, accumulation_time,
+        accumulation_error, grazing)``: outcome code (:data:`STEP_OK`, ...), kind
+        code (:data:`KIND_I`, ...), the next impact, the Jacobian rows (φ', w⁻')
+        by columns (φ, w⁻), the Γ and r derivative columns, and the chatter data.
     """
-    w0 = law.rebound(w_minus) if law.restitution else 0.0
+    nan = math.nan
+    w_plus = -r * w_minus if (r > 0.0 and w_minus < 0.0) else 0.0
+    kind = KIND_I
     k0 = 0
-    if w0 > 0.0:
-        dep, stuck, stick = phase, False, 0.0
-    elif law.departs(phase, gamma, tau_s):
-        dep, stuck, stick = phase, False, 0.0
-        w0 = 0.0
+    dep = phase
+    stick = 0.0
+    w0 = 0.0
+    hops = 0
+    acc = nan
+    err = nan
+    if departs(phase, gamma, tau_s):
+        w0 = w_plus
+    elif w_plus > 0.0:
+        k, ts = next_takeoff_split(phase, gamma, tau_s)
+        takeoff = k * TWO_PI + ts
+        out, n, t_last, _, acc_t, e, _, _ = kernel_hops(phase, w_minus, gamma, tau_s, r, takeoff, tol, max_hops,
+                                                        scratch, scratch, 0)
+        if out == HOPS_LEFT:
+            w0 = w_plus
+        elif out == HOPS_CHATTER:
+            kind = KIND_C
+            k0, dep = k, ts
+            stick = takeoff - phase  # impact to departure (the records' convention)
+            hops, acc, err = n, acc_t - phase, e
+        else:
+            code = STEP_CHATTER_BOUND if out == HOPS_BOUND else STEP_HOP_FAILED
+            return (code, KIND_C, nan, 0, nan, nan, nan, nan, nan, nan, nan, nan, nan, nan, nan, nan,
+                    n, nan, nan, False)
     else:
+        kind = KIND_S
         k0, dep = next_takeoff_split(phase, gamma, tau_s)
-        stuck = True
         stick = (k0 * TWO_PI - phase) + dep
-        w0 = 0.0
-    ok, s, w, grazing, msg = land(gamma, dep, 0.0, w0, tau_s)
-    if not ok:
-        return False, math.nan, 0, math.nan, math.nan, stuck, stick, dep, w0, msg
+    code, s, w, grazing = land_core(gamma, dep, 0.0, w0, tau_s)
+    if code == NO_LANDING:
+        return (STEP_NO_LANDING, kind, nan, 0, nan, nan, stick, dep, nan, nan, nan, nan, nan, nan, nan, nan,
+                hops, acc, err, False)
     k1, nxt = reduce_phase(dep + s)
-    return True, nxt, k0 + k1, w, s, stuck, stick, dep, w0, ("grazing landing" if grazing else "")
-
-
-def step(phase: float, gamma: float, tau_s: float, law=INELASTIC, w_minus: float = -1.0) -> MapStep:
-    """One impact-map step from an impact at ``phase`` (reduced, rad) with landing velocity ``w_minus`` (g/ω)."""
-    ok, nxt, cyc, w, s, stuck, stick, dep, w0, msg = step_raw(phase, gamma, tau_s, law, w_minus)
-    if not ok:
-        return failed_step(msg, stuck=stuck, stick_time=stick, departure_phase=dep)
-    if stuck:
-        a = b = aw = bw = 0.0
+    a, a_w0, a_g, b, b_w0, b_g = flight_derivatives(gamma, dep, w0, s, w)
+    if kind == KIND_I:
+        j00, j01, j10, j11 = a, -r * a_w0, b, -r * b_w0
+        if r == 0.0:
+            j01, j11 = 0.0, 0.0
+        g0, g1 = a_g, b_g
+        r0, r1 = -w_minus * a_w0, -w_minus * b_w0
     else:
-        a, b, aw, bw = derivatives(gamma, dep, s, w, w0, law.restitution)
-    return MapStep(ok=True, phase=nxt, cycles=cyc, relative_velocity=w, flight_time=s, stuck=stuck,
-                   stick_time=stick, departure_phase=dep, derivative=a, velocity_derivative=b,
-                   derivative_w=aw, velocity_derivative_w=bw, message=msg)
+        # leaves at tau_s(Γ): the input is forgotten; Γ moves the departure too
+        dts = -1.0 / (gamma * math.sqrt((gamma - 1.0) * (gamma + 1.0)))
+        j00 = j01 = j10 = j11 = 0.0
+        g0, g1 = a_g + a * dts, b_g + b * dts
+        r0 = r1 = 0.0
+    graze = grazing or w == 0.0
+    return (STEP_OK, kind, nxt, k0 + k1, w, s, stick, dep, j00, j01, j10, j11, g0, g1, r0, r1,
+            hops, acc, err, graze)
+
+
+def compose_core(phase, w_minus, gamma, tau_s, r, tol, max_hops, m, scratch,
+                 out_ph, out_w, out_cy, out_fl, out_kind, out_hops, out_stick, out_dep, out_grz, out_jac):
+    """``m`` steps of the map from (phase, w⁻) with the product of their derivatives (plain arithmetic).
+
+    Step ``i`` writes the impact it reaches to ``out_ph[i]`` (phase mod 2π, rad),
+    ``out_w[i]`` (w⁻, g/ω), ``out_cy[i]`` (cycles of the step), ``out_fl[i]``
+    (flight, rad), ``out_kind[i]``, ``out_hops[i]``, ``out_stick[i]`` (rad),
+    ``out_dep[i]`` (departure phase, rad), ``out_grz[i]``, and its own Jacobian
+    entries to ``out_jac[i, 0:8]`` (J00, J01, J10, J11, G0, G1, R0, R1; an array of
+    shape (0, 8) skips them).
+
+    Returns
+    -------
+    tuple
+        ``(code, n_done, M00, M01, M10, M11, P0, P1, Q0, Q1, total_cycles)``: the
+        outcome of the last step computed, the steps done, the monodromy matrix
+        M = J_m ··· J_1, and the Γ and r derivative columns of the m-fold map
+        (``P_i = J_i P_{i-1} + G_i``).
+    """
+    m00, m01, m10, m11 = 1.0, 0.0, 0.0, 1.0
+    p0 = p1 = q0 = q1 = 0.0
+    cycles = 0
+    ph, w = phase, w_minus
+    keep_jac = out_jac.shape[0] > 0
+    for i in range(m):
+        (code, kind, nxt, cyc, wn, fl, stick, dep, j00, j01, j10, j11, g0, g1, r0, r1, hops, _acc, _err,
+         grz) = step_core(ph, w, gamma, tau_s, r, tol, max_hops, scratch)
+        if code != STEP_OK:
+            return code, i, m00, m01, m10, m11, p0, p1, q0, q1, cycles
+        out_ph[i] = nxt
+        out_w[i] = wn
+        out_cy[i] = cyc
+        out_fl[i] = fl
+        out_kind[i] = kind
+        out_hops[i] = hops
+        out_stick[i] = stick
+        out_dep[i] = dep
+        out_grz[i] = grz
+        if keep_jac:
+            out_jac[i, 0] = j00
+            out_jac[i, 1] = j01
+            out_jac[i, 2] = j10
+            out_jac[i, 3] = j11
+            out_jac[i, 4] = g0
+            out_jac[i, 5] = g1
+            out_jac[i, 6] = r0
+            out_jac[i, 7] = r1
+        n00 = j00 * m00 + j01 * m10
+        n01 = j00 * m01 + j01 * m11
+        n10 = j10 * m00 + j11 * m10
+        n11 = j10 * m01 + j11 * m11
+        m00, m01, m10, m11 = n00, n01, n10, n11
+        p0, p1 = j00 * p0 + j01 * p1 + g0, j10 * p0 + j11 * p1 + g1
+        q0, q1 = j00 * q0 + j01 * q1 + r0, j10 * q0 + j11 * q1 + r1
+        cycles += cyc
+        ph, w = nxt, wn
+    return STEP_OK, m, m00, m01, m10, m11, p0, p1, q0, q1, cycles
+
+
+def run_core(gamma, tau_s, r, tol, max_hops, ph0, k0, h0, w0, on_plate, landing_start, transient,
+             max_cycles, out_ph, out_cy, out_w, out_kind, out_fl, out_stick, out_dep, out_ch):
+    """Impacts of one run from a start (plain arithmetic; the kernel engine's run and the lanes).
+
+    Every landing is an impact, including each exact hop of a chatter (kind
+    :data:`KIND_HOP`, letter ``c``; the first impact of the chatter is ``C``).
+
+    Parameters
+    ----------
+    gamma, tau_s, r, tol, max_hops
+        As :func:`step_core` (and its window rule ``departs``).
+    ph0, k0 : float, int
+        Start phase in [0, 2π) (rad) and its whole cycles.
+    h0, w0 : float
+        Start gap (g/ω²) and relative velocity (g/ω) of a flying start.
+    on_plate : bool
+        At rest on the plate (departs at once, or sticks until tau_s).
+    landing_start : bool
+        The start is an impact (h0 = 0, w0 < 0): the law applies at once.
+    transient : int
+        Impacts computed and not recorded.
+    max_cycles : float
+        Bound on plate cycles from the start.
+    out_ph, out_cy, out_w, out_kind, out_fl, out_stick, out_dep : ndarray
+        Filled for recorded impact i: phase mod 2π (rad), cycle, w⁻ (g/ω), kind
+        code, the flight ending there (rad; NaN for a landing start), the time
+        from the impact to the departure that follows (rad: 0 for ``I``, to tau_s
+        for ``S``, the ``C`` of a chatter without exact hops and a chatter's last
+        hop), and that departure's phase (rad).
+    out_ch : ndarray
+        Row i for a recorded ``C`` impact: hops, accumulation phase (absolute,
+        rad), its bound (rad), take-off phase (absolute, rad); else NaN.
+
+    Returns
+    -------
+    tuple
+        ``(code, n_recorded, computed, cycles_elapsed, bound)``: outcome code
+        (:data:`STEP_OK` or the failing one), impacts recorded, impacts computed,
+        plate cycles from the start to the last impact, and ``1`` if ``max_cycles`` ended the run.
+    """
+    nan = math.nan
+    n_out = out_ph.shape[0]
+    total = transient + n_out
+    done = 0  # impacts computed (the index of the next one)
+    t, cyc = ph0, k0  # the pending departure (frame: cycle cyc, phase t)
+    dep_h, dep_w = h0, w0
+    t_start = k0 * TWO_PI + ph0
+    pending_impact = False
+    imp_ph, imp_w = 0.0, 0.0
+    last_fl = nan
+    if landing_start:
+        pending_impact, imp_ph, imp_w = True, ph0, w0
+    elif on_plate:
+        dep_h, dep_w = 0.0, 0.0
+        if not departs(t, gamma, tau_s):
+            k, t = next_takeoff_split(t, gamma, tau_s)
+            cyc += k
+    for _ in range(2 * total + 2):  # bounded: every pass records at least one impact
+        if done >= total:
+            break
+        if not pending_impact:
+            # fly from the pending departure
+            if (cyc * TWO_PI + t - t_start) / TWO_PI > max_cycles:
+                return STEP_OK, max(done - transient, 0), done, max_cycles, 1
+            code, s, wl, _g = land_core(gamma, t, dep_h, dep_w, tau_s)
+            if code == NO_LANDING:
+                return STEP_NO_LANDING, max(done - transient, 0), done, (cyc * TWO_PI + t - t_start) / TWO_PI, 0
+            k, ph = reduce_phase(t + s)
+            if ((cyc + k) * TWO_PI + ph - t_start) / TWO_PI > max_cycles:
+                return STEP_OK, max(done - transient, 0), done, max_cycles, 1
+            cyc += k
+            imp_ph, imp_w, last_fl = ph, min(wl, 0.0), s
+            pending_impact = True
+        # the impact at (cyc, imp_ph) with w⁻ = imp_w: the law
+        pending_impact = False
+        w_plus = -r * imp_w if (r > 0.0 and imp_w < 0.0) else 0.0
+        i = done - transient
+        if departs(imp_ph, gamma, tau_s):
+            _record(out_ph, out_cy, out_w, out_kind, out_fl, out_stick, out_dep, out_ch, i,
+                    imp_ph, cyc, imp_w, KIND_I, last_fl, 0.0, imp_ph)
+            done += 1
+            t, dep_h, dep_w = imp_ph, 0.0, w_plus
+        elif w_plus > 0.0:
+            k, ts = next_takeoff_split(imp_ph, gamma, tau_s)
+            takeoff = k * TWO_PI + ts
+            # hops are recorded in place after the impact: indices i+1, i+2, ... of the run
+            out, n, t_last, w_last, acc_t, e, _, _ = kernel_hops(imp_ph, imp_w, gamma, tau_s, r, takeoff, tol,
+                                                                 max_hops, out_ph, out_w, i + 1)
+            if out == HOPS_LEFT:
+                # every hop of a sequence that leaves is an ordinary impact (their scans would
+                # end at the same hop): record them at once; the last one is the next impact
+                _record(out_ph, out_cy, out_w, out_kind, out_fl, out_stick, out_dep, out_ch, i,
+                        imp_ph, cyc, imp_w, KIND_I, last_fl, 0.0, imp_ph)
+                done += 1
+                prev = _rewrite_hops(out_ph, out_cy, out_w, out_kind, out_fl, out_stick, out_dep, out_ch, i + 1,
+                                     n - 1, imp_ph, cyc, KIND_I, 0.0, 0.0, False)
+                done += n - 1
+                k, ph = reduce_phase(t_last)
+                cyc += k
+                pending_impact, imp_ph, imp_w, last_fl = True, ph, w_last, t_last - prev
+                continue
+            if out != HOPS_CHATTER:
+                _record(out_ph, out_cy, out_w, out_kind, out_fl, out_stick, out_dep, out_ch, i,
+                        imp_ph, cyc, imp_w, KIND_C, last_fl, nan, nan)
+                done += 1
+                _rewrite_hops(out_ph, out_cy, out_w, out_kind, out_fl, out_stick, out_dep, out_ch, i + 1, n,
+                              imp_ph, cyc, KIND_HOP, 0.0, 0.0, False)
+                done += n
+                code = STEP_CHATTER_BOUND if out == HOPS_BOUND else STEP_HOP_FAILED
+                return code, min(max(done - transient, 0), n_out), min(done, total), \
+                    (cyc * TWO_PI + t_last - t_start) / TWO_PI, 0
+            _record(out_ph, out_cy, out_w, out_kind, out_fl, out_stick, out_dep, out_ch, i,
+                    imp_ph, cyc, imp_w, KIND_C, last_fl, takeoff - imp_ph if n == 0 else 0.0,
+                    ts if n == 0 else imp_ph)
+            if 0 <= i < n_out:
+                out_ch[i, 0] = n
+                out_ch[i, 1] = cyc * TWO_PI + acc_t
+                out_ch[i, 2] = e
+                out_ch[i, 3] = (cyc + k) * TWO_PI + ts
+            done += 1
+            _rewrite_hops(out_ph, out_cy, out_w, out_kind, out_fl, out_stick, out_dep, out_ch, i + 1, n,
+                          imp_ph, cyc, KIND_HOP, takeoff, ts, True)
+            done += n
+            cyc += k
+            t, dep_h, dep_w = ts, 0.0, 0.0
+            last_fl = nan
+        else:
+            k, ts = next_takeoff_split(imp_ph, gamma, tau_s)
+            _record(out_ph, out_cy, out_w, out_kind, out_fl, out_stick, out_dep, out_ch, i,
+                    imp_ph, cyc, imp_w, KIND_S, last_fl, (k * TWO_PI - imp_ph) + ts, ts)
+            done += 1
+            cyc += k
+            t, dep_h, dep_w = ts, 0.0, 0.0
+    n_rec = min(max(done - transient, 0), n_out)
+    elapsed = (cyc * TWO_PI + t - t_start) / TWO_PI
+    if n_rec > 0:
+        # plate cycles up to the last impact (not the departure after it)
+        elapsed = ((out_cy[n_rec - 1] * TWO_PI + out_ph[n_rec - 1]) - t_start) / TWO_PI
+    return STEP_OK, n_rec, min(done, total), elapsed, 0
+
+
+def lanes_core(gammas, r, tol, max_hops, ph0, k0, h0, w0, on_plate, landing_start, transient, max_cycles,
+               out_ph, out_cy, out_w, out_kind, out_fl, out_stick, out_dep, out_ch, out_code, out_n, out_cycles):
+    """:func:`run_core` for every lane (row i of the 2-D outputs at Γ = ``gammas[i]``), lane after lane.
+
+    ``out_code``, ``out_n`` and ``out_cycles`` (length n_lanes) receive each lane's
+    outcome code, impacts recorded and plate cycles; returns the impacts computed.
+    """
+    done = 0
+    for i in range(gammas.shape[0]):
+        g = gammas[i]
+        code, n_rec, computed, cycles, _bound = run_core(
+            g, takeoff_phase(g), r, tol, max_hops, ph0, k0, h0, w0, on_plate, landing_start, transient, max_cycles,
+            out_ph[i], out_cy[i], out_w[i], out_kind[i], out_fl[i], out_stick[i], out_dep[i], out_ch[i])
+        out_code[i] = code
+        out_n[i] = n_rec
+        out_cycles[i] = cycles
+        done += computed
+    return done
+
+
+def _record(out_ph, out_cy, out_w, out_kind, out_fl, out_stick, out_dep, out_ch, i, ph, cyc, w, kind, fl,
+            stick, dep):
+    """Write recorded impact i (skipped when i is a transient impact or past the end)."""
+    if 0 <= i < out_ph.shape[0]:
+        out_ph[i] = ph
+        out_cy[i] = cyc
+        out_w[i] = w
+        out_kind[i] = kind
+        out_fl[i] = fl
+        out_stick[i] = stick
+        out_dep[i] = dep
+        out_ch[i, 0] = math.nan
+        out_ch[i, 1] = math.nan
+        out_ch[i, 2] = math.nan
+        out_ch[i, 3] = math.nan
+
+
+def _rewrite_hops(out_ph, out_cy, out_w, out_kind, out_fl, out_stick, out_dep, out_ch, i0, n, ph0, cyc0,
+                  kind, takeoff, ts, chatter):
+    """Turn ``n`` hops written by :func:`~dynsys.model.chatter.hops_core` (absolute phases in the
+    impact's frame, from ``ph0``) into impact records of ``kind``: reduced phase, cycle, flight;
+    the last hop of a chatter rests until the take-off at ``takeoff`` (same frame) and departs at
+    ``ts``.  Returns the absolute phase of the last hop rewritten (``ph0`` if none), in that frame.
+    """
+    prev = ph0
+    n_out = out_ph.shape[0]
+    for j in range(n):
+        idx = i0 + j
+        if idx >= n_out:
+            break
+        if idx < 0:
+            continue
+        t_abs = out_ph[idx]
+        k, ph = reduce_phase(t_abs)
+        out_ph[idx] = ph
+        out_cy[idx] = cyc0 + k
+        out_kind[idx] = kind
+        out_fl[idx] = t_abs - prev
+        last = chatter and j == n - 1
+        out_stick[idx] = takeoff - t_abs if last else 0.0
+        out_dep[idx] = ts if last else ph
+        out_ch[idx, 0] = math.nan
+        out_ch[idx, 1] = math.nan
+        out_ch[idx, 2] = math.nan
+        out_ch[idx, 3] = math.nan
+        prev = t_abs
+    return prev
+
+
+# -----------------------------------------------------------------------------
+# the Python face
+# -----------------------------------------------------------------------------
+
+
+def pattern_of(kinds) -> str:
+    """Letters of a sequence of kind codes (``"ISC"``, ``"c"`` for a hop)."""
+    return "".join(KIND_LETTERS[int(k)] for k in kinds)
+
+
+def step(phase: float, gamma: float, tau_s: float, law=INELASTIC, w_minus: float = -1.0, *,
+         tol: float = CHATTER_TOL, max_hops: int = MAX_CHATTER_IMPACTS, core=None) -> MapStep:
+    """One impact-map step from an impact at ``phase`` (reduced, rad) with landing velocity ``w_minus`` (g/ω).
+
+    ``law`` is an :class:`~dynsys.step.impact.ImpactLaw` (its ``restitution`` and
+    ``departs``); ``core`` the compiled :func:`step_core` when the caller has one
+    (:mod:`dynsys.step.compiled`), else this module's Python source runs.
+    """
+    import numpy as np
+
+    fn = core_for(law, step_core) if core is None or custom_departs(law) else core
+    return step_record(fn(phase, w_minus, gamma, tau_s, law.restitution, tol, max_hops, np.empty(0)))
+
+
+def custom_departs(law) -> bool:
+    """Does ``law`` (an ImpactLaw) replace the paper's window rule with its own ``departs``?"""
+    return type(law).departs is not type(INELASTIC).departs
+
+
+def core_for(law, fn):
+    """``fn`` (a core of this module) with ``law``'s window rule: ``fn`` itself for the paper's rule."""
+    if not custom_departs(law):
+        return fn
+    return rebind(fn, departs=law.departs)
+
+
+def step_record(out) -> MapStep:
+    """The :class:`MapStep` of a :func:`step_core` tuple."""
+    (code, kind, nxt, cyc, w, s, stick, dep, j00, j01, j10, j11, g0, g1, r0, r1, hops, acc, err, graze) = out
+    letter = KIND_LETTERS[kind]
+    if code != STEP_OK:
+        msg = STEP_MESSAGES[code]
+        if code == STEP_CHATTER_BOUND:
+            msg = f"chatter bound of {hops} exact hops reached"
+        return failed_step(msg, stuck=kind != KIND_I, stick_time=stick, departure_phase=dep, kind=letter)
+    return MapStep(ok=True, phase=nxt, cycles=int(cyc), relative_velocity=w, flight_time=s, stuck=kind != KIND_I,
+                   stick_time=stick, departure_phase=dep, derivative=j00, velocity_derivative=j10,
+                   derivative_w=j01, velocity_derivative_w=j11, derivative_gamma=g0, velocity_derivative_gamma=g1,
+                   derivative_r=r0, velocity_derivative_r=r1, kind=letter, hops=int(hops), accumulation_time=acc,
+                   accumulation_error=err, grazing=bool(graze), message="grazing landing" if graze else "")
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True, eq=False)
+class MapSteps:
+    """``m`` successive steps of the impact map and the derivatives of their composition.
+
+    Columnar (one entry per step; step i goes from impact i to impact i+1, impact 0
+    being the input): what Newton's method, continuation and the locators need from
+    an engine in one call (``engine.map_steps``).
+
+    Attributes
+    ----------
+    ok : bool
+        All ``m`` steps computed (else ``n`` says how many, ``message`` why not).
+    n : int
+        Steps computed.
+    phase, relative_velocity : ndarray
+        The impact each step reaches: phase mod 2π (rad), w⁻ (g/ω).
+    cycles : ndarray
+        Plate cycles of each step.
+    flight_time, stick_time, departure_phase : ndarray
+        As :class:`MapStep` (rad).
+    kind : str
+        Letters of the steps (``I``, ``S``, ``C``).
+    hops : ndarray
+        Exact hops of each ``C`` step.
+    grazing : ndarray
+    jacobians : ndarray or None
+        Each step's Jacobian (rows φ', w⁻'; columns φ, w⁻).
+    gamma_columns, r_columns : ndarray or None
+        Each step's derivative with respect to Γ (rad, g/ω) and to r.
+    monodromy : ndarray
+        ``J_n ··· J_1``: the Jacobian of the n-fold map.
+    gamma_derivative, r_derivative : ndarray
+        Derivative of the n-fold map's (φ, w⁻) with respect to Γ and to r, at fixed input.
+    total_cycles : int
+    message : str
+    engine : str
+        The engine whose steps these are.
+    """
+
+    ok: bool
+    n: int
+    phase: object
+    relative_velocity: object
+    cycles: object
+    flight_time: object
+    stick_time: object
+    departure_phase: object
+    kind: str
+    hops: object
+    grazing: object
+    jacobians: object
+    gamma_columns: object
+    r_columns: object
+    monodromy: object
+    gamma_derivative: object
+    r_derivative: object
+    total_cycles: int
+    message: str = ""
+    engine: str = ""
+
+    @property
+    def end(self) -> tuple[float, float]:
+        """The impact the last step reaches, ``(phase rad mod 2π, w⁻ g/ω)``."""
+        return float(self.phase[-1]), float(self.relative_velocity[-1])
+
+    def __len__(self) -> int:
+        return self.n
+
+    def __repr__(self) -> str:
+        head = f"MapSteps({self.n} steps {self.kind!r}, {self.total_cycles} cycles, engine {self.engine!r}"
+        return head + (f", failed: {self.message})" if not self.ok else ")")
+
+
+def map_steps_record(code, n, out, mono, pcol, rcol, total_cycles, *, engine="", with_jacobians=True,
+                     message="") -> MapSteps:
+    """A :class:`MapSteps` from the outputs of :func:`compose_core` (its arrays ``out``)."""
+    import numpy as np
+
+    ph, w, cy, fl, kind, hops, stick, dep, grz, jac = out
+    n = int(n)
+    jacobians = gcol = rcols = None
+    if with_jacobians and jac.shape[0]:
+        j = jac[:n]
+        jacobians = j[:, 0:4].reshape(n, 2, 2).copy()
+        gcol, rcols = j[:, 4:6].copy(), j[:, 6:8].copy()
+    if code != STEP_OK and not message:
+        message = f"step {n + 1} failed: {STEP_MESSAGES[int(code)]}"
+    return MapSteps(ok=code == STEP_OK, n=n, phase=ph[:n].copy(), relative_velocity=w[:n].copy(),
+                    cycles=cy[:n].copy(), flight_time=fl[:n].copy(), stick_time=stick[:n].copy(),
+                    departure_phase=dep[:n].copy(), kind=pattern_of(kind[:n]), hops=hops[:n].copy(),
+                    grazing=grz[:n].copy(), jacobians=jacobians, gamma_columns=gcol, r_columns=rcols,
+                    monodromy=np.array(mono, dtype=float).reshape(2, 2), gamma_derivative=np.array(pcol, dtype=float),
+                    r_derivative=np.array(rcol, dtype=float), total_cycles=int(total_cycles), message=message,
+                    engine=engine)
+
+
+def steps_record(steps, *, engine="", message="") -> MapSteps:
+    """A :class:`MapSteps` composed from a list of :class:`MapStep` (engines without a compiled composition)."""
+    import numpy as np
+
+    n = len(steps)
+    ok = n > 0 and all(st.ok for st in steps)
+    good = [st for st in steps if st.ok]
+    k = len(good)
+    M = np.eye(2)
+    P = np.zeros(2)
+    Q = np.zeros(2)
+    jac = np.zeros((k, 2, 2))
+    gc = np.zeros((k, 2))
+    rc = np.zeros((k, 2))
+    for i, st in enumerate(good):
+        J = st.jacobian
+        jac[i] = J
+        gc[i] = (st.derivative_gamma, st.velocity_derivative_gamma)
+        rc[i] = (st.derivative_r, st.velocity_derivative_r)
+        M = J @ M
+        P = J @ P + gc[i]
+        Q = J @ Q + rc[i]
+    if not ok and not message:
+        message = steps[-1].message if steps else "no step"
+    f = np.array
+    return MapSteps(ok=ok, n=k, phase=f([st.phase for st in good]), relative_velocity=f([st.relative_velocity for st in good]),
+                    cycles=f([st.cycles for st in good], dtype=np.int64), flight_time=f([st.flight_time for st in good]),
+                    stick_time=f([st.stick_time for st in good]), departure_phase=f([st.departure_phase for st in good]),
+                    kind="".join(st.kind for st in good), hops=f([st.hops for st in good], dtype=np.int64),
+                    grazing=f([st.grazing for st in good], dtype=bool), jacobians=jac, gamma_columns=gc, r_columns=rc,
+                    monodromy=M, gamma_derivative=P, r_derivative=Q, total_cycles=int(sum(st.cycles for st in good)),
+                    message=message, engine=engine)
+
+
+def derivatives(gamma: float, dep: float, delta: float, w: float, w0: float = 0.0, r: float = 0.0):
+    """(dφ'/dφ, dw⁻'/dφ, dφ'/dw⁻, dw⁻'/dw⁻) of an instantaneous step (from :func:`flight_derivatives`)."""
+    a, a_w0, _, b, b_w0, _ = flight_derivatives(gamma, dep, w0, delta, w)
+    if r == 0.0:
+        return a, b, 0.0, 0.0
+    return a, b, -r * a_w0, -r * b_w0
+

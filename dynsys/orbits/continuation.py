@@ -1,0 +1,993 @@
+"""Continuation of periodic orbits: branches through folds, bifurcations on branches, switching.
+
+A periodic orbit of the impact map of m steps and n plate cycles solves
+
+    G(x, p) = P^m(x; p) - x = 0,      x = (φ, w⁻), p = Γ, r or the drag coefficient
+
+(phase wrapped; :mod:`dynsys.orbits.returnmap`).  With p free the solutions form
+curves — *branches* — that :func:`continue_orbit` follows by pseudo-arclength
+continuation (Keller; as AUTO-07p, COCO, BifurcationKit.jl): a tangent predictor
+``u + h t`` (t the null vector of the 2×3 Jacobian ``[M - I | ∂P^m/∂p]``, its
+two rows' cross product), a Newton corrector on ``G = 0`` with the arclength
+condition ``t·(u - u_pred) = 0``, and step-size control.  It passes folds
+(turning points in p) and follows unstable orbits.  Every derivative is the
+engine's: the kernel's closed-form step derivatives, heyoka's variational
+equations.
+
+Events on a branch
+------------------
+Between consecutive points the test functions are watched and a sign change is
+located by ``brentq`` on the arclength (each evaluation a corrector solve):
+
+* **fold** — ``det(M - I)`` (a multiplier +1; the tangent's p-component turns);
+* **flip** — ``det(M + I)`` (a multiplier -1: an orbit of twice the period is born);
+* **Neimark-Sacker** — ``det M - 1`` while the multipliers are a complex pair.
+
+The map is only piecewise smooth: a branch *ends* where its step pattern or its
+flights change discontinuously — a landing reaches an edge of the take-off window
+(loss or onset of sticking), a landing's relative velocity or a flight's
+minimum gap reaches zero (grazing), a rebound begins or stops to chatter.  There
+the corrector finds no orbit of the same pattern; the event is bracketed by
+bisection on the arclength to :data:`LOCATE_RTOL` in p, identified by the
+quantity that vanishes at its valid end (the edge distance, the landing
+velocity, the minimum gap), and reported as a special point with the bracket.
+:func:`switch_at_flip` (and the cascades) start the next branch at a flip
+(branch switching).
+
+Branches are data (BifurcationKit's ``ContResult``): :class:`Branch` holds
+columnar points, special points with their test-function values and the bracket
+of the located parameter, the :class:`ContinuationParameters` record and the
+algorithm.  Units: Γ dimensionless, r dimensionless, phases rad, velocities g/ω.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+
+import numpy as np
+
+from dynsys._validate import ParameterError, check_choice, check_finite, check_positive, check_positive_int
+from dynsys.config.effects import Drag, Effects
+from dynsys.model.hybrid import TWO_PI, reduce_phase, wrap_phase as _wrap
+from dynsys.model.records import Status, multiplier_json, summarize_array
+
+__all__ = [
+    "PARAMETERS",
+    "ContinuationParameters",
+    "SpecialPoint",
+    "Branch",
+    "continue_orbit",
+    "switch_at_flip",
+    "LOCATE_RTOL",
+    "SPECIAL_KINDS",
+    "BRANCH_ENDS",
+]
+
+PARAMETERS: tuple[str, ...] = ("gamma", "restitution", "drag")
+"""Continuation parameters: Γ, the restitution r, the drag coefficient (SI, as :class:`Drag`)."""
+
+LOCATE_RTOL: float = 1e-12
+"""Relative width (in the parameter) to which special points are bracketed."""
+
+SPECIAL_KINDS: tuple[str, ...] = ("fold", "flip", "neimark-sacker", "loss-of-sticking", "onset-of-sticking",
+                                  "grazing", "chatter-onset", "chatter-end", "pattern-change", "range-end")
+"""Kinds of :class:`SpecialPoint`."""
+
+BRANCH_ENDS: dict[str, str] = {
+    "range": "the parameter reached the end of the requested range",
+    "event": "a nonsmooth event the branch cannot pass (its pattern or flights change; see the last special point)",
+    "steps": "the bound on continuation steps (ContinuationParameters.max_steps) was reached",
+    "newton": "the corrector did not converge even at the smallest step (ContinuationParameters.ds_min)",
+    "time": "the wall-clock budget (max_seconds) ran out",
+    "stop": "stopped at a special point, as asked (stop_at)",
+}
+"""Why a branch ended (:attr:`Branch.end`), with its message."""
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class ContinuationParameters:
+    """The record of a continuation's settings (BifurcationKit's ``ContinuationPar``).
+
+    Parameters
+    ----------
+    ds : float, default 1e-3
+        First arclength step (in the units of (φ rad, w⁻ g/ω, p)).
+    ds_min, ds_max : float, default 1e-9, 0.05
+        Bounds of the step size; a corrector that fails at ``ds_min`` ends the branch.
+    max_steps : int, default 10000
+        Bound on continuation steps per direction.
+    newton_tol : float, default 1e-12
+        Corrector tolerance on ``|G|`` (rad; g/ω relative above 1 g/ω).
+    newton_max_iter : int, default 10
+        Bound on corrector iterations per step.
+    growth : float, default 1.5
+        Step growth after an easy step (<= 3 iterations).
+    detect : bool, default True
+        Detect and locate folds, flips and Neimark-Sacker points.
+    """
+
+    ds: float = 1e-3
+    ds_min: float = 1e-9
+    ds_max: float = 0.05
+    max_steps: int = 10_000
+    newton_tol: float = 1e-12
+    newton_max_iter: int = 10
+    growth: float = 1.5
+    detect: bool = True
+
+    def __post_init__(self):
+        for f in ("ds", "ds_min", "ds_max", "newton_tol", "growth"):
+            object.__setattr__(self, f, check_positive(f, getattr(self, f)))
+        for f in ("max_steps", "newton_max_iter"):
+            object.__setattr__(self, f, check_positive_int(f, getattr(self, f)))
+        if not self.ds_min <= self.ds <= self.ds_max:
+            raise ParameterError("ds", self.ds, f"must lie in [ds_min, ds_max] = [{self.ds_min}, {self.ds_max}]")
+        if not self.growth > 1.0:
+            raise ParameterError("growth", self.growth, "must be > 1")
+        if not isinstance(self.detect, bool):
+            raise ParameterError("detect", self.detect, "must be True or False")
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class SpecialPoint:
+    """A located special point of a branch.
+
+    Attributes
+    ----------
+    kind : str
+        One of :data:`SPECIAL_KINDS`.
+    index : int
+        Index of the branch point just before it.
+    parameter : float
+        The located parameter value.
+    interval : (float, float)
+        The final bracket of the parameter.
+    precision : float
+        Its width (the bound on the error of ``parameter``).
+    state : (float, float)
+        (φ rad, w⁻ g/ω) of the orbit's first impact at the point.
+    multipliers : numpy.ndarray
+        The multipliers there.
+    test_values : (float, float)
+        The test function at the bracket's ends (smooth events: of opposite signs;
+        nonsmooth events: the vanishing quantity at the valid end, and NaN).
+    located : bool
+        True when bracketed to :data:`LOCATE_RTOL`.
+    detail : str
+    """
+
+    kind: str
+    index: int
+    parameter: float
+    interval: tuple
+    precision: float
+    state: tuple
+    multipliers: np.ndarray
+    test_values: tuple
+    located: bool = True
+    detail: str = ""
+
+    def to_dict(self) -> dict:
+        return {"kind": self.kind, "index": self.index, "parameter": self.parameter, "interval": list(self.interval),
+                "precision": self.precision, "state": list(self.state),
+                "multipliers": [multiplier_json(z) for z in np.asarray(self.multipliers)],
+                "test_values": [None if not math.isfinite(v) else v for v in self.test_values],
+                "located": self.located, "detail": self.detail}
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True, eq=False)
+class Branch:
+    """A branch of periodic orbits (columnar points, special points, how it ended).
+
+    Attributes
+    ----------
+    parameter : str
+        ``"gamma"``, ``"restitution"`` or ``"drag"`` (:data:`PARAMETERS`).
+    values : ndarray
+        The parameter at each point (Γ, r, or the drag coefficient in SI).
+    phase, relative_velocity : ndarray
+        The orbit's first impact at each point (rad, g/ω).
+    multipliers : ndarray
+        Multipliers (complex), in increasing modulus.
+    stable : ndarray
+    newton_iterations : ndarray
+    step : ndarray
+        Arclength step that reached each point (0 for the first).
+    fold_test, flip_test : ndarray
+        det(M - I) and det(M + I) at each point.
+    pattern : str
+        The step pattern of every orbit of the branch.
+    period : int
+        Plate cycles per period.
+    special_points : tuple of SpecialPoint
+    status : Status
+        ``COMPLETED`` (the range end was reached), ``PARTIAL`` (another end), or ``TIME_LIMIT``.
+    end : str
+        A key of :data:`BRANCH_ENDS`; ``message`` says more.
+    message : str
+    gamma, effects : float, Effects
+        The fixed parameters (Γ is the varying one when ``parameter == "gamma"``).
+    engine : str
+    settings : ContinuationParameters
+    algorithm : str
+    elapsed_s : float
+    """
+
+    parameter: str
+    values: np.ndarray
+    phase: np.ndarray
+    relative_velocity: np.ndarray
+    multipliers: np.ndarray
+    stable: np.ndarray
+    newton_iterations: np.ndarray
+    step: np.ndarray
+    fold_test: np.ndarray
+    flip_test: np.ndarray
+    pattern: str
+    period: int
+    special_points: tuple
+    status: Status
+    end: str
+    message: str
+    gamma: float
+    effects: Effects
+    engine: str
+    settings: ContinuationParameters
+    algorithm: str = "pseudo-arclength (tangent predictor, Newton corrector, step control)"
+    elapsed_s: float = math.nan
+
+    def __len__(self) -> int:
+        return len(self.values)
+
+    @property
+    def signature(self) -> str:
+        return f"{self.period}T:{self.pattern}"
+
+    @property
+    def range(self) -> tuple[float, float]:
+        return float(np.min(self.values)), float(np.max(self.values))
+
+    def of_kind(self, kind: str) -> list:
+        return [sp for sp in self.special_points if sp.kind == kind]
+
+    def orbit(self, i: int):
+        """The :class:`~dynsys.orbits.returnmap.PeriodicOrbit` at point ``i`` (solved again there)."""
+        fam = _Family.of_branch(self)
+        return fam.orbit((float(self.phase[i]), float(self.relative_velocity[i])), float(self.values[i]))
+
+    def at(self, value: float) -> list:
+        """Every orbit of the branch at parameter ``value`` (a folded branch crosses it more than once).
+
+        Each crossing between consecutive points is solved on the hyperplane
+        ``p = value`` (Newton at fixed parameter from the nearer point).
+        """
+        value = check_finite("value", value)
+        fam = _Family.of_branch(self)
+        out = []
+        v = self.values
+        for i in range(len(v) - 1):
+            lo, hi = sorted((v[i], v[i + 1]))
+            if lo <= value <= hi and (value != v[i + 1] or i + 1 == len(v) - 1):
+                j = i if abs(v[i] - value) <= abs(v[i + 1] - value) else i + 1
+                orb = fam.solve_at((float(self.phase[j]), float(self.relative_velocity[j])), value)
+                if orb is not None and orb.converged and not any(
+                        abs(_wrap(orb.phases[0] - o.phases[0])) < 1e-9 for o in out):
+                    out.append(orb)
+        return out
+
+    def to_dict(self) -> dict:
+        """JSON-ready (``dynsys continue --json``)."""
+        return {
+            "parameter": self.parameter, "signature": self.signature, "pattern": self.pattern, "period": self.period,
+            "points": {"values": self.values.tolist(), "phase": self.phase.tolist(),
+                       "relative_velocity": self.relative_velocity.tolist(),
+                       "multipliers": [[multiplier_json(z) for z in row] for row in self.multipliers],
+                       "stable": self.stable.tolist(), "newton_iterations": self.newton_iterations.tolist(),
+                       "step": self.step.tolist(), "fold_test": self.fold_test.tolist(),
+                       "flip_test": self.flip_test.tolist()},
+            "special_points": [sp.to_dict() for sp in self.special_points],
+            "status": self.status.value, "end": self.end, "message": self.message,
+            "gamma": self.gamma, "effects": self.effects.to_dict(), "engine": self.engine,
+            "settings": self.settings.to_dict(), "algorithm": self.algorithm, "elapsed_s": self.elapsed_s,
+            "units": {"values": _UNITS[self.parameter], "phase": "rad", "relative_velocity": "g/ω"},
+        }
+
+    def to_xarray(self):
+        """The points as an ``xarray.Dataset`` over ``point`` (needs the ``dynsys[data]`` extra)."""
+        try:
+            import xarray as xr
+        except ImportError as exc:  # pragma: no cover - the extra is installed in tests
+            raise ParameterError("xarray", None, "is needed for Branch.to_xarray: pip install 'dynsys[data]'") from exc
+        mult = np.asarray(self.multipliers)
+        ds = xr.Dataset(
+            {"phase": ("point", self.phase, {"units": "rad"}),
+             "relative_velocity": ("point", self.relative_velocity, {"units": "g/ω"}),
+             "multiplier_re": (("point", "k"), mult.real), "multiplier_im": (("point", "k"), mult.imag),
+             "stable": ("point", self.stable), "newton_iterations": ("point", self.newton_iterations),
+             "step": ("point", self.step), "fold_test": ("point", self.fold_test),
+             "flip_test": ("point", self.flip_test)},
+            coords={self.parameter: ("point", self.values, {"units": _UNITS[self.parameter]}),
+                    "point": np.arange(len(self.values)), "k": [0, 1]})
+        import json
+
+        ds.attrs.update(signature=self.signature, status=self.status.value, end=self.end, message=self.message,
+                        engine=self.engine, effects=json.dumps(self.effects.to_dict()), gamma=self.gamma,
+                        special_points=json.dumps([sp.to_dict() for sp in self.special_points]),
+                        settings=json.dumps(self.settings.to_dict()), algorithm=self.algorithm)
+        return ds
+
+    def __repr__(self) -> str:
+        sps = ", ".join(f"{sp.kind}@{sp.parameter:.10g}" for sp in self.special_points) or "none"
+        lo, hi = self.range if len(self.values) else (math.nan, math.nan)
+        return (f"Branch({self.signature}, {len(self.values)} points, {self.parameter} in [{lo:.10g}, {hi:.10g}], "
+                f"special points: {sps}; end={self.end!r}, engine={self.engine!r})")
+
+
+_UNITS = {"gamma": "dimensionless Γ = 4π²f²A/g", "restitution": "dimensionless r",
+          "drag": "SI drag coefficient (1/s linear, 1/m quadratic)"}
+
+
+# -----------------------------------------------------------------------------
+# the family G(x, p) = P^m(x; p) - x on an engine
+# -----------------------------------------------------------------------------
+
+
+class _Family:
+    """The orbit equations of one pattern, with the parameter free."""
+
+    def __init__(self, parameter, gamma, effects, engine, pattern, period, m, drag_law=None,
+                 frequency_hz=None, g=None):
+        self.parameter = parameter
+        self.gamma = gamma
+        self.effects = effects
+        self.engine_spec = engine
+        self.pattern = pattern
+        self.period = period
+        self.m = m
+        self.drag_law = drag_law
+        self._maps = {}
+
+    @classmethod
+    def of_branch(cls, br: Branch):
+        return cls(br.parameter, br.gamma, br.effects, br.engine, br.pattern, br.period, len(br.pattern))
+
+    def map_at(self, p):
+        """The returnmap.Map of the model at parameter p (cached per value)."""
+        from dynsys.orbits.returnmap import mapper
+
+        key = p if self.parameter != "gamma" else None
+        mp = self._maps.get(key)
+        if mp is None:
+            if self.parameter == "gamma":
+                eff = self.effects
+            elif self.parameter == "restitution":
+                if not 0.0 <= p < 1.0:
+                    return None
+                eff = dataclasses.replace(self.effects, restitution=p)
+            else:
+                if p < 0.0:
+                    return None
+                eff = dataclasses.replace(self.effects, drag=Drag(law=self.effects.drag.law, coefficient=p))
+            spec = self.engine_spec
+            if isinstance(spec, str):
+                mp = mapper(spec, None, eff)
+            elif hasattr(spec, "with_effects"):
+                mp = mapper(spec.with_effects(eff), None, eff)
+            else:
+                mp = mapper(spec.name, None, eff)
+            if len(self._maps) > 64:
+                self._maps.clear()
+            self._maps[key] = mp
+        return mp
+
+    def gamma_of(self, p):
+        return p if self.parameter == "gamma" else self.gamma
+
+    def evaluate(self, x, p):
+        """(F (2,), J (2, 3), MapSteps) of G at (x, p), or None if the map fails or leaves the pattern."""
+        if (self.parameter == "gamma" and not p > 1.0) or not (x[1] <= 0.0 and math.isfinite(x[0])):
+            return None  # no model there (Γ <= 1), or not an impact (w⁻ > 0): the corrector steps back
+        mp = self.map_at(p)
+        if mp is None:
+            return None
+        g = self.gamma_of(p)
+        ms = mp.steps(x[0], x[1], g, self.m, jacobians=False)
+        if not ms.ok:
+            return None
+        end = ms.end
+        F = np.array([_wrap(end[0] - x[0]), end[1] - x[1]])
+        M = ms.monodromy
+        if self.parameter == "gamma":
+            dp = ms.gamma_derivative
+        elif self.parameter == "restitution":
+            dp = ms.r_derivative
+        else:
+            dp = _drag_derivative(mp, x, g, self.m)
+        J = np.array([[M[0, 0] - 1.0, M[0, 1], dp[0]], [M[1, 0], M[1, 1] - 1.0, dp[1]]])
+        return F, J, ms
+
+    def valid(self, ms, x=None) -> bool:
+        """Same step pattern and period (cycles counted across the 0/2π cut of the phases)."""
+        if ms.kind != self.pattern:
+            return False
+        if x is None:
+            return ms.total_cycles == self.period
+        from dynsys.orbits.returnmap import period_of
+
+        return period_of(x[0], ms) == self.period
+
+    def orbit(self, x, p):
+        from dynsys.orbits.returnmap import ORBIT_TOL, _solve
+
+        mp = self.map_at(p)
+        return _solve(mp, self.gamma_of(p), x, self.period, self.m, ORBIT_TOL, keep_pattern=True)
+
+    def solve_at(self, x, p):
+        """Newton at fixed parameter p from x (the orbit, or None)."""
+        orb = self.orbit(x, p)
+        if not orb.converged or orb.pattern != self.pattern:
+            return None
+        return orb
+
+
+def _drag_derivative(mp, x, gamma, m):
+    """∂P^m/∂(drag coefficient, SI) at x: heyoka's variational column (not available: NaN)."""
+    own = getattr(mp.engine, "parameter_derivative", None)
+    if own is None:
+        return np.array([math.nan, math.nan])
+    return own(x, gamma, m, "drag")
+
+
+def _norm_F(F, x) -> float:
+    return max(abs(F[0]), abs(F[1]) / max(1.0, abs(x[1])))
+
+
+def _tangent(J, prev=None):
+    """Unit null vector of the 2×3 Jacobian (the cross product of its rows), oriented like ``prev``."""
+    t = np.cross(J[0], J[1])
+    n = np.linalg.norm(t)
+    if not np.isfinite(n) or n == 0.0:
+        return None
+    t = t / n
+    if prev is not None and float(t @ prev) < 0.0:
+        t = -t
+    return t
+
+
+def _correct(fam, u_pred, t, tol, max_iter):
+    """Newton on [G(u); t·(u - u_pred)] = 0 from u_pred: (u, F, J, ms, iterations) or None.
+
+    ``t`` None corrects at fixed parameter (natural continuation on p = u_pred[2]).
+    """
+    u = np.array(u_pred, dtype=float)
+    for it in range(1, max_iter + 1):
+        ev = fam.evaluate((u[0], u[1]), u[2])
+        if ev is None:
+            return None
+        F, J, ms = ev
+        res = _norm_F(F, u)
+        if t is None:
+            A = J[:, :2]
+            rhs = -F
+            try:
+                d = np.linalg.solve(A, rhs)
+            except np.linalg.LinAlgError:
+                return None
+            d = np.array([d[0], d[1], 0.0])
+        else:
+            A = np.vstack([J, t])
+            diff = u - u_pred
+            diff[0] = _wrap(diff[0])  # phases are reduced mod 2π: the arclength condition must not see the wrap
+            rhs = np.array([-F[0], -F[1], -float(t @ diff)])
+            try:
+                d = np.linalg.solve(A, rhs)
+            except np.linalg.LinAlgError:
+                return None
+        if not np.all(np.isfinite(d)):
+            return None
+        if res <= tol and np.max(np.abs(d)) <= 1e3 * tol:
+            return u, F, J, ms, it
+        u = u + d
+        u[0] = reduce_phase(u[0])[1]
+    ev = fam.evaluate((u[0], u[1]), u[2])
+    if ev is not None and _norm_F(ev[0], u) <= tol:
+        return u, ev[0], ev[1], ev[2], max_iter
+    return None
+
+
+def _point_data(J, ms):
+    """(multipliers, fold test det(M - I), flip test det(M + I), det M, complex?)."""
+    from dynsys.orbits.returnmap import multipliers_of
+
+    M = ms.monodromy
+    mult = multipliers_of(M)
+    tr = M[0, 0] + M[1, 1]
+    det = M[0, 0] * M[1, 1] - M[0, 1] * M[1, 0]
+    return mult, 1.0 - tr + det, 1.0 + tr + det, det, np.iscomplexobj(mult)
+
+
+class _Run:
+    """One direction of a continuation: the points, the special points, the end."""
+
+    def __init__(self, fam, params, lo, hi, deadline, stop_at):
+        self.fam, self.params, self.lo, self.hi = fam, params, lo, hi
+        self.deadline, self.stop_at = deadline, stop_at
+        self.u, self.mult, self.stab, self.iters, self.steps, self.fold, self.flip = [], [], [], [], [], [], []
+        self.special = []
+        self.end, self.message = "steps", ""
+
+    def add(self, u, J, ms, it, h):
+        mult, fold, flip, _, _ = _point_data(J, ms)
+        self.u.append(np.array(u))
+        self.mult.append(np.asarray(mult, dtype=complex))
+        self.stab.append(bool(np.max(np.abs(mult)) < 1.0))
+        self.iters.append(it)
+        self.steps.append(h)
+        self.fold.append(fold)
+        self.flip.append(flip)
+
+
+def _march(fam, u0, t0, direction, params, lo, hi, deadline, stop_at) -> _Run:
+    """Pseudo-arclength from u0 along direction·t0 until an end (bounded by max_steps)."""
+    run = _Run(fam, params, lo, hi, deadline, stop_at)
+    ev = fam.evaluate((u0[0], u0[1]), u0[2])
+    if ev is None or not fam.valid(ev[2], u0):
+        run.end, run.message = "newton", "the start is not an orbit of the branch's pattern"
+        return run
+    F, J, ms = ev
+    run.add(u0, J, ms, 0, 0.0)
+    t = _tangent(J, direction * t0)
+    if t is None:
+        run.end, run.message = "newton", "the tangent is undefined at the start (singular Jacobian)"
+        return run
+    u = np.array(u0, dtype=float)
+    prev_ms = ms
+    h = params.ds
+    for _ in range(params.max_steps):
+        if deadline is not None and time.monotonic() > deadline:
+            run.end = "time"
+            return run
+        pred = u + h * t
+        pred[0] = reduce_phase(pred[0])[1]
+        # the range: stop exactly at its end
+        if not lo <= pred[2] <= hi:
+            bound = hi if pred[2] > hi else lo
+            if abs(u[2] - bound) <= LOCATE_RTOL * max(1.0, abs(bound)):
+                run.end = "range"
+                return run
+            frac = (bound - u[2]) / (pred[2] - u[2])
+            h_b = h * min(max(frac, 0.0), 1.0)
+            pred = u + h_b * t
+            pred[0] = reduce_phase(pred[0])[1]
+            pred[2] = bound
+            c = _correct(fam, pred, None, params.newton_tol, params.newton_max_iter)
+            if c is not None and fam.valid(c[3], c[0]) and _continuous(prev_ms, c[3], h_b):
+                if _smooth_events(run, fam, u, t, h_b, c, params):
+                    return run
+                run.add(c[0], c[2], c[3], c[4], h_b)
+                run.special.append(_range_point(run, c))
+                run.end = "range"
+                return run
+            h *= 0.5
+            if h < params.ds_min:
+                run.end, run.message = "newton", f"no orbit of the branch at its range end p = {bound!r}"
+                return run
+            continue
+        c = _correct(fam, pred, t, params.newton_tol, params.newton_max_iter)
+        if c is None:
+            h *= 0.5
+            if h < params.ds_min:
+                run.end = "newton"
+                run.message = f"the corrector failed at the smallest step {params.ds_min:g} from p = {u[2]!r}"
+                return run
+            continue
+        u_new, F, J, ms, it = c
+        if not fam.valid(ms, u_new) or not _continuous(prev_ms, ms, h):
+            # a nonsmooth event between u and the predicted point: locate it and end here
+            sp = _locate_nonsmooth(run, fam, u, t, h, prev_ms, params)
+            run.special.append(sp)
+            run.end = "event"
+            run.message = sp.detail
+            return run
+        if _smooth_events(run, fam, u, t, h, c, params):
+            return run
+        t_new = _tangent(J, t)
+        if t_new is None:
+            run.end, run.message = "newton", "the tangent is undefined (singular Jacobian)"
+            return run
+        run.add(u_new, J, ms, it, h)
+        u, t, prev_ms = u_new, t_new, ms
+        h = min(h * params.growth, params.ds_max) if it <= 3 else (h * 0.7 if it >= 6 else h)
+        h = max(h, params.ds_min)
+    run.end = "steps"
+    return run
+
+
+def _continuous(prev_ms, ms, h) -> bool:
+    """No flight of the orbit jumps between two branch points (a landing appeared or vanished)."""
+    jump = np.max(np.abs(np.asarray(ms.flight_time) - np.asarray(prev_ms.flight_time)))
+    return bool(jump <= max(0.05, 50.0 * h))
+
+
+def _range_point(run, c):
+    u, F, J, ms, it = c
+    mult = _point_data(J, ms)[0]
+    return SpecialPoint(kind="range-end", index=len(run.u) - 1, parameter=float(u[2]), interval=(float(u[2]),
+                        float(u[2])), precision=0.0, state=(float(u[0]), float(u[1])), multipliers=mult,
+                        test_values=(math.nan, math.nan), detail="the end of the requested parameter range")
+
+
+def _smooth_events(run, fam, u, t, h, c, params) -> bool:
+    """Detect and locate fold / flip / Neimark-Sacker between u (s = 0) and the new point (s = h).
+
+    Returns True if the branch stops here (``stop_at``)."""
+    if not params.detect:
+        return False
+    u1, F1, J1, ms1, _ = c
+    _, fold0, flip0, det0, cplx0 = _point_data_at(run)
+    mult1, fold1, flip1, det1, cplx1 = _point_data(J1, ms1)
+    stop = False
+    for kind, a, b, idx in (("fold", fold0, fold1, 1), ("flip", flip0, flip1, 2),
+                            ("neimark-sacker", det0 - 1.0 if cplx0 else math.nan,
+                             det1 - 1.0 if cplx1 else math.nan, 3)):
+        if not (math.isfinite(a) and math.isfinite(b)) or a * b > 0.0 or (a == 0.0 and b == 0.0):
+            continue
+        sp = _locate_smooth(run, fam, u, t, h, kind, idx, params)
+        if sp is not None:
+            run.special.append(sp)
+            if run.stop_at and kind in run.stop_at:
+                run.add(u1, J1, ms1, c[4], h)
+                run.end, run.message = "stop", f"stopped at the {kind} (stop_at)"
+                stop = True
+    return stop
+
+
+def _point_data_at(run):
+    """The last point's (multipliers, fold test, flip test, det M, complex?)."""
+    i = len(run.u) - 1
+    mult = run.mult[i]
+    cplx = bool(np.any(np.abs(mult.imag) > 0.0))
+    return mult, run.fold[i], run.flip[i], complex(mult[0] * mult[1]).real, cplx
+
+
+def _test_value(idx, J, ms):
+    _, fold, flip, det, cplx = _point_data(J, ms)
+    if idx == 1:
+        return fold
+    if idx == 2:
+        return flip
+    return det - 1.0 if cplx else math.nan
+
+
+def _corrected_at(fam, u, t, s, params):
+    """The branch point at arclength s from u along t (corrector on the hyperplane through u + s t)."""
+    pred = u + s * t
+    pred[0] = reduce_phase(pred[0])[1]
+    return _correct(fam, pred, t, params.newton_tol, params.newton_max_iter)
+
+
+def _locate_smooth(run, fam, u, t, h, kind, idx, params):
+    """brentq on the arclength of a test function's sign change: a SpecialPoint (or None)."""
+    from scipy.optimize import brentq
+
+    cache = {}
+
+    def f(s):
+        c = _corrected_at(fam, u, t, s, params)
+        if c is None or not fam.valid(c[3], c[0]):
+            raise _LocateFailed(f"no branch point at arclength {s!r} while locating a {kind}")
+        cache[s] = c
+        return _test_value(idx, c[2], c[3])
+
+    tol_s = max(LOCATE_RTOL * max(1.0, abs(u[2])) / max(abs(t[2]), 1e-3), 4e-16 * h)
+    try:
+        fa, fb = f(0.0), f(h)
+        if fa == 0.0:
+            s = 0.0
+        elif fb == 0.0:
+            s = h
+        else:
+            s = brentq(f, 0.0, h, xtol=tol_s, rtol=8.9e-16, maxiter=100)
+            f(s)
+        # the bracket in p: the root in s lies within s ± tol_s
+        ends = [cache[s][0][2]]
+        for q in (max(s - tol_s, 0.0), min(s + tol_s, h)):
+            if q not in cache:
+                f(q)
+            ends.append(cache[q][0][2])
+    except (_LocateFailed, ValueError) as exc:
+        return SpecialPoint(kind=kind, index=len(run.u) - 1, parameter=float(u[2]), interval=(float(u[2]),
+                            float(u[2] + h * t[2])), precision=abs(h * t[2]), state=(float(u[0]), float(u[1])),
+                            multipliers=run.mult[-1], test_values=(math.nan, math.nan), located=False,
+                            detail=f"{kind} detected, not located: {exc}")
+    c = cache[s]
+    p = float(c[0][2])
+    lo_p, hi_p = float(min(ends)), float(max(ends))
+    mult = _point_data(c[2], c[3])[0]
+    details = {"fold": "a multiplier passes +1: the branch turns (a saddle-node of orbits)",
+               "flip": "a multiplier passes -1: an orbit of twice the period branches off",
+               "neimark-sacker": "a complex pair of multipliers crosses the unit circle"}
+    return SpecialPoint(kind=kind, index=len(run.u) - 1, parameter=p, interval=(lo_p, hi_p),
+                        precision=hi_p - lo_p, state=(float(c[0][0]), float(c[0][1])), multipliers=mult,
+                        test_values=(float(fa), float(fb)), detail=details[kind])
+
+
+class _LocateFailed(RuntimeError):
+    pass
+
+
+def _locate_nonsmooth(run, fam, u, t, h, prev_ms, params):
+    """Bisection on the arclength of where the branch's pattern or flights change; classified.
+
+    ``[a, b]`` brackets the event in arclength from u (a: an orbit of the branch's
+    pattern, continuous with the last point; b: none).  It is halved until its
+    image in the parameter, ``|b - a| |t_p|``, is below :data:`LOCATE_RTOL` (or
+    the arclength reaches rounding); the parameter at b is the corrector's point
+    there when it exists (the same equations, another pattern), else the tangent
+    extrapolation from a — either is within O((b - a)²) of the branch.
+    """
+    a, b = 0.0, h
+    ca = None
+    ms_a = prev_ms
+    ua, ta = np.array(u, dtype=float), np.array(t, dtype=float)
+    scale = LOCATE_RTOL * max(1.0, abs(float(u[2])))
+    for _ in range(200):  # bounded: halving an arclength bracket to rounding
+        if (b - a) * max(abs(float(ta[2])), 1e-12) <= scale or b - a <= 4e-16 * max(h, 1e-300):
+            break
+        mid = 0.5 * (a + b)
+        # predict from the last valid point (short steps: the corrector stays on this branch)
+        c = _corrected_at(fam, ua, ta, mid - a, params)
+        if c is not None and fam.valid(c[3], c[0]) and _continuous(ms_a, c[3], mid - a):
+            t_new = _tangent(c[2], ta)
+            a, ca, ms_a = mid, c, c[3]
+            ua = np.array(c[0], dtype=float)
+            if t_new is not None:
+                ta = t_new
+        else:
+            b = mid
+    if ca is None:
+        ms, mult = prev_ms, run.mult[-1]
+    else:
+        ms, mult = ca[3], _point_data(ca[2], ca[3])[0]
+    pa = float(ua[2])
+    cb = _corrected_at(fam, ua, ta, b - a, params)
+    pb_lin = pa + (b - a) * float(ta[2])
+    pb = float(cb[0][2]) if (cb is not None and abs(float(cb[0][2]) - pb_lin) <= 10.0 * (b - a)) else pb_lin
+    # what the valid end's state does just past the event: which step changes, and to what
+    past = None
+    mp_b = fam.map_at(pb)
+    if mp_b is not None:
+        past = mp_b.steps(float(ua[0]), float(ua[1]), fam.gamma_of(pb), fam.m, jacobians=False)
+    # the pattern on the far side: the corrector's point there, else the valid state stepped past the event
+    after = [x.kind for x in ((cb[3] if cb is not None else None), past) if x is not None and x.n]
+    kind, detail, value = _classify_nonsmooth(fam, ua, ms, next((k for k in after if k != fam.pattern), "?"))
+    width = abs(pb - pa)
+    return SpecialPoint(kind=kind, index=len(run.u) - 1, parameter=pa, interval=tuple(sorted((pa, pb))),
+                        precision=width, state=(float(ua[0]), float(ua[1])), multipliers=mult,
+                        test_values=(value, math.nan), located=width <= 10.0 * scale, detail=detail)
+
+
+def _classify_nonsmooth(fam, u, ms, after):
+    """What vanishes at the valid end of a nonsmooth event: (kind, detail, value).
+
+    ``after`` is the step pattern found just past the event ("?" if none)."""
+    mp = fam.map_at(u[2])
+    g = fam.gamma_of(u[2])
+    ws, we = mp.takeoff_window(g)
+    phases = [u[0]] + list(ms.phase[:-1])
+    vels = [u[1]] + list(ms.relative_velocity[:-1])
+    cand = []
+    for i, (p, w) in enumerate(zip(phases, vels)):
+        cand.append((abs(_wrap(p - ws)), "tau_s", i, _wrap(p - ws)))
+        cand.append((abs(_wrap(p - we)), "tau_e", i, _wrap(p - we)))
+        cand.append((abs(w), "velocity", i, w))
+    dist, what, i, value = min(cand, key=lambda c: c[0])
+    letter = fam.pattern[i] if i < len(fam.pattern) else "?"
+    new = "C" in after and "C" not in fam.pattern
+    gone = "C" in fam.pattern and "C" not in after and after != "?"
+    then = {True: "; past it the orbit chatters (its pattern gains C: the r > 0 form of an onset of sticking)",
+            False: ""}[new]
+    if dist > 1e-6:
+        # no impact of the orbit is at a window edge or lands with w⁻ = 0: a flight touches the
+        # plate tangentially inside the window (a landing appears or vanishes)
+        return "grazing", (f"a flight of the {fam.period}T:{fam.pattern} orbit touches the plate tangentially "
+                           f"(a landing appears or vanishes){then}; pattern after: {after}"), math.nan
+    if new or gone:
+        kind = "chatter-onset" if new else "chatter-end"
+        return kind, (f"impact {i} of the {fam.period}T:{fam.pattern} orbit reaches "
+                      f"{'the take-off phase' if what == 'tau_s' else 'the window end' if what == 'tau_e' else 'zero velocity'}"
+                      f" and its rebound {'starts' if new else 'stops'} to chatter; pattern after: {after}"), float(value)
+    if what == "velocity" or abs(vels[i]) < 1e-6:
+        return "grazing", (f"impact {i} of the {fam.period}T:{fam.pattern} orbit lands with zero relative "
+                           f"velocity ({'at the window end' if what == 'tau_e' else 'grazing'}); pattern after: "
+                           f"{after}"), float(vels[i])
+    if what == "tau_s":
+        kind = "loss-of-sticking" if letter in "SC" else "onset-of-sticking"
+    else:
+        kind = "onset-of-sticking" if letter == "I" else "loss-of-sticking"
+    edge = "the take-off phase tau_s" if what == "tau_s" else "the window end tau_e"
+    return kind, (f"impact {i} of the {fam.period}T:{fam.pattern} orbit reaches {edge} (w⁻ = {vels[i]:.6g} g/ω); "
+                  f"pattern after: {after}"), float(value)
+
+
+# -----------------------------------------------------------------------------
+# the entry point
+# -----------------------------------------------------------------------------
+
+
+def continue_orbit(orbit, parameter: str = "gamma", to=None, *, direction: str = "both",
+                   settings: ContinuationParameters | None = None, stop_at=(), max_seconds: float | None = None,
+                   engine=None) -> Branch:
+    """Follow a periodic orbit's branch in a parameter by pseudo-arclength continuation.
+
+    Parameters
+    ----------
+    orbit : PeriodicOrbit
+        A converged orbit (stable or not); its pattern and period define the branch.
+    parameter : {"gamma", "restitution", "drag"}
+        The free parameter: Γ, the restitution r, or the drag coefficient (SI).
+    to : float or (float, float)
+        The range to stay in: ``(lo, hi)``, or one end (the branch then runs toward it only).
+    direction : {"both", "up", "down"}
+        Which way from the orbit (in the parameter at the start).
+    settings : ContinuationParameters, optional
+    stop_at : tuple of str
+        Special-point kinds at which to stop (e.g. ``("flip",)``).
+    max_seconds : float, optional
+        Wall-clock budget; the branch then ends with ``Status.TIME_LIMIT``, keeping its points.
+    engine : str or Engine, optional
+        Default: the orbit's engine.
+
+    Returns
+    -------
+    Branch
+        Both directions joined in order of arclength (the down part first).
+    """
+    from dynsys.orbits.returnmap import PeriodicOrbit
+
+    if not isinstance(orbit, PeriodicOrbit) or not orbit.converged:
+        raise ParameterError("orbit", f"<{type(orbit).__name__}>", "must be a converged dynsys.PeriodicOrbit")
+    check_choice("parameter", parameter, PARAMETERS)
+    check_choice("direction", direction, ("both", "up", "down"))
+    settings = ContinuationParameters() if settings is None else settings
+    if not isinstance(settings, ContinuationParameters):
+        raise ParameterError("settings", settings, "must be a ContinuationParameters")
+    for k in stop_at:
+        check_choice("stop_at", k, SPECIAL_KINDS)
+    eff = orbit.effects
+    if parameter == "drag" and eff.drag is None:
+        raise ParameterError("parameter", parameter, "needs an orbit with drag (effects.drag)")
+    p0 = {"gamma": orbit.gamma, "restitution": eff.restitution,
+          "drag": eff.drag.coefficient if eff.drag is not None else math.nan}[parameter]
+    lo, hi = _range(parameter, to, p0)
+    if max_seconds is not None:
+        max_seconds = check_positive("max_seconds", max_seconds)
+    deadline = None if max_seconds is None else time.monotonic() + max_seconds
+    t_start = time.perf_counter()
+    fam = _Family(parameter, orbit.gamma, eff, engine if engine is not None else orbit.engine, orbit.pattern,
+                  orbit.period, len(orbit.pattern))
+    u0 = np.array([orbit.phases[0], orbit.relative_velocities[0], p0], dtype=float)
+    ev = fam.evaluate((u0[0], u0[1]), u0[2])
+    if ev is None:
+        raise ParameterError("orbit", orbit.signature, "is not an orbit of its own map here (re-solve it first)")
+    t0 = _tangent(ev[1])
+    if t0 is None:
+        raise ParameterError("orbit", orbit.signature, "has a singular Jacobian [M - I | ∂P/∂p]: cannot continue")
+    if t0[2] < 0.0:
+        t0 = -t0
+    runs = {}
+    for sign, name in ((-1.0, "down"), (1.0, "up")):
+        if direction in (name, "both"):
+            runs[name] = _march(fam, u0, t0, sign, settings, lo, hi, deadline, stop_at)
+    return _assemble(fam, runs, settings, orbit, parameter, time.perf_counter() - t_start)
+
+
+def _range(parameter, to, p0):
+    if to is None:
+        raise ParameterError("to", to, "is required: the parameter range (lo, hi) or one end")
+    if isinstance(to, (int, float)):
+        t = check_finite("to", to)
+        lo, hi = (t, p0) if t < p0 else (p0, t)
+    else:
+        try:
+            lo, hi = (check_finite("to", v) for v in to)
+        except (TypeError, ValueError):
+            raise ParameterError("to", to, "must be a number or a pair (lo, hi)") from None
+    if not lo < hi:
+        raise ParameterError("to", to, "must give lo < hi")
+    if not lo <= p0 <= hi:
+        raise ParameterError("to", to, f"must contain the orbit's {parameter} = {p0!r}")
+    if parameter == "gamma" and lo <= 1.0:
+        lo = 1.0 + 1e-12  # Γ > 1: the model needs a take-off window
+    if parameter == "restitution":
+        if lo < 0.0 or hi >= 1.0:
+            raise ParameterError("to", to, "must lie in [0, 1) for the restitution")
+    if parameter == "drag" and lo < 0.0:
+        raise ParameterError("to", to, "must be >= 0 for a drag coefficient")
+    return lo, hi
+
+
+def _assemble(fam, runs, settings, orbit, parameter, elapsed) -> Branch:
+    down, up = runs.get("down"), runs.get("up")
+    parts = []
+    special = []
+    # order: the down run reversed, then the up run without its start (the same point)
+    if down is not None:
+        n_down = len(down.u)
+        parts.append((down, list(range(n_down - 1, -1, -1))))
+        for sp in down.special:
+            special.append(dataclasses.replace(sp, index=max(n_down - 2 - sp.index, 0)))
+    base = len(down.u) - 1 if down is not None else 0
+    if up is not None:
+        parts.append((up, list(range(1 if down is not None else 0, len(up.u)))))
+        for sp in up.special:
+            special.append(dataclasses.replace(sp, index=base + sp.index))
+
+    def col(attr, dtype=float):
+        out = []
+        for run, idx in parts:
+            seq = getattr(run, attr)
+            out.extend(seq[i] for i in idx)
+        return np.array(out, dtype=dtype)
+
+    U = col("u")
+    ends = [r for r in (down, up) if r is not None]
+    end = "range" if all(r.end == "range" for r in ends) else next(r.end for r in ends if r.end != "range")
+    msgs = [f"{name}: {BRANCH_ENDS[r.end]}" + (f" ({r.message})" if r.message else "")
+            for name, r in (("down", down), ("up", up)) if r is not None]
+    status = Status.COMPLETED if end == "range" else (Status.TIME_LIMIT if end == "time" else Status.PARTIAL)
+    special.sort(key=lambda sp: sp.index)
+    return Branch(parameter=parameter, values=U[:, 2], phase=U[:, 0], relative_velocity=U[:, 1],
+                  multipliers=col("mult", complex).reshape(-1, 2), stable=col("stab", bool),
+                  newton_iterations=col("iters", np.int64), step=col("steps"), fold_test=col("fold"),
+                  flip_test=col("flip"), pattern=fam.pattern, period=fam.period, special_points=tuple(special),
+                  status=status, end=end, message="; ".join(msgs), gamma=orbit.gamma, effects=orbit.effects,
+                  engine=orbit.engine if isinstance(fam.engine_spec, str) else fam.engine_spec.name,
+                  settings=settings, elapsed_s=elapsed)
+
+
+def switch_at_flip(branch: Branch, point: SpecialPoint, *, amplitudes=(1e-3, 3e-3, 1e-2, 3e-4, 3e-2, 1e-4, 0.1)):
+    """The orbit of twice the period born at a flip of ``branch`` (branch switching).
+
+    Seeds Newton for the 2m-step orbit at a parameter just past the flip, on each
+    side, at ``x* ± a v`` (v the eigenvector of the multiplier -1, a from
+    ``amplitudes``), and returns the first orbit found that is not the period-m
+    orbit run twice; None if none is found.
+    """
+    from dynsys.orbits.returnmap import ORBIT_TOL, _solve
+
+    if point.kind != "flip":
+        raise ParameterError("point", point.kind, "must be a flip of the branch")
+    fam = _Family.of_branch(branch)
+    p = point.parameter
+    x = point.state
+    mp = fam.map_at(p)
+    ms = mp.steps(x[0], x[1], fam.gamma_of(p), fam.m)
+    vals, vecs = np.linalg.eig(ms.monodromy)
+    v = np.real(vecs[:, int(np.argmin(np.abs(vals + 1.0)))])
+    v = v / np.hypot(*v)
+    m = fam.m
+    for eps_rel in (1e-3, 1e-2):
+        for side in (1.0, -1.0):
+            q = p + side * eps_rel * max(abs(p) * 0.05, 1e-3)
+            mq = fam.map_at(q)
+            if mq is None:
+                continue
+            for a in amplitudes:
+                for sign in (1.0, -1.0):
+                    seed = (x[0] + sign * a * v[0], min(x[1] + sign * a * v[1], 0.0))
+                    o = _solve(mq, fam.gamma_of(q), seed, 2 * fam.period, 2 * m, ORBIT_TOL)
+                    if not o.converged:
+                        continue
+                    d = math.hypot(_wrap(o.phases[0] - o.phases[m]),
+                                   o.relative_velocities[0] - o.relative_velocities[m])
+                    if d > 1e-7:
+                        if fam.parameter != "gamma":
+                            o = dataclasses.replace(o, effects=mq.effects)
+                        return o, q
+    return None
