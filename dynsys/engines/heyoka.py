@@ -869,8 +869,7 @@ class HeyokaEngine:
                 code, kk, t1, w1, msg = fly(k, ph, w_plus)
             elif w_plus > 0.0:
                 kt, ts = takeoff(k, ph)
-                seq = follow_hops(hops_from(k), ph, w, g, r, (kt - k) * TWO_PI + ts, tol=tol, max_impacts=max_chatter,
-                                  acceleration=accel)
+                seq = follow_hops(hops_from(k), ph, w, g, r, ws, tol=tol, max_impacts=max_chatter, acceleration=accel)
                 if seq.outcome == "left":
                     # every hop of a sequence that leaves is an ordinary impact
                     record(k, ph, w, "I")
@@ -1115,7 +1114,7 @@ class HeyokaEngine:
                     return False, math.nan, math.nan, msg or "no landing before the flight bound"
                 return True, kk * TWO_PI + land[0] + land[1] - t, min(w1, 0.0), ""
 
-            seq = follow_hops(hop, phase, w_minus, gamma, r, kt * TWO_PI + ts, tol=self.chatter_tol,
+            seq = follow_hops(hop, phase, w_minus, gamma, r, ws, tol=self.chatter_tol,
                               max_impacts=self.max_chatter, acceleration=self._chatter_acceleration(gamma))
         if seq.outcome == "left":
             with c.lock:

@@ -174,7 +174,7 @@ class KernelEngine:
         out = compiled.outputs_compose(m, jacobians)
         code, n, m00, m01, m10, m11, p0, p1, q0, q1, cyc = fn(
             phase, w, gamma, model.takeoff_phase(gamma), law.restitution, self.chatter_tol, self.max_chatter, m,
-            np.empty(0), *out)
+            compiled.hop_buffer(), *out)
         return K.map_steps_record(code, n, out, (m00, m01, m10, m11), (p0, p1), (q0, q1), cyc, engine=self.name,
                                   with_jacobians=jacobians)
 
@@ -237,7 +237,8 @@ class KernelEngine:
         out = compiled.outputs_run((n_impacts + extra,))
         fn = K.core_for(law, K.run_core) if cores is None else cores.run
         code, n_rec, done, cycles, bound = fn(gamma, tau_s, r, self.chatter_tol, self.max_chatter, ph0, int(k0), h0,
-                                              w0, on_plate, landing, transient - extra, float(max_cycles), *out)
+                                              w0, on_plate, landing, transient - extra, float(max_cycles), *out,
+                                              np.empty((4, n_impacts + extra + 1)))
         full = _records(out, int(n_rec), gamma)
         rec = full[extra:]
         n_rec = max(int(n_rec) - extra, 0)

@@ -55,7 +55,7 @@ import math
 
 from dynsys._forms import rebind
 from dynsys._validate import ParameterError
-from dynsys.model.hybrid import excess_acceleration
+from dynsys.model.hybrid import TWO_PI, excess_acceleration, next_takeoff_split, reduce_phase
 
 __all__ = [
     "CHATTER_TOL",
@@ -285,7 +285,7 @@ class HopSequence:
         return len(self.phases)
 
 
-def follow_hops(hop, phase: float, w_minus: float, gamma: float, r: float, takeoff: float, *,
+def follow_hops(hop, phase: float, w_minus: float, gamma: float, r: float, tau_s: float, *,
                 tol: float = CHATTER_TOL, max_impacts: int = MAX_CHATTER_IMPACTS,
                 acceleration=None) -> HopSequence:
     """Follow the hops after an impact outside the take-off window until they chatter or leave.
@@ -294,17 +294,17 @@ def follow_hops(hop, phase: float, w_minus: float, gamma: float, r: float, takeo
     ----------
     hop : callable
         ``hop(tau0, w0) -> (ok, duration, w_landing, message)``: the engine's exact
-        flight from contact at absolute phase ``tau0`` (rad) with upward relative
+        flight from contact at phase ``tau0`` (rad, in [0, 2π)) with upward relative
         velocity ``w0`` (g/ω).  This is how every engine can use the rule.
     phase : float
-        Absolute phase of the impact, rad (with a(phase) < 0).
+        Phase of the impact, rad in [0, 2π) (with a(phase) < 0).
     w_minus : float
         Its landing relative velocity, g/ω (< 0).
     gamma, r : float
         Γ and the restitution.
-    takeoff : float
-        Absolute phase of the next take-off instant after ``phase`` (rad): a hop
-        that lands at or after it has left the sticking interval.
+    tau_s : float
+        The take-off phase (rad; the drag's window start with drag): a hop that
+        lands at or after the next take-off instant has left the sticking interval.
     tol : float
         Error bound accepted for the jump, rad.
     max_impacts : int
@@ -316,6 +316,7 @@ def follow_hops(hop, phase: float, w_minus: float, gamma: float, r: float, takeo
     Returns
     -------
     HopSequence
+        Phases absolute from the impact's cycle (cycle·2π + phase), rad.
     """
     if max_impacts < 1:
         raise ParameterError("max_impacts", max_impacts, "must be >= 1")
@@ -328,18 +329,20 @@ def follow_hops(hop, phase: float, w_minus: float, gamma: float, r: float, takeo
 
     import numpy as np
 
-    rec_t, rec_w = np.empty(max_impacts), np.empty(max_impacts)
+    rec = np.empty((4, max_impacts))
     over = {"hop": hop_core}
     if acceleration is not None:
         over["contact_acceleration"] = _bound(acceleration)
-    out, n, t, w, acc, err, _, _ = rebind(hops_core, **over)(phase, w_minus, gamma, 0.0, r, takeoff, tol,
-                                                               max_impacts, rec_t, rec_w, 0)
-    phases = tuple(rec_t[:n].tolist())
-    vels = tuple(rec_w[:n].tolist())
-    durs = tuple(np.diff(np.concatenate(([phase], rec_t[:n]))).tolist())
+    out, n, cyc, t, w, acc, err, _, _ = rebind(hops_core, **over)(phase, w_minus, gamma, tau_s, r, tol,
+                                                                    max_impacts, rec, 0)
+    from dynsys.model.hybrid import TWO_PI
+
+    phases = tuple((rec[2, :n] * TWO_PI + rec[0, :n]).tolist())
+    vels = tuple(rec[1, :n].tolist())
+    durs = tuple(rec[3, :n].tolist())
     if out == HOPS_CHATTER:
         msg = "" if err != 0.0 else "grazing landing outside the window: at rest on the plate"
-        return HopSequence("chatter", phases, vels, durs, acc, err, msg)
+        return HopSequence("chatter", phases, vels, durs, cyc * TWO_PI + acc, err, msg)
     if out == HOPS_LEFT:
         return HopSequence("left", phases, vels, durs)
     if out == HOPS_FAILED:
@@ -368,49 +371,68 @@ HOPS_FAILED: int = 3
 """Outcome code: a flight (the engine's ``hop``) failed."""
 
 
-def hops_core(phase, w_minus, gamma, tau_s, r, takeoff, tol, max_impacts, rec_t, rec_w, base):
+def hops_core(phase, w_minus, gamma, tau_s, r, tol, max_impacts, rec, base):
     """The hops after an impact outside the window, as plain arithmetic (the one loop of the rule).
 
     The global ``hop(t0, w0, gamma, tau_s) -> (ok, duration, w_landing)`` is the
-    engine's flight from contact at absolute phase t0 (rad) with upward relative
+    engine's flight from contact at phase t0 (rad, in [0, 2π)) with upward relative
     velocity w0 (g/ω) (rebound per engine, :func:`hop`); :func:`jump_core` tests
-    the jump at every impact.  Landing ``j`` (0-based) is
-    written to ``rec_t[base + j]``, ``rec_w[base + j]`` (absolute phase rad, w⁻ g/ω)
-    where that index is inside the arrays (so a caller records as much as it keeps).
+    the jump at every impact where the estimate (C1) accumulates before the next
+    take-off instant (``tau_s``: the window start).  Each hop starts from its
+    impact's reduced phase and its take-off instant is recomputed there, so the
+    sequence from any hop on is exactly the scan from that hop's impact (the map
+    steps after it can reuse the hops, :func:`dynsys.step.kernel.compose_core`).
+
+    Hop ``j`` (0-based) is written to column ``base + j`` of ``rec`` (shape (4, N))
+    where that column exists: its landing phase mod 2π (rad), w⁻ (g/ω), whole
+    cycles from the first impact's cycle, and its duration (rad).
 
     Returns
     -------
     tuple
-        ``(outcome, n, t, w, accumulation_phase, error_bound, first_duration, first_w)``:
+        ``(outcome, n, cycles, t, w, accumulation, error_bound, first_duration, first_w)``:
         :data:`HOPS_CHATTER` / :data:`HOPS_LEFT` / :data:`HOPS_BOUND` /
-        :data:`HOPS_FAILED`, the exact hops computed, the last impact (phase rad,
-        w⁻ g/ω), the accumulation phase and its bound (C2) (rad; NaN unless
-        chatter), and the first hop's flight time (rad) and landing velocity.
+        :data:`HOPS_FAILED`, the exact hops computed, the last impact (whole cycles
+        from the first one's, phase rad, w⁻ g/ω), the accumulation phase in that
+        cycle's frame and its bound (C2) (rad; NaN unless chatter), and the first
+        hop's flight time (rad) and landing velocity.
     """
     nan = math.nan
     t, w = phase, w_minus
+    cyc = 0
     first_d, first_w = nan, nan
-    n_rec = rec_t.shape[0]
+    n_rec = rec.shape[1]
+    k, ts = next_takeoff_split(t, gamma, tau_s)
+    takeoff = k * TWO_PI + ts
     for n in range(max_impacts):
         w_plus = -r * w
-        ok, dur, err, _, _ = jump_core(t, w_plus, gamma, r, tol)
-        if ok:
-            acc = t + dur
-            if acc < takeoff:
-                return HOPS_CHATTER, n, t, w, acc, err, first_d, first_w
+        # the jump is tested only where the constant-acceleration estimate (C1) accumulates
+        # before the take-off (otherwise it could not be accepted): one evaluation of a
+        a = contact_acceleration(t, 0.0, 0.0, gamma)[0]
+        if a < 0.0 and w_plus > 0.0 and t + accumulation_time(w_plus, a, r) < takeoff:
+            ok, dur, err, _, _ = jump_core(t, w_plus, gamma, r, tol)
+            if ok and t + dur < takeoff:
+                return HOPS_CHATTER, n, cyc, t, w, t + dur, err, first_d, first_w
         ok, dur, w_new = hop(t, w_plus, gamma, tau_s)
         if not ok:
-            return HOPS_FAILED, n, t, w, nan, nan, first_d, first_w
-        t, w = t + dur, w_new
+            return HOPS_FAILED, n, cyc, t, w, nan, nan, first_d, first_w
         if n == 0:
             first_d, first_w = dur, w_new
+        t_end = t + dur
+        k1, ph = reduce_phase(t_end)
         j = base + n
         if 0 <= j < n_rec:
-            rec_t[j] = t
-            rec_w[j] = w
-        if t >= takeoff:
-            return HOPS_LEFT, n + 1, t, w, nan, nan, first_d, first_w
+            rec[0, j] = ph
+            rec[1, j] = w_new
+            rec[2, j] = cyc + k1
+            rec[3, j] = dur
+        if t_end >= takeoff:
+            return HOPS_LEFT, n + 1, cyc + k1, ph, w_new, nan, nan, first_d, first_w
+        cyc += k1
+        t, w = ph, w_new
         if w == 0.0:
             # a grazing landing outside the window: the ball is at rest on the plate
-            return HOPS_CHATTER, n + 1, t, w, t, 0.0, first_d, first_w
-    return HOPS_BOUND, max_impacts, t, w, nan, nan, first_d, first_w
+            return HOPS_CHATTER, n + 1, cyc, t, w, t, 0.0, first_d, first_w
+        k, ts = next_takeoff_split(t, gamma, tau_s)
+        takeoff = k * TWO_PI + ts
+    return HOPS_BOUND, max_impacts, cyc, t, w, nan, nan, first_d, first_w

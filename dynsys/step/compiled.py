@@ -47,10 +47,10 @@ import numpy as np
 
 from dynsys.model.hybrid import departs_immediately, next_takeoff_split, reduce_phase, takeoff_phase
 from dynsys.step.flight import NO_LANDING, land_core
-from dynsys.step.kernel import compose_core, lanes_core, run_core, step_core
+from dynsys.step.kernel import HOP_BUFFER, compose_core, lanes_core, run_core, starts_core, step_core
 
 __all__ = ["available", "jit", "compile_kernel", "lane_loop", "land_lanes", "run_lanes_compiled", "landings",
-           "ENTRY_POINTS", "outputs_compose", "outputs_run", "JIT_ENV",
+           "ENTRY_POINTS", "outputs_compose", "outputs_run", "hop_buffer", "JIT_ENV",
            "JIT_WORK_THRESHOLD", "jit_policy", "kernels", "compile_entries"]
 
 _LOCK = threading.Lock()
@@ -273,7 +273,7 @@ def land_lanes(gamma, phase, tau_s, s_out, w_out, failed):
 # -----------------------------------------------------------------------------
 
 
-ENTRY_POINTS: tuple = (step_core, compose_core, run_core, lanes_core)
+ENTRY_POINTS: tuple = (step_core, compose_core, run_core, lanes_core, starts_core)
 """The functions :func:`kernels` serves compiled (or as Python, the same source): the cores of
 :mod:`dynsys.step.kernel` with the paper's window rule."""
 
@@ -300,11 +300,11 @@ _PY_WORK = [0]
 class _Kernels:
     """The entry points in one form: ``compiled`` True (numba) or False (the Python source)."""
 
-    __slots__ = ("compiled", "map_step", "compose", "run", "lanes")
+    __slots__ = ("compiled", "map_step", "compose", "run", "lanes", "starts")
 
     def __init__(self, compiled, fns):
         self.compiled = compiled
-        self.map_step, self.compose, self.run, self.lanes = fns
+        self.map_step, self.compose, self.run, self.lanes, self.starts = fns
 
 
 _PYTHON = _Kernels(False, ENTRY_POINTS)
@@ -334,8 +334,8 @@ def kernels(work: int = 0) -> _Kernels:
     Returns
     -------
     object
-        ``.map_step``, ``.compose``, ``.run``, ``.lanes`` (:data:`ENTRY_POINTS`)
-        and ``.compiled``.
+        ``.map_step``, ``.compose``, ``.run``, ``.lanes``, ``.starts``
+        (:data:`ENTRY_POINTS`) and ``.compiled``.
     """
     hit = _KERNEL.get("entries")
     if hit is not None:
@@ -374,17 +374,25 @@ _COSTS: dict = {}
 
 def _warm(fns):
     """First calls on tiny problems: numba compiles (or loads from its cache) every entry now."""
-    map_step, compose, run, lanes = fns
-    e = np.empty(0)
+    map_step, compose, run, lanes, starts = fns
+    e = np.empty((4, 0))
+    hb = hop_buffer()
     ts = takeoff_phase(2.0)
     map_step(0.5, -1.0, 2.0, ts, 0.5, 1e-12, 10, e)
     o = outputs_compose(1)
-    compose(0.5, -1.0, 2.0, ts, 0.5, 1e-12, 10, 1, e, *o)
+    compose(0.5, -1.0, 2.0, ts, 0.5, 1e-12, 10, 1, hb, *o)
     r = outputs_run((1,))
-    run(2.0, ts, 0.5, 1e-12, 10, 0.0, 0, 0.0, 0.0, True, False, 0, 10.0, *r)
+    run(2.0, ts, 0.5, 1e-12, 10, 0.0, 0, 0.0, 0.0, True, False, 0, 10.0, *r, np.empty((4, 2)))
     r2 = outputs_run((1, 1))
     lanes(np.array([2.0]), 0.5, 1e-12, 10, 0.0, 0, 0.0, 0.0, True, False, 0, 10.0, *r2,
-          np.zeros(1, dtype=np.int64), np.zeros(1, dtype=np.int64), np.zeros(1))
+          np.zeros(1, dtype=np.int64), np.zeros(1, dtype=np.int64), np.zeros(1), np.empty((4, 2)))
+    starts(2.0, ts, 0.5, 1e-12, 10, np.array([0.5]), np.array([1.0]), 1, hb, np.empty((1, 1)), np.empty((1, 1)),
+           np.empty((1, 1), dtype=np.int64), np.empty((1, 1), dtype=np.int64), np.empty(1, dtype=np.int64))
+
+
+def hop_buffer():
+    """A scratch buffer for the iterating cores' reuse of hop sequences (shape (4, HOP_BUFFER))."""
+    return np.empty((4, HOP_BUFFER))
 
 
 def outputs_compose(m: int, jacobian: bool = True):

@@ -81,6 +81,7 @@ __all__ = [
     "compose_core",
     "run_core",
     "lanes_core",
+    "starts_core",
     "kernel_hops",
     "kernel_hop",
     "step",
@@ -244,9 +245,8 @@ def flight_derivatives(gamma, dep, w0, delta, w1):
 
 
 def kernel_hop(t, w0, gamma, tau_s):
-    """One exact hop of the closed-form flight from contact at absolute phase t (rad): (ok, Δ, w⁻')."""
-    _, ph = reduce_phase(t)
-    code, s, w, _grazing = land_core(gamma, ph, 0.0, w0, tau_s)
+    """One exact hop of the closed-form flight from contact at phase t (rad, reduced): (ok, Δ, w⁻')."""
+    code, s, w, _grazing = land_core(gamma, t, 0.0, w0, tau_s)
     return code != NO_LANDING, s, min(w, 0.0)
 
 
@@ -254,8 +254,14 @@ kernel_hops = rebind(hops_core, hop=kernel_hop)
 """The chatter rule's hops on the closed-form flight (:func:`~dynsys.model.chatter.hops_core` with
 ``hop`` = :func:`kernel_hop`)."""
 
+HOP_BUFFER: int = 64
+"""Hops of a sequence that leaves kept for the map steps after it (:func:`compose_core`): with
+r > 0 an impact outside the window can start a run of hops that do not accumulate; the step
+from each of them would follow the rest of the run again (quadratic cost), so the iterating
+cores take them from the first scan (the same numbers: :func:`~dynsys.model.chatter.hops_core`
+restarts every hop from its own impact)."""
 
-def step_core(phase, w_minus, gamma, tau_s, r, tol, max_hops, scratch):
+def step_core(phase, w_minus, gamma, tau_s, r, tol, max_hops, hopbuf):
     """One step of the impact map as plain arithmetic (the one definition; module docstring).
 
     The take-off window rule is the global ``departs(phase, gamma, tau_s) -> bool``
@@ -276,18 +282,20 @@ def step_core(phase, w_minus, gamma, tau_s, r, tol, max_hops, scratch):
         Chatter error bound accepted, rad.
     max_hops : int
         Bound on exact hops of one chatter.
-    scratch : ndarray
-        A float array of shape (0,): the hops are not recorded here (an argument,
-        not a module constant, so that the compiled form may write to it).
+    hopbuf : ndarray
+        Shape (4, H): the hops of a sequence that leaves are written there
+        (:func:`~dynsys.model.chatter.hops_core`); H = 0 keeps none.
 
     Returns
     -------
     tuple
         ``(code, kind, phase', cycles, w⁻', Δ, stick_time, departure_phase,
         J00, J01, J10, J11, G0, G1, R0, R1, hops, accumulation_time,
-        accumulation_error, grazing)``: outcome code (:data:`STEP_OK`, ...), kind
-        code (:data:`KIND_I`, ...), the next impact, the Jacobian rows (φ', w⁻')
-        by columns (φ, w⁻), the Γ and r derivative columns, and the chatter data.
+        accumulation_error, grazing, sequence)``: outcome code (:data:`STEP_OK`,
+        ...), kind code (:data:`KIND_I`, ...), the next impact, the Jacobian rows
+        (φ', w⁻') by columns (φ, w⁻), the Γ and r derivative columns, the chatter
+        data, and the number of hops of a sequence that leaves now in ``hopbuf``
+        (0 if none is there to reuse).
     """
     nan = math.nan
     w_plus = -r * w_minus if (r > 0.0 and w_minus < 0.0) else 0.0
@@ -299,24 +307,29 @@ def step_core(phase, w_minus, gamma, tau_s, r, tol, max_hops, scratch):
     hops = 0
     acc = nan
     err = nan
+    seq = 0
     if departs(phase, gamma, tau_s):
         w0 = w_plus
     elif w_plus > 0.0:
-        k, ts = next_takeoff_split(phase, gamma, tau_s)
-        takeoff = k * TWO_PI + ts
-        out, n, t_last, _, acc_t, e, _, _ = kernel_hops(phase, w_minus, gamma, tau_s, r, takeoff, tol, max_hops,
-                                                        scratch, scratch, 0)
+        out, n, cyc, t_last, _, acc_t, e, first_d, first_w = kernel_hops(phase, w_minus, gamma, tau_s, r, tol,
+                                                                         max_hops, hopbuf, 0)
         if out == HOPS_LEFT:
+            # the step is the first hop, already solved (the same landing solve, the same bits)
             w0 = w_plus
-        elif out == HOPS_CHATTER:
+            if 1 < n <= hopbuf.shape[1]:
+                seq = n
+            return _finish(KIND_I, phase, w_minus, gamma, r, 0, phase, 0.0, w0, first_d, first_w,
+                           first_w == 0.0, 0, nan, nan, seq)
+        if out == HOPS_CHATTER:
             kind = KIND_C
-            k0, dep = k, ts
-            stick = takeoff - phase  # impact to departure (the records' convention)
-            hops, acc, err = n, acc_t - phase, e
+            k, ts = next_takeoff_split(t_last, gamma, tau_s)
+            k0, dep = cyc + k, ts
+            stick = (k0 * TWO_PI + ts) - phase  # impact to departure (the records' convention)
+            hops, acc, err = n, (cyc * TWO_PI + acc_t) - phase, e
         else:
             code = STEP_CHATTER_BOUND if out == HOPS_BOUND else STEP_HOP_FAILED
             return (code, KIND_C, nan, 0, nan, nan, nan, nan, nan, nan, nan, nan, nan, nan, nan, nan,
-                    n, nan, nan, False)
+                    n, nan, nan, False, 0)
     else:
         kind = KIND_S
         k0, dep = next_takeoff_split(phase, gamma, tau_s)
@@ -324,7 +337,12 @@ def step_core(phase, w_minus, gamma, tau_s, r, tol, max_hops, scratch):
     code, s, w, grazing = land_core(gamma, dep, 0.0, w0, tau_s)
     if code == NO_LANDING:
         return (STEP_NO_LANDING, kind, nan, 0, nan, nan, stick, dep, nan, nan, nan, nan, nan, nan, nan, nan,
-                hops, acc, err, False)
+                hops, acc, err, False, 0)
+    return _finish(kind, phase, w_minus, gamma, r, k0, dep, stick, w0, s, w, grazing, hops, acc, err, 0)
+
+
+def _finish(kind, phase, w_minus, gamma, r, k0, dep, stick, w0, s, w, grazing, hops, acc, err, seq):
+    """The step's tuple from its flight (departure dep with w0, duration s, landing w): derivatives."""
     k1, nxt = reduce_phase(dep + s)
     a, a_w0, a_g, b, b_w0, b_g = flight_derivatives(gamma, dep, w0, s, w)
     if kind == KIND_I:
@@ -341,10 +359,24 @@ def step_core(phase, w_minus, gamma, tau_s, r, tol, max_hops, scratch):
         r0 = r1 = 0.0
     graze = grazing or w == 0.0
     return (STEP_OK, kind, nxt, k0 + k1, w, s, stick, dep, j00, j01, j10, j11, g0, g1, r0, r1,
-            hops, acc, err, graze)
+            hops, acc, err, graze, seq)
 
 
-def compose_core(phase, w_minus, gamma, tau_s, r, tol, max_hops, m, scratch,
+def cached_step(hopbuf, j, gamma, r):
+    """The map step from hop j - 1 of the sequence in ``hopbuf`` to hop j (j >= 1): :func:`step_core`'s tuple.
+
+    Exactly what :func:`step_core` computes from that impact: the hop starts at its
+    impact's reduced phase, and the rest of the sequence is the same scan
+    (:func:`~dynsys.model.chatter.hops_core`), which leaves at its end.
+    """
+    ph = hopbuf[0, j - 1]
+    wm = hopbuf[1, j - 1]
+    wl = hopbuf[1, j]
+    return _finish(KIND_I, ph, wm, gamma, r, 0, ph, 0.0, -r * wm, hopbuf[3, j], wl, wl == 0.0, 0, math.nan,
+                   math.nan, 0)
+
+
+def compose_core(phase, w_minus, gamma, tau_s, r, tol, max_hops, m, hopbuf,
                  out_ph, out_w, out_cy, out_fl, out_kind, out_hops, out_stick, out_dep, out_grz, out_jac):
     """``m`` steps of the map from (phase, w⁻) with the product of their derivatives (plain arithmetic).
 
@@ -353,7 +385,8 @@ def compose_core(phase, w_minus, gamma, tau_s, r, tol, max_hops, m, scratch,
     (flight, rad), ``out_kind[i]``, ``out_hops[i]``, ``out_stick[i]`` (rad),
     ``out_dep[i]`` (departure phase, rad), ``out_grz[i]``, and its own Jacobian
     entries to ``out_jac[i, 0:8]`` (J00, J01, J10, J11, G0, G1, R0, R1; an array of
-    shape (0, 8) skips them).
+    shape (0, 8) skips them).  ``hopbuf`` (4, :data:`HOP_BUFFER`) holds the hops of
+    a sequence that leaves, whose steps are taken from it.
 
     Returns
     -------
@@ -368,9 +401,16 @@ def compose_core(phase, w_minus, gamma, tau_s, r, tol, max_hops, m, scratch,
     cycles = 0
     ph, w = phase, w_minus
     keep_jac = out_jac.shape[0] > 0
+    pend, pend_n = 0, 0  # the next cached hop, and the hops in the buffer
     for i in range(m):
+        if pend > 0 and pend < pend_n:
+            out = cached_step(hopbuf, pend, gamma, r)
+            pend += 1
+        else:
+            out = step_core(ph, w, gamma, tau_s, r, tol, max_hops, hopbuf)
+            pend, pend_n = (1, out[20]) if out[20] > 1 else (0, 0)
         (code, kind, nxt, cyc, wn, fl, stick, dep, j00, j01, j10, j11, g0, g1, r0, r1, hops, _acc, _err,
-         grz) = step_core(ph, w, gamma, tau_s, r, tol, max_hops, scratch)
+         grz, _seq) = out
         if code != STEP_OK:
             return code, i, m00, m01, m10, m11, p0, p1, q0, q1, cycles
         out_ph[i] = nxt
@@ -404,7 +444,7 @@ def compose_core(phase, w_minus, gamma, tau_s, r, tol, max_hops, m, scratch,
 
 
 def run_core(gamma, tau_s, r, tol, max_hops, ph0, k0, h0, w0, on_plate, landing_start, transient,
-             max_cycles, out_ph, out_cy, out_w, out_kind, out_fl, out_stick, out_dep, out_ch):
+             max_cycles, out_ph, out_cy, out_w, out_kind, out_fl, out_stick, out_dep, out_ch, hopbuf):
     """Impacts of one run from a start (plain arithmetic; the kernel engine's run and the lanes).
 
     Every landing is an impact, including each exact hop of a chatter (kind
@@ -433,15 +473,19 @@ def run_core(gamma, tau_s, r, tol, max_hops, ph0, k0, h0, w0, on_plate, landing_
         for ``S``, the ``C`` of a chatter without exact hops and a chatter's last
         hop), and that departure's phase (rad).
     out_ch : ndarray
-        Row i for a recorded ``C`` impact: hops, accumulation phase (absolute,
-        rad), its bound (rad), take-off phase (absolute, rad); else NaN.
+        Shape (n, 4); row i for a recorded ``C`` impact: hops, accumulation phase
+        (absolute, rad), its bound (rad), take-off phase (absolute, rad); else NaN.
+    hopbuf : ndarray
+        Shape (4, n + 1): scratch for the hops of a sequence (written at the run's
+        own indices, then copied into the records).
 
     Returns
     -------
     tuple
         ``(code, n_recorded, computed, cycles_elapsed, bound)``: outcome code
         (:data:`STEP_OK` or the failing one), impacts recorded, impacts computed,
-        plate cycles from the start to the last impact, and ``1`` if ``max_cycles`` ended the run.
+        plate cycles from the start to the last impact, and ``1`` if ``max_cycles``
+        ended the run.
     """
     nan = math.nan
     n_out = out_ph.shape[0]
@@ -466,16 +510,16 @@ def run_core(gamma, tau_s, r, tol, max_hops, ph0, k0, h0, w0, on_plate, landing_
         if not pending_impact:
             # fly from the pending departure
             if (cyc * TWO_PI + t - t_start) / TWO_PI > max_cycles:
-                return STEP_OK, max(done - transient, 0), done, max_cycles, 1
+                return STEP_OK, _n_rec(done, transient, n_out), done, max_cycles, 1
             code, s, wl, _g = land_core(gamma, t, dep_h, dep_w, tau_s)
             if code == NO_LANDING:
-                return STEP_NO_LANDING, max(done - transient, 0), done, (cyc * TWO_PI + t - t_start) / TWO_PI, 0
+                return (STEP_NO_LANDING, _n_rec(done, transient, n_out), done,
+                        (cyc * TWO_PI + t - t_start) / TWO_PI, 0)
             k, ph = reduce_phase(t + s)
             if ((cyc + k) * TWO_PI + ph - t_start) / TWO_PI > max_cycles:
-                return STEP_OK, max(done - transient, 0), done, max_cycles, 1
+                return STEP_OK, _n_rec(done, transient, n_out), done, max_cycles, 1
             cyc += k
             imp_ph, imp_w, last_fl = ph, min(wl, 0.0), s
-            pending_impact = True
         # the impact at (cyc, imp_ph) with w⁻ = imp_w: the law
         pending_impact = False
         w_plus = -r * imp_w if (r > 0.0 and imp_w < 0.0) else 0.0
@@ -486,47 +530,47 @@ def run_core(gamma, tau_s, r, tol, max_hops, ph0, k0, h0, w0, on_plate, landing_
             done += 1
             t, dep_h, dep_w = imp_ph, 0.0, w_plus
         elif w_plus > 0.0:
-            k, ts = next_takeoff_split(imp_ph, gamma, tau_s)
-            takeoff = k * TWO_PI + ts
-            # hops are recorded in place after the impact: indices i+1, i+2, ... of the run
-            out, n, t_last, w_last, acc_t, e, _, _ = kernel_hops(imp_ph, imp_w, gamma, tau_s, r, takeoff, tol,
-                                                                 max_hops, out_ph, out_w, i + 1)
+            # the hops go to the run's own indices after this impact: i+1, i+2, ...
+            out, n, c_last, t_last, w_last, acc_t, e, _, _ = kernel_hops(imp_ph, imp_w, gamma, tau_s, r, tol,
+                                                                         max_hops, hopbuf, i + 1)
             if out == HOPS_LEFT:
                 # every hop of a sequence that leaves is an ordinary impact (their scans would
                 # end at the same hop): record them at once; the last one is the next impact
                 _record(out_ph, out_cy, out_w, out_kind, out_fl, out_stick, out_dep, out_ch, i,
                         imp_ph, cyc, imp_w, KIND_I, last_fl, 0.0, imp_ph)
                 done += 1
-                prev = _rewrite_hops(out_ph, out_cy, out_w, out_kind, out_fl, out_stick, out_dep, out_ch, i + 1,
-                                     n - 1, imp_ph, cyc, KIND_I, 0.0, 0.0, False)
+                _copy_hops(hopbuf, out_ph, out_cy, out_w, out_kind, out_fl, out_stick, out_dep, out_ch, i + 1,
+                           n - 1, cyc, KIND_I, -1.0, 0.0)
                 done += n - 1
-                k, ph = reduce_phase(t_last)
-                cyc += k
-                pending_impact, imp_ph, imp_w, last_fl = True, ph, w_last, t_last - prev
+                cyc += c_last
+                pending_impact, imp_ph, imp_w = True, t_last, w_last
+                last_fl = hopbuf[3, i + n] if 0 <= i + n < hopbuf.shape[1] else nan
                 continue
             if out != HOPS_CHATTER:
                 _record(out_ph, out_cy, out_w, out_kind, out_fl, out_stick, out_dep, out_ch, i,
                         imp_ph, cyc, imp_w, KIND_C, last_fl, nan, nan)
                 done += 1
-                _rewrite_hops(out_ph, out_cy, out_w, out_kind, out_fl, out_stick, out_dep, out_ch, i + 1, n,
-                              imp_ph, cyc, KIND_HOP, 0.0, 0.0, False)
+                _copy_hops(hopbuf, out_ph, out_cy, out_w, out_kind, out_fl, out_stick, out_dep, out_ch, i + 1, n,
+                           cyc, KIND_HOP, -1.0, 0.0)
                 done += n
                 code = STEP_CHATTER_BOUND if out == HOPS_BOUND else STEP_HOP_FAILED
-                return code, min(max(done - transient, 0), n_out), min(done, total), \
-                    (cyc * TWO_PI + t_last - t_start) / TWO_PI, 0
+                return (code, min(_n_rec(done, transient, n_out), n_out), min(done, total),
+                        ((cyc + c_last) * TWO_PI + t_last - t_start) / TWO_PI, 0)
+            k, ts = next_takeoff_split(t_last, gamma, tau_s)
+            takeoff = (c_last + k) * TWO_PI + ts  # in the frame of the impact's cycle
             _record(out_ph, out_cy, out_w, out_kind, out_fl, out_stick, out_dep, out_ch, i,
                     imp_ph, cyc, imp_w, KIND_C, last_fl, takeoff - imp_ph if n == 0 else 0.0,
                     ts if n == 0 else imp_ph)
             if 0 <= i < n_out:
                 out_ch[i, 0] = n
-                out_ch[i, 1] = cyc * TWO_PI + acc_t
+                out_ch[i, 1] = (cyc + c_last) * TWO_PI + acc_t
                 out_ch[i, 2] = e
-                out_ch[i, 3] = (cyc + k) * TWO_PI + ts
+                out_ch[i, 3] = (cyc + c_last + k) * TWO_PI + ts
             done += 1
-            _rewrite_hops(out_ph, out_cy, out_w, out_kind, out_fl, out_stick, out_dep, out_ch, i + 1, n,
-                          imp_ph, cyc, KIND_HOP, takeoff, ts, True)
+            _copy_hops(hopbuf, out_ph, out_cy, out_w, out_kind, out_fl, out_stick, out_dep, out_ch, i + 1, n,
+                       cyc, KIND_HOP, takeoff, ts)
             done += n
-            cyc += k
+            cyc += c_last + k
             t, dep_h, dep_w = ts, 0.0, 0.0
             last_fl = nan
         else:
@@ -536,7 +580,7 @@ def run_core(gamma, tau_s, r, tol, max_hops, ph0, k0, h0, w0, on_plate, landing_
             done += 1
             cyc += k
             t, dep_h, dep_w = ts, 0.0, 0.0
-    n_rec = min(max(done - transient, 0), n_out)
+    n_rec = _n_rec(done, transient, n_out)
     elapsed = (cyc * TWO_PI + t - t_start) / TWO_PI
     if n_rec > 0:
         # plate cycles up to the last impact (not the departure after it)
@@ -544,24 +588,91 @@ def run_core(gamma, tau_s, r, tol, max_hops, ph0, k0, h0, w0, on_plate, landing_
     return STEP_OK, n_rec, min(done, total), elapsed, 0
 
 
+def _n_rec(done, transient, n_out):
+    return min(max(done - transient, 0), n_out)
+
+
 def lanes_core(gammas, r, tol, max_hops, ph0, k0, h0, w0, on_plate, landing_start, transient, max_cycles,
-               out_ph, out_cy, out_w, out_kind, out_fl, out_stick, out_dep, out_ch, out_code, out_n, out_cycles):
+               out_ph, out_cy, out_w, out_kind, out_fl, out_stick, out_dep, out_ch, out_code, out_n, out_cycles,
+               hopbuf):
     """:func:`run_core` for every lane (row i of the 2-D outputs at Γ = ``gammas[i]``), lane after lane.
 
     ``out_code``, ``out_n`` and ``out_cycles`` (length n_lanes) receive each lane's
-    outcome code, impacts recorded and plate cycles; returns the impacts computed.
+    outcome code, impacts recorded and plate cycles; ``hopbuf`` (4, n + 1) is the
+    lanes' shared scratch.  Returns the impacts computed.
     """
     done = 0
     for i in range(gammas.shape[0]):
         g = gammas[i]
         code, n_rec, computed, cycles, _bound = run_core(
             g, takeoff_phase(g), r, tol, max_hops, ph0, k0, h0, w0, on_plate, landing_start, transient, max_cycles,
-            out_ph[i], out_cy[i], out_w[i], out_kind[i], out_fl[i], out_stick[i], out_dep[i], out_ch[i])
+            out_ph[i], out_cy[i], out_w[i], out_kind[i], out_fl[i], out_stick[i], out_dep[i], out_ch[i], hopbuf)
         out_code[i] = code
         out_n[i] = n_rec
         out_cycles[i] = cycles
         done += computed
     return done
+
+
+def starts_core(gamma, tau_s, r, tol, max_hops, ph0, w0, transient, hopbuf, out_ph, out_w, out_cy, out_kind,
+                out_code):
+    """Map states of many starts at one Γ (plain arithmetic; attractor censuses and basin images).
+
+    Start i leaves the plate at phase ``ph0[i]`` (rad, reduced) with upward relative
+    velocity ``w0[i] >= 0`` (g/ω; 0: at rest, leaving at once or at the next take-off).
+    Its first landing is the first impact; ``transient`` map steps follow
+    (:func:`step_core`, hop sequences reused as in :func:`compose_core`), then the
+    next ``n`` states are written to row i: ``out_ph`` (phase mod 2π, rad),
+    ``out_w`` (w⁻, g/ω), ``out_cy`` (cycles of the step that reached it),
+    ``out_kind`` (kind code of that step).  ``out_code[i]`` is :data:`STEP_OK` or
+    the first failure's code.  Returns the map steps computed.
+    """
+    n_starts = ph0.shape[0]
+    n_rec = out_ph.shape[1]
+    done = 0
+    for i in range(n_starts):
+        p, wp = ph0[i], w0[i]
+        if wp <= 0.0:
+            wp = 0.0
+            if not departs(p, gamma, tau_s):
+                _k, p = next_takeoff_split(p, gamma, tau_s)
+        code, s, w, _g = land_core(gamma, p, 0.0, wp, tau_s)
+        if code == NO_LANDING:
+            out_code[i] = STEP_NO_LANDING
+            _blank(out_ph, out_w, out_cy, out_kind, i, 0)
+            continue
+        _, ph = reduce_phase(p + s)
+        w = min(w, 0.0)
+        out_code[i] = STEP_OK
+        pend, pend_n = 0, 0
+        for j in range(transient + n_rec):
+            if pend > 0 and pend < pend_n:
+                out = cached_step(hopbuf, pend, gamma, r)
+                pend += 1
+            else:
+                out = step_core(ph, w, gamma, tau_s, r, tol, max_hops, hopbuf)
+                pend, pend_n = (1, out[20]) if out[20] > 1 else (0, 0)
+            done += 1
+            if out[0] != STEP_OK:
+                out_code[i] = out[0]
+                _blank(out_ph, out_w, out_cy, out_kind, i, max(j - transient, 0))
+                break
+            ph, w = out[2], out[4]
+            q = j - transient
+            if q >= 0:
+                out_ph[i, q] = ph
+                out_w[i, q] = w
+                out_cy[i, q] = out[3]
+                out_kind[i, q] = out[1]
+    return done
+
+
+def _blank(out_ph, out_w, out_cy, out_kind, i, q0):
+    for q in range(q0, out_ph.shape[1]):
+        out_ph[i, q] = math.nan
+        out_w[i, q] = math.nan
+        out_cy[i, q] = 0
+        out_kind[i, q] = 0
 
 
 def _record(out_ph, out_cy, out_w, out_kind, out_fl, out_stick, out_dep, out_ch, i, ph, cyc, w, kind, fl,
@@ -581,14 +692,13 @@ def _record(out_ph, out_cy, out_w, out_kind, out_fl, out_stick, out_dep, out_ch,
         out_ch[i, 3] = math.nan
 
 
-def _rewrite_hops(out_ph, out_cy, out_w, out_kind, out_fl, out_stick, out_dep, out_ch, i0, n, ph0, cyc0,
-                  kind, takeoff, ts, chatter):
-    """Turn ``n`` hops written by :func:`~dynsys.model.chatter.hops_core` (absolute phases in the
-    impact's frame, from ``ph0``) into impact records of ``kind``: reduced phase, cycle, flight;
-    the last hop of a chatter rests until the take-off at ``takeoff`` (same frame) and departs at
-    ``ts``.  Returns the absolute phase of the last hop rewritten (``ph0`` if none), in that frame.
+def _copy_hops(hopbuf, out_ph, out_cy, out_w, out_kind, out_fl, out_stick, out_dep, out_ch, i0, n, cyc0,
+               kind, takeoff, ts):
+    """Records i0 .. i0+n-1 from the hops :func:`~dynsys.model.chatter.hops_core` wrote at those columns.
+
+    The last hop of a chatter (``takeoff >= 0``: the take-off instant in the frame of
+    the impact's cycle ``cyc0``) rests until it and departs at ``ts``.
     """
-    prev = ph0
     n_out = out_ph.shape[0]
     for j in range(n):
         idx = i0 + j
@@ -596,21 +706,20 @@ def _rewrite_hops(out_ph, out_cy, out_w, out_kind, out_fl, out_stick, out_dep, o
             break
         if idx < 0:
             continue
-        t_abs = out_ph[idx]
-        k, ph = reduce_phase(t_abs)
+        ph = hopbuf[0, idx]
+        c = hopbuf[2, idx]
         out_ph[idx] = ph
-        out_cy[idx] = cyc0 + k
+        out_cy[idx] = cyc0 + int(c)
+        out_w[idx] = hopbuf[1, idx]
         out_kind[idx] = kind
-        out_fl[idx] = t_abs - prev
-        last = chatter and j == n - 1
-        out_stick[idx] = takeoff - t_abs if last else 0.0
+        out_fl[idx] = hopbuf[3, idx]
+        last = takeoff >= 0.0 and j == n - 1
+        out_stick[idx] = takeoff - (c * TWO_PI + ph) if last else 0.0
         out_dep[idx] = ts if last else ph
         out_ch[idx, 0] = math.nan
         out_ch[idx, 1] = math.nan
         out_ch[idx, 2] = math.nan
         out_ch[idx, 3] = math.nan
-        prev = t_abs
-    return prev
 
 
 # -----------------------------------------------------------------------------
@@ -634,7 +743,7 @@ def step(phase: float, gamma: float, tau_s: float, law=INELASTIC, w_minus: float
     import numpy as np
 
     fn = core_for(law, step_core) if core is None or custom_departs(law) else core
-    return step_record(fn(phase, w_minus, gamma, tau_s, law.restitution, tol, max_hops, np.empty(0)))
+    return step_record(fn(phase, w_minus, gamma, tau_s, law.restitution, tol, max_hops, np.empty((4, 0))))
 
 
 def custom_departs(law) -> bool:
@@ -651,7 +760,7 @@ def core_for(law, fn):
 
 def step_record(out) -> MapStep:
     """The :class:`MapStep` of a :func:`step_core` tuple."""
-    (code, kind, nxt, cyc, w, s, stick, dep, j00, j01, j10, j11, g0, g1, r0, r1, hops, acc, err, graze) = out
+    (code, kind, nxt, cyc, w, s, stick, dep, j00, j01, j10, j11, g0, g1, r0, r1, hops, acc, err, graze, _seq) = out
     letter = KIND_LETTERS[kind]
     if code != STEP_OK:
         msg = STEP_MESSAGES[code]
