@@ -46,14 +46,10 @@ def _assert_same_as_engine(rec, i, imp):
     assert np.array_equal(rec.cycle[i], imp.cycle), rec.gamma[i]
     assert np.array_equal(rec.v_rel[i], imp.v_rel), rec.gamma[i]
     assert np.array_equal(rec.stuck[i], imp.stuck), rec.gamma[i]
-    # the engine derives the flight time from the reduced phases (2π·Δcycle + Δphase),
-    # the lanes keep the solve's duration s: the same number to the rounding of that sum
-    # (the engine has none for a first flight from a height: no departure logged)
-    assert np.isfinite(rec.flight[i]).all()
-    known = np.isfinite(imp.flight_duration)
-    assert known[1:].all()
-    d = np.abs(rec.flight[i][known] - imp.flight_duration[known])
-    assert np.all(d <= 8 * np.spacing(2 * math.pi * (imp.cycle.max() + 1.0))), (rec.gamma[i], d.max())
+    # one run core under both (dynsys.step.kernel.run_core): the flights are the same numbers,
+    # and NaN in the same place (a start that is itself an impact has no flight before it)
+    assert np.array_equal(rec.flight[i], imp.flight_duration, equal_nan=True), rec.gamma[i]
+    assert np.isfinite(imp.flight_duration[1:]).all()
 
 
 def test_bit_for_bit_with_the_kernel_engine():
@@ -141,9 +137,39 @@ def test_default_kernel_and_without_numba(monkeypatch):
         sw.run_lanes([2.0], n_impacts=3, kernel="fortran")
 
 
-def test_restitution_refused():
+@pytest.mark.parametrize("r", [0.3, 0.5, 0.9])
+def test_restitution_lanes_are_the_kernel_engine(r):
+    # the numba lanes run the kernel engine's run core with the chatter rule: bit for bit,
+    # chattering lanes (exact hops recorded as impacts) and chaotic ones included
+    from dynsys.config.effects import Effects
+
+    eff = Effects(restitution=r)
+    gs = [1.05, 1.4, 1.6, 2.0, 3.5]
+    rec = sw.run_lanes(gs, n_impacts=300, transient=200, kernel="numba", effects=eff)
+    assert rec.ok.all()
+    chatter = 0
+    for i, g in enumerate(gs):
+        res = KernelEngine(effects=eff).run(g, n_impacts=300, transient=200)
+        for f, want in (("phase", res.impacts.phase), ("cycle", res.impacts.cycle), ("v_rel", res.impacts.v_rel),
+                        ("stuck", res.impacts.stuck), ("kind", res.impacts.kind)):
+            assert np.array_equal(getattr(rec, f)[i], want), (g, f)
+        chatter += int(np.count_nonzero(rec.kind[i] == 2))
+    assert chatter > 0  # the lanes did chatter (else the rule would not be tested)
+
+
+def test_vectorised_kernels_refuse_what_they_cannot_honour():
+    class AlwaysStick(ImpactLaw):
+        def departs(self, phase, gamma, tau_s=None):
+            return False
+
+    for k in ("cfunc", "numpy"):
+        with pytest.raises(ParameterError, match="impact_law"):
+            sw.run_lanes([2.0], n_impacts=3, kernel=k, impact_law=ImpactLaw(restitution=0.5))
+    # a custom window rule is honoured on the numba lanes (their Python form), refused by the others
+    rec = sw.run_lanes([3.5, 4.0], n_impacts=20, kernel="numba", impact_law=AlwaysStick())
+    assert rec.stuck.all()
     with pytest.raises(ParameterError, match="impact_law"):
-        sw.run_lanes([2.0], n_impacts=3, kernel="numba", impact_law=ImpactLaw(restitution=0.5))
+        sw.run_lanes([3.5], n_impacts=3, kernel="cfunc", impact_law=AlwaysStick())
 
 
 def test_jit_compiles_the_source_and_keys_the_cache_by_the_call_graph(monkeypatch):
@@ -154,7 +180,7 @@ def test_jit_compiles_the_source_and_keys_the_cache_by_the_call_graph(monkeypatc
     assert d(2.5, 0.6, 0.0, 0.0, math.asin(1 / 2.5)) == flight.land_core(2.5, 0.6, 0.0, 0.0, math.asin(1 / 2.5))
     # numba's cache sees only the cached function's own file; the fingerprint covers
     # the callees and the constants they freeze (an edit there must be a cache miss)
-    fp = compiled._fingerprint(compiled.lane_loop)
-    assert compiled._fingerprint(compiled.lane_loop) == fp
+    fp = compiled._fingerprint(compiled.land_lanes)
+    assert compiled._fingerprint(compiled.land_lanes) == fp
     monkeypatch.setattr(flight, "NEWTON_STEP_RTOL", 8e-16)  # a constant read by _concave, two calls down
-    assert compiled._fingerprint(compiled.lane_loop) != fp
+    assert compiled._fingerprint(compiled.land_lanes) != fp

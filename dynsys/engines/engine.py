@@ -95,5 +95,5 @@ def simulate(
     else:
         from dynsys.engines.protocol import resolve_engine
 
-        eng = resolve_engine(engine)
+        eng = resolve_engine(engine, effects)
     return eng.run(gamma, n_impacts=n_impacts, transient=transient, start=start, max_cycles=max_cycles, dense=dense)

@@ -138,6 +138,8 @@ class LaneRecords:
         which runs the scalar solve for every flight).
     kernel : str
         The lane kernel that ran (:data:`KERNELS`; "" for engine runs).
+    kind : ndarray of uint8 or None
+        Impact kinds (:data:`dynsys.model.records.KIND_LETTERS`: I, S, C, c); None: from ``stuck``.
     """
 
     gamma: np.ndarray
@@ -149,11 +151,12 @@ class LaneRecords:
     ok: np.ndarray
     fallbacks: int = 0
     kernel: str = ""
+    kind: np.ndarray | None = None
 
 
 def run_lanes(
     gammas, *, n_impacts: int, transient: int = 0, start: Start | None = None, kernel: str | None = None,
-    impact_law=None,
+    impact_law=None, effects=None,
 ) -> LaneRecords:
     """Iterate :func:`lane_map` for many Γ at once in this process.
 
@@ -170,10 +173,16 @@ def run_lanes(
         its first landing with :func:`dynsys.step.flight.find_landing`.
     kernel : {"numba", "cfunc", "numpy"}, optional
         See :func:`lane_map` (default ``"numba"`` if importable, else ``"cfunc"``).
-        ``"numba"`` runs each lane's whole impact sequence in compiled code
-        (:func:`dynsys.step.compiled.lane_loop`).
+        ``"numba"`` runs each lane's whole impact sequence in compiled code: the
+        kernel engine's run (:func:`dynsys.step.kernel.lanes_core`), for every
+        closed-form effect (restitution with the chatter rule).  The vectorised
+        ``"cfunc"`` and ``"numpy"`` kernels serve the paper's model (r = 0).
     impact_law : ImpactLaw, optional
-        See :func:`lane_map` (the lanes serve r = 0).
+        The impact law (its restitution and window rule; a custom ``departs`` runs
+        on the ``"numba"`` kernel's Python form).
+    effects : Effects, optional
+        The model (default the paper's); drag has no closed form (use method
+        ``"engine"`` with heyoka).
 
     Returns
     -------
@@ -186,12 +195,11 @@ def run_lanes(
     transient = check_nonnegative_int("transient", transient)
     start = start if start is not None else Start()
     kernel = check_kernel(kernel)
+    law = lane_law(impact_law, effects)
     if kernel == "numba":
-        from dynsys.step.compiled import run_lanes_compiled
-
-        check_lane_law(impact_law)
-        ph, cy, w, st, fl, ok, _ = run_lanes_compiled(g, n_impacts=n_impacts, transient=transient, start=start)
-        return LaneRecords(gamma=g, phase=ph, cycle=cy, v_rel=w, stuck=st, flight=fl, ok=ok, kernel=kernel)
+        return _run_lanes_core(g, n_impacts, transient, start, law)
+    check_lane_law(law)
+    impact_law = law
     n = g.shape[0]
     # filled one impact (a row) at a time, contiguous; returned as (n_gamma, n_impacts)
     shape = (n_impacts, n)
@@ -234,6 +242,64 @@ def run_lanes(
                        flight=t(out_fl.T), ok=ok, fallbacks=fallbacks, kernel=kernel)
 
 
+def lane_law(impact_law=None, effects=None):
+    """The ImpactLaw of a lane run from ``impact_law`` and ``effects`` (they must agree; no drag)."""
+    from dynsys.step.impact import impact_law_for
+
+    if effects is not None and getattr(effects, "drag", None) is not None:
+        raise ParameterError("effects", effects, "the lanes have no drag (no closed-form flight): use "
+                                                 "method='engine' with engine='heyoka'")
+    law = impact_law_for(impact_law if impact_law is not None else effects)
+    if impact_law is not None and effects is not None and law.restitution != effects.restitution:
+        raise ParameterError("impact_law", impact_law, f"has restitution {law.restitution!r} but effects "
+                                                       f"{effects!r} have {effects.restitution!r}")
+    return law
+
+
+def _run_lanes_core(g, n_impacts, transient, start, law) -> LaneRecords:
+    """Every lane's run on :func:`dynsys.step.kernel.lanes_core` (compiled when the work repays it)."""
+    from dynsys.model.hybrid import reduce_phase
+    from dynsys.model.chatter import CHATTER_TOL, MAX_CHATTER_IMPACTS
+    from dynsys.step import compiled, kernel as K
+
+    n = g.shape[0]
+    if K.custom_departs(law):
+        fn = K.core_for(law, K.lanes_core)
+    else:
+        fn = compiled.kernels(n * (n_impacts + transient)).lanes
+    out = compiled.outputs_run((n, n_impacts))
+    code = np.zeros(n, dtype=np.int64)
+    n_rec = np.zeros(n, dtype=np.int64)
+    cycles = np.zeros(n)
+    k0, ph0 = reduce_phase(start.phase)
+    on_plate = bool(start.on_plate)
+    landing = (not on_plate) and start.height == 0.0 and start.velocity < 0.0
+    h0 = 0.0 if on_plate else float(start.height)
+    w0 = 0.0 if on_plate else float(start.velocity)
+    max_cycles = _default_lane_cycles(float(g.max()), n_impacts + transient, law.restitution)
+    fn(np.ascontiguousarray(g, dtype=np.float64), law.restitution, CHATTER_TOL, MAX_CHATTER_IMPACTS, ph0, int(k0),
+       h0, w0, on_plate, landing, transient, max_cycles, *out, code, n_rec, cycles, np.empty((4, n_impacts + 1)))
+    ph, cy, w, kind, fl, stick, _dep, _ch = out
+    ok = (code == K.STEP_OK) & (n_rec == n_impacts)
+    bad = ~ok
+    if bad.any():
+        # a lane that did not finish: its unrecorded impacts are NaN (as the vectorised kernels leave them)
+        idx = np.arange(n_impacts)[None, :] >= n_rec[:, None]
+        for a in (ph, w, fl):
+            a[idx] = np.nan
+        cy[idx] = 0
+    kind = kind.astype(np.uint8)
+    stuck = (kind == K.KIND_S) | (stick > 0.0)
+    return LaneRecords(gamma=g, phase=ph, cycle=cy, v_rel=w, stuck=stuck, flight=fl, ok=ok, kernel="numba",
+                       kind=kind)
+
+
+def _default_lane_cycles(gamma_max, n, r):
+    from dynsys.engines.runlog import default_max_cycles
+
+    return default_max_cycles(gamma_max, n, r)
+
+
 def _store(step, j, ph, cy, w, st, fl):
     ph[j] = step.phase
     cy[j] = step.cycle
@@ -247,7 +313,7 @@ def _store(step, j, ph, cy, w, st, fl):
 # -----------------------------------------------------------------------------
 
 
-def _run_engine_chunk(gammas, n_impacts, transient, start, engine) -> LaneRecords:
+def _run_engine_chunk(gammas, n_impacts, transient, start, engine, effects=None) -> LaneRecords:
     from dynsys.engines.engine import simulate
 
     g = np.asarray(gammas, dtype=float)
@@ -260,7 +326,8 @@ def _run_engine_chunk(gammas, n_impacts, transient, start, engine) -> LaneRecord
     fl = np.full(shape, np.nan)
     ok = np.zeros(n, dtype=bool)
     for i, x in enumerate(g):
-        res = simulate(float(x), n_impacts=n_impacts, transient=transient, start=start, engine=engine)
+        kw = {} if effects is None or effects.is_paper else {"effects": effects}
+        res = simulate(float(x), n_impacts=n_impacts, transient=transient, start=start, engine=engine, **kw)
         r = res.impacts
         m = len(r)
         ph[i, :m], cy[i, :m], w[i, :m], st[i, :m], fl[i, :m] = r.phase, r.cycle, r.v_rel, r.stuck, r.flight_duration
@@ -268,14 +335,15 @@ def _run_engine_chunk(gammas, n_impacts, transient, start, engine) -> LaneRecord
     return LaneRecords(gamma=g, phase=ph, cycle=cy, v_rel=w, stuck=st, flight=fl, ok=ok)
 
 
-def _chunk_task(method, gammas, n_impacts, transient, start, engine, kernel=None):
+def _chunk_task(method, gammas, n_impacts, transient, start, engine, kernel=None, effects=None):
     """One unit of work (top level, so it pickles to worker processes)."""
     t0 = _time.perf_counter()
     c0 = _time.process_time()
     if method == "lanes":
-        rec = run_lanes(gammas, n_impacts=n_impacts, transient=transient, start=start, kernel=kernel)
+        rec = run_lanes(gammas, n_impacts=n_impacts, transient=transient, start=start, kernel=kernel,
+                        effects=effects)
     else:
-        rec = _run_engine_chunk(gammas, n_impacts, transient, start, engine)
+        rec = _run_engine_chunk(gammas, n_impacts, transient, start, engine, effects)
     return rec, _time.perf_counter() - t0, _time.process_time() - c0
 
 
@@ -315,6 +383,8 @@ class SweepResult:
     status : Status
         ``Status.COMPLETED`` or ``Status.PARTIAL`` (some lane did not finish).
     message : str
+    effects : Effects or None
+        The model the impacts belong to (None: the paper's).
     """
 
     gamma: np.ndarray
@@ -335,6 +405,7 @@ class SweepResult:
     kernel: str = ""
     status: Status = Status.COMPLETED
     message: str = ""
+    effects: Any = None
 
     def __post_init__(self):
         object.__setattr__(self, "status", Status(self.status))  # a saved file stores the string value
@@ -351,7 +422,8 @@ class SweepResult:
         return {"gamma": self.gamma.tolist(), "n_gamma": int(self.gamma.size), "n_impacts": self.n_impacts,
                 "transient": self.transient, "method": self.method, "kernel": self.kernel, "status": self.status.value,
                 "message": self.message, "lanes_ok": int(np.count_nonzero(self.ok)), "fallbacks": self.fallbacks,
-                "elapsed_s": self.elapsed_s, "worker_s": self.worker_s, "worker_cpu_s": self.worker_cpu_s}
+                "elapsed_s": self.elapsed_s, "worker_s": self.worker_s, "worker_cpu_s": self.worker_cpu_s,
+                "effects": None if self.effects is None else self.effects.to_dict()}
 
     # -- derived quantities (dimensionless; g/ω) -------------------------------
     @property
@@ -391,6 +463,7 @@ class SweepResult:
         meta = {
             "method": self.method,
             "kernel": self.kernel,
+            "effects": None if self.effects is None else self.effects.to_dict(),
             "n_impacts": self.n_impacts,
             "transient": self.transient,
             "fallbacks": self.fallbacks,
@@ -465,6 +538,7 @@ def load_sweep(path) -> SweepResult:
                 scene=str(z["scene"]),
                 method=meta["method"],
                 kernel=meta.get("kernel", ""),
+                effects=_effects_from(meta.get("effects")),
                 n_impacts=meta["n_impacts"],
                 transient=meta["transient"],
                 fallbacks=meta["fallbacks"],
@@ -479,6 +553,16 @@ def load_sweep(path) -> SweepResult:
     except (OSError, ValueError, EOFError, KeyError, zipfile.BadZipFile) as exc:
         raise ParameterError("path", p, f"cannot read a complete {_FORMAT} file: {type(exc).__name__}: {exc}") \
             from None
+
+
+def _effects_from(d):
+    """An Effects from its to_dict() (None stays None: the paper's model)."""
+    if d is None:
+        return None
+    from dynsys.config.effects import Drag, Effects
+
+    drag = d.get("drag")
+    return Effects(restitution=d.get("restitution", 0.0), drag=None if drag is None else Drag(**drag))
 
 
 def gamma_grid(lo: float, hi: float, n: int) -> np.ndarray:
@@ -633,9 +717,10 @@ def _as_store(store) -> ChunkStore | None:
     return store
 
 
-def _stored_chunk_task(store, chunk_id, start, method, gammas, n_impacts, transient, start_, engine, kernel):
+def _stored_chunk_task(store, chunk_id, start, method, gammas, n_impacts, transient, start_, engine, kernel,
+                       effects=None):
     """Worker task: one chunk (:func:`_chunk_task`), written to the store by the worker itself."""
-    rec, wall, cpu = _chunk_task(method, gammas, n_impacts, transient, start_, engine, kernel)
+    rec, wall, cpu = _chunk_task(method, gammas, n_impacts, transient, start_, engine, kernel, effects)
     if store is not None:
         store.write_chunk(chunk_id, start, {"phase": rec.phase, "cycle": rec.cycle, "v_rel": rec.v_rel,
                                             "stuck": rec.stuck, "flight": rec.flight, "ok": rec.ok,
@@ -659,6 +744,7 @@ def sweep(
     scene: str = "",
     store: Any = None,
     resume: bool = False,
+    effects=None,
 ) -> SweepResult:
     """Impacts at many Γ, in parallel; resumable with a chunk store.
 
@@ -699,6 +785,10 @@ def sweep(
         Continue the sweep in ``store``: chunks already there are read back, not
         recomputed (the store must hold the same Γ, impacts and settings).
         Without it an existing store is an error, never overwritten.
+    effects : Effects, optional
+        The model (default the paper's).  Restitution runs on the ``"numba"``
+        lanes with the chatter rule (every exact hop of a chatter is an impact, as in
+        the kernel engine's runs); drag needs ``method="engine"``, ``engine="heyoka"``.
 
     Returns
     -------
@@ -732,6 +822,19 @@ def sweep(
         start = Start()
     elif not isinstance(start, Start):
         raise ParameterError("start", start, "must be a dynsys.Start")
+    from dynsys.config.effects import Effects
+
+    if effects is None:
+        effects = Effects()
+    elif not isinstance(effects, Effects):
+        raise ParameterError("effects", effects, "must be a dynsys.Effects")
+    if method == "lanes":
+        lane_law(None, effects)  # no drag on the lanes
+        if effects.restitution > 0.0 and kernel != "numba":
+            raise ParameterError("kernel", kernel, "the vectorised lanes serve r = 0; restitution runs on "
+                                                   "kernel='numba' (pip install dynsys[fast])")
+    elif effects.drag is not None and engine != "heyoka":
+        raise ParameterError("engine", engine, "has no drag (no closed form): use engine='heyoka'")
     check_engine_gamma("gammas", float(g.max()), "lanes" if method == "lanes" else engine)
     need = sweep_memory(g.size, n_impacts)
     check_memory("gammas", f"{g.size} values", need,
@@ -741,6 +844,8 @@ def sweep(
     meta = {"method": method, "n_impacts": n_impacts, "transient": transient,
             "start": json.loads(json.dumps(dataclasses.asdict(start), default=str)),
             "engine": engine if method == "engine" else "", "kernel": kernel if method == "lanes" else ""}
+    if not effects.is_paper:
+        meta["effects"] = effects.to_dict()
     done = store.open(gammas=g, n_impacts=n_impacts, chunk_size=chunk_size, meta=meta, resume=bool(resume)) \
         if store is not None else set()
     done = {c for c in done if 0 <= c < len(bounds)}
@@ -763,7 +868,7 @@ def sweep(
             unknown_fb[0] += 1
     todo = [cid for cid in range(len(bounds)) if cid not in done]
     args = [(store, cid, bounds[cid][0], method, g[bounds[cid][0]:bounds[cid][1]], n_impacts, transient, start,
-             engine, kernel) for cid in todo]
+             engine, kernel, None if effects.is_paper else effects) for cid in todo]
     times = [0.0, 0.0]
 
     def collect(i, res):
@@ -825,6 +930,7 @@ def sweep(
         flight=out["flight"], ok=ok, method=method, n_impacts=n_impacts, transient=transient,
         fallbacks=fallbacks[0], elapsed_s=elapsed, worker_s=times[0], worker_cpu_s=times[1],
         scene=scene, kernel=kernel if method == "lanes" else "", status=status, message=message,
+        effects=effects,
     )
 
 

@@ -47,7 +47,6 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
-import sys
 import time as _time
 
 import numpy as np

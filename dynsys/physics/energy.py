@@ -26,6 +26,14 @@ Two energy models (:data:`ENERGY_MODELS`):
     flight-locked orbit (V⁻ = −u), and is *negative* when 3u < V⁻ < u
     (plate moving down, ball overtaking it by less than twice its speed).
 
+With restitution r > 0 (:class:`dynsys.config.effects.Effects`) the ball
+rebounds with ``w⁺ = -r w⁻``: an impact dissipates ``(m/2)(1 - r²)(V⁻ - u)²``,
+and an impact after which the ball ends at rest on the plate (the paper's
+sticking, a chatter's accumulation) dissipates all of ``(m/2)(V⁻ - u)²`` — for a
+chatter counted at its first impact, exact to the accuracy of the chatter rule's
+hops (their rebound ratio is r to O(T/|a|), ``dynsys.model.chatter``).  Eq. (6)
+is the completely inelastic ball's and is refused with r > 0.
+
 Units: inputs dimensionless (phases rad, velocities g/ω, durations rad of
 plate phase) as produced by the engine; outputs SI (J, W, s, m/s), converted
 through :class:`dynsys.config.params.Drive`.
@@ -73,7 +81,8 @@ The intervals come from differences of accurately reduced phases (errors of a
 few ulps of 2π n), so 1e-9 rad only catches records that are not one period."""
 
 
-def energy_factor(v_ball, v_plate, energy_model: str = DEFAULT_ENERGY_MODEL):
+def energy_factor(v_ball, v_plate, energy_model: str = DEFAULT_ENERGY_MODEL, *, restitution: float = 0.0,
+                  at_rest=None):
     """Energy per collision per unit grain mass, in units of (g/ω)² (or of the inputs²).
 
     Parameters
@@ -83,20 +92,33 @@ def energy_factor(v_ball, v_plate, energy_model: str = DEFAULT_ENERGY_MODEL):
     v_plate : float or array
         Plate velocity at impact u (Eq. (5)/(12)), same unit.
     energy_model : {"dissipated", "paper-eq6"}, default :data:`DEFAULT_ENERGY_MODEL`
+    restitution : float, default 0
+        Ball-plate restitution r: a rebound keeps ``r²`` of the relative kinetic energy.
+    at_rest : bool or array of bool, optional
+        Impacts after which the ball ends at rest on the plate (all of it dissipated);
+        default: every impact when r = 0, none when r > 0.
 
     Returns
     -------
     float or ndarray
-        ``(V⁻ − u)²/2`` ("dissipated") or ``(3u² − 4uV⁻ + V⁻²)/2`` ("paper-eq6",
-        Eq. (6)/(13) without the factor m), in velocity unit².  Multiply by the
-        grain mass (kg) with velocities in m/s to get J.
+        ``(1 - r²)(V⁻ − u)²/2`` (``(V⁻ − u)²/2`` at rest; "dissipated") or
+        ``(3u² − 4uV⁻ + V⁻²)/2`` ("paper-eq6", Eq. (6)/(13) without the factor m;
+        r = 0 only), in velocity unit².  Multiply by the grain mass (kg) with
+        velocities in m/s to get J.
     """
     check_choice("energy_model", energy_model, ENERGY_MODELS)
+    if restitution and energy_model != "dissipated":
+        raise ParameterError("energy_model", energy_model, "is Eq. (6) of the completely inelastic ball (r = 0); "
+                                                           "with restitution use 'dissipated'")
     V = np.asarray(v_ball, dtype=float)
     u = np.asarray(v_plate, dtype=float)
     d = u - V  # >= 0 at an impact: the ball approaches the plate
     if energy_model == "dissipated":
         out = 0.5 * d * d
+        if restitution:
+            kept = restitution * restitution
+            rest = np.zeros(np.shape(out), dtype=bool) if at_rest is None else np.asarray(at_rest, dtype=bool)
+            out = np.where(rest, out, (1.0 - kept) * out)
     else:
         # factored form of 3u² - 4uV + V²: no cancellation between O(u²) terms
         # when the relative velocity is small (near the grazing point)
@@ -104,7 +126,8 @@ def energy_factor(v_ball, v_plate, energy_model: str = DEFAULT_ENERGY_MODEL):
     return out if out.ndim else float(out)
 
 
-def collision_energy(v_ball_m_s, v_plate_m_s, *, m: float, energy_model: str = DEFAULT_ENERGY_MODEL):
+def collision_energy(v_ball_m_s, v_plate_m_s, *, m: float, energy_model: str = DEFAULT_ENERGY_MODEL,
+                     restitution: float = 0.0, at_rest=None):
     """Energy ΔE given to one grain at a collision, J (Eq. (6)/(13) or dissipated).
 
     Parameters
@@ -114,6 +137,8 @@ def collision_energy(v_ball_m_s, v_plate_m_s, *, m: float, energy_model: str = D
     m : float
         Grain mass, kg.
     energy_model : {"dissipated", "paper-eq6"}
+    restitution, at_rest
+        As :func:`energy_factor`.
 
     Returns
     -------
@@ -121,7 +146,7 @@ def collision_energy(v_ball_m_s, v_plate_m_s, *, m: float, energy_model: str = D
         ΔE, J.  "paper-eq6" can be negative (when 3u < V⁻ < u).
     """
     m = check_positive("m", m)
-    return m * energy_factor(v_ball_m_s, v_plate_m_s, energy_model)
+    return m * energy_factor(v_ball_m_s, v_plate_m_s, energy_model, restitution=restitution, at_rest=at_rest)
 
 
 def plate_work(v_ball_m_s, v_plate_m_s, *, m: float):
@@ -167,7 +192,10 @@ class CollisionCycle:
         first of the next period), rad of plate phase: the stick after the
         collision plus the following flight.  Sums to 2π n.
     stuck : ndarray of bool
-        True where the ball sticks after the collision.
+        True where the ball ends at rest on the plate after the collision (a stick,
+        or a chatter's accumulation).
+    restitution : float, default 0
+        Ball-plate restitution of the motion (0: the paper's ball).
     """
 
     gamma: float
@@ -177,6 +205,7 @@ class CollisionCycle:
     v_plate: np.ndarray
     interval: np.ndarray
     stuck: np.ndarray
+    restitution: float = 0.0
 
     def __post_init__(self):
         object.__setattr__(self, "gamma", check_gamma("gamma", self.gamma))
@@ -249,7 +278,7 @@ class CollisionCycle:
                    interval=interval, stuck=stuck)
 
     @classmethod
-    def from_impacts(cls, impacts, *, gamma: float, period: int):
+    def from_impacts(cls, impacts, *, gamma: float, period: int, restitution: float = 0.0):
         """Build from :class:`dynsys.model.records.ImpactRecords` covering exactly one period.
 
         Intervals are taken from the accurately reduced (cycle, phase) pairs,
@@ -265,7 +294,7 @@ class CollisionCycle:
         interval[:-1] = (cyc[1:] - cyc[:-1]) * TWO_PI + (ph[1:] - ph[:-1])
         interval[-1] = (cyc[0] + period - cyc[-1]) * TWO_PI + (ph[0] - ph[-1])
         return cls(gamma=gamma, period=period, phase=ph, v_ball=impacts.v_ball, v_plate=impacts.v_plate,
-                   interval=interval, stuck=impacts.stuck)
+                   interval=interval, stuck=impacts.stuck, restitution=restitution)
 
     @classmethod
     def from_orbit(cls, orbit):
@@ -273,7 +302,8 @@ class CollisionCycle:
         if not getattr(orbit, "converged", False):
             raise ParameterError("orbit", getattr(orbit, "message", orbit),
                                  "the periodic orbit did not converge: no cycle to build")
-        return cls.from_impacts(orbit.impacts, gamma=orbit.gamma, period=int(orbit.period))
+        return cls.from_impacts(orbit.impacts, gamma=orbit.gamma, period=int(orbit.period),
+                                restitution=orbit.effects.restitution)
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
@@ -337,7 +367,8 @@ def mean_power(
     check_choice("energy_model", energy_model, ENERGY_MODELS)
     v_b = drive.velocity_to_si(cycle.v_ball)
     v_p = drive.velocity_to_si(cycle.v_plate)
-    dE = np.atleast_1d(collision_energy(v_b, v_p, m=grains.m, energy_model=energy_model))
+    dE = np.atleast_1d(collision_energy(v_b, v_p, m=grains.m, energy_model=energy_model,
+                                        restitution=cycle.restitution, at_rest=cycle.stuck))
     period_s = cycle.period * drive.period_s
     total = float(math.fsum(dE))
     return PowerInput(gamma=cycle.gamma, energy_model=energy_model, period_s=period_s, delta_E_J=dE,
@@ -398,6 +429,7 @@ def run_mean_power(
     drive: Drive | None = None,
     grains: Grains = PAPER_GRAINS,
     energy_model: str = DEFAULT_ENERGY_MODEL,
+    restitution: float = 0.0,
 ) -> RunPower:
     """Time-averaged power input per grain along a run, W.
 
@@ -409,10 +441,14 @@ def run_mean_power(
     Parameters
     ----------
     impacts : ImpactRecords
-        At least two impacts (time-ordered, as from :func:`dynsys.simulate`).
+        At least two impacts (time-ordered, as from :func:`dynsys.simulate`); with
+        r > 0 every exact hop of a chatter is one, and the one that ends at rest
+        dissipates what is left.
     gamma : float
     drive, grains, energy_model
         As in :func:`mean_power`.
+    restitution : float, default 0
+        The run's ball-plate restitution (its engine's ``effects.restitution``).
     """
     gamma = check_gamma("gamma", gamma)
     drive = _drive_for(gamma, drive)
@@ -420,7 +456,8 @@ def run_mean_power(
         raise ParameterError("impacts", len(impacts), "need at least two impacts to average over time")
     v_b = drive.velocity_to_si(np.asarray(impacts.v_ball))
     v_p = drive.velocity_to_si(np.asarray(impacts.v_plate))
-    dE = collision_energy(v_b, v_p, m=grains.m, energy_model=energy_model)
+    dE = collision_energy(v_b, v_p, m=grains.m, energy_model=energy_model, restitution=restitution,
+                          at_rest=impacts.stuck)
     cyc = np.asarray(impacts.cycle, dtype=np.int64)
     ph = np.asarray(impacts.phase, dtype=float)
     d_tau = (cyc[1:] - cyc[:-1]) * TWO_PI + (ph[1:] - ph[:-1])
@@ -529,6 +566,10 @@ class EnergyReport:
         λ → 0 asymptote of E₀ (:func:`dynsys.physics.thermal.asymptotic_temperature`), J
         (NaN for "time-average").
     cycle : CollisionCycle or None
+    engine : str
+        The engine whose numbers these are.
+    effects : Effects or None
+        The model (None: the paper's).
     """
 
     gamma: float
@@ -548,6 +589,8 @@ class EnergyReport:
     paper: object
     asymptotic_temperature_J: float
     cycle: CollisionCycle | None
+    engine: str = ""
+    effects: object = None
 
     @property
     def periodic(self) -> bool:
@@ -599,6 +642,8 @@ class EnergyReport:
                 "v0_m_s": self.paper.v0_m_s, "temperature_J": self.paper.temperature_J,
                 "message": self.paper.message},
             "collisions": self.collisions(),
+            "engine": self.engine,
+            "effects": None if self.effects is None else self.effects.to_dict(),
             "units": {"gamma": "1", "phase": "rad (ωt mod 2π)", "period": "plate cycles T = 1/f",
                       "power_W": "W per grain", "temperature_J": "J per grain", "delta_E_J": "J per grain",
                       "v0_m_s": "m/s", "interval_s": "s"},
@@ -620,6 +665,7 @@ def energy_report(
     frequency_hz: float | None = None,
     engine=None,
     impact_law=None,
+    effects=None,
     **find_orbit_kw,
 ) -> EnergyReport:
     """P and E₀ at one Γ: find the attracting orbit, classify it, compute P and E₀ (per grain, SI).
@@ -644,6 +690,9 @@ def energy_report(
         Engine and impact law of the orbit search and of the fallback run
         (:func:`dynsys.orbits.returnmap.find_orbit`; default the kernel and the
         paper's inelastic impact).
+    effects : Effects, optional
+        The model (restitution, drag; default the paper's): the orbit, the fallback
+        run and the energies are the model's (module docstring).
     **find_orbit_kw
         Passed to :func:`dynsys.orbits.returnmap.find_orbit`.
 
@@ -665,11 +714,16 @@ def energy_report(
     haff_gamma = thermal.HAFF_GAMMA if haff_gamma is None else check_positive("haff_gamma", haff_gamma)
     fallback_impacts = check_positive_int("fallback_impacts", fallback_impacts)
     if orbit is None:
-        orbit = find_orbit(gamma, engine=engine, impact_law=impact_law, **find_orbit_kw)
+        orbit = find_orbit(gamma, engine=engine, impact_law=impact_law, effects=effects, **find_orbit_kw)
     elif getattr(orbit, "gamma", None) != gamma:
         raise ParameterError("orbit", orbit, f"orbit.gamma differs from gamma={gamma!r}")
+    r = orbit.effects.restitution
+    if r and energy_model != "dissipated":
+        raise ParameterError("energy_model", energy_model, "is Eq. (6) of the completely inelastic ball (r = 0); "
+                                                           "with restitution use 'dissipated'")
     cls = classify(orbit)
-    common = dict(gamma=gamma, drive=drive, grains=grains, energy_model=energy_model, haff_gamma=haff_gamma)
+    common = dict(gamma=gamma, drive=drive, grains=grains, energy_model=energy_model, haff_gamma=haff_gamma,
+                  engine=orbit.engine, effects=orbit.effects)
     if orbit.converged:
         cyc = CollisionCycle.from_orbit(orbit)
         pw = mean_power(cyc, drive=drive, grains=grains, energy_model=energy_model)
@@ -682,14 +736,14 @@ def energy_report(
         return EnergyReport(method="periodic-orbit", message=msg, case=cls.case, signature=cls.signature,
                             period=int(orbit.period), power=pw, power_W=pw.power_W, temperature_J=th.temperature_J,
                             thermal=th, paper=paper, asymptotic_temperature_J=asym, cycle=cyc, **common)
-    from dynsys.engines.protocol import resolve_engine
+    from dynsys.orbits.returnmap import _as_start, mapper
 
-    kw = {} if impact_law is None else {"impact_law": impact_law}
-    eng = resolve_engine(engine if engine is not None else orbit.engine)
-    res = eng.run(gamma, n_impacts=fallback_impacts, transient=FALLBACK_TRANSIENT, **kw)
+    mp = mapper(engine if engine is not None else orbit.engine, impact_law, orbit.effects)
+    res = mp.run(gamma, fallback_impacts, FALLBACK_TRANSIENT, _as_start(find_orbit_kw.get("start")))
     if not res.ok or len(res.impacts) < 2:
         raise RuntimeError(f"Γ={gamma!r}: no periodic orbit ({orbit.message}) and the long run failed: {res.message}")
-    rp = run_mean_power(res.impacts, gamma=gamma, drive=drive, grains=grains, energy_model=energy_model)
+    rp = run_mean_power(res.impacts, gamma=gamma, drive=drive, grains=grains, energy_model=energy_model,
+                        restitution=r)
     # impact i warms the sphere, which then cools for the interval to impact i+1
     hist = thermal.thermal_history(rp.delta_E_J[:-1], rp.interval_s, grains=grains, haff_gamma=haff_gamma,
                                    transient=10)

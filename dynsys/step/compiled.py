@@ -1,36 +1,39 @@
-"""The lanes compiled with numba: each Γ lane runs all its impacts in machine code.
+"""The impact step compiled with numba: one definition, in machine code for every layer.
 
-The vectorised lanes of :mod:`dynsys.step.lanes` advance every lane by one impact
-per pass and pay numpy's bookkeeping (masks, gathers, scatters) per impact.
-Here the loop runs the other way round: for one lane after another, the whole
-impact sequence is computed inside one compiled function, with no Python or
-numpy call per impact.
+The cores of :mod:`dynsys.step.kernel` — the map step with its derivatives
+(:func:`~dynsys.step.kernel.step_core`), their composition
+(:func:`~dynsys.step.kernel.compose_core`: Newton, continuation, locators,
+cascades, Lyapunov exponents), a run (:func:`~dynsys.step.kernel.run_core`: the
+kernel engine), many Γ lanes (:func:`~dynsys.step.kernel.lanes_core`: sweeps)
+and many starts (:func:`~dynsys.step.kernel.starts_core`: censuses, basins) —
+are plain float arithmetic with bounded loops.  :func:`jit` compiles that
+*existing* source with ``numba.njit``: it clones each function with its module
+globals rebound to the compiled clones of the dynsys functions it calls (found
+from its code object, recursively: the landing solve
+:func:`dynsys.step.flight.land_core`, the phase reduction, the window rule, the
+chatter rule of :mod:`dynsys.model.chatter`), so the Python functions stay plain
+Python and run unchanged as the uncompiled form.  Compiled with ``fastmath`` off
+(no contraction into FMA, no reassociation) and calling the same libm
+functions, the compiled step gives the bits of the Python form
+(``tests/test_compiled_step.py``, ``tests/test_lanes_compiled.py``).
 
-One definition, compiled
-------------------------
-Nothing of the step is written again here.  :func:`jit` compiles the *existing*
-scalar source with ``numba.njit``: the landing solve
-:func:`dynsys.step.flight.land_core` (with the gap :func:`~dynsys.step.flight.gap_and_rate`,
-the monotone Newton pieces and the bracket fallback it calls), the phase
-reduction :func:`dynsys.model.hybrid.reduce_phase`, the impact law's edge rule
-:func:`dynsys.model.hybrid.departs_immediately` and the take-off
-:func:`dynsys.model.hybrid.next_takeoff_split`.  It clones each function with its
-module globals rebound to the compiled clones of the functions it calls (found
-from its code object, recursively), so the Python functions themselves stay
-plain Python.  The only new code is the loop :func:`lane_loop`: the bookkeeping of
-:class:`dynsys.engines.kernel.KernelEngine` (impact, stick or depart, take-off)
-for one lane after another.  Compiled with ``fastmath`` off (no contraction
-into FMA, no reassociation) and calling the same libm ``sin``/``cos``/``atan2``,
-the compiled step gives the bits of the kernel engine's scalar step
-(``tests/test_lanes_compiled.py`` checks it bit for bit).
+When it runs compiled
+---------------------
+Starting numba in a fresh process costs about 0.3 s (import) and 0.45 s (its
+first cached function loads the compiler's registries), against ~13 µs per
+Python map step; :func:`kernels` therefore hands out the compiled forms once a
+job announces enough work, or once the process has done that much on the Python
+path (:data:`JIT_WORK_THRESHOLD`), or when they are already loaded; the
+``DYNSYS_JIT`` environment variable (:data:`JIT_ENV`) forces ``always`` or
+``never``.  The numbers do not depend on the choice.  Compiled code is cached
+on disk (numba's ``cache=True``, next to the sources in ``__pycache__``), keyed
+also by a fingerprint of the whole call graph (:func:`_fingerprint`), so a
+second process loads instead of compiling; :func:`compile_entries` returns the
+costs.
 
-Cost: the first use in a process compiles (a few s) or loads numba's on-disk
-cache (``cache=True``, next to the sources in ``__pycache__``; ~0.1 s) after
-importing numba (~0.3 s); :func:`compile_kernel` returns those times.
-
-Requires the optional dependency numba (``pip install dynsys[fast]``); without it
-:func:`available` is False and the lanes use the ``hy.cfunc`` kernel.
-Units: phases rad, velocities g/ω, gaps g/ω².
+Without an importable numba, :func:`available` is False: every layer runs the
+Python form (and the sweep lanes may use the ``hy.cfunc`` kernel of
+:mod:`dynsys.step.lanes`).  Units: phases rad, velocities g/ω, gaps g/ω².
 """
 
 from __future__ import annotations
@@ -45,11 +48,12 @@ import types
 
 import numpy as np
 
-from dynsys.model.hybrid import departs_immediately, next_takeoff_split, reduce_phase, takeoff_phase
+from dynsys._forms import callees
+from dynsys.model.hybrid import takeoff_phase
 from dynsys.step.flight import NO_LANDING, land_core
 from dynsys.step.kernel import HOP_BUFFER, compose_core, lanes_core, run_core, starts_core, step_core
 
-__all__ = ["available", "jit", "compile_kernel", "lane_loop", "land_lanes", "run_lanes_compiled", "landings",
+__all__ = ["available", "jit", "compile_kernel", "land_lanes", "landings",
            "ENTRY_POINTS", "outputs_compose", "outputs_run", "hop_buffer", "JIT_ENV",
            "JIT_WORK_THRESHOLD", "jit_policy", "kernels", "compile_entries"]
 
@@ -77,14 +81,7 @@ def available() -> bool:
     return ok
 
 
-def _callees(fn):
-    """The dynsys functions that ``fn`` calls through its module globals."""
-    out = {}
-    for name in fn.__code__.co_names:
-        v = fn.__globals__.get(name)
-        if isinstance(v, types.FunctionType) and (v.__module__ or "").startswith("dynsys"):
-            out[name] = v
-    return out
+_callees = callees  # the dynsys functions a function calls (dynsys._forms, one definition)
 
 
 def _fingerprint(fn) -> str:
@@ -165,86 +162,6 @@ def _jit_locked(fn, numba):
     for name, callee in _callees(fn).items():
         ns[name] = _jit_locked(callee, numba)
     return d
-
-
-def lane_loop(gamma, ph0, k0, height, velocity, on_plate, transient, out_ph, out_cy, out_w, out_st, out_fl, ok):
-    """All impacts of every lane, one lane after another (compiled by :func:`jit`).
-
-    The bookkeeping of :meth:`dynsys.engines.kernel.KernelEngine.run` for the
-    impact law ``w⁺ = 0`` (the lanes serve r = 0): fly
-    (:func:`~dynsys.step.flight.land_core`), reduce the impact time to (cycle,
-    phase) (:func:`~dynsys.model.hybrid.reduce_phase`), depart at once or stick
-    until the next take-off (:func:`~dynsys.model.hybrid.departs_immediately`,
-    :func:`~dynsys.model.hybrid.next_takeoff_split`).
-
-    Parameters
-    ----------
-    gamma : ndarray, shape (n,)
-        Γ of each lane.
-    ph0 : float
-        Start phase reduced to [0, 2π), rad; ``k0`` (int) its whole cycles.
-    height, velocity : float
-        Start gap (g/ω²) and relative velocity (g/ω); ignored if ``on_plate``.
-    on_plate : bool
-        The ball starts at rest on the plate (it departs at once or sticks).
-    transient : int
-        Impacts computed and not recorded, per lane.
-    out_ph, out_cy, out_w, out_st, out_fl : ndarray, shape (n, n_impacts)
-        Filled: impact phase mod 2π (rad), cycle, landing relative velocity
-        (g/ω), stuck, duration of the flight ending at the impact (rad).
-    ok : ndarray of bool, shape (n,)
-        Set False where a landing solve failed; that lane's remaining records
-        are NaN (cycle 0, not stuck).
-
-    Returns
-    -------
-    int
-        Impacts computed (the loop bound: ``n * (transient + n_impacts)``).
-    """
-    n, n_rec = out_ph.shape
-    total = transient + n_rec
-    done = 0
-    for i in range(n):
-        g = gamma[i]
-        ts = takeoff_phase(g)
-        t, cyc, h0, w0 = ph0, k0, height, velocity
-        if on_plate:
-            h0, w0 = 0.0, 0.0
-            if not departs_immediately(t, g, ts):
-                k, t = next_takeoff_split(t, g, ts)
-                cyc += k
-        ok[i] = True
-        for j in range(total):  # bounded: one impact per pass
-            code, s, w, _grazing = land_core(g, t, h0, w0, ts)
-            if code == NO_LANDING:
-                ok[i] = False
-                for m in range(max(j - transient, 0), n_rec):
-                    out_ph[i, m] = math.nan
-                    out_cy[i, m] = 0
-                    out_w[i, m] = math.nan
-                    out_st[i, m] = False
-                    out_fl[i, m] = math.nan
-                break
-            done += 1
-            t_imp = t + s
-            k, ph = reduce_phase(t_imp)
-            cyc += k
-            # the impact law (w⁺ = 0), on the unreduced impact time as the engine
-            dep = departs_immediately(t_imp, g, ts)
-            m = j - transient
-            if m >= 0:
-                out_ph[i, m] = ph
-                out_cy[i, m] = cyc
-                out_w[i, m] = w
-                out_st[i, m] = not dep
-                out_fl[i, m] = s
-            h0, w0 = 0.0, 0.0
-            if dep:
-                t = ph
-            else:
-                k, t = next_takeoff_split(ph, g, ts)
-                cyc += k
-    return done
 
 
 def land_lanes(gamma, phase, tau_s, s_out, w_out, failed):
@@ -409,28 +326,23 @@ def outputs_run(shape):
 
 
 def compile_kernel() -> dict:
-    """Build the compiled lane loop once per process; returns its costs (s).
+    """Build the compiled lane kernels once per process; returns their costs (s).
 
-    ``{"import_s": numba import, "compile_s": compile or cache load of the loop
-    and the step it calls, "cached": whether it was already built}``.
+    The whole-run lanes (:func:`dynsys.step.kernel.lanes_core`) and the one-step
+    landings (:func:`land_lanes`): ``{"import_s": numba import, "compile_s":
+    compile or cache load, "cached": whether they were already built}``.
     """
     with _LOCK:
-        if "loop" in _KERNEL:
+        if "land" in _KERNEL and "entries" in _KERNEL:
             return {"import_s": 0.0, "compile_s": 0.0, "cached": True}
-    t0 = time.perf_counter()
-    import numba  # noqa: F401  (timed apart from the compilation)
-
+    costs = compile_entries()
     t1 = time.perf_counter()
-    loop, one_step = jit(lane_loop), jit(land_lanes)
-    # first calls on a tiny problem: numba compiles (or loads from its cache) now
-    one = np.ones((1, 1))
-    loop(np.array([2.0]), 0.0, 0, 0.0, 0.0, True, 1, one, np.zeros((1, 1), dtype=np.int64), one.copy(),
-         np.zeros((1, 1), dtype=np.bool_), one.copy(), np.ones(1, dtype=np.bool_))
+    one_step = jit(land_lanes)
     one_step(np.array([2.0]), np.array([0.6]), np.array([0.5]), np.empty(1), np.empty(1), np.zeros(1, dtype=np.bool_))
-    t2 = time.perf_counter()
     with _LOCK:
-        _KERNEL["loop"], _KERNEL["land"] = loop, one_step
-    return {"import_s": t1 - t0, "compile_s": t2 - t1, "cached": False}
+        _KERNEL["land"] = one_step
+    return {"import_s": costs["import_s"], "compile_s": costs["compile_s"] + time.perf_counter() - t1,
+            "cached": costs["cached"]}
 
 
 def landings(gamma: np.ndarray, phase: np.ndarray, tau_s: np.ndarray):
@@ -442,41 +354,3 @@ def landings(gamma: np.ndarray, phase: np.ndarray, tau_s: np.ndarray):
     _KERNEL["land"](np.ascontiguousarray(gamma, dtype=f64), np.ascontiguousarray(phase, dtype=f64),
                     np.ascontiguousarray(tau_s, dtype=f64), s, w, failed)
     return s, w, failed
-
-
-def run_lanes_compiled(gamma: np.ndarray, *, n_impacts: int, transient: int, start):
-    """Impacts of every lane with the compiled loop: arrays of shape (n, n_impacts).
-
-    Parameters
-    ----------
-    gamma : ndarray, shape (n,)
-        Γ values, already validated (1 < Γ <= KERNEL_MAX_GAMMA).
-    n_impacts, transient : int
-        Validated counts.
-    start : Start
-        Initial condition, the same for every lane.
-
-    Returns
-    -------
-    tuple
-        ``(phase, cycle, v_rel, stuck, flight, ok, computed)``: phase mod 2π
-        (rad), cycle (int64), landing relative velocity (g/ω), stuck (bool),
-        flight duration (rad), ``ok`` per lane, impacts computed.
-    """
-    compile_kernel()
-    loop = _KERNEL["loop"]
-    n = gamma.shape[0]
-    shape = (n, n_impacts)
-    ph = np.empty(shape)
-    cy = np.empty(shape, dtype=np.int64)
-    w = np.empty(shape)
-    st = np.empty(shape, dtype=np.bool_)
-    fl = np.empty(shape)
-    ok = np.ones(n, dtype=np.bool_)
-    k0, ph0 = reduce_phase(start.phase)
-    on_plate = bool(start.on_plate)
-    height = 0.0 if on_plate else float(start.height)
-    velocity = 0.0 if on_plate else float(start.velocity)
-    done = loop(np.ascontiguousarray(gamma, dtype=np.float64), float(ph0), int(k0), height, velocity, on_plate,
-                int(transient), ph, cy, w, st, fl, ok)
-    return ph, cy, w, st, fl, ok, int(done)

@@ -57,7 +57,7 @@ from dynsys._forms import rebind
 from dynsys.model.chatter import CHATTER_TOL, HOPS_BOUND, HOPS_CHATTER, HOPS_LEFT, MAX_CHATTER_IMPACTS, hops_core
 from dynsys.model.hybrid import TWO_PI, excess_acceleration, next_takeoff_split, reduce_phase, takeoff_phase
 from dynsys.model.hybrid import departs_immediately as departs
-from dynsys.step.flight import LANDED, NO_LANDING, land_core, s_minus_sin
+from dynsys.step.flight import NO_LANDING, land_core, s_minus_sin
 from dynsys.step.impact import INELASTIC
 
 __all__ = [

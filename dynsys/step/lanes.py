@@ -500,10 +500,19 @@ def _landing(phi, g, tau_s, tau_e, kern):
 
 
 def check_lane_law(impact_law):
-    """The :class:`ImpactLaw` of ``impact_law``; ParameterError unless r = 0 (all the lanes serve)."""
+    """The :class:`ImpactLaw` of ``impact_law``; ParameterError unless the vectorised lanes honour it.
+
+    They serve the completely inelastic impact (r = 0) with the paper's window rule;
+    a custom ``departs`` or r > 0 runs on ``kernel="numba"`` (the kernel engine's
+    run core), never silently on a rule the lanes do not apply.
+    """
     law = impact_law_for(impact_law)
     if law.restitution:
-        raise ParameterError("impact_law", law, "lanes serve the completely inelastic impact (r = 0) only")
+        raise ParameterError("impact_law", law, "the vectorised lanes serve the completely inelastic impact "
+                                                "(r = 0) only: restitution runs on kernel='numba'")
+    if law.custom:
+        raise ParameterError("impact_law", f"<{type(law).__name__}>", "has its own window rule, which the "
+                                                                     "vectorised lanes do not apply: use kernel='numba'")
     return law
 
 
