@@ -919,6 +919,38 @@ def _locate_fold(ctx, own: Probe, g_in: float, orb, g_out: float, other: Probe) 
                " (multiplier +1; tangent bifurcation)")
 
 
+def model_band_range(band: int, *, engine=None, effects=None, _ctx=None) -> tuple[float, float]:
+    """Γ interval of band n *of the engine's model*: from its grazing Γ*_{n-1} (1 for n = 1) to Γ*_n.
+
+    The paper's model has the closed form :func:`band_range`.  With drag the take-off
+    window and flight change, and Γ*_k is located on the engine's own flow: the root
+    of the wrapped distance between the take-off flight's landing and the window
+    end (the flight from ws lands at we + 2πk with zero relative velocity), by
+    brentq to :data:`ROOT_XTOL` from a bracket around the vacuum value.
+    """
+    band = check_positive_int("band", band)
+    ctx = _maps(_ctx, engine, None, effects)
+    if ctx.map.effects.drag is None:
+        return band_range(band)
+
+    def located(k):
+        if k == 0:
+            return 1.0
+        g0 = grazing_gamma(k)
+        f = _edge_function(ctx, 0, "tau_e", "")
+        for half in (0.05, 0.15, 0.4):
+            a, b = max(g0 - half, 1.0 + 1e-6), g0 + half
+            try:
+                fa, fb = f(a), f(b)
+            except LocateError:
+                continue
+            if fa * fb < 0.0 and max(abs(fa), abs(fb)) < 3.0:  # a sign change, not the wrap at ±π
+                return _brent(f, a, b)[0]
+        raise LocateError(f"the band-{k} grazing of this model was not bracketed within ±0.4 of the vacuum Γ*_{k}")
+
+    return located(band - 1), located(band)
+
+
 def _require_band(n):
     n = check_positive_int("n", n)
     return n
@@ -1187,7 +1219,8 @@ def cascade(band: int | None = None, *, grid_step: float = GRID_STEP, engine=Non
     if band > MAX_BAND:
         raise ParameterError("band", band, f"cascades are provided for bands 1..{MAX_BAND}")
     grid_step = check_positive("grid_step", grid_step)
-    lo, hi = band_range(band)
+    ctx = _Maps(engine, impact_law, effects)
+    lo, hi = model_band_range(band, _ctx=ctx)
     events = sorted({lo, hi} | {x for x in (loss_of_sticking_gamma(band), period_doubling_gamma(band)) if lo < x < hi})
     finest = min(b - a for a, b in zip(events, events[1:]))
     if grid_step > finest / CASCADE_MIN_POINTS:
@@ -1196,13 +1229,12 @@ def cascade(band: int | None = None, *, grid_step: float = GRID_STEP, engine=Non
                              f"{CASCADE_MIN_POINTS} points between them: grid_step <= {finest / CASCADE_MIN_POINTS:.4g}")
     t0 = _time.perf_counter()
     g_lo = lo + 1e-9
-    g_hi = hi + min(0.05, 0.5 * (grazing_gamma(band + 1) - hi))
+    g_hi = hi + min(0.05, 0.5 * (model_band_range(band + 1, _ctx=ctx)[1] - hi))
     n = math.ceil((g_hi - g_lo) / grid_step)
     if n > MAX_GRID_POINTS:
         raise ParameterError("grid_step", grid_step, f"too fine: needs {n:.3g} probes of band {band}, more than "
                                                      f"MAX_GRID_POINTS = {MAX_GRID_POINTS}")
     n = int(n)
-    ctx = _Maps(engine, impact_law, effects)
     from dynsys._progress import progress_bar
 
     bar = progress_bar(progress, total=n + 1, desc=f"cascade band {band} ({ctx.name})", unit="Γ")
