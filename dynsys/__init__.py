@@ -6,7 +6,9 @@ can select (:class:`Effects`).  One obvious entry point per job:
 
 =====================  ===============================================================
 :func:`simulate`       impacts from a start (heyoka by default; ``engine="kernel"``)
-:func:`find_orbit`     the attracting periodic orbit, its multipliers and Case I–IV
+:func:`find_orbit`     the attracting periodic orbit from a start, its multipliers and Case I–IV
+:func:`continue_orbit` a branch of periodic orbits through folds, with its bifurcations
+:func:`lyapunov_exponents`  both Lyapunov exponents of the impact map
 :func:`classify`       Case I–IV or "other" for an orbit (``orbit.case`` is the same)
 :func:`cascade`        located bifurcation points of a band (or the r > 0 cascade)
 :func:`energy_report`  power input P (W) and granular temperature E₀ (J), Eqs. (6)–(16)
@@ -44,6 +46,8 @@ _PUBLIC: dict[str, tuple[str, str]] = {
     "run_scene": ("dynsys.explore.scenes", "run_scene"),
     "load": ("dynsys.explore.labelled", "load"),
     "get_engine": ("dynsys.engines.engine", "get_engine"),
+    "continue_orbit": ("dynsys.orbits.continuation", "continue_orbit"),
+    "lyapunov_exponents": ("dynsys.orbits.lyapunov", "lyapunov_exponents"),
     # configuration records
     "Drive": ("dynsys.config.params", "Drive"),
     "Grains": ("dynsys.config.params", "Grains"),
@@ -59,6 +63,11 @@ _PUBLIC: dict[str, tuple[str, str]] = {
     "Classification": ("dynsys.orbits.classification", "Classification"),
     "CascadeTable": ("dynsys.orbits.bifurcation", "CascadeTable"),
     "BifurcationPoint": ("dynsys.orbits.bifurcation", "BifurcationPoint"),
+    "Branch": ("dynsys.orbits.continuation", "Branch"),
+    "SpecialPoint": ("dynsys.orbits.continuation", "SpecialPoint"),
+    "ContinuationParameters": ("dynsys.orbits.continuation", "ContinuationParameters"),
+    "Lyapunov": ("dynsys.orbits.lyapunov", "Lyapunov"),
+    "MapStep": ("dynsys.step.kernel", "MapStep"),
     "EnergyReport": ("dynsys.physics.energy", "EnergyReport"),
     "SweepResult": ("dynsys.explore.sweeps", "SweepResult"),
     "SceneReport": ("dynsys.explore.scenes", "SceneReport"),

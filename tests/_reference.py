@@ -295,3 +295,32 @@ def wrapped_error(cycle: int, phase: float, ref_time) -> float:
     """
     with mp.workdps(DEFAULT_DPS):
         return float(abs(mp.mpf(int(cycle)) * 2 * mp.pi + mp.mpf(float(phase)) - ref_time))
+
+
+# -----------------------------------------------------------------------------
+# linear drag (tests only): dv/dt = -g - b v, dimensionless v' = -1 - β v
+# -----------------------------------------------------------------------------
+
+
+def ref_linear_drag_window_start(gamma, beta, dps: int = DEFAULT_DPS):
+    """Take-off phase with linear drag, in mpmath: the root of Γ sin τ - 1 - β Γ cos τ = 0 in (0, π/2 + atan β).
+
+    Derived here independently of dynsys.model.drag: Γ sin τ - βΓ cos τ =
+    Γ sqrt(1+β²) sin(τ - atan β), so τ_s = atan β + asin(1/(Γ sqrt(1+β²))).
+    """
+    with mp.workdps(dps):
+        G, b = mp.mpf(gamma), mp.mpf(beta)
+        return mp.atan(b) + mp.asin(1 / (G * mp.sqrt(1 + b * b)))
+
+
+def ref_linear_drag_gap(gamma, beta, tau0, s, dps: int = DEFAULT_DPS):
+    """Gap (g/ω²) a time s after leaving the plate at rest relative to it at phase tau0, with linear drag.
+
+    v(t) = (v0 + 1/β) e^{-βt} - 1/β, y(t) = y0 + (v0 + 1/β)(1 - e^{-βt})/β - t/β with
+    y0 = Γ sin tau0, v0 = Γ cos tau0 (the plate's height and velocity at departure).
+    """
+    with mp.workdps(dps):
+        G, b, t0, t = mp.mpf(gamma), mp.mpf(beta), mp.mpf(tau0), mp.mpf(s)
+        y0, v0 = G * mp.sin(t0), G * mp.cos(t0)
+        y = y0 + (v0 + 1 / b) * (1 - mp.exp(-b * t)) / b - t / b
+        return y - G * mp.sin(t0 + t)

@@ -132,3 +132,90 @@ def test_the_checker_sees_lazy_and_relative_imports(tmp_path, monkeypatch):
     found = imports_of(src)
     assert found == [(2, "dynsys.explore.plot"), (3, "dynsys"), (4, "dynsys.model")]
     assert [rank_of(m) for _, m in found] == [RANK["explore"], TOP, RANK["model"]]
+
+
+# -----------------------------------------------------------------------------
+# one step: no layer above step/ and engines/ flies, lands or applies the impact law itself
+# -----------------------------------------------------------------------------
+
+ANALYSIS_LAYERS = ("orbits", "physics", "explore", "plot", "cli", "commands", "layer")
+"""Layers above step/ and engines/: they take every flight, landing and impact from an engine
+(or from the step layer's cores), never from the model's flight helpers."""
+
+FLIGHT_HELPERS: dict[str, frozenset | None] = {
+    # whole modules that implement a flight or a landing
+    "dynsys.step.flight": None,
+    "dynsys.model.drag": None,
+    # the model's flight and impact-law helpers (the geometric constants are fine)
+    "dynsys.model.hybrid": frozenset({"departs_immediately", "next_takeoff", "next_takeoff_split",
+                                      "excess_acceleration", "in_takeoff_window", "build_equations", "gap_scale",
+                                      "mode_parameters"}),
+    # the chatter rule's loop and tests (its tolerance constants are fine)
+    "dynsys.model.chatter": frozenset({"follow_hops", "hops_core", "jump_core", "chatter_jump", "accumulation_time",
+                                       "acceleration_range", "vacuum_acceleration", "hop", "contact_acceleration"}),
+}
+"""Module -> names an analysis layer may not use from it (None: the whole module)."""
+
+
+def flight_helper_uses(path: pathlib.Path) -> list[str]:
+    """Uses of :data:`FLIGHT_HELPERS` in a file: ``from m import name``, ``import m`` and ``m.name``."""
+    name = module_name(path)
+    package = name if is_package(path) else name.rpartition(".")[0]
+    tree = ast.parse(path.read_text(encoding="utf-8"), filename=str(path))
+    bad, aliases = [], {}
+    for node in ast.walk(tree):
+        if isinstance(node, ast.ImportFrom):
+            if node.level:
+                base = package.split(".")
+                base = base[: len(base) - (node.level - 1)]
+                mod = ".".join(base + ([node.module] if node.module else []))
+            else:
+                mod = node.module or ""
+            for a in node.names:
+                sub = f"{mod}.{a.name}"
+                if sub in FLIGHT_HELPERS:  # from dynsys.step import flight
+                    if FLIGHT_HELPERS[sub] is None:
+                        bad.append(f"line {node.lineno}: {sub}")
+                    aliases[a.asname or a.name] = sub
+                elif mod in FLIGHT_HELPERS:
+                    forbidden = FLIGHT_HELPERS[mod]
+                    if forbidden is None or a.name in forbidden or a.name == "*":
+                        bad.append(f"line {node.lineno}: {mod}.{a.name}")
+        elif isinstance(node, ast.Import):
+            for a in node.names:
+                if a.name in FLIGHT_HELPERS:
+                    if FLIGHT_HELPERS[a.name] is None:
+                        bad.append(f"line {node.lineno}: {a.name}")
+                    aliases[a.asname or a.name] = a.name
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name) and node.value.id in aliases:
+            forbidden = FLIGHT_HELPERS[aliases[node.value.id]]
+            if forbidden is not None and node.attr in forbidden:
+                bad.append(f"line {node.lineno}: {aliases[node.value.id]}.{node.attr}")
+    return bad
+
+
+@pytest.mark.parametrize("path", [p for p in MODULES if p != PACKAGE / "__init__.py"
+                                  and module_name(p).split(".")[1] in ANALYSIS_LAYERS], ids=lambda p: module_name(p))
+def test_analysis_layers_use_no_flight_helpers(path):
+    bad = flight_helper_uses(path)
+    assert not bad, (f"{module_name(path)} flies, lands or applies the impact law itself (take it from an engine "
+                     f"or the step layer's cores): " + "; ".join(bad))
+
+
+def test_the_flight_helper_check_can_fail(tmp_path, monkeypatch):
+    # the three ways an analysis module could reach a flight helper are all caught
+    pkg = tmp_path / "dynsys"
+    (pkg / "orbits").mkdir(parents=True)
+    (pkg / "__init__.py").write_text("")
+    (pkg / "orbits" / "__init__.py").write_text("")
+    src = pkg / "orbits" / "m.py"
+    src.write_text("from dynsys.model.hybrid import TWO_PI, departs_immediately\n"
+                   "from dynsys.model import hybrid as model\n"
+                   "from dynsys.step import flight\n"
+                   "x = model.next_takeoff_split\n"
+                   "y = model.reduce_phase\n")
+    monkeypatch.setattr(sys.modules[__name__], "PACKAGE", pkg)
+    found = flight_helper_uses(src)
+    assert found == ["line 1: dynsys.model.hybrid.departs_immediately", "line 3: dynsys.step.flight",
+                     "line 4: dynsys.model.hybrid.next_takeoff_split"]

@@ -63,7 +63,7 @@ def onset_of_sticking_exact(n, guess):
 
 
 def tol(gamma):
-    return bf.ROOT_XTOL + 4 * math.ulp(gamma)
+    return 1e-14 + 4 * math.ulp(gamma)  # the documented brentq tolerance (docs/cascade.md), not the code's constant
 
 
 def err(located, exact):

@@ -28,7 +28,7 @@ from dynsys.cli import main
 from dynsys.config.params import critical_gamma
 from dynsys.explore import report as rp
 from dynsys.explore import scenes as sc
-from dynsys.orbits.bifurcation import ROOT_XTOL, period_doubling_gamma
+from dynsys.orbits.bifurcation import period_doubling_gamma
 
 from _browser import Browser, find_chromium
 
@@ -56,7 +56,8 @@ DESKTOP = {"width": 1280, "height": 900, "mobile": False, "scale": 1.0}
 
 # Γ in the cascade table is printed with 12 decimals: rounding ≤ 5e-13, plus the
 # located root's own error (ROOT_XTOL); the closed form is exact to rounding.
-SHOWN_GAMMA_TOL = 0.5e-12 + ROOT_XTOL
+ROOT_TOL = 1e-14  # the located roots' documented brentq tolerance (docs/cascade.md), not the code's constant
+SHOWN_GAMMA_TOL = 0.5e-12 + ROOT_TOL
 
 
 def _chromium_or_skip():
@@ -253,7 +254,7 @@ def test_page_text_holds_the_computed_numbers(pages, run, name):
     assert flips[0][1] == f"{located[0]:.12f}"
     # the closed-form column and the difference shown beside it
     assert float(flips[0][5]) == pytest.approx(period_doubling_gamma(1), abs=0.5e-12)
-    assert abs(float(flips[0][6])) <= 2 * ROOT_XTOL
+    assert abs(float(flips[0][6])) <= 2 * ROOT_TOL
     # the Case table's computed paper ranges: Γc1 = sqrt(π² + 1) (Eq. (2) with one period of flight)
     assert f"(1.0000, {critical_gamma(1):.4f})" in page["text"]
     assert f"{math.sqrt(math.pi ** 2 + 1):.4f}" in page["text"]

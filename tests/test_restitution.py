@@ -19,12 +19,11 @@ import numpy as np
 import pytest
 
 from dynsys._validate import ParameterError
-from dynsys.model.chatter import CHATTER_TOL, accumulation_time, acceleration_range, chatter_jump
+from dynsys.model.chatter import accumulation_time, acceleration_range, chatter_jump
 from dynsys.step.flight import Flight
 from dynsys.model.hybrid import TWO_PI, takeoff_phase
 from dynsys.config.effects import Effects
 from dynsys.engines.kernel import KernelEngine
-from dynsys.model.chatter import MAX_CHATTER_IMPACTS
 from dynsys.model.records import Start, Status
 from dynsys.orbits import closed_forms as CF
 from dynsys.orbits.bifurcation import cascade
@@ -54,6 +53,11 @@ def period(sig):
     return int(sig.split("T")[0])
 
 FEIGENBAUM_DELTA = 4.669201609102990  # Feigenbaum's constant (OEIS A006890)
+JUMP_BOUND = 1e-12
+"""The accuracy docs/restitution.md promises for a chatter's accumulation instant (rad): written
+here, not imported, so that loosening the code's tolerance fails these tests."""
+HOP_BOUND = 100_000
+"""The bound on exact hops per chatter that docs/restitution.md documents."""
 
 
 # --- the map and its exact Jacobian -------------------------------------------------------------
@@ -146,7 +150,7 @@ def test_chatter_at_moderate_gamma():
     ts = takeoff_phase(2.0)
     for c in res.chatters:
         assert 0 < c["hops"] < 1000
-        assert c["error_bound"] <= CHATTER_TOL
+        assert c["error_bound"] <= JUMP_BOUND
         assert c["accumulation_phase"] < c["takeoff_phase"]
         assert math.remainder(c["takeoff_phase"] - ts, TWO_PI) == pytest.approx(0.0, abs=1e-12)
     # hops inside a chatter decay (geometrically, ratio ~ r)
@@ -176,12 +180,12 @@ def test_r099_bounded():
     res = run(2.0, 0.99, 2000)
     assert res.status in (Status.COMPLETED, Status.FAILED)
     assert len(res.impacts) == 2000 or res.bound_reached == "chatter"
-    assert all(c["hops"] <= MAX_CHATTER_IMPACTS for c in res.chatters)
+    assert all(c["hops"] <= HOP_BOUND for c in res.chatters)
     # a slow chatter: small rebound outside the window decays by 1% per hop
     res = run(2.0, 0.99, 3000, start=Start(phase=4.0, height=0.0, velocity=-0.01))
     assert res.status == Status.COMPLETED
     c = res.chatters[0]
-    assert 500 < c["hops"] < 5000 and c["error_bound"] <= CHATTER_TOL
+    assert 500 < c["hops"] < 5000 and c["error_bound"] <= JUMP_BOUND
     # rule C1 from the start (a ≈ Γ sin 4 - 1) is right to O(T²); the accumulation precedes tau_s
     t0 = 4.0 + accumulation_time(0.99 * 0.01, 2.0 * math.sin(4.0) - 1.0, 0.99)
     assert abs(c["accumulation_phase"] - t0) < 0.2 and c["accumulation_phase"] < c["takeoff_phase"]

@@ -181,3 +181,22 @@ def test_progress_bar_and_validation(capsys):
         sw.sweep([2.0], method="fast", workers=1)
     with pytest.raises(ParameterError, match="gamma_max"):
         sw.gamma_grid(3.0, 2.0, 10)
+
+
+@pytest.mark.parametrize("kernel", ["cfunc", "numpy"])
+@pytest.mark.parametrize("transient", [0, 1, 7])
+def test_vectorised_lanes_are_the_kernel_engine_impact_by_impact(kernel, transient):
+    # the same transient on both sides, impact i against impact i: an off-by-one in the
+    # lanes' recording (or in the transient count) fails; phases to 1e-12 rad (the
+    # vectorised Newton and the scalar solve differ in the last bits only), cycles and
+    # stuck flags exactly
+    from dynsys.engines.kernel import KernelEngine
+
+    gs = [1.3, 2.0, 3.5, 4.0, 4.7, 6.5, 7.0]
+    rec = sw.run_lanes(gs, n_impacts=40, transient=transient, kernel=kernel)
+    for i, g in enumerate(gs):
+        ref = KernelEngine().run(g, n_impacts=40, transient=transient).impacts
+        assert np.array_equal(rec.cycle[i], ref.cycle), g
+        assert np.array_equal(rec.stuck[i], ref.stuck), g
+        assert np.max(np.abs(rec.phase[i] - ref.phase)) <= 1e-12, g
+        assert np.max(np.abs(rec.v_rel[i] - ref.v_rel)) <= 1e-11, g

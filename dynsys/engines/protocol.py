@@ -143,8 +143,9 @@ def check_engine_effects(engine, effects) -> None:
                                                    "an engine must say which model it integrates")
         return
     if have != want:
-        raise ParameterError("engine", engine, f"was built with {have!r} but the call asks for {want!r}: build "
-                                               "the engine with the same effects, or pass its name")
+        raise ParameterError("engine", f"<{getattr(engine, 'name', type(engine).__name__)} engine>",
+                             f"was built with {have!r} but the call asks for {want!r}: build the engine with the "
+                             "same effects, or pass its name")
 
 
 def resolve_engine(engine=None, effects=None) -> Engine:
