@@ -167,10 +167,22 @@ class KernelEngine:
         gamma = check_kernel_gamma("gamma", gamma)
         phase = check_finite("phase", phase)
         m = check_positive_int("m", m)
-        law, cores = self._use(impact_law, m)
+        law = self.impact_law if impact_law is None else _law(impact_law)
         w = check_relative_velocity(relative_velocity, law.restitution)
         _, phase = reduce_phase(phase)
-        fn = K.core_for(law, K.compose_core) if cores is None else cores.compose
+        return self.compose(phase, w, gamma, m, jacobians, law)
+
+    def compose(self, phase: float, w: float, gamma: float, m: int, jacobians: bool = True, law=None) -> K.MapSteps:
+        """:meth:`map_steps` for callers that have validated their arguments (phase reduced, w⁻ <= 0).
+
+        The orbit layer's inner loops (Newton, continuation, locators) call this:
+        one compiled call and one record, no argument checks.
+        """
+        law = self.impact_law if law is None else law
+        if K.custom_departs(law):
+            fn = K.core_for(law, K.compose_core)
+        else:
+            fn = compiled.kernels(m).compose
         out = compiled.outputs_compose(m, jacobians)
         code, n, m00, m01, m10, m11, p0, p1, q0, q1, cyc = fn(
             phase, w, gamma, model.takeoff_phase(gamma), law.restitution, self.chatter_tol, self.max_chatter, m,

@@ -45,6 +45,7 @@ mpmath at :data:`ORACLE_DPS` digits).
 from __future__ import annotations
 
 import dataclasses
+import functools
 import json
 import math
 import time as _time
@@ -349,7 +350,7 @@ class Itinerary:
     ----------
     gamma : float
     landings : tuple of Landing
-        Up to the first sticking one (inclusive) or the bound.
+        Up to the first sticking one (inclusive) or the bound (built on first use).
     closed : bool
         True if a landing sticks: the orbit returns to tau_s and is periodic
         (superstable), with signature :attr:`signature`.
@@ -359,14 +360,37 @@ class Itinerary:
     """
 
     gamma: float
-    landings: tuple
     closed: bool
     period: int | None
     message: str = ""
+    steps: object = None
+    n_landings: int = 0
+
+    @classmethod
+    def of_steps(cls, gamma, ms, k, closed, period, message=""):
+        """The itinerary of the first k landings of the composed steps ``ms`` from the take-off."""
+        return cls(gamma=gamma, closed=closed, period=period, message=message, steps=ms, n_landings=k)
+
+    @functools.cached_property
+    def landings(self) -> tuple:
+        """The landings (:class:`Landing`), built on first use from the composed steps."""
+        ms, k = self.steps, self.n_landings
+        if ms is None or k == 0:
+            return ()
+        cyc = np.cumsum(ms.cycles[:k])
+        return tuple(Landing(departure=float(ms.departure_phase[j]), flight_time=float(ms.flight_time[j]),
+                             time=float(cyc[j]) * TWO_PI + float(ms.phase[j]), phase=float(ms.phase[j]),
+                             relative_velocity=float(ms.relative_velocity[j]), stuck=self.closed and j == k - 1)
+                     for j in range(k))
+
+    @property
+    def last_phase(self) -> float:
+        """Phase of the last landing (rad), without building the landings."""
+        return float(self.steps.phase[self.n_landings - 1])
 
     @property
     def pattern(self) -> str:
-        return "".join("S" if x.stuck else "I" for x in self.landings)
+        return "I" * (self.n_landings - 1) + ("S" if self.closed else "I") if self.n_landings else ""
 
     @property
     def signature(self) -> str:
@@ -411,25 +435,20 @@ def _itinerary(ctx, gamma, max_impacts):
     while True:  # bounded: n grows to max_impacts
         ms = ctx.steps(ws, gamma, n + 1)
         # step 0 is the take-off flight; step j + 1 starts at landing j (its kind: does landing j stick?)
-        k_total = 0
-        out = []
-        for j in range(min(ms.n, n)):
-            k_total += int(ms.cycles[j])
-            ph = float(ms.phase[j])
-            stuck = j + 1 < ms.n and ms.kind[j + 1] != "I"
-            out.append(Landing(departure=float(ms.departure_phase[j]), flight_time=float(ms.flight_time[j]),
-                               time=k_total * TWO_PI + ph, phase=ph, relative_velocity=float(ms.relative_velocity[j]),
-                               stuck=stuck))
-            if stuck:
-                # the next take-off: the landing's time plus the stick (at ws of some cycle)
-                period = int(round((k_total * TWO_PI + ph + float(ms.stick_time[j + 1]) - ws) / TWO_PI))
-                return Itinerary(gamma=gamma, landings=tuple(out), closed=True, period=period)
+        k = min(ms.n, n)
+        kinds = ms.kind
+        stuck_at = next((j for j in range(k) if j + 1 < ms.n and kinds[j + 1] != "I"), -1)
+        if stuck_at >= 0:
+            j = stuck_at
+            times = np.cumsum(ms.cycles[:j + 1]) * TWO_PI + ms.phase[:j + 1]
+            # the next take-off: the landing's time plus the stick (at ws of some cycle)
+            period = int(round((float(times[-1]) + float(ms.stick_time[j + 1]) - ws) / TWO_PI))
+            return Itinerary.of_steps(gamma, ms, j + 1, True, period)
         if not ms.ok and ms.n <= n:
-            return Itinerary(gamma=gamma, landings=tuple(out), closed=False, period=None,
-                             message=f"landing solve failed: {ms.message}")
+            return Itinerary.of_steps(gamma, ms, k, False, None, f"landing solve failed: {ms.message}")
         if n >= max_impacts:
-            return Itinerary(gamma=gamma, landings=tuple(out), closed=False, period=None,
-                             message=f"no sticking landing within {max_impacts} landings (bound reached)")
+            return Itinerary.of_steps(gamma, ms, k, False, None,
+                                      f"no sticking landing within {max_impacts} landings (bound reached)")
         n = max_impacts
 
 
@@ -500,9 +519,8 @@ def probe(gamma: float, *, engine=None, impact_law=None, effects=None, _ctx=None
     it = ctx.itinerary(gamma)
     if it.closed:
         return Probe(gamma=gamma, signature=it.signature, sticking=True, period=it.period,
-                     impacts=len(it.landings), multiplier=0.0, phase=it.landings[-1].phase,
-                     lyapunov=math.nan, itinerary=it)
-    phi = it.landings[-1].phase if it.landings else ctx.window(gamma)[0]
+                     impacts=it.n_landings, multiplier=0.0, phase=it.last_phase, lyapunov=math.nan, itinerary=it)
+    phi = it.last_phase if it.n_landings else ctx.window(gamma)[0]
     n_keep = 4 * MAX_INTERIOR_IMPACTS
     total = INTERIOR_TRANSIENT + n_keep
     ms = ctx.steps(phi, gamma, total, jacobians=True)

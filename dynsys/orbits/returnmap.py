@@ -166,7 +166,7 @@ class Map:
         The engine's name (recorded in every result).
     """
 
-    __slots__ = ("engine", "law", "effects", "name", "_kw")
+    __slots__ = ("engine", "law", "effects", "name", "_kw", "_compose")
 
     def __init__(self, engine=None, impact_law=None, effects=None):
         law = None if impact_law is None else impact_law_for(impact_law)
@@ -188,6 +188,7 @@ class Map:
         # engine was not built with): the engine's own law is its fastest path
         same = own is not None and type(own) is type(self.law) and own == self.law
         self._kw = {} if (law is None or same) else {"impact_law": self.law}
+        self._compose = getattr(self.engine, "compose", None)
 
     @property
     def restitution(self) -> float:
@@ -198,7 +199,14 @@ class Map:
         return self.engine.map_step(phase, gamma, relative_velocity=w, **self._kw)
 
     def steps(self, phase: float, w: float, gamma: float, m: int, jacobians: bool = True) -> MapSteps:
-        """``m`` composed steps from (phase, w⁻) (:class:`MapSteps`)."""
+        """``m`` composed steps from (phase, w⁻) (:class:`MapSteps`).
+
+        The orbit layer's inner loop: callers pass a reduced phase, w⁻ <= 0 (or None
+        for r = 0) and Γ > 1; the kernel's composition is called without re-checking them.
+        """
+        fast = self._compose
+        if fast is not None:
+            return fast(phase, -1.0 if w is None else w, gamma, m, jacobians, self.law)
         if self._kw:
             return _steps_via(self, phase, w, gamma, m, jacobians)
         return map_steps(self.engine, phase, gamma, m, relative_velocity=w, jacobians=jacobians)

@@ -727,9 +727,17 @@ def _copy_hops(hopbuf, out_ph, out_cy, out_w, out_kind, out_fl, out_stick, out_d
 # -----------------------------------------------------------------------------
 
 
+_LETTER_CODES = None
+
+
 def pattern_of(kinds) -> str:
     """Letters of a sequence of kind codes (``"ISC"``, ``"c"`` for a hop)."""
-    return "".join(KIND_LETTERS[int(k)] for k in kinds)
+    import numpy as np
+
+    global _LETTER_CODES
+    if _LETTER_CODES is None:
+        _LETTER_CODES = np.frombuffer(KIND_LETTERS.encode(), dtype=np.uint8)
+    return _LETTER_CODES[np.asarray(kinds, dtype=np.intp)].tobytes().decode()
 
 
 def step(phase: float, gamma: float, tau_s: float, law=INELASTIC, w_minus: float = -1.0, *,
@@ -852,22 +860,21 @@ def map_steps_record(code, n, out, mono, pcol, rcol, total_cycles, *, engine="",
     """A :class:`MapSteps` from the outputs of :func:`compose_core` (its arrays ``out``)."""
     import numpy as np
 
+    # the output arrays are the call's own: views, no copies
     ph, w, cy, fl, kind, hops, stick, dep, grz, jac = out
     n = int(n)
     jacobians = gcol = rcols = None
     if with_jacobians and jac.shape[0]:
         j = jac[:n]
-        jacobians = j[:, 0:4].reshape(n, 2, 2).copy()
-        gcol, rcols = j[:, 4:6].copy(), j[:, 6:8].copy()
+        jacobians = j[:, 0:4].reshape(n, 2, 2)
+        gcol, rcols = j[:, 4:6], j[:, 6:8]
     if code != STEP_OK and not message:
         message = f"step {n + 1} failed: {STEP_MESSAGES[int(code)]}"
-    return MapSteps(ok=code == STEP_OK, n=n, phase=ph[:n].copy(), relative_velocity=w[:n].copy(),
-                    cycles=cy[:n].copy(), flight_time=fl[:n].copy(), stick_time=stick[:n].copy(),
-                    departure_phase=dep[:n].copy(), kind=pattern_of(kind[:n]), hops=hops[:n].copy(),
-                    grazing=grz[:n].copy(), jacobians=jacobians, gamma_columns=gcol, r_columns=rcols,
-                    monodromy=np.array(mono, dtype=float).reshape(2, 2), gamma_derivative=np.array(pcol, dtype=float),
-                    r_derivative=np.array(rcol, dtype=float), total_cycles=int(total_cycles), message=message,
-                    engine=engine)
+    return MapSteps(ok=code == STEP_OK, n=n, phase=ph[:n], relative_velocity=w[:n], cycles=cy[:n],
+                    flight_time=fl[:n], stick_time=stick[:n], departure_phase=dep[:n], kind=pattern_of(kind[:n]),
+                    hops=hops[:n], grazing=grz[:n], jacobians=jacobians, gamma_columns=gcol, r_columns=rcols,
+                    monodromy=np.array(((mono[0], mono[1]), (mono[2], mono[3]))), gamma_derivative=np.array(pcol),
+                    r_derivative=np.array(rcol), total_cycles=int(total_cycles), message=message, engine=engine)
 
 
 def steps_record(steps, *, engine="", message="") -> MapSteps:
