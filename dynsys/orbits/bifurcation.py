@@ -76,7 +76,7 @@ class _Maps:
     def __init__(self, engine=None, impact_law=None, effects=None):
         from dynsys.orbits.returnmap import mapper
 
-        self.map = mapper(engine, impact_law, effects)
+        self.map = mapper(engine, impact_law, effects)  # a Map passes through
         self.name = self.map.name
         self.law = self.map.law
 

@@ -548,6 +548,7 @@ def _march(fam, u0, t0, direction, params, lo, hi, deadline, stop_at) -> _Run:
     u = np.array(u0, dtype=float)
     prev_ms = ms
     h = params.ds
+    h_failed = None  # the first step size that failed from u (a singularity ahead: an event)
     for _ in range(params.max_steps):
         if deadline is not None and time.monotonic() > deadline:
             run.end = "time"
@@ -580,10 +581,19 @@ def _march(fam, u0, t0, direction, params, lo, hi, deadline, stop_at) -> _Run:
             continue
         c = _correct(fam, pred, t, params.newton_tol, params.newton_max_iter)
         if c is None:
+            if h_failed is None:
+                h_failed = h
             h *= 0.5
             if h < params.ds_min:
-                run.end = "newton"
-                run.message = f"the corrector failed at the smallest step {params.ds_min:g} from p = {u[2]!r}"
+                # the branch runs into a singularity (at a grazing the landing velocity, and with it
+                # the map's derivatives' denominator, goes to zero): locate where it stops existing
+                sp = _locate_nonsmooth(run, fam, u, t, h_failed, prev_ms, params)
+                if sp.kind != "pattern-change":
+                    run.special.append(sp)
+                    run.end, run.message = "event", sp.detail
+                else:
+                    run.end = "newton"
+                    run.message = f"the corrector failed at the smallest step {params.ds_min:g} from p = {u[2]!r}"
                 return run
             continue
         u_new, F, J, ms, it = c
@@ -594,14 +604,15 @@ def _march(fam, u0, t0, direction, params, lo, hi, deadline, stop_at) -> _Run:
             run.end = "event"
             run.message = sp.detail
             return run
-        if _smooth_events(run, fam, u, t, h, c, params):
-            return run
         t_new = _tangent(J, t)
         if t_new is None:
             run.end, run.message = "newton", "the tangent is undefined (singular Jacobian)"
             return run
+        if _smooth_events(run, fam, u, t, h, c, params, t_new):
+            return run
         run.add(u_new, J, ms, it, h)
         u, t, prev_ms = u_new, t_new, ms
+        h_failed = None
         h = min(h * params.growth, params.ds_max) if it <= 3 else (h * 0.7 if it >= 6 else h)
         h = max(h, params.ds_min)
     run.end = "steps"
@@ -622,29 +633,104 @@ def _range_point(run, c):
                         test_values=(math.nan, math.nan), detail="the end of the requested parameter range")
 
 
-def _smooth_events(run, fam, u, t, h, c, params) -> bool:
+def _smooth_events(run, fam, u, t, h, c, params, t1=None) -> bool:
     """Detect and locate fold / flip / Neimark-Sacker between u (s = 0) and the new point (s = h).
 
-    Returns True if the branch stops here (``stop_at``)."""
+    A fold shows as a sign change of det(M - I) or of the tangent's parameter
+    component (a turning point where det(M - I) only touches zero, e.g. the vertex
+    of a period-doubled branch at the flip it is born in).  Returns True if the
+    branch stops here (``stop_at``, or the vertex where a period-2m branch meets the
+    period-m orbit it doubles).
+    """
     if not params.detect:
         return False
     u1, F1, J1, ms1, _ = c
     _, fold0, flip0, det0, cplx0 = _point_data_at(run)
     mult1, fold1, flip1, det1, cplx1 = _point_data(J1, ms1)
     stop = False
+    turn = t1 is not None and t[2] * t1[2] < 0.0
     for kind, a, b, idx in (("fold", fold0, fold1, 1), ("flip", flip0, flip1, 2),
                             ("neimark-sacker", det0 - 1.0 if cplx0 else math.nan,
                              det1 - 1.0 if cplx1 else math.nan, 3)):
-        if not (math.isfinite(a) and math.isfinite(b)) or a * b > 0.0 or (a == 0.0 and b == 0.0):
-            continue
-        sp = _locate_smooth(run, fam, u, t, h, kind, idx, params)
-        if sp is not None:
+        changes = math.isfinite(a) and math.isfinite(b) and a * b <= 0.0 and not (a == 0.0 and b == 0.0)
+        if kind == "fold" and turn and not changes and fam.m % 2 == 0 and _near_doubled(fam, u, 0.05):
+            # a turning point where det(M - I) only touches zero, next to the orbit of half the
+            # period: the vertex of a doubled branch at the flip it is born in
+            sp = _parent_flip(fam, SpecialPoint(kind="fold", index=len(run.u) - 1, parameter=float(u[2]),
+                                                interval=(float(u[2]), float(u1[2])), precision=abs(h * t[2]),
+                                                state=(float(u[0]), float(u[1])), multipliers=run.mult[-1],
+                                                test_values=(math.nan, math.nan)), 2.0 * h)
             run.special.append(sp)
-            if run.stop_at and kind in run.stop_at:
-                run.add(u1, J1, ms1, c[4], h)
-                run.end, run.message = "stop", f"stopped at the {kind} (stop_at)"
-                stop = True
+            run.end, run.message = "event", sp.detail
+            return True
+        if kind == "fold" and turn and not changes:
+            sp = _locate_smooth(run, fam, u, t, h, kind, 4, params)  # the tangent's p-component
+        elif changes:
+            sp = _locate_smooth(run, fam, u, t, h, kind, idx, params)
+        else:
+            continue
+        if sp is None:
+            continue
+        if kind == "fold" and fam.m % 2 == 0 and _is_doubled(fam, sp):
+            # the vertex of a period-doubled branch: it meets the orbit of half its period there,
+            # at that orbit's flip, which is located on the half-period branch
+            sp = _parent_flip(fam, sp, h * abs(float(t[2])))
+            run.special.append(sp)
+            run.add(u1, J1, ms1, c[4], h)
+            run.end, run.message = "event", sp.detail
+            return True
+        run.special.append(sp)
+        if run.stop_at and kind in run.stop_at:
+            run.add(u1, J1, ms1, c[4], h)
+            run.end, run.message = "stop", f"stopped at the {kind} (stop_at)"
+            stop = True
     return stop
+
+
+def _parent_flip(fam, sp, reach):
+    """The flip of the half-period orbit next to the vertex ``sp`` of a doubled branch, located on its branch."""
+    half = fam.m // 2
+    detail = (f"the {fam.period}T:{fam.pattern} branch turns where its orbit is the period-{fam.period // 2} "
+              "orbit run twice: the flip it is born in (a multiplier of that orbit passes -1)")
+    parent = _Family(fam.parameter, fam.gamma, fam.effects, fam.engine_spec, fam.pattern[:half], fam.period // 2,
+                     half)
+    orb = parent.solve_at(sp.state, sp.parameter)
+    if orb is not None:
+        p0 = sp.parameter
+        lo, hi = p0 - 2.0 * reach - 1e-6, p0 + 2.0 * reach + 1e-6
+        if fam.parameter == "gamma":
+            lo = max(lo, 1.0 + 1e-12)
+        st = ContinuationParameters(ds=max(reach / 20.0, 1e-9), ds_min=1e-13, ds_max=max(reach / 4.0, 1e-8))
+        try:
+            br = continue_orbit(orb, fam.parameter, (lo, hi), settings=st, engine=fam.engine_spec)
+        except ParameterError:
+            br = None
+        flips = [] if br is None else br.of_kind("flip")
+        if flips:
+            f = min(flips, key=lambda q: abs(q.parameter - p0))
+            return dataclasses.replace(f, index=sp.index, detail=detail + " (located on the half-period branch)")
+    return dataclasses.replace(sp, kind="flip", located=False, detail=detail + " (not located on the half-period "
+                                                                               "branch: the vertex's bracket)")
+
+
+def _is_doubled(fam, sp) -> bool:
+    """Is the orbit at ``sp`` (2m' steps) the m'-step orbit run twice (to 1e-6 rad)?"""
+    return _near_doubled(fam, (sp.state[0], sp.state[1], sp.parameter), 1e-6)
+
+
+def _near_doubled(fam, u, tol) -> bool:
+    """Is the 2m'-step orbit at u = (φ, w⁻, p) within ``tol`` (rad) of the m'-step orbit run twice?"""
+    mp = fam.map_at(u[2])
+    if mp is None:
+        return False
+    h = fam.m // 2
+    ms = mp.steps(float(u[0]), float(u[1]), fam.gamma_of(u[2]), fam.m, jacobians=False)
+    if not ms.ok:
+        return False
+    d = abs(_wrap(float(ms.phase[h - 1]) - u[0]))
+    if fam.effects.restitution > 0.0:
+        d = max(d, abs(float(ms.relative_velocity[h - 1]) - u[1]))
+    return d < tol
 
 
 def _point_data_at(run):
@@ -655,7 +741,10 @@ def _point_data_at(run):
     return mult, run.fold[i], run.flip[i], complex(mult[0] * mult[1]).real, cplx
 
 
-def _test_value(idx, J, ms):
+def _test_value(idx, J, ms, t_prev=None):
+    if idx == 4:
+        t = _tangent(J, t_prev)
+        return math.nan if t is None else float(t[2])
     _, fold, flip, det, cplx = _point_data(J, ms)
     if idx == 1:
         return fold
@@ -682,7 +771,7 @@ def _locate_smooth(run, fam, u, t, h, kind, idx, params):
         if c is None or not fam.valid(c[3], c[0]):
             raise _LocateFailed(f"no branch point at arclength {s!r} while locating a {kind}")
         cache[s] = c
-        return _test_value(idx, c[2], c[3])
+        return _test_value(idx, c[2], c[3], t)
 
     tol_s = max(LOCATE_RTOL * max(1.0, abs(u[2])) / max(abs(t[2]), 1e-3), 4e-16 * h)
     try:
@@ -709,7 +798,7 @@ def _locate_smooth(run, fam, u, t, h, kind, idx, params):
     p = float(c[0][2])
     lo_p, hi_p = float(min(ends)), float(max(ends))
     mult = _point_data(c[2], c[3])[0]
-    details = {"fold": "a multiplier passes +1: the branch turns (a saddle-node of orbits)",
+    details = {"fold": "a multiplier reaches +1: the branch turns (a saddle-node of orbits)",
                "flip": "a multiplier passes -1: an orbit of twice the period branches off",
                "neimark-sacker": "a complex pair of multipliers crosses the unit circle"}
     return SpecialPoint(kind=kind, index=len(run.u) - 1, parameter=p, interval=(lo_p, hi_p),
@@ -767,9 +856,65 @@ def _locate_nonsmooth(run, fam, u, t, h, prev_ms, params):
     after = [x.kind for x in ((cb[3] if cb is not None else None), past) if x is not None and x.n]
     kind, detail, value = _classify_nonsmooth(fam, ua, ms, next((k for k in after if k != fam.pattern), "?"))
     width = abs(pb - pa)
-    return SpecialPoint(kind=kind, index=len(run.u) - 1, parameter=pa, interval=tuple(sorted((pa, pb))),
-                        precision=width, state=(float(ua[0]), float(ua[1])), multipliers=mult,
-                        test_values=(value, math.nan), located=width <= 10.0 * scale, detail=detail)
+    sp = SpecialPoint(kind=kind, index=len(run.u) - 1, parameter=pa, interval=tuple(sorted((pa, pb))),
+                      precision=width, state=(float(ua[0]), float(ua[1])), multipliers=mult,
+                      test_values=(value, math.nan), located=width <= 10.0 * scale, detail=detail)
+    return _refine_reset_event(fam, sp, 1.0 if pb > pa else -1.0)
+
+
+_REFINE_REACH = 1e-3
+"""How far past a reset branch's last valid point the event is looked for (in Γ)."""
+
+
+def _refine_reset_event(fam, sp, direction):
+    """Locate a nonsmooth end of a branch that resets (its pattern has an ``S``, r = 0) on the itinerary.
+
+    Such an orbit is the itinerary of the take-off phase (its state does not depend on
+    where it started), which exists on both sides of the event: the event functions of
+    :func:`dynsys.orbits.bifurcation.locate_transition` (a landing's distance to a
+    window edge, a flight's minimum gap) change sign across it and are solved by
+    brentq, so the point is located to rounding even where the corrector stops short
+    (next to a grazing the branch's derivatives grow like 1/w⁻).  Otherwise (or if the
+    itinerary does not bracket the event within :data:`_REFINE_REACH`) ``sp`` is
+    returned unchanged.
+    """
+    if fam.parameter != "gamma" or fam.effects.restitution != 0.0 or "S" not in fam.pattern:
+        return sp
+    from dynsys.orbits import bifurcation as B
+
+    ctx = B._Maps(fam.map_at(sp.parameter))
+    sig = f"{fam.period}T:{fam.pattern}"
+    a = sp.parameter
+    try:
+        if ctx.itinerary(a).signature != sig:
+            return sp
+        step = max(abs(sp.interval[1] - sp.interval[0]), 1e-10)
+        b = None
+        for _ in range(64):  # bounded: the step doubles up to the reach
+            c = a + direction * step
+            if not c > 1.0:
+                return sp
+            if ctx.itinerary(c).signature != sig:
+                b = c
+                break
+            a_new = c
+            if abs(a_new - sp.parameter) > _REFINE_REACH:
+                return sp
+            a = a_new
+            step *= 2.0
+        if b is None:
+            return sp
+        lo, hi = (a, b) if direction > 0 else (b, a)
+        pt = B.locate_transition(lo, hi, anchor="left" if direction > 0 else "right", _ctx=ctx)
+    except (B.LocateError, RuntimeError, ValueError):
+        return sp
+    kinds = {"loss-of-sticking": "loss-of-sticking", "onset-of-sticking": "onset-of-sticking",
+             "grazing": "grazing", "period-doubling": "flip", "saddle-node": "fold",
+             "complex-boundary": "pattern-change"}
+    return dataclasses.replace(sp, kind=kinds.get(pt.kind, sp.kind), parameter=pt.gamma,
+                               interval=(pt.gamma - pt.uncertainty, pt.gamma + pt.uncertainty),
+                               precision=2.0 * pt.uncertainty, located=pt.located,
+                               detail=f"{pt.detail} (located on the take-off itinerary; {pt.before} -> {pt.after})")
 
 
 def _classify_nonsmooth(fam, u, ms, after):
