@@ -172,6 +172,18 @@ class KernelEngine:
         _, phase = reduce_phase(phase)
         return self.compose(phase, w, gamma, m, jacobians, law)
 
+    def compose_raw(self, phase: float, w: float, gamma: float, m: int, out, law=None):
+        """The composition's raw outputs into the caller's arrays ``out`` (:func:`dynsys.step.compiled.outputs_compose`).
+
+        For inner loops that evaluate the same m-step map many times (continuation):
+        no record is built and the arrays are reused.  Returns the tuple of
+        :func:`dynsys.step.kernel.compose_core`.
+        """
+        law = self.impact_law if law is None else law
+        fn = K.core_for(law, K.compose_core) if K.custom_departs(law) else compiled.kernels(m).compose
+        return fn(phase, w, gamma, model.takeoff_phase(gamma), law.restitution, self.chatter_tol, self.max_chatter,
+                  m, compiled.hop_buffer(), *out)
+
     def compose(self, phase: float, w: float, gamma: float, m: int, jacobians: bool = True, law=None) -> K.MapSteps:
         """:meth:`map_steps` for callers that have validated their arguments (phase reduced, w⁻ <= 0).
 

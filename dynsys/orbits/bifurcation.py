@@ -349,14 +349,17 @@ class Itinerary:
     Attributes
     ----------
     gamma : float
-    landings : tuple of Landing
-        Up to the first sticking one (inclusive) or the bound (built on first use).
     closed : bool
         True if a landing sticks: the orbit returns to tau_s and is periodic
         (superstable), with signature :attr:`signature`.
     period : int or None
         Motion period, plate cycles (None if not closed).
     message : str
+    steps : MapSteps
+        The composed map steps from the take-off (the landings are built from them).
+    n_landings : int
+        How many of ``steps`` belong to the itinerary (up to the first sticking
+        landing, inclusive, or the bound).
     """
 
     gamma: float
@@ -1187,7 +1190,7 @@ closed-form events (its ends Γ*_{n-1}, Γ*_n, the loss of sticking Γ_cn and th
 sqrt(n²π²+4)); a coarser grid cannot resolve the band and is refused."""
 
 def cascade(band: int | None = None, *, grid_step: float = GRID_STEP, engine=None, impact_law=None,
-            effects=None, progress: bool | None = None, max_period: int = 64) -> CascadeTable:
+            effects=None, progress: bool | None = None, max_period: int = 64, branches: bool = True) -> CascadeTable:
     """The bifurcation cascade of the motion from rest in band n (Γ*_{n-1} < Γ <= Γ*_n).
 
     1. Probe the attractor reached from rest (:func:`probe`) on a grid of step
@@ -1211,6 +1214,13 @@ def cascade(band: int | None = None, *, grid_step: float = GRID_STEP, engine=Non
     progress : bool, optional
         Progress bar over the scan (default: when a terminal or a notebook is watching;
         the scan is ~1 s on the kernel, ~15 s on heyoka).
+    branches : bool, default True
+        r = 0: also continue the branches of the band's families without a sticking
+        collision (pseudo-arclength, through their flips into their unstable parts,
+        and the doubled branches born there); the table lists them (``branches``)
+        and each point found on one names it (``point.branch``).
+    max_period : int, default 64
+        r > 0: the cascade is followed up to the flip that creates this period.
     effects : Effects, optional
         The model's effects (default: the paper's).  With restitution r > 0 the
         cascade is that of the orbit with one impact per ``band`` cycles (default
@@ -1344,9 +1354,80 @@ def cascade(band: int | None = None, *, grid_step: float = GRID_STEP, engine=Non
     if beyond:
         notes.append("located beyond the band end Γ*_%d = %.12g (left to band %d): %s" % (
             band, hi, band + 1, ", ".join(f"{p.kind} at Γ = {p.gamma:.12g}" for p in beyond)))
+    brs = []
+    if branches:
+        brs, bnotes = _band_branches(ctx, blocks, probes, lo, g_hi)
+        notes.extend(bnotes)
+        points = [_on_branch(p, brs) for p in points]
     return CascadeTable(band=band, gamma_range=(lo, hi), points=tuple(points), families=tuple(families),
                         status=status, message="; ".join(notes), grid_step=grid_step,
-                        elapsed_s=_time.perf_counter() - t0, engine=ctx.name)
+                        elapsed_s=_time.perf_counter() - t0, engine=ctx.name, effects=ctx.map.effects,
+                        branches=tuple(brs))
+
+
+BRANCH_MATCH_TOL: float = 1e-9
+"""A located point of the scan and a special point of a branch within this (in Γ) are the same event."""
+
+
+def _band_branches(ctx, blocks, probes, lo, hi):
+    """The branches of the band's families without a sticking collision, continued both ways.
+
+    Sticking families are superstable (multiplier 0) for as long as they exist: their
+    branch is the family itself, bounded by the located points.  Families without
+    one are continued by pseudo-arclength (:func:`dynsys.orbits.continuation.continue_orbit`)
+    over the band, through their flips into their unstable continuation (which no scan
+    of the attractor from rest can see), and the doubled branch born at each flip
+    is followed too when the scan has not found it (branch switching).
+    """
+    from dynsys.orbits.continuation import continue_orbit, switch_at_flip
+
+    out, notes = [], []
+
+    def have(sig, g):
+        return any(b.signature == sig and b.range[0] - 1e-9 <= g <= b.range[1] + 1e-9 for b in out)
+
+    seeds = []
+    for blk in blocks:
+        if blk[0] != "family" or "S" in blk[3]:
+            continue
+        p = probes[(blk[1] + blk[2]) // 2]
+        seeds.append((p.gamma, p.phase, p.period, p.impacts, blk[3]))
+    for _ in range(3 * len(seeds) + 4):  # bounded: each seed once, plus the doubled branches found
+        if not seeds:
+            break
+        g, phase, period, impacts, sig = seeds.pop(0)
+        if have(sig, g):
+            continue
+        orb = ctx.solve(g, phase, period, impacts)
+        if not orb.converged:
+            notes.append(f"branch of {sig} at Γ = {g:.6f} not started: {orb.message}")
+            continue
+        try:
+            br = continue_orbit(orb, "gamma", (lo, hi), engine=ctx.map.engine)
+        except ParameterError as exc:
+            notes.append(f"branch of {sig} at Γ = {g:.6f} not continued: {exc}")
+            continue
+        out.append(br)
+        for sp in br.of_kind("flip"):
+            if "turns where" in sp.detail:
+                continue  # the vertex of this doubled branch: its parent's flip
+            sw = switch_at_flip(br, sp)
+            if sw is not None and not have(sw[0].signature, sw[1]):
+                o2, g2 = sw
+                seeds.append((g2, float(o2.phases[0]), o2.period, o2.impacts_per_period, o2.signature))
+    return out, notes
+
+
+def _on_branch(p, brs):
+    """The point with ``branch`` set to the branch whose special point it is (within :data:`BRANCH_MATCH_TOL`)."""
+    for i, b in enumerate(brs):
+        for sp in b.special_points:
+            if sp.kind != "range-end" and abs(sp.parameter - p.gamma) <= BRANCH_MATCH_TOL:
+                return dataclasses.replace(p, branch=i)
+    return p
+
+
+CASCADE_MIN_POINTS: int = 4
 
 
 # -----------------------------------------------------------------------------

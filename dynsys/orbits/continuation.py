@@ -351,6 +351,7 @@ class _Family:
         self.m = m
         self.drag_law = drag_law
         self._maps = {}
+        self._buf = None
 
     @classmethod
     def of_branch(cls, br: Branch):
@@ -396,9 +397,15 @@ class _Family:
         if mp is None:
             return None
         g = self.gamma_of(p)
-        ms = mp.steps(x[0], x[1], g, self.m, jacobians=False)
-        if not ms.ok:
-            return None
+        raw = getattr(mp.engine, "compose_raw", None)
+        if raw is not None and not mp._kw:
+            ms = self._fast(raw, x, g, mp)
+            if ms is None:
+                return None
+        else:
+            ms = mp.steps(x[0], x[1], g, self.m, jacobians=False)
+            if not ms.ok:
+                return None
         end = ms.end
         F = np.array([_wrap(end[0] - x[0]), end[1] - x[1]])
         M = ms.monodromy
@@ -410,6 +417,19 @@ class _Family:
             dp = _drag_derivative(mp, x, g, self.m)
         J = np.array([[M[0, 0] - 1.0, M[0, 1], dp[0]], [M[1, 0], M[1, 1] - 1.0, dp[1]]])
         return F, J, ms
+
+    def _fast(self, raw, x, g, mp):
+        """The kernel's composition into this family's own arrays: a light record (no MapSteps)."""
+        from dynsys.step import compiled
+        from dynsys.step.kernel import STEP_OK, pattern_of
+
+        if self._buf is None:
+            self._buf = compiled.outputs_compose(self.m, False)
+        out = self._buf
+        code, n, m00, m01, m10, m11, p0, p1, q0, q1, cyc = raw(x[0], x[1], g, self.m, out, mp.law)
+        if code != STEP_OK:
+            return None
+        return _Raw(out, self.m, (m00, m01, m10, m11), (p0, p1), (q0, q1), cyc, pattern_of(out[4][:self.m]))
 
     def valid(self, ms, x=None) -> bool:
         """Same step pattern and period (cycles counted across the 0/2π cut of the phases)."""
@@ -435,6 +455,30 @@ class _Family:
         return orb
 
 
+class _Raw:
+    """What the continuation reads of an m-step composition (copies of the family's reused arrays)."""
+
+    __slots__ = ("phase", "relative_velocity", "cycles", "flight_time", "kind", "total_cycles", "monodromy",
+                 "gamma_derivative", "r_derivative", "n", "ok")
+
+    def __init__(self, out, m, mono, pcol, rcol, cyc, kind):
+        self.phase = out[0][:m].copy()
+        self.relative_velocity = out[1][:m].copy()
+        self.cycles = out[2][:m].copy()
+        self.flight_time = out[3][:m].copy()
+        self.kind = kind
+        self.total_cycles = int(cyc)
+        self.monodromy = np.array(((mono[0], mono[1]), (mono[2], mono[3])))
+        self.gamma_derivative = np.array(pcol)
+        self.r_derivative = np.array(rcol)
+        self.n = m
+        self.ok = True
+
+    @property
+    def end(self):
+        return float(self.phase[-1]), float(self.relative_velocity[-1])
+
+
 def _drag_derivative(mp, x, gamma, m):
     """∂P^m/∂(drag coefficient, SI) at x: heyoka's variational column (not available: NaN)."""
     own = getattr(mp.engine, "parameter_derivative", None)
@@ -444,13 +488,14 @@ def _drag_derivative(mp, x, gamma, m):
 
 
 def _norm_F(F, x) -> float:
-    return max(abs(F[0]), abs(F[1]) / max(1.0, abs(x[1])))
+    return max(abs(float(F[0])), abs(float(F[1])) / max(1.0, abs(float(x[1]))))
 
 
 def _tangent(J, prev=None):
     """Unit null vector of the 2×3 Jacobian (the cross product of its rows), oriented like ``prev``."""
-    t = np.cross(J[0], J[1])
-    n = np.linalg.norm(t)
+    a, b = J[0], J[1]
+    t = np.array((a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]))
+    n = math.sqrt(t[0] * t[0] + t[1] * t[1] + t[2] * t[2])
     if not np.isfinite(n) or n == 0.0:
         return None
     t = t / n

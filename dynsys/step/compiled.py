@@ -27,7 +27,7 @@ path (:data:`JIT_WORK_THRESHOLD`), or when they are already loaded; the
 ``DYNSYS_JIT`` environment variable (:data:`JIT_ENV`) forces ``always`` or
 ``never``.  The numbers do not depend on the choice.  Compiled code is cached
 on disk (numba's ``cache=True``, next to the sources in ``__pycache__``), keyed
-also by a fingerprint of the whole call graph (:func:`_fingerprint`), so a
+also by a fingerprint of the whole call graph (``_fingerprint``), so a
 second process loads instead of compiling; :func:`compile_entries` returns the
 costs.
 
