@@ -125,7 +125,20 @@ class KernelEngine:
         law = self.impact_law if law is None else _law(law)
         if K.custom_departs(law):
             return law, None
-        return law, compiled.kernels(work)
+        return law, compiled.kernels(self._work(work, law))
+
+    def _work(self, steps: int, law) -> int:
+        """The work of ``steps`` map steps for :func:`dynsys.step.compiled.kernels`: landings, hops included.
+
+        With r > 0 a step may chatter: its hops (about log(chatter_tol)/log r of them,
+        at most ``max_chatter``) each cost a landing solve, so the step counts as that many.
+        """
+        r = law.restitution
+        if r == 0.0:
+            return steps
+        hops = self.max_chatter if r >= 1.0 - 1e-12 else min(self.max_chatter,
+                                                              int(math.log(self.chatter_tol) / math.log(r)) + 1)
+        return steps * (1 + hops)
 
     def map_step(self, phase: float, gamma: float, *, relative_velocity: float | None = None,
                  impact_law=None) -> K.MapStep:
@@ -180,7 +193,7 @@ class KernelEngine:
         :func:`dynsys.step.kernel.compose_core`.
         """
         law = self.impact_law if law is None else law
-        fn = K.core_for(law, K.compose_core) if K.custom_departs(law) else compiled.kernels(m).compose
+        fn = K.core_for(law, K.compose_core) if K.custom_departs(law) else compiled.kernels(self._work(m, law)).compose
         return fn(phase, w, gamma, model.takeoff_phase(gamma), law.restitution, self.chatter_tol, self.max_chatter,
                   m, compiled.hop_buffer(), *out)
 
@@ -194,7 +207,7 @@ class KernelEngine:
         if K.custom_departs(law):
             fn = K.core_for(law, K.compose_core)
         else:
-            fn = compiled.kernels(m).compose
+            fn = compiled.kernels(self._work(m, law)).compose
         out = compiled.outputs_compose(m, jacobians)
         code, n, m00, m01, m10, m11, p0, p1, q0, q1, cyc = fn(
             phase, w, gamma, model.takeoff_phase(gamma), law.restitution, self.chatter_tol, self.max_chatter, m,

@@ -1370,14 +1370,15 @@ BRANCH_MATCH_TOL: float = 1e-9
 
 
 def _band_branches(ctx, blocks, probes, lo, hi):
-    """The branches of the band's families without a sticking collision, continued both ways.
+    """The branches of the band's families, continued both ways.
 
-    Sticking families are superstable (multiplier 0) for as long as they exist: their
-    branch is the family itself, bounded by the located points.  Families without
-    one are continued by pseudo-arclength (:func:`dynsys.orbits.continuation.continue_orbit`)
-    over the band, through their flips into their unstable continuation (which no scan
-    of the attractor from rest can see), and the doubled branch born at each flip
-    is followed too when the scan has not found it (branch switching).
+    Every family of the scan is continued by pseudo-arclength
+    (:func:`dynsys.orbits.continuation.continue_orbit`) over the band: families
+    without a sticking collision through their flips into their unstable
+    continuation (which no scan of the attractor from rest can see), the doubled
+    branch born at each flip too when the scan has not found it (branch switching);
+    sticking families (superstable, multiplier 0, for as long as they exist) to
+    their ends, located on the take-off itinerary.
     """
     from dynsys.orbits.continuation import continue_orbit, switch_at_flip
 
@@ -1386,17 +1387,22 @@ def _band_branches(ctx, blocks, probes, lo, hi):
     def have(sig, g):
         return any(b.signature == sig and b.range[0] - 1e-9 <= g <= b.range[1] + 1e-9 for b in out)
 
+    def born(flip, period):
+        # a branch of twice the period already meets this flip (its vertex was located there)
+        return any(b.period == 2 * period and any(abs(q.parameter - flip.parameter) <= BRANCH_MATCH_TOL
+                                                  for q in b.of_kind("flip")) for b in out)
+
     seeds = []
     for blk in blocks:
-        if blk[0] != "family" or "S" in blk[3]:
+        if blk[0] != "family":
             continue
         p = probes[(blk[1] + blk[2]) // 2]
-        seeds.append((p.gamma, p.phase, p.period, p.impacts, blk[3]))
+        seeds.append((p.gamma, p.phase, p.period, p.impacts, blk[3], None))
     for _ in range(3 * len(seeds) + 4):  # bounded: each seed once, plus the doubled branches found
         if not seeds:
             break
-        g, phase, period, impacts, sig = seeds.pop(0)
-        if have(sig, g):
+        g, phase, period, impacts, sig, parent = seeds.pop(0)
+        if have(sig, g) or (parent is not None and born(parent, period // 2)):
             continue
         orb = ctx.solve(g, phase, period, impacts)
         if not orb.converged:
@@ -1409,12 +1415,12 @@ def _band_branches(ctx, blocks, probes, lo, hi):
             continue
         out.append(br)
         for sp in br.of_kind("flip"):
-            if "turns where" in sp.detail:
-                continue  # the vertex of this doubled branch: its parent's flip
+            if "turns where" in sp.detail or born(sp, br.period):
+                continue  # the vertex of this doubled branch (its parent's flip), or a doubled branch known
             sw = switch_at_flip(br, sp)
             if sw is not None and not have(sw[0].signature, sw[1]):
                 o2, g2 = sw
-                seeds.append((g2, float(o2.phases[0]), o2.period, o2.impacts_per_period, o2.signature))
+                seeds.append((g2, float(o2.phases[0]), o2.period, o2.impacts_per_period, o2.signature, sp))
     return out, notes
 
 

@@ -431,6 +431,20 @@ class _Family:
             return None
         return _Raw(out, self.m, (m00, m01, m10, m11), (p0, p1), (q0, q1), cyc, pattern_of(out[4][:self.m]))
 
+    def corrector(self):
+        """The compiled corrector for this family (kernel engine, Γ or r free, plain window rule), or None."""
+        if self.parameter == "drag":
+            return None
+        c = getattr(self, "_corr", False)
+        if c is not False:
+            return c
+        self._corr = None
+        mp = self.map_at(0.0 if self.parameter == "gamma" else self.effects.restitution)  # Γ: p unused
+        if mp is not None and getattr(mp.engine, "compose_raw", None) is not None and not mp._kw \
+                and not _custom(mp.law):
+            self._corr = _Corrector(self, mp.engine, mp.law, 0 if self.parameter == "gamma" else 1)
+        return self._corr
+
     def valid(self, ms, x=None) -> bool:
         """Same step pattern and period (cycles counted across the 0/2π cut of the phases)."""
         if ms.kind != self.pattern:
@@ -453,6 +467,45 @@ class _Family:
         if not orb.converged or orb.pattern != self.pattern:
             return None
         return orb
+
+
+def _custom(law) -> bool:
+    from dynsys.step.kernel import custom_departs
+
+    return custom_departs(law)
+
+
+class _Corrector:
+    """The compiled Newton corrector (:func:`dynsys.step.kernel.correct_core`) of one family."""
+
+    def __init__(self, fam, engine, law, which):
+        from dynsys.step import compiled
+
+        self.fam, self.engine, self.which = fam, engine, which
+        self.r = law.restitution
+        self.out = compiled.outputs_compose(fam.m, False)
+        self.res = np.empty(12)
+        self.hop = compiled.hop_buffer()
+        self.fn = compiled.kernels(engine._work(fam.m * 40, law)).correct
+
+    def __call__(self, u_pred, t, tol, max_iter):
+        from dynsys.step.kernel import CORRECT_CONVERGED, pattern_of
+
+        fam, out, res = self.fam, self.out, self.res
+        t0, t1, t2 = (0.0, 0.0, 0.0) if t is None else (float(t[0]), float(t[1]), float(t[2]))
+        g = fam.gamma if self.which == 1 else 0.0
+        code, it = self.fn(float(u_pred[0]), float(u_pred[1]), float(u_pred[2]), t0, t1, t2, self.which, g, self.r,
+                           self.engine.chatter_tol, self.engine.max_chatter, fam.m, tol, max_iter, self.hop, *out, res)
+        if code != CORRECT_CONVERGED:
+            return None
+        u = res[0:3].copy()
+        m00, m01, m10, m11 = res[5:9]
+        col = (res[9], res[10])
+        ms = _Raw(out, fam.m, (m00, m01, m10, m11), col if self.which == 0 else (math.nan, math.nan),
+                  col if self.which == 1 else (math.nan, math.nan), res[11], pattern_of(out[4][:fam.m]))
+        F = np.array([res[3], res[4]])
+        J = np.array([[m00 - 1.0, m01, col[0]], [m10, m11 - 1.0, col[1]]])
+        return u, F, J, ms, int(it)
 
 
 class _Raw:
@@ -508,7 +561,13 @@ def _correct(fam, u_pred, t, tol, max_iter):
     """Newton on [G(u); t·(u - u_pred)] = 0 from u_pred: (u, F, J, ms, iterations) or None.
 
     ``t`` None corrects at fixed parameter (natural continuation on p = u_pred[2]).
+    On the kernel engine (Γ or r free, the paper's window rule) the whole corrector is
+    one compiled call (:func:`dynsys.step.kernel.correct_core`); otherwise the loop
+    runs here on the engine's compositions.
     """
+    fast = fam.corrector()
+    if fast is not None:
+        return fast(u_pred, t, tol, max_iter)
     u = np.array(u_pred, dtype=float)
     for it in range(1, max_iter + 1):
         ev = fam.evaluate((u[0], u[1]), u[2])

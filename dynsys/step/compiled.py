@@ -5,7 +5,8 @@ The cores of :mod:`dynsys.step.kernel` — the map step with its derivatives
 (:func:`~dynsys.step.kernel.compose_core`: Newton, continuation, locators,
 cascades, Lyapunov exponents), a run (:func:`~dynsys.step.kernel.run_core`: the
 kernel engine), many Γ lanes (:func:`~dynsys.step.kernel.lanes_core`: sweeps)
-and many starts (:func:`~dynsys.step.kernel.starts_core`: censuses, basins) —
+many starts (:func:`~dynsys.step.kernel.starts_core`: censuses, basins) and the
+continuation's Newton corrector (:func:`~dynsys.step.kernel.correct_core`) —
 are plain float arithmetic with bounded loops.  :func:`jit` compiles that
 *existing* source with ``numba.njit``: it clones each function with its module
 globals rebound to the compiled clones of the dynsys functions it calls (found
@@ -51,7 +52,7 @@ import numpy as np
 from dynsys._forms import callees
 from dynsys.model.hybrid import takeoff_phase
 from dynsys.step.flight import NO_LANDING, land_core
-from dynsys.step.kernel import HOP_BUFFER, compose_core, lanes_core, run_core, starts_core, step_core
+from dynsys.step.kernel import HOP_BUFFER, compose_core, correct_core, lanes_core, run_core, starts_core, step_core
 
 __all__ = ["available", "jit", "compile_kernel", "land_lanes", "landings",
            "ENTRY_POINTS", "outputs_compose", "outputs_run", "hop_buffer", "JIT_ENV",
@@ -190,7 +191,7 @@ def land_lanes(gamma, phase, tau_s, s_out, w_out, failed):
 # -----------------------------------------------------------------------------
 
 
-ENTRY_POINTS: tuple = (step_core, compose_core, run_core, lanes_core, starts_core)
+ENTRY_POINTS: tuple = (step_core, compose_core, run_core, lanes_core, starts_core, correct_core)
 """The functions :func:`kernels` serves compiled (or as Python, the same source): the cores of
 :mod:`dynsys.step.kernel` with the paper's window rule."""
 
@@ -217,11 +218,11 @@ _PY_WORK = [0]
 class _Kernels:
     """The entry points in one form: ``compiled`` True (numba) or False (the Python source)."""
 
-    __slots__ = ("compiled", "map_step", "compose", "run", "lanes", "starts")
+    __slots__ = ("compiled", "map_step", "compose", "run", "lanes", "starts", "correct")
 
     def __init__(self, compiled, fns):
         self.compiled = compiled
-        self.map_step, self.compose, self.run, self.lanes, self.starts = fns
+        self.map_step, self.compose, self.run, self.lanes, self.starts, self.correct = fns
 
 
 _PYTHON = _Kernels(False, ENTRY_POINTS)
@@ -251,7 +252,7 @@ def kernels(work: int = 0) -> _Kernels:
     Returns
     -------
     object
-        ``.map_step``, ``.compose``, ``.run``, ``.lanes``, ``.starts``
+        ``.map_step``, ``.compose``, ``.run``, ``.lanes``, ``.starts``, ``.correct``
         (:data:`ENTRY_POINTS`) and ``.compiled``.
     """
     hit = _KERNEL.get("entries")
@@ -291,7 +292,7 @@ _COSTS: dict = {}
 
 def _warm(fns):
     """First calls on tiny problems: numba compiles (or loads from its cache) every entry now."""
-    map_step, compose, run, lanes, starts = fns
+    map_step, compose, run, lanes, starts, correct = fns
     e = np.empty((4, 0))
     hb = hop_buffer()
     ts = takeoff_phase(2.0)
@@ -305,6 +306,8 @@ def _warm(fns):
           np.zeros(1, dtype=np.int64), np.zeros(1, dtype=np.int64), np.zeros(1), np.empty((4, 2)))
     starts(2.0, ts, 0.5, 1e-12, 10, np.array([0.5]), np.array([1.0]), 1, hb, np.empty((1, 1)), np.empty((1, 1)),
            np.empty((1, 1), dtype=np.int64), np.empty((1, 1), dtype=np.int64), np.empty(1, dtype=np.int64))
+    oc = outputs_compose(1)
+    correct(0.5, -1.0, 2.0, 0.0, 0.0, 1.0, 0, 2.0, 0.5, 1e-12, 10, 1, 1e-12, 2, hb, *oc, np.empty(12))
 
 
 def hop_buffer():

@@ -73,6 +73,7 @@ __all__ = [
     "STEP_MESSAGES",
     "MapStep",
     "MapSteps",
+    "correct_core",
     "map_steps_record",
     "steps_record",
     "failed_step",
@@ -612,6 +613,92 @@ def lanes_core(gammas, r, tol, max_hops, ph0, k0, h0, w0, on_plate, landing_star
         out_cycles[i] = cycles
         done += computed
     return done
+
+
+def _wrapped(d):
+    """A phase difference wrapped to [-π, π) (rad; numba has no math.fmod)."""
+    return d - TWO_PI * math.floor((d + math.pi) / TWO_PI)
+
+
+CORRECT_CONVERGED, CORRECT_STEP_FAILED, CORRECT_SINGULAR, CORRECT_NOT_CONVERGED, CORRECT_DOMAIN = 0, 1, 2, 3, 4
+"""Outcomes of :func:`correct_core`."""
+
+
+def correct_core(x0, x1, p, t0, t1, t2, which, gamma, r, tol_chatter, max_hops, m, tol, max_iter, hopbuf,
+                 out_ph, out_w, out_cy, out_fl, out_kind, out_hops, out_stick, out_dep, out_grz, out_jac, res):
+    """Newton corrector of pseudo-arclength continuation on ``P^m(x; p) - x = 0`` (plain arithmetic).
+
+    The unknowns are u = (φ, w⁻, p), p = Γ (``which`` 0; ``gamma`` unused) or r
+    (``which`` 1; ``r`` unused).  From the predicted point ``(x0, x1, p)`` Newton
+    solves the periodicity equations with the arclength condition
+    ``t·(u - u_pred) = 0`` (phase differences wrapped), or with p fixed when the
+    tangent ``(t0, t1, t2)`` is zero.  The Jacobian is the composition's own
+    (:func:`compose_core`: monodromy and Γ/r columns).  Converged when
+    ``max(|F_φ|, |F_w|/max(1, |w⁻|)) <= tol`` and the last update is below ``1e3 tol``.
+
+    ``res`` (12,) receives u (0:3), F (3:5), M (5:9), the parameter column (9:11)
+    and the total cycles (11); the ``out_*`` arrays hold the m steps at u.
+
+    Returns
+    -------
+    (int, int)
+        The outcome (``CORRECT_*``) and the iterations taken.
+    """
+    fixed = t0 == 0.0 and t1 == 0.0 and t2 == 0.0
+    u0, u1, u2 = x0, x1, p
+    g, rr = gamma, r
+    for it in range(max_iter + 1):
+        if which == 0:
+            g = u2
+            if not g > 1.0:
+                return CORRECT_DOMAIN, it
+        else:
+            rr = u2
+            if not (rr >= 0.0 and rr < 1.0):
+                return CORRECT_DOMAIN, it
+        if not (u1 <= 0.0 and math.isfinite(u0) and math.isfinite(u1)):
+            return CORRECT_DOMAIN, it
+        ts = takeoff_phase(g)
+        code, n, m00, m01, m10, m11, p0, p1, q0, q1, cyc = compose_core(
+            u0, u1, g, ts, rr, tol_chatter, max_hops, m, hopbuf, out_ph, out_w, out_cy, out_fl, out_kind, out_hops,
+            out_stick, out_dep, out_grz, out_jac)
+        if code != STEP_OK:
+            return CORRECT_STEP_FAILED, it
+        f0 = _wrapped(out_ph[m - 1] - u0)
+        f1 = out_w[m - 1] - u1
+        c0, c1 = (p0, p1) if which == 0 else (q0, q1)
+        res[0], res[1], res[2], res[3], res[4] = u0, u1, u2, f0, f1
+        res[5], res[6], res[7], res[8], res[9], res[10], res[11] = m00, m01, m10, m11, c0, c1, cyc
+        norm = max(abs(f0), abs(f1) / max(1.0, abs(u1)))
+        if it == max_iter:
+            return (CORRECT_CONVERGED if norm <= tol else CORRECT_NOT_CONVERGED), it
+        a00, a01, a02 = m00 - 1.0, m01, c0
+        a10, a11, a12 = m10, m11 - 1.0, c1
+        if fixed:
+            det = a00 * a11 - a01 * a10
+            if det == 0.0 or not math.isfinite(det):
+                return CORRECT_SINGULAR, it
+            d0 = (-f0 * a11 + f1 * a01) / det
+            d1 = (-f1 * a00 + f0 * a10) / det
+            d2 = 0.0
+        else:
+            e = _wrapped(u0 - x0)
+            b0, b1, b2 = -f0, -f1, -(t0 * e + t1 * (u1 - x1) + t2 * (u2 - p))
+            # Cramer's rule on the 3×3 bordered system [J; t]
+            det = (a00 * (a11 * t2 - a12 * t1) - a01 * (a10 * t2 - a12 * t0) + a02 * (a10 * t1 - a11 * t0))
+            if det == 0.0 or not math.isfinite(det):
+                return CORRECT_SINGULAR, it
+            d0 = (b0 * (a11 * t2 - a12 * t1) - a01 * (b1 * t2 - a12 * b2) + a02 * (b1 * t1 - a11 * b2)) / det
+            d1 = (a00 * (b1 * t2 - a12 * b2) - b0 * (a10 * t2 - a12 * t0) + a02 * (a10 * b2 - b1 * t0)) / det
+            d2 = (a00 * (a11 * b2 - b1 * t1) - a01 * (a10 * b2 - b1 * t0) + b0 * (a10 * t1 - a11 * t0)) / det
+        if not (math.isfinite(d0) and math.isfinite(d1) and math.isfinite(d2)):
+            return CORRECT_SINGULAR, it
+        if norm <= tol and max(abs(d0), abs(d1), abs(d2)) <= 1e3 * tol:
+            return CORRECT_CONVERGED, it + 1
+        _, u0 = reduce_phase(u0 + d0)
+        u1 = u1 + d1
+        u2 = u2 + d2
+    return CORRECT_NOT_CONVERGED, max_iter
 
 
 def starts_core(gamma, tau_s, r, tol, max_hops, ph0, w0, transient, hopbuf, out_ph, out_w, out_cy, out_kind,

@@ -18,8 +18,9 @@ It also times, on heyoka: Python round trips per flight (``round_trips``),
 to the drag-free run at the same Γ.
 
 ``--restitution`` (or ``--only-restitution``) adds the cost per impact with
-restitution r > 0 (issue 11): the kernel path
-(:func:`dynsys.orbits.restitution.run_restitution`, closed-form flights) against
+restitution r > 0 (issue 11): the kernel engine
+(:class:`dynsys.engines.kernel.KernelEngine` with ``Effects(restitution=r)``,
+closed-form flights on the one impact map's step core) against
 heyoka (:class:`HeyokaEngine` with ``Effects(restitution=r)``, every flight and
 hop integrated), both counting the exact hops of chatters as impacts, and heyoka
 with restitution + drag (no closed form) as a ratio to heyoka drag-free.
@@ -75,8 +76,9 @@ non-chattering attractor (3.5), long chaotic flights (r = 0.9, 0.99)."""
 def bench_restitution(n_impacts: int, repeats: int):
     """Rows (Γ, r, µs kernel, µs heyoka, heyoka/kernel, µs linear drag, µs quadratic drag,
     trips per impact, chatters, hops per chatter, |Δt| over 50 impacts, the three statuses,
-    µs per map step: restitution_step, heyoka map_step) for :data:`RESTITUTION_CASES`."""
-    from dynsys.orbits.restitution import run_restitution
+    µs per map step: kernel map_step, heyoka map_step) for :data:`RESTITUTION_CASES`."""
+    from dynsys.engines.kernel import KernelEngine
+    from dynsys.step import compiled
 
     def best(fn):
         out = []
@@ -91,7 +93,10 @@ def bench_restitution(n_impacts: int, repeats: int):
         mc = 1e7  # long chaotic flights at r -> 1: the bound is not what ends these runs
         eng = HeyokaEngine(effects=Effects(restitution=r))
         eng.run(G, n_impacts=2)  # compiled already (same integrator as r = 0); warm the caches
-        tk, rk = best(lambda: run_restitution(G, r, n_impacts, max_cycles=mc))
+        ker = KernelEngine(effects=Effects(restitution=r))
+        compiled.compile_entries()  # the kernel engine's compiled run core (numba), loaded before timing
+        ker.run(G, n_impacts=2)
+        tk, rk = best(lambda: ker.run(G, n_impacts=n_impacts, max_cycles=mc).impacts)
         trips0 = round_trips()
         th, rh = best(lambda: eng.run(G, n_impacts=n_impacts, max_cycles=mc))
         trips = (round_trips() - trips0) / (repeats * n_impacts)
@@ -101,12 +106,10 @@ def bench_restitution(n_impacts: int, repeats: int):
             e.run(G, n_impacts=2)
             td, rd = best(lambda: e.run(G, n_impacts=n_impacts, max_cycles=mc))
             drag[law] = (td / len(rd.impacts) * 1e6, rd.status.value)
-        # one step of the 2-D map with its Jacobian, from the same impacts: restitution_step
-        # (closed form) vs HeyokaEngine.map_step (variational integrator)
-        from dynsys.orbits.restitution import restitution_step
-
+        # one step of the 2-D map with its Jacobian, from the same impacts: the kernel's
+        # map_step (closed form) vs HeyokaEngine.map_step (variational integrator)
         pts = list(zip(rk.phase[:300], rk.v_rel[:300]))
-        tks, _ = best(lambda: [restitution_step(p, w, G, r) for p, w in pts])
+        tks, _ = best(lambda: [ker.map_step(p, G, relative_velocity=w) for p, w in pts])
         ths, _ = best(lambda: [eng.map_step(p, G, relative_velocity=w) for p, w in pts])
         map_us = (tks / len(pts) * 1e6, ths / len(pts) * 1e6)
         n_ch = len(rh.chatters)
@@ -129,7 +132,7 @@ def print_restitution(rows, fh=None):
               f"{x[6]:8.2f} {x[6] / x[3]:6.2f} {x[7]:6.2f} {x[8]:8d} {x[9]:6.1f} {x[10]:8.1e} {x[14]:7.1f} {x[15]:7.1f}"
               + ("" if x[11] == x[12] == x[13] == "completed" else f"  status {x[11]}/{x[12]}/{x[13]}"))
     if fh is not None:
-        fh.write("| Γ | r | kernel (run_restitution) µs/impact | heyoka µs/impact | heyoka / kernel | heyoka + linear drag µs | linear / drag-free | heyoka + quadratic drag µs | quadratic / drag-free | propagate calls per impact | chatters | exact hops per chatter | max \|Δt\| first 50 impacts (rad) | map step µs (a C step includes its hops): restitution_step | map step µs: heyoka map_step |\n")
+        fh.write("| Γ | r | kernel engine µs/impact | heyoka µs/impact | heyoka / kernel | heyoka + linear drag µs | linear / drag-free | heyoka + quadratic drag µs | quadratic / drag-free | propagate calls per impact | chatters | exact hops per chatter | max \|Δt\| first 50 impacts (rad) | map step µs (a C step includes its hops): kernel map_step | map step µs: heyoka map_step |\n")
         fh.write("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n")
         for x in rows:
             fh.write(f"| {x[0]:.1f} | {x[1]:.2f} | {x[2]:.2f} | {x[3]:.2f} | {x[4]:.2f} | {x[5]:.2f} | {x[5] / x[3]:.2f} | "

@@ -1,0 +1,573 @@
+"""Two-parameter continuation of fold and flip loci: codimension-one curves in (Γ, r).
+
+A fold (flip) of a periodic orbit of m steps is a solution of the augmented system
+
+    G(x, Γ, r) = P^m(x; Γ, r) - x = 0,       g(x, Γ, r) = det(M ∓ I) = 0,
+
+x = (φ, w⁻), M = ∂P^m/∂x the monodromy (``-`` for a fold: a multiplier +1; ``+``
+for a flip: a multiplier -1).  Three equations in four unknowns: with Γ and r
+both free the solutions form a curve, the fold or flip *locus*, which
+:func:`continue_locus` follows by pseudo-arclength continuation (as AUTO-07p's
+two-parameter continuation of limit points and period doublings, MatCont's
+``LP``/``PD`` curves): tangent predictor (the null vector of the 3×4 Jacobian),
+Newton corrector with the arclength condition, step control.
+
+The first two rows of the Jacobian are the map's own exact derivatives (the
+kernel's closed-form step derivatives with their Γ and r columns).  The row of
+``g`` needs second derivatives of the map; they are central differences of the
+exact monodromy (MatCont's default for the test function's gradient).  They
+enter only the Newton matrix, never the residual: the corrector converges to
+the exact root of ``(G, g)`` — computed from exact derivatives — and a located
+locus point satisfies ``|G| <= newton_tol`` and ``|g| <= newton_tol`` whatever the
+differences' error (it changes the convergence rate, not the root).
+
+Like a branch, a locus is piecewise smooth: it ends where the orbit's step pattern
+or flights change (a flight grazes the plate, an impact starts to chatter), at a
+codimension-two point located by bisection on the arclength and classified as on
+a branch (:func:`dynsys.orbits.continuation._classify_nonsmooth`); where Γ
+reaches the model's domain Γ > 1; at the end of the requested r range; or at a
+bound (steps, Newton, wall clock).  Units: Γ and r dimensionless, phases rad,
+velocities g/ω.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+
+import numpy as np
+
+from dynsys._validate import ParameterError, check_choice, check_finite, check_positive
+from dynsys.config.effects import Effects
+from dynsys.model.hybrid import reduce_phase, wrap_phase as _wrap
+from dynsys.model.records import Status, multiplier_json
+from dynsys.orbits.continuation import (
+    Branch,
+    ContinuationParameters,
+    SpecialPoint,
+    _classify_nonsmooth,
+    _continuous,
+    _Family,
+    _norm_F,
+)
+
+__all__ = ["Locus", "LOCUS_KINDS", "LOCUS_ENDS", "GAMMA_DOMAIN_MIN", "FD_STEP", "continue_locus"]
+
+LOCUS_KINDS: tuple[str, ...] = ("fold", "flip")
+"""Codimension-one points whose loci :func:`continue_locus` follows."""
+
+LOCUS_ENDS: dict[str, str] = {
+    "range": "the restitution reached the end of the requested range",
+    "domain": "Γ reached the model's domain end Γ = 1 (a take-off window needs Γ > 1)",
+    "event": "a nonsmooth event the locus cannot pass (the orbit's pattern or flights change: a codimension-two point)",
+    "steps": "the bound on continuation steps (ContinuationParameters.max_steps) was reached",
+    "newton": "the corrector did not converge even at the smallest step (ContinuationParameters.ds_min)",
+    "time": "the wall-clock budget (max_seconds) ran out",
+}
+"""Why one direction of a locus ended, with its message."""
+
+GAMMA_DOMAIN_MIN: float = 1.0 + 1e-9
+"""Smallest Γ a locus is followed to (the model needs Γ > 1; a locus reaching it ends ``domain``)."""
+
+FD_STEP: float = 1e-6
+"""Relative step of the central differences of the monodromy in the test function's gradient."""
+
+_LOCATE_R = 1e-12
+"""Width in r (relative) to which a locus's nonsmooth end is bracketed."""
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True, eq=False)
+class Locus:
+    """A fold or flip locus in (Γ, r): columnar points, its ends, how it was computed.
+
+    Attributes
+    ----------
+    kind : str
+        ``"fold"`` (a multiplier +1) or ``"flip"`` (-1), :data:`LOCUS_KINDS`.
+    pattern : str
+        Step pattern of the orbit along the locus; ``period`` its plate cycles.
+    gamma, restitution : ndarray
+        The points (ordered by arclength, r increasing at the start).
+    phase, relative_velocity : ndarray
+        The orbit's first impact (rad, g/ω).
+    multipliers : ndarray
+        Multipliers (complex), in increasing modulus; one is ±1 to the corrector's tolerance.
+    test : ndarray
+        ``g = det(M ∓ I)`` at every point (≤ ``settings.newton_tol``).
+    newton_iterations, step : ndarray
+    ends : tuple of SpecialPoint
+        One per direction (``parameter`` = r at the end, ``state`` the orbit there,
+        ``detail`` names Γ): a codimension-two point (``grazing``, ``chatter-onset``, ...)
+        or ``range-end``.
+    end : dict
+        ``{"down": key, "up": key}`` of :data:`LOCUS_ENDS`.
+    status : Status
+        ``COMPLETED`` when both ends are the range, ``PARTIAL`` otherwise, ``TIME_LIMIT``.
+    message : str
+    effects : Effects
+        The effects at the start (its restitution is the start's r; r varies).
+    engine : str
+    settings : ContinuationParameters
+    seed : (float, float)
+        (Γ, r) of the special point the locus was started from.
+    """
+
+    kind: str
+    pattern: str
+    period: int
+    gamma: np.ndarray
+    restitution: np.ndarray
+    phase: np.ndarray
+    relative_velocity: np.ndarray
+    multipliers: np.ndarray
+    test: np.ndarray
+    newton_iterations: np.ndarray
+    step: np.ndarray
+    ends: tuple
+    end: dict
+    status: Status
+    message: str
+    effects: Effects
+    engine: str
+    settings: ContinuationParameters
+    seed: tuple
+    algorithm: str = ("pseudo-arclength on (G, det(M ∓ I)) = 0 with Γ and r free (tangent predictor, Newton "
+                      "corrector: exact map derivatives, central differences of the monodromy for the test row)")
+    elapsed_s: float = math.nan
+
+    def __len__(self) -> int:
+        return len(self.gamma)
+
+    @property
+    def signature(self) -> str:
+        return f"{self.period}T:{self.pattern}"
+
+    @property
+    def r_range(self) -> tuple[float, float]:
+        return float(np.min(self.restitution)), float(np.max(self.restitution))
+
+    def at(self, r: float) -> list:
+        """Γ of every locus point at restitution ``r`` (solved there: Newton on (G, g) with r fixed).
+
+        A locus that turns in r crosses a value more than once; each crossing
+        between consecutive points is solved from the nearer point.  Empty if ``r``
+        is outside the locus.
+        """
+        r = check_finite("r", r)
+        aug = _Augmented(self.kind, self.effects, self.engine, self.pattern, self.period)
+        out = []
+        v = self.restitution
+        for i in range(len(v) - 1):
+            lo, hi = sorted((v[i], v[i + 1]))
+            if lo <= r <= hi and (r != v[i + 1] or i + 1 == len(v) - 1):
+                j = i if abs(v[i] - r) <= abs(v[i + 1] - r) else i + 1
+                u = np.array([self.phase[j], self.relative_velocity[j], self.gamma[j], r])
+                c = aug.correct(u, None, self.settings)
+                if c is not None and not any(abs(c[0][2] - g) < 1e-9 for g in out):
+                    out.append(float(c[0][2]))
+        return out
+
+    def to_dict(self) -> dict:
+        """JSON-ready (``dynsys chart --json``)."""
+        return {"kind": self.kind, "signature": self.signature, "pattern": self.pattern, "period": self.period,
+                "points": {"gamma": self.gamma.tolist(), "restitution": self.restitution.tolist(),
+                           "phase": self.phase.tolist(), "relative_velocity": self.relative_velocity.tolist(),
+                           "multipliers": [[multiplier_json(z) for z in row] for row in self.multipliers],
+                           "test": self.test.tolist(), "newton_iterations": self.newton_iterations.tolist(),
+                           "step": self.step.tolist()},
+                "ends": [sp.to_dict() for sp in self.ends], "end": dict(self.end), "status": self.status.value,
+                "message": self.message, "effects": self.effects.to_dict(), "engine": self.engine,
+                "settings": self.settings.to_dict(), "seed": list(self.seed), "algorithm": self.algorithm,
+                "elapsed_s": self.elapsed_s,
+                "units": {"gamma": "dimensionless Γ = 4π²f²A/g", "restitution": "dimensionless r",
+                          "phase": "rad", "relative_velocity": "g/ω"}}
+
+    def to_xarray(self):
+        """The points as an ``xarray.Dataset`` over ``point`` (needs the ``dynsys[data]`` extra)."""
+        import json
+
+        try:
+            import xarray as xr
+        except ImportError as exc:  # pragma: no cover - the extra is installed in tests
+            raise ParameterError("xarray", None, "is needed for Locus.to_xarray: pip install 'dynsys[data]'") from exc
+        mult = np.asarray(self.multipliers)
+        ds = xr.Dataset(
+            {"gamma": ("point", self.gamma, {"units": "1"}), "restitution": ("point", self.restitution, {"units": "1"}),
+             "phase": ("point", self.phase, {"units": "rad"}),
+             "relative_velocity": ("point", self.relative_velocity, {"units": "g/ω"}),
+             "multiplier_re": (("point", "k"), mult.real), "multiplier_im": (("point", "k"), mult.imag),
+             "test": ("point", self.test), "newton_iterations": ("point", self.newton_iterations)},
+            coords={"point": np.arange(len(self.gamma)), "k": [0, 1]})
+        ds.attrs.update(kind=self.kind, signature=self.signature, status=self.status.value,
+                        end=json.dumps(self.end), message=self.message, engine=self.engine,
+                        effects=json.dumps(self.effects.to_dict()), ends=json.dumps([e.to_dict() for e in self.ends]),
+                        settings=json.dumps(self.settings.to_dict()), algorithm=self.algorithm)
+        return ds
+
+    def __repr__(self) -> str:
+        lo, hi = self.r_range if len(self) else (math.nan, math.nan)
+        ends = ", ".join(f"{e.kind}@r={e.parameter:.10g}" for e in self.ends)
+        return (f"Locus({self.kind} of {self.signature}, {len(self)} points, r in [{lo:.10g}, {hi:.10g}], "
+                f"ends: {ends}; status={self.status.value!r}, engine={self.engine!r})")
+
+
+# -----------------------------------------------------------------------------
+# the augmented system
+# -----------------------------------------------------------------------------
+
+
+class _Augmented:
+    """(G, g)(φ, w⁻, Γ, r) of one pattern, with its 3×4 Jacobian."""
+
+    def __init__(self, kind, effects, engine, pattern, period):
+        self.kind = kind
+        self.sign = 1.0 if kind == "flip" else -1.0
+        self.fam = _Family("restitution", math.nan, effects, engine, pattern, period, len(pattern))
+        self.pattern, self.period, self.m = pattern, period, len(pattern)
+
+    def _raw(self, u):
+        """(F (2,), [M - I | ∂Γ | ∂r] (2×4), steps) or None."""
+        x0, x1, g, r = (float(v) for v in u)
+        if not (g > 1.0 and 0.0 <= r < 1.0 and x1 <= 0.0 and math.isfinite(x0)):
+            return None
+        fam = self.fam
+        mp = fam.map_at(r)
+        if mp is None:
+            return None
+        ms = fam._fast(mp.engine.compose_raw, (x0, x1), g, mp)
+        if ms is None:
+            return None
+        end = ms.end
+        F = np.array([_wrap(end[0] - x0), end[1] - x1])
+        M = ms.monodromy
+        dg, dr = ms.gamma_derivative, ms.r_derivative
+        A = np.array([[M[0, 0] - 1.0, M[0, 1], dg[0], dr[0]], [M[1, 0], M[1, 1] - 1.0, dg[1], dr[1]]])
+        return F, A, ms
+
+    def _test(self, ms) -> float:
+        M = ms.monodromy
+        return 1.0 + self.sign * (M[0, 0] + M[1, 1]) + (M[0, 0] * M[1, 1] - M[0, 1] * M[1, 0])
+
+    def evaluate(self, u):
+        """(R (3,), J (3×4), steps) at u = (φ, w⁻, Γ, r), or None (no orbit step of the pattern there)."""
+        e = self._raw(u)
+        if e is None:
+            return None
+        F, A, ms = e
+        gv = self._test(ms)
+        grad = np.empty(4)
+        for j in range(4):
+            h = FD_STEP * max(1.0, abs(float(u[j]))) if j != 3 else FD_STEP
+            up, um = np.array(u, dtype=float), np.array(u, dtype=float)
+            up[j] += h
+            um[j] -= h
+            ep, em = self._raw(up), self._raw(um)
+            if ep is not None and em is not None:
+                grad[j] = (self._test(ep[2]) - self._test(em[2])) / (2.0 * h)
+            elif ep is not None:
+                grad[j] = (self._test(ep[2]) - gv) / h
+            elif em is not None:
+                grad[j] = (gv - self._test(em[2])) / h
+            else:
+                return None
+        return np.array([F[0], F[1], gv]), np.vstack([A, grad]), ms
+
+    def valid(self, ms, u) -> bool:
+        from dynsys.orbits.returnmap import period_of
+
+        return ms.kind == self.pattern and period_of(float(u[0]), ms) == self.period
+
+    def correct(self, u_pred, t, settings):
+        """Newton on [(G, g); t·(u - u_pred)] = 0 (``t`` None: r fixed); (u, R, J, ms, it) or None."""
+        u = np.array(u_pred, dtype=float)
+        tol = settings.newton_tol
+        for it in range(1, settings.newton_max_iter + 1):
+            ev = self.evaluate(u)
+            if ev is None:
+                return None
+            R, J, ms = ev
+            res = max(_norm_F(R[:2], u), abs(float(R[2])))
+            if t is None:
+                try:
+                    d3 = np.linalg.solve(J[:, :3], -R)
+                except np.linalg.LinAlgError:
+                    return None
+                d = np.array([d3[0], d3[1], d3[2], 0.0])
+            else:
+                diff = u - u_pred
+                diff[0] = _wrap(diff[0])
+                A = np.vstack([J, t])
+                try:
+                    d = np.linalg.solve(A, np.concatenate([-R, [-float(t @ diff)]]))
+                except np.linalg.LinAlgError:
+                    return None
+            if not np.all(np.isfinite(d)):
+                return None
+            if res <= tol and np.max(np.abs(d)) <= 1e3 * tol:
+                return u, R, J, ms, it
+            u = u + d
+            u[0] = reduce_phase(u[0])[1]
+        ev = self.evaluate(u)
+        if ev is not None and max(_norm_F(ev[0][:2], u), abs(float(ev[0][2]))) <= tol:
+            return u, ev[0], ev[1], ev[2], settings.newton_max_iter
+        return None
+
+
+def _null(J, prev=None):
+    """Unit null vector of the 3×4 Jacobian (its last right singular vector), oriented like ``prev``."""
+    if not np.all(np.isfinite(J)):
+        return None
+    _, s, vt = np.linalg.svd(J)  # J is 3×4: three singular values, the fourth right vector spans the null space
+    if not s[-1] > 1e-13 * s[0]:
+        return None  # rank < 3: the locus's tangent is not unique (a codimension-two degeneracy)
+    t = vt[-1]
+    if prev is not None and float(t @ prev) < 0.0:
+        t = -t
+    return t
+
+
+class _LocusRun:
+    def __init__(self):
+        self.u, self.mult, self.test, self.iters, self.steps = [], [], [], [], []
+        self.end_point = None
+        self.end, self.message = "steps", ""
+
+    def add(self, u, R, ms, it, h):
+        from dynsys.orbits.returnmap import multipliers_of
+
+        self.u.append(np.array(u, dtype=float))
+        self.mult.append(np.asarray(multipliers_of(ms.monodromy), dtype=complex))
+        self.test.append(float(R[2]))
+        self.iters.append(int(it))
+        self.steps.append(float(h))
+
+
+def _end_point(aug, kind, u, ms, detail, value=math.nan, interval=None, located=True):
+    from dynsys.orbits.returnmap import multipliers_of
+
+    r = float(u[3])
+    iv = (r, r) if interval is None else tuple(sorted(interval))
+    return SpecialPoint(kind=kind, index=0, parameter=r, interval=iv, precision=iv[1] - iv[0],
+                        state=(float(u[0]), float(u[1])), multipliers=np.asarray(multipliers_of(ms.monodromy)),
+                        test_values=(value, math.nan), located=located,
+                        detail=f"{detail} (at Γ = {float(u[2])!r}, r = {r!r})")
+
+
+def _march_locus(aug, u0, t0, sign, settings, lo, hi, deadline) -> _LocusRun:
+    run = _LocusRun()
+    c0 = aug.correct(u0, None, settings)
+    if c0 is None:
+        run.end, run.message = "newton", "the start is not a point of the locus"
+        return run
+    u, R, J, ms, it = c0
+    run.add(u, R, ms, it, 0.0)
+    t = _null(J, sign * t0)
+    if t is None:
+        run.end, run.message = "newton", "the tangent is undefined at the start"
+        return run
+    h = settings.ds
+    for _ in range(settings.max_steps):
+        if deadline is not None and time.monotonic() > deadline:
+            run.end = "time"
+            return run
+        pred = u + h * t
+        pred[0] = reduce_phase(pred[0])[1]
+        over_r = not lo <= pred[3] <= hi
+        over_g = pred[2] < GAMMA_DOMAIN_MIN
+        if over_r or over_g:
+            # stop exactly at the end: r at its bound (corrector with r fixed), or Γ at the domain end
+            if over_r:
+                bound = hi if pred[3] > hi else lo
+                if abs(u[3] - bound) <= 1e-14:
+                    run.end, run.end_point = "range", _end_point(aug, "range-end", u, ms,
+                                                                 "the end of the requested r range")
+                    return run
+                frac = (bound - u[3]) / (pred[3] - u[3])
+                p = u + h * min(max(frac, 0.0), 1.0) * t
+                p[3] = bound
+                c = aug.correct(p, None, settings)
+                kind, end, what = "range-end", "range", "the end of the requested r range"
+            else:
+                frac = (GAMMA_DOMAIN_MIN - u[2]) / (pred[2] - u[2])
+                p = u + h * min(max(frac, 0.0), 1.0) * t
+                c = _correct_gamma_fixed(aug, p, GAMMA_DOMAIN_MIN, settings)
+                kind, end, what = "range-end", "domain", "Γ reached the model's domain end"
+            if c is not None and aug.valid(c[3], c[0]) and _continuous(ms, c[3], h):
+                run.add(c[0], c[1], c[3], c[4], h)
+                run.end, run.end_point = end, _end_point(aug, kind, c[0], c[3], what)
+                return run
+            h *= 0.5
+            if h < settings.ds_min:
+                run.end, run.message = "newton", "no locus point at the end of the range"
+                return run
+            continue
+        c = aug.correct(pred, t, settings)
+        ok = c is not None and aug.valid(c[3], c[0]) and _continuous(ms, c[3], h)
+        if not ok:
+            h *= 0.5
+            if h < settings.ds_min:
+                run.end_point = _locate_locus_end(aug, u, t, 2.0 * h, ms, settings)
+                run.end = "event" if run.end_point.kind != "pattern-change" else "newton"
+                run.message = run.end_point.detail
+                return run
+            continue
+        u_new, R, J, ms_new, it = c
+        t_new = _null(J, t)
+        if t_new is None:
+            run.end, run.message = "newton", "the tangent is undefined (singular Jacobian)"
+            return run
+        run.add(u_new, R, ms_new, it, h)
+        u, t, ms = u_new, t_new, ms_new
+        h = min(h * settings.growth, settings.ds_max) if it <= 3 else (h * 0.7 if it >= 6 else h)
+        h = max(h, settings.ds_min)
+    run.end = "steps"
+    return run
+
+
+def _correct_gamma_fixed(aug, p, gamma, settings):
+    """Newton with Γ fixed (unknowns φ, w⁻, r): the locus point at the domain end."""
+    u = np.array(p, dtype=float)
+    u[2] = gamma
+    for it in range(1, settings.newton_max_iter + 1):
+        ev = aug.evaluate(u)
+        if ev is None:
+            return None
+        R, J, ms = ev
+        res = max(_norm_F(R[:2], u), abs(float(R[2])))
+        try:
+            d = np.linalg.solve(J[:, [0, 1, 3]], -R)
+        except np.linalg.LinAlgError:
+            return None
+        if res <= settings.newton_tol and np.max(np.abs(d)) <= 1e3 * settings.newton_tol:
+            return u, R, J, ms, it
+        u[[0, 1, 3]] += d
+        u[0] = reduce_phase(u[0])[1]
+    return None
+
+
+def _locate_locus_end(aug, u, t, h, ms, settings):
+    """Bisection on the arclength of where the locus's orbit changes its pattern or flights; classified."""
+    a, b = 0.0, h
+    ua, ta, ms_a = np.array(u, dtype=float), np.array(t, dtype=float), ms
+    for _ in range(200):  # bounded: halving an arclength bracket to rounding
+        width_r = (b - a) * max(abs(float(ta[3])), 1e-12)
+        width_g = (b - a) * max(abs(float(ta[2])), 1e-12)
+        if max(width_r, width_g) <= _LOCATE_R or b - a <= 4e-16 * max(h, 1e-300):
+            break
+        mid = 0.5 * (a + b)
+        pred = ua + (mid - a) * ta
+        pred[0] = reduce_phase(pred[0])[1]
+        c = aug.correct(pred, ta, settings)
+        if c is not None and aug.valid(c[3], c[0]) and _continuous(ms_a, c[3], mid - a):
+            tn = _null(c[2], ta)
+            a, ua, ms_a = mid, np.array(c[0], dtype=float), c[3]
+            if tn is not None:
+                ta = tn
+        else:
+            b = mid
+    r_b = float(ua[3] + (b - a) * ta[3])
+    # the pattern just past the end: the valid state stepped at the far end's parameters
+    after = "?"
+    far = ua + (b - a) * ta
+    mp = aug.fam.map_at(float(far[3]))
+    if mp is not None and far[2] > 1.0:
+        past = mp.steps(float(ua[0]), float(ua[1]), float(far[2]), aug.m, jacobians=False)
+        if past.n:
+            after = past.kind
+    fam_g = _Family("gamma", float(ua[2]), dataclasses.replace(aug.fam.effects, restitution=float(ua[3])),
+                    aug.fam.engine_spec, aug.pattern, aug.period, aug.m)
+    kind, detail, value = _classify_nonsmooth(fam_g, (ua[0], ua[1], ua[2]), ms_a, after)
+    located = abs(r_b - float(ua[3])) <= 10.0 * _LOCATE_R
+    return _end_point(aug, kind, ua, ms_a, f"the {aug.kind} locus ends: {detail}", value,
+                      (float(ua[3]), r_b), located)
+
+
+def continue_locus(branch: Branch, point: SpecialPoint, *, to=(0.01, 0.95),
+                   settings: ContinuationParameters | None = None, max_seconds: float | None = None) -> Locus:
+    """Follow the fold or flip ``point`` of a Γ-branch as a curve in (Γ, r), both ways.
+
+    Parameters
+    ----------
+    branch : Branch
+        A branch continued in Γ (``parameter == "gamma"``) on the kernel engine
+        (the Γ and r columns of the map's derivative are the kernel's closed forms).
+    point : SpecialPoint
+        One of its located ``fold`` or ``flip`` points (:data:`LOCUS_KINDS`).
+    to : (float, float)
+        The r range to stay in, inside [0, 1).
+    settings : ContinuationParameters, optional
+        Step sizes are in the units of (φ rad, w⁻ g/ω, Γ, r).  Default ``ds=1e-3,
+        ds_max=0.02``.
+    max_seconds : float, optional
+        Wall-clock budget (the locus then ends ``time``, ``Status.TIME_LIMIT``).
+
+    Returns
+    -------
+    Locus
+    """
+    if not isinstance(branch, Branch):
+        raise ParameterError("branch", f"<{type(branch).__name__}>", "must be a dynsys Branch")
+    if branch.parameter != "gamma":
+        raise ParameterError("branch", branch.parameter, "must be continued in gamma (a Γ-branch)")
+    if not isinstance(point, SpecialPoint):
+        raise ParameterError("point", f"<{type(point).__name__}>", "must be a SpecialPoint of the branch")
+    check_choice("point", point.kind, LOCUS_KINDS)
+    if not point.located:
+        raise ParameterError("point", point.kind, "was not located (its bracket is too wide to start a locus)")
+    eng = branch.engine if isinstance(branch.engine, str) else branch.engine.name
+    if eng != "kernel":
+        raise ParameterError("branch", eng, "must be on the kernel engine (the only one with Γ and r derivative "
+                                            "columns)")
+    if branch.effects.drag is not None:
+        raise ParameterError("branch", "drag", "has drag: its loci need the drag model's Γ and r derivatives")
+    try:
+        lo, hi = (check_finite("to", v) for v in to)
+    except (TypeError, ValueError):
+        raise ParameterError("to", to, "must be a pair (lo, hi)") from None
+    if not (0.0 <= lo < hi < 1.0):
+        raise ParameterError("to", to, "must give 0 <= lo < hi < 1 (restitution)")
+    r0 = branch.effects.restitution
+    if not lo <= r0 <= hi:
+        raise ParameterError("to", to, f"must contain the branch's restitution r = {r0!r}")
+    settings = ContinuationParameters(ds=1e-3, ds_max=0.02) if settings is None else settings
+    if not isinstance(settings, ContinuationParameters):
+        raise ParameterError("settings", settings, "must be a ContinuationParameters")
+    if max_seconds is not None:
+        max_seconds = check_positive("max_seconds", max_seconds)
+    deadline = None if max_seconds is None else time.monotonic() + max_seconds
+    t_start = time.perf_counter()
+    aug = _Augmented(point.kind, branch.effects, eng, branch.pattern, branch.period)
+    u0 = np.array([point.state[0], point.state[1], point.parameter, r0], dtype=float)
+    c0 = aug.correct(u0, None, settings)
+    if c0 is None:
+        raise ParameterError("point", point.kind, f"at Γ = {point.parameter!r} is not a {point.kind} of "
+                                                  f"{branch.signature} to the corrector's tolerance")
+    t0 = _null(c0[2])
+    if t0 is None:
+        raise ParameterError("point", point.kind, "has an undefined locus tangent (singular augmented Jacobian)")
+    if t0[3] < 0.0:
+        t0 = -t0
+    runs = {name: _march_locus(aug, c0[0], t0, sign, settings, lo, hi, deadline)
+            for sign, name in ((-1.0, "down"), (1.0, "up"))}
+    down, up = runs["down"], runs["up"]
+    idx = [(down, i) for i in range(len(down.u) - 1, -1, -1)] + [(up, i) for i in range(1, len(up.u))]
+
+    def col(attr, dtype=float):
+        return np.array([getattr(run, attr)[i] for run, i in idx], dtype=dtype)
+
+    U = col("u").reshape(-1, 4)
+    ends = tuple(r.end_point for r in (down, up) if r.end_point is not None)
+    end = {"down": down.end, "up": up.end}
+    if "time" in end.values():
+        status = Status.TIME_LIMIT
+    elif all(v in ("range", "domain", "event") for v in end.values()):
+        status = Status.COMPLETED  # every end is a property of the locus (not a bound of the computation)
+    else:
+        status = Status.PARTIAL
+    msgs = [f"{name}: {LOCUS_ENDS[r.end]}" + (f" ({r.message})" if r.message else "") for name, r in runs.items()]
+    return Locus(kind=point.kind, pattern=branch.pattern, period=branch.period, gamma=U[:, 2], restitution=U[:, 3],
+                 phase=U[:, 0], relative_velocity=U[:, 1], multipliers=col("mult", complex).reshape(-1, 2),
+                 test=col("test"), newton_iterations=col("iters", np.int64), step=col("steps"), ends=ends, end=end,
+                 status=status, message="; ".join(msgs), effects=branch.effects, engine=eng, settings=settings,
+                 seed=(float(point.parameter), float(r0)), elapsed_s=time.perf_counter() - t_start)
