@@ -4,7 +4,7 @@ Every module under ``dynsys/`` is parsed (``ast``) and every import in it is
 checked, including imports inside functions (the lazy imports that keep start-up
 fast are still dependencies) and relative imports.  Layer order, lowest first::
 
-    _validate, _io, _version, _limits, _interrupt < config < model < step < engines < orbits < physics < explore < cli, commands, __main__
+    _validate, _io, _version, _limits, _interrupt < config < model < step < engines < orbits < physics < layer < explore < cli, commands, __main__
 
 ``dynsys/__init__.py`` is the top (the public API re-exports from every layer)
 and is exempt; no other module may import it (``import dynsys`` or
@@ -30,6 +30,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("engines",),
     ("orbits",),
     ("physics",),
+    ("layer",),  # the event-driven column (issue 19): uses step/model, used by explore
     ("explore", "plot"),  # dynsys/plot.py is the public name of explore/plot.py
     ("cli", "commands", "__main__"),
 )

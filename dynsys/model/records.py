@@ -113,6 +113,7 @@ class Status(enum.StrEnum):
     NEWTON_FAILED  "newton-failed" periodic orbits
     RUN_FAILED     "run-failed"    periodic orbits
     PARTIAL        "partial"       sweeps
+    COLLAPSED      "collapsed"     layer runs (:mod:`dynsys.layer`)
     ============== =============== ==========================================
     """
 
@@ -134,6 +135,9 @@ class Status(enum.StrEnum):
     RUN_FAILED = "run-failed", "the underlying engine run did not complete; see the result's message"
     # sweeps (dynsys.explore.sweeps)
     PARTIAL = "partial", "some lane of the sweep did not finish; see the result's message"
+    # layer runs (dynsys.layer)
+    COLLAPSED = ("collapsed", "inelastic collapse: collisions piled up without time advancing (no TC model); "
+                              "what came before is kept")
 
     @property
     def ok(self) -> bool:

@@ -1,0 +1,386 @@
+"""The layer result record: one engine-neutral description of a simulated granular layer.
+
+:class:`LayerResult` is what a layer simulation returns, whichever engine made
+it: the 1-D event-driven column of :mod:`dynsys.layer` (``engine="column"``) or
+a 3-D LAMMPS layer (``engine="lammps"``).  It carries the configuration, how the
+run ended (one :class:`~dynsys.model.records.Status`), and what the run
+*measured*, in the form the single-ball analysis uses (Miao, Sui & Wei, PRE 63,
+031304 (2001): power input P, Eq. (6); temperature E₀, Eqs. (7)-(9)).
+
+Units
+-----
+Inside the record everything is dimensionless and **per unit grain mass**, as
+in the rest of dynsys: time is the plate phase τ = ωt (rad), lengths g/ω²,
+velocities g/ω, momenta per grain g/ω, energies per grain (g/ω)², powers per
+grain (g/ω)² per rad.  The SI values (m, m/s, J, W per grain) come from the
+record's :class:`~dynsys.config.params.Drive` and
+:class:`~dynsys.config.params.Grains` (the only SI <-> dimensionless
+conversions): :meth:`LayerResult.power_input_W`, :meth:`~LayerResult.temperature_J`,
+:meth:`~LayerResult.to_dict` (keys with SI suffixes ``_m``, ``_m_s``, ``_J``, ``_W``).
+
+Heights are measured from the plate's mean position (the plate is at Γ sin τ);
+the height of a grain is that of its centre.  The granular temperature is the
+kinetic energy of the motion about the centre of mass,
+T = ½⟨(v − V)²⟩ over the grains (V the centre-of-mass velocity), per unit mass:
+``T · m (g/ω)²`` is ½m⟨(v − V)²⟩ in J per grain (the paper's E₀ is its time average).
+
+Spec for engines that fill the record
+-------------------------------------
+An engine builds ``LayerResult(**fields)`` with (S samples, C recorded plate
+cycles, K plate collisions, B phase bins, R rank bins):
+
+=========================== ========= ==========================================================
+field                       shape     meaning (dimensionless unless said)
+=========================== ========= ==========================================================
+``engine``                  str       ``"column"`` or ``"lammps"``
+``config``                  dict      JSON-ready settings of the run; at least ``gamma``,
+                                      ``n_grains``, ``e``, ``restitution`` (grain-plate r),
+                                      ``contact_time`` (rad, 0 = none), ``diameter`` (g/ω²),
+                                      ``transient_cycles``, ``cycles``, ``samples_per_cycle``;
+                                      engines add their own keys
+``drive``, ``grains``       records   :class:`Drive` (Γ, f, g) and :class:`Grains` (e, λ, m: λ the
+                                      nominal mean separation of the start, m the grain mass);
+                                      None for runs without a driven plate (plate at rest, free
+                                      cooling) or with e = 1: those have no SI values
+``status``, ``message``     Status    how the run ended; ``bound_reached`` says which bound ended
+                                      it: ``""``, ``"events"``, ``"cycles"``, ``"seconds"``,
+                                      ``"collapse"`` (then ``status`` is ``COLLAPSED``)
+``cycles``                  float     plate cycles recorded (after ``transient_cycles``)
+``n_collisions``            int       inter-grain collisions in the recorded cycles (LAMMPS:
+                                      contacts begun)
+``n_plate_impacts``         int       grain-plate impacts in the recorded cycles
+``elapsed_s``               float     wall time of the run, s
+``sample_time``             (S,)      sampling instants, rad, counted from the start of the
+                                      recording; uniform, ``samples_per_cycle`` per cycle, the
+                                      first at a plate phase 0 (mod 2π)
+``com_height``              (S,)      centre-of-mass height, g/ω²
+``com_velocity``            (S,)      centre-of-mass velocity V, g/ω
+``temperature``             (S,)      T = ½⟨(v − V)²⟩, (g/ω)² per grain
+``kinetic``                 (S,)      ½⟨v²⟩, (g/ω)² per grain (T + ½V²)
+``mean_gap``                (S,)      mean free gap between neighbours (the layer's λ), g/ω²;
+                                      NaN if the engine does not define it
+``plate_momentum``          (C,)      momentum the plate gave the layer in each cycle, per grain,
+                                      g/ω (impulses + the force on grains riding on it)
+``plate_impulse``           (C,)      its impulsive part (impacts), g/ω per grain
+``plate_work``              (C,)      work done by the plate in each cycle, (g/ω)² per grain
+``dissipation_grains``      (C,)      energy lost in inter-grain collisions, (g/ω)² per grain
+``dissipation_plate``       (C,)      energy lost at the plate, (g/ω)² per grain
+``strobe_height``           (C,)      centre-of-mass height at plate phase 0 of each cycle
+``strobe_velocity``         (C,)      centre-of-mass velocity there, g/ω (a Poincaré section:
+                                      the layer's period, :meth:`LayerResult.period`)
+``collision_start``         (K,)      first contact of each plate collision of the layer, rad
+                                      (absolute, counted like ``sample_time``)
+``collision_end``           (K,)      its last contact, rad
+``collision_phase``         (K,)      its phase: the impulse-weighted mean phase of its contacts,
+                                      rad in [0, 2π)
+``collision_momentum``      (K,)      momentum it gave the layer, per grain, g/ω
+``collision_work``          (K,)      work done by the plate in it, (g/ω)² per grain
+``collision_impacts``       (K,)      grain-plate impacts in it (int)
+``collision_v_before``      (K,)      centre-of-mass velocity at its first contact, g/ω
+``temperature_phase``       (B,)      mean T in phase bin b, [2πb/B, 2π(b+1)/B) of the cycle
+``temperature_profile``     (R,)      mean T of rank bin r (the grains ordered by height,
+                                      bottom to top, in R equal groups), about V
+``height_profile``          (R,)      mean height of rank bin r above the plate, g/ω²
+=========================== ========= ==========================================================
+
+A *plate collision of the layer* groups its grain-plate contacts: contacts
+closer in time than ``config["collision_gap"]`` (rad; the column uses
+:data:`COLLISION_GAP`), or joined by grains riding on the plate, belong to one
+collision.  So a compact layer has one collision per landing, like the ball,
+and its phases and momenta give the layer's motion a period and a pattern to
+compare with the ball's (``docs/layer.md``).
+
+Bottom of the layer subpackage: imports only :mod:`dynsys.config` and
+:mod:`dynsys.model` (xarray lazily, for :meth:`LayerResult.to_xarray`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+
+from dynsys.config.params import Drive, Grains
+from dynsys.model.records import Status, json_ready, summarize_array
+
+__all__ = ["ENGINES", "BOUNDS", "COLLISION_GAP", "SAMPLE_FIELDS", "CYCLE_FIELDS", "COLLISION_FIELDS",
+           "LayerResult"]
+
+ENGINES: tuple[str, ...] = ("column", "lammps")
+"""Engines that fill a :class:`LayerResult`."""
+
+BOUNDS: tuple[str, ...] = ("", "events", "cycles", "seconds", "collapse")
+"""Values of :attr:`LayerResult.bound_reached`: none, the event bound, the cycle bound, the
+wall-clock bound (``max_seconds``), or the inelastic-collapse detector."""
+
+COLLISION_GAP: float = 0.2
+"""Silence (rad of plate phase, 1/31 of a cycle) that separates two plate collisions of the
+layer: grain-plate contacts closer than this, or joined by grains riding on the plate, are one
+collision.  Far shorter than any flight of the ball that matters here (a flight shorter than
+0.2 rad rises by < Γ·0.2³/6 ≈ 0.01 g/ω²), far longer than the spread of a compact layer's landing."""
+
+SAMPLE_FIELDS: tuple[str, ...] = ("sample_time", "com_height", "com_velocity", "temperature", "kinetic", "mean_gap")
+"""Per-sample arrays (dimension ``sample``)."""
+
+CYCLE_FIELDS: tuple[str, ...] = ("plate_momentum", "plate_impulse", "plate_work", "dissipation_grains",
+                                 "dissipation_plate", "strobe_height", "strobe_velocity")
+"""Per-cycle arrays (dimension ``cycle``)."""
+
+COLLISION_FIELDS: tuple[str, ...] = ("collision_start", "collision_end", "collision_phase", "collision_momentum",
+                                     "collision_work", "collision_impacts", "collision_v_before")
+"""Per plate collision arrays (dimension ``collision``)."""
+
+_ATTRS = {
+    "sample_time": ("time since the start of the recording", "rad"),
+    "com_height": ("centre-of-mass height above the plate's mean position", "g/ω²"),
+    "com_velocity": ("centre-of-mass velocity V", "g/ω"),
+    "temperature": ("granular temperature ½⟨(v−V)²⟩ per grain mass", "(g/ω)²"),
+    "kinetic": ("kinetic energy ½⟨v²⟩ per grain mass", "(g/ω)²"),
+    "mean_gap": ("mean free gap between neighbours", "g/ω²"),
+    "plate_momentum": ("momentum from the plate per grain in the cycle", "g/ω"),
+    "plate_impulse": ("impulsive part of plate_momentum", "g/ω"),
+    "plate_work": ("work by the plate per grain mass in the cycle", "(g/ω)²"),
+    "dissipation_grains": ("energy lost in grain-grain collisions per grain mass", "(g/ω)²"),
+    "dissipation_plate": ("energy lost at the plate per grain mass", "(g/ω)²"),
+    "strobe_height": ("centre-of-mass height at plate phase 0", "g/ω²"),
+    "strobe_velocity": ("centre-of-mass velocity at plate phase 0", "g/ω"),
+    "collision_start": ("first contact of the layer's plate collision", "rad"),
+    "collision_end": ("last contact of the layer's plate collision", "rad"),
+    "collision_phase": ("impulse-weighted phase of the collision", "rad"),
+    "collision_momentum": ("momentum from the plate per grain in the collision", "g/ω"),
+    "collision_work": ("work by the plate per grain mass in the collision", "(g/ω)²"),
+    "collision_impacts": ("grain-plate impacts in the collision", "1"),
+    "collision_v_before": ("centre-of-mass velocity at the collision's first contact", "g/ω"),
+    "temperature_phase": ("mean temperature in the phase bin", "(g/ω)²"),
+    "temperature_profile": ("mean temperature of the rank bin (bottom to top)", "(g/ω)²"),
+    "height_profile": ("mean height of the rank bin above the plate", "g/ω²"),
+}
+_DIMS = {**{k: "sample" for k in SAMPLE_FIELDS}, **{k: "cycle" for k in CYCLE_FIELDS},
+         **{k: "collision" for k in COLLISION_FIELDS}, "temperature_phase": "phase_bin",
+         "temperature_profile": "rank_bin", "height_profile": "rank_bin"}
+_ARRAYS = SAMPLE_FIELDS + CYCLE_FIELDS + COLLISION_FIELDS + ("temperature_phase", "temperature_profile",
+                                                             "height_profile")
+_TWO_PI = 2.0 * math.pi
+
+
+def _f64(a):
+    return np.ascontiguousarray(a, dtype=np.float64)
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class LayerResult:
+    """A simulated layer: configuration, status and what was measured (module docstring).
+
+    Construct with keywords (every array field of the module docstring's table);
+    arrays are stored as contiguous numpy arrays (float64; ``collision_impacts``
+    int64).  Derived numbers (:meth:`power_input`, :meth:`temperature_mean`, ...)
+    are dimensionless per grain; the ``*_J`` / ``*_W`` methods give SI.
+    """
+
+    engine: str
+    config: dict
+    drive: Drive | None
+    grains: Grains | None
+    status: Status
+    message: str = ""
+    bound_reached: str = ""
+    cycles: float = 0.0
+    n_collisions: int = 0
+    n_plate_impacts: int = 0
+    elapsed_s: float = 0.0
+    sample_time: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0))
+    com_height: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0))
+    com_velocity: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0))
+    temperature: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0))
+    kinetic: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0))
+    mean_gap: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0))
+    plate_momentum: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0))
+    plate_impulse: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0))
+    plate_work: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0))
+    dissipation_grains: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0))
+    dissipation_plate: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0))
+    strobe_height: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0))
+    strobe_velocity: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0))
+    collision_start: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0))
+    collision_end: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0))
+    collision_phase: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0))
+    collision_momentum: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0))
+    collision_work: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0))
+    collision_impacts: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    collision_v_before: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0))
+    temperature_phase: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0))
+    temperature_profile: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0))
+    height_profile: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0))
+
+    def __post_init__(self):
+        from dynsys._validate import ParameterError
+
+        if self.engine not in ENGINES:
+            raise ParameterError("engine", self.engine, f"must be one of {list(ENGINES)}")
+        if self.bound_reached not in BOUNDS:
+            raise ParameterError("bound_reached", self.bound_reached, f"must be one of {list(BOUNDS)}")
+        object.__setattr__(self, "status", Status(self.status))
+        for k in _ARRAYS:
+            a = getattr(self, k)
+            a = np.ascontiguousarray(a, dtype=np.int64) if k == "collision_impacts" else _f64(a)
+            object.__setattr__(self, k, a)
+        for group in (SAMPLE_FIELDS, CYCLE_FIELDS, COLLISION_FIELDS, ("temperature_profile", "height_profile")):
+            sizes = {getattr(self, k).shape for k in group}
+            if len(sizes) != 1:
+                raise ParameterError(group[0], {k: getattr(self, k).shape for k in group},
+                                     "arrays of one dimension must have one length")
+
+    # -- status ---------------------------------------------------------------------
+    @property
+    def ok(self) -> bool:
+        """True if the run did all it was asked (:attr:`Status.COMPLETED`)."""
+        return self.status == Status.COMPLETED
+
+    @property
+    def n_grains(self) -> int:
+        return int(self.config["n_grains"])
+
+    @property
+    def gamma(self) -> float:
+        """Γ of the plate (0 for a plate at rest or none)."""
+        return float(self.config.get("gamma", 0.0))
+
+    @property
+    def e(self) -> float:
+        """Inter-grain restitution."""
+        return float(self.config["e"])
+
+    # -- derived numbers, dimensionless per grain -----------------------------------
+    def _per_rad(self, per_cycle: np.ndarray) -> float:
+        return float(np.sum(per_cycle) / (_TWO_PI * per_cycle.size)) if per_cycle.size else math.nan
+
+    def power_input(self) -> float:
+        """Mean power input per grain, (g/ω)² per rad: the plate's work over the recorded cycles."""
+        return self._per_rad(self.plate_work)
+
+    def power_dissipated(self) -> tuple[float, float]:
+        """(inter-grain, plate) mean dissipated power per grain, (g/ω)² per rad."""
+        return self._per_rad(self.dissipation_grains), self._per_rad(self.dissipation_plate)
+
+    def temperature_mean(self) -> float:
+        """Time-averaged granular temperature per grain mass (the paper's E₀ / m), (g/ω)²."""
+        return float(np.mean(self.temperature)) if self.temperature.size else math.nan
+
+    def temperature_sem(self, blocks: int = 10) -> float:
+        """Standard error of :meth:`temperature_mean` from ``blocks`` consecutive blocks, (g/ω)²."""
+        t = self.temperature
+        if t.size < 2 * blocks:
+            return math.nan
+        b = t[: t.size - t.size % blocks].reshape(blocks, -1).mean(axis=1)
+        return float(b.std(ddof=1) / math.sqrt(blocks))
+
+    def period(self, *, max_period: int = 16, rtol: float = 1e-6) -> int:
+        """Period of the layer's motion in plate cycles from the stroboscopic centre of mass, or 0.
+
+        The smallest p <= ``max_period`` with ``|x_{k+p} - x_k| <= rtol · scale`` for
+        every recorded cycle (x the stroboscopic height and velocity, scale their
+        spread plus 1 g/ω); 0 if none (a noisy or chaotic layer: use the momentum
+        pattern of :attr:`collision_momentum` instead).
+        """
+        h, v = self.strobe_height, self.strobe_velocity
+        n = h.size
+        scale = float(np.ptp(h) + np.ptp(v) + 1.0) if n else 1.0
+        for p in range(1, max_period + 1):
+            if n < 2 * p + 1:
+                break
+            if max(np.max(np.abs(h[p:] - h[:-p])), np.max(np.abs(v[p:] - v[:-p]))) <= rtol * scale:
+                return p
+        return 0
+
+    # -- SI -------------------------------------------------------------------------
+    def _energy_J(self) -> float:
+        """m (g/ω)², J (NaN without a drive and grains)."""
+        if self.drive is None or self.grains is None:
+            return math.nan
+        return self.grains.m * self.drive.velocity_scale_m_s ** 2
+
+    def _power_W(self) -> float:
+        return self._energy_J() * (self.drive.omega if self.drive is not None else math.nan)
+
+    def power_input_W(self) -> float:
+        """:meth:`power_input` per grain in W (m (g/ω)² ω)."""
+        return self.power_input() * self._power_W()
+
+    def power_dissipated_W(self) -> tuple[float, float]:
+        """:meth:`power_dissipated` per grain in W."""
+        s = self._power_W()
+        a, b = self.power_dissipated()
+        return a * s, b * s
+
+    def temperature_J(self) -> float:
+        """:meth:`temperature_mean` in J per grain: ½m⟨(v−V)²⟩ (the paper's E₀)."""
+        return self.temperature_mean() * self._energy_J()
+
+    # -- views ----------------------------------------------------------------------
+    def summary(self) -> dict:
+        """Scalars of the run (JSON-ready): status, counts, P, dissipation, E₀, period; SI and dimensionless."""
+        pg, pp = self.power_dissipated()
+        wg, wp = self.power_dissipated_W()
+        return {
+            "engine": self.engine, "status": self.status.value, "message": self.message,
+            "bound_reached": self.bound_reached, "gamma": self.gamma, "n_grains": self.n_grains,
+            "cycles": self.cycles, "n_collisions": self.n_collisions, "n_plate_impacts": self.n_plate_impacts,
+            "n_plate_collisions": int(self.collision_start.size), "elapsed_s": self.elapsed_s,
+            "power_input": self.power_input(), "power_input_W": self.power_input_W(),
+            "power_dissipated_grains": pg, "power_dissipated_plate": pp,
+            "power_dissipated_grains_W": wg, "power_dissipated_plate_W": wp,
+            "temperature": self.temperature_mean(), "temperature_sem": self.temperature_sem(),
+            "temperature_J": self.temperature_J(), "period": self.period(),
+        }
+
+    def to_dict(self, *, arrays: bool = True) -> dict:
+        """JSON-ready: ``summary`` (:meth:`summary`), ``config``, ``drive`` and ``grains`` (SI), ``units``,
+        and (``arrays=True``) every array of the record as a list, keyed by its field name."""
+        dr = self.drive
+        d = {"summary": self.summary(), "config": json_ready(self.config),
+             "drive": None if dr is None else dr.to_dict(),
+             "grains": None if self.grains is None else self.grains.to_dict(),
+             "units": {"time": "rad (phase ωt)", "length": "g/ω²", "velocity": "g/ω",
+                       "energy": "(g/ω)² per grain mass",
+                       "length_scale_m": math.nan if dr is None else dr.length_scale_m,
+                       "velocity_scale_m_s": math.nan if dr is None else dr.velocity_scale_m_s,
+                       "energy_scale_J": self._energy_J(), "power_scale_W": self._power_W()}}
+        if arrays:
+            d["arrays"] = {k: getattr(self, k).tolist() for k in _ARRAYS}
+        return d
+
+    def to_xarray(self):
+        """The record as an ``xarray.Dataset``: one variable per array (dimensions ``sample``,
+        ``cycle``, ``collision``, ``phase_bin``, ``rank_bin``; ``long_name`` and ``units``
+        attributes), the summary, drive and grains as dataset attributes.
+
+        Needs xarray (``pip install 'dynsys[data]'``).
+        """
+        try:
+            import xarray as xr
+        except ImportError:  # pragma: no cover - depends on the installation
+            raise ImportError("LayerResult.to_xarray needs xarray: pip install 'dynsys[data]'") from None
+        data = {k: (_DIMS[k], getattr(self, k), {"long_name": _ATTRS[k][0], "units": _ATTRS[k][1]})
+                for k in _ARRAYS}
+        nb = self.temperature_phase.size
+        coords = {"phase_bin": ("phase_bin", (np.arange(nb) + 0.5) * (_TWO_PI / max(nb, 1)),
+                                {"long_name": "phase of the bin centre", "units": "rad"})}
+        attrs = {}
+        extra = {}
+        if self.drive is not None:
+            extra.update({f"drive_{a}": b for a, b in self.drive.to_dict().items()})
+        if self.grains is not None:
+            extra.update({f"grains_{a}": b for a, b in self.grains.to_dict().items()})
+        for k, v in {**self.summary(), **extra}.items():
+            attrs[k] = int(v) if isinstance(v, (bool, np.bool_)) else ("" if v is None else v)
+        attrs["config"] = __import__("json").dumps(json_ready(self.config))
+        return xr.Dataset(data, coords=coords, attrs=attrs)
+
+    def __repr__(self) -> str:
+        msg = f", message={self.message!r}" if self.message else ""
+        return (f"LayerResult(engine={self.engine!r}, Γ={self.gamma:.6g}, N={self.n_grains}, "
+                f"e={self.e:g}, status={self.status!s}, cycles={self.cycles:.6g}, "
+                f"collisions={self.n_collisions}, plate impacts={self.n_plate_impacts}, "
+                f"plate collisions={self.collision_start.size}; P={self.power_input():.6g} (g/ω)²/rad, "
+                f"T={self.temperature_mean():.6g} (g/ω)²; temperature {summarize_array(self.temperature)}{msg})")
