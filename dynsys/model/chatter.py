@@ -54,7 +54,7 @@ import dataclasses
 import math
 
 from dynsys._validate import ParameterError
-from dynsys.model.hybrid import excess_acceleration
+from dynsys.model.hybrid import excess_acceleration, takeoff_phase
 
 __all__ = [
     "CHATTER_TOL",
@@ -64,6 +64,7 @@ __all__ = [
     "accumulation_time",
     "acceleration_range",
     "chatter_jump",
+    "chatter_bound",
     "follow_hops",
 ]
 
@@ -95,16 +96,22 @@ def acceleration_range(t0: float, length: float, gamma: float) -> tuple[float, f
     """(min, max) of ``a(tau) = Γ sin tau - 1`` (g) over ``[t0, t0 + length]`` (rad), exactly.
 
     The extremes are at the ends or at the interior extrema of sin (π/2 + kπ).
+    Plain scalar arithmetic, so that the compiled layer loop (:mod:`dynsys.layer.column`)
+    runs this very function.
     """
     t1 = t0 + length
-    vals = [math.sin(t0), math.sin(t1)]
+    s0, s1 = math.sin(t0), math.sin(t1)
+    lo, hi = min(s0, s1), max(s0, s1)
     k = math.ceil((t0 - 0.5 * math.pi) / math.pi)
+    n = 2
     while 0.5 * math.pi + k * math.pi <= t1:
-        vals.append(1.0 if k % 2 == 0 else -1.0)
+        x = 1.0 if k % 2 == 0 else -1.0
+        lo, hi = min(lo, x), max(hi, x)
         k += 1
-        if len(vals) > 4:  # an interval longer than π contains both ±1 already
+        n += 1
+        if n > 4:  # an interval longer than π contains both ±1 already
             break
-    return gamma * min(vals) - 1.0, gamma * max(vals) - 1.0
+    return gamma * lo - 1.0, gamma * hi - 1.0
 
 
 @dataclasses.dataclass(frozen=True, slots=True)
@@ -161,33 +168,66 @@ def chatter_jump(phase: float, w_plus: float, gamma: float, r: float, *,
         interval needed reaches ``a >= 0``), or it is wider than ``tol``.
     """
     if acceleration is None:
-        a = excess_acceleration(phase, gamma)
-    else:
-        a = acceleration(phase, 0.0, 0.0)[0]
+        ok, t0, err, lower, upper = chatter_bound(phase, w_plus, gamma, r, tol)
+        return ChatterJump(t0, err, lower, upper) if ok else None
+    a = acceleration(phase, 0.0, 0.0)[0]
     if not (a < 0.0) or not (w_plus > 0.0) or not (0.0 < r < 1.0):
         return None
     t0 = accumulation_time(w_plus, a, r)
     length = t0
     w_max = w_plus / r
     for _ in range(_FIXED_POINT_ITER):
-        if acceleration is None:
-            a_lo, a_hi = acceleration_range(phase, length, gamma)
-        else:
-            a_lo, a_hi = acceleration(phase, length, w_max)
-        if not (a_hi < 0.0):
-            return None
-        rho = a_lo / a_hi
-        q_hi = r * (2.0 * rho - 1.0)
-        if q_hi >= 1.0:
-            return None
-        upper = 2.0 * w_plus / (-a_hi * (1.0 - q_hi))
-        if upper <= length:
-            q_lo = r * (2.0 / rho - 1.0)
-            lower = 2.0 * w_plus / (-a_lo * (1.0 - q_lo)) if q_lo > -1.0 else 0.0
-            err = max(upper - t0, t0 - lower)
-            return ChatterJump(t0, err, lower, upper) if err <= tol else None
-        length = upper * (1.0 + 1e-12)
+        a_lo, a_hi = acceleration(phase, length, w_max)
+        done, ok, err, lower, upper, length = _bound_step(w_plus, r, tol, t0, a_lo, a_hi, length)
+        if done:
+            return ChatterJump(t0, err, lower, upper) if ok else None
     return None
+
+
+def _bound_step(w_plus, r, tol, t0, a_lo, a_hi, length):
+    """One step of the fixed point L -> T_hi(L) of (C2), given the bounds [a_lo, a_hi] on [φ, φ + L].
+
+    Returns ``(done, accepted, error_bound, T_lo, T_hi, next_L)``: ``done`` when the
+    bound closed (``accepted`` if within ``tol``) or cannot close.
+    """
+    nan = math.nan
+    if not (a_hi < 0.0):
+        return True, False, nan, nan, nan, length
+    rho = a_lo / a_hi
+    q_hi = r * (2.0 * rho - 1.0)
+    if q_hi >= 1.0:
+        return True, False, nan, nan, nan, length
+    upper = 2.0 * w_plus / (-a_hi * (1.0 - q_hi))
+    if upper <= length:
+        q_lo = r * (2.0 / rho - 1.0)
+        lower = 2.0 * w_plus / (-a_lo * (1.0 - q_lo)) if q_lo > -1.0 else 0.0
+        err = max(upper - t0, t0 - lower)
+        return True, err <= tol, err, lower, upper, length
+    return False, False, nan, nan, nan, upper * (1.0 + 1e-12)
+
+
+def chatter_bound(phase: float, w_plus: float, gamma: float, r: float, tol: float):
+    """:func:`chatter_jump` in vacuum as plain arithmetic: ``(accepted, T₀, error_bound, T_lo, T_hi)``.
+
+    The one definition of the rule (C1) with its bound (C2) for the vacuum flight
+    (rad; ``accepted`` False where :func:`chatter_jump` returns None, then the other
+    fields are NaN).  Floats and ``math`` only, so the compiled layer loop
+    (:mod:`dynsys.layer.column`) runs this source unchanged.
+    """
+    nan = math.nan
+    a = excess_acceleration(phase, gamma, takeoff_phase(gamma))
+    if not (a < 0.0) or not (w_plus > 0.0) or not (0.0 < r < 1.0):
+        return False, nan, nan, nan, nan
+    t0 = accumulation_time(w_plus, a, r)
+    length = t0
+    for _ in range(_FIXED_POINT_ITER):
+        a_lo, a_hi = acceleration_range(phase, length, gamma)
+        done, ok, err, lower, upper, length = _bound_step(w_plus, r, tol, t0, a_lo, a_hi, length)
+        if done:
+            if ok:
+                return True, t0, err, lower, upper
+            break
+    return False, nan, nan, nan, nan
 
 
 @dataclasses.dataclass(frozen=True)
