@@ -1,10 +1,46 @@
 """The granular layer itself: N grains on the vibrating plate (issue 19).
 
 The single-ball model of Miao, Sui & Wei (PRE 63, 031304 (2001)) replaces a
-layer by one completely inelastic sphere.  This subpackage simulates the layer:
+layer by one completely inelastic sphere.  This subpackage simulates the layer,
+to test that model (``docs/layer.md``):
 
-* :mod:`dynsys.layer.records` — :class:`LayerResult`, the engine-neutral record
-  of a layer run (the 1-D column here, a 3-D LAMMPS layer elsewhere).
+=========================  ===================================================================
+:func:`simulate`           a column of N grains on the sinusoidal plate, SI at the edges
+:func:`run_column`         the same event loop from a dimensionless :class:`ColumnConfig`
+                           (also a plate at rest, or a periodic column without plate: free cooling)
+:func:`sweep`              many (Γ, N, e) runs on a process pool or dask, chunked and resumable
+:class:`LayerResult`       the engine-neutral record of a layer run (column or LAMMPS)
+=========================  ===================================================================
+
+Modules: :mod:`~dynsys.layer.records` (the record), :mod:`~dynsys.layer.column` (the
+event loop, compiled by :func:`dynsys.step.compiled.jit`), :mod:`~dynsys.layer.engine`
+(configuration, bounds, runs), :mod:`~dynsys.layer.sweeps` (sweeps).
 
 Layer order: above ``physics``, below ``explore`` (``tests/test_layers.py``).
 """
+
+from __future__ import annotations
+
+import importlib
+
+_PUBLIC = {
+    "simulate": "dynsys.layer.engine",
+    "run_column": "dynsys.layer.engine",
+    "compile_column": "dynsys.layer.engine",
+    "ColumnConfig": "dynsys.layer.engine",
+    "ColumnStart": "dynsys.layer.engine",
+    "DEFAULT_CONTACT_TIME_S": "dynsys.layer.engine",
+    "LayerResult": "dynsys.layer.records",
+    "sweep": "dynsys.layer.sweeps",
+    "LayerSweep": "dynsys.layer.sweeps",
+}
+
+__all__ = list(_PUBLIC)
+
+
+def __getattr__(name: str):
+    if name in _PUBLIC:
+        value = getattr(importlib.import_module(_PUBLIC[name]), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module 'dynsys.layer' has no attribute {name!r}")

@@ -81,6 +81,11 @@ field                       shape     meaning (dimensionless unless said)
 ``temperature_profile``     (R,)      mean T of rank bin r (the grains ordered by height,
                                       bottom to top, in R equal groups), about V
 ``height_profile``          (R,)      mean height of rank bin r above the plate, g/ω²
+``impact_cycle``            (I,)      optional log of single grain-plate impacts (I = 0 unless
+                                      asked for): plate cycle (int),
+``impact_phase``            (I,)      phase mod 2π (rad),
+``impact_grain``            (I,)      grain index from the bottom (int),
+``impact_velocity``         (I,)      landing velocity relative to the plate, g/ω
 =========================== ========= ==========================================================
 
 A *plate collision of the layer* groups its grain-plate contacts: contacts
@@ -105,7 +110,7 @@ from dynsys.config.params import Drive, Grains
 from dynsys.model.records import Status, json_ready, summarize_array
 
 __all__ = ["ENGINES", "BOUNDS", "COLLISION_GAP", "SAMPLE_FIELDS", "CYCLE_FIELDS", "COLLISION_FIELDS",
-           "LayerResult"]
+           "IMPACT_FIELDS", "LayerResult"]
 
 ENGINES: tuple[str, ...] = ("column", "lammps")
 """Engines that fill a :class:`LayerResult`."""
@@ -131,6 +136,9 @@ COLLISION_FIELDS: tuple[str, ...] = ("collision_start", "collision_end", "collis
                                      "collision_work", "collision_impacts", "collision_v_before")
 """Per plate collision arrays (dimension ``collision``)."""
 
+IMPACT_FIELDS: tuple[str, ...] = ("impact_cycle", "impact_phase", "impact_grain", "impact_velocity")
+"""The optional log of single grain-plate impacts (dimension ``impact``)."""
+
 _ATTRS = {
     "sample_time": ("time since the start of the recording", "rad"),
     "com_height": ("centre-of-mass height above the plate's mean position", "g/ω²"),
@@ -155,12 +163,18 @@ _ATTRS = {
     "temperature_phase": ("mean temperature in the phase bin", "(g/ω)²"),
     "temperature_profile": ("mean temperature of the rank bin (bottom to top)", "(g/ω)²"),
     "height_profile": ("mean height of the rank bin above the plate", "g/ω²"),
+    "impact_cycle": ("plate cycle of the grain-plate impact", "1"),
+    "impact_phase": ("phase of the grain-plate impact mod 2π", "rad"),
+    "impact_grain": ("index of the impacting grain (0 = bottom)", "1"),
+    "impact_velocity": ("landing velocity relative to the plate", "g/ω"),
 }
 _DIMS = {**{k: "sample" for k in SAMPLE_FIELDS}, **{k: "cycle" for k in CYCLE_FIELDS},
-         **{k: "collision" for k in COLLISION_FIELDS}, "temperature_phase": "phase_bin",
+         **{k: "collision" for k in COLLISION_FIELDS}, **{k: "impact" for k in IMPACT_FIELDS},
+         "temperature_phase": "phase_bin",
          "temperature_profile": "rank_bin", "height_profile": "rank_bin"}
 _ARRAYS = SAMPLE_FIELDS + CYCLE_FIELDS + COLLISION_FIELDS + ("temperature_phase", "temperature_profile",
-                                                             "height_profile")
+                                                             "height_profile") + IMPACT_FIELDS
+_INTS = ("collision_impacts", "impact_cycle", "impact_grain")
 _TWO_PI = 2.0 * math.pi
 
 
@@ -173,8 +187,8 @@ class LayerResult:
     """A simulated layer: configuration, status and what was measured (module docstring).
 
     Construct with keywords (every array field of the module docstring's table);
-    arrays are stored as contiguous numpy arrays (float64; ``collision_impacts``
-    int64).  Derived numbers (:meth:`power_input`, :meth:`temperature_mean`, ...)
+    arrays are stored as contiguous numpy arrays (float64; ``collision_impacts``,
+    ``impact_cycle`` and ``impact_grain`` int64).  Derived numbers (:meth:`power_input`, :meth:`temperature_mean`, ...)
     are dimensionless per grain; the ``*_J`` / ``*_W`` methods give SI.
     """
 
@@ -212,6 +226,10 @@ class LayerResult:
     temperature_phase: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0))
     temperature_profile: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0))
     height_profile: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0))
+    impact_cycle: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    impact_phase: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0))
+    impact_grain: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    impact_velocity: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0))
 
     def __post_init__(self):
         from dynsys._validate import ParameterError
@@ -223,9 +241,10 @@ class LayerResult:
         object.__setattr__(self, "status", Status(self.status))
         for k in _ARRAYS:
             a = getattr(self, k)
-            a = np.ascontiguousarray(a, dtype=np.int64) if k == "collision_impacts" else _f64(a)
+            a = np.ascontiguousarray(a, dtype=np.int64) if k in _INTS else _f64(a)
             object.__setattr__(self, k, a)
-        for group in (SAMPLE_FIELDS, CYCLE_FIELDS, COLLISION_FIELDS, ("temperature_profile", "height_profile")):
+        for group in (SAMPLE_FIELDS, CYCLE_FIELDS, COLLISION_FIELDS, IMPACT_FIELDS,
+                      ("temperature_profile", "height_profile")):
             sizes = {getattr(self, k).shape for k in group}
             if len(sizes) != 1:
                 raise ParameterError(group[0], {k: getattr(self, k).shape for k in group},
