@@ -80,7 +80,7 @@ NFS = 28
  IS_ITER, IS_NDIRTY) = range(23)
 NIS = 23
 
-SAMPLE_COLS = 6  # time since the recording began, COM height, COM velocity, T, ½⟨v²⟩, mean gap
+SAMPLE_COLS = 7  # time since the recording began, COM height, COM velocity, T, ½⟨v²⟩, mean gap, its CV
 CYCLE_COLS = 7  # momentum, impulse, work, dissipation grains, dissipation plate, strobe height, velocity
 EPISODE_COLS = 7  # start, end, phase, momentum, work, impacts, COM velocity before
 LOG_COLS = 4  # cycle, phase, grain, landing relative velocity
@@ -350,7 +350,8 @@ def _sample(j, fp, ip, fs, ist, Y, V, TT, samples, phase_acc, rank_acc, scratch)
     sv = 0.0
     sv2 = 0.0
     y_lo = 0.0
-    y_hi = 0.0
+    y_prev = 0.0
+    sg2 = 0.0
     rb = ip[IP_RB]
     for i in range(n):
         y, v = _state(i, now, fp, ip, ist, Y, V, TT)
@@ -362,8 +363,16 @@ def _sample(j, fp, ip, fs, ist, Y, V, TT, samples, phase_acc, rank_acc, scratch)
         rank_acc[(i * rb) // n, 1] += x - yp
         if i == 0:
             y_lo = y
-        if i == n - 1:
-            y_hi = y
+        else:
+            sg2 += (y - y_prev) * (y - y_prev)
+        y_prev = y
+    n_gaps = n - 1
+    span_y = y_prev - y_lo
+    if mode == NONE:  # the gap across the periodic boundary closes the ring
+        last = fp[FP_L] - span_y
+        sg2 += last * last
+        span_y = fp[FP_L]
+        n_gaps = n
     com_h = sx / n
     com_v = sv / n
     tsum = 0.0
@@ -384,12 +393,14 @@ def _sample(j, fp, ip, fs, ist, Y, V, TT, samples, phase_acc, rank_acc, scratch)
         samples[k, 2] = com_v
         samples[k, 3] = temp
         samples[k, 4] = 0.5 * sv2 / n
-        if mode == NONE:
-            samples[k, 5] = fp[FP_L] / n
-        elif n > 1:
-            samples[k, 5] = (y_hi - y_lo) / (n - 1)
+        if n_gaps > 0:
+            mean_gap = span_y / n_gaps
+            samples[k, 5] = mean_gap
+            var = sg2 / n_gaps - mean_gap * mean_gap
+            samples[k, 6] = math.sqrt(var if var > 0.0 else 0.0) / mean_gap if mean_gap > 0.0 else math.nan
         else:
             samples[k, 5] = math.nan
+            samples[k, 6] = math.nan
         ist[IS_NSAMP] = k + 1
     if j == 0:
         fs[FS_SH] = com_h

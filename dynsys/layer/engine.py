@@ -525,7 +525,7 @@ def _record(config, start, raw, *, engine_config, drive, grains) -> LayerResult:
         bound_reached=raw["bound"], cycles=recorded, n_collisions=int(ist[col.IS_NCOLL]),
         n_plate_impacts=int(ist[col.IS_NIMP]), elapsed_s=raw["elapsed"],
         sample_time=smp[:, 0], com_height=smp[:, 1], com_velocity=smp[:, 2], temperature=smp[:, 3],
-        kinetic=smp[:, 4], mean_gap=smp[:, 5],
+        kinetic=smp[:, 4], mean_gap=smp[:, 5], gap_cv=smp[:, 6],
         plate_momentum=cyc[:, 0], plate_impulse=cyc[:, 1], plate_work=cyc[:, 2], dissipation_grains=cyc[:, 3],
         dissipation_plate=cyc[:, 4], strobe_height=cyc[:, 5], strobe_velocity=cyc[:, 6],
         collision_start=eps[:, 0], collision_end=eps[:, 1], collision_phase=eps[:, 2],

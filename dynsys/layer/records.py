@@ -58,7 +58,9 @@ field                       shape     meaning (dimensionless unless said)
 ``temperature``             (S,)      T = ½⟨(v − V)²⟩, (g/ω)² per grain
 ``kinetic``                 (S,)      ½⟨v²⟩, (g/ω)² per grain (T + ½V²)
 ``mean_gap``                (S,)      mean free gap between neighbours (the layer's λ), g/ω²;
-                                      NaN if the engine does not define it
+                                      optional (NaN, or left empty, if the engine does not define it)
+``gap_cv``                  (S,)      coefficient of variation of those gaps (1 for an ideal gas,
+                                      > 1 when the grains cluster); optional like ``mean_gap``
 ``plate_momentum``          (C,)      momentum the plate gave the layer in each cycle, per grain,
                                       g/ω (impulses + the force on grains riding on it)
 ``plate_impulse``           (C,)      its impulsive part (impacts), g/ω per grain
@@ -125,7 +127,8 @@ layer: grain-plate contacts closer than this, or joined by grains riding on the 
 collision.  Far shorter than any flight of the ball that matters here (a flight shorter than
 0.2 rad rises by < Γ·0.2³/6 ≈ 0.01 g/ω²), far longer than the spread of a compact layer's landing."""
 
-SAMPLE_FIELDS: tuple[str, ...] = ("sample_time", "com_height", "com_velocity", "temperature", "kinetic", "mean_gap")
+SAMPLE_FIELDS: tuple[str, ...] = ("sample_time", "com_height", "com_velocity", "temperature", "kinetic", "mean_gap",
+                                  "gap_cv")
 """Per-sample arrays (dimension ``sample``)."""
 
 CYCLE_FIELDS: tuple[str, ...] = ("plate_momentum", "plate_impulse", "plate_work", "dissipation_grains",
@@ -146,6 +149,7 @@ _ATTRS = {
     "temperature": ("granular temperature ½⟨(v−V)²⟩ per grain mass", "(g/ω)²"),
     "kinetic": ("kinetic energy ½⟨v²⟩ per grain mass", "(g/ω)²"),
     "mean_gap": ("mean free gap between neighbours", "g/ω²"),
+    "gap_cv": ("coefficient of variation of the gaps between neighbours", "1"),
     "plate_momentum": ("momentum from the plate per grain in the cycle", "g/ω"),
     "plate_impulse": ("impulsive part of plate_momentum", "g/ω"),
     "plate_work": ("work by the plate per grain mass in the cycle", "(g/ω)²"),
@@ -175,6 +179,7 @@ _DIMS = {**{k: "sample" for k in SAMPLE_FIELDS}, **{k: "cycle" for k in CYCLE_FI
 _ARRAYS = SAMPLE_FIELDS + CYCLE_FIELDS + COLLISION_FIELDS + ("temperature_phase", "temperature_profile",
                                                              "height_profile") + IMPACT_FIELDS
 _INTS = ("collision_impacts", "impact_cycle", "impact_grain")
+_OPTIONAL_SAMPLES = ("mean_gap", "gap_cv")
 _TWO_PI = 2.0 * math.pi
 
 
@@ -209,6 +214,7 @@ class LayerResult:
     temperature: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0))
     kinetic: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0))
     mean_gap: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0))
+    gap_cv: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0))
     plate_momentum: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0))
     plate_impulse: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0))
     plate_work: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0))
@@ -243,6 +249,9 @@ class LayerResult:
             a = getattr(self, k)
             a = np.ascontiguousarray(a, dtype=np.int64) if k in _INTS else _f64(a)
             object.__setattr__(self, k, a)
+        for k in _OPTIONAL_SAMPLES:  # an engine that does not define them leaves them empty
+            if getattr(self, k).size == 0 and self.sample_time.size:
+                object.__setattr__(self, k, np.full(self.sample_time.size, np.nan))
         for group in (SAMPLE_FIELDS, CYCLE_FIELDS, COLLISION_FIELDS, IMPACT_FIELDS,
                       ("temperature_profile", "height_profile")):
             sizes = {getattr(self, k).shape for k in group}
