@@ -11,6 +11,7 @@ can select (:class:`Effects`).  One obvious entry point per job:
 :func:`cascade`        located bifurcation points of a band (or the r > 0 cascade)
 :func:`energy_report`  power input P (W) and granular temperature E₀ (J), Eqs. (6)–(16)
 :func:`sweep`          impacts at many Γ, in parallel (:func:`gamma_grid` makes Γ grids)
+:func:`layer_sweep`    the granular layer itself (``dynsys.layer.simulate``) over a (Γ, N, e) grid
 :func:`run_scene`      a TOML scene: only what its outputs need, plus ``report.html``
 :func:`load`           reopen saved results (npz, netCDF, Zarr) as labelled data
 :func:`get_engine`     an engine by name (``"kernel"``, ``"heyoka"``)
@@ -40,6 +41,7 @@ _PUBLIC: dict[str, tuple[str, str]] = {
     "cascade": ("dynsys.orbits.bifurcation", "cascade"),
     "energy_report": ("dynsys.physics.energy", "energy_report"),
     "sweep": ("dynsys.explore.sweeps", "sweep"),
+    "layer_sweep": ("dynsys.explore.layer_sweeps", "layer_sweep"),
     "gamma_grid": ("dynsys.explore.sweeps", "gamma_grid"),
     "run_scene": ("dynsys.explore.scenes", "run_scene"),
     "load": ("dynsys.explore.labelled", "load"),
@@ -61,6 +63,8 @@ _PUBLIC: dict[str, tuple[str, str]] = {
     "BifurcationPoint": ("dynsys.orbits.bifurcation", "BifurcationPoint"),
     "EnergyReport": ("dynsys.physics.energy", "EnergyReport"),
     "SweepResult": ("dynsys.explore.sweeps", "SweepResult"),
+    "LayerResult": ("dynsys.layer.records", "LayerResult"),
+    "LayerSweep": ("dynsys.explore.layer_sweeps", "LayerSweep"),
     "SceneReport": ("dynsys.explore.scenes", "SceneReport"),
     "ParameterError": ("dynsys._validate", "ParameterError"),
     # closed forms of the dynamics (docs/cascade.md)
@@ -76,7 +80,8 @@ _PUBLIC: dict[str, tuple[str, str]] = {
 
 __all__ = [*_PUBLIC, "__version__"]
 
-_SUBPACKAGES = ("config", "model", "step", "engines", "orbits", "physics", "explore", "plot", "cli", "commands")
+_SUBPACKAGES = ("config", "model", "step", "engines", "orbits", "physics", "layer", "explore", "plot", "cli",
+                "commands")
 
 
 def __getattr__(name: str):

@@ -91,7 +91,7 @@ nitpick_ignore_regex = [
 # generated pages: one per public module, ordered by layer
 # -----------------------------------------------------------------------------
 
-LAYERS = ["config", "model", "step", "engines", "orbits", "physics", "explore", "cli"]
+LAYERS = ["config", "model", "step", "engines", "orbits", "physics", "layer", "explore", "cli"]
 """Subpackages (and ``cli``) in layer order, lowest first (``tests/test_layers.py``)."""
 
 

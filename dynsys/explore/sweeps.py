@@ -603,9 +603,10 @@ class NpzChunkStore:
         return set()
 
     def write_chunk(self, chunk_id, start, arrays):
-        extra = {k: np.asarray(arrays[k]) for k in arrays if k not in CHUNK_ARRAYS}
+        # every array the chunk carries: a Γ sweep's CHUNK_ARRAYS and fallbacks, a layer
+        # sweep's measurements (dynsys.explore.layer_sweeps)
         with atomic_path(self._chunk_path(chunk_id)) as tmp:
-            np.savez(tmp, start=np.int64(start), **{k: np.asarray(arrays[k]) for k in CHUNK_ARRAYS}, **extra)
+            np.savez(tmp, start=np.int64(start), **{k: np.asarray(v) for k, v in arrays.items()})
 
     def read_chunk(self, chunk_id):
         import zipfile

@@ -8,13 +8,13 @@ to test that model (``docs/layer.md``):
 :func:`simulate`           a column of N grains on the sinusoidal plate, SI at the edges
 :func:`run_column`         the same event loop from a dimensionless :class:`ColumnConfig`
                            (also a plate at rest, or a periodic column without plate: free cooling)
-:func:`sweep`              many (Γ, N, e) runs on a process pool or dask, chunked and resumable
 :class:`LayerResult`       the engine-neutral record of a layer run (column or LAMMPS)
 =========================  ===================================================================
 
 Modules: :mod:`~dynsys.layer.records` (the record), :mod:`~dynsys.layer.column` (the
 event loop, compiled by :func:`dynsys.step.compiled.jit`), :mod:`~dynsys.layer.engine`
-(configuration, bounds, runs), :mod:`~dynsys.layer.sweeps` (sweeps).
+(configuration, bounds, runs).  Sweeps over (Γ, N, e) on a process pool or dask, chunked
+and resumable, are :func:`dynsys.explore.layer_sweeps.layer_sweep` (``dynsys.layer_sweep``).
 
 Layer order: above ``physics``, below ``explore`` (``tests/test_layers.py``).
 """
@@ -31,8 +31,6 @@ _PUBLIC = {
     "ColumnStart": "dynsys.layer.engine",
     "DEFAULT_CONTACT_TIME_S": "dynsys.layer.engine",
     "LayerResult": "dynsys.layer.records",
-    "sweep": "dynsys.layer.sweeps",
-    "LayerSweep": "dynsys.layer.sweeps",
 }
 
 __all__ = list(_PUBLIC)
