@@ -511,3 +511,50 @@ def cascade_points(table) -> list[dict]:
             p = {k: getattr(p, k) for k in ("gamma", "kind", "before", "after")}
         out.append(p)
     return out
+
+
+def layer_energy(sw, ball_rows: list[dict], path) -> str:
+    """The layer beside the ball: (a) power input P and (b) temperature E₀ per grain against Γ.
+
+    ``sw`` is a :class:`~dynsys.explore.layer_sweeps.LayerSweep` (one curve per (N, e),
+    the mean over seeds with the spread of the seeds as error bars); ``ball_rows`` the
+    single ball's rows of Fig. 3 (dicts with ``gamma``, ``power_W``, ``temperature_J``),
+    drawn in black.  The ball's E₀ uses the paper's closure (Eqs. 7-9) with the scene's
+    λ and e; the layer's is measured (½m⟨(v−V)²⟩, time-averaged).
+    """
+    g = sw.gamma
+    P = sw.get("power_input_W")
+    E = sw.get("temperature_J")
+    with matplotlib.rc_context(_STYLE):
+        fig = Figure(figsize=(7.0, 6.4))
+        a1, a2 = fig.subplots(2, 1, sharex=True)
+        if ball_rows:
+            bg = np.array([r["gamma"] for r in ball_rows])
+            a1.plot(bg, [r["power_W"] for r in ball_rows], "-", color="k", lw=0.9, label="single ball (Fig. 3)")
+            a2.plot(bg, [r["temperature_J"] for r in ball_rows], "-", color="k", lw=0.9,
+                    label="single ball, paper's closure")
+        colors = ("#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b", "#17becf", "#7f7f7f")
+        k = 0
+        for j, n in enumerate(sw.n_grains):
+            for m, e in enumerate(sw.e):
+                c = colors[k % len(colors)]
+                k += 1
+                for ax, y in ((a1, P[:, j, m, :]), (a2, E[:, j, m, :])):
+                    mean = np.nanmean(y, axis=1) if y.shape[1] > 1 else y[:, 0]
+                    err = np.nanstd(y, axis=1) if y.shape[1] > 1 else None
+                    ax.errorbar(g, mean, yerr=err, fmt="o-", ms=2.4, lw=0.7, color=c, capsize=1.5,
+                                label=f"layer N = {int(n)}, e = {e:g}")
+        a1.set_ylabel("power input $P$ (W/grain)")
+        a2.set_ylabel("temperature $E_0$ (J/grain)")
+        a2.set_yscale("symlog", linthresh=1e-16)
+        for ax in (a1, a2):
+            _refs(ax, g.min(), g.max(), labels=ax is a1)
+        a2.set_xlabel(r"dimensionless acceleration $\Gamma$")
+        a2.set_xlim(g.min(), g.max())
+        h, lab = a1.get_legend_handles_labels()
+        fig.legend(h, lab, loc="lower center", ncol=3, frameon=False, fontsize=7.5, bbox_to_anchor=(0.5, 0.0))
+        st = sw.settings
+        a1.set_title(f"1-D event-driven column: r = {st.get('restitution', 0.0):g}, t_c = {st.get('contact_time', '1e-05')} s, "
+                     f"{st.get('cycles', '')} cycles, {sw.seed.size} seed(s)", fontsize=8, pad=22)
+        fig.tight_layout(rect=(0, 0.1, 1, 1))
+        return _save(fig, path)

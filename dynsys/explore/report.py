@@ -52,6 +52,7 @@ _NODE_WORDS = {
     "impacts": "impact records",
     "cascades": "bifurcation cascade per band",
     "family_graph": "orbit-family graph",
+    "layer": "the layer itself: a 1-D event-driven column per (Γ, N, e, seed)",
 }
 
 # What the planner can run, and which requested output would make it run.
@@ -66,6 +67,7 @@ _NODE_NEEDED_BY = {
     "impacts": "impacts",
     "cascades": "cascade or family_graph",
     "family_graph": "family_graph",
+    "layer": "layer",
 }
 
 _SECTION_TITLES = {
@@ -78,6 +80,7 @@ _SECTION_TITLES = {
     "impacts": "Impact records",
     "cascade": "Bifurcation cascade",
     "family_graph": "Orbit-family graph",
+    "layer": "The layer itself: a column of N grains beside the ball",
 }
 
 
@@ -146,6 +149,8 @@ def _engine_of(kind: str, result) -> tuple[str, str]:
         from dynsys.orbits.bifurcation import ROOT_XTOL
 
         return "closed-form impact map + brentq", f"roots to ROOT_XTOL = {ROOT_XTOL:g} in Γ"
+    elif kind == "layer":
+        return "column: event-driven grains (dynsys.layer)", "exact events; TC contact time as set"
     elif kind in ("family_graph", "case_picks"):
         return "from the tables above (no integration)", "—"
     if not engines:
@@ -266,6 +271,8 @@ def report_data(plan, rep) -> dict:
             tables.append(_cascade_table_html(res, opts["bands"], cascade_points))
         elif kind == "family_graph" and res is not None:
             tables.append(_family_table_html(res))
+        elif kind == "layer" and res is not None:
+            tables.append(_layer_table(res))
         sections.append({"kind": kind, "id": f"out-{kind}", "title": _SECTION_TITLES.get(kind, kind),
                          "figures": figs, "files": other, "tables": tables})
     loose = [{"file": os.path.basename(p), "what": w, "bytes": os.path.getsize(p) if os.path.exists(p) else None}
@@ -316,6 +323,27 @@ def _sweep_table(sw) -> dict:
                       str(sw.transient), str(sw.method), str(sw.fallbacks),
                       str(sw.status) + (f": {sw.message}" if sw.message else ""), f"{sw.elapsed_s:.3g} s",
                       f"{sw.worker_cpu_s:.3g} s"]]}
+
+
+def _layer_table(sw) -> dict:
+    """One row per (N, e): the layer's P and E₀ range over Γ, its periods, and how the runs ended."""
+    import numpy as np
+
+    rows = []
+    st = sw.statuses()
+    for j, n in enumerate(sw.n_grains):
+        for m, e in enumerate(sw.e):
+            P = sw.get("power_input_W")[:, j, m, :]
+            E = sw.get("temperature_J")[:, j, m, :]
+            per = sw.get("period")[:, j, m, :]
+            ok = sum(s.value == "completed" for s in st[:, j, m, :].ravel())
+            rows.append([str(int(n)), f"{e:g}", f"{np.nanmin(P):.4g} … {np.nanmax(P):.4g}",
+                         f"{np.nanmin(E):.4g} … {np.nanmax(E):.4g}",
+                         ", ".join(sorted({str(int(p)) for p in per.ravel() if np.isfinite(p)})),
+                         f"{ok} of {st[:, j, m, :].size}"])
+    return {"caption": f"layer runs over {sw.gamma.size} Γ ({sw.seed.size} seed(s) each; wall time "
+                       f"{sw.elapsed_s:.3g} s)", "head": ["N", "e", "P (W/grain)", "E₀ (J/grain)",
+                                                          "periods (cycles; 0: none)", "completed"], "rows": rows}
 
 
 def _case_table_html(tab) -> dict:

@@ -31,6 +31,8 @@ reference and examples)::
     [outputs.restitution_gamma]    resolution, transient, keep, file  (attractor over Γ at [effects].restitution)
     [outputs.restitution_r]        gamma, r_min, r_max, resolution, transient, keep, file  (over r at fixed Γ)
     [outputs.restitution_collapse] restitutions, file                 (cascade flips against r)
+    [outputs.layer]          resolution, n_grains, e, cycles, transient_cycles, seeds, restitution,
+                             contact_time_s, spread_m_s, file    (the layer itself: dynsys.layer, P and E₀ vs Γ)
 
 Units: Γ dimensionless, f in Hz, g in m/s², λ in m, m in kg; figures carry
 their units on the axes.
@@ -125,6 +127,22 @@ def _bands(v):
     for x in v:
         if isinstance(x, bool) or not isinstance(x, int) or x < 1:
             return f"every band must be an integer >= 1 (got {x!r})"
+    return None
+
+
+def _grain_counts(v):
+    if not v:
+        return "must hold at least one N"
+    for x in v:
+        if isinstance(x, bool) or not isinstance(x, int) or x < 1:
+            return f"every N must be an integer >= 1 (got {x!r})"
+    return None
+
+
+def _restitutions_closed(v):
+    for x in v:
+        if isinstance(x, bool) or not isinstance(x, _NUM) or not 0.0 <= x <= 1.0:
+            return f"every e must be a number in [0, 1] (got {x!r})"
     return None
 
 
@@ -249,6 +267,19 @@ _OUTPUTS: dict[str, dict[str, _Key]] = {
         "restitutions": _Key((list,), [0.5, 0.2, 0.1, 0.05, 0.02, 0.01, 0.001, 1e-4, 1e-6], _restitutions),
         "file": _Key((str,), "restitution_collapse.png"),
     },
+    "layer": {
+        "resolution": _Key((int,), 0, _ge(0), "Γ values (0: [gamma].resolution)"),
+        "n_grains": _Key((list,), [10, 100], _grain_counts, "numbers of grains N"),
+        "e": _Key((list,), [], _restitutions_closed, "inter-grain restitutions (empty: [system].e)"),
+        "cycles": _Key((int,), 100, _ge(1), "plate cycles recorded per run"),
+        "transient_cycles": _Key((int,), 50, _ge(0), "plate cycles run before recording"),
+        "seeds": _Key((int,), 1, _ge(1), "runs per (Γ, N, e) with different random start velocities"),
+        "restitution": _Key(_NUM, 0.0, lambda v: None if 0.0 <= v <= 1.0 else "must lie in [0, 1]",
+                            "grain-plate restitution r"),
+        "contact_time_s": _Key(_NUM, 1e-5, _ge(0), "TC contact duration t_c, s (0: no TC model)"),
+        "spread_m_s": _Key(_NUM, 0.0, _ge(0), "random start velocities about the plate's, m/s"),
+        "file": _Key((str,), "layer.png"),
+    },
 }
 
 OUTPUT_KINDS: tuple[str, ...] = tuple(_OUTPUTS)
@@ -267,14 +298,14 @@ _SUFFIXES: dict[str, tuple[str, ...]] = {
     "bifurcation": _FIGURE, "trajectories": _FIGURE, "energy": _FIGURE, "stability": _FIGURE,
     "return_map": _FIGURE, "family_graph": _FIGURE,
     "classification": (".md",), "cascade": (".md",), "impacts": (".json",),
-    "restitution_gamma": _FIGURE, "restitution_r": _FIGURE, "restitution_collapse": _FIGURE,
+    "restitution_gamma": _FIGURE, "restitution_r": _FIGURE, "restitution_collapse": _FIGURE, "layer": _FIGURE,
 }
 """File suffixes each output kind can write (checked at validation, before any compute)."""
 
 _DERIVED: dict[str, tuple[str, ...]] = {
     "bifurcation": (".npz",), "classification": (".json",), "energy": (".csv",),
     "cascade": (".png",), "family_graph": (".graphml", ".json"),
-    "restitution_gamma": ("_cascade.json",), "restitution_collapse": (".json",),
+    "restitution_gamma": ("_cascade.json",), "restitution_collapse": (".json",), "layer": (".csv",),
 }
 """Files written beside an output's ``file``: same stem, these suffixes."""
 
@@ -1152,6 +1183,57 @@ class SceneReport:
         return "\n".join(lines)
 
 
+def _node_layer(ctx, deps, *, resolution, n_grains, e, cycles, transient_cycles, seeds, restitution, contact_time,
+                spread):
+    """The layer itself over the scene's Γ grid (:func:`dynsys.explore.layer_sweeps.layer_sweep`), resumable."""
+    import shutil
+
+    from dynsys.explore.layer_sweeps import layer_sweep
+
+    sc = ctx.scene
+    node = ("layer", resolution, n_grains, e, cycles, transient_cycles, seeds, restitution, contact_time, spread)
+    store = _store_path(ctx, node)
+    fresh = not os.path.exists(os.path.join(store, "manifest.json"))
+    if not fresh and not ctx.resume:
+        raise ParameterError("--resume", False,
+                             f"an interrupted run left layer chunks in {store}: run again with --resume "
+                             "(API: resume=True) to continue it, or remove that folder to start again")
+    res = layer_sweep(sc.grid(resolution), n_grains=n_grains, e=e, seeds=seeds, executor=ctx.executor,
+                      workers=_workers(ctx), progress=ctx.progress, store=store, resume=ctx.resume, cycles=cycles,
+                      transient_cycles=transient_cycles, restitution=restitution, contact_time=contact_time,
+                      spread=spread, lam=sc.grains.lam, m=sc.grains.m, frequency_hz=sc.drive_kw["frequency_hz"],
+                      g=sc.drive_kw["g"])
+    ctx.work["layer_runs"] += int(res.scalars[..., 0].size)
+    if res.status != "completed":
+        ctx.failures.append(f"layer sweep: {res.status}: {res.message}")
+    shutil.rmtree(store, ignore_errors=True)  # the figure and table below hold the result
+    with contextlib.suppress(OSError):
+        os.rmdir(os.path.dirname(store))
+    return res
+
+
+def _out_layer(ctx, deps, *, key, opts):
+    from dynsys.explore import plot
+    from dynsys.explore.layer_sweeps import LAYER_SCALARS
+
+    sw = deps[key[0]]
+    ball = deps[key[1]]["rows"] if len(key) > 1 else []
+    ctx.save(opts["file"], "the layer itself (1-D column) beside the ball: P and E₀ vs Γ",
+             lambda tmp: plot.layer_energy(sw, ball, tmp))
+    cols = [k for k in LAYER_SCALARS if k != "status"]
+    lines = ["gamma,n_grains,e,seed,status," + ",".join(cols)]
+    st = sw.statuses()
+    for i, g in enumerate(sw.gamma):
+        for j, n in enumerate(sw.n_grains):
+            for m, e in enumerate(sw.e):
+                for r in sw.seed:
+                    vals = ",".join(repr(float(sw.get(c)[i, j, m, r])) for c in cols)
+                    lines.append(f"{float(g)!r},{int(n)},{float(e)!r},{int(r)},{st[i, j, m, r].value},{vals}")
+    ctx.save_text(os.path.splitext(opts["file"])[0] + ".csv",
+                  "layer runs per (Γ, N, e, seed): powers per grain ((g/ω)²/rad, W), temperature ((g/ω)², J), "
+                  "period, counts", "\n".join(lines) + "\n")
+
+
 _COMPUTE = {
     "sweep": _node_sweep,
     "orbits": _node_orbits,
@@ -1165,6 +1247,7 @@ _COMPUTE = {
     "family_graph": _node_family_graph,
     "restitution_cascades": _node_restitution_cascades,
     "restitution_diagram": _node_restitution_diagram,
+    "layer": _node_layer,
 }
 
 _OUTPUT_FN = {
@@ -1180,6 +1263,7 @@ _OUTPUT_FN = {
     "restitution_gamma": _out_restitution_gamma,
     "restitution_r": _out_restitution_r,
     "restitution_collapse": _out_restitution_collapse,
+    "layer": _out_layer,
 }
 
 
@@ -1448,6 +1532,17 @@ def build_plan(scene: Scene) -> Plan:
             kw = {"path": "r", "gamma": o["gamma"], "r": None, "lo": o["r_min"], "hi": o["r_max"],
                   "resolution": o["resolution"], "transient": o["transient"], "keep": o["keep"]}
             dep = plan._add(("restitution_diagram", *kw.values()), _node_restitution_diagram, kw)
+        elif kind == "layer":
+            r = o["resolution"] or res0
+            es = tuple(float(x) for x in (o["e"] or [scene.grains.e]))
+            kw = {"resolution": r, "n_grains": tuple(o["n_grains"]), "e": es, "cycles": o["cycles"],
+                  "transient_cycles": o["transient_cycles"], "seeds": o["seeds"],
+                  "restitution": float(o["restitution"]), "contact_time": float(o["contact_time_s"]),
+                  "spread": float(o["spread_m_s"])}
+            d = plan._add(("layer", *kw.values()), _node_layer, kw)
+            ball = plan._add(("energy", r, ""), _node_energy, {"resolution": r, "energy_model": ""}, [orbits(r)])
+            plan._add(out, _OUTPUT_FN[kind], {"key": (d, ball), "opts": o}, [d, ball])
+            continue
         elif kind == "restitution_collapse":
             rs = tuple(float(x) for x in o["restitutions"])
             dep = plan._add(("restitution_cascades", rs), _node_restitution_cascades, {"restitutions": rs})
