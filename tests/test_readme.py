@@ -36,3 +36,7 @@ def test_readme_tour_runs_and_says_what_it_computes():
     assert ns["res"].status == dynsys.Status.COMPLETED and len(ns["rec"].phase) == 10
     assert ns["sw"].to_xarray().sizes["gamma"] == 50
     assert dynsys.find_orbit(3.0, effects=ns["drag"]).engine == "heyoka"
+    # the layer on the paper's plate is the ball (docs/layer.md); on a returning plate it is warm
+    layer, warm = ns["layer"], ns["warm"]
+    assert layer.ok and abs(layer.power_input_W() / dynsys.energy_report(3.0).power_W - 1.0) < 1e-12
+    assert layer.temperature_J() < 1e-30 < warm.temperature_J() and warm.engine == "column"

@@ -120,11 +120,12 @@ class LayerSweep:
     ----------
     gamma, n_grains, e, seed : ndarray
         The grid's axes (Γ; N; inter-grain restitution; seed index).
-    scalars : ndarray, shape (G, M, K, R, len(LAYER_SCALARS))
-        :data:`LAYER_SCALARS` of every run (:meth:`get` by name).
-    series : dict of ndarray
-        :data:`LAYER_SERIES`, each (G, M, K, R, length) (NaN-padded).
-    messages : ndarray of str, shape (G, M, K, R)
+    scalars : ndarray
+        :data:`LAYER_SCALARS` of every run, shape (Γ, N, e, seed, scalar) (:meth:`get` by name).
+    series : dict
+        :data:`LAYER_SERIES`, each an array of shape (Γ, N, e, seed, length) (NaN-padded).
+    messages : ndarray
+        The runs' messages (str), shape (Γ, N, e, seed).
     settings : dict
         The :func:`dynsys.layer.simulate` keywords shared by every run.
     status : Status
@@ -146,7 +147,7 @@ class LayerSweep:
     elapsed_s: float = 0.0
 
     def get(self, name: str) -> np.ndarray:
-        """One of :data:`LAYER_SCALARS` over the grid, shape (G, M, K, R)."""
+        """One of :data:`LAYER_SCALARS` over the grid, shape (Γ, N, e, seed)."""
         if name not in LAYER_SCALARS:
             raise ParameterError("name", name, f"must be one of {list(LAYER_SCALARS)}")
         return self.scalars[..., LAYER_SCALARS.index(name)]

@@ -4,12 +4,13 @@ The single-ball model of Miao, Sui & Wei (PRE 63, 031304 (2001)) replaces a
 layer by one completely inelastic sphere.  This subpackage simulates the layer,
 to test that model (``docs/layer.md``):
 
-=========================  ===================================================================
-:func:`simulate`           a column of N grains on the sinusoidal plate, SI at the edges
-:func:`run_column`         the same event loop from a dimensionless :class:`ColumnConfig`
-                           (also a plate at rest, or a periodic column without plate: free cooling)
-:class:`LayerResult`       the engine-neutral record of a layer run (column or LAMMPS)
-=========================  ===================================================================
+* :func:`~dynsys.layer.engine.simulate` — a column of N grains on the sinusoidal plate,
+  SI at the edges;
+* :func:`~dynsys.layer.engine.run_column` — the same event loop from a dimensionless
+  :class:`~dynsys.layer.engine.ColumnConfig` (also a plate at rest, or a periodic column
+  without plate: free cooling);
+* :class:`~dynsys.layer.records.LayerResult` — the engine-neutral record of a layer run
+  (column or LAMMPS).
 
 Modules: :mod:`~dynsys.layer.records` (the record), :mod:`~dynsys.layer.column` (the
 event loop, compiled by :func:`dynsys.step.compiled.jit`), :mod:`~dynsys.layer.engine`

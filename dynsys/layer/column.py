@@ -611,8 +611,8 @@ def _end_cycle(fp, ip, fs, ist, TT, LAST, tk, tw, cyc, dirty, nkey):
 
 def advance(fp, ip, fs, ist, Y, V, TT, LAST, tk, tw, dirty, nkey, samples, cyc, eps, phase_acc, rank_acc, log,
             scratch, max_events):
-    """Process up to ``max_events`` events; returns :data:`DONE`, :data:`CHUNK`, :data:`COLLAPSE` or
-    :data:`NO_FLOOR_LANDING` (the module docstring has the layout).
+    """Process up to ``max_events`` events; returns ``DONE``, ``CHUNK``, ``COLLAPSE`` or
+    ``NO_FLOOR_LANDING`` (the module docstring has the layout).
 
     Each pass first re-predicts the slots the last event touched (``dirty``): the one
     place where collision times are computed and the event tree is repaired.  The

@@ -549,8 +549,8 @@ def run_column(config: ColumnConfig, start: ColumnStart | None = None, *, max_ev
         Default: the grains at rest on the floor, in contact, at phase 0.
     max_events : int, optional
         Bound on events (default :data:`DEFAULT_MAX_EVENTS`).
-    max_seconds : float or deadline, optional
-        Wall-clock bound, s (module docstring).
+    max_seconds : float, optional
+        Wall-clock bound, s, or any object with ``expired()`` (module docstring).
     progress : bool, optional
         tqdm bar of plate cycles on stderr (default: when a terminal watches).
     record_impacts : int, default 0

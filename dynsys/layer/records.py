@@ -309,7 +309,7 @@ class LayerResult:
         The smallest p <= ``max_period`` with ``|x_{k+p} - x_k| <= rtol · scale`` for
         every recorded cycle (x the stroboscopic height and velocity, scale their
         spread plus 1 g/ω); 0 if none (a noisy or chaotic layer: use the momentum
-        pattern of :attr:`collision_momentum` instead).
+        pattern of ``collision_momentum`` instead).
         """
         h, v = self.strobe_height, self.strobe_velocity
         n = h.size
