@@ -162,6 +162,30 @@ def free_cooling(workers, progress, quick):
 # analysis helpers
 # -----------------------------------------------------------------------------
 
+COLD = 1e-20  # (g/ω)²: a layer below this temperature is condensed (rounding leaves ~1e-28)
+
+
+def classify_runs(sw, P_ball, label):
+    """Every run of a r = 0 sweep: condensed (the ball), still cooling, or warm; P against the ball's."""
+    T = sw.get("temperature")
+    tr = sw.get("temperature_trend")
+    P = sw.get("power_input_W")
+    rows = []
+    for i, g in enumerate(sw.gamma):
+        for j, n in enumerate(sw.n_grains):
+            for k, e in enumerate(sw.e):
+                for s in range(sw.seed.size):
+                    t = float(T[i, j, k, s])
+                    state = "condensed" if t < COLD else ("cooling" if tr[i, j, k, s] < 0.5 else "warm")
+                    rows.append({"gamma": float(g), "n": int(n), "e": float(e), "seed": s, "T": t,
+                                 "T_J": float(sw.get("temperature_J")[i, j, k, s]), "trend": float(tr[i, j, k, s]),
+                                 "P_rel": float(P[i, j, k, s] / P_ball[i] - 1.0), "state": state,
+                                 "lam": float(sw.get("mean_gap")[i, j, k, s]),
+                                 "period": float(sw.get("period")[i, j, k, s])})
+    return {"label": label, "rows": rows, "elapsed": sw.elapsed_s,
+            "status": sorted({s.value for s in sw.statuses().ravel()}), "gamma": sw.gamma, "ns": sw.n_grains,
+            "es": sw.e, "sweep": sw}
+
 
 def period2(series, block=20):
     """Period-2 order parameter of a per-cycle series: mean over blocks of |Σ(-1)^k (x_k - x̄)| / Σ|x_k - x̄|.
@@ -268,6 +292,12 @@ def fig_energy(path, title, gam, P_ball, E_ball, es, sw_list, pd, well):
     fig.savefig(path, dpi=130)
 
 
+def _seeds_band(ax, sw, y, color, n):
+    """Mean over the seeds (last axis) with their standard deviation as error bars."""
+    ax.errorbar(sw.gamma, y.mean(axis=1), yerr=y.std(axis=1), fmt="o-", ms=3, lw=0.7, color=color, capsize=1.5,
+                label=f"layer N = {int(n)}, {sw.settings.get('label', '')}")
+
+
 def fig_pd_well(path, fine_pd, fine_well, pd, well, P_ball_pd, P_ball_well):
     from matplotlib.figure import Figure
 
@@ -279,9 +309,7 @@ def fig_pd_well(path, fine_pd, fine_well, pd, well, P_ball_pd, P_ball_well):
         for j, n in enumerate(sw.n_grains):
             if int(n) == 1:
                 continue  # drawn as the ball
-            y = order[:, j, 0, :]
-            a1.errorbar(sw.gamma, y.mean(axis=1), yerr=y.std(axis=1), fmt="o-", ms=3, lw=0.7, color=col[j],
-                        capsize=1.5, label=f"layer N = {int(n)}, {sw.settings.get('label', '')}")
+            _seeds_band(a1, sw, order[:, j, 0, :], col[j], n)
     a1.plot(P_ball_pd[0], P_ball_pd[1], "k-", lw=1.0, label="single ball (N = 1 column, r = 0)")
     a1.axvline(pd, color="#888888", ls="--", lw=0.8)
     a1.set_ylabel("period-2 order parameter\nof the plate momentum")
@@ -289,9 +317,7 @@ def fig_pd_well(path, fine_pd, fine_well, pd, well, P_ball_pd, P_ball_well):
     for sw, col in fine_well:
         P = sw.get("power_input_W")
         for j, n in enumerate(sw.n_grains):
-            y = P[:, j, 0, :]
-            a2.errorbar(sw.gamma, y.mean(axis=1), yerr=y.std(axis=1), fmt="o-", ms=3, lw=0.7, color=col[j],
-                        capsize=1.5, label=f"layer N = {int(n)}, {sw.settings.get('label', '')}")
+            _seeds_band(a2, sw, P[:, j, 0, :], col[j], n)
     a2.plot(P_ball_well[0], P_ball_well[1], "k-", lw=1.0, label="single ball")
     a2.axvline(well, color="#cc6600", ls="-.", lw=0.8)
     a2.set_ylabel("power input P (W/grain)")
@@ -342,6 +368,8 @@ def main(argv=None):
     ap.add_argument("--quick", action="store_true", help="tiny grids (a smoke test; the docs need the full run)")
     ap.add_argument("--workers", type=int, default=None, help="processes (default: all cores)")
     ap.add_argument("--no-progress", action="store_true")
+    ap.add_argument("--save", default=None, metavar="DIR",
+                    help="also write every sweep's arrays to DIR/<name>.npz (for further analysis)")
     args = ap.parse_args(argv)
     q = args.quick
     workers = args.workers
@@ -357,6 +385,7 @@ def main(argv=None):
     gam_re = np.round(np.linspace(1.25, 7.85, 6 if q else 16), 4)
     cyc, tr = (12, 10) if q else (40, 40)
     cyc_re, tr_re = (12, 10) if q else (60, 30)
+    cyc_hot, tr_hot = (12, 12) if q else (60, 60)
     base = dict(lam=LAM, spread=SPREAD, progress=prog, workers=workers)
     findings = {}
     timings = {}
@@ -367,27 +396,20 @@ def main(argv=None):
     P_ball_re, E_ball_re = ball_curves(gam_re, es, workers, prog)
     timings["ball"] = time.perf_counter() - t0
 
-    # -- 1. the paper's plate, r = 0 --------------------------------------------------------------
+    # -- 1. the paper's plate, r = 0: a near-compact start, and a hot start -------------------------
     t0 = time.perf_counter()
     sw0 = dynsys.layer_sweep(gam, n_grains=ns if not q else (1, 10, 100), e=es, seeds=1, cycles=cyc,
                              transient_cycles=tr, restitution=0.0, **base)
-    P0 = sw0.get("power_input_W")[..., 0]
-    rel = np.abs(P0 / P_ball[:, None, None] - 1.0)
-    findings["r0"] = {"max_rel_P": float(np.nanmax(rel)), "max_T": float(np.nanmax(sw0.get("temperature_J"))),
-                      "status": sorted({s.value for s in sw0.statuses().ravel()}), "runs": int(P0.size), "ns": sw0.n_grains,
-                      "elapsed": sw0.elapsed_s}
-    # hot starts: do they condense, and how fast?
-    hot = []
-    for n in (10, 100) if q else (10, 100, 1000):
-        for g in (2.0, 3.5, 5.5):
-            res = dynsys.layer.simulate(g, n_grains=n, e=0.9, restitution=0.0, lam=1e-4, spread=0.2, cycles=60,
-                                        transient_cycles=0, samples_per_cycle=8)
-            cold = np.nonzero(res.temperature < 1e-20)[0]
-            hot.append({"n": n, "gamma": g, "T_start": float(res.temperature[0]),
-                        "cycles_to_condense": float(res.sample_time[cold[0]] / (2 * math.pi)) if cold.size else math.nan,
-                        "P_rel": abs(res.power_input_W() / dynsys.energy_report(g).power_W - 1.0)})
-    findings["hot"] = hot
-    timings["r=0"] = time.perf_counter() - t0
+    findings["r0"] = classify_runs(sw0, P_ball, "near-compact start")
+    timings["r=0 cold"] = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    hot_kw = dict(restitution=0.0, lam=1e-4, spread=0.2, progress=prog, workers=workers, cycles=cyc_hot,
+                  transient_cycles=tr_hot)
+    sw_hot = [dynsys.layer_sweep(gam_re, n_grains=(10, 100), e=es, seeds=2, **hot_kw)]
+    if not q:
+        sw_hot.append(dynsys.layer_sweep(gam_re, n_grains=(1000,), e=(0.9,), seeds=1, **hot_kw))
+    findings["hot"] = [classify_runs(sw, P_ball_re, "hot start") for sw in sw_hot]
+    timings["r=0 hot"] = time.perf_counter() - t0
 
     # -- 2. a plate of the grains' material, r = e ------------------------------------------------
     t0 = time.perf_counter()
@@ -395,7 +417,7 @@ def main(argv=None):
     for e in es:
         sws_re.append(dynsys.layer_sweep(gam_re, n_grains=(1, 10, 100), e=(e,), seeds=2 if q else 3,
                                          cycles=cyc_re, transient_cycles=tr_re, restitution=e, **base))
-        if not q:
+        if not q and e == 0.9:
             sws_re.append(dynsys.layer_sweep(gam_re, n_grains=(1000,), e=(e,), seeds=1, cycles=cyc_re,
                                              transient_cycles=tr_re, restitution=e, **base))
     timings["r=e"] = time.perf_counter() - t0
@@ -462,17 +484,26 @@ def main(argv=None):
 
     # -- figures ----------------------------------------------------------------------------------
     FIG.mkdir(parents=True, exist_ok=True)
-    fig_energy(FIG / "layer_r0.png", "the paper's plate (r = 0): layer (markers) and ball (black)", gam, P_ball, E_ball,
-               es, [sw0], pd, well)
+    fig_energy(FIG / "layer_r0.png", "the paper's plate (r = 0), near-compact start: layer (markers) and ball (black)",
+               gam, P_ball, E_ball, es, [sw0], pd, well)
+    fig_energy(FIG / "layer_r0_hot.png", "the paper's plate (r = 0), hot start: layer (markers) and ball (black)",
+               gam_re, P_ball_re, E_ball_re, es, sw_hot, pd, well)
     fig_energy(FIG / "layer_re.png", "a plate of the grains' material (r = e): layer (markers) and the paper's "
                "ball (black)", gam_re, P_ball_re, E_ball_re, es, sws_re, pd, well)
     fig_pd_well(FIG / "layer_pd_well.png", [(sw_pd, ("#1f77b4", "#d62728")),
                                             (sw_pd0, ("#000000", "#9ecae1", "#fc9272"))],
                 [(sw_well, ("#1f77b4", "#d62728"))], pd, well, ball_pd_order, ball_well)
     fig_cooling(FIG / "layer_cooling.png", fc, dc)
+    if args.save:
+        os.makedirs(args.save, exist_ok=True)
+        named = {"r0_cold": sw0, "pd": sw_pd, "pd_r0": sw_pd0, "well": sw_well, "e_fixed_r": sw_e,
+                 **{f"r0_hot_{i}": sw for i, sw in enumerate(sw_hot)}, **{f"re_{i}": sw for i, sw in enumerate(sws_re)}}
+        for name, sw in named.items():
+            np.savez(os.path.join(args.save, f"{name}.npz"), gamma=sw.gamma, n_grains=sw.n_grains, e=sw.e,
+                     scalars=sw.scalars, **{f"series_{k}": v for k, v in sw.series.items()})
     elapsed = time.perf_counter() - t_start
     text = report(findings, fc, dc, pd, well, gam, gam_re, es, sws_re, E_ball_re, timings, elapsed, load0,
-                  os.getloadavg()[0], q, (cyc, tr, cyc_re, tr_re))
+                  os.getloadavg()[0], q, (cyc, tr, cyc_re, tr_re, cyc_hot, tr_hot))
     if q:
         print(text)
         return
@@ -488,35 +519,55 @@ def _f(x, p=4):
 
 
 def report(findings, fc, dc, pd, well, gam, gam_re, es, sws_re, E_ball_re, timings, elapsed, load0, load1, q, cyc):
+    """The findings as Markdown (``cyc``: cycles and transients of the three kinds of runs)."""
     L = []
     r0 = findings["r0"]
     L.append(f"*Generated by `studies/layer_vs_ball.py` in {elapsed / 60:.1f} min on the shared 2-core machine "
              f"(load average {load0:.1f} at the start, {load1:.1f} at the end); parts: "
              + ", ".join(f"{k} {v:.0f} s" for k, v in timings.items()) + ".*")
     L.append("")
-    L.append("### 1. The paper's plate (r = 0): the layer is the ball")
+    L.append("### 1. The paper's plate (r = 0)")
     L.append("")
-    L.append(f"{r0['runs']} runs (N ∈ {{{', '.join(str(int(n)) for n in r0['ns'])}}} × e ∈ {{0.5, 0.9, 0.95}} × {gam.size} Γ in "
-             f"[{gam[0]:g}, {gam[-1]:g}], {cyc[1]} transient + {cyc[0]} recorded cycles, start gap 10 µm, random "
-             f"start velocities 5 mm/s): statuses {', '.join(r0['status'])}.")
+    rows = r0["rows"]
+    cond = [x for x in rows if x["state"] == "condensed"]
+    L.append(f"**Near-compact start** ({len(rows)} runs: N ∈ {{{', '.join(str(int(n)) for n in r0['ns'])}}} × "
+             f"e ∈ {{0.5, 0.9, 0.95}} × {gam.size} Γ in [{gam[0]:g}, {gam[-1]:g}]; start gap 10 µm, random start "
+             f"velocities 5 mm/s; {cyc[1]} transient + {cyc[0]} recorded cycles; statuses {', '.join(r0['status'])}):")
     L.append("")
-    L.append(f"* P of the layer / P of the ball − 1: largest |·| = **{r0['max_rel_P']:.2g}** over all runs "
-             "(rounding): the column's power input is the ball's at every Γ, for every N and e.")
-    L.append(f"* E₀ of the layer: largest value **{r0['max_T']:.2g} J** per grain (rounding of zero). "
-             "The layer is cold: the energy the plate collision takes from the centre of mass is not turned "
-             "into random motion at all.")
-    L.append("* Hot starts (λ = 0.1 mm, start velocities 0.2 m/s, e = 0.9) condense too:")
+    L.append(f"* **{len(cond)} of {len(rows)} runs condensed** (T < {COLD:g} (g/ω)²): the column moves as one block, "
+             f"and its P is the ball's: largest |P/P_ball − 1| among them **{max(abs(x['P_rel']) for x in cond):.2g}**"
+             " (P averaged over whole periods of the layer's motion).")
+    other = [x for x in rows if x["state"] != "condensed"]
+    if other:
+        L.append(f"* The other {len(other)}:")
+        L.append("")
+        L.append("| Γ | N | e | state | T ((g/ω)²) | E₀ (J) | T trend (last/first quarter) | P/P_ball − 1 |")
+        L.append("|---|---|---|---|---|---|---|---|")
+        for x in other:
+            L.append(f"| {x['gamma']:g} | {x['n']} | {x['e']:g} | {x['state']} | {x['T']:.3g} | {x['T_J']:.3g} | "
+                     f"{_f(x['trend'], 3)} | {x['P_rel']:.2g} |")
     L.append("")
-    L.append("| N | Γ | T at the start ((g/ω)²) | cycles until T < 1e-20 (g/ω)² | \\|P/P_ball − 1\\| |")
-    L.append("|---|---|---|---|---|")
     for h in findings["hot"]:
-        L.append(f"| {h['n']} | {h['gamma']:g} | {_f(h['T_start'])} | {_f(h['cycles_to_condense'], 3)} | "
-                 f"{_f(h['P_rel'], 2)} |")
-    L.append("")
+        rows = h["rows"]
+        L.append(f"**Hot start** ({len(rows)} runs: N ∈ {{{', '.join(str(int(n)) for n in h['ns'])}}}, e ∈ "
+                 f"{{{', '.join(f'{e:g}' for e in h['es'])}}}, {h['gamma'].size} Γ; start gap 0.1 mm, random start "
+                 f"velocities 0.2 m/s; {cyc[5]} transient + {cyc[4]} recorded cycles): "
+                 + ", ".join(f"{sum(x['state'] == st for x in rows)} {st}" for st in ("condensed", "cooling", "warm"))
+                 + ".")
+        L.append("")
+        L.append("| N | e | Γ where the layer stays warm (E₀ in 10⁻¹² J; P/P_ball − 1) |")
+        L.append("|---|---|---|")
+        for n in h["ns"]:
+            for e in h["es"]:
+                w = [x for x in rows if x["n"] == n and x["e"] == e and x["state"] == "warm"]
+                cells = "; ".join(f"{x['gamma']:g} (s{x['seed']}): {x['T_J'] * 1e12:.3g}, {x['P_rel']:+.2f}" for x in w)
+                L.append(f"| {int(n)} | {e:g} | {cells or 'none'} |")
+        L.append("")
     L.append("### 2. A plate of the grains' material (r = e): a warm layer")
     L.append("")
     L.append(f"Γ ∈ {{{', '.join(f'{g:g}' for g in gam_re)}}}; {cyc[3]} transient + {cyc[2]} recorded cycles; "
-             "3 seeds for N ≤ 100 (mean ± standard deviation of the seeds), one for N = 1000.  P in 10⁻⁷ W and "
+             "3 seeds for N ≤ 100 (mean ± standard deviation of the seeds), N = 1000 with one seed and e = 0.9 "
+             "only (its runs cost most).  P in 10⁻⁷ W and "
              "E₀ in 10⁻¹² J per grain; the ball (r = 0) beside it.")
     L.append("")
     head = "| N | e | " + " | ".join(f"Γ={g:g}" for g in gam_re[::3]) + " |"
@@ -551,8 +602,8 @@ def report(findings, fc, dc, pd, well, gam, gam_re, es, sws_re, E_ball_re, timin
     slope = float(np.polyfit(np.log(xs), np.log(ys), 1)[0]) if len(xs) > 3 else math.nan
     corr = float(np.corrcoef(np.log(xs), np.log(ys))[0, 1]) if len(xs) > 3 else math.nan
     L.append(f"* E₀ rises with e (table): E₀(0.5) ≤ E₀(0.9) ≤ E₀(0.95) in "
-             f"{sum(1 for n in (10, 100, 1000) for i in range(gam_re.size) if _rises(findings['re'], n, i))} of "
-             f"{3 * gam_re.size} (N, Γ) cells.  With r = e the plate's restitution rises with e too; at a fixed "
+             f"{sum(1 for n in (10, 100) for i in range(gam_re.size) if _rises(findings['re'], n, i))} of "
+             f"{2 * gam_re.size} (N, Γ) cells.  With r = e the plate's restitution rises with e too; at a fixed "
              "plate (r = 0.9, N = 100, mean ± sd of seeds; E₀ in 10⁻¹² J, measured λ in µm):")
     ef = findings["e_fixed_r"]
     L.append("")

@@ -30,7 +30,8 @@ from dynsys._validate import ParameterError, check_gamma, check_nonnegative_int,
 from dynsys.explore.sweeps import _as_store, available_workers, map_tasks
 from dynsys.model.records import Status, summarize_array
 
-__all__ = ["DEFAULT_LAYER_CHUNK", "LAYER_SCALARS", "LAYER_SERIES", "LayerSweep", "layer_sweep", "alternation"]
+__all__ = ["DEFAULT_LAYER_CHUNK", "LAYER_SCALARS", "LAYER_SERIES", "LayerSweep", "layer_sweep", "alternation",
+           "trend"]
 
 DEFAULT_LAYER_CHUNK: int = 4
 """Runs per chunk (one task of the executor): a run of N = 1000 grains takes seconds, so
@@ -38,12 +39,13 @@ small chunks keep two cores busy and lose little to an interrupt."""
 
 LAYER_SCALARS: tuple[str, ...] = (
     "power_input", "power_dissipated_grains", "power_dissipated_plate", "power_input_W", "temperature",
-    "temperature_sem", "temperature_J", "period", "alternation", "mean_gap", "gap_cv", "collision_phase",
+    "temperature_sem", "temperature_J", "temperature_trend", "period", "alternation", "mean_gap", "gap_cv", "collision_phase",
     "collision_momentum", "n_collisions", "n_plate_impacts", "n_plate_collisions", "cycles", "elapsed_s",
     "status",
 )
 """Per-run numbers: powers per grain ((g/ω)²/rad; ``power_input_W`` in W), mean temperature
-per grain mass and its block standard error ((g/ω)²; ``temperature_J`` in J), the
+per grain mass and its block standard error ((g/ω)²; ``temperature_J`` in J), its trend
+(:func:`trend`: the last quarter of the record over the first; < 1 still cooling), the
 stroboscopic period (cycles, 0 = none), :func:`alternation`, time-averaged mean gap (g/ω²)
 and its coefficient of variation, the circular mean phase (rad) and mean momentum per grain
 (g/ω) of the layer's plate collisions, counts, recorded cycles, wall time (s), and the
@@ -64,6 +66,16 @@ def alternation(per_cycle: np.ndarray) -> float:
     return float(np.mean(np.abs(np.diff(x))) / np.mean(np.abs(x)))
 
 
+def trend(series: np.ndarray) -> float:
+    """Mean of the last quarter of a series over the mean of its first quarter (NaN if too short or 0)."""
+    x = np.asarray(series, dtype=float)
+    q = x.size // 4
+    if q < 1:
+        return math.nan
+    a, b = float(np.mean(x[:q])), float(np.mean(x[-q:]))
+    return b / a if a > 0 else (math.nan if b == 0 else math.inf)
+
+
 def _circular_mean(phases, weights) -> float:
     if phases.size == 0:
         return math.nan
@@ -78,7 +90,8 @@ def _reduce(res) -> tuple[np.ndarray, list[np.ndarray]]:
     row = {
         "power_input": res.power_input(), "power_dissipated_grains": pg, "power_dissipated_plate": pp,
         "power_input_W": res.power_input_W(), "temperature": res.temperature_mean(),
-        "temperature_sem": res.temperature_sem(), "temperature_J": res.temperature_J(), "period": res.period(),
+        "temperature_sem": res.temperature_sem(), "temperature_J": res.temperature_J(),
+        "temperature_trend": trend(res.temperature), "period": res.period(),
         "alternation": alternation(res.plate_momentum),
         "mean_gap": float(np.nanmean(res.mean_gap)) if np.any(np.isfinite(res.mean_gap)) else math.nan,
         "gap_cv": float(np.nanmean(res.gap_cv)) if np.any(np.isfinite(res.gap_cv)) else math.nan,

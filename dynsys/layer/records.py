@@ -281,10 +281,22 @@ class LayerResult:
 
     # -- derived numbers, dimensionless per grain -----------------------------------
     def _per_rad(self, per_cycle: np.ndarray) -> float:
-        return float(np.sum(per_cycle) / (_TWO_PI * per_cycle.size)) if per_cycle.size else math.nan
+        """Mean per rad of a per-cycle series over whole periods of the layer's motion.
+
+        A periodic layer (:meth:`period` p > 0) is averaged over the last whole number of
+        periods recorded (a window of 40 cycles of a period-3 motion would weigh one
+        impact in 40 twice: a 2.5 % error); otherwise over every recorded cycle.
+        """
+        if not per_cycle.size:
+            return math.nan
+        p = self.period()
+        if p > 1 and per_cycle.size >= p:
+            per_cycle = per_cycle[per_cycle.size % p:]
+        return float(np.sum(per_cycle) / (_TWO_PI * per_cycle.size))
 
     def power_input(self) -> float:
-        """Mean power input per grain, (g/ω)² per rad: the plate's work over the recorded cycles."""
+        """Mean power input per grain, (g/ω)² per rad: the plate's work over the recorded cycles
+        (whole periods of a periodic layer)."""
         return self._per_rad(self.plate_work)
 
     def power_dissipated(self) -> tuple[float, float]:
