@@ -82,6 +82,19 @@ def test_one_grain_power_is_the_balls(gamma):
     assert res.temperature_J() == 0.0  # one grain has no motion about its centre of mass
 
 
+def test_power_of_a_periodic_layer_is_averaged_over_whole_periods():
+    # at Γ = 7.7086 the ball's orbit is 3T:IS; 40 recorded cycles are 13 periods and one
+    # cycle, which would weigh one impact in 40 twice (P off by 2.5 %).  The record averages
+    # over the last 39 cycles: the ball's P to rounding.
+    g = 7.7086
+    rep = dynsys.energy_report(g)
+    res = simulate(g, n_grains=10, e=0.9, cycles=40, transient_cycles=40, lam=1e-5, spread=0.005)
+    assert rep.period == 3 and res.period() == 3
+    assert res.power_input_W() == pytest.approx(rep.power_W, rel=1e-12)
+    whole = res.plate_work[1:].sum() / (2 * math.pi * 39)
+    assert res.power_input() == pytest.approx(whole, rel=1e-14)
+
+
 # -----------------------------------------------------------------------------
 # e -> 0: the column moves as one completely inelastic body
 # -----------------------------------------------------------------------------
