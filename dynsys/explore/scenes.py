@@ -121,22 +121,21 @@ def _gammas(v):
     return None
 
 
-def _bands(v):
-    if not v:
-        return "must hold at least one band"
-    for x in v:
-        if isinstance(x, bool) or not isinstance(x, int) or x < 1:
-            return f"every band must be an integer >= 1 (got {x!r})"
-    return None
+def _positive_ints(what):
+    """Validator of a non-empty list of integers >= 1 (bands, numbers of grains)."""
+    def check(v):
+        if not v:
+            return f"must hold at least one {what}"
+        for x in v:
+            if isinstance(x, bool) or not isinstance(x, int) or x < 1:
+                return f"every {what} must be an integer >= 1 (got {x!r})"
+        return None
+
+    return check
 
 
-def _grain_counts(v):
-    if not v:
-        return "must hold at least one N"
-    for x in v:
-        if isinstance(x, bool) or not isinstance(x, int) or x < 1:
-            return f"every N must be an integer >= 1 (got {x!r})"
-    return None
+_bands = _positive_ints("band")
+_grain_counts = _positive_ints("N")
 
 
 def _restitutions_closed(v):
