@@ -65,6 +65,7 @@ __all__ = [
     "accumulation_time",
     "acceleration_range",
     "chatter_jump",
+    "chatter_bound",
     "follow_hops",
     "hops_core",
     "jump_core",
@@ -187,6 +188,13 @@ def jump_core(phase: float, w_plus: float, gamma: float, r: float, tol: float):
             return err <= tol, t0, err, lower, upper
         length = upper * (1.0 + 1e-12)
     return False, nan, nan, nan, nan
+
+
+chatter_bound = jump_core
+"""The vacuum rule as plain arithmetic, ``(accepted, T₀, error_bound, T_lo, T_hi)``: :func:`jump_core`
+with the vacuum bound (its default ``contact_acceleration``); the compiled layer loop
+(:mod:`dynsys.layer.column`) calls it under this name, so the column and the ball run
+the one definition of the rule."""
 
 
 @dataclasses.dataclass(frozen=True, slots=True)
