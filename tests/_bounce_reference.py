@@ -45,7 +45,7 @@ def step(gamma, r, phi, w_minus, s_max=None):
         raise RuntimeError("no landing within s_max")
     a = s[k - 1] if k > 0 else 1e-12
     f = lambda x: float(_gap(x, gamma, phi, w_plus))  # noqa: E731
-    sl = brentq(f, a, s[k], xtol=1e-16, rtol=4.5e-16, maxiter=200)
+    sl = brentq(f, a, s[k], xtol=1e-16, rtol=8.9e-16, maxiter=200)
     c1, s1 = math.cos(phi + sl), math.sin(phi + sl)
     w1 = w_plus - sl + gamma * (math.cos(phi) - c1)
     h_phi = gamma * (math.cos(phi) - sl * math.sin(phi) - c1)
@@ -57,23 +57,31 @@ def step(gamma, r, phi, w_minus, s_max=None):
     return phi + sl, w1, J
 
 
-def orbit(gamma, r, phi, w_minus, m, iters=30, tol=1e-14):
-    """Newton on the m-step map: (φ, w⁻, M) of the periodic orbit (phase mod 2π), or None."""
+def orbit(gamma, r, phi, w_minus, m, iters=30, tol=1e-12):
+    """Newton on the m-step map: (φ, w⁻, M) of the periodic orbit (phase mod 2π), or None.
+
+    Converged when the residual is below ``tol`` (rad; g/ω relative above 1 g/ω) and
+    stops decreasing: the rounding floor of an m-step composition grows with m.
+    """
     x = np.array([phi, w_minus], dtype=float)
+    best = None
     for _ in range(iters):
         p, w = x
         M = np.eye(2)
         for _ in range(m):
             p, w, J = step(gamma, r, p, w)
+            p %= TWO_PI  # the phase mod 2π: sin and cos of a reduced argument keep full precision
             M = J @ M
         dp = p - x[0]
         dp -= TWO_PI * round(dp / TWO_PI)
         F = np.array([dp, w - x[1]])
-        d = np.linalg.solve(M - np.eye(2), -F)
-        x = x + d
-        if max(abs(d[0]), abs(d[1]) / max(1.0, abs(x[1]))) < tol:
-            return x[0] % TWO_PI, x[1], M
-    return None
+        res = max(abs(F[0]), abs(F[1]) / max(1.0, abs(x[1])))
+        if best is not None and res >= best[0] and best[0] <= tol:
+            return best[1]
+        if best is None or res < best[0]:
+            best = (res, (x[0] % TWO_PI, x[1], M))
+        x = x + np.linalg.solve(M - np.eye(2), -F)
+    return best[1] if best is not None and best[0] <= tol else None
 
 
 def flip_gamma(r, m, bracket, guess):
@@ -91,4 +99,4 @@ def flip_gamma(r, m, bracket, guess):
         M = o[2]
         return 1.0 + np.trace(M) + np.linalg.det(M)
 
-    return brentq(g, bracket[0], bracket[1], xtol=1e-15, rtol=4.5e-16, maxiter=100)
+    return brentq(g, bracket[0], bracket[1], xtol=1e-15, rtol=8.9e-16, maxiter=100)

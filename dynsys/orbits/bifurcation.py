@@ -1178,7 +1178,13 @@ class CascadeTable:
 def _branch_summary(b) -> dict:
     """A followed branch in a cascade table's JSON: what it was, where it went, how it ended."""
     lo, hi = b.range
+    st = np.asarray(b.stable, dtype=bool)
+    cut = np.flatnonzero(np.diff(st.astype(np.int8))) + 1
+    edges = np.concatenate([[0], cut, [len(st)]]).astype(int)
+    unstable = [sorted((float(b.values[a]), float(b.values[e - 1]))) for a, e in zip(edges[:-1], edges[1:])
+                if len(st) and not st[a]]
     return {"signature": b.signature, "parameter": b.parameter, "range": [lo, hi], "points": len(b),
+            "unstable_points": int(np.count_nonzero(~st)), "unstable_ranges": unstable,
             "special_points": [{"kind": sp.kind, "parameter": sp.parameter, "precision": sp.precision}
                                for sp in b.special_points],
             "end": b.end, "status": b.status.value, "message": b.message}
@@ -1485,9 +1491,10 @@ def restitution_cascade(effects, n: int = 1, *, engine=None, max_period: int = 6
 
     1. the period-n bouncing orbit is solved by Newton (from its closed form, a guess only);
     2. its branch is continued down in Γ (pseudo-arclength,
-       :func:`dynsys.orbits.continuation.continue_orbit`) to its fold — the
-       saddle-node where it is born with an unstable partner — or to the nonsmooth
-       event that ends it (at small r a grazing), and up to its flip;
+       :func:`dynsys.orbits.continuation.continue_orbit`) through its fold — the
+       saddle-node where it is born with an unstable partner, whose branch is then
+       followed back up to the seed's Γ — or to the nonsmooth event that ends it (at
+       small r a grazing), and up to its flip;
     3. at each flip the period-doubled orbit is found (branch switching,
        :func:`dynsys.orbits.continuation.switch_at_flip`) and its branch continued
        up to its own flip, until the flip that creates ``max_period``·n or a branch
@@ -1525,8 +1532,8 @@ def restitution_cascade(effects, n: int = 1, *, engine=None, max_period: int = 6
     lo, hi = 1.0 + 1e-9, g0 + 3.0 * max(span, 0.5)
     settings = ContinuationParameters(ds=min(1e-3, 0.01 * span), ds_max=max(0.02 * span, 1e-6))
     left = lambda: None if deadline is None else max(deadline - _time.monotonic(), 1e-3)  # noqa: E731
-    down = continue_orbit(orb, "gamma", (lo, g0), direction="down", settings=settings, stop_at=("fold",),
-                          max_seconds=left())
+    # down through the fold onto the saddle branch (its unstable partner), back up to g0
+    down = continue_orbit(orb, "gamma", (lo, g0), direction="down", settings=settings, max_seconds=left())
     branches = [down]
     points = []
     sig = orb.signature

@@ -200,6 +200,9 @@ class Branch:
         Arclength step that reached each point (0 for the first).
     fold_test, flip_test : ndarray
         det(M - I) and det(M + I) at each point.
+    impact_phases, impact_velocities : ndarray
+        Every impact of the orbit at each point, shape (points, m) (rad, g/ω; column 0
+        is the first impact, ``phase`` and ``relative_velocity``).
     pattern : str
         The step pattern of every orbit of the branch.
     period : int
@@ -228,6 +231,8 @@ class Branch:
     step: np.ndarray
     fold_test: np.ndarray
     flip_test: np.ndarray
+    impact_phases: np.ndarray
+    impact_velocities: np.ndarray
     pattern: str
     period: int
     special_points: tuple
@@ -289,7 +294,8 @@ class Branch:
                        "multipliers": [[multiplier_json(z) for z in row] for row in self.multipliers],
                        "stable": self.stable.tolist(), "newton_iterations": self.newton_iterations.tolist(),
                        "step": self.step.tolist(), "fold_test": self.fold_test.tolist(),
-                       "flip_test": self.flip_test.tolist()},
+                       "flip_test": self.flip_test.tolist(), "impact_phases": self.impact_phases.tolist(),
+                       "impact_velocities": self.impact_velocities.tolist()},
             "special_points": [sp.to_dict() for sp in self.special_points],
             "status": self.status.value, "end": self.end, "message": self.message,
             "gamma": self.gamma, "effects": self.effects.to_dict(), "engine": self.engine,
@@ -310,9 +316,12 @@ class Branch:
              "multiplier_re": (("point", "k"), mult.real), "multiplier_im": (("point", "k"), mult.imag),
              "stable": ("point", self.stable), "newton_iterations": ("point", self.newton_iterations),
              "step": ("point", self.step), "fold_test": ("point", self.fold_test),
-             "flip_test": ("point", self.flip_test)},
+             "flip_test": ("point", self.flip_test),
+             "impact_phases": (("point", "impact"), self.impact_phases, {"units": "rad"}),
+             "impact_velocities": (("point", "impact"), self.impact_velocities, {"units": "g/ω"})},
             coords={self.parameter: ("point", self.values, {"units": _UNITS[self.parameter]}),
-                    "point": np.arange(len(self.values)), "k": [0, 1]})
+                    "point": np.arange(len(self.values)), "k": [0, 1],
+                    "impact": np.arange(self.impact_phases.shape[1] if self.impact_phases.ndim == 2 else 0)})
         import json
 
         ds.attrs.update(signature=self.signature, status=self.status.value, end=self.end, message=self.message,
@@ -622,6 +631,7 @@ class _Run:
         self.fam, self.params, self.lo, self.hi = fam, params, lo, hi
         self.deadline, self.stop_at = deadline, stop_at
         self.u, self.mult, self.stab, self.iters, self.steps, self.fold, self.flip = [], [], [], [], [], [], []
+        self.imp_ph, self.imp_w = [], []
         self.special = []
         self.end, self.message = "steps", ""
 
@@ -634,6 +644,9 @@ class _Run:
         self.steps.append(h)
         self.fold.append(fold)
         self.flip.append(flip)
+        # every impact of the orbit (the steps' ends: the last is the first again)
+        self.imp_ph.append(np.roll(np.asarray(ms.phase[: self.fam.m], dtype=float), 1))
+        self.imp_w.append(np.roll(np.asarray(ms.relative_velocity[: self.fam.m], dtype=float), 1))
 
 
 def _march(fam, u0, t0, direction, params, lo, hi, deadline, stop_at) -> _Run:
@@ -1194,7 +1207,8 @@ def _assemble(fam, runs, settings, orbit, parameter, elapsed) -> Branch:
     return Branch(parameter=parameter, values=U[:, 2], phase=U[:, 0], relative_velocity=U[:, 1],
                   multipliers=col("mult", complex).reshape(-1, 2), stable=col("stab", bool),
                   newton_iterations=col("iters", np.int64), step=col("steps"), fold_test=col("fold"),
-                  flip_test=col("flip"), pattern=fam.pattern, period=fam.period, special_points=tuple(special),
+                  flip_test=col("flip"), impact_phases=col("imp_ph").reshape(-1, fam.m),
+                  impact_velocities=col("imp_w").reshape(-1, fam.m), pattern=fam.pattern, period=fam.period, special_points=tuple(special),
                   status=status, end=end, message="; ".join(msgs), gamma=orbit.gamma, effects=orbit.effects,
                   engine=orbit.engine if isinstance(fam.engine_spec, str) else fam.engine_spec.name,
                   settings=settings, elapsed_s=elapsed)

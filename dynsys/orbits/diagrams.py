@@ -44,7 +44,8 @@ def diagram_start(gamma: float, r: float) -> tuple[float, float]:
     return float(res.impacts.phase[0]), float(res.impacts.v_rel[0])
 
 
-def attractor_diagram(params, gamma_r, start, *, transient: int = 300, keep: int = 120, engine=None) -> list:
+def attractor_diagram(params, gamma_r, start, *, transient: int = 300, keep: int = 120, engine=None,
+                      with_phases: bool = False) -> list:
     """The attractor along a path in (Γ, r), followed: ``[(param, w⁻ array, letters)]``.
 
     Parameters
@@ -61,11 +62,14 @@ def attractor_diagram(params, gamma_r, start, *, transient: int = 300, keep: int
         Steps dropped, then kept, per parameter.
     engine : str, optional
         Default: the kernel.
+    with_phases : bool, default False
+        Also return the kept impact phases (rad, in [0, 2π)) as a fourth item.
 
     Returns
     -------
-    list of (float, numpy.ndarray, str)
-        Kept landing velocities (g/ω) and step letters (``C`` marks chattering).
+    list of (float, numpy.ndarray, str) or (float, numpy.ndarray, str, numpy.ndarray)
+        Kept landing velocities (g/ω) and step letters (``C`` marks chattering)
+        (and phases).
     """
     from dynsys.orbits.returnmap import mapper
 
@@ -81,9 +85,10 @@ def attractor_diagram(params, gamma_r, start, *, transient: int = 300, keep: int
             mp = maps[r] = mapper(engine, None, Effects(restitution=r))
         ms = mp.steps(ph, w, gamma, transient + keep, jacobians=False)
         if not ms.ok or ms.n < transient + keep:
-            out.append((float(p), np.zeros(0), ""))
+            out.append((float(p), np.zeros(0), "") + ((np.zeros(0),) if with_phases else ()))
             ph, w = start
             continue
-        out.append((float(p), ms.relative_velocity[transient:].copy(), ms.kind[transient:]))
+        item = (float(p), ms.relative_velocity[transient:].copy(), ms.kind[transient:])
+        out.append(item + ((ms.phase[transient:].copy(),) if with_phases else ()))
         ph, w = ms.end
     return out

@@ -1,0 +1,227 @@
+"""Continuation of branches, loci in (Γ, r) and the chart (issue 17's acceptance).
+
+References are independent of the code under test: closed forms of the r > 0
+period-1 orbit (its fold nπ(1-r)/(1+r), its flip sqrt(K² + S²), its exact 2×2
+Jacobian), the r = 0 closed forms of the paper's ball, and a separate method —
+``tests/_bounce_reference.py``: its own flight, landing and hand-derived Jacobian,
+Newton at fixed Γ and brentq on det(M + I) — for the flips of the cascade.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+import dynsys
+from dynsys import Effects
+from dynsys._validate import ParameterError
+from dynsys.orbits import closed_forms as CF
+from dynsys.orbits.continuation import ContinuationParameters, continue_orbit
+from dynsys.orbits.loci import continue_locus
+from dynsys.orbits.returnmap import solve_orbit
+from tests import _bounce_reference as REF
+
+TWO_PI = 2.0 * math.pi
+
+
+def _period1(gamma, r):
+    """The stable period-1 bouncing orbit at (Γ, r), solved by Newton from a perturbed closed form."""
+    cf = CF.period_n_orbit(gamma, r, 1)
+    orb = solve_orbit(gamma, cf["phase"] + 0.01, 1, 1, relative_velocity=cf["w_minus"] * 1.01,
+                      effects=Effects(restitution=r))
+    assert orb.converged and orb.pattern == "I"
+    return orb
+
+
+@pytest.fixture(scope="module")
+def branch_r05():
+    return continue_orbit(_period1(1.2, 0.5), "gamma", (1.0, 2.0))
+
+
+def test_the_period1_branch_passes_its_fold_and_carries_the_flip(branch_r05):
+    r = 0.5
+    br = branch_r05
+    assert br.status == "completed" and br.end == "range"  # both ways to the range's end (through the fold)
+    (fold,) = br.of_kind("fold")
+    (flip,) = br.of_kind("flip")
+    # located by brentq on the arclength, to 1e-10 of the closed forms (oracles, not inputs)
+    assert abs(fold.parameter - math.pi * (1 - r) / (1 + r)) <= 1e-10 and fold.located
+    K, S = math.pi * (1 - r) / (1 + r), 2 * (1 + r * r) / (1 + r) ** 2
+    assert abs(flip.parameter - math.hypot(K, S)) <= 1e-10 and flip.located
+    # the fold joins the node/focus branch (stable) and the saddle branch (unstable): both at Γ = 1.3
+    orbs = br.at(1.3)
+    assert len(orbs) == 2
+    stab = sorted(o.stable for o in orbs)
+    assert stab == [False, True]
+    # the branch turns at the fold: Γ decreases to it and increases after it
+    i = int(np.argmin(br.values))
+    assert 0 < i < len(br) - 1 and abs(br.values[i] - fold.parameter) < 1e-2
+
+
+def test_the_saddle_multipliers_are_the_exact_jacobians(branch_r05):
+    # at Γ = 1.3 the saddle (sin φ < 0) has the Jacobian of the closed-form orbit: trace
+    # 1 + r² - Γ sin φ (1 + r)², det r² (docs/restitution.md); its multipliers to 1e-10,
+    # and the independent hand-derived Jacobian of tests/_bounce_reference agrees
+    r, g = 0.5, 1.3
+    saddle = next(o for o in branch_r05.at(g) if not o.stable)
+    cf = CF.period_n_orbit(g, r, 1, branch=-1)
+    assert abs(math.remainder(saddle.phases[0] - cf["phase"], TWO_PI)) <= 1e-11
+    tr, det = 1 + r * r - g * math.sin(cf["phase"]) * (1 + r) ** 2, r * r
+    exact = np.sort(np.roots([1.0, -tr, det]).real)
+    assert np.max(np.abs(np.sort(saddle.multipliers.real) - exact)) <= 1e-10
+    _, _, J = REF.step(g, r, cf["phase"], cf["w_minus"])
+    assert np.max(np.abs(np.sort(np.linalg.eigvals(J).real) - exact)) <= 1e-10
+
+
+@pytest.mark.parametrize("r", [0.3, 0.5, 0.8])
+def test_flips_to_period_64_against_the_independent_method(r):
+    table = dynsys.cascade(effects=Effects(restitution=r))
+    flips = [p for p in table.points if p.kind == "period-doubling"]
+    periods = [int(p.after.split("T")[0]) for p in flips]
+    assert periods == [2, 4, 8, 16, 32, 64]
+    ref = []
+    for k, p in enumerate(flips):
+        m = periods[k] // 2
+        gap = min(abs(p.gamma - q.gamma) for q in flips if q is not p)
+        half = min(1e-6, 0.25 * gap)  # a bracket that holds only this flip
+        g_ref = REF.flip_gamma(r, m, (p.gamma - half, p.gamma + half), (p.phase, p.relative_velocity))
+        assert abs(p.gamma - g_ref) <= 1e-9, (k, p.gamma, g_ref)
+        ref.append(g_ref)
+    # δ estimates from the located flips, against those of the reference flips: each flip is
+    # within 1e-9 and the smallest interval is ~1e-5 (r = 0.8) to ~6e-5, so 1e-3 bounds the difference
+    d_ref = [(ref[k + 1] - ref[k]) / (ref[k + 2] - ref[k + 1]) for k in range(len(ref) - 2)]
+    assert len(table.deltas) == len(d_ref)
+    assert np.max(np.abs(np.array(table.deltas) - d_ref)) <= 1e-3
+
+
+@pytest.fixture(scope="module")
+def seed_cascade():
+    return dynsys.cascade(effects=Effects(restitution=0.5), max_period=4)
+
+
+def _flip_of_period(table, period):
+    p = next(p for p in table.points if p.kind == "period-doubling" and p.before.startswith(f"{period}T"))
+    br = table.branches[p.branch]
+    return br, next(sp for sp in br.of_kind("flip") if abs(sp.parameter - p.gamma) < 1e-9)
+
+
+def test_the_flip_locus_of_the_period1_orbit_is_the_closed_form(seed_cascade):
+    br, sp = _flip_of_period(seed_cascade, 1)
+    L = continue_locus(br, sp, to=(0.01, 0.95))
+    assert L.kind == "flip" and L.status == "completed" and L.end == {"down": "range", "up": "range"}
+    assert L.r_range == (0.01, 0.95)
+    for r in np.linspace(0.01, 0.95, 50):
+        (g,) = L.at(float(r))
+        assert abs(g - CF.flip_gamma(float(r))) <= 1e-10, r
+    # every point has a multiplier -1 (the augmented system's own equation)
+    assert np.max(np.min(np.abs(L.multipliers + 1.0), axis=1)) <= 1e-8
+
+
+def test_the_second_flip_locus_agrees_with_one_parameter_locations(seed_cascade):
+    br, sp = _flip_of_period(seed_cascade, 2)
+    L = continue_locus(br, sp, to=(0.2, 0.9))
+    for r in (0.25, 0.4, 0.55, 0.7, 0.85):
+        one = dynsys.cascade(effects=Effects(restitution=r), max_period=4)
+        f = [p for p in one.points if p.kind == "period-doubling"][1]
+        (g,) = L.at(r)
+        assert abs(g - f.gamma) <= 1e-9, (r, g, f.gamma)
+
+
+def test_the_fold_locus_is_the_closed_form_and_ends_at_gamma_one(seed_cascade):
+    p = next(p for p in seed_cascade.points if p.kind == "saddle-node")
+    br = seed_cascade.branches[p.branch]
+    (sp,) = br.of_kind("fold")
+    L = continue_locus(br, sp, to=(0.1, 0.95))
+    # up in r the fold reaches Γ = 1 at (π - 1)/(π + 1) (the model needs Γ > 1): a stated end
+    assert L.end["up"] == "domain"
+    assert abs(L.r_range[1] - (math.pi - 1) / (math.pi + 1)) <= 1e-8
+    for r in (0.1, 0.2, 0.3, 0.45):
+        (g,) = L.at(r)
+        assert abs(g - CF.saddle_node_gamma(r)) <= 1e-10
+
+
+def test_the_r0_bands_points_lie_on_branches():
+    # bands 1-3 of the paper's ball: the loss of sticking sqrt((nπ)² + 1), the flip
+    # sqrt((nπ)² + 4), the onset of sticking and the grazing (closed forms) each found as a
+    # special point of a continued branch to 1e-10; unstable branches are listed
+    for n in (1, 2, 3):
+        table = dynsys.cascade(n)
+        sps = [sp for b in table.branches for sp in b.special_points if sp.kind != "range-end"]
+        for kind, g_cf in (("loss-of-sticking", CF.loss_of_sticking_gamma(n)), ("flip", CF.period_doubling_gamma(n)),
+                           ("onset-of-sticking", CF.onset_of_sticking_gamma(n)), ("grazing", CF.grazing_gamma(n))):
+            near = [sp for sp in sps if abs(sp.parameter - g_cf) <= 1e-10]
+            assert near, (n, kind, g_cf, sorted((sp.kind, sp.parameter) for sp in sps))
+        # the flight-locked orbit past its flip: unstable, on the branch, invisible to a scan from rest
+        locked = next(b for b in table.branches if b.signature == f"{n}T:I")
+        past = locked.values > CF.period_doubling_gamma(n) + 1e-6
+        assert past.any() and not locked.stable[past].any()
+        listed = [b for b in table.to_dict()["branches"] if b["signature"] == f"{n}T:I"]
+        assert listed and listed[0]["unstable_points"] > 0
+        lo_u, hi_u = listed[0]["unstable_ranges"][-1]
+        assert abs(lo_u - CF.period_doubling_gamma(n)) < 0.05 and hi_u > lo_u
+
+
+def test_branches_are_data(branch_r05):
+    d = json.loads(json.dumps(branch_r05.to_dict()))
+    assert d["signature"] == "1T:I" and d["parameter"] == "gamma"
+    assert len(d["points"]["values"]) == len(branch_r05)
+    assert {sp["kind"] for sp in d["special_points"]} >= {"fold", "flip"}
+    ds = branch_r05.to_xarray()
+    assert ds.sizes["point"] == len(branch_r05) and ds["gamma"].attrs["units"].startswith("dimensionless")
+    assert json.loads(ds.attrs["special_points"])[0]["kind"] in ("fold", "flip", "range-end")
+
+
+def test_every_continuation_loop_is_bounded_and_says_why():
+    orb = _period1(1.2, 0.5)
+    br = continue_orbit(orb, "gamma", (1.0, 2.0), settings=ContinuationParameters(max_steps=5))
+    assert br.end == "steps" and br.status == "partial" and "max_steps" in br.message
+    br = continue_orbit(orb, "gamma", (1.0, 2.0), max_seconds=1e-9)
+    assert br.end == "time" and br.status == "time-limit" or br.status == "time_limit"
+
+
+def test_bad_input_is_one_line_naming_the_argument():
+    orb = _period1(1.2, 0.5)
+    for call, name in ((lambda: continue_orbit(orb, "gama", (1, 2)), "parameter"),
+                       (lambda: continue_orbit(orb, "gamma", (2, 1)), "to"),
+                       (lambda: continue_orbit(orb, "gamma", (1.5, 2)), "to"),
+                       (lambda: continue_orbit("x", "gamma", (1, 2)), "orbit"),
+                       (lambda: ContinuationParameters(ds=-1), "ds"),
+                       (lambda: continue_locus(orb, None), "branch")):
+        with pytest.raises(ParameterError) as e:
+            call()
+        assert e.value.argument == name and "\n" not in str(e.value)
+
+
+def test_the_chart_small():
+    from dynsys.explore.chart import chart
+
+    ch = chart(restitution=(0.3, 0.7), max_period=2, boundary_points=3, workers=1)
+    assert ch.status == "completed"
+    kinds = sorted((L.kind, L.period) for L in ch.loci)
+    assert kinds == [("flip", 1), ("flip", 2), ("fold", 1)]
+    # the grazing/lower-end boundary at r = 0.3 and 0.5 is the fold (closed form as oracle)
+    for r, g, k in zip(ch.grazing["r"], ch.grazing["gamma"], ch.grazing["kind"]):
+        if r < 0.5:
+            assert k == "fold" and abs(g - CF.saddle_node_gamma(r)) <= 1e-10
+    # the chattering orbit's branch ends at each r, located
+    assert all(k != "not-found" for k in ch.chattering["kind"])
+    assert all(p <= 1e-10 for p in ch.chattering["precision"])
+    d = json.loads(json.dumps(ch.to_dict()))
+    assert len(d["loci"]) == 3 and d["units"]["r"]
+
+
+def test_cli_chart_json():
+    out = subprocess.run([sys.executable, "-m", "dynsys", "chart", "--restitution", "0.4", "0.6", "--max-period",
+                          "1", "--boundary-points", "2", "--workers", "1", "--json"],
+                         capture_output=True, text=True, timeout=600)
+    assert out.returncode == 0, out.stderr
+    d = json.loads(out.stdout)
+    assert {L["kind"] for L in d["loci"]} == {"fold", "flip"} and d["status"] == "completed"
+    bad = subprocess.run([sys.executable, "-m", "dynsys", "chart", "--restitution", "0.6", "0.4"],
+                         capture_output=True, text=True, timeout=120)
+    assert bad.returncode == 2 and "--restitution" in bad.stderr and len(bad.stderr.strip().splitlines()) == 1
