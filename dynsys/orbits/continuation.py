@@ -507,21 +507,19 @@ class _Corrector:
                            self.engine.chatter_tol, self.engine.max_chatter, fam.m, tol, max_iter, self.hop, *out, res)
         if code != CORRECT_CONVERGED:
             return None
-        u = res[0:3].copy()
-        m00, m01, m10, m11 = res[5:9]
-        col = (res[9], res[10])
-        ms = _Raw(out, fam.m, (m00, m01, m10, m11), col if self.which == 0 else (math.nan, math.nan),
-                  col if self.which == 1 else (math.nan, math.nan), res[11], pattern_of(out[4][:fam.m]))
-        F = np.array([res[3], res[4]])
-        J = np.array([[m00 - 1.0, m01, col[0]], [m10, m11 - 1.0, col[1]]])
-        return u, F, J, ms, int(it)
+        u0, u1, u2, f0, f1, m00, m01, m10, m11, c0, c1, cyc = res.tolist()
+        nan2 = (math.nan, math.nan)
+        ms = _Raw(out, fam.m, (m00, m01, m10, m11), (c0, c1) if self.which == 0 else nan2,
+                  (c0, c1) if self.which == 1 else nan2, cyc, pattern_of(out[4][:fam.m]))
+        J = np.array(((m00 - 1.0, m01, c0), (m10, m11 - 1.0, c1)))
+        return np.array((u0, u1, u2)), np.array((f0, f1)), J, ms, int(it)
 
 
 class _Raw:
     """What the continuation reads of an m-step composition (copies of the family's reused arrays)."""
 
     __slots__ = ("phase", "relative_velocity", "cycles", "flight_time", "kind", "total_cycles", "monodromy",
-                 "gamma_derivative", "r_derivative", "n", "ok")
+                 "gamma_derivative", "r_derivative", "n", "ok", "_pd")
 
     def __init__(self, out, m, mono, pcol, rcol, cyc, kind):
         self.phase = out[0][:m].copy()
@@ -535,6 +533,7 @@ class _Raw:
         self.r_derivative = np.array(rcol)
         self.n = m
         self.ok = True
+        self._pd = None
 
     @property
     def end(self):
@@ -614,14 +613,23 @@ def _correct(fam, u_pred, t, tol, max_iter):
 
 
 def _point_data(J, ms):
-    """(multipliers, fold test det(M - I), flip test det(M + I), det M, complex?)."""
+    """(multipliers, fold test det(M - I), flip test det(M + I), det M, complex?), kept on ``ms``."""
+    hit = getattr(ms, "_pd", None)
+    if hit is not None:
+        return hit
     from dynsys.orbits.returnmap import multipliers_of
 
     M = ms.monodromy
     mult = multipliers_of(M)
-    tr = M[0, 0] + M[1, 1]
-    det = M[0, 0] * M[1, 1] - M[0, 1] * M[1, 0]
-    return mult, 1.0 - tr + det, 1.0 + tr + det, det, np.iscomplexobj(mult)
+    a, b, c, d = float(M[0, 0]), float(M[0, 1]), float(M[1, 0]), float(M[1, 1])
+    tr = a + d
+    det = a * d - b * c
+    out = (mult, 1.0 - tr + det, 1.0 + tr + det, det, np.iscomplexobj(mult))
+    try:
+        ms._pd = out
+    except (AttributeError, TypeError, dataclasses.FrozenInstanceError):
+        pass
+    return out
 
 
 class _Run:
@@ -636,17 +644,18 @@ class _Run:
         self.end, self.message = "steps", ""
 
     def add(self, u, J, ms, it, h):
-        mult, fold, flip, _, _ = _point_data(J, ms)
+        self.last = pd = _point_data(J, ms)
+        mult, fold, flip, _, _ = pd
         self.u.append(np.array(u))
         self.mult.append(np.asarray(mult, dtype=complex))
-        self.stab.append(bool(np.max(np.abs(mult)) < 1.0))
+        self.stab.append(bool(max(abs(complex(z)) for z in mult) < 1.0))
         self.iters.append(it)
         self.steps.append(h)
         self.fold.append(fold)
         self.flip.append(flip)
-        # every impact of the orbit (the steps' ends: the last is the first again)
-        self.imp_ph.append(np.roll(np.asarray(ms.phase[: self.fam.m], dtype=float), 1))
-        self.imp_w.append(np.roll(np.asarray(ms.relative_velocity[: self.fam.m], dtype=float), 1))
+        # every impact of the orbit: the steps' ends (rolled at assembly: the last is the first)
+        self.imp_ph.append(ms.phase[: self.fam.m])
+        self.imp_w.append(ms.relative_velocity[: self.fam.m])
 
 
 def _march(fam, u0, t0, direction, params, lo, hi, deadline, stop_at) -> _Run:
@@ -738,8 +747,12 @@ def _march(fam, u0, t0, direction, params, lo, hi, deadline, stop_at) -> _Run:
 
 def _continuous(prev_ms, ms, h) -> bool:
     """No flight of the orbit jumps between two branch points (a landing appeared or vanished)."""
-    jump = np.max(np.abs(np.asarray(ms.flight_time) - np.asarray(prev_ms.flight_time)))
-    return bool(jump <= max(0.05, 50.0 * h))
+    a, b = ms.flight_time, prev_ms.flight_time
+    if len(a) <= 8:
+        jump = max(abs(float(x) - float(y)) for x, y in zip(a, b))
+    else:
+        jump = float(np.max(np.abs(np.asarray(a) - np.asarray(b))))
+    return jump <= max(0.05, 50.0 * h)
 
 
 def _range_point(run, c):
@@ -852,6 +865,9 @@ def _near_doubled(fam, u, tol) -> bool:
 
 def _point_data_at(run):
     """The last point's (multipliers, fold test, flip test, det M, complex?)."""
+    last = getattr(run, "last", None)
+    if last is not None:
+        return last
     i = len(run.u) - 1
     mult = run.mult[i]
     cplx = bool(np.any(np.abs(mult.imag) > 0.0))
@@ -1207,8 +1223,8 @@ def _assemble(fam, runs, settings, orbit, parameter, elapsed) -> Branch:
     return Branch(parameter=parameter, values=U[:, 2], phase=U[:, 0], relative_velocity=U[:, 1],
                   multipliers=col("mult", complex).reshape(-1, 2), stable=col("stab", bool),
                   newton_iterations=col("iters", np.int64), step=col("steps"), fold_test=col("fold"),
-                  flip_test=col("flip"), impact_phases=col("imp_ph").reshape(-1, fam.m),
-                  impact_velocities=col("imp_w").reshape(-1, fam.m), pattern=fam.pattern, period=fam.period, special_points=tuple(special),
+                  flip_test=col("flip"), impact_phases=np.roll(col("imp_ph").reshape(-1, fam.m), 1, axis=1),
+                  impact_velocities=np.roll(col("imp_w").reshape(-1, fam.m), 1, axis=1), pattern=fam.pattern, period=fam.period, special_points=tuple(special),
                   status=status, end=end, message="; ".join(msgs), gamma=orbit.gamma, effects=orbit.effects,
                   engine=orbit.engine if isinstance(fam.engine_spec, str) else fam.engine_spec.name,
                   settings=settings, elapsed_s=elapsed)

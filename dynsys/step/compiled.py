@@ -259,11 +259,12 @@ def kernels(work: int = 0) -> _Kernels:
     if hit is not None:
         return hit
     policy = jit_policy()
-    if policy == "never" or not available():
-        _PY_WORK[0] += work
-        return _PYTHON
-    if policy == "auto" and work < JIT_WORK_THRESHOLD and _PY_WORK[0] < JIT_WORK_THRESHOLD:
+    # the work test first: a small job never pays numba's import (~0.3 s) to learn it is there
+    if policy == "never" or (policy == "auto" and work < JIT_WORK_THRESHOLD and _PY_WORK[0] < JIT_WORK_THRESHOLD):
         _PY_WORK[0] += max(work, 1)
+        return _PYTHON
+    if not available():
+        _PY_WORK[0] += work
         return _PYTHON
     compile_entries()
     return _KERNEL["entries"]

@@ -819,6 +819,8 @@ _LETTER_CODES = None
 
 def pattern_of(kinds) -> str:
     """Letters of a sequence of kind codes (``"ISC"``, ``"c"`` for a hop)."""
+    if len(kinds) <= 4:  # short patterns (most orbits): indexing a string beats the array round trip
+        return "".join([KIND_LETTERS[int(k)] for k in kinds])
     import numpy as np
 
     global _LETTER_CODES
