@@ -50,7 +50,7 @@ from dynsys.layer.lammps import _library, script
 from dynsys.layer.lammps.spec import LayerSpec
 from dynsys.model.records import Status
 
-__all__ = ["run_layer", "LammpsRun", "LAUNCHERS", "DEFAULT_CYCLES", "DEFAULT_TRANSIENT", "SAMPLES_PER_CYCLE",
+__all__ = ["run_layer", "LammpsRun", "clean_partial", "LAUNCHERS", "DEFAULT_CYCLES", "DEFAULT_TRANSIENT", "SAMPLES_PER_CYCLE",
            "CHECKPOINT_EVERY", "SETTLE_S", "STOP_TIMEOUT_S", "SETTLED_KE_PER_GRAIN"]
 
 LAUNCHERS = ("auto", "module", "mpiexec")
@@ -279,7 +279,8 @@ def _run_mpiexec(cmds: list[str], cwd: str, name: str, ranks: int, deadline: flo
         os.replace(os.path.join(cwd, f"{name}.log.part"), os.path.join(cwd, f"{name}.log"))
 
 
-def _clean_parts(folder: str) -> None:
+def clean_partial(folder: str) -> None:
+    """Remove the ``.part`` outputs of an unfinished segment (and dynsys temporaries) from ``folder``."""
     for p in glob.glob(os.path.join(folder, "*.part")):
         with contextlib.suppress(OSError):
             os.remove(p)
@@ -399,7 +400,7 @@ def run_layer(
                                      "remove the folder to start again")
         elif not own_tmp and os.listdir(folder) and set(os.listdir(folder)) - {os.path.basename(lock.path)}:
             raise ParameterError("work_dir", folder, "exists, is not empty and holds no LAMMPS run manifest")
-        _clean_parts(folder)
+        clean_partial(folder)
         atomic_write_text(man_path, json.dumps({"key": key, "status": "running", "plan": plan,
                                                 "spec": spec.to_dict(), "drive": drive.to_dict()}, indent=1))
         status, message = Status.COMPLETED, ""
@@ -447,7 +448,7 @@ def run_layer(
         except _LammpsError as exc:
             status, message = Status.FAILED, str(exc)
         except KeyboardInterrupt as exc:
-            _clean_parts(folder)
+            clean_partial(folder)
             note = ("LAMMPS run interrupted: no rank left running, partial files removed; "
                     + ("nothing kept (pass work_dir= to make it resumable)" if own_tmp else
                        f"complete segments kept in {folder}; resume with resume=True"))
@@ -458,7 +459,7 @@ def run_layer(
         finally:
             if bar is not None:
                 bar.close()
-        _clean_parts(folder)
+        clean_partial(folder)
         res = _collect(folder, spec, drive, segs, plan, status, message, spc, sps, segments_run, n_resumed,
                        _time.monotonic() - t0, version, launcher)
         with contextlib.suppress(Exception):

@@ -39,7 +39,7 @@ PROFILE_BIN_D: float = 0.5
 PROFILE_BINS: int = 120
 """Bins of the temperature profile (60 diameters above the plate; grains above are left out)."""
 
-SETTLE_VISCOUS_PER_S: float = 50.0
+SETTLE_VISCOUS_PER_S: float = 20.0
 """Viscous damping rate of the settling stage, 1/s (removed before the drive)."""
 
 
@@ -85,12 +85,17 @@ def _common(spec: LayerSpec, dt: float, g: float) -> list[str]:
     ]
 
 
+def _insert_height(spec: LayerSpec) -> float:
+    # insertion region at a packing fraction of 0.25 (random sequential insertion reaches ~0.38)
+    d, L, n = spec.diameter_m, spec.box_m, spec.n_grains
+    return max(2.0 * d, n * math.pi / 6.0 * d**3 / (0.25 * L * L))
+
+
 def box_top(spec: LayerSpec, amplitude: float, gamma: float) -> float:
     """Height of the box's lid, m: the settled layer's insertion height, the plate's stroke 2A and the
     rise 4.5 Γ A of a grain launched at 3Aω (more than a plate collision can give), plus 10 d."""
-    d, L, n = spec.diameter_m, spec.box_m, spec.n_grains
-    height = max(2.0 * d, n * math.pi / 6.0 * d**3 / (0.2 * L * L))
-    return d + height + 2.0 * amplitude + 4.5 * gamma * amplitude + 10.0 * d
+    d = spec.diameter_m
+    return d + _insert_height(spec) + 2.0 * amplitude + 4.5 * gamma * amplitude + 10.0 * d
 
 
 def settle_commands(spec: LayerSpec, *, dt: float, g: float, settle_steps: int, restart: str, ranks: int,
@@ -98,8 +103,7 @@ def settle_commands(spec: LayerSpec, *, dt: float, g: float, settle_steps: int, 
     """Create N spheres at random non-overlapping places above the plate at rest, let them settle
     (viscous damping for the first 3/4 of ``settle_steps``), reset the clock, write ``restart``."""
     d, L, n = spec.diameter_m, spec.box_m, spec.n_grains
-    # insertion region: a packing fraction of 0.2 (random sequential insertion reaches ~0.38)
-    height = max(2.0 * d, n * math.pi / 6.0 * d**3 / (0.2 * L * L))
+    height = _insert_height(spec)
     cmds = header(spec, dt, ranks) + [
         f"region box block 0 {_f(L)} 0 {_f(L)} {_f(-d)} {_f(top)}",
         "create_box 1 box",

@@ -1,0 +1,234 @@
+"""What a LAMMPS run of the layer measures, from its sampled series (SI units).
+
+* **Energy** E = translational + rotational kinetic energy + N m g z_cm (J; the
+  elastic energy of the contacts is not included: LAMMPS tallies none for granular
+  contacts; it is bounded in ``docs/layer-3d.md``).
+* **Energy balance per period** (:func:`energy_balance`): the plate's work
+  W = ∫ F_z u dt (F_z the z-force of the plate on the grains from ``fix wall/gran``'s
+  ``contacts`` array, u the plate velocity, summed every step), the dissipation
+  D = W − ∫ P_nc dt, where P_nc is the power of all non-gravitational forces and torques on
+  the grains (summed every step): the part of the plate's work the contacts do not pass on;
+  and ΔE from the state at the period's ends.  The residual W − D − ΔE tests the step's
+  work-energy consistency, the wall force and velocity (LAMMPS' own wiggle, A(1 − cos ωt'))
+  and that no energy (rotation, height) is left out.  D splits into the plate contacts'
+  share ∫ (F_z u − Σ f_wall·v) dt and the grains' share (the rest).
+* **Plate collisions of the layer** (:func:`plate_collisions`): episodes in which some
+  grain touches the plate, their onset (to a sample window; refined to the exact contact
+  instant for one sphere, whose flight between samples is an exact parabola), their end, the
+  momentum the plate gives (∫ F_z dt) and the centre of mass' velocity relative to the plate
+  before the onset.
+* **Centre-of-mass period** (:func:`com_period`): the smallest p <= :data:`MAX_PERIOD`
+  periods for which the stroboscopic centre-of-mass height repeats to
+  :data:`PERIOD_TOL` of its excursion.
+* **Granular temperature** per grain T = Σ ½m|v − V|²/N (V the centre-of-mass
+  velocity), its time average E₀ and its height profile (:attr:`LammpsRun.profile`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+
+from dynsys.layer.lammps.runner import LammpsRun
+
+__all__ = ["energy", "energy_balance", "EnergyBalance", "plate_collisions", "PlateCollisions", "com_period",
+           "summary", "MAX_PERIOD", "PERIOD_TOL", "CONTACT_FORCE_TOL"]
+
+MAX_PERIOD: int = 8
+"""Longest centre-of-mass period looked for, plate periods."""
+PERIOD_TOL: float = 0.05
+"""Repeat tolerance of the stroboscopic centre-of-mass height, relative to its excursion over the run."""
+CONTACT_FORCE_TOL: float = 0.0
+"""A sample window counts as a plate contact when its mean number of grains touching exceeds this."""
+
+
+def energy(run: LammpsRun) -> np.ndarray:
+    """Mechanical energy of the grains at each sample, J (kinetic + rotational + N m g z_cm)."""
+    M = run.spec.n_grains * run.spec.mass_kg
+    return run.ke + run.rke + M * run.drive.g * run.com_z
+
+
+@dataclasses.dataclass(frozen=True)
+class EnergyBalance:
+    """Per measured period (arrays, J): plate work ``work_in``, dissipation ``dissipated`` (its
+    plate-contact share ``dissipated_plate``), energy change ``delta_e``, and
+    ``residual`` = W − D − ΔE; ``relative`` = |residual| / W."""
+
+    work_in: np.ndarray
+    dissipated: np.ndarray
+    dissipated_plate: np.ndarray
+    delta_e: np.ndarray
+    residual: np.ndarray
+
+    @property
+    def relative(self) -> np.ndarray:
+        with np.errstate(divide="ignore", invalid="ignore"):
+            return np.abs(self.residual) / np.abs(self.work_in)
+
+
+def _cycle_index(run: LammpsRun):
+    spc = run.samples_per_cycle
+    n_cyc = (run.time.size - 1) // spc
+    return spc, n_cyc
+
+
+def energy_balance(run: LammpsRun, *, measured_only: bool = True) -> EnergyBalance:
+    """The energy balance of every plate period (see the module docstring)."""
+    spc, n_cyc = _cycle_index(run)
+    w = run.dt * (run.steps_per_cycle // spc)  # seconds per window
+    E = energy(run)
+    first = run.transient if measured_only else 0
+    W, D, Dp, dE = [], [], [], []
+    for k in range(first, n_cyc):
+        a, b = k * spc, (k + 1) * spc
+        win = slice(a, b)  # window j ends at sample j + 1
+        wk = float(np.sum(run.p_in[win]) * w)
+        nc = float(np.sum(run.p_nc[win]) * w)
+        pw = float(np.sum(run.p_wall[win]) * w)
+        W.append(wk)
+        D.append(wk - nc)
+        Dp.append(wk - pw)
+        dE.append(float(E[b] - E[a]))
+    W, D, Dp, dE = (np.array(x) for x in (W, D, Dp, dE))
+    return EnergyBalance(work_in=W, dissipated=D, dissipated_plate=Dp, delta_e=dE, residual=W - D - dE)
+
+
+@dataclasses.dataclass(frozen=True)
+class PlateCollisions:
+    """The layer's plate collisions (arrays, one entry per collision).
+
+    ``onset``, ``end``: s since the drive began; ``phase``: plate phase τ = ωt − π/2 of the
+    onset, mod 2π (dynsys' convention, plate A sin τ); ``impulse``: ∫ F_z dt over the
+    episode per grain, N s; ``v_rel``: centre-of-mass velocity minus plate velocity just
+    before the onset, m/s; ``flight``: s of free flight before the onset (NaN for the first).
+    """
+
+    onset: np.ndarray
+    end: np.ndarray
+    phase: np.ndarray
+    impulse: np.ndarray
+    v_rel: np.ndarray
+    flight: np.ndarray
+
+
+def _plate(run: LammpsRun, t):
+    A, w = run.drive.amplitude_m, run.drive.omega
+    return A * (1.0 - np.cos(w * t)), A * w * np.sin(w * t)
+
+
+def _refine(run: LammpsRun, i: int, forward: bool) -> float:
+    """One sphere: the exact instant between samples i and i±1 where the free parabola through
+    sample i meets the plate (bisection, 80 halvings)."""
+    R, g = run.spec.radius_m, run.drive.g
+    t0, z0, v0 = run.time[i], run.com_z[i], run.com_vz[i]
+    t1 = run.time[i + 1] if forward else run.time[i - 1]
+
+    def gap(t):
+        s = t - t0
+        return z0 + v0 * s - 0.5 * g * s * s - R - _plate(run, t)[0]
+
+    lo, hi = (t0, t1) if forward else (t1, t0)
+    glo, ghi = gap(lo), gap(hi)
+    if glo * ghi > 0:
+        return t1
+    for _ in range(80):  # bounded bisection
+        mid = 0.5 * (lo + hi)
+        gm = gap(mid)
+        if (gm > 0) == (glo > 0):
+            lo, glo = mid, gm
+        else:
+            hi = mid
+    return 0.5 * (lo + hi)
+
+
+def plate_collisions(run: LammpsRun) -> PlateCollisions:
+    """Contact episodes of the layer with the plate (see :class:`PlateCollisions`)."""
+    c = run.contacts_mean > CONTACT_FORCE_TOL  # window j spans samples j .. j+1
+    w = run.dt * (run.steps_per_cycle // run.samples_per_cycle)
+    N = run.spec.n_grains
+    on = np.flatnonzero(c & ~np.r_[True, c[:-1]])  # a free window before (the settled start is no collision)
+    onset, end, imp, vrel, flight = [], [], [], [], []
+    for j in on:
+        k = j
+        while k + 1 < c.size and c[k + 1]:  # bounded by the run
+            k += 1
+        if k + 1 >= c.size:
+            break  # the run ended in contact
+        if N == 1:
+            t_on = _refine(run, j, True) if run.wall_contacts[j] == 0 else run.time[j]
+            t_off = _refine(run, k + 1, False) if run.wall_contacts[k + 1] == 0 else run.time[k + 1]
+        else:
+            t_on, t_off = run.time[j], run.time[k + 1]
+        s = t_on - run.time[j]
+        v_cm = run.com_vz[j] - run.drive.g * s
+        vrel.append(v_cm - _plate(run, t_on)[1])
+        onset.append(t_on)
+        end.append(t_off)
+        imp.append(float(np.sum(run.f_wall_mean[j:k + 1]) * w) / N)
+    onset, end = np.array(onset), np.array(end)
+    flight = np.r_[np.nan, onset[1:] - end[:-1]] if onset.size else np.zeros(0)
+    phase = np.mod(run.drive.omega * onset - 0.5 * math.pi, 2.0 * math.pi)
+    return PlateCollisions(onset=onset, end=end, phase=phase, impulse=np.array(imp), v_rel=np.array(vrel),
+                           flight=flight)
+
+
+def com_period(run: LammpsRun) -> tuple[int, float]:
+    """(p, residual): smallest period p <= :data:`MAX_PERIOD` (plate periods) of the stroboscopic
+    centre-of-mass height over the measured periods, and its repeat residual relative to the
+    excursion; p = 0 when none repeats to :data:`PERIOD_TOL` (or too few periods were measured)."""
+    spc, n_cyc = _cycle_index(run)
+    strobe = run.com_z[run.transient * spc:n_cyc * spc + 1:spc]
+    meas = run.com_z[run.transient * spc:]
+    scale = float(np.ptp(meas)) if meas.size else 0.0
+    best = (0, math.inf)
+    for p in range(1, MAX_PERIOD + 1):
+        if strobe.size < 2 * p + 1 or scale == 0.0:
+            break
+        r = float(np.max(np.abs(strobe[p:] - strobe[:-p]))) / scale
+        if r < best[1]:
+            best = (p, r) if r <= PERIOD_TOL else (0, r) if best[0] == 0 else best
+        if r <= PERIOD_TOL:
+            return p, r
+    return 0, best[1]
+
+
+def summary(run: LammpsRun) -> dict:
+    """The run's measurements per grain over the measured periods (SI), as a JSON-ready dict.
+
+    ``power_W``: plate work per grain per second; ``dissipated_W`` (and ``dissipated_plate_W``);
+    ``temperature_J``: time average of Σ ½m|v − V|²/N (the layer's E₀), ``temperature_z_J`` its
+    vertical part; ``balance_max_rel``: the worst period's |W − D − ΔE|/W; ``com_period``:
+    see :func:`com_period`; ``collisions_per_period``; ``flight_fraction``: time with no grain
+    on the plate; plus the standard errors over the measured periods (``*_sem``).
+    """
+    N = run.spec.n_grains
+    T = run.drive.period_s
+    bal = energy_balance(run)
+    spc = run.samples_per_cycle
+    m = run.measured
+    temp = run.temp[m] / N
+    n_cyc = bal.work_in.size
+    tc = [float(np.mean(run.temp[k * spc:(k + 1) * spc + 1])) / N for k in range(run.transient, run.transient + n_cyc)]
+    sem = lambda x: float(np.std(x, ddof=1) / math.sqrt(len(x))) if len(x) > 1 else math.nan  # noqa: E731
+    col = plate_collisions(run)
+    t_meas = run.transient * T
+    per = com_period(run)
+    win_m = run.window_time > t_meas + 0.5 * run.dt
+    return {
+        "power_W": float(np.mean(bal.work_in)) / (N * T) if n_cyc else math.nan,
+        "power_W_sem": sem(bal.work_in / (N * T)),
+        "dissipated_W": float(np.mean(bal.dissipated)) / (N * T) if n_cyc else math.nan,
+        "dissipated_plate_W": float(np.mean(bal.dissipated_plate)) / (N * T) if n_cyc else math.nan,
+        "temperature_J": float(np.mean(temp)) if temp.size else math.nan,
+        "temperature_J_sem": sem(tc),
+        "temperature_z_J": float(np.mean(run.temp_z[m])) / N if temp.size else math.nan,
+        "balance_max_rel": float(np.max(bal.relative)) if n_cyc else math.nan,
+        "com_period": per[0],
+        "com_period_residual": per[1],
+        "collisions_per_period": float(np.count_nonzero(col.onset >= t_meas)) / max(1, run.cycles),
+        "collision_phases": col.phase[col.onset >= t_meas].tolist(),
+        "flight_fraction": float(np.mean(run.contacts_mean[win_m] <= CONTACT_FORCE_TOL)) if win_m.any() else math.nan,
+        "cycles_measured": n_cyc,
+    }
