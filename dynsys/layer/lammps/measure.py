@@ -101,8 +101,9 @@ class PlateCollisions:
 
     ``onset``, ``end``: s since the drive began; ``phase``: plate phase τ = ωt − π/2 of the
     onset, mod 2π (dynsys' convention, plate A sin τ); ``impulse``: ∫ F_z dt over the
-    episode per grain, N s; ``v_rel``: centre-of-mass velocity minus plate velocity just
-    before the onset, m/s; ``flight``: s of free flight before the onset (NaN for the first).
+    episode per grain, N s; ``v_rel``, ``v_rel_after``: centre-of-mass velocity minus plate
+    velocity just before the onset and just after the end, m/s; ``flight``: s of free flight
+    before the onset (NaN for the first).
     """
 
     onset: np.ndarray
@@ -111,6 +112,7 @@ class PlateCollisions:
     impulse: np.ndarray
     v_rel: np.ndarray
     flight: np.ndarray
+    v_rel_after: np.ndarray
 
 
 def _plate(run: LammpsRun, t):
@@ -149,7 +151,7 @@ def plate_collisions(run: LammpsRun) -> PlateCollisions:
     w = run.dt * (run.steps_per_cycle // run.samples_per_cycle)
     N = run.spec.n_grains
     on = np.flatnonzero(c & ~np.r_[True, c[:-1]])  # a free window before (the settled start is no collision)
-    onset, end, imp, vrel, flight = [], [], [], [], []
+    onset, end, imp, vrel, vafter = [], [], [], [], []
     for j in on:
         k = j
         while k + 1 < c.size and c[k + 1]:  # bounded by the run
@@ -164,6 +166,8 @@ def plate_collisions(run: LammpsRun) -> PlateCollisions:
         s = t_on - run.time[j]
         v_cm = run.com_vz[j] - run.drive.g * s
         vrel.append(v_cm - _plate(run, t_on)[1])
+        v_end = run.com_vz[k + 1] + run.drive.g * (run.time[k + 1] - t_off)
+        vafter.append(v_end - _plate(run, t_off)[1])
         onset.append(t_on)
         end.append(t_off)
         imp.append(float(np.sum(run.f_wall_mean[j:k + 1]) * w) / N)
@@ -171,7 +175,7 @@ def plate_collisions(run: LammpsRun) -> PlateCollisions:
     flight = np.r_[np.nan, onset[1:] - end[:-1]] if onset.size else np.zeros(0)
     phase = np.mod(run.drive.omega * onset - 0.5 * math.pi, 2.0 * math.pi)
     return PlateCollisions(onset=onset, end=end, phase=phase, impulse=np.array(imp), v_rel=np.array(vrel),
-                           flight=flight)
+                           flight=flight, v_rel_after=np.array(vafter))
 
 
 def com_period(run: LammpsRun) -> tuple[int, float]:

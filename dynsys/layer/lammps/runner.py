@@ -434,7 +434,7 @@ def run_layer(
                     steps=n * spc, steps_per_sample=sps, steps_per_chunk=chunk, restart_in=prev,
                     restart_out=f"{name}.restart.part", power_file=f"{name}.power.part",
                     state_file=f"{name}.state.part", profile_file=f"{name}.profile.part" if measured else None,
-                    steps_per_cycle=spc, ranks=ranks)
+                    steps_per_cycle=spc, ranks=ranks, top=script.box_top(spec, drive.amplitude_m, drive.gamma))
                 run_seg(cmds, name)
                 for ext in ("power", "state") + (("profile",) if measured else ()):
                     os.replace(os.path.join(folder, f"{name}.{ext}.part"), os.path.join(folder, f"{name}.{ext}.txt"))

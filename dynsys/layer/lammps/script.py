@@ -28,7 +28,7 @@ import math
 
 from dynsys.layer.lammps.spec import LayerSpec
 
-__all__ = ["box_top", "PROFILE_BIN_D", "PROFILE_BINS", "header", "settle_commands", "drive_commands", "NEIGHBOR_SKIN_D"]
+__all__ = ["box_top", "PROFILE_BIN_D", "header", "settle_commands", "drive_commands", "NEIGHBOR_SKIN_D"]
 
 NEIGHBOR_SKIN_D: float = 0.3
 """Neighbour-list skin, in grain diameters."""
@@ -36,8 +36,6 @@ NEIGHBOR_SKIN_D: float = 0.3
 PROFILE_BIN_D: float = 0.5
 """Width of the height bins of the temperature profile, in grain diameters (height above the plate)."""
 
-PROFILE_BINS: int = 120
-"""Bins of the temperature profile (60 diameters above the plate; grains above are left out)."""
 
 SETTLE_VISCOUS_PER_S: float = 20.0
 """Viscous damping rate of the settling stage, 1/s (removed before the drive)."""
@@ -135,10 +133,10 @@ def settle_commands(spec: LayerSpec, *, dt: float, g: float, settle_steps: int, 
 def drive_commands(spec: LayerSpec, *, dt: float, g: float, amplitude: float, period: float, start_step: int,
                    steps: int, steps_per_sample: int, steps_per_chunk: int, restart_in: str, restart_out: str,
                    power_file: str, state_file: str, profile_file: str | None, steps_per_cycle: int,
-                   ranks: int) -> list[str]:
+                   ranks: int, top: float) -> list[str]:
     """One driven segment: ``steps`` steps from ``restart_in`` (at ``start_step``, a whole number of
     periods), writing the power and state series, the temperature profile (if ``profile_file``)
-    and ``restart_out``.  ``run`` is cut into pieces of ``steps_per_chunk`` (an in-process run
+    and ``restart_out``.  The profile's bins reach the lid at ``top`` (every grain is in one).  ``run`` is cut into pieces of ``steps_per_chunk`` (an in-process run
     answers an interrupt between two pieces)."""
     A, w = amplitude, 2.0 * math.pi / period
     S = steps_per_sample
@@ -178,7 +176,8 @@ def drive_commands(spec: LayerSpec, *, dt: float, g: float, amplitude: float, pe
         spc = steps_per_cycle
         cmds += [
             f"variable hb atom floor((z-v_zw)/{_f(binw)})+1",
-            f"compute hch all chunk/atom v_hb nchunk once limit {PROFILE_BINS} max discard yes compress no",
+            f"compute hch all chunk/atom v_hb nchunk once limit {math.ceil(top / binw) + 1} exact discard yes "
+            "compress no",
             f"fix prof all ave/chunk {S} {spc // S} {spc} hch v_tka v_tkza ave running "
             f"file {profile_file} format \" %.17g\"",
         ]

@@ -1,0 +1,248 @@
+"""The 3-D layer on LAMMPS (issue 20): contact law, validation against the ball, energy balance,
+determinism, interrupts and resume.
+
+The LAMMPS tests need the extra ``dynsys[lammps]``; without it they are skipped with the reason,
+except under ``CI=true`` (``.ci/run`` installs the extra), where a missing LAMMPS fails.
+"""
+
+from __future__ import annotations
+
+import glob
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+
+import numpy as np
+import pytest
+
+from dynsys._validate import ParameterError
+from dynsys.layer.lammps import LayerSpec, _library
+from dynsys.layer.lammps.spec import HERTZ_TIME_FACTOR
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+
+@pytest.fixture(scope="module")
+def lammps():
+    ok, why = _library.available()
+    if not ok:
+        if os.environ.get("CI") == "true":
+            pytest.fail(f"CI=true but LAMMPS is not usable: {why}")
+        pytest.skip(why)
+    return True
+
+
+# -- without LAMMPS -------------------------------------------------------------------------
+
+
+def test_missing_extra_is_one_line_naming_it(monkeypatch):
+    monkeypatch.setattr(_library, "_dist_file", lambda dist, pred: None)
+    _library.mpi_library.cache_clear()
+    _library.load_module.cache_clear()
+    try:
+        with pytest.raises(ParameterError) as ei:
+            _library.load_module()
+        msg = str(ei.value)
+        assert "dynsys[lammps]" in msg and "\n" not in msg and msg.startswith("engine='lammps'")
+        ok, why = _library.available()
+        assert not ok and "dynsys[lammps]" in why
+    finally:
+        _library.mpi_library.cache_clear()
+        _library.load_module.cache_clear()
+
+
+@pytest.mark.parametrize("kw, arg", [
+    ({"n_grains": 0}, "n_grains"), ({"n_grains": 10, "restitution": 0.0}, "restitution"),
+    ({"n_grains": 10, "restitution": 1.0}, "restitution"), ({"n_grains": 10, "wall_restitution": 1.2}, "wall_restitution"),
+    ({"n_grains": 10, "friction": -1.0}, "friction"), ({"n_grains": 10, "contact": "jkr"}, "contact"),
+    ({"n_grains": 10, "depth": 5.0}, "depth"), ({"n_grains": 10, "stiffness": 0.0}, "stiffness"),
+    ({"n_grains": 100, "seed": 0}, "seed"), ({"n_grains": 100, "box_side_m": 1e-4}, "box_side_m"),
+])
+def test_bad_spec_names_the_argument(kw, arg):
+    with pytest.raises(ParameterError) as ei:
+        LayerSpec(**kw)
+    assert ei.value.argument == arg and "\n" not in str(ei.value)
+
+
+def _integrate_contact(m, force, v0, dt):
+    """Contact duration of a grain hitting a wall at v0 under force(δ, δ̇), by RK4 (independent of the formulas)."""
+    x, v, t = 0.0, v0, 0.0
+
+    def acc(x, v):
+        return -force(x, v) / m
+
+    for _ in range(10_000_000):  # bounded
+        k1x, k1v = v, acc(x, v)
+        k2x, k2v = v + 0.5 * dt * k1v, acc(x + 0.5 * dt * k1x, v + 0.5 * dt * k1v)
+        k3x, k3v = v + 0.5 * dt * k2v, acc(x + 0.5 * dt * k2x, v + 0.5 * dt * k2v)
+        k4x, k4v = v + dt * k3v, acc(x + dt * k3x, v + dt * k3v)
+        xn = x + dt / 6 * (k1x + 2 * k2x + 2 * k3x + k4x)
+        vn = v + dt / 6 * (k1v + 2 * k2v + 2 * k3v + k4v)
+        if xn < 0:  # left the wall: interpolate the crossing
+            return t + dt * x / (x - xn)
+        x, v, t = xn, vn, t + dt
+    raise AssertionError("no separation")
+
+
+def test_contact_times_against_direct_integration():
+    # Hertz, elastic: t_c = 2.9432 (5m/(4K))^(2/5) v^(-1/5); Hooke with e: √(m(π² + ln²e)/k)
+    s = LayerSpec(n_grains=1, depth=1 / 9, contact_time_s=1e-4)
+    K = s.k_n * math.sqrt(s.radius_m)
+    t = _integrate_contact(s.mass_kg, lambda x, v: K * max(x, 0.0) ** 1.5, 0.5, 1e-8)
+    assert t == pytest.approx(s.contact_time(0.5), rel=2e-4)  # the RK4 step (1e-8 s of 1e-4 s)
+    assert s.contact_time(0.5) == pytest.approx(1e-4, rel=1e-12)  # k_n was derived from it
+    assert HERTZ_TIME_FACTOR == pytest.approx(2 * 1.4715637, rel=1e-7)
+    h = LayerSpec(n_grains=1, depth=1 / 9, contact="hooke", contact_time_s=1e-4, restitution=0.5)
+    k, m, e = h.k_n, h.mass_kg, 0.5
+    eta = 2 * m * (-math.log(e)) / math.sqrt(math.pi**2 + math.log(e) ** 2) * math.sqrt(k / m)
+    t = _integrate_contact(m, lambda x, v: k * x + eta * v, 0.5, 1e-8)
+    assert t == pytest.approx(1e-4, rel=2e-4)
+
+
+def test_timestep_resolves_the_contact_and_the_period():
+    s = LayerSpec(n_grains=2000)
+    dt, n = s.timestep(0.05)
+    assert n * dt == pytest.approx(0.05, rel=1e-15)
+    assert dt <= min(s.contact_time(), s.contact_time(pair=True)) / 20 * (1 + 1e-12)
+
+
+# -- with LAMMPS ------------------------------------------------------------------------------
+
+
+def test_one_sphere_reproduces_the_ball_as_the_contact_stiffens(lammps):
+    """Landing phases within the contact duration ω t_c of the ball's (restitution as LAMMPS realises
+    it), the error shrinking over three stiffnesses (t_c = 4e-4, 1e-4, 2.5e-5 s)."""
+    from dynsys.layer.lammps.validate import sphere_vs_ball
+
+    rows = [sphere_vs_ball(2.5, contact_time_s=tc, cycles=4, samples_per_cycle=200) for tc in (4e-4, 1e-4, 2.5e-5)]
+    for r in rows:
+        assert r["n_compared"] >= 3
+        assert r["landing_error_max"] < r["omega_tc"], r
+        assert r["balance_max_rel"] < 1e-6
+    land = [r["landing_error_max"] for r in rows]
+    take = [r["takeoff_error_max"] for r in rows]
+    tcs = [r["omega_tc"] for r in rows]
+    assert land[0] > land[1] > land[2] and take[0] > take[1] > take[2] and tcs[0] > tcs[1] > tcs[2], rows
+    assert land[2] < 3e-4  # rad, at ω t_c ≈ 5e-3
+
+
+def test_plate_work_equals_the_balls_dissipation(lammps):
+    """The plate's work F_z·u on one nearly plastic sphere (e_eff ≈ 0.09) per period equals the
+    single ball's dissipated energy per period, ½m(V⁻ − u)² (energy_report at the same Γ and m):
+    an independent check of the wall force, the wall velocity and their phase."""
+    import dynsys
+    from dynsys.config.params import Grains, PAPER_GRAINS
+    from dynsys.layer.lammps import run_layer
+    from dynsys.layer.lammps.measure import energy_balance
+
+    s = LayerSpec(n_grains=1, restitution=0.1, friction=0.0, depth=1 / 9, contact_time_s=5e-5)
+    run = run_layer(2.5, s, cycles=3, transient=2, samples_per_cycle=200, checkpoint_every=5, settle_s=0.02)
+    w = energy_balance(run).work_in / run.drive.period_s
+    ball = dynsys.energy_report(2.5, grains=Grains(e=PAPER_GRAINS.e, lam=PAPER_GRAINS.lam, m=s.mass_kg)).power_W
+    # the rebound hop (e_eff ≈ 0.09) moves the last landing by ~1e-3 rad: a per-mille effect
+    assert np.allclose(w, ball, rtol=0.01), (w, ball)
+
+
+def _small(seed=3, n=60):
+    return LayerSpec(n_grains=n, restitution=0.8, friction=0.5, contact_time_s=2e-4, seed=seed)
+
+
+def test_layer_energy_balance_and_momentum_close(lammps):
+    from dynsys.layer.lammps import run_layer
+    from dynsys.layer.lammps.measure import energy_balance, summary
+
+    run = run_layer(3.5, _small(), cycles=3, transient=1, settle_s=0.1, checkpoint_every=2)
+    assert run.ok, run.message
+    bal = energy_balance(run)
+    assert np.all(bal.relative <= 0.01), bal.relative
+    # impulse of the plate over a period = M g T + M ΔV (momentum balance of the wall force)
+    spc = run.samples_per_cycle
+    win = run.dt * (run.steps_per_cycle // spc)
+    M = run.spec.n_grains * run.spec.mass_kg
+    for k in range(run.transient, run.transient + run.cycles):
+        imp = np.sum(run.f_wall_mean[k * spc:(k + 1) * spc]) * win
+        want = M * run.drive.g * run.drive.period_s + M * (run.com_vz[(k + 1) * spc] - run.com_vz[k * spc])
+        assert imp == pytest.approx(want, rel=1e-3)
+    s = summary(run)
+    assert s["power_W"] > 0 and s["dissipated_W"] > 0 and s["temperature_J"] > 0
+    assert run.profile["count"].sum() == pytest.approx(run.spec.n_grains, rel=1e-12)  # every grain in a bin
+
+
+def test_same_seed_one_rank_same_series(lammps):
+    from dynsys.layer.lammps import run_layer
+
+    a = run_layer(3.0, _small(seed=5), cycles=1, transient=0, settle_s=0.05)
+    b = run_layer(3.0, _small(seed=5), cycles=1, transient=0, settle_s=0.05)
+    c = run_layer(3.0, _small(seed=6), cycles=1, transient=0, settle_s=0.05)
+    assert np.array_equal(a.com_z, b.com_z) and np.array_equal(a.com_vz, b.com_vz)
+    assert not np.array_equal(a.com_z, c.com_z)  # the seed is used
+
+
+_CHILD = textwrap.dedent("""
+    import sys
+    sys.path.insert(0, {root!r})
+    from dynsys._interrupt import handle_signals, Interrupted
+    from dynsys.layer.lammps import LayerSpec, run_layer
+    spec = LayerSpec(n_grains=60, restitution=0.8, friction=0.5, contact_time_s=2e-4, seed=3)
+    try:
+        with handle_signals():
+            run_layer(3.0, spec, cycles=6, transient=0, checkpoint_every=1, settle_s=0.05, work_dir={wd!r},
+                      launcher="mpiexec", ranks={ranks})
+    except Interrupted as exc:
+        print("NOTES", exc.notes, flush=True)
+        sys.exit(exc.exit_code)
+""")
+
+
+def _ours(wd):
+    """Processes still running in the work folder (LAMMPS ranks, mpiexec, proxies)."""
+    import psutil
+
+    out = []
+    for p in psutil.process_iter(["pid", "name"]):
+        try:
+            if p.cwd() == wd:
+                out.append(p.info)
+        except (psutil.Error, OSError):
+            pass
+    return out
+
+
+@pytest.mark.parametrize("ranks", [2])
+def test_interrupt_leaves_nothing_and_resume_continues(lammps, tmp_path, ranks):
+    from dynsys.layer.lammps import run_layer
+
+    wd = str(tmp_path / "run")
+    child = subprocess.Popen([sys.executable, "-c", _CHILD.format(root=ROOT, wd=wd, ranks=ranks)],
+                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 60
+    while not os.path.exists(os.path.join(wd, "seg-000001.restart")):  # bounded by the deadline
+        assert child.poll() is None, child.communicate()
+        assert time.monotonic() < deadline, "the run made no progress"
+        time.sleep(0.05)
+    child.send_signal(signal.SIGINT)
+    out, err = child.communicate(timeout=30)
+    assert child.returncode == 130, (out, err)
+    assert "no rank left running" in out
+    time.sleep(0.5)
+    assert _ours(wd) == []
+    assert glob.glob(os.path.join(wd, "*.part")) == []
+    with open(os.path.join(wd, "manifest.json")) as f:
+        assert json.load(f)["status"] == "interrupted"
+    kept = sorted(glob.glob(os.path.join(wd, "seg-*.restart")))
+    assert 2 <= len(kept) < 6
+    res = run_layer(3.0, LayerSpec(n_grains=60, restitution=0.8, friction=0.5, contact_time_s=2e-4, seed=3),
+                    cycles=6, transient=0, checkpoint_every=1, settle_s=0.05, work_dir=wd, resume=True,
+                    launcher="mpiexec", ranks=ranks)
+    assert res.ok and res.segments_resumed == len(kept) and res.segments_run == 6 - len(kept)
+    # the same commands from the same files: an uninterrupted run gives the same numbers
+    ref = run_layer(3.0, LayerSpec(n_grains=60, restitution=0.8, friction=0.5, contact_time_s=2e-4, seed=3),
+                    cycles=6, transient=0, checkpoint_every=1, settle_s=0.05, launcher="mpiexec", ranks=ranks)
+    assert np.array_equal(res.com_z, ref.com_z) and np.array_equal(res.p_in, ref.p_in)
+    with pytest.raises(ParameterError, match="work_dir"):
+        run_layer(3.0, _small(), cycles=6, transient=0, work_dir=wd)  # never overwritten without resume
