@@ -154,20 +154,20 @@ def _small(seed=3, n=60):
 
 def test_layer_energy_balance_and_momentum_close(lammps):
     from dynsys.layer.lammps import run_layer
-    from dynsys.layer.lammps.measure import energy_balance, summary
+    from dynsys.layer.lammps.measure import energy_balance, plate_impulse, summary
 
     run = run_layer(3.5, _small(), cycles=3, transient=1, settle_s=0.1, checkpoint_every=2)
     assert run.ok, run.message
     bal = energy_balance(run)
-    assert np.all(bal.relative <= 0.01), bal.relative
-    # impulse of the plate over a period = M g T + M ΔV (momentum balance of the wall force)
+    assert np.all(bal.relative <= 0.01), bal.relative  # the bound
+    print("energy balance per period (relative):", bal.relative)
+    # impulse of the plate over a period = M g T + M ΔV (Newton for the centre of mass: the pair
+    # forces cancel); to rounding, as the trapezoid is velocity Verlet's own quadrature
     spc = run.samples_per_cycle
-    win = run.dt * (run.steps_per_cycle // spc)
     M = run.spec.n_grains * run.spec.mass_kg
-    for k in range(run.transient, run.transient + run.cycles):
-        imp = np.sum(run.f_wall_mean[k * spc:(k + 1) * spc]) * win
-        want = M * run.drive.g * run.drive.period_s + M * (run.com_vz[(k + 1) * spc] - run.com_vz[k * spc])
-        assert imp == pytest.approx(want, rel=1e-3)
+    want = np.array([M * run.drive.g * run.drive.period_s + M * (run.com_vz[(k + 1) * spc] - run.com_vz[k * spc])
+                     for k in range(run.transient + run.cycles)])
+    assert np.allclose(plate_impulse(run), want, rtol=1e-6, atol=0)
     s = summary(run)
     assert s["power_W"] > 0 and s["dissipated_W"] > 0 and s["temperature_J"] > 0
     assert run.profile["count"].sum() == pytest.approx(run.spec.n_grains, rel=1e-12)  # every grain in a bin

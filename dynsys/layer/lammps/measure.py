@@ -33,7 +33,7 @@ import numpy as np
 
 from dynsys.layer.lammps.runner import LammpsRun
 
-__all__ = ["energy", "energy_balance", "EnergyBalance", "plate_collisions", "PlateCollisions", "com_period",
+__all__ = ["energy", "energy_balance", "EnergyBalance", "plate_impulse", "plate_collisions", "PlateCollisions", "com_period",
            "summary", "MAX_PERIOD", "PERIOD_TOL", "CONTACT_FORCE_TOL"]
 
 MAX_PERIOD: int = 8
@@ -54,7 +54,8 @@ def energy(run: LammpsRun) -> np.ndarray:
 class EnergyBalance:
     """Per measured period (arrays, J): plate work ``work_in``, dissipation ``dissipated`` (its
     plate-contact share ``dissipated_plate``), energy change ``delta_e``, and
-    ``residual`` = W − D − ΔE; ``relative`` = |residual| / W."""
+    ``residual`` = W − D − ΔE; ``relative`` = |residual| / the mean plate work per period (a
+    period the layer spends in flight has W = 0 and a residual of rounding size)."""
 
     work_in: np.ndarray
     dissipated: np.ndarray
@@ -64,8 +65,9 @@ class EnergyBalance:
 
     @property
     def relative(self) -> np.ndarray:
+        scale = float(np.mean(np.abs(self.work_in))) if self.work_in.size else 0.0
         with np.errstate(divide="ignore", invalid="ignore"):
-            return np.abs(self.residual) / np.abs(self.work_in)
+            return np.abs(self.residual) / scale
 
 
 def _cycle_index(run: LammpsRun):
@@ -84,9 +86,12 @@ def energy_balance(run: LammpsRun, *, measured_only: bool = True) -> EnergyBalan
     for k in range(first, n_cyc):
         a, b = k * spc, (k + 1) * spc
         win = slice(a, b)  # window j ends at sample j + 1
-        wk = float(np.sum(run.p_in[win]) * w)
-        nc = float(np.sum(run.p_nc[win]) * w)
-        pw = float(np.sum(run.p_wall[win]) * w)
+        # the windows sum P(t_{n+1}) dt over the steps; velocity Verlet's own quadrature is the
+        # trapezoid, which differs by dt/2 (P(end) - P(start)): corrected with the instantaneous powers
+        h = 0.5 * run.dt
+        wk = float(np.sum(run.p_in[win]) * w) - h * (run.p_in_now[b] - run.p_in_now[a])
+        nc = float(np.sum(run.p_nc[win]) * w) - h * (run.p_nc_now[b] - run.p_nc_now[a])
+        pw = float(np.sum(run.p_wall[win]) * w) - h * (run.p_wall_now[b] - run.p_wall_now[a])
         W.append(wk)
         D.append(wk - nc)
         Dp.append(wk - pw)
@@ -143,6 +148,15 @@ def _refine(run: LammpsRun, i: int, forward: bool) -> float:
         else:
             hi = mid
     return 0.5 * (lo + hi)
+
+
+def plate_impulse(run: LammpsRun) -> np.ndarray:
+    """∫ F_z dt of the plate over every period (trapezoid, as velocity Verlet integrates), N s."""
+    spc, n_cyc = _cycle_index(run)
+    w = run.dt * (run.steps_per_cycle // spc)
+    h = 0.5 * run.dt
+    return np.array([float(np.sum(run.f_wall_mean[k * spc:(k + 1) * spc]) * w)
+                     - h * (run.wall_force[(k + 1) * spc] - run.wall_force[k * spc]) for k in range(n_cyc)])
 
 
 def plate_collisions(run: LammpsRun) -> PlateCollisions:

@@ -80,7 +80,8 @@ class LammpsRun:
     ``com_vz`` (m/s), ``ke`` (translational kinetic energy, J), ``rke`` (rotational, J),
     ``temp`` and ``temp_z`` (Σ ½m|v − V|² and Σ ½m(v_z − V_z)², J, about the
     centre-of-mass velocity V), ``wall_contacts`` (grains touching the plate),
-    ``wall_force`` (z force of the plate on the grains, N), ``top`` (highest grain, m).
+    ``wall_force`` (z force of the plate on the grains, N), ``top`` (highest grain, m),
+    ``p_in_now``, ``p_wall_now``, ``p_nc_now`` (the powers below at the instant, W).
 
     Window arrays (``time`` of the window's end, averages over every step of the window
     ending at that sample; one entry fewer than the samples): ``p_in`` (plate power
@@ -116,6 +117,9 @@ class LammpsRun:
     wall_contacts: np.ndarray
     wall_force: np.ndarray
     top: np.ndarray
+    p_in_now: np.ndarray
+    p_wall_now: np.ndarray
+    p_nc_now: np.ndarray
     window_time: np.ndarray
     p_in: np.ndarray
     p_wall: np.ndarray
@@ -223,23 +227,38 @@ class _LammpsError(Exception):
     pass
 
 
-def _run_module(cmds: list[str], cwd: str, deadline: float | None) -> None:
-    lammps = _library.load_module()
-    old = os.getcwd()
-    os.chdir(cwd)
-    lmp = lammps.lammps(cmdargs=["-log", "none", "-screen", "none", "-nocite"])
-    try:
-        for c in cmds:
-            if deadline is not None and c.startswith("run ") and _time.monotonic() > deadline:
-                raise _Deadline()
-            try:
-                lmp.command(c)
-            except Exception as exc:  # the lammps module raises Exception on a LAMMPS error
-                raise _LammpsError(f"LAMMPS error in {c.split()[0]!r}: {exc}") from None
-    finally:
-        with contextlib.suppress(Exception):
-            lmp.close()
-        os.chdir(old)
+class _Module:
+    """One in-process LAMMPS instance for a whole run: each segment begins with ``clear``
+    (a fresh instance per segment leaves LAMMPS' neighbour binning intermittently broken,
+    "box size << cutoff", when several instances live one after another in a process)."""
+
+    def __init__(self, cwd: str, deadline: float | None):
+        self.cwd, self.deadline, self.lmp = cwd, deadline, None
+
+    def __call__(self, cmds: list[str], name: str) -> None:
+        lammps = _library.load_module()
+        old = os.getcwd()
+        os.chdir(self.cwd)
+        try:
+            if self.lmp is None:
+                self.lmp = lammps.lammps(cmdargs=["-log", "none", "-screen", "none", "-nocite"])
+            else:
+                self.lmp.command("clear")
+            for c in cmds:
+                if self.deadline is not None and c.startswith("run ") and _time.monotonic() > self.deadline:
+                    raise _Deadline()
+                try:
+                    self.lmp.command(c)
+                except Exception as exc:  # the lammps module raises Exception on a LAMMPS error
+                    raise _LammpsError(f"LAMMPS error in {c.split()[0]!r}: {exc}") from None
+        finally:
+            os.chdir(old)
+
+    def close(self):
+        if self.lmp is not None:
+            with contextlib.suppress(Exception):
+                self.lmp.close()
+            self.lmp = None
 
 
 def _run_mpiexec(cmds: list[str], cwd: str, name: str, ranks: int, deadline: float | None) -> None:
@@ -413,8 +432,9 @@ def run_layer(
         bar = progress_bar(progress, total=transient + cycles, desc=f"LAMMPS layer Γ={gamma:g}", unit="period")
         if bar is not None and n_resumed:
             bar.update(sum(segs[i][1] for i in done))
-        run_seg = (lambda cmds, name: _run_module(cmds, folder, deadline)) if launcher == "module" else \
-            (lambda cmds, name: _run_mpiexec(cmds, folder, name, ranks, deadline))
+        module = _Module(folder, deadline) if launcher == "module" else None
+        run_seg = module if module is not None else (lambda cmds, name: _run_mpiexec(cmds, folder, name, ranks,
+                                                                                       deadline))
         segments_run = 0
         try:
             if not have_settled:
@@ -457,6 +477,8 @@ def run_layer(
                                                         "spec": spec.to_dict(), "drive": drive.to_dict()}, indent=1))
             raise interrupted(exc, note) from None
         finally:
+            if module is not None:
+                module.close()
             if bar is not None:
                 bar.close()
         clean_partial(folder)
@@ -502,7 +524,7 @@ def _collect(folder, spec, drive, segs, plan, status, message, spc, sps, segment
         if status == Status.COMPLETED and int(natoms) != spec.n_grains:
             status, message = Status.FAILED, (f"LAMMPS placed {int(natoms)} of {spec.n_grains} grains "
                                               "(insertion region too full)")
-    empty = np.zeros((0, 12))
+    empty = np.zeros((0, 15))
     st = np.concatenate(st_rows) if st_rows else empty
     if st.size:
         _, first = np.unique(st[:, 0], return_index=True)  # a segment's first sample repeats the last one
@@ -529,6 +551,7 @@ def _collect(folder, spec, drive, segs, plan, status, message, spc, sps, segment
         samples_per_cycle=plan["samples_per_cycle"], dt=dt, steps_per_cycle=spc, ranks=plan["ranks"],
         launcher=launcher, time=t, plate_z=col(1), plate_v=col(2), com_z=col(3), com_vz=col(4), ke=col(5),
         rke=col(6), temp=col(7), temp_z=col(8), wall_contacts=col(9), wall_force=col(10), top=col(11),
+        p_in_now=col(12), p_wall_now=col(13), p_nc_now=col(14),
         window_time=pw[:, 0] * dt if pw.size else np.zeros(0), p_in=pw[:, 1] if pw.size else np.zeros(0),
         p_wall=pw[:, 2] if pw.size else np.zeros(0), p_nc=pw[:, 3] if pw.size else np.zeros(0),
         f_wall_mean=pw[:, 4] if pw.size else np.zeros(0), contacts_mean=pw[:, 5] if pw.size else np.zeros(0),

@@ -68,6 +68,14 @@ def _model(spec: LayerSpec, e: float) -> str:
             f"tangential linear_history {_f(kt)} 0.0 {_f(spec.friction)} limit_damping")
 
 
+def _pair(spec: LayerSpec) -> list[str]:
+    # the coefficients and the cutoff (two radii) are given again after every read_restart: the
+    # restart file does not restore the granular pair's per-type cutoff, which LAMMPS then takes
+    # from uninitialised memory (seen as "box size << cutoff" or a failed allocation when several
+    # instances run one after another in one process)
+    return [f"pair_coeff * * {_model(spec, spec.restitution)} cutoff {_f(spec.diameter_m)}"]
+
+
 def _common(spec: LayerSpec, dt: float, g: float) -> list[str]:
     d = spec.diameter_m
     return [
@@ -109,9 +117,9 @@ def settle_commands(spec: LayerSpec, *, dt: float, g: float, settle_steps: int, 
         f"create_atoms 1 random {n} {spec.seed} ins overlap {_f(1.0001 * d)} maxtry 1000",
         f"set type 1 diameter {_f(d)}",
         f"set type 1 density {_f(spec.density_kg_m3)}",
-        "pair_style granular",
-        f"pair_coeff * * {_model(spec, spec.restitution)}",
-    ] + _common(spec, dt, g) + [
+        # an explicit cutoff (two radii): LAMMPS' own estimate from the radii is not used
+        f"pair_style granular {_f(d)}",
+    ] + _pair(spec) + _common(spec, dt, g) + [
         f"fix wall all wall/gran granular {_model(spec, spec.wall_restitution)} zplane 0.0 NULL",
         f"fix visc all viscous {_f(SETTLE_VISCOUS_PER_S * spec.mass_kg)}",
         f"run {int(0.75 * settle_steps)}",
@@ -141,7 +149,7 @@ def drive_commands(spec: LayerSpec, *, dt: float, g: float, amplitude: float, pe
     A, w = amplitude, 2.0 * math.pi / period
     S = steps_per_sample
     binw = PROFILE_BIN_D * spec.diameter_m
-    cmds = header(spec, dt, ranks) + [f"read_restart {restart_in}"] + _common(spec, dt, g) + [
+    cmds = header(spec, dt, ranks) + [f"read_restart {restart_in}"] + _pair(spec) + _common(spec, dt, g) + [
         f"fix wall all wall/gran granular {_model(spec, spec.wall_restitution)} zplane 0.0 NULL "
         f"wiggle z {_f(A)} {_f(period)} contacts",
         # the wall's phase, exactly as fix_wall_gran.cpp computes it (time since the fix was defined)
@@ -169,7 +177,7 @@ def drive_commands(spec: LayerSpec, *, dt: float, g: float, amplitude: float, pe
         "compute tgz all reduce sum v_tkza",
         "variable zmax equal bound(all,zmax)",
         f"fix pw all ave/time 1 {S} {S} v_pin c_pwall c_pnc c_fwz c_nwc file {power_file} format \" %.17g\"",
-        f"fix st all ave/time {S} 1 {S} v_zw v_vw v_zc v_vzc c_ke c_rke c_tg c_tgz c_nwc c_fwz v_zmax "
+        f"fix st all ave/time {S} 1 {S} v_zw v_vw v_zc v_vzc c_ke c_rke c_tg c_tgz c_nwc c_fwz v_zmax v_pin c_pwall c_pnc "
         f"file {state_file} format \" %.17g\"",
     ]
     if profile_file is not None:
