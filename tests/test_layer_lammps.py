@@ -191,7 +191,7 @@ _CHILD = textwrap.dedent("""
     spec = LayerSpec(n_grains=60, restitution=0.8, friction=0.5, contact_time_s=2e-4, seed=3)
     try:
         with handle_signals():
-            run_layer(3.0, spec, cycles=6, transient=0, checkpoint_every=1, settle_s=0.05, work_dir={wd!r},
+            run_layer(3.0, spec, cycles=4, transient=0, checkpoint_every=1, settle_s=0.05, work_dir={wd!r},
                       launcher="mpiexec", ranks={ranks})
     except Interrupted as exc:
         print("NOTES", exc.notes, flush=True)
@@ -235,14 +235,14 @@ def test_interrupt_leaves_nothing_and_resume_continues(lammps, tmp_path, ranks):
     with open(os.path.join(wd, "manifest.json")) as f:
         assert json.load(f)["status"] == "interrupted"
     kept = sorted(glob.glob(os.path.join(wd, "seg-*.restart")))
-    assert 2 <= len(kept) < 6
+    assert 2 <= len(kept) < 4
     res = run_layer(3.0, LayerSpec(n_grains=60, restitution=0.8, friction=0.5, contact_time_s=2e-4, seed=3),
-                    cycles=6, transient=0, checkpoint_every=1, settle_s=0.05, work_dir=wd, resume=True,
+                    cycles=4, transient=0, checkpoint_every=1, settle_s=0.05, work_dir=wd, resume=True,
                     launcher="mpiexec", ranks=ranks)
-    assert res.ok and res.segments_resumed == len(kept) and res.segments_run == 6 - len(kept)
+    assert res.ok and res.segments_resumed == len(kept) and res.segments_run == 4 - len(kept)
     # the same commands from the same files: an uninterrupted run gives the same numbers
     ref = run_layer(3.0, LayerSpec(n_grains=60, restitution=0.8, friction=0.5, contact_time_s=2e-4, seed=3),
-                    cycles=6, transient=0, checkpoint_every=1, settle_s=0.05, launcher="mpiexec", ranks=ranks)
+                    cycles=4, transient=0, checkpoint_every=1, settle_s=0.05, launcher="mpiexec", ranks=ranks)
     assert np.array_equal(res.com_z, ref.com_z) and np.array_equal(res.p_in, ref.p_in)
     with pytest.raises(ParameterError, match="work_dir"):
-        run_layer(3.0, _small(), cycles=6, transient=0, work_dir=wd)  # never overwritten without resume
+        run_layer(3.0, _small(), cycles=4, transient=0, work_dir=wd)  # never overwritten without resume

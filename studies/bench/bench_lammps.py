@@ -2,13 +2,14 @@
 
 Run:  python studies/bench/bench_lammps.py [--grains 10000] [--repeats 3] [--cycles 1]
 
-Each repeat runs the same driven layer (Γ = 4, e = 0.8, μ = 0.5, Hertz, contact time
-2e-4 s, the paper's grains) on 1 and on 2 ranks in turn, the order alternating
+Each repeat runs the same driven layer (Γ = 4, e = 0.8, μ = 0.5, Hertz, the paper's grains;
+contact time 1e-3 s = T/50, soft so that a timed period is 1 150 steps: the cost per step and
+grain hardly depends on it) on 1 and on 2 ranks in turn, the order alternating
 (``mpiexec -n K lmp`` for both, so start-up is paid alike).  Timed: the driven segment
 alone, from LAMMPS' own "Loop time" lines in the segment's log (settling and process
 start excluded; the whole wall time is reported beside it).  Reported: the speed-up
 t₁/t₂ per repeat, steps per second per grain, and the memory per grain (peak resident
-set of the ranks, sampled every 0.05 s, at N and N/4 on one rank: the slope).  The
+set of the ranks, sampled every 0.25 s, at N and N/4 on one rank: the slope).  The
 machine has 2 cores shared with other sessions: the load average is printed with every
 repeat.  Writes studies/bench/bench_lammps.json.
 """
@@ -47,7 +48,7 @@ def _watch_rss(stop, out):
             except psutil.Error:
                 pass
         peak = max(peak, tot)
-        time.sleep(0.05)
+        time.sleep(0.25)
     out.append(peak)
 
 
@@ -58,7 +59,7 @@ def one(spec, ranks, cycles):
     th.start()
     t0 = time.perf_counter()
     try:
-        r = run_layer(4.0, spec, cycles=cycles, transient=0, checkpoint_every=cycles, settle_s=0.05,
+        r = run_layer(4.0, spec, cycles=cycles, transient=0, checkpoint_every=cycles, settle_s=0.02,
                       launcher="mpiexec", ranks=ranks, work_dir=os.path.join(wd, "run"))
         wall = time.perf_counter() - t0
         with open(os.path.join(wd, "run", "seg-000000.log"), encoding="utf-8") as f:
@@ -78,7 +79,7 @@ def main(argv=None):
     ap.add_argument("--cycles", type=int, default=1)
     a = ap.parse_args(argv)
     N = a.grains
-    spec = LayerSpec(n_grains=N, restitution=0.8, friction=0.5, contact_time_s=2e-4, seed=11)
+    spec = LayerSpec(n_grains=N, restitution=0.8, friction=0.5, contact_time_s=1e-3, seed=11)
     quarter = spec.replace(n_grains=N // 4)
     out = {"grains": N, "cycles": a.cycles, "spec": spec.to_dict(), "repeats": [], "cores": os.cpu_count(),
            "note": "2 cores shared with other sessions; 1- and 2-rank runs interleaved, order alternating"}
