@@ -246,3 +246,26 @@ def test_interrupt_leaves_nothing_and_resume_continues(lammps, tmp_path, ranks):
     assert np.array_equal(res.com_z, ref.com_z) and np.array_equal(res.p_in, ref.p_in)
     with pytest.raises(ParameterError, match="work_dir"):
         run_layer(3.0, _small(), cycles=4, transient=0, work_dir=wd)  # never overwritten without resume
+
+
+def test_cli_layer_engine_lammps_fills_the_layer_record(lammps):
+    """``dynsys layer --engine lammps --json --arrays``: the column's record, filled by LAMMPS (two
+    ranks through the API: the interrupt test; here one, as a shared machine makes an MPI pair spin)."""
+    out = subprocess.run([sys.executable, "-m", "dynsys", "layer", "--gamma", "3.5", "--grains", "60", "--e", "0.8",
+                          "--engine", "lammps", "--ranks", "1", "--cycles", "2", "--transient", "1", "--samples", "40",
+                          "--json", "--arrays"], capture_output=True, text=True, cwd=ROOT, timeout=300,
+                         env={**os.environ, "PYTHONPATH": ROOT})
+    assert out.returncode == 0, out.stderr
+    d = json.loads(out.stdout)
+    s, a, cfg = d["summary"], d["arrays"], d["config"]
+    assert s["engine"] == "lammps" and s["status"] == "completed" and cfg["ranks"] == 1 and s["n_grains"] == 60
+    assert len(a["sample_time"]) == 2 * 40 and a["sample_time"][0] == 0.0
+    assert len(a["plate_work"]) == 2 and len(a["temperature_profile"]) == 10
+    w = np.array(a["plate_work"])
+    dis = np.array(a["dissipation_grains"]) + np.array(a["dissipation_plate"])
+    assert np.all(dis > 0) and np.all(w > 0)
+    assert s["power_input_W"] == pytest.approx(np.sum(w) / (2 * 2 * math.pi) * d["units"]["power_scale_W"], rel=1e-12)
+    assert all(0 <= p < 2 * math.pi for p in a["collision_phase"])
+    bad = subprocess.run([sys.executable, "-m", "dynsys", "layer", "--gamma", "3.5", "--grains", "40", "--e", "0.8",
+                          "--ranks", "2"], capture_output=True, text=True, cwd=ROOT, env={**os.environ, "PYTHONPATH": ROOT})
+    assert bad.returncode == 2 and bad.stderr.strip().count("\n") == 0 and "--ranks" in bad.stderr

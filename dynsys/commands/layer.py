@@ -23,7 +23,9 @@ HELP = "simulate the granular layer itself: a 1-D column of N grains on the plat
 FLAGS = {**DRIVE_FLAGS, "n_grains": "--grains", "e": "--e", "restitution": "--restitution",
          "contact_time": "--contact-time", "lam": "--lam", "m": "--m", "diameter": "--diameter",
          "spread": "--spread", "seed": "--seed", "cycles": "--cycles", "transient_cycles": "--transient",
-         "samples_per_cycle": "--samples", "max_events": "--max-events", "max_seconds": "--max-seconds"}
+         "samples_per_cycle": "--samples", "max_events": "--max-events", "max_seconds": "--max-seconds",
+         "ranks": "--ranks", "friction": "--friction", "work_dir": "--work-dir", "engine": "--engine",
+         "contact_time_s": "--contact-time", "diameter_m": "--diameter", "transient": "--transient"}
 """Python parameter -> flag, for error messages (dynsys.cli)."""
 
 
@@ -35,8 +37,9 @@ def add_arguments(p) -> None:
     p.add_argument("--gamma", type=float, required=True, help="dimensionless acceleration Γ = 4π²f²A/g (> 1)")
     p.add_argument("--grains", type=int, required=True, help="number of grains N (>= 1)")
     p.add_argument("--e", type=float, required=True, help="restitution between grains, in [0, 1]")
-    p.add_argument("--restitution", type=float, default=0.0,
-                   help="grain-plate restitution r in [0, 1] (default 0: the paper's completely inelastic plate)")
+    p.add_argument("--restitution", type=float, default=None,
+                   help="grain-plate restitution r in [0, 1] (default 0: the paper's completely inelastic plate; "
+                        "with --engine lammps: e, and it must be > 0)")
     p.add_argument("--contact-time", type=float, default=DEFAULT_CONTACT_TIME_S,
                    help=f"TC model contact duration t_c, s (default {DEFAULT_CONTACT_TIME_S:g}; 0: no TC model, "
                         "inelastic collapse then ends the run)")
@@ -58,7 +61,47 @@ def add_arguments(p) -> None:
     p.add_argument("--ball", action="store_true",
                    help="also print the single ball's P and E₀ at this Γ (dynsys.energy_report, same e, λ, m)")
     p.add_argument("--arrays", action="store_true", help="with --json: include every array of the record")
+    p.add_argument("--engine", choices=["column", "lammps"], default="column",
+                   help="column: the 1-D event-driven column (default); lammps: a 3-D layer of spheres on LAMMPS "
+                        "(needs dynsys[lammps]; Hertz contacts, friction, docs/layer-3d.md)")
+    p.add_argument("--ranks", type=int, default=1, help="--engine lammps: MPI ranks (mpiexec -n K lmp; default 1)")
+    p.add_argument("--friction", type=float, default=0.5, help="--engine lammps: Coulomb friction μ (default 0.5)")
+    p.add_argument("--work-dir", default=None,
+                   help="--engine lammps: folder of the restart files (an interrupted run resumes with --resume)")
+    p.add_argument("--resume", action="store_true", help="--engine lammps: continue the run in --work-dir")
     p.add_argument("--json", action="store_true", help="print one JSON object")
+
+
+def _run_lammps(args, drive):
+    """``--engine lammps``: the 3-D layer (:func:`dynsys.layer.lammps.record.simulate`)."""
+    from dynsys._validate import ParameterError, check_positive_int
+
+    check_positive_int("--ranks", args.ranks)
+    for flag, used in (("--spread", args.spread != 0.0), ("--max-events", args.max_events is not None)):
+        if used:
+            raise ParameterError(flag, getattr(args, flag[2:].replace("-", "_")), "is a column option (--engine column)")
+    if args.resume and args.work_dir is None:
+        raise ParameterError("--resume", True, "needs --work-dir (the folder holding the run)")
+    try:
+        return _simulate_lammps(args, drive)
+    except ParameterError as exc:  # LayerSpec's names: restitution is --e, wall_restitution --restitution
+        flag = {"restitution": "--e", "wall_restitution": "--restitution"}.get(exc.argument)
+        if flag is None:
+            raise
+        raise ParameterError(flag, exc.value, exc.reason) from None
+
+
+def _simulate_lammps(args, drive):
+    from dynsys.layer.engine import DEFAULT_CONTACT_TIME_S
+    from dynsys.layer.lammps.record import simulate
+
+    return simulate(drive.gamma, n_grains=args.grains, e=args.e, restitution=args.restitution,
+                    friction=args.friction,
+                    contact_time=None if args.contact_time == DEFAULT_CONTACT_TIME_S else args.contact_time,
+                    diameter=args.diameter or None, frequency_hz=drive.frequency_hz, g=drive.g, cycles=args.cycles,
+                    transient_cycles=args.transient, samples_per_cycle=args.samples - args.samples % 4 or 4,
+                    seed=max(1, args.seed), ranks=args.ranks, work_dir=args.work_dir, resume=args.resume,
+                    max_seconds=args.max_seconds)
 
 
 def run(args) -> int:
@@ -68,11 +111,20 @@ def run(args) -> int:
     if args.max_seconds is not None:
         check_positive("--max-seconds", args.max_seconds)
     check_nonnegative("--spread", args.spread)
-    res = simulate(drive.gamma, n_grains=args.grains, e=args.e, restitution=args.restitution,
-                   contact_time=args.contact_time, diameter=args.diameter, lam=args.lam, m=args.m,
-                   spread=args.spread, seed=args.seed, frequency_hz=drive.frequency_hz, g=drive.g,
-                   cycles=args.cycles, transient_cycles=args.transient, samples_per_cycle=args.samples,
-                   max_events=args.max_events, max_seconds=args.max_seconds)
+    if args.engine == "lammps":
+        res = _run_lammps(args, drive)
+    else:
+        if args.ranks != 1 or args.work_dir is not None or args.resume:
+            from dynsys._validate import ParameterError
+
+            raise ParameterError("--ranks" if args.ranks != 1 else "--work-dir", args.ranks if args.ranks != 1
+                                 else args.work_dir, "is a LAMMPS option (--engine lammps)")
+        args.restitution = 0.0 if args.restitution is None else args.restitution
+        res = simulate(drive.gamma, n_grains=args.grains, e=args.e, restitution=args.restitution,
+                       contact_time=args.contact_time, diameter=args.diameter, lam=args.lam, m=args.m,
+                       spread=args.spread, seed=args.seed, frequency_hz=drive.frequency_hz, g=drive.g,
+                       cycles=args.cycles, transient_cycles=args.transient, samples_per_cycle=args.samples,
+                       max_events=args.max_events, max_seconds=args.max_seconds)
     ball = _ball(res, args) if args.ball else None
     if args.json:
         from dynsys.cli import emit_json
@@ -83,8 +135,10 @@ def run(args) -> int:
         emit_json(d)
         return 0 if res.ok else 1
     s = res.summary()
+    cfg = res.config
     print(f"# Γ = {drive.gamma:g}, f = {drive.frequency_hz:g} Hz; N = {args.grains}, e = {args.e:g}, "
-          f"r = {args.restitution:g}, t_c = {args.contact_time:g} s; engine column; status {s['status']}")
+          f"r = {cfg['restitution']:g}, t_c = {cfg['contact_time'] / drive.omega:g} s; engine {res.engine}"
+          + (f" on {cfg['ranks']} rank(s)" if res.engine == "lammps" else "") + f"; status {s['status']}")
     if res.message:
         print(f"# {res.message}")
     print(f"# {s['cycles']:g} cycles recorded: {s['n_collisions']} collisions, {s['n_plate_impacts']} plate impacts, "

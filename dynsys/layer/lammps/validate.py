@@ -38,9 +38,9 @@ def ball_events(gamma: float, r: float, n_cycles: int) -> tuple[np.ndarray, np.n
     the departures starting one."""
     start = Start(phase=1.5 * math.pi)
     if r == 0.0:
-        import dynsys
+        from dynsys.engines.engine import simulate
 
-        res = dynsys.simulate(gamma, n_impacts=4 * n_cycles, engine="kernel", start=start,
+        res = simulate(gamma, n_impacts=4 * n_cycles, engine="kernel", start=start,
                               max_cycles=n_cycles + 3)
         t = res.impacts.time
         off = np.r_[1.5 * math.pi, res.impacts.takeoff_time]
