@@ -6,7 +6,8 @@ Run:  python studies/layer_3d.py            (one command, end to end; ~15-25 min
 A layer of N = 2000 glass spheres of d = 3.9 mm (f√(d/g) = 0.4 at the paper's f = 20 Hz, the
 regime of the experiments and MD the paper compares with), ≈ 5 grains deep, friction μ = 0.5, Hertz contacts of contact time 2e-4 s (T/250 at 20 Hz; the
 resolution chosen for the shared 2-core machine, docs/layer-3d.md), e ∈ {0.8, 0.95} between
-grains and with the plate, on a Γ grid over (1, 8): 6 transient + 8 measured periods each.
+grains and with the plate, at Γ ∈ {2.5, 3.5, 4.0, 4.5, 5.0, 5.5, 6.5}: settled for 0.2 s, then
+5 transient + 6 measured periods each (the resolution chosen for a shared 2-core machine).
 Beside it the single completely inelastic ball from dynsys' public API
 (``dynsys.energy_report``, ``dynsys.grazing_gamma(1)``), and the 1-D column of issue 19
 when ``dynsys.layer.simulate`` exists.
@@ -37,7 +38,8 @@ from dynsys._io import atomic_write_text  # noqa: E402
 from dynsys.config.params import Grains, PAPER_GRAINS  # noqa: E402
 from dynsys.explore.lammps_sweep import sweep_layer_3d  # noqa: E402
 
-GAMMAS = [1.5, 2.5, 3.5, 4.0, 4.5, 5.0, 5.5, 6.5, 7.5]
+GAMMAS = [4.5, 4.0, 5.0, 5.5, 3.5, 6.5, 2.5]
+"""Γ of the runs, the well's neighbourhood first (a study stopped early still has it); plots sort them."""
 RESTITUTIONS = [0.8, 0.95]
 N_GRAINS = 2000
 F_STAR = 0.4
@@ -45,7 +47,7 @@ F_STAR = 0.4
 at the paper's f = 20 Hz the grains are d = F_STAR² g/f² = 3.9 mm (glass)."""
 DIAMETER_M = F_STAR**2 * dynsys.STANDARD_GRAVITY / dynsys.PAPER_FREQUENCY_HZ**2
 SPEC_KW = {"friction": 0.5, "contact": "hertz", "contact_time_s": 2.0e-4, "seed": 7, "diameter_m": DIAMETER_M}
-RUN_KW = {"cycles": 8, "transient": 6, "checkpoint_every": 7, "settle_s": 0.3, "samples_per_cycle": 50}
+RUN_KW = {"cycles": 6, "transient": 5, "checkpoint_every": 6, "settle_s": 0.2, "samples_per_cycle": 40}
 
 
 def well(gammas, p, sem, lo=3.7, hi=6.6, rng=None):
@@ -180,6 +182,8 @@ def main(argv=None):
     ap.add_argument("--quick", action="store_true", help="3 Γ values, 3+3 periods (a smoke test)")
     ap.add_argument("--fresh", action="store_true", help="discard the stored runs and start again")
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--collect", action="store_true",
+                    help="write the outputs from the runs finished so far (a study stopped early), run nothing")
     a = ap.parse_args(argv)
     gammas = [2.5, 4.5, 6.5] if a.quick else GAMMAS
     run_kw = dict(RUN_KW, cycles=3, transient=3, checkpoint_every=3) if a.quick else RUN_KW
@@ -188,11 +192,20 @@ def main(argv=None):
         shutil.rmtree(store)
     t0 = time.time()
     load0 = os.getloadavg()
-    res = sweep_layer_3d(gammas, n_grains=(N_GRAINS,), restitutions=RESTITUTIONS, spec_kw=SPEC_KW, run_kw=run_kw,
-                         store=store, resume=True, workers=a.workers, progress=True)
+    if a.collect:
+        import glob
+
+        res = []
+        for p in sorted(glob.glob(os.path.join(store, "task-*.json"))):
+            with open(p, encoding="utf-8") as f:
+                res.append(json.load(f))
+    else:
+        res = sweep_layer_3d(gammas, n_grains=(N_GRAINS,), restitutions=RESTITUTIONS, spec_kw=SPEC_KW,
+                             run_kw=run_kw, store=store, resume=True, workers=a.workers, progress=True)
+    res = sorted(res, key=lambda r: (r["e"], r["gamma"]))
     t_layer = time.time() - t0
     m = res[0]["spec"]["mass_kg"]
-    bg = np.linspace(1.05, 7.95, 70)
+    bg = np.linspace(1.05, 7.95, 47)
     ball = {str(e): ball_curves(bg, e, m) for e in RESTITUTIONS}
     column = {str(e): column_curves(gammas, e) for e in RESTITUTIONS}
     g46 = dynsys.grazing_gamma(1)
@@ -217,7 +230,8 @@ def main(argv=None):
     i = int(np.argmin([p if 3.7 < gg < 6.5 else np.inf for gg, p in zip(bw["gamma"], bw["power_W"])]))
     out = {
         "what": "3-D layer on LAMMPS vs the single inelastic ball (studies/layer_3d.py)",
-        "grid": {"gammas": gammas, "restitutions": RESTITUTIONS, "n_grains": N_GRAINS},
+        "grid": {"gammas": sorted(gammas), "restitutions": RESTITUTIONS, "n_grains": N_GRAINS,
+                 "runs_finished": len(res), "runs_planned": len(gammas) * len(RESTITUTIONS)},
         "spec_kw": SPEC_KW, "run_kw": run_kw, "ball_grazing_gamma": g46,
         "ball_power_min_on_grid": {"gamma": bw["gamma"][i], "power_W": bw["power_W"][i]},
         "layer": res, "ball": ball, "column": column, "findings": findings,

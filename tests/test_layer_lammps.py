@@ -263,9 +263,29 @@ def test_cli_layer_engine_lammps_fills_the_layer_record(lammps):
     assert len(a["plate_work"]) == 2 and len(a["temperature_profile"]) == 10
     w = np.array(a["plate_work"])
     dis = np.array(a["dissipation_grains"]) + np.array(a["dissipation_plate"])
-    assert np.all(dis > 0) and np.all(w > 0)
+    # (dissipation includes the change of the contacts' elastic energy: slightly negative in a cycle
+    # the layer spends resting on the plate)
+    assert np.all(dis > -1e-2 * np.max(w)) and np.sum(dis) > 0 and np.all(w > 0)
     assert s["power_input_W"] == pytest.approx(np.sum(w) / (2 * 2 * math.pi) * d["units"]["power_scale_W"], rel=1e-12)
     assert all(0 <= p < 2 * math.pi for p in a["collision_phase"])
     bad = subprocess.run([sys.executable, "-m", "dynsys", "layer", "--gamma", "3.5", "--grains", "40", "--e", "0.8",
                           "--ranks", "2"], capture_output=True, text=True, cwd=ROOT, env={**os.environ, "PYTHONPATH": ROOT})
     assert bad.returncode == 2 and bad.stderr.strip().count("\n") == 0 and "--ranks" in bad.stderr
+
+
+def test_sweep_over_gamma_and_e_is_resumable(lammps, tmp_path):
+    """sweep_layer_3d: one LAMMPS run per (Γ, N, e) task; a finished sweep in its store is read back,
+    not run again; another grid in the same store is refused."""
+    from dynsys.explore.lammps_sweep import sweep_layer_3d
+
+    kw = dict(n_grains=(60,), restitutions=(0.7, 0.9), spec_kw={"contact_time_s": 4e-4, "seed": 2},
+              run_kw={"cycles": 1, "transient": 0, "settle_s": 0.05}, store=str(tmp_path / "sw"), workers=1,
+              progress=False)
+    a = sweep_layer_3d([3.0], **kw)
+    assert [(r["gamma"], r["e"], r["status"]) for r in a] == [(3.0, 0.7, "completed"), (3.0, 0.9, "completed")]
+    assert a[0]["power_W"] != a[1]["power_W"]  # e is passed through
+    t0 = time.monotonic()
+    b = sweep_layer_3d([3.0], resume=True, **kw)
+    assert time.monotonic() - t0 < 1.0 and b == json.loads(json.dumps(a))
+    with pytest.raises(ParameterError, match="store"):
+        sweep_layer_3d([3.5], resume=True, **kw)
