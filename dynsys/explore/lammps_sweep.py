@@ -56,13 +56,13 @@ def sweep_layer_3d(gammas, *, n_grains=(2000,), restitutions=(0.8,), spec_kw=Non
 
     Parameters
     ----------
-    gammas, n_grains, restitutions : sequences
+    gammas, n_grains, restitutions : sequence of float, sequence of int, sequence of float
         The grid (Γ > 1, N >= 1, e in (0, 1)).
     spec_kw : dict, optional
         Further :class:`dynsys.layer.lammps.LayerSpec` fields (friction, contact, contact_time_s, ...).
     run_kw : dict, optional
         Further :func:`dynsys.layer.lammps.run_layer` arguments (cycles, transient, ranks, max_seconds, ...).
-    store : path, optional
+    store : str or os.PathLike, optional
         Folder of the tasks' restart files and summaries (needed to resume).
     resume : bool
         Continue the sweep in ``store`` (finished tasks are read back).

@@ -21,7 +21,7 @@
   periods for which the stroboscopic centre-of-mass height repeats to
   :data:`PERIOD_TOL` of its excursion.
 * **Granular temperature** per grain T = Σ ½m|v − V|²/N (V the centre-of-mass
-  velocity), its time average E₀ and its height profile (:attr:`LammpsRun.profile`).
+  velocity), its time average E₀ and its height profile (``LammpsRun.profile``).
 """
 
 from __future__ import annotations
@@ -127,7 +127,7 @@ def _plate(run: LammpsRun, t):
 
 def _refine(run: LammpsRun, i: int, forward: bool) -> float:
     """One sphere: the exact instant between samples i and i±1 where the free parabola through
-    sample i meets the plate (bisection, 80 halvings)."""
+    sample i meets the plate (Brent, bounded)."""
     R, g = run.spec.radius_m, run.drive.g
     t0, z0, v0 = run.time[i], run.com_z[i], run.com_vz[i]
     t1 = run.time[i + 1] if forward else run.time[i - 1]
@@ -137,17 +137,11 @@ def _refine(run: LammpsRun, i: int, forward: bool) -> float:
         return z0 + v0 * s - 0.5 * g * s * s - R - _plate(run, t)[0]
 
     lo, hi = (t0, t1) if forward else (t1, t0)
-    glo, ghi = gap(lo), gap(hi)
-    if glo * ghi > 0:
+    if gap(lo) * gap(hi) > 0:
         return t1
-    for _ in range(80):  # bounded bisection
-        mid = 0.5 * (lo + hi)
-        gm = gap(mid)
-        if (gm > 0) == (glo > 0):
-            lo, glo = mid, gm
-        else:
-            hi = mid
-    return 0.5 * (lo + hi)
+    from scipy.optimize import brentq
+
+    return float(brentq(gap, lo, hi, xtol=1e-16, rtol=4 * np.finfo(float).eps, maxiter=200))
 
 
 def plate_impulse(run: LammpsRun) -> np.ndarray:

@@ -344,7 +344,7 @@ def run_layer(
         MPI ranks (``ranks > 1`` runs ``mpiexec -n ranks lmp``).
     launcher : {"auto", "module", "mpiexec"}
         See the module docstring; ``"module"`` needs ``ranks == 1``.
-    work_dir : path, optional
+    work_dir : str or os.PathLike, optional
         Folder of the restart files and raw outputs (locked while the run lasts); needed to resume.
     resume : bool
         Continue the run in ``work_dir`` from its last complete segment (same parameters
