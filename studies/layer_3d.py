@@ -87,8 +87,9 @@ def ball_curves(gammas, e, m):
     return out
 
 
-def column_curves(gammas, e):
-    """The 1-D column of issue 19, when this checkout has it (dynsys.layer.simulate)."""
+def column_curves(gammas, e, m):
+    """The 1-D column of issue 19 (dynsys.layer.simulate with its defaults, the paper's plate r = 0 and
+    point grains; 100 grains of the layer's grain mass m), when this checkout has it."""
     try:
         import dynsys.layer as layer
         sim = layer.simulate
@@ -97,17 +98,18 @@ def column_curves(gammas, e):
     out = {"gamma": [], "power_W": [], "temperature_J": []}
     for g in gammas:
         try:
-            r = sim(float(g), n_grains=100, e=e)
-            s = r.summary() if hasattr(r, "summary") else {}
+            r = sim(float(g), n_grains=100, e=e, m=m)
+            s = r.summary()
             out["gamma"].append(float(g))
-            out["power_W"].append(float(s.get("power_W", math.nan)))
-            out["temperature_J"].append(float(s.get("temperature_J", math.nan)))
+            out["power_W"].append(float(s["power_input_W"]))
+            out["temperature_J"].append(float(s["temperature_J"]))
+            out.setdefault("period", []).append(int(s["period"]))
         except Exception as exc:  # the column's API may differ: say so, do not guess
             return {"error": f"{type(exc).__name__}: {exc}"}
     return out
 
 
-def figures(res, ball, figdir):
+def figures(res, ball, figdir, column=None):
     import matplotlib
 
     matplotlib.use("Agg")
@@ -124,6 +126,11 @@ def figures(res, ball, figdir):
                          label=f"3-D layer, e={e}", capsize=2)
     b = ball[str(RESTITUTIONS[-1])]
     axes[0].plot(b["gamma"], b["power_W"], "k-", lw=1, label="single inelastic ball (kernel)")
+    for e, mk in zip(RESTITUTIONS, ("^", "v")):
+        c = (column or {}).get(str(e))
+        if c and "gamma" in c and c["gamma"]:
+            axes[0].plot(c["gamma"], c["power_W"], mk, color="gray", ms=5, label=f"1-D column N=100, e={e}")
+            axes[1].plot(c["gamma"], c["temperature_J"], mk, color="gray", ms=5, label=f"1-D column N=100, e={e}")
     for e in RESTITUTIONS:
         bb = ball[str(e)]
         axes[1].plot(bb["gamma"], bb["temperature_J"], "k-" if e == RESTITUTIONS[-1] else "k--", lw=1,
@@ -177,6 +184,35 @@ def figures(res, ball, figdir):
     plt.close(fig)
 
 
+def markdown(out) -> str:
+    """The study's table and findings as Markdown (pasted into docs/layer-3d.md)."""
+    lines = ["| Γ | e | P layer (W/grain) | ± | E₀ layer (J/grain) | ± | c.o.m. period | collisions/period | "
+             "flight fraction | balance max | P ball (W) | E₀ ball (J) |", "|" + "---|" * 12]
+    ball = out["ball"]
+    for r in out["layer"]:
+        if r["status"] != "completed":
+            lines.append(f"| {r['gamma']} | {r['e']} | {r['status']}: {r['message'][:60]} |" + " |" * 9)
+            continue
+        b = ball[str(r["e"])]
+        i = int(np.argmin(np.abs(np.asarray(b["gamma"]) - r["gamma"])))
+        lines.append(f"| {r['gamma']} | {r['e']} | {r['power_W']:.3g} | {r['power_W_sem']:.2g} | "
+                     f"{r['temperature_J']:.3g} | {r['temperature_J_sem']:.2g} | {r['com_period'] or 'none'} | "
+                     f"{r['collisions_per_period']:.2f} | {r['flight_fraction']:.2f} | {r['balance_max_rel']:.1g} | "
+                     f"{b['power_W'][i]:.3g} (Γ={b['gamma'][i]:.3g}) | {b['temperature_J'][i]:.3g} |")
+    lines.append("")
+    for e, f in out["findings"].items():
+        w = f["energy_well"]
+        lines.append(f"* e = {e}: energy well (P minimum) at Γ = "
+                     + (f"{w['gamma']:.2f} ± {w['uncertainty']:.2f} (grid minimum {w['grid_min_gamma']}, "
+                        f"P_min/P_max = {w['p_min_over_max']:.2f})" if w else "not located (too few Γ)")
+                     + f"; f/2 (period-2 centre of mass) at Γ = {f['f2_gammas'] or 'none of the grid'}; "
+                     f"ball's well {out['ball_grazing_gamma']:.4f}.")
+    c = out["cost"]
+    lines.append(f"* cost: {c['layer_wall_s']:.0f} s wall for {out['grid']['runs_finished']} runs "
+                 f"(load average {c['loadavg_start'][0]:.1f} -> {c['loadavg_end'][0]:.1f} on 2 shared cores).")
+    return "\n".join(lines) + "\n"
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="3 Γ values, 3+3 periods (a smoke test)")
@@ -207,7 +243,7 @@ def main(argv=None):
     m = res[0]["spec"]["mass_kg"]
     bg = np.linspace(1.05, 7.95, 47)
     ball = {str(e): ball_curves(bg, e, m) for e in RESTITUTIONS}
-    column = {str(e): column_curves(gammas, e) for e in RESTITUTIONS}
+    column = {str(e): column_curves(sorted(gammas), e, m) for e in RESTITUTIONS}
     g46 = dynsys.grazing_gamma(1)
     findings = {}
     for e in RESTITUTIONS:
@@ -241,10 +277,11 @@ def main(argv=None):
     }
     figdir = os.path.join(ROOT, "docs", "figures")
     os.makedirs(figdir, exist_ok=True)
-    figures(res, ball, figdir)
+    figures(res, ball, figdir, column)
     name = "layer_3d_quick.json" if a.quick else "layer_3d.json"
     atomic_write_text(os.path.join(HERE, name), json.dumps(out, indent=1, default=float))
-    print(json.dumps(findings, indent=1, default=float))
+    atomic_write_text(os.path.join(HERE, name.replace(".json", ".md")), markdown(out))
+    print(markdown(out))
     print(f"layer runs {t_layer:.0f} s wall; total {time.time() - t0:.0f} s; load {load0} -> {os.getloadavg()}")
 
 

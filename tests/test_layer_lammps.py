@@ -220,13 +220,13 @@ def test_interrupt_leaves_nothing_and_resume_continues(lammps, tmp_path, ranks):
     wd = str(tmp_path / "run")
     child = subprocess.Popen([sys.executable, "-c", _CHILD.format(root=ROOT, wd=wd, ranks=ranks)],
                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    deadline = time.monotonic() + 60
+    deadline = time.monotonic() + 600  # generous: a 2-rank run crawls on an oversubscribed machine
     while not os.path.exists(os.path.join(wd, "seg-000001.restart")):  # bounded by the deadline
         assert child.poll() is None, child.communicate()
         assert time.monotonic() < deadline, "the run made no progress"
         time.sleep(0.05)
     child.send_signal(signal.SIGINT)
-    out, err = child.communicate(timeout=30)
+    out, err = child.communicate(timeout=120)
     assert child.returncode == 130, (out, err)
     assert "no rank left running" in out
     time.sleep(0.5)
