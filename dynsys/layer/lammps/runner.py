@@ -198,6 +198,7 @@ def _load_profile(path: str) -> np.ndarray | None:
 
 
 def _deathsig():  # pragma: no cover - runs in the child before exec
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT, signal.SIGTERM})  # the parent holds them back
     with contextlib.suppress(Exception):
         import ctypes
 
@@ -266,11 +267,17 @@ def _run_mpiexec(cmds: list[str], cwd: str, name: str, ranks: int, deadline: flo
     atomic_write_text(inp, "\n".join(cmds) + "\n")
     argv = [_library.mpiexec_binary(), "-n", str(ranks), _library.lmp_binary(), "-in", os.path.basename(inp),
             "-log", f"{name}.log.part", "-screen", "none", "-nocite"]
-    proc = subprocess.Popen(argv, cwd=cwd, env=_library.child_environment(), stdin=subprocess.DEVNULL,
-                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True,
-                            preexec_fn=_deathsig)
-    register_children([proc.pid])
+    # an interrupt between starting mpiexec and watching it would leave it running unseen: SIGINT and
+    # SIGTERM are held back (and then delivered) until the child is registered and watched
+    held = {signal.SIGINT, signal.SIGTERM}
+    old_mask = signal.pthread_sigmask(signal.SIG_BLOCK, held)
+    proc = None
     try:
+        proc = subprocess.Popen(argv, cwd=cwd, env=_library.child_environment(), stdin=subprocess.DEVNULL,
+                                stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True,
+                                preexec_fn=_deathsig)
+        register_children([proc.pid])
+        signal.pthread_sigmask(signal.SIG_SETMASK, old_mask)
         while True:  # bounded by the deadline (or the child's end)
             try:
                 proc.wait(0.2)
@@ -279,10 +286,13 @@ def _run_mpiexec(cmds: list[str], cwd: str, name: str, ranks: int, deadline: flo
                 if deadline is not None and _time.monotonic() > deadline:
                     raise _Deadline() from None
     except BaseException:
-        _stop_group(proc)
+        signal.pthread_sigmask(signal.SIG_SETMASK, old_mask)
+        if proc is not None:
+            _stop_group(proc)
         raise
     finally:
-        unregister_children([proc.pid])
+        if proc is not None:
+            unregister_children([proc.pid])
     if proc.returncode != 0:
         err = (proc.stderr.read() or b"").decode(errors="replace").strip().splitlines() if proc.stderr else []
         log = os.path.join(cwd, f"{name}.log.part")
