@@ -208,8 +208,9 @@ def markdown(out) -> str:
                      + f"; f/2 (period-2 centre of mass) at Γ = {f['f2_gammas'] or 'none of the grid'}; "
                      f"ball's well {out['ball_grazing_gamma']:.4f}.")
     c = out["cost"]
-    lines.append(f"* cost: {c['layer_wall_s']:.0f} s wall for {out['grid']['runs_finished']} runs "
-                 f"(load average {c['loadavg_start'][0]:.1f} -> {c['loadavg_end'][0]:.1f} on 2 shared cores).")
+    lines.append(f"* cost: {c['cpu_s_layer_runs']:.0f} s summed over the {out['grid']['runs_finished']} runs "
+                 f"(each run's wall time in its worker, 2 workers; load average at the end "
+                 f"{c['loadavg_end'][0]:.1f} on 2 shared cores).")
     return "\n".join(lines) + "\n"
 
 
