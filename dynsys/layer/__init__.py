@@ -25,7 +25,6 @@ from __future__ import annotations
 import importlib
 
 _PUBLIC = {
-    "simulate": "dynsys.layer.engine",
     "run_column": "dynsys.layer.engine",
     "compile_column": "dynsys.layer.engine",
     "ColumnConfig": "dynsys.layer.engine",
@@ -34,7 +33,27 @@ _PUBLIC = {
     "LayerResult": "dynsys.layer.records",
 }
 
-__all__ = list(_PUBLIC)
+__all__ = ["simulate"] + list(_PUBLIC)
+
+LAYER_ENGINES: tuple[str, ...] = ("column", "lammps")
+"""Engines of a layer run: the 1-D event-driven column, the 3-D layer on LAMMPS (``dynsys[lammps]``)."""
+
+
+def simulate(gamma: float, *, engine: str = "column", **kw):
+    """A layer run on ``engine``, as a :class:`~dynsys.layer.records.LayerResult` (SI at the edges).
+
+    ``"column"``: :func:`dynsys.layer.engine.simulate` (N grains in 1-D); ``"lammps"``:
+    :func:`dynsys.layer.lammps.record.simulate` (N spheres in 3-D, MPI ranks).  The keywords
+    are the chosen engine's own.
+    """
+    from dynsys._validate import check_choice
+
+    check_choice("engine", engine, LAYER_ENGINES)
+    if engine == "lammps":
+        from dynsys.layer.lammps.record import simulate as run
+    else:
+        from dynsys.layer.engine import simulate as run
+    return run(gamma, **kw)
 
 
 def __getattr__(name: str):

@@ -5,8 +5,8 @@ A single LAMMPS sphere started at rest on the plate at the drive's start (plate 
 onsets after a free flight longer than :data:`MAIN_FLIGHT_RAD`) and the take-offs that
 start those flights, against the ball's, event for event.  The ball has the sphere's restitution as LAMMPS
 realises it (measured from the sphere's own rebounds, ``e_eff``; the nominal e of
-``coeff_restitution`` is also reported): the kernel engine for r = 0, the r > 0 map of
-:mod:`dynsys.orbits.restitution` (with its chatter rule) otherwise.  What is left is the
+``coeff_restitution`` is also reported): the kernel engine's one impact map (with its
+chatter rule for r > 0, every exact hop an impact).  What is left is the
 effect of the finite contact duration t_c: the phase differences should be O(ω t_c) and
 shrink with t_c (``docs/layer-3d.md``, ``tests/test_layer_lammps.py``).
 """
@@ -36,21 +36,16 @@ def ball_events(gamma: float, r: float, n_cycles: int) -> tuple[np.ndarray, np.n
     """(landings, take-offs) of the ball from rest on the plate at τ = 3π/2 (= −π/2 + 2π): the
     absolute phases τ of the impacts ending a flight longer than :data:`MAIN_FLIGHT_RAD`, and of
     the departures starting one."""
+    from dynsys.config.effects import Effects
+    from dynsys.engines.engine import simulate
+
     start = Start(phase=1.5 * math.pi)
-    if r == 0.0:
-        from dynsys.engines.engine import simulate
-
-        res = simulate(gamma, n_impacts=4 * n_cycles, engine="kernel", start=start,
-                              max_cycles=n_cycles + 3)
-        t = res.impacts.time
-        off = np.r_[1.5 * math.pi, res.impacts.takeoff_time]
-    else:
-        from dynsys.orbits.restitution import run_restitution
-
-        rr = run_restitution(gamma, r, 60 * n_cycles, start=start, max_cycles=n_cycles + 3)
-        t = np.asarray(rr.time, dtype=float)
-        off = np.asarray(sorted([1.5 * math.pi] + [c["takeoff_phase"] for c in rr.chatters]
-                                + list(t)))  # every impact of a chatter is also a departure
+    # the kernel engine's one map: with r > 0 every exact hop of a chatter is an impact, and each
+    # impact's take-off time is its departure (at once after a rebound, at tau_s after a stick)
+    res = simulate(gamma, n_impacts=(4 if r == 0.0 else 60) * n_cycles, engine="kernel", start=start,
+                   max_cycles=n_cycles + 3, effects=Effects(restitution=r))
+    t = res.impacts.time
+    off = np.r_[1.5 * math.pi, res.impacts.takeoff_time]
     land, toff = [], []
     for ti in t:
         prev = off[off < ti]
