@@ -171,3 +171,18 @@ def test_lyapunov_is_honest_when_steps_chatter():
     L = dynsys.lyapunov_exponents(1.75, 0.5, 5000, start=Start(phase=0.3, height=0.0, velocity=3.0))
     assert L.resets == 0 and L.exponents[0] > 0.2
     assert sum(L.exponents) == pytest.approx(L.sum_law, abs=1e-12)
+
+
+def test_the_energy_command_takes_the_effects():
+    # --restitution reaches the energy report (a swap that is ignored would give the r = 0 numbers)
+    import json
+    import subprocess
+    import sys
+
+    out = subprocess.run([sys.executable, "-m", "dynsys", "energy", "--gamma", "2.5", "--restitution", "0.5",
+                          "--json"], capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr
+    d = json.loads(out.stdout)
+    rep = dynsys.energy_report(2.5, effects=dynsys.Effects(restitution=0.5))
+    assert d["effects"]["restitution"] == 0.5 and d["power_W"] == rep.power_W
+    assert abs(d["power_W"] - dynsys.energy_report(2.5).power_W) > 1e-3 * abs(rep.power_W)

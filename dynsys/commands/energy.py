@@ -11,7 +11,7 @@ from dynsys.physics.energy import DEFAULT_ENERGY_MODEL, ENERGY_MODELS, energy_re
 from dynsys.config.params import PAPER_GRAINS
 from dynsys.physics.thermal import HAFF_GAMMA
 
-from . import DRIVE_FLAGS, drive_from_args
+from . import DRAG_HELP, DRIVE_FLAGS, drag_engine, drive_from_args, effects_from_args
 
 NAME = "energy"
 HELP = "mean power input P (W) and granular temperature E₀ (J) per grain at one Γ (paper Eqs. 6-16)"
@@ -33,6 +33,10 @@ def add_arguments(p) -> None:
     p.add_argument("--lam", type=float, default=PAPER_GRAINS.lam,
                    help=f"mean grain separation λ, m (default {PAPER_GRAINS.lam:g})")
     p.add_argument("--m", type=float, default=PAPER_GRAINS.m, help=f"grain mass, kg (default {PAPER_GRAINS.m:g})")
+    p.add_argument("--restitution", type=float, default=0.0,
+                   help="ball-plate restitution r in [0, 1) (default 0: the paper); a rebound dissipates (1-r²) of "
+                        "the relative kinetic energy, and Eq. (6) does not apply")
+    p.add_argument("--drag", default=None, metavar="LAW:COEFF", help=DRAG_HELP)
     p.add_argument("--json", action="store_true", help="print one JSON object (keys carry units)")
 
 
@@ -48,7 +52,10 @@ def run(args) -> int:
     check_engine_gamma("--gamma", drive.gamma, "heyoka",
                        TRANSIENT + 2 * (MAX_PERIOD + 1) + 8 + FALLBACK_IMPACTS + FALLBACK_TRANSIENT,
                        impacts_argument="the orbit search and time-average run")
-    rep = energy_report(drive.gamma, drive=drive, grains=grains, energy_model=model, haff_gamma=args.haff_gamma)
+    effects = effects_from_args(args)
+    engine = drag_engine(effects, drive) if effects.drag is not None else None
+    rep = energy_report(drive.gamma, drive=drive, grains=grains, energy_model=model, haff_gamma=args.haff_gamma,
+                        effects=None if effects.is_paper else effects, engine=engine)
     if args.json:
         from dynsys.cli import emit_json
 
