@@ -36,6 +36,7 @@ __all__ = [
     "contact_excess",
     "contact_acceleration_range",
     "takeoff_window",
+    "window_start_derivatives",
     "linear_drag_gap",
     "linear_drag_landing",
 ]
@@ -141,6 +142,36 @@ def takeoff_window(gamma: float, law: str | None = None, coef: float = 0.0) -> t
     # E(0) < 0 < E(π/2) and E increases on (0, π/2); E(3π/2) < 0 and E decreases on
     # (π/2, 3π/2) while 2κΓ < 1 (dE/dtau = |cos| (±Γ + 2κΓ² sin) there).
     return _bisect(f, 0.0, 0.5 * math.pi), _bisect(f, 0.5 * math.pi, 1.5 * math.pi)
+
+
+def window_start_derivatives(gamma: float, law: str | None = None, coef: float = 0.0,
+                             ws: float | None = None) -> tuple[float, float]:
+    """(∂ws/∂Γ, ∂ws/∂coef) of the window start ws (rad per unit Γ, rad per unit β or κ).
+
+    Implicit differentiation of the window condition E(ws; Γ, coef) = 0
+    (:func:`contact_excess`), with u = Γ cos ws the plate's velocity there:
+
+        E_tau = Γ cos ws + D'(u) Γ sin ws,   E_Γ = sin ws - D'(u) cos ws,
+        E_coef = -u (linear) or -|u| u (quadratic),
+        ∂ws/∂p = -E_p / E_tau,
+
+    D'(u) = β (linear), 2κ|u| (quadratic).  Vacuum: ∂ws/∂Γ = -1/(Γ sqrt(Γ² - 1)),
+    the derivative of asin(1/Γ); E_tau > 0 at the window start (E rises through
+    zero there).  ``ws`` defaults to :func:`takeoff_window`'s.
+    """
+    if ws is None:
+        ws = takeoff_window(gamma, law, coef)[0]
+    if law is None:
+        return -1.0 / (gamma * math.sqrt((gamma - 1.0) * (gamma + 1.0))), 0.0
+    s, c = math.sin(ws), math.cos(ws)
+    u = gamma * c
+    if law == "linear":
+        d_u, e_coef = coef, -u
+    else:
+        d_u, e_coef = 2.0 * coef * abs(u), -abs(u) * u
+    e_tau = gamma * c + d_u * gamma * s
+    e_gamma = s - d_u * c
+    return -e_gamma / e_tau, -e_coef / e_tau
 
 
 def _e1(x: float) -> float:

@@ -302,7 +302,7 @@ acceleration (module docstring), else the one-trigonometric shifted form of
 :func:`build_equations` (half the Taylor work per step)."""
 
 
-def build_equations(effects=None, *, factored: bool = False, oscillator: bool = False):
+def build_equations(effects=None, *, factored: bool = False, oscillator: bool = False, gamma_scale: bool = False):
     """The heyoka system and its impact event, built from the effects selected.
 
     Only the pieces ``effects`` selects are built: without drag the system is
@@ -332,6 +332,16 @@ def build_equations(effects=None, *, factored: bool = False, oscillator: bool = 
         Whoever sets the time sets S and C with it (``S = sin(tau - tau_s)``,
         ``C = cos(tau - tau_s)``); integrated for a few cycles from such a
         reset they stay within ~1e-15 of the exact values.
+    gamma_scale : bool, default False
+        Multiply the plate's motion by a runtime parameter λ (index
+        ``par_gamma_scale``, loaded as 1): ``Γ sin tau - 1`` becomes
+        ``λ (Γ sin tau - 1) + (λ - 1)`` = λΓ sin tau - 1 and the plate velocity
+        ``λ Γ cos tau``.  At fixed time and fixed tau_s, tau_e, σ this is the model
+        at Γ' = λΓ exactly, so ``∂/∂Γ = (1/Γ) ∂/∂λ`` at λ = 1: the parameter the
+        variational equations differentiate for the Γ columns of a map step
+        (``docs/engine-heyoka.md``).  Differentiating ``hy.par[PAR_GAMMA]`` or the
+        shifted form's coefficients instead would be wrong: the forms tie their
+        constant term to Γ sin tau_s = 1.
 
     Returns
     -------
@@ -346,7 +356,8 @@ def build_equations(effects=None, *, factored: bool = False, oscillator: bool = 
         (indices of the dimensionless coefficient β or κ and of sign(v), or
         None), ``par_a`` / ``par_b`` (indices of Γ sin tau_s and Γ cos tau_s, the
         shifted form's coefficients; they reuse the slots of the retired
-        DEPART/STUCK masks) and ``n_pars`` (length of the parameter vector).
+        DEPART/STUCK masks), ``par_gamma_scale`` (index of λ, or None) and
+        ``n_pars`` (length of the parameter vector).
 
     Notes
     -----
@@ -392,9 +403,15 @@ def build_equations(effects=None, *, factored: bool = False, oscillator: bool = 
     else:
         u = t - tau_s
         excess, plate_v = plate_terms(hy.sin(u), hy.cos(u))
+    n_pars, par_drag, par_sign, apex, par_lam = N_PARS, None, None, None, None
+    if gamma_scale:
+        # the plate's motion times λ (= 1 at runtime): Γ sin tau - 1 -> λΓ sin tau - 1
+        par_lam = n_pars + (0 if law is None else (1 if law == "linear" else 2))
+        lam = hy.par[par_lam]
+        excess = lam * excess + (lam - 1.0)
+        plate_v = lam * plate_v
     # h, w here are the gap and relative velocity divided by gap_scale(Γ).
     accel = inv_scale * excess
-    n_pars, par_drag, par_sign, apex = N_PARS, None, None, None
     if law is not None:
         par_drag = n_pars
         n_pars += 1
@@ -425,5 +442,6 @@ def build_equations(effects=None, *, factored: bool = False, oscillator: bool = 
         "par_a": par_a,
         "par_b": par_b,
         "factored": factored,
-        "n_pars": n_pars,
+        "par_gamma_scale": par_lam,
+        "n_pars": n_pars + (1 if gamma_scale else 0),
     }
