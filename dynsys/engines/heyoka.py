@@ -37,7 +37,9 @@ Compile once: one integrator per (tol, high_accuracy, drag law) per process,
 reused for every Γ and coefficient (Γ, tau_s, tau_e, 1/σ and the drag
 coefficient are ``hy.par`` runtime parameters); a second, variational one
 (``hy.var_ode_sys``, derivatives with respect to the initial state and time)
-serves :meth:`HeyokaEngine.map_step`.
+serves :meth:`HeyokaEngine.map_step`, and a third adds the derivatives with
+respect to Γ (through the plate scale λ) and the drag coefficient, for the
+map step's parameter columns (:meth:`HeyokaEngine.parameter_derivative`).
 
 Units: phase tau = ωt (rad), lengths g/ω², velocities g/ω.
 """
@@ -61,7 +63,7 @@ from dynsys.step.flight import Flight, find_landing
 from dynsys.model.hybrid import TWO_PI, WINDOW_EDGE_TOL, Mode, reduce_phase
 from dynsys.model.records import RunResult, Start, Status, Trajectory
 from dynsys.model.chatter import CHATTER_TOL, MAX_CHATTER_IMPACTS, follow_hops
-from dynsys.model.drag import contact_acceleration_range
+from dynsys.model.drag import contact_acceleration_range, window_start_derivatives
 from dynsys.step.impact import INELASTIC, ImpactLaw, impact_law_for
 
 __all__ = [
@@ -169,7 +171,7 @@ def round_trips() -> int:
 
 class _Compiled:
     __slots__ = ("ta", "eq", "lock", "rhs", "x_in", "f_out", "loaded", "oc_impact", "oc_apex", "oc_time",
-                 "oc_steps", "oc_nf", "osc")
+                 "oc_steps", "oc_nf", "osc", "n_sys", "n_args", "col_lam", "col_drag", "var0")
 
 
 def _structure(effects: Effects):
@@ -178,11 +180,18 @@ def _structure(effects: Effects):
 
 
 def _compiled(opts: EngineOptions, effects: Effects | None = None, variational: bool = False,
-              factored: bool = False) -> _Compiled:
+              factored: bool = False, parameters: bool = False) -> _Compiled:
     """The integrator for (options, effects structure, form of the excess acceleration),
-    compiled on first use."""
+    compiled on first use.
+
+    ``variational``: with the sensitivities to the initial state (and, on the
+    time-explicit factored form, the initial time); ``parameters`` adds those to
+    the plate scale λ (the Γ columns, ``build_equations(gamma_scale=True)``) and to
+    the dimensionless drag coefficient (with drag): a separate, larger integrator,
+    used only when a caller asks for parameter derivatives."""
     effects = Effects() if effects is None else effects
-    key = (opts.tol, opts.high_accuracy, _structure(effects), variational, factored)
+    parameters = bool(parameters) and bool(variational)
+    key = (opts.tol, opts.high_accuracy, _structure(effects), variational, factored, parameters)
     with _CACHE_LOCK:
         hit = _CACHE.get(key)
         if hit is not None:
@@ -191,7 +200,7 @@ def _compiled(opts: EngineOptions, effects: Effects | None = None, variational: 
 
         # both integrators carry sin/cos of the phase as state (the oscillator form:
         # no sine series per step, and no rounding of a growing time argument)
-        eq = model.build_equations(effects, factored=factored, oscillator=True)
+        eq = model.build_equations(effects, factored=factored, oscillator=True, gamma_scale=parameters)
         neg = hy.event_direction.negative
         # cooldown 0 on the impact: a run never restarts at a landing (the state is
         # reset to contact, where the event has no downward root), and an automatic
@@ -200,23 +209,42 @@ def _compiled(opts: EngineOptions, effects: Effects | None = None, variational: 
         if eq["apex"] is not None:
             events.append(hy.t_event(eq["apex"], direction=neg))
         pars = [2.0, 0.0, 0.0, 1.0, 0.0, 0.0, 1.0] + [0.0] * (eq["n_pars"] - model.N_PARS)
+        if parameters:
+            pars[eq["par_gamma_scale"]] = 1.0  # λ = 1: the model itself (only its derivative is wanted)
         sys = eq["sys"]
-        if variational and eq["oscillator"]:
-            # derivatives with respect to h0 and w0 only: the system is autonomous, and
-            # the initial time's column is a combination of these two (see _map_step)
-            sys = hy.var_ode_sys(sys, list(eq["vars"]), order=1)
-            n_state = 12
-        elif variational:
-            sys = hy.var_ode_sys(sys, hy.var_args.vars | hy.var_args.time, order=1)
-            n_state = 8
+        n_sys = len(sys)
+        col_lam = col_drag = None
+        if variational:
+            # the oscillator form is autonomous: derivatives with respect to h0 and w0 only,
+            # the initial time's column is a combination of these two (see _map_step);
+            # the time-explicit form differentiates the initial time too
+            args = list(eq["vars"]) + ([] if eq["oscillator"] else [hy.time])
+            if parameters:
+                col_lam = len(args)
+                args.append(hy.par[eq["par_gamma_scale"]])
+                if eq["par_drag"] is not None:
+                    col_drag = len(args)
+                    args.append(hy.par[eq["par_drag"]])
+            sys = hy.var_ode_sys(sys, args, order=1)
+            n_args = len(args)
+            n_state = n_sys * (1 + n_args)
         else:
-            n_state = len(sys)
+            n_args = 0
+            n_state = n_sys
         ta = hy.taylor_adaptive(sys, [0.0] * n_state,
                                 pars=pars, t_events=events, tol=opts.tol, high_accuracy=opts.high_accuracy)
         _COMPILES[0] += 1
         c = _Compiled()
         c.ta, c.eq, c.lock = ta, eq, threading.Lock()
         c.osc = eq["oscillator"]
+        c.n_sys, c.n_args, c.col_lam, c.col_drag = n_sys, n_args, col_lam, col_drag
+        # the variational part at a departure: ∂(h, w)/∂(h0, w0) = I, every other column 0
+        # (the time column of the factored form is set per departure)
+        var0 = np.zeros(n_state)
+        if variational:
+            var0[n_sys] = 1.0
+            var0[n_sys + n_args + 1] = 1.0
+        c.var0 = var0
         rhs_vars = [v for v, _ in eq["sys"]]  # (h, w) or (h, w, S, C)
         c.rhs = hy.cfunc([eq["sys"][0][1], eq["sys"][1][1]], rhs_vars) if variational else None
         c.x_in, c.f_out = np.zeros(len(rhs_vars)), np.zeros(2)
@@ -1033,7 +1061,7 @@ class HeyokaEngine:
                             max_chatter=self.max_chatter, chatter_tol=self.chatter_tol)
 
     def map_step(self, phase: float, gamma: float, *, relative_velocity: float | None = None,
-                 impact_law=None) -> MapStep:
+                 impact_law=None, parameters: bool = False) -> MapStep:
         """One impact-map step from an impact at ``phase``, with its derivative.
 
         The ball meets the plate at ``phase`` (rad) with landing velocity
@@ -1052,6 +1080,17 @@ class HeyokaEngine:
         vacuum this equals the closed form Δ (1 - Γ sin φ)/(-w⁻)
         (``docs/engine-heyoka.md``).
 
+        The Γ columns (``parameters=True``) come from the same
+        flight's variational equations with respect to the plate scale λ
+        (``build_equations(gamma_scale=True)``: ∂/∂Γ = (1/Γ) ∂/∂λ at λ = 1)
+        through the same saltation at the landing,
+
+            dφ'/dΓ = -(∂h/∂Γ)/w⁻',   dw⁻'/dΓ = ∂w/∂Γ + ẇ(t_L) dφ'/dΓ,
+
+        and after a stick (S, C) the departure's move with the window start,
+        (dt_L/dt0, dw⁻'/dt0) · dws/dΓ (``window_start_derivatives``; it vanishes
+        to first order: the take-off starts with zero relative acceleration).
+
         impact_law : ImpactLaw, optional
             Default: the engine's (``effects.restitution``).  With r > 0 the
             rebound is ``w⁺ = law.rebound(w⁻)`` and the step is one of the 2-D
@@ -1067,6 +1106,15 @@ class HeyokaEngine:
             (vacuum: ∂h/∂w₀ = Δ, ∂w/∂w₀ = 1, the closed form of
             :func:`dynsys.step.kernel.derivatives`); after a stick it is 0.
             A chatter that reaches ``max_chatter`` hops gives ``ok=False``.
+        parameters : bool, default False
+            True: fill ``derivative_gamma``, ``velocity_derivative_gamma`` (rad, g/ω
+            per unit Γ), integrating the flight with a second variational
+            integrator that also carries the parameter columns (16 variables
+            instead of 12, 20 with drag; 2-16 % more CPU per step,
+            ``studies/bench/bench_heyoka_parameters.py``).  False (the default)
+            leaves them NaN and runs the integrator of the initial state only,
+            exactly as before they existed (its steps and bits are unchanged).
+            Compositions ask through :meth:`parameter_derivative`.
 
         Returns
         -------
@@ -1075,8 +1123,9 @@ class HeyokaEngine:
             velocity (g/ω), flight time and stick time (rad), stuck flag and
             departure phase, and the derivatives (``derivative`` rad/rad,
             ``velocity_derivative`` g/ω per rad; the w⁻ column
-            ``derivative_w``, ``velocity_derivative_w`` is 0 for r = 0).
-            ``message`` is ``"chatter"`` for a C step (stuck after the hops).
+            ``derivative_w``, ``velocity_derivative_w`` is 0 for r = 0; the Γ
+            and r columns).  ``message`` is ``"chatter"`` for a C step (stuck
+            after the hops).
         """
         from dynsys.engines.kernel import check_relative_velocity
 
@@ -1086,7 +1135,73 @@ class HeyokaEngine:
         r = law.restitution
         w_minus = check_relative_velocity(relative_velocity, r)
         _, phase = reduce_phase(phase)
-        c = _compiled(self.options, self.effects, variational=True, factored=_factored(gamma))
+        return self._step(phase, gamma, w_minus, law, bool(parameters))[0]
+
+    def parameter_derivative(self, x, gamma: float, m: int, name: str, *, impact_law=None) -> np.ndarray:
+        """∂P^m/∂p of the m-fold map from the impact x = (φ rad, w⁻ g/ω), p = Γ or the drag coefficient.
+
+        The per-step columns G_i = ∂(φ', w⁻')/∂p of the map steps
+        (``map_step(..., parameters=True)``: the variational integrator with the
+        parameter columns), chained through their Jacobians J_i: P_0 = 0,
+        P_i = J_i P_{i-1} + G_i (the composition's derivative at fixed x;
+        ``docs/engine-heyoka.md``).  What continuation in Γ and in the drag
+        coefficient reads (:func:`dynsys.orbits.continuation.continue_orbit`).
+
+        Parameters
+        ----------
+        x : (float, float)
+            The impact: phase (rad) and landing velocity w⁻ (g/ω; ignored for r = 0).
+        gamma : float
+            Γ > 1.
+        m : int
+            Number of map steps composed (>= 1).
+        name : {"gamma", "drag"}
+            ``"gamma"``: ∂/∂Γ (the same as ``map_steps(...).gamma_derivative``).
+            ``"drag"``: ∂/∂(the drag coefficient in the engine's SI units, as
+            ``effects.drag.coefficient``: b in 1/s, k in 1/m).  The engine works
+            with the dimensionless β = b/ω or κ = k g/ω² (:attr:`drag_coefficient`),
+            so its column is multiplied by dβ/db = 1/ω or dκ/dk = g/ω².
+        impact_law : ImpactLaw, optional
+            Default: the engine's (as :meth:`map_step`).
+
+        Returns
+        -------
+        numpy.ndarray
+            Shape (2,): (∂φ^m/∂p rad, ∂w⁻^m/∂p g/ω) per unit of p; NaN if a step fails.
+        """
+        from dynsys._validate import check_choice
+        from dynsys.config.effects import Drag
+        from dynsys.engines.kernel import check_relative_velocity
+
+        check_choice("name", name, ("gamma", "drag"))
+        gamma = check_gamma("gamma", gamma)
+        m = check_positive_int("m", m)
+        d = self.effects.drag
+        if name == "drag" and d is None:
+            raise ParameterError("name", name, "needs an engine with drag (effects.drag)")
+        law = self.impact_law if impact_law is None else impact_law_for(impact_law)
+        phase = check_finite("x[0]", float(x[0]))
+        w = check_relative_velocity(None if x[1] is None else float(x[1]), law.restitution)
+        _, phase = reduce_phase(phase)
+        # dβ/db (linear) or dκ/dk (quadratic): the conversion is linear in the coefficient
+        scale = 1.0 if d is None else Drag(law=d.law, coefficient=1.0).dimensionless(frequency_hz=self.frequency_hz,
+                                                                                      g=self.g)
+        P = np.zeros(2)
+        for _ in range(m):
+            st, pd = self._step(phase, gamma, w, law, True)
+            if not st.ok:
+                return np.full(2, np.nan)
+            G = ((st.derivative_gamma, st.velocity_derivative_gamma) if name == "gamma"
+                 else (pd[0] * scale, pd[1] * scale))
+            P = st.jacobian @ P + np.asarray(G, dtype=float)
+            phase, w = st.phase, st.relative_velocity
+        return P
+
+    def _step(self, phase, gamma, w_minus, law, parameters):
+        """:meth:`map_step` on validated arguments: (MapStep, (∂φ'/∂c, ∂w⁻'/∂c) or None), c the
+        dimensionless drag coefficient (parameters=True; (0, 0) without drag)."""
+        r = law.restitution
+        c = _compiled(self.options, self.effects, variational=True, factored=_factored(gamma), parameters=parameters)
         if r == 0.0:
             with c.lock:
                 depart = None
@@ -1120,14 +1235,14 @@ class HeyokaEngine:
             with c.lock:
                 return self._map_step(c, phase, gamma, w_plus, r, depart=True, w_minus=w_minus)
         if seq.outcome != "chatter":
-            return failed_step(seq.message, stuck=False, kind="C")
+            return failed_step(seq.message, stuck=False, kind="C"), None
         with c.lock:
-            st = self._map_step(c, phase, gamma, 0.0, r, depart=False)
+            st, pd = self._map_step(c, phase, gamma, 0.0, r, depart=False)
         if st.ok:
             # a C step: from the impact to the take-off (the chatter and the rest after it)
             st = dataclasses.replace(st, kind="C", hops=seq.impacts, accumulation_time=seq.accumulation_phase - phase,
                                      accumulation_error=seq.error_bound, message="chatter")
-        return st
+        return st, pd
 
     def _map_step(self, c, phase, gamma, w0=0.0, r=0.0, depart=None, w_minus=-1.0):
         """The variational flight of one map step: from ``phase`` with rebound w0 (g/ω) if the
@@ -1155,6 +1270,8 @@ class HeyokaEngine:
         ta.dtime = (dep, 0.0)
         x, f = c.x_in, c.f_out
         x[0], x[1] = 0.0, w0_s
+        st[:] = c.var0  # ∂(h, w)/∂(h0, w0) = I; the parameter columns start at 0
+        st[1] = w0_s
         if c.osc:
             u = dep - pars[model.PAR_TAU_S]
             x[2], x[3] = math.sin(u), math.cos(u)
@@ -1162,10 +1279,11 @@ class HeyokaEngine:
             # ∂/∂h0 and ∂/∂w0 columns; moving t0 with (h0, w0) fixed moves the
             # oscillator along its own flow, so ∂x/∂t0 = Φ (x0'(t0) - F(x0)) =
             # Φ (-w0, -a0, 0, 0): -w0 times the h0 column minus a0 times the w0 column
-            st[:] = (0.0, w0_s, x[2], x[3], 1.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0)
+            st[2], st[3] = x[2], x[3]
         else:
             c.rhs(x, pars=pars, time=dep, outputs=f)
-            st[:] = (0.0, w0_s, 1.0, 0.0, -f[0], 0.0, 1.0, -f[1])
+            na = c.n_args
+            st[4], st[4 + na] = -f[0], -f[1]  # the t0 column (argument 2): -f(x0, t0)
         f0_dep, f1_dep = float(f[0]), float(f[1])
         ta.reset_cooldowns()  # the apex event's cooldown from the previous flight
         # beyond any flight: the parabola from w0 reaches the plate's lowest point -Γ
@@ -1187,7 +1305,7 @@ class HeyokaEngine:
                 pars[quad] = -1.0
             pars[model.PAR_FLIGHT] = 1.0
             if res[0] != c.oc_time:
-                return failed_step(_failure(res[0], c, g)[1], stuck=stuck, stick_time=stick, departure_phase=dep)
+                return failed_step(_failure(res[0], c, g)[1], stuck=stuck, stick_time=stick, departure_phase=dep), None
         while True:  # bounded: at most one apex event, then the impact or the bound
             res = ta.propagate_until(t_bound, max_delta_t=max_dt, max_steps=MAX_STEPS_PER_CHUNK)
             if res[0] == c.oc_apex:
@@ -1196,7 +1314,7 @@ class HeyokaEngine:
             break
         if res[0] != c.oc_impact:
             msg = "no landing before the flight bound" if res[0] == c.oc_time else _failure(res[0], c, g)[1]
-            return failed_step(msg, stuck=stuck, stick_time=stick, departure_phase=dep)
+            return failed_step(msg, stuck=stuck, stick_time=stick, departure_phase=dep), None
         t, tl = ta.dtime
         w_s = float(st[1])
         delta = (t - dep) + tl
@@ -1208,38 +1326,66 @@ class HeyokaEngine:
             k1, nxt = k1 - 1, nxt + TWO_PI
         w = w_s * sigma
         aw = bw = ar = br = 0.0
-        if stuck:
-            a = b = 0.0
+        n, na = c.n_sys, c.n_args
+        # ∂x_i/∂arg_j is state n + i na + j (heyoka's order: by variable, then by argument)
+        h_h0, h_w0, w_h0, w_w0 = float(st[n]), float(st[n + 1]), float(st[n + na]), float(st[n + na + 1])
+        if c.osc:
+            h_t0 = -f0_dep * h_h0 - f1_dep * h_w0
+            w_t0 = -f0_dep * w_h0 - f1_dep * w_w0
+            x[2], x[3] = st[2], st[3]
         else:
-            if c.osc:
-                h_h0, h_w0, w_h0, w_w0 = float(st[4]), float(st[5]), float(st[6]), float(st[7])
-                h_t0 = -f0_dep * h_h0 - f1_dep * h_w0
-                w_t0 = -f0_dep * w_h0 - f1_dep * w_w0
-                x[2], x[3] = st[2], st[3]
+            h_t0, w_t0 = float(st[n + 2]), float(st[n + na + 2])
+        pg = pd = None  # (∂φ'/∂p, ∂w⁻'/∂p) for p = Γ and the dimensionless drag coefficient
+        if stuck and c.col_lam is None:
+            a = b = 0.0  # the take-off phase does not depend on the impact phase
+        elif w_s == 0.0:
+            a, b = (0.0, 0.0) if stuck else (-math.copysign(math.inf, h_t0), math.nan)
+            if r and not stuck:
+                aw, bw = math.inf, math.nan
+            if c.col_lam is not None:
+                pg = pd = (math.inf, math.nan)
+        else:
+            # the impact event h(t_L) = 0: dt_L/dq = -(∂h/∂q)/(∂h/∂t), ∂h/∂t = w⁻' (saltation)
+            x[0], x[1] = 0.0, w_s
+            c.rhs(x, pars=pars, time=t + tl, outputs=f)
+            wdot = float(f[1])  # ẇ at the landing (scaled)
+
+            def landing(h_q, w_q):
+                """(dt_L/dq, dw⁻'/dq) of the landing from the flow's ∂(h, w)/∂q at t_L (scaled)."""
+                a_q = -h_q / w_s
+                return a_q, (w_q + wdot * a_q) * sigma
+
+            a_t, b_t = landing(h_t0, w_t0)  # the departure time's column
+            if stuck:
+                a = b = 0.0  # the take-off phase does not depend on the impact phase
             else:
-                h_t0, w_t0 = float(st[4]), float(st[7])
-                h_w0, w_w0 = float(st[3]), float(st[6])
-            if w_s == 0.0:
-                a, b = -math.copysign(math.inf, h_t0), math.nan
-                if r:
-                    aw, bw = math.inf, math.nan
-            else:
-                a = -h_t0 / w_s  # dt_L/dt0: saltation of the impact event
-                x[0], x[1] = 0.0, w_s
-                c.rhs(x, pars=pars, time=t + tl, outputs=f)
-                b = (w_t0 + f[1] * a) * sigma
+                a, b = a_t, b_t
                 # w0 = -r w⁻: the w0 column of the variational state, chained (and ∂/∂r = -w⁻ ∂/∂w0)
                 phi_w0 = -h_w0 / w_s / sigma
-                w_w0_tot = w_w0 - f[1] * h_w0 / w_s
+                w_w0_tot = w_w0 - wdot * h_w0 / w_s
                 if r:
                     aw = -r * phi_w0
                     bw = -r * w_w0_tot
                 ar, br = -w_minus * phi_w0, -w_minus * w_w0_tot
-        return MapStep(ok=True, phase=nxt, cycles=k0 + k1, relative_velocity=w, flight_time=delta, stuck=stuck,
+            if c.col_lam is not None:
+                # Γ: the flow's λ column (∂/∂Γ = (1/Γ) ∂/∂λ, build_equations(gamma_scale=True)),
+                # plus, after a stick, the departure's move dws/dΓ through the t0 column
+                j = c.col_lam
+                pg = landing(float(st[n + j]) / g, float(st[n + na + j]) / g)
+                jd = c.col_drag
+                pd = (0.0, 0.0) if jd is None else landing(float(st[n + jd]), float(st[n + na + jd]))
+                if stuck:
+                    dws_g, dws_c = window_start_derivatives(g, self.drag_law, self.drag_coefficient, ws)
+                    pg = (pg[0] + a_t * dws_g, pg[1] + b_t * dws_g)
+                    pd = (pd[0] + a_t * dws_c, pd[1] + b_t * dws_c)
+        ag, bg = (math.nan, math.nan) if pg is None else pg
+        step = MapStep(ok=True, phase=nxt, cycles=k0 + k1, relative_velocity=w, flight_time=delta, stuck=stuck,
                        stick_time=stick, departure_phase=dep, derivative=a, velocity_derivative=b,
-                       derivative_w=aw, velocity_derivative_w=bw, derivative_r=ar, velocity_derivative_r=br,
+                       derivative_w=aw, velocity_derivative_w=bw, derivative_gamma=ag, velocity_derivative_gamma=bg,
+                       derivative_r=ar, velocity_derivative_r=br,
                        kind="S" if stuck else "I", grazing=w_s == 0.0,
                        message="grazing landing" if w_s == 0.0 else "")
+        return step, pd
 
 
 def departs_in_window(phase: float, ws: float, we: float) -> bool:
