@@ -411,6 +411,9 @@ class _Family:
         M = ms.monodromy
         if self.parameter == "gamma":
             dp = ms.gamma_derivative
+            own = getattr(mp.engine, "parameter_derivative", None)
+            if own is not None and not np.isfinite(dp).all():  # steps without their Γ column (heyoka's)
+                dp = own(x, g, self.m, "gamma")
         elif self.parameter == "restitution":
             dp = ms.r_derivative
         else:
