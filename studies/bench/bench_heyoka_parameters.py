@@ -27,22 +27,17 @@ import json
 import math
 import os
 import platform
+import sys
 import time
 
 
 def _interleaved(fns, repeat=21):
-    """Best CPU time per unit of each function, the functions run in turn ``repeat`` times.
+    """Best CPU time per unit of each function, run in turn (bench_restitution's, on the
+    process's CPU time: the machine is shared, wall time counts the others' sessions too)."""
+    sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+    from bench_restitution import _interleaved as interleaved
 
-    Interleaving spreads the load of the shared machine over all of them alike; the
-    process's CPU time (not wall time) leaves out the time other sessions hold the cores.
-    """
-    best = [float("inf")] * len(fns)
-    for _ in range(repeat):
-        for i, fn in enumerate(fns):
-            t = time.process_time()
-            n = fn()
-            best[i] = min(best[i], (time.process_time() - t) / n)
-    return best
+    return interleaved(fns, repeat, clock=time.process_time)
 
 
 def main() -> int:

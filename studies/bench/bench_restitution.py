@@ -20,17 +20,19 @@ import os
 import time
 
 
-def _interleaved(fns, repeat=5):
+def _interleaved(fns, repeat=5, clock=time.perf_counter):
     """Best time per unit of each function, the functions run in turn ``repeat`` times.
 
     Interleaving spreads the load of the shared machine over all of them alike.
+    ``clock``: wall time by default; ``time.process_time`` leaves out the time other
+    sessions hold the cores (bench_heyoka_parameters.py).
     """
     best = [float("inf")] * len(fns)
     for _ in range(repeat):
         for i, fn in enumerate(fns):
-            t = time.perf_counter()
+            t = clock()
             n = fn()
-            best[i] = min(best[i], (time.perf_counter() - t) / n)
+            best[i] = min(best[i], (clock() - t) / n)
     return best
 
 
