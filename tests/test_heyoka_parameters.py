@@ -71,6 +71,10 @@ def test_gamma_columns_equal_the_kernels_in_vacuum(r):
         assert _close(a.derivative_gamma, b.derivative_gamma, 1e-9), (gamma, phase, a.derivative_gamma, b.derivative_gamma)
         assert _close(a.velocity_derivative_gamma, b.velocity_derivative_gamma, 1e-9), (gamma, phase)
     assert kinds == ({"I", "S"} if r == 0.0 else {"I", "C"})
+    # the composition's column, chained through the 2×2 step Jacobians (r > 0: the w⁻ column too)
+    ms = ke.map_steps(1.0, 2.5, 4, relative_velocity=-1.3)
+    got = he.parameter_derivative((1.0, -1.3), 2.5, 4, "gamma")
+    assert np.allclose(got, ms.gamma_derivative, rtol=1e-9, atol=1e-9), (got, ms.gamma_derivative)
 
 
 def test_gamma_columns_are_filled_only_when_asked_and_are_not_zero():
