@@ -338,3 +338,20 @@ def test_drag_continuation_keeps_the_engines_frequency():
         assert br.special_points[-1].kind == "onset-of-sticking"
         out[f] = br.special_points[-1].parameter
     assert abs(out[30.0] / out[20.0] - 1.5) < 1e-9, out
+
+
+@pytest.mark.slow
+def test_a_continuation_stays_on_the_orbits_own_drive():
+    # a drag orbit found at 30 Hz continues on the 30 Hz model without engine= (the drag coefficient
+    # is SI: the engine made dimensionless with the orbit's frequency); rebuilding heyoka from the
+    # engine's name would use 20 Hz and put the onset of sticking at 6.129 1/s instead of ~9.19
+    from dynsys.commands import drag_engine
+    from dynsys.config.params import Drive
+
+    eff = dynsys.Effects(drag=dynsys.Drag(law="linear", coefficient=0.777))
+    eng = drag_engine(eff, Drive(gamma=3.5, frequency_hz=30.0))
+    orb = dynsys.find_orbit(3.5, effects=eff, engine=eng)
+    own = dynsys.continue_orbit(orb, "drag", (0.0, 20.0), direction="up")
+    given = dynsys.continue_orbit(orb, "drag", (0.0, 20.0), direction="up", engine=eng)
+    a, b = own.of_kind("onset-of-sticking"), given.of_kind("onset-of-sticking")
+    assert a and b and a[0].parameter == b[0].parameter and a[0].parameter > 9.0

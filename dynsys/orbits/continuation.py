@@ -544,7 +544,7 @@ class _Raw:
 
 
 def _drag_derivative(mp, x, gamma, m):
-    """∂P^m/∂(drag coefficient, SI) at x: heyoka's variational column (not available: NaN)."""
+    """∂P^m/∂(drag coefficient, SI) at x: the engine's variational column (heyoka's parameter_derivative; NaN without one)."""
     own = getattr(mp.engine, "parameter_derivative", None)
     if own is None:
         return np.array([math.nan, math.nan])
@@ -1150,7 +1150,8 @@ def continue_orbit(orbit, parameter: str = "gamma", to=None, *, direction: str =
         max_seconds = check_positive("max_seconds", max_seconds)
     deadline = None if max_seconds is None else time.monotonic() + max_seconds
     t_start = time.perf_counter()
-    fam = _Family(parameter, orbit.gamma, eff, engine if engine is not None else orbit.engine, orbit.pattern,
+    own = orbit.solver if orbit.solver is not None else orbit.engine  # the orbit's own engine (its drive)
+    fam = _Family(parameter, orbit.gamma, eff, engine if engine is not None else own, orbit.pattern,
                   orbit.period, len(orbit.pattern))
     u0 = np.array([orbit.phases[0], orbit.relative_velocities[0], p0], dtype=float)
     ev = fam.evaluate((u0[0], u0[1]), u0[2])

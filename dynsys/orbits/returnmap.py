@@ -477,6 +477,18 @@ class PeriodicOrbit:
     engine: str = "kernel"
     effects: Effects = dataclasses.field(default_factory=Effects)
     hops: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    solver: object = dataclasses.field(default=None, repr=False, compare=False)
+    """The engine instance that solved the orbit (not serialised): a continuation from the orbit
+    runs on the same model (e.g. heyoka at the orbit's drive frequency, which converts the drag)."""
+
+    def __getstate__(self):
+        # the engine instance stays in its process (an integrator is not data): pickles drop it
+        state = dict(self.__dict__)
+        state["solver"] = None
+        return state
+
+    def __setstate__(self, state):
+        self.__dict__.update(state)
 
     def __post_init__(self):
         try:
@@ -705,7 +717,7 @@ def _build_orbit(mp: Map, gamma, x0, ms: MapSteps, status, message, residual, it
                          impacts=rec, pattern=ms.kind, multipliers=mult, jacobian=M,
                          gamma_derivative=np.asarray(ms.gamma_derivative, dtype=float), residual=residual,
                          newton_iterations=iterations, engine=mp.name, effects=mp.effects,
-                         hops=np.asarray(ms.hops, dtype=np.int64))
+                         hops=np.asarray(ms.hops, dtype=np.int64), solver=mp.engine)
 
 
 def _failed(mp: Map, gamma, status, message, residual=math.nan, iterations=0) -> PeriodicOrbit:
