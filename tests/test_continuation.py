@@ -225,3 +225,26 @@ def test_cli_chart_json():
     bad = subprocess.run([sys.executable, "-m", "dynsys", "chart", "--restitution", "0.6", "0.4"],
                          capture_output=True, text=True, timeout=120)
     assert bad.returncode == 2 and "--restitution" in bad.stderr and len(bad.stderr.strip().splitlines()) == 1
+
+
+def test_the_flip_locus_in_gamma_and_drag():
+    # the period-1 flip of the ball with linear drag, continued in (Γ, b) on heyoka (its
+    # variational Γ and drag columns): at b = 0 it is the vacuum flip sqrt(π² + 4) (closed form),
+    # at the seed b it is the one-parameter flip located on the Γ-branch
+    from dynsys import Drag
+    from dynsys.commands import drag_engine
+    from dynsys.config.params import Drive
+
+    eff = Effects(drag=Drag(law="linear", coefficient=0.777))
+    orb = dynsys.find_orbit(3.5, effects=eff, engine=drag_engine(eff, Drive(gamma=3.5)))
+    br = continue_orbit(orb, "gamma", (3.4, 3.9), direction="up", stop_at=("flip",))
+    (flip,) = br.of_kind("flip")
+    L = continue_locus(br, flip, parameter="drag", to=(0.0, 2.0))
+    assert L.engine == "heyoka" and L.parameter == "drag" and L.status == "completed"
+    (g0,) = L.at(0.0)
+    assert abs(g0 - CF.period_doubling_gamma(1)) <= 1e-10
+    (g1,) = L.at(0.777)
+    assert abs(g1 - flip.parameter) <= 1e-9
+    # more drag, a later flip (the drag takes energy out of each flight)
+    (g2,) = L.at(1.5)
+    assert g2 > g1 > g0

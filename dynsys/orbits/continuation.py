@@ -245,6 +245,17 @@ class Branch:
     settings: ContinuationParameters
     algorithm: str = "pseudo-arclength (tangent predictor, Newton corrector, step control)"
     elapsed_s: float = math.nan
+    solver: object = dataclasses.field(default=None, repr=False, compare=False)
+    """The engine instance of the continuation (not serialised, not pickled): re-solving a point,
+    switching at a flip or following a locus runs on the same model."""
+
+    def __getstate__(self):
+        state = dict(self.__dict__)
+        state["solver"] = None
+        return state
+
+    def __setstate__(self, state):
+        self.__dict__.update(state)
 
     def __len__(self) -> int:
         return len(self.values)
@@ -364,7 +375,8 @@ class _Family:
 
     @classmethod
     def of_branch(cls, br: Branch):
-        return cls(br.parameter, br.gamma, br.effects, br.engine, br.pattern, br.period, len(br.pattern))
+        spec = br.solver if br.solver is not None else br.engine
+        return cls(br.parameter, br.gamma, br.effects, spec, br.pattern, br.period, len(br.pattern))
 
     def map_at(self, p):
         """The returnmap.Map of the model at parameter p (cached per value)."""
@@ -1231,7 +1243,8 @@ def _assemble(fam, runs, settings, orbit, parameter, elapsed) -> Branch:
                   impact_velocities=np.roll(col("imp_w").reshape(-1, fam.m), 1, axis=1), pattern=fam.pattern, period=fam.period, special_points=tuple(special),
                   status=status, end=end, message="; ".join(msgs), gamma=orbit.gamma, effects=orbit.effects,
                   engine=orbit.engine if isinstance(fam.engine_spec, str) else fam.engine_spec.name,
-                  settings=settings, elapsed_s=elapsed)
+                  settings=settings, elapsed_s=elapsed,
+                  solver=None if isinstance(fam.engine_spec, str) else fam.engine_spec)
 
 
 def switch_at_flip(branch: Branch, point: SpecialPoint, *, amplitudes=(1e-3, 3e-3, 1e-2, 3e-4, 3e-2, 1e-4, 0.1)):

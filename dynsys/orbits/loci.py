@@ -52,13 +52,13 @@ from dynsys.orbits.continuation import (
     _norm_F,
 )
 
-__all__ = ["Locus", "LOCUS_KINDS", "LOCUS_ENDS", "GAMMA_DOMAIN_MIN", "FD_STEP", "continue_locus"]
+__all__ = ["Locus", "LOCUS_KINDS", "LOCUS_PARAMETERS", "LOCUS_ENDS", "GAMMA_DOMAIN_MIN", "FD_STEP", "continue_locus"]
 
 LOCUS_KINDS: tuple[str, ...] = ("fold", "flip")
 """Codimension-one points whose loci :func:`continue_locus` follows."""
 
 LOCUS_ENDS: dict[str, str] = {
-    "range": "the restitution reached the end of the requested range",
+    "range": "the second parameter reached the end of the requested range",
     "domain": "Γ reached the model's domain end Γ = 1 (a take-off window needs Γ > 1)",
     "event": "a nonsmooth event the locus cannot pass (the orbit's pattern or flights change: a codimension-two point)",
     "steps": "the bound on continuation steps (ContinuationParameters.max_steps) was reached",
@@ -72,6 +72,8 @@ GAMMA_DOMAIN_MIN: float = 1.0 + 1e-9
 
 FD_STEP: float = 1e-6
 """Relative step of the central differences of the monodromy in the test function's gradient."""
+
+_NAMES = {"restitution": "r", "drag": "drag coefficient"}
 
 _LOCATE_R = 1e-12
 """Width in r (relative) to which a locus's nonsmooth end is bracketed."""
@@ -87,8 +89,13 @@ class Locus:
         ``"fold"`` (a multiplier +1) or ``"flip"`` (-1), :data:`LOCUS_KINDS`.
     pattern : str
         Step pattern of the orbit along the locus; ``period`` its plate cycles.
-    gamma, restitution : ndarray
-        The points (ordered by arclength, r increasing at the start).
+    parameter : str
+        The second free parameter: ``"restitution"`` (r) or ``"drag"`` (the drag
+        coefficient, SI as :class:`~dynsys.config.effects.Drag`).
+    gamma, values : ndarray
+        The points: Γ and the second parameter (ordered by arclength, the second
+        parameter increasing at the start); ``restitution`` is ``values`` for an
+        r-locus.
     phase, relative_velocity : ndarray
         The orbit's first impact (rad, g/ω).
     multipliers : ndarray
@@ -117,7 +124,7 @@ class Locus:
     pattern: str
     period: int
     gamma: np.ndarray
-    restitution: np.ndarray
+    values: np.ndarray
     phase: np.ndarray
     relative_velocity: np.ndarray
     multipliers: np.ndarray
@@ -132,9 +139,19 @@ class Locus:
     engine: str
     settings: ContinuationParameters
     seed: tuple
-    algorithm: str = ("pseudo-arclength on (G, det(M ∓ I)) = 0 with Γ and r free (tangent predictor, Newton "
+    parameter: str = "restitution"
+    algorithm: str = ("pseudo-arclength on (G, det(M ∓ I)) = 0 with two parameters free (tangent predictor, Newton "
                       "corrector: exact map derivatives, central differences of the monodromy for the test row)")
     elapsed_s: float = math.nan
+    solver: object = dataclasses.field(default=None, repr=False, compare=False)
+
+    def __getstate__(self):
+        state = dict(self.__dict__)
+        state["solver"] = None
+        return state
+
+    def __setstate__(self, state):
+        self.__dict__.update(state)
 
     def __len__(self) -> int:
         return len(self.gamma)
@@ -144,20 +161,31 @@ class Locus:
         return f"{self.period}T:{self.pattern}"
 
     @property
-    def r_range(self) -> tuple[float, float]:
-        return float(np.min(self.restitution)), float(np.max(self.restitution))
+    def restitution(self) -> np.ndarray:
+        """The r of every point (an r-locus), else the constant r of the effects."""
+        if self.parameter == "restitution":
+            return self.values
+        return np.full(len(self.values), self.effects.restitution)
+
+    @property
+    def range(self) -> tuple[float, float]:
+        """The second parameter's range covered."""
+        return float(np.min(self.values)), float(np.max(self.values))
+
+    r_range = range
 
     def at(self, r: float) -> list:
-        """Γ of every locus point at restitution ``r`` (solved there: Newton on (G, g) with r fixed).
+        """Γ of every locus point at the second parameter ``r`` (solved there: Newton on (G, g) with it fixed).
 
-        A locus that turns in r crosses a value more than once; each crossing
-        between consecutive points is solved from the nearer point.  Empty if ``r``
-        is outside the locus.
+        A locus that turns in the parameter crosses a value more than once; each
+        crossing between consecutive points is solved from the nearer point.  Empty
+        if ``r`` is outside the locus.
         """
         r = check_finite("r", r)
-        aug = _Augmented(self.kind, self.effects, self.engine, self.pattern, self.period)
+        aug = _Augmented(self.kind, self.effects, self.solver if self.solver is not None else self.engine,
+                         self.pattern, self.period, self.parameter)
         out = []
-        v = self.restitution
+        v = self.values
         for i in range(len(v) - 1):
             lo, hi = sorted((v[i], v[i + 1]))
             if lo <= r <= hi and (r != v[i + 1] or i + 1 == len(v) - 1):
@@ -171,7 +199,8 @@ class Locus:
     def to_dict(self) -> dict:
         """JSON-ready (``dynsys chart --json``)."""
         return {"kind": self.kind, "signature": self.signature, "pattern": self.pattern, "period": self.period,
-                "points": {"gamma": self.gamma.tolist(), "restitution": self.restitution.tolist(),
+                "parameter": self.parameter,
+                "points": {"gamma": self.gamma.tolist(), self.parameter: self.values.tolist(),
                            "phase": self.phase.tolist(), "relative_velocity": self.relative_velocity.tolist(),
                            "multipliers": [[multiplier_json(z) for z in row] for row in self.multipliers],
                            "test": self.test.tolist(), "newton_iterations": self.newton_iterations.tolist(),
@@ -193,7 +222,8 @@ class Locus:
             raise ParameterError("xarray", None, "is needed for Locus.to_xarray: pip install 'dynsys[data]'") from exc
         mult = np.asarray(self.multipliers)
         ds = xr.Dataset(
-            {"gamma": ("point", self.gamma, {"units": "1"}), "restitution": ("point", self.restitution, {"units": "1"}),
+            {"gamma": ("point", self.gamma, {"units": "1"}),
+             self.parameter: ("point", self.values, {"units": "1" if self.parameter == "restitution" else "SI"}),
              "phase": ("point", self.phase, {"units": "rad"}),
              "relative_velocity": ("point", self.relative_velocity, {"units": "g/ω"}),
              "multiplier_re": (("point", "k"), mult.real), "multiplier_im": (("point", "k"), mult.imag),
@@ -206,9 +236,10 @@ class Locus:
         return ds
 
     def __repr__(self) -> str:
-        lo, hi = self.r_range if len(self) else (math.nan, math.nan)
-        ends = ", ".join(f"{e.kind}@r={e.parameter:.10g}" for e in self.ends)
-        return (f"Locus({self.kind} of {self.signature}, {len(self)} points, r in [{lo:.10g}, {hi:.10g}], "
+        lo, hi = self.range if len(self) else (math.nan, math.nan)
+        name = "r" if self.parameter == "restitution" else self.parameter
+        ends = ", ".join(f"{e.kind}@{name}={e.parameter:.10g}" for e in self.ends)
+        return (f"Locus({self.kind} of {self.signature}, {len(self)} points, {name} in [{lo:.10g}, {hi:.10g}], "
                 f"ends: {ends}; status={self.status.value!r}, engine={self.engine!r})")
 
 
@@ -220,28 +251,40 @@ class Locus:
 class _Augmented:
     """(G, g)(φ, w⁻, Γ, r) of one pattern, with its 3×4 Jacobian."""
 
-    def __init__(self, kind, effects, engine, pattern, period):
+    def __init__(self, kind, effects, engine, pattern, period, parameter="restitution"):
         self.kind = kind
         self.sign = 1.0 if kind == "flip" else -1.0
-        self.fam = _Family("restitution", math.nan, effects, engine, pattern, period, len(pattern))
+        self.parameter = parameter
+        self.fam = _Family(parameter, math.nan, effects, engine, pattern, period, len(pattern))
         self.pattern, self.period, self.m = pattern, period, len(pattern)
 
     def _raw(self, u):
-        """(F (2,), [M - I | ∂Γ | ∂r] (2×4), steps) or None."""
+        """(F (2,), [M - I | ∂Γ | ∂p] (2×4), steps) or None."""
         x0, x1, g, r = (float(v) for v in u)
-        if not (g > 1.0 and 0.0 <= r < 1.0 and x1 <= 0.0 and math.isfinite(x0)):
+        ok_p = (0.0 <= r < 1.0) if self.parameter == "restitution" else r >= 0.0
+        if not (g > 1.0 and ok_p and x1 <= 0.0 and math.isfinite(x0)):
             return None
         fam = self.fam
         mp = fam.map_at(r)
         if mp is None:
             return None
-        ms = fam._fast(mp.engine.compose_raw, (x0, x1), g, mp)
-        if ms is None:
-            return None
+        raw = getattr(mp.engine, "compose_raw", None)
+        if raw is not None and self.parameter == "restitution":
+            ms = fam._fast(raw, (x0, x1), g, mp)
+            if ms is None:
+                return None
+            dg, dr = ms.gamma_derivative, ms.r_derivative
+        else:
+            # an engine without closed forms (heyoka, drag): its composition and its variational columns
+            ms = mp.steps(x0, x1, g, self.m)
+            if not ms.ok:
+                return None
+            own = mp.engine.parameter_derivative
+            dg = own((x0, x1), g, self.m, "gamma")
+            dr = own((x0, x1), g, self.m, "drag") if self.parameter == "drag" else ms.r_derivative
         end = ms.end
         F = np.array([_wrap(end[0] - x0), end[1] - x1])
         M = ms.monodromy
-        dg, dr = ms.gamma_derivative, ms.r_derivative
         A = np.array([[M[0, 0] - 1.0, M[0, 1], dg[0], dr[0]], [M[1, 0], M[1, 1] - 1.0, dg[1], dr[1]]])
         return F, A, ms
 
@@ -258,7 +301,7 @@ class _Augmented:
         gv = self._test(ms)
         grad = np.empty(4)
         for j in range(4):
-            h = FD_STEP * max(1.0, abs(float(u[j]))) if j != 3 else FD_STEP
+            h = FD_STEP * max(1.0, abs(float(u[j])))
             up, um = np.array(u, dtype=float), np.array(u, dtype=float)
             up[j] += h
             um[j] -= h
@@ -351,7 +394,7 @@ def _end_point(aug, kind, u, ms, detail, value=math.nan, interval=None, located=
     return SpecialPoint(kind=kind, index=0, parameter=r, interval=iv, precision=iv[1] - iv[0],
                         state=(float(u[0]), float(u[1])), multipliers=np.asarray(multipliers_of(ms.monodromy)),
                         test_values=(value, math.nan), located=located,
-                        detail=f"{detail} (at Γ = {float(u[2])!r}, r = {r!r})")
+                        detail=f"{detail} (at Γ = {float(u[2])!r}, {_NAMES[aug.parameter]} = {r!r})")
 
 
 def _march_locus(aug, u0, t0, sign, settings, lo, hi, deadline) -> _LocusRun:
@@ -381,13 +424,13 @@ def _march_locus(aug, u0, t0, sign, settings, lo, hi, deadline) -> _LocusRun:
                 bound = hi if pred[3] > hi else lo
                 if abs(u[3] - bound) <= 1e-14:
                     run.end, run.end_point = "range", _end_point(aug, "range-end", u, ms,
-                                                                 "the end of the requested r range")
+                                                                 "the end of the requested range")
                     return run
                 frac = (bound - u[3]) / (pred[3] - u[3])
                 p = u + h * min(max(frac, 0.0), 1.0) * t
                 p[3] = bound
                 c = aug.correct(p, None, settings)
-                kind, end, what = "range-end", "range", "the end of the requested r range"
+                kind, end, what = "range-end", "range", "the end of the requested range"
             else:
                 frac = (GAMMA_DOMAIN_MIN - u[2]) / (pred[2] - u[2])
                 p = u + h * min(max(frac, 0.0), 1.0) * t
@@ -475,30 +518,44 @@ def _locate_locus_end(aug, u, t, h, ms, settings):
         past = mp.steps(float(ua[0]), float(ua[1]), float(far[2]), aug.m, jacobians=False)
         if past.n:
             after = past.kind
-    fam_g = _Family("gamma", float(ua[2]), dataclasses.replace(aug.fam.effects, restitution=float(ua[3])),
-                    aug.fam.engine_spec, aug.pattern, aug.period, aug.m)
+    eff = aug.fam.effects
+    if aug.parameter == "restitution":
+        eff = dataclasses.replace(eff, restitution=float(ua[3]))
+        spec = aug.fam.engine_spec
+    else:
+        eff = dataclasses.replace(eff, drag=dataclasses.replace(eff.drag, coefficient=float(ua[3])))
+        spec = aug.fam.map_at(float(ua[3])).engine  # the engine built at that coefficient (its drive kept)
+    fam_g = _Family("gamma", float(ua[2]), eff, spec, aug.pattern, aug.period, aug.m)
     kind, detail, value = _classify_nonsmooth(fam_g, (ua[0], ua[1], ua[2]), ms_a, after)
     located = abs(r_b - float(ua[3])) <= 10.0 * _LOCATE_R
     return _end_point(aug, kind, ua, ms_a, f"the {aug.kind} locus ends: {detail}", value,
                       (float(ua[3]), r_b), located)
 
 
-def continue_locus(branch: Branch, point: SpecialPoint, *, to=(0.01, 0.95),
+LOCUS_PARAMETERS: tuple[str, ...] = ("restitution", "drag")
+"""The second free parameter of a locus (Γ is the first)."""
+
+
+def continue_locus(branch: Branch, point: SpecialPoint, *, parameter: str = "restitution", to=(0.01, 0.95),
                    settings: ContinuationParameters | None = None, max_seconds: float | None = None) -> Locus:
-    """Follow the fold or flip ``point`` of a Γ-branch as a curve in (Γ, r), both ways.
+    """Follow the fold or flip ``point`` of a Γ-branch as a curve in (Γ, p), both ways.
 
     Parameters
     ----------
     branch : Branch
-        A branch continued in Γ (``parameter == "gamma"``) on the kernel engine
-        (the Γ and r columns of the map's derivative are the kernel's closed forms).
+        A branch continued in Γ (``parameter == "gamma"``): on the kernel engine for
+        p = r (the Γ and r columns of the map's derivative are the kernel's closed
+        forms), on heyoka for p = the drag coefficient (its variational columns,
+        :meth:`dynsys.engines.heyoka.HeyokaEngine.parameter_derivative`).
     point : SpecialPoint
         One of its located ``fold`` or ``flip`` points (:data:`LOCUS_KINDS`).
+    parameter : {"restitution", "drag"}
+        The second free parameter (:data:`LOCUS_PARAMETERS`).
     to : (float, float)
-        The r range to stay in, inside [0, 1).
+        Its range: inside [0, 1) for r; >= 0 for a drag coefficient (SI, as ``Drag``).
     settings : ContinuationParameters, optional
-        Step sizes are in the units of (φ rad, w⁻ g/ω, Γ, r).  Default ``ds=1e-3,
-        ds_max=0.02``.
+        Step sizes are in the units of (φ rad, w⁻ g/ω, Γ, p).  Default ``ds=1e-3,
+        ds_max=0.02`` (r), ``ds=1e-2, ds_max=0.1`` (drag).
     max_seconds : float, optional
         Wall-clock budget (the locus then ends ``time``, ``Status.TIME_LIMIT``).
 
@@ -515,29 +572,42 @@ def continue_locus(branch: Branch, point: SpecialPoint, *, to=(0.01, 0.95),
     check_choice("point", point.kind, LOCUS_KINDS)
     if not point.located:
         raise ParameterError("point", point.kind, "was not located (its bracket is too wide to start a locus)")
+    check_choice("parameter", parameter, LOCUS_PARAMETERS)
     eng = branch.engine if isinstance(branch.engine, str) else branch.engine.name
-    if eng != "kernel":
-        raise ParameterError("branch", eng, "must be on the kernel engine (the only one with Γ and r derivative "
-                                            "columns)")
-    if branch.effects.drag is not None:
-        raise ParameterError("branch", "drag", "has drag: its loci need the drag model's Γ and r derivatives")
+    spec = branch.solver if branch.solver is not None else eng
+    if parameter == "restitution":
+        if eng != "kernel":
+            raise ParameterError("branch", eng, "must be on the kernel engine for an r-locus (the only one with Γ "
+                                                "and r derivative columns)")
+        if branch.effects.drag is not None:
+            raise ParameterError("branch", "drag", "has drag: follow its locus in the drag coefficient instead")
+    else:
+        if branch.effects.drag is None:
+            raise ParameterError("parameter", parameter, "needs a branch with drag (effects.drag)")
+        mp = _Family.of_branch(branch).map_at(branch.effects.drag.coefficient)
+        if mp is None or getattr(mp.engine, "parameter_derivative", None) is None:
+            raise ParameterError("branch", eng, "must be on an engine with parameter derivatives (heyoka)")
     try:
         lo, hi = (check_finite("to", v) for v in to)
     except (TypeError, ValueError):
         raise ParameterError("to", to, "must be a pair (lo, hi)") from None
-    if not (0.0 <= lo < hi < 1.0):
+    if parameter == "restitution" and not (0.0 <= lo < hi < 1.0):
         raise ParameterError("to", to, "must give 0 <= lo < hi < 1 (restitution)")
-    r0 = branch.effects.restitution
+    if parameter == "drag" and not (0.0 <= lo < hi):
+        raise ParameterError("to", to, "must give 0 <= lo < hi (drag coefficient, SI)")
+    r0 = branch.effects.restitution if parameter == "restitution" else branch.effects.drag.coefficient
     if not lo <= r0 <= hi:
-        raise ParameterError("to", to, f"must contain the branch's restitution r = {r0!r}")
-    settings = ContinuationParameters(ds=1e-3, ds_max=0.02) if settings is None else settings
+        raise ParameterError("to", to, f"must contain the branch's {parameter} = {r0!r}")
+    if settings is None:
+        settings = (ContinuationParameters(ds=1e-3, ds_max=0.02) if parameter == "restitution"
+                    else ContinuationParameters(ds=1e-2, ds_max=0.1))
     if not isinstance(settings, ContinuationParameters):
         raise ParameterError("settings", settings, "must be a ContinuationParameters")
     if max_seconds is not None:
         max_seconds = check_positive("max_seconds", max_seconds)
     deadline = None if max_seconds is None else time.monotonic() + max_seconds
     t_start = time.perf_counter()
-    aug = _Augmented(point.kind, branch.effects, eng, branch.pattern, branch.period)
+    aug = _Augmented(point.kind, branch.effects, spec, branch.pattern, branch.period, parameter)
     u0 = np.array([point.state[0], point.state[1], point.parameter, r0], dtype=float)
     c0 = aug.correct(u0, None, settings)
     if c0 is None:
@@ -566,7 +636,8 @@ def continue_locus(branch: Branch, point: SpecialPoint, *, to=(0.01, 0.95),
     else:
         status = Status.PARTIAL
     msgs = [f"{name}: {LOCUS_ENDS[r.end]}" + (f" ({r.message})" if r.message else "") for name, r in runs.items()]
-    return Locus(kind=point.kind, pattern=branch.pattern, period=branch.period, gamma=U[:, 2], restitution=U[:, 3],
+    return Locus(kind=point.kind, pattern=branch.pattern, period=branch.period, gamma=U[:, 2], values=U[:, 3],
+                 parameter=parameter, solver=None if isinstance(spec, str) else spec,
                  phase=U[:, 0], relative_velocity=U[:, 1], multipliers=col("mult", complex).reshape(-1, 2),
                  test=col("test"), newton_iterations=col("iters", np.int64), step=col("steps"), ends=ends, end=end,
                  status=status, message="; ".join(msgs), effects=branch.effects, engine=eng, settings=settings,
