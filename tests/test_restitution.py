@@ -307,6 +307,19 @@ def test_saddle_node_is_located_on_the_branch(r, n):
     assert fold.test_values[0] * fold.test_values[1] < 0  # det(M - I) changes sign there
 
 
+def test_birth_is_the_fold_nearest_the_seed():
+    # the branch continued down from the seed passes its fold onto the saddle, which goes on to
+    # other events (r = 0.05: a grazing at Γ ≈ 2.8875, above the fold; r = 0.1: a second turn and
+    # flips of the saddle): the family is born at the fold where the seed's own branch turns
+    # (reporting the saddle's far end instead put a grazing, or an unlocated flip, in its place)
+    for r in (0.05, 0.1):
+        casc = cascade(effects=Effects(restitution=r), max_period=2)
+        first = casc.points[0]
+        assert first.kind == "saddle-node" and first.located, (r, casc.points)
+        assert abs(first.gamma - CF.saddle_node_gamma(r)) <= 1e-10
+        assert all(p.located for p in casc.points)
+
+
 def test_cascade_to_period_64_and_feigenbaum():
     casc = cascade(effects=Effects(restitution=0.5))
     assert casc.status == "completed"

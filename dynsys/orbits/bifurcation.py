@@ -1539,7 +1539,9 @@ def restitution_cascade(effects, n: int = 1, *, engine=None, max_period: int = 6
     sig = orb.signature
     low = [sp for sp in down.special_points if sp.kind != "range-end"]
     if low:
-        sp = low[0]
+        # the down part is stored far end first: the event nearest the seed (the highest index)
+        # is where the family is born (its fold), not an event further along the saddle
+        sp = max(low, key=lambda s: s.index)
         points.append(_point_from(sp, down, "none" if sp.kind == "fold" else "other", sig, 0))
     up = continue_orbit(orb, "gamma", (g0, hi), direction="up", settings=settings, stop_at=("flip",),
                         max_seconds=left())
