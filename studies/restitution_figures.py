@@ -29,8 +29,14 @@ def main(argv=None) -> int:
     import matplotlib
 
     matplotlib.use("Agg")
+    import dynsys
     from dynsys.explore import restitution_plots as rp
-    from dynsys.orbits.restitution import attractor_diagram, cascade_r, flip_gamma, period_n_orbit
+    from dynsys.orbits.closed_forms import flip_gamma
+    from dynsys.orbits.diagrams import attractor_diagram, diagram_start
+
+    def cascade_at(r):
+        """The period-1 cascade at restitution r (continuation and branch switching, kernel engine)."""
+        return dynsys.cascade(effects=dynsys.Effects(restitution=r))
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", default="docs/figures")
@@ -45,22 +51,22 @@ def main(argv=None) -> int:
     summary = {}
 
     r = args.r
-    casc = cascade_r(r)
-    g_lo = max(1.0 + 1e-9, flip_gamma(r) - 0.15)
-    cf = period_n_orbit(g_lo, r)
+    casc = cascade_at(r)
+    g_lo = max(1.0 + 1e-9, flip_gamma(r) - 0.15)  # the closed-form flip: only where the diagram starts
     gammas = np.linspace(g_lo, casc.points[-1].gamma + 0.08, n)
-    data = attractor_diagram(gammas, lambda g: (g, r), (cf["phase"], cf["w_minus"]))
+    # start on the period-1 orbit solved by Newton (the closed form is its guess), else from rest
+    data = attractor_diagram(gammas, lambda g: (g, r), diagram_start(g_lo, r))
     rp.gamma_diagram(data, casc, out / "restitution_gamma.png")
-    summary["gamma_diagram"] = {"r": r, "flips": [p.gamma for p in casc.points if p.kind == "period-doubling"],
-                                "delta": list(casc.delta)}
+    summary["gamma_diagram"] = {"r": r, "engine": casc.engine,
+                                "flips": [p.gamma for p in casc.points if p.kind == "period-doubling"],
+                                "delta": [d["delta"] for d in casc.delta]}
 
     g = args.gamma
-    rs = np.linspace(0.9, 0.2, n)
-    cf = period_n_orbit(g, rs[0])
-    data = attractor_diagram(rs, lambda rr: (g, rr), (cf["phase"], cf["w_minus"]), transient=200, keep=80)
+    rs = np.linspace(0.9, 0.2, n)  # from large r, where the period-1 orbit lives, downwards
+    data = attractor_diagram(rs, lambda rr: (g, rr), diagram_start(g, rs[0]), transient=200, keep=80)
     rp.r_diagram(data, g, out / "restitution_r.png")
 
-    cascades = {rr: cascade_r(rr) for rr in (R_LIST[1::4] if args.quick else R_LIST)}
+    cascades = {rr: cascade_at(rr) for rr in (R_LIST[1::4] if args.quick else R_LIST)}
     rp.collapse(cascades, out / "restitution_collapse.png")
     summary["collapse"] = [c.to_dict() for c in cascades.values()]
     summary["elapsed_s"] = time.perf_counter() - t0

@@ -67,8 +67,9 @@ def collapse(cascades, path, max_levels: int = 6) -> str:
     ``cascades`` maps r -> :class:`dynsys.CascadeTable` (r > 0).
     As r -> 0 the birth (a saddle-node, or a grazing where the orbit becomes a
     genuine flight) tends to the paper's loss of sticking, the first flip to
-    sqrt(π² + 4), and the end of the cascade (an impact starts to chatter) to the
-    paper's onset of sticking; the further flips disappear.
+    sqrt(π² + 4), and the end of the cascade (a flight of the last branch grazes the
+    plate; past it the orbit chatters) to the paper's onset of sticking; the further
+    flips disappear (``docs/restitution.md``).
     """
     import matplotlib.pyplot as plt
 
@@ -85,10 +86,12 @@ def collapse(cascades, path, max_levels: int = 6) -> str:
                 xs.append(r)
                 ys.append(f[k])
         ax.plot(xs, ys, "o-", ms=3, label=f"flip {2 ** k}→{2 ** (k + 1)}")
-    for kinds, mk, lab in ((("saddle-node", "grazing"), "v", "birth (saddle-node or grazing)"),
-                           (("onset-of-sticking", "chatter-onset", "complex-boundary"), "^",
-                            "end: an impact starts to chatter")):
-        pts = [(r, p.gamma) for r in rs for p in cascades[r].points if p.kind in kinds]
+    # the cascade table's non-flip points: the birth enters the seed's family from "none" (a fold)
+    # or "other" (a grazing); the end of the last branch leaves to "other"
+    for which, mk, lab in (("before", "v", "birth (saddle-node or grazing)"),
+                           ("after", "^", "end of the last branch (a grazing: past it the orbit chatters)")):
+        pts = [(r, p.gamma) for r in rs for p in cascades[r].points
+               if p.kind != "period-doubling" and getattr(p, which) in ("none", "other")]
         if pts:
             ax.plot(*zip(*pts), mk + "--", color="0.4", ms=4, lw=0.7, label=lab)
     rr = np.concatenate([[0.0], np.geomspace(min(rs), max(rs), 200)])
