@@ -1,6 +1,6 @@
 """mpmath reference for the ball with restitution r > 0 (tests only).
 
-Shares no numerical code with :mod:`dynsys.orbits.restitution` or
+Shares no numerical code with the one impact map (:mod:`dynsys.step.kernel`) or
 :mod:`dynsys.step.flight`: the landing is the mpmath root finding of the
 flight function in :mod:`tests._reference` (bisection + Newton on monotone
 pieces, 50 digits), and the impact law ``w⁺ = -r w⁻`` is applied in mpmath.
