@@ -34,17 +34,19 @@ M = 2000
 """Map steps per composition (and recorded impacts per run)."""
 
 
-def _interleaved(fns, repeat):
-    """Best time per unit of each function, all of them run in turn ``repeat`` times.
+def _interleaved(fns, repeat=5, clock=time.perf_counter):
+    """Best time per unit of each function, the functions run in turn ``repeat`` times.
 
     Interleaving spreads the load of the shared machine over all of them alike.
+    ``clock``: wall time by default; ``time.process_time`` leaves out the time other
+    sessions hold the cores (bench_heyoka_parameters.py).
     """
-    best = {name: float("inf") for name in fns}
+    best = [float("inf")] * len(fns)
     for _ in range(repeat):
-        for name, fn in fns.items():
-            t = time.perf_counter()
+        for i, fn in enumerate(fns):
+            t = clock()
             n = fn()
-            best[name] = min(best[name], (time.perf_counter() - t) / n)
+            best[i] = min(best[i], (clock() - t) / n)
     return best
 
 
@@ -115,8 +117,9 @@ def main(argv=None) -> int:
     fns.update({f"map_step_call:{name}": per_call(name) for name in ("r0_G1.71", "r0.5_G1.71")})
     runs = {"run:r0_G2": run(k0, 2.0), "run:r0.5_G2": run(k5, 2.0), "run:r0.99_G2": run(k99, 2.0, Start(phase=0.0))}
     fns.update(runs)
-    best = _interleaved(fns, a.repeat)
-    us = {k: v * 1e6 for k, v in best.items()}
+    names = list(fns)
+    best = _interleaved([fns[k] for k in names], a.repeat)
+    us = {k: v * 1e6 for k, v in zip(names, best)}
     ratios = {}
     for form_name in ("compiled", "python"):
         base = us[f"{form_name}:r0_G1.71"]
