@@ -248,3 +248,17 @@ def test_the_flip_locus_in_gamma_and_drag():
     # more drag, a later flip (the drag takes energy out of each flight)
     (g2,) = L.at(1.5)
     assert g2 > g1 > g0
+
+
+def test_a_branch_does_not_jump_onto_another_solution():
+    # r = 0.005: the 4T branch born at the second flip ends where its flight grazes the plate
+    # (3.951809, the separate r > 0 stack of the first round); a corrector that converges from
+    # its prediction onto the 2T orbit run twice (another solution of P^4(x) = x) is refused, so
+    # the branch does not run on to 4.011 as that orbit
+    table = dynsys.cascade(effects=Effects(restitution=0.005))
+    end = table.points[-1]
+    assert end.kind == "grazing" and abs(end.gamma - 3.951808594) < 1e-8
+    b4 = next(b for b in table.branches if b.signature == "4T:IIII")
+    assert all(sp.located for sp in b4.special_points)
+    ph = np.asarray(b4.impact_phases)
+    assert np.min(np.abs(ph[:, 0] - ph[:, 2]) + np.abs(ph[:, 1] - ph[:, 3])) > 1e-3  # never the 2T orbit twice

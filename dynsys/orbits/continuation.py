@@ -721,6 +721,8 @@ def _march(fam, u0, t0, direction, params, lo, hi, deadline, stop_at) -> _Run:
                 return run
             continue
         c = _correct(fam, pred, t, params.newton_tol, params.newton_max_iter)
+        if c is not None and _strayed(c[0], pred, h):
+            c = None  # converged to another solution of the same equations (another branch): a smaller step
         if c is None:
             if h_failed is None:
                 h_failed = h
@@ -758,6 +760,20 @@ def _march(fam, u0, t0, direction, params, lo, hi, deadline, stop_at) -> _Run:
         h = max(h, params.ds_min)
     run.end = "steps"
     return run
+
+
+CORRECTOR_REACH: float = 0.5
+"""Largest distance from the prediction, in steps, a corrected point may lie (max norm, phase wrapped).
+
+The corrector moves orthogonally to the tangent, by O(h²) times the branch's curvature;
+a point farther than this is a solution of another branch (e.g. an orbit of half the
+period run twice) and the step is halved."""
+
+
+def _strayed(u, pred, h) -> bool:
+    d = max(abs(_wrap(float(u[0]) - float(pred[0]))), abs(float(u[1]) - float(pred[1])),
+            abs(float(u[2]) - float(pred[2])))
+    return d > CORRECTOR_REACH * h + 1e-10
 
 
 def _continuous(prev_ms, ms, h) -> bool:

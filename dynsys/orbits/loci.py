@@ -43,6 +43,7 @@ from dynsys.config.effects import Effects
 from dynsys.model.hybrid import reduce_phase, wrap_phase as _wrap
 from dynsys.model.records import Status, multiplier_json
 from dynsys.orbits.continuation import (
+    CORRECTOR_REACH,
     Branch,
     ContinuationParameters,
     SpecialPoint,
@@ -446,6 +447,9 @@ def _march_locus(aug, u0, t0, sign, settings, lo, hi, deadline) -> _LocusRun:
                 return run
             continue
         c = aug.correct(pred, t, settings)
+        if c is not None and float(np.max(np.abs(np.r_[_wrap(c[0][0] - pred[0]), c[0][1:] - pred[1:]]))) > \
+                CORRECTOR_REACH * h + 1e-10:
+            c = None  # another solution of the same equations: a smaller step
         ok = c is not None and aug.valid(c[3], c[0]) and _continuous(ms, c[3], h)
         if not ok:
             h *= 0.5
