@@ -1,0 +1,218 @@
+"""A wall-clock budget: the one deadline every long computation polls (``docs/limits.md``).
+
+Estimates made before a run starts (:mod:`dynsys._limits`) refuse what cannot
+fit; a :class:`Budget` ends what runs longer than the user allows.  A long call
+takes ``max_seconds=`` (a number of seconds, ``None`` for no limit, or a
+:class:`Budget` to share one deadline among several calls), every command takes
+``--max-seconds`` (default :data:`DEFAULT_MAX_SECONDS`), and the work ends with
+:attr:`dynsys.model.records.Status.TIME_LIMIT`, keeping what was finished and
+saying so in the result's message.
+
+Use
+---
+Convert the argument once at the entry point, then poll::
+
+    from dynsys._budget import as_budget
+
+    def long_call(..., max_seconds=None):
+        budget = as_budget(max_seconds)          # validates; None -> no limit
+        for i in budget.loop(MAX_STEPS):         # bounded twice: steps and time
+            ...
+            if done:
+                break
+        else:
+            ...                                  # the loop ran out (see .ended_by)
+
+or, in a hot loop, poll :meth:`Budget.expired` every few hundred iterations
+(``time.monotonic`` costs ~50 ns; the heyoka run loop polls once per
+:data:`POLL_EVERY` impacts and once per long-flight reduction, never per
+Taylor step).  Pass the same :class:`Budget` object down to inner calls so that
+they share one deadline (:meth:`Budget.within` gives an inner call a tighter
+one).  A budget pickles as its *remaining* seconds, so a process-pool or dask
+worker gets the deadline that is left when the task is sent.
+
+Bottom layer: imports only :mod:`dynsys._validate`.
+"""
+
+from __future__ import annotations
+
+import math
+import time as _time
+
+from dynsys._validate import ParameterError, _as_real
+
+__all__ = ["DEFAULT_MAX_SECONDS", "POLL_EVERY", "Budget", "BoundedLoop", "as_budget", "UNLIMITED"]
+
+DEFAULT_MAX_SECONDS: float = 3600.0
+"""Wall-clock budget of a ``dynsys`` command when ``--max-seconds`` is not given, s
+(one hour: more than any command of the paper's scene needs on a 2-core machine;
+``--max-seconds inf`` lifts it).  The Python API has no default limit
+(``max_seconds=None``): a script chooses its own."""
+
+POLL_EVERY: int = 64
+"""Iterations between two polls of the clock in a hot loop (the heyoka run loop:
+64 impacts, ~0.3 ms at the paper's Γ; long flights are polled as they are reduced)."""
+
+
+class Budget:
+    """A wall-clock deadline, cheap to poll (``time.monotonic``).
+
+    Parameters
+    ----------
+    max_seconds : float or None, default None
+        Seconds allowed from ``started`` (> 0; ``None`` or ``inf``: no limit).
+    argument : str, default "max_seconds"
+        The name the user gave it (``--max-seconds``, ``max_seconds``): errors and
+        the time-limit message name it.
+    started : float, optional
+        ``time.monotonic()`` at which the budget started (default: now).  The
+        command line passes the instant ``dynsys`` started, so that start-up
+        time counts.
+
+    Attributes
+    ----------
+    max_seconds : float
+        ``math.inf`` when unlimited.
+    deadline : float
+        ``time.monotonic()`` at which the budget is spent (``math.inf``: never).
+    """
+
+    __slots__ = ("max_seconds", "argument", "started", "deadline")
+
+    def __init__(self, max_seconds: float | None = None, *, argument: str = "max_seconds",
+                 started: float | None = None):
+        if max_seconds is None:
+            x = math.inf
+        else:
+            x = _as_real(argument, max_seconds)
+            if math.isnan(x) or not x > 0.0:
+                raise ParameterError(argument, max_seconds, "must be a number of seconds > 0 (inf: no limit)")
+        self.max_seconds = x
+        self.argument = argument
+        self.started = _time.monotonic() if started is None else float(started)
+        self.deadline = self.started + x  # inf stays inf
+
+    # -- polling ---------------------------------------------------------------------
+    @property
+    def limited(self) -> bool:
+        """False for a budget without a limit."""
+        return self.deadline != math.inf
+
+    def expired(self) -> bool:
+        """True once the deadline has passed (always False when unlimited)."""
+        return _time.monotonic() >= self.deadline
+
+    def remaining(self) -> float:
+        """Seconds left (>= 0; ``inf`` when unlimited)."""
+        return max(0.0, self.deadline - _time.monotonic())
+
+    def elapsed(self) -> float:
+        """Seconds since the budget started."""
+        return _time.monotonic() - self.started
+
+    def within(self, max_seconds: float | None, *, argument: str | None = None) -> "Budget":
+        """A budget that ends at the earlier of this deadline and ``max_seconds`` from now.
+
+        For an inner call that must also stop on its own limit; the result names
+        whichever argument sets the earlier deadline.
+        """
+        inner = Budget(max_seconds, argument=argument or self.argument)
+        return inner if inner.deadline < self.deadline else self
+
+    def loop(self, max_iterations: int, *, every: int = 1) -> "BoundedLoop":
+        """``range(max_iterations)`` that also stops when the budget expires (see :class:`BoundedLoop`)."""
+        return BoundedLoop(self, max_iterations, every=every)
+
+    # -- reporting -------------------------------------------------------------------
+    def message(self, what: str = "") -> str:
+        """One line for a result's message: which budget ended the work and what was kept.
+
+        ``what`` says what was finished (``"14 of 94 chunks kept in DIR"``).
+        """
+        head = f"wall-clock budget reached: {self.argument}={_fmt(self.max_seconds)} s"
+        return f"{head}; {what}" if what else head
+
+    def __repr__(self) -> str:
+        if not self.limited:
+            return f"Budget(no limit, {self.argument})"
+        return f"Budget({self.argument}={_fmt(self.max_seconds)} s, {self.remaining():.3g} s left)"
+
+    # a budget crosses a process boundary as the seconds it has left
+    def __reduce__(self):
+        return (_rebuild, (self.max_seconds, self.argument, self.remaining() if self.limited else None))
+
+
+def _rebuild(max_seconds, argument, remaining):
+    b = Budget(None, argument=argument)
+    b.max_seconds = max_seconds
+    if remaining is not None:
+        b.deadline = b.started + remaining
+    return b
+
+
+def _fmt(x: float) -> str:
+    return "inf" if x == math.inf else f"{x:g}"
+
+
+UNLIMITED = Budget(None)
+"""A budget that never expires (what ``max_seconds=None`` means)."""
+
+
+def as_budget(max_seconds=None, *, argument: str = "max_seconds") -> Budget:
+    """The :class:`Budget` of a ``max_seconds=`` argument.
+
+    ``None`` (no limit) -> :data:`UNLIMITED`; a :class:`Budget` is returned as it
+    is (a shared deadline); a number of seconds (> 0, ``inf`` allowed) starts a new
+    budget now.  Anything else is a :class:`~dynsys.ParameterError` naming ``argument``.
+    """
+    if max_seconds is None:
+        return UNLIMITED
+    if isinstance(max_seconds, Budget):
+        return max_seconds
+    return Budget(max_seconds, argument=argument)
+
+
+class BoundedLoop:
+    """Iterate ``0, 1, ..., max_iterations - 1`` while a budget lasts.
+
+    ``for i in budget.loop(n):`` runs the body at most ``n`` times and stops
+    early, before an iteration, once the budget has expired (polled every
+    ``every`` iterations).  After the loop :attr:`ended_by` says why it ended:
+    ``""`` (the body left with ``break``, or it is still running),
+    ``"iterations"`` (``n`` reached) or ``"time"`` (the budget expired);
+    :attr:`count` is the number of iterations started.
+    """
+
+    __slots__ = ("budget", "max_iterations", "every", "ended_by", "count")
+
+    def __init__(self, budget: Budget, max_iterations: int, *, every: int = 1):
+        if isinstance(max_iterations, bool) or int(max_iterations) != max_iterations or max_iterations < 0:
+            raise ParameterError("max_iterations", max_iterations, "must be an integer >= 0")
+        if isinstance(every, bool) or int(every) != every or every < 1:
+            raise ParameterError("every", every, "must be an integer >= 1")
+        self.budget = budget
+        self.max_iterations = int(max_iterations)
+        self.every = int(every)
+        self.ended_by = ""
+        self.count = 0
+
+    @property
+    def expired(self) -> bool:
+        """The budget ended the loop."""
+        return self.ended_by == "time"
+
+    @property
+    def exhausted(self) -> bool:
+        """The iteration bound ended the loop."""
+        return self.ended_by == "iterations"
+
+    def __iter__(self):
+        b, every = self.budget, self.every
+        poll = b.limited
+        for i in range(self.max_iterations):
+            if poll and i % every == 0 and b.expired():
+                self.ended_by = "time"
+                return
+            self.count = i + 1
+            yield i
+        self.ended_by = "iterations"
