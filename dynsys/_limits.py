@@ -28,7 +28,18 @@ entry point from the dtypes it allocates, with :func:`memory_limit` (the
 ``DYNSYS_MAX_MEMORY`` environment variable in bytes, else 80 % of the memory
 the kernel reports available) and refuses what cannot fit.
 
-Bottom layer: imports only :mod:`dynsys._validate`.
+**Run length.**  Every input that sets how long a run is (impacts, transients,
+periods, cycles, Γ values of a sweep, a scene's outputs) is counted before the
+run starts by :func:`check_run_length`: the records it keeps against the memory
+limit, and the impacts it computes times :data:`MIN_SECONDS_PER_IMPACT` (a floor,
+below the fastest cost measured) against the wall-clock budget
+(:mod:`dynsys._budget`).  A run refused by it could not finish in time on any
+machine we know; one that passes is still stopped by the budget while it runs.
+:func:`check_orbit_search` applies it to an orbit search (``find_orbit``'s
+``max_period`` and ``transient``), :func:`check_orbit_tol` bounds a tolerance
+that could not certify an orbit.
+
+Bottom layer: imports only :mod:`dynsys._validate` and :mod:`dynsys._budget`.
 """
 
 from __future__ import annotations
@@ -53,6 +64,14 @@ __all__ = [
     "check_memory",
     "format_bytes",
     "check_phase",
+    "RECORD_BYTES_PER_IMPACT",
+    "MIN_SECONDS_PER_IMPACT",
+    "UNBUDGETED_SECONDS",
+    "check_run_length",
+    "orbit_search_impacts",
+    "check_orbit_search",
+    "MAX_ORBIT_TOL",
+    "check_orbit_tol",
 ]
 
 PHASE_RESOLUTION: float = 1e-3
@@ -234,3 +253,149 @@ def check_memory(argument: str, value: object, need_bytes: float, what: str) -> 
             f"needs about {format_bytes(need_bytes)} of memory ({what}), more than the limit "
             f"{format_bytes(limit)} ({source}); reduce it, or raise DYNSYS_MAX_MEMORY")
     return need_bytes
+
+
+# -----------------------------------------------------------------------------
+# run length: every input that sets how much is computed, counted before starting
+# -----------------------------------------------------------------------------
+
+RECORD_BYTES_PER_IMPACT: int = 400
+"""Bytes an engine run holds per impact it logs (transient impacts included: the
+engines log every impact and drop the transient when they build the records): the
+Python lists the run appends to (a float or int object and a list slot, ~32 B, per
+field of an impact) and the arrays of :class:`dynsys.model.records.ImpactRecords`
+they become (8 B per field).  Measured: 371-387 B per impact
+(``studies/bench/bench_memory.py``, heyoka; the slope between N/10 and N impacts)."""
+
+MEMORY_CHECK_MIN_BYTES: float = 1e6
+"""Runs that hold less than this (bytes) are not checked against memory: the check
+reads ``/proc/meminfo`` (~20 µs), which a search calling many short runs should not
+pay for sizes no machine refuses."""
+
+MIN_SECONDS_PER_IMPACT: dict = {"heyoka": 1.0e-6, "kernel": 5.0e-8, "lanes": 1.0e-8}
+"""Floor of the wall time of one impact (one lane-impact for ``"lanes"``), s: about a
+fifth of the fastest cost measured on the reference machine (heyoka 4.4-6 µs per
+impact at the paper's Γ, the kernel's Python step 12-15 µs, a numba lane
+0.34 µs; ``docs/limits.md``), with room for a compiled kernel and a faster machine.
+:func:`check_run_length` refuses a run whose impacts times this floor exceed the
+budget: such a run cannot finish in time."""
+
+UNBUDGETED_SECONDS: float = 86400.0
+"""Time limit of :func:`check_run_length` for an API call without ``max_seconds``
+(one day): a run that needs more even at :data:`MIN_SECONDS_PER_IMPACT` is refused,
+so that a mistyped length fails at once.  An explicit ``max_seconds=math.inf``
+lifts it."""
+
+
+def check_run_length(argument: str, value: object, *, engine: str, impacts: float, records: float = 0,
+                     record_bytes: float = RECORD_BYTES_PER_IMPACT, budget=None, what: str = "") -> None:
+    """Refuse, before it starts, a run that cannot fit in memory or cannot finish within its budget.
+
+    Parameters
+    ----------
+    argument : str
+        The input that makes the run long, as the user named it (``--transient``,
+        ``n_impacts``, ``outputs.impacts.impacts``): the error names it.
+    value : object
+        Its value, for the message.
+    engine : str
+        ``"heyoka"``, ``"kernel"`` (``"closed-form"``) or ``"lanes"``: the floor of
+        :data:`MIN_SECONDS_PER_IMPACT` that applies.
+    impacts : float
+        Impacts the run computes (transients included; lane-impacts summed over
+        every Γ for a sweep).
+    records : float, default 0
+        Impacts whose records are held in memory at once (an engine run: every
+        impact it computes; a sweep: Γ × recorded impacts, see ``record_bytes``).
+    record_bytes : float, default :data:`RECORD_BYTES_PER_IMPACT`
+        Bytes per held record.
+    budget : Budget, float or None
+        The wall-clock budget (:func:`dynsys._budget.as_budget`).  ``None``: the
+        API's default, held to :data:`UNBUDGETED_SECONDS`; an unlimited
+        ``Budget(math.inf)``: no time check.
+    what : str
+        What the run is, for the message (``"the orbit search's detection run"``).
+
+    Raises
+    ------
+    ParameterError
+        Naming ``argument``: the memory needed (:func:`check_memory`) or the
+        least time needed, the budget and how to change either.
+    """
+    from dynsys._budget import UNLIMITED, as_budget
+
+    engine = _ENGINE_ALIASES.get(engine, engine)
+    if float(records) * float(record_bytes) > MEMORY_CHECK_MIN_BYTES:
+        check_memory(argument, value, float(records) * float(record_bytes),
+                     f"{float(records):.3g} impact records × {float(record_bytes):g} B"
+                     + (f", {what}" if what else ""))
+    floor = MIN_SECONDS_PER_IMPACT.get(engine, min(MIN_SECONDS_PER_IMPACT.values()))
+    need = float(impacts) * floor
+    b = as_budget(budget)
+    if b is UNLIMITED:
+        limit, name = UNBUDGETED_SECONDS, "the limit of a call without max_seconds (dynsys._limits.UNBUDGETED_SECONDS)"
+        how = "pass max_seconds=math.inf to run it anyway"
+    elif b.limited:
+        limit, name = b.remaining(), f"the wall-clock budget {b.argument}={b.max_seconds:g} s"
+        how = f"raise {b.argument}"
+    else:
+        return
+    if need > limit:
+        raise ParameterError(
+            argument, value,
+            f"needs at least {need:.3g} s ({float(impacts):.3g} impacts × {floor * 1e6:g} µs, the least an impact "
+            f"costs on the {engine} engine{', ' + what if what else ''}), more than {name} ({limit:.3g} s left); "
+            f"reduce it, or {how}")
+
+
+def orbit_search_impacts(max_period: int, transient: int) -> int:
+    """Impacts of an orbit search's detection run: ``transient + 2(max_period + 1) + 16``.
+
+    ``find_orbit`` runs ``transient`` impacts, then records ``2(max_period + 1) + 16``
+    (a period of n plate cycles has at most n impacts, and two periods are compared).
+    """
+    return int(transient) + 2 * (int(max_period) + 1) + 16
+
+
+def check_orbit_search(gamma: float, *, max_period: int, transient: int, engine: str, budget=None,
+                       implicit: bool = False, gamma_argument: str = "gamma",
+                       period_argument: str = "max_period", transient_argument: str = "transient") -> None:
+    """Refuse an orbit search (``find_orbit``) too long for memory, time or the engine.
+
+    Call it at the entry of ``find_orbit`` (with the largest period bound the
+    search may reach, ``period_limit``) and of the commands that search orbits.
+    Checks Γ for the engine (:func:`check_engine_gamma`; with ``implicit=True``,
+    the default settings the user did not choose, the search's cycles are held
+    to :data:`MAX_STEPPED_CYCLES` as well), then the detection run's impacts,
+    all logged, against memory and the budget (:func:`check_run_length`), naming
+    the period bound or the transient, whichever makes the run long.
+    """
+    n = orbit_search_impacts(max_period, transient)
+    check_engine_gamma(gamma_argument, gamma, engine, n if implicit else None,
+                       impacts_argument=f"{period_argument} and {transient_argument}")
+    arg, val = (transient_argument, transient) if transient > 2 * max_period else (period_argument, max_period)
+    check_run_length(arg, val, engine=engine, impacts=n, records=n, budget=budget,
+                     what="the orbit search's detection run")
+
+
+MAX_ORBIT_TOL: float = 1e-6
+"""Largest orbit residual tolerance (rad) that can certify a periodic orbit.
+
+The search compares the phases of a candidate orbit to ``1e3 × tol`` to find its
+minimal period; above 1e-6 rad that comparison is coarser than
+:data:`PHASE_RESOLUTION` (1e-3 rad), so distinct impacts merge and a true orbit is
+rejected (``dynsys orbit --gamma 4 --tol 1e-3`` answered "not-converged" where the
+orbit is 2T:IS).  There is no useful lower bound: a residual can be exactly 0."""
+
+
+def check_orbit_tol(argument: str, tol: object) -> float:
+    """A positive orbit tolerance no larger than :data:`MAX_ORBIT_TOL`; returns it."""
+    from dynsys._validate import check_positive
+
+    x = check_positive(argument, tol)
+    if x > MAX_ORBIT_TOL:
+        raise ParameterError(argument, tol,
+                             f"too coarse to certify an orbit: must be <= {MAX_ORBIT_TOL:g} rad (dynsys._limits."
+                             f"MAX_ORBIT_TOL; the minimal-period test compares phases to 1e3 × tol, which must stay "
+                             f"within the phase resolution {PHASE_RESOLUTION:g} rad)")
+    return x

@@ -25,13 +25,33 @@ def roundtrip(d):
 
 def test_status_values_are_the_saved_strings():
     # the string values are what JSON output and saved sweeps contain: renaming one breaks files
-    assert {s.value for s in Status} == {"completed", "time_limit", "failed", "converged", "marginal",
-                                         "not-converged", "newton-failed", "run-failed", "partial"}
+    assert {s.value for s in Status} == {"completed", "time-limit", "failed", "converged", "marginal",
+                                         "not-converged", "newton-failed", "run-failed", "partial",
+                                         "interrupted", "running"}
     for s in Status:
         assert s == s.value and f"{s}" == s.value and json.dumps(s) == json.dumps(s.value)
         assert Status(s.value) is s
         assert isinstance(s.message, str) and len(s.message) > 10
     assert [s for s in Status if s.ok] == [Status.COMPLETED, Status.CONVERGED, Status.MARGINAL]
+
+
+def test_status_one_spelling_and_old_spellings_still_load():
+    import re
+
+    for s in Status:  # lower case, words joined by hyphens
+        assert re.fullmatch(r"[a-z]+(-[a-z]+)*", s.value), s.value
+    # saved before issue 21: the underscore spelling, and cascade tables' "ok"
+    assert Status("time_limit") is Status.TIME_LIMIT and Status("TIME_LIMIT") is Status.TIME_LIMIT
+    assert Status("not_converged") is Status.NOT_CONVERGED
+    assert Status("ok") is Status.COMPLETED
+    with pytest.raises(ValueError):
+        Status("finished")
+
+
+def test_exit_codes_follow_the_status():
+    assert {s.exit_code for s in Status if s.ok} == {0}
+    assert Status.TIME_LIMIT.exit_code == 3 and Status.INTERRUPTED.exit_code == 130
+    assert all(s.exit_code == 1 for s in Status if not s.ok and s not in (Status.TIME_LIMIT, Status.INTERRUPTED))
 
 
 def test_runs_orbits_and_sweeps_share_status():

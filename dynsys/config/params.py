@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import sys
 
 from dynsys._validate import check_gamma, check_positive, check_restitution
 
@@ -30,6 +31,7 @@ __all__ = [
     "PAPER_GRAINS",
     "paper_drive",
     "critical_gamma",
+    "SCALE_RANGE",
 ]
 
 STANDARD_GRAVITY: float = 9.80665
@@ -37,6 +39,12 @@ STANDARD_GRAVITY: float = 9.80665
 
 PAPER_FREQUENCY_HZ: float = 20.0
 """Driving frequency f of the paper's numerical example, Hz."""
+
+SCALE_RANGE: tuple[float, float] = (math.sqrt(sys.float_info.min), math.sqrt(sys.float_info.max))
+"""Range (SI) each derived scale of a :class:`Drive` must lie in: ω (rad/s), g/ω (m/s),
+g/ω² (m) and the amplitude A = Γ g/ω² (m).  About 1.5e-154 .. 1.3e154: the scale *and
+its square* (energies carry (g/ω)², powers ω³) are then normal doubles, so no SI
+number of a result overflows to inf or underflows to 0 merely because of the units."""
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
@@ -66,6 +74,30 @@ class Drive:
         object.__setattr__(self, "gamma", check_gamma("gamma", self.gamma))
         object.__setattr__(self, "frequency_hz", check_positive("frequency_hz", self.frequency_hz))
         object.__setattr__(self, "g", check_positive("g", self.g))
+        self._check_scales()
+
+    def _check_scales(self) -> None:
+        """Refuse a frequency (or g) whose derived scales leave :data:`SCALE_RANGE`.
+
+        The error names ``frequency_hz`` (the CLI maps it to ``--frequency``) when ω
+        itself, or ω² through g/ω², is out of range at an ordinary g; ``g`` when the
+        frequency alone would be fine.
+        """
+        from dynsys._validate import ParameterError
+
+        lo, hi = SCALE_RANGE
+        omega = 2.0 * math.pi * self.frequency_hz
+        scales = (("ω = 2πf", omega, "rad/s"), ("g/ω", self.g / omega, "m/s"), ("g/ω²", self.g / omega / omega, "m"),
+                  ("the amplitude A = Γ g/ω²", self.gamma * (self.g / omega / omega), "m"))
+        for name, x, unit in scales:
+            if not (lo <= x <= hi):
+                f_alone = lo <= omega <= hi and lo <= STANDARD_GRAVITY / omega / omega <= hi
+                arg, val = ("g", self.g) if f_alone and name != "ω = 2πf" else ("frequency_hz", self.frequency_hz)
+                raise ParameterError(
+                    arg, val,
+                    f"out of range: the derived scale {name} = {x:.3g} {unit} (f = {self.frequency_hz:g} Hz, "
+                    f"g = {self.g:g} m/s², Γ = {self.gamma:g}) must lie in [{lo:.2g}, {hi:.2g}] so that SI "
+                    f"results stay finite (dynsys.config.params.SCALE_RANGE)")
 
     # -- derived scales -------------------------------------------------------
     @property

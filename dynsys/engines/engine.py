@@ -59,6 +59,7 @@ def simulate(
     engine="heyoka",
     options=None,
     effects=None,
+    max_seconds=None,
 ) -> RunResult:
     """Run the bouncing ball at Γ and return its impact records.
 
@@ -84,16 +85,49 @@ def simulate(
         heyoka accuracy options.
     effects : Effects, optional
         The model's effects (default: the paper's); drag needs ``engine="heyoka"``.
+    max_seconds : float, Budget or None, default None
+        Wall-clock budget (:mod:`dynsys._budget`; None: no limit while running).
+        The run ends with ``Status.TIME_LIMIT`` (``bound_reached="seconds"``) when it
+        expires, keeping the impacts recorded so far.
 
     Returns
     -------
     RunResult
         Phases in rad, velocities in g/ω.
+
+    Raises
+    ------
+    ParameterError
+        Before anything runs: a Γ the engine cannot serve, or ``n_impacts +
+        transient`` impacts (all logged) that need more memory than the limit or
+        more time than ``max_seconds`` even at the fastest per-impact cost
+        (:func:`dynsys.engines.runlog.check_run`; without ``max_seconds``, more
+        than a day: :data:`dynsys._limits.UNBUDGETED_SECONDS`).
     """
+    from dynsys._budget import as_budget
+    from dynsys.engines.runlog import _check_run_args, check_run
+
     if isinstance(engine, str):
         eng = get_engine(engine, options, effects=effects)
     else:
         from dynsys.engines.protocol import resolve_engine
 
         eng = resolve_engine(engine)
-    return eng.run(gamma, n_impacts=n_impacts, transient=transient, start=start, max_cycles=max_cycles, dense=dense)
+    budget = as_budget(max_seconds)
+    gamma, n_impacts, transient, start, max_cycles, dense = _check_run_args(
+        gamma, n_impacts, transient, start, max_cycles, dense)
+    check_run(eng.name, gamma, n_impacts, transient, budget)
+    kw = {"max_seconds": budget} if _takes_budget(eng) else {}
+    return eng.run(gamma, n_impacts=n_impacts, transient=transient, start=start, max_cycles=max_cycles, dense=dense,
+                   **kw)
+
+
+def _takes_budget(engine) -> bool:
+    """Whether ``engine.run`` accepts ``max_seconds=`` (the heyoka engine does; an engine
+    without it is checked before starting and runs to its impact and cycle bounds)."""
+    import inspect
+
+    try:
+        return "max_seconds" in inspect.signature(engine.run).parameters
+    except (TypeError, ValueError):  # pragma: no cover - builtins without a signature
+        return False

@@ -51,6 +51,7 @@ from typing import Callable
 
 import numpy as np
 
+from dynsys._budget import POLL_EVERY, as_budget
 from dynsys._validate import ParameterError, check_finite, check_gamma, check_positive, check_positive_int
 from dynsys.config.effects import Effects
 from dynsys.engines import runlog as _common
@@ -352,8 +353,9 @@ class HeyokaEngine:
         max_cycles: float | None = None,
         dense: int = 0,
         impact_law: Callable = INELASTIC,
+        max_seconds=None,
     ) -> RunResult:
-        """Run until ``transient + n_impacts`` impacts or ``max_cycles`` cycles.
+        """Run until ``transient + n_impacts`` impacts, ``max_cycles`` cycles or ``max_seconds``.
 
         Parameters
         ----------
@@ -375,6 +377,14 @@ class HeyokaEngine:
             :class:`dynsys.step.impact.ImpactLaw` (r > 0: the bouncing run
             below), or ``law(phase, gamma, tau_s) -> Mode`` for r = 0; the paper's
             law is inlined (and, with drag, uses the drag-modified window).
+        max_seconds : float, Budget or None, default None
+            Wall-clock budget (:func:`dynsys._budget.as_budget`; None: no limit).
+            The run polls it every :data:`dynsys._budget.POLL_EVERY` impacts and at
+            every time reduction of a long flight (never per Taylor step); when it
+            expires the run ends with TIME_LIMIT, ``bound_reached="seconds"``, and
+            keeps the impacts recorded so far.  Before starting, the run's length
+            is checked against it and against memory
+            (:func:`dynsys.engines.runlog.check_run`).
 
         Returns
         -------
@@ -389,17 +399,19 @@ class HeyokaEngine:
         gamma, n_impacts, transient, start, max_cycles, dense = _common._check_run_args(
             gamma, n_impacts, transient, start, max_cycles, dense
         )
+        budget = as_budget(max_seconds)
+        _common.check_run(self.name, gamma, n_impacts, transient, budget)
         c = _compiled(self.options, self.effects, factored=_factored(gamma))
         law = self.impact_law if impact_law is INELASTIC else impact_law
         if getattr(law, "restitution", 0.0) > 0.0:
             if dense:
                 raise ParameterError("dense", dense, "dense output is not implemented for restitution r > 0 (use dense=0)")
             with c.lock:
-                return self._run_bouncing(c, gamma, n_impacts, transient, start, max_cycles, law)
+                return self._run_bouncing(c, gamma, n_impacts, transient, start, max_cycles, law, budget)
         with c.lock:
-            return self._run(c, gamma, n_impacts, transient, start, max_cycles, dense, impact_law)
+            return self._run(c, gamma, n_impacts, transient, start, max_cycles, dense, impact_law, budget)
 
-    def _run(self, c, gamma, n_impacts, transient, start, max_cycles, dense, impact_law):
+    def _run(self, c, gamma, n_impacts, transient, start, max_cycles, dense, impact_law, budget):
         ta = c.ta
         st, pars = ta.state, ta.pars
         sigma, ws, we = self._load(c, gamma)
@@ -580,119 +592,137 @@ class HeyokaEngine:
                 status = Status.TIME_LIMIT
         n_before = n  # each impact found below ended one propagate call
         t_stop = t_bound if t_bound < t_lim else t_lim
+        # the wall-clock budget is polled between passes of POLL_EVERY impacts (and
+        # at each time reduction of a long flight), never inside a pass: an
+        # unlimited budget makes one pass per phase, so the hot loop is unchanged
+        timed = budget.limited
+        per_pass = POLL_EVERY if timed else total + 1
+        out_of_time = False
         for target, want_dense in phases:
             if status != Status.COMPLETED:
                 break
             while n < target:
-                if want_dense:
-                    t_now = ta.time
-                    res = propagate(t_stop, MAX_STEPS_PER_CHUNK, max_dt, None, False, True)
-                    if res[4] is not None:
-                        samples.append((offset, t_now, ta.time, res[4]))
-                else:  # three arguments: pybind11 converts fewer (~50 ns a call)
-                    res = propagate(t_stop, MAX_STEPS_PER_CHUNK, max_dt)
-                oc = res[0]
-                if oc.value == -1:  # the impact event (index 0) stopped it: oc == oc_impact, cheaper
-                    t, tl = ta.dtime
-                    w = st[1] * sigma if scaled else st[1]
-                    n += 1
-                    imp_k.append(offset)
-                    imp_t.append(t)
-                    imp_tl.append(tl)
-                    imp_w.append(w)
-                    kt = floor(t / TWO_PI)
-                    ph = t - TWO_PI * kt + tl
-                    if law is None:
-                        # departs_in_window(t + tl, ws, we), inlined (the hot path)
-                        leaves = (ph >= ws_lo if ph <= edge_lo else ph < edge_hi) or ph >= ws_hi_wrap
-                    else:
-                        leaves = departs(ph)
-                    if leaves:
-                        # an instantaneous collision: the next flight departs at the
-                        # landing (the log infers this departure from the impact)
-                        imp_stuck.append(False)
-                        if t >= REDUCE_AT:
-                            k, ph = reduce_phase(t)
-                            hi = ph + tl  # renormalise the double-length pair
-                            ta.dtime = (hi, tl - (hi - ph))
-                            if osc:  # the oscillator restarts from the reduced time
-                                u = (ph - tau_par) + tl
+                stop = n + per_pass if n + per_pass < target else target
+                while n < stop:
+                    if want_dense:
+                        t_now = ta.time
+                        res = propagate(t_stop, MAX_STEPS_PER_CHUNK, max_dt, None, False, True)
+                        if res[4] is not None:
+                            samples.append((offset, t_now, ta.time, res[4]))
+                    else:  # three arguments: pybind11 converts fewer (~50 ns a call)
+                        res = propagate(t_stop, MAX_STEPS_PER_CHUNK, max_dt)
+                    oc = res[0]
+                    if oc.value == -1:  # the impact event (index 0) stopped it: oc == oc_impact, cheaper
+                        t, tl = ta.dtime
+                        w = st[1] * sigma if scaled else st[1]
+                        n += 1
+                        imp_k.append(offset)
+                        imp_t.append(t)
+                        imp_tl.append(tl)
+                        imp_w.append(w)
+                        kt = floor(t / TWO_PI)
+                        ph = t - TWO_PI * kt + tl
+                        if law is None:
+                            # departs_in_window(t + tl, ws, we), inlined (the hot path)
+                            leaves = (ph >= ws_lo if ph <= edge_lo else ph < edge_hi) or ph >= ws_hi_wrap
+                        else:
+                            leaves = departs(ph)
+                        if leaves:
+                            # an instantaneous collision: the next flight departs at the
+                            # landing (the log infers this departure from the impact)
+                            imp_stuck.append(False)
+                            if t >= REDUCE_AT:
+                                k, ph = reduce_phase(t)
+                                hi = ph + tl  # renormalise the double-length pair
+                                ta.dtime = (hi, tl - (hi - ph))
+                                if osc:  # the oscillator restarts from the reduced time
+                                    u = (ph - tau_par) + tl
+                                    st[2] = sin(u)
+                                    st[3] = cos(u)
+                                offset += k
+                                t_bound -= k * TWO_PI
+                                t_stop = t_bound if t_bound < t_lim else t_lim
+                                t = hi
+                                if t >= t_bound:  # the shifted bound can round below the time
+                                    status = Status.TIME_LIMIT
+                                    break
+                            st[0] = 0.0
+                            st[1] = 0.0
+                            if quad is not None or 0.0 < we - ph < arm_at_once:
+                                legs, status, message = start_flight(t, ph, want_dense)
+                                trips += legs
+                                if status != Status.COMPLETED:
+                                    break
+                            continue
+                        imp_stuck.append(True)
+                        if n >= total:
+                            continue  # the run ends stuck: no take-off recorded
+                        if law is None:
+                            # Eq. (1): the next take-off at 2πk + ws, next_takeoff_split's rule
+                            # on the phase reduced above (the window rule leaves every impact
+                            # within WINDOW_EDGE_TOL of ws, so this reduction's rounding
+                            # cannot change k)
+                            k = kt + 1 if ph > ws else kt
+                            hi = ws
+                        else:
+                            k, hi = self._takeoff(t + tl, g, ws)
+                        offset += k
+                        t_bound -= k * TWO_PI
+                        t_stop = t_bound if t_bound < t_lim else t_lim
+                        ta.time = hi  # (hi, 0.0)
+                        if osc:
+                            u = hi - tau_par
+                            if u == 0.0:  # the vacuum take-off phase tau_s itself
+                                st[2] = 0.0
+                                st[3] = 1.0
+                            else:
                                 st[2] = sin(u)
                                 st[3] = cos(u)
-                            offset += k
-                            t_bound -= k * TWO_PI
-                            t_stop = t_bound if t_bound < t_lim else t_lim
-                            t = hi
-                            if t >= t_bound:  # the shifted bound can round below the time
-                                status = Status.TIME_LIMIT
-                                break
+                        dep_k.append(offset)
+                        dep_t.append(hi)
+                        dep_tl.append(0.0)
+                        dep_after.append(n - 1)
                         st[0] = 0.0
                         st[1] = 0.0
-                        if quad is not None or 0.0 < we - ph < arm_at_once:
-                            legs, status, message = start_flight(t, ph, want_dense)
+                        if quad is not None or hi >= t_bound or 0.0 < we - hi < arm_at_once:
+                            legs, status, message = start_flight(hi, hi, want_dense)
                             trips += legs
                             if status != Status.COMPLETED:
                                 break
                         continue
-                    imp_stuck.append(True)
-                    if n >= total:
-                        continue  # the run ends stuck: no take-off recorded
-                    if law is None:
-                        # Eq. (1): the next take-off at 2πk + ws, next_takeoff_split's rule
-                        # on the phase reduced above (the window rule leaves every impact
-                        # within WINDOW_EDGE_TOL of ws, so this reduction's rounding
-                        # cannot change k)
-                        k = kt + 1 if ph > ws else kt
-                        hi = ws
-                    else:
-                        k, hi = self._takeoff(t + tl, g, ws)
-                    offset += k
-                    t_bound -= k * TWO_PI
-                    t_stop = t_bound if t_bound < t_lim else t_lim
-                    ta.time = hi  # (hi, 0.0)
-                    if osc:
-                        u = hi - tau_par
-                        if u == 0.0:  # the vacuum take-off phase tau_s itself
-                            st[2] = 0.0
-                            st[3] = 1.0
-                        else:
-                            st[2] = sin(u)
-                            st[3] = cos(u)
-                    dep_k.append(offset)
-                    dep_t.append(hi)
-                    dep_tl.append(0.0)
-                    dep_after.append(n - 1)
-                    st[0] = 0.0
-                    st[1] = 0.0
-                    if quad is not None or hi >= t_bound or 0.0 < we - hi < arm_at_once:
-                        legs, status, message = start_flight(hi, hi, want_dense)
-                        trips += legs
-                        if status != Status.COMPLETED:
+                    trips += 1  # a propagate that ended without an impact
+                    if oc == oc_apex:
+                        pars[quad] = -1.0  # the ball's velocity changed sign: drag now points up
+                        continue
+                    if oc == oc_time:
+                        if t_stop == t_bound:
+                            status = Status.TIME_LIMIT
                             break
-                    continue
-                trips += 1  # a propagate that ended without an impact
-                if oc == oc_apex:
-                    pars[quad] = -1.0  # the ball's velocity changed sign: drag now points up
-                    continue
-                if oc == oc_time:
-                    if t_stop == t_bound:
-                        status = Status.TIME_LIMIT
-                        break
-                    # a long flight: reduce the time and go on (2π-periodic equations)
-                    k = _set_reduced_time(c, *ta.dtime)
-                    offset += k
-                    t_bound -= k * TWO_PI
-                    t_stop = t_bound if t_bound < t_lim else t_lim
-                    if ta.time >= t_bound:
-                        status = Status.TIME_LIMIT
-                        break
-                    continue
-                status, message = _failure(oc, c, gamma)
-                break
+                        # a long flight: reduce the time and go on (2π-periodic equations)
+                        k = _set_reduced_time(c, *ta.dtime)
+                        offset += k
+                        t_bound -= k * TWO_PI
+                        t_stop = t_bound if t_bound < t_lim else t_lim
+                        if ta.time >= t_bound:
+                            status = Status.TIME_LIMIT
+                            break
+                        if timed and budget.expired():  # a long flight: polled every 4 cycles
+                            status, out_of_time = Status.TIME_LIMIT, True
+                            break
+                        continue
+                    status, message = _failure(oc, c, gamma)
+                    break
+                if status != Status.COMPLETED:
+                    break
+                if timed and budget.expired():
+                    status, out_of_time = Status.TIME_LIMIT, True
+                    break
             if status != Status.COMPLETED:
                 break
         _TRIPS[0] += trips + (n - n_before)
-        if status == Status.TIME_LIMIT:
+        if out_of_time:
+            message = _common._budget_message(budget, max(n - transient, 0), n_impacts)
+        elif status == Status.TIME_LIMIT:
             message = _common._time_limit_message(max_cycles, max(n - transient, 0), n_impacts)
         cycles = offset - k0 + (ta.time - ph0) / TWO_PI
         traj = _sample_dense(samples, g, dense, sigma) if dense else None
@@ -705,6 +735,7 @@ class HeyokaEngine:
             trajectory=traj,
             engine=self.name,
             cycles=cycles,
+            bound_reached="seconds" if out_of_time else ("cycles" if status == Status.TIME_LIMIT else ""),
         )
 
     # -- restitution r > 0 ----------------------------------------------------------
@@ -771,7 +802,8 @@ class HeyokaEngine:
 
         return accel
 
-    def _run_bouncing(self, c, gamma, n_impacts, transient, start, max_cycles, law: ImpactLaw) -> RunResult:
+    def _run_bouncing(self, c, gamma, n_impacts, transient, start, max_cycles, law: ImpactLaw,
+                      budget=None) -> RunResult:
         """A run with restitution r > 0 (``docs/engine-heyoka.md``).
 
         Every flight, including each exact hop of a chatter, is a heyoka flight
@@ -856,7 +888,11 @@ class HeyokaEngine:
             kinds.append(letter)
 
         # ---- impacts ------------------------------------------------------------
+        timed = budget is not None and budget.limited
         while pending is not None and len(kinds) < total:
+            if timed and budget.expired():  # each pass is at least one heyoka flight: polled every pass
+                status, bound = Status.TIME_LIMIT, "seconds"
+                break
             k, ph, w = pending
             pending = None
             w_plus = law.rebound(w)
@@ -916,7 +952,9 @@ class HeyokaEngine:
             pending, status, bound, message = _landed(code, kk, t1, w1, msg, status, bound, message)
         _TRIPS[0] += trips[0]
         n_rec = min(len(kinds), total)
-        if status == Status.TIME_LIMIT:
+        if bound == "seconds":
+            message = _common._budget_message(budget, max(n_rec - transient, 0), n_impacts)
+        elif status == Status.TIME_LIMIT:
             message = _common._time_limit_message(max_cycles, max(n_rec - transient, 0), n_impacts)
         if len(kinds) > total:
             # a sequence recorded past the target: keep exactly `total` impacts

@@ -23,7 +23,7 @@ from dynsys.model import hybrid as model
 from dynsys.model.hybrid import TWO_PI
 from dynsys.model.records import ImpactRecords, Start
 
-__all__ = ["default_max_cycles"]
+__all__ = ["default_max_cycles", "check_run"]
 
 _CYCLES_SAFETY = 4.0
 
@@ -127,6 +127,28 @@ def _check_run_args(gamma, n_impacts, transient, start, max_cycles, dense):
         max_cycles = check_positive("max_cycles", max_cycles)
     dense = check_nonnegative_int("dense", dense)
     return gamma, n_impacts, transient, start, max_cycles, dense
+
+
+def check_run(engine: str, gamma: float, n_impacts: int, transient: int, budget=None) -> None:
+    """The limits of one engine run, checked before it starts (every engine's ``run`` calls it).
+
+    Γ for the engine (:func:`dynsys._limits.check_engine_gamma`: the phase rounding, and
+    the per-flight cycles of an engine that steps through them), then the
+    ``transient + n_impacts`` impacts, every one logged, against memory and the
+    wall-clock budget (:func:`dynsys._limits.check_run_length`), naming
+    ``transient`` or ``n_impacts``, whichever is larger.  ``budget``: a
+    :class:`dynsys._budget.Budget`, seconds, or None (no limit).
+    """
+    from dynsys._limits import check_engine_gamma, check_run_length
+
+    check_engine_gamma("gamma", gamma, engine)
+    total = n_impacts + transient
+    arg, val = ("transient", transient) if transient > n_impacts else ("n_impacts", n_impacts)
+    check_run_length(arg, val, engine=engine, impacts=total, records=total, budget=budget)
+
+
+def _budget_message(budget, n_done: int, n_target: int) -> str:
+    return budget.message(f"{n_done} of {n_target} impacts recorded (kept)")
 
 
 def _time_limit_message(max_cycles: float, n_done: int, n_target: int) -> str:

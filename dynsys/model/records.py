@@ -11,7 +11,7 @@ import enum
 
 import numpy as np
 
-__all__ = ["Status", "Start", "ImpactRecords", "Trajectory", "RunResult", "json_ready", "summarize_array"]
+__all__ = ["Status", "worst_status", "Start", "ImpactRecords", "Trajectory", "RunResult", "json_ready", "summarize_array"]
 
 
 # -----------------------------------------------------------------------------
@@ -94,51 +94,90 @@ def _num(x) -> str:
 
 
 class Status(enum.StrEnum):
-    """How a computation ended: one vocabulary for runs, periodic orbits and sweeps.
+    """How a computation ended: one vocabulary for every result of dynsys.
 
     A ``str`` enum: members compare equal to their values (``Status.CONVERGED ==
     "converged"``), format as their values and serialise to JSON as them, so
     saved files and string comparisons keep working.  Each member carries a
-    one-line explanation in ``.message``.
+    one-line explanation in ``.message`` and the exit code of a command that
+    ends with it in ``.exit_code`` (``docs/status.md`` is the one table).
 
-    ============== =============== ==========================================
-    member         value           used by
-    ============== =============== ==========================================
-    COMPLETED      "completed"     :class:`RunResult`, sweeps
-    TIME_LIMIT     "time_limit"    :class:`RunResult`
-    FAILED         "failed"        :class:`RunResult`
-    CONVERGED      "converged"     periodic orbits
-    MARGINAL       "marginal"      periodic orbits
-    NOT_CONVERGED  "not-converged" periodic orbits
-    NEWTON_FAILED  "newton-failed" periodic orbits
-    RUN_FAILED     "run-failed"    periodic orbits
-    PARTIAL        "partial"       sweeps
-    ============== =============== ==========================================
+    Values are lower case with hyphens.  ``Status("time_limit")`` (the spelling
+    saved before) and ``Status("ok")`` (old cascade tables) still load: any
+    underscore reads as a hyphen, ``"ok"`` as ``COMPLETED``.
+
+    ============== =============== ==== ========================================
+    member         value           exit used by
+    ============== =============== ==== ========================================
+    COMPLETED      "completed"     0    runs, sweeps, scenes, energy reports
+    CONVERGED      "converged"     0    periodic orbits
+    MARGINAL       "marginal"      0    periodic orbits
+    PARTIAL        "partial"       1    sweeps, scenes, cascades
+    TIME_LIMIT     "time-limit"    3    runs, sweeps, scenes, energy reports
+    FAILED         "failed"        1    runs, scenes, energy reports
+    NOT_CONVERGED  "not-converged" 1    periodic orbits
+    NEWTON_FAILED  "newton-failed" 1    periodic orbits
+    RUN_FAILED     "run-failed"    1    periodic orbits, energy reports
+    INTERRUPTED    "interrupted"   130  sweeps' chunk stores (SIGINT; 143 SIGTERM)
+    RUNNING        "running"       1    a chunk store being written
+    ============== =============== ==== ========================================
     """
 
-    def __new__(cls, value: str, message: str):
+    def __new__(cls, value: str, message: str, exit_code: int = 1):
         obj = str.__new__(cls, value)
         obj._value_ = value
         obj.message = message
+        obj.exit_code = exit_code
         return obj
 
-    # runs (dynsys.engines)
-    COMPLETED = "completed", "all requested impacts (or lanes) were computed"
-    TIME_LIMIT = "time_limit", "the bound on plate cycles was reached first"
-    FAILED = "failed", "the integrator or the landing solve failed; see the result's message"
+    # runs (dynsys.engines), sweeps, scenes, energy reports
+    COMPLETED = "completed", "everything requested was computed", 0
+    TIME_LIMIT = ("time-limit", "a bound on the work was reached first (plate cycles, or the wall-clock budget "
+                                "max_seconds / --max-seconds); what was finished is kept", 3)
+    FAILED = "failed", "the computation failed; see the result's message", 1
     # periodic orbits (dynsys.orbits.returnmap)
-    CONVERGED = "converged", "periodic orbit found with residual <= tolerance (attracting, or solved)"
-    MARGINAL = "marginal", "converged, but |λ| is within MARGINAL_TOL of 1 (at a bifurcation)"
-    NOT_CONVERGED = "not-converged", "no attracting orbit of period <= the bound was found"
-    NEWTON_FAILED = "newton-failed", "Newton did not reach the tolerance (or left the orbit's pattern / period)"
-    RUN_FAILED = "run-failed", "the underlying engine run did not complete; see the result's message"
-    # sweeps (dynsys.explore.sweeps)
-    PARTIAL = "partial", "some lane of the sweep did not finish; see the result's message"
+    CONVERGED = "converged", "periodic orbit found with residual <= tolerance (attracting, or solved)", 0
+    MARGINAL = "marginal", "converged, but |λ| is within MARGINAL_TOL of 1 (at a bifurcation)", 0
+    NOT_CONVERGED = "not-converged", "no attracting orbit of period <= the bound was found", 1
+    NEWTON_FAILED = "newton-failed", "Newton did not reach the tolerance (or left the orbit's pattern / period)", 1
+    RUN_FAILED = "run-failed", "the underlying engine run did not complete; see the result's message", 1
+    # sweeps (dynsys.explore.sweeps), scenes, cascades
+    PARTIAL = "partial", "some part did not finish (lanes of a sweep, points of a scan); see the result's message", 1
+    # chunk stores of resumable sweeps (dynsys.explore.store)
+    INTERRUPTED = "interrupted", "stopped by a signal (SIGINT, SIGTERM); finished parts are kept", 130
+    RUNNING = "running", "being computed (a chunk store whose run has not ended)", 1
+
+    @classmethod
+    def _missing_(cls, value):
+        if isinstance(value, str):
+            v = value.strip().lower().replace("_", "-")
+            if v == "ok":  # cascade tables written before one Status
+                return cls.COMPLETED
+            for m in cls:
+                if m.value == v:
+                    return m
+        return None
 
     @property
     def ok(self) -> bool:
         """True for the statuses of a usable result (completed, converged, marginal)."""
         return self in (Status.COMPLETED, Status.CONVERGED, Status.MARGINAL)
+
+
+def worst_status(statuses) -> "Status":
+    """The status of a whole made of parts: the most severe one that occurs, in the
+    order INTERRUPTED, FAILED, RUN_FAILED, NEWTON_FAILED, TIME_LIMIT, PARTIAL,
+    NOT_CONVERGED, RUNNING; COMPLETED if all parts are usable (or there are none).
+
+    Used by scenes (their computations) and sweeps (their chunks).
+    """
+    order = (Status.INTERRUPTED, Status.FAILED, Status.RUN_FAILED, Status.NEWTON_FAILED, Status.TIME_LIMIT,
+             Status.PARTIAL, Status.NOT_CONVERGED, Status.RUNNING)
+    got = {Status(s) for s in statuses}
+    for s in order:
+        if s in got:
+            return s
+    return Status.COMPLETED
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
@@ -329,7 +368,8 @@ class RunResult:
         ``takeoff_phase`` absolute in rad, ``error_bound`` rad).
     bound_reached : str
         ``""``, or which bound ended the run: ``"chatter"`` (exact hops per chatter,
-        :data:`dynsys.model.chatter.MAX_CHATTER_IMPACTS`) or ``"cycles"`` (``max_cycles``).
+        :data:`dynsys.model.chatter.MAX_CHATTER_IMPACTS`), ``"cycles"`` (``max_cycles``) or
+        ``"seconds"`` (the wall-clock budget ``max_seconds``).
     """
 
     status: Status
