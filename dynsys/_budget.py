@@ -31,7 +31,7 @@ they share one deadline (:meth:`Budget.within` gives an inner call a tighter
 one).  A budget pickles as its *remaining* seconds, so a process-pool or dask
 worker gets the deadline that is left when the task is sent.
 
-Bottom layer: imports only :mod:`dynsys._validate`.
+Bottom layer: imports only :mod:`dynsys._validate` and :mod:`dynsys._io`.
 """
 
 from __future__ import annotations
@@ -41,13 +41,47 @@ import time as _time
 
 from dynsys._validate import ParameterError, _as_real
 
-__all__ = ["DEFAULT_MAX_SECONDS", "POLL_EVERY", "Budget", "BoundedLoop", "as_budget", "UNLIMITED"]
+__all__ = ["DEFAULT_MAX_SECONDS", "POLL_EVERY", "Budget", "BoundedLoop", "as_budget", "UNLIMITED",
+           "default_max_seconds", "accepts_budget", "OutOfTime", "process_started"]
 
 DEFAULT_MAX_SECONDS: float = 3600.0
 """Wall-clock budget of a ``dynsys`` command when ``--max-seconds`` is not given, s
 (one hour: more than any command of the paper's scene needs on a 2-core machine;
 ``--max-seconds inf`` lifts it).  The Python API has no default limit
 (``max_seconds=None``): a script chooses its own."""
+
+def process_started() -> float:
+    """``time.monotonic()`` at which this process started (Linux: ``/proc/self/stat`` field 22
+    against ``CLOCK_BOOTTIME``, 10 ms resolution), else now.  The command line's budget
+    counts from here, so the interpreter's start-up is inside ``--max-seconds``."""
+    import os
+
+    from dynsys._io import process_start_ticks
+
+    now = _time.monotonic()
+    ticks = process_start_ticks(os.getpid())
+    if ticks is None or not hasattr(_time, "CLOCK_BOOTTIME"):
+        return now
+    age = _time.clock_gettime(_time.CLOCK_BOOTTIME) - ticks / os.sysconf("SC_CLK_TCK")
+    return now - min(max(0.0, age), 3600.0)
+
+
+def default_max_seconds() -> float:
+    """The commands' budget when ``--max-seconds`` is not given: ``DYNSYS_MAX_SECONDS``
+    (seconds, ``inf`` for none) if set, else :data:`DEFAULT_MAX_SECONDS`."""
+    import os
+
+    env = os.environ.get("DYNSYS_MAX_SECONDS")
+    if not env:
+        return DEFAULT_MAX_SECONDS
+    try:
+        x = float(env)
+    except ValueError:
+        raise ParameterError("DYNSYS_MAX_SECONDS", env, "must be a number of seconds (inf: no limit)") from None
+    if math.isnan(x) or not x > 0.0:
+        raise ParameterError("DYNSYS_MAX_SECONDS", env, "must be a number of seconds > 0 (inf: no limit)")
+    return x
+
 
 POLL_EVERY: int = 64
 """Iterations between two polls of the clock in a hot loop (the heyoka run loop:
@@ -172,6 +206,25 @@ def as_budget(max_seconds=None, *, argument: str = "max_seconds") -> Budget:
     return Budget(max_seconds, argument=argument)
 
 
+class OutOfTime(Exception):
+    """The budget expired inside a layer that cannot return a partial result itself
+    (a pool of tasks: :func:`dynsys.explore.sweeps.map_tasks`).
+
+    Like :class:`dynsys._interrupt.Interrupted`, it carries ``notes`` (what was
+    finished, added on the way up); the layer that owns the result catches it and
+    returns that result with :attr:`~dynsys.model.records.Status.TIME_LIMIT`
+    (a sweep keeps its finished chunks; a scene its finished outputs).
+    ``done`` holds the indices of the tasks that finished, ``results`` their results.
+    """
+
+    def __init__(self, budget: Budget, notes=None, *, done=(), results=None):
+        super().__init__(budget.message())
+        self.budget = budget
+        self.notes: list[str] = list(notes or [])
+        self.done = tuple(done)
+        self.results = results
+
+
 class BoundedLoop:
     """Iterate ``0, 1, ..., max_iterations - 1`` while a budget lasts.
 
@@ -216,3 +269,15 @@ class BoundedLoop:
             self.count = i + 1
             yield i
         self.ended_by = "iterations"
+
+
+def accepts_budget(fn) -> bool:
+    """Whether ``fn`` takes ``max_seconds=`` (so a caller passes its budget on only to
+    functions that poll it; the others are bounded by their own limits and checked
+    between calls)."""
+    import inspect
+
+    try:
+        return "max_seconds" in inspect.signature(fn).parameters
+    except (TypeError, ValueError):  # pragma: no cover - builtins without a signature
+        return False

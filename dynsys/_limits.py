@@ -344,7 +344,7 @@ def check_run_length(argument: str, value: object, *, engine: str, impacts: floa
         raise ParameterError(
             argument, value,
             f"needs at least {need:.3g} s ({float(impacts):.3g} impacts × {floor * 1e6:g} µs, the least an impact "
-            f"costs on the {engine} engine{', ' + what if what else ''}), more than {name} ({limit:.3g} s left); "
+            f"costs on the {engine} engine), more than {name} ({limit:.3g} s left); "
             f"reduce it, or {how}")
 
 

@@ -38,15 +38,24 @@ def emit_json(obj) -> None:
     sys.stdout.write("\n")
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse with one-line errors: ``dynsys CMD: error: argument --x: ... (dynsys CMD --help)``,
+    exit status 2 (the usage block is left to ``--help``)."""
+
+    def error(self, message):
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
 def _build_parser() -> argparse.ArgumentParser:
     from dynsys._version import __version__
+    from dynsys.commands import add_budget_argument
 
-    p = argparse.ArgumentParser(
+    p = _Parser(
         prog="dynsys",
         description="Completely inelastic ball on a vibrating plate (Miao, Sui & Wei, PRE 63, 031304).",
     )
     p.add_argument("--version", action="version", version=f"dynsys {__version__}")
-    sub = p.add_subparsers(dest="command", metavar="COMMAND")
+    sub = p.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     for name in COMMANDS:
         try:
             mod = importlib.import_module(f".commands.{name}", __package__)
@@ -56,14 +65,18 @@ def _build_parser() -> argparse.ArgumentParser:
             raise
         sp = sub.add_parser(mod.NAME, help=mod.HELP, description=mod.HELP)
         mod.add_arguments(sp)
-        sp.set_defaults(_run=mod.run, _flags=getattr(mod, "FLAGS", {}))
+        add_budget_argument(sp)
+        sp.set_defaults(_run=mod.run, _flags=getattr(mod, "FLAGS", {}), _workers=getattr(mod, "HAS_WORKERS", False))
     return p
 
 
 
 
 def main(argv=None) -> int:
-    """Entry point of the ``dynsys`` console script; returns the exit status."""
+    """Entry point of the ``dynsys`` console script; returns the exit status (``docs/status.md``)."""
+    from dynsys._budget import process_started
+
+    started = process_started()  # --max-seconds counts from the process's start
     # the command line only writes files: a non-interactive matplotlib backend
     # (inherited by worker processes) unless the user chose one; the library
     # itself never selects a backend (dynsys.explore.plot uses no pyplot)
@@ -73,6 +86,7 @@ def main(argv=None) -> int:
     if not getattr(args, "_run", None):
         parser.print_help()
         return 2
+    args._started = started
     from dynsys._interrupt import Interrupted, handle_signals
 
     try:
@@ -83,10 +97,22 @@ def main(argv=None) -> int:
         return 2
     except BrokenPipeError:  # e.g. piped into `head`
         return 0
+    except OSError as exc:
+        from dynsys._io import WRITE_ERRNOS
+
+        if exc.errno not in WRITE_ERRNOS:
+            raise
+        # the environment, not the input: a full disk, a folder made read-only mid-run
+        # (scenes say which outputs were finished: dynsys._io.OutputError)
+        where = getattr(exc, "folder", None) or os.path.dirname(exc.filename or "") or exc.filename or "?"
+        print(f"dynsys {args.command}: error: cannot write into {where}: {exc.strerror or exc}"
+              + (f"; {exc.note}" if getattr(exc, "note", "") else ""), file=sys.stderr)
+        return 1
     except KeyboardInterrupt as exc:
         code = exc.exit_code if isinstance(exc, Interrupted) else 130
         name = exc.args[0] if isinstance(exc, Interrupted) and exc.args else "SIGINT"
-        print(f"dynsys {args.command}: interrupted ({name}); workers stopped", file=sys.stderr)
+        stopped = "; workers stopped" if getattr(args, "_workers", False) else ""
+        print(f"dynsys {args.command}: interrupted ({name}){stopped}", file=sys.stderr)
         for note in getattr(exc, "notes", []):
             print(f"dynsys {args.command}: {note}", file=sys.stderr)
         # exit now: the work is stopped and reported, and interpreter finalization

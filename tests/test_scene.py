@@ -237,7 +237,9 @@ impacts = 50
     doc = json.loads((tmp_path / "impacts.json").read_text())
     assert doc["runs"][0]["gamma"] == 4.2 and len(doc["runs"][0]["impacts"]["phase"]) == 5
     assert rep.counts == {"impacts": 1, "return_map": 1, "out:impacts": 1, "out:return_map": 1}
-    assert "wrote 2 files" in rep.summary()
+    summary = rep.summary()
+    listed = [ln for ln in summary.splitlines()[1:] if ln.startswith("  /")]
+    assert f"wrote {len(listed)} files" in summary and len(listed) == 3  # two outputs and the report (issue 21)
 
 
 def test_trajectories_at_given_gammas(tmp_path, monkeypatch):

@@ -1,7 +1,7 @@
 """Subcommands of the ``dynsys`` command line, one module each (see :mod:`dynsys.cli`)."""
 
 
-DRIVE_FLAGS = {"gamma": "--gamma", "frequency_hz": "--frequency", "g": "--g"}
+DRIVE_FLAGS = {"gamma": "--gamma", "frequency_hz": "--frequency", "g": "--g", "max_seconds": "--max-seconds"}
 """Python parameter -> command-line flag, for errors raised by :class:`dynsys.Drive` (see dynsys.cli)."""
 
 
@@ -60,3 +60,58 @@ def drag_engine(effects, drive, options=None):
     from dynsys.engines.heyoka import HeyokaEngine
 
     return HeyokaEngine(options, effects=effects, frequency_hz=drive.frequency_hz, g=drive.g)
+
+
+def count(text: str) -> int:
+    """argparse type of a count (impacts, periods, workers): an integer, also written
+    as an integral float (``1e6``); anything else is refused by argparse, naming the flag."""
+    import argparse
+    import math
+
+    try:
+        return int(text)
+    except ValueError:
+        pass
+    try:
+        x = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"invalid count: {text!r} (an integer, e.g. 200 or 1e6)") from None
+    if not math.isfinite(x) or x != int(x):
+        raise argparse.ArgumentTypeError(f"invalid count: {text!r} (a whole number, e.g. 200 or 1e6)")
+    return int(x)
+
+
+MAX_SECONDS_HELP = ("wall-clock budget of the command, s (default {default:g}: DYNSYS_MAX_SECONDS if set, else "
+                    "dynsys._budget.DEFAULT_MAX_SECONDS; inf: none).  A run that cannot finish in it is refused "
+                    "before it starts; one that runs out stops, keeps what it finished and exits 3 (docs/status.md)")
+
+
+def add_budget_argument(p) -> None:
+    """``--max-seconds`` (every command has it; dynsys.cli adds it)."""
+    p.add_argument("--max-seconds", type=float, default=None, metavar="S",
+                   help=MAX_SECONDS_HELP.format(default=_default_max_seconds()))
+
+
+def _default_max_seconds() -> float:
+    from dynsys._budget import DEFAULT_MAX_SECONDS, default_max_seconds
+    from dynsys._validate import ParameterError
+
+    try:
+        return default_max_seconds()
+    except ParameterError:  # reported when the command runs (budget_from_args)
+        return DEFAULT_MAX_SECONDS
+
+
+def budget_from_args(args):
+    """The :class:`dynsys._budget.Budget` of ``--max-seconds``, started when ``dynsys`` started."""
+    from dynsys._budget import Budget, default_max_seconds
+
+    value = args.max_seconds if getattr(args, "max_seconds", None) is not None else default_max_seconds()
+    return Budget(value, argument="--max-seconds", started=getattr(args, "_started", None))
+
+
+def exit_code(status) -> int:
+    """The command's exit status for a result's status (the table of docs/status.md)."""
+    from dynsys.model.records import Status
+
+    return Status(status).exit_code

@@ -6,7 +6,7 @@ from dynsys._validate import check_positive, check_positive_int
 from dynsys.model.records import Status
 from dynsys.orbits.bifurcation import GRID_STEP, MAX_BAND, cascade
 
-from . import DRAG_HELP, drag_engine, effects_from_args
+from . import DRAG_HELP, drag_engine, effects_from_args, exit_code
 
 FLAGS = {"band": "--band", "grid_step": "--grid-step"}
 """Python parameter -> flag, for error messages (dynsys.cli)."""
@@ -16,7 +16,9 @@ HELP = "bifurcation cascade of the motion from rest in band N (Γ*_{N-1} < Γ <=
 
 
 def add_arguments(p) -> None:
-    p.add_argument("--band", type=int, default=None, help=f"band number, 1..{MAX_BAND}")
+    p.add_argument("--band", type=int, default=None,
+                   help=f"band number, 1..{MAX_BAND} (required with r = 0; with --restitution R > 0 the period-1 "
+                        "cascade is computed instead)")
     p.add_argument("--grid-step", type=float, default=GRID_STEP,
                    help=f"Γ step of the bracketing scan (default {GRID_STEP:g})")
     p.add_argument("--restitution", type=float, default=0.0,
@@ -72,4 +74,4 @@ def run(args) -> int:
         for p in table.points:
             g = f"{p.gamma:18.13f}" if p.located else f"{p.gamma:11.6f} (est.)"
             print(f"{g}  {p.kind:<18} {p.before:<16} {p.after:<16} {p.detail}")
-    return 0 if table.status == Status.COMPLETED else 1
+    return exit_code(table.status)

@@ -11,7 +11,7 @@ from dynsys.physics.energy import DEFAULT_ENERGY_MODEL, ENERGY_MODELS, energy_re
 from dynsys.config.params import PAPER_GRAINS
 from dynsys.physics.thermal import HAFF_GAMMA
 
-from . import DRIVE_FLAGS, drive_from_args
+from . import DRIVE_FLAGS, budget_from_args, drive_from_args, exit_code
 
 NAME = "energy"
 HELP = "mean power input P (W) and granular temperature E₀ (J) per grain at one Γ (paper Eqs. 6-16)"
@@ -38,6 +38,7 @@ def add_arguments(p) -> None:
 
 def run(args) -> int:
     model = check_choice("--energy-model", args.energy_model, ENERGY_MODELS)
+    budget = budget_from_args(args)
     drive = drive_from_args(args)
     grains = PAPER_GRAINS.replace(e=args.e, lam=args.lam, m=args.m)
     _check_thermal_scale(grains, args.haff_gamma)
@@ -48,7 +49,8 @@ def run(args) -> int:
     check_engine_gamma("--gamma", drive.gamma, "heyoka",
                        TRANSIENT + 2 * (MAX_PERIOD + 1) + 8 + FALLBACK_IMPACTS + FALLBACK_TRANSIENT,
                        impacts_argument="the orbit search and time-average run")
-    rep = energy_report(drive.gamma, drive=drive, grains=grains, energy_model=model, haff_gamma=args.haff_gamma)
+    rep = energy_report(drive.gamma, drive=drive, grains=grains, energy_model=model, haff_gamma=args.haff_gamma,
+                        max_seconds=budget)
     if args.json:
         from dynsys.cli import emit_json
 
@@ -57,7 +59,7 @@ def run(args) -> int:
     case = f"Case {rep.case}" if rep.case != "other" else "no paper case (other)"
     print(f"# Γ = {rep.gamma:g}, f = {drive.frequency_hz:g} Hz, g = {drive.g:g} m/s²; e = {grains.e:g}, "
           f"λ = {grains.lam:g} m, m = {grains.m:g} kg, Haff γ = {rep.haff_gamma:g}; energy model {model}")
-    print(f"# orbit {rep.signature}: {case}; {rep.method}")
+    print(f"# orbit {rep.signature}: {case}; {rep.method}; status {rep.status}")
     print(f"# {rep.message}")
     print(f"mean power input P     = {rep.power_W:.10g} W per grain")
     how = "self-consistent thermal cycle" if rep.periodic else "time average of the thermal history along the run"
@@ -77,11 +79,10 @@ def run(args) -> int:
 
 
 def _status(rep) -> int:
-    """0 if P and E₀ are finite numbers, else 1 (the message says why)."""
-    if math.isfinite(rep.power_W) and math.isfinite(rep.temperature_J):
-        return 0
-    print("dynsys energy: failed: P or E0 is not a finite number (see the message above)", file=sys.stderr)
-    return 1
+    """The exit status of the report's status (docs/status.md); a reason on stderr if not completed."""
+    if not rep.ok:
+        print(f"dynsys energy: {rep.status}: {rep.status.message}", file=sys.stderr)
+    return exit_code(rep.status)
 
 
 def _check_thermal_scale(grains, haff_gamma) -> None:

@@ -11,11 +11,11 @@ mod 2π), ``relative_velocities`` (V⁻ - u, g/ω), ``multipliers`` (floats, or
 
 from __future__ import annotations
 
-from dynsys._limits import check_engine_gamma, check_phase
-from dynsys._validate import check_nonnegative_int, check_positive, check_positive_int
+from dynsys._limits import MAX_ORBIT_TOL, check_orbit_search, check_orbit_tol, check_phase
+from dynsys._validate import check_nonnegative_int, check_positive_int
 from dynsys.orbits.returnmap import MAX_PERIOD, MAX_PERIOD_LIMIT, ORBIT_TOL, TRANSIENT, find_orbit
 
-from . import DRAG_HELP, DRIVE_FLAGS, drag_engine, drive_from_args, effects_from_args
+from . import DRAG_HELP, DRIVE_FLAGS, budget_from_args, count, drag_engine, drive_from_args, effects_from_args, exit_code
 
 NAME = "orbit"
 HELP = "find the attracting periodic orbit at one Γ, its Floquet multipliers and its case (I-IV or other)"
@@ -26,14 +26,15 @@ FLAGS = {**DRIVE_FLAGS, "max_period": "--max-period", "transient": "--transient"
 
 def add_arguments(p) -> None:
     p.add_argument("--gamma", type=float, required=True, help="dimensionless acceleration Γ = 4π²f²A/g (> 1)")
-    p.add_argument("--max-period", type=int, default=None,
+    p.add_argument("--max-period", type=count, default=None,
                    help=f"largest motion period searched, plate cycles (default {MAX_PERIOD}, doubled up to "
                         f"{MAX_PERIOD_LIMIT} while no orbit is found; an explicit value is kept)")
-    p.add_argument("--transient", type=int, default=TRANSIENT,
+    p.add_argument("--transient", type=count, default=TRANSIENT,
                    help=f"impacts discarded before detection (default {TRANSIENT})")
     p.add_argument("--start-phase", type=float, default=0.0,
                    help="phase at which the ball starts at rest on the plate, rad (default 0)")
-    p.add_argument("--tol", type=float, default=ORBIT_TOL, help=f"orbit residual tolerance, rad (default {ORBIT_TOL:g})")
+    p.add_argument("--tol", type=float, default=ORBIT_TOL, help=f"orbit residual tolerance, rad (default {ORBIT_TOL:g}; at most {MAX_ORBIT_TOL:g}, "
+                        "coarser cannot certify an orbit)")
     p.add_argument("--engine", choices=["kernel", "heyoka"], default=None,
                    help="engine of the whole search: transient run, Newton refinement and multipliers "
                         "(default: the model picks, kernel for the paper's model, heyoka with --drag; kernel: the closed-form step; heyoka: the integrated flow)")
@@ -49,8 +50,9 @@ def run(args) -> int:
     if args.max_period is not None:
         check_positive_int("--max-period", args.max_period)
     check_nonnegative_int("--transient", args.transient)
-    check_positive("--tol", args.tol)
+    check_orbit_tol("--tol", args.tol)
     check_phase("--start-phase", args.start_phase)
+    budget = budget_from_args(args)
     drive = drive_from_args(args)
     effects = effects_from_args(args)
     if effects.restitution > 0.0:
@@ -72,8 +74,9 @@ def run(args) -> int:
     from dynsys.engines.protocol import default_engine_name
 
     engine_name = args.engine or default_engine_name(effects)
-    check_engine_gamma("--gamma", drive.gamma, engine_name, args.transient + 2 * ((args.max_period or MAX_PERIOD_LIMIT) + 1) + 8,
-                       impacts_argument="--transient")
+    check_orbit_search(drive.gamma, max_period=args.max_period or MAX_PERIOD_LIMIT, transient=args.transient,
+                       engine=engine_name, budget=budget, implicit=args.max_period is None, gamma_argument="--gamma",
+                       period_argument="--max-period", transient_argument="--transient")
     orbit = find_orbit(drive.gamma, max_period=args.max_period, transient=args.transient, tol=args.tol,
                        start=args.start_phase, engine=engine, effects=None if effects.is_paper else effects)
     d = orbit.to_dict(drive)
@@ -84,7 +87,7 @@ def run(args) -> int:
         from dynsys.cli import emit_json
 
         emit_json(d)
-        return 0 if orbit.converged else 1
+        return exit_code(orbit.status)
     print(f"# Γ = {drive.gamma:g}: {orbit.signature}, case {d['case']} ({d['reason']})")
     print(f"# status {orbit.status}: {orbit.message}")
     if orbit.converged:
@@ -98,4 +101,4 @@ def run(args) -> int:
         for i in range(len(rec)):
             print(f"{i:3d} {rec.cycle[i]:5d} {rec.phase[i]:18.15f} {rec.v_rel[i]:14.10f} {rec.v_rel[i] * v:10.4f} "
                   f"{rec.flight_duration[i]:12.9f} {'yes' if rec.stuck[i] else 'no':>6}")
-    return 0 if orbit.converged else 1
+    return exit_code(orbit.status)

@@ -16,6 +16,9 @@ HELP = "reproduce Figs. 1-3 and the Case I-IV table of Miao, Sui & Wei (2001) in
 DEFAULT_OUT = "dynsys-paper-output"
 """Output folder of ``dynsys paper`` when --out is not given."""
 
+HAS_WORKERS = True
+"""The command runs worker processes (an interrupt says they were stopped)."""
+
 
 def add_arguments(p) -> None:
     p.add_argument("--out", default=DEFAULT_OUT, help=f"output folder (default ./{DEFAULT_OUT})")

@@ -4,13 +4,18 @@ from __future__ import annotations
 
 import os
 
-from dynsys._validate import check_positive_int
+from dynsys._validate import check_nonnegative_int
+
+from . import budget_from_args, count, exit_code
 
 NAME = "scene"
 HELP = "run a scene file (TOML): compute only what its requested outputs need and write them"
 
 DEFAULT_OUT = "dynsys-scene-output"
 """Output folder of ``dynsys scene`` when --out is not given."""
+
+HAS_WORKERS = True
+"""The command runs worker processes (an interrupt says they were stopped)."""
 
 
 def add_arguments(p) -> None:
@@ -21,7 +26,8 @@ def add_arguments(p) -> None:
 
 def add_run_arguments(p) -> None:
     """Options shared with ``dynsys paper``."""
-    p.add_argument("--workers", type=int, default=None, help="worker processes (default: all cores)")
+    p.add_argument("--workers", type=count, default=None,
+                   help="worker processes (default: the scene's [run].workers; 0: all cores, as in a scene)")
     p.add_argument("--no-progress", action="store_true", help="no progress bars (default: only on a terminal)")
     p.add_argument("--plan", action="store_true", help="print the plan of computations and exit")
     p.add_argument("--json", action="store_true", help="print one JSON object describing what was written")
@@ -33,15 +39,21 @@ def execute(scene, out_dir: str, args) -> int:
     """Plan and run ``scene``; print the plan (--plan), a JSON report (--json) or a summary."""
     from dynsys.explore.scenes import build_plan
 
-    if args.workers is not None:
-        check_positive_int("--workers", args.workers)
+    workers = args.workers
+    if workers is not None:
+        check_nonnegative_int("--workers", workers)
+        if workers == 0:  # as [run].workers = 0: every core
+            from dynsys.explore.sweeps import available_workers
+
+            workers = available_workers()
+    budget = budget_from_args(args)
     plan = build_plan(scene)
     if args.plan:
         print(format_plan(plan))
         return 0
     # limits, a writable folder and its lock are checked inside run(), before any computation
-    rep = plan.run(out_dir, workers=args.workers, progress=False if args.no_progress else None,
-                   resume=bool(getattr(args, "resume", False)), out_argument="--out")
+    rep = plan.run(out_dir, workers=workers, progress=False if args.no_progress else None,
+                   resume=bool(getattr(args, "resume", False)), out_argument="--out", max_seconds=budget)
     if args.json:
         from dynsys.cli import emit_json
 
@@ -50,13 +62,13 @@ def execute(scene, out_dir: str, args) -> int:
                    "files": [{"path": os.path.abspath(p), "what": w, "replaced": p in rep.replaced}
                              for p, w in rep.files],
                    "counts": rep.counts, "work": rep.work, "notes": rep.notes, "failures": rep.failures,
-                   "status": "ok" if rep.ok else "failed"})
+                   "status": rep.status.value})
     else:
         if rep.report:  # first line: the one file to open
             print(f"report: {os.path.abspath(rep.report)}")
         print(f"{scene.title}")
         print(rep.summary())
-    return 0 if rep.ok else 1
+    return exit_code(rep.status)
 
 
 def format_plan(plan) -> str:
@@ -68,12 +80,20 @@ def format_plan(plan) -> str:
 
     eff = plan.scene.effects
     drag = "no drag" if eff.drag is None else f"{eff.drag.law} drag {eff.drag.coefficient:g} (SI)"
+    from dynsys.explore.scenes import NODE_ENGINES
+
     rows = [f"model: restitution r = {eff.restitution:g}, {drag} (effects selected: "
-            f"{', '.join(eff.selected) or 'none, the paper’s model'}); engine: {default_engine_name(eff)} "
-            f"(the cheapest exact for these effects; sweeps use the compiled lanes of the same step)",
+            f"{', '.join(eff.selected) or 'none, the paper’s model'}); analysis engine: {default_engine_name(eff)} "
+            f"(the cheapest exact for these effects); each computation's engine below",
             f"plan: {len(comps)} computation(s), in execution order"]
     for n in comps:
-        kw = plan.graph.nodes[n]["kw"]
+        kw = dict(plan.graph.nodes[n]["kw"])
+        eng = NODE_ENGINES.get(n[0], "—")
+        if n[0] == "sweep" and kw.get("method") == "engine":
+            eng = "heyoka"
+        elif n[0] == "sweep":
+            eng = "lanes (the compiled closed-form step)"
+        kw["engine"] = eng
         params = " ".join(f"{k}={list(v) if isinstance(v, tuple) else repr(v) if isinstance(v, str) else v}"
                           for k, v in kw.items())
         needed = sorted({m[1] for m in plan.graph.successors(n) if m[0] == "out"}

@@ -2,17 +2,12 @@
 
 from __future__ import annotations
 
-from dynsys._limits import check_engine_gamma, check_memory
+from dynsys._limits import check_engine_gamma, check_run_length
 from dynsys._validate import check_nonnegative_int, check_positive_int
 from dynsys.engines.engine import EngineOptions, simulate
-from . import DRAG_HELP, DRIVE_FLAGS, drag_engine, drive_from_args, effects_from_args
+from . import DRAG_HELP, DRIVE_FLAGS, budget_from_args, count, drag_engine, drive_from_args, effects_from_args, exit_code
 
-RECORD_BYTES_PER_IMPACT = 400
-"""Bytes the engines hold per recorded impact while running: the Python lists the run
-appends to (a float or int object and a list slot, ~32 B, per field of an impact)
-and the arrays of :class:`dynsys.model.records.ImpactRecords` they become (8 B per
-field).  Measured: 387 B per impact (``studies/bench/bench_memory.py``, heyoka,
-3e5 impacts; the slope between 3e4 and 3e5)."""
+
 
 NAME = "simulate"
 HELP = "integrate the hybrid system at one Γ and print its impact records"
@@ -23,8 +18,8 @@ FLAGS = {**DRIVE_FLAGS, "n_impacts": "--impacts", "transient": "--transient", "t
 
 def add_arguments(p) -> None:
     p.add_argument("--gamma", type=float, required=True, help="dimensionless acceleration Γ = 4π²f²A/g (> 1)")
-    p.add_argument("--impacts", type=int, default=20, help="impacts to record (default 20)")
-    p.add_argument("--transient", type=int, default=0, help="impacts to discard first (default 0)")
+    p.add_argument("--impacts", type=count, default=20, help="impacts to record (default 20)")
+    p.add_argument("--transient", type=count, default=0, help="impacts to discard first (default 0)")
     p.add_argument("--frequency", type=float, default=None, help="driving frequency f, Hz (default 20)")
     p.add_argument("--g", type=float, default=None, help="gravitational acceleration, m/s² (default 9.80665)")
     p.add_argument("--engine", choices=["heyoka", "kernel", "closed-form"], default="heyoka",
@@ -42,11 +37,16 @@ def add_arguments(p) -> None:
 def run(args) -> int:
     check_positive_int("--impacts", args.impacts)
     check_nonnegative_int("--transient", args.transient)
+    budget = budget_from_args(args)
     drive = drive_from_args(args)
-    need = args.impacts * RECORD_BYTES_PER_IMPACT * (3 if args.json else 1)
-    check_memory("--impacts", args.impacts, need,
-                 f"{RECORD_BYTES_PER_IMPACT} B per impact record" + (", JSON text x2" if args.json else ""))
     check_engine_gamma("--gamma", drive.gamma, args.engine)  # per flight: the impacts are the user's choice
+    # every impact is logged while running (the transient too); --json writes the recorded ones
+    # again as text (about twice the records' bytes)
+    total = args.impacts + args.transient
+    arg, val = ("--transient", args.transient) if args.transient > args.impacts else ("--impacts", args.impacts)
+    check_run_length(arg, val, engine=args.engine, impacts=total,
+                     records=total + (2 * args.impacts if args.json else 0), budget=budget,
+                     what="the run's log" + (" and its JSON text" if args.json else ""))
     opts = EngineOptions(tol=args.tol) if args.tol is not None else None
     effects = effects_from_args(args)
     if not effects.is_paper:
@@ -59,7 +59,8 @@ def run(args) -> int:
         opts = None
     else:
         engine = args.engine
-    res = simulate(drive.gamma, n_impacts=args.impacts, transient=args.transient, engine=engine, options=opts)
+    res = simulate(drive.gamma, n_impacts=args.impacts, transient=args.transient, engine=engine, options=opts,
+                   max_seconds=budget)
     rec = res.impacts
     if args.json:
         from dynsys.cli import emit_json
@@ -72,6 +73,7 @@ def run(args) -> int:
                                "effects": effects.to_dict()},
                 "status": d["status"],
                 "message": d["message"],
+                "bound_reached": res.bound_reached,
                 "units": {"time": "rad (phase ωt)", "phase": "rad", "velocities": "g/ω",
                           "velocity_scale_m_s": drive.velocity_scale_m_s},
                 "impacts": d["impacts"],
@@ -87,4 +89,4 @@ def run(args) -> int:
         for i in range(len(rec)):
             print(f"{i:5d} {rec.cycle[i]:7d} {rec.phase[i]:18.15f} {rec.v_ball[i]:12.6f} {rec.v_plate[i]:12.6f} "
                   f"{rec.v_rel[i]:12.6f} {'yes' if rec.stuck[i] else 'no':>6} {rec.stick_duration[i]:10.6f}")
-    return 0 if res.ok else 1
+    return exit_code(res.status)

@@ -41,8 +41,8 @@ PAPER_FREQUENCY_HZ: float = 20.0
 """Driving frequency f of the paper's numerical example, Hz."""
 
 SCALE_RANGE: tuple[float, float] = (math.sqrt(sys.float_info.min), math.sqrt(sys.float_info.max))
-"""Range (SI) each derived scale of a :class:`Drive` must lie in: ω (rad/s), g/ω (m/s),
-g/ω² (m) and the amplitude A = Γ g/ω² (m).  About 1.5e-154 .. 1.3e154: the scale *and
+"""Range (SI) each derived scale of a :class:`Drive` must lie in: ω (rad/s), g/ω (m/s)
+and g/ω² (m).  About 1.5e-154 .. 1.3e154: the scale *and
 its square* (energies carry (g/ω)², powers ω³) are then normal doubles, so no SI
 number of a result overflows to inf or underflows to 0 merely because of the units."""
 
@@ -87,8 +87,9 @@ class Drive:
 
         lo, hi = SCALE_RANGE
         omega = 2.0 * math.pi * self.frequency_hz
-        scales = (("ω = 2πf", omega, "rad/s"), ("g/ω", self.g / omega, "m/s"), ("g/ω²", self.g / omega / omega, "m"),
-                  ("the amplitude A = Γ g/ω²", self.gamma * (self.g / omega / omega), "m"))
+        # (the amplitude A = Γ g/ω² is then finite for every Γ the engines serve:
+        # Γ <= 4.4e12, dynsys._limits.max_gamma_rounding; larger Γ are refused there)
+        scales = (("ω = 2πf", omega, "rad/s"), ("g/ω", self.g / omega, "m/s"), ("g/ω²", self.g / omega / omega, "m"))
         for name, x, unit in scales:
             if not (lo <= x <= hi):
                 f_alone = lo <= omega <= hi and lo <= STANDARD_GRAVITY / omega / omega <= hi

@@ -104,7 +104,7 @@ def simulate(
         (:func:`dynsys.engines.runlog.check_run`; without ``max_seconds``, more
         than a day: :data:`dynsys._limits.UNBUDGETED_SECONDS`).
     """
-    from dynsys._budget import as_budget
+    from dynsys._budget import accepts_budget, as_budget
     from dynsys.engines.runlog import _check_run_args, check_run
 
     if isinstance(engine, str):
@@ -117,17 +117,6 @@ def simulate(
     gamma, n_impacts, transient, start, max_cycles, dense = _check_run_args(
         gamma, n_impacts, transient, start, max_cycles, dense)
     check_run(eng.name, gamma, n_impacts, transient, budget)
-    kw = {"max_seconds": budget} if _takes_budget(eng) else {}
+    kw = {"max_seconds": budget} if accepts_budget(eng.run) else {}
     return eng.run(gamma, n_impacts=n_impacts, transient=transient, start=start, max_cycles=max_cycles, dense=dense,
                    **kw)
-
-
-def _takes_budget(engine) -> bool:
-    """Whether ``engine.run`` accepts ``max_seconds=`` (the heyoka engine does; an engine
-    without it is checked before starting and runs to its impact and cycle bounds)."""
-    import inspect
-
-    try:
-        return "max_seconds" in inspect.signature(engine.run).parameters
-    except (TypeError, ValueError):  # pragma: no cover - builtins without a signature
-        return False

@@ -1309,10 +1309,14 @@ def _sample_dense(samples, gamma, per_cycle, sigma) -> Trajectory | None:
     h = np.zeros_like(t)
     w = np.zeros_like(t)
     for offset, t0, t1, co in samples:
+        # the grid is sorted: each segment's samples are one slice (O(log n) to find,
+        # not a mask over the whole grid per segment, which made long runs quadratic)
         base = offset * TWO_PI
-        sel = (t >= base + t0 - 1e-12) & (t <= base + t1 + 1e-12)
-        if not sel.any():
+        i0 = int(np.searchsorted(t, base + t0 - 1e-12, side="left"))
+        i1 = int(np.searchsorted(t, base + t1 + 1e-12, side="right"))
+        if i1 <= i0:
             continue
+        sel = slice(i0, i1)
         grid = np.clip(t[sel] - base, t0, t1)
         vals = np.array(co(np.ascontiguousarray(grid, dtype=float)), copy=True).reshape(len(grid), -1)
         h[sel] = vals[:, 0] * sigma

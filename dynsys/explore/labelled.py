@@ -31,6 +31,7 @@ import numpy as np
 
 from dynsys._validate import ParameterError
 from dynsys.explore.store import CHUNK_ARRAYS
+from dynsys.model.records import Status
 from dynsys.explore.sweeps import _FORMAT as _NPZ_FORMAT
 
 __all__ = [
@@ -76,7 +77,7 @@ SWEEP_DIMS: dict[str, tuple[str, ...]] = {k: ("gamma",) if k == "ok" else ("gamm
                                           for k in CHUNK_ARRAYS}
 """Dimensions of each chunk array in labelled views (:mod:`dynsys.explore.store`)."""
 
-_SWEEP_META = ("method", "n_impacts", "transient", "fallbacks", "elapsed_s", "worker_s", "worker_cpu_s",
+_SWEEP_META = ("method", "kernel", "n_impacts", "transient", "fallbacks", "elapsed_s", "worker_s", "worker_cpu_s",
                "status", "message", "scene")
 
 
@@ -108,8 +109,8 @@ def sweep_to_xarray(sw, *, quantities=()) -> "xarray.Dataset":
         transient); variables ``phase``, ``cycle``, ``v_rel``, ``stuck``,
         ``flight`` (gamma, impact) and ``ok`` (gamma), each with ``long_name``
         and ``units``; the sweep's settings and status as dataset attributes
-        (``format``, method, n_impacts, transient, fallbacks, times in s, status,
-        message, scene).  The arrays are the sweep's own (no copy).
+        (``format``, method, kernel, n_impacts, transient, fallbacks, times in s,
+        status, message, scene).  The arrays are the sweep's own (no copy).
     """
     xr = require_xarray()
     n_g, n_i = sw.phase.shape
@@ -144,10 +145,11 @@ def sweep_from_xarray(ds):
     return SweepResult(
         gamma=np.asarray(ds["gamma"].values),
         **{k: np.asarray(ds[k].values) for k in CHUNK_ARRAYS},
-        method=str(a["method"]), n_impacts=int(a["n_impacts"]), transient=int(a["transient"]),
+        method=str(a["method"]), kernel=str(a.get("kernel", "")), n_impacts=int(a["n_impacts"]),
+        transient=int(a["transient"]),
         fallbacks=int(fallbacks or 0), elapsed_s=float(a.get("elapsed_s", 0.0)),
         worker_s=float(a.get("worker_s", 0.0)), worker_cpu_s=float(a.get("worker_cpu_s", 0.0)),
-        scene=str(a.get("scene", "")), status=str(a.get("status", "completed")), message=str(a.get("message", "")),
+        scene=str(a.get("scene", "")), status=Status(a.get("status", Status.COMPLETED)), message=str(a.get("message", "")),
     )
 
 

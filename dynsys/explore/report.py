@@ -30,6 +30,8 @@ import platform
 import struct
 import sys
 
+from dynsys.model.records import Status
+
 __all__ = ["REPORT_FILE", "report_data", "render_report", "write_report"]
 
 REPORT_FILE = "report.html"
@@ -87,8 +89,22 @@ _SECTION_TITLES = {
 
 
 def _versions() -> dict:
-    out = {"python": platform.python_version()}
+    """Versions of the libraries, from their installed metadata (importing them to read
+    ``__version__`` costs ~1 s for matplotlib and heyoka, which a run stopped by its
+    budget cannot afford); a module found only on the path falls back to the import."""
+    from importlib import metadata
+
+    from dynsys._version import __version__
+
+    out = {"python": platform.python_version(), "dynsys": __version__}  # the code that ran, not the installed one
     for name in _VERSIONS:
+        if name in out:
+            continue
+        try:
+            out[name] = metadata.version(name)
+            continue
+        except metadata.PackageNotFoundError:
+            pass
         try:
             mod = importlib.import_module(name)
             out[name] = str(getattr(mod, "__version__", "unknown"))
@@ -133,9 +149,10 @@ def _engine_of(kind: str, result) -> tuple[str, str]:
         import collections
 
         n = collections.Counter(r["method"] for r in result["rows"])
-        # "periodic-orbit": one period of the orbit found; "time-average": a long heyoka run (physics/energy.py)
+        # "periodic-orbit": one period of the orbit found; "time-average": a long run on the
+        # orbits' engine, the kernel (physics/energy.py)
         eng = ", ".join(f"{m} ({k} Γ)" for m, k in sorted(n.items()))
-        return eng, (_preset_of("heyoka") if n.get("time-average") else "from the orbits above")
+        return eng, (_preset_of("kernel") if n.get("time-average") else "from the orbits above")
     elif kind in ("trajectories", "trajectories_at") and result:
         engines = {str(v["run"].engine) for v in result.values()}
     elif kind == "impacts" and result:
@@ -232,7 +249,6 @@ def report_data(plan, rep) -> dict:
         ``parameters``, ``run``, ``computations`` (node, what, engine, accuracy,
         wall time in s), ``skipped``, ``not_requested``, ``notes``, ``failures``, ``work``.
     """
-    from dynsys.explore.plot import cascade_points
     from dynsys.explore.scenes import OUTPUT_KINDS, case_table
 
     scene = plan.scene
@@ -263,6 +279,8 @@ def report_data(plan, rep) -> dict:
                            "rows": [[f"{r.gamma:.6g}", str(r.status.value), str(len(r.impacts)), str(r.engine),
                                      str(r.message)] for r in res]})
         elif kind == "cascade" and res:
+            from dynsys.explore.plot import cascade_points
+
             tables.append(_cascade_table_html(res, opts["bands"], cascade_points))
         elif kind == "family_graph" and res is not None:
             tables.append(_family_table_html(res))
@@ -358,7 +376,7 @@ def _cascade_table_html(got: dict, bands, cascade_points) -> dict:
             rows.append([str(b), f"{p['gamma']:.12f}", str(p["kind"]), str(p["before"]), str(p["after"]), cf, diff])
         if t is None:
             status.append(f"band {b}: not available")
-        elif getattr(t, "status", "ok") != "ok":
+        elif not Status(getattr(t, "status", Status.COMPLETED)).ok:
             status.append(f"band {b}: {t.status} ({t.message})")
     from dynsys.orbits.bifurcation import ROOT_XTOL
 

@@ -56,6 +56,7 @@ import numpy as np
 from dynsys._validate import ParameterError
 from dynsys.config.effects import Drag, Effects
 from dynsys.config.params import PAPER_FREQUENCY_HZ, PAPER_GRAINS, STANDARD_GRAVITY, Drive, Grains
+from dynsys.model.records import Status
 
 __all__ = [
     "OUTPUT_KINDS",
@@ -558,9 +559,12 @@ def default_scene_text() -> str:
 
 
 class _Ctx:
-    """What node functions get: the scene, run options and a counter of work done."""
+    """What node functions get: the scene, run options, the budget and a counter of work done."""
 
-    def __init__(self, scene: Scene, out_dir: str, executor, workers, progress):
+    def __init__(self, scene: Scene, out_dir: str, executor, workers, progress, budget=None):
+        from dynsys._budget import as_budget
+
+        self.budget = as_budget(budget)
         self.scene = scene
         self.out_dir = out_dir
         self.executor = executor
@@ -608,32 +612,44 @@ class _Ctx:
         return self.save(name, what, w)
 
 
-def _orbit_chunk(gammas):
-    """Worker task: find_orbit + classify for some Γ (the orbit carries its multipliers)."""
+def _orbit_chunk(gammas, budget=None):
+    """Worker task: find_orbit + classify for some Γ (the orbit carries its multipliers);
+    :data:`dynsys.explore.sweeps.UNFINISHED` if the budget expires first."""
+    from dynsys._budget import accepts_budget
+    from dynsys.explore.sweeps import UNFINISHED
     from dynsys.orbits.classification import classify
     from dynsys.orbits.returnmap import find_orbit
 
+    kw = {"max_seconds": budget} if budget is not None and accepts_budget(find_orbit) else {}
     out = []
     for g in gammas:
-        o = find_orbit(float(g))
+        if budget is not None and budget.expired():
+            return UNFINISHED
+        o = find_orbit(float(g), **kw)
         c = classify(o)
         row = {"gamma": float(g), "orbit": o, "case": c.case, "signature": c.signature, "reason": c.reason}
         out.append(row)
     return out
 
 
-def _energy_chunk(rows, grains_kw, drive_kw, energy_model, haff_gamma):
-    """Worker task: P and E₀ per Γ from the orbits found (Fig. 3)."""
+def _energy_chunk(rows, grains_kw, drive_kw, energy_model, haff_gamma, budget=None):
+    """Worker task: P and E₀ per Γ from the orbits found (Fig. 3); :data:`dynsys.explore.sweeps.UNFINISHED`
+    if the budget ends it."""
+    from dynsys.explore.sweeps import UNFINISHED
+    from dynsys.model.records import Status
     from dynsys.physics.energy import energy_report
 
     grains = Grains(**grains_kw)
     out = []
     for r in rows:
         rep = energy_report(r["gamma"], orbit=r["orbit"], drive=Drive(gamma=r["gamma"], **drive_kw),
-                            grains=grains, energy_model=energy_model, haff_gamma=haff_gamma)
+                            grains=grains, energy_model=energy_model, haff_gamma=haff_gamma, max_seconds=budget)
+        if rep.status == Status.TIME_LIMIT:
+            return UNFINISHED
         paper = rep.paper.temperature_J if (rep.paper is not None and rep.paper.applicable) else math.nan
         out.append({"gamma": r["gamma"], "power_W": rep.power_W, "temperature_J": rep.temperature_J,
-                    "paper_temperature_J": paper, "method": rep.method, "case": rep.case})
+                    "paper_temperature_J": paper, "method": rep.method, "case": rep.case,
+                    "status": rep.status.value})
     return out
 
 
@@ -657,10 +673,16 @@ def _node_sweep(ctx, deps, *, resolution, impacts, transient, method, chunk_size
                              "(API: resume=True) to continue it, or remove that folder to start again")
     res = sweep(ctx.scene.grid(resolution), n_impacts=impacts, transient=transient, method=method,
                 chunk_size=chunk_size, executor=ctx.executor, workers=_workers(ctx), progress=ctx.progress,
-                scene=ctx.scene.text, store=store, resume=ctx.resume)
+                scene=ctx.scene.text, store=store, resume=ctx.resume, max_seconds=ctx.budget)
     if not fresh:
         ctx.notes.append(f"sweep resumed from {store}: {res.message}")
-    if res.status != "completed":
+    if res.status == Status.TIME_LIMIT:
+        # the finished chunks stay in the store (not written out, not dropped): --resume continues
+        from dynsys._budget import OutOfTime
+        from dynsys.explore.sweeps import RESUME_NOTE
+
+        raise OutOfTime(ctx.budget, [res.message.replace(RESUME_NOTE, "run again with --resume (API: resume=True)")])
+    if res.status != Status.COMPLETED:
         ctx.failures.append(f"sweep Γ resolution {resolution}: {res.status}: {res.message}")
     ctx.work["impacts"] += int(res.gamma.size) * (impacts + transient)
     return res
@@ -692,10 +714,15 @@ def _node_orbits(ctx, deps, *, resolution):
     grid = ctx.scene.grid(resolution)
     ctx.work["orbit_solves"] += int(grid.size)  # each find_orbit computes the multipliers
     chunks = _chunks(list(grid), max(1, math.ceil(grid.size / (4 * (_workers(ctx) or _ncores())))))
-    args = [(c,) for c in chunks]
+    args = [(c, _task_budget(ctx)) for c in chunks]
     res = map_tasks(_orbit_chunk, args, sizes=[len(c) for c in chunks], executor=ctx.executor,
-                    workers=_workers(ctx), progress=ctx.progress, desc="orbits", unit="Γ")
+                    workers=_workers(ctx), progress=ctx.progress, desc="orbits", unit="Γ", max_seconds=ctx.budget)
     return [r for part in res for r in part]
+
+
+def _task_budget(ctx):
+    """The budget handed to worker tasks (None when unlimited: nothing to poll)."""
+    return ctx.budget if ctx.budget.limited else None
 
 
 def _ncores():
@@ -712,9 +739,9 @@ def _node_energy(ctx, deps, *, resolution, energy_model):
     model = energy_model or sc.energy_model
     ctx.work["thermal_cycles"] += len(rows)
     chunks = _chunks(rows, max(1, math.ceil(len(rows) / (4 * (_workers(ctx) or _ncores())))))
-    args = [(c, dataclasses.asdict(sc.grains), sc.drive_kw, model, sc.haff_gamma) for c in chunks]
+    args = [(c, dataclasses.asdict(sc.grains), sc.drive_kw, model, sc.haff_gamma, _task_budget(ctx)) for c in chunks]
     res = map_tasks(_energy_chunk, args, sizes=[len(c) for c in chunks], executor=ctx.executor,
-                    workers=_workers(ctx), progress=ctx.progress, desc="energy", unit="Γ")
+                    workers=_workers(ctx), progress=ctx.progress, desc="energy", unit="Γ", max_seconds=ctx.budget)
     return {"model": model, "rows": [r for part in res for r in part]}
 
 
@@ -739,9 +766,31 @@ def _node_case_picks(ctx, deps, *, resolution):
     return picks
 
 
-def _node_trajectories(ctx, deps, *, resolution, cases, cycles, samples_per_cycle):
+NODE_ENGINES: dict[str, str] = {
+    "sweep": "lanes (the compiled closed-form step; [run].method = 'engine': heyoka)",
+    "orbits": "kernel", "energy": "kernel (the orbits'; a time-average run on the kernel where none converged)",
+    "case_picks": "—", "trajectories": "heyoka", "trajectories_at": "heyoka (orbit search: kernel)",
+    "return_map": "lanes", "impacts": "heyoka", "cascades": "kernel", "family_graph": "—",
+    "restitution_cascades": "kernel (the r > 0 map)", "restitution_diagram": "kernel (the r > 0 map)",
+}
+"""Engine of each computation of a plan, as ``--plan`` shows it.  The computations that run
+the engine themselves take it from here (``trajectories``, ``trajectories_at``, ``impacts``:
+the first word), so the plan cannot say one engine and the run use another."""
+
+
+def _timed_run(ctx, gamma, *, engine, **kw):
+    """``simulate`` with the scene's budget; a run the budget ended stops the scene
+    (:class:`dynsys._budget.OutOfTime`, the run's impacts are not written)."""
+    from dynsys._budget import OutOfTime
     from dynsys.engines.engine import simulate
 
+    res = simulate(gamma, engine=engine.split()[0], max_seconds=ctx.budget, **kw)
+    if res.bound_reached == "seconds":
+        raise OutOfTime(ctx.budget, [f"run at Γ = {gamma!r}: {res.message}"])
+    return res
+
+
+def _node_trajectories(ctx, deps, *, resolution, cases, cycles, samples_per_cycle):
     picks = deps[("case_picks", resolution)]
     out = {}
     for case in cases:
@@ -754,7 +803,8 @@ def _node_trajectories(ctx, deps, *, resolution, cases, cycles, samples_per_cycl
         # show two motion periods, at least `cycles` plate cycles; record one period more
         shown = max(cycles, 2 * period)
         n = math.ceil((shown + 2 * period) * per_period / period) + 2
-        res = simulate(p["gamma"], n_impacts=n, transient=TRAJECTORY_TRANSIENT, dense=samples_per_cycle)
+        res = _timed_run(ctx, p["gamma"], n_impacts=n, transient=TRAJECTORY_TRANSIENT, dense=samples_per_cycle,
+                         engine=NODE_ENGINES["trajectories"])
         ctx.work["dense_trajectories"] += 1
         out[case] = {"gamma": p["gamma"], "run": res, "signature": p["signature"], "cycles": shown,
                      "period": period, "interval": p["interval"]}
@@ -763,20 +813,22 @@ def _node_trajectories(ctx, deps, *, resolution, cases, cycles, samples_per_cycl
 
 def _node_trajectories_at(ctx, deps, *, gammas, cycles, samples_per_cycle):
     """Dense trajectories at given Γ, each labelled with its orbit and case."""
+    from dynsys._budget import accepts_budget
     from dynsys.orbits.classification import classify
-    from dynsys.engines.engine import simulate
     from dynsys.orbits.returnmap import find_orbit
 
     out = {}
+    kw = {"max_seconds": ctx.budget} if ctx.budget.limited and accepts_budget(find_orbit) else {}
     for g in gammas:
-        o = find_orbit(g)
+        o = find_orbit(g, **kw)
         ctx.work["orbit_solves"] += 1
         c = classify(o)
         period = o.period or 1
         per_period = max(1, len(o.pattern))
         shown = max(cycles, 2 * period) if o.converged else cycles
         n = math.ceil((shown + 2 * period) * per_period / period) + 2 if o.converged else 4 * shown + 4
-        res = simulate(g, n_impacts=n, transient=TRAJECTORY_TRANSIENT, dense=samples_per_cycle)
+        res = _timed_run(ctx, g, n_impacts=n, transient=TRAJECTORY_TRANSIENT, dense=samples_per_cycle,
+                         engine=NODE_ENGINES["trajectories_at"])
         ctx.work["dense_trajectories"] += 1
         out[f"Γ={g:g}"] = {"gamma": g, "run": res, "signature": c.signature, "cycles": shown, "period": period,
                            "label": f"Γ = {g:.4f}: " + (f"Case {c.case}" if c.case != "other" else "other") +
@@ -792,11 +844,9 @@ def _node_return_map(ctx, deps, *, gammas, impacts, transient):
 
 
 def _node_impacts(ctx, deps, *, gammas, impacts, transient):
-    from dynsys.engines.engine import simulate
-
     out = []
     for g in gammas:
-        out.append(simulate(g, n_impacts=impacts, transient=transient))
+        out.append(_timed_run(ctx, g, n_impacts=impacts, transient=transient, engine=NODE_ENGINES["impacts"]))
         ctx.work["engine_runs"] += 1
     return out
 
@@ -825,7 +875,7 @@ def _node_cascades(ctx, deps, *, bands):
         return {b: None for b in bands}
     ctx.work["cascades"] += len(bands)
     res = map_tasks(_cascade_task, [(b,) for b in bands], executor=ctx.executor, workers=_workers(ctx),
-                    progress=ctx.progress, desc="cascades", unit="band")
+                    progress=ctx.progress, desc="cascades", unit="band", max_seconds=ctx.budget)
     return dict(zip(bands, res))
 
 
@@ -1012,10 +1062,11 @@ def _out_impacts(ctx, deps, *, key, opts):
     doc = []
     for r in runs:
         d = ctx.scene.drive(r.gamma)
-        doc.append({"gamma": r.gamma, "status": r.status.value, "message": r.message,
+        doc.append({"gamma": r.gamma, "status": r.status.value, "message": r.message, "engine": r.engine,
+                    "effects": ctx.scene.effects.to_dict(), "transient": r.transient,
                     "velocity_scale_m_s": d.velocity_scale_m_s, "impacts": r.impacts.to_dict()})
         if not r.ok:
-            ctx.failures.append(f"impacts at Γ = {r.gamma!r}: {r.status.value}: {r.message}")
+            ctx.failures.append(f"impacts at Γ = {r.gamma!r}: {r.status}: {r.message}")
     ctx.save_text(opts["file"], "impact records (JSON)",
                   json.dumps({"units": {"time": "rad (ωt)", "phase": "rad", "velocities": "g/ω"}, "runs": doc},
                              indent=1))
@@ -1120,6 +1171,12 @@ class SceneReport:
     report : str
         Path of the HTML report of the run (:mod:`dynsys.explore.report`; "" if
         none was written).
+    status : Status
+        ``COMPLETED``; ``TIME_LIMIT`` (the budget ``max_seconds`` ended the run: the
+        outputs finished are written, a sweep's finished chunks are kept for
+        ``--resume``, the notes say what was not run); ``PARTIAL`` (a computation
+        failed, the independent outputs were written); ``FAILED`` (nothing could be
+        written).
     """
 
     files: list
@@ -1133,14 +1190,26 @@ class SceneReport:
     replaced: list = dataclasses.field(default_factory=list)
     failures: list = dataclasses.field(default_factory=list)
     report: str = ""
+    status: Status = Status.COMPLETED
+
+    def __post_init__(self):
+        object.__setattr__(self, "status", Status(self.status))
 
     @property
     def ok(self) -> bool:
-        """Every computation succeeded and every output was written."""
-        return not self.failures
+        """Every computation succeeded and every output was written (:attr:`Status.COMPLETED`)."""
+        return self.status == Status.COMPLETED and not self.failures
+
+    def __repr__(self) -> str:
+        extra = f", {len(self.failures)} failed" if self.failures else ""
+        return (f"SceneReport(status={self.status!s}, {len(self.files) + bool(self.report)} files in "
+                f"{self.out_dir!r}, {sum(self.counts.values())} computations, {len(self.notes)} notes{extra}, "
+                f"elapsed {self.elapsed_s:.3g} s)")
 
     def summary(self) -> str:
-        lines = [f"wrote {len(self.files)} files to {self.out_dir} in {self.elapsed_s:.1f} s:"]
+        n = len(self.files) + (1 if self.report else 0)
+        lines = [f"wrote {n} file{'s' if n != 1 else ''} to {self.out_dir} in {self.elapsed_s:.1f} s"
+                 f" (status {self.status}):"]
         for p, what in self.files:
             lines.append(f"  {p}  —  {what}" + ("  (replaced the previous file)" if p in self.replaced else ""))
         if self.report:
@@ -1210,7 +1279,7 @@ class Plan:
 
     def run(self, out_dir: str = ".", *, executor=None, workers: int | None = None,
             progress: bool | None = None, resume: bool = False, out_argument: str = "out_dir",
-            report: bool = True) -> SceneReport:
+            report: bool = True, max_seconds=None) -> SceneReport:
         """Execute the plan in topological order, write the outputs into ``out_dir``.
 
         Before any computation the plan's memory and Γ limits are checked
@@ -1237,20 +1306,33 @@ class Plan:
             Name of ``out_dir`` in error messages (``--out`` from the command line).
         report : bool, default True
             Also write ``out_dir/report.html`` (:mod:`dynsys.explore.report`).
+        max_seconds : float, Budget or None, default None
+            Wall-clock budget of the whole run (:mod:`dynsys._budget`; None: no
+            limit while running).  Every computation is checked against it before
+            the run starts (:meth:`check_limits`); when it expires the run stops,
+            writes the outputs already finished and the report, keeps a sweep's
+            finished chunks in ``out_dir/.dynsys-chunks`` and returns with status
+            ``TIME_LIMIT`` (``resume=True`` continues).
 
         Raises
         ------
         ParameterError
             Limits exceeded, folder not writable or locked by another run.
+        dynsys._io.OutputError
+            An output could not be written (full disk, folder made read-only):
+            names the folder, the file and the outputs finished before it (every
+            file is written atomically: nothing half-written is left).
         dynsys._interrupt.Interrupted
             On SIGINT/SIGTERM; its notes list what was finished and written.
         """
+        from dynsys._budget import OutOfTime, as_budget
         from dynsys._interrupt import interrupted
-        from dynsys._io import FolderLock, check_writable_folder, remove_temporaries
+        from dynsys._io import WRITE_ERRNOS, FolderLock, OutputError, check_writable_folder, remove_temporaries
 
-        self.check_limits()
+        budget = as_budget(max_seconds)
+        self.check_limits(budget=budget)
         check_writable_folder(out_argument, out_dir)
-        ctx = _Ctx(self.scene, out_dir, executor, workers, progress)
+        ctx = _Ctx(self.scene, out_dir, executor, workers, progress, budget)
         ctx.resume = bool(resume)
         results: dict = {}
         counts = collections.Counter()
@@ -1262,45 +1344,85 @@ class Plan:
             remove_temporaries(out_dir)  # left by a killed run (the lock says none is running)
             failed: set = set()
             node = None
+            status = Status.COMPLETED
+
+            def kept_chunks():
+                return any(n[0] == "sweep" and os.path.isdir(_store_path(ctx, n)) for n in self.graph
+                           if n not in results)
+
+            def output_error(exc, where):
+                name = exc.filename or where
+                return OutputError(exc.errno, exc.strerror or str(exc), folder=os.path.abspath(out_dir),
+                                   file=os.fspath(name), written=[p for p, _ in ctx.files])
+
             try:
                 # an output is written as soon as its computations are done, so that an
-                # interrupt keeps every file whose inputs were finished
+                # interrupt or the budget keeps every file whose inputs were finished
                 for node in nx.lexicographical_topological_sort(self.graph, key=_outputs_first):
                     a = self.graph.nodes[node]
                     preds = list(self.graph.predecessors(node))
                     if any(d in failed for d in preds):
                         failed.add(node)
                         continue
+                    if budget.expired():
+                        raise OutOfTime(budget)
                     deps = {d: results[d] for d in preds}
                     t0 = _time.perf_counter()
                     try:
                         results[node] = a["fn"](ctx, deps, **a["kw"])
-                    except ParameterError:
+                    except (ParameterError, OutOfTime, OutputError):
                         raise
+                    except OSError as exc:
+                        if exc.errno in WRITE_ERRNOS:  # the folder, not the computation: stop here
+                            raise output_error(exc, _node_name(node)) from None
+                        failed.add(node)
+                        ctx.failures.append(f"{_node_name(node)}: {type(exc).__name__}: {exc}")
+                        continue
                     except Exception as exc:  # one failed computation does not stop the independent ones
                         failed.add(node)
                         ctx.failures.append(f"{_node_name(node)}: {type(exc).__name__}: {exc}")
                         continue
                     timings[node] = _time.perf_counter() - t0
                     counts["out:" + node[1] if node[0] == "out" else node[0]] += 1
+            except OutOfTime as exc:
+                status = Status.TIME_LIMIT
+                not_run = [_node_name(n) for n in self.graph if n not in results and n not in failed and n != node]
+                ctx.notes.extend(exc.notes)
+                ctx.notes.append(f"{budget.message()} during {_node_name(node)} (stopped; not kept); "
+                                 f"not run: {', '.join(not_run) or 'nothing'}"
+                                 + ("; the finished sweep chunks are kept: run again with --resume to continue"
+                                    if kept_chunks() else ""))
             except KeyboardInterrupt as exc:
+                from dynsys.explore.sweeps import RESUME_NOTE
+
                 done = [_node_name(n) for n in results]
                 note = (f"scene interrupted during {_node_name(node)}; finished: {', '.join(done) or 'nothing'}; "
                         f"files written: {', '.join(os.path.basename(p) for p, _ in ctx.files) or 'none'}")
-                if any(n[0] == "sweep" and os.path.isdir(_store_path(ctx, n)) for n in self.graph if n not in results):
-                    note += "; finished sweep chunks are kept: run again with --resume (resume=True) to continue"
+                if kept_chunks():
+                    note += "; finished sweep chunks are kept: run again with --resume (API: resume=True) to continue"
+                exc = interrupted(exc)
+                exc.notes = [n.replace(f"; {RESUME_NOTE}", "") for n in exc.notes]  # said once, below, for --resume
                 raise interrupted(exc, note) from None
+            if status == Status.COMPLETED and ctx.failures:
+                status = Status.PARTIAL if ctx.files else Status.FAILED
             rep = SceneReport(files=ctx.files, counts=dict(counts), work=dict(ctx.work), timings=timings,
                               notes=ctx.notes, elapsed_s=_time.perf_counter() - t_all, out_dir=out_dir,
                               results={n: r for n, r in results.items() if n[0] != "out"},
-                              replaced=ctx.replaced, failures=ctx.failures)
+                              replaced=ctx.replaced, failures=ctx.failures, status=status)
             if report:  # the HTML report of everything above (explore/report.py), written atomically
                 from dynsys.explore.report import report_data, write_report
 
                 path = os.path.join(out_dir, REPORT_NAME)
-                if os.path.exists(path):
+                existed = os.path.exists(path)
+                try:
+                    written = write_report(report_data(self, rep), path)
+                except OSError as exc:
+                    if exc.errno in WRITE_ERRNOS:
+                        raise output_error(exc, path) from None
+                    raise
+                if existed:
                     ctx.replaced.append(path)
-                rep = dataclasses.replace(rep, report=write_report(report_data(self, rep), path))
+                rep = dataclasses.replace(rep, report=written, elapsed_s=_time.perf_counter() - t_all)
         return rep
 
     def memory_estimate(self) -> dict:
@@ -1311,42 +1433,124 @@ class Plan:
         float64 temporaries: cos, Γ cos, the selection) and hands matplotlib x
         and y of every plotted point (float64, copied twice on the way to the
         Agg path: :data:`FIG_BYTES_PER_POINT`).  Orbit scans hold the Γ grid
-        and one row per Γ (:data:`ORBIT_ROW_BYTES`).  ``studies/bench/bench_memory.py``
-        compares these with measured peaks.
+        and one row per Γ (:data:`ORBIT_ROW_BYTES`).  Engine runs (impacts,
+        trajectories) hold their log (:data:`dynsys._limits.RECORD_BYTES_PER_IMPACT`
+        per impact), the impacts output its JSON (:data:`IMPACT_JSON_BYTES`), the
+        trajectories their samples (:data:`SAMPLE_BYTES`); a return map its lanes.
+        ``studies/bench/bench_memory.py`` compares these with measured peaks.
         """
-        from dynsys.explore.sweeps import sweep_memory
-
         out = {}
         for node in self.graph:
-            kw = self.graph.nodes[node]["kw"]
-            if node[0] == "sweep":
-                n, m = int(kw["resolution"]), int(kw["impacts"])
-                pts = m
-                for o in self.graph.successors(node):
-                    if o == ("out", "bifurcation"):
-                        pts = self.scene.outputs["bifurcation"]["points"] or m
-                out[_node_name(node)] = sweep_memory(n, m) + n * m * 3 * 8 + n * min(pts, m) * FIG_BYTES_PER_POINT
-            elif node[0] == "orbits":
-                out[_node_name(node)] = int(kw["resolution"]) * (8 + ORBIT_ROW_BYTES)
+            cost = self._cost(node)
+            if cost is not None and cost["bytes"]:
+                out[_node_name(node)] = cost["bytes"]
         return out
 
-    def check_limits(self) -> None:
-        """Refuse, before computing, a plan that cannot fit in memory or asks an engine for a Γ it cannot serve."""
-        from dynsys._limits import check_engine_gamma, check_memory, format_bytes
+    def _cost(self, node) -> dict | None:
+        """What a computation will do, estimated before it runs (worst case over what it may meet):
+        ``argument`` and ``value`` (the input that sets its length, as the scene names it),
+        ``engine``, ``impacts`` (computed; divided among the workers where it runs on a pool),
+        ``bytes`` (held at its peak), ``what``.  None for computations without a length of
+        their own (cascade tables and the family graph are bounded inside dynsys.orbits)."""
+        from dynsys._limits import RECORD_BYTES_PER_IMPACT, cycles_needed, orbit_search_impacts
+        from dynsys.explore.sweeps import available_workers, sweep_memory
+        from dynsys.orbits.returnmap import MAX_PERIOD_LIMIT, TRANSIENT
+        from dynsys.physics.energy import FALLBACK_IMPACTS, FALLBACK_TRANSIENT
+
+        sc = self.scene
+        kw = self.graph.nodes[node]["kw"]
+        kind = node[0]
+        nw = sc.run["workers"] or available_workers()
+        gmax = sc.gamma["max"]
+        if kind == "sweep":
+            n, m, t = int(kw["resolution"]), int(kw["impacts"]), int(kw["transient"])
+            pts = m
+            if ("out", "bifurcation") in self.graph.successors(node):
+                pts = sc.outputs["bifurcation"]["points"] or m
+            held = sweep_memory(n, m) + n * m * 3 * 8 + n * min(pts, m) * FIG_BYTES_PER_POINT
+            lanes = kw["method"] == "lanes"
+            if not lanes:
+                held += min(nw, n) * (m + t) * RECORD_BYTES_PER_IMPACT
+            # name the largest of the three factors of its length
+            arg, val = max(((self._resolution_key(node), n), ("run.impacts", m), ("run.transient", t)),
+                           key=lambda kv: kv[1])
+            return {"argument": arg, "value": val, "engine": "lanes" if lanes else "heyoka",
+                    "impacts": n * (m + t) / min(nw, n), "bytes": held, "what": f"a sweep of {n} Γ"}
+        if kind == "orbits":
+            n = int(kw["resolution"])
+            per = orbit_search_impacts(MAX_PERIOD_LIMIT, TRANSIENT)
+            return {"argument": self._resolution_key(node), "value": n, "engine": "kernel",
+                    "impacts": n * per / min(nw, n), "bytes": n * (8 + ORBIT_ROW_BYTES),
+                    "what": f"an orbit scan of {n} Γ"}
+        if kind == "energy":
+            n = int(kw["resolution"])
+            per = FALLBACK_IMPACTS + FALLBACK_TRANSIENT
+            return {"argument": self._resolution_key(node), "value": n, "engine": "kernel",
+                    "impacts": n * per / min(nw, n), "bytes": min(nw, n) * per * RECORD_BYTES_PER_IMPACT,
+                    "what": f"P and E₀ at {n} Γ (a time-average run where no orbit converged)"}
+        if kind in ("trajectories", "trajectories_at"):
+            gs = kw.get("gammas") or (gmax,) * len(kw["cases"])
+            cyc, spc = int(kw["cycles"]), int(kw["samples_per_cycle"])
+            # at most one impact per plate cycle (one take-off window per cycle), period <= MAX_PERIOD_LIMIT;
+            # an orbit that did not converge is drawn with 4 impacts per cycle shown (scenes._node_trajectories_at)
+            n = 4 * max(cyc, 2 * MAX_PERIOD_LIMIT) + 2 * MAX_PERIOD_LIMIT + 4
+            samples = max(spc * cycles_needed(g, n) for g in gs)
+            return {"argument": "outputs.trajectories.cycles", "value": cyc, "engine": "heyoka",
+                    "impacts": len(gs) * (n + TRAJECTORY_TRANSIENT),
+                    "bytes": (n + TRAJECTORY_TRANSIENT) * RECORD_BYTES_PER_IMPACT + samples * SAMPLE_BYTES,
+                    "what": f"dense trajectories at {len(gs)} Γ, {spc} samples per cycle"}
+        if kind == "impacts":
+            gs, m, t = kw["gammas"], int(kw["impacts"]), int(kw["transient"])
+            arg = "outputs.impacts.transient" if t > m else "outputs.impacts.impacts"
+            return {"argument": arg, "value": t if t > m else m, "engine": "heyoka", "impacts": len(gs) * (m + t),
+                    "bytes": (m + t) * RECORD_BYTES_PER_IMPACT + len(gs) * m * IMPACT_JSON_BYTES,
+                    "what": f"impact records at {len(gs)} Γ and their JSON"}
+        if kind == "return_map":
+            gs, m, t = kw["gammas"], int(kw["impacts"]), int(kw["transient"])
+            arg = "outputs.return_map.transient" if t > m else "outputs.return_map.impacts"
+            return {"argument": arg, "value": t if t > m else m, "engine": "lanes", "impacts": len(gs) * (m + t),
+                    "bytes": sweep_memory(len(gs), m) + len(gs) * m * FIG_BYTES_PER_POINT,
+                    "what": f"return maps at {len(gs)} Γ"}
+        if kind == "restitution_diagram":
+            n, t, k = int(kw["resolution"]), int(kw["transient"]), int(kw["keep"])
+            which = "restitution_gamma" if kw["path"] == "gamma" else "restitution_r"
+            arg, val = (f"outputs.{which}.transient", t) if t > k else (f"outputs.{which}.keep", k)
+            return {"argument": arg, "value": val, "engine": "kernel", "impacts": n * (t + k),
+                    "bytes": n * k * (16 + FIG_BYTES_PER_POINT), "what": f"an attractor diagram of {n} points"}
+        return None
+
+    def _resolution_key(self, node) -> str:
+        """The scene key that set a computation's Γ resolution: ``gamma.resolution``, or the
+        ``outputs.<kind>.resolution`` (``scan_resolution``) of an output that needs it."""
+        res = self.graph.nodes[node]["kw"].get("resolution")
+        if res == self.scene.gamma["resolution"]:
+            return "gamma.resolution"
+        for kind, o in self.scene.outputs.items():
+            for key in ("resolution", "scan_resolution"):
+                if o.get(key) == res:
+                    return f"outputs.{kind}.{key}"
+        return "gamma.resolution"  # pragma: no cover - every resolution comes from one of these
+
+    def check_limits(self, *, budget=None) -> None:
+        """Refuse, before computing, a plan that cannot fit in memory or time, or asks an engine for a Γ it cannot serve.
+
+        Memory: the sum of :meth:`memory_estimate` (the computations' results are
+        held until the run ends).  Time: every computation's impacts
+        (:meth:`_cost`) at the floor :data:`dynsys._limits.MIN_SECONDS_PER_IMPACT`,
+        one by one and all together, against ``budget`` (:mod:`dynsys._budget`;
+        None: a day, :data:`dynsys._limits.UNBUDGETED_SECONDS`).  Every error names
+        the scene key that sets the length (``outputs.impacts.impacts``,
+        ``gamma.resolution``, ...).
+        """
+        from dynsys._limits import (MIN_SECONDS_PER_IMPACT, check_engine_gamma, check_memory, check_run_length,
+                                    format_bytes)
         from dynsys.orbits.returnmap import MAX_PERIOD, TRANSIENT
         from dynsys.physics.energy import FALLBACK_IMPACTS, FALLBACK_TRANSIENT
 
         sc = self.scene
-        est = self.memory_estimate()
-        if est:
-            total = sum(est.values())
-            big = max(est, key=est.get)
-            res = self.graph.nodes[next(n for n in self.graph if _node_name(n) == big)]["kw"].get("resolution")
-            check_memory("gamma.resolution" if res == sc.gamma["resolution"] else "resolution", res, total,
-                         f"largest part: {big}, {format_bytes(est[big])}")
         gmax = sc.gamma["max"]
         orbit_impacts = TRANSIENT + 2 * (MAX_PERIOD + 1) + 8
-        for node in self.graph:
+        for node in self.graph:  # Γ first: a Γ no engine serves is the first thing to fix
             kw = self.graph.nodes[node]["kw"]
             if node[0] == "sweep":
                 check_engine_gamma("gamma.max", gmax, "lanes" if kw["method"] == "lanes" else "heyoka")
@@ -1363,11 +1567,37 @@ class Plan:
                 for g in kw["gammas"]:
                     check_engine_gamma("outputs.trajectories.gammas", g, "heyoka", orbit_impacts + TRAJECTORY_TRANSIENT,
                                        impacts_argument="the orbit search and trajectory transient")
+            elif node[0] == "trajectories":
+                check_engine_gamma("gamma.max", gmax, "heyoka", orbit_impacts + TRAJECTORY_TRANSIENT,
+                                   impacts_argument="the trajectory transient")
+        costs = {n: c for n in self.graph if (c := self._cost(n)) is not None}
+        for n, c in costs.items():  # each one alone: the error names its own key
+            check_run_length(c["argument"], c["value"], engine=c["engine"], impacts=c["impacts"],
+                             records=c["bytes"], record_bytes=1, budget=budget, what=c["what"])
+        if costs:
+            total = sum(c["bytes"] for c in costs.values())
+            big = max(costs, key=lambda n: costs[n]["bytes"])
+            check_memory(costs[big]["argument"], costs[big]["value"], total,
+                         f"the whole scene; largest part: {_node_name(big)}, {format_bytes(costs[big]['bytes'])}")
+            seconds = {n: c["impacts"] * MIN_SECONDS_PER_IMPACT[c["engine"]] for n, c in costs.items()}
+            slow = max(seconds, key=seconds.get)
+            c = costs[slow]
+            check_run_length(c["argument"], c["value"], engine=c["engine"],
+                             impacts=sum(seconds.values()) / MIN_SECONDS_PER_IMPACT[c["engine"]], budget=budget,
+                             what="the whole scene")
 
 
 FIG_BYTES_PER_POINT = 6 * 8
 """Bytes matplotlib holds per point of a bifurcation figure: x and y (float64), the
 masked copies and the Agg path (see :meth:`Plan.memory_estimate`)."""
+
+IMPACT_JSON_BYTES = 1_000
+"""Bytes per recorded impact while ``impacts.json`` is made: the records' lists of Python
+floats (11 fields × ~32 B) and the JSON text (~11 × 22 characters), with their copies."""
+
+SAMPLE_BYTES = 100
+"""Bytes per sample of a dense trajectory: six float64 arrays, a mask and the segment's
+evaluation (``dynsys.engines.heyoka._sample_dense``)."""
 
 ORBIT_ROW_BYTES = 70_000
 """Bytes of one row of an orbit scan (the PeriodicOrbit with its impact records,
@@ -1409,8 +1639,8 @@ def build_plan(scene: Scene) -> Plan:
             dep = orbits(o["resolution"])
         elif kind == "energy":
             r = o["resolution"] or res0
-            dep = plan._add(("energy", r, o["energy_model"]), _node_energy,
-                            {"resolution": r, "energy_model": o["energy_model"]}, [orbits(r)])
+            model = o["energy_model"] or scene.energy_model  # '' means [system].energy_model: say which
+            dep = plan._add(("energy", r, model), _node_energy, {"resolution": r, "energy_model": model}, [orbits(r)])
         elif kind == "trajectories" and o["gammas"]:
             gs = tuple(o["gammas"])
             dep = plan._add(("trajectories_at", gs, o["cycles"], o["samples_per_cycle"]), _node_trajectories_at,

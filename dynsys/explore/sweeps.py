@@ -247,7 +247,8 @@ def _store(step, j, ph, cy, w, st, fl):
 # -----------------------------------------------------------------------------
 
 
-def _run_engine_chunk(gammas, n_impacts, transient, start, engine) -> LaneRecords:
+def _run_engine_chunk(gammas, n_impacts, transient, start, engine, budget=None) -> LaneRecords | None:
+    """One engine run per Γ; None if the budget ended one of them (the chunk is then not finished)."""
     from dynsys.engines.engine import simulate
 
     g = np.asarray(gammas, dtype=float)
@@ -260,7 +261,12 @@ def _run_engine_chunk(gammas, n_impacts, transient, start, engine) -> LaneRecord
     fl = np.full(shape, np.nan)
     ok = np.zeros(n, dtype=bool)
     for i, x in enumerate(g):
-        res = simulate(float(x), n_impacts=n_impacts, transient=transient, start=start, engine=engine)
+        if budget is not None and budget.expired():
+            return None
+        res = simulate(float(x), n_impacts=n_impacts, transient=transient, start=start, engine=engine,
+                       max_seconds=budget)
+        if res.bound_reached == "seconds":
+            return None
         r = res.impacts
         m = len(r)
         ph[i, :m], cy[i, :m], w[i, :m], st[i, :m], fl[i, :m] = r.phase, r.cycle, r.v_rel, r.stuck, r.flight_duration
@@ -268,14 +274,15 @@ def _run_engine_chunk(gammas, n_impacts, transient, start, engine) -> LaneRecord
     return LaneRecords(gamma=g, phase=ph, cycle=cy, v_rel=w, stuck=st, flight=fl, ok=ok)
 
 
-def _chunk_task(method, gammas, n_impacts, transient, start, engine, kernel=None):
-    """One unit of work (top level, so it pickles to worker processes)."""
+def _chunk_task(method, gammas, n_impacts, transient, start, engine, kernel=None, budget=None):
+    """One unit of work (top level, so it pickles to worker processes); ``rec`` None if
+    the budget ended it (the compiled lanes run a chunk to its end: only between chunks)."""
     t0 = _time.perf_counter()
     c0 = _time.process_time()
     if method == "lanes":
         rec = run_lanes(gammas, n_impacts=n_impacts, transient=transient, start=start, kernel=kernel)
     else:
-        rec = _run_engine_chunk(gammas, n_impacts, transient, start, engine)
+        rec = _run_engine_chunk(gammas, n_impacts, transient, start, engine, budget)
     return rec, _time.perf_counter() - t0, _time.process_time() - c0
 
 
@@ -529,6 +536,10 @@ class NpzChunkStore:
     system); each chunk is its own file, so writers never contend.
     """
 
+    folder_lock = True
+    """:func:`dynsys.explore.sweeps.sweep` locks this store's folder while it runs
+    (:class:`dynsys._io.FolderLock`): one sweep per store."""
+
     def __init__(self, path):
         self.path = os.fspath(path)
 
@@ -589,17 +600,19 @@ class NpzChunkStore:
                     raise ParameterError("store", self.path,
                                          f"cannot resume: the stored sweep differs in {k}; remove the folder "
                                          "to start again")
-            man["status"], man["message"] = "running", ""
+            man["status"], man["message"] = Status.RUNNING.value, ""
             self._write_manifest(man)
             return done
-        if os.path.isdir(self.path) and os.listdir(self.path):
+        from dynsys._io import LOCK_FILES
+
+        if os.path.isdir(self.path) and set(os.listdir(self.path)) - LOCK_FILES:
             raise ParameterError("store", self.path, "exists, is not empty and holds no sweep manifest")
         from dynsys._io import check_writable_folder
 
         check_writable_folder("store", self.path)
         with atomic_path(os.path.join(self.path, "gamma.npy")) as tmp:
             np.save(tmp, g)
-        self._write_manifest({**want, "status": "running", "message": ""})
+        self._write_manifest({**want, "status": Status.RUNNING.value, "message": ""})
         return set()
 
     def write_chunk(self, chunk_id, start, arrays):
@@ -618,7 +631,7 @@ class NpzChunkStore:
 
     def close(self, *, status, message):
         man = self._manifest() or {}
-        man["status"], man["message"] = status, message
+        man["status"], man["message"] = Status(status).value, message
         self._write_manifest(man)
         return self.path
 
@@ -633,9 +646,16 @@ def _as_store(store) -> ChunkStore | None:
     return store
 
 
-def _stored_chunk_task(store, chunk_id, start, method, gammas, n_impacts, transient, start_, engine, kernel):
-    """Worker task: one chunk (:func:`_chunk_task`), written to the store by the worker itself."""
-    rec, wall, cpu = _chunk_task(method, gammas, n_impacts, transient, start_, engine, kernel)
+def _stored_chunk_task(store, chunk_id, start, method, gammas, n_impacts, transient, start_, engine, kernel,
+                       budget=None):
+    """Worker task: one chunk (:func:`_chunk_task`), written to the store by the worker itself.
+
+    A chunk the budget cut short is neither stored nor returned (:data:`UNFINISHED`):
+    a chunk file that exists is always a complete chunk, so a resume recomputes it.
+    """
+    rec, wall, cpu = _chunk_task(method, gammas, n_impacts, transient, start_, engine, kernel, budget)
+    if rec is None:
+        return UNFINISHED
     if store is not None:
         store.write_chunk(chunk_id, start, {"phase": rec.phase, "cycle": rec.cycle, "v_rel": rec.v_rel,
                                             "stuck": rec.stuck, "flight": rec.flight, "ok": rec.ok,
@@ -659,8 +679,9 @@ def sweep(
     scene: str = "",
     store: Any = None,
     resume: bool = False,
+    max_seconds=None,
 ) -> SweepResult:
-    """Impacts at many Γ, in parallel; resumable with a chunk store.
+    """Impacts at many Γ, in parallel; resumable with a chunk store; bounded in time.
 
     Parameters
     ----------
@@ -698,7 +719,19 @@ def sweep(
     resume : bool, default False
         Continue the sweep in ``store``: chunks already there are read back, not
         recomputed (the store must hold the same Γ, impacts and settings).
-        Without it an existing store is an error, never overwritten.
+        Without it an existing store is an error, never overwritten.  A store is
+        locked (:class:`dynsys._io.FolderLock`) while the sweep runs, so two
+        resumers of one store cannot delete each other's temporaries: the second
+        is refused.
+    max_seconds : float, Budget or None, default None
+        Wall-clock budget (:mod:`dynsys._budget`; None: no limit while running).
+        A sweep that cannot finish in it even at the fastest per-impact cost is
+        refused before it starts; one that runs out returns with status
+        ``TIME_LIMIT``: the chunks finished are in the result (``ok`` True on their
+        lanes, NaN elsewhere) and in the store, and ``resume=True`` continues it.
+        The lanes method checks the budget between chunks (a compiled chunk runs to
+        its end; a pool's workers are stopped at the deadline), the engine method
+        also inside every run.
 
     Returns
     -------
@@ -732,11 +765,48 @@ def sweep(
         start = Start()
     elif not isinstance(start, Start):
         raise ParameterError("start", start, "must be a dynsys.Start")
-    check_engine_gamma("gammas", float(g.max()), "lanes" if method == "lanes" else engine)
+    from dynsys._budget import OutOfTime, as_budget
+    from dynsys._limits import RECORD_BYTES_PER_IMPACT, check_run_length
+
+    budget = as_budget(max_seconds)
+    eng_name = "lanes" if method == "lanes" else engine
+    check_engine_gamma("gammas", float(g.max()), eng_name)
     need = sweep_memory(g.size, n_impacts)
     check_memory("gammas", f"{g.size} values", need,
                  f"{g.size} Γ × {n_impacts} impacts × {need // max(1, g.size * n_impacts)} B per impact")
+    # time: every lane runs transient + n_impacts impacts; the engine method also logs
+    # them all in each worker's run (one Γ at a time per worker)
+    arg, val = ("transient", transient) if transient > n_impacts else ("n_impacts", n_impacts)
+    n_workers = 1 if executor is not None else (workers or available_workers())
+    check_run_length(arg, val, engine=eng_name, impacts=g.size * (n_impacts + transient) / max(1, n_workers),
+                     records=0 if method == "lanes" else n_workers * (n_impacts + transient),
+                     record_bytes=RECORD_BYTES_PER_IMPACT, budget=budget,
+                     what=f"{g.size} Γ, {n_workers} worker(s)")
     store = _as_store(store)
+    lock = contextlib.nullcontext()
+    if getattr(store, "folder_lock", False):
+        # one sweep per store: a second resumer is refused (it would remove this one's
+        # temporaries, and this one its); the lock is the output folders' (dynsys._io)
+        from dynsys._io import FolderLock, check_writable_folder
+
+        check_writable_folder("store", store.path)
+        lock = FolderLock("store", store.path, what=f"sweep of {g.size} Γ (pid {os.getpid()})")
+    with lock:
+        return _sweep(g, store, n_impacts=n_impacts, transient=transient, start=start, method=method,
+                      engine=engine, kernel=kernel, executor=executor, workers=workers, chunk_size=chunk_size,
+                      progress=progress, scene=scene, resume=resume, budget=budget)
+
+
+RESUME_NOTE = "resume with resume=True"
+"""The last words of a sweep's note when it stops with chunks kept (a scene replaces them
+with its own, naming --resume)."""
+
+
+def _sweep(g, store, *, n_impacts, transient, start, method, engine, kernel, executor, workers, chunk_size,
+           progress, scene, resume, budget) -> SweepResult:
+    """The body of :func:`sweep` (arguments validated, the store locked)."""
+    from dynsys._budget import OutOfTime
+
     bounds = [(i, min(i + chunk_size, g.size)) for i in range(0, g.size, chunk_size)]
     meta = {"method": method, "n_impacts": n_impacts, "transient": transient,
             "start": json.loads(json.dumps(dataclasses.asdict(start), default=str)),
@@ -763,8 +833,9 @@ def sweep(
             unknown_fb[0] += 1
     todo = [cid for cid in range(len(bounds)) if cid not in done]
     args = [(store, cid, bounds[cid][0], method, g[bounds[cid][0]:bounds[cid][1]], n_impacts, transient, start,
-             engine, kernel) for cid in todo]
+             engine, kernel, budget if budget.limited else None) for cid in todo]
     times = [0.0, 0.0]
+    finished = set(done)
 
     def collect(i, res):
         rec, wall, cpu = res
@@ -774,6 +845,7 @@ def sweep(
         fallbacks[0] += rec.fallbacks
         times[0] += wall
         times[1] += cpu
+        finished.add(todo[i])
 
     warm = None
     if method == "lanes":
@@ -786,10 +858,22 @@ def sweep(
         def warm():
             import heyoka  # noqa: F401  (import once, inherited by the workers)
     t0 = _time.perf_counter()
+    status, message = None, ""
     try:
         map_tasks(_stored_chunk_task, args, sizes=[bounds[c][1] - bounds[c][0] for c in todo], executor=executor,
                   workers=workers, progress=progress, desc=f"sweep ({method})", unit="Γ", warm=warm,
-                  on_result=collect)
+                  on_result=collect, max_seconds=budget)
+    except OutOfTime as exc:
+        # the queue is cancelled and our workers stopped: drop what they were writing,
+        # keep every finished chunk (in the result and in the store)
+        if getattr(store, "folder_lock", False) and executor is None:
+            from dynsys._io import remove_temporaries
+
+            remove_temporaries(store.path)
+        kept = (f"{len(finished)} of {len(bounds)} chunks kept in {store.path if hasattr(store, 'path') else store}; "
+                f"{RESUME_NOTE}") if store is not None else \
+            f"{len(finished)} of {len(bounds)} chunks finished (pass store= to make a sweep resumable)"
+        status, message = Status.TIME_LIMIT, budget.message(kept)
     except KeyboardInterrupt as exc:
         if store is None:
             note = "sweep interrupted: nothing kept (pass store= to make a sweep resumable)"
@@ -800,20 +884,28 @@ def sweep(
                 remove_temporaries(store.path)
             n_done = len(store.completed()) if hasattr(store, "completed") else None
             held = f"{n_done} of {len(bounds)} chunks" if n_done is not None else "the finished chunks"
-            note = f"sweep interrupted: {held} kept in {getattr(store, 'path', store)}; resume with resume=True"
+            note = f"sweep interrupted: {held} kept in {getattr(store, 'path', store)}; {RESUME_NOTE}"
         if store is not None:
             with contextlib.suppress(Exception):
-                store.close(status="interrupted", message=note)
+                store.close(status=Status.INTERRUPTED, message=note)
         raise interrupted(exc, note) from None
     except BaseException as exc:
         if store is not None:
             with contextlib.suppress(Exception):
-                store.close(status="failed", message=f"{type(exc).__name__}: {exc}")
+                store.close(status=Status.FAILED, message=f"{type(exc).__name__}: {exc}")
         raise
     elapsed = _time.perf_counter() - t0
     ok = out["ok"]
-    status = Status.COMPLETED if ok.all() else Status.PARTIAL
-    message = "" if ok.all() else f"{int((~ok).sum())} of {ok.size} Γ values did not finish: see .ok"
+    if status is None:
+        status = Status.COMPLETED if ok.all() else Status.PARTIAL
+        message = "" if ok.all() else f"{int((~ok).sum())} of {ok.size} Γ values did not finish: see .ok"
+    else:  # the lanes of unfinished chunks: not computed
+        for cid in range(len(bounds)):
+            if cid not in finished:
+                a, b = bounds[cid]
+                for k, fill in (("phase", np.nan), ("v_rel", np.nan), ("flight", np.nan), ("cycle", 0),
+                                ("stuck", False), ("ok", False)):
+                    out[k][a:b] = fill
     if done:
         message = (message + "; " if message else "") + f"resumed: {len(done)} of {len(bounds)} chunks read back"
         if unknown_fb[0]:
@@ -863,6 +955,7 @@ def map_tasks(
     unit: str = "it",
     warm: Callable | None = None,
     on_result: Callable[[int, Any], None] | None = None,
+    max_seconds=None,
 ) -> list:
     """``[fn(*a) for a in args]``, in parallel, results in the order of ``args``.
 
@@ -889,9 +982,18 @@ def map_tasks(
         ``on_result(i, result)`` as each task finishes (in completion order); the
         results are then not kept (the list returned holds None), so a caller
         can place them and free the memory at once.
+    max_seconds : float, Budget or None, default None
+        Wall-clock budget (:mod:`dynsys._budget`).  Polled between tasks (in this
+        process) or while waiting for them (a pool); when it expires the queued
+        tasks are cancelled and the default pool's workers stopped, as on an
+        interrupt, and :class:`dynsys._budget.OutOfTime` is raised with the finished
+        tasks' indices and results.  A task that returns :data:`UNFINISHED` (it ran
+        out of time itself) counts as not finished.
 
     Raises
     ------
+    dynsys._budget.OutOfTime
+        When the budget expires first (see ``max_seconds``).
     dynsys._interrupt.Interrupted
         On SIGINT/SIGTERM: queued tasks are cancelled (dask futures too), the
         default pool's workers are terminated (SIGTERM, SIGKILL after
@@ -899,6 +1001,9 @@ def map_tasks(
         The workers of the default pool ignore SIGINT and die with this process
         (:func:`dynsys._interrupt.worker_init`).
     """
+    from dynsys._budget import OutOfTime, as_budget
+
+    budget = as_budget(max_seconds)
     sizes = list(sizes) if sizes is not None else [1] * len(args)
     own_pool = None
     ex = executor
@@ -916,10 +1021,14 @@ def map_tasks(
     n_done = 0
     bar = None
     futs: list = []
+    done: list[int] = []
 
     def take(i, r):
         nonlocal n_done
+        if isinstance(r, str) and r == UNFINISHED:  # compared by value: it may come from another process
+            return
         n_done += 1
+        done.append(i)
         if on_result is not None:
             on_result(i, r)
         else:
@@ -931,15 +1040,39 @@ def map_tasks(
     try:
         if ex is None:
             for i, a in enumerate(args):
+                if budget.expired():
+                    raise OutOfTime(budget)
                 take(i, fn(*a))
+            if n_done < len(args):  # a task ran out of time itself
+                raise OutOfTime(budget)
         else:
             futs = [ex.submit(fn, *a) for a in args]
             if own_pool is not None:
                 register_children(p.pid for p in getattr(own_pool, "_processes", {}).values())
             order = {id(f): i for i, f in enumerate(futs)}
-            it = cf.as_completed(futs) if all(isinstance(f, cf.Future) for f in futs) else _completed_any(futs)
+            native = all(isinstance(f, cf.Future) for f in futs)
+            if not budget.limited:
+                it = cf.as_completed(futs) if native else _completed_any(futs)
+            else:
+                it = _completed_by(futs, budget, native)
             for f in it:
                 take(order[id(f)], f.result())
+            if n_done < len(args):  # the budget expired first (or a task ran out of time itself)
+                raise OutOfTime(budget)
+    except OutOfTime as exc:
+        for f in futs:
+            with contextlib.suppress(Exception):
+                f.cancel()
+        if executor is not None and hasattr(executor, "cancel") and futs:
+            with contextlib.suppress(Exception):
+                executor.cancel(futs)  # dask.distributed.Client: cancel queued and running tasks
+        if own_pool is not None:
+            _stop_pool(own_pool)
+            own_pool = None
+        exc.notes.append(f"{desc or 'tasks'}: {n_done} of {len(args)} tasks finished")
+        exc.done = tuple(sorted(done))
+        exc.results = results
+        raise
     except KeyboardInterrupt as exc:
         for f in futs:
             with contextlib.suppress(Exception):
@@ -966,6 +1099,36 @@ def map_tasks(
             unregister_children(p.pid for p in getattr(own_pool, "_processes", {}).values())
             own_pool.shutdown()
     return results
+
+
+UNFINISHED = "dynsys.explore.sweeps.UNFINISHED"
+"""What a task of :func:`map_tasks` returns when it ran out of time before finishing
+(a string, so that it pickles by value from any worker)."""
+
+
+def _completed_by(futs, budget, native: bool):
+    """Futures in completion order until ``budget`` expires (then the generator ends)."""
+    pending = list(futs)
+    if native:
+        left = set(pending)
+        while left:
+            got, left = cf.wait(left, timeout=budget.remaining(), return_when=cf.FIRST_COMPLETED)
+            yield from got
+            if left and budget.expired():
+                return
+        return
+    while pending:  # foreign futures (dask): poll them
+        still = []
+        for f in pending:
+            if f.done():
+                yield f
+            else:
+                still.append(f)
+        pending = still
+        if pending:
+            if budget.expired():
+                return
+            _time.sleep(min(0.05, budget.remaining()))
 
 
 def _completed_any(futs):

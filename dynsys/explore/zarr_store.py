@@ -42,8 +42,10 @@ import os
 
 import numpy as np
 
+from dynsys._io import LOCK_FILES
 from dynsys._validate import ParameterError, check_positive_int
 from dynsys.explore.store import CHUNK_ARRAYS
+from dynsys.model.records import Status
 
 __all__ = ["STORE_FORMAT", "ZarrStore"]
 
@@ -71,6 +73,10 @@ class ZarrStore:
     path : str or os.PathLike
         Folder of the Zarr store (created by :meth:`open`; conventionally ``*.zarr``).
     """
+
+    folder_lock = True
+    """:func:`dynsys.explore.sweeps.sweep` locks this store's folder while it runs
+    (:class:`dynsys._io.FolderLock`): one sweep per store."""
 
     def __init__(self, path):
         self.path = os.fspath(path)
@@ -142,12 +148,14 @@ class ZarrStore:
                 if not same:
                     raise ParameterError("store", self.path, f"cannot resume: the stored sweep differs in {what}; "
                                                              "remove the folder to start again")
-            a.update({"status": "running", "message": ""})
+            a.update({"status": Status.RUNNING.value, "message": ""})
             self._chunk_size = chunk_size
             return done
-        if os.path.isdir(self.path) and os.listdir(self.path):
+        if os.path.isdir(self.path) and set(os.listdir(self.path)) - LOCK_FILES:
             raise ParameterError("store", self.path, "exists, is not empty and is not a Zarr store")
-        grp = zarr.open_group(self.path, mode="w-")
+        # "a", not "w-": the folder may already hold the sweep's lock (dynsys._io.LOCK_FILES),
+        # which "w-" takes for data; no group is there (checked above)
+        grp = zarr.open_group(self.path, mode="a")
         for k in CHUNK_ARRAYS:
             dims = SWEEP_DIMS[k]
             shape = (g.size, n_impacts) if len(dims) == 2 else (g.size,)
@@ -166,8 +174,8 @@ class ZarrStore:
                          dimension_names=("chunk",),
                          attributes={"long_name": "flights solved by the bracketing fallback", "units": "1"})
         attrs = {"format": SWEEP_FORMAT, "store_format": STORE_FORMAT, "meta": meta_json, "chunk_size": chunk_size,
-                 "status": "running", "message": ""}
-        for k in ("method", "n_impacts", "transient", "scene"):
+                 "status": Status.RUNNING.value, "message": ""}
+        for k in ("method", "kernel", "n_impacts", "transient", "scene"):
             if k in meta:
                 attrs[k] = meta[k]
         attrs.setdefault("n_impacts", n_impacts)
@@ -211,6 +219,6 @@ class ZarrStore:
     def close(self, *, status: str, message: str) -> str:
         """Record the sweep's final status and message; return the store's path."""
         grp = self._group("r+")
-        grp.attrs.update({"status": str(status), "message": str(message),
+        grp.attrs.update({"status": Status(status).value, "message": str(message),
                           "fallbacks": int(np.asarray(grp["chunk_fallbacks"][:]).sum())})
         return self.path

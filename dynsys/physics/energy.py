@@ -40,6 +40,7 @@ import numpy as np
 
 from dynsys._validate import ParameterError, check_choice, check_gamma, check_positive, check_positive_int
 from dynsys.model.hybrid import TWO_PI
+from dynsys.model.records import Status
 from dynsys.config.params import PAPER_GRAINS, Drive, Grains, paper_drive
 
 __all__ = [
@@ -529,6 +530,12 @@ class EnergyReport:
         λ → 0 asymptote of E₀ (:func:`dynsys.physics.thermal.asymptotic_temperature`), J
         (NaN for "time-average").
     cycle : CollisionCycle or None
+    status : Status
+        ``COMPLETED`` (P and E₀ are finite numbers); ``TIME_LIMIT`` (the budget
+        ``max_seconds`` ended the work: a time average over the collisions recorded
+        until then, or NaN if there were too few); ``RUN_FAILED`` (no periodic orbit
+        and the long run failed: NaN); ``FAILED`` (P or E₀ is not a finite number).
+        The message says why.
     """
 
     gamma: float
@@ -548,10 +555,25 @@ class EnergyReport:
     paper: object
     asymptotic_temperature_J: float
     cycle: CollisionCycle | None
+    status: Status = Status.COMPLETED
+
+    def __post_init__(self):
+        object.__setattr__(self, "status", Status(self.status))
+
+    @property
+    def ok(self) -> bool:
+        """True if P and E₀ were computed (:attr:`Status.COMPLETED`)."""
+        return self.status == Status.COMPLETED
 
     @property
     def periodic(self) -> bool:
         return self.method == "periodic-orbit"
+
+    def __repr__(self) -> str:
+        msg = f", message={self.message[:120] + ('…' if len(self.message) > 120 else '')!r}" if self.message else ""
+        return (f"EnergyReport(status={self.status!s}, gamma={self.gamma!r}, method={self.method!r}, "
+                f"signature={self.signature!r}, case={self.case!r}, power_W={self.power_W:.6g}, "
+                f"temperature_J={self.temperature_J:.6g}, energy_model={self.energy_model!r}{msg})")
 
     def collisions(self) -> list[dict]:
         """Per collision of one period (empty for a time average): phase (rad), ΔE (J), v₀ (m/s), …"""
@@ -576,6 +598,7 @@ class EnergyReport:
         """JSON-ready dictionary (keys carry their units)."""
         d = {
             "gamma": self.gamma,
+            "status": self.status.value,
             "method": self.method,
             "message": self.message,
             "case": self.case,
@@ -604,7 +627,8 @@ class EnergyReport:
                       "v0_m_s": "m/s", "interval_s": "s"},
         }
         if not self.periodic:
-            d["time_average"] = {"n_collisions": self.power.n_collisions, "duration_s": self.power.duration_s}
+            d["time_average"] = None if self.power is None else {
+                "n_collisions": self.power.n_collisions, "duration_s": self.power.duration_s}
         return d
 
 
@@ -620,6 +644,7 @@ def energy_report(
     frequency_hz: float | None = None,
     engine=None,
     impact_law=None,
+    max_seconds=None,
     **find_orbit_kw,
 ) -> EnergyReport:
     """P and E₀ at one Γ: find the attracting orbit, classify it, compute P and E₀ (per grain, SI).
@@ -644,13 +669,22 @@ def energy_report(
         Engine and impact law of the orbit search and of the fallback run
         (:func:`dynsys.orbits.returnmap.find_orbit`; default the kernel and the
         paper's inelastic impact).
+    max_seconds : float, Budget or None, default None
+        Wall-clock budget of the whole report (:mod:`dynsys._budget`; None: no
+        limit), shared by the orbit search (when it takes one) and the fallback
+        run; when it ends the work the report says so (``status`` TIME_LIMIT).
+        The fallback run's length is checked against it before anything starts.
     **find_orbit_kw
         Passed to :func:`dynsys.orbits.returnmap.find_orbit`.
 
     Returns
     -------
     EnergyReport
+        With a ``status`` (:class:`EnergyReport`): a failure is a status and a
+        message with NaN numbers, not an exception.
     """
+    from dynsys._budget import accepts_budget, as_budget
+    from dynsys._limits import check_run_length
     from dynsys.physics import thermal
     from dynsys.orbits.classification import classify
     from dynsys.orbits.returnmap import find_orbit
@@ -664,7 +698,15 @@ def energy_report(
     check_choice("energy_model", energy_model, ENERGY_MODELS)
     haff_gamma = thermal.HAFF_GAMMA if haff_gamma is None else check_positive("haff_gamma", haff_gamma)
     fallback_impacts = check_positive_int("fallback_impacts", fallback_impacts)
+    budget = as_budget(max_seconds)
+    fb_engine = getattr(engine, "name", engine) or "kernel"
+    check_run_length("fallback_impacts", fallback_impacts, engine=str(fb_engine),
+                     impacts=fallback_impacts + FALLBACK_TRANSIENT, records=fallback_impacts + FALLBACK_TRANSIENT,
+                     budget=budget, what="the time-average run used when no periodic orbit is found")
+    _check_energy_scale(drive, grains)
     if orbit is None:
+        if budget.limited and accepts_budget(find_orbit):
+            find_orbit_kw["max_seconds"] = budget
         orbit = find_orbit(gamma, engine=engine, impact_law=impact_law, **find_orbit_kw)
     elif getattr(orbit, "gamma", None) != gamma:
         raise ParameterError("orbit", orbit, f"orbit.gamma differs from gamma={gamma!r}")
@@ -679,22 +721,71 @@ def energy_report(
                                           plate_period_s=drive.period_s, grains=grains, haff_gamma=haff_gamma)
         asym = thermal.asymptotic_temperature(pw.delta_E_J, pw.period_s, grains=grains, haff_gamma=haff_gamma)
         msg = f"{orbit.message}; thermal cycle: {th.message}"
+        status, msg = _finite_status(Status.COMPLETED, msg, pw.power_W, th.temperature_J)
         return EnergyReport(method="periodic-orbit", message=msg, case=cls.case, signature=cls.signature,
                             period=int(orbit.period), power=pw, power_W=pw.power_W, temperature_J=th.temperature_J,
-                            thermal=th, paper=paper, asymptotic_temperature_J=asym, cycle=cyc, **common)
+                            thermal=th, paper=paper, asymptotic_temperature_J=asym, cycle=cyc, status=status,
+                            **common)
     from dynsys.engines.protocol import resolve_engine
 
+    failed = dict(method="time-average", case=cls.case, signature=cls.signature, period=None, power=None,
+                  power_W=math.nan, temperature_J=math.nan, thermal=None, paper=None,
+                  asymptotic_temperature_J=math.nan, cycle=None, **common)
+    if budget.expired():
+        return EnergyReport(status=Status.TIME_LIMIT, message=f"{orbit.message}; " + budget.message(
+            "no periodic orbit, and no time left for the time-average run"), **failed)
     kw = {} if impact_law is None else {"impact_law": impact_law}
     eng = resolve_engine(engine if engine is not None else orbit.engine)
+    if accepts_budget(eng.run):
+        kw["max_seconds"] = budget
     res = eng.run(gamma, n_impacts=fallback_impacts, transient=FALLBACK_TRANSIENT, **kw)
-    if not res.ok or len(res.impacts) < 2:
-        raise RuntimeError(f"Γ={gamma!r}: no periodic orbit ({orbit.message}) and the long run failed: {res.message}")
+    timed_out = res.status == Status.TIME_LIMIT and res.bound_reached == "seconds"
+    if len(res.impacts) < MIN_AVERAGE_IMPACTS or not (res.ok or timed_out):
+        status = Status.TIME_LIMIT if timed_out else Status.RUN_FAILED
+        return EnergyReport(status=status, message=f"{orbit.message}; no periodic orbit, and the time-average run "
+                            f"{'ran out of time' if timed_out else 'failed'} after {len(res.impacts)} recorded "
+                            f"impacts: {res.message}", **failed)
     rp = run_mean_power(res.impacts, gamma=gamma, drive=drive, grains=grains, energy_model=energy_model)
     # impact i warms the sphere, which then cools for the interval to impact i+1
     hist = thermal.thermal_history(rp.delta_E_J[:-1], rp.interval_s, grains=grains, haff_gamma=haff_gamma,
                                    transient=10)
     msg = (f"{orbit.message}; P and E₀ are time averages over {rp.n_collisions} collisions "
            f"({rp.duration_s:.4g} s) after {FALLBACK_TRANSIENT} transient impacts")
+    status = Status.COMPLETED
+    if timed_out:
+        status = Status.TIME_LIMIT
+        msg += f" (of {fallback_impacts} asked for: {res.message})"
+    status, msg = _finite_status(status, msg, rp.power_W, hist.temperature_J)
     return EnergyReport(method="time-average", message=msg, case=cls.case, signature=cls.signature, period=None,
                         power=rp, power_W=rp.power_W, temperature_J=hist.temperature_J, thermal=hist, paper=None,
-                        asymptotic_temperature_J=math.nan, cycle=None, **common)
+                        asymptotic_temperature_J=math.nan, cycle=None, status=status, **common)
+
+
+MIN_AVERAGE_IMPACTS: int = 12
+"""Fewest recorded impacts a time average is taken over (the thermal history drops
+its first 10); a run stopped by the budget with fewer gives NaN and TIME_LIMIT."""
+
+
+def _finite_status(status: Status, message: str, power_W: float, temperature_J: float):
+    """``FAILED`` with the reason when P or E₀ is not a finite number, else ``status``."""
+    if math.isfinite(power_W) and math.isfinite(temperature_J):
+        return status, message
+    bad = " and ".join(n for n, x in (("P", power_W), ("E0", temperature_J)) if not math.isfinite(x))
+    return Status.FAILED, f"{message}; {bad} is not a finite number"
+
+
+def _check_energy_scale(drive: Drive, grains: Grains) -> None:
+    """Refuse a grain mass whose collision energies m (Γ g/ω)² would overflow or vanish.
+
+    The largest energy per collision is of order (m/2)(2Γ g/ω)² (relative speeds up to
+    ~2Γ g/ω); it must be a normal double, and so must its square root's products with
+    the thermal cycle's rates: the bound is :data:`dynsys.config.params.SCALE_RANGE`.
+    """
+    from dynsys.config.params import SCALE_RANGE
+
+    lo, hi = SCALE_RANGE
+    e = 0.5 * grains.m * (2.0 * drive.gamma * drive.velocity_scale_m_s) ** 2
+    if not (lo <= e <= hi):
+        raise ParameterError("m", grains.m,
+                             f"the collision energy scale (m/2)(2Γ g/ω)² = {e:.3g} J must lie in [{lo:.2g}, "
+                             f"{hi:.2g}] (dynsys.config.params.SCALE_RANGE) so that P and E₀ stay finite")

@@ -5,7 +5,7 @@ Each measurement runs in a fresh subprocess and takes the peak resident set
 (after the imports and a 10-impact warm-up run); the bytes per impact are the
 slope of that between a run of N/10 and one of N impacts, so fixed costs
 (matplotlib's first figure, compiled kernels) cancel.  That difference is what the entry points' memory estimates predict
-(``dynsys.commands.simulate.RECORD_BYTES_PER_IMPACT``,
+(``dynsys._limits.RECORD_BYTES_PER_IMPACT``,
 ``dynsys.explore.scenes.Plan.memory_estimate``), so the table prints the ratio
 measured / estimated: above 1 the estimate is optimistic.
 
@@ -87,7 +87,7 @@ def main(argv=None) -> int:
     ap.add_argument("--json", default="", help="also write the results to this file")
     a = ap.parse_args(argv)
     from dynsys._limits import format_bytes
-    from dynsys.commands.simulate import RECORD_BYTES_PER_IMPACT
+    from dynsys._limits import RECORD_BYTES_PER_IMPACT
 
     load = os.getloadavg()
     rows = []
