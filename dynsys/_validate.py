@@ -21,6 +21,7 @@ __all__ = [
     "check_nonnegative_int",
     "check_nonnegative",
     "check_choice",
+    "MAX_COUNT",
 ]
 
 
@@ -45,7 +46,16 @@ class ParameterError(ValueError):
 def _as_real(name: str, value: object) -> float:
     if isinstance(value, bool) or not isinstance(value, numbers.Real):
         raise ParameterError(name, value, "must be a real number")
-    return float(value)
+    try:
+        return float(value)
+    except OverflowError:  # an int beyond the largest double (10**400)
+        raise ParameterError(name, _short(value), "too large for a double (> 1.8e308)") from None
+
+
+def _short(value) -> object:
+    """A huge int as a short text for messages (its repr may have hundreds of digits)."""
+    text = repr(value)
+    return value if len(text) <= 40 else f"{text[:12]}...({len(text)} digits)"
 
 
 def check_finite(name: str, value: object) -> float:
@@ -99,21 +109,31 @@ def check_restitution(name: str, value: object) -> float:
     return x
 
 
+MAX_COUNT: int = 2**63 - 1
+"""Largest count (impacts, periods, Γ values, ...) any argument may hold: the largest
+int64, the type dynsys counts in.  Larger values are refused here, before any limit
+(memory, time) is computed from them."""
+
+
 def check_positive_int(name: str, value: object) -> int:
-    """A strictly positive integer (bools are rejected)."""
+    """A strictly positive integer, at most :data:`MAX_COUNT` (bools are rejected)."""
     if isinstance(value, bool) or not isinstance(value, numbers.Integral):
         raise ParameterError(name, value, "must be a positive integer")
     if value <= 0:
         raise ParameterError(name, value, "must be a positive integer (>= 1)")
+    if value > MAX_COUNT:
+        raise ParameterError(name, _short(value), f"too large: at most {MAX_COUNT} (2**63 - 1)")
     return int(value)
 
 
 def check_nonnegative_int(name: str, value: object) -> int:
-    """An integer >= 0 (bools are rejected)."""
+    """An integer >= 0, at most :data:`MAX_COUNT` (bools are rejected)."""
     if isinstance(value, bool) or not isinstance(value, numbers.Integral):
         raise ParameterError(name, value, "must be a non-negative integer")
     if value < 0:
         raise ParameterError(name, value, "must be a non-negative integer (>= 0)")
+    if value > MAX_COUNT:
+        raise ParameterError(name, _short(value), f"too large: at most {MAX_COUNT} (2**63 - 1)")
     return int(value)
 
 

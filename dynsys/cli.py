@@ -38,6 +38,10 @@ def emit_json(obj) -> None:
     sys.stdout.write("\n")
 
 
+_SUBPARSERS: dict = {}
+"""Command name -> its parser (errors about its arguments are reported in its name)."""
+
+
 class _Parser(argparse.ArgumentParser):
     """argparse with one-line errors: ``dynsys CMD: error: argument --x: ... (dynsys CMD --help)``,
     exit status 2 (the usage block is left to ``--help``)."""
@@ -64,6 +68,7 @@ def _build_parser() -> argparse.ArgumentParser:
                 continue
             raise
         sp = sub.add_parser(mod.NAME, help=mod.HELP, description=mod.HELP)
+        _SUBPARSERS[mod.NAME] = sp
         mod.add_arguments(sp)
         add_budget_argument(sp)
         sp.set_defaults(_run=mod.run, _flags=getattr(mod, "FLAGS", {}), _workers=getattr(mod, "HAS_WORKERS", False))
@@ -82,7 +87,10 @@ def main(argv=None) -> int:
     # itself never selects a backend (dynsys.explore.plot uses no pyplot)
     os.environ.setdefault("MPLBACKEND", "Agg")
     parser = _build_parser()
-    args = parser.parse_args(argv)
+    args, extra = parser.parse_known_args(argv)
+    if extra:  # said by the command's own parser: "dynsys simulate: error: unrecognized arguments: ..."
+        sub = _SUBPARSERS.get(getattr(args, "command", None), parser)
+        sub.error(f"unrecognized arguments: {' '.join(extra)}")
     if not getattr(args, "_run", None):
         parser.print_help()
         return 2

@@ -1,292 +1,746 @@
-"""Fuzz study: random Γ in (1, 50], every run time-bounded; crashes, hangs, unclassified orbits.
+"""Input fuzz harness: every command and option, and the main API calls, with random inputs (issue 21).
 
-For each Γ (seeded, uniform on (1, 50]) a worker process runs the public
-pipeline ``dynsys.orbits.returnmap.find_orbit(Γ)`` + ``dynsys.orbits.classification.classify`` with
-the defaults (heyoka engine, transient 3000 impacts, periods up to 32 cycles),
-and records the orbit's status, signature and Case.  Outcomes:
+Each case is one child process: a ``dynsys`` command line (``python -m dynsys ...``
+in a fresh folder, scene files generated at random) or one public API call
+(``python -c`` evaluating an expression such as ``dynsys.simulate(4.0,
+n_impacts=10, max_seconds=5)``).  Values are drawn from what a user might type:
+mostly valid-looking (log-uniform over realistic ranges), and huge (1e308,
+2**63), tiny (5e-324), NaN, inf, negative, zero, non-numeric and wrongly typed
+ones, unknown keys and broken TOML.
 
-* **crash**: the pipeline raised (the traceback is kept) or the worker died;
-* **hang**: no answer within :data:`TASK_TIMEOUT` seconds of wall time; the
-  worker is killed (by its pid: it is our own child) and replaced;
-* **run failed**: the engine run under find_orbit did not complete (status
-  "run-failed": a bound was reached or the integrator failed) -- reported, not
-  a crash;
-* **unclassified**: no periodic orbit (status "not-converged": chaotic or period
-  > 32), classified "other" with signature "not-converged";
-* **other**: a periodic orbit that is none of Cases I-IV (its signature is in
-  the histogram).
+A case **fails** when (the acceptance of issue 21):
 
-Run: ``python studies/fuzz.py [--n 10000] [--workers 2] [--seed 20260212] [--json out.json]``
-(~10 min on 2 cores).  Writes ``docs/fuzz.md`` (and the per-Γ results to ``--json``).
+* ``traceback``: a Python traceback on stderr, or an exit status outside the
+  documented table (docs/status.md: 0, 1, 2, 3, 130, 143); for an API call any
+  exception other than :class:`dynsys.ParameterError`;
+* ``slow``: it ran longer than :data:`LIMIT_S` (10 s) of wall time;
+* ``memory``: its peak resident memory (``ru_maxrss`` of the child, from
+  ``os.wait4``) exceeded :data:`LIMIT_BYTES` (1 GB);
+* ``half-written``: it left a temporary (``.dynsys-tmp-*``), a lock file, or an
+  output that does not parse (JSON, PNG without its end chunk, unreadable npz);
+* ``orphan``: a process of its process group outlived it;
+* ``not-one-line``: a refusal (exit 2) whose stderr is not exactly one line
+  ``dynsys CMD: error: ...``, or an API refusal whose message does not name the
+  argument;
+* ``bad-status``: a result whose ``status`` is not a :class:`dynsys.Status` value.
+
+The children run with the documented limits set to the harness's bounds:
+``DYNSYS_MAX_SECONDS`` (the commands' default ``--max-seconds``,
+:data:`CHILD_SECONDS`) and ``DYNSYS_MAX_MEMORY`` (:data:`CHILD_MEMORY`: the
+1 GB bound less the interpreter's and libraries' own ~250 MB); API calls that
+take ``max_seconds`` get one (as a careful script would); some cases give
+``--max-seconds`` / ``max_seconds`` themselves, valid or not.  ``RLIMIT_AS``
+(:data:`CHILD_ADDRESS_SPACE`) stops a runaway child before it can hurt the machine.
+
+Run::
+
+    python studies/fuzz.py --cli 2000 --api 2000 --seed 21 --workers 2 --write-docs
+
+(writes ``docs/fuzz.md``; ``--json FILE`` keeps every case).  ``tests/test_fuzz.py``
+runs a small sample in the default suite and a larger one marked ``slow``.
+Every failure is printed with its reproducer (the command line or expression).
 """
 
 from __future__ import annotations
 
 import argparse
 import collections
+import concurrent.futures as cf
 import json
-import multiprocessing as mp
-import multiprocessing.connection
+import math
 import os
 import platform
+import resource
+import shlex
+import shutil
+import signal
+import subprocess
 import sys
+import tempfile
 import time
-import traceback
 
 import numpy as np
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
-DEFAULT_N = 10_000
-DEFAULT_SEED = 20260212
-DEFAULT_WORKERS = 2
-GAMMA_MAX = 50.0
-TASK_TIMEOUT = 60.0
-"""Wall-clock bound per Γ (s); a typical task takes 0.05-0.5 s."""
-PROGRESS_EVERY = 250
+LIMIT_S = 10.0
+"""A case may take at most this wall time, s (issue 21)."""
+LIMIT_BYTES = 1.0e9
+"""A case may use at most this peak resident memory, bytes (issue 21)."""
+CHILD_SECONDS = 6.0
+"""``DYNSYS_MAX_SECONDS`` of the children: the budget of a command without ``--max-seconds``
+(start-up, the stop of a pool and the report leave ~3 s of the 10 s)."""
+CHILD_MEMORY = 7.5e8
+"""``DYNSYS_MAX_MEMORY`` of the children: 1 GB less ~250 MB of interpreter, numpy, heyoka, numba."""
+CHILD_ADDRESS_SPACE = 6 * 2**30
+"""``RLIMIT_AS`` of a child, bytes (a safety net; heyoka's JIT reserves address space)."""
+HARD_TIMEOUT_S = 60.0
+"""A child still running after this is killed (its case fails as ``slow``)."""
+EXIT_CODES = {0, 1, 2, 3, 130, 143}
+"""The documented exit statuses (docs/status.md)."""
+DEFAULT_SEED = 21
+
+# -----------------------------------------------------------------------------
+# values
+# -----------------------------------------------------------------------------
+
+BAD_NUMBERS = ["nan", "NaN", "inf", "-inf", "-1", "0", "-0", "1e308", "1.8e308", "1e-308", "5e-324", "-1e308",
+               "abc", "", "1e", "0x10", "1,5", "١", " ", "1e999", "--", "None"]
+BAD_INTS = BAD_NUMBERS + ["2.5", "1e30", "-3", "9223372036854775808", "1e18", "1e9"]
 
 
-def sample_gammas(n: int, seed: int) -> np.ndarray:
-    """n values uniform on (1, GAMMA_MAX]: 50 - 49·U with U uniform on [0, 1)."""
-    rng = np.random.default_rng(seed)
-    return GAMMA_MAX - (GAMMA_MAX - 1.0) * rng.random(n)
+def log_uniform(rng, lo, hi):
+    return float(math.exp(rng.uniform(math.log(lo), math.log(hi))))
 
 
-def _task(gamma: float) -> dict:
-    from dynsys.orbits.classification import classify
-    from dynsys.orbits.returnmap import find_orbit
+class Opt:
+    """One option of a command: its flag and how to draw a valid value (None: a switch)."""
 
-    t0 = time.perf_counter()
-    orb = find_orbit(gamma)
-    cls = classify(orb)
-    return {
-        "gamma": gamma,
-        "status": orb.status,
-        "signature": cls.signature,
-        "case": cls.case,
-        "message": orb.message[:300] if orb.status in ("run-failed", "newton-failed") else "",
-        "seconds": time.perf_counter() - t0,
-    }
+    def __init__(self, flag, valid=None, bad=BAD_NUMBERS, p=0.5):
+        self.flag, self.valid, self.bad, self.p = flag, valid, bad, p
 
-
-def _worker(conn):
-    # each worker compiles its heyoka integrator once, on its first task
-    while True:
-        msg = conn.recv()
-        if msg is None:
-            return
-        idx, gamma = msg
-        try:
-            out = _task(gamma)
-            out["outcome"] = "ok"
-        except Exception:  # noqa: BLE001 - a crash is what we are counting
-            out = {"gamma": gamma, "outcome": "crash", "traceback": traceback.format_exc()[-2000:]}
-        conn.send((idx, out))
+    def draw(self, rng) -> list[str]:
+        if self.valid is None:
+            return [self.flag]
+        if rng.random() < 0.2:
+            v = self.bad[int(rng.integers(len(self.bad)))]
+        else:
+            v = self.valid(rng)
+        return [self.flag, str(v)]
 
 
-class _Slot:
-    def __init__(self, ctx):
-        self.ctx = ctx
-        self.start()
-
-    def start(self):
-        parent, child = self.ctx.Pipe()
-        self.conn = parent
-        self.proc = self.ctx.Process(target=_worker, args=(child,), daemon=True)
-        self.proc.start()
-        child.close()
-        self.task = None
-        self.t0 = 0.0
-
-    def kill(self):
-        # our own child process, ended by its pid
-        self.proc.kill()
-        self.proc.join(5)
-        self.conn.close()
+def _gamma(rng):
+    r = rng.random()
+    if r < 0.85:
+        return f"{log_uniform(rng, 1.001, 60.0):.6g}"
+    if r < 0.95:
+        return f"{log_uniform(rng, 60.0, 1e7):.6g}"
+    return f"{log_uniform(rng, 1e7, 1e300):.3g}"
 
 
-def run(gammas, workers: int, timeout: float, progress=True) -> list[dict]:
-    """Run every Γ in a pool of ``workers`` processes with a per-task wall-clock bound."""
-    ctx = mp.get_context("spawn")
-    slots = [_Slot(ctx) for _ in range(workers)]
-    todo = collections.deque(enumerate(float(g) for g in gammas))
-    results: list[dict | None] = [None] * len(gammas)
-    done = 0
-    t_start = time.perf_counter()
-    counts = collections.Counter()
-    while done < len(gammas):
-        for s in slots:
-            if s.task is None and todo:
-                s.task = todo.popleft()
-                s.t0 = time.perf_counter()
-                s.conn.send(s.task)
-        busy = [s for s in slots if s.task is not None]
-        ready = mp.connection.wait([s.conn for s in busy] + [s.proc.sentinel for s in busy], timeout=0.5)
-        now = time.perf_counter()
-        for s in busy:
-            idx, gamma = s.task
-            out = None
-            if s.conn in ready:
-                try:
-                    ridx, out = s.conn.recv()
-                    assert ridx == idx
-                except (EOFError, OSError):
-                    out = None
-            if out is None and (s.proc.sentinel in ready or not s.proc.is_alive()):
-                out = {"gamma": gamma, "outcome": "crash", "traceback": f"worker died, exit code {s.proc.exitcode}"}
-                s.kill()
-                s.start()
-            elif out is None and now - s.t0 > timeout:
-                out = {"gamma": gamma, "outcome": "hang", "seconds": now - s.t0}
-                s.kill()
-                s.start()
-            if out is not None:
-                results[idx] = out
-                s.task = None
-                done += 1
-                counts[out["outcome"] if out["outcome"] != "ok" else out["status"]] += 1
-                if progress and (done % PROGRESS_EVERY == 0 or done == len(gammas)):
-                    el = now - t_start
-                    print(f"  {done:6d}/{len(gammas)}  {el:7.1f} s  ({el / done * 1000:.0f} ms/Γ)  "
-                          + ", ".join(f"{k} {v}" for k, v in sorted(counts.items())), flush=True)
-    for s in slots:
-        try:
-            s.conn.send(None)
-        except OSError:
-            pass
-        s.proc.join(5)
-        if s.proc.is_alive():
-            s.kill()
-    return results  # type: ignore[return-value]
+def _int(lo, hi):
+    return lambda rng: str(int(log_uniform(rng, lo, hi)))
 
 
-def _git_head() -> str:
-    import subprocess
+def _float(lo, hi, fmt=".6g"):
+    return lambda rng: format(log_uniform(rng, lo, hi), fmt)
 
+
+def _choice(*vals):
+    return lambda rng: vals[int(rng.integers(len(vals)))]
+
+
+def _drag(rng):
+    return _choice("linear:0.5", "quadratic:0.3", "linear:0.01", "quadratic:2", "foo:1", "linear:", "linear:-1",
+                   "linear:nan", "quadratic:1e300", ":", "linear")(rng)
+
+
+DRIVE = [Opt("--frequency", _float(0.5, 2000.0), p=0.2), Opt("--g", _float(1.0, 30.0), p=0.1)]
+EFFECTS = [Opt("--restitution", _choice("0", "0.1", "0.3", "0.5", "0.8", "0.95", "0.99"), p=0.15),
+           Opt("--drag", _drag, bad=["", "x"], p=0.1)]
+
+COMMANDS: dict[str, list[Opt]] = {
+    "simulate": [Opt("--gamma", _gamma, p=0.97), Opt("--impacts", _int(1, 2e5), BAD_INTS),
+                 Opt("--transient", _int(1, 2e5), BAD_INTS, p=0.3), *DRIVE,
+                 Opt("--engine", _choice("heyoka", "kernel", "closed-form"), ["lanes", "", "HEYOKA"], p=0.3),
+                 Opt("--tol", _float(1e-16, 1e-6), p=0.1), *EFFECTS, Opt("--json", p=0.4)],
+    "orbit": [Opt("--gamma", _gamma, p=0.97), Opt("--max-period", _int(1, 2e4), BAD_INTS, p=0.3),
+              Opt("--transient", _int(1, 2e4), BAD_INTS, p=0.3), Opt("--start-phase", _float(1e-3, 10.0), p=0.2),
+              Opt("--tol", _float(1e-15, 1e-2), p=0.3), Opt("--engine", _choice("kernel", "heyoka"), ["x"], p=0.15),
+              *DRIVE, *EFFECTS, Opt("--json", p=0.4)],
+    "cascade": [Opt("--band", _choice("1", "1", "2", "3"), BAD_INTS + ["4", "99"], p=0.9),
+                Opt("--grid-step", _float(2e-3, 0.2), p=0.2), Opt("--restitution", _choice("0", "0.5", "0.3", "0.8"), p=0.1),
+                Opt("--engine", _choice("kernel", "kernel", "heyoka"), ["x"], p=0.1), Opt("--frequency", _float(1, 100), p=0.05),
+                Opt("--drag", _drag, bad=["x"], p=0.05), Opt("--json", p=0.4)],
+    "energy": [Opt("--gamma", _gamma, p=0.97),
+               Opt("--energy-model", _choice("dissipated", "paper-eq6"), ["x", "", "Dissipated"], p=0.2),
+               Opt("--haff-gamma", _float(1e-3, 1e3), p=0.15), *DRIVE, Opt("--e", _float(0.01, 0.99), p=0.2),
+               Opt("--lam", _float(1e-9, 1e-2), p=0.2), Opt("--m", _float(1e-12, 1e-3), p=0.2), Opt("--json", p=0.4)],
+    "scene": [Opt("--workers", _choice("0", "1", "2"), BAD_INTS, p=0.3), Opt("--no-progress", p=0.5),
+              Opt("--plan", p=0.15), Opt("--json", p=0.4), Opt("--resume", p=0.1)],
+    "paper": [Opt("--show-scene", p=0.1), Opt("--plan", p=0.3), Opt("--json", p=0.3),
+              Opt("--workers", _choice("0", "1", "2"), BAD_INTS, p=0.2), Opt("--no-progress", p=0.5),
+              Opt("--resume", p=0.1)],
+}
+"""Every option of every command (``dynsys CMD --help``), with how to draw its values."""
+
+COMMAND_WEIGHTS = {"simulate": 4, "orbit": 3, "cascade": 1, "energy": 3, "scene": 6, "paper": 1}
+
+# -- scenes -----------------------------------------------------------------------
+
+_TOML_BAD = ["nan", "inf", "-inf", "-1", "0", "1e308", "9223372036854775807", '"abc"', "true", "[1, 2]", "{}",
+             "1.5", "-0.0"]
+
+
+def _toml_list_gammas(rng):
+    n = int(rng.integers(1, 4))
+    return "[" + ", ".join(_gamma(rng) if rng.random() < 0.9 else _TOML_BAD[int(rng.integers(len(_TOML_BAD)))]
+                           for _ in range(n)) + "]"
+
+
+def _tv(valid, rng, p_bad=0.12):
+    return _TOML_BAD[int(rng.integers(len(_TOML_BAD)))] if rng.random() < p_bad else valid(rng)
+
+
+def _ti(lo, hi):
+    return lambda rng: str(int(log_uniform(rng, lo, hi)))
+
+
+def _tf(lo, hi):
+    return lambda rng: format(log_uniform(rng, lo, hi), ".6g")
+
+
+def _ts(*vals):
+    return lambda rng: json.dumps(vals[int(rng.integers(len(vals)))])
+
+
+def _raw(*vals):
+    return lambda rng: vals[int(rng.integers(len(vals)))]
+
+
+SCENE_OUTPUTS = {
+    "bifurcation": {"quantity": _ts("rebound_velocity", "impact_phase", "impact_velocity", "relative_velocity", "x"),
+                    "units": _ts("cm/s", "m/s", "g/omega", "km"), "points": _ti(1, 1e4), "resolution": _ti(1, 3e4),
+                    "file": _ts("fig1.png", "fig1.svg", "fig1.pdf", "fig1.txt", "../x.png", ".hidden.png",
+                                "report.html")},
+    "trajectories": {"cases": _raw('["I"]', '["I", "II"]', '["V"]', '[]'),
+                     "cycles": _ti(1, 1e9), "samples_per_cycle": _ti(8, 1e5), "scan_resolution": _ti(1, 2000),
+                     "gammas": _toml_list_gammas, "file": _ts("fig2.png", "fig2.jpg")},
+    "classification": {"resolution": _ti(1, 3000), "file": _ts("cases.md", "cases.txt")},
+    "energy": {"resolution": _ti(1, 3000), "energy_model": _ts("", "dissipated", "paper-eq6", "x"),
+               "file": _ts("fig3.png")},
+    "stability": {"resolution": _ti(1, 3000), "file": _ts("stab.png")},
+    "return_map": {"gammas": _toml_list_gammas, "impacts": _ti(2, 1e7), "transient": _ti(1, 1e9),
+                   "file": _ts("rm.png")},
+    "impacts": {"gammas": _toml_list_gammas, "impacts": _ti(1, 1e13), "transient": _ti(1, 1e12),
+                "file": _ts("impacts.json", "impacts.csv")},
+    "cascade": {"bands": _raw("[1]", "[1, 2]", "[3]", "[0]", "[99]"),
+                "file": _ts("cascade.md")},
+    "family_graph": {"bands": _raw("[1]", "[1, 2]", "[0]"), "file": _ts("fam.png")},
+    "restitution_gamma": {"resolution": _ti(1, 2000), "transient": _ti(1, 1e6), "keep": _ti(1, 1e5),
+                          "file": _ts("rg.png")},
+    "restitution_r": {"gamma": _tf(1.01, 5.0), "r_min": _tf(0.01, 0.5), "r_max": _tf(0.5, 0.99),
+                      "resolution": _ti(2, 2000), "transient": _ti(1, 1e6), "keep": _ti(1, 1e5),
+                      "file": _ts("rr.png")},
+    "restitution_collapse": {"restitutions": _raw("[0.5]", "[0.5, 0.1]", "[0]", "[1.5]"),
+                             "file": _ts("rc.png")},
+}
+
+
+def random_scene(rng) -> str:
+    """A scene file as a user might write it: mostly valid, with mistakes."""
+    r = rng.random()
+    if r < 0.04:
+        return "[gamma\nvalue = 4"  # broken TOML
+    if r < 0.06:
+        return "\xff\xfe not utf-8"
+    lines = []
+    if rng.random() < 0.3:
+        lines.append('title = "fuzz"')
+    if rng.random() < 0.3:
+        lines.append("[system]")
+        for k, gen in (("frequency_hz", _tf(0.5, 2000)), ("g", _tf(1, 30)), ("e", _tf(0.01, 0.99)),
+                       ("lambda_m", _tf(1e-9, 1e-2)), ("m_kg", _tf(1e-12, 1e-3)),
+                       ("energy_model", _ts("dissipated", "paper-eq6", "x")), ("haff_gamma", _tf(0.01, 100))):
+            if rng.random() < 0.3:
+                lines.append(f"{k} = {_tv(gen, rng)}")
+        if rng.random() < 0.05:
+            lines.append("colour = 3")
+    lines.append("[gamma]")
+    if rng.random() < 0.4:
+        lines.append(f"value = {_tv(lambda g: _gamma(g), rng)}")
+    else:
+        lo = log_uniform(rng, 1.01, 20.0)
+        hi = lo * log_uniform(rng, 1.0, 3.0)
+        lines.append(f"min = {_tv(lambda g: format(lo, '.6g'), rng)}")
+        lines.append(f"max = {_tv(lambda g: format(hi, '.6g'), rng)}")
+        if rng.random() < 0.8:
+            lines.append(f"resolution = {_tv(_ti(1, 5e4), rng)}")
+    if rng.random() < 0.5:
+        lines.append("[run]")
+        for k, gen in (("impacts", _ti(1, 5e4)), ("transient", _ti(1, 1e6)), ("method", _ts("lanes", "engine", "x")),
+                       ("chunk_size", _ti(1, 1e4)), ("workers", _ti(1, 3))):
+            if rng.random() < 0.4:
+                lines.append(f"{k} = {_tv(gen, rng)}")
+    if rng.random() < 0.15:
+        lines.append("[effects]")
+        lines.append(f"restitution = {_tv(_tf(0.05, 0.95), rng)}")
+    kinds = list(SCENE_OUTPUTS)
+    n = int(rng.integers(0 if rng.random() < 0.03 else 1, 4))
+    for kind in rng.choice(kinds, size=n, replace=False):
+        lines.append(f"[outputs.{kind}]")
+        for k, gen in SCENE_OUTPUTS[kind].items():
+            if rng.random() < 0.35:
+                lines.append(f"{k} = {_tv(gen, rng)}")
+        if rng.random() < 0.03:
+            lines.append("bogus = 1")
+    return "\n".join(lines) + "\n"
+
+
+def cli_case(rng) -> dict:
+    """One command line: ``{"argv": [...], "files": {name: text}}``."""
+    r = rng.random()
+    if r < 0.02:
+        return {"argv": _choice(["--version"], [], ["nonsense"], ["simulate"], ["--help"])(rng), "files": {}}
+    names = list(COMMAND_WEIGHTS)
+    w = np.array([COMMAND_WEIGHTS[n] for n in names], dtype=float)
+    cmd = names[int(rng.choice(len(names), p=w / w.sum()))]
+    argv = [cmd]
+    files = {}
+    if cmd == "scene":
+        files["scene.toml"] = random_scene(rng)
+        argv.append("scene.toml" if rng.random() < 0.97 else "missing.toml")
+    if cmd in ("scene", "paper") and rng.random() < 0.9:
+        argv += ["--out", "out"]
+    for opt in COMMANDS[cmd]:
+        if rng.random() < opt.p:
+            argv += opt.draw(rng)
+    if rng.random() < 0.25:
+        argv += ["--max-seconds", _choice(f"{log_uniform(rng, 0.3, CHILD_SECONDS):.3g}", "inf", "0", "-1", "nan",
+                                          "abc", "1e-300", "1e308", f"{log_uniform(rng, 0.3, CHILD_SECONDS):.3g}")(rng)]
+        if argv[-1] in ("inf", "1e308"):  # no limit: fall back to the harness's bound
+            argv[-1] = f"{CHILD_SECONDS:g}"
+    if rng.random() < 0.02:
+        argv.append("--bogus-flag")
+    return {"argv": argv, "files": files}
+
+
+# -- API calls ----------------------------------------------------------------------
+
+def _py_num(rng, valid, bad_p=0.2):
+    if rng.random() < bad_p:
+        return _choice("float('nan')", "float('inf')", "-1", "0", "1e308", "5e-324", "'4'", "None", "True", "[4.0]",
+                       "-1e308", "10**400", "2**63")(rng)
+    return valid(rng)
+
+
+def _py_int(rng, lo, hi, bad_p=0.2):
+    if rng.random() < bad_p:
+        return _choice("0", "-1", "2.5", "'10'", "None", "True", "10**18", "2**63", "float('nan')", "1e6")(rng)
+    return str(int(log_uniform(rng, lo, hi)))
+
+
+def api_case(rng) -> dict:
+    """One API call, as the expression the child evaluates (``dynsys`` and ``np`` in scope)."""
+    ms = f"{log_uniform(rng, 0.3, CHILD_SECONDS):.3g}"
+    budget = f", max_seconds={ms}" if rng.random() < 0.93 else _choice(
+        ", max_seconds=0", ", max_seconds=-1", ", max_seconds=float('nan')", ", max_seconds='5'",
+        f", max_seconds=dynsys._budget.Budget({ms})")(rng)
+    g = lambda: _py_num(rng, _gamma)  # noqa: E731
+    kind = _choice("simulate", "simulate", "simulate", "sweep", "sweep", "energy_report", "energy_report",
+                   "find_orbit", "find_orbit", "classify", "cascade", "run_scene", "run_scene", "config", "load",
+                   "closed_form", "gamma_grid", "get_engine")(rng)
+    if kind == "simulate":
+        kw = [f"n_impacts={_py_int(rng, 1, 3e5)}"]
+        if rng.random() < 0.3:
+            kw.append(f"transient={_py_int(rng, 1, 3e5)}")
+        if rng.random() < 0.3:
+            kw.append(f"engine={_choice(repr('heyoka'), repr('kernel'), repr('lanes'), '3')(rng)}")
+        if rng.random() < 0.15:
+            kw.append(f"dense={_py_int(rng, 1, 1e4)}")
+        if rng.random() < 0.15:
+            kw.append(f"max_cycles={_py_num(rng, _float(1, 1e8))}")
+        if rng.random() < 0.2:
+            kw.append(f"start=dynsys.Start(phase={_py_num(rng, _float(1e-3, 10))}, height={_py_num(rng, _float(1e-6, 5))}, "
+                      f"velocity={_py_num(rng, _float(1e-3, 5))})")
+        if rng.random() < 0.15:
+            kw.append(f"effects=dynsys.Effects(restitution={_py_num(rng, _float(0.05, 0.95))})")
+        expr = f"dynsys.simulate({g()}, {', '.join(kw)}{budget})"
+    elif kind == "sweep":
+        n = _py_int(rng, 1, 5e4, 0.05)
+        lo = log_uniform(rng, 1.01, 10)
+        gam = _choice(f"dynsys.gamma_grid({lo:.4g}, {lo * 1.5:.4g}, {n})", f"[{g()}, {g()}]", "[]",
+                      f"np.linspace({lo:.4g}, {lo * 2:.4g}, {int(log_uniform(rng, 1, 5e4))})")(rng)
+        kw = [f"n_impacts={_py_int(rng, 1, 3e4)}", f"transient={_py_int(rng, 1, 3e5)}"]
+        if rng.random() < 0.3:
+            kw.append(f"method={_choice(repr('lanes'), repr('engine'), repr('x'))(rng)}")
+        if rng.random() < 0.3:
+            kw.append(f"chunk_size={_py_int(rng, 1, 1e4)}")
+        kw.append(f"workers={_choice('1', '1', '2', '0', '-1')(rng)}")
+        if rng.random() < 0.3:
+            kw.append("store='store'" + (", resume=True" if rng.random() < 0.3 else ""))
+        expr = f"dynsys.sweep({gam}, {', '.join(kw)}{budget})"
+    elif kind == "energy_report":
+        kw = []
+        if rng.random() < 0.3:
+            kw.append(f"frequency_hz={_py_num(rng, _float(0.5, 2000))}")
+        if rng.random() < 0.2:
+            kw.append(f"energy_model={_choice(repr('dissipated'), repr('paper-eq6'), repr('x'))(rng)}")
+        if rng.random() < 0.2:
+            kw.append(f"haff_gamma={_py_num(rng, _float(1e-3, 1e3))}")
+        if rng.random() < 0.2:
+            kw.append(f"fallback_impacts={_py_int(rng, 1, 1e6)}")
+        if rng.random() < 0.2:
+            kw.append(f"grains=dynsys.Grains(e={_py_num(rng, _float(0.01, 0.99))}, lam={_py_num(rng, _float(1e-9, 1e-2))}, "
+                      f"m={_py_num(rng, _float(1e-12, 1e-3))})")
+        expr = f"dynsys.energy_report({g()}{''.join(', ' + k for k in kw)}{budget})"
+    elif kind in ("find_orbit", "classify"):
+        kw = []
+        if rng.random() < 0.3:
+            kw.append(f"max_period={_py_int(rng, 1, 2e4)}")
+        if rng.random() < 0.3:
+            kw.append(f"transient={_py_int(rng, 1, 2e4)}")
+        if rng.random() < 0.3:
+            kw.append(f"tol={_py_num(rng, _float(1e-15, 1e-2))}")
+        if rng.random() < 0.15:
+            kw.append(f"start={_py_num(rng, _float(1e-3, 10))}")
+        if rng.random() < 0.1:
+            kw.append(f"engine={_choice(repr('heyoka'), repr('kernel'))(rng)}")
+        call = f"dynsys.find_orbit({g()}{''.join(', ' + k for k in kw)})"
+        expr = call if kind == "find_orbit" else f"dynsys.classify({call})"
+    elif kind == "cascade":
+        expr = f"dynsys.cascade({_py_int(rng, 1, 3, 0.3)}" + (
+            f", grid_step={_py_num(rng, _float(2e-3, 0.2))}" if rng.random() < 0.3 else "") + ")"
+    elif kind == "run_scene":
+        text = random_scene(rng)
+        expr = f"dynsys.run_scene(dynsys.explore.scenes.parse_scene({text!r}), 'out', workers=1, progress=False{budget})"
+    elif kind == "config":
+        expr = _choice(f"dynsys.Drive(gamma={g()}, frequency_hz={_py_num(rng, _float(0.01, 1e4))}, g={_py_num(rng, _float(0.1, 100))})",
+                       f"dynsys.Grains(e={_py_num(rng, _float(0.01, 0.99))}, lam={_py_num(rng, _float(1e-9, 1))}, m={_py_num(rng, _float(1e-12, 1))})",
+                       f"dynsys.Effects(restitution={_py_num(rng, _float(0.01, 0.99))})",
+                       f"dynsys.Drag(law={_choice(repr('linear'), repr('quadratic'), repr('x'))(rng)}, coefficient={_py_num(rng, _float(1e-3, 10))})",
+                       f"dynsys.Start(phase={_py_num(rng, _float(1e-3, 1e13))})",
+                       f"dynsys.EngineOptions(tol={_py_num(rng, _float(1e-18, 1e-3))})")(rng)
+    elif kind == "load":
+        expr = _choice("dynsys.load('missing.npz')", "dynsys.load('garbage.npz')", "dynsys.load('garbage.nc')",
+                       "dynsys.load('.')", "dynsys.load(3)")(rng)
+    elif kind == "closed_form":
+        f = _choice("loss_of_sticking_gamma", "period_doubling_gamma", "onset_of_sticking_gamma", "grazing_gamma")(rng)
+        expr = f"dynsys.{f}({_py_int(rng, 1, 1e200)})"
+    elif kind == "gamma_grid":
+        expr = f"dynsys.gamma_grid({g()}, {g()}, {_py_int(rng, 1, 1e13)})"
+    else:
+        expr = f"dynsys.get_engine({_choice(repr('heyoka'), repr('kernel'), repr('closed-form'), repr('x'), '3')(rng)})"
+    return {"expr": expr, "files": {"garbage.npz": "not a zip", "garbage.nc": "not netcdf"}}
+
+
+API_RUNNER = r"""
+import json, math, sys, traceback
+import numpy as np
+import dynsys, dynsys._budget, dynsys.explore.scenes
+from dynsys._validate import ParameterError
+expr = sys.argv[1]
+try:
+    res = eval(expr, {"dynsys": dynsys, "np": np, "math": math})
+except ParameterError as exc:
+    print(json.dumps({"outcome": "refused", "argument": exc.argument, "message": str(exc)[:400]}))
+    sys.exit(2)
+except Exception:
+    traceback.print_exc()
+    sys.exit(70)
+status = getattr(res, "status", None)
+ok = status is None or isinstance(status, dynsys.Status)
+if not ok:
     try:
-        out = subprocess.run(["git", "-C", ROOT, "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
-                             timeout=10).stdout.strip()
-        dirty = subprocess.run(["git", "-C", ROOT, "status", "--porcelain", "--", "dynsys"], capture_output=True,
-                               text=True, timeout=10).stdout.strip()
-        return out + (" (dynsys/ has uncommitted changes)" if dirty else "")
-    except (OSError, subprocess.SubprocessError):
+        dynsys.Status(status)
+    except Exception:
+        pass
+print(json.dumps({"outcome": "result", "type": type(res).__name__, "status": None if status is None else str(status),
+                  "status_is_member": isinstance(status, dynsys.Status) if status is not None else None}))
+"""
+
+
+# -----------------------------------------------------------------------------
+# running one case
+# -----------------------------------------------------------------------------
+
+def _limits():
+    os.setsid()
+    resource.setrlimit(resource.RLIMIT_AS, (CHILD_ADDRESS_SPACE, CHILD_ADDRESS_SPACE))
+
+
+def child_env() -> dict:
+    env = dict(os.environ)
+    env["PYTHONPATH"] = ROOT + os.pathsep + env.get("PYTHONPATH", "")
+    env["DYNSYS_MAX_SECONDS"] = f"{CHILD_SECONDS:g}"
+    env["DYNSYS_MAX_MEMORY"] = f"{CHILD_MEMORY:g}"
+    env["MPLBACKEND"] = "Agg"
+    env.pop("DYNSYS_FUZZ_KEEP", None)
+    return env
+
+
+def run_child(argv: list[str], cwd: str, env: dict) -> dict:
+    """Run ``argv`` in ``cwd``: exit status, wall time, peak RSS (bytes), stdout and stderr."""
+    out_path, err_path = os.path.join(cwd, ".fuzz-stdout"), os.path.join(cwd, ".fuzz-stderr")
+    with open(out_path, "wb") as fo, open(err_path, "wb") as fe:
+        t0 = time.monotonic()
+        p = subprocess.Popen(argv, cwd=cwd, env=env, stdout=fo, stderr=fe, stdin=subprocess.DEVNULL,
+                             preexec_fn=_limits)
+        killed = False
+        while True:
+            pid, status, ru = os.wait4(p.pid, os.WNOHANG)
+            if pid:
+                break
+            if time.monotonic() - t0 > HARD_TIMEOUT_S:
+                with_suppress(os.killpg, p.pid, signal.SIGKILL)
+                killed = True
+                pid, status, ru = os.wait4(p.pid, 0)
+                break
+            time.sleep(0.01)
+        wall = time.monotonic() - t0
+    p.returncode = os.waitstatus_to_exitcode(status)
+    orphan = False
+    try:
+        os.killpg(p.pid, 0)
+        orphan = True
+        with_suppress(os.killpg, p.pid, signal.SIGKILL)
+    except (ProcessLookupError, PermissionError):
+        pass
+    with open(out_path, "rb") as f:
+        stdout = f.read().decode("utf-8", "replace")
+    with open(err_path, "rb") as f:
+        stderr = f.read().decode("utf-8", "replace")
+    os.remove(out_path)
+    os.remove(err_path)
+    return {"exit": p.returncode, "wall_s": wall, "maxrss": ru.ru_maxrss * 1024, "stdout": stdout, "stderr": stderr,
+            "killed": killed, "orphan": orphan}
+
+
+def with_suppress(fn, *a):
+    try:
+        fn(*a)
+    except OSError:
+        pass
+
+
+def check_folder(folder: str) -> list[str]:
+    """Half-written files, temporaries or locks left in ``folder`` (recursively)."""
+    bad = []
+    for dirpath, _, names in os.walk(folder):
+        for name in names:
+            path = os.path.join(dirpath, name)
+            rel = os.path.relpath(path, folder)
+            if name.startswith(".dynsys-tmp-"):
+                bad.append(f"temporary left: {rel}")
+            elif name == ".dynsys.lock":
+                bad.append(f"lock left: {rel}")
+            elif name.endswith(".json") and ".dynsys-chunks" not in rel:
+                try:
+                    with open(path, encoding="utf-8") as f:
+                        json.load(f)
+                except (OSError, ValueError) as exc:
+                    bad.append(f"unreadable JSON {rel}: {exc}")
+            elif name.endswith(".png"):
+                with open(path, "rb") as f:
+                    data = f.read()
+                if not (data.startswith(b"\x89PNG") and data.rstrip().endswith(b"IEND\xaeB`\x82")):
+                    bad.append(f"truncated PNG {rel}")
+            elif name.endswith(".npz") and not name.startswith("garbage"):
+                try:
+                    with np.load(path, allow_pickle=False) as z:
+                        list(z.files)
+                except Exception as exc:  # noqa: BLE001 - any failure to read is the finding
+                    bad.append(f"unreadable npz {rel}: {type(exc).__name__}")
+    return bad
+
+
+def _flags(argv) -> set[str]:
+    return {a for a in argv if a.startswith("--")}
+
+
+def judge(case: dict, res: dict, folder: str) -> list[str]:
+    """The failures of one finished case (empty: it passed)."""
+    bad = []
+    err = res["stderr"]
+    if "Traceback (most recent call last)" in err or (case.get("expr") and res["exit"] == 70):
+        bad.append("traceback: " + (err.strip().splitlines() or ["?"])[-1][:200])
+    elif res["exit"] not in EXIT_CODES:
+        bad.append(f"traceback (exit status {res['exit']})")
+    if res["wall_s"] > LIMIT_S or res["killed"]:
+        bad.append(f"slow ({res['wall_s']:.1f} s)")
+    if res["maxrss"] > LIMIT_BYTES:
+        bad.append(f"memory ({res['maxrss'] / 1e6:.0f} MB)")
+    if res["orphan"]:
+        bad.append("orphan")
+    bad += [f"half-written: {x}" for x in check_folder(folder)]
+    if "argv" in case and res["exit"] == 2 and case["argv"] and case["argv"][0] in COMMANDS:
+        lines = [ln for ln in err.splitlines() if ln.strip()]
+        if len(lines) != 1 or not lines[0].startswith(f"dynsys {case['argv'][0]}: error: "):
+            bad.append("not-one-line: " + " | ".join(lines)[:300])
+    if "expr" in case and res["exit"] in (0, 2):
+        try:
+            doc = json.loads(res["stdout"].strip().splitlines()[-1])
+        except (ValueError, IndexError):
+            doc = {}
+            bad.append("no result line")
+        if doc.get("outcome") == "refused" and not doc.get("argument"):
+            bad.append("not-one-line: refusal names no argument")
+        if doc.get("outcome") == "result" and doc.get("status_is_member") is False:
+            bad.append(f"bad-status: {doc.get('status')!r}")
+    if "argv" in case and "--json" in case["argv"] and res["exit"] in (0, 1, 3) and res["stdout"].strip():
+        try:
+            doc = json.loads(res["stdout"])
+            st = doc.get("status") if isinstance(doc, dict) else None
+            if st is not None and st not in STATUS_VALUES:
+                bad.append(f"bad-status: {st!r}")
+        except ValueError:
+            bad.append("JSON output does not parse")
+    return bad
+
+
+def _status_values():
+    sys.path.insert(0, ROOT)
+    from dynsys.model.records import Status
+
+    return {s.value for s in Status}
+
+
+STATUS_VALUES = _status_values()
+
+
+def run_case(kind: str, i: int, seed: int, keep: str | None = None) -> dict:
+    """Generate case ``i`` of ``kind`` ("cli" or "api") from ``seed``, run and judge it."""
+    rng = np.random.default_rng([seed, 0 if kind == "cli" else 1, i])
+    case = cli_case(rng) if kind == "cli" else api_case(rng)
+    folder = tempfile.mkdtemp(prefix=f"dynsys-fuzz-{kind}{i}-")
+    try:
+        for name, text in case["files"].items():
+            with open(os.path.join(folder, name), "w", encoding="utf-8", errors="surrogateescape") as f:
+                f.write(text)
+        if kind == "cli":
+            argv = [sys.executable, "-m", "dynsys", *case["argv"]]
+            repro = "dynsys " + shlex.join(case["argv"])
+        else:
+            argv = [sys.executable, "-c", API_RUNNER, case["expr"]]
+            repro = case["expr"]
+        res = run_child(argv, folder, child_env())
+        bad = judge(case, res, folder)
+        outcome = {0: "ok", 1: "failed-status", 2: "refused", 3: "time-limit"}.get(res["exit"], f"exit {res['exit']}")
+        return {"kind": kind, "i": i, "seed": seed, "repro": repro, "files": case["files"] if kind == "cli" else {},
+                "exit": res["exit"], "outcome": outcome, "wall_s": round(res["wall_s"], 3),
+                "maxrss_mb": round(res["maxrss"] / 1e6, 1), "failures": bad,
+                "stderr": res["stderr"][-1500:] if bad else res["stderr"][-300:]}
+    finally:
+        if keep:
+            shutil.copytree(folder, os.path.join(keep, os.path.basename(folder)), dirs_exist_ok=True)
+        shutil.rmtree(folder, ignore_errors=True)
+
+
+def run(n_cli: int, n_api: int, seed: int = DEFAULT_SEED, workers: int = 2, progress: bool = True,
+        keep: str | None = None) -> list[dict]:
+    """Run ``n_cli`` command lines and ``n_api`` API calls on ``workers`` threads (each runs child processes)."""
+    jobs = [("cli", i) for i in range(n_cli)] + [("api", i) for i in range(n_api)]
+    # interleave the two kinds so that a partial run samples both
+    jobs.sort(key=lambda j: (j[1], j[0]))
+    out = []
+    t0 = time.monotonic()
+    with cf.ThreadPoolExecutor(max_workers=workers) as ex:
+        futs = [ex.submit(run_case, k, i, seed, keep) for k, i in jobs]
+        for n, f in enumerate(cf.as_completed(futs), 1):
+            r = f.result()
+            out.append(r)
+            if r["failures"] and progress:
+                print(f"FAIL {r['kind']} #{r['i']}: {r['failures']}\n    {r['repro']}", flush=True)
+            if progress and n % 50 == 0:
+                print(f"  {n}/{len(jobs)} cases, {time.monotonic() - t0:.0f} s", flush=True)
+    out.sort(key=lambda r: (r["kind"], r["i"]))
+    return out
+
+
+# -----------------------------------------------------------------------------
+# report
+# -----------------------------------------------------------------------------
+
+def summarize(results: list[dict]) -> dict:
+    by_kind = collections.Counter(r["kind"] for r in results)
+    outcomes = collections.Counter((r["kind"], r["outcome"]) for r in results)
+    fails = collections.Counter(f.split(":")[0].split(" (")[0] for r in results for f in r["failures"])
+    cmds = collections.Counter(r["repro"].split()[1] if r["kind"] == "cli" and len(r["repro"].split()) > 1 else
+                               (r["repro"].split("(")[0] if r["kind"] == "api" else "(none)") for r in results)
+    walls = np.array([r["wall_s"] for r in results]) if results else np.zeros(1)
+    rss = np.array([r["maxrss_mb"] for r in results]) if results else np.zeros(1)
+    return {"n": len(results), "by_kind": dict(by_kind), "outcomes": {f"{k}:{o}": v for (k, o), v in outcomes.items()},
+            "failure_kinds": dict(fails), "failed_cases": sum(bool(r["failures"]) for r in results),
+            "commands": dict(cmds), "wall_max_s": float(walls.max()), "wall_median_s": float(np.median(walls)),
+            "wall_p99_s": float(np.percentile(walls, 99)), "rss_max_mb": float(rss.max()),
+            "rss_median_mb": float(np.median(rss))}
+
+
+def write_markdown(results, summary, path, *, seed, workers, elapsed_s, commit):
+    lines = [
+        "# Fuzz: every command and the main API calls with random inputs",
+        "",
+        "Generated by `python studies/fuzz.py` (do not edit by hand; the harness and its criteria are in its "
+        "docstring; `tests/test_fuzz.py` runs a sample in the default suite and a larger one marked `slow`).",
+        "",
+        f"**{summary['by_kind'].get('cli', 0)} command lines and {summary['by_kind'].get('api', 0)} API calls, "
+        f"seed {seed}: {summary['failed_cases']} failed.**  dynsys at commit {commit}; {workers} cases at a time on "
+        f"{platform.node()} ({os.cpu_count()} cores, shared with other sessions; load average "
+        f"{os.getloadavg()[0]:.1f} at the end); wall time {elapsed_s:.0f} s.",
+        "",
+        f"Bounds of a case: {LIMIT_S:g} s of wall time and {LIMIT_BYTES / 1e9:g} GB of peak resident memory "
+        f"(`ru_maxrss` from `os.wait4`).  The children run with `DYNSYS_MAX_SECONDS={CHILD_SECONDS:g}` (the "
+        f"commands' default `--max-seconds`) and `DYNSYS_MAX_MEMORY={CHILD_MEMORY:g}` (the 1 GB less the "
+        "interpreter's and libraries' own memory), and API calls that take `max_seconds` get one; a case that "
+        "gives `--max-seconds`/`max_seconds` itself keeps its value.",
+        "",
+        "| failure | cases |",
+        "|---|---|",
+    ]
+    for k in ("traceback", "slow", "memory", "half-written", "orphan", "not-one-line", "bad-status"):
+        lines.append(f"| {k} | {summary['failure_kinds'].get(k, 0)} |")
+    other = {k: v for k, v in summary["failure_kinds"].items()
+             if k not in ("traceback", "slow", "memory", "half-written", "orphan", "not-one-line", "bad-status")}
+    for k, v in sorted(other.items()):
+        lines.append(f"| {k} | {v} |")
+    lines += ["", "| outcome | command lines | API calls |", "|---|---|---|"]
+    for o in ("ok", "refused", "time-limit", "failed-status"):
+        lines.append(f"| {o} (exit {dict(ok=0, refused=2, **{'time-limit': 3, 'failed-status': 1})[o]}) | "
+                     f"{summary['outcomes'].get('cli:' + o, 0)} | {summary['outcomes'].get('api:' + o, 0)} |")
+    rest = sorted({k.split(':', 1)[1] for k in summary["outcomes"]} - {"ok", "refused", "time-limit", "failed-status"})
+    for o in rest:
+        lines.append(f"| {o} | {summary['outcomes'].get('cli:' + o, 0)} | {summary['outcomes'].get('api:' + o, 0)} |")
+    lines += ["", f"Wall time per case: median {summary['wall_median_s']:.2f} s, 99th percentile "
+              f"{summary['wall_p99_s']:.2f} s, max {summary['wall_max_s']:.2f} s.  Peak memory per case: median "
+              f"{summary['rss_median_mb']:.0f} MB, max {summary['rss_max_mb']:.0f} MB.", "",
+              "Cases per command or call:", "", "| command / call | cases |", "|---|---|"]
+    for c, n in sorted(summary["commands"].items(), key=lambda kv: -kv[1]):
+        lines.append(f"| `{c}` | {n} |")
+    failed = [r for r in results if r["failures"]]
+    if failed:
+        lines += ["", "## Failures (reproducers)", ""]
+        for r in failed[:200]:
+            lines.append(f"* {r['kind']} #{r['i']}: {'; '.join(r['failures'])[:300]} — `{r['repro'][:400]}`")
+    with open(path, "w", encoding="utf-8") as f:
+        f.write("\n".join(lines) + "\n")
+
+
+def _commit() -> str:
+    try:
+        return subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True, text=True,
+                              check=True).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
         return "unknown"
 
 
-def summarize(results, wall, args, commit="unknown") -> dict:
-    outcome = collections.Counter(r["outcome"] for r in results)
-    ok = [r for r in results if r["outcome"] == "ok"]
-    status = collections.Counter(r["status"] for r in ok)
-    cases = collections.Counter(r["case"] for r in ok)
-    sigs = collections.Counter(r["signature"] for r in ok)
-    secs = np.array([r["seconds"] for r in ok]) if ok else np.zeros(1)
-    return {
-        "n": len(results),
-        "seed": args.seed,
-        "gamma_range": [1.0, GAMMA_MAX],
-        "workers": args.workers,
-        "timeout_s": args.timeout,
-        "wall_s": wall,
-        "machine": platform.platform(),
-        "dynsys_commit": commit,
-        "crashes": outcome.get("crash", 0),
-        "hangs": outcome.get("hang", 0),
-        "completed": len(ok),
-        "status": dict(status),
-        "unclassified_not_converged": status.get("not-converged", 0),
-        "run_failed": status.get("run-failed", 0),
-        "newton_failed": status.get("newton-failed", 0),
-        "cases": dict(cases),
-        "signatures": dict(sigs.most_common()),
-        "task_seconds": {"median": float(np.median(secs)), "p99": float(np.quantile(secs, 0.99)),
-                         "max": float(secs.max())},
-        "crash_examples": [r for r in results if r["outcome"] == "crash"][:5],
-        "hang_examples": [r["gamma"] for r in results if r["outcome"] == "hang"][:20],
-        "run_failed_examples": [(r["gamma"], r["message"]) for r in ok if r["status"] == "run-failed"][:10],
-        "not_converged_gamma_hist": np.histogram([r["gamma"] for r in ok if r["status"] == "not-converged"],
-                                                 bins=np.arange(1, GAMMA_MAX + 1, 7))[0].tolist(),
-    }
-
-
-def write_markdown(summary: dict, path: str) -> None:
-    s = summary
-    lines = [
-        "# Fuzz study: 10 000 random Γ",
-        "",
-        "Generated by `python studies/fuzz.py` (do not edit by hand; the narrative is in docs/accuracy.md).",
-        "",
-        f"Γ uniform on (1, {GAMMA_MAX:g}] (seed {s['seed']}), {s['n']} values; each runs "
-        "`find_orbit(Γ)` (heyoka engine, 3000 transient impacts, periods ≤ 32 cycles) and `classify`, in a pool of "
-        f"{s['workers']} worker processes with a wall-clock bound of {s['timeout_s']:g} s per Γ "
-        "(a hung worker is killed and replaced).",
-        "",
-        "| outcome | count |",
-        "|---|---|",
-        f"| crashes (exception or dead worker) | {s['crashes']} |",
-        f"| hangs (> {s['timeout_s']:g} s) | {s['hangs']} |",
-        f"| completed | {s['completed']} |",
-        f"| of which: periodic orbit (converged or marginal) | "
-        f"{s['status'].get('converged', 0) + s['status'].get('marginal', 0)} |",
-        f"| of which: unclassified (not converged: chaotic or period > 32) | {s['unclassified_not_converged']} |",
-        f"| of which: engine run failed | {s['run_failed']} |",
-        f"| of which: Newton failed | {s['newton_failed']} |",
-        "",
-        f"dynsys at commit {s['dynsys_commit']}. Wall time {s['wall_s']:.0f} s on {s['workers']} processes; per Γ median {s['task_seconds']['median']:.2f} s, "
-        f"99th percentile {s['task_seconds']['p99']:.2f} s, max {s['task_seconds']['max']:.2f} s.",
-        "",
-        "## Cases",
-        "",
-        "| case | count |",
-        "|---|---|",
-    ]
-    for k in ("I", "II", "III", "IV", "other"):
-        lines.append(f"| {k} | {s['cases'].get(k, 0)} |")
-    lines += ["", "## Signatures (period:pattern), most common first", "", "| signature | count |", "|---|---|"]
-    for k, v in list(s["signatures"].items())[:40]:
-        lines.append(f"| `{k}` | {v} |")
-    if len(s["signatures"]) > 40:
-        lines.append(f"| ({len(s['signatures']) - 40} more) | {sum(list(s['signatures'].values())[40:])} |")
-    lines += ["", "Not-converged Γ per band of width 7 starting at 1: "
-              + ", ".join(str(x) for x in s["not_converged_gamma_hist"]) + "."]
-    if s["crash_examples"]:
-        lines += ["", "## Crashes (first 5)", ""]
-        for c in s["crash_examples"]:
-            lines += [f"Γ = {c['gamma']!r}:", "", "```", c["traceback"].strip(), "```", ""]
-    if s["hang_examples"]:
-        lines += ["", "## Hangs", "", ", ".join(repr(g) for g in s["hang_examples"])]
-    if s["run_failed_examples"]:
-        lines += ["", "## Engine runs that failed (first 10)", ""]
-        for g, m in s["run_failed_examples"]:
-            lines.append(f"* Γ = {g!r}: {m}")
-    lines.append("")
-    with open(path, "w") as f:
-        f.write("\n".join(lines))
-
-
-def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--n", type=int, default=DEFAULT_N)
-    ap.add_argument("--workers", type=int, default=DEFAULT_WORKERS)
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--cli", type=int, default=200, help="command lines (default 200; acceptance: 2000)")
+    ap.add_argument("--api", type=int, default=200, help="API calls (default 200; acceptance: 2000)")
     ap.add_argument("--seed", type=int, default=DEFAULT_SEED)
-    ap.add_argument("--timeout", type=float, default=TASK_TIMEOUT)
-    ap.add_argument("--no-write", action="store_true", help="do not write docs/fuzz.md")
-    ap.add_argument("--json", default=None, help="also write every result to this JSON file (~1.5 MB for 10 000)")
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--json", default=None, help="write every case to this file")
+    ap.add_argument("--keep", default=None, help="copy every case's folder here (to inspect outputs)")
+    ap.add_argument("--write-docs", action="store_true", help="write docs/fuzz.md")
+    ap.add_argument("--only", default=None, help="run one case: cli:I or api:I")
     args = ap.parse_args(argv)
-    gammas = sample_gammas(args.n, args.seed)
-    print(f"fuzz: {args.n} Γ in (1, {GAMMA_MAX:g}], seed {args.seed}, {args.workers} workers, "
-          f"timeout {args.timeout:g} s", flush=True)
-    commit = _git_head()  # the workers import dynsys now: record the code they run
-    t0 = time.perf_counter()
-    results = run(gammas, args.workers, args.timeout)
-    wall = time.perf_counter() - t0
-    summary = summarize(results, wall, args, commit)
-    print(json.dumps({k: summary[k] for k in ("crashes", "hangs", "completed", "status", "cases")}, indent=1))
+    if args.only:
+        kind, i = args.only.split(":")
+        r = run_case(kind, int(i), args.seed, args.keep)
+        print(json.dumps(r, indent=1, ensure_ascii=False))
+        return 1 if r["failures"] else 0
+    t0 = time.monotonic()
+    results = run(args.cli, args.api, args.seed, args.workers, keep=args.keep)
+    elapsed = time.monotonic() - t0
+    s = summarize(results)
+    print(json.dumps(s, indent=1, ensure_ascii=False))
     if args.json:
-        with open(args.json, "w") as f:
-            json.dump({"summary": summary, "results": results}, f)
-    if not args.no_write:
-        write_markdown(summary, os.path.join(ROOT, "docs", "fuzz.md"))
-    return 0 if summary["crashes"] == 0 and summary["hangs"] == 0 else 1
+        with open(args.json, "w", encoding="utf-8") as f:
+            json.dump({"summary": s, "seed": args.seed, "results": results}, f, indent=1, ensure_ascii=False)
+    if args.write_docs:
+        write_markdown(results, s, os.path.join(ROOT, "docs", "fuzz.md"), seed=args.seed, workers=args.workers,
+                       elapsed_s=elapsed, commit=_commit())
+    return 1 if s["failed_cases"] else 0
 
 
 if __name__ == "__main__":

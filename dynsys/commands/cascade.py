@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 from dynsys._validate import check_positive, check_positive_int
-from dynsys.model.records import Status
 from dynsys.orbits.bifurcation import GRID_STEP, MAX_BAND, cascade
 
 from . import DRAG_HELP, drag_engine, effects_from_args, exit_code

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 import sys
 
 from dynsys._limits import check_engine_gamma
@@ -41,7 +40,6 @@ def run(args) -> int:
     budget = budget_from_args(args)
     drive = drive_from_args(args)
     grains = PAPER_GRAINS.replace(e=args.e, lam=args.lam, m=args.m)
-    _check_thermal_scale(grains, args.haff_gamma)
     from dynsys.orbits.returnmap import MAX_PERIOD, TRANSIENT
     from dynsys.physics.energy import FALLBACK_IMPACTS, FALLBACK_TRANSIENT
 
@@ -83,23 +81,3 @@ def _status(rep) -> int:
     if not rep.ok:
         print(f"dynsys energy: {rep.status}: {rep.status.message}", file=sys.stderr)
     return exit_code(rep.status)
-
-
-def _check_thermal_scale(grains, haff_gamma) -> None:
-    """Refuse a λ whose thermal balance overflows a double.
-
-    The time-averaged energy of the Haff cycle carries the factor ``(λ/a)²`` with the
-    cooling coefficient ``a = (1-e²)γ/λ`` (``dynsys.physics.thermal``), i.e.
-    ``λ⁴/((1-e²)γ)²`` m⁴; it must stay below sqrt(largest double) so that its
-    products with speeds and times do not overflow.
-    """
-    from dynsys.physics.thermal import cooling_rate
-
-    a = cooling_rate(grains, haff_gamma)
-    limit = math.sqrt(sys.float_info.max)
-    ratio = grains.lam / a if a > 0 else math.inf
-    if not (ratio * ratio < limit):
-        lam_max = (limit * ((1.0 - grains.e ** 2) * haff_gamma) ** 2) ** 0.25
-        raise ParameterError("--lam", grains.lam,
-                             f"the thermal balance's scale (λ/a)² with a = (1-e²)γ/λ = {a:.3g} 1/m overflows a "
-                             f"double; with e = {grains.e:g} and γ = {haff_gamma:g} λ must be < {lam_max:.3g} m")

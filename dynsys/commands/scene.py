@@ -49,7 +49,12 @@ def execute(scene, out_dir: str, args) -> int:
     budget = budget_from_args(args)
     plan = build_plan(scene)
     if args.plan:
-        print(format_plan(plan))
+        if args.json:
+            from dynsys.cli import emit_json
+
+            emit_json(plan_to_dict(plan))
+        else:
+            print(format_plan(plan))
         return 0
     # limits, a writable folder and its lock are checked inside run(), before any computation
     rep = plan.run(out_dir, workers=workers, progress=False if args.no_progress else None,
@@ -71,6 +76,36 @@ def execute(scene, out_dir: str, args) -> int:
     return exit_code(rep.status)
 
 
+def plan_to_dict(plan) -> dict:
+    """The plan as JSON (``--plan --json``): the model, every computation with its parameters,
+    engine and the outputs that need it, in execution order, and the memory estimate (bytes)."""
+    from dynsys.engines.protocol import default_engine_name
+    from dynsys.model.records import json_ready
+
+    eff = plan.scene.effects
+    comps = []
+    for n, kw, eng, needed in _plan_rows(plan):
+        comps.append({"computation": n[0], "parameters": json_ready(kw), "engine": eng, "needed_by": needed})
+    return {"scene": plan.scene.source, "title": plan.scene.title,
+            "model": {"effects": eff.to_dict(), "analysis_engine": default_engine_name(eff)},
+            "computations": comps, "outputs": [n[1] for n in plan.graph if n[0] == "out"],
+            "memory_bytes": plan.memory_estimate()}
+
+
+def _plan_rows(plan):
+    """(node, parameters, engine, outputs needing it) of every computation, in execution order."""
+    from dynsys.explore.scenes import NODE_ENGINES
+
+    for n in plan.computations():
+        kw = dict(plan.graph.nodes[n]["kw"])
+        eng = NODE_ENGINES.get(n[0], "—")
+        if n[0] == "sweep":
+            eng = "heyoka" if kw.get("method") == "engine" else "lanes (the compiled closed-form step)"
+        needed = sorted({m[1] for m in plan.graph.successors(n) if m[0] == "out"}
+                        | {m[0] for m in plan.graph.successors(n) if m[0] != "out"})
+        yield n, kw, eng, needed
+
+
 def format_plan(plan) -> str:
     """The plan as labelled rows: one computation per line with its parameters
     (``name=value``) and the outputs that need it, then the outputs."""
@@ -80,24 +115,14 @@ def format_plan(plan) -> str:
 
     eff = plan.scene.effects
     drag = "no drag" if eff.drag is None else f"{eff.drag.law} drag {eff.drag.coefficient:g} (SI)"
-    from dynsys.explore.scenes import NODE_ENGINES
-
     rows = [f"model: restitution r = {eff.restitution:g}, {drag} (effects selected: "
             f"{', '.join(eff.selected) or 'none, the paper’s model'}); analysis engine: {default_engine_name(eff)} "
             f"(the cheapest exact for these effects); each computation's engine below",
             f"plan: {len(comps)} computation(s), in execution order"]
-    for n in comps:
-        kw = dict(plan.graph.nodes[n]["kw"])
-        eng = NODE_ENGINES.get(n[0], "—")
-        if n[0] == "sweep" and kw.get("method") == "engine":
-            eng = "heyoka"
-        elif n[0] == "sweep":
-            eng = "lanes (the compiled closed-form step)"
+    for n, kw, eng, needed in _plan_rows(plan):
         kw["engine"] = eng
         params = " ".join(f"{k}={list(v) if isinstance(v, tuple) else repr(v) if isinstance(v, str) else v}"
                           for k, v in kw.items())
-        needed = sorted({m[1] for m in plan.graph.successors(n) if m[0] == "out"}
-                        | {m[0] for m in plan.graph.successors(n) if m[0] != "out"})
         rows.append(f"  {n[0]:<{width}}  {params}" + (f"  -> {', '.join(needed)}" if needed else ""))
     rows.append("outputs: " + ", ".join(n[1] for n in plan.graph if n[0] == "out"))
     return "\n".join(rows)

@@ -309,14 +309,24 @@ def load(path, **open_kw) -> "xarray.Dataset":
         If ``path`` does not exist or is none of these formats.
     """
     xr = require_xarray()
-    p = os.fspath(path)
+    try:
+        p = os.fspath(path)
+    except TypeError:
+        raise ParameterError("path", path, "must be a path (str or os.PathLike)") from None
     if not os.path.exists(p):
         raise ParameterError("path", p, "does not exist")
     if _is_zarr(p):
-        return xr.open_zarr(p, consolidated=False, **open_kw)
+        try:
+            return xr.open_zarr(p, consolidated=False, **open_kw)
+        except (OSError, ValueError, KeyError) as exc:
+            raise ParameterError("path", p, f"cannot open the Zarr store: {type(exc).__name__}: {exc}") from None
     low = p.lower()
     if os.path.isfile(p) and low.endswith((".nc", ".nc4", ".cdf", ".netcdf")):
-        return xr.open_dataset(p, **open_kw)
+        try:
+            return xr.open_dataset(p, **open_kw)
+        except (OSError, ValueError) as exc:  # not netCDF (xarray finds no backend), truncated, ...
+            first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+            raise ParameterError("path", p, f"cannot read a netCDF file: {type(exc).__name__}: {first}") from None
     if os.path.isfile(p) and low.endswith(".npz"):
         from dynsys.explore.sweeps import load_sweep
 

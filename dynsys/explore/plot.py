@@ -338,7 +338,8 @@ def stability(rows: list[dict], path) -> str:
                         label=r"$1-\sqrt{\Gamma^2-n^2\pi^2}$ (flight-locked)" if n == 1 else None, zorder=3)
         for v in (-1.0, 1.0):
             ax.axhline(v, color="k", ls=":", lw=0.7)
-        ax.set_xlim(min(g), max(g))
+        if max(g) > min(g):  # one Γ: matplotlib picks a range around it (no singular limits)
+            ax.set_xlim(min(g), max(g))
         ax.set_ylim(-1.3, 1.55)
         _refs(ax, min(g), max(g))
         ax.set_xlabel(r"$\Gamma$")

@@ -669,7 +669,8 @@ def _node_sweep(ctx, deps, *, resolution, impacts, transient, method, chunk_size
     fresh = not os.path.exists(os.path.join(store, "manifest.json"))
     if not fresh and not ctx.resume:
         raise ParameterError("--resume", False,
-                             f"an interrupted run left sweep chunks in {store}: run again with --resume "
+                             f"an unfinished run (interrupted, or stopped by its time limit) left sweep chunks in "
+                             f"{store}: run again with --resume "
                              "(API: resume=True) to continue it, or remove that folder to start again")
     res = sweep(ctx.scene.grid(resolution), n_impacts=impacts, transient=transient, method=method,
                 chunk_size=chunk_size, executor=ctx.executor, workers=_workers(ctx), progress=ctx.progress,
@@ -681,7 +682,7 @@ def _node_sweep(ctx, deps, *, resolution, impacts, transient, method, chunk_size
         from dynsys._budget import OutOfTime
         from dynsys.explore.sweeps import RESUME_NOTE
 
-        raise OutOfTime(ctx.budget, [res.message.replace(RESUME_NOTE, "run again with --resume (API: resume=True)")])
+        raise OutOfTime(ctx.budget, [res.message.replace(f"; {RESUME_NOTE}", "")])  # Plan.run says how to resume
     if res.status != Status.COMPLETED:
         ctx.failures.append(f"sweep Γ resolution {resolution}: {res.status}: {res.message}")
     ctx.work["impacts"] += int(res.gamma.size) * (impacts + transient)
@@ -836,11 +837,27 @@ def _node_trajectories_at(ctx, deps, *, gammas, cycles, samples_per_cycle):
     return out
 
 
-def _node_return_map(ctx, deps, *, gammas, impacts, transient):
+def _isolated(ctx, fn, *args, desc=""):
+    """``fn(*args)`` here, or, with a limited budget, in one worker process that the
+    deadline can stop (``fn`` must be a module-level function): for computations that
+    do not poll the budget themselves (compiled lanes, dynsys.orbits' searches)."""
+    if not ctx.budget.limited:
+        return fn(*args)
+    from dynsys.explore.sweeps import map_tasks
+
+    return map_tasks(fn, [args], executor=ctx.executor, workers=1, progress=False, desc=desc or fn.__name__,
+                     max_seconds=ctx.budget)[0]
+
+
+def _lanes_task(gammas, impacts, transient):
     from dynsys.explore.sweeps import run_lanes
 
-    ctx.work["lane_sweeps"] += 1
     return run_lanes(np.asarray(gammas), n_impacts=impacts, transient=transient)
+
+
+def _node_return_map(ctx, deps, *, gammas, impacts, transient):
+    ctx.work["lane_sweeps"] += 1
+    return _isolated(ctx, _lanes_task, tuple(gammas), impacts, transient, desc="return map")
 
 
 def _node_impacts(ctx, deps, *, gammas, impacts, transient):
@@ -889,19 +906,27 @@ def _node_family_graph(ctx, deps, *, bands):
     return bif.family_graph([tables[b] for b in bands])
 
 
-def _node_restitution_cascades(ctx, deps, *, restitutions):
-    """The period-1 cascade (dynsys.orbits.restitution.cascade_r) at each r."""
+def _restitution_cascade_task(r):
     from dynsys.orbits.restitution import cascade_r
 
+    return cascade_r(r)
+
+
+def _node_restitution_cascades(ctx, deps, *, restitutions):
+    """The period-1 cascade (dynsys.orbits.restitution.cascade_r) at each r."""
     ctx.work["cascades"] += len(restitutions)
-    return {r: cascade_r(r) for r in restitutions}
+    return {r: _isolated(ctx, _restitution_cascade_task, r, desc="cascade r > 0") for r in restitutions}
 
 
-def _node_restitution_diagram(ctx, deps, *, path, gamma, r, lo, hi, resolution, transient, keep):
+def _node_restitution_diagram(ctx, deps, **kw):
+    ctx.work["restitution_diagrams"] += 1
+    return _isolated(ctx, _restitution_diagram_task, *kw.values(), desc="attractor diagram")
+
+
+def _restitution_diagram_task(path, gamma, r, lo, hi, resolution, transient, keep):
     """Attractor along Γ (``path="gamma"``, at r) or along r (``path="r"``, at Γ), by continuation."""
     from dynsys.orbits.restitution import attractor_diagram, diagram_start
 
-    ctx.work["restitution_diagrams"] += 1
     if path == "gamma":
         params = np.linspace(lo, hi, resolution)
         return attractor_diagram(params, lambda g: (g, r), diagram_start(lo, r), transient=transient, keep=keep)
@@ -1388,7 +1413,7 @@ class Plan:
                 status = Status.TIME_LIMIT
                 not_run = [_node_name(n) for n in self.graph if n not in results and n not in failed and n != node]
                 ctx.notes.extend(exc.notes)
-                ctx.notes.append(f"{budget.message()} during {_node_name(node)} (stopped; not kept); "
+                ctx.notes.append(f"{budget.message()} during {_node_name(node)} (stopped); "
                                  f"not run: {', '.join(not_run) or 'nothing'}"
                                  + ("; the finished sweep chunks are kept: run again with --resume to continue"
                                     if kept_chunks() else ""))

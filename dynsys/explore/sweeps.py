@@ -179,7 +179,7 @@ def run_lanes(
     -------
     LaneRecords
     """
-    g = np.asarray(gammas, dtype=float).reshape(-1)
+    g = _gamma_array(gammas)
     for x in g:
         check_kernel_gamma("gamma", float(x))
     n_impacts = check_positive_int("n_impacts", n_impacts)
@@ -488,11 +488,21 @@ def load_sweep(path) -> SweepResult:
             from None
 
 
+def _gamma_array(gammas) -> np.ndarray:
+    """Γ values as a flat float64 array, or a ParameterError naming ``gammas``."""
+    try:
+        return np.asarray(gammas, dtype=float).reshape(-1)
+    except (TypeError, ValueError, OverflowError) as exc:
+        raise ParameterError("gammas", gammas if len(repr(gammas)) < 200 else type(gammas).__name__,
+                             f"must be a sequence of numbers ({type(exc).__name__}: {exc})") from None
+
+
 def gamma_grid(lo: float, hi: float, n: int) -> np.ndarray:
-    """``n`` equally spaced Γ in [lo, hi] (validated: 1 < lo <= hi)."""
+    """``n`` equally spaced Γ in [lo, hi] (validated: 1 < lo <= hi; the grid must fit in memory)."""
     lo = check_gamma("gamma_min", lo)
     hi = check_gamma("gamma_max", hi)
     n = check_positive_int("resolution", n)
+    check_memory("resolution", n, 8.0 * n, f"{n} Γ values × 8 B")
     if hi < lo:
         raise ParameterError("gamma_max", hi, f"must be >= gamma_min={lo!r}")
     return np.linspace(lo, hi, n) if n > 1 else np.array([lo])
@@ -748,7 +758,7 @@ def sweep(
         cancelled, the workers stopped; its ``notes`` say how many chunks the
         store holds and how to resume.
     """
-    g = np.asarray(gammas, dtype=float).reshape(-1)
+    g = _gamma_array(gammas)
     if g.size == 0:
         raise ParameterError("gammas", list(gammas), "must hold at least one Γ")
     for x in g:
@@ -1010,7 +1020,10 @@ def map_tasks(
     if ex is None:
         nw = workers if workers is not None else available_workers()
         nw = min(nw, len(args))
-        if nw > 1:
+        # with a budget even one worker is a separate process: compiled code (the numba
+        # lanes, an orbit search) cannot poll the clock, but a worker can be stopped
+        if nw > 1 or (budget.limited and args):
+            nw = max(1, nw)
             import multiprocessing
 
             if warm is not None and multiprocessing.get_start_method(allow_none=False) == "fork":

@@ -35,6 +35,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import sys
 
 import numpy as np
 
@@ -684,7 +685,7 @@ def energy_report(
         message with NaN numbers, not an exception.
     """
     from dynsys._budget import accepts_budget, as_budget
-    from dynsys._limits import check_run_length
+    from dynsys._limits import check_engine_gamma, check_run_length
     from dynsys.physics import thermal
     from dynsys.orbits.classification import classify
     from dynsys.orbits.returnmap import find_orbit
@@ -700,10 +701,12 @@ def energy_report(
     fallback_impacts = check_positive_int("fallback_impacts", fallback_impacts)
     budget = as_budget(max_seconds)
     fb_engine = getattr(engine, "name", engine) or "kernel"
+    check_engine_gamma("gamma", gamma, str(fb_engine))  # the orbit search and the fallback run
     check_run_length("fallback_impacts", fallback_impacts, engine=str(fb_engine),
                      impacts=fallback_impacts + FALLBACK_TRANSIENT, records=fallback_impacts + FALLBACK_TRANSIENT,
                      budget=budget, what="the time-average run used when no periodic orbit is found")
     _check_energy_scale(drive, grains)
+    _check_thermal_scale(grains, haff_gamma)
     if orbit is None:
         if budget.limited and accepts_budget(find_orbit):
             find_orbit_kw["max_seconds"] = budget
@@ -772,6 +775,28 @@ def _finite_status(status: Status, message: str, power_W: float, temperature_J: 
         return status, message
     bad = " and ".join(n for n, x in (("P", power_W), ("E0", temperature_J)) if not math.isfinite(x))
     return Status.FAILED, f"{message}; {bad} is not a finite number"
+
+
+def _check_thermal_scale(grains, haff_gamma) -> None:
+    """Refuse a λ whose thermal balance overflows (or underflows) a double.
+
+    The time-averaged energy of the Haff cycle carries the factor ``(λ/a)²`` with the
+    cooling coefficient ``a = (1-e²)γ/λ`` (``dynsys.physics.thermal``), i.e.
+    ``λ⁴/((1-e²)γ)²`` m⁴; it must stay below sqrt(largest double) so that its
+    products with speeds and times do not overflow.
+    """
+    from dynsys.physics.thermal import cooling_rate
+
+    a = cooling_rate(grains, haff_gamma)
+    limit, floor = math.sqrt(sys.float_info.max), math.sqrt(sys.float_info.min)
+    ratio = grains.lam / a if 0 < a < math.inf else (math.inf if a <= 0 else 0.0)
+    if not (floor < ratio * ratio < limit):
+        k = ((1.0 - grains.e ** 2) * haff_gamma) ** 2
+        lam_min, lam_max = (floor * k) ** 0.25, (limit * k) ** 0.25
+        raise ParameterError("lam", grains.lam,
+                             f"the thermal balance's scale (λ/a)² with a = (1-e²)γ/λ = {a:.3g} 1/m "
+                             f"{'overflows' if ratio * ratio >= limit else 'underflows'} a double; with e = "
+                             f"{grains.e:g} and γ = {haff_gamma:g} λ must lie in ({lam_min:.3g}, {lam_max:.3g}) m")
 
 
 def _check_energy_scale(drive: Drive, grains: Grains) -> None:
