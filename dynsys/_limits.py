@@ -336,7 +336,9 @@ def check_run_length(argument: str, value: object, *, engine: str, impacts: floa
         limit, name = UNBUDGETED_SECONDS, "the limit of a call without max_seconds (dynsys._limits.UNBUDGETED_SECONDS)"
         how = "pass max_seconds=math.inf to run it anyway"
     elif b.limited:
-        limit, name = b.remaining(), f"the wall-clock budget {b.argument}={b.max_seconds:g} s"
+        # the whole budget, not what is left of it: the refusal depends on the request, not on
+        # how long the start-up took on a loaded machine (a run that starts late ends TIME_LIMIT)
+        limit, name = b.max_seconds, f"the wall-clock budget {b.argument}={b.max_seconds:g} s"
         how = f"raise {b.argument}"
     else:
         return
@@ -344,8 +346,7 @@ def check_run_length(argument: str, value: object, *, engine: str, impacts: floa
         raise ParameterError(
             argument, value,
             f"needs at least {need:.3g} s ({float(impacts):.3g} impacts × {floor * 1e6:g} µs, the least an impact "
-            f"costs on the {engine} engine), more than {name} ({limit:.3g} s left); "
-            f"reduce it, or {how}")
+            f"costs on the {engine} engine), more than {name}; reduce it, or {how}")
 
 
 def orbit_search_impacts(max_period: int, transient: int) -> int:

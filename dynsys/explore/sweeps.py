@@ -1026,8 +1026,9 @@ def map_tasks(
             nw = max(1, nw)
             import multiprocessing
 
-            if warm is not None and multiprocessing.get_start_method(allow_none=False) == "fork":
-                warm()
+            if (warm is not None and multiprocessing.get_start_method(allow_none=False) == "fork"
+                    and budget.remaining() > WARM_MIN_SECONDS):
+                warm()  # (near a deadline each worker compiles for itself: a worker can be stopped)
             own_pool = cf.ProcessPoolExecutor(max_workers=nw, initializer=worker_init)
             ex = own_pool
     results: list = [None] * len(args)
@@ -1113,6 +1114,11 @@ def map_tasks(
             own_pool.shutdown()
     return results
 
+
+WARM_MIN_SECONDS: float = 30.0
+"""``map_tasks`` compiles the workers' kernels in this process before the pool forks
+(``warm``) only when more of the budget is left than this: compiling cannot be stopped,
+while a worker compiling for itself is stopped at the deadline."""
 
 UNFINISHED = "dynsys.explore.sweeps.UNFINISHED"
 """What a task of :func:`map_tasks` returns when it ran out of time before finishing

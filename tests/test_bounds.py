@@ -1,0 +1,609 @@
+"""Issue 21: bounded for every input, on every path; one status everywhere.
+
+Each acceptance point of the issue is measured here: refusals in one line within
+10 s and 1 GB (peak RSS of the child from ``os.wait4``), the wall-clock budget
+(``--max-seconds`` / ``max_seconds``) ending work with ``Status.TIME_LIMIT`` and
+keeping it, the lock's takeover race, a full disk and a folder made read-only
+mid-run, and one status vocabulary in every result and every command's JSON.
+"""
+
+from __future__ import annotations
+
+import ast
+import json
+import math
+import multiprocessing as mp
+import os
+import pathlib
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+import dynsys
+import dynsys.explore.sweeps
+from dynsys._budget import Budget
+from dynsys._io import LOCK_NAME, FolderBusy, FolderLock, OutputError, process_start_ticks
+from dynsys._limits import MAX_ORBIT_TOL, check_orbit_tol
+from dynsys._validate import ParameterError
+from dynsys.model.records import Status
+
+ROOT = pathlib.Path(__file__).resolve().parent.parent
+ENV = {**os.environ, "PYTHONPATH": str(ROOT), "MPLBACKEND": "Agg"}
+LIMIT_S, LIMIT_BYTES = 10.0, 1.0e9
+
+
+def run_measured(args, cwd, *, env=None, timeout=60.0):
+    """As :func:`run_cli`, with the child's own peak RSS (``os.wait4``)."""
+    t0 = time.monotonic()
+    p = subprocess.Popen([sys.executable, "-m", "dynsys", *map(str, args)], cwd=cwd, env=env or ENV,
+                         stdout=open(os.path.join(cwd, ".out"), "w"), stderr=open(os.path.join(cwd, ".err"), "w"))
+    while True:
+        pid, status, ru = os.wait4(p.pid, os.WNOHANG)
+        if pid:
+            break
+        if time.monotonic() - t0 > timeout:
+            p.kill()
+            pid, status, ru = os.wait4(p.pid, 0)
+            break
+        time.sleep(0.01)
+    p.returncode = os.waitstatus_to_exitcode(status)
+    wall = time.monotonic() - t0
+    out = pathlib.Path(cwd, ".out").read_text()
+    err = pathlib.Path(cwd, ".err").read_text()
+    os.remove(os.path.join(cwd, ".out"))
+    os.remove(os.path.join(cwd, ".err"))
+    return p.returncode, out, err, wall, ru.ru_maxrss * 1024
+
+
+def one_line(err: str, cmd: str, needle: str):
+    lines = [ln for ln in err.splitlines() if ln.strip()]
+    assert "Traceback" not in err, err
+    assert len(lines) == 1, err
+    assert lines[0].startswith(f"dynsys {cmd}: error: "), err
+    assert needle in lines[0], err
+
+
+# -----------------------------------------------------------------------------
+# every escaping input of the issue: refused in one line, or bounded, within 10 s and 1 GB
+# -----------------------------------------------------------------------------
+
+SCENE_IMPACTS = """
+[gamma]
+value = 4.0
+[outputs.impacts]
+impacts = 1000000000000
+"""
+
+SCENE_TRAJECTORIES = """
+[gamma]
+value = 4.0
+[outputs.trajectories]
+gammas = [4.0]
+cycles = 100000000
+"""
+
+
+@pytest.mark.parametrize("args, needle", [
+    (["simulate", "--gamma", 4, "--impacts", 1, "--transient", 100000000000], "--transient="),
+    (["orbit", "--gamma", 4, "--max-period", 100000000], "--max-period="),
+    (["simulate", "--gamma", 4, "--impacts", 2, "--frequency", "1e-300"], "--frequency="),
+    (["simulate", "--gamma", 4, "--impacts", 2, "--frequency", "1e300"], "--frequency="),
+    (["energy", "--gamma", 2.5, "--frequency", "1e-300"], "--frequency="),
+    (["orbit", "--gamma", 4, "--tol", 10], "--tol="),
+    (["scene", "impacts.toml", "--out", "o1"], "outputs.impacts.impacts="),
+    (["scene", "traj.toml", "--out", "o2"], "outputs.trajectories.cycles="),
+    (["simulate", "--gamma", 4, "--impacts", "1e12"], "--impacts="),
+    (["simulate", "--gamma", 4, "--impacts", 2, "--max-seconds", "nan"], "--max-seconds="),
+])
+def test_the_issues_inputs_are_refused_in_one_line_quickly(tmp_path, args, needle):
+    (tmp_path / "impacts.toml").write_text(SCENE_IMPACTS)
+    (tmp_path / "traj.toml").write_text(SCENE_TRAJECTORIES)
+    code, out, err, wall, rss = run_measured(args, tmp_path)
+    assert code == 2, (code, err)
+    one_line(err, args[0], needle)
+    assert wall < LIMIT_S and rss < LIMIT_BYTES, (wall, rss)
+    assert not any(tmp_path.rglob(".dynsys-tmp-*")) and not any(tmp_path.rglob(LOCK_NAME))
+
+
+def test_api_huge_gamma_and_transient_refused_at_once():
+    t0 = time.monotonic()
+    with pytest.raises(ParameterError) as e:
+        dynsys.simulate(1e10, n_impacts=1)
+    assert e.value.argument == "gamma"
+    with pytest.raises(ParameterError) as e:
+        dynsys.simulate(4.0, n_impacts=1, transient=10**11)
+    assert e.value.argument == "transient" and "memory" in str(e.value)
+    with pytest.raises(ParameterError) as e:
+        dynsys.Drive(gamma=4.0, frequency_hz=1e-300)
+    assert e.value.argument == "frequency_hz"
+    with pytest.raises(ParameterError) as e:
+        dynsys.energy_report(2.5, frequency_hz=1e300)
+    assert e.value.argument == "frequency_hz"
+    with pytest.raises(ParameterError) as e:
+        dynsys.simulate(4.0, n_impacts=10**400)
+    assert e.value.argument == "n_impacts"
+    assert time.monotonic() - t0 < 2.0
+
+
+def test_drive_scales_bound_is_where_si_numbers_stop_being_finite():
+    # inside the range every SI result of a run is a finite number; outside, one line names f
+    d = dynsys.Drive(gamma=4.0, frequency_hz=1e-70)
+    assert math.isfinite(d.amplitude_m) and d.length_scale_m > 0
+    rep = dynsys.energy_report(2.5, frequency_hz=1e-30)
+    assert rep.status == Status.COMPLETED and math.isfinite(rep.power_W) and rep.power_W > 0
+    for f in (1e-100, 1e100):  # g/ω² = 2.5e199 m, 2.5e-201 m: their squares are not doubles
+        with pytest.raises(ParameterError, match="frequency_hz=.*g/ω²"):
+            dynsys.Drive(gamma=4.0, frequency_hz=f)
+    with pytest.raises(ParameterError) as e:
+        dynsys.Drive(gamma=4.0, g=1e-300)
+    assert e.value.argument == "g"
+
+
+def test_orbit_tolerance_bound_is_where_orbits_stop_being_certified():
+    # at the bound the orbit is still found (2T:IS at Γ = 4); a coarser tol answered "not-converged"
+    assert dynsys.find_orbit(4.0, tol=MAX_ORBIT_TOL).signature == "2T:IS"
+    assert check_orbit_tol("tol", 1e-12) == 1e-12
+    with pytest.raises(ParameterError, match="too coarse"):
+        check_orbit_tol("--tol", 10 * MAX_ORBIT_TOL)
+
+
+# -----------------------------------------------------------------------------
+# the wall-clock budget
+# -----------------------------------------------------------------------------
+
+def test_simulate_ends_at_its_budget_and_keeps_what_it_recorded():
+    dynsys.simulate(4.0, n_impacts=4)  # compile outside the budget
+    t0 = time.monotonic()
+    res = dynsys.simulate(4.0, n_impacts=250_000, max_seconds=0.3)  # ~1.2 s of work, floor 0.25 s
+    wall = time.monotonic() - t0
+    assert res.status == Status.TIME_LIMIT and res.bound_reached == "seconds"
+    assert wall < 0.3 + 0.5, wall
+    n = len(res.impacts)
+    assert 0 < n < 250_000 and f"{n} of 250000 impacts recorded" in res.message
+    # what was kept is the run itself: the same impacts as an unbudgeted run of that length
+    ref = dynsys.simulate(4.0, n_impacts=n)
+    assert np.array_equal(res.impacts.phase, ref.impacts.phase)
+    assert np.array_equal(res.impacts.cycle, ref.impacts.cycle)
+
+
+def test_budget_ends_a_restitution_run_too():
+    eff = dynsys.Effects(restitution=0.5)
+    res = dynsys.simulate(4.0, n_impacts=250_000, effects=eff, max_seconds=0.3)
+    assert res.status == Status.TIME_LIMIT and res.bound_reached == "seconds" and len(res.impacts) > 0
+
+
+def test_a_run_that_cannot_finish_in_its_budget_is_refused_before_it_starts():
+    t0 = time.monotonic()
+    with pytest.raises(ParameterError) as e:
+        dynsys.simulate(4.0, n_impacts=10**7, max_seconds=1.0)
+    assert e.value.argument == "n_impacts" and "at least" in e.value.reason
+    assert time.monotonic() - t0 < 0.5
+
+
+def test_simulate_command_budget_exit_code_and_json(tmp_path):
+    allowed = 3.0 + max(0.0, _startup_s(tmp_path, ("scene", "long.toml", "--plan")) - 1.0)
+    code, out, err, wall, rss = run_measured(
+        ["simulate", "--gamma", 4, "--impacts", 400000, "--max-seconds", 1.5, "--json"], tmp_path)
+    doc = json.loads(out)
+    assert code == Status.TIME_LIMIT.exit_code == 3, err
+    assert doc["status"] == "time-limit" and doc["bound_reached"] == "seconds"
+    assert 0 < len(doc["impacts"]["phase"]) < 400000
+    assert wall < allowed, (wall, allowed)
+
+
+LONG_SCENE = """
+title = "a long sweep"
+[gamma]
+min = 2.0
+max = 4.0
+resolution = 4000
+[run]
+impacts = 100
+transient = 4000
+chunk_size = 128
+[outputs.bifurcation]
+file = "fig1.png"
+"""
+
+
+def _startup_s(tmp_path, args=("--version",)) -> float:
+    """Wall time of a command that computes nothing (``--plan``, ``--version``) now: the start-up
+    and imports on this machine at this load."""
+    return min(run_measured(list(args), tmp_path)[3] for _ in range(2))
+
+
+def test_max_seconds_2_ends_a_long_scene_in_3_s_keeping_resumable_chunks(tmp_path):
+    (tmp_path / "long.toml").write_text(LONG_SCENE)
+    # the issue's 3 s on an ordinary machine; on a loaded one, what the load adds to a start-up
+    # beyond 1 s is not time the budget overran (the machine is shared by several sessions)
+    allowed = 3.0 + max(0.0, _startup_s(tmp_path, ("scene", "long.toml", "--plan")) - 1.0)
+    out_dir = tmp_path / "out"
+
+    def stored():
+        return sorted(p.name for p in out_dir.glob(".dynsys-chunks/*/chunk-*.npz"))
+
+    code, out, err, wall, rss = run_measured(["scene", "long.toml", "--out", "out", "--max-seconds", 2, "--json",
+                                              "--workers", 2], tmp_path)
+    assert out.strip(), (code, err)
+    doc = json.loads(out)
+    assert code == 3 and doc["status"] == "time-limit", (code, err)
+    assert wall <= allowed, (wall, allowed)
+    assert len(list(out_dir.glob(".dynsys-chunks/*/manifest.json"))) == 1
+    assert not (out_dir / "fig1.npz").exists()  # a partial sweep is not written out
+    assert any("--resume" in n for n in doc["notes"]), doc["notes"]
+    assert not any(out_dir.rglob(".dynsys-tmp-*")) and not (out_dir / LOCK_NAME).exists()
+    # without --resume the kept work is not discarded by surprise
+    code, _, err, _, _ = run_measured(["scene", "long.toml", "--out", "out"], tmp_path)
+    assert code == 2 and "--resume" in err
+    # resumed under budgets: the chunks kept only grow (a loaded machine may keep none in 2 s)
+    kept = stored()
+    for seconds in (4, 8, 16):
+        if kept:
+            break
+        code, out, err, _, _ = run_measured(["scene", "long.toml", "--out", "out", "--resume", "--json",
+                                             "--max-seconds", seconds, "--workers", 2], tmp_path)
+        assert code in (0, 3), err
+        assert set(kept) <= set(stored())
+        kept = stored()
+    assert 0 < len(kept) < 32, kept
+    code, out, err, wall, _ = run_measured(["scene", "long.toml", "--out", "out", "--resume", "--json",
+                                            "--max-seconds", 300], tmp_path, timeout=300)
+    doc = json.loads(out)
+    assert code == 0 and doc["status"] == "completed", err
+    assert any(f"resumed: {len(kept)} of 32 chunks read back" in n for n in doc["notes"]), doc["notes"]
+    sw = dynsys.explore.sweeps.load_sweep(out_dir / "fig1.npz")
+    assert sw.ok.all() and sw.status == Status.COMPLETED
+    # lanes are independent and bit-identical: a kept chunk's and a resumed chunk's lanes as computed alone
+    first = int(kept[0][6:-4])
+    rows = sorted({first * 128, first * 128 + 127, 3999})
+    ref = dynsys.explore.sweeps.run_lanes(sw.gamma[rows], n_impacts=100, transient=4000)
+    assert np.array_equal(ref.phase, sw.phase[rows]) and np.array_equal(ref.cycle, sw.cycle[rows])
+
+
+def test_sweep_api_budget_keeps_finished_chunks_and_resumes_bit_for_bit(tmp_path):
+    g = dynsys.gamma_grid(2.0, 4.0, 4096)
+    store = tmp_path / "store"
+    dynsys.sweep(g[:2], n_impacts=2, transient=2, workers=1)  # compile the lanes outside the budget
+    part = dynsys.sweep(g, n_impacts=50, transient=6000, chunk_size=64, workers=2, store=store, max_seconds=2.5)
+    assert part.status == Status.TIME_LIMIT and "resume with resume=True" in part.message
+    done = len(list(store.glob("chunk-*.npz")))
+    assert 0 < done < 64 and part.ok.sum() == done * 64
+    assert np.isnan(part.phase[~part.ok]).all()
+    full = dynsys.sweep(g, n_impacts=50, transient=6000, chunk_size=64, workers=2, store=store, resume=True)
+    assert full.status == Status.COMPLETED and full.ok.all()
+    ok = part.ok
+    assert np.array_equal(full.phase[ok], part.phase[ok])  # the kept lanes are the final ones
+    ref = dynsys.explore.sweeps.run_lanes(g[[0, 2000, 4095]], n_impacts=50, transient=6000)
+    assert np.array_equal(ref.phase, full.phase[[0, 2000, 4095]])
+
+
+def test_energy_report_status_and_budget():
+    ok = dynsys.energy_report(2.5)
+    assert ok.status == Status.COMPLETED and ok.to_dict()["status"] == "completed"
+    assert len(repr(ok)) < 400  # compact: not every nested record
+    # a Γ without a short periodic orbit uses the time average: a tiny budget ends it
+    t0 = time.monotonic()
+    rep = dynsys.energy_report(7.439, max_seconds=0.5, fallback_impacts=2_000_000)
+    assert time.monotonic() - t0 < 3.0
+    assert rep.status in (Status.TIME_LIMIT, Status.COMPLETED)
+    if rep.method == "time-average":
+        assert rep.status == Status.TIME_LIMIT and "wall-clock budget" in rep.message
+
+
+# -----------------------------------------------------------------------------
+# the lock
+# -----------------------------------------------------------------------------
+
+def test_lock_held_by_a_live_unrelated_pid_is_taken_over(tmp_path):
+    other = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(30)"])
+    try:
+        time.sleep(0.05)
+        ticks = process_start_ticks(other.pid)
+        assert ticks is not None
+        host = os.uname().nodename
+        # recorded with another start time: the pid was reused by an unrelated process
+        (tmp_path / LOCK_NAME).write_text(json.dumps({"pid": other.pid, "pid_start": ticks - 1, "host": host}))
+        with FolderLock("--out", tmp_path) as lock:
+            assert lock.stale["pid"] == other.pid
+        # an old lock without the start time, written before that process started
+        (tmp_path / LOCK_NAME).write_text(json.dumps({"pid": other.pid, "host": host, "started": time.time() - 3600}))
+        with FolderLock("--out", tmp_path) as lock:
+            assert lock.stale["pid"] == other.pid
+        # the same pid *and* start time: a live run, refused
+        (tmp_path / LOCK_NAME).write_text(json.dumps({"pid": other.pid, "pid_start": ticks, "host": host}))
+        with pytest.raises(FolderBusy, match=f"pid {other.pid}"):
+            FolderLock("--out", tmp_path).acquire()
+    finally:
+        other.kill()
+        other.wait()
+
+
+def _contender(folder, barrier, results, hold):
+    lock = FolderLock("--out", folder, what="contender")
+    barrier.wait()
+    try:
+        lock.acquire()
+    except FolderBusy:
+        results.put("busy")
+        hold.wait()
+        return
+    results.put("won")
+    hold.wait()  # keep it until every contender has tried
+    lock.release()
+
+
+@pytest.mark.parametrize("round_", range(12))
+def test_two_takeovers_race_and_exactly_one_wins(tmp_path, round_):
+    dead = subprocess.Popen([sys.executable, "-c", "pass"])
+    dead.wait()
+    (tmp_path / LOCK_NAME).write_text(json.dumps({"pid": dead.pid, "host": os.uname().nodename}))
+    ctx = mp.get_context("fork")
+    n = 2 + round_ % 3  # two, three or four takers at once
+    barrier, results, hold = ctx.Barrier(n), ctx.Queue(), ctx.Event()
+    procs = [ctx.Process(target=_contender, args=(str(tmp_path), barrier, results, hold)) for _ in range(n)]
+    for p in procs:
+        p.start()
+    got = [results.get(timeout=20) for _ in range(n)]
+    hold.set()
+    for p in procs:
+        p.join(10)
+    assert got.count("won") == 1, got
+    assert not (tmp_path / LOCK_NAME).exists()
+
+
+def test_two_resumers_of_one_store_one_is_refused(tmp_path):
+    store = tmp_path / "store"
+    code = ("import dynsys; dynsys.sweep(dynsys.gamma_grid(2.0, 4.0, 20000), n_impacts=50, transient=5000, "
+            f"workers=1, chunk_size=64, store={str(store)!r})")
+    p = subprocess.Popen([sys.executable, "-c", code], env=ENV)
+    try:
+        t0 = time.monotonic()
+        while not (store / LOCK_NAME).exists() and time.monotonic() - t0 < 30:
+            time.sleep(0.05)
+        assert (store / LOCK_NAME).exists()
+        with pytest.raises(FolderBusy, match="store=.*another dynsys run"):
+            dynsys.sweep(dynsys.gamma_grid(2.0, 4.0, 20000), n_impacts=50, transient=5000, workers=1, chunk_size=64,
+                         store=store, resume=True)
+    finally:
+        p.send_signal(signal.SIGINT)
+        p.wait(30)
+
+
+# -----------------------------------------------------------------------------
+# a full disk, a folder made read-only mid-run
+# -----------------------------------------------------------------------------
+
+SMALL_SCENE = """
+[gamma]
+value = 4.2
+[outputs.cascade]
+bands = [1]
+[outputs.impacts]
+impacts = 4000
+"""
+
+
+def _mount_tmpfs(path, size):
+    path.mkdir()
+    r = subprocess.run(["mount", "-t", "tmpfs", "-o", f"size={size}", "tmpfs", str(path)], capture_output=True)
+    return r.returncode == 0
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux") or os.geteuid() != 0, reason="needs root to mount a tmpfs")
+def test_full_disk_one_line_names_the_folder_lists_finished_outputs(tmp_path):
+    disk = tmp_path / "disk"
+    if not _mount_tmpfs(disk, "120k"):
+        pytest.skip("cannot mount a tmpfs here")
+    try:
+        (tmp_path / "s.toml").write_text(SMALL_SCENE)
+        code, out, err, wall, _ = run_measured(["scene", "s.toml", "--out", disk / "out", "--workers", 1], tmp_path)
+        assert code == 1, (code, err)
+        lines = [ln for ln in err.splitlines() if ln.strip()]
+        assert len(lines) == 1 and "Traceback" not in err, err
+        assert f"cannot write into {disk / 'out'}: No space left on device" in lines[0]
+        assert "did not fit: impacts.json" in lines[0] and "cascade.md, cascade.png" in lines[0]
+        names = sorted(p.name for p in (disk / "out").iterdir())
+        assert names == ["cascade.md", "cascade.png"], names  # nothing half-written, no temporary, the lock released
+        png = (disk / "out" / "cascade.png").read_bytes()
+        assert png.startswith(b"\x89PNG") and png.endswith(b"IEND\xaeB`\x82")
+    finally:
+        subprocess.run(["umount", str(disk)], check=False)
+
+
+def test_folder_made_read_only_mid_run_is_one_error_with_the_finished_outputs(tmp_path, monkeypatch):
+    import errno
+
+    import dynsys._io as io_mod
+    from dynsys.explore import scenes
+
+    real = os.replace
+    calls = []
+
+    def replace(src, dst, *a, **k):  # the folder turns read-only after the first output is in place
+        if str(dst).startswith(str(tmp_path / "out")) and calls:
+            raise OSError(errno.EROFS, "Read-only file system", src)
+        calls.append(dst)
+        return real(src, dst, *a, **k)
+
+    monkeypatch.setattr(io_mod.os, "replace", replace)
+    with pytest.raises(OutputError) as e:
+        scenes.run_scene(scenes.parse_scene(SMALL_SCENE), str(tmp_path / "out"), workers=1, progress=False)
+    monkeypatch.setattr(io_mod.os, "replace", real)
+    exc = e.value
+    assert exc.errno == errno.EROFS and exc.folder == str(tmp_path / "out")
+    assert [os.path.basename(p) for p in exc.written] == [os.path.basename(calls[0])]
+    assert "did not fit" in str(exc) and os.path.basename(exc.file) in str(exc)
+    left = sorted(p.name for p in (tmp_path / "out").iterdir())
+    assert left == [os.path.basename(calls[0])], left  # no temporary, no lock
+
+
+# -----------------------------------------------------------------------------
+# one status everywhere
+# -----------------------------------------------------------------------------
+
+STATUS_WORDS = {s.value for s in Status} | {"ok", "time_limit", "not_converged", "newton_failed", "run_failed"}
+
+
+def _status_strings(path: pathlib.Path, root: pathlib.Path = ROOT) -> list[str]:
+    """Where a status is written as a string, not as a :class:`Status` member: comparisons with,
+    assignments of, ``status=`` keywords and ``"status"`` dict values of Status words."""
+    tree = ast.parse(path.read_text(encoding="utf-8"))
+
+    def word(n):
+        if isinstance(n, (ast.Tuple, ast.List, ast.Set)):
+            return any(word(e) for e in n.elts)
+        return isinstance(n, ast.Constant) and isinstance(n.value, str) and n.value in STATUS_WORDS
+
+    def target(n):
+        if isinstance(n, ast.Name):
+            return n.id == "status" or n.id.endswith("_status")
+        if isinstance(n, ast.Attribute):
+            return n.attr == "status"
+        if isinstance(n, ast.Subscript):
+            return isinstance(n.slice, ast.Constant) and n.slice.value == "status"
+        if isinstance(n, ast.Call) and isinstance(n.func, ast.Attribute) and n.func.attr == "get":
+            return bool(n.args) and isinstance(n.args[0], ast.Constant) and n.args[0].value == "status"
+        return False
+
+    out = []
+    for node in ast.walk(tree):
+        bad = False
+        if isinstance(node, ast.Compare):
+            sides = [node.left, *node.comparators]
+            bad = any(word(x) for x in sides) and any(target(x) for x in sides)
+        elif isinstance(node, ast.Dict):
+            bad = any(isinstance(k, ast.Constant) and k.value == "status" and word(v)
+                      for k, v in zip(node.keys, node.values))
+        elif isinstance(node, ast.keyword):
+            bad = node.arg == "status" and word(node.value)
+        elif isinstance(node, ast.Assign):
+            bad = word(node.value) and any(target(t) for t in node.targets)
+        elif isinstance(node, ast.Call) and target(node) and len(node.args) == 2:
+            bad = word(node.args[1])  # .get("status", "completed")
+        if bad:
+            out.append(f"{path.relative_to(root)}:{node.lineno}: {ast.unparse(node)[:90]}")
+    return out
+
+
+def test_no_status_string_outside_status():
+    """The whole package: a status is a Status member, never its string (dynsys/model/records.py
+    defines them).  Files of the lead's rewrite (dynsys/orbits, commands/_restitution.py) are
+    covered too: they must pass after the merge."""
+    found = []
+    for path in sorted((ROOT / "dynsys").rglob("*.py")):
+        if path == ROOT / "dynsys" / "model" / "records.py":
+            continue
+        found += _status_strings(path)
+    assert not found, "\n".join(found)
+
+
+def test_the_status_scan_can_fail(tmp_path):
+    p = tmp_path / "x.py"
+    p.write_text("if t.status != 'ok':\n    pass\nd = {'status': 'failed'}\nr = R(status='time_limit')\n"
+                 "s = a.get('status', 'completed')\nok = t.status == Status.COMPLETED\n")
+    assert len(_status_strings(p, tmp_path)) == 4
+
+
+def test_every_result_type_carries_a_status_member(tmp_path):
+    from dynsys.explore.scenes import parse_scene, run_scene
+
+    results = [
+        dynsys.simulate(4.0, n_impacts=3),
+        dynsys.find_orbit(4.0),
+        dynsys.energy_report(2.5),
+        dynsys.sweep(dynsys.gamma_grid(2.0, 3.0, 4), n_impacts=3, transient=3, workers=1),
+        dynsys.cascade(1),
+        run_scene(parse_scene("[gamma]\nvalue = 4.0\n[outputs.impacts]\nimpacts = 3\n"), str(tmp_path / "s"),
+                  workers=1, progress=False),
+    ]
+    for r in results:
+        assert isinstance(r.status, Status), (type(r).__name__, r.status)
+        d = r.to_dict() if hasattr(r, "to_dict") else None
+        if d is not None and "status" in d:
+            assert d["status"] in {s.value for s in Status}, (type(r).__name__, d["status"])
+
+
+@pytest.mark.parametrize("args", [
+    ["simulate", "--gamma", 4, "--impacts", 3, "--json"],
+    ["orbit", "--gamma", 4, "--json"],
+    ["energy", "--gamma", 2.5, "--json"],
+    ["cascade", "--band", 1, "--json"],
+    ["scene", "s.toml", "--out", "out", "--json"],
+])
+def test_every_commands_json_status_is_a_status_and_sets_the_exit_code(tmp_path, args):
+    (tmp_path / "s.toml").write_text("[gamma]\nvalue = 4.0\n[outputs.impacts]\nimpacts = 3\n")
+    code, out, err, _, _ = run_measured(args, tmp_path, timeout=120)
+    doc = json.loads(out)
+    assert doc["status"] in {s.value for s in Status}, doc["status"]
+    assert code == Status(doc["status"]).exit_code, (code, doc["status"], err)
+
+
+def test_scene_report_repr_is_compact_and_plan_engines_are_truthful(tmp_path):
+    from dynsys.commands.scene import format_plan
+    from dynsys.explore.scenes import build_plan, parse_scene, run_scene
+
+    text = "[gamma]\nvalue = 4.0\n[outputs.impacts]\nimpacts = 3\n[outputs.energy]\n"
+    plan = build_plan(parse_scene(text))
+    lines = format_plan(plan).splitlines()
+    impacts = next(ln for ln in lines if ln.strip().startswith("impacts "))
+    energy = next(ln for ln in lines if ln.strip().startswith("energy "))
+    assert "engine='heyoka'" in impacts
+    assert "energy_model='dissipated'" in energy  # the default, said (not '')
+    rep = run_scene(parse_scene(text), str(tmp_path / "o"), workers=1, progress=False)
+    doc = json.loads((tmp_path / "o" / "impacts.json").read_text())
+    assert doc["runs"][0]["engine"] == "heyoka" == rep.results[next(n for n in rep.results if n[0] == "impacts")][0].engine
+    assert len(repr(rep)) < 300
+
+
+def test_cascade_status_in_the_report_is_not_a_problem(tmp_path):
+    from dynsys.explore.scenes import parse_scene, run_scene
+
+    rep = run_scene(parse_scene("[gamma]\nvalue = 4.0\n[outputs.cascade]\nbands = [1]\n"), str(tmp_path),
+                    workers=1, progress=False)
+    html = (tmp_path / "report.html").read_text()
+    assert rep.status == Status.COMPLETED
+    assert "All bands complete." in html and "band 1: completed" not in html
+
+
+def test_kernel_survives_xarray_netcdf_and_zarr_round_trips(tmp_path):
+    pytest.importorskip("xarray")
+    from dynsys.explore.labelled import load, sweep_from_xarray
+    from dynsys.explore.zarr_store import ZarrStore
+
+    sw = dynsys.sweep(dynsys.gamma_grid(2.0, 3.0, 6), n_impacts=4, transient=4, workers=1)
+    assert sw.kernel
+    sw.to_xarray().to_netcdf(tmp_path / "a.nc")
+    assert sweep_from_xarray(load(tmp_path / "a.nc")).kernel == sw.kernel
+    sw.save(tmp_path / "b.npz")
+    assert sweep_from_xarray(load(tmp_path / "b.npz")).kernel == sw.kernel
+    dynsys.sweep(dynsys.gamma_grid(2.0, 3.0, 6), n_impacts=4, transient=4, workers=1,
+                 store=ZarrStore(tmp_path / "c.zarr"))
+    assert sweep_from_xarray(load(tmp_path / "c.zarr")).kernel == sw.kernel
+
+
+# -----------------------------------------------------------------------------
+# the small trip-ups
+# -----------------------------------------------------------------------------
+
+def test_small_trip_ups(tmp_path):
+    code, out, err, _, _ = run_measured(["cascade", "--help"], tmp_path)
+    assert "required with r = 0" in " ".join(out.split())
+    # --workers 0 means all cores, as workers = 0 in a scene
+    (tmp_path / "s.toml").write_text("[gamma]\nvalue = 4.0\n[outputs.impacts]\nimpacts = 3\n")
+    code, out, err, _, _ = run_measured(["scene", "s.toml", "--out", "o", "--workers", 0], tmp_path)
+    assert code == 0, err
+    # "wrote N files" counts what it lists (two outputs... here one, and the report)
+    listed = [ln for ln in out.splitlines() if ln.startswith("  /") or ln.startswith("  o/")]
+    assert f"wrote {len(listed)} file" in out, out
+    # only commands with workers say they stopped them
+    p = subprocess.Popen([sys.executable, "-m", "dynsys", "simulate", "--gamma", "4", "--impacts", "3000000"],
+                         env={**ENV, "DYNSYS_MAX_MEMORY": "1e12"}, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                         text=True)
+    time.sleep(2.5)
+    p.send_signal(signal.SIGINT)
+    err = p.communicate(timeout=30)[1]
+    assert p.returncode == 130 and "interrupted (SIGINT)" in err and "workers stopped" not in err, err
