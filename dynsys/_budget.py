@@ -230,10 +230,10 @@ class BoundedLoop:
 
     ``for i in budget.loop(n):`` runs the body at most ``n`` times and stops
     early, before an iteration, once the budget has expired (polled every
-    ``every`` iterations).  After the loop :attr:`ended_by` says why it ended:
+    ``every`` iterations).  After the loop ``ended_by`` says why it ended:
     ``""`` (the body left with ``break``, or it is still running),
     ``"iterations"`` (``n`` reached) or ``"time"`` (the budget expired);
-    :attr:`count` is the number of iterations started.
+    ``count`` is the number of iterations started.
     """
 
     __slots__ = ("budget", "max_iterations", "every", "ended_by", "count")

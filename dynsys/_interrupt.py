@@ -2,7 +2,7 @@
 
 * :class:`Interrupted` (a :class:`KeyboardInterrupt`) carries the signal and
   notes added on the way up (``"3 of 8 tasks finished"``, ``"chunks kept in
-  DIR; resume with --resume"``, the files written).  Its :attr:`exit_code` is
+  DIR; resume with --resume"``, the files written).  Its :attr:`Interrupted.exit_code` is
   the shell convention 128 + signal: 130 for SIGINT, 143 for SIGTERM.
 * :func:`handle_signals` (used by the command line) turns SIGTERM into the
   same exception as Ctrl-C, and makes a *second* signal exit at once: it kills

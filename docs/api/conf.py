@@ -95,7 +95,7 @@ LAYERS = ["config", "model", "step", "engines", "orbits", "physics", "explore", 
 """Subpackages (and ``cli``) in layer order, lowest first (``tests/test_layers.py``)."""
 
 
-DOCUMENTED_PRIVATE = {"dynsys._limits", "dynsys._io", "dynsys._interrupt"}
+DOCUMENTED_PRIVATE = {"dynsys._limits", "dynsys._io", "dynsys._interrupt", "dynsys._budget"}
 """Private modules whose contents are part of the documented contract (docs/limits.md):
 the limits every entry point enforces, atomic writes and the folder lock, interrupts."""
 

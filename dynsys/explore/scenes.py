@@ -1561,7 +1561,7 @@ class Plan:
 
         Memory: the sum of :meth:`memory_estimate` (the computations' results are
         held until the run ends).  Time: every computation's impacts
-        (:meth:`_cost`) at the floor :data:`dynsys._limits.MIN_SECONDS_PER_IMPACT`,
+        (``Plan._cost``) at the floor :data:`dynsys._limits.MIN_SECONDS_PER_IMPACT`,
         one by one and all together, against ``budget`` (:mod:`dynsys._budget`;
         None: a day, :data:`dynsys._limits.UNBUDGETED_SECONDS`).  Every error names
         the scene key that sets the length (``outputs.impacts.impacts``,

@@ -200,9 +200,12 @@ class Start:
     velocity: float = 0.0
 
     def __post_init__(self):
+        from dynsys._limits import check_phase
         from dynsys._validate import ParameterError, check_finite, check_nonnegative
 
-        object.__setattr__(self, "phase", check_finite("phase", self.phase))
+        # a phase whose double cannot be reduced mod 2π to the phase resolution is refused here,
+        # for every path that starts a run (dynsys._limits.check_phase: |phase| < 2**43)
+        object.__setattr__(self, "phase", check_phase("phase", self.phase))
         if self.height is not None:
             try:
                 h = check_nonnegative("height", self.height)
