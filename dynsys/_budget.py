@@ -153,6 +153,16 @@ class Budget:
         inner = Budget(max_seconds, argument=argument or self.argument)
         return inner if inner.deadline < self.deadline else self
 
+    def reserve(self, seconds: float) -> "Budget":
+        """A budget for the work that ends ``seconds`` earlier, leaving them for what must follow
+        (a command printing its result); the same budget when unlimited or ``seconds <= 0``."""
+        if not self.limited or not seconds > 0:
+            return self
+        b = Budget(None, argument=self.argument, started=self.started)
+        b.max_seconds = self.max_seconds
+        b.deadline = self.deadline - float(seconds)
+        return b
+
     def loop(self, max_iterations: int, *, every: int = 1) -> "BoundedLoop":
         """``range(max_iterations)`` that also stops when the budget expires (see :class:`BoundedLoop`)."""
         return BoundedLoop(self, max_iterations, every=every)

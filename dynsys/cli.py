@@ -12,6 +12,7 @@ import argparse
 import contextlib
 import importlib
 import json
+import math
 import os
 import sys
 
@@ -23,19 +24,44 @@ COMMANDS = ("simulate", "orbit", "cascade", "energy", "scene", "paper")
 
 
 def emit_json(obj) -> None:
-    """Print one JSON document (NaN/inf become null) to stdout."""
+    """Print one JSON document (NaN/inf become null) to stdout.
 
-    def clean(o):
-        if isinstance(o, float):
-            return o if o == o and o not in (float("inf"), float("-inf")) else None
-        if isinstance(o, dict):
-            return {k: clean(v) for k, v in o.items()}
-        if isinstance(o, (list, tuple)):
-            return [clean(v) for v in o]
-        return o
-
-    json.dump(clean(obj), sys.stdout, indent=2, allow_nan=False, ensure_ascii=False)
+    Objects are indented; a list of numbers is written on one line (through the C
+    encoder: 1e5 impact records in ~1 s instead of ~4 s, which a run stopped by its
+    budget still has to print).
+    """
+    sys.stdout.write(_format(_clean(obj), 0))
     sys.stdout.write("\n")
+
+
+_SCALARS = (float, int, bool, str, type(None))
+
+
+def _clean(o):
+    t = type(o)
+    if t is float:
+        return o if math.isfinite(o) else None
+    if isinstance(o, dict):
+        return {k: _clean(v) for k, v in o.items()}
+    if isinstance(o, (list, tuple)):
+        if all(type(x) in _SCALARS for x in o):  # a leaf list: one pass, no recursion
+            return [None if type(x) is float and not math.isfinite(x) else x for x in o]
+        return [_clean(v) for v in o]
+    if isinstance(o, float):  # float subclasses
+        return float(o) if math.isfinite(o) else None
+    return o
+
+
+def _format(o, level: int) -> str:
+    pad, inner = "  " * level, "  " * (level + 1)
+    if isinstance(o, dict):
+        if not o:
+            return "{}"
+        items = (f"{inner}{json.dumps(str(k), ensure_ascii=False)}: {_format(v, level + 1)}" for k, v in o.items())
+        return "{\n" + ",\n".join(items) + f"\n{pad}}}"
+    if isinstance(o, list) and o and not all(type(x) in _SCALARS for x in o):
+        return "[\n" + ",\n".join(f"{inner}{_format(v, level + 1)}" for v in o) + f"\n{pad}]"
+    return json.dumps(o, allow_nan=False, ensure_ascii=False)
 
 
 _SUBPARSERS: dict = {}
@@ -95,6 +121,7 @@ def main(argv=None) -> int:
         parser.print_help()
         return 2
     args._started = started
+    from dynsys._budget import OutOfTime
     from dynsys._interrupt import Interrupted, handle_signals
 
     try:
@@ -105,6 +132,12 @@ def main(argv=None) -> int:
         return 2
     except BrokenPipeError:  # e.g. piped into `head`
         return 0
+    except OutOfTime as exc:  # a layer without a result of its own ran out of time (results say so themselves)
+        from dynsys.model.records import Status
+
+        for note in [exc.budget.message(), *exc.notes]:
+            print(f"dynsys {args.command}: {note}", file=sys.stderr)
+        return Status.TIME_LIMIT.exit_code
     except OSError as exc:
         from dynsys._io import WRITE_ERRNOS
 

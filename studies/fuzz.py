@@ -320,6 +320,11 @@ def _py_int(rng, lo, hi, bad_p=0.2):
     return str(int(log_uniform(rng, lo, hi)))
 
 
+def _some(rng, *options) -> list[str]:
+    """The keyword texts of ``options`` ((probability, make) pairs) drawn this time, in order."""
+    return [make() for p, make in options if rng.random() < p]
+
+
 def api_case(rng) -> dict:
     """One API call, as the expression the child evaluates (``dynsys`` and ``np`` in scope)."""
     ms = f"{log_uniform(rng, 0.3, CHILD_SECONDS):.3g}"
@@ -361,31 +366,19 @@ def api_case(rng) -> dict:
             kw.append("store='store'" + (", resume=True" if rng.random() < 0.3 else ""))
         expr = f"dynsys.sweep({gam}, {', '.join(kw)}{budget})"
     elif kind == "energy_report":
-        kw = []
-        if rng.random() < 0.3:
-            kw.append(f"frequency_hz={_py_num(rng, _float(0.5, 2000))}")
-        if rng.random() < 0.2:
-            kw.append(f"energy_model={_choice(repr('dissipated'), repr('paper-eq6'), repr('x'))(rng)}")
-        if rng.random() < 0.2:
-            kw.append(f"haff_gamma={_py_num(rng, _float(1e-3, 1e3))}")
-        if rng.random() < 0.2:
-            kw.append(f"fallback_impacts={_py_int(rng, 1, 1e6)}")
-        if rng.random() < 0.2:
-            kw.append(f"grains=dynsys.Grains(e={_py_num(rng, _float(0.01, 0.99))}, lam={_py_num(rng, _float(1e-9, 1e-2))}, "
-                      f"m={_py_num(rng, _float(1e-12, 1e-3))})")
+        kw = _some(rng, (0.3, lambda: f"frequency_hz={_py_num(rng, _float(0.5, 2000))}"),
+                   (0.2, lambda: f"energy_model={_choice(repr('dissipated'), repr('paper-eq6'), repr('x'))(rng)}"),
+                   (0.2, lambda: f"haff_gamma={_py_num(rng, _float(1e-3, 1e3))}"),
+                   (0.2, lambda: f"fallback_impacts={_py_int(rng, 1, 1e6)}"),
+                   (0.2, lambda: f"grains=dynsys.Grains(e={_py_num(rng, _float(0.01, 0.99))}, "
+                                 f"lam={_py_num(rng, _float(1e-9, 1e-2))}, m={_py_num(rng, _float(1e-12, 1e-3))})"))
         expr = f"dynsys.energy_report({g()}{''.join(', ' + k for k in kw)}{budget})"
     elif kind in ("find_orbit", "classify"):
-        kw = []
-        if rng.random() < 0.3:
-            kw.append(f"max_period={_py_int(rng, 1, 2e4)}")
-        if rng.random() < 0.3:
-            kw.append(f"transient={_py_int(rng, 1, 2e4)}")
-        if rng.random() < 0.3:
-            kw.append(f"tol={_py_num(rng, _float(1e-15, 1e-2))}")
-        if rng.random() < 0.15:
-            kw.append(f"start={_py_num(rng, _float(1e-3, 10))}")
-        if rng.random() < 0.1:
-            kw.append(f"engine={_choice(repr('heyoka'), repr('kernel'))(rng)}")
+        kw = _some(rng, (0.3, lambda: f"max_period={_py_int(rng, 1, 2e4)}"),
+                   (0.3, lambda: f"transient={_py_int(rng, 1, 2e4)}"),
+                   (0.3, lambda: f"tol={_py_num(rng, _float(1e-15, 1e-2))}"),
+                   (0.15, lambda: f"start={_py_num(rng, _float(1e-3, 10))}"),
+                   (0.1, lambda: f"engine={_choice(repr('heyoka'), repr('kernel'))(rng)}"))
         call = f"dynsys.find_orbit({g()}{''.join(', ' + k for k in kw)})"
         expr = call if kind == "find_orbit" else f"dynsys.classify({call})"
     elif kind == "cascade":

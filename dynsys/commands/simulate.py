@@ -9,6 +9,13 @@ from . import DRAG_HELP, DRIVE_FLAGS, budget_from_args, count, drag_engine, driv
 
 
 
+PRINT_SECONDS_JSON = 2.5e-5
+"""Seconds to print one impact record as JSON (measured: 1e5 records in 2.1 s); the run's
+budget keeps this much per asked-for impact for the printing, up to 30 % of ``--max-seconds``."""
+
+PRINT_SECONDS_TEXT = 1.0e-5
+"""Seconds to print one impact record as a text row."""
+
 NAME = "simulate"
 HELP = "integrate the hybrid system at one Γ and print its impact records"
 
@@ -59,8 +66,10 @@ def run(args) -> int:
         opts = None
     else:
         engine = args.engine
+    # printing is inside the budget too: the run ends early enough to print what it recorded
+    out_s = args.impacts * (PRINT_SECONDS_JSON if args.json else PRINT_SECONDS_TEXT)
     res = simulate(drive.gamma, n_impacts=args.impacts, transient=args.transient, engine=engine, options=opts,
-                   max_seconds=budget)
+                   max_seconds=budget.reserve(min(out_s, 0.3 * budget.max_seconds)))
     rec = res.impacts
     if args.json:
         from dynsys.cli import emit_json

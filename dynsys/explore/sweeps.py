@@ -1074,29 +1074,15 @@ def map_tasks(
             if n_done < len(args):  # the budget expired first (or a task ran out of time itself)
                 raise OutOfTime(budget)
     except OutOfTime as exc:
-        for f in futs:
-            with contextlib.suppress(Exception):
-                f.cancel()
-        if executor is not None and hasattr(executor, "cancel") and futs:
-            with contextlib.suppress(Exception):
-                executor.cancel(futs)  # dask.distributed.Client: cancel queued and running tasks
-        if own_pool is not None:
-            _stop_pool(own_pool)
-            own_pool = None
+        _cancel(futs, executor, own_pool)
+        own_pool = None
         exc.notes.append(f"{desc or 'tasks'}: {n_done} of {len(args)} tasks finished")
         exc.done = tuple(sorted(done))
         exc.results = results
         raise
     except KeyboardInterrupt as exc:
-        for f in futs:
-            with contextlib.suppress(Exception):
-                f.cancel()
-        if executor is not None and hasattr(executor, "cancel") and futs:
-            with contextlib.suppress(Exception):
-                executor.cancel(futs)  # dask.distributed.Client: cancel queued and running tasks
-        if own_pool is not None:
-            _stop_pool(own_pool)
-            own_pool = None
+        _cancel(futs, executor, own_pool)
+        own_pool = None
         raise interrupted(exc, f"{desc or 'tasks'}: {n_done} of {len(args)} tasks finished") from None
     except BaseException:
         for f in futs:
@@ -1119,6 +1105,18 @@ WARM_MIN_SECONDS: float = 30.0
 """``map_tasks`` compiles the workers' kernels in this process before the pool forks
 (``warm``) only when more of the budget is left than this: compiling cannot be stopped,
 while a worker compiling for itself is stopped at the deadline."""
+
+def _cancel(futs, executor, own_pool) -> None:
+    """Cancel the queued tasks (dask: the running ones too) and stop our own pool's workers."""
+    for f in futs:
+        with contextlib.suppress(Exception):
+            f.cancel()
+    if executor is not None and hasattr(executor, "cancel") and futs:
+        with contextlib.suppress(Exception):
+            executor.cancel(futs)  # dask.distributed.Client: cancel queued and running tasks
+    if own_pool is not None:
+        _stop_pool(own_pool)
+
 
 UNFINISHED = "dynsys.explore.sweeps.UNFINISHED"
 """What a task of :func:`map_tasks` returns when it ran out of time before finishing
