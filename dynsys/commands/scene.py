@@ -100,7 +100,7 @@ def _plan_rows(plan):
         kw = dict(plan.graph.nodes[n]["kw"])
         eng = NODE_ENGINES.get(n[0], "—")
         if n[0] == "sweep":
-            eng = "heyoka" if kw.get("method") == "engine" else "lanes (the compiled closed-form step)"
+            eng = "heyoka" if kw.get("method") == "engine" else "lanes"
         needed = sorted({m[1] for m in plan.graph.successors(n) if m[0] == "out"}
                         | {m[0] for m in plan.graph.successors(n) if m[0] != "out"})
         yield n, kw, eng, needed

@@ -768,15 +768,17 @@ def _node_case_picks(ctx, deps, *, resolution):
 
 
 NODE_ENGINES: dict[str, str] = {
-    "sweep": "lanes (the compiled closed-form step; [run].method = 'engine': heyoka)",
-    "orbits": "kernel", "energy": "kernel (the orbits'; a time-average run on the kernel where none converged)",
-    "case_picks": "—", "trajectories": "heyoka", "trajectories_at": "heyoka (orbit search: kernel)",
-    "return_map": "lanes", "impacts": "heyoka", "cascades": "kernel", "family_graph": "—",
-    "restitution_cascades": "kernel (the r > 0 map)", "restitution_diagram": "kernel (the r > 0 map)",
+    "sweep": "lanes", "orbits": "kernel", "energy": "kernel", "case_picks": "—", "trajectories": "heyoka",
+    "trajectories_at": "heyoka+kernel", "return_map": "lanes", "impacts": "heyoka", "cascades": "kernel",
+    "family_graph": "—", "restitution_cascades": "kernel", "restitution_diagram": "kernel",
 }
-"""Engine of each computation of a plan, as ``--plan`` shows it.  The computations that run
-the engine themselves take it from here (``trajectories``, ``trajectories_at``, ``impacts``:
-the first word), so the plan cannot say one engine and the run use another."""
+"""Engine of each computation of a plan, as ``--plan`` shows it: ``lanes`` (the compiled
+closed-form step of the sweeps; ``[run].method = "engine"``: heyoka), ``kernel`` (the orbit
+searches and, where no orbit converged, the energy's time-average run), ``heyoka`` (engine
+runs), ``heyoka+kernel`` (trajectories at given Γ: the orbit search on the kernel, the run on
+heyoka).  The computations that run an engine themselves take it from here (``trajectories``,
+``trajectories_at``, ``impacts``: the first name), so the plan cannot say one engine and the
+run use another."""
 
 
 def _timed_run(ctx, gamma, *, engine, **kw):
@@ -785,7 +787,7 @@ def _timed_run(ctx, gamma, *, engine, **kw):
     from dynsys._budget import OutOfTime
     from dynsys.engines.engine import simulate
 
-    res = simulate(gamma, engine=engine.split()[0], max_seconds=ctx.budget, **kw)
+    res = simulate(gamma, engine=engine.split("+")[0], max_seconds=ctx.budget, **kw)
     if res.bound_reached == "seconds":
         raise OutOfTime(ctx.budget, [f"run at Γ = {gamma!r}: {res.message}"])
     return res
