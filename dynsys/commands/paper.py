@@ -31,7 +31,12 @@ def run(args) -> int:
 
     text = default_scene_text()
     if args.show_scene:
-        print(text, end="")
+        if args.json:
+            from dynsys.cli import emit_json
+
+            emit_json({"scene": f"<embedded {DEFAULT_SCENE}>", "text": text})
+        else:
+            print(text, end="")
         return 0
     scene = parse_scene(text, source=f"<embedded {DEFAULT_SCENE}>")
     return execute(scene, args.out, args)
