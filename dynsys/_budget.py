@@ -42,7 +42,7 @@ import time as _time
 from dynsys._validate import ParameterError, _as_real
 
 __all__ = ["DEFAULT_MAX_SECONDS", "POLL_EVERY", "Budget", "BoundedLoop", "as_budget", "UNLIMITED",
-           "default_max_seconds", "accepts_budget", "OutOfTime", "process_started"]
+           "default_max_seconds", "accepts_budget", "OutOfTime", "process_started", "call_stoppable"]
 
 DEFAULT_MAX_SECONDS: float = 3600.0
 """Wall-clock budget of a ``dynsys`` command when ``--max-seconds`` is not given, s
@@ -291,3 +291,61 @@ def accepts_budget(fn) -> bool:
         return "max_seconds" in inspect.signature(fn).parameters
     except (TypeError, ValueError):  # pragma: no cover - builtins without a signature
         return False
+
+
+def call_stoppable(fn, args: tuple, budget: Budget):
+    """``fn(*args)`` in a forked worker process that the budget's deadline stops.
+
+    For code that cannot poll the clock (a compiled loop, a library call): the result
+    comes back pickled; when the deadline passes first the worker is terminated
+    (SIGTERM, then SIGKILL) and :class:`OutOfTime` is raised: nothing of its work is
+    kept.  An exception in the worker is raised here again.  The worker ignores
+    SIGINT and dies with this process (:func:`dynsys._interrupt.worker_init`); an
+    interrupt here stops it too.  Unlimited budget: called here, directly.
+    """
+    if not budget.limited:
+        return fn(*args)
+    import multiprocessing
+
+    from dynsys._interrupt import register_children, unregister_children
+
+    ctx = multiprocessing.get_context("fork")
+    recv, send = ctx.Pipe(duplex=False)
+    proc = ctx.Process(target=_stoppable_child, args=(send, fn, args), daemon=True)
+    proc.start()
+    send.close()
+    register_children([proc.pid])
+    try:
+        if recv.poll(budget.remaining()):
+            ok, value = recv.recv()
+            proc.join(5.0)
+            if ok:
+                return value
+            raise value
+        raise OutOfTime(budget, [f"{getattr(fn, '__name__', 'the call')}: stopped in its worker process"])
+    except EOFError:  # the worker died without an answer
+        raise RuntimeError(f"the worker process running {getattr(fn, '__name__', fn)} died "
+                           f"(exit code {proc.exitcode})") from None
+    finally:
+        if proc.is_alive():
+            proc.terminate()
+            proc.join(2.0)
+            if proc.is_alive():
+                proc.kill()
+                proc.join(1.0)
+        unregister_children([proc.pid])
+        recv.close()
+
+
+def _stoppable_child(send, fn, args):
+    from dynsys._interrupt import worker_init
+
+    worker_init()
+    try:
+        out = (True, fn(*args))
+    except BaseException as exc:  # noqa: BLE001 - handed to the parent, raised there
+        out = (False, exc)
+    try:
+        send.send(out)
+    finally:
+        send.close()

@@ -691,7 +691,9 @@ def write_markdown(results, summary, path, *, seed, workers, elapsed_s, commit):
         lines.append(f"| `{c}` | {n} |")
     failed = [r for r in results if r["failures"]]
     if failed:
-        lines += ["", "## Failures (reproducers)", ""]
+        lines += ["", "## Failures (reproducers)", "",
+                  "Each reruns alone with `python studies/fuzz.py --seed SEED --only KIND:I`; those in code outside "
+                  "issue 21's files are analysed in [fuzz-findings.md](fuzz-findings.md).", ""]
         for r in failed[:200]:
             lines.append(f"* {r['kind']} #{r['i']}: {'; '.join(r['failures'])[:300]} — `{r['repro'][:400]}`")
     with open(path, "w", encoding="utf-8") as f:
@@ -716,7 +718,19 @@ def main(argv=None) -> int:
     ap.add_argument("--keep", default=None, help="copy every case's folder here (to inspect outputs)")
     ap.add_argument("--write-docs", action="store_true", help="write docs/fuzz.md")
     ap.add_argument("--only", default=None, help="run one case: cli:I or api:I")
+    ap.add_argument("--from-json", default=None, help="write docs/fuzz.md from a saved --json run (no cases run)")
+    ap.add_argument("--elapsed", type=float, default=None, help="with --from-json: the run's wall time, s")
     args = ap.parse_args(argv)
+    if args.from_json:
+        with open(args.from_json, encoding="utf-8") as f:
+            saved = json.load(f)
+        s = summarize(saved["results"])
+        write_markdown(saved["results"], s, os.path.join(ROOT, "docs", "fuzz.md"), seed=saved["seed"],
+                       workers=saved.get("workers", args.workers),
+                       elapsed_s=saved.get("elapsed_s", args.elapsed or float("nan")),
+                       commit=saved.get("commit", _commit()))
+        print(json.dumps(s, indent=1, ensure_ascii=False))
+        return 1 if s["failed_cases"] else 0
     if args.only:
         kind, i = args.only.split(":")
         r = run_case(kind, int(i), args.seed, args.keep)
@@ -729,7 +743,8 @@ def main(argv=None) -> int:
     print(json.dumps(s, indent=1, ensure_ascii=False))
     if args.json:
         with open(args.json, "w", encoding="utf-8") as f:
-            json.dump({"summary": s, "seed": args.seed, "results": results}, f, indent=1, ensure_ascii=False)
+            json.dump({"summary": s, "seed": args.seed, "workers": args.workers, "elapsed_s": elapsed,
+                       "commit": _commit(), "results": results}, f, indent=1, ensure_ascii=False)
     if args.write_docs:
         write_markdown(results, s, os.path.join(ROOT, "docs", "fuzz.md"), seed=args.seed, workers=args.workers,
                        elapsed_s=elapsed, commit=_commit())

@@ -170,6 +170,27 @@ def test_simulate_ends_at_its_budget_and_keeps_what_it_recorded():
     assert np.array_equal(res.impacts.cycle, ref.impacts.cycle)
 
 
+def test_an_engine_that_does_not_poll_is_stopped_at_the_deadline_in_a_worker():
+    # the kernel's run loop takes no budget yet: simulate runs it where the deadline can stop it
+    t0 = time.monotonic()
+    res = dynsys.simulate(4.0, n_impacts=600_000, engine="kernel", max_seconds=0.5)
+    assert time.monotonic() - t0 < 0.5 + 2.5  # the deadline, then SIGTERM/join of the worker
+    assert res.status == Status.TIME_LIMIT and res.bound_reached == "seconds" and len(res.impacts) == 0
+    assert "nothing kept" in res.message
+    # one that finishes in time is the engine's own result, bit for bit
+    a = dynsys.simulate(4.0, n_impacts=500, engine="kernel", max_seconds=30)
+    b = dynsys.simulate(4.0, n_impacts=500, engine="kernel")
+    assert a.status == Status.COMPLETED and np.array_equal(a.impacts.phase, b.impacts.phase)
+
+
+def test_call_stoppable_raises_the_workers_exception():
+    from dynsys._budget import call_stoppable
+
+    with pytest.raises(ZeroDivisionError):
+        call_stoppable(divmod, (1, 0), Budget(10))
+    assert call_stoppable(divmod, (7, 2), Budget(10)) == (3, 1)
+
+
 def test_budget_ends_a_restitution_run_too():
     eff = dynsys.Effects(restitution=0.5)
     res = dynsys.simulate(4.0, n_impacts=250_000, effects=eff, max_seconds=0.3)

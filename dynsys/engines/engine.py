@@ -117,6 +117,34 @@ def simulate(
     gamma, n_impacts, transient, start, max_cycles, dense = _check_run_args(
         gamma, n_impacts, transient, start, max_cycles, dense)
     check_run(eng.name, gamma, n_impacts, transient, budget)
-    kw = {"max_seconds": budget} if accepts_budget(eng.run) else {}
-    return eng.run(gamma, n_impacts=n_impacts, transient=transient, start=start, max_cycles=max_cycles, dense=dense,
-                   **kw)
+    kw = dict(n_impacts=n_impacts, transient=transient, start=start, max_cycles=max_cycles, dense=dense)
+    if accepts_budget(eng.run):
+        return eng.run(gamma, max_seconds=budget, **kw)
+    if budget.limited:
+        return _run_stoppable(eng, gamma, kw, budget)
+    return eng.run(gamma, **kw)
+
+
+def _run_task(engine, gamma, kw):
+    return engine.run(gamma, **kw)
+
+
+def _run_stoppable(engine, gamma: float, kw: dict, budget) -> RunResult:
+    """A run of an engine that does not poll a budget, in a worker process the deadline can stop.
+
+    The engine's own loop cannot be interrupted part-way, so a run the deadline stops keeps
+    nothing (``TIME_LIMIT``, no impacts, the message says so); a run that finishes in time is
+    the engine's result unchanged.  (Used until every engine polls ``max_seconds`` itself.)
+    """
+    from dynsys._budget import OutOfTime, call_stoppable
+
+    try:
+        return call_stoppable(_run_task, (engine, gamma, kw), budget)
+    except OutOfTime:
+        from dynsys.model.records import ImpactRecords, Status
+
+        return RunResult(status=Status.TIME_LIMIT, gamma=gamma, impacts=ImpactRecords.empty(),
+                         transient=kw["transient"], engine=engine.name, bound_reached="seconds",
+                         message=budget.message(f"the {engine.name} engine's run cannot be stopped part-way: "
+                                                f"stopped in its worker process, nothing kept of its "
+                                                f"{kw['n_impacts']} impacts"))
