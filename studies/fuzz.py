@@ -701,6 +701,10 @@ def write_markdown(results, summary, path, *, seed, workers, elapsed_s, commit):
 
 
 def _commit() -> str:
+    """The commit under test: ``DYNSYS_FUZZ_COMMIT`` (a run from an exported snapshot, so that edits
+    made while it runs cannot change the code under test), else this checkout's HEAD."""
+    if os.environ.get("DYNSYS_FUZZ_COMMIT"):
+        return os.environ["DYNSYS_FUZZ_COMMIT"]
     try:
         return subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True, text=True,
                               check=True).stdout.strip()

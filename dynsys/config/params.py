@@ -119,7 +119,7 @@ class Drive:
     @property
     def length_scale_m(self) -> float:
         """Unit of dimensionless length, g/ω², m."""
-        return self.g / self.omega**2
+        return self.g / self.omega / self.omega  # (ω² may overflow where g/ω/ω does not)
 
     @property
     def velocity_scale_m_s(self) -> float:

@@ -791,7 +791,12 @@ def _check_thermal_scale(grains, haff_gamma) -> None:
     limit, floor = math.sqrt(sys.float_info.max), math.sqrt(sys.float_info.min)
     ratio = grains.lam / a if 0 < a < math.inf else (math.inf if a <= 0 else 0.0)
     if not (floor < ratio * ratio < limit):
-        k = ((1.0 - grains.e ** 2) * haff_gamma) ** 2
+        c = (1.0 - grains.e * grains.e) * haff_gamma
+        k = c * c  # (not c ** 2: float ** raises OverflowError where * gives inf)
+        if not (floor < k < limit):  # the cooling constant itself, not λ
+            raise ParameterError("haff_gamma", haff_gamma,
+                                 f"the Haff cooling constant ((1-e²)γ)² = {k:.3g} (e = {grains.e:g}) leaves "
+                                 f"[{floor:.2g}, {limit:.2g}]: the thermal balance cannot be computed in doubles")
         lam_min, lam_max = (floor * k) ** 0.25, (limit * k) ** 0.25
         raise ParameterError("lam", grains.lam,
                              f"the thermal balance's scale (λ/a)² with a = (1-e²)γ/λ = {a:.3g} 1/m "
@@ -809,7 +814,8 @@ def _check_energy_scale(drive: Drive, grains: Grains) -> None:
     from dynsys.config.params import SCALE_RANGE
 
     lo, hi = SCALE_RANGE
-    e = 0.5 * grains.m * (2.0 * drive.gamma * drive.velocity_scale_m_s) ** 2
+    u = 2.0 * drive.gamma * drive.velocity_scale_m_s
+    e = 0.5 * grains.m * u * u
     if not (lo <= e <= hi):
         raise ParameterError("m", grains.m,
                              f"the collision energy scale (m/2)(2Γ g/ω)² = {e:.3g} J must lie in [{lo:.2g}, "

@@ -338,7 +338,8 @@ def thermal_cycle(delta_E_J, interval_s, *, grains: Grains = PAPER_GRAINS, haff_
         v_end = _chain(s, c, dt, a)[3]
         return (v_end * v_end + c[0]) - s * s
 
-    hi2 = (1.0 / (a * dt[-1])) ** 2 + c[0]
+    inv = 1.0 / (a * dt[-1])
+    hi2 = inv * inv + c[0]  # (a product, not ** 2: float ** raises OverflowError where * gives inf)
     iterations = 0
     if hi2 <= 0.0 or g(0.0) <= 0.0:
         s = 0.0  # no net warming reaches collision 0: the sphere stays cold
@@ -403,7 +404,8 @@ def asymptotic_correction(interval_s, *, grains: Grains = PAPER_GRAINS, haff_gam
     dt = np.atleast_1d(np.asarray(interval_s, dtype=float))
     kappa = (1.0 - grains.e**2) * check_positive("haff_gamma", haff_gamma)
     Tp = float(math.fsum(dt.tolist()))
-    return -0.5 * grains.m / Tp * (grains.lam / kappa) ** 2 * math.fsum((1.0 / dt).tolist())
+    r = grains.lam / kappa
+    return -0.5 * grains.m / Tp * (r * r) * math.fsum((1.0 / dt).tolist())
 
 
 def weak_cooling_temperature(power_W: float, *, grains: Grains = PAPER_GRAINS, haff_gamma: float = HAFF_GAMMA) -> float:
