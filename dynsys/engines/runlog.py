@@ -27,6 +27,9 @@ __all__ = ["default_max_cycles", "check_run"]
 
 _CYCLES_SAFETY = 4.0
 
+MAX_CYCLES_BOUND: float = 2.0**53
+"""Largest ``max_cycles`` a run accepts: plate cycles beyond 2**53 are not exact in a double."""
+
 
 def default_max_cycles(gamma: float, n_impacts: int) -> float:
     """Default bound on plate cycles for ``n_impacts`` impacts at Γ.
@@ -125,6 +128,10 @@ def _check_run_args(gamma, n_impacts, transient, start, max_cycles, dense):
         max_cycles = default_max_cycles(gamma, n_impacts + transient)
     else:
         max_cycles = check_positive("max_cycles", max_cycles)
+        if max_cycles > MAX_CYCLES_BOUND:
+            raise ParameterError("max_cycles", max_cycles,
+                                 f"must be <= 2**53 = {MAX_CYCLES_BOUND:.6g} plate cycles: the run's time frames "
+                                 "count cycles exactly in doubles (the default bound follows from the impacts)")
     dense = check_nonnegative_int("dense", dense)
     return gamma, n_impacts, transient, start, max_cycles, dense
 

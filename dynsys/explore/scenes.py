@@ -1393,6 +1393,11 @@ class Plan:
                         continue
                     if budget.expired():
                         raise OutOfTime(budget)
+                    if node[0] == "out" and budget.remaining() < _output_reserve(node[1]):
+                        # drawing a figure cannot be stopped part-way: not started this close to the end
+                        raise OutOfTime(budget, [f"output {node[1]} not started: it needs about "
+                                                 f"{_output_reserve(node[1]):g} s, {budget.remaining():.2g} s "
+                                                 f"were left"])
                     deps = {d: results[d] for d in preds}
                     t0 = _time.perf_counter()
                     try:
@@ -1630,6 +1635,16 @@ ORBIT_ROW_BYTES = 70_000
 """Bytes of one row of an orbit scan (the PeriodicOrbit with its impact records,
 multipliers and messages, its classification): 67 kB held per row, measured with
 ``tracemalloc`` over 60 rows across Γ in [1.2, 7.8] (``docs/limits.md``)."""
+
+
+FIGURE_RESERVE_S: float = 2.0
+"""Seconds of the budget an output that draws a figure needs left to be started: matplotlib's
+import and one figure take ~0.5-1.5 s on the reference machine (several times that under
+load), and cannot be stopped part-way.  Text outputs (tables, JSON) need none."""
+
+
+def _output_reserve(kind: str) -> float:
+    return FIGURE_RESERVE_S if set(_SUFFIXES[kind]) & set(_FIGURE) or kind == "cascade" else 0.0
 
 
 def _outputs_first(node) -> str:
