@@ -23,7 +23,7 @@ from dynsys.engines.runlog import default_max_cycles  # noqa: F401  (re-exported
 from dynsys.model.records import RunResult, Start
 from dynsys.step.impact import INELASTIC
 
-__all__ = ["inelastic_impact", "default_max_cycles", "get_engine", "simulate"]
+__all__ = ["inelastic_impact", "default_max_cycles", "get_engine", "simulate", "run_within"]
 
 inelastic_impact = INELASTIC
 """The paper's completely inelastic impact (:data:`dynsys.step.impact.INELASTIC`)."""
@@ -104,7 +104,7 @@ def simulate(
         (:func:`dynsys.engines.runlog.check_run`; without ``max_seconds``, more
         than a day: :data:`dynsys._limits.UNBUDGETED_SECONDS`).
     """
-    from dynsys._budget import accepts_budget, as_budget
+    from dynsys._budget import as_budget
     from dynsys.engines.runlog import _check_run_args, check_run
 
     if isinstance(engine, str):
@@ -117,12 +117,25 @@ def simulate(
     gamma, n_impacts, transient, start, max_cycles, dense = _check_run_args(
         gamma, n_impacts, transient, start, max_cycles, dense)
     check_run(eng.name, gamma, n_impacts, transient, budget)
-    kw = dict(n_impacts=n_impacts, transient=transient, start=start, max_cycles=max_cycles, dense=dense)
-    if accepts_budget(eng.run):
-        return eng.run(gamma, max_seconds=budget, **kw)
+    return run_within(eng, gamma, budget, n_impacts=n_impacts, transient=transient, start=start,
+                      max_cycles=max_cycles, dense=dense)
+
+
+def run_within(engine, gamma: float, budget, **kw) -> RunResult:
+    """``engine.run(gamma, **kw)`` within ``budget`` (a :class:`dynsys._budget.Budget`).
+
+    An engine whose ``run`` takes ``max_seconds`` polls it itself (heyoka); another one
+    (the kernel, until it polls) runs in a worker process the deadline stops
+    (:func:`_run_stoppable`); an unlimited budget runs it here.  For callers that hold an
+    engine already (``simulate``, ``energy_report``'s time-average run).
+    """
+    from dynsys._budget import accepts_budget
+
+    if accepts_budget(engine.run):
+        return engine.run(gamma, max_seconds=budget, **kw)
     if budget.limited:
-        return _run_stoppable(eng, gamma, kw, budget)
-    return eng.run(gamma, **kw)
+        return _run_stoppable(engine, gamma, kw, budget)
+    return engine.run(gamma, **kw)
 
 
 def _run_task(engine, gamma, kw):
@@ -144,7 +157,7 @@ def _run_stoppable(engine, gamma: float, kw: dict, budget) -> RunResult:
         from dynsys.model.records import ImpactRecords, Status
 
         return RunResult(status=Status.TIME_LIMIT, gamma=gamma, impacts=ImpactRecords.empty(),
-                         transient=kw["transient"], engine=engine.name, bound_reached="seconds",
+                         transient=kw.get("transient", 0), engine=engine.name, bound_reached="seconds",
                          message=budget.message(f"the {engine.name} engine's run cannot be stopped part-way: "
                                                 f"stopped in its worker process, nothing kept of its "
                                                 f"{kw['n_impacts']} impacts"))

@@ -737,11 +737,11 @@ def energy_report(
     if budget.expired():
         return EnergyReport(status=Status.TIME_LIMIT, message=f"{orbit.message}; " + budget.message(
             "no periodic orbit, and no time left for the time-average run"), **failed)
+    from dynsys.engines.engine import run_within
+
     kw = {} if impact_law is None else {"impact_law": impact_law}
     eng = resolve_engine(engine if engine is not None else orbit.engine)
-    if accepts_budget(eng.run):
-        kw["max_seconds"] = budget
-    res = eng.run(gamma, n_impacts=fallback_impacts, transient=FALLBACK_TRANSIENT, **kw)
+    res = run_within(eng, gamma, budget, n_impacts=fallback_impacts, transient=FALLBACK_TRANSIENT, **kw)
     timed_out = res.status == Status.TIME_LIMIT and res.bound_reached == "seconds"
     if len(res.impacts) < MIN_AVERAGE_IMPACTS or not (res.ok or timed_out):
         status = Status.TIME_LIMIT if timed_out else Status.RUN_FAILED
