@@ -293,25 +293,27 @@ def accepts_budget(fn) -> bool:
         return False
 
 
-def call_stoppable(fn, args: tuple, budget: Budget):
-    """``fn(*args)`` in a forked worker process that the budget's deadline stops.
+def call_stoppable(fn, args: tuple, budget: Budget, **kwargs):
+    """``fn(*args, **kwargs)`` in a forked worker process that the budget's deadline stops.
 
     For code that cannot poll the clock (a compiled loop, a library call): the result
     comes back pickled; when the deadline passes first the worker is terminated
     (SIGTERM, then SIGKILL) and :class:`OutOfTime` is raised: nothing of its work is
-    kept.  An exception in the worker is raised here again.  The worker ignores
+    kept.  An exception in the worker is raised here again; so is one in sending its
+    result (a result that does not pickle).  Arguments are not pickled (the worker is
+    forked).  The worker ignores
     SIGINT and dies with this process (:func:`dynsys._interrupt.worker_init`); an
     interrupt here stops it too.  Unlimited budget: called here, directly.
     """
     if not budget.limited:
-        return fn(*args)
+        return fn(*args, **kwargs)
     import multiprocessing
 
     from dynsys._interrupt import register_children, unregister_children
 
     ctx = multiprocessing.get_context("fork")
     recv, send = ctx.Pipe(duplex=False)
-    proc = ctx.Process(target=_stoppable_child, args=(send, fn, args), daemon=True)
+    proc = ctx.Process(target=_stoppable_child, args=(send, fn, args, kwargs), daemon=True)
     proc.start()
     send.close()
     register_children([proc.pid])
@@ -337,15 +339,18 @@ def call_stoppable(fn, args: tuple, budget: Budget):
         recv.close()
 
 
-def _stoppable_child(send, fn, args):
+def _stoppable_child(send, fn, args, kwargs):
     from dynsys._interrupt import worker_init
 
     worker_init()
     try:
-        out = (True, fn(*args))
+        out = (True, fn(*args, **kwargs))
     except BaseException as exc:  # noqa: BLE001 - handed to the parent, raised there
         out = (False, exc)
     try:
-        send.send(out)
+        try:
+            send.send(out)
+        except Exception as exc:  # noqa: BLE001 - a result (or exception) that does not pickle
+            send.send((False, RuntimeError(f"the worker's result could not be sent back: {type(exc).__name__}: {exc}")))
     finally:
         send.close()

@@ -2,10 +2,14 @@
 
 from __future__ import annotations
 
+import math
+
 from dynsys._validate import check_positive, check_positive_int
 from dynsys.orbits.bifurcation import GRID_STEP, MAX_BAND, cascade
 
-from . import DRAG_HELP, drag_engine, effects_from_args, exit_code
+from dynsys._budget import call_stoppable
+
+from . import DRAG_HELP, budget_from_args, drag_engine, effects_from_args, exit_code
 
 FLAGS = {"band": "--band", "grid_step": "--grid-step"}
 """Python parameter -> flag, for error messages (dynsys.cli)."""
@@ -56,7 +60,12 @@ def run(args) -> int:
         raise ParameterError("--band", None, "is required (or give --restitution R > 0)")
     check_positive_int("--band", args.band)
     check_positive("--grid-step", args.grid_step)
-    table = cascade(args.band, grid_step=args.grid_step, engine=engine)
+    if not math.isfinite(1.0 / args.grid_step):  # a subnormal step: its point count is not a number
+        from dynsys._validate import ParameterError
+
+        raise ParameterError("--grid-step", args.grid_step, "too small: 1/step overflows a double")
+    # cascade() does not poll a budget yet: it runs where --max-seconds can stop it (exit 3, nothing kept)
+    table = call_stoppable(cascade, (args.band,), budget_from_args(args), grid_step=args.grid_step, engine=engine)
     if args.json:
         from dynsys.cli import emit_json
 

@@ -11,6 +11,7 @@ mod 2π), ``relative_velocities`` (V⁻ - u, g/ω), ``multipliers`` (floats, or
 
 from __future__ import annotations
 
+from dynsys._budget import call_stoppable
 from dynsys._limits import MAX_ORBIT_TOL, check_orbit_search, check_orbit_tol, check_phase
 from dynsys._validate import check_nonnegative_int, check_positive_int
 from dynsys.orbits.returnmap import MAX_PERIOD, MAX_PERIOD_LIMIT, ORBIT_TOL, TRANSIENT, find_orbit
@@ -77,8 +78,10 @@ def run(args) -> int:
     check_orbit_search(drive.gamma, max_period=args.max_period or MAX_PERIOD_LIMIT, transient=args.transient,
                        engine=engine_name, budget=budget, implicit=args.max_period is None, gamma_argument="--gamma",
                        period_argument="--max-period", transient_argument="--transient")
-    orbit = find_orbit(drive.gamma, max_period=args.max_period, transient=args.transient, tol=args.tol,
-                       start=args.start_phase, engine=engine, effects=None if effects.is_paper else effects)
+    # find_orbit does not poll a budget yet: it runs where --max-seconds can stop it (exit 3, nothing kept)
+    orbit = call_stoppable(find_orbit, (drive.gamma,), budget, max_period=args.max_period, transient=args.transient,
+                           tol=args.tol, start=args.start_phase, engine=engine,
+                           effects=None if effects.is_paper else effects)
     d = orbit.to_dict(drive)
     d["parameters"] = {**drive.to_dict(), "max_period": args.max_period or MAX_PERIOD, "transient": args.transient,
                        "start_phase": args.start_phase, "tol": args.tol, "engine": orbit.engine,
