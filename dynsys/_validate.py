@@ -42,6 +42,10 @@ class ParameterError(ValueError):
         self.reason = reason
         super().__init__(f"{argument}={value!r}: {reason}")
 
+    def __reduce__(self):
+        # rebuilt from its three parts (a worker process raises it, the parent re-raises it)
+        return (type(self), (self.argument, self.value, self.reason))
+
 
 def _as_real(name: str, value: object) -> float:
     if isinstance(value, bool) or not isinstance(value, numbers.Real):

@@ -189,6 +189,11 @@ def test_call_stoppable_raises_the_workers_exception():
     with pytest.raises(ZeroDivisionError):
         call_stoppable(divmod, (1, 0), Budget(10))
     assert call_stoppable(divmod, (7, 2), Budget(10)) == (3, 1)
+    from dynsys._validate import check_positive
+
+    with pytest.raises(ParameterError) as e:  # a refusal in the worker is the same refusal here
+        call_stoppable(check_positive, ("--grid-step", -1.0), Budget(10))
+    assert e.value.argument == "--grid-step" and e.value.value == -1.0
 
 
 def test_budget_ends_a_restitution_run_too():

@@ -126,7 +126,7 @@ def run_within(engine, gamma: float, budget, **kw) -> RunResult:
 
     An engine whose ``run`` takes ``max_seconds`` polls it itself (heyoka); another one
     (the kernel, until it polls) runs in a worker process the deadline stops
-    (:func:`_run_stoppable`); an unlimited budget runs it here.  For callers that hold an
+    (``_run_stoppable``); an unlimited budget runs it here.  For callers that hold an
     engine already (``simulate``, ``energy_report``'s time-average run).
     """
     from dynsys._budget import accepts_budget
