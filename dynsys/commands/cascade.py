@@ -8,11 +8,14 @@ schema for both (:meth:`dynsys.orbits.bifurcation.CascadeTable.to_dict`).
 
 from __future__ import annotations
 
+import math
+
 from dynsys._validate import check_positive, check_positive_int
-from dynsys.model.records import Status
 from dynsys.orbits.bifurcation import GRID_STEP, MAX_BAND, cascade
 
-from . import DRAG_HELP, drag_engine, effects_from_args
+from dynsys._budget import call_stoppable
+
+from . import DRAG_HELP, budget_from_args, drag_engine, effects_from_args, exit_code
 
 FLAGS = {"band": "--band", "grid_step": "--grid-step"}
 """Python parameter -> flag, for error messages (dynsys.cli)."""
@@ -52,7 +55,13 @@ def run(args) -> int:
         engine = drag_engine(effects, Drive(gamma=2.0, **kw))  # Γ unused: only f and g convert the drag
     check_positive_int("--band", args.band)
     check_positive("--grid-step", args.grid_step)
-    table = cascade(args.band, grid_step=args.grid_step, engine=engine, effects=None if effects.is_paper else effects)
+    if not math.isfinite(1.0 / args.grid_step):  # a subnormal step: its point count is not a number
+        from dynsys._validate import ParameterError
+
+        raise ParameterError("--grid-step", args.grid_step, "too small: 1/step overflows a double")
+    # cascade() does not poll a budget yet: it runs where --max-seconds can stop it (exit 3, nothing kept)
+    table = call_stoppable(cascade, (args.band,), budget_from_args(args), grid_step=args.grid_step, engine=engine,
+                           effects=None if effects.is_paper else effects)
     if args.json:
         from dynsys.cli import emit_json
 
@@ -75,4 +84,4 @@ def run(args) -> int:
         if table.delta:
             print("# Feigenbaum δ estimates: " + ", ".join(
                 f"{d['delta']:.6f} (flips {', '.join(f'{x:.10f}' for x in d['flips'])})" for d in table.delta))
-    return 0 if table.status == Status.COMPLETED else 1
+    return exit_code(table.status)

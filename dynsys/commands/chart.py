@@ -9,8 +9,9 @@ located at a grid of r, and the cascade's accumulation estimated from the loci
 
 from __future__ import annotations
 
-from dynsys._validate import check_positive, check_positive_int
-from dynsys.model.records import Status
+from dynsys._validate import check_positive_int
+
+from . import budget_from_args, exit_code
 
 NAME = "chart"
 HELP = "the (Γ, r) chart: fold and flip loci by two-parameter continuation, chattering and grazing boundaries"
@@ -32,7 +33,6 @@ def add_arguments(p) -> None:
     p.add_argument("--seed-restitution", type=float, default=CHART_SEED_RESTITUTION,
                    help=f"r of the cascade that starts the loci (default {CHART_SEED_RESTITUTION})")
     p.add_argument("--workers", type=int, default=None, help="processes of the local pool (default: all cores)")
-    p.add_argument("--max-seconds", type=float, default=None, help="wall-clock budget")
     p.add_argument("--figure", default=None, metavar="FILE", help="draw the chart (PNG) here")
     p.add_argument("--json", action="store_true", help="print one JSON object")
 
@@ -41,7 +41,7 @@ def run(args) -> int:
     from dynsys.explore.chart import chart
 
     workers = None if args.workers is None else check_positive_int("--workers", args.workers)
-    secs = None if args.max_seconds is None else check_positive("--max-seconds", args.max_seconds)
+    secs = budget_from_args(args)
     ch = chart(restitution=tuple(args.restitution), max_period=args.max_period,
                seed_restitution=args.seed_restitution, boundary_points=args.boundary_points, max_seconds=secs,
                workers=workers)
@@ -68,4 +68,4 @@ def run(args) -> int:
                   f"{ch.grazing['kind'][i]:<12} {ga:12.8f} {d:8.4f}")
         if args.figure:
             print(f"# figure: {args.figure}")
-    return 0 if ch.status == Status.COMPLETED else 1
+    return exit_code(ch.status)

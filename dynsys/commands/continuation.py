@@ -11,10 +11,10 @@ JSON: ``{"gamma", "effects", "engine", "census": {...}, "branches": [Branch.to_d
 
 from __future__ import annotations
 
-from dynsys._validate import ParameterError, check_finite, check_positive, check_positive_int
-from dynsys.model.records import Status
+from dynsys._validate import ParameterError, check_finite, check_positive_int
+from dynsys.model.records import Status, worst_status
 
-from . import effects_from_args
+from . import budget_from_args, effects_from_args, exit_code
 
 NAME = "continue"
 HELP = ("continue the branches of the periodic orbits found at one Γ (a census of starts) in Γ through folds, "
@@ -32,7 +32,6 @@ def add_arguments(p) -> None:
     p.add_argument("--signature", default=None, help="continue only the orbits of this signature, e.g. 1T:I")
     p.add_argument("--starts", type=int, default=24,
                    help="the census grid is STARTS × STARTS starts (take-off phase × velocity; default 24)")
-    p.add_argument("--max-seconds", type=float, default=None, help="wall-clock budget of each branch")
     p.add_argument("--figure", default=None, metavar="FILE", help="draw the branch diagram (PNG) here")
     p.add_argument("--json", action="store_true", help="print one JSON object")
 
@@ -50,7 +49,7 @@ def run(args) -> int:
     if not lo <= gamma <= hi:
         raise ParameterError("--range", args.range, f"must contain --gamma {gamma!r}")
     n = check_positive_int("--starts", args.starts)
-    secs = None if args.max_seconds is None else check_positive("--max-seconds", args.max_seconds)
+    secs = budget_from_args(args)  # one deadline for the census and every branch
     effects = effects_from_args(args)
     if effects.drag is not None:  # pragma: no cover - the flag is not offered
         raise ParameterError("--drag", effects.drag, "is not supported here")
@@ -64,7 +63,7 @@ def run(args) -> int:
                                                                 f"({found})")
     branches = [continue_orbit(o, "gamma", (lo, hi), max_seconds=secs) for o in orbits]
     statuses = [Status(census.status)] + [b.status for b in branches]
-    status = next((s for s in (Status.FAILED, Status.TIME_LIMIT, Status.PARTIAL) if s in statuses), Status.COMPLETED)
+    status = worst_status(statuses)
     if args.figure:
         from dynsys.explore.continuation_plots import branch_diagram
 
@@ -91,4 +90,4 @@ def run(args) -> int:
             print(f"#   end: {b.message}")
         if args.figure:
             print(f"# figure: {args.figure}")
-    return 0 if status == Status.COMPLETED else 1
+    return exit_code(status)

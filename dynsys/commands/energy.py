@@ -2,16 +2,15 @@
 
 from __future__ import annotations
 
-import math
 import sys
 
 from dynsys._limits import check_engine_gamma
-from dynsys._validate import ParameterError, check_choice
+from dynsys._validate import check_choice
 from dynsys.physics.energy import DEFAULT_ENERGY_MODEL, ENERGY_MODELS, energy_report
 from dynsys.config.params import PAPER_GRAINS
 from dynsys.physics.thermal import HAFF_GAMMA
 
-from . import DRAG_HELP, DRIVE_FLAGS, drag_engine, drive_from_args, effects_from_args
+from . import DRAG_HELP, DRIVE_FLAGS, budget_from_args, drag_engine, drive_from_args, effects_from_args, exit_code
 
 NAME = "energy"
 HELP = "mean power input P (W) and granular temperature E₀ (J) per grain at one Γ (paper Eqs. 6-16)"
@@ -42,9 +41,9 @@ def add_arguments(p) -> None:
 
 def run(args) -> int:
     model = check_choice("--energy-model", args.energy_model, ENERGY_MODELS)
+    budget = budget_from_args(args)
     drive = drive_from_args(args)
     grains = PAPER_GRAINS.replace(e=args.e, lam=args.lam, m=args.m)
-    _check_thermal_scale(grains, args.haff_gamma)
     from dynsys.orbits.returnmap import MAX_PERIOD, TRANSIENT
     from dynsys.physics.energy import FALLBACK_IMPACTS, FALLBACK_TRANSIENT
 
@@ -55,7 +54,7 @@ def run(args) -> int:
     effects = effects_from_args(args)
     engine = drag_engine(effects, drive) if effects.drag is not None else None
     rep = energy_report(drive.gamma, drive=drive, grains=grains, energy_model=model, haff_gamma=args.haff_gamma,
-                        effects=None if effects.is_paper else effects, engine=engine)
+                        effects=None if effects.is_paper else effects, engine=engine, max_seconds=budget)
     if args.json:
         from dynsys.cli import emit_json
 
@@ -64,7 +63,7 @@ def run(args) -> int:
     case = f"Case {rep.case}" if rep.case != "other" else "no paper case (other)"
     print(f"# Γ = {rep.gamma:g}, f = {drive.frequency_hz:g} Hz, g = {drive.g:g} m/s²; e = {grains.e:g}, "
           f"λ = {grains.lam:g} m, m = {grains.m:g} kg, Haff γ = {rep.haff_gamma:g}; energy model {model}")
-    print(f"# orbit {rep.signature}: {case}; {rep.method}")
+    print(f"# orbit {rep.signature}: {case}; {rep.method}; status {rep.status}")
     print(f"# {rep.message}")
     print(f"mean power input P     = {rep.power_W:.10g} W per grain")
     how = "self-consistent thermal cycle" if rep.periodic else "time average of the thermal history along the run"
@@ -84,28 +83,7 @@ def run(args) -> int:
 
 
 def _status(rep) -> int:
-    """0 if P and E₀ are finite numbers, else 1 (the message says why)."""
-    if math.isfinite(rep.power_W) and math.isfinite(rep.temperature_J):
-        return 0
-    print("dynsys energy: failed: P or E0 is not a finite number (see the message above)", file=sys.stderr)
-    return 1
-
-
-def _check_thermal_scale(grains, haff_gamma) -> None:
-    """Refuse a λ whose thermal balance overflows a double.
-
-    The time-averaged energy of the Haff cycle carries the factor ``(λ/a)²`` with the
-    cooling coefficient ``a = (1-e²)γ/λ`` (``dynsys.physics.thermal``), i.e.
-    ``λ⁴/((1-e²)γ)²`` m⁴; it must stay below sqrt(largest double) so that its
-    products with speeds and times do not overflow.
-    """
-    from dynsys.physics.thermal import cooling_rate
-
-    a = cooling_rate(grains, haff_gamma)
-    limit = math.sqrt(sys.float_info.max)
-    ratio = grains.lam / a if a > 0 else math.inf
-    if not (ratio * ratio < limit):
-        lam_max = (limit * ((1.0 - grains.e ** 2) * haff_gamma) ** 2) ** 0.25
-        raise ParameterError("--lam", grains.lam,
-                             f"the thermal balance's scale (λ/a)² with a = (1-e²)γ/λ = {a:.3g} 1/m overflows a "
-                             f"double; with e = {grains.e:g} and γ = {haff_gamma:g} λ must be < {lam_max:.3g} m")
+    """The exit status of the report's status (docs/status.md); a reason on stderr if not completed."""
+    if not rep.ok:
+        print(f"dynsys energy: {rep.status}: {rep.status.message}", file=sys.stderr)
+    return exit_code(rep.status)

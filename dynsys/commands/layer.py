@@ -13,9 +13,9 @@ completed, 1 otherwise (the message says which bound ended it).
 
 from __future__ import annotations
 
-from dynsys._validate import check_nonnegative, check_positive
+from dynsys._validate import check_nonnegative
 
-from . import DRIVE_FLAGS, drive_from_args
+from . import DRIVE_FLAGS, budget_from_args, drive_from_args, exit_code
 
 NAME = "layer"
 HELP = "simulate the granular layer itself: a 1-D column of N grains on the plate (event-driven, docs/layer.md)"
@@ -55,7 +55,6 @@ def add_arguments(p) -> None:
     p.add_argument("--samples", type=int, default=DEFAULT_SAMPLES_PER_CYCLE,
                    help=f"samples per plate cycle (default {DEFAULT_SAMPLES_PER_CYCLE})")
     p.add_argument("--max-events", type=int, default=None, help="bound on events (default 1e10)")
-    p.add_argument("--max-seconds", type=float, default=None, help="wall-clock bound, s (default none)")
     p.add_argument("--frequency", type=float, default=None, help="driving frequency f, Hz (default 20)")
     p.add_argument("--g", type=float, default=None, help="gravitational acceleration, m/s² (default 9.80665)")
     p.add_argument("--ball", action="store_true",
@@ -101,15 +100,14 @@ def _simulate_lammps(args, drive):
                     diameter=args.diameter or None, frequency_hz=drive.frequency_hz, g=drive.g, cycles=args.cycles,
                     transient_cycles=args.transient, samples_per_cycle=args.samples - args.samples % 4 or 4,
                     seed=max(1, args.seed), ranks=args.ranks, work_dir=args.work_dir, resume=args.resume,
-                    max_seconds=args.max_seconds)
+                    max_seconds=budget_from_args(args))
 
 
 def run(args) -> int:
     from dynsys.layer.engine import simulate
 
     drive = drive_from_args(args)
-    if args.max_seconds is not None:
-        check_positive("--max-seconds", args.max_seconds)
+    budget = budget_from_args(args)
     check_nonnegative("--spread", args.spread)
     if args.engine == "lammps":
         res = _run_lammps(args, drive)
@@ -124,7 +122,7 @@ def run(args) -> int:
                        contact_time=args.contact_time, diameter=args.diameter, lam=args.lam, m=args.m,
                        spread=args.spread, seed=args.seed, frequency_hz=drive.frequency_hz, g=drive.g,
                        cycles=args.cycles, transient_cycles=args.transient, samples_per_cycle=args.samples,
-                       max_events=args.max_events, max_seconds=args.max_seconds)
+                       max_events=args.max_events, max_seconds=budget)
     ball = _ball(res, args) if args.ball else None
     if args.json:
         from dynsys.cli import emit_json
@@ -133,7 +131,7 @@ def run(args) -> int:
         if ball is not None:
             d["ball"] = ball
         emit_json(d)
-        return 0 if res.ok else 1
+        return exit_code(res.status)
     s = res.summary()
     cfg = res.config
     print(f"# Γ = {drive.gamma:g}, f = {drive.frequency_hz:g} Hz; N = {args.grains}, e = {args.e:g}, "
@@ -152,7 +150,7 @@ def run(args) -> int:
     if ball is not None:
         print(f"single ball            : P = {ball['power_W']:.6g} W, E0 = {ball['temperature_J']:.6g} J "
               f"({ball['signature']}, {ball['method']})")
-    return 0 if res.ok else 1
+    return exit_code(res.status)
 
 
 def _ball(res, args) -> dict:

@@ -16,6 +16,9 @@ HELP = "reproduce Figs. 1-3 and the Case I-IV table of Miao, Sui & Wei (2001) in
 DEFAULT_OUT = "dynsys-paper-output"
 """Output folder of ``dynsys paper`` when --out is not given."""
 
+HAS_WORKERS = True
+"""The command runs worker processes (an interrupt says they were stopped)."""
+
 
 def add_arguments(p) -> None:
     p.add_argument("--out", default=DEFAULT_OUT, help=f"output folder (default ./{DEFAULT_OUT})")
@@ -28,7 +31,12 @@ def run(args) -> int:
 
     text = default_scene_text()
     if args.show_scene:
-        print(text, end="")
+        if args.json:
+            from dynsys.cli import emit_json
+
+            emit_json({"scene": f"<embedded {DEFAULT_SCENE}>", "text": text})
+        else:
+            print(text, end="")
         return 0
     scene = parse_scene(text, source=f"<embedded {DEFAULT_SCENE}>")
     return execute(scene, args.out, args)

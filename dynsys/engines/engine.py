@@ -23,7 +23,7 @@ from dynsys.engines.runlog import default_max_cycles  # noqa: F401  (re-exported
 from dynsys.model.records import RunResult, Start
 from dynsys.step.impact import INELASTIC
 
-__all__ = ["inelastic_impact", "default_max_cycles", "get_engine", "simulate"]
+__all__ = ["inelastic_impact", "default_max_cycles", "get_engine", "simulate", "run_within"]
 
 inelastic_impact = INELASTIC
 """The paper's completely inelastic impact (:data:`dynsys.step.impact.INELASTIC`)."""
@@ -59,6 +59,7 @@ def simulate(
     engine="heyoka",
     options=None,
     effects=None,
+    max_seconds=None,
 ) -> RunResult:
     """Run the bouncing ball at Γ and return its impact records.
 
@@ -84,16 +85,79 @@ def simulate(
         heyoka accuracy options.
     effects : Effects, optional
         The model's effects (default: the paper's); drag needs ``engine="heyoka"``.
+    max_seconds : float, Budget or None, default None
+        Wall-clock budget (:mod:`dynsys._budget`; None: no limit while running).
+        The run ends with ``Status.TIME_LIMIT`` (``bound_reached="seconds"``) when it
+        expires, keeping the impacts recorded so far.
 
     Returns
     -------
     RunResult
         Phases in rad, velocities in g/ω.
+
+    Raises
+    ------
+    ParameterError
+        Before anything runs: a Γ the engine cannot serve, or ``n_impacts +
+        transient`` impacts (all logged) that need more memory than the limit or
+        more time than ``max_seconds`` even at the fastest per-impact cost
+        (:func:`dynsys.engines.runlog.check_run`; without ``max_seconds``, more
+        than a day: :data:`dynsys._limits.UNBUDGETED_SECONDS`).
     """
+    from dynsys._budget import as_budget
+    from dynsys.engines.runlog import _check_run_args, check_run
+
     if isinstance(engine, str):
         eng = get_engine(engine, options, effects=effects)
     else:
         from dynsys.engines.protocol import resolve_engine
 
         eng = resolve_engine(engine, effects)
-    return eng.run(gamma, n_impacts=n_impacts, transient=transient, start=start, max_cycles=max_cycles, dense=dense)
+    budget = as_budget(max_seconds)
+    gamma, n_impacts, transient, start, max_cycles, dense = _check_run_args(
+        gamma, n_impacts, transient, start, max_cycles, dense)
+    check_run(eng.name, gamma, n_impacts, transient, budget)
+    return run_within(eng, gamma, budget, n_impacts=n_impacts, transient=transient, start=start,
+                      max_cycles=max_cycles, dense=dense)
+
+
+def run_within(engine, gamma: float, budget, **kw) -> RunResult:
+    """``engine.run(gamma, **kw)`` within ``budget`` (a :class:`dynsys._budget.Budget`).
+
+    An engine whose ``run`` takes ``max_seconds`` polls it itself (heyoka); another one
+    (the kernel, until it polls) runs in a worker process the deadline stops
+    (``_run_stoppable``); an unlimited budget runs it here.  For callers that hold an
+    engine already (``simulate``, ``energy_report``'s time-average run).
+    """
+    from dynsys._budget import accepts_budget
+
+    if accepts_budget(engine.run):
+        return engine.run(gamma, max_seconds=budget, **kw)
+    if budget.limited:
+        return _run_stoppable(engine, gamma, kw, budget)
+    return engine.run(gamma, **kw)
+
+
+def _run_task(engine, gamma, kw):
+    return engine.run(gamma, **kw)
+
+
+def _run_stoppable(engine, gamma: float, kw: dict, budget) -> RunResult:
+    """A run of an engine that does not poll a budget, in a worker process the deadline can stop.
+
+    The engine's own loop cannot be interrupted part-way, so a run the deadline stops keeps
+    nothing (``TIME_LIMIT``, no impacts, the message says so); a run that finishes in time is
+    the engine's result unchanged.  (Used until every engine polls ``max_seconds`` itself.)
+    """
+    from dynsys._budget import OutOfTime, call_stoppable
+
+    try:
+        return call_stoppable(_run_task, (engine, gamma, kw), budget)
+    except OutOfTime:
+        from dynsys.model.records import ImpactRecords, Status
+
+        return RunResult(status=Status.TIME_LIMIT, gamma=gamma, impacts=ImpactRecords.empty(),
+                         transient=kw.get("transient", 0), engine=engine.name, bound_reached="seconds",
+                         message=budget.message(f"the {engine.name} engine's run cannot be stopped part-way: "
+                                                f"stopped in its worker process, nothing kept of its "
+                                                f"{kw['n_impacts']} impacts"))

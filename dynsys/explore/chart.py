@@ -38,9 +38,10 @@ import time
 
 import numpy as np
 
-from dynsys._validate import ParameterError, check_finite, check_positive, check_positive_int
+from dynsys._budget import as_budget
+from dynsys._validate import ParameterError, check_finite, check_positive_int
 from dynsys.config.effects import Effects
-from dynsys.model.records import Status
+from dynsys.model.records import Status, worst_status
 
 __all__ = ["Chart", "chart", "CHART_SEED_RESTITUTION", "CHART_BOUNDARY_POINTS", "CHART_MAX_PERIOD"]
 
@@ -115,14 +116,6 @@ class Chart:
         loci = ", ".join(f"{L.kind}({L.signature}) r∈[{L.r_range[0]:.4g}, {L.r_range[1]:.4g}]" for L in self.loci)
         return (f"Chart(r in {list(self.restitution_range)}, loci: {loci}; {len(self.chattering['r'])} boundary r "
                 f"values; status={self.status.value!r}, {self.elapsed_s:.3g} s)")
-
-
-def _worst(statuses) -> Status:
-    """The most severe of the pieces' statuses (FAILED, TIME_LIMIT, PARTIAL), else COMPLETED."""
-    for s in (Status.FAILED, Status.TIME_LIMIT, Status.PARTIAL):
-        if s in statuses:
-            return s
-    return Status.COMPLETED
 
 
 def _warm():
@@ -235,10 +228,9 @@ def chart(*, restitution=(0.01, 0.95), max_period: int = CHART_MAX_PERIOD,
     if not lo <= seed_r <= hi:
         raise ParameterError("seed_restitution", seed_r, f"must lie in the range [{lo}, {hi}]")
     n_b = check_positive_int("boundary_points", boundary_points)
-    if max_seconds is not None:
-        max_seconds = check_positive("max_seconds", max_seconds)
+    budget = as_budget(max_seconds)  # seconds, a shared Budget, or None (dynsys._budget)
+    deadline = time.monotonic() + budget.remaining() if budget.limited else None
     t0 = time.perf_counter()
-    deadline = None if max_seconds is None else time.monotonic() + max_seconds
 
     def left():
         return None if deadline is None else max(deadline - time.monotonic(), 1e-3)
@@ -298,7 +290,7 @@ def chart(*, restitution=(0.01, 0.95), max_period: int = CHART_MAX_PERIOD,
                 acc["gamma"].append(gc[0] + (gc[0] - gb[0]) / (d - 1.0) if d > 1.0 else math.nan)
     else:
         notes.append("fewer than three flip loci: no accumulation estimate")
-    status = _worst(statuses)
+    status = worst_status(statuses)
     seed = {"restitution": seed_r, "status": getattr(casc.status, "value", casc.status),
             "points": [{"kind": p.kind, "gamma": p.gamma, "before": p.before, "after": p.after} for p in casc.points]}
     msg = "; ".join(notes) if notes else (f"{len(loci)} loci from the cascade at r = {seed_r}; boundaries at "

@@ -1063,9 +1063,6 @@ class Family:
         return f"{self.signature}@[{self.gamma_lo:.10f},{self.gamma_hi:.10f}]"
 
 
-_LEGACY_STATUS = {"ok": Status.COMPLETED, "partial": Status.PARTIAL}  # tables written before one Status
-
-
 @dataclasses.dataclass(frozen=True, kw_only=True)
 class CascadeTable:
     """The bifurcation cascade of one band (result of :func:`cascade`).
@@ -1151,7 +1148,7 @@ class CascadeTable:
         drag = e.get("drag")
         eff = Effects(restitution=e.get("restitution", 0.0), drag=None if drag is None else Drag(**drag))
         return cls(band=d["band"], gamma_range=tuple(d["gamma_range"]), points=pts, families=fams,
-                   status=_LEGACY_STATUS.get(d.get("status"), d.get("status", Status.COMPLETED)), message=d.get("message", ""),
+                   status=Status(d.get("status", Status.COMPLETED)), message=d.get("message", ""),
                    grid_step=d.get("grid_step", GRID_STEP) if d.get("grid_step") is not None else math.nan,
                    elapsed_s=d.get("elapsed_s") or math.nan, engine=d.get("engine", "kernel"), effects=eff,
                    delta=tuple(d.get("delta", ())))
@@ -1196,7 +1193,8 @@ closed-form events (its ends Γ*_{n-1}, Γ*_n, the loss of sticking Γ_cn and th
 sqrt(n²π²+4)); a coarser grid cannot resolve the band and is refused."""
 
 def cascade(band: int | None = None, *, grid_step: float = GRID_STEP, engine=None, impact_law=None,
-            effects=None, progress: bool | None = None, max_period: int = 64, branches: bool = True) -> CascadeTable:
+            effects=None, progress: bool | None = None, max_period: int = 64, branches: bool = True,
+            max_seconds=None) -> CascadeTable:
     """The bifurcation cascade of the motion from rest in band n (Γ*_{n-1} < Γ <= Γ*_n).
 
     1. Probe the attractor reached from rest (:func:`probe`) on a grid of step
@@ -1233,6 +1231,11 @@ def cascade(band: int | None = None, *, grid_step: float = GRID_STEP, engine=Non
         1) up to period 64, with Feigenbaum δ estimates:
         :func:`restitution_cascade` (continuation and branch switching).  Drag has no closed form:
         the engine is heyoka built with the drag term.
+    max_seconds : float, Budget or None, default None
+        Wall-clock budget (:mod:`dynsys._budget`).  r = 0: polled between the scan's
+        probes (a scan it ends returns no points, status ``TIME_LIMIT``) and shared by
+        the branches (a branch it ends stops there, the table is ``TIME_LIMIT``);
+        r > 0: shared by the continuations (:func:`restitution_cascade`).
 
     Returns
     -------
@@ -1246,13 +1249,16 @@ def cascade(band: int | None = None, *, grid_step: float = GRID_STEP, engine=Non
         impact_law = None
     if effects is not None and effects.restitution > 0.0:
         return restitution_cascade(effects, n=1 if band is None else check_positive_int("band", band),
-                                   engine=engine, max_period=max_period)
+                                   engine=engine, max_period=max_period, max_seconds=max_seconds)
     if band is None:
         raise ParameterError("band", band, "is required for the r = 0 cascade (1..%d)" % MAX_BAND)
     band = check_positive_int("band", band)
     if band > MAX_BAND:
         raise ParameterError("band", band, f"cascades are provided for bands 1..{MAX_BAND}")
     grid_step = check_positive("grid_step", grid_step)
+    from dynsys._budget import as_budget
+
+    budget = as_budget(max_seconds)
     ctx = _Maps(engine, impact_law, effects)
     lo, hi = model_band_range(band, _ctx=ctx)
     events = sorted({lo, hi} | {x for x in (loss_of_sticking_gamma(band), period_doubling_gamma(band)) if lo < x < hi})
@@ -1275,6 +1281,12 @@ def cascade(band: int | None = None, *, grid_step: float = GRID_STEP, engine=Non
     probes = []
     try:
         for i in range(n + 1):
+            if budget.expired():
+                return CascadeTable(band=band, gamma_range=(lo, hi), points=(), families=(),
+                                    status=Status.TIME_LIMIT, grid_step=grid_step, engine=ctx.name,
+                                    effects=ctx.map.effects, elapsed_s=_time.perf_counter() - t0,
+                                    message=budget.message(f"the scan ended after {i} of {n + 1} probes: "
+                                                           "nothing located"))
             probes.append(probe(g_lo + (g_hi - g_lo) * i / n, _ctx=ctx))
             if bar is not None:
                 bar.update(1)
@@ -1362,8 +1374,11 @@ def cascade(band: int | None = None, *, grid_step: float = GRID_STEP, engine=Non
             band, hi, band + 1, ", ".join(f"{p.kind} at Γ = {p.gamma:.12g}" for p in beyond)))
     brs = []
     if branches:
-        brs, bnotes = _band_branches(ctx, blocks, probes, lo, g_hi)
+        brs, bnotes = _band_branches(ctx, blocks, probes, lo, g_hi, budget)
         notes.extend(bnotes)
+        if any(b.end == "time" for b in brs) or (budget.limited and budget.expired()):
+            status = Status.TIME_LIMIT
+            notes.append(budget.message("branches stopped"))
         points = [_on_branch(p, brs) for p in points]
     return CascadeTable(band=band, gamma_range=(lo, hi), points=tuple(points), families=tuple(families),
                         status=status, message="; ".join(notes), grid_step=grid_step,
@@ -1375,7 +1390,7 @@ BRANCH_MATCH_TOL: float = 1e-9
 """A located point of the scan and a special point of a branch within this (in Γ) are the same event."""
 
 
-def _band_branches(ctx, blocks, probes, lo, hi):
+def _band_branches(ctx, blocks, probes, lo, hi, budget=None):
     """The branches of the band's families, continued both ways.
 
     Every family of the scan is continued by pseudo-arclength
@@ -1410,12 +1425,15 @@ def _band_branches(ctx, blocks, probes, lo, hi):
         g, phase, period, impacts, sig, parent = seeds.pop(0)
         if have(sig, g) or (parent is not None and born(parent, period // 2)):
             continue
+        if budget is not None and budget.expired():
+            notes.append(f"branch of {sig} at Γ = {g:.6f} not started: out of time")
+            continue
         orb = ctx.solve(g, phase, period, impacts)
         if not orb.converged:
             notes.append(f"branch of {sig} at Γ = {g:.6f} not started: {orb.message}")
             continue
         try:
-            br = continue_orbit(orb, "gamma", (lo, hi), engine=ctx.map.engine)
+            br = continue_orbit(orb, "gamma", (lo, hi), engine=ctx.map.engine, max_seconds=budget)
         except ParameterError as exc:
             notes.append(f"branch of {sig} at Γ = {g:.6f} not continued: {exc}")
             continue
@@ -1517,7 +1535,10 @@ def restitution_cascade(effects, n: int = 1, *, engine=None, max_period: int = 6
     t0 = _time.perf_counter()
     r = effects.restitution
     max_period = check_positive_int("max_period", max_period)
-    deadline = None if max_seconds is None else _time.monotonic() + check_positive("max_seconds", max_seconds)
+    from dynsys._budget import as_budget
+
+    budget = as_budget(max_seconds)  # seconds, a shared Budget, or None (dynsys._budget)
+    deadline = _time.monotonic() + budget.remaining() if budget.limited else None
     mp = mapper(engine, None, effects)
     seed = _seed_orbit(mp, n, r)
     table = dict(band=n, engine=mp.name, effects=mp.effects, grid_step=math.nan)

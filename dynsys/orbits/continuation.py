@@ -48,10 +48,11 @@ import time
 
 import numpy as np
 
+from dynsys._budget import as_budget
 from dynsys._validate import ParameterError, check_choice, check_finite, check_positive, check_positive_int
 from dynsys.config.effects import Drag, Effects
-from dynsys.model.hybrid import TWO_PI, reduce_phase, wrap_phase as _wrap
-from dynsys.model.records import Status, multiplier_json, summarize_array
+from dynsys.model.hybrid import reduce_phase, wrap_phase as _wrap
+from dynsys.model.records import Status, multiplier_json
 
 __all__ = [
     "PARAMETERS",
@@ -1174,9 +1175,8 @@ def continue_orbit(orbit, parameter: str = "gamma", to=None, *, direction: str =
     p0 = {"gamma": orbit.gamma, "restitution": eff.restitution,
           "drag": eff.drag.coefficient if eff.drag is not None else math.nan}[parameter]
     lo, hi = _range(parameter, to, p0)
-    if max_seconds is not None:
-        max_seconds = check_positive("max_seconds", max_seconds)
-    deadline = None if max_seconds is None else time.monotonic() + max_seconds
+    budget = as_budget(max_seconds)  # seconds, a shared Budget, or None (dynsys._budget)
+    deadline = time.monotonic() + budget.remaining() if budget.limited else None
     t_start = time.perf_counter()
     own = orbit.solver if orbit.solver is not None else orbit.engine  # the orbit's own engine (its drive)
     fam = _Family(parameter, orbit.gamma, eff, engine if engine is not None else own, orbit.pattern,

@@ -38,7 +38,8 @@ import time
 
 import numpy as np
 
-from dynsys._validate import ParameterError, check_choice, check_finite, check_positive
+from dynsys._budget import as_budget
+from dynsys._validate import ParameterError, check_choice, check_finite
 from dynsys.config.effects import Effects
 from dynsys.model.hybrid import reduce_phase, wrap_phase as _wrap
 from dynsys.model.records import Status, multiplier_json
@@ -607,9 +608,8 @@ def continue_locus(branch: Branch, point: SpecialPoint, *, parameter: str = "res
                     else ContinuationParameters(ds=1e-2, ds_max=0.1))
     if not isinstance(settings, ContinuationParameters):
         raise ParameterError("settings", settings, "must be a ContinuationParameters")
-    if max_seconds is not None:
-        max_seconds = check_positive("max_seconds", max_seconds)
-    deadline = None if max_seconds is None else time.monotonic() + max_seconds
+    budget = as_budget(max_seconds)  # seconds, a shared Budget, or None (dynsys._budget)
+    deadline = time.monotonic() + budget.remaining() if budget.limited else None
     t_start = time.perf_counter()
     aug = _Augmented(point.kind, branch.effects, spec, branch.pattern, branch.period, parameter)
     u0 = np.array([point.state[0], point.state[1], point.parameter, r0], dtype=float)

@@ -19,7 +19,6 @@ from __future__ import annotations
 import dataclasses
 import math
 
-import numpy as np
 
 from dynsys._validate import check_gamma, check_nonnegative_int, check_positive_int
 from dynsys.config.effects import Effects

@@ -43,11 +43,13 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import sys
 
 import numpy as np
 
 from dynsys._validate import ParameterError, check_choice, check_gamma, check_positive, check_positive_int
 from dynsys.model.hybrid import TWO_PI
+from dynsys.model.records import Status
 from dynsys.config.params import PAPER_GRAINS, Drive, Grains, paper_drive
 
 __all__ = [
@@ -570,6 +572,12 @@ class EnergyReport:
         The engine whose numbers these are.
     effects : Effects or None
         The model (None: the paper's).
+    status : Status
+        ``COMPLETED`` (P and E₀ are finite numbers); ``TIME_LIMIT`` (the budget
+        ``max_seconds`` ended the work: a time average over the collisions recorded
+        until then, or NaN if there were too few); ``RUN_FAILED`` (no periodic orbit
+        and the long run failed: NaN); ``FAILED`` (P or E₀ is not a finite number).
+        The message says why.
     """
 
     gamma: float
@@ -591,10 +599,25 @@ class EnergyReport:
     cycle: CollisionCycle | None
     engine: str = ""
     effects: object = None
+    status: Status = Status.COMPLETED
+
+    def __post_init__(self):
+        object.__setattr__(self, "status", Status(self.status))
+
+    @property
+    def ok(self) -> bool:
+        """True if P and E₀ were computed (:attr:`Status.COMPLETED`)."""
+        return self.status == Status.COMPLETED
 
     @property
     def periodic(self) -> bool:
         return self.method == "periodic-orbit"
+
+    def __repr__(self) -> str:
+        msg = f", message={self.message[:120] + ('…' if len(self.message) > 120 else '')!r}" if self.message else ""
+        return (f"EnergyReport(status={self.status!s}, gamma={self.gamma!r}, method={self.method!r}, "
+                f"signature={self.signature!r}, case={self.case!r}, power_W={self.power_W:.6g}, "
+                f"temperature_J={self.temperature_J:.6g}, energy_model={self.energy_model!r}{msg})")
 
     def collisions(self) -> list[dict]:
         """Per collision of one period (empty for a time average): phase (rad), ΔE (J), v₀ (m/s), …"""
@@ -619,6 +642,7 @@ class EnergyReport:
         """JSON-ready dictionary (keys carry their units)."""
         d = {
             "gamma": self.gamma,
+            "status": self.status.value,
             "method": self.method,
             "message": self.message,
             "case": self.case,
@@ -649,7 +673,8 @@ class EnergyReport:
                       "v0_m_s": "m/s", "interval_s": "s"},
         }
         if not self.periodic:
-            d["time_average"] = {"n_collisions": self.power.n_collisions, "duration_s": self.power.duration_s}
+            d["time_average"] = None if self.power is None else {
+                "n_collisions": self.power.n_collisions, "duration_s": self.power.duration_s}
         return d
 
 
@@ -666,6 +691,7 @@ def energy_report(
     engine=None,
     impact_law=None,
     effects=None,
+    max_seconds=None,
     **find_orbit_kw,
 ) -> EnergyReport:
     """P and E₀ at one Γ: find the attracting orbit, classify it, compute P and E₀ (per grain, SI).
@@ -693,13 +719,22 @@ def energy_report(
     effects : Effects, optional
         The model (restitution, drag; default the paper's): the orbit, the fallback
         run and the energies are the model's (module docstring).
+    max_seconds : float, Budget or None, default None
+        Wall-clock budget of the whole report (:mod:`dynsys._budget`; None: no
+        limit), shared by the orbit search (when it takes one) and the fallback
+        run; when it ends the work the report says so (``status`` TIME_LIMIT).
+        The fallback run's length is checked against it before anything starts.
     **find_orbit_kw
         Passed to :func:`dynsys.orbits.returnmap.find_orbit`.
 
     Returns
     -------
     EnergyReport
+        With a ``status`` (:class:`EnergyReport`): a failure is a status and a
+        message with NaN numbers, not an exception.
     """
+    from dynsys._budget import accepts_budget, as_budget
+    from dynsys._limits import check_engine_gamma, check_run_length
     from dynsys.physics import thermal
     from dynsys.orbits.classification import classify
     from dynsys.orbits.returnmap import find_orbit
@@ -713,7 +748,17 @@ def energy_report(
     check_choice("energy_model", energy_model, ENERGY_MODELS)
     haff_gamma = thermal.HAFF_GAMMA if haff_gamma is None else check_positive("haff_gamma", haff_gamma)
     fallback_impacts = check_positive_int("fallback_impacts", fallback_impacts)
+    budget = as_budget(max_seconds)
+    fb_engine = getattr(engine, "name", engine) or "kernel"
+    check_engine_gamma("gamma", gamma, str(fb_engine))  # the orbit search and the fallback run
+    check_run_length("fallback_impacts", fallback_impacts, engine=str(fb_engine),
+                     impacts=fallback_impacts + FALLBACK_TRANSIENT, records=fallback_impacts + FALLBACK_TRANSIENT,
+                     budget=budget, what="the time-average run used when no periodic orbit is found")
+    _check_energy_scale(drive, grains)
+    _check_thermal_scale(grains, haff_gamma)
     if orbit is None:
+        if budget.limited and accepts_budget(find_orbit):
+            find_orbit_kw["max_seconds"] = budget
         orbit = find_orbit(gamma, engine=engine, impact_law=impact_law, effects=effects, **find_orbit_kw)
     elif getattr(orbit, "gamma", None) != gamma:
         raise ParameterError("orbit", orbit, f"orbit.gamma differs from gamma={gamma!r}")
@@ -733,15 +778,31 @@ def energy_report(
                                           plate_period_s=drive.period_s, grains=grains, haff_gamma=haff_gamma)
         asym = thermal.asymptotic_temperature(pw.delta_E_J, pw.period_s, grains=grains, haff_gamma=haff_gamma)
         msg = f"{orbit.message}; thermal cycle: {th.message}"
+        status, msg = _finite_status(Status.COMPLETED, msg, pw.power_W, th.temperature_J)
         return EnergyReport(method="periodic-orbit", message=msg, case=cls.case, signature=cls.signature,
                             period=int(orbit.period), power=pw, power_W=pw.power_W, temperature_J=th.temperature_J,
-                            thermal=th, paper=paper, asymptotic_temperature_J=asym, cycle=cyc, **common)
+                            thermal=th, paper=paper, asymptotic_temperature_J=asym, cycle=cyc, status=status,
+                            **common)
     from dynsys.orbits.returnmap import _as_start, mapper
 
+    failed = dict(method="time-average", case=cls.case, signature=cls.signature, period=None, power=None,
+                  power_W=math.nan, temperature_J=math.nan, thermal=None, paper=None,
+                  asymptotic_temperature_J=math.nan, cycle=None, **common)
+    if budget.expired():
+        return EnergyReport(status=Status.TIME_LIMIT, message=f"{orbit.message}; " + budget.message(
+            "no periodic orbit, and no time left for the time-average run"), **failed)
+    from dynsys.engines.engine import run_within
+
+    # the model's map (engine built for the orbit's effects, the call's law), run within the budget
     mp = mapper(engine if engine is not None else orbit.engine, impact_law, orbit.effects)
-    res = mp.run(gamma, fallback_impacts, FALLBACK_TRANSIENT, _as_start(find_orbit_kw.get("start")))
-    if not res.ok or len(res.impacts) < 2:
-        raise RuntimeError(f"Γ={gamma!r}: no periodic orbit ({orbit.message}) and the long run failed: {res.message}")
+    res = run_within(mp.engine, gamma, budget, n_impacts=fallback_impacts, transient=FALLBACK_TRANSIENT,
+                     start=_as_start(find_orbit_kw.get("start")), **mp._kw)
+    timed_out = res.status == Status.TIME_LIMIT and res.bound_reached == "seconds"
+    if len(res.impacts) < MIN_AVERAGE_IMPACTS or not (res.ok or timed_out):
+        status = Status.TIME_LIMIT if timed_out else Status.RUN_FAILED
+        return EnergyReport(status=status, message=f"{orbit.message}; no periodic orbit, and the time-average run "
+                            f"{'ran out of time' if timed_out else 'failed'} after {len(res.impacts)} recorded "
+                            f"impacts: {res.message}", **failed)
     rp = run_mean_power(res.impacts, gamma=gamma, drive=drive, grains=grains, energy_model=energy_model,
                         restitution=r)
     # impact i warms the sphere, which then cools for the interval to impact i+1
@@ -749,6 +810,69 @@ def energy_report(
                                    transient=10)
     msg = (f"{orbit.message}; P and E₀ are time averages over {rp.n_collisions} collisions "
            f"({rp.duration_s:.4g} s) after {FALLBACK_TRANSIENT} transient impacts")
+    status = Status.COMPLETED
+    if timed_out:
+        status = Status.TIME_LIMIT
+        msg += f" (of {fallback_impacts} asked for: {res.message})"
+    status, msg = _finite_status(status, msg, rp.power_W, hist.temperature_J)
     return EnergyReport(method="time-average", message=msg, case=cls.case, signature=cls.signature, period=None,
                         power=rp, power_W=rp.power_W, temperature_J=hist.temperature_J, thermal=hist, paper=None,
-                        asymptotic_temperature_J=math.nan, cycle=None, **common)
+                        asymptotic_temperature_J=math.nan, cycle=None, status=status, **common)
+
+
+MIN_AVERAGE_IMPACTS: int = 12
+"""Fewest recorded impacts a time average is taken over (the thermal history drops
+its first 10); a run stopped by the budget with fewer gives NaN and TIME_LIMIT."""
+
+
+def _finite_status(status: Status, message: str, power_W: float, temperature_J: float):
+    """``FAILED`` with the reason when P or E₀ is not a finite number, else ``status``."""
+    if math.isfinite(power_W) and math.isfinite(temperature_J):
+        return status, message
+    bad = " and ".join(n for n, x in (("P", power_W), ("E0", temperature_J)) if not math.isfinite(x))
+    return Status.FAILED, f"{message}; {bad} is not a finite number"
+
+
+def _check_thermal_scale(grains, haff_gamma) -> None:
+    """Refuse a λ whose thermal balance overflows (or underflows) a double.
+
+    The time-averaged energy of the Haff cycle carries the factor ``(λ/a)²`` with the
+    cooling coefficient ``a = (1-e²)γ/λ`` (``dynsys.physics.thermal``), i.e.
+    ``λ⁴/((1-e²)γ)²`` m⁴; it must stay below sqrt(largest double) so that its
+    products with speeds and times do not overflow.
+    """
+    from dynsys.physics.thermal import cooling_rate
+
+    a = cooling_rate(grains, haff_gamma)
+    limit, floor = math.sqrt(sys.float_info.max), math.sqrt(sys.float_info.min)
+    ratio = grains.lam / a if 0 < a < math.inf else (math.inf if a <= 0 else 0.0)
+    if not (floor < ratio * ratio < limit):
+        c = (1.0 - grains.e * grains.e) * haff_gamma
+        k = c * c  # (not c ** 2: float ** raises OverflowError where * gives inf)
+        if not (floor < k < limit):  # the cooling constant itself, not λ
+            raise ParameterError("haff_gamma", haff_gamma,
+                                 f"the Haff cooling constant ((1-e²)γ)² = {k:.3g} (e = {grains.e:g}) leaves "
+                                 f"[{floor:.2g}, {limit:.2g}]: the thermal balance cannot be computed in doubles")
+        lam_min, lam_max = (floor * k) ** 0.25, (limit * k) ** 0.25
+        raise ParameterError("lam", grains.lam,
+                             f"the thermal balance's scale (λ/a)² with a = (1-e²)γ/λ = {a:.3g} 1/m "
+                             f"{'overflows' if ratio * ratio >= limit else 'underflows'} a double; with e = "
+                             f"{grains.e:g} and γ = {haff_gamma:g} λ must lie in ({lam_min:.3g}, {lam_max:.3g}) m")
+
+
+def _check_energy_scale(drive: Drive, grains: Grains) -> None:
+    """Refuse a grain mass whose collision energies m (Γ g/ω)² would overflow or vanish.
+
+    The largest energy per collision is of order (m/2)(2Γ g/ω)² (relative speeds up to
+    ~2Γ g/ω); it must be a normal double, and so must its square root's products with
+    the thermal cycle's rates: the bound is :data:`dynsys.config.params.SCALE_RANGE`.
+    """
+    from dynsys.config.params import SCALE_RANGE
+
+    lo, hi = SCALE_RANGE
+    u = 2.0 * drive.gamma * drive.velocity_scale_m_s
+    e = 0.5 * grains.m * u * u
+    if not (lo <= e <= hi):
+        raise ParameterError("m", grains.m,
+                             f"the collision energy scale (m/2)(2Γ g/ω)² = {e:.3g} J must lie in [{lo:.2g}, "
+                             f"{hi:.2g}] (dynsys.config.params.SCALE_RANGE) so that P and E₀ stay finite")

@@ -392,8 +392,9 @@ def run_layer(
         launcher = "module" if ranks == 1 else "mpiexec"
     if launcher == "module" and ranks != 1:
         raise ParameterError("launcher", launcher, f"runs one rank in this process; ranks={ranks} needs 'mpiexec'")
-    if max_seconds is not None:
-        max_seconds = check_positive("max_seconds", max_seconds)
+    from dynsys._budget import as_budget
+
+    budget = as_budget(max_seconds)  # seconds, a shared Budget (the command line's), or None
     _library.load_module() if launcher == "module" else (_library.lmp_binary(), _library.mpiexec_binary())
     version = _library.lammps_version() if launcher == "module" else 0
 
@@ -409,7 +410,7 @@ def run_layer(
     segs = _segments(transient, cycles, checkpoint_every)
 
     t0 = _time.monotonic()
-    deadline = None if max_seconds is None else t0 + max_seconds
+    deadline = t0 + budget.remaining() if budget.limited else None
     own_tmp = work_dir is None
     folder = tempfile.mkdtemp(prefix="dynsys-lammps-") if own_tmp else check_writable_folder("work_dir", work_dir)
     lock = None if own_tmp else FolderLock("work_dir", folder, what=f"dynsys LAMMPS layer run Γ={gamma:g}")
@@ -430,7 +431,7 @@ def run_layer(
         elif not own_tmp and os.listdir(folder) and set(os.listdir(folder)) - {os.path.basename(lock.path)}:
             raise ParameterError("work_dir", folder, "exists, is not empty and holds no LAMMPS run manifest")
         clean_partial(folder)
-        atomic_write_text(man_path, json.dumps({"key": key, "status": "running", "plan": plan,
+        atomic_write_text(man_path, json.dumps({"key": key, "status": Status.RUNNING.value, "plan": plan,
                                                 "spec": spec.to_dict(), "drive": drive.to_dict()}, indent=1))
         status, message = Status.COMPLETED, ""
         done = [i for i in range(len(segs)) if os.path.exists(os.path.join(folder, f"seg-{i:06d}.restart"))]
@@ -473,7 +474,7 @@ def run_layer(
                 if bar is not None:
                     bar.update(n)
         except _Deadline:
-            status, message = Status.TIME_LIMIT, (f"max_seconds={max_seconds} reached; the complete segments are kept"
+            status, message = Status.TIME_LIMIT, (f"{budget.argument}={budget.max_seconds:g} s reached; the complete segments are kept"
                                                  + ("" if own_tmp else f" in {folder} (resume=True continues)"))
         except _LammpsError as exc:
             status, message = Status.FAILED, str(exc)
@@ -483,7 +484,7 @@ def run_layer(
                     + ("nothing kept (pass work_dir= to make it resumable)" if own_tmp else
                        f"complete segments kept in {folder}; resume with resume=True"))
             with contextlib.suppress(Exception):
-                atomic_write_text(man_path, json.dumps({"key": key, "status": "interrupted", "plan": plan,
+                atomic_write_text(man_path, json.dumps({"key": key, "status": Status.INTERRUPTED.value, "plan": plan,
                                                         "spec": spec.to_dict(), "drive": drive.to_dict()}, indent=1))
             raise interrupted(exc, note) from None
         finally:
