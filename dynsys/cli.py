@@ -19,7 +19,7 @@ from dynsys._validate import ParameterError
 
 __all__ = ["main", "COMMANDS", "emit_json"]
 
-COMMANDS = ("simulate", "orbit", "cascade", "energy", "scene", "paper")
+COMMANDS = ("simulate", "orbit", "attractors", "cascade", "energy", "scene", "paper")
 
 
 def emit_json(obj) -> None:

@@ -452,6 +452,10 @@ class PeriodicOrbit:
         The model the orbit belongs to.
     hops : numpy.ndarray of int
         Exact hops computed at each ``C`` step (0 elsewhere).
+    census : AttractorCensus or None
+        Set when :func:`find_orbit` was given several ``starts``: every attractor they
+        reach, with basin fractions (:func:`dynsys.orbits.attractors.attractors`); None
+        for an orbit found from one start.
     """
 
     gamma: float
@@ -469,6 +473,7 @@ class PeriodicOrbit:
     engine: str = "kernel"
     effects: Effects = dataclasses.field(default_factory=Effects)
     hops: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    census: object = dataclasses.field(default=None, repr=False)
 
     def __post_init__(self):
         try:
@@ -568,7 +573,8 @@ class PeriodicOrbit:
         g/ω), ``flight_times`` (rad), ``multipliers`` (floats, or ``[re, im]``
         pairs), ``spectral_radius``, ``stable``, ``signature``, ``residual``
         (rad, or None), ``newton_iterations``, ``hops`` (exact hops of each
-        chatter), ``status``, ``message``, ``engine``, ``effects`` and ``units``.
+        chatter), ``status``, ``message``, ``engine``, ``effects``, ``census`` (None, or the
+        census of several starts) and ``units``.
 
         Parameters
         ----------
@@ -605,6 +611,7 @@ class PeriodicOrbit:
             "message": self.message,
             "engine": self.engine,
             "effects": self.effects.to_dict(),
+            "census": None if self.census is None else self.census.to_dict(),
             "units": units,
         }
 
@@ -879,7 +886,7 @@ def periodic_to_rounding(phases, cycles, max_impacts: int, vels=None) -> bool:
 
 def find_orbit(gamma: float, *, max_period: int | None = None, transient: int = TRANSIENT,
                tol: float = ORBIT_TOL, start=None, engine=None, impact_law=None,
-               period_limit: int | None = None, effects=None) -> PeriodicOrbit:
+               period_limit: int | None = None, effects=None, starts=None) -> PeriodicOrbit:
     """The attracting periodic orbit reached from ``start``, or an honest "not converged".
 
     Procedure (every loop bounded):
@@ -939,11 +946,27 @@ def find_orbit(gamma: float, *, max_period: int | None = None, transient: int = 
         The model's effects (default: the paper's).  Restitution r > 0 makes the
         map 2-D (both multipliers nontrivial, chattering steps ``C``); drag has no
         closed form: the engine is heyoka built with the drag term.
+    starts : optional
+        Several starts instead of one (an int n for an n × n grid of take-off phase ×
+        velocity, a :class:`dynsys.orbits.attractors.Starts`, or a sequence of
+        :class:`dynsys.Start`): the search is then the attractor census
+        (:func:`dynsys.attractors`, on the kernel), and the orbit returned is the
+        periodic attractor with the largest basin among them, with the census of all
+        others in ``.census`` and named in the message.
 
     Returns
     -------
     PeriodicOrbit
     """
+    if starts is not None:
+        # several starts: delegate to the census (dynsys.orbits.attractors)
+        if (start, engine, impact_law, max_period, period_limit) != (None,) * 5 or (transient, tol) != (TRANSIENT,
+                                                                                                     ORBIT_TOL):
+            raise ParameterError("starts", starts, "give starts with gamma and effects alone: the census chooses "
+                                                   "its own runs and tolerances, on the kernel")
+        from dynsys.orbits.attractors import orbit_from_census
+
+        return orbit_from_census(gamma, starts, effects=effects)
     gamma = check_gamma("gamma", gamma)
     if period_limit is None:
         period_limit = MAX_PERIOD_LIMIT if max_period is None else max_period

@@ -47,7 +47,7 @@ import numpy as np
 
 from dynsys.model.hybrid import departs_immediately, next_takeoff_split, reduce_phase, takeoff_phase
 from dynsys.step.flight import NO_LANDING, land_core
-from dynsys.step.kernel import HOP_BUFFER, compose_core, lanes_core, run_core, starts_core, step_core
+from dynsys.step.kernel import HOP_BUFFER, compose_core, lanes_core, run_core, settle_core, starts_core, step_core
 
 __all__ = ["available", "jit", "compile_kernel", "lane_loop", "land_lanes", "run_lanes_compiled", "landings",
            "ENTRY_POINTS", "outputs_compose", "outputs_run", "hop_buffer", "JIT_ENV",
@@ -273,7 +273,7 @@ def land_lanes(gamma, phase, tau_s, s_out, w_out, failed):
 # -----------------------------------------------------------------------------
 
 
-ENTRY_POINTS: tuple = (step_core, compose_core, run_core, lanes_core, starts_core)
+ENTRY_POINTS: tuple = (step_core, compose_core, run_core, lanes_core, starts_core, settle_core)
 """The functions :func:`kernels` serves compiled (or as Python, the same source): the cores of
 :mod:`dynsys.step.kernel` with the paper's window rule."""
 
@@ -300,11 +300,11 @@ _PY_WORK = [0]
 class _Kernels:
     """The entry points in one form: ``compiled`` True (numba) or False (the Python source)."""
 
-    __slots__ = ("compiled", "map_step", "compose", "run", "lanes", "starts")
+    __slots__ = ("compiled", "map_step", "compose", "run", "lanes", "starts", "settle")
 
     def __init__(self, compiled, fns):
         self.compiled = compiled
-        self.map_step, self.compose, self.run, self.lanes, self.starts = fns
+        self.map_step, self.compose, self.run, self.lanes, self.starts, self.settle = fns
 
 
 _PYTHON = _Kernels(False, ENTRY_POINTS)
@@ -334,7 +334,7 @@ def kernels(work: int = 0) -> _Kernels:
     Returns
     -------
     object
-        ``.map_step``, ``.compose``, ``.run``, ``.lanes``, ``.starts``
+        ``.map_step``, ``.compose``, ``.run``, ``.lanes``, ``.starts``, ``.settle``
         (:data:`ENTRY_POINTS`) and ``.compiled``.
     """
     hit = _KERNEL.get("entries")
@@ -374,7 +374,7 @@ _COSTS: dict = {}
 
 def _warm(fns):
     """First calls on tiny problems: numba compiles (or loads from its cache) every entry now."""
-    map_step, compose, run, lanes, starts = fns
+    map_step, compose, run, lanes, starts, settle = fns
     e = np.empty((4, 0))
     hb = hop_buffer()
     ts = takeoff_phase(2.0)
@@ -388,6 +388,10 @@ def _warm(fns):
           np.zeros(1, dtype=np.int64), np.zeros(1, dtype=np.int64), np.zeros(1), np.empty((4, 2)))
     starts(2.0, ts, 0.5, 1e-12, 10, np.array([0.5]), np.array([1.0]), 1, hb, np.empty((1, 1)), np.empty((1, 1)),
            np.empty((1, 1), dtype=np.int64), np.empty((1, 1), dtype=np.int64), np.empty(1, dtype=np.int64))
+    i64 = np.int64
+    settle(2.0, ts, 0.5, 1e-12, 10, np.array([0.5]), np.array([0.0]), np.array([1.0]), 2, 1, 1e-13, 8, hb,
+           np.zeros(2, dtype=i64), np.empty((1, 2)), np.empty((1, 2)), np.empty((1, 2), dtype=i64),
+           np.empty((1, 2), dtype=i64), np.empty(1, dtype=i64), np.empty(1, dtype=i64), np.empty(1, dtype=i64))
 
 
 def hop_buffer():

@@ -82,6 +82,7 @@ __all__ = [
     "run_core",
     "lanes_core",
     "starts_core",
+    "settle_core",
     "kernel_hops",
     "kernel_hop",
     "step",
@@ -664,6 +665,104 @@ def starts_core(gamma, tau_s, r, tol, max_hops, ph0, w0, transient, hopbuf, out_
                 out_w[i, q] = w
                 out_cy[i, q] = out[3]
                 out_kind[i, q] = out[1]
+    return done
+
+
+def settle_core(gamma, tau_s, r, tol, max_hops, ph0, h0, w0, n_steps, max_m, settle_tol, settle_min, hopbuf, runs,
+                out_ph, out_w, out_cy, out_kind, out_code, out_steps, out_period):
+    """Many starts at one Γ, each run until it repeats to rounding or for ``n_steps`` map steps (plain arithmetic).
+
+    The per-start on-line reduction behind attractor censuses and basin images
+    (:mod:`dynsys.orbits.attractors`): a start that has settled on a periodic
+    orbit stops there (every further step would repeat it), and only the last
+    ``K`` map states of each start are kept.
+
+    Start i is the ball at phase ``ph0[i]`` (rad, reduced) with gap ``h0[i] >= 0``
+    (g/ω²) and relative velocity ``w0[i]`` (g/ω); ``h0 == 0`` with ``w0 <= 0`` is at
+    rest on the plate (it leaves at once inside the take-off window, else at the
+    next take-off instant), as in :func:`starts_core`.  Its first landing is state
+    0; map steps (:func:`step_core`, hop sequences reused as in
+    :func:`compose_core`) follow.  After step j, ``runs[m]`` (m = 1 .. ``max_m``)
+    counts the consecutive steps whose state lies within ``settle_tol`` of the state
+    m steps earlier (phase difference wrapped to [0, π], rad; and
+    ``|Δw⁻|/max(1, |w⁻|)``); the start stops at the first step where the smallest
+    such m has ``runs[m] >= max(2m, settle_min)`` (three periods that agree), or
+    after ``n_steps`` steps.
+
+    The states of row i are a ring: state j is at column ``j % K`` of ``out_ph``
+    (phase mod 2π, rad), ``out_w`` (w⁻, g/ω), ``out_cy`` (cycles of the step that
+    reached it; 0 for state 0) and ``out_kind`` (its kind code), with
+    ``K = out_ph.shape[1] > max_m``.  ``out_steps[i]`` is the index of the last
+    state (the steps taken), ``out_period[i]`` the m it settled with (0: it did
+    not), ``out_code[i]`` :data:`STEP_OK` or the first failure's code (the states
+    up to the failure are kept).  ``runs`` is scratch of length ``max_m + 1``.
+    Returns the map steps computed.
+    """
+    n_starts = ph0.shape[0]
+    K = out_ph.shape[1]
+    pi = math.pi
+    done = 0
+    for i in range(n_starts):
+        p, hp, wp = ph0[i], h0[i], w0[i]
+        if hp <= 0.0 and wp <= 0.0:
+            hp, wp = 0.0, 0.0
+            if not departs(p, gamma, tau_s):
+                _k, p = next_takeoff_split(p, gamma, tau_s)
+        out_period[i] = 0
+        out_steps[i] = 0
+        code, s, w, _g = land_core(gamma, p, hp, wp, tau_s)
+        if code == NO_LANDING:
+            out_code[i] = STEP_NO_LANDING
+            _blank(out_ph, out_w, out_cy, out_kind, i, 0)
+            continue
+        _, ph = reduce_phase(p + s)
+        w = min(w, 0.0)
+        out_code[i] = STEP_OK
+        out_ph[i, 0] = ph
+        out_w[i, 0] = w
+        out_cy[i, 0] = 0
+        out_kind[i, 0] = KIND_I
+        for m in range(max_m + 1):
+            runs[m] = 0
+        pend, pend_n = 0, 0
+        for j in range(1, n_steps + 1):
+            if pend > 0 and pend < pend_n:
+                out = cached_step(hopbuf, pend, gamma, r)
+                pend += 1
+            else:
+                out = step_core(ph, w, gamma, tau_s, r, tol, max_hops, hopbuf)
+                pend, pend_n = (1, out[20]) if out[20] > 1 else (0, 0)
+            done += 1
+            if out[0] != STEP_OK:
+                out_code[i] = out[0]
+                break
+            ph, w = out[2], out[4]
+            c = j % K
+            out_ph[i, c] = ph
+            out_w[i, c] = w
+            out_cy[i, c] = out[3]
+            out_kind[i, c] = out[1]
+            out_steps[i] = j
+            scale = max(1.0, -w)
+            settled = 0
+            for m in range(1, max_m + 1):
+                if m > j:
+                    break
+                q = c - m
+                if q < 0:
+                    q += K
+                d = abs(ph - out_ph[i, q])
+                if d > pi:
+                    d = 2.0 * pi - d
+                if d <= settle_tol and abs(w - out_w[i, q]) <= settle_tol * scale:
+                    runs[m] += 1
+                    if settled == 0 and runs[m] >= max(2 * m, settle_min):
+                        settled = m
+                else:
+                    runs[m] = 0
+            if settled > 0:
+                out_period[i] = settled
+                break
     return done
 
 
