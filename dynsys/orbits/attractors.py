@@ -86,6 +86,7 @@ from dynsys.orbits.returnmap import (
     _newton,
     _solve,
     mapper,
+    period_of,
 )
 
 __all__ = [
@@ -552,13 +553,51 @@ def _candidates(D_row, settled: int) -> list:
     return out
 
 
+def _window(rec: StartRecords, idx, m: int) -> np.ndarray:
+    """States tested for membership per row of ``rec[idx]``: one period (``rec.period``) of a start
+    that settled (all of them on its orbit, the transient before excluded), else ``max(2m, 8)``."""
+    K = rec.phase.shape[1]
+    per = rec.period[idx]
+    return np.where(per > 0, np.minimum(per, K), min(K, max(2 * m, SETTLE_MIN)))
+
+
+def _near_orbit(ph, w, pts_ph, pts_w, L: int, tol: float, lengths=None) -> np.ndarray:
+    """Per row: do its last L states (its last ``lengths[i]`` <= L if given; those it has, at
+    least one) all lie within ``tol`` of a point of the orbit?
+
+    When the orbit's phases are more than 2·tol apart (the usual case) a state within tol
+    of a point is within tol of one of its two phase neighbours (``searchsorted``);
+    otherwise every point is compared (:func:`_orbit_distance`).
+    """
+    L = min(L, ph.shape[1])
+    order = np.argsort(pts_ph)
+    sp, sw = pts_ph[order], pts_w[order]
+    p = sp.size
+    gaps = np.diff(np.concatenate([sp, sp[:1] + 2.0 * math.pi]))
+    a, b = ph[:, -L:], w[:, -L:]
+    if lengths is not None:
+        drop = np.arange(L)[None, :] < (L - np.asarray(lengths))[:, None]
+        a, b = np.where(drop, np.nan, a), np.where(drop, np.nan, b)
+    if p > 1 and gaps.min() <= 2.0 * tol:
+        return _orbit_distance(a, b, pts_ph, pts_w, L) <= tol
+    j = np.searchsorted(sp, np.where(np.isnan(a), 0.0, a))
+    j0, j1 = (j - 1) % p, j % p
+    scale = np.maximum(1.0, np.abs(b))
+    d = np.minimum(np.maximum(_dphi(a, sp[j0]), np.abs(b - sw[j0]) / scale),
+                   np.maximum(_dphi(a, sp[j1]), np.abs(b - sw[j1]) / scale))
+    have = np.isfinite(a)
+    return np.all((d <= tol) | ~have, axis=1) & have.any(axis=1)
+
+
 def _orbit_distance(ph, w, pts_ph, pts_w, L: int) -> np.ndarray:
-    """Per row: the largest, over its last L states, distance to the nearest point of an orbit (inf if missing)."""
+    """Per row: the largest, over its last L states (those it has), distance to the nearest point of an
+    orbit (inf for a row with none)."""
     L = min(L, ph.shape[1])
     a, b = ph[:, -L:, None], w[:, -L:, None]
     d = np.maximum(_dphi(a, pts_ph[None, None, :]), np.abs(b - pts_w[None, None, :]) / np.maximum(1.0, np.abs(b)))
     d = d.min(axis=2)
-    return np.where(np.isnan(d), np.inf, d).max(axis=1)
+    have = np.isfinite(d)
+    return np.where(have.any(axis=1), np.where(have, d, 0.0).max(axis=1), np.inf)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -636,7 +675,8 @@ class Attractor:
         ``phase`` and ``relative_velocity`` ranges (rad, g/ω) of its points or sample, and
         ``cells`` (visited cells of the extent grid; 0 for an orbit).
     sample : numpy.ndarray
-        (2, n) states (phase rad, w⁻ g/ω): the orbit's impacts, or the chaotic sample.
+        (3, n): phase (rad), w⁻ (g/ω) and the kind code (0 ``I``, 1 ``S``, 2 ``C``) of the step
+        from each state: the orbit's impacts, or the sample of a non-periodic attractor.
     """
 
     label: int
@@ -649,7 +689,7 @@ class Attractor:
     orbit: PeriodicOrbit | None = None
     lyapunov: object = None
     extent: dict = dataclasses.field(default_factory=dict)
-    sample: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros((2, 0)))
+    sample: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros((3, 0)))
 
     @property
     def multipliers(self) -> np.ndarray:
@@ -712,8 +752,9 @@ class MatchTable:
             free = np.flatnonzero(ok & (lab == UNRESOLVED))
             if free.size == 0:
                 break
-            d = _orbit_distance(rec.phase[free], rec.w[free], pph, pw, max(2 * m, SETTLE_MIN))
-            lab[free[d <= DETECT_TOL]] = label
+            L = max(2 * m, SETTLE_MIN)
+            near = _near_orbit(rec.phase[free], rec.w[free], pph, pw, L, DETECT_TOL, _window(rec, free, m))
+            lab[free[near]] = label
         for label, occ in self.extents:
             free = np.flatnonzero(ok & (lab == UNRESOLVED))
             if free.size == 0:
@@ -887,9 +928,11 @@ class _Classifier:
             return idx
         if a.orbit is not None:
             m = len(a.orbit.pattern)
-            d = _orbit_distance(rec.phase[idx], rec.w[idx], np.asarray(a.orbit.phases), np.asarray(
-                a.orbit.relative_velocities), max(2 * m, SETTLE_MIN))
-            return idx[d <= DETECT_TOL]
+            L = rec.phase.shape[1]
+            near = _near_orbit(rec.phase[idx], rec.w[idx], np.asarray(a.orbit.phases, dtype=float),
+                               np.asarray(a.orbit.relative_velocities, dtype=float), L, DETECT_TOL,
+                               _window(rec, idx, m))
+            return idx[near]
         s = self.grid.share(a.occ, rec.phase[idx], rec.w[idx])
         return idx[s >= EXTENT_SHARE]
 
@@ -919,14 +962,22 @@ class _Classifier:
         """
         failed: dict = {}
         x0 = (float(ph[-1]), float(w[-1]))
+        have = int(np.count_nonzero(np.isfinite(ph)))
         for m in _candidates(D_row, settled):
-            if any(m % f == 0 and D_row[m] >= 0.5 * df for f, df in failed.items()):
+            if m < D_row.size and any(m % f == 0 and D_row[m] >= 0.5 * df for f, df in failed.items()):
                 continue
-            n = int(round(int(cy[-m:].sum()) + (ph[-1] - ph[-1 - m]) / (2.0 * math.pi)))
+            if m < have:
+                n = int(round(int(cy[-m:].sum()) + (ph[-1] - ph[-1 - m]) / (2.0 * math.pi)))
+            else:  # a period longer than the record (found exactly by the reset rule): count its cycles
+                ms = self.mp.steps(x0[0], x0[1], self.gamma, m, jacobians=False)
+                if not ms.ok:
+                    failed[m] = math.inf
+                    continue
+                n = period_of(x0[0], ms)
             orb, _why = self._orbit(x0, m, n)
             if orb is not None:
                 return orb
-            failed[m] = D_row[m]
+            failed[m] = D_row[m] if m < D_row.size else math.inf
         return None
 
     def _add_orbit(self, orb: PeriodicOrbit, seed: int) -> _Found:
@@ -939,11 +990,14 @@ class _Classifier:
                 if float(d.max()) <= MERGE_TOL:
                     return a
         kind = "chattering" if "C" in orb.pattern else "periodic"
-        a = _Found(label=len(self.found), kind=kind, signature=orb.signature, orbit=orb, seed=seed)
+        a = _Found(label=self._next_label(), kind=kind, signature=orb.signature, orbit=orb, seed=seed)
         self.found.append(a)
         return a
 
-    def _add_sample(self, ph, w, seed: int) -> _Found:
+    def _next_label(self) -> int:
+        return 1 + max((a.label for a in self.found), default=-1)
+
+    def _add_sample(self, ph, w, kinds, seed: int) -> _Found:
         occ = self.grid.extent(ph, w)
         for a in self.found:
             if a.occ is None:
@@ -951,8 +1005,8 @@ class _Classifier:
             if self.grid.share(a.occ, ph, w) >= EXTENT_SHARE or self.grid.share(occ, a.sample[0], a.sample[1]) \
                     >= EXTENT_SHARE:
                 return a
-        a = _Found(label=len(self.found), kind="aperiodic", signature="aperiodic", sample=np.vstack([ph, w]),
-                   occ=occ, seed=seed)
+        a = _Found(label=self._next_label(), kind="aperiodic", signature="aperiodic",
+                   sample=np.vstack([ph, w, kinds.astype(float)]), occ=occ, seed=seed)
         self.found.append(a)
         return a
 
@@ -989,7 +1043,9 @@ class _Classifier:
         if orb is not None:
             return ("orbit", orb)
         half = SAMPLE_STEPS // 2
-        return ("sample", np.array(ph[half:]), np.array(w[half:]))
+        codes = np.frombuffer(kinds[half:].encode("ascii"), dtype=np.uint8)
+        kind = np.select([codes == ord("S"), codes == ord("C")], [1, 2], 0)
+        return ("sample", np.array(ph[half:]), np.array(w[half:]), kind)
 
     # -- the census ---------------------------------------------------------
     def place(self, rec: StartRecords, labels: np.ndarray, reasons: dict) -> None:
@@ -997,7 +1053,7 @@ class _Classifier:
         bad = np.flatnonzero(rec.code != 0)
         for i in bad:
             c = int(rec.code[i])
-            why = "not run (time limit)" if c < 0 else _step_failure(c)
+            why = "not run: time limit" if c < 0 else _step_failure(c)
             reasons[why] = reasons.get(why, 0) + 1
         free = np.flatnonzero((rec.code == 0) & (labels == UNRESOLVED))
         for a in self.found:  # known attractors first
@@ -1029,8 +1085,8 @@ class _Classifier:
                     reasons[got[1]] = reasons.get(got[1], 0) + 1
                     labels[i] = UNRESOLVED
                     continue
-                target = self._add_orbit(got[1], int(i)) if got[0] == "orbit" else self._add_sample(got[1], got[2],
-                                                                                                     int(i))
+                target = (self._add_orbit(got[1], int(i)) if got[0] == "orbit"
+                          else self._add_sample(got[1], got[2], got[3], int(i)))
             labels[i] = target.label
             pending.discard(i)
             idx = np.array(sorted(pending), dtype=np.int64)
@@ -1131,10 +1187,10 @@ def attractors(gamma: float, *, effects: Effects | None = None, starts=None, n_s
     labels = np.full(n, UNRESOLVED, dtype=np.int64)
     reasons: dict = {}
     cls.place(rec, labels, reasons)
-    out = _finish(cls, st, rec, labels, reasons, gamma, effects, lyap_n)
-    timed_out = n_run < n or any(k.endswith("time limit") or k.startswith("not run") for k in reasons)
-    status = Status.TIME_LIMIT if timed_out else (Status.PARTIAL if out[1] else Status.COMPLETED)
-    atts, n_unres = out
+    atts, labels = _records(cls.found, st, labels, rec.steps, gamma, effects, lyap_n, cls.grid)
+    n_unres = int(np.count_nonzero(labels == UNRESOLVED))
+    timed_out = n_run < n or any("time limit" in k for k in reasons)
+    status = Status.TIME_LIMIT if timed_out else (Status.PARTIAL if n_unres else Status.COMPLETED)
     msg = (f"{len(atts)} attractor(s) from {n} starts ({st.kind}) at Γ = {gamma:g}"
            + (f", r = {effects.restitution:g}" if effects.restitution else "") + ": "
            + ", ".join(f"{a.signature} {a.fraction:.2%}" for a in atts)
@@ -1154,45 +1210,62 @@ def _reasons_text(reasons: dict) -> str:
     return "; ".join(f"{v} {k}" for k, v in sorted(reasons.items(), key=lambda kv: -kv[1]))
 
 
-def _finish(cls: _Classifier, st: Starts, rec: StartRecords, labels, reasons, gamma, effects, lyap_n):
-    """The Attractor records (fractions, representatives, exponents), by decreasing fraction."""
+def _records(found, starts: Starts, labels: np.ndarray, steps: np.ndarray, gamma, effects, lyap_n, grid):
+    """The Attractor records of the labels, by decreasing count, relabelled 0, 1, ...; and the new labels.
+
+    Representatives: for an orbit the member that settled in the fewest steps (ties: the
+    lowest index); for a sample the seed when it is a member.  Non-periodic attractors
+    get their Lyapunov exponents from the representative start.
+    """
     from dynsys.orbits.lyapunov import lyapunov_exponents
 
     n = labels.size
-    counts = np.bincount(labels[labels >= 0], minlength=len(cls.found)) if n else np.zeros(0, dtype=np.int64)
+    present = [a for a in found if np.any(labels == a.label)]
+    counts = {a.label: int(np.count_nonzero(labels == a.label)) for a in present}
+    present.sort(key=lambda a: (-counts[a.label], a.label))
+    lut = {a.label: k for k, a in enumerate(present)}
+    new = np.full(n, UNRESOLVED, dtype=np.int64)
     out = []
-    for a in cls.found:
-        c = int(counts[a.label]) if a.label < counts.size else 0
-        if c == 0:
-            continue
+    for a in present:
+        k = lut[a.label]
         members = np.flatnonzero(labels == a.label)
+        new[members] = k
         if a.orbit is not None:
-            rep = int(members[np.argmin(rec.steps[members])]) if rec.steps.size else int(members[0])
+            rep = int(members[np.argmin(steps[members])])
         else:
-            rep = a.seed if a.seed in set(members.tolist()) else int(members[0])
-        start = st.start(rep, gamma)
+            rep = a.seed if np.any(members == a.seed) else int(members[0])
+        start = starts.start(rep, gamma)
         lyap = None
         kind, sig = a.kind, a.signature
         if a.orbit is not None:
             o = a.orbit
-            sample = np.vstack([np.asarray(o.phases), np.asarray(o.relative_velocities)])
-            extent = {"phase": (float(np.min(o.phases)), float(np.max(o.phases))),
-                      "relative_velocity": (float(np.min(o.relative_velocities)),
-                                            float(np.max(o.relative_velocities))), "cells": 0}
+            ph, w = np.asarray(o.phases, dtype=float), np.asarray(o.relative_velocities, dtype=float)
+            codes = np.array(["ISC".index(c) for c in o.pattern], dtype=float)
+            sample = np.vstack([ph, w, codes])
+            extent = {"phase": (float(ph.min()), float(ph.max())),
+                      "relative_velocity": (float(w.min()), float(w.max())), "cells": 0}
         else:
             sample = a.sample
             lyap = lyapunov_exponents(gamma, n_steps=lyap_n, effects=effects, start=start)
-            lam1 = float(lyap.exponents[0])
-            kind = "chaotic" if lam1 > CHAOS_LAMBDA else "aperiodic"
+            kind = "chaotic" if float(lyap.exponents[0]) > CHAOS_LAMBDA else "aperiodic"
             sig = kind
             extent = {"phase": (float(sample[0].min()), float(sample[0].max())),
                       "relative_velocity": (float(sample[1].min()), float(sample[1].max())),
-                      "cells": int(np.count_nonzero(cls.grid.extent(sample[0], sample[1])))}
-        out.append(Attractor(label=a.label, kind=kind, signature=sig, count=c, fraction=c / n, representative=start,
-                             representative_index=rep, orbit=a.orbit, lyapunov=lyap, extent=extent, sample=sample))
-    out.sort(key=lambda a: (-a.count, a.label))
-    n_unres = int(np.count_nonzero(labels == UNRESOLVED))
-    return tuple(out), n_unres
+                      "cells": int(np.count_nonzero(grid.extent(sample[0], sample[1])))}
+        out.append(Attractor(label=k, kind=kind, signature=sig, count=counts[a.label], fraction=counts[a.label] / n,
+                             representative=start, representative_index=rep, orbit=a.orbit, lyapunov=lyap,
+                             extent=extent, sample=sample))
+    return tuple(out), new
+
+
+def _found_of(attractors_, grid) -> list:
+    """Attractor records back as the classifier's entries (to continue a census on more starts)."""
+    out = []
+    for a in attractors_:
+        occ = None if a.orbit is not None else grid.extent(a.sample[0], a.sample[1])
+        out.append(_Found(label=a.label, kind=a.kind, signature=a.signature, orbit=a.orbit,
+                          sample=None if a.orbit is not None else a.sample, occ=occ, seed=-1))
+    return out
 
 
 # -----------------------------------------------------------------------------

@@ -687,13 +687,16 @@ def settle_core(gamma, tau_s, r, tol, max_hops, ph0, h0, w0, n_steps, max_m, set
     m steps earlier (phase difference wrapped to [0, π], rad; and
     ``|Δw⁻|/max(1, |w⁻|)``); the start stops at the first step where the smallest
     such m has ``runs[m] >= max(2m, settle_min)`` (three periods that agree), or
-    after ``n_steps`` steps.
+    after ``n_steps`` steps.  A step that ends at rest (``S``, ``C``) forgets its input
+    (the ball leaves at tau_s at rest), so when two of them reach the same state
+    (bit for bit) the motion from there is periodic exactly, with the steps between
+    them as its period (which may exceed ``max_m``): the start stops then too.
 
     The states of row i are a ring: state j is at column ``j % K`` of ``out_ph``
     (phase mod 2π, rad), ``out_w`` (w⁻, g/ω), ``out_cy`` (cycles of the step that
     reached it; 0 for state 0) and ``out_kind`` (its kind code), with
     ``K = out_ph.shape[1] > max_m``.  ``out_steps[i]`` is the index of the last
-    state (the steps taken), ``out_period[i]`` the m it settled with (0: it did
+    state (the steps taken), ``out_period[i]`` the period it settled with (0: it did
     not), ``out_code[i]`` :data:`STEP_OK` or the first failure's code (the states
     up to the failure are kept).  ``runs`` is scratch of length ``max_m + 1``.
     Returns the map steps computed.
@@ -724,6 +727,7 @@ def settle_core(gamma, tau_s, r, tol, max_hops, ph0, h0, w0, n_steps, max_m, set
         out_kind[i, 0] = KIND_I
         for m in range(max_m + 1):
             runs[m] = 0
+        reset_j, reset_ph, reset_w = -1, 0.0, 0.0
         pend, pend_n = 0, 0
         for j in range(1, n_steps + 1):
             if pend > 0 and pend < pend_n:
@@ -743,8 +747,12 @@ def settle_core(gamma, tau_s, r, tol, max_hops, ph0, h0, w0, n_steps, max_m, set
             out_cy[i, c] = out[3]
             out_kind[i, c] = out[1]
             out_steps[i] = j
-            scale = max(1.0, -w)
             settled = 0
+            if out[1] != KIND_I:
+                if reset_j >= 0 and ph == reset_ph and w == reset_w:
+                    settled = j - reset_j
+                reset_j, reset_ph, reset_w = j, ph, w
+            scale = max(1.0, -w)
             for m in range(1, max_m + 1):
                 if m > j:
                     break
