@@ -7,6 +7,8 @@ can select (:class:`Effects`).  One obvious entry point per job:
 =====================  ===============================================================
 :func:`simulate`       impacts from a start (heyoka by default; ``engine="kernel"``)
 :func:`find_orbit`     the attracting periodic orbit, its multipliers and Case I–IV
+:func:`attractors`     every attractor many starts reach at one Γ, with basin fractions
+:func:`basins`         the basin image over take-off phase × velocity (xarray, figure)
 :func:`classify`       Case I–IV or "other" for an orbit (``orbit.case`` is the same)
 :func:`cascade`        located bifurcation points of a band (or the r > 0 cascade)
 :func:`energy_report`  power input P (W) and granular temperature E₀ (J), Eqs. (6)–(16)
@@ -36,6 +38,9 @@ _PUBLIC: dict[str, tuple[str, str]] = {
     # entry points
     "simulate": ("dynsys.engines.engine", "simulate"),
     "find_orbit": ("dynsys.orbits.returnmap", "find_orbit"),
+    "attractors": ("dynsys.orbits.attractors", "attractors"),
+    "basins": ("dynsys.explore.basins", "basins"),
+    "hysteresis_diagram": ("dynsys.orbits.diagrams", "hysteresis_diagram"),
     "classify": ("dynsys.orbits.classification", "classify"),
     "cascade": ("dynsys.orbits.bifurcation", "cascade"),
     "energy_report": ("dynsys.physics.energy", "energy_report"),
@@ -56,6 +61,11 @@ _PUBLIC: dict[str, tuple[str, str]] = {
     "RunResult": ("dynsys.model.records", "RunResult"),
     "ImpactRecords": ("dynsys.model.records", "ImpactRecords"),
     "PeriodicOrbit": ("dynsys.orbits.returnmap", "PeriodicOrbit"),
+    "Starts": ("dynsys.orbits.attractors", "Starts"),
+    "AttractorCensus": ("dynsys.orbits.attractors", "AttractorCensus"),
+    "Attractor": ("dynsys.orbits.attractors", "Attractor"),
+    "BasinImage": ("dynsys.explore.basins", "BasinImage"),
+    "HysteresisDiagram": ("dynsys.orbits.diagrams", "HysteresisDiagram"),
     "Classification": ("dynsys.orbits.classification", "Classification"),
     "CascadeTable": ("dynsys.orbits.bifurcation", "CascadeTable"),
     "BifurcationPoint": ("dynsys.orbits.bifurcation", "BifurcationPoint"),

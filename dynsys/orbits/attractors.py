@@ -115,6 +115,7 @@ __all__ = [
     "ring_size",
     "run_starts",
     "orbit_from_census",
+    "identify_record",
 ]
 
 DEFAULT_GRID: int = 64
@@ -894,6 +895,76 @@ class AttractorCensus:
 # -----------------------------------------------------------------------------
 
 
+def _attracting_orbit(mp, gamma, x0, m: int, n: int):
+    """The attracting orbit of m steps (n cycles) Newton reaches from x0 (``find_orbit``'s solve), or (None, why)."""
+    orb = _solve(mp, gamma, x0, max(1, n), m, ORBIT_TOL)
+    if not orb.converged:
+        x, ms, resid, _, msg = _newton(mp, gamma, x0, m, ORBIT_TOL, CANDIDATE_NEWTON_ITER)
+        if ms is None or msg or not resid <= ORBIT_TOL:
+            return None, msg or f"Newton residual {resid:.2g}"
+        m_eff = _minimal_period(x, ms, ORBIT_TOL, mp.restitution > 0.0)
+        n_eff = int(sum(ms.cycles[:m_eff]))
+        orb = _solve(mp, gamma, x, max(1, n_eff), m_eff, ORBIT_TOL)
+        if not orb.converged:
+            return None, orb.message
+    if not orb.spectral_radius <= 1.0 + MARGINAL_TOL:
+        return None, f"{orb.signature} unstable (spectral radius {orb.spectral_radius:.4g})"
+    return orb, ""
+
+
+def _orbit_from_record(mp, gamma, ph, w, cy, D_row, settled: int):
+    """Newton from a record's last state for each candidate period (:func:`_candidates`): the first
+    attracting orbit, or None.
+
+    As in ``find_orbit``, a multiple of a failed period that recurs no better is skipped
+    (the same ghost of a near-recurrence).
+    """
+    failed: dict = {}
+    x0 = (float(ph[-1]), float(w[-1]))
+    have = int(np.count_nonzero(np.isfinite(ph)))
+    for m in _candidates(D_row, settled):
+        if m < D_row.size and any(m % f == 0 and D_row[m] >= 0.5 * df for f, df in failed.items()):
+            continue
+        if m < have:
+            n = int(round(int(cy[-m:].sum()) + (ph[-1] - ph[-1 - m]) / (2.0 * math.pi)))
+        else:  # a period longer than the record (found exactly by the reset rule): count its cycles
+            ms = mp.steps(x0[0], x0[1], gamma, m, jacobians=False)
+            if not ms.ok:
+                failed[m] = math.inf
+                continue
+            n = period_of(x0[0], ms)
+        orb, _why = _attracting_orbit(mp, gamma, x0, m, n)
+        if orb is not None:
+            return orb
+        failed[m] = D_row[m] if m < D_row.size else math.inf
+    return None
+
+
+def _reset_period(ph, w, kinds) -> int:
+    """The exact period of a record whose last two steps that end at rest (``S``/``C``, kind codes
+    1, 2) reach the same state bit for bit (the ball leaves at tau_s whatever came before); 0 if none."""
+    resets = np.flatnonzero(np.asarray(kinds) > 0)
+    if resets.size < 2:
+        return 0
+    i1, i2 = int(resets[-2]), int(resets[-1])
+    if ph[i1] == ph[i2] and w[i1] == w[i2] and i2 - i1 <= MAX_RESET_PERIOD:
+        return i2 - i1
+    return 0
+
+
+def identify_record(mp, gamma: float, ph, w, cy, kinds, max_period_steps: int = MAX_PERIOD_STEPS):
+    """The attracting periodic orbit a record of map states (time order) has reached, or None.
+
+    The exact reset rule first (:func:`_reset_period`), then every period recurring to
+    ``CANDIDATE_TOL`` in the record, each solved by Newton from the last state.  ``kinds``
+    holds the kind code of the step that reached each state.
+    """
+    ph, w, cy = np.asarray(ph, dtype=float), np.asarray(w, dtype=float), np.asarray(cy)
+    settled = _reset_period(ph, w, kinds)
+    D = _recurrences(ph[None, :], w[None, :], min(max_period_steps, ph.size - 1))[0]
+    return _orbit_from_record(mp, gamma, ph, w, cy, D, settled)
+
+
 @dataclasses.dataclass
 class _Found:
     """An attractor while the census is being built (mutable)."""
@@ -937,49 +1008,6 @@ class _Classifier:
         return idx[s >= EXTENT_SHARE]
 
     # -- new attractors -----------------------------------------------------
-    def _orbit(self, x0, m: int, n: int):
-        """The attracting orbit of m steps (n cycles) Newton reaches from x0, or (None, why)."""
-        mp, g = self.mp, self.gamma
-        orb = _solve(mp, g, x0, max(1, n), m, ORBIT_TOL)
-        if not orb.converged:
-            x, ms, resid, _, msg = _newton(mp, g, x0, m, ORBIT_TOL, CANDIDATE_NEWTON_ITER)
-            if ms is None or msg or not resid <= ORBIT_TOL:
-                return None, msg or f"Newton residual {resid:.2g}"
-            m_eff = _minimal_period(x, ms, ORBIT_TOL, self.r2)
-            n_eff = int(sum(ms.cycles[:m_eff]))
-            orb = _solve(mp, g, x, max(1, n_eff), m_eff, ORBIT_TOL)
-            if not orb.converged:
-                return None, orb.message
-        if not orb.spectral_radius <= 1.0 + MARGINAL_TOL:
-            return None, f"{orb.signature} unstable (spectral radius {orb.spectral_radius:.4g})"
-        return orb, ""
-
-    def _try_periods(self, ph, w, cy, D_row, settled: int):
-        """Newton from the last state for each candidate period (:func:`_candidates`); the first attracting orbit.
-
-        As in ``find_orbit``, a multiple of a failed period that recurs no better is skipped
-        (the same ghost of a near-recurrence).
-        """
-        failed: dict = {}
-        x0 = (float(ph[-1]), float(w[-1]))
-        have = int(np.count_nonzero(np.isfinite(ph)))
-        for m in _candidates(D_row, settled):
-            if m < D_row.size and any(m % f == 0 and D_row[m] >= 0.5 * df for f, df in failed.items()):
-                continue
-            if m < have:
-                n = int(round(int(cy[-m:].sum()) + (ph[-1] - ph[-1 - m]) / (2.0 * math.pi)))
-            else:  # a period longer than the record (found exactly by the reset rule): count its cycles
-                ms = self.mp.steps(x0[0], x0[1], self.gamma, m, jacobians=False)
-                if not ms.ok:
-                    failed[m] = math.inf
-                    continue
-                n = period_of(x0[0], ms)
-            orb, _why = self._orbit(x0, m, n)
-            if orb is not None:
-                return orb
-            failed[m] = D_row[m] if m < D_row.size else math.inf
-        return None
-
     def _add_orbit(self, orb: PeriodicOrbit, seed: int) -> _Found:
         """The found attractor for ``orb``: an existing one if it is the same orbit (:data:`MERGE_TOL`)."""
         for a in self.found:
@@ -1022,30 +1050,19 @@ class _Classifier:
         return last <= DETECT_TOL or (float(dist.max()) <= APPROACH_TOL and last < first)
 
     def _continue(self, x0):
-        """SAMPLE_STEPS map steps from x0: ('orbit', orb) | ('sample', ph, w) | ('failed', why)."""
+        """SAMPLE_STEPS map steps from x0: ('orbit', orb) | ('sample', ph, w, kinds) | ('failed', why)."""
         ms = self.mp.steps(x0[0], x0[1], self.gamma, SAMPLE_STEPS, jacobians=False)
         if not ms.ok or ms.n < SAMPLE_STEPS:
             return ("failed", f"continuation: {ms.message}")
-        kinds = ms.kind
-        resets = [i for i in range(SAMPLE_STEPS // 2, SAMPLE_STEPS) if kinds[i] in "SC"]
-        ph, w, cy = ms.phase, ms.relative_velocity, ms.cycles
-        if len(resets) >= 2:
-            i1, i2 = resets[-2], resets[-1]
-            m = i2 - i1
-            if ph[i1] == ph[i2] and w[i1] == w[i2] and m <= MAX_RESET_PERIOD:
-                n = int(round(int(cy[i1 + 1:i2 + 1].sum()) + (ph[i2] - ph[i1]) / (2.0 * math.pi)))
-                orb, why = self._orbit((float(ph[i2]), float(w[i2])), m, n)
-                if orb is not None:
-                    return ("orbit", orb)
-        K = ring_size(self.max_m)
-        D = _recurrences(ph[None, -K:], w[None, -K:], self.max_m)[0]
-        orb = self._try_periods(ph[-K:], w[-K:], cy[-K:], D, 0)
+        codes = np.frombuffer(ms.kind.encode("ascii"), dtype=np.uint8)
+        kind = np.select([codes == ord("S"), codes == ord("C")], [1, 2], 0)
+        half = SAMPLE_STEPS // 2
+        ph, w, cy = ms.phase[half:], ms.relative_velocity[half:], ms.cycles[half:]
+        orb = identify_record(self.mp, self.gamma, ph, w, cy, kind[half:], self.max_m)
         if orb is not None:
             return ("orbit", orb)
-        half = SAMPLE_STEPS // 2
-        codes = np.frombuffer(kinds[half:].encode("ascii"), dtype=np.uint8)
-        kind = np.select([codes == ord("S"), codes == ord("C")], [1, 2], 0)
-        return ("sample", np.array(ph[half:]), np.array(w[half:]), kind)
+        # the sample's kinds are those of the law at each state (the step from it), as an orbit's pattern
+        return ("sample", np.array(ph[:-1]), np.array(w[:-1]), kind[half + 1:])
 
     # -- the census ---------------------------------------------------------
     def place(self, rec: StartRecords, labels: np.ndarray, reasons: dict) -> None:
@@ -1075,7 +1092,7 @@ class _Classifier:
             x0 = (float(rec.phase[i, -1]), float(rec.w[i, -1]))
             target = None
             D = _recurrences(rec.phase[i:i + 1], rec.w[i:i + 1], self.max_m)[0]
-            orb = self._try_periods(rec.phase[i], rec.w[i], rec.cycles[i], D, int(rec.period[i]))
+            orb = _orbit_from_record(self.mp, self.gamma, rec.phase[i], rec.w[i], rec.cycles[i], D, int(rec.period[i]))
             if orb is not None and self._approaching(rec, i, orb):
                 target = self._add_orbit(orb, int(i))
             if target is None:

@@ -5,18 +5,28 @@ path, starting each value from the previous one's final state (so the diagram
 follows one attractor, and hysteresis shows when the path is run up and down);
 it records the landing velocities and the step letters (``C`` marks chattering).
 The iterations are one composed call of the engine's map per value (compiled on
-the kernel).  Units: velocities g/ω, phases rad.
+the kernel).
+
+:func:`hysteresis_diagram` follows *every* attractor a census finds at the ends of a
+Γ path: up from each attractor at the lowest Γ, down from each at the highest; at
+every Γ each branch's attractor is identified (its Newton-solved orbit, or
+"aperiodic"), so the Γ intervals where branches hold different attractors — where
+attractors coexist — and the jumps of a branch (hysteresis) are data
+(:meth:`HysteresisDiagram.coexistence`).  Units: velocities g/ω, phases rad.
 """
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
-from dynsys._validate import check_gamma, check_nonnegative_int, check_positive_int
+from dynsys._validate import ParameterError, check_gamma, check_nonnegative_int, check_positive_int
 from dynsys.config.effects import Effects
-from dynsys.model.records import Start
+from dynsys.model.records import Start, Status
 
-__all__ = ["attractor_diagram", "diagram_start"]
+__all__ = ["attractor_diagram", "diagram_start", "Branch", "HysteresisDiagram", "hysteresis_diagram",
+           "departure_start", "family"]
 
 
 def diagram_start(gamma: float, r: float) -> tuple[float, float]:
@@ -67,11 +77,22 @@ def attractor_diagram(params, gamma_r, start, *, transient: int = 300, keep: int
     list of (float, numpy.ndarray, str)
         Kept landing velocities (g/ω) and step letters (``C`` marks chattering).
     """
+    out = []
+    for p, ms in _follow(params, gamma_r, start, transient, keep, engine):
+        if ms is None:
+            out.append((float(p), np.zeros(0), ""))
+        else:
+            out.append((float(p), ms.relative_velocity[transient:].copy(), ms.kind[transient:]))
+    return out
+
+
+def _follow(params, gamma_r, start, transient, keep, engine=None):
+    """Yield ``(param, MapSteps or None)``: transient + keep steps at each parameter from the previous
+    final state (from ``start`` at the first, and again after a failed step: then None)."""
     from dynsys.orbits.returnmap import mapper
 
     keep = check_positive_int("keep", keep)
     transient = check_nonnegative_int("transient", transient)
-    out = []
     ph, w = start
     maps = {}
     for p in params:
@@ -81,9 +102,249 @@ def attractor_diagram(params, gamma_r, start, *, transient: int = 300, keep: int
             mp = maps[r] = mapper(engine, None, Effects(restitution=r))
         ms = mp.steps(ph, w, gamma, transient + keep, jacobians=False)
         if not ms.ok or ms.n < transient + keep:
-            out.append((float(p), np.zeros(0), ""))
+            yield p, None
             ph, w = start
             continue
-        out.append((float(p), ms.relative_velocity[transient:].copy(), ms.kind[transient:]))
+        yield p, ms
         ph, w = ms.end
-    return out
+
+
+def departure_start(phase: float, w_minus: float, law: str, r: float) -> Start:
+    """The take-off :class:`dynsys.Start` that repeats the flight after the impact (phase rad, w⁻ g/ω).
+
+    ``law`` is the letter of the step from that impact: ``I`` leaves at the phase with
+    relative velocity ``-r w⁻`` (at rest if that is 0); ``S``/``C`` rest on the plate
+    from that phase (they leave at the next take-off instant).  A single-start run from
+    it (``find_orbit(start=...)``) follows the same motion: the independent check of a
+    followed branch.
+    """
+    v = -r * w_minus if law == "I" else 0.0
+    if v > 0.0:
+        return Start(phase=float(phase), height=0.0, velocity=float(v))
+    return Start(phase=float(phase))
+
+
+def family(signature: str) -> str:
+    """``"chattering"`` for an orbit through a chatter (a ``C`` in its pattern), else the signature itself."""
+    head, sep, pattern = signature.partition(":")
+    return "chattering" if sep and "C" in pattern else signature
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True, eq=False)
+class Branch:
+    """One attractor followed along Γ (each Γ from the previous one's final state).
+
+    Attributes
+    ----------
+    direction : str
+        ``"up"`` (increasing Γ) or ``"down"``.
+    origin : str
+        Signature of the census attractor it starts on (at its first Γ).
+    gammas : numpy.ndarray
+        Γ in the order followed.
+    signatures : tuple of str
+        At each Γ: the orbit's signature (Newton from the kept states), ``"aperiodic"``,
+        or ``"failed"`` (a step failed; the branch restarted from its origin state).
+    velocities : tuple of numpy.ndarray
+        The kept landing velocities w⁻ (g/ω) at each Γ.
+    letters : tuple of str
+        The kinds of the kept steps (``C`` marks chattering).
+    representatives : tuple of Start or None
+        At each Γ the take-off start of the followed motion (:func:`departure_start` of
+        the last kept state): a single-start run from it is the independent check.
+    """
+
+    direction: str
+    origin: str
+    gammas: np.ndarray
+    signatures: tuple
+    velocities: tuple
+    letters: tuple
+    representatives: tuple
+
+    def signature_at(self, gamma: float) -> str:
+        i = int(np.argmin(np.abs(self.gammas - gamma)))
+        return self.signatures[i]
+
+    def to_dict(self) -> dict:
+        return {"direction": self.direction, "origin": self.origin, "gammas": self.gammas.tolist(),
+                "signatures": list(self.signatures)}
+
+    def __repr__(self) -> str:
+        return (f"Branch({self.direction} from {self.origin}, Γ {self.gammas[0]:.6g} → {self.gammas[-1]:.6g}, "
+                f"{len(set(self.signatures))} signatures)")
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True, eq=False)
+class HysteresisDiagram:
+    """Every attractor of the ends of a Γ path followed up and down (:func:`hysteresis_diagram`).
+
+    Attributes
+    ----------
+    gammas : numpy.ndarray
+        The path, increasing.
+    effects : Effects
+    branches : tuple of Branch
+    censuses : tuple of AttractorCensus
+        The censuses at the lowest and the highest Γ whose attractors the branches start on.
+    transient, keep : int
+        Map steps dropped, then kept, per Γ.
+    status : Status
+        ``COMPLETED``, or ``PARTIAL`` if a branch had a failed step.
+    message : str
+    engine : str
+    """
+
+    gammas: np.ndarray
+    effects: Effects
+    branches: tuple
+    censuses: tuple
+    transient: int
+    keep: int
+    status: Status
+    message: str
+    engine: str = "kernel"
+
+    def signatures(self, group: bool = False) -> list:
+        """At each Γ of ``gammas``, the set of signatures the branches hold (failed steps left out);
+        with ``group``, their :func:`family` instead."""
+        out = [set() for _ in self.gammas]
+        for b in self.branches:
+            for g, sig in zip(b.gammas, b.signatures):
+                if sig != "failed":
+                    out[int(np.argmin(np.abs(self.gammas - g)))].add(family(sig) if group else sig)
+        return out
+
+    def coexistence(self, group: bool = True) -> list:
+        """The Γ intervals where the branches hold different attractors: runs of consecutive Γ of the
+        path with the same set of two or more signatures, ``{"gamma": (lo, hi), "signatures": [...],
+        "points": n}`` (edges uncertain by one Γ step).
+
+        ``group`` (default) counts every orbit through a chatter as one family ``"chattering"``
+        (:func:`family`): past Γ ≈ 1.6 at r = 0.5 the chattering branch is a different
+        long orbit (n bounces, then a chatter) at almost every Γ, which would cut every
+        interval into single points; ``group=False`` gives the intervals by exact signature."""
+        sets = self.signatures(group)
+        out = []
+        cur = None
+        for g, s in zip(self.gammas, sets):
+            key = tuple(sorted(s)) if len(s) >= 2 else None
+            if key is not None and cur is not None and cur["signatures"] == list(key):
+                cur["gamma"] = (cur["gamma"][0], float(g))
+                cur["points"] += 1
+                continue
+            if cur is not None:
+                out.append(cur)
+                cur = None
+            if key is not None:
+                cur = {"gamma": (float(g), float(g)), "signatures": list(key), "points": 1}
+        if cur is not None:
+            out.append(cur)
+        return out
+
+    def jumps(self) -> list:
+        """Where a branch changes attractor between consecutive Γ: ``(direction, Γ before, Γ after,
+        signature before, signature after)`` (period doublings and other bifurcations included)."""
+        out = []
+        for b in self.branches:
+            for i in range(1, len(b.gammas)):
+                if b.signatures[i] != b.signatures[i - 1]:
+                    out.append((b.direction, float(b.gammas[i - 1]), float(b.gammas[i]), b.signatures[i - 1],
+                                b.signatures[i]))
+        return out
+
+    def to_dict(self) -> dict:
+        return {"gammas": self.gammas.tolist(), "effects": self.effects.to_dict(), "engine": self.engine,
+                "transient": self.transient, "keep": self.keep, "status": self.status.value,
+                "message": self.message, "branches": [b.to_dict() for b in self.branches],
+                "coexistence": [{**c, "gamma": list(c["gamma"])} for c in self.coexistence()],
+                "coexistence_by_signature": [{**c, "gamma": list(c["gamma"])} for c in self.coexistence(False)],
+                "censuses": [c.to_dict() for c in self.censuses]}
+
+    def __repr__(self) -> str:
+        co = "; ".join(f"[{c['gamma'][0]:.4g}, {c['gamma'][1]:.4g}]: {' + '.join(c['signatures'])}"
+                       for c in self.coexistence()[:4])
+        return (f"HysteresisDiagram(Γ {self.gammas[0]:.6g} … {self.gammas[-1]:.6g}, {len(self.branches)} branches, "
+                f"coexistence {co or 'none'}; status={self.status!s})")
+
+
+def hysteresis_diagram(gammas, *, effects: Effects | None = None, transient: int = 300, keep: int = 120,
+                       census_starts: int = 16, max_period_steps: int | None = None) -> HysteresisDiagram:
+    """Follow every attractor of the path's two ends up and down in Γ (module docstring).
+
+    Parameters
+    ----------
+    gammas : sequence of float
+        The path (sorted increasing here; at least two Γ > 1).
+    effects : Effects, optional
+        The model (closed-form: restitution r >= 0, no drag).
+    transient, keep : int
+        Map steps dropped, then kept (and identified), per Γ.
+    census_starts : int, default 16
+        Starts per axis of the censuses (:func:`dynsys.attractors`) at the lowest and the
+        highest Γ whose attractors the branches start on.
+    max_period_steps : int, optional
+        Largest period identified in the kept states (default: the census's, at most keep/2).
+
+    Returns
+    -------
+    HysteresisDiagram
+    """
+    from dynsys.orbits.attractors import MAX_PERIOD_STEPS, _effects, attractors, identify_record
+    from dynsys.orbits.returnmap import mapper
+
+    g = np.asarray(gammas, dtype=float).reshape(-1)
+    if g.size < 2:
+        raise ParameterError("gammas", list(g), "must hold at least two Γ (a path)")
+    for x in g:
+        check_gamma("gammas", float(x))
+    g = np.sort(g)
+    effects = _effects(effects)
+    keep = check_positive_int("keep", keep)
+    transient = check_nonnegative_int("transient", transient)
+    census_starts = check_positive_int("census_starts", census_starts)
+    max_m = min(MAX_PERIOD_STEPS if max_period_steps is None else check_positive_int("max_period_steps",
+                                                                                      max_period_steps),
+                max(1, keep // 2))
+    r = effects.restitution
+    mp = mapper(None, None, effects)
+    censuses = (attractors(float(g[0]), effects=effects, starts=census_starts),
+                attractors(float(g[-1]), effects=effects, starts=census_starts))
+    branches = []
+    failed = 0
+    for direction, census, path in (("up", censuses[0], g), ("down", censuses[1], g[::-1])):
+        for a in census.attractors:
+            if a.orbit is not None:
+                x0 = a.orbit.state
+            else:
+                x0 = (float(a.sample[0, -1]), float(a.sample[1, -1]))
+            sigs, vels, lets, reps = [], [], [], []
+            for p, ms in _follow(path, lambda x: (x, r), x0, transient, keep):
+                if ms is None:
+                    failed += 1
+                    sigs.append("failed")
+                    vels.append(np.zeros(0))
+                    lets.append("")
+                    reps.append(None)
+                    continue
+                ph, w = ms.phase[transient:], ms.relative_velocity[transient:]
+                kinds = ms.kind[transient:]
+                codes = np.array(["ISC".index(c) for c in kinds], dtype=np.int64)
+                orb = identify_record(mp, float(p), ph, w, ms.cycles[transient:], codes, max_m)
+                sigs.append(orb.signature if orb is not None else "aperiodic")
+                vels.append(np.array(w))
+                lets.append(kinds)
+                # the last kept state whose law is known: the one before the last (its step is the last)
+                reps.append(departure_start(float(ph[-2]), float(w[-2]), kinds[-1], r) if ph.size > 1 else None)
+            branches.append(Branch(direction=direction, origin=a.signature, gammas=np.array(path, dtype=float),
+                                   signatures=tuple(sigs), velocities=tuple(vels), letters=tuple(lets),
+                                   representatives=tuple(reps)))
+    status = Status.PARTIAL if failed else Status.COMPLETED
+    diag = HysteresisDiagram(gammas=g, effects=effects, branches=tuple(branches), censuses=censuses,
+                             transient=transient, keep=keep, status=status, message="", engine=mp.name)
+    co = diag.coexistence()
+    msg = (f"{len(branches)} branches ({sum(b.direction == 'up' for b in branches)} up from the census at Γ = "
+           f"{g[0]:g}, {sum(b.direction == 'down' for b in branches)} down from Γ = {g[-1]:g}); "
+           f"{len(co)} coexistence interval(s)" + (f"; {failed} failed steps (restarted)" if failed else ""))
+    return dataclasses.replace(diag, message=msg)
+

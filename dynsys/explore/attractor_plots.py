@@ -1,0 +1,227 @@
+"""Figures of coexisting attractors: basin images, censuses, and attractors followed up and down in Γ.
+
+* :func:`basin_figure`: a basin image (:func:`dynsys.basins`) with each attractor drawn on it;
+* :func:`census_figure`: the attractors of a census in the impact plane (φ, w⁻), sized by basin;
+* :func:`hysteresis_figure`: every branch of :func:`dynsys.orbits.diagrams.hysteresis_diagram`,
+  up and down, with the coexistence intervals shaded.
+
+Drawing an attractor on a basin image: the image's axes are the take-off phase and the
+take-off relative velocity of a start; an impact (φ, w⁻) of an attractor whose law is
+``I`` is followed by exactly such a take-off, at φ with velocity ``-r w⁻``, and one
+whose law is ``S``/``C`` by a take-off at rest at tau_s.  Those take-off points are the
+attractor's own points in the image's coordinates (a start there repeats the
+attractor), so each lies in its own basin.  Figures are
+:class:`matplotlib.figure.Figure` objects (no pyplot: no backend is selected).  Units:
+phases rad, velocities g/ω, Γ dimensionless.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+
+import matplotlib
+import matplotlib.patches
+import numpy as np
+from matplotlib.figure import Figure
+
+from dynsys.explore.plot import DPI, _STYLE
+
+__all__ = ["ATTRACTOR_COLORS", "UNRESOLVED_COLOR", "takeoff_points", "basin_figure", "census_figure",
+           "hysteresis_figure"]
+
+ATTRACTOR_COLORS = ("#4e79a7", "#f28e2b", "#59a14f", "#e15759", "#b07aa1", "#76b7b2", "#edc948", "#9c755f",
+                    "#ff9da7", "#bab0ac")
+"""Colour of the attractor with label k (cycled): basins, points and legend entries."""
+
+UNRESOLVED_COLOR = "#ffffff"
+"""Colour of the unresolved pixels (white)."""
+
+
+def _color(k: int) -> str:
+    return ATTRACTOR_COLORS[k % len(ATTRACTOR_COLORS)]
+
+
+def _label(a) -> str:
+    sig = a.signature if len(a.signature) <= 22 else a.signature[:19] + "…"
+    if a.orbit is not None:
+        mu = max(abs(complex(z)) for z in a.multipliers)
+        extra = f"|μ|max {mu:.3g}"
+    elif a.lyapunov is not None:
+        extra = f"λ₁ {a.lyapunov.exponents[0]:.3g}"
+    else:
+        extra = ""
+    kind = "" if a.kind == a.signature else f"{a.kind}, "
+    return f"{sig} ({kind}{extra}): {a.fraction:.1%}"
+
+
+def takeoff_points(attractor, gamma: float, r: float) -> np.ndarray:
+    """(2, n) take-off points (phase rad, relative velocity g/ω) of an attractor's states (module docstring)."""
+    from dynsys.model.hybrid import takeoff_phase
+
+    ph, w, kind = attractor.sample[0], attractor.sample[1], attractor.sample[2]
+    rest = kind > 0
+    return np.vstack([np.where(rest, takeoff_phase(gamma), ph), np.where(rest, 0.0, -r * w)])
+
+
+def _save(fig, path) -> str:
+    path = os.fspath(path)
+    d = os.path.dirname(path)
+    if d:
+        os.makedirs(d, exist_ok=True)
+    fig.savefig(path, dpi=DPI)
+    return path
+
+
+def basin_figure(image, path, *, title: str | None = None) -> str:
+    """The basin image with each attractor's take-off points drawn on it; returns the path.
+
+    Parameters
+    ----------
+    image : BasinImage
+        From :func:`dynsys.basins`.
+    path : str or os.PathLike
+        The figure file (PNG, SVG or PDF by its suffix).
+    title : str, optional
+        Default: Γ, r and the pixel count.
+    """
+    from matplotlib.colors import BoundaryNorm, ListedColormap
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch
+
+    atts = image.attractors
+    k = len(atts)
+    colors = [UNRESOLVED_COLOR] + [_color(i) for i in range(k)]
+    cmap = ListedColormap(colors)
+    norm = BoundaryNorm(np.arange(-1.5, k + 0.5, 1.0), cmap.N)
+    r = image.effects.restitution
+    with matplotlib.rc_context(_STYLE):
+        fig = Figure(figsize=(7.6, 5.6))
+        ax = fig.subplots()
+        dp = (image.phase[-1] - image.phase[0]) / max(1, image.phase.size - 1) if image.phase.size > 1 else 1.0
+        dv = (image.velocity[-1] - image.velocity[0]) / max(1, image.velocity.size - 1) \
+            if image.velocity.size > 1 else 1.0
+        ext = (image.phase[0] - dp / 2, image.phase[-1] + dp / 2, image.velocity[0] - dv / 2,
+               image.velocity[-1] + dv / 2)
+        ax.imshow(image.labels.T, origin="lower", extent=ext, aspect="auto", cmap=cmap, norm=norm,
+                  interpolation="nearest")
+        handles = []
+        for a in atts:
+            pts = takeoff_points(a, image.gamma, r)
+            inside = ((pts[0] >= ext[0]) & (pts[0] <= ext[1]) & (pts[1] >= ext[2]) & (pts[1] <= ext[3]))
+            many = pts.shape[1] > 60
+            ax.plot(pts[0][inside], pts[1][inside], "." if many else "o", ms=2.5 if many else 5,
+                    color="k" if many else _color(a.label), mec="k", mew=0.6, alpha=0.5 if many else 1.0,
+                    clip_on=True)
+            handles.append(Patch(facecolor=_color(a.label), edgecolor="0.3", label=_label(a)))
+        unres = float(np.count_nonzero(image.labels < 0)) / max(1, image.labels.size)
+        handles.append(Patch(facecolor=UNRESOLVED_COLOR, edgecolor="0.3", label=f"unresolved: {unres:.1%}"))
+        handles.append(Line2D([], [], ls="", marker="o", mfc="w", mec="k", label="the attractors' take-off points"))
+        ax.set_xlabel("take-off phase φ₀ (rad)")
+        ax.set_ylabel("take-off relative velocity w₀ (g/ω)")
+        ax.set_xlim(ext[0], ext[1])
+        ax.set_ylim(ext[2], ext[3])
+        if title is None:
+            n, m = image.labels.shape
+            title = (f"basins at Γ = {image.gamma:g}, r = {r:g}: {n}×{m} starts, ≤ {image.n_steps} map steps each "
+                     f"({image.engine})")
+        ax.set_title(title)
+        fig.legend(handles=handles, loc="outside lower center", ncols=2, fontsize=8, frameon=False)
+        fig.set_layout_engine("constrained")
+        return _save(fig, path)
+
+
+def census_figure(census, path, *, title: str | None = None) -> str:
+    """The attractors of a census in the impact plane (phase, w⁻), with their basin fractions; returns the path."""
+    with matplotlib.rc_context(_STYLE):
+        fig = Figure(figsize=(7.2, 4.6))
+        ax = fig.subplots()
+        for a in census.attractors:
+            s = a.sample
+            many = s.shape[1] > 60
+            ax.plot(s[0], s[1], "." if many else "o", ms=1.5 if many else 6, color=_color(a.label),
+                    mec="k" if not many else _color(a.label), mew=0.5, label=_label(a))
+        ax.set_xlim(0.0, 2.0 * math.pi)
+        ax.set_xlabel("impact phase φ (rad)")
+        ax.set_ylabel("landing relative velocity w⁻ (g/ω)")
+        if title is None:
+            title = (f"attractors at Γ = {census.gamma:g}, r = {census.effects.restitution:g} "
+                     f"({census.n_starts} starts; unresolved {census.unresolved_fraction:.1%})")
+        ax.set_title(title, fontsize=10)
+        fig.legend(loc="outside lower center", ncols=2, fontsize=8, frameon=False, markerscale=2)
+        fig.set_layout_engine("constrained")
+        return _save(fig, path)
+
+
+def hysteresis_figure(diagram, path, *, title: str | None = None) -> str:
+    """Every branch of a hysteresis diagram, and the attractor each holds at each Γ; returns the path.
+
+    Top: the kept landing velocities w⁻ (g/ω) against Γ, one colour per branch (up from
+    each attractor of the lowest Γ, down from each of the highest), chatters marked;
+    bottom: one row per branch, coloured by the family of its attractor at each Γ
+    (:func:`dynsys.orbits.diagrams.family`); grey bands where the branches differ
+    (attractors coexist).
+    """
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch
+
+    from dynsys.orbits.diagrams import family
+
+    g = diagram.gammas
+    step = float(np.min(np.diff(g))) if g.size > 1 else 1.0
+    fams = []
+    for b in diagram.branches:
+        for sig in b.signatures:
+            f = family(sig)
+            if f not in fams and f != "failed":
+                fams.append(f)
+    fam_color = {f: _color(i + 3) for i, f in enumerate(fams)}
+    fam_color.update({"chattering": "#333333", "aperiodic": "#bbbbbb"})
+    with matplotlib.rc_context(_STYLE):
+        fig = Figure(figsize=(8.0, 6.4))
+        ax, ax2 = fig.subplots(2, 1, sharex=True, height_ratios=(3.0, 1.0))
+        for c in diagram.coexistence():
+            for a_ in (ax, ax2):
+                a_.axvspan(c["gamma"][0] - step / 2, c["gamma"][1] + step / 2, color="0.92", lw=0, zorder=0)
+        nb = len(diagram.branches)
+        leg = []
+        for k, b in enumerate(diagram.branches):
+            col = _color(k)
+            off = (k - (nb - 1) / 2) * 0.6 * step / max(1, nb)
+            xs, ys, xc, yc = [], [], [], []
+            for gg, ws, ks in zip(b.gammas, b.velocities, b.letters):
+                if len(ws) == 0:
+                    continue
+                # the law at a kept state is the letter of the step from it (the next letter)
+                chat = np.array([c == "C" for c in ks[1:]] + [False])
+                xs.append(np.full(ws.size, gg + off))
+                ys.append(ws)
+                xc.append(np.full(int(chat.sum()), gg + off))
+                yc.append(ws[chat])
+            arrow = "↑" if b.direction == "up" else "↓"
+            if xs:
+                ax.plot(np.concatenate(xs), np.concatenate(ys), ".", ms=1.2, color=col)
+                ax.plot(np.concatenate(xc), np.concatenate(yc), "x", ms=2.5, mew=0.6, color="k")
+            leg.append(Line2D([], [], ls="", marker="o", ms=4, color=col,
+                              label=f"{arrow} {b.direction} from {b.origin[:18]}"))
+            for gg, sig in zip(b.gammas, b.signatures):
+                f = family(sig)
+                ax2.add_patch(matplotlib.patches.Rectangle((gg - step / 2, k - 0.4), step, 0.8, lw=0,
+                                                           color=fam_color.get(f, "w")))
+        leg.append(Line2D([], [], ls="", marker="x", ms=4, color="k", label="the impact chatters (C)"))
+        ax.set_ylabel("landing relative velocity w⁻ (g/ω)")
+        ax.legend(handles=leg, fontsize=7, loc="lower left")
+        ax2.set_ylim(-0.6, nb - 0.4)
+        ax2.set_yticks(range(nb), [("↑ " if b.direction == "up" else "↓ ") + b.origin[:12] for b in diagram.branches],
+                       fontsize=7)
+        ax2.set_xlim(g[0] - step, g[-1] + step)
+        ax2.set_xlabel("Γ")
+        handles = [Patch(color=fam_color[f], label=f if len(f) <= 16 else f[:15] + "…") for f in fams]
+        ax2.legend(handles=handles + [Patch(color="0.92", label="coexistence")], fontsize=7, ncols=min(6, len(handles) + 1),
+                   loc="upper center", bbox_to_anchor=(0.5, -0.45), frameon=False)
+        if title is None:
+            title = (f"r = {diagram.effects.restitution:g}: the attractors of Γ = {g[0]:g} followed up, "
+                     f"those of Γ = {g[-1]:g} down ({diagram.engine})")
+        ax.set_title(title, fontsize=10)
+        fig.set_layout_engine("constrained")
+        return _save(fig, path)
