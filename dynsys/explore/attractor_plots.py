@@ -28,7 +28,7 @@ from matplotlib.figure import Figure
 from dynsys.explore.plot import DPI, _STYLE
 
 __all__ = ["ATTRACTOR_COLORS", "UNRESOLVED_COLOR", "takeoff_points", "basin_figure", "census_figure",
-           "hysteresis_figure"]
+           "censuses_figure", "hysteresis_figure"]
 
 ATTRACTOR_COLORS = ("#4e79a7", "#f28e2b", "#59a14f", "#e15759", "#b07aa1", "#76b7b2", "#edc948", "#9c755f",
                     "#ff9da7", "#bab0ac")
@@ -149,6 +149,41 @@ def census_figure(census, path, *, title: str | None = None) -> str:
                      f"({census.n_starts} starts; unresolved {census.unresolved_fraction:.1%})")
         ax.set_title(title, fontsize=10)
         fig.legend(loc="outside lower center", ncols=2, fontsize=8, frameon=False, markerscale=2)
+        fig.set_layout_engine("constrained")
+        return _save(fig, path)
+
+
+def censuses_figure(censuses, path) -> str:
+    """One census: :func:`census_figure`; several: their basin fractions against Γ (stacked bars)."""
+    censuses = list(censuses)
+    if len(censuses) == 1:
+        return census_figure(censuses[0], path)
+    from dynsys.orbits.diagrams import family
+
+    fams: list = []
+    for c in censuses:
+        for a in c.attractors:
+            f = family(a.signature)
+            if f not in fams:
+                fams.append(f)
+    with matplotlib.rc_context(_STYLE):
+        fig = Figure(figsize=(7.6, 4.4))
+        ax = fig.subplots()
+        x = np.arange(len(censuses))
+        bottom = np.zeros(len(censuses))
+        for k, f in enumerate(fams + ["unresolved"]):
+            h = np.array([c.unresolved_fraction if f == "unresolved" else
+                          sum(a.fraction for a in c.attractors if family(a.signature) == f) for c in censuses])
+            ax.bar(x, h, bottom=bottom, color=UNRESOLVED_COLOR if f == "unresolved" else _color(k),
+                   edgecolor="0.3", lw=0.5, label=f if len(f) <= 22 else f[:21] + "…")
+            bottom += h
+        ax.set_xticks(x, [f"{c.gamma:g}" for c in censuses])
+        ax.set_xlabel("Γ")
+        ax.set_ylabel("basin fraction (share of the starts)")
+        ax.set_ylim(0.0, 1.0)
+        ax.set_title(f"coexisting attractors, r = {censuses[0].effects.restitution:g} "
+                     f"({censuses[0].n_starts} starts per Γ)", fontsize=10)
+        fig.legend(loc="outside right center", fontsize=7, frameon=False)
         fig.set_layout_engine("constrained")
         return _save(fig, path)
 

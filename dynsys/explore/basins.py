@@ -167,12 +167,17 @@ class BasinImage:
         return self.labels.shape
 
     @property
+    def unresolved_fraction(self) -> float:
+        """Share of the pixels no attractor claims."""
+        return float(np.count_nonzero(self.labels == A.UNRESOLVED)) / max(1, self.labels.size)
+
+    @property
     def fractions(self) -> dict:
         """``signature -> fraction of the pixels`` and ``"unresolved"`` (they sum to 1)."""
         out: dict = {}
         for a in self.attractors:
             out[a.signature] = out.get(a.signature, 0.0) + a.fraction
-        out["unresolved"] = float(np.count_nonzero(self.labels == A.UNRESOLVED)) / max(1, self.labels.size)
+        out["unresolved"] = self.unresolved_fraction
         return out
 
     def equal(self, other: "BasinImage") -> bool:

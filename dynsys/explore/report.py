@@ -52,6 +52,9 @@ _NODE_WORDS = {
     "impacts": "impact records",
     "cascades": "bifurcation cascade per band",
     "family_graph": "orbit-family graph",
+    "attractors": "census of coexisting attractors (many starts per Γ)",
+    "follow": "every attractor followed up and down in Γ",
+    "basins": "basin image (take-off phase × velocity)",
 }
 
 # What the planner can run, and which requested output would make it run.
@@ -66,6 +69,9 @@ _NODE_NEEDED_BY = {
     "impacts": "impacts",
     "cascades": "cascade or family_graph",
     "family_graph": "family_graph",
+    "attractors": "attractors",
+    "follow": "attractors (with follow = true)",
+    "basins": "basins",
 }
 
 _SECTION_TITLES = {
@@ -78,6 +84,8 @@ _SECTION_TITLES = {
     "impacts": "Impact records",
     "cascade": "Bifurcation cascade",
     "family_graph": "Orbit-family graph",
+    "attractors": "Coexisting attractors",
+    "basins": "Basins of attraction",
 }
 
 
@@ -146,6 +154,9 @@ def _engine_of(kind: str, result) -> tuple[str, str]:
         from dynsys.orbits.bifurcation import ROOT_XTOL
 
         return "closed-form impact map + brentq", f"roots to ROOT_XTOL = {ROOT_XTOL:g} in Γ"
+    elif kind in ("attractors", "basins", "follow"):
+        return ("kernel: the compiled closed-form step (many starts; Newton for the orbits)",
+                "orbits to ORBIT_TOL = 1e-11; basins as in docs/attractors.md")
     elif kind in ("family_graph", "case_picks"):
         return "from the tables above (no integration)", "—"
     if not engines:
@@ -210,7 +221,8 @@ def _figures_of(files, stem: str) -> tuple[list, list]:
 
 def _dep(plan, kind):
     preds = list(plan.graph.predecessors(("out", kind)))
-    return preds[0] if preds else None
+    own = [p for p in preds if p[0] == kind]  # an output with several inputs: its own computation
+    return (own or preds or [None])[0]
 
 
 def report_data(plan, rep) -> dict:
@@ -266,6 +278,13 @@ def report_data(plan, rep) -> dict:
             tables.append(_cascade_table_html(res, opts["bands"], cascade_points))
         elif kind == "family_graph" and res is not None:
             tables.append(_family_table_html(res))
+        elif kind == "attractors" and res:
+            tables.append(_attractor_table_html(res))
+            follow = [results.get(p) for p in plan.graph.predecessors(("out", kind)) if p[0] == "follow"]
+            if follow and follow[0] is not None:
+                tables.append(_coexistence_table_html(follow[0]))
+        elif kind == "basins" and res is not None:
+            tables.append(_attractor_table_html([res], basins=True))
         sections.append({"kind": kind, "id": f"out-{kind}", "title": _SECTION_TITLES.get(kind, kind),
                          "figures": figs, "files": other, "tables": tables})
     loose = [{"file": os.path.basename(p), "what": w, "bytes": os.path.getsize(p) if os.path.exists(p) else None}
@@ -332,6 +351,36 @@ def _case_table_html(tab) -> dict:
     return {"caption": "the classifier's Γ intervals beside the paper's ranges", "id": "case-table", "cards": True,
             "head": ["case", "definition", "Γ intervals (classifier)", "paper's range", "paper's range, computed",
                      "other orbits inside the paper's range"], "rows": rows, "note": note}
+
+
+def _attractor_table_html(items, basins: bool = False) -> dict:
+    """The attractors of censuses (or of a basin image): kind, signature, basin fraction, multipliers or
+    Lyapunov exponents, representative start; the unresolved share."""
+    from dynsys.explore.scenes import attractor_rows
+
+    rows = [[f"{r['gamma']:.6g}", r["kind"], r["signature"] if len(r["signature"]) <= 40 else r["signature"][:37] + "…",
+             f"{r['fraction']:.2%}", r["what"], r["start"]] for r in attractor_rows(items)]
+    first = items[0]
+    if basins:
+        n, m = first.shape
+        note = (f"{n}×{m} starts, at most {first.n_steps} map steps each ({first.engine}); status {first.status}: "
+                f"{first.message}. Fractions are shares of the pixels.")
+    else:
+        note = (f"{first.n_starts} starts per Γ ({first.starts!r}), at most {first.n_steps} map steps each "
+                f"({first.engine}); fractions are shares of the starts; the unresolved share is listed per Γ.")
+    return {"caption": "attractors and their basins", "id": "basin-table" if basins else "attractor-table",
+            "cards": True,
+            "head": ["Γ", "kind", "signature", "basin fraction", "multipliers / Lyapunov exponents",
+                     "representative start (phase, velocity)"], "rows": rows, "note": note, "numeric": {0, 3}}
+
+
+def _coexistence_table_html(diag) -> dict:
+    rows = [[f"{c['gamma'][0]:.4f}", f"{c['gamma'][1]:.4f}", str(c["points"]), " + ".join(c["signatures"])]
+            for c in diag.coexistence()]
+    return {"caption": "Γ intervals where the followed attractors differ (coexistence)", "id": "coexistence-table",
+            "head": ["Γ from", "Γ to", "Γ points", "attractors (orbits through a chatter counted as one family)"],
+            "rows": rows or [["—", "—", "0", "none"]], "numeric": {0, 1, 2},
+            "note": diag.message + "; edges uncertain by one Γ step."}
 
 
 def _closed_forms():

@@ -31,6 +31,8 @@ reference and examples)::
     [outputs.restitution_gamma]    resolution, transient, keep, file  (attractor over Γ at [effects].restitution)
     [outputs.restitution_r]        gamma, r_min, r_max, resolution, transient, keep, file  (over r at fixed Γ)
     [outputs.restitution_collapse] restitutions, file                 (cascade flips against r)
+    [outputs.attractors]     gammas, resolution, steps, follow, file  (census of coexisting attractors)
+    [outputs.basins]         gamma, phase, velocity, resolution, steps, file  (basin image)
 
 Units: Γ dimensionless, f in Hz, g in m/s², λ in m, m in kg; figures carry
 their units on the axes.
@@ -171,6 +173,29 @@ _EFFECTS = {
 }
 
 
+def _pair(lo_min=None):
+    def check(v):
+        if len(v) != 2 or any(isinstance(x, bool) or not isinstance(x, _NUM) or not math.isfinite(x) for x in v):
+            return "must be a pair [lo, hi] of finite numbers"
+        if not v[0] < v[1]:
+            return "must have lo < hi"
+        if lo_min is not None and v[0] < lo_min:
+            return f"must have lo >= {lo_min:g}"
+        return None
+
+    return check
+
+
+def _pixels(v):
+    if isinstance(v, bool):
+        return "must be an integer >= 1 or a pair [n_phase, n_velocity]"
+    if isinstance(v, int):
+        return None if v >= 1 else "must be >= 1"
+    if len(v) != 2 or any(isinstance(x, bool) or not isinstance(x, int) or x < 1 for x in v):
+        return "must be an integer >= 1 or a pair [n_phase, n_velocity] of integers >= 1"
+    return None
+
+
 def _restitutions(v):
     if not v:
         return "must hold at least one restitution"
@@ -249,6 +274,22 @@ _OUTPUTS: dict[str, dict[str, _Key]] = {
         "restitutions": _Key((list,), [0.5, 0.2, 0.1, 0.05, 0.02, 0.01, 0.001, 1e-4, 1e-6], _restitutions),
         "file": _Key((str,), "restitution_collapse.png"),
     },
+    "attractors": {
+        "gammas": _Key((list,), [], None, "Γ of the censuses (default [gamma].value)"),
+        "resolution": _Key((int,), 64, _ge(1), "starts per axis (take-off phase × velocity)"),
+        "steps": _Key((int,), 500, _ge(1), "bound on the map steps per start"),
+        "follow": _Key((bool,), False, None, "also follow every attractor up and down over the [gamma] range"),
+        "file": _Key((str,), "attractors.md"),
+    },
+    "basins": {
+        "gamma": _Key(_NUM, 0.0, lambda v: None if v == 0.0 or v > 1.0 else "must be > 1 (0: [gamma].value)",
+                      "Γ of the image (0: [gamma].value)"),
+        "phase": _Key((list,), [0.0, 2.0 * math.pi], _pair(), "take-off phases [lo, hi], rad"),
+        "velocity": _Key((list,), [0.0, 2.0 * math.pi], _pair(0.0), "take-off relative velocities [lo, hi], g/ω"),
+        "resolution": _Key((int, list), 256, _pixels, "pixels: n, or [n_phase, n_velocity]"),
+        "steps": _Key((int,), 300, _ge(1), "bound on the map steps per pixel"),
+        "file": _Key((str,), "basins.png"),
+    },
 }
 
 OUTPUT_KINDS: tuple[str, ...] = tuple(_OUTPUTS)
@@ -258,6 +299,8 @@ _EFFECTS_SUPPORTED: dict[str, frozenset] = {
     "restitution_gamma": frozenset({"restitution"}),
     "restitution_r": frozenset({"restitution"}),
     "restitution_collapse": frozenset({"restitution"}),
+    "attractors": frozenset({"restitution"}),
+    "basins": frozenset({"restitution"}),
 }
 """Effects (:attr:`dynsys.Effects.selected`) each output kind computes with; the other
 kinds compute the paper's model and are refused when ``[effects]`` selects more."""
@@ -268,6 +311,7 @@ _SUFFIXES: dict[str, tuple[str, ...]] = {
     "return_map": _FIGURE, "family_graph": _FIGURE,
     "classification": (".md",), "cascade": (".md",), "impacts": (".json",),
     "restitution_gamma": _FIGURE, "restitution_r": _FIGURE, "restitution_collapse": _FIGURE,
+    "attractors": (".md",), "basins": _FIGURE,
 }
 """File suffixes each output kind can write (checked at validation, before any compute)."""
 
@@ -275,6 +319,7 @@ _DERIVED: dict[str, tuple[str, ...]] = {
     "bifurcation": (".npz",), "classification": (".json",), "energy": (".csv",),
     "cascade": (".png",), "family_graph": (".graphml", ".json"),
     "restitution_gamma": ("_cascade.json",), "restitution_collapse": (".json",),
+    "attractors": (".json", ".png", "_follow.png"), "basins": (".json", ".npz"),
 }
 """Files written beside an output's ``file``: same stem, these suffixes."""
 
@@ -487,6 +532,15 @@ def parse_scene(text: str, source: str = "<string>") -> Scene:
             ck.fail(("outputs", kind, "file"), o["file"], "must be a plain file name (written in the output folder)")
         if kind in ("restitution_gamma",) and effects.restitution == 0.0:
             ck.fail(("outputs", kind), opts, "needs [effects] restitution > 0")
+        if kind == "basins":
+            if o["gamma"] == 0.0:
+                if g["min"] != g["max"]:
+                    ck.fail(("outputs", kind, "gamma"), None, "required when [gamma] is a range")
+                o["gamma"] = g["min"]
+            o["phase"], o["velocity"] = [float(x) for x in o["phase"]], [float(x) for x in o["velocity"]]
+            o["resolution"] = [o["resolution"]] * 2 if isinstance(o["resolution"], int) else list(o["resolution"])
+        if kind == "attractors" and o["follow"] and g["min"] == g["max"]:
+            ck.fail(("outputs", kind, "follow"), True, "needs a [gamma] range (min < max) to follow the attractors over")
         if kind == "restitution_r" and not o["r_min"] < o["r_max"]:
             ck.fail(("outputs", kind, "r_max"), o["r_max"], f"must be > r_min = {o['r_min']!r}")
         suffix = os.path.splitext(o["file"])[1].lower()
@@ -678,7 +732,7 @@ def _drop_store(ctx, node) -> None:
     """Remove a sweep's chunk store once its result is saved (the .npz then holds it all)."""
     import shutil
 
-    if node[0] != "sweep":
+    if node[0] not in ("sweep", "basins"):
         return
     path = _store_path(ctx, node)
     shutil.rmtree(path, ignore_errors=True)
@@ -858,6 +912,54 @@ def _node_restitution_diagram(ctx, deps, *, path, gamma, r, lo, hi, resolution, 
         return attractor_diagram(params, lambda g: (g, r), diagram_start(lo, r), transient=transient, keep=keep)
     params = np.linspace(hi, lo, resolution)  # from large r, where the period-1 orbit lives, downwards
     return attractor_diagram(params, lambda x: (gamma, x), diagram_start(gamma, hi), transient=transient, keep=keep)
+
+
+def _node_attractors(ctx, deps, *, gammas, resolution, steps, r):
+    """A census of coexisting attractors at each Γ (dynsys.attractors, threads over the starts)."""
+    from dynsys.orbits.attractors import attractors
+
+    out = []
+    for g in gammas:
+        c = attractors(g, effects=Effects(restitution=r), starts=resolution, n_steps=steps, workers=_workers(ctx))
+        ctx.work["censuses"] += 1
+        ctx.work["map_steps"] += c.steps_computed
+        if c.status != "completed":
+            ctx.notes.append(f"attractors at Γ = {g:g}: {c.status}: unresolved {c.unresolved_fraction:.2%} "
+                             f"({', '.join(f'{n} {k}' for k, n in c.unresolved.items())})")
+        out.append(c)
+    return out
+
+
+def _node_follow(ctx, deps, *, lo, hi, resolution, r):
+    """Every attractor of the ends of the scene's Γ range followed up and down (hysteresis, coexistence)."""
+    from dynsys.orbits.diagrams import hysteresis_diagram
+
+    ctx.work["hysteresis_diagrams"] += 1
+    return hysteresis_diagram(np.linspace(lo, hi, resolution), effects=Effects(restitution=r))
+
+
+def _node_basins(ctx, deps, *, gamma, phase, velocity, resolution, steps, r):
+    """A basin image on the executor, resumable through a chunk store in the output folder."""
+    from dynsys.explore.basins import basins
+
+    node = ("basins", gamma, phase, velocity, resolution, steps, r)
+    store = _store_path(ctx, node)
+    fresh = not os.path.exists(os.path.join(store, "manifest.json"))
+    if not fresh and not ctx.resume:
+        raise ParameterError("--resume", False,
+                             f"an interrupted run left basin chunks in {store}: run again with --resume "
+                             "(API: resume=True) to continue it, or remove that folder to start again")
+    os.makedirs(os.path.dirname(store), exist_ok=True)
+    img = basins(gamma, effects=Effects(restitution=r), phase=phase, velocity=velocity, resolution=resolution,
+                 n_steps=steps, executor=ctx.executor, workers=_workers(ctx), progress=ctx.progress, store=store,
+                 resume=ctx.resume)
+    if not fresh:
+        ctx.notes.append(f"basin image resumed from {store}: {img.message}")
+    if img.status != "completed":
+        ctx.notes.append(f"basins at Γ = {gamma:g}: {img.status}: {img.message}")
+    ctx.work["basin_pixels"] += int(img.labels.size)
+    ctx.work["map_steps"] += img.steps_computed
+    return img
 
 
 # -- output nodes --------------------------------------------------------------
@@ -1060,6 +1162,91 @@ def _out_family_graph(ctx, deps, *, key, opts):
         ctx.save_text(stem + ".json", "orbit-family graph (node-link JSON)", bif.graph_to_json(G))
 
 
+def attractor_rows(censuses) -> list:
+    """Rows (dicts) of the attractor table of some censuses: Γ, label, kind, signature, fraction (of
+    the starts), multipliers or Lyapunov exponents, representative start; one row of the unresolved
+    share per Γ.  Used by the markdown table and the HTML report."""
+    rows = []
+    for c in censuses:
+        for a in c.attractors:
+            if a.orbit is not None:
+                what = "μ = " + ", ".join(_complex_text(z) for z in a.multipliers)
+            else:
+                what = "λ = " + ", ".join(f"{x:.4g}" for x in a.exponents)
+            rep = a.representative
+            rows.append({"gamma": c.gamma, "label": a.label, "kind": a.kind, "signature": a.signature,
+                         "fraction": a.fraction, "what": what,
+                         "start": f"({rep.phase:.6g} rad, {0.0 if rep.on_plate else rep.velocity:.6g} g/ω)"})
+        rows.append({"gamma": c.gamma, "label": -1, "kind": "unresolved", "signature": "—",
+                     "fraction": c.unresolved_fraction,
+                     "what": "; ".join(f"{n} {k}" for k, n in c.unresolved.items()) or "none", "start": "—"})
+    return rows
+
+
+def _complex_text(z) -> str:
+    z = complex(z)
+    if abs(z.imag) <= 1e-14 * max(1.0, abs(z)):
+        return f"{z.real:.6g}"
+    return f"{z.real:.6g}{z.imag:+.6g}i"
+
+
+def _out_attractors(ctx, deps, *, key, opts):
+    from dynsys.explore import attractor_plots
+
+    cens = deps[key[0]]
+    follow = deps[key[1]] if len(key) > 1 else None
+    stem = os.path.splitext(opts["file"])[0]
+    lines = [f"# Coexisting attractors ({ctx.scene.title})", "",
+             f"Census of {cens[0].n_starts} starts per Γ ({cens[0].starts!r}), at most {opts['steps']} map steps "
+             f"each, on the compiled kernel step (r = {cens[0].effects.restitution:g}); fractions are the shares "
+             "of the starts that reach each attractor (docs/attractors.md).", "",
+             "| Γ | kind | signature | basin fraction | multipliers / Lyapunov exponents | representative start |",
+             "|---|---|---|---|---|---|"]
+    for row in attractor_rows(cens):
+        sig = row["signature"] if len(row["signature"]) <= 40 else row["signature"][:37] + "..."
+        lines.append(f"| {row['gamma']:.6g} | {row['kind']} | {sig} | {row['fraction']:.2%} | {row['what']} | "
+                     f"{row['start']} |")
+    if follow is not None:
+        lines += ["", f"Followed up and down over Γ in [{follow.gammas[0]:g}, {follow.gammas[-1]:g}] "
+                      f"({len(follow.branches)} branches): coexistence intervals", ""]
+        for c in follow.coexistence():
+            lines.append(f"* [{c['gamma'][0]:.4f}, {c['gamma'][1]:.4f}] ({c['points']} Γ): "
+                         + " + ".join(c["signatures"]))
+    ctx.save_text(opts["file"], "attractor census table", "\n".join(lines) + "\n")
+    doc = {"censuses": [c.to_dict() for c in cens]}
+    if follow is not None:
+        doc["follow"] = follow.to_dict()
+    from dynsys.model.records import json_ready
+
+    ctx.save_text(stem + ".json", "attractor censuses (JSON)", json.dumps(json_ready(doc), indent=1, default=str,
+                                                                          allow_nan=True))
+    ctx.save(stem + ".png", "attractors in the impact plane" if len(cens) == 1 else "basin fractions against Γ",
+             lambda tmp: attractor_plots.censuses_figure(cens, tmp))
+    if follow is not None:
+        ctx.save(stem + "_follow.png", "attractors followed up and down in Γ (coexistence shaded)",
+                 lambda tmp: attractor_plots.hysteresis_figure(follow, tmp))
+
+
+def _out_basins(ctx, deps, *, key, opts):
+    from dynsys.explore import attractor_plots
+    from dynsys.model.records import json_ready
+
+    img = deps[key]
+    stem = os.path.splitext(opts["file"])[0]
+    ctx.save(opts["file"], f"basin image at Γ = {img.gamma:g} ({img.shape[0]}×{img.shape[1]} starts)",
+             lambda tmp: attractor_plots.basin_figure(img, tmp))
+    ctx.save_text(stem + ".json", "basin image: attractor table and settings (JSON)",
+                  json.dumps(json_ready(img.to_dict()), indent=1, default=str))
+
+    def npz(tmp):
+        np.savez_compressed(tmp, labels=img.labels, steps=img.steps, period=img.period, phase=img.phase,
+                            velocity=img.velocity, attractors=np.array(json.dumps(img.table(), default=str)))
+
+    ctx.save(stem + ".npz", "basin image arrays (labels, steps, period; phase and velocity axes)", npz)
+    _drop_store(ctx, ("basins", img.gamma, tuple(opts["phase"]), tuple(opts["velocity"]),
+                      tuple(opts["resolution"]), opts["steps"], img.effects.restitution))
+
+
 def _write_restitution_tables(ctx, cascades, name):
     ctx.save_text(name, "period-1 cascade tables with restitution (points, Feigenbaum δ estimates)",
                   json.dumps({str(r): c.to_dict() for r, c in cascades.items()}, indent=1))
@@ -1166,6 +1353,9 @@ _COMPUTE = {
     "family_graph": _node_family_graph,
     "restitution_cascades": _node_restitution_cascades,
     "restitution_diagram": _node_restitution_diagram,
+    "attractors": _node_attractors,
+    "follow": _node_follow,
+    "basins": _node_basins,
 }
 
 _OUTPUT_FN = {
@@ -1181,6 +1371,8 @@ _OUTPUT_FN = {
     "restitution_gamma": _out_restitution_gamma,
     "restitution_r": _out_restitution_r,
     "restitution_collapse": _out_restitution_collapse,
+    "attractors": _out_attractors,
+    "basins": _out_basins,
 }
 
 
@@ -1329,6 +1521,16 @@ class Plan:
                 out[_node_name(node)] = sweep_memory(n, m) + n * m * 3 * 8 + n * min(pts, m) * FIG_BYTES_PER_POINT
             elif node[0] == "orbits":
                 out[_node_name(node)] = int(kw["resolution"]) * (8 + ORBIT_ROW_BYTES)
+            elif node[0] == "attractors":
+                from dynsys.orbits.attractors import census_memory
+
+                out[_node_name(node)] = census_memory(int(kw["resolution"]) ** 2)
+            elif node[0] == "basins":
+                from dynsys.explore.basins import DEFAULT_CHUNK_SIZE, basin_memory
+                from dynsys.explore.sweeps import available_workers
+
+                n, m = kw["resolution"]
+                out[_node_name(node)] = basin_memory(n * m, DEFAULT_CHUNK_SIZE, available_workers())
         return out
 
     def check_limits(self) -> None:
@@ -1342,9 +1544,11 @@ class Plan:
         if est:
             total = sum(est.values())
             big = max(est, key=est.get)
-            res = self.graph.nodes[next(n for n in self.graph if _node_name(n) == big)]["kw"].get("resolution")
-            check_memory("gamma.resolution" if res == sc.gamma["resolution"] else "resolution", res, total,
-                         f"largest part: {big}, {format_bytes(est[big])}")
+            bign = next(n for n in self.graph if _node_name(n) == big)
+            res = self.graph.nodes[bign]["kw"].get("resolution")
+            arg = (f"outputs.{bign[0]}.resolution" if bign[0] in ("basins", "attractors")
+                   else "gamma.resolution" if res == sc.gamma["resolution"] else "resolution")
+            check_memory(arg, res, total, f"largest part: {big}, {format_bytes(est[big])}")
         gmax = sc.gamma["max"]
         orbit_impacts = TRANSIENT + 2 * (MAX_PERIOD + 1) + 8
         for node in self.graph:
@@ -1360,6 +1564,11 @@ class Plan:
             elif node[0] in ("impacts", "return_map"):
                 for g in kw["gammas"]:
                     check_engine_gamma(f"outputs.{node[0]}.gammas", g, "lanes" if node[0] == "return_map" else "heyoka")
+            elif node[0] in ("attractors", "basins", "follow"):
+                from dynsys.step.limits import check_kernel_gamma
+
+                for g in kw.get("gammas", ()) or (kw.get("gamma") or kw.get("hi"),):
+                    check_kernel_gamma(f"outputs.{'attractors' if node[0] == 'follow' else node[0]}.gamma", g)
             elif node[0] == "trajectories_at":
                 for g in kw["gammas"]:
                     check_engine_gamma("outputs.trajectories.gammas", g, "heyoka", orbit_impacts + TRAJECTORY_TRANSIENT,
@@ -1452,6 +1661,20 @@ def build_plan(scene: Scene) -> Plan:
         elif kind == "restitution_collapse":
             rs = tuple(float(x) for x in o["restitutions"])
             dep = plan._add(("restitution_cascades", rs), _node_restitution_cascades, {"restitutions": rs})
+        elif kind == "attractors":
+            r = scene.effects.restitution
+            kw = {"gammas": tuple(o["gammas"]), "resolution": o["resolution"], "steps": o["steps"], "r": r}
+            c = plan._add(("attractors", *kw.values()), _node_attractors, kw)
+            deps = [c]
+            if o["follow"]:
+                fk = {"lo": scene.gamma["min"], "hi": scene.gamma["max"], "resolution": res0, "r": r}
+                deps.append(plan._add(("follow", *fk.values()), _node_follow, fk))
+            plan._add(out, _OUTPUT_FN[kind], {"key": tuple(deps), "opts": o}, deps)
+            continue
+        elif kind == "basins":
+            kw = {"gamma": o["gamma"], "phase": tuple(o["phase"]), "velocity": tuple(o["velocity"]),
+                  "resolution": tuple(o["resolution"]), "steps": o["steps"], "r": scene.effects.restitution}
+            dep = plan._add(("basins", *kw.values()), _node_basins, kw)
         else:  # pragma: no cover - the schema admits no other kind
             raise ParameterError("outputs", kind, "unknown output")
         plan._add(out, _OUTPUT_FN[kind], {"key": dep, "opts": o}, [dep])
