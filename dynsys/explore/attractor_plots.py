@@ -166,18 +166,22 @@ def censuses_figure(censuses, path) -> str:
             f = family(a.signature)
             if f not in fams:
                 fams.append(f)
+    gam = np.array([c.gamma for c in censuses])
+    many = len(censuses) > 12
     with matplotlib.rc_context(_STYLE):
         fig = Figure(figsize=(7.6, 4.4))
         ax = fig.subplots()
-        x = np.arange(len(censuses))
+        x = gam if many else np.arange(len(censuses))
+        width = float(np.min(np.diff(np.sort(gam)))) if many else 0.8
         bottom = np.zeros(len(censuses))
         for k, f in enumerate(fams + ["unresolved"]):
             h = np.array([c.unresolved_fraction if f == "unresolved" else
                           sum(a.fraction for a in c.attractors if family(a.signature) == f) for c in censuses])
-            ax.bar(x, h, bottom=bottom, color=UNRESOLVED_COLOR if f == "unresolved" else _color(k),
-                   edgecolor="0.3", lw=0.5, label=f if len(f) <= 22 else f[:21] + "…")
+            ax.bar(x, h, bottom=bottom, width=width, color=UNRESOLVED_COLOR if f == "unresolved" else _color(k),
+                   edgecolor="0.3" if not many else "none", lw=0.5, label=f if len(f) <= 22 else f[:21] + "…")
             bottom += h
-        ax.set_xticks(x, [f"{c.gamma:g}" for c in censuses])
+        if not many:
+            ax.set_xticks(x, [f"{c.gamma:g}" for c in censuses])
         ax.set_xlabel("Γ")
         ax.set_ylabel("basin fraction (share of the starts)")
         ax.set_ylim(0.0, 1.0)
