@@ -27,7 +27,7 @@ from matplotlib.figure import Figure
 
 from dynsys.explore.plot import DPI, _STYLE
 
-__all__ = ["ATTRACTOR_COLORS", "UNRESOLVED_COLOR", "takeoff_points", "basin_figure", "census_figure",
+__all__ = ["ATTRACTOR_COLORS", "UNRESOLVED_COLOR", "FAMILY_COLORS", "MAX_FAMILIES", "takeoff_points", "basin_figure", "census_figure",
            "censuses_figure", "hysteresis_figure"]
 
 ATTRACTOR_COLORS = ("#4e79a7", "#f28e2b", "#59a14f", "#e15759", "#b07aa1", "#76b7b2", "#edc948", "#9c755f",
@@ -153,19 +153,42 @@ def census_figure(census, path, *, title: str | None = None) -> str:
         return _save(fig, path)
 
 
+FAMILY_COLORS = {"chattering": "#3b3b3b", "chaotic": "#b07aa1", "aperiodic": "#d3d3d3",
+                 "other periodic orbits": "#9c755f"}
+"""Fixed colours of the families every scan shows (the periodic signatures take :data:`ATTRACTOR_COLORS`)."""
+
+MAX_FAMILIES: int = 8
+"""Periodic signatures given their own colour in a scan figure (by total basin fraction); the rest are
+drawn as "other periodic orbits"."""
+
+
 def censuses_figure(censuses, path) -> str:
-    """One census: :func:`census_figure`; several: their basin fractions against Γ (stacked bars)."""
+    """One census: :func:`census_figure`; several: their basin fractions against Γ (stacked bars).
+
+    Orbits through a chatter are one family, ``"chattering"``
+    (:func:`dynsys.orbits.diagrams.family`); the :data:`MAX_FAMILIES` periodic signatures with
+    the largest total fraction have their own colour, the others are "other periodic orbits".
+    """
     censuses = list(censuses)
     if len(censuses) == 1:
         return census_figure(censuses[0], path)
     from dynsys.orbits.diagrams import family
 
-    fams: list = []
+    total: dict = {}
     for c in censuses:
         for a in c.attractors:
             f = family(a.signature)
-            if f not in fams:
-                fams.append(f)
+            total[f] = total.get(f, 0.0) + a.fraction
+    fixed = [f for f in ("chattering", "chaotic", "aperiodic") if f in total]
+    per = sorted((f for f in total if f not in fixed), key=lambda f: -total[f])
+    own, rest = per[:MAX_FAMILIES], per[MAX_FAMILIES:]
+
+    def key(sig):
+        f = family(sig)
+        return "other periodic orbits" if f in rest else f
+
+    order = fixed + own + (["other periodic orbits"] if rest else []) + ["unresolved"]
+    colors = {**{f: _color(i) for i, f in enumerate(own)}, **FAMILY_COLORS, "unresolved": UNRESOLVED_COLOR}
     gam = np.array([c.gamma for c in censuses])
     many = len(censuses) > 12
     with matplotlib.rc_context(_STYLE):
@@ -174,11 +197,11 @@ def censuses_figure(censuses, path) -> str:
         x = gam if many else np.arange(len(censuses))
         width = float(np.min(np.diff(np.sort(gam)))) if many else 0.8
         bottom = np.zeros(len(censuses))
-        for k, f in enumerate(fams + ["unresolved"]):
+        for f in order:
             h = np.array([c.unresolved_fraction if f == "unresolved" else
-                          sum(a.fraction for a in c.attractors if family(a.signature) == f) for c in censuses])
-            ax.bar(x, h, bottom=bottom, width=width, color=UNRESOLVED_COLOR if f == "unresolved" else _color(k),
-                   edgecolor="0.3" if not many else "none", lw=0.5, label=f if len(f) <= 22 else f[:21] + "…")
+                          sum(a.fraction for a in c.attractors if key(a.signature) == f) for c in censuses])
+            ax.bar(x, h, bottom=bottom, width=width, color=colors[f], edgecolor="0.3" if not many else "none",
+                   lw=0.5, label=f if len(f) <= 22 else f[:21] + "…")
             bottom += h
         if not many:
             ax.set_xticks(x, [f"{c.gamma:g}" for c in censuses])
@@ -186,7 +209,7 @@ def censuses_figure(censuses, path) -> str:
         ax.set_ylabel("basin fraction (share of the starts)")
         ax.set_ylim(0.0, 1.0)
         ax.set_title(f"coexisting attractors, r = {censuses[0].effects.restitution:g} "
-                     f"({censuses[0].n_starts} starts per Γ)", fontsize=10)
+                     f"({censuses[0].n_starts} starts per Γ; orbits through a chatter as one family)", fontsize=9)
         fig.legend(loc="outside right center", fontsize=7, frameon=False)
         fig.set_layout_engine("constrained")
         return _save(fig, path)
