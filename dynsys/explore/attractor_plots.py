@@ -18,14 +18,13 @@ phases rad, velocities g/ω, Γ dimensionless.
 from __future__ import annotations
 
 import math
-import os
 
 import matplotlib
 import matplotlib.patches
 import numpy as np
 from matplotlib.figure import Figure
 
-from dynsys.explore.plot import DPI, _STYLE
+from dynsys.explore.plot import _STYLE, _save
 
 __all__ = ["ATTRACTOR_COLORS", "UNRESOLVED_COLOR", "FAMILY_COLORS", "MAX_FAMILIES", "takeoff_points", "basin_figure", "census_figure",
            "censuses_figure", "hysteresis_figure"]
@@ -62,15 +61,6 @@ def takeoff_points(attractor, gamma: float, r: float) -> np.ndarray:
     ph, w, kind = attractor.sample[0], attractor.sample[1], attractor.sample[2]
     rest = kind > 0
     return np.vstack([np.where(rest, takeoff_phase(gamma), ph), np.where(rest, 0.0, -r * w)])
-
-
-def _save(fig, path) -> str:
-    path = os.fspath(path)
-    d = os.path.dirname(path)
-    if d:
-        os.makedirs(d, exist_ok=True)
-    fig.savefig(path, dpi=DPI)
-    return path
 
 
 def basin_figure(image, path, *, title: str | None = None) -> str:

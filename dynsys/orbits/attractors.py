@@ -955,7 +955,7 @@ def _reset_period(ph, w, kinds) -> int:
 def identify_record(mp, gamma: float, ph, w, cy, kinds, max_period_steps: int = MAX_PERIOD_STEPS):
     """The attracting periodic orbit a record of map states (time order) has reached, or None.
 
-    The exact reset rule first (:func:`_reset_period`), then every period recurring to
+    The exact reset rule first (two steps that end at rest reach the same state), then every period recurring to
     ``CANDIDATE_TOL`` in the record, each solved by Newton from the last state.  ``kinds``
     holds the kind code of the step that reached each state.
     """

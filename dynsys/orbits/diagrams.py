@@ -25,7 +25,7 @@ from dynsys._validate import ParameterError, check_gamma, check_nonnegative_int,
 from dynsys.config.effects import Effects
 from dynsys.model.records import Start, Status
 
-__all__ = ["attractor_diagram", "diagram_start", "Branch", "HysteresisDiagram", "hysteresis_diagram",
+__all__ = ["attractor_diagram", "diagram_start", "FollowedBranch", "HysteresisDiagram", "hysteresis_diagram",
            "departure_start", "family"]
 
 
@@ -131,7 +131,7 @@ def family(signature: str) -> str:
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True, eq=False)
-class Branch:
+class FollowedBranch:
     """One attractor followed along Γ (each Γ from the previous one's final state).
 
     Attributes
@@ -171,8 +171,8 @@ class Branch:
                 "signatures": list(self.signatures)}
 
     def __repr__(self) -> str:
-        return (f"Branch({self.direction} from {self.origin}, Γ {self.gammas[0]:.6g} → {self.gammas[-1]:.6g}, "
-                f"{len(set(self.signatures))} signatures)")
+        return (f"FollowedBranch({self.direction} from {self.origin}, Γ {self.gammas[0]:.6g} → "
+                f"{self.gammas[-1]:.6g}, {len(set(self.signatures))} signatures)")
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True, eq=False)
@@ -184,7 +184,7 @@ class HysteresisDiagram:
     gammas : numpy.ndarray
         The path, increasing.
     effects : Effects
-    branches : tuple of Branch
+    branches : tuple of FollowedBranch
     censuses : tuple of AttractorCensus
         The censuses at the lowest and the highest Γ whose attractors the branches start on.
     transient, keep : int
@@ -336,9 +336,10 @@ def hysteresis_diagram(gammas, *, effects: Effects | None = None, transient: int
                 lets.append(kinds)
                 # the last kept state whose law is known: the one before the last (its step is the last)
                 reps.append(departure_start(float(ph[-2]), float(w[-2]), kinds[-1], r) if ph.size > 1 else None)
-            branches.append(Branch(direction=direction, origin=a.signature, gammas=np.array(path, dtype=float),
-                                   signatures=tuple(sigs), velocities=tuple(vels), letters=tuple(lets),
-                                   representatives=tuple(reps)))
+            branches.append(FollowedBranch(direction=direction, origin=a.signature,
+                                           gammas=np.array(path, dtype=float), signatures=tuple(sigs),
+                                           velocities=tuple(vels), letters=tuple(lets),
+                                           representatives=tuple(reps)))
     status = Status.PARTIAL if failed else Status.COMPLETED
     diag = HysteresisDiagram(gammas=g, effects=effects, branches=tuple(branches), censuses=censuses,
                              transient=transient, keep=keep, status=status, message="", engine=mp.name)

@@ -83,6 +83,8 @@ __all__ = [
     "lanes_core",
     "starts_core",
     "settle_core",
+    "advance",
+    "first_impact",
     "kernel_hops",
     "kernel_hop",
     "step",
@@ -377,6 +379,42 @@ def cached_step(hopbuf, j, gamma, r):
                    math.nan, 0)
 
 
+def advance(ph, w, gamma, tau_s, r, tol, max_hops, hopbuf, pend, pend_n):
+    """The next step of an iteration of the map: ``(step_core's tuple, pend, pend_n)``.
+
+    ``pend`` is the next cached hop of a sequence that leaves (:data:`HOP_BUFFER`), and
+    ``pend_n`` the hops in the buffer: while one is pending its step is taken from the
+    buffer (:func:`cached_step`, the same numbers), else :func:`step_core` runs (and may
+    fill the buffer).  Start an iteration with ``pend = pend_n = 0``.
+    """
+    if pend > 0 and pend < pend_n:
+        return cached_step(hopbuf, pend, gamma, r), pend + 1, pend_n
+    out = step_core(ph, w, gamma, tau_s, r, tol, max_hops, hopbuf)
+    if out[20] > 1:
+        return out, 1, out[20]
+    return out, 0, 0
+
+
+def first_impact(gamma, tau_s, phase, height, w0):
+    """The first impact of a ball at ``phase`` (rad, reduced) with gap ``height`` and relative velocity ``w0``.
+
+    ``height <= 0`` with ``w0 <= 0`` is at rest on the plate (it leaves at once inside
+    the take-off window, else at the next take-off instant).  Returns ``(code, phase',
+    w⁻')``: :data:`STEP_OK` or :data:`STEP_NO_LANDING`, the impact's phase mod 2π (rad)
+    and landing relative velocity (g/ω).
+    """
+    p, h, wp = phase, height, w0
+    if h <= 0.0 and wp <= 0.0:
+        h, wp = 0.0, 0.0
+        if not departs(p, gamma, tau_s):
+            _k, p = next_takeoff_split(p, gamma, tau_s)
+    code, s, w, _g = land_core(gamma, p, h, wp, tau_s)
+    if code == NO_LANDING:
+        return STEP_NO_LANDING, math.nan, math.nan
+    _, ph = reduce_phase(p + s)
+    return STEP_OK, ph, min(w, 0.0)
+
+
 def compose_core(phase, w_minus, gamma, tau_s, r, tol, max_hops, m, hopbuf,
                  out_ph, out_w, out_cy, out_fl, out_kind, out_hops, out_stick, out_dep, out_grz, out_jac):
     """``m`` steps of the map from (phase, w⁻) with the product of their derivatives (plain arithmetic).
@@ -404,12 +442,7 @@ def compose_core(phase, w_minus, gamma, tau_s, r, tol, max_hops, m, hopbuf,
     keep_jac = out_jac.shape[0] > 0
     pend, pend_n = 0, 0  # the next cached hop, and the hops in the buffer
     for i in range(m):
-        if pend > 0 and pend < pend_n:
-            out = cached_step(hopbuf, pend, gamma, r)
-            pend += 1
-        else:
-            out = step_core(ph, w, gamma, tau_s, r, tol, max_hops, hopbuf)
-            pend, pend_n = (1, out[20]) if out[20] > 1 else (0, 0)
+        out, pend, pend_n = advance(ph, w, gamma, tau_s, r, tol, max_hops, hopbuf, pend, pend_n)
         (code, kind, nxt, cyc, wn, fl, stick, dep, j00, j01, j10, j11, g0, g1, r0, r1, hops, _acc, _err,
          grz, _seq) = out
         if code != STEP_OK:
@@ -632,27 +665,15 @@ def starts_core(gamma, tau_s, r, tol, max_hops, ph0, w0, transient, hopbuf, out_
     n_rec = out_ph.shape[1]
     done = 0
     for i in range(n_starts):
-        p, wp = ph0[i], w0[i]
-        if wp <= 0.0:
-            wp = 0.0
-            if not departs(p, gamma, tau_s):
-                _k, p = next_takeoff_split(p, gamma, tau_s)
-        code, s, w, _g = land_core(gamma, p, 0.0, wp, tau_s)
-        if code == NO_LANDING:
-            out_code[i] = STEP_NO_LANDING
+        code, ph, w = first_impact(gamma, tau_s, ph0[i], 0.0, w0[i])
+        if code != STEP_OK:
+            out_code[i] = code
             _blank(out_ph, out_w, out_cy, out_kind, i, 0)
             continue
-        _, ph = reduce_phase(p + s)
-        w = min(w, 0.0)
         out_code[i] = STEP_OK
         pend, pend_n = 0, 0
         for j in range(transient + n_rec):
-            if pend > 0 and pend < pend_n:
-                out = cached_step(hopbuf, pend, gamma, r)
-                pend += 1
-            else:
-                out = step_core(ph, w, gamma, tau_s, r, tol, max_hops, hopbuf)
-                pend, pend_n = (1, out[20]) if out[20] > 1 else (0, 0)
+            out, pend, pend_n = advance(ph, w, gamma, tau_s, r, tol, max_hops, hopbuf, pend, pend_n)
             done += 1
             if out[0] != STEP_OK:
                 out_code[i] = out[0]
@@ -706,20 +727,13 @@ def settle_core(gamma, tau_s, r, tol, max_hops, ph0, h0, w0, n_steps, max_m, set
     pi = math.pi
     done = 0
     for i in range(n_starts):
-        p, hp, wp = ph0[i], h0[i], w0[i]
-        if hp <= 0.0 and wp <= 0.0:
-            hp, wp = 0.0, 0.0
-            if not departs(p, gamma, tau_s):
-                _k, p = next_takeoff_split(p, gamma, tau_s)
         out_period[i] = 0
         out_steps[i] = 0
-        code, s, w, _g = land_core(gamma, p, hp, wp, tau_s)
-        if code == NO_LANDING:
-            out_code[i] = STEP_NO_LANDING
+        code, ph, w = first_impact(gamma, tau_s, ph0[i], h0[i], w0[i])
+        if code != STEP_OK:
+            out_code[i] = code
             _blank(out_ph, out_w, out_cy, out_kind, i, 0)
             continue
-        _, ph = reduce_phase(p + s)
-        w = min(w, 0.0)
         out_code[i] = STEP_OK
         out_ph[i, 0] = ph
         out_w[i, 0] = w
@@ -730,12 +744,7 @@ def settle_core(gamma, tau_s, r, tol, max_hops, ph0, h0, w0, n_steps, max_m, set
         reset_j, reset_ph, reset_w = -1, 0.0, 0.0
         pend, pend_n = 0, 0
         for j in range(1, n_steps + 1):
-            if pend > 0 and pend < pend_n:
-                out = cached_step(hopbuf, pend, gamma, r)
-                pend += 1
-            else:
-                out = step_core(ph, w, gamma, tau_s, r, tol, max_hops, hopbuf)
-                pend, pend_n = (1, out[20]) if out[20] > 1 else (0, 0)
+            out, pend, pend_n = advance(ph, w, gamma, tau_s, r, tol, max_hops, hopbuf, pend, pend_n)
             done += 1
             if out[0] != STEP_OK:
                 out_code[i] = out[0]
