@@ -417,7 +417,8 @@ def basins(gamma: float, *, effects: Effects | None = None, phase=A.PHASE_RANGE,
     if left.size:
         rec, _ = A.run_starts(gamma, r, ph0[left], h0[left], w0[left], n_steps=n_steps,
                               max_period_steps=max_period_steps, workers=workers)
-        cls = A._Classifier(A.mapper(None, None, effects), gamma, census.grid, max_period_steps, None, found)
+        cls = A._Classifier(A.mapper(None, None, effects), gamma, census.grid, max_period_steps, None, found,
+                            workers=workers)
         sub = np.full(left.size, A.UNRESOLVED, dtype=np.int64)
         cls.place(rec, sub, reasons)
         labels[left] = sub

@@ -21,13 +21,15 @@ How a start is placed (every loop bounded)
    spectral radius <= 1 + ``MARGINAL_TOL`` is an attractor.  **Merging:** two solves are
    the same orbit when their signatures agree and their canonical impacts agree to
    :data:`MERGE_TOL` (1e-8 rad; Newton solves to ``ORBIT_TOL`` = 1e-11, and a solve's
-   error is at most its conditioning times that: 1e-8 allows a conditioning of 1000,
-   while distinct orbits of one signature lie O(0.1) rad apart in every case
-   measured, ``docs/attractors.md``).  **Membership:** a start belongs to the orbit
-   when each of its last ``max(2m, 8)`` states lies within
+   error is at most its conditioning times that: 1e-8 allows a conditioning of 1000;
+   solves of one orbit from 30-40 different starts agree to 4e-14, and distinct orbits
+   of one signature lie far apart, ``docs/attractors.md``).  **Membership** is
+   ``find_orbit``'s acceptance: a start belongs to the orbit when each of its last
+   ``max(2m, 8)`` states (one period, for a start that settled) lies within
    :data:`~dynsys.orbits.returnmap.DETECT_TOL` (1e-3 rad; g/ω relative above 1 g/ω) of a
-   point of the orbit (the acceptance distance of ``find_orbit``).  An orbit whose
-   pattern has a chatter (``C``) is a *chattering orbit*.
+   point of the orbit, or when all its recorded states lie within ``APPROACH_TOL`` (0.1)
+   and the last period is closer than the first (a slow approach, |μ| near 1).  An orbit
+   whose pattern has a chatter (``C``) is a *chattering orbit*.
 3. **Chaotic (or aperiodic) attractors** (Lyapunov exponents, extent).  A start that
    is not periodic seeds a continuation of :data:`SAMPLE_STEPS` map steps from its
    last state.  If that ends on a periodic orbit (by recurrence, or exactly: two steps
@@ -554,51 +556,59 @@ def _candidates(D_row, settled: int) -> list:
     return out
 
 
-def _window(rec: StartRecords, idx, m: int) -> np.ndarray:
-    """States tested for membership per row of ``rec[idx]``: one period (``rec.period``) of a start
-    that settled (all of them on its orbit, the transient before excluded), else ``max(2m, 8)``."""
-    K = rec.phase.shape[1]
-    per = rec.period[idx]
-    return np.where(per > 0, np.minimum(per, K), min(K, max(2 * m, SETTLE_MIN)))
+def _state_distance(ph, w, pts_ph, pts_w, reach: float) -> np.ndarray:
+    """Distance of every state (rows × columns) to the nearest point of an orbit, exact up to ``reach``.
 
-
-def _near_orbit(ph, w, pts_ph, pts_w, L: int, tol: float, lengths=None) -> np.ndarray:
-    """Per row: do its last L states (its last ``lengths[i]`` <= L if given; those it has, at
-    least one) all lie within ``tol`` of a point of the orbit?
-
-    When the orbit's phases are more than 2·tol apart (the usual case) a state within tol
-    of a point is within tol of one of its two phase neighbours (``searchsorted``);
-    otherwise every point is compared (:func:`_orbit_distance`).
+    The state distance is returnmap's residual: ``max(|Δφ| wrapped, |Δw⁻|/max(1, |w⁻|))``.  When
+    the orbit's phases are more than 2·reach apart, a point within ``reach`` of a state is one
+    of its two neighbours in phase (``searchsorted``); otherwise every point is compared, one
+    at a time (memory of one state array).  NaN for a missing state.
     """
-    L = min(L, ph.shape[1])
     order = np.argsort(pts_ph)
     sp, sw = pts_ph[order], pts_w[order]
     p = sp.size
+    scale = np.maximum(1.0, np.abs(w))
     gaps = np.diff(np.concatenate([sp, sp[:1] + 2.0 * math.pi]))
-    a, b = ph[:, -L:], w[:, -L:]
-    if lengths is not None:
-        drop = np.arange(L)[None, :] < (L - np.asarray(lengths))[:, None]
-        a, b = np.where(drop, np.nan, a), np.where(drop, np.nan, b)
-    if p > 1 and gaps.min() <= 2.0 * tol:
-        return _orbit_distance(a, b, pts_ph, pts_w, L) <= tol
-    j = np.searchsorted(sp, np.where(np.isnan(a), 0.0, a))
-    j0, j1 = (j - 1) % p, j % p
-    scale = np.maximum(1.0, np.abs(b))
-    d = np.minimum(np.maximum(_dphi(a, sp[j0]), np.abs(b - sw[j0]) / scale),
-                   np.maximum(_dphi(a, sp[j1]), np.abs(b - sw[j1]) / scale))
-    have = np.isfinite(a)
-    return np.all((d <= tol) | ~have, axis=1) & have.any(axis=1)
+    if p > 1 and gaps.min() <= 2.0 * reach:
+        d = np.full(ph.shape, np.inf)
+        for q in range(p):
+            d = np.minimum(d, np.maximum(_dphi(ph, sp[q]), np.abs(w - sw[q]) / scale))
+    else:
+        j = np.searchsorted(sp, np.where(np.isnan(ph), 0.0, ph))
+        j0, j1 = (j - 1) % p, j % p
+        d = np.minimum(np.maximum(_dphi(ph, sp[j0]), np.abs(w - sw[j0]) / scale),
+                       np.maximum(_dphi(ph, sp[j1]), np.abs(w - sw[j1]) / scale))
+    return np.where(np.isnan(ph), np.nan, d)
 
 
-def _orbit_distance(ph, w, pts_ph, pts_w, L: int) -> np.ndarray:
-    """Per row: the largest, over its last L states (those it has), distance to the nearest point of an
-    orbit (inf for a row with none)."""
-    L = min(L, ph.shape[1])
-    a, b = ph[:, -L:, None], w[:, -L:, None]
-    d = np.maximum(_dphi(a, pts_ph[None, None, :]), np.abs(b - pts_w[None, None, :]) / np.maximum(1.0, np.abs(b)))
-    d = d.min(axis=2)
+def _on_orbit(ph, w, periods, pts_ph, pts_w) -> np.ndarray:
+    """Per row of a record: does it lie on the orbit?  ``find_orbit``'s acceptance of an orbit:
+
+    * a row that settled (``periods > 0``): every state of its last period within
+      :data:`~dynsys.orbits.returnmap.DETECT_TOL` of a point of the orbit (the transient before
+      is not tested);
+    * otherwise its last ``max(2m, 8)`` states within DETECT_TOL (m: the orbit's steps), or —
+      a slow approach — its states recur after m steps to ``CANDIDATE_TOL`` (the test that
+      seeds Newton), every state of the record lies within
+      :data:`~dynsys.orbits.returnmap.APPROACH_TOL` and the last m are closer than the first m.
+      (Without the recurrence a chaotic record passing near an orbit's points would count.)
+    """
+    m = pts_ph.size
+    d = _state_distance(ph, w, pts_ph, pts_w, APPROACH_TOL)
+    N, K = d.shape
     have = np.isfinite(d)
-    return np.where(have.any(axis=1), np.where(have, d, 0.0).max(axis=1), np.inf)
+    L = np.where(periods > 0, np.minimum(periods, K), min(K, max(2 * m, SETTLE_MIN)))
+    cols = np.arange(K)[None, :] >= (K - L)[:, None]
+    near = np.all((d <= DETECT_TOL) | ~have | ~cols, axis=1) & np.any(have & cols, axis=1)
+    full = have.all(axis=1) & (periods == 0)
+    if K >= 2 * m and full.any():
+        dd = np.where(have, d, np.inf)
+        approach = full & (dd.max(axis=1) <= APPROACH_TOL) & (dd[:, -m:].max(axis=1) < dd[:, :m].max(axis=1))
+        if approach.any():
+            rows = np.flatnonzero(approach)
+            approach[rows] = _recurrences(ph[rows], w[rows], m)[:, m] <= CANDIDATE_TOL
+        near |= approach
+    return near
 
 
 @dataclasses.dataclass(frozen=True)
@@ -749,13 +759,11 @@ class MatchTable:
         n = len(rec)
         lab = np.full(n, UNRESOLVED, dtype=np.int64)
         ok = rec.code == 0
-        for label, m, pph, pw in self.periodic:
+        for label, _m, pph, pw in self.periodic:
             free = np.flatnonzero(ok & (lab == UNRESOLVED))
             if free.size == 0:
                 break
-            L = max(2 * m, SETTLE_MIN)
-            near = _near_orbit(rec.phase[free], rec.w[free], pph, pw, L, DETECT_TOL, _window(rec, free, m))
-            lab[free[near]] = label
+            lab[free[_on_orbit(rec.phase[free], rec.w[free], rec.period[free], pph, pw)]] = label
         for label, occ in self.extents:
             free = np.flatnonzero(ok & (lab == UNRESOLVED))
             if free.size == 0:
@@ -981,8 +989,9 @@ class _Found:
 class _Classifier:
     """Places start records on attractors, solving or sampling new ones from seeds (module docstring)."""
 
-    def __init__(self, mp, gamma, grid: _Grid, max_m: int, deadline=None, found=()):
+    def __init__(self, mp, gamma, grid: _Grid, max_m: int, deadline=None, found=(), workers=None):
         self.mp = mp
+        self.workers = workers
         self.gamma = gamma
         self.grid = grid
         self.max_m = max_m
@@ -998,11 +1007,8 @@ class _Classifier:
         if idx.size == 0:
             return idx
         if a.orbit is not None:
-            m = len(a.orbit.pattern)
-            L = rec.phase.shape[1]
-            near = _near_orbit(rec.phase[idx], rec.w[idx], np.asarray(a.orbit.phases, dtype=float),
-                               np.asarray(a.orbit.relative_velocities, dtype=float), L, DETECT_TOL,
-                               _window(rec, idx, m))
+            near = _on_orbit(rec.phase[idx], rec.w[idx], rec.period[idx], np.asarray(a.orbit.phases, dtype=float),
+                             np.asarray(a.orbit.relative_velocities, dtype=float))
             return idx[near]
         s = self.grid.share(a.occ, rec.phase[idx], rec.w[idx])
         return idx[s >= EXTENT_SHARE]
@@ -1038,17 +1044,6 @@ class _Classifier:
         self.found.append(a)
         return a
 
-    def _approaching(self, rec, i, orb) -> bool:
-        """find_orbit's acceptance (c) for the seed itself: its last states near the orbit, or approaching it."""
-        m = len(orb.pattern)
-        ok = np.isfinite(rec.phase[i])
-        ph, w = rec.phase[i][ok], rec.w[i][ok]
-        if ph.size == 0:
-            return False
-        dist = _orbit_distance(ph[:, None], w[:, None], np.asarray(orb.phases), np.asarray(orb.relative_velocities), 1)
-        last, first = float(dist[-m:].max()), float(dist[:m].max())
-        return last <= DETECT_TOL or (float(dist.max()) <= APPROACH_TOL and last < first)
-
     def _continue(self, x0):
         """SAMPLE_STEPS map steps from x0: ('orbit', orb) | ('sample', ph, w, kinds) | ('failed', why)."""
         ms = self.mp.steps(x0[0], x0[1], self.gamma, SAMPLE_STEPS, jacobians=False)
@@ -1065,8 +1060,14 @@ class _Classifier:
         return ("sample", np.array(ph[:-1]), np.array(w[:-1]), kind[half + 1:])
 
     # -- the census ---------------------------------------------------------
-    def place(self, rec: StartRecords, labels: np.ndarray, reasons: dict) -> None:
-        """Fill ``labels`` (UNRESOLVED entries) for the records; count the unresolved ``reasons``."""
+    def place(self, rec: StartRecords, labels: np.ndarray, reasons: dict, extend: bool = True) -> None:
+        """Fill ``labels`` (UNRESOLVED entries) for the records; count the unresolved ``reasons``.
+
+        Seeds (at most half of :data:`MAX_SEEDS` with ``extend``) place the starts one
+        attractor at a time; the starts still pending then are run :data:`SAMPLE_STEPS`
+        steps further, all at once on the compiled step (a slow approach, |μ| near 1, or a
+        long transient), and placed again with the seeds left.
+        """
         bad = np.flatnonzero(rec.code != 0)
         for i in bad:
             c = int(rec.code[i])
@@ -1086,14 +1087,16 @@ class _Classifier:
                 continue
             if self.deadline is not None and _time.monotonic() > self.deadline:
                 break
-            if self.seeds >= MAX_SEEDS:
+            if self.seeds >= (MAX_SEEDS // 2 if extend else MAX_SEEDS):
                 break
             self.seeds += 1
             x0 = (float(rec.phase[i, -1]), float(rec.w[i, -1]))
             target = None
             D = _recurrences(rec.phase[i:i + 1], rec.w[i:i + 1], self.max_m)[0]
             orb = _orbit_from_record(self.mp, self.gamma, rec.phase[i], rec.w[i], rec.cycles[i], D, int(rec.period[i]))
-            if orb is not None and self._approaching(rec, i, orb):
+            if orb is not None and _on_orbit(rec.phase[i:i + 1], rec.w[i:i + 1], rec.period[i:i + 1],
+                                             np.asarray(orb.phases, dtype=float),
+                                             np.asarray(orb.relative_velocities, dtype=float))[0]:
                 target = self._add_orbit(orb, int(i))
             if target is None:
                 got = self._continue(x0)
@@ -1110,10 +1113,32 @@ class _Classifier:
             for j in self._match(target, rec, idx):
                 labels[j] = target.label
                 pending.discard(int(j))
+        late = self.deadline is not None and _time.monotonic() > self.deadline
+        if pending and extend and not late:
+            idx = np.array(sorted(pending), dtype=np.int64)
+            more = self._extended(rec, idx)
+            sub = np.full(idx.size, UNRESOLVED, dtype=np.int64)
+            self.place(more, sub, reasons, extend=False)
+            labels[idx] = sub
+            return
         if pending:
-            why = ("not placed: time limit" if self.deadline is not None and _time.monotonic() > self.deadline
-                   else f"not placed: bound of {MAX_SEEDS} seeds reached")
+            why = "not placed: time limit" if late else f"not placed: bound of {MAX_SEEDS} seeds reached"
             reasons[why] = reasons.get(why, 0) + len(pending)
+
+    def _extended(self, rec: StartRecords, idx: np.ndarray) -> StartRecords:
+        """The records of starts ``idx`` run :data:`SAMPLE_STEPS` map steps further (compiled, threads).
+
+        They continue from the departure after their last state but one, whose law is the
+        kind of the last step: ``I`` leaves at its phase with ``-r w⁻``, ``S``/``C`` rests
+        there until tau_s (as :func:`dynsys.orbits.diagrams.departure_start`).
+        """
+        r = self.mp.restitution
+        ph, w, law = rec.phase[idx, -2], rec.w[idx, -2], rec.kind[idx, -1]
+        w0 = np.where(law == 0, -r * w, 0.0)
+        more, _ = run_starts(self.gamma, r, np.ascontiguousarray(ph), np.zeros(idx.size), np.ascontiguousarray(w0),
+                             n_steps=SAMPLE_STEPS, max_period_steps=self.max_m, workers=self.workers,
+                             deadline=self.deadline)
+        return more
 
 
 def _step_failure(code: int) -> str:
@@ -1200,7 +1225,7 @@ def attractors(gamma: float, *, effects: Effects | None = None, starts=None, n_s
     rec, n_run = run_starts(gamma, effects.restitution, ph0, h0, w0, n_steps=n_steps,
                             max_period_steps=max_period_steps, workers=workers, deadline=deadline)
     mp = mapper(None, None, effects)
-    cls = _Classifier(mp, gamma, _extent_grid(rec), max_period_steps, deadline)
+    cls = _Classifier(mp, gamma, _extent_grid(rec), max_period_steps, deadline, workers=workers)
     labels = np.full(n, UNRESOLVED, dtype=np.int64)
     reasons: dict = {}
     cls.place(rec, labels, reasons)
