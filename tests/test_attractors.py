@@ -229,9 +229,10 @@ def test_find_orbit_with_several_starts_reports_the_others(census16):
     assert {"2T:II", "chaotic"} <= set(o.census.signatures)
     d = o.to_dict()
     assert d["census"]["n_starts"] == 1024 and d["signature"] == "2T:II"
-    single = find_orbit(1.6, effects=R5)
+    single = find_orbit(1.6, effects=R5)  # from rest at phase 0: the chaotic attractor, and it says so
     assert single.census is None and single.to_dict()["census"] is None
-    assert "other starts can reach other attractors" in single.message or not single.converged
+    assert not single.converged and "other starts can reach other attractors" in single.message
+    assert "other starts can reach other attractors" in find_orbit(1.4, effects=R5).message
     with pytest.raises(ParameterError, match="starts"):
         find_orbit(1.6, effects=R5, starts=8, start=0.3)
 
@@ -251,6 +252,19 @@ def test_cli_attractors_json(capsys):
         assert main(["attractors", "--gamma", "1.6", *args]) == 2
         err = capsys.readouterr().err
         assert err.count("\n") == 1 and flag in err, err
+
+
+def test_cli_orbit_with_starts(capsys):
+    from dynsys.cli import main
+
+    assert main(["orbit", "--gamma", "1.6", "--restitution", "0.5", "--json"]) == 1  # one start: chaotic
+    assert json.loads(capsys.readouterr().out)["census"] is None
+    assert main(["orbit", "--gamma", "1.6", "--restitution", "0.5", "--starts", "16", "--json"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    assert d["signature"] == "2T:II" and d["census"]["n_starts"] == 256
+    assert "chaotic" in [a["signature"] for a in d["census"]["attractors"]]
+    assert main(["orbit", "--gamma", "1.6", "--starts", "8", "--engine", "heyoka"]) == 2
+    assert "--starts" in capsys.readouterr().err
 
 
 def test_cli_attractors_in_a_fresh_process():

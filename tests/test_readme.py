@@ -36,3 +36,5 @@ def test_readme_tour_runs_and_says_what_it_computes():
     assert ns["res"].status == dynsys.Status.COMPLETED and len(ns["rec"].phase) == 10
     assert ns["sw"].to_xarray().sizes["gamma"] == 50
     assert dynsys.find_orbit(3.0, effects=ns["drag"]).engine == "heyoka"
+    assert {"2T:II", "chaotic"} <= set(ns["census"].signatures)
+    assert abs(sum(ns["census"].fractions.values()) - 1.0) < 1e-12

@@ -23,7 +23,8 @@ NAME = "orbit"
 HELP = "find the attracting periodic orbit at one Γ, its Floquet multipliers and its case (I-IV or other)"
 
 
-FLAGS = {**DRIVE_FLAGS, "max_period": "--max-period", "transient": "--transient", "tol": "--tol", "start": "--start-phase"}
+FLAGS = {**DRIVE_FLAGS, "max_period": "--max-period", "transient": "--transient", "tol": "--tol", "start": "--start-phase",
+         "starts": "--starts", "resolution": "--starts"}
 """Python parameter -> flag, for error messages (dynsys.cli)."""
 
 def add_arguments(p) -> None:
@@ -44,10 +45,15 @@ def add_arguments(p) -> None:
     p.add_argument("--restitution", type=float, default=0.0,
                    help="ball-plate restitution r in [0, 1) (default 0: the paper); r > 0 rebounds, chatters show as C")
     p.add_argument("--drag", default=None, metavar="LAW:COEFF", help=DRAG_HELP)
+    p.add_argument("--starts", type=int, default=None, metavar="N",
+                   help="search from an N × N grid of take-off phase × velocity instead of one start: the orbit "
+                        "with the largest basin, the others in \"census\" (dynsys attractors; kernel only)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
 
 
 def run(args) -> int:
+    if args.starts is not None:
+        return _run_starts(args)
     if args.max_period is not None:
         check_positive_int("--max-period", args.max_period)
     check_nonnegative_int("--transient", args.transient)
@@ -92,4 +98,29 @@ def run(args) -> int:
         for i in range(len(rec)):
             print(f"{i:3d} {rec.cycle[i]:5d} {rec.phase[i]:18.15f} {rec.v_rel[i]:14.10f} {rec.v_rel[i] * v:10.4f} "
                   f"{rec.flight_duration[i]:12.9f} {orbit.pattern[i]:>4}")
+    return 0 if orbit.converged else 1
+
+
+def _run_starts(args) -> int:
+    """``--starts N``: the census of N × N starts (find_orbit(starts=N)); the same JSON schema."""
+    from dynsys._validate import ParameterError
+
+    given = [f for f, v in (("--start-phase", args.start_phase != 0.0), ("--engine", args.engine is not None),
+                            ("--drag", args.drag is not None), ("--max-period", args.max_period is not None),
+                            ("--transient", args.transient != TRANSIENT), ("--tol", args.tol != ORBIT_TOL)) if v]
+    if given:
+        raise ParameterError("--starts", args.starts, f"is a census on the kernel: drop {', '.join(given)}")
+    check_positive_int("--starts", args.starts)
+    drive = drive_from_args(args)
+    effects = effects_from_args(args)
+    orbit = find_orbit(drive.gamma, effects=None if effects.is_paper else effects, starts=args.starts)
+    d = orbit.to_dict(drive)
+    d["parameters"] = {**drive.to_dict(), "starts": args.starts, "engine": orbit.engine,
+                       "effects": effects.to_dict()}
+    if args.json:
+        from dynsys.cli import emit_json
+
+        emit_json(d)
+    else:
+        print(f"# Γ = {drive.gamma:g}: {orbit.signature} ({orbit.status}); {orbit.message}")
     return 0 if orbit.converged else 1

@@ -417,10 +417,6 @@ class StartRecords:
     def __len__(self):
         return int(self.code.size)
 
-    def subset(self, idx) -> "StartRecords":
-        return StartRecords(phase=self.phase[idx], w=self.w[idx], cycles=self.cycles[idx], kind=self.kind[idx],
-                            code=self.code[idx], steps=self.steps[idx], period=self.period[idx], computed=0)
-
 
 def _unroll(ring, steps, fill):
     """Ring rows (state j at column j % K) in time order, ``fill`` before the first state."""

@@ -1107,7 +1107,8 @@ def _find_within(mp: Map, gamma, max_period, transient, tol, st) -> PeriodicOrbi
     why = "; ".join(rejected[:4])
     return _failed(mp, gamma, Status.NOT_CONVERGED,
                    f"{fallback}not converged {_start_note(st)}: chaotic or period > {max_period} plate cycles "
-                   f"(after {transient} transient impacts)" + (f"; rejected: {why}" if why else ""))
+                   f"(after {transient} transient impacts)" + (f"; rejected: {why}" if why else "")
+                   + "; other starts can reach other attractors (find_orbit(starts=...), dynsys.attractors)")
 
 
 def _doubled_orbit(mp: Map, gamma, orb, n, m, tol):
