@@ -46,30 +46,49 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", default="docs/figures")
     ap.add_argument("--quick", action="store_true", help="coarse grids (smoke test)")
+    ap.add_argument("--parts", default="1234", help="which parts to run (e.g. 34); the others' numbers are kept "
+                                                    "from an existing attractors.json")
     args = ap.parse_args(argv)
     out = pathlib.Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     q = args.quick
     t0 = time.perf_counter()
     summary: dict = {"machine_note": "2 shared cores; timings are wall times under the load of other sessions"}
+    old = out / "attractors.json"
+    if args.parts != "1234" and old.exists():
+        summary = json.loads(old.read_text(encoding="utf-8"))
+    parts = set(args.parts)
 
     # 1. censuses and basin images at the issue's three points
-    images = {}
-    for g, r, res in ((1.6, 0.5, 512), (1.4, 0.5, 256), (1.9, 0.3, 256)):
+    for g, r, res in ((1.6, 0.5, 512), (1.4, 0.5, 256), (1.9, 0.3, 256)) if "1" in parts else ():
         eff = dynsys.Effects(restitution=r)
         c = dynsys.attractors(g, effects=eff, starts=32 if q else 64)
         summary[f"census_g{g}_r{r}"] = _census_row(c)
         img = dynsys.basins(g, effects=eff, resolution=64 if q else res, progress=False)
         P.basin_figure(img, out / f"attractors_basins_g{g}_r{r}.png")
-        images[(g, r)] = img
         summary[f"basins_g{g}_r{r}"] = {"shape": list(img.shape), "fractions": img.fractions,
                                         "status": img.status.value, "elapsed_s": img.elapsed_s,
                                         "message": img.message}
         print(f"Γ = {g}, r = {r}: {c.summary()}; image {img.shape} in {img.elapsed_s:.1f} s", flush=True)
-    P.census_figure(dynsys.attractors(1.6, effects=dynsys.Effects(restitution=0.5), starts=64),
-                    out / "attractors_census_g1.6_r0.5.png")
+    if "1" in parts:
+        P.census_figure(dynsys.attractors(1.6, effects=dynsys.Effects(restitution=0.5), starts=64),
+                        out / "attractors_census_g1.6_r0.5.png")
+    if "2" in parts:
+        _follow(dynsys, P, out, q, summary)
+    if "3" in parts:
+        _scans(dynsys, P, out, q, summary)
+    if "4" in parts:
+        _paper_ball(dynsys, P, out, q, summary)
+    summary["elapsed_s"] = time.perf_counter() - t0
+    with open(out / "attractors.json", "w", encoding="utf-8") as f:
+        json.dump(summary, f, indent=1, default=lambda x: None if isinstance(x, float) and not math.isfinite(x)
+                  else str(x))
+    print(f"done in {summary['elapsed_s']:.0f} s", flush=True)
+    return 0
 
-    # 2. every attractor of the ends followed up and down
+
+def _follow(dynsys, P, out, q, summary):
+    """2. every attractor of the ends followed up and down."""
     d = dynsys.hysteresis_diagram(np.linspace(1.3, 1.8, 26 if q else 101), effects=dynsys.Effects(restitution=0.5))
     P.hysteresis_figure(d, out / "attractors_follow_r0.5.png")
     summary["follow_r0.5"] = {"coexistence": [{**c, "gamma": list(c["gamma"])} for c in d.coexistence()],
@@ -78,7 +97,9 @@ def main(argv=None) -> int:
                               "branches": [b.to_dict() for b in d.branches], "message": d.message}
     print(d, flush=True)
 
-    # 3. basin fractions and attractor counts against Γ, r > 0
+
+def _scans(dynsys, P, out, q, summary):
+    """3. basin fractions and attractor counts against Γ, r > 0."""
     scans = {}
     for r in (0.3, 0.5, 0.8):
         gs = np.linspace(1.05, 3.0, 40 if q else 196)
@@ -95,7 +116,9 @@ def main(argv=None) -> int:
         print(f"r = {r}: {np.mean(np.array(n_att) > 1):.0%} of the Γ have more than one attractor "
               f"(at most {max(n_att)})", flush=True)
 
-    # 4. the paper's ball: r = 0 over the bands, take-off starts and drops
+
+def _paper_ball(dynsys, P, out, q, summary):
+    """4. the paper's ball: r = 0 over the bands, take-off starts and drops."""
     gs0 = np.linspace(1.01, 12.0, 100 if q else 1099)
     rows0 = []
     for g in gs0:
@@ -113,12 +136,6 @@ def main(argv=None) -> int:
                           "max_unresolved": max(r_["unresolved"] for r_ in rows0),
                           "signatures_seen": sorted({s for r_ in rows0 for s in r_["union"]})[:200]}
     print(f"r = 0: {len(multi0)} of {gs0.size} Γ with more than one attractor", flush=True)
-    summary["elapsed_s"] = time.perf_counter() - t0
-    with open(out / "attractors.json", "w", encoding="utf-8") as f:
-        json.dump(summary, f, indent=1, default=lambda x: None if isinstance(x, float) and not math.isfinite(x)
-                  else str(x))
-    print(f"done in {summary['elapsed_s']:.0f} s", flush=True)
-    return 0
 
 
 if __name__ == "__main__":

@@ -23,8 +23,8 @@ NAME = "orbit"
 HELP = "find the attracting periodic orbit at one Γ, its Floquet multipliers and its case (I-IV or other)"
 
 
-FLAGS = {**DRIVE_FLAGS, "max_period": "--max-period", "transient": "--transient", "tol": "--tol", "start": "--start-phase",
-         "starts": "--starts", "resolution": "--starts"}
+FLAGS = {**DRIVE_FLAGS, "max_period": "--max-period", "transient": "--transient", "tol": "--tol", "start": "--start-phase"}
+FLAGS.update({"starts": "--starts", "resolution": "--starts"})
 """Python parameter -> flag, for error messages (dynsys.cli)."""
 
 def add_arguments(p) -> None:

@@ -26,7 +26,8 @@ from matplotlib.figure import Figure
 
 from dynsys.explore.plot import _STYLE, _save
 
-__all__ = ["ATTRACTOR_COLORS", "UNRESOLVED_COLOR", "FAMILY_COLORS", "MAX_FAMILIES", "takeoff_points", "basin_figure", "census_figure",
+__all__ = ["ATTRACTOR_COLORS", "UNRESOLVED_COLOR", "FAMILY_COLORS", "MAX_FAMILIES", "takeoff_points", "basin_figure",
+           "census_figure",
            "censuses_figure", "hysteresis_figure"]
 
 ATTRACTOR_COLORS = ("#4e79a7", "#f28e2b", "#59a14f", "#e15759", "#b07aa1", "#76b7b2", "#edc948", "#9c755f",
@@ -178,7 +179,9 @@ def censuses_figure(censuses, path) -> str:
         return "other periodic orbits" if f in rest else f
 
     order = fixed + own + (["other periodic orbits"] if rest else []) + ["unresolved"]
-    colors = {**{f: _color(i) for i, f in enumerate(own)}, **FAMILY_COLORS, "unresolved": UNRESOLVED_COLOR}
+    palette = [c for c in ATTRACTOR_COLORS if c not in FAMILY_COLORS.values()]
+    colors = {**{f: palette[i % len(palette)] for i, f in enumerate(own)}, **FAMILY_COLORS,
+              "unresolved": UNRESOLVED_COLOR}
     gam = np.array([c.gamma for c in censuses])
     many = len(censuses) > 12
     with matplotlib.rc_context(_STYLE):
@@ -264,13 +267,13 @@ def hysteresis_figure(diagram, path, *, title: str | None = None) -> str:
         ax.set_ylabel("landing relative velocity w⁻ (g/ω)")
         ax.legend(handles=leg, fontsize=7, loc="lower left")
         ax2.set_ylim(-0.6, nb - 0.4)
-        ax2.set_yticks(range(nb), [("↑ " if b.direction == "up" else "↓ ") + b.origin[:12] for b in diagram.branches],
-                       fontsize=7)
+        ticks = [("↑ " if b.direction == "up" else "↓ ") + b.origin[:12] for b in diagram.branches]
+        ax2.set_yticks(range(nb), ticks, fontsize=7)
         ax2.set_xlim(g[0] - step, g[-1] + step)
         ax2.set_xlabel("Γ")
         handles = [Patch(color=fam_color[f], label=f if len(f) <= 16 else f[:15] + "…") for f in fams]
-        ax2.legend(handles=handles + [Patch(color="0.92", label="coexistence")], fontsize=7, ncols=min(6, len(handles) + 1),
-                   loc="upper center", bbox_to_anchor=(0.5, -0.45), frameon=False)
+        ax2.legend(handles=handles + [Patch(color="0.92", label="coexistence")], fontsize=7,
+                   ncols=min(6, len(handles) + 1), loc="upper center", bbox_to_anchor=(0.5, -0.45), frameon=False)
         if title is None:
             title = (f"r = {diagram.effects.restitution:g}: the attractors of Γ = {g[0]:g} followed up, "
                      f"those of Γ = {g[-1]:g} down ({diagram.engine})")

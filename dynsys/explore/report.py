@@ -359,7 +359,8 @@ def _attractor_table_html(items, basins: bool = False) -> dict:
     from dynsys.explore.scenes import attractor_rows
 
     rows = [[f"{r['gamma']:.6g}", r["kind"], r["signature"] if len(r["signature"]) <= 40 else r["signature"][:37] + "…",
-             f"{r['fraction']:.2%}", r["what"], r["start"]] for r in attractor_rows(items)]
+             f"{r['fraction']:.2%}", r["what"], r["start"]]
+            for r in attractor_rows(items)]
     first = items[0]
     if basins:
         n, m = first.shape

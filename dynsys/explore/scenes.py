@@ -540,7 +540,8 @@ def parse_scene(text: str, source: str = "<string>") -> Scene:
             o["phase"], o["velocity"] = [float(x) for x in o["phase"]], [float(x) for x in o["velocity"]]
             o["resolution"] = [o["resolution"]] * 2 if isinstance(o["resolution"], int) else list(o["resolution"])
         if kind == "attractors" and o["follow"] and g["min"] == g["max"]:
-            ck.fail(("outputs", kind, "follow"), True, "needs a [gamma] range (min < max) to follow the attractors over")
+            ck.fail(("outputs", kind, "follow"), True,
+                    "needs a [gamma] range (min < max) to follow the attractors over")
         if kind == "restitution_r" and not o["r_min"] < o["r_max"]:
             ck.fail(("outputs", kind, "r_max"), o["r_max"], f"must be > r_min = {o['r_min']!r}")
         suffix = os.path.splitext(o["file"])[1].lower()

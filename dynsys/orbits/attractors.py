@@ -300,7 +300,8 @@ class Starts:
 
     @classmethod
     def drops(cls, resolution=DEFAULT_GRID, *, height, phase=PHASE_RANGE) -> "Starts":
-        """``n × m`` drops at rest (in the laboratory) from heights in ``height`` (g/ω², lo > 0) at phases in ``phase``."""
+        """``n × m`` drops at rest (in the laboratory) from heights in ``height`` (g/ω², lo > 0) at phases
+        in ``phase`` (rad)."""
         n, m = _shape("resolution", resolution)
         p = _range("phase", phase, phase=True)
         h = _range("height", height)
@@ -852,7 +853,8 @@ class AttractorCensus:
         for a in self.attractors:
             if a.label == label:
                 return a
-        raise ParameterError("label", label, f"no attractor has this label (labels {[a.label for a in self.attractors]})")
+        raise ParameterError("label", label,
+                             f"no attractor has this label (labels {[a.label for a in self.attractors]})")
 
     def periodic(self) -> list:
         """The attractors that are periodic orbits (``orbit`` set)."""

@@ -48,8 +48,8 @@ import numpy as np
 from dynsys.model.hybrid import departs_immediately, next_takeoff_split, reduce_phase, takeoff_phase
 from dynsys.step.flight import NO_LANDING, land_core
 from dynsys._forms import rebind
-from dynsys.step.kernel import (HOP_BUFFER, compose_core, lanes_core, no_derivatives, run_core, settle_core, starts_core,
-                                step_core)
+from dynsys.step.kernel import (HOP_BUFFER, compose_core, lanes_core, no_derivatives, run_core, settle_core,
+                                starts_core, step_core)
 
 __all__ = ["available", "jit", "compile_kernel", "lane_loop", "land_lanes", "run_lanes_compiled", "landings",
            "ENTRY_POINTS", "outputs_compose", "outputs_run", "hop_buffer", "JIT_ENV",
@@ -278,7 +278,7 @@ def land_lanes(gamma, phase, tau_s, s_out, w_out, failed):
 SETTLE_STATES = rebind(settle_core, flight_derivatives=no_derivatives)
 """The census core :func:`~dynsys.step.kernel.settle_core` that computes no derivatives (it keeps only
 states): the same source with :func:`~dynsys.step.kernel.no_derivatives` in place of the flight's
-derivatives (:func:`dynsys._forms.rebind`), bit for bit the same states."""
+derivatives (``dynsys._forms.rebind``), bit for bit the same states."""
 
 ENTRY_POINTS: tuple = (step_core, compose_core, run_core, lanes_core, starts_core, SETTLE_STATES)
 """The functions :func:`kernels` serves compiled (or as Python, the same source): the cores of

@@ -130,10 +130,11 @@ def main(argv=None) -> int:
         row["ratio_image_step_to_map_steps"] = row["image_us_per_step_cpu"] / row["map_steps_us"]
         rows.append(row)
         print(f"# repeat {rep}: load {row['load']}", flush=True)
-        print(f"  map step: map_step {row['map_step_us']:.3f} µs (one Python call), map_steps {row['map_steps_us']:.3f}"
-              f" µs (compiled), settle_core {row['settle_us']:.3f} µs per step (CPU)", flush=True)
-        print(f"  census 64×64: {row['census_64_s']:.2f} s wall ({row['census_steps']} steps): {row['census_summary']}",
+        print(f"  map step: map_step {row['map_step_us']:.3f} µs (one Python call), map_steps "
+              f"{row['map_steps_us']:.3f} µs (compiled), settle_core {row['settle_us']:.3f} µs per step (CPU)",
               flush=True)
+        print(f"  census 64×64: {row['census_64_s']:.2f} s wall ({row['census_steps']} steps): "
+              f"{row['census_summary']}", flush=True)
         print(f"  image {res}×{res} ≤300 steps, 2 workers: {row['image_s']:.2f} s wall (census first "
               f"{row['image_census_s']:.2f} s), workers {row['image_worker_s']:.1f} s wall / "
               f"{row['image_worker_cpu_s']:.1f} s CPU for {row['image_steps']} steps = "
