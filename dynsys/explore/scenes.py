@@ -939,12 +939,16 @@ def _node_follow(ctx, deps, *, lo, hi, resolution, r):
     return hysteresis_diagram(np.linspace(lo, hi, resolution), effects=Effects(restitution=r))
 
 
+def _basin_store_key(gamma, phase, velocity, resolution, steps, r) -> tuple:
+    """The chunk-store folder name parts of a basin image (flat: no spaces or brackets in the name)."""
+    return ("basins", f"{gamma:.17g}", *(f"{x:.17g}" for x in (*phase, *velocity)), *resolution, steps, f"{r:.17g}")
+
+
 def _node_basins(ctx, deps, *, gamma, phase, velocity, resolution, steps, r):
     """A basin image on the executor, resumable through a chunk store in the output folder."""
     from dynsys.explore.basins import basins
 
-    node = ("basins", gamma, phase, velocity, resolution, steps, r)
-    store = _store_path(ctx, node)
+    store = _store_path(ctx, _basin_store_key(gamma, phase, velocity, resolution, steps, r))
     fresh = not os.path.exists(os.path.join(store, "manifest.json"))
     if not fresh and not ctx.resume:
         raise ParameterError("--resume", False,
@@ -1244,8 +1248,8 @@ def _out_basins(ctx, deps, *, key, opts):
                             velocity=img.velocity, attractors=np.array(json.dumps(img.table(), default=str)))
 
     ctx.save(stem + ".npz", "basin image arrays (labels, steps, period; phase and velocity axes)", npz)
-    _drop_store(ctx, ("basins", img.gamma, tuple(opts["phase"]), tuple(opts["velocity"]),
-                      tuple(opts["resolution"]), opts["steps"], img.effects.restitution))
+    _drop_store(ctx, _basin_store_key(img.gamma, opts["phase"], opts["velocity"], opts["resolution"], opts["steps"],
+                                      img.effects.restitution))
 
 
 def _write_restitution_tables(ctx, cascades, name):
