@@ -18,6 +18,7 @@ import numpy as np
 import pytest
 
 import dynsys
+from dynsys.model.records import Status
 from dynsys import Effects
 from dynsys._validate import ParameterError
 from dynsys.orbits import closed_forms as CF
@@ -181,7 +182,7 @@ def test_every_continuation_loop_is_bounded_and_says_why():
     br = continue_orbit(orb, "gamma", (1.0, 2.0), settings=ContinuationParameters(max_steps=5))
     assert br.end == "steps" and br.status == "partial" and "max_steps" in br.message
     br = continue_orbit(orb, "gamma", (1.0, 2.0), max_seconds=1e-9)
-    assert br.end == "time" and br.status == "time-limit" or br.status == "time_limit"
+    assert br.end == "time" and br.status == Status.TIME_LIMIT
 
 
 def test_bad_input_is_one_line_naming_the_argument():

@@ -40,3 +40,5 @@ def test_readme_tour_runs_and_says_what_it_computes():
     layer, warm = ns["layer"], ns["warm"]
     assert layer.ok and abs(layer.power_input_W() / dynsys.energy_report(3.0).power_W - 1.0) < 1e-12
     assert layer.temperature_J() < 1e-30 < warm.temperature_J() and warm.engine == "column"
+    assert {"2T:II", "chaotic"} <= set(ns["census"].signatures)
+    assert abs(sum(ns["census"].fractions.values()) - 1.0) < 1e-12

@@ -33,6 +33,8 @@ reference and examples)::
     [outputs.restitution_collapse] restitutions, file                 (cascade flips against r)
     [outputs.layer]          resolution, n_grains, e, cycles, transient_cycles, seeds, restitution,
                              contact_time_s, spread_m_s, file    (the layer itself: dynsys.layer, P and E₀ vs Γ)
+    [outputs.attractors]     gammas, resolution, steps, follow, file  (census of coexisting attractors)
+    [outputs.basins]         gamma, phase, velocity, resolution, steps, file  (basin image)
 
 Units: Γ dimensionless, f in Hz, g in m/s², λ in m, m in kg; figures carry
 their units on the axes.
@@ -189,6 +191,29 @@ _EFFECTS = {
 }
 
 
+def _pair(lo_min=None):
+    def check(v):
+        if len(v) != 2 or any(isinstance(x, bool) or not isinstance(x, _NUM) or not math.isfinite(x) for x in v):
+            return "must be a pair [lo, hi] of finite numbers"
+        if not v[0] < v[1]:
+            return "must have lo < hi"
+        if lo_min is not None and v[0] < lo_min:
+            return f"must have lo >= {lo_min:g}"
+        return None
+
+    return check
+
+
+def _pixels(v):
+    if isinstance(v, bool):
+        return "must be an integer >= 1 or a pair [n_phase, n_velocity]"
+    if isinstance(v, int):
+        return None if v >= 1 else "must be >= 1"
+    if len(v) != 2 or any(isinstance(x, bool) or not isinstance(x, int) or x < 1 for x in v):
+        return "must be an integer >= 1 or a pair [n_phase, n_velocity] of integers >= 1"
+    return None
+
+
 def _restitutions(v):
     if not v:
         return "must hold at least one restitution"
@@ -280,6 +305,22 @@ _OUTPUTS: dict[str, dict[str, _Key]] = {
         "spread_m_s": _Key(_NUM, 0.0, _ge(0), "random start velocities about the plate's, m/s"),
         "file": _Key((str,), "layer.png"),
     },
+    "attractors": {
+        "gammas": _Key((list,), [], None, "Γ of the censuses (default [gamma].value)"),
+        "resolution": _Key((int,), 64, _ge(1), "starts per axis (take-off phase × velocity)"),
+        "steps": _Key((int,), 500, _ge(1), "bound on the map steps per start"),
+        "follow": _Key((bool,), False, None, "also follow every attractor up and down over the [gamma] range"),
+        "file": _Key((str,), "attractors.md"),
+    },
+    "basins": {
+        "gamma": _Key(_NUM, 0.0, lambda v: None if v == 0.0 or v > 1.0 else "must be > 1 (0: [gamma].value)",
+                      "Γ of the image (0: [gamma].value)"),
+        "phase": _Key((list,), [0.0, 2.0 * math.pi], _pair(), "take-off phases [lo, hi], rad"),
+        "velocity": _Key((list,), [0.0, 2.0 * math.pi], _pair(0.0), "take-off relative velocities [lo, hi], g/ω"),
+        "resolution": _Key((int, list), 256, _pixels, "pixels: n, or [n_phase, n_velocity]"),
+        "steps": _Key((int,), 300, _ge(1), "bound on the map steps per pixel"),
+        "file": _Key((str,), "basins.png"),
+    },
 }
 
 OUTPUT_KINDS: tuple[str, ...] = tuple(_OUTPUTS)
@@ -289,6 +330,8 @@ _EFFECTS_SUPPORTED: dict[str, frozenset] = {
     "restitution_gamma": frozenset({"restitution"}),
     "restitution_r": frozenset({"restitution"}),
     "restitution_collapse": frozenset({"restitution"}),
+    "attractors": frozenset({"restitution"}),
+    "basins": frozenset({"restitution"}),
 }
 """Effects (:attr:`dynsys.Effects.selected`) each output kind computes with; the other
 kinds compute the paper's model and are refused when ``[effects]`` selects more."""
@@ -299,6 +342,7 @@ _SUFFIXES: dict[str, tuple[str, ...]] = {
     "return_map": _FIGURE, "family_graph": _FIGURE,
     "classification": (".md",), "cascade": (".md",), "impacts": (".json",),
     "restitution_gamma": _FIGURE, "restitution_r": _FIGURE, "restitution_collapse": _FIGURE, "layer": _FIGURE,
+    "attractors": (".md",), "basins": _FIGURE,
 }
 """File suffixes each output kind can write (checked at validation, before any compute)."""
 
@@ -306,6 +350,7 @@ _DERIVED: dict[str, tuple[str, ...]] = {
     "bifurcation": (".npz",), "classification": (".json",), "energy": (".csv",),
     "cascade": (".png",), "family_graph": (".graphml", ".json"),
     "restitution_gamma": ("_cascade.json",), "restitution_collapse": (".json",), "layer": (".csv",),
+    "attractors": (".json", ".png", "_follow.png"), "basins": (".json", ".npz"),
 }
 """Files written beside an output's ``file``: same stem, these suffixes."""
 
@@ -518,6 +563,16 @@ def parse_scene(text: str, source: str = "<string>") -> Scene:
             ck.fail(("outputs", kind, "file"), o["file"], "must be a plain file name (written in the output folder)")
         if kind in ("restitution_gamma",) and effects.restitution == 0.0:
             ck.fail(("outputs", kind), opts, "needs [effects] restitution > 0")
+        if kind == "basins":
+            if o["gamma"] == 0.0:
+                if g["min"] != g["max"]:
+                    ck.fail(("outputs", kind, "gamma"), None, "required when [gamma] is a range")
+                o["gamma"] = g["min"]
+            o["phase"], o["velocity"] = [float(x) for x in o["phase"]], [float(x) for x in o["velocity"]]
+            o["resolution"] = [o["resolution"]] * 2 if isinstance(o["resolution"], int) else list(o["resolution"])
+        if kind == "attractors" and o["follow"] and g["min"] == g["max"]:
+            ck.fail(("outputs", kind, "follow"), True,
+                    "needs a [gamma] range (min < max) to follow the attractors over")
         if kind == "restitution_r" and not o["r_min"] < o["r_max"]:
             ck.fail(("outputs", kind, "r_max"), o["r_max"], f"must be > r_min = {o['r_min']!r}")
         suffix = os.path.splitext(o["file"])[1].lower()
@@ -731,7 +786,7 @@ def _drop_store(ctx, node) -> None:
     """Remove a sweep's chunk store once its result is saved (the .npz then holds it all)."""
     import shutil
 
-    if node[0] != "sweep":
+    if node[0] not in ("sweep", "basins"):
         return
     path = _store_path(ctx, node)
     shutil.rmtree(path, ignore_errors=True)
@@ -968,6 +1023,64 @@ def _restitution_diagram_task(path, gamma, r, lo, hi, resolution, transient, kee
     return attractor_diagram(params, lambda x: (gamma, x), diagram_start(gamma, hi), transient=transient, keep=keep)
 
 
+def _node_attractors(ctx, deps, *, gammas, resolution, steps, r):
+    """A census of coexisting attractors at each Γ (dynsys.attractors, threads over the starts)."""
+    from dynsys.orbits.attractors import attractors
+
+    out = []
+    for g in gammas:
+        c = attractors(g, effects=Effects(restitution=r), starts=resolution, n_steps=steps, workers=_workers(ctx),
+                       max_seconds=ctx.budget)
+        ctx.work["censuses"] += 1
+        ctx.work["map_steps"] += c.steps_computed
+        if c.status != "completed":
+            ctx.notes.append(f"attractors at Γ = {g:g}: {c.status}: unresolved {c.unresolved_fraction:.2%} "
+                             f"({', '.join(f'{n} {k}' for k, n in c.unresolved.items())})")
+        out.append(c)
+    return out
+
+
+def _node_follow(ctx, deps, *, lo, hi, resolution, r):
+    """Every attractor of the ends of the scene's Γ range followed up and down (hysteresis, coexistence)."""
+    ctx.work["hysteresis_diagrams"] += 1
+    # it does not poll a budget: isolated where the deadline can stop it
+    return _isolated(ctx, _follow_task, lo, hi, resolution, r, desc="attractors followed")
+
+
+def _follow_task(lo, hi, resolution, r):
+    from dynsys.orbits.diagrams import hysteresis_diagram
+
+    return hysteresis_diagram(np.linspace(lo, hi, resolution), effects=Effects(restitution=r))
+
+
+def _basin_store_key(gamma, phase, velocity, resolution, steps, r) -> tuple:
+    """The chunk-store folder name parts of a basin image (flat: no spaces or brackets in the name)."""
+    return ("basins", f"{gamma:.17g}", *(f"{x:.17g}" for x in (*phase, *velocity)), *resolution, steps, f"{r:.17g}")
+
+
+def _node_basins(ctx, deps, *, gamma, phase, velocity, resolution, steps, r):
+    """A basin image on the executor, resumable through a chunk store in the output folder."""
+    from dynsys.explore.basins import basins
+
+    store = _store_path(ctx, _basin_store_key(gamma, phase, velocity, resolution, steps, r))
+    fresh = not os.path.exists(os.path.join(store, "manifest.json"))
+    if not fresh and not ctx.resume:
+        raise ParameterError("--resume", False,
+                             f"an interrupted run left basin chunks in {store}: run again with --resume "
+                             "(API: resume=True) to continue it, or remove that folder to start again")
+    os.makedirs(os.path.dirname(store), exist_ok=True)
+    img = basins(gamma, effects=Effects(restitution=r), phase=phase, velocity=velocity, resolution=resolution,
+                 n_steps=steps, executor=ctx.executor, workers=_workers(ctx), progress=ctx.progress, store=store,
+                 resume=ctx.resume, max_seconds=ctx.budget)
+    if not fresh:
+        ctx.notes.append(f"basin image resumed from {store}: {img.message}")
+    if img.status != "completed":
+        ctx.notes.append(f"basins at Γ = {gamma:g}: {img.status}: {img.message}")
+    ctx.work["basin_pixels"] += int(img.labels.size)
+    ctx.work["map_steps"] += img.steps_computed
+    return img
+
+
 # -- output nodes --------------------------------------------------------------
 
 
@@ -1169,6 +1282,91 @@ def _out_family_graph(ctx, deps, *, key, opts):
         ctx.save_text(stem + ".json", "orbit-family graph (node-link JSON)", bif.graph_to_json(G))
 
 
+def attractor_rows(censuses) -> list:
+    """Rows (dicts) of the attractor table of some censuses: Γ, label, kind, signature, fraction (of
+    the starts), multipliers or Lyapunov exponents, representative start; one row of the unresolved
+    share per Γ.  Used by the markdown table and the HTML report."""
+    rows = []
+    for c in censuses:
+        for a in c.attractors:
+            if a.orbit is not None:
+                what = "μ = " + ", ".join(_complex_text(z) for z in a.multipliers)
+            else:
+                what = "λ = " + ", ".join(f"{x:.4g}" for x in a.exponents)
+            rep = a.representative
+            rows.append({"gamma": c.gamma, "label": a.label, "kind": a.kind, "signature": a.signature,
+                         "fraction": a.fraction, "what": what,
+                         "start": f"({rep.phase:.6g} rad, {0.0 if rep.on_plate else rep.velocity:.6g} g/ω)"})
+        rows.append({"gamma": c.gamma, "label": -1, "kind": "unresolved", "signature": "—",
+                     "fraction": c.unresolved_fraction,
+                     "what": "; ".join(f"{n} {k}" for k, n in c.unresolved.items()) or "none", "start": "—"})
+    return rows
+
+
+def _complex_text(z) -> str:
+    z = complex(z)
+    if abs(z.imag) <= 1e-14 * max(1.0, abs(z)):
+        return f"{z.real:.6g}"
+    return f"{z.real:.6g}{z.imag:+.6g}i"
+
+
+def _out_attractors(ctx, deps, *, key, opts):
+    from dynsys.explore import attractor_plots
+
+    cens = deps[key[0]]
+    follow = deps[key[1]] if len(key) > 1 else None
+    stem = os.path.splitext(opts["file"])[0]
+    lines = [f"# Coexisting attractors ({ctx.scene.title})", "",
+             f"Census of {cens[0].n_starts} starts per Γ ({cens[0].starts!r}), at most {opts['steps']} map steps "
+             f"each, on the compiled kernel step (r = {cens[0].effects.restitution:g}); fractions are the shares "
+             "of the starts that reach each attractor (docs/attractors.md).", "",
+             "| Γ | kind | signature | basin fraction | multipliers / Lyapunov exponents | representative start |",
+             "|---|---|---|---|---|---|"]
+    for row in attractor_rows(cens):
+        sig = row["signature"] if len(row["signature"]) <= 40 else row["signature"][:37] + "..."
+        lines.append(f"| {row['gamma']:.6g} | {row['kind']} | {sig} | {row['fraction']:.2%} | {row['what']} | "
+                     f"{row['start']} |")
+    if follow is not None:
+        lines += ["", f"Followed up and down over Γ in [{follow.gammas[0]:g}, {follow.gammas[-1]:g}] "
+                      f"({len(follow.branches)} branches): coexistence intervals", ""]
+        for c in follow.coexistence():
+            lines.append(f"* [{c['gamma'][0]:.4f}, {c['gamma'][1]:.4f}] ({c['points']} Γ): "
+                         + " + ".join(c["signatures"]))
+    ctx.save_text(opts["file"], "attractor census table", "\n".join(lines) + "\n")
+    doc = {"censuses": [c.to_dict() for c in cens]}
+    if follow is not None:
+        doc["follow"] = follow.to_dict()
+    from dynsys.model.records import json_ready
+
+    ctx.save_text(stem + ".json", "attractor censuses (JSON)", json.dumps(json_ready(doc), indent=1, default=str,
+                                                                          allow_nan=True))
+    ctx.save(stem + ".png", "attractors in the impact plane" if len(cens) == 1 else "basin fractions against Γ",
+             lambda tmp: attractor_plots.censuses_figure(cens, tmp))
+    if follow is not None:
+        ctx.save(stem + "_follow.png", "attractors followed up and down in Γ (coexistence shaded)",
+                 lambda tmp: attractor_plots.hysteresis_figure(follow, tmp))
+
+
+def _out_basins(ctx, deps, *, key, opts):
+    from dynsys.explore import attractor_plots
+    from dynsys.model.records import json_ready
+
+    img = deps[key]
+    stem = os.path.splitext(opts["file"])[0]
+    ctx.save(opts["file"], f"basin image at Γ = {img.gamma:g} ({img.shape[0]}×{img.shape[1]} starts)",
+             lambda tmp: attractor_plots.basin_figure(img, tmp))
+    ctx.save_text(stem + ".json", "basin image: attractor table and settings (JSON)",
+                  json.dumps(json_ready(img.to_dict()), indent=1, default=str))
+
+    def npz(tmp):
+        np.savez_compressed(tmp, labels=img.labels, steps=img.steps, period=img.period, phase=img.phase,
+                            velocity=img.velocity, attractors=np.array(json.dumps(img.table(), default=str)))
+
+    ctx.save(stem + ".npz", "basin image arrays (labels, steps, period; phase and velocity axes)", npz)
+    _drop_store(ctx, _basin_store_key(img.gamma, opts["phase"], opts["velocity"], opts["resolution"], opts["steps"],
+                                      img.effects.restitution))
+
+
 def _write_restitution_tables(ctx, cascades, name):
     ctx.save_text(name, "period-1 cascade tables with restitution (points, Feigenbaum δ estimates)",
                   json.dumps({str(r): c.to_dict() for r, c in cascades.items()}, indent=1))
@@ -1345,6 +1543,9 @@ _COMPUTE = {
     "restitution_cascades": _node_restitution_cascades,
     "restitution_diagram": _node_restitution_diagram,
     "layer": _node_layer,
+    "attractors": _node_attractors,
+    "follow": _node_follow,
+    "basins": _node_basins,
 }
 
 _OUTPUT_FN = {
@@ -1361,6 +1562,8 @@ _OUTPUT_FN = {
     "restitution_r": _out_restitution_r,
     "restitution_collapse": _out_restitution_collapse,
     "layer": _out_layer,
+    "attractors": _out_attractors,
+    "basins": _out_basins,
 }
 
 
@@ -1634,6 +1837,32 @@ class Plan:
             arg, val = (f"outputs.{which}.transient", t) if t > k else (f"outputs.{which}.keep", k)
             return {"argument": arg, "value": val, "engine": "kernel", "impacts": n * (t + k),
                     "bytes": n * k * (16 + FIG_BYTES_PER_POINT), "what": f"an attractor diagram of {n} points"}
+        if kind == "attractors":
+            from dynsys.orbits.attractors import census_memory
+
+            n, steps = int(kw["resolution"]), int(kw["steps"])
+            ng = max(1, len(kw["gammas"]))
+            return {"argument": "outputs.attractors.resolution", "value": n, "engine": "kernel",
+                    "impacts": ng * n * n * steps, "bytes": census_memory(n * n),
+                    "what": f"censuses of {n}×{n} starts at {ng} Γ"}
+        if kind == "basins":
+            from dynsys.explore.basins import DEFAULT_CHUNK_SIZE, basin_memory
+
+            n, m = kw["resolution"]
+            steps = int(kw["steps"])
+            return {"argument": "outputs.basins.resolution", "value": n * m, "engine": "kernel",
+                    "impacts": n * m * steps / min(nw, n * m), "bytes": basin_memory(n * m, DEFAULT_CHUNK_SIZE, nw),
+                    "what": f"a basin image of {n}×{m} pixels"}
+        if kind == "follow":
+            from dynsys.orbits.attractors import census_memory
+
+            # two censuses of 16×16 starts (hysteresis_diagram's default), then every attractor found
+            # (at most a few; FOLLOW_BRANCHES_BOUND) followed over the path with 300 + 120 steps per Γ
+            n = int(kw["resolution"])
+            return {"argument": "gamma.resolution", "value": n, "engine": "kernel",
+                    "impacts": 2 * 256 * 500 + FOLLOW_BRANCHES_BOUND * n * (300 + 120),
+                    "bytes": census_memory(256) + FOLLOW_BRANCHES_BOUND * n * 120 * 24,
+                    "what": f"every attractor followed over {n} Γ, up and down"}
         return None
 
     def _resolution_key(self, node) -> str:
@@ -1680,6 +1909,11 @@ class Plan:
             elif node[0] in ("impacts", "return_map"):
                 for g in kw["gammas"]:
                     check_engine_gamma(f"outputs.{node[0]}.gammas", g, "lanes" if node[0] == "return_map" else "heyoka")
+            elif node[0] in ("attractors", "basins", "follow"):
+                from dynsys.step.limits import check_kernel_gamma
+
+                for g in kw.get("gammas", ()) or (kw.get("gamma") or kw.get("hi"),):
+                    check_kernel_gamma(f"outputs.{'attractors' if node[0] == 'follow' else node[0]}.gamma", g)
             elif node[0] == "trajectories_at":
                 for g in kw["gammas"]:
                     check_engine_gamma("outputs.trajectories.gammas", g, "heyoka", orbit_impacts + TRAJECTORY_TRANSIENT,
@@ -1703,6 +1937,10 @@ class Plan:
                              impacts=sum(seconds.values()) / MIN_SECONDS_PER_IMPACT[c["engine"]], budget=budget,
                              what="the whole scene")
 
+
+FOLLOW_BRANCHES_BOUND = 16
+"""Branches the run-length estimate of ``[outputs.attractors] follow = true`` allows for (the
+attractors of the path's two ends; the censuses of docs/attractors.md find at most 5)."""
 
 FIG_BYTES_PER_POINT = 6 * 8
 """Bytes matplotlib holds per point of a bifurcation figure: x and y (float64), the
@@ -1819,6 +2057,20 @@ def build_plan(scene: Scene) -> Plan:
         elif kind == "restitution_collapse":
             rs = tuple(float(x) for x in o["restitutions"])
             dep = plan._add(("restitution_cascades", rs), _node_restitution_cascades, {"restitutions": rs})
+        elif kind == "attractors":
+            r = scene.effects.restitution
+            kw = {"gammas": tuple(o["gammas"]), "resolution": o["resolution"], "steps": o["steps"], "r": r}
+            c = plan._add(("attractors", *kw.values()), _node_attractors, kw)
+            deps = [c]
+            if o["follow"]:
+                fk = {"lo": scene.gamma["min"], "hi": scene.gamma["max"], "resolution": res0, "r": r}
+                deps.append(plan._add(("follow", *fk.values()), _node_follow, fk))
+            plan._add(out, _OUTPUT_FN[kind], {"key": tuple(deps), "opts": o}, deps)
+            continue
+        elif kind == "basins":
+            kw = {"gamma": o["gamma"], "phase": tuple(o["phase"]), "velocity": tuple(o["velocity"]),
+                  "resolution": tuple(o["resolution"]), "steps": o["steps"], "r": scene.effects.restitution}
+            dep = plan._add(("basins", *kw.values()), _node_basins, kw)
         else:  # pragma: no cover - the schema admits no other kind
             raise ParameterError("outputs", kind, "unknown output")
         plan._add(out, _OUTPUT_FN[kind], {"key": dep, "opts": o}, [dep])

@@ -52,11 +52,13 @@ import numpy as np
 from dynsys._forms import callees
 from dynsys.model.hybrid import takeoff_phase
 from dynsys.step.flight import NO_LANDING, land_core
-from dynsys.step.kernel import HOP_BUFFER, compose_core, correct_core, lanes_core, run_core, starts_core, step_core
+from dynsys._forms import rebind
+from dynsys.step.kernel import (HOP_BUFFER, compose_core, correct_core, lanes_core, no_derivatives, run_core,
+                                settle_core, starts_core, step_core)
 
 __all__ = ["available", "jit", "compile_kernel", "land_lanes", "landings",
            "ENTRY_POINTS", "outputs_compose", "outputs_run", "hop_buffer", "JIT_ENV",
-           "JIT_WORK_THRESHOLD", "jit_policy", "kernels", "compile_entries"]
+           "JIT_WORK_THRESHOLD", "jit_policy", "kernels", "compile_entries", "SETTLE_STATES"]
 
 _LOCK = threading.Lock()
 _JITTED: dict = {}
@@ -191,9 +193,14 @@ def land_lanes(gamma, phase, tau_s, s_out, w_out, failed):
 # -----------------------------------------------------------------------------
 
 
-ENTRY_POINTS: tuple = (step_core, compose_core, run_core, lanes_core, starts_core, correct_core)
+SETTLE_STATES = rebind(settle_core, flight_derivatives=no_derivatives)
+"""The census core :func:`~dynsys.step.kernel.settle_core` that computes no derivatives (it keeps only
+states): the same source with :func:`~dynsys.step.kernel.no_derivatives` in place of the flight's
+derivatives (``dynsys._forms.rebind``), bit for bit the same states."""
+
+ENTRY_POINTS: tuple = (step_core, compose_core, run_core, lanes_core, starts_core, correct_core, SETTLE_STATES)
 """The functions :func:`kernels` serves compiled (or as Python, the same source): the cores of
-:mod:`dynsys.step.kernel` with the paper's window rule."""
+:mod:`dynsys.step.kernel` with the paper's window rule (``.settle`` is :data:`SETTLE_STATES`)."""
 
 JIT_ENV: str = "DYNSYS_JIT"
 """Environment variable choosing when the analysis step runs compiled: ``"auto"``
@@ -218,11 +225,11 @@ _PY_WORK = [0]
 class _Kernels:
     """The entry points in one form: ``compiled`` True (numba) or False (the Python source)."""
 
-    __slots__ = ("compiled", "map_step", "compose", "run", "lanes", "starts", "correct")
+    __slots__ = ("compiled", "map_step", "compose", "run", "lanes", "starts", "correct", "settle")
 
     def __init__(self, compiled, fns):
         self.compiled = compiled
-        self.map_step, self.compose, self.run, self.lanes, self.starts, self.correct = fns
+        self.map_step, self.compose, self.run, self.lanes, self.starts, self.correct, self.settle = fns
 
 
 _PYTHON = _Kernels(False, ENTRY_POINTS)
@@ -252,7 +259,7 @@ def kernels(work: int = 0) -> _Kernels:
     Returns
     -------
     object
-        ``.map_step``, ``.compose``, ``.run``, ``.lanes``, ``.starts``, ``.correct``
+        ``.map_step``, ``.compose``, ``.run``, ``.lanes``, ``.starts``, ``.correct``, ``.settle``
         (:data:`ENTRY_POINTS`) and ``.compiled``.
     """
     hit = _KERNEL.get("entries")
@@ -293,7 +300,7 @@ _COSTS: dict = {}
 
 def _warm(fns):
     """First calls on tiny problems: numba compiles (or loads from its cache) every entry now."""
-    map_step, compose, run, lanes, starts, correct = fns
+    map_step, compose, run, lanes, starts, correct, settle = fns
     e = np.empty((4, 0))
     hb = hop_buffer()
     ts = takeoff_phase(2.0)
@@ -309,6 +316,10 @@ def _warm(fns):
            np.empty((1, 1), dtype=np.int64), np.empty((1, 1), dtype=np.int64), np.empty(1, dtype=np.int64))
     oc = outputs_compose(1)
     correct(0.5, -1.0, 2.0, 0.0, 0.0, 1.0, 0, 2.0, 0.5, 1e-12, 10, 1, 1e-12, 2, hb, *oc, np.empty(12))
+    i64 = np.int64
+    settle(2.0, ts, 0.5, 1e-12, 10, np.array([0.5]), np.array([0.0]), np.array([1.0]), 2, 1, 1e-13, 8, hb,
+           np.zeros(2, dtype=i64), np.empty((1, 2)), np.empty((1, 2)), np.empty((1, 2), dtype=i64),
+           np.empty((1, 2), dtype=i64), np.empty(1, dtype=i64), np.empty(1, dtype=i64), np.empty(1, dtype=i64))
 
 
 def hop_buffer():

@@ -78,11 +78,15 @@ __all__ = [
     "steps_record",
     "failed_step",
     "flight_derivatives",
+    "no_derivatives",
     "step_core",
     "compose_core",
     "run_core",
     "lanes_core",
     "starts_core",
+    "settle_core",
+    "advance",
+    "first_impact",
     "kernel_hops",
     "kernel_hop",
     "step",
@@ -245,6 +249,17 @@ def flight_derivatives(gamma, dep, w0, delta, w1):
     return a, a_w0, a_gamma, b, b_w0, b_gamma
 
 
+def no_derivatives(gamma, dep, w0, delta, w1):
+    """Six zeros in place of :func:`flight_derivatives`, for iterations that want only the states.
+
+    ``rebind(settle_core, flight_derivatives=no_derivatives)`` (the census core of
+    :mod:`dynsys.step.compiled`) is the same source with the derivative columns left at 0:
+    the states, kinds and outcomes are those of :func:`step_core` bit for bit (no state
+    depends on a derivative), at ~20 % less cost per step.
+    """
+    return 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+
+
 def kernel_hop(t, w0, gamma, tau_s):
     """One exact hop of the closed-form flight from contact at phase t (rad, reduced): (ok, Δ, w⁻')."""
     code, s, w, _grazing = land_core(gamma, t, 0.0, w0, tau_s)
@@ -377,6 +392,42 @@ def cached_step(hopbuf, j, gamma, r):
                    math.nan, 0)
 
 
+def advance(ph, w, gamma, tau_s, r, tol, max_hops, hopbuf, pend, pend_n):
+    """The next step of an iteration of the map: ``(step_core's tuple, pend, pend_n)``.
+
+    ``pend`` is the next cached hop of a sequence that leaves (:data:`HOP_BUFFER`), and
+    ``pend_n`` the hops in the buffer: while one is pending its step is taken from the
+    buffer (:func:`cached_step`, the same numbers), else :func:`step_core` runs (and may
+    fill the buffer).  Start an iteration with ``pend = pend_n = 0``.
+    """
+    if pend > 0 and pend < pend_n:
+        return cached_step(hopbuf, pend, gamma, r), pend + 1, pend_n
+    out = step_core(ph, w, gamma, tau_s, r, tol, max_hops, hopbuf)
+    if out[20] > 1:
+        return out, 1, out[20]
+    return out, 0, 0
+
+
+def first_impact(gamma, tau_s, phase, height, w0):
+    """The first impact of a ball at ``phase`` (rad, reduced) with gap ``height`` and relative velocity ``w0``.
+
+    ``height <= 0`` with ``w0 <= 0`` is at rest on the plate (it leaves at once inside
+    the take-off window, else at the next take-off instant).  Returns ``(code, phase',
+    w⁻')``: :data:`STEP_OK` or :data:`STEP_NO_LANDING`, the impact's phase mod 2π (rad)
+    and landing relative velocity (g/ω).
+    """
+    p, h, wp = phase, height, w0
+    if h <= 0.0 and wp <= 0.0:
+        h, wp = 0.0, 0.0
+        if not departs(p, gamma, tau_s):
+            _k, p = next_takeoff_split(p, gamma, tau_s)
+    code, s, w, _g = land_core(gamma, p, h, wp, tau_s)
+    if code == NO_LANDING:
+        return STEP_NO_LANDING, math.nan, math.nan
+    _, ph = reduce_phase(p + s)
+    return STEP_OK, ph, min(w, 0.0)
+
+
 def compose_core(phase, w_minus, gamma, tau_s, r, tol, max_hops, m, hopbuf,
                  out_ph, out_w, out_cy, out_fl, out_kind, out_hops, out_stick, out_dep, out_grz, out_jac):
     """``m`` steps of the map from (phase, w⁻) with the product of their derivatives (plain arithmetic).
@@ -404,12 +455,7 @@ def compose_core(phase, w_minus, gamma, tau_s, r, tol, max_hops, m, hopbuf,
     keep_jac = out_jac.shape[0] > 0
     pend, pend_n = 0, 0  # the next cached hop, and the hops in the buffer
     for i in range(m):
-        if pend > 0 and pend < pend_n:
-            out = cached_step(hopbuf, pend, gamma, r)
-            pend += 1
-        else:
-            out = step_core(ph, w, gamma, tau_s, r, tol, max_hops, hopbuf)
-            pend, pend_n = (1, out[20]) if out[20] > 1 else (0, 0)
+        out, pend, pend_n = advance(ph, w, gamma, tau_s, r, tol, max_hops, hopbuf, pend, pend_n)
         (code, kind, nxt, cyc, wn, fl, stick, dep, j00, j01, j10, j11, g0, g1, r0, r1, hops, _acc, _err,
          grz, _seq) = out
         if code != STEP_OK:
@@ -718,27 +764,15 @@ def starts_core(gamma, tau_s, r, tol, max_hops, ph0, w0, transient, hopbuf, out_
     n_rec = out_ph.shape[1]
     done = 0
     for i in range(n_starts):
-        p, wp = ph0[i], w0[i]
-        if wp <= 0.0:
-            wp = 0.0
-            if not departs(p, gamma, tau_s):
-                _k, p = next_takeoff_split(p, gamma, tau_s)
-        code, s, w, _g = land_core(gamma, p, 0.0, wp, tau_s)
-        if code == NO_LANDING:
-            out_code[i] = STEP_NO_LANDING
+        code, ph, w = first_impact(gamma, tau_s, ph0[i], 0.0, w0[i])
+        if code != STEP_OK:
+            out_code[i] = code
             _blank(out_ph, out_w, out_cy, out_kind, i, 0)
             continue
-        _, ph = reduce_phase(p + s)
-        w = min(w, 0.0)
         out_code[i] = STEP_OK
         pend, pend_n = 0, 0
         for j in range(transient + n_rec):
-            if pend > 0 and pend < pend_n:
-                out = cached_step(hopbuf, pend, gamma, r)
-                pend += 1
-            else:
-                out = step_core(ph, w, gamma, tau_s, r, tol, max_hops, hopbuf)
-                pend, pend_n = (1, out[20]) if out[20] > 1 else (0, 0)
+            out, pend, pend_n = advance(ph, w, gamma, tau_s, r, tol, max_hops, hopbuf, pend, pend_n)
             done += 1
             if out[0] != STEP_OK:
                 out_code[i] = out[0]
@@ -751,6 +785,100 @@ def starts_core(gamma, tau_s, r, tol, max_hops, ph0, w0, transient, hopbuf, out_
                 out_w[i, q] = w
                 out_cy[i, q] = out[3]
                 out_kind[i, q] = out[1]
+    return done
+
+
+def settle_core(gamma, tau_s, r, tol, max_hops, ph0, h0, w0, n_steps, max_m, settle_tol, settle_min, hopbuf, runs,
+                out_ph, out_w, out_cy, out_kind, out_code, out_steps, out_period):
+    """Many starts at one Γ, each run until it repeats to rounding or for ``n_steps`` map steps (plain arithmetic).
+
+    The per-start on-line reduction behind attractor censuses and basin images
+    (:mod:`dynsys.orbits.attractors`): a start that has settled on a periodic
+    orbit stops there (every further step would repeat it), and only the last
+    ``K`` map states of each start are kept.
+
+    Start i is the ball at phase ``ph0[i]`` (rad, reduced) with gap ``h0[i] >= 0``
+    (g/ω²) and relative velocity ``w0[i]`` (g/ω); ``h0 == 0`` with ``w0 <= 0`` is at
+    rest on the plate (it leaves at once inside the take-off window, else at the
+    next take-off instant), as in :func:`starts_core`.  Its first landing is state
+    0; map steps (:func:`step_core`, hop sequences reused as in
+    :func:`compose_core`) follow.  After step j, ``runs[m]`` (m = 1 .. ``max_m``)
+    counts the consecutive steps whose state lies within ``settle_tol`` of the state
+    m steps earlier (phase difference wrapped to [0, π], rad; and
+    ``|Δw⁻|/max(1, |w⁻|)``); the start stops at the first step where the smallest
+    such m has ``runs[m] >= max(2m, settle_min)`` (three periods that agree), or
+    after ``n_steps`` steps.  A step that ends at rest (``S``, ``C``) forgets its input
+    (the ball leaves at tau_s at rest), so when two of them reach the same state
+    (bit for bit) the motion from there is periodic exactly, with the steps between
+    them as its period (which may exceed ``max_m``): the start stops then too.
+
+    The states of row i are a ring: state j is at column ``j % K`` of ``out_ph``
+    (phase mod 2π, rad), ``out_w`` (w⁻, g/ω), ``out_cy`` (cycles of the step that
+    reached it; 0 for state 0) and ``out_kind`` (its kind code), with
+    ``K = out_ph.shape[1] > max_m``.  ``out_steps[i]`` is the index of the last
+    state (the steps taken), ``out_period[i]`` the period it settled with (0: it did
+    not), ``out_code[i]`` :data:`STEP_OK` or the first failure's code (the states
+    up to the failure are kept).  ``runs`` is scratch of length ``max_m + 1``.
+    Returns the map steps computed.
+    """
+    n_starts = ph0.shape[0]
+    K = out_ph.shape[1]
+    pi = math.pi
+    done = 0
+    for i in range(n_starts):
+        out_period[i] = 0
+        out_steps[i] = 0
+        code, ph, w = first_impact(gamma, tau_s, ph0[i], h0[i], w0[i])
+        if code != STEP_OK:
+            out_code[i] = code
+            _blank(out_ph, out_w, out_cy, out_kind, i, 0)
+            continue
+        out_code[i] = STEP_OK
+        out_ph[i, 0] = ph
+        out_w[i, 0] = w
+        out_cy[i, 0] = 0
+        out_kind[i, 0] = KIND_I
+        for m in range(max_m + 1):
+            runs[m] = 0
+        reset_j, reset_ph, reset_w = -1, 0.0, 0.0
+        pend, pend_n = 0, 0
+        for j in range(1, n_steps + 1):
+            out, pend, pend_n = advance(ph, w, gamma, tau_s, r, tol, max_hops, hopbuf, pend, pend_n)
+            done += 1
+            if out[0] != STEP_OK:
+                out_code[i] = out[0]
+                break
+            ph, w = out[2], out[4]
+            c = j % K
+            out_ph[i, c] = ph
+            out_w[i, c] = w
+            out_cy[i, c] = out[3]
+            out_kind[i, c] = out[1]
+            out_steps[i] = j
+            settled = 0
+            if out[1] != KIND_I:
+                if reset_j >= 0 and ph == reset_ph and w == reset_w:
+                    settled = j - reset_j
+                reset_j, reset_ph, reset_w = j, ph, w
+            scale = max(1.0, -w)
+            for m in range(1, max_m + 1):
+                if m > j:
+                    break
+                q = c - m
+                if q < 0:
+                    q += K
+                d = abs(ph - out_ph[i, q])
+                if d > pi:
+                    d = 2.0 * pi - d
+                if d <= settle_tol and abs(w - out_w[i, q]) <= settle_tol * scale:
+                    runs[m] += 1
+                    if settled == 0 and runs[m] >= max(2 * m, settle_min):
+                        settled = m
+                else:
+                    runs[m] = 0
+            if settled > 0:
+                out_period[i] = settled
+                break
     return done
 
 
