@@ -8,12 +8,8 @@ schema for both (:meth:`dynsys.orbits.bifurcation.CascadeTable.to_dict`).
 
 from __future__ import annotations
 
-import math
-
 from dynsys._validate import check_positive, check_positive_int
 from dynsys.orbits.bifurcation import GRID_STEP, MAX_BAND, cascade
-
-from dynsys._budget import call_stoppable
 
 from . import DRAG_HELP, budget_from_args, drag_engine, effects_from_args, exit_code
 
@@ -55,13 +51,9 @@ def run(args) -> int:
         engine = drag_engine(effects, Drive(gamma=2.0, **kw))  # Γ unused: only f and g convert the drag
     check_positive_int("--band", args.band)
     check_positive("--grid-step", args.grid_step)
-    if not math.isfinite(1.0 / args.grid_step):  # a subnormal step: its point count is not a number
-        from dynsys._validate import ParameterError
-
-        raise ParameterError("--grid-step", args.grid_step, "too small: 1/step overflows a double")
-    # cascade() does not poll a budget yet: it runs where --max-seconds can stop it (exit 3, nothing kept)
-    table = call_stoppable(cascade, (args.band,), budget_from_args(args), grid_step=args.grid_step, engine=engine,
-                           effects=None if effects.is_paper else effects)
+    # cascade() polls the budget between its probes and shares it with its branches (what it located is kept)
+    table = cascade(args.band, grid_step=args.grid_step, engine=engine, effects=None if effects.is_paper else effects,
+                    max_seconds=budget_from_args(args))
     if args.json:
         from dynsys.cli import emit_json
 

@@ -292,7 +292,7 @@ def layer_sweep(gammas, *, n_grains=(100,), e=(0.95,), seeds: int = 1, executor=
             import contextlib
 
             with contextlib.suppress(Exception):
-                st.close(status="interrupted" if isinstance(exc, KeyboardInterrupt) else "failed",
+                st.close(status=Status.INTERRUPTED if isinstance(exc, KeyboardInterrupt) else Status.FAILED,
                          message=f"{type(exc).__name__}: {exc}")
         raise
     elapsed = _time.perf_counter() - t0

@@ -373,7 +373,7 @@ def _layer_table(sw) -> dict:
             P = sw.get("power_input_W")[:, j, m, :]
             E = sw.get("temperature_J")[:, j, m, :]
             per = sw.get("period")[:, j, m, :]
-            ok = sum(s.value == "completed" for s in st[:, j, m, :].ravel())
+            ok = sum(s == Status.COMPLETED for s in st[:, j, m, :].ravel())
             rows.append([str(int(n)), f"{e:g}", f"{np.nanmin(P):.4g} … {np.nanmax(P):.4g}",
                          f"{np.nanmin(E):.4g} … {np.nanmax(E):.4g}",
                          ", ".join(sorted({str(int(p)) for p in per.ravel() if np.isfinite(p)})),

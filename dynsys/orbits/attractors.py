@@ -1313,7 +1313,7 @@ def _found_of(attractors_, grid) -> list:
 # -----------------------------------------------------------------------------
 
 
-def orbit_from_census(gamma: float, starts, *, effects=None) -> PeriodicOrbit:
+def orbit_from_census(gamma: float, starts, *, effects=None, max_seconds=None) -> PeriodicOrbit:
     """The periodic attractor with the largest basin among ``starts``, carrying the whole census.
 
     What :func:`dynsys.find_orbit` returns when given ``starts=``: the orbit (with its
@@ -1321,14 +1321,15 @@ def orbit_from_census(gamma: float, starts, *, effects=None) -> PeriodicOrbit:
     fractions), or a not-converged record with the census when no start reaches a
     periodic orbit.
     """
-    census = attractors(gamma, effects=effects, starts=starts)
+    census = attractors(gamma, effects=effects, starts=starts, max_seconds=max_seconds)
     others = "; ".join(f"{a.signature} ({a.fraction:.1%})" for a in census.attractors)
     note = (f"{len(census.attractors)} attractor(s) from {census.n_starts} starts: {others}; unresolved "
             f"{census.unresolved_fraction:.1%} (the census is in .census)")
     per = census.periodic()
     if not per:
         mp = mapper(None, None, census.effects)
-        orb = _failed(mp, census.gamma, Status.NOT_CONVERGED, f"no start reached a periodic orbit: {note}")
+        bad = Status.TIME_LIMIT if census.status == Status.TIME_LIMIT else Status.NOT_CONVERGED
+        orb = _failed(mp, census.gamma, bad, f"no start reached a periodic orbit: {note}")
         return dataclasses.replace(orb, census=census)
     best = per[0]
     o = best.orbit

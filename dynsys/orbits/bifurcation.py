@@ -1256,6 +1256,8 @@ def cascade(band: int | None = None, *, grid_step: float = GRID_STEP, engine=Non
     if band > MAX_BAND:
         raise ParameterError("band", band, f"cascades are provided for bands 1..{MAX_BAND}")
     grid_step = check_positive("grid_step", grid_step)
+    if not math.isfinite(1.0 / grid_step):  # a subnormal step: its point count is not a number
+        raise ParameterError("grid_step", grid_step, "too small: 1/step overflows a double")
     from dynsys._budget import as_budget
 
     budget = as_budget(max_seconds)

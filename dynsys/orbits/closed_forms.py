@@ -111,8 +111,14 @@ def doubled_branch(delta: float, n: int = 1) -> dict:
 
 
 def _branch_root(fun, n: int, lo: float = 1e-3, hi: float = 2.5) -> float:
-    """Root in δ of fun(doubled_branch(δ, n)) (bracketed by a bounded scan, then brentq)."""
+    """Root in δ of fun(doubled_branch(δ, n)) (bracketed by a bounded scan, then brentq).
+
+    The scan runs over δ·n in [lo, hi]: the branch's δ scales as 1/n (the onset of
+    sticking at δ ≈ 2/(πn) for large n), so one bracket serves every n (a fixed δ range
+    missed the root for n >= 1000: a RuntimeError found by the fuzz harness).
+    """
     f = lambda d: fun(doubled_branch(d, n))  # noqa: E731
+    lo, hi = lo / n, hi / n
     steps = 250
     prev_d, prev_f = lo, f(lo)
     for i in range(1, steps + 1):

@@ -906,7 +906,7 @@ def periodic_to_rounding(phases, cycles, max_impacts: int, vels=None) -> bool:
 
 def find_orbit(gamma: float, *, max_period: int | None = None, transient: int = TRANSIENT,
                tol: float = ORBIT_TOL, start=None, engine=None, impact_law=None,
-               period_limit: int | None = None, effects=None, starts=None) -> PeriodicOrbit:
+               period_limit: int | None = None, effects=None, starts=None, max_seconds=None) -> PeriodicOrbit:
     """The attracting periodic orbit reached from ``start``, or an honest "not converged".
 
     Procedure (every loop bounded):
@@ -973,6 +973,11 @@ def find_orbit(gamma: float, *, max_period: int | None = None, transient: int = 
         (:func:`dynsys.attractors`, on the kernel), and the orbit returned is the
         periodic attractor with the largest basin among them, with the census of all
         others in ``.census`` and named in the message.
+    max_seconds : float, Budget or None, default None
+        Wall-clock budget (:mod:`dynsys._budget`).  The search is refused at once if its
+        detection run cannot fit in it (:func:`dynsys._limits.check_orbit_search`); it is
+        polled between candidate periods and between raised period bounds, and a search it
+        ends returns status ``TIME_LIMIT`` (with ``starts``: the census's budget).
 
     Returns
     -------
@@ -986,19 +991,29 @@ def find_orbit(gamma: float, *, max_period: int | None = None, transient: int = 
                                                    "its own runs and tolerances, on the kernel")
         from dynsys.orbits.attractors import orbit_from_census
 
-        return orbit_from_census(gamma, starts, effects=effects)
+        return orbit_from_census(gamma, starts, effects=effects, max_seconds=max_seconds)
+    from dynsys._budget import as_budget
+    from dynsys._limits import check_orbit_search, check_orbit_tol
+
     gamma = check_gamma("gamma", gamma)
+    implicit = max_period is None
     if period_limit is None:
         period_limit = MAX_PERIOD_LIMIT if max_period is None else max_period
     max_period = MAX_PERIOD if max_period is None else check_positive_int("max_period", max_period)
     period_limit = max(check_positive_int("period_limit", period_limit), max_period)
     transient = check_nonnegative_int("transient", transient)
-    tol = check_positive("tol", tol)
+    tol = check_orbit_tol("tol", tol)
+    budget = as_budget(max_seconds)
     st = _as_start(start)
     mp = mapper(engine, impact_law, effects)
+    # the longest detection run it may reach, against memory, the budget and the engine's Γ range
+    check_orbit_search(gamma, max_period=period_limit, transient=transient, engine=mp.name, budget=budget,
+                       implicit=implicit)
     cap = max_period
     while True:  # bounded: the cap doubles up to period_limit
-        orb = _find_within(mp, gamma, cap, transient, tol, st)
+        orb = _find_within(mp, gamma, cap, transient, tol, st, budget)
+        if orb.status == Status.TIME_LIMIT:
+            return orb
         if orb.converged or orb.status == Status.RUN_FAILED:
             if cap > max_period:
                 orb = dataclasses.replace(orb, message=orb.message + f"; found after raising the period bound "
@@ -1032,7 +1047,7 @@ def _record(mp: Map, gamma, transient, st, n_rec):
     return res, mp.steps(x[0], x[1], gamma, n_rec, jacobians=False)
 
 
-def _find_within(mp: Map, gamma, max_period, transient, tol, st) -> PeriodicOrbit:
+def _find_within(mp: Map, gamma, max_period, transient, tol, st, budget=None) -> PeriodicOrbit:
     """Steps 1-3 of :func:`find_orbit` with one period bound."""
     n_rec = 2 * (max_period + 1) + _RECORD_EXTRA
     r2 = mp.restitution > 0.0
@@ -1069,6 +1084,9 @@ def _find_within(mp: Map, gamma, max_period, transient, tol, st) -> PeriodicOrbi
     tried = set()
     failed = {}  # m -> recurrence distance of candidates whose Newton failed
     for m in range(1, max_period + 1):
+        if budget is not None and budget.expired():
+            return _failed(mp, gamma, Status.TIME_LIMIT, budget.message(
+                f"the orbit search ended at candidate period m = {m} of {max_period} {_start_note(st)}"))
         span = min(N - m, max(2 * m, 8))
         if span <= 0:
             break
