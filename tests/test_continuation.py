@@ -263,3 +263,31 @@ def test_a_branch_does_not_jump_onto_another_solution():
     assert all(sp.located for sp in b4.special_points)
     ph = np.asarray(b4.impact_phases)
     assert np.min(np.abs(ph[:, 0] - ph[:, 2]) + np.abs(ph[:, 1] - ph[:, 3])) > 1e-3  # never the 2T orbit twice
+
+
+def test_cli_continue_finds_the_census_and_continues_every_orbit(tmp_path):
+    """Issue 17, point 5: ``dynsys continue --restitution 0.5 --gamma 1.2 --range 1.0 2.0 --json``:
+    the orbits come from a census (never one start), each branch is continued both ways inside the
+    range, and the special points are in the JSON: the 1T:I branch's fold at π(1−r)/(1+r) and
+    flip at √(K²+S²) (closed forms, the test's oracles, to 1e-10)."""
+    import json
+    import subprocess
+    import sys
+
+    out = subprocess.run([sys.executable, "-m", "dynsys", "continue", "--restitution", "0.5", "--gamma", "1.2",
+                          "--range", "1.0", "2.0", "--starts", "12", "--json",
+                          "--figure", str(tmp_path / "b.png")], capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr
+    d = json.loads(out.stdout)
+    r = 0.5
+    K, S = math.pi * (1 - r) / (1 + r), 2 * (1 + r * r) / (1 + r) ** 2
+    assert d["status"] == "completed" and d["effects"]["restitution"] == 0.5
+    assert {a["signature"] for a in d["census"]["attractors"]} >= {"1T:I", "1T:C"}  # coexisting at Γ = 1.2
+    (b,) = [b for b in d["branches"] if b["signature"] == "1T:I"]
+    kinds = {s["kind"]: s["parameter"] for s in b["special_points"] if s["kind"] != "range-end"}
+    assert abs(kinds["fold"] - K) <= 1e-10 and abs(kinds["flip"] - math.hypot(K, S)) <= 1e-10
+    assert min(b["points"]["values"]) >= 1.0 - 1e-12 and max(b["points"]["values"]) <= 2.0 + 1e-12
+    assert (tmp_path / "b.png").stat().st_size > 10_000
+    bad = subprocess.run([sys.executable, "-m", "dynsys", "continue", "--gamma", "1.2", "--range", "1.5", "2.0"],
+                         capture_output=True, text=True, timeout=60)
+    assert bad.returncode == 2 and bad.stderr.count("\n") == 1 and "--range" in bad.stderr

@@ -210,7 +210,9 @@ class Branch:
         Plate cycles per period.
     special_points : tuple of SpecialPoint
     status : Status
-        ``COMPLETED`` (the range end was reached), ``PARTIAL`` (another end), or ``TIME_LIMIT``.
+        ``COMPLETED`` (each end is a property of the branch: the range end, a nonsmooth event
+        the family cannot pass, or a ``stop_at`` point), ``PARTIAL`` (an end set by a bound of
+        the computation: ``steps`` or ``newton``), or ``TIME_LIMIT``.
     end : str
         A key of :data:`BRANCH_ENDS`; ``message`` says more.
     message : str
@@ -1250,7 +1252,11 @@ def _assemble(fam, runs, settings, orbit, parameter, elapsed) -> Branch:
     end = "range" if all(r.end == "range" for r in ends) else next(r.end for r in ends if r.end != "range")
     msgs = [f"{name}: {BRANCH_ENDS[r.end]}" + (f" ({r.message})" if r.message else "")
             for name, r in (("down", down), ("up", up)) if r is not None]
-    status = Status.COMPLETED if end == "range" else (Status.TIME_LIMIT if end == "time" else Status.PARTIAL)
+    # a branch that reaches its range, ends at a nonsmooth event it cannot pass (the family ends
+    # there: grazing, a chatter) or stops where asked is complete; one cut short by a bound is not
+    worst = [r.end for r in ends]
+    status = (Status.TIME_LIMIT if "time" in worst else
+              Status.PARTIAL if ("steps" in worst or "newton" in worst) else Status.COMPLETED)
     special.sort(key=lambda sp: sp.index)
     return Branch(parameter=parameter, values=U[:, 2], phase=U[:, 0], relative_velocity=U[:, 1],
                   multipliers=col("mult", complex).reshape(-1, 2), stable=col("stab", bool),
