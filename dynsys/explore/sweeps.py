@@ -877,7 +877,7 @@ def sweep(
         lane_law(None, effects)  # no drag on the lanes
         if effects.restitution > 0.0 and kernel != "numba":
             raise ParameterError("kernel", kernel, "the vectorised lanes serve r = 0; restitution runs on "
-                                                   "kernel='numba' (pip install dynsys[fast])")
+                                                   "kernel='numba' (numba is a core dependency: reinstall dynsys if it is missing)")
     elif effects.drag is not None and engine != "heyoka":
         raise ParameterError("engine", engine, "has no drag (no closed form): use engine='heyoka'")
     budget = as_budget(max_seconds)

@@ -416,7 +416,7 @@ def check_kernel(kernel) -> str:
         from dynsys.step import compiled
 
         if not compiled.available():
-            raise ParameterError("kernel", kernel, "needs numba (pip install 'dynsys[fast]'); use 'cfunc'")
+            raise ParameterError("kernel", kernel, "needs numba (a core dependency: reinstall dynsys); use 'cfunc'")
     return kernel
 
 
