@@ -1,7 +1,7 @@
 """Benchmark of continuation (issue 17): a 1000-point branch and the (Γ, r) chart, as ratios in one run.
 
 * **A 1000-point branch**: the period-1 orbit at r = 0.5 continued from Γ = 1.2
-  through its fold to Γ = 2 with the step held at a size that gives ~1000 points
+  through its fold to Γ = 2 with the step held at a size that gives ~1000 points (1007)
   (``ds = ds_max``), with the compiled corrector
   (:func:`dynsys.step.kernel.correct_core`, the default on the kernel) and, as the
   baseline interleaved with it, the same continuation with the corrector loop run
@@ -33,7 +33,7 @@ def branch_bench(rounds):
     compiled.compile_entries()
     cf = CF.period_n_orbit(1.2, 0.5, 1)
     orb = solve_orbit(1.2, cf["phase"], 1, 1, relative_velocity=cf["w_minus"], effects=Effects(restitution=0.5))
-    st = C.ContinuationParameters(ds=1.6e-3, ds_max=1.6e-3, ds_min=1e-9)
+    st = C.ContinuationParameters(ds=3.0e-3, ds_max=3.0e-3, ds_min=1e-9)  # ~1000 points (1007)
     C.continue_orbit(orb, "gamma", (1.0, 2.0), settings=st)
     best = {"compiled_corrector": math.inf, "python_corrector": math.inf}
     points = {}
