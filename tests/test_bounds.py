@@ -171,10 +171,12 @@ def test_simulate_ends_at_its_budget_and_keeps_what_it_recorded():
 
 
 def test_an_engine_that_does_not_poll_is_stopped_at_the_deadline_in_a_worker():
-    # the kernel's run loop takes no budget yet: simulate runs it where the deadline can stop it
+    # the kernel's run loop takes no budget yet: simulate runs it where the deadline can stop it.
+    # 600 000 impacts take >= 0.3 s compiled (~0.5 µs each, 2-core machine, load 1); a 0.1 s budget
+    # passes the run-length floor (5e-8 s per impact: 0.03 s) and ends the run in its worker
     t0 = time.monotonic()
-    res = dynsys.simulate(4.0, n_impacts=600_000, engine="kernel", max_seconds=0.5)
-    assert time.monotonic() - t0 < 0.5 + 2.5  # the deadline, then SIGTERM/join of the worker
+    res = dynsys.simulate(4.0, n_impacts=600_000, engine="kernel", max_seconds=0.1)
+    assert time.monotonic() - t0 < 0.1 + 2.5  # the deadline, then SIGTERM/join of the worker
     assert res.status == Status.TIME_LIMIT and res.bound_reached == "seconds" and len(res.impacts) == 0
     assert "nothing kept" in res.message
     # one that finishes in time is the engine's own result, bit for bit
@@ -546,6 +548,19 @@ def test_every_result_type_carries_a_status_member(tmp_path):
         run_scene(parse_scene("[gamma]\nvalue = 4.0\n[outputs.impacts]\nimpacts = 3\n"), str(tmp_path / "s"),
                   workers=1, progress=False),
     ]
+    # this round's results: censuses, basin images, followed attractors, branches, loci, the chart, the layer
+    r5 = dynsys.Effects(restitution=0.5)
+    census = dynsys.attractors(1.4, effects=r5, starts=6)
+    br = dynsys.continue_orbit(next(a.orbit for a in census.attractors if a.signature == "1T:I"), "gamma", (1.2, 1.6))
+    from dynsys.explore.chart import chart
+    from dynsys.orbits.diagrams import hysteresis_diagram
+    from dynsys.orbits.loci import continue_locus
+
+    results += [census, dynsys.basins(1.4, effects=r5, resolution=6, n_steps=50, workers=1), br,
+                continue_locus(br, br.of_kind("flip")[0], to=(0.45, 0.55)),
+                chart(restitution=(0.4, 0.6), max_period=2, boundary_points=2, workers=1),
+                hysteresis_diagram([1.3, 1.4], effects=r5, census_starts=4),
+                dynsys.layer.simulate(3.0, n_grains=3, e=0.9, cycles=2, transient_cycles=1)]
     for r in results:
         assert isinstance(r.status, Status), (type(r).__name__, r.status)
         d = r.to_dict() if hasattr(r, "to_dict") else None
@@ -559,6 +574,10 @@ def test_every_result_type_carries_a_status_member(tmp_path):
     ["energy", "--gamma", 2.5, "--json"],
     ["cascade", "--band", 1, "--json"],
     ["scene", "s.toml", "--out", "out", "--json"],
+    ["attractors", "--gamma", 1.4, "--restitution", 0.5, "--grid", 6, "--json"],
+    ["continue", "--gamma", 1.4, "--restitution", 0.5, "--range", 1.3, 1.5, "--starts", 6, "--json"],
+    ["chart", "--restitution", 0.4, 0.6, "--max-period", 2, "--boundary-points", 2, "--workers", 1, "--json"],
+    ["layer", "--gamma", 3, "--grains", 3, "--e", 0.9, "--cycles", 2, "--transient", 1, "--json"],
 ])
 def test_every_commands_json_status_is_a_status_and_sets_the_exit_code(tmp_path, args):
     (tmp_path / "s.toml").write_text("[gamma]\nvalue = 4.0\n[outputs.impacts]\nimpacts = 3\n")

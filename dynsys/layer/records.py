@@ -375,10 +375,12 @@ class LayerResult:
         }
 
     def to_dict(self, *, arrays: bool = True) -> dict:
-        """JSON-ready: ``summary`` (:meth:`summary`), ``config``, ``drive`` and ``grains`` (SI), ``units``,
-        and (``arrays=True``) every array of the record as a list, keyed by its field name."""
+        """JSON-ready: ``status`` and ``message`` (as every result's), ``summary`` (:meth:`summary`),
+        ``config``, ``drive`` and ``grains`` (SI), ``units``, and (``arrays=True``) every array of the
+        record as a list, keyed by its field name."""
         dr = self.drive
-        d = {"summary": self.summary(), "config": json_ready(self.config),
+        d = {"status": self.status.value, "message": self.message, "summary": self.summary(),
+             "config": json_ready(self.config),
              "drive": None if dr is None else dr.to_dict(),
              "grains": None if self.grains is None else self.grains.to_dict(),
              "units": {"time": "rad (phase ωt)", "length": "g/ω²", "velocity": "g/ω",
