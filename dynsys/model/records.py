@@ -11,7 +11,7 @@ import enum
 
 import numpy as np
 
-__all__ = ["Status", "worst_status", "Start", "ImpactRecords", "Trajectory", "RunResult", "json_ready", "summarize_array"]
+__all__ = ["Status", "worst_status", "SolverLocal", "Start", "ImpactRecords", "Trajectory", "RunResult", "json_ready", "summarize_array"]
 
 
 # -----------------------------------------------------------------------------
@@ -166,6 +166,22 @@ class Status(enum.StrEnum):
     def ok(self) -> bool:
         """True for the statuses of a usable result (completed, converged, marginal)."""
         return self in (Status.COMPLETED, Status.CONVERGED, Status.MARGINAL)
+
+
+class SolverLocal:
+    """Mixin of the results that keep the engine instance that made them in ``solver``.
+
+    The instance (an integrator is not data) stays in its process: a pickle drops it, so a
+    result sent from a worker arrives with ``solver=None`` (its ``engine`` name stays).
+    """
+
+    def __getstate__(self):
+        state = dict(self.__dict__)
+        state["solver"] = None
+        return state
+
+    def __setstate__(self, state):
+        self.__dict__.update(state)
 
 
 def worst_status(statuses) -> "Status":

@@ -52,7 +52,7 @@ from dynsys._budget import as_budget
 from dynsys._validate import ParameterError, check_choice, check_finite, check_positive, check_positive_int
 from dynsys.config.effects import Drag, Effects
 from dynsys.model.hybrid import reduce_phase, wrap_phase as _wrap
-from dynsys.model.records import Status, multiplier_json
+from dynsys.model.records import SolverLocal, Status, multiplier_json
 
 __all__ = [
     "PARAMETERS",
@@ -182,7 +182,7 @@ class SpecialPoint:
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True, eq=False)
-class Branch:
+class Branch(SolverLocal):
     """A branch of periodic orbits (columnar points, special points, how it ended).
 
     Attributes
@@ -251,14 +251,6 @@ class Branch:
     solver: object = dataclasses.field(default=None, repr=False, compare=False)
     """The engine instance of the continuation (not serialised, not pickled): re-solving a point,
     switching at a flip or following a locus runs on the same model."""
-
-    def __getstate__(self):
-        state = dict(self.__dict__)
-        state["solver"] = None
-        return state
-
-    def __setstate__(self, state):
-        self.__dict__.update(state)
 
     def __len__(self) -> int:
         return len(self.values)

@@ -42,7 +42,7 @@ from dynsys._budget import as_budget
 from dynsys._validate import ParameterError, check_choice, check_finite
 from dynsys.config.effects import Effects
 from dynsys.model.hybrid import reduce_phase, wrap_phase as _wrap
-from dynsys.model.records import Status, multiplier_json
+from dynsys.model.records import SolverLocal, Status, multiplier_json
 from dynsys.orbits.continuation import (
     CORRECTOR_REACH,
     Branch,
@@ -82,7 +82,7 @@ _LOCATE_R = 1e-12
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True, eq=False)
-class Locus:
+class Locus(SolverLocal):
     """A fold or flip locus in (Γ, r): columnar points, its ends, how it was computed.
 
     Attributes
@@ -146,14 +146,6 @@ class Locus:
                       "corrector: exact map derivatives, central differences of the monodromy for the test row)")
     elapsed_s: float = math.nan
     solver: object = dataclasses.field(default=None, repr=False, compare=False)
-
-    def __getstate__(self):
-        state = dict(self.__dict__)
-        state["solver"] = None
-        return state
-
-    def __setstate__(self, state):
-        self.__dict__.update(state)
 
     def __len__(self) -> int:
         return len(self.gamma)

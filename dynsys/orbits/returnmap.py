@@ -50,7 +50,7 @@ from dynsys._validate import (
 from dynsys.config.effects import Effects
 from dynsys.engines.protocol import MapStep, MapSteps, default_engine_name, map_steps, resolve_engine
 from dynsys.model.hybrid import TWO_PI, reduce_phase, wrap_phase as _wrap
-from dynsys.model.records import ImpactRecords, Start, Status, multiplier_json, summarize_array
+from dynsys.model.records import ImpactRecords, SolverLocal, Start, Status, multiplier_json, summarize_array
 from dynsys.orbits.closed_forms import flight_locked_orbit, flip_branch  # noqa: F401  (re-exported oracles)
 from dynsys.step.impact import ImpactLaw, impact_law_for
 
@@ -415,7 +415,7 @@ def multipliers_of(M) -> np.ndarray:
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True, eq=False)
-class PeriodicOrbit:
+class PeriodicOrbit(SolverLocal):
     """A periodic orbit of the impact map (or the honest statement that none was found).
 
     One record for every effect set: the paper's completely inelastic ball, with
@@ -485,15 +485,6 @@ class PeriodicOrbit:
     solver: object = dataclasses.field(default=None, repr=False, compare=False)
     """The engine instance that solved the orbit (not serialised): a continuation from the orbit
     runs on the same model (e.g. heyoka at the orbit's drive frequency, which converts the drag)."""
-
-    def __getstate__(self):
-        # the engine instance stays in its process (an integrator is not data): pickles drop it
-        state = dict(self.__dict__)
-        state["solver"] = None
-        return state
-
-    def __setstate__(self, state):
-        self.__dict__.update(state)
 
     def __post_init__(self):
         try:
