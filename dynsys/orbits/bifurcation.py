@@ -182,6 +182,14 @@ without sticking.  Near a flip (|λ| = 1 - ε) the distance shrinks like (1-ε)^
 MAX_INTERIOR_IMPACTS: int = 16
 """Largest number of impacts per period looked for in an orbit without sticking."""
 
+SHORT_TRANSIENT: int = 64
+"""Impacts of :func:`probe`'s first, short look at an orbit without sticking: most grid
+points of a scan are far from a bifurcation (|λ| well below 1), and their iterates recur
+within :data:`DETECT_TOL` long before :data:`INTERIOR_TRANSIENT`.  The short look accepts
+only a recurrence within DETECT_TOL whose Newton solution is attracting and holds every one
+of the last :data:`MAX_INTERIOR_IMPACTS` iterates within DETECT_TOL; anything else (slow
+approaches, chaos, long periods) gets the full look, unchanged."""
+
 DETECT_TOL: float = 1e-3
 """Recurrence tolerance (rad) for a candidate orbit without sticking; the
 candidate is then solved by Newton (:func:`dynsys.orbits.returnmap.solve_orbit`)."""
@@ -524,6 +532,9 @@ def probe(gamma: float, *, engine=None, impact_law=None, effects=None, _ctx=None
         return Probe(gamma=gamma, signature=it.signature, sticking=True, period=it.period,
                      impacts=it.n_landings, multiplier=0.0, phase=it.last_phase, lyapunov=math.nan, itinerary=it)
     phi = it.last_phase if it.n_landings else ctx.window(gamma)[0]
+    quick = _short_look(ctx, gamma, phi, it)
+    if quick is not None:
+        return quick
     n_keep = 4 * MAX_INTERIOR_IMPACTS
     total = INTERIOR_TRANSIENT + n_keep
     ms = ctx.steps(phi, gamma, total, jacobians=True)
@@ -572,6 +583,40 @@ def probe(gamma: float, *, engine=None, impact_law=None, effects=None, _ctx=None
                              phase=float(orb.phases[0]), lyapunov=lyap, itinerary=it)
     return Probe(gamma=gamma, signature=_NOT_CONVERGED, sticking=False, period=None, impacts=None,
                  multiplier=math.nan, phase=phi, lyapunov=lyap, itinerary=it)
+
+
+def _short_look(ctx, gamma, phi, it):
+    """:func:`probe`'s first look: :data:`SHORT_TRANSIENT` impacts, then the strict recurrence
+    test on 2·MAX_INTERIOR_IMPACTS iterates; a Probe, or None (then the full look decides)."""
+    import numpy as np
+
+    n_keep = 2 * MAX_INTERIOR_IMPACTS
+    ms = ctx.steps(phi, gamma, SHORT_TRANSIENT + n_keep, jacobians=True)
+    if not ms.ok or ms.n < SHORT_TRANSIENT + n_keep or "S" in ms.kind:
+        return None
+    ph = np.asarray(ms.phase[SHORT_TRANSIENT:])
+    cyc = np.cumsum(ms.cycles)[SHORT_TRANSIENT:]
+    for m in range(1, MAX_INTERIOR_IMPACTS + 1):
+        d = np.abs(np.remainder(ph[m:] - ph[:-m] + math.pi, TWO_PI) - math.pi)
+        if d.max() > DETECT_TOL:
+            continue
+        dc = cyc[m:] - cyc[:-m]
+        if dc.min() != dc.max():
+            continue
+        orb = ctx.solve(gamma, float(ph[-1]), int(dc[0]), m)
+        if not (orb.converged and abs(orb.multiplier) <= 1.0 + 1e-9 and "S" not in orb.pattern):
+            return None
+        near = np.abs(np.remainder(ph[-MAX_INTERIOR_IMPACTS:, None] - orb.phases[None, :] + math.pi, TWO_PI)
+                      - math.pi).min(axis=1)
+        if near.max() > DETECT_TOL:
+            return None
+        ders = ms.jacobians[SHORT_TRANSIENT:, 0, 0]
+        logs = np.log(np.abs(ders[(ders != 0.0) & np.isfinite(ders)]))
+        lyap = float(logs.mean()) if logs.size else math.nan
+        return Probe(gamma=gamma, signature=orb.signature, sticking=False, period=orb.period,
+                     impacts=len(orb.pattern), multiplier=orb.multiplier, phase=float(orb.phases[0]),
+                     lyapunov=lyap, itinerary=it)
+    return None
 
 
 # -----------------------------------------------------------------------------
