@@ -122,8 +122,7 @@ def _warm():
     """Compile (or load) the kernel's cores before the pool forks: the workers inherit them."""
     from dynsys.step import compiled
 
-    if compiled.available():
-        compiled.compile_entries()
+    compiled.warm_for_workers()
 
 
 def _chart_task(task):
@@ -268,7 +267,8 @@ def chart(*, restitution=(0.01, 0.95), max_period: int = CHART_MAX_PERIOD,
     flip1 = flips[0] if flips and flips[0].period == 1 else None
     starts = [(float(r), (flip1.at(float(r)) or [math.nan])[0] if flip1 is not None else math.nan) for r in rs]
     out2 = map_tasks(_chart_task, [(("lower", r, g, left()),) for r, g in starts], executor=executor,
-                     workers=workers, progress=progress, desc="chart: lower end of the bouncing orbit", unit="task")
+                     workers=workers, progress=progress, desc="chart: lower end of the bouncing orbit", unit="task",
+                     warm=_warm)
     gz = {"r": [r for r, _ in starts], "gamma": [], "kind": [], "precision": []}
     for o in out2:
         for k, v in zip(("gamma", "kind", "precision"), o):

@@ -802,8 +802,16 @@ def _node_orbits(ctx, deps, *, resolution):
     chunks = _chunks(list(grid), max(1, math.ceil(grid.size / (4 * (_workers(ctx) or _ncores())))))
     args = [(c, _task_budget(ctx)) for c in chunks]
     res = map_tasks(_orbit_chunk, args, sizes=[len(c) for c in chunks], executor=ctx.executor,
-                    workers=_workers(ctx), progress=ctx.progress, desc="orbits", unit="Γ", max_seconds=ctx.budget)
+                    workers=_workers(ctx), progress=ctx.progress, desc="orbits", unit="Γ", max_seconds=ctx.budget,
+                    warm=_warm_analysis)
     return [r for part in res for r in part]
+
+
+def _warm_analysis():
+    """The workers of orbit scans, energies and cascades inherit the compiled analysis step."""
+    from dynsys.step.compiled import warm_for_workers
+
+    warm_for_workers()
 
 
 def _task_budget(ctx):
@@ -827,7 +835,8 @@ def _node_energy(ctx, deps, *, resolution, energy_model):
     chunks = _chunks(rows, max(1, math.ceil(len(rows) / (4 * (_workers(ctx) or _ncores())))))
     args = [(c, dataclasses.asdict(sc.grains), sc.drive_kw, model, sc.haff_gamma, _task_budget(ctx)) for c in chunks]
     res = map_tasks(_energy_chunk, args, sizes=[len(c) for c in chunks], executor=ctx.executor,
-                    workers=_workers(ctx), progress=ctx.progress, desc="energy", unit="Γ", max_seconds=ctx.budget)
+                    workers=_workers(ctx), progress=ctx.progress, desc="energy", unit="Γ", max_seconds=ctx.budget,
+                    warm=_warm_analysis)
     return {"model": model, "rows": [r for part in res for r in part]}
 
 
@@ -933,6 +942,7 @@ def _isolated(ctx, fn, *args, desc=""):
     from dynsys.explore.sweeps import map_tasks
 
     return map_tasks(fn, [args], executor=ctx.executor, workers=1, progress=False, desc=desc or fn.__name__,
+                     warm=_warm_analysis,
                      max_seconds=ctx.budget)[0]
 
 
@@ -979,7 +989,7 @@ def _node_cascades(ctx, deps, *, bands):
         return {b: None for b in bands}
     ctx.work["cascades"] += len(bands)
     res = map_tasks(_cascade_task, [(b,) for b in bands], executor=ctx.executor, workers=_workers(ctx),
-                    progress=ctx.progress, desc="cascades", unit="band", max_seconds=ctx.budget)
+                    progress=ctx.progress, desc="cascades", unit="band", max_seconds=ctx.budget, warm=_warm_analysis)
     return dict(zip(bands, res))
 
 

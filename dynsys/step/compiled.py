@@ -277,6 +277,19 @@ def kernels(work: int = 0) -> _Kernels:
     return _KERNEL["entries"]
 
 
+def warm_for_workers() -> None:
+    """Before a pool forks workers that run the analysis step: load the compiled entry points
+    (by the :data:`JIT_ENV` policy, as for a job of :data:`JIT_WORK_THRESHOLD` steps) and import
+    scipy.optimize (the closed forms' brentq), so the forked workers inherit both.
+
+    A fresh worker otherwise pays numba's import and cache load (~0.8 s), scipy's import and
+    its first 20 000 steps in Python, each: a scene's two-band cascade took 7.8 s on 2 workers
+    against 1.1 s in one warm process (2-core machine, load 4).
+    """
+    kernels(JIT_WORK_THRESHOLD)
+    import scipy.optimize  # noqa: F401
+
+
 def compile_entries() -> dict:
     """Compile (or load from numba's cache) the analysis entry points once per process; their costs (s)."""
     with _LOCK:
