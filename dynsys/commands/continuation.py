@@ -12,7 +12,6 @@ JSON: ``{"gamma", "effects", "engine", "census": {...}, "branches": [Branch.to_d
 from __future__ import annotations
 
 from dynsys._validate import ParameterError, check_finite, check_positive_int
-from dynsys.model.records import Status, worst_status
 
 from . import budget_from_args, effects_from_args, exit_code
 
@@ -20,7 +19,8 @@ NAME = "continue"
 HELP = ("continue the branches of the periodic orbits found at one Γ (a census of starts) in Γ through folds, "
         "with their bifurcations and nonsmooth events located")
 
-FLAGS = {"gamma": "--gamma", "to": "--range", "max_seconds": "--max-seconds", "n_starts": "--starts"}
+FLAGS = {"gamma": "--gamma", "to": "--range", "max_seconds": "--max-seconds", "n_starts": "--starts",
+         "starts": "--starts", "signature": "--signature"}
 """Python parameter -> flag, for error messages (dynsys.cli)."""
 
 
@@ -37,8 +37,7 @@ def add_arguments(p) -> None:
 
 
 def run(args) -> int:
-    from dynsys.orbits.attractors import attractors
-    from dynsys.orbits.continuation import continue_orbit
+    from dynsys.orbits.continuation import census_branches
 
     gamma = check_finite("--gamma", args.gamma)
     if not gamma > 1.0:
@@ -53,17 +52,8 @@ def run(args) -> int:
     effects = effects_from_args(args)
     if effects.drag is not None:  # pragma: no cover - the flag is not offered
         raise ParameterError("--drag", effects.drag, "is not supported here")
-    census = attractors(gamma, effects=effects, starts=(n, n), max_seconds=secs)
-    orbits = [a.orbit for a in census.attractors if a.orbit is not None]
-    if args.signature is not None:
-        orbits = [o for o in orbits if o.signature == args.signature]
-        if not orbits:
-            found = ", ".join(a.signature for a in census.attractors) or "none"
-            raise ParameterError("--signature", args.signature, f"is not among the orbits found at Γ = {gamma} "
-                                                                f"({found})")
-    branches = [continue_orbit(o, "gamma", (lo, hi), max_seconds=secs) for o in orbits]
-    statuses = [Status(census.status)] + [b.status for b in branches]
-    status = worst_status(statuses)
+    res = census_branches(gamma, (lo, hi), effects=effects, starts=n, signature=args.signature, max_seconds=secs)
+    census, branches, status = res.census, res.branches, res.status
     if args.figure:
         from dynsys.explore.continuation_plots import branch_diagram
 
@@ -72,13 +62,7 @@ def run(args) -> int:
     if args.json:
         from dynsys.cli import emit_json
 
-        emit_json({"gamma": gamma, "range": [lo, hi], "effects": effects.to_dict(), "engine": "kernel",
-                   "census": {"starts": int(census.n_starts) if hasattr(census, "n_starts") else n * n,
-                              "status": Status(census.status).value,
-                              "attractors": [{"signature": a.signature, "kind": a.kind, "fraction": a.fraction}
-                                             for a in census.attractors],
-                              "note": "orbits found from a census of starts; other starts may reach others"},
-                   "branches": [b.to_dict() for b in branches], "status": status.value})
+        emit_json(res.to_dict())
     else:
         print(f"# Γ = {gamma}, r = {effects.restitution}: {len(census.attractors)} attractor(s) in a census of "
               f"{n}×{n} starts; {len(branches)} branch(es) continued in Γ ∈ [{lo}, {hi}]; status {status.value}")

@@ -58,6 +58,8 @@ _NODE_WORDS = {
     "attractors": "census of coexisting attractors (many starts per Γ)",
     "follow": "every attractor followed up and down in Γ",
     "basins": "basin image (take-off phase × velocity)",
+    "branches": "census of starts at one Γ, each periodic orbit's branch continued in Γ (folds, flips, events)",
+    "chart": "(Γ, r) chart: fold and flip loci by two-parameter continuation, chattering and grazing boundaries",
 }
 
 # What the planner can run, and which requested output would make it run.
@@ -76,6 +78,8 @@ _NODE_NEEDED_BY = {
     "attractors": "attractors",
     "follow": "attractors (with follow = true)",
     "basins": "basins",
+    "branches": "branches",
+    "chart": "chart",
 }
 
 _SECTION_TITLES = {
@@ -91,6 +95,8 @@ _SECTION_TITLES = {
     "layer": "The layer itself: a column of N grains beside the ball",
     "attractors": "Coexisting attractors",
     "basins": "Basins of attraction",
+    "branches": "Branches: continuation in Γ",
+    "chart": "The (Γ, r) chart",
 }
 
 
@@ -179,6 +185,16 @@ def _engine_of(kind: str, result) -> tuple[str, str]:
     elif kind in ("attractors", "basins", "follow"):
         return ("kernel: the compiled closed-form step (many starts; Newton for the orbits)",
                 "orbits to ORBIT_TOL = 1e-11; basins as in docs/attractors.md")
+    elif kind == "branches" and result is not None:
+        from dynsys.orbits.continuation import LOCATE_RTOL
+
+        engines = sorted({str(b.engine) for b in result.branches}) or ["kernel"]
+        return (f"{', '.join(engines)}: census on the compiled step, pseudo-arclength continuation "
+                f"({_effects_text(result.effects)})",
+                f"special points located to LOCATE_RTOL = {LOCATE_RTOL:g} relative in Γ")
+    elif kind == "chart" and result is not None:
+        return (f"{result.engine}: two-parameter continuation of the loci (r spans its own range; "
+                "[effects] restitution not used)", "loci and boundaries located on branches (precision per point)")
     elif kind in ("family_graph", "case_picks"):
         return "from the tables above (no integration)", "—"
     if not engines:
@@ -310,6 +326,10 @@ def report_data(plan, rep) -> dict:
                 tables.append(_coexistence_table_html(follow[0]))
         elif kind == "basins" and res is not None:
             tables.append(_attractor_table_html([res], basins=True))
+        elif kind == "branches" and res is not None:
+            tables.append(_branches_table_html(res))
+        elif kind == "chart" and res is not None:
+            tables.extend(_chart_tables_html(res))
         sections.append({"kind": kind, "id": f"out-{kind}", "title": _SECTION_TITLES.get(kind, kind),
                          "figures": figs, "files": other, "tables": tables})
     loose = [{"file": os.path.basename(p), "what": w, "bytes": os.path.getsize(p) if os.path.exists(p) else None}
@@ -419,6 +439,62 @@ def _attractor_table_html(items, basins: bool = False) -> dict:
             "cards": True,
             "head": ["Γ", "kind", "signature", "basin fraction", "multipliers / Lyapunov exponents",
                      "representative start (phase, velocity)"], "rows": rows, "note": note, "numeric": {0, 3}}
+
+
+def _effects_text(effects) -> str:
+    """The effects in words: ``r = 0.5, linear drag 0.777`` (``the paper's model`` for none)."""
+    if effects is None or effects.is_paper:
+        return "the paper's model: r = 0, no drag"
+    parts = [f"r = {effects.restitution:g}"]
+    if effects.drag is not None:
+        parts.append(f"{effects.drag.law} drag {effects.drag.coefficient:g}")
+    return ", ".join(parts)
+
+
+def _branches_table_html(res) -> dict:
+    """One row per special point of every branch (its signature, kind, Γ, precision, detail), and one per
+    branch end (why it ended)."""
+    rows = []
+    for b in res.branches:
+        for sp in b.special_points:
+            if sp.kind != "range-end":
+                rows.append([b.signature, sp.kind, f"{sp.parameter:.13f}", f"{sp.precision:.1e}", sp.detail])
+        lo, hi = b.range
+        rows.append([b.signature, f"end: {b.end}", f"{lo:.6g} … {hi:.6g}", "—", b.message])
+    c = res.census
+    found = ", ".join(f"{a.signature} ({a.kind}, {a.fraction:.1%})" for a in c.attractors) or "none"
+    note = (f"Orbits found by a census of {c.n_starts} starts at Γ = {res.gamma:g} (status {c.status}): {found}; "
+            f"other starts may reach others. Each periodic one continued in Γ ∈ [{res.range[0]:g}, "
+            f"{res.range[1]:g}] ({_effects_text(res.effects)}); status {res.status.value}.")
+    return {"caption": "special points and branch ends", "id": "branch-table", "cards": True,
+            "head": ["branch", "kind", "Γ", "precision (Γ)", "detail"], "rows": rows, "note": note,
+            "numeric": {2, 3}}
+
+
+def _chart_tables_html(ch) -> list:
+    """The loci (kind, orbit, r range, how each end ended) and the accumulation estimate."""
+    rows = []
+    for L in ch.loci:
+        ends = "; ".join(f"{e.kind} at r = {e.parameter:.6g}" for e in L.ends) or L.message
+        rows.append([L.kind, f"{L.signature} (period {L.period})", f"{L.r_range[0]:.6g} … {L.r_range[1]:.6g}",
+                     ends, str(getattr(L.status, "value", L.status))])
+    lo, hi = ch.restitution_range
+    tabs = [{"caption": "loci in (Γ, r)", "id": "chart-loci", "cards": True,
+             "head": ["locus", "orbit", "r range", "ends", "status"], "rows": rows,
+             "note": f"r spans [{lo:g}, {hi:g}] (the chart's own range: [effects] restitution is not used); seed "
+                     f"cascade at r = {ch.seed['restitution']:g}; status {ch.status.value}: {ch.message}"}]
+    acc = ch.accumulation
+    g = [x for x in acc["gamma"] if x is not None and math.isfinite(x)]
+    d = [x for x in acc["delta"] if x is not None and math.isfinite(x)]
+    if g:
+        row = [str(len(acc["r"])), f"{min(acc['r']):.6g} … {max(acc['r']):.6g}", f"{min(g):.8g} … {max(g):.8g}",
+               f"{min(d):.6g} … {max(d):.6g}" if d else "—", ", ".join(str(p) for p in acc["from_periods"])]
+    else:
+        row = ["0", "—", "—", "—", "none: fewer than three flip loci (raise max_period)"]
+    tabs.append({"caption": "accumulation of the cascade Γ∞(r), from the last three flip loci",
+                 "id": "chart-accumulation", "head": ["r values", "r range", "Γ∞", "δ_r", "from the flip loci of periods"],
+                 "rows": [row]})
+    return tabs
 
 
 def _coexistence_table_html(diag) -> dict:

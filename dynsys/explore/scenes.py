@@ -16,7 +16,7 @@ reference and examples)::
 
     title = "..."
     [system]      frequency_hz, g, e, lambda_m, m_kg, energy_model, haff_gamma
-    [gamma]       value = 4.2   or   min, max, resolution
+    [gamma]       value = 4.2   or   min, max, resolution   (or both: value inside the range)
     [run]         impacts, transient, method ("lanes"|"engine"), chunk_size, workers
     [effects]     restitution (r in [0, 1)), drag = {law, coefficient}   (docs/restitution.md)
     [outputs.bifurcation]    quantity, units, points, resolution, file  (Fig. 1)
@@ -35,6 +35,9 @@ reference and examples)::
                              contact_time_s, spread_m_s, file    (the layer itself: dynsys.layer, P and E₀ vs Γ)
     [outputs.attractors]     gammas, resolution, steps, follow, file  (census of coexisting attractors)
     [outputs.basins]         gamma, phase, velocity, resolution, steps, file  (basin image)
+    [outputs.branches]       gamma, range, starts, signature, y, file  (census at Γ, each orbit continued in Γ)
+    [outputs.chart]          restitution, max_period, boundary_points, seed_restitution, file
+                             (the (Γ, r) chart; it spans r: [effects] restitution does not enter it)
 
 Units: Γ dimensionless, f in Hz, g in m/s², λ in m, m in kg; figures carry
 their units on the axes.
@@ -60,6 +63,7 @@ import numpy as np
 from dynsys._validate import ParameterError
 from dynsys.config.effects import Drag, Effects
 from dynsys.config.params import PAPER_FREQUENCY_HZ, PAPER_GRAINS, STANDARD_GRAVITY, Drive, Grains
+from dynsys.explore.chart import CHART_BOUNDARY_POINTS, CHART_MAX_PERIOD, CHART_SEED_RESTITUTION
 from dynsys.model.records import Status
 
 __all__ = [
@@ -321,6 +325,29 @@ _OUTPUTS: dict[str, dict[str, _Key]] = {
         "steps": _Key((int,), 300, _ge(1), "bound on the map steps per pixel"),
         "file": _Key((str,), "basins.png"),
     },
+    "branches": {
+        "gamma": _Key(_NUM, 0.0, lambda v: None if v == 0.0 or v > 1.0 else "must be > 1 (0: [gamma].value)",
+                      "Γ where the orbits are found by a census (0: [gamma].value)"),
+        "range": _Key((list,), [], lambda v: None if not v else _pair()(v),
+                      "Γ range [lo, hi] the branches stay in (empty: [gamma] min, max)"),
+        "starts": _Key((int,), 16, _ge(2), "census grid per axis (starts × starts; never one start)"),
+        "signature": _Key((str,), "", None, "continue only the orbits of this signature, e.g. '1T:I' ('': all)"),
+        "y": _Key((str,), "velocity", _in("velocity", "phase"), "branch diagram's ordinate: w⁻ or the impact phase"),
+        "file": _Key((str,), "branches.png"),
+    },
+    "chart": {
+        "restitution": _Key((list,), [0.01, 0.95],
+                            lambda v: _pair()(v) or (None if 0.0 < v[0] and v[1] < 1.0 else "must lie in (0, 1)"),
+                            "r range [lo, hi] of the chart (it spans r: [effects] restitution is not used)"),
+        "max_period": _Key((int,), CHART_MAX_PERIOD,
+                           lambda v: None if v >= 1 and not v & (v - 1) else "must be a power of 2 (1, 2, 4, ...)",
+                           "flip loci of the orbits of periods 1, 2, 4, ... up to this"),
+        "boundary_points": _Key((int,), CHART_BOUNDARY_POINTS, _ge(1),
+                                "r values where the chattering and grazing boundaries are located"),
+        "seed_restitution": _Key(_NUM, CHART_SEED_RESTITUTION, lambda v: None if 0.0 < v < 1.0 else "must lie in (0, 1)",
+                                 "r of the cascade whose folds and flips start the loci (inside the range)"),
+        "file": _Key((str,), "chart.png"),
+    },
 }
 
 OUTPUT_KINDS: tuple[str, ...] = tuple(_OUTPUTS)
@@ -332,6 +359,8 @@ _EFFECTS_SUPPORTED: dict[str, frozenset] = {
     "restitution_collapse": frozenset({"restitution"}),
     "attractors": frozenset({"restitution"}),
     "basins": frozenset({"restitution"}),
+    "branches": frozenset({"restitution"}),
+    "chart": frozenset({"restitution"}),  # allowed, not used: the chart spans r (its own range)
 }
 """Effects (:attr:`dynsys.Effects.selected`) each output kind computes with; the other
 kinds compute the paper's model and are refused when ``[effects]`` selects more."""
@@ -342,7 +371,7 @@ _SUFFIXES: dict[str, tuple[str, ...]] = {
     "return_map": _FIGURE, "family_graph": _FIGURE,
     "classification": (".md",), "cascade": (".md",), "impacts": (".json",),
     "restitution_gamma": _FIGURE, "restitution_r": _FIGURE, "restitution_collapse": _FIGURE, "layer": _FIGURE,
-    "attractors": (".md",), "basins": _FIGURE,
+    "attractors": (".md",), "basins": _FIGURE, "branches": _FIGURE, "chart": _FIGURE,
 }
 """File suffixes each output kind can write (checked at validation, before any compute)."""
 
@@ -351,6 +380,7 @@ _DERIVED: dict[str, tuple[str, ...]] = {
     "cascade": (".png",), "family_graph": (".graphml", ".json"),
     "restitution_gamma": ("_cascade.json",), "restitution_collapse": (".json",), "layer": (".csv",),
     "attractors": (".json", ".png", "_follow.png"), "basins": (".json", ".npz"),
+    "branches": (".json",), "chart": (".json",),
 }
 """Files written beside an output's ``file``: same stem, these suffixes."""
 
@@ -451,7 +481,8 @@ class Scene:
     haff_gamma : float
     gamma : dict
         ``min``, ``max`` (dimensionless) and ``resolution`` (a single ``value``
-        is min = max with resolution 1).
+        is min = max with resolution 1; a ``value`` given with a range is kept
+        as ``value``: the Γ of the single-Γ outputs, inside the range).
     run : dict
         Sweep settings: impacts, transient, method, chunk_size, workers.
     outputs : dict
@@ -526,10 +557,12 @@ def parse_scene(text: str, source: str = "<string>") -> Scene:
         ck.fail(("effects", "drag"), eff["drag"], f"must be {{law = ..., coefficient = ...}} ({exc})")
     except ParameterError as exc:
         ck.fail(("effects", "drag" if exc.argument.startswith("drag") else exc.argument), exc.value, exc.reason)
-    if gamma["value"] is not None:
-        for k in ("min", "max"):
-            if k in data.get("gamma", {}):
-                ck.fail(("gamma", k), gamma[k], "give either gamma.value or gamma.min/max, not both")
+    given = [k for k in ("min", "max") if k in data.get("gamma", {})]
+    ranged = bool(given)
+    if gamma["value"] is not None and len(given) == 1:
+        ck.fail(("gamma", given[0]), gamma[given[0]], "give either gamma.value alone, or gamma.min and gamma.max "
+                "(with gamma.value inside the range for the single-Γ outputs)")
+    if gamma["value"] is not None and not ranged:
         g = {"min": gamma["value"], "max": gamma["value"], "resolution": 1}
     else:
         if gamma["min"] is None or gamma["max"] is None:
@@ -539,6 +572,13 @@ def parse_scene(text: str, source: str = "<string>") -> Scene:
         if gamma["max"] < gamma["min"]:
             ck.fail(("gamma", "max"), gamma["max"], f"Γ range reversed: must be >= gamma.min = {gamma['min']!r}")
         g = {"min": gamma["min"], "max": gamma["max"], "resolution": gamma["resolution"]}
+        if gamma["value"] is not None:
+            g["value"] = gamma["value"]
+        if gamma["value"] is not None and not gamma["min"] <= gamma["value"] <= gamma["max"]:
+            # value and a range: the Γ of the single-Γ outputs, inside the range of the others
+            ck.fail(("gamma", "value"), gamma["value"],
+                    f"must lie in the range [gamma.min, gamma.max] = [{gamma['min']!r}, {gamma['max']!r}]")
+    g_value = gamma["value"]  # the Γ of the single-Γ outputs (None: a range only)
     outs_raw = data.get("outputs", {})
     if not isinstance(outs_raw, dict):
         ck.fail(("outputs",), outs_raw, "must be a table of [outputs.<kind>] tables")
@@ -551,8 +591,8 @@ def parse_scene(text: str, source: str = "<string>") -> Scene:
         o = ck.table(opts, ("outputs", kind), _OUTPUTS[kind])
         if "gammas" in o and not (kind == "trajectories" and not o["gammas"]):
             if not o["gammas"]:
-                if g["min"] == g["max"]:
-                    o["gammas"] = [g["min"]]
+                if g_value is not None:
+                    o["gammas"] = [g_value]
                 else:
                     ck.fail(("outputs", kind, "gammas"), o["gammas"], "required when [gamma] is a range")
             reason = _gammas(o["gammas"])
@@ -565,11 +605,28 @@ def parse_scene(text: str, source: str = "<string>") -> Scene:
             ck.fail(("outputs", kind), opts, "needs [effects] restitution > 0")
         if kind == "basins":
             if o["gamma"] == 0.0:
-                if g["min"] != g["max"]:
+                if g_value is None:
                     ck.fail(("outputs", kind, "gamma"), None, "required when [gamma] is a range")
-                o["gamma"] = g["min"]
+                o["gamma"] = g_value
             o["phase"], o["velocity"] = [float(x) for x in o["phase"]], [float(x) for x in o["velocity"]]
             o["resolution"] = [o["resolution"]] * 2 if isinstance(o["resolution"], int) else list(o["resolution"])
+        if kind == "branches":
+            if o["gamma"] == 0.0:
+                if g_value is None:
+                    ck.fail(("outputs", kind, "gamma"), None, "required when [gamma] has no value")
+                o["gamma"] = g_value
+            if not o["range"]:
+                if g["min"] == g["max"]:
+                    ck.fail(("outputs", kind, "range"), None, "required when [gamma] is not a range (min < max)")
+                o["range"] = [g["min"], g["max"]]
+            o["range"] = [float(x) for x in o["range"]]
+            if not o["range"][0] <= o["gamma"] <= o["range"][1]:
+                ck.fail(("outputs", kind, "range"), o["range"], f"must contain outputs.branches.gamma = {o['gamma']!r}")
+        if kind == "chart":
+            o["restitution"] = [float(x) for x in o["restitution"]]
+            if not o["restitution"][0] <= o["seed_restitution"] <= o["restitution"][1]:
+                ck.fail(("outputs", kind, "seed_restitution"), o["seed_restitution"],
+                        f"must lie in outputs.chart.restitution = {o['restitution']!r}")
         if kind == "attractors" and o["follow"] and g["min"] == g["max"]:
             ck.fail(("outputs", kind, "follow"), True,
                     "needs a [gamma] range (min < max) to follow the attractors over")
@@ -776,6 +833,18 @@ def _node_sweep(ctx, deps, *, resolution, impacts, transient, method, chunk_size
 
 CHUNKS_DIR = ".dynsys-chunks"
 """Folder (inside the output folder) of the chunk stores of a scene's sweeps while they run."""
+
+
+def _effects_key(effects) -> str:
+    """A flat, file-name-safe text of the effects for node keys and chunk-store folders
+    (``"paper"``, ``"r0.5"``, ``"r0.5_drag-linear-0.777"``): two scenes with different
+    effects never share a node or a store."""
+    if effects.is_paper:
+        return "paper"
+    parts = [f"r{effects.restitution:.17g}"] if effects.restitution > 0.0 else []
+    if effects.drag is not None:
+        parts.append(f"drag-{effects.drag.law}-{effects.drag.coefficient:.17g}")
+    return "_".join(parts)
 
 
 def _store_path(ctx, node) -> str:
@@ -1081,6 +1150,42 @@ def _node_basins(ctx, deps, *, gamma, phase, velocity, resolution, steps, r):
     return img
 
 
+def _node_branches(ctx, deps, *, gamma, lo, hi, starts, signature, effects):
+    """A census of starts at Γ, then every periodic attractor's branch continued in Γ inside [lo, hi]
+    (:func:`dynsys.orbits.continuation.census_branches`, as ``dynsys continue``)."""
+    from dynsys.orbits.continuation import census_branches
+
+    try:
+        res = census_branches(gamma, (lo, hi), effects=ctx.scene.effects, starts=starts, signature=signature or None,
+                              max_seconds=ctx.budget)
+    except ParameterError as exc:
+        if exc.argument != "signature":
+            raise
+        raise ValueError(f"outputs.branches.signature = {signature!r} {exc.reason}") from None
+    ctx.work["censuses"] += 1
+    ctx.work["map_steps"] += res.census.steps_computed
+    ctx.work["branches"] += len(res.branches)
+    ctx.work["branch_points"] += sum(len(b) for b in res.branches)
+    if res.status != Status.COMPLETED:
+        ctx.notes.append(f"branches at Γ = {gamma:g}: {res.status}: census {res.census.status}; "
+                         + "; ".join(f"{b.signature}: {b.status}" for b in res.branches))
+    return res
+
+
+def _node_chart(ctx, deps, *, lo, hi, max_period, boundary_points, seed_restitution):
+    """The (Γ, r) chart (:func:`dynsys.explore.chart.chart`) on the scene's pool."""
+    from dynsys.explore.chart import chart
+
+    ch = chart(restitution=(lo, hi), max_period=max_period, boundary_points=boundary_points,
+               seed_restitution=seed_restitution, max_seconds=ctx.budget, workers=_workers(ctx),
+               executor=ctx.executor, progress=ctx.progress)
+    ctx.work["charts"] += 1
+    ctx.work["loci"] += len(ch.loci)
+    if ch.status != Status.COMPLETED:
+        ctx.notes.append(f"chart: {ch.status}: {ch.message}")
+    return ch
+
+
 # -- output nodes --------------------------------------------------------------
 
 
@@ -1367,6 +1472,36 @@ def _out_basins(ctx, deps, *, key, opts):
                                       img.effects.restitution))
 
 
+def _out_branches(ctx, deps, *, key, opts):
+    from dynsys.explore import continuation_plots
+    from dynsys.model.records import json_ready
+
+    res = deps[key]
+    stem = os.path.splitext(opts["file"])[0]
+    r = res.effects.restitution
+    title = (f"branches of the orbits found at Γ = {res.gamma:g}, r = {r:g} (solid: stable, dashed: unstable)")
+    if res.branches:
+        ctx.save(opts["file"], f"branch diagram: {len(res.branches)} branch(es) from a census at Γ = {res.gamma:g}",
+                 lambda tmp: continuation_plots.branch_diagram(list(res.branches), tmp, y=opts["y"], title=title))
+    else:
+        ctx.notes.append(f"branches: the census at Γ = {res.gamma:g} found no periodic attractor to continue")
+    ctx.save_text(stem + ".json", "census and branches with their special points (JSON)",
+                  json.dumps(json_ready(res.to_dict()), indent=1, default=str))
+
+
+def _out_chart(ctx, deps, *, key, opts):
+    from dynsys.explore import continuation_plots
+    from dynsys.model.records import json_ready
+
+    ch = deps[key]
+    stem = os.path.splitext(opts["file"])[0]
+    lo, hi = ch.restitution_range
+    ctx.save(opts["file"], f"(Γ, r) chart: fold and flip loci, chattering and grazing boundaries, r in [{lo:g}, {hi:g}]",
+             lambda tmp: continuation_plots.chart_figure(ch, tmp))
+    ctx.save_text(stem + ".json", "the (Γ, r) chart: loci, boundaries, accumulation estimate (JSON)",
+                  json.dumps(json_ready(ch.to_dict()), indent=1, default=str))
+
+
 def _write_restitution_tables(ctx, cascades, name):
     ctx.save_text(name, "period-1 cascade tables with restitution (points, Feigenbaum δ estimates)",
                   json.dumps({str(r): c.to_dict() for r, c in cascades.items()}, indent=1))
@@ -1546,6 +1681,8 @@ _COMPUTE = {
     "attractors": _node_attractors,
     "follow": _node_follow,
     "basins": _node_basins,
+    "branches": _node_branches,
+    "chart": _node_chart,
 }
 
 _OUTPUT_FN = {
@@ -1564,6 +1701,8 @@ _OUTPUT_FN = {
     "layer": _out_layer,
     "attractors": _out_attractors,
     "basins": _out_basins,
+    "branches": _out_branches,
+    "chart": _out_chart,
 }
 
 
@@ -1853,6 +1992,31 @@ class Plan:
             return {"argument": "outputs.basins.resolution", "value": n * m, "engine": "kernel",
                     "impacts": n * m * steps / min(nw, n * m), "bytes": basin_memory(n * m, DEFAULT_CHUNK_SIZE, nw),
                     "what": f"a basin image of {n}×{m} pixels"}
+        if kind == "branches":
+            from dynsys.orbits.attractors import CENSUS_STEPS, census_memory
+            from dynsys.orbits.continuation import ContinuationParameters
+
+            # the census (n² starts × CENSUS_STEPS), then at most FOLLOW_BRANCHES_BOUND branches, each
+            # at most max_steps points per direction, each point's Newton iterations one period of map steps
+            # (period <= BRANCH_PERIOD_BOUND impacts), held as BRANCH_POINT_BYTES per point
+            n, cp = int(kw["starts"]), ContinuationParameters()
+            points = FOLLOW_BRANCHES_BOUND * 2 * cp.max_steps
+            return {"argument": "outputs.branches.starts", "value": n, "engine": "kernel",
+                    "impacts": n * n * CENSUS_STEPS + points * (cp.newton_max_iter + 1) * BRANCH_PERIOD_BOUND,
+                    "bytes": census_memory(n * n) + points * BRANCH_POINT_BYTES,
+                    "what": f"a census of {n}×{n} starts and its branches continued in Γ"}
+        if kind == "chart":
+            from dynsys.orbits.continuation import ContinuationParameters
+
+            # the seed cascade, the loci (one fold, log2(max_period) + 1 flips) and 2 boundary branches per
+            # grid r: each at most max_steps points of (newton_max_iter + 1) corrections of one period
+            cp, nb, mp = ContinuationParameters(), int(kw["boundary_points"]), int(kw["max_period"])
+            curves = 2 + mp.bit_length() + 2 * nb
+            points = curves * 2 * cp.max_steps
+            return {"argument": "outputs.chart.boundary_points", "value": nb, "engine": "kernel",
+                    "impacts": points * (cp.newton_max_iter + 1) * 2 * mp / min(nw, curves),
+                    "bytes": points * BRANCH_POINT_BYTES,
+                    "what": f"the (Γ, r) chart: {curves} loci and boundary branches, periods up to {2 * mp}"}
         if kind == "follow":
             from dynsys.orbits.attractors import census_memory
 
@@ -1914,6 +2078,10 @@ class Plan:
 
                 for g in kw.get("gammas", ()) or (kw.get("gamma") or kw.get("hi"),):
                     check_kernel_gamma(f"outputs.{'attractors' if node[0] == 'follow' else node[0]}.gamma", g)
+            elif node[0] == "branches":
+                from dynsys.step.limits import check_kernel_gamma
+
+                check_kernel_gamma("outputs.branches.range", kw["hi"])
             elif node[0] == "trajectories_at":
                 for g in kw["gammas"]:
                     check_engine_gamma("outputs.trajectories.gammas", g, "heyoka", orbit_impacts + TRAJECTORY_TRANSIENT,
@@ -1941,6 +2109,14 @@ class Plan:
 FOLLOW_BRANCHES_BOUND = 16
 """Branches the run-length estimate of ``[outputs.attractors] follow = true`` allows for (the
 attractors of the path's two ends; the censuses of docs/attractors.md find at most 5)."""
+
+BRANCH_PERIOD_BOUND = 16
+"""Map steps per Newton correction the run-length estimate of ``[outputs.branches]`` allows for
+(the period of the orbits a census finds; dynsys.orbits.attractors' rings hold at most 64)."""
+
+BRANCH_POINT_BYTES = 1_000
+"""Bytes per continuation point of a branch (state, parameter, multipliers, test functions,
+impact phases and velocities of one period, and their JSON)."""
 
 FIG_BYTES_PER_POINT = 6 * 8
 """Bytes matplotlib holds per point of a bifurcation figure: x and y (float64), the
@@ -2071,6 +2247,14 @@ def build_plan(scene: Scene) -> Plan:
             kw = {"gamma": o["gamma"], "phase": tuple(o["phase"]), "velocity": tuple(o["velocity"]),
                   "resolution": tuple(o["resolution"]), "steps": o["steps"], "r": scene.effects.restitution}
             dep = plan._add(("basins", *kw.values()), _node_basins, kw)
+        elif kind == "branches":
+            kw = {"gamma": o["gamma"], "lo": o["range"][0], "hi": o["range"][1], "starts": o["starts"],
+                  "signature": o["signature"], "effects": _effects_key(scene.effects)}
+            dep = plan._add(("branches", *kw.values()), _node_branches, kw)
+        elif kind == "chart":
+            kw = {"lo": o["restitution"][0], "hi": o["restitution"][1], "max_period": o["max_period"],
+                  "boundary_points": o["boundary_points"], "seed_restitution": o["seed_restitution"]}
+            dep = plan._add(("chart", *kw.values()), _node_chart, kw)
         else:  # pragma: no cover - the schema admits no other kind
             raise ParameterError("outputs", kind, "unknown output")
         plan._add(out, _OUTPUT_FN[kind], {"key": dep, "opts": o}, [dep])

@@ -52,7 +52,7 @@ from dynsys._budget import as_budget
 from dynsys._validate import ParameterError, check_choice, check_finite, check_positive, check_positive_int
 from dynsys.config.effects import Drag, Effects
 from dynsys.model.hybrid import reduce_phase, wrap_phase as _wrap
-from dynsys.model.records import Status, multiplier_json
+from dynsys.model.records import Status, multiplier_json, worst_status
 
 __all__ = [
     "PARAMETERS",
@@ -61,6 +61,8 @@ __all__ = [
     "Branch",
     "continue_orbit",
     "switch_at_flip",
+    "CensusBranches",
+    "census_branches",
     "LOCATE_RTOL",
     "SPECIAL_KINDS",
     "BRANCH_ENDS",
@@ -1303,3 +1305,112 @@ def switch_at_flip(branch: Branch, point: SpecialPoint, *, amplitudes=(1e-3, 3e-
                             o = dataclasses.replace(o, effects=mq.effects)
                         return o, q
     return None
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True, eq=False)
+class CensusBranches:
+    """The periodic attractors found at one Γ by a census of starts, each continued in Γ.
+
+    Made by :func:`census_branches` (``dynsys continue`` and the scene output
+    ``[outputs.branches]``).
+
+    Attributes
+    ----------
+    gamma : float
+        Γ of the census (dimensionless).
+    range : (float, float)
+        Γ range the branches stay in.
+    effects : Effects
+    census : dynsys.orbits.attractors.Census
+        Every attractor the starts reached (also chaotic ones, which have no branch).
+    branches : tuple of Branch
+        One per periodic attractor continued, in the census's order.
+    status : Status
+        The worst of the census's and the branches' statuses.
+    """
+
+    gamma: float
+    range: tuple
+    effects: Effects
+    census: object
+    branches: tuple
+    status: Status
+
+    def census_summary(self) -> dict:
+        """The census as JSON: starts, status, the attractors (signature, kind, basin fraction), and a note."""
+        c = self.census
+        return {"starts": int(c.n_starts), "status": Status(c.status).value,
+                "attractors": [{"signature": a.signature, "kind": a.kind, "fraction": a.fraction}
+                               for a in c.attractors],
+                "note": "orbits found from a census of starts; other starts may reach others"}
+
+    def to_dict(self) -> dict:
+        """JSON-ready: ``gamma``, ``range``, ``effects``, ``engine``, ``census``, ``branches``, ``status``."""
+        return {"gamma": self.gamma, "range": list(self.range), "effects": self.effects.to_dict(),
+                "engine": "kernel", "census": self.census_summary(),
+                "branches": [b.to_dict() for b in self.branches], "status": self.status.value}
+
+
+def census_branches(gamma: float, to, *, effects: Effects | None = None, starts: int = 24,
+                    signature: str | None = None, max_seconds=None) -> CensusBranches:
+    """Find the periodic attractors at Γ by a census of starts and continue each one's branch in Γ.
+
+    Never one start: :func:`dynsys.orbits.attractors.attractors` runs a grid of
+    ``starts`` × ``starts`` starts (take-off phase × velocity), and every periodic
+    attractor it finds is continued both ways inside ``to`` by
+    :func:`continue_orbit` (through folds, into unstable parts, special points
+    located).
+
+    Parameters
+    ----------
+    gamma : float
+        Γ of the census (> 1, inside ``to``).
+    to : (float, float)
+        Γ range (lo < hi) the branches stay in.
+    effects : Effects, optional
+        Default the paper's model.  The census's step serves restitution; no drag.
+    starts : int, default 24
+        Census grid per axis (>= 2).
+    signature : str, optional
+        Continue only the orbits of this signature (e.g. ``"1T:I"``).
+    max_seconds : float or Budget, optional
+        One budget for the census and every branch (:mod:`dynsys._budget`).
+
+    Returns
+    -------
+    CensusBranches
+
+    Raises
+    ------
+    ParameterError
+        Bad input, or ``signature`` not among the orbits the census found (naming them).
+    """
+    from dynsys.orbits.attractors import attractors
+
+    gamma = check_finite("gamma", gamma)
+    if not gamma > 1.0:
+        raise ParameterError("gamma", gamma, "must be > 1")
+    try:
+        lo, hi = (check_finite("to", v) for v in to)
+    except (TypeError, ValueError):
+        raise ParameterError("to", to, "must be a pair (lo, hi)") from None
+    if not lo < hi:
+        raise ParameterError("to", to, "must give lo < hi")
+    if not lo <= gamma <= hi:
+        raise ParameterError("to", to, f"must contain gamma {gamma!r}")
+    n = check_positive_int("starts", starts)
+    if n < 2:
+        raise ParameterError("starts", starts, "must be >= 2 (a census, never one start)")
+    effects = Effects() if effects is None else effects
+    budget = as_budget(max_seconds)  # one deadline for the census and every branch
+    census = attractors(gamma, effects=effects, starts=(n, n), max_seconds=budget)
+    orbits = [a.orbit for a in census.attractors if a.orbit is not None]
+    if signature:
+        orbits = [o for o in orbits if o.signature == signature]
+        if not orbits:
+            found = ", ".join(a.signature for a in census.attractors) or "none"
+            raise ParameterError("signature", signature, f"is not among the orbits found at Γ = {gamma} ({found})")
+    branches = tuple(continue_orbit(o, "gamma", (lo, hi), max_seconds=budget) for o in orbits)
+    status = worst_status([Status(census.status)] + [b.status for b in branches])
+    return CensusBranches(gamma=gamma, range=(lo, hi), effects=effects, census=census, branches=branches,
+                          status=status)
