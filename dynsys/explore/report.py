@@ -82,6 +82,10 @@ _NODE_NEEDED_BY = {
     "chart": "chart",
 }
 
+_SCENE_EFFECT_KINDS = frozenset({"sweep", "orbits", "energy", "trajectories", "trajectories_at", "return_map",
+                                 "impacts", "cascades"})
+"""Computations that run with the scene's [effects] (the others say their own effects, or have none)."""
+
 _SECTION_TITLES = {
     "bifurcation": "Fig. 1: bifurcation diagram",
     "trajectories": "Fig. 2: trajectories",
@@ -341,6 +345,8 @@ def report_data(plan, rep) -> dict:
             eng, acc, what = "—", "—", f"writes {', '.join(_files_of(rep.files, scene.outputs[node[1]]['file']))}"
         else:
             eng, acc = _engine_of(kind, results.get(node))
+            if kind in _SCENE_EFFECT_KINDS:  # which effects produced the number, beside the engine
+                eng = f"{eng}; effects: {_effects_text(scene.effects)}"
             what = _NODE_WORDS.get(kind, kind)
         comps.append({"node": _node_label(node), "what": what, "engine": eng, "accuracy": acc, "wall_s": float(dt)})
     planned = {n[0] for n in plan.graph if n[0] != "out"}

@@ -353,7 +353,15 @@ _OUTPUTS: dict[str, dict[str, _Key]] = {
 OUTPUT_KINDS: tuple[str, ...] = tuple(_OUTPUTS)
 """Names of the ``[outputs.<kind>]`` tables a scene may request."""
 
+_BOTH = frozenset({"restitution", "drag"})
 _EFFECTS_SUPPORTED: dict[str, frozenset] = {
+    # the paper's outputs, computed with the scene's effects by the layers below (issue 16):
+    # sweeps (restitution on the lanes; drag with [run] method = "engine", on heyoka), orbit
+    # searches, energy, engine runs, cascades
+    "trajectories": frozenset({"drag"}),  # heyoka's dense output serves no r > 0
+    "bifurcation": _BOTH, "classification": _BOTH, "energy": _BOTH, "stability": _BOTH,
+    "impacts": _BOTH, "cascade": _BOTH, "family_graph": _BOTH,
+    "return_map": frozenset({"restitution"}),  # the compiled lanes: closed-form flights, no drag
     "restitution_gamma": frozenset({"restitution"}),
     "restitution_r": frozenset({"restitution"}),
     "restitution_collapse": frozenset({"restitution"}),
@@ -362,8 +370,22 @@ _EFFECTS_SUPPORTED: dict[str, frozenset] = {
     "branches": frozenset({"restitution"}),
     "chart": frozenset({"restitution"}),  # allowed, not used: the chart spans r (its own range)
 }
-"""Effects (:attr:`dynsys.Effects.selected`) each output kind computes with; the other
-kinds compute the paper's model and are refused when ``[effects]`` selects more."""
+"""Effects (:attr:`dynsys.Effects.selected`) each output kind computes with; a kind is refused
+(in one line naming it) when ``[effects]`` selects an effect outside its set."""
+
+_EFFECTS_REFUSED: dict[str, str] = {
+    "return_map": "runs on the compiled lanes (closed-form flights, no drag)",
+    "trajectories": "draws heyoka's dense output, which has no restitution r > 0 (its chatter is a Zeno sequence)",
+    "layer": "simulates the grains' column with its own restitution key (no [effects])",
+    "restitution_gamma": "follows the closed-form restitution map (no drag)",
+    "restitution_r": "follows the closed-form restitution map (no drag)",
+    "restitution_collapse": "computes cascades of the closed-form restitution map (no drag)",
+    "attractors": "runs censuses on the compiled closed-form step (no drag)",
+    "basins": "runs on the compiled closed-form step (no drag)",
+    "branches": "continues orbits of the compiled closed-form step (no drag)",
+    "chart": "spans r on the compiled closed-form step (no drag)",
+}
+"""Why a kind cannot honour an effect outside :data:`_EFFECTS_SUPPORTED` (the refusal's words)."""
 
 _FIGURE = (".png", ".svg", ".pdf")
 _SUFFIXES: dict[str, tuple[str, ...]] = {
@@ -645,9 +667,13 @@ def parse_scene(text: str, source: str = "<string>") -> Scene:
         # an output that cannot honour a selected effect is refused, not run without it
         extra = sorted(set(effects.selected) - _EFFECTS_SUPPORTED.get(kind, frozenset()))
         if extra:
-            ck.fail(("outputs", kind), kind, f"computes the paper's model (r = 0, no drag) and cannot honour "
-                    f"[effects] {', '.join(extra)}; remove the effect or the output (the effects' own outputs: "
-                    f"{sorted(k for k, v in _EFFECTS_SUPPORTED.items() if v)})")
+            why = _EFFECTS_REFUSED.get(kind, "computes the paper's model (r = 0, no drag)")
+            ck.fail(("outputs", kind), kind, f"{why} and cannot honour [effects] {', '.join(extra)}; remove the effect "
+                    f"or the output (outputs that take it: "
+                    f"{sorted(k for k, v in _EFFECTS_SUPPORTED.items() if set(extra) <= v)})")
+        if kind == "bifurcation" and effects.drag is not None and run["method"] == "lanes":
+            ck.fail(("run", "method"), "lanes", "the lanes of outputs.bifurcation have closed-form flights and no "
+                    "drag, and [effects] selects drag: set [run] method = \"engine\" (heyoka integrates the drag)")
     owner: dict[str, str] = {}
     for kind, o in outputs.items():
         for name in output_files(kind, o["file"]):
@@ -754,7 +780,7 @@ class _Ctx:
         return self.save(name, what, w)
 
 
-def _orbit_chunk(gammas, budget=None):
+def _orbit_chunk(gammas, budget=None, effects=None):
     """Worker task: find_orbit + classify for some Γ (the orbit carries its multipliers);
     :data:`dynsys.explore.sweeps.UNFINISHED` if the budget expires first."""
     from dynsys._budget import accepts_budget
@@ -767,14 +793,14 @@ def _orbit_chunk(gammas, budget=None):
     for g in gammas:
         if budget is not None and budget.expired():
             return UNFINISHED
-        o = find_orbit(float(g), **kw)
+        o = find_orbit(float(g), effects=effects, **kw)
         c = classify(o)
         row = {"gamma": float(g), "orbit": o, "case": c.case, "signature": c.signature, "reason": c.reason}
         out.append(row)
     return out
 
 
-def _energy_chunk(rows, grains_kw, drive_kw, energy_model, haff_gamma, budget=None):
+def _energy_chunk(rows, grains_kw, drive_kw, energy_model, haff_gamma, budget=None, effects=None):
     """Worker task: P and E₀ per Γ from the orbits found (Fig. 3); :data:`dynsys.explore.sweeps.UNFINISHED`
     if the budget ends it."""
     from dynsys.explore.sweeps import UNFINISHED
@@ -785,7 +811,8 @@ def _energy_chunk(rows, grains_kw, drive_kw, energy_model, haff_gamma, budget=No
     out = []
     for r in rows:
         rep = energy_report(r["gamma"], orbit=r["orbit"], drive=Drive(gamma=r["gamma"], **drive_kw),
-                            grains=grains, energy_model=energy_model, haff_gamma=haff_gamma, max_seconds=budget)
+                            grains=grains, energy_model=energy_model, haff_gamma=haff_gamma, max_seconds=budget,
+                            effects=effects)
         if rep.status == Status.TIME_LIMIT:
             return UNFINISHED
         paper = rep.paper.temperature_J if (rep.paper is not None and rep.paper.applicable) else math.nan
@@ -793,6 +820,23 @@ def _energy_chunk(rows, grains_kw, drive_kw, energy_model, haff_gamma, budget=No
                     "paper_temperature_J": paper, "method": rep.method, "case": rep.case,
                     "status": rep.status.value})
     return out
+
+
+def _eff(ctx):
+    """The scene's effects as the layers below take them: None for the paper's model (their default)."""
+    return None if ctx.scene.effects.is_paper else ctx.scene.effects
+
+
+def _eff_suffix(effects) -> tuple:
+    """What a node key adds for the scene's effects: nothing for the paper's model (the default
+    scene's nodes and chunk stores keep their names), else :func:`_effects_key`."""
+    return () if effects.is_paper else (_effects_key(effects),)
+
+
+def _only(deps):
+    """The one input of a computation that has one."""
+    (v,) = deps.values()
+    return v
 
 
 def _workers(ctx):
@@ -807,7 +851,7 @@ def _node_sweep(ctx, deps, *, resolution, impacts, transient, method, chunk_size
     from dynsys.explore.sweeps import sweep
 
     ctx.work["lane_sweeps" if method == "lanes" else "engine_sweeps"] += 1
-    store = _store_path(ctx, ("sweep", resolution, impacts, transient, method))
+    store = _store_path(ctx, ("sweep", resolution, impacts, transient, method) + _eff_suffix(ctx.scene.effects))
     fresh = not os.path.exists(os.path.join(store, "manifest.json"))
     if not fresh and not ctx.resume:
         raise ParameterError("--resume", False,
@@ -816,7 +860,7 @@ def _node_sweep(ctx, deps, *, resolution, impacts, transient, method, chunk_size
                              "(API: resume=True) to continue it, or remove that folder to start again")
     res = sweep(ctx.scene.grid(resolution), n_impacts=impacts, transient=transient, method=method,
                 chunk_size=chunk_size, executor=ctx.executor, workers=_workers(ctx), progress=ctx.progress,
-                scene=ctx.scene.text, store=store, resume=ctx.resume, max_seconds=ctx.budget)
+                scene=ctx.scene.text, store=store, resume=ctx.resume, max_seconds=ctx.budget, effects=_eff(ctx))
     if not fresh:
         ctx.notes.append(f"sweep resumed from {store}: {res.message}")
     if res.status == Status.TIME_LIMIT:
@@ -869,7 +913,7 @@ def _node_orbits(ctx, deps, *, resolution):
     grid = ctx.scene.grid(resolution)
     ctx.work["orbit_solves"] += int(grid.size)  # each find_orbit computes the multipliers
     chunks = _chunks(list(grid), max(1, math.ceil(grid.size / (4 * (_workers(ctx) or _ncores())))))
-    args = [(c, _task_budget(ctx)) for c in chunks]
+    args = [(c, _task_budget(ctx), _eff(ctx)) for c in chunks]
     res = map_tasks(_orbit_chunk, args, sizes=[len(c) for c in chunks], executor=ctx.executor,
                     workers=_workers(ctx), progress=ctx.progress, desc="orbits", unit="Γ", max_seconds=ctx.budget)
     return [r for part in res for r in part]
@@ -889,12 +933,13 @@ def _ncores():
 def _node_energy(ctx, deps, *, resolution, energy_model):
     from dynsys.explore.sweeps import map_tasks
 
-    rows = deps[("orbits", resolution)]
+    rows = _only(deps)
     sc = ctx.scene
     model = energy_model or sc.energy_model
     ctx.work["thermal_cycles"] += len(rows)
     chunks = _chunks(rows, max(1, math.ceil(len(rows) / (4 * (_workers(ctx) or _ncores())))))
-    args = [(c, dataclasses.asdict(sc.grains), sc.drive_kw, model, sc.haff_gamma, _task_budget(ctx)) for c in chunks]
+    args = [(c, dataclasses.asdict(sc.grains), sc.drive_kw, model, sc.haff_gamma, _task_budget(ctx), _eff(ctx))
+            for c in chunks]
     res = map_tasks(_energy_chunk, args, sizes=[len(c) for c in chunks], executor=ctx.executor,
                     workers=_workers(ctx), progress=ctx.progress, desc="energy", unit="Γ", max_seconds=ctx.budget)
     return {"model": model, "rows": [r for part in res for r in part]}
@@ -902,7 +947,7 @@ def _node_energy(ctx, deps, *, resolution, energy_model):
 
 def _node_case_picks(ctx, deps, *, resolution):
     """For each case, the Γ in the middle of the longest run of scan points the classifier gives it."""
-    rows = deps[("orbits", resolution)]
+    rows = _only(deps)
     picks = {}
     for case in ("I", "II", "III", "IV"):
         best, cur = (0, None, None), None
@@ -941,14 +986,14 @@ def _timed_run(ctx, gamma, *, engine, **kw):
     from dynsys._budget import OutOfTime
     from dynsys.engines.engine import simulate
 
-    res = simulate(gamma, engine=engine.split("+")[0], max_seconds=ctx.budget, **kw)
+    res = simulate(gamma, engine=engine.split("+")[0], max_seconds=ctx.budget, effects=_eff(ctx), **kw)
     if res.bound_reached == "seconds":
         raise OutOfTime(ctx.budget, [f"run at Γ = {gamma!r}: {res.message}"])
     return res
 
 
 def _node_trajectories(ctx, deps, *, resolution, cases, cycles, samples_per_cycle):
-    picks = deps[("case_picks", resolution)]
+    picks = _only(deps)
     out = {}
     for case in cases:
         p = picks.get(case)
@@ -977,7 +1022,7 @@ def _node_trajectories_at(ctx, deps, *, gammas, cycles, samples_per_cycle):
     out = {}
     kw = {"max_seconds": ctx.budget} if ctx.budget.limited and accepts_budget(find_orbit) else {}
     for g in gammas:
-        o = find_orbit(g, **kw)
+        o = find_orbit(g, effects=_eff(ctx), **kw)
         ctx.work["orbit_solves"] += 1
         c = classify(o)
         period = o.period or 1
@@ -1005,15 +1050,15 @@ def _isolated(ctx, fn, *args, desc=""):
                      max_seconds=ctx.budget)[0]
 
 
-def _lanes_task(gammas, impacts, transient):
+def _lanes_task(gammas, impacts, transient, effects=None):
     from dynsys.explore.sweeps import run_lanes
 
-    return run_lanes(np.asarray(gammas), n_impacts=impacts, transient=transient)
+    return run_lanes(np.asarray(gammas), n_impacts=impacts, transient=transient, effects=effects)
 
 
 def _node_return_map(ctx, deps, *, gammas, impacts, transient):
     ctx.work["lane_sweeps"] += 1
-    return _isolated(ctx, _lanes_task, tuple(gammas), impacts, transient, desc="return map")
+    return _isolated(ctx, _lanes_task, tuple(gammas), impacts, transient, _eff(ctx), desc="return map")
 
 
 def _node_impacts(ctx, deps, *, gammas, impacts, transient):
@@ -1032,11 +1077,11 @@ def _bifurcation_module():
     return bifurcation, ""
 
 
-def _cascade_task(band):
-    """Worker task: one band's cascade table (dynsys.orbits.bifurcation.cascade)."""
+def _cascade_task(band, effects=None):
+    """Worker task: one band's cascade table (dynsys.orbits.bifurcation.cascade) with the scene's effects."""
     from dynsys.orbits import bifurcation
 
-    return bifurcation.cascade(int(band))
+    return bifurcation.cascade(int(band), effects=effects)
 
 
 def _node_cascades(ctx, deps, *, bands):
@@ -1047,14 +1092,14 @@ def _node_cascades(ctx, deps, *, bands):
         ctx.notes.append(f"cascade: {why or 'dynsys.orbits.bifurcation has no cascade()'}")
         return {b: None for b in bands}
     ctx.work["cascades"] += len(bands)
-    res = map_tasks(_cascade_task, [(b,) for b in bands], executor=ctx.executor, workers=_workers(ctx),
+    res = map_tasks(_cascade_task, [(b, _eff(ctx)) for b in bands], executor=ctx.executor, workers=_workers(ctx),
                     progress=ctx.progress, desc="cascades", unit="band", max_seconds=ctx.budget)
     return dict(zip(bands, res))
 
 
 def _node_family_graph(ctx, deps, *, bands):
     bif, why = _bifurcation_module()
-    tables = deps[("cascades", bands)]
+    tables = _only(deps)
     if bif is None or not hasattr(bif, "family_graph") or any(tables[b] is None for b in bands):
         ctx.notes.append(f"family graph: {why or 'no cascade tables or no dynsys.orbits.bifurcation.family_graph()'}")
         return None
@@ -2164,16 +2209,17 @@ def build_plan(scene: Scene) -> Plan:
     plan = Plan(scene)
     run = scene.run
     res0 = scene.gamma["resolution"]
+    E = _eff_suffix(scene.effects)  # two scenes with different effects share no node (nor chunk store)
 
     def orbits(resolution):
         r = resolution or res0
-        return plan._add(("orbits", r), _node_orbits, {"resolution": r})
+        return plan._add(("orbits", r) + E, _node_orbits, {"resolution": r})
 
     for kind, o in scene.outputs.items():
         out = ("out", kind)
         if kind == "bifurcation":
             r = o["resolution"] or res0
-            dep = plan._add(("sweep", r, run["impacts"], run["transient"], run["method"]), _node_sweep,
+            dep = plan._add(("sweep", r, run["impacts"], run["transient"], run["method"]) + E, _node_sweep,
                             {"resolution": r, "impacts": run["impacts"], "transient": run["transient"],
                              "method": run["method"], "chunk_size": run["chunk_size"]})
         elif kind in ("classification", "stability"):
@@ -2181,31 +2227,31 @@ def build_plan(scene: Scene) -> Plan:
         elif kind == "energy":
             r = o["resolution"] or res0
             model = o["energy_model"] or scene.energy_model  # '' means [system].energy_model: say which
-            dep = plan._add(("energy", r, model), _node_energy, {"resolution": r, "energy_model": model}, [orbits(r)])
+            dep = plan._add(("energy", r, model) + E, _node_energy, {"resolution": r, "energy_model": model}, [orbits(r)])
         elif kind == "trajectories" and o["gammas"]:
             gs = tuple(o["gammas"])
-            dep = plan._add(("trajectories_at", gs, o["cycles"], o["samples_per_cycle"]), _node_trajectories_at,
+            dep = plan._add(("trajectories_at", gs, o["cycles"], o["samples_per_cycle"]) + E, _node_trajectories_at,
                             {"gammas": gs, "cycles": o["cycles"], "samples_per_cycle": o["samples_per_cycle"]})
         elif kind == "trajectories":
             r = o["scan_resolution"] or res0
-            picks = plan._add(("case_picks", r), _node_case_picks, {"resolution": r}, [orbits(r)])
-            dep = plan._add(("trajectories", r, tuple(o["cases"]), o["cycles"], o["samples_per_cycle"]),
+            picks = plan._add(("case_picks", r) + E, _node_case_picks, {"resolution": r}, [orbits(r)])
+            dep = plan._add(("trajectories", r, tuple(o["cases"]), o["cycles"], o["samples_per_cycle"]) + E,
                             _node_trajectories, {"resolution": r, "cases": tuple(o["cases"]),
                                                  "cycles": o["cycles"], "samples_per_cycle": o["samples_per_cycle"]},
                             [picks])
         elif kind == "return_map":
-            dep = plan._add(("return_map", tuple(o["gammas"]), o["impacts"], o["transient"]), _node_return_map,
+            dep = plan._add(("return_map", tuple(o["gammas"]), o["impacts"], o["transient"]) + E, _node_return_map,
                             {"gammas": tuple(o["gammas"]), "impacts": o["impacts"], "transient": o["transient"]})
         elif kind == "impacts":
-            dep = plan._add(("impacts", tuple(o["gammas"]), o["impacts"], o["transient"]), _node_impacts,
+            dep = plan._add(("impacts", tuple(o["gammas"]), o["impacts"], o["transient"]) + E, _node_impacts,
                             {"gammas": tuple(o["gammas"]), "impacts": o["impacts"], "transient": o["transient"]})
         elif kind == "cascade":
             bands = tuple(o["bands"])
-            dep = plan._add(("cascades", bands), _node_cascades, {"bands": bands})
+            dep = plan._add(("cascades", bands) + E, _node_cascades, {"bands": bands})
         elif kind == "family_graph":
             bands = tuple(o["bands"])
-            c = plan._add(("cascades", bands), _node_cascades, {"bands": bands})
-            dep = plan._add(("family_graph", bands), _node_family_graph, {"bands": bands}, [c])
+            c = plan._add(("cascades", bands) + E, _node_cascades, {"bands": bands})
+            dep = plan._add(("family_graph", bands) + E, _node_family_graph, {"bands": bands}, [c])
         elif kind == "restitution_gamma":
             r = scene.effects.restitution
             res = o["resolution"] or res0
