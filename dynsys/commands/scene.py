@@ -94,11 +94,15 @@ def plan_to_dict(plan) -> dict:
 
 def _plan_rows(plan):
     """(node, parameters, engine, outputs needing it) of every computation, in execution order."""
-    from dynsys.explore.scenes import NODE_ENGINES
+    from dynsys.explore.scenes import ANALYSIS_NODES, NODE_ENGINES
 
     for n in plan.computations():
         kw = dict(plan.graph.nodes[n]["kw"])
         eng = NODE_ENGINES.get(n[0], "—")
+        if n[0] in ANALYSIS_NODES:  # the orbit searches' engine is built from the effects (drag: heyoka)
+            from dynsys.engines.protocol import default_engine_name
+
+            eng = default_engine_name(plan.scene.effects)
         if n[0] == "sweep":
             eng = "heyoka" if kw.get("method") == "engine" else "lanes"
         needed = sorted({m[1] for m in plan.graph.successors(n) if m[0] == "out"}

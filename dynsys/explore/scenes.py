@@ -970,6 +970,7 @@ NODE_ENGINES: dict[str, str] = {
     "sweep": "lanes", "orbits": "kernel", "energy": "kernel", "case_picks": "—", "trajectories": "heyoka",
     "trajectories_at": "heyoka+kernel", "return_map": "lanes", "impacts": "heyoka", "cascades": "kernel",
     "family_graph": "—", "restitution_cascades": "kernel", "restitution_diagram": "kernel",
+    "attractors": "kernel", "follow": "kernel", "basins": "kernel", "branches": "kernel", "chart": "kernel",
 }
 """Engine of each computation of a plan, as ``--plan`` shows it: ``lanes`` (the compiled
 closed-form step of the sweeps; ``[run].method = "engine"``: heyoka), ``kernel`` (the orbit
@@ -978,6 +979,11 @@ runs), ``heyoka+kernel`` (trajectories at given Γ: the orbit search on the kern
 heyoka).  The computations that run an engine themselves take it from here (``trajectories``,
 ``trajectories_at``, ``impacts``: the first name), so the plan cannot say one engine and the
 run use another."""
+
+
+ANALYSIS_NODES = frozenset({"orbits", "energy", "cascades"})
+"""Computations whose engine is the analysis engine built from the scene's effects
+(:func:`dynsys.engines.protocol.default_engine_name`: the kernel, heyoka with drag)."""
 
 
 def _timed_run(ctx, gamma, *, engine, **kw):
