@@ -1321,7 +1321,7 @@ class CensusBranches:
     range : (float, float)
         Γ range the branches stay in.
     effects : Effects
-    census : dynsys.orbits.attractors.Census
+    census : dynsys.orbits.attractors.AttractorCensus
         Every attractor the starts reached (also chaotic ones, which have no branch).
     branches : tuple of Branch
         One per periodic attractor continued, in the census's order.
