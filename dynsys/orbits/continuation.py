@@ -1132,6 +1132,23 @@ def _classify_nonsmooth(fam, u, ms, after):
 # -----------------------------------------------------------------------------
 
 
+def _range_around(to, p0: float, what: str) -> tuple[float, float]:
+    """The range ``to`` (a pair, or one end with ``p0`` the other) as (lo, hi), checked to contain ``p0``."""
+    if isinstance(to, (int, float)):
+        t = check_finite("to", to)
+        lo, hi = (t, p0) if t < p0 else (p0, t)
+    else:
+        try:
+            lo, hi = (check_finite("to", v) for v in to)
+        except (TypeError, ValueError):
+            raise ParameterError("to", to, "must be a number or a pair (lo, hi)") from None
+    if not lo < hi:
+        raise ParameterError("to", to, "must give lo < hi")
+    if not lo <= p0 <= hi:
+        raise ParameterError("to", to, f"must contain {what} = {p0!r}")
+    return lo, hi
+
+
 def continue_orbit(orbit, parameter: str = "gamma", to=None, *, direction: str = "both",
                    settings: ContinuationParameters | None = None, stop_at=(), max_seconds: float | None = None,
                    engine=None) -> Branch:
@@ -1202,18 +1219,7 @@ def continue_orbit(orbit, parameter: str = "gamma", to=None, *, direction: str =
 def _range(parameter, to, p0):
     if to is None:
         raise ParameterError("to", to, "is required: the parameter range (lo, hi) or one end")
-    if isinstance(to, (int, float)):
-        t = check_finite("to", to)
-        lo, hi = (t, p0) if t < p0 else (p0, t)
-    else:
-        try:
-            lo, hi = (check_finite("to", v) for v in to)
-        except (TypeError, ValueError):
-            raise ParameterError("to", to, "must be a number or a pair (lo, hi)") from None
-    if not lo < hi:
-        raise ParameterError("to", to, "must give lo < hi")
-    if not lo <= p0 <= hi:
-        raise ParameterError("to", to, f"must contain the orbit's {parameter} = {p0!r}")
+    lo, hi = _range_around(to, p0, f"the orbit's {parameter}")
     if parameter == "gamma" and lo <= 1.0:
         lo = 1.0 + 1e-12  # Γ > 1: the model needs a take-off window
     if parameter == "restitution":
@@ -1390,14 +1396,7 @@ def census_branches(gamma: float, to, *, effects: Effects | None = None, starts:
     gamma = check_finite("gamma", gamma)
     if not gamma > 1.0:
         raise ParameterError("gamma", gamma, "must be > 1")
-    try:
-        lo, hi = (check_finite("to", v) for v in to)
-    except (TypeError, ValueError):
-        raise ParameterError("to", to, "must be a pair (lo, hi)") from None
-    if not lo < hi:
-        raise ParameterError("to", to, "must give lo < hi")
-    if not lo <= gamma <= hi:
-        raise ParameterError("to", to, f"must contain gamma {gamma!r}")
+    lo, hi = _range_around(to, gamma, "gamma")
     n = check_positive_int("starts", starts)
     if n < 2:
         raise ParameterError("starts", starts, "must be >= 2 (a census, never one start)")
