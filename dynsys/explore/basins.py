@@ -406,12 +406,12 @@ def basins(gamma: float, *, effects: Effects | None = None, phase=A.PHASE_RANGE,
             note = (f"basin image interrupted: {len(store.completed())} of {len(bounds)} chunks kept in "
                     f"{store.path}; resume with resume=True")
             with contextlib.suppress(Exception):
-                store.close(status="interrupted", message=note)
+                store.close(status=Status.INTERRUPTED, message=note)
         raise interrupted(exc, note) from None
     except BaseException as exc:
         if store is not None:
             with contextlib.suppress(Exception):
-                store.close(status="failed", message=f"{type(exc).__name__}: {exc}")
+                store.close(status=Status.FAILED, message=f"{type(exc).__name__}: {exc}")
         raise
     # 3. pixels no known attractor claims: placed by the census's classifier (deterministic: index order)
     labels = out["labels"]

@@ -1153,7 +1153,7 @@ def _node_attractors(ctx, deps, *, gammas, resolution, steps, r):
                        max_seconds=ctx.budget)
         ctx.work["censuses"] += 1
         ctx.work["map_steps"] += c.steps_computed
-        if c.status != "completed":
+        if Status(c.status) != Status.COMPLETED:
             ctx.notes.append(f"attractors at Γ = {g:g}: {c.status}: unresolved {c.unresolved_fraction:.2%} "
                              f"({', '.join(f'{n} {k}' for k, n in c.unresolved.items())})")
         out.append(c)
@@ -1194,7 +1194,7 @@ def _node_basins(ctx, deps, *, gamma, phase, velocity, resolution, steps, r):
                  resume=ctx.resume, max_seconds=ctx.budget)
     if not fresh:
         ctx.notes.append(f"basin image resumed from {store}: {img.message}")
-    if img.status != "completed":
+    if Status(img.status) != Status.COMPLETED:
         ctx.notes.append(f"basins at Γ = {gamma:g}: {img.status}: {img.message}")
     ctx.work["basin_pixels"] += int(img.labels.size)
     ctx.work["map_steps"] += img.steps_computed
