@@ -2060,13 +2060,15 @@ class Plan:
             from dynsys.orbits.continuation import ContinuationParameters
 
             # the seed cascade, the loci (one fold, log2(max_period) + 1 flips) and 2 boundary branches per
-            # grid r: each at most max_steps points of (newton_max_iter + 1) corrections of one period
+            # grid r: each at most max_steps points of (newton_max_iter + 1) corrections of one period;
+            # only the loci are held (a boundary task returns its end point, not its branch)
             cp, nb, mp = ContinuationParameters(), int(kw["boundary_points"]), int(kw["max_period"])
-            curves = 2 + mp.bit_length() + 2 * nb
+            loci = 2 + mp.bit_length()
+            curves = loci + 2 * nb
             points = curves * 2 * cp.max_steps
             return {"argument": "outputs.chart.boundary_points", "value": nb, "engine": "kernel",
                     "impacts": points * (cp.newton_max_iter + 1) * 2 * mp / min(nw, curves),
-                    "bytes": points * BRANCH_POINT_BYTES,
+                    "bytes": loci * 2 * cp.max_steps * BRANCH_POINT_BYTES,
                     "what": f"the (Γ, r) chart: {curves} loci and boundary branches, periods up to {2 * mp}"}
         if kind == "follow":
             from dynsys.orbits.attractors import census_memory
