@@ -18,7 +18,8 @@ reference and examples)::
     [system]      frequency_hz, g, e, lambda_m, m_kg, energy_model, haff_gamma
     [gamma]       value = 4.2   or   min, max, resolution   (or both: value inside the range)
     [run]         impacts, transient, method ("lanes"|"engine"), chunk_size, workers
-    [effects]     restitution (r in [0, 1)), drag = {law, coefficient}   (docs/restitution.md)
+    [effects]     restitution (r in [0, 1)), drag = {law, coefficient}   (docs/restitution.md; every
+                  output computes with them or is refused in one line: _EFFECTS_SUPPORTED)
     [outputs.bifurcation]    quantity, units, points, resolution, file  (Fig. 1)
     [outputs.trajectories]   cases, cycles, samples_per_cycle, scan_resolution, gammas, file  (Fig. 2)
     [outputs.classification] resolution, file                       (Case I-IV table)
