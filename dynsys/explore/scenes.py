@@ -16,9 +16,10 @@ reference and examples)::
 
     title = "..."
     [system]      frequency_hz, g, e, lambda_m, m_kg, energy_model, haff_gamma
-    [gamma]       value = 4.2   or   min, max, resolution
+    [gamma]       value = 4.2   or   min, max, resolution   (or both: value inside the range)
     [run]         impacts, transient, method ("lanes"|"engine"), chunk_size, workers
-    [effects]     restitution (r in [0, 1)), drag = {law, coefficient}   (docs/restitution.md)
+    [effects]     restitution (r in [0, 1)), drag = {law, coefficient}   (docs/restitution.md; every
+                  output computes with them or is refused in one line: _EFFECTS_SUPPORTED)
     [outputs.bifurcation]    quantity, units, points, resolution, file  (Fig. 1)
     [outputs.trajectories]   cases, cycles, samples_per_cycle, scan_resolution, gammas, file  (Fig. 2)
     [outputs.classification] resolution, file                       (Case I-IV table)
@@ -35,6 +36,9 @@ reference and examples)::
                              contact_time_s, spread_m_s, file    (the layer itself: dynsys.layer, P and E₀ vs Γ)
     [outputs.attractors]     gammas, resolution, steps, follow, file  (census of coexisting attractors)
     [outputs.basins]         gamma, phase, velocity, resolution, steps, file  (basin image)
+    [outputs.branches]       gamma, range, starts, signature, y, file  (census at Γ, each orbit continued in Γ)
+    [outputs.chart]          restitution, max_period, boundary_points, seed_restitution, file
+                             (the (Γ, r) chart; it spans r: [effects] restitution does not enter it)
 
 Units: Γ dimensionless, f in Hz, g in m/s², λ in m, m in kg; figures carry
 their units on the axes.
@@ -60,6 +64,7 @@ import numpy as np
 from dynsys._validate import ParameterError
 from dynsys.config.effects import Drag, Effects
 from dynsys.config.params import PAPER_FREQUENCY_HZ, PAPER_GRAINS, STANDARD_GRAVITY, Drive, Grains
+from dynsys.explore.chart import CHART_BOUNDARY_POINTS, CHART_MAX_PERIOD, CHART_SEED_RESTITUTION
 from dynsys.model.records import Status
 
 __all__ = [
@@ -321,20 +326,67 @@ _OUTPUTS: dict[str, dict[str, _Key]] = {
         "steps": _Key((int,), 300, _ge(1), "bound on the map steps per pixel"),
         "file": _Key((str,), "basins.png"),
     },
+    "branches": {
+        "gamma": _Key(_NUM, 0.0, lambda v: None if v == 0.0 or v > 1.0 else "must be > 1 (0: [gamma].value)",
+                      "Γ where the orbits are found by a census (0: [gamma].value)"),
+        "range": _Key((list,), [], lambda v: None if not v else _pair()(v),
+                      "Γ range [lo, hi] the branches stay in (empty: [gamma] min, max)"),
+        "starts": _Key((int,), 16, _ge(2), "census grid per axis (starts × starts; never one start)"),
+        "signature": _Key((str,), "", None, "continue only the orbits of this signature, e.g. '1T:I' ('': all)"),
+        "y": _Key((str,), "velocity", _in("velocity", "phase"), "branch diagram's ordinate: w⁻ or the impact phase"),
+        "file": _Key((str,), "branches.png"),
+    },
+    "chart": {
+        "restitution": _Key((list,), [0.01, 0.95],
+                            lambda v: _pair()(v) or (None if 0.0 < v[0] and v[1] < 1.0 else "must lie in (0, 1)"),
+                            "r range [lo, hi] of the chart (it spans r: [effects] restitution is not used)"),
+        "max_period": _Key((int,), CHART_MAX_PERIOD,
+                           lambda v: None if v >= 1 and not v & (v - 1) else "must be a power of 2 (1, 2, 4, ...)",
+                           "flip loci of the orbits of periods 1, 2, 4, ... up to this"),
+        "boundary_points": _Key((int,), CHART_BOUNDARY_POINTS, _ge(1),
+                                "r values where the chattering and grazing boundaries are located"),
+        "seed_restitution": _Key(_NUM, CHART_SEED_RESTITUTION, lambda v: None if 0.0 < v < 1.0 else "must lie in (0, 1)",
+                                 "r of the cascade whose folds and flips start the loci (inside the range)"),
+        "file": _Key((str,), "chart.png"),
+    },
 }
 
 OUTPUT_KINDS: tuple[str, ...] = tuple(_OUTPUTS)
 """Names of the ``[outputs.<kind>]`` tables a scene may request."""
 
+_BOTH = frozenset({"restitution", "drag"})
 _EFFECTS_SUPPORTED: dict[str, frozenset] = {
+    # the paper's outputs, computed with the scene's effects by the layers below (issue 16):
+    # sweeps (restitution on the lanes; drag with [run] method = "engine", on heyoka), orbit
+    # searches, energy, engine runs, cascades
+    "trajectories": frozenset({"drag"}),  # heyoka's dense output serves no r > 0
+    "bifurcation": _BOTH, "classification": _BOTH, "energy": _BOTH, "stability": _BOTH,
+    "impacts": _BOTH, "cascade": _BOTH, "family_graph": _BOTH,
+    "return_map": frozenset({"restitution"}),  # the compiled lanes: closed-form flights, no drag
     "restitution_gamma": frozenset({"restitution"}),
     "restitution_r": frozenset({"restitution"}),
     "restitution_collapse": frozenset({"restitution"}),
     "attractors": frozenset({"restitution"}),
     "basins": frozenset({"restitution"}),
+    "branches": frozenset({"restitution"}),
+    "chart": frozenset({"restitution"}),  # allowed, not used: the chart spans r (its own range)
 }
-"""Effects (:attr:`dynsys.Effects.selected`) each output kind computes with; the other
-kinds compute the paper's model and are refused when ``[effects]`` selects more."""
+"""Effects (:attr:`dynsys.Effects.selected`) each output kind computes with; a kind is refused
+(in one line naming it) when ``[effects]`` selects an effect outside its set."""
+
+_EFFECTS_REFUSED: dict[str, str] = {
+    "return_map": "runs on the compiled lanes (closed-form flights, no drag)",
+    "trajectories": "draws heyoka's dense output, which has no restitution r > 0 (its chatter is a Zeno sequence)",
+    "layer": "simulates the grains' column with its own restitution key (no [effects])",
+    "restitution_gamma": "follows the closed-form restitution map (no drag)",
+    "restitution_r": "follows the closed-form restitution map (no drag)",
+    "restitution_collapse": "computes cascades of the closed-form restitution map (no drag)",
+    "attractors": "runs censuses on the compiled closed-form step (no drag)",
+    "basins": "runs on the compiled closed-form step (no drag)",
+    "branches": "continues orbits of the compiled closed-form step (no drag)",
+    "chart": "spans r on the compiled closed-form step (no drag)",
+}
+"""Why a kind cannot honour an effect outside :data:`_EFFECTS_SUPPORTED` (the refusal's words)."""
 
 _FIGURE = (".png", ".svg", ".pdf")
 _SUFFIXES: dict[str, tuple[str, ...]] = {
@@ -342,7 +394,7 @@ _SUFFIXES: dict[str, tuple[str, ...]] = {
     "return_map": _FIGURE, "family_graph": _FIGURE,
     "classification": (".md",), "cascade": (".md",), "impacts": (".json",),
     "restitution_gamma": _FIGURE, "restitution_r": _FIGURE, "restitution_collapse": _FIGURE, "layer": _FIGURE,
-    "attractors": (".md",), "basins": _FIGURE,
+    "attractors": (".md",), "basins": _FIGURE, "branches": _FIGURE, "chart": _FIGURE,
 }
 """File suffixes each output kind can write (checked at validation, before any compute)."""
 
@@ -351,6 +403,7 @@ _DERIVED: dict[str, tuple[str, ...]] = {
     "cascade": (".png",), "family_graph": (".graphml", ".json"),
     "restitution_gamma": ("_cascade.json",), "restitution_collapse": (".json",), "layer": (".csv",),
     "attractors": (".json", ".png", "_follow.png"), "basins": (".json", ".npz"),
+    "branches": (".json",), "chart": (".json",),
 }
 """Files written beside an output's ``file``: same stem, these suffixes."""
 
@@ -451,7 +504,8 @@ class Scene:
     haff_gamma : float
     gamma : dict
         ``min``, ``max`` (dimensionless) and ``resolution`` (a single ``value``
-        is min = max with resolution 1).
+        is min = max with resolution 1; a ``value`` given with a range is kept
+        as ``value``: the Γ of the single-Γ outputs, inside the range).
     run : dict
         Sweep settings: impacts, transient, method, chunk_size, workers.
     outputs : dict
@@ -526,10 +580,12 @@ def parse_scene(text: str, source: str = "<string>") -> Scene:
         ck.fail(("effects", "drag"), eff["drag"], f"must be {{law = ..., coefficient = ...}} ({exc})")
     except ParameterError as exc:
         ck.fail(("effects", "drag" if exc.argument.startswith("drag") else exc.argument), exc.value, exc.reason)
-    if gamma["value"] is not None:
-        for k in ("min", "max"):
-            if k in data.get("gamma", {}):
-                ck.fail(("gamma", k), gamma[k], "give either gamma.value or gamma.min/max, not both")
+    given = [k for k in ("min", "max") if k in data.get("gamma", {})]
+    ranged = bool(given)
+    if gamma["value"] is not None and len(given) == 1:
+        ck.fail(("gamma", given[0]), gamma[given[0]], "give either gamma.value alone, or gamma.min and gamma.max "
+                "(with gamma.value inside the range for the single-Γ outputs)")
+    if gamma["value"] is not None and not ranged:
         g = {"min": gamma["value"], "max": gamma["value"], "resolution": 1}
     else:
         if gamma["min"] is None or gamma["max"] is None:
@@ -539,6 +595,13 @@ def parse_scene(text: str, source: str = "<string>") -> Scene:
         if gamma["max"] < gamma["min"]:
             ck.fail(("gamma", "max"), gamma["max"], f"Γ range reversed: must be >= gamma.min = {gamma['min']!r}")
         g = {"min": gamma["min"], "max": gamma["max"], "resolution": gamma["resolution"]}
+        if gamma["value"] is not None:
+            g["value"] = gamma["value"]
+        if gamma["value"] is not None and not gamma["min"] <= gamma["value"] <= gamma["max"]:
+            # value and a range: the Γ of the single-Γ outputs, inside the range of the others
+            ck.fail(("gamma", "value"), gamma["value"],
+                    f"must lie in the range [gamma.min, gamma.max] = [{gamma['min']!r}, {gamma['max']!r}]")
+    g_value = gamma["value"]  # the Γ of the single-Γ outputs (None: a range only)
     outs_raw = data.get("outputs", {})
     if not isinstance(outs_raw, dict):
         ck.fail(("outputs",), outs_raw, "must be a table of [outputs.<kind>] tables")
@@ -551,8 +614,8 @@ def parse_scene(text: str, source: str = "<string>") -> Scene:
         o = ck.table(opts, ("outputs", kind), _OUTPUTS[kind])
         if "gammas" in o and not (kind == "trajectories" and not o["gammas"]):
             if not o["gammas"]:
-                if g["min"] == g["max"]:
-                    o["gammas"] = [g["min"]]
+                if g_value is not None:
+                    o["gammas"] = [g_value]
                 else:
                     ck.fail(("outputs", kind, "gammas"), o["gammas"], "required when [gamma] is a range")
             reason = _gammas(o["gammas"])
@@ -565,11 +628,28 @@ def parse_scene(text: str, source: str = "<string>") -> Scene:
             ck.fail(("outputs", kind), opts, "needs [effects] restitution > 0")
         if kind == "basins":
             if o["gamma"] == 0.0:
-                if g["min"] != g["max"]:
+                if g_value is None:
                     ck.fail(("outputs", kind, "gamma"), None, "required when [gamma] is a range")
-                o["gamma"] = g["min"]
+                o["gamma"] = g_value
             o["phase"], o["velocity"] = [float(x) for x in o["phase"]], [float(x) for x in o["velocity"]]
             o["resolution"] = [o["resolution"]] * 2 if isinstance(o["resolution"], int) else list(o["resolution"])
+        if kind == "branches":
+            if o["gamma"] == 0.0:
+                if g_value is None:
+                    ck.fail(("outputs", kind, "gamma"), None, "required when [gamma] has no value")
+                o["gamma"] = g_value
+            if not o["range"]:
+                if g["min"] == g["max"]:
+                    ck.fail(("outputs", kind, "range"), None, "required when [gamma] is not a range (min < max)")
+                o["range"] = [g["min"], g["max"]]
+            o["range"] = [float(x) for x in o["range"]]
+            if not o["range"][0] <= o["gamma"] <= o["range"][1]:
+                ck.fail(("outputs", kind, "range"), o["range"], f"must contain outputs.branches.gamma = {o['gamma']!r}")
+        if kind == "chart":
+            o["restitution"] = [float(x) for x in o["restitution"]]
+            if not o["restitution"][0] <= o["seed_restitution"] <= o["restitution"][1]:
+                ck.fail(("outputs", kind, "seed_restitution"), o["seed_restitution"],
+                        f"must lie in outputs.chart.restitution = {o['restitution']!r}")
         if kind == "attractors" and o["follow"] and g["min"] == g["max"]:
             ck.fail(("outputs", kind, "follow"), True,
                     "needs a [gamma] range (min < max) to follow the attractors over")
@@ -588,9 +668,13 @@ def parse_scene(text: str, source: str = "<string>") -> Scene:
         # an output that cannot honour a selected effect is refused, not run without it
         extra = sorted(set(effects.selected) - _EFFECTS_SUPPORTED.get(kind, frozenset()))
         if extra:
-            ck.fail(("outputs", kind), kind, f"computes the paper's model (r = 0, no drag) and cannot honour "
-                    f"[effects] {', '.join(extra)}; remove the effect or the output (the effects' own outputs: "
-                    f"{sorted(k for k, v in _EFFECTS_SUPPORTED.items() if v)})")
+            why = _EFFECTS_REFUSED.get(kind, "computes the paper's model (r = 0, no drag)")
+            ck.fail(("outputs", kind), kind, f"{why} and cannot honour [effects] {', '.join(extra)}; remove the effect "
+                    f"or the output (outputs that take it: "
+                    f"{sorted(k for k, v in _EFFECTS_SUPPORTED.items() if set(extra) <= v)})")
+        if kind == "bifurcation" and effects.drag is not None and run["method"] == "lanes":
+            ck.fail(("run", "method"), "lanes", "the lanes of outputs.bifurcation have closed-form flights and no "
+                    "drag, and [effects] selects drag: set [run] method = \"engine\" (heyoka integrates the drag)")
     owner: dict[str, str] = {}
     for kind, o in outputs.items():
         for name in output_files(kind, o["file"]):
@@ -697,7 +781,7 @@ class _Ctx:
         return self.save(name, what, w)
 
 
-def _orbit_chunk(gammas, budget=None):
+def _orbit_chunk(gammas, budget=None, effects=None):
     """Worker task: find_orbit + classify for some Γ (the orbit carries its multipliers);
     :data:`dynsys.explore.sweeps.UNFINISHED` if the budget expires first."""
     from dynsys._budget import accepts_budget
@@ -710,14 +794,14 @@ def _orbit_chunk(gammas, budget=None):
     for g in gammas:
         if budget is not None and budget.expired():
             return UNFINISHED
-        o = find_orbit(float(g), **kw)
+        o = find_orbit(float(g), effects=effects, **kw)
         c = classify(o)
         row = {"gamma": float(g), "orbit": o, "case": c.case, "signature": c.signature, "reason": c.reason}
         out.append(row)
     return out
 
 
-def _energy_chunk(rows, grains_kw, drive_kw, energy_model, haff_gamma, budget=None):
+def _energy_chunk(rows, grains_kw, drive_kw, energy_model, haff_gamma, budget=None, effects=None):
     """Worker task: P and E₀ per Γ from the orbits found (Fig. 3); :data:`dynsys.explore.sweeps.UNFINISHED`
     if the budget ends it."""
     from dynsys.explore.sweeps import UNFINISHED
@@ -728,7 +812,8 @@ def _energy_chunk(rows, grains_kw, drive_kw, energy_model, haff_gamma, budget=No
     out = []
     for r in rows:
         rep = energy_report(r["gamma"], orbit=r["orbit"], drive=Drive(gamma=r["gamma"], **drive_kw),
-                            grains=grains, energy_model=energy_model, haff_gamma=haff_gamma, max_seconds=budget)
+                            grains=grains, energy_model=energy_model, haff_gamma=haff_gamma, max_seconds=budget,
+                            effects=effects)
         if rep.status == Status.TIME_LIMIT:
             return UNFINISHED
         paper = rep.paper.temperature_J if (rep.paper is not None and rep.paper.applicable) else math.nan
@@ -736,6 +821,23 @@ def _energy_chunk(rows, grains_kw, drive_kw, energy_model, haff_gamma, budget=No
                     "paper_temperature_J": paper, "method": rep.method, "case": rep.case,
                     "status": rep.status.value})
     return out
+
+
+def _eff(ctx):
+    """The scene's effects as the layers below take them: None for the paper's model (their default)."""
+    return None if ctx.scene.effects.is_paper else ctx.scene.effects
+
+
+def _eff_suffix(effects) -> tuple:
+    """What a node key adds for the scene's effects: nothing for the paper's model (the default
+    scene's nodes and chunk stores keep their names), else :func:`_effects_key`."""
+    return () if effects.is_paper else (_effects_key(effects),)
+
+
+def _only(deps):
+    """The one input of a computation that has one."""
+    (v,) = deps.values()
+    return v
 
 
 def _workers(ctx):
@@ -750,7 +852,7 @@ def _node_sweep(ctx, deps, *, resolution, impacts, transient, method, chunk_size
     from dynsys.explore.sweeps import sweep
 
     ctx.work["lane_sweeps" if method == "lanes" else "engine_sweeps"] += 1
-    store = _store_path(ctx, ("sweep", resolution, impacts, transient, method))
+    store = _store_path(ctx, ("sweep", resolution, impacts, transient, method) + _eff_suffix(ctx.scene.effects))
     fresh = not os.path.exists(os.path.join(store, "manifest.json"))
     if not fresh and not ctx.resume:
         raise ParameterError("--resume", False,
@@ -759,7 +861,7 @@ def _node_sweep(ctx, deps, *, resolution, impacts, transient, method, chunk_size
                              "(API: resume=True) to continue it, or remove that folder to start again")
     res = sweep(ctx.scene.grid(resolution), n_impacts=impacts, transient=transient, method=method,
                 chunk_size=chunk_size, executor=ctx.executor, workers=_workers(ctx), progress=ctx.progress,
-                scene=ctx.scene.text, store=store, resume=ctx.resume, max_seconds=ctx.budget)
+                scene=ctx.scene.text, store=store, resume=ctx.resume, max_seconds=ctx.budget, effects=_eff(ctx))
     if not fresh:
         ctx.notes.append(f"sweep resumed from {store}: {res.message}")
     if res.status == Status.TIME_LIMIT:
@@ -776,6 +878,18 @@ def _node_sweep(ctx, deps, *, resolution, impacts, transient, method, chunk_size
 
 CHUNKS_DIR = ".dynsys-chunks"
 """Folder (inside the output folder) of the chunk stores of a scene's sweeps while they run."""
+
+
+def _effects_key(effects) -> str:
+    """A flat, file-name-safe text of the effects for node keys and chunk-store folders
+    (``"paper"``, ``"r0.5"``, ``"r0.5_drag-linear-0.777"``): two scenes with different
+    effects never share a node or a store."""
+    if effects.is_paper:
+        return "paper"
+    parts = [f"r{effects.restitution:.17g}"] if effects.restitution > 0.0 else []
+    if effects.drag is not None:
+        parts.append(f"drag-{effects.drag.law}-{effects.drag.coefficient:.17g}")
+    return "_".join(parts)
 
 
 def _store_path(ctx, node) -> str:
@@ -800,7 +914,7 @@ def _node_orbits(ctx, deps, *, resolution):
     grid = ctx.scene.grid(resolution)
     ctx.work["orbit_solves"] += int(grid.size)  # each find_orbit computes the multipliers
     chunks = _chunks(list(grid), max(1, math.ceil(grid.size / (4 * (_workers(ctx) or _ncores())))))
-    args = [(c, _task_budget(ctx)) for c in chunks]
+    args = [(c, _task_budget(ctx), _eff(ctx)) for c in chunks]
     res = map_tasks(_orbit_chunk, args, sizes=[len(c) for c in chunks], executor=ctx.executor,
                     workers=_workers(ctx), progress=ctx.progress, desc="orbits", unit="Γ", max_seconds=ctx.budget,
                     warm=_warm_analysis)
@@ -828,12 +942,13 @@ def _ncores():
 def _node_energy(ctx, deps, *, resolution, energy_model):
     from dynsys.explore.sweeps import map_tasks
 
-    rows = deps[("orbits", resolution)]
+    rows = _only(deps)
     sc = ctx.scene
     model = energy_model or sc.energy_model
     ctx.work["thermal_cycles"] += len(rows)
     chunks = _chunks(rows, max(1, math.ceil(len(rows) / (4 * (_workers(ctx) or _ncores())))))
-    args = [(c, dataclasses.asdict(sc.grains), sc.drive_kw, model, sc.haff_gamma, _task_budget(ctx)) for c in chunks]
+    args = [(c, dataclasses.asdict(sc.grains), sc.drive_kw, model, sc.haff_gamma, _task_budget(ctx), _eff(ctx))
+            for c in chunks]
     res = map_tasks(_energy_chunk, args, sizes=[len(c) for c in chunks], executor=ctx.executor,
                     workers=_workers(ctx), progress=ctx.progress, desc="energy", unit="Γ", max_seconds=ctx.budget,
                     warm=_warm_analysis)
@@ -842,7 +957,7 @@ def _node_energy(ctx, deps, *, resolution, energy_model):
 
 def _node_case_picks(ctx, deps, *, resolution):
     """For each case, the Γ in the middle of the longest run of scan points the classifier gives it."""
-    rows = deps[("orbits", resolution)]
+    rows = _only(deps)
     picks = {}
     for case in ("I", "II", "III", "IV"):
         best, cur = (0, None, None), None
@@ -865,6 +980,7 @@ NODE_ENGINES: dict[str, str] = {
     "sweep": "lanes", "orbits": "kernel", "energy": "kernel", "case_picks": "—", "trajectories": "heyoka",
     "trajectories_at": "heyoka+kernel", "return_map": "lanes", "impacts": "heyoka", "cascades": "kernel",
     "family_graph": "—", "restitution_cascades": "kernel", "restitution_diagram": "kernel",
+    "attractors": "kernel", "follow": "kernel", "basins": "kernel", "branches": "kernel", "chart": "kernel",
 }
 """Engine of each computation of a plan, as ``--plan`` shows it: ``lanes`` (the compiled
 closed-form step of the sweeps; ``[run].method = "engine"``: heyoka), ``kernel`` (the orbit
@@ -875,20 +991,25 @@ heyoka).  The computations that run an engine themselves take it from here (``tr
 run use another."""
 
 
+ANALYSIS_NODES = frozenset({"orbits", "energy", "cascades"})
+"""Computations whose engine is the analysis engine built from the scene's effects
+(:func:`dynsys.engines.protocol.default_engine_name`: the kernel, heyoka with drag)."""
+
+
 def _timed_run(ctx, gamma, *, engine, **kw):
     """``simulate`` with the scene's budget; a run the budget ended stops the scene
     (:class:`dynsys._budget.OutOfTime`, the run's impacts are not written)."""
     from dynsys._budget import OutOfTime
     from dynsys.engines.engine import simulate
 
-    res = simulate(gamma, engine=engine.split("+")[0], max_seconds=ctx.budget, **kw)
+    res = simulate(gamma, engine=engine.split("+")[0], max_seconds=ctx.budget, effects=_eff(ctx), **kw)
     if res.bound_reached == "seconds":
         raise OutOfTime(ctx.budget, [f"run at Γ = {gamma!r}: {res.message}"])
     return res
 
 
 def _node_trajectories(ctx, deps, *, resolution, cases, cycles, samples_per_cycle):
-    picks = deps[("case_picks", resolution)]
+    picks = _only(deps)
     out = {}
     for case in cases:
         p = picks.get(case)
@@ -917,7 +1038,7 @@ def _node_trajectories_at(ctx, deps, *, gammas, cycles, samples_per_cycle):
     out = {}
     kw = {"max_seconds": ctx.budget} if ctx.budget.limited and accepts_budget(find_orbit) else {}
     for g in gammas:
-        o = find_orbit(g, **kw)
+        o = find_orbit(g, effects=_eff(ctx), **kw)
         ctx.work["orbit_solves"] += 1
         c = classify(o)
         period = o.period or 1
@@ -946,15 +1067,15 @@ def _isolated(ctx, fn, *args, desc=""):
                      max_seconds=ctx.budget)[0]
 
 
-def _lanes_task(gammas, impacts, transient):
+def _lanes_task(gammas, impacts, transient, effects=None):
     from dynsys.explore.sweeps import run_lanes
 
-    return run_lanes(np.asarray(gammas), n_impacts=impacts, transient=transient)
+    return run_lanes(np.asarray(gammas), n_impacts=impacts, transient=transient, effects=effects)
 
 
 def _node_return_map(ctx, deps, *, gammas, impacts, transient):
     ctx.work["lane_sweeps"] += 1
-    return _isolated(ctx, _lanes_task, tuple(gammas), impacts, transient, desc="return map")
+    return _isolated(ctx, _lanes_task, tuple(gammas), impacts, transient, _eff(ctx), desc="return map")
 
 
 def _node_impacts(ctx, deps, *, gammas, impacts, transient):
@@ -973,11 +1094,11 @@ def _bifurcation_module():
     return bifurcation, ""
 
 
-def _cascade_task(band):
-    """Worker task: one band's cascade table (dynsys.orbits.bifurcation.cascade)."""
+def _cascade_task(band, effects=None):
+    """Worker task: one band's cascade table (dynsys.orbits.bifurcation.cascade) with the scene's effects."""
     from dynsys.orbits import bifurcation
 
-    return bifurcation.cascade(int(band))
+    return bifurcation.cascade(int(band), effects=effects)
 
 
 def _node_cascades(ctx, deps, *, bands):
@@ -988,14 +1109,14 @@ def _node_cascades(ctx, deps, *, bands):
         ctx.notes.append(f"cascade: {why or 'dynsys.orbits.bifurcation has no cascade()'}")
         return {b: None for b in bands}
     ctx.work["cascades"] += len(bands)
-    res = map_tasks(_cascade_task, [(b,) for b in bands], executor=ctx.executor, workers=_workers(ctx),
+    res = map_tasks(_cascade_task, [(b, _eff(ctx)) for b in bands], executor=ctx.executor, workers=_workers(ctx),
                     progress=ctx.progress, desc="cascades", unit="band", max_seconds=ctx.budget, warm=_warm_analysis)
     return dict(zip(bands, res))
 
 
 def _node_family_graph(ctx, deps, *, bands):
     bif, why = _bifurcation_module()
-    tables = deps[("cascades", bands)]
+    tables = _only(deps)
     if bif is None or not hasattr(bif, "family_graph") or any(tables[b] is None for b in bands):
         ctx.notes.append(f"family graph: {why or 'no cascade tables or no dynsys.orbits.bifurcation.family_graph()'}")
         return None
@@ -1089,6 +1210,42 @@ def _node_basins(ctx, deps, *, gamma, phase, velocity, resolution, steps, r):
     ctx.work["basin_pixels"] += int(img.labels.size)
     ctx.work["map_steps"] += img.steps_computed
     return img
+
+
+def _node_branches(ctx, deps, *, gamma, lo, hi, starts, signature, effects):
+    """A census of starts at Γ, then every periodic attractor's branch continued in Γ inside [lo, hi]
+    (:func:`dynsys.orbits.continuation.census_branches`, as ``dynsys continue``)."""
+    from dynsys.orbits.continuation import census_branches
+
+    try:
+        res = census_branches(gamma, (lo, hi), effects=ctx.scene.effects, starts=starts, signature=signature or None,
+                              max_seconds=ctx.budget)
+    except ParameterError as exc:
+        if exc.argument != "signature":
+            raise
+        raise ValueError(f"outputs.branches.signature = {signature!r} {exc.reason}") from None
+    ctx.work["censuses"] += 1
+    ctx.work["map_steps"] += res.census.steps_computed
+    ctx.work["branches"] += len(res.branches)
+    ctx.work["branch_points"] += sum(len(b) for b in res.branches)
+    if res.status != Status.COMPLETED:
+        ctx.notes.append(f"branches at Γ = {gamma:g}: {res.status}: census {res.census.status}; "
+                         + "; ".join(f"{b.signature}: {b.status}" for b in res.branches))
+    return res
+
+
+def _node_chart(ctx, deps, *, lo, hi, max_period, boundary_points, seed_restitution):
+    """The (Γ, r) chart (:func:`dynsys.explore.chart.chart`) on the scene's pool."""
+    from dynsys.explore.chart import chart
+
+    ch = chart(restitution=(lo, hi), max_period=max_period, boundary_points=boundary_points,
+               seed_restitution=seed_restitution, max_seconds=ctx.budget, workers=_workers(ctx),
+               executor=ctx.executor, progress=ctx.progress)
+    ctx.work["charts"] += 1
+    ctx.work["loci"] += len(ch.loci)
+    if ch.status != Status.COMPLETED:
+        ctx.notes.append(f"chart: {ch.status}: {ch.message}")
+    return ch
 
 
 # -- output nodes --------------------------------------------------------------
@@ -1377,6 +1534,36 @@ def _out_basins(ctx, deps, *, key, opts):
                                       img.effects.restitution))
 
 
+def _out_branches(ctx, deps, *, key, opts):
+    from dynsys.explore import continuation_plots
+    from dynsys.model.records import json_ready
+
+    res = deps[key]
+    stem = os.path.splitext(opts["file"])[0]
+    r = res.effects.restitution
+    title = (f"branches of the orbits found at Γ = {res.gamma:g}, r = {r:g} (solid: stable, dashed: unstable)")
+    if res.branches:
+        ctx.save(opts["file"], f"branch diagram: {len(res.branches)} branch(es) from a census at Γ = {res.gamma:g}",
+                 lambda tmp: continuation_plots.branch_diagram(list(res.branches), tmp, y=opts["y"], title=title))
+    else:
+        ctx.notes.append(f"branches: the census at Γ = {res.gamma:g} found no periodic attractor to continue")
+    ctx.save_text(stem + ".json", "census and branches with their special points (JSON)",
+                  json.dumps(json_ready(res.to_dict()), indent=1, default=str))
+
+
+def _out_chart(ctx, deps, *, key, opts):
+    from dynsys.explore import continuation_plots
+    from dynsys.model.records import json_ready
+
+    ch = deps[key]
+    stem = os.path.splitext(opts["file"])[0]
+    lo, hi = ch.restitution_range
+    ctx.save(opts["file"], f"(Γ, r) chart: fold and flip loci, chattering and grazing boundaries, r in [{lo:g}, {hi:g}]",
+             lambda tmp: continuation_plots.chart_figure(ch, tmp))
+    ctx.save_text(stem + ".json", "the (Γ, r) chart: loci, boundaries, accumulation estimate (JSON)",
+                  json.dumps(json_ready(ch.to_dict()), indent=1, default=str))
+
+
 def _write_restitution_tables(ctx, cascades, name):
     ctx.save_text(name, "period-1 cascade tables with restitution (points, Feigenbaum δ estimates)",
                   json.dumps({str(r): c.to_dict() for r, c in cascades.items()}, indent=1))
@@ -1556,6 +1743,8 @@ _COMPUTE = {
     "attractors": _node_attractors,
     "follow": _node_follow,
     "basins": _node_basins,
+    "branches": _node_branches,
+    "chart": _node_chart,
 }
 
 _OUTPUT_FN = {
@@ -1574,6 +1763,8 @@ _OUTPUT_FN = {
     "layer": _out_layer,
     "attractors": _out_attractors,
     "basins": _out_basins,
+    "branches": _out_branches,
+    "chart": _out_chart,
 }
 
 
@@ -1863,6 +2054,33 @@ class Plan:
             return {"argument": "outputs.basins.resolution", "value": n * m, "engine": "kernel",
                     "impacts": n * m * steps / min(nw, n * m), "bytes": basin_memory(n * m, DEFAULT_CHUNK_SIZE, nw),
                     "what": f"a basin image of {n}×{m} pixels"}
+        if kind == "branches":
+            from dynsys.orbits.attractors import CENSUS_STEPS, census_memory
+            from dynsys.orbits.continuation import ContinuationParameters
+
+            # the census (n² starts × CENSUS_STEPS), then at most FOLLOW_BRANCHES_BOUND branches, each
+            # at most max_steps points per direction, each point's Newton iterations one period of map steps
+            # (period <= BRANCH_PERIOD_BOUND impacts), held as BRANCH_POINT_BYTES per point
+            n, cp = int(kw["starts"]), ContinuationParameters()
+            points = FOLLOW_BRANCHES_BOUND * 2 * cp.max_steps
+            return {"argument": "outputs.branches.starts", "value": n, "engine": "kernel",
+                    "impacts": n * n * CENSUS_STEPS + points * (cp.newton_max_iter + 1) * BRANCH_PERIOD_BOUND,
+                    "bytes": census_memory(n * n) + points * BRANCH_POINT_BYTES,
+                    "what": f"a census of {n}×{n} starts and its branches continued in Γ"}
+        if kind == "chart":
+            from dynsys.orbits.continuation import ContinuationParameters
+
+            # the seed cascade, the loci (one fold, log2(max_period) + 1 flips) and 2 boundary branches per
+            # grid r: each at most max_steps points of (newton_max_iter + 1) corrections of one period;
+            # only the loci are held (a boundary task returns its end point, not its branch)
+            cp, nb, mp = ContinuationParameters(), int(kw["boundary_points"]), int(kw["max_period"])
+            loci = 2 + mp.bit_length()
+            curves = loci + 2 * nb
+            points = curves * 2 * cp.max_steps
+            return {"argument": "outputs.chart.boundary_points", "value": nb, "engine": "kernel",
+                    "impacts": points * (cp.newton_max_iter + 1) * 2 * mp / min(nw, curves),
+                    "bytes": loci * 2 * cp.max_steps * BRANCH_POINT_BYTES,
+                    "what": f"the (Γ, r) chart: {curves} loci and boundary branches, periods up to {2 * mp}"}
         if kind == "follow":
             from dynsys.orbits.attractors import census_memory
 
@@ -1924,6 +2142,10 @@ class Plan:
 
                 for g in kw.get("gammas", ()) or (kw.get("gamma") or kw.get("hi"),):
                     check_kernel_gamma(f"outputs.{'attractors' if node[0] == 'follow' else node[0]}.gamma", g)
+            elif node[0] == "branches":
+                from dynsys.step.limits import check_kernel_gamma
+
+                check_kernel_gamma("outputs.branches.range", kw["hi"])
             elif node[0] == "trajectories_at":
                 for g in kw["gammas"]:
                     check_engine_gamma("outputs.trajectories.gammas", g, "heyoka", orbit_impacts + TRAJECTORY_TRANSIENT,
@@ -1951,6 +2173,14 @@ class Plan:
 FOLLOW_BRANCHES_BOUND = 16
 """Branches the run-length estimate of ``[outputs.attractors] follow = true`` allows for (the
 attractors of the path's two ends; the censuses of docs/attractors.md find at most 5)."""
+
+BRANCH_PERIOD_BOUND = 16
+"""Map steps per Newton correction the run-length estimate of ``[outputs.branches]`` allows for
+(the period of the orbits a census finds; dynsys.orbits.attractors' rings hold at most 64)."""
+
+BRANCH_POINT_BYTES = 1_000
+"""Bytes per continuation point of a branch (state, parameter, multipliers, test functions,
+impact phases and velocities of one period, and their JSON)."""
 
 FIG_BYTES_PER_POINT = 6 * 8
 """Bytes matplotlib holds per point of a bifurcation figure: x and y (float64), the
@@ -1998,16 +2228,17 @@ def build_plan(scene: Scene) -> Plan:
     plan = Plan(scene)
     run = scene.run
     res0 = scene.gamma["resolution"]
+    E = _eff_suffix(scene.effects)  # two scenes with different effects share no node (nor chunk store)
 
     def orbits(resolution):
         r = resolution or res0
-        return plan._add(("orbits", r), _node_orbits, {"resolution": r})
+        return plan._add(("orbits", r) + E, _node_orbits, {"resolution": r})
 
     for kind, o in scene.outputs.items():
         out = ("out", kind)
         if kind == "bifurcation":
             r = o["resolution"] or res0
-            dep = plan._add(("sweep", r, run["impacts"], run["transient"], run["method"]), _node_sweep,
+            dep = plan._add(("sweep", r, run["impacts"], run["transient"], run["method"]) + E, _node_sweep,
                             {"resolution": r, "impacts": run["impacts"], "transient": run["transient"],
                              "method": run["method"], "chunk_size": run["chunk_size"]})
         elif kind in ("classification", "stability"):
@@ -2015,31 +2246,31 @@ def build_plan(scene: Scene) -> Plan:
         elif kind == "energy":
             r = o["resolution"] or res0
             model = o["energy_model"] or scene.energy_model  # '' means [system].energy_model: say which
-            dep = plan._add(("energy", r, model), _node_energy, {"resolution": r, "energy_model": model}, [orbits(r)])
+            dep = plan._add(("energy", r, model) + E, _node_energy, {"resolution": r, "energy_model": model}, [orbits(r)])
         elif kind == "trajectories" and o["gammas"]:
             gs = tuple(o["gammas"])
-            dep = plan._add(("trajectories_at", gs, o["cycles"], o["samples_per_cycle"]), _node_trajectories_at,
+            dep = plan._add(("trajectories_at", gs, o["cycles"], o["samples_per_cycle"]) + E, _node_trajectories_at,
                             {"gammas": gs, "cycles": o["cycles"], "samples_per_cycle": o["samples_per_cycle"]})
         elif kind == "trajectories":
             r = o["scan_resolution"] or res0
-            picks = plan._add(("case_picks", r), _node_case_picks, {"resolution": r}, [orbits(r)])
-            dep = plan._add(("trajectories", r, tuple(o["cases"]), o["cycles"], o["samples_per_cycle"]),
+            picks = plan._add(("case_picks", r) + E, _node_case_picks, {"resolution": r}, [orbits(r)])
+            dep = plan._add(("trajectories", r, tuple(o["cases"]), o["cycles"], o["samples_per_cycle"]) + E,
                             _node_trajectories, {"resolution": r, "cases": tuple(o["cases"]),
                                                  "cycles": o["cycles"], "samples_per_cycle": o["samples_per_cycle"]},
                             [picks])
         elif kind == "return_map":
-            dep = plan._add(("return_map", tuple(o["gammas"]), o["impacts"], o["transient"]), _node_return_map,
+            dep = plan._add(("return_map", tuple(o["gammas"]), o["impacts"], o["transient"]) + E, _node_return_map,
                             {"gammas": tuple(o["gammas"]), "impacts": o["impacts"], "transient": o["transient"]})
         elif kind == "impacts":
-            dep = plan._add(("impacts", tuple(o["gammas"]), o["impacts"], o["transient"]), _node_impacts,
+            dep = plan._add(("impacts", tuple(o["gammas"]), o["impacts"], o["transient"]) + E, _node_impacts,
                             {"gammas": tuple(o["gammas"]), "impacts": o["impacts"], "transient": o["transient"]})
         elif kind == "cascade":
             bands = tuple(o["bands"])
-            dep = plan._add(("cascades", bands), _node_cascades, {"bands": bands})
+            dep = plan._add(("cascades", bands) + E, _node_cascades, {"bands": bands})
         elif kind == "family_graph":
             bands = tuple(o["bands"])
-            c = plan._add(("cascades", bands), _node_cascades, {"bands": bands})
-            dep = plan._add(("family_graph", bands), _node_family_graph, {"bands": bands}, [c])
+            c = plan._add(("cascades", bands) + E, _node_cascades, {"bands": bands})
+            dep = plan._add(("family_graph", bands) + E, _node_family_graph, {"bands": bands}, [c])
         elif kind == "restitution_gamma":
             r = scene.effects.restitution
             res = o["resolution"] or res0
@@ -2081,6 +2312,14 @@ def build_plan(scene: Scene) -> Plan:
             kw = {"gamma": o["gamma"], "phase": tuple(o["phase"]), "velocity": tuple(o["velocity"]),
                   "resolution": tuple(o["resolution"]), "steps": o["steps"], "r": scene.effects.restitution}
             dep = plan._add(("basins", *kw.values()), _node_basins, kw)
+        elif kind == "branches":
+            kw = {"gamma": o["gamma"], "lo": o["range"][0], "hi": o["range"][1], "starts": o["starts"],
+                  "signature": o["signature"], "effects": _effects_key(scene.effects)}
+            dep = plan._add(("branches", *kw.values()), _node_branches, kw)
+        elif kind == "chart":
+            kw = {"lo": o["restitution"][0], "hi": o["restitution"][1], "max_period": o["max_period"],
+                  "boundary_points": o["boundary_points"], "seed_restitution": o["seed_restitution"]}
+            dep = plan._add(("chart", *kw.values()), _node_chart, kw)
         else:  # pragma: no cover - the schema admits no other kind
             raise ParameterError("outputs", kind, "unknown output")
         plan._add(out, _OUTPUT_FN[kind], {"key": dep, "opts": o}, [dep])
