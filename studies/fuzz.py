@@ -102,11 +102,11 @@ class Opt:
     def draw(self, rng) -> list[str]:
         if self.valid is None:
             return [self.flag]
-        if rng.random() < 0.2:
-            v = self.bad[int(rng.integers(len(self.bad)))]
-        else:
-            v = self.valid(rng)
-        return [self.flag, str(v)]
+        v = self.valid(rng)
+        vals = [str(x) for x in v] if isinstance(v, (list, tuple)) else [str(v)]
+        if rng.random() < 0.2:  # one of the values (of a flag that takes several) is a bad one
+            vals[int(rng.integers(len(vals)))] = self.bad[int(rng.integers(len(self.bad)))]
+        return [self.flag, *vals]
 
 
 def _gamma(rng):
@@ -164,7 +164,64 @@ COMMANDS: dict[str, list[Opt]] = {
 }
 """Every option of every command (``dynsys CMD --help``), with how to draw its values."""
 
-COMMAND_WEIGHTS = {"simulate": 4, "orbit": 3, "cascade": 1, "energy": 3, "scene": 6, "paper": 1}
+
+def _range(lo, hi, width=3.0):
+    """Two values LO HI: log-uniform LO in [lo, hi], HI up to ``width`` times it (sometimes reversed)."""
+    def draw(rng):
+        a = log_uniform(rng, lo, hi)
+        b = a * log_uniform(rng, 1.0001, width)
+        pair = [f"{a:.6g}", f"{b:.6g}"]
+        return pair[::-1] if rng.random() < 0.05 else pair
+    return draw
+
+
+def _unit_range(rng):
+    a = float(rng.uniform(0.0, 0.9))
+    b = float(rng.uniform(a, 1.0))
+    pair = [f"{a:.4g}", f"{b:.4g}"]
+    return pair[::-1] if rng.random() < 0.05 else pair
+
+
+def _grid_arg(rng):
+    return [str(int(log_uniform(rng, 1, 40)))] if rng.random() < 0.7 else \
+        [str(int(log_uniform(rng, 1, 40))), str(int(log_uniform(rng, 1, 40)))]
+
+
+COMMANDS.update({
+    "attractors": [Opt("--gamma", _gamma, p=0.97), Opt("--restitution", _float(0.01, 0.95, ".4g"), p=0.5),
+                   Opt("--grid", _grid_arg, BAD_INTS, p=0.6), Opt("--random", _int(1, 2000), BAD_INTS, p=0.15),
+                   Opt("--seed", _int(1, 1e6), BAD_INTS, p=0.1), Opt("--phase", _range(1e-3, 6.0), p=0.15),
+                   Opt("--velocity", _range(1e-3, 6.0), p=0.15), Opt("--steps", _int(1, 2000), BAD_INTS, p=0.3),
+                   Opt("--max-period-steps", _int(1, 200), BAD_INTS, p=0.2),
+                   Opt("--workers", _choice("1", "2"), BAD_INTS, p=0.2), *DRIVE, Opt("--json", p=0.4)],
+    "continue": [Opt("--gamma", _gamma, p=0.97), Opt("--range", _range(1.0, 8.0, 2.0), p=0.95),
+                 Opt("--restitution", _float(0.01, 0.95, ".4g"), p=0.4),
+                 Opt("--signature", _choice("1T:I", "1T:S", "2T:IS", "4T:I", "x", "1T", ""), ["", "::"], p=0.2),
+                 Opt("--starts", _int(1, 30), BAD_INTS, p=0.6),
+                 Opt("--figure", _choice("branches.png", "sub/b.png", "b.svg"), ["", "."], p=0.2), Opt("--json", p=0.4)],
+    "chart": [Opt("--restitution", _unit_range, p=0.5), Opt("--max-period", _choice("1", "1", "2", "2", "4", "8"),
+                                                              BAD_INTS, p=0.8),
+              Opt("--boundary-points", _int(2, 12), BAD_INTS, p=0.8),
+              Opt("--seed-restitution", _float(0.05, 0.95, ".4g"), p=0.2),
+              Opt("--workers", _choice("1", "2"), BAD_INTS, p=0.3),
+              Opt("--figure", _choice("chart.png", "c/chart.png"), ["", "."], p=0.2), Opt("--json", p=0.4)],
+    "layer": [Opt("--gamma", _gamma, p=0.97), Opt("--grains", _int(1, 60), BAD_INTS, p=0.97),
+              Opt("--e", _float(0.05, 1.0, ".4g"), p=0.97), Opt("--restitution", _float(0.01, 1.0, ".4g"), p=0.2),
+              Opt("--contact-time", _choice("0", "1e-5", "1e-4", "1e-6", "1e-3"), p=0.2),
+              Opt("--lam", _float(1e-9, 1e-2), p=0.15), Opt("--m", _float(1e-12, 1e-3), p=0.1),
+              Opt("--diameter", _float(1e-6, 1e-2), p=0.15), Opt("--spread", _float(1e-4, 1.0), p=0.15),
+              Opt("--seed", _int(1, 1e6), BAD_INTS, p=0.1), Opt("--cycles", _int(1, 500), BAD_INTS, p=0.5),
+              Opt("--transient", _int(1, 200), BAD_INTS, p=0.3), Opt("--samples", _int(1, 100), BAD_INTS, p=0.2),
+              Opt("--max-events", _int(1, 1e8), BAD_INTS, p=0.15), *DRIVE, Opt("--ball", p=0.2),
+              Opt("--arrays", p=0.2), Opt("--json", p=0.4)],
+})
+LAMMPS_OPTIONS = [Opt("--ranks", _choice("1", "1", "2"), BAD_INTS, p=0.3), Opt("--friction", _float(0.01, 1.0, ".3g"), p=0.3),
+                  Opt("--work-dir", _choice("lmp", "lmp"), ["", "."], p=0.3), Opt("--resume", p=0.1)]
+"""``dynsys layer --engine lammps``'s own options (drawn only with that engine: p = 0.03, it is slow)."""
+P_LAMMPS = 0.03
+
+COMMAND_WEIGHTS = {"simulate": 4, "orbit": 3, "cascade": 1, "energy": 3, "scene": 6, "paper": 1,
+                   "attractors": 3, "continue": 2, "chart": 1, "layer": 3}
 
 # -- scenes -----------------------------------------------------------------------
 
@@ -277,6 +334,19 @@ def random_scene(rng) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _drop_values(argv: list[str], flags) -> list[str]:
+    """``argv`` without the given one-value flags and their values."""
+    out, skip = [], False
+    for a in argv:
+        if skip:
+            skip = False
+        elif a in flags:
+            skip = True
+        else:
+            out.append(a)
+    return out
+
+
 def cli_case(rng) -> dict:
     """One command line: ``{"argv": [...], "files": {name: text}}``."""
     r = rng.random()
@@ -295,6 +365,14 @@ def cli_case(rng) -> dict:
     for opt in COMMANDS[cmd]:
         if rng.random() < opt.p:
             argv += opt.draw(rng)
+    if cmd == "layer" and rng.random() < P_LAMMPS:
+        # LAMMPS is slow: a few small layers (the judge's bounds hold for it as for the rest)
+        argv = _drop_values(argv, ("--grains", "--cycles", "--transient"))
+        argv += ["--engine", "lammps", "--grains", str(int(rng.integers(1, 30))),
+                 "--cycles", str(int(rng.integers(1, 4))), "--transient", str(int(rng.integers(0, 3)))]
+        for opt in LAMMPS_OPTIONS:
+            if rng.random() < opt.p:
+                argv += opt.draw(rng)
     if rng.random() < 0.25:
         argv += ["--max-seconds", _choice(f"{log_uniform(rng, 0.3, CHILD_SECONDS):.3g}", "inf", "0", "-1", "nan",
                                           "abc", "1e-300", "1e308", f"{log_uniform(rng, 0.3, CHILD_SECONDS):.3g}")(rng)]
@@ -320,6 +398,39 @@ def _py_int(rng, lo, hi, bad_p=0.2):
     return str(int(log_uniform(rng, lo, hi)))
 
 
+def _py_pair(rng, lo, hi, bad_p=0.1):
+    if rng.random() < bad_p:
+        return _choice("(float('nan'), 1.0)", "(1.0, 0.5)", "(0.0, float('inf'))", "(-1.0, 1.0)", "3.0", "()",
+                       "('a', 'b')")(rng)
+    a = float(rng.uniform(lo, hi))
+    b = float(rng.uniform(a, hi))
+    return f"({a:.4g}, {b:.4g})"
+
+
+def _starts(rng) -> str:
+    """A census's starts: mostly small grids and random sets."""
+    return _choice(f"dynsys.Starts.grid({_py_int(rng, 1, 40, 0.1)})",
+                   f"dynsys.Starts.grid(({_py_int(rng, 1, 40, 0.1)}, {_py_int(rng, 1, 40, 0.1)}))",
+                   f"dynsys.Starts.random({_py_int(rng, 1, 1500, 0.1)}, seed={int(rng.integers(100))})",
+                   f"dynsys.Starts.grid({_py_int(rng, 1, 24)}, phase={_py_pair(rng, 0.0, 6.3)}, "
+                   f"velocity={_py_pair(rng, 0.0, 6.3)})",
+                   f"dynsys.Starts.grid({_py_int(rng, 100, 3000)})")(rng)
+
+
+def _effects(rng) -> str:
+    """An ``Effects`` record: restitution, drag, both (mostly valid)."""
+    drag = (f"dynsys.Drag(law={_choice(repr('linear'), repr('quadratic'), repr('linear'), repr('x'))(rng)}, "
+            f"coefficient={_py_num(rng, _float(1e-3, 3.0), 0.1)})")
+    r = _py_num(rng, _float(0.01, 0.95), 0.1)
+    return _choice(f"dynsys.Effects(restitution={r})", f"dynsys.Effects(drag={drag})",
+                   f"dynsys.Effects(restitution={r}, drag={drag})", "dynsys.Effects()", "'x'")(rng)
+
+
+def _r_effects(rng) -> str:
+    """``effects=`` with a restitution only (the coexistence regime r > 0), or nothing, for the census calls."""
+    return f", effects=dynsys.Effects(restitution={_float(0.05, 0.95, '.4g')(rng)})" if rng.random() < 0.6 else ""
+
+
 def _some(rng, *options) -> list[str]:
     """The keyword texts of ``options`` ((probability, make) pairs) drawn this time, in order."""
     return [make() for p, make in options if rng.random() < p]
@@ -334,7 +445,9 @@ def api_case(rng) -> dict:
     g = lambda: _py_num(rng, _gamma)  # noqa: E731
     kind = _choice("simulate", "simulate", "simulate", "sweep", "sweep", "energy_report", "energy_report",
                    "find_orbit", "find_orbit", "classify", "cascade", "run_scene", "run_scene", "config", "load",
-                   "closed_form", "gamma_grid", "get_engine")(rng)
+                   "closed_form", "gamma_grid", "get_engine", "attractors", "attractors", "basins", "basins",
+                   "continue_orbit", "continue_orbit", "chart", "layer", "layer")(rng)
+    fx = lambda: f", effects={_effects(rng)}" if rng.random() < 0.3 else ""  # noqa: E731
     if kind == "simulate":
         kw = [f"n_impacts={_py_int(rng, 1, 3e5)}"]
         if rng.random() < 0.3:
@@ -364,7 +477,7 @@ def api_case(rng) -> dict:
         kw.append(f"workers={_choice('1', '1', '2', '0', '-1')(rng)}")
         if rng.random() < 0.3:
             kw.append("store='store'" + (", resume=True" if rng.random() < 0.3 else ""))
-        expr = f"dynsys.sweep({gam}, {', '.join(kw)}{budget})"
+        expr = f"dynsys.sweep({gam}, {', '.join(kw)}{fx()}{budget})"
     elif kind == "energy_report":
         kw = _some(rng, (0.3, lambda: f"frequency_hz={_py_num(rng, _float(0.5, 2000))}"),
                    (0.2, lambda: f"energy_model={_choice(repr('dissipated'), repr('paper-eq6'), repr('x'))(rng)}"),
@@ -372,18 +485,21 @@ def api_case(rng) -> dict:
                    (0.2, lambda: f"fallback_impacts={_py_int(rng, 1, 1e6)}"),
                    (0.2, lambda: f"grains=dynsys.Grains(e={_py_num(rng, _float(0.01, 0.99))}, "
                                  f"lam={_py_num(rng, _float(1e-9, 1e-2))}, m={_py_num(rng, _float(1e-12, 1e-3))})"))
-        expr = f"dynsys.energy_report({g()}{''.join(', ' + k for k in kw)}{budget})"
+        expr = f"dynsys.energy_report({g()}{''.join(', ' + k for k in kw)}{fx()}{budget})"
     elif kind in ("find_orbit", "classify"):
         kw = _some(rng, (0.3, lambda: f"max_period={_py_int(rng, 1, 2e4)}"),
                    (0.3, lambda: f"transient={_py_int(rng, 1, 2e4)}"),
                    (0.3, lambda: f"tol={_py_num(rng, _float(1e-15, 1e-2))}"),
                    (0.15, lambda: f"start={_py_num(rng, _float(1e-3, 10))}"),
                    (0.1, lambda: f"engine={_choice(repr('heyoka'), repr('kernel'))(rng)}"))
-        call = f"dynsys.find_orbit({g()}{''.join(', ' + k for k in kw)})"
+        ob = budget if rng.random() < 0.7 else ""
+        call = f"dynsys.find_orbit({g()}{''.join(', ' + k for k in kw)}{fx()}{ob})"
         expr = call if kind == "find_orbit" else f"dynsys.classify({call})"
     elif kind == "cascade":
         expr = f"dynsys.cascade({_py_int(rng, 1, 3, 0.3)}" + (
-            f", grid_step={_py_num(rng, _float(2e-3, 0.2))}" if rng.random() < 0.3 else "") + ")"
+            f", grid_step={_py_num(rng, _float(2e-3, 0.2))}" if rng.random() < 0.3 else "") + (
+            f", max_period={_py_int(rng, 1, 64)}" if rng.random() < 0.2 else "") + fx() + (
+            budget if rng.random() < 0.7 else "") + ")"
     elif kind == "run_scene":
         text = random_scene(rng)
         expr = f"dynsys.run_scene(dynsys.explore.scenes.parse_scene({text!r}), 'out', workers=1, progress=False{budget})"
@@ -402,6 +518,71 @@ def api_case(rng) -> dict:
         expr = f"dynsys.{f}({_py_int(rng, 1, 1e200)})"
     elif kind == "gamma_grid":
         expr = f"dynsys.gamma_grid({g()}, {g()}, {_py_int(rng, 1, 1e13)})"
+    elif kind == "attractors":
+        kw = _some(rng, (0.7, lambda: f"starts={_starts(rng)}"), (0.3, lambda: f"n_steps={_py_int(rng, 1, 3000)}"),
+                   (0.2, lambda: f"max_period_steps={_py_int(rng, 1, 200)}"),
+                   (0.2, lambda: f"workers={_choice('1', '2', '0', '-1', 'None')(rng)}"),
+                   (0.15, lambda: f"lyapunov_steps={_py_int(rng, 1, 1e5)}"))
+        expr = f"dynsys.attractors({g()}{''.join(', ' + k for k in kw)}{fx() or _r_effects(rng)}{budget})"
+    elif kind == "basins":
+        res = _choice(f"({_py_int(rng, 1, 48, 0.1)}, {_py_int(rng, 1, 48, 0.1)})", _py_int(rng, 1, 48),
+                      f"({_py_int(rng, 1, 48, 0.1)}, {_py_int(rng, 1, 48, 0.1)})",
+                      f"({_py_int(rng, 50, 600)}, {_py_int(rng, 50, 600)})")(rng)
+        kw = _some(rng, (0.2, lambda: f"phase={_py_pair(rng, 0.0, 6.3)}"),
+                   (0.2, lambda: f"velocity={_py_pair(rng, 0.0, 6.3)}"),
+                   (0.3, lambda: f"n_steps={_py_int(rng, 1, 2000)}"),
+                   (0.2, lambda: f"max_period_steps={_py_int(rng, 1, 200)}"),
+                   (0.3, lambda: f"census_resolution={_py_int(rng, 1, 100)}"),
+                   (0.2, lambda: f"chunk_size={_py_int(rng, 1, 1e4)}"),
+                   (0.2, lambda: f"workers={_choice('1', '2', '0')(rng)}"),
+                   (0.2, lambda: "store='store'" + (", resume=True" if rng.random() < 0.3 else "")))
+        expr = (f"dynsys.basins({g()}, resolution={res}{''.join(', ' + k for k in kw)}, progress=False"
+                f"{fx() or _r_effects(rng)}{budget})")
+    elif kind == "continue_orbit":
+        # one deadline for the orbit search and the branch (a Budget shared by both calls)
+        lo = log_uniform(rng, 1.01, 8.0)
+        to = _choice(f"({lo:.4g}, {lo * log_uniform(rng, 1.01, 2.0):.4g})", f"({lo:.4g}, {lo * 1.3:.4g})",
+                     f"({lo * 1.3:.4g}, {lo:.4g})", "None", f"{lo:.4g}", "(float('nan'), 3.0)", "(1.0, 1e308)")(rng)
+        okw = _some(rng, (0.2, lambda: f"max_period={_py_int(rng, 1, 64)}"),
+                    (0.2, lambda: f"engine={_choice(repr('kernel'), repr('heyoka'))(rng)}"))
+        ckw = _some(rng, (0.3, lambda: f"direction={_choice(repr('both'), repr('up'), repr('down'), repr('x'))(rng)}"),
+                    (0.3, lambda: f"settings=dynsys.ContinuationParameters(ds={_py_num(rng, _float(1e-6, 0.5))}, "
+                                  f"max_steps={_py_int(rng, 1, 1e5)})"),
+                    (0.15, lambda: f"stop_at=({_py_num(rng, _gamma)},)"))
+        param = _choice("'gamma'", "'gamma'", "'gamma'", "'restitution'", "'x'")(rng)
+        bexpr = budget[len(", max_seconds="):] if budget else "None"
+        expr = (f"dynsys.continue_orbit(dynsys.find_orbit({g()}{''.join(', ' + k for k in okw)}"
+                f"{fx() or _r_effects(rng)}, max_seconds=(b := dynsys._budget.as_budget({bexpr}))), {param}, {to}"
+                f"{''.join(', ' + k for k in ckw)}, max_seconds=b)")
+    elif kind == "chart":
+        kw = _some(rng, (0.5, lambda: f"restitution={_py_pair(rng, 0.0, 1.0)}"),
+                   (0.85, lambda: f"max_period={_choice('1', '1', '2', '2', '4', '8', '0', '3', '2**40')(rng)}"),
+                   (0.85, lambda: f"boundary_points={_py_int(rng, 2, 10)}"),
+                   (0.2, lambda: f"seed_restitution={_py_num(rng, _float(0.05, 0.95))}"),
+                   (0.3, lambda: f"workers={_choice('1', '2', '0')(rng)}"))
+        expr = f"dynsys.explore.chart.chart({', '.join(kw + ['progress=False'])}{budget})"
+    elif kind == "layer":
+        lammps = rng.random() < P_LAMMPS
+        n_max, cyc = (30, 4) if lammps else (60, 500)
+        kw = [f"n_grains={_py_int(rng, 1, n_max, 0.1)}", f"e={_py_num(rng, _float(0.05, 1.0), 0.1)}"]
+        kw += _some(rng, (0.2, lambda: f"restitution={_py_num(rng, _float(0.01, 1.0))}"),
+                    (0.5, lambda: f"cycles={_py_int(rng, 1, cyc, 0.1)}"),
+                    (0.3, lambda: f"transient_cycles={_py_int(rng, 1, cyc / 2, 0.1)}"),
+                    (0.2, lambda: f"samples_per_cycle={_py_int(rng, 1, 100)}"),
+                    (0.2, lambda: f"seed={_py_int(rng, 1, 1e6)}"))
+        if lammps:
+            kw = ["engine='lammps'"] + kw + _some(rng, (0.3, lambda: f"friction={_py_num(rng, _float(0.01, 1.0))}"),
+                                                   (0.2, lambda: f"ranks={_choice('1', '2')(rng)}"))
+        else:
+            kw += _some(rng, (0.2, lambda: f"contact_time={_choice('0', '1e-5', '1e-4', '1e-6', '-1', 'None')(rng)}"),
+                        (0.15, lambda: f"diameter={_py_num(rng, _float(1e-6, 1e-2))}"),
+                        (0.15, lambda: f"spread={_py_num(rng, _float(1e-4, 1.0))}"),
+                        (0.15, lambda: f"lam={_py_num(rng, _float(1e-9, 1e-2))}"),
+                        (0.15, lambda: f"profile_bins={_py_int(rng, 1, 100)}"),
+                        (0.15, lambda: f"max_events={_py_int(rng, 1, 1e8)}"),
+                        (0.1, lambda: f"record_impacts={_py_int(rng, 1, 1e5)}"),
+                        (0.1, lambda: f"frequency_hz={_py_num(rng, _float(0.5, 2000))}"))
+        expr = f"dynsys.layer.simulate({g()}, {', '.join(kw + ['progress=False'])}{budget})"
     else:
         expr = f"dynsys.get_engine({_choice(repr('heyoka'), repr('kernel'), repr('closed-form'), repr('x'), '3')(rng)})"
     return {"expr": expr, "files": {"garbage.npz": "not a zip", "garbage.nc": "not netcdf"}}
@@ -410,7 +591,7 @@ def api_case(rng) -> dict:
 API_RUNNER = r"""
 import json, math, sys, traceback
 import numpy as np
-import dynsys, dynsys._budget, dynsys.explore.scenes
+import dynsys, dynsys._budget, dynsys.explore.scenes, dynsys.explore.chart, dynsys.layer
 from dynsys._validate import ParameterError
 expr = sys.argv[1]
 try:
