@@ -17,6 +17,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.optimize import brentq
 
+import dynsys
 from dynsys import ParameterError, Start
 from dynsys.engines.kernel import KernelEngine as ClosedFormEngine
 from dynsys.model.hybrid import TWO_PI, departs_immediately, takeoff_phase
@@ -374,3 +375,25 @@ def test_gamma_near_one(eps):
     # the ball takes off at tau_s -> π/2 and lands just after it: phase -> π/2
     assert abs(orb.phases[0] - PI / 2) < 10 * math.sqrt(eps)
     assert orb.residual == 0.0
+
+
+def test_find_orbit_budget_ends_a_long_detection_run():
+    """The detection run (2·10⁶ map steps for max_period = 10⁶) polls the budget: it took 12.9 s
+    under max_seconds=5 (fuzz), its one compiled composition and the settle test ran unpolled."""
+    import time
+
+    dynsys.find_orbit(4.0)  # load the compiled step outside the budget
+    t0 = time.monotonic()
+    orb = dynsys.find_orbit(4.0, max_period=10**6, max_seconds=1.0)
+    wall = time.monotonic() - t0
+    assert orb.status == dynsys.Status.TIME_LIMIT and "detection run" in orb.message, orb.message
+    assert wall < 1.0 + 1.0, wall
+
+
+def test_find_orbit_record_in_pieces_is_the_record_in_one():
+    """Under a limited budget the record is composed in pieces: the orbit found is the same, bit for bit."""
+    for gamma, eff in ((4.0, None), (2.5, dynsys.Effects(restitution=0.5))):
+        a = dynsys.find_orbit(gamma, effects=eff, max_period=200)
+        b = dynsys.find_orbit(gamma, effects=eff, max_period=200, max_seconds=60)
+        assert a.converged and b.status == a.status and b.signature == a.signature
+        assert np.array_equal(a.phases, b.phases)

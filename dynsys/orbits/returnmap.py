@@ -211,9 +211,15 @@ class Map:
             return _steps_via(self, phase, w, gamma, m, jacobians)
         return map_steps(self.engine, phase, gamma, m, relative_velocity=w, jacobians=jacobians)
 
-    def run(self, gamma: float, n: int, transient: int, start: Start):
-        """The engine's run with this law (:meth:`Engine.run`)."""
-        return self.engine.run(gamma, n_impacts=n, transient=transient, start=start, **self._kw)
+    def run(self, gamma: float, n: int, transient: int, start: Start, budget=None):
+        """The engine's run with this law (:meth:`Engine.run`); ``budget`` is passed on to an
+        engine whose ``run`` takes ``max_seconds``."""
+        from dynsys._budget import accepts_budget
+
+        kw = dict(self._kw)
+        if budget is not None and budget.limited and accepts_budget(self.engine.run):
+            kw["max_seconds"] = budget
+        return self.engine.run(gamma, n_impacts=n, transient=transient, start=start, **kw)
 
     def takeoff_window(self, gamma: float) -> tuple[float, float]:
         """The take-off window (ws, we) of this engine's model at Γ (rad): vacuum (tau_s, π - tau_s), or drag's."""
@@ -886,16 +892,19 @@ def _as_start(start) -> Start:
     return Start(phase=check_finite("start", start))
 
 
-def periodic_to_rounding(phases, cycles, max_impacts: int, vels=None) -> bool:
+def periodic_to_rounding(phases, cycles, max_impacts: int, vels=None, budget=None) -> bool:
     """Do the recorded impacts repeat after some m <= ``max_impacts`` impacts to :data:`SETTLED_TOL`?
 
     ``cycles`` (the impacts' plate cycles) must then also advance by a constant
     number per m impacts; ``vels`` (w⁻), when given, must repeat too.  Used to cut
     transients short: a state periodic to rounding is where a longer transient
-    would end as well.
+    would end as well.  A ``budget`` that runs out ends the test with False (polled every
+    1024 candidate periods: each costs up to N operations).
     """
     N = len(phases)
     for m in range(1, min(max_impacts, N // 2) + 1):
+        if budget is not None and m % 1024 == 0 and budget.expired():
+            return False
         if all(abs(_wrap(phases[i + m] - phases[i])) <= SETTLED_TOL for i in range(N - m)) and \
                 len({int(cycles[i + m] - cycles[i]) for i in range(N - m)}) == 1 and \
                 (vels is None or all(abs(vels[i + m] - vels[i]) <= SETTLED_TOL * max(1.0, abs(vels[i]))
@@ -1038,13 +1047,57 @@ def _start_note(st: Start) -> str:
     return f"from the start (phase {st.phase:g} rad, gap {st.height:g} g/ω², velocity {st.velocity:g} g/ω)"
 
 
-def _record(mp: Map, gamma, transient, st, n_rec):
-    """(run, MapSteps of n_rec map states after ``transient`` impacts of the run from ``st``)."""
-    res = mp.run(gamma, 1, transient, st)
+_RECORD_CHUNK = (32, 1 << 16)
+"""Steps of the first and the largest piece of a detection record composed under a limited
+budget (the budget is polled between pieces; a piece's steps double from the first size: a
+heyoka step at Γ ~ 10⁴ takes ~10 ms, a kernel step ~1 µs)."""
+
+
+@dataclasses.dataclass(frozen=True)
+class _Recorded:
+    """The fields of :class:`MapSteps` the orbit search reads, for a record composed in pieces."""
+
+    ok: bool
+    message: str
+    phase: np.ndarray
+    relative_velocity: np.ndarray
+    cycles: np.ndarray
+
+
+def _record(mp: Map, gamma, transient, st, n_rec, budget=None):
+    """(run, MapSteps of n_rec map states after ``transient`` impacts of the run from ``st``).
+
+    Under a limited ``budget`` the transient run gets it and the record is composed in
+    pieces (:data:`_RECORD_CHUNK`) with the budget polled between them: the record then
+    ends early when the budget does (the caller checks ``budget.expired()``)."""
+    res = mp.run(gamma, 1, transient, st, budget)
     if not res.ok or len(res.impacts) == 0:
         return res, None
     x = _last_state(res)
-    return res, mp.steps(x[0], x[1], gamma, n_rec, jacobians=False)
+    if budget is None or not budget.limited or n_rec <= _RECORD_CHUNK[0]:
+        return res, mp.steps(x[0], x[1], gamma, n_rec, jacobians=False)
+    parts, done, size = [], 0, _RECORD_CHUNK[0]
+    p, w = x
+    while done < n_rec:  # bounded: n_rec steps in pieces of >= _RECORD_CHUNK[0]
+        if budget.expired():
+            return res, None
+        ms = mp.steps(p, w, gamma, min(size, n_rec - done), jacobians=False)
+        parts.append(ms)
+        if not ms.ok:
+            break
+        done += len(ms.phase)
+        p, w = float(ms.phase[-1]), float(ms.relative_velocity[-1])
+        size = min(2 * size, _RECORD_CHUNK[1])
+    cat = lambda name: np.concatenate([getattr(q, name)[:len(q.phase)] for q in parts])  # noqa: E731
+    return res, _Recorded(ok=parts[-1].ok, message=parts[-1].message, phase=cat("phase"),
+                          relative_velocity=cat("relative_velocity"), cycles=cat("cycles"))
+
+
+def _out_of_time(mp: Map, gamma, budget, st, what: str):
+    """The search's result when ``budget`` ended it (None while there is time)."""
+    if budget is None or not budget.expired():
+        return None
+    return _failed(mp, gamma, Status.TIME_LIMIT, budget.message(f"the orbit search ended {what} {_start_note(st)}"))
 
 
 def _find_within(mp: Map, gamma, max_period, transient, tol, st, budget=None) -> PeriodicOrbit:
@@ -1055,15 +1108,19 @@ def _find_within(mp: Map, gamma, max_period, transient, tol, st, budget=None) ->
     for short in SETTLE_TRANSIENTS:
         if short >= transient:
             break
-        res_s, ms_s = _record(mp, gamma, short, st, n_rec)
+        res_s, ms_s = _record(mp, gamma, short, st, n_rec, budget)
+        if (late := _out_of_time(mp, gamma, budget, st, f"in its detection run (transient {short})")) is not None:
+            return late
         if ms_s is None or not ms_s.ok:
             break
         if periodic_to_rounding(ms_s.phase, np.cumsum(ms_s.cycles), max_period,
-                                ms_s.relative_velocity if r2 else None):
+                                ms_s.relative_velocity if r2 else None, budget=budget):
             res, ms, transient = res_s, ms_s, short
             break
     if ms is None:
-        res, ms = _record(mp, gamma, transient, st, n_rec)
+        res, ms = _record(mp, gamma, transient, st, n_rec, budget)
+    if (late := _out_of_time(mp, gamma, budget, st, f"in its detection run (transient {transient})")) is not None:
+        return late
     fallback = ""
     fallback_name = default_engine_name(mp.effects)
     failed_run = ms is None or not ms.ok
@@ -1074,7 +1131,9 @@ def _find_within(mp: Map, gamma, max_period, transient, tol, st, budget=None) ->
         why = res.message if ms is None else ms.message
         fallback = f"{mp.name} run failed ({why}); the search was repeated with the {fallback_name} engine; "
         mp = mapper(fallback_name, mp.law if mp._kw else None, mp.effects)
-        res, ms = _record(mp, gamma, transient, st, n_rec)
+        res, ms = _record(mp, gamma, transient, st, n_rec, budget)
+        if (late := _out_of_time(mp, gamma, budget, st, "in its detection run")) is not None:
+            return late
     if ms is None or not ms.ok:
         why = res.message if ms is None else ms.message
         return _failed(mp, gamma, Status.RUN_FAILED, f"{fallback}engine run failed: {why}")
