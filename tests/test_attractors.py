@@ -20,6 +20,7 @@ import numpy as np
 import pytest
 
 import dynsys
+from dynsys import Starts
 from dynsys.model.records import Status
 from dynsys import Effects, ParameterError, Start
 from dynsys.orbits import attractors as A
@@ -515,3 +516,19 @@ def test_sigint_stops_a_basin_image_and_resume_completes_it(tmp_path):
     back = dynsys.basins(1.6, workers=2, store=st, resume=True, **kw)
     assert "chunks read back" in back.message
     assert back.equal(dynsys.basins(1.6, workers=2, **kw))
+
+
+@pytest.mark.parametrize("make, argument", [
+    (lambda: Starts.random(10**18), "count"),
+    (lambda: Starts.grid(2**40), "resolution"),
+    (lambda: Starts.grid((10**9, 10**9)), "resolution"),
+    (lambda: Starts.drops(10**8, height=(0.1, 1.0)), "resolution"),
+])
+def test_starts_too_many_to_hold_are_refused_before_allocating(make, argument, monkeypatch):
+    """Starts.random(10**18) raised numpy's MemoryError (a traceback; fuzz api #25): the count is
+    checked against the memory limit first, naming the argument."""
+    monkeypatch.setenv("DYNSYS_MAX_MEMORY", "1e9")
+    with pytest.raises(ParameterError, match="memory") as e:
+        make()
+    assert e.value.argument == argument
+    assert len(Starts.random(1000)) == 1000  # a small set is built as before

@@ -224,6 +224,16 @@ def _centres(lo: float, hi: float, n: int) -> np.ndarray:
     return lo + (np.arange(n) + 0.5) * ((hi - lo) / n)
 
 
+STARTS_BYTES: int = 48
+"""Bytes per start that building a :class:`Starts` holds at its peak (phase, height, velocity
+and numpy's temporaries, 8 B each)."""
+
+
+def _check_count(name: str, value, n: int) -> None:
+    """Refuse a set of ``n`` starts whose arrays cannot be held (before allocating them)."""
+    check_memory(name, value, float(n) * STARTS_BYTES, f"{n} starts × {STARTS_BYTES} B")
+
+
 def _shape(name: str, resolution) -> tuple[int, int]:
     if isinstance(resolution, (int, np.integer)) and not isinstance(resolution, bool):
         n = check_positive_int(name, int(resolution))
@@ -277,6 +287,7 @@ class Starts:
         Index ``i = a·m + b`` is phase cell a, velocity cell b (row-major over (phase, velocity)).
         """
         n, m = _shape("resolution", resolution)
+        _check_count("resolution", resolution, n * m)
         p = _range("phase", phase, phase=True)
         v = _range("velocity", velocity, lo_min=0.0)
         ph = np.repeat(_centres(*p, n), m)
@@ -288,6 +299,7 @@ class Starts:
     def random(cls, count: int, *, seed: int = 0, phase=PHASE_RANGE, velocity=VELOCITY_RANGE) -> "Starts":
         """``count`` take-off starts uniform in phase × velocity, from ``numpy.random.default_rng(seed)``."""
         count = check_positive_int("count", count)
+        _check_count("count", count, count)
         seed = check_nonnegative_int("seed", seed)
         p = _range("phase", phase, phase=True)
         v = _range("velocity", velocity, lo_min=0.0)
@@ -302,6 +314,7 @@ class Starts:
         """``n × m`` drops at rest (in the laboratory) from heights in ``height`` (g/ω², lo > 0) at phases
         in ``phase`` (rad)."""
         n, m = _shape("resolution", resolution)
+        _check_count("resolution", resolution, n * m)
         p = _range("phase", phase, phase=True)
         h = _range("height", height)
         if not h[0] > 0.0:
