@@ -532,3 +532,17 @@ def test_starts_too_many_to_hold_are_refused_before_allocating(make, argument, m
         make()
     assert e.value.argument == argument
     assert len(Starts.random(1000)) == 1000  # a small set is built as before
+
+
+def test_basin_budget_covers_its_census():
+    """basins() ran its census without the budget: max_seconds=1.07 took 12.6 s at Γ = 49, r = 0.77
+    (a 64 × 64 census, fuzz seed 23 api #56).  The census now shares the image's deadline."""
+    import time
+
+    eff = dynsys.Effects(restitution=0.7663)
+    dynsys.basins(49.0837, resolution=(4, 4), effects=eff, progress=False)  # load the compiled step
+    t0 = time.monotonic()
+    img = dynsys.basins(49.0837, resolution=(163, 303), workers=2, progress=False, effects=eff, max_seconds=0.5)
+    wall = time.monotonic() - t0
+    assert img.status == Status.TIME_LIMIT
+    assert wall < 0.5 + 1.0, wall

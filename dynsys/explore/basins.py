@@ -349,7 +349,8 @@ def basins(gamma: float, *, effects: Effects | None = None, phase=A.PHASE_RANGE,
     census = A.attractors(gamma, effects=effects, starts=A.Starts.grid((min(n, census_resolution),
                                                                         min(m, census_resolution)), phase=p,
                                                                        velocity=v),
-                          n_steps=n_steps, max_period_steps=max_period_steps, workers=workers)
+                          n_steps=n_steps, max_period_steps=max_period_steps, workers=workers,
+                          max_seconds=budget)  # the image's one deadline covers its census too
     table = census.match_table()
     # 2. the pixels, in chunks, labelled in the workers
     ph0, h0, w0 = starts.arrays(gamma)
