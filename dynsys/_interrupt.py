@@ -77,6 +77,13 @@ def kill_children() -> None:
 
 
 def _handler(signum, frame):
+    if _STATE.get("pid") not in (None, os.getpid()):
+        # a forked worker before worker_init replaced this inherited handler (a pool stopped
+        # while its workers start): SIGTERM ends it quietly, as SIG_DFL would, SIGINT is ignored;
+        # raising Interrupted there printed a traceback from the pool's initializer
+        if signum == signal.SIGTERM:
+            os._exit(128 + int(signum))
+        return
     if _STATE["first"] is not None:
         # second signal: no more cleanup, exit now
         kill_children()
@@ -100,6 +107,7 @@ def handle_signals():
         return
     old = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
     _STATE["first"] = None
+    _STATE["pid"] = os.getpid()  # the handler acts in this process only (not in forked workers)
     for s in old:
         signal.signal(s, _handler)
     try:

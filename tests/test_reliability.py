@@ -532,3 +532,31 @@ def test_sigint_stops_a_dask_sweep(tmp_path):
                     progress=False, store=st, resume=True)
     _no_partial_files(st)
     assert back.status == "completed"
+
+
+_EARLY_SIGTERM = r"""
+import concurrent.futures as cf, os, signal, sys
+from dynsys._interrupt import handle_signals, worker_init
+
+def init():  # the pool is stopped while this worker starts: SIGTERM before worker_init
+    os.kill(os.getpid(), signal.SIGTERM)
+    worker_init()
+
+with handle_signals():
+    ex = cf.ProcessPoolExecutor(max_workers=1, initializer=init)
+    try:
+        ex.submit(abs, -1).result()
+    except cf.process.BrokenProcessPool:
+        print("broken")
+    ex.shutdown()
+"""
+
+
+def test_sigterm_to_a_worker_before_its_initializer_is_quiet(tmp_path):
+    """A pool stopped at a deadline while its workers started printed "Exception in initializer ...
+    Interrupted: SIGTERM" (the forked worker still had the parent's handler; fuzz: dynsys chart
+    --max-seconds 3).  The inherited handler now ends a worker as SIG_DFL would."""
+    p = subprocess.run([sys.executable, "-c", _EARLY_SIGTERM], capture_output=True, text=True, timeout=60,
+                       cwd=tmp_path, env={**os.environ, "PYTHONPATH": str(ROOT)})
+    assert "Traceback" not in p.stderr and "Interrupted" not in p.stderr, p.stderr
+    assert p.stdout.strip() == "broken" and p.returncode == 0, (p.stdout, p.stderr)
