@@ -291,3 +291,21 @@ def test_cli_continue_finds_the_census_and_continues_every_orbit(tmp_path):
     bad = subprocess.run([sys.executable, "-m", "dynsys", "continue", "--gamma", "1.2", "--range", "1.5", "2.0"],
                          capture_output=True, text=True, timeout=60)
     assert bad.returncode == 2 and bad.stderr.count("\n") == 1 and "--range" in bad.stderr
+
+
+@pytest.mark.parametrize("max_seconds", [0.3, 2.0])
+def test_the_chart_stops_near_its_budget(max_seconds):
+    """chart() ran its seed cascade and both pools without the budget (the tasks had their own
+    deadlines, but the cascade, the compile-ahead and the pool did not): dynsys chart --max-period 2
+    --boundary-points 2 --max-seconds 1.34 took 5.7 s (fuzz).  It now ends near its budget with
+    TIME_LIMIT, the boundary points it did not reach marked "time"."""
+    import time
+
+    from dynsys.explore.chart import chart
+
+    t0 = time.monotonic()
+    ch = chart(max_period=8, boundary_points=3, workers=2, max_seconds=max_seconds)
+    wall = time.monotonic() - t0
+    assert ch.status == Status.TIME_LIMIT, ch.status
+    assert wall < max_seconds + 1.5, wall
+    assert "time" in ch.chattering["kind"] + ch.grazing["kind"] or "loci not computed" in ch.message

@@ -148,7 +148,9 @@ def _chatter_end(r, g_hi, max_seconds):
     from dynsys.orbits.returnmap import find_orbit
 
     eff = Effects(restitution=r)
-    orb = find_orbit(_CHATTER_START_GAMMA, effects=eff)
+    orb = find_orbit(_CHATTER_START_GAMMA, effects=eff, max_seconds=max_seconds)
+    if orb.status == Status.TIME_LIMIT:
+        return math.nan, "time", math.nan, "none"
     if not orb.converged or "C" not in orb.pattern:
         return math.nan, "not-found", math.nan, orb.signature if orb.converged else "none"
     br = continue_orbit(orb, "gamma", (_CHATTER_START_GAMMA, g_hi), direction="up", max_seconds=max_seconds)
@@ -185,6 +187,20 @@ def _bounce_lower_end(r, g_flip, max_seconds):
     return sp.parameter, sp.kind, sp.precision
 
 
+def _map_within(tasks, budget, **kw) -> list:
+    """The results of the chart's ``tasks`` on ``map_tasks`` under ``budget``: None for a task the
+    deadline left unfinished (the pool is then stopped, and a compile-ahead ``warm`` is skipped near
+    the deadline, by ``map_tasks``)."""
+    from dynsys._budget import OutOfTime
+    from dynsys.explore.sweeps import map_tasks
+
+    try:
+        return map_tasks(_chart_task, [(t,) for t in tasks], max_seconds=budget, **kw)
+    except OutOfTime as exc:
+        done = set(exc.done)
+        return [r if i in done else None for i, r in enumerate(exc.results)]
+
+
 def chart(*, restitution=(0.01, 0.95), max_period: int = CHART_MAX_PERIOD,
           seed_restitution: float = CHART_SEED_RESTITUTION, boundary_points: int = CHART_BOUNDARY_POINTS,
           max_seconds: float | None = None, workers: int | None = None, executor=None,
@@ -212,7 +228,6 @@ def chart(*, restitution=(0.01, 0.95), max_period: int = CHART_MAX_PERIOD,
     -------
     Chart
     """
-    from dynsys.explore.sweeps import map_tasks
     from dynsys.orbits.bifurcation import cascade
 
     try:
@@ -236,7 +251,7 @@ def chart(*, restitution=(0.01, 0.95), max_period: int = CHART_MAX_PERIOD,
         return None if deadline is None else max(deadline - time.monotonic(), 1e-3)
 
     statuses, notes = [], []
-    casc = cascade(1, effects=Effects(restitution=seed_r), max_period=2 * max_period)
+    casc = cascade(1, effects=Effects(restitution=seed_r), max_period=2 * max_period, max_seconds=budget)
     statuses.append(Status(casc.status))
     seeds = []
     for p in casc.points:
@@ -254,10 +269,14 @@ def chart(*, restitution=(0.01, 0.95), max_period: int = CHART_MAX_PERIOD,
     # stage 1 (in parallel): the loci, and the chattering orbit's branch at each grid r
     tasks = [("locus", br, sp, (lo, hi), left()) for br, sp in seeds]
     tasks += [("chatter", float(r), g_top, left()) for r in rs]
-    out = map_tasks(_chart_task, [(t,) for t in tasks], executor=executor, workers=workers, progress=progress,
-                    desc="chart: loci and chattering boundary", unit="task", warm=_warm)
-    loci = [o for t, o in zip(tasks, out) if t[0] == "locus"]
+    out = _map_within(tasks, budget, executor=executor, workers=workers, progress=progress,
+                      desc="chart: loci and chattering boundary", unit="task", warm=_warm)
+    loci = [o for t, o in zip(tasks, out) if t[0] == "locus" and o is not None]
+    if len(loci) < len(seeds):
+        statuses.append(Status.TIME_LIMIT)
+        notes.append(f"{len(seeds) - len(loci)} of {len(seeds)} loci not computed (max_seconds)")
     statuses += [L.status for L in loci]
+    out = [(math.nan, "time", math.nan, "none") if o is None and t[0] == "chatter" else o for t, o in zip(tasks, out)]
     flips = sorted((L for L in loci if L.kind == "flip"), key=lambda L: L.period)
     ch = {"r": [], "gamma": [], "kind": [], "precision": [], "signature": []}
     for t, o in zip(tasks, out):
@@ -267,10 +286,12 @@ def chart(*, restitution=(0.01, 0.95), max_period: int = CHART_MAX_PERIOD,
     # stage 2: the bouncing orbit's lower end at each grid r, from its flip on the flip locus
     flip1 = flips[0] if flips and flips[0].period == 1 else None
     starts = [(float(r), (flip1.at(float(r)) or [math.nan])[0] if flip1 is not None else math.nan) for r in rs]
-    out2 = map_tasks(_chart_task, [(("lower", r, g, left()),) for r, g in starts], executor=executor,
-                     workers=workers, progress=progress, desc="chart: lower end of the bouncing orbit", unit="task")
+    out2 = _map_within([("lower", r, g, left()) for r, g in starts], budget, executor=executor, workers=workers,
+                       progress=progress, desc="chart: lower end of the bouncing orbit", unit="task")
     gz = {"r": [r for r, _ in starts], "gamma": [], "kind": [], "precision": []}
     for o in out2:
+        if o is None:
+            o = (math.nan, "time", math.nan)
         for k, v in zip(("gamma", "kind", "precision"), o):
             gz[k].append(v)
     for name, d in (("chattering", ch), ("grazing", gz)):
