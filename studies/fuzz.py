@@ -790,9 +790,39 @@ def run_case(kind: str, i: int, seed: int, keep: str | None = None) -> dict:
         shutil.rmtree(folder, ignore_errors=True)
 
 
+WARM_UP = """
+import dynsys
+r5 = dynsys.Effects(restitution=0.5)
+dynsys.simulate(4.0, n_impacts=10); dynsys.simulate(4.0, n_impacts=10, engine="kernel")
+dynsys.simulate(4.0, n_impacts=10, effects=r5)
+dynsys.find_orbit(4.0); dynsys.find_orbit(2.5, effects=r5)
+dynsys.sweep([2.0, 3.0], n_impacts=10, transient=10, workers=1, progress=False)
+dynsys.attractors(2.5, starts=dynsys.Starts.grid(4)); dynsys.attractors(2.5, starts=dynsys.Starts.grid(4), effects=r5)
+dynsys.basins(1.6, resolution=4, census_resolution=4, progress=False, effects=r5)
+dynsys.layer.simulate(2.5, n_grains=3, e=0.9, cycles=2, transient_cycles=1, progress=False)
+dynsys.energy_report(2.5)
+"""
+"""Run once before the cases: numba's ``cache=True`` compiles each kernel once per checkout (into its
+``__pycache__``; 10-20 s the first time), and heyoka's JIT caches in ``~/.cache/heyoka``.  The cases
+measure what a user's runs cost after the first, not that one-off compilation (timed separately)."""
+
+
+def warm_up() -> float:
+    """Fill the compiled-code caches (:data:`WARM_UP`) in a child process; its wall time, s."""
+    t0 = time.monotonic()
+    subprocess.run([sys.executable, "-c", WARM_UP], cwd=tempfile.gettempdir(), env=child_env(),
+                   stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, timeout=600, check=False)
+    return time.monotonic() - t0
+
+
 def run(n_cli: int, n_api: int, seed: int = DEFAULT_SEED, workers: int = 2, progress: bool = True,
-        keep: str | None = None) -> list[dict]:
-    """Run ``n_cli`` command lines and ``n_api`` API calls on ``workers`` threads (each runs child processes)."""
+        keep: str | None = None, warm: bool = True) -> list[dict]:
+    """Run ``n_cli`` command lines and ``n_api`` API calls on ``workers`` threads (each runs child processes),
+    after :func:`warm_up` (``warm``)."""
+    if warm:
+        w = warm_up()
+        if progress:
+            print(f"  warm-up (compiled-code caches): {w:.1f} s", flush=True)
     jobs = [("cli", i) for i in range(n_cli)] + [("api", i) for i in range(n_api)]
     # interleave the two kinds so that a partial run samples both
     jobs.sort(key=lambda j: (j[1], j[0]))
@@ -846,7 +876,10 @@ def write_markdown(results, summary, path, *, seed, workers, elapsed_s, commit):
         f"(`ru_maxrss` from `os.wait4`).  The children run with `DYNSYS_MAX_SECONDS={CHILD_SECONDS:g}` (the "
         f"commands' default `--max-seconds`) and `DYNSYS_MAX_MEMORY={CHILD_MEMORY:g}` (the 1 GB less the "
         "interpreter's and libraries' own memory), and API calls that take `max_seconds` get one; a case that "
-        "gives `--max-seconds`/`max_seconds` itself keeps its value.",
+        "gives `--max-seconds`/`max_seconds` itself keeps its value.  Before the cases one child fills the "
+        "compiled-code caches (`WARM_UP` in the harness: numba's `cache=True` kernels, 10-20 s once per "
+        "checkout, and heyoka's JIT cache): a case's time is that of a run after the first, not the one-off "
+        "compilation.",
         "",
         "| failure | cases |",
         "|---|---|",
