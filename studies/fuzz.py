@@ -860,7 +860,7 @@ def summarize(results: list[dict]) -> dict:
             "rss_median_mb": float(np.median(rss))}
 
 
-def write_markdown(results, summary, path, *, seed, workers, elapsed_s, commit):
+def write_markdown(results, summary, path, *, seed, workers, elapsed_s, commit, notes: str = ""):
     lines = [
         "# Fuzz: every command and the main API calls with random inputs",
         "",
@@ -910,6 +910,8 @@ def write_markdown(results, summary, path, *, seed, workers, elapsed_s, commit):
                   "issue 21's files are analysed in [fuzz-findings.md](fuzz-findings.md).", ""]
         for r in failed[:200]:
             lines.append(f"* {r['kind']} #{r['i']}: {'; '.join(r['failures'])[:300]} — `{r['repro'][:400]}`")
+    if notes:
+        lines += ["", notes.strip()]
     with open(path, "w", encoding="utf-8") as f:
         f.write("\n".join(lines) + "\n")
 
@@ -938,7 +940,13 @@ def main(argv=None) -> int:
     ap.add_argument("--only", default=None, help="run one case: cli:I or api:I")
     ap.add_argument("--from-json", default=None, help="write docs/fuzz.md from a saved --json run (no cases run)")
     ap.add_argument("--elapsed", type=float, default=None, help="with --from-json: the run's wall time, s")
+    ap.add_argument("--notes", default=None, help="append this markdown file to docs/fuzz.md (e.g. what was "
+                                                  "fixed after the run, and on which commit)")
     args = ap.parse_args(argv)
+    notes = ""
+    if args.notes:
+        with open(args.notes, encoding="utf-8") as f:
+            notes = f.read()
     if args.from_json:
         with open(args.from_json, encoding="utf-8") as f:
             saved = json.load(f)
@@ -946,7 +954,7 @@ def main(argv=None) -> int:
         write_markdown(saved["results"], s, os.path.join(ROOT, "docs", "fuzz.md"), seed=saved["seed"],
                        workers=saved.get("workers", args.workers),
                        elapsed_s=saved.get("elapsed_s", args.elapsed or float("nan")),
-                       commit=saved.get("commit", _commit()))
+                       commit=saved.get("commit", _commit()), notes=notes)
         print(json.dumps(s, indent=1, ensure_ascii=False))
         return 1 if s["failed_cases"] else 0
     if args.only:
@@ -965,7 +973,7 @@ def main(argv=None) -> int:
                        "commit": _commit(), "results": results}, f, indent=1, ensure_ascii=False)
     if args.write_docs:
         write_markdown(results, s, os.path.join(ROOT, "docs", "fuzz.md"), seed=args.seed, workers=args.workers,
-                       elapsed_s=elapsed, commit=_commit())
+                       elapsed_s=elapsed, commit=_commit(), notes=notes)
     return 1 if s["failed_cases"] else 0
 
 
