@@ -200,3 +200,21 @@ def test_vectorised_lanes_are_the_kernel_engine_impact_by_impact(kernel, transie
         assert np.array_equal(rec.stuck[i], ref.stuck), g
         assert np.max(np.abs(rec.phase[i] - ref.phase)) <= 1e-12, g
         assert np.max(np.abs(rec.v_rel[i] - ref.v_rel)) <= 1e-11, g
+
+
+def test_map_tasks_stops_submitting_at_its_budget():
+    """Submitting to a process pool costs ~0.1 ms a task: 108 691 one-start basin chunks under
+    max_seconds=0.31 spent 11 s submitting before the deadline was looked at (fuzz api #623)."""
+    import time
+
+    from dynsys._budget import OutOfTime
+
+    n = 60_000
+    t0 = time.monotonic()
+    with pytest.raises(OutOfTime) as e:
+        sw.map_tasks(abs, [(-i,) for i in range(n)], workers=2, max_seconds=0.2)
+    wall = time.monotonic() - t0
+    assert wall < 0.2 + 1.5, wall
+    assert len(e.value.done) < n
+    # a short list under a budget that holds still runs every task
+    assert sw.map_tasks(abs, [(-i,) for i in range(300)], workers=2, max_seconds=60) == list(range(300))

@@ -1165,7 +1165,12 @@ def map_tasks(
             if n_done < len(args):  # a task ran out of time itself
                 raise OutOfTime(budget)
         else:
-            futs = [ex.submit(fn, *a) for a in args]
+            for i, a in enumerate(args):
+                # submitting is not free (~0.1 ms a task with a process pool): a long task list stops
+                # being submitted when the budget expires (the rest count as not finished)
+                if budget.limited and i % 256 == 255 and budget.expired():
+                    break
+                futs.append(ex.submit(fn, *a))
             if own_pool is not None:
                 register_children(p.pid for p in getattr(own_pool, "_processes", {}).values())
             order = {id(f): i for i, f in enumerate(futs)}
