@@ -546,3 +546,20 @@ def test_basin_budget_covers_its_census():
     wall = time.monotonic() - t0
     assert img.status == Status.TIME_LIMIT
     assert wall < 0.5 + 1.0, wall
+
+
+def test_basin_pool_is_stopped_at_the_deadline_and_keeps_finished_chunks(tmp_path):
+    """basins() gave map_tasks no budget: the chunks had deadlines but the pool was waited for to the
+    end (241 × 451 one-start chunks under max_seconds=0.31: 34 s, fuzz api #623).  Now the pool stops
+    at the deadline, the chunks not run are counted out and no temporary is left in the store."""
+    import time
+
+    eff = dynsys.Effects(restitution=0.1681)
+    dynsys.basins(19.695, resolution=(4, 4), effects=eff, progress=False)  # load the compiled step
+    t0 = time.monotonic()
+    img = dynsys.basins(19.695, resolution=(241, 451), chunk_size=1, progress=False, effects=eff, max_seconds=0.5,
+                        store=tmp_path / "s", workers=2)
+    wall = time.monotonic() - t0
+    assert img.status == Status.TIME_LIMIT and "chunks out" in img.message
+    assert wall < 0.5 + 4.0, wall  # + loading the census's compiled kernels (~2-3 s once per process)
+    assert not [p for p in (tmp_path / "s").rglob(".dynsys-tmp-*")]

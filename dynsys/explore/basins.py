@@ -395,9 +395,20 @@ def basins(gamma: float, *, effects: Effects | None = None, phase=A.PHASE_RANGE,
 
         compile_entries()  # before a fork pool starts: the workers inherit the compiled step
 
+    from dynsys._budget import OutOfTime
+
     try:
         map_tasks(_basin_chunk, args, sizes=[bounds[c][1] - bounds[c][0] for c in todo], executor=executor,
-                  workers=workers, progress=progress, desc="basins", unit="start", warm=warm, on_result=collect)
+                  workers=workers, progress=progress, desc="basins", unit="start", warm=warm, on_result=collect,
+                  max_seconds=budget)
+    except OutOfTime as exc:
+        # the pool was stopped at the deadline: the chunks it had not finished are left out
+        # (as those a worker skipped itself), what finished is kept
+        acc["skipped"] += len(todo) - len(exc.done)
+        if store is not None:
+            from dynsys._io import remove_temporaries
+
+            remove_temporaries(store.path)  # a chunk a stopped worker was writing
     except KeyboardInterrupt as exc:
         note = "basin image interrupted: nothing kept (pass store= to make it resumable)"
         if store is not None:
