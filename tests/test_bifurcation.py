@@ -219,3 +219,18 @@ def test_point_record_validates():
         bf.BifurcationPoint(gamma=2.0, kind="flip", before="a", after="b")
     with pytest.raises(ValueError, match="band"):
         bf.cascade(4)
+
+
+@pytest.mark.parametrize("band", [1, 2])
+def test_cascade_refuses_effects_that_are_not_effects(band):
+    """cascade(2, effects='x') raised AttributeError ('str' object has no attribute 'restitution'),
+    a traceback (fuzz seed 21 api #438): it is one line naming the argument, as find_orbit's is."""
+    import dynsys
+
+    for bad in ("x", 0.5, {"restitution": 0.5}):
+        with pytest.raises(dynsys.ParameterError) as e:
+            dynsys.cascade(band, effects=bad, max_seconds=5)
+        assert e.value.argument == "effects" and "dynsys.Effects" in e.value.reason
+        with pytest.raises(dynsys.ParameterError) as e:
+            dynsys.find_orbit(2.0, effects=bad)
+        assert e.value.argument == "effects"

@@ -25,7 +25,7 @@ import math
 
 from dynsys._validate import ParameterError, check_choice, check_finite
 
-__all__ = ["DRAG_LAWS", "Drag", "Effects", "PAPER_EFFECTS"]
+__all__ = ["DRAG_LAWS", "Drag", "Effects", "PAPER_EFFECTS", "check_effects"]
 
 DRAG_LAWS: tuple[str, ...] = ("linear", "quadratic")
 """Air-drag laws: ``"linear"`` (Stokes, coefficient b in 1/s), ``"quadratic"``
@@ -115,3 +115,12 @@ class Effects:
 
 PAPER_EFFECTS = Effects()
 """The paper's model: completely inelastic (r = 0), no drag."""
+
+
+def check_effects(effects, *, argument: str = "effects", default=None):
+    """``effects`` if it is an :class:`Effects`, ``default`` for None; else one line naming the argument."""
+    if effects is None:
+        return default
+    if not isinstance(effects, Effects):
+        raise ParameterError(argument, effects, "must be a dynsys.Effects")
+    return effects

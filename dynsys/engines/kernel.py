@@ -26,7 +26,7 @@ import math
 import numpy as np
 
 from dynsys._validate import ParameterError, check_finite, check_positive, check_positive_int
-from dynsys.config.effects import Effects
+from dynsys.config.effects import Effects, check_effects
 from dynsys.engines.runlog import _check_run_args, _time_limit_message
 from dynsys.model import hybrid as model
 from dynsys.model.chatter import CHATTER_TOL, MAX_CHATTER_IMPACTS
@@ -96,9 +96,7 @@ class KernelEngine:
 
     def __init__(self, impact_law=None, *, effects: Effects | None = None, chatter_tol: float = CHATTER_TOL,
                  max_chatter: int = MAX_CHATTER_IMPACTS):
-        if effects is not None:
-            if not isinstance(effects, Effects):
-                raise ParameterError("effects", effects, "must be a dynsys.Effects")
+        if check_effects(effects) is not None:
             if effects.drag is not None:
                 raise ParameterError("effects", effects, "engine 'kernel' has no drag (no closed-form flight): "
                                                          "use engine='heyoka'")

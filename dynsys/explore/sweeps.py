@@ -867,12 +867,9 @@ def sweep(
         raise ParameterError("start", start, "must be a dynsys.Start")
     from dynsys._budget import OutOfTime, as_budget
     from dynsys._limits import RECORD_BYTES_PER_IMPACT, check_run_length
-    from dynsys.config.effects import Effects
+    from dynsys.config.effects import Effects, check_effects
 
-    if effects is None:
-        effects = Effects()
-    elif not isinstance(effects, Effects):
-        raise ParameterError("effects", effects, "must be a dynsys.Effects")
+    effects = check_effects(effects, default=Effects())
     if method == "lanes":
         lane_law(None, effects)  # no drag on the lanes
         if effects.restitution > 0.0 and kernel != "numba":

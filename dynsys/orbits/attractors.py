@@ -71,7 +71,7 @@ from dynsys._validate import (
     check_nonnegative_int,
     check_positive_int,
 )
-from dynsys.config.effects import Effects
+from dynsys.config.effects import Effects, check_effects
 from dynsys.model.records import Start, Status, multiplier_json
 from dynsys.orbits.returnmap import (
     APPROACH_TOL,
@@ -1170,10 +1170,7 @@ def _extent_grid(rec: StartRecords) -> _Grid:
 
 
 def _effects(effects) -> Effects:
-    if effects is None:
-        return Effects()
-    if not isinstance(effects, Effects):
-        raise ParameterError("effects", effects, "must be a dynsys.Effects")
+    effects = check_effects(effects, default=Effects())
     if effects.drag is not None:
         raise ParameterError("effects", effects, "has drag: a census runs the compiled closed-form step, which has "
                                                  "no drag (run single starts with find_orbit on heyoka instead)")

@@ -1242,9 +1242,10 @@ def cascade(band: int | None = None, *, grid_step: float = GRID_STEP, engine=Non
     CascadeTable
         One table for every effect set (r > 0: ``branches`` and ``delta`` are filled).
     """
-    if impact_law is not None and getattr(impact_law, "restitution", 0.0) > 0.0:
-        from dynsys.config.effects import Effects
+    from dynsys.config.effects import Effects, check_effects
 
+    effects = check_effects(effects)
+    if impact_law is not None and getattr(impact_law, "restitution", 0.0) > 0.0:
         effects = Effects(restitution=impact_law.restitution, drag=None if effects is None else effects.drag)
         impact_law = None
     if effects is not None and effects.restitution > 0.0:

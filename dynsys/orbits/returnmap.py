@@ -47,7 +47,7 @@ from dynsys._validate import (
     check_positive,
     check_positive_int,
 )
-from dynsys.config.effects import Effects
+from dynsys.config.effects import Effects, check_effects
 from dynsys.engines.protocol import MapStep, MapSteps, default_engine_name, map_steps, resolve_engine
 from dynsys.model.hybrid import TWO_PI, reduce_phase, wrap_phase as _wrap
 from dynsys.model.records import ImpactRecords, Start, Status, multiplier_json, summarize_array
@@ -170,8 +170,7 @@ class Map:
 
     def __init__(self, engine=None, impact_law=None, effects=None):
         law = None if impact_law is None else impact_law_for(impact_law)
-        if effects is not None and not isinstance(effects, Effects):
-            raise ParameterError("effects", effects, "must be a dynsys.Effects")
+        effects = check_effects(effects)
         if law is not None and law.restitution != 0.0:
             if effects is not None and effects.restitution not in (0.0, law.restitution):
                 raise ParameterError("impact_law", impact_law, f"has restitution {law.restitution!r} but effects "
