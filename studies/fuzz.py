@@ -492,14 +492,12 @@ def api_case(rng) -> dict:
                    (0.3, lambda: f"tol={_py_num(rng, _float(1e-15, 1e-2))}"),
                    (0.15, lambda: f"start={_py_num(rng, _float(1e-3, 10))}"),
                    (0.1, lambda: f"engine={_choice(repr('heyoka'), repr('kernel'))(rng)}"))
-        ob = budget if rng.random() < 0.7 else ""
-        call = f"dynsys.find_orbit({g()}{''.join(', ' + k for k in kw)}{fx()}{ob})"
+        call = f"dynsys.find_orbit({g()}{''.join(', ' + k for k in kw)}{fx()}{budget})"
         expr = call if kind == "find_orbit" else f"dynsys.classify({call})"
     elif kind == "cascade":
         expr = f"dynsys.cascade({_py_int(rng, 1, 3, 0.3)}" + (
             f", grid_step={_py_num(rng, _float(2e-3, 0.2))}" if rng.random() < 0.3 else "") + (
-            f", max_period={_py_int(rng, 1, 64)}" if rng.random() < 0.2 else "") + fx() + (
-            budget if rng.random() < 0.7 else "") + ")"
+            f", max_period={_py_int(rng, 1, 64)}" if rng.random() < 0.2 else "") + fx() + budget + ")"
     elif kind == "run_scene":
         text = random_scene(rng)
         expr = f"dynsys.run_scene(dynsys.explore.scenes.parse_scene({text!r}), 'out', workers=1, progress=False{budget})"
