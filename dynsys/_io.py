@@ -43,6 +43,7 @@ __all__ = [
     "atomic_open",
     "atomic_write_text",
     "check_writable_folder",
+    "check_output_file",
     "temp_name",
     "is_temp_name",
     "remove_temporaries",
@@ -221,6 +222,16 @@ def check_writable_folder(argument: str, folder) -> str:
             why = f"{why} (a part of the path is a file)"
         raise ParameterError(argument, folder, f"output folder not writable: {why}") from None
     return folder
+
+
+def check_output_file(argument: str, path) -> str:
+    """Prove that a file can be written at ``path`` before computing it: its folder is created if
+    needed and proved writable (:func:`check_writable_folder`), and ``path`` is not a folder; returns it."""
+    path = os.fspath(path)
+    if os.path.isdir(path):
+        raise ParameterError(argument, path, "is a folder, not a file name")
+    check_writable_folder(argument, os.path.dirname(path) or ".")
+    return path
 
 
 class FolderBusy(ParameterError):

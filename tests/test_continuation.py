@@ -309,3 +309,20 @@ def test_the_chart_stops_near_its_budget(max_seconds):
     assert ch.status == Status.TIME_LIMIT, ch.status
     assert wall < max_seconds + 1.5, wall
     assert "time" in ch.chattering["kind"] + ch.grazing["kind"] or "loci not computed" in ch.message
+
+
+def test_figure_paths_are_checked_before_computing(tmp_path):
+    """dynsys continue --figure sub/b.png ended, after computing, in a FileNotFoundError traceback
+    (the folder did not exist; fuzz seed 21 cli #1091).  The folder is now made, and a path that
+    cannot be written is refused in one line naming --figure before any computation."""
+    run = lambda *a: subprocess.run([sys.executable, "-m", "dynsys", *a], capture_output=True, text=True,  # noqa
+                                    timeout=300, cwd=tmp_path)
+    ok = run("continue", "--gamma", "2.5", "--range", "2", "3", "--starts", "4", "--figure", "sub/b.png")
+    assert ok.returncode == 0, ok.stderr
+    assert (tmp_path / "sub" / "b.png").read_bytes().startswith(b"\x89PNG")
+    (tmp_path / "afile").write_text("")
+    for cmd in (["continue", "--gamma", "2.5", "--range", "2", "3"], ["chart", "--max-period", "1"]):
+        for fig in ("afile/x.png", "."):
+            bad = run(*cmd, "--figure", fig)
+            lines = bad.stderr.strip().splitlines()
+            assert bad.returncode == 2 and len(lines) == 1 and "--figure" in lines[0], bad.stderr

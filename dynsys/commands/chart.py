@@ -9,6 +9,7 @@ located at a grid of r, and the cascade's accumulation estimated from the loci
 
 from __future__ import annotations
 
+from dynsys._io import check_output_file
 from dynsys._validate import check_positive_int
 
 from . import budget_from_args, exit_code
@@ -41,6 +42,8 @@ def run(args) -> int:
     from dynsys.explore.chart import chart
 
     workers = None if args.workers is None else check_positive_int("--workers", args.workers)
+    if args.figure:
+        check_output_file("--figure", args.figure)  # before computing: not a traceback at the end
     secs = budget_from_args(args)
     ch = chart(restitution=tuple(args.restitution), max_period=args.max_period,
                seed_restitution=args.seed_restitution, boundary_points=args.boundary_points, max_seconds=secs,

@@ -11,6 +11,7 @@ JSON: ``{"gamma", "effects", "engine", "census": {...}, "branches": [Branch.to_d
 
 from __future__ import annotations
 
+from dynsys._io import check_output_file
 from dynsys._validate import ParameterError, check_finite, check_positive_int
 from dynsys.model.records import Status, worst_status
 
@@ -49,6 +50,8 @@ def run(args) -> int:
     if not lo <= gamma <= hi:
         raise ParameterError("--range", args.range, f"must contain --gamma {gamma!r}")
     n = check_positive_int("--starts", args.starts)
+    if args.figure:
+        check_output_file("--figure", args.figure)  # before computing: not a traceback at the end
     secs = budget_from_args(args)  # one deadline for the census and every branch
     effects = effects_from_args(args)
     if effects.drag is not None:  # pragma: no cover - the flag is not offered
