@@ -563,3 +563,12 @@ def test_basin_pool_is_stopped_at_the_deadline_and_keeps_finished_chunks(tmp_pat
     assert img.status == Status.TIME_LIMIT and "chunks out" in img.message
     assert wall < 0.5 + 4.0, wall  # + loading the census's compiled kernels (~2-3 s once per process)
     assert not [p for p in (tmp_path / "s").rglob(".dynsys-tmp-*")]
+
+
+def test_basin_budget_may_be_a_shared_budget_object():
+    """max_seconds=Budget(0.725) raised TypeError (the message formatted the argument with :g; fuzz
+    seed 21 api #1484): a shared Budget is accepted and named in the message."""
+    from dynsys._budget import Budget
+
+    img = dynsys.basins(1.6, max_seconds=Budget(1e-9), **{**IMG, "chunk_size": 200})
+    assert img.status == Status.TIME_LIMIT and "max_seconds = 1e-09 s left" in img.message, img.message

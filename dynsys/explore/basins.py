@@ -456,7 +456,7 @@ def basins(gamma: float, *, effects: Effects | None = None, phase=A.PHASE_RANGE,
     if done:
         msg += f"; resumed: {len(done)} of {len(bounds)} chunks read back"
     if acc["skipped"]:
-        msg += f"; max_seconds = {max_seconds:g} left {acc['skipped']} of {len(bounds)} chunks out"
+        msg += f"; {budget.argument} = {budget.max_seconds:g} s left {acc['skipped']} of {len(bounds)} chunks out"
     if store is not None:
         store.close(status=str(status), message=msg)
     return BasinImage(gamma=gamma, effects=effects, engine="kernel", phase=A._centres(*p, n),
