@@ -368,7 +368,10 @@ def cli_case(rng) -> dict:
     if cmd == "layer" and rng.random() < P_LAMMPS:
         # LAMMPS is slow: a few small layers (the judge's bounds hold for it as for the rest)
         argv = _drop_values(argv, ("--grains", "--cycles", "--transient"))
-        argv += ["--engine", "lammps", "--grains", str(int(rng.integers(1, 30))),
+        # (a 3-D layer of fewer than ~45 grains is refused: at the default depth of 5 layers its
+        # periodic box would be narrower than 3 diameters)
+        argv += ["--engine", "lammps", "--grains", str(int(rng.integers(1, 150)) if rng.random() < 0.2 else
+                                                       int(rng.integers(45, 150))),
                  "--cycles", str(int(rng.integers(1, 4))), "--transient", str(int(rng.integers(0, 3)))]
         for opt in LAMMPS_OPTIONS:
             if rng.random() < opt.p:
@@ -561,8 +564,8 @@ def api_case(rng) -> dict:
         expr = f"dynsys.explore.chart.chart({', '.join(kw + ['progress=False'])}{budget})"
     elif kind == "layer":
         lammps = rng.random() < P_LAMMPS
-        n_max, cyc = (30, 4) if lammps else (60, 500)
-        kw = [f"n_grains={_py_int(rng, 1, n_max, 0.1)}", f"e={_py_num(rng, _float(0.05, 1.0), 0.1)}"]
+        n_lo, n_max, cyc = (45, 150, 4) if lammps else (1, 60, 500)  # (LAMMPS: see cli_case)
+        kw = [f"n_grains={_py_int(rng, n_lo, n_max, 0.1)}", f"e={_py_num(rng, _float(0.05, 1.0), 0.1)}"]
         kw += _some(rng, (0.2, lambda: f"restitution={_py_num(rng, _float(0.01, 1.0))}"),
                     (0.5, lambda: f"cycles={_py_int(rng, 1, cyc, 0.1)}"),
                     (0.3, lambda: f"transient_cycles={_py_int(rng, 1, cyc / 2, 0.1)}"),
