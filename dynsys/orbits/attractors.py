@@ -395,11 +395,13 @@ def as_starts(starts) -> Starts:
         return starts
     if isinstance(starts, Start):
         return Starts.given([starts])
-    if isinstance(starts, (int, np.integer)) and not isinstance(starts, bool):
-        return Starts.grid(int(starts))
-    if isinstance(starts, tuple) and len(starts) == 2 and all(isinstance(x, (int, np.integer)) and
-                                                               not isinstance(x, bool) for x in starts):
-        return Starts.grid(starts)
+    grid = isinstance(starts, (int, np.integer)) and not isinstance(starts, bool)
+    grid = grid or (isinstance(starts, tuple) and len(starts) == 2 and
+                    all(isinstance(x, (int, np.integer)) and not isinstance(x, bool) for x in starts))
+    if grid:
+        n, m = _shape("resolution", starts)
+        _check_count("starts", starts, n * m)  # the caller's argument is starts
+        return Starts.grid((n, m))
     return Starts.given(starts)
 
 
