@@ -861,7 +861,15 @@ def summarize(results: list[dict]) -> dict:
             "rss_median_mb": float(np.median(rss))}
 
 
-def write_markdown(results, summary, path, *, seed, workers, elapsed_s, commit, notes: str = ""):
+def _load_text(load) -> str:
+    """The machine's load as the run recorded it (``{"start": [1, 5, 15 min], "end": [...]}``), else now."""
+    if not load:
+        return f"load average {os.getloadavg()[0]:.1f} when this page was written"
+    fmt = lambda v: "/".join(f"{x:.1f}" for x in v)  # noqa: E731
+    return f"load averages (1/5/15 min) {fmt(load['start'])} at the start, {fmt(load['end'])} at the end"
+
+
+def write_markdown(results, summary, path, *, seed, workers, elapsed_s, commit, notes: str = "", load=None):
     lines = [
         "# Fuzz: every command and the main API calls with random inputs",
         "",
@@ -870,8 +878,8 @@ def write_markdown(results, summary, path, *, seed, workers, elapsed_s, commit, 
         "",
         f"**{summary['by_kind'].get('cli', 0)} command lines and {summary['by_kind'].get('api', 0)} API calls, "
         f"seed {seed}: {summary['failed_cases']} failed.**  dynsys at commit {commit}; {workers} cases at a time on "
-        f"{platform.node()} ({os.cpu_count()} cores, shared with other sessions; load average "
-        f"{os.getloadavg()[0]:.1f} at the end); wall time {elapsed_s:.0f} s.",
+        f"{platform.node()} ({os.cpu_count()} cores, shared with other sessions; "
+        f"{_load_text(load)}); wall time {elapsed_s:.0f} s.",
         "",
         f"Bounds of a case: {LIMIT_S:g} s of wall time and {LIMIT_BYTES / 1e9:g} GB of peak resident memory "
         f"(`ru_maxrss` from `os.wait4`).  The children run with `DYNSYS_MAX_SECONDS={CHILD_SECONDS:g}` (the "
@@ -955,7 +963,7 @@ def main(argv=None) -> int:
         write_markdown(saved["results"], s, os.path.join(ROOT, "docs", "fuzz.md"), seed=saved["seed"],
                        workers=saved.get("workers", args.workers),
                        elapsed_s=saved.get("elapsed_s", args.elapsed or float("nan")),
-                       commit=saved.get("commit", _commit()), notes=notes)
+                       commit=saved.get("commit", _commit()), notes=notes, load=saved.get("load"))
         print(json.dumps(s, indent=1, ensure_ascii=False))
         return 1 if s["failed_cases"] else 0
     if args.only:
@@ -964,17 +972,19 @@ def main(argv=None) -> int:
         print(json.dumps(r, indent=1, ensure_ascii=False))
         return 1 if r["failures"] else 0
     t0 = time.monotonic()
+    load = {"start": list(os.getloadavg())}
     results = run(args.cli, args.api, args.seed, args.workers, keep=args.keep)
     elapsed = time.monotonic() - t0
+    load["end"] = list(os.getloadavg())
     s = summarize(results)
     print(json.dumps(s, indent=1, ensure_ascii=False))
     if args.json:
         with open(args.json, "w", encoding="utf-8") as f:
             json.dump({"summary": s, "seed": args.seed, "workers": args.workers, "elapsed_s": elapsed,
-                       "commit": _commit(), "results": results}, f, indent=1, ensure_ascii=False)
+                       "commit": _commit(), "load": load, "results": results}, f, indent=1, ensure_ascii=False)
     if args.write_docs:
         write_markdown(results, s, os.path.join(ROOT, "docs", "fuzz.md"), seed=args.seed, workers=args.workers,
-                       elapsed_s=elapsed, commit=_commit(), notes=notes)
+                       elapsed_s=elapsed, commit=_commit(), notes=notes, load=load)
     return 1 if s["failed_cases"] else 0
 
 
