@@ -172,8 +172,10 @@ def test_simulate_ends_at_its_budget_and_keeps_what_it_recorded():
 
 def test_an_engine_that_does_not_poll_is_stopped_at_the_deadline_in_a_worker():
     # the kernel's run loop takes no budget yet: simulate runs it where the deadline can stop it
+    # 3·10⁶ impacts: ~1.3 s even when the forked worker inherits the loaded kernel (600 000 took
+    # 0.23 s then, and completed, once an earlier test had loaded every compiled entry)
     t0 = time.monotonic()
-    res = dynsys.simulate(4.0, n_impacts=600_000, engine="kernel", max_seconds=0.5)
+    res = dynsys.simulate(4.0, n_impacts=3_000_000, engine="kernel", max_seconds=0.5)
     assert time.monotonic() - t0 < 0.5 + 2.5  # the deadline, then SIGTERM/join of the worker
     assert res.status == Status.TIME_LIMIT and res.bound_reached == "seconds" and len(res.impacts) == 0
     assert "nothing kept" in res.message
