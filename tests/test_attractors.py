@@ -20,6 +20,7 @@ import numpy as np
 import pytest
 
 import dynsys
+from dynsys import Starts
 from dynsys.model.records import Status
 from dynsys import Effects, ParameterError, Start
 from dynsys.orbits import attractors as A
@@ -515,3 +516,59 @@ def test_sigint_stops_a_basin_image_and_resume_completes_it(tmp_path):
     back = dynsys.basins(1.6, workers=2, store=st, resume=True, **kw)
     assert "chunks read back" in back.message
     assert back.equal(dynsys.basins(1.6, workers=2, **kw))
+
+
+@pytest.mark.parametrize("make, argument", [
+    (lambda: Starts.random(10**18), "count"),
+    (lambda: Starts.grid(2**40), "resolution"),
+    (lambda: Starts.grid((10**9, 10**9)), "resolution"),
+    (lambda: Starts.drops(10**8, height=(0.1, 1.0)), "resolution"),
+])
+def test_starts_too_many_to_hold_are_refused_before_allocating(make, argument, monkeypatch):
+    """Starts.random(10**18) raised numpy's MemoryError (a traceback; fuzz api #25): the count is
+    checked against the memory limit first, naming the argument."""
+    monkeypatch.setenv("DYNSYS_MAX_MEMORY", "1e9")
+    with pytest.raises(ParameterError, match="memory") as e:
+        make()
+    assert e.value.argument == argument
+    assert len(Starts.random(1000)) == 1000  # a small set is built as before
+
+
+def test_basin_budget_covers_its_census():
+    """basins() ran its census without the budget: max_seconds=1.07 took 12.6 s at Γ = 49, r = 0.77
+    (a 64 × 64 census, fuzz seed 23 api #56).  The census now shares the image's deadline."""
+    import time
+
+    eff = dynsys.Effects(restitution=0.7663)
+    dynsys.basins(49.0837, resolution=(4, 4), effects=eff, progress=False)  # load the compiled step
+    t0 = time.monotonic()
+    img = dynsys.basins(49.0837, resolution=(163, 303), workers=2, progress=False, effects=eff, max_seconds=0.5)
+    wall = time.monotonic() - t0
+    assert img.status == Status.TIME_LIMIT
+    assert wall < 0.5 + 1.0, wall
+
+
+def test_basin_pool_is_stopped_at_the_deadline_and_keeps_finished_chunks(tmp_path):
+    """basins() gave map_tasks no budget: the chunks had deadlines but the pool was waited for to the
+    end (241 × 451 one-start chunks under max_seconds=0.31: 34 s, fuzz api #623).  Now the pool stops
+    at the deadline, the chunks not run are counted out and no temporary is left in the store."""
+    import time
+
+    eff = dynsys.Effects(restitution=0.1681)
+    dynsys.basins(19.695, resolution=(4, 4), effects=eff, progress=False)  # load the compiled step
+    t0 = time.monotonic()
+    img = dynsys.basins(19.695, resolution=(241, 451), chunk_size=1, progress=False, effects=eff, max_seconds=0.5,
+                        store=tmp_path / "s", workers=2)
+    wall = time.monotonic() - t0
+    assert img.status == Status.TIME_LIMIT and "chunks out" in img.message
+    assert wall < 0.5 + 4.0, wall  # + loading the census's compiled kernels (~2-3 s once per process)
+    assert not [p for p in (tmp_path / "s").rglob(".dynsys-tmp-*")]
+
+
+def test_basin_budget_may_be_a_shared_budget_object():
+    """max_seconds=Budget(0.725) raised TypeError (the message formatted the argument with :g; fuzz
+    seed 21 api #1484): a shared Budget is accepted and named in the message."""
+    from dynsys._budget import Budget
+
+    img = dynsys.basins(1.6, max_seconds=Budget(1e-9), **{**IMG, "chunk_size": 200})
+    assert img.status == Status.TIME_LIMIT and "max_seconds = 1e-09 s left" in img.message, img.message

@@ -291,3 +291,38 @@ def test_cli_continue_finds_the_census_and_continues_every_orbit(tmp_path):
     bad = subprocess.run([sys.executable, "-m", "dynsys", "continue", "--gamma", "1.2", "--range", "1.5", "2.0"],
                          capture_output=True, text=True, timeout=60)
     assert bad.returncode == 2 and bad.stderr.count("\n") == 1 and "--range" in bad.stderr
+
+
+@pytest.mark.parametrize("max_seconds", [0.3, 2.0])
+def test_the_chart_stops_near_its_budget(max_seconds):
+    """chart() ran its seed cascade and both pools without the budget (the tasks had their own
+    deadlines, but the cascade, the compile-ahead and the pool did not): dynsys chart --max-period 2
+    --boundary-points 2 --max-seconds 1.34 took 5.7 s (fuzz).  It now ends near its budget with
+    TIME_LIMIT, the boundary points it did not reach marked "time"."""
+    import time
+
+    from dynsys.explore.chart import chart
+
+    t0 = time.monotonic()
+    ch = chart(max_period=8, boundary_points=3, workers=2, max_seconds=max_seconds)
+    wall = time.monotonic() - t0
+    assert ch.status == Status.TIME_LIMIT, ch.status
+    assert wall < max_seconds + 1.5, wall
+    assert "time" in ch.chattering["kind"] + ch.grazing["kind"] or "loci not computed" in ch.message
+
+
+def test_figure_paths_are_checked_before_computing(tmp_path):
+    """dynsys continue --figure sub/b.png ended, after computing, in a FileNotFoundError traceback
+    (the folder did not exist; fuzz seed 21 cli #1091).  The folder is now made, and a path that
+    cannot be written is refused in one line naming --figure before any computation."""
+    run = lambda *a: subprocess.run([sys.executable, "-m", "dynsys", *a], capture_output=True, text=True,  # noqa
+                                    timeout=300, cwd=tmp_path)
+    ok = run("continue", "--gamma", "2.5", "--range", "2", "3", "--starts", "4", "--figure", "sub/b.png")
+    assert ok.returncode == 0, ok.stderr
+    assert (tmp_path / "sub" / "b.png").read_bytes().startswith(b"\x89PNG")
+    (tmp_path / "afile").write_text("")
+    for cmd in (["continue", "--gamma", "2.5", "--range", "2", "3"], ["chart", "--max-period", "1"]):
+        for fig in ("afile/x.png", "."):
+            bad = run(*cmd, "--figure", fig)
+            lines = bad.stderr.strip().splitlines()
+            assert bad.returncode == 2 and len(lines) == 1 and "--figure" in lines[0], bad.stderr

@@ -349,7 +349,8 @@ def basins(gamma: float, *, effects: Effects | None = None, phase=A.PHASE_RANGE,
     census = A.attractors(gamma, effects=effects, starts=A.Starts.grid((min(n, census_resolution),
                                                                         min(m, census_resolution)), phase=p,
                                                                        velocity=v),
-                          n_steps=n_steps, max_period_steps=max_period_steps, workers=workers)
+                          n_steps=n_steps, max_period_steps=max_period_steps, workers=workers,
+                          max_seconds=budget)  # the image's one deadline covers its census too
     table = census.match_table()
     # 2. the pixels, in chunks, labelled in the workers
     ph0, h0, w0 = starts.arrays(gamma)
@@ -394,9 +395,20 @@ def basins(gamma: float, *, effects: Effects | None = None, phase=A.PHASE_RANGE,
 
         compile_entries()  # before a fork pool starts: the workers inherit the compiled step
 
+    from dynsys._budget import OutOfTime
+
     try:
         map_tasks(_basin_chunk, args, sizes=[bounds[c][1] - bounds[c][0] for c in todo], executor=executor,
-                  workers=workers, progress=progress, desc="basins", unit="start", warm=warm, on_result=collect)
+                  workers=workers, progress=progress, desc="basins", unit="start", warm=warm, on_result=collect,
+                  max_seconds=budget)
+    except OutOfTime as exc:
+        # the pool was stopped at the deadline: the chunks it had not finished are left out
+        # (as those a worker skipped itself), what finished is kept
+        acc["skipped"] += len(todo) - len(exc.done)
+        if store is not None:
+            from dynsys._io import remove_temporaries
+
+            remove_temporaries(store.path)  # a chunk a stopped worker was writing
     except KeyboardInterrupt as exc:
         note = "basin image interrupted: nothing kept (pass store= to make it resumable)"
         if store is not None:
@@ -444,7 +456,7 @@ def basins(gamma: float, *, effects: Effects | None = None, phase=A.PHASE_RANGE,
     if done:
         msg += f"; resumed: {len(done)} of {len(bounds)} chunks read back"
     if acc["skipped"]:
-        msg += f"; max_seconds = {max_seconds:g} left {acc['skipped']} of {len(bounds)} chunks out"
+        msg += f"; {budget.argument} = {budget.max_seconds:g} s left {acc['skipped']} of {len(bounds)} chunks out"
     if store is not None:
         store.close(status=str(status), message=msg)
     return BasinImage(gamma=gamma, effects=effects, engine="kernel", phase=A._centres(*p, n),

@@ -867,12 +867,9 @@ def sweep(
         raise ParameterError("start", start, "must be a dynsys.Start")
     from dynsys._budget import OutOfTime, as_budget
     from dynsys._limits import RECORD_BYTES_PER_IMPACT, check_run_length
-    from dynsys.config.effects import Effects
+    from dynsys.config.effects import Effects, check_effects
 
-    if effects is None:
-        effects = Effects()
-    elif not isinstance(effects, Effects):
-        raise ParameterError("effects", effects, "must be a dynsys.Effects")
+    effects = check_effects(effects, default=Effects())
     if method == "lanes":
         lane_law(None, effects)  # no drag on the lanes
         if effects.restitution > 0.0 and kernel != "numba":
@@ -1165,7 +1162,12 @@ def map_tasks(
             if n_done < len(args):  # a task ran out of time itself
                 raise OutOfTime(budget)
         else:
-            futs = [ex.submit(fn, *a) for a in args]
+            for i, a in enumerate(args):
+                # submitting is not free (~0.1 ms a task with a process pool): a long task list stops
+                # being submitted when the budget expires (the rest count as not finished)
+                if budget.limited and i % 256 == 255 and budget.expired():
+                    break
+                futs.append(ex.submit(fn, *a))
             if own_pool is not None:
                 register_children(p.pid for p in getattr(own_pool, "_processes", {}).values())
             order = {id(f): i for i, f in enumerate(futs)}
