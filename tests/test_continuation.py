@@ -304,11 +304,19 @@ def test_the_chart_stops_near_its_budget(max_seconds):
     from dynsys.explore.chart import chart
 
     t0 = time.monotonic()
-    ch = chart(max_period=8, boundary_points=3, workers=2, max_seconds=max_seconds)
+    # the whole chart (24 boundary r, periods 1-8) takes 3.8 s on two free cores, more under load:
+    # 0.3 s always ends it; 2.0 s ends it on this machine, but a faster one may finish in time, and
+    # then the chart must be complete (no task marked "time"): either way it ends near its budget
+    ch = chart(max_period=8, workers=2, max_seconds=max_seconds)
     wall = time.monotonic() - t0
-    assert ch.status == Status.TIME_LIMIT, ch.status
     assert wall < max_seconds + 1.5, wall
-    assert "time" in ch.chattering["kind"] + ch.grazing["kind"] or "loci not computed" in ch.message
+    marked = "time" in ch.chattering["kind"] + ch.grazing["kind"] or "loci not computed" in ch.message
+    if max_seconds < 1.0:
+        assert ch.status == Status.TIME_LIMIT, ch.status
+    if ch.status == Status.TIME_LIMIT:  # what the budget cut is said: a task marked, or the seed cascade
+        assert marked or ch.seed["status"] == Status.TIME_LIMIT.value, (ch.message, ch.seed["status"])
+    else:
+        assert ch.status == Status.COMPLETED and not marked, (ch.status, ch.message)
 
 
 def test_figure_paths_are_checked_before_computing(tmp_path):
