@@ -357,8 +357,7 @@ _UNITS = {"gamma": "dimensionless Γ = 4π²f²A/g", "restitution": "dimensionle
 class _Family:
     """The orbit equations of one pattern, with the parameter free."""
 
-    def __init__(self, parameter, gamma, effects, engine, pattern, period, m, drag_law=None,
-                 frequency_hz=None, g=None):
+    def __init__(self, parameter, gamma, effects, engine, pattern, period, m):
         self.parameter = parameter
         self.gamma = gamma
         self.effects = effects
@@ -366,7 +365,6 @@ class _Family:
         self.pattern = pattern
         self.period = period
         self.m = m
-        self.drag_law = drag_law
         self._maps = {}
         self._buf = None
 

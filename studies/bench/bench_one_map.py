@@ -42,7 +42,10 @@ OLD_REV = "8905bbe"
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.path.dirname(os.path.dirname(HERE))
-STEP_GAMMAS = (2.5, 3.5, 4.0, 6.45, 7.3)
+sys.path.insert(0, HERE)
+
+from bench_step import STEP_GAMMAS  # noqa: E402  (issue 9's Γ of the step timing and its find_orbit loop)
+from bench_step import bench_find_orbit as _find_orbit_times  # noqa: E402
 
 _CHILD = r'''
 import json, sys, time, math
@@ -176,16 +179,8 @@ def bench_cascades(tree, rounds):
 
 
 def bench_find_orbit():
-    from dynsys.orbits.returnmap import find_orbit
-
-    gs = np.linspace(1.05, 12.0, 62)[1:-1]
-    find_orbit(3.0)
-    ts = []
-    for g in gs:
-        t = time.perf_counter()
-        find_orbit(float(g))
-        ts.append(time.perf_counter() - t)
-    return {"median_ms": float(np.median(ts)) * 1e3, "max_ms": float(np.max(ts)) * 1e3}
+    med, mx = _find_orbit_times()  # 60 Γ in (1.05, 12), after one warm-up call
+    return {"median_ms": med * 1e3, "max_ms": mx * 1e3}
 
 
 def bench_sweep(n):
