@@ -816,7 +816,12 @@ def locate_transition(a: float, b: float, before: Probe | None = None, after: Pr
         pt = _locate_interior(ctx, own, other)
         if pt is not None:
             return pt
-    sig = lambda g: probe(g, _ctx=ctx).signature  # noqa: E731
+    if own.sticking:
+        # a sticking signature is the closed take-off itinerary's: the probe at g has it exactly
+        # when the itinerary there does, so the bisection need not look for the other side's orbit
+        sig = lambda g: ctx.itinerary(g).signature  # noqa: E731
+    else:
+        sig = lambda g: probe(g, _ctx=ctx).signature  # noqa: E731
     a2, b2 = _narrow(a, b, own.signature, sig, anchor)
     before_sig = pa.signature if a2 == a else probe(a2, _ctx=ctx).signature
     after_sig = pb.signature if b2 == b else probe(b2, _ctx=ctx).signature

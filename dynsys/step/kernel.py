@@ -1087,11 +1087,17 @@ def map_steps_record(code, n, out, mono, pcol, rcol, total_cycles, *, engine="",
         gcol, rcols = j[:, 4:6], j[:, 6:8]
     if code != STEP_OK and not message:
         message = f"step {n + 1} failed: {STEP_MESSAGES[int(code)]}"
-    return MapSteps(ok=code == STEP_OK, n=n, phase=ph[:n], relative_velocity=w[:n], cycles=cy[:n],
-                    flight_time=fl[:n], stick_time=stick[:n], departure_phase=dep[:n], kind=pattern_of(kind[:n]),
-                    hops=hops[:n], grazing=grz[:n], jacobians=jacobians, gamma_columns=gcol, r_columns=rcols,
-                    monodromy=np.array(((mono[0], mono[1]), (mono[2], mono[3]))), gamma_derivative=np.array(pcol),
-                    r_derivative=np.array(rcol), total_cycles=int(total_cycles), message=message, engine=engine)
+    cols = np.array((mono[0], mono[1], mono[2], mono[3], pcol[0], pcol[1], rcol[0], rcol[1]))
+    # the inner loops (Newton, continuation, locators, the scan) build one record per call:
+    # the fields are set without the frozen dataclass's per-field __init__ (a third of the
+    # record's cost); the record is the same MapSteps, still frozen for its users
+    rec = object.__new__(MapSteps)
+    rec.__dict__.update(ok=code == STEP_OK, n=n, phase=ph[:n], relative_velocity=w[:n], cycles=cy[:n],
+                        flight_time=fl[:n], stick_time=stick[:n], departure_phase=dep[:n], kind=pattern_of(kind[:n]),
+                        hops=hops[:n], grazing=grz[:n], jacobians=jacobians, gamma_columns=gcol, r_columns=rcols,
+                        monodromy=cols[0:4].reshape(2, 2), gamma_derivative=cols[4:6], r_derivative=cols[6:8],
+                        total_cycles=int(total_cycles), message=message, engine=engine)
+    return rec
 
 
 def steps_record(steps, *, engine="", message="") -> MapSteps:
