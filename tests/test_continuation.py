@@ -334,3 +334,68 @@ def test_figure_paths_are_checked_before_computing(tmp_path):
             bad = run(*cmd, "--figure", fig)
             lines = bad.stderr.strip().splitlines()
             assert bad.returncode == 2 and len(lines) == 1 and "--figure" in lines[0], bad.stderr
+
+
+def _band_range_of(table):
+    ends = [sp.parameter for b in table.branches for sp in b.special_points if sp.kind == "range-end"]
+    return table.gamma_range[0], max(ends)
+
+
+def test_cascade_branches_end_where_plain_continuation_ends():
+    # the r = 0 cascade hands its located points to its branches (continuation.KNOWN_EVENTS,
+    # checked on the branch instead of bisected for) and steps its sticking branches up to
+    # STICKING_DS_MAX: every special point must be where a plain continuation with the default
+    # settings and no known events puts it (its own bisection and itinerary refinement), to the
+    # located precision (2e-12 relative: LOCATE_RTOL on each side)
+    from dynsys.orbits.continuation import KNOWN_EVENTS
+
+    assert KNOWN_EVENTS.get() == ()  # the cascade's points do not leak out of it
+    for n in (1, 2):
+        table = dynsys.cascade(n)
+        lo, hi = _band_range_of(table)
+        for br in table.branches:
+            plain = continue_orbit(br.orbit(len(br) // 2), "gamma", (lo, hi))
+            assert plain.signature == br.signature and plain.end == br.end, (n, br, plain)
+            mine = sorted((sp.kind, sp.parameter) for sp in br.special_points if sp.kind != "range-end")
+            theirs = sorted((sp.kind, sp.parameter) for sp in plain.special_points if sp.kind != "range-end")
+            assert [k for k, _ in mine] == [k for k, _ in theirs], (n, br.signature, mine, theirs)
+            for (_, a), (_, b) in zip(mine, theirs):
+                if a < 1.0 + 1e-6:
+                    continue  # the sticking branch's end as Γ -> 1, where its flight vanishes: no event to locate
+                assert abs(a - b) <= 2e-12 * a, (n, br.signature, a, b)
+
+
+def test_a_known_event_is_checked_not_assumed(monkeypatch):
+    # a known event is the branch's end only if the branch has its orbit just before it and none
+    # just after: a wrong one (1e-7 before or after the true loss of sticking of 1T:S) is refused
+    # and the branch locates its end itself; the right one is taken without the bisection
+    from types import SimpleNamespace
+
+    from dynsys.orbits import continuation as C
+
+    table = dynsys.cascade(1, branches=False)
+    true = next(p for p in table.points if p.kind == "loss-of-sticking")
+    assert abs(true.gamma - CF.loss_of_sticking_gamma(1)) <= 1e-10
+    orb = dynsys.find_orbit(2.5)
+    assert orb.signature == "1T:S"
+    plain = continue_orbit(orb, "gamma", (2.0, 3.5))
+    own = plain.of_kind("loss-of-sticking")[0].parameter
+    calls = []
+    real = C._corrected_at
+    monkeypatch.setattr(C, "_corrected_at", lambda *a: calls.append(1) or real(*a))
+    for shift in (-1e-7, 1e-7, 0.0):
+        ev = SimpleNamespace(gamma=true.gamma + shift, kind="loss-of-sticking", before="1T:S", after="1T:I",
+                             uncertainty=1e-14, located=True, detail="test event")
+        calls.clear()
+        token = C.KNOWN_EVENTS.set((ev,))
+        try:
+            br = continue_orbit(orb, "gamma", (2.0, 3.5))
+        finally:
+            C.KNOWN_EVENTS.reset(token)
+        end = br.of_kind("loss-of-sticking")[0]
+        assert abs(end.parameter - own) <= 2e-12 * own, (shift, end.parameter, own)
+        if shift:
+            assert calls, "a wrong known event must leave the branch to its own bisection"
+            assert end.parameter != ev.gamma
+        else:
+            assert not calls and end.parameter == ev.gamma and end.precision <= 2.0 * C.LOCATE_RTOL * own * (1 + 1e-9)

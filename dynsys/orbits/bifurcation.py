@@ -1427,7 +1427,14 @@ def cascade(band: int | None = None, *, grid_step: float = GRID_STEP, engine=Non
             band, hi, band + 1, ", ".join(f"{p.kind} at Γ = {p.gamma:.12g}" for p in beyond)))
     brs = []
     if branches:
-        brs, bnotes = _band_branches(ctx, blocks, probes, lo, g_hi, budget)
+        from dynsys.orbits.continuation import KNOWN_EVENTS
+
+        # the branches end at the events the table has located (checked on each branch, not assumed)
+        token = KNOWN_EVENTS.set(tuple(points) + tuple(beyond))
+        try:
+            brs, bnotes = _band_branches(ctx, blocks, probes, lo, g_hi, budget)
+        finally:
+            KNOWN_EVENTS.reset(token)
         notes.extend(bnotes)
         if any(b.end == "time" for b in brs) or (budget.limited and budget.expired()):
             status = Status.TIME_LIMIT
@@ -1441,6 +1448,27 @@ def cascade(band: int | None = None, *, grid_step: float = GRID_STEP, engine=Non
 
 BRANCH_MATCH_TOL: float = 1e-9
 """A located point of the scan and a special point of a branch within this (in Γ) are the same event."""
+
+
+STICKING_DS_MAX: float = 0.5
+"""Largest arclength step of the cascade's sticking branches (the default ``ds_max`` is 0.05).
+
+A sticking orbit is the take-off itinerary, superstable (multipliers 0) and a smooth
+function of Γ between its nonsmooth ends: it has no fold or flip to step over, and the
+corrector's reach (:data:`dynsys.orbits.continuation.CORRECTOR_REACH`) still bounds each
+step.  Its ends are located as on any branch, so the points do not depend on the step
+(``tests/test_continuation.py``); the branch has fewer points (1T:S of band 1: 103 instead of 383)."""
+
+_STICKING_SETTINGS = None
+
+
+def _sticking_settings():
+    global _STICKING_SETTINGS
+    if _STICKING_SETTINGS is None:
+        from dynsys.orbits.continuation import ContinuationParameters
+
+        _STICKING_SETTINGS = ContinuationParameters(ds_max=STICKING_DS_MAX)
+    return _STICKING_SETTINGS
 
 
 def _band_branches(ctx, blocks, probes, lo, hi, budget=None):
@@ -1486,7 +1514,8 @@ def _band_branches(ctx, blocks, probes, lo, hi, budget=None):
             notes.append(f"branch of {sig} at Γ = {g:.6f} not started: {orb.message}")
             continue
         try:
-            br = continue_orbit(orb, "gamma", (lo, hi), engine=ctx.map.engine, max_seconds=budget)
+            br = continue_orbit(orb, "gamma", (lo, hi), engine=ctx.map.engine, max_seconds=budget,
+                                settings=_sticking_settings() if "S" in orb.pattern else None)
         except ParameterError as exc:
             notes.append(f"branch of {sig} at Γ = {g:.6f} not continued: {exc}")
             continue

@@ -42,6 +42,7 @@ algorithm.  Units: Γ dimensionless, r dimensionless, phases rad, velocities g/�
 
 from __future__ import annotations
 
+import contextvars
 import dataclasses
 import math
 import time
@@ -721,6 +722,13 @@ def _march(fam, u0, t0, direction, params, lo, hi, deadline, stop_at) -> _Run:
         if c is None:
             if h_failed is None:
                 h_failed = h
+                # the first failure from u: a known event within the step is checked before the halving
+                # creeps up on it (next to a grazing the steps shrink as the derivatives grow like 1/w⁻)
+                sp = _at_known_event(run, fam, u, t, h, prev_ms, params)
+                if sp is not None:
+                    run.special.append(sp)
+                    run.end, run.message = "event", sp.detail
+                    return run
             h *= 0.5
             if h < params.ds_min:
                 # the branch runs into a singularity (at a grazing the landing velocity, and with it
@@ -969,6 +977,117 @@ class _LocateFailed(RuntimeError):
     pass
 
 
+KNOWN_EVENTS = contextvars.ContextVar("dynsys_known_events", default=())
+"""Nonsmooth events already located on the take-off itinerary in Γ (set by the r = 0 cascade for
+the branches it follows: its table's points).  Each is a record with ``gamma``, ``kind``, ``before``,
+``after``, ``uncertainty``, ``located`` and ``detail`` (:class:`dynsys.orbits.bifurcation.BifurcationPoint`).
+A branch whose failed step brackets one of them checks it (``_at_known_event``) instead of
+bisecting for it; the checks are the branch's own, so a point that is not the branch's end is
+never taken."""
+
+_KNOWN_KINDS = ("loss-of-sticking", "onset-of-sticking", "grazing")
+
+
+def _at_known_event(run, fam, u, t, h, prev_ms, params):
+    """The branch's end at a known event (:data:`KNOWN_EVENTS`) inside the failed step, or None.
+
+    The step from u (arclength h along t) ends past the branch's valid part; a known
+    event P of the branch's signature (below it when the parameter increases, above it
+    when it decreases) whose Γ lies in the step's span is the end if the branch has an
+    orbit of its pattern, continuous with u, at P - d and none at P + d (d =
+    :data:`LOCATE_RTOL` relative, each a Newton solve at fixed Γ): the end is then
+    bracketed to 2d, as by the bisection, at a fraction of its cost, and placed at P
+    (located to its own uncertainty on the event functions of the itinerary).
+    """
+    known = KNOWN_EVENTS.get()
+    if not known or fam.parameter != "gamma" or fam.effects.restitution != 0.0 or abs(float(t[2])) < 1e-9:
+        return None
+    sig = f"{fam.period}T:{fam.pattern}"
+    reset = "S" in fam.pattern
+    direction = 1.0 if t[2] > 0.0 else -1.0
+    p0 = float(u[2])
+    # the step's reach in the parameter (its linear span; the branch's curvature can carry it a little further)
+    reach = _KNOWN_REACH * h * abs(float(t[2])) + LOCATE_RTOL * max(1.0, abs(p0))
+    for ev in known:
+        if ev.kind not in _KNOWN_KINDS or not ev.located or not 0.0 <= direction * (ev.gamma - p0) <= reach:
+            continue
+        if (ev.before if direction > 0.0 else ev.after) != sig:
+            continue
+        d = LOCATE_RTOL * max(1.0, abs(ev.gamma))
+        if not ev.uncertainty <= d:
+            continue
+
+        def at(p):
+            if reset:
+                return _reset_point_at(fam, sig, p, u)
+            pred = u + min(max((p - p0) / float(t[2]), 0.0), _KNOWN_REACH * h) * t
+            pred[0] = reduce_phase(pred[0])[1]
+            pred[2] = p
+            return _correct(fam, pred, None, params.newton_tol, params.newton_max_iter)
+
+        ca = at(ev.gamma - direction * d)
+        if ca is None or not fam.valid(ca[3], ca[0]) or not _continuous(prev_ms, ca[3], h):
+            continue
+        if _passes_smooth_event(run, ca, t):
+            continue  # a fold, flip or Neimark-Sacker point lies before P: the march must find it
+        cb = at(ev.gamma + direction * d)
+        if cb is not None and fam.valid(cb[3], cb[0]) and _continuous(ca[3], cb[3], 2.0 * d):
+            continue  # the branch goes on past P: P is not its end
+        ua, ms = ca[0], ca[3]
+        mult = _point_data(ca[2], ms)[0]
+        mp_b = fam.map_at(ev.gamma + direction * d)
+        past = None if mp_b is None else mp_b.steps(float(ua[0]), float(ua[1]), ev.gamma + direction * d,
+                                                    fam.m, jacobians=False)
+        after = [x.kind for x in ((cb[3] if cb is not None else None), past) if x is not None and x.n]
+        kind, detail, value = _classify_nonsmooth(fam, ua, ms, next((k for k in after if k != fam.pattern), "?"))
+        if "S" in fam.pattern:
+            # a reset branch: its orbit is the take-off itinerary, whose event P is (as _refine_reset_event)
+            kind = {"loss-of-sticking": "loss-of-sticking", "onset-of-sticking": "onset-of-sticking",
+                    "grazing": "grazing"}[ev.kind]
+            detail = f"{ev.detail} (located on the take-off itinerary; {ev.before} -> {ev.after})"
+        return SpecialPoint(kind=kind, index=len(run.u) - 1, parameter=float(ev.gamma),
+                            interval=(ev.gamma - d, ev.gamma + d), precision=2.0 * d, state=(float(ua[0]), float(ua[1])),
+                            multipliers=mult, test_values=(value, math.nan), located=True, detail=detail)
+    return None
+
+
+def _reset_point_at(fam, sig, p, near):
+    """The branch point of a reset family (r = 0, a pattern with ``S``) at Γ = p, from the take-off itinerary.
+
+    Such an orbit is the itinerary of tau_s (no Newton: next to a grazing a Newton solve at
+    fixed Γ can fall onto another pattern); its impact nearest ``near`` in phase is the
+    branch's first.  Returns the corrector's tuple (u, F, J, steps, 0) or None.
+    """
+    from dynsys.orbits import bifurcation as B
+
+    mp = fam.map_at(p)
+    it = B._Maps(mp).itinerary(p)
+    if not it.closed or it.signature != sig:
+        return None
+    lands = it.landings
+    j = min(range(len(lands)), key=lambda k: abs(_wrap(lands[k].phase - float(near[0]))))
+    x = (float(lands[j].phase), float(lands[j].relative_velocity))
+    ev = fam.evaluate(x, p)
+    if ev is None or _norm_F(ev[0], x) > 1e-9:
+        return None
+    return np.array((x[0], x[1], p)), ev[0], ev[1], ev[2], 0
+
+
+_KNOWN_REACH = 1.5
+"""How far (in the failed step's parameter span) a known event may lie and still be tried as the end."""
+
+
+def _passes_smooth_event(run, c, t) -> bool:
+    """Does a test function change sign (or the tangent turn) between the last point and ``c``?"""
+    _, fold0, flip0, det0, cplx0 = _point_data_at(run)
+    _, fold1, flip1, det1, cplx1 = _point_data(c[2], c[3])
+    t1 = _tangent(c[2], t)
+    if t1 is None or t[2] * t1[2] < 0.0:
+        return True
+    return fold0 * fold1 <= 0.0 or flip0 * flip1 <= 0.0 or cplx0 != cplx1 or (
+        cplx0 and (det0 - 1.0) * (det1 - 1.0) <= 0.0)
+
+
 def _locate_nonsmooth(run, fam, u, t, h, prev_ms, params):
     """Bisection on the arclength of where the branch's pattern or flights change; classified.
 
@@ -979,6 +1098,9 @@ def _locate_nonsmooth(run, fam, u, t, h, prev_ms, params):
     there when it exists (the same equations, another pattern), else the tangent
     extrapolation from a — either is within O((b - a)²) of the branch.
     """
+    known = _at_known_event(run, fam, u, t, h, prev_ms, params)
+    if known is not None:
+        return known
     a, b = 0.0, h
     ca = None
     ms_a = prev_ms

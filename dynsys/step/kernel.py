@@ -945,8 +945,25 @@ def _copy_hops(hopbuf, out_ph, out_cy, out_w, out_kind, out_fl, out_stick, out_d
 _LETTER_CODES = None
 
 
+_PATTERNS: dict = {}
+
+
 def pattern_of(kinds) -> str:
     """Letters of a sequence of kind codes (``"ISC"``, ``"c"`` for a hop)."""
+    raw = getattr(kinds, "tobytes", None)
+    if raw is not None and len(kinds) <= 64:
+        # the inner loops see the same few patterns over and over: remembered by their bytes
+        key = (kinds.dtype.char, raw())
+        hit = _PATTERNS.get(key)
+        if hit is None:
+            hit = _pattern_letters(kinds)
+            if len(_PATTERNS) < 4096:
+                _PATTERNS[key] = hit
+        return hit
+    return _pattern_letters(kinds)
+
+
+def _pattern_letters(kinds) -> str:
     if len(kinds) <= 4:  # short patterns (most orbits): indexing a string beats the array round trip
         return "".join([KIND_LETTERS[int(k)] for k in kinds])
     import numpy as np
