@@ -48,6 +48,8 @@ class ParameterError(ValueError):
 
 
 def _as_real(name: str, value: object) -> float:
+    if type(value) is float:  # the common case, before the abstract-class checks (inner loops validate Γ)
+        return value
     if isinstance(value, bool) or not isinstance(value, numbers.Real):
         raise ParameterError(name, value, "must be a real number")
     try:

@@ -448,12 +448,14 @@ def _itinerary(ctx, gamma, max_impacts):
         # step 0 is the take-off flight; step j + 1 starts at landing j (its kind: does landing j stick?)
         k = min(ms.n, n)
         kinds = ms.kind
-        stuck_at = next((j for j in range(k) if j + 1 < ms.n and kinds[j + 1] != "I"), -1)
-        if stuck_at >= 0:
-            j = stuck_at
-            times = np.cumsum(ms.cycles[:j + 1]) * TWO_PI + ms.phase[:j + 1]
-            # the next take-off: the landing's time plus the stick (at ws of some cycle)
-            period = int(round((float(times[-1]) + float(ms.stick_time[j + 1]) - ws) / TWO_PI))
+        # the first landing j < k whose step is not instantaneous (step j + 1 starts there)
+        head = kinds[1:min(k, ms.n - 1) + 1]
+        rest = head.lstrip("I")
+        if rest:
+            j = len(head) - len(rest)
+            # landing j's time (cycles before it, then its phase), plus the stick: the next take-off (ws of a cycle)
+            t_land = int(ms.cycles[:j + 1].sum()) * TWO_PI + float(ms.phase[j])
+            period = int(round((t_land + float(ms.stick_time[j + 1]) - ws) / TWO_PI))
             return Itinerary.of_steps(gamma, ms, j + 1, True, period)
         if not ms.ok and ms.n <= n:
             return Itinerary.of_steps(gamma, ms, k, False, None, f"landing solve failed: {ms.message}")
@@ -819,7 +821,7 @@ def locate_transition(a: float, b: float, before: Probe | None = None, after: Pr
     if own.sticking:
         # a sticking signature is the closed take-off itinerary's: the probe at g has it exactly
         # when the itinerary there does, so the bisection need not look for the other side's orbit
-        sig = lambda g: ctx.itinerary(g).signature  # noqa: E731
+        sig = lambda g: ctx.itinerary(g, own.impacts).signature  # noqa: E731  (it closes within its landings)
     else:
         sig = lambda g: probe(g, _ctx=ctx).signature  # noqa: E731
     a2, b2 = _narrow(a, b, own.signature, sig, anchor)
@@ -955,22 +957,35 @@ def _locate_fold(ctx, own: Probe, g_in: float, orb, g_out: float, other: Probe) 
             if r is None:
                 raise LocateError("the composed map sticks near the fold")
             return r[1] - 1.0
-        # bounded scan for the sign change of λ - 1 nearest to phi0
-        k = 60
-        pts = [phi0 + width * (i - k / 2) / (k / 2) for i in range(k + 1)]
-        best = None
-        prev_p, prev_v = None, None
-        for p in pts:
-            try:
-                v = lam1(p)
-            except LocateError:
-                prev_p, prev_v = None, None
+        # the sign change of λ - 1 nearest to phi0 on a grid of 2k intervals over phi0 ± width,
+        # the intervals taken outward from phi0 until none left can hold a nearer root (the same
+        # brackets and the same root as scanning them all: most calls stop within a few)
+        k = 30
+        pts = [phi0 + width * (i - k) / k for i in range(2 * k + 1)]
+        vals = {}
+
+        def val(i):
+            if i not in vals:
+                try:
+                    vals[i] = lam1(pts[i])
+                except LocateError:
+                    vals[i] = None
+            return vals[i]
+
+        # interval i is [pts[i], pts[i+1]]; its nearest point to phi0 lies (i - k) or (k - 1 - i) steps away
+        order = sorted(range(2 * k), key=lambda i: (max(i - k, k - 1 - i, 0), i))
+        best, best_key = None, None
+        for i in order:
+            near = width * max(i - k, k - 1 - i, 0) / k
+            if best is not None and near > abs(best - phi0):
+                break
+            va, vb = val(i), val(i + 1)
+            if va is None or vb is None or va * vb > 0.0:
                 continue
-            if prev_v is not None and prev_v * v <= 0.0:
-                c = brentq(lam1, prev_p, p, xtol=1e-15, rtol=_RTOL, maxiter=200)
-                if best is None or abs(c - phi0) < abs(best - phi0):
-                    best = c
-            prev_p, prev_v = p, v
+            c = brentq(lam1, pts[i], pts[i + 1], xtol=1e-15, rtol=_RTOL, maxiter=200)
+            key = (abs(c - phi0), i)
+            if best_key is None or key < best_key:
+                best, best_key = c, key
         if best is None:
             raise LocateError(f"no extremum of P^{m}(φ) - φ near φ = {phi0:.6f} at Γ = {g!r}")
         return best
@@ -1429,8 +1444,10 @@ def cascade(band: int | None = None, *, grid_step: float = GRID_STEP, engine=Non
     if branches:
         from dynsys.orbits.continuation import KNOWN_EVENTS
 
-        # the branches end at the events the table has located (checked on each branch, not assumed)
-        token = KNOWN_EVENTS.set(tuple(points) + tuple(beyond))
+        # the branches end at the events the table has located (checked on each branch, not assumed),
+        # and at the grazing where the band starts (located here: it is the previous band's point)
+        start = _band_start_event(ctx, band, lo, probes[0]) if band > 1 else None
+        token = KNOWN_EVENTS.set(tuple(points) + tuple(beyond) + ((start,) if start is not None else ()))
         try:
             brs, bnotes = _band_branches(ctx, blocks, probes, lo, g_hi, budget)
         finally:
@@ -1444,6 +1461,27 @@ def cascade(band: int | None = None, *, grid_step: float = GRID_STEP, engine=Non
                         status=status, message="; ".join(notes), grid_step=grid_step,
                         elapsed_s=_time.perf_counter() - t0, engine=ctx.name, effects=ctx.map.effects,
                         branches=tuple(brs))
+
+
+def _band_start_event(ctx, band, lo, first):
+    """The grazing at the start of band n > 1 (Γ*_{n-1}), located on the take-off itinerary, or None.
+
+    The band's first family (sticking) is born there from the previous band's last one; the
+    event is bracketed from just below ``lo`` (the band's start: the model's Γ*_{n-1}) to the
+    scan's first probe and located like every table point (:func:`locate_transition`, anchored
+    on the band's side).  Only the branches use it (the previous band's table lists it).
+    """
+    if not first.sticking:
+        return None
+    a = lo - 1e-3
+    try:
+        pa = probe(a, _ctx=ctx)
+        if pa.signature == first.signature:
+            return None
+        pt = locate_transition(a, first.gamma, pa, first, anchor="right", _ctx=ctx)
+    except (LocateError, RuntimeError, ValueError):
+        return None
+    return pt if pt.kind == "grazing" and pt.after == first.signature else None
 
 
 BRANCH_MATCH_TOL: float = 1e-9

@@ -1007,7 +1007,13 @@ def _at_known_event(run, fam, u, t, h, prev_ms, params):
     direction = 1.0 if t[2] > 0.0 else -1.0
     p0 = float(u[2])
     # the step's reach in the parameter (its linear span; the branch's curvature can carry it a little further)
-    reach = _KNOWN_REACH * h * abs(float(t[2])) + LOCATE_RTOL * max(1.0, abs(p0))
+    span = h * abs(float(t[2]))
+    reach = _KNOWN_REACH * span + LOCATE_RTOL * max(1.0, abs(p0))
+    if reset:
+        # a reset orbit is the take-off itinerary at every Γ: the event is looked for as far as
+        # _refine_reset_event looks (the corrector can stall short of a grazing, where the
+        # derivatives grow like 1/w⁻), the itinerary keeping the branch's signature on the way
+        reach = max(reach, _REFINE_REACH)
     for ev in known:
         if ev.kind not in _KNOWN_KINDS or not ev.located or not 0.0 <= direction * (ev.gamma - p0) <= reach:
             continue
@@ -1025,6 +1031,8 @@ def _at_known_event(run, fam, u, t, h, prev_ms, params):
             pred[2] = p
             return _correct(fam, pred, None, params.newton_tol, params.newton_max_iter)
 
+        if reset and not _itinerary_keeps(fam, sig, p0, ev.gamma - direction * d, max(span, 1e-10)):
+            continue
         ca = at(ev.gamma - direction * d)
         if ca is None or not fam.valid(ca[3], ca[0]) or not _continuous(prev_ms, ca[3], h):
             continue
@@ -1061,7 +1069,7 @@ def _reset_point_at(fam, sig, p, near):
     from dynsys.orbits import bifurcation as B
 
     mp = fam.map_at(p)
-    it = B._Maps(mp).itinerary(p)
+    it = B._Maps(mp).itinerary(p, fam.m)  # a sticking orbit of m impacts closes within m landings
     if not it.closed or it.signature != sig:
         return None
     lands = it.landings
@@ -1071,6 +1079,24 @@ def _reset_point_at(fam, sig, p, near):
     if ev is None or _norm_F(ev[0], x) > 1e-9:
         return None
     return np.array((x[0], x[1], p)), ev[0], ev[1], ev[2], 0
+
+
+def _itinerary_keeps(fam, sig, p0, p1, step) -> bool:
+    """Does the take-off itinerary keep signature ``sig`` at Γ = p0 + (p1 - p0)·(step·2^k)/|p1 - p0|
+    (the points of :func:`_refine_reset_event`'s doubling walk) up to p1?"""
+    from dynsys.orbits import bifurcation as B
+
+    dist = abs(p1 - p0)
+    direction = 1.0 if p1 > p0 else -1.0
+    s = step
+    for _ in range(64):  # bounded: the step doubles up to the distance
+        if s >= dist:
+            return True
+        g = p0 + direction * s
+        if B._Maps(fam.map_at(g)).itinerary(g, fam.m).signature != sig:
+            return False
+        s *= 2.0
+    return True
 
 
 _KNOWN_REACH = 1.5
@@ -1166,8 +1192,9 @@ def _refine_reset_event(fam, sp, direction):
     ctx = B._Maps(fam.map_at(sp.parameter))
     sig = f"{fam.period}T:{fam.pattern}"
     a = sp.parameter
+    m = fam.m  # the branch's orbit closes within its m landings: a longer itinerary is another signature
     try:
-        if ctx.itinerary(a).signature != sig:
+        if ctx.itinerary(a, m).signature != sig:
             return sp
         step = max(abs(sp.interval[1] - sp.interval[0]), 1e-10)
         b = None
@@ -1175,7 +1202,7 @@ def _refine_reset_event(fam, sp, direction):
             c = a + direction * step
             if not c > 1.0:
                 return sp
-            if ctx.itinerary(c).signature != sig:
+            if ctx.itinerary(c, m).signature != sig:
                 b = c
                 break
             a_new = c

@@ -673,12 +673,25 @@ def _residual(x0, end, r2: bool = True) -> float:
     return max(dphi, abs(end[1] - x0[1]) / max(1.0, abs(x0[1]))) if r2 else dphi
 
 
+_KIND_ARRAYS: dict = {}
+
+
+def _kind_arrays(pattern: str):
+    """(kind codes uint8, stuck bool) of a step pattern, fresh arrays (the pattern's are cached)."""
+    hit = _KIND_ARRAYS.get(pattern)
+    if hit is None:
+        hit = (np.array(["ISCc".index(c) for c in pattern], dtype=np.uint8),
+               np.array([c in "SC" for c in pattern], dtype=bool))
+        if len(_KIND_ARRAYS) < 1024:
+            _KIND_ARRAYS[pattern] = hit
+    return hit[0].copy(), hit[1].copy()
+
+
 def _build_orbit(mp: Map, gamma, x0, ms: MapSteps, status, message, residual, iterations) -> PeriodicOrbit:
     """Assemble a PeriodicOrbit from the m composed steps starting at the impact x0 = (φ, w⁻)."""
     m = ms.n
-    phases = [x0[0]] + list(ms.phase[:-1])
     pattern = ms.kind
-    r = _canonical_rotation(pattern, phases)
+    r = _canonical_rotation(pattern, [x0[0]] + np.asarray(ms.phase[:-1]).tolist()) if m > 1 else 0
     if r:
         # re-run the chain from the rotated first impact so that the records are
         # one consistent chain and the residual refers to impact 0
@@ -692,21 +705,29 @@ def _build_orbit(mp: Map, gamma, x0, ms: MapSteps, status, message, residual, it
     if mp.restitution == 0.0:
         # the map forgets w⁻: impact 0's landing velocity is the one the chain closes with
         x0 = (x0[0], float(ms.relative_velocity[-1]))
-    ph = np.concatenate(([x0[0]], ms.phase[:-1]))
-    w = np.concatenate(([x0[1]], ms.relative_velocity[:-1]))
-    cycle = np.concatenate(([0], np.cumsum(ms.cycles[:-1]))).astype(np.int64)
+    # one period's records, impact 0 first (the arrays of the steps shifted by one)
+    ph = np.empty(m)
+    ph[0] = x0[0]
+    ph[1:] = ms.phase[:-1]
+    w = np.empty(m)
+    w[0] = x0[1]
+    w[1:] = ms.relative_velocity[:-1]
+    cycle = np.zeros(m, dtype=np.int64)
+    np.cumsum(ms.cycles[:-1], out=cycle[1:])
     time = cycle * TWO_PI + ph
     u = gamma * np.cos(ph)
-    kinds = np.array(["ISCc".index(c) for c in ms.kind], dtype=np.uint8)
-    stuck = np.array([c in "SC" for c in ms.kind], dtype=bool)
+    kinds, stuck = _kind_arrays(ms.kind)
     stick = np.asarray(ms.stick_time, dtype=float)
-    flight = np.concatenate(([ms.flight_time[-1]], ms.flight_time[:-1]))
+    flight = np.empty(m)
+    flight[0] = ms.flight_time[-1]
+    flight[1:] = ms.flight_time[:-1]
     rec = ImpactRecords(time=time, cycle=cycle, phase=ph, v_ball=u + w, v_plate=u, v_rel=w, stuck=stuck,
                         stick_duration=stick, takeoff_time=time + stick, takeoff_phase=np.asarray(ms.departure_phase),
                         flight_duration=flight, kind=kinds)
     M = np.asarray(ms.monodromy, dtype=float)
     mult = multipliers_of(M)
-    rho = float(np.max(np.abs(mult))) if np.all(np.isfinite(np.abs(mult))) else math.nan
+    mods = [abs(complex(z)) for z in mult]
+    rho = max(mods) if all(math.isfinite(x) for x in mods) else math.nan
     if status == Status.CONVERGED and "C" not in ms.kind and "S" not in ms.kind and abs(rho - 1.0) <= MARGINAL_TOL:
         status = Status.MARGINAL
         message = (message + "; " if message else "") + (
