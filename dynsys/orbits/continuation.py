@@ -565,15 +565,18 @@ def _norm_F(F, x) -> float:
 
 def _tangent(J, prev=None):
     """Unit null vector of the 2×3 Jacobian (the cross product of its rows), oriented like ``prev``."""
-    a, b = J[0], J[1]
-    t = np.array((a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]))
-    n = math.sqrt(t[0] * t[0] + t[1] * t[1] + t[2] * t[2])
-    if not np.isfinite(n) or n == 0.0:
+    # on Python floats (the same IEEE operations as on numpy scalars, without their per-operation cost)
+    (a0, a1, a2), (b0, b1, b2) = J.tolist() if isinstance(J, np.ndarray) else J
+    t0, t1, t2 = a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0
+    n = math.sqrt(t0 * t0 + t1 * t1 + t2 * t2)
+    if not math.isfinite(n) or n == 0.0:
         return None
-    t = t / n
-    if prev is not None and float(t @ prev) < 0.0:
-        t = -t
-    return t
+    t0, t1, t2 = t0 / n, t1 / n, t2 / n
+    if prev is not None:
+        p0, p1, p2 = prev.tolist() if isinstance(prev, np.ndarray) else prev
+        if t0 * p0 + t1 * p1 + t2 * p2 < 0.0:
+            t0, t1, t2 = -t0, -t1, -t2
+    return np.array((t0, t1, t2))
 
 
 def _correct(fam, u_pred, t, tol, max_iter):
