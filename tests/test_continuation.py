@@ -399,3 +399,16 @@ def test_a_known_event_is_checked_not_assumed(monkeypatch):
             assert end.parameter != ev.gamma
         else:
             assert not calls and end.parameter == ev.gamma and end.precision <= 2.0 * C.LOCATE_RTOL * own * (1 + 1e-9)
+
+
+def test_census_branches_json_names_the_engines_that_made_it():
+    # the JSON's engine is read from the census and the branches, not written as a literal: a
+    # branch made on another engine shows up in it
+    import dataclasses
+
+    from dynsys.orbits.continuation import census_branches
+
+    cb = census_branches(1.2, (1.1, 1.3), effects=Effects(restitution=0.5), starts=4)
+    assert cb.to_dict()["engine"] == "kernel" and cb.census.engine == "kernel"
+    other = dataclasses.replace(cb, branches=cb.branches[:1] + (dataclasses.replace(cb.branches[0], engine="heyoka"),))
+    assert other.to_dict()["engine"] == ["heyoka", "kernel"]

@@ -27,7 +27,6 @@ process pool and on a dask cluster.  Units: phases rad, velocities g/ω.
 
 from __future__ import annotations
 
-import contextlib
 import dataclasses
 import hashlib
 import json
@@ -42,6 +41,7 @@ from dynsys._io import atomic_path
 from dynsys._limits import check_memory, format_bytes
 from dynsys._validate import ParameterError, check_positive_int
 from dynsys.config.effects import Effects
+from dynsys.explore.store import close_store
 from dynsys.model.records import Status
 from dynsys.orbits import attractors as A
 
@@ -417,13 +417,10 @@ def basins(gamma: float, *, effects: Effects | None = None, phase=A.PHASE_RANGE,
             remove_temporaries(store.path)
             note = (f"basin image interrupted: {len(store.completed())} of {len(bounds)} chunks kept in "
                     f"{store.path}; resume with resume=True")
-            with contextlib.suppress(Exception):
-                store.close(status=Status.INTERRUPTED, message=note)
+            close_store(store, Status.INTERRUPTED, note)
         raise interrupted(exc, note) from None
     except BaseException as exc:
-        if store is not None:
-            with contextlib.suppress(Exception):
-                store.close(status=Status.FAILED, message=f"{type(exc).__name__}: {exc}")
+        close_store(store, Status.FAILED, f"{type(exc).__name__}: {exc}")
         raise
     # 3. pixels no known attractor claims: placed by the census's classifier (deterministic: index order)
     labels = out["labels"]

@@ -37,11 +37,12 @@ and :meth:`ChunkStore.close` run in the calling process only.
 
 from __future__ import annotations
 
+import contextlib
 from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-__all__ = ["CHUNK_ARRAYS", "ChunkStore"]
+__all__ = ["CHUNK_ARRAYS", "ChunkStore", "close_store"]
 
 CHUNK_ARRAYS: tuple[str, ...] = ("phase", "cycle", "v_rel", "stuck", "flight", "ok")
 """Names of the arrays every chunk carries (see the module docstring)."""
@@ -73,3 +74,15 @@ class ChunkStore(Protocol):
     def close(self, *, status: str, message: str) -> str:
         """Record the sweep's final status; return the store's path."""
         ...
+
+
+def close_store(store, status, message: str) -> None:
+    """Close ``store`` (if any) with ``status`` and ``message`` on the way out of an interrupt or an error.
+
+    The run is already ending with that exception: a store that cannot be closed then (a full disk,
+    a folder gone read-only) must not replace it, so its own error is suppressed.
+    """
+    if store is None:
+        return
+    with contextlib.suppress(Exception):
+        store.close(status=status, message=message)

@@ -78,7 +78,7 @@ from dynsys._progress import progress_bar
 from dynsys._interrupt import interrupted, register_children, unregister_children, worker_init
 from dynsys._io import atomic_path
 from dynsys._limits import check_engine_gamma, check_memory
-from dynsys.explore.store import CHUNK_ARRAYS, ChunkStore
+from dynsys.explore.store import CHUNK_ARRAYS, ChunkStore, close_store
 
 __all__ = [
     "DEFAULT_IMPACTS",
@@ -996,14 +996,10 @@ def _sweep(g, store, *, n_impacts, transient, start, method, engine, kernel, exe
             n_done = len(store.completed()) if hasattr(store, "completed") else None
             held = f"{n_done} of {len(bounds)} chunks" if n_done is not None else "the finished chunks"
             note = f"sweep interrupted: {held} kept in {getattr(store, 'path', store)}; {RESUME_NOTE}"
-        if store is not None:
-            with contextlib.suppress(Exception):
-                store.close(status=Status.INTERRUPTED, message=note)
+        close_store(store, Status.INTERRUPTED, note)
         raise interrupted(exc, note) from None
     except BaseException as exc:
-        if store is not None:
-            with contextlib.suppress(Exception):
-                store.close(status=Status.FAILED, message=f"{type(exc).__name__}: {exc}")
+        close_store(store, Status.FAILED, f"{type(exc).__name__}: {exc}")
         raise
     elapsed = _time.perf_counter() - t0
     ok = out["ok"]

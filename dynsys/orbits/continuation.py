@@ -1500,8 +1500,11 @@ class CensusBranches:
 
     def to_dict(self) -> dict:
         """JSON-ready: ``gamma``, ``range``, ``effects``, ``engine``, ``census``, ``branches``, ``status``."""
+        # the engine that produced the numbers: the census's, and each branch's (all the same today: the
+        # census runs on the kernel and its orbits carry it into their continuation)
+        engines = sorted({str(self.census.engine)} | {b.engine for b in self.branches})
         return {"gamma": self.gamma, "range": list(self.range), "effects": self.effects.to_dict(),
-                "engine": "kernel", "census": self.census_summary(),
+                "engine": engines[0] if len(engines) == 1 else engines, "census": self.census_summary(),
                 "branches": [b.to_dict() for b in self.branches], "status": self.status.value}
 
 
