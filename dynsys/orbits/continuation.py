@@ -655,6 +655,7 @@ class _Run:
         self.u, self.mult, self.stab, self.iters, self.steps, self.fold, self.flip = [], [], [], [], [], [], []
         self.imp_ph, self.imp_w = [], []
         self.special = []
+        self.end_point = None  # (corrector tuple, arclength) of a located end's valid side, added with its event
         self.end, self.message = "steps", ""
 
     def add(self, u, J, ms, it, h):
@@ -670,6 +671,18 @@ class _Run:
         # every impact of the orbit: the steps' ends (rolled at assembly: the last is the first)
         self.imp_ph.append(ms.phase[: self.fam.m])
         self.imp_w.append(ms.relative_velocity[: self.fam.m])
+
+
+def _end_at(run, sp):
+    """``sp`` with the branch's last point at the event added first (the located end's valid side,
+    within the event's precision of it), when its locator kept one; the special point then follows it."""
+    end = getattr(run, "end_point", None)
+    run.end_point = None
+    if end is None:
+        return sp
+    c, s = end
+    run.add(c[0], c[2], c[3], c[4], s)
+    return dataclasses.replace(sp, index=len(run.u) - 1)
 
 
 def _march(fam, u0, t0, direction, params, lo, hi, deadline, stop_at) -> _Run:
@@ -729,7 +742,7 @@ def _march(fam, u0, t0, direction, params, lo, hi, deadline, stop_at) -> _Run:
                 # creeps up on it (next to a grazing the steps shrink as the derivatives grow like 1/w⁻)
                 sp = _at_known_event(run, fam, u, t, h, prev_ms, params)
                 if sp is not None:
-                    run.special.append(sp)
+                    run.special.append(_end_at(run, sp))
                     run.end, run.message = "event", sp.detail
                     return run
             h *= 0.5
@@ -738,7 +751,7 @@ def _march(fam, u0, t0, direction, params, lo, hi, deadline, stop_at) -> _Run:
                 # the map's derivatives' denominator, goes to zero): locate where it stops existing
                 sp = _locate_nonsmooth(run, fam, u, t, h_failed, prev_ms, params)
                 if sp.kind != "pattern-change":
-                    run.special.append(sp)
+                    run.special.append(_end_at(run, sp))
                     run.end, run.message = "event", sp.detail
                 else:
                     run.end = "newton"
@@ -749,7 +762,7 @@ def _march(fam, u0, t0, direction, params, lo, hi, deadline, stop_at) -> _Run:
         if not fam.valid(ms, u_new) or not _continuous(prev_ms, ms, h):
             # a nonsmooth event between u and the predicted point: locate it and end here
             sp = _locate_nonsmooth(run, fam, u, t, h, prev_ms, params)
-            run.special.append(sp)
+            run.special.append(_end_at(run, sp))
             run.end = "event"
             run.message = sp.detail
             return run
@@ -1046,6 +1059,7 @@ def _at_known_event(run, fam, u, t, h, prev_ms, params):
             continue  # the branch goes on past P: P is not its end
         ua, ms = ca[0], ca[3]
         mult = _point_data(ca[2], ms)[0]
+        run.end_point = (ca, abs(float(ca[0][2]) - p0) / abs(float(t[2])))
         mp_b = fam.map_at(ev.gamma + direction * d)
         past = None if mp_b is None else mp_b.steps(float(ua[0]), float(ua[1]), ev.gamma + direction * d,
                                                     fam.m, jacobians=False)
@@ -1153,6 +1167,8 @@ def _locate_nonsmooth(run, fam, u, t, h, prev_ms, params):
         ms, mult = prev_ms, run.mult[-1]
     else:
         ms, mult = ca[3], _point_data(ca[2], ca[3])[0]
+        if not _passes_smooth_event(run, ca, t):
+            run.end_point = (ca, a)
     pa = float(ua[2])
     cb = _corrected_at(fam, ua, ta, b - a, params)
     pb_lin = pa + (b - a) * float(ta[2])
