@@ -654,3 +654,24 @@ def test_small_trip_ups(tmp_path):
     p.send_signal(signal.SIGINT)
     err = p.communicate(timeout=30)[1]
     assert p.returncode == 130 and "interrupted (SIGINT)" in err and "workers stopped" not in err, err
+
+
+def test_a_chunk_written_after_the_deadline_is_in_the_result(tmp_path, monkeypatch):
+    # a worker can finish writing its chunk after the deadline stopped the collection (a CI run
+    # saw 36 chunk files and 35 chunks in the result): the result reads back what the store holds
+    from dynsys._budget import OutOfTime
+    import dynsys.explore.sweeps as S
+
+    def late(fn, args, **kw):
+        fn(*args[0])  # the first chunk's task runs and writes its file; its result is never collected
+        raise OutOfTime(kw["max_seconds"])
+
+    monkeypatch.setattr(S, "map_tasks", late)
+    g = dynsys.gamma_grid(2.0, 3.0, 128)
+    part = dynsys.sweep(g, n_impacts=5, transient=5, chunk_size=64, workers=1, store=tmp_path / "st",
+                        max_seconds=100.0)
+    assert part.status == Status.TIME_LIMIT and "1 of 2 chunks kept" in part.message
+    assert part.ok[:64].all() and not part.ok[64:].any()
+    monkeypatch.undo()
+    ref = dynsys.sweep(g[:64], n_impacts=5, transient=5)
+    assert np.array_equal(part.phase[:64], ref.phase) and np.array_equal(part.cycle[:64], ref.cycle)

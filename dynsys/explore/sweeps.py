@@ -931,7 +931,8 @@ def _sweep(g, store, *, n_impacts, transient, start, method, engine, kernel, exe
            "stuck": np.empty(shape, dtype=bool), "flight": np.empty(shape), "ok": np.empty(g.size, dtype=bool)}
     fallbacks = [0]
     unknown_fb = [0]
-    for cid in sorted(done):
+
+    def read_back(cid):
         a, b = bounds[cid]
         arr = store.read_chunk(cid)
         if int(arr.get("start", a)) != a or arr["phase"].shape != (b - a, n_impacts):
@@ -942,6 +943,9 @@ def _sweep(g, store, *, n_impacts, transient, start, method, engine, kernel, exe
             fallbacks[0] += int(arr["fallbacks"])
         else:
             unknown_fb[0] += 1
+
+    for cid in sorted(done):
+        read_back(cid)
     todo = [cid for cid in range(len(bounds)) if cid not in done]
     args = [(store, cid, bounds[cid][0], method, g[bounds[cid][0]:bounds[cid][1]], n_impacts, transient, start,
              engine, kernel, None if effects.is_paper else effects, budget if budget.limited else None) for cid in todo]
@@ -981,6 +985,13 @@ def _sweep(g, store, *, n_impacts, transient, start, method, engine, kernel, exe
             from dynsys._io import remove_temporaries
 
             remove_temporaries(store.path)
+        if store is not None and hasattr(store, "completed"):
+            # a worker can finish writing its chunk after the deadline stopped the collection:
+            # what the store holds is what finished, so the result reads those chunks back
+            for cid in sorted(set(store.completed()) - finished):
+                if 0 <= cid < len(bounds):
+                    read_back(cid)
+                    finished.add(cid)
         kept = (f"{len(finished)} of {len(bounds)} chunks kept in {store.path if hasattr(store, 'path') else store}; "
                 f"{RESUME_NOTE}") if store is not None else \
             f"{len(finished)} of {len(bounds)} chunks finished (pass store= to make a sweep resumable)"
