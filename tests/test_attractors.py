@@ -572,3 +572,28 @@ def test_basin_budget_may_be_a_shared_budget_object():
 
     img = dynsys.basins(1.6, max_seconds=Budget(1e-9), **{**IMG, "chunk_size": 200})
     assert img.status == Status.TIME_LIMIT and "max_seconds = 1e-09 s left" in img.message, img.message
+
+
+def test_a_basin_chunk_written_after_the_deadline_is_in_the_image(tmp_path, monkeypatch, image1):
+    # as for sweeps: a chunk a worker finished writing after the deadline stopped the collection is
+    # read back from the store, so the time-limited image holds every finished chunk
+    import dynsys.explore.sweeps as S
+    from dynsys._budget import OutOfTime
+
+    def late(fn, args, **kw):
+        fn(*args[0])  # chunk 0 is computed and written; its result is never collected
+        raise OutOfTime(kw["max_seconds"], done=())
+
+    monkeypatch.setattr(S, "map_tasks", late)
+    img = dynsys.basins(1.6, workers=1, store=tmp_path / "b", max_seconds=300.0, **IMG)
+    monkeypatch.undo()
+    # labels index each image's own attractor list (by decreasing fraction): compared as signatures
+    def named(im):
+        sig = np.array([a.signature for a in im.attractors] + ["unresolved"], dtype=object)
+        return sig[np.where(im.labels.ravel() < 0, len(im.attractors), im.labels.ravel())]
+
+    n0 = IMG["chunk_size"]
+    mine, ref = named(img), named(image1)
+    assert (mine[:n0] == ref[:n0]).all()  # chunk 0, read back, as computed by the full image
+    assert (img.labels.ravel()[n0:] == dynsys.orbits.attractors.UNRESOLVED).all()
+    assert img.status == Status.TIME_LIMIT or img.status == Status.PARTIAL

@@ -365,13 +365,17 @@ def basins(gamma: float, *, effects: Effects | None = None, phase=A.PHASE_RANGE,
     done = {c for c in done if 0 <= c < len(bounds)}
     out = {k: np.full(N, A.UNRESOLVED if k == "labels" else (-1 if k == "code" else 0), dtype=np.int64)
            for k in _CHUNK_ARRAYS}
-    for cid in sorted(done):
+    def read_back(cid):
         a, b = bounds[cid]
         arr = store.read_chunk(cid)
         if int(arr.get("start", a)) != a or any(np.shape(arr[k]) != (b - a,) for k in _CHUNK_ARRAYS):
             raise ParameterError("store", store.path, f"chunk {cid} does not match the image")
         for k in _CHUNK_ARRAYS:
             out[k][a:b] = arr[k]
+
+    for cid in sorted(done):
+        read_back(cid)
+    got = set()  # chunks of this call collected from the workers
     todo = [c for c in range(len(bounds)) if c not in done]
     r = effects.restitution
     args = [(store, c, bounds[c][0], gamma, r, ph0[bounds[c][0]:bounds[c][1]], h0[bounds[c][0]:bounds[c][1]],
@@ -386,6 +390,7 @@ def basins(gamma: float, *, effects: Effects | None = None, phase=A.PHASE_RANGE,
         a, b = bounds[todo[i]]
         for k in _CHUNK_ARRAYS:
             out[k][a:b] = arrays[k]
+        got.add(todo[i])
         acc["wall"] += wall
         acc["cpu"] += cpu
         acc["steps"] += computed
@@ -409,6 +414,11 @@ def basins(gamma: float, *, effects: Effects | None = None, phase=A.PHASE_RANGE,
             from dynsys._io import remove_temporaries
 
             remove_temporaries(store.path)  # a chunk a stopped worker was writing
+            # a chunk a worker finished writing after the deadline stopped the collection is kept too
+            for cid in sorted(set(store.completed()) - done - got):
+                if 0 <= cid < len(bounds):
+                    read_back(cid)
+                    acc["skipped"] -= 1
     except KeyboardInterrupt as exc:
         note = "basin image interrupted: nothing kept (pass store= to make it resumable)"
         if store is not None:
