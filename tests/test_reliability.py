@@ -438,8 +438,9 @@ def test_two_runs_into_one_folder_one_is_refused(tmp_path):
         assert not (out / "fig.json").exists()
     finally:
         a.send_signal(signal.SIGINT)
-        a.communicate(timeout=60)
-    assert a.returncode == 130
+        out_a, err_a = a.communicate(timeout=60)
+    # (a CI run once saw 0 here: what A said is kept with the failure)
+    assert a.returncode == 130, (a.returncode, out_a[-1500:], err_a[-1500:])
     _no_partial_files(out)
 
 
