@@ -315,10 +315,12 @@ class _Augmented:
 
         return ms.kind == self.pattern and period_of(float(u[0]), ms) == self.period
 
-    def correct(self, u_pred, t, settings):
-        """Newton on [(G, g); t·(u - u_pred)] = 0 (``t`` None: r fixed); (u, R, J, ms, it) or None."""
+    def correct(self, u_pred, t, settings, fixed: int = 3):
+        """Newton on [(G, g); t·(u - u_pred)] = 0; ``t`` None: the unknown ``fixed`` (3: r, 2: Γ) is held
+        at ``u_pred``'s value and the other three solved.  (u, R, J, ms, it) or None."""
         u = np.array(u_pred, dtype=float)
         tol = settings.newton_tol
+        free = [i for i in range(4) if i != fixed]
         for it in range(1, settings.newton_max_iter + 1):
             ev = self.evaluate(u)
             if ev is None:
@@ -327,10 +329,11 @@ class _Augmented:
             res = max(_norm_F(R[:2], u), abs(float(R[2])))
             if t is None:
                 try:
-                    d3 = np.linalg.solve(J[:, :3], -R)
+                    d3 = np.linalg.solve(J[:, free], -R)
                 except np.linalg.LinAlgError:
                     return None
-                d = np.array([d3[0], d3[1], d3[2], 0.0])
+                d = np.zeros(4)
+                d[free] = d3
             else:
                 diff = u - u_pred
                 diff[0] = _wrap(diff[0])
@@ -428,7 +431,8 @@ def _march_locus(aug, u0, t0, sign, settings, lo, hi, deadline) -> _LocusRun:
             else:
                 frac = (GAMMA_DOMAIN_MIN - u[2]) / (pred[2] - u[2])
                 p = u + h * min(max(frac, 0.0), 1.0) * t
-                c = _correct_gamma_fixed(aug, p, GAMMA_DOMAIN_MIN, settings)
+                p[2] = GAMMA_DOMAIN_MIN
+                c = aug.correct(p, None, settings, fixed=2)  # the locus point at the domain end, Γ held
                 kind, end, what = "range-end", "domain", "Γ reached the model's domain end"
             if c is not None and aug.valid(c[3], c[0]) and _continuous(ms, c[3], h):
                 run.add(c[0], c[1], c[3], c[4], h)
@@ -463,27 +467,6 @@ def _march_locus(aug, u0, t0, sign, settings, lo, hi, deadline) -> _LocusRun:
         h = max(h, settings.ds_min)
     run.end = "steps"
     return run
-
-
-def _correct_gamma_fixed(aug, p, gamma, settings):
-    """Newton with Γ fixed (unknowns φ, w⁻, r): the locus point at the domain end."""
-    u = np.array(p, dtype=float)
-    u[2] = gamma
-    for it in range(1, settings.newton_max_iter + 1):
-        ev = aug.evaluate(u)
-        if ev is None:
-            return None
-        R, J, ms = ev
-        res = max(_norm_F(R[:2], u), abs(float(R[2])))
-        try:
-            d = np.linalg.solve(J[:, [0, 1, 3]], -R)
-        except np.linalg.LinAlgError:
-            return None
-        if res <= settings.newton_tol and np.max(np.abs(d)) <= 1e3 * settings.newton_tol:
-            return u, R, J, ms, it
-        u[[0, 1, 3]] += d
-        u[0] = reduce_phase(u[0])[1]
-    return None
 
 
 def _locate_locus_end(aug, u, t, h, ms, settings):
