@@ -114,3 +114,18 @@ def test_default_g_reproduces_the_papers_well_velocity():
     rec = dynsys.simulate(gs, n_impacts=1, engine="closed-form").impacts
     v = float(rec.v_plate[0]) * Drive(gamma=gs).velocity_scale_m_s * 100
     assert v == pytest.approx(-35.035, rel=1e-3)
+
+
+def test_an_impact_law_and_effects_with_different_restitutions_are_refused_by_kernel_and_lanes():
+    # both take a law or effects (step.impact.check_same_restitution): naming two restitutions is one
+    # line naming both, never a silent choice of one; the same restitution twice is accepted
+    from dynsys import Effects, ParameterError
+    from dynsys.engines.kernel import KernelEngine
+    from dynsys.explore.sweeps import lane_law
+    from dynsys.step.impact import ImpactLaw
+
+    law = ImpactLaw(restitution=0.5)
+    for make in (lambda e: KernelEngine(law, effects=e), lambda e: lane_law(law, e)):
+        with pytest.raises(ParameterError, match=r"impact_law=.*has restitution 0.5 but effects .* have 0.3"):
+            make(Effects(restitution=0.3))
+        make(Effects(restitution=0.5))

@@ -34,7 +34,7 @@ from dynsys.model.hybrid import TWO_PI, reduce_phase
 from dynsys.model.records import ImpactRecords, RunResult, Start, Status, Trajectory
 from dynsys.step import compiled, kernel as K
 from dynsys.step.flight import Flight
-from dynsys.step.impact import ImpactLaw, impact_law_for
+from dynsys.step.impact import ImpactLaw, check_same_restitution, impact_law_for
 from dynsys.step.limits import check_kernel_gamma
 
 __all__ = ["KernelEngine", "check_relative_velocity"]
@@ -101,9 +101,7 @@ class KernelEngine:
                 raise ParameterError("effects", effects, "engine 'kernel' has no drag (no closed-form flight): "
                                                          "use engine='heyoka'")
         law = _law(impact_law if impact_law is not None else effects)
-        if effects is not None and impact_law is not None and law.restitution != effects.restitution:
-            raise ParameterError("impact_law", impact_law, f"has restitution {law.restitution!r} but effects "
-                                                           f"{effects!r} have {effects.restitution!r}")
+        check_same_restitution(impact_law, law, effects)
         self.impact_law = law
         self.effects = Effects(restitution=law.restitution)
         self.chatter_tol = check_positive("chatter_tol", chatter_tol)

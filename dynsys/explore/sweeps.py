@@ -244,15 +244,13 @@ def run_lanes(
 
 def lane_law(impact_law=None, effects=None):
     """The ImpactLaw of a lane run from ``impact_law`` and ``effects`` (they must agree; no drag)."""
-    from dynsys.step.impact import impact_law_for
+    from dynsys.step.impact import check_same_restitution, impact_law_for
 
     if effects is not None and getattr(effects, "drag", None) is not None:
         raise ParameterError("effects", effects, "the lanes have no drag (no closed-form flight): use "
                                                  "method='engine' with engine='heyoka'")
     law = impact_law_for(impact_law if impact_law is not None else effects)
-    if impact_law is not None and effects is not None and law.restitution != effects.restitution:
-        raise ParameterError("impact_law", impact_law, f"has restitution {law.restitution!r} but effects "
-                                                       f"{effects!r} have {effects.restitution!r}")
+    check_same_restitution(impact_law, law, effects)
     return law
 
 

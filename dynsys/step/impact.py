@@ -25,7 +25,7 @@ import math
 from dynsys._validate import ParameterError, check_finite
 from dynsys.model.hybrid import TWO_PI, WINDOW_EDGE_TOL, Mode, departs_immediately
 
-__all__ = ["ImpactLaw", "INELASTIC", "impact_law_for"]
+__all__ = ["ImpactLaw", "INELASTIC", "impact_law_for", "check_same_restitution"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -96,3 +96,11 @@ def impact_law_for(law=None) -> ImpactLaw:
     if r is not None and not callable(r):
         return INELASTIC if r == 0.0 else ImpactLaw(restitution=r)
     raise ParameterError("impact_law", law, "must be a dynsys.step.impact.ImpactLaw or an Effects record")
+
+
+def check_same_restitution(impact_law, law: ImpactLaw, effects) -> None:
+    """Refuse an ``impact_law`` (as given; ``law`` is its :class:`ImpactLaw`) and ``effects`` that
+    name different restitutions, in one line naming both (a caller that takes either)."""
+    if impact_law is not None and effects is not None and law.restitution != effects.restitution:
+        raise ParameterError("impact_law", impact_law, f"has restitution {law.restitution!r} but effects "
+                                                       f"{effects!r} have {effects.restitution!r}")
