@@ -46,6 +46,7 @@ sys.path.insert(0, HERE)
 
 from bench_step import STEP_GAMMAS  # noqa: E402  (issue 9's Γ of the step timing and its find_orbit loop)
 from bench_step import bench_find_orbit as _find_orbit_times  # noqa: E402
+from bench_step import wall_of  # noqa: E402  (a command's best wall time of 3, with this tree on PYTHONPATH)
 
 _CHILD = r'''
 import json, sys, time, math
@@ -208,16 +209,6 @@ def bench_compile():
         first = fresh(code, d)
         second = fresh(code, d)
     return {"first_process": first, "second_process": second}
-
-
-def wall_of(cmd, repeat=3):
-    env = dict(os.environ, PYTHONPATH=ROOT, MPLBACKEND="Agg")
-    out = math.inf
-    for _ in range(repeat):
-        t = time.perf_counter()
-        subprocess.run(cmd, env=env, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-        out = min(out, time.perf_counter() - t)
-    return out
 
 
 def main(argv=None):
