@@ -62,6 +62,15 @@ def is_package(path: pathlib.Path) -> bool:
     return path.name == "__init__.py"
 
 
+def _from_module(node: ast.ImportFrom, package: str) -> str:
+    """The absolute module of ``from <module> import ...`` written in ``package`` (relative levels resolved)."""
+    if not node.level:
+        return node.module or ""
+    base = package.split(".")
+    base = base[: len(base) - (node.level - 1)]
+    return ".".join(base + ([node.module] if node.module else []))
+
+
 def imports_of(path: pathlib.Path) -> list[tuple[int, str]]:
     """(line, absolute module name) of every ``dynsys`` import in the file, at any depth."""
     name = module_name(path)
@@ -71,12 +80,7 @@ def imports_of(path: pathlib.Path) -> list[tuple[int, str]]:
         if isinstance(node, ast.Import):
             out += [(node.lineno, a.name) for a in node.names if a.name.split(".")[0] == "dynsys"]
         elif isinstance(node, ast.ImportFrom):
-            if node.level:
-                base = package.split(".")
-                base = base[: len(base) - (node.level - 1)]
-                mod = ".".join(base + ([node.module] if node.module else []))
-            else:
-                mod = node.module or ""
+            mod = _from_module(node, package)
             if mod.split(".")[0] != "dynsys":
                 continue
             for a in node.names:
@@ -168,12 +172,7 @@ def flight_helper_uses(path: pathlib.Path) -> list[str]:
     bad, aliases = [], {}
     for node in ast.walk(tree):
         if isinstance(node, ast.ImportFrom):
-            if node.level:
-                base = package.split(".")
-                base = base[: len(base) - (node.level - 1)]
-                mod = ".".join(base + ([node.module] if node.module else []))
-            else:
-                mod = node.module or ""
+            mod = _from_module(node, package)
             for a in node.names:
                 sub = f"{mod}.{a.name}"
                 if sub in FLIGHT_HELPERS:  # from dynsys.step import flight
