@@ -1497,18 +1497,6 @@ corrector's reach (:data:`dynsys.orbits.continuation.CORRECTOR_REACH`) still bou
 step.  Its ends are located as on any branch, so the points do not depend on the step
 (``tests/test_continuation.py``); the branch has fewer points (1T:S of band 1: 103 instead of 383)."""
 
-_STICKING_SETTINGS = None
-
-
-def _sticking_settings():
-    global _STICKING_SETTINGS
-    if _STICKING_SETTINGS is None:
-        from dynsys.orbits.continuation import ContinuationParameters
-
-        _STICKING_SETTINGS = ContinuationParameters(ds_max=STICKING_DS_MAX)
-    return _STICKING_SETTINGS
-
-
 def _band_branches(ctx, blocks, probes, lo, hi, budget=None):
     """The branches of the band's families, continued both ways.
 
@@ -1520,9 +1508,10 @@ def _band_branches(ctx, blocks, probes, lo, hi, budget=None):
     sticking families (superstable, multiplier 0, for as long as they exist) to
     their ends, located on the take-off itinerary.
     """
-    from dynsys.orbits.continuation import continue_orbit, switch_at_flip
+    from dynsys.orbits.continuation import ContinuationParameters, continue_orbit, switch_at_flip
 
     out, notes = [], []
+    sticking = ContinuationParameters(ds_max=STICKING_DS_MAX)
 
     def have(sig, g):
         return any(b.signature == sig and b.range[0] - 1e-9 <= g <= b.range[1] + 1e-9 for b in out)
@@ -1553,7 +1542,7 @@ def _band_branches(ctx, blocks, probes, lo, hi, budget=None):
             continue
         try:
             br = continue_orbit(orb, "gamma", (lo, hi), engine=ctx.map.engine, max_seconds=budget,
-                                settings=_sticking_settings() if "S" in orb.pattern else None)
+                                settings=sticking if "S" in orb.pattern else None)
         except ParameterError as exc:
             notes.append(f"branch of {sig} at Γ = {g:.6f} not continued: {exc}")
             continue

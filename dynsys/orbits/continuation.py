@@ -676,8 +676,7 @@ class _Run:
 def _end_at(run, sp):
     """``sp`` with the branch's last point at the event added first (the located end's valid side,
     within the event's precision of it), when its locator kept one; the special point then follows it."""
-    end = getattr(run, "end_point", None)
-    run.end_point = None
+    end, run.end_point = run.end_point, None
     if end is None:
         return sp
     c, s = end
@@ -1060,16 +1059,10 @@ def _at_known_event(run, fam, u, t, h, prev_ms, params):
         ua, ms = ca[0], ca[3]
         mult = _point_data(ca[2], ms)[0]
         run.end_point = (ca, abs(float(ca[0][2]) - p0) / abs(float(t[2])))
-        mp_b = fam.map_at(ev.gamma + direction * d)
-        past = None if mp_b is None else mp_b.steps(float(ua[0]), float(ua[1]), ev.gamma + direction * d,
-                                                    fam.m, jacobians=False)
-        after = [x.kind for x in ((cb[3] if cb is not None else None), past) if x is not None and x.n]
-        kind, detail, value = _classify_nonsmooth(fam, ua, ms, next((k for k in after if k != fam.pattern), "?"))
-        if "S" in fam.pattern:
-            # a reset branch: its orbit is the take-off itinerary, whose event P is (as _refine_reset_event)
-            kind = {"loss-of-sticking": "loss-of-sticking", "onset-of-sticking": "onset-of-sticking",
-                    "grazing": "grazing"}[ev.kind]
-            detail = f"{ev.detail} (located on the take-off itinerary; {ev.before} -> {ev.after})"
+        kind, detail, value = _classify_past(fam, ua, ms, cb, ev.gamma + direction * d)
+        if reset:
+            # its orbit is the take-off itinerary, whose event P is (as in _refine_reset_event)
+            kind, detail = ev.kind, _on_itinerary(ev)
         return SpecialPoint(kind=kind, index=len(run.u) - 1, parameter=float(ev.gamma),
                             interval=(ev.gamma - d, ev.gamma + d), precision=2.0 * d, state=(float(ua[0]), float(ua[1])),
                             multipliers=mult, test_values=(value, math.nan), located=True, detail=detail)
@@ -1114,6 +1107,23 @@ def _itinerary_keeps(fam, sig, p0, p1, step) -> bool:
             return False
         s *= 2.0
     return True
+
+
+def _classify_past(fam, ua, ms, cb, p_past):
+    """What ends the branch at its valid end ``ua`` (steps ``ms``): (kind, detail, value) of
+    :func:`_classify_nonsmooth`, with the pattern on the far side (parameter ``p_past``) taken from
+    the corrector's point there (``cb``, or None), else from the valid state stepped past the event."""
+    past = None
+    mp_b = fam.map_at(p_past)
+    if mp_b is not None:
+        past = mp_b.steps(float(ua[0]), float(ua[1]), fam.gamma_of(p_past), fam.m, jacobians=False)
+    after = [x.kind for x in ((cb[3] if cb is not None else None), past) if x is not None and x.n]
+    return _classify_nonsmooth(fam, ua, ms, next((k for k in after if k != fam.pattern), "?"))
+
+
+def _on_itinerary(pt) -> str:
+    """The detail of a branch end located on the take-off itinerary (a table point or a refinement's)."""
+    return f"{pt.detail} (located on the take-off itinerary; {pt.before} -> {pt.after})"
 
 
 _KNOWN_REACH = 1.5
@@ -1173,14 +1183,7 @@ def _locate_nonsmooth(run, fam, u, t, h, prev_ms, params):
     cb = _corrected_at(fam, ua, ta, b - a, params)
     pb_lin = pa + (b - a) * float(ta[2])
     pb = float(cb[0][2]) if (cb is not None and abs(float(cb[0][2]) - pb_lin) <= 10.0 * (b - a)) else pb_lin
-    # what the valid end's state does just past the event: which step changes, and to what
-    past = None
-    mp_b = fam.map_at(pb)
-    if mp_b is not None:
-        past = mp_b.steps(float(ua[0]), float(ua[1]), fam.gamma_of(pb), fam.m, jacobians=False)
-    # the pattern on the far side: the corrector's point there, else the valid state stepped past the event
-    after = [x.kind for x in ((cb[3] if cb is not None else None), past) if x is not None and x.n]
-    kind, detail, value = _classify_nonsmooth(fam, ua, ms, next((k for k in after if k != fam.pattern), "?"))
+    kind, detail, value = _classify_past(fam, ua, ms, cb, pb)
     width = abs(pb - pa)
     sp = SpecialPoint(kind=kind, index=len(run.u) - 1, parameter=pa, interval=tuple(sorted((pa, pb))),
                       precision=width, state=(float(ua[0]), float(ua[1])), multipliers=mult,
@@ -1240,8 +1243,7 @@ def _refine_reset_event(fam, sp, direction):
              "complex-boundary": "pattern-change"}
     return dataclasses.replace(sp, kind=kinds.get(pt.kind, sp.kind), parameter=pt.gamma,
                                interval=(pt.gamma - pt.uncertainty, pt.gamma + pt.uncertainty),
-                               precision=2.0 * pt.uncertainty, located=pt.located,
-                               detail=f"{pt.detail} (located on the take-off itinerary; {pt.before} -> {pt.after})")
+                               precision=2.0 * pt.uncertainty, located=pt.located, detail=_on_itinerary(pt))
 
 
 def _classify_nonsmooth(fam, u, ms, after):
