@@ -41,7 +41,7 @@ from dynsys._io import atomic_path
 from dynsys._limits import check_memory, format_bytes
 from dynsys._validate import ParameterError, check_positive_int
 from dynsys.config.effects import Effects
-from dynsys.explore.store import close_store
+from dynsys.explore.store import close_store, missed_chunks
 from dynsys.model.records import Status
 from dynsys.orbits import attractors as A
 
@@ -415,10 +415,9 @@ def basins(gamma: float, *, effects: Effects | None = None, phase=A.PHASE_RANGE,
 
             remove_temporaries(store.path)  # a chunk a stopped worker was writing
             # a chunk a worker finished writing after the deadline stopped the collection is kept too
-            for cid in sorted(set(store.completed()) - done - got):
-                if 0 <= cid < len(bounds):
-                    read_back(cid)
-                    acc["skipped"] -= 1
+            for cid in missed_chunks(store, done | got, len(bounds)):
+                read_back(cid)
+                acc["skipped"] -= 1
     except KeyboardInterrupt as exc:
         note = "basin image interrupted: nothing kept (pass store= to make it resumable)"
         if store is not None:

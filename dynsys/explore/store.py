@@ -42,7 +42,7 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-__all__ = ["CHUNK_ARRAYS", "ChunkStore", "close_store"]
+__all__ = ["CHUNK_ARRAYS", "ChunkStore", "close_store", "missed_chunks"]
 
 CHUNK_ARRAYS: tuple[str, ...] = ("phase", "cycle", "v_rel", "stuck", "flight", "ok")
 """Names of the arrays every chunk carries (see the module docstring)."""
@@ -86,3 +86,14 @@ def close_store(store, status, message: str) -> None:
         return
     with contextlib.suppress(Exception):
         store.close(status=status, message=message)
+
+
+def missed_chunks(store, have, n_chunks: int) -> list[int]:
+    """Ids (< ``n_chunks``) of the chunks ``store`` holds that are not in ``have``, in order.
+
+    At a deadline the pool is stopped while a worker may still finish writing its chunk: what
+    the store holds is what finished, so the caller reads these back into its result.
+    """
+    if store is None or not hasattr(store, "completed"):
+        return []
+    return sorted(c for c in set(store.completed()) - set(have) if 0 <= c < n_chunks)

@@ -78,7 +78,7 @@ from dynsys._progress import progress_bar
 from dynsys._interrupt import interrupted, register_children, unregister_children, worker_init
 from dynsys._io import atomic_path
 from dynsys._limits import check_engine_gamma, check_memory
-from dynsys.explore.store import CHUNK_ARRAYS, ChunkStore, close_store
+from dynsys.explore.store import CHUNK_ARRAYS, ChunkStore, close_store, missed_chunks
 
 __all__ = [
     "DEFAULT_IMPACTS",
@@ -983,13 +983,10 @@ def _sweep(g, store, *, n_impacts, transient, start, method, engine, kernel, exe
             from dynsys._io import remove_temporaries
 
             remove_temporaries(store.path)
-        if store is not None and hasattr(store, "completed"):
-            # a worker can finish writing its chunk after the deadline stopped the collection:
-            # what the store holds is what finished, so the result reads those chunks back
-            for cid in sorted(set(store.completed()) - finished):
-                if 0 <= cid < len(bounds):
-                    read_back(cid)
-                    finished.add(cid)
+        # a worker can finish writing its chunk after the deadline stopped the collection
+        for cid in missed_chunks(store, finished, len(bounds)):
+            read_back(cid)
+            finished.add(cid)
         kept = (f"{len(finished)} of {len(bounds)} chunks kept in {store.path if hasattr(store, 'path') else store}; "
                 f"{RESUME_NOTE}") if store is not None else \
             f"{len(finished)} of {len(bounds)} chunks finished (pass store= to make a sweep resumable)"
