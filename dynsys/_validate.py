@@ -148,3 +148,30 @@ def check_choice(name: str, value: object, choices) -> str:
     if value not in choices:
         raise ParameterError(name, value, f"must be one of {sorted(choices)}")
     return value
+
+
+def check_real_array(name: str, values: object):
+    """A flat float64 array of the real numbers in ``values`` (a number or a sequence of them).
+
+    Strings, bools, None and complex numbers are refused in one line naming the argument
+    (``sweep('4.0')`` is refused as ``simulate('4')`` is), not converted.
+    """
+    import numpy as np
+
+    if isinstance(values, (str, bytes)):
+        raise ParameterError(name, values, "must be a real number or a sequence of real numbers, not a string")
+    try:
+        raw = np.asarray(values)
+    except (TypeError, ValueError) as exc:
+        raise ParameterError(name, _short(values), f"must be a sequence of real numbers ({exc})") from None
+    if raw.dtype.kind in "fiu":
+        return np.asarray(raw, dtype=np.float64).reshape(-1)
+    if raw.dtype.kind in "OUSb" or raw.dtype.kind == "c":
+        for x in raw.reshape(-1).tolist() if raw.dtype.kind != "O" else list(raw.reshape(-1)):
+            if isinstance(x, (bool, str, bytes)) or not isinstance(x, numbers.Real) or isinstance(x, np.bool_):
+                shown = values if len(repr(values)) < 200 else type(values).__name__
+                raise ParameterError(name, shown, f"must hold real numbers only (found {x!r}, a {type(x).__name__})")
+    try:
+        return np.asarray(raw, dtype=np.float64).reshape(-1)
+    except (TypeError, ValueError, OverflowError) as exc:
+        raise ParameterError(name, _short(values), f"must be a sequence of real numbers ({exc})") from None

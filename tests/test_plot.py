@@ -38,20 +38,6 @@ def test_reference_gammas_are_the_model_events():
     assert find_orbit(g - 1e-3).period == 1 and find_orbit(g + 1e-3).period == 2
 
 
-@pytest.fixture
-def captured(monkeypatch):
-    """Keep the figure each plot function saves, to inspect its axes."""
-    figs = []
-    real = plot._save
-
-    def save(fig, path):
-        figs.append(fig)
-        return real(fig, path)
-
-    monkeypatch.setattr(plot, "_save", save)
-    return figs
-
-
 def _labels(fig):
     out = []
     for ax in fig.axes:
@@ -60,16 +46,17 @@ def _labels(fig):
     return " | ".join(out)
 
 
-def test_fig1_units_and_both_scales(tmp_path, captured):
+def test_fig1_units_and_both_scales(tmp_path):
     res = sw.sweep(np.linspace(1.2, 7.8, 40), n_impacts=20, transient=100, workers=1, progress=False)
-    p = plot.fig1_bifurcation(res, tmp_path / "f1.png")
-    lab = _labels(captured[-1])
+    ax = plot.fig1_bifurcation(res)
+    lab = _labels(ax.figure)
     assert "(cm/s)" in lab and "g/\\omega" in lab and "\\Gamma" in lab
+    p = plot.save_figure(ax, tmp_path / "f1.png")
     assert (tmp_path / "f1.png").stat().st_size > 20_000 and p.endswith("f1.png")
-    plot.fig1_bifurcation(res, tmp_path / "f1p.png", quantity="impact_phase")
-    assert "(rad)" in _labels(captured[-1])
+    for q in ("phase", "impact_phase"):  # one name, and the other the scene files used
+        assert "(rad)" in _labels(plot.fig1_bifurcation(res, quantity=q).figure)
     # the plotted rebound velocities are the sweep's, converted with g/ω = 7.80 cm/s
-    line = captured[0].axes[0].lines[0]
+    line = ax.lines[0]
     y = np.asarray(line.get_ydata())
     from dynsys import Drive
 
@@ -77,21 +64,51 @@ def test_fig1_units_and_both_scales(tmp_path, captured):
     assert np.allclose(np.sort(y), np.sort((res.rebound_velocity * scale).ravel()))
 
 
-def test_fig2_fig3_and_others_write_pngs(tmp_path, captured):
+def test_fig2_fig3_and_others_draw_into_what_they_are_given(tmp_path):
+    from matplotlib.figure import Figure
+
     runs = {}
     for case, g, sig in (("I", 2.0, "1T:S"), ("III", 5.5, "2T:S")):
         r = simulate(g, n_impacts=6, transient=200, dense=100)
         runs[case] = {"gamma": g, "run": r, "signature": sig, "cycles": 4, "period": 1}
-    plot.fig2_trajectories(runs, tmp_path / "f2.png")
-    lab = _labels(captured[-1])
+    fig = Figure()
+    assert plot.fig2_trajectories(runs, fig) is fig and len(fig.axes) == 2
+    lab = _labels(fig)
     assert "height (mm)" in lab and "T = 1/f" in lab
     rows = [{"gamma": g, "power_W": 1e-7 * g, "temperature_J": 1e-12 * g, "paper_temperature_J": math.nan,
              "method": "periodic-orbit", "case": "I"} for g in np.linspace(1.1, 3.0, 20)]
-    plot.fig3_energy(rows, tmp_path / "f3.png")
-    lab = _labels(captured[-1])
+    f3 = plot.fig3_energy(rows)
+    lab = _labels(f3)
     assert "W/grain" in lab and "J/grain" in lab
     rec = sw.run_lanes([2.0, 7.5], n_impacts=50)
-    plot.return_map(rec, tmp_path / "rm.png")
-    assert "(rad)" in _labels(captured[-1])
-    for name in ("f2.png", "f3.png", "rm.png"):
+    rm = plot.return_map(rec)
+    assert "(rad)" in _labels(rm) and len(rm.axes) == 2  # one panel per Γ
+    for name, f in (("f2.png", fig), ("f3.png", f3), ("rm.png", rm)):
+        plot.save_figure(f, tmp_path / name)
         assert (tmp_path / name).stat().st_size > 10_000
+
+
+def test_the_former_path_form_still_writes_and_warns(tmp_path):
+    res = sw.sweep(np.linspace(1.2, 4.0, 8), n_impacts=10, transient=50, workers=1, progress=False)
+    with pytest.warns(DeprecationWarning, match="save_figure"):
+        p = plot.fig1_bifurcation(res, tmp_path / "old.png", quantity="impact_phase")
+    assert p == str(tmp_path / "old.png") and (tmp_path / "old.png").stat().st_size > 5_000
+
+
+def test_drawing_into_an_axes_writes_no_file_and_selects_no_backend(tmp_path, monkeypatch):
+    import sys
+
+    import matplotlib
+
+    monkeypatch.chdir(tmp_path)
+    before = matplotlib.get_backend() if "matplotlib.pyplot" in sys.modules else None
+    from matplotlib.figure import Figure
+
+    fig = Figure()
+    ax = fig.subplots()
+    run = simulate(2.0, n_impacts=6, transient=200, dense=50, engine="kernel")
+    n0 = len(ax.lines)
+    assert plot.trajectory(run, ax) is ax and len(ax.lines) - n0 == 4  # plate, ball, two kinds of impact
+    assert list(tmp_path.iterdir()) == []
+    if before is not None:
+        assert matplotlib.get_backend() == before

@@ -158,3 +158,204 @@ def test_progress_policy_terminal_notebook_or_forced(monkeypatch):
     tab = cascade(1, progress=True)  # the bar goes to stderr and reaches the end of the scan
     assert "cascade band 1 (kernel)" in sys.stderr.getvalue() and "100%" in sys.stderr.getvalue()
     assert tab.status == "completed"
+
+
+# -----------------------------------------------------------------------------
+# results as data and figures (issue 25 point 3): to_dict/from_dict inverses, save/load,
+# to_xarray with CF attributes, plot(ax=) drawing into the Axes given and writing nothing
+# -----------------------------------------------------------------------------
+
+
+def fields_equal(a, b, path="x"):
+    """Field-by-field equality written here, independently of dynsys._results.same: arrays by
+    dtype, shape and value (NaN equal to NaN), floats NaN-aware, nested dataclasses recursed.
+    Returns the path of the first difference, or ""."""
+    import dataclasses
+    import enum
+
+    if dataclasses.is_dataclass(a) and not isinstance(a, type):
+        if type(a) is not type(b):
+            return f"{path}: {type(a).__name__} vs {type(b).__name__}"
+        for f in dataclasses.fields(a):
+            if f.name == "solver":  # the engine instance: not data, never serialised
+                continue
+            got = fields_equal(getattr(a, f.name), getattr(b, f.name), f"{path}.{f.name}")
+            if got:
+                return got
+        return ""
+    if isinstance(a, np.ndarray):
+        if not isinstance(b, np.ndarray) or a.dtype != b.dtype or a.shape != b.shape:
+            return f"{path}: {getattr(a, 'dtype', '?')}{getattr(a, 'shape', '')} vs " \
+                   f"{getattr(b, 'dtype', type(b).__name__)}{getattr(b, 'shape', '')}"
+        if a.dtype.kind in "fc":
+            ok = np.array_equal(a, b, equal_nan=True)
+        else:
+            ok = np.array_equal(a, b)
+        return "" if ok else f"{path}: values differ"
+    if isinstance(a, enum.Enum):
+        return "" if (type(a) is type(b) and a is b) else f"{path}: {a!r} vs {b!r}"
+    if isinstance(a, float):
+        same = (isinstance(b, float) and (a == b or (math.isnan(a) and math.isnan(b))))
+        return "" if same else f"{path}: {a!r} vs {b!r}"
+    if isinstance(a, (list, tuple)):
+        if not isinstance(b, (list, tuple)) or len(a) != len(b):
+            return f"{path}: lengths differ"
+        for i, (x, y) in enumerate(zip(a, b)):
+            got = fields_equal(x, y, f"{path}[{i}]")
+            if got:
+                return got
+        return ""
+    if isinstance(a, dict):
+        if not isinstance(b, dict) or set(a) != set(b):
+            return f"{path}: keys differ"
+        for k in a:
+            got = fields_equal(a[k], b[k], f"{path}[{k!r}]")
+            if got:
+                return got
+        return ""
+    return "" if (type(a) is type(b) or {type(a), type(b)} <= {int, float}) and a == b else f"{path}: {a!r} vs {b!r}"
+
+
+def check_record(x, tmp_path, monkeypatch, *, kw=None):
+    """The issue-25 acceptance points for one result ``x``."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from matplotlib.axes import Axes
+    from matplotlib.figure import Figure
+
+    import dynsys
+
+    monkeypatch.chdir(tmp_path)
+    before = set(tmp_path.iterdir())
+    cls = type(x)
+    # to_dict / from_dict are inverses, directly and through JSON (NaN allowed)
+    for d in (x.to_dict(), roundtrip(x.to_dict())):
+        back = cls.from_dict(d)
+        assert fields_equal(x, back) == "", fields_equal(x, back)
+        assert back == x
+    # save -> dynsys.load gives the object back (its type from the tag in the file)
+    p = x.save(tmp_path / "saved")
+    again = dynsys.load(p)
+    if cls.__name__ == "SweepResult":  # an .npz sweep loads as a Dataset (as before), load_sweep as itself
+        from dynsys.explore.sweeps import load_sweep, sweep_from_xarray
+
+        assert type(again).__name__ == "Dataset"
+        assert fields_equal(x, load_sweep(p)) == "" and sweep_from_xarray(again).equal(x)
+    else:
+        assert type(again) is cls and fields_equal(x, again) == ""
+    os.remove(p)
+    # to_xarray: CF attributes on every variable and coordinate, the record's type as an attribute
+    ds = x.to_xarray()
+    assert ds.attrs["dynsys_type"].endswith(cls.__name__)
+    for name in list(ds.data_vars) + list(ds.coords):
+        assert "long_name" in ds[name].attrs, name
+    if hasattr(x, "status"):
+        assert ds.attrs["status"] == str(x.status.value)
+    # plot(): a new Figure/Axes; plot(ax=ax): drawn into ax; no file written anywhere
+    drawn = x.plot(**(kw or {}))
+    assert isinstance(drawn, (Axes, Figure))
+    fig = Figure()
+    ax = fig.subplots()
+    n0 = len(ax.get_children())
+    assert x.plot(ax=ax, **(kw or {})) is ax
+    assert len(ax.get_children()) > n0
+    assert set(tmp_path.iterdir()) == before
+    return ax
+
+
+import os  # noqa: E402
+
+
+def test_a_changed_field_is_seen_by_the_comparison():
+    # the comparison above can fail: one changed digit, one changed dtype
+    run = simulate(2.0, n_impacts=4, engine="kernel")
+    d = run.to_dict()
+    d["impacts"]["phase"][2] += 1e-15
+    assert fields_equal(run, type(run).from_dict(d)) != "" and type(run).from_dict(d) != run
+    other = ImpactRecords.from_dict({**run.impacts.to_dict(), "cycle": [float(c) for c in run.impacts.cycle]})
+    assert other == run.impacts  # dtypes are the documented ones whatever the JSON numbers look like
+    assert fields_equal(run.impacts, ImpactRecords(*(getattr(run.impacts, f) for f in ImpactRecords.fields()[:-1]),
+                                                   kind=run.impacts.kind + 0)) == ""
+
+
+def test_run_results_round_trip_plot_and_label(tmp_path, monkeypatch):
+    import dynsys
+
+    dense = simulate(2.0, n_impacts=6, transient=20, dense=50, engine="kernel")
+    ax = check_record(dense, tmp_path, monkeypatch)
+    assert ax.get_ylabel() == "height (mm)" and len(ax.lines) >= 2  # the trajectory: plate and ball
+    chatter = simulate(3.0, n_impacts=40, transient=100, engine="kernel", effects=dynsys.Effects(restitution=0.4))
+    assert chatter.chatters  # dicts inside a tuple survive the round trip
+    ax = check_record(chatter, tmp_path, monkeypatch)
+    assert "relative velocity" in ax.get_ylabel()  # no trajectory: the impact plane
+    ds = chatter.to_xarray()
+    assert ds["phase"].attrs["units"] == "rad" and ds["v_rel"].attrs["units"] == "g/ω"
+    assert ds.attrs["engine"] == "kernel" and json.loads(ds.attrs["effects"])["restitution"] == 0.4
+    np.testing.assert_array_equal(ds["phase"].values, chatter.impacts.phase)
+    check_record(chatter.impacts, tmp_path, monkeypatch)
+    tr = dense.trajectory  # a part of the run: data and labelled, drawn by the run
+    assert type(tr).from_dict(roundtrip(tr.to_dict())) == tr and tr.to_xarray()["gap"].attrs["units"] == "g/ω²"
+
+
+def test_periodic_orbits_round_trip_and_draw_one_period(tmp_path, monkeypatch):
+    import dynsys
+
+    orb = find_orbit(5.5)
+    check_record(orb, tmp_path, monkeypatch)
+    # two periods drawn: the impacts are the orbit's, the ball's curve (a dense run of the
+    # orbit's engine, not the orbit's own numbers) passes through them on the plate (height
+    # Γ sin φ) and repeats itself one period later
+    ax = orb.plot(periods=2)
+    marks = [ln for ln in ax.lines if ln.get_linestyle() in ("None", "")]
+    xm = np.concatenate([ln.get_xdata() for ln in marks])
+    assert np.allclose(np.sort(np.mod(xm, 2 * math.pi)), np.sort(np.tile(orb.phases, 2)), atol=1e-12)
+    ball = next(ln for ln in ax.lines if ln.get_label() == "ball")
+    x, y = np.asarray(ball.get_xdata()), np.asarray(ball.get_ydata())
+    span = 2 * math.pi * orb.period
+    assert x[0] <= xm.min() and x[-1] >= xm.min() + 2 * span - 1e-9 and x[-1] - x[0] < 2 * span + 0.1
+    assert np.allclose(np.interp(xm, x, y), orb.gamma * np.sin(xm), atol=0.02 * orb.gamma)
+    first = x[x + span <= x[-1]]
+    assert first.size > 50 and np.allclose(np.interp(first + span, x, y), np.interp(first, x, y),
+                                           atol=1e-6 * np.ptp(y))
+    for g, eff in ((3.0, dynsys.Effects(restitution=0.3)), (7.44, None)):  # a chatter; no orbit found
+        o = find_orbit(g, effects=eff)
+        check_record(o, tmp_path, monkeypatch)
+    nc = find_orbit(7.44)
+    assert not nc.converged and PeriodicOrbit.from_dict(roundtrip(nc.to_dict())).period == nc.period
+
+
+def test_sweeps_round_trip_and_draw_the_orbit_diagram(tmp_path, monkeypatch):
+    from dynsys.explore.sweeps import SweepResult, sweep
+
+    sw = sweep(np.linspace(1.2, 4.5, 12), n_impacts=15, transient=50, workers=1, progress=False)
+    ax = check_record(sw, tmp_path, monkeypatch)
+    assert ax.get_xlim() == (sw.gamma.min(), sw.gamma.max())
+    summary = sw.to_dict(arrays=False)
+    assert "phase" not in summary and summary["engine"] == "kernel"
+    with pytest.raises(Exception, match="summary"):
+        SweepResult.from_dict(summary)
+
+
+def test_cascade_tables_round_trip_and_draw(tmp_path, monkeypatch):
+    from dynsys.orbits.bifurcation import BifurcationPoint, CascadeTable, Family
+
+    pts = (BifurcationPoint(gamma=math.sqrt(math.pi ** 2 + 1), kind="loss-of-sticking", before="1T:S",
+                            after="1T:I", landing=0, edge="tau_s"),
+           BifurcationPoint(gamma=math.sqrt(math.pi ** 2 + 4), kind="period-doubling", before="1T:I",
+                            after="2T:II", uncertainty=1e-13, relative_velocity=-1.5, phase=0.25))
+    fams = (Family(signature="1T:S", gamma_lo=1.0, gamma_hi=pts[0].gamma, band=1),
+            Family(signature="1T:I", gamma_lo=pts[0].gamma, gamma_hi=pts[1].gamma, band=1))
+    table = CascadeTable(band=1, gamma_range=(1.0, 4.6), points=pts, families=fams, elapsed_s=0.0,
+                         delta=({"delta": 4.5, "flips": (1.0, 2.0, 3.0), "periods": (1, 2, 4)},))
+    ax = check_record(table, tmp_path, monkeypatch)
+    assert len(ax.lines) >= 4  # two family bars, two points
+
+
+def test_energy_reports_round_trip_and_draw(tmp_path, monkeypatch):
+    from dynsys.physics.energy import energy_report
+
+    for g in (4.0, 7.44):  # one period of an orbit; a time average (no orbit)
+        rep = energy_report(g)
+        ax = check_record(rep, tmp_path, monkeypatch)
+        assert "J/grain" in ax.get_xlabel() + ax.get_ylabel()

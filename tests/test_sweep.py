@@ -132,7 +132,7 @@ def test_start_above_plate_matches_engine():
 
 def test_engine_method_is_simulate():
     g = [1.7, 4.4]
-    res = sw.sweep(g, n_impacts=30, transient=10, method="engine", workers=1, progress=False)
+    res = sw.sweep(g, n_impacts=30, transient=10, engine="heyoka", workers=1, progress=False)
     for i, x in enumerate(g):
         r = simulate(x, n_impacts=30, transient=10).impacts
         assert np.array_equal(res.phase[i], r.phase) and np.array_equal(res.cycle[i], r.cycle)

@@ -107,10 +107,21 @@ class Effects:
         return tuple(out)
 
     def to_dict(self) -> dict:
+        """``{"restitution": r, "drag": None | {"law", "coefficient"}}``; :meth:`from_dict` is its inverse."""
         return {
             "restitution": self.restitution,
             "drag": None if self.drag is None else {"law": self.drag.law, "coefficient": self.drag.coefficient},
         }
+
+    @classmethod
+    def from_dict(cls, d) -> "Effects":
+        """The effects back from :meth:`to_dict` (None or ``{}``: the paper's model)."""
+        if isinstance(d, cls):
+            return d
+        d = d or {}
+        drag = d.get("drag")
+        return cls(restitution=d.get("restitution", 0.0),
+                   drag=None if drag is None else (drag if isinstance(drag, Drag) else Drag(**drag)))
 
 
 PAPER_EFFECTS = Effects()

@@ -169,6 +169,13 @@ class Drive:
             "amplitude_m": self.amplitude_m,
         }
 
+    @classmethod
+    def from_dict(cls, d: dict) -> "Drive":
+        """The drive back from :meth:`to_dict` (the derived ``amplitude_m`` is not read)."""
+        if isinstance(d, cls):
+            return d
+        return cls(gamma=d["gamma"], frequency_hz=d["frequency_hz"], g=d["g_m_s2"] if "g_m_s2" in d else d["g"])
+
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
 class Grains:
@@ -200,6 +207,13 @@ class Grains:
     def to_dict(self) -> dict:
         """SI parameters, for JSON output."""
         return {"e": self.e, "lambda_m": self.lam, "m_kg": self.m}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "Grains":
+        """The grains back from :meth:`to_dict`."""
+        if isinstance(d, cls):
+            return d
+        return cls(e=d["e"], lam=d["lambda_m"] if "lambda_m" in d else d["lam"], m=d["m_kg"] if "m_kg" in d else d["m"])
 
 
 PAPER_GRAINS = Grains(e=0.95, lam=1.0e-6, m=9.0e-8)

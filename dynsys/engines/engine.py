@@ -158,6 +158,7 @@ def _run_stoppable(engine, gamma: float, kw: dict, budget) -> RunResult:
 
         return RunResult(status=Status.TIME_LIMIT, gamma=gamma, impacts=ImpactRecords.empty(),
                          transient=kw.get("transient", 0), engine=engine.name, bound_reached="seconds",
+                         effects=getattr(engine, "effects", None),
                          message=budget.message(f"the {engine.name} engine's run cannot be stopped part-way: "
                                                 f"stopped in its worker process, nothing kept of its "
                                                 f"{kw['n_impacts']} impacts"))

@@ -767,6 +767,7 @@ class HeyokaEngine:
             engine=self.name,
             cycles=cycles,
             bound_reached="seconds" if out_of_time else ("cycles" if status == Status.TIME_LIMIT else ""),
+            effects=self.effects,
         )
 
     # -- restitution r > 0 ----------------------------------------------------------
@@ -1001,7 +1002,7 @@ class HeyokaEngine:
                      if transient <= ch["index"] < total)
         return RunResult(status=status, message=message, gamma=gamma, impacts=log.build(g, transient, kinds),
                          transient=transient, engine=self.name, cycles=cycles, chatters=kept,
-                         bound_reached=bound)
+                         bound_reached=bound, effects=self.effects)
 
     def _hop_from(self, c, sigma, g, ph0, start, t_end_abs, max_dt):
         """The first flight of a start above the plate (h > 0): integrated from its state."""

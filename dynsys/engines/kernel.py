@@ -302,7 +302,7 @@ class KernelEngine:
             traj = _sample_closed_form(full, gamma, r, dense, first)
         return RunResult(status=status, message=message, gamma=gamma, impacts=rec, transient=transient,
                          trajectory=traj, engine=self.name, cycles=float(cycles), chatters=chatters,
-                         bound_reached=bound_reached)
+                         bound_reached=bound_reached, effects=self.effects)
 
 
 def _records(out, n: int, gamma: float) -> ImpactRecords:

@@ -30,9 +30,14 @@ import os
 import numpy as np
 
 from dynsys._validate import ParameterError
-from dynsys.explore.store import CHUNK_ARRAYS
-from dynsys.model.records import Status
-from dynsys.explore.sweeps import _FORMAT as _NPZ_FORMAT
+from dynsys.explore.sweeps import (  # noqa: F401  (the sweep's labelled view lives with the sweep)
+    COORD_ATTRS,
+    SWEEP_DIMS,
+    VARIABLE_ATTRS,
+    _FORMAT as _NPZ_FORMAT,
+    sweep_from_xarray,
+    sweep_to_xarray,
+)
 
 __all__ = [
     "SWEEP_FORMAT",
@@ -50,36 +55,6 @@ __all__ = [
 SWEEP_FORMAT: str = _NPZ_FORMAT
 """``format`` attribute of a sweep dataset (the format name of the ``.npz`` file, the same content)."""
 
-# names, dimensions and meanings of the chunk arrays: dynsys/explore/store.py
-VARIABLE_ATTRS: dict[str, dict[str, str]] = {
-    "phase": {"long_name": "impact phase mod 2π", "units": "rad"},
-    "cycle": {"long_name": "whole plate cycles of the impact", "units": "1"},
-    "v_rel": {"long_name": "landing relative velocity V⁻ − u", "units": "g/ω"},
-    "stuck": {"long_name": "the impact sticks", "units": "1"},
-    "flight": {"long_name": "duration of the flight ending at the impact", "units": "rad"},
-    "ok": {"long_name": "the Γ lane finished all its impacts", "units": "1"},
-    # derived quantities (SweepResult.quantity)
-    "rebound_velocity": {"long_name": "velocity leaving the plate after the impact", "units": "g/ω"},
-    "impact_phase": {"long_name": "impact phase mod 2π", "units": "rad"},
-    "impact_velocity": {"long_name": "ball velocity before the impact V⁻", "units": "g/ω"},
-    "relative_velocity": {"long_name": "landing relative velocity V⁻ − u", "units": "g/ω"},
-    "plate_velocity": {"long_name": "plate velocity at the impact u = Γ cos φ", "units": "g/ω"},
-}
-"""``long_name`` and ``units`` of every variable a sweep dataset may hold."""
-
-COORD_ATTRS: dict[str, dict[str, str]] = {
-    "gamma": {"long_name": "acceleration Γ = Aω²/g", "units": "1"},  # short: xarray wraps labels at 30 characters
-    "impact": {"long_name": "index of the recorded impact (after the transient)", "units": "1"},
-}
-"""Attributes of the coordinates of a sweep dataset."""
-
-SWEEP_DIMS: dict[str, tuple[str, ...]] = {k: ("gamma",) if k == "ok" else ("gamma", "impact")
-                                          for k in CHUNK_ARRAYS}
-"""Dimensions of each chunk array in labelled views (:mod:`dynsys.explore.store`)."""
-
-_SWEEP_META = ("method", "kernel", "n_impacts", "transient", "fallbacks", "elapsed_s", "worker_s", "worker_cpu_s",
-               "status", "message", "scene")
-
 
 def require_xarray():
     """Import xarray, or say how to get it (the optional extra ``data``)."""
@@ -89,68 +64,6 @@ def require_xarray():
         raise ImportError("labelled results need xarray: pip install 'dynsys[data]' "
                           "(xarray, zarr, netCDF4)") from None
     return xarray
-
-
-def sweep_to_xarray(sw, *, quantities=()) -> "xarray.Dataset":
-    """A :class:`~dynsys.explore.sweeps.SweepResult` as an ``xarray.Dataset``.
-
-    Parameters
-    ----------
-    sw : SweepResult
-    quantities : sequence of str, optional
-        Derived per-impact quantities to add (names of
-        :data:`dynsys.explore.sweeps.QUANTITIES`, e.g. ``"rebound_velocity"``),
-        computed by :meth:`SweepResult.quantity`.
-
-    Returns
-    -------
-    xarray.Dataset
-        Coordinates ``gamma`` (Γ) and ``impact`` (0 .. n_impacts-1, after the
-        transient); variables ``phase``, ``cycle``, ``v_rel``, ``stuck``,
-        ``flight`` (gamma, impact) and ``ok`` (gamma), each with ``long_name``
-        and ``units``; the sweep's settings and status as dataset attributes
-        (``format``, method, kernel, n_impacts, transient, fallbacks, times in s,
-        status, message, scene).  The arrays are the sweep's own (no copy).
-    """
-    xr = require_xarray()
-    n_g, n_i = sw.phase.shape
-    data = {k: (SWEEP_DIMS[k], getattr(sw, k), dict(VARIABLE_ATTRS[k])) for k in CHUNK_ARRAYS}
-    for q in quantities:
-        data[q] = (("gamma", "impact"), sw.quantity(q), dict(VARIABLE_ATTRS[q]))
-    coords = {"gamma": ("gamma", sw.gamma, dict(COORD_ATTRS["gamma"])),
-              "impact": ("impact", np.arange(n_i, dtype=np.int64), dict(COORD_ATTRS["impact"]))}
-    attrs = {"format": SWEEP_FORMAT, **{k: getattr(sw, k) for k in _SWEEP_META}}
-    attrs = {k: (int(v) if isinstance(v, (bool, np.bool_)) else v) for k, v in attrs.items()}  # netCDF: no bool attrs
-    return xr.Dataset(data, coords=coords, attrs=attrs)
-
-
-def sweep_from_xarray(ds):
-    """The :class:`~dynsys.explore.sweeps.SweepResult` of a sweep dataset (reads lazy arrays).
-
-    Accepts what :func:`sweep_to_xarray` makes and what :func:`load` opens (an
-    ``.npz``, netCDF or Zarr sweep).  Settings come from the dataset
-    attributes; a Zarr store's per-chunk ``chunk_fallbacks`` are summed.
-    """
-    from dynsys.explore.sweeps import SweepResult
-
-    a = ds.attrs
-    if a.get("format") != SWEEP_FORMAT:
-        raise ParameterError("ds", a.get("format"), f"not a {SWEEP_FORMAT} dataset (attribute 'format')")
-    missing = [k for k in ("gamma",) + CHUNK_ARRAYS if k not in ds.variables]
-    if missing:
-        raise ParameterError("ds", sorted(ds.variables), f"a sweep dataset needs the variables {missing}")
-    fallbacks = a.get("fallbacks")
-    if fallbacks is None and "chunk_fallbacks" in ds:
-        fallbacks = int(ds["chunk_fallbacks"].values.sum())
-    return SweepResult(
-        gamma=np.asarray(ds["gamma"].values),
-        **{k: np.asarray(ds[k].values) for k in CHUNK_ARRAYS},
-        method=str(a["method"]), kernel=str(a.get("kernel", "")), n_impacts=int(a["n_impacts"]),
-        transient=int(a["transient"]),
-        fallbacks=int(fallbacks or 0), elapsed_s=float(a.get("elapsed_s", 0.0)),
-        worker_s=float(a.get("worker_s", 0.0)), worker_cpu_s=float(a.get("worker_cpu_s", 0.0)),
-        scene=str(a.get("scene", "")), status=Status(a.get("status", Status.COMPLETED)), message=str(a.get("message", "")),
-    )
 
 
 def orbits_to_xarray(rows) -> "xarray.Dataset":
@@ -281,12 +194,15 @@ def _is_zarr(path: str) -> bool:
     return os.path.isdir(path) and any(os.path.exists(os.path.join(path, f)) for f in ("zarr.json", ".zgroup"))
 
 
-def load(path, **open_kw) -> "xarray.Dataset":
-    """Reopen a saved result as an ``xarray.Dataset``.
+def load(path, **open_kw):
+    """Reopen a saved result: as the object it was when the file says its type, else as an ``xarray.Dataset``.
 
     Parameters
     ----------
     path : str or os.PathLike
+        * a result's ``save(path)`` (a ``.json`` file tagged ``dynsys-record-1`` with its type,
+          :mod:`dynsys._results`): the object (``RunResult``, ``PeriodicOrbit``, ``Branch``, ...),
+          equal field by field to the one saved;
         * a Zarr store (a folder with ``zarr.json`` or ``.zgroup``, e.g. written
           by :class:`dynsys.explore.zarr_store.ZarrStore`): opened **lazily**
           with ``xarray.open_zarr`` (dask arrays; nothing is read until used);
@@ -299,8 +215,8 @@ def load(path, **open_kw) -> "xarray.Dataset":
 
     Returns
     -------
-    xarray.Dataset
-        For a sweep: the layout of :func:`sweep_to_xarray`
+    Result or xarray.Dataset
+        A record for a record file; for a sweep: the layout of :func:`sweep_to_xarray`
         (:func:`sweep_from_xarray` gives back a :class:`SweepResult`).
 
     Raises
@@ -308,13 +224,17 @@ def load(path, **open_kw) -> "xarray.Dataset":
     ParameterError
         If ``path`` does not exist or is none of these formats.
     """
-    xr = require_xarray()
     try:
         p = os.fspath(path)
     except TypeError:
         raise ParameterError("path", path, "must be a path (str or os.PathLike)") from None
     if not os.path.exists(p):
         raise ParameterError("path", p, "does not exist")
+    from dynsys._results import is_record_file, load_record
+
+    if is_record_file(p):  # a result's save(): the object it was, by its type tag
+        return load_record(p)
+    xr = require_xarray()
     if _is_zarr(p):
         try:
             return xr.open_zarr(p, consolidated=False, **open_kw)
@@ -331,4 +251,4 @@ def load(path, **open_kw) -> "xarray.Dataset":
         from dynsys.explore.sweeps import load_sweep
 
         return sweep_to_xarray(load_sweep(p))
-    raise ParameterError("path", p, "is not a Zarr store, a netCDF file (.nc) or an .npz sweep")
+    raise ParameterError("path", p, "is not a Zarr store, a netCDF file (.nc), an .npz sweep or a saved result (.json)")

@@ -6,12 +6,17 @@
   with the closed form Γ_pd(r) and the paper's r = 0 flip sqrt(π² + 4).
 
 Inputs come from :func:`dynsys.orbits.diagrams.attractor_diagram` and
-:func:`dynsys.cascade` with restitution.  Velocities in g/ω, Γ dimensionless.
+:func:`dynsys.cascade` with restitution.  Velocities in g/ω, Γ dimensionless.  Each draws into
+``ax`` (a new figure when None, :func:`dynsys.explore.plot.new_axes`) and returns the Axes; files
+are written by :func:`dynsys.explore.plot.save_figure` (the former ``path`` argument still works
+for one release, with a DeprecationWarning).
 """
 
 from __future__ import annotations
 
 import numpy as np
+
+from dynsys.explore.plot import _is_path, _old_path_form, deprecated_path_call, new_axes
 
 __all__ = ["gamma_diagram", "r_diagram", "collapse"]
 
@@ -28,40 +33,34 @@ def _scatter(ax, data, xlabel):
     ax.set_ylabel("landing relative velocity w⁻ (g/ω)")
 
 
-def _save(fig, path):
-    import matplotlib.pyplot as plt
-
-    fig.tight_layout()
-    fig.savefig(path, dpi=150)
-    plt.close(fig)
-    return str(path)
-
-
-def gamma_diagram(data, cascade, path) -> str:
-    """Attractor over Γ (``attractor_diagram`` output) at r = ``cascade.restitution``."""
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(8, 5))
+def gamma_diagram(data, cascade, ax=None):
+    """Attractor over Γ (``attractor_diagram`` output) at r = ``cascade.restitution``; returns the Axes."""
+    if _is_path(ax):  # the former gamma_diagram(data, cascade, path)
+        return deprecated_path_call("gamma_diagram", lambda: gamma_diagram(data, cascade), ax)
+    ax = new_axes(ax, (8, 5))
     _scatter(ax, data, "Γ")
     for p in cascade.points:
         if p.kind == "period-doubling":
             ax.axvline(p.gamma, color="tab:blue", lw=0.5, alpha=0.5)
     ax.set_title(f"r = {cascade.effects.restitution:g}: period doubling of the period-1 orbit into chaos "
                  "(blue: located flips; red: chattering)", fontsize=10)
-    return _save(fig, path)
+    ax.figure.tight_layout()
+    return ax
 
 
-def r_diagram(data, gamma, path) -> str:
-    """Attractor over r at fixed Γ."""
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(8, 5))
+def r_diagram(data, gamma, ax=None):
+    """Attractor over r at fixed Γ; returns the Axes."""
+    if _is_path(ax):  # the former r_diagram(data, gamma, path)
+        return deprecated_path_call("r_diagram", lambda: r_diagram(data, gamma), ax)
+    ax = new_axes(ax, (8, 5))
     _scatter(ax, data, "restitution r")
     ax.set_title(f"Γ = {gamma:g}: attractor against r (red: chattering steps)")
-    return _save(fig, path)
+    ax.figure.tight_layout()
+    return ax
 
 
-def collapse(cascades, path, max_levels: int = 6) -> str:
+@_old_path_form
+def collapse(cascades, ax=None, max_levels: int = 6):
     """The period-1 cascade against r: birth, flips Γ_k(r) and end, with the paper's r = 0 points.
 
     ``cascades`` maps r -> :class:`dynsys.CascadeTable` (r > 0).
@@ -69,15 +68,13 @@ def collapse(cascades, path, max_levels: int = 6) -> str:
     genuine flight) tends to the paper's loss of sticking, the first flip to
     sqrt(π² + 4), and the end of the cascade (a flight of the last branch grazes the
     plate; past it the orbit chatters) to the paper's onset of sticking; the further
-    flips disappear (``docs/restitution.md``).
+    flips disappear (``docs/restitution.md``).  Returns the Axes.
     """
-    import matplotlib.pyplot as plt
-
     from dynsys.orbits.bifurcation import loss_of_sticking_gamma, onset_of_sticking_gamma, period_doubling_gamma
     from dynsys.orbits.closed_forms import flip_gamma
 
     rs = sorted(cascades)
-    fig, ax = plt.subplots(figsize=(8, 5.5))
+    ax = new_axes(ax, (8, 5.5))
     for k in range(max_levels):
         xs, ys = [], []
         for r in rs:
@@ -104,4 +101,5 @@ def collapse(cascades, path, max_levels: int = 6) -> str:
     ax.set_ylabel("Γ")
     ax.set_title("the period-1 cascade with restitution, and its r → 0 limit")
     ax.legend(fontsize=7)
-    return _save(fig, path)
+    ax.figure.tight_layout()
+    return ax

@@ -231,7 +231,8 @@ def _restitutions(v):
 _OUTPUTS: dict[str, dict[str, _Key]] = {
     "bifurcation": {
         "quantity": _Key((str,), "rebound_velocity",
-                         _in("rebound_velocity", "impact_phase", "impact_velocity", "relative_velocity")),
+                         _in("rebound_velocity", "phase", "impact_phase", "impact_velocity", "relative_velocity"),
+                         "per-impact quantity (dynsys.explore.sweeps.QUANTITIES; impact_phase: the other name of phase)"),
         "units": _Key((str,), "cm/s", _in("cm/s", "m/s", "g/omega")),
         "points": _Key((int,), 0, _ge(0), "last impacts plotted per Γ (0: all recorded)"),
         "resolution": _Key((int,), 0, _ge(0), "Γ values of the sweep (0: [gamma].resolution)"),
@@ -773,6 +774,16 @@ class _Ctx:
         self.wrote(final, what)
         return final
 
+    def save_figure(self, name: str, what: str, draw: Callable[[], Any]) -> str | None:
+        """Write the figure ``draw()`` returns (a Figure or an Axes; None: nothing to draw) as
+        ``name``, atomically, with :func:`dynsys.explore.plot.save_figure` (the one writer)."""
+        from dynsys.explore.plot import save_figure
+
+        drawn = draw()
+        if drawn is None:
+            return None
+        return self.save(name, what, lambda tmp: save_figure(drawn, tmp, close=True))
+
     def save_text(self, name: str, what: str, text: str) -> str:
         def w(tmp):
             with open(tmp, "w", encoding="utf-8") as f:
@@ -1256,9 +1267,9 @@ def _out_bifurcation(ctx, deps, *, key, opts):
 
     sw = deps[key]
     stem = os.path.splitext(opts["file"])[0]
-    ctx.save(opts["file"], f"Fig. 1: {opts['quantity'].replace('_', ' ')} vs Γ",
-             lambda tmp: plot.fig1_bifurcation(sw, tmp, quantity=opts["quantity"], units=opts["units"],
-                                               points=opts["points"], drive=ctx.scene.drive(2.0), title=None))
+    ctx.save_figure(opts["file"], f"Fig. 1: {opts['quantity'].replace('_', ' ')} vs Γ",
+                    lambda: plot.fig1_bifurcation(sw, quantity=opts["quantity"], units=opts["units"],
+                                                  points=opts["points"], drive=ctx.scene.drive(2.0), title=None))
     ctx.save(stem + ".npz", "sweep arrays with the scene text (dynsys.explore.sweeps.load_sweep)", sw.save)
     _drop_store(ctx, key)
 
@@ -1271,8 +1282,8 @@ def _out_trajectories(ctx, deps, *, key, opts):
         ctx.notes.append("trajectories: nothing to draw")
         return
     what = ", ".join(tr) if opts["gammas"] else "Cases " + ", ".join(tr)
-    ctx.save(opts["file"], "Fig. 2: ball and plate trajectories, " + what,
-             lambda tmp: plot.fig2_trajectories(tr, tmp, cycles=opts["cycles"], drive_kw=ctx.scene.drive_kw))
+    ctx.save_figure(opts["file"], "Fig. 2: ball and plate trajectories, " + what,
+                    lambda: plot.fig2_trajectories(tr, cycles=opts["cycles"], drive_kw=ctx.scene.drive_kw))
 
 
 def _paper_ranges():
@@ -1375,8 +1386,8 @@ def _out_energy(ctx, deps, *, key, opts):
     from dynsys.explore import plot
 
     e = deps[key]
-    ctx.save(opts["file"], f"Fig. 3: P and E₀ vs Γ ({e['model']} energy model)",
-             lambda tmp: plot.fig3_energy(e["rows"], tmp, energy_model=e["model"]))
+    ctx.save_figure(opts["file"], f"Fig. 3: P and E₀ vs Γ ({e['model']} energy model)",
+                    lambda: plot.fig3_energy(e["rows"], energy_model=e["model"]))
     csv = ["gamma,power_W,temperature_J,paper_temperature_J,method,case"]
     csv += [f"{r['gamma']!r},{r['power_W']!r},{r['temperature_J']!r},{r['paper_temperature_J']!r},"
             f"{r['method']},{r['case']}" for r in e["rows"]]
@@ -1387,13 +1398,13 @@ def _out_energy(ctx, deps, *, key, opts):
 def _out_stability(ctx, deps, *, key, opts):
     from dynsys.explore import plot
 
-    ctx.save(opts["file"], "nontrivial Floquet multiplier λ vs Γ", lambda tmp: plot.stability(deps[key], tmp))
+    ctx.save_figure(opts["file"], "nontrivial Floquet multiplier λ vs Γ", lambda: plot.stability(deps[key]))
 
 
 def _out_return_map(ctx, deps, *, key, opts):
     from dynsys.explore import plot
 
-    ctx.save(opts["file"], "return map φₙ₊₁ vs φₙ", lambda tmp: plot.return_map(deps[key], tmp))
+    ctx.save_figure(opts["file"], "return map φₙ₊₁ vs φₙ", lambda: plot.return_map(deps[key]))
 
 
 def _out_impacts(ctx, deps, *, key, opts):
@@ -1428,8 +1439,8 @@ def _out_cascade(ctx, deps, *, key, opts):
     from dynsys.explore import plot
 
     if have and hasattr(plot, "cascade"):
-        ctx.save(os.path.splitext(opts["file"])[0] + ".png", "cascade figure",
-                 lambda tmp: plot.cascade([t for _, t in tables], tmp))
+        ctx.save_figure(os.path.splitext(opts["file"])[0] + ".png", "cascade figure",
+                        lambda: plot.cascade([t for _, t in tables]))
 
 
 def _out_family_graph(ctx, deps, *, key, opts):
@@ -1438,7 +1449,7 @@ def _out_family_graph(ctx, deps, *, key, opts):
     G = deps[key]
     if G is None:
         return
-    ctx.save(opts["file"], "orbit-family graph (dynsys.orbits.bifurcation)", lambda tmp: plot.family_graph(G, tmp))
+    ctx.save_figure(opts["file"], "orbit-family graph (dynsys.orbits.bifurcation)", lambda: plot.family_graph(G))
     stem = os.path.splitext(opts["file"])[0]
     bif, _ = _bifurcation_module()
     try:
@@ -1574,24 +1585,24 @@ def _out_restitution_gamma(ctx, deps, *, key, opts):
 
     diagram, cascades = deps[key[0]], deps[key[1]]
     (casc,) = cascades.values()
-    ctx.save(opts["file"], f"attractor over Γ at r = {casc.effects.restitution:g} (cascade into chaos)",
-             lambda tmp: restitution_plots.gamma_diagram(diagram, casc, tmp))
+    ctx.save_figure(opts["file"], f"attractor over Γ at r = {casc.effects.restitution:g} (cascade into chaos)",
+             lambda: restitution_plots.gamma_diagram(diagram, casc))
     _write_restitution_tables(ctx, cascades, os.path.splitext(opts["file"])[0] + "_cascade.json")
 
 
 def _out_restitution_r(ctx, deps, *, key, opts):
     from dynsys.explore import restitution_plots
 
-    ctx.save(opts["file"], f"attractor over r at Γ = {opts['gamma']:g}",
-             lambda tmp: restitution_plots.r_diagram(deps[key], opts["gamma"], tmp))
+    ctx.save_figure(opts["file"], f"attractor over r at Γ = {opts['gamma']:g}",
+             lambda: restitution_plots.r_diagram(deps[key], opts["gamma"]))
 
 
 def _out_restitution_collapse(ctx, deps, *, key, opts):
     from dynsys.explore import restitution_plots
 
     cascades = deps[key]
-    ctx.save(opts["file"], "period-1 cascade against r, and the paper's r = 0 flip",
-             lambda tmp: restitution_plots.collapse(cascades, tmp))
+    ctx.save_figure(opts["file"], "period-1 cascade against r, and the paper's r = 0 flip",
+             lambda: restitution_plots.collapse(cascades))
     _write_restitution_tables(ctx, cascades, os.path.splitext(opts["file"])[0] + ".json")
 
 
@@ -1710,8 +1721,8 @@ def _out_layer(ctx, deps, *, key, opts):
 
     sw = deps[key[0]]
     ball = deps[key[1]]["rows"] if len(key) > 1 else []
-    ctx.save(opts["file"], "the layer itself (1-D column) beside the ball: P and E₀ vs Γ",
-             lambda tmp: plot.layer_energy(sw, ball, tmp))
+    ctx.save_figure(opts["file"], "the layer itself (1-D column) beside the ball: P and E₀ vs Γ",
+             lambda: plot.layer_energy(sw, ball))
     cols = [k for k in LAYER_SCALARS if k != "status"]
     lines = ["gamma,n_grains,e,seed,status," + ",".join(cols)]
     st = sw.statuses()

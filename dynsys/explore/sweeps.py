@@ -58,7 +58,8 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
-from dynsys._validate import ParameterError, check_choice, check_gamma, check_nonnegative_int, check_positive_int
+from dynsys._validate import (ParameterError, check_choice, check_gamma, check_nonnegative_int, check_positive_int,
+                              check_real_array)
 from dynsys.step.lanes import (  # noqa: F401  (the lane step lives in dynsys.step; re-exported here)
     CFUNC_UNROLL,
     KERNELS,
@@ -73,6 +74,7 @@ from dynsys.step.lanes import (  # noqa: F401  (the lane step lives in dynsys.st
     takeoff_params as _takeoff_params,
 )
 from dynsys.step.limits import NEWTON_MAX_ITER, check_kernel_gamma  # noqa: F401
+from dynsys._results import Array, Optional, Record, Result, record_from_dict
 from dynsys.model.records import Start, Status, summarize_array
 from dynsys._progress import progress_bar
 from dynsys._interrupt import interrupted, register_children, unregister_children, worker_init
@@ -357,8 +359,8 @@ def _chunk_task(method, gammas, n_impacts, transient, start, engine, kernel=None
 # -----------------------------------------------------------------------------
 
 
-@dataclasses.dataclass(frozen=True, kw_only=True)
-class SweepResult:
+@dataclasses.dataclass(frozen=True, kw_only=True, eq=False)
+class SweepResult(Result):
     """Impacts of a Γ sweep.
 
     Attributes
@@ -371,6 +373,8 @@ class SweepResult:
     stuck : ndarray of bool
     ok : ndarray of bool, shape (n_gamma,)
     method : str
+        ``"lanes"`` (every lane at once) or ``"engine"`` (one engine run per Γ): the route
+        ``engine`` took (kept in saved files).
     n_impacts, transient : int
     fallbacks : int
         Flights the lanes method solved with the scalar bracketing fallback.
@@ -390,6 +394,9 @@ class SweepResult:
     message : str
     effects : Effects or None
         The model the impacts belong to (None: the paper's).
+    engine : str
+        How the sweep ran (:data:`SWEEP_ENGINES`: ``"kernel"``, ``"heyoka"``, ``"cfunc"``,
+        ``"numpy"``); read from ``method`` and ``kernel`` for files saved before it existed.
     """
 
     gamma: np.ndarray
@@ -411,9 +418,19 @@ class SweepResult:
     status: Status = Status.COMPLETED
     message: str = ""
     effects: Any = None
+    engine: str = ""
+
+    _figure = "dynsys.explore.plot:orbit_diagram"
+    _fields = {"gamma": Array(np.float64), "phase": Array(np.float64, 2), "cycle": Array(np.int64, 2),
+               "v_rel": Array(np.float64, 2), "stuck": Array(np.bool_, 2), "flight": Array(np.float64, 2),
+               "ok": Array(np.bool_), "effects": Optional(Record("dynsys.config.effects:Effects"))}
 
     def __post_init__(self):
         object.__setattr__(self, "status", Status(self.status))  # a saved file stores the string value
+        if not self.engine:  # a sweep saved before the one switch: its route names the engine
+            eng = {"numba": "kernel", "cfunc": "cfunc", "numpy": "numpy"}.get(self.kernel, "kernel") \
+                if self.method == "lanes" else "heyoka"
+            object.__setattr__(self, "engine", eng)
 
     def __repr__(self) -> str:
         return (f"SweepResult({self.gamma.size} Γ in [{self.gamma.min():.6g}, {self.gamma.max():.6g}] × "
@@ -421,14 +438,28 @@ class SweepResult:
                 f"phase {summarize_array(self.phase)}, ok {summarize_array(self.ok)}, elapsed {self.elapsed_s:.3g} s)"
                 if self.gamma.size else f"SweepResult(0 Γ, status={self.status!s})")
 
-    def to_dict(self) -> dict:
-        """JSON-ready summary (no per-impact arrays: :meth:`save` writes those): Γ grid,
-        sizes, status (string value), message, method, counts and timings (s)."""
-        return {"gamma": self.gamma.tolist(), "n_gamma": int(self.gamma.size), "n_impacts": self.n_impacts,
-                "transient": self.transient, "method": self.method, "kernel": self.kernel, "status": self.status.value,
-                "message": self.message, "lanes_ok": int(np.count_nonzero(self.ok)), "fallbacks": self.fallbacks,
-                "elapsed_s": self.elapsed_s, "worker_s": self.worker_s, "worker_cpu_s": self.worker_cpu_s,
-                "effects": None if self.effects is None else self.effects.to_dict()}
+    def to_dict(self, *, arrays: bool = True) -> dict:
+        """JSON-ready dict: Γ grid, sizes, status (string value), message, engine, method, kernel,
+        counts, timings (s), effects, the scene text and, with ``arrays`` (default), the
+        per-impact arrays (``phase``, ``cycle``, ``v_rel``, ``stuck``, ``flight``: one list per Γ)
+        and ``ok``; :meth:`from_dict` is its inverse.  ``arrays=False``: the summary only."""
+        d = {"gamma": self.gamma.tolist(), "n_gamma": int(self.gamma.size), "n_impacts": self.n_impacts,
+             "transient": self.transient, "engine": self.engine, "method": self.method, "kernel": self.kernel,
+             "status": self.status.value, "message": self.message, "lanes_ok": int(np.count_nonzero(self.ok)),
+             "fallbacks": self.fallbacks, "elapsed_s": self.elapsed_s, "worker_s": self.worker_s,
+             "worker_cpu_s": self.worker_cpu_s, "effects": None if self.effects is None else self.effects.to_dict(),
+             "scene": self.scene}
+        if arrays:
+            d.update({k: getattr(self, k).tolist() for k in CHUNK_ARRAYS})
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "SweepResult":
+        """The sweep back from :meth:`to_dict` (with its arrays), equal field by field."""
+        missing = [k for k in CHUNK_ARRAYS if k not in d]
+        if missing and not isinstance(d, cls):
+            raise ParameterError("d", sorted(d), f"holds no arrays {missing}: it is a to_dict(arrays=False) summary")
+        return record_from_dict(cls, d)
 
     # -- derived quantities (dimensionless; g/ω) -------------------------------
     @property
@@ -452,12 +483,13 @@ class SweepResult:
         return np.where(self.stuck, vs, self.v_plate)
 
     def quantity(self, name: str) -> np.ndarray:
-        """A per-impact array by name: ``rebound_velocity``, ``impact_phase``,
-        ``impact_velocity`` (V⁻), ``relative_velocity`` (V⁻ - u) or ``plate_velocity``."""
-        check_choice("quantity", name, QUANTITIES)
+        """A per-impact array by name (:data:`QUANTITIES`): ``rebound_velocity``, ``phase``
+        (the impact phase, rad; ``impact_phase`` is its other name), ``impact_velocity`` (V⁻),
+        ``relative_velocity`` (V⁻ - u) or ``plate_velocity``."""
+        name = canonical_quantity(name)
         return {
             "rebound_velocity": lambda: self.rebound_velocity,
-            "impact_phase": lambda: self.phase,
+            "phase": lambda: self.phase,
             "impact_velocity": lambda: self.v_ball,
             "relative_velocity": lambda: self.v_rel,
             "plate_velocity": lambda: self.v_plate,
@@ -466,6 +498,7 @@ class SweepResult:
     def save(self, path) -> str:
         """Write the sweep to ``path`` (.npz) with its scene text embedded; returns the path."""
         meta = {
+            "engine": self.engine,
             "method": self.method,
             "kernel": self.kernel,
             "effects": None if self.effects is None else self.effects.to_dict(),
@@ -508,14 +541,25 @@ class SweepResult:
     def to_xarray(self, *, quantities=()):
         """This sweep as a labelled ``xarray.Dataset`` (coordinates Γ and impact index, units as attributes).
 
-        See :func:`dynsys.explore.labelled.sweep_to_xarray`; needs ``pip install dynsys[data]``.
+        See :func:`sweep_to_xarray`; needs ``pip install dynsys[data]``.
         """
-        from dynsys.explore.labelled import sweep_to_xarray
-
         return sweep_to_xarray(self, quantities=quantities)
 
 
-QUANTITIES = ("rebound_velocity", "impact_phase", "impact_velocity", "relative_velocity", "plate_velocity")
+QUANTITIES = ("rebound_velocity", "phase", "impact_velocity", "relative_velocity", "plate_velocity")
+"""Names of the per-impact quantities of a sweep (:meth:`SweepResult.quantity`), the same in
+xarray views (:func:`dynsys.explore.labelled.sweep_to_xarray`), figures (``fig1_bifurcation``),
+scenes (``[outputs.bifurcation] quantity``) and reports.  The impact phase is ``phase`` as in
+every record (:class:`dynsys.ImpactRecords`); :data:`QUANTITY_ALIASES` are its other names."""
+
+QUANTITY_ALIASES: dict[str, str] = {"impact_phase": "phase"}
+"""Other names still accepted (scene files and figures used ``impact_phase``)."""
+
+
+def canonical_quantity(name) -> str:
+    """The :data:`QUANTITIES` name of ``name`` (an alias resolved); ParameterError if unknown."""
+    name = QUANTITY_ALIASES.get(name, name) if isinstance(name, str) else name
+    return check_choice("quantity", name, QUANTITIES)
 _FORMAT = "dynsys-sweep-1"
 
 
@@ -543,6 +587,7 @@ def load_sweep(path) -> SweepResult:
                 scene=str(z["scene"]),
                 method=meta["method"],
                 kernel=meta.get("kernel", ""),
+                engine=meta.get("engine", ""),
                 effects=_effects_from(meta.get("effects")),
                 n_impacts=meta["n_impacts"],
                 transient=meta["transient"],
@@ -560,6 +605,112 @@ def load_sweep(path) -> SweepResult:
             from None
 
 
+# -----------------------------------------------------------------------------
+# labelled views (xarray): dynsys.explore.labelled re-exports these
+# -----------------------------------------------------------------------------
+
+# names, dimensions and meanings of the chunk arrays: dynsys/explore/store.py
+VARIABLE_ATTRS: dict[str, dict[str, str]] = {
+    "phase": {"long_name": "impact phase mod 2π", "units": "rad"},
+    "cycle": {"long_name": "whole plate cycles of the impact", "units": "1"},
+    "v_rel": {"long_name": "landing relative velocity V⁻ − u", "units": "g/ω"},
+    "stuck": {"long_name": "the impact sticks", "units": "1"},
+    "flight": {"long_name": "duration of the flight ending at the impact", "units": "rad"},
+    "ok": {"long_name": "the Γ lane finished all its impacts", "units": "1"},
+    # derived quantities (SweepResult.quantity)
+    "rebound_velocity": {"long_name": "velocity leaving the plate after the impact", "units": "g/ω"},
+    "impact_phase": {"long_name": "impact phase mod 2π", "units": "rad"},  # the other name of "phase"
+    "impact_velocity": {"long_name": "ball velocity before the impact V⁻", "units": "g/ω"},
+    "relative_velocity": {"long_name": "landing relative velocity V⁻ − u", "units": "g/ω"},
+    "plate_velocity": {"long_name": "plate velocity at the impact u = Γ cos φ", "units": "g/ω"},
+}
+"""``long_name`` and ``units`` of every variable a sweep dataset may hold."""
+
+COORD_ATTRS: dict[str, dict[str, str]] = {
+    "gamma": {"long_name": "acceleration Γ = Aω²/g", "units": "1"},  # short: xarray wraps labels at 30 characters
+    "impact": {"long_name": "index of the recorded impact (after the transient)", "units": "1"},
+}
+"""Attributes of the coordinates of a sweep dataset."""
+
+SWEEP_DIMS: dict[str, tuple[str, ...]] = {k: ("gamma",) if k == "ok" else ("gamma", "impact")
+                                          for k in CHUNK_ARRAYS}
+"""Dimensions of each chunk array in labelled views (:mod:`dynsys.explore.store`)."""
+
+_SWEEP_META = ("engine", "method", "kernel", "n_impacts", "transient", "fallbacks", "elapsed_s", "worker_s", "worker_cpu_s",
+               "status", "message", "scene")
+
+
+def sweep_to_xarray(sw, *, quantities=()) -> "xarray.Dataset":
+    """A :class:`~dynsys.explore.sweeps.SweepResult` as an ``xarray.Dataset``.
+
+    Parameters
+    ----------
+    sw : SweepResult
+    quantities : sequence of str, optional
+        Derived per-impact quantities to add (names of
+        :data:`dynsys.explore.sweeps.QUANTITIES`, e.g. ``"rebound_velocity"``),
+        computed by :meth:`SweepResult.quantity`.
+
+    Returns
+    -------
+    xarray.Dataset
+        Coordinates ``gamma`` (Γ) and ``impact`` (0 .. n_impacts-1, after the
+        transient); variables ``phase``, ``cycle``, ``v_rel``, ``stuck``,
+        ``flight`` (gamma, impact) and ``ok`` (gamma), each with ``long_name``
+        and ``units``; the sweep's settings and status as dataset attributes
+        (``format``, method, kernel, n_impacts, transient, fallbacks, times in s,
+        status, message, scene).  The arrays are the sweep's own (no copy).
+    """
+    try:
+        import xarray as xr
+    except ImportError:  # pragma: no cover - depends on the installation
+        raise ImportError("labelled results need xarray: pip install 'dynsys[data]' (xarray, zarr, netCDF4)") from None
+    n_g, n_i = sw.phase.shape
+    data = {k: (SWEEP_DIMS[k], getattr(sw, k), dict(VARIABLE_ATTRS[k])) for k in CHUNK_ARRAYS}
+    for q in quantities:
+        q = canonical_quantity(q)
+        if q not in data:  # "phase" is a chunk array already
+            data[q] = (("gamma", "impact"), sw.quantity(q), dict(VARIABLE_ATTRS[q]))
+    coords = {"gamma": ("gamma", sw.gamma, dict(COORD_ATTRS["gamma"])),
+              "impact": ("impact", np.arange(n_i, dtype=np.int64), dict(COORD_ATTRS["impact"]))}
+    from dynsys._results import attr_value, type_tag
+
+    attrs = {"format": _FORMAT, "dynsys_type": type_tag(sw), **{k: getattr(sw, k) for k in _SWEEP_META},
+             "effects": attr_value(None if sw.effects is None else sw.effects.to_dict())}
+    attrs = {k: (int(v) if isinstance(v, (bool, np.bool_)) else v) for k, v in attrs.items()}  # netCDF: no bool attrs
+    return xr.Dataset(data, coords=coords, attrs=attrs)
+
+
+def sweep_from_xarray(ds):
+    """The :class:`~dynsys.explore.sweeps.SweepResult` of a sweep dataset (reads lazy arrays).
+
+    Accepts what :func:`sweep_to_xarray` makes and what :func:`load` opens (an
+    ``.npz``, netCDF or Zarr sweep).  Settings come from the dataset
+    attributes; a Zarr store's per-chunk ``chunk_fallbacks`` are summed.
+    """
+    a = ds.attrs
+    if a.get("format") != _FORMAT:
+        raise ParameterError("ds", a.get("format"), f"not a {_FORMAT} dataset (attribute 'format')")
+    missing = [k for k in ("gamma",) + CHUNK_ARRAYS if k not in ds.variables]
+    if missing:
+        raise ParameterError("ds", sorted(ds.variables), f"a sweep dataset needs the variables {missing}")
+    fallbacks = a.get("fallbacks")
+    if fallbacks is None and "chunk_fallbacks" in ds:
+        fallbacks = int(ds["chunk_fallbacks"].values.sum())
+    return SweepResult(
+        gamma=np.asarray(ds["gamma"].values),
+        **{k: np.asarray(ds[k].values) for k in CHUNK_ARRAYS},
+        method=str(a["method"]), kernel=str(a.get("kernel", "")), engine=str(a.get("engine", "")),
+        n_impacts=int(a["n_impacts"]),
+        transient=int(a["transient"]),
+        fallbacks=int(fallbacks or 0), elapsed_s=float(a.get("elapsed_s", 0.0)),
+        worker_s=float(a.get("worker_s", 0.0)), worker_cpu_s=float(a.get("worker_cpu_s", 0.0)),
+        scene=str(a.get("scene", "")), status=Status(a.get("status", Status.COMPLETED)), message=str(a.get("message", "")),
+        effects=_effects_from(json.loads(a["effects"])) if a.get("effects") else None,
+    )
+
+
+
 def _effects_from(d):
     """An Effects from its to_dict() (None stays None: the paper's model)."""
     if d is None:
@@ -571,12 +722,9 @@ def _effects_from(d):
 
 
 def _gamma_array(gammas) -> np.ndarray:
-    """Γ values as a flat float64 array, or a ParameterError naming ``gammas``."""
-    try:
-        return np.asarray(gammas, dtype=float).reshape(-1)
-    except (TypeError, ValueError, OverflowError) as exc:
-        raise ParameterError("gammas", gammas if len(repr(gammas)) < 200 else type(gammas).__name__,
-                             f"must be a sequence of numbers ({type(exc).__name__}: {exc})") from None
+    """Γ values as a flat float64 array, or a ParameterError naming ``gammas`` (strings refused,
+    as :func:`dynsys.simulate` refuses them: :func:`dynsys._validate.check_real_array`)."""
+    return check_real_array("gammas", gammas)
 
 
 def gamma_grid(lo: float, hi: float, n: int) -> np.ndarray:
@@ -762,9 +910,7 @@ def sweep(
     n_impacts: int = DEFAULT_IMPACTS,
     transient: int = DEFAULT_TRANSIENT,
     start: Start | None = None,
-    method: str = "lanes",
-    engine: str = "heyoka",
-    kernel: str | None = None,
+    engine: str | None = None,
     executor: Any = None,
     workers: int | None = None,
     chunk_size: int = DEFAULT_CHUNK_SIZE,
@@ -774,6 +920,8 @@ def sweep(
     resume: bool = False,
     effects=None,
     max_seconds=None,
+    method: str | None = None,
+    kernel: str | None = None,
 ) -> SweepResult:
     """Impacts at many Γ, in parallel; resumable with a chunk store; bounded in time.
 
@@ -786,13 +934,14 @@ def sweep(
     transient : int, default :data:`DEFAULT_TRANSIENT` (500)
     start : Start, optional
         Initial condition, the same for every Γ (default at rest at phase 0).
-    method : {"lanes", "engine"}, default "lanes"
-        Vectorised closed-form lanes, or one engine run per Γ (module docstring).
-    engine : {"heyoka", "kernel"}, default "heyoka"
-        Engine of the ``"engine"`` method (as :func:`dynsys.engines.engine.simulate`).
-    kernel : {"numba", "cfunc", "numpy"}, optional
-        Kernel of the ``"lanes"`` method (:func:`run_lanes`; default ``"numba"`` if
-        importable, else ``"cfunc"``); the result's ``kernel`` says which ran.
+    engine : {"kernel", "heyoka", "cfunc", "numpy"}, default "kernel"
+        How the sweep runs (:data:`SWEEP_ENGINES`, the one switch): ``"kernel"`` runs the
+        kernel engine over all lanes at once (its run core compiled: bit for bit
+        ``simulate(engine="kernel")`` at each Γ, every closed-form effect); ``"heyoka"`` one
+        heyoka run per Γ (the independent check, and the engine of drag); ``"cfunc"`` and
+        ``"numpy"`` the vectorised lanes of the paper's model (r = 0, no drag; module
+        docstring).  ``"closed-form"`` is the old name of ``"kernel"``.  The result's
+        ``engine`` says which ran.
     executor : concurrent.futures-style executor, optional
         Anything with ``submit(fn, *args)`` (``ProcessPoolExecutor``,
         ``dask.distributed.Client``).  Default: a process pool of ``workers``
@@ -830,6 +979,10 @@ def sweep(
         The lanes method checks the budget between chunks (a compiled chunk runs to
         its end; a pool's workers are stopped at the deadline), the engine method
         also inside every run.
+    method, kernel : str, optional
+        Deprecated (one release): the former switches, ``method="lanes"`` with
+        ``kernel="numba" | "cfunc" | "numpy"`` and ``method="engine"`` with ``engine="heyoka" |
+        "kernel"``; translated to ``engine=`` with a DeprecationWarning.
 
     Returns
     -------
@@ -853,9 +1006,10 @@ def sweep(
         check_gamma("gamma", float(x))
     n_impacts = check_positive_int("n_impacts", n_impacts)
     transient = check_nonnegative_int("transient", transient)
-    method = check_choice("method", method, METHODS)
-    engine = check_choice("engine", engine, ("kernel", "heyoka", "closed-form"))
-    kernel = check_kernel(kernel)
+    engine = sweep_engine(engine, method=method, kernel=kernel)
+    method, kernel = _ENGINE_METHOD[engine]
+    if kernel is not None:
+        kernel = check_kernel(kernel)
     chunk_size = check_positive_int("chunk_size", chunk_size)
     if workers is not None:
         workers = check_positive_int("workers", workers)
@@ -869,12 +1023,12 @@ def sweep(
 
     effects = check_effects(effects, default=Effects())
     if method == "lanes":
-        lane_law(None, effects)  # no drag on the lanes
+        if effects.drag is not None:
+            raise ParameterError("engine", engine, "has no drag (no closed-form flight): use engine='heyoka'")
+        lane_law(None, effects)
         if effects.restitution > 0.0 and kernel != "numba":
-            raise ParameterError("kernel", kernel, "the vectorised lanes serve r = 0; restitution runs on "
-                                                   "kernel='numba' (numba is a core dependency: reinstall dynsys if it is missing)")
-    elif effects.drag is not None and engine != "heyoka":
-        raise ParameterError("engine", engine, "has no drag (no closed form): use engine='heyoka'")
+            raise ParameterError("engine", engine, "the vectorised lanes serve the paper's model (r = 0); "
+                                                   "restitution runs on engine='kernel'")
     budget = as_budget(max_seconds)
     eng_name = "lanes" if method == "lanes" else engine
     check_engine_gamma("gammas", float(g.max()), eng_name)
@@ -902,6 +1056,44 @@ def sweep(
         return _sweep(g, store, n_impacts=n_impacts, transient=transient, start=start, method=method,
                       engine=engine, kernel=kernel, executor=executor, workers=workers, chunk_size=chunk_size,
                       progress=progress, scene=scene, resume=resume, budget=budget, effects=effects)
+
+
+SWEEP_ENGINES: tuple[str, ...] = ("kernel", "heyoka", "cfunc", "numpy")
+"""How a sweep runs: the values of :func:`sweep`'s ``engine`` (see there)."""
+
+_ENGINE_METHOD: dict[str, tuple[str, str | None]] = {
+    "kernel": ("lanes", "numba"), "heyoka": ("engine", None), "cfunc": ("lanes", "cfunc"), "numpy": ("lanes", "numpy"),
+}
+"""engine -> (method, lane kernel): the internal route, and what a chunk store's meta records."""
+
+
+def sweep_engine(engine=None, *, method=None, kernel=None) -> str:
+    """The one switch of :func:`sweep` (:data:`SWEEP_ENGINES`), from ``engine`` or the former
+    ``method``/``kernel`` keywords (deprecated: a DeprecationWarning says the new spelling)."""
+    import warnings
+
+    if method is None and kernel is None:
+        if engine is None:
+            return "kernel"
+        if engine == "closed-form":  # the kernel's old name everywhere
+            return "kernel"
+        return check_choice("engine", engine, SWEEP_ENGINES)
+    m = check_choice("method", "lanes" if method is None else method, METHODS)
+    if m == "engine":
+        if kernel is not None:
+            raise ParameterError("kernel", kernel, "is the lanes' kernel; method='engine' runs an engine per Γ")
+        e = check_choice("engine", "heyoka" if engine is None else engine, ("kernel", "heyoka", "closed-form"))
+        new = "heyoka" if e == "heyoka" else "kernel"  # the kernel engine per Γ gives the lanes' bits
+    else:
+        if engine not in (None, "kernel", "closed-form"):
+            raise ParameterError("engine", engine, "is not used by method='lanes' (the lanes are the kernel's); "
+                                                   "pass engine= alone: one of " + str(list(SWEEP_ENGINES)))
+        k = check_choice("kernel", "numba" if kernel is None else kernel, KERNELS)
+        new = "kernel" if k == "numba" else k
+    warnings.warn(f"sweep(method={method!r}{f', kernel={kernel!r}' if kernel is not None else ''}"
+                  f"{f', engine={engine!r}' if engine is not None else ''}) is deprecated: use sweep(engine={new!r})",
+                  DeprecationWarning, stacklevel=3)
+    return new
 
 
 RESUME_NOTE = "resume with resume=True"
@@ -974,7 +1166,7 @@ def _sweep(g, store, *, n_impacts, transient, start, method, engine, kernel, exe
     status, message = None, ""
     try:
         map_tasks(_stored_chunk_task, args, sizes=[bounds[c][1] - bounds[c][0] for c in todo], executor=executor,
-                  workers=workers, progress=progress, desc=f"sweep ({method})", unit="Γ", warm=warm,
+                  workers=workers, progress=progress, desc=f"sweep ({engine})", unit="Γ", warm=warm,
                   on_result=collect, max_seconds=budget)
     except OutOfTime as exc:
         # the queue is cancelled and our workers stopped: drop what they were writing,
@@ -1030,7 +1222,7 @@ def _sweep(g, store, *, n_impacts, transient, start, method, engine, kernel, exe
         flight=out["flight"], ok=ok, method=method, n_impacts=n_impacts, transient=transient,
         fallbacks=fallbacks[0], elapsed_s=elapsed, worker_s=times[0], worker_cpu_s=times[1],
         scene=scene, kernel=kernel if method == "lanes" else "", status=status, message=message,
-        effects=effects,
+        effects=effects, engine=engine,
     )
 
 

@@ -11,6 +11,8 @@ import enum
 
 import numpy as np
 
+from dynsys._results import Array, Optional, Plain, Record, Result, Tuple, dataset, record_from_dict
+
 __all__ = ["Status", "worst_status", "SolverLocal", "Start", "ImpactRecords", "Trajectory", "RunResult", "json_ready", "summarize_array"]
 
 
@@ -264,8 +266,35 @@ rebound that flies off, 1 ``S`` sticks at once, 2 ``C`` the first impact of a ch
 exact hop inside a chatter); the codes of :data:`dynsys.step.kernel.KIND_I` etc."""
 
 
-@dataclasses.dataclass(frozen=True)
-class ImpactRecords:
+_DTYPES = {"time": np.float64, "cycle": np.int64, "phase": np.float64, "v_ball": np.float64,
+           "v_plate": np.float64, "v_rel": np.float64, "stuck": np.bool_, "stick_duration": np.float64,
+           "takeoff_time": np.float64, "takeoff_phase": np.float64, "flight_duration": np.float64,
+           "kind": np.uint8}
+"""dtype of each per-impact array of :class:`ImpactRecords`."""
+
+_IMPACT_ATTRS = {
+    "time": ("rad", "impact instant τ = 2π·cycle + phase"),
+    "cycle": ("1", "plate cycle of the impact"),
+    "phase": ("rad", "impact phase mod 2π"),
+    "v_ball": ("g/ω", "ball velocity before the impact V⁻"),
+    "v_plate": ("g/ω", "plate velocity at the impact u"),
+    "v_rel": ("g/ω", "landing relative velocity V⁻ − u"),
+    "stuck": ("1", "the ball sticks after the impact"),
+    "stick_duration": ("rad", "time stuck after the impact"),
+    "takeoff_time": ("rad", "absolute phase of the departure that follows"),
+    "takeoff_phase": ("rad", "departure phase mod 2π"),
+    "flight_duration": ("rad", "duration of the flight ending at the impact"),
+    "kind": ("1", "impact kind: 0 I, 1 S, 2 C, 3 c (KIND_LETTERS)"),
+}
+"""``units`` and ``long_name`` of each per-impact array (xarray views)."""
+
+
+def _impact_variables(rec, dim: str = "impact") -> dict:
+    return {f: ((dim,), getattr(rec, f), *_IMPACT_ATTRS[f]) for f in _FIELDS}
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class ImpactRecords(Result):
     """One entry per impact, as numpy arrays of equal length.
 
     Attributes
@@ -344,11 +373,30 @@ class ImpactRecords:
         """Names of the per-impact arrays, in order (the keys of :meth:`to_dict`)."""
         return _FIELDS
 
+    _figure = "dynsys.explore.plot:impact_records"
+
     def to_dict(self) -> dict:
-        """One plain list per field (JSON-ready), keys as :meth:`fields`; ``kind`` as letters."""
+        """One plain list per field (JSON-ready, NaN kept), keys as :meth:`fields`; ``kind`` as
+        letters.  :meth:`from_dict` is its inverse."""
         d = {f: getattr(self, f).tolist() for f in _FIELDS}
         d["kind"] = list(self.letters)
         return d
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "ImpactRecords":
+        """The records back from :meth:`to_dict` (dtypes as documented; ``kind`` from letters or codes)."""
+        if isinstance(d, cls):
+            return d
+        kind = d.get("kind")
+        if kind is not None and len(kind) and isinstance(kind[0], str):
+            kind = [KIND_LETTERS.index(k) for k in kind]
+        arrays = {f: Array(_DTYPES[f])(d[f]) for f in _FIELDS if f != "kind"}
+        return cls(**arrays, kind=None if kind is None else np.asarray(kind, dtype=np.uint8))
+
+    def to_xarray(self):
+        """The impacts as an ``xarray.Dataset`` along ``impact`` (CF ``units`` and ``long_name``)."""
+        return dataset(_impact_variables(self), coords={"impact": (("impact",), np.arange(len(self)), "1",
+                                                                   "index of the impact")}, record=self)
 
     def __repr__(self) -> str:
         n = len(self)
@@ -359,8 +407,8 @@ class ImpactRecords:
                 f"v_rel {summarize_array(self.v_rel)} g/ω)")
 
 
-@dataclasses.dataclass(frozen=True)
-class Trajectory:
+@dataclasses.dataclass(frozen=True, eq=False)
+class Trajectory(Result):
     """Dense samples of ball and plate, only computed when asked for.
 
     Attributes
@@ -383,13 +431,24 @@ class Trajectory:
     plate_velocity: np.ndarray
     gap: np.ndarray
 
+    _TRAJ_ATTRS = {
+        "ball_position": ("g/ω²", "ball height"), "ball_velocity": ("g/ω", "ball velocity"),
+        "plate_position": ("g/ω²", "plate height Γ sin τ"), "plate_velocity": ("g/ω", "plate velocity"),
+        "gap": ("g/ω²", "ball height above the plate (as integrated)"),
+    }
+
+    def to_xarray(self):
+        """The samples as an ``xarray.Dataset`` along ``time`` (rad), CF ``units`` and ``long_name``."""
+        return dataset({k: (("time",), getattr(self, k), *v) for k, v in self._TRAJ_ATTRS.items()},
+                       coords={"time": (("time",), self.time, "rad", "plate phase τ = ωt")}, record=self)
+
     def __repr__(self) -> str:
         return (f"Trajectory({len(self.time)} samples, time {summarize_array(self.time)} rad, "
                 f"gap {summarize_array(self.gap)} g/ω²)")
 
 
-@dataclasses.dataclass(frozen=True)
-class RunResult:
+@dataclasses.dataclass(frozen=True, eq=False)
+class RunResult(Result):
     """Outcome of a bounded run.
 
     Attributes
@@ -418,6 +477,8 @@ class RunResult:
         ``""``, or which bound ended the run: ``"chatter"`` (exact hops per chatter,
         :data:`dynsys.model.chatter.MAX_CHATTER_IMPACTS`), ``"cycles"`` (``max_cycles``) or
         ``"seconds"`` (the wall-clock budget ``max_seconds``).
+    effects : Effects or None
+        The model of the run (the engine's effects; None for a record made without an engine).
     """
 
     status: Status
@@ -430,16 +491,44 @@ class RunResult:
     cycles: float = 0.0
     chatters: tuple = ()
     bound_reached: str = ""
+    effects: object = None
+
+    _figure = "dynsys.explore.plot:run_result"
+    _fields = {"chatters": Tuple(Plain()), "effects": Optional(Record("dynsys.config.effects:Effects"))}
+
+    def __post_init__(self):
+        object.__setattr__(self, "status", Status(self.status))
 
     @property
     def ok(self) -> bool:
         """True if the run completed (:attr:`Status.COMPLETED`)."""
         return self.status == Status.COMPLETED
 
+    @classmethod
+    def from_dict(cls, d: dict) -> "RunResult":
+        """The run back from :meth:`to_dict` (or its JSON), equal to the original field by field."""
+        return record_from_dict(cls, d)
+
+    def to_xarray(self):
+        """The run as an ``xarray.Dataset``: the impacts along ``impact`` and, with a dense
+        trajectory, its samples along ``sample`` (coordinate ``sample_time``, rad); CF units;
+        Γ, engine, status, message, cycles, transient, bound and the chatters as attributes."""
+        variables = _impact_variables(self.impacts)
+        coords = {"impact": (("impact",), np.arange(len(self.impacts)), "1", "index of the recorded impact")}
+        if self.trajectory is not None:
+            tr = self.trajectory
+            for k, (u, ln) in Trajectory._TRAJ_ATTRS.items():
+                variables[k] = (("sample",), getattr(tr, k), u, ln)
+            coords["sample_time"] = (("sample",), tr.time, "rad", "plate phase τ = ωt of the sample")
+        return dataset(variables, coords=coords, record=self,
+                       attrs={"gamma": self.gamma, "cycles": self.cycles, "transient": self.transient,
+                              "bound_reached": self.bound_reached, "chatters": list(self.chatters)})
+
     def to_dict(self) -> dict:
         """JSON-ready dict: status (string value), message, gamma, engine, cycles,
         transient, ``impacts`` (:meth:`ImpactRecords.to_dict`) and ``trajectory``
-        (one list per field, or None).  Units as in the attributes."""
+        (one list per field, or None).  Units as in the attributes.  :meth:`from_dict`
+        is its inverse."""
         return {
             "status": self.status.value if isinstance(self.status, Status) else str(self.status),
             "message": self.message,
@@ -451,6 +540,7 @@ class RunResult:
             "bound_reached": self.bound_reached,
             "impacts": self.impacts.to_dict(),
             "trajectory": None if self.trajectory is None else json_ready(dataclasses.asdict(self.trajectory)),
+            "effects": None if self.effects is None else self.effects.to_dict(),
         }
 
     def __repr__(self) -> str:

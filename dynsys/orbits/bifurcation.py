@@ -54,6 +54,7 @@ import numpy as np
 
 from dynsys._validate import ParameterError, check_finite, check_gamma, check_positive, check_positive_int
 from dynsys.model.hybrid import TWO_PI, wrap_phase as _wrap
+from dynsys._results import Result
 from dynsys.model.records import Status
 from dynsys.orbits.closed_forms import (band_range, doubled_branch, grazing_gamma, loss_of_sticking_gamma,  # noqa: F401
                                         onset_of_sticking_gamma, period_doubling_gamma, virtual_second_flip_gamma)
@@ -1128,8 +1129,8 @@ class Family:
         return f"{self.signature}@[{self.gamma_lo:.10f},{self.gamma_hi:.10f}]"
 
 
-@dataclasses.dataclass(frozen=True, kw_only=True)
-class CascadeTable:
+@dataclasses.dataclass(frozen=True, kw_only=True, eq=False)
+class CascadeTable(Result):
     """The bifurcation cascade of one band (result of :func:`cascade`).
 
     Attributes
@@ -1180,6 +1181,49 @@ class CascadeTable:
             object.__setattr__(self, "effects", Effects())
         object.__setattr__(self, "status", Status(self.status))
 
+    _figure = "dynsys.explore.plot:cascade_table"
+
+    def to_xarray(self):
+        """The table as an ``xarray.Dataset`` along ``point`` and ``family`` (the layout of
+        :func:`dynsys.explore.labelled.cascade_to_xarray`, CF units, engine/effects/status attributes)."""
+        from dynsys._results import dataset
+
+        pts, fams = self.points, self.families
+        S = object
+
+        def col(vals, dtype=None):
+            return np.array(vals, dtype=dtype)
+
+        point = {
+            "gamma": (col([p.gamma for p in pts], float), "1", "Γ of the bifurcation"),
+            "kind": (col([p.kind for p in pts], S), "", "kind of bifurcation"),
+            "before": (col([p.before for p in pts], S), "", "orbit signature just below Γ"),
+            "after": (col([p.after for p in pts], S), "", "orbit signature just above Γ"),
+            "located": (col([bool(p.located) for p in pts], bool), "1", "root of an event function (else an estimate)"),
+            "uncertainty": (col([p.uncertainty for p in pts], float), "1", "bound on the error in Γ"),
+            "landing": (col([-1 if p.landing is None else p.landing for p in pts], np.int64), "1",
+                        "index of the itinerary landing at the event (-1: none)"),
+            "edge": (col([p.edge for p in pts], S), "", "window edge or condition of the event"),
+            "relative_velocity": (col([p.relative_velocity for p in pts], float), "g/ω",
+                                  "landing relative velocity at the event"),
+            "phase": (col([p.phase for p in pts], float), "rad", "an impact phase of the orbit at the event"),
+            "detail": (col([p.detail for p in pts], S), "", "what happens"),
+        }
+        family = {
+            "family_signature": (col([f.signature for f in fams], S), "", "orbit signature of the family"),
+            "family_gamma_lo": (col([f.gamma_lo for f in fams], float), "1", "lower end of the family's Γ interval"),
+            "family_gamma_hi": (col([f.gamma_hi for f in fams], float), "1", "upper end of the family's Γ interval"),
+            "family_n_windows": (col([f.n_windows for f in fams], np.int64), "1",
+                                 "periodic windows seen in a complex region"),
+        }
+        variables = {k: (("point",), v, u, ln) for k, (v, u, ln) in point.items()}
+        variables.update({k: (("family",), v, u, ln) for k, (v, u, ln) in family.items()})
+        return dataset(variables, record=self,
+                       coords={"point": (("point",), np.arange(len(pts)), "1", "bifurcation point"),
+                               "family": (("family",), np.arange(len(fams)), "1", "orbit family")},
+                       attrs={"band": self.band, "gamma_range": list(self.gamma_range), "grid_step": self.grid_step,
+                              "elapsed_s": self.elapsed_s, "delta": list(self.delta)})
+
     @property
     def deltas(self) -> tuple:
         """The δ estimates alone (floats)."""
@@ -1203,20 +1247,28 @@ class CascadeTable:
     @classmethod
     def from_dict(cls, d: dict) -> "CascadeTable":
         """Inverse of :meth:`to_dict` (e.g. to rebuild tables saved as JSON)."""
+        if isinstance(d, cls):
+            return d
         fields = {f.name for f in dataclasses.fields(BifurcationPoint)}
-        pts = tuple(BifurcationPoint(**{k: (math.nan if (k == "relative_velocity" and v is None) else v)
+        nan_if_none = ("relative_velocity", "phase", "uncertainty")
+        pts = tuple(BifurcationPoint(**{k: (math.nan if (k in nan_if_none and v is None) else v)
                                         for k, v in p.items() if k in fields}) for p in d["points"])
         fams = tuple(Family(**f) for f in d["families"])
-        from dynsys.config.effects import Drag, Effects
+        from dynsys.config.effects import Effects
 
-        e = d.get("effects") or {}
-        drag = e.get("drag")
-        eff = Effects(restitution=e.get("restitution", 0.0), drag=None if drag is None else Drag(**drag))
+        eff = Effects.from_dict(d.get("effects"))
+        branches = ()
+        if d.get("branch_records"):
+            from dynsys.orbits.continuation import Branch
+
+            if hasattr(Branch, "from_dict"):
+                branches = tuple(Branch.from_dict(b) for b in d["branch_records"])
+        elapsed = d.get("elapsed_s")
         return cls(band=d["band"], gamma_range=tuple(d["gamma_range"]), points=pts, families=fams,
                    status=Status(d.get("status", Status.COMPLETED)), message=d.get("message", ""),
                    grid_step=d.get("grid_step", GRID_STEP) if d.get("grid_step") is not None else math.nan,
-                   elapsed_s=d.get("elapsed_s") or math.nan, engine=d.get("engine", "kernel"), effects=eff,
-                   delta=tuple(d.get("delta", ())))
+                   elapsed_s=math.nan if elapsed is None else float(elapsed), engine=d.get("engine", "kernel"),
+                   effects=eff, branches=branches, delta=tuple(d.get("delta", ())))
 
     def to_dict(self) -> dict:
         """``{"band", "points": [...], ...}`` as printed by ``dynsys cascade --json``."""
@@ -1232,6 +1284,7 @@ class CascadeTable:
             "engine": self.engine,
             "effects": self.effects.to_dict(),
             "branches": [_branch_summary(b) for b in self.branches],
+            "branch_records": [b.to_dict() for b in self.branches],  # the branches themselves (from_dict)
             "delta": list(self.delta),
             "units": {"gamma": "dimensionless Γ = 4π²f²A/g", "relative_velocity": "g/ω", "phase": "rad"},
         }

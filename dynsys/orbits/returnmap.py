@@ -50,7 +50,8 @@ from dynsys._validate import (
 from dynsys.config.effects import Effects, check_effects
 from dynsys.engines.protocol import MapStep, MapSteps, default_engine_name, map_steps, resolve_engine
 from dynsys.model.hybrid import TWO_PI, reduce_phase, wrap_phase as _wrap
-from dynsys.model.records import ImpactRecords, SolverLocal, Start, Status, multiplier_json, summarize_array
+from dynsys._results import Array, Optional, Record, Result, dataset, encode, record_from_dict
+from dynsys.model.records import ImpactRecords, SolverLocal, Start, Status, summarize_array
 from dynsys.orbits.closed_forms import flight_locked_orbit, flip_branch  # noqa: F401  (re-exported oracles)
 from dynsys.step.impact import ImpactLaw, impact_law_for
 
@@ -420,7 +421,7 @@ def multipliers_of(M) -> np.ndarray:
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True, eq=False)
-class PeriodicOrbit(SolverLocal):
+class PeriodicOrbit(SolverLocal, Result):
     """A periodic orbit of the impact map (or the honest statement that none was found).
 
     One record for every effect set: the paper's completely inelastic ball, with
@@ -502,6 +503,55 @@ class PeriodicOrbit(SolverLocal):
         object.__setattr__(self, "multipliers", mult)
         if self.effects is None:
             object.__setattr__(self, "effects", Effects())
+
+    _figure = "dynsys.explore.plot:periodic_orbit"
+    _fields = {"multipliers": Array("complex?"), "jacobian": Array(np.float64, 2, (2,)),
+               "gamma_derivative": Array(np.float64), "hops": Array(np.int64),
+               "census": Optional(Record("dynsys.orbits.attractors:AttractorCensus"))}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "PeriodicOrbit":
+        """The orbit back from :meth:`to_dict` (or ``dynsys orbit --json``): equal field by field.
+
+        The view keys (``case``, ``phases``, ``signature``, ``units``, ...) are ignored; the
+        period and pattern come from ``candidate_period`` and the impact records, so that an
+        orbit that did not converge reloads with what its solve had found.
+        """
+        if isinstance(d, cls):
+            return d
+        d = dict(d)
+        if "candidate_period" in d:
+            d["period"] = d["candidate_period"]
+        impacts = ImpactRecords.from_dict(d["impacts"]) if d.get("impacts") is not None else ImpactRecords.empty()
+        d["impacts"] = impacts
+        if d.get("pattern") is None:
+            d["pattern"] = impacts.letters
+        if d.get("effects") is not None:
+            d["effects"] = Effects.from_dict(d["effects"])
+        return record_from_dict(cls, d)
+
+    def to_xarray(self):
+        """The orbit as an ``xarray.Dataset``: one period of impacts along ``impact``, the
+        multipliers (real and imaginary parts) along ``multiplier``, the monodromy matrix;
+        Γ, period, pattern, signature, residual, status, engine and effects as attributes."""
+        rec = self.impacts
+        mult = np.asarray(self.multipliers, dtype=complex)
+        variables = {
+            "phase": (("impact",), rec.phase, "rad", "impact phase mod 2π"),
+            "v_rel": (("impact",), rec.v_rel, "g/ω", "landing relative velocity w⁻ = V⁻ − u"),
+            "flight_duration": (("impact",), rec.flight_duration, "rad", "duration of the flight ending at the impact"),
+            "stick_duration": (("impact",), rec.stick_duration, "rad", "time stuck after the impact"),
+            "kind": (("impact",), rec.kind, "1", "impact kind: 0 I, 1 S, 2 C"),
+            "multiplier_real": (("multiplier",), mult.real, "1", "Floquet multiplier, real part"),
+            "multiplier_imag": (("multiplier",), mult.imag, "1", "Floquet multiplier, imaginary part"),
+            "jacobian": (("row", "column"), np.asarray(self.jacobian), "", "monodromy matrix of the (φ, w⁻) map"),
+            "gamma_derivative": (("row",), np.asarray(self.gamma_derivative), "", "∂P^m/∂Γ (rad, g/ω)"),
+        }
+        return dataset(variables, record=self, coords={
+            "impact": (("impact",), np.arange(len(rec)), "1", "index of the collision within one period")},
+            attrs={"gamma": self.gamma, "converged": self.converged, "period": self.period or 0,
+                   "pattern": self.pattern, "signature": self.signature, "residual": self.residual,
+                   "newton_iterations": self.newton_iterations, "hops": self.hops.tolist()})
 
     # -- what the orbit is ----------------------------------------------------------
 
@@ -616,7 +666,7 @@ class PeriodicOrbit(SolverLocal):
             "phases": rec.phase.tolist(),
             "relative_velocities": rec.v_rel.tolist(),
             "flight_times": rec.flight_duration.tolist(),
-            "multipliers": [multiplier_json(z) for z in self.multipliers],
+            "multipliers": encode(self.multipliers),  # floats, or [re, im] pairs when complex: exact
             "spectral_radius": self.spectral_radius if ok else None,
             "stable": bool(self.stable) if ok else None,
             "signature": self.signature,
@@ -629,6 +679,11 @@ class PeriodicOrbit(SolverLocal):
             "effects": self.effects.to_dict(),
             "census": None if self.census is None else self.census.to_dict(),
             "units": units,
+            # the record itself (PeriodicOrbit.from_dict), beside the views above
+            "candidate_period": self.period,
+            "impacts": rec.to_dict(),
+            "jacobian": encode(np.asarray(self.jacobian)),
+            "gamma_derivative": encode(np.asarray(self.gamma_derivative)),
         }
 
     def __repr__(self) -> str:

@@ -49,6 +49,7 @@ import numpy as np
 
 from dynsys._validate import ParameterError, check_choice, check_gamma, check_positive, check_positive_int
 from dynsys.model.hybrid import TWO_PI
+from dynsys._results import Optional, Record, Result, Tagged, record_from_dict, record_to_dict, tagged
 from dynsys.model.records import Status
 from dynsys.config.params import PAPER_GRAINS, Drive, Grains, paper_drive
 
@@ -533,8 +534,8 @@ FALLBACK_TRANSIENT = 1000
 """Impacts discarded before the time average of a non-periodic run."""
 
 
-@dataclasses.dataclass(frozen=True, kw_only=True)
-class EnergyReport:
+@dataclasses.dataclass(frozen=True, kw_only=True, eq=False)
+class EnergyReport(Result):
     """Energy input and temperature at one Γ (per grain, SI).
 
     Attributes
@@ -603,6 +604,43 @@ class EnergyReport:
 
     def __post_init__(self):
         object.__setattr__(self, "status", Status(self.status))
+
+    _figure = "dynsys.explore.plot:energy_cycle"
+    _fields = {"power": Tagged(), "thermal": Tagged(), "paper": Tagged(), "cycle": Tagged(),
+               "drive": Record(Drive), "grains": Record(Grains),
+               "effects": Optional(Record("dynsys.config.effects:Effects"))}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "EnergyReport":
+        """The report back from :meth:`to_dict` (its ``power``, ``thermal``, ``paper`` and
+        ``cycle`` records with their types), equal field by field; views (``parameters``,
+        ``collisions``, ``units``, ...) are not read."""
+        return record_from_dict(cls, d)
+
+    def to_xarray(self):
+        """The collisions of one period (a time average: its per-impact ΔE) as an
+        ``xarray.Dataset``; P, E₀, case, signature, method, engine, effects and status as
+        attributes (CF units)."""
+        from dynsys._results import dataset
+
+        variables, coords = {}, {}
+        if self.periodic and self.cycle is not None:
+            c = self.cycle
+            variables = {"phase": (("collision",), c.phase, "rad", "impact phase mod 2π"),
+                         "delta_E_J": (("collision",), np.asarray(self.power.delta_E_J), "J",
+                                       "energy the collision takes from the plate, per grain"),
+                         "interval_s": (("collision",), self.drive.time_to_si(c.interval), "s",
+                                        "time to the next collision"),
+                         "stuck": (("collision",), c.stuck, "1", "the ball sticks after the collision")}
+            coords = {"collision": (("collision",), np.arange(c.n_collisions), "1", "collision of the period")}
+        elif self.power is not None and hasattr(self.power, "delta_E_J"):
+            variables = {"delta_E_J": (("collision",), np.asarray(self.power.delta_E_J), "J",
+                                       "energy the collision takes from the plate, per grain")}
+        return dataset(variables, coords=coords, record=self, attrs={
+            "gamma": self.gamma, "method": self.method, "case": self.case, "signature": self.signature,
+            "period": self.period or 0, "power_W": self.power_W, "power_W_units": "W per grain",
+            "temperature_J": self.temperature_J, "temperature_J_units": "J per grain",
+            "energy_model": self.energy_model, "drive": self.drive.to_dict(), "grains": self.grains.to_dict()})
 
     @property
     def ok(self) -> bool:
@@ -675,6 +713,10 @@ class EnergyReport:
         if not self.periodic:
             d["time_average"] = None if self.power is None else {
                 "n_collisions": self.power.n_collisions, "duration_s": self.power.duration_s}
+        # the record itself (EnergyReport.from_dict), beside the views above
+        d.update({"drive": self.drive.to_dict(), "grains": self.grains.to_dict(), "haff_gamma": self.haff_gamma,
+                  "power": tagged(self.power), "thermal": tagged(self.thermal), "paper": tagged(self.paper),
+                  "cycle": tagged(self.cycle)})
         return d
 
 
