@@ -40,7 +40,7 @@ from dynsys._version import __version__  # noqa: E402  (one place: dynsys/_versi
 _PUBLIC: dict[str, tuple[str, str]] = {
     # entry points
     "simulate": ("dynsys.engines.engine", "simulate"),
-    "find_orbit": ("dynsys.orbits.returnmap", "find_orbit"),
+    "find_orbit": ("dynsys.orbits.search", "find_orbit"),
     "attractors": ("dynsys.orbits.attractors", "attractors"),
     "basins": ("dynsys.explore.basins", "basins"),
     "hysteresis_diagram": ("dynsys.orbits.diagrams", "hysteresis_diagram"),
@@ -67,9 +67,9 @@ _PUBLIC: dict[str, tuple[str, str]] = {
     "RunResult": ("dynsys.model.records", "RunResult"),
     "ImpactRecords": ("dynsys.model.records", "ImpactRecords"),
     "PeriodicOrbit": ("dynsys.orbits.returnmap", "PeriodicOrbit"),
-    "Starts": ("dynsys.orbits.attractors", "Starts"),
-    "AttractorCensus": ("dynsys.orbits.attractors", "AttractorCensus"),
-    "Attractor": ("dynsys.orbits.attractors", "Attractor"),
+    "Starts": ("dynsys.orbits.starts", "Starts"),
+    "AttractorCensus": ("dynsys.orbits.census", "AttractorCensus"),
+    "Attractor": ("dynsys.orbits.census", "Attractor"),
     "BasinImage": ("dynsys.explore.basins", "BasinImage"),
     "HysteresisDiagram": ("dynsys.orbits.diagrams", "HysteresisDiagram"),
     "Classification": ("dynsys.orbits.classification", "Classification"),

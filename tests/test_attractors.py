@@ -25,7 +25,7 @@ from dynsys.model.records import Status
 from dynsys import Effects, ParameterError, Start
 from dynsys.orbits import attractors as A
 from dynsys.orbits.lyapunov import lyapunov_exponents
-from dynsys.orbits.returnmap import find_orbit
+from dynsys.orbits.search import find_orbit
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 ENV = {**os.environ, "PYTHONPATH": ROOT, "MPLBACKEND": "Agg"}
@@ -224,19 +224,57 @@ def test_bad_census_inputs_name_the_argument(monkeypatch):
     assert e.value.argument == "starts" and "memory" in e.value.reason
 
 
-def test_find_orbit_with_several_starts_reports_the_others(census16):
+def test_find_orbit_with_several_starts_is_honest_about_the_largest_basin(census16):
+    # at Γ = 1.6 the chaotic attractor holds the largest basin: no orbit is "the" answer, the record
+    # names the chaotic attractor and the periodic one with the largest basin (issue 27, point 5)
     o = find_orbit(1.6, effects=R5, starts=32)
-    assert o.signature == "2T:II" and o.census is not None  # the periodic attractor with the largest basin
-    assert "chaotic" in o.message and "unresolved" in o.message
-    assert {"2T:II", "chaotic"} <= set(o.census.signatures)
+    c = o.census
+    assert c is not None and not o.converged and o.status == "not-converged"
+    counts = np.bincount(c.labels[c.labels >= 0])  # the largest basin counted from the labels themselves
+    top = c.attractor(int(np.argmax(counts)))
+    assert top.kind == "chaotic" and o.largest_basin["kind"] == "chaotic"
+    assert o.largest_basin["fraction"] == pytest.approx(counts.max() / c.n_starts, abs=1e-15)
+    assert "2T:II" in o.message and "chaotic" in o.message and "unresolved" in o.message
+    assert c.periodic()[0].signature == "2T:II"  # still there, with its fraction
     d = o.to_dict()
-    assert d["census"]["n_starts"] == 1024 and d["signature"] == "2T:II"
+    assert d["census"]["n_starts"] == 1024 and d["largest_basin"]["signature"] == "chaotic"
+    # at Γ = 1.4 the chattering orbit holds the largest basin: it is returned, and named
+    o14 = find_orbit(1.4, effects=R5, starts=16)
+    assert o14.converged and o14.signature == "1T:C" and o14.largest_basin["signature"] == "1T:C"
+    counts = np.bincount(o14.census.labels[o14.census.labels >= 0])
+    assert o14.census.attractor(int(np.argmax(counts))).signature == "1T:C"
     single = find_orbit(1.6, effects=R5)  # from rest at phase 0: the chaotic attractor, and it says so
-    assert single.census is None and single.to_dict()["census"] is None
+    assert single.census is None and single.to_dict()["census"] is None and single.largest_basin is None
     assert not single.converged and "other starts can reach other attractors" in single.message
     assert "other starts can reach other attractors" in find_orbit(1.4, effects=R5).message
     with pytest.raises(ParameterError, match="starts"):
         find_orbit(1.6, effects=R5, starts=8, start=0.3)
+
+
+def test_no_import_circle_among_the_orbit_modules():
+    # the census consumes the return map; find_orbit(starts=) goes through orbits.search, above both
+    import networkx as nx
+
+    sys.path.insert(0, os.path.join(ROOT, "tests"))
+    try:
+        import test_layers as TL
+    finally:
+        sys.path.pop(0)
+    mods = ["returnmap", "attractors", "classification", "lyapunov", "census", "settle", "starts", "search",
+            "diagrams"]
+    G = nx.DiGraph()
+    for m in mods:
+        path = TL.PACKAGE / "orbits" / f"{m}.py"
+        for _line, imp in TL.imports_of(path):
+            parts = imp.split(".")
+            if len(parts) >= 3 and parts[1] == "orbits" and parts[2] in mods:
+                G.add_edge(m, parts[2])
+    assert G.number_of_edges() > 5
+    assert list(nx.simple_cycles(G)) == []
+    assert not G.has_edge("returnmap", "attractors") and not G.has_edge("classification", "returnmap")
+    for m in ("attractors", "census", "settle", "starts", "search"):
+        with open(TL.PACKAGE / "orbits" / f"{m}.py", encoding="utf-8") as f:
+            assert sum(1 for _ in f) <= 1000, m
 
 
 def test_cli_attractors_json(capsys):
@@ -261,10 +299,14 @@ def test_cli_orbit_with_starts(capsys):
 
     assert main(["orbit", "--gamma", "1.6", "--restitution", "0.5", "--json"]) == 1  # one start: chaotic
     assert json.loads(capsys.readouterr().out)["census"] is None
-    assert main(["orbit", "--gamma", "1.6", "--restitution", "0.5", "--starts", "16", "--json"]) == 0
+    # 16 × 16 starts: the chaotic attractor holds the largest basin, so no orbit (exit 1), and it is named
+    assert main(["orbit", "--gamma", "1.6", "--restitution", "0.5", "--starts", "16", "--json"]) == 1
     d = json.loads(capsys.readouterr().out)
-    assert d["signature"] == "2T:II" and d["census"]["n_starts"] == 256
-    assert "chaotic" in [a["signature"] for a in d["census"]["attractors"]]
+    assert not d["converged"] and d["largest_basin"]["kind"] == "chaotic" and d["census"]["n_starts"] == 256
+    assert "2T:II" in [a["signature"] for a in d["census"]["attractors"]] and "2T:II" in d["message"]
+    assert main(["orbit", "--gamma", "1.4", "--restitution", "0.5", "--starts", "16", "--json"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    assert d["signature"] == "1T:C" and d["largest_basin"]["signature"] == "1T:C"
     assert main(["orbit", "--gamma", "1.6", "--starts", "8", "--engine", "heyoka"]) == 2
     assert "--starts" in capsys.readouterr().err
 

@@ -15,7 +15,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from dynsys import ParameterError, Start
-from dynsys.orbits.classification import CASE_DEFINITIONS, CASES, Classification, classify, classify_gamma
+from dynsys.orbits.classification import CASE_DEFINITIONS, CASES, Classification, classify
+from dynsys.orbits.search import classify_gamma
 from dynsys.model.hybrid import TWO_PI
 from dynsys.model.records import Status
 from dynsys.orbits.returnmap import PeriodicOrbit, find_orbit

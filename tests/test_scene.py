@@ -203,7 +203,7 @@ resolution = 6
 def test_trajectories_pick_gamma_by_classifier(tmp_path, monkeypatch):
     # Fig. 2's Γ per case comes from the classifier scan; re-classifying the picked
     # Γ independently must give the same case.  One dense run per case, nothing else.
-    from dynsys.orbits.classification import classify_gamma
+    from dynsys.orbits.search import classify_gamma
 
     spy = _Spy(monkeypatch)
     text = """[gamma]

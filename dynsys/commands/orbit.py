@@ -16,7 +16,8 @@ from __future__ import annotations
 from dynsys._budget import call_stoppable
 from dynsys._limits import MAX_ORBIT_TOL, check_orbit_search, check_orbit_tol, check_phase
 from dynsys._validate import check_nonnegative_int, check_positive_int
-from dynsys.orbits.returnmap import MAX_PERIOD, MAX_PERIOD_LIMIT, ORBIT_TOL, TRANSIENT, find_orbit
+from dynsys.orbits.returnmap import MAX_PERIOD, MAX_PERIOD_LIMIT, ORBIT_TOL, TRANSIENT
+from dynsys.orbits.search import find_orbit
 
 from . import DRAG_HELP, DRIVE_FLAGS, budget_from_args, count, drag_engine, drive_from_args, effects_from_args, exit_code
 

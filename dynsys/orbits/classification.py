@@ -33,7 +33,7 @@ import dataclasses
 
 from dynsys._validate import ParameterError
 
-__all__ = ["CASES", "CASE_DEFINITIONS", "Classification", "classify", "classify_gamma"]
+__all__ = ["CASES", "CASE_DEFINITIONS", "Classification", "classify"]
 
 CASE_DEFINITIONS: dict[str, tuple[int, str]] = {
     "I": (1, "S"),
@@ -94,9 +94,8 @@ def classify(orbit) -> Classification:
     -------
     Classification
     """
-    from dynsys.orbits.returnmap import PeriodicOrbit
-
-    if not isinstance(orbit, PeriodicOrbit):
+    # duck-typed (no import of dynsys.orbits.returnmap: the orbit record imports this module)
+    if not all(hasattr(orbit, k) for k in ("signature", "converged", "period", "pattern", "effects", "multipliers")):
         raise ParameterError("orbit", f"<{type(orbit).__name__}>", "must be a dynsys.PeriodicOrbit")
     sig = orbit.signature
     if not orbit.converged or orbit.period is None:
@@ -125,10 +124,3 @@ def classify(orbit) -> Classification:
         reason=(f"period {orbit.period}T with {len(orbit.pattern)} collision(s) per period, "
                 f"{n_stick} sticking: none of Cases I-IV{note}"),
     )
-
-
-def classify_gamma(gamma: float, **kw) -> Classification:
-    """``classify(find_orbit(gamma, **kw))``: keyword arguments go to :func:`dynsys.orbits.returnmap.find_orbit`."""
-    from dynsys.orbits.returnmap import find_orbit
-
-    return classify(find_orbit(gamma, **kw))

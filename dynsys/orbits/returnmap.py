@@ -466,9 +466,14 @@ class PeriodicOrbit(SolverLocal):
     hops : numpy.ndarray of int
         Exact hops computed at each ``C`` step (0 elsewhere).
     census : AttractorCensus or None
-        Set when :func:`find_orbit` was given several ``starts``: every attractor they
+        Set when :func:`dynsys.find_orbit` was given several ``starts``: every attractor they
         reach, with basin fractions (:func:`dynsys.orbits.attractors.attractors`); None
         for an orbit found from one start.
+    largest_basin : dict or None
+        With ``census``: the attractor that holds the largest basin among the starts
+        (``label``, ``kind``, ``signature``, ``fraction``).  The orbit is returned only
+        when it is that attractor; otherwise the record is ``NOT_CONVERGED`` and this
+        names the attractor that is (:func:`dynsys.orbits.search.find_orbit`).
     """
 
     gamma: float
@@ -487,6 +492,7 @@ class PeriodicOrbit(SolverLocal):
     effects: Effects = dataclasses.field(default_factory=Effects)
     hops: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0, dtype=np.int64))
     census: object = dataclasses.field(default=None, repr=False)
+    largest_basin: dict | None = dataclasses.field(default=None, repr=False)
     solver: object = dataclasses.field(default=None, repr=False, compare=False)
     """The engine instance that solved the orbit (not serialised): a continuation from the orbit
     runs on the same model (e.g. heyoka at the orbit's drive frequency, which converts the drag)."""
@@ -628,6 +634,7 @@ class PeriodicOrbit(SolverLocal):
             "engine": self.engine,
             "effects": self.effects.to_dict(),
             "census": None if self.census is None else self.census.to_dict(),
+            "largest_basin": None if self.largest_basin is None else dict(self.largest_basin),
             "units": units,
         }
 
@@ -926,7 +933,7 @@ def periodic_to_rounding(phases, cycles, max_impacts: int, vels=None, budget=Non
 
 def find_orbit(gamma: float, *, max_period: int | None = None, transient: int = TRANSIENT,
                tol: float = ORBIT_TOL, start=None, engine=None, impact_law=None,
-               period_limit: int | None = None, effects=None, starts=None, max_seconds=None) -> PeriodicOrbit:
+               period_limit: int | None = None, effects=None, max_seconds=None) -> PeriodicOrbit:
     """The attracting periodic orbit reached from ``start``, or an honest "not converged".
 
     Procedure (every loop bounded):
@@ -986,32 +993,16 @@ def find_orbit(gamma: float, *, max_period: int | None = None, transient: int = 
         The model's effects (default: the paper's).  Restitution r > 0 makes the
         map 2-D (both multipliers nontrivial, chattering steps ``C``); drag has no
         closed form: the engine is heyoka built with the drag term.
-    starts : optional
-        Several starts instead of one (an int n for an n × n grid of take-off phase ×
-        velocity, a :class:`dynsys.orbits.attractors.Starts`, or a sequence of
-        :class:`dynsys.Start`): the search is then the attractor census
-        (:func:`dynsys.attractors`, on the kernel), and the orbit returned is the
-        periodic attractor with the largest basin among them, with the census of all
-        others in ``.census`` and named in the message.
     max_seconds : float, Budget or None, default None
         Wall-clock budget (:mod:`dynsys._budget`).  The search is refused at once if its
         detection run cannot fit in it (:func:`dynsys._limits.check_orbit_search`); it is
         polled between candidate periods and between raised period bounds, and a search it
-        ends returns status ``TIME_LIMIT`` (with ``starts``: the census's budget).
+        ends returns status ``TIME_LIMIT``.
 
     Returns
     -------
     PeriodicOrbit
     """
-    if starts is not None:
-        # several starts: delegate to the census (dynsys.orbits.attractors)
-        if (start, engine, impact_law, max_period, period_limit) != (None,) * 5 or (transient, tol) != (TRANSIENT,
-                                                                                                     ORBIT_TOL):
-            raise ParameterError("starts", starts, "give starts with gamma and effects alone: the census chooses "
-                                                   "its own runs and tolerances, on the kernel")
-        from dynsys.orbits.attractors import orbit_from_census
-
-        return orbit_from_census(gamma, starts, effects=effects, max_seconds=max_seconds)
     from dynsys._budget import as_budget
     from dynsys._limits import check_orbit_search, check_orbit_tol
 
