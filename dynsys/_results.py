@@ -40,7 +40,6 @@ import importlib
 import json
 import math
 import os
-import sys
 import types
 import typing
 from typing import Any, ClassVar

@@ -221,3 +221,45 @@ def test_the_flight_helper_check_can_fail(tmp_path, monkeypatch):
     found = flight_helper_uses(src)
     assert found == ["line 1: dynsys.model.hybrid.departs_immediately", "line 3: dynsys.step.flight",
                      "line 4: dynsys.model.hybrid.next_takeoff_split"]
+
+
+# -----------------------------------------------------------------------------
+# no import circles (issue 25 point 7): inside a layer too, lazy imports included
+# -----------------------------------------------------------------------------
+
+
+def import_graph(package=None):
+    """Module -> the dynsys modules it imports (every import in the file, at any depth)."""
+    import networkx as nx
+
+    G = nx.DiGraph()
+    for path in sorted(p for p in (package or PACKAGE).rglob("*.py") if "__pycache__" not in p.parts):
+        me = module_name(path)
+        G.add_node(me)
+        for _line, mod in imports_of(path):
+            if mod != me:
+                G.add_edge(me, mod)
+    return G
+
+
+def test_no_import_circles():
+    import networkx as nx
+
+    G = import_graph()
+    circles = sorted(nx.simple_cycles(G), key=len)
+    assert not circles, "import circles (a lazy import counts: it is still a dependency): " + "; ".join(
+        " -> ".join(c) for c in circles[:10])
+
+
+def test_the_circle_check_sees_a_lazy_circle(tmp_path, monkeypatch):
+    import networkx as nx
+
+    pkg = tmp_path / "dynsys"
+    (pkg / "explore").mkdir(parents=True)
+    (pkg / "__init__.py").write_text("")
+    (pkg / "explore" / "__init__.py").write_text("")
+    (pkg / "explore" / "a.py").write_text("from dynsys.explore import b\n")
+    (pkg / "explore" / "b.py").write_text("def f():\n    from dynsys.explore.a import x\n")
+    monkeypatch.setattr(sys.modules[__name__], "PACKAGE", pkg)
+    cycles = list(nx.simple_cycles(import_graph(pkg)))
+    assert sorted(map(sorted, cycles)) == [["dynsys.explore.a", "dynsys.explore.b"]]

@@ -28,6 +28,7 @@ from dynsys.cli import main
 from dynsys.config.params import critical_gamma
 from dynsys.explore import report as rp
 from dynsys.explore import scenes as sc
+from dynsys.explore.scenes import sections
 from dynsys.orbits.bifurcation import period_doubling_gamma
 
 from _browser import Browser, find_chromium
@@ -156,8 +157,8 @@ def test_report_provenance(run):
     import html
 
     assert html.escape(SCENE, quote=True) in text
-    data = rp.report_data(sc.build_plan(sc.parse_scene(SCENE)), rep)
-    assert [c["node"] for c in data["computations"]] == [rp._node_label(n) for n in rep.timings]
+    data = sections.report_data(sc.build_plan(sc.parse_scene(SCENE)), rep)
+    assert [c["node"] for c in data["computations"]] == [sections._node_label(n) for n in rep.timings]
     assert [c["wall_s"] for c in data["computations"]] == list(rep.timings.values())
     # what the planner skipped: every kind not in the plan (no trajectories, energy, ...)
     skipped = {s["node"] for s in data["skipped"]}

@@ -81,7 +81,7 @@ def test_branches_scene_locates_fold_and_flip(branches_run):
 
 
 def test_branches_report_says_engine_and_effects(branches_run):
-    from dynsys.explore.report import report_data
+    from dynsys.explore.scenes.sections import report_data
 
     out, rep = branches_run
     plan = sc.build_plan(sc.parse_scene(BRANCHES))
@@ -293,7 +293,7 @@ def test_effects_return_map_lanes_chatter(effects_run):
 
 
 def test_effects_named_in_the_computations_table(effects_run):
-    from dynsys.explore.report import report_data
+    from dynsys.explore.scenes.sections import report_data
 
     out, plan, rep = effects_run
     comps = report_data(plan, rep)["computations"]
@@ -318,7 +318,7 @@ def test_drag_on_the_lanes_refused_in_one_line():
     with pytest.raises(ParameterError) as ei:
         sc.parse_scene(DRAG)
     msg = str(ei.value)
-    assert ei.value.argument == "run.method" and 'method = "engine"' in msg and "\n" not in msg
+    assert ei.value.argument == "run.engine" and 'engine = "heyoka"' in msg and "\n" not in msg
     with pytest.raises(ParameterError) as ei:
         sc.parse_scene(DRAG.replace("[outputs.bifurcation]", "[outputs.return_map]"))
     assert ei.value.argument == "outputs.return_map" and "drag" in str(ei.value)
@@ -330,7 +330,7 @@ def test_drag_on_the_lanes_refused_in_one_line():
 def test_drag_with_the_engine_method_runs_on_heyoka(tmp_path):
     from dynsys import Drag, Effects
     from dynsys.engines.engine import simulate
-    from dynsys.explore.report import report_data
+    from dynsys.explore.scenes.sections import report_data
 
     text = DRAG.replace("transient = 20", 'transient = 20\nmethod = "engine"') + "[outputs.impacts]\nimpacts = 10\n"
     plan = sc.build_plan(sc.parse_scene(text))

@@ -104,7 +104,7 @@ def _plan_rows(plan):
 
             eng = default_engine_name(plan.scene.effects)
         if n[0] == "sweep":
-            eng = "heyoka" if kw.get("method") == "engine" else "lanes"
+            eng = "heyoka" if kw.get("engine") == "heyoka" else "lanes"
         needed = sorted({m[1] for m in plan.graph.successors(n) if m[0] == "out"}
                         | {m[0] for m in plan.graph.successors(n) if m[0] != "out"})
         yield n, kw, eng, needed

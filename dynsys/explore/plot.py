@@ -272,7 +272,8 @@ def fig1_bifurcation(sw, ax=None, *, quantity: str = "rebound_velocity", units: 
         npts = int(ok.sum())
         ms = 0.15 if npts > 2e5 else 0.4
         ax.plot(G[ok], (y * scale)[ok], ",", color="k", ms=ms, alpha=0.6, rasterized=True)
-        ax.set_xlim(sw.gamma.min(), sw.gamma.max())
+        if sw.gamma.max() > sw.gamma.min():  # one Γ: matplotlib picks a range around it (no singular limits)
+            ax.set_xlim(sw.gamma.min(), sw.gamma.max())
         ax.set_xlabel(r"dimensionless acceleration $\Gamma = 4\pi^2 f^2 A/g$")
         labels = {
             "rebound_velocity": "rebound velocity",
