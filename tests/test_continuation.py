@@ -372,6 +372,7 @@ def test_a_known_event_is_checked_not_assumed(monkeypatch):
     from types import SimpleNamespace
 
     from dynsys.orbits import continuation as C
+    from dynsys.orbits import events as E
 
     table = dynsys.cascade(1, branches=False)
     true = next(p for p in table.points if p.kind == "loss-of-sticking")
@@ -381,8 +382,8 @@ def test_a_known_event_is_checked_not_assumed(monkeypatch):
     plain = continue_orbit(orb, "gamma", (2.0, 3.5))
     own = plain.of_kind("loss-of-sticking")[0].parameter
     calls = []
-    real = C._corrected_at
-    monkeypatch.setattr(C, "_corrected_at", lambda *a: calls.append(1) or real(*a))
+    real = E._corrected_at  # the bisection's corrector (dynsys.orbits.events)
+    monkeypatch.setattr(E, "_corrected_at", lambda *a: calls.append(1) or real(*a))
     for shift in (-1e-7, 1e-7, 0.0):
         ev = SimpleNamespace(gamma=true.gamma + shift, kind="loss-of-sticking", before="1T:S", after="1T:I",
                              uncertainty=1e-14, located=True, detail="test event")
