@@ -36,13 +36,16 @@ Bottom layer: imports only :mod:`dynsys._validate` and :mod:`dynsys._io`.
 
 from __future__ import annotations
 
+import contextlib
+import contextvars
 import math
 import time as _time
 
 from dynsys._validate import ParameterError, _as_real
 
 __all__ = ["DEFAULT_MAX_SECONDS", "POLL_EVERY", "Budget", "BoundedLoop", "as_budget", "UNLIMITED",
-           "default_max_seconds", "accepts_budget", "OutOfTime", "process_started", "call_stoppable"]
+           "default_max_seconds", "accepts_budget", "OutOfTime", "process_started", "call_stoppable",
+           "active", "scope", "set_process_budget"]
 
 DEFAULT_MAX_SECONDS: float = 3600.0
 """Wall-clock budget of a ``dynsys`` command when ``--max-seconds`` is not given, s
@@ -214,6 +217,44 @@ def as_budget(max_seconds=None, *, argument: str = "max_seconds") -> Budget:
     if isinstance(max_seconds, Budget):
         return max_seconds
     return Budget(max_seconds, argument=argument)
+
+
+# -----------------------------------------------------------------------------
+# the active budget: what work that was not handed a budget (a compile, a cache
+# load, a wait inside a lower layer) must still end by
+# -----------------------------------------------------------------------------
+
+_ACTIVE: contextvars.ContextVar = contextvars.ContextVar("dynsys_active_budget", default=None)
+_PROCESS: list = [None]
+
+
+def set_process_budget(budget: Budget | None) -> None:
+    """The budget of this whole process (the command line's ``--max-seconds``; None: none).
+
+    A process-wide deadline, inherited by forked workers (``time.monotonic`` is the
+    same clock in every process of the machine)."""
+    _PROCESS[0] = budget if budget is None or budget.limited else None
+
+
+@contextlib.contextmanager
+def scope(budget: Budget):
+    """``with scope(budget):`` makes ``budget`` the :func:`active` one for the block (this thread's
+    context), for the layers below that are not handed it: the compile of the analysis step
+    (:mod:`dynsys.step.compiled`) waits at most until its deadline."""
+    token = _ACTIVE.set(budget)
+    try:
+        yield budget
+    finally:
+        _ACTIVE.reset(token)
+
+
+def active() -> Budget:
+    """The budget the work running now must end by: the earlier of the innermost :func:`scope`
+    and the process's (:func:`set_process_budget`); :data:`UNLIMITED` when neither is set."""
+    a, p = _ACTIVE.get(), _PROCESS[0]
+    if a is None or not a.limited:
+        return p if p is not None else (a if a is not None else UNLIMITED)
+    return a if p is None or a.deadline <= p.deadline else p
 
 
 class OutOfTime(Exception):

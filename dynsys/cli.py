@@ -121,6 +121,10 @@ def main(argv=None) -> int:
         parser.print_help()
         return 2
     args._started = started
+    if getattr(args, "json", False):  # a bar on the terminal would be mixed into the document
+        from dynsys._progress import silence
+
+        silence()
     from dynsys._budget import OutOfTime
     from dynsys._interrupt import Interrupted, handle_signals
 

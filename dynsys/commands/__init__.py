@@ -106,8 +106,12 @@ def budget_from_args(args):
     """The :class:`dynsys._budget.Budget` of ``--max-seconds``, started when ``dynsys`` started."""
     from dynsys._budget import Budget, default_max_seconds
 
+    from dynsys._budget import set_process_budget
+
     value = args.max_seconds if getattr(args, "max_seconds", None) is not None else default_max_seconds()
-    return Budget(value, argument="--max-seconds", started=getattr(args, "_started", None))
+    budget = Budget(value, argument="--max-seconds", started=getattr(args, "_started", None))
+    set_process_budget(budget)  # what a layer not handed it ends by too (the first compile: dynsys.step.compiled)
+    return budget
 
 
 def exit_code(status) -> int:

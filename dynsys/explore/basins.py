@@ -41,7 +41,7 @@ from dynsys._io import atomic_path
 from dynsys._limits import check_memory, format_bytes
 from dynsys._validate import ParameterError, check_positive_int
 from dynsys.config.effects import Effects
-from dynsys.explore.store import close_store, missed_chunks
+from dynsys.explore.store import close_store, missed_chunks, store_lock
 from dynsys.model.records import Status
 from dynsys.orbits import attractors as A
 
@@ -76,11 +76,16 @@ class BasinStore:
     velocity axis, steps, the attractor table) is in its ``meta``.
     """
 
+    folder_lock = True
+    """:func:`basins` locks this store's folder while it runs (:func:`dynsys.explore.store.store_lock`,
+    the sweeps' lock): one image per store."""
+
     def __init__(self, path):
         from dynsys.explore.sweeps import NpzChunkStore
 
         self._npz = NpzChunkStore(path)
         self.path = self._npz.path
+        self.lock_held = False
 
     def __repr__(self):
         return f"BasinStore({self.path!r})"
@@ -345,6 +350,14 @@ def basins(gamma: float, *, effects: Effects | None = None, phase=A.PHASE_RANGE,
     check_memory("resolution", (n, m), need, f"{n}×{m} pixels × 32 B, and {nw} worker(s) × a chunk of "
                                             f"{min(chunk_size, N)} starts ({format_bytes(need)} in all)")
     starts = A.Starts.grid((n, m), phase=p, velocity=v)
+    store = _as_store(store)
+    if store is not None and not store.lock_held:
+        # one image per store, as one sweep per store: a second process is refused before its census
+        with store_lock(store, what=f"basin image of {n}×{m} pixels at Γ = {gamma:g} (pid {os.getpid()})"):
+            return basins(gamma, effects=effects, phase=p, velocity=v, resolution=(n, m), n_steps=n_steps,
+                          max_period_steps=max_period_steps, census_resolution=census_resolution,
+                          chunk_size=chunk_size, executor=executor, workers=workers, progress=progress, store=store,
+                          resume=resume, max_seconds=budget)
     # 1. the attractors, from a census on a coarser grid of the same ranges
     census = A.attractors(gamma, effects=effects, starts=A.Starts.grid((min(n, census_resolution),
                                                                         min(m, census_resolution)), phase=p,
@@ -355,7 +368,13 @@ def basins(gamma: float, *, effects: Effects | None = None, phase=A.PHASE_RANGE,
     # 2. the pixels, in chunks, labelled in the workers
     ph0, h0, w0 = starts.arrays(gamma)
     bounds = [(a, min(a + chunk_size, N)) for a in range(0, N, chunk_size)]
-    store = _as_store(store)
+    if census.status == Status.TIME_LIMIT:
+        # the budget ended the census: its table is partial, so no pixel is labelled against it and
+        # the store is left as it was (a resume runs the whole census again and finds the same table)
+        return _unlabelled(gamma, effects, p, v, n, m, census, n_steps, chunk_size, t0,
+                           f"{n}×{m} pixels at Γ = {gamma:g}: {budget.argument} = {budget.max_seconds:g} s left all "
+                           f"{len(bounds)} chunks out: it ended the census before the pixels ({census.message})"
+                           + ("; nothing stored: resume runs the census again" if store is not None else ""))
     meta = {"format": _FORMAT, "gamma": gamma, "effects": effects.to_dict(), "velocity": v, "phase": p,
             "shape": [n, m], "n_steps": n_steps, "max_period_steps": max_period_steps,
             "census_resolution": census_resolution, "table_sha256": _table_digest(table)}
@@ -471,3 +490,14 @@ def basins(gamma: float, *, effects: Effects | None = None, phase=A.PHASE_RANGE,
                       status=status, message=msg, n_steps=n_steps, chunk_size=chunk_size,
                       elapsed_s=_time.perf_counter() - t0, worker_s=acc["wall"], worker_cpu_s=acc["cpu"],
                       steps_computed=acc["steps"])
+
+
+def _unlabelled(gamma, effects, p, v, n, m, census, n_steps, chunk_size, t0, msg) -> BasinImage:
+    """The image of a run whose budget ended during the census: every pixel unresolved, not run."""
+    N = n * m
+    return BasinImage(gamma=gamma, effects=effects, engine="kernel", phase=A._centres(*p, n),
+                      velocity=A._centres(*v, m), labels=np.full((n, m), A.UNRESOLVED, dtype=np.int64),
+                      steps=np.zeros((n, m), dtype=np.int64), period=np.zeros((n, m), dtype=np.int64), attractors=(),
+                      census=census, unresolved={"not run: time limit": N}, status=Status.TIME_LIMIT, message=msg,
+                      n_steps=n_steps, chunk_size=chunk_size, elapsed_s=_time.perf_counter() - t0, worker_s=0.0,
+                      worker_cpu_s=0.0, steps_computed=0)

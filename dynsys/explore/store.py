@@ -42,7 +42,7 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-__all__ = ["CHUNK_ARRAYS", "ChunkStore", "close_store", "missed_chunks"]
+__all__ = ["CHUNK_ARRAYS", "ChunkStore", "close_store", "missed_chunks", "store_lock"]
 
 CHUNK_ARRAYS: tuple[str, ...] = ("phase", "cycle", "v_rel", "stuck", "flight", "ok")
 """Names of the arrays every chunk carries (see the module docstring)."""
@@ -97,3 +97,23 @@ def missed_chunks(store, have, n_chunks: int) -> list[int]:
     if store is None or not hasattr(store, "completed"):
         return []
     return sorted(c for c in set(store.completed()) - set(have) if 0 <= c < n_chunks)
+
+
+@contextlib.contextmanager
+def store_lock(store, *, argument: str = "store", what: str = ""):
+    """Hold the folder lock of ``store`` (:class:`dynsys._io.FolderLock`) for the block, if it asks for
+    one (``folder_lock = True``: the npz, zarr and basin stores): one run per store, a second one
+    (another process, or this one) is refused naming the holder.  A store already locked by an
+    enclosing block of this process is not locked again (``store.lock_held``)."""
+    if store is None or not getattr(store, "folder_lock", False) or getattr(store, "lock_held", False):
+        yield store
+        return
+    from dynsys._io import FolderLock, check_writable_folder
+
+    check_writable_folder(argument, store.path)
+    with FolderLock(argument, store.path, what=what):
+        store.lock_held = True
+        try:
+            yield store
+        finally:
+            store.lock_held = False

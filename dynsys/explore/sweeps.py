@@ -78,7 +78,7 @@ from dynsys._progress import progress_bar
 from dynsys._interrupt import interrupted, register_children, unregister_children, worker_init
 from dynsys._io import atomic_path
 from dynsys._limits import check_engine_gamma, check_memory
-from dynsys.explore.store import CHUNK_ARRAYS, ChunkStore, close_store, missed_chunks
+from dynsys.explore.store import CHUNK_ARRAYS, ChunkStore, close_store, missed_chunks, store_lock
 
 __all__ = [
     "DEFAULT_IMPACTS",
@@ -890,15 +890,9 @@ def sweep(
                      record_bytes=RECORD_BYTES_PER_IMPACT, budget=budget,
                      what=f"{g.size} Γ, {n_workers} worker(s)")
     store = _as_store(store)
-    lock = contextlib.nullcontext()
-    if getattr(store, "folder_lock", False):
-        # one sweep per store: a second resumer is refused (it would remove this one's
-        # temporaries, and this one its); the lock is the output folders' (dynsys._io)
-        from dynsys._io import FolderLock, check_writable_folder
-
-        check_writable_folder("store", store.path)
-        lock = FolderLock("store", store.path, what=f"sweep of {g.size} Γ (pid {os.getpid()})")
-    with lock:
+    # one sweep per store: a second resumer is refused (it would remove this one's
+    # temporaries, and this one its); the lock is the output folders' (dynsys._io)
+    with store_lock(store, what=f"sweep of {g.size} Γ (pid {os.getpid()})"):
         return _sweep(g, store, n_impacts=n_impacts, transient=transient, start=start, method=method,
                       engine=engine, kernel=kernel, executor=executor, workers=workers, chunk_size=chunk_size,
                       progress=progress, scene=scene, resume=resume, budget=budget, effects=effects)

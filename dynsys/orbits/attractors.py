@@ -460,37 +460,52 @@ THREAD_BLOCK: int = 256
 """Starts per block of the threads of :func:`run_starts` (the compiled core releases the GIL)."""
 
 
+PYTHON_BLOCK: int = 8
+"""Starts per block while the step runs as Python (a cold numba cache compiling ahead, or
+``DYNSYS_JIT=never``): ~9 ms a start at the census's defaults, so the deadline and the
+compiled form are looked at every ~0.1 s."""
+
+
 def run_starts(gamma: float, r: float, ph0, h0, w0, *, n_steps: int, max_period_steps: int = MAX_PERIOD_STEPS,
-               workers: int | None = None, deadline: float | None = None) -> tuple[StartRecords, int]:
+               workers: int | None = None, deadline: float | None = None,
+               progress: bool | None = False) -> tuple[StartRecords, int]:
     """Run many starts at Γ on the compiled step (:func:`dynsys.step.kernel.settle_core`); their last states.
 
     Blocks of :data:`THREAD_BLOCK` starts run on ``workers`` threads (default: the cores
     available) when the step is compiled; every start's arithmetic is its own, so the
-    result does not depend on the blocks or the threads.  ``deadline``
-    (``time.monotonic()``) stops starting new blocks: the starts not run get code -1.
+    result does not depend on the blocks or the threads.  While the compiled step is not
+    loaded (a cold cache compiling ahead in a child process, ``dynsys.step.compiled``)
+    blocks of :data:`PYTHON_BLOCK` starts run on its Python form, and the compiled form
+    takes over once it is ready.  ``deadline`` (``time.monotonic()``) stops starting new
+    blocks: the starts not run get code -1.  ``progress``: a bar over the starts
+    (:mod:`dynsys._progress`).
 
     Returns
     -------
     (StartRecords, int)
         The records in time order, and how many starts were run.
     """
+    from dynsys._budget import Budget
+    from dynsys._progress import tracked
     from dynsys.model.chatter import CHATTER_TOL, MAX_CHATTER_IMPACTS
     from dynsys.model.hybrid import takeoff_phase
     from dynsys.step.compiled import kernels
 
     n = int(ph0.shape[0])
     K = ring_size(max_period_steps)
-    ks = kernels(n * n_steps)
-    fn = ks.settle
+    budget = None
+    if deadline is not None:
+        budget = Budget(None, argument="deadline")
+        budget.deadline = float(deadline)
+    ks = kernels(n * n_steps, wait=False, budget=budget)
     ts = takeoff_phase(gamma)
-    blocks = [(a, min(a + THREAD_BLOCK, n)) for a in range(0, n, THREAD_BLOCK)]
     i64 = np.int64
     ring_ph, ring_w = np.full((n, K), np.nan), np.full((n, K), np.nan)
     ring_cy, ring_k = np.zeros((n, K), dtype=i64), np.zeros((n, K), dtype=i64)
     code, steps, period = np.full(n, -1, dtype=i64), np.zeros(n, dtype=i64), np.zeros(n, dtype=i64)
     done = [0, 0]
 
-    def one(a, b):
+    def one(fn, a, b):
         if deadline is not None and _time.monotonic() > deadline:
             return a, b, None, 0
         out, d = _settle_block(fn, gamma, ts, r, CHATTER_TOL, MAX_CHATTER_IMPACTS, ph0[a:b], h0[a:b], w0[a:b],
@@ -500,19 +515,31 @@ def run_starts(gamma: float, r: float, ph0, h0, w0, *, n_steps: int, max_period_
     def take(res):
         a, b, out, d = res
         if out is None:
-            return
+            return False
         ring_ph[a:b], ring_w[a:b], ring_cy[a:b], ring_k[a:b], code[a:b], steps[a:b], period[a:b] = out
         done[0] += d
         done[1] += b - a
+        bar.update(b - a)
+        return True
 
     nw = workers if workers is not None else _cores()
-    if ks.compiled and nw > 1 and len(blocks) > 1:
-        with cf.ThreadPoolExecutor(max_workers=min(nw, len(blocks))) as ex:
-            for res in ex.map(lambda ab: one(*ab), blocks):
-                take(res)
-    else:
-        for a, b in blocks:
-            take(one(a, b))
+    with tracked(progress, total=n, desc=f"census Γ={gamma:g}", unit="start") as bar:
+        a = 0
+        while a < n and not ks.compiled:  # the Python form, until the compiled one is ready
+            if not take(one(ks.settle, a, min(a + PYTHON_BLOCK, n))):
+                a = n
+                break
+            a = min(a + PYTHON_BLOCK, n)
+            ks = kernels((n - a) * n_steps, wait=False, budget=budget)
+        blocks = [(b0, min(b0 + THREAD_BLOCK, n)) for b0 in range(a, n, THREAD_BLOCK)]
+        fn = ks.settle
+        if nw > 1 and len(blocks) > 1:
+            with cf.ThreadPoolExecutor(max_workers=min(nw, len(blocks))) as ex:
+                for res in ex.map(lambda ab: one(fn, *ab), blocks):
+                    take(res)
+        else:
+            for b0, b1 in blocks:
+                take(one(fn, b0, b1))
     rec = StartRecords(phase=_unroll(ring_ph, steps, np.nan), w=_unroll(ring_w, steps, np.nan),
                        cycles=_unroll(ring_cy, steps, 0), kind=_unroll(ring_k, steps, 0), code=code, steps=steps,
                        period=period, computed=done[0])
@@ -1181,7 +1208,8 @@ def _effects(effects) -> Effects:
 
 def attractors(gamma: float, *, effects: Effects | None = None, starts=None, n_steps: int = CENSUS_STEPS,
                max_period_steps: int = MAX_PERIOD_STEPS, workers: int | None = None,
-               max_seconds: float | None = None, lyapunov_steps: int = CENSUS_LYAPUNOV_STEPS) -> AttractorCensus:
+               max_seconds: float | None = None, lyapunov_steps: int = CENSUS_LYAPUNOV_STEPS,
+               progress: bool | None = None) -> AttractorCensus:
     """The attractors many starts reach at Γ, with their basin fractions (module docstring).
 
     Parameters
@@ -1207,6 +1235,9 @@ def attractors(gamma: float, *, effects: Effects | None = None, starts=None, n_s
         ``TIME_LIMIT``; the rest is counted unresolved).
     lyapunov_steps : int, default :data:`CENSUS_LYAPUNOV_STEPS`
         Steps of the Lyapunov exponents of each non-periodic attractor.
+    progress : bool, optional
+        A bar over the starts on stderr (default: when a terminal or a notebook watches,
+        :mod:`dynsys._progress`).
 
     Returns
     -------
@@ -1233,7 +1264,8 @@ def attractors(gamma: float, *, effects: Effects | None = None, starts=None, n_s
                  f"{n} starts × {ring_size(max_period_steps)} states × 4 arrays of 8 B, copies and temporaries")
     ph0, h0, w0 = st.arrays(gamma)
     rec, n_run = run_starts(gamma, effects.restitution, ph0, h0, w0, n_steps=n_steps,
-                            max_period_steps=max_period_steps, workers=workers, deadline=deadline)
+                            max_period_steps=max_period_steps, workers=workers, deadline=deadline,
+                            progress=progress)
     mp = mapper(None, None, effects)
     cls = _Classifier(mp, gamma, _extent_grid(rec), max_period_steps, deadline, workers=workers)
     labels = np.full(n, UNRESOLVED, dtype=np.int64)
