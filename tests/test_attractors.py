@@ -10,6 +10,7 @@ against the grid's, and the Python form of the compiled core bit for bit.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import os
@@ -119,9 +120,10 @@ def test_census_at_1_6_finds_the_period_2_orbit_and_the_others(census16):
     # the other attractor(s): the chaotic one the default start falls into, and more orbits
     assert len(c.attractors) >= 2
     chaos = [a for a in c.attractors if a.kind == "chaotic"]
-    assert chaos and chaos[0].exponents[0] > A.CHAOS_LAMBDA
     lam = chaos[0].lyapunov
+    assert chaos and lam.exponents[0] > 3 * lam.standard_errors[0] > 0  # measured: λ₁ > 0 beyond its error
     assert lam.sum_law is not None and abs(sum(lam.exponents) - lam.sum_law) < 1e-6  # no resets: Liouville
+    assert lam.area_check and chaos[0].evidence["same_set_overlap"] >= 0.5
     # the fractions partition the starts, the unresolved share is stated
     assert sum(a.fraction for a in c.attractors) + c.unresolved_fraction == pytest.approx(1.0, abs=1e-12)
     assert sum(a.count for a in c.attractors) + c.unresolved_count == c.n_starts == 4096
@@ -141,8 +143,8 @@ def test_representative_starts_reproduce_each_attractor_alone(census16):
             assert o.signature == a.signature, a
             assert max(_dphi(p, q) for p, q in zip(o.phases, a.orbit.phases)) <= 1e-9
         else:
-            lam = lyapunov_exponents(1.6, 0.5, 10_000, start=a.representative)
-            assert lam.exponents[0] > A.CHAOS_LAMBDA and lam.resets == 0
+            lam = lyapunov_exponents(1.6, effects=R5, n_steps=10_000, start=a.representative)
+            assert lam.exponents[0] > 3 * lam.standard_errors[0] > 0 and lam.resets == 0
 
 
 def test_every_start_lies_on_its_attractor(census16):
@@ -387,6 +389,52 @@ def test_basin_image_labels_and_attractors(image1):
     table = json.loads(da.attrs["attractors"])
     assert [t["signature"] for t in table] == [a.signature for a in img.attractors]
     assert da.coords["phase"].attrs["units"] == "rad"
+
+
+def test_basin_pixel_label_is_the_census_of_its_own_start(image1):
+    # the transpose test: pixel (i, j) is the start (phase[i], velocity[j]); a census of that single
+    # start (its own run, Newton and continuation) reaches the attractor the image labels it with
+    img = image1
+    rng = np.random.default_rng(27)
+    n, m = img.shape
+    assert n != m  # a transposed image would not even have this shape
+    for k in rng.choice(n * m, size=20, replace=False):
+        i, j = divmod(int(k), m)
+        lab = int(img.labels[i, j])
+        assert lab != A.UNRESOLVED
+        one = dynsys.attractors(1.6, effects=R5, starts=[(float(img.phase[i]), float(img.velocity[j]))])
+        assert one.n_starts == 1 and one.labels[0] == 0
+        assert one.attractors[0].signature == img.attractors[lab].signature, (i, j)
+
+
+def test_census_and_image_starts_are_the_cell_centres(image1):
+    # the grid of starts is the cell centres lo + (k + 1/2)·Δ, never the edges lo + k·Δ
+    st = dynsys.Starts.grid((4, 3), phase=(1.0, 3.0), velocity=(0.5, 2.0))
+    assert np.allclose(st.phase, np.repeat([1.25, 1.75, 2.25, 2.75], 3), rtol=0, atol=1e-15)
+    assert np.allclose(st.velocity, np.tile([0.75, 1.25, 1.75], 4), rtol=0, atol=1e-15)
+    k = np.arange(40)
+    assert np.allclose(image1.phase, (k + 0.5) * 2 * math.pi / 40, rtol=0, atol=1e-14)
+    assert np.allclose(image1.velocity, (np.arange(36) + 0.5) * 2 * math.pi / 36, rtol=0, atol=1e-14)
+    cs = image1.census.starts  # the census of the image: 20 × 20 centres of the same ranges
+    assert np.allclose(np.unique(cs.phase), (np.arange(20) + 0.5) * 2 * math.pi / 20, rtol=0, atol=1e-14)
+    c = dynsys.attractors(1.6, effects=R5, starts=8)
+    assert np.allclose(np.unique(c.starts.phase), (np.arange(8) + 0.5) * math.pi / 4, rtol=0, atol=1e-15)
+    assert c.starts.phase.min() > 0 and c.starts.velocity.min() > 0  # no start on an edge (rest at phase 0)
+
+
+def test_merge_step_keeps_same_signature_orbits_apart_and_merges_one_orbit(census16):
+    # two solves of one signature 0.05 rad apart are two attractors; one orbit solved twice is one
+    p2 = next(a for a in census16.attractors if a.signature == "2T:II").orbit
+    cls = A._Classifier(A.mapper(None, None, R5), 1.6, census16.grid, A.MAX_PERIOD_STEPS)
+    first = cls._add_orbit(p2, 0)
+    again = cls._add_orbit(dataclasses.replace(p2), 1)
+    assert again is first and len(cls.found) == 1
+    rec = p2.impacts
+    shifted = dataclasses.replace(rec, phase=rec.phase + 0.05)
+    other = cls._add_orbit(dataclasses.replace(p2, impacts=shifted), 2)
+    assert other is not first and len(cls.found) == 2 and other.signature == first.signature
+    close = dataclasses.replace(rec, phase=rec.phase + 0.5 * A.MERGE_TOL)
+    assert cls._add_orbit(dataclasses.replace(p2, impacts=close), 3) is first
 
 
 def test_bad_basin_inputs_are_one_line_errors(monkeypatch):

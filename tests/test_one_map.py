@@ -164,11 +164,11 @@ def test_the_heyoka_cascade_grazing_comes_from_heyoka(monkeypatch):
 
 
 def test_lyapunov_is_honest_when_steps_chatter():
-    L = dynsys.lyapunov_exponents(2.0, 0.5, 2000)
+    L = dynsys.lyapunov_exponents(2.0, effects=dynsys.Effects(restitution=0.5), n_steps=2000)
     assert L.exponents == (-math.inf, -math.inf) and L.resets > 0 and L.chattering_steps > 0
     assert L.sum_law is None and "superstable" in L.message  # the sum law does not hold there
     # a chaotic bouncing attractor: no reset, the sum law holds exactly
-    L = dynsys.lyapunov_exponents(1.75, 0.5, 5000, start=Start(phase=0.3, height=0.0, velocity=3.0))
+    L = dynsys.lyapunov_exponents(1.75, effects=dynsys.Effects(restitution=0.5), n_steps=5000, start=Start(phase=0.3, height=0.0, velocity=3.0))
     assert L.resets == 0 and L.exponents[0] > 0.2
     assert sum(L.exponents) == pytest.approx(L.sum_law, abs=1e-12)
 

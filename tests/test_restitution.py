@@ -355,7 +355,7 @@ def test_lyapunov_sum_on_chaotic_attractor():
     # on the chaotic band past the cascade (no chattering there): λ1 > 0 and
     # λ1 + λ2 equals the telescoped sum 2 ln r + ln|w0/wN|/N exactly (QR vs det formula)
     r = 0.5
-    L = lyapunov_exponents(1.71, r, 3000, start=Start(phase=0.04, height=0.0, velocity=-4.478))
+    L = lyapunov_exponents(1.71, effects=Effects(restitution=r), n_steps=3000, start=Start(phase=0.04, height=0.0, velocity=-4.478))
     assert L.kind_counts["C"] == 0 and L.resets == 0
     assert L.exponents[0] > 0.05
     assert sum(L.exponents) == pytest.approx(L.sum_law, abs=1e-12)

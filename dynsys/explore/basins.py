@@ -451,7 +451,7 @@ def basins(gamma: float, *, effects: Effects | None = None, phase=A.PHASE_RANGE,
         why = "not run: time limit" if c < 0 else A._step_failure(c)
         reasons[why] = reasons.get(why, 0) + 1
     atts, new_labels = A._records(found, starts, labels, out["steps"], gamma, effects, A.CENSUS_LYAPUNOV_STEPS,
-                                  census.grid)
+                                  census.grid, reasons)
     n_unres = int(np.count_nonzero(new_labels == A.UNRESOLVED))
     timed_out = acc["skipped"] > 0 or any("time limit" in k for k in reasons)
     status = Status.TIME_LIMIT if timed_out else (Status.PARTIAL if n_unres else Status.COMPLETED)

@@ -30,20 +30,22 @@ How a start is placed (every loop bounded)
    point of the orbit, or when all its recorded states lie within ``APPROACH_TOL`` (0.1)
    and the last period is closer than the first (a slow approach, |μ| near 1).  An orbit
    whose pattern has a chatter (``C``) is a *chattering orbit*.
-3. **Chaotic (or aperiodic) attractors** (Lyapunov exponents, extent).  A start that
-   is not periodic seeds a continuation of :data:`SAMPLE_STEPS` map steps from its
-   last state.  If that ends on a periodic orbit (by recurrence, or exactly: two steps
-   that end at rest, ``S``/``C``, are followed by the same state, since the ball then
-   leaves at tau_s whatever came before), the orbit is solved as in 2.  Otherwise the
-   second half of the continuation is the attractor's sample, and its *extent* is the
-   set of cells it visits on a fixed grid of :data:`EXTENT_CELLS` cells over phase
-   [0, 2π) × w⁻ [w_lo, 0] (w_lo: the lowest w⁻ of the census), dilated by one cell.
-   **Membership:** a start belongs to it when at least :data:`EXTENT_SHARE` (90 %) of its
-   last states lie in the extent.  **Merging:** two samples are one attractor when
-   90 % of either lies in the other's extent.  Its Lyapunov exponents are computed from
-   its representative start (:func:`~dynsys.orbits.lyapunov.lyapunov_exponents`); it is
-   ``"chaotic"`` if λ₁ > :data:`CHAOS_LAMBDA`, else ``"aperiodic"`` (quasi-periodic, or a
-   period beyond the bounds).
+3. **Non-periodic attractors** (chaos measured, :mod:`dynsys.orbits.chaos`).  A start that
+   is not periodic seeds two continuations of :data:`SAMPLE_STEPS` map steps, one after
+   the other, from its last state.  If either ends on a periodic orbit (by recurrence, or
+   exactly: two steps that end at rest, ``S``/``C``, are followed by the same state, since
+   the ball then leaves at tau_s whatever came before), the orbit is solved as in 2.
+   Otherwise the second half of the first continuation is the attractor's sample, the
+   overlap of its natural measure with the second's is the transient test, and its
+   *extent* is the set of cells it visits on a fixed grid of :data:`EXTENT_CELLS` cells
+   over phase [0, 2π) × w⁻ [w_lo, 0] (w_lo: the lowest w⁻ of the census), dilated by one
+   cell.  **Membership:** a start belongs to it when at least :data:`EXTENT_SHARE` (90 %)
+   of its last states lie in the extent.  **Merging:** two samples are one attractor when
+   90 % of either lies in the other's extent.  Its kind is decided from measurements
+   (:func:`dynsys.orbits.chaos.verdict`): the Lyapunov spectrum with block standard errors
+   from its representative start decides ``"chaotic"`` (λ₁ > 3 errors, the same set from
+   both run lengths) or ``"quasi-periodic"`` (λ₁ zero within 3 errors); λ₁ < 0 sends it to a
+   search for a long period; anything else is unresolved with its reason.
 4. Starts placed by no rule within :data:`MAX_SEEDS` seeds, or whose step failed, or
    not reached within ``max_seconds``, are *unresolved*: counted, with the reason.
 
@@ -65,7 +67,9 @@ from dynsys._limits import check_memory
 from dynsys._validate import ParameterError, check_gamma, check_positive_int
 from dynsys.config.effects import Effects, check_effects
 from dynsys.model.records import Status
+from dynsys.orbits.chaos import CHAOS_SIGMAS, SAME_SET_OVERLAP
 from dynsys.orbits.census import EXTENT_SHARE, KINDS, Attractor, AttractorCensus, MatchTable
+from dynsys.orbits.identify import MAX_RESET_PERIOD, _orbit_from_record, identify_record  # noqa: F401
 from dynsys.orbits.returnmap import (
     CANDIDATE_NEWTON_ITER,
     CANDIDATE_TOL,
@@ -124,8 +128,7 @@ __all__ = [
     "SAMPLE_STEPS",
     "EXTENT_CELLS",
     "EXTENT_SHARE",
-    "CHAOS_LAMBDA",
-    "CENSUS_LYAPUNOV_STEPS",
+        "CENSUS_LYAPUNOV_STEPS",
     "MAX_SEEDS",
     "MAX_RESET_PERIOD",
     "UNRESOLVED",
@@ -161,96 +164,18 @@ EXTENT_CELLS: tuple[int, int] = (64, 64)
 """Cells of the extent grid: phase [0, 2π) × w⁻ [w_lo, 0]."""
 
 
-CHAOS_LAMBDA: float = 0.01
-"""λ₁ (per map step) above which a non-periodic attractor is called chaotic: about three times
-the scatter of λ₁ estimated over :data:`CENSUS_LYAPUNOV_STEPS` steps (0.0036 and 0.0024 between
-six windows on the chaotic attractors at Γ = 1.6 and 1.75, r = 0.5, whose λ₁ are 0.087 and
-0.37; ``docs/attractors.md``)."""
-
-CENSUS_LYAPUNOV_STEPS: int = 10_000
-"""Map steps of the Lyapunov exponents of each non-periodic attractor of a census."""
+CENSUS_LYAPUNOV_STEPS: int = 20_000
+"""First Lyapunov run (map steps, 20 blocks) of each non-periodic attractor of a census; quadrupled while
+the sign of λ₁ is not decided to :data:`~dynsys.orbits.chaos.CHAOS_SIGMAS` standard errors
+(:func:`dynsys.orbits.chaos.verdict`)."""
 
 MAX_SEEDS: int = 64
 """Bound on the seeds (Newton solves and continuations of new starts) of one census."""
-
-MAX_RESET_PERIOD: int = 1000
-"""Longest period, map steps, recognised exactly from two steps that end at rest."""
-
 
 
 # -----------------------------------------------------------------------------
 # the classifier
 # -----------------------------------------------------------------------------
-
-
-def _attracting_orbit(mp, gamma, x0, m: int, n: int):
-    """The attracting orbit of m steps (n cycles) Newton reaches from x0 (``find_orbit``'s solve), or (None, why)."""
-    orb = _solve(mp, gamma, x0, max(1, n), m, ORBIT_TOL)
-    if not orb.converged:
-        x, ms, resid, _, msg = _newton(mp, gamma, x0, m, ORBIT_TOL, CANDIDATE_NEWTON_ITER)
-        if ms is None or msg or not resid <= ORBIT_TOL:
-            return None, msg or f"Newton residual {resid:.2g}"
-        m_eff = _minimal_period(x, ms, ORBIT_TOL, mp.restitution > 0.0)
-        n_eff = int(sum(ms.cycles[:m_eff]))
-        orb = _solve(mp, gamma, x, max(1, n_eff), m_eff, ORBIT_TOL)
-        if not orb.converged:
-            return None, orb.message
-    if not orb.spectral_radius <= 1.0 + MARGINAL_TOL:
-        return None, f"{orb.signature} unstable (spectral radius {orb.spectral_radius:.4g})"
-    return orb, ""
-
-
-def _orbit_from_record(mp, gamma, ph, w, cy, D_row, settled: int):
-    """Newton from a record's last state for each candidate period (:func:`_candidates`): the first
-    attracting orbit, or None.
-
-    As in ``find_orbit``, a multiple of a failed period that recurs no better is skipped
-    (the same ghost of a near-recurrence).
-    """
-    failed: dict = {}
-    x0 = (float(ph[-1]), float(w[-1]))
-    have = int(np.count_nonzero(np.isfinite(ph)))
-    for m in _candidates(D_row, settled):
-        if m < D_row.size and any(m % f == 0 and D_row[m] >= 0.5 * df for f, df in failed.items()):
-            continue
-        if m < have:
-            n = int(round(int(cy[-m:].sum()) + (ph[-1] - ph[-1 - m]) / (2.0 * math.pi)))
-        else:  # a period longer than the record (found exactly by the reset rule): count its cycles
-            ms = mp.steps(x0[0], x0[1], gamma, m, jacobians=False)
-            if not ms.ok:
-                failed[m] = math.inf
-                continue
-            n = period_of(x0[0], ms)
-        orb, _why = _attracting_orbit(mp, gamma, x0, m, n)
-        if orb is not None:
-            return orb
-        failed[m] = D_row[m] if m < D_row.size else math.inf
-    return None
-
-
-def _reset_period(ph, w, kinds) -> int:
-    """The exact period of a record whose last two steps that end at rest (``S``/``C``, kind codes
-    1, 2) reach the same state bit for bit (the ball leaves at tau_s whatever came before); 0 if none."""
-    resets = np.flatnonzero(np.asarray(kinds) > 0)
-    if resets.size < 2:
-        return 0
-    i1, i2 = int(resets[-2]), int(resets[-1])
-    if ph[i1] == ph[i2] and w[i1] == w[i2] and i2 - i1 <= MAX_RESET_PERIOD:
-        return i2 - i1
-    return 0
-
-
-def identify_record(mp, gamma: float, ph, w, cy, kinds, max_period_steps: int = MAX_PERIOD_STEPS):
-    """The attracting periodic orbit a record of map states (time order) has reached, or None.
-
-    The exact reset rule first (two steps that end at rest reach the same state), then every period recurring to
-    ``CANDIDATE_TOL`` in the record, each solved by Newton from the last state.  ``kinds``
-    holds the kind code of the step that reached each state.
-    """
-    ph, w, cy = np.asarray(ph, dtype=float), np.asarray(w, dtype=float), np.asarray(cy)
-    settled = _reset_period(ph, w, kinds)
-    D = _recurrences(ph[None, :], w[None, :], min(max_period_steps, ph.size - 1))[0]
-    return _orbit_from_record(mp, gamma, ph, w, cy, D, settled)
 
 
 @dataclasses.dataclass
@@ -264,6 +189,8 @@ class _Found:
     sample: np.ndarray | None = None
     occ: np.ndarray | None = None
     seed: int = -1
+    same_set: float | None = None
+    """Overlap of the natural measures of two run lengths (the transient test, :mod:`dynsys.orbits.chaos`)."""
 
 
 class _Classifier:
@@ -311,7 +238,7 @@ class _Classifier:
     def _next_label(self) -> int:
         return 1 + max((a.label for a in self.found), default=-1)
 
-    def _add_sample(self, ph, w, kinds, seed: int) -> _Found:
+    def _add_sample(self, ph, w, kinds, seed: int, same_set: float | None = None) -> _Found:
         occ = self.grid.extent(ph, w)
         for a in self.found:
             if a.occ is None:
@@ -319,25 +246,52 @@ class _Classifier:
             if self.grid.share(a.occ, ph, w) >= EXTENT_SHARE or self.grid.share(occ, a.sample[0], a.sample[1]) \
                     >= EXTENT_SHARE:
                 return a
-        a = _Found(label=self._next_label(), kind="aperiodic", signature="aperiodic",
-                   sample=np.vstack([ph, w, kinds.astype(float)]), occ=occ, seed=seed)
+        # its kind is decided from measurements when the census is assembled (dynsys.orbits.chaos.verdict)
+        a = _Found(label=self._next_label(), kind="undecided", signature="undecided",
+                   sample=np.vstack([ph, w, kinds.astype(float)]), occ=occ, seed=seed, same_set=same_set)
         self.found.append(a)
         return a
 
     def _continue(self, x0):
-        """SAMPLE_STEPS map steps from x0: ('orbit', orb) | ('sample', ph, w, kinds) | ('failed', why)."""
-        ms = self.mp.steps(x0[0], x0[1], self.gamma, SAMPLE_STEPS, jacobians=False)
-        if not ms.ok or ms.n < SAMPLE_STEPS:
-            return ("failed", f"continuation: {ms.message}")
-        codes = np.frombuffer(ms.kind.encode("ascii"), dtype=np.uint8)
-        kind = np.select([codes == ord("S"), codes == ord("C")], [1, 2], 0)
-        half = SAMPLE_STEPS // 2
-        ph, w, cy = ms.phase[half:], ms.relative_velocity[half:], ms.cycles[half:]
-        orb = identify_record(self.mp, self.gamma, ph, w, cy, kind[half:], self.max_m)
-        if orb is not None:
-            return ("orbit", orb)
-        # the sample's kinds are those of the law at each state (the step from it), as an orbit's pattern
-        return ("sample", np.array(ph[:-1]), np.array(w[:-1]), kind[half + 1:])
+        """Runs of SAMPLE_STEPS map steps from x0, one after the other (the transient test):
+        ('orbit', orb) | ('sample', ph, w, kinds, same_set) | ('failed', why).
+
+        A periodic orbit in the second half of a run is solved (after the first run: a long
+        transient ended).  Otherwise the first run's second half is the sample, and ``same_set``
+        the overlap of the natural measures of two consecutive runs
+        (:func:`dynsys.orbits.chaos.measure_overlap`); when it is below
+        :data:`~dynsys.orbits.chaos.SAME_SET_OVERLAP` the pair is run again 4× and 16× longer
+        (a set of many cells is undersampled by 2000 states; a transient stays apart or ends).
+        """
+        from dynsys.orbits.chaos import SAME_SET_OVERLAP, measure_overlap, natural_measure
+
+        x = x0
+        sample = None
+        same = 0.0
+        for length in (SAMPLE_STEPS, 4 * SAMPLE_STEPS, 16 * SAMPLE_STEPS):  # bounded: three pairs of runs
+            half = length // 2
+            runs = []
+            for _ in range(2):
+                ms = self.mp.steps(x[0], x[1], self.gamma, length, jacobians=False)
+                if not ms.ok or ms.n < length:
+                    return ("failed", f"continuation: {ms.message}")
+                codes = np.frombuffer(ms.kind.encode("ascii"), dtype=np.uint8)
+                kind = np.select([codes == ord("S"), codes == ord("C")], [1, 2], 0)
+                ph, w, cy = ms.phase[half:], ms.relative_velocity[half:], ms.cycles[half:]
+                orb = identify_record(self.mp, self.gamma, ph, w, cy, kind[half:], self.max_m)
+                if orb is not None:
+                    return ("orbit", orb)
+                runs.append((ph, w, kind))
+                x = ms.end
+            if sample is None:
+                ph, w, kind = runs[0]
+                # the sample's kinds are those of the law at each state (the step from it), as an orbit's pattern
+                sample = (np.array(ph[:-1]), np.array(w[:-1]), kind[half + 1:])
+            same = measure_overlap(natural_measure(self.grid, runs[0][0], runs[0][1]),
+                                   natural_measure(self.grid, runs[1][0], runs[1][1]))
+            if same >= SAME_SET_OVERLAP:
+                break
+        return ("sample", *sample, same)
 
     # -- the census ---------------------------------------------------------
     def place(self, rec: StartRecords, labels: np.ndarray, reasons: dict, extend: bool = True) -> None:
@@ -386,7 +340,7 @@ class _Classifier:
                     labels[i] = UNRESOLVED
                     continue
                 target = (self._add_orbit(got[1], int(i)) if got[0] == "orbit"
-                          else self._add_sample(got[1], got[2], got[3], int(i)))
+                          else self._add_sample(got[1], got[2], got[3], int(i), got[4]))
             labels[i] = target.label
             pending.discard(i)
             idx = np.array(sorted(pending), dtype=np.int64)
@@ -507,7 +461,7 @@ def attractors(gamma: float, *, effects: Effects | None = None, starts=None, n_s
     labels = np.full(n, UNRESOLVED, dtype=np.int64)
     reasons: dict = {}
     cls.place(rec, labels, reasons)
-    atts, labels = _records(cls.found, st, labels, rec.steps, gamma, effects, lyap_n, cls.grid)
+    atts, labels = _records(cls.found, st, labels, rec.steps, gamma, effects, lyap_n, cls.grid, reasons, mp)
     n_unres = int(np.count_nonzero(labels == UNRESOLVED))
     timed_out = n_run < n or any("time limit" in k for k in reasons)
     status = Status.TIME_LIMIT if timed_out else (Status.PARTIAL if n_unres else Status.COMPLETED)
@@ -519,7 +473,8 @@ def attractors(gamma: float, *, effects: Effects | None = None, starts=None, n_s
         msg += f"; {budget.argument} = {budget.max_seconds:g} s ended the census ({n_run} of {n} starts run)"
     tol = {"settle": SETTLE_TOL, "candidate": CANDIDATE_TOL, "detect": DETECT_TOL, "merge": MERGE_TOL,
            "orbit": ORBIT_TOL, "extent_share": EXTENT_SHARE, "extent_cells": list(EXTENT_CELLS),
-           "chaos_lambda": CHAOS_LAMBDA, "sample_steps": SAMPLE_STEPS, "max_seeds": MAX_SEEDS}
+           "chaos_sigmas": CHAOS_SIGMAS, "same_set_overlap": SAME_SET_OVERLAP, "sample_steps": SAMPLE_STEPS,
+           "max_seeds": MAX_SEEDS}
     return AttractorCensus(gamma=gamma, effects=effects, engine="kernel", starts=st, n_steps=n_steps,
                            attractors=atts, labels=labels, unresolved=reasons, status=status, message=msg,
                            steps_computed=int(rec.computed), elapsed_s=_time.perf_counter() - t0, tolerances=tol,
@@ -530,15 +485,63 @@ def _reasons_text(reasons: dict) -> str:
     return "; ".join(f"{v} {k}" for k, v in sorted(reasons.items(), key=lambda kv: -kv[1]))
 
 
-def _records(found, starts: Starts, labels: np.ndarray, steps: np.ndarray, gamma, effects, lyap_n, grid):
+def _same_orbit(o1, o2) -> bool:
+    """One orbit: same signature and canonical impacts within :data:`MERGE_TOL`."""
+    if o1.signature != o2.signature or len(o1.phases) != len(o2.phases):
+        return False
+    d = _dist(np.asarray(o1.phases), np.asarray(o1.relative_velocities), np.asarray(o2.phases),
+              np.asarray(o2.relative_velocities))
+    return float(d.max()) <= MERGE_TOL
+
+
+def _decide_sets(found, starts, labels, gamma, effects, lyap_n, reasons, mp=None) -> dict:
+    """Decide every non-periodic set present in ``labels`` (:func:`dynsys.orbits.chaos.verdict`), in place.
+
+    A chaotic or quasi-periodic set takes that kind; a long period becomes (or joins) a
+    periodic attractor; an unresolved set's starts become :data:`UNRESOLVED`, counted in
+    ``reasons`` with the verdict's reason.  Returns ``label -> Verdict``.
+    """
+    from dynsys.orbits.chaos import verdict
+
+    out = {}
+    for a in list(found):
+        if a.orbit is not None:
+            continue
+        members = np.flatnonzero(labels == a.label)
+        if members.size == 0:
+            continue
+        rep = a.seed if np.any(members == a.seed) else int(members[0])
+        v = verdict(gamma, effects, starts.start(rep, gamma), n_steps=lyap_n, same_set=a.same_set, mp=mp)
+        out[a.label] = v
+        if v.kind == "unresolved":
+            why = f"non-periodic set not resolved: {v.reason}"
+            reasons[why] = reasons.get(why, 0) + int(members.size)
+            labels[members] = UNRESOLVED
+        elif v.kind == "periodic":
+            twin = next((b for b in found if b.orbit is not None and _same_orbit(b.orbit, v.orbit)), None)
+            if twin is not None:
+                labels[members] = twin.label
+            else:
+                a.orbit = v.orbit
+                a.kind = "chattering" if "C" in v.orbit.pattern else "periodic"
+                a.signature = v.orbit.signature
+        else:
+            a.kind = a.signature = v.kind
+    return out
+
+
+def _records(found, starts: Starts, labels: np.ndarray, steps: np.ndarray, gamma, effects, lyap_n, grid,
+             reasons: dict | None = None, mp=None):
     """The Attractor records of the labels, by decreasing count, relabelled 0, 1, ...; and the new labels.
 
-    Representatives: for an orbit the member that settled in the fewest steps (ties: the
-    lowest index); for a sample the seed when it is a member.  Non-periodic attractors
-    get their Lyapunov exponents from the representative start.
+    Non-periodic sets are decided first (:func:`_decide_sets`: chaos measured, never inferred;
+    the starts of an unresolved set are counted in ``reasons``).  Representatives: for an
+    orbit the member that settled in the fewest steps (ties: the lowest index); for a sample
+    the seed when it is a member.
     """
-    from dynsys.orbits.lyapunov import lyapunov_exponents
-
+    reasons = {} if reasons is None else reasons
+    labels = np.array(labels, dtype=np.int64, copy=True)
+    verdicts = _decide_sets(found, starts, labels, gamma, effects, lyap_n, reasons, mp)
     n = labels.size
     present = [a for a in found if np.any(labels == a.label)]
     counts = {a.label: int(np.count_nonzero(labels == a.label)) for a in present}
@@ -550,13 +553,14 @@ def _records(found, starts: Starts, labels: np.ndarray, steps: np.ndarray, gamma
         k = lut[a.label]
         members = np.flatnonzero(labels == a.label)
         new[members] = k
-        if a.orbit is not None:
+        v = verdicts.get(a.label)
+        if a.orbit is not None and v is None:
             rep = int(members[np.argmin(steps[members])])
         else:
             rep = a.seed if np.any(members == a.seed) else int(members[0])
         start = starts.start(rep, gamma)
-        lyap = None
-        kind, sig = a.kind, a.signature
+        lyap = v.lyapunov if v is not None else None
+        evidence = dict(v.evidence, verdict=v.kind, reason=v.reason) if v is not None else {}
         if a.orbit is not None:
             o = a.orbit
             ph, w = np.asarray(o.phases, dtype=float), np.asarray(o.relative_velocities, dtype=float)
@@ -566,15 +570,12 @@ def _records(found, starts: Starts, labels: np.ndarray, steps: np.ndarray, gamma
                       "relative_velocity": (float(w.min()), float(w.max())), "cells": 0}
         else:
             sample = a.sample
-            lyap = lyapunov_exponents(gamma, n_steps=lyap_n, effects=effects, start=start)
-            kind = "chaotic" if float(lyap.exponents[0]) > CHAOS_LAMBDA else "aperiodic"
-            sig = kind
             extent = {"phase": (float(sample[0].min()), float(sample[0].max())),
                       "relative_velocity": (float(sample[1].min()), float(sample[1].max())),
                       "cells": int(np.count_nonzero(grid.extent(sample[0], sample[1])))}
-        out.append(Attractor(label=k, kind=kind, signature=sig, count=counts[a.label], fraction=counts[a.label] / n,
-                             representative=start, representative_index=rep, orbit=a.orbit, lyapunov=lyap,
-                             extent=extent, sample=sample))
+        out.append(Attractor(label=k, kind=a.kind, signature=a.signature, count=counts[a.label],
+                             fraction=counts[a.label] / n, representative=start, representative_index=rep,
+                             orbit=a.orbit, lyapunov=lyap, extent=extent, sample=sample, evidence=evidence))
     return tuple(out), new
 
 
@@ -584,7 +585,9 @@ def _found_of(attractors_, grid) -> list:
     for a in attractors_:
         occ = None if a.orbit is not None else grid.extent(a.sample[0], a.sample[1])
         out.append(_Found(label=a.label, kind=a.kind, signature=a.signature, orbit=a.orbit,
-                          sample=None if a.orbit is not None else a.sample, occ=occ, seed=-1))
+                          sample=None if a.orbit is not None else a.sample, occ=occ, seed=-1,
+                          same_set=a.evidence.get("same_set_overlap") if a.orbit is None else None))
     return out
+
 
 

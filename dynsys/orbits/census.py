@@ -26,9 +26,11 @@ EXTENT_SHARE: float = 0.9
 natural measure the 2000-state sample missed, which the one-cell dilation covers; a
 start on another attractor has almost none there."""
 
-KINDS = ("periodic", "chattering", "chaotic", "aperiodic")
+KINDS = ("periodic", "chattering", "chaotic", "quasi-periodic")
 """Kinds of attractor: a periodic orbit (bouncing, or sticking with ``S``), a periodic orbit
-with a chatter (``C``), a chaotic attractor (λ₁ > :data:`CHAOS_LAMBDA`), a non-periodic one."""
+with a chatter (``C``), a chaotic attractor (λ₁ > 0 by more than its error bound, the same set
+from two run lengths), a quasi-periodic one (λ₁ zero within its error).  "Aperiodic" is never a
+kind: a set that is none of these is unresolved, with its reason (:mod:`dynsys.orbits.chaos`)."""
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True, eq=False)
@@ -42,7 +44,7 @@ class Attractor:
     kind : str
         One of :data:`KINDS`.
     signature : str
-        ``"2T:II"`` for an orbit; ``"chaotic"`` / ``"aperiodic"`` otherwise.
+        ``"2T:II"`` for an orbit; ``"chaotic"`` / ``"quasi-periodic"`` otherwise.
     count, fraction : int, float
         Starts that reach it, and their share of all starts (its basin fraction).
     representative : Start
@@ -53,13 +55,18 @@ class Attractor:
     orbit : PeriodicOrbit or None
         The Newton-solved orbit (multipliers, pattern, phases).
     lyapunov : Lyapunov or None
-        Exponents from the representative start (non-periodic attractors).
+        Exponents with their block standard errors from the representative start (non-periodic
+        attractors).
     extent : dict
         ``phase`` and ``relative_velocity`` ranges (rad, g/ω) of its points or sample, and
         ``cells`` (visited cells of the extent grid; 0 for an orbit).
     sample : numpy.ndarray
         (3, n): phase (rad), w⁻ (g/ω) and the kind code (0 ``I``, 1 ``S``, 2 ``C``) of the step
         from each state: the orbit's impacts, or the sample of a non-periodic attractor.
+    evidence : dict
+        For a non-periodic attractor (or a long period found by the chaos test): the verdict
+        and its measurements (λ with standard errors, steps, blocks, λ₁ + λ₂ against 2 ln r,
+        the measure overlap of two run lengths; :func:`dynsys.orbits.chaos.verdict`).
     """
 
     label: int
@@ -73,6 +80,7 @@ class Attractor:
     lyapunov: object = None
     extent: dict = dataclasses.field(default_factory=dict)
     sample: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros((3, 0)))
+    evidence: dict = dataclasses.field(default_factory=dict)
 
     @property
     def multipliers(self) -> np.ndarray:
@@ -100,7 +108,11 @@ class Attractor:
             d["orbit"] = o.to_dict()
         if self.lyapunov is not None:
             d["lyapunov_exponents"] = [float(x) for x in self.lyapunov.exponents]
+            d["lyapunov_standard_errors"] = [float(x) if np.isfinite(x) else None
+                                             for x in self.lyapunov.standard_errors]
             d["lyapunov"] = self.lyapunov.to_dict()
+        if self.evidence:
+            d["evidence"] = dict(self.evidence)
         return d
 
     def __repr__(self) -> str:
@@ -110,7 +122,9 @@ class Attractor:
                              for z in self.multipliers)
             what += f" μ=[{mult}]"
         elif self.lyapunov is not None:
-            what += " λ=(" + ", ".join(f"{x:.4g}" for x in self.lyapunov.exponents) + ")"
+            lam, err = self.lyapunov.exponents, self.lyapunov.standard_errors
+            what += " λ=(" + ", ".join(f"{x:.4g}" + (f"±{e:.1g}" if np.isfinite(e) else "")
+                                       for x, e in zip(lam, err)) + ")"
         return f"Attractor({self.label}: {what}, {self.fraction:.2%} of starts)"
 
 

@@ -9,8 +9,9 @@ the kernel).
 
 :func:`hysteresis_diagram` follows *every* attractor a census finds at the ends of a
 Γ path: up from each attractor at the lowest Γ, down from each at the highest; at
-every Γ each branch's attractor is identified (its Newton-solved orbit, or
-"aperiodic"), so the Γ intervals where branches hold different attractors — where
+every Γ each branch's attractor is identified (its Newton-solved orbit, or, measured by
+:func:`dynsys.orbits.chaos.verdict`, "chaotic", "quasi-periodic", a long period, or
+"unresolved"), so the Γ intervals where branches hold different attractors — where
 attractors coexist — and the jumps of a branch (hysteresis) are data
 (:meth:`HysteresisDiagram.coexistence`).  Units: velocities g/ω, phases rad.
 """
@@ -148,8 +149,10 @@ class FollowedBranch:
     gammas : numpy.ndarray
         Γ in the order followed.
     signatures : tuple of str
-        At each Γ: the orbit's signature (Newton from the kept states), ``"aperiodic"``,
-        or ``"failed"`` (a step failed; the branch restarted from its origin state).
+        At each Γ: the orbit's signature (Newton from the kept states; a long period found by
+        the chaos test's longer record), ``"chaotic"`` or ``"quasi-periodic"`` (measured:
+        :func:`dynsys.orbits.chaos.verdict` from the last kept state), ``"unresolved"``, or
+        ``"failed"`` (a step failed; the branch restarted from its origin state).
     velocities : tuple of numpy.ndarray
         The kept landing velocities w⁻ (g/ω) at each Γ.
     letters : tuple of str
@@ -273,6 +276,15 @@ class HysteresisDiagram:
                 f"coexistence {co or 'none'}; status={self.status!s})")
 
 
+def _measured(mp, gamma, effects, ph, w) -> str:
+    """What a branch that no short period explains holds at Γ: the chaos verdict from its last state."""
+    from dynsys.orbits.attractors import CENSUS_LYAPUNOV_STEPS
+    from dynsys.orbits.chaos import verdict
+
+    v = verdict(gamma, effects, n_steps=CENSUS_LYAPUNOV_STEPS, same_set=None, mp=mp, state=(float(ph), float(w)))
+    return v.orbit.signature if v.kind == "periodic" else v.kind
+
+
 def hysteresis_diagram(gammas, *, effects: Effects | None = None, transient: int = 300, keep: int = 120,
                        census_starts: int = 16, max_period_steps: int | None = None) -> HysteresisDiagram:
     """Follow every attractor of the path's two ends up and down in Γ (module docstring).
@@ -336,7 +348,7 @@ def hysteresis_diagram(gammas, *, effects: Effects | None = None, transient: int
                 kinds = ms.kind[transient:]
                 codes = np.array(["ISC".index(c) for c in kinds], dtype=np.int64)
                 orb = identify_record(mp, float(p), ph, w, ms.cycles[transient:], codes, max_m)
-                sigs.append(orb.signature if orb is not None else "aperiodic")
+                sigs.append(orb.signature if orb is not None else _measured(mp, float(p), effects, ph[-1], w[-1]))
                 vels.append(np.array(w))
                 lets.append(kinds)
                 # the last kept state whose law is known: the one before the last (its step is the last)
