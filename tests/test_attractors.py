@@ -231,7 +231,7 @@ def test_find_orbit_with_several_starts_is_honest_about_the_largest_basin(census
     # names the chaotic attractor and the periodic one with the largest basin (issue 27, point 5)
     o = find_orbit(1.6, effects=R5, starts=32)
     c = o.census
-    assert c is not None and not o.converged and o.status == "not-converged"
+    assert c is not None and not o.converged and o.status == "not-periodic" and o.status.exit_code == 1
     counts = np.bincount(c.labels[c.labels >= 0])  # the largest basin counted from the labels themselves
     top = c.attractor(int(np.argmax(counts)))
     assert top.kind == "chaotic" and o.largest_basin["kind"] == "chaotic"

@@ -27,7 +27,7 @@ def test_status_values_are_the_saved_strings():
     # the string values are what JSON output and saved sweeps contain: renaming one breaks files
     assert {s.value for s in Status} == {"completed", "time-limit", "failed", "converged", "marginal",
                                          "not-converged", "newton-failed", "run-failed", "partial",
-                                         "interrupted", "running", "collapsed"}
+                                         "interrupted", "running", "collapsed", "not-periodic"}
     for s in Status:
         assert s == s.value and f"{s}" == s.value and json.dumps(s) == json.dumps(s.value)
         assert Status(s.value) is s

@@ -118,6 +118,7 @@ class Status(enum.StrEnum):
     NOT_CONVERGED  "not-converged" 1    periodic orbits
     NEWTON_FAILED  "newton-failed" 1    periodic orbits
     RUN_FAILED     "run-failed"    1    periodic orbits, energy reports
+    NOT_PERIODIC   "not-periodic"  1    find_orbit(starts=): the largest basin is not an orbit's
     INTERRUPTED    "interrupted"   130  sweeps' chunk stores (SIGINT; 143 SIGTERM)
     RUNNING        "running"       1    a chunk store being written
     COLLAPSED      "collapsed"     1    layer runs (:mod:`dynsys.layer`)
@@ -142,6 +143,8 @@ class Status(enum.StrEnum):
     NOT_CONVERGED = "not-converged", "no attracting orbit of period <= the bound was found", 1
     NEWTON_FAILED = "newton-failed", "Newton did not reach the tolerance (or left the orbit's pattern / period)", 1
     RUN_FAILED = "run-failed", "the underlying engine run did not complete; see the result's message", 1
+    NOT_PERIODIC = ("not-periodic", "the attractor with the largest basin among the starts is not a periodic orbit "
+                                    "(largest_basin names it; the periodic attractors are in the census)", 1)
     # sweeps (dynsys.explore.sweeps), scenes, cascades
     PARTIAL = "partial", "some part did not finish (lanes of a sweep, points of a scan); see the result's message", 1
     # chunk stores of resumable sweeps (dynsys.explore.store)
@@ -193,7 +196,7 @@ def worst_status(statuses) -> "Status":
     """
     order = (Status.INTERRUPTED, Status.FAILED, Status.RUN_FAILED, Status.NEWTON_FAILED, Status.COLLAPSED,
              Status.TIME_LIMIT,
-             Status.PARTIAL, Status.NOT_CONVERGED, Status.RUNNING)
+             Status.PARTIAL, Status.NOT_CONVERGED, Status.NOT_PERIODIC, Status.RUNNING)
     got = {Status(s) for s in statuses}
     for s in order:
         if s in got:

@@ -434,7 +434,8 @@ class PeriodicOrbit(SolverLocal):
         True if a periodic orbit was found with residual <= tolerance (status
         ``CONVERGED`` or ``MARGINAL``).
     status : Status
-        ``CONVERGED``, ``MARGINAL``, ``NOT_CONVERGED``, ``NEWTON_FAILED`` or ``RUN_FAILED``.
+        ``CONVERGED``, ``MARGINAL``, ``NOT_CONVERGED``, ``NEWTON_FAILED``, ``RUN_FAILED`` or (with
+        several starts) ``NOT_PERIODIC``.
     message : str
         What was done and found (always set when not converged); an orbit from
         :func:`find_orbit` says it is the attractor reached from its start.
@@ -472,7 +473,7 @@ class PeriodicOrbit(SolverLocal):
     largest_basin : dict or None
         With ``census``: the attractor that holds the largest basin among the starts
         (``label``, ``kind``, ``signature``, ``fraction``).  The orbit is returned only
-        when it is that attractor; otherwise the record is ``NOT_CONVERGED`` and this
+        when it is that attractor; otherwise the record is ``NOT_PERIODIC`` and this
         names the attractor that is (:func:`dynsys.orbits.search.find_orbit`).
     """
 

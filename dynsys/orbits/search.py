@@ -9,7 +9,8 @@ answer is honest about which attractor holds the largest basin:
   (its own status, ``CONVERGED`` or ``MARGINAL``), with the census in ``.census``, the
   others named in the message and ``.largest_basin`` naming it;
 * when a chaotic (or other non-periodic) attractor holds it, no orbit is returned as
-  "the" answer: the record is ``NOT_CONVERGED``, ``.largest_basin`` names that
+  "the" answer: the record's status is ``NOT_PERIODIC`` (not a failure of the search: the
+  answer is not a periodic orbit), ``.largest_basin`` names that
   attractor (kind, signature, fraction) and the message names the periodic attractor
   with the largest basin, which stays at ``.census.periodic()[0].orbit``.
 
@@ -89,7 +90,7 @@ def orbit_from_census(gamma: float, starts, *, effects=None, max_seconds=None) -
     if top.orbit is None:
         best = (f"the periodic attractor with the largest basin is {per[0].signature} ({per[0].fraction:.1%}), "
                 f"at .census.periodic()[0].orbit" if per else "no start reached a periodic orbit")
-        bad = Status.TIME_LIMIT if census.status == Status.TIME_LIMIT else Status.NOT_CONVERGED
+        bad = Status.TIME_LIMIT if census.status == Status.TIME_LIMIT else Status.NOT_PERIODIC
         orb = _rm._failed(mp, census.gamma, bad,
                           f"the largest basin among the starts is the {top.kind} attractor's ({top.fraction:.1%}), "
                           f"not a periodic orbit's: {best}; {note}")
