@@ -1,16 +1,16 @@
 """The ``dynsys`` command line.
 
-Each subcommand lives in its own module under :mod:`dynsys.commands` and
-exposes ``NAME``, ``HELP``, ``add_arguments(parser)`` and ``run(args) -> int``.
-Bad input is reported as one line on stderr naming the argument and value,
-with exit status 2, never a traceback.
+Each subcommand lives in its own module under :mod:`dynsys.commands` (listed in
+:data:`dynsys.commands.REGISTRY`, imported only when that command runs) and builds its
+options from the one vocabulary (:mod:`dynsys._vocabulary`, ``docs/cli.md``).  Bad input
+is reported as one line on stderr naming the argument and value, with exit status 2,
+never a traceback.
 """
 
 from __future__ import annotations
 
 import argparse
 import contextlib
-import importlib
 import json
 import math
 import os
@@ -18,9 +18,8 @@ import sys
 
 from dynsys._validate import ParameterError
 
-__all__ = ["main", "COMMANDS", "emit_json"]
+__all__ = ["main", "emit_json", "format_json", "build_parser", "parse_args", "CommandLineError"]
 
-COMMANDS = ("simulate", "orbit", "attractors", "cascade", "continuation", "chart", "energy", "layer", "scene", "paper")
 
 
 def emit_json(obj) -> None:
@@ -30,8 +29,12 @@ def emit_json(obj) -> None:
     encoder: 1e5 impact records in ~1 s instead of ~4 s, which a run stopped by its
     budget still has to print).
     """
-    sys.stdout.write(_format(_clean(obj), 0))
-    sys.stdout.write("\n")
+    sys.stdout.write(format_json(obj))
+
+
+def format_json(obj) -> str:
+    """The JSON text :func:`emit_json` prints (and ``--out FILE.json`` writes), with its newline."""
+    return _format(_clean(obj), 0) + "\n"
 
 
 _SCALARS = (float, int, bool, str, type(None))
@@ -76,60 +79,113 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
 
 
-def _build_parser() -> argparse.ArgumentParser:
-    from dynsys._version import __version__
-    from dynsys.commands import add_budget_argument
+class CommandLineError(ParameterError):
+    """A command line argparse refused (:func:`parse_args`); its text is the line the CLI prints."""
 
-    p = _Parser(
+    def __init__(self, prog: str, message: str):
+        super().__init__(prog, None, message)
+        self.line = f"{prog}: error: {message}"
+
+    def __str__(self) -> str:
+        return self.line
+
+    def __reduce__(self):
+        return (type(self), (self.argument, self.reason))
+
+
+class _RaisingParser(_Parser):
+    def error(self, message):
+        raise CommandLineError(self.prog, message)
+
+
+def command_of(argv) -> str | None:
+    """The command a command line names: its first word that is not an option (None if none)."""
+    for word in argv:
+        if not word.startswith("-"):
+            return word
+    return None
+
+
+def build_parser(commands=None, parser_class=_Parser) -> argparse.ArgumentParser:
+    """The ``dynsys`` parser with the options of ``commands`` (names; None: every command).
+
+    Every command is listed with its help, but only the named commands' modules are imported
+    and their options built (``dynsys --help`` imports no command module)."""
+    from dynsys._version import __version__
+    from dynsys.commands import REGISTRY, load
+
+    wanted = set(REGISTRY) if commands is None else set(commands)
+    p = parser_class(
         prog="dynsys",
-        description="Completely inelastic ball on a vibrating plate (Miao, Sui & Wei, PRE 63, 031304).",
+        description="Completely inelastic ball on a vibrating plate (Miao, Sui & Wei, PRE 63, 031304). "
+                    "Start here: docs/index.md; every option: docs/cli.md.",
     )
     p.add_argument("--version", action="version", version=f"dynsys {__version__}")
-    sub = p.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
-    for name in COMMANDS:
-        try:
-            mod = importlib.import_module(f".commands.{name}", __package__)
-        except ModuleNotFoundError as exc:
-            if exc.name and exc.name.endswith(f"commands.{name}"):
-                continue
-            raise
-        sp = sub.add_parser(mod.NAME, help=mod.HELP, description=mod.HELP)
-        _SUBPARSERS[mod.NAME] = sp
-        mod.add_arguments(sp)
-        add_budget_argument(sp)
-        sp.set_defaults(_run=mod.run, _flags=getattr(mod, "FLAGS", {}), _workers=getattr(mod, "HAS_WORKERS", False))
+    sub = p.add_subparsers(dest="command", metavar="COMMAND", parser_class=parser_class)
+    for name, cmd in REGISTRY.items():
+        sp = sub.add_parser(name, help=cmd.help, description=cmd.help)
+        _SUBPARSERS[name] = sp
+        if name in wanted:
+            load(name, sp)
     return p
 
 
+def parse_args(argv):
+    """Parse a ``dynsys`` command line without exiting: the namespace the command runs on
+    (for :func:`dynsys.commands.record`), or :class:`CommandLineError` (its text is the
+    CLI's one-line error).  ``parse_args(["orbit", "--gamma", "4"])``."""
+    argv = list(argv)
+    parser = build_parser([command_of(argv)] if command_of(argv) else (), parser_class=_RaisingParser)
+    args = parser.parse_args(argv)
+    if not getattr(args, "_module", None):
+        raise CommandLineError("dynsys", "name a command (dynsys --help)")
+    return args
 
 
 def main(argv=None) -> int:
-    """Entry point of the ``dynsys`` console script; returns the exit status (``docs/status.md``)."""
+    """Entry point of the ``dynsys`` console script; returns the exit status (``docs/status.md``).
+
+    Only the named command's module is imported.  A signal at any moment — while that
+    module (and numpy, numba, heyoka behind it) is still importing, while parsing or
+    running — ends the command with one line and 130 (SIGINT) or 143 (SIGTERM)."""
     from dynsys._budget import process_started
 
     started = process_started()  # --max-seconds counts from the process's start
-    # the command line only writes files: a non-interactive matplotlib backend
-    # (inherited by worker processes) unless the user chose one; the library
-    # itself never selects a backend (dynsys.explore.plot uses no pyplot)
-    os.environ.setdefault("MPLBACKEND", "Agg")
-    parser = _build_parser()
-    args, extra = parser.parse_known_args(argv)
-    if extra:  # said by the command's own parser: "dynsys simulate: error: unrecognized arguments: ..."
-        sub = _SUBPARSERS.get(getattr(args, "command", None), parser)
-        sub.error(f"unrecognized arguments: {' '.join(extra)}")
-    if not getattr(args, "_run", None):
-        parser.print_help()
-        return 2
-    args._started = started
-    from dynsys._budget import OutOfTime
-    from dynsys._interrupt import Interrupted, handle_signals
+    argv = sys.argv[1:] if argv is None else list(argv)
+    name = command_of(argv)
+    from dynsys._interrupt import handle_signals
 
+    args = None
     try:
         with handle_signals():  # SIGTERM like Ctrl-C; a second signal exits at once
-            return int(args._run(args) or 0)
+            # the command line only writes files: a non-interactive matplotlib backend
+            # (inherited by worker processes) unless the user chose one; the library
+            # itself never selects a backend (dynsys.explore.plot uses no pyplot)
+            os.environ.setdefault("MPLBACKEND", "Agg")
+            parser = build_parser([name] if name else ())
+            args, extra = parser.parse_known_args(argv)
+            if extra:  # said by the command's own parser: "dynsys simulate: error: unrecognized arguments: ..."
+                sub = _SUBPARSERS.get(getattr(args, "command", None), parser)
+                sub.error(f"unrecognized arguments: {' '.join(extra)}")
+            if not getattr(args, "_module", None):
+                parser.print_help()
+                return 2
+            args._started = started
+            return _run(args)
+    except KeyboardInterrupt as exc:
+        _interrupted(exc, name, args)
     except ParameterError as exc:
-        print(f"dynsys {args.command}: error: {_flag_message(exc, args)}", file=sys.stderr)
+        print(f"dynsys {args.command if args else name}: error: {_flag_message(exc, args)}", file=sys.stderr)
         return 2
+
+
+def _run(args) -> int:
+    from dynsys._budget import OutOfTime
+
+    try:
+        from dynsys.commands import run
+
+        return int(run(args) or 0)
     except BrokenPipeError:  # e.g. piped into `head`
         return 0
     except OutOfTime as exc:  # a layer without a result of its own ran out of time (results say so themselves)
@@ -149,20 +205,25 @@ def main(argv=None) -> int:
         print(f"dynsys {args.command}: error: cannot write into {where}: {exc.strerror or exc}"
               + (f"; {exc.note}" if getattr(exc, "note", "") else ""), file=sys.stderr)
         return 1
-    except KeyboardInterrupt as exc:
-        code = exc.exit_code if isinstance(exc, Interrupted) else 130
-        name = exc.args[0] if isinstance(exc, Interrupted) and exc.args else "SIGINT"
-        stopped = "; workers stopped" if getattr(args, "_workers", False) else ""
-        print(f"dynsys {args.command}: interrupted ({name}){stopped}", file=sys.stderr)
-        for note in getattr(exc, "notes", []):
-            print(f"dynsys {args.command}: {note}", file=sys.stderr)
-        # exit now: the work is stopped and reported, and interpreter finalization
-        # (joining executor threads, resetting signal handlers) would let a further
-        # Ctrl-C end the process by the signal instead of with this status
-        with contextlib.suppress(Exception):
-            sys.stdout.flush()
-            sys.stderr.flush()
-        os._exit(code)
+
+
+def _interrupted(exc: KeyboardInterrupt, name, args):
+    """One line (and the notes of what was finished), then exit 130/143 at once."""
+    from dynsys._interrupt import Interrupted
+
+    code = exc.exit_code if isinstance(exc, Interrupted) else 130
+    signame = exc.args[0] if isinstance(exc, Interrupted) and exc.args else "SIGINT"
+    stopped = "; workers stopped" if getattr(args, "_workers", False) else ""
+    print(f"dynsys{' ' + name if name else ''}: interrupted ({signame}){stopped}", file=sys.stderr)
+    for note in getattr(exc, "notes", []):
+        print(f"dynsys {name}: {note}", file=sys.stderr)
+    # exit now: the work is stopped and reported, and interpreter finalization
+    # (joining executor threads, resetting signal handlers) would let a further
+    # Ctrl-C end the process by the signal instead of with this status
+    with contextlib.suppress(Exception):
+        sys.stdout.flush()
+        sys.stderr.flush()
+    os._exit(code)
 
 
 def _flag_message(exc: ParameterError, args) -> str:

@@ -242,15 +242,15 @@ def test_find_orbit_with_several_starts_reports_the_others(census16):
 def test_cli_attractors_json(capsys):
     from dynsys.cli import main
 
-    rc = main(["attractors", "--gamma", "1.6", "--restitution", "0.5", "--grid", "24", "--json"])
+    rc = main(["attractors", "--gamma", "1.6", "--restitution", "0.5", "--starts", "24", "--json"])
     d = json.loads(capsys.readouterr().out)
     assert rc == (0 if d["status"] == "completed" else 1)
     assert d["n_starts"] == 576 and "2T:II" in [a["signature"] for a in d["attractors"]]
     assert abs(d["fractions_sum"] - 1.0) < 1e-12 and d["engine"] == "kernel"
     assert d["parameters"]["restitution"] == 0.5
-    for args, flag in ((["--phase", "1", "0"], "--phase"), (["--grid", "0"], "--grid"),
-                       (["--velocity", "-1", "2"], "--velocity"), (["--restitution", "1.5"], "--restitution"),
-                       (["--random", "10", "--grid", "4"], "--random")):
+    for args, flag in ((["--phase-range", "1", "0"], "--phase-range"), (["--starts", "0"], "--starts"),
+                       (["--velocity-range", "-1", "2"], "--velocity-range"), (["--restitution", "1.5"], "--restitution"),
+                       (["--random", "10", "--starts", "4"], "--random")):
         assert main(["attractors", "--gamma", "1.6", *args]) == 2
         err = capsys.readouterr().err
         assert err.count("\n") == 1 and flag in err, err
@@ -271,7 +271,7 @@ def test_cli_orbit_with_starts(capsys):
 
 def test_cli_attractors_in_a_fresh_process():
     p = subprocess.run([sys.executable, "-m", "dynsys", "attractors", "--gamma", "1.4", "--restitution", "0.5",
-                        "--grid", "8"], capture_output=True, text=True, env=ENV, cwd=ROOT, timeout=300)
+                        "--starts", "8"], capture_output=True, text=True, env=ENV, cwd=ROOT, timeout=300)
     assert p.returncode == 0, p.stderr
     assert "1T:C" in p.stdout and "1T:I" in p.stdout and "unresolved" in p.stdout
 

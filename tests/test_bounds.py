@@ -574,10 +574,10 @@ def test_every_result_type_carries_a_status_member(tmp_path):
     ["energy", "--gamma", 2.5, "--json"],
     ["cascade", "--band", 1, "--json"],
     ["scene", "s.toml", "--out", "out", "--json"],
-    ["attractors", "--gamma", 1.4, "--restitution", 0.5, "--grid", 6, "--json"],
-    ["continue", "--gamma", 1.4, "--restitution", 0.5, "--range", 1.3, 1.5, "--starts", 6, "--json"],
-    ["chart", "--restitution", 0.4, 0.6, "--max-period", 2, "--boundary-points", 2, "--workers", 1, "--json"],
-    ["layer", "--gamma", 3, "--grains", 3, "--e", 0.9, "--cycles", 2, "--transient", 1, "--json"],
+    ["attractors", "--gamma", 1.4, "--restitution", 0.5, "--starts", 6, "--json"],
+    ["continue", "--gamma", 1.4, "--restitution", 0.5, "--gamma-range", 1.3, 1.5, "--starts", 6, "--json"],
+    ["chart", "--restitution-range", 0.4, 0.6, "--max-period", 2, "--boundary-points", 2, "--workers", 1, "--json"],
+    ["layer", "--gamma", 3, "--grains", 3, "--e", 0.9, "--cycles", 2, "--transient-cycles", 1, "--json"],
 ])
 def test_every_commands_json_status_is_a_status_and_sets_the_exit_code(tmp_path, args):
     (tmp_path / "s.toml").write_text("[gamma]\nvalue = 4.0\n[outputs.impacts]\nimpacts = 3\n")

@@ -217,15 +217,15 @@ def test_the_chart_small():
 
 
 def test_cli_chart_json():
-    out = subprocess.run([sys.executable, "-m", "dynsys", "chart", "--restitution", "0.4", "0.6", "--max-period",
+    out = subprocess.run([sys.executable, "-m", "dynsys", "chart", "--restitution-range", "0.4", "0.6", "--max-period",
                           "1", "--boundary-points", "2", "--workers", "1", "--json"],
                          capture_output=True, text=True, timeout=600)
     assert out.returncode == 0, out.stderr
     d = json.loads(out.stdout)
     assert {L["kind"] for L in d["loci"]} == {"fold", "flip"} and d["status"] == "completed"
-    bad = subprocess.run([sys.executable, "-m", "dynsys", "chart", "--restitution", "0.6", "0.4"],
+    bad = subprocess.run([sys.executable, "-m", "dynsys", "chart", "--restitution-range", "0.6", "0.4"],
                          capture_output=True, text=True, timeout=120)
-    assert bad.returncode == 2 and "--restitution" in bad.stderr and len(bad.stderr.strip().splitlines()) == 1
+    assert bad.returncode == 2 and "--restitution-range" in bad.stderr and len(bad.stderr.strip().splitlines()) == 1
 
 
 def test_the_flip_locus_in_gamma_and_drag():
@@ -275,7 +275,7 @@ def test_cli_continue_finds_the_census_and_continues_every_orbit(tmp_path):
     import sys
 
     out = subprocess.run([sys.executable, "-m", "dynsys", "continue", "--restitution", "0.5", "--gamma", "1.2",
-                          "--range", "1.0", "2.0", "--starts", "12", "--json",
+                          "--gamma-range", "1.0", "2.0", "--starts", "12", "--json",
                           "--figure", str(tmp_path / "b.png")], capture_output=True, text=True, timeout=300)
     assert out.returncode == 0, out.stderr
     d = json.loads(out.stdout)
@@ -288,9 +288,9 @@ def test_cli_continue_finds_the_census_and_continues_every_orbit(tmp_path):
     assert abs(kinds["fold"] - K) <= 1e-10 and abs(kinds["flip"] - math.hypot(K, S)) <= 1e-10
     assert min(b["points"]["values"]) >= 1.0 - 1e-12 and max(b["points"]["values"]) <= 2.0 + 1e-12
     assert (tmp_path / "b.png").stat().st_size > 10_000
-    bad = subprocess.run([sys.executable, "-m", "dynsys", "continue", "--gamma", "1.2", "--range", "1.5", "2.0"],
+    bad = subprocess.run([sys.executable, "-m", "dynsys", "continue", "--gamma", "1.2", "--gamma-range", "1.5", "2.0"],
                          capture_output=True, text=True, timeout=60)
-    assert bad.returncode == 2 and bad.stderr.count("\n") == 1 and "--range" in bad.stderr
+    assert bad.returncode == 2 and bad.stderr.count("\n") == 1 and "--gamma-range" in bad.stderr
 
 
 @pytest.mark.parametrize("max_seconds", [0.3, 2.0])
@@ -325,11 +325,11 @@ def test_figure_paths_are_checked_before_computing(tmp_path):
     cannot be written is refused in one line naming --figure before any computation."""
     run = lambda *a: subprocess.run([sys.executable, "-m", "dynsys", *a], capture_output=True, text=True,  # noqa
                                     timeout=300, cwd=tmp_path)
-    ok = run("continue", "--gamma", "2.5", "--range", "2", "3", "--starts", "4", "--figure", "sub/b.png")
+    ok = run("continue", "--gamma", "2.5", "--gamma-range", "2", "3", "--starts", "4", "--figure", "sub/b.png")
     assert ok.returncode == 0, ok.stderr
     assert (tmp_path / "sub" / "b.png").read_bytes().startswith(b"\x89PNG")
     (tmp_path / "afile").write_text("")
-    for cmd in (["continue", "--gamma", "2.5", "--range", "2", "3"], ["chart", "--max-period", "1"]):
+    for cmd in (["continue", "--gamma", "2.5", "--gamma-range", "2", "3"], ["chart", "--max-period", "1"]):
         for fig in ("afile/x.png", "."):
             bad = run(*cmd, "--figure", fig)
             lines = bad.stderr.strip().splitlines()

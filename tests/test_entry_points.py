@@ -53,7 +53,7 @@ def test_simulate_engine_has_help(capsys):
     with pytest.raises(SystemExit):
         main(["simulate", "--help"])
     text = " ".join(capsys.readouterr().out.split())
-    assert "--engine {heyoka,kernel,closed-form} heyoka:" in text and "kernel:" in text
+    assert "--engine {kernel,heyoka}" in text and "heyoka: the hybrid ODE" in text and "kernel: the closed-form" in text
 
 
 def test_scene_plan_prints_labelled_rows(capsys):

@@ -62,7 +62,7 @@ def test_record_is_engine_neutral():
 
 
 def test_cli_layer_json(capsys):
-    assert main(["layer", "--gamma", "3", "--grains", "100", "--e", "0.95", "--cycles", "20", "--transient", "5",
+    assert main(["layer", "--gamma", "3", "--grains", "100", "--e", "0.95", "--cycles", "20", "--transient-cycles", "5",
                  "--json", "--ball"]) == 0
     d = json.loads(capsys.readouterr().out)
     s = d["summary"]

@@ -252,7 +252,7 @@ def test_cli_layer_engine_lammps_fills_the_layer_record(lammps):
     """``dynsys layer --engine lammps --json --arrays``: the column's record, filled by LAMMPS (two
     ranks through the API: the interrupt test; here one, as a shared machine makes an MPI pair spin)."""
     out = subprocess.run([sys.executable, "-m", "dynsys", "layer", "--gamma", "3.5", "--grains", "60", "--e", "0.8",
-                          "--engine", "lammps", "--ranks", "1", "--cycles", "2", "--transient", "1", "--samples", "40",
+                          "--engine", "lammps", "--ranks", "1", "--cycles", "2", "--transient-cycles", "1", "--samples", "40",
                           "--json", "--arrays"], capture_output=True, text=True, cwd=ROOT, timeout=300,
                          env={**os.environ, "PYTHONPATH": ROOT})
     assert out.returncode == 0, out.stderr

@@ -15,17 +15,18 @@ from __future__ import annotations
 
 from dynsys._validate import check_nonnegative
 
+from dynsys._vocabulary import add
+
 from . import DRIVE_FLAGS, budget_from_args, drive_from_args, exit_code
 
 NAME = "layer"
-HELP = "simulate the granular layer itself: a 1-D column of N grains on the plate (event-driven, docs/layer.md)"
 
 FLAGS = {**DRIVE_FLAGS, "n_grains": "--grains", "e": "--e", "restitution": "--restitution",
          "contact_time": "--contact-time", "lam": "--lam", "m": "--m", "diameter": "--diameter",
-         "spread": "--spread", "seed": "--seed", "cycles": "--cycles", "transient_cycles": "--transient",
+         "spread": "--spread", "seed": "--seed", "cycles": "--cycles", "transient_cycles": "--transient-cycles",
          "samples_per_cycle": "--samples", "max_events": "--max-events", "max_seconds": "--max-seconds",
          "ranks": "--ranks", "friction": "--friction", "work_dir": "--work-dir", "engine": "--engine",
-         "contact_time_s": "--contact-time", "diameter_m": "--diameter", "transient": "--transient"}
+         "contact_time_s": "--contact-time", "diameter_m": "--diameter", "transient": "--transient-cycles"}
 """Python parameter -> flag, for error messages (dynsys.cli)."""
 
 
@@ -34,41 +35,32 @@ def add_arguments(p) -> None:
     from dynsys.layer.engine import (DEFAULT_CONTACT_TIME_S, DEFAULT_CYCLES, DEFAULT_SAMPLES_PER_CYCLE,
                                      DEFAULT_TRANSIENT_CYCLES)
 
-    p.add_argument("--gamma", type=float, required=True, help="dimensionless acceleration Γ = 4π²f²A/g (> 1)")
-    p.add_argument("--grains", type=int, required=True, help="number of grains N (>= 1)")
-    p.add_argument("--e", type=float, required=True, help="restitution between grains, in [0, 1]")
-    p.add_argument("--restitution", type=float, default=None,
-                   help="grain-plate restitution r in [0, 1] (default 0: the paper's completely inelastic plate; "
-                        "with --engine lammps: e, and it must be > 0)")
-    p.add_argument("--contact-time", type=float, default=DEFAULT_CONTACT_TIME_S,
-                   help=f"TC model contact duration t_c, s (default {DEFAULT_CONTACT_TIME_S:g}; 0: no TC model, "
-                        "inelastic collapse then ends the run)")
-    p.add_argument("--lam", type=float, default=PAPER_GRAINS.lam,
-                   help=f"gap λ between grains at the start, m (default {PAPER_GRAINS.lam:g})")
-    p.add_argument("--m", type=float, default=PAPER_GRAINS.m, help=f"grain mass, kg (default {PAPER_GRAINS.m:g})")
-    p.add_argument("--diameter", type=float, default=0.0, help="grain diameter, m (default 0: point grains)")
-    p.add_argument("--spread", type=float, default=0.0, help="random start velocities about the plate's, m/s (default 0)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the random start velocities (default 0)")
-    p.add_argument("--cycles", type=int, default=DEFAULT_CYCLES, help=f"plate cycles recorded (default {DEFAULT_CYCLES})")
-    p.add_argument("--transient", type=int, default=DEFAULT_TRANSIENT_CYCLES,
-                   help=f"plate cycles run before recording (default {DEFAULT_TRANSIENT_CYCLES})")
-    p.add_argument("--samples", type=int, default=DEFAULT_SAMPLES_PER_CYCLE,
-                   help=f"samples per plate cycle (default {DEFAULT_SAMPLES_PER_CYCLE})")
-    p.add_argument("--max-events", type=int, default=None, help="bound on events (default 1e10)")
-    p.add_argument("--frequency", type=float, default=None, help="driving frequency f, Hz (default 20)")
-    p.add_argument("--g", type=float, default=None, help="gravitational acceleration, m/s² (default 9.80665)")
-    p.add_argument("--ball", action="store_true",
-                   help="also print the single ball's P and E₀ at this Γ (dynsys.energy_report, same e, λ, m)")
-    p.add_argument("--arrays", action="store_true", help="with --json: include every array of the record")
-    p.add_argument("--engine", choices=["column", "lammps"], default="column",
-                   help="column: the 1-D event-driven column (default); lammps: a 3-D layer of spheres on LAMMPS "
-                        "(needs dynsys[lammps]; Hertz contacts, friction, docs/layer-3d.md)")
-    p.add_argument("--ranks", type=int, default=1, help="--engine lammps: MPI ranks (mpiexec -n K lmp; default 1)")
-    p.add_argument("--friction", type=float, default=0.5, help="--engine lammps: Coulomb friction μ (default 0.5)")
-    p.add_argument("--work-dir", default=None,
-                   help="--engine lammps: folder of the restart files (an interrupted run resumes with --resume)")
-    p.add_argument("--resume", action="store_true", help="--engine lammps: continue the run in --work-dir")
-    p.add_argument("--json", action="store_true", help="print one JSON object")
+    add(p, "gamma", required=True)
+    add(p, "grains", required=True)
+    add(p, "e", required=True, note="in [0, 1]")
+    add(p, "restitution", default=None, note="of the grains on the plate, in [0, 1]; with --engine lammps: e, and "
+        "it must be > 0", default_text="0: the paper's completely inelastic plate")
+    add(p, "contact_time", default=DEFAULT_CONTACT_TIME_S, note="0: no TC model, inelastic collapse then ends the run")
+    add(p, "lam", default=PAPER_GRAINS.lam, note="the gap between grains at the start")
+    add(p, "m", default=PAPER_GRAINS.m)
+    add(p, "diameter", default=0.0, note="0: point grains")
+    add(p, "spread", default=0.0)
+    add(p, "seed", default=0, note="of the random start velocities")
+    add(p, "cycles", default=DEFAULT_CYCLES)
+    add(p, "transient_cycles", default=DEFAULT_TRANSIENT_CYCLES)
+    add(p, "samples", default=DEFAULT_SAMPLES_PER_CYCLE)
+    add(p, "max_events", default=None, default_text="1e10")
+    add(p, "frequency", default=None, default_text="20")
+    add(p, "g", default=None, default_text="9.80665")
+    add(p, "ball")
+    add(p, "arrays")
+    add(p, "engine", job="layer", default="column", note="column: the 1-D event-driven column; lammps: a 3-D layer "
+        "of spheres on LAMMPS (needs dynsys[lammps]; Hertz contacts, friction, docs/layer-3d.md)")
+    add(p, "ranks", default=1, note="--engine lammps")
+    add(p, "friction", default=0.5, note="--engine lammps")
+    add(p, "work_dir", default=None, note="--engine lammps (an interrupted run resumes with --resume)")
+    add(p, "resume", note="--engine lammps: the run in --work-dir")
+    add(p, "json")
 
 
 def _run_lammps(args, drive):
@@ -98,7 +90,7 @@ def _simulate_lammps(args, drive):
                     friction=args.friction,
                     contact_time=None if args.contact_time == DEFAULT_CONTACT_TIME_S else args.contact_time,
                     diameter=args.diameter or None, frequency_hz=drive.frequency_hz, g=drive.g, cycles=args.cycles,
-                    transient_cycles=args.transient, samples_per_cycle=args.samples - args.samples % 4 or 4,
+                    transient_cycles=args.transient_cycles, samples_per_cycle=args.samples - args.samples % 4 or 4,
                     seed=max(1, args.seed), ranks=args.ranks, work_dir=args.work_dir, resume=args.resume,
                     max_seconds=budget_from_args(args))
 
@@ -121,7 +113,7 @@ def run(args) -> int:
         res = simulate(drive.gamma, n_grains=args.grains, e=args.e, restitution=args.restitution,
                        contact_time=args.contact_time, diameter=args.diameter, lam=args.lam, m=args.m,
                        spread=args.spread, seed=args.seed, frequency_hz=drive.frequency_hz, g=drive.g,
-                       cycles=args.cycles, transient_cycles=args.transient, samples_per_cycle=args.samples,
+                       cycles=args.cycles, transient_cycles=args.transient_cycles, samples_per_cycle=args.samples,
                        max_events=args.max_events, max_seconds=budget)
     ball = _ball(res, args) if args.ball else None
     if args.json:

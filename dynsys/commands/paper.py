@@ -8,10 +8,11 @@ them and their provenance (``docs/report.md``); the first line printed names it.
 
 from __future__ import annotations
 
+from dynsys._vocabulary import add
+
 from .scene import add_run_arguments, execute
 
 NAME = "paper"
-HELP = "reproduce Figs. 1-3 and the Case I-IV table of Miao, Sui & Wei (2001) into a folder"
 
 DEFAULT_OUT = "dynsys-paper-output"
 """Output folder of ``dynsys paper`` when --out is not given."""
@@ -21,8 +22,8 @@ HAS_WORKERS = True
 
 
 def add_arguments(p) -> None:
-    p.add_argument("--out", default=DEFAULT_OUT, help=f"output folder (default ./{DEFAULT_OUT})")
-    p.add_argument("--show-scene", action="store_true", help="print the embedded scene (TOML) and exit")
+    add(p, "out", default=DEFAULT_OUT, note="the output folder", default_text=f"./{DEFAULT_OUT}")
+    add(p, "show_scene")
     add_run_arguments(p)
 
 

@@ -6,10 +6,11 @@ import os
 
 from dynsys._validate import check_nonnegative_int
 
-from . import budget_from_args, count, exit_code
+from dynsys._vocabulary import add
+
+from . import budget_from_args, exit_code
 
 NAME = "scene"
-HELP = "run a scene file (TOML): compute only what its requested outputs need and write them"
 
 DEFAULT_OUT = "dynsys-scene-output"
 """Output folder of ``dynsys scene`` when --out is not given."""
@@ -19,20 +20,18 @@ HAS_WORKERS = True
 
 
 def add_arguments(p) -> None:
-    p.add_argument("file", help="scene file (TOML); see docs/scenes.md")
-    p.add_argument("--out", default=None, help=f"output folder (default ./{DEFAULT_OUT})")
+    add(p, "file")
+    add(p, "out", default=None, note="the output folder", default_text=f"./{DEFAULT_OUT}")
     add_run_arguments(p)
 
 
 def add_run_arguments(p) -> None:
     """Options shared with ``dynsys paper``."""
-    p.add_argument("--workers", type=count, default=None,
-                   help="worker processes (default: the scene's [run].workers; 0: all cores, as in a scene)")
-    p.add_argument("--no-progress", action="store_true", help="no progress bars (default: only on a terminal)")
-    p.add_argument("--plan", action="store_true", help="print the plan of computations and exit")
-    p.add_argument("--json", action="store_true", help="print one JSON object describing what was written")
-    p.add_argument("--resume", action="store_true",
-                   help="continue the sweeps an interrupted run left in the output folder (docs/limits.md)")
+    add(p, "workers", default=None, note="0: all cores, as in a scene", default_text="the scene's [run].workers")
+    add(p, "no_progress")
+    add(p, "plan")
+    add(p, "json", note="describing what was written")
+    add(p, "resume", note="the sweeps an interrupted run left in the output folder (docs/limits.md)")
 
 
 def execute(scene, out_dir: str, args) -> int:
