@@ -19,7 +19,7 @@ import contextlib
 import os
 import sys
 
-__all__ = ["want_progress", "progress_bar", "tracked", "silence", "PROGRESS_ENV"]
+__all__ = ["want_progress", "progress_bar", "tracked", "silence", "silenced", "PROGRESS_ENV"]
 
 PROGRESS_ENV = "DYNSYS_PROGRESS"
 """Environment variable: ``auto`` (default: a bar when a terminal or a notebook watches),
@@ -31,6 +31,17 @@ _SILENT = [False]
 def silence(on: bool = True) -> None:
     """No default bars in this process (and the workers it forks): the command line's ``--json``."""
     _SILENT[0] = bool(on)
+
+
+@contextlib.contextmanager
+def silenced():
+    """:func:`silence` for the duration of a ``with`` block, then the previous setting again."""
+    before = _SILENT[0]
+    _SILENT[0] = True
+    try:
+        yield
+    finally:
+        _SILENT[0] = before
 
 
 def want_progress(progress) -> bool:

@@ -172,9 +172,10 @@ def main(argv=None) -> int:
                 return 2
             args._started = started
             if getattr(args, "json", False):  # a bar on the terminal would be mixed into the document
-                from dynsys._progress import silence
+                from dynsys._progress import silenced
 
-                silence()
+                with silenced():  # for this command only (main() may run in-process: tests, notebooks)
+                    return _run(args)
             return _run(args)
     except KeyboardInterrupt as exc:
         _interrupted(exc, name, args)
