@@ -142,14 +142,17 @@ def test_every_format_matplotlib_writes_is_a_figure_file(tmp_path):
 
 
 def test_scene_keys_of_the_table_exist():
-    """The scene key a concept names is a key of the scene schema (explore/scenes.py)."""
-    from dynsys.explore import scenes
+    """The scene key a concept names is a key of the scene schema (explore/scenes/: the sections of
+    schema.py, each output kind's OPTIONS)."""
+    from dynsys.explore.scenes import schema
+    from dynsys.explore.scenes.registry import OUTPUTS
 
-    text = inspect.getsource(scenes)
+    sections = {"system": schema._SYSTEM, "gamma": schema._GAMMA, "run": schema._RUN, "effects": schema._EFFECTS}
+    sections.update({f"outputs.{k}": v.options for k, v in OUTPUTS.items()})
     for c in vocab.CONCEPTS.values():
         if c.scene:
             table, key = c.scene.strip("[").split("].")
-            assert f'"{key}"' in text, (c.key, c.scene)
+            assert key in sections[table], (c.key, c.scene)
 
 
 def _cli(*argv, **kw):

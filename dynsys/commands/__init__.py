@@ -125,11 +125,11 @@ def run(args) -> int:
     rec = mod.to_record(result, args, budget) if (out or args.json) else None
     if out:
         from dynsys._io import atomic_write_text
-        from dynsys.cli import format_json
+        from dynsys._json import format_json
 
         atomic_write_text(out, format_json(rec))
     if args.json:
-        from dynsys.cli import emit_json
+        from dynsys._json import emit_json
 
         emit_json(rec)
     else:

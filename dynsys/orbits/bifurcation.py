@@ -261,9 +261,7 @@ class CascadeTable(Result):
         eff = Effects.from_dict(d.get("effects"))
         branches = ()
         if d.get("branch_records"):
-            from dynsys._results import _resolve
-
-            Branch = _resolve("dynsys.orbits.continuation:Branch")  # the continuation layer, above this module
+            from dynsys.orbits.branch import Branch
             if hasattr(Branch, "from_dict"):
                 branches = tuple(Branch.from_dict(b) for b in d["branch_records"])
         elapsed = d.get("elapsed_s")
