@@ -15,6 +15,8 @@ import math
 import numpy as np
 import pytest
 
+from dynsys.engines.engine import simulate
+
 from dynsys import ParameterError, Start
 from dynsys.config.params import critical_gamma
 from dynsys.engines.kernel import KernelEngine
@@ -117,11 +119,15 @@ def test_chunk_size_and_executor_independence():
 
 
 def test_save_load_keeps_the_kernel(tmp_path):
-    res = sw.sweep([2.0, 3.0], n_impacts=5, transient=0, kernel="numba", workers=1, progress=False)
+    res = sw.sweep([2.0, 3.0], n_impacts=5, transient=0, engine="kernel", workers=1, progress=False)
     back = sw.load_sweep(res.save(tmp_path / "s.npz"))
-    assert back.kernel == "numba" and back.equal(res)
-    eng = sw.sweep([2.0], n_impacts=5, transient=0, method="engine", engine="kernel", workers=1, progress=False)
-    assert eng.kernel == ""
+    assert back.kernel == "numba" and back.engine == "kernel" and back.equal(res)
+    # the former spelling of one kernel-engine run per Γ runs the kernel engine over the lanes:
+    # the same bits as simulate(engine="kernel") (one switch, engine=, since issue 25)
+    with pytest.warns(DeprecationWarning, match="engine='kernel'"):
+        eng = sw.sweep([2.0], n_impacts=5, transient=0, method="engine", engine="kernel", workers=1, progress=False)
+    ref = simulate(2.0, n_impacts=5, transient=0, engine="kernel").impacts
+    assert eng.engine == "kernel" and np.array_equal(eng.phase[0], ref.phase)
 
 
 def test_default_kernel_and_without_numba(monkeypatch):

@@ -259,11 +259,7 @@ class KernelEngine:
         law, cores = self._use(impact_law, n_impacts + transient)
         r = law.restitution
         tau_s = model.takeoff_phase(gamma)
-        k0, ph0 = reduce_phase(start.phase)
-        on_plate = bool(start.on_plate)
-        landing = (not on_plate) and start.height == 0.0 and start.velocity < 0.0
-        h0 = 0.0 if on_plate else float(start.height)
-        w0 = 0.0 if on_plate else float(start.velocity)
+        k0, ph0, on_plate, landing, h0, w0 = start.core_state()
         # dense output samples the flight that ends at the first recorded impact too: record the
         # impact before it (the last transient one) and drop it afterwards
         extra = 1 if (dense and transient > 0) else 0

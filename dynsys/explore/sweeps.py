@@ -117,8 +117,22 @@ cores with a few chunks for a 1000-value sweep."""
 
 METHODS = ("lanes", "engine")
 
+@dataclasses.dataclass(frozen=True, kw_only=True, eq=False)
+class _LaneArrays:
+    """The per-lane arrays of every Γ sweep record (:data:`dynsys.explore.store.CHUNK_ARRAYS` and Γ):
+    the fields :class:`LaneRecords` and :class:`SweepResult` share, in this order."""
+
+    gamma: np.ndarray
+    phase: np.ndarray
+    cycle: np.ndarray
+    v_rel: np.ndarray
+    stuck: np.ndarray
+    flight: np.ndarray
+    ok: np.ndarray
+
+
 @dataclasses.dataclass(frozen=True, kw_only=True)
-class LaneRecords:
+class LaneRecords(_LaneArrays):
     """Impacts of many Γ lanes, arrays of shape (n_gamma, n_impacts).
 
     Attributes
@@ -144,13 +158,6 @@ class LaneRecords:
         Impact kinds (:data:`dynsys.model.records.KIND_LETTERS`: I, S, C, c); None: from ``stuck``.
     """
 
-    gamma: np.ndarray
-    phase: np.ndarray
-    cycle: np.ndarray
-    v_rel: np.ndarray
-    stuck: np.ndarray
-    flight: np.ndarray
-    ok: np.ndarray
     fallbacks: int = 0
     kernel: str = ""
     kind: np.ndarray | None = None
@@ -258,7 +265,6 @@ def lane_law(impact_law=None, effects=None):
 
 def _run_lanes_core(g, n_impacts, transient, start, law) -> LaneRecords:
     """Every lane's run on :func:`dynsys.step.kernel.lanes_core` (compiled when the work repays it)."""
-    from dynsys.model.hybrid import reduce_phase
     from dynsys.model.chatter import CHATTER_TOL, MAX_CHATTER_IMPACTS
     from dynsys.step import compiled, kernel as K
 
@@ -271,11 +277,7 @@ def _run_lanes_core(g, n_impacts, transient, start, law) -> LaneRecords:
     code = np.zeros(n, dtype=np.int64)
     n_rec = np.zeros(n, dtype=np.int64)
     cycles = np.zeros(n)
-    k0, ph0 = reduce_phase(start.phase)
-    on_plate = bool(start.on_plate)
-    landing = (not on_plate) and start.height == 0.0 and start.velocity < 0.0
-    h0 = 0.0 if on_plate else float(start.height)
-    w0 = 0.0 if on_plate else float(start.velocity)
+    k0, ph0, on_plate, landing, h0, w0 = start.core_state()
     max_cycles = _default_lane_cycles(float(g.max()), n_impacts + transient, law.restitution)
     fn(np.ascontiguousarray(g, dtype=np.float64), law.restitution, CHATTER_TOL, MAX_CHATTER_IMPACTS, ph0, int(k0),
        h0, w0, on_plate, landing, transient, max_cycles, *out, code, n_rec, cycles, np.empty((4, n_impacts + 1)))
@@ -360,7 +362,7 @@ def _chunk_task(method, gammas, n_impacts, transient, start, engine, kernel=None
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True, eq=False)
-class SweepResult(Result):
+class SweepResult(_LaneArrays, Result):
     """Impacts of a Γ sweep.
 
     Attributes
@@ -399,13 +401,6 @@ class SweepResult(Result):
         ``"numpy"``); read from ``method`` and ``kernel`` for files saved before it existed.
     """
 
-    gamma: np.ndarray
-    phase: np.ndarray
-    cycle: np.ndarray
-    v_rel: np.ndarray
-    stuck: np.ndarray
-    flight: np.ndarray
-    ok: np.ndarray
     method: str
     n_impacts: int
     transient: int
@@ -935,7 +930,8 @@ def sweep(
     start : Start, optional
         Initial condition, the same for every Γ (default at rest at phase 0).
     engine : {"kernel", "heyoka", "cfunc", "numpy"}, default "kernel"
-        How the sweep runs (:data:`SWEEP_ENGINES`, the one switch): ``"kernel"`` runs the
+        How the sweep runs (:data:`SWEEP_ENGINES`, the one switch; default ``"kernel"``, ``"cfunc"``
+        if numba cannot be imported): ``"kernel"`` runs the
         kernel engine over all lanes at once (its run core compiled: bit for bit
         ``simulate(engine="kernel")`` at each Γ, every closed-form effect); ``"heyoka"`` one
         heyoka run per Γ (the independent check, and the engine of drag); ``"cfunc"`` and
@@ -1067,8 +1063,8 @@ def sweep_engine(engine=None, *, method=None, kernel=None) -> str:
     import warnings
 
     if method is None and kernel is None:
-        if engine is None:
-            return "kernel"
+        if engine is None:  # the kernel's compiled lanes; without numba (a broken install) the cfunc lanes
+            return "kernel" if check_kernel(None) == "numba" else check_kernel(None)
         if engine == "closed-form":  # the kernel's old name everywhere
             return "kernel"
         return check_choice("engine", engine, SWEEP_ENGINES)

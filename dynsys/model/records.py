@@ -11,7 +11,7 @@ import enum
 
 import numpy as np
 
-from dynsys._results import Array, Optional, Plain, Record, Result, Tuple, dataset, record_from_dict
+from dynsys._results import Array, Optional, Plain, Record, Result, Tuple, dataset, encode, record_from_dict
 
 __all__ = ["Status", "worst_status", "SolverLocal", "Start", "ImpactRecords", "Trajectory", "RunResult", "json_ready", "summarize_array"]
 
@@ -34,32 +34,15 @@ def multiplier_json(z) -> float | list:
 
 
 def json_ready(value):
-    """``value`` with numpy arrays/scalars, enums, tuples and dataclasses made plain.
+    """``value`` with numpy arrays/scalars, enums, tuples and dataclasses made plain
+    (:func:`dynsys._results.encode`, the one encoder of every result's ``to_dict``).
 
     Arrays become (nested) lists, numpy scalars Python numbers, :class:`Status`
     its string value, dataclasses ``dict`` (through their own ``to_dict`` when
     they have one).  Floats stay floats (NaN included: the CLI's ``emit_json``
     writes NaN as null).  Complex numbers become ``[re, im]``.
     """
-    if isinstance(value, enum.Enum):
-        return value.value
-    if isinstance(value, np.ndarray):
-        if np.iscomplexobj(value):
-            return [json_ready(complex(z)) for z in value.ravel()]
-        return value.tolist()
-    if isinstance(value, np.generic):
-        return json_ready(value.item())
-    if isinstance(value, complex):
-        return [value.real, value.imag]
-    if isinstance(value, dict):
-        return {str(k): json_ready(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [json_ready(v) for v in value]
-    if dataclasses.is_dataclass(value) and not isinstance(value, type):
-        if hasattr(value, "to_dict"):
-            return value.to_dict()
-        return {f.name: json_ready(getattr(value, f.name)) for f in dataclasses.fields(value)}
-    return value
+    return encode(value)
 
 
 def summarize_array(a, n: int = 3) -> str:
@@ -246,6 +229,21 @@ class Start:
     def on_plate(self) -> bool:
         """True if the ball starts in contact with the plate, at rest relative to it."""
         return self.height is None or (self.height == 0.0 and self.velocity == 0.0)
+
+    def core_state(self) -> tuple:
+        """The start as the run cores take it (:func:`dynsys.step.kernel.run_core`, ``lanes_core``):
+        ``(k0, phase0, on_plate, landing, h0, w0)``: whole cycles and the phase reduced mod 2π
+        (:func:`dynsys.model.hybrid.reduce_phase`), at rest on the plate, landing now (height 0
+        with a downward relative velocity: the start is an impact), the gap (g/ω²) and the
+        relative velocity (g/ω)."""
+        from dynsys.model.hybrid import reduce_phase
+
+        k0, ph0 = reduce_phase(self.phase)
+        on_plate = bool(self.on_plate)
+        landing = (not on_plate) and self.height == 0.0 and self.velocity < 0.0
+        h0 = 0.0 if on_plate else float(self.height)
+        w0 = 0.0 if on_plate else float(self.velocity)
+        return k0, ph0, on_plate, landing, h0, w0
 
 
 _FIELDS = (

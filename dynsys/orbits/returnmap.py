@@ -238,15 +238,20 @@ def _steps_via(mp: Map, phase, w, gamma, m, jacobians):
         return own(phase, gamma, m, relative_velocity=w, jacobians=jacobians, **mp._kw)
     from dynsys.step.kernel import steps_record
 
+    return steps_record(_iterate(mp, phase, w, gamma, m), engine=mp.name)
+
+
+def _iterate(mp: Map, phase, w, gamma, n) -> list:
+    """``n`` steps of ``mp`` from (phase, w⁻), each from the last; stops after a failed step."""
     out = []
-    p, ww = phase, w
-    for _ in range(m):
-        st = mp.step(p, ww, gamma)
+    p = phase
+    for _ in range(n):
+        st = mp.step(p, w, gamma)
         out.append(st)
         if not st.ok:
             break
-        p, ww = st.phase, st.relative_velocity
-    return steps_record(out, engine=mp.name)
+        p, w = st.phase, st.relative_velocity
+    return out
 
 
 def mapper(engine=None, impact_law=None, effects=None) -> Map:
@@ -373,15 +378,7 @@ def iterate_map(phase: float, gamma: float, n: int, *, relative_velocity: float 
     gamma = check_gamma("gamma", gamma)
     _, p = reduce_phase(check_finite("phase", phase))
     mp = mapper(engine, impact_law, effects)
-    w = _w_of(relative_velocity, mp)
-    out = []
-    for _ in range(n):
-        st = mp.step(p, w, gamma)
-        out.append(st)
-        if not st.ok:
-            break
-        p, w = st.phase, st.relative_velocity
-    return out
+    return _iterate(mp, p, _w_of(relative_velocity, mp), gamma, n)
 
 
 def map_jacobian(steps) -> np.ndarray:
