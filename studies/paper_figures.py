@@ -34,7 +34,7 @@ def main() -> int:
             shutil.copy(os.path.join(tmp, name), os.path.join(FIG_DIR, name))
             print("->", os.path.join("docs", "figures", name))
         sw = load_sweep(os.path.join(tmp, "fig1_rebound_velocity.npz"))
-        p = plot.fig1_bifurcation(sw, os.path.join(FIG_DIR, "fig1_impact_phase.png"), quantity="impact_phase")
+        p = plot.save_figure(plot.fig1_bifurcation(sw, quantity="phase"), os.path.join(FIG_DIR, "fig1_impact_phase.png"))
         print("->", os.path.relpath(p, os.path.join(HERE, "..")))
         with open(os.path.join(tmp, "cases.md"), encoding="utf-8") as f:
             print(f.read())

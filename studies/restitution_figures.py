@@ -31,6 +31,7 @@ def main(argv=None) -> int:
     matplotlib.use("Agg")
     import dynsys
     from dynsys.explore import restitution_plots as rp
+    from dynsys.explore.plot import save_figure
     from dynsys.orbits.closed_forms import flip_gamma
     from dynsys.orbits.diagrams import attractor_diagram, diagram_start
 
@@ -56,7 +57,7 @@ def main(argv=None) -> int:
     gammas = np.linspace(g_lo, casc.points[-1].gamma + 0.08, n)
     # start on the period-1 orbit solved by Newton (the closed form is its guess), else from rest
     data = attractor_diagram(gammas, lambda g: (g, r), diagram_start(g_lo, r))
-    rp.gamma_diagram(data, casc, out / "restitution_gamma.png")
+    save_figure(rp.gamma_diagram(data, casc), out / "restitution_gamma.png")
     summary["gamma_diagram"] = {"r": r, "engine": casc.engine,
                                 "flips": [p.gamma for p in casc.points if p.kind == "period-doubling"],
                                 "delta": [d["delta"] for d in casc.delta]}
@@ -64,10 +65,10 @@ def main(argv=None) -> int:
     g = args.gamma
     rs = np.linspace(0.9, 0.2, n)  # from large r, where the period-1 orbit lives, downwards
     data = attractor_diagram(rs, lambda rr: (g, rr), diagram_start(g, rs[0]), transient=200, keep=80)
-    rp.r_diagram(data, g, out / "restitution_r.png")
+    save_figure(rp.r_diagram(data, g), out / "restitution_r.png")
 
     cascades = {rr: cascade_at(rr) for rr in (R_LIST[1::4] if args.quick else R_LIST)}
-    rp.collapse(cascades, out / "restitution_collapse.png")
+    save_figure(rp.collapse(cascades), out / "restitution_collapse.png")
     summary["collapse"] = [c.to_dict() for c in cascades.values()]
     summary["elapsed_s"] = time.perf_counter() - t0
     (out / "restitution_figures.json").write_text(json.dumps(summary, indent=1))

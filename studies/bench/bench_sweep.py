@@ -200,7 +200,7 @@ def lanes_target(grid, n_imp: int, n_tr: int, workers: int, repeats: int = TARGE
         for k in (kernels if r % 2 == 0 else kernels[::-1]):
             before = os.getloadavg()[0]
             t0 = time.perf_counter()
-            res = sweep.sweep(grid, n_impacts=n_imp, transient=n_tr, workers=workers, kernel=k, progress=False)
+            res = sweep.sweep(grid, n_impacts=n_imp, transient=n_tr, workers=workers, engine="kernel" if k == "numba" else k, progress=False)
             wall = time.perf_counter() - t0
             assert res.kernel == k and res.ok.all()
             if k == "numba":
@@ -247,7 +247,7 @@ def main(argv=None) -> dict:
 
     # 1. the lane sweep (everything inside the wall time)
     t0 = time.perf_counter()
-    res = sweep.sweep(grid, n_impacts=n_imp, transient=n_tr, workers=workers, kernel="cfunc", progress=False)
+    res = sweep.sweep(grid, n_impacts=n_imp, transient=n_tr, workers=workers, engine="cfunc", progress=False)
     wall = time.perf_counter() - t0
     rec_imp = n_gamma * n_imp
     all_imp = n_gamma * (n_imp + n_tr)
