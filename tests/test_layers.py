@@ -4,7 +4,7 @@ Every module under ``dynsys/`` is parsed (``ast``) and every import in it is
 checked, including imports inside functions (the lazy imports that keep start-up
 fast are still dependencies) and relative imports.  Layer order, lowest first::
 
-    _validate, _io, _version, _limits, _interrupt, _progress, _forms, _budget, _results, _vocabulary, _json < config < model < step < engines < orbits < physics < layer < explore < cli, commands, __main__
+    _validate, _io, _version, _limits, _interrupt, _progress, _forms, _budget, _results, _vocabulary, _json, results < config < model < step < engines < orbits < physics < layer < explore < cli, commands, __main__
 
 ``dynsys/__init__.py`` is the top (the public API re-exports from every layer)
 and is exempt; no other module may import it (``import dynsys`` or
@@ -23,7 +23,7 @@ import pytest
 PACKAGE = pathlib.Path(__file__).resolve().parent.parent / "dynsys"
 
 LAYERS: tuple[tuple[str, ...], ...] = (
-    ("_validate", "_io", "_version", "_limits", "_interrupt", "_progress", "_forms", "_budget", "_results", "_vocabulary", "_json"),
+    ("_validate", "_io", "_version", "_limits", "_interrupt", "_progress", "_forms", "_budget", "_results", "_vocabulary", "_json", "results"),
     ("config",),
     ("model",),
     ("step",),

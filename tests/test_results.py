@@ -167,7 +167,7 @@ def test_progress_policy_terminal_notebook_or_forced(monkeypatch):
 
 
 def fields_equal(a, b, path="x"):
-    """Field-by-field equality written here, independently of dynsys._results.same: arrays by
+    """Field-by-field equality written here, independently of dynsys.results.same: arrays by
     dtype, shape and value (NaN equal to NaN), floats NaN-aware, nested dataclasses recursed.
     Returns the path of the first difference, or ""."""
     import dataclasses

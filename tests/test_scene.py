@@ -252,3 +252,58 @@ def test_trajectories_at_given_gammas(tmp_path, monkeypatch):
     assert spy.calls["find_orbit"] == 2 and spy.calls["dense_runs"] == 2
     labels = [e["label"] for e in rep.results[plan.computations()[0]].values()]
     assert labels[0].startswith("Γ = 2.5000: Case I") and labels[1].startswith("Γ = 5.0000: Case III")
+
+
+# -----------------------------------------------------------------------------
+# the package (issue 25 point 7): one module per output kind, one table; [run] engine
+# -----------------------------------------------------------------------------
+
+
+def test_every_output_kind_is_one_module_registered_in_one_table():
+    import pathlib
+
+    from dynsys.explore.scenes import registry
+
+    assert sc.OUTPUT_KINDS == tuple(registry.OUTPUTS)
+    doc = (pathlib.Path(__file__).resolve().parent.parent / "docs" / "scenes.md").read_text(encoding="utf-8")
+    for kind, spec in registry.OUTPUTS.items():
+        own = f"dynsys.explore.scenes.{kind}"
+        # its options, plan, writer and report section live side by side in its own module
+        assert spec.plan.__module__ == own and spec.write.__module__ == own, kind
+        assert spec.report is None or spec.report.__module__ == own, kind
+        assert "file" in spec.options and spec.suffixes and spec.title, kind
+        assert f"[outputs.{kind}]" in doc, kind
+    # every computation a plan can hold is a registered Node with its function
+    for name, node in registry.NODES.items():
+        assert callable(node.fn) and node.fn.__module__.startswith("dynsys.explore.scenes."), name
+    plan = sc.build_plan(sc.parse_scene(sc.default_scene_text()))
+    for n in plan.graph:
+        assert n[0] == "out" or plan.graph.nodes[n]["fn"] is registry.NODES[n[0]].fn, n
+
+
+def test_run_engine_is_the_sweeps_one_switch_and_method_still_reads():
+    base = "[gamma]\nmin = 2.0\nmax = 3.0\nresolution = 4\n[outputs.bifurcation]\n[run]\n"
+    assert sc.parse_scene(base).run["engine"] == "kernel"
+    assert sc.parse_scene(base + 'engine = "heyoka"\n').run["engine"] == "heyoka"
+    assert sc.parse_scene(base + 'method = "engine"\n').run["engine"] == "heyoka"  # the former spelling
+    assert sc.parse_scene(base + 'method = "lanes"\n').run["engine"] == "kernel"
+    with pytest.raises(ParameterError) as ei:
+        sc.parse_scene(base + 'engine = "heyoka"\nmethod = "lanes"\n')
+    assert ei.value.argument == "run.method" and "engine" in ei.value.reason
+    with pytest.raises(ParameterError, match="run.engine"):
+        sc.parse_scene(base + 'engine = "fortran"\n')
+    # the sweep node's key keeps the route's name (chunk-store folders of before), and the run uses the engine
+    plan = sc.build_plan(sc.parse_scene(base + 'engine = "numpy"\n'))
+    (node,) = [n for n in plan.computations() if n[0] == "sweep"]
+    assert node[4:] == ("lanes", "numpy") and plan.graph.nodes[node]["kw"]["engine"] == "numpy"
+
+
+def test_a_numpy_engine_scene_runs_the_numpy_lanes(tmp_path):
+    text = "[gamma]\nmin = 2.0\nmax = 3.0\nresolution = 4\n[run]\nimpacts = 5\ntransient = 5\nengine = \"numpy\"\n" \
+           "[outputs.bifurcation]\n"
+    rep = sc.run_scene(sc.parse_scene(text), str(tmp_path), workers=1, progress=False, report=False)
+    (sw,) = [v for n, v in rep.results.items() if n[0] == "sweep"]
+    assert sw.engine == "numpy" and sw.kernel == "numpy"
+    from dynsys.explore.sweeps import sweep
+
+    assert sw.equal(sweep(sw.gamma, n_impacts=5, transient=5, engine="numpy", workers=1, progress=False))

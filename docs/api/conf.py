@@ -58,7 +58,7 @@ _THIRD_PARTY = [
     "numpy.ndarray", "ndarray", "np.ndarray", "numpy.dtype", "numpy.random.Generator",
     "numpy.typing.ArrayLike", "array_like", "array-like", "ArrayLike",
     "networkx.DiGraph", "nx.DiGraph", "DiGraph",
-    "matplotlib.figure.Figure", "Figure",
+    "matplotlib.figure.Figure", "Figure", "matplotlib.axes.Axes", "Axes",
     "heyoka.taylor_adaptive", "heyoka.expression", "hy.expression", "heyoka.cfunc",
     "concurrent.futures.Executor", "Executor", "Future",
     "xarray.Dataset", "xarray.DataArray", "zarr.Group",

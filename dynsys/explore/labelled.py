@@ -201,7 +201,7 @@ def load(path, **open_kw):
     ----------
     path : str or os.PathLike
         * a result's ``save(path)`` (a ``.json`` file tagged ``dynsys-record-1`` with its type,
-          :mod:`dynsys._results`): the object (``RunResult``, ``PeriodicOrbit``, ``Branch``, ...),
+          :mod:`dynsys.results`): the object (``RunResult``, ``PeriodicOrbit``, ``Branch``, ...),
           equal field by field to the one saved;
         * a Zarr store (a folder with ``zarr.json`` or ``.zgroup``, e.g. written
           by :class:`dynsys.explore.zarr_store.ZarrStore`): opened **lazily**
@@ -230,7 +230,7 @@ def load(path, **open_kw):
         raise ParameterError("path", path, "must be a path (str or os.PathLike)") from None
     if not os.path.exists(p):
         raise ParameterError("path", p, "does not exist")
-    from dynsys._results import is_record_file, load_record
+    from dynsys.results import is_record_file, load_record
 
     if is_record_file(p):  # a result's save(): the object it was, by its type tag
         return load_record(p)

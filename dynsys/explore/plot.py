@@ -238,7 +238,7 @@ def fig1_bifurcation(sw, ax=None, *, quantity: str = "rebound_velocity", units: 
     Parameters
     ----------
     sw : dynsys.explore.sweeps.SweepResult
-    ax : matplotlib Axes, optional
+    ax : matplotlib.axes.Axes, optional
         Drawn into (a new figure when None).  The velocity's second scale is a secondary
         axis on its right.
     quantity : str, default "rebound_velocity"
@@ -308,7 +308,7 @@ def trajectory(run, ax=None, *, cycles: int | None = 4, drive_kw: dict | None = 
     ----------
     run : RunResult
         With a dense trajectory (``simulate(..., dense=n)``).
-    ax : matplotlib Axes, optional
+    ax : matplotlib.axes.Axes, optional
     cycles : int or None, default 4
         Plate cycles shown (None: the whole trajectory).
     drive_kw : dict, optional
@@ -364,7 +364,7 @@ def fig2_trajectories(tr: dict, fig=None, *, cycles: int = 4, drive_kw: dict | N
     tr : dict
         case -> {"gamma", "run" (RunResult with a dense trajectory), "signature",
         "cycles" (plate cycles to show), "period"}; Γ picked by the classifier.
-    fig : matplotlib Figure, optional
+    fig : matplotlib.figure.Figure, optional
         Drawn into (one panel per case; a new figure when None).
     cycles : int
         Plate cycles shown when an entry has no ``cycles``.
@@ -725,7 +725,7 @@ def layer_energy(sw, ball_rows: list[dict] = (), fig=None):
 
 
 # -----------------------------------------------------------------------------
-# the figure of one result (the records' .plot(ax=...): dynsys._results.draw)
+# the figure of one result (the records' .plot(ax=...): dynsys.results.draw)
 # -----------------------------------------------------------------------------
 
 _KIND_MARKERS = {0: ("x", "k", "I: instantaneous"), 1: ("o", "C0", "S: sticks"), 2: ("^", "C3", "C: chatter begins"),

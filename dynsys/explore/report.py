@@ -1,6 +1,6 @@
 """The HTML report of a scene run: one self-contained file a person opens.
 
-:meth:`dynsys.explore.scenes.Plan.run` ends by writing ``report.html`` beside
+:meth:`dynsys.explore.scenes.plan.Plan.run` ends by writing ``report.html`` beside
 the other outputs.  The file needs no network and no other file: the figures
 are embedded as PNG data URIs, the styles are inline, and there is no script.
 It holds, per requested output, its figures and tables (the Case I-IV table

@@ -74,7 +74,7 @@ from dynsys.step.lanes import (  # noqa: F401  (the lane step lives in dynsys.st
     takeoff_params as _takeoff_params,
 )
 from dynsys.step.limits import NEWTON_MAX_ITER, check_kernel_gamma  # noqa: F401
-from dynsys._results import Array, Optional, Record, Result, record_from_dict
+from dynsys.results import Array, Optional, Record, Result, record_from_dict
 from dynsys.model.records import Start, Status, summarize_array
 from dynsys._progress import progress_bar
 from dynsys._interrupt import interrupted, register_children, unregister_children, worker_init
@@ -668,7 +668,7 @@ def sweep_to_xarray(sw, *, quantities=()) -> "xarray.Dataset":
             data[q] = (("gamma", "impact"), sw.quantity(q), dict(VARIABLE_ATTRS[q]))
     coords = {"gamma": ("gamma", sw.gamma, dict(COORD_ATTRS["gamma"])),
               "impact": ("impact", np.arange(n_i, dtype=np.int64), dict(COORD_ATTRS["impact"]))}
-    from dynsys._results import attr_value, type_tag
+    from dynsys.results import attr_value, type_tag
 
     attrs = {"format": _FORMAT, "dynsys_type": type_tag(sw), **{k: getattr(sw, k) for k in _SWEEP_META},
              "effects": attr_value(None if sw.effects is None else sw.effects.to_dict())}
@@ -679,7 +679,7 @@ def sweep_to_xarray(sw, *, quantities=()) -> "xarray.Dataset":
 def sweep_from_xarray(ds):
     """The :class:`~dynsys.explore.sweeps.SweepResult` of a sweep dataset (reads lazy arrays).
 
-    Accepts what :func:`sweep_to_xarray` makes and what :func:`load` opens (an
+    Accepts what :func:`sweep_to_xarray` makes and what :func:`dynsys.explore.labelled.load` opens (an
     ``.npz``, netCDF or Zarr sweep).  Settings come from the dataset
     attributes; a Zarr store's per-chunk ``chunk_fallbacks`` are summed.
     """

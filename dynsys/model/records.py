@@ -11,7 +11,7 @@ import enum
 
 import numpy as np
 
-from dynsys._results import Array, Optional, Plain, Record, Result, Tuple, dataset, encode, record_from_dict
+from dynsys.results import Array, Optional, Plain, Record, Result, Tuple, dataset, encode, record_from_dict
 
 __all__ = ["Status", "worst_status", "SolverLocal", "Start", "ImpactRecords", "Trajectory", "RunResult", "json_ready", "summarize_array"]
 
@@ -35,7 +35,7 @@ def multiplier_json(z) -> float | list:
 
 def json_ready(value):
     """``value`` with numpy arrays/scalars, enums, tuples and dataclasses made plain
-    (:func:`dynsys._results.encode`, the one encoder of every result's ``to_dict``).
+    (:func:`dynsys.results.encode`, the one encoder of every result's ``to_dict``).
 
     Arrays become (nested) lists, numpy scalars Python numbers, :class:`Status`
     its string value, dataclasses ``dict`` (through their own ``to_dict`` when

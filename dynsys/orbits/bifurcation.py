@@ -34,7 +34,7 @@ import time as _time
 import numpy as np
 
 from dynsys._validate import ParameterError, check_positive, check_positive_int
-from dynsys._results import Result
+from dynsys.results import Result
 from dynsys.model.records import Status
 from dynsys.orbits.closed_forms import (band_range, doubled_branch, grazing_gamma, loss_of_sticking_gamma,  # noqa: F401
                                         onset_of_sticking_gamma, period_doubling_gamma, virtual_second_flip_gamma)
@@ -188,7 +188,7 @@ class CascadeTable(Result):
     def to_xarray(self):
         """The table as an ``xarray.Dataset`` along ``point`` and ``family`` (the layout of
         :func:`dynsys.explore.labelled.cascade_to_xarray`, CF units, engine/effects/status attributes)."""
-        from dynsys._results import dataset
+        from dynsys.results import dataset
 
         pts, fams = self.points, self.families
         S = object

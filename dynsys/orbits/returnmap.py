@@ -50,7 +50,7 @@ from dynsys._validate import (
 from dynsys.config.effects import Effects, check_effects
 from dynsys.engines.protocol import MapStep, MapSteps, default_engine_name, map_steps, resolve_engine
 from dynsys.model.hybrid import TWO_PI, reduce_phase, wrap_phase as _wrap
-from dynsys._results import Array, Optional, Record, Result, dataset, encode, record_from_dict
+from dynsys.results import Array, Optional, Record, Result, dataset, encode, record_from_dict
 from dynsys.model.records import ImpactRecords, SolverLocal, Start, Status, summarize_array
 from dynsys.orbits.closed_forms import flight_locked_orbit, flip_branch  # noqa: F401  (re-exported oracles)
 from dynsys.step.impact import ImpactLaw, impact_law_for

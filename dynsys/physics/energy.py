@@ -49,7 +49,7 @@ import numpy as np
 
 from dynsys._validate import ParameterError, check_choice, check_gamma, check_positive, check_positive_int
 from dynsys.model.hybrid import TWO_PI
-from dynsys._results import Optional, Record, Result, Tagged, record_from_dict, record_to_dict, tagged
+from dynsys.results import Optional, Record, Result, Tagged, record_from_dict, record_to_dict, tagged
 from dynsys.model.records import Status
 from dynsys.config.params import PAPER_GRAINS, Drive, Grains, paper_drive
 
@@ -621,7 +621,7 @@ class EnergyReport(Result):
         """The collisions of one period (a time average: its per-impact ΔE) as an
         ``xarray.Dataset``; P, E₀, case, signature, method, engine, effects and status as
         attributes (CF units)."""
-        from dynsys._results import dataset
+        from dynsys.results import dataset
 
         variables, coords = {}, {}
         if self.periodic and self.cycle is not None:

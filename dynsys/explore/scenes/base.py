@@ -1,5 +1,5 @@
 """What every output kind of a scene is built from: option keys, the registry's two record types
-(:class:`OutputKind`, :class:`Node`) and the context a computation runs in (:class:`_Ctx`).
+(:class:`OutputKind`, :class:`Node`) and the context a computation runs in (``_Ctx``).
 
 An output kind (``[outputs.<kind>]``) is one module of this package: its options, the files it
 writes, the effects it honours, how it plans its computations, how it writes its files and what
@@ -147,7 +147,7 @@ class OutputKind:
     ----------
     name : str
     options : dict
-        Its keys: name -> :class:`_Key` (type, default, check, words).
+        Its keys: name -> ``_Key`` (type, default, check, words).
     suffixes : tuple of str
         File suffixes its ``file`` may have (checked before any compute).
     title : str
@@ -161,7 +161,7 @@ class OutputKind:
     derived : tuple of str
         Companion files beside ``file``: same stem, these suffixes.
     effects : frozenset
-        Effects (:attr:`dynsys.Effects.selected`) it computes with.
+        Effects (:attr:`dynsys.config.effects.Effects.selected`) it computes with.
     refused : str
         Why it cannot honour the others (the refusal's words).
     check : callable, optional
@@ -214,7 +214,7 @@ class Node:
         Its engine is the analysis engine built from the effects (the kernel; heyoka with drag).
     cost : callable, optional
         ``cost(plan, node, kw, nw, gmax) -> dict | None``: argument, value, engine, impacts,
-        bytes, what (:meth:`dynsys.explore.scenes.Plan.check_limits`).
+        bytes, what (:meth:`dynsys.explore.scenes.plan.Plan.check_limits`).
     limits : callable, optional
         ``limits(plan, node, kw, gmax)``: refuses a Γ its engine cannot serve.
     engine_of : callable, optional

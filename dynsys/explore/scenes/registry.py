@@ -4,7 +4,7 @@ Every ``[outputs.<kind>]`` is one module of this package; its :class:`~dynsys.ex
 (options, files, effects, plan, writer, report section) is listed here in the order the
 documentation gives them, and every computation (:class:`~dynsys.explore.scenes.base.Node`)
 under its name.  A new output kind is a new module with a ``KIND`` (and its ``NODES``), added
-to :data:`_MODULES`.
+to ``_MODULES``.
 """
 
 from __future__ import annotations
