@@ -26,7 +26,7 @@ import sys
 import threading
 
 __all__ = ["Interrupted", "interrupted", "handle_signals", "register_children", "unregister_children",
-           "worker_init", "kill_children"]
+           "worker_init", "kill_children", "received", "raise_if_received"]
 
 
 class Interrupted(KeyboardInterrupt):
@@ -93,6 +93,22 @@ def _handler(signum, frame):
         os._exit(128 + int(_STATE["first"]))
     _STATE["first"] = signum
     raise Interrupted(signum)
+
+
+def received() -> int | None:
+    """The signal :func:`handle_signals` caught in this process, or None.  An exception that
+    follows it is its consequence: a C extension importing when the signal came can turn the
+    :class:`Interrupted` raised inside it into another error (heyoka's import of sympy leaves
+    an ``AttributeError``), and the command line reports the signal, not that error."""
+    return _STATE["first"] if _STATE.get("pid") == os.getpid() else None
+
+
+def raise_if_received() -> None:
+    """Raise :class:`Interrupted` if a signal was caught and swallowed on its way (a C
+    extension's import can drop the exception entirely: the command would then go on)."""
+    signum = received()
+    if signum is not None:
+        raise Interrupted(signum)
 
 
 @contextlib.contextmanager

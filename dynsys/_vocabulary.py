@@ -31,7 +31,7 @@ import argparse
 import math
 import os
 import sys
-from dataclasses import dataclass
+from collections import namedtuple
 
 __all__ = ["Concept", "CONCEPTS", "ENGINES", "OLD_VALUES", "figure_formats", "RECORD_FORMATS", "add",
            "add_old_names", "concept_of", "count", "option_of", "argv_from_params", "NEXT_RELEASE"]
@@ -40,8 +40,7 @@ NEXT_RELEASE = "it will go in the next release"
 """What an old spelling's note says about its future."""
 
 
-@dataclass(frozen=True)
-class Concept:
+class Concept(namedtuple("Concept", "key option type meaning units api old scene choices metavar")):
     """One concept of the command line: one option name, one type, one meaning.
 
     Attributes
@@ -67,18 +66,11 @@ class Concept:
         The scene-file key of the concept (``[effects].restitution``), "" if scenes have none.
     choices : tuple of str
         The values of a ``choice`` (engines: :data:`ENGINES`, chosen by job).
+    metavar : str or tuple of str or None
+        How ``--help`` shows the value (``G``, ``LO HI``).
     """
 
-    key: str
-    option: str
-    type: str
-    meaning: str
-    units: str = ""
-    api: str = ""
-    old: tuple[str, ...] = ()
-    scene: str = ""
-    choices: tuple[str, ...] = ()
-    metavar: str | tuple[str, ...] | None = None
+    __slots__ = ()
 
     @property
     def positional(self) -> bool:
@@ -110,6 +102,7 @@ RECORD_FORMATS = ("json",)
 
 def _c(key, option, type, meaning, units="", api="", old=(), scene="", choices=(), metavar=None) -> Concept:
     return Concept(key, option, type, meaning, units, api, tuple(old), scene, tuple(choices), metavar)
+
 
 
 _TABLE = (

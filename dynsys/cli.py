@@ -148,12 +148,9 @@ def main(argv=None) -> int:
     Only the named command's module is imported.  A signal at any moment — while that
     module (and numpy, numba, heyoka behind it) is still importing, while parsing or
     running — ends the command with one line and 130 (SIGINT) or 143 (SIGTERM)."""
-    from dynsys._budget import process_started
-
-    started = process_started()  # --max-seconds counts from the process's start
     argv = sys.argv[1:] if argv is None else list(argv)
     name = command_of(argv)
-    from dynsys._interrupt import handle_signals
+    from dynsys._interrupt import handle_signals, raise_if_received
 
     args = None
     try:
@@ -163,6 +160,7 @@ def main(argv=None) -> int:
             # itself never selects a backend (dynsys.explore.plot uses no pyplot)
             os.environ.setdefault("MPLBACKEND", "Agg")
             parser = build_parser([name] if name else ())
+            raise_if_received()  # a signal an extension swallowed while the command imported
             args, extra = parser.parse_known_args(argv)
             if extra:  # said by the command's own parser: "dynsys simulate: error: unrecognized arguments: ..."
                 sub = _SUBPARSERS.get(getattr(args, "command", None), parser)
@@ -170,13 +168,29 @@ def main(argv=None) -> int:
             if not getattr(args, "_module", None):
                 parser.print_help()
                 return 2
-            args._started = started
+            from dynsys._budget import process_started
+
+            args._started = process_started()  # --max-seconds counts from the process's start (/proc)
             return _run(args)
     except KeyboardInterrupt as exc:
         _interrupted(exc, name, args)
     except ParameterError as exc:
+        if _signalled():
+            _interrupted(_signalled(), name, args)
         print(f"dynsys {args.command if args else name}: error: {_flag_message(exc, args)}", file=sys.stderr)
         return 2
+    except Exception:
+        if _signalled():  # the consequence of the signal (an import it broke), not a failure of its own
+            _interrupted(_signalled(), name, args)
+        raise
+
+
+def _signalled():
+    """The :class:`Interrupted` of a signal already caught in this process, or None."""
+    from dynsys._interrupt import Interrupted, received
+
+    signum = received()
+    return None if signum is None else Interrupted(signum)
 
 
 def _run(args) -> int:

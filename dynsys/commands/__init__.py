@@ -11,18 +11,16 @@ of its own (``scene``, ``paper``).  :func:`record` gives the JSON record of a pa
 command line without printing (the web explorer answers with it).
 """
 
-from dataclasses import dataclass
+from collections import namedtuple
 
 from dynsys._vocabulary import count  # noqa: F401  (the commands' count type, one definition)
 
 
-@dataclass(frozen=True)
-class Command:
-    """One ``dynsys`` command: its name, its module under dynsys.commands and its one-line help."""
+class Command(namedtuple("Command", "name module help")):
+    """One ``dynsys`` command: its name, its module under dynsys.commands and its one-line help
+    (a named tuple: ``dynsys --help`` imports no dataclasses)."""
 
-    name: str
-    module: str
-    help: str
+    __slots__ = ()
 
 
 REGISTRY: dict[str, Command] = {c.name: c for c in (
@@ -120,6 +118,9 @@ def run(args) -> int:
             check_output_file(flag, path)  # before computing: not a traceback at the end
     budget = budget_from_args(args)
     result = mod.compute(args, budget)
+    from dynsys._interrupt import raise_if_received
+
+    raise_if_received()  # a Ctrl-C that a C extension swallowed while importing (heyoka's sympy)
     if figure:
         mod.draw(result, args, figure)
     rec = mod.to_record(result, args, budget) if (out or args.json) else None
