@@ -12,8 +12,12 @@ against ``python -c "import dynsys"`` of the same round and their median is quot
   its options built): ``python -c "from dynsys.cli import build_parser; build_parser()"``;
 * ``dynsys orbit --gamma 4 --json`` — a small command from start to end.
 
-Run: ``python studies/bench/bench_startup.py [--rounds N] [--json FILE]``; prints one JSON
-object with the medians, the ratios and the load average before and after.
+With ``--paper``: ``dynsys paper`` from a cold process (heyoka's and numba's on-disk caches
+warm, a new output folder each run), ``--paper-runs`` times; the README and docs/scenes.md
+quote its median with the load.
+
+Run: ``python studies/bench/bench_startup.py [--rounds N] [--paper] [--json FILE]``; prints one
+JSON object with the medians, the ratios and the load average before and after.
 """
 
 from __future__ import annotations
@@ -50,9 +54,25 @@ def _wall(cmd, env) -> float:
     return time.perf_counter() - t
 
 
+def _paper(env, runs: int) -> dict:
+    import tempfile
+
+    walls, loads = [], []
+    with tempfile.TemporaryDirectory() as d:
+        for i in range(runs + 1):  # the first run warms the caches (a fresh clone compiles numba's step)
+            loads.append(_load())
+            w = _wall([PY, "-m", "dynsys", "paper", "--out", os.path.join(d, f"p{i}"), "--no-progress"], env)
+            if i:
+                walls.append(w)
+    return {"runs": runs, "median_s": statistics.median(walls), "min_s": min(walls), "max_s": max(walls),
+            "load": loads[1:], "note": "cold process, warm on-disk caches, default workers"}
+
+
 def main(argv=None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--rounds", type=int, default=15, help="interleaved rounds (default 15)")
+    ap.add_argument("--paper", action="store_true", help="also time `dynsys paper` from a cold process")
+    ap.add_argument("--paper-runs", type=int, default=3, help="runs of `dynsys paper` (default 3)")
     ap.add_argument("--json", default=None, help="also write the result to this file")
     a = ap.parse_args(argv)
     env = dict(os.environ, PYTHONPATH=ROOT, MPLBACKEND="Agg")
@@ -76,6 +96,8 @@ def main(argv=None) -> dict:
         "min_s": {n: min(w) for n, w in walls.items()},
         "ratio_to_import_dynsys": {n: statistics.median(x / b for x, b in zip(w, base)) for n, w in walls.items()},
     }
+    if a.paper:
+        res["paper"] = _paper(env, a.paper_runs)
     print(json.dumps(res, indent=2))
     if a.json:
         with open(a.json, "w", encoding="utf-8") as f:
