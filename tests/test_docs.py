@@ -289,7 +289,7 @@ def test_index_is_a_path_through_every_command():
 def test_readme_has_exactly_two_set_up_commands_at_the_top():
     readme = (ROOT / "README.md").read_text(encoding="utf-8")
     setup = readme.split("## Set-up on a fresh machine", 1)[1].split("\n## ", 1)[0]
-    assert readme.index("## Set-up on a fresh machine") < readme.index("\n## ", readme.index("# dynsys") + 1) + 1
+    assert readme.split("\n## ", 1)[1].startswith("Set-up on a fresh machine")  # the first section
     blocks = re.findall(r"```bash\n(.*?)```", setup, flags=re.S)
     assert [b.strip() for b in blocks] == ["python -m pip install -e . && dynsys paper",
                                           'python -m pip install -e ".[test]" && python -m pytest -q']
