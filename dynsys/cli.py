@@ -171,6 +171,11 @@ def main(argv=None) -> int:
             from dynsys._budget import process_started
 
             args._started = process_started()  # --max-seconds counts from the process's start (/proc)
+            if getattr(args, "json", False):  # a bar on the terminal would be mixed into the document
+                from dynsys._progress import silenced
+
+                with silenced():  # for this command only (main() may run in-process: tests, notebooks)
+                    return _run(args)
             return _run(args)
     except KeyboardInterrupt as exc:
         _interrupted(exc, name, args)
