@@ -379,7 +379,7 @@ def argv_from_params(params: dict) -> list[str]:
     """A command line from named values, the explorer's query parameters: ``{"gamma": "4",
     "json": True, "gamma-range": ["1", "2"]}`` -> ``["--gamma", "4", "--json", "--gamma-range",
     "1", "2"]``.  Names are options without their dashes (``gamma_range`` is accepted too); a
-    flag is given by a true value, a value None is left out (the option's default); an unknown name is a :class:`~dynsys._validate.ParameterError`."""
+    flag is given by a true value, a value None is left out (the option's default); an unknown name is a ``ParameterError``."""
     from dynsys._validate import ParameterError
 
     argv: list[str] = []

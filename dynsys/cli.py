@@ -2,7 +2,7 @@
 
 Each subcommand lives in its own module under :mod:`dynsys.commands` (listed in
 :data:`dynsys.commands.REGISTRY`, imported only when that command runs) and builds its
-options from the one vocabulary (:mod:`dynsys._vocabulary`, ``docs/cli.md``).  Bad input
+options from the one vocabulary (``dynsys._vocabulary``, ``docs/cli.md``).  Bad input
 is reported as one line on stderr naming the argument and value, with exit status 2,
 never a traceback.
 """

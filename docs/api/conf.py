@@ -71,7 +71,7 @@ _PYTHON = [
     "os.PathLike", "PathLike", "pathlib.Path", "Path", "enum.Enum", "enum.StrEnum", "StrEnum",
     "RuntimeError", "ValueError", "Exception", "KeyboardInterrupt", "optional", "default", "type",
     "typing.Protocol", "collections.Counter", "concurrent.futures.Future", "True", "False",
-    "enum.IntEnum", "IntEnum", "dataclasses.dataclass",
+    "enum.IntEnum", "IntEnum", "dataclasses.dataclass", "argparse.ArgumentParser", "argparse.Namespace",
 ]
 nitpick_ignore = [(role, name) for name in _THIRD_PARTY + _PYTHON
                   for role in ("py:class", "py:obj", "py:data", "py:func", "py:meth", "py:exc", "py:mod")]

@@ -2,7 +2,7 @@
 
 :data:`REGISTRY` names every command, its module and its one-line help, so that
 ``dynsys --help`` lists them without importing one.  A command module exposes
-``add_arguments(parser)`` (its options, built with :func:`dynsys._vocabulary.add`) and
+``add_arguments(parser)`` (its options, built with ``dynsys._vocabulary.add``) and
 either ``compute(args, budget) -> result``, ``to_record(result, args, budget) -> dict`` and
 ``show(result, args)`` (optionally ``draw(result, args, path)`` for ``--figure`` and
 ``notes(result) -> list[str]`` for stderr), which :func:`run` turns into the command

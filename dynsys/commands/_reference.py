@@ -1,4 +1,4 @@
-"""``docs/cli.md``, generated from the parsers and the vocabulary (:mod:`dynsys._vocabulary`).
+"""``docs/cli.md``, generated from the parsers and the vocabulary (``dynsys._vocabulary``).
 
 ``python -m dynsys.commands._reference > docs/cli.md`` writes it; ``tests/test_vocabulary.py``
 fails when the file differs from what this prints (a command gained, lost or renamed an
