@@ -294,3 +294,34 @@ def test_the_api_takes_effects_and_no_restitution_shorthand():
     assert not missing, missing
     known = {"lyapunov_exponents"}  # the "attractors" helper's (issue 25 point 2): restitution= goes
     assert set(both) <= known, set(both) - known
+
+
+FIGURES = {
+    "simulate": ["--gamma", "3.5", "--impacts", "6"],
+    "orbit": ["--gamma", "4.2"],
+    "cascade": ["--band", "1"],
+    "energy": ["--gamma", "2.5"],
+    "continue": ["--gamma", "2.5", "--gamma-range", "2", "3", "--starts", "4"],
+}
+
+
+def test_every_command_whose_result_draws_takes_figure(parsers):
+    """--figure on every command whose result has a figure (its class's plot()) and on those that
+    draw their own (continue, chart)."""
+    import dynsys.commands as commands
+
+    drawn = {name for name, p in parsers.items() if "--figure" in p._option_string_actions}
+    assert set(FIGURES) | {"chart"} <= drawn, drawn
+    for name in drawn:
+        mod = commands.module(name)
+        assert hasattr(mod, "draw") or name in FIGURES, name  # a command draws itself or its result's plot()
+
+
+@pytest.mark.parametrize("name", sorted(FIGURES))
+def test_figure_writes_the_results_plot(name, tmp_path):
+    path = tmp_path / "f.png"
+    p = _cli(name, *FIGURES[name], "--figure", str(path), "--json", cwd=tmp_path)
+    assert p.returncode == 0, p.stderr
+    assert json.loads(p.stdout)["status"]  # the record is printed as without --figure
+    assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and path.stat().st_size > 10_000
+    assert sorted(x.name for x in tmp_path.iterdir()) == ["f.png"]  # no temporary left behind

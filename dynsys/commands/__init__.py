@@ -4,8 +4,8 @@
 ``dynsys --help`` lists them without importing one.  A command module exposes
 ``add_arguments(parser)`` (its options, built with ``dynsys._vocabulary.add``) and
 either ``compute(args, budget) -> result``, ``to_record(result, args, budget) -> dict`` and
-``show(result, args)`` (optionally ``draw(result, args, path)`` for ``--figure`` and
-``notes(result) -> list[str]`` for stderr), which :func:`run` turns into the command
+``show(result, args)`` (optionally ``draw(result, args, path)`` for ``--figure``, else the
+result's ``plot()`` is drawn, and ``notes(result) -> list[str]`` for stderr), which :func:`run` turns into the command
 (``--json``, ``--out FILE.json``, ``--figure FILE`` handled once, here), or a ``run(args)``
 of its own (``scene``, ``paper``).  :func:`record` gives the JSON record of a parsed
 command line without printing (the web explorer answers with it).
@@ -102,6 +102,17 @@ def record(args, budget=None):
     return mod.to_record(result, args, budget), Status(result.status)
 
 
+def draw(mod, result, args, path) -> None:
+    """``--figure PATH``: the command's own ``draw``, else the result's ``plot()`` written by
+    :func:`dynsys.plot.save_figure` (the one figure writer)."""
+    if hasattr(mod, "draw"):
+        mod.draw(result, args, path)
+        return
+    from dynsys.explore.plot import save_figure
+
+    save_figure(result.plot(), path, close=True)
+
+
 def run(args) -> int:
     """Run a parsed command: compute, then --figure, --out and --json or the text (docs/cli.md)."""
     import sys
@@ -122,7 +133,7 @@ def run(args) -> int:
 
     raise_if_received()  # a Ctrl-C that a C extension swallowed while importing (heyoka's sympy)
     if figure:
-        mod.draw(result, args, figure)
+        draw(mod, result, args, figure)
     rec = mod.to_record(result, args, budget) if (out or args.json) else None
     if out:
         from dynsys._io import atomic_write_text

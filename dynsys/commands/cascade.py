@@ -30,6 +30,7 @@ def add_arguments(p) -> None:
         "with --drag")
     add(p, "drag", default=None, note="the scan runs on heyoka")
     add(p, "frequency", default=None, default_text="20", note="converts --drag")
+    add(p, "figure", default=None, note="the located points along Γ (CascadeTable.plot)")
     add(p, "json")
     add(p, "out", type=record_file, note="the --json record, as a .json file")
 

@@ -30,6 +30,7 @@ def add_arguments(p) -> None:
     add(p, "restitution", default=0.0, note="a rebound dissipates (1-r²) of the relative kinetic energy, and Eq. (6) "
         "does not apply")
     add(p, "drag", default=None)
+    add(p, "figure", default=None, note="the energy cycle (EnergyReport.plot)")
     add(p, "json", note="keys carry units")
     add(p, "out", type=record_file, note="the --json record, as a .json file")
 

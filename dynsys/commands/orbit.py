@@ -45,6 +45,7 @@ def add_arguments(p) -> None:
     add(p, "drag", default=None)
     add(p, "starts", default=None, note="search from these starts instead of one: the orbit with the largest "
         "basin, the others in \"census\" (dynsys attractors; kernel only)")
+    add(p, "figure", default=None, note="the orbit over one period with the plate (PeriodicOrbit.plot)")
     add(p, "json")
     add(p, "out", type=record_file, note="the --json record, as a .json file")
 

@@ -34,6 +34,7 @@ def add_arguments(p) -> None:
     add(p, "restitution", default=0.0, note="r > 0 runs on heyoka, chatters jump to their accumulation point "
         "(docs/restitution.md)")
     add(p, "drag", default=None)
+    add(p, "figure", default=None, note="the impact record or trajectory (RunResult.plot)")
     add(p, "json")
     add(p, "out", type=record_file, note="the --json record, as a .json file")
 
