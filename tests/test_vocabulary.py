@@ -292,8 +292,18 @@ def test_the_api_takes_effects_and_no_restitution_shorthand():
         if "effects" not in inspect.signature(getattr(dynsys, name)).parameters:
             missing.append(name)
     assert not missing, missing
-    known = {"lyapunov_exponents"}  # the "attractors" helper's (issue 25 point 2): restitution= goes
-    assert set(both) <= known, set(both) - known
+    # lyapunov_exponents keeps its old restitution= (and positional r) for one release, with a warning
+    assert set(both) <= {"lyapunov_exponents"}, set(both)
+    import warnings
+
+    from dynsys.orbits.lyapunov import lyapunov_exponents
+
+    with pytest.warns(DeprecationWarning, match="effects"):
+        old = lyapunov_exponents(1.2, restitution=0.5, n_steps=400, transient=100)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        new = lyapunov_exponents(1.2, effects=dynsys.Effects(restitution=0.5), n_steps=400, transient=100)
+    assert old.exponents == pytest.approx(new.exponents, abs=0) and new.effects.restitution == 0.5
 
 
 FIGURES = {
