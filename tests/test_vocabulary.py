@@ -87,7 +87,7 @@ def test_every_option_of_every_command_is_the_tables(parsers):
         assert {"json", "max_seconds"} <= has[name], name
     for name in ("orbit", "attractors", "continue"):
         assert "starts" in has[name], name
-    for name in ("simulate", "orbit", "attractors", "cascade", "continue", "chart", "energy"):
+    for name in ("simulate", "orbit", "attractors", "cascade", "continue", "chart", "energy", "layer"):
         assert "out" in has[name], name
 
 
@@ -222,6 +222,8 @@ def test_out_writes_the_json_record(tmp_path, capsys):
     ["continue", "--gamma", "1.4", "--restitution", "0.5", "--gamma-range", "1.3", "1.5", "--starts", "6"],
     ["cascade", "--band", "1"],
     ["energy", "--gamma", "2.5"],
+    ["simulate", "--gamma", "3.5", "--impacts", "5"],
+    ["layer", "--gamma", "3", "--grains", "10", "--e", "0.9", "--ball"],
 ])
 def test_record_is_the_json_the_cli_prints(argv):
     """What the web explorer answers (parse_args + record, no printing) is the --json record."""

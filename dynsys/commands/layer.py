@@ -15,9 +15,9 @@ from __future__ import annotations
 
 from dynsys._validate import check_nonnegative
 
-from dynsys._vocabulary import add
+from dynsys._vocabulary import add, record_file
 
-from . import DRIVE_FLAGS, budget_from_args, drive_from_args, exit_code
+from . import DRIVE_FLAGS, drive_from_args
 
 NAME = "layer"
 
@@ -61,9 +61,21 @@ def add_arguments(p) -> None:
     add(p, "work_dir", default=None, note="--engine lammps (an interrupted run resumes with --resume)")
     add(p, "resume", note="--engine lammps: the run in --work-dir")
     add(p, "json")
+    add(p, "out", type=record_file, note="the --json record, as a .json file")
 
 
-def _run_lammps(args, drive):
+class _Run:
+    """A layer run and, with ``--ball``, the single ball's P and E₀ beside it (the command's result)."""
+
+    def __init__(self, result, ball):
+        self.result, self.ball = result, ball
+        self.status = result.status
+
+    def plot(self, ax=None, **kw):
+        return self.result.plot(ax=ax, **kw)
+
+
+def _run_lammps(args, drive, budget):
     """``--engine lammps``: the 3-D layer (:func:`dynsys.layer.lammps.record.simulate`)."""
     from dynsys._validate import ParameterError, check_positive_int
 
@@ -74,7 +86,7 @@ def _run_lammps(args, drive):
     if args.resume and args.work_dir is None:
         raise ParameterError("--resume", True, "needs --work-dir (the folder holding the run)")
     try:
-        return _simulate_lammps(args, drive)
+        return _simulate_lammps(args, drive, budget)
     except ParameterError as exc:  # LayerSpec's names: restitution is --e, wall_restitution --restitution
         flag = {"restitution": "--e", "wall_restitution": "--restitution"}.get(exc.argument)
         if flag is None:
@@ -82,7 +94,7 @@ def _run_lammps(args, drive):
         raise ParameterError(flag, exc.value, exc.reason) from None
 
 
-def _simulate_lammps(args, drive):
+def _simulate_lammps(args, drive, budget):
     from dynsys.layer.engine import DEFAULT_CONTACT_TIME_S
     from dynsys.layer.lammps.record import simulate
 
@@ -92,38 +104,43 @@ def _simulate_lammps(args, drive):
                     diameter=args.diameter or None, frequency_hz=drive.frequency_hz, g=drive.g, cycles=args.cycles,
                     transient_cycles=args.transient_cycles, samples_per_cycle=args.samples - args.samples % 4 or 4,
                     seed=max(1, args.seed), ranks=args.ranks, work_dir=args.work_dir, resume=args.resume,
-                    max_seconds=budget_from_args(args))
+                    max_seconds=budget)
 
 
-def run(args) -> int:
+def compute(args, budget):
+    """The layer run of the command line (validated; runs within ``budget``), with the ball's P and E₀."""
     from dynsys.layer.engine import simulate
 
     drive = drive_from_args(args)
-    budget = budget_from_args(args)
     check_nonnegative("--spread", args.spread)
     if args.engine == "lammps":
-        res = _run_lammps(args, drive)
+        res = _run_lammps(args, drive, budget)
     else:
         if args.ranks != 1 or args.work_dir is not None or args.resume:
             from dynsys._validate import ParameterError
 
             raise ParameterError("--ranks" if args.ranks != 1 else "--work-dir", args.ranks if args.ranks != 1
                                  else args.work_dir, "is a LAMMPS option (--engine lammps)")
-        args.restitution = 0.0 if args.restitution is None else args.restitution
-        res = simulate(drive.gamma, n_grains=args.grains, e=args.e, restitution=args.restitution,
+        res = simulate(drive.gamma, n_grains=args.grains, e=args.e,
+                       restitution=0.0 if args.restitution is None else args.restitution,
                        contact_time=args.contact_time, diameter=args.diameter, lam=args.lam, m=args.m,
                        spread=args.spread, seed=args.seed, frequency_hz=drive.frequency_hz, g=drive.g,
                        cycles=args.cycles, transient_cycles=args.transient_cycles, samples_per_cycle=args.samples,
                        max_events=args.max_events, max_seconds=budget)
-    ball = _ball(res, args) if args.ball else None
-    if args.json:
-        from dynsys.cli import emit_json
+    return _Run(res, _ball(res, args) if args.ball else None)
 
-        d = res.to_dict(arrays=args.arrays)
-        if ball is not None:
-            d["ball"] = ball
-        emit_json(d)
-        return exit_code(res.status)
+
+def to_record(run, args, budget) -> dict:
+    """:meth:`LayerResult.to_dict` (every array with --arrays) and, with --ball, the ball's P and E₀."""
+    d = run.result.to_dict(arrays=args.arrays)
+    if run.ball is not None:
+        d["ball"] = run.ball
+    return d
+
+
+def show(run, args) -> None:
+    res, ball = run.result, run.ball
+    drive = drive_from_args(args)
     s = res.summary()
     cfg = res.config
     print(f"# Γ = {drive.gamma:g}, f = {drive.frequency_hz:g} Hz; N = {args.grains}, e = {args.e:g}, "
@@ -142,7 +159,6 @@ def run(args) -> int:
     if ball is not None:
         print(f"single ball            : P = {ball['power_W']:.6g} W, E0 = {ball['temperature_J']:.6g} J "
               f"({ball['signature']}, {ball['method']})")
-    return exit_code(res.status)
 
 
 def _ball(res, args) -> dict:
