@@ -21,6 +21,7 @@ __all__ = [
     "check_nonnegative_int",
     "check_nonnegative",
     "check_choice",
+    "check_file_format",
     "MAX_COUNT",
 ]
 
@@ -148,6 +149,20 @@ def check_choice(name: str, value: object, choices) -> str:
     if value not in choices:
         raise ParameterError(name, value, f"must be one of {sorted(choices)}")
     return value
+
+
+def check_file_format(name: str, path: object, formats, what: str = "the file") -> str:
+    """A file name whose extension is one of ``formats`` (``"png"``, ``"json"``: the format is
+    the extension), checked before anything is written or computed."""
+    import os
+
+    text = os.fspath(path)
+    ext = os.path.splitext(text)[1][1:].lower()
+    if ext not in formats:
+        given = f"'.{ext}'" if ext else "no extension"
+        raise ParameterError(name, text, f"has {given}: {what}'s format is its extension, one of "
+                                         + ", ".join(f".{x}" for x in formats))
+    return text
 
 
 def check_real_array(name: str, values: object):

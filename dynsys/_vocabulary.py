@@ -235,30 +235,25 @@ def count(text: str) -> int:
     return int(x)
 
 
-def _extension(path: str) -> str:
-    return os.path.splitext(path)[1][1:].lower()
+def _format_type(formats, what: str, text: str) -> str:
+    from dynsys._validate import ParameterError, check_file_format
+
+    try:
+        return check_file_format("", text, formats, what)
+    except ParameterError as exc:
+        raise argparse.ArgumentTypeError(f"{text!r} {exc.reason}") from None
 
 
 def figure_file(text: str) -> str:
     """argparse type of ``--figure FILE``: an image file matplotlib can write, judged by its
-    extension while the command line is parsed (before any computation)."""
-    ext = _extension(text)
-    formats = figure_formats()
-    if ext not in formats:
-        what = f"'.{ext}'" if ext else "no extension"
-        raise argparse.ArgumentTypeError(f"{text!r} has {what}: the figure's format is its extension, one of "
-                                         + ", ".join(f".{x}" for x in formats))
-    return text
+    extension while the command line is parsed (before any computation;
+    :func:`dynsys._validate.check_file_format`)."""
+    return _format_type(figure_formats(), "the figure", text)
 
 
 def record_file(text: str) -> str:
     """argparse type of ``--out FILE`` where a command writes its record: a ``.json`` file."""
-    ext = _extension(text)
-    if ext not in RECORD_FORMATS:
-        what = f"'.{ext}'" if ext else "no extension"
-        raise argparse.ArgumentTypeError(f"{text!r} has {what}: the record is written as "
-                                         + ", ".join(f".{x}" for x in RECORD_FORMATS))
-    return text
+    return _format_type(RECORD_FORMATS, "the record", text)
 
 
 def _note(prog: str, text: str) -> None:
