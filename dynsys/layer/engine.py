@@ -263,37 +263,74 @@ _LOCK = threading.Lock()
 _COMPILED: dict = {}
 
 
-def compile_column() -> dict:
+def compile_column(budget=None) -> dict:
     """Compile (or load from numba's cache) the column's loop once per process; returns its costs.
 
     ``{"import_s": numba import, "compile_s": compile or cache load of the loop and
-    every dynsys function it calls, "cached": already built in this process}``.
+    every dynsys function it calls, "cached": already built in this process}``.  A cold
+    cache is compiled ahead in a child process and waited for until ``budget`` (default: the
+    active one, :mod:`dynsys._budget`) ends, then :class:`dynsys._budget.OutOfTime`
+    (:func:`dynsys.step.compiled.prepare`).
     """
+    from dynsys._budget import OutOfTime, active
+    from dynsys.step.compiled import GROUPS, prepare
+
     with _LOCK:
         if "advance" in _COMPILED:
             return {"import_s": 0.0, "compile_s": 0.0, "cached": True}
     t0 = time.perf_counter()
     import numba  # noqa: F401  (timed apart from the compilation)
 
-    from dynsys.step.compiled import jit
-
     t1 = time.perf_counter()
-    adv, st = jit(col.advance), jit(col.start)
-    # first calls on a tiny column: numba compiles (or loads from its cache) now
-    cfg = ColumnConfig(n_grains=2, e=0.5, gamma=3.0, cycles=1, samples_per_cycle=2, contact_time=1e-3)
-    _run(cfg, ColumnStart(gap=0.1), adv, st, max_events=10_000, deadline=None, progress=False,
-         record_impacts=2)
+    b = budget if budget is not None else active()
+    if not prepare("column", wait=True, budget=b):
+        raise OutOfTime(b, [f"{GROUPS['column']['label']}: not finished within the budget"])
+    _build_column()
     t2 = time.perf_counter()
-    with _LOCK:
-        _COMPILED["advance"], _COMPILED["start"] = adv, st
     return {"import_s": t1 - t0, "compile_s": t2 - t1, "cached": False}
 
 
-def _loop(compiled: bool):
+def _build_column() -> None:
+    """The column's loop compiled in this process (a compile, or numba's cache loaded): jit, a tiny run."""
+    from dynsys.step.compiled import jit
+
+    with _LOCK:
+        if "advance" in _COMPILED:
+            return
+        adv, st = jit(col.advance), jit(col.start)
+        # first calls on a tiny column: numba compiles (or loads from its cache) now
+        cfg = ColumnConfig(n_grains=2, e=0.5, gamma=3.0, cycles=1, samples_per_cycle=2, contact_time=1e-3)
+        _run(cfg, ColumnStart(gap=0.1), adv, st, max_events=10_000, deadline=None, progress=False,
+             record_impacts=2)
+        _COMPILED["advance"], _COMPILED["start"] = adv, st
+    from dynsys.step.compiled import _stamp_built
+
+    _stamp_built("column")
+
+
+def _register_column() -> None:
+    from dynsys.step.compiled import register_group
+
+    register_group("column", functions=(col.advance, col.start), build="dynsys.layer.engine:_build_column",
+                   label="compiling the layer's event loop, once per machine")
+
+
+_register_column()
+
+
+def _loop(compiled: bool, budget=None):
+    """(advance, start, compiled?): the compiled loop when it is loaded or loadable now; else the
+    Python form (the same source), while a cold cache is compiled ahead (``_run`` switches to the
+    compiled form between chunks once it is ready)."""
+    from dynsys.step.compiled import available, prepare
+
     if not compiled:
-        return col.advance, col.start
-    compile_column()
-    return _COMPILED["advance"], _COMPILED["start"]
+        return col.advance, col.start, False
+    if "advance" not in _COMPILED:
+        if not available() or not prepare("column", wait=False, budget=budget):
+            return col.advance, col.start, False
+        _build_column()
+    return _COMPILED["advance"], _COMPILED["start"], True
 
 
 # -----------------------------------------------------------------------------
@@ -396,8 +433,11 @@ def _initial_state(config: ColumnConfig, start: ColumnStart):
     return np.ascontiguousarray(y), np.ascontiguousarray(v), on_floor
 
 
-def _run(config, start, adv, st, *, max_events, deadline, progress, record_impacts, compiled=True):
-    """The loop and its arrays; returns the raw state for :func:`_record`."""
+def _run(config, start, adv, st, *, max_events, deadline, progress, record_impacts, compiled=True, switch=None):
+    """The loop and its arrays; returns the raw state for :func:`_record`.
+
+    ``switch``: called between chunks while the loop runs as Python, returns the compiled
+    ``advance`` once it is ready (else None): the same source, so the same bits."""
     n = config.n_grains
     m, *_ = col.layout(n)
     fp = np.zeros(col.NFP)
@@ -462,6 +502,10 @@ def _run(config, start, adv, st, *, max_events, deadline, progress, record_impac
                 status, bound = Status.TIME_LIMIT, "events"
                 message = f"event bound max_events={max_events} reached"
                 break
+            if switch is not None and not compiled:
+                fast = switch()
+                if fast is not None:
+                    adv, compiled, chunk = fast, True, CHUNK_EVENTS
             code = adv(fp, ip, fs, ist, Y, V, TT, LAST, tk, tw, dirty, nkey, samples, cyc, eps, phase_acc,
                        rank_acc, log, scratch, min(left, chunk))
             if bar is not None and ist[col.IS_K] > shown:
@@ -575,9 +619,18 @@ def run_column(config: ColumnConfig, start: ColumnStart | None = None, *, max_ev
     record_impacts = check_nonnegative_int("record_impacts", record_impacts)
     _check_bounds(config, record_impacts)
     deadline = _Deadline(max_seconds) if max_seconds is not None else None
-    adv, st = _loop(bool(compiled))
+    from dynsys._budget import Budget, as_budget
+
+    budget = max_seconds if isinstance(max_seconds, Budget) else (
+        as_budget(max_seconds) if isinstance(max_seconds, (int, float)) else None)
+    adv, st, fast = _loop(bool(compiled), budget)
+
+    def switch():
+        a, _, ok = _loop(True, budget)
+        return a if ok else None
+
     raw = _run(config, start, adv, st, max_events=max_events, deadline=deadline, progress=progress,
-               record_impacts=record_impacts, compiled=bool(compiled))
+               record_impacts=record_impacts, compiled=fast, switch=switch if compiled and not fast else None)
     return _record(config, start, raw, engine_config=engine_config or {}, drive=drive, grains=grains)
 
 
