@@ -9,8 +9,9 @@
   the worker processes registered with :func:`register_children` (by pid, only
   ours) and calls ``os._exit``.
 * :func:`worker_init` is the initializer of dynsys' process pools: workers
-  ignore SIGINT (a terminal sends Ctrl-C to the whole process group; the parent
-  alone decides, cancels the queue and terminates them) and, on Linux, die
+  draw no progress bars (the parent does), ignore SIGINT (a terminal sends
+  Ctrl-C to the whole process group; the parent alone decides, cancels the
+  queue and terminates them) and, on Linux, die
   with their parent (``PR_SET_PDEATHSIG``), so even a parent killed with
   SIGKILL leaves no worker behind.
 
@@ -124,6 +125,8 @@ def worker_init() -> None:
     """Initializer of a worker process (see the module docstring)."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    # the parent draws the progress bars (dynsys._progress): a worker's would interleave with them
+    os.environ["DYNSYS_PROGRESS"] = "never"
     if sys.platform.startswith("linux"):
         with contextlib.suppress(Exception):
             import ctypes

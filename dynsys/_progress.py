@@ -62,8 +62,18 @@ def progress_bar(progress, *, total: int | None, desc: str, unit: str, **kw):
         return None
     from tqdm.auto import tqdm
 
-    return tqdm(total=None if total is None else int(total), desc=desc, unit=unit, file=sys.stderr,
-                dynamic_ncols=True, **kw)
+    # no monitor thread: a pool forked while it held tqdm's lock would inherit the lock held
+    tqdm.monitor_interval = 0
+    if "ncols" not in kw:
+        try:
+            cols = os.get_terminal_size(sys.stderr.fileno()).columns
+        except (AttributeError, OSError, ValueError):
+            cols = 0
+        # a terminal that reports no width (a bare pty, some IDE consoles) would get an empty bar
+        kw["dynamic_ncols"] = cols > 0
+        if cols <= 0:
+            kw["ncols"] = 80
+    return tqdm(total=None if total is None else int(total), desc=desc, unit=unit, file=sys.stderr, **kw)
 
 
 class _NoBar:

@@ -56,6 +56,7 @@ velocities g/ω, heights g/ω².
 from __future__ import annotations
 
 import concurrent.futures as cf
+import contextlib
 import dataclasses
 import math
 import os
@@ -444,7 +445,7 @@ def _unroll(ring, steps, fill):
     return out
 
 
-def _settle_block(fn, gamma, tau_s, r, tol, max_hops, ph0, h0, w0, n_steps, max_m, K):
+def _settle_block(fn, gamma, tau_s, r, tol, max_hops, ph0, h0, w0, n_steps, max_m, K, stop):
     from dynsys.step.compiled import hop_buffer
 
     n = ph0.shape[0]
@@ -452,7 +453,7 @@ def _settle_block(fn, gamma, tau_s, r, tol, max_hops, ph0, h0, w0, n_steps, max_
     out = (np.empty((n, K)), np.empty((n, K)), np.empty((n, K), dtype=i64), np.empty((n, K), dtype=i64),
            np.empty(n, dtype=i64), np.empty(n, dtype=i64), np.empty(n, dtype=i64))
     done = fn(gamma, tau_s, r, tol, max_hops, ph0, h0, w0, n_steps, max_m, SETTLE_TOL, SETTLE_MIN, hop_buffer(),
-              np.zeros(max_m + 1, dtype=i64), *out)
+              np.zeros(max_m + 1, dtype=i64), *out, stop)
     return out, int(done)
 
 
@@ -477,7 +478,9 @@ def run_starts(gamma: float, r: float, ph0, h0, w0, *, n_steps: int, max_period_
     loaded (a cold cache compiling ahead in a child process, ``dynsys.step.compiled``)
     blocks of :data:`PYTHON_BLOCK` starts run on its Python form, and the compiled form
     takes over once it is ready.  ``deadline`` (``time.monotonic()``) stops starting new
-    blocks: the starts not run get code -1.  ``progress``: a bar over the starts
+    blocks, and a start still running then is stopped within ~1000 map steps (the core's
+    ``stop`` flag, set by a timer thread; an interrupt sets it too): the starts not run get
+    code -1 (:data:`dynsys.step.kernel.NOT_RUN`).  ``progress``: a bar over the starts
     (:mod:`dynsys._progress`).
 
     Returns
@@ -490,6 +493,7 @@ def run_starts(gamma: float, r: float, ph0, h0, w0, *, n_steps: int, max_period_
     from dynsys.model.chatter import CHATTER_TOL, MAX_CHATTER_IMPACTS
     from dynsys.model.hybrid import takeoff_phase
     from dynsys.step.compiled import kernels
+    from dynsys.step.kernel import NOT_RUN
 
     n = int(ph0.shape[0])
     K = ring_size(max_period_steps)
@@ -505,11 +509,13 @@ def run_starts(gamma: float, r: float, ph0, h0, w0, *, n_steps: int, max_period_
     code, steps, period = np.full(n, -1, dtype=i64), np.zeros(n, dtype=i64), np.zeros(n, dtype=i64)
     done = [0, 0]
 
+    stop = np.zeros(1, dtype=i64)  # set at the deadline (a timer thread) or on the way out of an exception
+
     def one(fn, a, b):
-        if deadline is not None and _time.monotonic() > deadline:
+        if stop[0] or (deadline is not None and _time.monotonic() > deadline):
             return a, b, None, 0
         out, d = _settle_block(fn, gamma, ts, r, CHATTER_TOL, MAX_CHATTER_IMPACTS, ph0[a:b], h0[a:b], w0[a:b],
-                               n_steps, max_period_steps, K)
+                               n_steps, max_period_steps, K, stop)
         return a, b, out, d
 
     def take(res):
@@ -517,13 +523,26 @@ def run_starts(gamma: float, r: float, ph0, h0, w0, *, n_steps: int, max_period_
         if out is None:
             return False
         ring_ph[a:b], ring_w[a:b], ring_cy[a:b], ring_k[a:b], code[a:b], steps[a:b], period[a:b] = out
+        cut = np.flatnonzero(code[a:b] == NOT_RUN) + a  # stopped by the flag: nothing of them is kept
+        ring_ph[cut], ring_w[cut], ring_cy[cut], ring_k[cut] = np.nan, np.nan, 0, 0
         done[0] += d
-        done[1] += b - a
-        bar.update(b - a)
-        return True
+        done[1] += b - a - cut.size
+        bar.update(b - a - cut.size)
+        return cut.size == 0
 
     nw = workers if workers is not None else _cores()
-    with tracked(progress, total=n, desc=f"census Γ={gamma:g}", unit="start") as bar:
+    timer = None
+    if deadline is not None:
+        import threading
+
+        timer = threading.Timer(max(0.0, deadline - _time.monotonic()), stop.fill, args=(1,))
+        timer.daemon = True
+        timer.start()
+    with contextlib.ExitStack() as stack:
+        stack.callback(stop.fill, 1)  # threads still running a block end it within ~1000 steps
+        if timer is not None:
+            stack.callback(timer.cancel)
+        bar = stack.enter_context(tracked(progress, total=n, desc=f"census Γ={gamma:g}", unit="start"))
         a = 0
         while a < n and not ks.compiled:  # the Python form, until the compiled one is ready
             if not take(one(ks.settle, a, min(a + PYTHON_BLOCK, n))):
@@ -539,7 +558,8 @@ def run_starts(gamma: float, r: float, ph0, h0, w0, *, n_steps: int, max_period_
                     take(res)
         else:
             for b0, b1 in blocks:
-                take(one(fn, b0, b1))
+                if not take(one(fn, b0, b1)):
+                    break
     rec = StartRecords(phase=_unroll(ring_ph, steps, np.nan), w=_unroll(ring_w, steps, np.nan),
                        cycles=_unroll(ring_cy, steps, 0), kind=_unroll(ring_k, steps, 0), code=code, steps=steps,
                        period=period, computed=done[0])

@@ -397,7 +397,8 @@ def _warm(fns):
     i64 = np.int64
     settle(2.0, ts, 0.5, 1e-12, 10, np.array([0.5]), np.array([0.0]), np.array([1.0]), 2, 1, 1e-13, 8, hb,
            np.zeros(2, dtype=i64), np.empty((1, 2)), np.empty((1, 2)), np.empty((1, 2), dtype=i64),
-           np.empty((1, 2), dtype=i64), np.empty(1, dtype=i64), np.empty(1, dtype=i64), np.empty(1, dtype=i64))
+           np.empty((1, 2), dtype=i64), np.empty(1, dtype=i64), np.empty(1, dtype=i64), np.empty(1, dtype=i64),
+           np.zeros(1, dtype=i64))
 
 
 def hop_buffer():

@@ -788,8 +788,15 @@ def starts_core(gamma, tau_s, r, tol, max_hops, ph0, w0, transient, hopbuf, out_
     return done
 
 
+NOT_RUN: int = -1
+"""``out_code`` of a start :func:`settle_core` did not run (or stopped, its ``stop`` flag set)."""
+
+STOP_POLL: int = 1024
+"""Map steps between two polls of :func:`settle_core`'s ``stop`` flag (~0.3 ms compiled)."""
+
+
 def settle_core(gamma, tau_s, r, tol, max_hops, ph0, h0, w0, n_steps, max_m, settle_tol, settle_min, hopbuf, runs,
-                out_ph, out_w, out_cy, out_kind, out_code, out_steps, out_period):
+                out_ph, out_w, out_cy, out_kind, out_code, out_steps, out_period, stop):
     """Many starts at one Γ, each run until it repeats to rounding or for ``n_steps`` map steps (plain arithmetic).
 
     The per-start on-line reduction behind attractor censuses and basin images
@@ -819,6 +826,9 @@ def settle_core(gamma, tau_s, r, tol, max_hops, ph0, h0, w0, n_steps, max_m, set
     state (the steps taken), ``out_period[i]`` the period it settled with (0: it did
     not), ``out_code[i]`` :data:`STEP_OK` or the first failure's code (the states
     up to the failure are kept).  ``runs`` is scratch of length ``max_m + 1``.
+    ``stop`` (an int64 array of length >= 1) is polled every :data:`STOP_POLL` steps: once
+    another thread sets ``stop[0] != 0`` (a deadline, an interrupt) the start running and
+    every later one get ``out_code`` = :data:`NOT_RUN` (nothing of them is kept).
     Returns the map steps computed.
     """
     n_starts = ph0.shape[0]
@@ -828,6 +838,12 @@ def settle_core(gamma, tau_s, r, tol, max_hops, ph0, h0, w0, n_steps, max_m, set
     for i in range(n_starts):
         out_period[i] = 0
         out_steps[i] = 0
+        if stop[0] != 0:
+            for k in range(i, n_starts):
+                out_code[k] = NOT_RUN
+                out_steps[k] = 0
+                out_period[k] = 0
+            return done
         code, ph, w = first_impact(gamma, tau_s, ph0[i], h0[i], w0[i])
         if code != STEP_OK:
             out_code[i] = code
@@ -843,6 +859,12 @@ def settle_core(gamma, tau_s, r, tol, max_hops, ph0, h0, w0, n_steps, max_m, set
         reset_j, reset_ph, reset_w = -1, 0.0, 0.0
         pend, pend_n = 0, 0
         for j in range(1, n_steps + 1):
+            if j % STOP_POLL == 0 and stop[0] != 0:
+                for k in range(i, n_starts):
+                    out_code[k] = NOT_RUN
+                    out_steps[k] = 0
+                    out_period[k] = 0
+                return done
             out, pend, pend_n = advance(ph, w, gamma, tau_s, r, tol, max_hops, hopbuf, pend, pend_n)
             done += 1
             if out[0] != STEP_OK:

@@ -78,7 +78,7 @@ def step_costs(states, gamma, r, n_steps):
          np.empty(n, dtype=i64), np.empty(n, dtype=i64), np.empty(n, dtype=i64)]
     c0 = time.process_time()
     done = ks.settle(gamma, takeoff_phase(gamma), r, CHATTER_TOL, MAX_CHATTER_IMPACTS, ph0, np.zeros(n), w0, n_steps,
-                     32, 1e-13, 8, hop_buffer(), np.zeros(33, dtype=i64), *o)
+                     32, 1e-13, 8, hop_buffer(), np.zeros(33, dtype=i64), *o, np.zeros(1, dtype=i64))
     out["settle_us"] = (time.process_time() - c0) / done * 1e6
     out["settled_starts"] = int(np.count_nonzero(o[6]))
     return out
