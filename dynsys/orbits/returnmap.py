@@ -50,7 +50,8 @@ from dynsys._validate import (
 from dynsys.config.effects import Effects, check_effects
 from dynsys.engines.protocol import MapStep, MapSteps, default_engine_name, map_steps, resolve_engine
 from dynsys.model.hybrid import TWO_PI, reduce_phase, wrap_phase as _wrap
-from dynsys.model.records import ImpactRecords, SolverLocal, Start, Status, multiplier_json, summarize_array
+from dynsys._results import Array, Optional, Record, Result, dataset, encode, record_from_dict
+from dynsys.model.records import ImpactRecords, SolverLocal, Start, Status, summarize_array
 from dynsys.orbits.closed_forms import flight_locked_orbit, flip_branch  # noqa: F401  (re-exported oracles)
 from dynsys.step.impact import ImpactLaw, impact_law_for
 
@@ -420,7 +421,7 @@ def multipliers_of(M) -> np.ndarray:
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True, eq=False)
-class PeriodicOrbit(SolverLocal):
+class PeriodicOrbit(SolverLocal, Result):
     """A periodic orbit of the impact map (or the honest statement that none was found).
 
     One record for every effect set: the paper's completely inelastic ball, with
@@ -434,7 +435,8 @@ class PeriodicOrbit(SolverLocal):
         True if a periodic orbit was found with residual <= tolerance (status
         ``CONVERGED`` or ``MARGINAL``).
     status : Status
-        ``CONVERGED``, ``MARGINAL``, ``NOT_CONVERGED``, ``NEWTON_FAILED`` or ``RUN_FAILED``.
+        ``CONVERGED``, ``MARGINAL``, ``NOT_CONVERGED``, ``NEWTON_FAILED``, ``RUN_FAILED`` or (with
+        several starts) ``NOT_PERIODIC``.
     message : str
         What was done and found (always set when not converged); an orbit from
         :func:`find_orbit` says it is the attractor reached from its start.
@@ -466,9 +468,14 @@ class PeriodicOrbit(SolverLocal):
     hops : numpy.ndarray of int
         Exact hops computed at each ``C`` step (0 elsewhere).
     census : AttractorCensus or None
-        Set when :func:`find_orbit` was given several ``starts``: every attractor they
+        Set when :func:`dynsys.find_orbit` was given several ``starts``: every attractor they
         reach, with basin fractions (:func:`dynsys.orbits.attractors.attractors`); None
         for an orbit found from one start.
+    largest_basin : dict or None
+        With ``census``: the attractor that holds the largest basin among the starts
+        (``label``, ``kind``, ``signature``, ``fraction``).  The orbit is returned only
+        when it is that attractor; otherwise the record is ``NOT_PERIODIC`` and this
+        names the attractor that is (:func:`dynsys.orbits.search.find_orbit`).
     """
 
     gamma: float
@@ -487,6 +494,7 @@ class PeriodicOrbit(SolverLocal):
     effects: Effects = dataclasses.field(default_factory=Effects)
     hops: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0, dtype=np.int64))
     census: object = dataclasses.field(default=None, repr=False)
+    largest_basin: dict | None = dataclasses.field(default=None, repr=False)
     solver: object = dataclasses.field(default=None, repr=False, compare=False)
     """The engine instance that solved the orbit (not serialised): a continuation from the orbit
     runs on the same model (e.g. heyoka at the orbit's drive frequency, which converts the drag)."""
@@ -502,6 +510,55 @@ class PeriodicOrbit(SolverLocal):
         object.__setattr__(self, "multipliers", mult)
         if self.effects is None:
             object.__setattr__(self, "effects", Effects())
+
+    _figure = "dynsys.explore.plot:periodic_orbit"
+    _fields = {"multipliers": Array("complex?"), "jacobian": Array(np.float64, 2, (2,)),
+               "gamma_derivative": Array(np.float64), "hops": Array(np.int64),
+               "census": Optional(Record("dynsys.orbits.attractors:AttractorCensus"))}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "PeriodicOrbit":
+        """The orbit back from :meth:`to_dict` (or ``dynsys orbit --json``): equal field by field.
+
+        The view keys (``case``, ``phases``, ``signature``, ``units``, ...) are ignored; the
+        period and pattern come from ``candidate_period`` and the impact records, so that an
+        orbit that did not converge reloads with what its solve had found.
+        """
+        if isinstance(d, cls):
+            return d
+        d = dict(d)
+        if "candidate_period" in d:
+            d["period"] = d["candidate_period"]
+        impacts = ImpactRecords.from_dict(d["impacts"]) if d.get("impacts") is not None else ImpactRecords.empty()
+        d["impacts"] = impacts
+        if d.get("pattern") is None:
+            d["pattern"] = impacts.letters
+        if d.get("effects") is not None:
+            d["effects"] = Effects.from_dict(d["effects"])
+        return record_from_dict(cls, d)
+
+    def to_xarray(self):
+        """The orbit as an ``xarray.Dataset``: one period of impacts along ``impact``, the
+        multipliers (real and imaginary parts) along ``multiplier``, the monodromy matrix;
+        Γ, period, pattern, signature, residual, status, engine and effects as attributes."""
+        rec = self.impacts
+        mult = np.asarray(self.multipliers, dtype=complex)
+        variables = {
+            "phase": (("impact",), rec.phase, "rad", "impact phase mod 2π"),
+            "v_rel": (("impact",), rec.v_rel, "g/ω", "landing relative velocity w⁻ = V⁻ − u"),
+            "flight_duration": (("impact",), rec.flight_duration, "rad", "duration of the flight ending at the impact"),
+            "stick_duration": (("impact",), rec.stick_duration, "rad", "time stuck after the impact"),
+            "kind": (("impact",), rec.kind, "1", "impact kind: 0 I, 1 S, 2 C"),
+            "multiplier_real": (("multiplier",), mult.real, "1", "Floquet multiplier, real part"),
+            "multiplier_imag": (("multiplier",), mult.imag, "1", "Floquet multiplier, imaginary part"),
+            "jacobian": (("row", "column"), np.asarray(self.jacobian), "", "monodromy matrix of the (φ, w⁻) map"),
+            "gamma_derivative": (("row",), np.asarray(self.gamma_derivative), "", "∂P^m/∂Γ (rad, g/ω)"),
+        }
+        return dataset(variables, record=self, coords={
+            "impact": (("impact",), np.arange(len(rec)), "1", "index of the collision within one period")},
+            attrs={"gamma": self.gamma, "converged": self.converged, "period": self.period or 0,
+                   "pattern": self.pattern, "signature": self.signature, "residual": self.residual,
+                   "newton_iterations": self.newton_iterations, "hops": self.hops.tolist()})
 
     # -- what the orbit is ----------------------------------------------------------
 
@@ -616,7 +673,7 @@ class PeriodicOrbit(SolverLocal):
             "phases": rec.phase.tolist(),
             "relative_velocities": rec.v_rel.tolist(),
             "flight_times": rec.flight_duration.tolist(),
-            "multipliers": [multiplier_json(z) for z in self.multipliers],
+            "multipliers": encode(self.multipliers),  # floats, or [re, im] pairs when complex: exact
             "spectral_radius": self.spectral_radius if ok else None,
             "stable": bool(self.stable) if ok else None,
             "signature": self.signature,
@@ -628,7 +685,13 @@ class PeriodicOrbit(SolverLocal):
             "engine": self.engine,
             "effects": self.effects.to_dict(),
             "census": None if self.census is None else self.census.to_dict(),
+            "largest_basin": None if self.largest_basin is None else dict(self.largest_basin),
             "units": units,
+            # the record itself (PeriodicOrbit.from_dict), beside the views above
+            "candidate_period": self.period,
+            "impacts": rec.to_dict(),
+            "jacobian": encode(np.asarray(self.jacobian)),
+            "gamma_derivative": encode(np.asarray(self.gamma_derivative)),
         }
 
     def __repr__(self) -> str:
@@ -926,7 +989,7 @@ def periodic_to_rounding(phases, cycles, max_impacts: int, vels=None, budget=Non
 
 def find_orbit(gamma: float, *, max_period: int | None = None, transient: int = TRANSIENT,
                tol: float = ORBIT_TOL, start=None, engine=None, impact_law=None,
-               period_limit: int | None = None, effects=None, starts=None, max_seconds=None) -> PeriodicOrbit:
+               period_limit: int | None = None, effects=None, max_seconds=None) -> PeriodicOrbit:
     """The attracting periodic orbit reached from ``start``, or an honest "not converged".
 
     Procedure (every loop bounded):
@@ -986,32 +1049,16 @@ def find_orbit(gamma: float, *, max_period: int | None = None, transient: int = 
         The model's effects (default: the paper's).  Restitution r > 0 makes the
         map 2-D (both multipliers nontrivial, chattering steps ``C``); drag has no
         closed form: the engine is heyoka built with the drag term.
-    starts : optional
-        Several starts instead of one (an int n for an n × n grid of take-off phase ×
-        velocity, a :class:`dynsys.orbits.attractors.Starts`, or a sequence of
-        :class:`dynsys.Start`): the search is then the attractor census
-        (:func:`dynsys.attractors`, on the kernel), and the orbit returned is the
-        periodic attractor with the largest basin among them, with the census of all
-        others in ``.census`` and named in the message.
     max_seconds : float, Budget or None, default None
         Wall-clock budget (:mod:`dynsys._budget`).  The search is refused at once if its
         detection run cannot fit in it (:func:`dynsys._limits.check_orbit_search`); it is
         polled between candidate periods and between raised period bounds, and a search it
-        ends returns status ``TIME_LIMIT`` (with ``starts``: the census's budget).
+        ends returns status ``TIME_LIMIT``.
 
     Returns
     -------
     PeriodicOrbit
     """
-    if starts is not None:
-        # several starts: delegate to the census (dynsys.orbits.attractors)
-        if (start, engine, impact_law, max_period, period_limit) != (None,) * 5 or (transient, tol) != (TRANSIENT,
-                                                                                                     ORBIT_TOL):
-            raise ParameterError("starts", starts, "give starts with gamma and effects alone: the census chooses "
-                                                   "its own runs and tolerances, on the kernel")
-        from dynsys.orbits.attractors import orbit_from_census
-
-        return orbit_from_census(gamma, starts, effects=effects, max_seconds=max_seconds)
     from dynsys._budget import as_budget
     from dynsys._limits import check_orbit_search, check_orbit_tol
 
