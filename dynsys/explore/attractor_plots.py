@@ -56,12 +56,9 @@ def _label(a) -> str:
 
 
 def takeoff_points(attractor, gamma: float, r: float) -> np.ndarray:
-    """(2, n) take-off points (phase rad, relative velocity g/ω) of an attractor's states (module docstring)."""
-    from dynsys.model.hybrid import takeoff_phase
-
-    ph, w, kind = attractor.sample[0], attractor.sample[1], attractor.sample[2]
-    rest = kind > 0
-    return np.vstack([np.where(rest, takeoff_phase(gamma), ph), np.where(rest, 0.0, -r * w)])
+    """(2, n) take-off points (phase rad, relative velocity g/ω) of an attractor's states
+    (:meth:`dynsys.orbits.census.Attractor.takeoff_points`)."""
+    return attractor.takeoff_points(gamma, r)
 
 
 def basin_figure(image, path, *, title: str | None = None) -> str:

@@ -234,6 +234,45 @@ class BasinImage:
                     "velocity": ("velocity", self.velocity,
                                  {"long_name": "take-off relative velocity", "units": "g/ω"})})
 
+    # -- basin boundaries (dynsys.explore.basin_measures) ------------------------------------------
+    def uncertainty_exponent(self, eps=None) -> dict:
+        """α of the fraction of uncertain pixels f(ε) ∝ ε^α, with its 95 % interval and fit interval
+        (:func:`dynsys.explore.basin_measures.uncertainty_exponent`; phase periodic)."""
+        from dynsys.explore.basin_measures import uncertainty_exponent
+
+        return {**uncertainty_exponent(self.labels, eps, periodic=self._periodic()), "shape": list(self.shape)}
+
+    def basin_entropy(self, box: int | None = None) -> dict:
+        """Basin entropy S_b and boundary basin entropy S_bb with their intervals
+        (:func:`dynsys.explore.basin_measures.basin_entropy`)."""
+        from dynsys.explore.basin_measures import BASIN_ENTROPY_BOX, basin_entropy
+
+        return {**basin_entropy(self.labels, BASIN_ENTROPY_BOX if box is None else box), "shape": list(self.shape)}
+
+    def wada(self, r: int = 1, attractors=None) -> dict:
+        """The merging test of the Wada property over three or more attractors
+        (:func:`dynsys.explore.basin_measures.wada_merge`; signatures added)."""
+        from dynsys.explore.basin_measures import wada_merge
+
+        d = wada_merge(self.labels, r, periodic=self._periodic(), attractors=attractors)
+        names = {a.label: a.signature for a in self.attractors}
+        d["signatures"] = [names.get(k, str(k)) for k in d["attractors"]]
+        return d
+
+    def basin_stability(self, attractor, size: float, *, n: int = 1000, seed: int = 0) -> dict:
+        """The share of ``n`` perturbed points of ``attractor`` (label or signature) that return to it, with
+        its 95 % interval (:func:`dynsys.orbits.stability.basin_stability` on the image's attractors)."""
+        from dynsys.orbits.stability import basin_stability
+
+        census = dataclasses.replace(self.census, attractors=self.attractors, n_steps=self.n_steps)
+        return basin_stability(census, attractor, size, n=n, seed=seed)
+
+    def _periodic(self) -> tuple:
+        """The phase axis wraps when the image spans the whole plate cycle."""
+        two_pi = 2.0 * math.pi
+        span = (self.phase[-1] - self.phase[0]) * self.shape[0] / max(1, self.shape[0] - 1)
+        return (bool(abs(span - two_pi) <= 1e-9 * two_pi), False)
+
     def __repr__(self) -> str:
         parts = ", ".join(f"{k} {v:.1%}" for k, v in self.fractions.items())
         return (f"BasinImage(gamma={self.gamma!r}, {self.shape[0]}×{self.shape[1]} pixels: {parts}; "

@@ -591,3 +591,56 @@ def _found_of(attractors_, grid) -> list:
 
 
 
+
+
+def label_starts(census: AttractorCensus, starts, *, n_steps: int | None = None, workers: int | None = None):
+    """Label more starts with the attractors of ``census`` (its labels; new attractors get new labels).
+
+    The starts run on the census core; records that match a known attractor (its
+    :class:`MatchTable`) take its label, the others are placed by the census's classifier (a
+    new attractor is added and decided as in a census).  Returns ``(labels, attractors,
+    reasons)``: the label per start (:data:`UNRESOLVED` where none), the census's attractors
+    followed by any new ones (their ``count``/``fraction`` over these starts), and the
+    unresolved reasons.
+    """
+    st = as_starts(starts)
+    gamma, effects = census.gamma, census.effects
+    n_steps = census.n_steps if n_steps is None else check_positive_int("n_steps", n_steps)
+    ph0, h0, w0 = st.arrays(gamma)
+    rec, _ = run_starts(gamma, effects.restitution, ph0, h0, w0, n_steps=n_steps, workers=workers)
+    labels = census.match_table().labels(rec)
+    reasons: dict = {}
+    left = np.flatnonzero((labels == UNRESOLVED) & (rec.code == 0))
+    known = {a.label for a in census.attractors}
+    found = _found_of(census.attractors, census.grid)
+    if left.size:
+        mp = mapper(None, None, effects)
+        cls = _Classifier(mp, gamma, census.grid, MAX_PERIOD_STEPS, None, found, workers=workers)
+        sub = np.full(left.size, UNRESOLVED, dtype=np.int64)
+        sub_rec = StartRecords(phase=rec.phase[left], w=rec.w[left], cycles=rec.cycles[left], kind=rec.kind[left],
+                               code=rec.code[left], steps=rec.steps[left], period=rec.period[left], computed=0)
+        cls.place(sub_rec, sub, reasons)
+        labels[left] = sub
+        found = cls.found
+        new = [a for a in found if a.label not in known and np.any(labels == a.label)]
+        for a in new:  # seeds were indices of the re-run records
+            a.seed = int(left[a.seed]) if 0 <= a.seed < left.size else -1
+        if new:
+            _decide_sets(new, st, labels, gamma, effects, CENSUS_LYAPUNOV_STEPS, reasons, mp)
+    for i in np.flatnonzero(rec.code != 0):
+        c = int(rec.code[i])
+        why = "not run: time limit" if c < 0 else _step_failure(c)
+        reasons[why] = reasons.get(why, 0) + 1
+    n = max(1, labels.size)
+    atts = []
+    for a in census.attractors:
+        k = int(np.count_nonzero(labels == a.label))
+        atts.append(dataclasses.replace(a, count=k, fraction=k / n))
+    for a in found:
+        if a.label not in known and np.any(labels == a.label):
+            k = int(np.count_nonzero(labels == a.label))
+            i = int(np.flatnonzero(labels == a.label)[0])
+            atts.append(Attractor(label=a.label, kind=a.kind, signature=a.signature, count=k, fraction=k / n,
+                                  representative=st.start(i, gamma), representative_index=i, orbit=a.orbit,
+                                  sample=a.sample if a.sample is not None else np.zeros((3, 0))))
+    return labels, tuple(atts), reasons

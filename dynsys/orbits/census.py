@@ -87,6 +87,16 @@ class Attractor:
         """The orbit's Floquet multipliers (empty for a non-periodic attractor)."""
         return self.orbit.multipliers if self.orbit is not None else np.zeros(0)
 
+    def takeoff_points(self, gamma: float, r: float) -> np.ndarray:
+        """(2, n) take-off points (phase rad, relative velocity g/ω) of its states: after an impact whose law
+        is ``I`` the ball leaves at its phase with ``-r w⁻``; after ``S``/``C`` it leaves at rest at tau_s.
+        A start there repeats the attractor (the coordinates of a basin image)."""
+        from dynsys.model.hybrid import takeoff_phase
+
+        ph, w, kind = self.sample[0], self.sample[1], self.sample[2]
+        rest = kind > 0
+        return np.vstack([np.where(rest, takeoff_phase(gamma), ph), np.where(rest, 0.0, -r * w)])
+
     @property
     def exponents(self) -> tuple:
         """Lyapunov exponents (per map step) of a non-periodic attractor; () for an orbit."""
