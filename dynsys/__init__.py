@@ -8,6 +8,7 @@ can select (:class:`Effects`).  One obvious entry point per job:
 :func:`simulate`       impacts from a start (heyoka by default; ``engine="kernel"``)
 :func:`find_orbit`     the attracting periodic orbit from a start (or a census of starts), its multipliers and Case I–IV
 :func:`attractors`     every attractor many starts reach at one Γ, with basin fractions
+:func:`attractors_across`  every attractor followed across Γ (or r): fractions, births, deaths
 :func:`basins`         the basin image over take-off phase × velocity (xarray, figure)
 :func:`continue_orbit` a branch of periodic orbits through folds, with its bifurcations
 :func:`lyapunov_exponents`  both Lyapunov exponents of the impact map
@@ -42,6 +43,7 @@ _PUBLIC: dict[str, tuple[str, str]] = {
     "simulate": ("dynsys.engines.engine", "simulate"),
     "find_orbit": ("dynsys.orbits.search", "find_orbit"),
     "attractors": ("dynsys.orbits.attractors", "attractors"),
+    "attractors_across": ("dynsys.orbits.across", "attractors_across"),
     "basins": ("dynsys.explore.basins", "basins"),
     "hysteresis_diagram": ("dynsys.orbits.diagrams", "hysteresis_diagram"),
     "classify": ("dynsys.orbits.classification", "classify"),
@@ -69,6 +71,7 @@ _PUBLIC: dict[str, tuple[str, str]] = {
     "PeriodicOrbit": ("dynsys.orbits.returnmap", "PeriodicOrbit"),
     "Starts": ("dynsys.orbits.starts", "Starts"),
     "AttractorCensus": ("dynsys.orbits.census", "AttractorCensus"),
+    "AttractorsAcross": ("dynsys.orbits.across", "AttractorsAcross"),
     "Attractor": ("dynsys.orbits.census", "Attractor"),
     "BasinImage": ("dynsys.explore.basins", "BasinImage"),
     "HysteresisDiagram": ("dynsys.orbits.diagrams", "HysteresisDiagram"),

@@ -217,6 +217,7 @@ class _Classifier:
             near = _on_orbit(rec.phase[idx], rec.w[idx], rec.period[idx], np.asarray(a.orbit.phases, dtype=float),
                              np.asarray(a.orbit.relative_velocities, dtype=float))
             return idx[near]
+        idx = idx[rec.period[idx] == 0]  # a start periodic to rounding is on an orbit, never on a non-periodic set
         s = self.grid.share(a.occ, rec.phase[idx], rec.w[idx])
         return idx[s >= EXTENT_SHARE]
 
@@ -403,7 +404,8 @@ def _effects(effects) -> Effects:
 
 def attractors(gamma: float, *, effects: Effects | None = None, starts=None, n_steps: int = CENSUS_STEPS,
                max_period_steps: int = MAX_PERIOD_STEPS, workers: int | None = None,
-               max_seconds: float | None = None, lyapunov_steps: int = CENSUS_LYAPUNOV_STEPS) -> AttractorCensus:
+               max_seconds: float | None = None, lyapunov_steps: int = CENSUS_LYAPUNOV_STEPS,
+               seeds=None) -> AttractorCensus:
     """The attractors many starts reach at Γ, with their basin fractions (module docstring).
 
     Parameters
@@ -428,7 +430,13 @@ def attractors(gamma: float, *, effects: Effects | None = None, starts=None, n_s
         Wall-clock bound: no new block of starts and no new seed after it (status
         ``TIME_LIMIT``; the rest is counted unresolved).
     lyapunov_steps : int, default :data:`CENSUS_LYAPUNOV_STEPS`
-        Steps of the Lyapunov exponents of each non-periodic attractor.
+        First Lyapunov run (map steps) of each non-periodic attractor.
+    seeds : Starts or sequence, optional
+        Extra starts placed *before* ``starts`` (the states of a neighbouring parameter's
+        attractors, :func:`dynsys.orbits.across.attractors_across`): the attractors they reach
+        are known when the starts are placed, and an attractor that only seeds reach is listed
+        with ``count`` 0 (``evidence["found_by"] = "seed"``).  They are not counted in the
+        fractions, which stay those of ``starts``.
 
     Returns
     -------
@@ -460,8 +468,21 @@ def attractors(gamma: float, *, effects: Effects | None = None, starts=None, n_s
     cls = _Classifier(mp, gamma, _extent_grid(rec), max_period_steps, deadline, workers=workers)
     labels = np.full(n, UNRESOLVED, dtype=np.int64)
     reasons: dict = {}
+    seeded = None
+    if seeds is not None:
+        sd = as_starts(seeds)
+        sph, sh, sw = sd.arrays(gamma)
+        srec, _ = run_starts(gamma, effects.restitution, sph, sh, sw, n_steps=n_steps,
+                             max_period_steps=max_period_steps, workers=workers, deadline=deadline)
+        slabels = np.full(len(sd), UNRESOLVED, dtype=np.int64)
+        cls.place(srec, slabels, {}, extend=False)
+        cls.seeds = 0  # the starts get their own bound of seeds (the whole stays bounded: 2 × MAX_SEEDS)
+        seeded = (sd, slabels)
     cls.place(rec, labels, reasons)
+    raw = labels.copy()
     atts, labels = _records(cls.found, st, labels, rec.steps, gamma, effects, lyap_n, cls.grid, reasons, mp)
+    if seeded is not None:
+        atts = atts + _seed_only(cls.found, atts, seeded, raw, gamma, effects, lyap_n, mp)
     n_unres = int(np.count_nonzero(labels == UNRESOLVED))
     timed_out = n_run < n or any("time limit" in k for k in reasons)
     status = Status.TIME_LIMIT if timed_out else (Status.PARTIAL if n_unres else Status.COMPLETED)
@@ -577,6 +598,44 @@ def _records(found, starts: Starts, labels: np.ndarray, steps: np.ndarray, gamma
                              fraction=counts[a.label] / n, representative=start, representative_index=rep,
                              orbit=a.orbit, lyapunov=lyap, extent=extent, sample=sample, evidence=evidence))
     return tuple(out), new
+
+
+def _seed_only(found, atts, seeded, raw, gamma, effects, lyap_n, mp) -> tuple:
+    """Attractor records (count 0) of the attractors only the seeds reached, labelled after ``atts``.
+
+    ``raw``: the starts' labels before :func:`_records` (an entry with a start there is in ``atts``).
+    """
+    sd, slabels = seeded
+    used = set(np.unique(raw[raw != UNRESOLVED]).tolist())
+    extra = []
+    for f in found:
+        members = np.flatnonzero(slabels == f.label)
+        if members.size == 0 or f.label in used:
+            continue
+        if f.orbit is not None and any(b.orbit is not None and _same_orbit(b.orbit, f.orbit) for b in atts):
+            continue
+        v = None
+        if f.orbit is None:
+            lab = np.where(slabels == f.label, f.label, UNRESOLVED)
+            v = _decide_sets([f], sd, lab, gamma, effects, lyap_n, {}, mp).get(f.label)
+            if v is None or v.kind == "unresolved":
+                continue
+        if f.orbit is not None:
+            o = f.orbit
+            sample = np.vstack([np.asarray(o.phases, dtype=float), np.asarray(o.relative_velocities, dtype=float),
+                                np.array(["ISC".index(c) for c in o.pattern], dtype=float)])
+        else:
+            sample = f.sample
+        ev = dict(v.evidence, verdict=v.kind, reason=v.reason) if v is not None else {}
+        ev["found_by"] = "seed"
+        extra.append(Attractor(label=len(atts) + len(extra), kind=f.kind, signature=f.signature, count=0,
+                               fraction=0.0, representative=sd.start(int(members[0]), gamma), representative_index=-1,
+                               orbit=f.orbit, lyapunov=v.lyapunov if v is not None else None, sample=sample,
+                               evidence=ev,
+                               extent={"phase": (float(sample[0].min()), float(sample[0].max())),
+                                       "relative_velocity": (float(sample[1].min()), float(sample[1].max())),
+                                       "cells": 0}))
+    return tuple(extra)
 
 
 def _found_of(attractors_, grid) -> list:

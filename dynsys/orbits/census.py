@@ -161,7 +161,8 @@ class MatchTable:
                 break
             lab[free[_on_orbit(rec.phase[free], rec.w[free], rec.period[free], pph, pw)]] = label
         for label, occ in self.extents:
-            free = np.flatnonzero(ok & (lab == UNRESOLVED))
+            # a record periodic to rounding is on an orbit, never on a non-periodic set
+            free = np.flatnonzero(ok & (lab == UNRESOLVED) & (rec.period == 0))
             if free.size == 0:
                 break
             s = self.grid.share(occ, rec.phase[free], rec.w[free])
