@@ -405,7 +405,7 @@ def _effects(effects) -> Effects:
 def attractors(gamma: float, *, effects: Effects | None = None, starts=None, n_steps: int = CENSUS_STEPS,
                max_period_steps: int = MAX_PERIOD_STEPS, workers: int | None = None,
                max_seconds: float | None = None, lyapunov_steps: int = CENSUS_LYAPUNOV_STEPS,
-               seeds=None) -> AttractorCensus:
+               seeds=None, progress: bool | None = None) -> AttractorCensus:
     """The attractors many starts reach at Γ, with their basin fractions (module docstring).
 
     Parameters
@@ -437,6 +437,9 @@ def attractors(gamma: float, *, effects: Effects | None = None, starts=None, n_s
         are known when the starts are placed, and an attractor that only seeds reach is listed
         with ``count`` 0 (``evidence["found_by"] = "seed"``).  They are not counted in the
         fractions, which stay those of ``starts``.
+    progress : bool, optional
+        A bar over the starts on stderr (default: when a terminal or a notebook watches,
+        :mod:`dynsys._progress`).
 
     Returns
     -------
@@ -463,7 +466,8 @@ def attractors(gamma: float, *, effects: Effects | None = None, starts=None, n_s
                  f"{n} starts × {ring_size(max_period_steps)} states × 4 arrays of 8 B, copies and temporaries")
     ph0, h0, w0 = st.arrays(gamma)
     rec, n_run = run_starts(gamma, effects.restitution, ph0, h0, w0, n_steps=n_steps,
-                            max_period_steps=max_period_steps, workers=workers, deadline=deadline)
+                            max_period_steps=max_period_steps, workers=workers, deadline=deadline,
+                            progress=progress)
     mp = mapper(None, None, effects)
     cls = _Classifier(mp, gamma, _extent_grid(rec), max_period_steps, deadline, workers=workers)
     labels = np.full(n, UNRESOLVED, dtype=np.int64)
