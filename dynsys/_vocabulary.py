@@ -145,6 +145,13 @@ _TABLE = (
     _c("starts", "--starts", "starts",
        "the starts of a census: N gives N × N (take-off phase × velocity), N M gives N phases × M velocities",
        "", "starts=", old=("--grid",), scene="[outputs.branches].starts", metavar="N"),
+    _c("resolution", "--resolution", "starts",
+       "pixels of a basin image: N gives N × N (take-off phase × velocity), N M gives N phases × M velocities", "",
+       "resolution=", scene="[outputs.basins].resolution", metavar="N"),
+    _c("values", "--values", "count", "values of a path, evenly spaced over its range (both ends included)", "",
+       "values=numpy.linspace(lo, hi, N)", metavar="N"),
+    _c("no_refine", "--no-refine", "flag", "do not refine births and deaths onto the bifurcations continuation "
+       "locates", "", "refine=False"),
     _c("random", "--random", "count", "COUNT starts drawn uniformly over phase × velocity instead of a grid "
        "(seeded by --seed)", "", "starts=Starts.random(count)", metavar="COUNT"),
     _c("seed", "--seed", "count", "seed of the random numbers (numpy default_rng)", "", "seed="),

@@ -31,6 +31,10 @@ REGISTRY: dict[str, Command] = {c.name: c for c in (
                               "(I-IV or other)"),
     Command("attractors", "attractors", "census of the attractors many starts reach at one Γ, with their basin "
                                         "fractions"),
+    Command("basins", "basins", "basin image at one Γ: which attractor each take-off phase × velocity reaches, with "
+                                "the attractor table, fractions and boundary measures"),
+    Command("attractors-across", "across", "every attractor followed across a path in Γ (or r): basin fractions, "
+                                           "births, deaths and mergers, refined onto located bifurcations"),
     Command("cascade", "cascade", "bifurcation cascade: band N of the motion from rest (r = 0, Γ*_{N-1} < Γ <= Γ*_N), "
                                   "or with --restitution R the period-doubling cascade of the period-N orbit "
                                   "(default N = 1)"),

@@ -96,7 +96,7 @@ def uncertainty_exponent(labels, eps=None, *, periodic=(True, False)) -> dict:
 
     Parameters
     ----------
-    labels : 2-D int array
+    labels : numpy.ndarray
     eps : sequence of int, optional
         Offsets (pixels) to fit; default the members of :data:`UNCERTAINTY_EPS` up to
         ``max(4, n // 64)`` (n: the image's shorter side), never beyond ``n // 8``.
@@ -208,7 +208,7 @@ def wada_merge(labels, r: int = 1, *, periodic=(True, False), attractors=None) -
 
     Parameters
     ----------
-    labels : 2-D int array
+    labels : numpy.ndarray
     r : int, default 1
         Distance (pixels, taxicab) within which two boundaries count as one.
     attractors : sequence of int, optional

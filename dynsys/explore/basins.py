@@ -39,6 +39,7 @@ import numpy as np
 from dynsys._interrupt import interrupted
 from dynsys._io import atomic_path
 from dynsys._limits import check_memory, format_bytes
+from dynsys._results import Array, Plain, Record, Result, Tuple, record_from_dict
 from dynsys._validate import ParameterError, check_positive_int
 from dynsys.config.effects import Effects
 from dynsys.explore.store import close_store, missed_chunks, store_lock
@@ -116,7 +117,7 @@ def _as_store(store):
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True, eq=False)
-class BasinImage:
+class BasinImage(Result):
     """Which attractor each pixel's start reaches (:func:`basins`).
 
     Attributes
@@ -200,19 +201,41 @@ class BasinImage:
             rows.append(d)
         return rows
 
+    _fields = {"effects": Record(Effects), "phase": Array(np.float64), "velocity": Array(np.float64),
+               "labels": Array(np.int64, 2), "steps": Array(np.int64, 2), "period": Array(np.int64, 2),
+               "attractors": Tuple(Record(A.Attractor)), "census": Record(A.AttractorCensus), "unresolved": Plain(),
+               "status": Status}
+    _figure = "dynsys.explore.attractor_plots:basin_plot"
+
     def to_dict(self) -> dict:
+        """JSON-ready: every field (``from_dict`` is its inverse; ``labels[i][j]`` is phase cell i,
+        velocity cell j; ``phase``/``velocity`` the pixel centres) and the views ``shape``,
+        ``fractions``, ``unresolved`` (count, fraction, reasons) and ``units``."""
         n = self.labels.size
         return {"gamma": self.gamma, "effects": self.effects.to_dict(), "engine": self.engine,
                 "status": self.status.value, "message": self.message, "shape": list(self.shape),
-                "phase": [float(self.phase[0]), float(self.phase[-1])],
-                "velocity": [float(self.velocity[0]), float(self.velocity[-1])], "n_steps": self.n_steps,
+                "phase": self.phase.tolist(), "velocity": self.velocity.tolist(), "n_steps": self.n_steps,
                 "chunk_size": self.chunk_size, "attractors": [a.to_dict() for a in self.attractors],
+                "fractions": self.fractions,
                 "unresolved": {"count": int(np.count_nonzero(self.labels == A.UNRESOLVED)),
                                "fraction": float(np.count_nonzero(self.labels == A.UNRESOLVED)) / max(1, n),
                                "reasons": dict(self.unresolved)},
+                "labels": self.labels.tolist(), "steps": self.steps.tolist(), "period": self.period.tolist(),
+                "census": self.census.to_dict(),
                 "elapsed_s": self.elapsed_s, "worker_s": self.worker_s, "worker_cpu_s": self.worker_cpu_s,
                 "steps_computed": self.steps_computed,
                 "units": {"phase": "rad (take-off)", "velocity": "g/ω (take-off, relative)"}}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "BasinImage":
+        """The image back from :meth:`to_dict` (or ``dynsys basins --json``): equal field by field; it plots."""
+        if isinstance(d, cls):
+            return d
+        d = dict(d)
+        u = d.get("unresolved")
+        if isinstance(u, dict) and "reasons" in u and "count" in u:
+            d["unresolved"] = dict(u["reasons"])
+        return record_from_dict(cls, d)
 
     def to_xarray(self):
         """The labels as an ``xarray.DataArray`` (dims ``phase``, ``velocity``), the attractor table in ``attrs``.
@@ -282,6 +305,24 @@ class BasinImage:
         parts = ", ".join(f"{k} {v:.1%}" for k, v in self.fractions.items())
         return (f"BasinImage(gamma={self.gamma!r}, {self.shape[0]}×{self.shape[1]} pixels: {parts}; "
                 f"status={self.status!s}, {self.elapsed_s:.3g} s)")
+
+
+def _from_census(census, rec, p, v, n, m, n_steps, chunk_size, t0) -> "BasinImage":
+    """The image of a census whose starts are the image's pixels (no chunks: the census placed every pixel)."""
+    gamma, effects = census.gamma, census.effects
+    r = effects.restitution
+    n_unres = int(np.count_nonzero(census.labels == A.UNRESOLVED))
+    msg = (f"{n}×{m} pixels at Γ = {gamma:g}" + (f", r = {r:g}" if r else "") + ": "
+           + ", ".join(f"{a.signature} {a.fraction:.2%}" for a in census.attractors)
+           + f"; unresolved {n_unres / max(1, n * m):.2%}"
+           + (f" ({A._reasons_text(census.unresolved)})" if census.unresolved else "")
+           + "; the census of the image's own starts placed every pixel")
+    return BasinImage(gamma=gamma, effects=effects, engine="kernel", phase=A._centres(*p, n),
+                      velocity=A._centres(*v, m), labels=census.labels.reshape(n, m).copy(),
+                      steps=rec.steps.reshape(n, m).copy(), period=rec.period.reshape(n, m).copy(),
+                      attractors=census.attractors, census=census, unresolved=dict(census.unresolved),
+                      status=census.status, message=msg, n_steps=n_steps, chunk_size=chunk_size,
+                      elapsed_s=_time.perf_counter() - t0, steps_computed=int(rec.computed))
 
 
 def _flag_word(a) -> str:
@@ -398,11 +439,14 @@ def basins(gamma: float, *, effects: Effects | None = None, phase=A.PHASE_RANGE,
                           chunk_size=chunk_size, executor=executor, workers=workers, progress=progress, store=store,
                           resume=resume, max_seconds=budget)
     # 1. the attractors, from a census on a coarser grid of the same ranges
-    census = A.attractors(gamma, effects=effects, starts=A.Starts.grid((min(n, census_resolution),
-                                                                        min(m, census_resolution)), phase=p,
-                                                                       velocity=v),
+    cshape = (min(n, census_resolution), min(m, census_resolution))
+    recs: list = []
+    census = A.attractors(gamma, effects=effects, starts=A.Starts.grid(cshape, phase=p, velocity=v),
                           n_steps=n_steps, max_period_steps=max_period_steps, workers=workers,
-                          max_seconds=budget)  # the image's one deadline covers its census too
+                          max_seconds=budget, _records_out=recs)  # the image's one deadline covers its census too
+    if cshape == (n, m) and store is None and census.status != Status.TIME_LIMIT:
+        # the census ran exactly the image's starts (its grid is the image's): its labels are the image
+        return _from_census(census, recs[0], p, v, n, m, n_steps, chunk_size, t0)
     table = census.match_table()
     # 2. the pixels, in chunks, labelled in the workers
     ph0, h0, w0 = starts.arrays(gamma)

@@ -40,6 +40,7 @@ import time as _time
 
 import numpy as np
 
+from dynsys._results import Array, Plain, Record, Result, Tuple, dataset, record_from_dict, record_to_dict
 from dynsys._validate import ParameterError, check_choice, check_gamma, check_positive_int
 from dynsys.config.effects import Effects
 from dynsys.model.records import Status
@@ -72,7 +73,7 @@ REFINE_SECONDS: float = 5.0
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True, eq=False)
-class Track:
+class Track(Result):
     """One attractor followed across the path (an id of :class:`AttractorsAcross`).
 
     Attributes
@@ -103,13 +104,15 @@ class Track:
         """Its signature where it first appears."""
         return next(s for s in self.signatures if s is not None)
 
+    _fields = {"signatures": Tuple(), "labels": Tuple(), "fractions": Array(np.float64)}
+
     def to_dict(self) -> dict:
-        return {"id": self.id, "kind": self.kind, "signature": self.signature, "signatures": list(self.signatures),
-                "labels": list(self.labels), "fractions": [float(x) for x in self.fractions]}
+        """Every field (``from_dict`` is its inverse) and its first ``signature``."""
+        return record_to_dict(self, signature=self.signature)
 
 
-@dataclasses.dataclass(frozen=True, kw_only=True)
-class AcrossEvent:
+@dataclasses.dataclass(frozen=True, kw_only=True, eq=False)
+class AcrossEvent(Result):
     """A birth, death or merger between two consecutive values of the path.
 
     Attributes
@@ -140,15 +143,26 @@ class AcrossEvent:
     refined: dict | None = None
     note: str = ""
 
+    _fields = {"ids": Tuple(int), "interval": Tuple(float), "related": Plain(), "refined": Plain()}
+
     def to_dict(self) -> dict:
+        """Every field (``from_dict`` is its inverse; ``related``'s track ids as strings in JSON)."""
         return {"kind": self.kind, "ids": list(self.ids), "signature": self.signature,
                 "interval": [float(x) for x in self.interval],
                 "related": {str(k): float(v) for k, v in self.related.items()},
                 "refined": None if self.refined is None else dict(self.refined), "note": self.note}
 
+    @classmethod
+    def from_dict(cls, d: dict) -> "AcrossEvent":
+        if isinstance(d, cls):
+            return d
+        d = dict(d)
+        d["related"] = {int(k): float(v) for k, v in (d.get("related") or {}).items()}
+        return record_from_dict(cls, d)
+
 
 @dataclasses.dataclass(frozen=True, kw_only=True, eq=False)
-class AttractorsAcross:
+class AttractorsAcross(Result):
     """Every attractor followed across a parameter path (:func:`attractors_across`).
 
     Attributes
@@ -210,9 +224,15 @@ class AttractorsAcross:
         """The events of one kind (``birth``, ``death``, ``merger``)."""
         return [e for e in self.events if e.kind == kind]
 
+    _fields = {"values": Array(np.float64), "effects": Record(Effects),
+               "censuses": Tuple(Record("dynsys.orbits.census:AttractorCensus")), "ids": Tuple(Plain()),
+               "tracks": Tuple(Record(Track)), "events": Tuple(Record(AcrossEvent)), "status": Status}
+    _figure = "dynsys.explore.attractor_plots:across_plot"
+
     def to_dict(self) -> dict:
         """JSON-ready: one census record per value (each with its ``gamma``, ``attractors`` — each attractor
-        with its track ``id`` — and the path's ``parameter`` and ``value``), the tracks and the events."""
+        with its track ``id`` — and the path's ``parameter`` and ``value``), the tracks, the events, every
+        field (``from_dict`` is its inverse) and the ``fractions`` table (values × tracks + unresolved)."""
         recs = []
         for v, c, ids in zip(self.values, self.censuses, self.ids):
             d = c.to_dict()
@@ -223,11 +243,41 @@ class AttractorsAcross:
         return {"parameter": self.parameter, "values": [float(v) for v in self.values], "gamma": self.gamma,
                 "effects": self.effects.to_dict(), "engine": self.engine, "status": self.status.value,
                 "message": self.message, "elapsed_s": self.elapsed_s, "censuses": recs,
+                "ids": [{str(k): int(t) for k, t in m.items()} for m in self.ids],
                 "tracks": [t.to_dict() for t in self.tracks], "events": [e.to_dict() for e in self.events],
                 "fractions": self.fractions().tolist(),
                 "matching": {"orbit_distance": ORBIT_MATCH, "measure_overlap": MEASURE_MATCH,
                              "basin_overlap": BASIN_MATCH, "seeds_per_attractor": SEEDS_PER_ATTRACTOR},
                 "units": {"values": "1 (Γ or r)", "fractions": "share of the starts"}}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "AttractorsAcross":
+        """The path back from :meth:`to_dict` (or ``dynsys attractors-across --json``): equal field by field."""
+        if isinstance(d, cls):
+            return d
+        d = dict(d)
+        d["ids"] = [{int(k): int(t) for k, t in m.items()} for m in d.get("ids", [])]
+        return record_from_dict(cls, d)
+
+    def to_xarray(self):
+        """The fractions as an ``xarray.Dataset``: ``fraction`` (value, track), ``unresolved`` (value), the
+        tracks' first signatures and kinds; the events (JSON) and the fixed Γ or r as attributes (CF units)."""
+        import json
+
+        name = "gamma" if self.parameter == "gamma" else "restitution"
+        long = "plate acceleration Γ" if name == "gamma" else "plate restitution r"
+        F = self.fractions()
+        return dataset({"fraction": (("value", "track"), F[:, :-1], "1", "basin fraction of the attractor followed"),
+                        "unresolved": (("value",), F[:, -1], "1", "share of the starts no rule placed"),
+                        "signature": (("track",), np.array([t.signature for t in self.tracks]), "",
+                                      "signature where the attractor first appears"),
+                        "kind": (("track",), np.array([t.kind for t in self.tracks]), "", "kind of attractor")},
+                       coords={"value": (("value",), self.values, "1", long),
+                               "track": (("track",), np.array([t.id for t in self.tracks], dtype=np.int64), "",
+                                         "id of the attractor followed")},
+                       attrs={"parameter": self.parameter, "gamma": self.gamma,
+                              "restitution": self.effects.restitution if name == "gamma" else None,
+                              "events": json.dumps([e.to_dict() for e in self.events])}, record=self)
 
     def __repr__(self) -> str:
         ev = ", ".join(f"{k} {len(self.of_kind(k))}" for k in ("birth", "death", "merger"))

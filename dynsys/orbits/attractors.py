@@ -405,7 +405,7 @@ def _effects(effects) -> Effects:
 def attractors(gamma: float, *, effects: Effects | None = None, starts=None, n_steps: int = CENSUS_STEPS,
                max_period_steps: int = MAX_PERIOD_STEPS, workers: int | None = None,
                max_seconds: float | None = None, lyapunov_steps: int = CENSUS_LYAPUNOV_STEPS,
-               seeds=None, progress: bool | None = None) -> AttractorCensus:
+               seeds=None, progress: bool | None = None, _records_out: list | None = None) -> AttractorCensus:
     """The attractors many starts reach at Γ, with their basin fractions (module docstring).
 
     Parameters
@@ -439,7 +439,7 @@ def attractors(gamma: float, *, effects: Effects | None = None, starts=None, n_s
         fractions, which stay those of ``starts``.
     progress : bool, optional
         A bar over the starts on stderr (default: when a terminal or a notebook watches,
-        :mod:`dynsys._progress`).
+        ``dynsys._progress``).
 
     Returns
     -------
@@ -500,6 +500,8 @@ def attractors(gamma: float, *, effects: Effects | None = None, starts=None, n_s
            "orbit": ORBIT_TOL, "extent_share": EXTENT_SHARE, "extent_cells": list(EXTENT_CELLS),
            "chaos_sigmas": CHAOS_SIGMAS, "same_set_overlap": SAME_SET_OVERLAP, "sample_steps": SAMPLE_STEPS,
            "max_seeds": MAX_SEEDS}
+    if _records_out is not None:  # the starts' run records, for a caller that uses them too (basins)
+        _records_out.append(rec)
     return AttractorCensus(gamma=gamma, effects=effects, engine="kernel", starts=st, n_steps=n_steps,
                            attractors=atts, labels=labels, unresolved=reasons, status=status, message=msg,
                            steps_computed=int(rec.computed), elapsed_s=_time.perf_counter() - t0, tolerances=tol,

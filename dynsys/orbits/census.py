@@ -11,6 +11,7 @@ import dataclasses
 
 import numpy as np
 
+from dynsys._results import Array, Optional, Plain, Record, Result, Tuple, dataset, encode, record_from_dict
 from dynsys._validate import ParameterError
 from dynsys.config.effects import Effects
 from dynsys.model.records import Start, Status, multiplier_json
@@ -34,7 +35,7 @@ kind: a set that is none of these is unresolved, with its reason (:mod:`dynsys.o
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True, eq=False)
-class Attractor:
+class Attractor(Result):
     """One attractor of a census.
 
     Attributes
@@ -102,14 +103,24 @@ class Attractor:
         """Lyapunov exponents (per map step) of a non-periodic attractor; () for an orbit."""
         return tuple(self.lyapunov.exponents) if self.lyapunov is not None else ()
 
+    _fields = {"representative": Record(Start), "orbit": Optional(Record("dynsys.orbits.returnmap:PeriodicOrbit")),
+               "lyapunov": Optional(Record("dynsys.orbits.lyapunov:Lyapunov")), "extent": Plain(),
+               "sample": Array(np.float64, 2), "evidence": Plain()}
+    _figure = "dynsys.explore.attractor_plots:attractor_plot"
+
     def to_dict(self) -> dict:
+        """Every field (``from_dict`` is its inverse) and, for a reader, ``multipliers``,
+        ``multiplier_product``, ``spectral_radius`` of an orbit and ``lyapunov_exponents`` with their
+        ``lyapunov_standard_errors`` of a non-periodic set."""
         rep = self.representative
         d = {"label": self.label, "kind": self.kind, "signature": self.signature, "count": self.count,
              "fraction": self.fraction,
-             "representative": {"index": self.representative_index, "phase": rep.phase,
-                                "height": 0.0 if rep.on_plate else rep.height,
-                                "velocity": 0.0 if rep.on_plate else rep.velocity},
-             "extent": {k: (list(v) if isinstance(v, tuple) else v) for k, v in self.extent.items()}}
+             "representative": {"index": self.representative_index, "phase": rep.phase, "height": rep.height,
+                                "velocity": rep.velocity},
+             "representative_index": self.representative_index,
+             "extent": {k: (list(v) if isinstance(v, tuple) else v) for k, v in self.extent.items()},
+             "sample": encode(self.sample), "evidence": dict(self.evidence),
+             "orbit": None, "lyapunov": None}
         if self.orbit is not None:
             o = self.orbit
             d["multipliers"] = [multiplier_json(z) for z in o.multipliers]
@@ -121,9 +132,28 @@ class Attractor:
             d["lyapunov_standard_errors"] = [float(x) if np.isfinite(x) else None
                                              for x in self.lyapunov.standard_errors]
             d["lyapunov"] = self.lyapunov.to_dict()
-        if self.evidence:
-            d["evidence"] = dict(self.evidence)
         return d
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "Attractor":
+        """The attractor back from :meth:`to_dict`: equal field by field."""
+        if isinstance(d, cls):
+            return d
+        d = dict(d)
+        rep = dict(d.get("representative") or {})
+        d.setdefault("representative_index", rep.pop("index", -1))
+        rep.pop("index", None)
+        d["representative"] = Start(**rep)
+        return record_from_dict(cls, d)
+
+    def to_xarray(self):
+        """The attractor's states as an ``xarray.Dataset`` along ``point`` (phase rad, w⁻ g/ω, the law's kind code)."""
+        s = self.sample
+        return dataset({"phase": (("point",), s[0], "rad", "impact phase"),
+                        "relative_velocity": (("point",), s[1], "g/ω", "landing relative velocity w⁻"),
+                        "kind": (("point",), s[2].astype(np.int64), "1", "law of the step from it: 0 I, 1 S, 2 C")},
+                       attrs={"label": self.label, "kind": self.kind, "signature": self.signature,
+                              "fraction": self.fraction, "count": self.count}, record=None)
 
     def __repr__(self) -> str:
         what = self.signature
@@ -177,7 +207,7 @@ class MatchTable:
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True, eq=False)
-class AttractorCensus:
+class AttractorCensus(Result):
     """Where many starts end at one Γ (:func:`attractors`).
 
     Attributes
@@ -277,8 +307,15 @@ class AttractorCensus:
         parts.append(f"unresolved {self.unresolved_fraction:.1%}")
         return ", ".join(parts)
 
+    _fields = {"effects": Record(Effects), "starts": Record(Starts), "attractors": Tuple(Record(Attractor)),
+               "labels": Array(np.int64), "unresolved": Plain(), "tolerances": Plain(),
+               "grid": Optional(Record(_Grid)), "status": Status}
+    _figure = "dynsys.explore.attractor_plots:census_plot"
+
     def to_dict(self) -> dict:
-        """JSON-ready: the object ``dynsys attractors --json`` prints."""
+        """JSON-ready: the object ``dynsys attractors --json`` prints, every field (``from_dict`` is its
+        inverse; ``labels`` per start, ``grid`` the extent grid) and the views ``n_starts``,
+        ``fractions``, ``fractions_sum``, ``unresolved`` (count, fraction, reasons) and ``units``."""
         total = sum(a.fraction for a in self.attractors) + self.unresolved_fraction
         return {"gamma": self.gamma, "effects": self.effects.to_dict(), "engine": self.engine,
                 "status": self.status.value, "message": self.message, "n_starts": self.n_starts,
@@ -286,10 +323,46 @@ class AttractorCensus:
                 "attractors": [a.to_dict() for a in self.attractors],
                 "unresolved": {"count": self.unresolved_count, "fraction": self.unresolved_fraction,
                                "reasons": dict(self.unresolved)},
-                "fractions_sum": total, "steps_computed": self.steps_computed, "elapsed_s": self.elapsed_s,
-                "tolerances": dict(self.tolerances),
+                "fractions": self.fractions, "fractions_sum": total, "steps_computed": self.steps_computed,
+                "elapsed_s": self.elapsed_s, "tolerances": dict(self.tolerances),
+                "labels": self.labels.tolist(),
+                "grid": None if self.grid is None else dataclasses.asdict(self.grid),
                 "units": {"phase": "rad", "relative_velocity": "g/ω", "height": "g/ω²",
                           "lyapunov_exponents": "per map step (natural log)"}}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "AttractorCensus":
+        """The census back from :meth:`to_dict` (or ``dynsys attractors --json``): equal field by field."""
+        if isinstance(d, cls):
+            return d
+        d = dict(d)
+        u = d.get("unresolved")
+        if isinstance(u, dict) and "reasons" in u and "count" in u:
+            d["unresolved"] = dict(u["reasons"])
+        if "labels" not in d:
+            raise ParameterError("d", "no labels", "must be an AttractorCensus.to_dict (with the labels of its starts)")
+        return record_from_dict(cls, d)
+
+    def to_xarray(self):
+        """The census as an ``xarray.Dataset`` along ``start``: each start's take-off phase, height,
+        velocity and attractor label (CF ``flag_values``/``flag_meanings``); the attractor table
+        (JSON), Γ, r, the engine and the status as attributes."""
+        import json
+
+        ph, h, w = self.starts.arrays(self.gamma)
+        meanings = " ".join(f"{a.label}_{a.signature.replace(':', '_')[:24]}" for a in self.attractors)
+        table = [{k: v for k, v in a.to_dict().items() if k not in ("orbit", "lyapunov", "sample")}
+                 for a in self.attractors]
+        ds = dataset({"attractor": (("start",), self.labels, "1", "attractor reached from the start"),
+                      "phase": (("start",), ph, "rad", "take-off phase"),
+                      "height": (("start",), h, "g/ω²", "gap above the plate at the start"),
+                      "velocity": (("start",), w, "g/ω", "take-off relative velocity")},
+                     attrs={"gamma": self.gamma, "restitution": self.effects.restitution, "n_steps": self.n_steps,
+                            "attractors": json.dumps(table, default=str), "starts_kind": self.starts.kind,
+                            "unresolved_fraction": self.unresolved_fraction}, record=self)
+        ds["attractor"].attrs.update(flag_values=np.array([a.label for a in self.attractors] + [UNRESOLVED]),
+                                     flag_meanings=(meanings + " unresolved").strip())
+        return ds
 
     def __repr__(self) -> str:
         return (f"AttractorCensus(gamma={self.gamma!r}, {self.n_starts} starts, {len(self.attractors)} attractors: "

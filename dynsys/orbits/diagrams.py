@@ -22,6 +22,7 @@ import dataclasses
 
 import numpy as np
 
+from dynsys._results import Array, Optional, Record, Result, Tuple, dataset, record_to_dict
 from dynsys._validate import ParameterError, check_gamma, check_nonnegative_int, check_positive_int
 from dynsys.config.effects import Effects
 from dynsys.model.records import Start, Status
@@ -137,7 +138,7 @@ def family(signature: str) -> str:
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True, eq=False)
-class FollowedBranch:
+class FollowedBranch(Result):
     """One attractor followed along Γ (each Γ from the previous one's final state).
 
     Attributes
@@ -174,9 +175,12 @@ class FollowedBranch:
         i = int(np.argmin(np.abs(self.gammas - gamma)))
         return self.signatures[i]
 
+    _fields = {"gammas": Array(np.float64), "signatures": Tuple(str), "velocities": Tuple(Array(np.float64)),
+               "letters": Tuple(str), "representatives": Tuple(Optional(Record(Start)))}
+
     def to_dict(self) -> dict:
-        return {"direction": self.direction, "origin": self.origin, "gammas": self.gammas.tolist(),
-                "signatures": list(self.signatures)}
+        """Every field (``from_dict`` is its inverse)."""
+        return record_to_dict(self)
 
     def __repr__(self) -> str:
         return (f"FollowedBranch({self.direction} from {self.origin}, Γ {self.gammas[0]:.6g} → "
@@ -184,7 +188,7 @@ class FollowedBranch:
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True, eq=False)
-class HysteresisDiagram:
+class HysteresisDiagram(Result):
     """Every attractor of the ends of a Γ path followed up and down (:func:`hysteresis_diagram`).
 
     Attributes
@@ -261,13 +265,35 @@ class HysteresisDiagram:
                                 b.signatures[i]))
         return out
 
+    _fields = {"gammas": Array(np.float64), "effects": Record(Effects), "branches": Tuple(Record(FollowedBranch)),
+               "censuses": Tuple(Record("dynsys.orbits.census:AttractorCensus")), "status": Status}
+    _figure = "dynsys.explore.attractor_plots:hysteresis_plot"
+
     def to_dict(self) -> dict:
-        return {"gammas": self.gammas.tolist(), "effects": self.effects.to_dict(), "engine": self.engine,
-                "transient": self.transient, "keep": self.keep, "status": self.status.value,
-                "message": self.message, "branches": [b.to_dict() for b in self.branches],
-                "coexistence": [{**c, "gamma": list(c["gamma"])} for c in self.coexistence()],
-                "coexistence_by_signature": [{**c, "gamma": list(c["gamma"])} for c in self.coexistence(False)],
-                "censuses": [c.to_dict() for c in self.censuses]}
+        """Every field (``from_dict`` is its inverse) and the views ``coexistence`` and
+        ``coexistence_by_signature``."""
+        return record_to_dict(self, coexistence=[{**c, "gamma": list(c["gamma"])} for c in self.coexistence()],
+                              coexistence_by_signature=[{**c, "gamma": list(c["gamma"])}
+                                                        for c in self.coexistence(False)])
+
+    def to_xarray(self):
+        """The branches as an ``xarray.Dataset`` (dims ``branch``, ``gamma``): the signature each holds at
+        each Γ, its direction and origin; the coexistence intervals (JSON) as an attribute."""
+        import json
+
+        n = len(self.gammas)
+        sig = np.full((len(self.branches), n), "", dtype=object)
+        for k, b in enumerate(self.branches):
+            for g, x in zip(b.gammas, b.signatures):
+                sig[k, int(np.argmin(np.abs(self.gammas - g)))] = x
+        return dataset({"signature": (("branch", "gamma"), sig.astype(str), "", "the attractor the branch holds"),
+                        "direction": (("branch",), np.array([b.direction for b in self.branches]), "",
+                                      "up (increasing Γ) or down"),
+                        "origin": (("branch",), np.array([b.origin for b in self.branches]), "",
+                                   "the census attractor it starts on")},
+                       coords={"gamma": (("gamma",), self.gammas, "1", "plate acceleration Γ")},
+                       attrs={"coexistence": json.dumps([{**c, "gamma": list(c["gamma"])} for c in self.coexistence()]),
+                              "transient": self.transient, "keep": self.keep}, record=self)
 
     def __repr__(self) -> str:
         co = "; ".join(f"[{c['gamma'][0]:.4g}, {c['gamma'][1]:.4g}]: {' + '.join(c['signatures'])}"

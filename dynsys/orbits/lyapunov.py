@@ -27,6 +27,7 @@ import dataclasses
 import math
 
 
+from dynsys._results import Plain, Record, Result, Tuple, record_from_dict, record_to_dict
 from dynsys._validate import ParameterError, check_gamma, check_nonnegative_int, check_positive_int
 from dynsys.config.effects import Effects
 from dynsys.model.records import Start, Status
@@ -47,8 +48,8 @@ AREA_CHECK_SIGMAS: float = 3.0
 """λ₁ + λ₂ agrees with the area contraction 2 ln r when within this many standard errors of it."""
 
 
-@dataclasses.dataclass(frozen=True, kw_only=True)
-class Lyapunov:
+@dataclasses.dataclass(frozen=True, kw_only=True, eq=False)
+class Lyapunov(Result):
     """Lyapunov exponents of the impact map from one start (:func:`lyapunov_exponents`).
 
     Attributes
@@ -115,15 +116,24 @@ class Lyapunov:
         """Steps that chatter (``C``)."""
         return self.kind_counts.get("C", 0)
 
+    _fields = {"exponents": Tuple(float), "bouncing_exponents": Tuple(float), "standard_errors": Tuple(float),
+               "block_exponents": Tuple(Tuple(float)), "kind_counts": Plain(), "effects": Record(Effects),
+               "start": Record(Start), "status": Status}
+
     def to_dict(self) -> dict:
-        return {"gamma": self.gamma, "exponents": [float(x) for x in self.exponents], "n_steps": self.n_steps,
-                "kind_counts": dict(self.kind_counts), "resets": self.resets,
-                "bouncing_exponents": [float(x) for x in self.bouncing_exponents], "sum_law": self.sum_law,
-                "status": self.status.value, "message": self.message, "engine": self.engine,
-                "effects": self.effects.to_dict(),
-                "standard_errors": [_finite(x) for x in self.standard_errors], "blocks": self.blocks,
-                "sum_standard_error": _finite(self.sum_standard_error), "area_contraction": self.area_contraction,
-                "area_check": self.area_check, "units": {"exponents": "per map step (natural log)"}}
+        """Every field (``from_dict`` is its inverse) and ``units``."""
+        return record_to_dict(self, units={"exponents": "per map step (natural log)"})
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "Lyapunov":
+        """The record back from :meth:`to_dict` (a JSON ``null`` exponent reads as -inf: a reset)."""
+        if isinstance(d, cls):
+            return d
+        d = dict(d)
+        for k in ("exponents", "bouncing_exponents"):
+            if d.get(k) is not None:
+                d[k] = [(-math.inf if x is None else x) for x in d[k]]
+        return record_from_dict(cls, d)
 
     def __repr__(self) -> str:
         lam = ", ".join(f"{x:.6g}" + (f" ± {e:.2g}" if math.isfinite(e) else "")

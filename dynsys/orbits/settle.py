@@ -3,7 +3,7 @@
 :func:`run_starts` runs starts at one Γ on :func:`dynsys.step.kernel.settle_core` (threads
 over blocks; each start stops once periodic to rounding) and returns their last states in
 time order (:class:`StartRecords`); the numpy helpers below measure recurrences and the
-distance of records to an orbit (``find_orbit``'s acceptance), and :class:`_Grid` is the
+distance of records to an orbit (``find_orbit``'s acceptance), and ``_Grid`` is the
 coarse state grid of a chaotic set's extent.  Consumed by :mod:`dynsys.orbits.attractors`
 and :mod:`dynsys.explore.basins`.  Units: phases rad, velocities g/ω.
 """
@@ -123,7 +123,7 @@ def run_starts(gamma: float, r: float, ph0, h0, w0, *, n_steps: int, max_period_
     blocks of :data:`PYTHON_BLOCK` starts run on its Python form, and the compiled form
     takes over once it is ready.  ``deadline`` (``time.monotonic()``) stops starting new
     blocks: the starts not run get code -1.  ``progress``: a bar over the starts
-    (:mod:`dynsys._progress`).
+    (``dynsys._progress``).
 
     Returns
     -------

@@ -204,9 +204,34 @@ class Starts:
         return Start(phase=float(self.phase[i]), height=h, velocity=w)
 
     def to_dict(self) -> dict:
-        return {"kind": self.kind, "count": len(self), "shape": list(self.shape),
-                "ranges": {k: list(v) for k, v in self.ranges.items()}, "seed": self.seed,
-                "units": {"phase": "rad", "velocity": "g/ω (relative, at take-off)", "height": "g/ω²"}}
+        """JSON-ready: kind, count, shape, ranges and seed (a grid, random set or drops is rebuilt from them
+        bit for bit); explicit starts (``given``) also carry their phase, height and velocity."""
+        d = {"kind": self.kind, "count": len(self), "shape": list(self.shape),
+             "ranges": {k: list(v) for k, v in self.ranges.items()}, "seed": self.seed,
+             "units": {"phase": "rad", "velocity": "g/ω (relative, at take-off)", "height": "g/ω²"}}
+        if self.kind == "given":
+            d.update(phase=self.phase.tolist(), height=self.height.tolist(), velocity=self.velocity.tolist())
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "Starts":
+        """The starts back from :meth:`to_dict` (rebuilt by their kind: equal array for array)."""
+        if isinstance(d, cls):
+            return d
+        kind = d.get("kind")
+        rng = {k: tuple(v) for k, v in (d.get("ranges") or {}).items()}
+        shape = tuple(d.get("shape") or ())
+        if kind == "grid":
+            return cls.grid(shape, **rng)
+        if kind == "random":
+            return cls.random(int(d["count"]), seed=int(d["seed"]), **rng)
+        if kind == "drops":
+            return cls.drops(shape, height=rng["height"], phase=rng["phase"])
+        if kind == "given":
+            return cls(kind="given", phase=np.asarray(d["phase"], dtype=float), height=np.asarray(d["height"],
+                       dtype=float), velocity=np.asarray(d["velocity"], dtype=float), shape=(len(d["phase"]),),
+                       ranges={})
+        raise ParameterError("starts", kind, "must be a Starts.to_dict (kind grid, random, drops or given)")
 
     def __repr__(self) -> str:
         rng = ", ".join(f"{k} [{a:.6g}, {b:.6g}]" for k, (a, b) in self.ranges.items())
