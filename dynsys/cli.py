@@ -20,7 +20,7 @@ from dynsys._validate import ParameterError
 
 __all__ = ["main", "COMMANDS", "emit_json"]
 
-COMMANDS = ("simulate", "orbit", "attractors", "cascade", "continuation", "chart", "energy", "layer", "scene", "paper")
+COMMANDS = ("simulate", "orbit", "attractors", "cascade", "continuation", "chart", "energy", "layer", "scene", "paper", "explore")
 
 
 def emit_json(obj) -> None:

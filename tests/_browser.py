@@ -155,24 +155,65 @@ class Browser:
             (``document.body.innerText``), ``scroll_width`` and
             ``viewport_width`` (CSS px), ``screenshot`` (PNG bytes).
         """
-        url = "file://" + os.path.abspath(path)
+        url = path if "://" in path else "file://" + os.path.abspath(path)
+        self.navigate(url, width=width, height=height, mobile=mobile, scale=scale)
+        images = self.images()
+        text = self.evaluate("document.body ? document.body.innerText : ''")
+        scroll_width = self.evaluate("document.documentElement.scrollWidth")
+        vw = self.evaluate("window.innerWidth")
+        png = self.screenshot(screenshot)
+        errors, requests, failed = self.collect()
+        return {"url": url, "errors": errors, "requests": requests, "failed": failed, "images": images,
+                "text": text, "scroll_width": scroll_width, "viewport_width": vw, "screenshot": png}
+
+    # -- the pieces of a load, and input (tests/test_explorer_browser.py drives a live page) ----
+    def navigate(self, url: str, *, width: int, height: int = 900, mobile: bool = False, scale: float = 1.0):
+        """Open ``url`` (``file://`` or ``http://``) at a viewport and wait for its load event."""
         self.events.clear()
         self.call("Emulation.setDeviceMetricsOverride", width=width, height=height, deviceScaleFactor=scale,
                   mobile=mobile)
         self.call("Page.navigate", url=url)
         self._wait_event("Page.loadEventFired")
-        images = self.evaluate(
+
+    def images(self) -> list:
+        """Each image's src prefix, completeness and decoded (natural) size, after decoding."""
+        return self.evaluate(
             "Promise.all(Array.from(document.images).map(i => (i.decode ? i.decode().catch(() => null) : "
             "Promise.resolve()).then(() => ({src: i.src.slice(0, 40), complete: i.complete, "
             "w: i.naturalWidth, h: i.naturalHeight, shown: i.getBoundingClientRect().width}))))")
-        text = self.evaluate("document.body ? document.body.innerText : ''")
-        scroll_width = self.evaluate("document.documentElement.scrollWidth")
-        vw = self.evaluate("window.innerWidth")
+
+    def screenshot(self, path: str | None = None) -> bytes:
+        """A full-page PNG (written to ``path`` when given)."""
         shot = self.call("Page.captureScreenshot", format="png", captureBeyondViewport=True)
         png = base64.b64decode(shot["data"])
-        if screenshot:
-            with open(screenshot, "wb") as f:
+        if path:
+            with open(path, "wb") as f:
                 f.write(png)
+        return png
+
+    def click(self, x: float, y: float) -> None:
+        """A left click at CSS pixel (x, y) of the viewport, as the mouse would (press, release)."""
+        for kind in ("mouseMoved", "mousePressed", "mouseReleased"):
+            self.call("Input.dispatchMouseEvent", type=kind, x=x, y=y, button="left" if kind != "mouseMoved" else
+                      "none", clickCount=1 if kind != "mouseMoved" else 0)
+
+    def move(self, x: float, y: float) -> None:
+        """The mouse moved to (x, y) (hover)."""
+        self.call("Input.dispatchMouseEvent", type="mouseMoved", x=x, y=y)
+
+    def wait_for(self, expression: str, timeout: float = LOAD_TIMEOUT_S, every: float = 0.1):
+        """Evaluate ``expression`` until it is truthy (its value is returned), at most ``timeout`` s."""
+        deadline = time.monotonic() + timeout
+        while True:
+            value = self.evaluate(expression)
+            if value:
+                return value
+            if time.monotonic() >= deadline:
+                raise BrowserError(f"not true within {timeout} s: {expression}")
+            time.sleep(every)
+
+    def collect(self) -> tuple[list, list, list]:
+        """(console errors and exceptions, every URL requested, failed loads) since the last navigation."""
         errors, requests, failed = [], [], []
         ids = {}
         for e in self.events:
@@ -181,13 +222,13 @@ class Browser:
                 errors.append("console: " + " ".join(str(a.get("value", a.get("description", "")))
                                                      for a in p.get("args", [])))
             elif e["method"] == "Runtime.exceptionThrown":
-                errors.append("exception: " + str(p.get("exceptionDetails", {}).get("text", "")))
+                errors.append("exception: " + str(p.get("exceptionDetails", {}).get("text", "")) + " "
+                              + str(p.get("exceptionDetails", {}).get("exception", {}).get("description", "")))
             elif e["method"] == "Log.entryAdded" and p.get("entry", {}).get("level") == "error":
-                errors.append("log: " + str(p["entry"].get("text", "")))
+                errors.append("log: " + str(p["entry"].get("text", "")) + " " + str(p["entry"].get("url", "")))
             elif e["method"] == "Network.requestWillBeSent":
                 requests.append(p["request"]["url"])
                 ids[p.get("requestId")] = p["request"]["url"]
             elif e["method"] == "Network.loadingFailed":
                 failed.append(ids.get(p.get("requestId"), "?") + ": " + str(p.get("errorText", "")))
-        return {"url": url, "errors": errors, "requests": requests, "failed": failed, "images": images,
-                "text": text, "scroll_width": scroll_width, "viewport_width": vw, "screenshot": png}
+        return errors, requests, failed

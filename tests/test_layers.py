@@ -4,7 +4,7 @@ Every module under ``dynsys/`` is parsed (``ast``) and every import in it is
 checked, including imports inside functions (the lazy imports that keep start-up
 fast are still dependencies) and relative imports.  Layer order, lowest first::
 
-    _validate, _io, _version, _limits, _interrupt, _progress, _forms, _budget < config < model < step < engines < orbits < physics < layer < explore < cli, commands, __main__
+    _validate, _io, _version, _limits, _interrupt, _progress, _forms, _budget < config < model < step < engines < orbits < physics < layer < explore < app < cli, commands, __main__
 
 ``dynsys/__init__.py`` is the top (the public API re-exports from every layer)
 and is exempt; no other module may import it (``import dynsys`` or
@@ -32,6 +32,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("physics",),
     ("layer",),  # the event-driven column (issue 19): uses step/model, used by explore
     ("explore", "plot"),  # dynsys/plot.py is the public name of explore/plot.py
+    ("app",),  # the explorer's server, worker pool and page (issue 28): handed its commands by commands/explore.py
     ("cli", "commands", "__main__"),
 )
 """First component of the module path below ``dynsys`` -> layer (index = rank)."""

@@ -1,0 +1,574 @@
+"""``dynsys explore [--port P] [--host H] [--open]``: a local web application to click through the model.
+
+The page (``docs/explore.md``): the (Γ, r) chart, where a click or a drag picks (Γ, r); at the
+picked point the attractor census, each attractor's orbit, the basin image and the branch
+through the picked orbit.  Behind it a JSON API whose answers are the records of the command
+line's ``--json`` for the same options, because they are made by the same command functions:
+
+==================  ===========================  ==========================================
+``/api/orbit``      ``dynsys orbit --json``      query parameters: the command's options
+``/api/attractors`` ``dynsys attractors --json`` (``gamma=1.6&restitution=0.5``, ``max_seconds``
+``/api/basins``     ``dynsys basins --json``     or ``max-seconds``; two values ``phase=0,3.1``)
+``/api/continue``   ``dynsys continue --json``
+``/api/chart``      ``dynsys chart --json``      (kept on disk once completed)
+==================  ===========================  ==========================================
+
+and, for the page, ``/api/trajectory`` (a kernel run with its dense trajectory from one start:
+:func:`dynsys.simulate`), ``/api/basins.png`` (the image of a basin record) and
+``/api/python/<endpoint>`` (the Python call and the command line that give the same record).
+
+This module is the command line's side of the explorer: how a query becomes a command's
+arguments (the command's own parser, so the options and the one-line refusals are the
+command line's), the function a worker runs to make a record (the command's ``run`` with its
+printed JSON captured: the record is the command line's by construction), and the "copy as
+Python" text.  The server, the worker pool and the page are :mod:`dynsys.app`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import importlib.util
+import io
+import json
+import math
+import shlex
+
+NAME = "explore"
+HELP = ("a local web application: the (Γ, r) chart, the attractors, orbits, basins and branches at the point "
+        "you click, from a JSON API that answers with the records of the commands' --json")
+
+FLAGS = {"max_seconds": "--max-seconds", "port": "--port", "workers": "--workers"}
+"""Python parameter -> flag, for error messages (dynsys.cli)."""
+
+HAS_WORKERS = True
+
+ENDPOINTS: dict[str, str] = {"orbit": "orbit", "attractors": "attractors", "basins": "basins",
+                             "continue": "continuation", "chart": "chart", "trajectory": "trajectory"}
+"""API endpoint -> the command module (``dynsys.commands.<module>``) that makes its record."""
+
+LONG = frozenset({"chart"})
+"""Endpoints whose default budget is the server's long one (``--long-seconds``)."""
+
+PATH_DESTS = frozenset({"figure", "out", "output", "store", "folder", "save"})
+"""Options whose value names a file: confined to the cache folder's ``files/`` part."""
+PATH_METAVARS = frozenset({"FILE", "DIR", "FOLDER", "PATH"})
+
+DEFAULT_WORKERS = 2
+"""Worker processes of the server (each a warm interpreter with the compiled step loaded)."""
+
+
+def add_arguments(p) -> None:
+    from dynsys.app.cache import default_cache_dir
+
+    p.add_argument("--host", default="127.0.0.1",
+                   help="address to bind (default 127.0.0.1: this machine only; any other is reachable from the "
+                        "network, with a warning: the explorer has no authentication)")
+    p.add_argument("--port", type=int, default=0, help="TCP port (default 0: a free port, printed at start)")
+    p.add_argument("--open", action="store_true", help="open the page in the default browser")
+    p.add_argument("--workers", type=int, default=None,
+                   help=f"worker processes computing the answers (default {DEFAULT_WORKERS}, at most the cores)")
+    p.add_argument("--cache", default=None, metavar="DIR",
+                   help=f"the cache folder: the chart kept on disk, the files a request may write; nothing else "
+                        f"is read or written on a request's behalf (default {default_cache_dir()})")
+    p.add_argument("--request-seconds", type=float, default=5.0, metavar="S",
+                   help="default budget of an interactive request, s (a request's max_seconds overrides; default 5)")
+    p.add_argument("--long-seconds", type=float, default=120.0, metavar="S",
+                   help="default budget of the chart (computed once, then kept on disk), s (default 120)")
+    p.add_argument("--max-request-seconds", type=float, default=600.0, metavar="S",
+                   help="the largest max_seconds a request may ask for, s (default 600)")
+
+
+def run(args) -> int:
+    import os
+    import pathlib
+    import sys
+
+    from dynsys._validate import ParameterError, check_positive_int
+    from dynsys.app.cache import default_cache_dir
+    from dynsys.app.server import Settings, serve
+
+    if not 0 <= args.port <= 65535:
+        raise ParameterError("--port", args.port, "must be in 0..65535 (0: a free port)")
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    workers = min(DEFAULT_WORKERS, cores) if args.workers is None else check_positive_int("--workers", args.workers)
+    for flag in ("request_seconds", "long_seconds", "max_request_seconds"):
+        v = getattr(args, flag)
+        if math.isnan(v) or not 0 < v < math.inf:
+            raise ParameterError("--" + flag.replace("_", "-"), v, "must be a number of seconds > 0")
+    if args.request_seconds > args.max_request_seconds or args.long_seconds > args.max_request_seconds:
+        raise ParameterError("--max-request-seconds", args.max_request_seconds,
+                             "must be at least --request-seconds and --long-seconds")
+    cache = pathlib.Path(args.cache) if args.cache else default_cache_dir()
+    from dynsys._io import check_writable_folder
+
+    check_writable_folder("--cache", cache)
+    _require_extra()
+    if args.host not in ("127.0.0.1", "localhost", "::1"):
+        print(f"dynsys explore: warning: --host {args.host} makes the explorer reachable from other machines; "
+              "it has no authentication, and every request can keep a worker busy", file=sys.stderr)
+    settings = Settings(host=args.host, port=args.port, workers=workers, cache_dir=cache.resolve(),
+                        request_seconds=args.request_seconds, long_seconds=args.long_seconds,
+                        max_request_seconds=args.max_request_seconds)
+    lifetime = args.max_seconds  # only an explicit --max-seconds ends a server (a person is its bound)
+    if lifetime is not None:
+        from dynsys._budget import Budget
+
+        lifetime = Budget(lifetime, argument="--max-seconds").max_seconds  # validates: one line on bad input
+        lifetime = None if lifetime == math.inf else lifetime
+
+    def announce(line):
+        print(line, flush=True)
+
+    ended = serve(api(), settings, open_browser=args.open, announce=announce, max_seconds=lifetime)
+    if ended == "max-seconds":
+        print(f"dynsys explore: served for --max-seconds={lifetime:g} s; stopped", file=sys.stderr)
+        return 3
+    return 0
+
+
+
+
+
+def _require_extra() -> None:
+    from dynsys._validate import ParameterError
+
+    missing = [m for m in ("starlette", "uvicorn", "plotly") if importlib.util.find_spec(m) is None]
+    if missing:
+        raise ParameterError("explore", "dynsys[explore]",
+                             f"needs {', '.join(missing)}: pip install 'dynsys[explore]'")
+
+
+# -----------------------------------------------------------------------------
+# the API: queries -> the commands' arguments -> the commands' records
+# -----------------------------------------------------------------------------
+
+
+def api():
+    """The :class:`dynsys.app.server.Api` of the command line's commands."""
+    from dynsys.app.server import Api
+
+    return Api(endpoints=tuple(ENDPOINTS), parse=parse_query, run=run_record, python=python_of,
+               initializer=warm_worker, disk_cached=frozenset({"chart"}), image_endpoint="basins",
+               page=page_defaults())
+
+
+def page_defaults() -> dict:
+    """What the page starts from (the chart's defaults, the census grid, the image sizes)."""
+    return {"gamma": 1.6, "restitution": 0.5, "basin_resolution": 64, "basin_refined": 256,
+            "branch_range": [1.0, 6.0]}
+
+
+def command_module(endpoint: str):
+    """The module whose ``add_arguments`` / ``run`` serve ``endpoint`` (the page's helpers live here)."""
+    name = ENDPOINTS[endpoint]
+    if name == "trajectory":
+        return _TrajectoryCommand
+    try:
+        return importlib.import_module(f"dynsys.commands.{name}")
+    except ModuleNotFoundError as exc:
+        if name == "basins" and exc.name == "dynsys.commands.basins":
+            return _BasinsCommand  # until `dynsys basins` lands (issue 27)
+        raise
+
+
+class _APIParser(argparse.ArgumentParser):
+    """The command's own options, its one-line refusals raised instead of printed."""
+
+    def error(self, message):
+        from dynsys.app.server import Refused
+
+        raise Refused(f"{self.prog}: error: {message} (see {self.prog} --help)")
+
+    def exit(self, status=0, message=None):  # pragma: no cover - no --help/--version here
+        from dynsys.app.server import Refused
+
+        raise Refused((message or f"{self.prog}: exit {status}").strip())
+
+
+_PARSERS: dict = {}
+
+
+def parser_of(endpoint: str) -> argparse.ArgumentParser:
+    """The argparse parser of the command behind ``endpoint`` (as ``dynsys <command>`` builds it)."""
+    p = _PARSERS.get(endpoint)
+    if p is None:
+        from . import add_budget_argument
+
+        mod = command_module(endpoint)
+        prog = f"dynsys {mod.NAME}" if endpoint != "trajectory" else "dynsys explore /api/trajectory"
+        p = _APIParser(prog=prog, add_help=False, allow_abbrev=False)
+        mod.add_arguments(p)
+        add_budget_argument(p)
+        _PARSERS[endpoint] = p
+    return p
+
+
+def _options(p) -> dict:
+    return {s: a for a in p._actions for s in a.option_strings}
+
+
+def parse_query(endpoint: str, items, settings):
+    """A query string's ``(key, value)`` items as the command's arguments (a
+    :class:`dynsys.app.server.Request`), or :class:`dynsys.app.server.Refused` with the command
+    line's one-line message.
+
+    A key is the option without its dashes (``gamma``, ``max_seconds`` or ``max-seconds``); a
+    flag takes ``1``/``true`` (or no value) and ``0``/``false``; an option of several values
+    takes them comma-separated (``phase=0,3.14``) or repeated.  ``--json`` is always given, and
+    ``--max-seconds`` is the server's default budget when the query gives none.  An option that
+    names a file must name one inside the cache folder.
+    """
+    from dynsys.app.cache import PathRefused, inside
+    from dynsys.app.server import Refused, Request
+
+    p = parser_of(endpoint)
+    opts = _options(p)
+    grouped: dict = {}
+    order = []
+    for key, value in items:
+        k = "--" + key.strip().replace("_", "-")
+        if k not in grouped:
+            order.append(k)
+            grouped[k] = []
+        grouped[k].append(value)
+    argv: list = []
+    for k in order:
+        if k == "--json":
+            continue
+        values = grouped[k]
+        a = opts.get(k)
+        if a is None:  # the parser says "unrecognized arguments", as the command line does
+            argv += [f"{k}={v}" for v in values]
+            continue
+        if a.nargs == 0:  # a flag
+            for v in values:
+                if v.lower() in ("", "1", "true", "yes", "on"):
+                    argv.append(k)
+                elif v.lower() not in ("0", "false", "no", "off"):
+                    p.error(f"argument {k}: ignored explicit argument {v!r}")
+            continue
+        if a.dest in PATH_DESTS or (isinstance(a.metavar, str) and a.metavar in PATH_METAVARS):
+            out = []
+            for v in values:
+                try:
+                    out.append(str(inside(settings.cache_dir / "files", v)))
+                except PathRefused as exc:
+                    raise Refused(f"{p.prog}: error: {k}={v!r}: {exc.reason} ({settings.cache_dir / 'files'}): "
+                                  "a request writes no file elsewhere") from None
+            values = out
+        if a.nargs not in (None, "?"):
+            argv.append(k)
+            for v in values:
+                argv += [x for x in v.split(",")] if "," in v or v else [v]
+        else:
+            if len(values) > 1 and a.nargs is None and not isinstance(a, argparse._AppendAction):
+                p.error(f"argument {k}: given {len(values)} times ({', '.join(map(repr, values))})")
+            argv += [f"{k}={v}" for v in values]
+    ns, extra = p.parse_known_args(argv)
+    if extra:
+        p.error(f"unrecognized arguments: {' '.join(extra)}")
+    default = settings.long_seconds if endpoint in LONG else settings.request_seconds
+    if ns.max_seconds is None:
+        argv += ["--max-seconds", f"{default:g}"]
+        seconds = default
+    else:
+        seconds = ns.max_seconds
+        if seconds > settings.max_request_seconds:
+            raise Refused(f"{p.prog}: error: --max-seconds={seconds!r}: more than this explorer allows a request "
+                          f"({settings.max_request_seconds:g} s: dynsys explore --max-request-seconds)")
+        if not (seconds > 0 and math.isfinite(seconds)):
+            seconds = default  # the command refuses it itself (its own message); the pool's bound stays
+    argv.append("--json")
+    cache_argv = _strip(argv, ("--max-seconds", "--workers"))  # a completed chart depends on neither
+    cmd = f"dynsys {command_module(endpoint).NAME} " + shlex.join(argv) if endpoint != "trajectory" else \
+        "(page helper) " + shlex.join(argv)
+    return Request(endpoint=endpoint, prog=p.prog, argv=tuple(argv), max_seconds=float(seconds), command=cmd,
+                   cache_argv=tuple(cache_argv))
+
+
+def _strip(argv, flags) -> list:
+    out, skip = [], False
+    for x in argv:
+        if skip:
+            skip = False
+            continue
+        if x in flags:
+            skip = True
+            continue
+        if any(x.startswith(f + "=") for f in flags):
+            continue
+        out.append(x)
+    return out
+
+
+def run_record(endpoint: str, argv, started: float) -> dict:
+    """In a worker: the record ``dynsys <command> <argv>`` prints, with its exit code, or its error.
+
+    The command's ``run`` is called as :func:`dynsys.cli.main` calls it (its budget counting from
+    ``started``, the request's arrival) and its printed JSON is the record; a refusal is the
+    command line's one line (:func:`dynsys.cli._flag_message`), running out of time without a
+    record is exit 3 with the budget's line.  A KeyboardInterrupt (the pool's cancel) propagates.
+    """
+    import contextlib
+
+    from dynsys._budget import OutOfTime
+    from dynsys._validate import ParameterError
+    from dynsys.app.server import Refused
+    from dynsys.cli import _flag_message
+
+    mod = command_module(endpoint)
+    prog = parser_of(endpoint).prog
+    try:
+        args = parser_of(endpoint).parse_args(list(argv))
+    except Refused as exc:
+        return {"exit_code": 2, "error": exc.message, "status": "invalid-input"}
+    args._started = started
+    args.command = mod.NAME
+    args._flags = getattr(mod, "FLAGS", {})
+    out, err = io.StringIO(), io.StringIO()
+    try:
+        with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+            code = int(mod.run(args) or 0)
+    except ParameterError as exc:
+        return {"exit_code": 2, "error": f"{prog}: error: {_flag_message(exc, args)}", "status": "invalid-input"}
+    except OutOfTime as exc:
+        from dynsys.model.records import Status
+
+        lines = [exc.budget.message(), *exc.notes]
+        return {"exit_code": Status.TIME_LIMIT.exit_code, "status": Status.TIME_LIMIT.value,
+                "error": "; ".join(f"{prog}: {x}" for x in lines)}
+    text = out.getvalue()
+    if not text.strip():
+        return {"exit_code": code, "error": err.getvalue().strip() or f"{prog}: printed no record",
+                "status": "failed"}
+    return {"exit_code": code, "record": json.loads(text)}
+
+
+def warm_worker() -> dict:
+    """A worker's warm-up: the commands imported and the compiled step loaded (compiled once per
+    machine: the first time this takes ~15-30 s, which the page shows), then one tiny census."""
+    import time
+
+    t0 = time.perf_counter()
+    for e in ENDPOINTS:
+        command_module(e)
+        parser_of(e)
+    t1 = time.perf_counter()
+    from dynsys.step.compiled import compile_entries
+
+    costs = compile_entries()
+    t2 = time.perf_counter()
+    from dynsys.config.effects import Effects
+    from dynsys.orbits.attractors import Starts, attractors
+
+    attractors(1.6, effects=Effects(restitution=0.5), starts=Starts.grid(2), workers=1)
+    t3 = time.perf_counter()
+    return {"import_s": t1 - t0, "compile_s": t2 - t1, "census_s": t3 - t2, "numba": costs}
+
+
+# -----------------------------------------------------------------------------
+# "copy as Python": the API call that gives the same record
+# -----------------------------------------------------------------------------
+
+
+def _effects_src(r) -> str:
+    return f"dynsys.Effects(restitution={float(r or 0.0)!r})"
+
+
+def _changed(p, ns, dests) -> dict:
+    """The options of ``dests`` whose values differ from the parser's defaults."""
+    out = {}
+    for a in p._actions:
+        if a.dest in dests and getattr(ns, a.dest) != a.default:
+            out[a.dest] = getattr(ns, a.dest)
+    return out
+
+
+def python_of(endpoint: str, argv) -> str:
+    """Python source that computes the record of ``endpoint`` for ``argv`` (the ``dynsys`` API)."""
+    p = parser_of(endpoint)
+    ns = p.parse_args(list(argv))
+    budget = f", max_seconds={ns.max_seconds!r}" if ns.max_seconds is not None else ""
+    lines = ["import dynsys"]
+    if endpoint == "orbit":
+        ch = _changed(p, ns, {"max_period", "transient", "start_phase", "tol", "engine", "starts"})
+        kw = "".join(f", {k if k != 'start_phase' else 'start'}={v!r}" for k, v in ch.items())
+        drive = _drive_src(ns)
+        lines += [f"drive = {drive}",
+                  f"orbit = dynsys.find_orbit(drive.gamma, effects={_effects_src(ns.restitution)}{kw})",
+                  "record = orbit.to_dict(drive)  # the command adds its 'parameters'",
+                  "print(orbit.signature, orbit.case, orbit.multipliers)"]
+        if ns.drag:
+            lines.insert(1, f"# --drag {ns.drag}: effects=dynsys.Effects(restitution=..., drag=dynsys.Drag(...)), "
+                            "engine on heyoka (docs/drag.md)")
+    elif endpoint == "attractors":
+        lines.append("from dynsys.orbits.attractors import Starts")
+        starts = (f"Starts.random({ns.random!r}, seed={ns.seed!r}, phase={tuple(ns.phase)!r}, "
+                  f"velocity={tuple(ns.velocity)!r})" if ns.random is not None else
+                  f"Starts.grid({_grid(ns.grid)!r}, phase={tuple(ns.phase)!r}, velocity={tuple(ns.velocity)!r})")
+        names = {"steps": "n_steps"}
+        kw = "".join(f", {names.get(k, k)}={v!r}" for k, v in
+                     _changed(p, ns, {"steps", "max_period_steps", "workers"}).items())
+        lines += [f"census = dynsys.attractors({ns.gamma!r}, effects={_effects_src(ns.restitution)}, "
+                  f"starts={starts}{kw}{budget})",
+                  "record = census.to_dict()", "print(census.fractions)"]
+    elif endpoint == "basins":
+        res = _grid(getattr(ns, "resolution", None) or getattr(ns, "grid", None) or 64)
+        lines += [f"image = dynsys.basins({ns.gamma!r}, effects={_effects_src(ns.restitution)}, "
+                  f"resolution={res!r}{budget})",
+                  "record = image.to_dict()", "print(image.fractions)  # image.labels: the attractor of each pixel"]
+    elif endpoint == "continue":
+        lo, hi = ns.range
+        sig = f", signature={ns.signature!r}" if ns.signature else ""
+        lines += ["from dynsys.orbits.continuation import census_branches",
+                  f"result = census_branches({ns.gamma!r}, ({lo!r}, {hi!r}), effects={_effects_src(ns.restitution)}, "
+                  f"starts={ns.starts!r}{sig}{budget})",
+                  "record = result.to_dict()", "for branch in result.branches:", "    print(branch)"]
+    elif endpoint == "chart":
+        ch = _changed(p, ns, {"max_period", "boundary_points", "seed_restitution", "workers"})
+        kw = "".join(f", {k}={v!r}" for k, v in ch.items())
+        lines += ["from dynsys.explore.chart import chart",
+                  f"ch = chart(restitution={tuple(ns.restitution)!r}{kw}{budget})", "record = ch.to_dict()",
+                  "print(ch)"]
+    elif endpoint == "trajectory":
+        lines += [f"run = dynsys.simulate({ns.gamma!r}, n_impacts={ns.impacts!r}, transient={ns.transient!r}, "
+                  f"start={_start_src(ns)}, dense={ns.dense!r}, engine='kernel', "
+                  f"effects={_effects_src(ns.restitution)}{budget})",
+                  "record = run.to_dict()  # run.trajectory: time, ball and plate positions (g/ω², rad)"]
+    return "\n".join(lines) + "\n"
+
+
+def _grid(g):
+    if isinstance(g, (list, tuple)):
+        return g[0] if len(g) == 1 else tuple(g)
+    return 64 if g is None else g
+
+
+def _drive_src(ns) -> str:
+    kw = f"gamma={ns.gamma!r}"
+    if getattr(ns, "frequency", None) is not None:
+        kw += f", frequency_hz={ns.frequency!r}"
+    if getattr(ns, "g", None) is not None:
+        kw += f", g={ns.g!r}"
+    return f"dynsys.Drive({kw})"
+
+
+def _start_src(ns) -> str:
+    if ns.start_height == 0.0 and ns.start_velocity == 0.0:
+        return f"dynsys.Start(phase={ns.start_phase!r})"
+    return f"dynsys.Start(phase={ns.start_phase!r}, height={ns.start_height!r}, velocity={ns.start_velocity!r})"
+
+
+# -----------------------------------------------------------------------------
+# the page's helpers, written as commands (their own options, run, JSON)
+# -----------------------------------------------------------------------------
+
+
+class _TrajectoryCommand:
+    """``/api/trajectory``: one start's run on the kernel with its dense trajectory (the page draws a
+    basin pixel's start, and an attractor's orbit as height over time).  :func:`dynsys.simulate`."""
+
+    NAME = "trajectory"
+    FLAGS = {"gamma": "--gamma", "n_impacts": "--impacts", "transient": "--transient", "dense": "--dense",
+             "phase": "--start-phase", "height": "--start-height", "velocity": "--start-velocity",
+             "max_seconds": "--max-seconds"}
+
+    @staticmethod
+    def add_arguments(p) -> None:
+        from . import count
+
+        p.add_argument("--gamma", type=float, required=True, help="Γ (> 1)")
+        p.add_argument("--restitution", type=float, default=0.0, help="ball-plate restitution r in [0, 1)")
+        p.add_argument("--start-phase", type=float, default=0.0, help="phase of the start, rad")
+        p.add_argument("--start-velocity", type=float, default=0.0,
+                       help="velocity relative to the plate at the start, g/ω (>= 0 for a take-off)")
+        p.add_argument("--start-height", type=float, default=0.0, help="gap above the plate at the start, g/ω²")
+        p.add_argument("--impacts", type=count, default=40, help="impacts to record (default 40)")
+        p.add_argument("--transient", type=count, default=0, help="impacts run first and not recorded")
+        p.add_argument("--dense", type=count, default=48, help="trajectory samples per plate cycle (default 48)")
+        p.add_argument("--frequency", type=float, default=None, help="driving frequency f, Hz (default 20)")
+        p.add_argument("--g", type=float, default=None, help="gravitational acceleration, m/s²")
+        p.add_argument("--json", action="store_true", help="print one JSON object")
+
+    @staticmethod
+    def run(args) -> int:
+        from dynsys._validate import check_positive_int
+        from dynsys.cli import emit_json
+        from dynsys.engines.engine import simulate
+        from dynsys.model.records import Start
+
+        from . import budget_from_args, drive_from_args, effects_from_args, exit_code
+
+        check_positive_int("--impacts", args.impacts)
+        check_positive_int("--dense", args.dense)
+        budget = budget_from_args(args)
+        drive = drive_from_args(args)
+        effects = effects_from_args(args)
+        start = (Start(phase=args.start_phase) if args.start_height == 0.0 and args.start_velocity == 0.0 else
+                 Start(phase=args.start_phase, height=args.start_height, velocity=args.start_velocity))
+        res = simulate(drive.gamma, n_impacts=args.impacts, transient=args.transient, start=start, dense=args.dense,
+                       engine="kernel", effects=None if effects.is_paper else effects, max_seconds=budget)
+        d = res.to_dict()
+        d["effects"] = effects.to_dict()
+        d["parameters"] = {**drive.to_dict(), "impacts": args.impacts, "transient": args.transient,
+                           "start": {"phase": args.start_phase, "height": args.start_height,
+                                     "velocity": args.start_velocity},
+                           "dense": args.dense, "engine": res.engine, "effects": effects.to_dict()}
+        d["units"] = {"time": "rad (phase ωt)", "phase": "rad", "velocities": "g/ω", "positions": "g/ω²",
+                      "velocity_scale_m_s": drive.velocity_scale_m_s}
+        emit_json(d)
+        return exit_code(res.status)
+
+
+class _BasinsCommand:
+    """``/api/basins`` until ``dynsys basins`` lands (issue 27): :func:`dynsys.basins` at Γ, r with
+    the image's labels in the record (``labels[i][j]``: phase cell i, velocity cell j)."""
+
+    NAME = "basins"
+    FLAGS = {"gamma": "--gamma", "resolution": "--resolution", "phase": "--phase", "velocity": "--velocity",
+             "n_steps": "--steps", "max_period_steps": "--max-period-steps", "workers": "--workers",
+             "max_seconds": "--max-seconds", "census_resolution": "--census-resolution"}
+
+    @staticmethod
+    def add_arguments(p) -> None:
+        from dynsys.explore.basins import BASIN_STEPS, CENSUS_RESOLUTION
+        from dynsys.orbits.attractors import MAX_PERIOD_STEPS, PHASE_RANGE, VELOCITY_RANGE
+
+        p.add_argument("--gamma", type=float, required=True, help="Γ (> 1)")
+        p.add_argument("--restitution", type=float, default=0.0, help="ball-plate restitution r in [0, 1)")
+        p.add_argument("--resolution", type=int, nargs="+", default=[64], metavar="N",
+                       help="N (N × N) or N M pixels over phase × velocity (default 64)")
+        p.add_argument("--phase", type=float, nargs=2, default=PHASE_RANGE, metavar=("LO", "HI"))
+        p.add_argument("--velocity", type=float, nargs=2, default=VELOCITY_RANGE, metavar=("LO", "HI"))
+        p.add_argument("--steps", type=int, default=BASIN_STEPS)
+        p.add_argument("--max-period-steps", type=int, default=MAX_PERIOD_STEPS)
+        p.add_argument("--census-resolution", type=int, default=CENSUS_RESOLUTION)
+        p.add_argument("--workers", type=int, default=None, help="processes (default: all cores)")
+        p.add_argument("--json", action="store_true")
+
+    @staticmethod
+    def run(args) -> int:
+        from dynsys._validate import ParameterError
+        from dynsys.cli import emit_json
+        from dynsys.explore.basins import basins
+
+        from . import budget_from_args, effects_from_args, exit_code
+
+        if len(args.resolution) > 2:
+            raise ParameterError("--resolution", args.resolution, "takes N or N M")
+        res = args.resolution[0] if len(args.resolution) == 1 else tuple(args.resolution)
+        budget = budget_from_args(args)
+        effects = effects_from_args(args)
+        img = basins(args.gamma, effects=effects, resolution=res, phase=tuple(args.phase),
+                     velocity=tuple(args.velocity), n_steps=args.steps, max_period_steps=args.max_period_steps,
+                     census_resolution=args.census_resolution, workers=args.workers, progress=False,
+                     max_seconds=budget)
+        d = img.to_dict()
+        d["labels"] = img.labels.tolist()
+        d["parameters"] = {"gamma": args.gamma, "restitution": effects.restitution, "resolution": list(img.shape),
+                           "steps": args.steps, "max_period_steps": args.max_period_steps,
+                           "census_resolution": args.census_resolution, "workers": args.workers,
+                           "max_seconds": budget.max_seconds}
+        emit_json(d)
+        return exit_code(img.status)
