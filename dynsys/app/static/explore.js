@@ -359,7 +359,9 @@ async function loadBasins(resolution) {
   const {gamma, restitution} = S.pick;
   const seq = S.seq;
   const params = {gamma, restitution, resolution};
-  if (resolution <= 64) params.workers = 1; // in the worker's own process: no pool start-up for 4096 pixels
+  // 64²: in the worker's own process (no pool start-up for 4096 pixels), a budget a loaded machine can
+  // keep (its census and its one chunk of pixels); 256²: the command's pool of all cores, the long budget
+  if (resolution <= 64) { params.workers = 1; params.max_seconds = 20; }
   else params.max_seconds = S.settings.long_seconds || 120;
   setMessage("basins", `basin image ${resolution} × ${resolution} at Γ = ${gamma}, r = ${restitution}…`);
   const t0 = performance.now();
