@@ -201,6 +201,18 @@ class Browser:
         """The mouse moved to (x, y) (hover)."""
         self.call("Input.dispatchMouseEvent", type="mouseMoved", x=x, y=y)
 
+    def drag(self, points, pause: float = 0.15) -> None:
+        """Press the left button at the first of ``points``, move through the others (``pause`` s apart)
+        and release at the last."""
+        (x0, y0), rest = points[0], points[1:]
+        self.call("Input.dispatchMouseEvent", type="mouseMoved", x=x0, y=y0)
+        self.call("Input.dispatchMouseEvent", type="mousePressed", x=x0, y=y0, button="left", buttons=1, clickCount=1)
+        for x, y in rest:
+            time.sleep(pause)
+            self.call("Input.dispatchMouseEvent", type="mouseMoved", x=x, y=y, button="left", buttons=1)
+        x, y = points[-1]
+        self.call("Input.dispatchMouseEvent", type="mouseReleased", x=x, y=y, button="left", buttons=0, clickCount=1)
+
     def wait_for(self, expression: str, timeout: float = LOAD_TIMEOUT_S, every: float = 0.1):
         """Evaluate ``expression`` until it is truthy (its value is returned), at most ``timeout`` s."""
         deadline = time.monotonic() + timeout

@@ -121,3 +121,31 @@ def test_click_on_the_chart_shows_the_census_orbits_and_basins(page, tmp_path):
     assert not failed, failed
     assert all(u.startswith(s.url) or u.startswith("data:") or u == "about:blank" for u in requests), \
         [u for u in requests if not u.startswith(s.url)]  # nothing from the internet
+
+
+def test_a_drag_follows_the_mouse_and_the_release_picks(page):
+    s, b = page
+    b.wait_for("window.explore && window.explore.chart && document.querySelector('#chart-plot .nsewdrag')", 600)
+    a, z = b.evaluate("explore.chartPixel(1.5, 0.4)"), b.evaluate("explore.chartPixel(1.7, 0.45)")
+    path = [(a["x"] + (z["x"] - a["x"]) * k / 8, a["y"] + (z["y"] - a["y"]) * k / 8) for k in range(9)]
+    n0 = len(b.collect()[1])
+    b.drag(path)
+    b.wait_for("explore.pick && explore.pick.gamma === 1.7 && explore.pick.restitution === 0.45", 10)
+    b.wait_for("explore.census && explore.census.gamma === 1.7 && explore.census.effects.restitution === 0.45", 120)
+    errors, requests, failed = b.collect()
+    censuses = [u for u in requests[n0:] if "/api/attractors?" in u]
+    assert len(censuses) >= 3, censuses  # the census followed the mouse on the way
+    assert not errors, errors
+    # requests the page itself gave up (a newer point superseded them) are the only ones not answered
+    assert all("ERR_ABORTED" in f for f in failed), failed
+
+
+@pytest.mark.slow
+def test_the_basin_image_refines_to_256(page):
+    s, b = page
+    b.wait_for("explore.basins && explore.basins.shape[0] === 64", 300)
+    b.evaluate("document.getElementById('refine').click()")
+    b.wait_for("explore.basins && explore.basins.shape[0] === 256 && "
+               "document.getElementById('basin-image').naturalWidth === 256", 300)
+    imgs = [i for i in b.images() if "basins.png" in i["src"]]
+    assert (imgs[0]["w"], imgs[0]["h"]) == (256, 256)

@@ -99,6 +99,23 @@ def test_a_job_past_its_deadline_is_stopped():
     _run(main())
 
 
+def test_a_job_still_waiting_at_its_deadline_is_answered_then():
+    async def main():
+        pool = WorkerPool(1, grace_s=0.5).start()
+        try:
+            await _ready(pool)
+            busy = asyncio.ensure_future(pool.run(J.sleep, (3,), session="a"))
+            await asyncio.sleep(0.1)
+            t0 = time.monotonic()
+            out = await pool.run(J.echo, (1,), session="b", deadline=time.monotonic() + 0.3)
+            assert out.kind == "time-limit" and "no worker was free" in out.message
+            assert time.monotonic() - t0 < 2.5  # answered at its deadline, not when the worker came free
+            assert (await busy).value == "slept"
+        finally:
+            pool.close()
+    _run(main())
+
+
 def test_sessions_take_turns():
     async def main():
         pool = WorkerPool(1).start()

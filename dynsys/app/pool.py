@@ -236,6 +236,8 @@ class WorkerPool:
         q.append(job)
         if slot is not None:
             self._slots[(session, slot)] = job
+        if math.isfinite(job.deadline):  # a job still waiting at its deadline is answered then
+            self.loop.call_at(self._loop_time(job.deadline), self._expired_in_queue, job)
         self._dispatch()
         try:
             return await asyncio.shield(job.future)
@@ -298,6 +300,15 @@ class WorkerPool:
                 continue
             if math.isfinite(job.deadline):
                 self.loop.call_at(self._loop_time(job.deadline + self.grace_s), self._overdue, job)
+
+    def _expired_in_queue(self, job: _Job) -> None:
+        if job.worker is None and not job.future.done():
+            with contextlib.suppress(ValueError):
+                self._pending.get(job.session, collections.deque()).remove(job)
+            states = ", ".join(sorted({w.state for w in self.workers}))
+            self._finish(job, Outcome("time-limit", message=f"no worker was free within the budget "
+                                      f"(waited {time.monotonic() - job.submitted:.3g} s; workers {states})",
+                                      queued_s=time.monotonic() - job.submitted))
 
     def _loop_time(self, monotonic: float) -> float:
         return self.loop.time() + (monotonic - time.monotonic())
