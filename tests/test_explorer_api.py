@@ -62,10 +62,10 @@ def test_orbit_is_the_cli_record(server):
 
 
 def test_attractors_fractions_are_the_cli_census(server):
-    q = {"gamma": 1.6, "restitution": 0.5, "grid": 24}
+    q = {"gamma": 1.6, "restitution": 0.5, "starts": 24}
     status, rec, _ = get(server.url + "api/attractors", q)
     assert status == 200, rec
-    want, _ = _cli_json("attractors", "--gamma", "1.6", "--restitution", "0.5", "--grid", "24")
+    want, _ = _cli_json("attractors", "--gamma", "1.6", "--restitution", "0.5", "--starts", "24")
     assert rec["status"] == want["status"] == "completed"
     assert [(a["signature"], a["fraction"]) for a in rec["attractors"]] == \
            [(a["signature"], a["fraction"]) for a in want["attractors"]]
@@ -74,11 +74,11 @@ def test_attractors_fractions_are_the_cli_census(server):
 
 def test_options_of_several_values_and_flags(server):
     # two values comma-separated or repeated, as --phase LO HI; the same census either way
-    a = get(server.url + "api/attractors", [("gamma", 1.6), ("restitution", 0.5), ("grid", 12),
-                                             ("phase", "0,3.0")])[1]
-    b = get(server.url + "api/attractors", [("gamma", 1.6), ("restitution", 0.5), ("grid", 12),
-                                             ("phase", "0"), ("phase", "3.0")])[1]
-    want, _ = _cli_json("attractors", "--gamma", "1.6", "--restitution", "0.5", "--grid", "12", "--phase", "0", "3.0")
+    a = get(server.url + "api/attractors", [("gamma", 1.6), ("restitution", 0.5), ("starts", 12),
+                                             ("phase_range", "0,3.0")])[1]
+    b = get(server.url + "api/attractors", [("gamma", 1.6), ("restitution", 0.5), ("starts", 12),
+                                             ("phase_range", "0"), ("phase_range", "3.0")])[1]
+    want, _ = _cli_json("attractors", "--gamma", "1.6", "--restitution", "0.5", "--starts", "12", "--phase-range", "0", "3.0")
     assert without_timings(a) == without_timings(b) == without_timings(want)
     assert a["starts"]["ranges"]["phase"] == [0.0, 3.0]
 
@@ -111,7 +111,7 @@ def test_basins_past_the_memory_estimate_are_refused_before_running(server):
 def test_a_request_past_its_budget_answers_the_time_limit_status(server):
     # 400 × 400 starts take ~40 s on 2 cores: a 0.5 s budget ends them
     t0 = time.monotonic()
-    status, rec, hdr = get(server.url + "api/attractors", {"gamma": 1.6, "restitution": 0.5, "grid": 400,
+    status, rec, hdr = get(server.url + "api/attractors", {"gamma": 1.6, "restitution": 0.5, "starts": 400,
                                                              "max_seconds": 0.5})
     took = time.monotonic() - t0
     assert rec["status"] == "time-limit", (status, rec if not isinstance(rec, dict) else rec.get("message"))
@@ -124,9 +124,9 @@ def test_a_request_past_its_budget_answers_the_time_limit_status(server):
 
 
 def test_the_default_budget_is_the_servers(server):
-    rec = get(server.url + "api/attractors", {"gamma": 1.6, "restitution": 0.5, "grid": 4})[1]
+    rec = get(server.url + "api/attractors", {"gamma": 1.6, "restitution": 0.5, "starts": 4})[1]
     assert rec["parameters"]["max_seconds"] == 5.0  # --request-seconds 5
-    status, body, _ = get(server.url + "api/attractors", {"gamma": 1.6, "grid": 4, "max_seconds": 10 ** 6})
+    status, body, _ = get(server.url + "api/attractors", {"gamma": 1.6, "starts": 4, "max_seconds": 10 ** 6})
     assert status == 400 and "--max-request-seconds" in body["error"]
 
 
@@ -137,7 +137,7 @@ def test_the_default_budget_is_the_servers(server):
                                   "~/outside.png", "files/../../x.png"])
 def test_a_path_parameter_cannot_leave_the_cache_folder(server, name, tmp_path):
     before = set(os.listdir(server.cache.parent))
-    status, body, _ = get(server.url + "api/continue", {"gamma": 1.6, "restitution": 0.5, "range": "1.5,1.7",
+    status, body, _ = get(server.url + "api/continue", {"gamma": 1.6, "restitution": 0.5, "gamma_range": "1.5,1.7",
                                                           "figure": name})
     assert status == 400, body
     assert body["error"].startswith("dynsys continue: error: --figure=") and "cache folder" in body["error"]
@@ -151,24 +151,24 @@ def test_a_link_inside_the_cache_folder_cannot_lead_out(server, tmp_path):
     link = files / "out"
     if not link.exists():
         link.symlink_to(tmp_path, target_is_directory=True)
-    status, body, _ = get(server.url + "api/continue", {"gamma": 1.6, "restitution": 0.5, "range": "1.5,1.7",
+    status, body, _ = get(server.url + "api/continue", {"gamma": 1.6, "restitution": 0.5, "gamma_range": "1.5,1.7",
                                                           "figure": "out/branch.png"})
     assert status == 400 and "outside" in body["error"], body
     assert not (tmp_path / "branch.png").exists()
 
 
 def test_a_file_option_writes_inside_the_cache_folder(server):
-    status, rec, _ = get(server.url + "api/continue", {"gamma": 1.6, "restitution": 0.5, "range": "1.5,1.7",
+    status, rec, _ = get(server.url + "api/continue", {"gamma": 1.6, "restitution": 0.5, "gamma_range": "1.5,1.7",
                                                          "figure": "branches/b.png", "starts": 8})
     assert status == 200, rec
     assert (server.cache / "files" / "branches" / "b.png").stat().st_size > 1000
 
 
 def test_the_chart_is_computed_once_then_read_from_the_disk(server):
-    q = {"restitution": "0.3,0.6", "boundary_points": 3, "max_period": 2}
+    q = {"restitution_range": "0.3,0.6", "boundary_points": 3, "max_period": 2}
     s1, r1, h1 = get(server.url + "api/chart", q)
     assert s1 == 200 and r1["status"] == "completed", r1
-    want, _ = _cli_json("chart", "--restitution", "0.3", "0.6", "--boundary-points", "3", "--max-period", "2")
+    want, _ = _cli_json("chart", "--restitution-range", "0.3", "0.6", "--boundary-points", "3", "--max-period", "2")
     assert without_timings(r1) == without_timings(want)
     files = list((server.cache / "records").glob("chart-*.json"))
     assert files, "the completed chart is kept on disk"
@@ -194,7 +194,7 @@ def _busy(server):
 
 def test_a_newer_request_of_the_page_cancels_the_older_and_its_worker_is_free(server):
     page = {"X-Dynsys-Session": "page-A", "X-Dynsys-Slot": "census"}
-    slow = {"gamma": 1.6, "restitution": 0.5, "grid": 400, "max_seconds": 60}
+    slow = {"gamma": 1.6, "restitution": 0.5, "starts": 400, "max_seconds": 60}
     replaced = server.status()["pool"]["replaced"]
     out = {}
     t = threading.Thread(target=lambda: out.setdefault("old", get(server.url + "api/attractors", slow, headers=page)))
@@ -217,7 +217,7 @@ def test_a_newer_request_of_the_page_cancels_the_older_and_its_worker_is_free(se
 def test_a_client_that_goes_away_cancels_its_request(server):
     host, port = server.url.split("//")[1].strip("/").rsplit(":", 1)
     sock = socket.create_connection((host, int(port)), timeout=10)
-    sock.sendall(b"GET /api/attractors?gamma=1.6&restitution=0.5&grid=400&max_seconds=60 HTTP/1.1\r\n"
+    sock.sendall(b"GET /api/attractors?gamma=1.6&restitution=0.5&starts=400&max_seconds=60 HTTP/1.1\r\n"
                  b"Host: x\r\n\r\n")
     _wait(lambda: _busy(server), 30, "the slow census started")
     sock.close()
@@ -236,7 +236,7 @@ def test_two_pages_are_each_answered_and_one_cannot_starve_the_other(server):
             done.append((page, i, st, rec.get("gamma") if isinstance(rec, dict) else None))
 
     # page A asks for six censuses at once (distinct, so none is served from memory)
-    flood = [threading.Thread(target=ask, args=("A", i, {"gamma": 1.6 + 0.01 * i, "restitution": 0.5, "grid": 96,
+    flood = [threading.Thread(target=ask, args=("A", i, {"gamma": 1.6 + 0.01 * i, "restitution": 0.5, "starts": 96,
                                                          "max_seconds": 20})) for i in range(6)]
     for t in flood:
         t.start()
@@ -253,9 +253,9 @@ def test_two_pages_are_each_answered_and_one_cannot_starve_the_other(server):
 
 
 def test_the_python_of_a_panel_gives_its_record(server):
-    q = {"gamma": 1.6, "restitution": 0.5, "grid": 16}
+    q = {"gamma": 1.6, "restitution": 0.5, "starts": 16}
     code = get(server.url + "api/python/attractors", q)[1]
-    assert code["command"].startswith("dynsys attractors --gamma=1.6 --restitution=0.5 --grid 16")
+    assert code["command"].startswith("dynsys attractors --gamma=1.6 --restitution=0.5 --starts 16")
     ns = {}
     exec(code["python"], ns)  # noqa: S102 - our own server's text
     rec = get(server.url + "api/attractors", q)[1]
@@ -296,7 +296,7 @@ def test_the_basin_image_is_the_records_labels(server):
 
 
 def test_the_trajectory_helper_is_a_kernel_run(server):
-    q = {"gamma": 4, "start_phase": 0.3, "start_velocity": 1.5, "impacts": 10, "dense": 16}
+    q = {"gamma": 4, "start_phase": 0.3, "start_velocity": 1.5, "impacts": 10, "samples": 16}
     status, rec, _ = get(server.url + "api/trajectory", q)
     assert status == 200, rec
     import dynsys
@@ -331,7 +331,7 @@ def test_ctrl_c_stops_the_server_with_130_and_leaves_no_process(tmp_path):
         family += [psutil.Process(p) for p in pids if p not in {c.pid for c in family}]
         out = {}
         t = threading.Thread(target=lambda: out.setdefault("r", get(s.url + "api/attractors", {
-            "gamma": 1.6, "restitution": 0.5, "grid": 400, "max_seconds": 60})))
+            "gamma": 1.6, "restitution": 0.5, "starts": 400, "max_seconds": 60})))
         t.start()
         _wait(lambda: _busy(s), 30, "a census is running")
         family += [c for p in pids for c in psutil.Process(p).children(recursive=True)]
@@ -365,7 +365,7 @@ def test_explore_refuses_bad_options_and_warns_off_loopback(tmp_path):
 
 def test_the_chart_cache_outlives_the_server(tmp_path):
     extra_or_skip()
-    q = {"restitution": "0.4,0.5", "boundary_points": 2, "max_period": 1}
+    q = {"restitution_range": "0.4,0.5", "boundary_points": 2, "max_period": 1}
     for expect in ("worker", "disk"):
         s = Server(tmp_path / "cache", "--workers", "1")
         try:

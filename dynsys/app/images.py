@@ -2,7 +2,7 @@
 
 One palette for the server's PNG and the page's legend and hover (:data:`PALETTE`, sent to
 the page by ``/api/status``), so the colour a person sees next to "2T:II" is the colour of
-its pixels.  The PNG is written with :mod:`zlib` (8-bit RGB, no filter): no imaging library
+its pixels.  The PNG is written with ``zlib`` (8-bit RGB, no filter): no imaging library
 is needed to serve it.
 """
 

@@ -1,13 +1,13 @@
 """A bounded pool of worker processes whose running jobs can be cancelled, shared fairly by sessions.
 
-Why processes, and why not :class:`concurrent.futures.ProcessPoolExecutor`: a request of the
+Why processes, and why not ``concurrent.futures.ProcessPoolExecutor``: a request of the
 explorer runs compiled code (numba, heyoka) that a thread cannot stop, and an executor can only
 cancel a job that has not started.  Here each worker is a long-lived process (spawned, so the
 server's threads and event loop are never forked) that keeps its numba and heyoka compile
 caches warm between jobs; a job is cancelled by SIGINT to its worker, which the job's own
 interrupt handling (:func:`dynsys._interrupt.handle_signals`, the same the command line uses)
 turns into a clean stop of the job and of any pool it started — the worker stays warm and
-takes the next job.  A worker that does not answer within :attr:`WorkerPool.grace_s` of the
+takes the next job.  A worker that does not answer within the pool's ``grace_s`` of the
 SIGINT is killed with its process group (its own pools' workers included) and replaced.
 
 Scheduling: each job belongs to a *session* (a browser page) and a *slot* (a panel of that
@@ -171,7 +171,7 @@ class WorkerPool:
         self.completed = 0
 
     # -- life cycle --------------------------------------------------------------
-    def start(self, loop: asyncio.AbstractEventLoop | None = None) -> "WorkerPool":
+    def start(self, loop=None) -> "WorkerPool":
         """Spawn the workers (they warm up in the background; jobs wait for a ready worker)."""
         self.loop = loop or asyncio.get_running_loop()
         self.workers = [_Worker(self, i) for i in range(self.size)]
@@ -221,7 +221,7 @@ class WorkerPool:
                   deadline: float = math.inf) -> Outcome:
         """Run ``fn(*args)`` in a worker; returns its :class:`Outcome`.
 
-        ``deadline`` (``time.monotonic()``): the pool stops the job :attr:`grace_s` after it
+        ``deadline`` (``time.monotonic()``): the pool stops the job ``grace_s`` after it
         (the callable's own budget should end it first).  Cancelling the awaiting task (a
         client that went away) cancels the job.
         """

@@ -123,7 +123,7 @@ def _load_assets() -> dict:
 def create_app(api: Api, settings: Settings, *, pool: WorkerPool | None = None):
     """The Starlette application (the pool is started with it and closed when it stops)."""
     from starlette.applications import Starlette
-    from starlette.responses import JSONResponse, Response
+    from starlette.responses import Response
     from starlette.routing import Route
 
     assets = _load_assets()
@@ -292,12 +292,12 @@ def create_app(api: Api, settings: Settings, *, pool: WorkerPool | None = None):
     return app
 
 
-def serve(api: Api, settings: Settings, *, open_browser: bool = False, announce=print,
+def serve(api: Api, settings: Settings, *, open_browser: bool = False, announce=lambda line, url: print(line),
           max_seconds: float | None = None) -> str:
     """Run the server until SIGINT/SIGTERM (uvicorn's graceful shutdown stops the pool).
 
-    Binds ``settings.host:settings.port`` (port 0: a free one) before anything starts, prints
-    the URL with ``announce``, and returns when the server has stopped: ``"max-seconds"`` when
+    Binds ``settings.host:settings.port`` (port 0: a free one) before anything starts, says where
+    with ``announce(line, url)``, and returns when the server has stopped: ``"max-seconds"`` when
     ``max_seconds`` ended it, else ``"stopped"`` (after SIGINT/SIGTERM uvicorn raises the captured
     signal again once it has shut down, which the command line turns into exit 130).
     """
@@ -320,7 +320,7 @@ def serve(api: Api, settings: Settings, *, open_browser: bool = False, announce=
                             access_log=False)
     server = uvicorn.Server(config)
     announce(f"dynsys explore: serving on {url} (cache {settings.cache_dir}; {settings.workers} worker(s); "
-             f"Ctrl-C stops)")
+             f"Ctrl-C stops)", url)
     import threading
 
     timers = []

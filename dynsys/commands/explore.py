@@ -5,22 +5,22 @@ picked point the attractor census, each attractor's orbit, the basin image and t
 through the picked orbit.  Behind it a JSON API whose answers are the records of the command
 line's ``--json`` for the same options, because they are made by the same command functions:
 
-==================  ===========================  ==========================================
-``/api/orbit``      ``dynsys orbit --json``      query parameters: the command's options
-``/api/attractors`` ``dynsys attractors --json`` (``gamma=1.6&restitution=0.5``, ``max_seconds``
-``/api/basins``     ``dynsys basins --json``     or ``max-seconds``; two values ``phase=0,3.1``)
-``/api/continue``   ``dynsys continue --json``
-``/api/chart``      ``dynsys chart --json``      (kept on disk once completed)
-==================  ===========================  ==========================================
+* ``/api/orbit``: ``dynsys orbit --json``;
+* ``/api/attractors``: ``dynsys attractors --json``;
+* ``/api/basins``: ``dynsys basins --json``;
+* ``/api/continue``: ``dynsys continue --json``;
+* ``/api/chart``: ``dynsys chart --json`` (kept on disk once completed);
 
+with query parameters named as the command's options (``gamma=1.6&restitution=0.5``,
+``max_seconds`` or ``max-seconds``, two values as ``phase_range=0,3.1``),
 and, for the page, ``/api/trajectory`` (a kernel run with its dense trajectory from one start:
 :func:`dynsys.simulate`), ``/api/basins.png`` (the image of a basin record) and
 ``/api/python/<endpoint>`` (the Python call and the command line that give the same record).
 
 This module is the command line's side of the explorer: how a query becomes a command's
 arguments (the command's own parser, so the options and the one-line refusals are the
-command line's), the function a worker runs to make a record (the command's ``run`` with its
-printed JSON captured: the record is the command line's by construction), and the "copy as
+command line's), the function a worker runs to make a record (:func:`dynsys.commands.record`, the
+function ``--json`` prints: the record is the command line's by construction), and the "copy as
 Python" text.  The server, the worker pool and the page are :mod:`dynsys.app`.
 """
 
@@ -34,49 +34,44 @@ import json
 import math
 import shlex
 
-NAME = "explore"
-HELP = ("a local web application: the (Γ, r) chart, the attractors, orbits, basins and branches at the point "
-        "you click, from a JSON API that answers with the records of the commands' --json")
-
 FLAGS = {"max_seconds": "--max-seconds", "port": "--port", "workers": "--workers"}
 """Python parameter -> flag, for error messages (dynsys.cli)."""
 
 HAS_WORKERS = True
 
 ENDPOINTS: dict[str, str] = {"orbit": "orbit", "attractors": "attractors", "basins": "basins",
-                             "continue": "continuation", "chart": "chart", "trajectory": "trajectory"}
-"""API endpoint -> the command module (``dynsys.commands.<module>``) that makes its record."""
+                             "continue": "continue", "chart": "chart", "trajectory": "trajectory"}
+"""API endpoint -> the ``dynsys`` command (:data:`dynsys.commands.REGISTRY`) that makes its record, or
+the page's helper of that name (:data:`HELPERS`)."""
 
 LONG = frozenset({"chart"})
 """Endpoints whose default budget is the server's long one (``--long-seconds``)."""
 
-PATH_DESTS = frozenset({"figure", "out", "output", "store", "folder", "save"})
-"""Options whose value names a file: confined to the cache folder's ``files/`` part."""
-PATH_METAVARS = frozenset({"FILE", "DIR", "FOLDER", "PATH"})
+PATH_TYPES = frozenset({"path", "figure"})
+"""Vocabulary types of the options whose value names a file: confined to the cache folder's ``files/``."""
 
 DEFAULT_WORKERS = 2
 """Worker processes of the server (each a warm interpreter with the compiled step loaded)."""
 
 
 def add_arguments(p) -> None:
+    from dynsys._vocabulary import add
     from dynsys.app.cache import default_cache_dir
 
-    p.add_argument("--host", default="127.0.0.1",
-                   help="address to bind (default 127.0.0.1: this machine only; any other is reachable from the "
-                        "network, with a warning: the explorer has no authentication)")
-    p.add_argument("--port", type=int, default=0, help="TCP port (default 0: a free port, printed at start)")
-    p.add_argument("--open", action="store_true", help="open the page in the default browser")
-    p.add_argument("--workers", type=int, default=None,
-                   help=f"worker processes computing the answers (default {DEFAULT_WORKERS}, at most the cores)")
-    p.add_argument("--cache", default=None, metavar="DIR",
-                   help=f"the cache folder: the chart kept on disk, the files a request may write; nothing else "
-                        f"is read or written on a request's behalf (default {default_cache_dir()})")
-    p.add_argument("--request-seconds", type=float, default=5.0, metavar="S",
-                   help="default budget of an interactive request, s (a request's max_seconds overrides; default 5)")
-    p.add_argument("--long-seconds", type=float, default=120.0, metavar="S",
-                   help="default budget of the chart (computed once, then kept on disk), s (default 120)")
-    p.add_argument("--max-request-seconds", type=float, default=600.0, metavar="S",
-                   help="the largest max_seconds a request may ask for, s (default 600)")
+    add(p, "host", default="127.0.0.1", note="any other address is reachable from the network and is warned "
+        "about: the explorer has no authentication")
+    add(p, "port", default=0)
+    add(p, "open")
+    add(p, "workers", default=None, note="each computes one request at a time, warm",
+        default_text=f"{DEFAULT_WORKERS}, at most the cores")
+    add(p, "cache", default=None, default_text=str(default_cache_dir()))
+    add(p, "request_seconds", default=5.0)
+    add(p, "long_seconds", default=120.0)
+    add(p, "max_request_seconds", default=600.0)
+    add(p, "json", note="the server's address as one JSON object on its first line (url, host, port, cache, "
+        "workers, pid) instead of the sentence")
+    add(p, "max_seconds", default=None, note="a server runs until Ctrl-C unless given: then it stops after S s "
+        "(exit 3)", default_text="none")
 
 
 def run(args) -> int:
@@ -117,7 +112,10 @@ def run(args) -> int:
         lifetime = Budget(lifetime, argument="--max-seconds").max_seconds  # validates: one line on bad input
         lifetime = None if lifetime == math.inf else lifetime
 
-    def announce(line):
+    def announce(line, url):
+        if args.json:
+            line = json.dumps({"url": url, "host": settings.host, "port": int(url.rsplit(":", 1)[1].strip("/")),
+                               "cache": str(settings.cache_dir), "workers": settings.workers, "pid": os.getpid()})
         print(line, flush=True)
 
     ended = serve(api(), settings, open_browser=args.open, announce=announce, max_seconds=lifetime)
@@ -160,20 +158,20 @@ def page_defaults() -> dict:
 
 
 def command_module(endpoint: str):
-    """The module whose ``add_arguments`` / ``run`` serve ``endpoint`` (the page's helpers live here)."""
+    """The module (or the page's helper) whose options and ``compute`` / ``to_record`` serve ``endpoint``."""
     name = ENDPOINTS[endpoint]
-    if name == "trajectory":
-        return _TrajectoryCommand
-    try:
-        return importlib.import_module(f"dynsys.commands.{name}")
-    except ModuleNotFoundError as exc:
-        if name == "basins" and exc.name == "dynsys.commands.basins":
-            return _BasinsCommand  # until `dynsys basins` lands (issue 27)
-        raise
+    if name in HELPERS:
+        return HELPERS[name]
+    from . import REGISTRY, module
+
+    if name == "basins" and name not in REGISTRY:
+        return _BasinsCommand  # until `dynsys basins` lands (issue 27)
+    return module(name)
 
 
 class _APIParser(argparse.ArgumentParser):
-    """The command's own options, its one-line refusals raised instead of printed."""
+    """A command's own options (as ``dynsys <command>`` builds them), its one-line refusal raised
+    (the text :class:`dynsys.cli._Parser` prints) instead of printed."""
 
     def error(self, message):
         from dynsys.app.server import Refused
@@ -189,17 +187,23 @@ class _APIParser(argparse.ArgumentParser):
 _PARSERS: dict = {}
 
 
-def parser_of(endpoint: str) -> argparse.ArgumentParser:
-    """The argparse parser of the command behind ``endpoint`` (as ``dynsys <command>`` builds it)."""
+def parser_of(endpoint: str):
+    """The argparse parser of the command behind ``endpoint``: :func:`dynsys.commands.load` builds it
+    as the command line does (options from the vocabulary, --max-seconds, the old names)."""
     p = _PARSERS.get(endpoint)
     if p is None:
-        from . import add_budget_argument
+        from . import add_budget_argument, flags_of, load
 
+        name = ENDPOINTS[endpoint]
         mod = command_module(endpoint)
-        prog = f"dynsys {mod.NAME}" if endpoint != "trajectory" else "dynsys explore /api/trajectory"
-        p = _APIParser(prog=prog, add_help=False, allow_abbrev=False)
-        mod.add_arguments(p)
-        add_budget_argument(p)
+        if isinstance(mod, type):  # a page helper (or the basins stand-in): no registry entry
+            p = _APIParser(prog=f"dynsys {name}" if name == "basins" else f"dynsys explore /api/{endpoint}")
+            mod.add_arguments(p)
+            add_budget_argument(p)
+            p.set_defaults(_module=mod, _flags={**flags_of(p), **mod.FLAGS}, _workers=False)
+        else:
+            p = _APIParser(prog=f"dynsys {name}")
+            load(name, p)
         _PARSERS[endpoint] = p
     return p
 
@@ -248,7 +252,7 @@ def parse_query(endpoint: str, items, settings):
                 elif v.lower() not in ("0", "false", "no", "off"):
                     p.error(f"argument {k}: ignored explicit argument {v!r}")
             continue
-        if a.dest in PATH_DESTS or (isinstance(a.metavar, str) and a.metavar in PATH_METAVARS):
+        if _concept_type(a) in PATH_TYPES:
             out = []
             for v in values:
                 try:
@@ -280,11 +284,18 @@ def parse_query(endpoint: str, items, settings):
         if not (seconds > 0 and math.isfinite(seconds)):
             seconds = default  # the command refuses it itself (its own message); the pool's bound stays
     argv.append("--json")
-    cache_argv = _strip(argv, ("--max-seconds", "--workers"))  # a completed chart depends on neither
-    cmd = f"dynsys {command_module(endpoint).NAME} " + shlex.join(argv) if endpoint != "trajectory" else \
-        "(page helper) " + shlex.join(argv)
+    cache_argv = _strip(argv, ("--max-seconds", "--workers", "--threads"))  # a completed chart depends on none
+    name = ENDPOINTS[endpoint]
+    cmd = ("(the page's helper) " if name in HELPERS else f"dynsys {name} ") + shlex.join(argv)
     return Request(endpoint=endpoint, prog=p.prog, argv=tuple(argv), max_seconds=float(seconds), command=cmd,
                    cache_argv=tuple(cache_argv))
+
+
+def _concept_type(action) -> str:
+    from dynsys._vocabulary import CONCEPTS
+
+    c = CONCEPTS.get(getattr(action, "concept", None) or action.dest)
+    return c.type if c is not None else ""
 
 
 def _strip(argv, flags) -> list:
@@ -305,44 +316,49 @@ def _strip(argv, flags) -> list:
 def run_record(endpoint: str, argv, started: float) -> dict:
     """In a worker: the record ``dynsys <command> <argv>`` prints, with its exit code, or its error.
 
-    The command's ``run`` is called as :func:`dynsys.cli.main` calls it (its budget counting from
-    ``started``, the request's arrival) and its printed JSON is the record; a refusal is the
-    command line's one line (:func:`dynsys.cli._flag_message`), running out of time without a
-    record is exit 3 with the budget's line.  A KeyboardInterrupt (the pool's cancel) propagates.
+    The command runs as :func:`dynsys.cli.main` runs it: its budget counts from ``started`` (the
+    request's arrival), :func:`dynsys.commands.record` gives its ``--json`` record (the text
+    :func:`dynsys.cli.format_json` prints, read back), or :func:`dynsys.commands.run` when the
+    query asks for files (``--figure``, ``--out``); a refusal is the command line's one line
+    (:func:`dynsys.cli._flag_message`), running out of time without a record is exit 3 with the
+    budget's line.  A KeyboardInterrupt (the pool's cancel) propagates.
     """
     import contextlib
 
     from dynsys._budget import OutOfTime
     from dynsys._validate import ParameterError
     from dynsys.app.server import Refused
-    from dynsys.cli import _flag_message
+    from dynsys.cli import _flag_message, format_json
+    from dynsys.model.records import Status
 
-    mod = command_module(endpoint)
-    prog = parser_of(endpoint).prog
+    from . import budget_from_args, record, run
+
+    p = parser_of(endpoint)
     try:
-        args = parser_of(endpoint).parse_args(list(argv))
+        args = p.parse_args(list(argv))
     except Refused as exc:
         return {"exit_code": 2, "error": exc.message, "status": "invalid-input"}
     args._started = started
-    args.command = mod.NAME
-    args._flags = getattr(mod, "FLAGS", {})
-    out, err = io.StringIO(), io.StringIO()
+    args.command = ENDPOINTS[endpoint]
+    out, err = io.StringIO(), io.StringIO()  # an old option's note goes to stderr, as on the command line
     try:
         with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-            code = int(mod.run(args) or 0)
+            if getattr(args, "figure", None) or getattr(args, "out", None):
+                code = int(run(args) or 0)
+                text = out.getvalue()
+            else:
+                rec, status = record(args, budget_from_args(args))
+                code, text = Status(status).exit_code, format_json(rec)
     except ParameterError as exc:
-        return {"exit_code": 2, "error": f"{prog}: error: {_flag_message(exc, args)}", "status": "invalid-input"}
+        return {"exit_code": 2, "error": f"{p.prog}: error: {_flag_message(exc, args)}", "status": "invalid-input"}
     except OutOfTime as exc:
-        from dynsys.model.records import Status
-
         lines = [exc.budget.message(), *exc.notes]
         return {"exit_code": Status.TIME_LIMIT.exit_code, "status": Status.TIME_LIMIT.value,
-                "error": "; ".join(f"{prog}: {x}" for x in lines)}
-    text = out.getvalue()
+                "error": "; ".join(f"{p.prog}: {x}" for x in lines)}
     if not text.strip():
-        return {"exit_code": code, "error": err.getvalue().strip() or f"{prog}: printed no record",
+        return {"exit_code": code, "error": err.getvalue().strip() or f"{p.prog}: printed no record",
                 "status": "failed"}
-    return {"exit_code": code, "record": json.loads(text)}
+    return {"exit_code": code, "record": json.loads(text), "notes": err.getvalue().strip()}
 
 
 def warm_worker() -> dict:
@@ -350,6 +366,9 @@ def warm_worker() -> dict:
     machine: the first time this takes ~15-30 s, which the page shows), then one tiny census."""
     import time
 
+    from dynsys._progress import silence
+
+    silence()  # a worker's stderr is the server's terminal: no progress bars there
     t0 = time.perf_counter()
     for e in ENDPOINTS:
         command_module(e)
@@ -386,57 +405,70 @@ def _changed(p, ns, dests) -> dict:
 
 
 def python_of(endpoint: str, argv) -> str:
-    """Python source that computes the record of ``endpoint`` for ``argv`` (the ``dynsys`` API)."""
+    """Python source that computes the record of ``endpoint`` for ``argv`` with the ``dynsys`` API
+    (``record`` is the dict ``--json`` prints, without the command's ``parameters``)."""
     p = parser_of(endpoint)
     ns = p.parse_args(list(argv))
     budget = f", max_seconds={ns.max_seconds!r}" if ns.max_seconds is not None else ""
+    eff = _effects_src(getattr(ns, "restitution", 0.0))
     lines = ["import dynsys"]
     if endpoint == "orbit":
+        names = {"start_phase": "start", "starts": "starts"}
         ch = _changed(p, ns, {"max_period", "transient", "start_phase", "tol", "engine", "starts"})
-        kw = "".join(f", {k if k != 'start_phase' else 'start'}={v!r}" for k, v in ch.items())
-        drive = _drive_src(ns)
-        lines += [f"drive = {drive}",
-                  f"orbit = dynsys.find_orbit(drive.gamma, effects={_effects_src(ns.restitution)}{kw})",
-                  "record = orbit.to_dict(drive)  # the command adds its 'parameters'",
+        if "starts" in ch:
+            ch["starts"] = _grid(ch["starts"])
+        kw = "".join(f", {names.get(k, k)}={v!r}" for k, v in ch.items())
+        lines += [f"drive = {_drive_src(ns)}",
+                  f"orbit = dynsys.find_orbit(drive.gamma, effects={eff}{kw})",
+                  "record = orbit.to_dict(drive)",
                   "print(orbit.signature, orbit.case, orbit.multipliers)"]
         if ns.drag:
             lines.insert(1, f"# --drag {ns.drag}: effects=dynsys.Effects(restitution=..., drag=dynsys.Drag(...)), "
-                            "engine on heyoka (docs/drag.md)")
+                            "on heyoka (docs/drag.md)")
     elif endpoint == "attractors":
         lines.append("from dynsys.orbits.attractors import Starts")
-        starts = (f"Starts.random({ns.random!r}, seed={ns.seed!r}, phase={tuple(ns.phase)!r}, "
-                  f"velocity={tuple(ns.velocity)!r})" if ns.random is not None else
-                  f"Starts.grid({_grid(ns.grid)!r}, phase={tuple(ns.phase)!r}, velocity={tuple(ns.velocity)!r})")
+        rng = f"phase={tuple(ns.phase_range)!r}, velocity={tuple(ns.velocity_range)!r}"
+        starts = (f"Starts.random({ns.random!r}, seed={ns.seed!r}, {rng})" if ns.random is not None else
+                  f"Starts.grid({_grid(ns.starts)!r}, {rng})")
+        names = {"steps": "n_steps", "threads": "workers"}
+        kw = "".join(f", {names.get(k, k)}={v!r}" for k, v in
+                     _changed(p, ns, {"steps", "max_period_steps", "threads"}).items())
+        lines += [f"census = dynsys.attractors({ns.gamma!r}, effects={eff}, starts={starts}{kw}{budget})",
+                  "record = census.to_dict()", "print(census.fractions)"]
+    elif endpoint == "basins":
         names = {"steps": "n_steps"}
         kw = "".join(f", {names.get(k, k)}={v!r}" for k, v in
                      _changed(p, ns, {"steps", "max_period_steps", "workers"}).items())
-        lines += [f"census = dynsys.attractors({ns.gamma!r}, effects={_effects_src(ns.restitution)}, "
-                  f"starts={starts}{kw}{budget})",
-                  "record = census.to_dict()", "print(census.fractions)"]
-    elif endpoint == "basins":
-        res = _grid(getattr(ns, "resolution", None) or getattr(ns, "grid", None) or 64)
-        lines += [f"image = dynsys.basins({ns.gamma!r}, effects={_effects_src(ns.restitution)}, "
-                  f"resolution={res!r}{budget})",
+        rng = "".join(f", {k}={tuple(getattr(ns, k + '_range'))!r}" for k in ("phase", "velocity")
+                      if getattr(ns, k + "_range") != _default(p, k + "_range"))
+        lines += [f"image = dynsys.basins({ns.gamma!r}, effects={eff}, resolution={_grid(ns.resolution)!r}"
+                  f"{rng}{kw}{budget})",
                   "record = image.to_dict()", "print(image.fractions)  # image.labels: the attractor of each pixel"]
     elif endpoint == "continue":
-        lo, hi = ns.range
+        lo, hi = ns.gamma_range
         sig = f", signature={ns.signature!r}" if ns.signature else ""
         lines += ["from dynsys.orbits.continuation import census_branches",
-                  f"result = census_branches({ns.gamma!r}, ({lo!r}, {hi!r}), effects={_effects_src(ns.restitution)}, "
-                  f"starts={ns.starts!r}{sig}{budget})",
+                  f"result = census_branches({ns.gamma!r}, ({lo!r}, {hi!r}), effects={eff}, "
+                  f"starts={_grid(ns.starts)!r}{sig}{budget})",
                   "record = result.to_dict()", "for branch in result.branches:", "    print(branch)"]
     elif endpoint == "chart":
         ch = _changed(p, ns, {"max_period", "boundary_points", "seed_restitution", "workers"})
         kw = "".join(f", {k}={v!r}" for k, v in ch.items())
         lines += ["from dynsys.explore.chart import chart",
-                  f"ch = chart(restitution={tuple(ns.restitution)!r}{kw}{budget})", "record = ch.to_dict()",
+                  f"ch = chart(restitution={tuple(ns.restitution_range)!r}{kw}{budget})", "record = ch.to_dict()",
                   "print(ch)"]
     elif endpoint == "trajectory":
         lines += [f"run = dynsys.simulate({ns.gamma!r}, n_impacts={ns.impacts!r}, transient={ns.transient!r}, "
-                  f"start={_start_src(ns)}, dense={ns.dense!r}, engine='kernel', "
-                  f"effects={_effects_src(ns.restitution)}{budget})",
-                  "record = run.to_dict()  # run.trajectory: time, ball and plate positions (g/ω², rad)"]
+                  f"start={_start_src(ns)}, dense={ns.samples!r}, engine='kernel', effects={eff}{budget})",
+                  "record = run.to_dict()  # run.trajectory: time (rad), ball and plate positions (g/ω²)"]
     return "\n".join(lines) + "\n"
+
+
+def _default(p, dest):
+    for a in p._actions:
+        if a.dest == dest:
+            return a.default
+    return None
 
 
 def _grid(g):
@@ -461,114 +493,123 @@ def _start_src(ns) -> str:
 
 
 # -----------------------------------------------------------------------------
-# the page's helpers, written as commands (their own options, run, JSON)
+# the page's helpers, written as commands (options from the vocabulary, compute, to_record)
 # -----------------------------------------------------------------------------
 
 
 class _TrajectoryCommand:
     """``/api/trajectory``: one start's run on the kernel with its dense trajectory (the page draws a
-    basin pixel's start, and an attractor's orbit as height over time).  :func:`dynsys.simulate`."""
+    basin pixel's start, and an attractor's orbit as height over time): :func:`dynsys.simulate`."""
 
-    NAME = "trajectory"
-    FLAGS = {"gamma": "--gamma", "n_impacts": "--impacts", "transient": "--transient", "dense": "--dense",
-             "phase": "--start-phase", "height": "--start-height", "velocity": "--start-velocity",
-             "max_seconds": "--max-seconds"}
+    FLAGS = {"gamma": "--gamma", "n_impacts": "--impacts", "transient": "--transient", "dense": "--samples",
+             "phase": "--start-phase", "height": "--start-height", "velocity": "--start-velocity"}
 
     @staticmethod
     def add_arguments(p) -> None:
-        from . import count
+        from dynsys._vocabulary import add
 
-        p.add_argument("--gamma", type=float, required=True, help="Γ (> 1)")
-        p.add_argument("--restitution", type=float, default=0.0, help="ball-plate restitution r in [0, 1)")
-        p.add_argument("--start-phase", type=float, default=0.0, help="phase of the start, rad")
-        p.add_argument("--start-velocity", type=float, default=0.0,
-                       help="velocity relative to the plate at the start, g/ω (>= 0 for a take-off)")
-        p.add_argument("--start-height", type=float, default=0.0, help="gap above the plate at the start, g/ω²")
-        p.add_argument("--impacts", type=count, default=40, help="impacts to record (default 40)")
-        p.add_argument("--transient", type=count, default=0, help="impacts run first and not recorded")
-        p.add_argument("--dense", type=count, default=48, help="trajectory samples per plate cycle (default 48)")
-        p.add_argument("--frequency", type=float, default=None, help="driving frequency f, Hz (default 20)")
-        p.add_argument("--g", type=float, default=None, help="gravitational acceleration, m/s²")
-        p.add_argument("--json", action="store_true", help="print one JSON object")
+        add(p, "gamma", required=True)
+        add(p, "restitution", default=0.0)
+        add(p, "start_phase", default=0.0, note="with --start-height and --start-velocity: any start")
+        add(p, "start_velocity", default=0.0)
+        add(p, "start_height", default=0.0)
+        add(p, "impacts", default=40)
+        add(p, "transient", default=0)
+        add(p, "samples", default=48, note="of the dense trajectory")
+        add(p, "frequency", default=None)
+        add(p, "g", default=None)
+        add(p, "json")
 
     @staticmethod
-    def run(args) -> int:
+    def compute(args, budget):
         from dynsys._validate import check_positive_int
-        from dynsys.cli import emit_json
         from dynsys.engines.engine import simulate
         from dynsys.model.records import Start
 
-        from . import budget_from_args, drive_from_args, effects_from_args, exit_code
+        from . import drive_from_args, effects_from_args
 
         check_positive_int("--impacts", args.impacts)
-        check_positive_int("--dense", args.dense)
-        budget = budget_from_args(args)
+        check_positive_int("--samples", args.samples)
         drive = drive_from_args(args)
         effects = effects_from_args(args)
         start = (Start(phase=args.start_phase) if args.start_height == 0.0 and args.start_velocity == 0.0 else
                  Start(phase=args.start_phase, height=args.start_height, velocity=args.start_velocity))
-        res = simulate(drive.gamma, n_impacts=args.impacts, transient=args.transient, start=start, dense=args.dense,
-                       engine="kernel", effects=None if effects.is_paper else effects, max_seconds=budget)
+        return simulate(drive.gamma, n_impacts=args.impacts, transient=args.transient, start=start,
+                        dense=args.samples, engine="kernel", effects=None if effects.is_paper else effects,
+                        max_seconds=budget)
+
+    @staticmethod
+    def to_record(res, args, budget) -> dict:
+        from . import drive_from_args, effects_from_args
+
+        drive, effects = drive_from_args(args), effects_from_args(args)
         d = res.to_dict()
         d["effects"] = effects.to_dict()
         d["parameters"] = {**drive.to_dict(), "impacts": args.impacts, "transient": args.transient,
                            "start": {"phase": args.start_phase, "height": args.start_height,
                                      "velocity": args.start_velocity},
-                           "dense": args.dense, "engine": res.engine, "effects": effects.to_dict()}
+                           "samples": args.samples, "engine": res.engine, "effects": effects.to_dict()}
         d["units"] = {"time": "rad (phase ωt)", "phase": "rad", "velocities": "g/ω", "positions": "g/ω²",
                       "velocity_scale_m_s": drive.velocity_scale_m_s}
-        emit_json(d)
-        return exit_code(res.status)
+        return d
+
+    @staticmethod
+    def show(res, args) -> None:  # pragma: no cover - the API prints JSON only
+        print(res)
 
 
 class _BasinsCommand:
     """``/api/basins`` until ``dynsys basins`` lands (issue 27): :func:`dynsys.basins` at Γ, r with
     the image's labels in the record (``labels[i][j]``: phase cell i, velocity cell j)."""
 
-    NAME = "basins"
-    FLAGS = {"gamma": "--gamma", "resolution": "--resolution", "phase": "--phase", "velocity": "--velocity",
-             "n_steps": "--steps", "max_period_steps": "--max-period-steps", "workers": "--workers",
-             "max_seconds": "--max-seconds", "census_resolution": "--census-resolution"}
+    FLAGS = {"gamma": "--gamma", "resolution": "--resolution", "phase": "--phase-range",
+             "velocity": "--velocity-range", "n_steps": "--steps", "max_period_steps": "--max-period-steps",
+             "workers": "--workers"}
 
     @staticmethod
     def add_arguments(p) -> None:
-        from dynsys.explore.basins import BASIN_STEPS, CENSUS_RESOLUTION
+        from dynsys._vocabulary import add
+        from dynsys.explore.basins import BASIN_STEPS
         from dynsys.orbits.attractors import MAX_PERIOD_STEPS, PHASE_RANGE, VELOCITY_RANGE
 
-        p.add_argument("--gamma", type=float, required=True, help="Γ (> 1)")
-        p.add_argument("--restitution", type=float, default=0.0, help="ball-plate restitution r in [0, 1)")
-        p.add_argument("--resolution", type=int, nargs="+", default=[64], metavar="N",
-                       help="N (N × N) or N M pixels over phase × velocity (default 64)")
-        p.add_argument("--phase", type=float, nargs=2, default=PHASE_RANGE, metavar=("LO", "HI"))
-        p.add_argument("--velocity", type=float, nargs=2, default=VELOCITY_RANGE, metavar=("LO", "HI"))
-        p.add_argument("--steps", type=int, default=BASIN_STEPS)
-        p.add_argument("--max-period-steps", type=int, default=MAX_PERIOD_STEPS)
-        p.add_argument("--census-resolution", type=int, default=CENSUS_RESOLUTION)
-        p.add_argument("--workers", type=int, default=None, help="processes (default: all cores)")
-        p.add_argument("--json", action="store_true")
+        add(p, "gamma", required=True)
+        add(p, "restitution", default=0.0)
+        add(p, "resolution", default=[64])
+        add(p, "phase_range", default=PHASE_RANGE)
+        add(p, "velocity_range", default=VELOCITY_RANGE)
+        add(p, "steps", default=BASIN_STEPS)
+        add(p, "max_period_steps", default=MAX_PERIOD_STEPS)
+        add(p, "workers", default=None)
+        add(p, "json")
 
     @staticmethod
-    def run(args) -> int:
+    def compute(args, budget):
         from dynsys._validate import ParameterError
-        from dynsys.cli import emit_json
         from dynsys.explore.basins import basins
 
-        from . import budget_from_args, effects_from_args, exit_code
+        from . import effects_from_args
 
         if len(args.resolution) > 2:
             raise ParameterError("--resolution", args.resolution, "takes N or N M")
         res = args.resolution[0] if len(args.resolution) == 1 else tuple(args.resolution)
-        budget = budget_from_args(args)
-        effects = effects_from_args(args)
-        img = basins(args.gamma, effects=effects, resolution=res, phase=tuple(args.phase),
-                     velocity=tuple(args.velocity), n_steps=args.steps, max_period_steps=args.max_period_steps,
-                     census_resolution=args.census_resolution, workers=args.workers, progress=False,
-                     max_seconds=budget)
+        return basins(args.gamma, effects=effects_from_args(args), resolution=res, phase=tuple(args.phase_range),
+                      velocity=tuple(args.velocity_range), n_steps=args.steps,
+                      max_period_steps=args.max_period_steps, workers=args.workers, progress=False,
+                      max_seconds=budget)
+
+    @staticmethod
+    def to_record(img, args, budget) -> dict:
         d = img.to_dict()
         d["labels"] = img.labels.tolist()
-        d["parameters"] = {"gamma": args.gamma, "restitution": effects.restitution, "resolution": list(img.shape),
-                           "steps": args.steps, "max_period_steps": args.max_period_steps,
-                           "census_resolution": args.census_resolution, "workers": args.workers,
+        d["parameters"] = {"gamma": args.gamma, "restitution": img.effects.restitution, "resolution": list(img.shape),
+                           "steps": args.steps, "max_period_steps": args.max_period_steps, "workers": args.workers,
                            "max_seconds": budget.max_seconds}
-        emit_json(d)
-        return exit_code(img.status)
+        return d
+
+    @staticmethod
+    def show(img, args) -> None:  # pragma: no cover - the API prints JSON only
+        print(img)
+
+
+HELPERS = {"trajectory": _TrajectoryCommand}
+"""The page's helpers (not commands of the command line)."""

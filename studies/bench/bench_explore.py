@@ -63,7 +63,7 @@ def api_click(url: str, gamma: float, r: float) -> dict:
         for k, a in enumerate(rec["attractors"]):
             rep = a["representative"]
             q = {"gamma": gamma, "restitution": r, "start_phase": rep["phase"], "start_velocity": rep["velocity"],
-                 "start_height": rep["height"], "transient": rec["n_steps"], "dense": 48,
+                 "start_height": rep["height"], "transient": rec["n_steps"], "samples": 48,
                  "impacts": min(400, max(8, 3 * len(a["orbit"]["pattern"]))) if a.get("orbit") else 300}
             ths.append(threading.Thread(target=get, args=(url + "api/trajectory", q),
                                         kwargs={"headers": {"X-Dynsys-Session": "bench",

@@ -283,7 +283,7 @@ function trajectoryParams(a) {
   const rep = a.representative;
   const n = a.orbit ? Math.min(400, Math.max(8, 3 * a.orbit.pattern.length)) : 300;
   return {gamma: S.pick.gamma, restitution: S.pick.restitution, start_phase: rep.phase,
-    start_velocity: rep.velocity, start_height: rep.height, transient: S.census.n_steps, impacts: n, dense: 48};
+    start_velocity: rep.velocity, start_height: rep.height, transient: S.census.n_steps, impacts: n, samples: 48};
 }
 
 async function loadOrbits(seq) {
@@ -412,7 +412,7 @@ function bindBasins() {
     if (!c) return;
     S.start = {phase: c.phase, velocity: c.velocity, name: c.name, fresh: true};
     const res = await api("trajectory", {gamma: S.pick.gamma, restitution: S.pick.restitution, start_phase: c.phase,
-      start_velocity: c.velocity, impacts: 60, dense: 48}, "trajectory-start");
+      start_velocity: c.velocity, impacts: 60, samples: 48}, "trajectory-start");
     if (res.aborted) return;
     if (failed("height", res)) return;
     S.start.run = res.body;
@@ -436,7 +436,7 @@ async function loadBranch(a, seq) {
   const range = `${Math.min(lo0, gamma)},${Math.max(hi0, gamma + 1)}`;
   $("branch-title").textContent = `branch of ${a.signature} in Γ at r = ${restitution}`;
   setMessage("branch", `continuing ${a.signature} in Γ ∈ [${range.replace(",", ", ")}]…`);
-  const res = await api("continue", {gamma, restitution, range, signature: a.signature}, "branch");
+  const res = await api("continue", {gamma, restitution, gamma_range: range, signature: a.signature}, "branch");
   if (res.aborted || seq !== S.seq) return;
   if (failed("branch", res)) return;
   const rec = res.body;
