@@ -50,11 +50,11 @@ def cli(*args, timeout: float = 300.0) -> subprocess.CompletedProcess:
 class Server:
     """A ``dynsys explore`` process; ``url`` its address once it printed it."""
 
-    def __init__(self, cache, *args):
+    def __init__(self, cache, *args, env_extra=None):
         self.cache = pathlib.Path(cache)
         self.proc = subprocess.Popen([sys.executable, "-m", "dynsys", "explore", "--cache", str(cache), *args],
-                                     stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env(),
-                                     cwd=ROOT)
+                                     stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                                     env={**env(), **(env_extra or {})}, cwd=ROOT)
         self.first_line = self.proc.stdout.readline()  # bounded by the server itself: it prints at once
         if "serving on " not in self.first_line:
             self.proc.kill()

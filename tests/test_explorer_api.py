@@ -72,6 +72,16 @@ def test_attractors_fractions_are_the_cli_census(server):
     assert without_timings(rec) == without_timings(want)
 
 
+def test_continue_is_the_cli_record(server):
+    q = {"gamma": 1.6, "restitution": 0.5, "gamma_range": "1.5,1.7", "starts": 8, "signature": "2T:II"}
+    status, rec, _ = get(server.url + "api/continue", q)
+    assert status == 200, rec
+    want, _ = _cli_json("continue", "--gamma", "1.6", "--restitution", "0.5", "--gamma-range", "1.5", "1.7",
+                        "--starts", "8", "--signature", "2T:II")
+    assert without_timings(rec) == without_timings(want)
+    assert [b["signature"] for b in rec["branches"]] == ["2T:II"]
+
+
 def test_options_of_several_values_and_flags(server):
     # two values comma-separated or repeated, as --phase LO HI; the same census either way
     a = get(server.url + "api/attractors", [("gamma", 1.6), ("restitution", 0.5), ("starts", 12),
@@ -361,6 +371,30 @@ def test_explore_refuses_bad_options_and_warns_off_loopback(tmp_path):
     assert "warning: --host 127.0.0.2" in r.stderr
     assert "serving on http://127.0.0.2:" in r.stdout
     assert r.returncode == 3 and "--max-seconds=4" in r.stderr  # an explicit --max-seconds ends the server
+    # --json: the address as one JSON object
+    r = cli("explore", "--json", "--port", "0", "--cache", str(tmp_path), "--max-seconds", "4", timeout=240)
+    first = json.loads(r.stdout.splitlines()[0])
+    assert first["url"] == f"http://127.0.0.1:{first['port']}/" and first["workers"] >= 1 and r.returncode == 3
+
+
+def test_open_opens_the_page_in_the_browser_and_only_then(tmp_path):
+    extra_or_skip()
+    import sys
+
+    seen = tmp_path / "opened.txt"
+    browser = f"{sys.executable} -c \"import sys; open({str(seen)!r}, 'w').write(sys.argv[1])\" %s"
+    for flag in ((), ("--open",)):
+        s = Server(tmp_path / "cache", "--workers", "1", *flag, env_extra={"BROWSER": browser})
+        try:
+            assert s.url.startswith("http://127.0.0.1:")  # this machine only, by default
+            s.wait_ready()
+            time.sleep(1.0)  # the browser is opened 0.5 s after the server listens
+        finally:
+            assert s.stop() == 130
+        if flag:
+            assert seen.read_text() == s.url
+        else:
+            assert not seen.exists()
 
 
 def test_the_chart_cache_outlives_the_server(tmp_path):
