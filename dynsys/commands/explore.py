@@ -355,6 +355,10 @@ def run_record(endpoint: str, argv, started: float) -> dict:
         lines = [exc.budget.message(), *exc.notes]
         return {"exit_code": Status.TIME_LIMIT.exit_code, "status": Status.TIME_LIMIT.value,
                 "error": "; ".join(f"{p.prog}: {x}" for x in lines)}
+    finally:
+        from dynsys._budget import set_process_budget
+
+        set_process_budget(None)  # the worker lives on: this request's deadline must not bind the next
     if not text.strip():
         return {"exit_code": code, "error": err.getvalue().strip() or f"{p.prog}: printed no record",
                 "status": "failed"}
