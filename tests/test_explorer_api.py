@@ -82,6 +82,13 @@ def test_continue_is_the_cli_record(server):
     assert [b["signature"] for b in rec["branches"]] == ["2T:II"]
 
 
+def test_an_old_option_name_works_with_the_clis_note(server):
+    status, rec, hdr = get(server.url + "api/attractors", {"gamma": 1.6, "restitution": 0.5, "grid": 8})
+    assert status == 200 and rec["n_starts"] == 64
+    r = cli("attractors", "--gamma", "1.6", "--restitution", "0.5", "--grid", "8", "--json")
+    assert hdr["X-Dynsys-Notes"] == " | ".join(r.stderr.strip().splitlines()) and "--starts" in hdr["X-Dynsys-Notes"]
+
+
 def test_options_of_several_values_and_flags(server):
     # two values comma-separated or repeated, as --phase LO HI; the same census either way
     a = get(server.url + "api/attractors", [("gamma", 1.6), ("restitution", 0.5), ("starts", 12),

@@ -209,6 +209,9 @@ def create_app(api: Api, settings: Settings, *, pool: WorkerPool | None = None):
                 body["detail"] = out.detail
             return json_response(body, code, headers)
         headers["X-Dynsys-Exit-Code"] = str(res.get("exit_code"))
+        notes = " | ".join((res.get("notes") or "").splitlines())
+        if notes and notes.isascii():  # what the command line said on stderr (an old option's name)
+            headers["X-Dynsys-Notes"] = notes[:2000]
         if res.get("record") is not None:
             return json_response(res["record"], 200, headers)
         code = res.get("exit_code")

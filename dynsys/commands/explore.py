@@ -269,7 +269,15 @@ def parse_query(endpoint: str, items, settings):
             if len(values) > 1 and a.nargs is None and not isinstance(a, argparse._AppendAction):
                 p.error(f"argument {k}: given {len(values)} times ({', '.join(map(repr, values))})")
             argv += [f"{k}={v}" for v in values]
-    ns, extra = p.parse_known_args(argv)
+    from dynsys._validate import ParameterError
+
+    import contextlib
+
+    try:
+        with contextlib.redirect_stderr(io.StringIO()):  # an old name's note: the worker's answer carries it
+            ns, extra = p.parse_known_args(argv)
+    except ParameterError as exc:  # a converter of the vocabulary that refuses in its own words
+        raise Refused(f"{p.prog}: error: {exc}") from None
     if extra:
         p.error(f"unrecognized arguments: {' '.join(extra)}")
     default = settings.long_seconds if endpoint in LONG else settings.request_seconds
@@ -334,13 +342,14 @@ def run_record(endpoint: str, argv, started: float) -> dict:
     from . import budget_from_args, record, run
 
     p = parser_of(endpoint)
+    out, err = io.StringIO(), io.StringIO()  # an old option's note goes to stderr, as on the command line
     try:
-        args = p.parse_args(list(argv))
+        with contextlib.redirect_stderr(err):
+            args = p.parse_args(list(argv))
     except Refused as exc:
         return {"exit_code": 2, "error": exc.message, "status": "invalid-input"}
     args._started = started
     args.command = ENDPOINTS[endpoint]
-    out, err = io.StringIO(), io.StringIO()  # an old option's note goes to stderr, as on the command line
     try:
         with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
             if getattr(args, "figure", None) or getattr(args, "out", None):
