@@ -286,6 +286,31 @@ def test_the_python_of_a_panel_gives_its_record(server):
     assert ns["record"] == rec
 
 
+@pytest.mark.parametrize("endpoint, query", [
+    ("basins", {"gamma": 1.6, "restitution": 0.5, "resolution": "12,10", "workers": 1}),
+    ("continue", {"gamma": 1.6, "restitution": 0.5, "gamma_range": "1.5,1.7", "starts": 8}),
+    ("chart", {"restitution_range": "0.4,0.5", "boundary_points": 2, "max_period": 1}),
+    ("trajectory", {"gamma": 1.6, "restitution": 0.5, "start_phase": 0.3, "start_velocity": 1.5, "impacts": 12}),
+])
+def test_the_python_of_every_panel_gives_its_record(server, endpoint, query):
+    code = get(server.url + f"api/python/{endpoint}", query)[1]
+    ns = {}
+    exec(code["python"], ns)  # noqa: S102 - our own server's text
+    rec = get(server.url + f"api/{endpoint}", query)[1]
+    mine = _clean(ns["record"])
+    for k in ("parameters", "labels", "units"):  # what the command adds to the object's to_dict
+        if k not in mine:
+            rec.pop(k, None)
+    assert without_timings(mine) == without_timings(rec)
+
+
+def _clean(obj):
+    """A to_dict as the command line prints it (NaN and inf as null)."""
+    from dynsys.cli import format_json
+
+    return json.loads(format_json(obj))
+
+
 def test_the_basin_image_is_the_records_labels(server):
     q = {"gamma": 1.6, "restitution": 0.5, "resolution": "12,10", "workers": 1}
     status, rec, _ = get(server.url + "api/basins", q)
