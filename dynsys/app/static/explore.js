@@ -206,6 +206,8 @@ function markPick() {
 function pick(gamma, restitution, opts = {}) {
   S.pick = {gamma, restitution};
   S.seq += 1;
+  // everything asked for the previous point is stale now: give it up (the server stops its work)
+  for (const [slot, ctl] of Object.entries(S.controllers)) if (slot !== "chart") ctl.abort();
   markPick();
   loadCensus(S.seq);
   if (!opts.light) loadBasins(64);
