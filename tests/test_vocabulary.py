@@ -79,8 +79,14 @@ def test_every_option_of_every_command_is_the_tables(parsers):
     assert set(parsers) == set(REGISTRY)
     found = [p for name, parser in parsers.items() for p in problems_of(name, parser)]
     assert not found, "\n".join(found)
+    # the explorer's API endpoints that are no command (its page's helpers) name their queries so too
+    from dynsys.commands.explore import ENDPOINTS, parser_of
+
+    api = {f"/api/{e}": parser_of(e) for e, name in ENDPOINTS.items() if name not in REGISTRY}
+    found = [p for name, parser in api.items() for p in problems_of(name, parser)]
+    assert not found, "\n".join(found)
     # every concept is used somewhere, and the shared ones where the issue names them
-    used = {a.dest for p in parsers.values() for a in p._actions if getattr(a, "concept", None)}
+    used = {a.dest for p in [*parsers.values(), *api.values()] for a in p._actions if getattr(a, "concept", None)}
     assert set(vocab.CONCEPTS) <= used, set(vocab.CONCEPTS) - used
     has = {name: {a.dest for a in p._actions} for name, p in parsers.items()}
     for name in REGISTRY:

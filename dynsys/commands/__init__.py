@@ -47,6 +47,9 @@ REGISTRY: dict[str, Command] = {c.name: c for c in (
                               "(event-driven, docs/layer.md)"),
     Command("scene", "scene", "run a scene file (TOML): compute only what its requested outputs need and write them"),
     Command("paper", "paper", "reproduce Figs. 1-3 and the Case I-IV table of Miao, Sui & Wei (2001) into a folder"),
+    Command("explore", "explore", "a local web application: the (Γ, r) chart, the attractors, orbits, basins and "
+                                  "branches at the point you click, from a JSON API that answers with the commands' "
+                                  "--json records (docs/explore.md)"),
 )}
 """Command name -> :class:`Command`, in the order ``dynsys --help`` lists them."""
 
