@@ -1,29 +1,41 @@
-"""The 3-D layer on LAMMPS beside the single ball: P(Γ), E₀(Γ), the centre-of-mass period, the well.
+"""The paper's question on a real layer: where the 3-D layer's energy well and f/2 state lie against the ball's.
 
-Run:  python studies/layer_3d.py            (one command, end to end; ~15-25 min on 2 shared cores)
-      python studies/layer_3d.py --quick    (3 Γ, for a smoke test)
+Run (resumable across sessions; one LAMMPS rank, one run at a time, under ``nice -n 19``):
 
-A layer of N = 2000 glass spheres of d = 3.9 mm (f√(d/g) = 0.4 at the paper's f = 20 Hz, the
-regime of the experiments and MD the paper compares with), ≈ 5 grains deep, friction μ = 0.5, Hertz contacts of contact time 2e-4 s (T/250 at 20 Hz; the
-resolution chosen for the shared 2-core machine, docs/layer-3d.md), e ∈ {0.8, 0.95} between
-grains and with the plate, at Γ ∈ {2.5, 3.5, 4.0, 4.5, 5.0, 5.5, 6.5}: settled for 0.2 s, then
-5 transient + 6 measured periods each (the resolution chosen for a shared 2-core machine).
-Beside it the single completely inelastic ball from dynsys' public API
-(``dynsys.energy_report``, ``dynsys.grazing_gamma(1)``), and the 1-D column of issue 19
-when ``dynsys.layer.simulate`` exists.
+    python studies/layer_3d.py run [--max-hours H] [--only GROUP]   # the next unfinished runs
+    python studies/layer_3d.py analyse                               # the analysis, figures, table
+    python studies/layer_3d.py status                                # what is done, what is left
 
-Writes studies/layer_3d.json (every number) and docs/figures/layer_3d_*.png.  Resumable:
-the runs live in studies/.layer_3d_runs/ (restart files); an interrupted study run again
-continues where it stopped (``--fresh`` starts again).
+Stop: ``kill <pid>`` (SIGTERM; the pid is in studies/.layer_3d_runs/driver.pid): the run in
+flight stops at once (no rank is left, its finished segments are kept) and the next ``run``
+continues it from its last restart file.  Every finished run is added to
+``studies/layer_3d.json`` atomically (the whole file rewritten through a temporary name):
+one record per run with its Γ, e, seed, start, its stationarity verdict and every per-period
+sample (the plate's work, the dissipation between grains and at the plate, the balance
+residual, the local and global temperature, the stroboscopic height), so that every number
+of ``docs/layer-3d.md`` can be derived again.  The runs' folders (``studies/.layer_3d_runs/``,
+not in git: restart files, per-segment series and snapshot reductions) let ``analyse``
+recompute from the raw series.
+
+The layer (``docs/layer-3d.md`` has the budget): N = 1000 glass spheres of mean diameter
+d = 3.9 mm (f√(d/g) = 0.4 at the paper's f = 20 Hz, Bizon et al.'s MD regime), uniform
+polydispersity ±8 % (no crystallisation in the periodic box), box 14.1 d × 14.1 d, depth
+≈ 5 d, friction μ = 0.5, Hertz–Mindlin contacts of contact time 3·10⁻⁴ s (T/167), e between
+grains and at the plate alike.  Each run: started from a gas of 0.3 m/s on a seeded jittered
+lattice (hot start; a few cold starts, settled 0.25 s, beside them), then 8 transient + 20 measured
+periods; if the measured window is not stationary (``dynsys.layer.observables.stationarity``
+on the per-period work, temperature and stroboscopic height), 12 more periods and the window
+moves to the last 20, at most twice; a run still drifting is kept and flagged, never used as
+a state.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import os
-import shutil
 import sys
 import time
 
@@ -33,258 +45,260 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.path.dirname(HERE)
 sys.path.insert(0, ROOT)
 
-import dynsys  # noqa: E402
 from dynsys._io import atomic_write_text  # noqa: E402
-from dynsys.config.params import Grains, PAPER_GRAINS  # noqa: E402
-from dynsys.explore.lammps_sweep import sweep_layer_3d  # noqa: E402
 
-GAMMAS = [4.5, 4.0, 5.0, 5.5, 3.5, 6.5, 2.5]
-"""Γ of the runs, the well's neighbourhood first (a study stopped early still has it); plots sort them."""
-RESTITUTIONS = [0.8, 0.95]
-N_GRAINS = 2000
+STORE = os.path.join(HERE, "layer_3d.json")
+RUNS = os.path.join(HERE, ".layer_3d_runs")
 F_STAR = 0.4
-"""Dimensionless frequency f√(d/g) of Bizon et al.'s MD (PRL 80, 57 (1998), the paper's ref. [10]):
-at the paper's f = 20 Hz the grains are d = F_STAR² g/f² = 3.9 mm (glass)."""
-DIAMETER_M = F_STAR**2 * dynsys.STANDARD_GRAVITY / dynsys.PAPER_FREQUENCY_HZ**2
-SPEC_KW = {"friction": 0.5, "contact": "hertz", "contact_time_s": 2.0e-4, "seed": 7, "diameter_m": DIAMETER_M}
-RUN_KW = {"cycles": 6, "transient": 5, "checkpoint_every": 6, "settle_s": 0.2, "samples_per_cycle": 40}
+FREQUENCY_HZ = 20.0
+G = 9.80665
+DIAMETER_M = F_STAR**2 * G / FREQUENCY_HZ**2
+SPEC = {"n_grains": 1000, "friction": 0.5, "contact": "hertz", "contact_time_s": 3.0e-4, "diameter_m": DIAMETER_M,
+        "polydispersity": 0.08, "depth": 5.0}
+RUN = {"transient": 8, "cycles": 20, "checkpoint_every": 4, "samples_per_cycle": 20}
+SETTLE_S = 0.25
+EXTEND = 12
+MAX_EXTENSIONS = 2
+SEEDS = (1, 2, 3)
+FINE = [round(4.0 + 0.1 * k, 2) for k in range(13)]  # 4.0 ... 5.2
+COARSE_08 = [2.5, 3.0, 3.5, 6.0, 7.0]
+COARSE_095 = [2.5, 3.5, 4.0, 4.6, 5.2, 6.0, 7.0]
+E_SCAN = (0.6, 0.7, 0.9)  # with 0.8 and 0.95: five e at Γ = E_SCAN_GAMMA
+E_SCAN_GAMMA = 3.0
+COLD = [(4.2, 1), (4.6, 1), (5.0, 1), (4.6, 2)]
+START = "hot"
+"""The start of the grid's runs: a hot gas relaxes to the driven state within a few periods, the settled
+layer warms over tens of periods near the well (a pilot cold run at Γ = 4.6 was still warming, 13 % over
+its last 20 of 48 periods); cold starts at COLD compare the two."""
 
 
-def well(gammas, p, sem, lo=3.7, hi=6.6, rng=None):
-    """Vertex of the parabola through the lowest P in [lo, hi] and its two neighbours, with its
-    spread when every P moves by its standard error (200 draws) and the grid's half spacing."""
-    g, p, sem = map(np.asarray, (gammas, p, sem))
-    idx = [i for i in range(len(g)) if lo <= g[i] <= hi]
-    if len(idx) < 3:
-        return None
-    i = min(idx, key=lambda k: p[k])
-    i = min(max(i, 1), len(g) - 2)
-    sl = slice(i - 1, i + 2)
+def tasks() -> list[dict]:
+    """Every planned run, in the order they run: the e = 0.8 grid seed by seed (a study stopped early
+    has every Γ), then e = 0.95, the e scan, cold starts."""
+    out = []
 
-    def vertex(pp):
-        a, b, _ = np.polyfit(g[sl], pp, 2)
-        return -b / (2 * a) if a > 0 else g[i]
+    def add(group, gamma, e, seed, start=START, **extra):
+        tid = f"{group}-e{e:g}-g{gamma:.2f}-s{seed}-{start}" + "".join(f"-{k}{v:g}" for k, v in extra.items())
+        out.append({"id": tid, "group": group, "gamma": float(gamma), "e": float(e), "seed": int(seed),
+                    "start": start, **extra})
 
-    v = vertex(p[sl])
-    rng = rng or np.random.default_rng(0)
-    draws = [vertex(p[sl] + rng.normal(0, 1, 3) * np.nan_to_num(sem[sl])) for _ in range(200)]
-    spread = float(np.std(np.clip(draws, g[i - 1], g[i + 1])))
-    half = 0.5 * float(np.max(np.diff(g[sl])))
-    return {"gamma": float(np.clip(v, g[i - 1], g[i + 1])), "fit_sd": spread, "grid_half_spacing": half,
-            "uncertainty": float(math.hypot(spread, half)), "grid_min_gamma": float(g[i]),
-            "p_min_over_max": float(p[i] / np.max(p))}
-
-
-def ball_curves(gammas, e, m):
-    out = {"gamma": [], "power_W": [], "temperature_J": [], "period": []}
-    grains = Grains(e=e, lam=PAPER_GRAINS.lam, m=m)
-    for g in gammas:
-        r = dynsys.energy_report(float(g), grains=grains)
-        out["gamma"].append(float(g))
-        out["power_W"].append(float(r.power_W))
-        out["temperature_J"].append(float(r.temperature_J))
-        out["period"].append(int(r.period) if r.period else 0)
+    for seed in SEEDS:
+        # the well's neighbourhood first, then outward
+        for g in sorted(FINE, key=lambda x: abs(x - 4.6)):
+            add("fine", g, 0.8, seed)
+        for g in COARSE_08:
+            add("coarse", g, 0.8, seed)
+    for seed in SEEDS:
+        for g in COARSE_095:
+            add("coarse", g, 0.95, seed)
+    for seed in SEEDS:
+        for e in E_SCAN:
+            add("escan", E_SCAN_GAMMA, e, seed)
+    for g, seed in COLD:
+        add("cold", g, 0.8, seed, start="cold")
     return out
 
 
-def column_curves(gammas, e, m):
-    """The 1-D column of issue 19 (dynsys.layer.simulate with its defaults, the paper's plate r = 0 and
-    point grains; 100 grains of the layer's grain mass m), when this checkout has it."""
+# -----------------------------------------------------------------------------
+# one run
+# -----------------------------------------------------------------------------
+
+
+def _spec(task):
+    from dynsys.layer.lammps import LayerSpec
+
+    kw = dict(SPEC)
+    kw.update({k: task[k] for k in ("n_grains", "depth") if k in task})
+    return LayerSpec(restitution=task["e"], seed=task["seed"], **kw)
+
+
+def _drive(task):
+    from dynsys.config.params import Drive
+
+    return Drive(gamma=task["gamma"], frequency_hz=task.get("frequency_hz", FREQUENCY_HZ), g=G)
+
+
+def _run(task, transient, max_seconds):
+    from dynsys.layer.lammps import run_layer
+
+    spec, drive = _spec(task), _drive(task)
+    wd = os.path.join(RUNS, task["id"])
+    os.makedirs(wd, exist_ok=True)
+    resume = os.path.exists(os.path.join(wd, "manifest.json"))
+    kw = dict(start=task["start"])
+    if task["start"] == "cold":
+        kw["settle_s"] = SETTLE_S
+    return run_layer(drive.gamma, spec, drive=drive, transient=transient, cycles=RUN["cycles"],
+                     checkpoint_every=RUN["checkpoint_every"], samples_per_cycle=RUN["samples_per_cycle"],
+                     work_dir=wd, resume=resume, max_seconds=max_seconds, progress=False, **kw)
+
+
+def record(task, run, extensions, stat, elapsed) -> dict:
+    """The run's JSON record (SI, per grain): settings, verdicts, every per-period sample."""
+    from dynsys.layer.lammps import measure
+
+    full = dataclasses.replace(run, transient=0, cycles=run.transient + run.cycles)
+    pp = measure.per_period(full)
+    s = measure.summary(run)
+    prof = run.profile
+    d = run.spec.diameter_m
+    settled_z = run.settled.get("com_z_m", math.nan)
+    keep = lambda a: [float(x) for x in np.asarray(a)]  # noqa: E731
+    out = {k: task[k] for k in task}
+    out.update({
+        "status": str(run.status), "message": run.message, "n_grains": run.spec.n_grains,
+        "window": [run.transient, run.transient + run.cycles], "extensions": extensions,
+        "stationary": bool(stat.stationary), "stationarity": stat.to_dict(),
+        "per_period": pp, "samples_per_cycle": run.samples_per_cycle,
+        "power_W": s["power_W"], "power_W_sem": s["power_W_sem"],
+        "dissipated_grains_W": s["dissipated_grains_W"], "dissipated_plate_W": s["dissipated_plate_W"],
+        "dissipated_plate_friction_W": s["dissipated_plate_friction_W"],
+        "temperature_J": s["temperature_J"], "temperature_J_sem": s["temperature_J_sem"],
+        "temperature_z_J": s["temperature_z_J"], "temperature_com_J": s["temperature_com_J"],
+        "balance_max_rel": s["balance_max_rel"], "com_period": s["com_period"],
+        "com_period_residual": s["com_period_residual"], "f2": s["f2"], "kurtosis_z": s["kurtosis_z"],
+        "kurtosis_h": s["kurtosis_h"], "collisions_per_period": s["collisions_per_period"],
+        "flight_fraction": s["flight_fraction"],
+        "com_rise_m": float(np.mean(run.com_z[run.measured] - run.plate_z[run.measured]) - settled_z)
+        if run.start == "cold" else math.nan,
+        "com_height_above_plate_m": float(np.mean(run.com_z[run.measured] - run.plate_z[run.measured])),
+        "settled": {k: (float(v) if isinstance(v, (int, float, np.floating)) else v) for k, v in run.settled.items()},
+        "profile": {"height_d": keep(prof["height_m"] / d), "volume_fraction": keep(prof["volume_fraction"]),
+                    "temperature_J": keep(prof["temperature_J"]), "count": keep(prof["count"])} if prof else {},
+        "spec": run.spec.to_dict(), "dt_s": run.dt, "steps_per_cycle": run.steps_per_cycle,
+        "elapsed_s": elapsed, "loadavg": list(os.getloadavg()), "lammps_version": run.lammps_version,
+        "finished": time.strftime("%Y-%m-%d %H:%M:%S"),
+    })
+    return out
+
+
+def run_task(task, max_seconds=None):
+    """Run (or continue) one task to a stationary window or its last extension; None if stopped by the clock."""
+    from dynsys.layer.lammps import measure
+
+    t0 = time.time()
+    transient = RUN["transient"]
+    ext = 0
+    while True:  # bounded: MAX_EXTENSIONS + 1 passes
+        left = None if max_seconds is None else max_seconds - (time.time() - t0)
+        if left is not None and left <= 0:
+            return None
+        run = _run(task, transient, left)
+        if not run.ok:
+            if run.status.value == "time_limit":
+                return None
+            return record(task, run, ext, _not(run.message), time.time() - t0)
+        s = measure.summary(run)
+        from dynsys.layer.observables import Stationarity
+
+        stat = Stationarity(**s["stationarity"])
+        if stat.stationary or ext >= MAX_EXTENSIONS:
+            return record(task, run, ext, stat, time.time() - t0)
+        ext += 1
+        transient += EXTEND
+
+
+def _not(msg):
+    from dynsys.layer.observables import Stationarity
+
+    return Stationarity(False, {}, {}, 0, f"run failed: {msg}")
+
+
+# -----------------------------------------------------------------------------
+# the store
+# -----------------------------------------------------------------------------
+
+
+def load() -> dict:
+    if os.path.exists(STORE):
+        with open(STORE, encoding="utf-8") as f:
+            return json.load(f)
+    return {"what": "3-D layer on LAMMPS against the single inelastic ball (studies/layer_3d.py)",
+            "settings": {"spec": SPEC, "run": RUN, "settle_s": SETTLE_S, "extend": EXTEND,
+                         "max_extensions": MAX_EXTENSIONS, "frequency_hz": FREQUENCY_HZ},
+            "runs": [], "analysis": {}}
+
+
+def save(store: dict) -> None:
+    atomic_write_text(STORE, json.dumps(store, indent=1, allow_nan=True) + "\n")
+
+
+def cmd_run(a):
+    if not a.no_nice:
+        os.nice(19 - os.nice(0))
+    os.makedirs(RUNS, exist_ok=True)
+    atomic_write_text(os.path.join(RUNS, "driver.pid"), f"{os.getpid()}\n")
+    from dynsys._interrupt import Interrupted
+
+    t_end = None if a.max_hours is None else time.time() + 3600 * a.max_hours
+    done_runs = 0
     try:
-        import dynsys.layer as layer
-        sim = layer.simulate
-    except (ImportError, AttributeError):
-        return None
-    out = {"gamma": [], "power_W": [], "temperature_J": []}
-    for g in gammas:
+        for task in tasks():
+            store = load()
+            if any(r["id"] == task["id"] for r in store["runs"]):
+                continue
+            if a.only and task["group"] not in a.only:
+                continue
+            if a.max_runs is not None and done_runs >= a.max_runs:
+                break
+            left = None if t_end is None else t_end - time.time()
+            if left is not None and left <= 60:
+                break
+            print(f"{time.strftime('%H:%M:%S')} {task['id']} (load {os.getloadavg()[0]:.1f})", flush=True)
+            rec = run_task(task, left)
+            if rec is None:
+                print(f"{time.strftime('%H:%M:%S')} {task['id']}: time budget reached, resumable", flush=True)
+                break
+            store = load()  # another analyse may have rewritten it meanwhile
+            store["runs"] = [r for r in store["runs"] if r["id"] != rec["id"]] + [rec]
+            save(store)
+            done_runs += 1
+            print(f"{time.strftime('%H:%M:%S')} {task['id']}: {rec['status']}, stationary {rec['stationary']} "
+                  f"(ext {rec['extensions']}), P {rec['power_W']:.4g} W, f2 {rec['f2']['state']}, "
+                  f"{rec['elapsed_s']:.0f} s", flush=True)
+    except Interrupted as exc:
+        print(f"{time.strftime('%H:%M:%S')} interrupted: {exc}", flush=True)
+        return 130
+    finally:
         try:
-            r = sim(float(g), n_grains=100, e=e, m=m)
-            s = r.summary()
-            out["gamma"].append(float(g))
-            out["power_W"].append(float(s["power_input_W"]))
-            out["temperature_J"].append(float(s["temperature_J"]))
-            out.setdefault("period", []).append(int(s["period"]))
-        except Exception as exc:  # the column's API may differ: say so, do not guess
-            return {"error": f"{type(exc).__name__}: {exc}"}
-    return out
+            os.remove(os.path.join(RUNS, "driver.pid"))
+        except OSError:
+            pass
+    return 0
 
 
-def figures(res, ball, figdir, column=None):
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    g46 = dynsys.grazing_gamma(1)
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
-    for e, st in zip(RESTITUTIONS, ("o-", "s-")):
-        rows = [r for r in res if r["e"] == e and r["status"] == "completed"]
-        g = [r["gamma"] for r in rows]
-        axes[0].errorbar(g, [r["power_W"] for r in rows], [r["power_W_sem"] for r in rows], fmt=st,
-                         label=f"3-D layer N={N_GRAINS}, e={e} (LAMMPS)", capsize=2)
-        axes[1].errorbar(g, [r["temperature_J"] for r in rows], [r["temperature_J_sem"] for r in rows], fmt=st,
-                         label=f"3-D layer, e={e}", capsize=2)
-    b = ball[str(RESTITUTIONS[-1])]
-    axes[0].plot(b["gamma"], b["power_W"], "k-", lw=1, label="single inelastic ball (kernel)")
-    for e, mk in zip(RESTITUTIONS, ("^", "v")):
-        c = (column or {}).get(str(e))
-        if c and "gamma" in c and c["gamma"]:
-            axes[0].plot(c["gamma"], c["power_W"], mk, color="gray", ms=5, label=f"1-D column N=100, e={e}")
-            axes[1].plot(c["gamma"], c["temperature_J"], mk, color="gray", ms=5, label=f"1-D column N=100, e={e}")
-    for e in RESTITUTIONS:
-        bb = ball[str(e)]
-        axes[1].plot(bb["gamma"], bb["temperature_J"], "k-" if e == RESTITUTIONS[-1] else "k--", lw=1,
-                     label=f"ball E₀ (Eq. 9-16), e={e}, λ=1 µm")
-    for ax in axes:
-        ax.axvline(g46, color="gray", ls=":", label=f"ball's well Γ={g46:.4f}")
-        ax.set_xlabel("Γ")
-        ax.legend(fontsize=7)
-    axes[0].set_ylabel("P per grain (W)")
-    axes[1].set_ylabel("E₀ per grain (J)")
-    axes[1].set_yscale("log")
-    fig.tight_layout()
-    fig.savefig(os.path.join(figdir, "layer_3d_power_temperature.png"), dpi=110)
-    plt.close(fig)
-
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
-    for e, st in zip(RESTITUTIONS, ("o-", "s-")):
-        rows = [r for r in res if r["e"] == e and r["status"] == "completed"]
-        axes[0].plot([r["gamma"] for r in rows], [r["com_period"] for r in rows], st, label=f"layer e={e}")
-        for r in rows:
-            z = np.asarray(r["strobe_com_z_m"][RUN_KW["transient"]:]) * 1e3
-            axes[1].plot(np.full(z.size, r["gamma"]) + (0.04 if e == 0.95 else -0.04), z, "." if e == 0.8 else "x",
-                         color="C0" if e == 0.8 else "C1", ms=4)
-    axes[0].plot(ball["0.95"]["gamma"], ball["0.95"]["period"], "k-", lw=1, label="ball's period (T)")
-    axes[0].set_ylabel("centre-of-mass period (plate periods; 0 = none ≤ 8)")
-    axes[1].set_ylabel("stroboscopic z_cm at ωt' = 2πk (mm)")
-    for ax in axes:
-        ax.axvline(g46, color="gray", ls=":")
-        ax.set_xlabel("Γ")
-    axes[0].legend(fontsize=7)
-    fig.tight_layout()
-    fig.savefig(os.path.join(figdir, "layer_3d_period.png"), dpi=110)
-    plt.close(fig)
-
-    fig, ax = plt.subplots(figsize=(6, 4.2))
-    for r in res:
-        if r["e"] != 0.95 or r["status"] != "completed" or r["gamma"] not in (2.5, 4.5, 6.5):
-            continue
-        p = r["profile"]
-        h = np.asarray(p["height"]) / r["spec"]["diameter_m"]
-        t = np.asarray(p["temp"], dtype=float)
-        ok = np.asarray(p["count"]) > 0.5
-        ax.plot(h[ok], t[ok], label=f"Γ={r['gamma']}")
-    ax.set_xlabel("height above the plate (grain diameters)")
-    ax.set_ylabel("½m⟨|v − V|²⟩ per grain (J)")
-    ax.set_yscale("log")
-    ax.legend(fontsize=8)
-    ax.set_title("temperature profile, e = 0.95")
-    fig.tight_layout()
-    fig.savefig(os.path.join(figdir, "layer_3d_profile.png"), dpi=110)
-    plt.close(fig)
-
-
-def markdown(out) -> str:
-    """The study's table and findings as Markdown (pasted into docs/layer-3d.md)."""
-    lines = ["| Γ | e | P layer (W/grain) | ± | E₀ layer (J/grain) | ± | c.o.m. period | collisions/period | "
-             "flight fraction | balance max | P ball (W) | E₀ ball (J) |", "|" + "---|" * 12]
-    ball = out["ball"]
-    for r in out["layer"]:
-        if r["status"] != "completed":
-            lines.append(f"| {r['gamma']} | {r['e']} | {r['status']}: {r['message'][:60]} |" + " |" * 9)
-            continue
-        b = ball[str(r["e"])]
-        i = int(np.argmin(np.abs(np.asarray(b["gamma"]) - r["gamma"])))
-        lines.append(f"| {r['gamma']} | {r['e']} | {r['power_W']:.3g} | {r['power_W_sem']:.2g} | "
-                     f"{r['temperature_J']:.3g} | {r['temperature_J_sem']:.2g} | {r['com_period'] or 'none'} | "
-                     f"{r['collisions_per_period']:.2f} | {r['flight_fraction']:.2f} | {r['balance_max_rel']:.1g} | "
-                     f"{b['power_W'][i]:.3g} (Γ={b['gamma'][i]:.3g}) | {b['temperature_J'][i]:.3g} |")
-    lines.append("")
-    for e, f in out["findings"].items():
-        w = f["energy_well"]
-        lines.append(f"* e = {e}: energy well (P minimum) at Γ = "
-                     + (f"{w['gamma']:.2f} ± {w['uncertainty']:.2f} (grid minimum {w['grid_min_gamma']}, "
-                        f"P_min/P_max = {w['p_min_over_max']:.2f})" if w else "not located (too few Γ)")
-                     + f"; f/2 (period-2 centre of mass) at Γ = {f['f2_gammas'] or 'none of the grid'}; "
-                     f"ball's well {out['ball_grazing_gamma']:.4f}.")
-    c = out["cost"]
-    lines.append(f"* cost: {c['cpu_s_layer_runs']:.0f} s summed over the {out['grid']['runs_finished']} runs "
-                 f"(each run's wall time in its worker, 2 workers; load average at the end "
-                 f"{c['loadavg_end'][0]:.1f} on 2 shared cores).")
-    return "\n".join(lines) + "\n"
+def cmd_status(a):
+    store = load()
+    have = {r["id"] for r in store["runs"]}
+    todo = [t for t in tasks() if t["id"] not in have]
+    print(f"{len(have)} runs finished, {len(todo)} left; next: {[t['id'] for t in todo[:5]]}")
+    return 0
 
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--quick", action="store_true", help="3 Γ values, 3+3 periods (a smoke test)")
-    ap.add_argument("--fresh", action="store_true", help="discard the stored runs and start again")
-    ap.add_argument("--workers", type=int, default=2)
-    ap.add_argument("--collect", action="store_true",
-                    help="write the outputs from the runs finished so far (a study stopped early), run nothing")
+    sub = ap.add_subparsers(dest="cmd", required=True)
+    r = sub.add_parser("run", help="run the next unfinished runs (resumable)")
+    r.add_argument("--max-hours", type=float, default=None)
+    r.add_argument("--max-runs", type=int, default=None)
+    r.add_argument("--only", nargs="*", default=None, help="groups: fine coarse escan cold")
+    r.add_argument("--no-nice", action="store_true")
+    sub.add_parser("status")
+    sub.add_parser("analyse")
     a = ap.parse_args(argv)
-    gammas = [2.5, 4.5, 6.5] if a.quick else GAMMAS
-    run_kw = dict(RUN_KW, cycles=3, transient=3, checkpoint_every=3) if a.quick else RUN_KW
-    store = os.path.join(HERE, ".layer_3d_runs" + ("_quick" if a.quick else ""))
-    if a.fresh and os.path.isdir(store):
-        shutil.rmtree(store)
-    t0 = time.time()
-    load0 = os.getloadavg()
-    if a.collect:
-        import glob
+    if a.cmd == "run":
+        from dynsys._interrupt import handle_signals
 
-        res = []
-        for p in sorted(glob.glob(os.path.join(store, "task-*.json"))):
-            with open(p, encoding="utf-8") as f:
-                res.append(json.load(f))
-    else:
-        res = sweep_layer_3d(gammas, n_grains=(N_GRAINS,), restitutions=RESTITUTIONS, spec_kw=SPEC_KW,
-                             run_kw=run_kw, store=store, resume=True, workers=a.workers, progress=True)
-    res = sorted(res, key=lambda r: (r["e"], r["gamma"]))
-    t_layer = time.time() - t0
-    m = res[0]["spec"]["mass_kg"]
-    bg = np.linspace(1.05, 7.95, 47)
-    ball = {str(e): ball_curves(bg, e, m) for e in RESTITUTIONS}
-    column = {str(e): column_curves(sorted(gammas), e, m) for e in RESTITUTIONS}
-    g46 = dynsys.grazing_gamma(1)
-    findings = {}
-    for e in RESTITUTIONS:
-        rows = [r for r in res if r["e"] == e and r["status"] == "completed"]
-        g = [r["gamma"] for r in rows]
-        w = well(g, [r["power_W"] for r in rows], [r["power_W_sem"] for r in rows])
-        wt = well(g, [r["temperature_J"] for r in rows], [r["temperature_J_sem"] for r in rows])
-        p2 = [r["gamma"] for r in rows if r["com_period"] == 2]
-        half = 0.5 * float(np.min(np.diff(g))) if len(g) > 1 else math.nan
-        findings[str(e)] = {
-            "energy_well": w, "temperature_well": wt,
-            "energy_well_minus_ball": None if w is None else w["gamma"] - g46,
-            "f2_gammas": p2,
-            "f2_range": None if not p2 else [min(p2), max(p2)],
-            "period_by_gamma": {str(r["gamma"]): r["com_period"] for r in rows},
-            "balance_max_rel": max(r["balance_max_rel"] for r in rows) if rows else None,
-            "grid_half_spacing_min": half,
-        }
-    bw = ball["0.95"]
-    i = int(np.argmin([p if 3.7 < gg < 6.5 else np.inf for gg, p in zip(bw["gamma"], bw["power_W"])]))
-    out = {
-        "what": "3-D layer on LAMMPS vs the single inelastic ball (studies/layer_3d.py)",
-        "grid": {"gammas": sorted(gammas), "restitutions": RESTITUTIONS, "n_grains": N_GRAINS,
-                 "runs_finished": len(res), "runs_planned": len(gammas) * len(RESTITUTIONS)},
-        "spec_kw": SPEC_KW, "run_kw": run_kw, "ball_grazing_gamma": g46,
-        "ball_power_min_on_grid": {"gamma": bw["gamma"][i], "power_W": bw["power_W"][i]},
-        "layer": res, "ball": ball, "column": column, "findings": findings,
-        "cost": {"layer_wall_s": t_layer, "total_wall_s": time.time() - t0, "loadavg_start": load0,
-                 "loadavg_end": os.getloadavg(), "cpu_s_layer_runs": sum(r["elapsed_s"] for r in res),
-                 "note": "elapsed_s per run is wall time inside each worker; the machine has 2 shared cores"},
-    }
-    figdir = os.path.join(ROOT, "docs", "figures")
-    os.makedirs(figdir, exist_ok=True)
-    figures(res, ball, figdir, column)
-    name = "layer_3d_quick.json" if a.quick else "layer_3d.json"
-    atomic_write_text(os.path.join(HERE, name), json.dumps(out, indent=1, default=float))
-    atomic_write_text(os.path.join(HERE, name.replace(".json", ".md")), markdown(out))
-    print(markdown(out))
-    print(f"layer runs {t_layer:.0f} s wall; total {time.time() - t0:.0f} s; load {load0} -> {os.getloadavg()}")
+        with handle_signals():
+            return cmd_run(a)
+    if a.cmd == "status":
+        return cmd_status(a)
+    return cmd_analyse(a)
+
+
+def cmd_analyse(a):
+    raise SystemExit("analyse: not written yet")
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

@@ -324,3 +324,63 @@ def ref_linear_drag_gap(gamma, beta, tau0, s, dps: int = DEFAULT_DPS):
         y0, v0 = G * mp.sin(t0), G * mp.cos(t0)
         y = y0 + (v0 + 1 / b) * (1 - mp.exp(-b * t)) / b - t / b
         return y - G * mp.sin(t0 + t)
+
+
+# -----------------------------------------------------------------------------
+# issue 29: a grain landing on a stuck stack, collision by collision
+# -----------------------------------------------------------------------------
+
+
+def stack_collision_sequence(k: int, e: float, r: float, w_minus: float, *, touched=None, tc: bool = False,
+                             max_collisions: int = 10**7):
+    """Velocities (relative to the plate, bottom first) after a grain lands at w⁻ < 0 on k grains at rest on
+    the plate, all in contact: the explicit collision sequence, one binary collision or plate contact at a
+    time, in the column's order (sweeps down from the landing grain to the plate and back up, a contact
+    taking part when it approaches by more than 1e-15 |w⁻|).
+
+    Written out independently of ``dynsys.layer.column`` (lists, no arrays): each pair collision of equal
+    masses keeps the momentum and leaves the relative velocity times −e (−1 under TC: ``tc`` and either
+    grain already touched in the cascade, or ``touched`` at the start), each plate contact reverses the
+    bottom grain's velocity times r.  Grains within 1e-12 |w⁻| of rest at the bottom end at rest.
+    Returns (velocities, collisions, plate contacts).
+    """
+    u = [0.0] * k + [w_minus]
+    hit = [False] * (k + 1) if touched is None else list(touched)
+    tol = 1e-15 * abs(w_minus)
+    ncol = nimp = 0
+
+    def pair(i):
+        nonlocal ncol
+        vi, vj = u[i], u[i + 1]
+        if vi - vj <= tol:
+            return False
+        ee = 1.0 if tc and (hit[i] or hit[i + 1]) else e
+        # momentum kept, relative velocity times -ee
+        mean = 0.5 * (vi + vj)
+        rel_after = -ee * (vi - vj)
+        u[i], u[i + 1] = mean + 0.5 * rel_after, mean - 0.5 * rel_after
+        hit[i] = hit[i + 1] = True
+        ncol += 1
+        return True
+
+    while ncol + nimp < max_collisions:
+        moved = False
+        for i in reversed(range(k)):
+            moved |= pair(i)
+        if u[0] < -tol:
+            u[0] = -r * u[0]
+            hit[0] = True
+            nimp += 1
+            moved = True
+        for i in range(k):
+            moved |= pair(i)
+        if not moved:
+            break
+    else:
+        raise RuntimeError("the collision sequence did not end (inelastic collapse)")
+    cut = 1e-12 * abs(w_minus)
+    for i in range(k + 1):
+        if u[i] > cut:
+            break
+        u[i] = 0.0
+    return u, ncol, nimp

@@ -42,9 +42,51 @@ def test_record_shapes_units_and_views(run):
     assert np.mean(run.plate_momentum) == pytest.approx(2.0 * math.pi, rel=0.05)
     text = json.dumps(run.to_dict(), allow_nan=True)
     assert '"engine": "column"' in text
-    ds = run.to_xarray()
-    assert ds.temperature.attrs["units"] == "(g/ω)²" and ds.sizes["sample"] == 480 and ds.attrs["engine"] == "column"
+    ds = run.to_xarray()  # CF: SI units as UDUNITS strings
+    assert ds.temperature.attrs["units"] == "J" and ds.sizes["sample"] == 480 and ds.attrs["engine"] == "column"
+    assert ds.attrs["Conventions"] == "CF-1.8" and ds.time.attrs["units"] == "s"
+    assert ds.com_height.attrs["units"] == "m" and ds.com_velocity.attrs["units"] == "m s-1"
+    np.testing.assert_allclose(ds.temperature.values, run.temperature * gr.m * d.velocity_scale_m_s ** 2, rtol=1e-15)
+    np.testing.assert_allclose(ds.time.values, run.sample_time / d.omega, rtol=1e-15)
+    dl = run.to_xarray(units="dimensionless")
+    assert dl.temperature.attrs["units"] == "1" and dl.temperature.attrs["scale"] == "(g/ω)²"
+    assert np.array_equal(dl.temperature.values, run.temperature)
     assert "LayerResult(engine='column'" in repr(run) and len(repr(run)) < 600
+
+
+def test_to_dict_and_from_dict_are_inverses_field_by_field(run):
+    import dataclasses
+
+    back = LayerResult.from_dict(json.loads(json.dumps(run.to_dict(), allow_nan=True)))
+    for f in dataclasses.fields(LayerResult):
+        a, b = getattr(run, f.name), getattr(back, f.name)
+        if isinstance(a, np.ndarray):
+            assert a.dtype == b.dtype and np.array_equal(a, b, equal_nan=True), f.name
+        elif f.name == "config":
+            assert json.dumps(a, default=str, sort_keys=True) == json.dumps(b, default=str, sort_keys=True)
+        else:
+            assert a == b, f.name
+    assert back.summary()["power_input"] == run.summary()["power_input"]
+    with pytest.raises(dynsys.ParameterError, match="arrays=True"):
+        LayerResult.from_dict(run.to_dict(arrays=False))
+
+
+def test_plot_draws_on_the_given_axes_and_returns_the_lines(run):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots()
+    lines = run.plot(ax, color="C3")
+    assert len(lines) == 1 and lines[0].axes is ax and lines[0].get_color() == "C3"
+    assert np.array_equal(lines[0].get_ydata(), run.com_height)
+    assert np.allclose(lines[0].get_xdata(), run.sample_time / (2 * math.pi))
+    w = run.plot(ax, quantity="plate_work")
+    assert np.array_equal(w[0].get_ydata(), run.plate_work)
+    with pytest.raises(dynsys.ParameterError, match="quantity"):
+        run.plot(ax, quantity="nonsense")
+    plt.close(fig)
 
 
 def test_record_is_engine_neutral():

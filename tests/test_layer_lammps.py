@@ -148,29 +148,145 @@ def test_plate_work_equals_the_balls_dissipation(lammps):
     assert np.allclose(w, ball, rtol=0.01), (w, ball)
 
 
-def _small(seed=3, n=60):
-    return LayerSpec(n_grains=n, restitution=0.8, friction=0.5, contact_time_s=2e-4, seed=seed)
+def _small(seed=3, n=60, **kw):
+    return LayerSpec(n_grains=n, restitution=0.8, friction=0.5, contact_time_s=2e-4, seed=seed, **kw)
 
 
-def test_layer_energy_balance_and_momentum_close(lammps):
+@pytest.fixture(scope="module")
+def layer_run(lammps):
+    """A polydisperse 60-grain layer with friction at Γ = 3.5 (shared by the balance tests)."""
     from dynsys.layer.lammps import run_layer
+
+    run = run_layer(3.5, _small(polydispersity=0.08), cycles=3, transient=1, settle_s=0.1, checkpoint_every=2)
+    assert run.ok, run.message
+    return run
+
+
+def test_layer_energy_balance_and_momentum_close(layer_run):
+    """W = D_grains + D_plate + ΔE per period to 1 % of W, every term measured on its own (the plate's
+    work from its own velocity, the plate's dissipation from LAMMPS' damping law and the tangential
+    power with spin, the grains' from the pair contacts' power)."""
     from dynsys.layer.lammps.measure import energy_balance, plate_impulse, summary
 
-    run = run_layer(3.5, _small(), cycles=3, transient=1, settle_s=0.1, checkpoint_every=2)
-    assert run.ok, run.message
+    run = layer_run
     bal = energy_balance(run)
     assert np.all(bal.relative <= 0.01), bal.relative  # the issue's bound
     print("energy balance per period (relative):", bal.relative)
+    assert np.all(bal.dissipated_plate > 0) and np.all(bal.dissipated_grains > 0)
+    assert np.all(bal.dissipated_plate_friction > 0)  # friction at the plate, on spin too, dissipates
     # impulse of the plate over a period = M g T + M ΔV (Newton for the centre of mass: the pair
     # forces cancel); to rounding, as the trapezoid is velocity Verlet's own quadrature
     spc = run.samples_per_cycle
-    M = run.spec.n_grains * run.spec.mass_kg
+    M = run.total_mass_kg
+    d = run.spec.diameters()
+    assert M == pytest.approx(np.sum(run.spec.density_kg_m3 * math.pi * d**3 / 6), rel=1e-12)  # polydisperse
     want = np.array([M * run.drive.g * run.drive.period_s + M * (run.com_vz[(k + 1) * spc] - run.com_vz[k * spc])
                      for k in range(run.transient + run.cycles)])
     assert np.allclose(plate_impulse(run), want, rtol=1e-6, atol=0)
     s = summary(run)
-    assert s["power_W"] > 0 and s["dissipated_W"] > 0 and s["temperature_J"] > 0
-    assert run.profile["count"].sum() == pytest.approx(run.spec.n_grains, rel=1e-12)  # every grain in a bin
+    assert s["power_W"] > 0 and s["dissipated_grains_W"] > 0 and s["temperature_J"] > 0
+    assert 0 < s["temperature_J"] < s["temperature_com_J"]  # the local form leaves out the collective motion
+    assert run.profile["count"].sum() == pytest.approx(run.spec.n_grains, rel=1e-12)  # every grain in a slab
+    # the volume profile holds every grain's volume above the plate
+    vol = np.sum(run.profile["volume_fraction"]) * run.snapshots.slab_m * run.spec.box_m**2
+    assert vol == pytest.approx(np.sum(math.pi * d**3 / 6), rel=0.02)
+
+
+def _shifted(phase=0.1, spin=True):
+    """script.drive_commands with the plate velocity of the balance off by ``phase`` rad (the wall itself
+    moves as before), or without the wall torque's power (``spin=False``)."""
+    from dynsys.layer.lammps import script
+
+    orig = script.drive_commands
+
+    def cmds(*a, **k):
+        out = []
+        for c in orig(*a, **k):
+            if c.startswith("variable vw ") and phase:
+                c = c.replace("*sin(v_ph)", f"*sin(v_ph+{phase!r})")
+            if c.startswith("variable ptwa ") and not spin:
+                c = c.split("+radius*")[0]
+            out.append(c)
+        return out
+
+    return cmds
+
+
+def test_the_energy_balance_fails_on_a_wrong_plate_velocity(lammps, monkeypatch):
+    """The balance is no identity: a plate velocity 0.1 rad off in phase opens it, period by period,
+    far beyond the 1 % it closes to (the test above)."""
+    from dynsys.layer.lammps import run_layer, script
+    from dynsys.layer.lammps.measure import energy_balance
+
+    monkeypatch.setattr(script, "drive_commands", _shifted(0.1))
+    run = run_layer(3.5, _small(polydispersity=0.08), cycles=3, transient=1, settle_s=0.1, checkpoint_every=2)
+    rel = energy_balance(run).relative
+    print("balance per period (relative) with the plate's phase off by 0.1 rad:", rel)
+    # per period (a phase error changes sign with the collision phase, so sums may cancel)
+    assert np.max(rel) > 0.05 and np.count_nonzero(rel > 0.01) >= 2, rel
+
+
+def _data_file(path, spec, rows):
+    """A LAMMPS data file of ``rows`` = (x, y, z, vx, vy, vz, wx, wy, wz) grains of ``spec``'s diameter."""
+    L, d = spec.box_m, spec.diameter_m
+    lines = ["dynsys test", "", f"{len(rows)} atoms", "1 atom types", "", f"0 {L!r} xlo xhi", f"0 {L!r} ylo yhi",
+             f"{-d!r} {30 * d!r} zlo zhi", "", "Atoms # sphere", ""]
+    lines += [f"{i + 1} 1 {d!r} {spec.density_kg_m3!r} {r[0]!r} {r[1]!r} {r[2]!r}" for i, r in enumerate(rows)]
+    lines += ["", "Velocities", ""] + [f"{i + 1} " + " ".join(repr(x) for x in r[3:]) for i, r in enumerate(rows)]
+    with open(path, "w") as f:
+        f.write("\n".join(lines) + "\n")
+    return str(path)
+
+
+@pytest.mark.parametrize("spin", [True, False])
+def test_the_plates_friction_on_spin_is_in_its_dissipation(lammps, monkeypatch, tmp_path, spin):
+    """One sphere spinning and sliding on the driven plate (started from a data file): every bit of
+    the plate's friction, on its spin too, is the plate's dissipation, and nothing is left to the
+    grain–grain contacts there are none of.  Without the wall torque's power it would be booked as
+    grain dissipation."""
+    from dynsys.layer.lammps import run_layer, script
+    from dynsys.layer.lammps.measure import energy_balance
+
+    if not spin:
+        monkeypatch.setattr(script, "drive_commands", _shifted(0.0, spin=False))
+    spec = LayerSpec(n_grains=1, restitution=0.5, friction=0.5, contact_time_s=1e-4, depth=1 / 9)
+    d = spec.diameter_m
+    data = _data_file(tmp_path / "one.data", spec, [(1.5 * d, 1.5 * d, 0.5 * d, 0.05, 0.0, 0.0, 0.0, 100.0, 0.0)])
+    run = run_layer(3.0, spec, data_file=data, cycles=2, transient=0, samples_per_cycle=200, checkpoint_every=2)
+    assert run.ok, run.message
+    bal = energy_balance(run)
+    assert np.all(bal.relative < 1e-2), bal.relative  # O(dt²) of the damping law's dissipation: 2.5e-3
+    # the first period: the sphere slides and spins up until it rolls (then friction does nothing)
+    fr, dg = bal.dissipated_plate_friction[0], bal.dissipated_grains[0]
+    print("spin" if spin else "no spin", "plate friction", fr, "grain dissipation", dg)
+    if spin:
+        assert fr > 0 and abs(dg) < 1e-6 * fr
+    else:
+        assert abs(dg) > 0.05 * abs(fr)
+
+
+def test_the_wall_torque_of_the_balance_is_lammps_own(lammps):
+    """The balance's wall torque R (F_y, −F_x, 0) is the torque LAMMPS applies: one sphere sliding and
+    spinning on the plate with friction, no other contact, its torque from LAMMPS against the formula."""
+    lmp_mod = _library.load_module()
+    lmp = lmp_mod.lammps(cmdargs=["-log", "none", "-screen", "none", "-nocite"])
+    R = 2e-3
+    try:
+        for c in ["units si", "atom_style sphere", "atom_modify map array", "boundary p p f",
+                  "region box block 0 0.02 0 0.02 -0.004 0.05", "create_box 1 box",
+                  f"create_atoms 1 single 0.01 0.01 {R * 0.999}", f"set type 1 diameter {2 * R}",
+                  "set type 1 density 2500", "velocity all set 0.1 0.05 -0.02", f"pair_style granular {2 * R}",
+                  f"pair_coeff * * hertz 1e8 0.8 damping coeff_restitution tangential mindlin 2.8e7 0.0 0.5 cutoff {2 * R}",
+                  "timestep 1e-6", "fix grav all gravity 9.80665 vector 0 0 -1", "fix integ all nve/sphere",
+                  "fix wall all wall/gran granular hertz 1e8 0.8 damping coeff_restitution tangential mindlin "
+                  "2.8e7 0.0 0.5 zplane 0.0 NULL contacts", "run 300"]:
+            lmp.command(c)
+        fw = np.array(lmp.numpy.extract_fix("wall", lmp_mod.LMP_STYLE_ATOM, lmp_mod.LMP_TYPE_ARRAY)[0])
+        tq = np.array(lmp.numpy.extract_atom("torque")[0])
+    finally:
+        lmp.close()
+    assert fw[0] == 1.0 and abs(fw[1]) > 0  # in contact and sliding
+    np.testing.assert_allclose(tq, [R * fw[2], -R * fw[1], 0.0], rtol=1e-12, atol=1e-300)
 
 
 def test_same_seed_one_rank_same_series(lammps):

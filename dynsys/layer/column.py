@@ -41,13 +41,15 @@ from __future__ import annotations
 
 import math
 
+from dynsys.layer.observables import HIST_BINS, accumulate_distribution, fit_bin, local_bins
 from dynsys.model.chatter import accumulation_time, acceleration_range, chatter_bound
 from dynsys.model.hybrid import (TWO_PI, _C1, _C2, departs_immediately, excess_acceleration, next_takeoff_split,
                                  reduce_phase)
 from dynsys.step.flight import NO_LANDING, land_core
 
 __all__ = ["SINE", "REST", "NONE", "DONE", "CHUNK", "COLLAPSE", "NO_FLOOR_LANDING", "advance", "start",
-           "layout", "NFP", "NIP", "NFS", "NIS", "SAMPLE_COLS", "CYCLE_COLS", "EPISODE_COLS", "LOG_COLS"]
+           "layout", "NFP", "NIP", "NFS", "NIS", "SAMPLE_COLS", "CYCLE_COLS", "EPISODE_COLS", "LOG_COLS", "RANK_COLS",
+           "LOCAL_BINS"]
 
 INF = math.inf
 
@@ -77,10 +79,12 @@ NFS = 28
 # int state ist[...]
 (IS_K, IS_NS, IS_KF, IS_PEND, IS_SJ, IS_DEPK, IS_EVENTS, IS_NCOLL, IS_NIMP, IS_NSAMP, IS_NCYC, IS_NEP,
  IS_EPOPEN, IS_EPNIMP, IS_BURSTN, IS_NLOG, IS_EPLOST, IS_CHKT, IS_KREC0, IS_NCOLL_ALL, IS_NIMP_ALL,
- IS_ITER, IS_NDIRTY) = range(23)
-NIS = 23
+ IS_ITER, IS_NDIRTY, IS_SEQCOLLAPSE) = range(24)
+NIS = 24
 
-SAMPLE_COLS = 7  # time since the recording began, COM height, COM velocity, T, ½⟨v²⟩, mean gap, its CV
+SAMPLE_COLS = 8  # time since the recording began, COM height, COM velocity, T (local), T_com, ½⟨v²⟩, mean gap, its CV
+RANK_COLS = 5  # local-T sum, height sum, grains, line-density sum, samples with a finite line density
+LOCAL_BINS = 10  # equal-count bins of the local mean (dynsys.layer.observables.DEFAULT_LOCAL_BINS)
 CYCLE_COLS = 7  # momentum, impulse, work, dissipation grains, dissipation plate, strobe height, velocity
 EPISODE_COLS = 7  # start, end, phase, momentum, work, impacts, COM velocity before
 LOG_COLS = 4  # cycle, phase, grain, landing relative velocity
@@ -339,8 +343,9 @@ def _ride(t, fp, ip, fs, ist):
         fs[FS_EPLAST] = _abs_time(t, ist, fs)
 
 
-def _sample(j, fp, ip, fs, ist, Y, V, TT, samples, phase_acc, rank_acc, scratch):
-    """Measure the layer at the present time (sample j of the cycle): COM, T, mean gap, bins."""
+def _sample(j, fp, ip, fs, ist, Y, V, TT, samples, phase_acc, rank_acc, scratch, vdist):
+    """Measure the layer at the present time (sample j of the cycle): COM, the local and global
+    temperatures (:mod:`dynsys.layer.observables`), mean gap, the profiles and the velocity distribution."""
     now = fs[FS_NOW]
     n = ip[IP_N]
     d = fp[FP_D]
@@ -353,10 +358,15 @@ def _sample(j, fp, ip, fs, ist, Y, V, TT, samples, phase_acc, rank_acc, scratch)
     y_prev = 0.0
     sg2 = 0.0
     rb = ip[IP_RB]
+    vs = scratch[0]
+    xs = scratch[1]
+    res = scratch[2]
+    ms = scratch[3]
     for i in range(n):
         y, v = _state(i, now, fp, ip, ist, Y, V, TT)
-        scratch[i] = v
+        vs[i] = v
         x = y + d * (0.5 + i)
+        xs[i] = x
         sx += x
         sv += v
         sv2 += v * v
@@ -375,14 +385,31 @@ def _sample(j, fp, ip, fs, ist, Y, V, TT, samples, phase_acc, rank_acc, scratch)
         n_gaps = n
     com_h = sx / n
     com_v = sv / n
-    tsum = 0.0
+    tcom = 0.0
     for i in range(n):
-        dv = scratch[i] - com_v
-        ti = 0.5 * dv * dv
-        tsum += ti
-        b = (i * rb) // n
-        rank_acc[b, 0] += ti
-        rank_acc[b, 2] += 1.0
+        dv = vs[i] - com_v
+        tcom += 0.5 * dv * dv
+    # the local temperature: equal-count bins of the grains (ordered by height), a line in each
+    nb = local_bins(n, LOCAL_BINS)
+    linear = n >= 8
+    tsum = 0.0
+    for b in range(nb):
+        lo = (b * n) // nb
+        hi = ((b + 1) * n) // nb
+        e, _sm, p = fit_bin(xs, vs, ms, lo, hi, res, linear)
+        tsum += e
+        accumulate_distribution(res, ms, lo, hi, e, vdist[:HIST_BINS], vdist[HIST_BINS:])
+        k = hi - lo
+        f = k / (k - p) if linear and k > p else 1.0
+        for i in range(lo, hi):
+            rank_acc[(i * rb) // n, 0] += 0.5 * res[i] * res[i] * f
+    for r in range(rb):
+        lo = (r * n) // rb
+        hi = ((r + 1) * n) // rb
+        rank_acc[r, 2] += hi - lo
+        if hi - lo >= 2 and xs[hi - 1] > xs[lo]:
+            rank_acc[r, 3] += (hi - lo - 1) / (xs[hi - 1] - xs[lo])
+            rank_acc[r, 4] += 1.0
     temp = tsum / n
     phase_acc[j, 0] += temp
     phase_acc[j, 1] += 1.0
@@ -392,15 +419,16 @@ def _sample(j, fp, ip, fs, ist, Y, V, TT, samples, phase_acc, rank_acc, scratch)
         samples[k, 1] = com_h
         samples[k, 2] = com_v
         samples[k, 3] = temp
-        samples[k, 4] = 0.5 * sv2 / n
+        samples[k, 4] = tcom / n
+        samples[k, 5] = 0.5 * sv2 / n
         if n_gaps > 0:
             mean_gap = span_y / n_gaps
-            samples[k, 5] = mean_gap
+            samples[k, 6] = mean_gap
             var = sg2 / n_gaps - mean_gap * mean_gap
-            samples[k, 6] = math.sqrt(var if var > 0.0 else 0.0) / mean_gap if mean_gap > 0.0 else math.nan
+            samples[k, 7] = math.sqrt(var if var > 0.0 else 0.0) / mean_gap if mean_gap > 0.0 else math.nan
         else:
-            samples[k, 5] = math.nan
             samples[k, 6] = math.nan
+            samples[k, 7] = math.nan
         ist[IS_NSAMP] = k + 1
     if j == 0:
         fs[FS_SH] = com_h
@@ -468,13 +496,47 @@ def _accumulate(fp, ip, fs, ist, Y, V, TT, LAST, dirty, nkey, eps):
     return _floor_from_state(fp, ip, fs, ist, Y, V, TT, dirty, nkey)
 
 
-def _floor_event(fp, ip, fs, ist, Y, V, TT, LAST, dirty, nkey, eps, log):
+def _rebound(fp, ip, fs, ist, Y, V, TT, dirty, nkey, kf, ph, w_plus, r, yp, up, inside, allow_jump):
+    """Grain kf leaves the floor now with relative velocity w⁺ > 0 (its own frame: cycle KF, phase ph):
+    the chatter rule's jump where it is allowed and safe, else a hop to its next landing."""
+    now = fs[FS_NOW]
+    n = ip[IP_N]
+    mode = ip[IP_MODE]
+    gam = fp[FP_GAMMA]
+    tau_s = fp[FP_TAU_S]
+    if allow_jump and not inside and r < 1.0:
+        if mode == SINE:
+            kt, ts = next_takeoff_split(ph, gam, tau_s)
+            ok, t_acc, _err, _lo, upper = chatter_bound(ph, w_plus, gam, r, fp[FP_CTOL])
+            jump = ok and ph + t_acc < kt * TWO_PI + ts
+        else:
+            kt = 0
+            t_acc = accumulation_time(w_plus, -1.0, r)  # a constant field: (C1) is exact
+            upper = t_acc
+            jump = True
+        if jump and _safe_jump(kf, now, w_plus, ph, upper, fp, ip, ist, Y, V, TT):
+            ist[IS_PEND] = 1
+            ist[IS_CHKT] = kt
+            fs[FS_CHW] = w_plus
+            fs[FS_CHT] = now
+            fs[FS_CHY] = yp
+            fs[FS_CHV] = up + w_plus
+            fs[FS_CHACC] = ph + t_acc
+            t = _floor_global(ph + t_acc, ist[IS_KF], ist[IS_K])
+            _mark(n, t if t > now else now, ist, dirty, nkey, n)
+            return True
+    fs[FS_TAU0] = ph
+    fs[FS_H0] = 0.0
+    fs[FS_W0] = w_plus
+    return _floor_solve(fp, ip, fs, ist, dirty, nkey)
+
+
+def _floor_event(fp, ip, fs, ist, Y, V, TT, LAST, dirty, nkey, eps, log, scratch):
     """The lowest free grain meets the floor now (or its accepted chatter accumulates)."""
     if ist[IS_PEND] == 1:
         return _accumulate(fp, ip, fs, ist, Y, V, TT, LAST, dirty, nkey, eps)
     now = fs[FS_NOW]
     mode = ip[IP_MODE]
-    n = ip[IP_N]
     kf = ist[IS_NS]
     tt = fs[FS_TAU0] + fs[FS_FLS]  # the impact time in the grain's own frame (the kernel's t_dep + s)
     k, ph = reduce_phase(tt)
@@ -484,6 +546,13 @@ def _floor_event(fp, ip, fs, ist, Y, V, TT, LAST, dirty, nkey, eps, log):
     gam = fp[FP_GAMMA]
     tau_s = fp[FP_TAU_S]
     r = fp[FP_R]
+    if kf > 0 and r > 0.0 and fp[FP_E] < 1.0 and w_minus < 0.0:
+        # a landing on the stuck stack: w⁺ = −r w⁻ holds only when the whole cascade is elastic (TC:
+        # the landing grain or the stack's top had a contact within t_c); else resolve the sequence
+        tc = fp[FP_TC]
+        if not (now - LAST[kf] < tc or now - LAST[kf - 1] < tc):
+            return _stack_sequence(fp, ip, fs, ist, Y, V, TT, LAST, dirty, nkey, eps, log, scratch, ph, w_minus, yp,
+                                   up)
     w_plus = -r * w_minus
     inside = mode == SINE and departs_immediately(ph, gam, tau_s)
     if w_plus > 0.0 and not inside:
@@ -509,37 +578,138 @@ def _floor_event(fp, ip, fs, ist, Y, V, TT, LAST, dirty, nkey, eps, log):
     V[kf] = up + w_plus
     _mark_pair(kf, ip, ist, dirty, nkey)
     if w_plus > 0.0:
-        if not inside and r < 1.0:
-            if mode == SINE:
-                kt, ts = next_takeoff_split(ph, gam, tau_s)
-                ok, t_acc, _err, _lo, upper = chatter_bound(ph, w_plus, gam, r, fp[FP_CTOL])
-                jump = ok and ph + t_acc < kt * TWO_PI + ts
-            else:
-                kt = 0
-                t_acc = accumulation_time(w_plus, -1.0, r)  # a constant field: (C1) is exact
-                upper = t_acc
-                jump = True
-            if jump and _safe_jump(kf, now, w_plus, ph, upper, fp, ip, ist, Y, V, TT):
-                ist[IS_PEND] = 1
-                ist[IS_CHKT] = kt
-                fs[FS_CHW] = w_plus
-                fs[FS_CHT] = now
-                fs[FS_CHY] = yp
-                fs[FS_CHV] = up + w_plus
-                fs[FS_CHACC] = ph + t_acc
-                t = _floor_global(ph + t_acc, ist[IS_KF], ist[IS_K])
-                _mark(n, t if t > now else now, ist, dirty, nkey, n)
-                return True
-        fs[FS_TAU0] = ph
-        fs[FS_H0] = 0.0
-        fs[FS_W0] = w_plus
-        return _floor_solve(fp, ip, fs, ist, dirty, nkey)
+        return _rebound(fp, ip, fs, ist, Y, V, TT, dirty, nkey, kf, ph, w_plus, r, yp, up, inside, True)
     if mode == SINE and departs_immediately(tt, gam, tau_s):
         fs[FS_TAU0] = ph
         fs[FS_H0] = 0.0
         fs[FS_W0] = 0.0
         return _floor_solve(fp, ip, fs, ist, dirty, nkey)
     return _stick(fp, ip, fs, ist, Y, V, TT, dirty, nkey, ph)
+
+
+def _stack_sequence(fp, ip, fs, ist, Y, V, TT, LAST, dirty, nkey, eps, log, scratch, ph, w_minus, yp, up):
+    """Grain ns lands on the stuck stack of grains 0..ns−1 (all in contact, at the plate's velocity):
+    the collision sequence it starts, resolved collision by collision (docs/layer.md).
+
+    Velocities relative to the plate u (the stack 0, the landing grain w⁻ < 0); the contacts
+    are resolved in sweeps, down from the landing grain to the plate and back up, each contact
+    that approaches (by more than 1e-15 |w⁻|) taking one binary collision (restitution e, or 1
+    under TC when either grain had a contact within t_c: every grain this cascade has touched),
+    the plate its restitution r, until none approaches.  The grains left at rest on the plate
+    (|u| <= 1e-12 |w⁻|, the limit of the Zeno sequences a bottom cascade can make) form the new
+    stack; the lowest one that moves leaves the floor like a rebound.  More collisions than
+    ``collapse_events`` is inelastic collapse (the run says so).
+    """
+    now = fs[FS_NOW]
+    n = ip[IP_N]
+    ns = ist[IS_NS]
+    e = fp[FP_E]
+    r = fp[FP_R]
+    tc = fp[FP_TC]
+    u = scratch[2]
+    touched = scratch[1]
+    for i in range(ns):
+        u[i] = 0.0
+        touched[i] = 1.0 if now - LAST[i] < tc else 0.0
+    u[ns] = w_minus
+    touched[ns] = 1.0 if now - LAST[ns] < tc else 0.0
+    tol = 1e-15 * -w_minus
+    imp = 0.0
+    dissp = 0.0
+    dissg = 0.0
+    ncol = 0
+    nimp = 0
+    limit = ip[IP_COLLAPSE]
+    changed = True
+    while changed:  # bounded: more than `limit` collisions end the run (collapse)
+        changed = False
+        for i in range(ns - 1, -1, -1):  # down, from the landing grain to the plate
+            rel = u[i] - u[i + 1]
+            if rel > tol:
+                ee = 1.0 if tc > 0.0 and (touched[i] > 0.0 or touched[i + 1] > 0.0) else e
+                dv = 0.5 * (1.0 + ee) * rel
+                u[i] -= dv
+                u[i + 1] += dv
+                dissg += 0.25 * (1.0 - ee * ee) * rel * rel
+                touched[i] = 1.0
+                touched[i + 1] = 1.0
+                ncol += 1
+                changed = True
+        if u[0] < -tol:
+            w0 = u[0]
+            u[0] = -r * w0
+            imp += u[0] - w0
+            dissp += 0.5 * (1.0 - r * r) * w0 * w0
+            touched[0] = 1.0
+            nimp += 1
+            changed = True
+        for i in range(ns):  # and back up
+            rel = u[i] - u[i + 1]
+            if rel > tol:
+                ee = 1.0 if tc > 0.0 and (touched[i] > 0.0 or touched[i + 1] > 0.0) else e
+                dv = 0.5 * (1.0 + ee) * rel
+                u[i] -= dv
+                u[i + 1] += dv
+                dissg += 0.25 * (1.0 - ee * ee) * rel * rel
+                touched[i] = 1.0
+                touched[i + 1] = 1.0
+                ncol += 1
+                changed = True
+        if ncol + nimp > limit:
+            ist[IS_SEQCOLLAPSE] = 1
+            return False
+    _ride(now, fp, ip, fs, ist)  # the riding force up to now, on the old stack
+    cut = 1e-12 * -w_minus
+    ns_new = 0
+    while ns_new <= ns and u[ns_new] <= cut:  # bounded by ns + 1
+        u[ns_new] = 0.0
+        ns_new += 1
+    for i in range(ns + 1):
+        Y[i] = yp
+        V[i] = up + u[i]
+        TT[i] = now
+        if touched[i] > 0.0:
+            LAST[i] = now
+    # the incoming grain's landing, and the plate's impulse and work in the cascade
+    fs[FS_CIMP] += imp
+    fs[FS_CWORK] += imp * up
+    fs[FS_CDP] += dissp
+    fs[FS_CDG] += dissg
+    ist[IS_NIMP_ALL] += nimp
+    ist[IS_NCOLL_ALL] += ncol
+    if _recording(ip, ist):
+        ist[IS_NIMP] += nimp
+        ist[IS_NCOLL] += ncol
+    ist[IS_BURSTN] += ncol + nimp
+    _log(ist, ip, log, ist[IS_KF], ph, ns, w_minus)
+    if nimp > 0:
+        _contact(now, imp, imp * up, ph, fp, ip, fs, ist, Y, V, TT, eps)
+    ist[IS_NS] = ns_new
+    for i in range(ns_new - 1 if ns_new > 0 else 0, ns + 1):
+        _mark_pair(i, ip, ist, dirty, nkey)
+    if ns_new == 0:
+        _mark(n + 1, INF, ist, dirty, nkey, n)  # the stack dissolved: no departure
+    if ns_new > ns:
+        return _floor_from_state(fp, ip, fs, ist, Y, V, TT, dirty, nkey)  # the landing grain joined the stack
+    kf = ns_new
+    w_plus = u[kf]
+    mode = ip[IP_MODE]
+    a = excess_acceleration(ph, fp[FP_GAMMA], fp[FP_TAU_S]) if mode == SINE else -1.0
+    if 2.0 * w_plus <= -a * tc:
+        # TC at the floor: a hop shorter than the contact duration is no hop; the grain stays
+        # in contact (its kinetic energy relative to the floor is lost there)
+        fs[FS_CIMP] -= w_plus
+        fs[FS_CWORK] -= w_plus * up
+        fs[FS_CDP] += 0.5 * w_plus * w_plus
+        V[kf] = up
+        ist[IS_NS] = kf + 1
+        if kf == 0:
+            kt, _ts = next_takeoff_split(ph, fp[FP_GAMMA], fp[FP_TAU_S])
+            _schedule_departure(fp, ip, ist, dirty, nkey, kt)
+        _mark_pair(kf, ip, ist, dirty, nkey)
+        return _floor_from_state(fp, ip, fs, ist, Y, V, TT, dirty, nkey)
+    # the chatter jump only off the plate itself (off a stack the rebounds are not the plate's r)
+    return _rebound(fp, ip, fs, ist, Y, V, TT, dirty, nkey, kf, ph, w_plus, r, yp, up, False, kf == 0)
 
 
 def _depart(fp, ip, fs, ist, Y, V, TT, dirty, nkey):
@@ -610,7 +780,7 @@ def _end_cycle(fp, ip, fs, ist, TT, LAST, tk, tw, cyc, dirty, nkey):
 
 
 def advance(fp, ip, fs, ist, Y, V, TT, LAST, tk, tw, dirty, nkey, samples, cyc, eps, phase_acc, rank_acc, log,
-            scratch, max_events):
+            scratch, vdist, max_events):
     """Process up to ``max_events`` events; returns ``DONE``, ``CHUNK``, ``COLLAPSE`` or
     ``NO_FLOOR_LANDING`` (the module docstring has the layout).
 
@@ -739,7 +909,9 @@ def advance(fp, ip, fs, ist, Y, V, TT, LAST, tk, tw, dirty, nkey, samples, cyc, 
                     if not _floor_from_state(fp, ip, fs, ist, Y, V, TT, dirty, nkey):
                         return NO_FLOOR_LANDING
         elif slot == floor:
-            if not _floor_event(fp, ip, fs, ist, Y, V, TT, LAST, dirty, nkey, eps, log):
+            if not _floor_event(fp, ip, fs, ist, Y, V, TT, LAST, dirty, nkey, eps, log, scratch):
+                if ist[IS_SEQCOLLAPSE] == 1:
+                    return COLLAPSE
                 return NO_FLOOR_LANDING
         elif slot == depart:
             if not _depart(fp, ip, fs, ist, Y, V, TT, dirty, nkey):
@@ -747,7 +919,7 @@ def advance(fp, ip, fs, ist, Y, V, TT, LAST, tk, tw, dirty, nkey, samples, cyc, 
         elif slot == sample:
             j = ist[IS_SJ]
             if _recording(ip, ist):
-                _sample(j, fp, ip, fs, ist, Y, V, TT, samples, phase_acc, rank_acc, scratch)
+                _sample(j, fp, ip, fs, ist, Y, V, TT, samples, phase_acc, rank_acc, scratch, vdist)
             j += 1
             ist[IS_SJ] = j
             _mark(sample, TWO_PI * j / ip[IP_S] if j < ip[IP_S] else INF, ist, dirty, nkey, n)

@@ -50,6 +50,7 @@ from dynsys._validate import (ParameterError, check_choice, check_finite, check_
                               check_nonnegative_int, check_positive, check_positive_int)
 from dynsys.config.params import PAPER_FREQUENCY_HZ, PAPER_GRAINS, STANDARD_GRAVITY, Drive, Grains
 from dynsys.layer import column as col
+from dynsys.layer.observables import HIST_BINS
 from dynsys.layer.records import COLLISION_GAP, LayerResult
 from dynsys.model.chatter import CHATTER_TOL
 from dynsys.model.hybrid import takeoff_phase
@@ -309,7 +310,8 @@ def run_memory(config: ColumnConfig, record_impacts: int = 0) -> int:
     samples = config.cycles * config.samples_per_cycle * col.SAMPLE_COLS * 8
     cycles = config.cycles * col.CYCLE_COLS * 8
     episodes = _episode_capacity(config) * col.EPISODE_COLS * 8
-    bins = (config.samples_per_cycle * 2 + min(config.profile_bins, n) * 3) * 8
+    bins = (config.samples_per_cycle * 2 + min(config.profile_bins, n) * col.RANK_COLS + HIST_BINS + 3) * 8 \
+        + 4 * n * 8
     return grains + samples + cycles + episodes + bins + record_impacts * col.LOG_COLS * 8
 
 
@@ -440,9 +442,11 @@ def _run(config, start, adv, st, *, max_events, deadline, progress, record_impac
     cyc = np.zeros((config.cycles, col.CYCLE_COLS))
     eps = np.zeros((ip[col.IP_EPCAP], col.EPISODE_COLS))
     phase_acc = np.zeros((config.samples_per_cycle, 2))
-    rank_acc = np.zeros((rb, 3))
+    rank_acc = np.zeros((rb, col.RANK_COLS))
     log = np.zeros((record_impacts, col.LOG_COLS))
-    scratch = np.zeros(n)
+    scratch = np.zeros((4, n))
+    scratch[3] = 1.0  # the grains' masses (equal, per unit grain mass)
+    vdist = np.zeros(HIST_BINS + 3)
     t0 = time.perf_counter()
     status, bound, message = Status.COMPLETED, "", ""
     if not st(fp, ip, fs, ist, Y, V, TT, LAST, tk, tw, dirty, nkey, on_floor, float(start.phase)):
@@ -463,7 +467,7 @@ def _run(config, start, adv, st, *, max_events, deadline, progress, record_impac
                 message = f"event bound max_events={max_events} reached"
                 break
             code = adv(fp, ip, fs, ist, Y, V, TT, LAST, tk, tw, dirty, nkey, samples, cyc, eps, phase_acc,
-                       rank_acc, log, scratch, min(left, chunk))
+                       rank_acc, log, scratch, vdist, min(left, chunk))
             if bar is not None and ist[col.IS_K] > shown:
                 bar.update(int(ist[col.IS_K]) - shown)
                 shown = int(ist[col.IS_K])
@@ -485,8 +489,8 @@ def _run(config, start, adv, st, *, max_events, deadline, progress, record_impac
         if bar is not None:
             bar.close()
     elapsed = time.perf_counter() - t0
-    return dict(fp=fp, ip=ip, fs=fs, ist=ist, samples=samples, cyc=cyc, eps=eps, phase_acc=phase_acc,
-                rank_acc=rank_acc, log=log, status=status, bound=bound, message=message, elapsed=elapsed)
+    return dict(fp=fp, ip=ip, fs=fs, ist=ist, Y=Y, V=V, TT=TT, samples=samples, cyc=cyc, eps=eps, phase_acc=phase_acc,
+                rank_acc=rank_acc, log=log, vdist=vdist, status=status, bound=bound, message=message, elapsed=elapsed)
 
 
 def _record(config, start, raw, *, engine_config, drive, grains) -> LayerResult:
@@ -508,6 +512,8 @@ def _record(config, start, raw, *, engine_config, drive, grains) -> LayerResult:
         t_phase = pa[:, 0] / pa[:, 1]
         t_prof = ra[:, 0] / ra[:, 2]
         h_prof = ra[:, 1] / ra[:, 2]
+        d_prof = np.where(ra[:, 4] > 0, ra[:, 3] / ra[:, 4], np.nan)
+    p_prof = d_prof * config.diameter if config.diameter > 0 else np.zeros_like(d_prof)
     nl = int(ist[col.IS_NLOG])
     log = raw["log"][:nl]
     k = int(ist[col.IS_K])
@@ -520,19 +526,27 @@ def _record(config, start, raw, *, engine_config, drive, grains) -> LayerResult:
         message = (message + "; " if message else "") + f"{int(ist[col.IS_EPLOST])} plate collisions not recorded"
     cfg = {**config.to_dict(), **engine_config, "start": dataclasses.asdict(start),
            "events": int(ist[col.IS_ITER])}
+    # the grains at the end of the run (heights of their centres above the plate's mean, velocities)
+    now = float(fs[col.FS_NOW])
+    fin = [col._state(i, now, raw["fp"], raw["ip"], ist, raw["Y"], raw["V"], raw["TT"]) for i in range(n)]
+    final_x = np.array([y + config.diameter * (0.5 + i) for i, (y, _v) in enumerate(fin)])
+    final_v = np.array([v for _y, v in fin])
     return LayerResult(
         engine="column", config=cfg, drive=drive, grains=grains, status=raw["status"], message=message,
         bound_reached=raw["bound"], cycles=recorded, n_collisions=int(ist[col.IS_NCOLL]),
         n_plate_impacts=int(ist[col.IS_NIMP]), elapsed_s=raw["elapsed"],
         sample_time=smp[:, 0], com_height=smp[:, 1], com_velocity=smp[:, 2], temperature=smp[:, 3],
-        kinetic=smp[:, 4], mean_gap=smp[:, 5], gap_cv=smp[:, 6],
+        temperature_com=smp[:, 4], kinetic=smp[:, 5], mean_gap=smp[:, 6], gap_cv=smp[:, 7],
         plate_momentum=cyc[:, 0], plate_impulse=cyc[:, 1], plate_work=cyc[:, 2], dissipation_grains=cyc[:, 3],
         dissipation_plate=cyc[:, 4], strobe_height=cyc[:, 5], strobe_velocity=cyc[:, 6],
         collision_start=eps[:, 0], collision_end=eps[:, 1], collision_phase=eps[:, 2],
         collision_momentum=eps[:, 3], collision_work=eps[:, 4], collision_impacts=eps[:, 5].astype(np.int64),
         collision_v_before=eps[:, 6], temperature_phase=t_phase, temperature_profile=t_prof,
-        height_profile=h_prof, impact_cycle=log[:, 0].astype(np.int64), impact_phase=log[:, 1],
+        height_profile=h_prof, density_profile=d_prof, packing_profile=p_prof,
+        impact_cycle=log[:, 0].astype(np.int64), impact_phase=log[:, 1],
         impact_grain=log[:, 2].astype(np.int64), impact_velocity=log[:, 3],
+        velocity_hist=raw["vdist"][:HIST_BINS].copy(), velocity_moments=raw["vdist"][HIST_BINS:].copy(),
+        final_height=final_x, final_velocity=final_v,
     )
 
 

@@ -20,9 +20,13 @@ conversions): :meth:`LayerResult.power_input_W`, :meth:`~LayerResult.temperature
 
 Heights are measured from the plate's mean position (the plate is at Γ sin τ);
 the height of a grain is that of its centre.  The granular temperature is the
-kinetic energy of the motion about the centre of mass,
-T = ½⟨(v − V)²⟩ over the grains (V the centre-of-mass velocity), per unit mass:
-``T · m (g/ω)²`` is ½m⟨(v − V)²⟩ in J per grain (the paper's E₀ is its time average).
+kinetic energy of the motion about the *local* mean velocity, per grain and unit
+mass (:mod:`dynsys.layer.observables`: equal-count height bins, in each the
+mass-weighted least-squares line of the velocity against height, the fitted degrees
+of freedom restored): a layer moving as a rigid body or with a velocity linear in
+height has none.  ``T · m (g/ω)²`` is that energy in J per grain (the paper's E₀ is its
+time average).  The global form T_com = ½⟨(v − V)²⟩ about the centre-of-mass velocity V,
+which also counts a collective compression, is kept beside it as ``temperature_com``.
 
 Spec for engines that fill the record
 -------------------------------------
@@ -46,16 +50,18 @@ field                       shape     meaning (dimensionless unless said)
                                       it: ``""``, ``"events"``, ``"cycles"``, ``"seconds"``,
                                       ``"collapse"`` (then ``status`` is ``COLLAPSED``)
 ``cycles``                  float     plate cycles recorded (after ``transient_cycles``)
-``n_collisions``            int       inter-grain collisions in the recorded cycles (LAMMPS:
-                                      contacts begun)
-``n_plate_impacts``         int       grain-plate impacts in the recorded cycles
+``n_collisions``            int       inter-grain collisions in the recorded cycles (None: not
+                                      counted, LAMMPS)
+``n_plate_impacts``         int       grain-plate impacts in the recorded cycles (None: not counted)
 ``elapsed_s``               float     wall time of the run, s
 ``sample_time``             (S,)      sampling instants, rad, counted from the start of the
                                       recording; uniform, ``samples_per_cycle`` per cycle, the
                                       first at a plate phase 0 (mod 2π)
 ``com_height``              (S,)      centre-of-mass height, g/ω²
 ``com_velocity``            (S,)      centre-of-mass velocity V, g/ω
-``temperature``             (S,)      T = ½⟨(v − V)²⟩, (g/ω)² per grain
+``temperature``             (S,)      T about the local mean velocity, (g/ω)² per grain (all
+                                      components in 3-D)
+``temperature_com``         (S,)      T_com = ½⟨(v − V)²⟩ about the centre of mass, (g/ω)²
 ``kinetic``                 (S,)      ½⟨v²⟩, (g/ω)² per grain (T + ½V²)
 ``mean_gap``                (S,)      mean free gap between neighbours (the layer's λ), g/ω²;
                                       optional (NaN, or left empty, if the engine does not define it)
@@ -80,9 +86,19 @@ field                       shape     meaning (dimensionless unless said)
 ``collision_impacts``       (K,)      grain-plate impacts in it (int)
 ``collision_v_before``      (K,)      centre-of-mass velocity at its first contact, g/ω
 ``temperature_phase``       (B,)      mean T in phase bin b, [2πb/B, 2π(b+1)/B) of the cycle
-``temperature_profile``     (R,)      mean T of rank bin r (the grains ordered by height,
-                                      bottom to top, in R equal groups), about V
+``temperature_profile``     (R,)      mean local T of rank bin r (the grains ordered by height,
+                                      bottom to top, in R equal groups)
 ``height_profile``          (R,)      mean height of rank bin r above the plate, g/ω²
+``density_profile``         (R,)      grains per unit height in rank bin r (3-D: per unit height
+                                      over the whole box), 1/(g/ω²)
+``packing_profile``         (R,)      fraction of the height covered by grains in rank bin r
+                                      (1-D: n d / span; 3-D: the volume fraction), 1
+``velocity_hist``           (H,)      distribution of the vertical velocity about the local mean
+                                      in units of its bin's rms: counts in H bins over ±6
+``velocity_moments``        (3,)      [count, Σc², Σc⁴] of it (kurtosis ⟨c⁴⟩/⟨c²⟩²: 3 if Gaussian)
+``final_height``            (N,)      every grain's height at the end of the run, g/ω² (3-D: the
+                                      last snapshot's; bottom to top in 1-D)
+``final_velocity``          (N,)      its vertical velocity then, g/ω
 ``impact_cycle``            (I,)      optional log of single grain-plate impacts (I = 0 unless
                                       asked for): plate cycle (int),
 ``impact_phase``            (I,)      phase mod 2π (rad),
@@ -127,8 +143,8 @@ layer: grain-plate contacts closer than this, or joined by grains riding on the 
 collision.  Far shorter than any flight of the ball that matters here (a flight shorter than
 0.2 rad rises by < Γ·0.2³/6 ≈ 0.01 g/ω²), far longer than the spread of a compact layer's landing."""
 
-SAMPLE_FIELDS: tuple[str, ...] = ("sample_time", "com_height", "com_velocity", "temperature", "kinetic", "mean_gap",
-                                  "gap_cv")
+SAMPLE_FIELDS: tuple[str, ...] = ("sample_time", "com_height", "com_velocity", "temperature", "temperature_com",
+                                  "kinetic", "mean_gap", "gap_cv")
 """Per-sample arrays (dimension ``sample``)."""
 
 CYCLE_FIELDS: tuple[str, ...] = ("plate_momentum", "plate_impulse", "plate_work", "dissipation_grains",
@@ -142,11 +158,15 @@ COLLISION_FIELDS: tuple[str, ...] = ("collision_start", "collision_end", "collis
 IMPACT_FIELDS: tuple[str, ...] = ("impact_cycle", "impact_phase", "impact_grain", "impact_velocity")
 """The optional log of single grain-plate impacts (dimension ``impact``)."""
 
+PROFILE_FIELDS: tuple[str, ...] = ("temperature_profile", "height_profile", "density_profile", "packing_profile")
+"""Per rank bin arrays (dimension ``rank_bin``)."""
+
 _ATTRS = {
     "sample_time": ("time since the start of the recording", "rad"),
     "com_height": ("centre-of-mass height above the plate's mean position", "g/ω²"),
     "com_velocity": ("centre-of-mass velocity V", "g/ω"),
-    "temperature": ("granular temperature ½⟨(v−V)²⟩ per grain mass", "(g/ω)²"),
+    "temperature": ("granular temperature about the local mean velocity per grain mass", "(g/ω)²"),
+    "temperature_com": ("granular temperature about the centre-of-mass velocity per grain mass", "(g/ω)²"),
     "kinetic": ("kinetic energy ½⟨v²⟩ per grain mass", "(g/ω)²"),
     "mean_gap": ("mean free gap between neighbours", "g/ω²"),
     "gap_cv": ("coefficient of variation of the gaps between neighbours", "1"),
@@ -167,6 +187,12 @@ _ATTRS = {
     "temperature_phase": ("mean temperature in the phase bin", "(g/ω)²"),
     "temperature_profile": ("mean temperature of the rank bin (bottom to top)", "(g/ω)²"),
     "height_profile": ("mean height of the rank bin above the plate", "g/ω²"),
+    "density_profile": ("grains per unit height in the rank bin", "1/(g/ω²)"),
+    "packing_profile": ("fraction of the height (1-D) or volume (3-D) filled by grains in the rank bin", "1"),
+    "velocity_hist": ("vertical velocity about the local mean, in its bin's rms: counts", "1"),
+    "velocity_moments": ("count, sum of c², sum of c⁴ of that distribution", "1"),
+    "final_height": ("height of the grain at the end of the run above the plate's mean position", "g/ω²"),
+    "final_velocity": ("vertical velocity of the grain at the end of the run", "g/ω"),
     "impact_cycle": ("plate cycle of the grain-plate impact", "1"),
     "impact_phase": ("phase of the grain-plate impact mod 2π", "rad"),
     "impact_grain": ("index of the impacting grain (0 = bottom)", "1"),
@@ -174,12 +200,17 @@ _ATTRS = {
 }
 _DIMS = {**{k: "sample" for k in SAMPLE_FIELDS}, **{k: "cycle" for k in CYCLE_FIELDS},
          **{k: "collision" for k in COLLISION_FIELDS}, **{k: "impact" for k in IMPACT_FIELDS},
-         "temperature_phase": "phase_bin",
-         "temperature_profile": "rank_bin", "height_profile": "rank_bin"}
-_ARRAYS = SAMPLE_FIELDS + CYCLE_FIELDS + COLLISION_FIELDS + ("temperature_phase", "temperature_profile",
-                                                             "height_profile") + IMPACT_FIELDS
+         "temperature_phase": "phase_bin", **{k: "rank_bin" for k in PROFILE_FIELDS},
+         "velocity_hist": "velocity_bin", "velocity_moments": "moment", "final_height": "grain",
+         "final_velocity": "grain"}
+_ARRAYS = SAMPLE_FIELDS + CYCLE_FIELDS + COLLISION_FIELDS + ("temperature_phase",) + PROFILE_FIELDS + IMPACT_FIELDS \
+    + ("velocity_hist", "velocity_moments", "final_height", "final_velocity")
 _INTS = ("collision_impacts", "impact_cycle", "impact_grain")
 _OPTIONAL_SAMPLES = ("mean_gap", "gap_cv")
+_SCALARS = ("engine", "bound_reached", "cycles", "n_collisions", "n_plate_impacts", "elapsed_s")
+# SI conversions of each unit (to_xarray(units="si")): factor name of the record and the CF unit
+_SI = {"rad": (None, "rad"), "g/ω²": ("length", "m"), "g/ω": ("velocity", "m s-1"), "(g/ω)²": ("energy", "J"),
+       "1": (None, "1"), "1/(g/ω²)": ("per_length", "m-1")}
 _TWO_PI = 2.0 * math.pi
 
 
@@ -205,13 +236,14 @@ class LayerResult:
     message: str = ""
     bound_reached: str = ""
     cycles: float = 0.0
-    n_collisions: int = 0
-    n_plate_impacts: int = 0
+    n_collisions: int | None = 0
+    n_plate_impacts: int | None = 0
     elapsed_s: float = 0.0
     sample_time: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0))
     com_height: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0))
     com_velocity: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0))
     temperature: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0))
+    temperature_com: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0))
     kinetic: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0))
     mean_gap: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0))
     gap_cv: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0))
@@ -232,10 +264,16 @@ class LayerResult:
     temperature_phase: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0))
     temperature_profile: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0))
     height_profile: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0))
+    density_profile: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0))
+    packing_profile: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0))
     impact_cycle: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0, dtype=np.int64))
     impact_phase: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0))
     impact_grain: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0, dtype=np.int64))
     impact_velocity: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0))
+    velocity_hist: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0))
+    velocity_moments: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0))
+    final_height: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0))
+    final_velocity: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0))
 
     def __post_init__(self):
         from dynsys._validate import ParameterError
@@ -249,11 +287,18 @@ class LayerResult:
             a = getattr(self, k)
             a = np.ascontiguousarray(a, dtype=np.int64) if k in _INTS else _f64(a)
             object.__setattr__(self, k, a)
-        for k in _OPTIONAL_SAMPLES:  # an engine that does not define them leaves them empty
+        for k in _OPTIONAL_SAMPLES + ("temperature_com",):  # an engine that does not define them leaves them empty
             if getattr(self, k).size == 0 and self.sample_time.size:
                 object.__setattr__(self, k, np.full(self.sample_time.size, np.nan))
-        for group in (SAMPLE_FIELDS, CYCLE_FIELDS, COLLISION_FIELDS, IMPACT_FIELDS,
-                      ("temperature_profile", "height_profile")):
+        for k in ("density_profile", "packing_profile"):
+            if getattr(self, k).size == 0 and self.temperature_profile.size:
+                object.__setattr__(self, k, np.full(self.temperature_profile.size, np.nan))
+        for k in ("n_collisions", "n_plate_impacts"):
+            v = getattr(self, k)
+            if v is not None:
+                object.__setattr__(self, k, int(v))
+        for group in (SAMPLE_FIELDS, CYCLE_FIELDS, COLLISION_FIELDS, IMPACT_FIELDS, PROFILE_FIELDS,
+                      ("final_height", "final_velocity")):
             sizes = {getattr(self, k).shape for k in group}
             if len(sizes) != 1:
                 raise ParameterError(group[0], {k: getattr(self, k).shape for k in group},
@@ -306,6 +351,43 @@ class LayerResult:
     def temperature_mean(self) -> float:
         """Time-averaged granular temperature per grain mass (the paper's E₀ / m), (g/ω)²."""
         return float(np.mean(self.temperature)) if self.temperature.size else math.nan
+
+    def temperature_com_mean(self) -> float:
+        """Time average of the global form T_com (about the centre of mass), (g/ω)²."""
+        t = self.temperature_com
+        return float(np.mean(t)) if t.size and np.all(np.isfinite(t)) else math.nan
+
+    def kurtosis(self) -> float:
+        """Kurtosis ⟨c⁴⟩/⟨c²⟩² of the vertical velocity about the local mean (3 for a Gaussian; NaN if none)."""
+        from dynsys.layer.observables import kurtosis
+
+        return kurtosis(self.velocity_moments) if self.velocity_moments.size == 3 else math.nan
+
+    def f2(self):
+        """The subharmonic (f/2) order parameter of the centre-of-mass height with its noise floor
+        (:func:`dynsys.layer.observables.subharmonic`)."""
+        from dynsys.layer.observables import subharmonic
+
+        return subharmonic(self.com_height, int(self.config.get("samples_per_cycle", 1)))
+
+    def per_cycle_temperature(self) -> np.ndarray:
+        """Mean temperature (local form) of each recorded cycle's samples, (g/ω)²."""
+        S = int(self.config.get("samples_per_cycle", 1))
+        n = self.temperature.size // S
+        return self.temperature[:n * S].reshape(n, S).mean(axis=1) if n else np.zeros(0)
+
+    def stationarity(self):
+        """Is the recorded window stationary?  The per-cycle work, temperature and stroboscopic
+        height tested for drift (:func:`dynsys.layer.observables.stationarity`; on both branches
+        of an f/2 state)."""
+        from dynsys.layer.observables import stationarity
+
+        n = min(self.plate_work.size, self.strobe_height.size)
+        tc = self.per_cycle_temperature()
+        series = {"plate_work": self.plate_work[:n], "strobe_height": self.strobe_height[:n]}
+        if tc.size >= n and n:
+            series["temperature"] = tc[:n]
+        return stationarity(series, period=2 if self.f2().state == "f/2" else 1)
 
     def temperature_sem(self, blocks: int = 10) -> float:
         """Standard error of :meth:`temperature_mean` from ``blocks`` consecutive blocks, (g/ω)²."""
@@ -371,15 +453,20 @@ class LayerResult:
             "power_dissipated_grains": pg, "power_dissipated_plate": pp,
             "power_dissipated_grains_W": wg, "power_dissipated_plate_W": wp,
             "temperature": self.temperature_mean(), "temperature_sem": self.temperature_sem(),
-            "temperature_J": self.temperature_J(), "period": self.period(),
+            "temperature_J": self.temperature_J(), "temperature_com": self.temperature_com_mean(),
+            "temperature_com_J": self.temperature_com_mean() * self._energy_J(), "period": self.period(),
+            "kurtosis": self.kurtosis(), "f2": self.f2().to_dict(), "stationarity": self.stationarity().to_dict(),
         }
 
     def to_dict(self, *, arrays: bool = True) -> dict:
         """JSON-ready: ``status`` and ``message`` (as every result's), ``summary`` (:meth:`summary`),
-        ``config``, ``drive`` and ``grains`` (SI), ``units``, and (``arrays=True``) every array of the
-        record as a list, keyed by its field name."""
+        ``record`` (the record's own scalars: engine, bound_reached, cycles, n_collisions,
+        n_plate_impacts, elapsed_s), ``config``, ``drive`` and ``grains`` (SI), ``units``, and
+        (``arrays=True``) every array of the record as a list, keyed by its field name.
+        :meth:`from_dict` is its inverse (``arrays=True``)."""
         dr = self.drive
         d = {"status": self.status.value, "message": self.message, "summary": self.summary(),
+             "record": {k: getattr(self, k) for k in _SCALARS},
              "config": json_ready(self.config),
              "drive": None if dr is None else dr.to_dict(),
              "grains": None if self.grains is None else self.grains.to_dict(),
@@ -392,32 +479,107 @@ class LayerResult:
             d["arrays"] = {k: getattr(self, k).tolist() for k in _ARRAYS}
         return d
 
-    def to_xarray(self):
-        """The record as an ``xarray.Dataset``: one variable per array (dimensions ``sample``,
-        ``cycle``, ``collision``, ``phase_bin``, ``rank_bin``; ``long_name`` and ``units``
-        attributes), the summary, drive and grains as dataset attributes.
+    @classmethod
+    def from_dict(cls, d: dict) -> "LayerResult":
+        """The record from :meth:`to_dict` (``arrays=True``), field by field (the summary is derived
+        again, not read)."""
+        from dynsys._validate import ParameterError
 
+        if not isinstance(d, dict) or "arrays" not in d or "record" not in d:
+            raise ParameterError("d", type(d).__name__, "must be a LayerResult.to_dict() with arrays=True")
+        dr, gr = d.get("drive"), d.get("grains")
+        drive = None if dr is None else Drive(gamma=dr["gamma"], frequency_hz=dr["frequency_hz"], g=dr["g_m_s2"])
+        grains = None if gr is None else Grains(e=gr["e"], lam=gr["lambda_m"], m=gr["m_kg"])
+        rec = dict(d["record"])
+        return cls(config=dict(d["config"]), drive=drive, grains=grains, status=Status(d["status"]),
+                   message=d.get("message", ""), **rec,
+                   **{k: np.asarray(v, dtype=np.int64 if k in _INTS else np.float64) for k, v in d["arrays"].items()
+                      if k in _ARRAYS})
+
+    def to_xarray(self, *, units: str = "si"):
+        """The record as an ``xarray.Dataset`` with CF-1.8 attributes: one variable per array
+        (dimensions ``sample``, ``cycle``, ``collision``, ``phase_bin``, ``rank_bin``, ``impact``,
+        ``velocity_bin``, ``moment``; ``long_name``, ``units``), the summary, drive and grains as
+        dataset attributes, a ``time`` coordinate of the samples.
+
+        ``units="si"`` (default when the record has a drive and grains): lengths in m, velocities
+        in m s-1, energies in J per grain, times in s (UDUNITS strings, as CF asks); ``"dimensionless"``:
+        the record's own units (units "1", the scale in each variable's ``scale`` attribute).
         Needs xarray (``pip install 'dynsys[data]'``).
         """
+        from dynsys._validate import check_choice
+
+        check_choice("units", units, ("si", "dimensionless"))
         try:
             import xarray as xr
         except ImportError:  # pragma: no cover - depends on the installation
             raise ImportError("LayerResult.to_xarray needs xarray: pip install 'dynsys[data]'") from None
-        data = {k: (_DIMS[k], getattr(self, k), {"long_name": _ATTRS[k][0], "units": _ATTRS[k][1]})
-                for k in _ARRAYS}
+        si = units == "si" and self.drive is not None and self.grains is not None
+        dr = self.drive
+        scales = {} if not si else {"length": dr.length_scale_m, "velocity": dr.velocity_scale_m_s,
+                                     "energy": self._energy_J(), "per_length": 1.0 / dr.length_scale_m}
+        data = {}
+        for k in _ARRAYS:
+            name, unit = _ATTRS[k]
+            a = getattr(self, k)
+            attrs = {"long_name": name}
+            factor_name, cf = _SI[unit]
+            if k in ("plate_work", "dissipation_grains", "dissipation_plate", "collision_work"):
+                factor_name, cf = "energy", "J"
+            if k in ("plate_momentum", "plate_impulse", "collision_momentum"):
+                factor_name, cf = "velocity", "m s-1"
+                attrs["comment"] = "momentum per grain mass (a velocity)"
+            if si and factor_name is not None:
+                a = a * scales[factor_name]
+                attrs["units"] = cf
+            elif factor_name is None:
+                attrs["units"] = cf
+            else:
+                attrs["units"] = "1"
+                attrs["scale"] = unit
+            data[k] = (_DIMS[k], a, attrs)
         nb = self.temperature_phase.size
         coords = {"phase_bin": ("phase_bin", (np.arange(nb) + 0.5) * (_TWO_PI / max(nb, 1)),
                                 {"long_name": "phase of the bin centre", "units": "rad"})}
-        attrs = {}
+        if si:
+            coords["time"] = ("sample", self.sample_time / dr.omega,
+                              {"standard_name": "time", "long_name": "time since the start of the recording",
+                               "units": "s"})
+        attrs = {"Conventions": "CF-1.8", "title": f"dynsys layer run ({self.engine})",
+                 "source": f"dynsys.layer, engine {self.engine}", "units_system": "SI" if si else "dimensionless"}
         extra = {}
         if self.drive is not None:
             extra.update({f"drive_{a}": b for a, b in self.drive.to_dict().items()})
         if self.grains is not None:
             extra.update({f"grains_{a}": b for a, b in self.grains.to_dict().items()})
         for k, v in {**self.summary(), **extra}.items():
+            if isinstance(v, dict):
+                v = __import__("json").dumps(json_ready(v))
             attrs[k] = int(v) if isinstance(v, (bool, np.bool_)) else ("" if v is None else v)
         attrs["config"] = __import__("json").dumps(json_ready(self.config))
         return xr.Dataset(data, coords=coords, attrs=attrs)
+
+    def plot(self, ax=None, *, quantity: str = "com_height", **kw):
+        """Draw ``quantity`` (a sample or cycle array: ``"com_height"``, ``"temperature"``,
+        ``"temperature_com"``, ``"plate_work"``, ...) against time in plate cycles on ``ax`` (a new
+        figure's axes if None); ``kw`` go to ``ax.plot``.  Returns the list of lines drawn."""
+        from dynsys._validate import check_choice
+
+        check_choice("quantity", quantity, SAMPLE_FIELDS[1:] + CYCLE_FIELDS)
+        if ax is None:
+            import matplotlib.pyplot as plt
+
+            _fig, ax = plt.subplots()
+        y = getattr(self, quantity)
+        if quantity in SAMPLE_FIELDS:
+            x = self.sample_time / _TWO_PI
+        else:
+            x = np.arange(y.size, dtype=float)
+        kw.setdefault("label", f"{quantity} ({self.engine}, Γ={self.gamma:g}, N={self.n_grains})")
+        lines = ax.plot(x, y, **kw)
+        ax.set_xlabel("time (plate cycles)")
+        ax.set_ylabel(f"{_ATTRS[quantity][0]} ({_ATTRS[quantity][1]})")
+        return lines
 
     def __repr__(self) -> str:
         msg = f", message={self.message!r}" if self.message else ""

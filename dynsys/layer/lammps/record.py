@@ -11,13 +11,21 @@ What differs from the column, and how it is filled (also in the record's ``confi
 * heights are above the plate's mean position (LAMMPS' wall is at A(1 − cos ωt'), mean A);
 * ``plate_impulse`` (the impulsive part of the plate's momentum) is NaN: soft contacts make no
   impulses, all of ``plate_momentum`` is contact force;
-* ``n_collisions`` and ``n_plate_impacts`` are 0 (not counted); ``collision_impacts`` holds the
-  largest number of grains touching the plate during the collision (sample-window mean);
+* ``n_collisions`` and ``n_plate_impacts`` are None (soft contacts are not counted as
+  events); ``collision_impacts`` holds the largest number of grains touching the plate during
+  the collision (sample-window mean);
 * a plate collision is a run of sample windows in which some grain touches the plate
   (``config["collision_gap"]`` is one window), its phase the force-weighted circular mean phase;
-* ``temperature_profile`` / ``height_profile``: the height-binned profile measured in LAMMPS
-  (bins of :data:`~dynsys.layer.lammps.script.PROFILE_BIN_D` diameters above the plate),
-  regrouped into :data:`RANK_BINS` equal groups of grains ordered by height;
+* ``temperature`` is the local form of :mod:`dynsys.layer.observables` (all three components,
+  from the dump of every grain at every sample), ``temperature_com`` the global form;
+* ``temperature_profile`` / ``height_profile`` / ``density_profile`` / ``packing_profile``: the
+  slab profiles of the snapshots (slabs of :data:`~dynsys.layer.lammps.script.PROFILE_BIN_D`
+  diameters above the plate; the packing is the volume fraction), regrouped into
+  :data:`RANK_BINS` equal groups of grains ordered by height; ``velocity_hist`` and
+  ``velocity_moments``: the vertical velocity about the local mean;
+* the dissipations are measured on their own (:func:`dynsys.layer.lammps.measure.energy_balance`):
+  ``dissipation_plate`` from the damping law and the tangential wall power (friction on
+  spin included), ``dissipation_grains`` from the grain–grain contacts' power;
 * ``mean_gap``, ``gap_cv``: not defined for the 3-D layer (NaN).
 """
 
@@ -46,21 +54,31 @@ _TWO_PI = 2.0 * math.pi
 
 
 def _rank_profile(run: LammpsRun, R: int, Lsc: float, E: float):
+    """The snapshots' slab profiles regrouped into R equal-count rank bins: (local temperature per
+    grain, mean height, grains per unit height, volume fraction), dimensionless."""
     p = run.profile
+    nan = np.full(R, np.nan)
     if not p:
-        return np.full(R, np.nan), np.full(R, np.nan)
-    c, h, t = np.asarray(p["count"]), np.asarray(p["height"]), np.nan_to_num(np.asarray(p["temp"]))
+        return nan, nan, nan, nan
+    c, h = np.asarray(p["count"]), np.asarray(p["height_m"])
+    t = np.nan_to_num(np.asarray(p["temperature_J"]))
+    phi = np.asarray(p["volume_fraction"])
+    slab = float(h[1] - h[0]) if h.size > 1 else 1.0
     total = float(c.sum())
     edges = np.linspace(0.0, total, R + 1)
     cum = np.r_[0.0, np.cumsum(c)]
-    tp, hp = np.zeros(R), np.zeros(R)
-    for r in range(R):  # the part of every height bin that falls in rank bin r
+    tp, hp, dp, pp = np.zeros(R), np.zeros(R), np.zeros(R), np.zeros(R)
+    for r in range(R):  # the part of every slab that falls in rank bin r
         lo, hi = edges[r], edges[r + 1]
         w = np.clip(np.minimum(cum[1:], hi) - np.maximum(cum[:-1], lo), 0.0, None)
         sw = w.sum()
+        frac = np.where(c > 0, w / np.where(c > 0, c, 1.0), 0.0)  # the share of each slab in the bin
+        span = float(np.sum(frac)) * slab
         tp[r] = float(np.dot(w, t)) / sw if sw > 0 else np.nan
         hp[r] = float(np.dot(w, h)) / sw if sw > 0 else np.nan
-    return tp / E, hp / Lsc
+        dp[r] = sw / span if span > 0 else np.nan
+        pp[r] = float(np.dot(frac, phi)) * slab / span if span > 0 else np.nan
+    return tp / E, hp / Lsc, dp * Lsc, pp
 
 
 def to_layer_result(run: LammpsRun) -> LayerResult:
@@ -75,7 +93,8 @@ def to_layer_result(run: LammpsRun) -> LayerResult:
         raise ParameterError("transient", run.transient, "must be >= 1 for the layer record (its recording "
                              "starts three quarters of a period before the transient ends)")
     dr, sp = run.drive, run.spec
-    N, m = sp.n_grains, sp.mass_kg
+    N = sp.n_grains
+    m = run.total_mass_kg / N if math.isfinite(run.total_mass_kg) else sp.mass_kg  # the grains' mean mass
     U, Lsc, w = dr.velocity_scale_m_s, dr.length_scale_m, dr.omega
     E = m * U * U  # J per (g/ω)² per grain
     notes = __doc__.split("What differs from the column, and how it is filled")[1].strip()
@@ -100,17 +119,17 @@ def to_layer_result(run: LammpsRun) -> LayerResult:
     # per-cycle sums on windows aligned to phase 0 (trapezoid end corrections as measure.energy_balance)
     win = run.dt * (run.steps_per_cycle // spc)
     h = 0.5 * run.dt
-    Etot = measure.energy(run)
 
     def csum(win_arr, now_arr, k):
         a, b = i0 + k * spc, i0 + (k + 1) * spc
         return float(np.sum(win_arr[a:b]) * win) - h * (now_arr[b] - now_arr[a])
 
-    work, nc, pw, mom = (np.array([csum(x, y, k) for k in range(C)]) for x, y in
-                         ((run.p_in, run.p_in_now), (run.p_nc, run.p_nc_now), (run.p_wall, run.p_wall_now),
-                          (run.f_wall_mean, run.wall_force)))
-    diss = work - nc
-    diss_plate = work - pw
+    work, nc, pw, dn, tw, mom = (np.array([csum(x, y, k) for k in range(C)]) for x, y in
+                                 ((run.p_in, run.p_in_now), (run.p_nc, run.p_nc_now), (run.p_wall, run.p_wall_now),
+                                  (run.p_dn, run.p_dn_now), (run.p_tw, run.p_tw_now),
+                                  (run.f_wall_mean, run.wall_force)))
+    diss_grains = pw - nc
+    diss_plate = dn - tw
     strobe = np.arange(C) * spc + i0
     # plate collisions inside the recording
     col = measure.plate_collisions(run)
@@ -128,22 +147,26 @@ def to_layer_result(run: LammpsRun) -> LayerResult:
     tau = w * (run.time[sl] - t0)
     phase_bins = np.floor(np.mod(tau, _TWO_PI) / (_TWO_PI / PHASE_BINS)).astype(int)
     temp = run.temp[sl] / (N * E)
+    temp_com = run.temp_com[sl] / (N * E)
     tphase = np.array([float(np.mean(temp[phase_bins == b])) if np.any(phase_bins == b) else np.nan
                        for b in range(PHASE_BINS)])
-    tprof, hprof = _rank_profile(run, RANK_BINS, Lsc, E)
+    tprof, hprof, dprof, pprof = _rank_profile(run, RANK_BINS, Lsc, E)
+    snaps = run.snapshots
     return LayerResult(
-        **base, cycles=float(C), n_collisions=0, n_plate_impacts=0,
+        **base, cycles=float(C), n_collisions=None, n_plate_impacts=None,
         sample_time=tau, com_height=(run.com_z[sl] - A) / Lsc, com_velocity=run.com_vz[sl] / U,
-        temperature=temp, kinetic=run.ke[sl] / (N * E),
+        temperature=temp, temperature_com=temp_com, kinetic=run.ke[sl] / (N * E),
         plate_momentum=mom / (N * m * U), plate_impulse=np.full(C, np.nan), plate_work=work / (N * E),
-        dissipation_grains=(diss - diss_plate) / (N * E), dissipation_plate=diss_plate / (N * E),
+        dissipation_grains=diss_grains / (N * E), dissipation_plate=diss_plate / (N * E),
         strobe_height=(run.com_z[strobe] - A) / Lsc, strobe_velocity=run.com_vz[strobe] / U,
         collision_start=w * (col.onset[inside] - t0), collision_end=w * (col.end[inside] - t0),
         collision_phase=np.array(phases), collision_momentum=col.impulse[inside] / (m * U),
         collision_work=np.array(works) / (N * E), collision_impacts=np.array(peaks, dtype=np.int64),
         collision_v_before=(col.v_rel[inside] + (np.array([A * w * math.sin(w * t) for t in col.onset[inside]])
                                                   if inside.any() else 0.0)) / U,
-        temperature_phase=tphase, temperature_profile=tprof, height_profile=hprof,
+        temperature_phase=tphase, temperature_profile=tprof, height_profile=hprof, density_profile=dprof,
+        packing_profile=pprof, velocity_hist=np.zeros(0) if snaps is None else snaps.hist_z,
+        velocity_moments=np.zeros(0) if snaps is None else snaps.mom_z,
     )
 
 

@@ -25,9 +25,15 @@ plate period (T/500 at 20 Hz).  The time step is the contact time over
 :data:`STEPS_PER_CONTACT`, shortened so that one plate period is a whole number of steps
 (restart files then fall on the same plate phase).
 
-Friction: ``tangential linear_history`` with k_t = (2/7) k_n and Coulomb limit μ
-(:data:`FRICTION`, μ = 0.5 as in Bizon et al., PRL 80, 57 (1998), the molecular dynamics
-the paper compares with); no rolling or twisting resistance.
+Friction: Coulomb limit μ (:data:`FRICTION`, μ = 0.5 as in Bizon et al., PRL 80, 57 (1998),
+the molecular dynamics the paper compares with) on a tangential spring k_t = (2/7) k_n:
+``tangential mindlin`` (the Hertz–Mindlin model) with ``"hertz"``, ``tangential
+linear_history`` with ``"hooke"``; no tangential damping, no rolling or twisting resistance.
+
+Polydispersity (``polydispersity`` = w): the diameters are uniform in [d(1 − w), d(1 + w)],
+drawn from the seed (``numpy.random.default_rng(seed)``, the same on every rank count), so
+that a periodic box does not crystallise; ``diameter_m`` is their mean.  The stiffness is
+derived for the mean grain; the time step resolves the smallest one.
 """
 
 from __future__ import annotations
@@ -40,7 +46,11 @@ from dynsys._validate import ParameterError, check_choice, check_finite, check_n
 from dynsys.config.params import PAPER_GRAINS
 
 __all__ = ["LayerSpec", "CONTACT_LAWS", "DENSITY_KG_M3", "CONTACT_TIME_S", "REFERENCE_SPEED_M_S",
-           "STEPS_PER_CONTACT", "FRICTION", "DEPTH_LAYERS", "MIN_BOX_D", "HERTZ_TIME_FACTOR"]
+           "STEPS_PER_CONTACT", "FRICTION", "DEPTH_LAYERS", "MIN_BOX_D", "HERTZ_TIME_FACTOR", "MAX_POLYDISPERSITY",
+           "hertz_damping", "hooke_damping"]
+
+MAX_POLYDISPERSITY: float = 0.3
+"""Largest relative half-width of the diameter distribution."""
 
 CONTACT_LAWS = ("hertz", "hooke")
 
@@ -103,8 +113,11 @@ class LayerSpec:
         Layer depth h = N d²/L² (in diameters) that sets the box side L = d √(N/h).
     box_side_m : float, optional
         Lateral box side L, m (overrides ``depth``).
+    polydispersity : float, default 0.0
+        Relative half-width w of the uniform diameter distribution [d(1 − w), d(1 + w)]
+        (0 <= w <= :data:`MAX_POLYDISPERSITY`).
     seed : int, default 1
-        Seed of the initial velocities (same seed, one rank: the same run).
+        Seed of the start (grain places, diameters, hot-start velocities; same seed, one rank: the same run).
     """
 
     n_grains: int
@@ -118,6 +131,7 @@ class LayerSpec:
     contact_time_s: float = CONTACT_TIME_S
     depth: float = DEPTH_LAYERS
     box_side_m: float | None = None
+    polydispersity: float = 0.0
     seed: int = 1
 
     def __post_init__(self):
@@ -143,6 +157,10 @@ class LayerSpec:
         if self.stiffness is not None:
             set_("stiffness", check_positive("stiffness", self.stiffness))
         set_("depth", check_positive("depth", self.depth))
+        w = check_nonnegative("polydispersity", self.polydispersity)
+        if w > MAX_POLYDISPERSITY:
+            raise ParameterError("polydispersity", self.polydispersity, f"must be <= {MAX_POLYDISPERSITY:g}")
+        set_("polydispersity", w)
         if self.box_side_m is not None:
             set_("box_side_m", check_positive("box_side_m", self.box_side_m))
         if self.box_m < MIN_BOX_D * self.diameter_m:
@@ -186,15 +204,33 @@ class LayerSpec:
         K = 5.0 * m / 4.0 * (HERTZ_TIME_FACTOR / (t * REFERENCE_SPEED_M_S ** 0.2)) ** 2.5
         return K / math.sqrt(R)
 
-    def contact_time(self, speed_m_s: float = REFERENCE_SPEED_M_S, *, pair: bool = False) -> float:
+    @property
+    def diameter_range_m(self) -> tuple[float, float]:
+        """(smallest, largest) diameter, m."""
+        w = self.polydispersity
+        return self.diameter_m * (1.0 - w), self.diameter_m * (1.0 + w)
+
+    def diameters(self):
+        """The N diameters of the start, m (seeded: :class:`numpy.random.Generator` of ``seed``)."""
+        import numpy as np
+
+        if self.polydispersity == 0.0:
+            return np.full(self.n_grains, self.diameter_m)
+        rng = np.random.default_rng([self.seed, 1])
+        w = self.polydispersity
+        return self.diameter_m * rng.uniform(1.0 - w, 1.0 + w, self.n_grains)
+
+    def contact_time(self, speed_m_s: float = REFERENCE_SPEED_M_S, *, pair: bool = False,
+                     diameter_m: float | None = None) -> float:
         """Contact time, s, of a grain hitting the plate (or, ``pair=True``, another grain) at ``speed_m_s``.
 
         Hertz: the elastic value (undamped; the damping of LAMMPS' ``coeff_restitution`` lengthens it
         by a factor that depends only on e, measured in ``docs/layer-3d.md``).  Hooke: the damped value.
         """
         v = check_positive("speed_m_s", speed_m_s)
-        m = self.mass_kg / (2.0 if pair else 1.0)
-        R = self.radius_m / (2.0 if pair else 1.0)
+        scale = 1.0 if diameter_m is None else diameter_m / self.diameter_m
+        m = self.mass_kg * scale**3 / (2.0 if pair else 1.0)
+        R = self.radius_m * scale / (2.0 if pair else 1.0)
         e = self.restitution if pair else self.wall_restitution
         if self.contact == "hooke":
             return math.sqrt(m * (math.pi**2 + math.log(e) ** 2) / self.k_n)
@@ -207,7 +243,8 @@ class LayerSpec:
         t_c is the shorter of the grain-plate and grain-grain contact times at
         :data:`REFERENCE_SPEED_M_S` (a Hertz contact at 4 m/s, t_c ∝ v^{-1/5}, still gets 13 steps).
         """
-        t_c = min(self.contact_time(), self.contact_time(pair=True))
+        d_min = self.diameter_range_m[0]
+        t_c = min(self.contact_time(diameter_m=d_min), self.contact_time(pair=True, diameter_m=d_min))
         n = max(1, math.ceil(period_s * STEPS_PER_CONTACT / t_c))
         return period_s / n, n
 
@@ -223,5 +260,19 @@ class LayerSpec:
             "k_n_units": "Pa (F = k_n sqrt(R) delta^1.5)" if self.contact == "hertz" else "N/m",
             "contact_time_s": self.contact_time(), "contact_time_speed_m_s": REFERENCE_SPEED_M_S,
             "pair_contact_time_s": self.contact_time(pair=True), "box_side_m": self.box_m,
-            "layer_depth": self.layer_depth, "seed": self.seed,
+            "layer_depth": self.layer_depth, "polydispersity": self.polydispersity, "seed": self.seed,
         }
+
+
+def hertz_damping(e: float) -> float:
+    """LAMMPS' ``damping coeff_restitution`` prefactor for a Hertz contact of restitution e:
+    the damping coefficient is η = β √(m_eff F_el/δ), β = −√(3/2)·2√(5/6) ln e / √(π² + ln² e)
+    (``gran_sub_mod_damping.cpp``)."""
+    le = math.log(e)
+    return -math.sqrt(1.5) * 2.0 * math.sqrt(5.0 / 6.0) * le / math.sqrt(math.pi**2 + le * le)
+
+
+def hooke_damping(e: float) -> float:
+    """The same prefactor for a Hooke contact: −2 ln e / √(π² + ln² e) (η = β √(m_eff k_n))."""
+    le = math.log(e)
+    return -2.0 * le / math.sqrt(math.pi**2 + le * le)
