@@ -61,10 +61,10 @@ EXTEND = 12
 MAX_EXTENSIONS = 2
 SEEDS = (1, 2, 3)
 FINE = [round(4.0 + 0.1 * k, 2) for k in range(13)]  # 4.0 ... 5.2
-COARSE_08 = [2.5, 3.0, 3.5, 6.0, 7.0]
-COARSE_095 = [2.5, 3.5, 4.0, 4.6, 5.2, 6.0, 7.0]
-E_SCAN = (0.6, 0.7, 0.9)  # with 0.8 and 0.95: five e at Γ = E_SCAN_GAMMA
-E_SCAN_GAMMA = 3.0
+COARSE_08 = [2.5, 3.5, 6.5]
+COARSE_095 = [2.5, 3.5, 4.5, 5.5, 7.0]
+E_SCAN = (0.6, 0.9)  # with 0.8 and 0.95: four e at Γ = E_SCAN_GAMMA
+E_SCAN_GAMMA = 3.5
 COLD = [(4.2, 1), (4.6, 1), (5.0, 1), (4.6, 2)]
 START = "hot"
 """The start of the grid's runs: a hot gas relaxes to the driven state within a few periods, the settled
@@ -73,8 +73,8 @@ its last 20 of 48 periods); cold starts at COLD compare the two."""
 
 
 def tasks() -> list[dict]:
-    """Every planned run, in the order they run: the e = 0.8 grid seed by seed (a study stopped early
-    has every Γ), then e = 0.95, the e scan, cold starts."""
+    """Every planned run, in the order they run: the e = 0.8 fine grid seed by seed (a study stopped
+    early has every Γ of it), then the coarse grids of e = 0.8 and 0.95, the e scan, cold starts."""
     out = []
 
     def add(group, gamma, e, seed, start=START, **extra):
@@ -86,9 +86,9 @@ def tasks() -> list[dict]:
         # the well's neighbourhood first, then outward
         for g in sorted(FINE, key=lambda x: abs(x - 4.6)):
             add("fine", g, 0.8, seed)
+    for seed in SEEDS:
         for g in COARSE_08:
             add("coarse", g, 0.8, seed)
-    for seed in SEEDS:
         for g in COARSE_095:
             add("coarse", g, 0.95, seed)
     for seed in SEEDS:
