@@ -9,8 +9,9 @@
   the worker processes registered with :func:`register_children` (by pid, only
   ours) and calls ``os._exit``.
 * :func:`worker_init` is the initializer of dynsys' process pools: workers
-  ignore SIGINT (a terminal sends Ctrl-C to the whole process group; the parent
-  alone decides, cancels the queue and terminates them) and, on Linux, die
+  draw no progress bars (the parent does), ignore SIGINT (a terminal sends
+  Ctrl-C to the whole process group; the parent alone decides, cancels the
+  queue and terminates them) and, on Linux, die
   with their parent (``PR_SET_PDEATHSIG``), so even a parent killed with
   SIGKILL leaves no worker behind.
 
@@ -26,7 +27,7 @@ import sys
 import threading
 
 __all__ = ["Interrupted", "interrupted", "handle_signals", "register_children", "unregister_children",
-           "worker_init", "kill_children"]
+           "worker_init", "kill_children", "received", "raise_if_received"]
 
 
 class Interrupted(KeyboardInterrupt):
@@ -95,6 +96,22 @@ def _handler(signum, frame):
     raise Interrupted(signum)
 
 
+def received() -> int | None:
+    """The signal :func:`handle_signals` caught in this process, or None.  An exception that
+    follows it is its consequence: a C extension importing when the signal came can turn the
+    :class:`Interrupted` raised inside it into another error (heyoka's import of sympy leaves
+    an ``AttributeError``), and the command line reports the signal, not that error."""
+    return _STATE["first"] if _STATE.get("pid") == os.getpid() else None
+
+
+def raise_if_received() -> None:
+    """Raise :class:`Interrupted` if a signal was caught and swallowed on its way (a C
+    extension's import can drop the exception entirely: the command would then go on)."""
+    signum = received()
+    if signum is not None:
+        raise Interrupted(signum)
+
+
 @contextlib.contextmanager
 def handle_signals():
     """SIGINT and SIGTERM raise :class:`Interrupted` in the main thread; a second one exits at once.
@@ -124,6 +141,8 @@ def worker_init() -> None:
     """Initializer of a worker process (see the module docstring)."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    # the parent draws the progress bars (dynsys._progress): a worker's would interleave with them
+    os.environ["DYNSYS_PROGRESS"] = "never"
     if sys.platform.startswith("linux"):
         with contextlib.suppress(Exception):
             import ctypes

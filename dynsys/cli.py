@@ -2,7 +2,7 @@
 
 Each subcommand lives in its own module under :mod:`dynsys.commands` (listed in
 :data:`dynsys.commands.REGISTRY`, imported only when that command runs) and builds its
-options from the one vocabulary (:mod:`dynsys._vocabulary`, ``docs/cli.md``).  Bad input
+options from the one vocabulary (``dynsys._vocabulary``, ``docs/cli.md``).  Bad input
 is reported as one line on stderr naming the argument and value, with exit status 2,
 never a traceback.
 """
@@ -102,12 +102,9 @@ def main(argv=None) -> int:
     Only the named command's module is imported.  A signal at any moment — while that
     module (and numpy, numba, heyoka behind it) is still importing, while parsing or
     running — ends the command with one line and 130 (SIGINT) or 143 (SIGTERM)."""
-    from dynsys._budget import process_started
-
-    started = process_started()  # --max-seconds counts from the process's start
     argv = sys.argv[1:] if argv is None else list(argv)
     name = command_of(argv)
-    from dynsys._interrupt import handle_signals
+    from dynsys._interrupt import handle_signals, raise_if_received
 
     args = None
     try:
@@ -117,6 +114,7 @@ def main(argv=None) -> int:
             # itself never selects a backend (dynsys.explore.plot uses no pyplot)
             os.environ.setdefault("MPLBACKEND", "Agg")
             parser = build_parser([name] if name else ())
+            raise_if_received()  # a signal an extension swallowed while the command imported
             args, extra = parser.parse_known_args(argv)
             if extra:  # said by the command's own parser: "dynsys simulate: error: unrecognized arguments: ..."
                 sub = _SUBPARSERS.get(getattr(args, "command", None), parser)
@@ -124,7 +122,9 @@ def main(argv=None) -> int:
             if not getattr(args, "_module", None):
                 parser.print_help()
                 return 2
-            args._started = started
+            from dynsys._budget import process_started
+
+            args._started = process_started()  # --max-seconds counts from the process's start (/proc)
             if getattr(args, "json", False):  # a bar on the terminal would be mixed into the document
                 from dynsys._progress import silenced
 
@@ -134,8 +134,22 @@ def main(argv=None) -> int:
     except KeyboardInterrupt as exc:
         _interrupted(exc, name, args)
     except ParameterError as exc:
+        if _signalled():
+            _interrupted(_signalled(), name, args)
         print(f"dynsys {args.command if args else name}: error: {_flag_message(exc, args)}", file=sys.stderr)
         return 2
+    except Exception:
+        if _signalled():  # the consequence of the signal (an import it broke), not a failure of its own
+            _interrupted(_signalled(), name, args)
+        raise
+
+
+def _signalled():
+    """The :class:`Interrupted` of a signal already caught in this process, or None."""
+    from dynsys._interrupt import Interrupted, received
+
+    signum = received()
+    return None if signum is None else Interrupted(signum)
 
 
 def _run(args) -> int:
