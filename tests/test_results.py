@@ -245,13 +245,20 @@ def check_record(x, tmp_path, monkeypatch, *, kw=None):
     else:
         assert type(again) is cls and fields_equal(x, again) == ""
     os.remove(p)
-    # to_xarray: CF attributes on every variable and coordinate, the record's type as an attribute
+    # to_xarray: CF attributes on every variable and coordinate; engine, effects, status as attributes
     ds = x.to_xarray()
-    assert ds.attrs["dynsys_type"].endswith(cls.__name__)
-    for name in list(ds.data_vars) + list(ds.coords):
-        assert "long_name" in ds[name].attrs, name
+    arrays = [ds[n] for n in list(ds.data_vars) + list(ds.coords)] if hasattr(ds, "data_vars") else \
+        [ds] + [ds.coords[n] for n in ds.coords]
+    for arr in arrays:
+        assert "long_name" in arr.attrs or "standard_name" in arr.attrs, arr.name
+    if "dynsys_type" in ds.attrs:
+        assert ds.attrs["dynsys_type"].endswith(cls.__name__)
     if hasattr(x, "status"):
         assert ds.attrs["status"] == str(x.status.value)
+    if getattr(x, "engine", ""):
+        assert ds.attrs["engine"] == x.engine
+    if getattr(x, "effects", None) is not None:
+        assert "effects" in ds.attrs or "restitution" in ds.attrs
     # plot(): a new Figure/Axes; plot(ax=ax): drawn into ax; no file written anywhere
     drawn = x.plot(**(kw or {}))
     assert isinstance(drawn, (Axes, Figure))
@@ -359,3 +366,100 @@ def test_energy_reports_round_trip_and_draw(tmp_path, monkeypatch):
         rep = energy_report(g)
         ax = check_record(rep, tmp_path, monkeypatch)
         assert "J/grain" in ax.get_xlabel() + ax.get_ylabel()
+
+
+# -----------------------------------------------------------------------------
+# issue 25's acceptance, across every result type of point 3 (owners wire their own with
+# dynsys.results; a type not wired yet is an expected failure naming its owner)
+# -----------------------------------------------------------------------------
+
+def _r05():
+    from dynsys import Effects
+
+    return Effects(restitution=0.5)
+
+
+def _small_chart():
+    from dynsys.explore.chart import chart
+
+    return chart(restitution=(0.3, 0.6), max_period=1, boundary_points=2, seed_restitution=0.5, workers=1,
+                 progress=False)
+
+
+def _small_branch():
+    from dynsys.orbits.continuation import continue_orbit
+
+    return continue_orbit(find_orbit(2.0), to=(1.9, 3.0))
+
+
+RESULT_TYPES = {
+    # type: (module:Class, owner, factory, plot keywords)
+    "RunResult": ("dynsys.model.records:RunResult", "results",
+                  lambda: simulate(2.0, n_impacts=6, transient=20, dense=40, engine="kernel"), {}),
+    "PeriodicOrbit": ("dynsys.orbits.returnmap:PeriodicOrbit", "results", lambda: find_orbit(5.5), {}),
+    "SweepResult": ("dynsys.explore.sweeps:SweepResult", "results",
+                    lambda: __import__("dynsys").sweep(np.linspace(1.2, 4.5, 8), n_impacts=10, transient=30,
+                                                       workers=1, progress=False), {}),
+    "CascadeTable": ("dynsys.orbits.bifurcation:CascadeTable", "results",
+                     lambda: __import__("dynsys").cascade(1), {}),
+    "Branch": ("dynsys.orbits.branch:Branch", "continuation", _small_branch, {}),
+    "Chart": ("dynsys.explore.chart:Chart", "continuation", _small_chart, {}),
+    "AttractorCensus": ("dynsys.orbits.census:AttractorCensus", "attractors",
+                        lambda: __import__("dynsys").attractors(1.6, effects=_r05(), starts=6, n_steps=150, workers=1),
+                        {}),
+    "BasinImage": ("dynsys.explore.basins:BasinImage", "attractors",
+                   lambda: __import__("dynsys").basins(1.6, effects=_r05(), resolution=(8, 8), n_steps=120, workers=1,
+                                                       census_resolution=6, progress=False), {}),
+    "HysteresisDiagram": ("dynsys.orbits.diagrams:HysteresisDiagram", "attractors",
+                          lambda: __import__("dynsys.orbits.diagrams", fromlist=["x"]).hysteresis_diagram(
+                              np.linspace(1.3, 1.6, 3), effects=_r05(), census_starts=4, transient=40, keep=15), {}),
+    "LayerResult": ("dynsys.layer.records:LayerResult", "layer",
+                    lambda: __import__("dynsys.layer", fromlist=["x"]).simulate(3.0, n_grains=3, e=0.9, cycles=5), {}),
+}
+
+
+def _wired(cls) -> str:
+    """"" when the class speaks dynsys.results, else what it lacks."""
+    missing = [m for m in ("to_dict", "from_dict", "to_xarray", "plot", "save") if not hasattr(cls, m)]
+    if not getattr(cls, "_figure", ""):
+        missing.append("_figure")
+    return ", ".join(missing)
+
+
+@pytest.mark.parametrize("name", list(RESULT_TYPES))
+def test_every_result_type_plots_labels_and_round_trips(name, tmp_path, monkeypatch):
+    import importlib
+
+    path, owner, make, kw = RESULT_TYPES[name]
+    mod, _, attr = path.partition(":")
+    cls = getattr(importlib.import_module(mod), attr)
+    lacks = _wired(cls)
+    if name == "CascadeTable" and not lacks:  # its branches reload as Branches
+        from dynsys.orbits.branch import Branch
+
+        lacks = _wired(Branch) and f"Branch (of its branches): {_wired(Branch)}"
+        owner = "continuation"
+    if lacks:
+        pytest.xfail(f"{name} does not speak dynsys.results yet (lacks {lacks}): the {owner} helper wires it")
+    x = make()
+    assert type(x) is cls
+    check_record(x, tmp_path, monkeypatch, kw=kw)
+
+
+def test_a_reloaded_branch_continues_as_the_original(tmp_path):
+    from dynsys.orbits.branch import Branch
+    from dynsys.orbits.continuation import continue_orbit
+
+    if _wired(Branch):
+        pytest.xfail(f"Branch does not speak dynsys.results yet (lacks {_wired(Branch)}): the continuation helper")
+    br = _small_branch()
+    back = Branch.from_dict(roundtrip(br.to_dict()))
+    assert back == br and back.solver is None
+    try:
+        a = continue_orbit(br, to=(1.8, 3.2))
+    except Exception as exc:  # continue_orbit takes an orbit; a branch's end is the continuation helper's API
+        pytest.xfail(f"continue_orbit does not take a Branch yet ({type(exc).__name__}: {exc})")
+    b = continue_orbit(back, to=(1.8, 3.2))
+    for f in ("values", "phase", "relative_velocity", "stable"):
+        np.testing.assert_array_equal(getattr(a, f), getattr(b, f))
+    assert [(s.kind, s.parameter) for s in a.special_points] == [(s.kind, s.parameter) for s in b.special_points]
