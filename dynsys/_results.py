@@ -1,4 +1,8 @@
-"""The former name of :mod:`dynsys.results` (kept while branches that import it merge)."""
+"""The former name of :mod:`dynsys.results`: the same module object (kept while branches that
+import it merge; new code imports :mod:`dynsys.results`)."""
 
-from dynsys.results import *  # noqa: F401,F403
-from dynsys.results import __all__, _resolve, record_from_dict, record_to_dict  # noqa: F401
+import sys
+
+from dynsys import results as _results
+
+sys.modules[__name__] = _results
