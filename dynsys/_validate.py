@@ -175,6 +175,11 @@ def check_real_array(name: str, values: object):
 
     if isinstance(values, (str, bytes)):
         raise ParameterError(name, values, "must be a real number or a sequence of real numbers, not a string")
+    if isinstance(values, (list, tuple)):  # numpy would turn True into 1.0 and "4" into a string array
+        for x in values:
+            if isinstance(x, (bool, np.bool_)) or not isinstance(x, numbers.Real):
+                shown = values if len(repr(values)) < 200 else type(values).__name__
+                raise ParameterError(name, shown, f"must hold real numbers only (found {x!r}, a {type(x).__name__})")
     try:
         raw = np.asarray(values)
     except (TypeError, ValueError) as exc:

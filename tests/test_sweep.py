@@ -218,3 +218,49 @@ def test_map_tasks_stops_submitting_at_its_budget():
     assert len(e.value.done) < n
     # a short list under a budget that holds still runs every task
     assert sw.map_tasks(abs, [(-i,) for i in range(300)], workers=2, max_seconds=60) == list(range(300))
+
+
+# -----------------------------------------------------------------------------
+# one switch (issue 25 point 2): engine= says how a sweep runs; strings are refused as simulate refuses them
+# -----------------------------------------------------------------------------
+
+
+def test_the_one_switch_runs_what_it_names():
+    g = np.array([2.0, 4.2, 6.5])
+    kw = dict(n_impacts=12, transient=40, workers=1, progress=False)
+    ker = sw.sweep(g, engine="kernel", **kw)
+    hey = sw.sweep(g, engine="heyoka", **kw)
+    cf_ = sw.sweep(g, engine="cfunc", **kw)
+    assert (ker.engine, ker.kernel, hey.engine, hey.method, cf_.engine, cf_.kernel) == \
+           ("kernel", "numba", "heyoka", "engine", "cfunc", "cfunc")
+    for i, x in enumerate(g):  # each is the engine it names, run by run
+        k = simulate(float(x), n_impacts=12, transient=40, engine="kernel").impacts
+        h = simulate(float(x), n_impacts=12, transient=40, engine="heyoka").impacts
+        np.testing.assert_array_equal(ker.phase[i], k.phase)  # the kernel's bits
+        np.testing.assert_array_equal(hey.phase[i], h.phase)  # heyoka's bits
+        assert np.max(np.abs(cf_.phase[i] - k.phase)) < 1e-9  # the vectorised lanes: the same orbit
+    assert sw.sweep(g, engine="closed-form", **kw).equal(ker)  # the kernel's old name
+
+
+def test_the_former_switches_warn_and_mean_the_same():
+    g = [2.0, 5.5]
+    kw = dict(n_impacts=8, transient=20, workers=1, progress=False)
+    ref = sw.sweep(g, engine="numpy", **kw)
+    with pytest.warns(DeprecationWarning, match=r"sweep\(engine='numpy'\)"):
+        assert sw.sweep(g, kernel="numpy", **kw).equal(ref)
+    with pytest.warns(DeprecationWarning, match=r"sweep\(engine='heyoka'\)"):
+        assert sw.sweep(g, method="engine", **kw).engine == "heyoka"
+    with pytest.raises(ParameterError, match="engine"):  # a contradiction is refused, not guessed
+        sw.sweep(g, method="lanes", engine="heyoka", **kw)
+    with pytest.raises(ParameterError) as ei:
+        sw.sweep(g, engine="lanes2", **kw)
+    assert ei.value.argument == "engine"
+
+
+@pytest.mark.parametrize("bad", ["4.0", ["4.0"], np.array(["4.0", "5.0"]), [True, 2.0], [2.0, None], [3 + 0j]])
+def test_sweep_refuses_what_simulate_refuses(bad):
+    with pytest.raises(ParameterError) as ei:
+        sw.sweep(bad, n_impacts=3, transient=0, workers=1, progress=False)
+    assert ei.value.argument == "gammas" and "\n" not in str(ei.value)
+    with pytest.raises(ParameterError):
+        simulate("4", n_impacts=3)  # the behaviour the sweep now shares
