@@ -293,3 +293,34 @@ def test_readme_has_exactly_two_set_up_commands_at_the_top():
     blocks = re.findall(r"```bash\n(.*?)```", setup, flags=re.S)
     assert [b.strip() for b in blocks] == ["python -m pip install -e . && dynsys paper",
                                           'python -m pip install -e ".[test]" && python -m pytest -q']
+
+
+_TIME = re.compile(r"(?<![\w.])~?\d+(?:\.\d+)?\s?(?:s|ms|µs|min)\b")
+_SOURCED = ("load", "bench", "performance.md", "budget", "--max-seconds", "max_seconds", "over 10 s")
+
+
+def speed_problems(files) -> list[str]:
+    """Wall times in ``files`` ({name: text}) quoted with neither their load nor their benchmark
+    (nor as a budget or a default, which are not speeds)."""
+    bad = []
+    for name, text in files.items():
+        notes = " ".join(re.findall(r"^\\\*.*?(?:\n\n|\Z)", text, flags=re.S | re.M))  # "\* `studies/...`"
+        for para in re.split(r"\n\s*\n", text):
+            for m in _TIME.finditer(para):
+                context = para[max(0, m.start() - 300): m.end() + 300]
+                if re.match(r"\s?\w*\*(?!\*)", para[m.end():]):  # a footnote's mark ("0.14 s warm*"), not bold
+                    context = notes
+                if not any(k in context for k in _SOURCED) and "default" not in context:
+                    bad.append(f"{name}: {m.group(0)!r} in: {para[max(0, m.start() - 60): m.end() + 40]!r}")
+    return bad
+
+
+def test_speed_numbers_say_their_machine_and_load():
+    """A wall time in the README, the start-here page or scenes.md is quoted with its load or its
+    benchmark (or is a budget, not a speed); the README's "cascade(2) ~1 s" and scenes.md's "under
+    2 min on 2 cores" were neither (the check finds them in the previous text)."""
+    names = ("README.md", "docs/index.md", "docs/scenes.md")
+    assert speed_problems({n: (ROOT / n).read_text(encoding="utf-8") for n in names}) == []
+    before = {"README.md": "dynsys.cascade(2).points   # located bifurcations of band 2 (~1 s)\n",
+              "docs/scenes.md": "$ dynsys paper   # -> ./dynsys-paper-output/ (under 2 min on 2 cores)\n"}
+    assert len(speed_problems(before)) == 2
