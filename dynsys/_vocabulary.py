@@ -138,6 +138,13 @@ _TABLE = (
     _c("starts", "--starts", "starts",
        "the starts of a census: N gives N × N (take-off phase × velocity), N M gives N phases × M velocities",
        "", "starts=", old=("--grid",), scene="[outputs.branches].starts", metavar="N"),
+    _c("resolution", "--resolution", "starts",
+       "pixels of a basin image: N gives N × N (take-off phase × velocity), N M gives N phases × M velocities", "",
+       "resolution=", scene="[outputs.basins].resolution", metavar="N"),
+    _c("values", "--values", "count", "values of a path, evenly spaced over its range (both ends included)", "",
+       "values=numpy.linspace(lo, hi, N)", metavar="N"),
+    _c("no_refine", "--no-refine", "flag", "do not refine births and deaths onto the bifurcations continuation "
+       "locates", "", "refine=False"),
     _c("random", "--random", "count", "COUNT starts drawn uniformly over phase × velocity instead of a grid "
        "(seeded by --seed)", "", "starts=Starts.random(count)", metavar="COUNT"),
     _c("seed", "--seed", "count", "seed of the random numbers (numpy default_rng)", "", "seed="),
@@ -195,6 +202,24 @@ _TABLE = (
     _c("out", "--out", "path", "where the results are written", "", "", metavar="PATH"),
     _c("figure", "--figure", "figure", "draw the result into this image file (its extension is the format: "
        + ", ".join(("png", "pdf", "svg", "...")) + ")", "", ".plot()", metavar="FILE"),
+    # the explorer (dynsys explore, docs/explore.md): its server, and the page's starts
+    _c("start_velocity", "--start-velocity", "float", "velocity of the ball relative to the plate at the start "
+       "(>= 0 at a take-off)", "g/ω", "start=Start(velocity=)"),
+    _c("start_height", "--start-height", "float", "gap between the ball and the plate at the start", "g/ω²",
+       "start=Start(height=)"),
+    _c("resolution", "--resolution", "starts", "pixels of an image: N gives N × N (take-off phase × velocity), N M "
+       "gives N phases × M velocities", "", "resolution=", scene="[outputs.basins].resolution", metavar="N"),
+    _c("host", "--host", "text", "address the server binds (127.0.0.1: this machine only)", "", "", metavar="HOST"),
+    _c("port", "--port", "count", "TCP port of the server (0: a free port, printed at start)", "", "", metavar="P"),
+    _c("open", "--open", "flag", "open the page in the default browser", ""),
+    _c("cache", "--cache", "path", "the explorer's cache folder: the chart kept on disk and the files a request may "
+       "write; nothing else is read or written on a request's behalf", "", "", metavar="DIR"),
+    _c("request_seconds", "--request-seconds", "float", "default budget of one interactive API request (a "
+       "request's max_seconds overrides it)", "s", "", metavar="S"),
+    _c("long_seconds", "--long-seconds", "float", "default budget of the API's chart (computed once, then kept on "
+       "disk)", "s", "", metavar="S"),
+    _c("max_request_seconds", "--max-request-seconds", "float", "the largest max_seconds one API request may ask "
+       "for", "s", "", metavar="S"),
     # scenes
     _c("file", "file", "text", "scene file (TOML; docs/scenes.md)", ""),
     _c("plan", "--plan", "flag", "print the plan of computations and exit", ""),

@@ -79,8 +79,14 @@ def test_every_option_of_every_command_is_the_tables(parsers):
     assert set(parsers) == set(REGISTRY)
     found = [p for name, parser in parsers.items() for p in problems_of(name, parser)]
     assert not found, "\n".join(found)
+    # the explorer's API endpoints that are no command (its page's helpers) name their queries so too
+    from dynsys.commands.explore import ENDPOINTS, parser_of
+
+    api = {f"/api/{e}": parser_of(e) for e, name in ENDPOINTS.items() if name not in REGISTRY}
+    found = [p for name, parser in api.items() for p in problems_of(name, parser)]
+    assert not found, "\n".join(found)
     # every concept is used somewhere, and the shared ones where the issue names them
-    used = {a.dest for p in parsers.values() for a in p._actions if getattr(a, "concept", None)}
+    used = {a.dest for p in [*parsers.values(), *api.values()] for a in p._actions if getattr(a, "concept", None)}
     assert set(vocab.CONCEPTS) <= used, set(vocab.CONCEPTS) - used
     has = {name: {a.dest for a in p._actions} for name, p in parsers.items()}
     for name in REGISTRY:
@@ -142,14 +148,17 @@ def test_every_format_matplotlib_writes_is_a_figure_file(tmp_path):
 
 
 def test_scene_keys_of_the_table_exist():
-    """The scene key a concept names is a key of the scene schema (explore/scenes.py)."""
-    from dynsys.explore import scenes
+    """The scene key a concept names is a key of the scene schema (explore/scenes/: the sections of
+    schema.py, each output kind's OPTIONS)."""
+    from dynsys.explore.scenes import schema
+    from dynsys.explore.scenes.registry import OUTPUTS
 
-    text = inspect.getsource(scenes)
+    sections = {"system": schema._SYSTEM, "gamma": schema._GAMMA, "run": schema._RUN, "effects": schema._EFFECTS}
+    sections.update({f"outputs.{k}": v.options for k, v in OUTPUTS.items()})
     for c in vocab.CONCEPTS.values():
         if c.scene:
             table, key = c.scene.strip("[").split("].")
-            assert f'"{key}"' in text, (c.key, c.scene)
+            assert key in sections[table], (c.key, c.scene)
 
 
 def _cli(*argv, **kw):

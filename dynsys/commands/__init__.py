@@ -29,6 +29,10 @@ REGISTRY: dict[str, Command] = {c.name: c for c in (
                               "(I-IV or other)"),
     Command("attractors", "attractors", "census of the attractors many starts reach at one Γ, with their basin "
                                         "fractions"),
+    Command("basins", "basins", "basin image at one Γ: which attractor each take-off phase × velocity reaches, with "
+                                "the attractor table, fractions and boundary measures"),
+    Command("attractors-across", "across", "every attractor followed across a path in Γ (or r): basin fractions, "
+                                           "births, deaths and mergers, refined onto located bifurcations"),
     Command("cascade", "cascade", "bifurcation cascade: band N of the motion from rest (r = 0, Γ*_{N-1} < Γ <= Γ*_N), "
                                   "or with --restitution R the period-doubling cascade of the period-N orbit "
                                   "(default N = 1)"),
@@ -43,6 +47,9 @@ REGISTRY: dict[str, Command] = {c.name: c for c in (
                               "(event-driven, docs/layer.md)"),
     Command("scene", "scene", "run a scene file (TOML): compute only what its requested outputs need and write them"),
     Command("paper", "paper", "reproduce Figs. 1-3 and the Case I-IV table of Miao, Sui & Wei (2001) into a folder"),
+    Command("explore", "explore", "a local web application: the (Γ, r) chart, the attractors, orbits, basins and "
+                                  "branches at the point you click, from a JSON API that answers with the commands' "
+                                  "--json records (docs/explore.md)"),
 )}
 """Command name -> :class:`Command`, in the order ``dynsys --help`` lists them."""
 
@@ -137,11 +144,11 @@ def run(args) -> int:
     rec = mod.to_record(result, args, budget) if (out or args.json) else None
     if out:
         from dynsys._io import atomic_write_text
-        from dynsys.cli import format_json
+        from dynsys._json import format_json
 
         atomic_write_text(out, format_json(rec))
     if args.json:
-        from dynsys.cli import emit_json
+        from dynsys._json import emit_json
 
         emit_json(rec)
     else:

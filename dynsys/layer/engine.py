@@ -50,6 +50,7 @@ from dynsys._validate import (ParameterError, check_choice, check_finite, check_
                               check_nonnegative_int, check_positive, check_positive_int)
 from dynsys.config.params import PAPER_FREQUENCY_HZ, PAPER_GRAINS, STANDARD_GRAVITY, Drive, Grains
 from dynsys.layer import column as col
+from dynsys.layer.observables import HIST_BINS
 from dynsys.layer.records import COLLISION_GAP, LayerResult
 from dynsys.model.chatter import CHATTER_TOL
 from dynsys.model.hybrid import takeoff_phase
@@ -263,37 +264,74 @@ _LOCK = threading.Lock()
 _COMPILED: dict = {}
 
 
-def compile_column() -> dict:
+def compile_column(budget=None) -> dict:
     """Compile (or load from numba's cache) the column's loop once per process; returns its costs.
 
     ``{"import_s": numba import, "compile_s": compile or cache load of the loop and
-    every dynsys function it calls, "cached": already built in this process}``.
+    every dynsys function it calls, "cached": already built in this process}``.  A cold
+    cache is compiled ahead in a child process and waited for until ``budget`` (default: the
+    active one, :mod:`dynsys._budget`) ends, then :class:`dynsys._budget.OutOfTime`
+    (:func:`dynsys.step.compiled.prepare`).
     """
+    from dynsys._budget import OutOfTime, active
+    from dynsys.step.compiled import GROUPS, prepare
+
     with _LOCK:
         if "advance" in _COMPILED:
             return {"import_s": 0.0, "compile_s": 0.0, "cached": True}
     t0 = time.perf_counter()
     import numba  # noqa: F401  (timed apart from the compilation)
 
-    from dynsys.step.compiled import jit
-
     t1 = time.perf_counter()
-    adv, st = jit(col.advance), jit(col.start)
-    # first calls on a tiny column: numba compiles (or loads from its cache) now
-    cfg = ColumnConfig(n_grains=2, e=0.5, gamma=3.0, cycles=1, samples_per_cycle=2, contact_time=1e-3)
-    _run(cfg, ColumnStart(gap=0.1), adv, st, max_events=10_000, deadline=None, progress=False,
-         record_impacts=2)
+    b = budget if budget is not None else active()
+    if not prepare("column", wait=True, budget=b):
+        raise OutOfTime(b, [f"{GROUPS['column']['label']}: not finished within the budget"])
+    _build_column()
     t2 = time.perf_counter()
-    with _LOCK:
-        _COMPILED["advance"], _COMPILED["start"] = adv, st
     return {"import_s": t1 - t0, "compile_s": t2 - t1, "cached": False}
 
 
-def _loop(compiled: bool):
+def _build_column() -> None:
+    """The column's loop compiled in this process (a compile, or numba's cache loaded): jit, a tiny run."""
+    from dynsys.step.compiled import jit
+
+    with _LOCK:
+        if "advance" in _COMPILED:
+            return
+        adv, st = jit(col.advance), jit(col.start)
+        # first calls on a tiny column: numba compiles (or loads from its cache) now
+        cfg = ColumnConfig(n_grains=2, e=0.5, gamma=3.0, cycles=1, samples_per_cycle=2, contact_time=1e-3)
+        _run(cfg, ColumnStart(gap=0.1), adv, st, max_events=10_000, deadline=None, progress=False,
+             record_impacts=2)
+        _COMPILED["advance"], _COMPILED["start"] = adv, st
+    from dynsys.step.compiled import _stamp_built
+
+    _stamp_built("column")
+
+
+def _register_column() -> None:
+    from dynsys.step.compiled import register_group
+
+    register_group("column", functions=(col.advance, col.start), build="dynsys.layer.engine:_build_column",
+                   label="compiling the layer's event loop, once per machine")
+
+
+_register_column()
+
+
+def _loop(compiled: bool, budget=None):
+    """(advance, start, compiled?): the compiled loop when it is loaded or loadable now; else the
+    Python form (the same source), while a cold cache is compiled ahead (``_run`` switches to the
+    compiled form between chunks once it is ready)."""
+    from dynsys.step.compiled import available, prepare
+
     if not compiled:
-        return col.advance, col.start
-    compile_column()
-    return _COMPILED["advance"], _COMPILED["start"]
+        return col.advance, col.start, False
+    if "advance" not in _COMPILED:
+        if not available() or not prepare("column", wait=False, budget=budget):
+            return col.advance, col.start, False
+        _build_column()
+    return _COMPILED["advance"], _COMPILED["start"], True
 
 
 # -----------------------------------------------------------------------------
@@ -309,7 +347,8 @@ def run_memory(config: ColumnConfig, record_impacts: int = 0) -> int:
     samples = config.cycles * config.samples_per_cycle * col.SAMPLE_COLS * 8
     cycles = config.cycles * col.CYCLE_COLS * 8
     episodes = _episode_capacity(config) * col.EPISODE_COLS * 8
-    bins = (config.samples_per_cycle * 2 + min(config.profile_bins, n) * 3) * 8
+    bins = (config.samples_per_cycle * 2 + min(config.profile_bins, n) * col.RANK_COLS + HIST_BINS + 3) * 8 \
+        + 4 * n * 8
     return grains + samples + cycles + episodes + bins + record_impacts * col.LOG_COLS * 8
 
 
@@ -396,8 +435,11 @@ def _initial_state(config: ColumnConfig, start: ColumnStart):
     return np.ascontiguousarray(y), np.ascontiguousarray(v), on_floor
 
 
-def _run(config, start, adv, st, *, max_events, deadline, progress, record_impacts, compiled=True):
-    """The loop and its arrays; returns the raw state for :func:`_record`."""
+def _run(config, start, adv, st, *, max_events, deadline, progress, record_impacts, compiled=True, switch=None):
+    """The loop and its arrays; returns the raw state for :func:`_record`.
+
+    ``switch``: called between chunks while the loop runs as Python, returns the compiled
+    ``advance`` once it is ready (else None): the same source, so the same bits."""
     n = config.n_grains
     m, *_ = col.layout(n)
     fp = np.zeros(col.NFP)
@@ -440,9 +482,11 @@ def _run(config, start, adv, st, *, max_events, deadline, progress, record_impac
     cyc = np.zeros((config.cycles, col.CYCLE_COLS))
     eps = np.zeros((ip[col.IP_EPCAP], col.EPISODE_COLS))
     phase_acc = np.zeros((config.samples_per_cycle, 2))
-    rank_acc = np.zeros((rb, 3))
+    rank_acc = np.zeros((rb, col.RANK_COLS))
     log = np.zeros((record_impacts, col.LOG_COLS))
-    scratch = np.zeros(n)
+    scratch = np.zeros((4, n))
+    scratch[3] = 1.0  # the grains' masses (equal, per unit grain mass)
+    vdist = np.zeros(HIST_BINS + 3)
     t0 = time.perf_counter()
     status, bound, message = Status.COMPLETED, "", ""
     if not st(fp, ip, fs, ist, Y, V, TT, LAST, tk, tw, dirty, nkey, on_floor, float(start.phase)):
@@ -462,8 +506,12 @@ def _run(config, start, adv, st, *, max_events, deadline, progress, record_impac
                 status, bound = Status.TIME_LIMIT, "events"
                 message = f"event bound max_events={max_events} reached"
                 break
+            if switch is not None and not compiled:
+                fast = switch()
+                if fast is not None:
+                    adv, compiled, chunk = fast, True, CHUNK_EVENTS
             code = adv(fp, ip, fs, ist, Y, V, TT, LAST, tk, tw, dirty, nkey, samples, cyc, eps, phase_acc,
-                       rank_acc, log, scratch, min(left, chunk))
+                       rank_acc, log, scratch, vdist, min(left, chunk))
             if bar is not None and ist[col.IS_K] > shown:
                 bar.update(int(ist[col.IS_K]) - shown)
                 shown = int(ist[col.IS_K])
@@ -485,8 +533,8 @@ def _run(config, start, adv, st, *, max_events, deadline, progress, record_impac
         if bar is not None:
             bar.close()
     elapsed = time.perf_counter() - t0
-    return dict(fp=fp, ip=ip, fs=fs, ist=ist, samples=samples, cyc=cyc, eps=eps, phase_acc=phase_acc,
-                rank_acc=rank_acc, log=log, status=status, bound=bound, message=message, elapsed=elapsed)
+    return dict(fp=fp, ip=ip, fs=fs, ist=ist, Y=Y, V=V, TT=TT, samples=samples, cyc=cyc, eps=eps, phase_acc=phase_acc,
+                rank_acc=rank_acc, log=log, vdist=vdist, status=status, bound=bound, message=message, elapsed=elapsed)
 
 
 def _record(config, start, raw, *, engine_config, drive, grains) -> LayerResult:
@@ -508,6 +556,8 @@ def _record(config, start, raw, *, engine_config, drive, grains) -> LayerResult:
         t_phase = pa[:, 0] / pa[:, 1]
         t_prof = ra[:, 0] / ra[:, 2]
         h_prof = ra[:, 1] / ra[:, 2]
+        d_prof = np.where(ra[:, 4] > 0, ra[:, 3] / ra[:, 4], np.nan)
+    p_prof = d_prof * config.diameter if config.diameter > 0 else np.zeros_like(d_prof)
     nl = int(ist[col.IS_NLOG])
     log = raw["log"][:nl]
     k = int(ist[col.IS_K])
@@ -520,19 +570,27 @@ def _record(config, start, raw, *, engine_config, drive, grains) -> LayerResult:
         message = (message + "; " if message else "") + f"{int(ist[col.IS_EPLOST])} plate collisions not recorded"
     cfg = {**config.to_dict(), **engine_config, "start": dataclasses.asdict(start),
            "events": int(ist[col.IS_ITER])}
+    # the grains at the end of the run (heights of their centres above the plate's mean, velocities)
+    now = float(fs[col.FS_NOW])
+    fin = [col._state(i, now, raw["fp"], raw["ip"], ist, raw["Y"], raw["V"], raw["TT"]) for i in range(n)]
+    final_x = np.array([y + config.diameter * (0.5 + i) for i, (y, _v) in enumerate(fin)])
+    final_v = np.array([v for _y, v in fin])
     return LayerResult(
         engine="column", config=cfg, drive=drive, grains=grains, status=raw["status"], message=message,
         bound_reached=raw["bound"], cycles=recorded, n_collisions=int(ist[col.IS_NCOLL]),
         n_plate_impacts=int(ist[col.IS_NIMP]), elapsed_s=raw["elapsed"],
         sample_time=smp[:, 0], com_height=smp[:, 1], com_velocity=smp[:, 2], temperature=smp[:, 3],
-        kinetic=smp[:, 4], mean_gap=smp[:, 5], gap_cv=smp[:, 6],
+        temperature_com=smp[:, 4], kinetic=smp[:, 5], mean_gap=smp[:, 6], gap_cv=smp[:, 7],
         plate_momentum=cyc[:, 0], plate_impulse=cyc[:, 1], plate_work=cyc[:, 2], dissipation_grains=cyc[:, 3],
         dissipation_plate=cyc[:, 4], strobe_height=cyc[:, 5], strobe_velocity=cyc[:, 6],
         collision_start=eps[:, 0], collision_end=eps[:, 1], collision_phase=eps[:, 2],
         collision_momentum=eps[:, 3], collision_work=eps[:, 4], collision_impacts=eps[:, 5].astype(np.int64),
         collision_v_before=eps[:, 6], temperature_phase=t_phase, temperature_profile=t_prof,
-        height_profile=h_prof, impact_cycle=log[:, 0].astype(np.int64), impact_phase=log[:, 1],
+        height_profile=h_prof, density_profile=d_prof, packing_profile=p_prof,
+        impact_cycle=log[:, 0].astype(np.int64), impact_phase=log[:, 1],
         impact_grain=log[:, 2].astype(np.int64), impact_velocity=log[:, 3],
+        velocity_hist=raw["vdist"][:HIST_BINS].copy(), velocity_moments=raw["vdist"][HIST_BINS:].copy(),
+        final_height=final_x, final_velocity=final_v,
     )
 
 
@@ -575,9 +633,18 @@ def run_column(config: ColumnConfig, start: ColumnStart | None = None, *, max_ev
     record_impacts = check_nonnegative_int("record_impacts", record_impacts)
     _check_bounds(config, record_impacts)
     deadline = _Deadline(max_seconds) if max_seconds is not None else None
-    adv, st = _loop(bool(compiled))
+    from dynsys._budget import Budget, as_budget
+
+    budget = max_seconds if isinstance(max_seconds, Budget) else (
+        as_budget(max_seconds) if isinstance(max_seconds, (int, float)) else None)
+    adv, st, fast = _loop(bool(compiled), budget)
+
+    def switch():
+        a, _, ok = _loop(True, budget)
+        return a if ok else None
+
     raw = _run(config, start, adv, st, max_events=max_events, deadline=deadline, progress=progress,
-               record_impacts=record_impacts, compiled=bool(compiled))
+               record_impacts=record_impacts, compiled=fast, switch=switch if compiled and not fast else None)
     return _record(config, start, raw, engine_config=engine_config or {}, drive=drive, grains=grains)
 
 

@@ -217,6 +217,7 @@ class _Classifier:
             near = _on_orbit(rec.phase[idx], rec.w[idx], rec.period[idx], np.asarray(a.orbit.phases, dtype=float),
                              np.asarray(a.orbit.relative_velocities, dtype=float))
             return idx[near]
+        idx = idx[rec.period[idx] == 0]  # a start periodic to rounding is on an orbit, never on a non-periodic set
         s = self.grid.share(a.occ, rec.phase[idx], rec.w[idx])
         return idx[s >= EXTENT_SHARE]
 
@@ -404,7 +405,7 @@ def _effects(effects) -> Effects:
 def attractors(gamma: float, *, effects: Effects | None = None, starts=None, n_steps: int = CENSUS_STEPS,
                max_period_steps: int = MAX_PERIOD_STEPS, workers: int | None = None,
                max_seconds: float | None = None, lyapunov_steps: int = CENSUS_LYAPUNOV_STEPS,
-               progress: bool | None = None) -> AttractorCensus:
+               seeds=None, progress: bool | None = None, _records_out: list | None = None) -> AttractorCensus:
     """The attractors many starts reach at Γ, with their basin fractions (module docstring).
 
     Parameters
@@ -429,10 +430,16 @@ def attractors(gamma: float, *, effects: Effects | None = None, starts=None, n_s
         Wall-clock bound: no new block of starts and no new seed after it (status
         ``TIME_LIMIT``; the rest is counted unresolved).
     lyapunov_steps : int, default :data:`CENSUS_LYAPUNOV_STEPS`
-        Steps of the Lyapunov exponents of each non-periodic attractor.
+        First Lyapunov run (map steps) of each non-periodic attractor.
+    seeds : Starts or sequence, optional
+        Extra starts placed *before* ``starts`` (the states of a neighbouring parameter's
+        attractors, :func:`dynsys.orbits.across.attractors_across`): the attractors they reach
+        are known when the starts are placed, and an attractor that only seeds reach is listed
+        with ``count`` 0 (``evidence["found_by"] = "seed"``).  They are not counted in the
+        fractions, which stay those of ``starts``.
     progress : bool, optional
         A bar over the starts on stderr (default: when a terminal or a notebook watches,
-        :mod:`dynsys._progress`).
+        ``dynsys._progress``).
 
     Returns
     -------
@@ -465,8 +472,21 @@ def attractors(gamma: float, *, effects: Effects | None = None, starts=None, n_s
     cls = _Classifier(mp, gamma, _extent_grid(rec), max_period_steps, deadline, workers=workers)
     labels = np.full(n, UNRESOLVED, dtype=np.int64)
     reasons: dict = {}
+    seeded = None
+    if seeds is not None:
+        sd = as_starts(seeds)
+        sph, sh, sw = sd.arrays(gamma)
+        srec, _ = run_starts(gamma, effects.restitution, sph, sh, sw, n_steps=n_steps,
+                             max_period_steps=max_period_steps, workers=workers, deadline=deadline)
+        slabels = np.full(len(sd), UNRESOLVED, dtype=np.int64)
+        cls.place(srec, slabels, {}, extend=False)
+        cls.seeds = 0  # the starts get their own bound of seeds (the whole stays bounded: 2 × MAX_SEEDS)
+        seeded = (sd, slabels)
     cls.place(rec, labels, reasons)
+    raw = labels.copy()
     atts, labels = _records(cls.found, st, labels, rec.steps, gamma, effects, lyap_n, cls.grid, reasons, mp)
+    if seeded is not None:
+        atts = atts + _seed_only(cls.found, atts, seeded, raw, gamma, effects, lyap_n, mp)
     n_unres = int(np.count_nonzero(labels == UNRESOLVED))
     timed_out = n_run < n or any("time limit" in k for k in reasons)
     status = Status.TIME_LIMIT if timed_out else (Status.PARTIAL if n_unres else Status.COMPLETED)
@@ -480,6 +500,8 @@ def attractors(gamma: float, *, effects: Effects | None = None, starts=None, n_s
            "orbit": ORBIT_TOL, "extent_share": EXTENT_SHARE, "extent_cells": list(EXTENT_CELLS),
            "chaos_sigmas": CHAOS_SIGMAS, "same_set_overlap": SAME_SET_OVERLAP, "sample_steps": SAMPLE_STEPS,
            "max_seeds": MAX_SEEDS}
+    if _records_out is not None:  # the starts' run records, for a caller that uses them too (basins)
+        _records_out.append(rec)
     return AttractorCensus(gamma=gamma, effects=effects, engine="kernel", starts=st, n_steps=n_steps,
                            attractors=atts, labels=labels, unresolved=reasons, status=status, message=msg,
                            steps_computed=int(rec.computed), elapsed_s=_time.perf_counter() - t0, tolerances=tol,
@@ -584,6 +606,44 @@ def _records(found, starts: Starts, labels: np.ndarray, steps: np.ndarray, gamma
     return tuple(out), new
 
 
+def _seed_only(found, atts, seeded, raw, gamma, effects, lyap_n, mp) -> tuple:
+    """Attractor records (count 0) of the attractors only the seeds reached, labelled after ``atts``.
+
+    ``raw``: the starts' labels before :func:`_records` (an entry with a start there is in ``atts``).
+    """
+    sd, slabels = seeded
+    used = set(np.unique(raw[raw != UNRESOLVED]).tolist())
+    extra = []
+    for f in found:
+        members = np.flatnonzero(slabels == f.label)
+        if members.size == 0 or f.label in used:
+            continue
+        if f.orbit is not None and any(b.orbit is not None and _same_orbit(b.orbit, f.orbit) for b in atts):
+            continue
+        v = None
+        if f.orbit is None:
+            lab = np.where(slabels == f.label, f.label, UNRESOLVED)
+            v = _decide_sets([f], sd, lab, gamma, effects, lyap_n, {}, mp).get(f.label)
+            if v is None or v.kind == "unresolved":
+                continue
+        if f.orbit is not None:
+            o = f.orbit
+            sample = np.vstack([np.asarray(o.phases, dtype=float), np.asarray(o.relative_velocities, dtype=float),
+                                np.array(["ISC".index(c) for c in o.pattern], dtype=float)])
+        else:
+            sample = f.sample
+        ev = dict(v.evidence, verdict=v.kind, reason=v.reason) if v is not None else {}
+        ev["found_by"] = "seed"
+        extra.append(Attractor(label=len(atts) + len(extra), kind=f.kind, signature=f.signature, count=0,
+                               fraction=0.0, representative=sd.start(int(members[0]), gamma), representative_index=-1,
+                               orbit=f.orbit, lyapunov=v.lyapunov if v is not None else None, sample=sample,
+                               evidence=ev,
+                               extent={"phase": (float(sample[0].min()), float(sample[0].max())),
+                                       "relative_velocity": (float(sample[1].min()), float(sample[1].max())),
+                                       "cells": 0}))
+    return tuple(extra)
+
+
 def _found_of(attractors_, grid) -> list:
     """Attractor records back as the classifier's entries (to continue a census on more starts)."""
     out = []
@@ -596,3 +656,56 @@ def _found_of(attractors_, grid) -> list:
 
 
 
+
+
+def label_starts(census: AttractorCensus, starts, *, n_steps: int | None = None, workers: int | None = None):
+    """Label more starts with the attractors of ``census`` (its labels; new attractors get new labels).
+
+    The starts run on the census core; records that match a known attractor (its
+    :class:`MatchTable`) take its label, the others are placed by the census's classifier (a
+    new attractor is added and decided as in a census).  Returns ``(labels, attractors,
+    reasons)``: the label per start (:data:`UNRESOLVED` where none), the census's attractors
+    followed by any new ones (their ``count``/``fraction`` over these starts), and the
+    unresolved reasons.
+    """
+    st = as_starts(starts)
+    gamma, effects = census.gamma, census.effects
+    n_steps = census.n_steps if n_steps is None else check_positive_int("n_steps", n_steps)
+    ph0, h0, w0 = st.arrays(gamma)
+    rec, _ = run_starts(gamma, effects.restitution, ph0, h0, w0, n_steps=n_steps, workers=workers)
+    labels = census.match_table().labels(rec)
+    reasons: dict = {}
+    left = np.flatnonzero((labels == UNRESOLVED) & (rec.code == 0))
+    known = {a.label for a in census.attractors}
+    found = _found_of(census.attractors, census.grid)
+    if left.size:
+        mp = mapper(None, None, effects)
+        cls = _Classifier(mp, gamma, census.grid, MAX_PERIOD_STEPS, None, found, workers=workers)
+        sub = np.full(left.size, UNRESOLVED, dtype=np.int64)
+        sub_rec = StartRecords(phase=rec.phase[left], w=rec.w[left], cycles=rec.cycles[left], kind=rec.kind[left],
+                               code=rec.code[left], steps=rec.steps[left], period=rec.period[left], computed=0)
+        cls.place(sub_rec, sub, reasons)
+        labels[left] = sub
+        found = cls.found
+        new = [a for a in found if a.label not in known and np.any(labels == a.label)]
+        for a in new:  # seeds were indices of the re-run records
+            a.seed = int(left[a.seed]) if 0 <= a.seed < left.size else -1
+        if new:
+            _decide_sets(new, st, labels, gamma, effects, CENSUS_LYAPUNOV_STEPS, reasons, mp)
+    for i in np.flatnonzero(rec.code != 0):
+        c = int(rec.code[i])
+        why = "not run: time limit" if c < 0 else _step_failure(c)
+        reasons[why] = reasons.get(why, 0) + 1
+    n = max(1, labels.size)
+    atts = []
+    for a in census.attractors:
+        k = int(np.count_nonzero(labels == a.label))
+        atts.append(dataclasses.replace(a, count=k, fraction=k / n))
+    for a in found:
+        if a.label not in known and np.any(labels == a.label):
+            k = int(np.count_nonzero(labels == a.label))
+            i = int(np.flatnonzero(labels == a.label)[0])
+            atts.append(Attractor(label=a.label, kind=a.kind, signature=a.signature, count=k, fraction=k / n,
+                                  representative=st.start(i, gamma), representative_index=i, orbit=a.orbit,
+                                  sample=a.sample if a.sample is not None else np.zeros((3, 0))))
+    return labels, tuple(atts), reasons
