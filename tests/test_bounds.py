@@ -383,22 +383,153 @@ def test_two_takeovers_race_and_exactly_one_wins(tmp_path, round_):
     assert not (tmp_path / LOCK_NAME).exists()
 
 
+def _stop(p, seconds=120.0):
+    """End a helper process of a test: SIGINT, then SIGKILL if it has not ended within ``seconds``
+    (a loaded machine: the test's verdict does not depend on how fast the helper stops)."""
+    if p.poll() is None:
+        p.send_signal(signal.SIGINT)
+        try:
+            p.wait(seconds)
+        except subprocess.TimeoutExpired:
+            p.kill()
+            p.wait(30)
+
+
+def _wait_for(path, p, seconds=300.0) -> bool:
+    """Wait until ``path`` exists while ``p`` runs (its start-up takes ~10x longer at load 8)."""
+    t_end = time.monotonic() + seconds
+    while not path.exists() and time.monotonic() < t_end and p.poll() is None:
+        time.sleep(0.05)
+    return path.exists()
+
+
 def test_two_resumers_of_one_store_one_is_refused(tmp_path):
+    """The holder runs until the test stops it (a sweep far longer than the test, so it still holds
+    the lock when the second resumer comes, at any load): the second one is refused naming it."""
     store = tmp_path / "store"
     code = ("import dynsys; dynsys.sweep(dynsys.gamma_grid(2.0, 4.0, 20000), n_impacts=50, transient=5000, "
             f"workers=1, chunk_size=64, store={str(store)!r})")
     p = subprocess.Popen([sys.executable, "-c", code], env=ENV)
     try:
-        t0 = time.monotonic()
-        while not (store / LOCK_NAME).exists() and time.monotonic() - t0 < 30:
-            time.sleep(0.05)
-        assert (store / LOCK_NAME).exists()
+        assert _wait_for(store / LOCK_NAME, p), p.poll()
         with pytest.raises(FolderBusy, match="store=.*another dynsys run"):
             dynsys.sweep(dynsys.gamma_grid(2.0, 4.0, 20000), n_impacts=50, transient=5000, workers=1, chunk_size=64,
                          store=store, resume=True)
+        assert p.poll() is None  # the holder was still running: the refusal was the lock's
     finally:
-        p.send_signal(signal.SIGINT)
-        p.wait(30)
+        _stop(p)
+
+
+def test_two_processes_on_one_basin_store_one_is_refused(tmp_path):
+    """The basin store takes the sweeps' lock: a second image into it is refused before its census
+    (it was not: two processes wrote into one store)."""
+    from dynsys.config.effects import Effects
+
+    store = tmp_path / "basins"
+    code = ("import dynsys; from dynsys.config.effects import Effects; "
+            "dynsys.basins(1.6, effects=Effects(restitution=0.5), resolution=(1024, 1024), n_steps=2000, "
+            f"chunk_size=64, workers=1, store={str(store)!r})")
+    p = subprocess.Popen([sys.executable, "-c", code], env=ENV)
+    try:
+        assert _wait_for(store / LOCK_NAME, p), p.poll()
+        t0 = time.monotonic()
+        with pytest.raises(FolderBusy, match="store=.*another dynsys run.*basin image"):
+            dynsys.basins(1.6, effects=Effects(restitution=0.5), resolution=(1024, 1024), n_steps=2000, chunk_size=64,
+                          workers=1, store=store, resume=True)
+        assert time.monotonic() - t0 < 5.0  # refused before its census, not after
+        assert p.poll() is None
+    finally:
+        _stop(p)
+    # this process's own second call on a store it is filling is refused too
+    from dynsys.explore.basins import BasinStore
+    from dynsys.explore.store import store_lock
+
+    with store_lock(BasinStore(tmp_path / "b2"), what="test"):
+        with pytest.raises(FolderBusy):
+            dynsys.basins(1.6, resolution=8, store=tmp_path / "b2", workers=1)
+
+
+def test_a_basin_image_stopped_during_its_census_resumes(tmp_path):
+    """A budget that ends during the census left the store with the partial census's table, and the
+    resume failed ("stored sweep differs in meta (table_sha256)"): now nothing is stored then, and the
+    resume gives the image of an uninterrupted run."""
+    from dynsys.config.effects import Effects
+
+    e = Effects(restitution=0.5)
+    cut = dynsys.basins(1.6, effects=e, resolution=16, store=tmp_path / "s", max_seconds=1e-3, workers=1)
+    assert cut.status == Status.TIME_LIMIT and cut.census.status == Status.TIME_LIMIT
+    back = dynsys.basins(1.6, effects=e, resolution=16, store=tmp_path / "s", resume=True, workers=1)
+    ref = dynsys.basins(1.6, effects=e, resolution=16, workers=1)
+    assert back.status == Status.COMPLETED and np.array_equal(back.labels, ref.labels)
+    assert [a.signature for a in back.attractors] == [a.signature for a in ref.attractors]
+
+
+def test_the_chart_refuses_a_boundary_too_large_at_once(tmp_path):
+    """``chart --boundary-points 1000000000`` grew ~160 MB/s past 7 GB; now one line, at once."""
+    code, out, err, wall, rss = run_measured(["chart", "--boundary-points", 1000000000], tmp_path)
+    assert code == 2, err
+    one_line(err, "chart", "--boundary-points=1000000000: needs about")
+    assert wall < LIMIT_S and rss < LIMIT_BYTES, (wall, rss)
+    from dynsys.explore.chart import chart
+
+    with pytest.raises(ParameterError) as e:  # and by the time it would need at least, within a budget
+        chart(boundary_points=200000, max_seconds=8)
+    assert e.value.argument == "boundary_points" and "at least" in e.value.reason
+
+
+def test_lyapunov_steps_beyond_memory_are_refused_by_the_estimate():
+    """``lyapunov_exponents(4.0, n_steps=10**15)`` raised numpy's _ArrayMemoryError."""
+    t0 = time.monotonic()
+    with pytest.raises(ParameterError) as e:
+        dynsys.lyapunov_exponents(4.0, n_steps=10**15)
+    assert e.value.argument == "n_steps" and "memory" in e.value.reason
+    assert time.monotonic() - t0 < LIMIT_S
+
+
+def test_a_census_of_starts_that_never_settle_ends_at_its_budget():
+    """A block of starts runs in compiled code that cannot poll the clock; with a huge step bound a
+    chaotic start ran far past the budget (``attractors --steps 1e15 --max-seconds 5``: 11 s).  The
+    core's stop flag ends it: TIME_LIMIT within the budget plus a margin relative to it."""
+    from dynsys.step.compiled import compile_entries
+
+    compile_entries()  # the compiled step loaded (its load is not the census's overrun)
+    budget = 2.0
+    t0 = time.monotonic()
+    c = dynsys.attractors(1.6, effects=dynsys.Effects(restitution=0.5), starts=16, n_steps=10**12, max_seconds=budget)
+    wall = time.monotonic() - t0
+    assert c.status == Status.TIME_LIMIT and c.steps_computed > 0  # it ran, and was stopped
+    assert wall < budget * 2.5, wall  # ~budget + the classification of what finished
+
+
+def test_a_stopped_pool_leaves_no_manager_thread_for_the_exit_to_race():
+    """``chart --workers 1`` once printed "Exception ignored ... OSError: [Errno 9] Bad file
+    descriptor" at exit: the interpreter's exit hook wrote to the wake-up pipe of a stopped pool
+    while its manager thread was closing it.  Stopping a pool now waits for that thread (slowed down
+    here so that the race window is wide)."""
+    import concurrent.futures as cf
+    import concurrent.futures.process as cfp
+
+    from dynsys._interrupt import worker_init
+    from dynsys.explore.sweeps import _stop_pool
+
+    slow = cfp._ExecutorManagerThread.join_executor_internals
+
+    def slowed(self):
+        time.sleep(0.5)
+        return slow(self)
+
+    cfp._ExecutorManagerThread.join_executor_internals = slowed
+    try:
+        pool = cf.ProcessPoolExecutor(max_workers=1, initializer=worker_init)
+        futs = [pool.submit(time.sleep, 30) for _ in range(3)]
+        time.sleep(0.5)
+        manager = pool._executor_manager_thread
+        assert manager is not None and manager.is_alive()
+        _stop_pool(pool)
+        assert not manager.is_alive()
+        assert all(f.done() for f in futs)
+    finally:
+        cfp._ExecutorManagerThread.join_executor_internals = slow
 
 
 # -----------------------------------------------------------------------------

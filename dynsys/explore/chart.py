@@ -48,6 +48,26 @@ __all__ = ["Chart", "chart", "CHART_SEED_RESTITUTION", "CHART_BOUNDARY_POINTS", 
 CHART_SEED_RESTITUTION: float = 0.5
 """Restitution of the seed cascade whose folds and flips start the loci."""
 
+CHART_BYTES_PER_POINT: int = 2500
+"""Bytes the chart holds per boundary r value (its two tasks, their futures and results, the
+boundary rows): 2.2 kB measured (peak RSS of ``dynsys chart --boundary-points`` 200 against
+200 000, 2-core machine)."""
+
+CHART_MIN_STEPS_PER_POINT: int = 3000
+"""Fewest map steps a boundary r value costs: its chattering task's orbit search alone runs
+``find_orbit``'s 3000-impact transient (the continuation and the lower end come on top)."""
+
+
+def _check_size(n_b: int, budget) -> None:
+    """Refuse, before any work, a chart whose boundary points cannot fit in memory or in the budget."""
+    from dynsys._limits import check_memory, check_run_length
+
+    check_memory("boundary_points", n_b, n_b * CHART_BYTES_PER_POINT,
+                 f"{n_b} boundary r values × {CHART_BYTES_PER_POINT} B: two tasks each, their results")
+    check_run_length("boundary_points", n_b, engine="kernel", impacts=n_b * CHART_MIN_STEPS_PER_POINT,
+                     budget=budget, what=f"{n_b} boundary r values × at least {CHART_MIN_STEPS_PER_POINT} map steps")
+
+
 CHART_BOUNDARY_POINTS: int = 24
 """r values (evenly spaced over the range) at which the boundaries are located."""
 
@@ -243,6 +263,7 @@ def chart(*, restitution=(0.01, 0.95), max_period: int = CHART_MAX_PERIOD,
         raise ParameterError("seed_restitution", seed_r, f"must lie in the range [{lo}, {hi}]")
     n_b = check_positive_int("boundary_points", boundary_points)
     budget = as_budget(max_seconds)  # seconds, a shared Budget, or None (dynsys._budget)
+    _check_size(n_b, budget)
     deadline = time.monotonic() + budget.remaining() if budget.limited else None
     t0 = time.perf_counter()
 

@@ -1227,6 +1227,7 @@ STOP_TIMEOUT_S: float = 2.0
 def _stop_pool(pool: cf.ProcessPoolExecutor) -> None:
     """Cancel the queue of ``pool`` and stop its workers now (SIGTERM, then SIGKILL)."""
     procs = list(getattr(pool, "_processes", {}).values())
+    manager = getattr(pool, "_executor_manager_thread", None)  # shutdown() forgets it
     pool.shutdown(wait=False, cancel_futures=True)
     for p in procs:
         with contextlib.suppress(Exception):
@@ -1241,6 +1242,12 @@ def _stop_pool(pool: cf.ProcessPoolExecutor) -> None:
                 p.kill()
                 p.join(1.0)
     unregister_children(p.pid for p in procs)
+    # the pool's manager thread closes its wake-up pipe once it sees the workers gone; left running, it
+    # raced the interpreter's exit hook writing to that pipe ("Exception ignored ... OSError: [Errno 9]
+    # Bad file descriptor", chart --workers 1): wait for it here
+    if manager is not None:
+        with contextlib.suppress(Exception):
+            manager.join(STOP_TIMEOUT_S)
 
 
 def map_tasks(

@@ -236,6 +236,11 @@ def _mean_se(x):
     return float(x.mean()), float(x.std(ddof=1) / math.sqrt(x.size))
 
 
+LYAPUNOV_BYTES_PER_STEP: int = 160
+"""Bytes :func:`lyapunov_exponents` holds per map step at its peak (the composed steps, their
+Jacobians and the QR's copy): 154 B measured with tracemalloc at 4e5 steps (Γ = 4, kernel)."""
+
+
 def lyapunov_exponents(gamma: float, *legacy, n_steps: int = LYAPUNOV_STEPS, effects: Effects | None = None,
                        transient: int = LYAPUNOV_TRANSIENT, start: Start | None = None, engine=None, impact_law=None,
                        blocks: int = LYAPUNOV_BLOCKS, restitution: float | None = None) -> Lyapunov:
@@ -292,6 +297,11 @@ def lyapunov_exponents(gamma: float, *legacy, n_steps: int = LYAPUNOV_STEPS, eff
     transient = check_nonnegative_int("transient", transient)
     blocks = check_positive_int("blocks", blocks)
     mp = mapper(engine, impact_law, effects)
+    from dynsys._limits import check_run_length
+
+    # the steps and their Jacobians are all held: refused up front, not by numpy's allocation
+    check_run_length("n_steps", n_steps, engine=mp.name, impacts=n_steps + transient, records=n_steps,
+                     record_bytes=LYAPUNOV_BYTES_PER_STEP, what="the map steps with their Jacobians, all held")
     st = _as_start(start)
     res = mp.run(gamma, 1, transient, st)
     nan2 = (math.nan, math.nan)
