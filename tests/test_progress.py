@@ -76,7 +76,8 @@ def bar_names(tty: str) -> set[str]:
 
 
 COMMANDS = {
-    "attractors": ["attractors", "--gamma", "1.6", "--restitution", "0.5", "--grid", "48"],
+    "attractors": ["attractors", "--gamma", "1.6", "--restitution", "0.5", "--starts", "48"],
+    "basins": ["basins", "--gamma", "1.6", "--restitution", "0.5", "--resolution", "64"],
     "chart": ["chart", "--max-seconds", "8"],
     "layer": ["layer", "--gamma", "3", "--grains", "10", "--e", "0.5"],
     "paper": ["paper", "--out", "paper-out", "--max-seconds", "8"],
