@@ -82,7 +82,7 @@ nitpick_ignore_regex = [
     (r"py:class", r"\(?shape \(.*|.*\)|\(.*"),
     (r"py:class", r"(numpy\.)?(u?int(8|16|32|64)|float(32|64)|complex(64|128)|bool_?)"),
     (r"py:class", r"(sequence|iterable|mapping|callable|path-like|file-like|scalar|array|tuples?|"
-                  r"lists?|dicts?|floats?|ints?|strings?|pairs?|arrays?|any)"),
+                  r"lists?|dicts?|floats?|ints?|strings?|pairs?|arrays?|any|paths?)"),
     (r"py:class", r".*-style executor"),
 ]
 

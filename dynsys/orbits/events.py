@@ -4,10 +4,10 @@ The impact map is only piecewise smooth.  A branch of one pattern ends where a
 landing reaches an edge of the take-off window (loss or onset of sticking), a
 landing's relative velocity or a flight's minimum gap reaches zero (grazing) or a
 rebound starts or stops to chatter.  This module brackets such an event by
-bisection on the arclength (:func:`_locate_nonsmooth`), classifies it by what
-vanishes at its valid end (:func:`_classify_nonsmooth`), checks events already
-located on the take-off itinerary (:data:`KNOWN_EVENTS`, :func:`_at_known_event`)
-and refines the ends of sticking branches on it (:func:`_refine_reset_event`).
+bisection on the arclength (``_locate_nonsmooth()``), classifies it by what
+vanishes at its valid end (``_classify_nonsmooth()``), checks events already
+located on the take-off itinerary (:data:`KNOWN_EVENTS`, ``_at_known_event()``)
+and refines the ends of sticking branches on it (``_refine_reset_event()``).
 It imports the itinerary and the locators (below it), never the cascade.
 Units: Γ and r dimensionless, phases rad, velocities g/ω.
 """
@@ -128,7 +128,7 @@ def _reset_point_at(fam, sig, p, near):
 
 def _itinerary_keeps(fam, sig, p0, p1, step) -> bool:
     """Does the take-off itinerary keep signature ``sig`` at Γ = p0 + (p1 - p0)·(step·2^k)/|p1 - p0|
-    (the points of :func:`_refine_reset_event`'s doubling walk) up to p1?"""
+    (the points of ``_refine_reset_event()``'s doubling walk) up to p1?"""
     from dynsys.orbits import itinerary as B
 
     dist = abs(p1 - p0)
@@ -146,7 +146,7 @@ def _itinerary_keeps(fam, sig, p0, p1, step) -> bool:
 
 def _classify_past(fam, ua, ms, cb, p_past):
     """What ends the branch at its valid end ``ua`` (steps ``ms``): (kind, detail, value) of
-    :func:`_classify_nonsmooth`, with the pattern on the far side (parameter ``p_past``) taken from
+    ``_classify_nonsmooth()``, with the pattern on the far side (parameter ``p_past``) taken from
     the corrector's point there (``cb``, or None), else from the valid state stepped past the event."""
     past = None
     mp_b = fam.map_at(p_past)

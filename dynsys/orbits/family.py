@@ -5,7 +5,7 @@ The continuation's numerical core (:mod:`dynsys.orbits.continuation`, the loci o
 Jacobian ``[M - I | ∂P^m/∂p]`` (the engine's own derivatives: the kernel's closed
 forms, heyoka's variational equations), the compiled corrector on the kernel
 (:func:`dynsys.step.kernel.correct_core`), the tangent and the checks that a
-corrected point is on the same branch (:func:`_strayed`, :func:`_continuous`).
+corrected point is on the same branch (``_strayed()``, ``_continuous()``).
 Units: Γ and r dimensionless, phases rad, velocities g/ω, the drag coefficient SI.
 """
 

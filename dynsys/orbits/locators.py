@@ -49,7 +49,7 @@ ROOT_XTOL: float = 1e-14
 are computed to ~1e-15 with O(1) slopes, so this is the rounding floor)."""
 
 GRID_STEP: float = 5e-3
-"""Default Γ step of the bracketing scan in :func:`cascade`.  Families narrower
+"""Default Γ step of the bracketing scan in :func:`~dynsys.orbits.bifurcation.cascade`.  Families narrower
 than this can be missed; they then lie inside a reported complex region."""
 
 GRID_STEP_MAX: float = GRID_STEP

@@ -751,7 +751,7 @@ def prepare(name: str, *, wait: bool, budget=None) -> bool:
 
     Warm cache (:func:`ready`): True, unless less than :data:`LOAD_MIN_SECONDS` of ``budget``
     (default :func:`dynsys._budget.active`) is left.  Cold: the child compiles it
-    (:func:`_start`); ``wait=False`` returns False at once (use the Python form meanwhile),
+    (``_start()``); ``wait=False`` returns False at once (use the Python form meanwhile),
     ``wait=True`` waits until the cache is warm (True) or the budget ends (False, the child
     stopped).  When compiling ahead is impossible (``DYNSYS_JIT_AHEAD=0``, the child failed, the
     cache is not writable): True without a limit (the caller compiles in-process, as numba
