@@ -101,7 +101,47 @@ def main(argv=None) -> int:
 
     Only the named command's module is imported.  A signal at any moment — while that
     module (and numpy, numba, heyoka behind it) is still importing, while parsing or
-    running — ends the command with one line and 130 (SIGINT) or 143 (SIGTERM)."""
+    running — ends the command with one line and 130 (SIGINT) or 143 (SIGTERM).
+
+    Run as the ``dynsys`` program (``argv`` None, ``sys.argv[0]`` the console script or
+    ``python -m dynsys``), the process ends as soon as the command has returned: the exit
+    handlers run and stdout/stderr are flushed, then :func:`os._exit` skips the interpreter's
+    finalization (tearing down heyoka's LLVM, numba and ~1100 modules took 0.5–0.9 s at load 6,
+    outside ``--max-seconds``).  Called with ``argv`` (tests, notebooks) it returns."""
+    code = _main(argv)
+    if argv is None and _is_program():
+        _exit_now(code)
+    return code
+
+
+def _is_program() -> bool:
+    """True when this process is the ``dynsys`` command itself (console script or ``python -m dynsys``)."""
+    prog = os.path.basename(sys.argv[0]) if sys.argv and sys.argv[0] else ""
+    spec = getattr(sys.modules.get("__main__"), "__spec__", None)
+    return prog in ("dynsys", "dynsys.exe") or getattr(spec, "name", "") in ("dynsys.__main__", "dynsys.cli")
+
+
+def _exit_now(code) -> None:
+    """Exit with ``code`` now: exit handlers run (``atexit``: the compile child, pools, logging),
+    stdout and stderr flushed; only when no other thread runs (else the normal exit joins them)."""
+    import atexit
+    import threading
+
+    if threading.active_count() > 1:
+        return
+    with contextlib.suppress(BaseException):
+        atexit._run_exitfuncs()
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except BrokenPipeError:  # piped into `head`: what was not read is dropped, as print would
+            pass
+        except (OSError, ValueError, AttributeError):
+            pass
+    os._exit(code if isinstance(code, int) else 1)
+
+
+def _main(argv) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     name = command_of(argv)
     from dynsys._interrupt import handle_signals, raise_if_received

@@ -806,3 +806,23 @@ def test_a_chunk_written_after_the_deadline_is_in_the_result(tmp_path, monkeypat
     monkeypatch.undo()
     ref = dynsys.sweep(g[:64], n_impacts=5, transient=5)
     assert np.array_equal(part.phase[:64], ref.phase) and np.array_equal(part.cycle[:64], ref.cycle)
+
+
+def test_a_spent_budget_starts_no_pool(monkeypatch):
+    # `dynsys chart --max-seconds 5` ended 1.4 s late at load 8: its cascade spent the budget, and
+    # each of its two task lists still started a process pool and stopped it (~0.2 s each)
+    import concurrent.futures as cf
+
+    import dynsys.explore.sweeps as S
+    from dynsys._budget import Budget, OutOfTime
+
+    def no_pool(*a, **k):
+        raise AssertionError("a pool was started with the budget spent")
+
+    monkeypatch.setattr(cf, "ProcessPoolExecutor", no_pool)
+    spent = Budget(1.0, started=time.monotonic() - 2.0)
+    for workers in (1, 2):
+        with pytest.raises(OutOfTime) as e:
+            S.map_tasks(abs, [(-1,), (-2,)], workers=workers, max_seconds=spent, desc="x")
+        assert e.value.done == () and e.value.results == [None, None] and "x: 0 of 2" in e.value.notes[0]
+    assert S.map_tasks(abs, [(-1,), (-2,)], workers=1) == [1, 2]  # no budget: runs here, no pool

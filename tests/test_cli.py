@@ -166,3 +166,30 @@ def test_sigint_while_running_is_one_line_and_130():
     assert p.returncode == 130, (p.returncode, err)
     lines = err.strip().splitlines()
     assert lines[0] == "dynsys simulate: interrupted (SIGINT)" and "Traceback" not in err, err
+
+
+_FINALIZE = """
+import atexit, builtins, sys
+atexit.register(lambda: print("atexit ran", file=sys.stderr))
+class D:
+    def __del__(self):
+        print("finalized", file=sys.stderr)
+builtins._d = D()
+sys.argv = ["dynsys", "orbit", "--gamma", "4", "--json"]
+import dynsys.cli
+code = dynsys.cli.main(ARGV)
+print("main returned", code, file=sys.stderr)
+"""
+
+
+@pytest.mark.parametrize("argv", ["None", "sys.argv[1:]"])
+def test_the_program_skips_finalization_and_keeps_its_output(argv):
+    # the interpreter's teardown (heyoka's LLVM, numba, ~1100 modules) took 0.5-0.9 s after
+    # `dynsys chart --max-seconds 5` had returned: the program exits at once, its exit handlers
+    # run and its output is whole; main(argv) called from Python returns as before
+    out = subprocess.run([sys.executable, "-c", _FINALIZE.replace("ARGV", argv)], capture_output=True, text=True,
+                         timeout=120, env={**os.environ, "PYTHONPATH": str(ROOT)})
+    assert out.returncode == 0, out.stderr
+    assert json.loads(out.stdout)["period"] == 2 and "atexit ran" in out.stderr
+    program = argv == "None"
+    assert ("main returned" in out.stderr) is not program and ("finalized" in out.stderr) is not program, out.stderr

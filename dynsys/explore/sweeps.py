@@ -1308,6 +1308,9 @@ def map_tasks(
 
     budget = as_budget(max_seconds)
     sizes = list(sizes) if sizes is not None else [1] * len(args)
+    if budget.limited and args and budget.expired():  # spent already: starting (and stopping) a pool costs
+        raise OutOfTime(budget, [f"{desc or 'tasks'}: 0 of {len(args)} tasks finished"],  # ~0.2 s each
+                        done=(), results=[None] * len(args))
     own_pool = None
     ex = executor
     if ex is None:
