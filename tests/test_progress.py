@@ -45,11 +45,22 @@ def run_on_terminal(args, *, cwd, json_out=False, env=None, timeout=300.0):
     p = subprocess.Popen([sys.executable, "-m", "dynsys", *map(str, args)], cwd=cwd, env=env or ENV, stdin=slave,
                          stdout=subprocess.PIPE if json_out else slave, stderr=slave, close_fds=True)
     os.close(slave)
-    chunks = []
+    chunks, outs = [], []
     t_end = time.monotonic() + timeout
+    # stdout (a pipe with --json) is read as it comes: a record larger than the pipe's 64 KiB
+    # would otherwise block the command's last write while this loop waits for the terminal
+    pipe = p.stdout.fileno() if json_out else None
     try:
         while time.monotonic() < t_end:
-            ready, _, _ = select.select([master], [], [], 0.1)
+            fds = [master] + ([pipe] if pipe is not None else [])
+            ready, _, _ = select.select(fds, [], [], 0.1)
+            if pipe is not None and pipe in ready:
+                data = os.read(pipe, 65536)
+                if data:
+                    outs.append(data)
+                else:
+                    pipe = None  # closed: the command has written its record
+                continue
             if not ready:
                 if p.poll() is not None and not select.select([master], [], [], 0.2)[0]:
                     break
@@ -61,7 +72,7 @@ def run_on_terminal(args, *, cwd, json_out=False, env=None, timeout=300.0):
             if not data:
                 break
             chunks.append(data)
-        out = p.stdout.read().decode() if json_out else ""
+        out = (b"".join(outs) + p.stdout.read()).decode() if json_out else ""
         p.wait(timeout=max(1.0, t_end - time.monotonic()))
     finally:
         if p.poll() is None:
