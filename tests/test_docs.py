@@ -292,7 +292,7 @@ def test_readme_has_exactly_two_set_up_commands_at_the_top():
     assert readme.split("\n## ", 1)[1].startswith("Set-up on a fresh machine")  # the first section
     blocks = re.findall(r"```bash\n(.*?)```", setup, flags=re.S)
     assert [b.strip() for b in blocks] == ["python -m pip install -e . && dynsys paper",
-                                          'python -m pip install -e ".[test]" && python -m pytest -q']
+                                          'python -m pip install -e ".[test,lammps,explore]" && python -m pytest -q']
 
 
 _TIME = re.compile(r"(?<![\w.])~?\d+(?:\.\d+)?\s?(?:s|ms|µs|min)\b")

@@ -45,3 +45,14 @@ def test_ci_runs_the_fresh_install_before_the_tests():
     run = (ROOT / ".ci" / "run").read_text()
     assert "fresh_install.py" in run
     assert run.index("fresh_install.py") < run.index("pytest")
+
+
+def test_ci_runs_the_readmes_test_command_exactly():
+    """The brief: `.ci/run` runs that same test command (the README's second set-up command)."""
+    import re
+    readme = (ROOT / "README.md").read_text(encoding="utf-8")
+    setup = readme.split("## Set-up on a fresh machine", 1)[1].split("\n## ", 1)[0]
+    command = re.findall(r"```bash\n(.*?)```", setup, flags=re.S)[1].strip()
+    lines = [ln.strip() for ln in (ROOT / ".ci" / "run").read_text().splitlines()
+             if ln.strip() and not ln.lstrip().startswith("#")]
+    assert lines[-1] == command
