@@ -36,8 +36,16 @@ ENV = {**os.environ, "PYTHONPATH": str(ROOT), "MPLBACKEND": "Agg"}
 LIMIT_S, LIMIT_BYTES = 10.0, 1.0e9
 
 
+class Wall(float):
+    """A child's wall time in seconds, with its own CPU seconds (user + system, ``os.wait4``) as ``cpu``:
+    a refusal's cost is judged on its CPU time, which a loaded machine does not inflate as it does the
+    wall time (at load 11 on 2 cores a cold ``python -m dynsys`` took over 10 s of wall for ~2 s of CPU)."""
+
+    cpu: float
+
+
 def run_measured(args, cwd, *, env=None, timeout=60.0):
-    """As :func:`run_cli`, with the child's own peak RSS (``os.wait4``)."""
+    """As :func:`run_cli`, with the child's own peak RSS and CPU time (``os.wait4``)."""
     t0 = time.monotonic()
     p = subprocess.Popen([sys.executable, "-m", "dynsys", *map(str, args)], cwd=cwd, env=env or ENV,
                          stdout=open(os.path.join(cwd, ".out"), "w"), stderr=open(os.path.join(cwd, ".err"), "w"))
@@ -51,7 +59,8 @@ def run_measured(args, cwd, *, env=None, timeout=60.0):
             break
         time.sleep(0.01)
     p.returncode = os.waitstatus_to_exitcode(status)
-    wall = time.monotonic() - t0
+    wall = Wall(time.monotonic() - t0)
+    wall.cpu = ru.ru_utime + ru.ru_stime
     out = pathlib.Path(cwd, ".out").read_text()
     err = pathlib.Path(cwd, ".err").read_text()
     os.remove(os.path.join(cwd, ".out"))
@@ -105,7 +114,8 @@ def test_the_issues_inputs_are_refused_in_one_line_quickly(tmp_path, args, needl
     code, out, err, wall, rss = run_measured(args, tmp_path)
     assert code == 2, (code, err)
     one_line(err, args[0], needle)
-    assert wall < LIMIT_S and rss < LIMIT_BYTES, (wall, rss)
+    # < 10 s of the child's own CPU (the probe's answer), and a wall bound that holds at load 8
+    assert wall.cpu < LIMIT_S and wall < 6 * LIMIT_S and rss < LIMIT_BYTES, (wall, wall.cpu, rss)
     assert not any(tmp_path.rglob(".dynsys-tmp-*")) and not any(tmp_path.rglob(LOCK_NAME))
 
 
@@ -469,7 +479,8 @@ def test_the_chart_refuses_a_boundary_too_large_at_once(tmp_path):
     code, out, err, wall, rss = run_measured(["chart", "--boundary-points", 1000000000], tmp_path)
     assert code == 2, err
     one_line(err, "chart", "--boundary-points=1000000000: needs about")
-    assert wall < LIMIT_S and rss < LIMIT_BYTES, (wall, rss)
+    # < 10 s of the child's own CPU (the probe's answer), and a wall bound that holds at load 8
+    assert wall.cpu < LIMIT_S and wall < 6 * LIMIT_S and rss < LIMIT_BYTES, (wall, wall.cpu, rss)
     from dynsys.explore.chart import chart
 
     with pytest.raises(ParameterError) as e:  # and by the time it would need at least, within a budget
