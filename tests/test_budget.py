@@ -151,11 +151,13 @@ def test_cold_cache_census_ends_in_its_budget_with_exit_3_and_leaves_nothing(tmp
     env = _cold_env(cache)
     # the budget counts from the process's start; on a loaded machine what the load adds to the
     # start-up and to the report after the deadline scales like a start-up, so the margin does too
-    allowed = 4.0 + 1.5 * max(0.0, _startup_s(env) - 0.8)
+    before = _startup_s(env)
     t0 = time.monotonic()
     p = subprocess.run([sys.executable, "-m", "dynsys", "attractors", "--gamma", "1.6", "--restitution", "0.5",
                         "--max-seconds", "3", "--json"], env=env, capture_output=True, text=True, timeout=120)
     wall = time.monotonic() - t0
+    # the load is read on both sides of the run (it changes while the run goes): the larger start-up
+    allowed = 4.0 + 1.5 * max(0.0, max(before, _startup_s(env)) - 0.8)
     assert p.returncode == 3, p.stderr
     doc = json.loads(p.stdout)
     assert doc["status"] == "time-limit" and "--max-seconds = 3 s ended the census" in doc["message"], doc["message"]
@@ -239,11 +241,13 @@ def test_cold_cache_chart_ends_in_its_budget(tmp_path):
     grows with the load as a start-up does)."""
     cache = tmp_path / "numba"
     env = _cold_env(cache)
-    allowed = 6.0 + 1.5 * max(0.0, _startup_s(env) - 0.8)
+    before = _startup_s(env)
     t0 = time.monotonic()
     p = subprocess.run([sys.executable, "-m", "dynsys", "chart", "--max-seconds", "5", "--json"], env=env,
                        capture_output=True, text=True, timeout=120)
     wall = time.monotonic() - t0
+    # the load is read on both sides of the run (it changes while the run goes): the larger start-up
+    allowed = 6.0 + 1.5 * max(0.0, max(before, _startup_s(env)) - 0.8)
     assert p.returncode == 3, p.stderr
     assert json.loads(p.stdout)["status"] == "time-limit"
     assert wall <= allowed, (wall, allowed)
