@@ -837,3 +837,18 @@ def test_a_spent_budget_starts_no_pool(monkeypatch):
             S.map_tasks(abs, [(-1,), (-2,)], workers=workers, max_seconds=spent, desc="x")
         assert e.value.done == () and e.value.results == [None, None] and "x: 0 of 2" in e.value.notes[0]
     assert S.map_tasks(abs, [(-1,), (-2,)], workers=1) == [1, 2]  # no budget: runs here, no pool
+
+
+def test_a_census_whose_budget_is_spent_before_it_starts_loads_no_compiled_code():
+    # `dynsys attractors --max-seconds 1` took 3.4 s at load 7: the start-up spent the budget, and
+    # the census still imported numba (0.8 s) and looked for its kernels before noticing
+    code = ("import sys, time, numpy as np\n"
+            "from dynsys.orbits.settle import run_starts\n"
+            "from dynsys.step.kernel import NOT_RUN\n"
+            "rec, k = run_starts(1.6, 0.5, np.zeros(5), np.zeros(5), np.ones(5), n_steps=100,"
+            " deadline=time.monotonic() - 1.0)\n"
+            "assert k == 0 and rec.computed == 0 and (rec.code == NOT_RUN).all(), (k, rec.code)\n"
+            "assert 'numba' not in sys.modules\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120,
+                         env={**os.environ, "PYTHONPATH": str(ROOT)})
+    assert out.returncode == 0, out.stderr

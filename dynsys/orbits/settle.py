@@ -146,13 +146,18 @@ def run_starts(gamma: float, r: float, ph0, h0, w0, *, n_steps: int, max_period_
     if deadline is not None:
         budget = Budget(None, argument="deadline")
         budget.deadline = float(deadline)
-    ks = kernels(n * n_steps, wait=False, budget=budget)
-    ts = takeoff_phase(gamma)
     i64 = np.int64
     ring_ph, ring_w = np.full((n, K), np.nan), np.full((n, K), np.nan)
     ring_cy, ring_k = np.zeros((n, K), dtype=i64), np.zeros((n, K), dtype=i64)
-    code, steps, period = np.full(n, -1, dtype=i64), np.zeros(n, dtype=i64), np.zeros(n, dtype=i64)
+    code, steps, period = np.full(n, NOT_RUN, dtype=i64), np.zeros(n, dtype=i64), np.zeros(n, dtype=i64)
     done = [0, 0]
+    if deadline is not None and _time.monotonic() > deadline:  # spent before the first start (a budget
+        # shorter than the start-up): every start not run, and numba not even imported (~0.8 s at load 7)
+        return StartRecords(phase=_unroll(ring_ph, steps, np.nan), w=_unroll(ring_w, steps, np.nan),
+                            cycles=_unroll(ring_cy, steps, 0), kind=_unroll(ring_k, steps, 0), code=code,
+                            steps=steps, period=period, computed=0), 0
+    ks = kernels(n * n_steps, wait=False, budget=budget)
+    ts = takeoff_phase(gamma)
 
     stop = np.zeros(1, dtype=i64)  # set at the deadline (a timer thread) or on the way out of an exception
 
