@@ -183,9 +183,9 @@ value = 4.0
 impacts = 3
 """
 
-LONG = {"paper", "chart"}
-"""Commands that run minutes whole: in the default suite they run with --max-seconds 8 (exit 3
-with what they finished, or 0); the slow set runs them whole."""
+LONG = {"paper", "chart", "explore"}
+"""Commands that run minutes whole (``explore`` serves until Ctrl-C): in the default suite they run
+with --max-seconds 8 (exit 3 with what they finished, or 0); the slow set runs them whole."""
 
 
 def _prepared(words: list[str], tmp) -> list[str]:
@@ -209,7 +209,9 @@ def _run_shown(words, tmp, max_seconds=None):
         argv += ["--max-seconds", str(max_seconds)]
     t = time.monotonic()
     p = subprocess.run([sys.executable, "-m", "dynsys", *argv], capture_output=True, text=True, cwd=tmp,
-                       env={**os.environ, "PYTHONPATH": str(ROOT), "MPLBACKEND": "Agg"}, timeout=1800)
+                       env={**os.environ, "PYTHONPATH": str(ROOT), "MPLBACKEND": "Agg", "BROWSER": "true",
+                            "DYNSYS_EXPLORE_CACHE": str(tmp / "explore-cache")},  # --open opens nothing
+                       timeout=1800)
     return p, time.monotonic() - t
 
 
@@ -255,8 +257,8 @@ def test_every_long_shown_command_starts_and_keeps_its_budget(words, tmp_path):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("words", _cases(long=True))
-def test_every_long_shown_command_runs_whole(words, tmp_path):
+@pytest.mark.parametrize("words", [c for c in _cases(long=True) if c.values[0][0] != "explore"])
+def test_every_long_shown_command_runs_whole(words, tmp_path):  # (a server never ends whole)
     p, _ = _run_shown(words, tmp_path)
     _check_ran(p, words)
 
