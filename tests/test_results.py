@@ -418,14 +418,6 @@ RESULT_TYPES = {
 }
 
 
-def _wired(cls) -> str:
-    """"" when the class speaks dynsys.results, else what it lacks."""
-    missing = [m for m in ("to_dict", "from_dict", "to_xarray", "plot", "save") if not hasattr(cls, m)]
-    if not getattr(cls, "_figure", ""):
-        missing.append("_figure")
-    return ", ".join(missing)
-
-
 @pytest.mark.parametrize("name", list(RESULT_TYPES))
 def test_every_result_type_plots_labels_and_round_trips(name, tmp_path, monkeypatch):
     import importlib
@@ -433,32 +425,21 @@ def test_every_result_type_plots_labels_and_round_trips(name, tmp_path, monkeypa
     path, owner, make, kw = RESULT_TYPES[name]
     mod, _, attr = path.partition(":")
     cls = getattr(importlib.import_module(mod), attr)
-    lacks = _wired(cls)
-    if name == "CascadeTable" and not lacks:  # its branches reload as Branches
-        from dynsys.orbits.branch import Branch
-
-        lacks = _wired(Branch) and f"Branch (of its branches): {_wired(Branch)}"
-        owner = "continuation"
-    if lacks:
-        pytest.xfail(f"{name} does not speak dynsys.results yet (lacks {lacks}): the {owner} helper wires it")
     x = make()
     assert type(x) is cls
     check_record(x, tmp_path, monkeypatch, kw=kw)
+    if name == "CascadeTable":  # its branches reload as Branches
+        assert x.branches and all(type(b).__name__ == "Branch" for b in x.branches)
 
 
 def test_a_reloaded_branch_continues_as_the_original(tmp_path):
     from dynsys.orbits.branch import Branch
     from dynsys.orbits.continuation import continue_orbit
 
-    if _wired(Branch):
-        pytest.xfail(f"Branch does not speak dynsys.results yet (lacks {_wired(Branch)}): the continuation helper")
     br = _small_branch()
     back = Branch.from_dict(roundtrip(br.to_dict()))
     assert back == br and back.solver is None
-    try:
-        a = continue_orbit(br, to=(1.8, 3.2))
-    except Exception as exc:  # continue_orbit takes an orbit; a branch's end is the continuation helper's API
-        pytest.xfail(f"continue_orbit does not take a Branch yet ({type(exc).__name__}: {exc})")
+    a = continue_orbit(br, to=(1.8, 3.2))
     b = continue_orbit(back, to=(1.8, 3.2))
     for f in ("values", "phase", "relative_velocity", "stable"):
         np.testing.assert_array_equal(getattr(a, f), getattr(b, f))
