@@ -802,6 +802,7 @@ dynsys.attractors(2.5, starts=dynsys.Starts.grid(4)); dynsys.attractors(2.5, sta
 dynsys.basins(1.6, resolution=4, census_resolution=4, progress=False, effects=r5)
 dynsys.layer.simulate(2.5, n_grains=3, e=0.9, cycles=2, transient_cycles=1, progress=False)
 dynsys.energy_report(2.5)
+from dynsys.step.compiled import compile_entries; compile_entries()  # the analysis step's group, whole
 """
 """Run once before the cases: numba's ``cache=True`` compiles each kernel once per checkout (into its
 ``__pycache__``; 10-20 s the first time), and heyoka's JIT caches in ``~/.cache/heyoka``.  The cases

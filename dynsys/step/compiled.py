@@ -39,10 +39,12 @@ Python form (and the sweep lanes may use the ``hy.cfunc`` kernel of
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import importlib.util
 import marshal
 import math
+import sys
 import threading
 import time
 import types
@@ -462,8 +464,8 @@ def landings(gamma: np.ndarray, phase: np.ndarray, tau_s: np.ndarray):
 #   writes every cache file and the stamp with its termination signals blocked: a child
 #   stopped by a deadline or an interrupt leaves no cache file behind, half-written or not;
 # * the child lives as long as the longest budget of the work waiting for it (a watchdog
-#   thread stops it at that deadline and at exit), ignores SIGINT, and exits within 0.1 s
-#   once its parent is gone.
+#   thread stops it at that deadline and at exit), ignores SIGINT, and ends with its parent
+#   (PR_SET_PDEATHSIG when started from the main thread, else within 0.02 s).
 
 GROUPS: dict = {}
 """Compile-ahead groups: name -> {"functions", "build", "label"} (:func:`register_group`)."""
@@ -658,7 +660,8 @@ def _start(name: str, deadline: float) -> dict | None:
         code = "import sys\nfrom dynsys.step.compiled import _child_main\nsys.exit(_child_main(*sys.argv[1:]))"
         log = tempfile.TemporaryFile()
         try:
-            proc = subprocess.Popen([sys.executable, "-c", code, name, GROUPS[name]["build"], str(os.getpid())],
+            main = "1" if threading.current_thread() is threading.main_thread() else "0"
+            proc = subprocess.Popen([sys.executable, "-c", code, name, GROUPS[name]["build"], str(os.getpid()), main],
                                     stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=log, env=env,
                                     close_fds=True)
         except OSError as exc:
@@ -792,8 +795,15 @@ def prepare(name: str, *, wait: bool, budget=None) -> bool:
         time.sleep(min(0.05, max(b.remaining(), 0.001)))
 
 
-def _child_main(name: str, build: str, parent: str) -> int:
-    """The compile-ahead child: compile the group, then write numba's cache files and the stamp at once."""
+def _child_main(name: str, build: str, parent: str, from_main: str = "0") -> int:
+    """The compile-ahead child: compile the group, then write numba's cache files and the stamp at once.
+
+    ``from_main`` "1": the parent started it from its main thread, so the kernel may end it with
+    SIGTERM the moment the parent dies (``PR_SET_PDEATHSIG``; blocked while the cache is written,
+    like every SIGTERM).  A pool worker stopped at a deadline took its compile child with it only
+    ~0.1 s later (the poll below), after ``dynsys`` itself had exited: a process left behind
+    (fuzz cli #2 of seed 2512).  From another thread (whose end would fire the signal) the poll
+    alone serves."""
     import fcntl
     import importlib
     import os
@@ -803,10 +813,15 @@ def _child_main(name: str, build: str, parent: str) -> int:
     parent_pid = int(parent)
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # a terminal's Ctrl-C is the parent's to handle
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    if from_main == "1" and sys.platform.startswith("linux"):
+        with contextlib.suppress(Exception):
+            import ctypes
+
+            ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
 
     def orphaned():
         while True:
-            time.sleep(0.1)
+            time.sleep(0.02)
             if os.getppid() != parent_pid:
                 with _PUBLISH_LOCK:  # never in the middle of writing the cache
                     os._exit(1)
