@@ -137,8 +137,15 @@ def handle_signals():
         # caller reports and the interpreter shuts down exits at once, same status
 
 
+IN_WORKER: list = [False]
+"""``[True]`` in a process that :func:`worker_init` set up (a pool worker, a stoppable call):
+its parent stops it at the deadline, so it starts no process of its own that could outlive it
+(``dynsys.step.compiled.prepare`` builds in-process there)."""
+
+
 def worker_init() -> None:
     """Initializer of a worker process (see the module docstring)."""
+    IN_WORKER[0] = True
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
     # the parent draws the progress bars (dynsys._progress): a worker's would interleave with them

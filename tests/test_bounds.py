@@ -852,3 +852,23 @@ def test_a_census_whose_budget_is_spent_before_it_starts_loads_no_compiled_code(
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120,
                          env={**os.environ, "PYTHONPATH": str(ROOT)})
     assert out.returncode == 0, out.stderr
+
+
+@pytest.mark.parametrize("worker", [True, False])
+def test_a_worker_starts_no_compile_child_of_its_own(tmp_path, worker):
+    # a scene's pool worker, stopped at the deadline, left its compile child running after dynsys
+    # had exited (fuzz cli #2 of seed 2512: an orphan; the container's init reaped it 1.8 s later):
+    # a worker builds in-process, and only a process that is not a worker compiles ahead
+    code = ("import sys\n"
+            "from dynsys._budget import Budget\n"
+            + ("from dynsys._interrupt import worker_init; worker_init()\n" if worker else "")
+            + "from dynsys.step import compiled as c\n"
+            "assert not c.ready('analysis')\n"
+            "here = c.prepare('analysis', wait=False, budget=Budget(30.0))\n"
+            "child = [st for st in c._AHEAD.values() if st.get('proc') is not None]\n"
+            "c.stop_compiles()\n"
+            "print(here, len(child))\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120,
+                         env={**os.environ, "PYTHONPATH": str(ROOT), "NUMBA_CACHE_DIR": str(tmp_path / "numba")})
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.split() == (["True", "0"] if worker else ["False", "1"]), out.stdout

@@ -756,7 +756,8 @@ def prepare(name: str, *, wait: bool, budget=None) -> bool:
     (default :func:`dynsys._budget.active`) is left.  Cold: the child compiles it
     (``_start()``); ``wait=False`` returns False at once (use the Python form meanwhile),
     ``wait=True`` waits until the cache is warm (True) or the budget ends (False, the child
-    stopped).  When compiling ahead is impossible (``DYNSYS_JIT_AHEAD=0``, the child failed, the
+    stopped).  In a worker process (:func:`dynsys._interrupt.worker_init`): True (it builds
+    in-process; its parent stops it at the deadline).  When compiling ahead is impossible (``DYNSYS_JIT_AHEAD=0``, the child failed, the
     cache is not writable): True without a limit (the caller compiles in-process, as numba
     always did), False with one (a compile cannot be stopped).
     """
@@ -769,6 +770,10 @@ def prepare(name: str, *, wait: bool, budget=None) -> bool:
         return not b.limited or b.remaining() >= LOAD_MIN_SECONDS
     if os.environ.get(AHEAD_ENV, "1").strip() == "0":
         return not b.limited
+    from dynsys._interrupt import IN_WORKER
+
+    if IN_WORKER[0]:  # a worker builds in-process (its parent stops it at the deadline): a compile child
+        return True   # of its own outlived it when it was stopped, after dynsys had exited (fuzz cli #2)
     deadline = b.deadline
     st = _start(name, deadline)
     while True:
