@@ -756,7 +756,7 @@ def prepare(name: str, *, wait: bool, budget=None) -> bool:
     (default :func:`dynsys._budget.active`) is left.  Cold: the child compiles it
     (``_start()``); ``wait=False`` returns False at once (use the Python form meanwhile),
     ``wait=True`` waits until the cache is warm (True) or the budget ends (False, the child
-    stopped).  In a worker process (:func:`dynsys._interrupt.worker_init`): True (it builds
+    stopped).  In a worker process (``dynsys._interrupt.worker_init``): True (it builds
     in-process; its parent stops it at the deadline).  When compiling ahead is impossible (``DYNSYS_JIT_AHEAD=0``, the child failed, the
     cache is not writable): True without a limit (the caller compiles in-process, as numba
     always did), False with one (a compile cannot be stopped).
