@@ -306,7 +306,12 @@ def test_sweep_api_budget_keeps_finished_chunks_and_resumes_bit_for_bit(tmp_path
     g = dynsys.gamma_grid(2.0, 4.0, 4096)
     store = tmp_path / "store"
     dynsys.sweep(g[:2], n_impacts=2, transient=2, workers=1)  # compile the lanes outside the budget
-    part = dynsys.sweep(g, n_impacts=50, transient=6000, chunk_size=64, workers=2, store=store, max_seconds=2.5)
+    # the budget is measured in chunks, not seconds: at load 5-8 a chunk took 1.3 s and a fixed
+    # 2.5 s ended with 0 of 64 chunks; four chunks' time (and the pool's start) keeps a few, not all 64
+    t = time.monotonic()
+    dynsys.sweep(g[:64], n_impacts=50, transient=6000, workers=1)
+    budget = 1.0 + 4.0 * (time.monotonic() - t)
+    part = dynsys.sweep(g, n_impacts=50, transient=6000, chunk_size=64, workers=2, store=store, max_seconds=budget)
     assert part.status == Status.TIME_LIMIT and "resume with resume=True" in part.message
     done = len(list(store.glob("chunk-*.npz")))
     assert 0 < done < 64 and part.ok.sum() == done * 64
