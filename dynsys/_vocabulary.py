@@ -281,8 +281,35 @@ def record_file(text: str) -> str:
     return _format_type(RECORD_FORMATS, "the record", text)
 
 
+_HELD: list = []
+"""Notes held back while the command line runs (:func:`held_notes`); empty: print at once."""
+
+
 def _note(prog: str, text: str) -> None:
-    print(f"{prog}: note: {text}", file=sys.stderr)
+    line = f"{prog}: note: {text}"
+    if _HELD:
+        _HELD[-1].append(line)
+    else:
+        print(line, file=sys.stderr)
+
+
+class held_notes:
+    """Hold the old-name notes of one command line; :meth:`flush` prints them (the CLI does when the
+    command did not refuse its input: a refusal is one line, ``dynsys CMD: error: ...``, alone)."""
+
+    def __enter__(self):
+        self.lines: list[str] = []
+        _HELD.append(self.lines)
+        return self
+
+    def flush(self) -> None:
+        for line in self.lines:
+            print(line, file=sys.stderr)
+        self.lines.clear()
+
+    def __exit__(self, *exc):
+        _HELD.remove(self.lines)
+        return False
 
 
 class _Choice:

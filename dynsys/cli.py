@@ -108,7 +108,12 @@ def main(argv=None) -> int:
     handlers run and stdout/stderr are flushed, then ``os._exit()`` skips the interpreter's
     finalization (tearing down heyoka's LLVM, numba and ~1100 modules took 0.5–0.9 s at load 6,
     outside ``--max-seconds``).  Called with ``argv`` (tests, notebooks) it returns."""
-    code = _main(argv)
+    from dynsys._vocabulary import held_notes
+
+    with held_notes() as notes:  # an old option name's note, unless the input is refused (one line alone)
+        code = _main(argv)
+        if code != 2:
+            notes.flush()
     if argv is None and _is_program():
         _exit_now(code)
     return code

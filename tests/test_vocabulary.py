@@ -189,6 +189,19 @@ def test_old_names_work_with_one_note_each(capsys):
                                "it will go in the next release")
 
 
+def test_a_refusal_is_one_line_even_with_an_old_name(capsys):
+    # fuzz cli #710 (seed 2512): `dynsys layer ... --transient 1 --gamma 1e999` printed the old name's
+    # note and then the refusal: two lines where a refusal is one; the note waits for a command that runs
+    assert main(["layer", "--gamma", "1e999", "--grains", "3", "--e", "0.9", "--cycles", "2", "--transient", "1"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("dynsys layer: error: --gamma"), err
+    assert main(["layer", "--gamma", "3", "--grains", "3", "--e", "0.9", "--cycles", "2", "--transient", "1",
+                 "--json"]) == 0
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == ["dynsys layer: note: --transient is the old name of --transient-cycles; it will go in the next "
+                   "release"], err
+
+
 def test_an_old_name_is_not_registered_where_the_command_uses_it(parsers):
     # --restitution is the old name of --restitution-range on chart, and itself on orbit
     assert parsers["chart"]._option_string_actions["--restitution"].dest == "restitution_range"
