@@ -48,8 +48,8 @@ def test_the_period1_branch_passes_its_fold_and_carries_the_flip(branch_r05):
     r = 0.5
     br = branch_r05
     assert br.status == "completed" and br.end == "range"  # both ways to the range's end (through the fold)
-    (fold,) = br.of_kind("fold")
-    (flip,) = br.of_kind("flip")
+    (fold,) = br.of_kind("fold", signature="1T:I")
+    (flip,) = br.of_kind("flip", signature="1T:I")
     # located by brentq on the arclength, to 1e-10 of the closed forms (oracles, not inputs)
     assert abs(fold.parameter - math.pi * (1 - r) / (1 + r)) <= 1e-10 and fold.located
     K, S = math.pi * (1 - r) / (1 + r), 2 * (1 + r * r) / (1 + r) ** 2
@@ -284,7 +284,7 @@ def test_cli_continue_finds_the_census_and_continues_every_orbit(tmp_path):
     assert d["status"] == "completed" and d["effects"]["restitution"] == 0.5
     assert {a["signature"] for a in d["census"]["attractors"]} >= {"1T:I", "1T:C"}  # coexisting at Γ = 1.2
     (b,) = [b for b in d["branches"] if b["signature"] == "1T:I"]
-    kinds = {s["kind"]: s["parameter"] for s in b["special_points"] if s["kind"] != "range-end"}
+    kinds = {s["kind"]: s["parameter"] for s in b["special_points"] if s["kind"] != "range-end" and s["segment"] == 0}
     assert abs(kinds["fold"] - K) <= 1e-10 and abs(kinds["flip"] - math.hypot(K, S)) <= 1e-10
     assert min(b["points"]["values"]) >= 1.0 - 1e-12 and max(b["points"]["values"]) <= 2.0 + 1e-12
     assert (tmp_path / "b.png").stat().st_size > 10_000
@@ -354,7 +354,7 @@ def test_cascade_branches_end_where_plain_continuation_ends():
         table = dynsys.cascade(n)
         lo, hi = _band_range_of(table)
         for br in table.branches:
-            plain = continue_orbit(br.orbit(len(br) // 2), "gamma", (lo, hi))
+            plain = continue_orbit(br.orbit(len(br) // 2), "gamma", (lo, hi), nonsmooth="stop")
             assert plain.signature == br.signature and plain.end == br.end, (n, br, plain)
             mine = sorted((sp.kind, sp.parameter) for sp in br.special_points if sp.kind != "range-end")
             theirs = sorted((sp.kind, sp.parameter) for sp in plain.special_points if sp.kind != "range-end")
@@ -379,18 +379,18 @@ def test_a_known_event_is_checked_not_assumed(monkeypatch):
     assert abs(true.gamma - CF.loss_of_sticking_gamma(1)) <= 1e-10
     orb = dynsys.find_orbit(2.5)
     assert orb.signature == "1T:S"
-    plain = continue_orbit(orb, "gamma", (2.0, 3.5))
+    plain = continue_orbit(orb, "gamma", (2.0, 3.5), nonsmooth="stop")
     own = plain.of_kind("loss-of-sticking")[0].parameter
     calls = []
-    real = E._corrected_at  # the bisection's corrector (dynsys.orbits.events)
-    monkeypatch.setattr(E, "_corrected_at", lambda *a: calls.append(1) or real(*a))
+    real = E._correct  # the bisection's corrector (dynsys.orbits.events)
+    monkeypatch.setattr(E, "_correct", lambda *a: calls.append(1) or real(*a))
     for shift in (-1e-7, 1e-7, 0.0):
         ev = SimpleNamespace(gamma=true.gamma + shift, kind="loss-of-sticking", before="1T:S", after="1T:I",
                              uncertainty=1e-14, located=True, detail="test event")
         calls.clear()
         token = C.KNOWN_EVENTS.set((ev,))
         try:
-            br = continue_orbit(orb, "gamma", (2.0, 3.5))
+            br = continue_orbit(orb, "gamma", (2.0, 3.5), nonsmooth="stop")
         finally:
             C.KNOWN_EVENTS.reset(token)
         end = br.of_kind("loss-of-sticking")[0]

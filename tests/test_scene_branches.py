@@ -69,8 +69,9 @@ def test_branches_scene_locates_fold_and_flip(branches_run):
     assert doc["effects"]["restitution"] == 0.5 and doc["engine"] == "kernel"
     assert doc["census"]["starts"] == 64 and doc["census"]["attractors"]
     (b,) = [b for b in doc["branches"] if b["signature"] == "1T:I"]
-    folds = [sp["parameter"] for sp in b["special_points"] if sp["kind"] == "fold"]
-    flips = [sp["parameter"] for sp in b["special_points"] if sp["kind"] == "flip"]
+    # the 1T:I segment (segment 0; the doubled branches switched at its flips are later segments)
+    folds = [sp["parameter"] for sp in b["special_points"] if sp["kind"] == "fold" and sp["segment"] == 0]
+    flips = [sp["parameter"] for sp in b["special_points"] if sp["kind"] == "flip" and sp["segment"] == 0]
     assert len(folds) == 1 and abs(folds[0] - _fold(0.5)) <= 1e-10
     assert len(flips) == 1 and abs(flips[0] - _flip(0.5)) <= 1e-9
     assert (out / "branches.png").stat().st_size > 1000

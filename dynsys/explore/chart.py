@@ -152,7 +152,8 @@ def _chatter_end(r, g_hi, max_seconds):
         return math.nan, "time", math.nan, "none"
     if not orb.converged or "C" not in orb.pattern:
         return math.nan, "not-found", math.nan, orb.signature if orb.converged else "none"
-    br = continue_orbit(orb, "gamma", (_CHATTER_START_GAMMA, g_hi), direction="up", max_seconds=max_seconds)
+    br = continue_orbit(orb, "gamma", (_CHATTER_START_GAMMA, g_hi), direction="up", max_seconds=max_seconds,
+                        nonsmooth="stop")
     ends = [sp for sp in br.special_points if sp.kind != "range-end"]
     if not ends:
         return math.nan, br.end, math.nan, orb.signature
@@ -175,7 +176,7 @@ def _bounce_lower_end(r, g_flip, max_seconds):
     orb = solve_orbit(g0, seed["phase"], 1, 1, relative_velocity=seed["w_minus"], effects=eff)
     if not orb.converged or orb.pattern != "I":
         return math.nan, "not-found", math.nan
-    br = continue_orbit(orb, "gamma", (1.0 + 1e-9, g0), direction="down", stop_at=("fold",),
+    br = continue_orbit(orb, "gamma", (1.0 + 1e-9, g0), direction="down", stop_at=("fold",), nonsmooth="stop",
                         max_seconds=max_seconds)
     ends = [sp for sp in br.special_points if sp.kind in ("fold", "grazing", "chatter-onset", "onset-of-sticking")]
     if not ends:

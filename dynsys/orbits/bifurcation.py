@@ -519,9 +519,9 @@ def _band_branches(ctx, blocks, probes, lo, hi, budget=None):
         return any(b.signature == sig and b.range[0] - 1e-9 <= g <= b.range[1] + 1e-9 for b in out)
 
     def born(flip, period):
-        # a branch of twice the period already meets this flip (its vertex was located there)
+        # a branch of twice the period already meets this flip (its branch point was located there)
         return any(b.period == 2 * period and any(abs(q.parameter - flip.parameter) <= BRANCH_MATCH_TOL
-                                                  for q in b.of_kind("flip")) for b in out)
+                                                  for q in b.of_kind("branch-point")) for b in out)
 
     seeds = []
     for blk in blocks:
@@ -543,15 +543,15 @@ def _band_branches(ctx, blocks, probes, lo, hi, budget=None):
             notes.append(f"branch of {sig} at Γ = {g:.6f} not started: {orb.message}")
             continue
         try:
-            br = continue_orbit(orb, "gamma", (lo, hi), engine=ctx.map.engine, max_seconds=budget,
+            br = continue_orbit(orb, "gamma", (lo, hi), engine=ctx.map.engine, max_seconds=budget, nonsmooth="stop",
                                 settings=sticking if "S" in orb.pattern else None)
         except ParameterError as exc:
             notes.append(f"branch of {sig} at Γ = {g:.6f} not continued: {exc}")
             continue
         out.append(br)
         for sp in br.of_kind("flip"):
-            if "turns where" in sp.detail or born(sp, br.period):
-                continue  # the vertex of this doubled branch (its parent's flip), or a doubled branch known
+            if born(sp, br.period):
+                continue  # a doubled branch known
             sw = switch_at_flip(br, sp)
             if sw is not None and not have(sw[0].signature, sw[1]):
                 o2, g2 = sw
@@ -665,7 +665,8 @@ def restitution_cascade(effects, n: int = 1, *, engine=None, max_period: int = 6
     settings = ContinuationParameters(ds=min(1e-3, 0.01 * span), ds_max=max(0.02 * span, 1e-6))
     left = lambda: None if deadline is None else max(deadline - _time.monotonic(), 1e-3)  # noqa: E731
     # down through the fold onto the saddle branch (its unstable partner), back up to g0
-    down = continue_orbit(orb, "gamma", (lo, g0), direction="down", settings=settings, max_seconds=left())
+    down = continue_orbit(orb, "gamma", (lo, g0), direction="down", settings=settings, max_seconds=left(),
+                          nonsmooth="stop")
     branches = [down]
     points = []
     sig = orb.signature
@@ -675,7 +676,7 @@ def restitution_cascade(effects, n: int = 1, *, engine=None, max_period: int = 6
         # is where the family is born (its fold), not an event further along the saddle
         sp = max(low, key=lambda s: s.index)
         points.append(_point_from(sp, down, "none" if sp.kind == "fold" else "other", sig, 0))
-    up = continue_orbit(orb, "gamma", (g0, hi), direction="up", settings=settings, stop_at=("flip",),
+    up = continue_orbit(orb, "gamma", (g0, hi), direction="up", settings=settings, stop_at=("flip",), nonsmooth="stop",
                         max_seconds=left())
     branches.append(up)
     flips, periods = [], []
@@ -706,7 +707,7 @@ def restitution_cascade(effects, n: int = 1, *, engine=None, max_period: int = 6
         o2, g2 = sw
         gap = sp.parameter - (flips[-2] if len(flips) > 1 else g0)
         st2 = ContinuationParameters(ds=max(gap / 200.0, 1e-10), ds_min=1e-13, ds_max=max(gap / 8.0, 1e-9))
-        cur = continue_orbit(o2, "gamma", (g2, g2 + 20.0 * abs(gap) + 1e-6), direction="up", settings=st2,
+        cur = continue_orbit(o2, "gamma", (g2, g2 + 20.0 * abs(gap) + 1e-6), direction="up", settings=st2, nonsmooth="stop",
                              stop_at=("flip",), max_seconds=left())
         branches.append(cur)
         period *= 2

@@ -1,4 +1,4 @@
-"""Continuation of periodic orbits: branches through folds, bifurcations on branches, switching.
+"""Continuation of periodic orbits: branches through folds, nonsmooth events and flips, as data.
 
 A periodic orbit of the impact map of m steps and n plate cycles solves
 
@@ -19,25 +19,33 @@ Events on a branch
 Between consecutive points the test functions are watched and a sign change is
 located by ``brentq`` on the arclength (each evaluation a corrector solve):
 
-* **fold** — ``det(M - I)`` (a multiplier +1; the tangent's p-component turns);
+* **fold** — ``det(M - I)`` (a multiplier +1; the tangent's p-component turns),
+  refined by Newton on the fold's own equations (G, det(M - I)) = 0, whose residual
+  bounds its error (``precision``);
 * **flip** — ``det(M + I)`` (a multiplier -1: an orbit of twice the period is born);
-* **Neimark-Sacker** — ``det M - 1`` while the multipliers are a complex pair.
+* **Neimark-Sacker** — ``det M - 1`` while the multipliers are a complex pair;
+* **branch point** — where a period-doubled branch turns at the flip of the orbit of
+  half its period (its orbit is that orbit run twice).
 
-The map is only piecewise smooth: a branch *ends* where its step pattern or its
-flights change discontinuously — a landing reaches an edge of the take-off window
-(loss or onset of sticking), a landing's relative velocity or a flight's
-minimum gap reaches zero (grazing), a rebound begins or stops to chatter.  There
-the corrector finds no orbit of the same pattern; the event is bracketed by
-bisection on the arclength to :data:`LOCATE_RTOL` in p, identified by the
-quantity that vanishes at its valid end (the edge distance, the landing
-velocity, the minimum gap), and reported as a special point with the bracket.
-:func:`switch_at_flip` (and the cascades) start the next branch at a flip
-(branch switching).
+The map is only piecewise smooth: where a landing reaches an edge of the take-off
+window (loss or onset of sticking), a landing's relative velocity or a flight's
+minimum gap reaches zero (grazing), or a rebound begins or stops to chatter, the
+branch's step pattern changes.  The event is bracketed by bisection, verified on
+both sides and classified (:mod:`dynsys.orbits.events`); a corrector that fails
+where no event is verified ends the branch ``newton`` and never makes a special point.
 
-Branches are data (BifurcationKit's ``ContResult``): :class:`Branch` holds
-columnar points, special points with their test-function values and the bracket
-of the located parameter, the :class:`ContinuationParameters` record and the
-algorithm.  Units: Γ dimensionless, r dimensionless, phases rad, velocities g/ω.
+Multi-segment branches (COCO ``hspo``)
+--------------------------------------
+By default (``nonsmooth="continue"``) a branch goes on through each nonsmooth event
+onto the orbit of the new pattern that meets it there (same state, new itinerary:
+:func:`dynsys.orbits.events.far_side`), followed back to the event from the far side
+(it must end there: no stray onto another branch) and onward; and at each flip it
+also follows the doubled branch (branch switching, :func:`switch_at_flip`), while
+the parent goes on unstable.  The result is one :class:`Branch` of
+:class:`~dynsys.orbits.branch.Segment` s.  ``nonsmooth="stop"`` ends the branch at
+its first nonsmooth event and does not switch (the behaviour before issue 26).
+
+Units: Γ dimensionless, r dimensionless, phases rad, velocities g/ω.
 """
 
 from __future__ import annotations
@@ -53,18 +61,18 @@ from dynsys._validate import ParameterError, check_choice, check_finite, check_p
 from dynsys.config.effects import Effects
 from dynsys.model.hybrid import reduce_phase, wrap_phase as _wrap
 from dynsys.model.records import Status, worst_status
-from dynsys.orbits.branch import (BRANCH_ENDS, LOCATE_RTOL, PARAMETERS, SPECIAL_KINDS, Branch,  # noqa: F401
-                                  ContinuationParameters, SpecialPoint)
+from dynsys.orbits.branch import (BRANCH_ENDS, LOCATE_RTOL, NONSMOOTH_KINDS, PARAMETERS, SPECIAL_KINDS,  # noqa: F401
+                                  Branch, ContinuationParameters, Segment, SpecialPoint)
 from dynsys.orbits.events import (KNOWN_EVENTS, _at_known_event, _classify_nonsmooth,  # noqa: F401
-                                  _locate_nonsmooth)
-from dynsys.orbits.family import (CORRECTOR_REACH, _continuous, _correct, _corrected_at, _Family,  # noqa: F401
-                                  _norm_F, _point_data, _point_data_at, _strayed, _tangent)
-
+                                  _locate_nonsmooth, _reset_family, _reset_point_at, far_side)
+from dynsys.orbits.family import (CORRECTOR_REACH, _Augmented, _continuous, _correct, _corrected_at,  # noqa: F401
+                                  _Family, _norm_F, _point_data, _point_data_at, _strayed, _tangent)
 
 __all__ = [
     "PARAMETERS",
     "ContinuationParameters",
     "SpecialPoint",
+    "Segment",
     "Branch",
     "continue_orbit",
     "switch_at_flip",
@@ -73,20 +81,38 @@ __all__ = [
     "LOCATE_RTOL",
     "SPECIAL_KINDS",
     "BRANCH_ENDS",
+    "NONSMOOTH_MODES",
+    "MAX_SEGMENTS",
+    "MAX_PERIOD_FACTOR",
 ]
+
+NONSMOOTH_MODES: tuple[str, ...] = ("continue", "stop")
+"""``continue_orbit(nonsmooth=)``: go on through nonsmooth events (and switch at flips), or stop at them."""
+
+MAX_SEGMENTS: int = 32
+"""Default bound on the segments of one branch (each event's continuations and each switched flip add one)."""
+
+MAX_PERIOD_FACTOR: int = 8
+"""Default ``max_period``: flips are switched onto the doubled branch up to this times the seed's period."""
+
+MAX_RESCUES: int = 16
+"""Bound on the resumptions of one march past a failed corrector (each from the branch's orbit found
+by Newton at fixed p past the failure, :func:`dynsys.orbits.events._natural_end`)."""
 
 
 class _Run:
-    """One direction of a continuation: the points, the special points, the end."""
+    """One direction of a segment's march: the points, the special points, the end."""
 
-    def __init__(self, fam, params, lo, hi, deadline, stop_at):
+    def __init__(self, fam, params, lo, hi, deadline, stop_at, flip_ref=None):
         self.fam, self.params, self.lo, self.hi = fam, params, lo, hi
         self.deadline, self.stop_at = deadline, stop_at
+        self.flip_ref = flip_ref  # the parent's flip a doubled segment was switched at (its branch point)
         self.u, self.mult, self.stab, self.iters, self.steps, self.fold, self.flip = [], [], [], [], [], [], []
         self.imp_ph, self.imp_w = [], []
         self.special = []
         self.end_point = None  # (corrector tuple, arclength) of a located end's valid side, added with its event
         self.end, self.message = "steps", ""
+        self.t_end = None  # the tangent at the last point (the direction the march went)
 
     def add(self, u, J, ms, it, h):
         self.last = pd = _point_data(J, ms)
@@ -114,9 +140,9 @@ def _end_at(run, sp):
     return dataclasses.replace(sp, index=len(run.u) - 1)
 
 
-def _march(fam, u0, t0, direction, params, lo, hi, deadline, stop_at) -> _Run:
+def _march(fam, u0, t0, direction, params, lo, hi, deadline, stop_at, flip_ref=None) -> _Run:
     """Pseudo-arclength from u0 along direction·t0 until an end (bounded by max_steps)."""
-    run = _Run(fam, params, lo, hi, deadline, stop_at)
+    run = _Run(fam, params, lo, hi, deadline, stop_at, flip_ref)
     ev = fam.evaluate((u0[0], u0[1]), u0[2])
     if ev is None or not fam.valid(ev[2], u0):
         run.end, run.message = "newton", "the start is not an orbit of the branch's pattern"
@@ -127,10 +153,12 @@ def _march(fam, u0, t0, direction, params, lo, hi, deadline, stop_at) -> _Run:
     if t is None:
         run.end, run.message = "newton", "the tangent is undefined at the start (singular Jacobian)"
         return run
+    run.t_end = t
     u = np.array(u0, dtype=float)
     prev_ms = ms
     h = params.ds
     h_failed = None  # the first step size that failed from u (a singularity ahead: an event)
+    rescues = 0  # resumptions past a failed corrector (Newton at fixed p found the orbit there)
     for _ in range(params.max_steps):
         if deadline is not None and time.monotonic() > deadline:
             run.end = "time"
@@ -149,11 +177,12 @@ def _march(fam, u0, t0, direction, params, lo, hi, deadline, stop_at) -> _Run:
             pred[0] = reduce_phase(pred[0])[1]
             pred[2] = bound
             c = _correct(fam, pred, None, params.newton_tol, params.newton_max_iter)
-            if c is not None and fam.valid(c[3], c[0]) and _continuous(prev_ms, c[3], h_b):
+            if c is not None and fam.valid(c[3], c[0]) and _continuous(prev_ms, c[3], h_b) and not _strayed(
+                    c[0], pred, max(h_b, abs(bound - u[2]))):
                 if _smooth_events(run, fam, u, t, h_b, c, params):
                     return run
                 run.add(c[0], c[2], c[3], c[4], h_b)
-                run.special.append(_range_point(run, c))
+                run.special.append(_range_point(run, c, t))
                 run.end = "range"
                 return run
             h *= 0.5
@@ -171,30 +200,46 @@ def _march(fam, u0, t0, direction, params, lo, hi, deadline, stop_at) -> _Run:
                 # creeps up on it (next to a grazing the steps shrink as the derivatives grow like 1/w⁻)
                 sp = _at_known_event(run, fam, u, t, h, prev_ms, params)
                 if sp is not None:
-                    run.special.append(_end_at(run, sp))
+                    run.special.append(_end_at(run, dataclasses.replace(sp, tangent=tuple(float(x) for x in t))))
                     run.end, run.message = "event", sp.detail
                     return run
             h *= 0.5
             if h < params.ds_min:
                 # the branch runs into a singularity (at a grazing the landing velocity, and with it
-                # the map's derivatives' denominator, goes to zero): locate where it stops existing
-                sp = _locate_nonsmooth(run, fam, u, t, h_failed, prev_ms, params)
-                if sp.kind != "pattern-change":
+                # the map's derivatives' denominator, goes to zero) or the corrector fails: an event
+                # only where one is located and verified (dynsys.orbits.events)
+                sp, why, rescue = _locate_nonsmooth(run, fam, u, t, h_failed, prev_ms, params)
+                if sp is not None:
                     run.special.append(_end_at(run, sp))
                     run.end, run.message = "event", sp.detail
-                else:
-                    run.end = "newton"
-                    run.message = f"the corrector failed at the smallest step {params.ds_min:g} from p = {u[2]!r}"
-                return run
-            continue
+                    return run
+                if rescue is None or rescues >= MAX_RESCUES:
+                    run.end, run.message = "newton", why + (f" ({rescues} resumptions)" if rescues else "")
+                    return run
+                c = rescue  # the branch goes on: resume from its orbit past the failure (Newton at fixed p)
+                rescues += 1
+                h = float(np.linalg.norm(np.asarray(c[0]) - u)) or params.ds_min
+            else:
+                continue
         u_new, F, J, ms, it = c
         if not fam.valid(ms, u_new) or not _continuous(prev_ms, ms, h):
-            # a nonsmooth event between u and the predicted point: locate it and end here
-            sp = _locate_nonsmooth(run, fam, u, t, h, prev_ms, params)
-            run.special.append(_end_at(run, sp))
-            run.end = "event"
-            run.message = sp.detail
-            return run
+            # a nonsmooth event between u and the predicted point: locate it, verify it and end here
+            sp, why, rescue = _locate_nonsmooth(run, fam, u, t, h, prev_ms, params)
+            if sp is not None:
+                run.special.append(_end_at(run, sp))
+                run.end, run.message = "event", sp.detail
+                return run
+            if rescue is not None and rescues < MAX_RESCUES:
+                c = rescue
+                rescues += 1
+                u_new, F, J, ms, it = c
+            else:
+                # no event: the step landed on another pattern without one in between; a smaller step
+                h *= 0.5
+                if h < params.ds_min:
+                    run.end, run.message = "newton", why
+                    return run
+                continue
         t_new = _tangent(J, t)
         if t_new is None:
             run.end, run.message = "newton", "the tangent is undefined (singular Jacobian)"
@@ -203,6 +248,7 @@ def _march(fam, u0, t0, direction, params, lo, hi, deadline, stop_at) -> _Run:
             return run
         run.add(u_new, J, ms, it, h)
         u, t, prev_ms = u_new, t_new, ms
+        run.t_end = t
         h_failed = None
         h = min(h * params.growth, params.ds_max) if it <= 3 else (h * 0.7 if it >= 6 else h)
         h = max(h, params.ds_min)
@@ -210,23 +256,25 @@ def _march(fam, u0, t0, direction, params, lo, hi, deadline, stop_at) -> _Run:
     return run
 
 
-
-def _range_point(run, c):
+def _range_point(run, c, t=None):
     u, F, J, ms, it = c
     mult = _point_data(J, ms)[0]
+    tan = _tangent(J, t)
     return SpecialPoint(kind="range-end", index=len(run.u) - 1, parameter=float(u[2]), interval=(float(u[2]),
                         float(u[2])), precision=0.0, state=(float(u[0]), float(u[1])), multipliers=mult,
-                        test_values=(math.nan, math.nan), detail="the end of the requested parameter range")
+                        test_values=(math.nan, math.nan), detail="the end of the requested parameter range",
+                        tangent=() if tan is None else tuple(float(x) for x in tan))
 
 
 def _smooth_events(run, fam, u, t, h, c, params, t1=None) -> bool:
-    """Detect and locate fold / flip / Neimark-Sacker between u (s = 0) and the new point (s = h).
+    """Detect and locate fold / flip / Neimark-Sacker / branch point between u (s = 0) and the new point (s = h).
 
     A fold shows as a sign change of det(M - I) or of the tangent's parameter
-    component (a turning point where det(M - I) only touches zero, e.g. the vertex
-    of a period-doubled branch at the flip it is born in).  Returns True if the
-    branch stops here (``stop_at``, or the vertex where a period-2m branch meets the
-    period-m orbit it doubles).
+    component.  Where a period-2m' branch turns next to the orbit of half its period
+    (det(M - I) only touches zero there) it is a **branch point**: the vertex where the
+    doubled branch meets its parent at the parent's flip; the march ends there with the
+    vertex as its last point.  Returns True if the branch stops here (``stop_at`` or a
+    branch point).
     """
     if not params.detect:
         return False
@@ -239,32 +287,27 @@ def _smooth_events(run, fam, u, t, h, c, params, t1=None) -> bool:
                             ("neimark-sacker", det0 - 1.0 if cplx0 else math.nan,
                              det1 - 1.0 if cplx1 else math.nan, 3)):
         changes = math.isfinite(a) and math.isfinite(b) and a * b <= 0.0 and not (a == 0.0 and b == 0.0)
-        if kind == "fold" and turn and not changes and fam.m % 2 == 0 and _near_doubled(fam, u, 0.05):
-            # a turning point where det(M - I) only touches zero, next to the orbit of half the
-            # period: the vertex of a doubled branch at the flip it is born in
-            sp = _parent_flip(fam, SpecialPoint(kind="fold", index=len(run.u) - 1, parameter=float(u[2]),
-                                                interval=(float(u[2]), float(u1[2])), precision=abs(h * t[2]),
-                                                state=(float(u[0]), float(u[1])), multipliers=run.mult[-1],
-                                                test_values=(math.nan, math.nan)), 2.0 * h)
-            run.special.append(sp)
-            run.end, run.message = "event", sp.detail
-            return True
+        vertex = kind == "fold" and fam.m % 2 == 0 and (turn or changes) and _near_doubled(fam, u, 0.05)
+        if vertex:
+            sp, cv = _locate_smooth(run, fam, u, t, h, "branch-point", 4 if turn else 1, params)
+            # next to the vertex the doubled orbit is the half-period one run twice to O(sqrt(p - p*)): the
+            # tangent's root locates it only to ~1e-5 in the state (the Jacobian is rank-deficient there)
+            if cv is None or _near_doubled(fam, cv[0], 1e-3):
+                sp, point = _branch_point(run, fam, sp, h * abs(float(t[2])), cv)
+                if point is not None:
+                    run.add(point[0], point[2], point[3], point[4], float(np.linalg.norm(point[0] - u)))
+                sp = dataclasses.replace(sp, index=max(len(run.u) - 2, 0) if point is not None else len(run.u) - 1)
+                run.special.append(sp)
+                run.end, run.message = "branch-point", sp.detail
+                return True
         if kind == "fold" and turn and not changes:
-            sp = _locate_smooth(run, fam, u, t, h, kind, 4, params)  # the tangent's p-component
+            sp, _ = _locate_smooth(run, fam, u, t, h, kind, 4, params)  # the tangent's p-component
         elif changes:
-            sp = _locate_smooth(run, fam, u, t, h, kind, idx, params)
+            sp, _ = _locate_smooth(run, fam, u, t, h, kind, idx, params)
         else:
             continue
         if sp is None:
             continue
-        if kind == "fold" and fam.m % 2 == 0 and _is_doubled(fam, sp):
-            # the vertex of a period-doubled branch: it meets the orbit of half its period there,
-            # at that orbit's flip, which is located on the half-period branch
-            sp = _parent_flip(fam, sp, h * abs(float(t[2])))
-            run.special.append(sp)
-            run.add(u1, J1, ms1, c[4], h)
-            run.end, run.message = "event", sp.detail
-            return True
         run.special.append(sp)
         if run.stop_at and kind in run.stop_at:
             run.add(u1, J1, ms1, c[4], h)
@@ -273,30 +316,62 @@ def _smooth_events(run, fam, u, t, h, c, params, t1=None) -> bool:
     return stop
 
 
+def _branch_point(run, fam, sp, reach, cv=None):
+    """The branch point at the vertex ``sp`` of a doubled branch, at the parent's flip: ``(sp, point)``.
+
+    A doubled segment switched at a flip knows it (``run.flip_ref``); otherwise the flip of the
+    half-period orbit is located on its own branch continued over the vertex's neighbourhood.
+    The point is the flip's orbit run twice (the doubled family's orbit there: the join of the
+    two branches), else the vertex located here (``cv``); the precision bounds both the
+    flip's and its distance to the vertex located on this branch."""
+    detail = (f"branch point: the {fam.period}T:{fam.pattern} branch turns where its orbit is the period-"
+              f"{fam.period // 2} orbit run twice, at that orbit's flip (a multiplier of it passes -1)")
+    ref = run.flip_ref
+    if ref is not None and abs(ref.parameter - sp.parameter) > 10.0 * reach + 1e-6:
+        ref = None  # another vertex than the flip this segment was switched at
+    if ref is None:
+        ref = _parent_flip(fam, sp, reach)
+        where = "located on the half-period branch" if ref is not None else "not located on the half-period branch"
+    else:
+        where = "the parent's flip it was switched at"
+    if ref is None:
+        return dataclasses.replace(sp, kind="branch-point", located=False, detail=f"{detail} ({where})"), cv
+    # the branch point is the parent's flip (there the doubled orbit collapses onto the parent's run
+    # twice); the vertex located on this branch checks it to its own noise (~sqrt(eps) in the state)
+    gap = abs(ref.parameter - sp.parameter)
+    prec = ref.precision
+    point = cv
+    x = np.array([ref.state[0], ref.state[1], ref.parameter], dtype=float)
+    ev = fam.evaluate((x[0], x[1]), x[2])
+    mult = sp.multipliers
+    if ev is not None and fam.valid(ev[2], x):
+        point = (x, ev[0], ev[1], ev[2], 0)
+        mult = _point_data(ev[1], ev[2])[0]
+    sp = dataclasses.replace(sp, kind="branch-point", parameter=ref.parameter, state=(float(x[0]), float(x[1])),
+                             interval=(ref.parameter - prec, ref.parameter + prec), precision=prec, multipliers=mult,
+                             located=ref.located and gap <= 1e-6 * max(1.0, abs(ref.parameter)),
+                             detail=f"{detail} ({where}; the vertex on this branch at {sp.parameter!r})")
+    return sp, point
+
+
 def _parent_flip(fam, sp, reach):
     """The flip of the half-period orbit next to the vertex ``sp`` of a doubled branch, located on its branch."""
     half = fam.m // 2
-    detail = (f"the {fam.period}T:{fam.pattern} branch turns where its orbit is the period-{fam.period // 2} "
-              "orbit run twice: the flip it is born in (a multiplier of that orbit passes -1)")
-    parent = _Family(fam.parameter, fam.gamma, fam.effects, fam.engine_spec, fam.pattern[:half], fam.period // 2,
-                     half)
+    parent = fam.like(fam.pattern[:half], fam.period // 2)
     orb = parent.solve_at(sp.state, sp.parameter)
-    if orb is not None:
-        p0 = sp.parameter
-        lo, hi = p0 - 2.0 * reach - 1e-6, p0 + 2.0 * reach + 1e-6
-        if fam.parameter == "gamma":
-            lo = max(lo, 1.0 + 1e-12)
-        st = ContinuationParameters(ds=max(reach / 20.0, 1e-9), ds_min=1e-13, ds_max=max(reach / 4.0, 1e-8))
-        try:
-            br = continue_orbit(orb, fam.parameter, (lo, hi), settings=st, engine=fam.engine_spec)
-        except ParameterError:
-            br = None
-        flips = [] if br is None else br.of_kind("flip")
-        if flips:
-            f = min(flips, key=lambda q: abs(q.parameter - p0))
-            return dataclasses.replace(f, index=sp.index, detail=detail + " (located on the half-period branch)")
-    return dataclasses.replace(sp, kind="flip", located=False, detail=detail + " (not located on the half-period "
-                                                                               "branch: the vertex's bracket)")
+    if orb is None:
+        return None
+    p0 = sp.parameter
+    lo, hi = p0 - 2.0 * reach - 1e-6, p0 + 2.0 * reach + 1e-6
+    if fam.parameter == "gamma":
+        lo = max(lo, 1.0 + 1e-12)
+    st = ContinuationParameters(ds=max(reach / 20.0, 1e-9), ds_min=1e-13, ds_max=max(reach / 4.0, 1e-8))
+    try:
+        br = continue_orbit(orb, fam.parameter, (lo, hi), settings=st, engine=fam.engine_spec, nonsmooth="stop")
+    except ParameterError:
+        return None
+    flips = br.of_kind("flip")
+    return min(flips, key=lambda q: abs(q.parameter - p0)) if flips else None
 
 
 def _is_doubled(fam, sp) -> bool:
@@ -319,7 +394,6 @@ def _near_doubled(fam, u, tol) -> bool:
     return d < tol
 
 
-
 def _test_value(idx, J, ms, t_prev=None):
     if idx == 4:
         t = _tangent(J, t_prev)
@@ -332,10 +406,19 @@ def _test_value(idx, J, ms, t_prev=None):
     return det - 1.0 if cplx else math.nan
 
 
+_DETAILS = {"fold": "a multiplier reaches +1: the branch turns (a saddle-node of orbits)",
+            "flip": "a multiplier passes -1: an orbit of twice the period branches off",
+            "neimark-sacker": "a complex pair of multipliers crosses the unit circle",
+            "branch-point": "the branch turns"}
 
 
 def _locate_smooth(run, fam, u, t, h, kind, idx, params):
-    """brentq on the arclength of a test function's sign change: a SpecialPoint (or None)."""
+    """brentq on the arclength of a test function's sign change: ``(SpecialPoint, corrector tuple)``.
+
+    The precision is the bracket's image in the parameter plus the parameter error the
+    corrector's residual leaves (one Newton step's p-component); a fold is refined by
+    Newton on its own equations (:func:`_refine_fold`), whose residual bounds its error.
+    A point that cannot be located is returned with ``located=False`` and no tuple."""
     from scipy.optimize import brentq
 
     cache = {}
@@ -367,17 +450,88 @@ def _locate_smooth(run, fam, u, t, h, kind, idx, params):
         return SpecialPoint(kind=kind, index=len(run.u) - 1, parameter=float(u[2]), interval=(float(u[2]),
                             float(u[2] + h * t[2])), precision=abs(h * t[2]), state=(float(u[0]), float(u[1])),
                             multipliers=run.mult[-1], test_values=(math.nan, math.nan), located=False,
-                            detail=f"{kind} detected, not located: {exc}")
+                            detail=f"{kind} detected, not located: {exc}",
+                            tangent=tuple(float(x) for x in t)), None
     c = cache[s]
-    p = float(c[0][2])
+    uc = np.array(c[0], dtype=float)
     lo_p, hi_p = float(min(ends)), float(max(ends))
+    tan = _tangent(c[2], t)
+    p, prec, state = float(uc[2]), (hi_p - lo_p) + _residual_shift(c, tan), (float(uc[0]), float(uc[1]))
+    located = True
+    if kind == "fold":
+        ref = _refine_fold(fam, uc, params)
+        if ref is not None:
+            (x0, x1, p_ref), bound = ref
+            # the bracket of the sign change holds the fold; the refined root is the error bound's centre
+            p, state, prec = p_ref, (x0, x1), bound
+            lo_p, hi_p = p - prec, p + prec
+        else:
+            # the bracket in p collapses at a turning point: bound by the arclength bracket and the branch's
+            # curvature there (|p - p*| <= |t_p| tol_s + κ tol_s²), plus the residual's shift
+            kappa = 1.0
+            prec = abs(float(t[2])) * tol_s + kappa * tol_s * tol_s + _residual_shift(c, tan)
+            lo_p, hi_p = p - prec, p + prec
     mult = _point_data(c[2], c[3])[0]
-    details = {"fold": "a multiplier reaches +1: the branch turns (a saddle-node of orbits)",
-               "flip": "a multiplier passes -1: an orbit of twice the period branches off",
-               "neimark-sacker": "a complex pair of multipliers crosses the unit circle"}
     return SpecialPoint(kind=kind, index=len(run.u) - 1, parameter=p, interval=(lo_p, hi_p),
-                        precision=hi_p - lo_p, state=(float(c[0][0]), float(c[0][1])), multipliers=mult,
-                        test_values=(float(fa), float(fb)), detail=details[kind])
+                        precision=prec, state=state, multipliers=mult, test_values=(float(fa), float(fb)),
+                        detail=_DETAILS[kind], located=located,
+                        tangent=() if tan is None else tuple(float(x) for x in tan)), c
+
+
+def _residual_shift(c, tan) -> float:
+    """|Δp| of one more Newton step from the corrected point ``c`` (its residual's shift of the parameter)."""
+    u, F, J, ms, it = c
+    if tan is None:
+        return 0.0
+    A = np.vstack([J, tan])
+    try:
+        d = np.linalg.solve(A, np.array([-F[0], -F[1], 0.0]))
+    except np.linalg.LinAlgError:
+        return 0.0
+    return float(abs(d[2])) if np.isfinite(d[2]) else 0.0
+
+
+_EPS = 2.220446049250313e-16
+
+
+def _refine_fold(fam, u, params):
+    """The fold near u by Newton on (G, det(M - I)) = 0 with the other parameters held, and its error bound.
+
+    Returns ``((φ, w⁻, p), bound)`` or None.  The bound is the parameter component of the
+    linearised distance to the exact root, |(J⁻¹ (R + ε))_p|: R the residual left, ε the
+    rounding of the computed equations (64 eps·(1 + ‖M‖) in G, 64 eps·(1 + ‖M‖)² in the
+    determinant, each relative to its scale); at a fold the bracket of a sign change in p
+    collapses (p is extremal along the branch), so this is what bounds the error."""
+    eff = fam.effects
+    if fam.parameter == "gamma":
+        other = "drag" if eff.drag is not None else "restitution"
+        q = eff.drag.coefficient if other == "drag" else eff.restitution
+        u4, fixed, ip = [float(u[0]), float(u[1]), float(u[2]), q], 3, 2
+    else:
+        other = fam.parameter
+        u4, fixed, ip = [float(u[0]), float(u[1]), float(fam.gamma), float(u[2])], 2, 3
+    try:
+        aug = _Augmented("fold", eff, fam.engine_spec, fam.pattern, fam.period, other)
+        c = aug.correct(np.array(u4), None, params, fixed=fixed)
+    except (ParameterError, ValueError, ArithmeticError, np.linalg.LinAlgError):
+        return None
+    if c is None or not aug.valid(c[3], c[0]):
+        return None
+    us, R, J, ms, it = c
+    free = [i for i in range(4) if i != fixed]
+    try:
+        row = np.linalg.inv(J[:, free])[free.index(ip)]
+    except np.linalg.LinAlgError:
+        return None
+    Mn = float(np.max(np.abs(ms.monodromy)))
+    g = float(us[2])
+    floor = np.array([64 * _EPS * (1.0 + Mn) * max(1.0, abs(float(us[0]))),
+                      64 * _EPS * (1.0 + Mn) * max(1.0, abs(float(us[1])), g),
+                      64 * _EPS * (1.0 + Mn) ** 2])
+    bound = float(abs(row @ R) + np.abs(row) @ floor)
+    if not math.isfinite(bound) or abs(float(us[ip]) - float(u[2])) > 1e-6 * max(1.0, abs(float(u[2]))):
+        return None  # Newton went elsewhere (another fold of the same pattern)
+    return (float(us[0]), float(us[1]), float(us[ip])), bound
 
 
 class _LocateFailed(RuntimeError):
@@ -391,14 +545,17 @@ class _LocateFailed(RuntimeError):
 
 def _range_around(to, p0: float, what: str) -> tuple[float, float]:
     """The range ``to`` (a pair, or one end with ``p0`` the other) as (lo, hi), checked to contain ``p0``."""
-    if isinstance(to, (int, float)):
+    if isinstance(to, (int, float)) and not isinstance(to, bool):
         t = check_finite("to", to)
         lo, hi = (t, p0) if t < p0 else (p0, t)
     else:
         try:
-            lo, hi = (check_finite("to", v) for v in to)
-        except (TypeError, ValueError):
+            pair = tuple(to)
+        except TypeError:
             raise ParameterError("to", to, "must be a number or a pair (lo, hi)") from None
+        if len(pair) != 2 or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in pair):
+            raise ParameterError("to", to, "must be a number or a pair (lo, hi)")
+        lo, hi = (check_finite("to", v) for v in pair)  # a NaN or an infinity is named as such
     if not lo < hi:
         raise ParameterError("to", to, "must give lo < hi")
     if not lo <= p0 <= hi:
@@ -406,15 +563,24 @@ def _range_around(to, p0: float, what: str) -> tuple[float, float]:
     return lo, hi
 
 
+def _stop_kinds(stop_at) -> tuple:
+    """``stop_at`` as a tuple of kinds (one kind may be given as a string)."""
+    kinds = (stop_at,) if isinstance(stop_at, str) else tuple(stop_at)
+    for k in kinds:
+        check_choice("stop_at", k, SPECIAL_KINDS)
+    return kinds
+
+
 def continue_orbit(orbit, parameter: str = "gamma", to=None, *, direction: str = "both",
                    settings: ContinuationParameters | None = None, stop_at=(), max_seconds: float | None = None,
-                   engine=None) -> Branch:
+                   engine=None, nonsmooth: str = "continue", max_period: int | None = None,
+                   max_segments: int = MAX_SEGMENTS) -> Branch:
     """Follow a periodic orbit's branch in a parameter by pseudo-arclength continuation.
 
     Parameters
     ----------
     orbit : PeriodicOrbit
-        A converged orbit (stable or not); its pattern and period define the branch.
+        A converged orbit (stable or not); its pattern and period define the seed's segment.
     parameter : {"gamma", "restitution", "drag"}
         The free parameter: Γ, the restitution r, or the drag coefficient (SI).
     to : float or (float, float)
@@ -422,17 +588,29 @@ def continue_orbit(orbit, parameter: str = "gamma", to=None, *, direction: str =
     direction : {"both", "up", "down"}
         Which way from the orbit (in the parameter at the start).
     settings : ContinuationParameters, optional
-    stop_at : tuple of str
-        Special-point kinds at which to stop (e.g. ``("flip",)``).
+    stop_at : str or tuple of str
+        Special-point kinds at which to stop (e.g. ``"flip"`` or ``("flip", "fold")``).
     max_seconds : float, optional
         Wall-clock budget; the branch then ends with ``Status.TIME_LIMIT``, keeping its points.
     engine : str or Engine, optional
         Default: the orbit's engine.
+    nonsmooth : {"continue", "stop"}, default "continue"
+        ``"continue"``: through each nonsmooth event onto the orbit of the new pattern that
+        meets the branch's there (every such orbit is listed on the event's special point,
+        with why it was or was not followed), and at each flip onto the doubled branch too
+        (the parent goes on); the branch is then made of segments.  ``"stop"``: end at the
+        first nonsmooth event and never switch.
+    max_period : int, optional
+        Flips are switched onto the doubled branch while its period is at most this
+        (default :data:`MAX_PERIOD_FACTOR` times the seed's).
+    max_segments : int, default :data:`MAX_SEGMENTS`
+        Bound on the segments; a continuation it leaves unfollowed makes the branch ``PARTIAL``.
 
     Returns
     -------
     Branch
-        Both directions joined in order of arclength (the down part first).
+        The seed's segment first (its down part reversed, then its up part), then the segments
+        reached from it, each from its join outward.
     """
     from dynsys.orbits.returnmap import PeriodicOrbit
 
@@ -440,11 +618,14 @@ def continue_orbit(orbit, parameter: str = "gamma", to=None, *, direction: str =
         raise ParameterError("orbit", f"<{type(orbit).__name__}>", "must be a converged dynsys.PeriodicOrbit")
     check_choice("parameter", parameter, PARAMETERS)
     check_choice("direction", direction, ("both", "up", "down"))
+    check_choice("nonsmooth", nonsmooth, NONSMOOTH_MODES)
     settings = ContinuationParameters() if settings is None else settings
     if not isinstance(settings, ContinuationParameters):
         raise ParameterError("settings", settings, "must be a ContinuationParameters")
-    for k in stop_at:
-        check_choice("stop_at", k, SPECIAL_KINDS)
+    stop_at = _stop_kinds(stop_at)
+    max_segments = check_positive_int("max_segments", max_segments)
+    max_period = (MAX_PERIOD_FACTOR * orbit.period if max_period is None
+                  else check_positive_int("max_period", max_period))
     eff = orbit.effects
     if parameter == "drag" and eff.drag is None:
         raise ParameterError("parameter", parameter, "needs an orbit with drag (effects.drag)")
@@ -470,7 +651,11 @@ def continue_orbit(orbit, parameter: str = "gamma", to=None, *, direction: str =
     for sign, name in ((-1.0, "down"), (1.0, "up")):
         if direction in (name, "both"):
             runs[name] = _march(fam, u0, t0, sign, settings, lo, hi, deadline, stop_at)
-    return _assemble(fam, runs, settings, orbit, parameter, time.perf_counter() - t_start)
+    pieces = [_Piece(fam, runs.get("down"), runs.get("up"), None, None, 1.0)]
+    notes = []
+    if nonsmooth == "continue":
+        _grow(pieces, settings, lo, hi, deadline, stop_at, max_period, max_segments, notes)
+    return _assemble(pieces, settings, orbit, parameter, time.perf_counter() - t_start, notes)
 
 
 def _range(parameter, to, p0):
@@ -487,77 +672,406 @@ def _range(parameter, to, p0):
     return lo, hi
 
 
-def _assemble(fam, runs, settings, orbit, parameter, elapsed) -> Branch:
-    down, up = runs.get("down"), runs.get("up")
-    parts = []
-    special = []
-    # order: the down run reversed, then the up run without its start (the same point)
-    if down is not None:
-        n_down = len(down.u)
-        parts.append((down, list(range(n_down - 1, -1, -1))))
-        for sp in down.special:
-            special.append(dataclasses.replace(sp, index=max(n_down - 2 - sp.index, 0)))
-    base = len(down.u) - 1 if down is not None else 0
-    if up is not None:
-        parts.append((up, list(range(1 if down is not None else 0, len(up.u)))))
-        for sp in up.special:
-            special.append(dataclasses.replace(sp, index=base + sp.index))
+# -----------------------------------------------------------------------------
+# multi-segment branches: through nonsmooth events, switched at flips
+# -----------------------------------------------------------------------------
 
-    def col(attr, dtype=float):
-        out = []
+
+class _Piece:
+    """A segment under construction: its family and two runs — ``first`` (marched toward the segment's
+    first point: the seed's down part, or a child's march back to the event that joins it) and
+    ``second`` (outward) — its parent piece and the parent's special point that joins it."""
+
+    def __init__(self, fam, first, second, parent, join, sign, joins=None):
+        self.fam, self.first, self.second = fam, first, second
+        self.parent, self.join, self.sign = parent, join, sign  # join: (run, index in run.special) of the parent
+        self.children_at_end = set()  # which of this piece's runs ended at an event that a child continues
+        self.joins = joins  # (join distance, child's end special point) for a child
+        self.flip_child = False  # switched at a flip (its first run goes back to the branch point)
+
+
+def _grow(pieces, params, lo, hi, deadline, stop_at, max_period, max_segments, notes):
+    """Follow every continuation of the pieces' events and flips (breadth first, bounded by max_segments)."""
+    k = 0
+    while k < len(pieces):  # bounded: each piece is visited once and adds at most max_segments in all
+        pc = pieces[k]
+        outward = [pc.first, pc.second] if pc.parent is None else [pc.second]
+        if pc.parent is not None and pc.first is not None and pc.first.end == "event" and pc.flip_child:
+            outward.append(pc.first)  # a doubled branch that meets an event before its branch point
+        for run in [r for r in (pc.first, pc.second) if r is not None]:
+            for j, sp in enumerate(run.special):
+                if sp.kind == "flip" and sp.located and "flip" not in stop_at:
+                    if 2 * pc.fam.period > max_period:
+                        run.special[j] = dataclasses.replace(sp, continuations=({
+                            "signature": f"{2 * pc.fam.period}T", "followed": False, "continuous": False,
+                            "why": f"not switched: its period exceeds max_period = {max_period}"},))
+                        continue
+                    _switch_child(pieces, k, run, j, params, lo, hi, deadline, stop_at, max_segments, notes)
+        for run in outward:
+            if run is None or run.end != "event" or not run.special or run.special[-1].kind not in NONSMOOTH_KINDS:
+                continue
+            _event_children(pieces, k, run, params, lo, hi, deadline, stop_at, max_segments, notes)
+        k += 1
+
+
+def _time_left(deadline) -> bool:
+    return deadline is None or time.monotonic() < deadline
+
+
+def _switch_child(pieces, k, run, j, params, lo, hi, deadline, stop_at, max_segments, notes):
+    """The doubled branch switched at the flip ``run.special[j]`` of piece k, as a child piece."""
+    pc, sp = pieces[k], run.special[j]
+    fam = pc.fam
+    entry = {"signature": f"{2 * fam.period}T", "parameter": sp.parameter, "followed": False, "continuous": False}
+    if len(pieces) >= max_segments or not _time_left(deadline):
+        why = "not followed: max_segments reached" if len(pieces) >= max_segments else "not followed: out of time"
+        notes.append(f"the doubled branch at the flip p = {sp.parameter!r} was {why[4:]}")
+        run.special[j] = dataclasses.replace(sp, continuations=(dict(entry, why=why),))
+        if len(pieces) >= max_segments:
+            pc.capped = True
+        return
+    sw = _switch(fam, sp, offsets=CLOSE_SWITCH_OFFSETS)
+    if sw is None:
+        run.special[j] = dataclasses.replace(sp, continuations=(dict(
+            entry, why="no orbit of twice the period found next to the flip (switch_at_flip)"),))
+        return
+    o2, q = sw
+    fam2 = fam.like(o2.pattern, o2.period)
+    u1 = np.array([o2.phases[0], o2.relative_velocities[0], q], dtype=float)
+    away = 1.0 if q > sp.parameter else -1.0
+    entry.update(signature=o2.signature, parameter=q, state=[float(u1[0]), float(u1[1])], side="past",
+                 stable=bool(o2.stable), continuous=True)
+    t = _seed_tangent(fam2, u1, away)
+    if t is None or _on_pieces(pieces, fam2, u1):
+        why = "its tangent is undefined" if t is None else "already on a segment of the branch"
+        run.special[j] = dataclasses.replace(sp, continuations=(dict(entry, why=why),))
+        return
+    back = _march(fam2, u1, t, -1.0, params, lo, hi, deadline, (), flip_ref=sp)
+    fwd = _march(fam2, u1, t, 1.0, params, lo, hi, deadline, stop_at, flip_ref=sp)
+    reached = back.end == "branch-point"
+    why = ("switched (switch_at_flip): followed back to its branch point at the flip and onward" if reached else
+           f"switched (switch_at_flip); followed back toward the flip it ended {back.end!r}: {back.message}")
+    run.special[j] = dataclasses.replace(sp, continuations=(dict(entry, followed=True, why=why),))
+    pieces.append(_Piece(fam2, back, fwd, k, (run, j), _side_sign(pc, run)))
+    pieces[-1].flip_child = True
+
+
+def _event_children(pieces, k, run, params, lo, hi, deadline, stop_at, max_segments, notes):
+    """The orbits of other patterns that meet piece k's at the event ending ``run``, followed as child pieces."""
+    pc = pieces[k]
+    fam = pc.fam
+    j = len(run.special) - 1
+    sp = run.special[j]
+    u_end = np.array(run.u[-1], dtype=float)
+    t_end = run.t_end if run.t_end is not None else np.array(sp.tangent or (0.0, 0.0, 1.0))
+    direction = 1.0 if float(t_end[2]) >= 0.0 else -1.0
+    cands = list(sp.continuations) if sp.continuations else list(far_side(fam, u_end, sp.parameter, direction))
+    out = []
+    for c in cands:
+        c = dict(c)
+        if not c.get("continuous"):
+            out.append(c)
+            continue
+        if len(pieces) >= max_segments or not _time_left(deadline):
+            c["why"] = "not followed: max_segments reached" if len(pieces) >= max_segments else "not followed: out of time"
+            if len(pieces) >= max_segments:
+                pc.capped = True
+            notes.append(f"the {c['signature']} orbit past the {sp.kind} at p = {sp.parameter!r} was {c['why'][4:]}")
+            out.append(c)
+            continue
+        fam2 = fam.like(c["pattern"], c["period"])
+        away = 1.0 if c["parameter"] > sp.parameter else -1.0
+        for u1 in _child_seeds(fam2, c, sp.parameter, away):  # bounded: a few offsets from the event
+            t = _seed_tangent(fam2, u1, away)
+            if t is None or _on_pieces(pieces, fam2, u1):
+                break
+            back, fwd = _back_and_forth(fam2, u1, t, sp.parameter, away, params, lo, hi, deadline, stop_at)
+            if len(fwd.u) >= 3 or fwd.end in ("range", "time", "stop"):
+                break  # next to some events (a grazing) the family's derivatives blow up: seed farther
+        if t is None or _on_pieces(pieces, fam2, u1):
+            c["why"] = "its tangent is undefined" if t is None else "already on a segment of the branch"
+            out.append(c)
+            continue
+        d = abs(float(u1[2]) - sp.parameter)
+        pad = 4.0 * d + 1e3 * LOCATE_RTOL * max(1.0, abs(sp.parameter))
+        end_sp = back.special[-1] if back.special else None
+        if back.end == "range":
+            c["why"] = "its orbit exists on both sides of the event: another branch crossing it, not a continuation"
+            out.append(c)
+            continue
+        if back.end != "event" or end_sp is None or abs(end_sp.parameter - sp.parameter) > pad:
+            c["why"] = (f"its branch, followed back toward the event, ended {back.end!r} "
+                        f"{'' if end_sp is None else 'at p = %r ' % end_sp.parameter}(not at the event): another "
+                        "branch")
+            out.append(c)
+            continue
+        gap = _snap_join(fam, run, j, fam2, back, sp, params)
+        c.update(followed=True, why=(f"meets the event's orbit; its own branch ends at the event at p = "
+                                     f"{end_sp.parameter!r} ({end_sp.kind}) and goes on past it"),
+                 join_distance=gap)
+        out.append(c)
+        back.special.pop()  # the same event, seen from the new segment: the parent's special point names it
+        pieces.append(_Piece(fam2, back, fwd, k, (run, j), _side_sign(pc, run), joins=(gap, end_sp)))
+        pc.children_at_end.add(id(run))
+    run.special[j] = dataclasses.replace(sp, continuations=tuple(out))
+
+
+def _snapped(fam, u, p, params):
+    """The orbit of ``fam`` at parameter p next to the point u (a corrector tuple), or None: the take-off
+    itinerary for a reset orbit, else Newton at fixed p from u, continuous with it (1e-6)."""
+    if _reset_family(fam):
+        c = _reset_point_at(fam, fam.signature, p, u)
+    else:
+        c = _correct(fam, np.array([u[0], u[1], p], dtype=float), None, params.newton_tol, params.newton_max_iter)
+    if c is None or not fam.valid(c[3], c[0]):
+        return None
+    if not _reset_family(fam) and abs(_wrap(float(c[0][0]) - float(u[0]))) + abs(float(c[0][1]) - float(u[1])) > 1e-6:
+        return None  # Newton went to another orbit (a reset orbit is the unique take-off itinerary)
+    return c
+
+
+def _snap_join(fam, run, j, fam2, back, sp, params) -> float:
+    """Move both sides of a nonsmooth join next to the located event p* and return their distance.
+
+    Each side's last point is re-solved at p* ∓ d (d the event's precision, at least 8 ulp):
+    the parent's end (``run``, its end special point ``run.special[j]``) and the child's first
+    point (``back``'s last).  The bisections left them up to 1e-12 relative from p*, where an
+    orbit whose state moves fast with p (next to a loss of sticking) differs by more than its
+    precision; the join distance is :func:`_join_distance` of the two (the impacts of the
+    orbit with fewer, each to the nearest of the other's)."""
+    p = sp.parameter
+    d = max(sp.precision, 8.0 * math.ulp(p))
+    ua, ub = np.array(run.u[-1]), np.array(back.u[-1])
+    side_a = 1.0 if float(ua[2]) <= p else -1.0
+    side_b = 1.0 if float(ub[2]) <= p else -1.0
+    ca = _snapped(fam, ua, p - side_a * d, params)
+    if ca is not None and abs(float(ca[0][2]) - p) < abs(float(ua[2]) - p):
+        run.add(ca[0], ca[2], ca[3], ca[4], float(np.linalg.norm(np.asarray(ca[0]) - ua)))
+        run.special[j] = dataclasses.replace(run.special[j], index=len(run.u) - 1)
+    cb = _snapped(fam2, ub, p - side_b * d, params)
+    if cb is not None and abs(float(cb[0][2]) - p) < abs(float(ub[2]) - p):
+        back.add(cb[0], cb[2], cb[3], cb[4], float(np.linalg.norm(np.asarray(cb[0]) - ub)))
+    return _join_distance(fam, run.u[-1], fam2, back.u[-1])
+
+
+def _child_seeds(fam2, cand, p_event, away):
+    """Seeds of a child segment: the far-side orbit ``cand``, then the same family solved farther from the event
+    (offsets 1e-6 and 1e-4 relative: where the family's derivatives, which blow up at some events, are tame)."""
+    u1 = np.array([cand["state"][0], cand["state"][1], cand["parameter"]], dtype=float)
+    yield u1
+    for rel in (1e-6, 1e-4):
+        p = p_event + away * rel * max(1.0, abs(p_event))
+        if away * (p - float(u1[2])) <= 0.0:
+            continue
+        orb = fam2.solve_at((float(u1[0]), float(u1[1])), p)
+        if orb is None or orb.period != fam2.period:
+            return
+        u1 = np.array([orb.phases[0], orb.relative_velocities[0], p], dtype=float)
+        yield u1
+
+
+def _back_and_forth(fam2, u1, t, p_event, away, params, lo, hi, deadline, stop_at):
+    """A child segment's two marches from its seed u1: back to the event (it must end there) and onward."""
+    d = abs(float(u1[2]) - p_event)
+    pad = 4.0 * d + 1e3 * LOCATE_RTOL * max(1.0, abs(p_event))
+    lo_b, hi_b = (max(lo, p_event - pad), hi) if away > 0 else (lo, min(hi, p_event + pad))
+    ds_b = max(min(params.ds, 2.0 * d / max(abs(float(t[2])), 1e-3)), 1e-15)
+    back_params = dataclasses.replace(params, ds=ds_b, ds_min=min(params.ds_min, ds_b, 1e-3 * d),
+                                      ds_max=max(params.ds_max, ds_b))
+    back = _march(fam2, u1, t, -1.0, back_params, lo_b, hi_b, deadline, ())
+    fwd = _march(fam2, u1, t, 1.0, params, lo, hi, deadline, stop_at)
+    return back, fwd
+
+
+def _side_sign(pc, run) -> float:
+    """The direction of the arclength of piece ``pc`` along ``run`` (its first run runs backward)."""
+    return -pc.sign if run is pc.first else pc.sign
+
+
+def _seed_tangent(fam, u, away):
+    """The tangent of ``fam`` at u oriented so that its parameter component points ``away`` (or None)."""
+    ev = fam.evaluate((float(u[0]), float(u[1])), float(u[2]))
+    if ev is None or not fam.valid(ev[2], u):
+        return None
+    t = _tangent(ev[1])
+    if t is None:
+        return None
+    return t if t[2] * away >= 0.0 else -t
+
+
+def _on_pieces(pieces, fam, u) -> bool:
+    """Is u (a state of ``fam``'s pattern) already a point of a piece of the same signature?"""
+    sig = fam.signature
+    for pc in pieces:
+        if pc.fam.signature != sig:
+            continue
+        for run in (pc.first, pc.second):
+            if run is None or len(run.u) < 2:
+                continue
+            U = np.array(run.u)
+            lo, hi = U[:, 2].min(), U[:, 2].max()
+            if lo - 1e-9 <= u[2] <= hi + 1e-9:
+                d = np.min(np.abs(np.remainder(U[:, 0] - u[0] + math.pi, 2 * math.pi) - math.pi)
+                           + np.abs(U[:, 2] - u[2]))
+                if d <= 1e-4:
+                    return True
+    return False
+
+
+def _join_distance(fam_a, ua, fam_b, ub) -> float:
+    """How far apart two orbits' impacts are at a join: the largest distance of an impact of the
+    orbit with fewer impacts to the nearest of the other's (phases rad; with r > 0 velocities too)."""
+    from dynsys.orbits.events import _dist, _impacts
+
+    r2 = (fam_a.effects.restitution if fam_a.parameter != "restitution" else float(ua[2])) > 0.0
+    A, B = _impacts(fam_a, ua), _impacts(fam_b, ub)
+    few, many = (A, B) if len(A) <= len(B) else (B, A)
+    keep = [x for x in few if not r2 or abs(x[1]) > 1e-6] or few
+    return float(max(min(_dist(x, y, r2) for y in many) for x in keep) + abs(float(ua[2]) - float(ub[2])))
+
+
+def _arc(run) -> np.ndarray:
+    """Cumulative pseudo-arclength along a run's points (phase differences wrapped)."""
+    if run is None or not run.u:
+        return np.zeros(0)
+    U = np.array(run.u)
+    d = np.diff(U, axis=0)
+    if len(d):
+        d[:, 0] = np.remainder(d[:, 0] + math.pi, 2 * math.pi) - math.pi
+    return np.concatenate([[0.0], np.cumsum(np.sqrt(np.sum(d * d, axis=1)))])
+
+
+def _assemble(pieces, settings, orbit, parameter, elapsed, notes=()) -> Branch:
+    """The pieces as one Branch: columns, segments, special points (each naming its segment), ends."""
+    cols = {k: [] for k in ("u", "mult", "stab", "iters", "steps", "fold", "flip", "imp_ph", "imp_w")}
+    seg_of, arc = [], []
+    special, segments, owner = [], [], {}
+    m_max = max(pc.fam.m for pc in pieces)
+    join_arc = {}  # (id(run), index of special point) -> arclength of the join
+    for k, pc in enumerate(pieces):
+        first, second = pc.first, pc.second
+        parts = []
+        if first is not None:
+            n1 = len(first.u)
+            parts.append((first, list(range(n1 - 1, -1, -1))))
+        if second is not None:
+            parts.append((second, list(range(1 if first is not None else 0, len(second.u)))))
+        base = 0.0 if pc.parent is None else join_arc.get((id(pc.join[0]), pc.join[1]), 0.0)
+        a1, a2 = _arc(first), _arc(second)
+        S1 = float(a1[-1]) if len(a1) else 0.0
+        start = len(seg_of)
         for run, idx in parts:
-            seq = getattr(run, attr)
-            out.extend(seq[i] for i in idx)
-        return np.array(out, dtype=dtype)
+            for i in idx:
+                for key in cols:
+                    cols[key].append(getattr(run, key)[i])
+                seg_of.append(k)
+                arc.append(base + pc.sign * ((S1 - a1[i]) if run is first else (S1 + a2[i])))
+        # special points: global indices; the first run's are reversed
+        n_first = len(first.u) if first is not None else 0
+        offset = n_first - 1 if first is not None else 0
+        for run, flip_idx in ((first, True), (second, False)):
+            if run is None:
+                continue
+            for j, sp in enumerate(run.special):
+                i = max(n_first - 2 - sp.index, 0) if flip_idx else offset + sp.index
+                new = dataclasses.replace(sp, index=start + min(i, len(seg_of) - start - 1), segment=k)
+                owner[(id(run), j)] = new
+                special.append(new)
+                ai = start + min(i, len(seg_of) - start - 1)
+                join_arc[(id(run), j)] = arc[ai] if ai < len(arc) else base
+        first_end = ("start" if first is None else first.end) if pc.parent is None else "join"
+        first_msg = (first.message if first is not None else "") if pc.parent is None else ""
+        if pc.parent is not None and first is not None and (
+                first.end != "branch-point" if pc.flip_child else first.end != "event"):
+            first_end, first_msg = first.end, first.message  # a doubled branch that does not reach its vertex
+        last = second if second is not None else None
+        last_end = "start" if last is None else ("join" if id(last) in pc.children_at_end else last.end)
+        if first is not None and id(first) in pc.children_at_end:
+            first_end = "join"
+        segments.append(Segment(start=start, stop=len(seg_of), pattern=pc.fam.pattern, period=pc.fam.period,
+                                parent=pc.parent, joined_by=None, first_end=first_end, last_end=last_end,
+                                first_message=first_msg, last_message="" if last is None else last.message))
+    U = np.array(cols["u"], dtype=float).reshape(-1, 3)
+    n = len(U)
 
-    U = col("u")
-    ends = [r for r in (down, up) if r is not None]
-    end = "range" if all(r.end == "range" for r in ends) else next(r.end for r in ends if r.end != "range")
-    msgs = [f"{name}: {BRANCH_ENDS[r.end]}" + (f" ({r.message})" if r.message else "")
-            for name, r in (("down", down), ("up", up)) if r is not None]
-    # a branch that reaches its range, ends at a nonsmooth event it cannot pass (the family ends
-    # there: grazing, a chatter) or stops where asked is complete; one cut short by a bound is not
-    worst = [r.end for r in ends]
-    status = (Status.TIME_LIMIT if "time" in worst else
-              Status.PARTIAL if ("steps" in worst or "newton" in worst) else Status.COMPLETED)
-    special.sort(key=lambda sp: sp.index)
+    def pad(rows):
+        out = np.full((n, m_max), math.nan)
+        for i, row in enumerate(rows):
+            row = np.asarray(row, dtype=float)
+            out[i, :len(row)] = np.roll(row, 1)  # the steps' ends: the last is the first impact
+        return out
+
+    outer = []
+    for k, s in enumerate(segments):
+        for e, msg in ((s.first_end, s.first_message), (s.last_end, s.last_message)):
+            if e not in ("join", "start"):
+                outer.append((k, e, msg))
+    ends = [e for _, e, _ in outer]
+    capped = any(getattr(pc, "capped", False) for pc in pieces)
+    end = "range" if all(e == "range" for e in ends) else next(e for e in ends if e != "range")
+    if capped and end == "range":
+        end = "segments"
+    msgs = []
+    for k, s in enumerate(segments):
+        for which, e, msg in (("down", s.first_end, s.first_message), ("up", s.last_end, s.last_message)):
+            if e in ("join", "start"):
+                continue
+            if k == 0:
+                label = which if len(segments) == 1 else f"{which} ({s.signature})"
+            else:
+                label = f"segment {k} ({s.signature})"
+            msgs.append(f"{label}: {BRANCH_ENDS[e]}" + (f" ({msg})" if msg else ""))
+    msgs.extend(notes)
+    status = (Status.TIME_LIMIT if "time" in ends else
+              Status.PARTIAL if (capped or any(e in ("steps", "newton", "segments") for e in ends))
+              else Status.COMPLETED)
+    special.sort(key=lambda sp: (sp.segment, sp.index))
+    # the joins: the index (after the sort) of the parent's special point of each child
+    where = {id(sp): i for i, sp in enumerate(special)}
+    segments = [dataclasses.replace(s, joined_by=where.get(id(owner.get((id(pieces[k].join[0]), pieces[k].join[1])))))
+                if pieces[k].parent is not None else s for k, s in enumerate(segments)]
+    fam0 = pieces[0].fam
     return Branch(parameter=parameter, values=U[:, 2], phase=U[:, 0], relative_velocity=U[:, 1],
-                  multipliers=col("mult", complex).reshape(-1, 2), stable=col("stab", bool),
-                  newton_iterations=col("iters", np.int64), step=col("steps"), fold_test=col("fold"),
-                  flip_test=col("flip"), impact_phases=np.roll(col("imp_ph").reshape(-1, fam.m), 1, axis=1),
-                  impact_velocities=np.roll(col("imp_w").reshape(-1, fam.m), 1, axis=1), pattern=fam.pattern, period=fam.period, special_points=tuple(special),
-                  status=status, end=end, message="; ".join(msgs), gamma=orbit.gamma, effects=orbit.effects,
-                  engine=orbit.engine if isinstance(fam.engine_spec, str) else fam.engine_spec.name,
-                  settings=settings, elapsed_s=elapsed,
-                  solver=None if isinstance(fam.engine_spec, str) else fam.engine_spec)
+                  multipliers=np.array(cols["mult"], dtype=complex).reshape(-1, 2),
+                  stable=np.array(cols["stab"], dtype=bool), newton_iterations=np.array(cols["iters"], dtype=np.int64),
+                  step=np.array(cols["steps"], dtype=float), fold_test=np.array(cols["fold"], dtype=float),
+                  flip_test=np.array(cols["flip"], dtype=float), impact_phases=pad(cols["imp_ph"]),
+                  impact_velocities=pad(cols["imp_w"]), pattern=fam0.pattern, period=fam0.period,
+                  special_points=tuple(special), status=status, end=end, message="; ".join(msgs),
+                  gamma=orbit.gamma, effects=orbit.effects,
+                  engine=orbit.engine if isinstance(fam0.engine_spec, str) else fam0.engine_spec.name,
+                  settings=settings, elapsed_s=elapsed, segment=np.array(seg_of, dtype=np.int64),
+                  segments=tuple(segments), arclength=np.array(arc, dtype=float),
+                  solver=None if isinstance(fam0.engine_spec, str) else fam0.engine_spec)
 
 
-def switch_at_flip(branch: Branch, point: SpecialPoint, *, amplitudes=(1e-3, 3e-3, 1e-2, 3e-4, 3e-2, 1e-4, 0.1)):
-    """The orbit of twice the period born at a flip of ``branch`` (branch switching).
+SWITCH_OFFSETS: tuple = (1e-3, 1e-2)
+"""Where past a flip :func:`switch_at_flip` seeds the doubled orbit: these times max(0.05 |p|, 1e-3)."""
 
-    Seeds Newton for the 2m-step orbit at a parameter just past the flip, on each
-    side, at ``x* ± a v`` (v the eigenvector of the multiplier -1, a from
-    ``amplitudes``), and returns the first orbit found that is not the period-m
-    orbit run twice; None if none is found.
-    """
+CLOSE_SWITCH_OFFSETS: tuple = (2e-5, 2e-4) + SWITCH_OFFSETS
+"""The multi-segment branch's offsets: first close to the flip (a doubled branch can be short: at r = 0
+the 8T born at the 4T:III flip of band 2 meets an onset of sticking 8e-5 above it)."""
+
+
+def _switch(fam, point, amplitudes=(1e-3, 3e-3, 1e-2, 3e-4, 3e-2, 1e-4, 0.1), offsets=SWITCH_OFFSETS):
+    """(orbit, parameter) of twice the period next to the flip ``point`` of family ``fam``, or None."""
     from dynsys.orbits.returnmap import ORBIT_TOL, _solve
 
-    if point.kind != "flip":
-        raise ParameterError("point", point.kind, "must be a flip of the branch")
-    fam = _Family.of_branch(branch)
     p = point.parameter
     x = point.state
     mp = fam.map_at(p)
+    if mp is None:
+        return None
     ms = mp.steps(x[0], x[1], fam.gamma_of(p), fam.m)
     vals, vecs = np.linalg.eig(ms.monodromy)
     v = np.real(vecs[:, int(np.argmin(np.abs(vals + 1.0)))])
     v = v / np.hypot(*v)
     m = fam.m
-    for eps_rel in (1e-3, 1e-2):
+    for eps_rel in offsets:
         for side in (1.0, -1.0):
             q = p + side * eps_rel * max(abs(p) * 0.05, 1e-3)
             mq = fam.map_at(q)
-            if mq is None:
+            if mq is None or (fam.parameter == "gamma" and not q > 1.0):
                 continue
             for a in amplitudes:
                 for sign in (1.0, -1.0):
@@ -572,6 +1086,21 @@ def switch_at_flip(branch: Branch, point: SpecialPoint, *, amplitudes=(1e-3, 3e-
                             o = dataclasses.replace(o, effects=mq.effects)
                         return o, q
     return None
+
+
+def switch_at_flip(branch: Branch, point: SpecialPoint, *, amplitudes=(1e-3, 3e-3, 1e-2, 3e-4, 3e-2, 1e-4, 0.1)):
+    """The orbit of twice the period born at a flip of ``branch`` (branch switching).
+
+    Seeds Newton for the 2m-step orbit at a parameter just past the flip, on each
+    side, at ``x* ± a v`` (v the eigenvector of the multiplier -1, a from
+    ``amplitudes``), and returns ``(orbit, parameter)``: the first orbit found that is
+    not the period-m orbit run twice; None if none is found.  The flip's segment
+    (``point.segment``) gives the family; a ``branch-point`` (where a doubled branch
+    meets its parent) is not a flip of the branch it lies on and is refused.
+    """
+    if point.kind != "flip":
+        raise ParameterError("point", point.kind, "must be a flip of the branch")
+    return _switch(_Family.of_branch(branch, point.segment), point, amplitudes)
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True, eq=False)

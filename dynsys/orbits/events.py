@@ -20,12 +20,12 @@ import math
 
 import numpy as np
 
-from dynsys.model.hybrid import reduce_phase, wrap_phase as _wrap
+from dynsys.model.hybrid import TWO_PI, reduce_phase, wrap_phase as _wrap
 from dynsys.orbits.branch import LOCATE_RTOL, SpecialPoint
-from dynsys.orbits.family import (_continuous, _correct, _corrected_at, _norm_F, _point_data, _point_data_at,
+from dynsys.orbits.family import (_continuous, _correct, _norm_F, _point_data, _point_data_at, _strayed,
                                   _tangent)
 
-__all__ = ["KNOWN_EVENTS"]
+__all__ = ["KNOWN_EVENTS", "far_side", "Q_RATIO", "Q_ABS", "FAR_OFFSETS"]
 
 KNOWN_EVENTS = contextvars.ContextVar("dynsys_known_events", default=())
 """Nonsmooth events already located on the take-off itinerary in Γ (set by the r = 0 cascade for
@@ -94,7 +94,9 @@ def _at_known_event(run, fam, u, t, h, prev_ms, params):
         ua, ms = ca[0], ca[3]
         mult = _point_data(ca[2], ms)[0]
         run.end_point = (ca, abs(float(ca[0][2]) - p0) / abs(float(t[2])))
-        kind, detail, value = _classify_past(fam, ua, ms, cb, ev.gamma + direction * d)
+        after = cb[3].kind if cb is not None and cb[3].kind != fam.pattern else _stepped_pattern(
+            fam, ua, ev.gamma + direction * d)
+        kind, detail, value = _classify_nonsmooth(fam, ua, ms, after)
         if reset:
             # its orbit is the take-off itinerary, whose event P is (as in _refine_reset_event)
             kind, detail = ev.kind, _on_itinerary(ev)
@@ -144,18 +146,6 @@ def _itinerary_keeps(fam, sig, p0, p1, step) -> bool:
     return True
 
 
-def _classify_past(fam, ua, ms, cb, p_past):
-    """What ends the branch at its valid end ``ua`` (steps ``ms``): (kind, detail, value) of
-    :func:`_classify_nonsmooth`, with the pattern on the far side (parameter ``p_past``) taken from
-    the corrector's point there (``cb``, or None), else from the valid state stepped past the event."""
-    past = None
-    mp_b = fam.map_at(p_past)
-    if mp_b is not None:
-        past = mp_b.steps(float(ua[0]), float(ua[1]), fam.gamma_of(p_past), fam.m, jacobians=False)
-    after = [x.kind for x in ((cb[3] if cb is not None else None), past) if x is not None and x.n]
-    return _classify_nonsmooth(fam, ua, ms, next((k for k in after if k != fam.pattern), "?"))
-
-
 def _on_itinerary(pt) -> str:
     """The detail of a branch end located on the take-off itinerary (a table point or a refinement's)."""
     return f"{pt.detail} (located on the take-off itinerary; {pt.before} -> {pt.after})"
@@ -176,151 +166,652 @@ def _passes_smooth_event(run, c, t) -> bool:
         cplx0 and (det0 - 1.0) * (det1 - 1.0) <= 0.0)
 
 
-def _locate_nonsmooth(run, fam, u, t, h, prev_ms, params):
-    """Bisection on the arclength of where the branch's pattern or flights change; classified.
+Q_RATIO: float = 1e-3
+"""A quantity of the orbit vanishes at a bracket's valid end when it has fallen there to this
+fraction of its value at the bracket's start (or below :data:`Q_ABS`), keeping its sign and
+decreasing on the way (checked at the bracket's middle valid point too)."""
 
-    ``[a, b]`` brackets the event in arclength from u (a: an orbit of the branch's
-    pattern, continuous with the last point; b: none).  It is halved until its
-    image in the parameter, ``|b - a| |t_p|``, is below :data:`LOCATE_RTOL` (or
-    the arclength reaches rounding); the parameter at b is the corrector's point
-    there when it exists (the same equations, another pattern), else the tangent
-    extrapolation from a — either is within O((b - a)²) of the branch.
-    """
-    known = _at_known_event(run, fam, u, t, h, prev_ms, params)
-    if known is not None:
-        return known
+Q_ABS: float = 1e-7
+"""Absolute size (rad, g/ω, g/ω²) below which a quantity counts as zero at a valid end."""
+
+OLD_PATTERN_REACH: tuple = (10.0, 1e-9)
+"""Where past a bracket the branch's own pattern is looked for by Newton at fixed parameter (a
+multiple of the bracket width, and a width relative to max(1, |p|)): found there, continuous with
+the valid end, the pattern goes on and the bracket is a failure of the corrector, not an event."""
+
+
+def _departures(ms):
+    d = getattr(ms, "departure", None)
+    return d if d is not None else getattr(ms, "departure_phase")
+
+
+def _interior_gap(fm, dep, g, w0, s, ws, we):
+    """The least interior local minimum of the gap over a flight (from ``dep`` with w0, duration s), or None.
+
+    A local minimum of the gap lies where the ball's relative acceleration -1 + Γ sin τ is
+    positive, inside a take-off window interval [ws + 2πk, we + 2πk]; in each one the
+    engine's ``flight_minimum`` finds where the gap's rate crosses zero upward.  The
+    departure (rate w0 >= 0) and the landing (rate w⁻ < 0) are ends, not minima."""
+    best = None
+    k = math.floor((dep - we) / TWO_PI)
+    for _ in range(int(s / TWO_PI) + 3):  # bounded: the window intervals the flight spans
+        a, b = ws + TWO_PI * k - dep, we + TWO_PI * k - dep
+        k += 1
+        if a >= s:
+            break
+        lo, hi = max(a, 0.0), min(b, s)
+        if not hi - lo > 1e-9:
+            continue
+        hmin, smin = fm(dep, g, w0, lo, hi)
+        if lo < smin < hi and math.isfinite(hmin):
+            best = hmin if best is None else min(best, hmin)
+    return best
+
+
+def _quantities(fam, u, ms) -> dict:
+    """What must stay nonzero for the orbit at u (steps ``ms``) to keep its pattern: ``{(what, i): value}``.
+
+    For each impact i: its phase's distance to the take-off phase (``tau_s``) and to the
+    window end (``tau_e``), wrapped (rad); its landing velocity (``velocity``, g/ω); and the
+    least interior minimum of the gap over the flight from it (``gap``, g/ω²; a flight
+    without one has none).  A nonsmooth event is where one of them reaches zero: a
+    window edge (sticking, chatter), a landing with zero velocity or a flight that touches
+    the plate (grazing)."""
+    p = float(u[2])
+    mp = fam.map_at(p)
+    if mp is None:
+        return {}
+    g = fam.gamma_of(p)
+    ws, we = mp.takeoff_window(g)
+    r = p if fam.parameter == "restitution" else fam.effects.restitution
+    m = fam.m
+    ph = [float(u[0])] + [float(x) for x in ms.phase[:m - 1]]
+    w = [float(u[1])] + [float(x) for x in ms.relative_velocity[:m - 1]]
+    dep = _departures(ms)
+    fm = getattr(mp.engine, "flight_minimum", None)
+    q = {}
+    for i in range(m):
+        q[("tau_s", i)] = _wrap(ph[i] - ws)
+        q[("tau_e", i)] = _wrap(ph[i] - we)
+        q[("velocity", i)] = w[i]
+        if fm is None or i >= len(ms.kind):
+            continue
+        if ms.kind[i] == "I":
+            d0, w0 = ph[i], (r * abs(w[i]) if r > 0.0 else 0.0)
+        else:
+            d0, w0 = float(dep[i]), 0.0
+        try:
+            gm = _interior_gap(fm, d0, g, w0, float(ms.flight_time[i]), ws, we)
+        except (ValueError, RuntimeError, ArithmeticError):
+            gm = None
+        if gm is not None:
+            q[("gap", i)] = gm
+    return q
+
+
+def _reference(fam, run, p_end):
+    """The quantities of the branch at its last point at least 1e-7 relative before ``p_end`` (or its first)."""
+    if run is None or not run.u:
+        return {}
+    scale = max(1.0, abs(float(p_end)))
+    for u in reversed(run.u):
+        if abs(float(u[2]) - float(p_end)) >= 1e-7 * scale or u is run.u[0]:
+            ev = fam.evaluate((float(u[0]), float(u[1])), float(u[2]))
+            return {} if ev is None else _quantities(fam, u, ev[2])
+    return {}
+
+
+def _vanishing(fam, hist, run=None):
+    """The quantity that vanishes at the valid end of a bisection: ``(key, value, ratio)`` or None.
+
+    ``hist`` are the bisection's valid points ``(s, u, steps)`` from the bracket's start (the
+    branch's last point) to its valid end.  The quantity must keep its sign and reach, at one
+    of the last three points, at most :data:`Q_RATIO` of its value at the bracket's start (and
+    not grow through the middle point) — or be at most :data:`Q_ABS` there when it was at
+    least 1e3 times larger at an earlier branch point (next to a tangency the steps shrink
+    and the least gap sits at a rounding-level number across the whole bracket)."""
+    if len(hist) < 2:
+        # no valid point past the branch's last: it stands at the event itself when a quantity is zero to
+        # rounding there (<= Q_ABS) and was 1e3 times larger, or absent (a minimum the flight had not yet
+        # formed), at an earlier branch point
+        q_end = _quantities(fam, hist[0][1], hist[0][2])
+        qr = _reference(fam, run, hist[0][1][2])
+        best = None
+        for key, v in q_end.items():
+            vr = qr.get(key)
+            if abs(v) <= Q_ABS and (vr is None or (vr * v >= 0.0 and abs(vr) >= 1e3 * abs(v))):
+                ratio = 0.0 if vr is None else abs(v) / abs(vr)
+                if best is None or abs(v) < abs(best[1]):
+                    best = (key, float(v), float(ratio))
+        return best
+    ends = [_quantities(fam, h[1], h[2]) for h in hist[-3:]]
+    q0 = _quantities(fam, hist[0][1], hist[0][2])
+    qm = _quantities(fam, hist[len(hist) // 2][1], hist[len(hist) // 2][2]) if len(hist) > 4 else {}
+    qr = None
+    best = None
+    for key in ends[-1]:
+        vals = [q[key] for q in ends if key in q and math.isfinite(q[key])]
+        if not vals:
+            continue
+        v = min(vals, key=abs)
+        v0 = q0.get(key)
+        # a quantity absent at the bracket's start (a flight's interior minimum that formed on the way)
+        # counts as vanishing when it is zero to rounding at the end
+        ratio = 0.0 if (v0 is None and abs(v) <= Q_ABS) else math.inf
+        if v0 is not None and math.isfinite(v0) and v * v0 >= 0.0 and abs(v) <= abs(v0):
+            ratio = abs(v) / abs(v0) if v0 != 0.0 else 0.0
+            vm = qm.get(key)
+            if vm is not None and not (abs(v) <= abs(vm) <= abs(v0) and vm * v0 >= 0.0):
+                ratio = math.inf
+        if not ratio <= Q_RATIO and abs(v) <= Q_ABS:
+            if qr is None:
+                qr = _reference(fam, run, hist[-1][1][2])
+            vr = qr.get(key)
+            if vr is not None and vr * v >= 0.0 and abs(vr) >= 1e3 * abs(v):
+                ratio = abs(v) / abs(vr)
+        if not ratio <= Q_RATIO:
+            continue
+        if best is None or ratio < best[2] or (ratio == best[2] and abs(v) < abs(best[1])):
+            best = (key, float(v), float(ratio))
+    return best
+
+
+def _old_continues(fam, ua, pa, pb, ms_a=None):
+    """Does the branch's own pattern go on past the bracket [pa, pb] (Newton at fixed p, continuous with ua:
+    its state within 1e-6 and its flights without a jump)?  The parameter where it was found, or None."""
+    width = abs(pb - pa)
+    sign = 1.0 if pb >= pa else -1.0
+    for d in (OLD_PATTERN_REACH[0] * width, OLD_PATTERN_REACH[1] * max(1.0, abs(pa))):
+        p = pa + sign * max(d, 4.0 * width)
+        try:
+            orb = fam.solve_at((float(ua[0]), float(ua[1])), p)
+        except (ValueError, ArithmeticError):
+            orb = None
+        if orb is None or orb.period != fam.period:
+            continue
+        dist = max(abs(_wrap(float(orb.phases[0]) - float(ua[0]))),
+                   abs(float(orb.relative_velocities[0]) - float(ua[1])) / max(1.0, abs(float(ua[1]))))
+        if dist > 1e-6 + 1e3 * abs(p - pa):
+            continue
+        if ms_a is not None:
+            mp = fam.map_at(p)
+            ms_b = mp.steps(float(orb.phases[0]), float(orb.relative_velocities[0]), fam.gamma_of(p), fam.m,
+                            jacobians=False)
+            if not ms_b.ok or not _continuous(ms_a, ms_b, abs(p - pa)):
+                continue
+        return p
+    return None
+
+
+JUMP_TOL: float = 1e-4
+"""A flight time (rad) that changes by more than this across a bracket of the parameter is a jump:
+a landing appeared or vanished (a grazing)."""
+
+
+def _pattern_change(fam, ua, pa, pb):
+    """How the steps from the valid end's state change across the bracket: ``(i, before, after, what, steps)``
+    or None (``steps`` the letters of the two periods at pb).
+
+    Two periods of steps from ``ua`` at p = pa (the branch's pattern twice) and at p = pb:
+    the first step whose letter differs (``what="letter"``: a window edge crossed, a chatter
+    begun or ended) or whose flight jumps by more than :data:`JUMP_TOL` (``"flight"``: a
+    landing appeared or vanished), or a step that fails at pb (``"failed"``).  At a
+    genuine event the orbit's own steps change across its bracket; where the corrector
+    merely failed they keep their pattern and flights (None)."""
+    mpa, mpb = fam.map_at(pa), fam.map_at(pb)
+    if mpa is None or mpb is None or (fam.parameter == "gamma" and not min(pa, pb) > 1.0):
+        return None
+    x0, x1 = float(ua[0]), float(ua[1])
+    sa = mpa.steps(x0, x1, fam.gamma_of(pa), 2 * fam.m, jacobians=False)
+    sb = mpb.steps(x0, x1, fam.gamma_of(pb), 2 * fam.m, jacobians=False)
+    ka, kb = fam.pattern * 2, sb.kind
+    for i in range(min(len(ka), len(kb), sa.n, sb.n)):
+        if ka[i] != kb[i]:
+            return i, ka[i], kb[i], "letter", kb
+        if abs(float(sa.flight_time[i]) - float(sb.flight_time[i])) > JUMP_TOL:
+            return i, ka[i], kb[i], "flight", kb
+    if sb.n < sa.n:
+        return sb.n, ka[sb.n] if sb.n < len(ka) else "?", "?", "failed", kb
+    return None
+
+
+def _bisect(fam, u, t, h, prev_ms, params):
+    """Bisection on the arclength of where the branch stops: ``(a, b, ua, ta, ms_a, ca, hist)``.
+
+    ``[a, b]`` brackets the end in arclength from u (a: an orbit of the branch's pattern,
+    continuous with the last point and within the corrector's reach of its prediction — never
+    a point of another branch; b: none).  It is halved until its image in the parameter,
+    ``|b - a| |t_p|``, is below :data:`LOCATE_RTOL` relative (or the arclength reaches rounding)."""
     a, b = 0.0, h
     ca = None
     ms_a = prev_ms
     ua, ta = np.array(u, dtype=float), np.array(t, dtype=float)
+    hist = [(0.0, ua, prev_ms)]
     scale = LOCATE_RTOL * max(1.0, abs(float(u[2])))
     for _ in range(200):  # bounded: halving an arclength bracket to rounding
         if (b - a) * max(abs(float(ta[2])), 1e-12) <= scale or b - a <= 4e-16 * max(h, 1e-300):
             break
         mid = 0.5 * (a + b)
+        s = mid - a
+        pred = ua + s * ta
+        pred[0] = reduce_phase(pred[0])[1]
         # predict from the last valid point (short steps: the corrector stays on this branch)
-        c = _corrected_at(fam, ua, ta, mid - a, params)
-        if c is not None and fam.valid(c[3], c[0]) and _continuous(ms_a, c[3], mid - a):
+        c = _correct(fam, pred, ta, params.newton_tol, params.newton_max_iter)
+        if (c is not None and not _strayed(c[0], pred, s) and fam.valid(c[3], c[0])
+                and _continuous(ms_a, c[3], s)):
             t_new = _tangent(c[2], ta)
             a, ca, ms_a = mid, c, c[3]
             ua = np.array(c[0], dtype=float)
             if t_new is not None:
                 ta = t_new
+            hist.append((a, ua, ms_a))
         else:
             b = mid
-    if ca is None:
-        ms, mult = prev_ms, run.mult[-1]
-    else:
-        ms, mult = ca[3], _point_data(ca[2], ca[3])[0]
-        if not _passes_smooth_event(run, ca, t):
-            run.end_point = (ca, a)
+    return a, b, ua, ta, ms_a, ca, hist
+
+
+def _locate_nonsmooth(run, fam, u, t, h, prev_ms, params):
+    """Locate where the branch's pattern or flights change between u and u + h t, and verify it.
+
+    Returns ``(SpecialPoint, "", None)`` for a verified event, else ``(None, why, c)``: the
+    corrector's failure, never a special point — ``c`` the branch's orbit found past it by
+    Newton at fixed p (:func:`_natural_end`), from which the march resumes, or None (the
+    branch then ends ``newton``).
+
+    1. A known event of the take-off itinerary inside the step is checked (``_at_known_event``).
+    2. Bisection on the arclength (:func:`_bisect`), never onto another branch.
+    3. Verified on both sides: the branch's own pattern does not go on past the bracket
+       (:func:`_old_continues`), and a quantity of the orbit vanishes at the valid end
+       (:func:`_vanishing`: a window edge, a landing velocity, a flight's interior gap)
+       or an orbit of another pattern, continuous with it, exists just past it
+       (:func:`far_side`).  Its kind is the vanishing quantity's.
+    The orbits of other patterns found on the way are listed (``SpecialPoint.continuations``);
+    the continuation (:mod:`dynsys.orbits.continuation`) looks for them where none were needed.
+    """
+    known = _at_known_event(run, fam, u, t, h, prev_ms, params)
+    if known is not None:
+        return known, "", None
+    a, b, ua, ta, ms_a, ca, hist = _bisect(fam, u, t, h, prev_ms, params)
     pa = float(ua[2])
-    cb = _corrected_at(fam, ua, ta, b - a, params)
-    pb_lin = pa + (b - a) * float(ta[2])
-    pb = float(cb[0][2]) if (cb is not None and abs(float(cb[0][2]) - pb_lin) <= 10.0 * (b - a)) else pb_lin
-    kind, detail, value = _classify_past(fam, ua, ms, cb, pb)
+    pb = pa + (b - a) * float(ta[2])
+    direction = 1.0 if pb >= pa else -1.0
+    pt = _itinerary_event(fam, pa, abs(pb - pa), direction)
+    if pt is not None and pt.located:
+        # a reset orbit: the event is located and checked on the take-off itinerary; the branch's
+        # last point is the itinerary's orbit on the event's valid side (the corrector may stop short)
+        d = LOCATE_RTOL * max(1.0, abs(pt.gamma))
+        end = _reset_point_at(fam, f"{fam.period}T:{fam.pattern}", pt.gamma - direction * d, ua)
+        if end is not None:  # a reset orbit is superstable: no fold or flip can lie on the way
+            run.end_point = (end, a + abs(float(end[0][2]) - pa) / max(abs(float(ta[2])), 1e-12))
+            ua, ms_e = end[0], end[3]
+            mult = _point_data(end[2], ms_e)[0]
+        else:
+            ms_e = ms_a
+            mult = _point_data(ca[2], ca[3])[0] if ca is not None else run.mult[-1]
+        after = pt.after if direction > 0 else pt.before
+        value = _classify_nonsmooth(fam, ua, ms_e, after)[2]
+        return SpecialPoint(kind=_ITINERARY_KINDS.get(pt.kind, "pattern-change"), index=len(run.u) - 1,
+                            parameter=pt.gamma, interval=(pt.gamma - pt.uncertainty, pt.gamma + pt.uncertainty),
+                            precision=2.0 * pt.uncertainty, state=(float(ua[0]), float(ua[1])), multipliers=mult,
+                            test_values=(value, math.nan), located=True, detail=_on_itinerary(pt),
+                            tangent=tuple(float(x) for x in ta)), "", None
+    # the pseudo-arclength corrector can fail short of the end (next to a grazing the derivatives grow
+    # like 1/w⁻): the orbit is followed on by Newton at fixed p, to where it ends or far enough to resume
+    slope = max(100.0, float(np.hypot(ta[0], ta[1])) / max(abs(float(ta[2])), 1e-300))
+    nat = _natural_end(fam, ua, ms_a, pa, direction, params, (run.lo, run.hi), min(slope, 1e9))
+    if nat is not None and nat[0] == "continues":
+        return None, (f"the corrector failed at the smallest step from p = {pa!r}, but the branch's {fam.period}T:"
+                      f"{fam.pattern} orbit exists past it (Newton at fixed p = {float(nat[1][0][2])!r}): a failure "
+                      "of the corrector, not an event"), nat[1]
+    if nat is not None and len(nat[1][2]):
+        ca, pb, more = nat[1]
+        ua, ms_a, pa = np.array(ca[0], dtype=float), ca[3], float(ca[0][2])
+        a += abs(pa - float(hist[-1][1][2])) / max(abs(float(ta[2])), 1e-12)
+        hist = hist + more
+    cont = _old_continues(fam, ua, pa, pb, ms_a)
+    if cont is not None:
+        return None, (f"the corrector failed at the smallest step from p = {pa!r}, but the branch's {fam.period}T:"
+                      f"{fam.pattern} orbit exists past it (Newton at fixed p = {cont!r}): a failure of the corrector, "
+                      "not an event"), None
+    van = _vanishing(fam, hist, run)
+    change = _pattern_change(fam, ua, pa, pb)
+    if van is None and change is None:
+        # the corrector's last orbit can sit short of where the steps change (a chatter's fate is decided
+        # by its hops, each an event of its own): look a little farther, and widen the bracket to it
+        width = max(abs(pb - pa), LOCATE_RTOL * max(1.0, abs(pa)))
+        for k in (10.0, 100.0, 1e3, 1e4):
+            q = pa + direction * k * width
+            if abs(q - pa) > 1e-7 * max(1.0, abs(pa)):
+                break
+            change = _pattern_change(fam, ua, pa, q)
+            if change is not None:
+                pb = q
+                break
+    cands = far_side(fam, ua, pa, direction, ms=ms_a)  # the orbits past the event: its check, or what follows
+    if van is None and change is None and not any(c["continuous"] for c in cands):
+        return None, (f"the corrector failed at the smallest step from p = {pa!r}: no quantity of the "
+                      f"{fam.period}T:{fam.pattern} orbit vanishes there, its steps keep their pattern and flights "
+                      "across the bracket and no orbit of another pattern meets it (not a verified event)"), None
+    if ca is not None and not _passes_smooth_event(run, ca, t):
+        run.end_point = (ca, a)
+    mult = _point_data(ca[2], ca[3])[0] if ca is not None else run.mult[-1]
+    after = (next((c["pattern"] for c in cands if c["continuous"]), None)
+             or (change[4][change[0] - change[0] % fam.m:][:fam.m] if change is not None else None)
+             or _stepped_pattern(fam, ua, pb))
+    kind, detail, value = _classify(fam, ua, ms_a, after, van, change)
     width = abs(pb - pa)
+    scale = LOCATE_RTOL * max(1.0, abs(pa))
     sp = SpecialPoint(kind=kind, index=len(run.u) - 1, parameter=pa, interval=tuple(sorted((pa, pb))),
                       precision=width, state=(float(ua[0]), float(ua[1])), multipliers=mult,
-                      test_values=(value, math.nan), located=width <= 10.0 * scale, detail=detail)
-    return _refine_reset_event(fam, sp, 1.0 if pb > pa else -1.0)
+                      test_values=(value, math.nan), located=width <= 10.0 * scale, detail=detail,
+                      tangent=tuple(float(x) for x in ta), continuations=tuple(cands))
+    return sp, "", None
+
+
+NATURAL_REACH: float = 1e-6
+"""How far (relative to max(1, |p|)) past a failed corrector the branch's orbit is followed by Newton at
+fixed p before the march resumes from it."""
+
+
+def _fixed_point(fam, u, ms_prev, p, params, slope=100.0):
+    """The family's orbit at fixed p by Newton from u, continuous with it (state within 1e-6 + 1e3 |Δp|, flights
+    without a jump): the corrector's tuple, or None.
+
+    Its tolerance is the larger of ``newton_tol`` and the orbit solver's ``ORBIT_TOL`` (1e-11): next to a
+    grazing the landing time of a near-tangent flight carries a rounding error that grows like 1/|w⁻|, and
+    the residual stalls above 1e-12 where the orbit plainly exists."""
+    from dynsys.orbits.returnmap import ORBIT_TOL
+
+    c = _correct(fam, np.array([float(u[0]), float(u[1]), p]), None, max(params.newton_tol, ORBIT_TOL),
+                 params.newton_max_iter)
+    if c is None or not fam.valid(c[3], c[0]):
+        return None
+    dp = abs(p - float(u[2]))
+    if abs(_wrap(float(c[0][0]) - float(u[0]))) + abs(float(c[0][1]) - float(u[1])) > 1e-6 + 10.0 * slope * dp:
+        return None  # farther than the branch's own slope carries it: another orbit
+    if not _continuous(ms_prev, c[3], dp):
+        return None
+    # a residual within the tolerance is not enough next to the end: the orbit's next period must keep
+    # the pattern too (a superstable orbit's image can already have left it)
+    two = fam.map_at(p).steps(float(c[0][0]), float(c[0][1]), fam.gamma_of(p), 2 * fam.m, jacobians=False)
+    return c if two.ok and two.kind == fam.pattern * 2 else None
+
+
+def _natural_end(fam, ua, ms_a, pa, direction, params, rng=None, slope=100.0):
+    """Follow the branch's orbit past a failed corrector by Newton at fixed p (natural-parameter steps).
+
+    Steps growing by 4 from 10·LOCATE_RTOL: ``("continues", c)`` once the orbit is found
+    :data:`NATURAL_REACH` past pa (the march resumes from it), else the end bracketed by
+    bisection on p to LOCATE_RTOL: ``("bracket", (c, p_b, hist))`` (c the last orbit, p_b
+    the first parameter without one, hist the valid points on the way).  None if no step succeeds."""
+    scale = max(1.0, abs(pa))
+    tol = LOCATE_RTOL * scale
+    bound = None if rng is None else (rng[1] if direction > 0 else rng[0])
+    u, ms, last, hist = np.array(ua, dtype=float), ms_a, None, []
+    ev = fam.evaluate((float(u[0]), float(u[1])), float(u[2]))
+    if ev is not None:
+        last = (u, ev[0], ev[1], ev[2], 0)  # the valid end itself
+    d, bad = tol, None
+    for _ in range(64):  # bounded: d grows by 4 up to NATURAL_REACH
+        p = pa + direction * d
+        at_bound = bound is not None and direction * (p - bound) >= 0.0
+        if at_bound:
+            p = bound  # the march's range ends first: the orbit there ends the branch at its range
+        c = _fixed_point(fam, u, ms, p, params, slope)
+        if c is not None and at_bound:
+            return "continues", c
+        if c is None:
+            bad = p
+            break
+        last, u, ms = c, np.array(c[0], dtype=float), c[3]
+        hist.append((0.0, u, ms))
+        if d >= NATURAL_REACH * scale:
+            return "continues", c
+        d *= 4.0
+    if last is None or bad is None:
+        return None
+    lo_p = float(last[0][2])
+    for _ in range(200):  # bounded: bisection of [lo_p, bad] to LOCATE_RTOL
+        if abs(bad - lo_p) <= tol:
+            break
+        mid = 0.5 * (lo_p + bad)
+        c = _fixed_point(fam, u, ms, mid, params, slope)
+        if c is None:
+            bad = mid
+        else:
+            last, u, ms, lo_p = c, np.array(c[0], dtype=float), c[3], mid
+            hist.append((0.0, u, ms))
+    return "bracket", (last, bad, hist)
+
+
+def _stepped_pattern(fam, ua, p):
+    """The step pattern of the valid state stepped at parameter p (past the event), or "?"."""
+    mp = fam.map_at(p)
+    if mp is None or (fam.parameter == "gamma" and not p > 1.0):
+        return "?"
+    ms = mp.steps(float(ua[0]), float(ua[1]), fam.gamma_of(p), fam.m, jacobians=False)
+    return ms.kind if ms.n else "?"
+
+
+FAR_OFFSETS: tuple = (1e-9, 1e-7, 1e-5)
+"""Offsets past an event (relative to max(1, |p|)) at which the orbits of the new pattern are looked for."""
+
+
+def far_side(fam, ua, p_event, direction, ms=None, offsets=FAR_OFFSETS) -> tuple:
+    """The orbits of other patterns that meet the branch's orbit at an event: a tuple of dicts.
+
+    From every impact of the event's orbit (state ``ua``) the map is stepped at
+    p = p_event + direction·δ (δ from ``offsets``, the first that finds any), and every
+    return of the steps to that impact's neighbourhood is solved by Newton at fixed p
+    (:func:`dynsys.orbits.returnmap.solve_orbit`'s core): an orbit of another signature
+    whose impacts meet the event's (every impact of each within min(100·sqrt(δ) + 1e-7, 1e-2) of one
+    of the other's, but a landing with a vanishing velocity: the square-root law of a grazing) is a
+    continuation past the event.  If none exists past the event, the same side is
+    searched (a nonsmooth fold: the new pattern exists where the old one does).
+    Each dict: ``signature``, ``pattern``, ``period``, ``parameter``, ``state`` (φ, w⁻),
+    ``side`` (``"past"`` or ``"before"``), ``stable``, ``continuous`` (bool), ``why``.
+    """
+    from dynsys.orbits.returnmap import ORBIT_TOL, _solve, period_of
+
+    m = fam.m
+    p_event = float(p_event)
+    olds = _impacts(fam, ua, ms)
+    r2 = (fam.effects.restitution if fam.parameter != "restitution" else p_event) > 0.0
+    sig0 = f"{fam.period}T:{fam.pattern}"
+    out = []
+    for side_name, sign in (("past", direction), ("before", -direction)):
+        for rel in offsets:
+            p = p_event + sign * rel * max(1.0, abs(p_event))
+            mp = fam.map_at(p)
+            if mp is None or (fam.parameter == "gamma" and not p > 1.0):
+                continue
+            g = fam.gamma_of(p)
+            tol = min(100.0 * math.sqrt(rel * max(1.0, abs(p_event))) + 1e-7, 1e-2)
+            found = {}
+            for x in olds:
+                ms_f = mp.steps(x[0], x[1], g, 2 * m + 4, jacobians=False)
+                for k in range(1, ms_f.n + 1):
+                    end = (float(ms_f.phase[k - 1]), float(ms_f.relative_velocity[k - 1]))
+                    if _dist(end, x, r2) > max(tol, 1e-3):
+                        continue
+                    n_k = period_of(x[0], _Prefix(ms_f, k))
+                    if n_k < 1:
+                        continue
+                    orb = _solve(mp, g, x, n_k, k, ORBIT_TOL)
+                    if not orb.converged or orb.signature == sig0 or orb.signature in found:
+                        break
+                    new = list(zip(orb.phases, orb.relative_velocities))
+                    cont = _meets(olds, new, tol, r2)
+                    found[orb.signature] = {
+                        "signature": orb.signature, "pattern": orb.pattern, "period": int(orb.period),
+                        "parameter": p, "state": [float(orb.phases[0]), float(orb.relative_velocities[0])],
+                        "side": side_name, "stable": bool(orb.stable), "continuous": cont, "followed": False,
+                        "why": ("meets the event's orbit" if cont else
+                                f"found by Newton from the event's orbit, but its impacts are not within {tol:.2g} "
+                                "of it: another branch")}
+                    break
+            if found:
+                out.extend(found.values())
+                break
+        if any(c["continuous"] for c in out):
+            break
+    return tuple(out)
+
+
+class _Prefix:
+    """The first k of some composed steps (what :func:`period_of` reads)."""
+
+    def __init__(self, ms, k):
+        self.total_cycles = int(np.sum(ms.cycles[:k]))
+        self.phase = ms.phase[:k]
+
+
+def _impacts(fam, ua, ms=None):
+    """Every impact (φ, w⁻) of the orbit at the state ua (its m steps from ua)."""
+    x0 = (float(ua[0]), float(ua[1]))
+    if ms is None:
+        mp = fam.map_at(float(ua[2]))
+        ms = mp.steps(x0[0], x0[1], fam.gamma_of(float(ua[2])), fam.m, jacobians=False)
+    return [x0] + [(float(a), float(b)) for a, b in zip(ms.phase[:fam.m - 1], ms.relative_velocity[:fam.m - 1])]
+
+
+def _dist(x, y, r2) -> float:
+    d = abs(_wrap(x[0] - y[0]))
+    return max(d, abs(x[1] - y[1]) / max(1.0, abs(y[1]))) if r2 else d
+
+
+def _meets(olds, new, tol, r2) -> bool:
+    """Do the impacts of two orbits meet: every impact of each near one of the other's, except landings
+    with a vanishing velocity (|w⁻| <= tol: the one a grazing adds or removes)?"""
+    def covered(a, b):
+        return all(min(_dist(x, y, r2) for y in b) <= tol for x in a if abs(x[1]) > tol)
+
+    return covered(olds, new) and covered(new, olds)
 
 
 _REFINE_REACH = 1e-3
 """How far past a reset branch's last valid point the event is looked for (in Γ)."""
 
 
-def _refine_reset_event(fam, sp, direction):
-    """Locate a nonsmooth end of a branch that resets (its pattern has an ``S``, r = 0) on the itinerary.
+def _reset_family(fam) -> bool:
+    """A family whose orbit is the take-off itinerary (r = 0, a sticking impact, Γ free)."""
+    return fam.parameter == "gamma" and fam.effects.restitution == 0.0 and "S" in fam.pattern
+
+
+def _itinerary_event(fam, p_start, width, direction):
+    """The event ending a reset family's branch, located on the take-off itinerary, or None.
 
     Such an orbit is the itinerary of the take-off phase (its state does not depend on
     where it started), which exists on both sides of the event: the event functions of
-    :func:`dynsys.orbits.bifurcation.locate_transition` (a landing's distance to a
-    window edge, a flight's minimum gap) change sign across it and are solved by
-    brentq, so the point is located to rounding even where the corrector stops short
-    (next to a grazing the branch's derivatives grow like 1/w⁻).  Otherwise (or if the
-    itinerary does not bracket the event within :data:`_REFINE_REACH`) ``sp`` is
-    returned unchanged.
-    """
-    if fam.parameter != "gamma" or fam.effects.restitution != 0.0 or "S" not in fam.pattern:
-        return sp
+    :func:`dynsys.orbits.locators.locate_transition` (a landing's distance to a window
+    edge, a flight's minimum gap) change sign across it and are solved by brentq, so the
+    point is located to rounding even where the corrector stops short (next to a grazing
+    the branch's derivatives grow like 1/w⁻).  The itinerary must keep the branch's
+    signature at ``p_start`` and lose it within :data:`_REFINE_REACH` in ``direction``
+    (steps doubling from ``width``): that is the event's check on both sides."""
+    if not _reset_family(fam):
+        return None
     from dynsys.orbits import itinerary as B, locators as BL
 
-    ctx = B._Maps(fam.map_at(sp.parameter))
+    ctx = B._Maps(fam.map_at(p_start))
     sig = f"{fam.period}T:{fam.pattern}"
-    a = sp.parameter
+    a = p_start
     m = fam.m  # the branch's orbit closes within its m landings: a longer itinerary is another signature
     try:
         if ctx.itinerary(a, m).signature != sig:
-            return sp
-        step = max(abs(sp.interval[1] - sp.interval[0]), 1e-10)
+            return None
+        step = max(width, 1e-10)
         b = None
         for _ in range(64):  # bounded: the step doubles up to the reach
             c = a + direction * step
             if not c > 1.0:
-                return sp
+                return None
             if ctx.itinerary(c, m).signature != sig:
                 b = c
                 break
-            a_new = c
-            if abs(a_new - sp.parameter) > _REFINE_REACH:
-                return sp
-            a = a_new
+            if abs(c - p_start) > _REFINE_REACH:
+                return None
+            a = c
             step *= 2.0
         if b is None:
-            return sp
+            return None
         lo, hi = (a, b) if direction > 0 else (b, a)
         pt = BL.locate_transition(lo, hi, anchor="left" if direction > 0 else "right", _ctx=ctx)
     except (BL.LocateError, RuntimeError, ValueError):
+        return None
+    return pt
+
+
+_ITINERARY_KINDS = {"loss-of-sticking": "loss-of-sticking", "onset-of-sticking": "onset-of-sticking",
+                    "grazing": "grazing", "period-doubling": "flip", "saddle-node": "fold",
+                    "complex-boundary": "pattern-change"}
+
+
+def _refine_reset_event(fam, sp, direction):
+    """``sp`` placed where :func:`_itinerary_event` locates it (unchanged if it does not)."""
+    pt = _itinerary_event(fam, sp.parameter, abs(sp.interval[1] - sp.interval[0]), direction)
+    if pt is None:
         return sp
-    kinds = {"loss-of-sticking": "loss-of-sticking", "onset-of-sticking": "onset-of-sticking",
-             "grazing": "grazing", "period-doubling": "flip", "saddle-node": "fold",
-             "complex-boundary": "pattern-change"}
-    return dataclasses.replace(sp, kind=kinds.get(pt.kind, sp.kind), parameter=pt.gamma,
+    return dataclasses.replace(sp, kind=_ITINERARY_KINDS.get(pt.kind, sp.kind), parameter=pt.gamma,
                                interval=(pt.gamma - pt.uncertainty, pt.gamma + pt.uncertainty),
                                precision=2.0 * pt.uncertainty, located=pt.located, detail=_on_itinerary(pt))
 
 
-def _classify_nonsmooth(fam, u, ms, after):
-    """What vanishes at the valid end of a nonsmooth event: (kind, detail, value).
+def _classify(fam, u, ms, after, van, change=None):
+    """(kind, detail, value) of a verified event at the valid end u: from the quantity that vanishes.
 
-    ``after`` is the step pattern found just past the event ("?" if none)."""
-    mp = fam.map_at(u[2])
-    g = fam.gamma_of(u[2])
-    ws, we = mp.takeoff_window(g)
-    phases = [u[0]] + list(ms.phase[:-1])
-    vels = [u[1]] + list(ms.relative_velocity[:-1])
-    cand = []
-    for i, (p, w) in enumerate(zip(phases, vels)):
-        cand.append((abs(_wrap(p - ws)), "tau_s", i, _wrap(p - ws)))
-        cand.append((abs(_wrap(p - we)), "tau_e", i, _wrap(p - we)))
-        cand.append((abs(w), "velocity", i, w))
-    dist, what, i, value = min(cand, key=lambda c: c[0])
-    letter = fam.pattern[i] if i < len(fam.pattern) else "?"
+    ``van`` is :func:`_vanishing`'s ``(key, value, ratio)`` or None (then the event is the
+    change of the orbit's steps across the bracket, :func:`_pattern_change`, or a change of
+    pattern verified by the orbit that meets it past the event); ``after`` the pattern past it."""
+    sig = f"{fam.period}T:{fam.pattern}"
     new = "C" in after and "C" not in fam.pattern
     gone = "C" in fam.pattern and "C" not in after and after != "?"
-    then = {True: "; past it the orbit chatters (its pattern gains C: the r > 0 form of an onset of sticking)",
-            False: ""}[new]
-    if dist > 1e-6:
-        # no impact of the orbit is at a window edge or lands with w⁻ = 0: a flight touches the
-        # plate tangentially inside the window (a landing appears or vanishes)
-        return "grazing", (f"a flight of the {fam.period}T:{fam.pattern} orbit touches the plate tangentially "
-                           f"(a landing appears or vanishes){then}; pattern after: {after}"), math.nan
+    if van is None and change is not None:
+        i, a, b, what = change[:4]
+        i = i % fam.m
+        if what == "flight":
+            return "grazing", (f"the flight from impact {i} of the {sig} orbit jumps across the event (a landing "
+                               f"appears or vanishes: a flight grazes the plate); pattern after: {after}"), math.nan
+        kinds = {("C", "I"): ("chatter-end", "stops chattering: its rebound's hops leave the plate"),
+                 ("I", "C"): ("chatter-onset", "starts to chatter: its rebound's hops accumulate and stick"),
+                 ("S", "I"): ("loss-of-sticking", "no longer sticks"), ("I", "S"): ("onset-of-sticking", "sticks"),
+                 ("S", "C"): ("chatter-onset", "chatters"), ("C", "S"): ("chatter-end", "sticks without chatter")}
+        kind, words = kinds.get((a, b), ("pattern-change", f"changes its step from {a} to {b}"))
+        return kind, (f"impact {i} of the {sig} orbit {words} across the event (its step {a} -> {b}); pattern "
+                      f"after: {after}"), math.nan
+    if van is None:
+        kind = "chatter-onset" if new else "chatter-end" if gone else "pattern-change"
+        return kind, (f"the {sig} orbit changes its pattern (no window edge, landing velocity or flight gap of it "
+                      f"vanishes; an orbit of pattern {after} meets it past the event)"), math.nan
+    (what, i), value, _ = van
+    letter = fam.pattern[i] if i < len(fam.pattern) else "?"
+    then = "; past it the orbit chatters (its pattern gains C: the r > 0 form of an onset of sticking)" if new else ""
+    if what == "gap":
+        return "grazing", (f"flight {i} of the {sig} orbit touches the plate tangentially inside the window (its "
+                           f"least gap {value:.3g} g/ω² -> 0: a landing appears){then}; pattern after: {after}"), value
+    if what == "velocity":
+        return "grazing", (f"impact {i} of the {sig} orbit lands with zero relative velocity (w⁻ = {value:.3g} g/ω "
+                           f"-> 0){then}; pattern after: {after}"), value
     if new or gone:
         kind = "chatter-onset" if new else "chatter-end"
-        return kind, (f"impact {i} of the {fam.period}T:{fam.pattern} orbit reaches "
-                      f"{'the take-off phase' if what == 'tau_s' else 'the window end' if what == 'tau_e' else 'zero velocity'}"
-                      f" and its rebound {'starts' if new else 'stops'} to chatter; pattern after: {after}"), float(value)
-    if what == "velocity" or abs(vels[i]) < 1e-6:
-        return "grazing", (f"impact {i} of the {fam.period}T:{fam.pattern} orbit lands with zero relative "
-                           f"velocity ({'at the window end' if what == 'tau_e' else 'grazing'}); pattern after: "
-                           f"{after}"), float(vels[i])
+        edge = "the take-off phase" if what == "tau_s" else "the window end"
+        return kind, (f"impact {i} of the {sig} orbit reaches {edge} and its rebound {'starts' if new else 'stops'} "
+                      f"to chatter; pattern after: {after}"), value
     if what == "tau_s":
         kind = "loss-of-sticking" if letter in "SC" else "onset-of-sticking"
     else:
         kind = "onset-of-sticking" if letter == "I" else "loss-of-sticking"
     edge = "the take-off phase tau_s" if what == "tau_s" else "the window end tau_e"
-    return kind, (f"impact {i} of the {fam.period}T:{fam.pattern} orbit reaches {edge} (w⁻ = {vels[i]:.6g} g/ω); "
-                  f"pattern after: {after}"), float(value)
+    w = float(u[1]) if i == 0 else float(ms.relative_velocity[i - 1])
+    return kind, (f"impact {i} of the {sig} orbit reaches {edge} (w⁻ = {w:.6g} g/ω); pattern after: {after}"), value
 
 
+def _classify_nonsmooth(fam, u, ms, after):
+    """What vanishes at the valid end u of a nonsmooth event (steps ``ms``): (kind, detail, value).
+
+    The smallest of the orbit's quantities (:func:`_quantities`, in their own units) when it is
+    below 1e-6, else a pattern change (``after`` the pattern past the event, "?" if none)."""
+    q = _quantities(fam, u, ms)
+    key = min(q, key=lambda k: abs(q[k])) if q else None
+    van = (key, q[key], 0.0) if key is not None and abs(q[key]) <= 1e-6 else None
+    return _classify(fam, u, ms, after, van)

@@ -34,9 +34,20 @@ class _Family:
         self._buf = None
 
     @classmethod
-    def of_branch(cls, br):
+    def of_branch(cls, br, segment: int = 0):
+        """The family of a branch's segment (default its seed's)."""
         spec = br.solver if br.solver is not None else br.engine
-        return cls(br.parameter, br.gamma, br.effects, spec, br.pattern, br.period, len(br.pattern))
+        seg = br.segments[segment] if getattr(br, "segments", ()) else None
+        pattern, period = (seg.pattern, seg.period) if seg is not None else (br.pattern, br.period)
+        return cls(br.parameter, br.gamma, br.effects, spec, pattern, period, len(pattern))
+
+    def like(self, pattern, period):
+        """The family of another pattern on the same model, parameter and engine."""
+        return _Family(self.parameter, self.gamma, self.effects, self.engine_spec, pattern, period, len(pattern))
+
+    @property
+    def signature(self) -> str:
+        return f"{self.period}T:{self.pattern}"
 
     def map_at(self, p):
         """The returnmap.Map of the model at parameter p (cached per value)."""
@@ -193,14 +204,15 @@ class _Corrector:
 class _Raw:
     """What the continuation reads of an m-step composition (copies of the family's reused arrays)."""
 
-    __slots__ = ("phase", "relative_velocity", "cycles", "flight_time", "kind", "total_cycles", "monodromy",
-                 "gamma_derivative", "r_derivative", "n", "ok", "_pd")
+    __slots__ = ("phase", "relative_velocity", "cycles", "flight_time", "departure", "kind", "total_cycles",
+                 "monodromy", "gamma_derivative", "r_derivative", "n", "ok", "_pd")
 
     def __init__(self, out, m, mono, pcol, rcol, cyc, kind):
         self.phase = out[0][:m].copy()
         self.relative_velocity = out[1][:m].copy()
         self.cycles = out[2][:m].copy()
         self.flight_time = out[3][:m].copy()
+        self.departure = out[7][:m].copy()
         self.kind = kind
         self.total_cycles = int(cyc)
         self.monodromy = np.array(((mono[0], mono[1]), (mono[2], mono[3])))
@@ -223,8 +235,14 @@ def _drag_derivative(mp, x, gamma, m):
     return own(x, gamma, m, "drag")
 
 
-def _norm_F(F, x) -> float:
-    return max(abs(float(F[0])), abs(float(F[1])) / max(1.0, abs(float(x[1]))))
+def _norm_F(F, x, gamma=1.0, M=None) -> float:
+    """The corrector's residual norm: the phase residual (rad), the velocity residual relative to the
+    velocity scale of the map, max(1, |w⁻|, Γ) g/ω (the plate moves at up to Γ g/ω: the landing
+    velocity is a difference of O(Γ) terms and carries their rounding), both relative to the
+    composition's conditioning max(1, ‖M‖/100) (its rounding grows with the monodromy M:
+    a strongly unstable orbit's residual cannot be computed below ~eps ‖M‖)."""
+    cond = 1.0 if M is None else max(1.0, float(np.max(np.abs(M))) / 100.0)
+    return max(abs(float(F[0])), abs(float(F[1])) / max(1.0, abs(float(x[1])), float(gamma))) / cond
 
 
 def _tangent(J, prev=None):
@@ -260,7 +278,7 @@ def _correct(fam, u_pred, t, tol, max_iter):
         if ev is None:
             return None
         F, J, ms = ev
-        res = _norm_F(F, u)
+        res = _norm_F(F, u, fam.gamma_of(u[2]), ms.monodromy)
         if t is None:
             A = J[:, :2]
             rhs = -F
@@ -285,7 +303,7 @@ def _correct(fam, u_pred, t, tol, max_iter):
         u = u + d
         u[0] = reduce_phase(u[0])[1]
     ev = fam.evaluate((u[0], u[1]), u[2])
-    if ev is not None and _norm_F(ev[0], u) <= tol:
+    if ev is not None and _norm_F(ev[0], u, fam.gamma_of(u[2]), ev[2].monodromy) <= tol:
         return u, ev[0], ev[1], ev[2], max_iter
     return None
 
@@ -354,3 +372,135 @@ def _corrected_at(fam, u, t, s, params):
     pred[0] = reduce_phase(pred[0])[1]
     return _correct(fam, pred, t, params.newton_tol, params.newton_max_iter)
 
+
+# -----------------------------------------------------------------------------
+# the augmented system of a fold or flip: (G, det(M ∓ I)) with two parameters
+# -----------------------------------------------------------------------------
+
+FD_STEP: float = 1e-6
+"""Relative step of the central differences of the monodromy in the test function's gradient."""
+
+
+class _Augmented:
+    """(G, g)(φ, w⁻, Γ, r) of one pattern, with its 3×4 Jacobian."""
+
+    def __init__(self, kind, effects, engine, pattern, period, parameter="restitution"):
+        self.kind = kind
+        self.sign = 1.0 if kind == "flip" else -1.0
+        self.parameter = parameter
+        self.fam = _Family(parameter, math.nan, effects, engine, pattern, period, len(pattern))
+        self.pattern, self.period, self.m = pattern, period, len(pattern)
+
+    def _raw(self, u):
+        """(F (2,), [M - I | ∂Γ | ∂p] (2×4), steps) or None."""
+        x0, x1, g, r = (float(v) for v in u)
+        ok_p = (0.0 <= r < 1.0) if self.parameter == "restitution" else r >= 0.0
+        if not (g > 1.0 and ok_p and x1 <= 0.0 and math.isfinite(x0)):
+            return None
+        fam = self.fam
+        mp = fam.map_at(r)
+        if mp is None:
+            return None
+        raw = getattr(mp.engine, "compose_raw", None)
+        if raw is not None and self.parameter == "restitution":
+            ms = fam._fast(raw, (x0, x1), g, mp)
+            if ms is None:
+                return None
+            dg, dr = ms.gamma_derivative, ms.r_derivative
+        else:
+            # an engine without closed forms (heyoka, drag): its composition and its variational columns
+            ms = mp.steps(x0, x1, g, self.m)
+            if not ms.ok:
+                return None
+            own = mp.engine.parameter_derivative
+            dg = own((x0, x1), g, self.m, "gamma")
+            dr = own((x0, x1), g, self.m, "drag") if self.parameter == "drag" else ms.r_derivative
+        end = ms.end
+        F = np.array([_wrap(end[0] - x0), end[1] - x1])
+        M = ms.monodromy
+        A = np.array([[M[0, 0] - 1.0, M[0, 1], dg[0], dr[0]], [M[1, 0], M[1, 1] - 1.0, dg[1], dr[1]]])
+        return F, A, ms
+
+    def _test(self, ms) -> float:
+        M = ms.monodromy
+        return 1.0 + self.sign * (M[0, 0] + M[1, 1]) + (M[0, 0] * M[1, 1] - M[0, 1] * M[1, 0])
+
+    def evaluate(self, u):
+        """(R (3,), J (3×4), steps) at u = (φ, w⁻, Γ, r), or None (no orbit step of the pattern there)."""
+        e = self._raw(u)
+        if e is None:
+            return None
+        F, A, ms = e
+        gv = self._test(ms)
+        grad = np.empty(4)
+        for j in range(4):
+            h = FD_STEP * max(1.0, abs(float(u[j])))
+            up, um = np.array(u, dtype=float), np.array(u, dtype=float)
+            up[j] += h
+            um[j] -= h
+            ep, em = self._raw(up), self._raw(um)
+            if ep is not None and em is not None:
+                grad[j] = (self._test(ep[2]) - self._test(em[2])) / (2.0 * h)
+            elif ep is not None:
+                grad[j] = (self._test(ep[2]) - gv) / h
+            elif em is not None:
+                grad[j] = (gv - self._test(em[2])) / h
+            else:
+                return None
+        return np.array([F[0], F[1], gv]), np.vstack([A, grad]), ms
+
+    def valid(self, ms, u) -> bool:
+        from dynsys.orbits.returnmap import period_of
+
+        return ms.kind == self.pattern and period_of(float(u[0]), ms) == self.period
+
+    def correct(self, u_pred, t, settings, fixed: int = 3):
+        """Newton on [(G, g); t·(u - u_pred)] = 0; ``t`` None: the unknown ``fixed`` (3: r, 2: Γ) is held
+        at ``u_pred``'s value and the other three solved.  (u, R, J, ms, it) or None."""
+        u = np.array(u_pred, dtype=float)
+        tol = settings.newton_tol
+        free = [i for i in range(4) if i != fixed]
+        for it in range(1, settings.newton_max_iter + 1):
+            ev = self.evaluate(u)
+            if ev is None:
+                return None
+            R, J, ms = ev
+            res = max(_norm_F(R[:2], u, u[2]), abs(float(R[2])))
+            if t is None:
+                try:
+                    d3 = np.linalg.solve(J[:, free], -R)
+                except np.linalg.LinAlgError:
+                    return None
+                d = np.zeros(4)
+                d[free] = d3
+            else:
+                diff = u - u_pred
+                diff[0] = _wrap(diff[0])
+                A = np.vstack([J, t])
+                try:
+                    d = np.linalg.solve(A, np.concatenate([-R, [-float(t @ diff)]]))
+                except np.linalg.LinAlgError:
+                    return None
+            if not np.all(np.isfinite(d)):
+                return None
+            if res <= tol and np.max(np.abs(d)) <= 1e3 * tol:
+                return u, R, J, ms, it
+            u = u + d
+            u[0] = reduce_phase(u[0])[1]
+        ev = self.evaluate(u)
+        if ev is not None and max(_norm_F(ev[0][:2], u, u[2]), abs(float(ev[0][2]))) <= tol:
+            return u, ev[0], ev[1], ev[2], settings.newton_max_iter
+        return None
+
+
+def _null(J, prev=None):
+    """Unit null vector of the 3×4 Jacobian (its last right singular vector), oriented like ``prev``."""
+    if not np.all(np.isfinite(J)):
+        return None
+    _, s, vt = np.linalg.svd(J)  # J is 3×4: three singular values, the fourth right vector spans the null space
+    if not s[-1] > 1e-13 * s[0]:
+        return None  # rank < 3: the locus's tangent is not unique (a codimension-two degeneracy)
+    t = vt[-1]
+    if prev is not None and float(t @ prev) < 0.0:
+        t = -t
+    return t

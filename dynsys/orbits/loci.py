@@ -43,16 +43,9 @@ from dynsys._validate import ParameterError, check_choice, check_finite
 from dynsys.config.effects import Effects
 from dynsys.model.hybrid import reduce_phase, wrap_phase as _wrap
 from dynsys.model.records import SolverLocal, Status, multiplier_json
-from dynsys.orbits.continuation import (
-    CORRECTOR_REACH,
-    Branch,
-    ContinuationParameters,
-    SpecialPoint,
-    _classify_nonsmooth,
-    _continuous,
-    _Family,
-    _norm_F,
-)
+from dynsys.orbits.branch import Branch, ContinuationParameters, SpecialPoint
+from dynsys.orbits.events import _classify_nonsmooth
+from dynsys.orbits.family import CORRECTOR_REACH, FD_STEP, _Augmented, _continuous, _Family, _null
 
 __all__ = ["Locus", "LOCUS_KINDS", "LOCUS_PARAMETERS", "LOCUS_ENDS", "GAMMA_DOMAIN_MIN", "FD_STEP", "continue_locus"]
 
@@ -71,9 +64,6 @@ LOCUS_ENDS: dict[str, str] = {
 
 GAMMA_DOMAIN_MIN: float = 1.0 + 1e-9
 """Smallest Γ a locus is followed to (the model needs Γ > 1; a locus reaching it ends ``domain``)."""
-
-FD_STEP: float = 1e-6
-"""Relative step of the central differences of the monodromy in the test function's gradient."""
 
 _NAMES = {"restitution": "r", "drag": "drag coefficient"}
 
@@ -235,136 +225,6 @@ class Locus(SolverLocal):
         ends = ", ".join(f"{e.kind}@{name}={e.parameter:.10g}" for e in self.ends)
         return (f"Locus({self.kind} of {self.signature}, {len(self)} points, {name} in [{lo:.10g}, {hi:.10g}], "
                 f"ends: {ends}; status={self.status.value!r}, engine={self.engine!r})")
-
-
-# -----------------------------------------------------------------------------
-# the augmented system
-# -----------------------------------------------------------------------------
-
-
-class _Augmented:
-    """(G, g)(φ, w⁻, Γ, r) of one pattern, with its 3×4 Jacobian."""
-
-    def __init__(self, kind, effects, engine, pattern, period, parameter="restitution"):
-        self.kind = kind
-        self.sign = 1.0 if kind == "flip" else -1.0
-        self.parameter = parameter
-        self.fam = _Family(parameter, math.nan, effects, engine, pattern, period, len(pattern))
-        self.pattern, self.period, self.m = pattern, period, len(pattern)
-
-    def _raw(self, u):
-        """(F (2,), [M - I | ∂Γ | ∂p] (2×4), steps) or None."""
-        x0, x1, g, r = (float(v) for v in u)
-        ok_p = (0.0 <= r < 1.0) if self.parameter == "restitution" else r >= 0.0
-        if not (g > 1.0 and ok_p and x1 <= 0.0 and math.isfinite(x0)):
-            return None
-        fam = self.fam
-        mp = fam.map_at(r)
-        if mp is None:
-            return None
-        raw = getattr(mp.engine, "compose_raw", None)
-        if raw is not None and self.parameter == "restitution":
-            ms = fam._fast(raw, (x0, x1), g, mp)
-            if ms is None:
-                return None
-            dg, dr = ms.gamma_derivative, ms.r_derivative
-        else:
-            # an engine without closed forms (heyoka, drag): its composition and its variational columns
-            ms = mp.steps(x0, x1, g, self.m)
-            if not ms.ok:
-                return None
-            own = mp.engine.parameter_derivative
-            dg = own((x0, x1), g, self.m, "gamma")
-            dr = own((x0, x1), g, self.m, "drag") if self.parameter == "drag" else ms.r_derivative
-        end = ms.end
-        F = np.array([_wrap(end[0] - x0), end[1] - x1])
-        M = ms.monodromy
-        A = np.array([[M[0, 0] - 1.0, M[0, 1], dg[0], dr[0]], [M[1, 0], M[1, 1] - 1.0, dg[1], dr[1]]])
-        return F, A, ms
-
-    def _test(self, ms) -> float:
-        M = ms.monodromy
-        return 1.0 + self.sign * (M[0, 0] + M[1, 1]) + (M[0, 0] * M[1, 1] - M[0, 1] * M[1, 0])
-
-    def evaluate(self, u):
-        """(R (3,), J (3×4), steps) at u = (φ, w⁻, Γ, r), or None (no orbit step of the pattern there)."""
-        e = self._raw(u)
-        if e is None:
-            return None
-        F, A, ms = e
-        gv = self._test(ms)
-        grad = np.empty(4)
-        for j in range(4):
-            h = FD_STEP * max(1.0, abs(float(u[j])))
-            up, um = np.array(u, dtype=float), np.array(u, dtype=float)
-            up[j] += h
-            um[j] -= h
-            ep, em = self._raw(up), self._raw(um)
-            if ep is not None and em is not None:
-                grad[j] = (self._test(ep[2]) - self._test(em[2])) / (2.0 * h)
-            elif ep is not None:
-                grad[j] = (self._test(ep[2]) - gv) / h
-            elif em is not None:
-                grad[j] = (gv - self._test(em[2])) / h
-            else:
-                return None
-        return np.array([F[0], F[1], gv]), np.vstack([A, grad]), ms
-
-    def valid(self, ms, u) -> bool:
-        from dynsys.orbits.returnmap import period_of
-
-        return ms.kind == self.pattern and period_of(float(u[0]), ms) == self.period
-
-    def correct(self, u_pred, t, settings, fixed: int = 3):
-        """Newton on [(G, g); t·(u - u_pred)] = 0; ``t`` None: the unknown ``fixed`` (3: r, 2: Γ) is held
-        at ``u_pred``'s value and the other three solved.  (u, R, J, ms, it) or None."""
-        u = np.array(u_pred, dtype=float)
-        tol = settings.newton_tol
-        free = [i for i in range(4) if i != fixed]
-        for it in range(1, settings.newton_max_iter + 1):
-            ev = self.evaluate(u)
-            if ev is None:
-                return None
-            R, J, ms = ev
-            res = max(_norm_F(R[:2], u), abs(float(R[2])))
-            if t is None:
-                try:
-                    d3 = np.linalg.solve(J[:, free], -R)
-                except np.linalg.LinAlgError:
-                    return None
-                d = np.zeros(4)
-                d[free] = d3
-            else:
-                diff = u - u_pred
-                diff[0] = _wrap(diff[0])
-                A = np.vstack([J, t])
-                try:
-                    d = np.linalg.solve(A, np.concatenate([-R, [-float(t @ diff)]]))
-                except np.linalg.LinAlgError:
-                    return None
-            if not np.all(np.isfinite(d)):
-                return None
-            if res <= tol and np.max(np.abs(d)) <= 1e3 * tol:
-                return u, R, J, ms, it
-            u = u + d
-            u[0] = reduce_phase(u[0])[1]
-        ev = self.evaluate(u)
-        if ev is not None and max(_norm_F(ev[0][:2], u), abs(float(ev[0][2]))) <= tol:
-            return u, ev[0], ev[1], ev[2], settings.newton_max_iter
-        return None
-
-
-def _null(J, prev=None):
-    """Unit null vector of the 3×4 Jacobian (its last right singular vector), oriented like ``prev``."""
-    if not np.all(np.isfinite(J)):
-        return None
-    _, s, vt = np.linalg.svd(J)  # J is 3×4: three singular values, the fourth right vector spans the null space
-    if not s[-1] > 1e-13 * s[0]:
-        return None  # rank < 3: the locus's tangent is not unique (a codimension-two degeneracy)
-    t = vt[-1]
-    if prev is not None and float(t @ prev) < 0.0:
-        t = -t
-    return t
 
 
 class _LocusRun:

@@ -680,7 +680,9 @@ def correct_core(x0, x1, p, t0, t1, t2, which, gamma, r, tol_chatter, max_hops, 
     ``t·(u - u_pred) = 0`` (phase differences wrapped), or with p fixed when the
     tangent ``(t0, t1, t2)`` is zero.  The Jacobian is the composition's own
     (:func:`compose_core`: monodromy and Γ/r columns).  Converged when
-    ``max(|F_φ|, |F_w|/max(1, |w⁻|)) <= tol`` and the last update is below ``1e3 tol``.
+    ``max(|F_φ|, |F_w|/max(1, |w⁻|, Γ)) / max(1, ‖M‖/100) <= tol`` (the landing velocity is a
+    difference of O(Γ) plate velocities, and the composition's rounding grows with its
+    monodromy M: the residual is measured against both) and the last update is below ``1e3 tol``.
 
     ``res`` (12,) receives u (0:3), F (3:5), M (5:9), the parameter column (9:11)
     and the total cycles (11); the ``out_*`` arrays hold the m steps at u.
@@ -715,7 +717,10 @@ def correct_core(x0, x1, p, t0, t1, t2, which, gamma, r, tol_chatter, max_hops, 
         c0, c1 = (p0, p1) if which == 0 else (q0, q1)
         res[0], res[1], res[2], res[3], res[4] = u0, u1, u2, f0, f1
         res[5], res[6], res[7], res[8], res[9], res[10], res[11] = m00, m01, m10, m11, c0, c1, cyc
-        norm = max(abs(f0), abs(f1) / max(1.0, abs(u1)))
+        # w⁻ relative to its scale (|w⁻| and Γ), and both relative to the composition's conditioning
+        # above ‖M‖ = 100: its rounding grows with the monodromy (a strongly unstable orbit)
+        cond = max(1.0, max(abs(m00), abs(m01), abs(m10), abs(m11)) / 100.0)
+        norm = max(abs(f0), abs(f1) / max(1.0, abs(u1), g)) / cond
         if it == max_iter:
             return (CORRECT_CONVERGED if norm <= tol else CORRECT_NOT_CONVERGED), it
         a00, a01, a02 = m00 - 1.0, m01, c0
