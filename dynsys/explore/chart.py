@@ -95,6 +95,12 @@ class Chart:
     engine: str = "kernel"
     elapsed_s: float = math.nan
 
+    def plot(self, ax=None, **kw):
+        """Draw the chart (:func:`dynsys.explore.continuation_plots.plot_chart`) into ``ax``; returns the Axes."""
+        from dynsys.explore.continuation_plots import plot_chart
+
+        return plot_chart(self, ax, **kw)
+
     def locus(self, kind: str, period: int):
         """The locus of ``kind`` ("fold" or "flip") of the orbit of ``period`` cycles (None if absent)."""
         return next((L for L in self.loci if L.kind == kind and L.period == period), None)

@@ -1,26 +1,34 @@
-"""Figures of continuation: branch diagrams and the (Γ, r) chart.
+"""Figures of continuation: branch diagrams, loci and the (Γ, r) chart.
 
-* :func:`branch_diagram`: branches (:class:`dynsys.orbits.continuation.Branch`) in
-  (parameter, w⁻) — every impact of each orbit, stable parts solid, unstable parts
-  dashed, special points marked — drawn over a brute-force orbit diagram (the
-  attractor followed along the parameter, :func:`dynsys.orbits.diagrams.attractor_diagram`);
-* :func:`chart_figure`: the (Γ, r) chart (:class:`dynsys.explore.chart.Chart`): the
-  fold and flip loci, the chattering and grazing boundaries, the accumulation of
-  the cascade, the regions labelled.
+Every figure function takes the result and ``ax=`` (a new figure when None) and returns the
+Axes it drew into; the ``*_diagram``/``*_figure`` helpers only write them to a file.
 
-Velocities in g/ω; Γ and r dimensionless.
+* :func:`plot_branches` / :func:`plot_branch` (``Branch.plot``): branches
+  (:class:`dynsys.orbits.branch.Branch`) in (parameter, φ or w⁻) — every impact of each
+  orbit, segment by segment (a branch continued through nonsmooth events and switched at
+  flips), stable parts solid, unstable parts dashed, special points marked — over a
+  brute-force orbit diagram (the attractor followed along the parameter,
+  :func:`dynsys.orbits.diagrams.attractor_diagram`); :func:`branch_diagram` writes it;
+* :func:`plot_locus` (``Locus.plot``): a locus in (second parameter, Γ);
+* :func:`plot_chart` (``Chart.plot``): the (Γ, r) chart (:class:`dynsys.explore.chart.Chart`):
+  the fold and flip loci, the chattering and grazing boundaries, the accumulation of the
+  cascade, the regions labelled; :func:`chart_figure` writes it.
+
+Velocities in g/ω; Γ and r dimensionless.  No backend is selected here.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["branch_diagram", "chart_figure", "SPECIAL_MARKERS"]
+__all__ = ["plot_branches", "plot_branch", "plot_locus", "plot_chart", "branch_diagram", "chart_figure",
+           "SPECIAL_MARKERS"]
 
 SPECIAL_MARKERS: dict[str, tuple[str, str]] = {
     "fold": ("s", "tab:orange"), "flip": ("o", "tab:blue"), "neimark-sacker": ("D", "tab:purple"),
     "loss-of-sticking": ("^", "tab:green"), "onset-of-sticking": ("v", "tab:green"), "grazing": ("x", "tab:red"),
     "chatter-onset": ("P", "tab:brown"), "chatter-end": ("X", "tab:brown"), "pattern-change": ("*", "tab:gray"),
+    "branch-point": ("d", "tab:blue"),
 }
 """Special-point kind -> (marker, colour) of the figures (range ends are not marked)."""
 
@@ -43,14 +51,16 @@ def _runs(mask):
     return [(int(a), int(b)) for a, b in zip(edges[:-1], edges[1:])]
 
 
-def branch_diagram(branches, path, *, diagram=None, y: str = "phase", title: str = "") -> str:
-    """Branches over a brute-force orbit diagram.
+def plot_branches(branches, ax=None, *, diagram=None, y: str = "phase", title: str = ""):
+    """Branches over a brute-force orbit diagram, drawn into ``ax`` (a new figure when None); returns the Axes.
 
     Parameters
     ----------
     branches : sequence of Branch
-        In one parameter (their ``parameter`` must agree).
-    path : str or Path
+        In one parameter (their ``parameter`` must agree).  A branch of several segments (continued
+        through nonsmooth events, switched at flips) is drawn segment by segment, each labelled with
+        its signature.
+    ax : matplotlib Axes, optional
     diagram : list, optional
         ``attractor_diagram(..., with_phases=True)`` output ``[(p, w⁻, letters, phases)]``
         drawn as grey dots beneath (chattering steps in red).
@@ -59,11 +69,6 @@ def branch_diagram(branches, path, *, diagram=None, y: str = "phase", title: str
         φ = 0) or the landing relative velocity w⁻ (g/ω; the period-1 orbits of both
         sides of the r > 0 fold share one w⁻, so the phase tells them apart).
     title : str
-
-    Returns
-    -------
-    str
-        The file written.
     """
     import matplotlib.pyplot as plt
 
@@ -75,7 +80,8 @@ def branch_diagram(branches, path, *, diagram=None, y: str = "phase", title: str
         a = np.asarray(a, dtype=float)
         return a - 2.0 * np.pi * np.floor((a + np.pi) / (2.0 * np.pi)) if y == "phase" else a
 
-    fig, ax = plt.subplots(figsize=(9, 5.5))
+    if ax is None:
+        _, ax = plt.subplots(figsize=(9, 5.5))
     if diagram:
         for item in diagram:
             p, ws, ks = item[:3]
@@ -87,33 +93,39 @@ def branch_diagram(branches, path, *, diagram=None, y: str = "phase", title: str
             if c.any():
                 ax.plot(np.full(np.count_nonzero(c), p), vals[c], ".", ms=1.0, color="tab:red", alpha=0.5, zorder=1)
     colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
-    seen = set()
+    seen, colour_of = set(), {}
     parameter = None
-    for i, br in enumerate(branches):
+    for br in branches:
         parameter = br.parameter
-        col = colours[i % len(colours)]
-        V = wrap(br.impact_phases) if y == "phase" else np.asarray(br.impact_velocities)
-        for a, b in _runs(np.asarray(br.stable, dtype=bool)):
-            stable = bool(br.stable[a])
-            lo = max(a - 1, 0)  # join the pieces where stability changes
-            for k in range(V.shape[1]):
-                yk = V[lo:b, k].copy()
-                xk = np.asarray(br.values[lo:b], dtype=float).copy()
-                if y == "phase" and len(yk) > 1:
-                    # break the line where the wrapped phase jumps across ±π
-                    jump = np.flatnonzero(np.abs(np.diff(yk)) > np.pi) + 1
-                    yk, xk = np.insert(yk, jump, np.nan), np.insert(xk, jump, np.nan)
-                ax.plot(xk, yk, "-" if stable else "--", color=col, lw=1.2 if stable else 0.9,
-                        zorder=3, label=(br.signature if k == 0 and br.signature not in seen else None))
-                seen.add(br.signature)
+        V_all = wrap(br.impact_phases) if y == "phase" else np.asarray(br.impact_velocities, dtype=float)
+        segs = getattr(br, "segments", ()) or ()
+        pieces = [(s.start, s.stop, s.signature, s.m) for s in segs] or [(0, len(br), br.signature, V_all.shape[1])]
+        for start, stop, sig, m in pieces:
+            col = colour_of.setdefault(sig, colours[len(colour_of) % len(colours)])
+            V = V_all[start:stop, :m]
+            vals = np.asarray(br.values[start:stop], dtype=float)
+            st = np.asarray(br.stable[start:stop], dtype=bool)
+            for a, b in _runs(st):
+                stable = bool(st[a])
+                lo = max(a - 1, 0)  # join the pieces where stability changes
+                for k in range(V.shape[1]):
+                    yk = V[lo:b, k].copy()
+                    xk = vals[lo:b].copy()
+                    if y == "phase" and len(yk) > 1:
+                        # break the line where the wrapped phase jumps across ±π
+                        jump = np.flatnonzero(np.abs(np.diff(yk)) > np.pi) + 1
+                        yk, xk = np.insert(yk, jump, np.nan), np.insert(xk, jump, np.nan)
+                    ax.plot(xk, yk, "-" if stable else "--", color=col, lw=1.2 if stable else 0.9,
+                            zorder=3, label=(sig if k == 0 and sig not in seen else None))
+                    seen.add(sig)
         for sp in br.special_points:
             if sp.kind == "range-end":
                 continue
             mk, mc = SPECIAL_MARKERS.get(sp.kind, ("*", "k"))
             lab = sp.kind if sp.kind not in seen else None
             seen.add(sp.kind)
-            ax.plot([sp.parameter], [wrap(sp.state[0]) if y == "phase" else sp.state[1]], mk, color=mc, ms=6, mfc="none" if mk not in "xXP+" else mc,
-                    zorder=4, label=lab)
+            ax.plot([sp.parameter], [wrap(sp.state[0]) if y == "phase" else sp.state[1]], mk, color=mc, ms=6,
+                    mfc="none" if mk not in "xXP+" else mc, zorder=4, label=lab)
     ax.set_xlabel({"gamma": "Γ", "restitution": "restitution r", "drag": "drag coefficient (SI)"}.get(parameter,
                                                                                                       "parameter"))
     ax.set_ylabel("impact phase φ (rad, wrapped to (-π, π])" if y == "phase" else
@@ -121,14 +133,44 @@ def branch_diagram(branches, path, *, diagram=None, y: str = "phase", title: str
     ax.set_title(title or "branches (solid: stable, dashed: unstable) over the attractor followed from a start "
                           "(grey; red: chattering)", fontsize=9)
     ax.legend(fontsize=7, loc="best", ncol=2)
-    return _save(fig, path)
+    return ax
 
 
-def chart_figure(chart, path, *, title: str = "") -> str:
-    """The (Γ, r) chart: loci, boundaries, regions (r on the horizontal axis, Γ vertical)."""
+def plot_branch(branch, ax=None, **kw):
+    """One branch (:meth:`dynsys.orbits.branch.Branch.plot`): :func:`plot_branches` of it; returns the Axes."""
+    return plot_branches([branch], ax, **kw)
+
+
+def branch_diagram(branches, path, *, diagram=None, y: str = "phase", title: str = "") -> str:
+    """Write :func:`plot_branches` to ``path`` (PNG); returns the file written."""
+    ax = plot_branches(branches, None, diagram=diagram, y=y, title=title)
+    return _save(ax.figure, path)
+
+
+def plot_locus(locus, ax=None, *, color=None, label=None):
+    """A fold, flip or nonsmooth locus in (second parameter, Γ) (:meth:`dynsys.orbits.loci.Locus.plot`);
+    its codimension-two ends marked; returns the Axes."""
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(8, 6))
+    if ax is None:
+        _, ax = plt.subplots(figsize=(7, 5))
+    colour = color or {"fold": "tab:orange", "flip": "tab:blue"}.get(locus.kind, "tab:red")
+    ax.plot(locus.values, locus.gamma, color=colour, lw=1.2, label=label or f"{locus.kind} of {locus.signature}")
+    for e in locus.ends:
+        if e.kind != "range-end" and "Γ = " in e.detail:
+            ax.plot([e.parameter], [float(e.detail.split("Γ = ")[-1].split(",")[0])], "x", color="k", ms=6)
+    ax.set_xlabel({"restitution": "restitution r"}.get(locus.parameter, f"{locus.parameter} (SI)"))
+    ax.set_ylabel("Γ")
+    return ax
+
+
+def plot_chart(chart, ax=None, *, title: str = ""):
+    """The (Γ, r) chart drawn into ``ax`` (a new figure when None): loci, boundaries, regions (r on the
+    horizontal axis, Γ vertical); returns the Axes (:meth:`dynsys.explore.chart.Chart.plot`)."""
+    import matplotlib.pyplot as plt
+
+    if ax is None:
+        _, ax = plt.subplots(figsize=(8, 6))
     lo, hi = chart.restitution_range
     flips = sorted((L for L in chart.loci if L.kind == "flip"), key=lambda L: L.period)
     fold = next((L for L in chart.loci if L.kind == "fold"), None)
@@ -186,4 +228,9 @@ def chart_figure(chart, path, *, title: str = "") -> str:
     ax.set_ylabel("Γ")
     ax.set_title(title or "(Γ, r) chart of the ball with restitution: loci by two-parameter continuation", fontsize=9)
     ax.legend(fontsize=7, loc="upper right")
-    return _save(fig, path)
+    return ax
+
+
+def chart_figure(chart, path, *, title: str = "") -> str:
+    """Write :func:`plot_chart` to ``path`` (PNG); returns the file written."""
+    return _save(plot_chart(chart, None, title=title).figure, path)

@@ -84,6 +84,7 @@ __all__ = [
     "NONSMOOTH_MODES",
     "MAX_SEGMENTS",
     "MAX_PERIOD_FACTOR",
+    "MAX_IMPACTS",
 ]
 
 NONSMOOTH_MODES: tuple[str, ...] = ("continue", "stop")
@@ -94,6 +95,9 @@ MAX_SEGMENTS: int = 32
 
 MAX_PERIOD_FACTOR: int = 8
 """Default ``max_period``: flips are switched onto the doubled branch up to this times the seed's period."""
+
+MAX_IMPACTS: int = 16
+"""Default bound on the impacts per period of the orbits a branch is continued onto (events, flips)."""
 
 MAX_RESCUES: int = 16
 """Bound on the resumptions of one march past a failed corrector (each from the branch's orbit found
@@ -574,7 +578,7 @@ def _stop_kinds(stop_at) -> tuple:
 def continue_orbit(orbit, parameter: str = "gamma", to=None, *, direction: str = "both",
                    settings: ContinuationParameters | None = None, stop_at=(), max_seconds: float | None = None,
                    engine=None, nonsmooth: str = "continue", max_period: int | None = None,
-                   max_segments: int = MAX_SEGMENTS) -> Branch:
+                   max_segments: int = MAX_SEGMENTS, max_impacts: int = MAX_IMPACTS) -> Branch:
     """Follow a periodic orbit's branch in a parameter by pseudo-arclength continuation.
 
     Parameters
@@ -605,6 +609,10 @@ def continue_orbit(orbit, parameter: str = "gamma", to=None, *, direction: str =
         (default :data:`MAX_PERIOD_FACTOR` times the seed's).
     max_segments : int, default :data:`MAX_SEGMENTS`
         Bound on the segments; a continuation it leaves unfollowed makes the branch ``PARTIAL``.
+    max_impacts : int, default :data:`MAX_IMPACTS`
+        Continuations and doubled branches with more impacts per period are listed, not followed
+        (past a chatter's end the orbits that meet it have dozens of small hops per cycle, each
+        count ending at the grazing of its last hop).
 
     Returns
     -------
@@ -624,6 +632,7 @@ def continue_orbit(orbit, parameter: str = "gamma", to=None, *, direction: str =
         raise ParameterError("settings", settings, "must be a ContinuationParameters")
     stop_at = _stop_kinds(stop_at)
     max_segments = check_positive_int("max_segments", max_segments)
+    max_impacts = check_positive_int("max_impacts", max_impacts)
     max_period = (MAX_PERIOD_FACTOR * orbit.period if max_period is None
                   else check_positive_int("max_period", max_period))
     eff = orbit.effects
@@ -654,7 +663,7 @@ def continue_orbit(orbit, parameter: str = "gamma", to=None, *, direction: str =
     pieces = [_Piece(fam, runs.get("down"), runs.get("up"), None, None, 1.0)]
     notes = []
     if nonsmooth == "continue":
-        _grow(pieces, settings, lo, hi, deadline, stop_at, max_period, max_segments, notes)
+        _grow(pieces, settings, lo, hi, deadline, stop_at, max_period, max_segments, notes, max_impacts)
     return _assemble(pieces, settings, orbit, parameter, time.perf_counter() - t_start, notes)
 
 
@@ -690,7 +699,7 @@ class _Piece:
         self.flip_child = False  # switched at a flip (its first run goes back to the branch point)
 
 
-def _grow(pieces, params, lo, hi, deadline, stop_at, max_period, max_segments, notes):
+def _grow(pieces, params, lo, hi, deadline, stop_at, max_period, max_segments, notes, max_impacts=MAX_IMPACTS):
     """Follow every continuation of the pieces' events and flips (breadth first, bounded by max_segments)."""
     k = 0
     while k < len(pieces):  # bounded: each piece is visited once and adds at most max_segments in all
@@ -701,16 +710,19 @@ def _grow(pieces, params, lo, hi, deadline, stop_at, max_period, max_segments, n
         for run in [r for r in (pc.first, pc.second) if r is not None]:
             for j, sp in enumerate(run.special):
                 if sp.kind == "flip" and sp.located and "flip" not in stop_at:
-                    if 2 * pc.fam.period > max_period:
+                    if 2 * pc.fam.period > max_period or 2 * pc.fam.m > max_impacts:
+                        why = (f"not switched: its period exceeds max_period = {max_period}"
+                               if 2 * pc.fam.period > max_period else
+                               f"not switched: its {2 * pc.fam.m} impacts exceed max_impacts = {max_impacts}")
                         run.special[j] = dataclasses.replace(sp, continuations=({
                             "signature": f"{2 * pc.fam.period}T", "followed": False, "continuous": False,
-                            "why": f"not switched: its period exceeds max_period = {max_period}"},))
+                            "why": why},))
                         continue
                     _switch_child(pieces, k, run, j, params, lo, hi, deadline, stop_at, max_segments, notes)
         for run in outward:
             if run is None or run.end != "event" or not run.special or run.special[-1].kind not in NONSMOOTH_KINDS:
                 continue
-            _event_children(pieces, k, run, params, lo, hi, deadline, stop_at, max_segments, notes)
+            _event_children(pieces, k, run, params, lo, hi, deadline, stop_at, max_segments, notes, max_impacts)
         k += 1
 
 
@@ -730,7 +742,7 @@ def _switch_child(pieces, k, run, j, params, lo, hi, deadline, stop_at, max_segm
         if len(pieces) >= max_segments:
             pc.capped = True
         return
-    sw = _switch(fam, sp, offsets=CLOSE_SWITCH_OFFSETS)
+    sw = _switch(fam, sp, amplitudes=CLOSE_SWITCH_AMPLITUDES, offsets=CLOSE_SWITCH_OFFSETS)
     if sw is None:
         run.special[j] = dataclasses.replace(sp, continuations=(dict(
             entry, why="no orbit of twice the period found next to the flip (switch_at_flip)"),))
@@ -756,7 +768,7 @@ def _switch_child(pieces, k, run, j, params, lo, hi, deadline, stop_at, max_segm
     pieces[-1].flip_child = True
 
 
-def _event_children(pieces, k, run, params, lo, hi, deadline, stop_at, max_segments, notes):
+def _event_children(pieces, k, run, params, lo, hi, deadline, stop_at, max_segments, notes, max_impacts=MAX_IMPACTS):
     """The orbits of other patterns that meet piece k's at the event ending ``run``, followed as child pieces."""
     pc = pieces[k]
     fam = pc.fam
@@ -770,6 +782,10 @@ def _event_children(pieces, k, run, params, lo, hi, deadline, stop_at, max_segme
     for c in cands:
         c = dict(c)
         if not c.get("continuous"):
+            out.append(c)
+            continue
+        if len(c["pattern"]) > max_impacts:
+            c["why"] = f"meets the event's orbit; not followed: its {len(c['pattern'])} impacts exceed max_impacts = {max_impacts}"
             out.append(c)
             continue
         if len(pieces) >= max_segments or not _time_left(deadline):
@@ -805,7 +821,7 @@ def _event_children(pieces, k, run, params, lo, hi, deadline, stop_at, max_segme
                         "branch")
             out.append(c)
             continue
-        gap = _snap_join(fam, run, j, fam2, back, sp, params)
+        gap = _snap_join(fam, run, j, fam2, back, sp if sp.precision <= end_sp.precision else end_sp, params)
         c.update(followed=True, why=(f"meets the event's orbit; its own branch ends at the event at p = "
                                      f"{end_sp.parameter!r} ({end_sp.kind}) and goes on past it"),
                  join_distance=gap)
@@ -839,7 +855,7 @@ def _snap_join(fam, run, j, fam2, back, sp, params) -> float:
     orbit whose state moves fast with p (next to a loss of sticking) differs by more than its
     precision; the join distance is :func:`_join_distance` of the two (the impacts of the
     orbit with fewer, each to the nearest of the other's)."""
-    p = sp.parameter
+    p = sp.parameter  # the better located of the event's two sightings (the parent's, the child's)
     d = max(sp.precision, 8.0 * math.ulp(p))
     ua, ub = np.array(run.u[-1]), np.array(back.u[-1])
     side_a = 1.0 if float(ua[2]) <= p else -1.0
@@ -965,7 +981,10 @@ def _assemble(pieces, settings, orbit, parameter, elapsed, notes=()) -> Branch:
                 for key in cols:
                     cols[key].append(getattr(run, key)[i])
                 seg_of.append(k)
-                arc.append(base + pc.sign * ((S1 - a1[i]) if run is first else (S1 + a2[i])))
+                if pc.parent is None:  # the seed's segment: 0 at the seed, negative on its down side
+                    arc.append(-a1[i] if run is first else a2[i])
+                else:  # a child's: from its join (the end of its first run) outward
+                    arc.append(base + pc.sign * ((S1 - a1[i]) if run is first else (S1 + a2[i])))
         # special points: global indices; the first run's are reversed
         n_first = len(first.u) if first is not None else 0
         offset = n_first - 1 if first is not None else 0
@@ -1051,6 +1070,11 @@ SWITCH_OFFSETS: tuple = (1e-3, 1e-2)
 CLOSE_SWITCH_OFFSETS: tuple = (2e-5, 2e-4) + SWITCH_OFFSETS
 """The multi-segment branch's offsets: first close to the flip (a doubled branch can be short: at r = 0
 the 8T born at the 4T:III flip of band 2 meets an onset of sticking 8e-5 above it)."""
+
+
+CLOSE_SWITCH_AMPLITUDES: tuple = (1e-3, 1e-4, 1e-2)
+"""The multi-segment branch's seed amplitudes along the flip's eigenvector (close to the flip the doubled
+orbit lies at O(sqrt(offset)) from the parent's)."""
 
 
 def _switch(fam, point, amplitudes=(1e-3, 3e-3, 1e-2, 3e-4, 3e-2, 1e-4, 0.1), offsets=SWITCH_OFFSETS):

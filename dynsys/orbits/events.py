@@ -596,6 +596,10 @@ def _stepped_pattern(fam, ua, p):
 FAR_OFFSETS: tuple = (1e-9, 1e-7, 1e-5)
 """Offsets past an event (relative to max(1, |p|)) at which the orbits of the new pattern are looked for."""
 
+FAR_STEPS: int = 64
+"""Steps from each impact of the event's orbit in which a return is looked for (past a chatter's end
+the orbit that meets it can have dozens of small hops per cycle)."""
+
 
 def far_side(fam, ua, p_event, direction, ms=None, offsets=FAR_OFFSETS) -> tuple:
     """The orbits of other patterns that meet the branch's orbit at an event: a tuple of dicts.
@@ -628,8 +632,15 @@ def far_side(fam, ua, p_event, direction, ms=None, offsets=FAR_OFFSETS) -> tuple
             g = fam.gamma_of(p)
             tol = min(100.0 * math.sqrt(rel * max(1.0, abs(p_event))) + 1e-7, 1e-2)
             found = {}
-            for x in olds:
-                ms_f = mp.steps(x[0], x[1], g, 2 * m + 4, jacobians=False)
+            seeds = list(olds)
+            for x in olds:  # and their images at p: an impact on the event's boundary may straddle it
+                one = mp.steps(x[0], x[1], g, 1, jacobians=False)
+                if one.n:
+                    seeds.append((float(one.phase[0]), float(one.relative_velocity[0])))
+            for x in seeds:
+                if any(c["continuous"] for c in found.values()):
+                    break  # found from an earlier impact: the orbit that meets the event's passes most of them
+                ms_f = mp.steps(x[0], x[1], g, max(2 * m + 4, FAR_STEPS), jacobians=False)
                 for k in range(1, ms_f.n + 1):
                     end = (float(ms_f.phase[k - 1]), float(ms_f.relative_velocity[k - 1]))
                     if _dist(end, x, r2) > max(tol, 1e-3):
@@ -638,10 +649,12 @@ def far_side(fam, ua, p_event, direction, ms=None, offsets=FAR_OFFSETS) -> tuple
                     if n_k < 1:
                         continue
                     orb = _solve(mp, g, x, n_k, k, ORBIT_TOL)
-                    if not orb.converged or orb.signature == sig0 or orb.signature in found:
+                    if not orb.converged or orb.signature == sig0:
+                        continue  # not an orbit of k steps, or the old one: a later return
+                    if orb.signature in found:
                         break
                     new = list(zip(orb.phases, orb.relative_velocities))
-                    cont = _meets(olds, new, tol, r2)
+                    cont = _meets(olds, new, tol, r2, fam.pattern, orb.pattern)
                     found[orb.signature] = {
                         "signature": orb.signature, "pattern": orb.pattern, "period": int(orb.period),
                         "parameter": p, "state": [float(orb.phases[0]), float(orb.relative_velocities[0])],
@@ -680,12 +693,17 @@ def _dist(x, y, r2) -> float:
     return max(d, abs(x[1] - y[1]) / max(1.0, abs(y[1]))) if r2 else d
 
 
-def _meets(olds, new, tol, r2) -> bool:
+def _meets(olds, new, tol, r2, old_pattern="", new_pattern="") -> bool:
     """Do the impacts of two orbits meet: every impact of each near one of the other's, except landings
-    with a vanishing velocity (|w⁻| <= tol: the one a grazing adds or removes)?"""
+    with a vanishing velocity (|w⁻| <= tol: the one a grazing adds or removes)?  An orbit with a chatter
+    (``C``) holds its hops inside that step: the other orbit's impacts may add them (a chatter that
+    ends or begins), so only the chattering orbit's impacts must be the other's."""
     def covered(a, b):
         return all(min(_dist(x, y, r2) for y in b) <= tol for x in a if abs(x[1]) > tol)
 
+    c_old, c_new = "C" in old_pattern, "C" in new_pattern
+    if c_old != c_new:
+        return covered(olds, new) if c_old else covered(new, olds)
     return covered(olds, new) and covered(new, olds)
 
 

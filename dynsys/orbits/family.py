@@ -426,7 +426,12 @@ class _Augmented:
         return 1.0 + self.sign * (M[0, 0] + M[1, 1]) + (M[0, 0] * M[1, 1] - M[0, 1] * M[1, 0])
 
     def evaluate(self, u):
-        """(R (3,), J (3×4), steps) at u = (φ, w⁻, Γ, r), or None (no orbit step of the pattern there)."""
+        """(R (3,), J (3×4), steps) at u = (φ, w⁻, Γ, r), or None (no orbit step of the pattern there).
+
+        The test row's gradient is central differences of the exact monodromy, with steps of
+        :data:`FD_STEP` relative, shrunk by 10 (to 1e-11) while a perturbed composition leaves the
+        pattern or its flights jump: next to a grazing a step of 1e-6 makes a landing appear and
+        the differences would mix two maps."""
         e = self._raw(u)
         if e is None:
             return None
@@ -434,20 +439,27 @@ class _Augmented:
         gv = self._test(ms)
         grad = np.empty(4)
         for j in range(4):
-            h = FD_STEP * max(1.0, abs(float(u[j])))
-            up, um = np.array(u, dtype=float), np.array(u, dtype=float)
-            up[j] += h
-            um[j] -= h
-            ep, em = self._raw(up), self._raw(um)
-            if ep is not None and em is not None:
-                grad[j] = (self._test(ep[2]) - self._test(em[2])) / (2.0 * h)
-            elif ep is not None:
-                grad[j] = (self._test(ep[2]) - gv) / h
-            elif em is not None:
-                grad[j] = (gv - self._test(em[2])) / h
+            for k in range(6):  # bounded: the step shrinks to FD_STEP·1e-5
+                h = FD_STEP * 10.0 ** -k * max(1.0, abs(float(u[j])))
+                up, um = np.array(u, dtype=float), np.array(u, dtype=float)
+                up[j] += h
+                um[j] -= h
+                ep, em = self._same(self._raw(up), ms), self._same(self._raw(um), ms)
+                if ep is not None and em is not None:
+                    grad[j] = (self._test(ep[2]) - self._test(em[2])) / (2.0 * h)
+                    break
+                if k == 5 and (ep is not None or em is not None):
+                    grad[j] = (self._test(ep[2]) - gv) / h if ep is not None else (gv - self._test(em[2])) / h
+                    break
             else:
                 return None
         return np.array([F[0], F[1], gv]), np.vstack([A, grad]), ms
+
+    def _same(self, e, ms):
+        """``e`` if its composition has the pattern of ``ms`` and no flight jumping from it, else None."""
+        if e is None or e[2].kind != ms.kind:
+            return None
+        return e if _continuous(ms, e[2], 0.0) else None
 
     def valid(self, ms, u) -> bool:
         from dynsys.orbits.returnmap import period_of

@@ -219,6 +219,12 @@ class Locus(SolverLocal):
                         settings=json.dumps(self.settings.to_dict()), algorithm=self.algorithm)
         return ds
 
+    def plot(self, ax=None, **kw):
+        """Draw the locus (``dynsys.explore.continuation_plots.plot_locus``) into ``ax``; returns the Axes."""
+        from dynsys.orbits.branch import _draw
+
+        return _draw("dynsys.explore.continuation_plots:plot_locus", self, ax, **kw)
+
     def __repr__(self) -> str:
         lo, hi = self.range if len(self) else (math.nan, math.nan)
         name = "r" if self.parameter == "restitution" else self.parameter
