@@ -100,6 +100,29 @@ def test_flips_to_period_64_against_the_independent_method(r):
     assert np.max(np.abs(np.array(table.deltas) - d_ref)) <= 1e-3
 
 
+@pytest.mark.parametrize("r", [0.9, 0.95])
+def test_the_cascade_near_r_one_reaches_period_64(r):
+    # the doubled branch's range came from a fixed factor of (flip - seed): for r >= 0.9 the 2 -> 4
+    # flip lies ~50 times farther and the cascade ended PARTIAL "without a flip"; the range now comes
+    # from the flip sequence.  The flips through 4 -> 8 against the independent method (REF), to 1e-9
+    table = dynsys.cascade(effects=Effects(restitution=r))
+    assert table.status == "completed"
+    flips = [p for p in table.points if p.kind == "period-doubling"]
+    assert [int(p.after.split("T")[0]) for p in flips] == [2, 4, 8, 16, 32, 64]
+    for k, p in enumerate(flips[:3]):
+        m = 2 ** k
+        half = min(1e-6, 0.25 * min(abs(p.gamma - q.gamma) for q in flips if q is not p))
+        g_ref = REF.flip_gamma(r, m, (p.gamma - half, p.gamma + half), (p.phase, p.relative_velocity))
+        assert abs(p.gamma - g_ref) <= 1e-9, (r, k, p.gamma, g_ref)
+
+
+@pytest.mark.parametrize("r", [0.05, 0.2, 0.7, 0.97, 0.99])
+def test_the_cascade_reaches_period_32_across_r(r):
+    table = dynsys.cascade(effects=Effects(restitution=r), max_period=32)
+    periods = [int(p.after.split("T")[0]) for p in table.points if p.kind == "period-doubling"]
+    assert periods == [2, 4, 8, 16, 32] and table.status == "completed", (r, periods, table.message)
+
+
 @pytest.fixture(scope="module")
 def seed_cascade():
     return dynsys.cascade(effects=Effects(restitution=0.5), max_period=4)

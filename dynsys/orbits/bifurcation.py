@@ -583,6 +583,11 @@ _SP_KIND = {"fold": "saddle-node", "flip": "period-doubling", "neimark-sacker": 
             "chatter-onset": "chatter-onset", "chatter-end": "chatter-end", "pattern-change": "complex-boundary"}
 
 
+NEXT_FLIP_REACH: float = 4.0
+"""Past two flips of the r > 0 cascade the doubled branch is followed this many times the last flip
+interval beyond its flip (the intervals shrink by δ_r > 1: 4.6 dissipative, 8.7 as r -> 1)."""
+
+
 def _seed_orbit(mp, n, r):
     """The period-n bouncing orbit (one impact per n cycles) at some Γ, by Newton.
 
@@ -705,10 +710,20 @@ def restitution_cascade(effects, n: int = 1, *, engine=None, max_period: int = 6
             status, message = Status.PARTIAL, f"the doubled orbit was not found after the flip at Γ = {sp.parameter!r}"
             break
         o2, g2 = sw
-        gap = sp.parameter - (flips[-2] if len(flips) > 1 else g0)
-        st2 = ContinuationParameters(ds=max(gap / 200.0, 1e-10), ds_min=1e-13, ds_max=max(gap / 8.0, 1e-9))
-        cur = continue_orbit(o2, "gamma", (g2, g2 + 20.0 * abs(gap) + 1e-6), direction="up", settings=st2, nonsmooth="stop",
-                             stop_at=("flip",), max_seconds=left())
+        # the doubled branch's range from the flip sequence: past the first flip the next one can lie
+        # anywhere up to the cascade's range (as r -> 1 the 2 -> 4 flip is ~50 times farther from the
+        # period-1 flip than the seed is: r = 0.95); past two flips the intervals shrink (δ > 1), and
+        # four times the last interval holds the next one
+        if len(flips) > 1:
+            gap = sp.parameter - flips[-2]
+            top = sp.parameter + NEXT_FLIP_REACH * gap
+        else:
+            gap = sp.parameter - g0
+            top = hi
+        st2 = ContinuationParameters(ds=max(gap / 200.0, 1e-10), ds_min=1e-13,
+                                     ds_max=max(gap / 8.0, (top - g2) / 200.0, 1e-9))
+        cur = continue_orbit(o2, "gamma", (g2, max(top, g2 + 1e-6)), direction="up", settings=st2,
+                             nonsmooth="stop", stop_at=("flip",), max_seconds=left())
         branches.append(cur)
         period *= 2
         if cur.status == Status.TIME_LIMIT:
