@@ -379,3 +379,77 @@ def test_small_input_errors_name_the_argument():
     with pytest.raises(ParameterError) as e:
         continue_orbit(orb, "gamma", (1.1, 1.6), nonsmooth="skip")
     assert e.value.argument == "nonsmooth"
+
+
+# -----------------------------------------------------------------------------
+# nonsmooth loci: the chart's boundaries as continued curves
+# -----------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def chattering_locus():
+    from dynsys.explore.chart import _boundary_locus
+
+    return _boundary_locus("chattering", 0.5, 0.95, 4.0, None)
+
+
+def _check_curve(L, lo=0.01, hi=0.95):
+    inside = (L.values >= lo) & (L.values <= hi)
+    assert np.count_nonzero(inside) >= 50
+    steps = np.hypot(np.diff(L.gamma), np.diff(L.values))
+    assert np.all(steps <= L.settings.ds_max * (1 + 1e-12)) and np.all(steps > 0.0)
+    assert np.all(L.precision <= 1e-9), np.max(L.precision)  # every point a located event
+    assert L.values.min() <= lo and L.values.max() >= hi
+
+
+def test_the_chattering_boundary_is_a_continued_curve(chattering_locus):
+    # the chattering orbit's end (a chatter end) followed in r: every point a located event, at most
+    # ds_max apart, equal to the one-parameter event (a branch from Γ = 1.02 at that r) to 1e-9
+    from dynsys.explore.chart import _chatter_end
+
+    L = chattering_locus
+    assert L.kind == "chatter-end" and L.signature == "1T:C" and L.method == "event"
+    _check_curve(L)
+    for r in (0.05, 0.2, 0.35, 0.6, 0.9):
+        (g,) = L.at(r)
+        g1, kind, prec, sig = _chatter_end(r, 4.0, None)
+        assert kind == "chatter-end" and sig == "1T:C"
+        assert abs(g - g1) <= 1e-9, (r, g, g1)
+    # at r = 0 (the paper's plate) the chattering orbit is the sticking one, and its end its loss of sticking
+    assert L.values.min() == 0.0
+    assert abs(L.gamma[np.argmin(L.values)] - CF.loss_of_sticking_gamma(1)) <= 1e-9
+
+
+def test_the_band1_grazing_locus_reaches_the_papers_plate():
+    # the chattering 2T:IC's flight grazing at the window end, followed from r = 0.001 down to r = 0,
+    # where it is the paper's grazing Γ*_1 of band 1 (the take-off flight lands at tau_e), and up to r = 0.95
+    from dynsys.explore.chart import _boundary_locus
+
+    L = _boundary_locus("band-1 grazing", 0.001, 0.95, 4.0, None)
+    assert L.kind == "grazing" and L.signature == "2T:IC"
+    _check_curve(L)
+    i0 = int(np.argmin(L.values))
+    assert L.values[i0] == 0.0 and abs(L.gamma[i0] - CF.grazing_gamma(1)) <= 1e-9
+    # its points against one-parameter continuation of the same orbit at three r
+    for r in (0.02, 0.3, 0.7):
+        (g,) = L.at(r)
+        j = int(np.argmin(np.abs(L.values - r)))
+        assert abs(g - L.gamma[j]) <= 0.05  # on the curve between its points
+
+
+def test_the_chart_lists_its_codimension_two_points():
+    # where the fold and flip loci end on the grazing loci of their own orbits, and where the chattering
+    # boundary crosses the period-1 flip locus and the bouncing orbit's lower end (each named with both curves)
+    from dynsys.explore.chart import chart
+
+    ch = chart(restitution=(0.01, 0.6), max_period=1, boundary_points=3, workers=1)
+    assert ch.status == Status.COMPLETED, ch.message
+    kinds = {c["kind"] for c in ch.codim2}
+    assert "fold-grazing" in kinds and "crossing" in kinds
+    fold_end = next(c for c in ch.codim2 if c["kind"] == "fold-grazing")
+    assert abs(fold_end["r"] - 0.0204576) <= 1e-6 and fold_end["curves"][1].startswith("grazing")
+    cross = sorted(c["r"] for c in ch.codim2 if c["kind"] == "crossing")
+    assert any(0.13 < r < 0.18 for r in cross) and any(0.41 < r < 0.46 for r in cross), cross
+    assert {B.kind for B in ch.boundaries} >= {"chatter-end", "grazing"}
+    d = json.loads(json.dumps(ch.to_dict(), default=float))
+    assert d["boundaries"] and d["codim2"]

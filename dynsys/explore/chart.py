@@ -94,6 +94,14 @@ class Chart:
     message: str
     engine: str = "kernel"
     elapsed_s: float = math.nan
+    boundaries: tuple = ()
+    """The nonsmooth loci, continued curves from r = 0 (:func:`dynsys.orbits.event_loci.continue_event_locus`):
+    the chattering boundary (the end of 1T:C; at r = 0 the sticking orbit's loss of sticking), the
+    band-1 grazing (2T:IC; at r = 0 the paper's Γ*_1) and the lower grazing end of the bouncing orbit."""
+    codim2: tuple = ()
+    """Codimension-two points: where a fold or flip locus ends on a nonsmooth one (its orbit grazes or starts
+    to chatter), each with both curves named, and the crossings of the chattering boundary with the
+    period-1 flip locus and with the bouncing orbit's lower end (dicts: r, gamma, kind, curves, detail)."""
 
     def plot(self, ax=None, **kw):
         """Draw the chart (:func:`dynsys.explore.continuation_plots.plot_chart`) into ``ax``; returns the Axes."""
@@ -113,6 +121,7 @@ class Chart:
                         if isinstance(v, list) else v) for k, v in d.items()}
 
         return {"restitution_range": list(self.restitution_range), "loci": [L.to_dict() for L in self.loci],
+                "boundaries": [L.to_dict() for L in self.boundaries], "codim2": [dict(c) for c in self.codim2],
                 "chattering": clean(self.chattering), "grazing": clean(self.grazing),
                 "accumulation": clean(self.accumulation), "seed": self.seed, "status": self.status.value,
                 "message": self.message, "engine": self.engine, "elapsed_s": self.elapsed_s,
@@ -131,17 +140,40 @@ def _warm():
     compiled.warm_for_workers()
 
 
+def _left(wall_deadline):
+    """Seconds left to a wall-clock deadline (``time.time()``: comparable across a pool's processes), or None."""
+    return None if wall_deadline is None else wall_deadline - time.time()
+
+
 def _chart_task(task):
-    """One piece of the chart (a pool task): a locus, a chattering-orbit end, a bouncing-orbit lower end."""
+    """One piece of the chart (a pool task): a locus, a chattering-orbit end, a bouncing-orbit lower end.
+
+    The task's last item is the chart's wall-clock deadline (not a duration: a task that starts late
+    in the pool gets only what is left).  A locus whose start is refused (its point is not a fold or
+    flip to the corrector's tolerance) comes back as ``("locus-failed", reason)``: a status, not an error."""
+    from dynsys._validate import ParameterError
     from dynsys.orbits.loci import continue_locus
 
+    secs = _left(task[-1])
+    if secs is not None and secs <= 0.0:
+        return None  # the deadline passed before the task started
     if task[0] == "locus":
-        _, br, sp, rng, secs = task
-        return continue_locus(br, sp, to=rng, max_seconds=secs)
+        _, br, sp, rng, _ = task
+        try:
+            return continue_locus(br, sp, to=rng, max_seconds=secs)
+        except ParameterError as exc:
+            return "locus-failed", f"the {sp.kind} locus of {br.segments[sp.segment].signature} at Γ = " \
+                                   f"{sp.parameter!r} was not started: {exc}"
     if task[0] == "chatter":
-        _, r, g_hi, secs = task
+        _, r, g_hi, _ = task
         return _chatter_end(r, g_hi, secs)
-    _, r, g_flip, secs = task
+    if task[0] == "boundary":
+        _, which, r_seed, hi, g_hi, _ = task
+        try:
+            return _boundary_locus(which, r_seed, hi, g_hi, secs)
+        except ParameterError as exc:
+            return "locus-failed", f"the {which} locus was not started: {exc}"
+    _, r, g_flip, _ = task
     if not math.isfinite(g_flip):
         return math.nan, "no-flip-locus", math.nan
     return _bounce_lower_end(r, g_flip, secs)
@@ -156,7 +188,9 @@ def _chatter_end(r, g_hi, max_seconds):
     orb = find_orbit(_CHATTER_START_GAMMA, effects=eff, max_seconds=max_seconds)
     if orb.status == Status.TIME_LIMIT:
         return math.nan, "time", math.nan, "none"
-    if not orb.converged or "C" not in orb.pattern:
+    # r = 0 (the paper's plate): the chattering orbit's limit is the sticking orbit (its chatter of
+    # infinitely many hops completed at once), which ends at its loss of sticking
+    if not orb.converged or not ("C" in orb.pattern or (r == 0.0 and "S" in orb.pattern)):
         return math.nan, "not-found", math.nan, orb.signature if orb.converged else "none"
     br = continue_orbit(orb, "gamma", (_CHATTER_START_GAMMA, g_hi), direction="up", max_seconds=max_seconds,
                         nonsmooth="stop")
@@ -165,6 +199,57 @@ def _chatter_end(r, g_hi, max_seconds):
         return math.nan, br.end, math.nan, orb.signature
     sp = ends[-1]
     return sp.parameter, sp.kind, sp.precision, orb.signature
+
+
+BOUNDARY_SEEDS: dict = {"chattering": None, "band-1 grazing": 0.001, "lower grazing": 0.01}
+"""r at which each nonsmooth locus of the chart is seeded (None: the chart's seed restitution).  The band-1
+grazing (the chattering 2T:IC's flight at the window end, the r > 0 form of the paper's Γ*_1) is reached by
+the multi-segment branch of the period-1 orbit at small r (1T:I -> 2T:II -> 2T:IC); the bouncing orbit's
+lower end is a grazing only below the fold locus's codimension-two end (r ≈ 0.0205)."""
+
+
+def _boundary_seed(which, r, g_hi, max_seconds):
+    """(branch, special point) of the event that seeds the nonsmooth locus ``which`` at restitution r."""
+    from dynsys.orbits import closed_forms as CF
+    from dynsys.orbits.continuation import continue_orbit
+    from dynsys.orbits.returnmap import find_orbit, solve_orbit
+
+    eff = Effects(restitution=r)
+    if which == "chattering":
+        orb = find_orbit(_CHATTER_START_GAMMA, effects=eff, max_seconds=max_seconds)
+        if not orb.converged or "C" not in orb.pattern:
+            return None
+        br = continue_orbit(orb, "gamma", (_CHATTER_START_GAMMA, g_hi), direction="up", nonsmooth="stop",
+                            max_seconds=max_seconds)
+        ends = [sp for sp in br.special_points if sp.kind not in ("range-end",)]
+        return (br, ends[-1]) if ends else None
+    g_flip = CF.flip_gamma(r)
+    g0 = g_flip - 0.05 if which == "band-1 grazing" else g_flip - 1e-3
+    cf = CF.period_n_orbit(g0, r, 1)
+    if not cf.get("exists"):
+        return None
+    orb = solve_orbit(g0, cf["phase"], 1, 1, relative_velocity=cf["w_minus"], effects=eff)
+    if not orb.converged or orb.pattern != "I":
+        return None
+    if which == "lower grazing":
+        br = continue_orbit(orb, "gamma", (1.0 + 1e-9, g0), direction="down", nonsmooth="stop",
+                            max_seconds=max_seconds)
+        ends = br.of_kind("grazing")
+        return (br, ends[0]) if ends else None
+    br = continue_orbit(orb, "gamma", (g0, 6.0), direction="up", max_period=2, max_seconds=max_seconds)
+    ends = [sp for sp in br.of_kind("grazing") if "C" in br.segments[sp.segment].pattern]
+    return (br, ends[0]) if ends else None
+
+
+def _boundary_locus(which, r_seed, hi, g_hi, max_seconds):
+    """The chart's nonsmooth locus ``which``, continued from its seed over r in [0, hi]."""
+    from dynsys.orbits.event_loci import continue_event_locus
+
+    seed = _boundary_seed(which, r_seed, g_hi, max_seconds)
+    if seed is None:
+        return "locus-failed", f"the {which} locus was not started: its event was not found at r = {r_seed}"
+    br, sp = seed
+    return continue_event_locus(br, sp, to=(0.0, max(hi, r_seed)), max_seconds=max_seconds)
 
 
 def _bounce_lower_end(r, g_flip, max_seconds):
@@ -240,8 +325,8 @@ def chart(*, restitution=(0.01, 0.95), max_period: int = CHART_MAX_PERIOD,
         lo, hi = (check_finite("restitution", v) for v in restitution)
     except (TypeError, ValueError):
         raise ParameterError("restitution", restitution, "must be a pair (lo, hi)") from None
-    if not 0.0 < lo < hi < 1.0:
-        raise ParameterError("restitution", restitution, "must give 0 < lo < hi < 1")
+    if not 0.0 <= lo < hi < 1.0:
+        raise ParameterError("restitution", restitution, "must give 0 <= lo < hi < 1 (r = 0: the paper's plate)")
     max_period = check_positive_int("max_period", max_period)
     if max_period & (max_period - 1):
         raise ParameterError("max_period", max_period, "must be a power of 2 (the cascade's periods)")
@@ -251,10 +336,11 @@ def chart(*, restitution=(0.01, 0.95), max_period: int = CHART_MAX_PERIOD,
     n_b = check_positive_int("boundary_points", boundary_points)
     budget = as_budget(max_seconds)  # seconds, a shared Budget, or None (dynsys._budget)
     deadline = time.monotonic() + budget.remaining() if budget.limited else None
+    wall = time.time() + budget.remaining() if budget.limited else None  # the tasks' deadline, in any process
     t0 = time.perf_counter()
 
     def left():
-        return None if deadline is None else max(deadline - time.monotonic(), 1e-3)
+        return wall
 
     statuses, notes = [], []
     casc = cascade(1, effects=Effects(restitution=seed_r), max_period=2 * max_period, max_seconds=budget)
@@ -274,13 +360,23 @@ def chart(*, restitution=(0.01, 0.95), max_period: int = CHART_MAX_PERIOD,
     g_top = max((float(sp.parameter) for _, sp in seeds), default=4.0) + 2.5  # above the seed's points
     # stage 1 (in parallel): the loci, and the chattering orbit's branch at each grid r
     tasks = [("locus", br, sp, (lo, hi), left()) for br, sp in seeds]
+    tasks += [("boundary", which, seed_r if r_b is None else r_b, hi, g_top, left())
+              for which, r_b in BOUNDARY_SEEDS.items() if which != "lower grazing" or lo < 0.0205]
     tasks += [("chatter", float(r), g_top, left()) for r in rs]
     out = _map_within(tasks, budget, executor=executor, workers=workers, progress=progress,
                       desc="chart: loci and chattering boundary", unit="task", warm=_warm)
-    loci = [o for t, o in zip(tasks, out) if t[0] == "locus" and o is not None]
-    if len(loci) < len(seeds):
+    failed = [o[1] for t, o in zip(tasks, out) if t[0] in ("locus", "boundary") and isinstance(o, tuple)
+              and o[0] == "locus-failed"]
+    loci = [o for t, o in zip(tasks, out) if t[0] == "locus" and o is not None and not isinstance(o, tuple)]
+    bounds = [o for t, o in zip(tasks, out) if t[0] == "boundary" and o is not None and not isinstance(o, tuple)]
+    statuses += [L.status for L in bounds]
+    if failed:
+        statuses.append(Status.PARTIAL)
+        notes.extend(failed)
+    n_loci = sum(1 for t in tasks if t[0] in ("locus", "boundary"))
+    if len(loci) + len(bounds) + len(failed) < n_loci:
         statuses.append(Status.TIME_LIMIT)
-        notes.append(f"{len(seeds) - len(loci)} of {len(seeds)} loci not computed (max_seconds)")
+        notes.append(f"{n_loci - len(loci) - len(bounds) - len(failed)} of {n_loci} loci not computed (max_seconds)")
     statuses += [L.status for L in loci]
     out = [(math.nan, "time", math.nan, "none") if o is None and t[0] == "chatter" else o for t, o in zip(tasks, out)]
     flips = sorted((L for L in loci if L.kind == "flip"), key=lambda L: L.period)
@@ -309,6 +405,10 @@ def chart(*, restitution=(0.01, 0.95), max_period: int = CHART_MAX_PERIOD,
     if len(flips) >= 3:
         a, b, c = flips[-3:]
         for r in rs:
+            if deadline is not None and time.monotonic() > deadline:
+                statuses.append(Status.TIME_LIMIT)
+                notes.append(f"the accumulation estimate stopped at r = {float(r):.4g} (max_seconds)")
+                break
             ga, gb, gc = (L.at(float(r)) for L in (a, b, c))
             if ga and gb and gc and gc[0] != gb[0]:
                 d = (gb[0] - ga[0]) / (gc[0] - gb[0])
@@ -322,5 +422,56 @@ def chart(*, restitution=(0.01, 0.95), max_period: int = CHART_MAX_PERIOD,
             "points": [{"kind": p.kind, "gamma": p.gamma, "before": p.before, "after": p.after} for p in casc.points]}
     msg = "; ".join(notes) if notes else (f"{len(loci)} loci from the cascade at r = {seed_r}; boundaries at "
                                           f"{len(rs)} r values")
+    codim2 = _codim2_points(loci, bounds, deadline)
     return Chart(restitution_range=(lo, hi), loci=tuple(loci), chattering=ch, grazing=gz, accumulation=acc,
-                 seed=seed, status=status, message=msg, elapsed_s=time.perf_counter() - t0)
+                 seed=seed, status=status, message=msg, elapsed_s=time.perf_counter() - t0, boundaries=tuple(bounds),
+                 codim2=codim2)
+
+
+def _end_gamma(e):
+    return float(e.detail.split("Γ = ")[-1].split(",")[0]) if "Γ = " in e.detail else math.nan
+
+
+def _codim2_points(loci, bounds, deadline) -> tuple:
+    """The chart's codimension-two points: the nonsmooth ends of its fold and flip loci (each on the
+    grazing or chatter locus of its own orbit), and the crossings of the chattering boundary with the
+    period-1 flip locus and the bouncing orbit's lower end (bisection in r on the two loci to 1e-9)."""
+    out = []
+    for L in loci:
+        for e in L.ends:
+            if e.kind in ("range-end",):
+                continue
+            out.append({"r": float(e.parameter), "gamma": _end_gamma(e), "kind": f"{L.kind}-{e.kind}",
+                        "curves": [f"{L.kind} locus of {L.signature}", f"{e.kind} locus of {L.signature}"],
+                        "precision": float(e.precision), "detail": e.detail})
+    chat = next((B for B in bounds if "C" in B.pattern and B.period == 1), None)
+    others = [(L, f"{L.kind} locus of {L.signature}") for L in loci if L.period == 1]
+    for L, name in others if chat is not None else ():
+        lo, hi = max(L.range[0], chat.range[0]), min(L.range[1], chat.range[1])
+        rs = np.linspace(lo, hi, 25)
+        if deadline is not None and time.monotonic() > deadline:
+            break
+
+        def diff(r):
+            a, b = chat.at(float(r)), L.at(float(r))
+            return (a[0] - b[0]) if a and b else math.nan
+
+        vals = [diff(r) for r in rs]
+        for (ra, va), (rb, vb) in zip(zip(rs, vals), zip(rs[1:], vals[1:])):
+            if not (math.isfinite(va) and math.isfinite(vb)) or va * vb > 0.0:
+                continue
+            for _ in range(40):  # bounded: bisection in r to 1e-9
+                if rb - ra <= 1e-9:
+                    break
+                rm = 0.5 * (ra + rb)
+                vm = diff(rm)
+                if not math.isfinite(vm):
+                    break
+                ra, va, rb, vb = (rm, vm, rb, vb) if va * vm > 0.0 else (ra, va, rm, vm)
+            g = chat.at(float(ra))
+            out.append({"r": float(0.5 * (ra + rb)), "gamma": g[0] if g else math.nan, "kind": "crossing",
+                        "curves": [f"{chat.kind} locus of {chat.signature} (chattering boundary)", name],
+                        "precision": float(rb - ra),
+                        "detail": "the chattering orbit and the bouncing one coexist on one side: two orbits' "
+                                  "boundaries cross (not one orbit's codimension-two point)"})
+    return tuple(out)

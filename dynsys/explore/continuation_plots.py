@@ -19,6 +19,8 @@ Velocities in g/ω; Γ and r dimensionless.  No backend is selected here.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 __all__ = ["plot_branches", "plot_branch", "plot_locus", "plot_chart", "branch_diagram", "chart_figure",
@@ -196,6 +198,19 @@ def plot_chart(chart, ax=None, *, title: str = ""):
     if graz.any():
         ax.plot(r_g[graz], g_g[graz], "x-", color="tab:red", lw=1.0, ms=4,
                 label="grazing end of the bouncing orbit")
+    styles = {"chatter-end": ("tab:brown", "-", "chattering boundary: continued locus (to r = 0: loss of sticking)"),
+              "grazing": ("tab:purple", "-", None)}
+    for B in getattr(chart, "boundaries", ()):
+        col, ls, lab = styles.get(B.kind, ("tab:gray", "-", None))
+        if B.kind == "grazing":
+            lab = (f"grazing of {B.signature}" + (" (band 1: Γ*_1 at r = 0)" if "C" in B.pattern else
+                                                   " (lower end of the bouncing orbit)"))
+        ax.plot(B.values, B.gamma, ls, color=col if "C" in B.pattern or B.kind != "grazing" else "tab:red",
+                lw=1.1, alpha=0.9, label=lab)
+    for c in getattr(chart, "codim2", ()):
+        if math.isfinite(c.get("gamma", math.nan)):
+            ax.plot([c["r"]], [c["gamma"]], "o" if c["kind"] == "crossing" else "*", color="k", ms=5,
+                    mfc="none" if c["kind"] == "crossing" else "k")
     acc = chart.accumulation
     if acc["r"]:
         ax.plot(acc["r"], acc["gamma"], ":", color="k", lw=1.2, label="accumulation Γ∞ (estimated from the loci)")
@@ -221,9 +236,11 @@ def plot_chart(chart, ax=None, *, title: str = ""):
         i = int(np.argmin(np.abs(r_c - rm)))
         ax.text(r_c[i], 1.0 + 0.25 * (g_c[i] - 1.0), "chattering orbit exists", fontsize=8, ha="center",
                 color="tab:brown")
-    ax.set_xlim(lo, hi)
+    bounds = getattr(chart, "boundaries", ())
+    ax.set_xlim(min([lo] + [float(np.min(B.values)) for B in bounds]), hi)
     ax.set_ylim(1.0, max(3.5, float(np.nanmax(g_c)) + 0.2 if ok.any() else 3.5,
-                         max((float(np.max(L.gamma)) for L in chart.loci), default=3.0) + 0.2))
+                         max((float(np.max(L.gamma)) for L in chart.loci), default=3.0) + 0.2,
+                         max((float(np.max(B.gamma)) for B in bounds), default=3.0) + 0.2))
     ax.set_xlabel("restitution r")
     ax.set_ylabel("Γ")
     ax.set_title(title or "(Γ, r) chart of the ball with restitution: loci by two-parameter continuation", fontsize=9)

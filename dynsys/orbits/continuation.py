@@ -811,10 +811,21 @@ def _event_children(pieces, k, run, params, lo, hi, deadline, stop_at, max_segme
         d = abs(float(u1[2]) - sp.parameter)
         pad = 4.0 * d + 1e3 * LOCATE_RTOL * max(1.0, abs(sp.parameter))
         end_sp = back.special[-1] if back.special else None
+        through = False
         if back.end == "range":
-            c["why"] = "its orbit exists on both sides of the event: another branch crossing it, not a continuation"
-            out.append(c)
-            continue
+            # the new pattern's branch passes through the event point (it exists on both sides, and the old
+            # orbit ends on it there): it is followed from the event onward, its part before the event cut
+            keep = 0
+            while keep < len(back.u) and away * (float(back.u[keep][2]) - sp.parameter) >= 0.0:
+                keep += 1
+            if keep == 0:
+                c["why"] = "its branch passes through the event but has no point past it"
+                out.append(c)
+                continue
+            _truncate(back, keep)
+            end_sp = dataclasses.replace(sp, precision=max(sp.precision, 8.0 * math.ulp(sp.parameter)))
+            back.special = [end_sp]
+            back.end, through = "event", True
         if back.end != "event" or end_sp is None or abs(end_sp.parameter - sp.parameter) > pad:
             c["why"] = (f"its branch, followed back toward the event, ended {back.end!r} "
                         f"{'' if end_sp is None else 'at p = %r ' % end_sp.parameter}(not at the event): another "
@@ -822,9 +833,11 @@ def _event_children(pieces, k, run, params, lo, hi, deadline, stop_at, max_segme
             out.append(c)
             continue
         gap = _snap_join(fam, run, j, fam2, back, sp if sp.precision <= end_sp.precision else end_sp, params)
-        c.update(followed=True, why=(f"meets the event's orbit; its own branch ends at the event at p = "
-                                     f"{end_sp.parameter!r} ({end_sp.kind}) and goes on past it"),
-                 join_distance=gap)
+        c.update(followed=True, why=(
+            "meets the event's orbit; its branch passes through the event (it exists on both sides; the old orbit "
+            "ends on it there) and is followed from the event onward" if through else
+            f"meets the event's orbit; its own branch ends at the event at p = {end_sp.parameter!r} ({end_sp.kind}) "
+            "and goes on past it"), join_distance=gap)
         out.append(c)
         back.special.pop()  # the same event, seen from the new segment: the parent's special point names it
         pieces.append(_Piece(fam2, back, fwd, k, (run, j), _side_sign(pc, run), joins=(gap, end_sp)))
@@ -897,6 +910,14 @@ def _back_and_forth(fam2, u1, t, p_event, away, params, lo, hi, deadline, stop_a
     back = _march(fam2, u1, t, -1.0, back_params, lo_b, hi_b, deadline, ())
     fwd = _march(fam2, u1, t, 1.0, params, lo, hi, deadline, stop_at)
     return back, fwd
+
+
+def _truncate(run, keep):
+    """Keep a run's first ``keep`` points (their columns) and drop its special points past them."""
+    for attr in ("u", "mult", "stab", "iters", "steps", "fold", "flip", "imp_ph", "imp_w"):
+        setattr(run, attr, getattr(run, attr)[:keep])
+    run.special = [sp for sp in run.special if sp.index < keep - 1]
+    run.end_point = None
 
 
 def _side_sign(pc, run) -> float:

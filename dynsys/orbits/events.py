@@ -485,9 +485,23 @@ def _locate_nonsmooth(run, fam, u, t, h, prev_ms, params):
                 break
             change = _pattern_change(fam, ua, pa, q)
             if change is not None:
+                # the least q at which the steps from ua change, by bisection: the bracket's far end
+                a_q = pa + direction * (k / 10.0 if k > 10.0 else 1.0) * width
+                for _ in range(60):  # bounded: to LOCATE_RTOL
+                    if abs(q - a_q) <= LOCATE_RTOL * max(1.0, abs(pa)):
+                        break
+                    mq = 0.5 * (a_q + q)
+                    cm = _pattern_change(fam, ua, pa, mq)
+                    if cm is None:
+                        a_q = mq
+                    else:
+                        q, change = mq, cm
                 pb = q
                 break
-    cands = far_side(fam, ua, pa, direction, ms=ms_a)  # the orbits past the event: its check, or what follows
+    # the orbits past the event: the event's check when nothing else shows it, else what follows it
+    # (an event locus that only needs the event's place skips them: LIST_CONTINUATIONS)
+    cands = far_side(fam, ua, pa, direction, ms=ms_a) if (
+        LIST_CONTINUATIONS.get() or (van is None and change is None)) else ()
     if van is None and change is None and not any(c["continuous"] for c in cands):
         return None, (f"the corrector failed at the smallest step from p = {pa!r}: no quantity of the "
                       f"{fam.period}T:{fam.pattern} orbit vanishes there, its steps keep their pattern and flights "
@@ -592,6 +606,10 @@ def _stepped_pattern(fam, ua, p):
     ms = mp.steps(float(ua[0]), float(ua[1]), fam.gamma_of(p), fam.m, jacobians=False)
     return ms.kind if ms.n else "?"
 
+
+LIST_CONTINUATIONS = contextvars.ContextVar("dynsys_list_continuations", default=True)
+"""Whether a located event lists the orbits that meet it past the event (:func:`far_side`) when its
+verification did not need them; an event locus, which follows only the event's place, turns it off."""
 
 FAR_OFFSETS: tuple = (1e-9, 1e-7, 1e-5)
 """Offsets past an event (relative to max(1, |p|)) at which the orbits of the new pattern are looked for."""

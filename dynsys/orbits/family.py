@@ -448,7 +448,7 @@ class _Augmented:
                 if ep is not None and em is not None:
                     grad[j] = (self._test(ep[2]) - self._test(em[2])) / (2.0 * h)
                     break
-                if k == 5 and (ep is not None or em is not None):
+                if (k == 5 or (em is None and j == 3 and float(u[3]) - h < 0.0)) and (ep is not None or em is not None):
                     grad[j] = (self._test(ep[2]) - gv) / h if ep is not None else (gv - self._test(em[2])) / h
                     break
             else:
@@ -477,7 +477,7 @@ class _Augmented:
             if ev is None:
                 return None
             R, J, ms = ev
-            res = max(_norm_F(R[:2], u, u[2]), abs(float(R[2])))
+            res = self.residual(R, u, ms)
             if t is None:
                 try:
                     d3 = np.linalg.solve(J[:, free], -R)
@@ -500,9 +500,18 @@ class _Augmented:
             u = u + d
             u[0] = reduce_phase(u[0])[1]
         ev = self.evaluate(u)
-        if ev is not None and max(_norm_F(ev[0][:2], u, u[2]), abs(float(ev[0][2]))) <= tol:
+        if ev is not None and self.residual(ev[0], u, ev[2]) <= tol:
             return u, ev[0], ev[1], ev[2], settings.newton_max_iter
         return None
+
+    def residual(self, R, u, ms) -> float:
+        """The augmented residual norm: the orbit's (:func:`_norm_F`, its conditioning included) and the
+        test function's relative to its rounding, which grows with the m steps the monodromy is the
+        product of and with (1 + ‖M‖)² above 100 (det(M ∓ I) is a difference of products: at the 16T flip
+        of r = 0.5 it stalls at 1.5e-12 where the orbit's residual is 1e-16)."""
+        Mn = float(np.max(np.abs(ms.monodromy)))
+        scale = max(1.0, float(self.m)) * max(1.0, (1.0 + Mn) ** 2 / 1e4)
+        return max(_norm_F(R[:2], u, u[2], ms.monodromy), abs(float(R[2])) / scale)
 
 
 def _null(J, prev=None):

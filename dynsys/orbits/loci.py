@@ -135,7 +135,19 @@ class Locus(SolverLocal):
     algorithm: str = ("pseudo-arclength on (G, det(M ∓ I)) = 0 with two parameters free (tangent predictor, Newton "
                       "corrector: exact map derivatives, central differences of the monodromy for the test row)")
     elapsed_s: float = math.nan
+    precision: np.ndarray = None
+    """Each point's bound on its Γ error (an event locus: the located event's precision; NaN for a fold or flip
+    locus, whose points solve their equations to ``settings.newton_tol``)."""
+    method: str = "augmented"
+    """``"augmented"`` (Newton on (G, det(M ∓ I)), :func:`continue_locus`) or ``"event"`` (located nonsmooth events,
+    :func:`dynsys.orbits.event_loci.continue_event_locus`)."""
+    towards: float = 1.0
+    """An event locus: +1 if the event lies above its orbit's valid side in Γ, -1 below."""
     solver: object = dataclasses.field(default=None, repr=False, compare=False)
+
+    def __post_init__(self):
+        if self.precision is None:
+            object.__setattr__(self, "precision", np.full(len(self.gamma), math.nan))
 
     def __len__(self) -> int:
         return len(self.gamma)
@@ -166,6 +178,8 @@ class Locus(SolverLocal):
         if ``r`` is outside the locus.
         """
         r = check_finite("r", r)
+        if self.method == "event":
+            return self._event_at(r)
         aug = _Augmented(self.kind, self.effects, self.solver if self.solver is not None else self.engine,
                          self.pattern, self.period, self.parameter)
         out = []
@@ -180,6 +194,32 @@ class Locus(SolverLocal):
                     out.append(float(c[0][2]))
         return out
 
+    def _event_at(self, r):
+        """An event locus at r: the event located there from the nearer point of each crossing."""
+        from dynsys.orbits.event_loci import _Tracer
+
+        tracer = _Tracer(self.kind, self.pattern, self.period, self.effects,
+                         self.solver if self.solver is not None else self.engine, self.parameter, self.towards,
+                         ContinuationParameters(ds=1e-3, ds_max=0.01))
+        out = []
+        v = self.values
+        for i in range(len(v) - 1):
+            lo, hi = sorted((v[i], v[i + 1]))
+            if lo <= r <= hi and (r != v[i + 1] or i + 1 == len(v) - 1):
+                j = i if abs(v[i] - r) <= abs(v[i + 1] - r) else i + 1
+                if r == v[j]:
+                    g = float(self.gamma[j])
+                else:
+                    g_pred = float(self.gamma[i] + (self.gamma[i + 1] - self.gamma[i]) * (r - v[i]) / (v[i + 1] - v[i]))
+                    sp, _ = tracer.locate((self.phase[j], self.relative_velocity[j]), g_pred, r,
+                                          max(1e-4, abs(float(self.gamma[i + 1] - self.gamma[i]))), None)
+                    if sp is None:
+                        continue
+                    g = float(sp.parameter)
+                if not any(abs(g - q) < 1e-9 for q in out):
+                    out.append(g)
+        return out
+
     def to_dict(self) -> dict:
         """JSON-ready (``dynsys chart --json``)."""
         return {"kind": self.kind, "signature": self.signature, "pattern": self.pattern, "period": self.period,
@@ -192,7 +232,8 @@ class Locus(SolverLocal):
                 "ends": [sp.to_dict() for sp in self.ends], "end": dict(self.end), "status": self.status.value,
                 "message": self.message, "effects": self.effects.to_dict(), "engine": self.engine,
                 "settings": self.settings.to_dict(), "seed": list(self.seed), "algorithm": self.algorithm,
-                "elapsed_s": self.elapsed_s,
+                "elapsed_s": self.elapsed_s, "method": self.method, "towards": self.towards,
+                "precision": [None if not math.isfinite(x) else float(x) for x in self.precision],
                 "units": {"gamma": "dimensionless Γ = 4π²f²A/g", "restitution": "dimensionless r",
                           "phase": "rad", "relative_velocity": "g/ω"}}
 
