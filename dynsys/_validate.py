@@ -21,6 +21,7 @@ __all__ = [
     "check_nonnegative_int",
     "check_nonnegative",
     "check_choice",
+    "check_file_format",
     "MAX_COUNT",
 ]
 
@@ -148,3 +149,44 @@ def check_choice(name: str, value: object, choices) -> str:
     if value not in choices:
         raise ParameterError(name, value, f"must be one of {sorted(choices)}")
     return value
+
+
+def check_file_format(name: str, path: object, formats, what: str = "the file") -> str:
+    """A file name whose extension is one of ``formats`` (``"png"``, ``"json"``: the format is
+    the extension), checked before anything is written or computed."""
+    import os
+
+    text = os.fspath(path)
+    ext = os.path.splitext(text)[1][1:].lower()
+    if ext not in formats:
+        given = f"'.{ext}'" if ext else "no extension"
+        raise ParameterError(name, text, f"has {given}: {what}'s format is its extension, one of "
+                                         + ", ".join(f".{x}" for x in formats))
+    return text
+
+
+def check_real_array(name: str, values: object):
+    """A flat float64 array of the real numbers in ``values`` (a number or a sequence of them).
+
+    Strings, bools, None and complex numbers are refused in one line naming the argument
+    (``sweep('4.0')`` is refused as ``simulate('4')`` is), not converted.
+    """
+    import numpy as np
+
+    if isinstance(values, (str, bytes)):
+        raise ParameterError(name, values, "must be a real number or a sequence of real numbers, not a string")
+    try:
+        raw = np.asarray(values)
+    except (TypeError, ValueError) as exc:
+        raise ParameterError(name, _short(values), f"must be a sequence of real numbers ({exc})") from None
+    if raw.dtype.kind in "fiu":
+        return np.asarray(raw, dtype=np.float64).reshape(-1)
+    if raw.dtype.kind in "OUSb" or raw.dtype.kind == "c":
+        for x in raw.reshape(-1).tolist() if raw.dtype.kind != "O" else list(raw.reshape(-1)):
+            if isinstance(x, (bool, str, bytes)) or not isinstance(x, numbers.Real) or isinstance(x, np.bool_):
+                shown = values if len(repr(values)) < 200 else type(values).__name__
+                raise ParameterError(name, shown, f"must hold real numbers only (found {x!r}, a {type(x).__name__})")
+    try:
+        return np.asarray(raw, dtype=np.float64).reshape(-1)
+    except (TypeError, ValueError, OverflowError) as exc:
+        raise ParameterError(name, _short(values), f"must be a sequence of real numbers ({exc})") from None

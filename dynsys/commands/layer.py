@@ -15,17 +15,18 @@ from __future__ import annotations
 
 from dynsys._validate import check_nonnegative
 
-from . import DRIVE_FLAGS, budget_from_args, drive_from_args, exit_code
+from dynsys._vocabulary import add, record_file
+
+from . import DRIVE_FLAGS, drive_from_args
 
 NAME = "layer"
-HELP = "simulate the granular layer itself: a 1-D column of N grains on the plate (event-driven, docs/layer.md)"
 
 FLAGS = {**DRIVE_FLAGS, "n_grains": "--grains", "e": "--e", "restitution": "--restitution",
          "contact_time": "--contact-time", "lam": "--lam", "m": "--m", "diameter": "--diameter",
-         "spread": "--spread", "seed": "--seed", "cycles": "--cycles", "transient_cycles": "--transient",
+         "spread": "--spread", "seed": "--seed", "cycles": "--cycles", "transient_cycles": "--transient-cycles",
          "samples_per_cycle": "--samples", "max_events": "--max-events", "max_seconds": "--max-seconds",
          "ranks": "--ranks", "friction": "--friction", "work_dir": "--work-dir", "engine": "--engine",
-         "contact_time_s": "--contact-time", "diameter_m": "--diameter", "transient": "--transient"}
+         "contact_time_s": "--contact-time", "diameter_m": "--diameter", "transient": "--transient-cycles"}
 """Python parameter -> flag, for error messages (dynsys.cli)."""
 
 
@@ -34,44 +35,47 @@ def add_arguments(p) -> None:
     from dynsys.layer.engine import (DEFAULT_CONTACT_TIME_S, DEFAULT_CYCLES, DEFAULT_SAMPLES_PER_CYCLE,
                                      DEFAULT_TRANSIENT_CYCLES)
 
-    p.add_argument("--gamma", type=float, required=True, help="dimensionless acceleration Γ = 4π²f²A/g (> 1)")
-    p.add_argument("--grains", type=int, required=True, help="number of grains N (>= 1)")
-    p.add_argument("--e", type=float, required=True, help="restitution between grains, in [0, 1]")
-    p.add_argument("--restitution", type=float, default=None,
-                   help="grain-plate restitution r in [0, 1] (default 0: the paper's completely inelastic plate; "
-                        "with --engine lammps: e, and it must be > 0)")
-    p.add_argument("--contact-time", type=float, default=DEFAULT_CONTACT_TIME_S,
-                   help=f"TC model contact duration t_c, s (default {DEFAULT_CONTACT_TIME_S:g}; 0: no TC model, "
-                        "inelastic collapse then ends the run)")
-    p.add_argument("--lam", type=float, default=PAPER_GRAINS.lam,
-                   help=f"gap λ between grains at the start, m (default {PAPER_GRAINS.lam:g})")
-    p.add_argument("--m", type=float, default=PAPER_GRAINS.m, help=f"grain mass, kg (default {PAPER_GRAINS.m:g})")
-    p.add_argument("--diameter", type=float, default=0.0, help="grain diameter, m (default 0: point grains)")
-    p.add_argument("--spread", type=float, default=0.0, help="random start velocities about the plate's, m/s (default 0)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the random start velocities (default 0)")
-    p.add_argument("--cycles", type=int, default=DEFAULT_CYCLES, help=f"plate cycles recorded (default {DEFAULT_CYCLES})")
-    p.add_argument("--transient", type=int, default=DEFAULT_TRANSIENT_CYCLES,
-                   help=f"plate cycles run before recording (default {DEFAULT_TRANSIENT_CYCLES})")
-    p.add_argument("--samples", type=int, default=DEFAULT_SAMPLES_PER_CYCLE,
-                   help=f"samples per plate cycle (default {DEFAULT_SAMPLES_PER_CYCLE})")
-    p.add_argument("--max-events", type=int, default=None, help="bound on events (default 1e10)")
-    p.add_argument("--frequency", type=float, default=None, help="driving frequency f, Hz (default 20)")
-    p.add_argument("--g", type=float, default=None, help="gravitational acceleration, m/s² (default 9.80665)")
-    p.add_argument("--ball", action="store_true",
-                   help="also print the single ball's P and E₀ at this Γ (dynsys.energy_report, same e, λ, m)")
-    p.add_argument("--arrays", action="store_true", help="with --json: include every array of the record")
-    p.add_argument("--engine", choices=["column", "lammps"], default="column",
-                   help="column: the 1-D event-driven column (default); lammps: a 3-D layer of spheres on LAMMPS "
-                        "(needs dynsys[lammps]; Hertz contacts, friction, docs/layer-3d.md)")
-    p.add_argument("--ranks", type=int, default=1, help="--engine lammps: MPI ranks (mpiexec -n K lmp; default 1)")
-    p.add_argument("--friction", type=float, default=0.5, help="--engine lammps: Coulomb friction μ (default 0.5)")
-    p.add_argument("--work-dir", default=None,
-                   help="--engine lammps: folder of the restart files (an interrupted run resumes with --resume)")
-    p.add_argument("--resume", action="store_true", help="--engine lammps: continue the run in --work-dir")
-    p.add_argument("--json", action="store_true", help="print one JSON object")
+    add(p, "gamma", required=True)
+    add(p, "grains", required=True)
+    add(p, "e", required=True, note="in [0, 1]")
+    add(p, "restitution", default=None, note="of the grains on the plate, in [0, 1]; with --engine lammps: e, and "
+        "it must be > 0", default_text="0: the paper's completely inelastic plate")
+    add(p, "contact_time", default=DEFAULT_CONTACT_TIME_S, note="0: no TC model, inelastic collapse then ends the run")
+    add(p, "lam", default=PAPER_GRAINS.lam, note="the gap between grains at the start")
+    add(p, "m", default=PAPER_GRAINS.m)
+    add(p, "diameter", default=0.0, note="0: point grains")
+    add(p, "spread", default=0.0)
+    add(p, "seed", default=0, note="of the random start velocities")
+    add(p, "cycles", default=DEFAULT_CYCLES)
+    add(p, "transient_cycles", default=DEFAULT_TRANSIENT_CYCLES)
+    add(p, "samples", default=DEFAULT_SAMPLES_PER_CYCLE)
+    add(p, "max_events", default=None, default_text="1e10")
+    add(p, "frequency", default=None, default_text="20")
+    add(p, "g", default=None, default_text="9.80665")
+    add(p, "ball")
+    add(p, "arrays")
+    add(p, "engine", job="layer", default="column", note="column: the 1-D event-driven column; lammps: a 3-D layer "
+        "of spheres on LAMMPS (needs dynsys[lammps]; Hertz contacts, friction, docs/layer-3d.md)")
+    add(p, "ranks", default=1, note="--engine lammps")
+    add(p, "friction", default=0.5, note="--engine lammps")
+    add(p, "work_dir", default=None, note="--engine lammps (an interrupted run resumes with --resume)")
+    add(p, "resume", note="--engine lammps: the run in --work-dir")
+    add(p, "json")
+    add(p, "out", type=record_file, note="the --json record, as a .json file")
 
 
-def _run_lammps(args, drive):
+class _Run:
+    """A layer run and, with ``--ball``, the single ball's P and E₀ beside it (the command's result)."""
+
+    def __init__(self, result, ball):
+        self.result, self.ball = result, ball
+        self.status = result.status
+
+    def plot(self, ax=None, **kw):
+        return self.result.plot(ax=ax, **kw)
+
+
+def _run_lammps(args, drive, budget):
     """``--engine lammps``: the 3-D layer (:func:`dynsys.layer.lammps.record.simulate`)."""
     from dynsys._validate import ParameterError, check_positive_int
 
@@ -82,7 +86,7 @@ def _run_lammps(args, drive):
     if args.resume and args.work_dir is None:
         raise ParameterError("--resume", True, "needs --work-dir (the folder holding the run)")
     try:
-        return _simulate_lammps(args, drive)
+        return _simulate_lammps(args, drive, budget)
     except ParameterError as exc:  # LayerSpec's names: restitution is --e, wall_restitution --restitution
         flag = {"restitution": "--e", "wall_restitution": "--restitution"}.get(exc.argument)
         if flag is None:
@@ -90,7 +94,7 @@ def _run_lammps(args, drive):
         raise ParameterError(flag, exc.value, exc.reason) from None
 
 
-def _simulate_lammps(args, drive):
+def _simulate_lammps(args, drive, budget):
     from dynsys.layer.engine import DEFAULT_CONTACT_TIME_S
     from dynsys.layer.lammps.record import simulate
 
@@ -98,40 +102,45 @@ def _simulate_lammps(args, drive):
                     friction=args.friction,
                     contact_time=None if args.contact_time == DEFAULT_CONTACT_TIME_S else args.contact_time,
                     diameter=args.diameter or None, frequency_hz=drive.frequency_hz, g=drive.g, cycles=args.cycles,
-                    transient_cycles=args.transient, samples_per_cycle=args.samples - args.samples % 4 or 4,
+                    transient_cycles=args.transient_cycles, samples_per_cycle=args.samples - args.samples % 4 or 4,
                     seed=max(1, args.seed), ranks=args.ranks, work_dir=args.work_dir, resume=args.resume,
-                    max_seconds=budget_from_args(args))
+                    max_seconds=budget)
 
 
-def run(args) -> int:
+def compute(args, budget):
+    """The layer run of the command line (validated; runs within ``budget``), with the ball's P and E₀."""
     from dynsys.layer.engine import simulate
 
     drive = drive_from_args(args)
-    budget = budget_from_args(args)
     check_nonnegative("--spread", args.spread)
     if args.engine == "lammps":
-        res = _run_lammps(args, drive)
+        res = _run_lammps(args, drive, budget)
     else:
         if args.ranks != 1 or args.work_dir is not None or args.resume:
             from dynsys._validate import ParameterError
 
             raise ParameterError("--ranks" if args.ranks != 1 else "--work-dir", args.ranks if args.ranks != 1
                                  else args.work_dir, "is a LAMMPS option (--engine lammps)")
-        args.restitution = 0.0 if args.restitution is None else args.restitution
-        res = simulate(drive.gamma, n_grains=args.grains, e=args.e, restitution=args.restitution,
+        res = simulate(drive.gamma, n_grains=args.grains, e=args.e,
+                       restitution=0.0 if args.restitution is None else args.restitution,
                        contact_time=args.contact_time, diameter=args.diameter, lam=args.lam, m=args.m,
                        spread=args.spread, seed=args.seed, frequency_hz=drive.frequency_hz, g=drive.g,
-                       cycles=args.cycles, transient_cycles=args.transient, samples_per_cycle=args.samples,
+                       cycles=args.cycles, transient_cycles=args.transient_cycles, samples_per_cycle=args.samples,
                        max_events=args.max_events, max_seconds=budget)
-    ball = _ball(res, args) if args.ball else None
-    if args.json:
-        from dynsys.cli import emit_json
+    return _Run(res, _ball(res, args) if args.ball else None)
 
-        d = res.to_dict(arrays=args.arrays)
-        if ball is not None:
-            d["ball"] = ball
-        emit_json(d)
-        return exit_code(res.status)
+
+def to_record(run, args, budget) -> dict:
+    """:meth:`LayerResult.to_dict` (every array with --arrays) and, with --ball, the ball's P and E₀."""
+    d = run.result.to_dict(arrays=args.arrays)
+    if run.ball is not None:
+        d["ball"] = run.ball
+    return d
+
+
+def show(run, args) -> None:
+    res, ball = run.result, run.ball
+    drive = drive_from_args(args)
     s = res.summary()
     cfg = res.config
     print(f"# Γ = {drive.gamma:g}, f = {drive.frequency_hz:g} Hz; N = {args.grains}, e = {args.e:g}, "
@@ -150,7 +159,6 @@ def run(args) -> int:
     if ball is not None:
         print(f"single ball            : P = {ball['power_W']:.6g} W, E0 = {ball['temperature_J']:.6g} J "
               f"({ball['signature']}, {ball['method']})")
-    return exit_code(res.status)
 
 
 def _ball(res, args) -> dict:

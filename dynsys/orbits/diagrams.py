@@ -9,8 +9,9 @@ the kernel).
 
 :func:`hysteresis_diagram` follows *every* attractor a census finds at the ends of a
 Γ path: up from each attractor at the lowest Γ, down from each at the highest; at
-every Γ each branch's attractor is identified (its Newton-solved orbit, or
-"aperiodic"), so the Γ intervals where branches hold different attractors — where
+every Γ each branch's attractor is identified (its Newton-solved orbit, or, measured by
+:func:`dynsys.orbits.chaos.verdict`, "chaotic", "quasi-periodic", a long period, or
+"unresolved"), so the Γ intervals where branches hold different attractors — where
 attractors coexist — and the jumps of a branch (hysteresis) are data
 (:meth:`HysteresisDiagram.coexistence`).  Units: velocities g/ω, phases rad.
 """
@@ -21,6 +22,7 @@ import dataclasses
 
 import numpy as np
 
+from dynsys._results import Array, Optional, Record, Result, Tuple, dataset, record_to_dict
 from dynsys._validate import ParameterError, check_gamma, check_nonnegative_int, check_positive_int
 from dynsys.config.effects import Effects
 from dynsys.model.records import Start, Status
@@ -136,7 +138,7 @@ def family(signature: str) -> str:
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True, eq=False)
-class FollowedBranch:
+class FollowedBranch(Result):
     """One attractor followed along Γ (each Γ from the previous one's final state).
 
     Attributes
@@ -148,8 +150,10 @@ class FollowedBranch:
     gammas : numpy.ndarray
         Γ in the order followed.
     signatures : tuple of str
-        At each Γ: the orbit's signature (Newton from the kept states), ``"aperiodic"``,
-        or ``"failed"`` (a step failed; the branch restarted from its origin state).
+        At each Γ: the orbit's signature (Newton from the kept states; a long period found by
+        the chaos test's longer record), ``"chaotic"`` or ``"quasi-periodic"`` (measured:
+        :func:`dynsys.orbits.chaos.verdict` from the last kept state), ``"unresolved"``, or
+        ``"failed"`` (a step failed; the branch restarted from its origin state).
     velocities : tuple of numpy.ndarray
         The kept landing velocities w⁻ (g/ω) at each Γ.
     letters : tuple of str
@@ -171,9 +175,12 @@ class FollowedBranch:
         i = int(np.argmin(np.abs(self.gammas - gamma)))
         return self.signatures[i]
 
+    _fields = {"gammas": Array(np.float64), "signatures": Tuple(str), "velocities": Tuple(Array(np.float64)),
+               "letters": Tuple(str), "representatives": Tuple(Optional(Record(Start)))}
+
     def to_dict(self) -> dict:
-        return {"direction": self.direction, "origin": self.origin, "gammas": self.gammas.tolist(),
-                "signatures": list(self.signatures)}
+        """Every field (``from_dict`` is its inverse)."""
+        return record_to_dict(self)
 
     def __repr__(self) -> str:
         return (f"FollowedBranch({self.direction} from {self.origin}, Γ {self.gammas[0]:.6g} → "
@@ -181,7 +188,7 @@ class FollowedBranch:
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True, eq=False)
-class HysteresisDiagram:
+class HysteresisDiagram(Result):
     """Every attractor of the ends of a Γ path followed up and down (:func:`hysteresis_diagram`).
 
     Attributes
@@ -258,19 +265,50 @@ class HysteresisDiagram:
                                 b.signatures[i]))
         return out
 
+    _fields = {"gammas": Array(np.float64), "effects": Record(Effects), "branches": Tuple(Record(FollowedBranch)),
+               "censuses": Tuple(Record("dynsys.orbits.census:AttractorCensus")), "status": Status}
+    _figure = "dynsys.explore.attractor_plots:hysteresis_plot"
+
     def to_dict(self) -> dict:
-        return {"gammas": self.gammas.tolist(), "effects": self.effects.to_dict(), "engine": self.engine,
-                "transient": self.transient, "keep": self.keep, "status": self.status.value,
-                "message": self.message, "branches": [b.to_dict() for b in self.branches],
-                "coexistence": [{**c, "gamma": list(c["gamma"])} for c in self.coexistence()],
-                "coexistence_by_signature": [{**c, "gamma": list(c["gamma"])} for c in self.coexistence(False)],
-                "censuses": [c.to_dict() for c in self.censuses]}
+        """Every field (``from_dict`` is its inverse) and the views ``coexistence`` and
+        ``coexistence_by_signature``."""
+        return record_to_dict(self, coexistence=[{**c, "gamma": list(c["gamma"])} for c in self.coexistence()],
+                              coexistence_by_signature=[{**c, "gamma": list(c["gamma"])}
+                                                        for c in self.coexistence(False)])
+
+    def to_xarray(self):
+        """The branches as an ``xarray.Dataset`` (dims ``branch``, ``gamma``): the signature each holds at
+        each Γ, its direction and origin; the coexistence intervals (JSON) as an attribute."""
+        import json
+
+        n = len(self.gammas)
+        sig = np.full((len(self.branches), n), "", dtype=object)
+        for k, b in enumerate(self.branches):
+            for g, x in zip(b.gammas, b.signatures):
+                sig[k, int(np.argmin(np.abs(self.gammas - g)))] = x
+        return dataset({"signature": (("branch", "gamma"), sig.astype(str), "", "the attractor the branch holds"),
+                        "direction": (("branch",), np.array([b.direction for b in self.branches]), "",
+                                      "up (increasing Γ) or down"),
+                        "origin": (("branch",), np.array([b.origin for b in self.branches]), "",
+                                   "the census attractor it starts on")},
+                       coords={"gamma": (("gamma",), self.gammas, "1", "plate acceleration Γ")},
+                       attrs={"coexistence": json.dumps([{**c, "gamma": list(c["gamma"])} for c in self.coexistence()]),
+                              "transient": self.transient, "keep": self.keep}, record=self)
 
     def __repr__(self) -> str:
         co = "; ".join(f"[{c['gamma'][0]:.4g}, {c['gamma'][1]:.4g}]: {' + '.join(c['signatures'])}"
                        for c in self.coexistence()[:4])
         return (f"HysteresisDiagram(Γ {self.gammas[0]:.6g} … {self.gammas[-1]:.6g}, {len(self.branches)} branches, "
                 f"coexistence {co or 'none'}; status={self.status!s})")
+
+
+def _measured(mp, gamma, effects, ph, w) -> str:
+    """What a branch that no short period explains holds at Γ: the chaos verdict from its last state."""
+    from dynsys.orbits.attractors import CENSUS_LYAPUNOV_STEPS
+    from dynsys.orbits.chaos import verdict
+
+    v = verdict(gamma, effects, n_steps=CENSUS_LYAPUNOV_STEPS, same_set=None, mp=mp, state=(float(ph), float(w)))
+    return v.orbit.signature if v.kind == "periodic" else v.kind
 
 
 def hysteresis_diagram(gammas, *, effects: Effects | None = None, transient: int = 300, keep: int = 120,
@@ -336,7 +374,7 @@ def hysteresis_diagram(gammas, *, effects: Effects | None = None, transient: int
                 kinds = ms.kind[transient:]
                 codes = np.array(["ISC".index(c) for c in kinds], dtype=np.int64)
                 orb = identify_record(mp, float(p), ph, w, ms.cycles[transient:], codes, max_m)
-                sigs.append(orb.signature if orb is not None else "aperiodic")
+                sigs.append(orb.signature if orb is not None else _measured(mp, float(p), effects, ph[-1], w[-1]))
                 vels.append(np.array(w))
                 lets.append(kinds)
                 # the last kept state whose law is known: the one before the last (its step is the last)

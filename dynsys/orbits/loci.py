@@ -196,7 +196,7 @@ class Locus(SolverLocal):
 
     def _event_at(self, r):
         """An event locus at r: the event located there from the nearer point of each crossing."""
-        from dynsys.orbits.event_loci import _Tracer
+        from dynsys.orbits.event_tracer import _Tracer
 
         tracer = _Tracer(self.kind, self.pattern, self.period, self.effects,
                          self.solver if self.solver is not None else self.engine, self.parameter, self.towards,
