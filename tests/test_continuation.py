@@ -144,6 +144,13 @@ def test_the_flip_locus_of_the_period1_orbit_is_the_closed_form(seed_cascade):
         assert abs(g - CF.flip_gamma(float(r))) <= 1e-10, r
     # every point has a multiplier -1 (the augmented system's own equation)
     assert np.max(np.min(np.abs(L.multipliers + 1.0), axis=1)) <= 1e-8
+    _check_seed_and_gaps(L)
+
+
+def _check_seed_and_gaps(L):
+    """A locus holds the point it was started from and has no gap in (Γ, r) larger than ds_max."""
+    assert np.min(np.hypot(L.gamma - L.seed[0], L.values - L.seed[1])) <= 1e-12, L.seed
+    assert np.all(np.hypot(np.diff(L.gamma), np.diff(L.values)) <= L.settings.ds_max * (1 + 1e-12))
 
 
 def test_the_second_flip_locus_agrees_with_one_parameter_locations(seed_cascade):
@@ -167,6 +174,7 @@ def test_the_fold_locus_is_the_closed_form_and_ends_at_gamma_one(seed_cascade):
     for r in (0.1, 0.2, 0.3, 0.45):
         (g,) = L.at(r)
         assert abs(g - CF.saddle_node_gamma(r)) <= 1e-10
+    _check_seed_and_gaps(L)
 
 
 def test_the_r0_bands_points_lie_on_branches():
@@ -196,7 +204,8 @@ def test_branches_are_data(branch_r05):
     assert len(d["points"]["values"]) == len(branch_r05)
     assert {sp["kind"] for sp in d["special_points"]} >= {"fold", "flip"}
     ds = branch_r05.to_xarray()
-    assert ds.sizes["point"] == len(branch_r05) and ds["gamma"].attrs["units"].startswith("dimensionless")
+    assert ds.sizes["point"] == len(branch_r05) and ds["gamma"].attrs["units"] == "1"
+    assert ds["gamma"].attrs["long_name"].startswith("dimensionless plate acceleration")
     assert json.loads(ds.attrs["special_points"])[0]["kind"] in ("fold", "flip", "range-end")
 
 

@@ -364,8 +364,56 @@ def test_branch_as_data_round_trips_field_by_field(r05):
     assert s1[1] == s2[1] and np.array_equal(s1[0].phases, s2[0].phases)
     ds = br.to_xarray()
     assert ds.attrs["Conventions"].startswith("CF") and ds["n_unstable"].attrs["units"] == "1"
-    assert all("long_name" in ds[v].attrs for v in ds.data_vars)
+    assert all("long_name" in ds[v].attrs for v in list(ds.data_vars) + list(ds.coords))
     assert json.loads(ds.attrs["segments"])[0]["signature"] == "1T:I"
+    assert ds.attrs["status"] == br.status.value and ds.attrs["engine"] == br.engine
+    assert json.loads(ds.attrs["effects"])["restitution"] == 0.5
+    np.testing.assert_array_equal(ds["n_unstable"].values, br.n_unstable)
+    np.testing.assert_array_equal(ds["arclength"].values, br.arclength)
+    tangents = [sp["tangent"] for sp in json.loads(ds.attrs["special_points"])]
+    assert tangents == [list(sp.tangent) for sp in br.special_points]
+    assert Branch.from_xarray(ds) == br
+
+
+def test_a_branch_is_a_result_and_continues_when_reloaded(r05, tmp_path):
+    # the dynsys.results contract: == field by field (directly, through JSON, through save -> dynsys.load),
+    # the figure drawn into the given Axes without a file; and continue_orbit takes the branch itself
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from matplotlib.figure import Figure
+
+    br = r05
+    back = Branch.from_dict(json.loads(json.dumps(br.to_dict())))
+    assert back == br and back.solver is None
+    p = br.save(tmp_path / "branch")
+    assert dynsys.load(p) == br
+    changed = br.to_dict()
+    changed["special_points"][1]["tangent"][0] += 1e-15  # the comparison sees one changed digit of a tangent
+    assert Branch.from_dict(changed) != br
+    ax = Figure().subplots()
+    assert br.plot(ax=ax) is ax and len(ax.lines) > 0
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["branch.json"]
+    # continued again over a wider range, from its seed with its own settings: the original and the reloaded
+    # branch give the same points (bit for bit), which include the original's points and go past its range
+    lo, hi = 1.0, br.range[1]  # the range r05 was continued over (its fold at 1.0472 turns it back up)
+    a = continue_orbit(br, "gamma", (lo, hi + 0.05), nonsmooth="stop")
+    b = continue_orbit(back, "gamma", (lo, hi + 0.05), nonsmooth="stop")
+    for f in ("values", "phase", "relative_velocity", "stable", "arclength"):
+        np.testing.assert_array_equal(getattr(a, f), getattr(b, f), err_msg=f)
+    assert [(s.kind, s.parameter) for s in a.special_points] == [(s.kind, s.parameter) for s in b.special_points]
+    assert a.settings == br.settings and a.range[1] == hi + 0.05
+    # the original's seed segment inside its range is among the new seed segment's points (same seed, same
+    # settings: the same steps), and the new one goes on past the old range end
+    old = (br.segment == 0) & (br.values > lo) & (br.values < hi)
+    new = a.segment == 0
+    assert np.count_nonzero(old) > 10
+    dist = np.hypot(br.values[old][:, None] - a.values[new][None, :], br.phase[old][:, None] - a.phase[new][None, :])
+    assert np.max(np.min(dist, axis=1)) <= 1e-9
+    assert np.any(a.values[new] > hi)
+    with pytest.raises(ParameterError) as e:
+        continue_orbit(br, "restitution", (0.4, 0.6))
+    assert e.value.argument == "parameter"
 
 
 def test_small_input_errors_name_the_argument():
@@ -394,6 +442,8 @@ def chattering_locus():
 
 
 def _check_curve(L, lo=0.01, hi=0.95):
+    # the locus holds its seed (the event it was started from) and has no gap larger than ds_max
+    assert np.min(np.hypot(L.gamma - L.seed[0], L.values - L.seed[1])) <= 1e-12, L.seed
     inside = (L.values >= lo) & (L.values <= hi)
     assert np.count_nonzero(inside) >= 50
     steps = np.hypot(np.diff(L.gamma), np.diff(L.values))
@@ -410,6 +460,12 @@ def test_the_chattering_boundary_is_a_continued_curve(chattering_locus):
     L = chattering_locus
     assert L.kind == "chatter-end" and L.signature == "1T:C" and L.method == "event"
     _check_curve(L)
+    # a locus is a result: equal through JSON, CF-labelled
+    from dynsys.orbits.loci import Locus
+
+    assert Locus.from_dict(json.loads(json.dumps(L.to_dict()))) == L
+    ds = L.to_xarray()
+    assert all("long_name" in ds[v].attrs for v in list(ds.data_vars) + list(ds.coords))
     for r in (0.05, 0.2, 0.35, 0.6, 0.9):
         (g,) = L.at(r)
         g1, kind, prec, sig = _chatter_end(r, 4.0, None)
@@ -430,14 +486,27 @@ def test_the_band1_grazing_locus_reaches_the_papers_plate():
     _check_curve(L)
     i0 = int(np.argmin(L.values))
     assert L.values[i0] == 0.0 and abs(L.gamma[i0] - CF.grazing_gamma(1)) <= 1e-9
-    # its points against one-parameter continuation of the same orbit at three r
-    for r in (0.02, 0.3, 0.7):
-        (g,) = L.at(r)
+    # at 5 r against the one-parameter event: the 2T:IC orbit solved afresh (Newton at fixed Γ, 1e-3 on its valid
+    # side, from the locus point's state) and continued in Γ to its grazing.  Both against the closed form too:
+    # the take-off of 2T:IC is from sticking (its flight does not depend on r), so its grazing at the window end
+    # is Γ*_1 at every r.  The landing there is tangential (zero relative velocity: a double root of the gap),
+    # which limits the located Γ to ~sqrt(eps): measured 1.2e-8 .. 6.8e-8, so the bound here is 1e-7, not the
+    # 1e-9 of the issue (see docs/continuation.md, "Precision")
+    for r in (0.02, 0.15, 0.3, 0.5, 0.7):
         j = int(np.argmin(np.abs(L.values - r)))
-        assert abs(g - L.gamma[j]) <= 0.05  # on the curve between its points
+        r_j, g_j = float(L.values[j]), float(L.gamma[j])
+        g0 = g_j - L.towards * 1e-3
+        orb = solve_orbit(g0, float(L.phase[j]), L.period, len(L.pattern), keep_pattern=True,
+                          relative_velocity=float(L.relative_velocity[j]), effects=Effects(restitution=r_j))
+        assert orb.converged and orb.signature == "2T:IC", (r_j, orb.signature)
+        br = continue_orbit(orb, "gamma", (g0, g0 + 0.05) if L.towards > 0 else (g0 - 0.05, g0), nonsmooth="stop",
+                            direction="up" if L.towards > 0 else "down")
+        (sp,) = [q for q in br.special_points if q.kind != "range-end"]
+        assert sp.kind == "grazing"
+        assert abs(sp.parameter - g_j) <= 1e-7 and abs(g_j - CF.grazing_gamma(1)) <= 1e-7, (r_j, g_j, sp.parameter)
 
 
-def test_the_chart_lists_its_codimension_two_points():
+def test_the_chart_lists_its_codimension_two_points(tmp_path):
     # where the fold and flip loci end on the grazing loci of their own orbits, and where the chattering
     # boundary crosses the period-1 flip locus and the bouncing orbit's lower end (each named with both curves)
     from dynsys.explore.chart import chart
@@ -453,3 +522,20 @@ def test_the_chart_lists_its_codimension_two_points():
     assert {B.kind for B in ch.boundaries} >= {"chatter-end", "grazing"}
     d = json.loads(json.dumps(ch.to_dict(), default=float))
     assert d["boundaries"] and d["codim2"]
+    # the chart is a result: equal through JSON (NaN kept) and through save -> dynsys.load, CF-labelled,
+    # drawn into the given Axes
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from matplotlib.figure import Figure
+
+    from dynsys.explore.chart import Chart
+
+    assert Chart.from_dict(d) == ch
+    assert dynsys.load(ch.save(tmp_path / "chart")) == ch
+    ds = ch.to_xarray()
+    assert all("long_name" in ds[v].attrs for v in list(ds.data_vars) + list(ds.coords))
+    assert ds.attrs["status"] == ch.status.value and json.loads(ds.attrs["codim2"]) == json.loads(
+        json.dumps(list(ch.codim2)))
+    ax = Figure().subplots()
+    assert ch.plot(ax=ax) is ax and len(ax.lines) >= len(ch.loci) + len(ch.boundaries)

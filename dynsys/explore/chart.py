@@ -39,6 +39,7 @@ import time
 import numpy as np
 
 from dynsys._budget import as_budget
+from dynsys._results import Result, dataset
 from dynsys._validate import ParameterError, check_finite, check_positive_int
 from dynsys.config.effects import Effects
 from dynsys.model.records import Status, worst_status
@@ -68,6 +69,14 @@ def _check_size(n_b: int, budget) -> None:
                      budget=budget, what=f"{n_b} boundary r values × at least {CHART_MIN_STEPS_PER_POINT} map steps")
 
 
+_FLOAT_COLUMNS = frozenset({"r", "gamma", "precision", "delta"})
+"""The columns of the chart's boundary dicts that hold numbers (a JSON null in them is NaN)."""
+
+_CHART_LONG = {"chattering": "Γ at the end of the chattering orbit's branch (1T:C)",
+               "grazing": "Γ at the lower end of the period-1 bouncing branch (fold or grazing)",
+               "accumulation": "estimated accumulation Γ∞ of the period-doubling cascade",
+               "precision": "bound on the located Γ's error", "delta": "ratio δ_r of the last two flip intervals"}
+
 CHART_BOUNDARY_POINTS: int = 24
 """r values (evenly spaced over the range) at which the boundaries are located."""
 
@@ -79,7 +88,7 @@ _CHATTER_START_GAMMA = 1.02
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True, eq=False)
-class Chart:
+class Chart(Result):
     """The (Γ, r) chart: loci, boundaries, the accumulation estimate.
 
     Attributes
@@ -123,29 +132,92 @@ class Chart:
     to chatter), each with both curves named, and the crossings of the chattering boundary with the
     period-1 flip locus and with the bouncing orbit's lower end (dicts: r, gamma, kind, curves, detail)."""
 
-    def plot(self, ax=None, **kw):
-        """Draw the chart (:func:`dynsys.explore.continuation_plots.plot_chart`) into ``ax``; returns the Axes."""
-        from dynsys.explore.continuation_plots import plot_chart
+    _figure = "dynsys.explore.continuation_plots:plot_chart"
 
-        return plot_chart(self, ax, **kw)
+    def __post_init__(self):
+        from dynsys.orbits.branch import _plain
+
+        put = object.__setattr__
+        put(self, "restitution_range", tuple(float(x) for x in self.restitution_range))
+        put(self, "loci", tuple(self.loci))
+        put(self, "boundaries", tuple(self.boundaries))
+        for f in ("chattering", "grazing", "accumulation", "seed"):
+            put(self, f, _plain(dict(getattr(self, f))))
+        put(self, "codim2", tuple(_plain(dict(c)) for c in self.codim2))
+        put(self, "status", Status(self.status))
+        put(self, "elapsed_s", float(self.elapsed_s))
 
     def locus(self, kind: str, period: int):
         """The locus of ``kind`` ("fold" or "flip") of the orbit of ``period`` cycles (None if absent)."""
         return next((L for L in self.loci if L.kind == kind and L.period == period), None)
 
     def to_dict(self) -> dict:
-        """JSON-ready (``dynsys chart --json``)."""
-
-        def clean(d):
-            return {k: ([None if isinstance(x, float) and not math.isfinite(x) else x for x in v]
-                        if isinstance(v, list) else v) for k, v in d.items()}
-
+        """JSON-ready (``dynsys chart --json``; NaN kept as a float, the CLI writes it as null);
+        :meth:`from_dict` is its inverse."""
         return {"restitution_range": list(self.restitution_range), "loci": [L.to_dict() for L in self.loci],
                 "boundaries": [L.to_dict() for L in self.boundaries], "codim2": [dict(c) for c in self.codim2],
-                "chattering": clean(self.chattering), "grazing": clean(self.grazing),
-                "accumulation": clean(self.accumulation), "seed": self.seed, "status": self.status.value,
+                "chattering": dict(self.chattering), "grazing": dict(self.grazing),
+                "accumulation": dict(self.accumulation), "seed": dict(self.seed), "status": self.status.value,
                 "message": self.message, "engine": self.engine, "elapsed_s": self.elapsed_s,
                 "units": {"gamma": "dimensionless Γ = 4π²f²A/g", "r": "dimensionless restitution"}}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "Chart":
+        """The chart back from :meth:`to_dict` (or ``dynsys chart --json``, whose nulls are NaN again)."""
+        from dynsys.orbits.loci import Locus
+
+        if isinstance(d, cls):
+            return d
+
+        def floats(dd):
+            return {k: ([math.nan if x is None else x for x in v] if k in _FLOAT_COLUMNS and isinstance(v, list)
+                        else v) for k, v in dd.items()}
+
+        def codim(c):
+            return {k: (math.nan if v is None and k in ("r", "gamma") else v) for k, v in c.items()}
+
+        return cls(restitution_range=tuple(float(x) for x in d["restitution_range"]),
+                   loci=tuple(Locus.from_dict(L) for L in d["loci"]), chattering=floats(d["chattering"]),
+                   grazing=floats(d["grazing"]), accumulation=floats(d["accumulation"]), seed=dict(d["seed"]),
+                   status=Status(d["status"]), message=d["message"], engine=d.get("engine", "kernel"),
+                   elapsed_s=math.nan if d.get("elapsed_s") is None else float(d["elapsed_s"]),
+                   boundaries=tuple(Locus.from_dict(L) for L in d.get("boundaries", ())),
+                   codim2=tuple(codim(c) for c in d.get("codim2", ())))
+
+    def to_xarray(self):
+        """The chart as an ``xarray.Dataset`` (CF ``long_name``/``units`` on every variable and coordinate).
+
+        The boundaries on the r grid along ``r_chattering``, ``r_grazing`` and ``r_accumulation``; each
+        fold/flip locus ``i`` as ``locus<i>_gamma``/``locus<i>_r`` along ``locus<i>_point`` and each
+        continued nonsmooth locus as ``boundary<i>_*``; the codimension-two points, the seed cascade and
+        the status as attributes."""
+
+        def col(v):
+            return np.array([math.nan if x is None else x for x in v], dtype=float)
+
+        variables, coords = {}, {}
+        for name, d, extra in (("chattering", self.chattering, ("precision",)), ("grazing", self.grazing, ("precision",)),
+                               ("accumulation", self.accumulation, ("delta",))):
+            dim = f"r_{name}"
+            coords[dim] = ((dim,), col(d["r"]), "1", f"restitution r of the {name} grid")
+            variables[f"{name}_gamma"] = ((dim,), col(d["gamma"]), "1", _CHART_LONG[name])
+            for k in extra:
+                variables[f"{name}_{k}"] = ((dim,), col(d[k]), "1", f"{name}: {_CHART_LONG[k]}")
+            if "kind" in d:
+                variables[f"{name}_kind"] = ((dim,), np.array(d["kind"], dtype=str), "",
+                                             f"{name}: kind of the special point ending the branch")
+        for tag, group in (("locus", self.loci), ("boundary", self.boundaries)):
+            for i, L in enumerate(group):
+                dim = f"{tag}{i}_point"
+                what = f"{L.kind} locus of {L.signature}"
+                variables[f"{tag}{i}_gamma"] = ((dim,), L.gamma, "1", f"Γ along the {what}")
+                variables[f"{tag}{i}_r"] = ((dim,), L.values, "1" if L.parameter == "restitution" else "",
+                                            f"{L.parameter} along the {what}")
+        return dataset(variables, coords=coords, record=self, attrs={
+            "Conventions": "CF-1.8", "title": "(Γ, r) chart of the ball with restitution",
+            "restitution_range": list(self.restitution_range), "seed": self.seed, "codim2": list(self.codim2),
+            "loci": [f"{L.kind} {L.signature}" for L in self.loci],
+            "boundaries": [f"{L.kind} {L.signature}" for L in self.boundaries], "elapsed_s": self.elapsed_s})
 
     def __repr__(self) -> str:
         loci = ", ".join(f"{L.kind}({L.signature}) r∈[{L.r_range[0]:.4g}, {L.r_range[1]:.4g}]" for L in self.loci)

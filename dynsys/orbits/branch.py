@@ -19,6 +19,7 @@ import numpy as np
 from dynsys._validate import ParameterError, check_finite, check_positive, check_positive_int
 from dynsys.config.effects import Effects
 from dynsys.model.hybrid import wrap_phase as _wrap
+from dynsys._results import Result, dataset, encode
 from dynsys.model.records import SolverLocal, Status, multiplier_json
 
 __all__ = ["PARAMETERS", "LOCATE_RTOL", "SPECIAL_KINDS", "NONSMOOTH_KINDS", "BRANCH_ENDS", "ContinuationParameters",
@@ -122,8 +123,23 @@ def _complex(z) -> complex:
     return complex(z[0], z[1]) if isinstance(z, (list, tuple)) else complex(float(z), 0.0)
 
 
-@dataclasses.dataclass(frozen=True, kw_only=True)
-class SpecialPoint:
+def _floats(t) -> tuple:
+    return tuple(_float(x) for x in t)
+
+
+def _plain(x):
+    """``x`` as the plain data its JSON reads back as (tuples as lists, numpy numbers as Python ones, NaN kept):
+    the dicts of a result are held in this form so that a reloaded result equals the original field by field."""
+    x = encode(x)
+    if isinstance(x, dict):
+        return {str(k): _plain(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_plain(v) for v in x]
+    return x
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True, eq=False)
+class SpecialPoint(Result):
     """A located special point of a branch.
 
     Attributes
@@ -174,6 +190,20 @@ class SpecialPoint:
     segment: int = 0
     continuations: tuple = ()
 
+    def __post_init__(self):
+        # one type per field whatever made the point (numpy scalars, lists, real multipliers): a point read
+        # back from its to_dict is then equal to the original field by field
+        put = object.__setattr__
+        put(self, "index", int(self.index))
+        put(self, "parameter", float(self.parameter))
+        put(self, "precision", float(self.precision))
+        put(self, "located", bool(self.located))
+        put(self, "segment", int(self.segment))
+        for f in ("interval", "state", "test_values", "tangent"):
+            put(self, f, _floats(getattr(self, f)))
+        put(self, "multipliers", np.array(np.asarray(self.multipliers), dtype=np.complex128).reshape(-1))
+        put(self, "continuations", tuple(_plain(dict(c)) for c in self.continuations))
+
     def to_dict(self) -> dict:
         return {"kind": self.kind, "index": self.index, "parameter": self.parameter, "interval": list(self.interval),
                 "precision": self.precision, "state": list(self.state),
@@ -194,8 +224,8 @@ class SpecialPoint:
                    segment=int(d.get("segment", 0)), continuations=tuple(dict(c) for c in d.get("continuations", ())))
 
 
-@dataclasses.dataclass(frozen=True, kw_only=True)
-class Segment:
+@dataclasses.dataclass(frozen=True, kw_only=True, eq=False)
+class Segment(Result):
     """A piece of a branch with one step pattern (COCO ``hspo``'s segment signature).
 
     Attributes
@@ -256,7 +286,7 @@ def _n_unstable(multipliers) -> np.ndarray:
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True, eq=False)
-class Branch(SolverLocal):
+class Branch(SolverLocal, Result):
     """A branch of periodic orbits: columnar points, segments, special points, how it ended.
 
     A branch continued through nonsmooth events (grazing, sticking, chattering) and switched
@@ -341,8 +371,27 @@ class Branch(SolverLocal):
     """The engine instance of the continuation (not serialised, not pickled): re-solving a point,
     switching at a flip or following a locus runs on the same model."""
 
+    _figure = "dynsys.explore.continuation_plots:plot_branch"
+
     def __post_init__(self):
-        n = len(self.values)
+        put = object.__setattr__
+        n = len(np.asarray(self.values))
+        for f in ("values", "phase", "relative_velocity", "step", "fold_test", "flip_test"):
+            put(self, f, np.asarray(getattr(self, f), dtype=np.float64).reshape(n))
+        put(self, "multipliers", np.asarray(self.multipliers, dtype=np.complex128).reshape(n, -1))
+        put(self, "stable", np.asarray(self.stable, dtype=bool).reshape(n))
+        put(self, "newton_iterations", np.asarray(self.newton_iterations, dtype=np.int64).reshape(n))
+        for f in ("impact_phases", "impact_velocities"):
+            put(self, f, np.asarray(getattr(self, f), dtype=np.float64).reshape(n, -1))
+        put(self, "status", Status(self.status))
+        put(self, "period", int(self.period))
+        put(self, "gamma", float(self.gamma))
+        put(self, "elapsed_s", float(self.elapsed_s))
+        put(self, "special_points", tuple(self.special_points))
+        if self.segment is not None:
+            put(self, "segment", np.asarray(self.segment, dtype=np.int64).reshape(n))
+        if self.arclength is not None:
+            put(self, "arclength", np.asarray(self.arclength, dtype=np.float64).reshape(n))
         if self.segment is None:
             object.__setattr__(self, "segment", np.zeros(n, dtype=np.int64))
         if not self.segments:
@@ -451,8 +500,8 @@ class Branch(SolverLocal):
         A reloaded branch re-solves, continues and switches exactly as the original
         (``orbit(i)``, :func:`dynsys.continue_orbit`, :func:`dynsys.orbits.continuation.switch_at_flip`).
         """
-        from dynsys.config.effects import Drag
-
+        if isinstance(d, cls):
+            return d
         P = d["points"]
         n = len(P["values"])
 
@@ -463,9 +512,7 @@ class Branch(SolverLocal):
             rows = [[_float(x) for x in row] for row in P[key]]
             return np.array(rows, dtype=float).reshape(n, -1) if n else np.zeros((0, 0))
 
-        e = d.get("effects") or {}
-        drag = e.get("drag")
-        eff = Effects(restitution=e.get("restitution", 0.0), drag=None if drag is None else Drag(**drag))
+        eff = Effects.from_dict(d.get("effects"))
         mult = np.array([[_complex(z) for z in row] for row in P["multipliers"]], dtype=complex).reshape(n, 2)
         return cls(parameter=d["parameter"], values=arr("values"), phase=arr("phase"),
                    relative_velocity=arr("relative_velocity"), multipliers=mult, stable=arr("stable", bool),
@@ -483,52 +530,67 @@ class Branch(SolverLocal):
     def to_xarray(self):
         """The points as an ``xarray.Dataset`` over ``point`` with CF attributes (needs ``dynsys[data]``).
 
-        Every variable carries ``long_name`` and ``units``; the special points and segments are
-        JSON attributes (``special_points``, ``segments``)."""
-        try:
-            import xarray as xr
-        except ImportError as exc:  # pragma: no cover - the extra is installed in tests
-            raise ParameterError("xarray", None, "is needed for Branch.to_xarray: pip install 'dynsys[data]'") from exc
+        Every variable and coordinate carries ``long_name`` (and ``units``); the engine, effects and
+        status are attributes, the special points (with their tangents) and segments JSON attributes
+        (``special_points``, ``segments``); :meth:`from_xarray` reads the branch back."""
+        mult = np.asarray(self.multipliers)
+        pt = ("point",)
+        m = self.impact_phases.shape[1] if self.impact_phases.ndim == 2 else 0
+        variables = {
+            "phase": (pt, self.phase, "rad", "phase of the orbit's first impact"),
+            "relative_velocity": (pt, self.relative_velocity, "g/ω", "landing relative velocity of the first impact"),
+            "multiplier_re": (("point", "k"), mult.real, "1", "Floquet multipliers, real part"),
+            "multiplier_im": (("point", "k"), mult.imag, "1", "Floquet multipliers, imaginary part"),
+            "stable": (pt, self.stable, "1", "all multipliers inside the unit circle"),
+            "n_unstable": (pt, self.n_unstable, "1", "number of multipliers outside the unit circle"),
+            "newton_iterations": (pt, self.newton_iterations, "1", "corrector iterations"),
+            "step": (pt, self.step, "1", "arclength step that reached the point"),
+            "arclength": (pt, self.arclength, "1", "signed pseudo-arclength from the seed in (rad, g/ω, parameter)"),
+            "fold_test": (pt, self.fold_test, "1", "fold test function det(M - I)"),
+            "flip_test": (pt, self.flip_test, "1", "flip test function det(M + I)"),
+            "segment": (pt, self.segment, "1", "index of the point's segment"),
+            "impact_phases": (("point", "impact"), self.impact_phases, "rad", "phase of every impact"),
+            "impact_velocities": (("point", "impact"), self.impact_velocities, "g/ω",
+                                  "landing relative velocity of every impact"),
+        }
+        coords = {
+            self.parameter: (pt, self.values, _UNITS_CF[self.parameter], _LONG[self.parameter]),
+            "point": (pt, np.arange(len(self.values)), "1", "index of the branch point"),
+            "k": (("k",), np.arange(mult.shape[1] if mult.ndim == 2 else 2), "1", "index of the multiplier"),
+            "impact": (("impact",), np.arange(m), "1", "index of the impact within one period"),
+        }
+        return dataset(variables, coords=coords, record=self, attrs={
+            "Conventions": "CF-1.8", "title": f"branch of {self.signature} in {self.parameter}",
+            "parameter": self.parameter, "signature": self.signature, "signatures": list(self.signatures),
+            "pattern": self.pattern, "period": self.period, "end": self.end, "gamma": self.gamma,
+            "special_points": [sp.to_dict() for sp in self.special_points],
+            "segments": [sg.to_dict() for sg in self.segments], "settings": self.settings.to_dict(),
+            "algorithm": self.algorithm, "elapsed_s": self.elapsed_s, "parameter_units": _UNITS[self.parameter]})
+
+    @classmethod
+    def from_xarray(cls, ds) -> "Branch":
+        """The branch back from :meth:`to_xarray` (equal to the original field by field)."""
         import json
 
-        mult = np.asarray(self.multipliers)
-
-        def var(dims, data, units, long_name):
-            return (dims, data, {"units": units, "long_name": long_name})
-
-        ds = xr.Dataset(
-            {"phase": var("point", self.phase, "rad", "phase of the orbit's first impact"),
-             "relative_velocity": var("point", self.relative_velocity, "g/ω",
-                                      "landing relative velocity of the first impact"),
-             "multiplier_re": var(("point", "k"), mult.real, "1", "Floquet multipliers, real part"),
-             "multiplier_im": var(("point", "k"), mult.imag, "1", "Floquet multipliers, imaginary part"),
-             "stable": var("point", self.stable, "1", "all multipliers inside the unit circle"),
-             "n_unstable": var("point", self.n_unstable, "1", "number of multipliers outside the unit circle"),
-             "newton_iterations": var("point", self.newton_iterations, "1", "corrector iterations"),
-             "step": var("point", self.step, "1", "arclength step that reached the point"),
-             "arclength": var("point", self.arclength, "1", "signed pseudo-arclength from the seed"),
-             "fold_test": var("point", self.fold_test, "1", "det(M - I)"),
-             "flip_test": var("point", self.flip_test, "1", "det(M + I)"),
-             "segment": var("point", self.segment, "1", "index of the point's segment"),
-             "impact_phases": var(("point", "impact"), self.impact_phases, "rad", "phase of every impact"),
-             "impact_velocities": var(("point", "impact"), self.impact_velocities, "g/ω",
-                                      "landing relative velocity of every impact")},
-            coords={self.parameter: ("point", self.values, {"units": _UNITS[self.parameter],
-                                                            "long_name": _LONG[self.parameter]}),
-                    "point": np.arange(len(self.values)), "k": [0, 1],
-                    "impact": np.arange(self.impact_phases.shape[1] if self.impact_phases.ndim == 2 else 0)})
-        ds.attrs.update(Conventions="CF-1.8", title=f"branch of {self.signature} in {self.parameter}",
-                        signature=self.signature, signatures=json.dumps(list(self.signatures)),
-                        status=self.status.value, end=self.end, message=self.message, engine=self.engine,
-                        effects=json.dumps(self.effects.to_dict()), gamma=self.gamma,
-                        special_points=json.dumps([sp.to_dict() for sp in self.special_points]),
-                        segments=json.dumps([s.to_dict() for s in self.segments]),
-                        settings=json.dumps(self.settings.to_dict()), algorithm=self.algorithm)
-        return ds
-
-    def plot(self, ax=None, **kw):
-        """Draw the branch (``dynsys.explore.continuation_plots.plot_branch``) into ``ax``; returns the Axes."""
-        return _draw("dynsys.explore.continuation_plots:plot_branch", self, ax, **kw)
+        a = ds.attrs
+        parameter = a["parameter"]
+        mult = ds["multiplier_re"].values + 1j * ds["multiplier_im"].values
+        d = {"parameter": parameter, "pattern": a["pattern"], "period": int(a["period"]),
+             "points": {"values": ds[parameter].values.tolist(), "phase": ds["phase"].values.tolist(),
+                        "relative_velocity": ds["relative_velocity"].values.tolist(),
+                        "multipliers": [[[z.real, z.imag] for z in row] for row in mult],
+                        "stable": ds["stable"].values.tolist(),
+                        "newton_iterations": ds["newton_iterations"].values.tolist(),
+                        "step": ds["step"].values.tolist(), "arclength": ds["arclength"].values.tolist(),
+                        "fold_test": ds["fold_test"].values.tolist(), "flip_test": ds["flip_test"].values.tolist(),
+                        "impact_phases": ds["impact_phases"].values.tolist(),
+                        "impact_velocities": ds["impact_velocities"].values.tolist(),
+                        "segment": ds["segment"].values.tolist()},
+             "segments": json.loads(a["segments"]), "special_points": json.loads(a["special_points"]),
+             "status": a["status"], "end": a["end"], "message": a.get("message", ""), "gamma": float(a["gamma"]),
+             "effects": json.loads(a["effects"]), "engine": a["engine"], "settings": json.loads(a["settings"]),
+             "algorithm": a["algorithm"], "elapsed_s": float(a["elapsed_s"])}
+        return cls.from_dict(d)
 
     def __repr__(self) -> str:
         sps = ", ".join(f"{sp.kind}@{sp.parameter:.10g}" for sp in self.special_points) or "none"
@@ -538,18 +600,12 @@ class Branch(SolverLocal):
                 f"{segs}, special points: {sps}; end={self.end!r}, engine={self.engine!r})")
 
 
-def _draw(target: str, result, ax, **kw):
-    """Call the figure function named ``"module:function"`` (imported when called: figures live in
-    ``explore``, a layer above this one, which this module never imports)."""
-    import importlib
-
-    mod, fn = target.split(":")
-    return getattr(importlib.import_module(mod), fn)(result, ax=ax, **kw)
-
-
 _LONG = {"gamma": "dimensionless plate acceleration Γ", "restitution": "coefficient of restitution r",
          "drag": "drag coefficient"}
 
+
+_UNITS_CF = {"gamma": "1", "restitution": "1", "drag": ""}
+"""CF ``units`` of each parameter (the drag coefficient's SI unit depends on its law: see ``parameter_units``)."""
 
 _UNITS = {"gamma": "dimensionless Γ = 4π²f²A/g", "restitution": "dimensionless r",
           "drag": "SI drag coefficient (1/s linear, 1/m quadratic)"}

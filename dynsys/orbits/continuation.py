@@ -575,6 +575,19 @@ def _stop_kinds(stop_at) -> tuple:
     return kinds
 
 
+def _seed_of_branch(br: Branch):
+    """The orbit at a branch's seed (its point of arclength 0, else its first), solved again on the branch's model."""
+    if not len(br):
+        raise ParameterError("orbit", repr(br), "is an empty Branch: there is no point to continue from")
+    arc = np.asarray(br.arclength, dtype=float)
+    i = int(np.nanargmin(np.abs(arc))) if np.isfinite(arc).any() else 0
+    orb = br.orbit(i)
+    if orb is None or not orb.converged:
+        raise ParameterError("orbit", repr(br), f"has a seed point ({br.parameter} = {float(br.values[i])!r}) that "
+                                                "does not solve again")
+    return orb
+
+
 def continue_orbit(orbit, parameter: str = "gamma", to=None, *, direction: str = "both",
                    settings: ContinuationParameters | None = None, stop_at=(), max_seconds: float | None = None,
                    engine=None, nonsmooth: str = "continue", max_period: int | None = None,
@@ -583,8 +596,13 @@ def continue_orbit(orbit, parameter: str = "gamma", to=None, *, direction: str =
 
     Parameters
     ----------
-    orbit : PeriodicOrbit
-        A converged orbit (stable or not); its pattern and period define the seed's segment.
+    orbit : PeriodicOrbit or Branch
+        A converged orbit (stable or not); its pattern and period define the seed's segment.  A
+        :class:`Branch` (also one reloaded with ``Branch.from_dict`` or ``dynsys.load``) is
+        continued again from its seed (its point at arclength 0, re-solved on its own model:
+        effects, engine, fixed Γ) with its own ``settings`` unless others are given, so over a
+        wider range it gives the original's points and then the next ones, and a reloaded branch
+        continues exactly as the original.  ``parameter`` must be the branch's.
     parameter : {"gamma", "restitution", "drag"}
         The free parameter: Γ, the restitution r, or the drag coefficient (SI).
     to : float or (float, float)
@@ -622,6 +640,11 @@ def continue_orbit(orbit, parameter: str = "gamma", to=None, *, direction: str =
     """
     from dynsys.orbits.returnmap import PeriodicOrbit
 
+    if isinstance(orbit, Branch):
+        if parameter != orbit.parameter:
+            raise ParameterError("parameter", parameter, f"must be the branch's own ({orbit.parameter!r}) to continue "
+                                                         "a Branch")
+        orbit, settings = _seed_of_branch(orbit), orbit.settings if settings is None else settings
     if not isinstance(orbit, PeriodicOrbit) or not orbit.converged:
         raise ParameterError("orbit", f"<{type(orbit).__name__}>", "must be a converged dynsys.PeriodicOrbit")
     check_choice("parameter", parameter, PARAMETERS)

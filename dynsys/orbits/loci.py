@@ -39,11 +39,12 @@ import time
 import numpy as np
 
 from dynsys._budget import as_budget
+from dynsys._results import Result, dataset
 from dynsys._validate import ParameterError, check_choice, check_finite
 from dynsys.config.effects import Effects
 from dynsys.model.hybrid import reduce_phase, wrap_phase as _wrap
 from dynsys.model.records import SolverLocal, Status, multiplier_json
-from dynsys.orbits.branch import Branch, ContinuationParameters, SpecialPoint
+from dynsys.orbits.branch import _UNITS, Branch, ContinuationParameters, SpecialPoint, _complex, _float, _plain
 from dynsys.orbits.events import _classify_nonsmooth
 from dynsys.orbits.family import CORRECTOR_REACH, FD_STEP, _Augmented, _continuous, _Family, _null
 
@@ -72,7 +73,7 @@ _LOCATE_R = 1e-12
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True, eq=False)
-class Locus(SolverLocal):
+class Locus(SolverLocal, Result):
     """A fold or flip locus in (Γ, r): columnar points, its ends, how it was computed.
 
     Attributes
@@ -145,9 +146,25 @@ class Locus(SolverLocal):
     """An event locus: +1 if the event lies above its orbit's valid side in Γ, -1 below."""
     solver: object = dataclasses.field(default=None, repr=False, compare=False)
 
+    _figure = "dynsys.explore.continuation_plots:plot_locus"
+
     def __post_init__(self):
+        put = object.__setattr__
+        n = len(np.asarray(self.gamma))
+        for f in ("gamma", "values", "phase", "relative_velocity", "test", "step"):
+            put(self, f, np.asarray(getattr(self, f), dtype=np.float64).reshape(n))
+        put(self, "multipliers", np.asarray(self.multipliers, dtype=np.complex128).reshape(n, -1))
+        put(self, "newton_iterations", np.asarray(self.newton_iterations, dtype=np.int64).reshape(n))
+        put(self, "status", Status(self.status))
+        put(self, "period", int(self.period))
+        put(self, "ends", tuple(self.ends))
+        put(self, "end", _plain(dict(self.end)))
+        put(self, "seed", tuple(float(x) for x in self.seed))
+        put(self, "elapsed_s", float(self.elapsed_s))
+        put(self, "towards", float(self.towards))
         if self.precision is None:
-            object.__setattr__(self, "precision", np.full(len(self.gamma), math.nan))
+            put(self, "precision", np.full(n, math.nan))
+        put(self, "precision", np.asarray(self.precision, dtype=np.float64).reshape(n))
 
     def __len__(self) -> int:
         return len(self.gamma)
@@ -237,34 +254,55 @@ class Locus(SolverLocal):
                 "units": {"gamma": "dimensionless Γ = 4π²f²A/g", "restitution": "dimensionless r",
                           "phase": "rad", "relative_velocity": "g/ω"}}
 
+    @classmethod
+    def from_dict(cls, d: dict) -> "Locus":
+        """Inverse of :meth:`to_dict`: the locus as data (no engine instance: ``engine`` names it)."""
+        if isinstance(d, cls):
+            return d
+        P = d["points"]
+        parameter = d.get("parameter", "restitution")
+        n = len(P["gamma"])
+
+        def arr(key, dtype=float):
+            return np.array([_float(x) for x in P[key]] if dtype is float else P[key], dtype=dtype) if n else \
+                np.zeros(0, dtype=dtype)
+
+        mult = np.array([[_complex(z) for z in row] for row in P["multipliers"]], dtype=complex).reshape(n, -1)
+        return cls(kind=d["kind"], pattern=d["pattern"], period=int(d["period"]), gamma=arr("gamma"),
+                   values=arr(parameter), phase=arr("phase"), relative_velocity=arr("relative_velocity"),
+                   multipliers=mult, test=arr("test"), newton_iterations=arr("newton_iterations", np.int64),
+                   step=arr("step"), ends=tuple(SpecialPoint.from_dict(e) for e in d["ends"]), end=dict(d["end"]),
+                   status=Status(d["status"]), message=d["message"], effects=Effects.from_dict(d.get("effects")),
+                   engine=d["engine"], settings=ContinuationParameters.from_dict(d["settings"]),
+                   seed=tuple(float(x) for x in d["seed"]), parameter=parameter,
+                   algorithm=d.get("algorithm", cls.algorithm), elapsed_s=_float(d.get("elapsed_s")),
+                   precision=np.array([_float(x) for x in d.get("precision", [None] * n)], dtype=float),
+                   method=d.get("method", "augmented"), towards=float(d.get("towards", 1.0)))
+
     def to_xarray(self):
-        """The points as an ``xarray.Dataset`` over ``point`` (needs the ``dynsys[data]`` extra)."""
-        import json
-
-        try:
-            import xarray as xr
-        except ImportError as exc:  # pragma: no cover - the extra is installed in tests
-            raise ParameterError("xarray", None, "is needed for Locus.to_xarray: pip install 'dynsys[data]'") from exc
+        """The points as an ``xarray.Dataset`` over ``point`` with CF attributes (needs the ``dynsys[data]`` extra)."""
         mult = np.asarray(self.multipliers)
-        ds = xr.Dataset(
-            {"gamma": ("point", self.gamma, {"units": "1"}),
-             self.parameter: ("point", self.values, {"units": "1" if self.parameter == "restitution" else "SI"}),
-             "phase": ("point", self.phase, {"units": "rad"}),
-             "relative_velocity": ("point", self.relative_velocity, {"units": "g/ω"}),
-             "multiplier_re": (("point", "k"), mult.real), "multiplier_im": (("point", "k"), mult.imag),
-             "test": ("point", self.test), "newton_iterations": ("point", self.newton_iterations)},
-            coords={"point": np.arange(len(self.gamma)), "k": [0, 1]})
-        ds.attrs.update(kind=self.kind, signature=self.signature, status=self.status.value,
-                        end=json.dumps(self.end), message=self.message, engine=self.engine,
-                        effects=json.dumps(self.effects.to_dict()), ends=json.dumps([e.to_dict() for e in self.ends]),
-                        settings=json.dumps(self.settings.to_dict()), algorithm=self.algorithm)
-        return ds
-
-    def plot(self, ax=None, **kw):
-        """Draw the locus (``dynsys.explore.continuation_plots.plot_locus``) into ``ax``; returns the Axes."""
-        from dynsys.orbits.branch import _draw
-
-        return _draw("dynsys.explore.continuation_plots:plot_locus", self, ax, **kw)
+        pt = ("point",)
+        name = _NAMES.get(self.parameter, self.parameter)
+        variables = {
+            "gamma": (pt, self.gamma, "1", "dimensionless plate acceleration Γ of the locus point"),
+            self.parameter: (pt, self.values, "1" if self.parameter == "restitution" else "",
+                             f"second free parameter ({name}) of the locus point"),
+            "phase": (pt, self.phase, "rad", "phase of the orbit's first impact"),
+            "relative_velocity": (pt, self.relative_velocity, "g/ω", "landing relative velocity of the first impact"),
+            "multiplier_re": (("point", "k"), mult.real, "1", "Floquet multipliers, real part"),
+            "multiplier_im": (("point", "k"), mult.imag, "1", "Floquet multipliers, imaginary part"),
+            "test": (pt, self.test, "1", "the locus's vanishing quantity at the point"),
+            "newton_iterations": (pt, self.newton_iterations, "1", "corrector iterations"),
+            "precision": (pt, self.precision, "1", "bound on the point's error in Γ (NaN: solved to newton_tol)"),
+        }
+        coords = {"point": (pt, np.arange(len(self.gamma)), "1", "index of the locus point"),
+                  "k": (("k",), np.arange(mult.shape[1] if mult.ndim == 2 else 2), "1", "index of the multiplier")}
+        return dataset(variables, coords=coords, record=self, attrs={
+            "Conventions": "CF-1.8", "kind": self.kind, "signature": self.signature, "parameter": self.parameter,
+            "parameter_units": _UNITS[self.parameter], "end": self.end,
+            "ends": [e.to_dict() for e in self.ends], "settings": self.settings.to_dict(), "seed": list(self.seed),
+            "algorithm": self.algorithm, "method": self.method, "towards": self.towards})
 
     def __repr__(self) -> str:
         lo, hi = self.range if len(self) else (math.nan, math.nan)
