@@ -489,9 +489,9 @@ def test_the_band1_grazing_locus_reaches_the_papers_plate():
     # at 5 r against the one-parameter event: the 2T:IC orbit solved afresh (Newton at fixed Γ, 1e-3 on its valid
     # side, from the locus point's state) and continued in Γ to its grazing.  Both against the closed form too:
     # the take-off of 2T:IC is from sticking (its flight does not depend on r), so its grazing at the window end
-    # is Γ*_1 at every r.  The landing there is tangential (zero relative velocity: a double root of the gap),
-    # which limits the located Γ to ~sqrt(eps): measured 1.2e-8 .. 6.8e-8, so the bound here is 1e-7, not the
-    # 1e-9 of the issue (see docs/continuation.md, "Precision")
+    # is Γ*_1 at every r.  The landing there is tangential at tau_e (a triple root of the gap): bisection alone
+    # placed it 1.2e-8 .. 6.8e-8 off with a stated precision of 1e-10; the event is now located on the window-end
+    # gap of the landing flight (docs/continuation.md, "Precision"), and its precision must bound its error
     for r in (0.02, 0.15, 0.3, 0.5, 0.7):
         j = int(np.argmin(np.abs(L.values - r)))
         r_j, g_j = float(L.values[j]), float(L.gamma[j])
@@ -503,7 +503,9 @@ def test_the_band1_grazing_locus_reaches_the_papers_plate():
                             direction="up" if L.towards > 0 else "down")
         (sp,) = [q for q in br.special_points if q.kind != "range-end"]
         assert sp.kind == "grazing"
-        assert abs(sp.parameter - g_j) <= 1e-7 and abs(g_j - CF.grazing_gamma(1)) <= 1e-7, (r_j, g_j, sp.parameter)
+        assert abs(sp.parameter - g_j) <= 1e-9 and abs(g_j - CF.grazing_gamma(1)) <= 1e-9, (r_j, g_j, sp.parameter)
+        assert abs(sp.parameter - CF.grazing_gamma(1)) <= max(sp.precision, 1e-14), (sp.parameter, sp.precision)
+        assert abs(g_j - CF.grazing_gamma(1)) <= max(L.precision[j], 1e-14), (g_j, L.precision[j])
 
 
 def test_the_chart_lists_its_codimension_two_points(tmp_path):

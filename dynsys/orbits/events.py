@@ -515,11 +515,104 @@ def _locate_nonsmooth(run, fam, u, t, h, prev_ms, params):
     kind, detail, value = _classify(fam, ua, ms_a, after, van, change)
     width = abs(pb - pa)
     scale = LOCATE_RTOL * max(1.0, abs(pa))
-    sp = SpecialPoint(kind=kind, index=len(run.u) - 1, parameter=pa, interval=tuple(sorted((pa, pb))),
-                      precision=width, state=(float(ua[0]), float(ua[1])), multipliers=mult,
-                      test_values=(value, math.nan), located=width <= 10.0 * scale, detail=detail,
+    p_ev, interval, precision = pa, tuple(sorted((pa, pb))), width
+    if kind == "grazing":
+        refined = _tangential_landing(fam, ua, pa, direction, width)
+        if refined is not None:
+            p_ev, precision, note = refined
+            interval = (p_ev - precision, p_ev + precision)
+            detail += f"; {note}"
+    sp = SpecialPoint(kind=kind, index=len(run.u) - 1, parameter=p_ev, interval=interval,
+                      precision=precision, state=(float(ua[0]), float(ua[1])), multipliers=mult,
+                      test_values=(value, math.nan), located=precision <= 10.0 * scale, detail=detail,
                       tangent=tuple(float(x) for x in ta), continuations=tuple(cands))
     return sp, "", None
+
+
+TANGENTIAL_W: float = 0.05
+"""Largest landing velocity (g/ω) at a grazing's valid end for it to be read as a landing that becomes tangential
+at the window end (:func:`_tangential_landing`)."""
+
+TANGENTIAL_EDGE: float = 0.05
+"""Largest distance (rad) of that landing from the window end tau_e."""
+
+TANGENTIAL_STEP: float = 2e-5
+"""Spacing (relative to max(1, |p|)) of the four valid-side orbits whose window-end gap is extrapolated to zero."""
+
+
+def _window_end_gap(orb, i, we) -> float:
+    """The gap (g/ω²) at the window end tau_e of the free flight that lands at impact i of ``orb`` (vacuum flight:
+    departure phase and velocity from the landing's own phase, duration and velocity)."""
+    imp = orb.impacts
+    g = float(orb.gamma)
+    s_l = float(imp.flight_duration[i])
+    phi_l = float(imp.phase[i])
+    phi_d = phi_l - s_l
+    w_l = float(imp.v_rel[i])
+    # h'(s) = (Γ cos φ_d + w0) - s - Γ cos(φ_d + s): w0 from h'(s_l) = w_l
+    w0 = w_l + s_l + g * math.cos(phi_d + s_l) - g * math.cos(phi_d)
+    s_e = s_l + _wrap(we - phi_l)
+    return g * math.sin(phi_d) + (g * math.cos(phi_d) + w0) * s_e - 0.5 * s_e * s_e - g * math.sin(phi_d + s_e)
+
+
+def _tangential_landing(fam, ua, pa, direction, width):
+    """A grazing where a landing reaches the window end tau_e with zero velocity, located on a smooth function:
+    ``(p, bound, note)``, or None.
+
+    There the landing is a triple root of the flight's gap (the relative acceleration vanishes at
+    tau_e too): its time, and with it every bisection decision, carries a rounding error that grows
+    like |w⁻|^(-1/2) ~ |p - p*|^(-1/3), so a bisection bracket narrows to ~1e-8 only and its width is
+    no error bound.  The gap of the same free flight *at the window end* is a smooth function of p
+    with a simple zero at the event.  It is read at four valid-side orbits (Newton at fixed p, 1..4 ×
+    :data:`TANGENTIAL_STEP` before the bracket) and the cubic and quadratic through them are solved
+    for zero; the event is the cubic's root, its bound the two roots' difference (the truncation
+    error of the lower order) plus 8 eps.  None (the bisection's bracket stands) at r = 0 (located
+    on the take-off itinerary there), with drag (the vacuum flight is used), for a landing not
+    near zero velocity or not at the window end, an orbit that changes pattern on the way, or a
+    root out of reach of the samples."""
+    if fam.effects.drag is not None or (fam.parameter == "gamma" and fam.effects.restitution == 0.0):
+        return None
+    x = (float(ua[0]), float(ua[1]))
+    orb = fam.solve_at(x, pa)
+    if orb is None or not len(orb.impacts):
+        return None
+    mp = fam.map_at(pa)
+    w0 = np.abs(np.asarray(orb.impacts.v_rel, dtype=float))
+    i0 = int(np.argmin(w0))
+    we0 = mp.takeoff_window(fam.gamma_of(pa))[1]
+    if not (w0[i0] <= TANGENTIAL_W and abs(_wrap(float(orb.impacts.phase[i0]) - we0)) <= TANGENTIAL_EDGE):
+        return None
+    d = TANGENTIAL_STEP * max(1.0, abs(pa))
+    ps, hs = [], []
+    for k in (1, 2, 3, 4):
+        p = pa - direction * k * d
+        o = fam.solve_at(x, p)
+        if o is None or len(o.impacts) != len(orb.impacts):
+            return None
+        wk = np.abs(np.asarray(o.impacts.v_rel, dtype=float))
+        i = int(np.argmin(wk))
+        ps.append(p)
+        hs.append(_window_end_gap(o, i, fam.map_at(p).takeoff_window(fam.gamma_of(p))[1]))
+    ps, hs = np.array(ps), np.array(hs)
+    if not (np.all(np.sign(hs) == np.sign(hs[0])) and np.all(np.diff(np.abs(hs)) > 0.0)):
+        return None  # the gap at tau_e keeps its sign on the valid side and grows away from the event
+    ref = ps[0]
+    roots = []
+    for deg, idx in ((3, slice(0, 4)), (2, slice(0, 3))):
+        rr = np.roots(np.polyfit((ps[idx] - ref) / d, hs[idx], deg))
+        rr = rr[np.abs(rr.imag) <= 1e-9].real
+        rr = rr[(direction * rr >= -0.5) & (np.abs(rr) <= 4.0)]  # on the event's side, within the samples' reach
+        if not len(rr):
+            return None
+        roots.append(ref + d * float(rr[np.argmin(np.abs(rr))]))
+    p_ev = roots[0]
+    bound = abs(roots[0] - roots[1]) + 8.0 * np.finfo(float).eps * max(1.0, abs(p_ev))
+    if abs(p_ev - pa) > 100.0 * width + 2.0 * d:
+        return None
+    return p_ev, bound, (f"placed where the gap at the window end of the landing flight, extrapolated from 4 valid-side "
+                         f"orbits {d:.1g} apart (cubic), vanishes; the bisection's bracket "
+                         f"[{min(pa, pa + direction * width)!r}, {max(pa, pa + direction * width)!r}] is only as good "
+                         "as the tangential landing's time")
 
 
 NATURAL_REACH: float = 1e-6
