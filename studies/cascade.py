@@ -22,7 +22,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from dynsys.orbits.bifurcation import CascadeTable, band_range, cascade, itinerary  # noqa: E402
+from dynsys.orbits.bifurcation import BifurcationPoint, CascadeTable, band_range, cascade, itinerary  # noqa: E402
 from dynsys.orbits.returnmap import iterate_map  # noqa: E402
 
 HERE = os.path.dirname(os.path.abspath(__file__))
@@ -44,14 +44,72 @@ def attractor(gamma):
 
 
 def tables(cache):
+    """The cascade tables of bands 1-3, each refined by :func:`refine_complex` (cached)."""
     if cache and os.path.exists(cache):
         with open(cache) as fh:
             return [CascadeTable.from_dict(d) for d in json.load(fh)]
-    out = [cascade(n) for n in (1, 2, 3)]
+    out = [refine_complex(cascade(n)) for n in (1, 2, 3)]
     if cache:
         with open(cache, "w") as fh:
             json.dump([t.to_dict() for t in out], fh)
     return out
+
+
+_KINDS = {"flip": "period-doubling", "fold": "saddle-node", "loss-of-sticking": "loss-of-sticking",
+          "onset-of-sticking": "onset-of-sticking", "grazing": "grazing"}
+
+
+def refine_complex(table):
+    """``table`` with each simple family that the 5e-3 scan missed at the edge of a complex region put back.
+
+    A located point whose orbit past it (``after``) is simple (at most ``MAX_SIMPLE_IMPACTS``
+    collisions per period) but is followed by a ``complex`` family has that orbit living for
+    less than the scan step (band 2: 4T:III for 2.5e-4 after the loss of sticking at 7.2201).  It is
+    continued from the family below the point up through the point (``continue_orbit``, through
+    nonsmooth events and switched at flips), and the end of its segment — the event where it leaves,
+    located on the branch — splits the complex family: the simple family up to the event, then the
+    complex region from it.  So the table's rows and the family graph name the same families."""
+    import dataclasses
+
+    from dynsys.orbits.bifurcation import MAX_SIMPLE_IMPACTS, Family
+    from dynsys.orbits.continuation import continue_orbit
+    from dynsys.orbits.returnmap import find_orbit
+
+    fams, pts = list(table.families), list(table.points)
+    k = 0
+    while k + 1 < len(fams):  # bounded: each pass moves on by one family (a split adds one, passed next)
+        k += 1
+        f, below = fams[k], fams[k - 1]
+        if f.signature != "complex" or below.signature == "complex":
+            continue
+        p = next((q for q in pts if q.located and abs(q.gamma - f.gamma_lo) <= 1e-9), None)
+        if p is None or p.after in ("complex", below.signature) or len(p.after.split(":")[-1]) > MAX_SIMPLE_IMPACTS:
+            continue
+        seed = find_orbit(0.5 * (below.gamma_lo + below.gamma_hi))
+        if not (seed.converged and seed.signature == below.signature):
+            continue
+        br = continue_orbit(seed, "gamma", (seed.gamma, f.gamma_hi), direction="up", max_segments=8)
+        seg = next((i for i, sg in enumerate(br.segments) if sg.signature == p.after), None)
+        if seg is None:
+            continue
+        ends = [sp for sp in br.special_points if sp.segment == seg and sp.kind in _KINDS
+                and sp.parameter > p.gamma + 1e-12]
+        if not ends:
+            continue
+        e = min(ends, key=lambda sp: sp.parameter)
+        nxt = next((br.segments[i].signature for i, sg in enumerate(br.segments)
+                    if sg.joined_by is not None and br.special_points[sg.joined_by] is e), "complex")
+        if e.kind == "flip":
+            nxt = next((sg.signature for sg in br.segments if sg.parent == seg and sg.period == 2 * br.segments[
+                seg].period), nxt)
+        fams[k:k + 1] = [Family(signature=p.after, gamma_lo=p.gamma, gamma_hi=e.parameter, band=f.band),
+                         dataclasses.replace(f, gamma_lo=e.parameter)]
+        pts.append(BifurcationPoint(gamma=e.parameter, kind=_KINDS[e.kind], before=p.after, after=nxt, located=True,
+                                    uncertainty=e.precision, edge="multiplier" if e.kind in ("flip", "fold") else "",
+                                    phase=e.state[0], detail=f"located on the continued branch of {p.after} "
+                                                             f"(studies/cascade.py refine_complex): {e.detail}"))
+    pts.sort(key=lambda q: q.gamma)
+    return dataclasses.replace(table, families=tuple(fams), points=tuple(pts))
 
 
 def diagram(ax_phase, ax_w, gammas, tabs, xlim):

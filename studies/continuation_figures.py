@@ -5,11 +5,15 @@
    branch, over the attractor followed from a start;
 2. ``branches_r0_band1.png``: the paper's ball, band 1: every family's branch,
    the flight-locked orbit's unstable part past its flip;
-3. ``chart.png``: the (Γ, r) chart.
+3. ``chart.png``: the (Γ, r) chart;
+4. ``branches_r0_one_seed.png``: the paper's ball from one seed: the period-1 sticking orbit
+   at Γ = 2 continued up to Γ = 8 as one branch of segments, through every loss and onset
+   of sticking, flip (the parent goes on unstable, the doubled branch is switched onto) and
+   grazing, over the motion from rest followed up in Γ.
 
 Writes ``continuation_figures.json`` (the located points, the loci's ends, the
 boundaries, δ_r, timings) next to the figures.
-Usage: ``python studies/continuation_figures.py [--out docs/figures] [--quick]``.
+Usage: ``python studies/continuation_figures.py [--out docs/figures] [--quick] [--only one-seed]``.
 """
 
 from __future__ import annotations
@@ -36,10 +40,28 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", default="docs/figures")
     ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--only", choices=("one-seed",), default=None, help="draw only this figure")
     a = ap.parse_args(argv)
     out = pathlib.Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
     res = {}
+    t = time.perf_counter()
+    seed = dynsys.find_orbit(2.0)
+    one = dynsys.continue_orbit(seed, "gamma", (2.0, 8.0))
+    res["r0_one_seed"] = {"segments": list(one.signatures), "points": len(one), "status": one.status.value,
+                          "end": one.end, "seconds": time.perf_counter() - t,
+                          "events": [(sp.kind, sp.parameter, sp.precision, one.segments[sp.segment].signature)
+                                     for sp in one.special_points if sp.kind != "range-end"]}
+    data1 = attractor_diagram(np.linspace(2.0, 8.0, 200 if a.quick else 900), lambda g: (g, 0.0),
+                              diagram_start(2.0, 0.0), with_phases=True)
+    branch_diagram([one], out / "branches_r0_one_seed.png", diagram=data1,
+                   title="r = 0 from one seed: 1T:S at Γ = 2 continued to 8, one branch of segments\n"
+                         "(dashed: unstable; grey: the motion followed up in Γ)")
+    if a.only == "one-seed":
+        path = out / "continuation_figures_one_seed.json"
+        path.write_text(json.dumps(res, indent=1, default=float))
+        print(json.dumps(res["r0_one_seed"], indent=1, default=float))
+        return 0
     r = 0.5
     t = time.perf_counter()
     casc = dynsys.cascade(effects=Effects(restitution=r), max_period=8)

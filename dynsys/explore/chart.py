@@ -271,6 +271,20 @@ def _chart_task(task):
     return _bounce_lower_end(r, g_flip, secs)
 
 
+def _event_place(fn, *args, **kw):
+    """``fn(*args, **kw)`` with the orbits past each event not listed (``events.LIST_CONTINUATIONS``): the chart
+    needs an end's place, kind and precision; the event is still verified on both sides (the orbits past it
+    are looked for when nothing else shows it).  Past a chatter's end those orbits have dozens of hops per
+    cycle, and listing them was most of the chart's time (48 of 81 s, 24 boundary r, profiled)."""
+    from dynsys.orbits.events import LIST_CONTINUATIONS
+
+    token = LIST_CONTINUATIONS.set(False)
+    try:
+        return fn(*args, **kw)
+    finally:
+        LIST_CONTINUATIONS.reset(token)
+
+
 def _chatter_end(r, g_hi, max_seconds):
     """(Γ, kind, precision, signature) where the chattering orbit's branch at r ends going up in Γ."""
     from dynsys.orbits.continuation import continue_orbit
@@ -284,8 +298,8 @@ def _chatter_end(r, g_hi, max_seconds):
     # infinitely many hops completed at once), which ends at its loss of sticking
     if not orb.converged or not ("C" in orb.pattern or (r == 0.0 and "S" in orb.pattern)):
         return math.nan, "not-found", math.nan, orb.signature if orb.converged else "none"
-    br = continue_orbit(orb, "gamma", (_CHATTER_START_GAMMA, g_hi), direction="up", max_seconds=max_seconds,
-                        nonsmooth="stop")
+    br = _event_place(continue_orbit, orb, "gamma", (_CHATTER_START_GAMMA, g_hi), direction="up",
+                      max_seconds=max_seconds, nonsmooth="stop")
     ends = [sp for sp in br.special_points if sp.kind != "range-end"]
     if not ends:
         return math.nan, br.end, math.nan, orb.signature
@@ -311,8 +325,8 @@ def _boundary_seed(which, r, g_hi, max_seconds):
         orb = find_orbit(_CHATTER_START_GAMMA, effects=eff, max_seconds=max_seconds)
         if not orb.converged or "C" not in orb.pattern:
             return None
-        br = continue_orbit(orb, "gamma", (_CHATTER_START_GAMMA, g_hi), direction="up", nonsmooth="stop",
-                            max_seconds=max_seconds)
+        br = _event_place(continue_orbit, orb, "gamma", (_CHATTER_START_GAMMA, g_hi), direction="up",
+                          nonsmooth="stop", max_seconds=max_seconds)
         ends = [sp for sp in br.special_points if sp.kind not in ("range-end",)]
         return (br, ends[-1]) if ends else None
     g_flip = CF.flip_gamma(r)
@@ -324,8 +338,8 @@ def _boundary_seed(which, r, g_hi, max_seconds):
     if not orb.converged or orb.pattern != "I":
         return None
     if which == "lower grazing":
-        br = continue_orbit(orb, "gamma", (1.0 + 1e-9, g0), direction="down", nonsmooth="stop",
-                            max_seconds=max_seconds)
+        br = _event_place(continue_orbit, orb, "gamma", (1.0 + 1e-9, g0), direction="down", nonsmooth="stop",
+                          max_seconds=max_seconds)
         ends = br.of_kind("grazing")
         return (br, ends[0]) if ends else None
     br = continue_orbit(orb, "gamma", (g0, 6.0), direction="up", max_period=2, max_seconds=max_seconds)
@@ -359,8 +373,8 @@ def _bounce_lower_end(r, g_flip, max_seconds):
     orb = solve_orbit(g0, seed["phase"], 1, 1, relative_velocity=seed["w_minus"], effects=eff)
     if not orb.converged or orb.pattern != "I":
         return math.nan, "not-found", math.nan
-    br = continue_orbit(orb, "gamma", (1.0 + 1e-9, g0), direction="down", stop_at=("fold",), nonsmooth="stop",
-                        max_seconds=max_seconds)
+    br = _event_place(continue_orbit, orb, "gamma", (1.0 + 1e-9, g0), direction="down", stop_at=("fold",),
+                      nonsmooth="stop", max_seconds=max_seconds)
     ends = [sp for sp in br.special_points if sp.kind in ("fold", "grazing", "chatter-onset", "onset-of-sticking")]
     if not ends:
         if br.end == "range":
