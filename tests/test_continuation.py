@@ -248,6 +248,19 @@ def test_the_chart_small():
     assert len(d["loci"]) == 3 and d["units"]["r"]
 
 
+def test_cli_chart_takes_the_papers_plate():
+    # `dynsys chart` refused r = 0 (the paper's plate); at r = 0 its chattering boundary is the sticking
+    # orbit's end, the loss of sticking sqrt(π² + 1) (closed form), and its loci reach r = 0
+    out = subprocess.run([sys.executable, "-m", "dynsys", "chart", "--restitution-range", "0", "0.3", "--seed-restitution", "0.2", "--max-period",
+                          "1", "--boundary-points", "2", "--workers", "1", "--json"],
+                         capture_output=True, text=True, timeout=600)
+    assert out.returncode == 0, out.stderr
+    d = json.loads(out.stdout)
+    assert d["restitution_range"] == [0.0, 0.3] and d["chattering"]["r"][0] == 0.0
+    assert abs(d["chattering"]["gamma"][0] - CF.loss_of_sticking_gamma(1)) <= 1e-10, d["chattering"]
+    assert any(min(B["points"]["restitution"]) == 0.0 for B in d["boundaries"])
+
+
 def test_cli_chart_json():
     out = subprocess.run([sys.executable, "-m", "dynsys", "chart", "--restitution-range", "0.4", "0.6", "--max-period",
                           "1", "--boundary-points", "2", "--workers", "1", "--json"],
