@@ -101,7 +101,7 @@ MAX_IMPACTS: int = 16
 
 MAX_RESCUES: int = 16
 """Bound on the resumptions of one march past a failed corrector (each from the branch's orbit found
-by Newton at fixed p past the failure, :func:`dynsys.orbits.events._natural_end`)."""
+by Newton at fixed p past the failure, ``dynsys.orbits.events._natural_end()``)."""
 
 
 class _Run:
@@ -421,7 +421,7 @@ def _locate_smooth(run, fam, u, t, h, kind, idx, params):
 
     The precision is the bracket's image in the parameter plus the parameter error the
     corrector's residual leaves (one Newton step's p-component); a fold is refined by
-    Newton on its own equations (:func:`_refine_fold`), whose residual bounds its error.
+    Newton on its own equations (``_refine_fold()``), whose residual bounds its error.
     A point that cannot be located is returned with ``located=False`` and no tuple."""
     from scipy.optimize import brentq
 
@@ -889,7 +889,7 @@ def _snap_join(fam, run, j, fam2, back, sp, params) -> float:
     the parent's end (``run``, its end special point ``run.special[j]``) and the child's first
     point (``back``'s last).  The bisections left them up to 1e-12 relative from p*, where an
     orbit whose state moves fast with p (next to a loss of sticking) differs by more than its
-    precision; the join distance is :func:`_join_distance` of the two (the impacts of the
+    precision; the join distance is ``_join_distance()`` of the two (the impacts of the
     orbit with fewer, each to the nearest of the other's)."""
     p = sp.parameter  # the better located of the event's two sightings (the parent's, the child's)
     d = max(sp.precision, 8.0 * math.ulp(p))

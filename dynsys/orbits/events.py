@@ -4,10 +4,10 @@ The impact map is only piecewise smooth.  A branch of one pattern ends where a
 landing reaches an edge of the take-off window (loss or onset of sticking), a
 landing's relative velocity or a flight's minimum gap reaches zero (grazing) or a
 rebound starts or stops to chatter.  This module brackets such an event by
-bisection on the arclength (:func:`_locate_nonsmooth`), classifies it by what
-vanishes at its valid end (:func:`_classify_nonsmooth`), checks events already
-located on the take-off itinerary (:data:`KNOWN_EVENTS`, :func:`_at_known_event`)
-and refines the ends of sticking branches on it (:func:`_refine_reset_event`).
+bisection on the arclength (``_locate_nonsmooth()``), classifies it by what
+vanishes at its valid end (``_classify_nonsmooth()``), checks events already
+located on the take-off itinerary (:data:`KNOWN_EVENTS`, ``_at_known_event()``)
+and refines the ends of sticking branches on it (``_refine_reset_event()``).
 It imports the itinerary and the locators (below it), never the cascade.
 Units: Γ and r dimensionless, phases rad, velocities g/ω.
 """
@@ -130,7 +130,7 @@ def _reset_point_at(fam, sig, p, near):
 
 def _itinerary_keeps(fam, sig, p0, p1, step) -> bool:
     """Does the take-off itinerary keep signature ``sig`` at Γ = p0 + (p1 - p0)·(step·2^k)/|p1 - p0|
-    (the points of :func:`_refine_reset_event`'s doubling walk) up to p1?"""
+    (the points of ``_refine_reset_event()``'s doubling walk) up to p1?"""
     from dynsys.orbits import itinerary as B
 
     dist = abs(p1 - p0)
@@ -415,14 +415,14 @@ def _locate_nonsmooth(run, fam, u, t, h, prev_ms, params):
 
     Returns ``(SpecialPoint, "", None)`` for a verified event, else ``(None, why, c)``: the
     corrector's failure, never a special point — ``c`` the branch's orbit found past it by
-    Newton at fixed p (:func:`_natural_end`), from which the march resumes, or None (the
+    Newton at fixed p (``_natural_end()``), from which the march resumes, or None (the
     branch then ends ``newton``).
 
     1. A known event of the take-off itinerary inside the step is checked (``_at_known_event``).
-    2. Bisection on the arclength (:func:`_bisect`), never onto another branch.
+    2. Bisection on the arclength (``_bisect()``), never onto another branch.
     3. Verified on both sides: the branch's own pattern does not go on past the bracket
-       (:func:`_old_continues`), and a quantity of the orbit vanishes at the valid end
-       (:func:`_vanishing`: a window edge, a landing velocity, a flight's interior gap)
+       (``_old_continues()``), and a quantity of the orbit vanishes at the valid end
+       (``_vanishing()``: a window edge, a landing velocity, a flight's interior gap)
        or an orbit of another pattern, continuous with it, exists just past it
        (:func:`far_side`).  Its kind is the vanishing quantity's.
     The orbits of other patterns found on the way are listed (``SpecialPoint.continuations``);
@@ -531,7 +531,7 @@ def _locate_nonsmooth(run, fam, u, t, h, prev_ms, params):
 
 TANGENTIAL_W: float = 0.05
 """Largest landing velocity (g/ω) at a grazing's valid end for it to be read as a landing that becomes tangential
-at the window end (:func:`_tangential_landing`)."""
+at the window end (``_tangential_landing()``)."""
 
 TANGENTIAL_EDGE: float = 0.05
 """Largest distance (rad) of that landing from the window end tau_e."""
@@ -836,7 +836,7 @@ def _itinerary_event(fam, p_start, width, direction):
     edge, a flight's minimum gap) change sign across it and are solved by brentq, so the
     point is located to rounding even where the corrector stops short (next to a grazing
     the branch's derivatives grow like 1/w⁻).  The itinerary must keep the branch's
-    signature at ``p_start`` and lose it within :data:`_REFINE_REACH` in ``direction``
+    signature at ``p_start`` and lose it within ``_REFINE_REACH`` in ``direction``
     (steps doubling from ``width``): that is the event's check on both sides."""
     if not _reset_family(fam):
         return None
@@ -877,7 +877,7 @@ _ITINERARY_KINDS = {"loss-of-sticking": "loss-of-sticking", "onset-of-sticking":
 
 
 def _refine_reset_event(fam, sp, direction):
-    """``sp`` placed where :func:`_itinerary_event` locates it (unchanged if it does not)."""
+    """``sp`` placed where ``_itinerary_event()`` locates it (unchanged if it does not)."""
     pt = _itinerary_event(fam, sp.parameter, abs(sp.interval[1] - sp.interval[0]), direction)
     if pt is None:
         return sp
@@ -889,8 +889,8 @@ def _refine_reset_event(fam, sp, direction):
 def _classify(fam, u, ms, after, van, change=None):
     """(kind, detail, value) of a verified event at the valid end u: from the quantity that vanishes.
 
-    ``van`` is :func:`_vanishing`'s ``(key, value, ratio)`` or None (then the event is the
-    change of the orbit's steps across the bracket, :func:`_pattern_change`, or a change of
+    ``van`` is ``_vanishing()``'s ``(key, value, ratio)`` or None (then the event is the
+    change of the orbit's steps across the bracket, ``_pattern_change()``, or a change of
     pattern verified by the orbit that meets it past the event); ``after`` the pattern past it."""
     sig = f"{fam.period}T:{fam.pattern}"
     new = "C" in after and "C" not in fam.pattern
@@ -938,7 +938,7 @@ def _classify(fam, u, ms, after, van, change=None):
 def _classify_nonsmooth(fam, u, ms, after):
     """What vanishes at the valid end u of a nonsmooth event (steps ``ms``): (kind, detail, value).
 
-    The smallest of the orbit's quantities (:func:`_quantities`, in their own units) when it is
+    The smallest of the orbit's quantities (``_quantities()``, in their own units) when it is
     below 1e-6, else a pattern change (``after`` the pattern past the event, "?" if none)."""
     q = _quantities(fam, u, ms)
     key = min(q, key=lambda k: abs(q[k])) if q else None

@@ -5,7 +5,7 @@ The continuation's numerical core (:mod:`dynsys.orbits.continuation`, the loci o
 Jacobian ``[M - I | ∂P^m/∂p]`` (the engine's own derivatives: the kernel's closed
 forms, heyoka's variational equations), the compiled corrector on the kernel
 (:func:`dynsys.step.kernel.correct_core`), the tangent and the checks that a
-corrected point is on the same branch (:func:`_strayed`, :func:`_continuous`).
+corrected point is on the same branch (``_strayed()``, ``_continuous()``).
 Units: Γ and r dimensionless, phases rad, velocities g/ω, the drag coefficient SI.
 """
 
@@ -505,7 +505,7 @@ class _Augmented:
         return None
 
     def residual(self, R, u, ms) -> float:
-        """The augmented residual norm: the orbit's (:func:`_norm_F`, its conditioning included) and the
+        """The augmented residual norm: the orbit's (``_norm_F()``, its conditioning included) and the
         test function's relative to its rounding, which grows with the m steps the monodromy is the
         product of and with (1 + ‖M‖)² above 100 (det(M ∓ I) is a difference of products: at the 16T flip
         of r = 0.5 it stalls at 1.5e-12 where the orbit's residual is 1e-16)."""

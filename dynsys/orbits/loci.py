@@ -24,7 +24,7 @@ differences' error (it changes the convergence rate, not the root).
 Like a branch, a locus is piecewise smooth: it ends where the orbit's step pattern
 or flights change (a flight grazes the plate, an impact starts to chatter), at a
 codimension-two point located by bisection on the arclength and classified as on
-a branch (:func:`dynsys.orbits.continuation._classify_nonsmooth`); where Γ
+a branch (``dynsys.orbits.events._classify_nonsmooth()``); where Γ
 reaches the model's domain Γ > 1; at the end of the requested r range; or at a
 bound (steps, Newton, wall clock).  Units: Γ and r dimensionless, phases rad,
 velocities g/ω.
