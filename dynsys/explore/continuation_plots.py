@@ -62,7 +62,7 @@ def plot_branches(branches, ax=None, *, diagram=None, y: str = "phase", title: s
         In one parameter (their ``parameter`` must agree).  A branch of several segments (continued
         through nonsmooth events, switched at flips) is drawn segment by segment, each labelled with
         its signature.
-    ax : matplotlib Axes, optional
+    ax : matplotlib.axes.Axes, optional
     diagram : list, optional
         ``attractor_diagram(..., with_phases=True)`` output ``[(p, w⁻, letters, phases)]``
         drawn as grey dots beneath (chattering steps in red).

@@ -101,6 +101,7 @@ class ContinuationParameters:
             raise ParameterError("detect", self.detect, "must be True or False")
 
     def to_dict(self) -> dict:
+        """Every setting by its name (JSON-ready); :meth:`from_dict` is its inverse."""
         return dataclasses.asdict(self)
 
     @classmethod
@@ -305,8 +306,6 @@ class Branch(SolverLocal, Result):
     multipliers : ndarray
         Multipliers (complex), in increasing modulus.
     stable : ndarray
-    n_unstable : ndarray
-        Multipliers outside the unit circle at each point.
     newton_iterations : ndarray
     step : ndarray
         Arclength step that reached each point (0 for a segment's first).
@@ -415,7 +414,8 @@ class Branch(SolverLocal, Result):
 
     @property
     def n_unstable(self) -> np.ndarray:
-        """Multipliers outside the unit circle at each point (BifurcationKit's ``n_unstable``)."""
+        """The number of multipliers outside the unit circle at each point (BifurcationKit's ``n_unstable``;
+        in ``to_dict()``'s points and ``to_xarray()``)."""
         return _n_unstable(self.multipliers)
 
     @property
