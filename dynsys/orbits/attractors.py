@@ -67,7 +67,7 @@ from dynsys._limits import check_memory
 from dynsys._validate import ParameterError, check_gamma, check_positive_int
 from dynsys.config.effects import Effects, check_effects
 from dynsys.model.records import Status
-from dynsys.orbits.chaos import CHAOS_SIGMAS, SAME_SET_OVERLAP
+from dynsys.orbits.chaos import CHAOS_SIGMAS, SAME_SET_OVERLAP, transient_into
 from dynsys.orbits.census import EXTENT_SHARE, KINDS, Attractor, AttractorCensus, MatchTable
 from dynsys.orbits.identify import MAX_RESET_PERIOD, _orbit_from_record, identify_record  # noqa: F401
 from dynsys.orbits.returnmap import (
@@ -405,7 +405,8 @@ def _effects(effects) -> Effects:
 def attractors(gamma: float, *, effects: Effects | None = None, starts=None, n_steps: int = CENSUS_STEPS,
                max_period_steps: int = MAX_PERIOD_STEPS, workers: int | None = None,
                max_seconds: float | None = None, lyapunov_steps: int = CENSUS_LYAPUNOV_STEPS,
-               seeds=None, progress: bool | None = None, _records_out: list | None = None) -> AttractorCensus:
+               seeds=None, progress: bool | None = None, finder: str = "settle",
+               _records_out: list | None = None) -> AttractorCensus:
     """The attractors many starts reach at Γ, with their basin fractions (module docstring).
 
     Parameters
@@ -440,18 +441,34 @@ def attractors(gamma: float, *, effects: Effects | None = None, starts=None, n_s
     progress : bool, optional
         A bar over the starts on stderr (default: when a terminal or a notebook watches,
         ``dynsys._progress``).
+    finder : {"settle", "recurrences"}, default "settle"
+        ``"settle"``: the census above.  ``"recurrences"``: the recurrence finder on a state grid
+        (:mod:`dynsys.orbits.recurrences`, as Attractors.jl's ``AttractorsViaRecurrences``),
+        the same records; ``n_steps`` is then its bound per start (default
+        :data:`dynsys.orbits.recurrences.MAX_STEPS`) and ``seeds`` is refused.
 
     Returns
     -------
     AttractorCensus
     """
     t0 = _time.perf_counter()
+    from dynsys._validate import check_choice
+
+    finder = check_choice("finder", finder, ("settle", "recurrences"))
     gamma = check_gamma("gamma", gamma)
     from dynsys.step.limits import check_kernel_gamma
 
     check_kernel_gamma("gamma", gamma)
     effects = _effects(effects)
     st = as_starts(starts)
+    if finder == "recurrences":
+        if seeds is not None:
+            raise ParameterError("seeds", "given", "are a census's (finder='settle'); the recurrence finder finds "
+                                                   "attractors from its starts alone")
+        from dynsys.orbits.recurrences import MAX_STEPS, recurrence_census
+
+        return recurrence_census(gamma, effects, st, max_steps=MAX_STEPS if n_steps == CENSUS_STEPS else n_steps,
+                                 max_seconds=max_seconds, lyapunov_steps=lyapunov_steps)
     n_steps = check_positive_int("n_steps", n_steps)
     max_period_steps = check_positive_int("max_period_steps", max_period_steps)
     if workers is not None:
@@ -521,7 +538,29 @@ def _same_orbit(o1, o2) -> bool:
     return float(d.max()) <= MERGE_TOL
 
 
-def _decide_sets(found, starts, labels, gamma, effects, lyap_n, reasons, mp=None) -> dict:
+def _resettle(mp, gamma, x, found, grid, exclude) -> int | None:
+    """The label of the found attractor a state ``x`` goes on to (None if none, or ``x`` is None): a record of
+    :data:`SAMPLE_STEPS` map steps from it, on an orbit (``find_orbit``'s acceptance) or, for a record
+    that is not periodic to rounding, in a non-periodic set's extent."""
+    if x is None or grid is None:
+        return None
+    ms = mp.steps(float(x[0]), float(x[1]), gamma, SAMPLE_STEPS, jacobians=False)
+    if not ms.ok or ms.n < SAMPLE_STEPS:
+        return None
+    ph, w = ms.phase[None, -ring_size(MAX_PERIOD_STEPS):], ms.relative_velocity[None, -ring_size(MAX_PERIOD_STEPS):]
+    for f in found:
+        if f.label == exclude:
+            continue
+        if f.orbit is not None:
+            if _on_orbit(ph, w, np.zeros(1, dtype=np.int64), np.asarray(f.orbit.phases, dtype=float),
+                         np.asarray(f.orbit.relative_velocities, dtype=float))[0]:
+                return f.label
+        elif f.occ is not None and grid.share(f.occ, ms.phase[-2000:], ms.relative_velocity[-2000:]) >= EXTENT_SHARE:
+            return f.label
+    return None
+
+
+def _decide_sets(found, starts, labels, gamma, effects, lyap_n, reasons, mp=None, grid=None) -> dict:
     """Decide every non-periodic set present in ``labels`` (:func:`dynsys.orbits.chaos.verdict`), in place.
 
     A chaotic or quasi-periodic set takes that kind; a long period becomes (or joins) a
@@ -530,6 +569,7 @@ def _decide_sets(found, starts, labels, gamma, effects, lyap_n, reasons, mp=None
     """
     from dynsys.orbits.chaos import verdict
 
+    mp = mp if mp is not None else mapper(None, None, effects)
     out = {}
     for a in list(found):
         if a.orbit is not None:
@@ -538,9 +578,16 @@ def _decide_sets(found, starts, labels, gamma, effects, lyap_n, reasons, mp=None
         if members.size == 0:
             continue
         rep = a.seed if np.any(members == a.seed) else int(members[0])
-        v = verdict(gamma, effects, starts.start(rep, gamma), n_steps=lyap_n, same_set=a.same_set, mp=mp)
+        v = verdict(gamma, effects, starts.start(rep, gamma), n_steps=lyap_n, same_set=a.same_set, mp=mp,
+                    grid=grid)
         out[a.label] = v
-        if v.kind == "unresolved":
+        target = (_resettle(mp, gamma, v.evidence.get("late_state"), found, grid, a.label)
+                  if v.kind == "unresolved" else None)
+        if target is not None:
+            # a chaotic transient: its starts go on to the attractor the late run reached
+            labels[members] = target
+            v.evidence["went_on_to"] = target
+        elif v.kind == "unresolved":
             why = f"non-periodic set not resolved: {v.reason}"
             reasons[why] = reasons.get(why, 0) + int(members.size)
             labels[members] = UNRESOLVED
@@ -554,6 +601,20 @@ def _decide_sets(found, starts, labels, gamma, effects, lyap_n, reasons, mp=None
                 a.signature = v.orbit.signature
         else:
             a.kind = a.signature = v.kind
+    # a set whose late run stays inside another set's extent, leaving the part of its own sample outside
+    # it, is a transient into that set (dynsys.orbits.chaos.transient_into): its starts go there
+    sets = [a for a in found if a.orbit is None and a.label in out and out[a.label].kind != "unresolved"
+            and np.any(labels == a.label)]
+    if grid is not None:
+        for a in sets:
+            for b in sets:
+                if b is a or a.sample is None or b.occ is None:
+                    continue
+                if transient_into(grid, a.sample, out[a.label].late, b.occ) and not \
+                        transient_into(grid, b.sample, out[b.label].late, a.occ):
+                    labels[labels == a.label] = b.label
+                    out[a.label].evidence["went_on_to"] = b.label
+                    break
     return out
 
 
@@ -568,7 +629,7 @@ def _records(found, starts: Starts, labels: np.ndarray, steps: np.ndarray, gamma
     """
     reasons = {} if reasons is None else reasons
     labels = np.array(labels, dtype=np.int64, copy=True)
-    verdicts = _decide_sets(found, starts, labels, gamma, effects, lyap_n, reasons, mp)
+    verdicts = _decide_sets(found, starts, labels, gamma, effects, lyap_n, reasons, mp, grid)
     n = labels.size
     present = [a for a in found if np.any(labels == a.label)]
     counts = {a.label: int(np.count_nonzero(labels == a.label)) for a in present}
@@ -623,7 +684,7 @@ def _seed_only(found, atts, seeded, raw, gamma, effects, lyap_n, mp) -> tuple:
         v = None
         if f.orbit is None:
             lab = np.where(slabels == f.label, f.label, UNRESOLVED)
-            v = _decide_sets([f], sd, lab, gamma, effects, lyap_n, {}, mp).get(f.label)
+            v = _decide_sets([f], sd, lab, gamma, effects, lyap_n, {}, mp, None).get(f.label)
             if v is None or v.kind == "unresolved":
                 continue
         if f.orbit is not None:
@@ -691,7 +752,7 @@ def label_starts(census: AttractorCensus, starts, *, n_steps: int | None = None,
         for a in new:  # seeds were indices of the re-run records
             a.seed = int(left[a.seed]) if 0 <= a.seed < left.size else -1
         if new:
-            _decide_sets(new, st, labels, gamma, effects, CENSUS_LYAPUNOV_STEPS, reasons, mp)
+            _decide_sets(new, st, labels, gamma, effects, CENSUS_LYAPUNOV_STEPS, reasons, mp, census.grid)
     for i in np.flatnonzero(rec.code != 0):
         c = int(rec.code[i])
         why = "not run: time limit" if c < 0 else _step_failure(c)

@@ -34,7 +34,7 @@ import math
 import numpy as np
 
 __all__ = ["CHAOS_SIGMAS", "SAME_SET_OVERLAP", "MEASURE_CELLS", "LYAPUNOV_MAX_STEPS", "LONG_PERIOD_STEPS",
-           "LONG_RECORD_STEPS", "LONG_RESET_STEPS", "SET_KINDS", "reset_orbit", "natural_measure", "measure_overlap", "verdict", "Verdict"]
+           "LONG_RECORD_STEPS", "LONG_RESET_STEPS", "LATE_STEPS", "SAMPLE_STATES", "OWN_SHARE", "transient_into", "SET_KINDS", "reset_orbit", "natural_measure", "measure_overlap", "verdict", "Verdict"]
 
 CHAOS_SIGMAS: float = 3.0
 """λ₁ must exceed this many standard errors to call a set chaotic (and lie within it of 0 to call it
@@ -54,6 +54,15 @@ LONG_PERIOD_STEPS: int = 512
 
 LONG_RECORD_STEPS: int = 8192
 """Length of the record searched for a long period."""
+
+LATE_STEPS: int = 100_000
+"""Map steps of the late run of the transient test: the natural measure of its last
+:data:`SAMPLE_STATES` states must overlap the first ones' (a chaotic transient at Γ = 1.3, r = 0.9
+stays on a set of its own for up to ~50 000 steps before it falls onto the attractor inside it)."""
+
+SAMPLE_STATES: int = 20_000
+"""States of each end of the late run compared (a chaotic set of many cells, λ₁ = 1.3 at Γ = 2.7, r = 0.8,
+needs them: its measures from 4000 states overlap by 0.44, from 20 000 by 0.8)."""
 
 SET_KINDS: tuple[str, ...] = ("chaotic", "quasi-periodic", "periodic", "unresolved")
 """What :func:`verdict` can decide (``periodic``: a long period, solved)."""
@@ -81,11 +90,12 @@ class Verdict:
     """What a non-periodic set is (:func:`verdict`): ``kind`` (one of :data:`SET_KINDS`), ``reason``, the
     ``lyapunov`` record, the ``orbit`` (a long period) and the ``evidence`` dict (JSON-ready)."""
 
-    __slots__ = ("kind", "reason", "lyapunov", "orbit", "evidence")
+    __slots__ = ("kind", "reason", "lyapunov", "orbit", "evidence", "late")
 
-    def __init__(self, kind, reason, lyapunov=None, orbit=None, evidence=None):
+    def __init__(self, kind, reason, lyapunov=None, orbit=None, evidence=None, late=None):
         self.kind, self.reason, self.lyapunov, self.orbit = kind, reason, lyapunov, orbit
         self.evidence = dict(evidence or {})
+        self.late = late  # (phases, w⁻) of the late run's last SAMPLE_STATES states, or None
 
     def __repr__(self):
         return f"Verdict({self.kind}: {self.reason})"
@@ -97,7 +107,7 @@ def _fmt(lam):
 
 
 def verdict(gamma: float, effects, start=None, *, n_steps: int, same_set: float | None, mp=None,
-            max_steps: int = LYAPUNOV_MAX_STEPS, state=None) -> Verdict:
+            max_steps: int = LYAPUNOV_MAX_STEPS, state=None, grid=None) -> Verdict:
     """Decide what the non-periodic set reached from ``start`` is (module docstring).
 
     Parameters
@@ -114,6 +124,8 @@ def verdict(gamma: float, effects, start=None, *, n_steps: int, same_set: float 
         Overlap of the set's natural measures from two run lengths (None: not measured).
     mp : Map, optional
         The census's map (kernel) for the long-period search.
+    grid : optional
+        The census's extent grid (its w⁻ range) for the late run's measures (default: from the run).
 
     Returns
     -------
@@ -155,14 +167,24 @@ def verdict(gamma: float, effects, start=None, *, n_steps: int, same_set: float 
     if same_set is not None and same_set < SAME_SET_OVERLAP:
         return Verdict("unresolved", f"a transient: two run lengths reach different sets (measure overlap "
                                      f"{same_set:.2f} < {SAME_SET_OVERLAP})", lam, None, ev)
+    late = _late(mp, gamma, _state(mp, gamma, lam, state), grid)
+    tail = None
+    if late is not None:
+        ev["late_overlap"], ev["late_steps"] = late[0], LATE_STEPS
+        ev["late_state"] = [late[1], late[2]]
+        tail = late[3]
+        if late[0] < SAME_SET_OVERLAP:
+            return Verdict("unresolved", f"a transient: after {LATE_STEPS} steps the motion is on another set "
+                                         f"(measure overlap {late[0]:.2f} < {SAME_SET_OVERLAP}; it went on from "
+                                         f"the state in evidence['late_state'])", lam, None, ev, tail)
     if not math.isfinite(e1):
         return Verdict("unresolved", f"no standard error of λ₁ ({lam.message})", lam, None, ev)
     if l1 > CHAOS_SIGMAS * e1:
         return Verdict("chaotic", f"{_fmt(lam)} > {CHAOS_SIGMAS:g} standard errors over {lam.n_steps} steps",
-                       lam, None, ev)
+                       lam, None, ev, tail)
     if abs(l1) <= CHAOS_SIGMAS * e1:
         return Verdict("quasi-periodic", f"{_fmt(lam)}: zero within {CHAOS_SIGMAS:g} standard errors over "
-                                         f"{lam.n_steps} steps (λ₂ = {lam.exponents[1]:.4g})", lam, None, ev)
+                                         f"{lam.n_steps} steps (λ₂ = {lam.exponents[1]:.4g})", lam, None, ev, tail)
     orb = _long_period(mp, gamma, _state(mp, gamma, lam, state))
     if orb is not None:
         return Verdict("periodic", f"{_fmt(lam)} < 0: a period of {len(orb.pattern)} steps, found on a record of "
@@ -232,6 +254,40 @@ def reset_orbit(mp, gamma, x):
     import dataclasses
 
     return dataclasses.replace(orb, multipliers=z, jacobian=np.zeros((2, 2)), message=note), note
+
+
+OWN_SHARE: float = 0.05
+"""Least share of a set's sample outside another set's extent for :func:`transient_into` to test it."""
+
+
+def transient_into(grid, sample, late, occ_other) -> bool:
+    """Is a set (its ``sample`` states) a transient into another set of extent ``occ_other``?  When at least
+    :data:`OWN_SHARE` of the sample lies outside that extent and no state of its late run does: the motion
+    left the part of its set that was its own (a chaotic saddle around a smaller attractor)."""
+    if late is None or occ_other is None:
+        return False
+    own = 1.0 - float(grid.share(occ_other, sample[0], sample[1]))
+    after = 1.0 - float(grid.share(occ_other, late[0], late[1]))
+    return own >= OWN_SHARE and after == 0.0
+
+
+def _late(mp, gamma, x, grid):
+    """(overlap of the first and last SAMPLE_STATES states' measures, last φ, last w⁻, (the last states' φ, w⁻))
+    of LATE_STEPS steps from x, or None (x unknown, or the run failed)."""
+    from dynsys.orbits.settle import _Grid
+
+    if x is None:
+        return None
+    ms = mp.steps(x[0], x[1], gamma, LATE_STEPS, jacobians=False)
+    if not ms.ok or ms.n < LATE_STEPS:
+        return None
+    ph, w = ms.phase, ms.relative_velocity
+    if grid is None:
+        grid = _Grid(64, 64, min(-1.0, 1.05 * float(np.min(w))))
+    p = natural_measure(grid, ph[:SAMPLE_STATES], w[:SAMPLE_STATES])
+    q = natural_measure(grid, ph[-SAMPLE_STATES:], w[-SAMPLE_STATES:])
+    return (measure_overlap(p, q), float(ph[-1]), float(w[-1]),
+            (np.array(ph[-SAMPLE_STATES:]), np.array(w[-SAMPLE_STATES:])))
 
 
 def _long_period(mp, gamma, x):

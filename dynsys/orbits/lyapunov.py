@@ -201,10 +201,18 @@ def qr_core(J, ends, parts):
 _QR: dict = {}
 
 
+QR_JIT_STEPS: int = 50_000
+"""Steps from which the QR iteration runs compiled (below, its Python form: 20 000 steps take ~80 ms,
+less than a first compile of it would cost a fresh process)."""
+
+
 def _qr_fn(n: int):
-    """:func:`qr_core`, compiled when the analysis step is (``dynsys.step.compiled.kernels``), else Python."""
+    """:func:`qr_core`, compiled for long runs when the analysis step is (``dynsys.step.compiled.kernels``),
+    else Python (the same numbers)."""
     from dynsys.step.compiled import jit, kernels
 
+    if n < QR_JIT_STEPS and "jit" not in _QR:
+        return qr_core
     if not kernels(n).compiled:
         return qr_core
     fn = _QR.get("jit")
