@@ -69,7 +69,7 @@ def test_settle_core_compiled_equals_python_bit_for_bit(gamma, r):
         o = [np.empty((n, K_)), np.empty((n, K_)), np.empty((n, K_), dtype=i64), np.empty((n, K_), dtype=i64),
              np.empty(n, dtype=i64), np.empty(n, dtype=i64), np.empty(n, dtype=i64)]
         done = fn(gamma, takeoff_phase(gamma), r, CHATTER_TOL, MAX_CHATTER_IMPACTS, ph, h, w, 120, max_m,
-                  A.SETTLE_TOL, A.SETTLE_MIN, hop_buffer(), np.zeros(max_m + 1, dtype=i64), *o)
+                  A.SETTLE_TOL, A.SETTLE_MIN, hop_buffer(), np.zeros(max_m + 1, dtype=i64), *o, np.zeros(1, dtype=i64))
         got.append((done, [A._unroll(a, o[5], np.nan if a.dtype == float else 0) for a in o[:4]] + o[4:]))
     (d1, a1), (d2, a2) = got
     assert d1 == d2
@@ -196,7 +196,9 @@ def test_drops_from_heights():
 
 def test_bounds_and_honest_unresolved(monkeypatch):
     # the seed bound ends the placement: the rest is unresolved, counted with its reason
-    monkeypatch.setattr(A, "MAX_SEEDS", 1)
+    from dynsys.orbits import classifier
+
+    monkeypatch.setattr(classifier, "MAX_SEEDS", 1)
     c = dynsys.attractors(1.6, effects=R5, starts=16)
     assert c.status == "partial" and c.unresolved_fraction > 0
     assert any("bound of 1 seeds" in k for k in c.unresolved)

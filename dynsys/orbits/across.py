@@ -502,7 +502,7 @@ def attractors_across(values, *, parameter: str = "gamma", gamma: float | None =
         raise ParameterError("seeds_per_attractor", seeds_per_attractor, "must be >= 0")
     n_steps = CENSUS_STEPS if n_steps is None else check_positive_int("n_steps", n_steps)
     budget = as_budget(max_seconds)
-    censuses, ids, tracks_rows = [], [], {}
+    censuses, ids = [], []
     events: list = []
     next_id = 0
     prev = None

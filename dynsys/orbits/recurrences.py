@@ -102,7 +102,9 @@ def recurrence_census(gamma: float, effects, starts, *, grid=GRID_CELLS, max_ste
     from dynsys._budget import as_budget
     from dynsys.model.chatter import CHATTER_TOL, MAX_CHATTER_IMPACTS
     from dynsys.model.hybrid import takeoff_phase
-    from dynsys.orbits import attractors as A
+    from dynsys.orbits import classifier as A
+    from dynsys.orbits import settle as S
+    from dynsys.orbits import starts as ST
     from dynsys.orbits.census import Attractor, AttractorCensus
     from dynsys.orbits.chaos import transient_into, verdict
     from dynsys.orbits.identify import identify_record
@@ -119,7 +121,7 @@ def recurrence_census(gamma: float, effects, starts, *, grid=GRID_CELLS, max_ste
     lyap_n = A.CENSUS_LYAPUNOV_STEPS if lyapunov_steps is None else check_positive_int("lyapunov_steps",
                                                                                        lyapunov_steps)
     budget = as_budget(max_seconds)
-    st = A.as_starts(starts)
+    st = ST.as_starts(starts)
     n = len(st)
     r = effects.restitution
     ts = takeoff_phase(gamma)
@@ -127,7 +129,7 @@ def recurrence_census(gamma: float, effects, starts, *, grid=GRID_CELLS, max_ste
     # the grid's w⁻ range: a pilot of up to 256 starts run PILOT_STEPS steps on the census core; 25 % below
     # the lowest landing it met (at least -1 g/ω)
     pick = np.unique(np.linspace(0, n - 1, min(n, 256)).round().astype(int)) if n else np.zeros(0, dtype=int)
-    pilot, _ = A.run_starts(gamma, r, ph0[pick], h0[pick], w0[pick], n_steps=PILOT_STEPS, max_period_steps=8)
+    pilot, _ = S.run_starts(gamma, r, ph0[pick], h0[pick], w0[pick], n_steps=PILOT_STEPS, max_period_steps=8)
     lows = pilot.w[np.isfinite(pilot.w)]
     w_lo = min(-1.0, 1.25 * float(lows.min())) if lows.size else -1.0
     i64 = np.int64
@@ -184,9 +186,9 @@ def recurrence_census(gamma: float, effects, starts, *, grid=GRID_CELLS, max_ste
     if undecided.size:  # starts left undecided on a finer grid get the final one
         run(undecided)
     mp = mapper(None, None, effects)
-    grid_ext = A._Grid(A.EXTENT_CELLS[0], A.EXTENT_CELLS[1], w_lo)
+    grid_ext = S._Grid(A.EXTENT_CELLS[0], A.EXTENT_CELLS[1], w_lo)
     reasons: dict = {}
-    labels = np.full(n, A.UNRESOLVED, dtype=i64)
+    labels = np.full(n, S.UNRESOLVED, dtype=i64)
     entries = []  # (fsm id, kind, signature, orbit, sample, verdict)
     transients = []  # (members, verdict) of sets the late run left
     late = False
@@ -200,10 +202,10 @@ def recurrence_census(gamma: float, effects, starts, *, grid=GRID_CELLS, max_ste
             continue
         m = int(att_n[k])
         ph, w, cy, kd = att[0][k, :m], att[1][k, :m], att[2][k, :m], att[3][k, :m]
-        orb = identify_record(mp, gamma, ph, w, cy, kd, A.MAX_PERIOD_STEPS)
+        orb = identify_record(mp, gamma, ph, w, cy, kd, S.MAX_PERIOD_STEPS)
         v = None
         if orb is None:
-            cls = A._Classifier(mp, gamma, grid_ext, A.MAX_PERIOD_STEPS)
+            cls = A._Classifier(mp, gamma, grid_ext, S.MAX_PERIOD_STEPS)
             got = cls._continue((float(ph[-1]), float(w[-1])))
             if got[0] == "orbit":
                 orb = got[1]
@@ -266,7 +268,7 @@ def recurrence_census(gamma: float, effects, starts, *, grid=GRID_CELLS, max_ste
     counts = {e[0]: int(np.count_nonzero(labels == e[0])) for e in entries}
     entries = [e for e in entries if counts[e[0]]]
     entries.sort(key=lambda e: (-counts[e[0]], e[0]))
-    new = np.full(n, A.UNRESOLVED, dtype=i64)
+    new = np.full(n, S.UNRESOLVED, dtype=i64)
     atts = []
     for lab, (fid, kind, sig, orb, sample, v) in enumerate(entries):
         members = np.flatnonzero(labels == fid)
@@ -281,7 +283,7 @@ def recurrence_census(gamma: float, effects, starts, *, grid=GRID_CELLS, max_ste
                               representative=st.start(rep, gamma), representative_index=rep, orbit=orb,
                               lyapunov=v.lyapunov if v is not None else None, extent=ext, sample=sample,
                               evidence=ev))
-    n_unres = int(np.count_nonzero(new == A.UNRESOLVED))
+    n_unres = int(np.count_nonzero(new == S.UNRESOLVED))
     status = Status.TIME_LIMIT if late else (Status.PARTIAL if n_unres else Status.COMPLETED)
     msg = (f"{len(atts)} attractor(s) from {n} starts ({st.kind}) at Γ = {gamma:g}" + (f", r = {r:g}" if r else "")
            + " by recurrences on a " + f"{n_phi}×{n_w} state grid"
