@@ -33,6 +33,8 @@ import math
 
 import numpy as np
 
+from dynsys.model.records import Status
+
 __all__ = ["CHAOS_SIGMAS", "SAME_SET_OVERLAP", "MEASURE_CELLS", "LYAPUNOV_MAX_STEPS", "LONG_PERIOD_STEPS",
            "LONG_RECORD_STEPS", "LONG_RESET_STEPS", "LATE_STEPS", "SAMPLE_STATES", "OWN_SHARE", "transient_into", "SET_KINDS", "reset_orbit", "natural_measure", "measure_overlap", "verdict", "Verdict"]
 
@@ -143,7 +145,7 @@ def verdict(gamma: float, effects, start=None, *, n_steps: int, same_set: float 
             lam = lyapunov_exponents(gamma, effects=effects, n_steps=n, start=start)
         l1, e1 = float(lam.exponents[0]), float(lam.standard_errors[0])
         decided = math.isfinite(e1) and abs(l1) > CHAOS_SIGMAS * e1
-        if decided or n >= max_steps or lam.status != "completed" or not math.isfinite(l1):
+        if decided or n >= max_steps or lam.status != Status.COMPLETED or not math.isfinite(l1):
             break
         n = min(4 * n, max_steps)
     ev = {"lyapunov_exponents": [float(x) for x in lam.exponents],
@@ -153,7 +155,7 @@ def verdict(gamma: float, effects, start=None, *, n_steps: int, same_set: float 
           "sum_standard_error": (float(lam.sum_standard_error) if math.isfinite(lam.sum_standard_error) else None),
           "area_contraction": lam.area_contraction, "area_check": lam.area_check, "resets": lam.resets,
           "same_set_overlap": same_set, "same_set_threshold": SAME_SET_OVERLAP}
-    if lam.status != "completed":
+    if lam.status != Status.COMPLETED:
         return Verdict("unresolved", f"the Lyapunov run failed: {lam.message}", lam, None, ev)
     if lam.resets:
         # a step that ends at rest forgets its input: two of them that reach the same state bit for bit
@@ -220,7 +222,6 @@ def reset_orbit(mp, gamma, x):
     nearby motions (bouncing λ₁ > 0) the note says that the period is exact in the kernel's
     arithmetic but a rounding-level change of the state moves it.
     """
-    from dynsys.model.records import Status
     from dynsys.orbits.lyapunov import exponents_from_state
     from dynsys.orbits.returnmap import _build_orbit
 
