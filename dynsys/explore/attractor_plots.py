@@ -340,7 +340,7 @@ def across_plot(res, ax=None, *, title: str | None = None, quantity: str = "rela
                     continue
                 if a.orbit is None:
                     y = s[key][:: max(1, s.shape[1] // 400)]
-                    bottom.plot(np.full(y.size, v), y, ".", ms=0.8, color=col, alpha=0.5)
+                    bottom.plot(np.full(y.size, v), y, ".", ms=1.6, color=col, alpha=0.6, zorder=3)
         for t in res.tracks:  # orbits as lines: each point of the orbit (sorted) joined across values
             xs, pts = [], []
             for k, lab in enumerate(t.labels):
@@ -377,7 +377,8 @@ def _track_color(t, k, family):
         return FAMILY_COLORS[t.kind]
     if "C" in t.signature.partition(":")[2]:  # the chattering family: greys
         return ("#3b3b3b", "#5a5a5a", "#7a7a7a", "#999999")[k % 4]
-    return _color(k)
+    palette = [c for c in ATTRACTOR_COLORS if c not in FAMILY_COLORS.values()]  # never a family's colour
+    return palette[k % len(palette)]
 
 
 basin_figure = _old_path_form(basin_plot)
