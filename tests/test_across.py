@@ -25,8 +25,8 @@ R5 = Effects(restitution=0.5)
 
 @pytest.fixture(scope="module")
 def around16():
-    """Γ 1.56 … 1.64 (step 0.02) at r = 0.5 with the acceptance's 64 × 64 starts."""
-    return dynsys.attractors_across(np.round(np.arange(1.56, 1.641, 0.02), 2), effects=R5, starts=64)
+    """The acceptance's path: Γ 1.30 … 1.80 (step 0.02, 26 values) at r = 0.5 with 64 × 64 starts (~30 s)."""
+    return dynsys.attractors_across(np.round(np.arange(1.30, 1.801, 0.02), 2), effects=R5, starts=64)
 
 
 def test_the_fractions_at_1_6_are_a_plain_census_s(around16):
@@ -95,8 +95,8 @@ def test_births_and_deaths_have_intervals_and_named_located_bifurcations(around1
         assert share == pytest.approx(np.count_nonzero(prev.labels[members] == la) / members.sum())
 
 
-def test_the_period_doubling_in_gamma_is_located_on_the_closed_form():
-    res = dynsys.attractors_across([1.50, 1.52, 1.54], effects=R5, starts=24)
+def test_the_period_doubling_in_gamma_is_located_on_the_closed_form(around16):
+    res = around16
     born = [e for e in res.of_kind("birth") if e.signature == "2T:II"]
     assert len(born) == 1 and born[0].refined is not None
     sp = born[0].refined
@@ -104,6 +104,86 @@ def test_the_period_doubling_in_gamma_is_located_on_the_closed_form():
     assert abs(sp["parameter"] - flip_gamma(0.5)) <= 1e-8 and sp["precision"] <= 1e-8
     died = [e for e in res.of_kind("death") if e.signature == "1T:I"]
     assert died and abs(died[0].refined["parameter"] - flip_gamma(0.5)) <= 1e-8
+
+
+def test_every_refined_flip_is_a_multiplier_crossing_minus_one(around16):
+    # independent of continuation's locator: Newton solves of the orbit the flip is on, 1e-8 either side of
+    # the refined Γ, have a real multiplier on either side of -1 (a period doubling happens between them)
+    from dynsys.orbits.returnmap import ORBIT_TOL, _solve, mapper
+
+    res = around16
+    mp = mapper(None, None, R5)
+    checked = 0
+    for e in res.events:
+        sp = e.refined
+        if sp is None or sp["kind"] != "flip":
+            continue
+        lo, hi = min(e.interval), max(e.interval)
+        # the orbit the flip is on, from the end of the interval where the census holds it, walked by plain
+        # Newton steps (natural continuation, 16 steps) to 1e-8 before the flip, then 2e-8 across it: located to 1e-8
+        g_star = sp["parameter"]
+        o = None
+        for end in (lo, hi):
+            c = res.censuses[int(np.flatnonzero(res.values == end)[0])]
+            o = o or next((a.orbit for a in c.attractors if a.orbit is not None and a.signature == sp["on"]), None)
+            if o is not None:
+                break
+        assert o is not None, e
+        # a birth "on the half-period branch": the orbit branches off its half (an unstable orbit run twice)
+        half = "half-period branch" in sp.get("detail", "")
+        period, m = (o.period // 2, len(o.pattern) // 2) if half else (o.period, len(o.pattern))
+        near = g_star - 1e-8 if end < g_star else g_star + 1e-8
+        far = g_star + 1e-8 if end < g_star else g_star - 1e-8
+        state = o.state
+        side = []
+        for g in [*np.linspace(end, near, 17)[1:], far]:
+            x = _solve(mp, float(g), state, period, m, ORBIT_TOL)
+            assert x.converged and len(x.pattern) == m and (half or x.signature == sp["on"]), (e, g, x)
+            state = x.state if g != far else state
+            if g in (near, far):
+                mu = np.asarray(x.multipliers, dtype=complex)
+                real = mu[np.abs(mu.imag) < 1e-12].real
+                side.append(real.min() + 1.0 if real.size else math.nan)
+        assert side[0] * side[1] < 0, (e.signature, sp, side)
+        checked += 1
+    assert checked >= 8  # the cascade 1T:I -> 2T:II -> 4T -> 8T and the others of the path
+
+
+def test_every_refined_fold_is_where_the_orbit_ends_with_a_multiplier_one(around16):
+    # independent of continuation's locator: walked by plain Newton steps from the census's orbit to 1e-6 and
+    # 1e-8 inside the fold, the orbit's multiplier nearest +1 closes in as the square root of the distance;
+    # 1e-8 beyond the fold Newton finds no orbit of that pattern near it
+    from dynsys.orbits.returnmap import ORBIT_TOL, _solve, mapper
+    from dynsys.orbits.settle import _dist
+
+    res = around16
+    mp = mapper(None, None, R5)
+    checked = 0
+    for e in res.events:
+        sp = e.refined
+        if sp is None or sp["kind"] != "fold":
+            continue
+        end = max(e.interval) if e.kind == "birth" else min(e.interval)
+        c = res.censuses[int(np.flatnonzero(res.values == end)[0])]
+        o = next(a.orbit for a in c.attractors if a.orbit is not None and a.signature == sp["on"])
+        g_star = sp["parameter"]
+        sign = 1.0 if end > g_star else -1.0
+        state = o.state
+        gap = {}
+        for g in [*np.linspace(end, g_star + sign * 1e-6, 17)[1:], g_star + sign * 1e-8]:
+            x = _solve(mp, float(g), state, o.period, len(o.pattern), ORBIT_TOL)
+            assert x.converged and x.signature == sp["on"], (e, g, x)
+            state = x.state
+            gap[float(g)] = float(np.min(np.abs(np.asarray(x.multipliers, dtype=complex) - 1.0)))
+        d6, d8 = gap[float(g_star + sign * 1e-6)], gap[float(g_star + sign * 1e-8)]
+        # |μ - 1| ∝ sqrt(Γ - Γ*) at a fold: 10× from 1e-6 to 1e-8; were Γ* off by 1e-8 the ratio would be 7.1
+        assert d8 < 1e-2 and 7.0 <= d6 / d8 <= 12.0, (e.signature, d6, d8)
+        y = _solve(mp, float(g_star - sign * 1e-8), state, o.period, len(o.pattern), ORBIT_TOL)
+        assert not (y.converged and y.signature == sp["on"]
+                    and float(_dist(np.asarray(y.state[0]), np.asarray(y.state[1]), np.asarray(state[0]),
+                                    np.asarray(state[1]))) < 1e-3), (e.signature, y)
+        checked += 1
+    assert checked >= 3  # 1T:II, 1T:III, 3T:III are born at folds on this path
 
 
 def test_the_same_in_restitution():
