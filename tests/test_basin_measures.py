@@ -57,8 +57,12 @@ def test_the_chaotic_image_is_fractal():
     img = dynsys.basins(1.6, effects=R5, resolution=128, progress=False)
     u = img.uncertainty_exponent()
     assert u["interval"][1] < 0.6, u  # far from a smooth boundary
+    assert u["interval"][0] < u["exponent"] < u["interval"][1] and u["fit_interval"][0] == 1  # reported with its interval
     e = img.basin_entropy()
     assert e["entropy"] > 0.2 and e["boundary_boxes"] > 0.5 * e["boxes"]
+    for k in ("entropy", "boundary_entropy"):  # each with its interval
+        lo, hi = e[f"{k}_interval"]
+        assert lo < e[k] < hi and hi - lo < 0.2 * e[k], (k, e)
     w = img.wada(r=1)
     assert len(w["attractors"]) >= 3 and 0.0 <= w["p"] <= 1.0 and "chaotic" in w["signatures"]
 
