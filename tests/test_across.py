@@ -9,6 +9,7 @@ and the starts' own labels (the basin flow of a birth).
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 
@@ -184,6 +185,25 @@ def test_every_refined_fold_is_where_the_orbit_ends_with_a_multiplier_one(around
                                     np.asarray(state[1]))) < 1e-3), (e.signature, y)
         checked += 1
     assert checked >= 3  # 1T:II, 1T:III, 3T:III are born at folds on this path
+
+
+def test_orbits_whose_period_is_exact_only_in_rounding_are_followed_as_sets():
+    # at r = 0.8, Γ = 2.0 and 2.02 the attractor is an orbit through a reset of thousands of map steps whose
+    # bouncing steps separate (λ ≈ 1.15): its period changes under a rounding-level change, so two values give
+    # two signatures; matched by their measures they are one attractor followed, not a death and a birth
+    res = dynsys.attractors_across([2.0, 2.02], effects=Effects(restitution=0.8), starts=16)
+    a, b = (c.attractors[0] for c in res.censuses)
+    assert a.signature != b.signature and a.fraction > 0.9 and b.fraction > 0.9
+    assert a.evidence["rounding_sensitive"] and b.evidence["rounding_sensitive"]
+    assert a.evidence["bouncing_exponents"][0] > 0.5
+    assert res.ids[0][a.label] == res.ids[1][b.label] and not res.events, res.events
+    # the same two as orbits (the flag ignored): no match, a death and a birth
+    plain = [dataclasses.replace(x, evidence={**x.evidence, "rounding_sensitive": False}) for x in (a, b)]
+    assert X._orbit_like(plain[0]) and not X._orbit_like(a)
+    F = X._flow(*res.censuses)
+    assert X._match(*res.censuses, F) == {a.label: b.label}
+    p0, p1 = (dataclasses.replace(c, attractors=(x,) + tuple(c.attractors[1:])) for c, x in zip(res.censuses, plain))
+    assert X._match(p0, p1, F) == {}
 
 
 def test_the_same_in_restitution():

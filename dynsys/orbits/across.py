@@ -15,7 +15,9 @@ at each parameter value of the path, in order,
    first, each attractor matched at most once): two periodic orbits are one attractor when
    their signatures agree and their point sets lie within :data:`ORBIT_MATCH` of each other
    (the Hausdorff distance of the state distance, rad; g/ω relative above 1 g/ω); two
-   non-periodic sets when their natural measures on the census's extent grid overlap by
+   non-periodic sets — or orbits through a reset whose period is exact only in the kernel's
+   arithmetic (``evidence["rounding_sensitive"]``: at r = 0.8, Γ = 2-2.5 one of hundreds to
+   thousands of cycles at every Γ, another at the next) — when their natural measures on the census's extent grid overlap by
    :data:`MEASURE_MATCH` (``MatchByBasinOverlap`` in state space: ``Σ min(p, q)``), or, failing
    that, when most of the starts of one go to the other (basin overlap, :data:`BASIN_MATCH`);
 4. **events**: an attractor of the previous value that is not matched *dies* in the interval
@@ -317,6 +319,15 @@ def _flow(prev, nxt) -> np.ndarray:
     return F
 
 
+def _orbit_like(a) -> bool:
+    """Whether attractor ``a`` is matched as an orbit (by signature and distance) rather than as a set (by its
+    measure): a periodic orbit, unless its period is exact only in the kernel's arithmetic (an orbit through a
+    reset whose bouncing steps separate, ``evidence["rounding_sensitive"]``: a rounding-level change of the
+    state, or of the parameter, gives another period, so across a parameter it is followed as the set it
+    samples)."""
+    return a.orbit is not None and not (a.evidence or {}).get("rounding_sensitive", False)
+
+
 def _match(prev, nxt, F) -> dict:
     """prev label -> next label: the closest pairs first, each matched once (module docstring)."""
     from dynsys.orbits.chaos import measure_overlap
@@ -324,12 +335,12 @@ def _match(prev, nxt, F) -> dict:
     cand = []
     for a in prev.attractors:
         for b in nxt.attractors:
-            if a.orbit is not None and b.orbit is not None:
+            if _orbit_like(a) and _orbit_like(b):
                 if a.signature == b.signature:
                     d = _hausdorff(a.orbit, b.orbit)
                     if d <= ORBIT_MATCH:
                         cand.append((d, a.label, b.label))
-            elif a.orbit is None and b.orbit is None and a.sample.size and b.sample.size:
+            elif not _orbit_like(a) and not _orbit_like(b) and a.sample.size and b.sample.size:
                 ov = measure_overlap(_measure(prev, a), _measure(nxt, b))
                 if ov >= MEASURE_MATCH:
                     cand.append((1.0 - ov, a.label, b.label))
@@ -585,7 +596,7 @@ def _events(events, prev, nxt, prev_ids, lab2id, m, F, p0, p1) -> None:
                                   related=came, note="found by the seeds only (no fresh start reaches it)"
                                   if b.evidence.get("found_by") == "seed" else ""))
     for b in nxt.attractors:
-        if b.orbit is not None or not b.sample.size:
+        if _orbit_like(b) or not b.sample.size:
             continue
         occ = nxt.grid.extent(b.sample[0], b.sample[1])
         covered = []
@@ -636,6 +647,10 @@ def _refined(e: AcrossEvent, censuses, ids, values, parameter, budget) -> Across
     if att.orbit is None:
         return dataclasses.replace(e, note=(e.note + "; " if e.note else "") +
                                    f"a {att.kind} set: its {e.kind} is a crisis, not a continuation event")
+    if not _orbit_like(att):
+        return dataclasses.replace(e, note=(e.note + "; " if e.note else "") +
+                                   "an orbit through a reset whose period moves under a rounding-level change "
+                                   "(followed as a set): not refined")
     if budget.limited and budget.expired():
         return dataclasses.replace(e, note=(e.note + "; " if e.note else "") + "not refined: the budget ran out")
     related = []
