@@ -1,9 +1,9 @@
 """The census's classifier: start records placed on attractors, new ones solved (orbits) or sampled (sets).
 
-:class:`_Classifier` is the placement of :func:`dynsys.orbits.attractors.attractors` (module docstring
-there: membership, merging, seeds, the extended pass, bounds); :func:`_decide_sets` the decision of
+``_Classifier`` is the placement of :func:`dynsys.orbits.attractors.attractors` (module docstring
+there: membership, merging, seeds, the extended pass, bounds); ``_decide_sets`` the decision of
 the non-periodic sets from measurements (:mod:`dynsys.orbits.chaos`), with the transient test's
-resettling of a set's starts onto the attractor its late run reaches (:func:`_resettle`).  Shared by
+resettling of a set's starts onto the attractor its late run reaches (``_resettle``).  Shared by
 the default census, basin images (:mod:`dynsys.explore.basins`), the recurrence finder
 (:mod:`dynsys.orbits.recurrences`) and :func:`dynsys.orbits.attractors.label_starts`; it imports
 none of them.  Units: phases rad, velocities g/ω.
