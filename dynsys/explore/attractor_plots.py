@@ -130,18 +130,27 @@ def basin_plot(image, ax=None, *, title: str | None = None):
         return ax
 
 
+def _draw_sample(ax, a) -> None:
+    """An attractor's sampled states in the impact plane: points for a set (> 60 states), circles for an orbit."""
+    s = a.sample
+    many = s.shape[1] > 60
+    ax.plot(s[0], s[1], "." if many else "o", ms=1.5 if many else 6, color=_color(a.label),
+            mec="k" if not many else _color(a.label), mew=0.5, label=_label(a))
+
+
+def _impact_plane_axes(ax) -> None:
+    ax.set_xlim(0.0, 2.0 * math.pi)
+    ax.set_xlabel("impact phase φ (rad)")
+    ax.set_ylabel("landing relative velocity w⁻ (g/ω)")
+
+
 def census_plot(census, ax=None, *, title: str | None = None):
     """The attractors of a census in the impact plane (phase, w⁻), with their basin fractions; returns the Axes."""
     with matplotlib.rc_context(_STYLE):
         ax = new_axes(ax, (7.2, 5.2))
         for a in census.attractors:
-            s = a.sample
-            many = s.shape[1] > 60
-            ax.plot(s[0], s[1], "." if many else "o", ms=1.5 if many else 6, color=_color(a.label),
-                    mec="k" if not many else _color(a.label), mew=0.5, label=_label(a))
-        ax.set_xlim(0.0, 2.0 * math.pi)
-        ax.set_xlabel("impact phase φ (rad)")
-        ax.set_ylabel("landing relative velocity w⁻ (g/ω)")
+            _draw_sample(ax, a)
+        _impact_plane_axes(ax)
         if title is None:
             title = (f"attractors at Γ = {census.gamma:g}, r = {census.effects.restitution:g} "
                      f"({census.n_starts} starts; unresolved {census.unresolved_fraction:.1%})")
@@ -391,12 +400,7 @@ def attractor_plot(attractor, ax=None):
     """One attractor's states in the impact plane (phase rad, w⁻ g/ω); returns the Axes."""
     with matplotlib.rc_context(_STYLE):
         ax = new_axes(ax, (6.0, 4.0))
-        s = attractor.sample
-        many = s.shape[1] > 60
-        ax.plot(s[0], s[1], "." if many else "o", ms=1.5 if many else 6, color=_color(attractor.label),
-                mec="k" if not many else _color(attractor.label), mew=0.5, label=_label(attractor))
-        ax.set_xlim(0.0, 2.0 * math.pi)
-        ax.set_xlabel("impact phase φ (rad)")
-        ax.set_ylabel("landing relative velocity w⁻ (g/ω)")
+        _draw_sample(ax, attractor)
+        _impact_plane_axes(ax)
         ax.legend(fontsize=7, frameon=False)
         return ax

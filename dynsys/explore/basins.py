@@ -231,11 +231,9 @@ class BasinImage(Result):
         """The image back from :meth:`to_dict` (or ``dynsys basins --json``): equal field by field; it plots."""
         if isinstance(d, cls):
             return d
-        d = dict(d)
-        u = d.get("unresolved")
-        if isinstance(u, dict) and "reasons" in u and "count" in u:
-            d["unresolved"] = dict(u["reasons"])
-        return record_from_dict(cls, d)
+        from dynsys.orbits.census import unresolved_from_dict
+
+        return record_from_dict(cls, unresolved_from_dict(d))
 
     def to_xarray(self):
         """The labels as an ``xarray.DataArray`` (dims ``phase``, ``velocity``), the attractor table in ``attrs``.

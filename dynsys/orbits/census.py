@@ -19,7 +19,7 @@ from dynsys.orbits.returnmap import PeriodicOrbit
 from dynsys.orbits.settle import UNRESOLVED, StartRecords, _Grid, _on_orbit
 from dynsys.orbits.starts import Starts
 
-__all__ = ["KINDS", "EXTENT_SHARE", "Attractor", "AttractorCensus", "MatchTable"]
+__all__ = ["KINDS", "EXTENT_SHARE", "Attractor", "AttractorCensus", "MatchTable", "unresolved_from_dict"]
 
 EXTENT_SHARE: float = 0.9
 """Share of a start's last states (or of a sample) that must lie in an extent for membership
@@ -206,6 +206,16 @@ class MatchTable:
                 "grid": dataclasses.asdict(self.grid)}
 
 
+def unresolved_from_dict(d: dict) -> dict:
+    """A copy of a census's or basin image's ``to_dict`` record whose ``unresolved`` is the field again (the
+    reasons and their counts) rather than the record's summary ``{"count", "fraction", "reasons"}``."""
+    d = dict(d)
+    u = d.get("unresolved")
+    if isinstance(u, dict) and "reasons" in u and "count" in u:
+        d["unresolved"] = dict(u["reasons"])
+    return d
+
+
 @dataclasses.dataclass(frozen=True, kw_only=True, eq=False)
 class AttractorCensus(Result):
     """Where many starts end at one Γ (:func:`attractors`).
@@ -335,10 +345,7 @@ class AttractorCensus(Result):
         """The census back from :meth:`to_dict` (or ``dynsys attractors --json``): equal field by field."""
         if isinstance(d, cls):
             return d
-        d = dict(d)
-        u = d.get("unresolved")
-        if isinstance(u, dict) and "reasons" in u and "count" in u:
-            d["unresolved"] = dict(u["reasons"])
+        d = unresolved_from_dict(d)
         if "labels" not in d:
             raise ParameterError("d", "no labels", "must be an AttractorCensus.to_dict (with the labels of its starts)")
         return record_from_dict(cls, d)
