@@ -88,7 +88,7 @@ def test_click_on_the_chart_shows_the_census_orbits_and_basins(page, tmp_path):
     assert "2T:II" in panel and "chaotic" in panel and "engine: kernel" in panel and "restitution r = 0.5" in panel
     # the orbit panels draw: every attractor in the (phase, w) plane, the selected one's height over the plate
     b.wait_for("document.querySelectorAll('#orbit-plane .scatterlayer .trace, #orbit-plane .gl-container canvas')"
-               ".length >= 2 && Object.keys(explore.trajectories).length === explore.census.attractors.length", 60)
+               ".length >= 2 && explore.orbitsDrawn === explore.seq", 60)
     b.wait_for("document.querySelectorAll('#height-plot .scatterlayer .trace path.js-line').length >= 2", 60)
     n_points = b.evaluate("document.querySelectorAll('#orbit-plane .scatterlayer .point').length")
     assert n_points >= 2

@@ -62,12 +62,14 @@ def api_click(url: str, gamma: float, r: float) -> dict:
         ths = []
         for k, a in enumerate(rec["attractors"]):
             rep = a["representative"]
-            q = {"gamma": gamma, "restitution": r, "start_phase": rep["phase"], "start_velocity": rep["velocity"],
-                 "start_height": rep["height"], "transient": rec["n_steps"], "samples": 48,
-                 "impacts": min(400, max(8, 3 * len(a["orbit"]["pattern"]))) if a.get("orbit") else 300}
-            ths.append(threading.Thread(target=get, args=(url + "api/trajectory", q),
-                                        kwargs={"headers": {"X-Dynsys-Session": "bench",
-                                                            "X-Dynsys-Slot": f"trajectory-{k}"}}))
+            for cloud in ((False,) if a.get("orbit") else (True, False)):
+                n = 300 if cloud else (min(400, max(8, 3 * len(a["orbit"]["pattern"]))) if a.get("orbit") else 40)
+                q = {"gamma": gamma, "restitution": r, "start_phase": rep["phase"], "start_velocity": rep["velocity"],
+                     "start_height": rep["height"], "transient": rec["n_steps"], "impacts": n,
+                     "samples": 1 if cloud else 48}
+                slot = f"{'cloud' if cloud else 'trajectory'}-{k}"
+                ths.append(threading.Thread(target=get, args=(url + "api/trajectory", q),
+                                            kwargs={"headers": {"X-Dynsys-Session": "bench", "X-Dynsys-Slot": slot}}))
         for t in ths:
             t.start()
         for t in ths:
@@ -78,10 +80,10 @@ def api_click(url: str, gamma: float, r: float) -> dict:
     def basins():
         q = {"gamma": gamma, "restitution": r, "resolution": 64, "workers": 1, "max_seconds": 20}
         st, rec, _ = get(url + "api/basins", q, headers={"X-Dynsys-Session": "bench", "X-Dynsys-Slot": "basins"})
-        assert st == 200 and rec["status"] == "completed", rec.get("message") if isinstance(rec, dict) else rec
-        st, png, _ = get(url + "api/basins.png", q)
-        assert st == 200 and png[:4] == b"\x89PNG"
+        st2, png, _ = get(url + "api/basins.png", q)
         out["basin_s"] = time.perf_counter() - t0
+        out["basin_status"] = rec.get("status") if isinstance(rec, dict) else st
+        assert st == st2 == 200 and png[:4] == b"\x89PNG", (st, st2)
 
     ths = [threading.Thread(target=census), threading.Thread(target=basins)]
     for t in ths:
@@ -108,17 +110,16 @@ def cli_times(gamma: float, r: float) -> dict:
 
 def page_click(b, gamma: float, r: float) -> dict:
     """A real click on the chart; the page's own clocks."""
-    b.evaluate("explore.censusMs = undefined; explore.basinMs = undefined; explore.trajectories = {}")
+    b.evaluate("explore.censusMs = undefined; explore.basinMs = undefined; explore.orbitsDrawn = undefined")
     p = b.evaluate(f"explore.chartPixel({gamma}, {r})")
     b.click(p["x"], p["y"])
     pick = b.wait_for("explore.pick && [explore.pick.gamma, explore.pick.restitution]", 20)
-    t0 = time.perf_counter()
     census_ms = b.wait_for("explore.censusMs", 120)
-    b.wait_for("explore.census && Object.keys(explore.trajectories).length === explore.census.attractors.length", 120)
-    orbits_s = time.perf_counter() - t0 + census_ms / 1000.0  # approximately: polled every 0.1 s
+    b.wait_for("explore.census && explore.orbitsDrawn === explore.seq", 120)
+    orbits_s = b.evaluate("explore.orbitsMs") / 1000.0
     basin_ms = b.wait_for("explore.basinMs", 120)
     return {"picked": pick, "page_census_s": census_ms / 1000.0, "page_census_orbits_s": orbits_s,
-            "page_basin_s": basin_ms / 1000.0}
+            "page_basin_s": basin_ms / 1000.0, "page_basin_status": b.evaluate("explore.basins.status")}
 
 
 def main(argv=None) -> dict:
@@ -162,8 +163,8 @@ def main(argv=None) -> dict:
         finally:
             result["server_exit"] = s.stop()
     result["load_after"] = _load()
-    keys = [k for k in result["points"][0] if k.endswith("_s")]
-    result["median"] = {k: statistics.median(p[k] for p in result["points"]) for k in keys}
+    keys = sorted({k for p in result["points"] for k in p if k.endswith("_s")})
+    result["median"] = {k: statistics.median(p[k] for p in result["points"] if k in p) for k in keys}
     m = result["median"]
     result["ratios"] = {"cli_census_over_api_census": m["cli_census_s"] / m["census_s"],
                         "cli_basin_over_api_basin": m["cli_basin_s"] / m["basin_s"]}

@@ -206,6 +206,7 @@ function markPick() {
 function pick(gamma, restitution, opts = {}) {
   S.pick = {gamma, restitution};
   S.seq += 1;
+  S.pickT0 = performance.now(); // the page's clocks from the click: censusMs, orbitsMs, basinMs
   // everything asked for the previous point is stale now: give it up (the server stops its work)
   for (const [slot, ctl] of Object.entries(S.controllers)) if (slot !== "chart") ctl.abort();
   markPick();
@@ -281,32 +282,39 @@ function select(k, seq) {
 }
 
 // -- orbits: each attractor in the (phase, w⁻) plane, and the selected one's height over time ----
-function trajectoryParams(a) {
+// the height panel: a few plate cycles, sampled densely; the (phase, w) plane of a chaotic attractor:
+// many impacts, no dense samples (one per cycle: the least the helper takes)
+function trajectoryParams(a, cloud = false) {
   const rep = a.representative;
-  const n = a.orbit ? Math.min(400, Math.max(8, 3 * a.orbit.pattern.length)) : 300;
+  const n = cloud ? 300 : (a.orbit ? Math.min(400, Math.max(8, 3 * a.orbit.pattern.length)) : 40);
   return {gamma: S.pick.gamma, restitution: S.pick.restitution, start_phase: rep.phase,
-    start_velocity: rep.velocity, start_height: rep.height, transient: S.census.n_steps, impacts: n, samples: 48};
+    start_velocity: rep.velocity, start_height: rep.height, transient: S.census.n_steps, impacts: n,
+    samples: cloud ? 1 : 48};
 }
 
 async function loadOrbits(seq) {
   const c = S.census;
   S.trajectories = {};
+  S.clouds = {};
   setMessage("orbit", "");
   drawOrbitPlane();
-  await Promise.all(c.attractors.map(async (a, k) => {
-    const res = await api("trajectory", trajectoryParams(a), `trajectory-${k}`);
+  const one = async (a, k, cloud) => {
+    const res = await api("trajectory", trajectoryParams(a, cloud), `${cloud ? "cloud" : "trajectory"}-${k}`);
     if (res.aborted || seq !== S.seq) return;
     if (!res.ok) { setMessage("orbit", (res.body || {}).error || "trajectory failed", true); return; }
-    S.trajectories[k] = res.body;
-    if (k === S.selected) drawHeight();
-  }));
+    (cloud ? S.clouds : S.trajectories)[k] = res.body;
+    if (cloud) drawOrbitPlane();
+    else if (k === S.selected) drawHeight();
+  };
+  await Promise.all(c.attractors.flatMap((a, k) => a.orbit ? [one(a, k, false)] : [one(a, k, true), one(a, k, false)]));
   if (seq !== S.seq) return;
   const any = Object.values(S.trajectories)[0];
   setSource("orbit", {engine: c.engine, effects: c.effects, status: c.status},
     "periodic: Newton-solved impacts; chaotic: impacts of a kernel run from its representative start");
   if (any) setSource("height", {engine: any.engine, effects: any.effects, status: any.status},
     "dense kernel trajectory (closed-form flights)");
-  drawOrbitPlane();
+  S.orbitsMs = performance.now() - S.pickT0;
+  S.orbitsDrawn = seq;
 }
 
 function drawOrbitPlane() {
@@ -316,8 +324,8 @@ function drawOrbitPlane() {
       traces.push({x: a.orbit.phases.map(mod2pi), y: a.orbit.relative_velocities, mode: "markers", type: "scatter",
         name: a.signature, marker: {color: colour(k), size: 9, symbol: "circle-open", line: {width: 2}},
         hovertemplate: `${a.signature}<br>φ=%{x:.6f} rad<br>w⁻=%{y:.6f} g/ω<extra></extra>`});
-    } else if (S.trajectories[k]) {
-      const im = S.trajectories[k].impacts;
+    } else if (S.clouds && S.clouds[k]) {
+      const im = S.clouds[k].impacts;
       traces.push({x: im.phase.map(mod2pi), y: im.v_rel, mode: "markers", type: "scattergl", name: a.signature,
         marker: {color: colour(k), size: 3}, hovertemplate: `${a.signature}<extra></extra>`});
     }
