@@ -337,6 +337,20 @@ def test_the_basin_image_is_the_records_labels(server):
             assert "#%02x%02x%02x" % im.getpixel((i, 9 - j)) == want
 
 
+def test_the_image_of_a_time_limited_record_is_drawn_from_it(server):
+    q = {"gamma": 1.6, "restitution": 0.5, "resolution": 160, "workers": 1, "max_seconds": 0.5}
+    status, rec, _ = get(server.url + "api/basins", q)
+    assert status == 200 and rec["status"] == "time-limit", rec.get("status")
+    status, png, hdr = get(server.url + "api/basins.png", q)
+    assert status == 200 and hdr["X-Dynsys-Source"] == "memory"  # not computed again
+    from PIL import Image
+    import io
+
+    assert Image.open(io.BytesIO(png)).size == (160, 160)
+    # the record itself is asked for again (a retry may finish)
+    assert get(server.url + "api/basins", q)[2]["X-Dynsys-Source"] == "worker"
+
+
 def test_the_trajectory_helper_is_a_kernel_run(server):
     q = {"gamma": 4, "start_phase": 0.3, "start_velocity": 1.5, "impacts": 10, "samples": 16}
     status, rec, _ = get(server.url + "api/trajectory", q)

@@ -129,6 +129,9 @@ def create_app(api: Api, settings: Settings, *, pool: WorkerPool | None = None):
     assets = _load_assets()
     cache = RecordCache(settings.cache_dir)
     memory: collections.OrderedDict = collections.OrderedDict()
+    # records that ran out of time: not answered again for the same query (a retry may finish), but
+    # the image of the record just answered is drawn from it, not recomputed
+    partial: collections.OrderedDict = collections.OrderedDict()
     pool = pool or WorkerPool(settings.workers, initializer=api.initializer)
     started_at = time.time()
 
@@ -156,9 +159,11 @@ def create_app(api: Api, settings: Settings, *, pool: WorkerPool | None = None):
             if msg["type"] == "http.disconnect":
                 return
 
-    async def compute(request, req: Request, slot):
+    async def compute(request, req: Request, slot, *, partial_ok: bool = False):
         """(record, exit code, source) of a request: disk, memory or a worker (raced with the client)."""
         mkey = (req.endpoint, req.argv)  # the record names its budget and workers: the whole argv
+        if partial_ok and mkey in partial:
+            return partial[mkey], "memory"
         if req.endpoint in api.disk_cached:
             rec = cache.get(cache.key(req.endpoint, req.cache_argv))
             if rec is not None:
@@ -183,7 +188,11 @@ def create_app(api: Api, settings: Settings, *, pool: WorkerPool | None = None):
             return out, "pool"
         res = out.value
         rec = res.get("record")
-        if rec is not None and res.get("exit_code") in (0, 1) and rec.get("status") != "time-limit":
+        if rec is not None and rec.get("status") == "time-limit":
+            partial[mkey] = res
+            while len(partial) > 4:
+                partial.popitem(last=False)
+        elif rec is not None and res.get("exit_code") in (0, 1):
             memory[mkey] = res
             while len(memory) > MEMORY_RECORDS:
                 memory.popitem(last=False)
@@ -240,12 +249,13 @@ def create_app(api: Api, settings: Settings, *, pool: WorkerPool | None = None):
         except Refused as exc:
             return refused(exc)
         slot = slot_of(request)
-        res, source = await compute(request, req, None if slot is None else slot + ".png")
+        res, source = await compute(request, req, None if slot is None else slot + ".png", partial_ok=True)
         rec = res.get("record") if isinstance(res, dict) else None
         if rec is None or rec.get("labels") is None:
             return answer(res, source, req)
         img = basin_rgb(rec["labels"], [a["label"] for a in rec.get("attractors", [])])
-        return Response(png_rgb(img), media_type="image/png", headers={"Cache-Control": "no-store"})
+        return Response(png_rgb(img), media_type="image/png", headers={"Cache-Control": "no-store",
+                                                                        "X-Dynsys-Source": source})
 
     async def python_endpoint(request):
         name = request.path_params["endpoint"]

@@ -4,8 +4,10 @@ In one run, interleaved point by point (the shared machine's speed changes withi
 
 * **the page** (headless Chromium, tests/_browser.py): a real mouse click on the chart at a new
   (Γ, r) each time; the page's own clocks (``performance.now()``) from the click to the census
-  panel drawn (``censusMs``: the census record received and drawn) and to the basin image decoded
-  (``basinMs``); and the orbits (every attractor's trajectory record) drawn;
+  panel drawn (``censusMs``), to the orbits drawn (``orbitsMs``: every attractor's trajectory
+  records) and to the basin image decoded (``basinMs``); two pages: one asks for the census and
+  the basin image at once (the default), one for the image once the census has come
+  (``?order=after``, keys ``page_after_*``);
 * **the API** as a script would call it: the same requests the page sends for one click — the
   census, every attractor's trajectory, the 64² basin image (record and PNG) — at once from two
   threads, each point new (no record served from memory);
@@ -138,28 +140,32 @@ def main(argv=None) -> dict:
             result["worker_warm_up"] = [w["info"] for w in st["pool"]["workers"]]
             get(s.url + "api/chart")  # computed once (kept on disk), as the page's first request
             api_click(s.url, 1.6, 0.5)  # every path warm once
-            browser = None
+            browsers = {}
             if not a.no_browser:
                 from _browser import Browser, find_chromium
 
                 exe = find_chromium()
-                if exe:
-                    browser = Browser(exe).__enter__()
-                    browser.navigate(s.url, width=1400, height=1150)
-                    browser.wait_for("window.explore && window.explore.chart && "
-                                     "document.querySelector('#chart-plot .nsewdrag')", 300)
-                    page_click(browser, 1.6, 0.45)
+                for order in (("parallel", "after") if exe else ()):
+                    b = Browser(exe).__enter__()
+                    browsers[order] = b
+                    b.navigate(s.url + f"?order={order}", width=1400, height=1150)
+                    b.wait_for("window.explore && window.explore.chart && "
+                               "document.querySelector('#chart-plot .nsewdrag')", 300)
+                    page_click(b, 1.6, 0.45)
             try:
                 for k, (g, r) in enumerate(_points(a.points)):
                     row = {"gamma": g, "restitution": r, **cli_times(g, r)}
                     row.update(api_click(s.url, g, r + 0.01))  # a point of its own (no memory hit)
-                    if browser is not None:
-                        row.update(page_click(browser, g, r))
+                    for order, b in browsers.items():
+                        # each page its own point too (0.02 apart in r): no answer comes from memory
+                        got = page_click(b, g, r if order == "parallel" else r - 0.02)
+                        row.update({(key if order == "parallel" else key.replace("page_", "page_after_")): v
+                                    for key, v in got.items()})
                     result["points"].append(row)
                     print(json.dumps(row), file=sys.stderr)
             finally:
-                if browser is not None:
-                    browser.__exit__(None, None, None)
+                for b in browsers.values():
+                    b.__exit__(None, None, None)
         finally:
             result["server_exit"] = s.stop()
     result["load_after"] = _load()
@@ -168,8 +174,10 @@ def main(argv=None) -> dict:
     m = result["median"]
     result["ratios"] = {"cli_census_over_api_census": m["cli_census_s"] / m["census_s"],
                         "cli_basin_over_api_basin": m["cli_basin_s"] / m["basin_s"]}
-    result["targets"] = {"census_and_orbits_le_1s": m.get("page_census_orbits_s", m["census_orbits_s"]) <= 1.0,
-                         "basin_le_2s": m.get("page_basin_s", m["basin_s"]) <= 2.0}
+    result["targets"] = {order: {"census_and_orbits_le_1s": m[f"{p}census_orbits_s"] <= 1.0,
+                                 "basin_le_2s": m[f"{p}basin_s"] <= 2.0}
+                         for order, p in (("api", ""), ("page", "page_"), ("page_after", "page_after_"))
+                         if f"{p}basin_s" in m}
     text = json.dumps(result, indent=1)
     print(text)
     if a.json:

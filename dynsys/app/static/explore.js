@@ -7,6 +7,7 @@ const TWO_PI = 2 * Math.PI;
 const S = {
   session: (self.crypto && crypto.randomUUID) ? crypto.randomUUID() : String(Math.random()).slice(2),
   palette: [], unresolved: "#000000", page: {}, settings: {},
+  order: new URLSearchParams(location.search).get("order") || "parallel",
   pick: null, census: null, selected: null, basins: null, basinQuery: null, chart: null,
   queries: {}, controllers: {}, trajectories: {}, start: null, seq: 0,
 };
@@ -207,17 +208,23 @@ function pick(gamma, restitution, opts = {}) {
   S.pick = {gamma, restitution};
   S.seq += 1;
   S.pickT0 = performance.now(); // the page's clocks from the click: censusMs, orbitsMs, basinMs
+  const seqNow = S.seq;
   // everything asked for the previous point is stale now: give it up (the server stops its work)
   for (const [slot, ctl] of Object.entries(S.controllers)) if (slot !== "chart") ctl.abort();
   markPick();
-  loadCensus(S.seq);
-  if (!opts.light) loadBasins(64);
+  const census = loadCensus(S.seq);
+  // ?order=after: the basin image is asked for once the census has come (the census then has both
+  // cores); default: both at once, on the two workers (studies/bench/bench_explore.py measures both)
+  if (!opts.light) {
+    if (S.order === "after") census.then(() => { if (S.seq === seqNow) loadBasins(64); });
+    else loadBasins(64);
+  }
 }
 
 async function loadCensus(seq) {
   const {gamma, restitution} = S.pick;
   setMessage("census", `census of 64 × 64 starts at Γ = ${gamma}, r = ${restitution}…`);
-  const t0 = performance.now();
+  const t0 = S.pickT0;
   const res = await api("attractors", {gamma, restitution}, "census");
   if (res.aborted || seq !== S.seq) return;
   if (failed("census", res)) return;
@@ -374,7 +381,7 @@ async function loadBasins(resolution) {
   if (resolution <= 64) { params.workers = 1; params.max_seconds = 20; }
   else params.max_seconds = S.settings.long_seconds || 120;
   setMessage("basins", `basin image ${resolution} × ${resolution} at Γ = ${gamma}, r = ${restitution}…`);
-  const t0 = performance.now();
+  const t0 = resolution <= 64 ? S.pickT0 : performance.now();
   const res = await api("basins", params, "basins");
   if (res.aborted || seq !== S.seq) return;
   if (failed("basins", res)) return;
