@@ -31,7 +31,7 @@ import argparse
 import math
 import os
 import sys
-from dataclasses import dataclass
+from collections import namedtuple
 
 __all__ = ["Concept", "CONCEPTS", "ENGINES", "OLD_VALUES", "figure_formats", "RECORD_FORMATS", "add",
            "add_old_names", "concept_of", "count", "option_of", "argv_from_params", "NEXT_RELEASE"]
@@ -40,8 +40,7 @@ NEXT_RELEASE = "it will go in the next release"
 """What an old spelling's note says about its future."""
 
 
-@dataclass(frozen=True)
-class Concept:
+class Concept(namedtuple("Concept", "key option type meaning units api old scene choices metavar")):
     """One concept of the command line: one option name, one type, one meaning.
 
     Attributes
@@ -67,18 +66,11 @@ class Concept:
         The scene-file key of the concept (``[effects].restitution``), "" if scenes have none.
     choices : tuple of str
         The values of a ``choice`` (engines: :data:`ENGINES`, chosen by job).
+    metavar : str or tuple of str or None
+        How ``--help`` shows the value (``G``, ``LO HI``).
     """
 
-    key: str
-    option: str
-    type: str
-    meaning: str
-    units: str = ""
-    api: str = ""
-    old: tuple[str, ...] = ()
-    scene: str = ""
-    choices: tuple[str, ...] = ()
-    metavar: str | tuple[str, ...] | None = None
+    __slots__ = ()
 
     @property
     def positional(self) -> bool:
@@ -110,6 +102,7 @@ RECORD_FORMATS = ("json",)
 
 def _c(key, option, type, meaning, units="", api="", old=(), scene="", choices=(), metavar=None) -> Concept:
     return Concept(key, option, type, meaning, units, api, tuple(old), scene, tuple(choices), metavar)
+
 
 
 _TABLE = (
@@ -145,6 +138,13 @@ _TABLE = (
     _c("starts", "--starts", "starts",
        "the starts of a census: N gives N × N (take-off phase × velocity), N M gives N phases × M velocities",
        "", "starts=", old=("--grid",), scene="[outputs.branches].starts", metavar="N"),
+    _c("resolution", "--resolution", "starts",
+       "pixels of a basin image: N gives N × N (take-off phase × velocity), N M gives N phases × M velocities", "",
+       "resolution=", scene="[outputs.basins].resolution", metavar="N"),
+    _c("values", "--values", "count", "values of a path, evenly spaced over its range (both ends included)", "",
+       "values=numpy.linspace(lo, hi, N)", metavar="N"),
+    _c("no_refine", "--no-refine", "flag", "do not refine births and deaths onto the bifurcations continuation "
+       "locates", "", "refine=False"),
     _c("random", "--random", "count", "COUNT starts drawn uniformly over phase × velocity instead of a grid "
        "(seeded by --seed)", "", "starts=Starts.random(count)", metavar="COUNT"),
     _c("seed", "--seed", "count", "seed of the random numbers (numpy default_rng)", "", "seed="),
@@ -260,30 +260,25 @@ def count(text: str) -> int:
     return int(x)
 
 
-def _extension(path: str) -> str:
-    return os.path.splitext(path)[1][1:].lower()
+def _format_type(formats, what: str, text: str) -> str:
+    from dynsys._validate import ParameterError, check_file_format
+
+    try:
+        return check_file_format("", text, formats, what)
+    except ParameterError as exc:
+        raise argparse.ArgumentTypeError(f"{text!r} {exc.reason}") from None
 
 
 def figure_file(text: str) -> str:
     """argparse type of ``--figure FILE``: an image file matplotlib can write, judged by its
-    extension while the command line is parsed (before any computation)."""
-    ext = _extension(text)
-    formats = figure_formats()
-    if ext not in formats:
-        what = f"'.{ext}'" if ext else "no extension"
-        raise argparse.ArgumentTypeError(f"{text!r} has {what}: the figure's format is its extension, one of "
-                                         + ", ".join(f".{x}" for x in formats))
-    return text
+    extension while the command line is parsed (before any computation;
+    :func:`dynsys._validate.check_file_format`)."""
+    return _format_type(figure_formats(), "the figure", text)
 
 
 def record_file(text: str) -> str:
     """argparse type of ``--out FILE`` where a command writes its record: a ``.json`` file."""
-    ext = _extension(text)
-    if ext not in RECORD_FORMATS:
-        what = f"'.{ext}'" if ext else "no extension"
-        raise argparse.ArgumentTypeError(f"{text!r} has {what}: the record is written as "
-                                         + ", ".join(f".{x}" for x in RECORD_FORMATS))
-    return text
+    return _format_type(RECORD_FORMATS, "the record", text)
 
 
 def _note(prog: str, text: str) -> None:
@@ -404,7 +399,7 @@ def argv_from_params(params: dict) -> list[str]:
     """A command line from named values, the explorer's query parameters: ``{"gamma": "4",
     "json": True, "gamma-range": ["1", "2"]}`` -> ``["--gamma", "4", "--json", "--gamma-range",
     "1", "2"]``.  Names are options without their dashes (``gamma_range`` is accepted too); a
-    flag is given by a true value, a value None is left out (the option's default); an unknown name is a :class:`~dynsys._validate.ParameterError`."""
+    flag is given by a true value, a value None is left out (the option's default); an unknown name is a ``ParameterError``."""
     from dynsys._validate import ParameterError
 
     argv: list[str] = []

@@ -2,27 +2,25 @@
 
 :data:`REGISTRY` names every command, its module and its one-line help, so that
 ``dynsys --help`` lists them without importing one.  A command module exposes
-``add_arguments(parser)`` (its options, built with :func:`dynsys._vocabulary.add`) and
+``add_arguments(parser)`` (its options, built with ``dynsys._vocabulary.add``) and
 either ``compute(args, budget) -> result``, ``to_record(result, args, budget) -> dict`` and
-``show(result, args)`` (optionally ``draw(result, args, path)`` for ``--figure`` and
-``notes(result) -> list[str]`` for stderr), which :func:`run` turns into the command
+``show(result, args)`` (optionally ``draw(result, args, path)`` for ``--figure``, else the
+result's ``plot()`` is drawn, and ``notes(result) -> list[str]`` for stderr), which :func:`run` turns into the command
 (``--json``, ``--out FILE.json``, ``--figure FILE`` handled once, here), or a ``run(args)``
 of its own (``scene``, ``paper``).  :func:`record` gives the JSON record of a parsed
 command line without printing (the web explorer answers with it).
 """
 
-from dataclasses import dataclass
+from collections import namedtuple
 
 from dynsys._vocabulary import count  # noqa: F401  (the commands' count type, one definition)
 
 
-@dataclass(frozen=True)
-class Command:
-    """One ``dynsys`` command: its name, its module under dynsys.commands and its one-line help."""
+class Command(namedtuple("Command", "name module help")):
+    """One ``dynsys`` command: its name, its module under dynsys.commands and its one-line help
+    (a named tuple: ``dynsys --help`` imports no dataclasses)."""
 
-    name: str
-    module: str
-    help: str
+    __slots__ = ()
 
 
 REGISTRY: dict[str, Command] = {c.name: c for c in (
@@ -31,6 +29,10 @@ REGISTRY: dict[str, Command] = {c.name: c for c in (
                               "(I-IV or other)"),
     Command("attractors", "attractors", "census of the attractors many starts reach at one Γ, with their basin "
                                         "fractions"),
+    Command("basins", "basins", "basin image at one Γ: which attractor each take-off phase × velocity reaches, with "
+                                "the attractor table, fractions and boundary measures"),
+    Command("attractors-across", "across", "every attractor followed across a path in Γ (or r): basin fractions, "
+                                           "births, deaths and mergers, refined onto located bifurcations"),
     Command("cascade", "cascade", "bifurcation cascade: band N of the motion from rest (r = 0, Γ*_{N-1} < Γ <= Γ*_N), "
                                   "or with --restitution R the period-doubling cascade of the period-N orbit "
                                   "(default N = 1)"),
@@ -107,6 +109,17 @@ def record(args, budget=None):
     return mod.to_record(result, args, budget), Status(result.status)
 
 
+def draw(mod, result, args, path) -> None:
+    """``--figure PATH``: the command's own ``draw``, else the result's ``plot()`` written by
+    :func:`dynsys.plot.save_figure` (the one figure writer)."""
+    if hasattr(mod, "draw"):
+        mod.draw(result, args, path)
+        return
+    from dynsys.explore.plot import save_figure
+
+    save_figure(result.plot(), path, close=True)
+
+
 def run(args) -> int:
     """Run a parsed command: compute, then --figure, --out and --json or the text (docs/cli.md)."""
     import sys
@@ -123,16 +136,19 @@ def run(args) -> int:
             check_output_file(flag, path)  # before computing: not a traceback at the end
     budget = budget_from_args(args)
     result = mod.compute(args, budget)
+    from dynsys._interrupt import raise_if_received
+
+    raise_if_received()  # a Ctrl-C that a C extension swallowed while importing (heyoka's sympy)
     if figure:
-        mod.draw(result, args, figure)
+        draw(mod, result, args, figure)
     rec = mod.to_record(result, args, budget) if (out or args.json) else None
     if out:
         from dynsys._io import atomic_write_text
-        from dynsys.cli import format_json
+        from dynsys._json import format_json
 
         atomic_write_text(out, format_json(rec))
     if args.json:
-        from dynsys.cli import emit_json
+        from dynsys._json import emit_json
 
         emit_json(rec)
     else:
