@@ -298,7 +298,7 @@ def test_the_python_of_every_panel_gives_its_record(server, endpoint, query):
     exec(code["python"], ns)  # noqa: S102 - our own server's text
     rec = get(server.url + f"api/{endpoint}", query)[1]
     mine = _clean(ns["record"])
-    for k in ("parameters", "labels", "units"):  # what the command adds to the object's to_dict
+    for k in ("parameters", "boundary", "units"):  # what the command adds to the object's to_dict
         if k not in mine:
             rec.pop(k, None)
     assert without_timings(mine) == without_timings(rec)
@@ -320,6 +320,9 @@ def test_the_basin_image_is_the_records_labels(server):
 
     img = dynsys.basins(1.6, effects=Effects(restitution=0.5), resolution=(12, 10), workers=1)
     assert img.labels.tolist() == rec["labels"]
+    want, _ = _cli_json("basins", "--gamma", "1.6", "--restitution", "0.5", "--resolution", "12", "10",
+                        "--workers", "1")
+    assert without_timings(rec) == without_timings(want)
     status, png, hdr = get(server.url + "api/basins.png", q)
     assert status == 200 and hdr["content-type"] == "image/png"
     from PIL import Image

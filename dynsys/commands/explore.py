@@ -162,10 +162,8 @@ def command_module(endpoint: str):
     name = ENDPOINTS[endpoint]
     if name in HELPERS:
         return HELPERS[name]
-    from . import REGISTRY, module
+    from . import module
 
-    if name == "basins" and name not in REGISTRY:
-        return _BasinsCommand  # until `dynsys basins` lands (issue 27)
     return module(name)
 
 
@@ -196,8 +194,8 @@ def parser_of(endpoint: str):
 
         name = ENDPOINTS[endpoint]
         mod = command_module(endpoint)
-        if isinstance(mod, type):  # a page helper (or the basins stand-in): no registry entry
-            p = _APIParser(prog=f"dynsys {name}" if name == "basins" else f"dynsys explore /api/{endpoint}")
+        if isinstance(mod, type):  # a page helper: no registry entry
+            p = _APIParser(prog=f"dynsys explore /api/{endpoint}")
             mod.add_arguments(p)
             add_budget_argument(p)
             p.set_defaults(_module=mod, _flags={**flags_of(p), **mod.FLAGS}, _workers=False)
@@ -449,13 +447,17 @@ def python_of(endpoint: str, argv) -> str:
         lines += [f"census = dynsys.attractors({ns.gamma!r}, effects={eff}, starts={starts}{kw}{budget})",
                   "record = census.to_dict()", "print(census.fractions)"]
     elif endpoint == "basins":
-        names = {"steps": "n_steps"}
-        kw = "".join(f", {names.get(k, k)}={v!r}" for k, v in
-                     _changed(p, ns, {"steps", "max_period_steps", "workers"}).items())
+        from .basins import DEFAULT_RESOLUTION
+
+        names = {"steps": "n_steps", "starts": "census_resolution"}
+        ch = _changed(p, ns, {"steps", "max_period_steps", "workers", "starts"})
+        if "starts" in ch:
+            ch["starts"] = _grid(ch["starts"])
+        kw = "".join(f", {names.get(k, k)}={v!r}" for k, v in ch.items())
         rng = "".join(f", {k}={tuple(getattr(ns, k + '_range'))!r}" for k in ("phase", "velocity")
                       if getattr(ns, k + "_range") != _default(p, k + "_range"))
-        lines += [f"image = dynsys.basins({ns.gamma!r}, effects={eff}, resolution={_grid(ns.resolution)!r}"
-                  f"{rng}{kw}{budget})",
+        res = _grid(ns.resolution or [DEFAULT_RESOLUTION])
+        lines += [f"image = dynsys.basins({ns.gamma!r}, effects={eff}, resolution={res!r}{rng}{kw}{budget})",
                   "record = image.to_dict()", "print(image.fractions)  # image.labels: the attractor of each pixel"]
     elif endpoint == "continue":
         lo, hi = ns.gamma_range
@@ -569,59 +571,6 @@ class _TrajectoryCommand:
     @staticmethod
     def show(res, args) -> None:  # pragma: no cover - the API prints JSON only
         print(res)
-
-
-class _BasinsCommand:
-    """``/api/basins`` until ``dynsys basins`` lands (issue 27): :func:`dynsys.basins` at Γ, r with
-    the image's labels in the record (``labels[i][j]``: phase cell i, velocity cell j)."""
-
-    FLAGS = {"gamma": "--gamma", "resolution": "--resolution", "phase": "--phase-range",
-             "velocity": "--velocity-range", "n_steps": "--steps", "max_period_steps": "--max-period-steps",
-             "workers": "--workers"}
-
-    @staticmethod
-    def add_arguments(p) -> None:
-        from dynsys._vocabulary import add
-        from dynsys.explore.basins import BASIN_STEPS
-        from dynsys.orbits.attractors import MAX_PERIOD_STEPS, PHASE_RANGE, VELOCITY_RANGE
-
-        add(p, "gamma", required=True)
-        add(p, "restitution", default=0.0)
-        add(p, "resolution", default=[64])
-        add(p, "phase_range", default=PHASE_RANGE)
-        add(p, "velocity_range", default=VELOCITY_RANGE)
-        add(p, "steps", default=BASIN_STEPS)
-        add(p, "max_period_steps", default=MAX_PERIOD_STEPS)
-        add(p, "workers", default=None)
-        add(p, "json")
-
-    @staticmethod
-    def compute(args, budget):
-        from dynsys._validate import ParameterError
-        from dynsys.explore.basins import basins
-
-        from . import effects_from_args
-
-        if len(args.resolution) > 2:
-            raise ParameterError("--resolution", args.resolution, "takes N or N M")
-        res = args.resolution[0] if len(args.resolution) == 1 else tuple(args.resolution)
-        return basins(args.gamma, effects=effects_from_args(args), resolution=res, phase=tuple(args.phase_range),
-                      velocity=tuple(args.velocity_range), n_steps=args.steps,
-                      max_period_steps=args.max_period_steps, workers=args.workers, progress=False,
-                      max_seconds=budget)
-
-    @staticmethod
-    def to_record(img, args, budget) -> dict:
-        d = img.to_dict()
-        d["labels"] = img.labels.tolist()
-        d["parameters"] = {"gamma": args.gamma, "restitution": img.effects.restitution, "resolution": list(img.shape),
-                           "steps": args.steps, "max_period_steps": args.max_period_steps, "workers": args.workers,
-                           "max_seconds": budget.max_seconds}
-        return d
-
-    @staticmethod
-    def show(img, args) -> None:  # pragma: no cover - the API prints JSON only
-        print(img)
 
 
 HELPERS = {"trajectory": _TrajectoryCommand}

@@ -12,8 +12,8 @@ In one run, interleaved point by point (the shared machine's speed changes withi
   census, every attractor's trajectory, the 64² basin image (record and PNG) — at once from two
   threads, each point new (no record served from memory);
 * **the baseline**: the command line equivalents as whole processes (``dynsys attractors --gamma G
-  --restitution R --json``, and the basin image of ``dynsys.basins`` at 64² as ``python -c``, the
-  stand-in until ``dynsys basins`` exists), warm numba cache.
+  --restitution R --json`` and ``dynsys basins --gamma G --restitution R --resolution 64 --workers 1
+  --json``, the page's two records), warm numba cache.
 
 Targets (issue 28): census and orbits ≤ 1 s, the 64² basin ≤ 2 s on 2 cores, warm.  Prints one
 JSON object (``--json FILE`` writes it) with the machine's load before and after.
@@ -102,10 +102,9 @@ def cli_times(gamma: float, r: float) -> dict:
     subprocess.run([sys.executable, "-m", "dynsys", "attractors", "--gamma", str(gamma), "--restitution", str(r),
                     "--json"], env=e, capture_output=True, check=True, cwd=ROOT)
     t1 = time.perf_counter()
-    code = (f"import dynsys; from dynsys.config.effects import Effects; "
-            f"img = dynsys.basins({gamma!r}, effects=Effects(restitution={r!r}), resolution=64, workers=1); "
-            f"assert img.status == 'completed'")
-    subprocess.run([sys.executable, "-c", code], env=e, capture_output=True, check=True, cwd=ROOT)
+    subprocess.run([sys.executable, "-m", "dynsys", "basins", "--gamma", str(gamma), "--restitution", str(r),
+                    "--resolution", "64", "--workers", "1", "--json"], env=e, capture_output=True, check=True,
+                   cwd=ROOT)
     t2 = time.perf_counter()
     return {"cli_census_s": t1 - t0, "cli_basin_s": t2 - t1}
 

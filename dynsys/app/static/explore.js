@@ -393,8 +393,10 @@ async function loadBasins(resolution) {
   const img = $("basin-image");
   await new Promise((ok) => { img.onload = ok; img.onerror = ok; img.src = `/api/basins.png?${res.query}`; });
   S.basinMs = performance.now() - t0;
-  $("basin-x").textContent = `take-off phase φ: ${fmt(b.phase[0], 3)} … ${fmt(b.phase[1], 3)} rad (pixel centres) →`;
-  $("basin-y").textContent = `take-off velocity w: ${fmt(b.velocity[0], 3)} … ${fmt(b.velocity[1], 3)} g/ω →`;
+  $("basin-x").textContent = `take-off phase φ: ${fmt(b.phase[0], 3)} … ${fmt(b.phase[b.phase.length - 1], 3)} ` +
+    "rad (pixel centres) →";
+  $("basin-y").textContent = `take-off velocity w: ${fmt(b.velocity[0], 3)} … ` +
+    `${fmt(b.velocity[b.velocity.length - 1], 3)} g/ω →`;
   const lg = $("basin-legend");
   lg.innerHTML = b.attractors.map((a, k) => `<span><span class="swatch" style="background:${colour(k)}"></span> ` +
     `${a.signature} ${(100 * a.fraction).toFixed(1)} %</span>`).join("") +
@@ -409,9 +411,7 @@ function basinCell(ev) {
   const [n, m] = b.shape;
   const i = Math.min(n - 1, Math.max(0, Math.floor((ev.clientX - r.left) / r.width * n)));
   const j = Math.min(m - 1, Math.max(0, Math.floor((r.bottom - ev.clientY) / r.height * m)));
-  const [p0, p1] = b.phase, [v0, v1] = b.velocity;
-  const phase = n > 1 ? p0 + (p1 - p0) * i / (n - 1) : p0;
-  const velocity = m > 1 ? v0 + (v1 - v0) * j / (m - 1) : v0;
+  const phase = b.phase[i], velocity = b.velocity[j]; // the record's pixel centres
   const label = b.labels[i][j];
   const k = b.attractors.findIndex((a) => a.label === label);
   return {i, j, phase, velocity, label, name: k >= 0 ? b.attractors[k].signature : "unresolved"};
