@@ -234,8 +234,9 @@ async function loadCensus(seq) {
   setMessage("census", res.body.status === "completed" ? "" : res.body.message);
   drawCensus(res.body);
   const periodic = res.body.attractors.findIndex((a) => a.orbit);
-  select(periodic >= 0 ? periodic : 0, seq);
-  loadOrbits(seq);
+  S.selected = periodic >= 0 ? periodic : 0;
+  loadOrbits(seq); // its requests go out first: the pool takes a page's requests in order
+  select(S.selected, seq); // then the branch's (a longer computation)
 }
 
 const colour = (k) => S.palette[k % S.palette.length] || "#888";
@@ -313,14 +314,20 @@ async function loadOrbits(seq) {
     if (cloud) drawOrbitPlane();
     else if (k === S.selected) drawHeight();
   };
-  await Promise.all(c.attractors.flatMap((a, k) => a.orbit ? [one(a, k, false)] : [one(a, k, true), one(a, k, false)]));
+  // what is drawn first: every chaotic attractor's cloud and the selected attractor's height; then the
+  // other attractors' heights (a click on their row shows them at once)
+  const sel = S.selected;
+  await Promise.all(c.attractors.flatMap((a, k) => [...(a.orbit ? [] : [one(a, k, true)]),
+    ...(k === sel ? [one(a, k, false)] : [])]));
+  if (seq !== S.seq) return;
+  S.orbitsMs = performance.now() - S.pickT0;
+  await Promise.all(c.attractors.map((a, k) => (k === sel ? null : one(a, k, false))));
   if (seq !== S.seq) return;
   const any = Object.values(S.trajectories)[0];
   setSource("orbit", {engine: c.engine, effects: c.effects, status: c.status},
     "periodic: Newton-solved impacts; chaotic: impacts of a kernel run from its representative start");
   if (any) setSource("height", {engine: any.engine, effects: any.effects, status: any.status},
     "dense kernel trajectory (closed-form flights)");
-  S.orbitsMs = performance.now() - S.pickT0;
   S.orbitsDrawn = seq;
 }
 
