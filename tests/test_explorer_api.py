@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import os
+import pathlib
 import signal
 import socket
 import threading
@@ -172,6 +173,31 @@ def test_a_link_inside_the_cache_folder_cannot_lead_out(server, tmp_path):
                                                           "figure": "out/branch.png"})
     assert status == 400 and "outside" in body["error"], body
     assert not (tmp_path / "branch.png").exists()
+
+
+@pytest.mark.parametrize("name", ["ABSOLUTE", "../../outside.json", "~/outside.json", "files/../../../outside.json"])
+def test_the_out_option_cannot_name_a_file_outside_the_cache_folder(server, name):
+    # --out names the record's file: outside the cache folder's files/ it is refused before the command runs
+    outside = server.cache.parent / "outside.json"
+    name = str(outside) if name == "ABSOLUTE" else name
+    before = set(os.listdir(server.cache.parent))
+    status, body, _ = get(server.url + "api/orbit", {"gamma": 4, "out": name})
+    assert status == 400, body
+    assert body["error"].startswith("dynsys orbit: error: --out=") and "cache folder" in body["error"]
+    assert set(os.listdir(server.cache.parent)) == before and not outside.exists()
+    assert not (pathlib.Path.home() / "outside.json").exists()
+
+
+@pytest.mark.parametrize("path", ["static/..%2F..%2F__init__.py", "static/%2e%2e%2fserver.py", "static/server.py",
+                                  "static/..%2Findex.html", "static/index.html", "api/..%2F..%2Fetc%2Fhostname"])
+def test_a_url_path_reads_no_file(server, path):
+    # the page's assets are served from memory by name; no URL path opens a file
+    status, body, _ = get(server.url + path)
+    assert status == 404, (status, body if isinstance(body, (dict, str)) else body[:200])
+    text = json.dumps(body) if isinstance(body, dict) else body.decode("latin-1")
+    app = pathlib.Path(__file__).resolve().parent.parent / "dynsys" / "app"
+    for f in (app / "__init__.py", app / "server.py", app / "static" / "index.html"):
+        assert f.read_text(encoding="utf-8").splitlines()[0] not in text, f  # none of the files' text
 
 
 def test_a_file_option_writes_inside_the_cache_folder(server):
