@@ -31,3 +31,12 @@ def die():
 
 def pid():
     return os.getpid()
+
+
+def burn(cpu_seconds):
+    """Spin until this process has used ``cpu_seconds`` of CPU; return the CPU time it measured itself."""
+    t0 = time.process_time()
+    n = 0
+    while time.process_time() - t0 < cpu_seconds and n < 10 ** 9:  # bounded
+        n += 1
+    return time.process_time() - t0

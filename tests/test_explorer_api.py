@@ -62,6 +62,25 @@ def test_orbit_is_the_cli_record(server):
     assert hdr["X-Dynsys-Command"].startswith("dynsys orbit --gamma=4 ")
 
 
+def _timing(hdr) -> dict:
+    return {p.split(";dur=")[0].strip(): float(p.split(";dur=")[1]) for p in hdr["Server-Timing"].split(",")}
+
+
+def test_a_computed_answer_says_its_queue_run_and_cpu_time(server):
+    q = {"gamma": 1.6, "restitution": 0.5, "starts": 24, "max_seconds": 30}
+    t0 = time.monotonic()
+    status, rec, hdr = get(server.url + "api/attractors", q)
+    wall_ms = 1e3 * (time.monotonic() - t0)
+    assert status == 200 and hdr["X-Dynsys-Source"] == "worker"
+    t = _timing(hdr)
+    assert set(t) == {"queue", "run", "cpu"}
+    # the worker ran inside the request's own wall time; its CPU is the census's (more than none)
+    assert 0 <= t["queue"] and 0 < t["run"] <= wall_ms and 0 < t["cpu"]
+    assert rec["elapsed_s"] * 1e3 <= t["run"]  # the command's own clock runs inside the job
+    status, rec2, hdr2 = get(server.url + "api/attractors", q)
+    assert hdr2["X-Dynsys-Source"] == "memory" and "Server-Timing" not in hdr2  # no work, no timing
+
+
 def test_attractors_fractions_are_the_cli_census(server):
     q = {"gamma": 1.6, "restitution": 0.5, "starts": 24}
     status, rec, _ = get(server.url + "api/attractors", q)

@@ -159,3 +159,21 @@ def test_a_queued_job_of_a_slot_is_cancelled_at_once_and_close_ends_everything()
 def test_size_must_be_positive():
     with pytest.raises(ValueError):
         WorkerPool(0)
+
+
+def test_a_jobs_cpu_seconds_are_the_workers_not_the_wall_clock():
+    async def main():
+        pool = WorkerPool(1).start()
+        try:
+            await _ready(pool)
+            burnt = await pool.run(J.burn, (0.3,))
+            # the job's own measure of its CPU (time.process_time inside it) is within the pool's
+            assert burnt.kind == "result" and burnt.value >= 0.3
+            assert burnt.value <= burnt.cpu_s <= burnt.value + 0.25 and burnt.cpu_s <= burnt.run_s + 0.05
+            slept = await pool.run(J.sleep, (0.5,))
+            # asleep, a worker uses no CPU: the wall clock (run_s) is not what cpu_s reports
+            assert slept.run_s >= 0.5 and slept.cpu_s < 0.1
+            assert (await pool.run(J.fail)).cpu_s is not None
+        finally:
+            pool.close()
+    _run(main())

@@ -71,6 +71,7 @@ class Outcome:
     worker: int | None = None
     queued_s: float = 0.0
     run_s: float = 0.0
+    cpu_s: float | None = None  # the worker's CPU seconds on the job (every thread of it; None: not run)
 
 
 @dataclasses.dataclass(eq=False)
@@ -318,7 +319,7 @@ class WorkerPool:
             self._stop(job, "time-limit", "the job did not end within its budget and was stopped")
 
     def _on_message(self, w: _Worker, msg) -> None:
-        kind, job_id, payload = msg
+        kind, job_id, payload, *cpu = msg  # a job's answer carries its CPU seconds
         if kind == "state":
             w.state, w.info = job_id, payload
             if w.state == "idle":
@@ -335,7 +336,8 @@ class WorkerPool:
             w.kill_handle = None
         w.job, w.state = None, "idle"
         self.completed += 1
-        times = dict(worker=w.index, queued_s=job.started - job.submitted, run_s=time.monotonic() - job.started)
+        times = dict(worker=w.index, queued_s=job.started - job.submitted, run_s=time.monotonic() - job.started,
+                     cpu_s=cpu[0] if cpu else None)
         if kind == "result":
             self._finish(job, Outcome("result", value=payload, **times))
         elif kind == "cancelled":
@@ -391,13 +393,14 @@ def _worker_main(conn, initializer) -> None:
             if msg is None:
                 return
             job_id, fn, args = msg
+            cpu0 = time.process_time()
             try:
                 with handle_signals():  # SIGINT/SIGTERM -> Interrupted, as in the command line
-                    out = ("result", job_id, fn(*args))
+                    out = ("result", job_id, fn(*args), time.process_time() - cpu0)
             except KeyboardInterrupt:
-                out = ("cancelled", job_id, None)
+                out = ("cancelled", job_id, None, time.process_time() - cpu0)
             except Exception:
-                out = ("error", job_id, traceback.format_exc(limit=8))
+                out = ("error", job_id, traceback.format_exc(limit=8), time.process_time() - cpu0)
             finally:
                 # from here no signal interrupts the answer being written
                 signal.signal(signal.SIGINT, signal.SIG_IGN)

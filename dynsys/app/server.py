@@ -159,6 +159,17 @@ def create_app(api: Api, settings: Settings, *, pool: WorkerPool | None = None):
             if msg["type"] == "http.disconnect":
                 return
 
+    def server_timing(request) -> dict:
+        """``Server-Timing`` of an answer a worker computed (ms): waiting for a worker, running, the
+        worker's CPU time (all its threads); none for an answer from memory or the disk."""
+        out = getattr(request.state, "timing", None) if request is not None else None
+        if out is None or out.worker is None:
+            return {}
+        parts = [f"queue;dur={1e3 * out.queued_s:.1f}", f"run;dur={1e3 * out.run_s:.1f}"]
+        if out.cpu_s is not None:
+            parts.append(f"cpu;dur={1e3 * out.cpu_s:.1f}")
+        return {"Server-Timing": ", ".join(parts)}
+
     async def compute(request, req: Request, slot, *, partial_ok: bool = False):
         """(record, exit code, source) of a request: disk, memory or a worker (raced with the client)."""
         mkey = (req.endpoint, req.argv)  # the record names its budget and workers: the whole argv
@@ -184,6 +195,7 @@ def create_app(api: Api, settings: Settings, *, pool: WorkerPool | None = None):
             return None, "gone"
         gone.cancel()
         out = job.result()
+        request.state.timing = out  # the answer's Server-Timing header: queue, run, the worker's CPU
         if out.kind != "result":
             return out, "pool"
         res = out.value
@@ -201,10 +213,10 @@ def create_app(api: Api, settings: Settings, *, pool: WorkerPool | None = None):
                     cache.put(cache.key(req.endpoint, req.cache_argv), rec)
         return res, "worker"
 
-    def answer(res, source, req: Request):
+    def answer(res, source, req: Request, request=None):
         if source == "gone":
             return Response(status_code=499)
-        headers = {"X-Dynsys-Source": source}
+        headers = {"X-Dynsys-Source": source, **server_timing(request)}
         if req.command.isascii():
             headers["X-Dynsys-Command"] = req.command
         if source == "pool":  # the pool's own outcome: cancelled, stopped past its deadline, died, busy
@@ -238,7 +250,7 @@ def create_app(api: Api, settings: Settings, *, pool: WorkerPool | None = None):
         except Refused as exc:
             return refused(exc)
         res, source = await compute(request, req, slot_of(request))
-        return answer(res, source, req)
+        return answer(res, source, req, request)
 
     async def basin_png(request):
         name = api.image_endpoint
@@ -252,10 +264,11 @@ def create_app(api: Api, settings: Settings, *, pool: WorkerPool | None = None):
         res, source = await compute(request, req, None if slot is None else slot + ".png", partial_ok=True)
         rec = res.get("record") if isinstance(res, dict) else None
         if rec is None or rec.get("labels") is None:
-            return answer(res, source, req)
+            return answer(res, source, req, request)
         img = basin_rgb(rec["labels"], [a["label"] for a in rec.get("attractors", [])])
         return Response(png_rgb(img), media_type="image/png", headers={"Cache-Control": "no-store",
-                                                                        "X-Dynsys-Source": source})
+                                                                        "X-Dynsys-Source": source,
+                                                                        **server_timing(request)})
 
     async def python_endpoint(request):
         name = request.path_params["endpoint"]

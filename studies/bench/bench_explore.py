@@ -15,6 +15,10 @@ In one run, interleaved point by point (the shared machine's speed changes withi
   --restitution R --json`` and ``dynsys basins --gamma G --restitution R --resolution 64 --workers 1
   --json``, the page's two records), warm numba cache.
 
+Each computed answer's ``Server-Timing`` header (queue, run, and the worker's CPU time over all
+its threads) is kept too (``*_queue_s``, ``*_run_s``, ``*_cpu_s``): the CPU seconds a click costs
+do not depend on the machine's load, the wall seconds do.
+
 Targets (issue 28): census and orbits ≤ 1 s, the 64² basin ≤ 2 s on 2 cores, warm.  Prints one
 JSON object (``--json FILE`` writes it) with the machine's load before and after.
 Run: ``python studies/bench/bench_explore.py [--points N] [--json FILE]``.
@@ -51,16 +55,25 @@ def _points(n: int) -> list:
     return out
 
 
+def _timing(hdr) -> dict:
+    """The answer's Server-Timing (s): queue, run, cpu (the worker's CPU, every thread); {} when not computed."""
+    st = hdr.get("Server-Timing") if hdr is not None else None
+    if not st:
+        return {}
+    return {p.split(";dur=")[0].strip(): float(p.split(";dur=")[1]) / 1e3 for p in st.split(",")}
+
+
 def api_click(url: str, gamma: float, r: float) -> dict:
     """The requests of one click, as the page sends them (census then its trajectories; the basins at once)."""
     t0 = time.perf_counter()
     out = {}
 
     def census():
-        st, rec, _ = get(url + "api/attractors", {"gamma": gamma, "restitution": r},
-                         headers={"X-Dynsys-Session": "bench", "X-Dynsys-Slot": "census"})
+        st, rec, hdr = get(url + "api/attractors", {"gamma": gamma, "restitution": r},
+                           headers={"X-Dynsys-Session": "bench", "X-Dynsys-Slot": "census"})
         assert st == 200, rec
         out["census_s"] = time.perf_counter() - t0
+        out.update({f"census_{k}_s": v for k, v in _timing(hdr).items()})
         ths = []
         for k, a in enumerate(rec["attractors"]):
             rep = a["representative"]
@@ -70,20 +83,23 @@ def api_click(url: str, gamma: float, r: float) -> dict:
                      "start_height": rep["height"], "transient": rec["n_steps"], "impacts": n,
                      "samples": 1 if cloud else 48}
                 slot = f"{'cloud' if cloud else 'trajectory'}-{k}"
-                ths.append(threading.Thread(target=get, args=(url + "api/trajectory", q),
-                                            kwargs={"headers": {"X-Dynsys-Session": "bench", "X-Dynsys-Slot": slot}}))
+                ths.append(threading.Thread(target=lambda q=q, slot=slot: cpus.append(_timing(get(
+                    url + "api/trajectory", q, headers={"X-Dynsys-Session": "bench", "X-Dynsys-Slot": slot})[2]))))
+        cpus: list = []
         for t in ths:
             t.start()
         for t in ths:
             t.join()
+        out["orbits_cpu_s"] = sum(c.get("cpu", 0.0) for c in cpus)
         out["census_orbits_s"] = time.perf_counter() - t0
         out["attractors"] = len(rec["attractors"])
 
     def basins():
         q = {"gamma": gamma, "restitution": r, "resolution": 64, "workers": 1, "max_seconds": 20}
-        st, rec, _ = get(url + "api/basins", q, headers={"X-Dynsys-Session": "bench", "X-Dynsys-Slot": "basins"})
+        st, rec, hdr = get(url + "api/basins", q, headers={"X-Dynsys-Session": "bench", "X-Dynsys-Slot": "basins"})
         st2, png, _ = get(url + "api/basins.png", q)
         out["basin_s"] = time.perf_counter() - t0
+        out.update({f"basin_{k}_s": v for k, v in _timing(hdr).items()})
         out["basin_status"] = rec.get("status") if isinstance(rec, dict) else st
         assert st == st2 == 200 and png[:4] == b"\x89PNG", (st, st2)
 
@@ -111,7 +127,8 @@ def cli_times(gamma: float, r: float) -> dict:
 
 def page_click(b, gamma: float, r: float) -> dict:
     """A real click on the chart; the page's own clocks."""
-    b.evaluate("explore.censusMs = undefined; explore.basinMs = undefined; explore.orbitsDrawn = undefined")
+    b.evaluate("explore.censusMs = undefined; explore.basinMs = undefined; explore.orbitsDrawn = undefined; "
+               "performance.clearResourceTimings(); performance.setResourceTimingBufferSize(2000)")
     p = b.evaluate(f"explore.chartPixel({gamma}, {r})")
     b.click(p["x"], p["y"])
     pick = b.wait_for("explore.pick && [explore.pick.gamma, explore.pick.restitution]", 20)
@@ -119,8 +136,15 @@ def page_click(b, gamma: float, r: float) -> dict:
     b.wait_for("explore.census && explore.orbitsDrawn === explore.seq", 120)
     orbits_s = b.evaluate("explore.orbitsMs") / 1000.0
     basin_ms = b.wait_for("explore.basinMs", 120)
-    return {"picked": pick, "page_census_s": census_ms / 1000.0, "page_census_orbits_s": orbits_s,
-            "page_basin_s": basin_ms / 1000.0, "page_basin_status": b.evaluate("explore.basins.status")}
+    out = {"picked": pick, "page_census_s": census_ms / 1000.0, "page_census_orbits_s": orbits_s,
+           "page_basin_s": basin_ms / 1000.0, "page_basin_status": b.evaluate("explore.basins.status")}
+    # the census's and the basin record's Server-Timing as the page received them (the worker's CPU s)
+    for name, key in (("/api/attractors?", "page_census"), ("/api/basins?", "page_basin")):
+        t = b.evaluate("(() => { const e = performance.getEntriesByType('resource').filter(x => x.name.includes("
+                       f"{name!r})).pop(); return e ? Object.fromEntries(e.serverTiming.map(t => [t.name, "
+                       "t.duration / 1000])) : null; })()")
+        out.update({f"{key}_{k}_s": v for k, v in (t or {}).items()})
+    return out
 
 
 def main(argv=None) -> dict:
@@ -173,6 +197,9 @@ def main(argv=None) -> dict:
     m = result["median"]
     result["ratios"] = {"cli_census_over_api_census": m["cli_census_s"] / m["census_s"],
                         "cli_basin_over_api_basin": m["cli_basin_s"] / m["basin_s"]}
+    # the cores the census's worker had (its threads' CPU seconds over its run's wall seconds; 2 at most)
+    result["census_cores_used"] = statistics.median(p["census_cpu_s"] / p["census_run_s"]
+                                                   for p in result["points"] if p.get("census_run_s"))
     result["targets"] = {order: {"census_and_orbits_le_1s": m[f"{p}census_orbits_s"] <= 1.0,
                                  "basin_le_2s": m[f"{p}basin_s"] <= 2.0}
                          for order, p in (("api", ""), ("page", "page_"), ("page_after", "page_after_"))
