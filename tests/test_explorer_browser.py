@@ -116,6 +116,10 @@ def test_click_on_the_chart_shows_the_census_orbits_and_basins(page, tmp_path):
                       "document.getElementById('python-code').textContent", 20)
     assert "dynsys.attractors(1.6" in code and "restitution=0.5" in code
     b.screenshot(str(shots / "explore-python.png"))
+    # a click on a census row shows that attractor's height again (no longer the clicked start's)
+    b.evaluate("document.querySelector('#census-table tbody tr[data-signature=\"2T:II\"]').click()")
+    assert b.wait_for("document.getElementById('height-title').textContent.endsWith(': 2T:II') && "
+                      "document.getElementById('height-title').textContent", 60) == "height over the plate: 2T:II"
     errors, requests, failed = b.collect()
     assert not errors, errors
     assert not failed, failed

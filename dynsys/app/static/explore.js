@@ -211,8 +211,9 @@ function pick(gamma, restitution, opts = {}) {
   const seqNow = S.seq;
   // everything asked for the previous point is stale now: give it up (the server stops its work)
   for (const [slot, ctl] of Object.entries(S.controllers)) if (slot !== "chart") ctl.abort();
+  S.start = null; // a clicked basin start belongs to the previous point
+  const census = loadCensus(S.seq); // its request goes out before anything is drawn
   markPick();
-  const census = loadCensus(S.seq);
   // ?order=after: the basin image is asked for once the census has come (the census then has both
   // cores); default: both at once, on the two workers (studies/bench/bench_explore.py measures both)
   if (!opts.light) {
@@ -229,14 +230,16 @@ async function loadCensus(seq) {
   if (res.aborted || seq !== S.seq) return;
   if (failed("census", res)) return;
   S.census = res.body;
-  S.censusMs = performance.now() - t0;
-  setSource("census", res.body, `${res.body.n_starts} starts`);
-  setMessage("census", res.body.status === "completed" ? "" : res.body.message);
-  drawCensus(res.body);
   const periodic = res.body.attractors.findIndex((a) => a.orbit);
   S.selected = periodic >= 0 ? periodic : 0;
-  loadOrbits(seq); // its requests go out first: the pool takes a page's requests in order
-  select(S.selected, seq); // then the branch's (a longer computation)
+  // the orbits' requests go out before the census is drawn (drawing takes the page's only thread);
+  // the branch's (a longer computation) once the first orbits are drawn, the other heights after it
+  loadOrbits(seq, () => loadBranch(S.census.attractors[S.selected], seq));
+  drawCensus(res.body);
+  highlight(S.selected);
+  setSource("census", res.body, `${res.body.n_starts} starts`);
+  setMessage("census", res.body.status === "completed" ? "" : res.body.message);
+  S.censusMs = performance.now() - t0; // the census panel drawn
 }
 
 const colour = (k) => S.palette[k % S.palette.length] || "#888";
@@ -280,9 +283,14 @@ function mult(z) {
   return fmt(z, 4);
 }
 
+function highlight(k) {
+  for (const tr of $("census-table").querySelectorAll("tbody tr")) tr.classList.toggle("selected", tr.dataset.index === String(k));
+}
+
 function select(k, seq) {
   S.selected = k;
-  for (const tr of $("census-table").querySelectorAll("tbody tr")) tr.classList.toggle("selected", tr.dataset.index === String(k));
+  if (S.start) S.start.fresh = false; // a row's click shows that attractor's height, not the clicked start
+  highlight(k);
   const a = S.census && S.census.attractors[k];
   if (!a) return;
   drawHeight();
@@ -300,12 +308,10 @@ function trajectoryParams(a, cloud = false) {
     samples: cloud ? 1 : 48};
 }
 
-async function loadOrbits(seq) {
+async function loadOrbits(seq, afterFirst) {
   const c = S.census;
   S.trajectories = {};
   S.clouds = {};
-  setMessage("orbit", "");
-  drawOrbitPlane();
   const one = async (a, k, cloud) => {
     const res = await api("trajectory", trajectoryParams(a, cloud), `${cloud ? "cloud" : "trajectory"}-${k}`);
     if (res.aborted || seq !== S.seq) return;
@@ -317,10 +323,14 @@ async function loadOrbits(seq) {
   // what is drawn first: every chaotic attractor's cloud and the selected attractor's height; then the
   // other attractors' heights (a click on their row shows them at once)
   const sel = S.selected;
-  await Promise.all(c.attractors.flatMap((a, k) => [...(a.orbit ? [] : [one(a, k, true)]),
+  const first = Promise.all(c.attractors.flatMap((a, k) => [...(a.orbit ? [] : [one(a, k, true)]),
     ...(k === sel ? [one(a, k, false)] : [])]));
+  setMessage("orbit", "");
+  drawOrbitPlane(); // the periodic orbits (from the census record) while the requests run
+  await first;
   if (seq !== S.seq) return;
   S.orbitsMs = performance.now() - S.pickT0;
+  if (afterFirst) afterFirst();
   await Promise.all(c.attractors.map((a, k) => (k === sel ? null : one(a, k, false))));
   if (seq !== S.seq) return;
   const any = Object.values(S.trajectories)[0];
