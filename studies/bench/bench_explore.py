@@ -21,7 +21,9 @@ do not depend on the machine's load, the wall seconds do.
 
 Targets (issue 28): census and orbits ≤ 1 s, the 64² basin ≤ 2 s on 2 cores, warm.  Prints one
 JSON object (``--json FILE`` writes it) with the machine's load before and after.
-Run: ``python studies/bench/bench_explore.py [--points N] [--json FILE]``.
+The niceness the benchmark ran at (everything it starts inherits it) is kept as ``nice``.
+Run: ``python studies/bench/bench_explore.py [--points N] [--json FILE]``; ``--table A.json [B.json]``
+prints the medians of saved runs as the markdown table of docs/explore.md.
 """
 
 from __future__ import annotations
@@ -147,13 +149,55 @@ def page_click(b, gamma: float, r: float) -> dict:
     return out
 
 
+TABLE_ROWS = (
+    ("click → census panel drawn, the page", "page_census_s"),
+    ("click → census panel drawn, the page asking for the basins after the census", "page_after_census_s"),
+    ("census record, a script (`/api/attractors`)", "census_s"),
+    ("`dynsys attractors --json` (a whole process: the baseline)", "cli_census_s"),
+    ("click → census and orbits drawn, the page", "page_census_orbits_s"),
+    ("click → census and orbits drawn, basins after the census", "page_after_census_orbits_s"),
+    ("census and its trajectories, a script", "census_orbits_s"),
+    ("click → 64² basin image decoded, the page", "page_basin_s"),
+    ("click → 64² basin image decoded, basins after the census", "page_after_basin_s"),
+    ("64² basin record and PNG, a script (`/api/basins`)", "basin_s"),
+    ("`dynsys basins --resolution 64 --json` (a whole process: the baseline)", "cli_basin_s"),
+    ("CPU of the census's worker (Server-Timing)", "census_cpu_s"),
+    ("CPU of the orbits' trajectories (Server-Timing, summed)", "orbits_cpu_s"),
+    ("CPU of the 64² basin record's worker (Server-Timing)", "basin_cpu_s"),
+)
+
+
+def table(results: list) -> str:
+    """A markdown table of the medians of one or more runs (one column each, with its niceness and load)."""
+    head = ["median over the points (s)"]
+    for r in results:
+        n = len(r["points"])
+        head.append(f"nice {r.get('nice', 0)}, {n} points, load {r['load_before'][0]:.1f} → {r['load_after'][0]:.1f}")
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for label, key in TABLE_ROWS:
+        cells = [f"{r['median'][key]:.2f}" if key in r["median"] else "–" for r in results]
+        lines.append(f"| {label} | " + " | ".join(cells) + " |")
+    ratio = [f"{r['ratios']['cli_census_over_api_census']:.1f}× / {r['ratios']['cli_basin_over_api_basin']:.1f}×"
+             for r in results]
+    lines.append("| command line over the warm server: census / basins | " + " | ".join(ratio) + " |")
+    return "\n".join(lines)
+
+
 def main(argv=None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--points", type=int, default=6)
     ap.add_argument("--json", default=None)
     ap.add_argument("--no-browser", action="store_true")
+    ap.add_argument("--table", nargs="+", metavar="JSON", help="print the markdown table of these runs' results")
     a = ap.parse_args(argv)
-    result = {"load_before": _load(), "cores": len(os.sched_getaffinity(0)), "points": []}
+    if a.table:
+        runs = []
+        for path in a.table:
+            with open(path, encoding="utf-8") as f:
+                runs.append(json.load(f))
+        print(table(runs))
+        return {}
+    result = {"load_before": _load(), "cores": len(os.sched_getaffinity(0)), "nice": os.nice(0), "points": []}
     with tempfile.TemporaryDirectory() as cache:
         s = Server(cache, "--port", "0", "--workers", "2")
         try:
