@@ -36,8 +36,16 @@ ENV = {**os.environ, "PYTHONPATH": str(ROOT), "MPLBACKEND": "Agg"}
 LIMIT_S, LIMIT_BYTES = 10.0, 1.0e9
 
 
+class Wall(float):
+    """A child's wall time in seconds, with its own CPU seconds (user + system, ``os.wait4``) as ``cpu``:
+    a refusal's cost is judged on its CPU time, which a loaded machine does not inflate as it does the
+    wall time (at load 11 on 2 cores a cold ``python -m dynsys`` took over 10 s of wall for ~2 s of CPU)."""
+
+    cpu: float
+
+
 def run_measured(args, cwd, *, env=None, timeout=60.0):
-    """As :func:`run_cli`, with the child's own peak RSS (``os.wait4``)."""
+    """As :func:`run_cli`, with the child's own peak RSS and CPU time (``os.wait4``)."""
     t0 = time.monotonic()
     p = subprocess.Popen([sys.executable, "-m", "dynsys", *map(str, args)], cwd=cwd, env=env or ENV,
                          stdout=open(os.path.join(cwd, ".out"), "w"), stderr=open(os.path.join(cwd, ".err"), "w"))
@@ -51,7 +59,8 @@ def run_measured(args, cwd, *, env=None, timeout=60.0):
             break
         time.sleep(0.01)
     p.returncode = os.waitstatus_to_exitcode(status)
-    wall = time.monotonic() - t0
+    wall = Wall(time.monotonic() - t0)
+    wall.cpu = ru.ru_utime + ru.ru_stime
     out = pathlib.Path(cwd, ".out").read_text()
     err = pathlib.Path(cwd, ".err").read_text()
     os.remove(os.path.join(cwd, ".out"))
@@ -105,7 +114,8 @@ def test_the_issues_inputs_are_refused_in_one_line_quickly(tmp_path, args, needl
     code, out, err, wall, rss = run_measured(args, tmp_path)
     assert code == 2, (code, err)
     one_line(err, args[0], needle)
-    assert wall < LIMIT_S and rss < LIMIT_BYTES, (wall, rss)
+    # < 10 s of the child's own CPU (the probe's answer), and a wall bound that holds at load 8
+    assert wall.cpu < LIMIT_S and wall < 6 * LIMIT_S and rss < LIMIT_BYTES, (wall, wall.cpu, rss)
     assert not any(tmp_path.rglob(".dynsys-tmp-*")) and not any(tmp_path.rglob(LOCK_NAME))
 
 
@@ -469,7 +479,8 @@ def test_the_chart_refuses_a_boundary_too_large_at_once(tmp_path):
     code, out, err, wall, rss = run_measured(["chart", "--boundary-points", 1000000000], tmp_path)
     assert code == 2, err
     one_line(err, "chart", "--boundary-points=1000000000: needs about")
-    assert wall < LIMIT_S and rss < LIMIT_BYTES, (wall, rss)
+    # < 10 s of the child's own CPU (the probe's answer), and a wall bound that holds at load 8
+    assert wall.cpu < LIMIT_S and wall < 6 * LIMIT_S and rss < LIMIT_BYTES, (wall, wall.cpu, rss)
     from dynsys.explore.chart import chart
 
     with pytest.raises(ParameterError) as e:  # and by the time it would need at least, within a budget
@@ -806,3 +817,23 @@ def test_a_chunk_written_after_the_deadline_is_in_the_result(tmp_path, monkeypat
     monkeypatch.undo()
     ref = dynsys.sweep(g[:64], n_impacts=5, transient=5)
     assert np.array_equal(part.phase[:64], ref.phase) and np.array_equal(part.cycle[:64], ref.cycle)
+
+
+def test_a_spent_budget_starts_no_pool(monkeypatch):
+    # `dynsys chart --max-seconds 5` ended 1.4 s late at load 8: its cascade spent the budget, and
+    # each of its two task lists still started a process pool and stopped it (~0.2 s each)
+    import concurrent.futures as cf
+
+    import dynsys.explore.sweeps as S
+    from dynsys._budget import Budget, OutOfTime
+
+    def no_pool(*a, **k):
+        raise AssertionError("a pool was started with the budget spent")
+
+    monkeypatch.setattr(cf, "ProcessPoolExecutor", no_pool)
+    spent = Budget(1.0, started=time.monotonic() - 2.0)
+    for workers in (1, 2):
+        with pytest.raises(OutOfTime) as e:
+            S.map_tasks(abs, [(-1,), (-2,)], workers=workers, max_seconds=spent, desc="x")
+        assert e.value.done == () and e.value.results == [None, None] and "x: 0 of 2" in e.value.notes[0]
+    assert S.map_tasks(abs, [(-1,), (-2,)], workers=1) == [1, 2]  # no budget: runs here, no pool

@@ -58,7 +58,7 @@ _THIRD_PARTY = [
     "numpy.ndarray", "ndarray", "np.ndarray", "numpy.dtype", "numpy.random.Generator",
     "numpy.typing.ArrayLike", "array_like", "array-like", "ArrayLike",
     "networkx.DiGraph", "nx.DiGraph", "DiGraph",
-    "matplotlib.figure.Figure", "Figure",
+    "matplotlib.figure.Figure", "Figure", "matplotlib.axes.Axes", "Axes",
     "heyoka.taylor_adaptive", "heyoka.expression", "hy.expression", "heyoka.cfunc",
     "concurrent.futures.Executor", "Executor", "Future",
     "xarray.Dataset", "xarray.DataArray", "zarr.Group",
@@ -82,7 +82,7 @@ nitpick_ignore_regex = [
     (r"py:class", r"\(?shape \(.*|.*\)|\(.*"),
     (r"py:class", r"(numpy\.)?(u?int(8|16|32|64)|float(32|64)|complex(64|128)|bool_?)"),
     (r"py:class", r"(sequence|iterable|mapping|callable|path-like|file-like|scalar|array|tuples?|"
-                  r"lists?|dicts?|floats?|ints?|strings?|pairs?|arrays?|any)"),
+                  r"lists?|dicts?|floats?|ints?|strings?|pairs?|arrays?|any|paths?)"),
     (r"py:class", r".*-style executor"),
 ]
 
