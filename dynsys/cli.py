@@ -105,7 +105,7 @@ def main(argv=None) -> int:
 
     Run as the ``dynsys`` program (``argv`` None, ``sys.argv[0]`` the console script or
     ``python -m dynsys``), the process ends as soon as the command has returned: the exit
-    handlers run and stdout/stderr are flushed, then :func:`os._exit` skips the interpreter's
+    handlers run and stdout/stderr are flushed, then ``os._exit()`` skips the interpreter's
     finalization (tearing down heyoka's LLVM, numba and ~1100 modules took 0.5–0.9 s at load 6,
     outside ``--max-seconds``).  Called with ``argv`` (tests, notebooks) it returns."""
     code = _main(argv)

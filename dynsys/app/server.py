@@ -35,6 +35,7 @@ from typing import Callable
 from dynsys.app.cache import RecordCache
 from dynsys.app.images import PALETTE, UNRESOLVED_COLOUR, basin_rgb, png_rgb
 from dynsys.app.pool import WorkerPool
+from dynsys.model.records import Status
 
 __all__ = ["Api", "Refused", "Request", "Settings", "create_app", "serve", "SESSION_HEADER", "SLOT_HEADER"]
 
@@ -200,7 +201,7 @@ def create_app(api: Api, settings: Settings, *, pool: WorkerPool | None = None):
             return out, "pool"
         res = out.value
         rec = res.get("record")
-        if rec is not None and rec.get("status") == "time-limit":
+        if rec is not None and rec.get("status") == Status.TIME_LIMIT.value:
             partial[mkey] = res
             while len(partial) > 4:
                 partial.popitem(last=False)
@@ -208,7 +209,7 @@ def create_app(api: Api, settings: Settings, *, pool: WorkerPool | None = None):
             memory[mkey] = res
             while len(memory) > MEMORY_RECORDS:
                 memory.popitem(last=False)
-            if req.endpoint in api.disk_cached and rec.get("status") == "completed":
+            if req.endpoint in api.disk_cached and rec.get("status") == Status.COMPLETED.value:
                 with contextlib.suppress(OSError):
                     cache.put(cache.key(req.endpoint, req.cache_argv), rec)
         return res, "worker"
@@ -237,7 +238,7 @@ def create_app(api: Api, settings: Settings, *, pool: WorkerPool | None = None):
             return json_response(res["record"], 200, headers)
         code = res.get("exit_code")
         status = {2: 400, 3: 504}.get(code, 500)
-        return json_response({"error": res.get("error", ""), "status": res.get("status", "failed"),
+        return json_response({"error": res.get("error", ""), "status": res.get("status", Status.FAILED.value),
                               "exit_code": code}, status, headers)
 
     async def api_endpoint(request):

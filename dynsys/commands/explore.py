@@ -368,7 +368,7 @@ def run_record(endpoint: str, argv, started: float) -> dict:
         set_process_budget(None)  # the worker lives on: this request's deadline must not bind the next
     if not text.strip():
         return {"exit_code": code, "error": err.getvalue().strip() or f"{p.prog}: printed no record",
-                "status": "failed"}
+                "status": Status.FAILED.value}
     return {"exit_code": code, "record": json.loads(text), "notes": err.getvalue().strip()}
 
 
