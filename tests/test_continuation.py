@@ -48,8 +48,8 @@ def test_the_period1_branch_passes_its_fold_and_carries_the_flip(branch_r05):
     r = 0.5
     br = branch_r05
     assert br.status == "completed" and br.end == "range"  # both ways to the range's end (through the fold)
-    (fold,) = br.of_kind("fold")
-    (flip,) = br.of_kind("flip")
+    (fold,) = br.of_kind("fold", signature="1T:I")
+    (flip,) = br.of_kind("flip", signature="1T:I")
     # located by brentq on the arclength, to 1e-10 of the closed forms (oracles, not inputs)
     assert abs(fold.parameter - math.pi * (1 - r) / (1 + r)) <= 1e-10 and fold.located
     K, S = math.pi * (1 - r) / (1 + r), 2 * (1 + r * r) / (1 + r) ** 2
@@ -100,6 +100,29 @@ def test_flips_to_period_64_against_the_independent_method(r):
     assert np.max(np.abs(np.array(table.deltas) - d_ref)) <= 1e-3
 
 
+@pytest.mark.parametrize("r", [0.9, 0.95])
+def test_the_cascade_near_r_one_reaches_period_64(r):
+    # the doubled branch's range came from a fixed factor of (flip - seed): for r >= 0.9 the 2 -> 4
+    # flip lies ~50 times farther and the cascade ended PARTIAL "without a flip"; the range now comes
+    # from the flip sequence.  The flips through 4 -> 8 against the independent method (REF), to 1e-9
+    table = dynsys.cascade(effects=Effects(restitution=r))
+    assert table.status == "completed"
+    flips = [p for p in table.points if p.kind == "period-doubling"]
+    assert [int(p.after.split("T")[0]) for p in flips] == [2, 4, 8, 16, 32, 64]
+    for k, p in enumerate(flips[:3]):
+        m = 2 ** k
+        half = min(1e-6, 0.25 * min(abs(p.gamma - q.gamma) for q in flips if q is not p))
+        g_ref = REF.flip_gamma(r, m, (p.gamma - half, p.gamma + half), (p.phase, p.relative_velocity))
+        assert abs(p.gamma - g_ref) <= 1e-9, (r, k, p.gamma, g_ref)
+
+
+@pytest.mark.parametrize("r", [0.05, 0.2, 0.7, 0.97, 0.99])
+def test_the_cascade_reaches_period_32_across_r(r):
+    table = dynsys.cascade(effects=Effects(restitution=r), max_period=32)
+    periods = [int(p.after.split("T")[0]) for p in table.points if p.kind == "period-doubling"]
+    assert periods == [2, 4, 8, 16, 32] and table.status == "completed", (r, periods, table.message)
+
+
 @pytest.fixture(scope="module")
 def seed_cascade():
     return dynsys.cascade(effects=Effects(restitution=0.5), max_period=4)
@@ -121,6 +144,13 @@ def test_the_flip_locus_of_the_period1_orbit_is_the_closed_form(seed_cascade):
         assert abs(g - CF.flip_gamma(float(r))) <= 1e-10, r
     # every point has a multiplier -1 (the augmented system's own equation)
     assert np.max(np.min(np.abs(L.multipliers + 1.0), axis=1)) <= 1e-8
+    _check_seed_and_gaps(L)
+
+
+def _check_seed_and_gaps(L):
+    """A locus holds the point it was started from and has no gap in (Γ, r) larger than ds_max."""
+    assert np.min(np.hypot(L.gamma - L.seed[0], L.values - L.seed[1])) <= 1e-12, L.seed
+    assert np.all(np.hypot(np.diff(L.gamma), np.diff(L.values)) <= L.settings.ds_max * (1 + 1e-12))
 
 
 def test_the_second_flip_locus_agrees_with_one_parameter_locations(seed_cascade):
@@ -144,6 +174,7 @@ def test_the_fold_locus_is_the_closed_form_and_ends_at_gamma_one(seed_cascade):
     for r in (0.1, 0.2, 0.3, 0.45):
         (g,) = L.at(r)
         assert abs(g - CF.saddle_node_gamma(r)) <= 1e-10
+    _check_seed_and_gaps(L)
 
 
 def test_the_r0_bands_points_lie_on_branches():
@@ -173,7 +204,8 @@ def test_branches_are_data(branch_r05):
     assert len(d["points"]["values"]) == len(branch_r05)
     assert {sp["kind"] for sp in d["special_points"]} >= {"fold", "flip"}
     ds = branch_r05.to_xarray()
-    assert ds.sizes["point"] == len(branch_r05) and ds["gamma"].attrs["units"].startswith("dimensionless")
+    assert ds.sizes["point"] == len(branch_r05) and ds["gamma"].attrs["units"] == "1"
+    assert ds["gamma"].attrs["long_name"].startswith("dimensionless plate acceleration")
     assert json.loads(ds.attrs["special_points"])[0]["kind"] in ("fold", "flip", "range-end")
 
 
@@ -214,6 +246,19 @@ def test_the_chart_small():
     assert all(p <= 1e-10 for p in ch.chattering["precision"])
     d = json.loads(json.dumps(ch.to_dict()))
     assert len(d["loci"]) == 3 and d["units"]["r"]
+
+
+def test_cli_chart_takes_the_papers_plate():
+    # `dynsys chart` refused r = 0 (the paper's plate); at r = 0 its chattering boundary is the sticking
+    # orbit's end, the loss of sticking sqrt(π² + 1) (closed form), and its loci reach r = 0
+    out = subprocess.run([sys.executable, "-m", "dynsys", "chart", "--restitution-range", "0", "0.3", "--seed-restitution", "0.2", "--max-period",
+                          "1", "--boundary-points", "2", "--workers", "1", "--json"],
+                         capture_output=True, text=True, timeout=600)
+    assert out.returncode == 0, out.stderr
+    d = json.loads(out.stdout)
+    assert d["restitution_range"] == [0.0, 0.3] and d["chattering"]["r"][0] == 0.0
+    assert abs(d["chattering"]["gamma"][0] - CF.loss_of_sticking_gamma(1)) <= 1e-10, d["chattering"]
+    assert any(min(B["points"]["restitution"]) == 0.0 for B in d["boundaries"])
 
 
 def test_cli_chart_json():
@@ -284,7 +329,7 @@ def test_cli_continue_finds_the_census_and_continues_every_orbit(tmp_path):
     assert d["status"] == "completed" and d["effects"]["restitution"] == 0.5
     assert {a["signature"] for a in d["census"]["attractors"]} >= {"1T:I", "1T:C"}  # coexisting at Γ = 1.2
     (b,) = [b for b in d["branches"] if b["signature"] == "1T:I"]
-    kinds = {s["kind"]: s["parameter"] for s in b["special_points"] if s["kind"] != "range-end"}
+    kinds = {s["kind"]: s["parameter"] for s in b["special_points"] if s["kind"] != "range-end" and s["segment"] == 0}
     assert abs(kinds["fold"] - K) <= 1e-10 and abs(kinds["flip"] - math.hypot(K, S)) <= 1e-10
     assert min(b["points"]["values"]) >= 1.0 - 1e-12 and max(b["points"]["values"]) <= 2.0 + 1e-12
     assert (tmp_path / "b.png").stat().st_size > 10_000
@@ -354,7 +399,7 @@ def test_cascade_branches_end_where_plain_continuation_ends():
         table = dynsys.cascade(n)
         lo, hi = _band_range_of(table)
         for br in table.branches:
-            plain = continue_orbit(br.orbit(len(br) // 2), "gamma", (lo, hi))
+            plain = continue_orbit(br.orbit(len(br) // 2), "gamma", (lo, hi), nonsmooth="stop")
             assert plain.signature == br.signature and plain.end == br.end, (n, br, plain)
             mine = sorted((sp.kind, sp.parameter) for sp in br.special_points if sp.kind != "range-end")
             theirs = sorted((sp.kind, sp.parameter) for sp in plain.special_points if sp.kind != "range-end")
@@ -379,18 +424,18 @@ def test_a_known_event_is_checked_not_assumed(monkeypatch):
     assert abs(true.gamma - CF.loss_of_sticking_gamma(1)) <= 1e-10
     orb = dynsys.find_orbit(2.5)
     assert orb.signature == "1T:S"
-    plain = continue_orbit(orb, "gamma", (2.0, 3.5))
+    plain = continue_orbit(orb, "gamma", (2.0, 3.5), nonsmooth="stop")
     own = plain.of_kind("loss-of-sticking")[0].parameter
     calls = []
-    real = E._corrected_at  # the bisection's corrector (dynsys.orbits.events)
-    monkeypatch.setattr(E, "_corrected_at", lambda *a: calls.append(1) or real(*a))
+    real = E._correct  # the bisection's corrector (dynsys.orbits.events)
+    monkeypatch.setattr(E, "_correct", lambda *a: calls.append(1) or real(*a))
     for shift in (-1e-7, 1e-7, 0.0):
         ev = SimpleNamespace(gamma=true.gamma + shift, kind="loss-of-sticking", before="1T:S", after="1T:I",
                              uncertainty=1e-14, located=True, detail="test event")
         calls.clear()
         token = C.KNOWN_EVENTS.set((ev,))
         try:
-            br = continue_orbit(orb, "gamma", (2.0, 3.5))
+            br = continue_orbit(orb, "gamma", (2.0, 3.5), nonsmooth="stop")
         finally:
             C.KNOWN_EVENTS.reset(token)
         end = br.of_kind("loss-of-sticking")[0]

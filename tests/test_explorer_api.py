@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import os
+import pathlib
 import signal
 import socket
 import threading
@@ -59,6 +60,25 @@ def test_orbit_is_the_cli_record(server):
     assert rec["engine"] == "kernel" and rec["signature"] == "2T:IS"
     assert hdr["X-Dynsys-Exit-Code"] == "0"
     assert hdr["X-Dynsys-Command"].startswith("dynsys orbit --gamma=4 ")
+
+
+def _timing(hdr) -> dict:
+    return {p.split(";dur=")[0].strip(): float(p.split(";dur=")[1]) for p in hdr["Server-Timing"].split(",")}
+
+
+def test_a_computed_answer_says_its_queue_run_and_cpu_time(server):
+    q = {"gamma": 1.6, "restitution": 0.5, "starts": 24, "max_seconds": 30}
+    t0 = time.monotonic()
+    status, rec, hdr = get(server.url + "api/attractors", q)
+    wall_ms = 1e3 * (time.monotonic() - t0)
+    assert status == 200 and hdr["X-Dynsys-Source"] == "worker"
+    t = _timing(hdr)
+    assert set(t) == {"queue", "run", "cpu"}
+    # the worker ran inside the request's own wall time; its CPU is the census's (more than none)
+    assert 0 <= t["queue"] and 0 < t["run"] <= wall_ms and 0 < t["cpu"]
+    assert rec["elapsed_s"] * 1e3 <= t["run"]  # the command's own clock runs inside the job
+    status, rec2, hdr2 = get(server.url + "api/attractors", q)
+    assert hdr2["X-Dynsys-Source"] == "memory" and "Server-Timing" not in hdr2  # no work, no timing
 
 
 def test_attractors_fractions_are_the_cli_census(server):
@@ -172,6 +192,31 @@ def test_a_link_inside_the_cache_folder_cannot_lead_out(server, tmp_path):
                                                           "figure": "out/branch.png"})
     assert status == 400 and "outside" in body["error"], body
     assert not (tmp_path / "branch.png").exists()
+
+
+@pytest.mark.parametrize("name", ["ABSOLUTE", "../../outside.json", "~/outside.json", "files/../../../outside.json"])
+def test_the_out_option_cannot_name_a_file_outside_the_cache_folder(server, name):
+    # --out names the record's file: outside the cache folder's files/ it is refused before the command runs
+    outside = server.cache.parent / "outside.json"
+    name = str(outside) if name == "ABSOLUTE" else name
+    before = set(os.listdir(server.cache.parent))
+    status, body, _ = get(server.url + "api/orbit", {"gamma": 4, "out": name})
+    assert status == 400, body
+    assert body["error"].startswith("dynsys orbit: error: --out=") and "cache folder" in body["error"]
+    assert set(os.listdir(server.cache.parent)) == before and not outside.exists()
+    assert not (pathlib.Path.home() / "outside.json").exists()
+
+
+@pytest.mark.parametrize("path", ["static/..%2F..%2F__init__.py", "static/%2e%2e%2fserver.py", "static/server.py",
+                                  "static/..%2Findex.html", "static/index.html", "api/..%2F..%2Fetc%2Fhostname"])
+def test_a_url_path_reads_no_file(server, path):
+    # the page's assets are served from memory by name; no URL path opens a file
+    status, body, _ = get(server.url + path)
+    assert status == 404, (status, body if isinstance(body, (dict, str)) else body[:200])
+    text = json.dumps(body) if isinstance(body, dict) else body.decode("latin-1")
+    app = pathlib.Path(__file__).resolve().parent.parent / "dynsys" / "app"
+    for f in (app / "__init__.py", app / "server.py", app / "static" / "index.html"):
+        assert f.read_text(encoding="utf-8").splitlines()[0] not in text, f  # none of the files' text
 
 
 def test_a_file_option_writes_inside_the_cache_folder(server):
@@ -298,7 +343,7 @@ def test_the_python_of_every_panel_gives_its_record(server, endpoint, query):
     exec(code["python"], ns)  # noqa: S102 - our own server's text
     rec = get(server.url + f"api/{endpoint}", query)[1]
     mine = _clean(ns["record"])
-    for k in ("parameters", "labels", "units"):  # what the command adds to the object's to_dict
+    for k in ("parameters", "boundary", "units"):  # what the command adds to the object's to_dict
         if k not in mine:
             rec.pop(k, None)
     assert without_timings(mine) == without_timings(rec)
@@ -320,6 +365,9 @@ def test_the_basin_image_is_the_records_labels(server):
 
     img = dynsys.basins(1.6, effects=Effects(restitution=0.5), resolution=(12, 10), workers=1)
     assert img.labels.tolist() == rec["labels"]
+    want, _ = _cli_json("basins", "--gamma", "1.6", "--restitution", "0.5", "--resolution", "12", "10",
+                        "--workers", "1")
+    assert without_timings(rec) == without_timings(want)
     status, png, hdr = get(server.url + "api/basins.png", q)
     assert status == 200 and hdr["content-type"] == "image/png"
     from PIL import Image
@@ -335,6 +383,20 @@ def test_the_basin_image_is_the_records_labels(server):
             lab = rec["labels"][i][j]
             want = colours.get(lab, "#000000")
             assert "#%02x%02x%02x" % im.getpixel((i, 9 - j)) == want
+
+
+def test_the_image_of_a_time_limited_record_is_drawn_from_it(server):
+    q = {"gamma": 1.6, "restitution": 0.5, "resolution": 160, "workers": 1, "max_seconds": 0.5}
+    status, rec, _ = get(server.url + "api/basins", q)
+    assert status == 200 and rec["status"] == "time-limit", rec.get("status")
+    status, png, hdr = get(server.url + "api/basins.png", q)
+    assert status == 200 and hdr["X-Dynsys-Source"] == "memory"  # not computed again
+    from PIL import Image
+    import io
+
+    assert Image.open(io.BytesIO(png)).size == (160, 160)
+    # the record itself is asked for again (a retry may finish)
+    assert get(server.url + "api/basins", q)[2]["X-Dynsys-Source"] == "worker"
 
 
 def test_the_trajectory_helper_is_a_kernel_run(server):

@@ -35,6 +35,7 @@ from typing import Callable
 from dynsys.app.cache import RecordCache
 from dynsys.app.images import PALETTE, UNRESOLVED_COLOUR, basin_rgb, png_rgb
 from dynsys.app.pool import WorkerPool
+from dynsys.model.records import Status
 
 __all__ = ["Api", "Refused", "Request", "Settings", "create_app", "serve", "SESSION_HEADER", "SLOT_HEADER"]
 
@@ -129,6 +130,9 @@ def create_app(api: Api, settings: Settings, *, pool: WorkerPool | None = None):
     assets = _load_assets()
     cache = RecordCache(settings.cache_dir)
     memory: collections.OrderedDict = collections.OrderedDict()
+    # records that ran out of time: not answered again for the same query (a retry may finish), but
+    # the image of the record just answered is drawn from it, not recomputed
+    partial: collections.OrderedDict = collections.OrderedDict()
     pool = pool or WorkerPool(settings.workers, initializer=api.initializer)
     started_at = time.time()
 
@@ -156,9 +160,22 @@ def create_app(api: Api, settings: Settings, *, pool: WorkerPool | None = None):
             if msg["type"] == "http.disconnect":
                 return
 
-    async def compute(request, req: Request, slot):
+    def server_timing(request) -> dict:
+        """``Server-Timing`` of an answer a worker computed (ms): waiting for a worker, running, the
+        worker's CPU time (all its threads); none for an answer from memory or the disk."""
+        out = getattr(request.state, "timing", None) if request is not None else None
+        if out is None or out.worker is None:
+            return {}
+        parts = [f"queue;dur={1e3 * out.queued_s:.1f}", f"run;dur={1e3 * out.run_s:.1f}"]
+        if out.cpu_s is not None:
+            parts.append(f"cpu;dur={1e3 * out.cpu_s:.1f}")
+        return {"Server-Timing": ", ".join(parts)}
+
+    async def compute(request, req: Request, slot, *, partial_ok: bool = False):
         """(record, exit code, source) of a request: disk, memory or a worker (raced with the client)."""
         mkey = (req.endpoint, req.argv)  # the record names its budget and workers: the whole argv
+        if partial_ok and mkey in partial:
+            return partial[mkey], "memory"
         if req.endpoint in api.disk_cached:
             rec = cache.get(cache.key(req.endpoint, req.cache_argv))
             if rec is not None:
@@ -179,23 +196,28 @@ def create_app(api: Api, settings: Settings, *, pool: WorkerPool | None = None):
             return None, "gone"
         gone.cancel()
         out = job.result()
+        request.state.timing = out  # the answer's Server-Timing header: queue, run, the worker's CPU
         if out.kind != "result":
             return out, "pool"
         res = out.value
         rec = res.get("record")
-        if rec is not None and res.get("exit_code") in (0, 1) and rec.get("status") != "time-limit":
+        if rec is not None and rec.get("status") == Status.TIME_LIMIT.value:
+            partial[mkey] = res
+            while len(partial) > 4:
+                partial.popitem(last=False)
+        elif rec is not None and res.get("exit_code") in (0, 1):
             memory[mkey] = res
             while len(memory) > MEMORY_RECORDS:
                 memory.popitem(last=False)
-            if req.endpoint in api.disk_cached and rec.get("status") == "completed":
+            if req.endpoint in api.disk_cached and rec.get("status") == Status.COMPLETED.value:
                 with contextlib.suppress(OSError):
                     cache.put(cache.key(req.endpoint, req.cache_argv), rec)
         return res, "worker"
 
-    def answer(res, source, req: Request):
+    def answer(res, source, req: Request, request=None):
         if source == "gone":
             return Response(status_code=499)
-        headers = {"X-Dynsys-Source": source}
+        headers = {"X-Dynsys-Source": source, **server_timing(request)}
         if req.command.isascii():
             headers["X-Dynsys-Command"] = req.command
         if source == "pool":  # the pool's own outcome: cancelled, stopped past its deadline, died, busy
@@ -216,7 +238,7 @@ def create_app(api: Api, settings: Settings, *, pool: WorkerPool | None = None):
             return json_response(res["record"], 200, headers)
         code = res.get("exit_code")
         status = {2: 400, 3: 504}.get(code, 500)
-        return json_response({"error": res.get("error", ""), "status": res.get("status", "failed"),
+        return json_response({"error": res.get("error", ""), "status": res.get("status", Status.FAILED.value),
                               "exit_code": code}, status, headers)
 
     async def api_endpoint(request):
@@ -229,7 +251,7 @@ def create_app(api: Api, settings: Settings, *, pool: WorkerPool | None = None):
         except Refused as exc:
             return refused(exc)
         res, source = await compute(request, req, slot_of(request))
-        return answer(res, source, req)
+        return answer(res, source, req, request)
 
     async def basin_png(request):
         name = api.image_endpoint
@@ -240,12 +262,14 @@ def create_app(api: Api, settings: Settings, *, pool: WorkerPool | None = None):
         except Refused as exc:
             return refused(exc)
         slot = slot_of(request)
-        res, source = await compute(request, req, None if slot is None else slot + ".png")
+        res, source = await compute(request, req, None if slot is None else slot + ".png", partial_ok=True)
         rec = res.get("record") if isinstance(res, dict) else None
         if rec is None or rec.get("labels") is None:
-            return answer(res, source, req)
+            return answer(res, source, req, request)
         img = basin_rgb(rec["labels"], [a["label"] for a in rec.get("attractors", [])])
-        return Response(png_rgb(img), media_type="image/png", headers={"Cache-Control": "no-store"})
+        return Response(png_rgb(img), media_type="image/png", headers={"Cache-Control": "no-store",
+                                                                        "X-Dynsys-Source": source,
+                                                                        **server_timing(request)})
 
     async def python_endpoint(request):
         name = request.path_params["endpoint"]

@@ -571,9 +571,9 @@ def _band_branches(ctx, blocks, probes, lo, hi, budget=None):
         return any(b.signature == sig and b.range[0] - 1e-9 <= g <= b.range[1] + 1e-9 for b in out)
 
     def born(flip, period):
-        # a branch of twice the period already meets this flip (its vertex was located there)
+        # a branch of twice the period already meets this flip (its branch point was located there)
         return any(b.period == 2 * period and any(abs(q.parameter - flip.parameter) <= BRANCH_MATCH_TOL
-                                                  for q in b.of_kind("flip")) for b in out)
+                                                  for q in b.of_kind("branch-point")) for b in out)
 
     seeds = []
     for blk in blocks:
@@ -595,15 +595,15 @@ def _band_branches(ctx, blocks, probes, lo, hi, budget=None):
             notes.append(f"branch of {sig} at Γ = {g:.6f} not started: {orb.message}")
             continue
         try:
-            br = continue_orbit(orb, "gamma", (lo, hi), engine=ctx.map.engine, max_seconds=budget,
+            br = continue_orbit(orb, "gamma", (lo, hi), engine=ctx.map.engine, max_seconds=budget, nonsmooth="stop",
                                 settings=sticking if "S" in orb.pattern else None)
         except ParameterError as exc:
             notes.append(f"branch of {sig} at Γ = {g:.6f} not continued: {exc}")
             continue
         out.append(br)
         for sp in br.of_kind("flip"):
-            if "turns where" in sp.detail or born(sp, br.period):
-                continue  # the vertex of this doubled branch (its parent's flip), or a doubled branch known
+            if born(sp, br.period):
+                continue  # a doubled branch known
             sw = switch_at_flip(br, sp)
             if sw is not None and not have(sw[0].signature, sw[1]):
                 o2, g2 = sw
@@ -633,6 +633,11 @@ CASCADE_MAX_LEVEL: int = 8
 _SP_KIND = {"fold": "saddle-node", "flip": "period-doubling", "neimark-sacker": "neimark-sacker",
             "loss-of-sticking": "loss-of-sticking", "onset-of-sticking": "onset-of-sticking", "grazing": "grazing",
             "chatter-onset": "chatter-onset", "chatter-end": "chatter-end", "pattern-change": "complex-boundary"}
+
+
+NEXT_FLIP_REACH: float = 4.0
+"""Past two flips of the r > 0 cascade the doubled branch is followed this many times the last flip
+interval beyond its flip (the intervals shrink by δ_r > 1: 4.6 dissipative, 8.7 as r -> 1)."""
 
 
 def _seed_orbit(mp, n, r):
@@ -717,7 +722,8 @@ def restitution_cascade(effects, n: int = 1, *, engine=None, max_period: int = 6
     settings = ContinuationParameters(ds=min(1e-3, 0.01 * span), ds_max=max(0.02 * span, 1e-6))
     left = lambda: None if deadline is None else max(deadline - _time.monotonic(), 1e-3)  # noqa: E731
     # down through the fold onto the saddle branch (its unstable partner), back up to g0
-    down = continue_orbit(orb, "gamma", (lo, g0), direction="down", settings=settings, max_seconds=left())
+    down = continue_orbit(orb, "gamma", (lo, g0), direction="down", settings=settings, max_seconds=left(),
+                          nonsmooth="stop")
     branches = [down]
     points = []
     sig = orb.signature
@@ -727,7 +733,7 @@ def restitution_cascade(effects, n: int = 1, *, engine=None, max_period: int = 6
         # is where the family is born (its fold), not an event further along the saddle
         sp = max(low, key=lambda s: s.index)
         points.append(_point_from(sp, down, "none" if sp.kind == "fold" else "other", sig, 0))
-    up = continue_orbit(orb, "gamma", (g0, hi), direction="up", settings=settings, stop_at=("flip",),
+    up = continue_orbit(orb, "gamma", (g0, hi), direction="up", settings=settings, stop_at=("flip",), nonsmooth="stop",
                         max_seconds=left())
     branches.append(up)
     flips, periods = [], []
@@ -756,10 +762,20 @@ def restitution_cascade(effects, n: int = 1, *, engine=None, max_period: int = 6
             status, message = Status.PARTIAL, f"the doubled orbit was not found after the flip at Γ = {sp.parameter!r}"
             break
         o2, g2 = sw
-        gap = sp.parameter - (flips[-2] if len(flips) > 1 else g0)
-        st2 = ContinuationParameters(ds=max(gap / 200.0, 1e-10), ds_min=1e-13, ds_max=max(gap / 8.0, 1e-9))
-        cur = continue_orbit(o2, "gamma", (g2, g2 + 20.0 * abs(gap) + 1e-6), direction="up", settings=st2,
-                             stop_at=("flip",), max_seconds=left())
+        # the doubled branch's range from the flip sequence: past the first flip the next one can lie
+        # anywhere up to the cascade's range (as r -> 1 the 2 -> 4 flip is ~50 times farther from the
+        # period-1 flip than the seed is: r = 0.95); past two flips the intervals shrink (δ > 1), and
+        # four times the last interval holds the next one
+        if len(flips) > 1:
+            gap = sp.parameter - flips[-2]
+            top = sp.parameter + NEXT_FLIP_REACH * gap
+        else:
+            gap = sp.parameter - g0
+            top = hi
+        st2 = ContinuationParameters(ds=max(gap / 200.0, 1e-10), ds_min=1e-13,
+                                     ds_max=max(gap / 8.0, (top - g2) / 200.0, 1e-9))
+        cur = continue_orbit(o2, "gamma", (g2, max(top, g2 + 1e-6)), direction="up", settings=st2,
+                             nonsmooth="stop", stop_at=("flip",), max_seconds=left())
         branches.append(cur)
         period *= 2
         if cur.status == Status.TIME_LIMIT:

@@ -24,7 +24,7 @@ differences' error (it changes the convergence rate, not the root).
 Like a branch, a locus is piecewise smooth: it ends where the orbit's step pattern
 or flights change (a flight grazes the plate, an impact starts to chatter), at a
 codimension-two point located by bisection on the arclength and classified as on
-a branch (:func:`dynsys.orbits.continuation._classify_nonsmooth`); where Γ
+a branch (``dynsys.orbits.events._classify_nonsmooth()``); where Γ
 reaches the model's domain Γ > 1; at the end of the requested r range; or at a
 bound (steps, Newton, wall clock).  Units: Γ and r dimensionless, phases rad,
 velocities g/ω.
@@ -39,20 +39,14 @@ import time
 import numpy as np
 
 from dynsys._budget import as_budget
+from dynsys._results import Result, dataset
 from dynsys._validate import ParameterError, check_choice, check_finite
 from dynsys.config.effects import Effects
 from dynsys.model.hybrid import reduce_phase, wrap_phase as _wrap
 from dynsys.model.records import SolverLocal, Status, multiplier_json
-from dynsys.orbits.continuation import (
-    CORRECTOR_REACH,
-    Branch,
-    ContinuationParameters,
-    SpecialPoint,
-    _classify_nonsmooth,
-    _continuous,
-    _Family,
-    _norm_F,
-)
+from dynsys.orbits.branch import _UNITS, Branch, ContinuationParameters, SpecialPoint, _complex, _float, _plain
+from dynsys.orbits.events import _classify_nonsmooth
+from dynsys.orbits.family import CORRECTOR_REACH, FD_STEP, _Augmented, _continuous, _Family, _null
 
 __all__ = ["Locus", "LOCUS_KINDS", "LOCUS_PARAMETERS", "LOCUS_ENDS", "GAMMA_DOMAIN_MIN", "FD_STEP", "continue_locus"]
 
@@ -72,9 +66,6 @@ LOCUS_ENDS: dict[str, str] = {
 GAMMA_DOMAIN_MIN: float = 1.0 + 1e-9
 """Smallest Γ a locus is followed to (the model needs Γ > 1; a locus reaching it ends ``domain``)."""
 
-FD_STEP: float = 1e-6
-"""Relative step of the central differences of the monodromy in the test function's gradient."""
-
 _NAMES = {"restitution": "r", "drag": "drag coefficient"}
 
 _LOCATE_R = 1e-12
@@ -82,7 +73,7 @@ _LOCATE_R = 1e-12
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True, eq=False)
-class Locus(SolverLocal):
+class Locus(SolverLocal, Result):
     """A fold or flip locus in (Γ, r): columnar points, its ends, how it was computed.
 
     Attributes
@@ -145,7 +136,35 @@ class Locus(SolverLocal):
     algorithm: str = ("pseudo-arclength on (G, det(M ∓ I)) = 0 with two parameters free (tangent predictor, Newton "
                       "corrector: exact map derivatives, central differences of the monodromy for the test row)")
     elapsed_s: float = math.nan
+    precision: np.ndarray = None
+    """Each point's bound on its Γ error (an event locus: the located event's precision; NaN for a fold or flip
+    locus, whose points solve their equations to ``settings.newton_tol``)."""
+    method: str = "augmented"
+    """``"augmented"`` (Newton on (G, det(M ∓ I)), :func:`continue_locus`) or ``"event"`` (located nonsmooth events,
+    :func:`dynsys.orbits.event_loci.continue_event_locus`)."""
+    towards: float = 1.0
+    """An event locus: +1 if the event lies above its orbit's valid side in Γ, -1 below."""
     solver: object = dataclasses.field(default=None, repr=False, compare=False)
+
+    _figure = "dynsys.explore.continuation_plots:plot_locus"
+
+    def __post_init__(self):
+        put = object.__setattr__
+        n = len(np.asarray(self.gamma))
+        for f in ("gamma", "values", "phase", "relative_velocity", "test", "step"):
+            put(self, f, np.asarray(getattr(self, f), dtype=np.float64).reshape(n))
+        put(self, "multipliers", np.asarray(self.multipliers, dtype=np.complex128).reshape(n, -1))
+        put(self, "newton_iterations", np.asarray(self.newton_iterations, dtype=np.int64).reshape(n))
+        put(self, "status", Status(self.status))
+        put(self, "period", int(self.period))
+        put(self, "ends", tuple(self.ends))
+        put(self, "end", _plain(dict(self.end)))
+        put(self, "seed", tuple(float(x) for x in self.seed))
+        put(self, "elapsed_s", float(self.elapsed_s))
+        put(self, "towards", float(self.towards))
+        if self.precision is None:
+            put(self, "precision", np.full(n, math.nan))
+        put(self, "precision", np.asarray(self.precision, dtype=np.float64).reshape(n))
 
     def __len__(self) -> int:
         return len(self.gamma)
@@ -176,6 +195,8 @@ class Locus(SolverLocal):
         if ``r`` is outside the locus.
         """
         r = check_finite("r", r)
+        if self.method == "event":
+            return self._event_at(r)
         aug = _Augmented(self.kind, self.effects, self.solver if self.solver is not None else self.engine,
                          self.pattern, self.period, self.parameter)
         out = []
@@ -190,6 +211,32 @@ class Locus(SolverLocal):
                     out.append(float(c[0][2]))
         return out
 
+    def _event_at(self, r):
+        """An event locus at r: the event located there from the nearer point of each crossing."""
+        from dynsys.orbits.event_tracer import _Tracer
+
+        tracer = _Tracer(self.kind, self.pattern, self.period, self.effects,
+                         self.solver if self.solver is not None else self.engine, self.parameter, self.towards,
+                         ContinuationParameters(ds=1e-3, ds_max=0.01))
+        out = []
+        v = self.values
+        for i in range(len(v) - 1):
+            lo, hi = sorted((v[i], v[i + 1]))
+            if lo <= r <= hi and (r != v[i + 1] or i + 1 == len(v) - 1):
+                j = i if abs(v[i] - r) <= abs(v[i + 1] - r) else i + 1
+                if r == v[j]:
+                    g = float(self.gamma[j])
+                else:
+                    g_pred = float(self.gamma[i] + (self.gamma[i + 1] - self.gamma[i]) * (r - v[i]) / (v[i + 1] - v[i]))
+                    sp, _ = tracer.locate((self.phase[j], self.relative_velocity[j]), g_pred, r,
+                                          max(1e-4, abs(float(self.gamma[i + 1] - self.gamma[i]))), None)
+                    if sp is None:
+                        continue
+                    g = float(sp.parameter)
+                if not any(abs(g - q) < 1e-9 for q in out):
+                    out.append(g)
+        return out
+
     def to_dict(self) -> dict:
         """JSON-ready (``dynsys chart --json``)."""
         return {"kind": self.kind, "signature": self.signature, "pattern": self.pattern, "period": self.period,
@@ -202,32 +249,60 @@ class Locus(SolverLocal):
                 "ends": [sp.to_dict() for sp in self.ends], "end": dict(self.end), "status": self.status.value,
                 "message": self.message, "effects": self.effects.to_dict(), "engine": self.engine,
                 "settings": self.settings.to_dict(), "seed": list(self.seed), "algorithm": self.algorithm,
-                "elapsed_s": self.elapsed_s,
+                "elapsed_s": self.elapsed_s, "method": self.method, "towards": self.towards,
+                "precision": [None if not math.isfinite(x) else float(x) for x in self.precision],
                 "units": {"gamma": "dimensionless Γ = 4π²f²A/g", "restitution": "dimensionless r",
                           "phase": "rad", "relative_velocity": "g/ω"}}
 
-    def to_xarray(self):
-        """The points as an ``xarray.Dataset`` over ``point`` (needs the ``dynsys[data]`` extra)."""
-        import json
+    @classmethod
+    def from_dict(cls, d: dict) -> "Locus":
+        """Inverse of :meth:`to_dict`: the locus as data (no engine instance: ``engine`` names it)."""
+        if isinstance(d, cls):
+            return d
+        P = d["points"]
+        parameter = d.get("parameter", "restitution")
+        n = len(P["gamma"])
 
-        try:
-            import xarray as xr
-        except ImportError as exc:  # pragma: no cover - the extra is installed in tests
-            raise ParameterError("xarray", None, "is needed for Locus.to_xarray: pip install 'dynsys[data]'") from exc
+        def arr(key, dtype=float):
+            return np.array([_float(x) for x in P[key]] if dtype is float else P[key], dtype=dtype) if n else \
+                np.zeros(0, dtype=dtype)
+
+        mult = np.array([[_complex(z) for z in row] for row in P["multipliers"]], dtype=complex).reshape(n, -1)
+        return cls(kind=d["kind"], pattern=d["pattern"], period=int(d["period"]), gamma=arr("gamma"),
+                   values=arr(parameter), phase=arr("phase"), relative_velocity=arr("relative_velocity"),
+                   multipliers=mult, test=arr("test"), newton_iterations=arr("newton_iterations", np.int64),
+                   step=arr("step"), ends=tuple(SpecialPoint.from_dict(e) for e in d["ends"]), end=dict(d["end"]),
+                   status=Status(d["status"]), message=d["message"], effects=Effects.from_dict(d.get("effects")),
+                   engine=d["engine"], settings=ContinuationParameters.from_dict(d["settings"]),
+                   seed=tuple(float(x) for x in d["seed"]), parameter=parameter,
+                   algorithm=d.get("algorithm", cls.algorithm), elapsed_s=_float(d.get("elapsed_s")),
+                   precision=np.array([_float(x) for x in d.get("precision", [None] * n)], dtype=float),
+                   method=d.get("method", "augmented"), towards=float(d.get("towards", 1.0)))
+
+    def to_xarray(self):
+        """The points as an ``xarray.Dataset`` over ``point`` with CF attributes (needs the ``dynsys[data]`` extra)."""
         mult = np.asarray(self.multipliers)
-        ds = xr.Dataset(
-            {"gamma": ("point", self.gamma, {"units": "1"}),
-             self.parameter: ("point", self.values, {"units": "1" if self.parameter == "restitution" else "SI"}),
-             "phase": ("point", self.phase, {"units": "rad"}),
-             "relative_velocity": ("point", self.relative_velocity, {"units": "g/ω"}),
-             "multiplier_re": (("point", "k"), mult.real), "multiplier_im": (("point", "k"), mult.imag),
-             "test": ("point", self.test), "newton_iterations": ("point", self.newton_iterations)},
-            coords={"point": np.arange(len(self.gamma)), "k": [0, 1]})
-        ds.attrs.update(kind=self.kind, signature=self.signature, status=self.status.value,
-                        end=json.dumps(self.end), message=self.message, engine=self.engine,
-                        effects=json.dumps(self.effects.to_dict()), ends=json.dumps([e.to_dict() for e in self.ends]),
-                        settings=json.dumps(self.settings.to_dict()), algorithm=self.algorithm)
-        return ds
+        pt = ("point",)
+        name = _NAMES.get(self.parameter, self.parameter)
+        variables = {
+            "gamma": (pt, self.gamma, "1", "dimensionless plate acceleration Γ of the locus point"),
+            self.parameter: (pt, self.values, "1" if self.parameter == "restitution" else "",
+                             f"second free parameter ({name}) of the locus point"),
+            "phase": (pt, self.phase, "rad", "phase of the orbit's first impact"),
+            "relative_velocity": (pt, self.relative_velocity, "g/ω", "landing relative velocity of the first impact"),
+            "multiplier_re": (("point", "k"), mult.real, "1", "Floquet multipliers, real part"),
+            "multiplier_im": (("point", "k"), mult.imag, "1", "Floquet multipliers, imaginary part"),
+            "test": (pt, self.test, "1", "the locus's vanishing quantity at the point"),
+            "newton_iterations": (pt, self.newton_iterations, "1", "corrector iterations"),
+            "precision": (pt, self.precision, "1", "bound on the point's error in Γ (NaN: solved to newton_tol)"),
+        }
+        coords = {"point": (pt, np.arange(len(self.gamma)), "1", "index of the locus point"),
+                  "k": (("k",), np.arange(mult.shape[1] if mult.ndim == 2 else 2), "1", "index of the multiplier")}
+        return dataset(variables, coords=coords, record=self, attrs={
+            "Conventions": "CF-1.8", "kind": self.kind, "signature": self.signature, "parameter": self.parameter,
+            "parameter_units": _UNITS[self.parameter], "end": self.end,
+            "ends": [e.to_dict() for e in self.ends], "settings": self.settings.to_dict(), "seed": list(self.seed),
+            "algorithm": self.algorithm, "method": self.method, "towards": self.towards})
 
     def __repr__(self) -> str:
         lo, hi = self.range if len(self) else (math.nan, math.nan)
@@ -235,136 +310,6 @@ class Locus(SolverLocal):
         ends = ", ".join(f"{e.kind}@{name}={e.parameter:.10g}" for e in self.ends)
         return (f"Locus({self.kind} of {self.signature}, {len(self)} points, {name} in [{lo:.10g}, {hi:.10g}], "
                 f"ends: {ends}; status={self.status.value!r}, engine={self.engine!r})")
-
-
-# -----------------------------------------------------------------------------
-# the augmented system
-# -----------------------------------------------------------------------------
-
-
-class _Augmented:
-    """(G, g)(φ, w⁻, Γ, r) of one pattern, with its 3×4 Jacobian."""
-
-    def __init__(self, kind, effects, engine, pattern, period, parameter="restitution"):
-        self.kind = kind
-        self.sign = 1.0 if kind == "flip" else -1.0
-        self.parameter = parameter
-        self.fam = _Family(parameter, math.nan, effects, engine, pattern, period, len(pattern))
-        self.pattern, self.period, self.m = pattern, period, len(pattern)
-
-    def _raw(self, u):
-        """(F (2,), [M - I | ∂Γ | ∂p] (2×4), steps) or None."""
-        x0, x1, g, r = (float(v) for v in u)
-        ok_p = (0.0 <= r < 1.0) if self.parameter == "restitution" else r >= 0.0
-        if not (g > 1.0 and ok_p and x1 <= 0.0 and math.isfinite(x0)):
-            return None
-        fam = self.fam
-        mp = fam.map_at(r)
-        if mp is None:
-            return None
-        raw = getattr(mp.engine, "compose_raw", None)
-        if raw is not None and self.parameter == "restitution":
-            ms = fam._fast(raw, (x0, x1), g, mp)
-            if ms is None:
-                return None
-            dg, dr = ms.gamma_derivative, ms.r_derivative
-        else:
-            # an engine without closed forms (heyoka, drag): its composition and its variational columns
-            ms = mp.steps(x0, x1, g, self.m)
-            if not ms.ok:
-                return None
-            own = mp.engine.parameter_derivative
-            dg = own((x0, x1), g, self.m, "gamma")
-            dr = own((x0, x1), g, self.m, "drag") if self.parameter == "drag" else ms.r_derivative
-        end = ms.end
-        F = np.array([_wrap(end[0] - x0), end[1] - x1])
-        M = ms.monodromy
-        A = np.array([[M[0, 0] - 1.0, M[0, 1], dg[0], dr[0]], [M[1, 0], M[1, 1] - 1.0, dg[1], dr[1]]])
-        return F, A, ms
-
-    def _test(self, ms) -> float:
-        M = ms.monodromy
-        return 1.0 + self.sign * (M[0, 0] + M[1, 1]) + (M[0, 0] * M[1, 1] - M[0, 1] * M[1, 0])
-
-    def evaluate(self, u):
-        """(R (3,), J (3×4), steps) at u = (φ, w⁻, Γ, r), or None (no orbit step of the pattern there)."""
-        e = self._raw(u)
-        if e is None:
-            return None
-        F, A, ms = e
-        gv = self._test(ms)
-        grad = np.empty(4)
-        for j in range(4):
-            h = FD_STEP * max(1.0, abs(float(u[j])))
-            up, um = np.array(u, dtype=float), np.array(u, dtype=float)
-            up[j] += h
-            um[j] -= h
-            ep, em = self._raw(up), self._raw(um)
-            if ep is not None and em is not None:
-                grad[j] = (self._test(ep[2]) - self._test(em[2])) / (2.0 * h)
-            elif ep is not None:
-                grad[j] = (self._test(ep[2]) - gv) / h
-            elif em is not None:
-                grad[j] = (gv - self._test(em[2])) / h
-            else:
-                return None
-        return np.array([F[0], F[1], gv]), np.vstack([A, grad]), ms
-
-    def valid(self, ms, u) -> bool:
-        from dynsys.orbits.returnmap import period_of
-
-        return ms.kind == self.pattern and period_of(float(u[0]), ms) == self.period
-
-    def correct(self, u_pred, t, settings, fixed: int = 3):
-        """Newton on [(G, g); t·(u - u_pred)] = 0; ``t`` None: the unknown ``fixed`` (3: r, 2: Γ) is held
-        at ``u_pred``'s value and the other three solved.  (u, R, J, ms, it) or None."""
-        u = np.array(u_pred, dtype=float)
-        tol = settings.newton_tol
-        free = [i for i in range(4) if i != fixed]
-        for it in range(1, settings.newton_max_iter + 1):
-            ev = self.evaluate(u)
-            if ev is None:
-                return None
-            R, J, ms = ev
-            res = max(_norm_F(R[:2], u), abs(float(R[2])))
-            if t is None:
-                try:
-                    d3 = np.linalg.solve(J[:, free], -R)
-                except np.linalg.LinAlgError:
-                    return None
-                d = np.zeros(4)
-                d[free] = d3
-            else:
-                diff = u - u_pred
-                diff[0] = _wrap(diff[0])
-                A = np.vstack([J, t])
-                try:
-                    d = np.linalg.solve(A, np.concatenate([-R, [-float(t @ diff)]]))
-                except np.linalg.LinAlgError:
-                    return None
-            if not np.all(np.isfinite(d)):
-                return None
-            if res <= tol and np.max(np.abs(d)) <= 1e3 * tol:
-                return u, R, J, ms, it
-            u = u + d
-            u[0] = reduce_phase(u[0])[1]
-        ev = self.evaluate(u)
-        if ev is not None and max(_norm_F(ev[0][:2], u), abs(float(ev[0][2]))) <= tol:
-            return u, ev[0], ev[1], ev[2], settings.newton_max_iter
-        return None
-
-
-def _null(J, prev=None):
-    """Unit null vector of the 3×4 Jacobian (its last right singular vector), oriented like ``prev``."""
-    if not np.all(np.isfinite(J)):
-        return None
-    _, s, vt = np.linalg.svd(J)  # J is 3×4: three singular values, the fourth right vector spans the null space
-    if not s[-1] > 1e-13 * s[0]:
-        return None  # rank < 3: the locus's tangent is not unique (a codimension-two degeneracy)
-    t = vt[-1]
-    if prev is not None and float(t @ prev) < 0.0:
-        t = -t
-    return t
 
 
 class _LocusRun:

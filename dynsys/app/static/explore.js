@@ -7,6 +7,7 @@ const TWO_PI = 2 * Math.PI;
 const S = {
   session: (self.crypto && crypto.randomUUID) ? crypto.randomUUID() : String(Math.random()).slice(2),
   palette: [], unresolved: "#000000", page: {}, settings: {},
+  order: new URLSearchParams(location.search).get("order") || "parallel",
   pick: null, census: null, selected: null, basins: null, basinQuery: null, chart: null,
   queries: {}, controllers: {}, trajectories: {}, start: null, seq: 0,
 };
@@ -206,28 +207,39 @@ function markPick() {
 function pick(gamma, restitution, opts = {}) {
   S.pick = {gamma, restitution};
   S.seq += 1;
+  S.pickT0 = performance.now(); // the page's clocks from the click: censusMs, orbitsMs, basinMs
+  const seqNow = S.seq;
   // everything asked for the previous point is stale now: give it up (the server stops its work)
   for (const [slot, ctl] of Object.entries(S.controllers)) if (slot !== "chart") ctl.abort();
+  S.start = null; // a clicked basin start belongs to the previous point
+  const census = loadCensus(S.seq); // its request goes out before anything is drawn
   markPick();
-  loadCensus(S.seq);
-  if (!opts.light) loadBasins(64);
+  // ?order=after: the basin image is asked for once the census has come (the census then has both
+  // cores); default: both at once, on the two workers (studies/bench/bench_explore.py measures both)
+  if (!opts.light) {
+    if (S.order === "after") census.then(() => { if (S.seq === seqNow) loadBasins(64); });
+    else loadBasins(64);
+  }
 }
 
 async function loadCensus(seq) {
   const {gamma, restitution} = S.pick;
   setMessage("census", `census of 64 × 64 starts at Γ = ${gamma}, r = ${restitution}…`);
-  const t0 = performance.now();
+  const t0 = S.pickT0;
   const res = await api("attractors", {gamma, restitution}, "census");
   if (res.aborted || seq !== S.seq) return;
   if (failed("census", res)) return;
   S.census = res.body;
-  S.censusMs = performance.now() - t0;
+  const periodic = res.body.attractors.findIndex((a) => a.orbit);
+  S.selected = periodic >= 0 ? periodic : 0;
+  // the orbits' requests go out before the census is drawn (drawing takes the page's only thread);
+  // the branch's (a longer computation) once the first orbits are drawn, the other heights after it
+  loadOrbits(seq, () => loadBranch(S.census.attractors[S.selected], seq));
+  drawCensus(res.body);
+  highlight(S.selected);
   setSource("census", res.body, `${res.body.n_starts} starts`);
   setMessage("census", res.body.status === "completed" ? "" : res.body.message);
-  drawCensus(res.body);
-  const periodic = res.body.attractors.findIndex((a) => a.orbit);
-  select(periodic >= 0 ? periodic : 0, seq);
-  loadOrbits(seq);
+  S.censusMs = performance.now() - t0; // the census panel drawn
 }
 
 const colour = (k) => S.palette[k % S.palette.length] || "#888";
@@ -271,9 +283,14 @@ function mult(z) {
   return fmt(z, 4);
 }
 
+function highlight(k) {
+  for (const tr of $("census-table").querySelectorAll("tbody tr")) tr.classList.toggle("selected", tr.dataset.index === String(k));
+}
+
 function select(k, seq) {
   S.selected = k;
-  for (const tr of $("census-table").querySelectorAll("tbody tr")) tr.classList.toggle("selected", tr.dataset.index === String(k));
+  if (S.start) S.start.fresh = false; // a row's click shows that attractor's height, not the clicked start
+  highlight(k);
   const a = S.census && S.census.attractors[k];
   if (!a) return;
   drawHeight();
@@ -281,32 +298,47 @@ function select(k, seq) {
 }
 
 // -- orbits: each attractor in the (phase, w⁻) plane, and the selected one's height over time ----
-function trajectoryParams(a) {
+// the height panel: a few plate cycles, sampled densely; the (phase, w) plane of a chaotic attractor:
+// many impacts, no dense samples (one per cycle: the least the helper takes)
+function trajectoryParams(a, cloud = false) {
   const rep = a.representative;
-  const n = a.orbit ? Math.min(400, Math.max(8, 3 * a.orbit.pattern.length)) : 300;
+  const n = cloud ? 300 : (a.orbit ? Math.min(400, Math.max(8, 3 * a.orbit.pattern.length)) : 40);
   return {gamma: S.pick.gamma, restitution: S.pick.restitution, start_phase: rep.phase,
-    start_velocity: rep.velocity, start_height: rep.height, transient: S.census.n_steps, impacts: n, samples: 48};
+    start_velocity: rep.velocity, start_height: rep.height, transient: S.census.n_steps, impacts: n,
+    samples: cloud ? 1 : 48};
 }
 
-async function loadOrbits(seq) {
+async function loadOrbits(seq, afterFirst) {
   const c = S.census;
   S.trajectories = {};
-  setMessage("orbit", "");
-  drawOrbitPlane();
-  await Promise.all(c.attractors.map(async (a, k) => {
-    const res = await api("trajectory", trajectoryParams(a), `trajectory-${k}`);
+  S.clouds = {};
+  const one = async (a, k, cloud) => {
+    const res = await api("trajectory", trajectoryParams(a, cloud), `${cloud ? "cloud" : "trajectory"}-${k}`);
     if (res.aborted || seq !== S.seq) return;
     if (!res.ok) { setMessage("orbit", (res.body || {}).error || "trajectory failed", true); return; }
-    S.trajectories[k] = res.body;
-    if (k === S.selected) drawHeight();
-  }));
+    (cloud ? S.clouds : S.trajectories)[k] = res.body;
+    if (cloud) drawOrbitPlane();
+    else if (k === S.selected) drawHeight();
+  };
+  // what is drawn first: every chaotic attractor's cloud and the selected attractor's height; then the
+  // other attractors' heights (a click on their row shows them at once)
+  const sel = S.selected;
+  const first = Promise.all(c.attractors.flatMap((a, k) => [...(a.orbit ? [] : [one(a, k, true)]),
+    ...(k === sel ? [one(a, k, false)] : [])]));
+  setMessage("orbit", "");
+  drawOrbitPlane(); // the periodic orbits (from the census record) while the requests run
+  await first;
+  if (seq !== S.seq) return;
+  S.orbitsMs = performance.now() - S.pickT0;
+  if (afterFirst) afterFirst();
+  await Promise.all(c.attractors.map((a, k) => (k === sel ? null : one(a, k, false))));
   if (seq !== S.seq) return;
   const any = Object.values(S.trajectories)[0];
   setSource("orbit", {engine: c.engine, effects: c.effects, status: c.status},
     "periodic: Newton-solved impacts; chaotic: impacts of a kernel run from its representative start");
   if (any) setSource("height", {engine: any.engine, effects: any.effects, status: any.status},
     "dense kernel trajectory (closed-form flights)");
-  drawOrbitPlane();
+  S.orbitsDrawn = seq;
 }
 
 function drawOrbitPlane() {
@@ -316,8 +348,8 @@ function drawOrbitPlane() {
       traces.push({x: a.orbit.phases.map(mod2pi), y: a.orbit.relative_velocities, mode: "markers", type: "scatter",
         name: a.signature, marker: {color: colour(k), size: 9, symbol: "circle-open", line: {width: 2}},
         hovertemplate: `${a.signature}<br>φ=%{x:.6f} rad<br>w⁻=%{y:.6f} g/ω<extra></extra>`});
-    } else if (S.trajectories[k]) {
-      const im = S.trajectories[k].impacts;
+    } else if (S.clouds && S.clouds[k]) {
+      const im = S.clouds[k].impacts;
       traces.push({x: im.phase.map(mod2pi), y: im.v_rel, mode: "markers", type: "scattergl", name: a.signature,
         marker: {color: colour(k), size: 3}, hovertemplate: `${a.signature}<extra></extra>`});
     }
@@ -366,7 +398,7 @@ async function loadBasins(resolution) {
   if (resolution <= 64) { params.workers = 1; params.max_seconds = 20; }
   else params.max_seconds = S.settings.long_seconds || 120;
   setMessage("basins", `basin image ${resolution} × ${resolution} at Γ = ${gamma}, r = ${restitution}…`);
-  const t0 = performance.now();
+  const t0 = resolution <= 64 ? S.pickT0 : performance.now();
   const res = await api("basins", params, "basins");
   if (res.aborted || seq !== S.seq) return;
   if (failed("basins", res)) return;
@@ -378,8 +410,10 @@ async function loadBasins(resolution) {
   const img = $("basin-image");
   await new Promise((ok) => { img.onload = ok; img.onerror = ok; img.src = `/api/basins.png?${res.query}`; });
   S.basinMs = performance.now() - t0;
-  $("basin-x").textContent = `take-off phase φ: ${fmt(b.phase[0], 3)} … ${fmt(b.phase[1], 3)} rad (pixel centres) →`;
-  $("basin-y").textContent = `take-off velocity w: ${fmt(b.velocity[0], 3)} … ${fmt(b.velocity[1], 3)} g/ω →`;
+  $("basin-x").textContent = `take-off phase φ: ${fmt(b.phase[0], 3)} … ${fmt(b.phase[b.phase.length - 1], 3)} ` +
+    "rad (pixel centres) →";
+  $("basin-y").textContent = `take-off velocity w: ${fmt(b.velocity[0], 3)} … ` +
+    `${fmt(b.velocity[b.velocity.length - 1], 3)} g/ω →`;
   const lg = $("basin-legend");
   lg.innerHTML = b.attractors.map((a, k) => `<span><span class="swatch" style="background:${colour(k)}"></span> ` +
     `${a.signature} ${(100 * a.fraction).toFixed(1)} %</span>`).join("") +
@@ -394,9 +428,7 @@ function basinCell(ev) {
   const [n, m] = b.shape;
   const i = Math.min(n - 1, Math.max(0, Math.floor((ev.clientX - r.left) / r.width * n)));
   const j = Math.min(m - 1, Math.max(0, Math.floor((r.bottom - ev.clientY) / r.height * m)));
-  const [p0, p1] = b.phase, [v0, v1] = b.velocity;
-  const phase = n > 1 ? p0 + (p1 - p0) * i / (n - 1) : p0;
-  const velocity = m > 1 ? v0 + (v1 - v0) * j / (m - 1) : v0;
+  const phase = b.phase[i], velocity = b.velocity[j]; // the record's pixel centres
   const label = b.labels[i][j];
   const k = b.attractors.findIndex((a) => a.label === label);
   return {i, j, phase, velocity, label, name: k >= 0 ? b.attractors[k].signature : "unresolved"};
