@@ -188,6 +188,17 @@ _TABLE = (
     _c("ranks", "--ranks", "count", "MPI ranks of LAMMPS (mpiexec -n K lmp)", "", "ranks="),
     _c("friction", "--friction", "float", "Coulomb friction μ between spheres", "", "friction="),
     _c("work_dir", "--work-dir", "path", "folder of the restart files", "", "work_dir=", metavar="DIR"),
+    _c("dump", "--dump", "path", "write the trajectory there: one LAMMPS dump custom frame a sample (id type radius "
+       "mass x y z vx vy vz omegax omegay omegaz; OVITO reads it)", "", "dump=", metavar="FILE"),
+    _c("data", "--data", "path", "start from this LAMMPS data file (atom_style sphere)", "", "data_file=",
+       metavar="FILE"),
+    _c("restart", "--restart", "path", "start from this LAMMPS restart file", "", "restart_file=", metavar="FILE"),
+    _c("contact", "--contact", "choice", "the contact law of the spheres: Hertz-Mindlin or Hooke (linear)", "",
+       "contact=", choices=("hertz", "hooke")),
+    _c("oversubscribe", "--oversubscribe", "flag", "allow more MPI ranks than cores (MPICH ranks busy-wait)", "",
+       "oversubscribe=True"),
+    _c("polydispersity", "--polydispersity", "float", "relative half-width w of the uniform diameter distribution "
+       "[d(1 - w), d(1 + w)]", "", "polydispersity="),
     # running: budget, parallelism, output
     _c("max_seconds", "--max-seconds", "float", "wall-clock budget of the command", "s", "max_seconds=",
        metavar="S"),

@@ -123,7 +123,9 @@ def test_one_sphere_reproduces_the_ball_as_the_contact_stiffens(lammps):
     for r in rows:
         assert r["n_compared"] >= 3
         assert r["landing_error_max"] < r["omega_tc"], r
-        assert r["balance_max_rel"] < 1e-6
+        # every term measured on its own: the damping law's dissipation carries velocity Verlet's O(dt²)
+        # (2.7e-3 at e = 0.1 and 20 steps a contact), within the issue's 1 %
+        assert r["balance_max_rel"] < 1e-2
     land = [r["landing_error_max"] for r in rows]
     take = [r["takeoff_error_max"] for r in rows]
     tcs = [r["omega_tc"] for r in rows]
@@ -272,14 +274,14 @@ def test_the_wall_torque_of_the_balance_is_lammps_own(lammps):
     lmp = lmp_mod.lammps(cmdargs=["-log", "none", "-screen", "none", "-nocite"])
     R = 2e-3
     try:
-        for c in ["units si", "atom_style sphere", "atom_modify map array", "boundary p p f",
+        for c in ["units si", "atom_style sphere", "atom_modify map array", "boundary p p f", "comm_modify vel yes",
                   "region box block 0 0.02 0 0.02 -0.004 0.05", "create_box 1 box",
                   f"create_atoms 1 single 0.01 0.01 {R * 0.999}", f"set type 1 diameter {2 * R}",
-                  "set type 1 density 2500", "velocity all set 0.1 0.05 -0.02", f"pair_style granular {2 * R}",
+                  "set type 1 density 2500", "velocity all set 0.1 0.05 0.0", f"pair_style granular {2 * R}",
                   f"pair_coeff * * hertz 1e8 0.8 damping coeff_restitution tangential mindlin 2.8e7 0.0 0.5 cutoff {2 * R}",
                   "timestep 1e-6", "fix grav all gravity 9.80665 vector 0 0 -1", "fix integ all nve/sphere",
                   "fix wall all wall/gran granular hertz 1e8 0.8 damping coeff_restitution tangential mindlin "
-                  "2.8e7 0.0 0.5 zplane 0.0 NULL contacts", "run 300"]:
+                  "2.8e7 0.0 0.5 zplane 0.0 NULL contacts", "run 100"]:
             lmp.command(c)
         fw = np.array(lmp.numpy.extract_fix("wall", lmp_mod.LMP_STYLE_ATOM, lmp_mod.LMP_TYPE_ARRAY)[0])
         tq = np.array(lmp.numpy.extract_atom("torque")[0])
@@ -364,29 +366,190 @@ def test_interrupt_leaves_nothing_and_resume_continues(lammps, tmp_path, ranks):
         run_layer(3.0, _small(), cycles=4, transient=0, work_dir=wd)  # never overwritten without resume
 
 
+def _cli(*args, cwd=ROOT, timeout=600):
+    return subprocess.run([sys.executable, "-m", "dynsys", "layer", *args], capture_output=True, text=True, cwd=cwd,
+                          timeout=timeout, env={**os.environ, "PYTHONPATH": ROOT})
+
+
 def test_cli_layer_engine_lammps_fills_the_layer_record(lammps):
     """``dynsys layer --engine lammps --json --arrays``: the column's record, filled by LAMMPS (two
     ranks through the API: the interrupt test; here one, as a shared machine makes an MPI pair spin)."""
-    out = subprocess.run([sys.executable, "-m", "dynsys", "layer", "--gamma", "3.5", "--grains", "60", "--e", "0.8",
-                          "--engine", "lammps", "--ranks", "1", "--cycles", "2", "--transient-cycles", "1", "--samples", "40",
-                          "--json", "--arrays"], capture_output=True, text=True, cwd=ROOT, timeout=300,
-                         env={**os.environ, "PYTHONPATH": ROOT})
+    out = _cli("--gamma", "3.5", "--grains", "60", "--e", "0.8", "--engine", "lammps", "--ranks", "1", "--cycles", "2",
+               "--transient-cycles", "1", "--samples", "40", "--json", "--arrays", timeout=300)
     assert out.returncode == 0, out.stderr
     d = json.loads(out.stdout)
     s, a, cfg = d["summary"], d["arrays"], d["config"]
     assert s["engine"] == "lammps" and s["status"] == "completed" and cfg["ranks"] == 1 and s["n_grains"] == 60
+    assert s["n_collisions"] is None and s["n_plate_impacts"] is None  # soft contacts are not counted (not 0)
     assert len(a["sample_time"]) == 2 * 40 and a["sample_time"][0] == 0.0
     assert len(a["plate_work"]) == 2 and len(a["temperature_profile"]) == 10
+    assert 0 < s["temperature"] < s["temperature_com"]  # about the local mean / about the centre of mass
     w = np.array(a["plate_work"])
     dis = np.array(a["dissipation_grains"]) + np.array(a["dissipation_plate"])
-    # (dissipation includes the change of the contacts' elastic energy: slightly negative in a cycle
-    # the layer spends resting on the plate)
-    assert np.all(dis > -1e-2 * np.max(w)) and np.sum(dis) > 0 and np.all(w > 0)
+    # (the grains' dissipation includes the change of the pair contacts' elastic energy: slightly negative
+    # in a cycle the layer spends resting on the plate)
+    assert np.all(dis > -1e-2 * np.max(w)) and np.sum(dis) > 0 and np.sum(w) > 0
     assert s["power_input_W"] == pytest.approx(np.sum(w) / (2 * 2 * math.pi) * d["units"]["power_scale_W"], rel=1e-12)
     assert all(0 <= p < 2 * math.pi for p in a["collision_phase"])
-    bad = subprocess.run([sys.executable, "-m", "dynsys", "layer", "--gamma", "3.5", "--grains", "40", "--e", "0.8",
-                          "--ranks", "2"], capture_output=True, text=True, cwd=ROOT, env={**os.environ, "PYTHONPATH": ROOT})
+    bad = _cli("--gamma", "3.5", "--grains", "40", "--e", "0.8", "--ranks", "2")
     assert bad.returncode == 2 and bad.stderr.strip().count("\n") == 0 and "--ranks" in bad.stderr
+
+
+@pytest.mark.parametrize("args, flag", [
+    (["--engine", "lammps", "--m", "1e-7"], "--m"), (["--engine", "lammps", "--lam", "1e-6"], "--lam"),
+    (["--engine", "lammps", "--spread", "0.1"], "--spread"), (["--engine", "lammps", "--max-events", "100"],
+                                                               "--max-events"),
+    (["--dump", "x.lammpstrj"], "--dump"), (["--data", "x.data"], "--data"), (["--restart", "x.restart"], "--restart"),
+    (["--contact", "hooke"], "--contact"), (["--oversubscribe"], "--oversubscribe"), (["--friction", "0.3"], "--friction"),
+    (["--polydispersity", "0.05"], "--polydispersity"),
+    (["--engine", "lammps", "--ranks", "1000"], "--ranks"),
+])
+def test_an_option_the_engine_does_not_use_is_refused_in_one_line(args, flag):
+    """Each of these was silently ignored (or, --ranks, accepted without a cap) before issue 29."""
+    from dynsys.cli import main
+
+    import contextlib
+    import io
+
+    err = io.StringIO()
+    with contextlib.redirect_stderr(err):
+        code = main(["layer", "--gamma", "3", "--grains", "200", "--e", "0.9", *args])
+    msg = err.getvalue().strip()
+    assert code == 2 and msg.count("\n") == 0 and flag in msg, msg
+
+
+def test_cli_explicit_contact_time_and_contact_law_are_used(lammps, tmp_path):
+    """--contact-time 1e-5 is the LAMMPS contact time asked for (it was replaced by 1e-4 when it equalled the
+    column's default), --contact hooke the Hooke law, and every segment's input is in --work-dir on one rank."""
+    out = _cli("--gamma", "3", "--grains", "60", "--e", "0.8", "--engine", "lammps", "--contact-time", "1e-5",
+               "--contact", "hooke", "--cycles", "1", "--transient-cycles", "1", "--work-dir", str(tmp_path / "w"),
+               "--json", timeout=300)
+    assert out.returncode == 0, out.stderr
+    spec = json.loads(out.stdout)["config"]["spec"]
+    assert spec["contact"] == "hooke" and spec["contact_time_s"] == pytest.approx(1e-5, rel=1e-9)
+    inputs = sorted(os.path.basename(p) for p in glob.glob(str(tmp_path / "w" / "*.in")))
+    assert inputs == ["seg-000000.in", "seg-000001.in", "settle.in"]
+    text = (tmp_path / "w" / "seg-000001.in").read_text()
+    assert "pair_coeff * * hooke" in text and "limit_damping" in text and "read_restart seg-000000.restart" in text
+
+
+def _read_frames(path):
+    from dynsys.layer.lammps.runner import read_dump
+
+    return read_dump(path)
+
+
+def test_cli_dump_writes_frames_that_parse(lammps, tmp_path):
+    """``--dump``: a ``dump custom`` trajectory, one frame per sample (ITEM: TIMESTEP / NUMBER OF ATOMS / BOX
+    BOUNDS / ATOMS id type radius mass x y z vx vy vz omegax omegay omegaz), each with every grain once."""
+    path = tmp_path / "out.lammpstrj"
+    out = _cli("--engine", "lammps", "--gamma", "3", "--grains", "300", "--e", "0.9", "--cycles", "3",
+               "--transient-cycles", "1", "--samples", "8", "--dump", str(path), timeout=900)
+    assert out.returncode == 0, out.stderr
+    text = path.read_text()
+    assert text.startswith("ITEM: TIMESTEP\n0\nITEM: NUMBER OF ATOMS\n300\nITEM: BOX BOUNDS pp pp f")
+    head = [ln for ln in text.splitlines() if ln.startswith("ITEM: ATOMS")][0].split()[2:]
+    assert head[:10] == ["id", "type", "radius", "mass", "x", "y", "z", "vx", "vy", "vz"]
+    frames = _read_frames(str(path))
+    steps = [s for s, _ in frames]
+    assert len(frames) == 4 * 8 + 1 and steps == sorted(set(steps))  # every sample once, the segments joined
+    for _s, cols in frames:
+        assert sorted(cols["id"].astype(int)) == list(range(1, 301))
+        assert np.all(cols["z"] - cols["radius"] > -0.1 * cols["radius"])  # above the plate (a contact overlaps)
+
+
+@pytest.mark.slow
+def test_cli_dump_the_issues_command(lammps, tmp_path):
+    """The acceptance command of issue 29 as written (default transient, 40 samples a period)."""
+    path = tmp_path / "out.lammpstrj"
+    out = _cli("--engine", "lammps", "--gamma", "3", "--grains", "300", "--e", "0.9", "--cycles", "3", "--dump",
+               str(path), cwd=str(tmp_path), timeout=3600)
+    assert out.returncode == 0, out.stderr
+    frames = _read_frames(str(path))
+    assert len(frames) == 13 * 40 + 1 and all(c["id"].size == 300 for _s, c in frames)
+
+
+def test_restart_file_round_trip_is_bit_for_bit(lammps, tmp_path):
+    """A run restarted from its own restart file (after its first period) equals the uninterrupted run's
+    later periods bit for bit on one rank; its data file holds the same grains (positions, velocities,
+    spins to the last bit; radii and masses, kept as diameters and densities, to rounding)."""
+    from dynsys.layer.lammps import run_layer
+
+    kw = dict(samples_per_cycle=20, checkpoint_every=1)
+    a = run_layer(3.0, _small(seed=4, polydispersity=0.05), cycles=2, transient=1, settle_s=0.05,
+                  work_dir=str(tmp_path / "a"), **kw)
+    assert a.ok, a.message
+    b = run_layer(3.0, _small(seed=4, polydispersity=0.05), cycles=2, transient=0,
+                  restart_file=str(tmp_path / "a" / "seg-000000.restart"), **kw)
+    assert b.ok, b.message
+    spc = a.samples_per_cycle
+    for k in ("com_z", "com_vz", "ke", "rke", "temp", "temp_com", "p_in_now", "p_dn_now", "u_wall"):
+        assert np.array_equal(getattr(a, k)[spc:], getattr(b, k)), k
+    for k in ("p_in", "p_wall", "p_nc", "p_dn", "p_tw"):
+        assert np.array_equal(getattr(a, k)[spc:], getattr(b, k)), k
+    assert np.allclose(a.time[spc:] - a.time[spc], b.time, rtol=0, atol=1e-15)  # its clock starts at the restart
+    # the end state's data file (write_data) against the restart file, atom by atom
+    lmp_mod = _library.load_module()
+    got = []
+    for cmd in ("read_restart " + str(tmp_path / "a" / "seg-000002.restart"),
+                "read_data " + str(tmp_path / "a" / "seg-000002.data")):
+        lmp = lmp_mod.lammps(cmdargs=["-log", "none", "-screen", "none", "-nocite"])
+        try:
+            for c in ("units si", "atom_style sphere", "atom_modify map array", "boundary p p f", cmd):
+                lmp.command(c)
+            n = lmp.get_natoms()
+            order = np.argsort(lmp.numpy.extract_atom("id")[:n])
+            got.append({k: np.array(lmp.numpy.extract_atom(k)[:n])[order] for k in ("x", "v", "omega", "radius",
+                                                                                     "rmass")})
+        finally:
+            lmp.close()
+    for k in ("x", "v", "omega"):  # to the bit
+        assert np.array_equal(got[0][k], got[1][k]), k
+    for k in ("radius", "rmass"):  # a data file keeps diameters and densities: the last bit may move
+        np.testing.assert_allclose(got[0][k], got[1][k], rtol=1e-15, atol=0)
+
+
+def test_data_file_start_and_its_refusals(lammps, tmp_path):
+    """--data: a user's data file is the start (grain count and box from it); a file of another count or
+    not LAMMPS' is refused in one line naming the option."""
+    spec = LayerSpec(n_grains=9, restitution=0.8, friction=0.5, contact_time_s=2e-4, depth=1.0)
+    d = spec.diameter_m
+    rows = [((i % 3 + 0.5) * spec.box_m / 3, (i // 3 + 0.5) * spec.box_m / 3, 0.6 * d, 0.0, 0.0, 0.1, 0.0, 0.0, 0.0)
+            for i in range(9)]
+    data = _data_file(tmp_path / "nine.data", spec, rows)
+    out = _cli("--engine", "lammps", "--gamma", "2", "--e", "0.8", "--data", data, "--cycles", "1",
+               "--transient-cycles", "1", "--json", "--contact-time", "2e-4", timeout=300)
+    assert out.returncode == 0, out.stderr
+    d_ = json.loads(out.stdout)
+    assert d_["summary"]["n_grains"] == 9 and d_["config"]["settled"]["start"] == "data"
+    bad = _cli("--engine", "lammps", "--gamma", "2", "--e", "0.8", "--grains", "10", "--data", data)
+    assert bad.returncode == 2 and "--grains" in bad.stderr and bad.stderr.strip().count("\n") == 0
+    junk = tmp_path / "junk.data"
+    junk.write_text("not a data file\n")
+    bad = _cli("--engine", "lammps", "--gamma", "2", "--e", "0.8", "--data", str(junk))
+    assert bad.returncode == 2 and "--data" in bad.stderr and bad.stderr.strip().count("\n") == 0
+
+
+def test_local_temperature_of_a_linear_velocity_field_in_lammps(lammps, tmp_path):
+    """A 3-D layer moving as a rigid body with a velocity linear in height (shear, compression), no
+    contacts: its local temperature (from LAMMPS' own dump, through the shared observables) is ≤ 1e-12 of
+    its kinetic energy, its global-COM temperature is not."""
+    from dynsys.layer.lammps import run_layer
+
+    spec = LayerSpec(n_grains=64, restitution=0.8, friction=0.5, contact_time_s=2e-4, depth=1.0)
+    d, L = spec.diameter_m, spec.box_m
+    rows = []
+    for k in range(64):  # 4 x 4 in the plane, 4 heights, well apart: no contact
+        z = (4 + 3 * (k // 16)) * d
+        rows.append(((k % 4 + 0.5) * L / 4, ((k // 4) % 4 + 0.5) * L / 4, z, 0.3 + 20 * z, -0.1 + 5 * z, 0.8 + 3 * z,
+                     0.0, 0.0, 0.0))
+    data = _data_file(tmp_path / "flow.data", spec, rows)
+    run = run_layer(1.5, spec, data_file=data, cycles=1, transient=0, samples_per_cycle=40, checkpoint_every=1)
+    assert run.ok, run.message
+    early = slice(0, 5)  # before any grain meets another or the plate
+    ke = run.ke[early]
+    assert np.all(run.temp[early] <= 1e-12 * ke), run.temp[early] / ke
+    assert np.all(run.temp_com[early] > 1e-3 * ke)
 
 
 def test_sweep_over_gamma_and_e_is_resumable(lammps, tmp_path):

@@ -173,15 +173,19 @@ def to_layer_result(run: LammpsRun) -> LayerResult:
 def simulate(gamma: float, *, n_grains: int, e: float, restitution: float | None = None, friction: float = 0.5,
              contact_time: float | None = None, diameter: float | None = None, frequency_hz: float | None = None,
              g: float | None = None, cycles: int = 10, transient_cycles: int = 10, samples_per_cycle: int = 40,
-             seed: int = 1, ranks: int = 1, launcher: str = "auto", work_dir=None, resume: bool = False,
-             max_seconds: float | None = None, progress: bool | None = None, **spec_kw) -> LayerResult:
+             seed: int = 1, ranks: int = 1, oversubscribe: bool = False, launcher: str = "auto", work_dir=None,
+             resume: bool = False, max_seconds: float | None = None, progress: bool | None = None, dump=None,
+             data_file=None, restart_file=None, start: str = "cold", settle_s: float | None = None,
+             resume_hint: str = "resume=True", **spec_kw) -> LayerResult:
     """A 3-D layer of ``n_grains`` spheres on LAMMPS at Γ, as a :class:`~dynsys.layer.records.LayerResult`.
 
     SI at the edge like the column's :func:`dynsys.layer.engine.simulate`: ``restitution`` is the
     grain-plate e (default ``e``), ``contact_time`` s (default
     :data:`~dynsys.layer.lammps.spec.CONTACT_TIME_S`), ``diameter`` m (default: the paper's grain
-    mass at glass density).  ``ranks``, ``launcher``, ``work_dir``, ``resume``, ``max_seconds``:
-    :func:`~dynsys.layer.lammps.runner.run_layer`; further :class:`LayerSpec` fields by keyword.
+    mass at glass density).  ``ranks``, ``oversubscribe``, ``launcher``, ``work_dir``, ``resume``,
+    ``max_seconds``, ``dump``, ``data_file``, ``restart_file``, ``start``, ``settle_s``:
+    :func:`~dynsys.layer.lammps.runner.run_layer`; further :class:`LayerSpec` fields by keyword
+    (``contact``, ``polydispersity``, ``depth``, ...).
     """
     kw = dict(spec_kw)
     if contact_time is not None:
@@ -197,6 +201,8 @@ def simulate(gamma: float, *, n_grains: int, e: float, restitution: float | None
         dkw["g"] = g
     drive = Drive(**dkw)
     run = run_layer(drive.gamma, spec, drive=drive, cycles=cycles, transient=transient_cycles,
-                    samples_per_cycle=samples_per_cycle, ranks=ranks, launcher=launcher, work_dir=work_dir,
-                    resume=resume, max_seconds=max_seconds, progress=progress)
+                    samples_per_cycle=samples_per_cycle, ranks=ranks, oversubscribe=oversubscribe, launcher=launcher,
+                    work_dir=work_dir, resume=resume, max_seconds=max_seconds, progress=progress, dump=dump,
+                    data_file=data_file, restart_file=restart_file, start=start, settle_s=settle_s,
+                    resume_hint=resume_hint)
     return to_layer_result(run)

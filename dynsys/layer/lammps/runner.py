@@ -269,6 +269,8 @@ def probe_state(path: str, kind: str) -> dict:
         lmp.command(f"read_{kind} {path}")
         boxlo, boxhi, _xy, _yz, _xz, periodicity, _ = lmp.extract_box()
         n = int(lmp.get_natoms())
+        if n == 0:
+            raise ValueError("it holds no atoms")
         r = np.array(lmp.numpy.extract_atom("radius")[:n], dtype=float)
         m = np.array(lmp.numpy.extract_atom("rmass")[:n], dtype=float)
         x = np.array(lmp.numpy.extract_atom("x")[:n], dtype=float)
@@ -465,6 +467,7 @@ def run_layer(
     max_seconds: float | None = None,
     progress: bool | None = None,
     local_bins: int | None = None,
+    resume_hint: str = "resume=True",
 ) -> LammpsRun:
     """Drive a layer of ``spec.n_grains`` spheres at Γ on LAMMPS and return what it measured.
 
@@ -490,10 +493,10 @@ def run_layer(
     hot_speed_m_s : float, optional
         ``start="hot"``: standard deviation of the start velocities' components (default
         :data:`HOT_SPEED_M_S`).
-    data_file, restart_file : path, optional
+    data_file, restart_file : str or os.PathLike, optional
         Start from a LAMMPS data file (``atom_style sphere``) or restart file instead (box
         periodic in x and y, the lateral side of ``spec``, the plate plane z = 0 below every grain).
-    dump : path, optional
+    dump : str or os.PathLike, optional
         Write the trajectory there: one frame per sample, ``dump custom`` with the columns
         :data:`~dynsys.layer.lammps.script.DUMP_COLUMNS` (OVITO reads it).
     ranks : int, default 1
@@ -516,6 +519,8 @@ def run_layer(
     local_bins : int, optional
         Equal-count height bins of the local mean velocity
         (:data:`dynsys.layer.observables.DEFAULT_LOCAL_BINS`).
+    resume_hint : str, default "resume=True"
+        How the caller resumes a run, for the messages (the command line passes ``"--resume"``).
 
     Returns
     -------
@@ -617,7 +622,7 @@ def run_layer(
                 man = json.load(f)
             if not resume:
                 raise ParameterError("work_dir", folder, f"holds a LAMMPS run already (status {man.get('status')}): "
-                                     "resume it (resume=True, --resume) or remove the folder; it is never overwritten")
+                                     f"resume it ({resume_hint}) or remove the folder; it is never overwritten")
             if man.get("key") != key:
                 raise ParameterError("work_dir", folder, "cannot resume: the stored run has other parameters; "
                                      "remove the folder to start again")
@@ -682,7 +687,7 @@ def run_layer(
                 run_seg(cmds, name)
                 for ext in ("power", "state", "dump", "data"):
                     os.replace(os.path.join(folder, f"{name}.{ext}.part"), os.path.join(folder, f"{name}.{ext}"))
-                _reduce_segment(folder, name, spec, drive, first, dt, skip_first=i > 0, nbins=nbins, top=top,
+                _reduce_segment(folder, name, spec, drive, first, dt, nbins=nbins, top=top,
                                 keep_dump=dump is not None, origin=origin)
                 if i > 0:  # only the end state is kept as a data file
                     with contextlib.suppress(OSError):
@@ -693,14 +698,14 @@ def run_layer(
                     bar.update(n)
         except _Deadline:
             status, message = Status.TIME_LIMIT, (f"{budget.argument}={budget.max_seconds:g} s reached; the complete segments are kept"
-                                                 + ("" if own_tmp else f" in {folder} (resume=True continues)"))
+                                                 + ("" if own_tmp else f" in {folder} ({resume_hint} continues)"))
         except _LammpsError as exc:
             status, message = Status.FAILED, str(exc)
         except KeyboardInterrupt as exc:
             clean_partial(folder)
             note = ("LAMMPS run interrupted: no rank left running, partial files removed; "
                     + ("nothing kept (pass work_dir= to make it resumable)" if own_tmp else
-                       f"complete segments kept in {folder}; resume with resume=True"))
+                       f"complete segments kept in {folder}; resume with {resume_hint}"))
             with contextlib.suppress(Exception):
                 manifest(Status.INTERRUPTED.value)
             raise interrupted(exc, note) from None
@@ -724,28 +729,37 @@ def run_layer(
             shutil.rmtree(folder, ignore_errors=True)
 
 
-def _reduce_segment(folder, name, spec, drive, first, dt, *, skip_first, nbins, top, keep_dump, origin):
-    """The segment's dump reduced by :func:`dynsys.layer.observables.reduce_snapshots` into ``name.snap.npz``."""
+def _reduce_segment(folder, name, spec, drive, first, dt, *, nbins, top, keep_dump, origin):
+    """The segment's dump reduced by :func:`dynsys.layer.observables.reduce_snapshots` into ``name.snap.npz``.
+
+    The segment's last frame is the next segment's first (the same state, read back from the restart
+    file): it is reduced on its own (``tail_*``), used only when this segment is the run's last, so
+    that every sample comes from the same computation whether a run was restarted there or not.
+    """
     from dynsys.layer import observables
 
     path = os.path.join(folder, f"{name}.dump")
     frames = read_dump(path)
-    if skip_first:
-        frames = frames[1:]  # the segment's first frame is the previous segment's last
     A, w = drive.amplitude_m, drive.omega
-    steps = np.array([s for s, _ in frames], dtype=np.int64)
-    plate = A * (1.0 - np.cos(w * (steps - first) * dt))
-    vel = [np.stack([c["vx"], c["vy"], c["vz"]], axis=1) for _, c in frames]
-    sums = observables.reduce_snapshots(
-        ((c["z"], v, c["mass"], c["radius"]) for (_, c), v in zip(frames, vel)), plate_z=plate, nbins=nbins,
-        slab_m=script.PROFILE_BIN_D * spec.diameter_m, height_m=top, area_m2=spec.box_m**2,
-        phase=w * (steps - origin) * dt)
+    kw = dict(nbins=nbins, slab_m=script.PROFILE_BIN_D * spec.diameter_m, height_m=top, area_m2=spec.box_m**2)
+
+    def reduce(fr):
+        steps = np.array([s for s, _ in fr], dtype=np.int64)
+        vel = [np.stack([c["vx"], c["vy"], c["vz"]], axis=1) for _, c in fr]
+        sums = observables.reduce_snapshots(
+            ((c["z"], v, c["mass"], c["radius"]) for (_, c), v in zip(fr, vel)),
+            plate_z=A * (1.0 - np.cos(w * (steps - first) * dt)), phase=w * (steps - origin) * dt, **kw)
+        return steps, sums
+
+    steps, sums = reduce(frames[:-1])
+    tail_steps, tail = reduce(frames[-1:])
     tmp = os.path.join(folder, f"{name}.snap.part.npz")
     np.savez(tmp, steps=steps, **{k: getattr(sums, k) for k in ("temperature", "temperature_z", "temperature_com",
                                                                  "hist_z", "hist_h", "mom_z", "mom_h", "count",
                                                                  "volume", "energy", "energy_z")},
              slab_m=sums.slab_m, area=sums.area, snapshots=sums.snapshots, phase_snapshots=sums.phase_snapshots,
-             total_mass_kg=float(np.sum(frames[0][1]["mass"])) if frames else math.nan)
+             total_mass_kg=float(np.sum(frames[0][1]["mass"])) if frames else math.nan,
+             tail_steps=tail_steps, tail_temperature=tail.temperature, tail_temperature_z=tail.temperature_z)
     os.replace(tmp, os.path.join(folder, f"{name}.snap.npz"))
     if not keep_dump:
         os.remove(path)
@@ -757,11 +771,13 @@ def _load_snap(path):
     with np.load(path) as z:
         d = {k: z[k] for k in z.files}
     steps = d.pop("steps")
+    # files of format 2 before the tail (a segment's own first frame dropped instead of its last): None
+    tail = (d["tail_steps"], d["tail_temperature"], d["tail_temperature_z"]) if "tail_steps" in d else None
     sums = SnapshotSums(**{k: d[k] for k in ("temperature", "temperature_z", "temperature_com", "hist_z", "hist_h",
                                              "mom_z", "mom_h", "count", "volume", "energy", "energy_z")},
                         slab_m=float(d["slab_m"]), area=float(d["area"]), snapshots=int(d["snapshots"]),
                         phase_snapshots=d["phase_snapshots"])
-    return steps, sums, float(d.get("total_mass_kg", math.nan))
+    return steps, sums, float(d.get("total_mass_kg", math.nan)), tail
 
 
 def _add_sums(a, b):
@@ -820,17 +836,34 @@ def _collect(folder, spec, drive, segs, plan, status, message, spc, sps, segment
     st_rows, pw_rows, temps, snaps = [], [], [], None
     total_mass = math.nan
     nst, npw = len(script.STATE_COLUMNS), len(script.POWER_COLUMNS)
-    for i, (_c0, _n, measured) in enumerate(segs):
+    have = [i for i in range(len(segs)) if os.path.exists(os.path.join(folder, f"seg-{i:06d}.restart"))]
+    while have and have[-1] != len(have) - 1:
+        have.pop()
+    for i in have:
+        measured = segs[i][2]
         base = os.path.join(folder, f"seg-{i:06d}")
-        if not os.path.exists(base + ".restart"):
-            break
         st = _load_table(base + ".state")
-        st_rows.append(st if i == 0 else st[1:])  # a segment's first sample repeats the last one
+        last = i == have[-1]
+        steps, sums, mass, tail = _load_snap(base + ".snap.npz")
+        # a segment's last sample is the next one's first, computed again after read_restart: the
+        # next one's is kept (so a run restarted there has the same samples)
+        if tail is None:  # the earlier layout: the segment's first sample dropped
+            st_rows.append(st if i == 0 else st[1:])
+        else:
+            st_rows.append(st if last else st[:-1])
         pw_rows.append(_load_table(base + ".power"))
-        steps, sums, mass = _load_snap(base + ".snap.npz")
         if i == 0:
             total_mass = mass
         temps.append((steps, sums))
+        if last and tail is not None:
+            from dynsys.layer.observables import SnapshotSums
+
+            temps.append((tail[0], SnapshotSums(temperature=tail[1], temperature_z=tail[2],
+                                                temperature_com=np.zeros(tail[1].size), hist_z=np.zeros(0),
+                                                hist_h=np.zeros(0), mom_z=np.zeros(3), mom_h=np.zeros(3),
+                                                count=np.zeros((0, 0)), volume=np.zeros((0, 0)),
+                                                energy=np.zeros((0, 0)), energy_z=np.zeros((0, 0)), slab_m=0.0,
+                                                area=0.0, snapshots=0)))
         if measured:
             snaps = _add_sums(snaps, sums)
     settled = {}
