@@ -66,6 +66,10 @@ COARSE_095 = [2.5, 3.5, 4.5, 5.5, 7.0]
 E_SCAN = (0.6, 0.9)  # with 0.8 and 0.95: four e at Γ = E_SCAN_GAMMA
 E_SCAN_GAMMA = 3.5
 COLD = [(4.2, 1), (4.6, 1), (5.0, 1), (4.6, 2)]
+YC_GAMMA = 6.5
+YC = [(20.0, 1000), (15.0, 1000), (30.0, 1000), (20.0, 600), (20.0, 1600)]
+"""(f, N) of the centre-of-mass rise at Γ = YC_GAMMA against v₀ = Γg/ω and N (Yang & Candela's scaling),
+cold starts (the settled layer's centre of mass is the reference), the box as the grid's (14.1 d)."""
 START = "hot"
 """The start of the grid's runs: a hot gas relaxes to the driven state within a few periods, the settled
 layer warms over tens of periods near the well (a pilot cold run at Γ = 4.6 was still warming, 13 % over
@@ -78,7 +82,9 @@ def tasks() -> list[dict]:
     out = []
 
     def add(group, gamma, e, seed, start=START, **extra):
-        tid = f"{group}-e{e:g}-g{gamma:.2f}-s{seed}-{start}" + "".join(f"-{k}{v:g}" for k, v in extra.items())
+        short = {"frequency_hz": "f", "n_grains": "n"}
+        tid = f"{group}-e{e:g}-g{gamma:.2f}-s{seed}-{start}" + "".join(f"-{short.get(k, k)}{v:g}"
+                                                                      for k, v in extra.items())
         out.append({"id": tid, "group": group, "gamma": float(gamma), "e": float(e), "seed": int(seed),
                     "start": start, **extra})
 
@@ -96,6 +102,9 @@ def tasks() -> list[dict]:
             add("escan", E_SCAN_GAMMA, e, seed)
     for g, seed in COLD:
         add("cold", g, 0.8, seed, start="cold")
+    for seed in (1, 2):
+        for f, n in YC:
+            add("yc", YC_GAMMA, 0.8, seed, start="cold", frequency_hz=f, n_grains=n)
     return out
 
 
@@ -108,7 +117,9 @@ def _spec(task):
     from dynsys.layer.lammps import LayerSpec
 
     kw = dict(SPEC)
-    kw.update({k: task[k] for k in ("n_grains", "depth") if k in task})
+    if "n_grains" in task:  # the grid's box (depth 5 for 1000 grains): more grains, a deeper layer
+        kw["n_grains"] = int(task["n_grains"])
+        kw["depth"] = SPEC["depth"] * task["n_grains"] / SPEC["n_grains"]
     return LayerSpec(restitution=task["e"], seed=task["seed"], **kw)
 
 
@@ -133,7 +144,7 @@ def _run(task, transient, max_seconds):
                      work_dir=wd, resume=resume, max_seconds=max_seconds, progress=False, **kw)
 
 
-def record(task, run, extensions, stat, elapsed) -> dict:
+def record(task, run, extensions, stat, elapsed, cpu=math.nan) -> dict:
     """The run's JSON record (SI, per grain): settings, verdicts, every per-period sample."""
     from dynsys.layer.lammps import measure
 
@@ -166,7 +177,8 @@ def record(task, run, extensions, stat, elapsed) -> dict:
         "profile": {"height_d": keep(prof["height_m"] / d), "volume_fraction": keep(prof["volume_fraction"]),
                     "temperature_J": keep(prof["temperature_J"]), "count": keep(prof["count"])} if prof else {},
         "spec": run.spec.to_dict(), "dt_s": run.dt, "steps_per_cycle": run.steps_per_cycle,
-        "elapsed_s": elapsed, "loadavg": list(os.getloadavg()), "lammps_version": run.lammps_version,
+        "elapsed_s": elapsed, "cpu_s": cpu, "periods_run": run.transient + run.cycles,
+        "loadavg": list(os.getloadavg()), "lammps_version": run.lammps_version,
         "finished": time.strftime("%Y-%m-%d %H:%M:%S"),
     })
     return out
@@ -177,6 +189,7 @@ def run_task(task, max_seconds=None):
     from dynsys.layer.lammps import measure
 
     t0 = time.time()
+    c0 = time.process_time()  # LAMMPS runs in this process: its CPU time is counted
     transient = RUN["transient"]
     ext = 0
     while True:  # bounded: MAX_EXTENSIONS + 1 passes
@@ -187,13 +200,13 @@ def run_task(task, max_seconds=None):
         if not run.ok:
             if run.status.value == "time_limit":
                 return None
-            return record(task, run, ext, _not(run.message), time.time() - t0)
+            return record(task, run, ext, _not(run.message), time.time() - t0, time.process_time() - c0)
         s = measure.summary(run)
         from dynsys.layer.observables import Stationarity
 
         stat = Stationarity(**s["stationarity"])
         if stat.stationary or ext >= MAX_EXTENSIONS:
-            return record(task, run, ext, stat, time.time() - t0)
+            return record(task, run, ext, stat, time.time() - t0, time.process_time() - c0)
         ext += 1
         transient += EXTEND
 
@@ -281,7 +294,7 @@ def main(argv=None):
     r = sub.add_parser("run", help="run the next unfinished runs (resumable)")
     r.add_argument("--max-hours", type=float, default=None)
     r.add_argument("--max-runs", type=int, default=None)
-    r.add_argument("--only", nargs="*", default=None, help="groups: fine coarse escan cold")
+    r.add_argument("--only", nargs="*", default=None, help="groups: fine coarse escan cold yc")
     r.add_argument("--no-nice", action="store_true")
     sub.add_parser("status")
     sub.add_parser("analyse")
@@ -296,8 +309,251 @@ def main(argv=None):
     return cmd_analyse(a)
 
 
+# -----------------------------------------------------------------------------
+# the analysis
+# -----------------------------------------------------------------------------
+
+BEGIN, END = "<!-- layer-3d-study:begin -->", "<!-- layer-3d-study:end -->"
+
+
+def _runs(store, *, e=None, group=None, start=None, stationary=True):
+    out = []
+    for r in store["runs"]:
+        if r.get("status") != "completed":
+            continue
+        if e is not None and abs(r["e"] - e) > 1e-12:
+            continue
+        if group is not None and r["group"] not in group:
+            continue
+        if start is not None and r["start"] != start:
+            continue
+        if stationary is not None and bool(r["stationary"]) != stationary:
+            continue
+        out.append(r)
+    return out
+
+
+def _window(r, key):
+    a, b = r["window"]
+    return np.asarray(r["per_period"][key][a:b], dtype=float)
+
+
+def _ball(gammas, e, m):
+    import dynsys
+    from dynsys.config.params import Grains, PAPER_GRAINS
+
+    grains = Grains(e=e, lam=PAPER_GRAINS.lam, m=m)
+    out = []
+    for g in gammas:
+        rep = dynsys.energy_report(float(g), grains=grains)
+        out.append({"gamma": float(g), "power_W": float(rep.power_W), "temperature_J": float(rep.temperature_J)})
+    return out
+
+
+def analyse(store) -> dict:
+    """Every derived number of the study from its records (the per-period samples), with intervals."""
+    import dynsys
+    from dynsys.layer import observables as ob
+
+    T = 1.0 / FREQUENCY_HZ
+    res = {"ball_flip_gamma": dynsys.period_doubling_gamma(1), "ball_well_gamma": dynsys.grazing_gamma(1),
+           "runs": len(store["runs"]), "runs_planned": len(tasks()),
+           "not_stationary": [r["id"] for r in store["runs"] if not r["stationary"]],
+           "failed": [r["id"] for r in store["runs"] if r.get("status") != "completed"]}
+    rng = np.random.default_rng(0)
+    for e in (0.8, 0.95):
+        runs = _runs(store, e=e, group=("fine", "coarse"), start=START)
+        grid = {}
+        for r in runs:
+            grid.setdefault(round(r["gamma"], 4), []).append(r)
+        rows = []
+        for g in sorted(grid):
+            rs = grid[g]
+            p = [np.mean(_window(r, "work_J")) / T for r in rs]
+            t = [np.mean(_window(r, "temperature_J")) for r in rs]
+            tc = [np.mean(_window(r, "temperature_com_J")) for r in rs]
+            f2 = [math.log10(max(r["f2"]["ratio"], 1e-3)) for r in rs if math.isfinite(r["f2"]["ratio"])]
+            boot = []
+            for _ in range(1000):  # runs, then moving blocks of 4 periods in each (an f/2 state alternates)
+                pick = [rs[j] for j in rng.integers(0, len(rs), len(rs))]
+                vals = []
+                for r in pick:
+                    w_ = _window(r, "work_J")
+                    starts = rng.integers(0, w_.size - 3, w_.size // 4)
+                    vals.append(np.mean(np.concatenate([w_[k:k + 4] for k in starts])) / T)
+                boot.append(np.mean(vals))
+            rows.append({"gamma": g, "runs": len(rs), "seeds": sorted({r["seed"] for r in rs}),
+                         "power_W": float(np.mean(p)), "power_W_sd": float(np.std(p, ddof=1)) if len(p) > 1 else math.nan,
+                         "power_W_ci": ob.bootstrap_ci(boot), "temperature_J": float(np.mean(t)),
+                         "temperature_com_J": float(np.mean(tc)), "f2_log10_ratio": f2,
+                         "f2_states": [r["f2"]["state"] for r in rs],
+                         "kurtosis_z": float(np.mean([r["kurtosis_z"] for r in rs])),
+                         "balance_max_rel": float(max(r["balance_max_rel"] for r in rs))})
+        pts = {row["gamma"]: [_window(r, "work_J") / T for r in grid[row["gamma"]]] for row in rows
+               if 4.0 - 1e-9 <= row["gamma"] <= 5.2 + 1e-9 and len(grid[row["gamma"]]) > 0}
+        well = ob.well_fit(pts) if len(pts) >= 3 else {"gamma": math.nan, "confidence_interval": [math.nan, math.nan],
+                                                     "width": math.nan, "reason": "fewer than 3 Γ measured"}
+        onset_pts = {row["gamma"]: row["f2_log10_ratio"] for row in rows if row["f2_log10_ratio"]}
+        onset = ob.onset_fit(onset_pts) if len(onset_pts) >= 2 else {
+            "gamma": math.nan, "confidence_interval": [math.nan, math.nan], "width": math.nan,
+            "reason": "fewer than 2 Γ measured"}
+        m = runs[0]["spec"]["mass_kg"] if runs else SPEC["density_kg_m3"] * math.pi * DIAMETER_M**3 / 6 \
+            if "density_kg_m3" in SPEC else 2500 * math.pi * DIAMETER_M**3 / 6
+        res[f"e={e:g}"] = {"grid": rows, "energy_well": well, "f2_onset": onset,
+                           "ball": _ball([row["gamma"] for row in rows], e, m) if rows else []}
+    # E₀ against e at one Γ
+    es = {}
+    for r in _runs(store, group=("fine", "coarse", "escan"), start=START):
+        if abs(r["gamma"] - E_SCAN_GAMMA) < 1e-9:
+            es.setdefault(r["e"], []).append(float(np.mean(_window(r, "temperature_J"))))
+    if es:
+        m = store["runs"][0]["spec"]["mass_kg"]
+        ball = {e: _ball([E_SCAN_GAMMA], e, m)[0]["temperature_J"] for e in es}
+        rows = [{"e": e, "runs": len(v), "temperature_J": float(np.mean(v)),
+                 "temperature_J_sd": float(np.std(v, ddof=1)) if len(v) > 1 else math.nan,
+                 "ball_temperature_J": ball[e]} for e, v in sorted(es.items())]
+        x = np.log([1.0 / (1.0 - r["e"] ** 2) for r in rows])
+        y = np.log([r["temperature_J"] for r in rows])
+        slope = float(np.polyfit(x, y, 1)[0]) if len(rows) >= 2 else math.nan
+        xb = np.log([r["ball_temperature_J"] for r in rows])
+        res["e_scan"] = {"gamma": E_SCAN_GAMMA, "rows": rows, "log_slope_vs_1_over_1_minus_e2": slope,
+                         "ball_log_slope": float(np.polyfit(x, xb, 1)[0]) if len(rows) >= 2 else math.nan}
+    # Yang & Candela: the centre-of-mass rise against v₀ and N
+    yc = [r for r in _runs(store, group=("yc",), start="cold") if math.isfinite(r.get("com_rise_m", math.nan))]
+    if yc:
+        rows = []
+        for r in yc:
+            f = r.get("frequency_hz", FREQUENCY_HZ)
+            v0 = r["gamma"] * G / (2 * math.pi * f)
+            rows.append({"id": r["id"], "v0_m_s": v0, "n_grains": r["n_grains"], "rise_m": r["com_rise_m"],
+                         "seed": r["seed"], "frequency_hz": f})
+        res["yang_candela"] = {"rows": rows, **_yc_fit(rows, rng)}
+    return res
+
+
+def _yc_fit(rows, rng) -> dict:
+    """log rise = c + α log v₀ − β log N, least squares; intervals by resampling the runs."""
+    from dynsys.layer import observables as ob
+
+    def fit(rr):
+        X = np.array([[1.0, math.log(r["v0_m_s"]), -math.log(r["n_grains"])] for r in rr])
+        y = np.array([math.log(r["rise_m"]) for r in rr])
+        if np.linalg.matrix_rank(X) < 3 or np.any(~np.isfinite(y)):
+            return math.nan, math.nan
+        c, a, b = np.linalg.lstsq(X, y, rcond=None)[0]
+        return float(a), float(b)
+
+    ok = [r for r in rows if r["rise_m"] > 0]
+    a, b = fit(ok)
+    boot = [fit([ok[j] for j in rng.integers(0, len(ok), len(ok))]) for _ in range(2000)]
+    return {"alpha": a, "beta": b, "alpha_ci": ob.bootstrap_ci([x[0] for x in boot]),
+            "beta_ci": ob.bootstrap_ci([x[1] for x in boot]), "runs_used": len(ok),
+            "method": "least squares of log rise on log v0 and log N; bootstrap over the runs"}
+
+
+def _fmt(x, p=3):
+    return "—" if x is None or not np.isfinite(x) else f"{x:.{p}g}"
+
+
+def markdown(store, res) -> str:
+    lines = [f"*Generated by `python studies/layer_3d.py analyse` from {res['runs']} of {res['runs_planned']} "
+             f"planned runs ({time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}); "
+             f"{len(res['not_stationary'])} runs flagged not stationary (left out), {len(res['failed'])} failed.*", ""]
+    for e in (0.8, 0.95):
+        d = res.get(f"e={e:g}")
+        if not d or not d["grid"]:
+            continue
+        lines += [f"**e = {e:g}** (grains and plate; hot starts; mean over the stationary runs, the bootstrap 95 % "
+                  "interval over runs and periods; ball: `dynsys.energy_report` with the layer's grain mass)", "",
+                  "| Γ | runs (seeds) | P (W/grain) | 95 % CI | E₀ local (J) | E₀ global-COM (J) | f/2: log₁₀(order/floor) "
+                  "| kurtosis v_z | P ball (W) | E₀ ball (J) |", "|" + "---|" * 10]
+        for row, b in zip(d["grid"], d["ball"]):
+            ci = row["power_W_ci"]
+            f2 = ", ".join(f"{x:.1f}" for x in row["f2_log10_ratio"])
+            lines.append(f"| {row['gamma']:g} | {row['runs']} ({','.join(map(str, row['seeds']))}) | "
+                         f"{_fmt(row['power_W'], 4)} | [{_fmt(ci[0])}, {_fmt(ci[1])}] | {_fmt(row['temperature_J'])} | "
+                         f"{_fmt(row['temperature_com_J'])} | {f2} | {_fmt(row['kurtosis_z'])} | "
+                         f"{_fmt(b['power_W'])} | {_fmt(b['temperature_J'])} |")
+        w, o = d["energy_well"], d["f2_onset"]
+        lines += ["", f"* energy well (quadratic vertex near the grid minimum, bootstrap over runs and periods): "
+                  f"Γ = {_fmt(w['gamma'], 4)}, 95 % CI [{_fmt(w['confidence_interval'][0], 4)}, "
+                  f"{_fmt(w['confidence_interval'][1], 4)}] (width {_fmt(w['width'], 2)})"
+                  + (f"; {w['reason']}" if "reason" in w else f"; Γ used {w.get('gammas_used')}") + "; the ball's "
+                  f"well {res['ball_well_gamma']:.4f}",
+                  f"* f/2 onset (the mean log₁₀(order/floor) over runs crossing 1, i.e. 10 × the floor): Γ = "
+                  f"{_fmt(o['gamma'], 4)}, 95 % CI [{_fmt(o['confidence_interval'][0], 4)}, "
+                  f"{_fmt(o['confidence_interval'][1], 4)}]" + (f" ({o['reason']})" if "reason" in o else "")
+                  + f"; the ball's flip {res['ball_flip_gamma']:.4f}", ""]
+    if "e_scan" in res:
+        es = res["e_scan"]
+        lines += [f"**E₀ against e at Γ = {es['gamma']:g}**: " + "; ".join(
+            f"e = {r['e']:g}: {_fmt(r['temperature_J'])} J ({r['runs']} runs; ball {_fmt(r['ball_temperature_J'])})"
+            for r in es["rows"]) + f".  Log-log slope against 1/(1 − e²): layer {_fmt(es['log_slope_vs_1_over_1_minus_e2'])}, "
+                  f"the paper's closure {_fmt(es['ball_log_slope'])}.", ""]
+    if "yang_candela" in res:
+        y = res["yang_candela"]
+        lines += [f"**Centre-of-mass rise at Γ = {YC_GAMMA:g}** ({y['runs_used']} cold runs): rise ∝ v₀^α / N^β with "
+                  f"α = {_fmt(y['alpha'])} [{_fmt(y['alpha_ci'][0])}, {_fmt(y['alpha_ci'][1])}], "
+                  f"β = {_fmt(y['beta'])} [{_fmt(y['beta_ci'][0])}, {_fmt(y['beta_ci'][1])}] (Yang & Candela: "
+                  "α = 1.0 ± 0.2, β = 0.5 ± 0.1).", ""]
+    return "\n".join(lines) + "\n"
+
+
+def figures(store, res):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from dynsys.explore.plot import save_figure
+
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
+    for e, mk in ((0.8, "o"), (0.95, "s")):
+        d = res.get(f"e={e:g}")
+        if not d or not d["grid"]:
+            continue
+        g = [r["gamma"] for r in d["grid"]]
+        p = np.array([r["power_W"] for r in d["grid"]])
+        ci = np.array([r["power_W_ci"] for r in d["grid"]])
+        axes[0].errorbar(g, p, yerr=[p - ci[:, 0], ci[:, 1] - p], fmt=mk + "-", capsize=2,
+                         label=f"3-D layer, e = {e:g} (LAMMPS, 95 % CI)")
+        axes[0].plot(g, [b["power_W"] for b in d["ball"]], "k--" if e == 0.8 else "k:", lw=1,
+                     label=f"single inelastic ball (e = {e:g} grains)")
+        for r in d["grid"]:
+            axes[1].plot([r["gamma"]] * len(r["f2_log10_ratio"]), r["f2_log10_ratio"], mk, color="C0" if e == 0.8 else "C1",
+                         ms=4)
+        w = d["energy_well"]
+        if np.isfinite(w["gamma"]):
+            axes[0].axvspan(*w["confidence_interval"], color="C0" if e == 0.8 else "C1", alpha=0.15)
+    for ax in axes:
+        ax.axvline(res["ball_well_gamma"], color="gray", ls=":", label="ball's well 4.6033")
+        ax.axvline(res["ball_flip_gamma"], color="gray", ls="-.", label="ball's flip 3.7242")
+        ax.set_xlabel("Γ")
+    axes[1].axhline(1.0, color="k", lw=0.8, label="10 × the noise floor")
+    axes[0].set_ylabel("P per grain (W)")
+    axes[1].set_ylabel("log₁₀ (f/2 order / noise floor), per run")
+    axes[0].legend(fontsize=7)
+    axes[1].legend(fontsize=7)
+    fig.tight_layout()
+    save_figure(fig, os.path.join(ROOT, "docs", "figures", "layer_3d_power_f2.png"))
+
+
 def cmd_analyse(a):
-    raise SystemExit("analyse: not written yet")
+    store = load()
+    res = analyse(store)
+    store = load()
+    store["analysis"] = res
+    save(store)
+    text = markdown(store, res)
+    doc = os.path.join(ROOT, "docs", "layer-3d.md")
+    with open(doc, encoding="utf-8") as f:
+        t = f.read()
+    if BEGIN in t and END in t:
+        i, j = t.index(BEGIN) + len(BEGIN), t.index(END)
+        atomic_write_text(doc, t[:i] + "\n" + text + t[j:])
+    figures(store, res)
+    print(text)
+    return 0
 
 
 if __name__ == "__main__":

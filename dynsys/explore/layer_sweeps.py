@@ -41,7 +41,7 @@ LAYER_SCALARS: tuple[str, ...] = (
     "power_input", "power_dissipated_grains", "power_dissipated_plate", "power_input_W", "temperature",
     "temperature_sem", "temperature_J", "temperature_trend", "period", "alternation", "mean_gap", "gap_cv", "collision_phase",
     "collision_momentum", "n_collisions", "n_plate_impacts", "n_plate_collisions", "cycles", "elapsed_s",
-    "status",
+    "status", "temperature_com", "f2_order", "f2_floor", "stationary", "kurtosis",
 )
 """Per-run numbers: powers per grain ((g/ω)²/rad; ``power_input_W`` in W), mean temperature
 per grain mass and its block standard error ((g/ω)²; ``temperature_J`` in J), its trend
@@ -49,7 +49,10 @@ per grain mass and its block standard error ((g/ω)²; ``temperature_J`` in J), 
 stroboscopic period (cycles, 0 = none), :func:`alternation`, time-averaged mean gap (g/ω²)
 and its coefficient of variation, the circular mean phase (rad) and mean momentum per grain
 (g/ω) of the layer's plate collisions, counts, recorded cycles, wall time (s), and the
-status as its index in ``list(Status)``."""
+status as its index in ``list(Status)``; the global-COM temperature (``temperature`` is the local
+form), the f/2 order parameter of the centre-of-mass height and its noise floor
+(:func:`dynsys.layer.observables.subharmonic`), the stationarity verdict of the recorded window (1/0,
+:meth:`LayerResult.stationarity`) and the kurtosis of the vertical velocity about the local mean."""
 
 LAYER_SERIES: tuple[str, ...] = ("temperature_phase", "plate_momentum", "strobe_height", "strobe_velocity")
 """Per-run arrays: the temperature's course over the phase bins, and per recorded cycle the
@@ -99,8 +102,11 @@ def _reduce(res) -> tuple[np.ndarray, list[np.ndarray]]:
         "collision_momentum": float(np.mean(res.collision_momentum)) if res.collision_momentum.size else math.nan,
         "n_collisions": res.n_collisions, "n_plate_impacts": res.n_plate_impacts,
         "n_plate_collisions": res.collision_start.size, "cycles": res.cycles, "elapsed_s": res.elapsed_s,
-        "status": _STATUSES.index(res.status),
+        "status": _STATUSES.index(res.status), "temperature_com": res.temperature_com_mean(),
     }
+    f2 = res.f2()
+    row.update({"f2_order": f2.order, "f2_floor": f2.floor, "stationary": float(res.stationarity().stationary),
+                "kurtosis": res.kurtosis()})
     return np.array([row[k] for k in LAYER_SCALARS], dtype=float), [getattr(res, k) for k in LAYER_SERIES]
 
 

@@ -1,17 +1,17 @@
-"""Strong scaling of the LAMMPS layer: 1 vs 2 MPI ranks at N = 10⁴, interleaved, repeated.
+"""Strong scaling of the LAMMPS layer on the study's settled layer: 1 vs 2 MPI ranks, interleaved, repeated.
 
-Run:  python studies/bench/bench_lammps.py [--grains 10000] [--repeats 3] [--cycles 1]
+Run:  python studies/bench/bench_lammps.py [--repeats 3] [--cycles 1] [--grains 1000]
 
-Each repeat runs the same driven layer (Γ = 4, e = 0.8, μ = 0.5, Hertz, the paper's grains;
-contact time 1e-3 s = T/50, soft so that a timed period is 1 150 steps: the cost per step and
-grain hardly depends on it) on 1 and on 2 ranks in turn, the order alternating
-(``mpiexec -n K lmp`` for both, so start-up is paid alike).  Timed: the driven segment
-alone, from LAMMPS' own "Loop time" lines in the segment's log (settling and process
-start excluded; the whole wall time is reported beside it).  Reported: the speed-up
-t₁/t₂ per repeat, steps per second per grain, and the memory per grain (peak resident
-set of the ranks, sampled every 0.25 s, at N and N/4 on one rank: the slope).  The
-machine has 2 cores shared with other sessions: the load average is printed with every
-repeat.  Writes studies/bench/bench_lammps.json.
+The layer is the 3-D study's (``studies/layer_3d.py``: N = 1000 glass spheres of mean diameter 3.9 mm,
+±8 % polydispersity, box 14.1 d, Hertz–Mindlin contacts of contact time 3e-4 s, μ = 0.5, e = 0.8, Γ = 4.6
+at 20 Hz), settled once for 0.25 s on the plate at rest (one rank) into a restart file; each timed run
+starts from that restart file (``run_layer(restart_file=...)``: the settled layer, not a falling one)
+and drives ``--cycles`` periods on 1 and on 2 ranks in turn, the order alternating (``mpiexec -n K lmp``
+for both, so start-up is paid alike).  Timed: the driven segment alone, from LAMMPS' own "Loop time"
+lines in the segment's log (process start excluded; the whole wall time is reported beside it).
+Reported: the speed-up t₁/t₂ per repeat, grain-steps per second, and the memory per grain (peak
+resident set of the ranks at N and N/4 on one rank: the slope).  The machine has 2 cores shared with
+other sessions: the load average is printed with every repeat.  Writes studies/bench/bench_lammps.json.
 """
 
 from __future__ import annotations
@@ -52,15 +52,22 @@ def _watch_rss(stop, out):
     out.append(peak)
 
 
-def one(spec, ranks, cycles):
+def settled(spec, drive, folder):
+    """The study's settled layer (0.25 s on the plate at rest, one rank) as a restart file in ``folder``."""
+    run_layer(drive.gamma, spec, drive=drive, cycles=1, transient=0, checkpoint_every=1, settle_s=0.25,
+              work_dir=os.path.join(folder, "settle"))
+    return os.path.join(folder, "settle", "settled.restart")
+
+
+def one(spec, drive, restart, ranks, cycles):
     wd = tempfile.mkdtemp(prefix="bench-lammps-")
     stop, peak = threading.Event(), []
     th = threading.Thread(target=_watch_rss, args=(stop, peak), daemon=True)
     th.start()
     t0 = time.perf_counter()
     try:
-        r = run_layer(4.0, spec, cycles=cycles, transient=0, checkpoint_every=cycles, settle_s=0.02,
-                      launcher="mpiexec", ranks=ranks, work_dir=os.path.join(wd, "run"))
+        r = run_layer(drive.gamma, spec, drive=drive, cycles=cycles, transient=0, checkpoint_every=cycles,
+                      restart_file=restart, launcher="mpiexec", ranks=ranks, work_dir=os.path.join(wd, "run"))
         wall = time.perf_counter() - t0
         with open(os.path.join(wd, "run", "seg-000000.log"), encoding="utf-8") as f:
             loop = sum(float(m.group(1)) for m in re.finditer(r"Loop time of ([0-9.eE+-]+) on", f.read()))
@@ -74,24 +81,33 @@ def one(spec, ranks, cycles):
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--grains", type=int, default=10000)
+    ap.add_argument("--grains", type=int, default=1000)
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--cycles", type=int, default=1)
     a = ap.parse_args(argv)
     N = a.grains
-    spec = LayerSpec(n_grains=N, restitution=0.8, friction=0.5, contact_time_s=1e-3, seed=11)
-    quarter = spec.replace(n_grains=N // 4)
+    sys.path.insert(0, os.path.join(ROOT, "studies"))
+    import layer_3d as study
+    from dynsys.config.params import Drive
+
+    kw = dict(study.SPEC, n_grains=N, depth=study.SPEC["depth"] * N / study.SPEC["n_grains"])
+    spec = LayerSpec(restitution=0.8, seed=11, **kw)
+    quarter = spec.replace(n_grains=N // 4, depth=spec.depth / 4)
+    drive = Drive(gamma=4.6, frequency_hz=study.FREQUENCY_HZ)
+    tmp = tempfile.mkdtemp(prefix="bench-lammps-settled-")
+    restart, restart_q = settled(spec, drive, os.path.join(tmp, "n")), settled(quarter, drive, os.path.join(tmp, "q"))
     out = {"grains": N, "cycles": a.cycles, "spec": spec.to_dict(), "repeats": [], "cores": os.cpu_count(),
+           "gamma": drive.gamma, "start": "the study's settled layer (restart file)",
            "note": "2 cores shared with other sessions; 1- and 2-rank runs interleaved, order alternating"}
     for rep in range(a.repeats):
         row = {"load_before": os.getloadavg()[0]}
         for ranks in ((1, 2) if rep % 2 == 0 else (2, 1)):
-            res = one(spec, ranks, a.cycles)
+            res = one(spec, drive, restart, ranks, a.cycles)
             row[f"ranks{ranks}"] = res
             row[f"steps_per_s_per_grain_{ranks}"] = res["steps"] * N / res["loop_s"]
         row["speedup"] = row["ranks1"]["loop_s"] / row["ranks2"]["loop_s"]
         row["speedup_wall"] = row["ranks1"]["wall_s"] / row["ranks2"]["wall_s"]
-        q = one(quarter, 1, a.cycles)
+        q = one(quarter, drive, restart_q, 1, a.cycles)
         row["quarter"] = q
         row["memory_per_grain_B"] = (row["ranks1"]["peak_rss_B"] - q["peak_rss_B"]) / (N - N // 4)
         row["load_after"] = os.getloadavg()[0]
@@ -101,6 +117,7 @@ def main(argv=None):
               flush=True)
     sp = sorted(r["speedup"] for r in out["repeats"])
     out["speedup_median"], out["speedup_best"] = sp[len(sp) // 2], sp[-1]
+    shutil.rmtree(tmp, ignore_errors=True)
     atomic_write_text(os.path.join(HERE, "bench_lammps.json"), json.dumps(out, indent=1))
     print("speed-up 1 -> 2 ranks: median", out["speedup_median"], "best", out["speedup_best"])
 

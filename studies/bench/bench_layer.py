@@ -78,6 +78,18 @@ def speed(repeats):
     return out
 
 
+def by_size(ns, repeats):
+    """The driven fluid column (Γ = 4, e = r = 0.9, TC 10 µs at 20 Hz, hot start) at N grains, compiled:
+    collision events per CPU second, the sizes interleaved, best of the repeats (issue 29's N = 10², 10³, 10⁴)."""
+    table = {n: [] for n in ns}
+    for _ in range(repeats):
+        for n in ns:
+            cfg = ColumnConfig(n_grains=n, e=0.9, gamma=4.0, restitution=0.9, contact_time=1.2566e-3, cycles=20_000,
+                               samples_per_cycle=1, profile_bins=1)
+            table[n].append(one(cfg, ColumnStart(gap=0.01, spread=0.1, seed=1), 3_000_000, True))
+    return [{"n_grains": n, "best": max(r, key=lambda x: x["rate_per_cpu_s"]), "runs": r} for n, r in table.items()]
+
+
 def memory(ns):
     rows = []
     for n in ns:
@@ -122,12 +134,13 @@ def main(argv=None):
     comp = compilation()
     compile_column()
     sp = speed(1 if args.quick else 3)
+    sizes = by_size((100, 1000, 10_000), 1 if args.quick else 3)
     mem = memory((1000, 10_000) if args.quick else (1000, 10_000, 100_000))
     after = load()
     doc = {"machine": {"platform": platform.platform(), "cpus": os.cpu_count(), "python": platform.python_version(),
                        "load_before": before, "load_after": after,
                        "note": "shared 2-core machine: other sessions ran at the same time"},
-           "compilation": comp, "speed": sp, "memory": mem}
+           "compilation": comp, "speed": sp, "by_size": sizes, "memory": mem}
     (HERE / "bench_layer.json").write_text(json.dumps(doc, indent=1) + "\n")
     print(f"load average before {before[0]:.2f}, after {after[0]:.2f} (shared machine)")
     for c in comp:
@@ -136,6 +149,9 @@ def main(argv=None):
         print(f"{r['setup']}: compiled {r['compiled']['rate_per_cpu_s'] / 1e6:.2f} M/s per core "
               f"({r['compiled']['rate_per_wall_s'] / 1e6:.2f} M/s wall), Python "
               f"{r['python']['rate_per_cpu_s'] / 1e3:.1f} k/s, ratio {r['ratio']:.0f}")
+    for r in sizes:
+        print(f"driven fluid column N = {r['n_grains']:>6}: {r['best']['rate_per_cpu_s'] / 1e6:.2f} M collision "
+              f"events/s per core ({r['best']['rate_per_wall_s'] / 1e6:.2f} M/s wall)")
     for m in mem:
         print(f"N = {m['n_grains']:>6}: peak {m['peak_bytes'] / 1e6:.2f} MB, {m['bytes_per_grain']:.0f} B per grain")
 
