@@ -568,3 +568,28 @@ def test_sweep_over_gamma_and_e_is_resumable(lammps, tmp_path):
     assert time.monotonic() - t0 < 1.0 and b == json.loads(json.dumps(a))
     with pytest.raises(ParameterError, match="store"):
         sweep_layer_3d([3.5], resume=True, **kw)
+
+
+def test_cli_time_limit_says_how_to_resume_on_the_command_line(lammps, tmp_path):
+    """A LAMMPS run stopped by --max-seconds tells a command-line user to use --resume (it said resume=True),
+    and --resume then continues it."""
+    wd = str(tmp_path / "w")
+    args = ("--engine", "lammps", "--gamma", "3", "--grains", "60", "--e", "0.8", "--cycles", "40",
+            "--transient-cycles", "0", "--work-dir", wd)
+    out = _cli(*args, "--max-seconds", "20", timeout=600)
+    text = out.stdout + out.stderr
+    assert out.returncode == 3, text
+    assert "--resume" in text and "resume=True" not in text, text
+
+
+def test_spec_docstring_and_script_name_the_same_tangential_model():
+    """The spec's docstring named linear_history for every contact law while Hertz used Mindlin (issue 29)."""
+    from dynsys.layer.lammps import script, spec as spec_mod
+
+    doc = spec_mod.__doc__
+    assert "``tangential mindlin`` (the Hertz–Mindlin model) with ``\"hertz\"``" in doc
+    assert "linear_history`` with ``\"hooke\"``" in doc
+    hertz = script._model(LayerSpec(n_grains=100), 0.8)
+    hooke = script._model(LayerSpec(n_grains=100, contact="hooke"), 0.8)
+    assert "tangential mindlin" in hertz and "linear_history" not in hertz
+    assert "tangential linear_history" in hooke
