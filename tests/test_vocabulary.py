@@ -79,15 +79,21 @@ def test_every_option_of_every_command_is_the_tables(parsers):
     assert set(parsers) == set(REGISTRY)
     found = [p for name, parser in parsers.items() for p in problems_of(name, parser)]
     assert not found, "\n".join(found)
+    # the explorer's API endpoints that are no command (its page's helpers) name their queries so too
+    from dynsys.commands.explore import ENDPOINTS, parser_of
+
+    api = {f"/api/{e}": parser_of(e) for e, name in ENDPOINTS.items() if name not in REGISTRY}
+    found = [p for name, parser in api.items() for p in problems_of(name, parser)]
+    assert not found, "\n".join(found)
     # every concept is used somewhere, and the shared ones where the issue names them
-    used = {a.dest for p in parsers.values() for a in p._actions if getattr(a, "concept", None)}
+    used = {a.dest for p in [*parsers.values(), *api.values()] for a in p._actions if getattr(a, "concept", None)}
     assert set(vocab.CONCEPTS) <= used, set(vocab.CONCEPTS) - used
     has = {name: {a.dest for a in p._actions} for name, p in parsers.items()}
     for name in REGISTRY:
         assert {"json", "max_seconds"} <= has[name], name
     for name in ("orbit", "attractors", "continue"):
         assert "starts" in has[name], name
-    for name in ("simulate", "orbit", "attractors", "cascade", "continue", "chart", "energy"):
+    for name in ("simulate", "orbit", "attractors", "cascade", "continue", "chart", "energy", "layer"):
         assert "out" in has[name], name
 
 
@@ -142,14 +148,17 @@ def test_every_format_matplotlib_writes_is_a_figure_file(tmp_path):
 
 
 def test_scene_keys_of_the_table_exist():
-    """The scene key a concept names is a key of the scene schema (explore/scenes.py)."""
-    from dynsys.explore import scenes
+    """The scene key a concept names is a key of the scene schema (explore/scenes/: the sections of
+    schema.py, each output kind's OPTIONS)."""
+    from dynsys.explore.scenes import schema
+    from dynsys.explore.scenes.registry import OUTPUTS
 
-    text = inspect.getsource(scenes)
+    sections = {"system": schema._SYSTEM, "gamma": schema._GAMMA, "run": schema._RUN, "effects": schema._EFFECTS}
+    sections.update({f"outputs.{k}": v.options for k, v in OUTPUTS.items()})
     for c in vocab.CONCEPTS.values():
         if c.scene:
             table, key = c.scene.strip("[").split("].")
-            assert f'"{key}"' in text, (c.key, c.scene)
+            assert key in sections[table], (c.key, c.scene)
 
 
 def _cli(*argv, **kw):
@@ -222,6 +231,8 @@ def test_out_writes_the_json_record(tmp_path, capsys):
     ["continue", "--gamma", "1.4", "--restitution", "0.5", "--gamma-range", "1.3", "1.5", "--starts", "6"],
     ["cascade", "--band", "1"],
     ["energy", "--gamma", "2.5"],
+    ["simulate", "--gamma", "3.5", "--impacts", "5"],
+    ["layer", "--gamma", "3", "--grains", "10", "--e", "0.9", "--ball"],
 ])
 def test_record_is_the_json_the_cli_prints(argv):
     """What the web explorer answers (parse_args + record, no printing) is the --json record."""
@@ -292,5 +303,46 @@ def test_the_api_takes_effects_and_no_restitution_shorthand():
         if "effects" not in inspect.signature(getattr(dynsys, name)).parameters:
             missing.append(name)
     assert not missing, missing
-    known = {"lyapunov_exponents"}  # the "attractors" helper's (issue 25 point 2): restitution= goes
-    assert set(both) <= known, set(both) - known
+    # lyapunov_exponents keeps its old restitution= (and positional r) for one release, with a warning
+    assert set(both) <= {"lyapunov_exponents"}, set(both)
+    import warnings
+
+    from dynsys.orbits.lyapunov import lyapunov_exponents
+
+    with pytest.warns(DeprecationWarning, match="effects"):
+        old = lyapunov_exponents(1.2, restitution=0.5, n_steps=400, transient=100)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        new = lyapunov_exponents(1.2, effects=dynsys.Effects(restitution=0.5), n_steps=400, transient=100)
+    assert old.exponents == pytest.approx(new.exponents, abs=0) and new.effects.restitution == 0.5
+
+
+FIGURES = {
+    "simulate": ["--gamma", "3.5", "--impacts", "6"],
+    "orbit": ["--gamma", "4.2"],
+    "cascade": ["--band", "1"],
+    "energy": ["--gamma", "2.5"],
+    "continue": ["--gamma", "2.5", "--gamma-range", "2", "3", "--starts", "4"],
+}
+
+
+def test_every_command_whose_result_draws_takes_figure(parsers):
+    """--figure on every command whose result has a figure (its class's plot()) and on those that
+    draw their own (continue, chart)."""
+    import dynsys.commands as commands
+
+    drawn = {name for name, p in parsers.items() if "--figure" in p._option_string_actions}
+    assert set(FIGURES) | {"chart"} <= drawn, drawn
+    for name in drawn:
+        mod = commands.module(name)
+        assert hasattr(mod, "draw") or name in FIGURES, name  # a command draws itself or its result's plot()
+
+
+@pytest.mark.parametrize("name", sorted(FIGURES))
+def test_figure_writes_the_results_plot(name, tmp_path):
+    path = tmp_path / "f.png"
+    p = _cli(name, *FIGURES[name], "--figure", str(path), "--json", cwd=tmp_path)
+    assert p.returncode == 0, p.stderr
+    assert json.loads(p.stdout)["status"]  # the record is printed as without --figure
+    assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and path.stat().st_size > 10_000
+    assert sorted(x.name for x in tmp_path.iterdir()) == ["f.png"]  # no temporary left behind

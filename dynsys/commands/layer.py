@@ -20,9 +20,11 @@ with its own default when not given.
 
 from __future__ import annotations
 
-from dynsys._vocabulary import add
+from dynsys._vocabulary import add, record_file
 
 from . import DRIVE_FLAGS, drive_from_args
+
+NAME = "layer"
 
 FLAGS = {**DRIVE_FLAGS, "n_grains": "--grains", "e": "--e", "restitution": "--restitution",
          "contact_time": "--contact-time", "lam": "--lam", "m": "--m", "diameter": "--diameter",
@@ -88,6 +90,7 @@ def add_arguments(p) -> None:
     add(p, "data", default=None, note="lammps")
     add(p, "restart", default=None, note="lammps")
     add(p, "json")
+    add(p, "out", type=record_file, note="the --json record, as a .json file")
 
 
 def _given(args, key) -> bool:
@@ -107,8 +110,24 @@ def _refuse_other_engine(args) -> None:
                                  f"not of --engine {args.engine}")
 
 
+class _Run:
+    """A layer run and, with ``--ball``, the single ball's P and E₀ beside it (the command's result)."""
+
+    def __init__(self, result, ball):
+        self.result, self.ball = result, ball
+        self.status = result.status
+
+    def plot(self, ax=None, **kw):
+        return self.result.plot(ax=ax, **kw)
+
+
 def compute(args, budget):
-    """The layer run of the command line (validated; runs within ``budget``)."""
+    """The layer run of the command line (validated; runs within ``budget``), with the ball's P and E₀."""
+    res = _compute(args, budget)
+    return _Run(res, _ball(res) if args.ball else None)
+
+
+def _compute(args, budget):
     from dynsys._validate import ParameterError, check_nonnegative
 
     _refuse_other_engine(args)
@@ -196,20 +215,22 @@ def _run_lammps(args, drive, budget):
                              "too few spheres for a layer 5 diameters deep in a box at least 3 diameters wide") from None
 
 
-def to_record(res, args, budget) -> dict:
+def to_record(run, args, budget) -> dict:
     """:meth:`LayerResult.to_dict` (every array with ``--arrays``), and the ball's P and E₀ with ``--ball``."""
-    d = res.to_dict(arrays=args.arrays)
-    if args.ball:
-        d["ball"] = _ball(res)
+    d = run.result.to_dict(arrays=args.arrays)
+    if run.ball is not None:
+        d["ball"] = run.ball
     return d
 
 
-def notes(res) -> list:
+def notes(run) -> list:
     """The reason on stderr when the run did not complete."""
+    res = run.result
     return [] if res.ok else [f"{res.status}: {res.message or res.status.message}"]
 
 
-def show(res, args) -> None:
+def show(run, args) -> None:
+    res, ball = run.result, run.ball
     drive = res.drive
     s = res.summary()
     cfg = res.config
@@ -234,8 +255,7 @@ def show(res, args) -> None:
           f"{f2['order']:.3g} (floor {f2['floor']:.2g}: {f2['state']})")
     st = s["stationarity"]
     print(f"stationary             = {'yes' if st['stationary'] else 'no: ' + st['reason']}")
-    if args.ball:
-        ball = _ball(res)
+    if ball is not None:
         print(f"single ball            : P = {ball['power_W']:.6g} W, E0 = {ball['temperature_J']:.6g} J "
               f"({ball['signature']}, {ball['method']})")
 
