@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 
@@ -71,22 +72,56 @@ def test_to_dict_and_from_dict_are_inverses_field_by_field(run):
         LayerResult.from_dict(run.to_dict(arrays=False))
 
 
-def test_plot_draws_on_the_given_axes_and_returns_the_lines(run):
+def test_plot_draws_on_the_given_axes_and_returns_them(run, tmp_path, monkeypatch):
     import matplotlib
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from matplotlib.axes import Axes
+    from matplotlib.figure import Figure
 
-    fig, ax = plt.subplots()
-    lines = run.plot(ax, color="C3")
-    assert len(lines) == 1 and lines[0].axes is ax and lines[0].get_color() == "C3"
-    assert np.array_equal(lines[0].get_ydata(), run.com_height)
-    assert np.allclose(lines[0].get_xdata(), run.sample_time / (2 * math.pi))
-    w = run.plot(ax, quantity="plate_work")
-    assert np.array_equal(w[0].get_ydata(), run.plate_work)
+    monkeypatch.chdir(tmp_path)
+    fig = Figure()
+    ax = fig.subplots()
+    assert run.plot(ax, color="C3") is ax
+    line = ax.lines[-1]
+    assert line.get_color() == "C3"
+    assert np.array_equal(line.get_ydata(), run.com_height)
+    assert np.allclose(line.get_xdata(), run.sample_time / (2 * math.pi))
+    assert run.plot(ax, quantity="plate_work") is ax
+    assert np.array_equal(ax.lines[-1].get_ydata(), run.plate_work)
     with pytest.raises(dynsys.ParameterError, match="quantity"):
         run.plot(ax, quantity="nonsense")
-    plt.close(fig)
+    own = run.plot()  # a new figure's Axes, and no file written
+    assert isinstance(own, Axes) and own is not ax and np.array_equal(own.lines[-1].get_ydata(), run.com_height)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_record_speaks_dynsys_results(run, tmp_path):
+    """to_dict/from_dict inverse field by field (directly, through JSON, and through the CLI's JSON that
+    writes NaN as null), save -> dynsys.load, and to_xarray's CF attributes with engine, status, effects."""
+    d = run.to_dict()
+    for got in (LayerResult.from_dict(d), LayerResult.from_dict(json.loads(json.dumps(d))),
+                LayerResult.from_dict(json.loads(json.dumps(d).replace("NaN", "null")))):
+        assert got == run
+        for f in dataclasses.fields(run):
+            a, b = getattr(run, f.name), getattr(got, f.name)
+            if isinstance(a, np.ndarray):
+                assert a.dtype == b.dtype and a.shape == b.shape and np.array_equal(a, b, equal_nan=True), f.name
+            else:
+                assert type(a) is type(b) and (a == b or a != a), f.name
+    changed = dict(d, arrays=dict(d["arrays"], com_height=[x + 1e-12 for x in d["arrays"]["com_height"]]))
+    assert LayerResult.from_dict(changed) != run  # the comparison sees one changed array
+    p = run.save(tmp_path / "layer")
+    back = dynsys.load(p)
+    assert type(back) is LayerResult and back == run
+    ds = run.to_xarray()
+    for name in list(ds.data_vars) + list(ds.coords):
+        assert "long_name" in ds[name].attrs and "units" in ds[name].attrs, name
+    assert ds.attrs["engine"] == run.engine == "column" and ds.attrs["status"] == "completed"
+    assert ds.attrs["dynsys_type"].endswith("LayerResult")
+    eff = json.loads(ds.attrs["effects"])
+    assert eff["e"] == run.e and eff["restitution"] == run.config["restitution"]
+    assert ds["com_height"].attrs["units"] == "m"
 
 
 def test_record_is_engine_neutral():

@@ -124,6 +124,7 @@ import math
 
 import numpy as np
 
+from dynsys._results import Result, type_tag
 from dynsys.config.params import Drive, Grains
 from dynsys.model.records import Status, json_ready, summarize_array
 
@@ -218,15 +219,22 @@ def _f64(a):
     return np.ascontiguousarray(a, dtype=np.float64)
 
 
-@dataclasses.dataclass(frozen=True, kw_only=True)
-class LayerResult:
+@dataclasses.dataclass(frozen=True, kw_only=True, eq=False)
+class LayerResult(Result):
     """A simulated layer: configuration, status and what was measured (module docstring).
 
     Construct with keywords (every array field of the module docstring's table);
     arrays are stored as contiguous numpy arrays (float64; ``collision_impacts``,
     ``impact_cycle`` and ``impact_grain`` int64).  Derived numbers (:meth:`power_input`, :meth:`temperature_mean`, ...)
     are dimensionless per grain; the ``*_J`` / ``*_W`` methods give SI.
+
+    It speaks :mod:`dynsys.results`: ``==`` compares field by field (arrays by dtype, shape and
+    value, NaN equal to NaN), :meth:`to_dict`/:meth:`from_dict` are inverses (also through
+    JSON), ``save(path)`` writes a tagged JSON file that ``dynsys.load`` reads back as the record,
+    :meth:`plot` draws into ``ax`` (:func:`dynsys.explore.layer_plots.layer_result`).
     """
+
+    _figure = "dynsys.explore.layer_plots:layer_result"
 
     engine: str
     config: dict
@@ -283,6 +291,11 @@ class LayerResult:
         if self.bound_reached not in BOUNDS:
             raise ParameterError("bound_reached", self.bound_reached, f"must be one of {list(BOUNDS)}")
         object.__setattr__(self, "status", Status(self.status))
+        # plain data (numpy scalars as Python numbers, tuples as lists): what the JSON gives back
+        object.__setattr__(self, "config", json_ready(dict(self.config)))
+        for k in ("cycles", "elapsed_s"):
+            object.__setattr__(self, k, float(getattr(self, k)))
+        object.__setattr__(self, "message", str(self.message))
         for k in _ARRAYS:
             a = getattr(self, k)
             a = np.ascontiguousarray(a, dtype=np.int64) if k in _INTS else _f64(a)
@@ -557,29 +570,27 @@ class LayerResult:
                 v = __import__("json").dumps(json_ready(v))
             attrs[k] = int(v) if isinstance(v, (bool, np.bool_)) else ("" if v is None else v)
         attrs["config"] = __import__("json").dumps(json_ready(self.config))
+        attrs["dynsys_type"] = type_tag(self)
+        attrs["engine"], attrs["status"] = self.engine, str(self.status.value)
+        attrs["effects"] = __import__("json").dumps(json_ready(self.physics()))
         return xr.Dataset(data, coords=coords, attrs=attrs)
+
+    def physics(self) -> dict:
+        """The physics the engine put in (the layer's counterpart of a ball run's ``Effects``): grain
+        and plate restitution, and per engine its contact model (column: TC duration, gap, spread;
+        LAMMPS: contact law, friction, contact time, polydispersity).  Read from :attr:`config`."""
+        c = self.config
+        keys = ("e", "restitution", "contact_time", "lam", "diameter", "spread") if self.engine == "column" else \
+            ("e", "restitution", "wall_restitution", "contact", "friction", "contact_time_s", "polydispersity",
+             "diameter_m")
+        return {k: c[k] for k in keys if k in c}
 
     def plot(self, ax=None, *, quantity: str = "com_height", **kw):
         """Draw ``quantity`` (a sample or cycle array: ``"com_height"``, ``"temperature"``,
-        ``"temperature_com"``, ``"plate_work"``, ...) against time in plate cycles on ``ax`` (a new
-        figure's axes if None); ``kw`` go to ``ax.plot``.  Returns the list of lines drawn."""
-        from dynsys._validate import check_choice
-
-        check_choice("quantity", quantity, SAMPLE_FIELDS[1:] + CYCLE_FIELDS)
-        if ax is None:
-            import matplotlib.pyplot as plt
-
-            _fig, ax = plt.subplots()
-        y = getattr(self, quantity)
-        if quantity in SAMPLE_FIELDS:
-            x = self.sample_time / _TWO_PI
-        else:
-            x = np.arange(y.size, dtype=float)
-        kw.setdefault("label", f"{quantity} ({self.engine}, Γ={self.gamma:g}, N={self.n_grains})")
-        lines = ax.plot(x, y, **kw)
-        ax.set_xlabel("time (plate cycles)")
-        ax.set_ylabel(f"{_ATTRS[quantity][0]} ({_ATTRS[quantity][1]})")
-        return lines
+        ``"temperature_com"``, ``"plate_work"``, ...) against time in plate cycles into ``ax`` (a new
+        figure's Axes when None) and return that Axes; ``kw`` go to ``ax.plot``.  Writes no file
+        (:func:`dynsys.explore.layer_plots.layer_result`)."""
+        return super().plot(ax=ax, quantity=quantity, **kw)
 
     def __repr__(self) -> str:
         msg = f", message={self.message!r}" if self.message else ""
