@@ -478,7 +478,8 @@ def markdown(store, res) -> str:
         lines += ["", f"* energy well (quadratic vertex near the grid minimum, bootstrap over runs and periods): "
                   f"Γ = {_fmt(w['gamma'], 4)}, 95 % CI [{_fmt(w['confidence_interval'][0], 4)}, "
                   f"{_fmt(w['confidence_interval'][1], 4)}] (width {_fmt(w['width'], 2)})"
-                  + (f"; {w['reason']}" if "reason" in w else f"; Γ used {w.get('gammas_used')}") + "; the ball's "
+                  + (f"; {w['reason']}" if w.get("reason") else "") + f"; Γ used {w.get('gammas_used')}; "
+                  f"{w.get('outside', 0)} of {w.get('draws', 0)} resamples beyond them or without a minimum; the ball's "
                   f"well {res['ball_well_gamma']:.4f}",
                   f"* f/2 onset (the mean log₁₀(order/floor) over runs crossing 1, i.e. 10 × the floor): Γ = "
                   f"{_fmt(o['gamma'], 4)}, 95 % CI [{_fmt(o['confidence_interval'][0], 4)}, "

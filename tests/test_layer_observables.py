@@ -139,6 +139,17 @@ def test_well_fit_finds_a_known_vertex_and_its_interval_covers_it():
     assert lo < truth < hi and w["width"] < 0.1 and abs(w["gamma"] - truth) < 0.03
 
 
+def test_well_fit_of_a_flat_power_resolves_no_well():
+    """P flat within its noise (no well): the interval is not a narrow one made of the few resamples that
+    happened to curve up inside the window (dropping the others did that): it spans the Γ fitted, unresolved."""
+    rng = np.random.default_rng(1)
+    gam = [4.4, 4.5, 4.6, 4.7]
+    pts = {g: [1.0 + 0.02 * rng.normal(size=20)] for g in gam}
+    w = ob.well_fit(pts, draws=400)
+    assert not w["resolved"] and w["reason"]
+    assert w["confidence_interval"] == [min(gam), max(gam)]  # the old fit gave [4.50, 4.68] here
+
+
 def test_onset_fit_interpolates_the_crossing():
     gam = [3.0, 3.5, 4.0, 4.5]
     pts = {3.0: [0.0, 0.1, -0.1], 3.5: [0.4, 0.6, 0.5], 4.0: [1.4, 1.6, 1.5], 4.5: [3.0, 3.1, 2.9]}

@@ -601,9 +601,14 @@ def well_fit(points: dict, *, window: float = 0.35, draws: int = 2000, seed: int
     measured period of that run).  The point estimate fits the run means (every run
     weighted alike) within ``window`` of the Γ of the lowest mean; the bootstrap resamples,
     at every Γ, the runs (seeds, starts) with replacement and, inside each run, its periods
-    in blocks (moving blocks of 4), refits and takes the vertex.  Returns ``gamma``, the
-    ``confidence_interval`` at ``level``, its ``width``, the Γ used, the draws whose vertex fell
-    outside them (``outside``), and the grid minimum.
+    in blocks (moving blocks of 4), refits and takes the vertex.  A draw whose vertex falls beyond
+    the Γ fitted counts at the window's edge (it widens the interval, it is not dropped); the
+    fraction of draws whose quadratic has no minimum is added to the level.  When more than
+    1 − ``level`` of the draws have no minimum the well is not resolved and the interval is the
+    whole window.  Returns ``gamma``, the ``confidence_interval`` at ``level``, its ``width``,
+    ``resolved`` (False, with a ``reason``, when unresolved or when the interval reaches the
+    window's edge), the Γ used, the draws outside them (``outside``) and without a minimum
+    (``no_minimum``), and the grid minimum.
     """
     gs = np.array(sorted(points), dtype=float)
     means = np.array([np.mean([np.mean(r) for r in points[g]]) for g in gs])
@@ -638,12 +643,33 @@ def well_fit(points: dict, *, window: float = 0.35, draws: int = 2000, seed: int
                 yx.append(float(sample.mean()))
         out.append(fit(gx, yx))
     out = np.array(out)
-    inside = np.isfinite(out) & (out >= use.min()) & (out <= use.max())
-    ci = bootstrap_ci(np.where(inside, out, np.nan), level)
-    return {"gamma": float(est), "confidence_interval": ci, "width": float(ci[1] - ci[0]), "level": level,
+    lo_g, hi_g = float(use.min()), float(use.max())
+    inside = np.isfinite(out) & (out >= lo_g) & (out <= hi_g)
+    concave = ~np.isfinite(out)  # a resample whose quadratic has no minimum: no well in it
+    frac_concave = float(np.mean(concave))
+    # a vertex beyond the Γ fitted says the well is at least that far: clipped to the window's edge (kept, not
+    # dropped, so such draws widen the interval instead of vanishing); resamples without a minimum widen the level
+    clipped = np.clip(out[~concave], lo_g, hi_g)
+    resolved = frac_concave <= 1.0 - level
+    if resolved:
+        ci = bootstrap_ci(clipped, min(level + frac_concave, 1.0 - 1e-9))
+        if not np.all(np.isfinite(ci)):
+            resolved, ci = False, [lo_g, hi_g]
+    else:
+        ci = [lo_g, hi_g]
+    edge = resolved and (ci[0] <= lo_g or ci[1] >= hi_g)
+    reason = "" if resolved and not edge else (
+        f"the interval reaches the edge of the Γ fitted ({lo_g:g}-{hi_g:g}): the well is not bounded by them"
+        if resolved else f"{100 * frac_concave:.0f} % of the resamples have no minimum: no well resolved; the interval "
+                         f"is the whole window {lo_g:g}-{hi_g:g}")
+    return {"gamma": float(est), "confidence_interval": [float(ci[0]), float(ci[1])], "width": float(ci[1] - ci[0]),
+            "level": level, "resolved": bool(resolved and not edge), "reason": reason,
             "gammas_used": use.tolist(), "draws": draws, "outside": int(np.count_nonzero(~inside)),
+            "no_minimum": int(np.count_nonzero(concave)),
             "grid_min_gamma": gmin, "method": f"quadratic vertex within ±{window} of the grid minimum; "
-                                             "bootstrap over runs at each Γ and moving blocks of 4 periods"}
+                                             "bootstrap over runs at each Γ and moving blocks of 4 periods; vertices "
+                                             "beyond the window clipped to its edge, fits without a minimum widen "
+                                             "the level"}
 
 
 def onset_fit(points: dict, *, draws: int = 2000, seed: int = 0, level: float = 0.95, threshold: float = 1.0) -> dict:
@@ -674,11 +700,17 @@ def onset_fit(points: dict, *, draws: int = 2000, seed: int = 0, level: float = 
             r = np.asarray(points[g], dtype=float)
             vals.append(float(np.mean(r[rng.integers(0, r.size, r.size)])))
         out.append(crossing(vals))
-    ci = bootstrap_ci(out, level)
+    out = np.asarray(out, dtype=float)
+    frac_none = float(np.mean(~np.isfinite(out)))
+    # resamples without a crossing are not dropped silently: they widen the level, and past 1 - level the onset
+    # is not resolved on this grid
+    ci = bootstrap_ci(out, min(level + frac_none, 1.0 - 1e-9)) if frac_none <= 1.0 - level else [math.nan, math.nan]
     d = {"gamma": est, "confidence_interval": ci, "width": float(ci[1] - ci[0]) if np.all(np.isfinite(ci)) else math.nan,
          "level": level, "draws": draws, "no_crossing_draws": int(np.count_nonzero(~np.isfinite(out))),
          "method": f"first Γ where the mean log10(order/floor) over runs crosses {threshold} (linear interpolation); "
                    "bootstrap over runs at each Γ"}
     if not math.isfinite(est):
         d["reason"] = "the mean never crosses the threshold on the grid"
+    elif frac_none > 1.0 - level:
+        d["reason"] = f"{100 * frac_none:.0f} % of the resamples do not cross: the onset is not resolved on this grid"
     return d
