@@ -509,6 +509,29 @@ def test_restart_file_round_trip_is_bit_for_bit(lammps, tmp_path):
         np.testing.assert_allclose(got[0][k], got[1][k], rtol=1e-15, atol=0)
 
 
+def test_a_settled_layers_restart_file_is_a_start(lammps, tmp_path):
+    """A layer settled on the plate overlaps it by its contacts' deformation: its own restart file is a valid
+    start (it was refused as 'a grain below the plate', so bench_lammps could not time the settled layer); a
+    grain sunk half into the plate is still refused in one line."""
+    from dynsys.layer.lammps import run_layer
+    from dynsys.layer.lammps.runner import probe_state
+
+    spec = _small(seed=4)
+    wd = tmp_path / "s"
+    run_layer(3.0, spec, cycles=1, transient=0, checkpoint_every=1, settle_s=0.1, work_dir=str(wd))
+    settled = str(wd / "settled.restart")
+    low = probe_state(settled, "restart")["lowest_m"]
+    assert -0.05 * spec.diameter_m < low < 0.0  # resting grains overlap the plate
+    run = run_layer(3.0, spec, cycles=1, transient=0, checkpoint_every=1, restart_file=settled)
+    assert run.ok, run.message
+    d = spec.diameter_m
+    sunk = _data_file(tmp_path / "sunk.data", LayerSpec(n_grains=1, restitution=0.8, contact_time_s=2e-4, depth=1 / 9),
+                      [(d, d, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)])
+    with pytest.raises(ParameterError, match="data_file.*overlapping"):
+        run_layer(3.0, LayerSpec(n_grains=1, restitution=0.8, contact_time_s=2e-4, depth=1 / 9), data_file=sunk,
+                  cycles=1, transient=0)
+
+
 def test_data_file_start_and_its_refusals(lammps, tmp_path):
     """--data: a user's data file is the start (grain count and box from it); a file of another count or
     not LAMMPS' is refused in one line naming the option."""

@@ -421,6 +421,10 @@ def _file_hash(path: str) -> str:
     return h.hexdigest()
 
 
+START_OVERLAP = 0.05
+"""Largest overlap of a start file's grain with the plate, in diameters, taken as a contact (more: below it)."""
+
+
 def _check_start_file(argument: str, path, spec: LayerSpec, kind: str) -> tuple[str, dict]:
     path = os.fspath(path)
     if not os.path.isfile(path):
@@ -435,9 +439,13 @@ def _check_start_file(argument: str, path, spec: LayerSpec, kind: str) -> tuple[
     if not (info["periodic"][0] and info["periodic"][1]) or info["periodic"][2]:
         raise ParameterError(argument, path, "needs a box periodic in x and y and not in z (boundary p p f)")
     (x0, x1), (y0, y1), (z0, _z1) = info["box"]
-    if not z0 < 0.0 <= info["lowest_m"] + 1e-9 * spec.diameter_m:
+    # a grain resting on the plate overlaps it by its contact's deformation (a settled layer's bottom grains by
+    # ~0.2 % of d under the weight above them): up to START_OVERLAP of the diameter is a contact, more is a grain
+    # below the plate
+    if not z0 < 0.0 <= info["lowest_m"] + START_OVERLAP * spec.diameter_m:
         raise ParameterError(argument, path, "needs the plate plane z = 0 inside the box (zlo < 0) and every grain "
-                             f"above it (lowest grain bottom at {info['lowest_m']:.6g} m)")
+                             f"above it, overlapping it by at most {START_OVERLAP:g} of a diameter (lowest grain "
+                             f"bottom at {info['lowest_m']:.6g} m)")
     if abs((x1 - x0) - spec.box_m) > 1e-9 * spec.box_m or abs((y1 - y0) - spec.box_m) > 1e-9 * spec.box_m:
         raise ParameterError(argument, path, f"has a lateral box {x1 - x0:.9g} x {y1 - y0:.9g} m; the spec's is "
                              f"{spec.box_m:.9g} m square (give box_side_m=)")
