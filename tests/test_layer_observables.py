@@ -129,6 +129,22 @@ def test_stationarity_flags_drift_and_a_dying_period_two_transient():
 # -- the well and the onset -------------------------------------------------------------------------
 
 
+def test_stationarity_false_alarms_are_rare_and_real_drifts_are_caught():
+    """Per branch of a 20-period window (10 values, as the 3-D study tests an f/2 state), white noise of
+    10 % is flagged as drifting in ≤ 5 % of series (least squares' t > 3 on 8 degrees of freedom: 1.7 %, plus
+    the 5 % change rule), and a 25 % drift under 5 % noise in ≥ 90 %.  The former block-mean error flagged
+    29 % of white-noise series (the 3-D study left out runs for it)."""
+    rng = np.random.default_rng(0)
+
+    def flagged(y):
+        return not ob.stationarity({"w": y}, period=1).stationary
+
+    noise = [flagged(1.0 + 0.1 * rng.normal(size=10)) for _ in range(2000)]
+    drift = [flagged(1.0 + 0.05 * rng.normal(size=10) + np.linspace(0.0, 0.25, 10)) for _ in range(500)]
+    assert np.mean(noise) <= 0.05, np.mean(noise)
+    assert np.mean(drift) >= 0.9, np.mean(drift)
+
+
 def test_well_fit_finds_a_known_vertex_and_its_interval_covers_it():
     rng = np.random.default_rng(0)
     gam = np.round(np.arange(4.0, 5.21, 0.1), 2)

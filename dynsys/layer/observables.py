@@ -507,19 +507,23 @@ class Stationarity:
 
 
 def _drift_t(y) -> tuple[float, float, float]:
+    """(drift t, halves t, relative change) of one per-cycle series.
+
+    The drift's standard error is least squares' (the residual scatter about the line, n − 2 degrees of
+    freedom), inflated by (1 + ρ)/(1 − ρ) for a positive lag-1 autocorrelation ρ of the residuals (ρ
+    clipped to [0, 0.9]).  It used the scatter of 2 or 4 block means of the residuals, which the fitted
+    line itself removes (with 2 blocks their difference is the slope's own): that underestimated the error
+    five-fold on 10 cycles and flagged 29 % of white-noise series as drifting (``tests/test_layer_observables``).
+    """
     y = np.asarray(y, dtype=float)
     n = y.size
     k = np.arange(n) - 0.5 * (n - 1)
     slope = float(np.dot(k, y - y.mean()) / np.dot(k, k))
-    # the line's change over the window against the scatter of block means about it
     resid = y - y.mean() - slope * k
-    b = 4 if n >= 16 else 2
-    m = n // b
-    bm = resid[n - m * b:].reshape(b, m).mean(axis=1)
-    # standard error of the slope from the block means' scatter (each block mean has variance s_b²)
-    sb = float(bm.std(ddof=1)) if b > 1 else 0.0
-    kb = (np.arange(b) - 0.5 * (b - 1)) * m
-    se_slope = sb / math.sqrt(float(np.dot(kb, kb))) if sb > 0 else 0.0
+    ss = float(np.dot(resid, resid))
+    rho = float(np.dot(resid[:-1], resid[1:]) / ss) if ss > 0 else 0.0
+    rho = min(max(rho, 0.0), 0.9)
+    se_slope = math.sqrt(ss / max(n - 2, 1) * (1.0 + rho) / (1.0 - rho) / float(np.dot(k, k)))
     scale = float(np.std(y)) + 1e-300
     if se_slope <= 1e-12 * scale / max(n, 1):
         se_slope = 1e-12 * scale / max(n, 1) + 1e-300
