@@ -153,6 +153,9 @@ def test_well_fit_finds_a_known_vertex_and_its_interval_covers_it():
     w = ob.well_fit(pts, draws=400)
     lo, hi = w["confidence_interval"]
     assert lo < truth < hi and w["width"] < 0.1 and abs(w["gamma"] - truth) < 0.03
+    assert w["resolved"] and w["reason"] == "" and w["runs_per_gamma"] == [3] * 7
+    one = ob.well_fit({g: v[:1] for g, v in pts.items()}, draws=200)  # one seed: the interval says what it lacks
+    assert "spread between seeds" in one["reason"]
 
 
 def test_well_fit_of_a_flat_power_resolves_no_well():

@@ -666,8 +666,14 @@ def well_fit(points: dict, *, window: float = 0.35, draws: int = 2000, seed: int
         f"the interval reaches the edge of the Γ fitted ({lo_g:g}-{hi_g:g}): the well is not bounded by them"
         if resolved else f"{100 * frac_concave:.0f} % of the resamples have no minimum: no well resolved; the interval "
                          f"is the whole window {lo_g:g}-{hi_g:g}")
+    runs_per_gamma = [len(points[g]) for g in use]
+    if min(runs_per_gamma) < 2:
+        note = ("one run at some Γ: the interval holds the scatter of its periods only, not the spread between "
+                "seeds or starts")
+        reason = f"{reason}; {note}" if reason else note
     return {"gamma": float(est), "confidence_interval": [float(ci[0]), float(ci[1])], "width": float(ci[1] - ci[0]),
             "level": level, "resolved": bool(resolved and not edge), "reason": reason,
+            "runs_per_gamma": runs_per_gamma,
             "gammas_used": use.tolist(), "draws": draws, "outside": int(np.count_nonzero(~inside)),
             "no_minimum": int(np.count_nonzero(concave)),
             "grid_min_gamma": gmin, "method": f"quadratic vertex within ±{window} of the grid minimum; "
