@@ -381,6 +381,11 @@ def test_cli_layer_engine_lammps_fills_the_layer_record(lammps):
     s, a, cfg = d["summary"], d["arrays"], d["config"]
     assert s["engine"] == "lammps" and s["status"] == "completed" and cfg["ranks"] == 1 and s["n_grains"] == 60
     assert s["n_collisions"] is None and s["n_plate_impacts"] is None  # soft contacts are not counted (not 0)
+    from dynsys.layer import LayerResult
+
+    res = LayerResult.from_dict(d)  # the CLI's record (NaN written as null) reads back as the record
+    eff = json.loads(res.to_xarray().attrs["effects"])
+    assert eff["contact"] == "hertz" and eff["friction"] == d["config"]["spec"]["friction"] and eff["e"] == 0.8
     assert len(a["sample_time"]) == 2 * 40 and a["sample_time"][0] == 0.0
     assert len(a["plate_work"]) == 2 and len(a["temperature_profile"]) == 10
     assert 0 < s["temperature"] < s["temperature_com"]  # about the local mean / about the centre of mass

@@ -580,10 +580,13 @@ class LayerResult(Result):
         and plate restitution, and per engine its contact model (column: TC duration, gap, spread;
         LAMMPS: contact law, friction, contact time, polydispersity).  Read from :attr:`config`."""
         c = self.config
-        keys = ("e", "restitution", "contact_time", "lam", "diameter", "spread") if self.engine == "column" else \
-            ("e", "restitution", "wall_restitution", "contact", "friction", "contact_time_s", "polydispersity",
-             "diameter_m")
-        return {k: c[k] for k in keys if k in c}
+        if self.engine == "column":
+            return {k: c[k] for k in ("e", "restitution", "contact_time", "lam", "diameter", "spread") if k in c}
+        sp = c.get("spec") or {}
+        out = {k: c[k] for k in ("e", "restitution") if k in c}
+        out.update({k: sp[k] for k in ("wall_restitution", "contact", "friction", "contact_time_s", "polydispersity",
+                                       "diameter_m", "density_kg_m3") if k in sp})
+        return out
 
     def plot(self, ax=None, *, quantity: str = "com_height", **kw):
         """Draw ``quantity`` (a sample or cycle array: ``"com_height"``, ``"temperature"``,
