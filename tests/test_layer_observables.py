@@ -176,7 +176,10 @@ def test_onset_fit_interpolates_the_crossing():
     assert o["gamma"] == pytest.approx(3.5 + 0.5 * 0.5 / 1.0, rel=1e-12)
     lo, hi = o["confidence_interval"]
     assert 3.5 <= lo <= o["gamma"] <= hi <= 4.0
-    assert math.isnan(ob.onset_fit({g: [0.0] for g in gam}, draws=50)["gamma"])
+    none = ob.onset_fit({g: [0.0] for g in gam}, draws=50)
+    assert math.isnan(none["gamma"]) and none["above"] == 4.5  # no onset up to the grid's end
+    every = ob.onset_fit({g: [2.0] for g in gam}, draws=50)
+    assert math.isnan(every["gamma"]) and every["below"] == 3.0 and "below" in every["reason"]
 
 
 # -- the column feeds the same measurements ---------------------------------------------------------

@@ -720,7 +720,15 @@ def onset_fit(points: dict, *, draws: int = 2000, seed: int = 0, level: float = 
          "method": f"first Γ where the mean log10(order/floor) over runs crosses {threshold} (linear interpolation); "
                    "bootstrap over runs at each Γ"}
     if not math.isfinite(est):
-        d["reason"] = "the mean never crosses the threshold on the grid"
+        if all(b >= threshold for b in base):
+            d["reason"] = (f"the mean is above the threshold at every Γ measured: the onset lies below Γ = {gs[0]:g} "
+                           "(or the grid starts inside the f/2 state)")
+            d["below"] = float(gs[0])
+        elif all(b < threshold for b in base):
+            d["reason"] = f"the mean is below the threshold at every Γ measured: no onset up to Γ = {gs[-1]:g}"
+            d["above"] = float(gs[-1])
+        else:
+            d["reason"] = "the mean never crosses the threshold upwards on the grid"
     elif frac_none > 1.0 - level:
         d["reason"] = f"{100 * frac_none:.0f} % of the resamples do not cross: the onset is not resolved on this grid"
     return d
