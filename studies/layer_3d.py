@@ -416,8 +416,20 @@ def analyse(store) -> dict:
             "reason": "fewer than 2 Γ measured"}
         m = runs[0]["spec"]["mass_kg"] if runs else SPEC["density_kg_m3"] * math.pi * DIAMETER_M**3 / 6 \
             if "density_kg_m3" in SPEC else 2500 * math.pi * DIAMETER_M**3 / 6
-        res[f"e={e:g}"] = {"grid": rows, "energy_well": well, "f2_onset": onset,
-                           "ball": _ball([row["gamma"] for row in rows], e, m) if rows else []}
+        # the temperature well (the paper's second well) by the same fit, on the local temperature per period
+        pts_t = {row["gamma"]: [_window(r, "temperature_J") for r in grid[row["gamma"]]] for row in rows
+                 if 4.0 - 1e-9 <= row["gamma"] <= 5.2 + 1e-9}
+        twell = ob.well_fit(pts_t) if len(pts_t) >= 3 else {"gamma": math.nan, "confidence_interval":
+                                                            [math.nan, math.nan], "width": math.nan,
+                                                            "reason": "fewer than 3 Γ measured"}
+        ball = _ball([row["gamma"] for row in rows], e, m) if rows else []
+        # the well's depth: the lowest mean P over the highest on [4.0, 5.2], the layer's and the ball's at the same Γ
+        inside = [(row, b) for row, b in zip(rows, ball) if 4.0 - 1e-9 <= row["gamma"] <= 5.2 + 1e-9]
+        depth = {"layer": min(r["power_W"] for r, _ in inside) / max(r["power_W"] for r, _ in inside),
+                 "ball": min(b["power_W"] for _, b in inside) / max(b["power_W"] for _, b in inside),
+                 "gammas": [r["gamma"] for r, _ in inside]} if len(inside) >= 2 else {}
+        res[f"e={e:g}"] = {"grid": rows, "energy_well": well, "temperature_well": twell, "well_depth": depth,
+                           "f2_onset": onset, "ball": ball}
     # E₀ against e at one Γ
     es = {}
     for r in _runs(store, group=("fine", "coarse", "escan"), start=START):
@@ -497,12 +509,19 @@ def markdown(store, res) -> str:
                          f"{_fmt(row['temperature_com_J'])} | {f2} | {_fmt(row['kurtosis_z'])} | "
                          f"{_fmt(b['power_W'])} | {_fmt(b['temperature_J'])} |")
         w, o = d["energy_well"], d["f2_onset"]
+        tw, dp = d.get("temperature_well", {"gamma": math.nan, "confidence_interval": [math.nan] * 2}), d.get("well_depth")
         lines += ["", f"* energy well (quadratic vertex near the grid minimum, bootstrap over runs and periods): "
                   f"Γ = {_fmt(w['gamma'], 4)}, 95 % CI [{_fmt(w['confidence_interval'][0], 4)}, "
                   f"{_fmt(w['confidence_interval'][1], 4)}] (width {_fmt(w['width'], 2)})"
                   + (f"; {w['reason']}" if w.get("reason") else "") + f"; Γ used {w.get('gammas_used')}; "
                   f"{w.get('outside', 0)} of {w.get('draws', 0)} resamples beyond them or without a minimum; the ball's "
                   f"well {res['ball_well_gamma']:.4f}",
+                  f"* temperature well (the same fit on the local E₀ per period): Γ = {_fmt(tw['gamma'], 4)}, 95 % CI "
+                  f"[{_fmt(tw['confidence_interval'][0], 4)}, {_fmt(tw['confidence_interval'][1], 4)}]"
+                  + (f"; {tw['reason']}" if tw.get("reason") else ""),
+                  (f"* the well's depth (lowest over highest mean P at the Γ measured in [4.0, 5.2], {len(dp['gammas'])} Γ): "
+                   f"layer {_fmt(dp['layer'])}, single ball at the same Γ {_fmt(dp['ball'])}" if dp else
+                   "* the well's depth: fewer than 2 Γ measured"),
                   f"* f/2 onset (the mean log₁₀(order/floor) over runs crossing 1, i.e. 10 × the floor): Γ = "
                   f"{_fmt(o['gamma'], 4)}, 95 % CI [{_fmt(o['confidence_interval'][0], 4)}, "
                   f"{_fmt(o['confidence_interval'][1], 4)}]" + (f" ({o['reason']})" if "reason" in o else "")
