@@ -232,6 +232,26 @@ def load() -> dict:
             "runs": [], "analysis": {}}
 
 
+class _store_lock:
+    """An exclusive lock on the store (fcntl on a side file) for its load-modify-save, so drivers on
+    disjoint seeds and an ``analyse`` never lose each other's records."""
+
+    def __enter__(self):
+        import fcntl
+
+        os.makedirs(RUNS, exist_ok=True)
+        self._f = open(os.path.join(RUNS, "store.lock"), "w")
+        fcntl.flock(self._f, fcntl.LOCK_EX)
+        return self
+
+    def __exit__(self, *exc):
+        import fcntl
+
+        fcntl.flock(self._f, fcntl.LOCK_UN)
+        self._f.close()
+        return False
+
+
 def save(store: dict) -> None:
     atomic_write_text(STORE, json.dumps(store, indent=1, allow_nan=True) + "\n")
 
@@ -240,7 +260,8 @@ def cmd_run(a):
     if not a.no_nice:
         os.nice(19 - os.nice(0))
     os.makedirs(RUNS, exist_ok=True)
-    atomic_write_text(os.path.join(RUNS, "driver.pid"), f"{os.getpid()}\n")
+    pidfile = os.path.join(RUNS, "driver.pid" if not a.seeds else f"driver-s{'-'.join(map(str, a.seeds))}.pid")
+    atomic_write_text(pidfile, f"{os.getpid()}\n")
     from dynsys._interrupt import Interrupted
 
     t_end = None if a.max_hours is None else time.time() + 3600 * a.max_hours
@@ -252,6 +273,8 @@ def cmd_run(a):
                 continue
             if a.only and task["group"] not in a.only:
                 continue
+            if a.seeds and task["seed"] not in a.seeds:
+                continue
             if a.max_runs is not None and done_runs >= a.max_runs:
                 break
             left = None if t_end is None else t_end - time.time()
@@ -262,9 +285,10 @@ def cmd_run(a):
             if rec is None:
                 print(f"{time.strftime('%H:%M:%S')} {task['id']}: time budget reached, resumable", flush=True)
                 break
-            store = load()  # another analyse may have rewritten it meanwhile
-            store["runs"] = [r for r in store["runs"] if r["id"] != rec["id"]] + [rec]
-            save(store)
+            with _store_lock():  # another driver or analyse may be rewriting it
+                store = load()
+                store["runs"] = [r for r in store["runs"] if r["id"] != rec["id"]] + [rec]
+                save(store)
             done_runs += 1
             print(f"{time.strftime('%H:%M:%S')} {task['id']}: {rec['status']}, stationary {rec['stationary']} "
                   f"(ext {rec['extensions']}), P {rec['power_W']:.4g} W, f2 {rec['f2']['state']}, "
@@ -274,7 +298,7 @@ def cmd_run(a):
         return 130
     finally:
         try:
-            os.remove(os.path.join(RUNS, "driver.pid"))
+            os.remove(pidfile)
         except OSError:
             pass
     return 0
@@ -295,6 +319,8 @@ def main(argv=None):
     r.add_argument("--max-hours", type=float, default=None)
     r.add_argument("--max-runs", type=int, default=None)
     r.add_argument("--only", nargs="*", default=None, help="groups: fine coarse escan cold yc")
+    r.add_argument("--seeds", nargs="*", type=int, default=None,
+                   help="only these seeds (two drivers, one per core, on disjoint seeds share the store)")
     r.add_argument("--no-nice", action="store_true")
     sub.add_parser("status")
     sub.add_parser("analyse")
@@ -583,9 +609,10 @@ def figures(store, res):
 def cmd_analyse(a):
     store = load()
     res = analyse(store)
-    store = load()
-    store["analysis"] = res
-    save(store)
+    with _store_lock():
+        store = load()
+        store["analysis"] = res
+        save(store)
     text = markdown(store, res)
     doc = os.path.join(ROOT, "docs", "layer-3d.md")
     with open(doc, encoding="utf-8") as f:
