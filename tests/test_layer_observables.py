@@ -129,6 +129,22 @@ def test_stationarity_flags_drift_and_a_dying_period_two_transient():
 # -- the well and the onset -------------------------------------------------------------------------
 
 
+def test_stationarity_false_alarms_are_rare_and_real_drifts_are_caught():
+    """Per branch of a 20-period window (10 values, as the 3-D study tests an f/2 state), white noise of
+    10 % is flagged as drifting in ≤ 5 % of series (least squares' t > 3 on 8 degrees of freedom: 1.7 %, plus
+    the 5 % change rule), and a 25 % drift under 5 % noise in ≥ 90 %.  The former block-mean error flagged
+    29 % of white-noise series (the 3-D study left out runs for it)."""
+    rng = np.random.default_rng(0)
+
+    def flagged(y):
+        return not ob.stationarity({"w": y}, period=1).stationary
+
+    noise = [flagged(1.0 + 0.1 * rng.normal(size=10)) for _ in range(2000)]
+    drift = [flagged(1.0 + 0.05 * rng.normal(size=10) + np.linspace(0.0, 0.25, 10)) for _ in range(500)]
+    assert np.mean(noise) <= 0.05, np.mean(noise)
+    assert np.mean(drift) >= 0.9, np.mean(drift)
+
+
 def test_well_fit_finds_a_known_vertex_and_its_interval_covers_it():
     rng = np.random.default_rng(0)
     gam = np.round(np.arange(4.0, 5.21, 0.1), 2)
@@ -137,6 +153,20 @@ def test_well_fit_finds_a_known_vertex_and_its_interval_covers_it():
     w = ob.well_fit(pts, draws=400)
     lo, hi = w["confidence_interval"]
     assert lo < truth < hi and w["width"] < 0.1 and abs(w["gamma"] - truth) < 0.03
+    assert w["resolved"] and w["reason"] == "" and w["runs_per_gamma"] == [3] * 7
+    one = ob.well_fit({g: v[:1] for g, v in pts.items()}, draws=200)  # one seed: the interval says what it lacks
+    assert "spread between seeds" in one["reason"]
+
+
+def test_well_fit_of_a_flat_power_resolves_no_well():
+    """P flat within its noise (no well): the interval is not a narrow one made of the few resamples that
+    happened to curve up inside the window (dropping the others did that): it spans the Γ fitted, unresolved."""
+    rng = np.random.default_rng(1)
+    gam = [4.4, 4.5, 4.6, 4.7]
+    pts = {g: [1.0 + 0.02 * rng.normal(size=20)] for g in gam}
+    w = ob.well_fit(pts, draws=400)
+    assert not w["resolved"] and w["reason"]
+    assert w["confidence_interval"] == [min(gam), max(gam)]  # the old fit gave [4.50, 4.68] here
 
 
 def test_onset_fit_interpolates_the_crossing():
@@ -146,7 +176,10 @@ def test_onset_fit_interpolates_the_crossing():
     assert o["gamma"] == pytest.approx(3.5 + 0.5 * 0.5 / 1.0, rel=1e-12)
     lo, hi = o["confidence_interval"]
     assert 3.5 <= lo <= o["gamma"] <= hi <= 4.0
-    assert math.isnan(ob.onset_fit({g: [0.0] for g in gam}, draws=50)["gamma"])
+    none = ob.onset_fit({g: [0.0] for g in gam}, draws=50)
+    assert math.isnan(none["gamma"]) and none["above"] == 4.5  # no onset up to the grid's end
+    every = ob.onset_fit({g: [2.0] for g in gam}, draws=50)
+    assert math.isnan(every["gamma"]) and every["below"] == 3.0 and "below" in every["reason"]
 
 
 # -- the column feeds the same measurements ---------------------------------------------------------
