@@ -621,3 +621,44 @@ def test_spec_docstring_and_script_name_the_same_tangential_model():
     hooke = script._model(LayerSpec(n_grains=100, contact="hooke"), 0.8)
     assert "tangential mindlin" in hertz and "linear_history" not in hertz
     assert "tangential linear_history" in hooke
+
+
+def test_settling_in_pieces_is_one_run_bit_for_bit(lammps, tmp_path):
+    # the settle runs in pieces so that a deadline is checked between them; the pieces (pre no) must
+    # give the one long run's state to the last bit (kinetic and rotational energy, centre of mass, top)
+    from dynsys.layer.lammps import runner, script
+
+    spec = _small(seed=4, polydispersity=0.08)
+    dt = spec.timestep(0.05)[0]
+    top = script.box_top(spec, 1e-3, 3.0)
+    out = {}
+    for chunk in (None, 37):
+        wd = tmp_path / f"c{chunk}"
+        wd.mkdir()
+        (wd / "start.data").write_text(script.start_data(spec, top=top, hot_speed_m_s=0.0))
+        cmds = script.settle_commands(spec, dt=dt, g=9.80665, settle_steps=1000, data="start.data",
+                                      restart="s.restart", ranks=1, ke_file="ke.txt", steps_per_chunk=chunk)
+        assert sum(c.startswith("run ") and c != "run 0 post no" for c in cmds) == (2 if chunk is None else 28)
+        m = runner._Module(str(wd), None)
+        try:
+            m(cmds, "settle")
+        finally:
+            m.close()
+        out[chunk] = (wd / "ke.txt").read_text().split()
+    assert out[None] == out[37] and float(out[None][0]) > 0.0, out
+
+
+def test_a_cold_start_keeps_its_budget_while_it_settles(lammps, tmp_path):
+    # the settle was one LAMMPS run: a cold 1000-grain layer under --max-seconds 8 ran 18-20 s (its
+    # 72 180 settle steps at once); now the deadline is checked between pieces of a tenth of a period
+    from dynsys import Status
+    from dynsys.layer.lammps import run_layer
+
+    t0 = time.monotonic()
+    run = run_layer(3.0, _small(seed=4), cycles=2, transient=0, settle_s=30.0, max_seconds=1.5,
+                    work_dir=str(tmp_path / "w"))
+    wall = time.monotonic() - t0
+    assert run.status == Status.TIME_LIMIT, run.message
+    # 30 s of settling is minutes of work for 60 grains; the margin covers a piece and the start-up at load 8
+    assert wall < 1.5 + 4.0, wall
+    assert not glob.glob(str(tmp_path / "w" / "*.part"))

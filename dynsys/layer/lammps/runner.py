@@ -676,7 +676,7 @@ def run_layer(
                                                                                                 hot_speed_m_s=hot))
                     cmds = script.settle_commands(spec, dt=dt, g=drive.g, settle_steps=settle_steps, data="start.data",
                                                   restart="settled.restart.part", ranks=ranks,
-                                                  ke_file="settled.txt.part")
+                                                  ke_file="settled.txt.part", steps_per_chunk=chunk)
                     run_seg(cmds, "settle")
                     os.replace(os.path.join(folder, "settled.txt.part"), os.path.join(folder, "settled.txt"))
                 os.replace(os.path.join(folder, "settled.restart.part"), os.path.join(folder, "settled.restart"))

@@ -175,21 +175,35 @@ def _wall(spec: LayerSpec, extra: str = "") -> str:
     return f"fix wall all wall/gran granular {_model(spec, spec.wall_restitution)} zplane 0.0 NULL{extra}"
 
 
+def _runs(steps: int, chunk: int | None) -> list[str]:
+    """``run steps`` as pieces of at most ``chunk`` steps (None: one piece), each after the first with
+    ``pre no``: the same trajectory as one run (no setup, no re-neighbouring at a boundary), and the
+    runner checks its deadline between pieces (a budget holds during a long settle)."""
+    if steps <= 0:
+        return []
+    chunk = steps if chunk is None else max(1, int(chunk))
+    out, done = [], 0
+    while done < steps:  # bounded: steps / chunk pieces
+        k = min(chunk, steps - done)
+        out.append(f"run {k}" if done == 0 else f"run {k} pre no post no")
+        done += k
+    return out
+
+
 def settle_commands(spec: LayerSpec, *, dt: float, g: float, settle_steps: int, data: str, restart: str,
-                    ranks: int, ke_file: str) -> list[str]:
+                    ranks: int, ke_file: str, steps_per_chunk: int | None = None) -> list[str]:
     """Read the start from the data file ``data``, let it settle on the plate at rest for
     ``settle_steps`` (viscous damping for their first 3/4; 0: no settling), reset the clock,
     write ``restart``; ``ke_file`` receives the kinetic energies, the grain count, the centre
-    of mass and the highest grain."""
+    of mass and the highest grain.  Each part of the settling runs in pieces of at most
+    ``steps_per_chunk`` steps (between which the runner checks its deadline)."""
     cmds = header(spec, dt, ranks) + [f"read_data {data}", f"pair_style granular {_f(_cutoff(spec))}"]
     cmds += _pair(spec) + _common(spec, dt, g) + [_wall(spec)]
     if settle_steps > 0:
-        cmds += [
-            f"fix visc all viscous {_f(SETTLE_VISCOUS_PER_S * spec.mass_kg)}",
-            f"run {int(0.75 * settle_steps)}",
-            "unfix visc",
-            f"run {settle_steps - int(0.75 * settle_steps)}",
-        ]
+        cmds += [f"fix visc all viscous {_f(SETTLE_VISCOUS_PER_S * spec.mass_kg)}"]
+        cmds += _runs(int(0.75 * settle_steps), steps_per_chunk)
+        cmds += ["unfix visc"]
+        cmds += _runs(settle_steps - int(0.75 * settle_steps), steps_per_chunk)
     cmds += [
         "compute ke all ke",
         "compute rke all erotate/sphere",
