@@ -251,4 +251,11 @@ def test_cold_cache_chart_ends_in_its_budget(tmp_path):
     assert p.returncode == 3, p.stderr
     assert json.loads(p.stdout)["status"] == "time-limit"
     assert wall <= allowed, (wall, allowed)
-    assert _gone(cache) == [] and _cache_files(cache) == []
+    assert _gone(cache) == []
+    # the chart's pool workers build in-process (a worker starts no compile child: 9d0067e), and numba
+    # writes each function's cache as it is compiled, through a temporary name and a rename: a worker
+    # stopped at the deadline may leave whole files, never a temporary one nor a stamp without them
+    files = _cache_files(cache)
+    assert [f for f in files if ".tmp." in f] == [], files
+    for stamp in (cache / "dynsys-jit").glob("*.json"):
+        assert all(os.path.exists(i) for i in json.loads(stamp.read_text())["indexes"]), stamp
