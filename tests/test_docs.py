@@ -154,7 +154,8 @@ def test_every_documented_command_and_option_exists():
 def test_the_check_fails_on_a_removed_command(monkeypatch):
     import dynsys.commands
 
-    monkeypatch.delitem(dynsys.commands.REGISTRY, "chart")
+    # a copy without it (delitem would put it back at the end: the registry's order is docs/cli.md's)
+    monkeypatch.setattr(dynsys.commands, "REGISTRY", {k: v for k, v in dynsys.commands.REGISTRY.items() if k != "chart"})
     bad = documented_problems()
     assert bad and all("no command 'chart'" in b for b in bad), bad
 
@@ -184,8 +185,9 @@ impacts = 3
 """
 
 LONG = {"paper", "chart", "explore"}
-"""Commands that run minutes whole (``explore`` serves until Ctrl-C): in the default suite they run
-with --max-seconds 8 (exit 3 with what they finished, or 0); the slow set runs them whole."""
+"""Commands that run minutes whole (``explore`` serves until Ctrl-C; and ``layer --engine lammps``):
+in the default suite they run with --max-seconds 8 (exit 3 with what they finished, or 0); the slow
+set runs them whole."""
 
 
 def _prepared(words: list[str], tmp) -> list[str]:
@@ -199,8 +201,21 @@ def _prepared(words: list[str], tmp) -> list[str]:
             w = str(tmp / w.rstrip("/"))
         elif "/" in w and (ROOT / w).exists():  # a file of the repository (dynsys/data/restitution.toml)
             w = str(ROOT / w)
+        elif w.endswith(".restart") and not (tmp / w).exists():  # an earlier run's segment (layer-3d.md)
+            w = _small_restart(tmp)
         out.append(w)
     return out
+
+
+def _small_restart(tmp) -> str:
+    """A LAMMPS restart file of a short run of a few grains, standing for the shown earlier run's
+    segment (``run0/seg-NNNNNN.restart``): the shown command then starts from a real restart file."""
+    work = tmp / "run0-small"
+    p = subprocess.run([sys.executable, "-m", "dynsys", "layer", "--engine", "lammps", "--gamma", "3", "--grains",
+                        "50", "--e", "0.9", "--cycles", "1", "--work-dir", str(work)], capture_output=True,
+                       text=True, cwd=tmp, env={**os.environ, "PYTHONPATH": str(ROOT)}, timeout=600)
+    assert p.returncode == 0, p.stderr[-2000:]
+    return str(sorted(work.glob("seg-*.restart"))[-1])
 
 
 def _run_shown(words, tmp, max_seconds=None):
@@ -230,7 +245,8 @@ def _cases(long: bool):
     seen, out = set(), []
     for f, n, words in shown_commands():
         key = tuple(words)
-        is_long = (words[0] in LONG and not {"--show-scene", "--plan"} & set(words)) or "restitution.toml" in words[1]
+        is_long = ((words[0] in LONG and not {"--show-scene", "--plan"} & set(words)) or "restitution.toml" in words[1]
+                   or (words[0] == "layer" and "lammps" in words))  # a LAMMPS layer: 40-200 s whole
         if key in seen or is_long != long or words[0] not in REGISTRY:
             continue
         seen.add(key)
