@@ -255,7 +255,8 @@ def drag_branch(drag_orbit):
     eng, orb = drag_orbit
     br = dynsys.continue_orbit(orb, "gamma", (3.3, 4.0), engine=eng)
     assert br.engine == "heyoka" and br.signature == "1T:I"
-    flips = br.of_kind("flip")
+    # the branch switches at its events (issue 26: 1T:I -> 2T:II at the flip, ...): the seed's own flip
+    flips = br.of_kind("flip", "1T:I")
     assert len(flips) == 1 and flips[0].located
     return br, flips[0].parameter
 
@@ -280,8 +281,10 @@ def test_gamma_continuation_with_drag_locates_the_flip_mpmath_and_the_cascades_l
     assert abs(g_flip - pt.gamma) <= 1e-8 and abs(g_flip - g_ref) <= 1e-8, (g_flip, pt.gamma, g_ref)
     # and the drag moved it: the vacuum flip is at sqrt(π² + 4) = 3.7242
     assert abs(g_flip - math.sqrt(math.pi ** 2 + 4.0)) > 0.03
-    # the branch's points are the mpmath orbit (phases to 1e-12 rad), stable below the flip only
-    for i in (0, len(br) // 2, len(br) - 1):
+    # the seed segment's points are the mpmath orbit (phases to 1e-12 rad), stable below the flip only
+    seed = br.points_of(0)
+    assert br.segments[0].signature == "1T:I"
+    for i in (seed.start, (seed.start + seed.stop) // 2, seed.stop - 1):
         ph = _ref_orbit_phase(float(br.values[i]), beta, br.phase[i])
         assert abs(float(ph) - br.phase[i]) < 1e-12
         assert bool(br.stable[i]) == (br.values[i] < g_flip)
@@ -308,9 +311,13 @@ def test_drag_continuation_ends_at_the_onset_of_sticking_mpmath_finds(drag_orbit
     # down: to the range end b = 0, where the orbit is the vacuum one, cos φ* = π/Γ
     lo = int(np.argmin(br.values))
     assert br.values[lo] == 0.0 and abs(br.phase[lo] - math.acos(math.pi / 3.5)) < 1e-12
-    # up: the impact reaches the drag window's start (onset of sticking), and the branch says so
-    assert br.end == "event" and br.special_points[-1].kind == "onset-of-sticking", br.message
-    b_on = br.special_points[-1].parameter
+    # up: the impact reaches the drag window's start (onset of sticking), the branch says so and
+    # switches there to the sticking orbit (issue 26: branches go on through nonsmooth events)
+    onset = br.of_kind("onset-of-sticking", "1T:I")
+    assert len(onset) == 1 and onset[0].located, br.message
+    assert "1T:S" in br.signatures, br.signatures
+    b_on = onset[0].parameter
+    seed = br.points_of(0)
     # in mpmath: the take-off flight from ws(Γ, β) lands 2π later, β = b/ω
     with mp.workdps(DPS):
         omega = mp.mpf(2) * mp.pi * 20
@@ -320,7 +327,7 @@ def test_drag_continuation_ends_at_the_onset_of_sticking_mpmath_finds(drag_orbit
 
         b_ref = mp.findroot(landing_gap, mp.mpf(b_on))
         # the branch's points are the mpmath orbit at their coefficient
-        for i in (len(br) // 3, 2 * len(br) // 3):
+        for i in (seed.start + (seed.stop - seed.start) // 3, seed.start + 2 * (seed.stop - seed.start) // 3):
             ph = _ref_orbit_phase(3.5, mp.mpf(float(br.values[i])) / omega, br.phase[i])
             assert abs(float(ph) - br.phase[i]) < 1e-12
     assert abs(b_on - float(b_ref)) <= 1e-8 * float(b_ref), (b_on, b_ref)
@@ -335,8 +342,9 @@ def test_drag_continuation_keeps_the_engines_frequency():
         eng = HeyokaEngine(effects=DRAG, frequency_hz=f)
         orb = dynsys.find_orbit(3.5, effects=DRAG, engine=eng)
         br = dynsys.continue_orbit(orb, "drag", (B_LINEAR, 50.0), engine=eng, direction="up")
-        assert br.special_points[-1].kind == "onset-of-sticking"
-        out[f] = br.special_points[-1].parameter
+        onset = br.of_kind("onset-of-sticking", "1T:I")
+        assert len(onset) == 1 and onset[0].located, br.message
+        out[f] = onset[0].parameter
     assert abs(out[30.0] / out[20.0] - 1.5) < 1e-9, out
 
 

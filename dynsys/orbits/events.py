@@ -915,6 +915,13 @@ def _classify(fam, u, ms, after, van, change=None):
     (what, i), value, _ = van
     letter = fam.pattern[i] if i < len(fam.pattern) else "?"
     then = "; past it the orbit chatters (its pattern gains C: the r > 0 form of an onset of sticking)" if new else ""
+    if what == "gap" and len(after) == len(fam.pattern) and letter == "I" and after[i:i + 1] == "S":
+        # the flight lands at the window start tau_s, where the plate's acceleration is -g: the gap's
+        # double root is the landing reaching the take-off phase and the orbit sticks past it, the same
+        # impacts, one more sticking phase: an onset of sticking (with drag the gap vanishes first)
+        return "onset-of-sticking", (f"impact {i} of the {sig} orbit reaches the take-off phase tau_s (the flight "
+                                     f"touches the plate there, least gap {value:.3g} g/ω² -> 0) and sticks; "
+                                     f"pattern after: {after}"), value
     if what == "gap":
         return "grazing", (f"flight {i} of the {sig} orbit touches the plate tangentially inside the window (its "
                            f"least gap {value:.3g} g/ω² -> 0: a landing appears){then}; pattern after: {after}"), value
