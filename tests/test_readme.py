@@ -44,6 +44,8 @@ def test_readme_tour_runs_and_says_what_it_computes():
     assert abs(sum(ns["census"].fractions.values()) - 1.0) < 1e-12
     # the branch through the fold: closed forms K = π(1−r)/(1+r), √(K² + S²) as oracles
     K, S = math.pi / 3, 2 * 1.25 / 2.25
-    sp = {p.kind: p.parameter for p in ns["br"].special_points}
+    br = ns["br"]  # it switches at the flip (issue 26): the seed segment's own points; then the doubled branches
+    sp = {p.kind: p.parameter for p in br.special_points if br.segments[p.segment].signature == "1T:I"}
+    assert br.signatures[:2] == ("1T:I", "2T:II"), br.signatures
     assert abs(sp["fold"] - K) < 1e-10 and abs(sp["flip"] - math.hypot(K, S)) < 1e-10
     assert ns["br"].stable.any() and not ns["br"].stable.all()
