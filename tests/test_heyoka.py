@@ -695,3 +695,26 @@ def test_restitution_grazing_inside_the_window():
     ref = ClosedFormEngine().run(G, n_impacts=1, start=Start(phase=phi_l))
     assert a.ok and len(a.impacts) == 5
     assert abs(a.impacts.time[0] - ref.impacts.time[0]) < 1e-7
+
+
+def test_a_dense_trajectory_too_large_for_memory_is_refused_naming_dense(monkeypatch):
+    # fuzz api #642 of seed 4711: simulate(17.9961, n_impacts=3766, engine='heyoka', dense=2985,
+    # max_seconds=5.48) grew to 2.4 GB (the limit was 750 MB) and ran 16 s: nothing counted dense points
+    monkeypatch.setenv("DYNSYS_MAX_MEMORY", "7.5e8")
+    with pytest.raises(ParameterError, match="dense=2985") as exc:
+        simulate(17.9961, n_impacts=3766, engine="heyoka", dense=2985, max_seconds=5.48)
+    assert "\n" not in str(exc.value)
+
+
+def test_a_dense_run_keeps_its_budget_trajectory_included():
+    # every flight's continuous output was held and the whole grid sampled after the budget had run
+    # out (here 1.5 s became 7.6 s and 1.6 GB); now each flight is sampled as it ends (1.3 s, 0.35 GB)
+    # and the run stops early enough to assemble the trajectory inside the budget
+    import time
+
+    t0 = time.monotonic()
+    r = simulate(17.9961, n_impacts=600, engine="heyoka", dense=8000, max_seconds=1.5)
+    wall = time.monotonic() - t0
+    assert r.status == Status.TIME_LIMIT and r.trajectory is not None
+    assert r.trajectory.time[-1] <= 2 * np.pi * (r.cycles + 1) + r.trajectory.time[0]
+    assert wall < 1.5 + 2.0, wall  # the heyoka compile is cached by the suite's earlier runs

@@ -436,6 +436,8 @@ class HeyokaEngine:
                 raise ParameterError("dense", dense, "dense output is not implemented for restitution r > 0 (use dense=0)")
             with c.lock:
                 return self._run_bouncing(c, gamma, n_impacts, transient, start, max_cycles, law, budget)
+        if dense:
+            _check_dense(gamma, n_impacts, max_cycles, dense)
         with c.lock:
             return self._run(c, gamma, n_impacts, transient, start, max_cycles, dense, impact_law, budget)
 
@@ -473,7 +475,7 @@ class HeyokaEngine:
                 return law(ph, g, tau_s_vac) is Mode.DEPART
             return departs_in_window(ph, ws, we)
 
-        samples = []
+        samples = _DenseGrid(dense, sigma) if dense else None
         status, message = Status.COMPLETED, ""
         want_dense = dense > 0 and transient == 0
         offset = k0
@@ -544,7 +546,7 @@ class HeyokaEngine:
                 pars[model.PAR_FLIGHT] = 1.0
                 _TRIPS[0] += 1
                 if want_dense and res[4] is not None:
-                    samples.append((offset, ph0, ta.time, res[4]))
+                    samples.add(offset, ph0, ta.time, res[4])
                 if res[0] != oc_time:
                     status, message = _failure(res[0], c, gamma)
             else:
@@ -587,7 +589,7 @@ class HeyokaEngine:
                 t_leg = ta.time
                 res = propagate(t_end, 0, max_dt, None, False, want_dense)
                 if want_dense and res[4] is not None:
-                    samples.append((offset, t_leg, ta.time, res[4]))
+                    samples.add(offset, t_leg, ta.time, res[4])
                 if res[0] != oc_apex:
                     break
                 pars[quad] = -1.0
@@ -627,6 +629,10 @@ class HeyokaEngine:
         # at each time reduction of a long flight), never inside a pass: an
         # unlimited budget makes one pass per phase, so the hot loop is unchanged
         timed = budget.limited
+
+        def out_of_budget():
+            # a dense run stops early enough to assemble its trajectory inside the budget as well
+            return budget.remaining() <= (samples.assembly_s() if samples is not None else 0.0)
         per_pass = POLL_EVERY if timed else total + 1
         out_of_time = False
         for target, want_dense in phases:
@@ -639,7 +645,7 @@ class HeyokaEngine:
                         t_now = ta.time
                         res = propagate(t_stop, MAX_STEPS_PER_CHUNK, max_dt, None, False, True)
                         if res[4] is not None:
-                            samples.append((offset, t_now, ta.time, res[4]))
+                            samples.add(offset, t_now, ta.time, res[4])
                     else:  # three arguments: pybind11 converts fewer (~50 ns a call)
                         res = propagate(t_stop, MAX_STEPS_PER_CHUNK, max_dt)
                     oc = res[0]
@@ -737,7 +743,7 @@ class HeyokaEngine:
                         if ta.time >= t_bound:
                             status = Status.TIME_LIMIT
                             break
-                        if timed and budget.expired():  # a long flight: polled every 4 cycles
+                        if timed and out_of_budget():  # a long flight: polled every 4 cycles
                             status, out_of_time = Status.TIME_LIMIT, True
                             break
                         continue
@@ -745,7 +751,7 @@ class HeyokaEngine:
                     break
                 if status != Status.COMPLETED:
                     break
-                if timed and budget.expired():
+                if timed and out_of_budget():
                     status, out_of_time = Status.TIME_LIMIT, True
                     break
             if status != Status.COMPLETED:
@@ -756,7 +762,7 @@ class HeyokaEngine:
         elif status == Status.TIME_LIMIT:
             message = _common._time_limit_message(max_cycles, max(n - transient, 0), n_impacts)
         cycles = offset - k0 + (ta.time - ph0) / TWO_PI
-        traj = _sample_dense(samples, g, dense, sigma) if dense else None
+        traj = samples.trajectory(g) if dense else None
         return RunResult(
             status=status,
             message=message,
@@ -1529,31 +1535,101 @@ def _failure(oc, c, gamma) -> tuple[Status, str]:
     return Status.FAILED, f"heyoka stopped with {oc!r} (Γ={gamma!r})"
 
 
-def _sample_dense(samples, gamma, per_cycle, sigma) -> Trajectory | None:
-    """Dense samples on a grid of ``per_cycle`` points per cycle; stuck intervals have gap 0."""
-    if not samples:
-        return None
-    dt = TWO_PI / per_cycle
-    a0 = samples[0][0] * TWO_PI + samples[0][1]
-    a1 = samples[-1][0] * TWO_PI + samples[-1][2]
-    first = math.ceil(a0 / dt - 1e-12)
-    last = math.floor(a1 / dt + 1e-12)
-    t = np.arange(first, last + 1) * dt
-    h = np.zeros_like(t)
-    w = np.zeros_like(t)
-    for offset, t0, t1, co in samples:
-        # the grid is sorted: each segment's samples are one slice (O(log n) to find,
-        # not a mask over the whole grid per segment, which made long runs quadratic)
+DENSE_BYTES_PER_POINT = 72
+"""Memory of one dense point: the trajectory's seven arrays and the two chunks they are made from."""
+
+
+def _check_dense(gamma: float, n_impacts: int, max_cycles: float, dense: int) -> None:
+    """Refuse before the run a dense trajectory that cannot fit in memory: ``dense`` points a cycle
+    over at most ``min(max_cycles, cycles_needed(Γ, n_impacts))`` cycles (the flights' bound)."""
+    from dynsys._limits import MEMORY_CHECK_MIN_BYTES, check_memory, cycles_needed
+
+    points = dense * min(float(max_cycles), cycles_needed(gamma, n_impacts)) + 1.0
+    need = points * DENSE_BYTES_PER_POINT
+    if need > MEMORY_CHECK_MIN_BYTES:
+        check_memory("dense", dense, need, f"{points:.3g} dense points (dense × the cycles {n_impacts} flights at "
+                     f"Γ = {gamma:g} can last) × {DENSE_BYTES_PER_POINT} B; lower dense or n_impacts")
+
+
+class _DenseGrid:
+    """Dense samples on a grid of ``per_cycle`` points per cycle, evaluated flight by flight.
+
+    Each propagate's continuous output is evaluated at once on the grid points of its interval
+    and dropped: holding every flight's Taylor coefficients to sample them at the end cost
+    ~70 kB per plate cycle at Γ = 18 (1 500 impacts, ``dense=10``: 0.8 GB, 6.6 s after the
+    budget had run out).  The points are those of one grid ``k·2π/per_cycle`` from the first
+    interval's start to the last one's end; a point on the boundary of two intervals takes the
+    later one's value, and points no interval covers (a stuck ball) have gap 0."""
+
+    def __init__(self, per_cycle: int, sigma: float):
+        self.dt = TWO_PI / per_cycle
+        self.sigma = sigma
+        self.first = None  # the grid's first k
+        self.end = None  # the last interval's end (absolute time)
+        self.k_next = None  # the next k not yet written
+        self.h, self.w = [], []  # chunks of values, k = first ... k_next - 1
+
+    def add(self, offset, t0, t1, co) -> None:
+        dt = self.dt
         base = offset * TWO_PI
-        i0 = int(np.searchsorted(t, base + t0 - 1e-12, side="left"))
-        i1 = int(np.searchsorted(t, base + t1 + 1e-12, side="right"))
-        if i1 <= i0:
-            continue
-        sel = slice(i0, i1)
-        grid = np.clip(t[sel] - base, t0, t1)
+        if self.first is None:
+            self.first = math.ceil((base + t0) / dt - 1e-12)
+            self.k_next = self.first
+        self.end = base + t1
+        lo_t, hi_t = base + t0 - 1e-12, base + t1 + 1e-12
+        k_lo = max(self.first, math.ceil(lo_t / dt) - 1)
+        while float(k_lo) * dt < lo_t:  # the first grid point at or after lo_t (as searchsorted finds it)
+            k_lo += 1
+        k_hi = math.floor(hi_t / dt) + 1
+        while k_hi >= k_lo and float(k_hi) * dt > hi_t:  # the last one at or before hi_t
+            k_hi -= 1
+        if k_hi < k_lo:
+            return
+        if k_lo < self.k_next:  # the boundary point(s) of the previous interval: this one's values
+            self._drop(self.k_next - k_lo)
+        elif k_lo > self.k_next:  # points no interval covered: the ball was stuck
+            gap = np.zeros(k_lo - self.k_next)
+            self.h.append(gap)
+            self.w.append(gap)
+        t = np.arange(k_lo, k_hi + 1) * dt
+        grid = np.clip(t - base, t0, t1)
         vals = np.array(co(np.ascontiguousarray(grid, dtype=float)), copy=True).reshape(len(grid), -1)
-        h[sel] = vals[:, 0] * sigma
-        w[sel] = vals[:, 1] * sigma
-    yp = gamma * np.sin(t)
-    vp = gamma * np.cos(t)
-    return Trajectory(time=t, ball_position=yp + h, ball_velocity=vp + w, plate_position=yp, plate_velocity=vp, gap=h)
+        self.h.append(vals[:, 0] * self.sigma)
+        self.w.append(vals[:, 1] * self.sigma)
+        self.k_next = k_hi + 1
+
+    ASSEMBLY_S_PER_POINT = 3e-7
+    """Time to put one point into the trajectory at the end (concatenation, the plate's sin and
+    cos, the sums; measured 2e-7 s at load 2 on 20 million points): what a timed run keeps back."""
+
+    def assembly_s(self) -> float:
+        n = 0 if self.first is None else self.k_next - self.first
+        return n * self.ASSEMBLY_S_PER_POINT
+
+    def _drop(self, m: int) -> None:
+        while m > 0:  # bounded: m points off the last chunks
+            last = len(self.h[-1])
+            if last <= m:
+                self.h.pop()
+                self.w.pop()
+                m -= last
+            else:
+                self.h[-1], self.w[-1] = self.h[-1][:-m], self.w[-1][:-m]
+                m = 0
+
+    def trajectory(self, gamma) -> Trajectory | None:
+        if self.first is None:
+            return None
+        last = math.floor(self.end / self.dt + 1e-12)
+        if last + 1 > self.k_next:
+            pad = np.zeros(last + 1 - self.k_next)
+            self.h.append(pad)
+            self.w.append(pad)
+        elif last + 1 < self.k_next:
+            self._drop(self.k_next - (last + 1))
+        h = np.concatenate(self.h) if self.h else np.zeros(0)
+        w = np.concatenate(self.w) if self.w else np.zeros(0)
+        t = np.arange(self.first, last + 1) * self.dt
+        yp = gamma * np.sin(t)
+        vp = gamma * np.cos(t)
+        return Trajectory(time=t, ball_position=yp + h, ball_velocity=vp + w, plate_position=yp, plate_velocity=vp, gap=h)

@@ -161,4 +161,4 @@ NODES = {
 
 SAMPLE_BYTES = 100
 """Bytes per sample of a dense trajectory: six float64 arrays, a mask and the segment's
-evaluation (``dynsys.engines.heyoka._sample_dense``)."""
+evaluation (``dynsys.engines.heyoka._DenseGrid``, flight by flight)."""
