@@ -662,3 +662,17 @@ def test_a_cold_start_keeps_its_budget_while_it_settles(lammps, tmp_path):
     # 30 s of settling is minutes of work for 60 grains; the margin covers a piece and the start-up at load 8
     assert wall < 1.5 + 4.0, wall
     assert not glob.glob(str(tmp_path / "w" / "*.part"))
+
+
+def test_a_run_too_long_for_memory_or_budget_is_refused_before_it_starts(lammps, monkeypatch):
+    # fuzz api #760 of seed 9001: layer.simulate(1.87e88, engine='lammps', n_grains=134,
+    # transient_cycles=10**18, max_seconds=0.809) built its segment list until a MemoryError (6.2 GB, 49 s)
+    from dynsys.layer.lammps import run_layer
+
+    monkeypatch.setenv("DYNSYS_MAX_MEMORY", "7.5e8")
+    t0 = time.monotonic()
+    with pytest.raises(ParameterError, match=r"transient=1000000000000000000: needs about .* of memory"):
+        run_layer(3.0, _small(n=134), transient=10**18, cycles=1, max_seconds=0.8)
+    with pytest.raises(ParameterError, match=r"transient=100000: needs at least .* s .* max_seconds=20"):
+        run_layer(3.0, _small(n=134), transient=100_000, cycles=1, max_seconds=20)
+    assert time.monotonic() - t0 < 5.0  # refused before any LAMMPS step

@@ -205,6 +205,42 @@ class LammpsRun:
 # -----------------------------------------------------------------------------
 
 
+SAMPLE_BYTES = 400
+"""Memory of one stored sample of a run (its series of the state and the power, ~25 doubles, and the
+per-period reductions), for the check before a run."""
+SEGMENT_BYTES = 300
+"""Memory of one segment's entry (the plan and the manifest)."""
+MIN_SECONDS_PER_GRAIN_STEP = 1e-7
+"""The least one grain-step costs (10⁷ grain-steps/s; measured: 4–5.5·10⁵ on one rank of this
+machine, docs/performance.md): a run that needs more than its budget at this rate is refused."""
+
+
+def _check_length(transient, cycles, samples_per_cycle, checkpoint_every, steps_per_cycle, n_grains, budget):
+    """Refuse before it starts a run that cannot fit in memory or cannot finish within its budget
+    (naming ``transient`` or ``cycles``, whichever is larger): the segments and samples it keeps,
+    and its grain-steps at :data:`MIN_SECONDS_PER_GRAIN_STEP`."""
+    from dynsys._budget import UNLIMITED
+    from dynsys._limits import MEMORY_CHECK_MIN_BYTES, UNBUDGETED_SECONDS, check_memory
+
+    periods = float(transient) + float(cycles)
+    arg, val = ("transient", transient) if transient > cycles else ("cycles", cycles)
+    need = periods * samples_per_cycle * SAMPLE_BYTES + periods / checkpoint_every * SEGMENT_BYTES
+    if need > MEMORY_CHECK_MIN_BYTES:
+        check_memory(arg, val, need, f"{periods:.3g} periods × {samples_per_cycle} samples × {SAMPLE_BYTES} B and "
+                     f"their segments of {checkpoint_every} periods")
+    least = periods * steps_per_cycle * n_grains * MIN_SECONDS_PER_GRAIN_STEP
+    if budget is UNLIMITED:
+        limit, name = UNBUDGETED_SECONDS, "the limit of a call without max_seconds (dynsys._limits.UNBUDGETED_SECONDS)"
+    elif budget.limited:
+        limit, name = budget.max_seconds, f"the wall-clock budget {budget.argument}={budget.max_seconds:g} s"
+    else:
+        return
+    if least > limit:
+        raise ParameterError(arg, val, f"needs at least {least:.3g} s ({periods:.3g} periods × {steps_per_cycle} steps "
+                             f"× {n_grains} grains at {MIN_SECONDS_PER_GRAIN_STEP:g} s a grain-step, the least one "
+                             f"costs), more than {name}; reduce it or raise the budget")
+
+
 def _segments(transient: int, cycles: int, every: int) -> list[tuple[int, int, bool]]:
     """(first period, periods, measured?) of each segment; the transient ends on a segment boundary."""
     out, c = [], 0
@@ -600,6 +636,7 @@ def run_layer(
     dt, spc = spec.timestep(drive.period_s)
     spc = -(-spc // samples_per_cycle) * samples_per_cycle  # whole samples per period
     dt = drive.period_s / spc
+    _check_length(transient, cycles, samples_per_cycle, checkpoint_every, spc, spec.n_grains, budget)
     sps = spc // samples_per_cycle
     chunk = max(sps, (spc // 10) // sps * sps)
     settle_steps = int(math.ceil(settle_s / dt)) if settle_s > 0 else 0
