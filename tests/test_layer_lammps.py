@@ -673,6 +673,6 @@ def test_a_run_too_long_for_memory_or_budget_is_refused_before_it_starts(lammps,
     t0 = time.monotonic()
     with pytest.raises(ParameterError, match=r"transient=1000000000000000000: needs about .* of memory"):
         run_layer(3.0, _small(n=134), transient=10**18, cycles=1, max_seconds=0.8)
-    with pytest.raises(ParameterError, match=r"transient=100000: needs at least .* s .* max_seconds=20"):
-        run_layer(3.0, _small(n=134), transient=100_000, cycles=1, max_seconds=20)
+    with pytest.raises(ParameterError, match=r"transient=20000: needs at least .* s .* max_seconds=20"):
+        run_layer(3.0, _small(n=134), transient=20_000, cycles=1, max_seconds=20)
     assert time.monotonic() - t0 < 5.0  # refused before any LAMMPS step
