@@ -541,3 +541,23 @@ def test_the_chart_lists_its_codimension_two_points(tmp_path):
         json.dumps(list(ch.codim2)))
     ax = Figure().subplots()
     assert ch.plot(ax=ax) is ax and len(ax.lines) >= len(ch.loci) + len(ch.boundaries)
+
+
+def test_a_nonsmooth_event_being_verified_ends_at_the_budget_not_after_it():
+    # fuzz api #503 of seed 9001: cascade(1, effects=Effects(restitution=0.0275, drag=Drag('linear',
+    # 0.792)), max_seconds=4.9) ran 59-98 s: verifying a chatter's event (the orbits past it, Newton on
+    # heyoka steps with their hops) never looked at the deadline. Now the march ends on the budget,
+    # and an event search cut by it is no verdict (no special point, end 'time', not 'newton')
+    import time
+
+    import dynsys
+
+    eff = dynsys.Effects(restitution=0.0375153, drag=dynsys.Drag(law="linear", coefficient=0.692133))
+    dynsys.find_orbit(3.0, effects=eff)  # heyoka's compile for these effects, outside the measured call
+    t0 = time.monotonic()
+    table = dynsys.cascade(1, effects=eff, max_seconds=3.0)
+    wall = time.monotonic() - t0
+    assert "budget" in table.message, table.message
+    assert wall < 3.0 + 4.0, wall  # was 25-33 s; what is left over: the smooth-event locator's last search
+    for br in table.branches:
+        assert br.end != "newton" or "budget" not in br.message

@@ -17,6 +17,7 @@ from __future__ import annotations
 import contextvars
 import dataclasses
 import math
+import time
 
 import numpy as np
 
@@ -432,6 +433,8 @@ def _locate_nonsmooth(run, fam, u, t, h, prev_ms, params):
     if known is not None:
         return known, "", None
     a, b, ua, ta, ms_a, ca, hist = _bisect(fam, u, t, h, prev_ms, params)
+    if run.deadline is not None and time.monotonic() > run.deadline:
+        return None, "the wall-clock budget ran out while the event was being verified", None
     pa = float(ua[2])
     pb = pa + (b - a) * float(ta[2])
     direction = 1.0 if pb >= pa else -1.0
@@ -459,6 +462,8 @@ def _locate_nonsmooth(run, fam, u, t, h, prev_ms, params):
     # like 1/w⁻): the orbit is followed on by Newton at fixed p, to where it ends or far enough to resume
     slope = max(100.0, float(np.hypot(ta[0], ta[1])) / max(abs(float(ta[2])), 1e-300))
     nat = _natural_end(fam, ua, ms_a, pa, direction, params, (run.lo, run.hi), min(slope, 1e9))
+    if run.deadline is not None and time.monotonic() > run.deadline:
+        return None, "the wall-clock budget ran out while the event was being verified", None
     if nat is not None and nat[0] == "continues":
         return None, (f"the corrector failed at the smallest step from p = {pa!r}, but the branch's {fam.period}T:"
                       f"{fam.pattern} orbit exists past it (Newton at fixed p = {float(nat[1][0][2])!r}): a failure "
@@ -469,6 +474,8 @@ def _locate_nonsmooth(run, fam, u, t, h, prev_ms, params):
         a += abs(pa - float(hist[-1][1][2])) / max(abs(float(ta[2])), 1e-12)
         hist = hist + more
     cont = _old_continues(fam, ua, pa, pb, ms_a)
+    if run.deadline is not None and time.monotonic() > run.deadline:
+        return None, "the wall-clock budget ran out while the event was being verified", None
     if cont is not None:
         return None, (f"the corrector failed at the smallest step from p = {pa!r}, but the branch's {fam.period}T:"
                       f"{fam.pattern} orbit exists past it (Newton at fixed p = {cont!r}): a failure of the corrector, "
@@ -500,8 +507,11 @@ def _locate_nonsmooth(run, fam, u, t, h, prev_ms, params):
                 break
     # the orbits past the event: the event's check when nothing else shows it, else what follows it
     # (an event locus that only needs the event's place skips them: LIST_CONTINUATIONS)
-    cands = far_side(fam, ua, pa, direction, ms=ms_a) if (
+    cands = far_side(fam, ua, pa, direction, ms=ms_a, deadline=run.deadline) if (
         LIST_CONTINUATIONS.get() or (van is None and change is None)) else ()
+    if run.deadline is not None and time.monotonic() > run.deadline:
+        # the budget ran out while the orbits past it were searched: no verdict on the event
+        return None, "the wall-clock budget ran out while the event was being verified", None
     if van is None and change is None and not any(c["continuous"] for c in cands):
         return None, (f"the corrector failed at the smallest step from p = {pa!r}: no quantity of the "
                       f"{fam.period}T:{fam.pattern} orbit vanishes there, its steps keep their pattern and flights "
@@ -712,7 +722,7 @@ FAR_STEPS: int = 64
 the orbit that meets it can have dozens of small hops per cycle)."""
 
 
-def far_side(fam, ua, p_event, direction, ms=None, offsets=FAR_OFFSETS) -> tuple:
+def far_side(fam, ua, p_event, direction, ms=None, offsets=FAR_OFFSETS, deadline=None) -> tuple:
     """The orbits of other patterns that meet the branch's orbit at an event: a tuple of dicts.
 
     From every impact of the event's orbit (state ``ua``) the map is stepped at
@@ -725,6 +735,8 @@ def far_side(fam, ua, p_event, direction, ms=None, offsets=FAR_OFFSETS) -> tuple
     searched (a nonsmooth fold: the new pattern exists where the old one does).
     Each dict: ``signature``, ``pattern``, ``period``, ``parameter``, ``state`` (φ, w⁻),
     ``side`` (``"past"`` or ``"before"``), ``stable``, ``continuous`` (bool), ``why``.
+    Past ``deadline`` (``time.monotonic()``) the search stops and returns what it found (the
+    caller sees the deadline and ends on the budget: the search is not an event's verdict).
     """
     from dynsys.orbits.returnmap import ORBIT_TOL, _solve, period_of
 
@@ -751,6 +763,8 @@ def far_side(fam, ua, p_event, direction, ms=None, offsets=FAR_OFFSETS) -> tuple
             for x in seeds:
                 if any(c["continuous"] for c in found.values()):
                     break  # found from an earlier impact: the orbit that meets the event's passes most of them
+                if deadline is not None and time.monotonic() > deadline:
+                    return tuple(out) + tuple(found.values())
                 ms_f = mp.steps(x[0], x[1], g, max(2 * m + 4, FAR_STEPS), jacobians=False)
                 for k in range(1, ms_f.n + 1):
                     end = (float(ms_f.phase[k - 1]), float(ms_f.relative_velocity[k - 1]))

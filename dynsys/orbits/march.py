@@ -155,6 +155,9 @@ def _march(fam, u0, t0, direction, params, lo, hi, deadline, stop_at, flip_ref=N
                     run.special.append(_end_at(run, sp))
                     run.end, run.message = "event", sp.detail
                     return run
+                if deadline is not None and time.monotonic() > deadline:
+                    run.end = "time"  # the budget, not the corrector, ended it
+                    return run
                 if rescue is None or rescues >= MAX_RESCUES:
                     run.end, run.message = "newton", why + (f" ({rescues} resumptions)" if rescues else "")
                     return run
@@ -170,6 +173,9 @@ def _march(fam, u0, t0, direction, params, lo, hi, deadline, stop_at, flip_ref=N
             if sp is not None:
                 run.special.append(_end_at(run, sp))
                 run.end, run.message = "event", sp.detail
+                return run
+            if deadline is not None and time.monotonic() > deadline:
+                run.end = "time"
                 return run
             if rescue is not None and rescues < MAX_RESCUES:
                 c = rescue
