@@ -675,4 +675,7 @@ def test_a_run_too_long_for_memory_or_budget_is_refused_before_it_starts(lammps,
         run_layer(3.0, _small(n=134), transient=10**18, cycles=1, max_seconds=0.8)
     with pytest.raises(ParameterError, match=r"transient=20000: needs at least .* s .* max_seconds=20"):
         run_layer(3.0, _small(n=134), transient=20_000, cycles=1, max_seconds=20)
+    # fuzz api #1689 of seed 9001: n_grains=10**18 reached numpy's allocation of 6.9 EiB (a traceback)
+    with pytest.raises(ParameterError, match=r"n_grains=1000000000000000000: needs about .* of memory"):
+        run_layer(3.0, _small(n=10**18), cycles=1, max_seconds=0.5)
     assert time.monotonic() - t0 < 5.0  # refused before any LAMMPS step

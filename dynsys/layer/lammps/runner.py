@@ -208,6 +208,9 @@ class LammpsRun:
 SAMPLE_BYTES = 400
 """Memory of one stored sample of a run (its series of the state and the power, ~25 doubles, and the
 per-period reductions), for the check before a run."""
+GRAIN_BYTES = 2000
+"""Memory of one grain: LAMMPS' per-atom arrays and neighbour lists, the generated start's line and
+the snapshot reductions (an estimate for the check before a run)."""
 SEGMENT_BYTES = 300
 """Memory of one segment's entry (the plan and the manifest)."""
 MIN_SECONDS_PER_GRAIN_STEP = 1e-7
@@ -222,6 +225,9 @@ def _check_length(transient, cycles, samples_per_cycle, checkpoint_every, steps_
     from dynsys._budget import UNLIMITED
     from dynsys._limits import MEMORY_CHECK_MIN_BYTES, UNBUDGETED_SECONDS, check_memory
 
+    if n_grains * GRAIN_BYTES > MEMORY_CHECK_MIN_BYTES:
+        check_memory("n_grains", n_grains, float(n_grains) * GRAIN_BYTES,
+                     f"{float(n_grains):.3g} grains × {GRAIN_BYTES} B (LAMMPS' atoms and neighbour lists, the start data)")
     periods = float(transient) + float(cycles)
     arg, val = ("transient", transient) if transient > cycles else ("cycles", cycles)
     need = periods * samples_per_cycle * SAMPLE_BYTES + periods / checkpoint_every * SEGMENT_BYTES
