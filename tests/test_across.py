@@ -249,6 +249,15 @@ def test_bad_paths_are_one_line_errors():
 
 
 def test_a_budget_ends_the_path_keeping_the_values_done():
-    res = dynsys.attractors_across(np.linspace(1.3, 1.8, 26), effects=R5, starts=16, max_seconds=1.5, refine=False)
+    # the budget is three censuses' measured time (at least 1.5 s), not a fixed 1.5 s: on a fresh clone
+    # at load 5-8 (numba's cache cold, its compile ahead in a child) no census had finished in 1.5 s
+    import time
+
+    dynsys.attractors(1.3, effects=R5, starts=16)  # the first call loads (or starts compiling) the kernels
+    t0 = time.monotonic()
+    dynsys.attractors(1.3, effects=R5, starts=16)
+    budget = max(1.5, 3.0 * (time.monotonic() - t0))  # the path costs ~10 censuses: it cannot finish
+    res = dynsys.attractors_across(np.linspace(1.3, 1.8, 26), effects=R5, starts=16, max_seconds=budget,
+                                   refine=False)
     assert res.status == "time-limit" and 1 <= len(res.values) < 26 and "max_seconds" in res.message
     assert len(res.censuses) == len(res.values) == len(res.ids)

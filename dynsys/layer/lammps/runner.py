@@ -205,7 +205,7 @@ class LammpsRun:
 # -----------------------------------------------------------------------------
 
 
-SAMPLE_BYTES = 400
+LAYER_SAMPLE_BYTES = 400
 """Memory of one stored sample of a run (its series of the state and the power, ~25 doubles, and the
 per-period reductions), for the check before a run."""
 GRAIN_BYTES = 2000
@@ -230,9 +230,9 @@ def _check_length(transient, cycles, samples_per_cycle, checkpoint_every, steps_
                      f"{float(n_grains):.3g} grains × {GRAIN_BYTES} B (LAMMPS' atoms and neighbour lists, the start data)")
     periods = float(transient) + float(cycles)
     arg, val = ("transient", transient) if transient > cycles else ("cycles", cycles)
-    need = periods * samples_per_cycle * SAMPLE_BYTES + periods / checkpoint_every * SEGMENT_BYTES
+    need = periods * samples_per_cycle * LAYER_SAMPLE_BYTES + periods / checkpoint_every * SEGMENT_BYTES
     if need > MEMORY_CHECK_MIN_BYTES:
-        check_memory(arg, val, need, f"{periods:.3g} periods × {samples_per_cycle} samples × {SAMPLE_BYTES} B and "
+        check_memory(arg, val, need, f"{periods:.3g} periods × {samples_per_cycle} samples × {LAYER_SAMPLE_BYTES} B and "
                      f"their segments of {checkpoint_every} periods")
     least = periods * steps_per_cycle * n_grains * MIN_SECONDS_PER_GRAIN_STEP
     if budget is UNLIMITED:
