@@ -213,17 +213,13 @@ GRAIN_BYTES = 2000
 the snapshot reductions (an estimate for the check before a run)."""
 SEGMENT_BYTES = 300
 """Memory of one segment's entry (the plan and the manifest)."""
-MIN_SECONDS_PER_GRAIN_STEP = 1e-7
-"""The least one grain-step costs (10⁷ grain-steps/s; measured: 4–5.5·10⁵ on one rank of this
-machine, docs/performance.md): a run that needs more than its budget at this rate is refused."""
 
 
-def _check_length(transient, cycles, samples_per_cycle, checkpoint_every, steps_per_cycle, n_grains, budget):
-    """Refuse before it starts a run that cannot fit in memory or cannot finish within its budget
-    (naming ``transient`` or ``cycles``, whichever is larger): the segments and samples it keeps,
-    and its grain-steps at :data:`MIN_SECONDS_PER_GRAIN_STEP`."""
-    from dynsys._budget import UNLIMITED
-    from dynsys._limits import MEMORY_CHECK_MIN_BYTES, UNBUDGETED_SECONDS, check_memory
+def _check_length(transient, cycles, samples_per_cycle, checkpoint_every, n_grains):
+    """Refuse before it starts a run that cannot fit in memory: its grains, and the segments and
+    samples it keeps (naming ``transient`` or ``cycles``, whichever is larger).  A run longer than
+    its budget is not refused: it stops at the budget with its finished segments, resumable."""
+    from dynsys._limits import MEMORY_CHECK_MIN_BYTES, check_memory
 
     if n_grains * GRAIN_BYTES > MEMORY_CHECK_MIN_BYTES:
         check_memory("n_grains", n_grains, float(n_grains) * GRAIN_BYTES,
@@ -234,17 +230,6 @@ def _check_length(transient, cycles, samples_per_cycle, checkpoint_every, steps_
     if need > MEMORY_CHECK_MIN_BYTES:
         check_memory(arg, val, need, f"{periods:.3g} periods × {samples_per_cycle} samples × {LAYER_SAMPLE_BYTES} B and "
                      f"their segments of {checkpoint_every} periods")
-    least = periods * steps_per_cycle * n_grains * MIN_SECONDS_PER_GRAIN_STEP
-    if budget is UNLIMITED:
-        limit, name = UNBUDGETED_SECONDS, "the limit of a call without max_seconds (dynsys._limits.UNBUDGETED_SECONDS)"
-    elif budget.limited:
-        limit, name = budget.max_seconds, f"the wall-clock budget {budget.argument}={budget.max_seconds:g} s"
-    else:
-        return
-    if least > limit:
-        raise ParameterError(arg, val, f"needs at least {least:.3g} s ({periods:.3g} periods × {steps_per_cycle} steps "
-                             f"× {n_grains} grains at {MIN_SECONDS_PER_GRAIN_STEP:g} s a grain-step, the least one "
-                             f"costs), more than {name}; reduce it or raise the budget")
 
 
 def _segments(transient: int, cycles: int, every: int) -> list[tuple[int, int, bool]]:
@@ -642,7 +627,7 @@ def run_layer(
     dt, spc = spec.timestep(drive.period_s)
     spc = -(-spc // samples_per_cycle) * samples_per_cycle  # whole samples per period
     dt = drive.period_s / spc
-    _check_length(transient, cycles, samples_per_cycle, checkpoint_every, spc, spec.n_grains, budget)
+    _check_length(transient, cycles, samples_per_cycle, checkpoint_every, spec.n_grains)
     sps = spc // samples_per_cycle
     chunk = max(sps, (spc // 10) // sps * sps)
     settle_steps = int(math.ceil(settle_s / dt)) if settle_s > 0 else 0
