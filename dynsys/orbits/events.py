@@ -38,6 +38,10 @@ never taken."""
 
 _KNOWN_KINDS = ("loss-of-sticking", "onset-of-sticking", "grazing")
 
+OUT_OF_TIME = "the wall-clock budget ran out while the event was being verified"
+"""The reason ``_locate_nonsmooth()`` gives when the march's deadline passed during it (the march
+then ends ``"time"``): a budget's end, not a verdict on the event."""
+
 
 def _at_known_event(run, fam, u, t, h, prev_ms, params):
     """The branch's end at a known event (:data:`KNOWN_EVENTS`) inside the failed step, or None.
@@ -433,8 +437,8 @@ def _locate_nonsmooth(run, fam, u, t, h, prev_ms, params):
     if known is not None:
         return known, "", None
     a, b, ua, ta, ms_a, ca, hist = _bisect(fam, u, t, h, prev_ms, params)
-    if run.deadline is not None and time.monotonic() > run.deadline:
-        return None, "the wall-clock budget ran out while the event was being verified", None
+    if run.out_of_time():
+        return None, OUT_OF_TIME, None
     pa = float(ua[2])
     pb = pa + (b - a) * float(ta[2])
     direction = 1.0 if pb >= pa else -1.0
@@ -462,8 +466,8 @@ def _locate_nonsmooth(run, fam, u, t, h, prev_ms, params):
     # like 1/w⁻): the orbit is followed on by Newton at fixed p, to where it ends or far enough to resume
     slope = max(100.0, float(np.hypot(ta[0], ta[1])) / max(abs(float(ta[2])), 1e-300))
     nat = _natural_end(fam, ua, ms_a, pa, direction, params, (run.lo, run.hi), min(slope, 1e9))
-    if run.deadline is not None and time.monotonic() > run.deadline:
-        return None, "the wall-clock budget ran out while the event was being verified", None
+    if run.out_of_time():
+        return None, OUT_OF_TIME, None
     if nat is not None and nat[0] == "continues":
         return None, (f"the corrector failed at the smallest step from p = {pa!r}, but the branch's {fam.period}T:"
                       f"{fam.pattern} orbit exists past it (Newton at fixed p = {float(nat[1][0][2])!r}): a failure "
@@ -474,8 +478,8 @@ def _locate_nonsmooth(run, fam, u, t, h, prev_ms, params):
         a += abs(pa - float(hist[-1][1][2])) / max(abs(float(ta[2])), 1e-12)
         hist = hist + more
     cont = _old_continues(fam, ua, pa, pb, ms_a)
-    if run.deadline is not None and time.monotonic() > run.deadline:
-        return None, "the wall-clock budget ran out while the event was being verified", None
+    if run.out_of_time():
+        return None, OUT_OF_TIME, None
     if cont is not None:
         return None, (f"the corrector failed at the smallest step from p = {pa!r}, but the branch's {fam.period}T:"
                       f"{fam.pattern} orbit exists past it (Newton at fixed p = {cont!r}): a failure of the corrector, "
@@ -509,9 +513,8 @@ def _locate_nonsmooth(run, fam, u, t, h, prev_ms, params):
     # (an event locus that only needs the event's place skips them: LIST_CONTINUATIONS)
     cands = far_side(fam, ua, pa, direction, ms=ms_a, deadline=run.deadline) if (
         LIST_CONTINUATIONS.get() or (van is None and change is None)) else ()
-    if run.deadline is not None and time.monotonic() > run.deadline:
-        # the budget ran out while the orbits past it were searched: no verdict on the event
-        return None, "the wall-clock budget ran out while the event was being verified", None
+    if run.out_of_time():  # the budget ran out while the orbits past it were searched: no verdict
+        return None, OUT_OF_TIME, None
     if van is None and change is None and not any(c["continuous"] for c in cands):
         return None, (f"the corrector failed at the smallest step from p = {pa!r}: no quantity of the "
                       f"{fam.period}T:{fam.pattern} orbit vanishes there, its steps keep their pattern and flights "

@@ -51,6 +51,10 @@ class _Run:
         self.end, self.message = "steps", ""
         self.t_end = None  # the tangent at the last point (the direction the march went)
 
+    def out_of_time(self) -> bool:
+        """Whether the march's deadline (``time.monotonic()``) has passed."""
+        return self.deadline is not None and time.monotonic() > self.deadline
+
     def add(self, u, J, ms, it, h):
         self.last = pd = _point_data(J, ms)
         mult, fold, flip, _, _ = pd
@@ -102,7 +106,7 @@ def _march(fam, u0, t0, direction, params, lo, hi, deadline, stop_at, flip_ref=N
     h_failed = None  # the first step size that failed from u (a singularity ahead: an event)
     rescues = 0  # resumptions past a failed corrector (Newton at fixed p found the orbit there)
     for _ in range(params.max_steps):
-        if deadline is not None and time.monotonic() > deadline:
+        if run.out_of_time():
             run.end = "time"
             return run
         pred = u + h * t
@@ -155,7 +159,7 @@ def _march(fam, u0, t0, direction, params, lo, hi, deadline, stop_at, flip_ref=N
                     run.special.append(_end_at(run, sp))
                     run.end, run.message = "event", sp.detail
                     return run
-                if deadline is not None and time.monotonic() > deadline:
+                if run.out_of_time():
                     run.end = "time"  # the budget, not the corrector, ended it
                     return run
                 if rescue is None or rescues >= MAX_RESCUES:
@@ -174,7 +178,7 @@ def _march(fam, u0, t0, direction, params, lo, hi, deadline, stop_at, flip_ref=N
                 run.special.append(_end_at(run, sp))
                 run.end, run.message = "event", sp.detail
                 return run
-            if deadline is not None and time.monotonic() > deadline:
+            if run.out_of_time():
                 run.end = "time"
                 return run
             if rescue is not None and rescues < MAX_RESCUES:
