@@ -248,16 +248,32 @@ def test_bad_paths_are_one_line_errors():
         dynsys.attractors_across([0.5, 1.5], parameter="restitution", gamma=1.6)
 
 
-def test_a_budget_ends_the_path_keeping_the_values_done():
-    # the budget is three censuses' measured time (at least 1.5 s), not a fixed 1.5 s: on a fresh clone
-    # at load 5-8 (numba's cache cold, its compile ahead in a child) no census had finished in 1.5 s
+def test_a_budget_ends_the_path_keeping_the_values_done(monkeypatch):
+    # The deadline is made to pass after the third census, whatever the machine's speed: a budget measured
+    # from a census (7207830) still let the whole path finish on a loaded CI machine (a census's time varies
+    # by more than the path's length between calls), and a fixed one (1.5 s) let none finish on another.
+    # Ignoring the budget, the path would run all 26 values and end "completed".
     import time
 
-    dynsys.attractors(1.3, effects=R5, starts=16)  # the first call loads (or starts compiling) the kernels
-    t0 = time.monotonic()
-    dynsys.attractors(1.3, effects=R5, starts=16)
-    budget = max(1.5, 3.0 * (time.monotonic() - t0))  # the path costs ~10 censuses: it cannot finish
+    from dynsys._budget import Budget
+    from dynsys.orbits import attractors as A
+
+    budget = Budget(3600.0)
+    real, calls = A.attractors, []
+
+    def census(*a, **kw):
+        assert kw["max_seconds"] is budget  # the path's one deadline reaches each census
+        c = real(*a, **kw)
+        calls.append(c)
+        if len(calls) == 3:
+            budget.deadline = time.monotonic()  # the budget runs out here
+        return c
+
+    monkeypatch.setattr(A, "attractors", census)  # across.py imports it at call time
     res = dynsys.attractors_across(np.linspace(1.3, 1.8, 26), effects=R5, starts=16, max_seconds=budget,
                                    refine=False)
-    assert res.status == "time-limit" and 1 <= len(res.values) < 26 and "max_seconds" in res.message
+    assert res.status == "time-limit" and "max_seconds" in res.message, res.message
+    assert len(calls) == 3 and len(res.values) == 3, (len(calls), res.values)
+    np.testing.assert_array_equal(res.values, np.linspace(1.3, 1.8, 26)[:3])
     assert len(res.censuses) == len(res.values) == len(res.ids)
+    assert all(c.status == "completed" for c in res.censuses)  # the values done are kept whole
