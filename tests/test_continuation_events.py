@@ -555,9 +555,14 @@ def test_a_nonsmooth_event_being_verified_ends_at_the_budget_not_after_it():
     eff = dynsys.Effects(restitution=0.0375153, drag=dynsys.Drag(law="linear", coefficient=0.692133))
     dynsys.find_orbit(3.0, effects=eff)  # heyoka's compile for these effects, outside the measured call
     t0 = time.monotonic()
-    table = dynsys.cascade(1, effects=eff, max_seconds=3.0)
+    table = dynsys.cascade(1, effects=eff, max_seconds=2.0)
     wall = time.monotonic() - t0
-    assert "budget" in table.message, table.message
-    assert wall < 3.0 + 4.0, wall  # was 25-33 s; what is left over: the smooth-event locator's last search
+    assert table.status == "time-limit" and "budget" in table.message, (table.status, table.message)
+    # was 25-33 s; then 3.6 s (idle): far_side's Newton solves, the smooth locator's brentq and the seed's
+    # Newton did not poll the deadline. Now 2.00-2.01 s idle: what is left is one Newton iteration
+    assert wall < 2.0 + 1.0, wall
     for br in table.branches:
         assert br.end != "newton" or "budget" not in br.message
+    # the seed orbit's Newton keeps the deadline too: a budget spent inside it is said, not "not found"
+    tiny = dynsys.cascade(1, effects=eff, max_seconds=1e-6)
+    assert tiny.status == "time-limit" and "budget" in tiny.message, (tiny.status, tiny.message)

@@ -640,12 +640,13 @@ NEXT_FLIP_REACH: float = 4.0
 interval beyond its flip (the intervals shrink by δ_r > 1: 4.6 dissipative, 8.7 as r -> 1)."""
 
 
-def _seed_orbit(mp, n, r):
+def _seed_orbit(mp, n, r, deadline=None):
     """The period-n bouncing orbit (one impact per n cycles) at some Γ, by Newton.
 
     The closed form (:func:`dynsys.orbits.closed_forms.period_n_orbit`) gives only the
     Newton guess and the Γ interval to try (between its fold and flip); the orbit is
-    the map's.  Returns (Γ, orbit) or None.
+    the map's.  Returns (Γ, orbit) or None; past ``deadline`` (``time.monotonic()``)
+    the Newton solves stop and None is returned (the caller sees the deadline).
     """
     from dynsys.orbits.closed_forms import flip_gamma, period_n_orbit, saddle_node_gamma
     from dynsys.orbits.returnmap import ORBIT_TOL, _solve
@@ -656,9 +657,11 @@ def _seed_orbit(mp, n, r):
         cf = period_n_orbit(g, r, n)
         if not cf["exists"]:
             continue
-        orb = _solve(mp, g, (cf["phase"], cf["w_minus"]), n, 1, ORBIT_TOL)
+        orb = _solve(mp, g, (cf["phase"], cf["w_minus"]), n, 1, ORBIT_TOL, deadline=deadline)
         if orb.converged and orb.pattern == "I" and orb.period == n:
             return g, orb
+        if orb.status == Status.TIME_LIMIT:
+            return None
     return None
 
 
@@ -708,8 +711,12 @@ def restitution_cascade(effects, n: int = 1, *, engine=None, max_period: int = 6
     budget = as_budget(max_seconds)  # seconds, a shared Budget, or None (dynsys._budget)
     deadline = _time.monotonic() + budget.remaining() if budget.limited else None
     mp = mapper(engine, None, effects)
-    seed = _seed_orbit(mp, n, r)
+    seed = _seed_orbit(mp, n, r, deadline)
     table = dict(band=n, engine=mp.name, effects=mp.effects, grid_step=math.nan)
+    if seed is None and budget.expired():
+        return CascadeTable(gamma_range=(math.nan, math.nan), points=(), families=(), status=Status.TIME_LIMIT,
+                            message=budget.message(f"the period-{n} bouncing orbit was still being solved by "
+                                                   "Newton"), elapsed_s=_time.perf_counter() - t0, **table)
     if seed is None:
         return CascadeTable(gamma_range=(math.nan, math.nan), points=(), families=(), status=Status.PARTIAL,
                             message=f"the period-{n} bouncing orbit was not found by Newton", elapsed_s=
@@ -747,7 +754,9 @@ def restitution_cascade(effects, n: int = 1, *, engine=None, max_period: int = 6
                 sp = ends[-1]
                 points.append(_point_from(sp, cur, cur.signature, "other", len(branches) - 1))
             status = Status.COMPLETED if period >= max_period * n else Status.PARTIAL
-            message = (f"the {cur.signature} branch ends without a flip: {cur.message}" if status == Status.PARTIAL
+            if status == Status.PARTIAL and cur.status == Status.TIME_LIMIT:
+                status = Status.TIME_LIMIT  # the budget ended the branch, not the branch's own end
+            message = (f"the {cur.signature} branch ends without a flip: {cur.message}" if status != Status.COMPLETED
                        else "")
             break
         sp = fl[0]

@@ -351,11 +351,19 @@ def _locate_smooth(run, fam, u, t, h, kind, idx, params):
     corrector's residual leaves (one Newton step's p-component); a fold is refined by
     Newton on its own equations (``_refine_fold()``), whose residual bounds its error.
     A point that cannot be located is returned with ``located=False`` and no tuple."""
+    if run.out_of_time():  # before scipy.optimize's first import (0.3-0.9 s, not stoppable)
+        return SpecialPoint(kind=kind, index=len(run.u) - 1, parameter=float(u[2]), interval=(float(u[2]),
+                            float(u[2] + h * t[2])), precision=abs(h * t[2]), state=(float(u[0]), float(u[1])),
+                            multipliers=run.mult[-1], test_values=(math.nan, math.nan), located=False,
+                            detail=f"{kind} detected, not located: the wall-clock budget ran out before it was "
+                                   "located", tangent=tuple(float(x) for x in t)), None
     from scipy.optimize import brentq
 
     cache = {}
 
     def f(s):
+        if run.out_of_time():  # each evaluation is a corrector solve: the locator ends on the march's deadline
+            raise _LocateFailed("the wall-clock budget ran out while it was being located")
         c = _corrected_at(fam, u, t, s, params)
         if c is None or not fam.valid(c[3], c[0]):
             raise _LocateFailed(f"no branch point at arclength {s!r} while locating a {kind}")

@@ -36,6 +36,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
+import time
 
 import numpy as np
 
@@ -809,13 +810,20 @@ def _failed(mp: Map, gamma, status, message, residual=math.nan, iterations=0) ->
                          newton_iterations=iterations, engine=mp.name, effects=mp.effects)
 
 
-def _newton(mp: Map, gamma, x, m, tol, max_iter=None, keep_pattern=False):
+NEWTON_OUT_OF_TIME = "the wall-clock budget ran out during Newton"
+"""The message of a Newton solve stopped by its ``deadline`` (a method's end, not an orbit's absence)."""
+
+
+def _newton(mp: Map, gamma, x, m, tol, max_iter=None, keep_pattern=False, deadline=None):
     """Newton on F(x) = P^m(x) - x (phase wrapped), to the rounding floor.
 
     Returns ``(x, steps, residual, iterations, message)``.  Always takes at least
     one step (an orbit through a step that ends at rest is then exact: M = 0, the
     step lands on P^m(x)), and continues while the residual decreases, so the
-    returned residual is the smallest reached; bounded by ``max_iter``.
+    returned residual is the smallest reached; bounded by ``max_iter`` and, when
+    given, by ``deadline`` (``time.monotonic()``, polled before each iteration's m map
+    steps: past a chatter's end one iteration can cost 0.1 s), which ends it with
+    :data:`NEWTON_OUT_OF_TIME` unless the residual is already within ``tol``.
     """
     if max_iter is None:
         max_iter = NEWTON_MAX_ITER
@@ -823,6 +831,10 @@ def _newton(mp: Map, gamma, x, m, tol, max_iter=None, keep_pattern=False):
     pattern0 = None
     r0 = mp.restitution
     for it in range(max_iter):
+        if deadline is not None and time.monotonic() > deadline:
+            if best is not None and best[0] <= tol:
+                break
+            return x, None, math.nan, it, NEWTON_OUT_OF_TIME
         ms = mp.steps(x[0], x[1], gamma, m)
         if not ms.ok:
             if best is not None:
@@ -918,10 +930,13 @@ def solve_orbit(gamma: float, phase_guess: float, period: int, n_impacts: int, *
                   keep_pattern)
 
 
-def _solve(mp: Map, gamma, x, period, n_impacts, tol, max_iter=None, keep_pattern=False) -> PeriodicOrbit:
+def _solve(mp: Map, gamma, x, period, n_impacts, tol, max_iter=None, keep_pattern=False,
+           deadline=None) -> PeriodicOrbit:
     _, p = reduce_phase(x[0])
     x = (p, x[1])
-    x, ms, res, it, msg = _newton(mp, gamma, x, n_impacts, tol, max_iter, keep_pattern)
+    x, ms, res, it, msg = _newton(mp, gamma, x, n_impacts, tol, max_iter, keep_pattern, deadline)
+    if msg == NEWTON_OUT_OF_TIME:
+        return _failed(mp, gamma, Status.TIME_LIMIT, msg, res, it)
     if ms is None or msg or not res <= tol:
         return _failed(mp, gamma, Status.NEWTON_FAILED, msg or f"residual {res:.3g} > tol {tol:g}", res, it)
     if period_of(x[0], ms) != period:
