@@ -351,12 +351,15 @@ def _locate_smooth(run, fam, u, t, h, kind, idx, params):
     corrector's residual leaves (one Newton step's p-component); a fold is refined by
     Newton on its own equations (``_refine_fold()``), whose residual bounds its error.
     A point that cannot be located is returned with ``located=False`` and no tuple."""
-    if run.out_of_time():  # before scipy.optimize's first import (0.3-0.9 s, not stoppable)
+    def not_located(why):  # the step's bracket, said as a detection without a location
         return SpecialPoint(kind=kind, index=len(run.u) - 1, parameter=float(u[2]), interval=(float(u[2]),
                             float(u[2] + h * t[2])), precision=abs(h * t[2]), state=(float(u[0]), float(u[1])),
                             multipliers=run.mult[-1], test_values=(math.nan, math.nan), located=False,
-                            detail=f"{kind} detected, not located: the wall-clock budget ran out before it was "
-                                   "located", tangent=tuple(float(x) for x in t)), None
+                            detail=f"{kind} detected, not located: {why}",
+                            tangent=tuple(float(x) for x in t)), None
+
+    if run.out_of_time():  # before scipy.optimize's first import (0.3-0.9 s, not stoppable)
+        return not_located("the wall-clock budget ran out before it was located")
     from scipy.optimize import brentq
 
     cache = {}
@@ -387,11 +390,7 @@ def _locate_smooth(run, fam, u, t, h, kind, idx, params):
                 f(q)
             ends.append(cache[q][0][2])
     except (_LocateFailed, ValueError) as exc:
-        return SpecialPoint(kind=kind, index=len(run.u) - 1, parameter=float(u[2]), interval=(float(u[2]),
-                            float(u[2] + h * t[2])), precision=abs(h * t[2]), state=(float(u[0]), float(u[1])),
-                            multipliers=run.mult[-1], test_values=(math.nan, math.nan), located=False,
-                            detail=f"{kind} detected, not located: {exc}",
-                            tangent=tuple(float(x) for x in t)), None
+        return not_located(exc)
     c = cache[s]
     uc = np.array(c[0], dtype=float)
     lo_p, hi_p = float(min(ends)), float(max(ends))
