@@ -258,6 +258,12 @@ def test_bad_start_and_options():
     with pytest.raises(ParameterError) as ei:
         dynsys.EngineOptions(tol=0.0)
     assert ei.value.argument == "tol"
+    # fuzz cli #1339 (seed 31337): tol = 5e-324 asked heyoka for a Taylor order of 374, whose compile ran
+    # past 60 s and 1.4 GB; a tolerance below 1e-20 is refused (it adds order, not accuracy, in doubles)
+    with pytest.raises(ParameterError, match="Taylor order") as ei:
+        dynsys.EngineOptions(tol=5e-324)
+    assert ei.value.argument == "tol"
+    assert dynsys.EngineOptions(tol=1e-18).tol == 1e-18  # the sub-epsilon tolerances in use stay accepted
     with pytest.raises(ParameterError):
         dynsys.simulate(3.0, engine="rk4")
 

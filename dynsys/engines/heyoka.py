@@ -69,6 +69,7 @@ from dynsys.step.impact import INELASTIC, ImpactLaw, impact_law_for
 
 __all__ = [
     "DEFAULT_TOL",
+    "MIN_TOL",
     "MAX_STEP",
     "ARM_AT_ONCE",
     "EngineOptions",
@@ -81,6 +82,13 @@ __all__ = [
 
 DEFAULT_TOL: float = 2.220446049250313e-16
 """Default heyoka tolerance: double-precision machine epsilon (heyoka's own default)."""
+
+MIN_TOL: float = 1e-20
+"""Smallest accepted heyoka tolerance.  Below double precision's 2.2e-16 a smaller tolerance adds
+no accuracy, only Taylor order (heyoka's order is ⌈−ln(tol)/2⌉ + 1: 20 at eps, 24 at 1e-20), and the
+JIT compile grows with the order: 5e-324 asked for order 374 and ran past 60 s and 1.4 GB compiling
+(fuzz cli #1339 of seed 31337).  1e-20 keeps the sub-epsilon tolerances of the work-precision study
+(1e-16) and of the fuzz (1e-18) with a margin; more digits need ``high_accuracy=True``."""
 
 REDUCE_EVERY: float = 4.0 * TWO_PI
 """A flight still going at integrator time REDUCE_EVERY + 2π (rad) pauses so the time
@@ -141,6 +149,9 @@ class EngineOptions:
         tol = check_positive("tol", self.tol)
         if not tol < 1.0:
             raise ParameterError("tol", self.tol, "must be < 1")
+        if tol < MIN_TOL:
+            raise ParameterError("tol", self.tol, f"must be >= {MIN_TOL:g}: below double precision's "
+                                 "2.2e-16 a smaller tolerance adds Taylor order (and compile time), not accuracy")
         object.__setattr__(self, "tol", tol)
         if not isinstance(self.high_accuracy, bool):
             raise ParameterError("high_accuracy", self.high_accuracy, "must be True or False")
