@@ -28,8 +28,9 @@ or, in a hot loop, poll :meth:`Budget.expired` every few hundred iterations
 :data:`POLL_EVERY` impacts and once per long-flight reduction, never per
 Taylor step).  Pass the same :class:`Budget` object down to inner calls so that
 they share one deadline (:meth:`Budget.within` gives an inner call a tighter
-one).  A budget pickles as its *remaining* seconds, so a process-pool or dask
-worker gets the deadline that is left when the task is sent.
+one).  A budget pickles as its *remaining* seconds and the wall-clock instant they end
+at, so a process-pool or dask worker gets the deadline that is left when it takes the task
+up (time spent in the pool's queue counts).
 
 Bottom layer: imports only :mod:`dynsys._validate` and :mod:`dynsys._io`.
 """
@@ -184,15 +185,23 @@ class Budget:
             return f"Budget(no limit, {self.argument})"
         return f"Budget({self.argument}={_fmt(self.max_seconds)} s, {self.remaining():.3g} s left)"
 
-    # a budget crosses a process boundary as the seconds it has left
+    # a budget crosses a process boundary as the seconds it has left and the wall-clock (epoch) instant
+    # they end at: a task waits in a pool's queue between its pickling and its unpickling, and that
+    # wait counts (with the seconds alone, a chart's loci queued at load 3 ran to 10.6 s under a 6 s
+    # budget, fuzz cli #139 of seed 31337: each task's deadline restarted when a worker took it up)
     def __reduce__(self):
-        return (_rebuild, (self.max_seconds, self.argument, self.remaining() if self.limited else None))
+        if not self.limited:
+            return (_rebuild, (self.max_seconds, self.argument, None))
+        left = self.remaining()
+        return (_rebuild, (self.max_seconds, self.argument, left, _time.time() + left))
 
 
-def _rebuild(max_seconds, argument, remaining):
+def _rebuild(max_seconds, argument, remaining, ends_at=None):
     b = Budget(None, argument=argument)
     b.max_seconds = max_seconds
     if remaining is not None:
+        if ends_at is not None:  # the earlier of the two: never longer than what was left when sent
+            remaining = min(remaining, max(0.0, ends_at - _time.time()))
         b.deadline = b.started + remaining
     return b
 

@@ -53,6 +53,18 @@ def test_pickle_carries_the_remaining_seconds():
     assert not pickle.loads(pickle.dumps(UNLIMITED)).limited
 
 
+def test_a_pickled_budget_counts_the_time_before_it_is_unpickled():
+    # a pool's task waits in its queue between pickling and unpickling: that wait is spent too
+    # (fuzz cli #139 of seed 31337: a chart's queued loci ran to 10.6 s under a 6 s budget)
+    b = Budget(0.5)
+    data = pickle.dumps(b)
+    time.sleep(0.3)  # queued
+    c = pickle.loads(data)
+    assert c.remaining() <= b.remaining() + 0.01, (c.remaining(), b.remaining())
+    time.sleep(c.remaining() + 0.01)
+    assert c.expired() and b.expired()
+
+
 def test_within_takes_the_earlier_deadline():
     outer = Budget(100.0, argument="--max-seconds")
     inner = outer.within(0.05, argument="max_seconds")
