@@ -630,6 +630,7 @@ def child_env() -> dict:
     env["DYNSYS_MAX_SECONDS"] = f"{CHILD_SECONDS:g}"
     env["DYNSYS_MAX_MEMORY"] = f"{CHILD_MEMORY:g}"
     env["MPLBACKEND"] = "Agg"
+    env["PYTHONFAULTHANDLER"] = "1"  # the stacks of a case killed at HARD_TIMEOUT_S (run_child)
     env.pop("DYNSYS_FUZZ_KEEP", None)
     return env
 
@@ -647,9 +648,18 @@ def run_child(argv: list[str], cwd: str, env: dict) -> dict:
             if pid:
                 break
             if time.monotonic() - t0 > HARD_TIMEOUT_S:
-                with_suppress(os.killpg, p.pid, signal.SIGKILL)
+                # SIGABRT first: faulthandler (PYTHONFAULTHANDLER, child_env) writes every thread's stack
+                # of every process of the group to the case's stderr, so a hang says where it hung
+                with_suppress(os.killpg, p.pid, signal.SIGABRT)
+                for _ in range(200):
+                    pid, status, ru = os.wait4(p.pid, os.WNOHANG)
+                    if pid:
+                        break
+                    time.sleep(0.01)
+                with_suppress(os.killpg, p.pid, signal.SIGKILL)  # the workers left in the group, or a hang
                 killed = True
-                pid, status, ru = os.wait4(p.pid, 0)
+                if not pid:
+                    pid, status, ru = os.wait4(p.pid, 0)
                 break
             time.sleep(0.01)
         wall = time.monotonic() - t0
