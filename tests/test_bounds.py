@@ -548,6 +548,33 @@ def test_a_stopped_pool_leaves_no_manager_thread_for_the_exit_to_race():
         cfp._ExecutorManagerThread.join_executor_internals = slow
 
 
+def test_stopping_a_pool_with_half_a_result_in_its_pipe_ends_its_manager_thread():
+    """fuzz api #709 (seed 27182): a worker stopped while it wrote its result left part of a message in
+    the result pipe; the manager thread waited in recv() for the rest, and the interpreter's exit joined
+    it for ever (4 of 188 runs at load 3). Here the half message is written by hand: a length header for
+    1000 bytes and 3 of them. _stop_pool must end the manager thread (it closes this process's write end,
+    and recv() sees EOF); before, the thread stayed blocked and the join below timed out."""
+    import concurrent.futures as cf
+    import os
+    import struct
+
+    from dynsys._interrupt import worker_init
+    from dynsys.explore.sweeps import _stop_pool
+
+    pool = cf.ProcessPoolExecutor(max_workers=1, initializer=worker_init)
+    futs = [pool.submit(time.sleep, 30) for _ in range(2)]
+    time.sleep(0.5)
+    manager = pool._executor_manager_thread
+    assert manager is not None and manager.is_alive()
+    # the write end this process holds (a multiprocessing Connection): a header and 3 of its 1000 bytes
+    os.write(pool._result_queue._writer.fileno(), struct.pack("!i", 1000) + b"abc")
+    time.sleep(0.3)  # the manager wakes on the readable pipe and blocks in recv()
+    _stop_pool(pool)
+    manager.join(10.0)  # generous under load; the fix ends it at once
+    assert not manager.is_alive()
+    assert all(f.done() for f in futs)
+
+
 # -----------------------------------------------------------------------------
 # a full disk, a folder made read-only mid-run
 # -----------------------------------------------------------------------------

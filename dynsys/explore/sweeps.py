@@ -1224,6 +1224,7 @@ def _stop_pool(pool: cf.ProcessPoolExecutor) -> None:
     """Cancel the queue of ``pool`` and stop its workers now (SIGTERM, then SIGKILL)."""
     procs = list(getattr(pool, "_processes", {}).values())
     manager = getattr(pool, "_executor_manager_thread", None)  # shutdown() forgets it
+    results = getattr(pool, "_result_queue", None)  # and this
     pool.shutdown(wait=False, cancel_futures=True)
     for p in procs:
         with contextlib.suppress(Exception):
@@ -1238,6 +1239,13 @@ def _stop_pool(pool: cf.ProcessPoolExecutor) -> None:
                 p.kill()
                 p.join(1.0)
     unregister_children(p.pid for p in procs)
+    # a worker stopped while it wrote a result leaves part of a message in the result pipe: the manager
+    # thread then waits in recv() for the rest for ever (this process holds the pipe's write end too), and
+    # the interpreter's exit joins that thread (fuzz api #709 of seed 27182: a sweep under max_seconds=1.09
+    # hung at exit in 4 of 188 runs at load 3, its stack in concurrent.futures' _python_exit). Closing our
+    # write end once the workers are gone turns that wait into EOF: the manager sees a broken pool and ends
+    with contextlib.suppress(Exception):
+        results._writer.close()
     # the pool's manager thread closes its wake-up pipe once it sees the workers gone; left running, it
     # raced the interpreter's exit hook writing to that pipe ("Exception ignored ... OSError: [Errno 9]
     # Bad file descriptor", chart --workers 1): wait for it here
