@@ -187,8 +187,7 @@ class Budget:
 
     # a budget crosses a process boundary as the seconds it has left and the wall-clock (epoch) instant
     # they end at: a task waits in a pool's queue between its pickling and its unpickling, and that
-    # wait counts (with the seconds alone, a chart's loci queued at load 3 ran to 10.6 s under a 6 s
-    # budget, fuzz cli #139 of seed 31337: each task's deadline restarted when a worker took it up)
+    # wait counts (with the seconds alone, each queued task's deadline restarted when a worker took it up)
     def __reduce__(self):
         if not self.limited:
             return (_rebuild, (self.max_seconds, self.argument, None))

@@ -55,7 +55,7 @@ def test_pickle_carries_the_remaining_seconds():
 
 def test_a_pickled_budget_counts_the_time_before_it_is_unpickled():
     # a pool's task waits in its queue between pickling and unpickling: that wait is spent too
-    # (fuzz cli #139 of seed 31337: a chart's queued loci ran to 10.6 s under a 6 s budget)
+    # (with the seconds alone, the deadline restarted when a worker took the task up)
     b = Budget(0.5)
     data = pickle.dumps(b)
     time.sleep(0.3)  # queued
