@@ -60,7 +60,9 @@ def test_a_pickled_budget_counts_the_time_before_it_is_unpickled():
     data = pickle.dumps(b)
     time.sleep(0.3)  # queued
     c = pickle.loads(data)
-    assert c.remaining() <= b.remaining() + 0.01, (c.remaining(), b.remaining())
+    left_b = b.remaining()
+    left_c = c.remaining()  # read second: a stall between the two reads cannot fail the comparison
+    assert left_c <= left_b + 0.01, (left_c, left_b)
     time.sleep(c.remaining() + 0.01)
     assert c.expired() and b.expired()
 

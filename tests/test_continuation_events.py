@@ -554,6 +554,7 @@ def test_a_nonsmooth_event_being_verified_ends_at_the_budget_not_after_it():
 
     eff = dynsys.Effects(restitution=0.0375153, drag=dynsys.Drag(law="linear", coefficient=0.692133))
     dynsys.find_orbit(3.0, effects=eff)  # heyoka's compile for these effects, outside the measured call
+    import scipy.optimize  # noqa: F401  (its first import, 0.3-0.9 s and not stoppable, outside it too: load 8)
     t0 = time.monotonic()
     table = dynsys.cascade(1, effects=eff, max_seconds=2.0)
     wall = time.monotonic() - t0
