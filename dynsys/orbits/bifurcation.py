@@ -645,8 +645,8 @@ def _seed_orbit(mp, n, r, deadline=None):
 
     The closed form (:func:`dynsys.orbits.closed_forms.period_n_orbit`) gives only the
     Newton guess and the Γ interval to try (between its fold and flip); the orbit is
-    the map's.  Returns (Γ, orbit), None when Newton found it from no guess, or
-    ``Status.TIME_LIMIT`` when ``deadline`` (``time.monotonic()``) stopped a solve.
+    the map's.  Returns (Γ, orbit) or None; past ``deadline`` (``time.monotonic()``)
+    the Newton solves stop and None is returned (the caller sees the deadline).
     """
     from dynsys.orbits.closed_forms import flip_gamma, period_n_orbit, saddle_node_gamma
     from dynsys.orbits.returnmap import ORBIT_TOL, _solve
@@ -661,7 +661,7 @@ def _seed_orbit(mp, n, r, deadline=None):
         if orb.converged and orb.pattern == "I" and orb.period == n:
             return g, orb
         if orb.status == Status.TIME_LIMIT:
-            return Status.TIME_LIMIT
+            return None
     return None
 
 
@@ -713,7 +713,7 @@ def restitution_cascade(effects, n: int = 1, *, engine=None, max_period: int = 6
     mp = mapper(engine, None, effects)
     seed = _seed_orbit(mp, n, r, deadline)
     table = dict(band=n, engine=mp.name, effects=mp.effects, grid_step=math.nan)
-    if seed is Status.TIME_LIMIT:
+    if seed is None and budget.expired():
         return CascadeTable(gamma_range=(math.nan, math.nan), points=(), families=(), status=Status.TIME_LIMIT,
                             message=budget.message(f"the period-{n} bouncing orbit was still being solved by "
                                                    "Newton"), elapsed_s=_time.perf_counter() - t0, **table)

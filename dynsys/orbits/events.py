@@ -22,7 +22,6 @@ import time
 import numpy as np
 
 from dynsys.model.hybrid import TWO_PI, reduce_phase, wrap_phase as _wrap
-from dynsys.model.records import Status
 from dynsys.orbits.branch import LOCATE_RTOL, SpecialPoint
 from dynsys.orbits.family import (_continuous, _correct, _norm_F, _point_data, _point_data_at, _strayed,
                                   _tangent)
@@ -774,14 +773,14 @@ def far_side(fam, ua, p_event, direction, ms=None, offsets=FAR_OFFSETS, deadline
                     end = (float(ms_f.phase[k - 1]), float(ms_f.relative_velocity[k - 1]))
                     if _dist(end, x, r2) > max(tol, 1e-3):
                         continue
+                    if deadline is not None and time.monotonic() > deadline:
+                        # each return's Newton solve costs ~0.1 s (dozens of hops past a chatter's end): polled
+                        # per solve, not per seed, or one seed's returns overran a 4.9 s budget by 2.5 s (fuzz)
+                        return tuple(out) + tuple(found.values())
                     n_k = period_of(x[0], _Prefix(ms_f, k))
                     if n_k < 1:
                         continue
-                    # each return's Newton solve costs ~0.1 s (dozens of hops past a chatter's end) and polls
-                    # the deadline itself: polled per seed only, one seed's returns overran 4.9 s by 2.5 s (fuzz)
                     orb = _solve(mp, g, x, n_k, k, ORBIT_TOL, deadline=deadline)
-                    if orb.status == Status.TIME_LIMIT:
-                        return tuple(out) + tuple(found.values())
                     if not orb.converged or orb.signature == sig0:
                         continue  # not an orbit of k steps, or the old one: a later return
                     if orb.signature in found:
